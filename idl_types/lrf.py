@@ -1,0 +1,24 @@
+"""Service interface ``LRFInfo`` (seed 3.1.7): what LRFCapture_URG measures with its current settings."""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+
+@runtime_checkable
+class LRFInfo(Protocol):
+    """IDL ``interface LRFInfo``. Methods may be plain or async; consumers always ``await`` them."""
+
+    __idl_name__ = "LRFInfo"
+
+    def getTotalScanPoints(self) -> int:
+        """Number of steps published in `RangeData` [points] (IDL ``short``)."""
+        ...
+
+    def getResolution(self) -> float:
+        """Angle between two steps [rad/step] (IDL ``double``)."""
+        ...
+
+    def getOffsetFOV(self) -> float:
+        """Angle of the first published step [rad], 0 at the sensor's 3 o'clock, CCW (IDL ``double``)."""
+        ...

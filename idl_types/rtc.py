@@ -1,0 +1,201 @@
+"""IDL module ``RTC``: OpenRTM's BasicDataType and ExtendedDataTypes that rtcpy users need, and the
+obstacle types of the 2011 platform (``RTC::TimedObstacle``/``TimedObstacles``).
+
+Field names and order are OpenRTM's (`idl/BasicDataType.idl`, `idl/ExtendedDataTypes.idl`), so the CDR
+bodies match those of an OpenRTM peer. Numeric sequences are numpy arrays; ``TimedObstacles.obstacles`` is a
+structured array with fields ``x, y, r, tm`` (use `TimedObstacles.from_xyr` / `.xyr`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import field
+from typing import Annotated
+
+import numpy as np
+
+from rtcpy.cdr import Boolean, Char, Double, Float, Long, Octet, Seq, Short, String, ULong, numpy_dtype
+
+from ._base import idl_struct
+
+
+@idl_struct("RTC::Time")
+class Time:
+    sec: Annotated[int, ULong] = 0
+    nsec: Annotated[int, ULong] = 0
+
+    @classmethod
+    def from_seconds(cls, t: float) -> Time:
+        sec = math.floor(t)
+        return cls(int(sec) & 0xFFFFFFFF, min(int(round((t - sec) * 1e9)), 999_999_999))
+
+    def to_seconds(self) -> float:
+        return self.sec + self.nsec * 1e-9
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Time) and (self.sec, self.nsec) == (other.sec, other.nsec)
+
+    def __hash__(self) -> int:
+        return hash((self.sec, self.nsec))
+
+    def __repr__(self) -> str:
+        return f"Time({self.sec}, {self.nsec})"
+
+
+def _tm() -> Time:
+    return Time()
+
+
+def _empty(dtype: str) -> object:
+    return lambda: np.zeros(0, dtype=dtype)
+
+
+@idl_struct("RTC::TimedBoolean")
+class TimedBoolean:
+    tm: Time = field(default_factory=_tm)
+    data: Annotated[bool, Boolean] = False
+
+
+@idl_struct("RTC::TimedOctet")
+class TimedOctet:
+    tm: Time = field(default_factory=_tm)
+    data: Annotated[int, Octet] = 0
+
+
+@idl_struct("RTC::TimedChar")
+class TimedChar:
+    tm: Time = field(default_factory=_tm)
+    data: Annotated[str, Char] = "\0"
+
+
+@idl_struct("RTC::TimedShort")
+class TimedShort:
+    tm: Time = field(default_factory=_tm)
+    data: Annotated[int, Short] = 0
+
+
+@idl_struct("RTC::TimedLong")
+class TimedLong:
+    tm: Time = field(default_factory=_tm)
+    data: Annotated[int, Long] = 0
+
+
+@idl_struct("RTC::TimedULong")
+class TimedULong:
+    tm: Time = field(default_factory=_tm)
+    data: Annotated[int, ULong] = 0
+
+
+@idl_struct("RTC::TimedFloat")
+class TimedFloat:
+    tm: Time = field(default_factory=_tm)
+    data: Annotated[float, Float] = 0.0
+
+
+@idl_struct("RTC::TimedDouble")
+class TimedDouble:
+    tm: Time = field(default_factory=_tm)
+    data: Annotated[float, Double] = 0.0
+
+
+@idl_struct("RTC::TimedString")
+class TimedString:
+    tm: Time = field(default_factory=_tm)
+    data: Annotated[str, String] = ""
+
+
+@idl_struct("RTC::TimedOctetSeq")
+class TimedOctetSeq:
+    tm: Time = field(default_factory=_tm)
+    data: Annotated[np.ndarray, Seq(Octet)] = field(default_factory=_empty("u1"))  # type: ignore[arg-type]
+
+
+@idl_struct("RTC::TimedShortSeq")
+class TimedShortSeq:
+    tm: Time = field(default_factory=_tm)
+    data: Annotated[np.ndarray, Seq(Short)] = field(default_factory=_empty("i2"))  # type: ignore[arg-type]
+
+
+@idl_struct("RTC::TimedLongSeq")
+class TimedLongSeq:
+    tm: Time = field(default_factory=_tm)
+    data: Annotated[np.ndarray, Seq(Long)] = field(default_factory=_empty("i4"))  # type: ignore[arg-type]
+
+
+@idl_struct("RTC::TimedFloatSeq")
+class TimedFloatSeq:
+    tm: Time = field(default_factory=_tm)
+    data: Annotated[np.ndarray, Seq(Float)] = field(default_factory=_empty("f4"))  # type: ignore[arg-type]
+
+
+@idl_struct("RTC::TimedDoubleSeq")
+class TimedDoubleSeq:
+    tm: Time = field(default_factory=_tm)
+    data: Annotated[np.ndarray, Seq(Double)] = field(default_factory=_empty("f8"))  # type: ignore[arg-type]
+
+
+@idl_struct("RTC::Point2D")
+class Point2D:
+    x: Annotated[float, Double] = 0.0
+    y: Annotated[float, Double] = 0.0
+
+
+@idl_struct("RTC::Velocity2D")
+class Velocity2D:
+    vx: Annotated[float, Double] = 0.0
+    vy: Annotated[float, Double] = 0.0
+    va: Annotated[float, Double] = 0.0
+
+
+@idl_struct("RTC::Pose2D")
+class Pose2D:
+    position: Point2D = field(default_factory=Point2D)
+    heading: Annotated[float, Double] = 0.0
+
+
+@idl_struct("RTC::TimedVelocity2D")
+class TimedVelocity2D:
+    tm: Time = field(default_factory=_tm)
+    data: Velocity2D = field(default_factory=Velocity2D)
+
+
+@idl_struct("RTC::TimedPose2D")
+class TimedPose2D:
+    tm: Time = field(default_factory=_tm)
+    data: Pose2D = field(default_factory=Pose2D)
+
+
+@idl_struct("RTC::TimedObstacle")
+class TimedObstacle:
+    """One obstacle circle; the time stamp is *last*, as in this platform's original IDL."""
+
+    x: Annotated[float, Double] = 0.0
+    y: Annotated[float, Double] = 0.0
+    r: Annotated[float, Double] = 0.0
+    tm: Time = field(default_factory=_tm)
+
+
+OBSTACLE_DTYPE = numpy_dtype(TimedObstacle)
+
+
+@idl_struct("RTC::TimedObstacles")
+class TimedObstacles:
+    tm: Time = field(default_factory=_tm)
+    obstacles: Annotated[np.ndarray, Seq(TimedObstacle)] = field(
+        default_factory=lambda: np.zeros(0, dtype=OBSTACLE_DTYPE)
+    )
+
+    @classmethod
+    def from_xyr(cls, xyr: np.ndarray, tm: Time) -> TimedObstacles:
+        """Build from an (N, 3) array of x, y, r [m]; every obstacle carries `tm`."""
+        xyr = np.asarray(xyr, dtype=float).reshape(-1, 3)
+        obs = np.zeros(len(xyr), dtype=OBSTACLE_DTYPE)
+        obs["x"], obs["y"], obs["r"] = xyr[:, 0], xyr[:, 1], xyr[:, 2]
+        obs["tm"]["sec"], obs["tm"]["nsec"] = tm.sec, tm.nsec
+        return cls(tm, obs)
+
+    @property
+    def xyr(self) -> np.ndarray:
+        """The obstacles as an (N, 3) float array of x, y, r [m]."""
+        o = self.obstacles
+        return np.column_stack((o["x"], o["y"], o["r"])) if len(o) else np.zeros((0, 3))

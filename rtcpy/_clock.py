@@ -1,0 +1,100 @@
+"""Clocks: the real one, and a virtual one that jumps to the next deadline when every task waits.
+
+The virtual clock follows trio's `MockClock` with `autojump_threshold` (trio/_core/_mock_clock.py): when the
+event loop has nothing ready to run and would block until a timer, it does not sleep; it moves its time to
+that timer at once. Code that sleeps (execution contexts, timeouts, publishers) therefore runs as fast as
+the CPU allows and in a deterministic order, while still seeing consistent time. Real I/O still works: the
+selector is polled for `autojump_threshold` real seconds (0 by default) before each jump.
+
+Timestamps (`timestamp()`) follow the same clock: wall-clock seconds on the real clock, as OpenRTM's
+`coil::gettimeofday`, and virtual seconds on the virtual one, so staleness checks compare like with like.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import selectors
+import time
+from collections.abc import Coroutine
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+
+__all__ = ["VirtualClockEventLoop", "run", "timestamp"]
+
+
+class _AutojumpSelector(selectors.BaseSelector):
+    """Wraps a real selector; a select that would wait for a timer advances the virtual clock instead."""
+
+    def __init__(self, loop: VirtualClockEventLoop) -> None:
+        self._inner = selectors.DefaultSelector()
+        self._loop = loop
+
+    def register(self, fileobj: Any, events: int, data: Any = None) -> selectors.SelectorKey:
+        return self._inner.register(fileobj, events, data)
+
+    def unregister(self, fileobj: Any) -> selectors.SelectorKey:
+        return self._inner.unregister(fileobj)
+
+    def modify(self, fileobj: Any, events: int, data: Any = None) -> selectors.SelectorKey:
+        return self._inner.modify(fileobj, events, data)
+
+    def get_map(self) -> Any:
+        return self._inner.get_map()
+
+    def close(self) -> None:
+        self._inner.close()
+
+    def select(self, timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
+        if timeout is None or timeout <= 0:
+            return self._inner.select(timeout)
+        threshold = self._loop.autojump_threshold
+        events = self._inner.select(min(timeout, threshold) if threshold > 0 else 0)
+        if not events:
+            self._loop.advance(timeout)
+        return events
+
+
+class VirtualClockEventLoop(asyncio.SelectorEventLoop):
+    """An asyncio loop whose `time()` is virtual and autojumps (see the module docstring)."""
+
+    def __init__(self, start: float = 0.0, autojump_threshold: float = 0.0) -> None:
+        self._virtual_now = start
+        self.autojump_threshold = autojump_threshold
+        super().__init__(selector=_AutojumpSelector(self))
+
+    def time(self) -> float:
+        return self._virtual_now
+
+    def advance(self, seconds: float) -> None:
+        """Move virtual time forward (never backward)."""
+        if seconds > 0:
+            self._virtual_now += seconds
+
+
+def is_virtual(loop: asyncio.AbstractEventLoop | None = None) -> bool:
+    if loop is None:
+        try:
+            loop = asyncio.get_running_loop()
+        except RuntimeError:
+            return False
+    return isinstance(loop, VirtualClockEventLoop)
+
+
+def timestamp() -> float:
+    """Seconds for data time stamps: `time.time()` on the real clock, virtual seconds on the virtual clock."""
+    try:
+        loop = asyncio.get_running_loop()
+    except RuntimeError:
+        return time.time()
+    return loop.time() if isinstance(loop, VirtualClockEventLoop) else time.time()
+
+
+def run(main: Coroutine[Any, Any, T], *, clock: str = "real") -> T:
+    """Run `main` to completion on the real clock or on a fresh virtual clock ("virtual")."""
+    if clock == "real":
+        return asyncio.run(main)
+    if clock != "virtual":
+        raise ValueError(f"clock must be 'real' or 'virtual', not {clock!r}")
+    with asyncio.Runner(loop_factory=VirtualClockEventLoop) as runner:
+        return runner.run(main)

@@ -1,0 +1,333 @@
+"""RT-Components: the lifecycle of OMG RTC 1.1 / OpenRTM-aist, with Python names.
+
+    CREATED ──initialize──▶ INACTIVE ◀──deactivate── ACTIVE
+                              │  ▲                      ▲ │
+                              │  └─────────reset─── ERROR │
+                              └──────activate───────────┘ └─(a callback failed)─▶ ERROR
+
+Every callback may be a plain or an async method: `on_initialize`, `on_finalize`, `on_startup`,
+`on_shutdown`, `on_activated`, `on_deactivated`, `on_execute`, `on_state_update` (after `on_execute`),
+`on_rate_changed`, `on_aborting` (on entering ERROR), `on_error` (each cycle in ERROR), `on_reset`, and
+rtcpy's `on_config_changed` (after new configuration values were applied).
+
+A callback that raises, or returns `False` / `ReturnCode.ERROR`, moves *this* component to ERROR; its
+traceback is logged once, and every other component runs on.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import enum
+import inspect
+import logging
+import traceback
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar
+
+from ._clock import timestamp
+from ._config import ConfigModel, ConfigurationSets
+from ._ports import _Port, disconnect
+from ._services import _ServicePort
+
+if TYPE_CHECKING:
+    from ._context import ExecutionContext
+
+__all__ = ["DataFlowComponent", "LifeCycleState", "ReturnCode", "StateError"]
+
+
+class LifeCycleState(enum.Enum):
+    """OpenRTM's `RTC::LifeCycleState` (CREATED_STATE, INACTIVE_STATE, ...)."""
+
+    CREATED = "CREATED"
+    INACTIVE = "INACTIVE"
+    ACTIVE = "ACTIVE"
+    ERROR = "ERROR"
+
+
+class ReturnCode(enum.Enum):
+    """OpenRTM's `RTC::ReturnCode_t`; returning ERROR from a callback is the same as raising."""
+
+    OK = "RTC_OK"
+    ERROR = "RTC_ERROR"
+
+
+class StateError(RuntimeError):
+    """A lifecycle transition asked in a state that does not allow it."""
+
+
+_CALLBACKS = (
+    "on_initialize",
+    "on_finalize",
+    "on_startup",
+    "on_shutdown",
+    "on_activated",
+    "on_deactivated",
+    "on_execute",
+    "on_state_update",
+    "on_rate_changed",
+    "on_aborting",
+    "on_error",
+    "on_reset",
+    "on_config_changed",
+)
+
+
+class DataFlowComponent:
+    """Base of every component (OpenRTM's `DataFlowComponentBase`).
+
+    Declare ports and configuration at the top of the subclass::
+
+        class Scaler(DataFlowComponent):
+            '''Multiplies its input.'''
+            inp = InPort(RTC.TimedDouble)
+            out = OutPort(RTC.TimedDouble)
+
+            class Config(ConfigModel):
+                gain: float = 1.0
+
+            def on_execute(self, ec_id: int) -> None:
+                if self.inp.is_new():
+                    v = self.inp.read()
+                    self.out.write(RTC.TimedDouble(v.tm, v.data * self.config.gain))
+
+    `type_name` (the class name by default) is what a system file's `type:` names; `instance_prefix`
+    (the type name) gives default instance names `<prefix>0`, `<prefix>1`, ...
+    """
+
+    Config: ClassVar[type[ConfigModel]] = ConfigModel
+    type_name: ClassVar[str] = ""
+    instance_prefix: ClassVar[str] = ""
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if not cls.__dict__.get("type_name"):
+            cls.type_name = cls.__name__
+        if not cls.__dict__.get("instance_prefix"):
+            cls.instance_prefix = cls.type_name
+
+    def __init__(self, instance_name: str | None = None, *, base_dir: Path | None = None) -> None:
+        self.instance_name = instance_name or f"{self.instance_prefix}0"
+        self.base_dir = base_dir or Path.cwd()
+        self.log = logging.getLogger(f"rtcpy.{self.instance_name}")
+        self.state = LifeCycleState.CREATED
+        self.ec: ExecutionContext | None = None
+        self.last_error: str | None = None
+        self._ports: dict[str, Any] = {}
+        for name, decl in self.declared_ports().items():
+            self._ports[name] = decl.bind(self)
+        self.configuration = ConfigurationSets(self.Config, self.instance_name)
+        self.active_set = "default"
+        self.config: Any = self.Config()
+        self._pending_config: tuple[str, ConfigModel] | None = None
+        self._error_logged = False
+        self._event_sink: Any = None  # set by the System: receives emit()
+        self._async = {n: inspect.iscoroutinefunction(getattr(self, n)) for n in _CALLBACKS}
+
+    # -- declarations ---------------------------------------------------------------------------------
+    @classmethod
+    def declared_ports(cls) -> dict[str, _Port[Any] | _ServicePort]:
+        found: dict[str, Any] = {}
+        for klass in reversed(cls.__mro__):
+            for name, value in vars(klass).items():
+                if isinstance(value, _Port | _ServicePort):
+                    found[name] = value
+        return found
+
+    @property
+    def ports(self) -> dict[str, Any]:
+        return dict(self._ports)
+
+    def port(self, name: str) -> Any:
+        try:
+            return self._ports[name]
+        except KeyError:
+            raise KeyError(
+                f"{self.instance_name} has no port {name!r}; ports: {', '.join(self._ports)}"
+            ) from None
+
+    def emit(self, event: str, **data: Any) -> None:
+        """Tell the running system that something happened (`rtcpy run --until EVENT` stops on it)."""
+        self.log.info("event %s %s", event, data or "")
+        if self._event_sink is not None:
+            self._event_sink(self.instance_name, event, **data)
+
+    def now(self) -> float:
+        """Seconds for time stamps, on the clock the system runs on (real or virtual)."""
+        return timestamp()
+
+    # -- callbacks (override what you need) -----------------------------------------------------------
+    def on_initialize(self) -> Any: ...
+    def on_finalize(self) -> Any: ...
+    def on_startup(self, ec_id: int) -> Any: ...
+    def on_shutdown(self, ec_id: int) -> Any: ...
+    def on_activated(self, ec_id: int) -> Any: ...
+    def on_deactivated(self, ec_id: int) -> Any: ...
+    def on_execute(self, ec_id: int) -> Any: ...
+    def on_state_update(self, ec_id: int) -> Any: ...
+    def on_rate_changed(self, ec_id: int) -> Any: ...
+    def on_aborting(self, ec_id: int) -> Any: ...
+    def on_error(self, ec_id: int) -> Any: ...
+    def on_reset(self, ec_id: int) -> Any: ...
+    def on_config_changed(self, changed: frozenset[str]) -> Any: ...
+
+    # -- machinery (called by execution contexts and the system) --------------------------------------
+    async def _call(self, name: str, *args: Any) -> bool:
+        """Run one callback; on failure enter ERROR and return False."""
+        try:
+            result = getattr(self, name)(*args)
+            if self._async[name]:
+                result = await result
+        except Exception as e:
+            self._enter_error(name, f"{type(e).__name__}: {e}", traceback.format_exc())
+            return False
+        if result is False or result is ReturnCode.ERROR:
+            self._enter_error(name, f"{name} returned {result!r}", "")
+            return False
+        return True
+
+    def _enter_error(self, where: str, message: str, tb: str) -> None:
+        if self.state is LifeCycleState.ERROR:
+            if not self._error_logged:
+                self.log.error("%s failed again in ERROR: %s\n%s", where, message, tb)
+                self._error_logged = True
+            return
+        self.last_error = f"{where}: {message}"
+        self.log.error("%s failed, entering ERROR: %s\n%s", where, message, tb.rstrip())
+        previous = self.state
+        self.state = LifeCycleState.ERROR
+        self._error_logged = False
+        if previous is LifeCycleState.CREATED:
+            return
+        try:
+            result = self.on_aborting(self.ec.id if self.ec else 0)
+            if inspect.isawaitable(result):  # an async on_aborting runs soon after
+                asyncio.ensure_future(result)
+        except Exception:
+            self.log.exception("on_aborting failed")
+
+    async def _initialize(self) -> None:
+        if self.state is not LifeCycleState.CREATED:
+            raise StateError(f"{self.instance_name} is {self.state.value}; initialize needs CREATED")
+        values = self.configuration.resolve(self.active_set)
+        self.config = values
+        if not await self._call("on_initialize"):
+            raise StateError(f"{self.instance_name}: on_initialize failed: {self.last_error}")
+        self.state = LifeCycleState.INACTIVE
+
+    async def _activate(self, ec_id: int) -> None:
+        if self.state is not LifeCycleState.INACTIVE:
+            raise StateError(f"{self.instance_name} is {self.state.value}; activate needs INACTIVE")
+        if await self._call("on_activated", ec_id):
+            self.state = LifeCycleState.ACTIVE
+
+    async def _deactivate(self, ec_id: int) -> None:
+        if self.state is not LifeCycleState.ACTIVE:
+            raise StateError(f"{self.instance_name} is {self.state.value}; deactivate needs ACTIVE")
+        if await self._call("on_deactivated", ec_id):
+            self.state = LifeCycleState.INACTIVE
+
+    async def _reset(self, ec_id: int) -> None:
+        if self.state is not LifeCycleState.ERROR:
+            raise StateError(f"{self.instance_name} is {self.state.value}; reset needs ERROR")
+        self.state = LifeCycleState.INACTIVE  # on_reset runs outside ERROR; failing puts it back
+        if not await self._call("on_reset", ec_id):
+            self.state = LifeCycleState.ERROR
+
+    async def _finalize(self) -> None:
+        if self.state is LifeCycleState.ACTIVE:
+            await self._deactivate(self.ec.id if self.ec else 0)
+        await self._call("on_finalize")
+        for port in self._ports.values():
+            if isinstance(port, _Port):
+                for c in list(port.connectors):
+                    disconnect(c)
+
+    async def _cycle(self, ec_id: int) -> None:
+        """One execution-context cycle: pending configuration, then on_execute + on_state_update."""
+        if self._pending_config is not None:
+            await self._apply_pending_config()
+        state = self.state
+        if state is LifeCycleState.ACTIVE:
+            if self._async["on_execute"] or self._async["on_state_update"]:
+                if await self._call("on_execute", ec_id):
+                    await self._call("on_state_update", ec_id)
+                return
+            try:  # the common case of plain callbacks, without awaiting
+                r = self.on_execute(ec_id)
+                if r is False or r is ReturnCode.ERROR:
+                    self._enter_error("on_execute", f"on_execute returned {r!r}", "")
+                    return
+                r = self.on_state_update(ec_id)
+                if r is False or r is ReturnCode.ERROR:
+                    self._enter_error("on_state_update", f"on_state_update returned {r!r}", "")
+            except Exception as e:
+                self._enter_error("on_execute", f"{type(e).__name__}: {e}", traceback.format_exc())
+        elif state is LifeCycleState.ERROR:
+            await self._call("on_error", ec_id)
+
+    # -- configuration --------------------------------------------------------------------------------
+    async def activate_config_set(self, set_name: str) -> None:
+        """Switch to a named set: validated now (ConfigurationError, old values kept), applied at once when
+        inactive, or between two cycles when active."""
+        values = self.configuration.resolve(set_name)
+        await self._schedule_config(set_name, values)
+
+    async def set_config(self, name: str, value: Any, set_name: str | None = None) -> None:
+        """Set one parameter of a set (the active one by default), validated first."""
+        target = set_name or self.active_set
+        self.configuration._known(name, "set")
+        values = self.configuration.resolve(target, {name: value})
+        self.configuration.sets.setdefault(target, {})[name] = value
+        self.configuration.sources[(target, name)] = "set at run time"
+        self.configuration.overrides.pop(name, None)  # the value set now wins over a start-up override
+        if target == self.active_set:
+            await self._schedule_config(target, values)
+
+    async def _schedule_config(self, set_name: str, values: ConfigModel) -> None:
+        self._pending_config = (set_name, values)
+        ec = self.ec
+        if self.state is LifeCycleState.ACTIVE and ec is not None and ec.running:
+            await ec.run_between_cycles(self._apply_pending_config)
+        else:
+            await self._apply_pending_config()
+
+    async def _apply_pending_config(self) -> None:
+        if self._pending_config is None:
+            return
+        set_name, values = self._pending_config
+        self._pending_config = None
+        old = self.config
+        changed = frozenset(n for n in type(values).model_fields if getattr(old, n) != getattr(values, n))
+        self.config, self.active_set = values, set_name
+        if changed and self.state is not LifeCycleState.CREATED:
+            await self._call("on_config_changed", changed)
+
+    # -- description ----------------------------------------------------------------------------------
+    def describe(self) -> dict[str, Any]:
+        return {
+            "instance": self.instance_name,
+            "type": self.type_name,
+            "state": self.state.value,
+            "last_error": self.last_error,
+            "context": self.ec.name if self.ec else None,
+            "ports": [p.describe() for p in self._ports.values()],
+            "active_set": self.active_set,
+            "config": {k: _plain(v) for k, v in self.config.model_dump().items()},
+            "configuration": self.configuration.describe(),
+            "extra": self.extra_status(),
+        }
+
+    def status_text(self) -> str:
+        """One short line for the live status panel of `rtcpy run` (override)."""
+        return ""
+
+    def extra_status(self) -> dict[str, Any]:
+        """Component-specific counters for `rtcpy cat` (override to add your own)."""
+        return {}
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, Path):
+        return str(v)
+    return v
+

@@ -1,0 +1,234 @@
+"""Execution contexts: what calls `on_execute`.
+
+`PeriodicExecutionContext` runs its components in order every `1/rate` seconds on *absolute* deadlines
+(`t0 + k·period`), so error does not accumulate (OpenRTM-aist-Python sleeps `period − exectime`, which
+drifts). A cycle that ends after the next deadline is an overrun: it is counted, and the context resumes at
+the next deadline still ahead, with no burst of catch-up cycles. The rate may change at runtime
+(`on_rate_changed`).
+
+`SteppedExecutionContext` (OpenRTM's ExtTrigExecutionContext) runs one cycle per `await tick()`.
+
+Both run on whatever clock the event loop has; under `rtcpy._clock.VirtualClockEventLoop` a simulated
+minute of a 40 Hz system runs as fast as its work allows.
+
+Lifecycle transitions (activate, deactivate, reset) and configuration changes happen *between* cycles:
+they wait for the running cycle to end, are awaitable, and fail with a clear TimeoutError after
+`transition_timeout` instead of OpenRTM's spurious "invalid state transition".
+"""
+
+from __future__ import annotations
+
+import asyncio
+import itertools
+import math
+import time
+from collections import deque
+from collections.abc import Awaitable, Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ._component import DataFlowComponent, LifeCycleState
+
+__all__ = ["ContextStats", "ExecutionContext", "PeriodicExecutionContext", "SteppedExecutionContext"]
+
+_ids = itertools.count()
+
+
+@dataclass
+class ContextStats:
+    """Per-context statistics. Execution time is real CPU-side time (perf_counter) of one cycle; jitter is
+    how late a cycle started after its deadline, on the context's clock."""
+
+    cycles: int = 0
+    overruns: int = 0
+    missed_deadlines: int = 0
+    window: int = 4096
+
+    def __post_init__(self) -> None:
+        self._exec: deque[float] = deque(maxlen=self.window)
+        self._jitter: deque[float] = deque(maxlen=self.window)
+        self.exec_max = 0.0
+        self.jitter_max = 0.0
+
+    def record(self, exec_s: float, jitter_s: float | None) -> None:
+        self.cycles += 1
+        self._exec.append(exec_s)
+        self.exec_max = max(self.exec_max, exec_s)
+        if jitter_s is not None:
+            self._jitter.append(jitter_s)
+            self.jitter_max = max(self.jitter_max, jitter_s)
+
+    @staticmethod
+    def _summary(samples: deque[float], peak: float) -> dict[str, float]:
+        if not samples:
+            return {"mean": 0.0, "p99": 0.0, "max": 0.0}
+        a = np.fromiter(samples, dtype=float)
+        return {"mean": float(a.mean()), "p99": float(np.percentile(a, 99)), "max": float(peak)}
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "cycles": self.cycles,
+            "overruns": self.overruns,
+            "missed_deadlines": self.missed_deadlines,
+            "exec_time_s": self._summary(self._exec, self.exec_max),
+            "jitter_s": self._summary(self._jitter, self.jitter_max),
+        }
+
+
+class ExecutionContext:
+    kind = "base"
+
+    def __init__(self, name: str = "", *, transition_timeout: float = 5.0) -> None:
+        self.id = next(_ids)
+        self.name = name or f"{self.kind}{self.id}"
+        self.components: list[DataFlowComponent] = []
+        self.stats = ContextStats()
+        self.transition_timeout = transition_timeout
+        self.running = False
+        self._started_up = False
+        self._lock = asyncio.Lock()
+
+    # -- membership -----------------------------------------------------------------------------------
+    def add_component(self, component: DataFlowComponent) -> None:
+        if component.ec is not None and component.ec is not self:
+            raise ValueError(f"{component.instance_name} already belongs to context {component.ec.name}")
+        component.ec = self
+        if component not in self.components:
+            self.components.append(component)
+
+    def remove_component(self, component: DataFlowComponent) -> None:
+        if component in self.components:
+            self.components.remove(component)
+            component.ec = None
+
+    # -- between cycles -------------------------------------------------------------------------------
+    async def run_between_cycles(self, action: Callable[[], Awaitable[Any]]) -> Any:
+        """Run `action` when no cycle is running; TimeoutError if that takes over `transition_timeout`."""
+        try:
+            await asyncio.wait_for(self._lock.acquire(), self.transition_timeout)
+        except TimeoutError:
+            raise TimeoutError(
+                f"context {self.name}: the running cycle did not end within {self.transition_timeout} s"
+            ) from None
+        try:
+            return await action()
+        finally:
+            self._lock.release()
+
+    async def activate_component(self, c: DataFlowComponent) -> LifeCycleState:
+        await self.run_between_cycles(lambda: c._activate(self.id))
+        return c.state
+
+    async def deactivate_component(self, c: DataFlowComponent) -> LifeCycleState:
+        await self.run_between_cycles(lambda: c._deactivate(self.id))
+        return c.state
+
+    async def reset_component(self, c: DataFlowComponent) -> LifeCycleState:
+        await self.run_between_cycles(lambda: c._reset(self.id))
+        return c.state
+
+    # -- running --------------------------------------------------------------------------------------
+    async def _run_cycle(self) -> None:
+        for c in self.components:
+            await c._cycle(self.id)
+
+    async def startup(self) -> None:
+        """on_startup of every component (once), before any of them is activated."""
+        if self._started_up:
+            return
+        self._started_up = True
+        for c in self.components:
+            await c._call("on_startup", self.id)
+
+    async def start(self) -> None:
+        await self.startup()
+        self.running = True
+
+    async def stop(self) -> None:
+        self.running = False
+        if self._started_up:
+            self._started_up = False
+            for c in self.components:
+                await c._call("on_shutdown", self.id)
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": self.name, "kind": self.kind, "components": [c.instance_name for c in self.components],
+                "stats": self.stats.as_dict()}
+
+
+class SteppedExecutionContext(ExecutionContext):
+    """One cycle per `await tick()` (OpenRTM ExtTrigExecutionContext)."""
+
+    kind = "stepped"
+
+    async def tick(self, n: int = 1) -> None:
+        for _ in range(n):
+            async with self._lock:
+                t = time.perf_counter()
+                await self._run_cycle()
+                self.stats.record(time.perf_counter() - t, None)
+
+
+class PeriodicExecutionContext(ExecutionContext):
+    kind = "periodic"
+
+    def __init__(self, name: str = "", rate: float = 40.0, **kw: Any) -> None:
+        super().__init__(name, **kw)
+        self._check_rate(rate)
+        self.rate = rate
+        self._task: asyncio.Task[None] | None = None
+        self._rebase = False
+
+    @staticmethod
+    def _check_rate(rate: float) -> None:
+        if not (rate > 0 and math.isfinite(rate)):
+            raise ValueError(f"execution context rate must be a positive number of Hz, not {rate!r}")
+
+    async def set_rate(self, rate: float) -> None:
+        """Change the rate; the new period starts from the current cycle's deadline."""
+        self._check_rate(rate)
+        self.rate = rate
+        self._rebase = True
+        for c in self.components:
+            await c._call("on_rate_changed", self.id)
+
+    async def start(self) -> None:
+        await super().start()
+        self._task = asyncio.get_running_loop().create_task(self._loop(), name=f"ec:{self.name}")
+
+    async def stop(self) -> None:
+        if self._task is not None:
+            self._task.cancel()
+            try:
+                await self._task
+            except asyncio.CancelledError:
+                pass
+            self._task = None
+        await super().stop()
+
+    async def _loop(self) -> None:
+        loop = asyncio.get_running_loop()
+        period = 1.0 / self.rate
+        t0 = loop.time()
+        k = 0
+        while self.running:
+            deadline = t0 + k * period
+            delay = deadline - loop.time()
+            await asyncio.sleep(delay if delay > 0 else 0)  # always yield, so other tasks run
+            async with self._lock:
+                woke = loop.time()
+                t = time.perf_counter()
+                await self._run_cycle()
+                self.stats.record(time.perf_counter() - t, max(0.0, woke - deadline))
+            if self._rebase:  # rate changed: the new period counts from this cycle's deadline
+                self._rebase = False
+                period, t0, k = 1.0 / self.rate, deadline, 0
+            k += 1
+            now = loop.time()
+            if now > t0 + k * period:  # overrun: skip to the next deadline still ahead, no burst
+                self.stats.overruns += 1
+                ahead = math.floor((now - t0) / period) + 1
+                self.stats.missed_deadlines += ahead - k
+                k = ahead

@@ -1,0 +1,259 @@
+"""Lifecycle, callbacks, error isolation, execution contexts on the virtual clock."""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+
+import pytest
+
+from idl_types import RTC
+from rtcpy import (
+    ConfigModel,
+    DataFlowComponent,
+    LifeCycleState,
+    OutPort,
+    PeriodicExecutionContext,
+    ReturnCode,
+    StateError,
+    SteppedExecutionContext,
+)
+
+
+class Probe(DataFlowComponent):
+    """Records every callback; `fail_in` names callbacks that raise."""
+
+    out = OutPort(RTC.TimedLong)
+
+    class Config(ConfigModel):
+        level: int = 0
+
+    def __init__(self, name: str, fail_in: tuple[str, ...] = (), work: float = 0.0) -> None:
+        super().__init__(name)
+        self.calls: list[str] = []
+        self.fail_in = fail_in
+        self.times: list[float] = []
+
+    def _hit(self, name: str) -> None:
+        self.calls.append(name)
+        if name in self.fail_in:
+            raise RuntimeError(f"boom in {name}")
+
+    def on_initialize(self) -> None: self._hit("on_initialize")
+    def on_finalize(self) -> None: self._hit("on_finalize")
+    def on_startup(self, ec_id: int) -> None: self._hit("on_startup")
+    def on_shutdown(self, ec_id: int) -> None: self._hit("on_shutdown")
+    async def on_activated(self, ec_id: int) -> None:
+        await asyncio.sleep(0)
+        self._hit("on_activated")
+    def on_deactivated(self, ec_id: int) -> None: self._hit("on_deactivated")
+    def on_execute(self, ec_id: int) -> None:
+        self.times.append(asyncio.get_running_loop().time())
+        self._hit("on_execute")
+    def on_state_update(self, ec_id: int) -> None: self._hit("on_state_update")
+    def on_rate_changed(self, ec_id: int) -> None: self._hit("on_rate_changed")
+    def on_aborting(self, ec_id: int) -> None: self._hit("on_aborting")
+    def on_error(self, ec_id: int) -> None: self._hit("on_error")
+    def on_reset(self, ec_id: int) -> None: self._hit("on_reset")
+    def on_config_changed(self, changed: frozenset[str]) -> None: self._hit(f"config:{sorted(changed)}")
+
+
+async def running(ec: PeriodicExecutionContext | SteppedExecutionContext, *comps: Probe) -> None:
+    for c in comps:
+        ec.add_component(c)
+        await c._initialize()
+    await ec.startup()
+    for c in comps:
+        await ec.activate_component(c)
+    await ec.start()
+
+
+def test_full_lifecycle_order(vrun) -> None:
+    async def main() -> Probe:
+        ec = SteppedExecutionContext("s")
+        p = Probe("P0")
+        await running(ec, p)
+        await ec.tick(2)
+        await ec.deactivate_component(p)
+        await ec.tick()
+        await ec.stop()
+        await p._finalize()
+        return p
+
+    p = vrun(main())
+    assert p.calls == ["on_initialize", "on_startup", "on_activated", "on_execute", "on_state_update",
+                       "on_execute", "on_state_update", "on_deactivated", "on_shutdown", "on_finalize"]
+
+
+def test_exception_puts_only_that_component_in_error_logged_once(vrun, caplog) -> None:
+    async def main() -> tuple[Probe, Probe]:
+        ec = SteppedExecutionContext("s")
+        bad, good = Probe("Bad0", fail_in=("on_execute",)), Probe("Good0")
+        await running(ec, bad, good)
+        await ec.tick(5)
+        return bad, good
+
+    with caplog.at_level(logging.ERROR):
+        bad, good = vrun(main())
+    assert bad.state is LifeCycleState.ERROR and good.state is LifeCycleState.ACTIVE
+    assert good.calls.count("on_execute") == 5
+    assert bad.calls.count("on_execute") == 1 and bad.calls.count("on_aborting") == 1
+    assert bad.calls.count("on_error") == 4
+    tracebacks = [r for r in caplog.records if "boom in on_execute" in r.getMessage()]
+    assert len(tracebacks) == 1 and "Traceback" in tracebacks[0].getMessage()
+    assert "on_execute: RuntimeError: boom in on_execute" == bad.last_error
+
+
+def test_returning_error_is_a_failure_and_reset_recovers(vrun) -> None:
+    class Sulky(Probe):
+        def on_execute(self, ec_id: int) -> ReturnCode:
+            return ReturnCode.ERROR
+
+    async def main() -> Sulky:
+        ec = SteppedExecutionContext("s")
+        s = Sulky("S0")
+        await running(ec, s)
+        await ec.tick()
+        assert s.state is LifeCycleState.ERROR
+        with pytest.raises(StateError, match="activate needs INACTIVE"):
+            await ec.activate_component(s)
+        await ec.reset_component(s)
+        assert s.state is LifeCycleState.INACTIVE and s.calls[-1] == "on_reset"
+        await ec.activate_component(s)
+        return s
+
+    assert vrun(main()).state is LifeCycleState.ACTIVE
+
+
+def test_failed_activation_goes_to_error(vrun) -> None:
+    async def main() -> Probe:
+        ec = SteppedExecutionContext("s")
+        p = Probe("P0", fail_in=("on_activated",))
+        await running(ec, p)
+        return p
+
+    p = vrun(main())
+    assert p.state is LifeCycleState.ERROR and "boom in on_activated" in (p.last_error or "")
+
+
+def test_periodic_absolute_deadlines_no_drift(vrun) -> None:
+    class Slow(Probe):
+        def on_execute(self, ec_id: int) -> None:
+            super().on_execute(ec_id)
+            asyncio.get_running_loop().advance(0.004)  # 4 ms of work, in virtual time
+
+    async def main() -> tuple[Slow, PeriodicExecutionContext]:
+        ec = PeriodicExecutionContext("p", rate=40)
+        s = Slow("S0")
+        await running(ec, s)
+        await asyncio.sleep(60.0)
+        await ec.stop()
+        return s, ec
+
+    s, ec = vrun(main())
+    t = s.times
+    t0 = t[0]
+    # every cycle starts exactly on t0 + k/40: a relative sleep would drift by 4 ms per cycle
+    assert len(t) in (2400, 2401)
+    assert max(abs(ti - (t0 + k / 40)) for k, ti in enumerate(t)) < 1e-6
+    assert ec.stats.overruns == 0
+
+
+def test_overrun_counted_and_no_catch_up_burst(vrun) -> None:
+    class Stall(Probe):
+        def on_execute(self, ec_id: int) -> None:
+            super().on_execute(ec_id)
+            if len(self.times) == 3:
+                asyncio.get_running_loop().advance(0.1)  # a 100 ms stall at 40 Hz: 4 deadlines missed
+
+    async def main() -> tuple[Stall, PeriodicExecutionContext]:
+        ec = PeriodicExecutionContext("p", rate=40)
+        s = Stall("S0")
+        await running(ec, s)
+        await asyncio.sleep(0.5)
+        return s, ec
+
+    s, ec = vrun(main())
+    gaps = [b - a for a, b in zip(s.times, s.times[1:], strict=False)]
+    assert ec.stats.overruns == 1 and ec.stats.missed_deadlines == 4
+    assert min(gaps) > 0.02  # no burst of cycles closer than a period
+    assert s.times[3] == pytest.approx(s.times[0] + 0.175)  # resumes on the grid, at the next deadline ahead
+
+
+def test_rate_change_at_runtime(vrun) -> None:
+    async def main() -> Probe:
+        ec = PeriodicExecutionContext("p", rate=10)
+        p = Probe("P0")
+        await running(ec, p)
+        await asyncio.sleep(1.0)
+        await ec.set_rate(100)
+        await asyncio.sleep(1.0)
+        return p
+
+    p = vrun(main())
+    assert "on_rate_changed" in p.calls
+    late = [b - a for a, b in zip(p.times[-20:], p.times[-19:], strict=False)]
+    assert all(g == pytest.approx(0.01) for g in late)
+    with pytest.raises(ValueError, match="positive number"):
+        PeriodicExecutionContext("x", rate=0)
+
+
+def test_several_components_run_in_order(vrun) -> None:
+    order: list[str] = []
+
+    class Tagged(Probe):
+        def on_execute(self, ec_id: int) -> None:
+            order.append(self.instance_name)
+
+    async def main() -> None:
+        ec = SteppedExecutionContext("s")
+        await running(ec, Tagged("A"), Tagged("B"), Tagged("C"))
+        await ec.tick(2)
+
+    vrun(main())
+    assert order == ["A", "B", "C", "A", "B", "C"]
+
+
+def test_transition_waits_for_cycle_end_and_times_out(vrun) -> None:
+    class Hog(Probe):
+        async def on_execute(self, ec_id: int) -> None:
+            await asyncio.sleep(10)
+
+    async def main() -> None:
+        ec = PeriodicExecutionContext("p", rate=40, transition_timeout=0.5)
+        h = Hog("H0")
+        await running(ec, h)
+        await asyncio.sleep(0.1)
+        with pytest.raises(TimeoutError, match="did not end within 0.5 s"):
+            await ec.deactivate_component(h)
+        await ec.stop()
+
+    vrun(main())
+
+
+def test_statistics_have_mean_p99_max(vrun) -> None:
+    async def main() -> dict:
+        ec = PeriodicExecutionContext("p", rate=100)
+        await running(ec, Probe("P0"))
+        await asyncio.sleep(1)
+        return ec.stats.as_dict()
+
+    d = vrun(main())
+    assert d["cycles"] >= 100
+    assert set(d["jitter_s"]) == {"mean", "p99", "max"} and d["jitter_s"]["max"] < 1e-9  # virtual: exact
+
+
+def test_config_change_applied_between_cycles_with_hook(vrun) -> None:
+    async def main() -> Probe:
+        ec = PeriodicExecutionContext("p", rate=40)
+        p = Probe("P0")
+        p.configuration.add_set("high", {"level": 5})
+        await running(ec, p)
+        await asyncio.sleep(0.1)
+        await p.activate_config_set("high")
+        assert p.config.level == 5
+        return p
+
+    p = vrun(main())
+    i = p.calls.index("config:['level']")
+    assert p.calls[i - 1] == "on_state_update"  # between two cycles, never inside one
