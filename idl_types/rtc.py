@@ -27,7 +27,7 @@ class Time:
     @classmethod
     def from_seconds(cls, t: float) -> Time:
         sec = math.floor(t)
-        return cls(int(sec) & 0xFFFFFFFF, min(int(round((t - sec) * 1e9)), 999_999_999))
+        return cls(sec & 0xFFFFFFFF, min(round((t - sec) * 1e9), 999_999_999))
 
     def to_seconds(self) -> float:
         return self.sec + self.nsec * 1e-9

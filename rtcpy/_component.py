@@ -120,6 +120,7 @@ class DataFlowComponent:
         self.config: Any = self.Config()
         self._pending_config: tuple[str, ConfigModel] | None = None
         self._error_logged = False
+        self._background: set[asyncio.Future[Any]] = set()
         self._event_sink: Any = None  # set by the System: receives emit()
         self._async = {n: inspect.iscoroutinefunction(getattr(self, n)) for n in _CALLBACKS}
 
@@ -141,9 +142,7 @@ class DataFlowComponent:
         try:
             return self._ports[name]
         except KeyError:
-            raise KeyError(
-                f"{self.instance_name} has no port {name!r}; ports: {', '.join(self._ports)}"
-            ) from None
+            raise KeyError(f"{self.instance_name} has no port {name!r}; ports: {', '.join(self._ports)}") from None
 
     def emit(self, event: str, **data: Any) -> None:
         """Tell the running system that something happened (`rtcpy run --until EVENT` stops on it)."""
@@ -201,7 +200,8 @@ class DataFlowComponent:
         try:
             result = self.on_aborting(self.ec.id if self.ec else 0)
             if inspect.isawaitable(result):  # an async on_aborting runs soon after
-                asyncio.ensure_future(result)
+                self._background.add(task := asyncio.ensure_future(result))
+                task.add_done_callback(self._background.discard)
         except Exception:
             self.log.exception("on_aborting failed")
 
@@ -330,4 +330,3 @@ def _plain(v: Any) -> Any:
     if isinstance(v, Path):
         return str(v)
     return v
-

@@ -195,9 +195,7 @@ class ConfigurationSets:
     # -- resolving ------------------------------------------------------------------------------------
     def raw(self, set_name: str, extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
         if set_name not in self.sets:
-            raise ConfigurationError(
-                f"{self.owner}: no configuration set {set_name!r}; sets: {', '.join(self.sets)}"
-            )
+            raise ConfigurationError(f"{self.owner}: no configuration set {set_name!r}; sets: {', '.join(self.sets)}")
         merged = dict(self.sets["default"])
         merged.update(self.sets[set_name])
         merged.update(self.overrides)
@@ -223,9 +221,7 @@ class ConfigurationSets:
                 name = str(err["loc"][0]) if err["loc"] else "?"
                 where = self._where(set_name, name, extra)
                 problems.append(f"{name}={raw.get(name)!r}: {err['msg']}{where}")
-            raise ConfigurationError(
-                f"{self.owner}: set {set_name!r} refused: " + "; ".join(problems)
-            ) from None
+            raise ConfigurationError(f"{self.owner}: set {set_name!r} refused: " + "; ".join(problems)) from None
         for name, constraint in self.constraints.items():
             why = constraint.check(getattr(model, name))
             if why:

@@ -341,7 +341,7 @@ class InProcessConnector(Connector):
         self._blocked.append((loop.time() + self.profile.write_timeout, value))
         if self._room is None:
             self._room = asyncio.Event()
-            loop.create_task(self._drain_blocked())
+            self._drain_task = loop.create_task(self._drain_blocked())
 
     async def _drain_blocked(self) -> None:
         assert self._room is not None
@@ -399,4 +399,3 @@ class InProcessConnector(Connector):
 ConnectorFactory = Callable[[str, "OutPort[Any]", "InPort[Any]", ConnectorProfile], Connector]
 #: interface_type → implementation; a CORBA transport registers "corba_cdr" here.
 TRANSPORTS: dict[str, ConnectorFactory] = {"in_process": InProcessConnector, "direct": InProcessConnector}
-

@@ -19,6 +19,7 @@ they wait for the running cycle to end, are awaitable, and fail with a clear Tim
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import itertools
 import math
 import time
@@ -154,8 +155,12 @@ class ExecutionContext:
                 await c._call("on_shutdown", self.id)
 
     def describe(self) -> dict[str, Any]:
-        return {"name": self.name, "kind": self.kind, "components": [c.instance_name for c in self.components],
-                "stats": self.stats.as_dict()}
+        return {
+            "name": self.name,
+            "kind": self.kind,
+            "components": [c.instance_name for c in self.components],
+            "stats": self.stats.as_dict(),
+        }
 
 
 class SteppedExecutionContext(ExecutionContext):
@@ -201,10 +206,8 @@ class PeriodicExecutionContext(ExecutionContext):
     async def stop(self) -> None:
         if self._task is not None:
             self._task.cancel()
-            try:
+            with contextlib.suppress(asyncio.CancelledError):
                 await self._task
-            except asyncio.CancelledError:
-                pass
             self._task = None
         await super().stop()
 

@@ -142,8 +142,17 @@ class ControlServer:
                         raise ControlError(f"unknown verb {verb!r}")
                     result = await handler(msg)
                 answer = {"ok": True, "result": jsonable(result)}
-            except (ControlError, KeyError, ValueError, TypeError, PortError, ServiceError,
-                    ConfigurationError, RuntimeError, TimeoutError) as e:
+            except (
+                ControlError,
+                KeyError,
+                ValueError,
+                TypeError,
+                PortError,
+                ServiceError,
+                ConfigurationError,
+                RuntimeError,
+                TimeoutError,
+            ) as e:
                 text = e.args[0] if isinstance(e, KeyError) and e.args else str(e)
                 answer = {"ok": False, "error": str(text)}
             writer.write((json.dumps(answer) + "\n").encode())
@@ -159,8 +168,13 @@ class ControlServer:
 
     async def _do_ls(self, msg: dict[str, Any]) -> Any:
         return [
-            {"instance": n, "type": c.type_name, "state": c.state.value, "active_set": c.active_set,
-             "context": c.ec.name if c.ec else None}
+            {
+                "instance": n,
+                "type": c.type_name,
+                "state": c.state.value,
+                "active_set": c.active_set,
+                "context": c.ec.name if c.ec else None,
+            }
             for n, c in self.system.components.items()
         ]
 
@@ -179,15 +193,17 @@ class ControlServer:
             await c.set_config(msg["param"], msg["value"], msg.get("set"))
         elif action != "list":
             raise ControlError(f"conf takes list, act or set, not {action!r}")
-        return {"active_set": c.active_set, "values": c.config.model_dump(),
-                **c.configuration.describe()}
+        return {"active_set": c.active_set, "values": c.config.model_dump(), **c.configuration.describe()}
 
     async def _transition(self, msg: dict[str, Any], which: str) -> Any:
         c = self.system.component(msg["instance"])
         if c.ec is None:
             raise ControlError(f"{c.instance_name} has no execution context")
-        fn = {"act": c.ec.activate_component, "deact": c.ec.deactivate_component,
-              "reset": c.ec.reset_component}[which]
+        fn = {
+            "act": c.ec.activate_component,
+            "deact": c.ec.deactivate_component,
+            "reset": c.ec.reset_component,
+        }[which]
         state = await fn(c)
         if which == "act" and state is LifeCycleState.ERROR:
             raise ControlError(f"{c.instance_name} entered ERROR on activation: {c.last_error}")
@@ -234,10 +250,10 @@ class ControlServer:
             tap.name = "rtcpy-print"
             conn = connect(port, tap, ConnectorProfile(buffer_length=1))
             tap.add_listener(Listener.ON_RECEIVED, put)
-            cleanup = lambda: disconnect(conn)  # noqa: E731
+            cleanup = lambda: disconnect(conn)
         elif isinstance(port, InPort):
             port.add_listener(Listener.ON_RECEIVED, put)
-            cleanup = lambda: port._listeners[Listener.ON_RECEIVED].remove(put)  # noqa: E731
+            cleanup = lambda: port._listeners[Listener.ON_RECEIVED].remove(put)
         else:
             raise ControlError(f"{msg['port']} is not a data port")
         try:

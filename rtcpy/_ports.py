@@ -132,10 +132,7 @@ class InPort(_Port[T]):
 
     def is_new(self) -> bool:
         """True when some connector holds data not yet read (OpenRTM `isNew`, over all connectors)."""
-        for c in self.connectors:
-            if c.buffered():
-                return True
-        return False
+        return any(c.buffered() for c in self.connectors)
 
     def _oldest(self) -> Connector | None:
         best: Connector | None = None
@@ -211,13 +208,10 @@ def connect(
 ) -> Connector:
     """Connect two ports; the data types must be the same IDL type."""
     if not isinstance(outport, OutPort) or not isinstance(inport, InPort):
-        raise PortError(
-            f"a connection goes from an OutPort to an InPort: {outport!r} → {inport!r}"
-        )
+        raise PortError(f"a connection goes from an OutPort to an InPort: {outport!r} → {inport!r}")
     if outport.data_type is not inport.data_type:
         raise PortError(
-            f"type mismatch: {outport.full_name} is {outport.type_name}, "
-            f"{inport.full_name} is {inport.type_name}"
+            f"type mismatch: {outport.full_name} is {outport.type_name}, {inport.full_name} is {inport.type_name}"
         )
     profile = profile or ConnectorProfile()
     factory = TRANSPORTS[profile.interface_type]

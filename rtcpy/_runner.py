@@ -104,8 +104,13 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
         sim_time, wall_time = loop.time() - t_sim, time.perf_counter() - t_wall
         await system.stop()
         await control.stop()
-    log.info("stopped (%s) after %.2f s of %s time, %.2f s wall", outcome["reason"], sim_time,
-             args.clock, wall_time)
+    log.info(
+        "stopped (%s) after %.2f s of %s time, %.2f s wall",
+        outcome["reason"],
+        sim_time,
+        args.clock,
+        wall_time,
+    )
     if args.report:
         write_report(system, args.report, sim_time=sim_time, wall_time=wall_time, outcome=outcome)
     if outcome.get("fatal"):
@@ -113,8 +118,9 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
     return int(outcome["exit_code"])
 
 
-def write_report(system: System, directory: Path, *, sim_time: float, wall_time: float,
-                 outcome: dict[str, Any]) -> Path:
+def write_report(
+    system: System, directory: Path, *, sim_time: float, wall_time: float, outcome: dict[str, Any]
+) -> Path:
     """report.json: the framework's view (contexts, connectors, states, events) and what each component
     adds through its `report(directory)` hook (which may also write files there)."""
     directory.mkdir(parents=True, exist_ok=True)
@@ -160,4 +166,3 @@ async def _live_status(system: System, console: Any, stop: asyncio.Event, t0: fl
         while not stop.is_set():
             await asyncio.sleep(0.25)
             live.update(render())
-

@@ -72,8 +72,13 @@ class _ServicePort(Generic[T]):
         return idl_name(self.interface)
 
     def describe(self) -> dict[str, Any]:
-        return {"name": self.name, "direction": self.direction, "type": self.type_name,
-                "operations": operations(self.interface), "connectors": []}
+        return {
+            "name": self.name,
+            "direction": self.direction,
+            "type": self.type_name,
+            "operations": operations(self.interface),
+            "connectors": [],
+        }
 
 
 class ServiceProvider(_ServicePort[T]):
@@ -96,8 +101,7 @@ class ServiceProvider(_ServicePort[T]):
         """Call an operation of the registered implementation (also used by `rtcpy call`)."""
         if operation not in operations(self.interface):
             raise ServiceError(
-                f"{self.type_name} has no operation {operation!r}; "
-                f"operations: {', '.join(operations(self.interface))}"
+                f"{self.type_name} has no operation {operation!r}; operations: {', '.join(operations(self.interface))}"
             )
         if self.implementation is None:
             raise ServiceError(f"{self.full_name}: no implementation registered")
@@ -120,9 +124,7 @@ class ServiceConsumer(_ServicePort[T]):
 
         async def call(*args: Any) -> Any:
             if self.provider is None:
-                raise ServiceNotConnectedError(
-                    f"{self.full_name} is not connected to a provider of {self.type_name}"
-                )
+                raise ServiceNotConnectedError(f"{self.full_name} is not connected to a provider of {self.type_name}")
             return await self.provider.call(operation, *args)
 
         return call

@@ -26,6 +26,7 @@ from __future__ import annotations
 import importlib
 import logging
 import time
+import typing
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from pathlib import Path
@@ -86,21 +87,24 @@ class SystemSpec(_Strict):
 
 
 def _expected_keys(loc: tuple[Any, ...]) -> list[str]:
+    """The keys allowed where the unknown key `loc[-1]` was found."""
     model: Any = SystemSpec
+    skip = False  # the next part is a dict key or list index of a container field
     for part in loc[:-1]:
-        if isinstance(part, int) or model is None:
+        if skip:
+            skip = False
             continue
-        f = model.model_fields.get(part) if hasattr(model, "model_fields") else None
+        f = model.model_fields.get(part)
         if f is None:
-            model = None
-            continue
+            return []
         ann = f.annotation
-        args = getattr(ann, "__args__", ())
-        model = next((a for a in args if isinstance(a, type) and issubclass(a, BaseModel)), None)
-        if model is None and isinstance(ann, type) and issubclass(ann, BaseModel):
+        inner = [a for a in getattr(ann, "__args__", ()) if isinstance(a, type) and issubclass(a, BaseModel)]
+        if inner:
+            model, skip = inner[0], typing.get_origin(ann) in (dict, list)
+        elif isinstance(ann, type) and issubclass(ann, BaseModel):
             model = ann
-    if model is None or not hasattr(model, "model_fields"):
-        return []
+        else:
+            return []
     return [f.alias or n for n, f in model.model_fields.items()]
 
 
@@ -110,7 +114,8 @@ def _pydantic_to_source_error(doc: YamlDoc, e: ValidationError) -> SourceError:
     where = ".".join(str(p) for p in loc) or "(top)"
     if err["type"] == "extra_forbidden":
         keys = _expected_keys(loc)
-        msg = f"unknown key {loc[-1]!r} in {'.'.join(map(str, loc[:-1])) or 'the top level'}; expected one of: {', '.join(keys)}"
+        parent = ".".join(map(str, loc[:-1])) or "the top level"
+        msg = f"unknown key {loc[-1]!r} in {parent}; expected one of: {', '.join(keys)}"
     elif err["type"] == "missing":
         msg = f"missing key {where}"
     else:
@@ -279,11 +284,13 @@ def load_system(
             for key, value in cs.config.items():
                 comp.configuration.set_override(key, value, f"{file}:{doc.line((*at, 'config', key))}")
         except ConfigurationError as e:
-            raise doc.error((*at, "config_file" if conf_path and "config" not in str(e) else "config"), str(e)) from None
+            raise doc.error(
+                (*at, "config_file" if conf_path and "config" not in str(e) else "config"), str(e)
+            ) from None
         active = (config_sets or {}).get(inst) or cs.active_set or comp.configuration.file_active_set or "default"
         comp.active_set = active
         try:
-            comp.configuration.resolve(active)
+            comp.config = comp.configuration.resolve(active)
         except ConfigurationError as e:
             raise doc.error((*at, "active_set" if cs.active_set else "config"), str(e)) from None
         if cs.context is None:
@@ -303,7 +310,7 @@ def load_system(
         comp = components[inst]
         try:
             comp.configuration.set_override(param, value, "--set")
-            comp.configuration.resolve(comp.active_set)
+            comp.config = comp.configuration.resolve(comp.active_set)
         except ConfigurationError as e:
             raise SourceError("--set", None, str(e)) from None
     for inst in config_sets or {}:
@@ -350,5 +357,7 @@ def _find_port(doc: YamlDoc, system: System, ref: str, at: tuple[Any, ...], kind
     if p is None or not isinstance(p, kind):
         fitting = [n for n, q in comp.ports.items() if isinstance(q, kind)]
         found = "no such port" if p is None else f"{port} is {type(p).__name__}"
-        raise doc.error(at, f"{ref}: {found}; {inst} ({comp.type_name}) has as {what}: {', '.join(fitting) or '(none)'}")
+        raise doc.error(
+            at, f"{ref}: {found}; {inst} ({comp.type_name}) has as {what}: {', '.join(fitting) or '(none)'}"
+        )
     return p

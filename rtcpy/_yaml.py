@@ -51,7 +51,10 @@ def load_yaml(file: str | Path) -> YamlDoc:
         node = yaml.compose(text, Loader=yaml.SafeLoader)
     except yaml.MarkedYAMLError as e:
         mark = e.problem_mark or e.context_mark
-        raise SourceError(file, mark.line + 1 if mark else None, f"not valid YAML: {e.problem}") from None
+        context = ""
+        if e.context and e.context_mark is not None:
+            context = f" ({e.context} at line {e.context_mark.line + 1})"
+        raise SourceError(file, mark.line + 1 if mark else None, f"not valid YAML: {e.problem}{context}") from None
     lines: dict[Path_, int] = {}
     if node is None:
         return YamlDoc(file, None, {(): 1})
@@ -64,7 +67,9 @@ def _convert(node: yaml.Node, path: Path_, lines: dict[Path_, int], file: Path) 
     if isinstance(node, yaml.MappingNode):
         out: dict[Any, Any] = {}
         for k, v in node.value:
-            key = yaml.SafeLoader(" ").construct_object(k) if not isinstance(k, yaml.ScalarNode) else _scalar(k)
+            if not isinstance(k, yaml.ScalarNode):
+                raise SourceError(file, k.start_mark.line + 1, "a key must be a plain value")
+            key = _scalar(k)
             if key in out:
                 raise SourceError(file, k.start_mark.line + 1, f"duplicate key {key!r}")
             out[key] = _convert(v, (*path, key), lines, file)

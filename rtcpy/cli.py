@@ -51,21 +51,44 @@ def _parser() -> argparse.ArgumentParser:
 
     r = verb("run", "build, connect and activate a system; Ctrl-C or SIGTERM stops it cleanly")
     r.add_argument("file", type=Path)
-    r.add_argument("--clock", choices=("real", "virtual"), default="real",
-                   help="virtual: simulated time that jumps ahead when every component waits")
+    r.add_argument(
+        "--clock",
+        choices=("real", "virtual"),
+        default="real",
+        help="virtual: simulated time that jumps ahead when every component waits",
+    )
     r.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (of the chosen clock)")
-    r.add_argument("--set", dest="overrides", type=_override, action="append", default=[],
-                   metavar="INST.PARAM=VALUE", help="override a configuration value (in every set)")
-    r.add_argument("--config-set", dest="config_sets", type=_kv, action="append", default=[],
-                   metavar="INST=SET", help="start INST with configuration set SET")
-    r.add_argument("--until", metavar="EVENT",
-                   help="stop when a component emits EVENT (e.g. goal) or a fatal event (e.g. collision)")
+    r.add_argument(
+        "--set",
+        dest="overrides",
+        type=_override,
+        action="append",
+        default=[],
+        metavar="INST.PARAM=VALUE",
+        help="override a configuration value (in every set)",
+    )
+    r.add_argument(
+        "--config-set",
+        dest="config_sets",
+        type=_kv,
+        action="append",
+        default=[],
+        metavar="INST=SET",
+        help="start INST with configuration set SET",
+    )
+    r.add_argument(
+        "--until",
+        metavar="EVENT",
+        help="stop when a component emits EVENT (e.g. goal) or a fatal event (e.g. collision)",
+    )
     r.add_argument("--report", type=Path, metavar="DIR", help="write report.json and components' files to DIR")
     r.add_argument("--headless", action="store_true", help="no live status panel")
     r.add_argument("--log-level", default=None, help="DEBUG, INFO, WARNING (default: rtc.conf or INFO)")
 
-    for name, help_ in (("check", "validate a system file without starting anything"),
-                        ("graph", "print a system file as a Mermaid flowchart")):
+    for name, help_ in (
+        ("check", "validate a system file without starting anything"),
+        ("graph", "print a system file as a Mermaid flowchart"),
+    ):
         c = verb(name, help_)
         c.add_argument("file", type=Path)
 
@@ -85,8 +108,11 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("args", nargs="*")
     c.add_argument("--set-name", dest="set_name", help="with set: the set to change (default: the active one)")
     c.add_argument("--json", action="store_true")
-    for name, help_ in (("act", "activate an instance"), ("deact", "deactivate an instance"),
-                        ("reset", "reset an instance in ERROR to INACTIVE")):
+    for name, help_ in (
+        ("act", "activate an instance"),
+        ("deact", "deactivate an instance"),
+        ("reset", "reset an instance in ERROR to INACTIVE"),
+    ):
         c = control(name, help_)
         c.add_argument("instance")
     c = control("con", "connect an OutPort to an InPort")
@@ -132,9 +158,11 @@ def _check_or_graph(args: argparse.Namespace) -> int:
 
     system = load_system(args.file)
     if args.verb == "check":
-        print(f"{args.file}: ok: system {system.name!r}, {len(system.components)} components, "
-              f"{len(system.connectors)} connections, {len(system.spec.services)} service connections, "
-              f"contexts {', '.join(system.contexts)}")
+        print(
+            f"{args.file}: ok: system {system.name!r}, {len(system.components)} components, "
+            f"{len(system.connectors)} connections, {len(system.spec.services)} service connections, "
+            f"contexts {', '.join(system.contexts)}"
+        )
         return 0
     print(mermaid(system))
     return 0
@@ -200,8 +228,10 @@ async def _control_verb(args: argparse.Namespace) -> int:
         print(f"{d['instance']}: {d['state']}")
         return 0
     if v == "con":
-        d = await request(sock, {"verb": "con", "source": args.source, "target": args.target,
-                                 "properties": dict(args.property)})
+        d = await request(
+            sock,
+            {"verb": "con", "source": args.source, "target": args.target, "properties": dict(args.property)},
+        )
         print(f"connected {d['from']} → {d['to']}")
         return 0
     if v == "dis":
@@ -209,6 +239,7 @@ async def _control_verb(args: argparse.Namespace) -> int:
         print(f"disconnected {args.source} → {args.target}")
         return 0
     if v == "print":
+
         def show(data: Any) -> None:
             print(json.dumps(data) if args.json else _short(data), flush=True)
 
@@ -245,9 +276,10 @@ def _format_cat(d: dict[str, Any]) -> str:
                 out.append(f"        → {c}")
                 continue
             s = c["stats"]
-            out.append(f"        {c['from']} → {c['to']}  [{c['properties']['dataport.subscription_type']}, "
-                       f"buffer {c['properties']['dataport.buffer.length']}]  "
-                       + " ".join(f"{k}={v}" for k, v in s.items()))
+            out.append(
+                f"        {c['from']} → {c['to']}  [{c['properties']['dataport.subscription_type']}, "
+                f"buffer {c['properties']['dataport.buffer.length']}]  " + " ".join(f"{k}={v}" for k, v in s.items())
+            )
     out.append("  configuration:")
     for k, v in d["config"].items():
         out.append(f"    {k} = {v}")
@@ -259,7 +291,9 @@ def _format_cat(d: dict[str, Any]) -> str:
     st = (d.get("context_stats") or {}).get("stats")
     if st:
         ex, ji = st["exec_time_s"], st["jitter_s"]
-        out.append(f"  context {d['context']}: cycles={st['cycles']} overruns={st['overruns']} "
-                   f"exec mean={ex['mean'] * 1e3:.3f} p99={ex['p99'] * 1e3:.3f} max={ex['max'] * 1e3:.3f} ms  "
-                   f"jitter mean={ji['mean'] * 1e3:.3f} p99={ji['p99'] * 1e3:.3f} max={ji['max'] * 1e3:.3f} ms")
+        out.append(
+            f"  context {d['context']}: cycles={st['cycles']} overruns={st['overruns']} "
+            f"exec mean={ex['mean'] * 1e3:.3f} p99={ex['p99'] * 1e3:.3f} max={ex['max'] * 1e3:.3f} ms  "
+            f"jitter mean={ji['mean'] * 1e3:.3f} p99={ji['p99'] * 1e3:.3f} max={ji['max'] * 1e3:.3f} ms"
+        )
     return "\n".join(out)

@@ -54,8 +54,7 @@ def test_string_and_boolean() -> None:
 
 
 def test_iis_velocity_field_order() -> None:
-    v = IIS.TimedVelocity2D(RTC.Time(1, 2), np.array([5], dtype="i4"), RTC.Velocity2D(1.0, 0.0, -0.5),
-                            np.array([0.25]))
+    v = IIS.TimedVelocity2D(RTC.Time(1, 2), np.array([5], dtype="i4"), RTC.Velocity2D(1.0, 0.0, -0.5), np.array([0.25]))
     raw = cdr.encode(v)
     # tm, id length 1, id 5, then Velocity2D aligned at 16
     assert raw[:16] == bytes.fromhex("01000000 02000000 01000000 05000000")

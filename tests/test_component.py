@@ -39,23 +39,46 @@ class Probe(DataFlowComponent):
         if name in self.fail_in:
             raise RuntimeError(f"boom in {name}")
 
-    def on_initialize(self) -> None: self._hit("on_initialize")
-    def on_finalize(self) -> None: self._hit("on_finalize")
-    def on_startup(self, ec_id: int) -> None: self._hit("on_startup")
-    def on_shutdown(self, ec_id: int) -> None: self._hit("on_shutdown")
+    def on_initialize(self) -> None:
+        self._hit("on_initialize")
+
+    def on_finalize(self) -> None:
+        self._hit("on_finalize")
+
+    def on_startup(self, ec_id: int) -> None:
+        self._hit("on_startup")
+
+    def on_shutdown(self, ec_id: int) -> None:
+        self._hit("on_shutdown")
+
     async def on_activated(self, ec_id: int) -> None:
         await asyncio.sleep(0)
         self._hit("on_activated")
-    def on_deactivated(self, ec_id: int) -> None: self._hit("on_deactivated")
+
+    def on_deactivated(self, ec_id: int) -> None:
+        self._hit("on_deactivated")
+
     def on_execute(self, ec_id: int) -> None:
         self.times.append(asyncio.get_running_loop().time())
         self._hit("on_execute")
-    def on_state_update(self, ec_id: int) -> None: self._hit("on_state_update")
-    def on_rate_changed(self, ec_id: int) -> None: self._hit("on_rate_changed")
-    def on_aborting(self, ec_id: int) -> None: self._hit("on_aborting")
-    def on_error(self, ec_id: int) -> None: self._hit("on_error")
-    def on_reset(self, ec_id: int) -> None: self._hit("on_reset")
-    def on_config_changed(self, changed: frozenset[str]) -> None: self._hit(f"config:{sorted(changed)}")
+
+    def on_state_update(self, ec_id: int) -> None:
+        self._hit("on_state_update")
+
+    def on_rate_changed(self, ec_id: int) -> None:
+        self._hit("on_rate_changed")
+
+    def on_aborting(self, ec_id: int) -> None:
+        self._hit("on_aborting")
+
+    def on_error(self, ec_id: int) -> None:
+        self._hit("on_error")
+
+    def on_reset(self, ec_id: int) -> None:
+        self._hit("on_reset")
+
+    def on_config_changed(self, changed: frozenset[str]) -> None:
+        self._hit(f"config:{sorted(changed)}")
 
 
 async def running(ec: PeriodicExecutionContext | SteppedExecutionContext, *comps: Probe) -> None:
@@ -81,8 +104,18 @@ def test_full_lifecycle_order(vrun) -> None:
         return p
 
     p = vrun(main())
-    assert p.calls == ["on_initialize", "on_startup", "on_activated", "on_execute", "on_state_update",
-                       "on_execute", "on_state_update", "on_deactivated", "on_shutdown", "on_finalize"]
+    assert p.calls == [
+        "on_initialize",
+        "on_startup",
+        "on_activated",
+        "on_execute",
+        "on_state_update",
+        "on_execute",
+        "on_state_update",
+        "on_deactivated",
+        "on_shutdown",
+        "on_finalize",
+    ]
 
 
 def test_exception_puts_only_that_component_in_error_logged_once(vrun, caplog) -> None:
@@ -101,7 +134,7 @@ def test_exception_puts_only_that_component_in_error_logged_once(vrun, caplog) -
     assert bad.calls.count("on_error") == 4
     tracebacks = [r for r in caplog.records if "boom in on_execute" in r.getMessage()]
     assert len(tracebacks) == 1 and "Traceback" in tracebacks[0].getMessage()
-    assert "on_execute: RuntimeError: boom in on_execute" == bad.last_error
+    assert bad.last_error == "on_execute: RuntimeError: boom in on_execute"
 
 
 def test_returning_error_is_a_failure_and_reset_recovers(vrun) -> None:

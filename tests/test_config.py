@@ -17,7 +17,7 @@ class Sample(ConfigModel):
     double_param1: float = 9.9
     str_param0: str = "hoge"
     str_param1: str = "dara"
-    vector_param0: list[float] = [0.0, 1.0, 2.0, 3.0, 4.0]
+    vector_param0: list[float] = [0.0, 1.0, 2.0, 3.0, 4.0]  # noqa: RUF012 (pydantic copies it)
 
 
 def sample_sets() -> ConfigurationSets:
@@ -57,8 +57,12 @@ def test_falls_back_to_default_set_then_model_default() -> None:
 
 @pytest.mark.parametrize(
     ("name", "raw", "value"),
-    [("int_param0", "42", 42), ("double_param0", "2.97992458e+8", 2.97992458e8),
-     ("vector_param0", "1,2,3", [1.0, 2.0, 3.0]), ("vector_param0", " 1 , 2 ", [1.0, 2.0])],
+    [
+        ("int_param0", "42", 42),
+        ("double_param0", "2.97992458e+8", 2.97992458e8),
+        ("vector_param0", "1,2,3", [1.0, 2.0, 3.0]),
+        ("vector_param0", " 1 , 2 ", [1.0, 2.0]),
+    ],
 )
 def test_string_conversion_as_openrtm(name: str, raw: str, value: object) -> None:
     sets = ConfigurationSets(Sample, "X0")
@@ -84,14 +88,19 @@ def test_unknown_parameter_names_the_known_ones(tmp_path) -> None:
     f = tmp_path / "c.conf"
     f.write_text("conf.default.int_param0: 1\nconf.default.int_parm1: 2\n")
     sets = ConfigurationSets(Sample, "X0")
-    with pytest.raises(ConfigurationError, match=r"c.conf:2: X0 has no configuration parameter 'int_parm1'; known: int_param0"):
+    with pytest.raises(
+        ConfigurationError,
+        match=r"c.conf:2: X0 has no configuration parameter 'int_parm1'; known: int_param0",
+    ):
         sets.load(f)
 
 
 def test_yaml_config_file(tmp_path) -> None:
     f = tmp_path / "c.yaml"
-    f.write_text("configuration: {active_config: fast}\ndefault: {int_param0: 3}\nfast: {int_param1: 9}\n"
-                 "__constraints__: {int_param1: '0<=x<=10'}\n")
+    f.write_text(
+        "configuration: {active_config: fast}\ndefault: {int_param0: 3}\nfast: {int_param1: 9}\n"
+        "__constraints__: {int_param1: '0<=x<=10'}\n"
+    )
     sets = ConfigurationSets(Sample, "X0")
     sets.load(f)
     assert sets.file_active_set == "fast" and sets.resolve("fast").int_param1 == 9
@@ -101,8 +110,13 @@ def test_yaml_config_file(tmp_path) -> None:
 
 @pytest.mark.parametrize(
     ("text", "ok", "bad"),
-    [("0<=x<=150", [0, 150], [-1, 151]), ("x<5", [4.9], [5]), ("x>=0", [0], [-0.1]),
-     ("0<x<1", [0.5], [0, 1]), ("(a,b)", ["a"], ["c"])],
+    [
+        ("0<=x<=150", [0, 150], [-1, 151]),
+        ("x<5", [4.9], [5]),
+        ("x>=0", [0], [-0.1]),
+        ("0<x<1", [0.5], [0, 1]),
+        ("(a,b)", ["a"], ["c"]),
+    ],
 )
 def test_constraints(text: str, ok: list[object], bad: list[object]) -> None:
     c = Constraint.parse(text)

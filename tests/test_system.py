@@ -1,0 +1,234 @@
+"""System YAML: building, validation errors with file:line, services, running the example system."""
+
+from __future__ import annotations
+
+import asyncio
+import re
+from pathlib import Path
+
+import pytest
+
+from idl_types import RTC
+from rtcpy import (
+    DataFlowComponent,
+    InPort,
+    LifeCycleState,
+    ServiceConsumer,
+    ServiceError,
+    ServiceNotConnectedError,
+    ServiceProvider,
+    SourceError,
+    connect_service,
+    load_system,
+)
+from rtcpy.cli import main as cli_main
+
+from .conftest import ROOT
+
+EXAMPLE = ROOT / "systems" / "examples" / "pipeline.yaml"
+
+GOOD = """\
+name: t
+contexts:
+  main: {type: periodic, rate: 20}
+components:
+  Source0:
+    type: ConstantSource
+    config: {value: 2.0}
+  Scaler0:
+    type: Scaler
+    config: {gain: 3}
+  Recorder0: {type: Recorder}
+connections:
+  - from: Source0.out
+    to: Scaler0.inp
+  - from: Scaler0.out
+    to: Recorder0.inp
+"""
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    f = tmp_path / "sys.yaml"
+    f.write_text(text)
+    return f
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "line", "message"),
+    [
+        ("    type: Scaler\n", "    type: Scalar\n", 9, "unknown component type 'Scalar'; known: .*Scaler"),
+        (
+            "    config: {gain: 3}\n",
+            "    config: {gian: 3}\n",
+            10,
+            "no configuration parameter 'gian'; known: gain",
+        ),
+        ("    config: {gain: 3}\n", "    config: {gain: fast}\n", 10, "gain='fast'"),
+        (
+            "    to: Scaler0.inp\n",
+            "    to: Scaler0.input\n",
+            14,
+            r"Scaler0.input: no such port; Scaler0 \(Scaler\) has as an InPort: inp",
+        ),
+        ("    to: Scaler0.inp\n", "    to: Scaler0.out\n", 14, "Scaler0.out: out is OutPort"),
+        (
+            "  Recorder0: {type: Recorder}\n",
+            "  Recorder0: {type: Recorder, contxt: main}\n",
+            11,
+            "unknown key 'contxt' in components.Recorder0; expected one of: type, context, config_file",
+        ),
+        ("  main: {type: periodic, rate: 20}\n", "  main: {type: periodic, rate: -5}\n", 3, "greater than 0"),
+        ("  main: {type: periodic, rate: 20}\n", "  main: {type: sometimes}\n", 3, "periodic"),
+        (
+            "  - from: Source0.out\n",
+            "  - from: Source1.out\n",
+            13,
+            "unknown instance 'Source1'; instances: Source0",
+        ),
+        (
+            "    config: {value: 2.0}\n",
+            "    config: {value: 2.0\n",
+            8,
+            "not valid YAML.*flow mapping at line 7",
+        ),
+        ("name: t\n", "name: t\nname: u\n", 2, "duplicate key 'name'"),
+    ],
+)
+def test_bad_file_gives_file_line_and_expected(tmp_path, old, new, line, message) -> None:
+    assert old in GOOD
+    f = write(tmp_path, GOOD.replace(old, new, 1))
+    with pytest.raises(SourceError) as e:
+        load_system(f)
+    assert e.value.line == line, str(e.value)
+    assert str(e.value).startswith(f"{f}:{line}: ")
+    assert re.search(message, str(e.value)), str(e.value)
+
+
+class LongSink(DataFlowComponent):
+    inp = InPort(RTC.TimedLong)
+
+
+def test_type_mismatch_in_file_names_both_types(tmp_path) -> None:
+    text = GOOD.replace(
+        "  Recorder0: {type: Recorder}\n",
+        "  Recorder0: {type: Recorder}\n  Sink0: {type: 'tests.test_system:LongSink'}\n",
+    )
+    text += "  - {from: Source0.out, to: Sink0.inp}\n"
+    f = write(tmp_path, text)
+    with pytest.raises(SourceError) as e:
+        load_system(f)
+    assert e.value.line == 18
+    assert "type mismatch: Source0.out is RTC::TimedDouble, Sink0.inp is RTC::TimedLong" in str(e.value)
+
+
+def test_module_class_type_that_does_not_exist(tmp_path) -> None:
+    f = write(tmp_path, GOOD.replace("type: Recorder}", "type: 'nowhere.at_all:Thing'}"))
+    with pytest.raises(SourceError, match="sys.yaml:11: No module named 'nowhere'"):
+        load_system(f)
+
+
+def test_cli_check_exit_codes(tmp_path, capsys) -> None:
+    assert cli_main(["check", str(EXAMPLE)]) == 0
+    assert "3 components" in capsys.readouterr().out
+    f = write(tmp_path, GOOD.replace("Scaler\n", "Scalar\n"))
+    assert cli_main(["check", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert f"{f}:9:" in err and "Traceback" not in err
+
+
+def test_graph_is_mermaid(capsys) -> None:
+    assert cli_main(["graph", str(EXAMPLE)]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("flowchart LR") and "Source0 -->" in out and "Scaler0 -->" in out
+
+
+def test_example_system_runs_and_computes(vrun) -> None:
+    async def main() -> list[float]:
+        s = load_system(EXAMPLE)
+        assert s.components["Scaler0"].config.gain == 2.0  # from scaler.conf
+        await s.start()
+        await asyncio.sleep(1.0)
+        values = list(s.components["Recorder0"].values)
+        await s.stop()
+        assert all(c.state is LifeCycleState.INACTIVE for c in s.components.values())
+        return values
+
+    values = vrun(main())
+    assert len(values) >= 15
+    # source emits 1, 2, 3, ... ; scaler doubles; recorder sees a gap-free ramp
+    assert values[:3] == [2.0, 4.0, 6.0]
+
+
+def test_set_and_config_set_options() -> None:
+    s = load_system(EXAMPLE, overrides=[("Source0", "value", "10")], config_sets={"Scaler0": "double"})
+    assert s.components["Scaler0"].active_set == "double"
+    assert s.components["Source0"].configuration.resolve("default").value == 10.0
+    with pytest.raises(SourceError, match="no instance 'Nope'"):
+        load_system(EXAMPLE, overrides=[("Nope", "value", "1")])
+    with pytest.raises(SourceError, match="outside -10<=x<=10"):
+        load_system(EXAMPLE, overrides=[("Scaler0", "gain", "11")])
+
+
+def test_crash_isolated_in_a_running_system(vrun) -> None:
+    async def main() -> dict[str, LifeCycleState]:
+        s = load_system(EXAMPLE, overrides=[("Scaler0", "fail_above", "5")])
+        await s.start()
+        await asyncio.sleep(1.0)
+        states = {n: c.state for n, c in s.components.items()}
+        await s.stop()
+        return states
+
+    states = vrun(main())
+    assert states == {
+        "Source0": LifeCycleState.ACTIVE,
+        "Scaler0": LifeCycleState.ERROR,
+        "Recorder0": LifeCycleState.ACTIVE,
+    }
+
+
+class Greeter:
+    def hello(self) -> str: ...
+    def add(self, a: int, b: int) -> int: ...
+
+
+class Server(DataFlowComponent):
+    svc = ServiceProvider(Greeter)
+
+    def on_initialize(self) -> None:
+        outer = self
+
+        class Impl:
+            def hello(self) -> str:
+                return f"hello from {outer.instance_name}"
+
+            async def add(self, a: int, b: int) -> int:
+                await asyncio.sleep(0)
+                return a + b
+
+        self.svc.register(Impl())
+
+
+class Client(DataFlowComponent):
+    svc = ServiceConsumer(Greeter)
+
+
+def test_service_calls_are_awaitable_and_unconnected_is_clear(vrun) -> None:
+    async def main() -> None:
+        srv, cli = Server("Srv0"), Client("Cli0")
+        await srv._initialize()
+        with pytest.raises(ServiceNotConnectedError, match="Cli0.svc is not connected to a provider of Greeter"):
+            await cli.svc.hello()
+        connect_service(srv.svc, cli.svc)
+        assert await cli.svc.hello() == "hello from Srv0"
+        assert await cli.svc.add(2, 3) == 5
+        with pytest.raises(AttributeError):
+            cli.svc.goodbye  # noqa: B018
+
+    vrun(main())
+
+
+def test_provider_must_implement_interface() -> None:
+    srv = Server("S0")
+    with pytest.raises(ServiceError, match="missing add"):
+        srv.svc.register(type("Half", (), {"hello": lambda self: "x"})())
+    _ = RTC
