@@ -1,0 +1,435 @@
+"""A simulated Hokuyo URG that speaks SCIP 2.0, for tests and the demo system.
+
+It answers VV, PP, II, BM, QT, RS, MD/MS, GD/GS and ME with echo and correct checksums, streams MD at the
+model's scan rate on the event loop's clock (so it also runs under the virtual clock), and takes its ranges
+from a callback `ranges(t) -> array of (AMAX+1) distances [mm]` (the world simulator ray-casts).
+
+Reach it three ways:
+- `await urg.open_pty(link)`: a pseudo-terminal; the slave is put in raw mode before anyone opens it and
+  kept open, and `link` is a stable symlink to it (`/dev/pts/N` changes on every replug);
+- `await urg.open_tcp(port=10940)`: TCP on 127.0.0.1, as an Ethernet URG;
+- `urg.memory_stream()`: an in-process stream, for the virtual clock.
+
+Faults on command: `inject("garbage" | "bad_checksum" | "silence", duration)`, `unplug()` (close the pty,
+remove the symlink; TCP and memory clients are disconnected) and `replug()`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import os
+import random
+import re
+import tty
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import scip
+from .transport import memory_pipe
+
+__all__ = ["URG_04LX", "UTM_30LX", "SensorModel", "SimulatedURG"]
+
+log = logging.getLogger("rtcpy.sim.urg")
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    name: str
+    product: str
+    firmware: str
+    serial: str
+    params: scip.SensorParams
+    interface: str  # SBPS line
+
+
+UTM_30LX = SensorModel(
+    "UTM-30LX",
+    "SOKUIKI Sensor TOP-URG UTM-30LX",
+    "P.1.05(17/Apr./2009)",
+    "00000001",
+    scip.SensorParams("UTM-30LX(Hokuyo Automatic Co.,Ltd.)", 23, 60000, 1440, 0, 1080, 540, 2400),
+    "USB Full Speed",
+)
+URG_04LX = SensorModel(
+    "URG-04LX",
+    "SOKUIKI Sensor URG-04LX",
+    "3.1.04(02/Aug./2007)",
+    "H0000001",
+    scip.SensorParams("URG-04LX(Hokuyo Automatic Co.,Ltd.)", 20, 5600, 1024, 44, 725, 384, 600),
+    "19200[bps]<-Default setting by user",
+)
+MODELS = {m.name: m for m in (UTM_30LX, URG_04LX)}
+
+_SCAN_CMD = re.compile(r"^(MD|MS|ME)(\d{4})(\d{4})(\d{2})(\d)(\d{2})$|^(GD|GS)(\d{4})(\d{4})(\d{2})$")
+
+
+class _Client:
+    """One connected host: where answers go."""
+
+    def __init__(self, write: Callable[[bytes], None], close: Callable[[], None]) -> None:
+        self.write = write
+        self.close = close
+
+
+class SimulatedURG:
+    def __init__(
+        self,
+        model: SensorModel = UTM_30LX,
+        ranges: Callable[[float], np.ndarray] | None = None,
+        *,
+        seed: int = 0,
+    ) -> None:
+        self.model = model
+        p = model.params
+        self.ranges = ranges or (lambda t: np.full(p.amax + 1, 5000, dtype=np.int64))
+        self.laser_on = False
+        self.t0: float | None = None
+        self.scans_sent = 0
+        self.commands: list[str] = []
+        self._rng = random.Random(seed)
+        self._stream_task: asyncio.Task[None] | None = None
+        self._client: _Client | None = None
+        self._faults: dict[str, float] = {}  # kind → until (loop time)
+        self._pty: tuple[int, int] | None = None
+        self._link: Path | None = None
+        self._out = bytearray()
+        self._tcp: asyncio.AbstractServer | None = None
+        self._serve_tasks: set[asyncio.Task[None]] = set()
+        self.plugged = True
+
+    # -- time ---------------------------------------------------------------------------------------------
+    def _now(self) -> float:
+        return asyncio.get_running_loop().time()
+
+    def _timestamp_ms(self) -> int:
+        if self.t0 is None:
+            self.t0 = self._now()
+        return int((self._now() - self.t0) * 1000) % scip.TIMESTAMP_WRAP
+
+    # -- faults ---------------------------------------------------------------------------------------------
+    def inject(self, kind: str, duration: float = 1.0) -> None:
+        """Start a fault now: garbage (random bytes between frames), bad_checksum (corrupt frames), silence."""
+        if kind not in ("garbage", "bad_checksum", "silence"):
+            raise ValueError(f"unknown fault {kind!r}; faults: garbage, bad_checksum, silence, unplug")
+        self._faults[kind] = self._now() + duration
+        log.info("fault %s for %.2f s", kind, duration)
+
+    def _fault(self, kind: str) -> bool:
+        until = self._faults.get(kind)
+        return until is not None and self._now() < until
+
+    # -- command handling -------------------------------------------------------------------------------------
+    def handle_line(self, line: bytes) -> None:
+        """One command line from the host (without LF)."""
+        text = line.decode("ascii", "replace").strip("\r")
+        if not text:
+            return
+        self.commands.append(text)
+        cmd, echo = text[:2], line.rstrip(b"\r")
+        p = self.model.params
+        if cmd == "VV":
+            self._send(
+                scip.encode_response(
+                    echo,
+                    "00",
+                    [
+                        b"VEND:Hokuyo Automatic Co.,Ltd.;",
+                        f"PROD:{self.model.product};".encode(),
+                        f"FIRM:{self.model.firmware};".encode(),
+                        b"PROT:SCIP 2.0;",
+                        f"SERI:{self.model.serial};".encode(),
+                    ],
+                    info=True,
+                )
+            )
+        elif cmd == "PP":
+            self._send(
+                scip.encode_response(
+                    echo,
+                    "00",
+                    [
+                        f"MODL:{p.model};".encode(),
+                        f"DMIN:{p.dmin};".encode(),
+                        f"DMAX:{p.dmax};".encode(),
+                        f"ARES:{p.ares};".encode(),
+                        f"AMIN:{p.amin};".encode(),
+                        f"AMAX:{p.amax};".encode(),
+                        f"AFRT:{p.afrt};".encode(),
+                        f"SCAN:{p.scan_rpm};".encode(),
+                    ],
+                    info=True,
+                )
+            )
+        elif cmd == "II":
+            self._send(
+                scip.encode_response(
+                    echo,
+                    "00",
+                    [
+                        f"MODL:{p.model};".encode(),
+                        f"LASR:{'ON' if self.laser_on else 'OFF'};".encode(),
+                        f"SCSP:Initial({p.scan_rpm}[rpm]);".encode(),
+                        b"MESM:CLASSIC;",
+                        f"SBPS:{self.model.interface};".encode(),
+                        f"TIME:{self._timestamp_ms():06X};".encode(),
+                        b"STAT:Sensor works well.;",
+                    ],
+                    info=True,
+                )
+            )
+        elif cmd == "BM":
+            self._send(scip.encode_response(echo, "02" if self.laser_on else "00"))
+            self.laser_on = True
+        elif cmd in ("QT", "RS"):
+            self._stop_stream()
+            self.laser_on = False
+            self._send(scip.encode_response(echo, "00"))
+        elif cmd in ("MD", "MS", "ME", "GD", "GS"):
+            self._scan_command(text, echo)
+        else:
+            self._send(scip.encode_response(echo, "0E"))
+
+    def _scan_command(self, text: str, echo: bytes) -> None:
+        p = self.model.params
+        m = _SCAN_CMD.match(text)
+        if not m:
+            self._send(scip.encode_response(echo, "0C"))
+            return
+        g = [x for x in m.groups() if x is not None]
+        kind, start, end, cluster = g[0], int(g[1]), int(g[2]), max(1, int(g[3]))
+        if end > p.amax or start < p.amin:
+            self._send(scip.encode_response(echo, "04"))
+            return
+        if end < start:
+            self._send(scip.encode_response(echo, "05"))
+            return
+        if kind in ("GD", "GS"):
+            if not self.laser_on:
+                self._send(scip.encode_response(echo, "02"))  # laser off: no data
+                return
+            self._send(self._scan_frame(echo, "00", kind, start, end, cluster))
+            return
+        interval, scans = int(g[4]), int(g[5])
+        self._stop_stream()
+        self.laser_on = True
+        self._send(scip.encode_response(echo, "00"))
+        self._stream_task = asyncio.get_running_loop().create_task(
+            self._stream(kind, text, start, end, cluster, interval, scans)
+        )
+
+    def _scan_frame(self, echo: bytes, status: str, kind: str, start: int, end: int, cluster: int) -> bytes:
+        full = np.asarray(self.ranges(self._now()), dtype=np.int64)
+        values = full[start : end + 1]
+        if cluster > 1:  # a cluster reports its nearest valid value, as the sensor does
+            n = (len(values) + cluster - 1) // cluster
+            padded = np.full(n * cluster, np.iinfo(np.int64).max)
+            padded[: len(values)] = values
+            values = padded.reshape(n, cluster).min(axis=1)
+        width = 2 if kind in ("MS", "GS") else 3
+        values = np.clip(values, 0, (1 << (6 * width)) - 1)
+        if kind == "ME":
+            intensity = np.full_like(values, 1000)
+            data = scip.encode(np.column_stack((values, intensity)).ravel(), 3)
+        else:
+            data = scip.encode(values, width)
+        ts = scip.encode([self._timestamp_ms()], 4)
+        body = scip.encode_response(echo, status, [ts])[:-1]  # without the closing empty line
+        return body + scip.blocks(data) + b"\n"
+
+    async def _stream(
+        self, kind: str, text: str, start: int, end: int, cluster: int, interval: int, scans: int
+    ) -> None:
+        loop = asyncio.get_running_loop()
+        period = self.model.params.scan_period
+        next_t = loop.time() + period
+        remaining = scans
+        skip = 0
+        while True:
+            await asyncio.sleep(max(0.0, next_t - loop.time()))
+            next_t += period
+            if skip < interval:
+                skip += 1
+                continue
+            skip = 0
+            if scans:
+                remaining -= 1
+            echo = f"{text[:-2]}{remaining if scans else 0:02d}".encode()
+            frame = self._scan_frame(echo, "99", kind, start, end, cluster)
+            self.scans_sent += 1
+            if self._fault("silence"):
+                continue
+            if self._fault("bad_checksum"):
+                i = len(frame) // 2
+                frame = frame[:i] + bytes([0x30 + (frame[i] - 0x30 + 1) % 0x40]) + frame[i + 1 :]
+            if self._fault("garbage"):
+                self._send(bytes(self._rng.randrange(0x20, 0x7F) for _ in range(self._rng.randrange(5, 80))))
+            self._send(frame)
+            if scans and remaining <= 0:
+                return
+
+    def _stop_stream(self) -> None:
+        if self._stream_task is not None:
+            self._stream_task.cancel()
+            self._stream_task = None
+
+    def _send(self, data: bytes) -> None:
+        if self._client is not None and self.plugged:
+            self._client.write(data)
+
+    # -- endpoints --------------------------------------------------------------------------------------------
+    def memory_stream(self) -> tuple[asyncio.StreamReader, Any]:
+        """Connect an in-process client; returns the client's (reader, writer)."""
+        if not self.plugged:
+            raise ConnectionRefusedError("simulated URG is unplugged")
+        (host_r, host_w), (dev_r, dev_w) = memory_pipe()
+        self._attach(_Client(dev_w.write, dev_w.close))
+        self._serve(dev_r)
+        return host_r, host_w
+
+    def _attach(self, client: _Client) -> None:
+        if self._client is not None:
+            self._client.close()
+        self._stop_stream()
+        self._client = client
+
+    def _serve(self, reader: asyncio.StreamReader) -> None:
+        async def serve() -> None:
+            with contextlib.suppress(ConnectionError, asyncio.IncompleteReadError):
+                while True:
+                    line = await reader.readline()
+                    if not line:
+                        break
+                    self.handle_line(line.rstrip(b"\n"))
+            self._stop_stream()
+
+        task = asyncio.get_running_loop().create_task(serve())
+        self._serve_tasks.add(task)
+        task.add_done_callback(self._serve_tasks.discard)
+
+    async def open_tcp(self, host: str = "127.0.0.1", port: int = 10940) -> int:
+        """Listen as an Ethernet URG; returns the port (pass 0 for any free one)."""
+
+        async def on_client(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+            if not self.plugged:
+                writer.close()
+                return
+            self._attach(_Client(writer.write, writer.close))
+            self._serve(reader)
+
+        self._tcp = await asyncio.start_server(on_client, host, port)
+        return int(self._tcp.sockets[0].getsockname()[1])
+
+    async def open_pty(self, link: str | Path) -> Path:
+        """Create a pseudo-terminal and a symlink `link` → its slave; returns the slave's path."""
+        link = Path(link)
+        master, slave = os.openpty()
+        tty.setraw(slave)  # before anyone opens it: no echo, no line discipline
+        os.set_blocking(master, False)
+        slave_path = Path(os.ttyname(slave))
+        if link.is_symlink() or link.exists():
+            link.unlink()
+        link.parent.mkdir(parents=True, exist_ok=True)
+        link.symlink_to(slave_path)
+        self._pty, self._link = (master, slave), link
+        loop = asyncio.get_running_loop()
+        buf = bytearray()
+
+        def readable() -> None:
+            try:
+                data = os.read(master, 4096)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                data = b""
+            if not data:
+                return
+            buf.extend(data)
+            while (i := buf.find(b"\n")) >= 0:
+                line = bytes(buf[:i])
+                del buf[: i + 1]
+                self.handle_line(line)
+
+        loop.add_reader(master, readable)
+        self._attach(_Client(self._pty_write, lambda: None))
+        return slave_path
+
+    def _pty_write(self, data: bytes) -> None:
+        if self._pty is None:
+            return
+        master = self._pty[0]
+        self._out += data
+        if len(self._out) > 1 << 18:  # nobody reads: keep the newest 256 KiB, as a full USB FIFO would
+            del self._out[: len(self._out) - (1 << 18)]
+        self._flush_pty()
+
+    def _flush_pty(self) -> None:
+        if self._pty is None:
+            return
+        master = self._pty[0]
+        loop = asyncio.get_running_loop()
+        try:
+            n = os.write(master, self._out)
+            del self._out[:n]
+        except (BlockingIOError, InterruptedError):
+            pass
+        except OSError:
+            self._out.clear()
+        if self._out:
+            loop.add_writer(master, self._flush_pty)
+        else:
+            loop.remove_writer(master)
+
+    def _close_pty(self) -> None:
+        if self._pty is None:
+            return
+        loop = asyncio.get_running_loop()
+        master, slave = self._pty
+        loop.remove_reader(master)
+        loop.remove_writer(master)
+        for fd in (master, slave):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+        self._pty = None
+        self._out.clear()
+        if self._link is not None and self._link.is_symlink():
+            self._link.unlink()
+
+    def unplug(self) -> None:
+        """As pulling the USB cable: the device and its symlink vanish, clients lose the connection."""
+        log.info("unplugged")
+        self.plugged = False
+        self._stop_stream()
+        self.laser_on = False
+        link = self._link
+        self._close_pty()
+        self._link = link
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+
+    async def replug(self) -> None:
+        log.info("replugged")
+        self.plugged = True
+        if self._link is not None:
+            await self.open_pty(self._link)
+
+    async def close(self) -> None:
+        self._stop_stream()
+        link = self._link
+        self._close_pty()
+        if link is not None and link.is_symlink():
+            link.unlink()
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+        if self._tcp is not None:
+            self._tcp.close()
+            self._tcp = None
+        for t in list(self._serve_tasks):
+            t.cancel()
