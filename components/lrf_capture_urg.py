@@ -313,7 +313,7 @@ class LRFCapture_URG(DataFlowComponent):
                 break
 
     async def _read_scans(self, stream: tuple[asyncio.StreamReader, Any]) -> None:
-        reader, writer = stream
+        reader = stream[0]
         unwrap = scip.TimestampUnwrapper()
         assert self.params is not None
         period = self.params.scan_period

@@ -362,7 +362,6 @@ class SimulatedURG:
     def _pty_write(self, data: bytes) -> None:
         if self._pty is None:
             return
-        master = self._pty[0]
         self._out += data
         if len(self._out) > 1 << 18:  # nobody reads: keep the newest 256 KiB, as a full USB FIFO would
             del self._out[: len(self._out) - (1 << 18)]
