@@ -167,11 +167,10 @@ class LRFCapture_URG(DataFlowComponent):
 
     # -- the device task ------------------------------------------------------------------------------------
     async def _stop_task(self) -> None:
-        if self._task is not None:
-            self._task.cancel()
-            with contextlib.suppress(asyncio.CancelledError, Exception):
-                await self._task
-            self._task = None
+        task, self._task = self._task, None
+        while task is not None and not task.done():
+            task.cancel()
+            await asyncio.wait([task], timeout=1.0)  # does not swallow our own cancellation
         await self._close_stream(send_qt=True)
 
     async def _close_stream(self, send_qt: bool = False) -> None:
@@ -201,7 +200,8 @@ class LRFCapture_URG(DataFlowComponent):
         for port in self._candidates():
             tried.append(port)
             try:
-                stream = await asyncio.wait_for(open_stream(port), 2.0)
+                async with asyncio.timeout(2.0):
+                    stream = await open_stream(port)
             except (OSError, TimeoutError) as e:
                 errors.append(f"{port}: {e}")
                 continue
@@ -244,7 +244,8 @@ class LRFCapture_URG(DataFlowComponent):
             left = deadline - loop.time()
             if left <= 0:
                 raise TimeoutError(f"no answer to {command.decode()} within {timeout} s")
-            data = await asyncio.wait_for(reader.read(65536), left)
+            async with asyncio.timeout(left):  # not wait_for: it can swallow a cancellation (3.11)
+                data = await reader.read(65536)
             if not data:
                 raise ConnectionResetError("device closed the connection")
             self._reader.feed(data)
@@ -332,7 +333,8 @@ class LRFCapture_URG(DataFlowComponent):
                 await asyncio.sleep(max(0.0, t + period - loop.time()))
                 continue
             try:
-                data = await asyncio.wait_for(reader.read(65536), STALL_TIMEOUT)
+                async with asyncio.timeout(STALL_TIMEOUT):
+                    data = await reader.read(65536)
             except TimeoutError:
                 self.counters.stalls += 1
                 self.log.warning("no data for %.1f s: restarting the scan", STALL_TIMEOUT)

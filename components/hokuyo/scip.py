@@ -356,7 +356,10 @@ class TimestampUnwrapper:
         return raw_ms + self._offset
 
 
-_ECHO_START = re.compile(rb"(?:^|\n)((?:VV|PP|II|BM|QT|RS|MD|MS|ME|GD|GS|TM|CR|SS|HS|DB)[0-9A-Za-z;]*\n)")
+# An echo line (any command: unknown ones are echoed too) followed by a status line (2 characters and a
+# checksum), anywhere: garbage may precede it without a line break. A lookahead, so that overlapping
+# candidates are all found.
+_ECHO_START = re.compile(rb"(?=([A-Z]{2}[0-9A-Za-z;]*\n[0-9A-Za-z]{2}[\x30-\x6f]?\n))")
 
 
 class FrameReader:
@@ -395,7 +398,7 @@ class FrameReader:
                 return
             frame = bytes(self._buf[: end + 2])
             del self._buf[: end + 2]
-            starts = [m.start(1) for m in _ECHO_START.finditer(frame)]
+            starts = [m.start() for m in _ECHO_START.finditer(frame)]
             if not starts:
                 self.garbage_bytes += len(frame)
                 self.resyncs += 1

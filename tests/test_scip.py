@@ -1,0 +1,188 @@
+"""SCIP 2.0 on the real sensors' bytes (shared/fixtures/urg) and on frames of our own encoder."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from components.hokuyo import scip
+
+from .conftest import fixture_path
+
+
+def frames_of(name: str) -> list[scip.Response]:
+    reader = scip.FrameReader()
+    reader.feed(fixture_path("urg", f"{name}.logr.bin").read_bytes())
+    out = list(reader.frames())
+    assert all(isinstance(f, scip.Response) for f in out), [f for f in out if not isinstance(f, scip.Response)]
+    assert reader.pending() == 0 and reader.garbage_bytes == 0
+    return out  # type: ignore[return-value]
+
+
+def commands_of(name: str) -> list[str]:
+    return fixture_path("urg", f"{name}.logw.bin").read_text().split()
+
+
+@pytest.mark.parametrize(
+    ("name", "expected"),
+    [
+        (
+            "example_utm_30lx",
+            scip.SensorParams("UTM-30LX(Hokuyo Automatic Co.,Ltd.)", 23, 60000, 1440, 0, 1080, 540, 2400),
+        ),
+        (
+            "example_urg_04lx",
+            scip.SensorParams("URG-04LX(Hokuyo Automatic Co.,Ltd.)", 20, 5600, 1024, 44, 725, 384, 600),
+        ),
+        (
+            "example_uxm_30lx_e",
+            scip.SensorParams("UXM-30LX-E(Hokuyo Automatic Co.,Ltd.)", 100, 100000, 1440, 0, 760, 380, 1200),
+        ),
+    ],
+)
+def test_real_pp_answers(name: str, expected: scip.SensorParams) -> None:
+    pp = [f for f in frames_of(name) if f.command == "PP"]
+    assert pp and all(scip.parse_params(f) == expected for f in pp)
+
+
+def test_every_answer_echoes_a_command_that_was_sent() -> None:
+    for name in ("example_utm_30lx", "example_urg_04lx", "example_uxm_30lx_e"):
+        sent = commands_of(name)
+        echoes = [f.echo for f in frames_of(name)]
+        assert all(any(e == c or e[:-2] == c[:-2] for c in sent) for e in echoes), (name, echoes)
+
+
+def test_vv_info() -> None:
+    vv = scip.parse_info(frames_of("example_utm_30lx")[0])
+    assert vv["VEND"] == "Hokuyo Automatic Co.,Ltd." and vv["PROT"] == "SCIP 2.0"
+    assert vv["PROD"] == "SOKUIKI Sensor TOP-URG UTM-30LX"
+
+
+def test_utm_me_scan_of_1081_ranges_and_intensities() -> None:
+    me = [f for f in frames_of("example_utm_30lx") if f.command == "ME" and f.status == "99"]
+    assert len(me) == 1
+    scan = scip.parse_scan(me[0])
+    assert (scan.start, scan.end, scan.cluster) == (0, 1080, 1)
+    assert scan.ranges.shape == (1081,) and scan.intensities is not None and scan.intensities.shape == (1081,)
+    assert scan.ranges[:5].tolist() == [45, 48, 49, 50, 49]
+    assert scan.intensities[:5].tolist() == [1809, 1780, 1792, 1746, 1779]
+    assert scan.ranges.max() <= 60000 and scan.timestamp_ms == 4821609
+    assert scan.remaining == 0
+
+
+def test_urg04_gd_scan_of_682_ranges() -> None:
+    gd = [f for f in frames_of("example_urg_04lx") if f.command == "GD"]
+    scan = scip.parse_scan(gd[0])
+    assert (scan.start, scan.end) == (44, 725) and scan.ranges.shape == (682,)
+    assert scan.ranges[:4].tolist() == [392, 392, 391, 385]
+    assert scan.ranges.min() >= 0 and scan.ranges.max() <= 5600
+
+
+def test_status_codes_have_meanings() -> None:
+    bm = next(f for f in frames_of("example_utm_30lx") if f.command == "BM")
+    assert bm.status == "02" and bm.ok()  # laser already on: not an error
+    assert scip.status_meaning("BM", "02") == "laser was already on"
+    cr = next(f for f in frames_of("example_utm_30lx") if f.echo == "CR00")
+    with pytest.raises(scip.StatusError) as e:
+        cr.raise_for_status()
+    assert e.value.code == "04"
+    assert scip.status_meaning("MD", "04") == "end step is out of range"
+    assert scip.status_meaning("XX", "0E") == "undefined command 2"
+    assert "hardware" in scip.status_meaning("MD", "55")
+
+
+def test_hand_computed_encoding() -> None:
+    # 1234 = 0b010011_010010 → chars 0x30+19, 0x30+18 = "CB"; 3-char "0CB"; 4-char time "00CB"
+    assert scip.encode([1234], 2) == b"CB"
+    assert scip.encode([1234], 3) == b"0CB"
+    assert scip.decode(b"0CB", 3).tolist() == [1234]
+    assert scip.checksum(b"00") == ord("P") and scip.checksum(b"99") == ord("b")
+
+
+def test_scan_command_formats() -> None:
+    assert scip.scan_command("MD", 0, 1080) == b"MD0000108001000\n"
+    assert scip.scan_command("GD", 44, 725) == b"GD0044072501\n"
+
+
+@settings(max_examples=60)
+@given(
+    kind=st.sampled_from(["MD", "MS", "GD", "GS", "ME"]),
+    start=st.integers(0, 200),
+    n=st.integers(1, 1081),
+    data=st.data(),
+)
+def test_encode_decode_random_scans(kind: str, start: int, n: int, data: st.DataObject) -> None:
+    width = 2 if kind in ("MS", "GS") else 3
+    top = (1 << (6 * width)) - 1
+    ranges = np.array(data.draw(st.lists(st.integers(0, top), min_size=n, max_size=n)))
+    echo = scip.scan_command(kind, start, start + n - 1).rstrip(b"\n")
+    payload = (
+        scip.encode(np.column_stack((ranges, ranges[::-1])).ravel(), 3) if kind == "ME" else scip.encode(ranges, width)
+    )
+    ts = scip.encode([123456], 4)
+    frame = scip.encode_response(echo, "99" if kind[0] == "M" else "00", [ts])[:-1] + scip.blocks(payload) + b"\n"
+    scan = scip.parse_scan(scip.parse_response(frame))
+    assert scan.ranges.tolist() == ranges.tolist() and scan.timestamp_ms == 123456
+    if kind == "ME":
+        assert scan.intensities is not None and scan.intensities.tolist() == ranges[::-1].tolist()
+
+
+def test_value_split_across_64_char_blocks() -> None:
+    ranges = np.arange(30) * 1000  # 90 chars: the 22nd value straddles the first line break
+    frame = (
+        scip.encode_response(b"GD0000002901", "00", [scip.encode([0], 4)])[:-1]
+        + scip.blocks(scip.encode(ranges, 3))
+        + b"\n"
+    )
+    lines = frame.split(b"\n")
+    assert len(lines[3]) == 65 and len(lines[4]) == 90 - 64 + 1
+    assert scip.parse_scan(scip.parse_response(frame)).ranges.tolist() == ranges.tolist()
+
+
+def make_md_frame(values: np.ndarray, remaining: int = 0) -> bytes:
+    echo = f"MD0000{len(values) - 1:04d}010{remaining:02d}".encode()
+    return scip.encode_response(echo, "99", [scip.encode([42], 4)])[:-1] + scip.blocks(scip.encode(values, 3)) + b"\n"
+
+
+def test_corrupted_checksum_is_typed_error() -> None:
+    frame = bytearray(make_md_frame(np.arange(100) + 500))
+    frame[40] = ord("0") if frame[40] != ord("0") else ord("1")
+    with pytest.raises(scip.ChecksumError):
+        scip.parse_response(bytes(frame))
+
+
+def test_stream_with_garbage_truncation_and_corruption_resyncs_and_counts() -> None:
+    good = make_md_frame(np.arange(1081) % 4000 + 20)
+    bad = bytearray(good)
+    bad[100] ^= 0x01
+    truncated = good[: len(good) // 2]
+    stream = b"\x00\xffnoise" + good + bytes(bad) + b"junk\n\n" + truncated + good + good[:10]
+    reader = scip.FrameReader()
+    got: list[scip.Response | scip.ScipError] = []
+    for i in range(0, len(stream), 37):  # arrives in pieces
+        reader.feed(stream[i : i + 37])
+        got.extend(reader.frames())
+    responses = [g for g in got if isinstance(g, scip.Response)]
+    errors = [g for g in got if isinstance(g, scip.ScipError)]
+    assert len(responses) == 2  # the first and last good frames
+    assert all(scip.parse_scan(r).ranges.shape == (1081,) for r in responses)
+    assert any(isinstance(e, scip.ChecksumError) for e in errors)
+    assert reader.resyncs >= 2 and reader.garbage_bytes >= len(b"\x00\xffnoise")
+    assert reader.pending() == 10
+
+
+@given(st.binary(max_size=2000))
+def test_random_bytes_never_crash(noise: bytes) -> None:
+    reader = scip.FrameReader()
+    reader.feed(noise + make_md_frame(np.arange(50) + 100))
+    results = list(reader.frames())
+    for r in results:
+        assert isinstance(r, scip.Response | scip.ScipError)
+    assert isinstance(results[-1], scip.Response) or len(results) >= 1
+
+
+def test_timestamp_wraps() -> None:
+    unwrap = scip.TimestampUnwrapper()
+    assert [unwrap(t) for t in (16_777_000, 16_777_200, 100, 400)] == [16_777_000, 16_777_200, 16_777_316, 16_777_616]
