@@ -100,6 +100,9 @@ class DataFlowComponent:
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
+        for name in cls.declared_ports():
+            if name in _RESERVED:
+                raise TypeError(f"{cls.__name__}: port name {name!r} is taken by DataFlowComponent; choose another")
         if not cls.__dict__.get("type_name"):
             cls.type_name = cls.__name__
         if not cls.__dict__.get("instance_prefix"):
@@ -109,7 +112,7 @@ class DataFlowComponent:
         self.instance_name = instance_name or f"{self.instance_prefix}0"
         self.base_dir = base_dir or Path.cwd()
         self.log = logging.getLogger(f"rtcpy.{self.instance_name}")
-        self.state = LifeCycleState.CREATED
+        self.lifecycle_state = LifeCycleState.CREATED
         self.ec: ExecutionContext | None = None
         self.last_error: str | None = None
         self._ports: dict[str, Any] = {}
@@ -185,15 +188,15 @@ class DataFlowComponent:
         return True
 
     def _enter_error(self, where: str, message: str, tb: str) -> None:
-        if self.state is LifeCycleState.ERROR:
+        if self.lifecycle_state is LifeCycleState.ERROR:
             if not self._error_logged:
                 self.log.error("%s failed again in ERROR: %s\n%s", where, message, tb)
                 self._error_logged = True
             return
         self.last_error = f"{where}: {message}"
         self.log.error("%s failed, entering ERROR: %s\n%s", where, message, tb.rstrip())
-        previous = self.state
-        self.state = LifeCycleState.ERROR
+        previous = self.lifecycle_state
+        self.lifecycle_state = LifeCycleState.ERROR
         self._error_logged = False
         if previous is LifeCycleState.CREATED:
             return
@@ -206,35 +209,35 @@ class DataFlowComponent:
             self.log.exception("on_aborting failed")
 
     async def _initialize(self) -> None:
-        if self.state is not LifeCycleState.CREATED:
-            raise StateError(f"{self.instance_name} is {self.state.value}; initialize needs CREATED")
+        if self.lifecycle_state is not LifeCycleState.CREATED:
+            raise StateError(f"{self.instance_name} is {self.lifecycle_state.value}; initialize needs CREATED")
         values = self.configuration.resolve(self.active_set)
         self.config = values
         if not await self._call("on_initialize"):
             raise StateError(f"{self.instance_name}: on_initialize failed: {self.last_error}")
-        self.state = LifeCycleState.INACTIVE
+        self.lifecycle_state = LifeCycleState.INACTIVE
 
     async def _activate(self, ec_id: int) -> None:
-        if self.state is not LifeCycleState.INACTIVE:
-            raise StateError(f"{self.instance_name} is {self.state.value}; activate needs INACTIVE")
+        if self.lifecycle_state is not LifeCycleState.INACTIVE:
+            raise StateError(f"{self.instance_name} is {self.lifecycle_state.value}; activate needs INACTIVE")
         if await self._call("on_activated", ec_id):
-            self.state = LifeCycleState.ACTIVE
+            self.lifecycle_state = LifeCycleState.ACTIVE
 
     async def _deactivate(self, ec_id: int) -> None:
-        if self.state is not LifeCycleState.ACTIVE:
-            raise StateError(f"{self.instance_name} is {self.state.value}; deactivate needs ACTIVE")
+        if self.lifecycle_state is not LifeCycleState.ACTIVE:
+            raise StateError(f"{self.instance_name} is {self.lifecycle_state.value}; deactivate needs ACTIVE")
         if await self._call("on_deactivated", ec_id):
-            self.state = LifeCycleState.INACTIVE
+            self.lifecycle_state = LifeCycleState.INACTIVE
 
     async def _reset(self, ec_id: int) -> None:
-        if self.state is not LifeCycleState.ERROR:
-            raise StateError(f"{self.instance_name} is {self.state.value}; reset needs ERROR")
-        self.state = LifeCycleState.INACTIVE  # on_reset runs outside ERROR; failing puts it back
+        if self.lifecycle_state is not LifeCycleState.ERROR:
+            raise StateError(f"{self.instance_name} is {self.lifecycle_state.value}; reset needs ERROR")
+        self.lifecycle_state = LifeCycleState.INACTIVE  # on_reset runs outside ERROR; failing puts it back
         if not await self._call("on_reset", ec_id):
-            self.state = LifeCycleState.ERROR
+            self.lifecycle_state = LifeCycleState.ERROR
 
     async def _finalize(self) -> None:
-        if self.state is LifeCycleState.ACTIVE:
+        if self.lifecycle_state is LifeCycleState.ACTIVE:
             await self._deactivate(self.ec.id if self.ec else 0)
         await self._call("on_finalize")
         for port in self._ports.values():
@@ -246,7 +249,7 @@ class DataFlowComponent:
         """One execution-context cycle: pending configuration, then on_execute + on_state_update."""
         if self._pending_config is not None:
             await self._apply_pending_config()
-        state = self.state
+        state = self.lifecycle_state
         if state is LifeCycleState.ACTIVE:
             if self._async["on_execute"] or self._async["on_state_update"]:
                 if await self._call("on_execute", ec_id):
@@ -286,7 +289,7 @@ class DataFlowComponent:
     async def _schedule_config(self, set_name: str, values: ConfigModel) -> None:
         self._pending_config = (set_name, values)
         ec = self.ec
-        if self.state is LifeCycleState.ACTIVE and ec is not None and ec.running:
+        if self.lifecycle_state is LifeCycleState.ACTIVE and ec is not None and ec.running:
             await ec.run_between_cycles(self._apply_pending_config)
         else:
             await self._apply_pending_config()
@@ -299,7 +302,7 @@ class DataFlowComponent:
         old = self.config
         changed = frozenset(n for n in type(values).model_fields if getattr(old, n) != getattr(values, n))
         self.config, self.active_set = values, set_name
-        if changed and self.state is not LifeCycleState.CREATED:
+        if changed and self.lifecycle_state is not LifeCycleState.CREATED:
             await self._call("on_config_changed", changed)
 
     # -- description ----------------------------------------------------------------------------------
@@ -307,7 +310,7 @@ class DataFlowComponent:
         return {
             "instance": self.instance_name,
             "type": self.type_name,
-            "state": self.state.value,
+            "state": self.lifecycle_state.value,
             "last_error": self.last_error,
             "context": self.ec.name if self.ec else None,
             "ports": [p.describe() for p in self._ports.values()],
@@ -324,6 +327,30 @@ class DataFlowComponent:
     def extra_status(self) -> dict[str, Any]:
         """Component-specific counters for `rtcpy cat` (override to add your own)."""
         return {}
+
+
+_RESERVED = frozenset(
+    {
+        "instance_name",
+        "base_dir",
+        "log",
+        "lifecycle_state",
+        "ec",
+        "last_error",
+        "configuration",
+        "active_set",
+        "config",
+        "ports",
+        "port",
+        "now",
+        "emit",
+        "describe",
+        "status_text",
+        "extra_status",
+        "report",
+        *_CALLBACKS,
+    }
+)
 
 
 def _plain(v: Any) -> Any:

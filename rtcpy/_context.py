@@ -120,15 +120,15 @@ class ExecutionContext:
 
     async def activate_component(self, c: DataFlowComponent) -> LifeCycleState:
         await self.run_between_cycles(lambda: c._activate(self.id))
-        return c.state
+        return c.lifecycle_state
 
     async def deactivate_component(self, c: DataFlowComponent) -> LifeCycleState:
         await self.run_between_cycles(lambda: c._deactivate(self.id))
-        return c.state
+        return c.lifecycle_state
 
     async def reset_component(self, c: DataFlowComponent) -> LifeCycleState:
         await self.run_between_cycles(lambda: c._reset(self.id))
-        return c.state
+        return c.lifecycle_state
 
     # -- running --------------------------------------------------------------------------------------
     async def _run_cycle(self) -> None:

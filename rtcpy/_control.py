@@ -171,7 +171,7 @@ class ControlServer:
             {
                 "instance": n,
                 "type": c.type_name,
-                "state": c.state.value,
+                "state": c.lifecycle_state.value,
                 "active_set": c.active_set,
                 "context": c.ec.name if c.ec else None,
             }

@@ -129,7 +129,7 @@ def write_report(
         "stopped_by": outcome["reason"],
         "sim_time_s": sim_time,
         "wall_time_s": wall_time,
-        "components": {n: c.state.value for n, c in system.components.items()},
+        "components": {n: c.lifecycle_state.value for n, c in system.components.items()},
         "events": system.events,
         "contexts": {n: ec.stats.as_dict() for n, ec in system.contexts.items()},
         "connectors": {c.name: c.stats.as_dict() for c in system.connectors},
@@ -158,8 +158,8 @@ async def _live_status(system: System, console: Any, stop: asyncio.Event, t0: fl
         for col in ("instance", "state", "set", "status"):
             t.add_column(col)
         for name, c in system.components.items():
-            color = {LifeCycleState.ACTIVE: "green", LifeCycleState.ERROR: "red"}.get(c.state, "yellow")
-            t.add_row(name, f"[{color}]{c.state.value}[/]", c.active_set, c.status_text())
+            color = {LifeCycleState.ACTIVE: "green", LifeCycleState.ERROR: "red"}.get(c.lifecycle_state, "yellow")
+            t.add_row(name, f"[{color}]{c.lifecycle_state.value}[/]", c.active_set, c.status_text())
         return t
 
     with Live(render(), console=console, refresh_per_second=4, transient=False) as live:

@@ -205,7 +205,7 @@ class System:
             c = self.components[name]
             assert c.ec is not None
             await c.ec.activate_component(c)
-            if c.state is LifeCycleState.ERROR:
+            if c.lifecycle_state is LifeCycleState.ERROR:
                 log.error("%s did not activate: %s", name, c.last_error)
         for ec in self.contexts.values():
             await ec.start()
@@ -214,7 +214,7 @@ class System:
         """Deactivate in reverse activation order, stop the contexts, finalize in reverse file order."""
         for name in reversed(self.activation_order):
             c = self.components[name]
-            if c.state is LifeCycleState.ACTIVE and c.ec is not None:
+            if c.lifecycle_state is LifeCycleState.ACTIVE and c.ec is not None:
                 try:
                     await c.ec.deactivate_component(c)
                 except Exception:

@@ -128,7 +128,7 @@ def test_exception_puts_only_that_component_in_error_logged_once(vrun, caplog) -
 
     with caplog.at_level(logging.ERROR):
         bad, good = vrun(main())
-    assert bad.state is LifeCycleState.ERROR and good.state is LifeCycleState.ACTIVE
+    assert bad.lifecycle_state is LifeCycleState.ERROR and good.lifecycle_state is LifeCycleState.ACTIVE
     assert good.calls.count("on_execute") == 5
     assert bad.calls.count("on_execute") == 1 and bad.calls.count("on_aborting") == 1
     assert bad.calls.count("on_error") == 4
@@ -147,15 +147,15 @@ def test_returning_error_is_a_failure_and_reset_recovers(vrun) -> None:
         s = Sulky("S0")
         await running(ec, s)
         await ec.tick()
-        assert s.state is LifeCycleState.ERROR
+        assert s.lifecycle_state is LifeCycleState.ERROR
         with pytest.raises(StateError, match="activate needs INACTIVE"):
             await ec.activate_component(s)
         await ec.reset_component(s)
-        assert s.state is LifeCycleState.INACTIVE and s.calls[-1] == "on_reset"
+        assert s.lifecycle_state is LifeCycleState.INACTIVE and s.calls[-1] == "on_reset"
         await ec.activate_component(s)
         return s
 
-    assert vrun(main()).state is LifeCycleState.ACTIVE
+    assert vrun(main()).lifecycle_state is LifeCycleState.ACTIVE
 
 
 def test_failed_activation_goes_to_error(vrun) -> None:
@@ -166,7 +166,7 @@ def test_failed_activation_goes_to_error(vrun) -> None:
         return p
 
     p = vrun(main())
-    assert p.state is LifeCycleState.ERROR and "boom in on_activated" in (p.last_error or "")
+    assert p.lifecycle_state is LifeCycleState.ERROR and "boom in on_activated" in (p.last_error or "")
 
 
 def test_periodic_absolute_deadlines_no_drift(vrun) -> None:

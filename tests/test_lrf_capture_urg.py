@@ -80,7 +80,7 @@ def test_over_a_real_pty_ranges_equal_simulator_and_set_switch_and_replug(tmp_pa
         slave = await sim.open_pty(link)
         assert link.is_symlink() and link.resolve() == slave.resolve()
         lrf, sink, ec = await start(str(link))
-        assert lrf.state is LifeCycleState.ACTIVE, lrf.last_error
+        assert lrf.lifecycle_state is LifeCycleState.ACTIVE, lrf.last_error
         await asyncio.sleep(0.6)
         got = sink.inp.read_newest()
         assert got is not None and got.data.shape == (1081,)
@@ -106,12 +106,12 @@ def test_over_a_real_pty_ranges_equal_simulator_and_set_switch_and_replug(tmp_pa
         sink.inp.read_newest()
         await asyncio.sleep(0.2)
         assert sink.inp.read_newest() is None  # nothing published while unplugged
-        assert lrf.state is LifeCycleState.ACTIVE
+        assert lrf.lifecycle_state is LifeCycleState.ACTIVE
         await sim.replug()
         await asyncio.sleep(2.5)
         got = sink.inp.read_newest()
         assert got is not None and got.data.shape == (721,)
-        assert lrf.counters.reconnects == 1 and lrf.state is LifeCycleState.ACTIVE
+        assert lrf.counters.reconnects == 1 and lrf.lifecycle_state is LifeCycleState.ACTIVE
         await stop(lrf, ec, sim)
 
     run(main())
@@ -147,7 +147,7 @@ def test_faults_counted_never_crash_on_virtual_clock(vrun) -> None:
         await asyncio.sleep(2.0)
         assert lrf.counters.stalls >= 1
         await asyncio.sleep(0.5)
-        assert lrf.counters.scans > scans_before + 10 and lrf.state is LifeCycleState.ACTIVE
+        assert lrf.counters.scans > scans_before + 10 and lrf.lifecycle_state is LifeCycleState.ACTIVE
         got = sink.inp.read_newest()
         assert got is not None and got.data.shape == (1081,)
         await stop(lrf, ec, sim)
@@ -166,7 +166,7 @@ def test_missing_device_goes_to_error_with_ports_tried(vrun, tmp_path: Path) -> 
         with pytest.raises(RuntimeError, match="no sensor parameters yet"):
             lrf.LRF.implementation.getTotalScanPoints()
         await ec.activate_component(lrf)
-        assert lrf.state is LifeCycleState.ERROR
+        assert lrf.lifecycle_state is LifeCycleState.ERROR
         assert "no URG found; ports tried" in (lrf.last_error or "") and "nothing" in (lrf.last_error or "")
 
     vrun(main())

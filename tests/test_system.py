@@ -150,7 +150,7 @@ def test_example_system_runs_and_computes(vrun) -> None:
         await asyncio.sleep(1.0)
         values = list(s.components["Recorder0"].values)
         await s.stop()
-        assert all(c.state is LifeCycleState.INACTIVE for c in s.components.values())
+        assert all(c.lifecycle_state is LifeCycleState.INACTIVE for c in s.components.values())
         return values
 
     values = vrun(main())
@@ -174,7 +174,7 @@ def test_crash_isolated_in_a_running_system(vrun) -> None:
         s = load_system(EXAMPLE, overrides=[("Scaler0", "fail_above", "5")])
         await s.start()
         await asyncio.sleep(1.0)
-        states = {n: c.state for n, c in s.components.items()}
+        states = {n: c.lifecycle_state for n, c in s.components.items()}
         await s.stop()
         return states
 

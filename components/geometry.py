@@ -1,0 +1,99 @@
+"""The arc model shared by ObstacleMonitor, CollisionDetection and ObstacleAvoidance.
+
+A differential-drive robot commanded (vx, va) follows an arc of curvature κ = va / vx (a straight line as
+κ → 0) in the robot frame (x forward, y left). A circular body of radius `body_radius` touches an obstacle
+circle (x, y, r) when its centre comes closer than R = body_radius + r to the obstacle's centre.
+
+`free_arc_lengths` gives, for K commands at once against N obstacles, the arc length s_free travelled
+before the first contact, computed exactly (not by sampling):
+
+- straight: the centre passes (s, 0); contact for s in [x − √(R² − y²), x + √(R² − y²)];
+- arc of radius ρ = 1/|κ| about C = (0, ρ) (mirrored for right turns): the centre at angle φ is at
+  distance √(ρ² + d² − 2ρd·cos(φ − φ_O)) from an obstacle seen from C at distance d and angle φ_O, so contact
+  happens for |φ − φ_O| < acos((ρ² + d² − R²) / (2ρd)); s = ρ·φ of the first such φ ≥ 0;
+- backward motion (vx < 0) is the forward case mirrored in x (obstacle x → −x, va → −va);
+- pure rotation (|vx| < 1e-9 m/s) sweeps nothing: s_free = ∞ unless an obstacle already overlaps the body (0).
+
+This is the limit of the seed's check "every interval_length" as the interval goes to 0: a thin obstacle
+between two samples can never be missed. s_free is ∞ when nothing is hit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["free_arc_length", "free_arc_lengths", "stopping_distance"]
+
+_TWO_PI = 2 * np.pi
+_STRAIGHT = 1e-9  # |κ| below this [1/m] is a straight line
+_STILL = 1e-9  # |vx| below this [m/s] is pure rotation
+
+
+def stopping_distance(vx: float | np.ndarray, acceleration: float) -> float | np.ndarray:
+    """Path length [m] to stop from speed vx [m/s] at constant deceleration [m/s²]: vx² / (2a)."""
+    return np.asarray(vx) ** 2 / (2 * acceleration)
+
+
+def free_arc_lengths(vx: np.ndarray, va: np.ndarray, obstacles: np.ndarray, body_radius: float) -> np.ndarray:
+    """Arc length [m] to the first contact for each of K commands (vx[k], va[k]); obstacles is (N, 3).
+
+    Vectorised over K × N. The trigonometry runs only on the pairs whose obstacle can touch the arc at all
+    (|d − ρ| < R), which is what makes 400 arcs against 1081 obstacles take about a millisecond."""
+    vx = np.atleast_1d(np.asarray(vx, dtype=float))
+    va = np.atleast_1d(np.asarray(va, dtype=float))
+    obs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
+    out = np.full(vx.shape, np.inf)
+    if obs.shape[0] == 0:
+        return out
+    ox, oy = obs[:, 0], obs[:, 1]
+    big_r = body_radius + obs[:, 2]
+    r2 = big_r * big_r
+    speed = np.abs(vx)
+    sign = np.where(vx < 0, -1.0, 1.0)
+    rot = speed < _STILL
+    kappa = np.divide(va * sign, speed, out=np.zeros_like(speed), where=~rot)
+
+    if ((ox * ox + oy * oy) < r2).any():  # already touching: no arc is free, and rotation sweeps nothing new
+        out[:] = 0.0
+        return out
+
+    # straight lines (backward = forward mirrored in x)
+    line = (~rot) & (np.abs(kappa) < _STRAIGHT)
+    if line.any():
+        disc = r2 - oy * oy
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        for k in np.flatnonzero(line):
+            x = ox * sign[k]
+            s = np.where((disc > 0) & (x + sq >= 0), np.maximum(x - sq, 0.0), np.inf)
+            out[k] = s.min()
+
+    # arcs, as left turns about C = (0, ρ) (right turns mirrored in y)
+    arc = np.flatnonzero((~rot) & ~line)
+    if arc.size:
+        rho = 1.0 / np.abs(kappa[arc])
+        turn = np.sign(kappa[arc])
+        # Candidate pairs first, in float32 with a 1 mm margin: |d − ρ| < R, i.e. (d² − ρ² − R²)² < (2ρR)².
+        q = (ox * ox + oy * oy).astype(np.float32)
+        rho32, oy32 = rho.astype(np.float32)[:, None], (oy[None, :] * turn[:, None]).astype(np.float32)
+        lhs = q[None, :] - 2 * rho32 * oy32 - (big_r * big_r).astype(np.float32)[None, :]
+        rhs = 2 * rho32 * (big_r + 1e-3).astype(np.float32)[None, :]
+        rows, cols = np.nonzero(lhs * lhs < rhs * rhs)
+        if rows.size:
+            rhos = rho[rows]
+            xs = ox[cols] * sign[arc][rows]
+            dys = rhos - oy[cols] * turn[rows]
+            ds = np.sqrt(xs * xs + dys * dys)
+            c = (rhos * rhos + ds * ds - r2[cols]) / (2 * rhos * np.maximum(ds, 1e-12))
+            phi_o = np.mod(np.arctan2(xs, dys), _TWO_PI)
+            beta = np.arccos(np.clip(c, -1.0, 1.0))
+            now = (c <= -1) | (phi_o <= beta) | (phi_o >= _TWO_PI - beta)
+            s_pair = np.where(now, 0.0, np.mod(phi_o - beta, _TWO_PI) * rhos)
+            best = np.full(arc.size, np.inf)
+            np.minimum.at(best, rows, s_pair)
+            out[arc] = best
+    return out
+
+
+def free_arc_length(vx: float, va: float, obstacles: np.ndarray, body_radius: float) -> float:
+    """s_free [m] of one command (see the module docstring)."""
+    return float(free_arc_lengths(np.array([vx]), np.array([va]), obstacles, body_radius)[0])

@@ -1,0 +1,237 @@
+"""ObstacleMonitor (障害物モニタコンポーネント, seed 3.3): watch the commanded path, choose who drives.
+
+Ports (seed 3.3.3)
+    in_vel         InPort   IIS::TimedVelocity2D  target velocity from the path follower
+    obstacles      InPort   RTC::TimedObstacles   obstacle circles in the robot frame
+    out_vel_stp    OutPort  IIS::TimedVelocity2D  to CollisionDetection (一般停止側, the stop side)
+    obstacles_stp  OutPort  RTC::TimedObstacles   to CollisionDetection
+    out_vel_avd    OutPort  IIS::TimedVelocity2D  to ObstacleAvoidance (回避側, the avoid side)
+    obstacles_avd  OutPort  RTC::TimedObstacles   to ObstacleAvoidance
+    state          OutPort  IIS::TimedState       the state, on every change and at least once a second
+
+Configuration (seed 3.3.4): body_radius 0.1 [m], speed_weight 0.3, turn_weight 0.3, length_weight 0.3,
+interval_length 0.3 [m], space 0.5 [m], acceleration 0.1 [m/s²], point_thread_1 400.0 and point_thread_2 550.0
+(accepted and unused, as the seed says), waittime 5.0 [s]; extension obstacle_timeout 0.5 [s].
+
+The behaviour (spec 3.3; `MonitorStateMachine`, which can be stepped with explicit times)
+- stopping distance d_stop = vx²/(2·acceleration) + space; s_free = arc length to the first contact on the
+  commanded arc with body_radius + r (components.geometry);
+- blocked: s_free ≤ d_stop; near: s_free ≤ 2·d_stop + interval_length (the warning horizon);
+  clear-with-hysteresis (to leave AVOID): s_free > d_stop + interval_length;
+- INITIAL: no in_vel or no obstacles yet → zero velocity on the stop side;
+- NO_OBSTACLE (no obstacle at all) / RUNNING (none near the path) / WARNING (near, not blocked): in_vel and
+  obstacles to the stop side (CollisionDetection still guards);
+- STOP: blocked → the stop side, isStop = true, the wait timer starts; the next cycle WAITING;
+- WAITING: stopped, up to `waittime` for the path to clear (a person walks away): clear → RUNNING;
+- AVOID: still blocked after `waittime` → in_vel and obstacles to the avoid side; back to RUNNING once the
+  path is clear with hysteresis;
+- fail-safe (extension): obstacles older than obstacle_timeout, or none for obstacle_timeout since the last →
+  STOP with zero velocity on the stop side until fresh data arrive (as nav2 collision_monitor's
+  source_timeout). isStop is true in STOP and WAITING.
+
+Decisions where the seed is silent: the warning horizon (2·d_stop + interval_length); STOP lasts one cycle
+before WAITING; WAITING and AVOID judge the path with the *commanded* velocity (what the robot would do if
+released); the velocity sent in STOP/WAITING is in_vel itself (CollisionDetection brings it to zero, as it
+would any blocked command); outputs carry in_vel's time stamp, obstacles theirs; only the selected side gets
+anything.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from idl_types import IIS, RTC
+from idl_types.iis import State
+from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort
+
+from .collision_detection import velocity_message
+from .geometry import free_arc_length, stopping_distance
+
+__all__ = ["Decision", "MonitorStateMachine", "ObstacleMonitor"]
+
+STATE_PERIOD = 1.0  # [s] the state is written at least this often
+
+
+@dataclass(frozen=True)
+class Decision:
+    state: State
+    side: str  # "stp" or "avd"
+    zero_velocity: bool  # send (0, 0) instead of in_vel
+    changed: bool
+
+    @property
+    def is_stop(self) -> bool:
+        return self.state in (State.STOP, State.WAITING)
+
+
+class MonitorStateMachine:
+    """The states of spec 3.3, stepped with explicit times (no clock of its own)."""
+
+    def __init__(
+        self,
+        *,
+        body_radius: float,
+        acceleration: float,
+        space: float,
+        interval_length: float,
+        waittime: float,
+        obstacle_timeout: float,
+    ) -> None:
+        self.body_radius = body_radius
+        self.acceleration = acceleration
+        self.space = space
+        self.interval_length = interval_length
+        self.waittime = waittime
+        self.obstacle_timeout = obstacle_timeout
+        self.state = State.INITIAL
+        self.stopped_at: float | None = None
+        self.s_free = float("inf")
+
+    def step(
+        self,
+        now: float,
+        command: tuple[float, float] | None,
+        obstacles: np.ndarray | None,
+        obstacles_time: float | None,
+        last_obstacles_arrival: float | None = None,
+    ) -> Decision:
+        """One decision. `obstacles_time` is the stamp of the newest obstacle list, `last_obstacles_arrival`
+        when it arrived (both on the clock of `now`)."""
+        previous = self.state
+        if command is None or obstacles is None or obstacles_time is None:
+            return self._go(State.INITIAL, "stp", True, previous)
+        stale = now - obstacles_time > self.obstacle_timeout or (
+            last_obstacles_arrival is not None and now - last_obstacles_arrival > self.obstacle_timeout
+        )
+        if stale:
+            self.stopped_at = None  # the wait for clearance starts again with fresh data
+            return self._go(State.STOP, "stp", True, previous)
+        vx, va = command
+        d_stop = float(stopping_distance(vx, self.acceleration)) + self.space
+        self.s_free = free_arc_length(vx, va, obstacles, self.body_radius) if len(obstacles) else float("inf")
+        blocked = self.s_free <= d_stop
+        near = self.s_free <= 2 * d_stop + self.interval_length
+        clear_with_margin = self.s_free > d_stop + self.interval_length
+
+        if previous is State.AVOID:
+            if clear_with_margin:
+                return self._go(State.RUNNING, "stp", False, previous)
+            return self._go(State.AVOID, "avd", False, previous)
+        if previous in (State.STOP, State.WAITING) and self.stopped_at is not None:
+            if not blocked:
+                self.stopped_at = None
+                return self._go(State.RUNNING, "stp", False, previous)
+            if now - self.stopped_at >= self.waittime:
+                return self._go(State.AVOID, "avd", False, previous)
+            return self._go(State.WAITING, "stp", False, previous)
+        if blocked:
+            self.stopped_at = now
+            return self._go(State.STOP, "stp", False, previous)
+        if len(obstacles) == 0:
+            return self._go(State.NO_OBSTACLE, "stp", False, previous)
+        return self._go(State.WARNING if near else State.RUNNING, "stp", False, previous)
+
+    def _go(self, state: State, side: str, zero: bool, previous: State) -> Decision:
+        self.state = state
+        return Decision(state, side, zero, state is not previous)
+
+
+class ObstacleMonitor(DataFlowComponent):
+    """Routes the target velocity to CollisionDetection or ObstacleAvoidance (module docstring)."""
+
+    in_vel = InPort(IIS.TimedVelocity2D)
+    obstacles = InPort(RTC.TimedObstacles)
+    out_vel_stp = OutPort(IIS.TimedVelocity2D)
+    obstacles_stp = OutPort(RTC.TimedObstacles)
+    out_vel_avd = OutPort(IIS.TimedVelocity2D)
+    obstacles_avd = OutPort(RTC.TimedObstacles)
+    state = OutPort(IIS.TimedState)
+
+    class Config(ConfigModel):
+        body_radius: float = 0.1
+        speed_weight: float = 0.3
+        turn_weight: float = 0.3
+        length_weight: float = 0.3
+        interval_length: float = 0.3
+        space: float = 0.5
+        acceleration: float = 0.1
+        point_thread_1: float = 400.0
+        point_thread_2: float = 550.0
+        waittime: float = 5.0
+        obstacle_timeout: float = 0.5  # extension [s]
+
+    def _machine(self) -> MonitorStateMachine:
+        c = self.config
+        return MonitorStateMachine(
+            body_radius=c.body_radius,
+            acceleration=c.acceleration,
+            space=c.space,
+            interval_length=c.interval_length,
+            waittime=c.waittime,
+            obstacle_timeout=c.obstacle_timeout,
+        )
+
+    def on_activated(self, ec_id: int) -> None:
+        self.machine = self._machine()
+        self._obstacles: RTC.TimedObstacles | None = None
+        self._obstacles_arrival: float | None = None
+        self._state_written = -float("inf")
+        self._t0 = self.now()
+        self.history: list[tuple[float, str]] = []  # [s since activation, state]
+
+    def on_config_changed(self, changed: frozenset[str]) -> None:
+        if hasattr(self, "machine"):
+            state, stopped_at = self.machine.state, self.machine.stopped_at
+            self.machine = self._machine()
+            self.machine.state, self.machine.stopped_at = state, stopped_at
+
+    def on_execute(self, ec_id: int) -> None:
+        now = self.now()
+        fresh = self.obstacles.read_newest()
+        if fresh is not None:
+            self._obstacles, self._obstacles_arrival = fresh, now
+        cmd = self.in_vel.read_newest()
+        if cmd is None:
+            self._write_state(now, force=False)
+            return
+        obs = self._obstacles
+        decision = self.machine.step(
+            now,
+            (cmd.data.vx, cmd.data.va),
+            obs.xyr if obs is not None else None,
+            obs.tm.to_seconds() if obs is not None else None,
+            self._obstacles_arrival,
+        )
+        vel = velocity_message(cmd.tm, 0.0, 0.0, cmd) if decision.zero_velocity else cmd
+        if decision.side == "stp":
+            self.out_vel_stp.write(vel)
+            if fresh is not None:
+                self.obstacles_stp.write(fresh)
+        else:
+            self.out_vel_avd.write(vel)
+            if fresh is not None:
+                self.obstacles_avd.write(fresh)
+        if decision.changed:
+            self.history.append((now - self._t0, decision.state.name))
+            self.log.info("state %s (s_free %.2f m)", decision.state.name, self.machine.s_free)
+        self._write_state(now, force=decision.changed, tm=cmd.tm)
+
+    def _write_state(self, now: float, force: bool, tm: RTC.Time | None = None) -> None:
+        if not hasattr(self, "machine"):
+            return
+        if force or now - self._state_written >= STATE_PERIOD:
+            st = self.machine.state
+            self.state.write(
+                IIS.TimedState(tm or RTC.Time.from_seconds(now), int(st), st in (State.STOP, State.WAITING))
+            )
+            self._state_written = now
+
+    def status_text(self) -> str:
+        m = getattr(self, "machine", None)
+        return "" if m is None else f"{m.state.name} s_free={m.s_free:.2f} m"
+
+    def report(self, directory: object) -> dict[str, object]:
+        """For `rtcpy run --report`: the list of [t, state] changes."""
+        return {"states": [[round(t, 3), s] for t, s in getattr(self, "history", [])]}

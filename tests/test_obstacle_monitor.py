@@ -1,0 +1,75 @@
+"""ObstacleMonitor's state machine, stepped with explicit times."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from components.obstacle_monitor import MonitorStateMachine
+from idl_types.iis import State
+
+P = dict(body_radius=0.25, acceleration=0.5, space=0.5, interval_length=0.3, waittime=5.0, obstacle_timeout=0.5)
+GO = (0.5, 0.0)  # d_stop = 0.25 + 0.5 = 0.75; blocked when s_free ≤ 0.75
+NONE = np.zeros((0, 3))
+
+
+def at(x: float, y: float = 0.0, r: float = 0.05) -> np.ndarray:
+    return np.array([[x, y, r]])
+
+
+def run(m: MonitorStateMachine, steps: list[tuple[float, np.ndarray | None]], cmd=GO) -> list[State]:
+    out = []
+    for t, obs in steps:
+        out.append(m.step(t, cmd, obs, t if obs is not None else None, t).state)
+    return out
+
+
+def test_initial_until_both_inputs() -> None:
+    m = MonitorStateMachine(**P)
+    d = m.step(0.0, None, at(3), 0.0)
+    assert d.state is State.INITIAL and d.zero_velocity and d.side == "stp"
+    assert m.step(0.1, GO, None, None).state is State.INITIAL
+
+
+def test_no_obstacle_running_warning() -> None:
+    m = MonitorStateMachine(**P)
+    assert run(m, [(0, NONE)]) == [State.NO_OBSTACLE]
+    assert run(m, [(0.1, at(0.5, 2.0))]) == [State.RUNNING]  # beside the path
+    # s_free = 1.5 − 0.3 = 1.2: beyond d_stop 0.75, within 2·0.75 + 0.3
+    d = m.step(0.2, GO, at(1.5), 0.2, 0.2)
+    assert d.state is State.WARNING and d.side == "stp" and not d.is_stop
+
+
+def test_stop_waiting_then_clear_is_running() -> None:
+    """A person crosses and walks away: STOP → WAITING → RUNNING, never AVOID."""
+    m = MonitorStateMachine(**P)
+    states = run(m, [(0.0, at(0.8)), (0.1, at(0.8)), (2.0, at(0.8)), (3.0, at(0.8, 3.0))])
+    assert states == [State.STOP, State.WAITING, State.WAITING, State.RUNNING]
+
+
+def test_waittime_expiry_goes_to_avoid_and_hysteresis_out() -> None:
+    """A box that stays: STOP → WAITING → after waittime AVOID (avoid side) → RUNNING when clear + margin."""
+    m = MonitorStateMachine(**P)
+    assert run(m, [(0.0, at(0.8)), (1.0, at(0.8)), (4.99, at(0.8))]) == [State.STOP, State.WAITING, State.WAITING]
+    d = m.step(5.0, GO, at(0.8), 5.0, 5.0)
+    assert d.state is State.AVOID and d.side == "avd" and not d.zero_velocity and not d.is_stop
+    # path clear, but only by less than interval_length more than needed: stays in AVOID
+    assert m.step(5.1, GO, at(0.75 + 0.3 + 0.2, 0.0), 5.1, 5.1).state is State.AVOID  # s_free = 0.95 − ... ≤ 1.05
+    d = m.step(5.2, GO, at(1.5, 0.0), 5.2, 5.2)  # s_free 1.2 > 0.75 + 0.3
+    assert d.state is State.RUNNING and d.side == "stp"
+
+
+def test_stale_or_missing_obstacles_stop_with_zero_velocity() -> None:
+    m = MonitorStateMachine(**P)
+    assert m.step(0.0, GO, NONE, 0.0, 0.0).state is State.NO_OBSTACLE
+    d = m.step(0.6, GO, NONE, 0.0, 0.0)  # the newest list is 0.6 s old
+    assert d.state is State.STOP and d.zero_velocity and d.is_stop
+    d = m.step(0.7, GO, NONE, 0.7, 0.7)  # fresh again
+    assert d.state is State.NO_OBSTACLE and not d.zero_velocity
+    d = m.step(1.5, GO, NONE, 1.45, 0.7)  # stamped recently but nothing arrived for 0.8 s
+    assert d.state is State.STOP and d.zero_velocity
+
+
+def test_state_changes_flagged() -> None:
+    m = MonitorStateMachine(**P)
+    assert m.step(0, GO, NONE, 0, 0).changed
+    assert not m.step(0.1, GO, NONE, 0.1, 0.1).changed
