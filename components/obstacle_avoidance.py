@@ -22,7 +22,8 @@ Algorithm (`choose_velocity`), spec 3.5
 4. Score each admissible pair with terms normalised to [0, 1]:
    speed   = vx / max_speed                                   (回避優先: keep speed, turn away)
    heading = 1 − |va − va_cmd| / (2·max_turn_rate)             (減速優先: keep the direction, slow down)
-   length  = min(s_free, L) / L,  L = max_speed·predict_time   (安全優先: long free paths)
+   length  = min(s_free, L) / L,  L = max_speed·predict_time   (安全優先: long free paths; for a pure
+             rotation, s_free of the arc it turns into, probed at max_speed/2)
    and output the pair maximising speed_weight·speed + turn_weight·heading + length_weight·length
    (ties: the first in grid order, so the result is deterministic).
 5. If no pair in the window is admissible (the robot is already too fast to stop in time), output the
@@ -109,6 +110,11 @@ def choose_velocity(
     near = obstacles[np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2] <= limit + body_radius]
     s_free = free_arc_lengths(v, w, near, body_radius)
     admissible = (v * v / (2 * acceleration) <= s_free - space) | (v == 0)
+    # A pure rotation goes nowhere, so its free length is that of the arc it turns into: probed at half speed.
+    still = v < 1e-9
+    if still.any():
+        s_free = s_free.copy()
+        s_free[still] = free_arc_lengths(np.full(still.sum(), max_speed / 2), w[still], near, body_radius)
     if not admissible.any():
         k = last[1] / last[0] if last[0] > 0 else 0.0
         return v_lo, float(np.clip(k * v_lo, w_lo, w_hi))

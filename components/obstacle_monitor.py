@@ -24,7 +24,7 @@ The behaviour (spec 3.3; `MonitorStateMachine`, which can be stepped with explic
 - STOP: blocked → the stop side, isStop = true, the wait timer starts; the next cycle WAITING;
 - WAITING: stopped, up to `waittime` for the path to clear (a person walks away): clear → RUNNING;
 - AVOID: still blocked after `waittime` → in_vel and obstacles to the avoid side; back to RUNNING once the
-  path is clear with hysteresis;
+  path is clear with hysteresis (a command of pure rotation goes nowhere, so it does not end AVOID);
 - fail-safe (extension): obstacles older than obstacle_timeout, or none for obstacle_timeout since the last →
   STOP with zero velocity on the stop side until fresh data arrive (as nav2 collision_monitor's
   source_timeout). isStop is true in STOP and WAITING.
@@ -116,7 +116,7 @@ class MonitorStateMachine:
         clear_with_margin = self.s_free > d_stop + self.interval_length
 
         if previous is State.AVOID:
-            if clear_with_margin:
+            if clear_with_margin and abs(vx) > 0:  # a pure rotation says nothing about the path ahead
                 return self._go(State.RUNNING, "stp", False, previous)
             return self._go(State.AVOID, "avd", False, previous)
         if previous in (State.STOP, State.WAITING) and self.stopped_at is not None:

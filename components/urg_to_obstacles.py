@@ -18,16 +18,23 @@ Algorithm (`scan_to_obstacles`)
 5. size (障害物サイズ情報を付加): r = the largest distance from the centre to a point of the piece, at least
    10 mm (a single point still has the size of the sensor's accuracy) and never more than R.
 
+Extension: an optional service port `LRF` (consumer of LRFInfo). Connected to LRFCapture_URG's provider, the
+angle of data[0] and the resolution come from the sensor whenever the scan length changes, so a switch of the
+LRF's configuration set (mode0 → mode1) keeps the obstacles where they are; unconnected, the configuration
+above is used, as in the seed.
+
 Contract (spec 3.2): every kept point lies inside a circle; 0 < r ≤ obstacle_max_radius; circles come from
 neighbouring points; a wall 1 m away gives ≥ 10× fewer circles than points; deterministic; no point → none.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from idl_types import RTC
-from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort
+from idl_types import RTC, LRFInfo
+from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, ServiceConsumer
 
 __all__ = ["Urg_to_Obstacles", "scan_points", "scan_to_obstacles"]
 
@@ -111,6 +118,7 @@ class Urg_to_Obstacles(DataFlowComponent):
 
     urg = InPort(RTC.TimedLongSeq)
     obstacle = OutPort(RTC.TimedObstacles)
+    LRF = ServiceConsumer(LRFInfo)  # extension: optional, see _sensor_geometry
 
     class Config(ConfigModel):
         obstacle_max_radius: float = 0.05
@@ -122,13 +130,33 @@ class Urg_to_Obstacles(DataFlowComponent):
         urg_pos_y: float = 0.0
         urg_pos_theta: float = 0.0
 
-    def on_execute(self, ec_id: int) -> None:
+    def on_activated(self, ec_id: int) -> None:
+        self._geometry: tuple[int, dict[str, float]] | None = None
+
+    async def on_execute(self, ec_id: int) -> None:
         scan = self.urg.read_newest()
         if scan is None:
             return
-        circles = scan_to_obstacles(scan.data, **self.config.model_dump())
+        params = self.config.model_dump()
+        if self.LRF.provider is not None:
+            params.update(await self._sensor_geometry(len(scan.data)))
+        circles = scan_to_obstacles(scan.data, **params)
         self.obstacle.write(RTC.TimedObstacles.from_xyr(circles, scan.tm))
         self._last_count = len(circles)
+
+    async def _sensor_geometry(self, length: int) -> dict[str, float]:
+        """Extension: with the LRF service connected, the step geometry comes from the sensor (asked again when
+        the scan length changes), so switching LRFCapture_URG's set needs no change here."""
+        if self._geometry is None or self._geometry[0] != length:
+            try:
+                offset, res = await self.LRF.getOffsetFOV(), await self.LRF.getResolution()
+            except RuntimeError:  # no PP yet: the configuration stands
+                return {}
+            res_deg = math.degrees(res)
+            first = round((math.degrees(offset) - 90.0) / res_deg)  # data[0] in steps from the front
+            self._geometry = (length, {"urg_res": res_deg, "urg_anglefront": 0, "urg_anglemin": first})
+            self.log.info("scan geometry from LRF: %d points, first at %d steps from the front", length, first)
+        return self._geometry[1]
 
     def status_text(self) -> str:
         return f"{getattr(self, '_last_count', 0)} obstacles"

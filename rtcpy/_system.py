@@ -26,13 +26,12 @@ from __future__ import annotations
 import importlib
 import logging
 import time
-import typing
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 
 from ._component import DataFlowComponent, LifeCycleState
 from ._config import ConfigurationError
@@ -84,46 +83,6 @@ class SystemSpec(_Strict):
     connections: list[ConnectionSpec] = Field(default_factory=list)
     services: list[ServiceSpec] = Field(default_factory=list)
     activation_order: list[str] | None = None
-
-
-def _expected_keys(loc: tuple[Any, ...]) -> list[str]:
-    """The keys allowed where the unknown key `loc[-1]` was found."""
-    model: Any = SystemSpec
-    skip = False  # the next part is a dict key or list index of a container field
-    for part in loc[:-1]:
-        if skip:
-            skip = False
-            continue
-        f = model.model_fields.get(part)
-        if f is None:
-            return []
-        ann = f.annotation
-        inner = [a for a in getattr(ann, "__args__", ()) if isinstance(a, type) and issubclass(a, BaseModel)]
-        if inner:
-            model, skip = inner[0], typing.get_origin(ann) in (dict, list)
-        elif isinstance(ann, type) and issubclass(ann, BaseModel):
-            model = ann
-        else:
-            return []
-    return [f.alias or n for n, f in model.model_fields.items()]
-
-
-def _pydantic_to_source_error(doc: YamlDoc, e: ValidationError) -> SourceError:
-    err = e.errors()[0]
-    loc = tuple(err["loc"])
-    where = ".".join(str(p) for p in loc) or "(top)"
-    if err["type"] == "extra_forbidden":
-        keys = _expected_keys(loc)
-        parent = ".".join(map(str, loc[:-1])) or "the top level"
-        msg = f"unknown key {loc[-1]!r} in {parent}; expected one of: {', '.join(keys)}"
-    elif err["type"] == "missing":
-        msg = f"missing key {where}"
-    else:
-        msg = f"{where}: {err['msg']} (found {err.get('input')!r})"
-    more = len(e.errors()) - 1
-    if more:
-        msg += f" (and {more} more problem{'s' if more > 1 else ''})"
-    return doc.error(loc, msg)
 
 
 def component_types() -> dict[str, Any]:
@@ -244,10 +203,7 @@ def load_system(
     doc = load_yaml(file)
     if not isinstance(doc.data, dict):
         raise doc.error((), "a system file is a mapping with name, contexts, components, connections")
-    try:
-        spec = SystemSpec.model_validate(doc.data)
-    except ValidationError as e:
-        raise _pydantic_to_source_error(doc, e) from None
+    spec = doc.validate(SystemSpec)
     base = file.parent
     rtc_conf: RtcConf | None = None
     if spec.rtc_conf:

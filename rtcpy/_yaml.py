@@ -3,11 +3,15 @@
 
 from __future__ import annotations
 
+import typing
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import yaml
+from pydantic import BaseModel, ValidationError
+
+M = TypeVar("M", bound=BaseModel)
 
 __all__ = ["SourceError", "YamlDoc", "load_yaml"]
 
@@ -39,6 +43,51 @@ class YamlDoc:
 
     def error(self, path: Path_, message: str) -> SourceError:
         return SourceError(self.file, self.line(path), message)
+
+    def validate(self, model: type[M]) -> M:
+        """`model.model_validate(data)`, with the first problem as a SourceError at its line."""
+        try:
+            return model.model_validate(self.data)
+        except ValidationError as e:
+            raise self._source_error(model, e) from None
+
+    def _source_error(self, model: type[BaseModel], e: ValidationError) -> SourceError:
+        err = e.errors()[0]
+        loc = tuple(err["loc"])
+        where = ".".join(str(p) for p in loc) or "(top)"
+        if err["type"] == "extra_forbidden":
+            parent = ".".join(map(str, loc[:-1])) or "the top level"
+            msg = f"unknown key {loc[-1]!r} in {parent}; expected one of: {', '.join(expected_keys(model, loc))}"
+        elif err["type"] == "missing":
+            msg = f"missing key {where}"
+        else:
+            msg = f"{where}: {err['msg']} (found {err.get('input')!r})"
+        more = len(e.errors()) - 1
+        if more:
+            msg += f" (and {more} more problem{'s' if more > 1 else ''})"
+        return self.error(loc, msg)
+
+
+def expected_keys(root: type[BaseModel], loc: tuple[Any, ...]) -> list[str]:
+    """The keys allowed where the unknown key `loc[-1]` was found."""
+    model: Any = root
+    skip = False  # the next part is a dict key or list index of a container field
+    for part in loc[:-1]:
+        if skip or isinstance(part, int):
+            skip = False
+            continue
+        f = model.model_fields.get(part)
+        if f is None:
+            return []
+        ann = f.annotation
+        inner = [a for a in typing.get_args(ann) if isinstance(a, type) and issubclass(a, BaseModel)]
+        if inner:
+            model, skip = inner[0], typing.get_origin(ann) in (dict, list)
+        elif isinstance(ann, type) and issubclass(ann, BaseModel):
+            model = ann
+        else:
+            return []
+    return [f.alias or n for n, f in model.model_fields.items()]
 
 
 def load_yaml(file: str | Path) -> YamlDoc:

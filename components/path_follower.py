@@ -1,0 +1,93 @@
+"""PathFollower: the simplest form of the seed's path planning / tracking module (経路計画・軌道追従).
+
+Ports
+    pose  InPort   IIS::TimedPose2D      the robot's pose (world frame)
+    vel   OutPort  IIS::TimedVelocity2D  the target velocity, with the pose's time stamp
+
+Configuration
+    world          configs/worlds/default.yaml: its `waypoints` are followed in order; the last is the goal
+    cruise_speed   0.4 [m/s]
+    lookahead      0.6 [m]: a waypoint closer than this is passed (the next one becomes the target)
+    goal_tolerance 0.25 [m]
+    max_turn_rate  1.0 [rad/s]
+    turn_in_place  1.2 [rad]: a heading error beyond this turns on the spot first
+
+Pure pursuit towards the current waypoint: heading error α = atan2(Δy, Δx) − θ, curvature κ = 2 sin α / d,
+vx = min(cruise_speed, d) slowing down for the goal, va = clip(vx κ). At the goal it sends zero and emits the
+`goal` event once (`rtcpy run --until goal` stops there).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+from idl_types import IIS, RTC
+from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort
+
+from .world import load_world
+
+__all__ = ["PathFollower", "pursue"]
+
+
+def pursue(x: float, y: float, th: float, tx: float, ty: float, *, cruise_speed: float, max_turn_rate: float,
+           turn_in_place: float) -> tuple[float, float]:
+    """(vx, va) towards the point (tx, ty) by pure pursuit."""
+    dx, dy = tx - x, ty - y
+    d = math.hypot(dx, dy)
+    alpha = math.atan2(dy, dx) - th
+    alpha = math.atan2(math.sin(alpha), math.cos(alpha))
+    if abs(alpha) > turn_in_place:
+        return 0.0, math.copysign(max_turn_rate, alpha)
+    vx = min(cruise_speed, max(0.1, d))
+    va = vx * 2 * math.sin(alpha) / max(d, 1e-6)
+    return vx, max(-max_turn_rate, min(max_turn_rate, va))
+
+
+class PathFollower(DataFlowComponent):
+    """Follows the world's waypoints (module docstring)."""
+
+    pose = InPort(IIS.TimedPose2D)
+    vel = OutPort(IIS.TimedVelocity2D)
+
+    class Config(ConfigModel):
+        world: str = "configs/worlds/default.yaml"
+        cruise_speed: float = 0.4
+        lookahead: float = 0.6
+        goal_tolerance: float = 0.25
+        max_turn_rate: float = 1.0
+        turn_in_place: float = 1.2
+
+    def on_activated(self, ec_id: int) -> None:
+        p = Path(self.config.world)
+        self.waypoints = load_world(p if p.is_absolute() else self.base_dir / p).waypoints
+        self.index = 0
+        self.reached = False
+
+    def on_execute(self, ec_id: int) -> None:
+        pose = self.pose.read_newest()
+        if pose is None:
+            return
+        x, y, th = pose.data.position.x, pose.data.position.y, pose.data.heading
+        c = self.config
+        while self.index < len(self.waypoints) - 1 and math.dist((x, y), self.waypoints[self.index]) < c.lookahead:
+            self.index += 1
+        tx, ty = self.waypoints[self.index]
+        if self.index == len(self.waypoints) - 1 and math.dist((x, y), (tx, ty)) < c.goal_tolerance:
+            vx = va = 0.0
+            if not self.reached:
+                self.reached = True
+                self.emit("goal", x=round(x, 3), y=round(y, 3))
+        else:
+            vx, va = pursue(x, y, th, tx, ty, cruise_speed=c.cruise_speed, max_turn_rate=c.max_turn_rate,
+                            turn_in_place=c.turn_in_place)
+        self.vel.write(IIS.TimedVelocity2D(tm=pose.tm, data=RTC.Velocity2D(vx, 0.0, va)))
+
+    def status_text(self) -> str:
+        if not hasattr(self, "index"):
+            return ""
+        return "goal reached" if self.reached else f"waypoint {self.index + 1}/{len(self.waypoints)}"
+
+    def report(self, directory: Any) -> dict[str, Any]:
+        return {"reached_goal": bool(getattr(self, "reached", False))}

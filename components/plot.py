@@ -1,0 +1,60 @@
+"""trajectory.png of a run: the world, the path coloured by ObstacleMonitor's state, what the URG saw, and
+where the robot stopped and why."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .world import World
+
+COLORS = {"": "grey", "INITIAL": "grey", "NO_OBSTACLE": "tab:green", "RUNNING": "tab:blue", "WARNING": "gold",
+          "STOP": "tab:red", "WAITING": "tab:orange", "AVOID": "tab:purple"}
+
+
+def plot_run(world: World, rows: Sequence[tuple[float, float, float, float, float, float, str]],
+             seen: Sequence[np.ndarray], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 7), dpi=100)
+    if seen:
+        pts = np.vstack(seen)
+        ax.scatter(pts[:, 0], pts[:, 1], s=1, c="lightgrey", label="seen by the URG", zorder=1)
+    for x1, y1, x2, y2 in world.segments:
+        ax.plot([x1, x2], [y1, y2], "k-", lw=2, zorder=2)
+    for c in world.static_circles:
+        ax.add_patch(plt.Circle((c[0], c[1]), c[2], color="k", fill=False, lw=2))
+    for m in world.movers:
+        p = np.asarray(m.path)
+        ax.plot(p[:, 0], p[:, 1], "m--", lw=1, zorder=2)
+        ax.add_patch(plt.Circle(tuple(p[-1]), m.radius, color="m", fill=False, ls="--"))
+    wp = np.asarray(world.waypoints)
+    ax.plot(wp[:, 0], wp[:, 1], "x", color="tab:cyan", ms=8, label="waypoints")
+    ax.plot(*wp[-1], "*", color="tab:green", ms=16, label="goal")
+    if rows:
+        r = np.array([row[1:3] for row in rows])
+        states = [row[6] for row in rows]
+        for name, color in COLORS.items():
+            mask = np.array([s == name for s in states])
+            if mask.any():
+                ax.scatter(r[mask, 0], r[mask, 1], s=4, c=color, label=name or "(no state)", zorder=3)
+        for i in range(1, len(rows)):
+            if states[i] == "STOP" and states[i - 1] != "STOP":
+                t, x, y = rows[i][0], rows[i][1], rows[i][2]
+                ax.annotate(f"STOP t={t:.1f}s", (x, y), textcoords="offset points", xytext=(5, 8), fontsize=8,
+                            color="tab:red")
+        ax.add_patch(plt.Circle((r[-1, 0], r[-1, 1]), world.robot.radius, color="tab:blue", alpha=0.3))
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("rtcpy run: path coloured by ObstacleMonitor state")
+    ax.legend(loc="upper left", fontsize=7, markerscale=3)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
