@@ -31,8 +31,17 @@ from .world import load_world
 __all__ = ["PathFollower", "pursue"]
 
 
-def pursue(x: float, y: float, th: float, tx: float, ty: float, *, cruise_speed: float, max_turn_rate: float,
-           turn_in_place: float) -> tuple[float, float]:
+def pursue(
+    x: float,
+    y: float,
+    th: float,
+    tx: float,
+    ty: float,
+    *,
+    cruise_speed: float,
+    max_turn_rate: float,
+    turn_in_place: float,
+) -> tuple[float, float]:
     """(vx, va) towards the point (tx, ty) by pure pursuit."""
     dx, dy = tx - x, ty - y
     d = math.hypot(dx, dy)
@@ -80,8 +89,16 @@ class PathFollower(DataFlowComponent):
                 self.reached = True
                 self.emit("goal", x=round(x, 3), y=round(y, 3))
         else:
-            vx, va = pursue(x, y, th, tx, ty, cruise_speed=c.cruise_speed, max_turn_rate=c.max_turn_rate,
-                            turn_in_place=c.turn_in_place)
+            vx, va = pursue(
+                x,
+                y,
+                th,
+                tx,
+                ty,
+                cruise_speed=c.cruise_speed,
+                max_turn_rate=c.max_turn_rate,
+                turn_in_place=c.turn_in_place,
+            )
         self.vel.write(IIS.TimedVelocity2D(tm=pose.tm, data=RTC.Velocity2D(vx, 0.0, va)))
 
     def status_text(self) -> str:

@@ -10,12 +10,24 @@ import numpy as np
 
 from .world import World
 
-COLORS = {"": "grey", "INITIAL": "grey", "NO_OBSTACLE": "tab:green", "RUNNING": "tab:blue", "WARNING": "gold",
-          "STOP": "tab:red", "WAITING": "tab:orange", "AVOID": "tab:purple"}
+COLORS = {
+    "": "grey",
+    "INITIAL": "grey",
+    "NO_OBSTACLE": "tab:green",
+    "RUNNING": "tab:blue",
+    "WARNING": "gold",
+    "STOP": "tab:red",
+    "WAITING": "tab:orange",
+    "AVOID": "tab:purple",
+}
 
 
-def plot_run(world: World, rows: Sequence[tuple[float, float, float, float, float, float, str]],
-             seen: Sequence[np.ndarray], path: Path) -> None:
+def plot_run(
+    world: World,
+    rows: Sequence[tuple[float, float, float, float, float, float, str]],
+    seen: Sequence[np.ndarray],
+    path: Path,
+) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -46,8 +58,9 @@ def plot_run(world: World, rows: Sequence[tuple[float, float, float, float, floa
         for i in range(1, len(rows)):
             if states[i] == "STOP" and states[i - 1] != "STOP":
                 t, x, y = rows[i][0], rows[i][1], rows[i][2]
-                ax.annotate(f"STOP t={t:.1f}s", (x, y), textcoords="offset points", xytext=(5, 8), fontsize=8,
-                            color="tab:red")
+                ax.annotate(
+                    f"STOP t={t:.1f}s", (x, y), textcoords="offset points", xytext=(5, 8), fontsize=8, color="tab:red"
+                )
         ax.add_patch(plt.Circle((r[-1, 0], r[-1, 1]), world.robot.radius, color="tab:blue", alpha=0.3))
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")

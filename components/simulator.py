@@ -136,8 +136,9 @@ class Simulator(DataFlowComponent):
         mm = np.where(mm < p.dmin, NO_ECHO, mm).astype(np.int64)
         if len(self.rows) % 20 == 0:  # keep some of what the sensor saw, for the report's plot
             ok = np.isfinite(dist) & (dist < 5.0)
-            self.seen.append(np.column_stack((self.x + dist[ok] * np.cos(angles[ok]),
-                                              self.y + dist[ok] * np.sin(angles[ok]))))
+            self.seen.append(
+                np.column_stack((self.x + dist[ok] * np.cos(angles[ok]), self.y + dist[ok] * np.sin(angles[ok])))
+            )
         return mm
 
     # -- the robot ----------------------------------------------------------------------------------------------
@@ -166,21 +167,30 @@ class Simulator(DataFlowComponent):
             self.emit("collision", fatal=True, t=round(t, 3), x=round(self.x, 3), y=round(self.y, 3))
         self._in_collision = clearance < 0
         self.rows.append((t, self.x, self.y, self.th, self.v, self.w, self._monitor_state))
-        pose = IIS.TimedPose2D(tm=RTC.Time.from_seconds(self.now()),
-                               data=RTC.Pose2D(RTC.Point2D(self.x, self.y), self.th))
+        pose = IIS.TimedPose2D(
+            tm=RTC.Time.from_seconds(self.now()), data=RTC.Pose2D(RTC.Point2D(self.x, self.y), self.th)
+        )
         self.pose.write(pose)
 
     def status_text(self) -> str:
         if not hasattr(self, "x"):
             return ""
-        return (f"t={self.sim_time:6.1f}s pose=({self.x:5.2f},{self.y:5.2f},{math.degrees(self.th):4.0f}°) "
-                f"v={self.v:4.2f} ω={self.w:5.2f} {self._monitor_state}")
+        return (
+            f"t={self.sim_time:6.1f}s pose=({self.x:5.2f},{self.y:5.2f},{math.degrees(self.th):4.0f}°) "
+            f"v={self.v:4.2f} ω={self.w:5.2f} {self._monitor_state}"
+        )
 
     def extra_status(self) -> dict[str, Any]:
         if not hasattr(self, "x"):
             return {}
-        return {"pose": [self.x, self.y, self.th], "v": self.v, "w": self.w, "collisions": self.collisions,
-                "min_clearance_m": self.min_clearance, "urg_scans_sent": self.urg.scans_sent}
+        return {
+            "pose": [self.x, self.y, self.th],
+            "v": self.v,
+            "w": self.w,
+            "collisions": self.collisions,
+            "min_clearance_m": self.min_clearance,
+            "urg_scans_sent": self.urg.scans_sent,
+        }
 
     # -- the report -------------------------------------------------------------------------------------------
     def report(self, directory: Path) -> dict[str, Any]:
