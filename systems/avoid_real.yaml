@@ -1,8 +1,8 @@
 # The obstacle-avoidance stack on a real robot: a Hokuyo URG on USB (device_port auto probes
 # /dev/ttyACM*, /dev/ttyUSB*, /dev/serial/by-id/*Hokuyo*; or give a path, or tcp://192.168.0.10:10940).
-# Your path planner feeds ObstacleMonitor0.in_vel; your drive takes the velocity from the two outputs.
-# Here a constant-speed placeholder and a printer stand in for them: replace them with your components
-# (any type registered under the `rtcpy.components` entry-point group, or module:Class).
+# Add your own path planner (its IIS::TimedVelocity2D output → ObstacleMonitor0.in_vel) and your drive (its
+# velocity input ← CollisionDetection0.out_vel and ObstacleAvoidance0.out_vel, fan-in): any type registered
+# under the `rtcpy.components` entry-point group, or `package.module:Class`.
 name: avoid_real
 contexts:
   main: {type: periodic, rate: 40}
