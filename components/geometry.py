@@ -25,7 +25,7 @@ import numpy as np
 __all__ = ["free_arc_length", "free_arc_lengths", "stopping_distance"]
 
 _TWO_PI = 2 * np.pi
-_STRAIGHT = 1e-9  # |κ| below this [1/m] is a straight line
+_STRAIGHT = 1e-12  # |κ| below this [1/m] is a straight line (the arc form is precise down to here)
 _STILL = 1e-9  # |vx| below this [m/s] is pure rotation
 
 
@@ -67,27 +67,34 @@ def free_arc_lengths(vx: np.ndarray, va: np.ndarray, obstacles: np.ndarray, body
             s = np.where((disc > 0) & (x + sq >= 0), np.maximum(x - sq, 0.0), np.inf)
             out[k] = s.min()
 
-    # arcs, as left turns about C = (0, ρ) (right turns mirrored in y)
+    # arcs, as left turns about C = (0, ρ), ρ = 1/κ (right turns mirrored in y). Written in κ rather than ρ so
+    # that nearly straight arcs keep their precision (ρ = 10⁹ m would cancel catastrophically):
+    #   g = d − ρ = (qκ − 2y) / (dκ + 1),  dκ = √((xκ)² + (1 − yκ)²),  q = x² + y²
+    #   1 − cos β = (R² − g²) κ² / (2 dκ),  φ_O = atan2(xκ, 1 − yκ),  s = (φ_O − β) / κ
     arc = np.flatnonzero((~rot) & ~line)
     if arc.size:
-        rho = 1.0 / np.abs(kappa[arc])
+        kap = np.abs(kappa[arc])
         turn = np.sign(kappa[arc])
-        # Candidate pairs first, in float32 with a 1 mm margin: |d − ρ| < R, i.e. (d² − ρ² − R²)² < (2ρR)².
-        q = (ox * ox + oy * oy).astype(np.float32)
-        rho32, oy32 = rho.astype(np.float32)[:, None], (oy[None, :] * turn[:, None]).astype(np.float32)
-        lhs = q[None, :] - 2 * rho32 * oy32 - (big_r * big_r).astype(np.float32)[None, :]
-        rhs = 2 * rho32 * (big_r + 1e-3).astype(np.float32)[None, :]
-        rows, cols = np.nonzero(lhs * lhs < rhs * rhs)
+        q = ox * ox + oy * oy
+        # candidate pairs first (a superset, in float32): |g| < R needs |qκ − 2y| < R (2 + κ√q)
+        k32 = kap.astype(np.float32)[:, None]
+        y32 = (oy[None, :] * turn[:, None]).astype(np.float32)
+        lhs = np.abs(q.astype(np.float32)[None, :] * k32 - 2 * y32)
+        rhs = (big_r + 1e-3).astype(np.float32)[None, :] * (2 + k32 * np.sqrt(q).astype(np.float32)[None, :])
+        rows, cols = np.nonzero(lhs < rhs)
         if rows.size:
-            rhos = rho[rows]
+            k = kap[rows]
             xs = ox[cols] * sign[arc][rows]
-            dys = rhos - oy[cols] * turn[rows]
-            ds = np.sqrt(xs * xs + dys * dys)
-            c = (rhos * rhos + ds * ds - r2[cols]) / (2 * rhos * np.maximum(ds, 1e-12))
-            phi_o = np.mod(np.arctan2(xs, dys), _TWO_PI)
-            beta = np.arccos(np.clip(c, -1.0, 1.0))
-            now = (c <= -1) | (phi_o <= beta) | (phi_o >= _TWO_PI - beta)
-            s_pair = np.where(now, 0.0, np.mod(phi_o - beta, _TWO_PI) * rhos)
+            ys = oy[cols] * turn[rows]
+            dk = np.sqrt((xs * k) ** 2 + (1 - ys * k) ** 2)
+            g = (q[cols] * k - 2 * ys) / (dk + 1)
+            one_minus_c = (r2[cols] - g * g) * k * k / (2 * np.maximum(dk, 1e-300))
+            touch = one_minus_c > 0
+            beta = 2 * np.arcsin(np.sqrt(np.clip(one_minus_c / 2, 0.0, 1.0)))
+            phi_o = np.mod(np.arctan2(xs * k, 1 - ys * k), _TWO_PI)
+            now = (one_minus_c >= 2) | (phi_o <= beta) | (phi_o >= _TWO_PI - beta)
+            s_pair = np.where(now, 0.0, np.mod(phi_o - beta, _TWO_PI) / k)
+            s_pair = np.where(touch, s_pair, np.inf)
             best = np.full(arc.size, np.inf)
             np.minimum.at(best, rows, s_pair)
             out[arc] = best

@@ -40,7 +40,7 @@ obstacle_fields = arrays(
 ).map(lambda a: np.column_stack((a[:, 0], a[:, 1], np.abs(a[:, 2]) * 0.05 + 0.01)))
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(
     obstacles=obstacle_fields,
     vx=st.floats(-1, 1).filter(lambda v: abs(v) > 0.02),
@@ -263,3 +263,10 @@ def test_pass_through_when_free_and_zero_speed_is_an_answer() -> None:
     wall = np.column_stack((np.full(41, 0.7), np.linspace(-2, 2, 41), np.full(41, 0.05)))
     v, w = choose_velocity(0.5, 0.0, wall, last=(0.0, 0.0), dt=0.025, **OA)
     assert v == pytest.approx(0.0, abs=0.02) and math.isfinite(w)
+
+
+def test_nearly_straight_arcs_keep_their_precision() -> None:
+    obs = np.array([[1.0, 0.0, 0.06]])
+    for va in (1e-13, 1e-9, 1e-6, 1e-3):
+        s = free_arc_length(1.0, va, obs, 0.5)
+        assert s == pytest.approx(1.0 - 0.56, abs=1e-3), va
