@@ -76,12 +76,28 @@ def free_arc_lengths(vx: np.ndarray, va: np.ndarray, obstacles: np.ndarray, body
         kap = np.abs(kappa[arc])
         turn = np.sign(kappa[arc])
         q = ox * ox + oy * oy
-        # candidate pairs first (a superset, in float32): |g| < R needs |qκ − 2y| < R (2 + κ√q)
+        # Candidate pairs first: |g| < R needs f(κ) = |qκ − 2y| − R (2 + κ√q) < 0 (a superset). f is convex
+        # in κ, so one pass over the obstacles finds those that some arc of the batch can touch at all (ends of
+        # the κ range, and the kink where qκ = 2y), before the K × N pass in float32.
+        keep = np.zeros(len(ox), dtype=bool)
+        sq = np.sqrt(q)
+        margin = big_r + 1e-3
+        for t in (-1.0, 1.0):
+            ks = kap[turn == t]
+            if ks.size == 0:
+                continue
+            yt = oy * t
+            lo, hi = ks.min(), ks.max()
+            kink = np.clip(np.divide(2 * yt, q, out=np.zeros_like(q), where=q > 0), lo, hi)
+            for kk in (lo, hi, kink):
+                keep |= np.abs(q * kk - 2 * yt) < margin * (2 + kk * sq)
+        cand = np.flatnonzero(keep)
         k32 = kap.astype(np.float32)[:, None]
-        y32 = (oy[None, :] * turn[:, None]).astype(np.float32)
-        lhs = np.abs(q.astype(np.float32)[None, :] * k32 - 2 * y32)
-        rhs = (big_r + 1e-3).astype(np.float32)[None, :] * (2 + k32 * np.sqrt(q).astype(np.float32)[None, :])
+        y32 = (oy[None, cand] * turn[:, None]).astype(np.float32)
+        lhs = np.abs(q[cand].astype(np.float32)[None, :] * k32 - 2 * y32)
+        rhs = margin[cand].astype(np.float32)[None, :] * (2 + k32 * sq[cand].astype(np.float32)[None, :])
         rows, cols = np.nonzero(lhs < rhs)
+        cols = cand[cols]
         if rows.size:
             k = kap[rows]
             xs = ox[cols] * sign[arc][rows]

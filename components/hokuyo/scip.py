@@ -133,18 +133,28 @@ def checksum(data: bytes) -> int:
 
 
 # -- value encoding --------------------------------------------------------------------------------------
-_WEIGHTS = {n: (1 << (6 * np.arange(n - 1, -1, -1))).astype(np.int64) for n in (1, 2, 3, 4)}
-
-
 def decode(data: bytes, width: int) -> np.ndarray:
     """Decode `width`-character values (vectorised); raises FrameError on a length or character error."""
     if len(data) % width:
         raise FrameError(f"{len(data)} data characters is not a multiple of {width}")
-    raw = np.frombuffer(data, dtype=np.uint8)
-    if raw.size and (raw.min() < 0x30 or raw.max() > 0x6F):
+    if len(data) <= 8:  # a time stamp: numpy's per-call cost would dominate
+        out = []
+        for i in range(0, len(data), width):
+            v = 0
+            for ch in data[i : i + width]:
+                if not 0x30 <= ch <= 0x6F:
+                    raise FrameError("data character outside 0x30..0x6F")
+                v = (v << 6) | (ch - 0x30)
+            out.append(v)
+        return np.array(out, dtype=np.int32)
+    six = np.frombuffer(data, dtype=np.uint8) - np.uint8(0x30)  # below 0x30 wraps to ≥ 0xD0
+    if (six & 0xC0).any():
         raise FrameError("data character outside 0x30..0x6F")
-    six = (raw - 0x30).astype(np.int64).reshape(-1, width)
-    return six @ _WEIGHTS[width]
+    six = six.reshape(-1, width).astype(np.int32)  # 4 characters are 24 bits: int32 holds every value
+    value = six[:, 0] << 6 * (width - 1)
+    for i in range(1, width):
+        value |= six[:, i] << 6 * (width - 1 - i)
+    return value
 
 
 def encode(values: np.ndarray | list[int], width: int) -> bytes:
@@ -230,8 +240,25 @@ def parse_response(frame: bytes) -> Response:
     except UnicodeDecodeError:
         raise FrameError(f"echo is not ASCII: {echo[:20]!r}") from None
     info = echo_text[:2] in ("VV", "PP", "II")
-    data = [_check_line(line, info) for line in lines[2:]]
+    data = [_check_line(line, info) for line in lines[2:]] if info else _check_lines(lines[2:])
     return Response(echo_text, status[:2].decode("ascii", "replace"), data)
+
+
+def _check_lines(lines: list[bytes]) -> list[bytes]:
+    """Verify the checksums of data lines and strip them. Scan data come as equal 64-character blocks and a
+    shorter last one: the blocks are checked as one numpy array."""
+    if not lines:
+        return []
+    first, head, last = lines[0], lines[1:-1], lines[-1]  # time stamp (scans), blocks, the last block
+    width = len(head[0]) if head else 0
+    if len(lines) > 2 and width >= 2 and all(len(line) == width for line in head):
+        block = np.frombuffer(b"".join(head), dtype=np.uint8).reshape(len(head), width)
+        expected = (block[:, :-1].sum(axis=1, dtype=np.uint32) & 0x3F) + 0x30
+        bad = np.flatnonzero(expected != block[:, -1])
+        if bad.size:
+            raise ChecksumError(head[bad[0]], int(expected[bad[0]]))
+        return [_check_line(first, info=False), *(line[:-1] for line in head), _check_line(last, info=False)]
+    return [_check_line(line, info=False) for line in lines]
 
 
 def encode_response(echo: bytes, status: str, lines: list[bytes] = (), *, info: bool = False) -> bytes:  # type: ignore[assignment]
@@ -335,7 +362,7 @@ def parse_scan(resp: Response) -> Scan:
     per_step = width * (2 if kind == "ME" else 1)
     if len(data) != count * per_step:
         raise FrameError(f"{kind}: {len(data)} data characters for {count} steps (expected {count * per_step})")
-    values = decode(data, width).astype(np.int32)
+    values = decode(data, width)
     remaining = int(m.group(6)) if m.group(6) is not None else None
     if kind == "ME":
         return Scan(kind, start, end, cluster, timestamp, values[0::2].copy(), values[1::2].copy(), remaining)
