@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Coroutine
 from pathlib import Path
 from typing import Any
@@ -26,5 +27,7 @@ def _control_dir(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.M
 def fixture_path(*parts: str) -> Path:
     p = FIXTURES.joinpath(*parts)
     if not p.exists():
+        if os.environ.get("CI"):  # CI lays shared/ beside the clone: a missing fixture is a failure there
+            pytest.fail(f"shared fixture {p} is missing")
         pytest.skip(f"shared fixture {p} is not laid out here")
     return p
