@@ -26,6 +26,7 @@ def plot_run(
     world: World,
     rows: Sequence[tuple[float, float, float, float, float, float, str]],
     seen: Sequence[np.ndarray],
+    stops: Sequence[tuple[float, float, float, str]],
     path: Path,
 ) -> None:
     import matplotlib
@@ -33,10 +34,15 @@ def plot_run(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(9, 7), dpi=100)
+    pts_all = [world.segments[:, :2], world.segments[:, 2:], np.asarray(world.waypoints)]
+    pts_all += [np.array([r[1:3] for r in rows])] if rows else []
+    ext = np.vstack([p for p in pts_all if len(p)])
+    span = np.ptp(ext, axis=0) + 1.0
+    width = 12.0
+    fig, ax = plt.subplots(figsize=(width, max(3.5, min(9.0, width * span[1] / span[0] + 1.5))), dpi=100)
     if seen:
         pts = np.vstack(seen)
-        ax.scatter(pts[:, 0], pts[:, 1], s=1, c="lightgrey", label="seen by the URG", zorder=1)
+        ax.scatter(pts[:, 0], pts[:, 1], s=2, c="darkgrey", label="seen by the URG", zorder=1)
     for x1, y1, x2, y2 in world.segments:
         ax.plot([x1, x2], [y1, y2], "k-", lw=2, zorder=2)
     for c in world.static_circles:
@@ -47,7 +53,7 @@ def plot_run(
         ax.add_patch(plt.Circle(tuple(p[-1]), m.radius, color="m", fill=False, ls="--"))
     wp = np.asarray(world.waypoints)
     ax.plot(wp[:, 0], wp[:, 1], "x", color="tab:cyan", ms=8, label="waypoints")
-    ax.plot(*wp[-1], "*", color="tab:green", ms=16, label="goal")
+    ax.plot(*wp[-1], "*", color="tab:green", ms=12, label="goal")
     if rows:
         r = np.array([row[1:3] for row in rows])
         states = [row[6] for row in rows]
@@ -55,18 +61,22 @@ def plot_run(
             mask = np.array([s == name for s in states])
             if mask.any():
                 ax.scatter(r[mask, 0], r[mask, 1], s=4, c=color, label=name or "(no state)", zorder=3)
-        for i in range(1, len(rows)):
-            if states[i] == "STOP" and states[i - 1] != "STOP":
-                t, x, y = rows[i][0], rows[i][1], rows[i][2]
-                ax.annotate(
-                    f"STOP t={t:.1f}s", (x, y), textcoords="offset points", xytext=(5, 8), fontsize=8, color="tab:red"
-                )
+        for t, x, y, why in stops:
+            ax.plot(x, y, "o", mfc="none", mec="tab:red", ms=10, zorder=4)
+            ax.annotate(
+                f"STOP t={t:.1f}s: {why}",
+                (x, y),
+                textcoords="offset points",
+                xytext=(5, 10),
+                fontsize=8,
+                color="tab:red",
+            )
         ax.add_patch(plt.Circle((r[-1, 0], r[-1, 1]), world.robot.radius, color="tab:blue", alpha=0.3))
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title("rtcpy run: path coloured by ObstacleMonitor state")
-    ax.legend(loc="upper left", fontsize=7, markerscale=3)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, markerscale=1.5)
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
     fig.savefig(path)

@@ -86,6 +86,8 @@ class Simulator(DataFlowComponent):
         self._monitor_state = ""
         self.rows: list[tuple[float, float, float, float, float, float, str]] = []
         self.seen: list[np.ndarray] = []
+        self.stops: list[tuple[float, float, float, str]] = []  # t, x, y, why
+        self._fault_until: dict[str, float] = {}
         self.collisions = 0
         self._in_collision = False
         self.min_clearance = math.inf
@@ -107,8 +109,19 @@ class Simulator(DataFlowComponent):
         path = Path(p)
         return path if path.is_absolute() else self.base_dir / path
 
+    def _why_stopped(self, t: float) -> str:
+        """What made ObstacleMonitor stop: an active URG fault, or the nearest thing ahead."""
+        faults = [k for k, until in self._fault_until.items() if t <= until + 1.0]
+        if faults:
+            return f"URG {faults[0]}"
+        ahead_x = self.x + 0.5 * math.cos(self.th)
+        ahead_y = self.y + 0.5 * math.sin(self.th)
+        kind, _ = self.world.nearest(ahead_x, ahead_y, t)
+        return f"{kind} ahead"
+
     def _fault(self, kind: str, duration: float) -> None:
         self.log.warning("injecting URG fault %s for %.1f s", kind, duration)
+        self._fault_until[kind] = self.sim_time + duration
         self.emit("fault", type=kind, t=self.sim_time, duration=duration)
         if kind == "unplug":
             self.urg.unplug()
@@ -151,7 +164,10 @@ class Simulator(DataFlowComponent):
             self._last_cmd = now
         while self.state.is_new():
             st = self.state.read()
-            self._monitor_state = State(st.id).name
+            name = State(st.id).name
+            if name == "STOP" and self._monitor_state != "STOP":
+                self.stops.append((now - self.t0, self.x, self.y, self._why_stopped(now - self.t0)))
+            self._monitor_state = name
         c = self.config
         tv, tw = self.target if now - self._last_cmd <= c.command_timeout else (0.0, 0.0)
         tv = max(-c.max_speed, min(c.max_speed, tv))
@@ -203,5 +219,9 @@ class Simulator(DataFlowComponent):
                 out.writerow([f"{row[0]:.3f}", *(f"{v:.4f}" for v in row[1:6]), row[6]])
         from .plot import plot_run
 
-        plot_run(self.world, self.rows, self.seen, directory / "trajectory.png")
-        return {"collisions": self.collisions, "min_clearance_m": self.min_clearance}
+        plot_run(self.world, self.rows, self.seen, self.stops, directory / "trajectory.png")
+        return {
+            "collisions": self.collisions,
+            "min_clearance_m": self.min_clearance,
+            "stops": [[round(t, 3), why] for t, _, _, why in self.stops],
+        }

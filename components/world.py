@@ -135,6 +135,26 @@ class World(_Strict):
             best = np.minimum(best, np.where(ok, dist, np.inf).min(axis=1))
         return np.where(best <= max_range, best, np.inf)
 
+    def nearest(self, x: float, y: float, t: float) -> tuple[str, float]:
+        """The kind of the nearest thing ("wall", "box", "post", "person") and its distance [m] from (x, y)."""
+        best = ("nothing", np.inf)
+        p = np.array([x, y])
+        n_walls = len(self.walls)
+        segs = self.segments
+        if len(segs):
+            a, b = segs[:, :2], segs[:, 2:]
+            ab = b - a
+            tt = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0, 1)
+            d = np.hypot(*(a + ab * tt[:, None] - p).T)
+            i = int(np.argmin(d))
+            best = ("wall" if i < n_walls else "box", float(d[i]))
+        for kind, circles in (("post", self.static_circles), ("person", self.mover_circles(t))):
+            if len(circles):
+                d = np.hypot(circles[:, 0] - x, circles[:, 1] - y) - circles[:, 2]
+                if d.min() < best[1]:
+                    best = (kind, float(d.min()))
+        return best
+
     def clearance(self, x: float, y: float, radius: float, t: float) -> float:
         """Distance [m] from the body's edge to the nearest surface (negative: overlapping)."""
         d = np.inf

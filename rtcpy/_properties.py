@@ -70,6 +70,14 @@ class RtcConf:
     logger_file: str = ""
 
     @property
+    def logger_files(self) -> list[str]:
+        """logger.file_name's files (OpenRTM's `%p` is the process id; stdout/stderr are the console)."""
+        import os
+
+        names = [n.strip().replace("%p", str(os.getpid())) for n in self.logger_file.split(",")]
+        return [str(self.path.parent / n) for n in names if n and n not in ("stdout", "stderr")]
+
+    @property
     def log_level(self) -> str:
         """OpenRTM's level names mapped to Python's."""
         return {

@@ -27,10 +27,15 @@ from ._system import System, load_system
 log = logging.getLogger("rtcpy.run")
 
 
-def setup_logging(level: str, console: Any = None) -> None:
-    """The one logging setup: rich's handler on a terminal (so logs scroll above the live panel)."""
+def setup_logging(level: str, console: Any = None, files: list[str] | None = None) -> None:
+    """The one logging setup: rich's handler on a terminal (so logs scroll above the live panel), plus the
+    files rtc.conf's logger.file_name names."""
     root = logging.getLogger()
     root.handlers.clear()
+    for name in files or []:
+        fh = logging.FileHandler(name)
+        fh.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+        root.addHandler(fh)
     if console is not None:
         from rich.logging import RichHandler
 
@@ -51,8 +56,14 @@ def run_file(args: argparse.Namespace) -> int:
         from rich.console import Console
 
         console = Console()
-    level = args.log_level or "INFO"
-    setup_logging(level, console)
+    conf = system.rtc_conf
+    if args.log_level:
+        level = args.log_level
+    elif conf is not None:  # rtc.conf's logger.enable / logger.log_level
+        level = conf.log_level if conf.logger_enable else "WARNING"
+    else:
+        level = "INFO"
+    setup_logging(level, console, conf.logger_files if conf is not None else [])
     runner = asyncio.Runner(loop_factory=VirtualClockEventLoop if args.clock == "virtual" else None)
     with runner:
         return runner.run(_run(system, args, console))

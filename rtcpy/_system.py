@@ -115,6 +115,7 @@ class System:
     contexts: dict[str, ExecutionContext]
     activation_order: list[str]
     connectors: list[Connector] = field(default_factory=list)
+    rtc_conf: RtcConf | None = None
     started_at: float = 0.0
     events: list[dict[str, Any]] = field(default_factory=list)
     event_listeners: list[Any] = field(default_factory=list)
@@ -273,7 +274,7 @@ def load_system(
         if inst not in components:
             raise SourceError("--config-set", None, f"no instance {inst!r}; instances: {', '.join(components)}")
 
-    system = System(spec, file, components, contexts, [])
+    system = System(spec, file, components, contexts, [], rtc_conf=rtc_conf)
     for comp in components.values():
         comp._event_sink = system.event
     for i, cn in enumerate(spec.connections):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from rtcpy import ConfigModel, ConfigurationError, ConfigurationSets, Constraint, DataFlowComponent
@@ -177,3 +179,31 @@ def test_line_continuation(tmp_path) -> None:
     assert props.values["manager.components.preconnect"] == "a.out?port=b.in"
     assert props.lines["exec_cxt.periodic.rate"] == 4
     assert read_rtc_conf(f).periodic_rate == 25.0
+
+
+def test_rtc_conf_in_a_system_file_sets_rate_config_file_and_logging(tmp_path) -> None:
+    from rtcpy import load_system
+    from rtcpy._runner import setup_logging
+
+    (tmp_path / "gain.conf").write_text("conf.default.gain: 3.5\n")
+    (tmp_path / "rtc.conf").write_text(
+        "exec_cxt.periodic.rate: 25\nexample.Scaler.config_file: gain.conf\n"
+        "logger.enable: YES\nlogger.log_level: DEBUG\nlogger.file_name: rtc%p.log, stdout\n"
+    )
+    (tmp_path / "sys.yaml").write_text(
+        "name: rc\nrtc_conf: rtc.conf\ncontexts: {main: {type: periodic}}\ncomponents:\n  Scaler0: {type: Scaler}\n"
+    )
+    s = load_system(tmp_path / "sys.yaml")
+    assert s.contexts["main"].rate == 25.0
+    assert s.components["Scaler0"].config.gain == 3.5
+    assert s.rtc_conf is not None and s.rtc_conf.log_level == "DEBUG"
+    files = s.rtc_conf.logger_files
+    assert len(files) == 1 and files[0].endswith(".log") and "%p" not in files[0]
+    import logging
+
+    setup_logging("DEBUG", None, files)
+    logging.getLogger("rtcpy.test").debug("hello file")
+    for h in logging.getLogger().handlers:
+        h.flush()
+    assert "hello file" in Path(files[0]).read_text()
+    logging.getLogger().handlers.clear()

@@ -201,3 +201,37 @@ def test_simulator_answers_with_valid_checksums_as_urg04(vrun) -> None:
         unregister_memory_device("mem:urg04")
 
     vrun(main())
+
+
+def test_auto_probes_ports_and_keeps_the_first_urg(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """device_port auto: a silent serial device is tried and skipped, the simulated URG is kept."""
+    import os
+    import tty
+
+    import components.lrf_capture_urg as module
+
+    master, slave = os.openpty()  # a serial device that never answers
+    tty.setraw(slave)
+    silent = os.ttyname(slave)
+    link = tmp_path / "ttyACM0"
+
+    def fake_glob(pattern: str) -> list[str]:
+        return {"/dev/ttyACM*": [silent, str(link)]}.get(pattern, [])
+
+    monkeypatch.setattr(module.glob, "glob", fake_glob)
+
+    async def main() -> None:
+        sim = SimulatedURG(ranges=world)
+        await sim.open_pty(link)
+        lrf, sink, ec = await start("auto")
+        assert lrf.lifecycle_state is LifeCycleState.ACTIVE, lrf.last_error
+        assert lrf.counters.ports_tried == [silent, str(link)] and lrf.counters.device == str(link)
+        await asyncio.sleep(0.3)
+        assert sink.inp.read_newest() is not None
+        await stop(lrf, ec, sim)
+
+    try:
+        run(main())
+    finally:
+        os.close(master)
+        os.close(slave)
