@@ -105,14 +105,20 @@ def free_arc_lengths(vx: np.ndarray, va: np.ndarray, obstacles: np.ndarray, body
             dk = np.sqrt((xs * k) ** 2 + (1 - ys * k) ** 2)
             g = (q[cols] * k - 2 * ys) / (dk + 1)
             one_minus_c = (r2[cols] - g * g) * k * k / (2 * np.maximum(dk, 1e-300))
-            touch = one_minus_c > 0
-            beta = 2 * np.arcsin(np.sqrt(np.clip(one_minus_c / 2, 0.0, 1.0)))
-            phi_o = np.mod(np.arctan2(xs * k, 1 - ys * k), _TWO_PI)
+            touch = np.flatnonzero(one_minus_c > 0)  # the trigonometry only where the circles meet at all
+            rows, k, xs, ys, one_minus_c = rows[touch], k[touch], xs[touch], ys[touch], one_minus_c[touch]
+            beta = 2 * np.arcsin(np.sqrt(np.minimum(one_minus_c / 2, 1.0)))
+            phi_o = np.arctan2(xs * k, 1 - ys * k)
+            np.add(phi_o, _TWO_PI, out=phi_o, where=phi_o < 0)  # [0, 2π) (np.mod is far slower)
             now = (one_minus_c >= 2) | (phi_o <= beta) | (phi_o >= _TWO_PI - beta)
-            s_pair = np.where(now, 0.0, np.mod(phi_o - beta, _TWO_PI) / k)
-            s_pair = np.where(touch, s_pair, np.inf)
+            ahead = phi_o - beta
+            np.add(ahead, _TWO_PI, out=ahead, where=ahead < 0)
+            s_pair = ahead / k
+            s_pair[now] = 0.0
             best = np.full(arc.size, np.inf)
-            np.minimum.at(best, rows, s_pair)
+            if rows.size:  # rows come sorted (np.nonzero is row-major): one reduceat per row group
+                starts = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])
+                best[rows[starts]] = np.minimum.reduceat(s_pair, starts)
             out[arc] = best
     return out
 
