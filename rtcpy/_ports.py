@@ -12,11 +12,11 @@ OpenRTM-aist, `is_new()` and `read()` look at *all* connectors of an InPort, old
 from __future__ import annotations
 
 import asyncio
-import copy
 from collections.abc import AsyncIterator, Callable
-from typing import TYPE_CHECKING, Any, Generic, Self, TypeVar, overload
+from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
 from ._connector import TRANSPORTS, Connector, ConnectorProfile, Listener
+from ._declared import Declared
 from .cdr import idl_name
 
 if TYPE_CHECKING:
@@ -31,7 +31,7 @@ class PortError(Exception):
     """A port cannot be connected or used as asked."""
 
 
-class _Port(Generic[T]):
+class _Port(Declared, Generic[T]):
     direction = ""
 
     def __init__(self, data_type: type[T]) -> None:
@@ -41,31 +41,11 @@ class _Port(Generic[T]):
         self.connectors: list[Connector] = []
         self._listeners: dict[Listener, list[Callable[..., Any]]] = {}
 
-    # -- declaration ------------------------------------------------------------------------------------
-    def __set_name__(self, owner: type, name: str) -> None:
-        self.name = name
-
-    @overload
-    def __get__(self, obj: None, objtype: type | None = None) -> Self: ...
-    @overload
-    def __get__(self, obj: object, objtype: type | None = None) -> Self: ...
-    def __get__(self, obj: object | None, objtype: type | None = None) -> Self:
-        if obj is None:
-            return self
-        return obj._ports[self.name]  # type: ignore[attr-defined, no-any-return]
-
-    def bind(self, owner: DataFlowComponent) -> Self:
-        port = copy.copy(self)
-        port.owner = owner
-        port.connectors = []
-        port._listeners = {}
-        return port
+    def _bound(self) -> None:
+        self.connectors = []
+        self._listeners = {}
 
     # -- common -----------------------------------------------------------------------------------------
-    @property
-    def full_name(self) -> str:
-        return f"{self.owner.instance_name if self.owner else '?'}.{self.name}"
-
     @property
     def type_name(self) -> str:
         return idl_name(self.data_type)
@@ -100,11 +80,10 @@ class OutPort(_Port[T]):
         self.last: T | None = None
         self.writes = 0
 
-    def bind(self, owner: DataFlowComponent) -> Self:
-        port = super().bind(owner)
-        port.last = None
-        port.writes = 0
-        return port
+    def _bound(self) -> None:
+        super()._bound()
+        self.last = None
+        self.writes = 0
 
     def write(self, value: T) -> None:
         """Send `value` through every connector. The value must not be mutated afterwards."""
@@ -124,11 +103,10 @@ class InPort(_Port[T]):
         self.last: T | None = None
         self._waiters: list[asyncio.Future[None]] = []
 
-    def bind(self, owner: DataFlowComponent) -> Self:
-        port = super().bind(owner)
-        port.last = None
-        port._waiters = []
-        return port
+    def _bound(self) -> None:
+        super()._bound()
+        self.last = None
+        self._waiters = []
 
     def is_new(self) -> bool:
         """True when some connector holds data not yet read (OpenRTM `isNew`, over all connectors)."""

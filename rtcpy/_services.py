@@ -14,11 +14,11 @@ interfaces; rtcpy has one interface per service port.)
 
 from __future__ import annotations
 
-import copy
 import inspect
 from collections.abc import Awaitable, Callable
-from typing import TYPE_CHECKING, Any, Generic, Self, TypeVar
+from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
+from ._declared import Declared
 from .cdr import idl_name
 
 if TYPE_CHECKING:
@@ -42,30 +42,13 @@ def operations(interface: type) -> list[str]:
     return [n for n, v in vars(interface).items() if callable(v) and not n.startswith("_")]
 
 
-class _ServicePort(Generic[T]):
+class _ServicePort(Declared, Generic[T]):
     direction = ""
 
     def __init__(self, interface: type[T]) -> None:
         self.interface = interface
         self.name = ""
         self.owner: DataFlowComponent | None = None
-
-    def __set_name__(self, owner: type, name: str) -> None:
-        self.name = name
-
-    def __get__(self, obj: object | None, objtype: type | None = None) -> Self:
-        if obj is None:
-            return self
-        return obj._ports[self.name]  # type: ignore[attr-defined, no-any-return]
-
-    def bind(self, owner: DataFlowComponent) -> Self:
-        port = copy.copy(self)
-        port.owner = owner
-        return port
-
-    @property
-    def full_name(self) -> str:
-        return f"{self.owner.instance_name if self.owner else '?'}.{self.name}"
 
     @property
     def type_name(self) -> str:
