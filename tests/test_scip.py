@@ -186,3 +186,11 @@ def test_random_bytes_never_crash(noise: bytes) -> None:
 def test_timestamp_wraps() -> None:
     unwrap = scip.TimestampUnwrapper()
     assert [unwrap(t) for t in (16_777_000, 16_777_200, 100, 400)] == [16_777_000, 16_777_200, 16_777_316, 16_777_616]
+
+
+def test_data_lines_are_kept_in_order() -> None:
+    frame = make_md_frame(np.arange(100) + 500)
+    resp = scip.parse_response(frame)
+    raw_lines = frame[:-2].split(b"\n")[2:]
+    assert resp.lines == [line[:-1] for line in raw_lines]
+    assert resp.payload == b"".join(resp.lines[1:])

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -189,13 +189,30 @@ def scan_command(kind: str, start: int, end: int, cluster: int = 1, interval: in
 
 
 # -- answers --------------------------------------------------------------------------------------------
-@dataclass
 class Response:
-    """One answer: the echoed command, the status code and the data lines (checksums checked and removed)."""
+    """One answer: the echoed command, the status code and the data lines (checksums checked and removed).
 
-    echo: str
-    status: str
-    lines: list[bytes] = field(default_factory=list)
+    For data answers `payload` is the data lines after the first (the time stamp, for scans) joined; `lines`
+    is then built from it only when asked for."""
+
+    __slots__ = ("_lines", "echo", "first", "payload", "status")
+
+    def __init__(
+        self,
+        echo: str,
+        status: str,
+        lines: list[bytes] | None = None,
+        payload: bytes | None = None,
+        first: bytes | None = None,
+    ):
+        self.echo, self.status, self._lines, self.payload, self.first = echo, status, lines, payload, first
+
+    @property
+    def lines(self) -> list[bytes]:
+        if self._lines is None:
+            p = self.payload or b""
+            self._lines = [self.first or b"", *(p[i : i + BLOCK] for i in range(0, len(p), BLOCK))]
+        return self._lines
 
     @property
     def command(self) -> str:
@@ -208,6 +225,9 @@ class Response:
         if not self.ok():
             raise StatusError(self.echo, self.status)
         return self
+
+    def __repr__(self) -> str:
+        return f"Response({self.echo!r}, {self.status!r}, {len(self.lines)} lines)"
 
 
 def _check_line(line: bytes, info: bool) -> bytes:
@@ -227,10 +247,10 @@ def parse_response(frame: bytes) -> Response:
     verified; ChecksumError or FrameError otherwise."""
     if not frame.endswith(b"\n\n"):
         raise FrameError("an answer ends with an empty line")
-    lines = frame[:-2].split(b"\n")
-    if len(lines) < 2:
+    parts = frame[:-1].split(b"\n", 3)  # echo, status, first data line, the rest (each line ends in LF)
+    if len(parts) < 3:
         raise FrameError(f"an answer has an echo and a status line: {frame[:40]!r}")
-    echo, status = lines[0], lines[1]
+    echo, status = parts[0], parts[1]
     if len(status) == 3:
         _check_line(status, info=False)
     elif len(status) != 2:  # SCIP 1.1-style status without checksum is accepted
@@ -239,26 +259,35 @@ def parse_response(frame: bytes) -> Response:
         echo_text = echo.decode("ascii")
     except UnicodeDecodeError:
         raise FrameError(f"echo is not ASCII: {echo[:20]!r}") from None
-    info = echo_text[:2] in ("VV", "PP", "II")
-    data = [_check_line(line, info) for line in lines[2:]] if info else _check_lines(lines[2:])
-    return Response(echo_text, status[:2].decode("ascii", "replace"), data)
+    status_text = status[:2].decode("ascii", "replace")
+    if len(parts) == 3:  # no data lines
+        return Response(echo_text, status_text, [])
+    first, rest = parts[2], parts[3]
+    if echo_text[:2] in ("VV", "PP", "II"):
+        lines = [first, *rest.split(b"\n")[:-1]]
+        return Response(echo_text, status_text, [_check_line(line, info=True) for line in lines])
+    return Response(echo_text, status_text, None, _check_blocks(rest), _check_line(first, info=False))
 
 
-def _check_lines(lines: list[bytes]) -> list[bytes]:
-    """Verify the checksums of data lines and strip them. Scan data come as equal 64-character blocks and a
-    shorter last one: the blocks are checked as one numpy array."""
-    if not lines:
-        return []
-    first, head, last = lines[0], lines[1:-1], lines[-1]  # time stamp (scans), blocks, the last block
-    width = len(head[0]) if head else 0
-    if len(lines) > 2 and width >= 2 and all(len(line) == width for line in head):
-        block = np.frombuffer(b"".join(head), dtype=np.uint8).reshape(len(head), width)
-        expected = (block[:, :-1].sum(axis=1, dtype=np.uint32) & 0x3F) + 0x30
-        bad = np.flatnonzero(expected != block[:, -1])
-        if bad.size:
-            raise ChecksumError(head[bad[0]], int(expected[bad[0]]))
-        return [_check_line(first, info=False), *(line[:-1] for line in head), _check_line(last, info=False)]
-    return [_check_line(line, info=False) for line in lines]
+def _check_blocks(rest: bytes) -> bytes:
+    """The data lines after the first, `rest` (each ending in LF): verified and joined without checksums.
+    Scan data are 64-character blocks (66 bytes with checksum and LF) and a shorter last one: the blocks are
+    checked as one numpy array."""
+    full = len(rest) // (BLOCK + 2)
+    if full:
+        block = np.frombuffer(rest, dtype=np.uint8, count=full * (BLOCK + 2)).reshape(full, BLOCK + 2)
+        if (block[:, -1] == 0x0A).all():
+            expected = (block[:, :BLOCK].sum(axis=1, dtype=np.uint32) & 0x3F) + 0x30
+            bad = np.flatnonzero(expected != block[:, BLOCK])
+            if bad.size:
+                i = int(bad[0]) * (BLOCK + 2)
+                raise ChecksumError(rest[i : i + BLOCK + 1], int(expected[bad[0]]))
+            tail = rest[full * (BLOCK + 2) :]
+            last = _check_line(tail[:-1], info=False) if tail else b""
+            if tail and (not tail.endswith(b"\n") or b"\n" in tail[:-1]):
+                raise FrameError("malformed last data line")
+            return block[:, :BLOCK].tobytes() + last
+    return b"".join(_check_line(line, info=False) for line in rest.split(b"\n")[:-1])
 
 
 def encode_response(echo: bytes, status: str, lines: list[bytes] = (), *, info: bool = False) -> bytes:  # type: ignore[assignment]
@@ -349,14 +378,14 @@ def parse_scan(resp: Response) -> Scan:
     m = _SCAN_ECHO.match(resp.echo)
     if not m:
         raise FrameError(f"not a scan echo: {resp.echo!r}")
-    if not resp.lines:
+    if resp.first is None and not resp.lines:
         raise FrameError(f"{resp.command} answer without time stamp")
     kind, start, end, cluster = m.group(1), int(m.group(2)), int(m.group(3)), max(1, int(m.group(4)))
-    ts = resp.lines[0]
+    ts = resp.first if resp.first is not None else resp.lines[0]
     if len(ts) != 4:
         raise FrameError(f"bad time stamp line {ts!r}")
     timestamp = int(decode(ts, 4)[0])
-    data = b"".join(resp.lines[1:])
+    data = resp.payload if resp.payload is not None else b"".join(resp.lines[1:])
     width = 2 if kind in ("MS", "GS") else 3
     count = (end - start) // cluster + 1
     per_step = width * (2 if kind == "ME" else 1)
