@@ -20,6 +20,8 @@ between two samples can never be missed. s_free is ∞ when nothing is hit.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 __all__ = ["free_arc_length", "free_arc_lengths", "stopping_distance"]
@@ -92,35 +94,71 @@ def free_arc_lengths(vx: np.ndarray, va: np.ndarray, obstacles: np.ndarray, body
             for kk in (lo, hi, kink):
                 keep |= np.abs(q * kk - 2 * yt) < margin * (2 + kk * sq)
         cand = np.flatnonzero(keep)
-        k32 = kap.astype(np.float32)[:, None]
-        y32 = (oy[None, cand] * turn[:, None]).astype(np.float32)
-        lhs = np.abs(q[cand].astype(np.float32)[None, :] * k32 - 2 * y32)
-        rhs = margin[cand].astype(np.float32)[None, :] * (2 + k32 * sq[cand].astype(np.float32)[None, :])
-        rows, cols = np.nonzero(lhs < rhs)
-        cols = cand[cols]
-        if rows.size:
-            k = kap[rows]
-            xs = ox[cols] * sign[arc][rows]
-            ys = oy[cols] * turn[rows]
-            dk = np.sqrt((xs * k) ** 2 + (1 - ys * k) ** 2)
-            g = (q[cols] * k - 2 * ys) / (dk + 1)
-            one_minus_c = (r2[cols] - g * g) * k * k / (2 * np.maximum(dk, 1e-300))
-            touch = np.flatnonzero(one_minus_c > 0)  # the trigonometry only where the circles meet at all
-            rows, k, xs, ys, one_minus_c = rows[touch], k[touch], xs[touch], ys[touch], one_minus_c[touch]
-            beta = 2 * np.arcsin(np.sqrt(np.minimum(one_minus_c / 2, 1.0)))
-            phi_o = np.arctan2(xs * k, 1 - ys * k)
-            np.add(phi_o, _TWO_PI, out=phi_o, where=phi_o < 0)  # [0, 2π) (np.mod is far slower)
-            now = (one_minus_c >= 2) | (phi_o <= beta) | (phi_o >= _TWO_PI - beta)
-            ahead = phi_o - beta
-            np.add(ahead, _TWO_PI, out=ahead, where=ahead < 0)
-            s_pair = ahead / k
-            s_pair[now] = 0.0
-            best = np.full(arc.size, np.inf)
-            if rows.size:  # rows come sorted (np.nonzero is row-major): one reduceat per row group
-                starts = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])
-                best[rows[starts]] = np.minimum.reduceat(s_pair, starts)
-            out[arc] = best
+        # Nearest obstacles first: s ≥ |O| − R for any arc, so once every arc has a contact at s, obstacles
+        # farther than that need no trigonometry at all.
+        lower = sq - big_r
+        cand = cand[np.argsort(lower[cand], kind="stable")]
+        best = np.full(arc.size, np.inf)
+        edges = [0]
+        while edges[-1] < cand.size:  # chunks of 8, 24, 96, ... obstacles
+            edges.append(min(cand.size, max(_FIRST, 4 * edges[-1])))
+        for lo_i, hi_i in itertools.pairwise(edges):
+            chunk = cand[lo_i:hi_i]
+            chunk = chunk[lower[chunk] < best.max()]
+            rows, cols = _candidate_pairs(kap, turn, chunk, q, sq, oy, margin)
+            keep_pairs = lower[cols] < best[rows]
+            rows, cols = rows[keep_pairs], cols[keep_pairs]
+            if rows.size:
+                s_pair = _arc_contacts(kap[rows], turn[rows], sign[arc][rows], ox[cols], oy[cols], q[cols], r2[cols])
+                starts = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])  # rows come sorted
+                np.minimum.at(best, rows[starts], np.minimum.reduceat(s_pair, starts))
+        out[arc] = best
     return out
+
+
+_FIRST = 8  # obstacles in the first, nearest chunk; each next chunk is 4 times the obstacles before it
+
+
+def _candidate_pairs(
+    kap: np.ndarray,
+    turn: np.ndarray,
+    cols: np.ndarray,
+    q: np.ndarray,
+    sq: np.ndarray,
+    oy: np.ndarray,
+    margin: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(row, obstacle) pairs that may touch: |qκ − 2y| < R (2 + κ√q), in float32 with a 1 mm margin."""
+    k32 = kap.astype(np.float32)[:, None]
+    y32 = (oy[None, cols] * turn[:, None]).astype(np.float32)
+    lhs = np.abs(q[cols].astype(np.float32)[None, :] * k32 - 2 * y32)
+    rhs = margin[cols].astype(np.float32)[None, :] * (2 + k32 * sq[cols].astype(np.float32)[None, :])
+    rows, idx = np.nonzero(lhs < rhs)
+    return rows, cols[idx]
+
+
+def _arc_contacts(
+    k: np.ndarray, turn: np.ndarray, sign: np.ndarray, ox: np.ndarray, oy: np.ndarray, q: np.ndarray, r2: np.ndarray
+) -> np.ndarray:
+    """Exact first-contact arc length of each (arc, obstacle) pair (formulas above; inf where they never meet)."""
+    xs = ox * sign
+    ys = oy * turn
+    dk = np.sqrt((xs * k) ** 2 + (1 - ys * k) ** 2)
+    g = (q * k - 2 * ys) / (dk + 1)
+    one_minus_c = (r2 - g * g) * k * k / (2 * np.maximum(dk, 1e-300))
+    s = np.full(k.shape, np.inf)
+    touch = np.flatnonzero(one_minus_c > 0)  # the trigonometry only where the circles meet at all
+    k, xs, ys, one_minus_c = k[touch], xs[touch], ys[touch], one_minus_c[touch]
+    beta = 2 * np.arcsin(np.sqrt(np.minimum(one_minus_c / 2, 1.0)))
+    phi_o = np.arctan2(xs * k, 1 - ys * k)
+    np.add(phi_o, _TWO_PI, out=phi_o, where=phi_o < 0)  # [0, 2π) (np.mod is far slower)
+    now = (one_minus_c >= 2) | (phi_o <= beta) | (phi_o >= _TWO_PI - beta)
+    ahead = phi_o - beta
+    np.add(ahead, _TWO_PI, out=ahead, where=ahead < 0)
+    hit = ahead / k
+    hit[now] = 0.0
+    s[touch] = hit
+    return s
 
 
 def free_arc_length(vx: float, va: float, obstacles: np.ndarray, body_radius: float) -> float:

@@ -270,3 +270,17 @@ def test_nearly_straight_arcs_keep_their_precision() -> None:
     for va in (1e-13, 1e-9, 1e-6, 1e-3):
         s = free_arc_length(1.0, va, obs, 0.5)
         assert s == pytest.approx(1.0 - 0.56, abs=1e-3), va
+
+
+def test_nearest_first_pruning_is_exact_on_dense_scenes() -> None:
+    """Many obstacles, many arcs: the batched answer equals the minimum over obstacles taken one by one."""
+    rng = np.random.default_rng(11)
+    obs = np.column_stack((rng.uniform(-4, 4, 300), rng.uniform(-4, 4, 300), rng.uniform(0.01, 0.1, 300)))
+    obs = obs[np.hypot(obs[:, 0], obs[:, 1]) > 0.6]
+    v = rng.uniform(-1, 1, 60)
+    w = rng.uniform(-2, 2, 60)
+    batch = free_arc_lengths(v, w, obs, 0.3)
+    one_by_one = [
+        min(free_arc_length(a, b, obs[j : j + 1], 0.3) for j in range(len(obs))) for a, b in zip(v, w, strict=True)
+    ]
+    np.testing.assert_allclose(batch, one_by_one, rtol=1e-12)
