@@ -46,6 +46,6 @@ def run() -> None:
     ours_values = scip.parse_scan(scip.parse_response(f)).ranges.tolist()
     assert ours_values == naive_decode(f)
     print("scip: decode one 1081-step MD frame (with checksum checks)")
-    ours = best_of(lambda: scip.parse_scan(scip.parse_response(f)), repeat=7, number=200)
-    ref = best_of(lambda: naive_decode(f), repeat=7, number=50)
+    ours = best_of(lambda: scip.parse_scan(scip.parse_response(f)), repeat=15, number=300)
+    ref = best_of(lambda: naive_decode(f), repeat=15, number=50)
     row("parse_response + parse_scan vs per-character", ours, ref)
