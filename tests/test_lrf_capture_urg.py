@@ -235,3 +235,31 @@ def test_auto_probes_ports_and_keeps_the_first_urg(tmp_path: Path, monkeypatch: 
     finally:
         os.close(master)
         os.close(slave)
+
+
+class NoStreamURG(SimulatedURG):
+    """A sensor that refuses MD (as some older firmware): the component must poll with GD."""
+
+    def handle_line(self, line: bytes) -> None:
+        if line.startswith(b"MD"):
+            self.commands.append(line.decode())
+            self._send(scip.encode_response(line, "0E"))
+            return
+        super().handle_line(line)
+
+
+def test_polls_with_gd_when_md_is_refused(vrun) -> None:
+    async def main() -> None:
+        sim = NoStreamURG(ranges=world)
+        register_memory_device("mem:urg-gd", sim.memory_stream)
+        lrf, sink, ec = await start("mem:urg-gd")
+        await asyncio.sleep(1.0)
+        got = sink.inp.read_newest()
+        assert got is not None and got.data.shape == (1081,)
+        gd = [c for c in sim.commands if c.startswith("GD")]
+        assert len(gd) >= 30  # about one per scan period (25 ms)
+        assert lrf.counters.scans >= 30
+        await stop(lrf, ec, sim)
+        unregister_memory_device("mem:urg-gd")
+
+    vrun(main())
