@@ -68,9 +68,15 @@ class PathFollower(DataFlowComponent):
         max_turn_rate: float = 1.0
         turn_in_place: float = 1.2
 
-    def on_activated(self, ec_id: int) -> None:
+    def _waypoints(self) -> list[tuple[float, float]]:
         p = Path(self.config.world)
-        self.waypoints = load_world(p if p.is_absolute() else self.base_dir / p).waypoints
+        return load_world(p if p.is_absolute() else self.base_dir / p).waypoints
+
+    def check(self) -> None:
+        self._waypoints()
+
+    def on_activated(self, ec_id: int) -> None:
+        self.waypoints = self._waypoints()
         self.index = 0
         self.reached = False
 

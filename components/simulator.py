@@ -75,6 +75,9 @@ class Simulator(DataFlowComponent):
         max_turn_rate: float = 2.0
         command_timeout: float = 0.5
 
+    def check(self) -> None:
+        load_world(self._path(self.config.world))
+
     async def on_activated(self, ec_id: int) -> None:
         self.world: World = load_world(self._path(self.config.world))
         self.x, self.y, self.th = self.world.robot.start

@@ -320,6 +320,10 @@ class DataFlowComponent:
             "extra": self.extra_status(),
         }
 
+    def check(self) -> None:
+        """Validate what the configuration refers to (files, ...), before anything starts; raise
+        `rtcpy.SourceError` or ValueError. Called by `load_system`, so `rtcpy check` reports it."""
+
     def status_text(self) -> str:
         """One short line for the live status panel of `rtcpy run` (override)."""
         return ""
@@ -342,6 +346,7 @@ _RESERVED = frozenset(
         "config",
         "ports",
         "port",
+        "check",
         "now",
         "emit",
         "describe",

@@ -274,6 +274,13 @@ def load_system(
         if inst not in components:
             raise SourceError("--config-set", None, f"no instance {inst!r}; instances: {', '.join(components)}")
 
+    for inst, comp in components.items():
+        try:
+            comp.check()
+        except SourceError:
+            raise
+        except (ValueError, OSError) as e:
+            raise doc.error(("components", inst, "config"), f"{inst}: {e}") from None
     system = System(spec, file, components, contexts, [], rtc_conf=rtc_conf)
     for comp in components.values():
         comp._event_sink = system.event

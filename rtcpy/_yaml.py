@@ -52,7 +52,8 @@ class YamlDoc:
             raise self._source_error(model, e) from None
 
     def _source_error(self, model: type[BaseModel], e: ValidationError) -> SourceError:
-        err = e.errors()[0]
+        errors = e.errors()
+        err = next((x for x in errors if x["type"] == "extra_forbidden"), errors[0])  # a typo explains the rest
         loc = tuple(err["loc"])
         where = ".".join(str(p) for p in loc) or "(top)"
         if err["type"] == "extra_forbidden":

@@ -232,3 +232,12 @@ def test_provider_must_implement_interface() -> None:
     with pytest.raises(ServiceError, match="missing add"):
         srv.svc.register(type("Half", (), {"hello": lambda self: "x"})())
     _ = RTC
+
+
+def test_a_bad_world_file_is_reported_before_anything_starts(tmp_path) -> None:
+    world = tmp_path / "w.yaml"
+    world.write_text("robot: {start: [0, 0, 0]}\nwaypoints: [[1, 2]]\nboxes:\n  - {center: [1, 2], sise: [1, 1]}\n")
+    f = write(tmp_path, f"name: w\ncomponents:\n  Simulator0: {{type: Simulator, config: {{world: {world}}}}}\n")
+    with pytest.raises(SourceError) as e:
+        load_system(f)
+    assert str(e.value).startswith(f"{world}:4: unknown key 'sise' in boxes.0; expected one of: center, size, yaw")
