@@ -44,12 +44,20 @@ def test_runtime_switching_over_a_real_pty(tmp_path) -> None:
         while not sock.exists():
             assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read() if proc.stderr else ""
             time.sleep(0.1)
-        time.sleep(1.0)
+        for _ in range(100):  # the socket opens before activation: wait for the sensor's first PP
+            points = rtcpy("call", "LRFCapture_URG0.LRF", "getTotalScanPoints", env=env).stdout.strip()
+            if points:
+                break
+            time.sleep(0.1)
         assert link.is_symlink()
-        assert rtcpy("call", "LRFCapture_URG0.LRF", "getTotalScanPoints", env=env).stdout.strip() == "1081"
+        assert points == "1081"
         assert "active set mode1" in rtcpy("conf", "LRFCapture_URG0", "act", "mode1", env=env).stdout
-        time.sleep(0.3)
-        assert rtcpy("call", "LRFCapture_URG0.LRF", "getTotalScanPoints", env=env).stdout.strip() == "721"
+        for _ in range(50):  # the sensor is re-programmed within a scan or two; poll, timing is not the point
+            points = rtcpy("call", "LRFCapture_URG0.LRF", "getTotalScanPoints", env=env).stdout.strip()
+            if points == "721":
+                break
+            time.sleep(0.1)
+        assert points == "721"
         assert float(rtcpy("call", "LRFCapture_URG0.LRF", "getOffsetFOV", env=env).stdout) == 0.0
         scan = json.loads(rtcpy("print", "LRFCapture_URG0.RangeData", "-n", "1", "--json", env=env).stdout)
         assert len(scan["data"]) == 721

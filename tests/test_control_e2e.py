@@ -42,7 +42,12 @@ def running_system(tmp_path: Path):
             proc.kill()
             raise AssertionError(f"rtcpy run did not start: {proc.communicate()[1]}")
         time.sleep(0.05)
-    time.sleep(0.3)
+    for _ in range(100):  # the socket opens before activation: wait until every instance is ACTIVE
+        r = rtcpy("ls", "--json", env=env, check=False)
+        if r.returncode == 0 and all(row["state"] == "ACTIVE" for row in json.loads(r.stdout)):
+            break
+        time.sleep(0.1)
+    time.sleep(0.3)  # a few cycles, so the counters have something to show
     yield env, sock, proc
     if proc.poll() is None:
         proc.kill()

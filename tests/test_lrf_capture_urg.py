@@ -47,6 +47,18 @@ async def start(device: str, active_set: str = "mode0") -> tuple[LRFCapture_URG,
     return lrf, sink, ec
 
 
+async def scan_of_length(sink: Sink, n: int, timeout: float = 10.0) -> RTC.TimedLongSeq:
+    """The first published scan of n points (real time varies on a shared machine: poll, do not assume)."""
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + timeout
+    while loop.time() < deadline:
+        got = sink.inp.read_newest()
+        if got is not None and got.data.shape == (n,):
+            return got
+        await asyncio.sleep(0.02)
+    raise AssertionError(f"no scan of {n} points within {timeout} s")
+
+
 async def stop(lrf: LRFCapture_URG, ec: PeriodicExecutionContext, sim: SimulatedURG) -> None:
     await ec.stop()
     await lrf._finalize()
@@ -81,9 +93,7 @@ def test_over_a_real_pty_ranges_equal_simulator_and_set_switch_and_replug(tmp_pa
         assert link.is_symlink() and link.resolve() == slave.resolve()
         lrf, sink, ec = await start(str(link))
         assert lrf.lifecycle_state is LifeCycleState.ACTIVE, lrf.last_error
-        await asyncio.sleep(0.6)
-        got = sink.inp.read_newest()
-        assert got is not None and got.data.shape == (1081,)
+        got = await scan_of_length(sink, 1081)
         # the published scan is one the simulator produced at some instant
         base = np.arange(1081) * 3 + 100
         assert 0 <= int(got.data[0]) - 100 < 7 and np.array_equal(got.data - got.data[0] + 100, base)
@@ -91,11 +101,7 @@ def test_over_a_real_pty_ranges_equal_simulator_and_set_switch_and_replug(tmp_pa
         assert await lrf.LRF.call("getOffsetFOV") == pytest.approx(-math.pi / 4)
 
         await lrf.activate_config_set("mode1")
-        await asyncio.sleep(0.15)  # within a couple of scans (25 ms each)
-        sink.inp.read_newest()
-        await asyncio.sleep(0.06)
-        got = sink.inp.read_newest()
-        assert got is not None and got.data.shape == (721,)
+        got = await scan_of_length(sink, 721)
         assert int(got.data[0]) - (180 * 3 + 100) in range(7)
         assert await lrf.LRF.call("getTotalScanPoints") == 721
         assert await lrf.LRF.call("getOffsetFOV") == pytest.approx(0.0)
@@ -108,9 +114,7 @@ def test_over_a_real_pty_ranges_equal_simulator_and_set_switch_and_replug(tmp_pa
         assert sink.inp.read_newest() is None  # nothing published while unplugged
         assert lrf.lifecycle_state is LifeCycleState.ACTIVE
         await sim.replug()
-        await asyncio.sleep(2.5)
-        got = sink.inp.read_newest()
-        assert got is not None and got.data.shape == (721,)
+        got = await scan_of_length(sink, 721)
         assert lrf.counters.reconnects == 1 and lrf.lifecycle_state is LifeCycleState.ACTIVE
         await stop(lrf, ec, sim)
 
