@@ -29,7 +29,9 @@ Algorithm (`choose_velocity`), spec 3.5
 5. If no pair in the window is admissible (the robot is already too fast to stop in time), output the
    strongest braking the window allows, keeping the last curvature.
 
-Decisions where the seed is silent: no reverse driving while avoiding (vx ≥ 0); interval_length is accepted
+Decisions where the seed is silent: no reverse driving while avoiding (vx ≥ 0); the dynamic window is
+around the last output, and a new avoidance (no input for RESUME_AFTER = 0.25 s, as after ObstacleMonitor's
+WAITING) starts from standstill (0, 0), since the component has no odometry input; interval_length is accepted
 (the exact arc model needs no sampling step); before the first obstacle list the output is zero velocity.
 """
 
@@ -44,6 +46,8 @@ from .collision_detection import velocity_message
 from .geometry import free_arc_length, free_arc_lengths
 
 __all__ = ["ObstacleAvoidance", "choose_velocity", "dynamic_window"]
+
+RESUME_AFTER = 0.25  # [s] without input: the next input starts a new avoidance from standstill
 
 
 def dynamic_window(
@@ -164,7 +168,11 @@ class ObstacleAvoidance(DataFlowComponent):
             return
         now = self.now()
         rate = getattr(self.ec, "rate", 40.0)
-        dt = 1.0 / rate if self._last_time is None else min(max(now - self._last_time, 1.0 / rate), 0.5)
+        if self._last_time is None or now - self._last_time > RESUME_AFTER:
+            # (re)entering avoidance: the robot was driven by the stop side and stopped (STOP, WAITING)
+            self._last, dt = (0.0, 0.0), 1.0 / rate
+        else:
+            dt = max(now - self._last_time, 1.0 / rate)
         self._last_time = now
         if self._obstacles is None:
             vx, va = 0.0, 0.0
