@@ -21,6 +21,7 @@ run: $(VENV)/.installed-run
 
 lint: $(VENV)/.installed-test
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy rtcpy idl_types components
 
 test: lint
 	$(PY) -m pytest -q

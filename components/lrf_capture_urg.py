@@ -117,7 +117,7 @@ class LRFCapture_URG(DataFlowComponent):
     """Publishes URG scans on RangeData and what they cover through LRFInfo (module docstring)."""
 
     RangeData = OutPort(RTC.TimedLongSeq)
-    LRF = ServiceProvider(LRFInfo)
+    LRF: ServiceProvider[LRFInfo] = ServiceProvider(LRFInfo)
 
     class Config(ConfigModel):
         device_port: str = "auto"

@@ -167,6 +167,7 @@ class Simulator(DataFlowComponent):
             self._last_cmd = now
         while self.state.is_new():
             st = self.state.read()
+            assert st is not None
             name = State(st.id).name
             if name == "STOP" and self._monitor_state != "STOP":
                 self.stops.append((now - self.t0, self.x, self.y, self._why_stopped(now - self.t0)))

@@ -118,7 +118,7 @@ class Urg_to_Obstacles(DataFlowComponent):
 
     urg = InPort(RTC.TimedLongSeq)
     obstacle = OutPort(RTC.TimedObstacles)
-    LRF = ServiceConsumer(LRFInfo)  # extension: optional, see _sensor_geometry
+    LRF: ServiceConsumer[LRFInfo] = ServiceConsumer(LRFInfo)  # extension: optional, see _sensor_geometry
 
     class Config(ConfigModel):
         obstacle_max_radius: float = 0.05

@@ -60,7 +60,7 @@ class Fault(_Strict):
 
 
 class World(_Strict):
-    robot: RobotSpec = RobotSpec()
+    robot: RobotSpec = RobotSpec(start=(0.0, 0.0, 0.0), radius=0.25)
     waypoints: list[tuple[float, float]] = Field(min_length=1)
     walls: list[tuple[float, float, float, float]] = Field(default_factory=list)
     boxes: list[Box] = Field(default_factory=list)

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import TypeVar
+from dataclasses import dataclass, field
+from typing import TypeVar, dataclass_transform
 
 T = TypeVar("T")
 
 
+@dataclass_transform(eq_default=False, field_specifiers=(field,))
 def idl_struct(idl_name: str) -> Callable[[type[T]], type[T]]:
     """Make `cls` a slotted dataclass with its IDL name (``RTC::TimedLongSeq``) and repository id."""
 

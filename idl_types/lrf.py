@@ -9,8 +9,6 @@ from typing import Protocol, runtime_checkable
 class LRFInfo(Protocol):
     """IDL ``interface LRFInfo``. Methods may be plain or async; consumers always ``await`` them."""
 
-    __idl_name__ = "LRFInfo"
-
     def getTotalScanPoints(self) -> int:
         """Number of steps published in `RangeData` [points] (IDL ``short``)."""
         ...

@@ -9,6 +9,7 @@ structured array with fields ``x, y, r, tm`` (use `TimedObstacles.from_xyr` / `.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import field
 from typing import Annotated
 
@@ -46,7 +47,7 @@ def _tm() -> Time:
     return Time()
 
 
-def _empty(dtype: str) -> object:
+def _empty(dtype: str) -> Callable[[], np.ndarray]:
     return lambda: np.zeros(0, dtype=dtype)
 
 
@@ -107,31 +108,31 @@ class TimedString:
 @idl_struct("RTC::TimedOctetSeq")
 class TimedOctetSeq:
     tm: Time = field(default_factory=_tm)
-    data: Annotated[np.ndarray, Seq(Octet)] = field(default_factory=_empty("u1"))  # type: ignore[arg-type]
+    data: Annotated[np.ndarray, Seq(Octet)] = field(default_factory=_empty("u1"))
 
 
 @idl_struct("RTC::TimedShortSeq")
 class TimedShortSeq:
     tm: Time = field(default_factory=_tm)
-    data: Annotated[np.ndarray, Seq(Short)] = field(default_factory=_empty("i2"))  # type: ignore[arg-type]
+    data: Annotated[np.ndarray, Seq(Short)] = field(default_factory=_empty("i2"))
 
 
 @idl_struct("RTC::TimedLongSeq")
 class TimedLongSeq:
     tm: Time = field(default_factory=_tm)
-    data: Annotated[np.ndarray, Seq(Long)] = field(default_factory=_empty("i4"))  # type: ignore[arg-type]
+    data: Annotated[np.ndarray, Seq(Long)] = field(default_factory=_empty("i4"))
 
 
 @idl_struct("RTC::TimedFloatSeq")
 class TimedFloatSeq:
     tm: Time = field(default_factory=_tm)
-    data: Annotated[np.ndarray, Seq(Float)] = field(default_factory=_empty("f4"))  # type: ignore[arg-type]
+    data: Annotated[np.ndarray, Seq(Float)] = field(default_factory=_empty("f4"))
 
 
 @idl_struct("RTC::TimedDoubleSeq")
 class TimedDoubleSeq:
     tm: Time = field(default_factory=_tm)
-    data: Annotated[np.ndarray, Seq(Double)] = field(default_factory=_empty("f8"))  # type: ignore[arg-type]
+    data: Annotated[np.ndarray, Seq(Double)] = field(default_factory=_empty("f8"))
 
 
 @idl_struct("RTC::Point2D")

@@ -45,7 +45,7 @@ def operations(interface: type) -> list[str]:
 class _ServicePort(Declared, Generic[T]):
     direction = ""
 
-    def __init__(self, interface: type[T]) -> None:
+    def __init__(self, interface: Any) -> None:  # a Protocol class (type[T] refuses those)
         self.interface = interface
         self.name = ""
         self.owner: DataFlowComponent | None = None
@@ -67,7 +67,7 @@ class _ServicePort(Declared, Generic[T]):
 class ServiceProvider(_ServicePort[T]):
     direction = "provided"
 
-    def __init__(self, interface: type[T]) -> None:
+    def __init__(self, interface: Any) -> None:  # a Protocol class (type[T] refuses those)
         super().__init__(interface)
         self.implementation: Any = None
 
@@ -97,7 +97,7 @@ class ServiceProvider(_ServicePort[T]):
 class ServiceConsumer(_ServicePort[T]):
     direction = "required"
 
-    def __init__(self, interface: type[T]) -> None:
+    def __init__(self, interface: Any) -> None:  # a Protocol class (type[T] refuses those)
         super().__init__(interface)
         self.provider: ServiceProvider[T] | None = None
 

@@ -214,11 +214,11 @@ def load_system(
             raise doc.error(("rtc_conf",), f"cannot read rtc.conf {spec.rtc_conf}: {e}") from None
 
     contexts: dict[str, ExecutionContext] = {}
-    for name, cs in spec.contexts.items():
-        if cs.type == "stepped":
+    for name, ctx in spec.contexts.items():
+        if ctx.type == "stepped":
             contexts[name] = SteppedExecutionContext(name)
         else:
-            rate = cs.rate or (rtc_conf.periodic_rate if rtc_conf else None) or 40.0
+            rate = ctx.rate or (rtc_conf.periodic_rate if rtc_conf else None) or 40.0
             contexts[name] = PeriodicExecutionContext(name, rate)
     if not contexts:
         rate = (rtc_conf.periodic_rate if rtc_conf else None) or 40.0

@@ -222,7 +222,7 @@ class _Reader:
         return struct.unpack(self.order + p.fmt, self.take(p.size))[0]
 
 
-def _np_order(order: str) -> str:
+def _np_order(order: str) -> Literal["<", ">"]:
     return "<" if order == "<" else ">"
 
 
@@ -273,7 +273,7 @@ def _read(r: _Reader, m: Any) -> Any:
                 r.align(el.size)
             dt = np.dtype(_np_order(r.order) + el.dtype)
             return np.frombuffer(r.take(n * dt.itemsize), dtype=dt).astype(el.dtype)
-        if dataclasses.is_dataclass(el) and _flat_dtype(el) is not None:
+        if isinstance(el, type) and dataclasses.is_dataclass(el) and _flat_dtype(el) is not None:
             dt = numpy_dtype(el)
             if n == 0:
                 return np.zeros(0, dtype=dt)
@@ -318,7 +318,8 @@ def codec_for(cls: type) -> Codec:
 
 
 def encode(value: Any, endian: Endian = "little") -> bytes:
-    return codec_for(type(value)).encode(value, endian)
+    cls: type = type(value)
+    return codec_for(cls).encode(value, endian)
 
 
 def decode(cls: type, data: bytes, endian: Endian = "little") -> Any:
