@@ -148,3 +148,29 @@ def test_run_duration_exits_zero(tmp_path) -> None:
     assert report["stopped_by"] == "duration" and report["sim_time_s"] == pytest.approx(30, abs=0.1)
     assert report["contexts"]["main"]["cycles"] >= 600
     assert r.returncode == 0
+
+
+def test_several_systems_need_system_name(running_system, tmp_path) -> None:
+    env, _, _ = running_system
+    other = tmp_path / "pipeline2.yaml"
+    other.write_text(EXAMPLE.read_text().replace("name: pipeline", "name: pipeline2"))
+    (tmp_path / "scaler.conf").write_text((EXAMPLE.parent / "scaler.conf").read_text())
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rtcpy", "run", str(other), "--headless"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        sock = Path(env["RTCPY_CONTROL_DIR"]) / "pipeline2.sock"
+        for _ in range(200):
+            if sock.exists():
+                break
+            time.sleep(0.05)
+        r = rtcpy("ls", env=env, check=False)
+        assert r.returncode == 1 and "several systems are running" in r.stderr and "--system" in r.stderr
+        assert "Source0" in rtcpy("ls", "--system", "pipeline2", env=env).stdout
+        assert "Source0" in rtcpy("ls", "--system", "pipeline", env=env).stdout
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=10)
