@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from ._clock import VirtualClockEventLoop
-from ._component import LifeCycleState
+from ._component import LifeCycleState, StateError
 from ._control import ControlError, ControlServer
 from ._jsonable import jsonable
 from ._system import System, load_system
@@ -101,7 +101,12 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
     t_wall, t_sim = time.perf_counter(), loop.time()
     status_task = None
     try:
-        await system.start()
+        try:
+            await system.start()
+        except StateError as e:  # a component could not initialize: nothing sensible can run
+            log.error("the system could not start: %s", e)
+            outcome.update(reason="start failed", exit_code=1)
+            stop.set()
         if args.duration is not None:
             loop.call_later(args.duration, request_stop, "duration")
         if console is not None:

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from rtcpy import DataFlowComponent
+
 from .conftest import ROOT
 
 EXAMPLE = ROOT / "systems" / "examples" / "pipeline.yaml"
@@ -174,3 +176,17 @@ def test_several_systems_need_system_name(running_system, tmp_path) -> None:
     finally:
         proc.send_signal(signal.SIGTERM)
         proc.wait(timeout=10)
+
+
+def test_a_component_that_cannot_initialize_stops_the_run_with_exit_code_1(tmp_path) -> None:
+    f = tmp_path / "bad.yaml"
+    f.write_text("name: bad\ncomponents:\n  Bad0: {type: 'tests.test_control_e2e:FailsToInitialize'}\n")
+    env = dict(os.environ, RTCPY_CONTROL_DIR=str(tmp_path / "ctl"))
+    r = rtcpy("run", str(f), "--headless", env=env, check=False)
+    assert r.returncode == 1 and "could not start" in r.stderr and "no hardware here" in r.stderr
+    assert "Traceback (most recent call last)" not in r.stderr.split("could not start")[-1]
+
+
+class FailsToInitialize(DataFlowComponent):
+    def on_initialize(self) -> None:
+        raise RuntimeError("no hardware here")
