@@ -52,6 +52,7 @@ from .geometry import free_arc_length, stopping_distance
 __all__ = ["Decision", "MonitorStateMachine", "ObstacleMonitor"]
 
 STATE_PERIOD = 1.0  # [s] the state is written at least this often
+STOPPED = (State.STOP, State.WAITING)  # isStop is true in these
 
 
 @dataclass(frozen=True)
@@ -63,7 +64,7 @@ class Decision:
 
     @property
     def is_stop(self) -> bool:
-        return self.state in (State.STOP, State.WAITING)
+        return self.state in STOPPED
 
 
 class MonitorStateMachine:
@@ -119,7 +120,7 @@ class MonitorStateMachine:
             if clear_with_margin and abs(vx) > 0:  # a pure rotation says nothing about the path ahead
                 return self._go(State.RUNNING, "stp", False, previous)
             return self._go(State.AVOID, "avd", False, previous)
-        if previous in (State.STOP, State.WAITING) and self.stopped_at is not None:
+        if previous in STOPPED and self.stopped_at is not None:
             if not blocked:
                 self.stopped_at = None
                 return self._go(State.RUNNING, "stp", False, previous)
@@ -176,6 +177,7 @@ class ObstacleMonitor(DataFlowComponent):
     def on_activated(self, ec_id: int) -> None:
         self.machine = self._machine()
         self._obstacles: RTC.TimedObstacles | None = None
+        self._obstacles_xyr: np.ndarray | None = None
         self._obstacles_arrival: float | None = None
         self._state_written = -float("inf")
         self._t0 = self.now()
@@ -191,7 +193,7 @@ class ObstacleMonitor(DataFlowComponent):
         now = self.now()
         fresh = self.obstacles.read_newest()
         if fresh is not None:
-            self._obstacles, self._obstacles_arrival = fresh, now
+            self._obstacles, self._obstacles_xyr, self._obstacles_arrival = fresh, fresh.xyr, now
         cmd = self.in_vel.read_newest()
         if cmd is None:
             self._write_state(now, force=False)
@@ -200,7 +202,7 @@ class ObstacleMonitor(DataFlowComponent):
         decision = self.machine.step(
             now,
             (cmd.data.vx, cmd.data.va),
-            obs.xyr if obs is not None else None,
+            self._obstacles_xyr if obs is not None else None,
             obs.tm.to_seconds() if obs is not None else None,
             self._obstacles_arrival,
         )
@@ -223,9 +225,7 @@ class ObstacleMonitor(DataFlowComponent):
             return
         if force or now - self._state_written >= STATE_PERIOD:
             st = self.machine.state
-            self.state.write(
-                IIS.TimedState(tm or RTC.Time.from_seconds(now), int(st), st in (State.STOP, State.WAITING))
-            )
+            self.state.write(IIS.TimedState(tm or RTC.Time.from_seconds(now), int(st), st in STOPPED))
             self._state_written = now
 
     def status_text(self) -> str:

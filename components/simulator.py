@@ -19,7 +19,8 @@ arc of (v, ω) over each cycle. The URG ray-casts the world (walls, boxes, circl
 from the robot's pose; a beam that hits nothing within DMAX returns the error code 1, as "no echo". Faults of
 the world file are injected into the URG at their times: unplug (for `duration`, then replug), garbage,
 silence, bad_checksum. A contact of the body with the world is a `collision` event (fatal for
-`rtcpy run --until`); the report gets the trajectory (csv and png), collisions and the minimum clearance.
+`rtcpy run --until`); the report gets the trajectory (csv and png), collisions, the minimum clearance, and
+each STOP of ObstacleMonitor with its cause (an active URG fault, or the nearest wall, box, post or person ahead).
 """
 
 from __future__ import annotations

@@ -258,11 +258,15 @@ def test_weights_act_as_the_seed_says() -> None:
     assert abs(fast[1]) > 0.1  # and it does turn away
 
 
-def test_pass_through_when_free_and_zero_speed_is_an_answer() -> None:
+def test_pass_through_when_free_and_an_answer_when_blocked() -> None:
     assert choose_velocity(0.5, 0.1, np.array([[20.0, 0.0, 0.05]]), last=(0.5, 0.1), dt=0.025, **OA) == (0.5, 0.1)
     wall = np.column_stack((np.full(41, 0.7), np.linspace(-2, 2, 41), np.full(41, 0.05)))
-    v, w = choose_velocity(0.5, 0.0, wall, last=(0.0, 0.0), dt=0.025, **OA)
-    assert v == pytest.approx(0.0, abs=0.02) and math.isfinite(w)
+    # from standstill with a wide window (dt = 1 s): the wall allows at most √(2·0.5·(0.7−0.3−0.3)) ≈ 0.32 m/s
+    v, w = choose_velocity(0.5, 0.0, wall, last=(0.0, 0.0), dt=1.0, **OA)
+    assert admissible(v, w, wall, OA) and v < 0.4
+    # already too fast to stop before a wall this close: the strongest braking the window allows, curvature kept
+    v, w = choose_velocity(0.6, 0.0, wall * [0.5, 1, 1], last=(0.6, 0.2), dt=0.025, **OA)
+    assert v == pytest.approx(0.6 - 0.5 * 0.025) and w == pytest.approx(0.2 / 0.6 * v)
 
 
 def test_nearly_straight_arcs_keep_their_precision() -> None:

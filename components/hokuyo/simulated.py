@@ -134,54 +134,36 @@ class SimulatedURG:
         cmd, echo = text[:2], line.rstrip(b"\r")
         p = self.model.params
         if cmd == "VV":
-            self._send(
-                scip.encode_response(
-                    echo,
-                    "00",
-                    [
-                        b"VEND:Hokuyo Automatic Co.,Ltd.;",
-                        f"PROD:{self.model.product};".encode(),
-                        f"FIRM:{self.model.firmware};".encode(),
-                        b"PROT:SCIP 2.0;",
-                        f"SERI:{self.model.serial};".encode(),
-                    ],
-                    info=True,
-                )
+            self._send_info(
+                echo,
+                VEND="Hokuyo Automatic Co.,Ltd.",
+                PROD=self.model.product,
+                FIRM=self.model.firmware,
+                PROT="SCIP 2.0",
+                SERI=self.model.serial,
             )
         elif cmd == "PP":
-            self._send(
-                scip.encode_response(
-                    echo,
-                    "00",
-                    [
-                        f"MODL:{p.model};".encode(),
-                        f"DMIN:{p.dmin};".encode(),
-                        f"DMAX:{p.dmax};".encode(),
-                        f"ARES:{p.ares};".encode(),
-                        f"AMIN:{p.amin};".encode(),
-                        f"AMAX:{p.amax};".encode(),
-                        f"AFRT:{p.afrt};".encode(),
-                        f"SCAN:{p.scan_rpm};".encode(),
-                    ],
-                    info=True,
-                )
+            self._send_info(
+                echo,
+                MODL=p.model,
+                DMIN=p.dmin,
+                DMAX=p.dmax,
+                ARES=p.ares,
+                AMIN=p.amin,
+                AMAX=p.amax,
+                AFRT=p.afrt,
+                SCAN=p.scan_rpm,
             )
         elif cmd == "II":
-            self._send(
-                scip.encode_response(
-                    echo,
-                    "00",
-                    [
-                        f"MODL:{p.model};".encode(),
-                        f"LASR:{'ON' if self.laser_on else 'OFF'};".encode(),
-                        f"SCSP:Initial({p.scan_rpm}[rpm]);".encode(),
-                        b"MESM:CLASSIC;",
-                        f"SBPS:{self.model.interface};".encode(),
-                        f"TIME:{self._timestamp_ms():06X};".encode(),
-                        b"STAT:Sensor works well.;",
-                    ],
-                    info=True,
-                )
+            self._send_info(
+                echo,
+                MODL=p.model,
+                LASR="ON" if self.laser_on else "OFF",
+                SCSP=f"Initial({p.scan_rpm}[rpm])",
+                MESM="CLASSIC",
+                SBPS=self.model.interface,
+                TIME=f"{self._timestamp_ms():06X}",
+                STAT="Sensor works well.",
             )
         elif cmd == "BM":
             self._send(scip.encode_response(echo, "02" if self.laser_on else "00"))
@@ -194,6 +176,11 @@ class SimulatedURG:
             self._scan_command(text, echo)
         else:
             self._send(scip.encode_response(echo, "0E"))
+
+    def _send_info(self, echo: bytes, **fields: object) -> None:
+        """A VV / PP / II answer: one `KEY:value;` line per field, in order."""
+        lines = [f"{key}:{value};".encode() for key, value in fields.items()]
+        self._send(scip.encode_response(echo, "00", lines, info=True))
 
     def _scan_command(self, text: str, echo: bytes) -> None:
         p = self.model.params

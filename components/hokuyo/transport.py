@@ -13,24 +13,16 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Callable
-from typing import Any, Protocol
+from typing import Any
 from urllib.parse import urlparse
 
 __all__ = [
     "MemoryWriter",
-    "StreamWriterLike",
     "memory_pipe",
     "open_stream",
     "register_memory_device",
     "unregister_memory_device",
 ]
-
-
-class StreamWriterLike(Protocol):
-    def write(self, data: bytes) -> None: ...
-    async def drain(self) -> None: ...
-    def close(self) -> None: ...
-    def is_closing(self) -> bool: ...
 
 
 class MemoryWriter:
@@ -84,10 +76,6 @@ def register_memory_device(name: str, factory: MemoryFactory) -> None:
 def unregister_memory_device(name: str, factory: MemoryFactory | None = None) -> None:
     if factory is None or _MEMORY.get(name) is factory:
         _MEMORY.pop(name, None)
-
-
-def memory_device_names() -> list[str]:
-    return list(_MEMORY)
 
 
 async def open_stream(device: str, baudrate: int = 115200) -> tuple[asyncio.StreamReader, Any]:
