@@ -21,7 +21,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from rtcpy._yaml import load_yaml
+from rtcpy._system.yaml import load_yaml
 
 __all__ = ["World", "load_world"]
 

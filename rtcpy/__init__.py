@@ -9,22 +9,23 @@ OpenRTM name → rtcpy name: `DataFlowComponentBase` → `DataFlowComponent`, `o
 """
 
 from . import cdr
-from ._clock import VirtualClockEventLoop, is_virtual, run, timestamp
-from ._component import DataFlowComponent, LifeCycleState, ReturnCode, StateError
-from ._config import ConfigModel, ConfigurationError, ConfigurationSets, Constraint
-from ._connector import Connector, ConnectorProfile, ConnectorStats, InProcessConnector, Listener
-from ._context import ContextStats, ExecutionContext, PeriodicExecutionContext, SteppedExecutionContext
-from ._ports import InPort, OutPort, PortError, connect, disconnect
-from ._properties import RtcConf, read_properties, read_rtc_conf
-from ._services import (
+from ._config.params import ConfigModel, ParameterInfo, describe_parameters, param
+from ._config.properties import RtcConf, read_properties, read_rtc_conf
+from ._config.sets import ConfigurationError, ConfigurationSets, Constraint
+from ._core.clock import VirtualClockEventLoop, is_virtual, run, timestamp
+from ._core.component import DataFlowComponent, LifeCycleState, ReturnCode, StateError
+from ._core.context import ContextStats, ExecutionContext, PeriodicExecutionContext, SteppedExecutionContext
+from ._ports.connector import Connector, ConnectorProfile, ConnectorStats, InProcessConnector, Listener
+from ._ports.ports import InPort, OutPort, PortError, connect, disconnect
+from ._ports.services import (
     ServiceConsumer,
     ServiceError,
     ServiceNotConnectedError,
     ServiceProvider,
     connect_service,
 )
-from ._system import System, component_types, load_system
-from ._yaml import SourceError
+from ._system.build import System, component_types, load_system
+from ._system.yaml import SourceError
 
 __all__ = [
     "ConfigModel",
@@ -42,6 +43,7 @@ __all__ = [
     "LifeCycleState",
     "Listener",
     "OutPort",
+    "ParameterInfo",
     "PeriodicExecutionContext",
     "PortError",
     "ReturnCode",
@@ -59,9 +61,11 @@ __all__ = [
     "component_types",
     "connect",
     "connect_service",
+    "describe_parameters",
     "disconnect",
     "is_virtual",
     "load_system",
+    "param",
     "read_properties",
     "read_rtc_conf",
     "run",

@@ -21,8 +21,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from ._control import ControlError, find_socket, request
-from ._yaml import SourceError
+from ._front.control import ControlError, find_socket, request
+from ._system.yaml import SourceError
 
 __all__ = ["main"]
 
@@ -137,7 +137,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         if args.verb == "run":
-            from ._runner import run_file
+            from ._system.runner import run_file
 
             return run_file(args)
         if args.verb in ("check", "graph"):
@@ -154,7 +154,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _check_or_graph(args: argparse.Namespace) -> int:
-    from ._system import load_system
+    from ._system.build import load_system
 
     system = load_system(args.file)
     if args.verb == "check":

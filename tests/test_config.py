@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from rtcpy import ConfigModel, ConfigurationError, ConfigurationSets, Constraint, DataFlowComponent
-from rtcpy._properties import read_properties, read_rtc_conf
+from rtcpy._config.properties import read_properties, read_rtc_conf
 
 from .conftest import fixture_path
 
@@ -183,7 +183,7 @@ def test_line_continuation(tmp_path) -> None:
 
 def test_rtc_conf_in_a_system_file_sets_rate_config_file_and_logging(tmp_path) -> None:
     from rtcpy import load_system
-    from rtcpy._runner import setup_logging
+    from rtcpy._system.runner import setup_logging
 
     (tmp_path / "gain.conf").write_text("conf.default.gain: 3.5\n")
     (tmp_path / "rtc.conf").write_text(

@@ -18,11 +18,11 @@ import inspect
 from collections.abc import Awaitable, Callable
 from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
-from ._declared import Declared
-from .cdr import idl_name
+from .._ports.declared import Declared
+from ..cdr import idl_name
 
 if TYPE_CHECKING:
-    from ._component import DataFlowComponent
+    from .._core.component import DataFlowComponent
 
 T = TypeVar("T")
 

@@ -18,11 +18,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ._clock import VirtualClockEventLoop
-from ._component import LifeCycleState, StateError
-from ._control import ControlError, ControlServer
-from ._jsonable import jsonable
-from ._system import System, load_system
+from .._core.clock import VirtualClockEventLoop
+from .._core.component import LifeCycleState, StateError
+from .._front.control import ControlError, ControlServer
+from .._jsonable import jsonable
+from .._system.build import System, load_system
 
 log = logging.getLogger("rtcpy.run")
 

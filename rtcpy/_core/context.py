@@ -8,7 +8,7 @@ the next deadline still ahead, with no burst of catch-up cycles. The rate may ch
 
 `SteppedExecutionContext` (OpenRTM's ExtTrigExecutionContext) runs one cycle per `await tick()`.
 
-Both run on whatever clock the event loop has; under `rtcpy._clock.VirtualClockEventLoop` a simulated
+Both run on whatever clock the event loop has; under `rtcpy._core.clock.VirtualClockEventLoop` a simulated
 minute of a 40 Hz system runs as fast as its work allows.
 
 Lifecycle transitions (activate, deactivate, reset) and configuration changes happen *between* cycles:
@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from ._component import DataFlowComponent, LifeCycleState
+from .._core.component import DataFlowComponent, LifeCycleState
 
 __all__ = ["ContextStats", "ExecutionContext", "PeriodicExecutionContext", "SteppedExecutionContext"]
 

@@ -33,14 +33,14 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from ._component import DataFlowComponent, LifeCycleState
-from ._config import ConfigurationError
-from ._connector import Connector, ConnectorProfile
-from ._context import ExecutionContext, PeriodicExecutionContext, SteppedExecutionContext
-from ._ports import InPort, OutPort, PortError, connect, disconnect
-from ._properties import RtcConf, read_rtc_conf
-from ._services import ServiceConsumer, ServiceError, ServiceProvider, connect_service
-from ._yaml import SourceError, YamlDoc, load_yaml
+from .._config.properties import RtcConf, read_rtc_conf
+from .._config.sets import ConfigurationError
+from .._core.component import DataFlowComponent, LifeCycleState
+from .._core.context import ExecutionContext, PeriodicExecutionContext, SteppedExecutionContext
+from .._ports.connector import Connector, ConnectorProfile
+from .._ports.ports import InPort, OutPort, PortError, connect, disconnect
+from .._ports.services import ServiceConsumer, ServiceError, ServiceProvider, connect_service
+from .._system.yaml import SourceError, YamlDoc, load_yaml
 
 __all__ = ["System", "component_types", "load_system"]
 

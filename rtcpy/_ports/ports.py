@@ -15,12 +15,12 @@ import asyncio
 from collections.abc import AsyncIterator, Callable
 from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
-from ._connector import TRANSPORTS, Connector, ConnectorProfile, Listener
-from ._declared import Declared
-from .cdr import idl_name
+from .._ports.connector import TRANSPORTS, Connector, ConnectorProfile, Listener
+from .._ports.declared import Declared
+from ..cdr import idl_name
 
 if TYPE_CHECKING:
-    from ._component import DataFlowComponent
+    from .._core.component import DataFlowComponent
 
 T = TypeVar("T")
 

@@ -28,17 +28,12 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import ValidationError
 
-from ._properties import read_properties
+from .params import ConfigModel
+from .properties import read_properties
 
-__all__ = ["ConfigModel", "ConfigurationError", "ConfigurationSets", "Constraint"]
-
-
-class ConfigModel(BaseModel):
-    """Base of every component's `Config`: unknown names are refused, values are immutable."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
+__all__ = ["ConfigurationError", "ConfigurationSets", "Constraint"]
 
 
 class ConfigurationError(ValueError):

@@ -19,13 +19,13 @@ import stat
 from pathlib import Path
 from typing import Any
 
-from ._component import LifeCycleState
-from ._config import ConfigurationError
-from ._connector import ConnectorProfile, Listener
-from ._jsonable import jsonable
-from ._ports import InPort, OutPort, PortError, connect, disconnect
-from ._services import ServiceError, ServiceProvider
-from ._system import System
+from .._config.sets import ConfigurationError
+from .._core.component import LifeCycleState
+from .._jsonable import jsonable
+from .._ports.connector import ConnectorProfile, Listener
+from .._ports.ports import InPort, OutPort, PortError, connect, disconnect
+from .._ports.services import ServiceError, ServiceProvider
+from .._system.build import System
 
 __all__ = ["ControlError", "ControlServer", "control_dir", "find_socket", "request"]
 

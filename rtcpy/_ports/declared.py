@@ -9,7 +9,7 @@ import copy
 from typing import TYPE_CHECKING, Self, overload
 
 if TYPE_CHECKING:
-    from ._component import DataFlowComponent
+    from .._core.component import DataFlowComponent
 
 
 class Declared:

@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass, fields
 from typing import TYPE_CHECKING, Any, Literal
 
 if TYPE_CHECKING:
-    from ._ports import InPort, OutPort
+    from .._ports.ports import InPort, OutPort
 
 __all__ = [
     "Connector",

@@ -21,16 +21,19 @@ import enum
 import inspect
 import logging
 import traceback
+from collections.abc import Callable, Coroutine
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from ._clock import timestamp
-from ._config import ConfigModel, ConfigurationSets
-from ._ports import _Port, disconnect
-from ._services import _ServicePort
+from .._config.params import ConfigModel
+from .._config.sets import ConfigurationSets
+from .._ports.ports import _Port, disconnect
+from .._ports.services import _ServicePort
+from .clock import timestamp
+from .tasks import TaskGroup, call
 
 if TYPE_CHECKING:
-    from ._context import ExecutionContext
+    from .._core.context import ExecutionContext
 
 __all__ = ["DataFlowComponent", "LifeCycleState", "ReturnCode", "StateError"]
 
@@ -123,9 +126,10 @@ class DataFlowComponent:
         self.config: Any = self.Config()
         self._pending_config: tuple[str, ConfigModel] | None = None
         self._error_logged = False
-        self._background: set[asyncio.Future[Any]] = set()
+        self._tasks = TaskGroup(self.instance_name, self._task_failed)
+        self._aborting: asyncio.Task[None] | None = None
+        self._awaiting: list[tuple[str, Any]] | None = None
         self._event_sink: Any = None  # set by the System: receives emit()
-        self._async = {n: inspect.iscoroutinefunction(getattr(self, n)) for n in _CALLBACKS}
 
     # -- declarations ---------------------------------------------------------------------------------
     @classmethod
@@ -174,11 +178,9 @@ class DataFlowComponent:
 
     # -- machinery (called by execution contexts and the system) --------------------------------------
     async def _call(self, name: str, *args: Any) -> bool:
-        """Run one callback; on failure enter ERROR and return False."""
+        """Run one callback (plain or async, through `tasks.call`); on failure enter ERROR and return False."""
         try:
-            result = getattr(self, name)(*args)
-            if self._async[name]:
-                result = await result
+            result = await call(getattr(self, name), *args)
         except Exception as e:
             self._enter_error(name, f"{type(e).__name__}: {e}", traceback.format_exc())
             return False
@@ -186,6 +188,15 @@ class DataFlowComponent:
             self._enter_error(name, f"{name} returned {result!r}", "")
             return False
         return True
+
+    def spawn(self, coro: Coroutine[Any, Any, Any], name: str = "") -> asyncio.Task[Any]:
+        """Start a task owned by this component: cancelled and awaited when it is deactivated, finalized or
+        enters ERROR; if it dies with an exception the component enters ERROR with that cause."""
+        return self._tasks.spawn(coro, name)
+
+    def _task_failed(self, name: str, exc: BaseException) -> None:
+        tb = "".join(traceback.format_exception(exc))
+        self._enter_error(f"task {name}", f"{type(exc).__name__}: {exc}", tb)
 
     def _enter_error(self, where: str, message: str, tb: str) -> None:
         if self.lifecycle_state is LifeCycleState.ERROR:
@@ -200,13 +211,23 @@ class DataFlowComponent:
         self._error_logged = False
         if previous is LifeCycleState.CREATED:
             return
+        # on_aborting, then the component's own tasks are stopped: one framework task, awaited by reset/finalize
+        self._aborting = asyncio.get_running_loop().create_task(self._abort(), name=f"{self.instance_name}.abort")
+
+    async def _abort(self) -> None:
         try:
-            result = self.on_aborting(self.ec.id if self.ec else 0)
-            if inspect.isawaitable(result):  # an async on_aborting runs soon after
-                self._background.add(task := asyncio.ensure_future(result))
-                task.add_done_callback(self._background.discard)
+            result = await call(self.on_aborting, self.ec.id if self.ec else 0)
+            if result is False or result is ReturnCode.ERROR:
+                self.log.error("on_aborting returned %r", result)
         except Exception:
             self.log.exception("on_aborting failed")
+        await self._tasks.close()
+
+    async def _settle(self) -> None:
+        """Wait for an ERROR entry's on_aborting and task shutdown to finish."""
+        task, self._aborting = self._aborting, None
+        if task is not None and task is not asyncio.current_task():
+            await asyncio.wait([task])
 
     async def _initialize(self) -> None:
         if self.lifecycle_state is not LifeCycleState.CREATED:
@@ -226,19 +247,34 @@ class DataFlowComponent:
     async def _deactivate(self, ec_id: int) -> None:
         if self.lifecycle_state is not LifeCycleState.ACTIVE:
             raise StateError(f"{self.instance_name} is {self.lifecycle_state.value}; deactivate needs ACTIVE")
-        if await self._call("on_deactivated", ec_id):
+        ok = await self._call("on_deactivated", ec_id)
+        await self._tasks.close()
+        if ok:
             self.lifecycle_state = LifeCycleState.INACTIVE
 
     async def _reset(self, ec_id: int) -> None:
+        """ERROR → INACTIVE. A failing on_reset leaves the component in ERROR (on_aborting is not called
+        again: the component never left ERROR)."""
         if self.lifecycle_state is not LifeCycleState.ERROR:
             raise StateError(f"{self.instance_name} is {self.lifecycle_state.value}; reset needs ERROR")
-        self.lifecycle_state = LifeCycleState.INACTIVE  # on_reset runs outside ERROR; failing puts it back
-        if not await self._call("on_reset", ec_id):
-            self.lifecycle_state = LifeCycleState.ERROR
+        await self._settle()
+        try:
+            result = await call(self.on_reset, ec_id)
+        except Exception as e:
+            self.last_error = f"on_reset: {type(e).__name__}: {e}"
+            self.log.error("on_reset failed, staying in ERROR: %s\n%s", e, traceback.format_exc().rstrip())
+            return
+        if result is False or result is ReturnCode.ERROR:
+            self.last_error = f"on_reset: on_reset returned {result!r}"
+            self.log.error("on_reset returned %r, staying in ERROR", result)
+            return
+        self.lifecycle_state = LifeCycleState.INACTIVE
 
     async def _finalize(self) -> None:
         if self.lifecycle_state is LifeCycleState.ACTIVE:
             await self._deactivate(self.ec.id if self.ec else 0)
+        await self._settle()
+        await self._tasks.close()
         await self._call("on_finalize")
         for port in self._ports.values():
             if isinstance(port, _Port):
@@ -251,22 +287,44 @@ class DataFlowComponent:
             await self._apply_pending_config()
         state = self.lifecycle_state
         if state is LifeCycleState.ACTIVE:
-            if self._async["on_execute"] or self._async["on_state_update"]:
-                if await self._call("on_execute", ec_id):
-                    await self._call("on_state_update", ec_id)
-                return
-            try:  # the common case of plain callbacks, without awaiting
-                r = self.on_execute(ec_id)
-                if r is False or r is ReturnCode.ERROR:
-                    self._enter_error("on_execute", f"on_execute returned {r!r}", "")
-                    return
-                r = self.on_state_update(ec_id)
-                if r is False or r is ReturnCode.ERROR:
-                    self._enter_error("on_state_update", f"on_state_update returned {r!r}", "")
-            except Exception as e:
-                self._enter_error("on_execute", f"{type(e).__name__}: {e}", traceback.format_exc())
+            # plain callbacks are not awaited (the common case, 40 times a second); awaitable results are
+            if self._step("on_execute", self.on_execute, ec_id) is not _FAILED:
+                self._step("on_state_update", self.on_state_update, ec_id)
+            if self._awaiting is not None:
+                await self._finish_async()
         elif state is LifeCycleState.ERROR:
             await self._call("on_error", ec_id)
+
+    def _step(self, name: str, fn: Callable[[int], Any], ec_id: int) -> Any:
+        """Call one cycle callback without awaiting; an awaitable result is kept for `_finish_async`."""
+        if self._awaiting is not None:  # the previous callback of this cycle is async: keep the order
+            self._awaiting.append((name, fn))
+            return None
+        try:
+            r = fn(ec_id)
+        except Exception as e:
+            self._enter_error(name, f"{type(e).__name__}: {e}", traceback.format_exc())
+            return _FAILED
+        if inspect.isawaitable(r):
+            self._awaiting = [(name, r)]
+            return None
+        if r is False or r is ReturnCode.ERROR:
+            self._enter_error(name, f"{name} returned {r!r}", "")
+            return _FAILED
+        return r
+
+    async def _finish_async(self) -> None:
+        pending, self._awaiting = self._awaiting or [], None
+        ec_id = self.ec.id if self.ec else 0
+        for name, item in pending:
+            try:
+                r = await item if inspect.isawaitable(item) else await call(item, ec_id)
+            except Exception as e:
+                self._enter_error(name, f"{type(e).__name__}: {e}", traceback.format_exc())
+                return
+            if r is False or r is ReturnCode.ERROR:
+                self._enter_error(name, f"{name} returned {r!r}", "")
+                return
 
     # -- configuration --------------------------------------------------------------------------------
     async def activate_config_set(self, set_name: str) -> None:
@@ -353,9 +411,12 @@ _RESERVED = frozenset(
         "status_text",
         "extra_status",
         "report",
+        "spawn",
         *_CALLBACKS,
     }
 )
+
+_FAILED = object()  # what _step returns when the callback failed
 
 
 def _plain(v: Any) -> Any:
