@@ -15,6 +15,7 @@ from ._config.sets import ConfigurationError, ConfigurationSets, Constraint
 from ._core.clock import VirtualClockEventLoop, is_virtual, run, timestamp
 from ._core.component import DataFlowComponent, LifeCycleState, ReturnCode, StateError
 from ._core.context import ContextStats, ExecutionContext, PeriodicExecutionContext, SteppedExecutionContext
+from ._core.paths import control_dir, expand, runtime_dir
 from ._ports.connector import Connector, ConnectorProfile, ConnectorStats, InProcessConnector, Listener
 from ._ports.ports import InPort, OutPort, PortError, connect, disconnect
 from ._ports.services import (
@@ -61,13 +62,16 @@ __all__ = [
     "component_types",
     "connect",
     "connect_service",
+    "control_dir",
     "describe_parameters",
     "disconnect",
+    "expand",
     "is_virtual",
     "load_system",
     "param",
     "read_properties",
     "read_rtc_conf",
     "run",
+    "runtime_dir",
     "timestamp",
 ]

@@ -383,11 +383,18 @@ class DataFlowComponent:
         `rtcpy.SourceError` or ValueError. Called by `load_system`, so `rtcpy check` reports it."""
 
     def status_text(self) -> str:
-        """One short line for the live status panel of `rtcpy run` (override)."""
+        """One short line for the live status panel of `rtcpy run` (override). Called on the event loop,
+        whatever the lifecycle state (also before activation): must not raise."""
         return ""
 
     def extra_status(self) -> dict[str, Any]:
-        """Component-specific counters for `rtcpy cat` (override to add your own)."""
+        """Component-specific counters for `rtcpy cat` (override to add your own); JSON-able values.
+        Called in any lifecycle state: must not raise."""
+        return {}
+
+    def report(self, directory: Path) -> dict[str, Any]:
+        """For `rtcpy run --report DIR`: keys merged into report.json (document them with units), and any
+        files written into `directory`. Called once after the system stopped, in any lifecycle state."""
         return {}
 
 

@@ -21,6 +21,7 @@ from typing import Any
 
 from .._config.sets import ConfigurationError
 from .._core.component import LifeCycleState
+from .._core.paths import control_dir
 from .._jsonable import jsonable
 from .._ports.connector import ConnectorProfile, Listener
 from .._ports.ports import InPort, OutPort, PortError, connect, disconnect
@@ -32,14 +33,6 @@ __all__ = ["ControlError", "ControlServer", "control_dir", "find_socket", "reque
 
 class ControlError(Exception):
     """The running system refused a request, or none could be reached."""
-
-
-def control_dir() -> Path:
-    if os.environ.get("RTCPY_CONTROL_DIR"):
-        return Path(os.environ["RTCPY_CONTROL_DIR"])
-    if os.environ.get("XDG_RUNTIME_DIR"):
-        return Path(os.environ["XDG_RUNTIME_DIR"]) / "rtcpy"
-    return Path(f"/tmp/rtcpy-{os.getuid()}")
 
 
 def find_socket(system: str | None = None) -> Path:
