@@ -16,8 +16,10 @@ from ._core.clock import VirtualClockEventLoop, is_virtual, run, timestamp
 from ._core.component import DataFlowComponent, LifeCycleState, ReturnCode, StateError
 from ._core.context import ContextStats, ExecutionContext, PeriodicExecutionContext, SteppedExecutionContext
 from ._core.paths import control_dir, expand, runtime_dir
-from ._ports.connector import Connector, ConnectorProfile, ConnectorStats, InProcessConnector, Listener
+from ._ports.connector import Connector, InHalf, OutHalf
+from ._ports.listeners import Listener, Observer
 from ._ports.ports import InPort, OutPort, PortError, connect, disconnect
+from ._ports.profile import BufferPolicy, ConnectorProfile, PropertyError
 from ._ports.services import (
     ServiceConsumer,
     ServiceError,
@@ -25,10 +27,13 @@ from ._ports.services import (
     ServiceProvider,
     connect_service,
 )
+from ._ports.stats import ConnectorStats
+from ._ports.transports import Transport, register_transport
 from ._system.build import System, component_types, load_system
 from ._system.yaml import SourceError
 
 __all__ = [
+    "BufferPolicy",
     "ConfigModel",
     "ConfigurationError",
     "ConfigurationSets",
@@ -39,14 +44,17 @@ __all__ = [
     "ContextStats",
     "DataFlowComponent",
     "ExecutionContext",
+    "InHalf",
     "InPort",
-    "InProcessConnector",
     "LifeCycleState",
     "Listener",
+    "Observer",
+    "OutHalf",
     "OutPort",
     "ParameterInfo",
     "PeriodicExecutionContext",
     "PortError",
+    "PropertyError",
     "ReturnCode",
     "RtcConf",
     "ServiceConsumer",
@@ -57,6 +65,7 @@ __all__ = [
     "StateError",
     "SteppedExecutionContext",
     "System",
+    "Transport",
     "VirtualClockEventLoop",
     "cdr",
     "component_types",
@@ -71,6 +80,7 @@ __all__ = [
     "param",
     "read_properties",
     "read_rtc_conf",
+    "register_transport",
     "run",
     "runtime_dir",
     "timestamp",

@@ -23,8 +23,7 @@ from .._config.sets import ConfigurationError
 from .._core.component import LifeCycleState
 from .._core.paths import control_dir
 from .._jsonable import jsonable
-from .._ports.connector import ConnectorProfile, Listener
-from .._ports.ports import InPort, OutPort, PortError, connect, disconnect
+from .._ports.ports import InPort, OutPort, PortError
 from .._ports.services import ServiceError, ServiceProvider
 from .._system.build import System
 
@@ -237,18 +236,10 @@ class ControlServer:
                 queue.get_nowait()
             queue.put_nowait(value)
 
-        cleanup: Any
-        if isinstance(port, OutPort):
-            tap: InPort[Any] = InPort(port.data_type)
-            tap.name = "rtcpy-print"
-            conn = connect(port, tap, ConnectorProfile(buffer_length=1))
-            tap.add_listener(Listener.ON_RECEIVED, put)
-            cleanup = lambda: disconnect(conn)
-        elif isinstance(port, InPort):
-            port.add_listener(Listener.ON_RECEIVED, put)
-            cleanup = lambda: port._listeners[Listener.ON_RECEIVED].remove(put)
-        else:
+        if not isinstance(port, OutPort | InPort):
             raise ControlError(f"{msg['port']} is not a data port")
+        observer = port.observe(lambda value: put(None, value))
+        cleanup = observer.close
         try:
             n = 0
             while count is None or n < count:
