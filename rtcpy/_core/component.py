@@ -334,21 +334,36 @@ class DataFlowComponent:
         await self._schedule_config(set_name, values)
 
     async def set_config(self, name: str, value: Any, set_name: str | None = None) -> None:
-        """Set one parameter of a set (the active one by default), validated first."""
+        """Set one parameter of a set (the active one by default), validated first. Nothing is stored when the
+        value is refused or the change times out."""
         target = set_name or self.active_set
         self.configuration._known(name, "set")
         values = self.configuration.resolve(target, {name: value})
+        override = self.configuration.overrides.get(name, _MISSING)
+        if target == self.active_set:
+            self.configuration.overrides.pop(name, None)  # the value set now wins over a start-up override
+            try:
+                await self._schedule_config(target, values)
+            except BaseException:
+                if override is not _MISSING:
+                    self.configuration.overrides[name] = override
+                raise
         self.configuration.sets.setdefault(target, {})[name] = value
         self.configuration.sources[(target, name)] = "set at run time"
-        self.configuration.overrides.pop(name, None)  # the value set now wins over a start-up override
-        if target == self.active_set:
-            await self._schedule_config(target, values)
 
     async def _schedule_config(self, set_name: str, values: ConfigModel) -> None:
-        self._pending_config = (set_name, values)
+        """Apply now when inactive, else between two cycles. A change that times out is withdrawn: it is
+        never applied later (TimeoutError names the context)."""
+        pending = (set_name, values)
+        self._pending_config = pending
         ec = self.ec
         if self.lifecycle_state is LifeCycleState.ACTIVE and ec is not None and ec.running:
-            await ec.run_between_cycles(self._apply_pending_config)
+            try:
+                await ec.run_between_cycles(self._apply_pending_config)
+            except BaseException:
+                if self._pending_config is pending:
+                    self._pending_config = None
+                raise
         else:
             await self._apply_pending_config()
 
@@ -424,6 +439,7 @@ _RESERVED = frozenset(
 )
 
 _FAILED = object()  # what _step returns when the callback failed
+_MISSING = object()
 
 
 def _plain(v: Any) -> Any:

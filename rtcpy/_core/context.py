@@ -108,7 +108,8 @@ class ExecutionContext:
     async def run_between_cycles(self, action: Callable[[], Awaitable[Any]]) -> Any:
         """Run `action` when no cycle is running; TimeoutError if that takes over `transition_timeout`."""
         try:
-            await asyncio.wait_for(self._lock.acquire(), self.transition_timeout)
+            async with asyncio.timeout(self.transition_timeout):
+                await self._lock.acquire()
         except TimeoutError:
             raise TimeoutError(
                 f"context {self.name}: the running cycle did not end within {self.transition_timeout} s"
@@ -224,7 +225,8 @@ class PeriodicExecutionContext(ExecutionContext):
                 woke = loop.time()
                 t = time.perf_counter()
                 await self._run_cycle()
-                self.stats.record(time.perf_counter() - t, max(0.0, woke - deadline))
+                exec_s = time.perf_counter() - t
+                self.stats.record(exec_s, max(0.0, woke - deadline))
             if self._rebase:  # rate changed: the new period counts from this cycle's deadline
                 self._rebase = False
                 period, t0, k = 1.0 / self.rate, deadline, 0
@@ -235,3 +237,5 @@ class PeriodicExecutionContext(ExecutionContext):
                 ahead = math.floor((now - t0) / period) + 1
                 self.stats.missed_deadlines += ahead - k
                 k = ahead
+            elif exec_s > period:  # on the virtual clock time stands still while a cycle runs: count it too
+                self.stats.overruns += 1
