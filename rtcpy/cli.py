@@ -164,27 +164,10 @@ def _check_or_graph(args: argparse.Namespace) -> int:
             f"contexts {', '.join(system.contexts)}"
         )
         return 0
+    from ._system.graph import mermaid
+
     print(mermaid(system))
     return 0
-
-
-def mermaid(system: Any) -> str:
-    lines = ["flowchart LR"]
-    for ec_name, ec in system.contexts.items():
-        label = f"{ec_name} ({ec.kind}{f' {ec.rate:g} Hz' if hasattr(ec, 'rate') else ''})"
-        lines.append(f'  subgraph {ec_name}["{label}"]')
-        for c in ec.components:
-            lines.append(f'    {c.instance_name}["{c.instance_name}<br/><i>{c.type_name}</i>"]')
-        lines.append("  end")
-    for conn in system.connectors:
-        a, b = conn.outport, conn.inport
-        props = conn.profile
-        label = f"{a.name} → {b.name}<br/>{a.type_name}, {props.subscription_type}"
-        lines.append(f'  {a.owner.instance_name} -->|"{label}"| {b.owner.instance_name}')
-    for s in system.spec.services:
-        prov, cons = s.provider.split(".")[0], s.consumer.split(".")[0]
-        lines.append(f'  {cons} -.->|"{s.consumer.split(".")[1]} (service)"| {prov}')
-    return "\n".join(lines)
 
 
 async def _control_verb(args: argparse.Namespace) -> int:

@@ -138,8 +138,15 @@ def test_cli_check_exit_codes(tmp_path, capsys) -> None:
 
 def test_graph_is_mermaid(capsys) -> None:
     assert cli_main(["graph", str(EXAMPLE)]) == 0
-    out = capsys.readouterr().out
-    assert out.startswith("flowchart LR") and "Source0 -->" in out and "Scaler0 -->" in out
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "flowchart LR"
+    assert out[1] == '  subgraph main["main (periodic 20 Hz)"]'
+    assert '    Scaler0["Scaler0<br/><i>Scaler</i>"]' in out
+    edges = [line for line in out if "-->" in line]
+    assert edges == [
+        '  Source0 -->|"out → inp<br/>RTC::TimedDouble, flush"| Scaler0',
+        '  Scaler0 -->|"out → inp<br/>RTC::TimedDouble, new"| Recorder0',
+    ]
 
 
 def test_example_system_runs_and_computes(vrun) -> None:
@@ -241,3 +248,163 @@ def test_a_bad_world_file_is_reported_before_anything_starts(tmp_path) -> None:
     with pytest.raises(SourceError) as e:
         load_system(f)
     assert str(e.value).startswith(f"{world}:4: unknown key 'sise' in boxes.0; expected one of: center, size, yaw")
+
+
+# -- issue 8 §4: parse → spec → build ---------------------------------------------------------------------
+def test_check_reports_every_problem_with_its_line(tmp_path, capsys) -> None:
+    text = (
+        GOOD.replace("    type: Scaler\n", "    type: Scalar\n")
+        .replace("config: {value: 2.0}", "config: {value: two}")
+        .replace("    to: Recorder0.inp\n", "    to: Recorder0.input\n")
+    )
+    f = write(tmp_path, text)
+    with pytest.raises(SourceError) as e:
+        load_system(f)
+    lines = str(e.value).splitlines()
+    assert [int(line.split(":")[1]) for line in lines] == [7, 9, 16], lines
+    assert "unknown component type 'Scalar'" in lines[1] and "Recorder0.input: no such port" in lines[2]
+    assert cli_main(["check", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert f"{f}:7:" in err and f"{f}:9:" in err and f"{f}:16:" in err and "more problem" not in err
+
+
+def test_a_bad_config_file_is_blamed_on_its_line(tmp_path) -> None:
+    (tmp_path / "bad.conf").write_text("conf.default.gian: 3\n")
+    text = GOOD.replace("    config: {gain: 3}\n", "    config_file: bad.conf\n")
+    f = write(tmp_path, text)
+    with pytest.raises(SourceError) as e:
+        load_system(f)
+    assert "bad.conf:1: Scaler0 has no configuration parameter 'gian'" in str(e.value)
+    assert e.value.line == 10, str(e.value)  # the config_file: line, not the component's
+
+
+def test_rtc_conf_per_instance_config_file_wins_over_per_type(tmp_path) -> None:
+    (tmp_path / "type.conf").write_text("conf.default.gain: 2\n")
+    (tmp_path / "inst.conf").write_text("conf.default.gain: 5\n")
+    (tmp_path / "rtc.conf").write_text(
+        "example.Scaler.config_file: type.conf\nexample.Scaler1.config_file: inst.conf\n"
+    )
+    f = write(
+        tmp_path,
+        "name: rc\nrtc_conf: rtc.conf\ncomponents:\n  Scaler0: {type: Scaler}\n  Scaler1: {type: Scaler}\n",
+    )
+    s = load_system(f)
+    assert s.components["Scaler0"].config.gain == 2 and s.components["Scaler1"].config.gain == 5
+
+
+class Grower(DataFlowComponent):
+    """Adds its ports and a parameter in on_initialize, as OpenRTM components do."""
+
+    dynamic_ports = True
+
+    def on_initialize(self) -> None:
+        from rtcpy import OutPort, param
+
+        self.add_parameter("offset", float, param(0.0, ge=-10, le=10, unit="", description="added"))
+        self.grown_in = self.add_port("grown_in", InPort(RTC.TimedDouble))
+        self.grown_out = self.add_port("grown_out", OutPort(RTC.TimedDouble))
+
+    def on_execute(self, ec_id: int) -> None:
+        while self.grown_in.is_new():
+            v = self.grown_in.read()
+            self.grown_out.write(RTC.TimedDouble(v.tm, v.data + self.config.offset))
+
+
+GROWN = """\
+name: grown
+contexts: {main: {type: periodic, rate: 20}}
+components:
+  Source0: {type: ConstantSource, config: {value: 1.0}}
+  Grower0: {type: 'tests.test_system:Grower', config: {offset: 2.5}}
+  Recorder0: {type: Recorder}
+connections:
+  - {from: Source0.out, to: Grower0.grown_in}
+  - {from: Grower0.grown_out, to: Recorder0.inp, id: grown-feed}
+"""
+
+
+def test_ports_and_parameters_added_in_on_initialize_are_connected_after_it(tmp_path, vrun) -> None:
+    f = write(tmp_path, GROWN)
+
+    async def main() -> list[float]:
+        s = load_system(f)
+        assert s.connectors == []  # nothing is connected before on_initialize
+        await s.start()
+        assert s.connector("grown-feed").source == "Grower0.grown_out"
+        await asyncio.sleep(0.5)
+        values = list(s.components["Recorder0"].values)
+        await s.stop()
+        return values
+
+    values = vrun(main())
+    assert values and set(values) == {3.5}
+
+
+def test_a_connection_to_a_port_never_added_fails_at_start_with_its_line(tmp_path, vrun) -> None:
+    f = write(tmp_path, GROWN.replace("to: Grower0.grown_in", "to: Grower0.nowhere"))
+
+    async def main() -> None:
+        s = load_system(f)
+        with pytest.raises(SourceError, match=r"sys.yaml:8: Grower0.nowhere: no such port"):
+            await s.start()
+        await s.stop()
+
+    vrun(main())
+
+
+def test_a_parameter_unknown_after_on_initialize_is_refused_with_its_source(tmp_path, vrun) -> None:
+    from rtcpy import StateError
+
+    f = write(tmp_path, GROWN.replace("config: {offset: 2.5}", "config: {offest: 2.5}"))
+
+    async def main() -> None:
+        s = load_system(f)
+        with pytest.raises(StateError, match=r"no configuration parameter 'offest'; known: offset"):
+            await s.start()
+        await s.stop()
+
+    vrun(main())
+
+
+def test_a_spec_built_from_code_builds_and_runs(vrun) -> None:
+    from rtcpy._system.build import build_system
+    from rtcpy._system.spec import ComponentSpec, ConnectionSpec, SystemSpec
+
+    spec = SystemSpec(
+        name="coded",
+        components={"Source0": ComponentSpec(type="ConstantSource"), "Recorder0": ComponentSpec(type="Recorder")},
+        connections=[ConnectionSpec(**{"from": "Source0.out", "to": "Recorder0.inp"})],
+    )
+
+    async def main() -> int:
+        s = build_system(spec)
+        await s.start()
+        await asyncio.sleep(0.2)
+        n = len(s.components["Recorder0"].values)
+        await s.stop()
+        return n
+
+    assert vrun(main()) > 0
+    bad = spec.model_copy(update={"components": {"Source0": ComponentSpec(type="Nope")}, "connections": []})
+    with pytest.raises(SourceError, match=r"<spec>: components.Source0.type: unknown component type 'Nope'"):
+        build_system(bad)
+
+
+def test_system_connectors_have_ids_refuse_duplicates_and_disconnect_by_id(vrun) -> None:
+    async def main() -> None:
+        s = load_system(EXAMPLE)
+        await s.start()
+        from rtcpy import PortError
+
+        with pytest.raises(PortError, match="already connected"):
+            s.connect("Source0.out", "Scaler0.inp")
+        dup = s.connect("Source0.out", "Scaler0.inp", {"dataport.allow_dup_connection": "YES"}, connector_id="dup")
+        assert len(s.connectors) == 3 and dup.id == "dup"
+        s.disconnect("dup")
+        assert [c.id for c in s.connectors if c.id == "dup"] == []
+        assert len(s.connectors) == 2
+        with pytest.raises(KeyError, match="no connector 'dup'"):
+            s.disconnect("dup")
+        await s.stop()
+
+    vrun(main())

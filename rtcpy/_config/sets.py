@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from pydantic import ValidationError
+from pydantic import ValidationError, create_model
 
 from .params import ConfigModel
 from .properties import read_properties
@@ -37,7 +37,12 @@ __all__ = ["ConfigurationError", "ConfigurationSets", "Constraint"]
 
 
 class ConfigurationError(ValueError):
-    """A configuration value, set or file was refused; the values in force did not change."""
+    """A configuration value, set or file was refused; the values in force did not change. `names` are the
+    parameters refused, when known."""
+
+    def __init__(self, message: str, names: tuple[str, ...] = ()) -> None:
+        super().__init__(message)
+        self.names = names
 
 
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
@@ -110,13 +115,16 @@ class ConfigurationSets:
         self.constraints: dict[str, Constraint] = {}
         self.overrides: dict[str, Any] = {}
         self.file_active_set: str | None = None
+        # Components that declare parameters in on_initialize (add_parameter, OpenRTM's bindParameter) load
+        # their files before the names exist: names are then checked when the component has initialized.
+        self.names_pending = False
 
     @property
     def names(self) -> list[str]:
         return list(self.model.model_fields)
 
     def _known(self, name: str, where: str) -> None:
-        if name not in self.model.model_fields:
+        if name not in self.model.model_fields and not self.names_pending:
             raise ConfigurationError(
                 f"{where}: {self.owner} has no configuration parameter {name!r}; "
                 f"known: {', '.join(self.names) or '(none)'}"
@@ -204,25 +212,48 @@ class ConfigurationSets:
             return [v.strip() for v in value.split(",")] if value.strip() else []
         return value
 
+    def add_parameter(self, name: str, annotation: Any, field: Any) -> None:
+        """Declare one more parameter (a pydantic field, e.g. `param(...)`) after construction."""
+        if name in self.model.model_fields:
+            raise ConfigurationError(f"{self.owner}: parameter {name!r} is already declared")
+        fields: dict[str, Any] = {name: (annotation, field)}
+        self.model = create_model(self.model.__name__, __base__=self.model, **fields)
+
+    def check_names(self) -> None:
+        """After the names are complete: every name a set or override gives must exist (file:line)."""
+        self.names_pending = False
+        for (set_name, name), where in self.sources.items():
+            if set_name != "(override)" and name not in self.model.model_fields:
+                self._known(name, where)
+        for name in self.overrides:
+            self._known(name, self.sources.get(("(override)", name), "override"))
+
     def resolve(self, set_name: str, extra: Mapping[str, Any] | None = None) -> ConfigModel:
-        """The validated values of `set_name` (+ overrides, + `extra`); raises ConfigurationError."""
+        """The validated values of `set_name` (+ overrides, + `extra`); raises ConfigurationError. While
+        names are pending (before on_initialize of a component that adds parameters) unknown names wait."""
         raw = self.raw(set_name, extra)
+        if self.names_pending:
+            raw = {k: v for k, v in raw.items() if k in self.model.model_fields}
         values = {k: self.convert(k, v) for k, v in raw.items()}
         try:
             model = self.model(**values)
         except ValidationError as e:
-            problems = []
+            problems, names = [], []
             for err in e.errors():
                 name = str(err["loc"][0]) if err["loc"] else "?"
                 where = self._where(set_name, name, extra)
                 problems.append(f"{name}={raw.get(name)!r}: {err['msg']}{where}")
-            raise ConfigurationError(f"{self.owner}: set {set_name!r} refused: " + "; ".join(problems)) from None
+                names.append(name)
+            raise ConfigurationError(
+                f"{self.owner}: set {set_name!r} refused: " + "; ".join(problems), tuple(names)
+            ) from None
         for name, constraint in self.constraints.items():
             why = constraint.check(getattr(model, name))
             if why:
                 raise ConfigurationError(
                     f"{self.owner}: set {set_name!r} refused: {name}: {why} "
-                    f"(__constraints__){self._where(set_name, name, extra)}"
+                    f"(__constraints__){self._where(set_name, name, extra)}",
+                    (name,),
                 )
         return model
 

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from .._config.params import ConfigModel
-from .._config.sets import ConfigurationSets
+from .._config.sets import ConfigurationError, ConfigurationSets
 from .._ports.ports import _Port, disconnect
 from .._ports.services import _ServicePort
 from .clock import timestamp
@@ -100,6 +100,9 @@ class DataFlowComponent:
     Config: ClassVar[type[ConfigModel]] = ConfigModel
     type_name: ClassVar[str] = ""
     instance_prefix: ClassVar[str] = ""
+    #: True for components that add ports / parameters in on_initialize (`add_port`, `add_parameter`, as
+    #: OpenRTM components do in onInitialize): connections and configuration names are checked after it.
+    dynamic_ports: ClassVar[bool] = False
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
@@ -122,6 +125,7 @@ class DataFlowComponent:
         for name, decl in self.declared_ports().items():
             self._ports[name] = decl.bind(self)
         self.configuration = ConfigurationSets(self.Config, self.instance_name)
+        self.configuration.names_pending = self.dynamic_ports
         self.active_set = "default"
         self.config: Any = self.Config()
         self._pending_config: tuple[str, ConfigModel] | None = None
@@ -144,6 +148,29 @@ class DataFlowComponent:
     @property
     def ports(self) -> dict[str, Any]:
         return dict(self._ports)
+
+    def add_port(self, name: str, port: Any) -> Any:
+        """Add a data or service port in on_initialize (OpenRTM's addInPort / addOutPort / addPort); returns
+        the bound port. Refused after initialization, for a taken name, or a name of the framework."""
+        if self.lifecycle_state is not LifeCycleState.CREATED:
+            state = self.lifecycle_state.value
+            raise StateError(f"{self.instance_name}: ports are added in on_initialize, not when {state}")
+        if name in self._ports or name in _RESERVED:
+            raise ValueError(f"{self.instance_name}: port name {name!r} is taken")
+        if not isinstance(port, _Port | _ServicePort):
+            raise TypeError(f"{self.instance_name}: {port!r} is not an InPort, OutPort or service port")
+        port.name = name
+        bound = port.bind(self)
+        self._ports[name] = bound
+        return bound
+
+    def add_parameter(self, name: str, annotation: Any, field: Any) -> None:
+        """Declare a configuration parameter in on_initialize (OpenRTM's bindParameter): `annotation` its
+        type, `field` e.g. `param(default, description=..., unit=..., ge=...)`; its value from the sets is in
+        `self.config` once on_initialize returns."""
+        if self.lifecycle_state is not LifeCycleState.CREATED:
+            raise StateError(f"{self.instance_name}: parameters are added in on_initialize")
+        self.configuration.add_parameter(name, annotation, field)
 
     def port(self, name: str) -> Any:
         try:
@@ -236,6 +263,14 @@ class DataFlowComponent:
         self.config = values
         if not await self._call("on_initialize"):
             raise StateError(f"{self.instance_name}: on_initialize failed: {self.last_error}")
+        if self.configuration.names_pending:  # parameters were added in on_initialize: check and apply
+            try:
+                self.configuration.check_names()
+                self.config = self.configuration.resolve(self.active_set)
+            except ConfigurationError as e:
+                self.lifecycle_state = LifeCycleState.ERROR
+                self.last_error = str(e)
+                raise StateError(f"{self.instance_name}: {e}") from None
         self.lifecycle_state = LifeCycleState.INACTIVE
 
     async def _activate(self, ec_id: int) -> None:
@@ -426,6 +461,9 @@ _RESERVED = frozenset(
         "config",
         "ports",
         "port",
+        "add_port",
+        "add_parameter",
+        "dynamic_ports",
         "check",
         "now",
         "emit",

@@ -215,7 +215,7 @@ class ControlServer:
         return c.describe()
 
     async def _do_dis(self, msg: dict[str, Any]) -> Any:
-        return {"removed": self.system.disconnect(msg["source"], msg["target"])}
+        return {"removed": len(self.system.disconnect_ports(msg["source"], msg["target"]))}
 
     async def _do_call(self, msg: dict[str, Any]) -> Any:
         port = self.system.port(msg["port"])

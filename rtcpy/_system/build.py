@@ -1,7 +1,7 @@
-"""System description (YAML, instead of RTSystemEditor) and the running system built from it.
+"""The running system built from a `SystemSpec` (spec.py), and `load_system` = parse + build.
 
     name: example
-    rtc_conf: rtc.conf                      # optional: exec_cxt.periodic.rate, <cat>.<type>.config_file, logger.*
+    rtc_conf: rtc.conf                      # optional: exec_cxt.periodic.rate, <cat>.<type|instance>.config_file
     contexts:
       main: {type: periodic, rate: 40}      # or {type: stepped}
     components:
@@ -12,13 +12,17 @@
         active_set: mode1
         config: {gain: 3}                   # overrides, above every set
     connections:
-      - {from: Source0.out, to: Scaler0.inp, properties: {subscription: new, buffer_length: 1}}
+      - {from: Source0.out, to: Scaler0.inp, properties: {subscription: new, buffer_length: 1}, id: main-feed}
     services:
       - {provider: A0.Svc, consumer: B0.Svc}
     activation_order: [Source0, Scaler0]
 
-`load_system` validates all of it before anything runs (unknown keys, types, ports, type mismatches,
-configuration values) and raises one `SourceError` with file, line, what was found and what was expected.
+`build_system` validates everything it can before anything runs (types, configuration values, ports declared
+by the component classes, type mismatches, connector properties) and reports *every* problem, each at its
+line (`SpecErrors`). It creates the components and contexts; `System.start` then initializes the components
+and only then makes the connections, so a component may add ports in `on_initialize` (as OpenRTM components
+declare theirs in onInitialize): a connection to a port that exists only after initialization is checked
+then, with the same file:line message.
 """
 
 from __future__ import annotations
@@ -29,60 +33,22 @@ import time
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from pathlib import Path
-from typing import Any, Literal
-
-from pydantic import BaseModel, ConfigDict, Field
+from typing import Any
 
 from .._config.properties import RtcConf, read_rtc_conf
 from .._config.sets import ConfigurationError
 from .._core.component import DataFlowComponent, LifeCycleState
 from .._core.context import ExecutionContext, PeriodicExecutionContext, SteppedExecutionContext
-from .._ports.connector import Connector, ConnectorProfile
-from .._ports.ports import InPort, OutPort, PortError, connect, disconnect
+from .._ports.connector import Connector
+from .._ports.ports import InPort, OutPort, PortError, connect
+from .._ports.profile import ConnectorProfile, PropertyError
 from .._ports.services import ServiceConsumer, ServiceError, ServiceProvider, connect_service
-from .._system.yaml import SourceError, YamlDoc, load_yaml
+from .spec import ConnectionSpec, Problems, SourceMap, SystemSpec, parse_system
+from .yaml import SourceError
 
-__all__ = ["System", "component_types", "load_system"]
+__all__ = ["System", "build_system", "component_types", "load_system", "resolve_type"]
 
 log = logging.getLogger("rtcpy.system")
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", populate_by_name=True)
-
-
-class ContextSpec(_Strict):
-    type: Literal["periodic", "stepped"] = "periodic"
-    rate: float | None = Field(default=None, gt=0, description="[Hz]; default exec_cxt.periodic.rate or 40")
-
-
-class ComponentSpec(_Strict):
-    type: str
-    context: str | None = None
-    config_file: str | None = None
-    active_set: str | None = None
-    config: dict[str, Any] = Field(default_factory=dict)
-
-
-class ConnectionSpec(_Strict):
-    from_: str = Field(alias="from")
-    to: str
-    properties: dict[str, Any] = Field(default_factory=dict)
-
-
-class ServiceSpec(_Strict):
-    provider: str
-    consumer: str
-
-
-class SystemSpec(_Strict):
-    name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$")
-    rtc_conf: str | None = None
-    contexts: dict[str, ContextSpec] = Field(default_factory=dict)
-    components: dict[str, ComponentSpec]
-    connections: list[ConnectionSpec] = Field(default_factory=list)
-    services: list[ServiceSpec] = Field(default_factory=list)
-    activation_order: list[str] | None = None
 
 
 def component_types() -> dict[str, Any]:
@@ -110,7 +76,8 @@ class System:
     """A built system: components, contexts and connectors, not yet started (`start` / `stop`)."""
 
     spec: SystemSpec
-    file: Path
+    source: SourceMap
+    base_dir: Path
     components: dict[str, DataFlowComponent]
     contexts: dict[str, ExecutionContext]
     activation_order: list[str]
@@ -119,10 +86,15 @@ class System:
     started_at: float = 0.0
     events: list[dict[str, Any]] = field(default_factory=list)
     event_listeners: list[Any] = field(default_factory=list)
+    started: bool = False
 
     @property
     def name(self) -> str:
         return self.spec.name
+
+    @property
+    def file(self) -> Path | None:
+        return self.source.file
 
     def component(self, name: str) -> DataFlowComponent:
         try:
@@ -136,28 +108,55 @@ class System:
             raise KeyError(f"{ref!r} is not INSTANCE.PORT")
         return self.component(inst).port(port)
 
-    def connect(self, src: str, dst: str, properties: dict[str, Any] | None = None) -> Connector:
+    # -- connectors ---------------------------------------------------------------------------------------
+    def connect(
+        self,
+        src: str,
+        dst: str,
+        properties: dict[str, Any] | None = None,
+        *,
+        connector_id: str | None = None,
+        name: str = "",
+    ) -> Connector:
+        """Connect INST.PORT to INST.PORT; PortError / PropertyError say why not (duplicates need
+        `dataport.allow_dup_connection: YES`)."""
         out, inp = self.port(src), self.port(dst)
-        c = connect(out, inp, ConnectorProfile.from_properties(properties or {}))
+        c = connect(out, inp, ConnectorProfile.from_properties(properties or {}), connector_id=connector_id, name=name)
         self.connectors.append(c)
+        c.on_close(self._forget)
         return c
 
-    def disconnect(self, src: str, dst: str) -> int:
+    def _forget(self, c: Connector) -> None:
+        if c in self.connectors:
+            self.connectors.remove(c)
+
+    def connector(self, connector_id: str) -> Connector:
+        for c in self.connectors:
+            if c.id == connector_id:
+                return c
+        raise KeyError(f"no connector {connector_id!r}; connectors: {', '.join(c.id for c in self.connectors)}")
+
+    def disconnect(self, connector_id: str) -> None:
+        self.connector(connector_id).close()
+
+    def disconnect_ports(self, src: str, dst: str) -> list[str]:
+        """Remove every connector from `src` to `dst`; the ids removed."""
         out, inp = self.port(src), self.port(dst)
         gone = [c for c in self.connectors if c.outport is out and c.inport is inp]
         if not gone:
             raise KeyError(f"{src} and {dst} are not connected")
         for c in gone:
-            disconnect(c)
-            self.connectors.remove(c)
-        return len(gone)
+            c.close()
+        return [c.id for c in gone]
 
+    # -- lifecycle ----------------------------------------------------------------------------------------
     async def start(self) -> None:
-        """Initialize every component (file order), on_startup, activate in activation order, then start
-        the contexts' cycles."""
+        """Initialize every component (file order), make the connections, on_startup, activate in activation
+        order, then start the contexts' cycles."""
         self.started_at = time.perf_counter()
         for c in self.components.values():
             await c._initialize()
+        self._connect_all()
         for ec in self.contexts.values():
             await ec.startup()
         # Activate before the cycles start, so slow activations (opening devices) delay no deadline.
@@ -169,6 +168,39 @@ class System:
                 log.error("%s did not activate: %s", name, c.last_error)
         for ec in self.contexts.values():
             await ec.start()
+        self.started = True
+
+    def _connect_all(self) -> None:
+        problems = Problems()
+        for i, cn in enumerate(self.spec.connections):
+            at = ("connections", i)
+            try:
+                out = _find_port(self, cn.from_, (*at, "from"), OutPort, "an OutPort")
+                inp = _find_port(self, cn.to, (*at, "to"), InPort, "an InPort")
+                profile = ConnectorProfile.from_properties(cn.properties)
+                c = connect(out, inp, profile, connector_id=cn.id, name=cn.name or "")
+            except SourceError as e:
+                problems.add(e)
+                continue
+            except PropertyError as e:
+                problems.add(self.source.error((*at, "properties"), str(e)))
+                continue
+            except PortError as e:
+                problems.add(self.source.error((*at, "to"), str(e)))
+                continue
+            self.connectors.append(c)
+            c.on_close(self._forget)
+        for i, sv in enumerate(self.spec.services):
+            at = ("services", i)
+            try:
+                prov = _find_port(self, sv.provider, (*at, "provider"), ServiceProvider, "a provided service port")
+                cons = _find_port(self, sv.consumer, (*at, "consumer"), ServiceConsumer, "a required service port")
+                connect_service(prov, cons)
+            except SourceError as e:
+                problems.add(e)
+            except ServiceError as e:
+                problems.add(self.source.error(at, str(e)))
+        problems.raise_if_any()
 
     async def stop(self) -> None:
         """Deactivate in reverse activation order, stop the contexts, finalize in reverse file order."""
@@ -182,10 +214,13 @@ class System:
         for ec in reversed(list(self.contexts.values())):
             await ec.stop()
         for c in reversed(list(self.components.values())):
+            if c.lifecycle_state is LifeCycleState.CREATED:
+                continue
             try:
                 await c._finalize()
             except Exception:
                 log.exception("finalizing %s failed", c.instance_name)
+        self.started = False
 
     def event(self, source: str, name: str, **data: Any) -> None:
         self.events.append({"source": source, "event": name, **data})
@@ -196,132 +231,234 @@ class System:
 def load_system(
     file: str | Path,
     *,
-    overrides: list[tuple[str, str, str]] = (),  # type: ignore[assignment]
+    overrides: list[tuple[str, str, str]] | tuple[()] = (),
     config_sets: dict[str, str] | None = None,
 ) -> System:
     """Read, validate and build (without starting) the system described by `file`."""
-    file = Path(file)
-    doc = load_yaml(file)
-    if not isinstance(doc.data, dict):
-        raise doc.error((), "a system file is a mapping with name, contexts, components, connections")
-    spec = doc.validate(SystemSpec)
-    base = file.parent
+    spec, source = parse_system(file)
+    return build_system(spec, source, base_dir=Path(file).parent, overrides=overrides, config_sets=config_sets)
+
+
+def build_system(
+    spec: SystemSpec,
+    source: SourceMap | None = None,
+    *,
+    base_dir: Path | None = None,
+    overrides: list[tuple[str, str, str]] | tuple[()] = (),
+    config_sets: dict[str, str] | None = None,
+) -> System:
+    """Build (without starting) the system `spec` describes; SpecErrors lists every problem."""
+    source = source or SourceMap()
+    base = base_dir or (source.file.parent if source.file else Path.cwd())
+    problems = Problems()
     rtc_conf: RtcConf | None = None
     if spec.rtc_conf:
         try:
             rtc_conf = read_rtc_conf(base / spec.rtc_conf)
+        except SourceError as e:
+            problems.add(e)
         except (OSError, ValueError) as e:
-            raise doc.error(("rtc_conf",), f"cannot read rtc.conf {spec.rtc_conf}: {e}") from None
+            problems.add(source.error(("rtc_conf",), f"cannot read rtc.conf {spec.rtc_conf}: {e}"))
 
     contexts: dict[str, ExecutionContext] = {}
+    default_rate = (rtc_conf.periodic_rate if rtc_conf else None) or 40.0
     for name, ctx in spec.contexts.items():
         if ctx.type == "stepped":
             contexts[name] = SteppedExecutionContext(name)
         else:
-            rate = ctx.rate or (rtc_conf.periodic_rate if rtc_conf else None) or 40.0
-            contexts[name] = PeriodicExecutionContext(name, rate)
-    if not contexts:
-        rate = (rtc_conf.periodic_rate if rtc_conf else None) or 40.0
-        contexts["default"] = PeriodicExecutionContext("default", rate)
+            try:
+                contexts[name] = PeriodicExecutionContext(name, ctx.rate or default_rate)
+            except ValueError as e:
+                problems.add(source.error(("contexts", name, "rate"), str(e)))
+    if not spec.contexts:
+        contexts["default"] = PeriodicExecutionContext("default", default_rate)
 
     components: dict[str, DataFlowComponent] = {}
     for inst, cs in spec.components.items():
-        at = ("components", inst)
+        comp = _make_component(inst, cs, spec, source, base, rtc_conf, contexts, config_sets, problems)
+        if comp is not None:
+            components[inst] = comp
+
+    _apply_overrides(components, overrides, config_sets, problems)
+    for inst, comp in components.items():
         try:
-            cls = resolve_type(cs.type)
-        except (KeyError, ImportError, AttributeError, TypeError) as e:
-            raise doc.error((*at, "type"), str(e).strip('"')) from None
-        comp = cls(inst, base_dir=base)
-        conf_path = base / cs.config_file if cs.config_file else None
-        if conf_path is None and rtc_conf and cs.type in rtc_conf.config_files:
-            conf_path = rtc_conf.config_files[cs.type]
+            comp.check()
+        except SourceError as e:
+            problems.add(e)
+        except (ValueError, OSError) as e:
+            problems.add(source.error(("components", inst, "config"), f"{inst}: {e}"))
+
+    system = System(spec, source, base, components, contexts, [], rtc_conf=rtc_conf)
+    for comp in components.values():
+        comp._event_sink = system.event
+    for i, cn in enumerate(spec.connections):
+        _check_connection(system, i, cn, problems)
+    for i, sv in enumerate(spec.services):
+        at = ("services", i)
+        for ref, kind, what, key in (
+            (sv.provider, ServiceProvider, "a provided service port", "provider"),
+            (sv.consumer, ServiceConsumer, "a required service port", "consumer"),
+        ):
+            try:
+                _find_port(system, ref, (*at, key), kind, what, declared=True)
+            except SourceError as e:
+                problems.add(e)
+    order = list(spec.activation_order or [])
+    for j, name in enumerate(order):
+        if name not in spec.components:
+            problems.add(
+                source.error(("activation_order", j), f"unknown instance {name!r}; instances: {', '.join(components)}")
+            )
+    problems.raise_if_any()
+    system.activation_order = order + [n for n in components if n not in order]
+    return system
+
+
+def _make_component(
+    inst: str,
+    cs: Any,
+    spec: SystemSpec,
+    source: SourceMap,
+    base: Path,
+    rtc_conf: RtcConf | None,
+    contexts: dict[str, ExecutionContext],
+    config_sets: dict[str, str] | None,
+    problems: Problems,
+) -> DataFlowComponent | None:
+    at = ("components", inst)
+    try:
+        cls = resolve_type(cs.type)
+    except (KeyError, ImportError, AttributeError, TypeError) as e:
+        problems.add(source.error((*at, "type"), str(e).strip('"')))
+        return None
+    comp = cls(inst, base_dir=base)
+    conf_path: Path | None = None
+    conf_at: tuple[str, ...] = (*at, "config_file")
+    if cs.config_file:
+        conf_path = base / cs.config_file
+    elif rtc_conf is not None:  # OpenRTM: <category>.<instance>.config_file wins over <category>.<type>.config_file
+        conf_path = rtc_conf.config_files.get(inst) or rtc_conf.config_files.get(cs.type)
+        conf_at = ("rtc_conf",)
+    ok = True
+    if conf_path is not None:
         try:
-            if conf_path is not None:
-                comp.configuration.load(conf_path)
-            for key, value in cs.config.items():
-                comp.configuration.set_override(key, value, f"{file}:{doc.line((*at, 'config', key))}")
+            comp.configuration.load(conf_path)
+        except SourceError as e:
+            problems.add(e)
+            ok = False
         except ConfigurationError as e:
-            raise doc.error(
-                (*at, "config_file" if conf_path and "config" not in str(e) else "config"), str(e)
-            ) from None
-        active = (config_sets or {}).get(inst) or cs.active_set or comp.configuration.file_active_set or "default"
-        comp.active_set = active
+            problems.add(source.error(conf_at, str(e)))
+            ok = False
+    for key, value in cs.config.items():
+        key_at = (*at, "config", key)
+        try:
+            comp.configuration.set_override(key, value, _where(source, key_at))
+        except ConfigurationError as e:
+            problems.add(source.error(key_at, _strip_where(str(e), source, key_at)))
+            ok = False
+    active = (config_sets or {}).get(inst) or cs.active_set or comp.configuration.file_active_set or "default"
+    comp.active_set = active
+    if ok:
         try:
             comp.config = comp.configuration.resolve(active)
         except ConfigurationError as e:
-            raise doc.error((*at, "active_set" if cs.active_set else "config"), str(e)) from None
-        if cs.context is None:
-            if len(contexts) != 1:
-                raise doc.error(at, f"{inst} needs `context:`, one of {', '.join(contexts)}")
-            ec = next(iter(contexts.values()))
-        elif cs.context not in contexts:
-            raise doc.error((*at, "context"), f"unknown context {cs.context!r}; contexts: {', '.join(contexts)}")
-        else:
-            ec = contexts[cs.context]
-        ec.add_component(comp)
-        components[inst] = comp
+            given = [n for n in e.names if n in cs.config]
+            path = (*at, "config", given[0]) if given else (*at, "active_set" if cs.active_set else "config")
+            problems.add(source.error(path, str(e)))
+    if cs.context is None:
+        if len(contexts) != 1:
+            problems.add(source.error(at, f"{inst} needs `context:`, one of {', '.join(contexts)}"))
+            return comp
+        ec = next(iter(contexts.values()))
+    elif cs.context not in contexts:
+        problems.add(
+            source.error((*at, "context"), f"unknown context {cs.context!r}; contexts: {', '.join(contexts)}")
+        )
+        return comp
+    else:
+        ec = contexts[cs.context]
+    ec.add_component(comp)
+    return comp
 
+
+def _where(source: SourceMap, path: tuple[Any, ...]) -> str:
+    return f"{source.file}:{source.line(path)}" if source.file else ".".join(map(str, path))
+
+
+def _strip_where(message: str, source: SourceMap, path: tuple[Any, ...]) -> str:
+    """ConfigurationSets prefixes its messages with where the value came from; the SourceError says it too."""
+    return message.removeprefix(f"{_where(source, path)}: ")
+
+
+def _apply_overrides(
+    components: dict[str, DataFlowComponent],
+    overrides: list[tuple[str, str, str]] | tuple[()],
+    config_sets: dict[str, str] | None,
+    problems: Problems,
+) -> None:
     for inst, param, value in overrides:
         if inst not in components:
-            raise SourceError("--set", None, f"no instance {inst!r}; instances: {', '.join(components)}")
+            problems.add(SourceError("--set", None, f"no instance {inst!r}; instances: {', '.join(components)}"))
+            continue
         comp = components[inst]
         try:
             comp.configuration.set_override(param, value, "--set")
             comp.config = comp.configuration.resolve(comp.active_set)
         except ConfigurationError as e:
-            raise SourceError("--set", None, str(e)) from None
+            problems.add(SourceError("--set", None, str(e).removeprefix("--set: ")))
     for inst in config_sets or {}:
         if inst not in components:
-            raise SourceError("--config-set", None, f"no instance {inst!r}; instances: {', '.join(components)}")
-
-    for inst, comp in components.items():
-        try:
-            comp.check()
-        except SourceError:
-            raise
-        except (ValueError, OSError) as e:
-            raise doc.error(("components", inst, "config"), f"{inst}: {e}") from None
-    system = System(spec, file, components, contexts, [], rtc_conf=rtc_conf)
-    for comp in components.values():
-        comp._event_sink = system.event
-    for i, cn in enumerate(spec.connections):
-        at2: tuple[Any, ...] = ("connections", i)
-        out = _find_port(doc, system, cn.from_, (*at2, "from"), OutPort, "an OutPort")
-        inp = _find_port(doc, system, cn.to, (*at2, "to"), InPort, "an InPort")
-        try:
-            profile = ConnectorProfile.from_properties(cn.properties)
-            system.connectors.append(connect(out, inp, profile))
-        except (ValueError, PortError) as e:
-            raise doc.error((*at2, "properties" if isinstance(e, ValueError) else "to"), str(e)) from None
-    for i, sv in enumerate(spec.services):
-        at3: tuple[Any, ...] = ("services", i)
-        prov = _find_port(doc, system, sv.provider, (*at3, "provider"), ServiceProvider, "a provided service port")
-        cons = _find_port(doc, system, sv.consumer, (*at3, "consumer"), ServiceConsumer, "a required service port")
-        try:
-            connect_service(prov, cons)
-        except ServiceError as e:
-            raise doc.error(at3, str(e)) from None
-
-    order = list(spec.activation_order or [])
-    for j, name in enumerate(order):
-        if name not in components:
-            raise doc.error(("activation_order", j), f"unknown instance {name!r}; instances: {', '.join(components)}")
-    system.activation_order = order + [n for n in components if n not in order]
-    return system
+            problems.add(
+                SourceError("--config-set", None, f"no instance {inst!r}; instances: {', '.join(components)}")
+            )
 
 
-def _find_port(doc: YamlDoc, system: System, ref: str, at: tuple[Any, ...], kind: type, what: str) -> Any:
+def _check_connection(system: System, i: int, cn: ConnectionSpec, problems: Problems) -> None:
+    """Validate one connection against the ports the component classes declare (before on_initialize)."""
+    at = ("connections", i)
+    try:
+        profile = ConnectorProfile.from_properties(cn.properties)
+    except PropertyError as e:
+        problems.add(system.source.error((*at, "properties"), str(e)))
+        profile = None
+    try:
+        out = _find_port(system, cn.from_, (*at, "from"), OutPort, "an OutPort", declared=True)
+        inp = _find_port(system, cn.to, (*at, "to"), InPort, "an InPort", declared=True)
+    except SourceError as e:
+        problems.add(e)
+        return
+    if out is None or inp is None:  # a port made in on_initialize: checked at start
+        return
+    if out.data_type is not inp.data_type:
+        problems.add(
+            system.source.error(
+                (*at, "to"),
+                f"type mismatch: {out.full_name} is {out.type_name}, {inp.full_name} is {inp.type_name}",
+            )
+        )
+    del profile
+
+
+def _find_port(
+    system: System, ref: str, at: tuple[Any, ...], kind: type, what: str, *, declared: bool = False
+) -> Any:
+    """The port `INST.PORT` of kind `kind`, or a SourceError at `at`. With `declared`, a port the component
+    does not declare is accepted as None when the component's type adds ports in on_initialize."""
     inst, sep, port = ref.partition(".")
     if not sep:
-        raise doc.error(at, f"{ref!r} is not INSTANCE.PORT")
+        raise system.source.error(at, f"{ref!r} is not INSTANCE.PORT")
     if inst not in system.components:
-        raise doc.error(at, f"unknown instance {inst!r}; instances: {', '.join(system.components)}")
+        if declared and inst in system.spec.components:
+            return None  # its type could not be built: already reported
+        raise system.source.error(at, f"unknown instance {inst!r}; instances: {', '.join(system.spec.components)}")
     comp = system.components[inst]
     p = comp.ports.get(port)
+    if p is None and declared and comp.dynamic_ports:
+        return None
     if p is None or not isinstance(p, kind):
         fitting = [n for n, q in comp.ports.items() if isinstance(q, kind)]
         found = "no such port" if p is None else f"{port} is {type(p).__name__}"
-        raise doc.error(
+        raise system.source.error(
             at, f"{ref}: {found}; {inst} ({comp.type_name}) has as {what}: {', '.join(fitting) or '(none)'}"
         )
     return p

@@ -1,0 +1,171 @@
+"""What a system is, before anything is built: `SystemSpec`, and where each part of it came from.
+
+    parse_system(file) → (SystemSpec, SourceMap)          from YAML (the one loader, lines kept)
+    SystemSpec(name=..., components={...}, ...)           from code (the legacy importer builds one)
+    build_system(spec, source, ...) → System              (build.py)
+
+A `SourceMap` answers "which file and line does this part come from" for error messages; a spec built from
+code has an empty one (messages then name the spec's path, e.g. `components.Foo.type`).
+
+Validation collects every problem of a file (`SpecErrors`), each with its line, instead of stopping at the
+first: `rtcpy check` prints them all.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from .yaml import SourceError, YamlDoc, expected_keys, load_yaml
+
+__all__ = [
+    "ComponentSpec",
+    "ConnectionSpec",
+    "ContextSpec",
+    "ServiceSpec",
+    "SourceMap",
+    "SpecErrors",
+    "SystemSpec",
+    "parse_system",
+]
+
+MAX_NAME = 64  # a system's name becomes a socket and a directory name: AF_UNIX paths are short
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", populate_by_name=True, allow_inf_nan=False)
+
+
+class ContextSpec(_Strict):
+    type: Literal["periodic", "stepped"] = "periodic"
+    rate: float | None = Field(default=None, gt=0, le=10000, description="[Hz]; default exec_cxt.periodic.rate or 40")
+
+
+class ComponentSpec(_Strict):
+    type: str = Field(max_length=512)
+    context: str | None = Field(default=None, max_length=128)
+    config_file: str | None = Field(default=None, max_length=4096)
+    active_set: str | None = Field(default=None, max_length=128)
+    config: dict[str, Any] = Field(default_factory=dict)
+
+
+class ConnectionSpec(_Strict):
+    from_: str = Field(alias="from", max_length=256)
+    to: str = Field(max_length=256)
+    properties: dict[str, Any] = Field(default_factory=dict)
+    id: str | None = Field(default=None, max_length=128, description="connector id; default a fresh uuid")
+    name: str | None = Field(default=None, max_length=256)
+
+
+class ServiceSpec(_Strict):
+    provider: str = Field(max_length=256)
+    consumer: str = Field(max_length=256)
+
+
+class SystemSpec(_Strict):
+    name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$", max_length=MAX_NAME)
+    rtc_conf: str | None = Field(default=None, max_length=4096)
+    contexts: dict[str, ContextSpec] = Field(default_factory=dict)
+    components: dict[str, ComponentSpec]
+    connections: list[ConnectionSpec] = Field(default_factory=list)
+    services: list[ServiceSpec] = Field(default_factory=list)
+    activation_order: list[str] | None = None
+
+
+Path_ = tuple[str | int, ...]
+
+
+@dataclass
+class SourceMap:
+    """Where the parts of a spec came from: a file and the line of each path (`("components", "A0", "type")`)."""
+
+    file: Path | None = None
+    lines: dict[Path_, int] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, doc: YamlDoc) -> SourceMap:
+        return cls(doc.file, doc.lines)
+
+    def line(self, path: Path_) -> int | None:
+        p = tuple(path)
+        while p:
+            if p in self.lines:
+                return self.lines[p]
+            p = p[:-1]
+        return self.lines.get(())
+
+    def error(self, path: Path_, message: str) -> SourceError:
+        if self.file is None:  # built from code: say which part of the spec
+            where = ".".join(str(p) for p in path) or "spec"
+            return SourceError("<spec>", None, f"{where}: {message}")
+        return SourceError(self.file, self.line(path), message)
+
+
+class SpecErrors(SourceError):
+    """Every problem found in one file; `problems` are SourceErrors in file order."""
+
+    def __init__(self, problems: list[SourceError]) -> None:
+        problems = sorted(problems, key=lambda e: (e.line or 0))
+        self.problems = problems
+        first = problems[0]
+        super().__init__(first.file, first.line, first.message)
+        self.args = ("\n".join(str(p) for p in problems),)
+
+    def __str__(self) -> str:
+        return "\n".join(str(p) for p in self.problems)
+
+
+class Problems:
+    """Collects SourceErrors; `raise_if_any` raises them together."""
+
+    def __init__(self) -> None:
+        self.items: list[SourceError] = []
+
+    def add(self, e: SourceError) -> None:
+        if isinstance(e, SpecErrors):
+            self.items.extend(e.problems)
+        else:
+            self.items.append(e)
+
+    def __bool__(self) -> bool:
+        return bool(self.items)
+
+    def raise_if_any(self) -> None:
+        if self.items:
+            raise SpecErrors(self.items) if len(self.items) > 1 else self.items[0]
+
+
+def validation_problems(model: type[BaseModel], e: ValidationError, source: SourceMap) -> list[SourceError]:
+    """One SourceError per pydantic error, at its line."""
+    out = []
+    for err in e.errors():
+        loc = tuple(err["loc"])
+        where = ".".join(str(p) for p in loc) or "(top)"
+        if err["type"] == "extra_forbidden":
+            parent = ".".join(map(str, loc[:-1])) or "the top level"
+            msg = f"unknown key {loc[-1]!r} in {parent}; expected one of: {', '.join(expected_keys(model, loc))}"
+        elif err["type"] == "missing":
+            msg = f"missing key {where}"
+        else:
+            msg = f"{where}: {err['msg']} (found {err.get('input')!r})"
+        out.append(source.error(loc, msg))
+    return out
+
+
+def parse_system(file: str | Path) -> tuple[SystemSpec, SourceMap]:
+    """Read and validate a system file's shape; SpecErrors lists every problem with its line."""
+    doc = load_yaml(file)
+    source = SourceMap.of(doc)
+    if not isinstance(doc.data, dict):
+        raise doc.error((), "a system file is a mapping with name, contexts, components, connections")
+    try:
+        return SystemSpec.model_validate(doc.data), source
+    except ValidationError as e:
+        problems = Problems()
+        for p in validation_problems(SystemSpec, e, source):
+            problems.add(p)
+        problems.raise_if_any()
+        raise  # unreachable
