@@ -273,7 +273,22 @@ def test_statistics_have_mean_p99_max(vrun) -> None:
 
     d = vrun(main())
     assert d["cycles"] >= 100
-    assert set(d["jitter_s"]) == {"mean", "p99", "max"} and d["jitter_s"]["max"] < 1e-9  # virtual: exact
+    assert d["jitter_s"] == {"mean": 0.0, "p99": 0.0, "max": 0.0}  # virtual clock: every cycle on its deadline
+    assert 0 < d["exec_time_s"]["mean"] <= d["exec_time_s"]["p99"] <= d["exec_time_s"]["max"]
+
+
+def test_statistics_summaries_are_computed_from_the_samples() -> None:
+    from rtcpy import ContextStats
+
+    st = ContextStats()
+    for i in range(1, 101):  # exec 1..100 ms, jitter 0..99 µs
+        st.record(i / 1000, (i - 1) / 1e6)
+    d = st.as_dict()
+    assert d["cycles"] == 100
+    assert d["exec_time_s"]["mean"] == pytest.approx(0.0505)
+    assert d["exec_time_s"]["p99"] == pytest.approx(0.09901)
+    assert d["exec_time_s"]["max"] == pytest.approx(0.1)
+    assert d["jitter_s"]["max"] == pytest.approx(99e-6)
 
 
 def test_config_change_applied_between_cycles_with_hook(vrun) -> None:
@@ -290,3 +305,201 @@ def test_config_change_applied_between_cycles_with_hook(vrun) -> None:
     p = vrun(main())
     i = p.calls.index("config:['level']")
     assert p.calls[i - 1] == "on_state_update"  # between two cycles, never inside one
+
+
+# -- issue 8 §2: every callback and task owned and loud ---------------------------------------------------
+def _decorated(fn):  # any decorator that returns a plain function returning a coroutine
+    def wrapper(*args, **kw):
+        return fn(*args, **kw)
+
+    return wrapper
+
+
+class CoroutineReturner(DataFlowComponent):
+    @_decorated
+    async def on_execute(self, ec_id: int) -> None:
+        raise RuntimeError("inside a coroutine returned by a plain callable")
+
+
+def test_a_plain_callable_returning_a_coroutine_is_awaited(vrun) -> None:
+    """(7) was silently dropped: the component stayed ACTIVE."""
+
+    async def main() -> CoroutineReturner:
+        ec = SteppedExecutionContext("s")
+        c = CoroutineReturner("C0")
+        await running(ec, c)
+        await ec.tick()
+        return c
+
+    c = vrun(main())
+    assert c.lifecycle_state is LifeCycleState.ERROR
+    assert c.last_error == "on_execute: RuntimeError: inside a coroutine returned by a plain callable"
+
+
+def test_an_error_in_on_state_update_is_reported_as_such(vrun) -> None:
+    """(8) was reported as on_execute."""
+
+    async def main() -> Probe:
+        ec = SteppedExecutionContext("s")
+        p = Probe("P0", fail_in=("on_state_update",))
+        await running(ec, p)
+        await ec.tick()
+        return p
+
+    p = vrun(main())
+    assert p.last_error == "on_state_update: RuntimeError: boom in on_state_update"
+
+
+def test_a_failing_on_reset_stays_in_error_without_a_second_on_aborting(vrun) -> None:
+    """(9) on_aborting was called twice."""
+
+    async def main() -> Probe:
+        ec = SteppedExecutionContext("s")
+        p = Probe("P0", fail_in=("on_execute", "on_reset"))
+        await running(ec, p)
+        await ec.tick()
+        await ec.reset_component(p)
+        return p
+
+    p = vrun(main())
+    assert p.calls.count("on_aborting") == 1 and p.calls.count("on_reset") == 1
+    assert p.lifecycle_state is LifeCycleState.ERROR and p.last_error.startswith("on_reset: RuntimeError")
+
+
+class Spawner(DataFlowComponent):
+    """Starts an owned task at activation; `die_after` makes it raise."""
+
+    class Config(ConfigModel):
+        die_after: float = -1.0
+
+    def on_activated(self, ec_id: int) -> None:
+        self.ticks = 0
+        self.cancelled = False
+        self.spawn(self._loop(), "loop")
+
+    async def _loop(self) -> None:
+        try:
+            while True:
+                await asyncio.sleep(0.1)
+                self.ticks += 1
+                if 0 <= self.config.die_after <= self.ticks * 0.1:
+                    raise ValueError("the device said SCAN:0")
+        except asyncio.CancelledError:
+            self.cancelled = True
+            raise
+
+
+def test_an_owned_task_that_dies_puts_its_component_in_error_with_the_cause(vrun) -> None:
+    async def main() -> Spawner:
+        ec = PeriodicExecutionContext("p", rate=10)
+        s = Spawner("S0")
+        s.configuration.set_override("die_after", 0.3)
+        s.config = s.configuration.resolve("default")
+        await running(ec, s)
+        await asyncio.sleep(1.0)
+        await ec.stop()
+        return s
+
+    s = vrun(main())
+    assert s.lifecycle_state is LifeCycleState.ERROR
+    assert s.last_error == "task loop: ValueError: the device said SCAN:0"
+    assert len(s._tasks) == 0
+
+
+def test_owned_tasks_are_cancelled_and_awaited_at_deactivate_and_finalize(vrun) -> None:
+    async def main() -> tuple[Spawner, int, int]:
+        ec = PeriodicExecutionContext("p", rate=10)
+        s = Spawner("S0")
+        await running(ec, s)
+        await asyncio.sleep(0.35)
+        await ec.deactivate_component(s)
+        ticks = s.ticks
+        assert s.cancelled and len(s._tasks) == 0
+        await asyncio.sleep(0.5)
+        await ec.activate_component(s)
+        await asyncio.sleep(0.25)
+        await ec.stop()
+        await s._finalize()
+        return s, ticks, s.ticks
+
+    s, at_deactivate, at_end = vrun(main())
+    assert at_deactivate == 3 and at_end == 2  # nothing ran while inactive; the second activation restarted it
+    assert len(s._tasks) == 0
+
+
+def test_a_config_change_that_times_out_is_never_applied_later(vrun) -> None:
+    """(13) it was applied at the next cycle although the caller was told it failed."""
+
+    class Slow(Probe):
+        def on_execute(self, ec_id: int) -> None:
+            import time
+
+            time.sleep(0.0)
+            super().on_execute(ec_id)
+
+    async def main() -> Probe:
+        ec = PeriodicExecutionContext("p", rate=40, transition_timeout=0.2)
+        p = Slow("P0")
+        p.configuration.add_set("high", {"level": 5})
+        await running(ec, p)
+        await ec._lock.acquire()  # a cycle that never ends, as far as the change can tell
+        with pytest.raises(TimeoutError):
+            await p.activate_config_set("high")
+        with pytest.raises(TimeoutError):
+            await p.set_config("level", 7)
+        ec._lock.release()
+        await asyncio.sleep(0.2)
+        await ec.stop()
+        return p
+
+    p = vrun(main())
+    assert p.config.level == 0 and p.active_set == "default"
+    assert "level" not in p.configuration.sets["default"]
+    assert not any(c.startswith("config:") for c in p.calls)
+
+
+def test_a_cycle_longer_than_its_period_is_an_overrun_on_the_virtual_clock(vrun) -> None:
+    import time
+
+    class Busy(DataFlowComponent):
+        def on_execute(self, ec_id: int) -> None:
+            time.sleep(0.03)  # wall time; the virtual clock stands still meanwhile
+
+    async def main() -> dict:
+        ec = PeriodicExecutionContext("p", rate=40)
+        await running(ec, Busy("B0"))
+        await asyncio.sleep(0.1)
+        await ec.stop()
+        return ec.stats.as_dict()
+
+    d = vrun(main())
+    assert d["cycles"] >= 4 and d["overruns"] == d["cycles"]
+
+
+def test_wait_for_is_used_nowhere() -> None:
+    """(15) asyncio.wait_for can swallow a cancellation on 3.11 (DEVELOPERS.md): the code must not use it."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    users = [
+        str(p.relative_to(root))
+        for d in ("rtcpy", "components", "bench")
+        for p in (root / d).rglob("*.py")
+        if re.search(r"\bwait_for\(", p.read_text())
+    ]
+    assert users == []
+
+
+def test_config_model_refuses_nan_and_inf_unless_allowed() -> None:
+    from rtcpy import ConfigurationError, ConfigurationSets, param
+
+    class C(ConfigModel):
+        a: float = param(1.0, gt=0, le=10, unit="m", description="a length")
+        b: float = param(float("inf"), allow_inf=True, description="unbounded")
+
+    sets = ConfigurationSets(C, "X0")
+    for bad in ({"a": "nan"}, {"a": "inf"}, {"a": "-1"}, {"a": "11"}, {"b": "nan"}):
+        with pytest.raises(ConfigurationError):
+            sets.resolve("default", bad)
+    assert sets.resolve("default", {"b": "inf"}).b == float("inf")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -169,7 +170,9 @@ def test_rtc_conf_keys() -> None:
     comp = read_properties(fixture_path("openrtm", "component.conf"))
     assert comp.values["exec_cxt.periodic.rate"] == "1000"
     sample = read_rtc_conf(fixture_path("openrtm", "rtc.conf.sample"))
-    assert sample.periodic_rate is None or sample.periodic_rate > 0
+    assert sample.periodic_rate == 1000.0  # line 1159 wins over line 41's 30: the last key counts, as in OpenRTM
+    assert sample.logger_enable is True and sample.logger_level == "PARANOID" and sample.log_level == "DEBUG"
+    assert [Path(f).name for f in sample.logger_files] == [f"rtc{os.getpid()}.log"]  # %p; stdout is the console
 
 
 def test_line_continuation(tmp_path) -> None:
