@@ -210,3 +210,24 @@ def test_rtc_conf_in_a_system_file_sets_rate_config_file_and_logging(tmp_path) -
         h.flush()
     assert "hello file" in Path(files[0]).read_text()
     logging.getLogger().handlers.clear()
+
+
+def test_constraints_are_derived_from_the_declared_bounds() -> None:
+    from typing import Literal
+
+    from rtcpy import param
+
+    class C(ConfigModel):
+        a: float = param(1.0, gt=0, le=10, unit="m", description="a length")
+        n: int = param(3, ge=2, le=400, description="samples")
+        mode: Literal["fast", "slow"] = param("fast", description="how")
+        free: str = param("x", description="anything")
+
+    sets = ConfigurationSets(C, "X0")
+    sets.constraints["free"] = Constraint.parse("(x,y)")
+    assert sets.constraint_texts() == {"free": "(x,y)", "a": "0<x<=10", "n": "2<=x<=400", "mode": "(fast,slow)"}
+    # the derived text reads back (OpenRTM syntax) as the same bounds
+    for text, inside, outside in (("0<x<=10", [0.5, 10], [0, 10.1]), ("2<=x<=400", [2, 400], [1, 401])):
+        c = Constraint.parse(text)
+        assert c is not None
+        assert [c.check(x) for x in inside] == [None, None] and all(c.check(x) for x in outside)

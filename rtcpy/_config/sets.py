@@ -30,7 +30,7 @@ from typing import Any
 import yaml
 from pydantic import ValidationError, create_model
 
-from .params import ConfigModel
+from .params import ConfigModel, describe_parameters
 from .properties import read_properties
 
 __all__ = ["ConfigurationError", "ConfigurationSets", "Constraint"]
@@ -265,10 +265,19 @@ class ConfigurationSets:
                 return f" (from {self.sources[key]})"
         return ""
 
+    def constraint_texts(self) -> dict[str, str]:
+        """OpenRTM `__constraints__` per parameter: the declared bounds (`param(ge=…, le=…)`, Literal
+        choices) as OpenRTM spells them, else a file's own constraint (both are enforced; `file_constraints` in
+        `describe` keeps the file's)."""
+        out = {name: c.text for name, c in self.constraints.items()}
+        out.update({p.name: p.constraint for p in describe_parameters(self.model) if p.constraint})
+        return out
+
     def describe(self) -> dict[str, Any]:
         return {
             "sets": {k: {n: str(v) for n, v in vals.items()} for k, vals in self.sets.items()},
             "overrides": {n: str(v) for n, v in self.overrides.items()},
-            "constraints": {n: c.text for n, c in self.constraints.items()},
+            "constraints": self.constraint_texts(),
+            "file_constraints": {n: c.text for n, c in self.constraints.items()},
             "widgets": dict(self.widgets),
         }
