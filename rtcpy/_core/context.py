@@ -19,8 +19,8 @@ they wait for the running cycle to end, are awaitable, and fail with a clear Tim
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import itertools
+import logging
 import math
 import time
 from collections import deque
@@ -31,8 +31,13 @@ from typing import Any
 import numpy as np
 
 from .._core.component import DataFlowComponent, LifeCycleState
+from .clock import is_virtual
+from .tasks import cancel_and_wait
+from .waker import Waker
 
 __all__ = ["ContextStats", "ExecutionContext", "PeriodicExecutionContext", "SteppedExecutionContext"]
+
+log = logging.getLogger("rtcpy.context")
 
 _ids = itertools.count()
 
@@ -202,25 +207,42 @@ class PeriodicExecutionContext(ExecutionContext):
 
     async def start(self) -> None:
         await super().start()
-        self._task = asyncio.get_running_loop().create_task(self._loop(), name=f"ec:{self.name}")
+        loop = asyncio.get_running_loop()
+        self._task = loop.create_task(self._loop(), name=f"ec:{self.name}")
+        self._task.add_done_callback(self._ended)
+
+    def _ended(self, task: asyncio.Task[None]) -> None:
+        if not task.cancelled() and task.exception() is not None:  # a framework bug: loud, never silent
+            log.error("execution context %s stopped: %r", self.name, task.exception(), exc_info=task.exception())
 
     async def stop(self) -> None:
         if self._task is not None:
-            self._task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._task
+            await cancel_and_wait(self._task)
             self._task = None
         await super().stop()
 
     async def _loop(self) -> None:
         loop = asyncio.get_running_loop()
+        # On the real clock a Waker thread sleeps to each deadline with sub-millisecond precision (the
+        # selector's timeout is in milliseconds); the virtual clock jumps to deadlines exactly.
+        waker = None if is_virtual(loop) else Waker(loop, f"ec:{self.name}")
+        try:
+            await self._cycles(loop, waker)
+        finally:
+            if waker is not None:
+                waker.close()
+
+    async def _cycles(self, loop: asyncio.AbstractEventLoop, waker: Waker | None) -> None:
         period = 1.0 / self.rate
         t0 = loop.time()
         k = 0
         while self.running:
             deadline = t0 + k * period
-            delay = deadline - loop.time()
-            await asyncio.sleep(delay if delay > 0 else 0)  # always yield, so other tasks run
+            if waker is not None:
+                await waker.sleep_until(deadline)
+            else:
+                delay = deadline - loop.time()
+                await asyncio.sleep(delay if delay > 0 else 0)  # always yield, so other tasks run
             async with self._lock:
                 woke = loop.time()
                 t = time.perf_counter()
