@@ -1,12 +1,12 @@
 """CollisionDetection (衝突判定コンポーネント, seed 3.4): slow down so the robot can always stop in time.
 
-Ports (seed 3.4.3)
+Ports (seed 3.4.3; the skeleton is components.velocity.VelocityFilter)
     in_vel     InPort   IIS::TimedVelocity2D  target velocity
     obstacles  InPort   RTC::TimedObstacles   obstacle circles in the robot frame
     out_vel    OutPort  IIS::TimedVelocity2D  a velocity from which the robot can stop (with in_vel's time stamp)
 
 Configuration (seed 3.4.1): body_radius 0.5 [m], acceleration 0.1 [m/s²] (deceleration), space 0.5 [m]
-(車間距離, the distance to keep), interval_length 0.3 [m].
+(車間距離, the distance to keep), interval_length 0.3 [m]. Bounds, units and descriptions: `Config`.
 
 Algorithm (`limit_velocity`), spec 3.4
 - the predicted path of (vx, va) is the arc of curvature κ = va/vx (components.geometry);
@@ -14,9 +14,11 @@ Algorithm (`limit_velocity`), spec 3.4
   (every point of the arc is checked, so the seed's sampling every interval_length cannot miss a thin
   obstacle between two samples);
 - allowed stopping distance D = max(0, s_free − space);
-- if vx²/(2·acceleration) > D: vx' = sign(vx)·√(2·acceleration·D), va' = va·vx'/vx (same curvature, so the
+- if vx²/(2·acceleration) > D: vx' = sign(vx)·√(2·acceleration·D), va' = va·(vx'/vx) (same curvature, so the
   path does not change: 経路が変更されないよう角速度も同時に変更); otherwise the input is unchanged;
 - pure rotation (vx = 0) of the circular body is always allowed; backward motion is checked on the backward arc.
+- a non-finite command or obstacle value is a stop, (0, 0) (the component drops such circles and counts them
+  before they get here: components.velocity).
 
 Decisions where the seed is silent
 - interval_length is accepted and kept for the system file's consistency with ObstacleMonitor; the exact
@@ -31,10 +33,10 @@ import math
 
 import numpy as np
 
-from idl_types import IIS, RTC
-from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort
+from rtcpy import ConfigModel, param
 
 from .geometry import free_arc_length, stopping_distance
+from .velocity import VelocityFilter
 
 __all__ = ["CollisionDetection", "limit_velocity"]
 
@@ -50,59 +52,42 @@ def limit_velocity(
     interval_length: float,
 ) -> tuple[float, float]:
     """The fastest velocity along the commanded arc from which braking at `acceleration` stops the robot
-    `space` before the first contact (module docstring)."""
+    `space` before the first contact (module docstring). Finite for any input."""
     del interval_length  # see the module docstring
-    if vx == 0 or not math.isfinite(vx):
-        return (0.0 if not math.isfinite(vx) else vx), va
+    if not (math.isfinite(vx) and math.isfinite(va) and np.isfinite(obstacles).all()):
+        return 0.0, 0.0
+    if vx == 0:
+        return vx, va
     s_free = free_arc_length(vx, va, obstacles, body_radius)
     allowed = max(0.0, s_free - space)
     if stopping_distance(vx, acceleration) <= allowed:
         return vx, va
     v_new = math.copysign(math.sqrt(2 * acceleration * allowed), vx)
-    return v_new, va * v_new / vx
+    return v_new, va * (v_new / vx)  # |v_new/vx| < 1: no overflow, whatever va is
 
 
-def velocity_message(
-    tm: RTC.Time, vx: float, va: float, like: IIS.TimedVelocity2D | None = None
-) -> IIS.TimedVelocity2D:
-    """An IIS::TimedVelocity2D with time stamp `tm` (keeping id and error of `like`)."""
-    out = IIS.TimedVelocity2D(tm=tm, data=RTC.Velocity2D(vx, 0.0, va))
-    if like is not None:
-        out.id, out.error = like.id, like.error
-    return out
-
-
-class CollisionDetection(DataFlowComponent):
+class CollisionDetection(VelocityFilter):
     """Limits in_vel so the robot can stop before any obstacle (module docstring)."""
 
-    in_vel = InPort(IIS.TimedVelocity2D)
-    obstacles = InPort(RTC.TimedObstacles)
-    out_vel = OutPort(IIS.TimedVelocity2D)
-
     class Config(ConfigModel):
-        body_radius: float = 0.5
-        acceleration: float = 0.1
-        space: float = 0.5
-        interval_length: float = 0.3
+        """Physical quantities have physical minimums (1 cm, 0.01 m/s², ...), not 0: below them the formulas
+        divide by almost nothing."""
 
-    def on_activated(self, ec_id: int) -> None:
-        self._obstacles: np.ndarray | None = None
-        self._last = (0.0, 0.0)
+        body_radius: float = param(0.5, ge=0.01, le=5, unit="m", description="robot radius (ロボットの半径)")
+        acceleration: float = param(0.1, ge=0.01, le=10, unit="m/s²", description="deceleration used to stop (減速度)")
+        space: float = param(0.5, ge=0, le=10, unit="m", description="distance kept to an obstacle (車間距離)")
+        interval_length: float = param(
+            0.3, ge=0.01, le=10, unit="m", description="the seed's check interval (衝突判定の間隔); unused: exact check"
+        )
 
-    def on_execute(self, ec_id: int) -> None:
-        latest = self.obstacles.read_newest()
-        if latest is not None:
-            self._obstacles = latest.xyr
-        cmd = self.in_vel.read_newest()
-        if cmd is None:
-            return
-        if self._obstacles is None:
-            vx, va = 0.0, 0.0
-        else:
-            vx, va = limit_velocity(cmd.data.vx, cmd.data.va, self._obstacles, **self.config.model_dump())
-        self._last = (vx, va)
-        self.out_vel.write(velocity_message(cmd.tm, vx, va, cmd))
-
-    def status_text(self) -> str:
-        vx, va = getattr(self, "_last", (0.0, 0.0))
-        return f"out vx={vx:.2f} va={va:.2f}"
+    def velocity_for(self, vx: float, va: float, obstacles: np.ndarray) -> tuple[float, float]:
+        c = self.config
+        return limit_velocity(
+            vx,
+            va,
+            obstacles,
+            body_radius=c.body_radius,
+            acceleration=c.acceleration,
+            space=c.space,
+            interval_length=c.interval_length,
+        )

@@ -5,7 +5,9 @@ from __future__ import annotations
 from typing import Any
 
 from idl_types import RTC
-from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort
+from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, param
+
+MAX_KEEP = 100_000  # values a Recorder may keep (a Python float in a list costs about 32 bytes: ~3 MB)
 
 
 class ConstantSource(DataFlowComponent):
@@ -14,8 +16,8 @@ class ConstantSource(DataFlowComponent):
     out = OutPort(RTC.TimedDouble)
 
     class Config(ConfigModel):
-        value: float = 1.0
-        step: float = 0.0
+        value: float = param(1.0, ge=-1e9, le=1e9, description="the first value written")
+        step: float = param(0.0, ge=-1e9, le=1e9, description="added to the value at every cycle")
 
     def on_activated(self, ec_id: int) -> None:
         self.count = 0
@@ -27,14 +29,16 @@ class ConstantSource(DataFlowComponent):
 
 
 class Scaler(DataFlowComponent):
-    """`out = inp · gain`, with the input's time stamp; raises when the input reaches `fail_above`."""
+    """`out = inp · gain`, with the input's time stamp; raises when the input exceeds `fail_above`."""
 
     inp = InPort(RTC.TimedDouble)
     out = OutPort(RTC.TimedDouble)
 
     class Config(ConfigModel):
-        gain: float = 1.0
-        fail_above: float = float("inf")
+        gain: float = param(1.0, ge=-1e9, le=1e9, description="the factor applied to every input")
+        fail_above: float = param(
+            float("inf"), allow_inf=True, description="on_execute raises above this input (a test hook); inf: never"
+        )
 
     def on_execute(self, ec_id: int) -> None:
         while self.inp.is_new():
@@ -49,22 +53,25 @@ class Scaler(DataFlowComponent):
 
 
 class Recorder(DataFlowComponent):
-    """Keeps what arrives on `inp` (the last `keep` values)."""
+    """Keeps the last `keep` values that arrive on `inp` (none with keep = 0), and counts them all."""
 
     inp = InPort(RTC.TimedDouble)
 
     class Config(ConfigModel):
-        keep: int = 1000
+        keep: int = param(1000, ge=0, le=MAX_KEEP, description="how many of the newest values are kept")
 
-    def on_initialize(self) -> None:
-        self.values: list[float] = []
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.values: list[float] = []  # the newest `keep` values, oldest first
+        self.received = 0
 
     def on_execute(self, ec_id: int) -> None:
         while self.inp.is_new():
             v = self.inp.read()
             assert v is not None
             self.values.append(v.data)
-        del self.values[: -self.config.keep]
+            self.received += 1
+        del self.values[: max(0, len(self.values) - self.config.keep)]
 
     def extra_status(self) -> dict[str, Any]:
-        return {"received": len(self.values), "last": self.values[-1] if self.values else None}
+        return {"received": self.received, "kept": len(self.values), "last": self.values[-1] if self.values else None}

@@ -12,10 +12,17 @@ before the first contact, computed exactly (not by sampling):
   distance √(ρ² + d² − 2ρd·cos(φ − φ_O)) from an obstacle seen from C at distance d and angle φ_O, so contact
   happens for |φ − φ_O| < acos((ρ² + d² − R²) / (2ρd)); s = ρ·φ of the first such φ ≥ 0;
 - backward motion (vx < 0) is the forward case mirrored in x (obstacle x → −x, va → −va);
-- pure rotation (|vx| < 1e-9 m/s) sweeps nothing: s_free = ∞ unless an obstacle already overlaps the body (0).
+- pure rotation (|vx| < 1e-9 m/s, or a turning circle under 1 µm: |κ| > 10⁶ /m) sweeps nothing: s_free = ∞
+  unless an obstacle already overlaps the body (0).
 
 This is the limit of the seed's check "every interval_length" as the interval goes to 0: a thin obstacle
 between two samples can never be missed. s_free is ∞ when nothing is hit.
+
+The work of `free_arc_lengths` is bounded by K × N (commands × obstacles): every pass is over at most the
+candidate pairs. `nearest_obstacles` bounds N for a caller that checks many commands (ObstacleAvoidance),
+conservatively: any arc reaches obstacle j no sooner than its lower bound ℓ_j = |O_j| − R_j (the centre moves
+at most s from the origin after arc length s), so with only the `count` obstacles of smallest ℓ kept, the true
+s_free is at least min(s_free of the kept ones, ℓ of the first one left out).
 """
 
 from __future__ import annotations
@@ -24,16 +31,32 @@ import itertools
 
 import numpy as np
 
-__all__ = ["free_arc_length", "free_arc_lengths", "stopping_distance"]
+__all__ = ["free_arc_length", "free_arc_lengths", "nearest_obstacles", "stopping_distance"]
 
 _TWO_PI = 2 * np.pi
 _STRAIGHT = 1e-12  # |κ| below this [1/m] is a straight line (the arc form is precise down to here)
 _STILL = 1e-9  # |vx| below this [m/s] is pure rotation
+_TIGHT = 1e6  # |κ| above this [1/m] (a turning circle under 1 µm) is pure rotation too; also keeps κ finite
 
 
 def stopping_distance(vx: float | np.ndarray, acceleration: float) -> float | np.ndarray:
-    """Path length [m] to stop from speed vx [m/s] at constant deceleration [m/s²]: vx² / (2a)."""
-    return np.asarray(vx) ** 2 / (2 * acceleration)
+    """Path length [m] to stop from speed vx [m/s] at constant deceleration [m/s²]: vx² / (2a) (∞ beyond the
+    float range)."""
+    with np.errstate(over="ignore"):
+        return np.asarray(vx) ** 2 / (2 * acceleration)
+
+
+def nearest_obstacles(obstacles: np.ndarray, body_radius: float, count: int) -> tuple[np.ndarray, float]:
+    """The `count` obstacles (N, 3) nearest to a contact (smallest ℓ = |O| − body_radius − r), and the horizon
+    [m] up to which they stand for all of them: the ℓ of the nearest one left out, ∞ if none was (module
+    docstring). Free arc lengths computed against the subset, capped at the horizon, never exceed the true
+    ones."""
+    obs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
+    if len(obs) <= count:
+        return obs, np.inf
+    lower = np.hypot(obs[:, 0], obs[:, 1]) - body_radius - obs[:, 2]
+    order = np.argpartition(lower, count)
+    return obs[order[:count]], max(0.0, float(lower[order[count]]))
 
 
 def free_arc_lengths(vx: np.ndarray, va: np.ndarray, obstacles: np.ndarray, body_radius: float) -> np.ndarray:
@@ -52,7 +75,7 @@ def free_arc_lengths(vx: np.ndarray, va: np.ndarray, obstacles: np.ndarray, body
     r2 = big_r * big_r
     speed = np.abs(vx)
     sign = np.where(vx < 0, -1.0, 1.0)
-    rot = speed < _STILL
+    rot = (speed < _STILL) | (np.abs(va) / _TIGHT > speed)
     kappa = np.divide(va * sign, speed, out=np.zeros_like(speed), where=~rot)
 
     if ((ox * ox + oy * oy) < r2).any():  # already touching: no arc is free, and rotation sweeps nothing new

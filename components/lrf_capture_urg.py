@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from idl_types import RTC, LRFInfo
+from idl_types import RTC, LRFInfo, LRFNotReadyError
 from rtcpy import ConfigModel, DataFlowComponent, OutPort, ServiceProvider
 
 from .hokuyo import scip
@@ -382,7 +382,7 @@ class _Info:
     def _steps(self) -> StepRange:
         steps = getattr(self._owner, "steps", None)
         if steps is None:
-            raise RuntimeError(f"{self._owner.instance_name}: no sensor parameters yet (PP has not succeeded)")
+            raise LRFNotReadyError(f"{self._owner.instance_name}: no sensor parameters yet (PP has not succeeded)")
         return steps
 
     def getTotalScanPoints(self) -> int:

@@ -11,7 +11,8 @@ Ports (seed 3.3.3)
 
 Configuration (seed 3.3.4): body_radius 0.1 [m], speed_weight 0.3, turn_weight 0.3, length_weight 0.3,
 interval_length 0.3 [m], space 0.5 [m], acceleration 0.1 [m/s²], point_thread_1 400.0 and point_thread_2 550.0
-(accepted and unused, as the seed says), waittime 5.0 [s]; extension obstacle_timeout 0.5 [s].
+(accepted and unused, as the seed says), waittime 5.0 [s]; extension obstacle_timeout 0.5 [s]. Bounds, units and
+descriptions: `Config`.
 
 The behaviour (spec 3.3; `MonitorStateMachine`, which can be stepped with explicit times)
 - stopping distance d_stop = vx²/(2·acceleration) + space; s_free = arc length to the first contact on the
@@ -29,25 +30,33 @@ The behaviour (spec 3.3; `MonitorStateMachine`, which can be stepped with explic
   STOP with zero velocity on the stop side until fresh data arrive (as nav2 collision_monitor's
   source_timeout). isStop is true in STOP and WAITING.
 
-Decisions where the seed is silent: the warning horizon (2·d_stop + interval_length); STOP lasts one cycle
-before WAITING; WAITING and AVOID judge the path with the *commanded* velocity (what the robot would do if
-released); the velocity sent in STOP/WAITING is in_vel itself (CollisionDetection brings it to zero, as it
-would any blocked command); outputs carry in_vel's time stamp, obstacles theirs; only the selected side gets
-anything.
+Decisions where the seed is silent
+- the warning horizon is 2·d_stop + interval_length; STOP lasts one cycle before WAITING;
+- WAITING and AVOID judge the path with the *commanded* velocity (what the robot would do if released);
+- defence in depth: the velocity sent in STOP and WAITING (as in INITIAL and the fail-safe STOP) is zero,
+  sent by the monitor itself, so a broken or misconfigured CollisionDetection cannot drive the robot while
+  isStop is true (nav2's collision_monitor publishes its zero itself too);
+- input hygiene (components.velocity): a non-finite command is a STOP with zero velocity; obstacle circles
+  with non-finite values are dropped before the check (counted), and a list too long to check does not count
+  as fresh data (so obstacle_timeout stops the robot); the obstacle messages are forwarded as they came;
+- outputs carry in_vel's time stamp, obstacles theirs; only the selected side gets anything.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from idl_types import IIS, RTC
 from idl_types.iis import State
-from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort
+from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, param
 
-from .collision_detection import velocity_message
 from .geometry import free_arc_length, stopping_distance
+from .velocity import InputGuard, velocity_message
 
 __all__ = ["Decision", "MonitorStateMachine", "ObstacleMonitor"]
 
@@ -106,10 +115,10 @@ class MonitorStateMachine:
         stale = now - obstacles_time > self.obstacle_timeout or (
             last_obstacles_arrival is not None and now - last_obstacles_arrival > self.obstacle_timeout
         )
-        if stale:
-            self.stopped_at = None  # the wait for clearance starts again with fresh data
-            return self._go(State.STOP, "stp", True, previous)
         vx, va = command
+        if stale or not (math.isfinite(vx) and math.isfinite(va) and np.isfinite(obstacles).all()):
+            self.stopped_at = None  # the wait for clearance starts again with good data
+            return self._go(State.STOP, "stp", True, previous)
         d_stop = float(stopping_distance(vx, self.acceleration)) + self.space
         self.s_free = free_arc_length(vx, va, obstacles, self.body_radius) if len(obstacles) else float("inf")
         blocked = self.s_free <= d_stop
@@ -126,10 +135,10 @@ class MonitorStateMachine:
                 return self._go(State.RUNNING, "stp", False, previous)
             if now - self.stopped_at >= self.waittime:
                 return self._go(State.AVOID, "avd", False, previous)
-            return self._go(State.WAITING, "stp", False, previous)
+            return self._go(State.WAITING, "stp", True, previous)
         if blocked:
             self.stopped_at = now
-            return self._go(State.STOP, "stp", False, previous)
+            return self._go(State.STOP, "stp", True, previous)
         if len(obstacles) == 0:
             return self._go(State.NO_OBSTACLE, "stp", False, previous)
         return self._go(State.WARNING if near else State.RUNNING, "stp", False, previous)
@@ -151,17 +160,42 @@ class ObstacleMonitor(DataFlowComponent):
     state = OutPort(IIS.TimedState)
 
     class Config(ConfigModel):
-        body_radius: float = 0.1
-        speed_weight: float = 0.3
-        turn_weight: float = 0.3
-        length_weight: float = 0.3
-        interval_length: float = 0.3
-        space: float = 0.5
-        acceleration: float = 0.1
-        point_thread_1: float = 400.0
-        point_thread_2: float = 550.0
-        waittime: float = 5.0
-        obstacle_timeout: float = 0.5  # extension [s]
+        """Physical quantities have physical minimums (1 cm, 0.01 m/s², ...), not 0: below them the formulas
+        divide by almost nothing."""
+
+        body_radius: float = param(0.1, ge=0.01, le=5, unit="m", description="robot radius (ロボットの半径)")
+        speed_weight: float = param(0.3, ge=0, le=100, description="unused here (ObstacleAvoidance has its own)")
+        turn_weight: float = param(0.3, ge=0, le=100, description="unused here (ObstacleAvoidance has its own)")
+        length_weight: float = param(0.3, ge=0, le=100, description="unused here (ObstacleAvoidance has its own)")
+        interval_length: float = param(
+            0.3, ge=0.01, le=10, unit="m", description="warning and hysteresis margin along the path (衝突判定の間隔)"
+        )
+        space: float = param(0.5, ge=0, le=10, unit="m", description="distance kept to an obstacle (車間距離)")
+        acceleration: float = param(0.1, ge=0.01, le=10, unit="m/s²", description="deceleration used to stop (減速度)")
+        point_thread_1: float = param(400.0, ge=0, le=1e6, description="unused, as the seed says (未使用)")
+        point_thread_2: float = param(550.0, ge=0, le=1e6, description="unused, as the seed says (未使用)")
+        waittime: float = param(
+            5.0, ge=0, le=3600, unit="s", description="how long to wait for a blocked path to clear before AVOID"
+        )
+        obstacle_timeout: float = param(
+            0.5, ge=0.05, le=2, unit="s", description="extension: obstacles older than this (or none) → STOP, zero"
+        )
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.start_afresh()
+
+    def start_afresh(self) -> None:
+        """Every per-activation attribute with its initial value, in one place: called at construction (so
+        status_text, extra_status and report answer before activation) and at each activation."""
+        self.machine = self._machine()
+        self.guard = InputGuard()
+        self.known_obstacles: RTC.TimedObstacles | None = None  # the newest usable list, as it came
+        self.known_xyr: np.ndarray | None = None  # its circles, cleaned
+        self.known_arrival: float | None = None  # [s] when it arrived
+        self.state_written = -math.inf  # [s] when `state` was last written
+        self.started = self.now()  # [s] the time `history` counts from
+        self.history: list[tuple[float, str]] = []  # [s since activation, state]
 
     def _machine(self) -> MonitorStateMachine:
         c = self.config
@@ -175,36 +209,32 @@ class ObstacleMonitor(DataFlowComponent):
         )
 
     def on_activated(self, ec_id: int) -> None:
-        self.machine = self._machine()
-        self._obstacles: RTC.TimedObstacles | None = None
-        self._obstacles_xyr: np.ndarray | None = None
-        self._obstacles_arrival: float | None = None
-        self._state_written = -float("inf")
-        self._t0 = self.now()
-        self.history: list[tuple[float, str]] = []  # [s since activation, state]
+        self.start_afresh()
 
     def on_config_changed(self, changed: frozenset[str]) -> None:
-        if hasattr(self, "machine"):
-            state, stopped_at = self.machine.state, self.machine.stopped_at
-            self.machine = self._machine()
-            self.machine.state, self.machine.stopped_at = state, stopped_at
+        state, stopped_at = self.machine.state, self.machine.stopped_at
+        self.machine = self._machine()
+        self.machine.state, self.machine.stopped_at = state, stopped_at
 
     def on_execute(self, ec_id: int) -> None:
         now = self.now()
         fresh = self.obstacles.read_newest()
         if fresh is not None:
-            self._obstacles, self._obstacles_xyr, self._obstacles_arrival = fresh, fresh.xyr, now
+            xyr = self.guard.obstacles(fresh)
+            if xyr is not None:
+                self.known_obstacles, self.known_xyr, self.known_arrival = fresh, xyr, now
         cmd = self.in_vel.read_newest()
         if cmd is None:
             self._write_state(now, force=False)
             return
-        obs = self._obstacles
+        self.guard.command(cmd)  # counts a non-finite command; the machine stops on it
+        known = self.known_obstacles
         decision = self.machine.step(
             now,
             (cmd.data.vx, cmd.data.va),
-            self._obstacles_xyr if obs is not None else None,
-            obs.tm.to_seconds() if obs is not None else None,
-            self._obstacles_arrival,
+            self.known_xyr,
+            known.tm.to_seconds() if known is not None else None,
+            self.known_arrival,
         )
         vel = velocity_message(cmd.tm, 0.0, 0.0, cmd) if decision.zero_velocity else cmd
         if decision.side == "stp":
@@ -216,22 +246,22 @@ class ObstacleMonitor(DataFlowComponent):
             if fresh is not None:
                 self.obstacles_avd.write(fresh)
         if decision.changed:
-            self.history.append((now - self._t0, decision.state.name))
+            self.history.append((now - self.started, decision.state.name))
             self.log.info("state %s (s_free %.2f m)", decision.state.name, self.machine.s_free)
         self._write_state(now, force=decision.changed, tm=cmd.tm)
 
     def _write_state(self, now: float, force: bool, tm: RTC.Time | None = None) -> None:
-        if not hasattr(self, "machine"):
-            return
-        if force or now - self._state_written >= STATE_PERIOD:
+        if force or now - self.state_written >= STATE_PERIOD:
             st = self.machine.state
             self.state.write(IIS.TimedState(tm or RTC.Time.from_seconds(now), int(st), st in STOPPED))
-            self._state_written = now
+            self.state_written = now
 
     def status_text(self) -> str:
-        m = getattr(self, "machine", None)
-        return "" if m is None else f"{m.state.name} s_free={m.s_free:.2f} m"
+        return f"{self.machine.state.name} s_free={self.machine.s_free:.2f} m"
 
-    def report(self, directory: object) -> dict[str, object]:
-        """For `rtcpy run --report`: the list of [t, state] changes."""
-        return {"states": [[round(t, 3), s] for t, s in getattr(self, "history", [])]}
+    def extra_status(self) -> dict[str, Any]:
+        return {"state": self.machine.state.name, **self.guard.as_dict()}
+
+    def report(self, directory: Path) -> dict[str, object]:
+        """For `rtcpy run --report`: the list of [t, state] changes (t [s] since activation)."""
+        return {"states": [[round(t, 3), s] for t, s in self.history]}

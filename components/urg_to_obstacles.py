@@ -6,6 +6,7 @@ Ports (seed 3.2.3)
 
 Configuration (seed 3.2.4): obstacle_max_radius 0.05 [m], max_dist 3.0 [m], urg_res 0.25 [deg],
 urg_anglefront 540 [step], urg_anglemin 0 [step], urg_pos_x 0.0 [m], urg_pos_y 0.0 [m], urg_pos_theta 0.0 [rad].
+Bounds, units and descriptions: `Config`.
 
 Algorithm (`scan_to_obstacles`)
 1. angle of data[i] from the sensor front: θ_i = (urg_anglemin + i − urg_anglefront) · urg_res [deg], CCW;
@@ -19,9 +20,17 @@ Algorithm (`scan_to_obstacles`)
    10 mm (a single point still has the size of the sensor's accuracy) and never more than R.
 
 Extension: an optional service port `LRF` (consumer of LRFInfo). Connected to LRFCapture_URG's provider, the
-angle of data[0] and the resolution come from the sensor whenever the scan length changes, so a switch of the
-LRF's configuration set (mode0 → mode1) keeps the obstacles where they are; unconnected, the configuration
-above is used, as in the seed.
+angle of data[0] and the resolution come from the sensor, so a switch of the LRF's configuration set (mode0 →
+mode1) keeps the obstacles where they are; unconnected, the configuration above is used, as in the seed.
+- The service is asked on every scan (three in-process calls, a few µs): a set that moves the window but
+  keeps the number of points is followed from the next scan, which a cache keyed on the scan length missed.
+- A scan whose length differs from getTotalScanPoints was taken under other settings than the service now
+  describes (a switch happened in between): its angles are unknown, so it is dropped (`mismatched_scans`).
+- Before the sensor's first PP the service raises LRFNotReadyError and the configuration stands; any other
+  error of the service (or an answer that is not a finite positive resolution) is a fault: ERROR.
+
+Bounds: every parameter is bounded (`Config`); a scan longer than MAX_SCAN_POINTS (SCIP's step fields have four
+digits, so no URG sends more) is dropped and counted (`oversized_scans`), so a cycle's work stays bounded.
 
 Contract (spec 3.2): every kept point lies inside a circle; 0 < r ≤ obstacle_max_radius; circles come from
 neighbouring points; a wall 1 m away gives ≥ 10× fewer circles than points; deterministic; no point → none.
@@ -29,17 +38,21 @@ neighbouring points; a wall 1 m away gives ≥ 10× fewer circles than points; d
 
 from __future__ import annotations
 
+import contextlib
 import math
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from idl_types import RTC, LRFInfo
-from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, ServiceConsumer
+from idl_types import RTC, LRFInfo, LRFNotReadyError
+from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, ServiceConsumer, param
 
-__all__ = ["Urg_to_Obstacles", "scan_points", "scan_to_obstacles"]
+__all__ = ["ScanGeometry", "Urg_to_Obstacles", "scan_points", "scan_to_obstacles"]
 
 MIN_VALID_MM = 20
 MIN_RADIUS = 0.01  # [m]
+MAX_SCAN_POINTS = 10_000  # SCIP's step fields have four digits: no URG sends a longer scan
+MAX_STEP = 9999  # the largest step number SCIP can name
 
 
 def scan_points(
@@ -113,6 +126,14 @@ def scan_to_obstacles(
     return np.column_stack((cx, cy, r))
 
 
+class ScanGeometry(NamedTuple):
+    """Where a scan's values point: data[i] is (anglemin + i − anglefront)·res_deg degrees from the front."""
+
+    res_deg: float  # [deg/step]
+    anglefront: int  # [step]
+    anglemin: int  # [step] of data[0]
+
+
 class Urg_to_Obstacles(DataFlowComponent):
     """URG ranges in, obstacle circles out (module docstring)."""
 
@@ -121,42 +142,99 @@ class Urg_to_Obstacles(DataFlowComponent):
     LRF: ServiceConsumer[LRFInfo] = ServiceConsumer(LRFInfo)  # extension: optional, see _sensor_geometry
 
     class Config(ConfigModel):
-        obstacle_max_radius: float = 0.05
-        max_dist: float = 3.0
-        urg_res: float = 0.25
-        urg_anglefront: int = 540
-        urg_anglemin: int = 0
-        urg_pos_x: float = 0.0
-        urg_pos_y: float = 0.0
-        urg_pos_theta: float = 0.0
+        """Steps are SCIP's (four digits); lengths have physical minimums (1 mm circles, 20 mm ranges)."""
+
+        obstacle_max_radius: float = param(
+            0.05, ge=0.001, le=1, unit="m", description="largest obstacle circle (障害物の最大半径)"
+        )
+        max_dist: float = param(
+            3.0, ge=MIN_VALID_MM / 1000, le=100, unit="m", description="farthest range kept (検出する最大距離)"
+        )
+        urg_res: float = param(0.25, ge=0.01, le=10, unit="deg", description="angle between two steps (角度分解能)")
+        urg_anglefront: int = param(540, ge=0, le=MAX_STEP, unit="step", description="the front step (中心値)")
+        urg_anglemin: int = param(0, ge=0, le=MAX_STEP, unit="step", description="the step of data[0] (最小値)")
+        urg_pos_x: float = param(0.0, ge=-10, le=10, unit="m", description="sensor position, forward (取り付け位置)")
+        urg_pos_y: float = param(0.0, ge=-10, le=10, unit="m", description="sensor position, left (取り付け位置)")
+        urg_pos_theta: float = param(
+            0.0, ge=-2 * math.pi, le=2 * math.pi, unit="rad", description="sensor heading, CCW (取り付け角)"
+        )
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.start_afresh()
+
+    def start_afresh(self) -> None:
+        """Every per-activation attribute with its initial value, in one place: called at construction (so
+        status_text and extra_status answer before activation) and at each activation."""
+        self.sensor_geometry: ScanGeometry | None = None  # the last geometry the LRF service gave
+        self.obstacle_count = 0  # circles in the last list written
+        self.oversized_scans = 0
+        self.mismatched_scans = 0
 
     def on_activated(self, ec_id: int) -> None:
-        self._geometry: tuple[int, dict[str, float]] | None = None
+        self.start_afresh()
 
     async def on_execute(self, ec_id: int) -> None:
         scan = self.urg.read_newest()
         if scan is None:
             return
-        params = self.config.model_dump()
+        length = len(scan.data)
+        if length > MAX_SCAN_POINTS:
+            self.oversized_scans += 1
+            return
+        geometry: ScanGeometry | None = self.configured_geometry()
         if self.LRF.provider is not None:
-            params.update(await self._sensor_geometry(len(scan.data)))
-        circles = scan_to_obstacles(scan.data, **params)
+            with contextlib.suppress(LRFNotReadyError):  # no PP yet: the configuration stands
+                geometry = await self._sensor_geometry(length)
+        if geometry is None:
+            self.mismatched_scans += 1
+            return
+        circles = self.obstacles_for(scan.data, geometry)
         self.obstacle.write(RTC.TimedObstacles.from_xyr(circles, scan.tm))
-        self._last_count = len(circles)
+        self.obstacle_count = len(circles)
 
-    async def _sensor_geometry(self, length: int) -> dict[str, float]:
-        """Extension: with the LRF service connected, the step geometry comes from the sensor (asked again when
-        the scan length changes), so switching LRFCapture_URG's set needs no change here."""
-        if self._geometry is None or self._geometry[0] != length:
-            try:
-                offset, res = await self.LRF.getOffsetFOV(), await self.LRF.getResolution()
-            except RuntimeError:  # no PP yet: the configuration stands
-                return {}
-            res_deg = math.degrees(res)
-            first = round((math.degrees(offset) - 90.0) / res_deg)  # data[0] in steps from the front
-            self._geometry = (length, {"urg_res": res_deg, "urg_anglefront": 0, "urg_anglemin": first})
+    def configured_geometry(self) -> ScanGeometry:
+        c = self.config
+        return ScanGeometry(c.urg_res, c.urg_anglefront, c.urg_anglemin)
+
+    def obstacles_for(self, ranges_mm: np.ndarray, geometry: ScanGeometry) -> np.ndarray:
+        """`scan_to_obstacles` with this component's configuration and the scan's geometry."""
+        c = self.config
+        return scan_to_obstacles(
+            ranges_mm,
+            obstacle_max_radius=c.obstacle_max_radius,
+            max_dist=c.max_dist,
+            urg_res=geometry.res_deg,
+            urg_anglefront=geometry.anglefront,
+            urg_anglemin=geometry.anglemin,
+            urg_pos_x=c.urg_pos_x,
+            urg_pos_y=c.urg_pos_y,
+            urg_pos_theta=c.urg_pos_theta,
+        )
+
+    async def _sensor_geometry(self, length: int) -> ScanGeometry | None:
+        """Extension: the step geometry from the LRF service, asked for every scan (module docstring); None
+        when the scan's length is not what the service publishes now."""
+        if await self.LRF.getTotalScanPoints() != length:
+            return None
+        offset, res = await self.LRF.getOffsetFOV(), await self.LRF.getResolution()
+        if not (math.isfinite(offset) and abs(offset) <= 4 * math.pi and 0 < res <= 2 * math.pi):
+            raise ValueError(f"the LRF service answered offset {offset!r} rad, resolution {res!r} rad/step")
+        res_deg = math.degrees(res)
+        first = round((math.degrees(offset) - 90.0) / res_deg)  # data[0] in steps from the front
+        geometry = ScanGeometry(res_deg, 0, first)
+        if geometry != self.sensor_geometry:
             self.log.info("scan geometry from LRF: %d points, first at %d steps from the front", length, first)
-        return self._geometry[1]
+            self.sensor_geometry = geometry
+        return geometry
 
     def status_text(self) -> str:
-        return f"{getattr(self, '_last_count', 0)} obstacles"
+        return f"{self.obstacle_count} obstacles"
+
+    def extra_status(self) -> dict[str, Any]:
+        return {
+            "obstacles": self.obstacle_count,
+            "geometry": "from LRF" if self.sensor_geometry else "configured",
+            "oversized_scans": self.oversized_scans,
+            "mismatched_scans": self.mismatched_scans,
+        }

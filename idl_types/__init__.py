@@ -6,6 +6,6 @@ the `.idl` sources written for this project are in ``idl_types/idl/``.
 
 from . import iis as IIS
 from . import rtc as RTC
-from .lrf import LRFInfo
+from .lrf import LRFInfo, LRFNotReadyError
 
-__all__ = ["IIS", "RTC", "LRFInfo"]
+__all__ = ["IIS", "RTC", "LRFInfo", "LRFNotReadyError"]

@@ -4,10 +4,18 @@ from __future__ import annotations
 
 from typing import Protocol, runtime_checkable
 
+__all__ = ["LRFInfo", "LRFNotReadyError"]
+
+
+class LRFNotReadyError(RuntimeError):
+    """Raised by an LRFInfo provider that does not know its scan geometry yet (before the sensor's first
+    successful `PP`). A consumer may wait for it; any other error is a fault."""
+
 
 @runtime_checkable
 class LRFInfo(Protocol):
-    """IDL ``interface LRFInfo``. Methods may be plain or async; consumers always ``await`` them."""
+    """IDL ``interface LRFInfo``. Methods may be plain or async; consumers always ``await`` them. Before the
+    geometry is known, each raises `LRFNotReadyError`."""
 
     def getTotalScanPoints(self) -> int:
         """Number of steps published in `RangeData` [points] (IDL ``short``)."""

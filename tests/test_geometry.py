@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from components.collision_detection import limit_velocity
-from components.geometry import free_arc_length, free_arc_lengths
+from components.geometry import free_arc_length, free_arc_lengths, nearest_obstacles
 from components.obstacle_avoidance import choose_velocity, dynamic_window
 from components.urg_to_obstacles import scan_points, scan_to_obstacles
 
@@ -176,6 +176,15 @@ def test_free_path_untouched_and_rotation_allowed() -> None:
     assert 0 < v < 0.8 and w == pytest.approx(0.4 * v / 0.8)
 
 
+def test_non_finite_inputs_are_a_stop() -> None:
+    """`limit_velocity(0.5, nan)` returned (0.5, nan): a NaN reached the wheels."""
+    far = np.array([[10.0, 0.0, 0.05]])
+    nan, inf = math.nan, math.inf
+    for vx, va, obs in [(0.5, nan, far), (nan, 0.1, far), (inf, 0.0, far), (0.0, -inf, far), (0.5, 0.0, far * nan)]:
+        assert limit_velocity(vx, va, obs, **CD) == (0.0, 0.0), (vx, va, obs)
+        assert choose_velocity(vx, va, obs, last=(0.3, 0.0), dt=0.025, **OA) == (0.0, 0.0), (vx, va, obs)
+
+
 def test_backward_motion_is_checked_on_the_backward_arc() -> None:
     behind = np.array([[-0.9, 0.0, 0.05]])
     assert limit_velocity(0.5, 0.0, behind, **CD) == (0.5, 0.0)
@@ -267,6 +276,28 @@ def test_pass_through_when_free_and_an_answer_when_blocked() -> None:
     # already too fast to stop before a wall this close: the strongest braking the window allows, curvature kept
     v, w = choose_velocity(0.6, 0.0, wall * [0.5, 1, 1], last=(0.6, 0.2), dt=0.025, **OA)
     assert v == pytest.approx(0.6 - 0.5 * 0.025) and w == pytest.approx(0.2 / 0.6 * v)
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(1, 300),
+    count=st.integers(1, 100),
+    body=st.floats(0.05, 0.5),
+)
+def test_nearest_obstacles_never_overstate_the_free_length(seed, n, count, body) -> None:
+    """With only the nearest `count` obstacles and the horizon, s_free is never longer than the true one, and
+    exact wherever it is shorter than the horizon."""
+    rng = np.random.default_rng(seed)
+    obs = np.column_stack((rng.uniform(-6, 6, n), rng.uniform(-6, 6, n), rng.uniform(0.01, 0.1, n)))
+    v, w = rng.uniform(-1, 1, 40), rng.uniform(-2, 2, 40)
+    subset, horizon = nearest_obstacles(obs, body, count)
+    assert len(subset) == min(n, count) and (horizon == math.inf) == (n <= count)
+    true = free_arc_lengths(v, w, obs, body)
+    capped = np.minimum(free_arc_lengths(v, w, subset, body), horizon)
+    assert (capped <= true).all()
+    exact = capped < horizon
+    np.testing.assert_allclose(capped[exact], true[exact], rtol=1e-12)
 
 
 def test_nearly_straight_arcs_keep_their_precision() -> None:

@@ -3,13 +3,30 @@
 from __future__ import annotations
 
 import asyncio
+import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import pytest
 
-from idl_types import IIS, RTC
+import rtcpy
+from components.collision_detection import CollisionDetection
+from components.obstacle_avoidance import ObstacleAvoidance
+from components.velocity import MAX_OBSTACLES
+from idl_types import IIS, RTC, LRFInfo, LRFNotReadyError
 from idl_types.iis import State
-from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, load_system
+from rtcpy import (
+    ConfigModel,
+    DataFlowComponent,
+    InPort,
+    LifeCycleState,
+    OutPort,
+    ServiceProvider,
+    StateError,
+    load_system,
+    param,
+)
 
 
 class FakeScan(DataFlowComponent):
@@ -33,18 +50,21 @@ class FakeScan(DataFlowComponent):
 
 
 class Command(DataFlowComponent):
+    """Writes (vx, va) every cycle, stamped now, each stamp one cycle later than the one before."""
+
     out = OutPort(IIS.TimedVelocity2D)
 
     class Config(ConfigModel):
         vx: float = 0.5
         va: float = 0.0
 
+    def on_initialize(self) -> None:
+        self.sent: list[RTC.Time] = []
+
     def on_execute(self, ec_id: int) -> None:
-        self.out.write(
-            IIS.TimedVelocity2D(
-                tm=RTC.Time.from_seconds(self.now()), data=RTC.Velocity2D(self.config.vx, 0.0, self.config.va)
-            )
-        )
+        tm = RTC.Time.from_seconds(self.now())
+        self.sent.append(tm)
+        self.out.write(IIS.TimedVelocity2D(tm=tm, data=RTC.Velocity2D(self.config.vx, 0.0, self.config.va)))
 
 
 class Probe(DataFlowComponent):
@@ -56,6 +76,7 @@ class Probe(DataFlowComponent):
         self.vels: list[tuple[float, float, RTC.Time]] = []
         self.states: list[int] = []
         self.obstacle_counts: list[int] = []
+        self.last_obstacles = np.zeros((0, 3))
 
     def on_execute(self, ec_id: int) -> None:
         while self.vel.is_new():
@@ -64,7 +85,9 @@ class Probe(DataFlowComponent):
         while self.state.is_new():
             self.states.append(self.state.read().id)
         while self.obs.is_new():
-            self.obstacle_counts.append(len(self.obs.read().obstacles))
+            o = self.obs.read()
+            self.obstacle_counts.append(len(o.obstacles))
+            self.last_obstacles = o.xyr
 
 
 SYSTEM = """
@@ -111,16 +134,18 @@ def test_free_path_passes_through_with_input_time_stamps(tmp_path, vrun) -> None
         s = build(tmp_path, 0.0)
         await s.start()
         await asyncio.sleep(1.0)
-        robot = s.components["Robot0"]
         await s.stop()
-        return robot, s.components["Side0"]
+        return s.components["Robot0"], s.components["Side0"], s.components["Cmd0"]
 
-    robot, side = vrun(main())
+    robot, side, cmd = vrun(main())
     assert robot.vels and all(v[:2] == (0.5, 0.0) for v in robot.vels[5:])
     assert State.NO_OBSTACLE in robot.states
     assert side.obstacle_counts == []  # the unselected side gets nothing
-    stamps = [v[2].to_seconds() for v in robot.vels]
-    assert stamps == sorted(stamps)  # every output carries its command's stamp
+    # Every command of the run reaches the robot once, in the order written, with its own stamp: the outputs
+    # are the inputs' stamps exactly (no reordering, no duplicate, no loss), not merely increasing ones.
+    stamps = [v[2] for v in robot.vels]
+    assert len(set(stamps)) == len(stamps) == len(cmd.sent)
+    assert stamps == cmd.sent
 
 
 def test_wall_stops_then_avoids_after_waittime(tmp_path, vrun) -> None:
@@ -135,9 +160,8 @@ def test_wall_stops_then_avoids_after_waittime(tmp_path, vrun) -> None:
         return robot, s.components["Side0"], mid, s.components["ObstacleMonitor0"]
 
     robot, side, mid, monitor = vrun(main())
-    # stop side: CollisionDetection slows the blocked command to what stops `space` before the wall:
-    # s_free ≈ 0.9 − 0.25 − r, D = s_free − 0.5, v = √(2·0.5·D) ≈ 0.32 (a moving robot would creep to 0)
-    assert 0.2 < mid[-1][0] < 0.4
+    # STOP, then WAITING: the monitor itself sends zero (defence in depth), so the robot stands still
+    assert mid[-1][:2] == (0.0, 0.0)
     assert [h[1] for h in monitor.history][:3] == ["STOP", "WAITING", "AVOID"]
     assert State.AVOID in robot.states and side.obstacle_counts  # the avoid side now gets the obstacles
     assert all(np.isfinite(v[0]) and np.isfinite(v[1]) for v in robot.vels)
@@ -157,3 +181,329 @@ def test_silent_sensor_fails_safe(tmp_path, vrun) -> None:
     robot = vrun(main())
     assert robot.vels[-1][:2] == (0.0, 0.0)
     assert robot.states[-1] == State.STOP
+
+
+# -- one component at a time, on a stepped context, fed by the test ---------------------------------------
+class Feed(DataFlowComponent):
+    """Output ports the test writes to between two ticks."""
+
+    vel = OutPort(IIS.TimedVelocity2D)
+    obs = OutPort(RTC.TimedObstacles)
+    scan = OutPort(RTC.TimedLongSeq)
+
+
+class FakeLRF(DataFlowComponent):
+    """An LRFInfo provider whose answers (or error) the test sets."""
+
+    LRF: ServiceProvider[LRFInfo] = ServiceProvider(LRFInfo)
+
+    def on_initialize(self) -> None:
+        self.total, self.offset, self.resolution = 721, 0.0, math.radians(0.25)
+        self.error: Exception | None = None
+        self.asked = 0
+        self.LRF.register(self)
+
+    def _answer(self, value: Any) -> Any:
+        self.asked += 1
+        if self.error is not None:
+            raise self.error
+        return value
+
+    def getTotalScanPoints(self) -> int:
+        return self._answer(self.total)
+
+    def getResolution(self) -> float:
+        return self._answer(self.resolution)
+
+    def getOffsetFOV(self) -> float:
+        return self._answer(self.offset)
+
+
+HARNESS = """
+name: harness
+contexts: {{main: {{type: stepped}}}}
+components:
+  Feed0: {{type: 'tests.test_obstacle_components:Feed'}}
+  LRF0: {{type: 'tests.test_obstacle_components:FakeLRF'}}
+  X0: {{type: '{type}', config: {config}}}
+  Out0: {{type: 'tests.test_obstacle_components:Probe'}}
+connections:
+{connections}
+services:
+{services}
+"""
+FILTER_PORTS = """  - {from: Feed0.vel, to: X0.in_vel}
+  - {from: Feed0.obs, to: X0.obstacles}
+  - {from: X0.out_vel, to: Out0.vel}"""
+MONITOR_PORTS = """  - {from: Feed0.vel, to: X0.in_vel}
+  - {from: Feed0.obs, to: X0.obstacles}
+  - {from: X0.out_vel_stp, to: Out0.vel}
+  - {from: X0.state, to: Out0.state}"""
+URG_PORTS = """  - {from: Feed0.scan, to: X0.urg}
+  - {from: X0.obstacle, to: Out0.obs}"""
+
+
+class Harness:
+    """A started stepped system of Feed0 → X0 → Out0; `step()` writes what is given and runs one cycle."""
+
+    def __init__(self, system) -> None:
+        self.system = system
+        self.feed, self.x, self.out = (system.components[n] for n in ("Feed0", "X0", "Out0"))
+        self.lrf = system.components["LRF0"]
+        self.t = 100.0
+
+    async def step(self, vel: tuple[float, float] | None = None, obs=None, scan=None) -> None:
+        self.t += 0.025
+        tm = RTC.Time.from_seconds(self.t)
+        if obs is not None:
+            self.feed.obs.write(RTC.TimedObstacles.from_xyr(np.asarray(obs, dtype=float), tm))
+        if scan is not None:
+            self.feed.scan.write(RTC.TimedLongSeq(tm, np.asarray(scan, dtype=np.int32)))
+        if vel is not None:
+            self.feed.vel.write(IIS.TimedVelocity2D(tm=tm, data=RTC.Velocity2D(vel[0], 0.0, vel[1])))
+        await self.system.contexts["main"].tick()
+
+    @property
+    def last(self) -> tuple[float, float]:
+        return self.out.vels[-1][:2]
+
+
+def harness(tmp_path: Path, type_: str, config: str = "{}", lrf: bool = False) -> Harness:
+    ports = {"Urg_to_Obstacles": URG_PORTS, "ObstacleMonitor": MONITOR_PORTS}.get(type_.split(":")[-1], FILTER_PORTS)
+    services = "  - {provider: LRF0.LRF, consumer: X0.LRF}" if lrf else "  []"
+    f = tmp_path / "harness.yaml"
+    text = HARNESS.format(type=type_, config=config, connections=ports, services=services)
+    f.write_text(text.replace("\n  []", " []"))
+    return Harness(load_system(f))
+
+
+def run_harness(tmp_path: Path, type_: str, script, config: str = "{}", lrf: bool = False):
+    async def main():
+        h = harness(tmp_path, type_, config, lrf)
+        await h.system.start()
+        try:
+            return await script(h)
+        finally:
+            await h.system.stop()
+
+    return rtcpy.run(main(), clock="virtual")
+
+
+AHEAD = [[0.9, 0.0, 0.05]]  # 0.9 m ahead: blocks a 0.5 m/s command of both filters' defaults
+FILTERS = ["CollisionDetection", "ObstacleAvoidance"]
+
+
+@pytest.mark.parametrize("type_", FILTERS)
+def test_non_finite_commands_are_a_counted_stop(tmp_path, type_) -> None:
+    async def script(h: Harness):
+        await h.step((0.2, 0.0), obs=[[5.0, 3.0, 0.05]])
+        free = h.last
+        outs = []
+        for bad in [(math.nan, 0.0), (0.5, math.nan), (math.inf, 0.0), (0.2, -math.inf)]:
+            await h.step(bad)
+            outs.append(h.last)
+        return free, outs, h.x.extra_status()
+
+    free, outs, status = run_harness(tmp_path, type_, script)
+    assert free == (0.2, 0.0)
+    assert outs == [(0.0, 0.0)] * 4
+    assert status["nonfinite_commands"] == 4 and status["nonfinite_outputs"] == 0
+
+
+BAD_CIRCLES = [[math.nan, 0, 0.05], [0.5, math.inf, 0.05], [1.0, 0, math.nan], [2e4, 0, 0.05], [0.3, 0, -math.inf]]
+
+
+@pytest.mark.parametrize("type_", FILTERS)
+def test_non_finite_circles_are_dropped_and_counted_never_blinding(tmp_path, type_) -> None:
+    def second_output(obstacles):
+        async def script(h: Harness):
+            await h.step((0.5, 0.0), obs=AHEAD)
+            await h.step((0.5, 0.0), obs=obstacles)
+            return h.last, h.x.extra_status()
+
+        return run_harness(tmp_path, type_, script)
+
+    clean, _ = second_output(AHEAD)
+    dirty, status = second_output(BAD_CIRCLES + AHEAD)
+    assert clean != (0.5, 0.0)  # the obstacle ahead is seen
+    assert dirty == clean  # and still seen, the same way, among the bad circles
+    assert status["invalid_obstacles"] == len(BAD_CIRCLES) and status["nonfinite_outputs"] == 0
+
+
+def test_a_negative_radius_is_a_point(tmp_path) -> None:
+    async def script(h: Harness):
+        await h.step((0.5, 0.0), obs=[[0.9, 0.0, -0.3]])
+        return h.last, h.x.extra_status()
+
+    (vx, va), status = run_harness(tmp_path, "CollisionDetection", script)
+    # a point 0.9 m ahead, body 0.5, space 0.5: no room at all → stop; with r = −0.3 taken as is, 0.2 m would remain
+    assert (vx, va) == (0.0, 0.0) and status["invalid_obstacles"] == 1
+
+
+@pytest.mark.parametrize("type_", FILTERS)
+def test_an_oversized_obstacle_list_is_refused_whole_and_stops(tmp_path, type_) -> None:
+    huge = np.tile([50.0, 0.0, 0.05], (MAX_OBSTACLES + 1, 1))
+
+    async def script(h: Harness):
+        await h.step((0.2, 0.0), obs=[[50.0, 0.0, 0.05]])
+        before = h.last
+        await h.step((0.2, 0.0), obs=huge)
+        refused = h.last
+        await h.step((0.2, 0.0), obs=huge[:MAX_OBSTACLES])
+        return before, refused, h.last, h.x.extra_status()
+
+    before, refused, fits, status = run_harness(tmp_path, type_, script)
+    assert before == fits == (0.2, 0.0)
+    assert refused == (0.0, 0.0) and status["oversized_obstacle_lists"] == 1
+
+
+def test_zero_velocity_before_the_first_obstacle_list(tmp_path) -> None:
+    async def script(h: Harness):
+        await h.step((0.5, 0.1))
+        return h.last
+
+    assert run_harness(tmp_path, "CollisionDetection", script) == (0.0, 0.0)
+
+
+class WiderCollisionDetection(CollisionDetection):
+    """A user's subclass with one more parameter."""
+
+    class Config(CollisionDetection.Config):
+        log_every: int = param(10, ge=1, le=1000, description="a parameter the pure function knows nothing of")
+
+
+class WiderObstacleAvoidance(ObstacleAvoidance):
+    class Config(ObstacleAvoidance.Config):
+        log_every: int = param(10, ge=1, le=1000, description="a parameter the pure function knows nothing of")
+
+
+@pytest.mark.parametrize("type_", ["WiderCollisionDetection", "WiderObstacleAvoidance"])
+def test_a_new_config_field_does_not_break_the_pure_function_call(tmp_path, type_) -> None:
+    async def script(h: Harness):
+        await h.step((0.5, 0.0), obs=AHEAD)
+        await h.step((0.5, 0.0), obs=AHEAD)
+        return h.x.lifecycle_state, h.x.last_error, h.last
+
+    state, error, last = run_harness(tmp_path, f"tests.test_obstacle_components:{type_}", script)
+    assert state is LifeCycleState.ACTIVE, error
+    assert 0 <= last[0] < 0.5  # blocked: slowed (CollisionDetection) or avoiding (ObstacleAvoidance)
+
+
+# -- ObstacleMonitor: defence in depth ---------------------------------------------------------------------
+def test_monitor_sends_zero_itself_in_stop_and_waiting(tmp_path) -> None:
+    """With nothing behind it (a broken CollisionDetection), the monitor's own stop side is zero while isStop."""
+    config = "{body_radius: 0.25, acceleration: 0.5, space: 0.5, waittime: 1.0}"
+
+    async def script(h: Harness):
+        seen = []
+        await h.step((0.5, 0.1), obs=[[5.0, 3.0, 0.05]])  # free: the command passes
+        seen.append((h.x.machine.state, h.last))
+        for _ in range(10):  # 0.8 m ahead: blocked
+            await h.step((0.5, 0.1), obs=[[0.8, 0.05, 0.05]])
+            seen.append((h.x.machine.state, h.last))
+        await h.step((0.5, 0.1), obs=[[5.0, 3.0, 0.05]])  # the person walked away
+        seen.append((h.x.machine.state, h.last))
+        return seen, [s for s in h.out.states]
+
+    seen, states = run_harness(tmp_path, "ObstacleMonitor", script, config)
+    assert seen[0] == (State.NO_OBSTACLE, (0.5, 0.1)) or seen[0] == (State.RUNNING, (0.5, 0.1))
+    assert [s for s, _ in seen[1:3]] == [State.STOP, State.WAITING]
+    assert all(v == (0.0, 0.0) for s, v in seen[1:-1]) and {s for s, _ in seen[1:-1]} == {State.STOP, State.WAITING}
+    assert seen[-1] == (State.RUNNING, (0.5, 0.1))
+    assert State.STOP in states and State.WAITING in states
+
+
+def test_monitor_stops_on_a_non_finite_command_and_drops_bad_circles(tmp_path) -> None:
+    config = "{body_radius: 0.25, acceleration: 0.5, space: 0.5}"
+
+    async def script(h: Harness):
+        await h.step((0.5, 0.0), obs=[[math.nan, 0.0, 0.05], [5.0, 3.0, 0.05]])
+        first = (h.x.machine.state, h.last)
+        await h.step((math.nan, 0.0))
+        second = (h.x.machine.state, h.last)
+        await h.step((0.5, 0.0), obs=[[math.inf, math.nan, 0.05], [0.8, 0.0, 0.05]])  # blinding must not work
+        third = h.x.machine.state
+        return first, second, third, h.x.extra_status()
+
+    first, second, third, status = run_harness(tmp_path, "ObstacleMonitor", script, config)
+    assert first == (State.RUNNING, (0.5, 0.0))
+    assert second == (State.STOP, (0.0, 0.0))
+    assert third is State.STOP
+    assert status["nonfinite_commands"] == 1 and status["invalid_obstacles"] == 2
+
+
+# -- Urg_to_Obstacles and the LRF service (defect 20) -----------------------------------------------------
+def one_point(index: int, n: int = 721, mm: int = 1000) -> np.ndarray:
+    d = np.zeros(n, dtype=np.int32)
+    d[index] = mm
+    return d
+
+
+def test_scan_geometry_follows_a_window_that_moves_at_the_same_count(tmp_path) -> None:
+    async def script(h: Harness):
+        await h.step(scan=one_point(360))  # 721 points from 3 o'clock: index 360 is the front
+        front = h.out.last_obstacles
+        h.lrf.offset = math.radians(10.0)  # the window turns 10° CCW, still 721 points
+        await h.step(scan=one_point(360))
+        return front, h.out.last_obstacles, h.x.extra_status()
+
+    front, turned, status = run_harness(tmp_path, "Urg_to_Obstacles", script, lrf=True)
+    assert front[0, :2] == pytest.approx([1.0, 0.0], abs=1e-9)
+    assert turned[0, :2] == pytest.approx([math.cos(math.radians(10)), math.sin(math.radians(10))], abs=1e-9)
+    assert status["geometry"] == "from LRF"
+
+
+def test_a_scan_of_another_length_than_the_service_says_is_dropped(tmp_path) -> None:
+    async def script(h: Harness):
+        await h.step(scan=one_point(360))
+        h.lrf.total = 1081  # the LRF switched sets; this scan was taken before
+        await h.step(scan=one_point(360))
+        return len(h.out.obstacle_counts), h.x.extra_status()
+
+    written, status = run_harness(tmp_path, "Urg_to_Obstacles", script, lrf=True)
+    assert written == 1 and status["mismatched_scans"] == 1
+
+
+def test_before_the_first_pp_the_configuration_stands(tmp_path) -> None:
+    async def script(h: Harness):
+        h.lrf.error = LRFNotReadyError("no PP yet")
+        await h.step(scan=one_point(540, 1081))  # the seed's configuration: step 540 is the front
+        return h.x.lifecycle_state, h.out.last_obstacles, h.x.extra_status()
+
+    state, obstacles, status = run_harness(tmp_path, "Urg_to_Obstacles", script, lrf=True)
+    assert state is LifeCycleState.ACTIVE and status["geometry"] == "configured"
+    assert obstacles[0, :2] == pytest.approx([1.0, 0.0], abs=1e-9)
+
+
+@pytest.mark.parametrize("error", [StateError("LRF0 is ERROR"), RuntimeError("boom"), ValueError("bad")])
+def test_other_service_errors_are_faults_not_swallowed(tmp_path, error) -> None:
+    async def script(h: Harness):
+        h.lrf.error = error
+        await h.step(scan=one_point(360))
+        await h.x._settle()
+        return h.x.lifecycle_state, h.x.last_error, h.out.obstacle_counts
+
+    state, last_error, written = run_harness(tmp_path, "Urg_to_Obstacles", script, lrf=True)
+    assert state is LifeCycleState.ERROR and str(error) in last_error
+    assert written == []
+
+
+def test_a_service_answer_that_is_not_a_geometry_is_a_fault(tmp_path) -> None:
+    async def script(h: Harness):
+        h.lrf.resolution = 0.0
+        await h.step(scan=one_point(360))
+        await h.x._settle()
+        return h.x.lifecycle_state, h.x.last_error
+
+    state, last_error = run_harness(tmp_path, "Urg_to_Obstacles", script, lrf=True)
+    assert state is LifeCycleState.ERROR and "resolution 0.0" in last_error
+
+
+def test_an_oversized_scan_is_dropped_and_counted(tmp_path) -> None:
+    async def script(h: Harness):
+        await h.step(scan=one_point(540, 10_001))
+        await h.step(scan=one_point(540, 10_000))
+        return h.out.obstacle_counts, h.x.extra_status()
+
+    written, status = run_harness(tmp_path, "Urg_to_Obstacles", script)
+    assert written == [1] and status["oversized_scans"] == 1

@@ -73,3 +73,22 @@ def test_state_changes_flagged() -> None:
     m = MonitorStateMachine(**P)
     assert m.step(0, GO, NONE, 0, 0).changed
     assert not m.step(0.1, GO, NONE, 0.1, 0.1).changed
+
+
+def test_stop_and_waiting_send_zero_themselves() -> None:
+    """Defence in depth: the monitor does not rely on CollisionDetection to stop the robot while isStop."""
+    m = MonitorStateMachine(**P)
+    decisions = [m.step(t, GO, at(0.8), t, t) for t in (0.0, 0.1, 2.0)]
+    assert [d.state for d in decisions] == [State.STOP, State.WAITING, State.WAITING]
+    assert all(d.zero_velocity and d.is_stop and d.side == "stp" for d in decisions)
+    released = m.step(3.0, GO, at(0.8, 3.0), 3.0, 3.0)
+    assert released.state is State.RUNNING and not released.zero_velocity
+
+
+def test_non_finite_command_or_obstacles_are_a_stop() -> None:
+    nan, inf = float("nan"), float("inf")
+    for command, obstacles in [((nan, 0.0), NONE), ((0.5, inf), NONE), (GO, at(nan)), (GO, np.array([[1, 2, inf]]))]:
+        m = MonitorStateMachine(**P)
+        assert m.step(0.0, GO, NONE, 0.0, 0.0).state is State.NO_OBSTACLE
+        d = m.step(0.1, command, obstacles, 0.1, 0.1)
+        assert d.state is State.STOP and d.zero_velocity, (command, obstacles)
