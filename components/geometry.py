@@ -42,6 +42,9 @@ _TIGHT = 1e6  # |κ| above this [1/m] (a turning circle under 1 µm) is pure rot
 def stopping_distance(vx: float | np.ndarray, acceleration: float) -> float | np.ndarray:
     """Path length [m] to stop from speed vx [m/s] at constant deceleration [m/s²]: vx² / (2a) (∞ beyond the
     float range)."""
+    if isinstance(vx, float | int):  # numpy's float64 too: float() makes it a Python float, which overflows
+        v = float(vx)  # to ∞ silently
+        return v * v / (2 * float(acceleration))
     with np.errstate(over="ignore"):
         return np.asarray(vx) ** 2 / (2 * acceleration)
 

@@ -22,8 +22,9 @@ The behaviour (spec 3.3; `MonitorStateMachine`, which can be stepped with explic
 - INITIAL: no in_vel or no obstacles yet → zero velocity on the stop side;
 - NO_OBSTACLE (no obstacle at all) / RUNNING (none near the path) / WARNING (near, not blocked): in_vel and
   obstacles to the stop side (CollisionDetection still guards);
-- STOP: blocked → the stop side, isStop = true, the wait timer starts; the next cycle WAITING;
-- WAITING: stopped, up to `waittime` for the path to clear (a person walks away): clear → RUNNING;
+- STOP: blocked → zero velocity on the stop side, isStop = true, the wait timer starts; the next cycle WAITING;
+- WAITING: zero velocity on the stop side, up to `waittime` for the path to clear (a person walks away):
+  clear → RUNNING (in_vel passes again);
 - AVOID: still blocked after `waittime` → in_vel and obstacles to the avoid side; back to RUNNING once the
   path is clear with hysteresis (a command of pure rotation goes nowhere, so it does not end AVOID);
 - fail-safe (extension): obstacles older than obstacle_timeout, or none for obstacle_timeout since the last →
