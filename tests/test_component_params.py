@@ -46,7 +46,7 @@ from .conftest import ROOT
 
 TYPES = {name: ep.load() for name, ep in sorted(component_types().items())}
 PARAMETERS = [(t, p) for t, cls in TYPES.items() for p in describe_parameters(cls.Config)]
-NUMERIC = [(t, p) for t, p in PARAMETERS if p.type in ("double", "int")]
+CHECKED = [(t, p) for t, p in PARAMETERS if p.type in ("double", "int") or p.max_length is not None]
 
 
 def ids(pair: tuple[str, ParameterInfo]) -> str:
@@ -141,7 +141,9 @@ def test_defaults_are_valid(type_name: str) -> None:
 
 # -- refused ------------------------------------------------------------------------------------------------
 def out_of_range(p: ParameterInfo) -> st.SearchStrategy[Any]:
-    """Values beyond one of p's bounds (the bound itself where it is exclusive)."""
+    """Values beyond one of p's bounds (the bound itself where it is exclusive; longer than max_length)."""
+    if p.max_length is not None:  # a string or a list
+        return st.text(min_size=p.max_length + 1, max_size=p.max_length + 40)
     choices = []
     lo, lo_inclusive = lower(p)
     hi, hi_inclusive = upper(p)
@@ -170,11 +172,12 @@ def as_written(value: Any) -> st.SearchStrategy[Any]:
 
 @settings(max_examples=25, deadline=None)
 @given(data=st.data())
-@pytest.mark.parametrize("pair", NUMERIC, ids=ids)
+@pytest.mark.parametrize("pair", CHECKED, ids=ids)
 def test_non_finite_and_out_of_range_values_are_refused(pair: tuple[str, ParameterInfo], data: st.DataObject) -> None:
     type_name, p = pair
     sets = ConfigurationSets(TYPES[type_name].Config, f"{type_name}0")
-    bad = data.draw(st.one_of(non_finite(p), out_of_range(p)).flatmap(as_written), label="value")
+    beyond = out_of_range(p) if p.max_length is not None else st.one_of(non_finite(p), out_of_range(p))
+    bad = data.draw(beyond.flatmap(as_written), label="value")
     with pytest.raises(ConfigurationError) as refused:
         sets.resolve("default", {p.name: bad})
     assert p.name in str(refused.value)
