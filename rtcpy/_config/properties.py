@@ -1,15 +1,35 @@
 """Reader of OpenRTM's property files (`rtc.conf`, component `.conf`): `key: value` or `key = value` lines,
 `#` and `!` comments, a trailing backslash continues a line (as `coil::Properties::load`).
 
-Every value keeps the line it came from, so errors can say `file:line`.
+Every value keeps the line it came from, so errors can say `file:line`. The file is read by `read_source`
+(size checked before reading, UTF-8) and every dimension is bounded, so a hostile file costs linear time and
+bounded memory; the real files (OpenRTM's annotated `rtc.conf.sample`: 49 KB, 92 keys, lines up to 131
+characters, 4 physical lines at most in one continued line) are far inside:
+
+| bound | value |
+|---|---|
+| `MAX_CONF_BYTES` | 1 MiB for the file |
+| `MAX_CONF_LINE_CHARS` | 16,384 characters in one logical line (continuations joined) |
+| `MAX_CONF_CONTINUATIONS` | 100 physical lines in one logical line |
+| `MAX_CONF_KEYS` | 10,000 distinct keys |
+
+Line ends are `\n`, `\r\n` or `\r` (as Python's universal newlines). A backslash on the last line continues
+into the end of the file: the value read so far is kept.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .._system.yaml import MAX_CONF_BYTES, SourceError, read_source
+
 __all__ = ["PropertyFile", "RtcConf", "read_properties", "read_rtc_conf"]
+
+MAX_CONF_LINE_CHARS = 16_384
+MAX_CONF_CONTINUATIONS = 100
+MAX_CONF_KEYS = 10_000
 
 
 @dataclass(frozen=True)
@@ -22,32 +42,51 @@ class PropertyFile:
         return f"{self.path}:{self.lines.get(key, 0)}"
 
 
-def read_properties(path: str | Path) -> PropertyFile:
+def read_properties(path: str | Path, what: str = ".conf file") -> PropertyFile:
+    """The keys and values of an OpenRTM property file, each with the line its key is on.
+
+    Raises SourceError (file:line) for a file or line beyond the bounds above, or bytes that are not UTF-8."""
     path = Path(path)
+    text = read_source(path, MAX_CONF_BYTES, what).removeprefix("\ufeff")  # a BOM (Windows editors)
     values: dict[str, str] = {}
     lines: dict[str, int] = {}
-    pending = ""
-    start = 0
-    for lineno, raw in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
-        line = raw.strip() if not pending else raw.lstrip()
+    for start, line in _logical_lines(path, text):
+        key, value = _split(line)
+        if not key:
+            continue
+        if key not in values and len(values) >= MAX_CONF_KEYS:
+            raise SourceError(path, start, f"more than {MAX_CONF_KEYS} keys in one file")
+        values[key] = value
+        lines[key] = start
+    return PropertyFile(path, values, lines)
+
+
+def _logical_lines(path: Path, text: str) -> list[tuple[int, str]]:
+    """(first line number, text) of each non-comment line, backslash continuations joined."""
+    out: list[tuple[int, str]] = []
+    pending: list[str] = []
+    size = start = 0
+    for lineno, raw in enumerate(text.replace("\r\n", "\n").replace("\r", "\n").split("\n"), 1):
+        line = raw.lstrip() if pending else raw.strip()
         if not pending:
             if not line or line[0] in "#!":
                 continue
             start = lineno
+        size += len(line)
+        if size > MAX_CONF_LINE_CHARS:
+            raise SourceError(
+                path, start, f"a line longer than {MAX_CONF_LINE_CHARS} characters (with its continuations)"
+            )
         if line.endswith("\\") and not line.endswith("\\\\"):
-            pending += line[:-1]
+            if len(pending) >= MAX_CONF_CONTINUATIONS - 1:
+                raise SourceError(path, start, f"a line continued over more than {MAX_CONF_CONTINUATIONS} lines")
+            pending.append(line[:-1])
             continue
-        line, pending = pending + line, ""
-        key, value = _split(line)
-        if key:
-            values[key] = value
-            lines[key] = start
-    if pending:
-        key, value = _split(pending)
-        if key:
-            values[key] = value
-            lines[key] = start
-    return PropertyFile(path, values, lines)
+        out.append((start, "".join(pending) + line))
+        pending, size = [], 0
+    if pending:  # a backslash on the last line: keep what was read
+        out.append((start, "".join(pending)))
+    return out
 
 
 def _split(line: str) -> tuple[str, str]:
@@ -94,17 +133,22 @@ class RtcConf:
 
 
 def read_rtc_conf(path: str | Path) -> RtcConf:
-    props = read_properties(path)
+    """The keys of `path` that rtcpy uses; a rate that is not a finite number > 0 is a SourceError at its line."""
+    props = read_properties(path, "rtc.conf")
     v = props.values
     rate = None
     if "exec_cxt.periodic.rate" in v:
+        text = v["exec_cxt.periodic.rate"]
         try:
-            rate = float(v["exec_cxt.periodic.rate"])
+            rate = float(text)
         except ValueError:
-            raise ValueError(
-                f"{props.where('exec_cxt.periodic.rate')}: exec_cxt.periodic.rate "
-                f"{v['exec_cxt.periodic.rate']!r} is not a number"
-            ) from None
+            rate = math.nan
+        if not (math.isfinite(rate) and rate > 0):
+            raise SourceError(
+                props.path,
+                props.lines["exec_cxt.periodic.rate"],
+                f"exec_cxt.periodic.rate {text!r} is not a finite number > 0 [Hz]",
+            )
     config_files = {}
     for key, value in v.items():
         parts = key.split(".")
