@@ -27,9 +27,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
 from pydantic import ValidationError
 
+from .._system.yaml import load_yaml
 from .params import ConfigModel
 from .properties import read_properties
 
@@ -148,17 +148,24 @@ class ConfigurationSets:
             self._put(parts[1], parts[2], value, where)
 
     def _load_yaml(self, path: Path) -> None:
-        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+        """Every set of a YAML configuration file, read whole by the one bounded loader (an alias bomb in a set
+        that is not active is refused here, not expanded later by `conf list`); each value keeps file:line."""
+        doc = load_yaml(path, what="configuration file")
+        data = {} if doc.data is None else doc.data
         if not isinstance(data, dict):
-            raise ConfigurationError(f"{path}: expected a mapping of configuration sets")
+            raise ConfigurationError(f"{path}:{doc.line(())}: expected a mapping of configuration sets")
         for set_name, values in data.items():
+            where = f"{path}:{doc.line((set_name,))}"
             if set_name == "configuration":
-                self.file_active_set = (values or {}).get("active_config")
+                if not isinstance(values, dict | None):
+                    raise ConfigurationError(f"{where}: configuration must be a mapping (active_config: <set>)")
+                active = (values or {}).get("active_config")
+                self.file_active_set = None if active is None else str(active)
                 continue
             if not isinstance(values, dict):
-                raise ConfigurationError(f"{path}: set {set_name!r} must be a mapping of name: value")
+                raise ConfigurationError(f"{where}: set {set_name!r} must be a mapping of name: value")
             for name, value in values.items():
-                self._put(str(set_name), str(name), value, f"{path}")
+                self._put(str(set_name), str(name), value, f"{path}:{doc.line((set_name, name))}")
 
     def _put(self, set_name: str, name: str, value: Any, where: str) -> None:
         self._known(name, where)
