@@ -213,12 +213,30 @@ def test_deep_nesting_is_refused_without_recursion(tmp_path, builders) -> None:
     f.write_text("".join(" " * i + f"k{i}:\n" for i in range(1000)))  # block style: libyaml has no bound for it
     with pytest.raises(SourceError, match=f"nested deeper than {MAX_YAML_DEPTH} levels") as e:
         load_yaml(f)
-    assert e.value.line == MAX_YAML_DEPTH + 1  # level 65 is the mapping of k64, on line 65
+    assert e.value.line == MAX_YAML_DEPTH + 1  # the first level too deep is the mapping of k32, on line 33
     assert builders[-1].nodes <= 2 * MAX_YAML_DEPTH  # a mapping and a key a level: stopped there
     f.write_text("a:\n  b: " + "[" * 100_000 + "]" * 100_000 + "\n")  # the old loader: RecursionError
-    with pytest.raises(SourceError, match="nested deeper than 64 levels|exceeded maximum nesting depth") as e:
+    with pytest.raises(
+        SourceError, match=f"nested deeper than {MAX_YAML_DEPTH} levels|exceeded maximum nesting depth"
+    ) as e:
         load_yaml(f)
     assert e.value.line == 2
+
+
+def test_nested_anchors_around_a_long_list_cost_its_size_once(tmp_path) -> None:
+    """Each anchor used to keep its own copy of the lines inside it: 60 nested anchors around a 200,000-value
+    list (a 600 KB file) took 87 s and 4 GB. Now they share one record."""
+    levels = MAX_YAML_DEPTH - 2
+    f = tmp_path / "n.yaml"
+    f.write_text("a: " + "".join(f"&a{i} [" for i in range(levels)) + ", ".join(["0"] * 20_000) + "]" * levels + "\n")
+    tracemalloc.start()
+    try:
+        doc = load_yaml(f)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert doc.nodes == 2 + levels + 20_000
+    assert peak < 40 * MiB, peak  # one path tuple a value (~300 bytes at this depth), not one per anchor
 
 
 def test_deep_nesting_through_an_alias_is_refused(tmp_path) -> None:
@@ -430,7 +448,7 @@ def test_without_libyaml_the_pure_python_parser_is_bounded_the_same(tmp_path, mo
     with pytest.raises(SourceError, match="p.yaml:2: not valid YAML: .*#x0001"):
         load_yaml(f)
     f.write_text("[" * 100_000 + "]" * 100_000)
-    with pytest.raises(SourceError, match="p.yaml:1: nested deeper than 64 levels"):
+    with pytest.raises(SourceError, match=f"p.yaml:1: nested deeper than {MAX_YAML_DEPTH} levels"):
         load_yaml(f)
     f.write_text("props: &p {a: 1}\nc: {<<: *p, b: 2}\n")
     assert load_yaml(f).data == {"props": {"a": 1}, "c": {"a": 1, "b": 2}}

@@ -14,10 +14,10 @@ bounds every line and body, every dimension is bounded:
 | bound | value | why |
 |---|---|---|
 | `MAX_YAML_BYTES` | 4 MiB | our largest file is 3.4 KB; a world of 10,000 circles 0.4 MB |
-| `MAX_YAML_NODES` | 500,000 values | the whole document, aliases expanded (at the bound: 3 MB, 2.5 s, +100 MB) |
+| `MAX_YAML_NODES` | 250,000 values | the whole document, aliases expanded (at the bound: 1.3 s, +60 MB) |
 | `MAX_ALIAS_NODES` | 100,000 values | what aliases may add to the file's own values |
 | `MAX_ALIAS_NESTING` | 5 | aliases to anchors that hold aliases, nested (a 9-level bomb needs 8) |
-| `MAX_YAML_DEPTH` | 64 levels | collections in collections, aliases expanded (our files: 4) |
+| `MAX_YAML_DEPTH` | 32 levels | collections in collections, aliases expanded (our files: 4) |
 | `MAX_MAPPING_KEYS` | 10,000 | keys in one mapping |
 | `MAX_NUMBER_CHARS` | 100 | one number (YAML 1.1's sexagesimal `1:00:00…` is quadratic to convert) |
 
@@ -128,10 +128,10 @@ def expected_keys(root: type[BaseModel], loc: tuple[Any, ...]) -> list[str]:
 KiB, MiB = 1024, 1024 * 1024
 MAX_YAML_BYTES = 4 * MiB
 MAX_CONF_BYTES = 1 * MiB  # OpenRTM .conf / rtc.conf (the annotated rtc.conf.sample is 49 KB)
-MAX_YAML_NODES = 500_000
+MAX_YAML_NODES = 250_000
 MAX_ALIAS_NODES = 100_000
 MAX_ALIAS_NESTING = 5
-MAX_YAML_DEPTH = 64
+MAX_YAML_DEPTH = 32
 MAX_MAPPING_KEYS = 10_000
 MAX_NUMBER_CHARS = 100
 
@@ -235,10 +235,12 @@ _NO_KEY: Any = object()
 
 @dataclass
 class _Anchor:
-    """An anchored value, kept to be copied by its aliases."""
+    """An anchored value, kept to be copied by its aliases. Its lines are a range of the builder's record, not
+    a copy: 60 anchors nested around one list would otherwise hold 60 copies of its lines."""
 
     value: Any
-    lines: list[tuple[Path_, int]]  # (path relative to the anchored value, line)
+    path: Path_  # where it was written
+    lines: range  # indexes into _Builder._record of the values inside it
     size: int  # values in it, aliases expanded
     height: int  # levels of collections in it (a scalar is 0)
     nesting: int  # aliases nested in it
@@ -275,7 +277,7 @@ class _Builder:
         self.alias_nodes = 0
         self._stack: list[_Frame] = []
         self._anchors: dict[str, _Anchor | None] = {}  # None: still open (an alias to it would be a cycle)
-        self._record: list[tuple[Path_, int]] = []  # lines of values inside open anchors
+        self._record: list[tuple[Path_, int]] = []  # (path, line) of every value written inside an anchor
         self._open_anchors = 0
         self._documents = 0
         self._resolver = yaml.SafeLoader("")  # resolves and constructs scalars exactly as yaml.safe_load
@@ -308,7 +310,7 @@ class _Builder:
         line = ev.start_mark.line + 1
         self._place(ev, value, line, height=0, nesting=0)
         if ev.anchor:
-            self._define(ev, _Anchor(value, [((), line)], 1, 0, 0))
+            self._define(ev, _Anchor(value, (), range(0), 1, 0, 0))
 
     def _start(self, ev: yaml.MappingStartEvent | yaml.SequenceStartEvent) -> None:
         if ev.tag not in _COLLECTION_TAGS:
@@ -332,11 +334,9 @@ class _Builder:
             value = {**{k: v for k, v in frame.merged.items() if k not in value}, **value}
         if frame.anchor:
             size = self.nodes - frame.nodes_before
-            rel = [(p[len(frame.path) :], n) for p, n in self._record[frame.lines_from :]]
+            inside = range(frame.lines_from, len(self._record))
             self._open_anchors -= 1
-            if not self._open_anchors:
-                del self._record[:]
-            self._anchors[frame.anchor] = _Anchor(value, [((), frame.line), *rel], size, frame.height, frame.nesting)
+            self._anchors[frame.anchor] = _Anchor(value, frame.path, inside, size, frame.height, frame.nesting)
         self._place(None, value, frame.line, frame.height, frame.nesting)
 
     def _alias(self, ev: yaml.AliasEvent) -> None:
@@ -360,8 +360,10 @@ class _Builder:
             )
         self._count(ev, anchor.size)
         path = self._slot(ev)
-        for rel, line in anchor.lines[1:]:
-            self._line((*path, *rel), line)
+        cut = len(anchor.path)
+        for i in anchor.lines:  # the copy keeps the lines of the values where they are written
+            inner, line = self._record[i]
+            self._line((*path, *inner[cut:]), line)
         line = ev.start_mark.line + 1
         self._place(ev, _copy(anchor.value), line, anchor.height, anchor.nesting + 1)
 
