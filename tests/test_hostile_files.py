@@ -289,7 +289,7 @@ def test_bytes_that_are_not_utf8_are_refused_with_their_line(tmp_path) -> None:
     f.write_bytes("a: 1\nb: 'caf\u00e9'\nc: ".encode() + b"\x82\xa0\n")  # Shift_JIS
     with pytest.raises(SourceError) as e:
         load_yaml(f)
-    assert str(e.value) == f"{f}:3: not UTF-8: byte 0x82 at column 4 (YAML files are read as UTF-8)"
+    assert str(e.value) == f"{f}:3: not UTF-8: byte 0x82 at column 4 (a YAML file is read as UTF-8)"
     c = tmp_path / "b.conf"
     c.write_bytes(b"# \x93\xfa\x96\x7b\nconf.default.gain: 1\n")
     with pytest.raises(SourceError, match=r"b.conf:1: not UTF-8: byte 0x93 at column 3"):

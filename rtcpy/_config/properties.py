@@ -4,7 +4,7 @@
 Every value keeps the line it came from, so errors can say `file:line`. The file is read by `read_source`
 (size checked before reading, UTF-8) and every dimension is bounded, so a hostile file costs linear time and
 bounded memory; the real files (OpenRTM's annotated `rtc.conf.sample`: 49 KB, 92 keys, lines up to 131
-characters, 4 physical lines at most in one continued line) are far inside:
+characters, continued lines only in comments) are far inside:
 
 | bound | value |
 |---|---|

@@ -150,7 +150,7 @@ def read_source(file: str | Path, limit: int, what: str = "file") -> str:
         line = data.count(b"\n", 0, e.start) + 1
         column = e.start - (data.rfind(b"\n", 0, e.start) + 1) + 1
         raise SourceError(
-            file, line, f"not UTF-8: byte 0x{data[e.start]:02x} at column {column} ({what}s are read as UTF-8)"
+            file, line, f"not UTF-8: byte 0x{data[e.start]:02x} at column {column} (a {what} is read as UTF-8)"
         ) from None
 
 
