@@ -503,3 +503,21 @@ def test_config_model_refuses_nan_and_inf_unless_allowed() -> None:
         with pytest.raises(ConfigurationError):
             sets.resolve("default", bad)
     assert sets.resolve("default", {"b": "inf"}).b == float("inf")
+
+
+def test_the_public_surface_is_one_list_imported_on_first_use() -> None:
+    import subprocess
+    import sys
+
+    import rtcpy
+
+    assert sorted(rtcpy.__all__) == sorted(rtcpy._LAZY), "__all__ and _LAZY must name the same things"
+    for name in rtcpy.__all__:
+        assert getattr(rtcpy, name) is not None
+    out = subprocess.run(
+        [sys.executable, "-c", "import sys, rtcpy; print('numpy' in sys.modules, 'pydantic' in sys.modules)"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split()
+    assert out == ["False", "False"]
