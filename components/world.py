@@ -8,171 +8,388 @@
     movers:  [{radius: r, path: [[x, y], ...], speed: v, start_time: t}]   # a person; stays at its last point
     faults:  [{t: 12.0, duration: 2.0, type: unplug | garbage | silence | bad_checksum}]
 
-World frame: metres, radians, x right, y up. Everything is vectorised with numpy: `ray_cast` intersects B beams
-with every segment and circle at once.
+World frame: metres, radians, x right, y up.
+
+Validated before anything runs (`load_world`, so `rtcpy check` says file:line): every number is finite and within
+its bound (coordinates within ±10 km, angles within ±2π rad, radii and sizes positive, times within 10⁶ s); the
+lists are bounded (`LIMITS`); the robot may not start inside or overlapping an obstacle (nor a person at t = 0).
+
+The geometry never lets one bad element hide the others: the arrays are built from finite elements only (a
+non-finite one, which validation refuses but code could construct, is dropped with a warning) and every
+minimum ignores NaN, so `clearance` and `ray_cast` stay true for the rest of the world.
+
+Ray casting scales with what a scan can see, not with beams × obstacles: obstacles beyond the range are culled,
+and each remaining one is tested only against the beams inside the angular interval it subtends from the
+origin (a circle of radius r at distance d covers φ ± asin(r/d); a segment the arc between its end points).
+With beams sorted by angle, each interval is a range of beam indices found by binary search, so a scan costs
+O(B log B + N + pairs), pairs ≈ the beams actually covered, instead of B·N; it is done in chunks of bounded
+memory. `scan_cost` counts the pairs, so a world that cannot be cast at the sensor's rate is refused up front.
 """
 
 from __future__ import annotations
 
+import itertools
+import logging
+import math
+from collections.abc import Iterator
 from functools import cached_property
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from rtcpy._system.yaml import load_yaml
 
-__all__ = ["World", "load_world"]
+__all__ = ["LIMITS", "World", "load_world"]
+
+log = logging.getLogger("rtcpy.sim.world")
+
+COORD_LIMIT = 10_000.0  # [m] |x|, |y| of anything
+TIME_LIMIT = 1e6  # [s] of any time or duration in a world file
+TWO_PI = 2 * math.pi
+
+Coord = Annotated[float, Field(ge=-COORD_LIMIT, le=COORD_LIMIT, description="[m]")]
+Angle = Annotated[float, Field(ge=-TWO_PI, le=TWO_PI, description="[rad]")]
+Size = Annotated[float, Field(gt=0, le=1000.0, description="[m]")]
+Seconds = Annotated[float, Field(ge=0, le=TIME_LIMIT, description="[s]")]
+Point = tuple[Coord, Coord]
+
+#: the longest list of each kind a world may hold (a 0.25° scan of 10,000 posts stays well within a cycle)
+LIMITS: dict[str, int] = {
+    "waypoints": 1_000,
+    "walls": 10_000,
+    "boxes": 2_500,
+    "circles": 10_000,
+    "movers": 100,
+    "faults": 1_000,
+}
+MAX_MOVER_PATH = 1_000  # points of one mover's path
+_ANGLE_EPS = 1e-9  # [rad] margin of an angular interval: a beam on its edge is tested, not skipped
+_PAIRS_PER_CHUNK = 250_000  # beam-object tests per numpy pass (about 20 MB of temporaries)
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class RobotSpec(_Strict):
-    start: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    radius: float = Field(0.25, gt=0)
+    start: tuple[Coord, Coord, Angle] = (0.0, 0.0, 0.0)
+    radius: float = Field(0.25, gt=0, le=10.0)
 
 
 class Box(_Strict):
-    center: tuple[float, float]
-    size: tuple[float, float]
-    yaw: float = 0.0
+    center: Point
+    size: tuple[Size, Size]
+    yaw: Angle = 0.0
 
 
 class Circle(_Strict):
-    center: tuple[float, float]
-    radius: float = Field(gt=0)
+    center: Point
+    radius: Size
 
 
 class Mover(_Strict):
-    radius: float = Field(0.25, gt=0)
-    path: list[tuple[float, float]] = Field(min_length=1)
-    speed: float = Field(0.5, ge=0)
-    start_time: float = 0.0
+    radius: Size = 0.25
+    path: list[Point] = Field(min_length=1, max_length=MAX_MOVER_PATH)
+    speed: float = Field(0.5, ge=0, le=10.0)
+    start_time: Seconds = 0.0
 
 
 class Fault(_Strict):
-    t: float = Field(ge=0)
-    duration: float = Field(1.0, ge=0)
+    t: Seconds
+    duration: Seconds = 1.0
     type: Literal["unplug", "garbage", "silence", "bad_checksum"]
+
+
+def _finite_rows(rows: np.ndarray, what: str) -> np.ndarray:
+    """The rows of `rows` whose every value is finite; a dropped row is logged (validation refuses them, so
+    only a World built in code without validation can have one)."""
+    ok = np.isfinite(rows).all(axis=1)
+    if not ok.all():
+        log.warning("ignoring %d %s with a non-finite value", int((~ok).sum()), what)
+    return rows[ok]
+
+
+def _nanmin(a: np.ndarray) -> float:
+    """min(a), ignoring NaN; inf when empty (np.min would give NaN for one NaN, hiding every other value)."""
+    return float(np.min(a, initial=np.inf, where=~np.isnan(a)))
+
+
+def _segment_distances(x: float, y: float, segs: np.ndarray) -> np.ndarray:
+    """Distance [m] from (x, y) to each segment (S, 4): |p − (a + clip(t) (b − a))|, t = (p − a)·(b − a)/|b − a|²."""
+    ax, ay = segs[:, 0], segs[:, 1]
+    ex, ey = segs[:, 2] - ax, segs[:, 3] - ay
+    t = np.clip(((x - ax) * ex + (y - ay) * ey) / np.maximum(ex * ex + ey * ey, 1e-12), 0.0, 1.0)
+    return np.hypot(ax + ex * t - x, ay + ey * t - y)
+
+
+def _box_distances(x: float, y: float, boxes: np.ndarray) -> np.ndarray:
+    """Signed distance [m] from (x, y) to each box (K, 6: cx, cy, half-width, half-height, cos yaw, sin yaw),
+    negative inside: q = |Rᵀ(p − c)| − h, d = |max(q, 0)| + min(max(qx, qy), 0)."""
+    px, py = x - boxes[:, 0], y - boxes[:, 1]
+    c, s = boxes[:, 4], boxes[:, 5]
+    qx = np.abs(c * px + s * py) - boxes[:, 2]
+    qy = np.abs(-s * px + c * py) - boxes[:, 3]
+    return np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0)) + np.minimum(np.maximum(qx, qy), 0.0)
+
+
+def _beam_ranges(sorted_angles: np.ndarray, start: np.ndarray, width: np.ndarray) -> tuple[np.ndarray, ...]:
+    """For objects covering the angles [start, start + width] (mod 2π), the ranges [lo, hi) of indices into
+    `sorted_angles` (beam angles in [0, 2π), ascending) they cover, and the object of each range. An interval
+    that wraps past 2π gives two ranges; width ≥ 2π covers every beam."""
+    n_beams = len(sorted_angles)
+    lo_angle = np.mod(start - _ANGLE_EPS, TWO_PI)
+    hi_angle = lo_angle + width + 2 * _ANGLE_EPS
+    full = width + 2 * _ANGLE_EPS >= TWO_PI
+    lo1 = np.searchsorted(sorted_angles, lo_angle, "left")
+    hi1 = np.searchsorted(sorted_angles, np.minimum(hi_angle, TWO_PI), "right")
+    hi2 = np.searchsorted(sorted_angles, hi_angle - TWO_PI, "right")  # the wrapped part, [0, hi − 2π]
+    lo1 = np.where(full, 0, lo1)
+    hi1 = np.where(full, n_beams, hi1)
+    hi2 = np.where(full, 0, hi2)
+    objects = np.arange(len(start))
+    lo = np.concatenate((lo1, np.zeros_like(hi2)))
+    hi = np.concatenate((hi1, hi2))
+    obj = np.concatenate((objects, objects))
+    keep = hi > lo
+    return lo[keep], hi[keep], obj[keep]
+
+
+def _pairs(lo: np.ndarray, hi: np.ndarray, obj: np.ndarray) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """Every (beam, object) pair of the ranges, in chunks of about `_PAIRS_PER_CHUNK` pairs."""
+    counts = hi - lo
+    cum = np.cumsum(counts)
+    total = int(cum[-1]) if len(cum) else 0
+    cuts = [0, *np.searchsorted(cum, np.arange(_PAIRS_PER_CHUNK, total, _PAIRS_PER_CHUNK), "right"), len(lo)]
+    for a, b in itertools.pairwise(cuts):
+        if b <= a:
+            continue
+        c = counts[a:b]
+        n = int(c.sum())
+        first = np.cumsum(c) - c  # where each range starts among the pairs
+        beams = np.arange(n) - np.repeat(first - lo[a:b], c)
+        yield beams, np.repeat(obj[a:b], c)
+
+
+def _mod_angles(angles: np.ndarray) -> np.ndarray:
+    a = np.mod(angles, TWO_PI)
+    return np.where(a >= TWO_PI, a - TWO_PI, a)
 
 
 class World(_Strict):
     robot: RobotSpec = RobotSpec(start=(0.0, 0.0, 0.0), radius=0.25)
-    waypoints: list[tuple[float, float]] = Field(min_length=1)
-    walls: list[tuple[float, float, float, float]] = Field(default_factory=list)
-    boxes: list[Box] = Field(default_factory=list)
-    circles: list[Circle] = Field(default_factory=list)
-    movers: list[Mover] = Field(default_factory=list)
-    faults: list[Fault] = Field(default_factory=list)
+    waypoints: list[Point] = Field(min_length=1, max_length=LIMITS["waypoints"])
+    walls: list[tuple[Coord, Coord, Coord, Coord]] = Field(default_factory=list, max_length=LIMITS["walls"])
+    boxes: list[Box] = Field(default_factory=list, max_length=LIMITS["boxes"])
+    circles: list[Circle] = Field(default_factory=list, max_length=LIMITS["circles"])
+    movers: list[Mover] = Field(default_factory=list, max_length=LIMITS["movers"])
+    faults: list[Fault] = Field(default_factory=list, max_length=LIMITS["faults"])
+
+    # -- the static geometry, built once ------------------------------------------------------------------
+    @cached_property
+    def _walls(self) -> np.ndarray:
+        return _finite_rows(np.array(self.walls, dtype=float).reshape(-1, 4), "walls")
+
+    @cached_property
+    def _boxes(self) -> np.ndarray:
+        """(K, 6) cx, cy, half-width, half-height, cos yaw, sin yaw."""
+        rows = [[*b.center, b.size[0] / 2, b.size[1] / 2, math.cos(b.yaw), math.sin(b.yaw)] for b in self.boxes]
+        return _finite_rows(np.array(rows, dtype=float).reshape(-1, 6), "boxes")
 
     @cached_property
     def segments(self) -> np.ndarray:
-        """(S, 4) static segments: walls and the four sides of every box."""
-        segs = [list(w) for w in self.walls]
-        for b in self.boxes:
-            c, s = np.cos(b.yaw), np.sin(b.yaw)
-            hw, hh = b.size[0] / 2, b.size[1] / 2
-            corners = [(-hw, -hh), (hw, -hh), (hw, hh), (-hw, hh)]
-            pts = [(b.center[0] + c * x - s * y, b.center[1] + s * x + c * y) for x, y in corners]
-            for i in range(4):
-                segs.append([*pts[i], *pts[(i + 1) % 4]])
-        return np.array(segs, dtype=float).reshape(-1, 4)
+        """(S, 4) static segments: walls, then the four sides of every box."""
+        b = self._boxes
+        corners = np.array([(-1, -1), (1, -1), (1, 1), (-1, 1)], dtype=float)
+        lx = corners[None, :, 0] * b[:, 2:3]
+        ly = corners[None, :, 1] * b[:, 3:4]
+        px = b[:, 0:1] + b[:, 4:5] * lx - b[:, 5:6] * ly
+        py = b[:, 1:2] + b[:, 5:6] * lx + b[:, 4:5] * ly
+        sides = np.stack((px, py, np.roll(px, -1, axis=1), np.roll(py, -1, axis=1)), axis=2).reshape(-1, 4)
+        return np.vstack((self._walls, sides))
 
     @cached_property
     def static_circles(self) -> np.ndarray:
-        return np.array([[*c.center, c.radius] for c in self.circles], dtype=float).reshape(-1, 3)
+        """(N, 3) x, y, radius of the posts."""
+        rows = np.array([[*c.center, c.radius] for c in self.circles], dtype=float).reshape(-1, 3)
+        return _finite_rows(rows, "circles")
+
+    @cached_property
+    def _mover_paths(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """All movers' paths end to end, for a vectorised position lookup: the points (P, 2), the running
+        arc length of each point, offset per mover so that movers never overlap (`key`, ascending), and per
+        mover (start_time, speed, radius, first point, last point, offset, path length)."""
+        points: list[np.ndarray] = []
+        key: list[np.ndarray] = []
+        info: list[list[float]] = []
+        offset = 0.0
+        first = 0
+        for i, m in enumerate(self.movers):
+            p = np.asarray(m.path, dtype=float).reshape(-1, 2)
+            if not (np.isfinite(p).all() and math.isfinite(m.speed * m.start_time * m.radius)):
+                log.warning("ignoring mover %d with a non-finite value", i)
+                continue
+            s = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))))
+            points.append(p)
+            key.append(s + offset)
+            info.append([m.start_time, m.speed, m.radius, first, first + len(p) - 1, offset, float(s[-1])])
+            offset += float(s[-1]) + 1.0
+            first += len(p)
+        if not info:
+            empty = np.zeros((0, 2))
+            return empty, np.zeros(0), np.zeros((0, 7))
+        return np.vstack(points), np.concatenate(key), np.array(info, dtype=float)
 
     def mover_circles(self, t: float) -> np.ndarray:
-        """(M, 3) movers at time t [s since start]: along their path at `speed`, then standing at the end."""
-        out = []
-        for m in self.movers:
-            path = np.asarray(m.path, dtype=float)
-            travelled = max(0.0, t - m.start_time) * m.speed
-            seg = np.diff(path, axis=0)
-            lengths = np.hypot(seg[:, 0], seg[:, 1]) if len(path) > 1 else np.zeros(0)
-            pos = path[-1]
-            for i, length in enumerate(lengths):
-                if travelled <= length:
-                    pos = path[i] + seg[i] * (travelled / length if length else 0.0)
-                    break
-                travelled -= length
-            out.append([pos[0], pos[1], m.radius])
-        return np.array(out, dtype=float).reshape(-1, 3)
+        """(M, 3) movers at time t [s since start]: along their path at `speed` from `start_time`, then standing
+        at its last point. The arc length s = clip((t − start_time)·speed, 0, L) is found in the path's running
+        length by binary search (all movers at once)."""
+        points, key, info = self._mover_paths
+        if not len(info):
+            return np.zeros((0, 3))
+        s = np.clip((t - info[:, 0]) * info[:, 1], 0.0, info[:, 6])
+        first, last = info[:, 3].astype(int), info[:, 4].astype(int)
+        i = np.clip(np.searchsorted(key, s + info[:, 5], "right") - 1, first, np.maximum(last - 1, first))
+        j = np.minimum(i + 1, last)
+        seg = key[j] - key[i]
+        frac = np.where(seg > 0, (s + info[:, 5] - key[i]) / np.where(seg > 0, seg, 1.0), 0.0)
+        pos = points[i] + (points[j] - points[i]) * frac[:, None]
+        return np.column_stack((pos, info[:, 2]))
 
     def circles_at(self, t: float) -> np.ndarray:
         return np.vstack((self.static_circles, self.mover_circles(t)))
 
-    def ray_cast(self, origin: tuple[float, float], angles: np.ndarray, t: float, max_range: float) -> np.ndarray:
-        """Distance [m] along each beam (world angle) to the first surface; inf where nothing within max_range."""
-        ox, oy = origin
-        dx, dy = np.cos(angles)[:, None], np.sin(angles)[:, None]
-        best = np.full(len(angles), np.inf)
-        segs = self.segments
-        if len(segs):
-            x1, y1, x2, y2 = (segs[:, i][None, :] for i in range(4))
-            ex, ey = x2 - x1, y2 - y1
-            denom = dx * ey - dy * ex
-            with np.errstate(divide="ignore", invalid="ignore"):
-                tx = ((x1 - ox) * ey - (y1 - oy) * ex) / denom  # distance along the beam
-                u = ((x1 - ox) * dy - (y1 - oy) * dx) / denom  # position along the segment
-            hit = (np.abs(denom) > 1e-12) & (tx > 1e-9) & (u >= 0) & (u <= 1)
-            best = np.minimum(best, np.where(hit, tx, np.inf).min(axis=1))
-        circles = self.circles_at(t)
-        if len(circles):
-            cx, cy, r = (circles[:, i][None, :] for i in range(3))
-            fx, fy = ox - cx, oy - cy
-            b = fx * dx + fy * dy
-            c = fx * fx + fy * fy - r * r
-            disc = b * b - c
-            sq = np.sqrt(np.maximum(disc, 0.0))
-            near = -b - sq
-            far = -b + sq
-            dist = np.where(near > 1e-9, near, far)
-            ok = (disc >= 0) & (dist > 1e-9)
-            best = np.minimum(best, np.where(ok, dist, np.inf).min(axis=1))
-        return np.where(best <= max_range, best, np.inf)
+    # -- distances ------------------------------------------------------------------------------------------
+    def _distances(self, x: float, y: float, t: float) -> dict[str, float]:
+        """The nearest distance [m] from (x, y) to each kind of thing (negative inside a box, post or person)."""
+        posts = self.static_circles
+        people = self.mover_circles(t)
+        return {
+            "wall": _nanmin(_segment_distances(x, y, self._walls)),
+            "box": _nanmin(_box_distances(x, y, self._boxes)),
+            "post": _nanmin(np.hypot(posts[:, 0] - x, posts[:, 1] - y) - posts[:, 2]),
+            "person": _nanmin(np.hypot(people[:, 0] - x, people[:, 1] - y) - people[:, 2]),
+        }
 
     def nearest(self, x: float, y: float, t: float) -> tuple[str, float]:
         """The kind of the nearest thing ("wall", "box", "post", "person") and its distance [m] from (x, y)."""
-        best = ("nothing", np.inf)
-        p = np.array([x, y])
-        n_walls = len(self.walls)
-        segs = self.segments
-        if len(segs):
-            a, b = segs[:, :2], segs[:, 2:]
-            ab = b - a
-            tt = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0, 1)
-            d = np.hypot(*(a + ab * tt[:, None] - p).T)
-            i = int(np.argmin(d))
-            best = ("wall" if i < n_walls else "box", float(d[i]))
-        for kind, circles in (("post", self.static_circles), ("person", self.mover_circles(t))):
-            if len(circles):
-                d = np.hypot(circles[:, 0] - x, circles[:, 1] - y) - circles[:, 2]
-                if d.min() < best[1]:
-                    best = (kind, float(d.min()))
-        return best
+        kind, d = min(self._distances(x, y, t).items(), key=lambda kv: kv[1])
+        return (kind, d) if math.isfinite(d) else ("nothing", math.inf)
 
     def clearance(self, x: float, y: float, radius: float, t: float) -> float:
-        """Distance [m] from the body's edge to the nearest surface (negative: overlapping)."""
-        d = np.inf
+        """Distance [m] from the body's edge to the nearest surface (negative: overlapping, or inside a box).
+        A position that is not finite is not clear: −inf, so a collision check never passes on NaN."""
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return -math.inf
+        return min(self._distances(x, y, t).values()) - radius
+
+    # -- ray casting ----------------------------------------------------------------------------------------
+    def _visible(self, ox: float, oy: float, t: float, max_range: float) -> tuple[np.ndarray, np.ndarray]:
+        """The segments and circles that a beam from (ox, oy) can reach within max_range."""
         segs = self.segments
-        if len(segs):
-            p = np.array([x, y])
-            a, b = segs[:, :2], segs[:, 2:]
-            ab = b - a
-            tt = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0, 1)
-            closest = a + ab * tt[:, None]
-            d = min(d, float(np.hypot(*(closest - p).T).min()))
+        segs = segs[_segment_distances(ox, oy, segs) <= max_range]
         circles = self.circles_at(t)
-        if len(circles):
-            d = min(d, float((np.hypot(circles[:, 0] - x, circles[:, 1] - y) - circles[:, 2]).min()))
-        return d - radius
+        circles = circles[np.hypot(circles[:, 0] - ox, circles[:, 1] - oy) - circles[:, 2] <= max_range]
+        return segs, circles
+
+    @staticmethod
+    def _segment_intervals(ox: float, oy: float, segs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Start angle and width of the arc each segment subtends from (ox, oy): from one end point's bearing
+        to the other's the short way round (< π unless the origin is on the segment's line: then all beams)."""
+        a1 = np.arctan2(segs[:, 1] - oy, segs[:, 0] - ox)
+        a2 = np.arctan2(segs[:, 3] - oy, segs[:, 2] - ox)
+        sweep = np.mod(a2 - a1 + math.pi, TWO_PI) - math.pi
+        width = np.where(np.abs(sweep) > math.pi - 1e-6, TWO_PI, np.abs(sweep))
+        return np.where(sweep >= 0, a1, a2), width
+
+    @staticmethod
+    def _circle_intervals(ox: float, oy: float, circles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Start angle and width of the cone φ ± asin(r/d) each circle subtends (all beams from inside)."""
+        d = np.hypot(circles[:, 0] - ox, circles[:, 1] - oy)
+        half = np.where(d > circles[:, 2], np.arcsin(np.minimum(circles[:, 2] / np.maximum(d, 1e-12), 1.0)), math.pi)
+        return np.arctan2(circles[:, 1] - oy, circles[:, 0] - ox) - half, 2 * half
+
+    def scan_cost(self, origin: tuple[float, float], angles: np.ndarray, t: float, max_range: float) -> int:
+        """How many beam-object tests `ray_cast` does for this scan (the measure of its cost)."""
+        ox, oy = origin
+        sa = np.sort(_mod_angles(np.asarray(angles, dtype=float)))
+        segs, circles = self._visible(ox, oy, t, max_range)
+        n = 0
+        for start, width in (self._segment_intervals(ox, oy, segs), self._circle_intervals(ox, oy, circles)):
+            lo, hi, _ = _beam_ranges(sa, start, width)
+            n += int((hi - lo).sum())
+        return n
+
+    def ray_cast(self, origin: tuple[float, float], angles: np.ndarray, t: float, max_range: float) -> np.ndarray:
+        """Distance [m] along each beam (world angle) to the first surface; inf where nothing within max_range.
+
+        A beam p + s·(cos a, sin a) meets the segment a→b where s = ((a − p) × e)/(d × e), u = ((a − p) × d)/(d × e)
+        with e = b − a, 0 ≤ u ≤ 1, s > 0; a circle at s = −b ± √(b² − c), b = f·d, c = |f|² − r², f = p − c."""
+        ox, oy = origin
+        angles = np.asarray(angles, dtype=float)
+        a = _mod_angles(angles)
+        order = np.argsort(a, kind="stable")
+        sa = a[order]
+        dx, dy = np.cos(angles[order]), np.sin(angles[order])  # of the angles as given, not their mod 2π
+        best = np.full(len(a), np.inf)
+        segs, circles = self._visible(ox, oy, t, max_range)
+        lo, hi, obj = _beam_ranges(sa, *self._segment_intervals(ox, oy, segs))
+        for beam, j in _pairs(lo, hi, obj):
+            x1, y1 = segs[j, 0] - ox, segs[j, 1] - oy
+            ex, ey = segs[j, 2] - segs[j, 0], segs[j, 3] - segs[j, 1]
+            bx, by = dx[beam], dy[beam]
+            denom = bx * ey - by * ex
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                s = (x1 * ey - y1 * ex) / denom
+                u = (x1 * by - y1 * bx) / denom
+            hit = (np.abs(denom) > 1e-12) & (s > 1e-9) & (u >= 0) & (u <= 1)
+            np.minimum.at(best, beam[hit], s[hit])
+        lo, hi, obj = _beam_ranges(sa, *self._circle_intervals(ox, oy, circles))
+        for beam, j in _pairs(lo, hi, obj):
+            fx, fy, r = ox - circles[j, 0], oy - circles[j, 1], circles[j, 2]
+            b = fx * dx[beam] + fy * dy[beam]
+            disc = b * b - (fx * fx + fy * fy - r * r)
+            sq = np.sqrt(np.maximum(disc, 0.0))
+            s = np.where(-b - sq > 1e-9, -b - sq, -b + sq)
+            hit = (disc >= 0) & (s > 1e-9)
+            np.minimum.at(best, beam[hit], s[hit])
+        out = np.empty_like(best)
+        out[order] = best
+        return np.where(out <= max_range, out, np.inf)
+
+
+def _check_sizes(data: Any) -> list[tuple[tuple[str | int, ...], str]]:
+    """Lists longer than `LIMITS` (checked before validation, so the message does not quote the list)."""
+    problems: list[tuple[tuple[str | int, ...], str]] = []
+    if not isinstance(data, dict):
+        return problems
+    for key, limit in LIMITS.items():
+        items = data.get(key)
+        if isinstance(items, list) and len(items) > limit:
+            problems.append(((key,), f"{key}: {len(items)} items; a world holds at most {limit}"))
+    for i, m in enumerate(data.get("movers") or []):
+        path = m.get("path") if isinstance(m, dict) else None
+        if isinstance(path, list) and len(path) > MAX_MOVER_PATH:
+            problems.append(
+                (("movers", i, "path"), f"movers.{i}.path: {len(path)} points; a path has at most {MAX_MOVER_PATH}")
+            )
+    return problems
 
 
 def load_world(path: str | Path) -> World:
-    """Read and validate a world file; a bad one raises rtcpy.SourceError with file and line."""
+    """Read and validate a world file (module docstring); a bad one raises rtcpy.SourceError with file and line."""
     doc = load_yaml(path)
-    return doc.validate(World)
+    for where, message in _check_sizes(doc.data)[:1]:
+        raise doc.error(where, message)
+    world = doc.validate(World)
+    x, y, _ = world.robot.start
+    r = world.robot.radius
+    kind, d = world.nearest(x, y, 0.0)
+    if d - r < 0:
+        raise doc.error(
+            ("robot", "start"),
+            f"robot.start ({x:g}, {y:g}): the robot (radius {r:g} m) starts inside or overlapping a {kind} "
+            f"({r - d:.3f} m deep); move the start or the {kind}",
+        )
+    return world
