@@ -12,17 +12,26 @@ Reach it three ways:
 
 Faults on command: `inject("garbage" | "bad_checksum" | "silence", duration)`, `unplug()` (close the pty,
 remove the symlink; TCP and memory clients are disconnected) and `replug()`.
+
+The symlink is the only path it ever removes, and only while it is still the link it made (same inode, same
+target): `open_pty` refuses a path that already exists (a file, a device, someone else's link), because
+replacing it would delete what it does not own. After `close()` nothing comes back (a pending `replug` is a
+no-op). What it keeps is bounded: the command log (`MAX_COMMAND_LOG` lines), a pty command line
+(`MAX_LINE` bytes without LF are dropped), the output waiting for a reader (256 KiB).
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import errno
 import logging
 import os
 import random
 import re
+import stat
 import tty
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -66,6 +75,9 @@ URG_04LX = SensorModel(
 )
 MODELS = {m.name: m for m in (UTM_30LX, URG_04LX)}
 
+MAX_COMMAND_LOG = 1000  # command lines remembered (`commands`)
+MAX_LINE = 1024  # [bytes] a command line longer than this (SCIP's are under 30) is dropped
+
 _SCAN_CMD = re.compile(r"^(MD|MS|ME)(\d{4})(\d{4})(\d{2})(\d)(\d{2})$|^(GD|GS)(\d{4})(\d{4})(\d{2})$")
 
 
@@ -91,13 +103,15 @@ class SimulatedURG:
         self.laser_on = False
         self.t0: float | None = None
         self.scans_sent = 0
-        self.commands: list[str] = []
+        self.commands: deque[str] = deque(maxlen=MAX_COMMAND_LOG)
         self._rng = random.Random(seed)
         self._stream_task: asyncio.Task[None] | None = None
         self._client: _Client | None = None
         self._faults: dict[str, float] = {}  # kind → until (loop time)
         self._pty: tuple[int, int] | None = None
-        self._link: Path | None = None
+        self._link: Path | None = None  # where the pty appears (kept while unplugged, for replug)
+        self._made: tuple[Path, str, int, int] | None = None  # the link we made: path, target, st_dev, st_ino
+        self._closed = False
         self._out = bytearray()
         self._tcp: asyncio.AbstractServer | None = None
         self._serve_tasks: set[asyncio.Task[None]] = set()
@@ -272,8 +286,8 @@ class SimulatedURG:
     # -- endpoints --------------------------------------------------------------------------------------------
     def memory_stream(self) -> tuple[asyncio.StreamReader, Any]:
         """Connect an in-process client; returns the client's (reader, writer)."""
-        if not self.plugged:
-            raise ConnectionRefusedError("simulated URG is unplugged")
+        if not self.plugged or self._closed:
+            raise ConnectionRefusedError("simulated URG is " + ("closed" if self._closed else "unplugged"))
         (host_r, host_w), (dev_r, dev_w) = memory_pipe()
         self._attach(_Client(dev_w.write, dev_w.close))
         self._serve(dev_r)
@@ -287,7 +301,8 @@ class SimulatedURG:
 
     def _serve(self, reader: asyncio.StreamReader) -> None:
         async def serve() -> None:
-            with contextlib.suppress(ConnectionError, asyncio.IncompleteReadError):
+            # ValueError: a line over the reader's limit (64 KiB): the client is dropped, as by a real device
+            with contextlib.suppress(ConnectionError, asyncio.IncompleteReadError, ValueError):
                 while True:
                     line = await reader.readline()
                     if not line:
@@ -313,16 +328,33 @@ class SimulatedURG:
         return int(self._tcp.sockets[0].getsockname()[1])
 
     async def open_pty(self, link: str | Path) -> Path:
-        """Create a pseudo-terminal and a symlink `link` → its slave; returns the slave's path."""
+        """Create a pseudo-terminal and a symlink `link` → its slave; returns the slave's path. Refuses (raises
+        FileExistsError) when `link` already exists: it is not ours to replace."""
+        if self._closed:
+            raise RuntimeError("the simulated URG is closed")
+        self._close_pty()
         link = Path(link)
-        master, slave = os.openpty()
-        tty.setraw(slave)  # before anyone opens it: no echo, no line discipline
-        os.set_blocking(master, False)
-        slave_path = Path(os.ttyname(slave))
-        if link.is_symlink() or link.exists():
-            link.unlink()
         link.parent.mkdir(parents=True, exist_ok=True)
-        link.symlink_to(slave_path)
+        master, slave = os.openpty()
+        try:
+            tty.setraw(slave)  # before anyone opens it: no echo, no line discipline
+            os.set_blocking(master, False)
+            slave_path = os.ttyname(slave)
+            os.symlink(slave_path, link)
+        except FileExistsError:
+            os.close(master)
+            os.close(slave)
+            raise FileExistsError(
+                errno.EEXIST,
+                f"{link} exists and is not a link this simulator made; refusing to replace it "
+                "(choose another urg_device, or remove it yourself if it is a stale link of an earlier run)",
+            ) from None
+        except BaseException:
+            os.close(master)
+            os.close(slave)
+            raise
+        st = os.lstat(link)
+        self._made = (link, slave_path, st.st_dev, st.st_ino)
         self._pty, self._link = (master, slave), link
         loop = asyncio.get_running_loop()
         buf = bytearray()
@@ -340,11 +372,15 @@ class SimulatedURG:
             while (i := buf.find(b"\n")) >= 0:
                 line = bytes(buf[:i])
                 del buf[: i + 1]
-                self.handle_line(line)
+                if len(line) <= MAX_LINE:
+                    self.handle_line(line)
+            if len(buf) > MAX_LINE:
+                log.warning("dropped %d bytes without a line end", len(buf))
+                buf.clear()
 
         loop.add_reader(master, readable)
         self._attach(_Client(self._pty_write, lambda: None))
-        return slave_path
+        return Path(slave_path)
 
     def _pty_write(self, data: bytes) -> None:
         if self._pty is None:
@@ -383,8 +419,28 @@ class SimulatedURG:
                 os.close(fd)
         self._pty = None
         self._out.clear()
-        if self._link is not None and self._link.is_symlink():
-            self._link.unlink()
+        self._remove_link()
+
+    def _remove_link(self) -> None:
+        """Remove the symlink we made, if it is still the one we made (lstat: same inode; readlink: same
+        target); anything else at that path is left alone."""
+        made, self._made = self._made, None
+        if made is None:
+            return
+        link, target, dev, ino = made
+        try:
+            st = os.lstat(link)
+            ours = stat.S_ISLNK(st.st_mode) and (st.st_dev, st.st_ino) == (dev, ino) and os.readlink(link) == target
+        except FileNotFoundError:
+            return
+        except OSError as e:
+            log.warning("cannot check %s (%s): left alone", link, e.strerror)
+            return
+        if ours:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(link)
+        else:
+            log.warning("%s is no longer the link this simulator made: left alone", link)
 
     def unplug(self) -> None:
         """As pulling the USB cable: the device and its symlink vanish, clients lose the connection."""
@@ -392,25 +448,25 @@ class SimulatedURG:
         self.plugged = False
         self._stop_stream()
         self.laser_on = False
-        link = self._link
         self._close_pty()
-        self._link = link
         if self._client is not None:
             self._client.close()
             self._client = None
 
     async def replug(self) -> None:
+        """Plug back in (the pty and its link come back); after `close()`, nothing happens."""
+        if self._closed:
+            log.info("replug after close: ignored")
+            return
         log.info("replugged")
         self.plugged = True
         if self._link is not None:
             await self.open_pty(self._link)
 
     async def close(self) -> None:
+        self._closed = True
         self._stop_stream()
-        link = self._link
         self._close_pty()
-        if link is not None and link.is_symlink():
-            link.unlink()
         if self._client is not None:
             self._client.close()
             self._client = None

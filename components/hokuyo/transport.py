@@ -7,6 +7,11 @@
   no real I/O may wait on real time;
 - anything else: a serial port or pseudo-terminal path, through pyserial-asyncio (115200 baud; USB-ACM
   models ignore the rate).
+
+Device names may name the system's runtime directory, `${RTCPY_RUNTIME_DIR}/urg0` (`rtcpy.expand`), so that two
+systems, or two users, never share a device: the simulator and LRFCapture_URG name it the same way and meet.
+An in-process device belongs to whoever registered it: a second registration of the same name by another
+factory is refused, and `unregister_memory_device(name, factory)` removes only the caller's own.
 """
 
 from __future__ import annotations
@@ -15,6 +20,8 @@ import asyncio
 from collections.abc import Callable
 from typing import Any
 from urllib.parse import urlparse
+
+from rtcpy import expand
 
 __all__ = [
     "MemoryWriter",
@@ -70,16 +77,25 @@ _MEMORY: dict[str, MemoryFactory] = {}
 
 
 def register_memory_device(name: str, factory: MemoryFactory) -> None:
+    """Serve `factory()` as the device `name` (expanded); ValueError if another factory serves it already."""
+    name = expand(name)
+    other = _MEMORY.get(name)
+    if other is not None and other != factory:
+        raise ValueError(f"in-process device {name!r} is already served by another simulator")
     _MEMORY[name] = factory
 
 
 def unregister_memory_device(name: str, factory: MemoryFactory | None = None) -> None:
-    if factory is None or _MEMORY.get(name) is factory:
+    """Stop serving `name`: only when `factory` is the one registered (None: whoever it is)."""
+    name = expand(name)
+    if factory is None or _MEMORY.get(name) == factory:
         _MEMORY.pop(name, None)
 
 
 async def open_stream(device: str, baudrate: int = 115200) -> tuple[asyncio.StreamReader, Any]:
-    """Open `device`; raises OSError (or serial.SerialException, an OSError subclass) when it cannot."""
+    """Open `device` (`${RTCPY_RUNTIME_DIR}` expanded); raises OSError (or serial.SerialException, an OSError
+    subclass) when it cannot."""
+    device = expand(device)
     if device in _MEMORY:
         return _MEMORY[device]()
     if device.startswith("tcp://"):
