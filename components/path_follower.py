@@ -4,7 +4,7 @@ Ports
     pose  InPort   IIS::TimedPose2D      the robot's pose (world frame)
     vel   OutPort  IIS::TimedVelocity2D  the target velocity, with the pose's time stamp
 
-Configuration
+Configuration (bounds and units in `Config`; `rtcpy describe PathFollower`)
     world          configs/worlds/default.yaml: its `waypoints` are followed in order; the last is the goal
     cruise_speed   0.4 [m/s]
     lookahead      0.6 [m]: a waypoint closer than this is passed (the next one becomes the target)
@@ -14,7 +14,8 @@ Configuration
 
 Pure pursuit towards the current waypoint: heading error α = atan2(Δy, Δx) − θ, curvature κ = 2 sin α / d,
 vx = min(cruise_speed, d) slowing down for the goal, va = clip(vx κ). At the goal it sends zero and emits the
-`goal` event once (`rtcpy run --until goal` stops there).
+`goal` event once (`rtcpy run --until goal` stops there). A pose that is not finite gives a zero velocity
+(counted as `nonfinite_poses`, logged once): NaN never reaches `vel`.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from idl_types import IIS, RTC
-from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort
+from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, param
 
 from .world import load_world
 
@@ -61,12 +62,24 @@ class PathFollower(DataFlowComponent):
     vel = OutPort(IIS.TimedVelocity2D)
 
     class Config(ConfigModel):
-        world: str = "configs/worlds/default.yaml"
-        cruise_speed: float = 0.4
-        lookahead: float = 0.6
-        goal_tolerance: float = 0.25
-        max_turn_rate: float = 1.0
-        turn_in_place: float = 1.2
+        world: str = param(
+            "configs/worlds/default.yaml",
+            max_length=4096,
+            description="world file (YAML) whose waypoints are followed, relative to the system file",
+        )
+        cruise_speed: float = param(0.4, gt=0, le=10.0, unit="m/s", description="forward speed between waypoints")
+        lookahead: float = param(
+            0.6, gt=0, le=100.0, unit="m", description="a waypoint closer than this is passed (the next is aimed at)"
+        )
+        goal_tolerance: float = param(
+            0.25, gt=0, le=100.0, unit="m", description="the goal is reached within this distance"
+        )
+        max_turn_rate: float = param(1.0, gt=0, le=20.0, unit="rad/s", description="largest commanded turn rate")
+        turn_in_place: float = param(
+            1.2, ge=0, le=math.pi, unit="rad", description="a heading error beyond this turns on the spot first"
+        )
+
+    nonfinite_poses = 0
 
     def _waypoints(self) -> list[tuple[float, float]]:
         p = Path(self.config.world)
@@ -85,6 +98,12 @@ class PathFollower(DataFlowComponent):
         if pose is None:
             return
         x, y, th = pose.data.position.x, pose.data.position.y, pose.data.heading
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+            self.nonfinite_poses += 1
+            if self.nonfinite_poses == 1:
+                self.log.warning("a pose that is not finite (%r, %r, %r): sending zero velocity", x, y, th)
+            self.vel.write(IIS.TimedVelocity2D(tm=pose.tm, data=RTC.Velocity2D(0.0, 0.0, 0.0)))
+            return
         c = self.config
         while self.index < len(self.waypoints) - 1 and math.dist((x, y), self.waypoints[self.index]) < c.lookahead:
             self.index += 1
@@ -112,5 +131,8 @@ class PathFollower(DataFlowComponent):
             return ""
         return "goal reached" if self.reached else f"waypoint {self.index + 1}/{len(self.waypoints)}"
 
-    def report(self, directory: Any) -> dict[str, Any]:
+    def extra_status(self) -> dict[str, Any]:
+        return {"nonfinite_poses": self.nonfinite_poses}
+
+    def report(self, directory: Path) -> dict[str, Any]:
         return {"reached_goal": bool(getattr(self, "reached", False))}

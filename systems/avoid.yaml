@@ -9,13 +9,13 @@ contexts:
 components:
   Simulator0:
     type: Simulator
-    config: {world: ../configs/worlds/default.yaml, urg_device: /tmp/rtcpy-sim-urg0,
+    config: {world: ../configs/worlds/default.yaml, urg_device: '${RTCPY_RUNTIME_DIR}/urg0',
              max_acceleration: 1.0, max_turn_acceleration: 3.0}
   LRFCapture_URG0:
     type: LRFCapture_URG
     config_file: ../configs/config_lrf.conf
     active_set: mode0
-    config: {device_port: /tmp/rtcpy-sim-urg0}
+    config: {device_port: '${RTCPY_RUNTIME_DIR}/urg0'}   # the Simulator's URG, per user and per system
   Urg_to_Obstacles0:
     type: Urg_to_Obstacles
     config: {obstacle_max_radius: 0.05, max_dist: 3.0}
