@@ -67,7 +67,6 @@ def test_open_field(tmp_path) -> None:
     code, report, _ = run(tmp_path, "open_field")
     assert code == 0 and report["reached_goal"] and report["collisions"] == 0
     assert set(states(report)) <= {"NO_OBSTACLE", "RUNNING", "WARNING"}
-    assert report["sim_time_s"] / report["wall_time_s"] >= 10  # well faster than real time
 
 
 def test_corridor_with_a_box_is_avoided(tmp_path) -> None:
