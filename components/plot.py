@@ -33,6 +33,7 @@ def plot_run(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.collections import EllipseCollection
 
     pts_all = [world.segments[:, :2], world.segments[:, 2:], np.asarray(world.waypoints)]
     pts_all += [np.array([r[1:3] for r in rows])] if rows else []
@@ -45,8 +46,22 @@ def plot_run(
         ax.scatter(pts[:, 0], pts[:, 1], s=2, c="darkgrey", label="seen by the URG", zorder=1)
     for x1, y1, x2, y2 in world.segments:
         ax.plot([x1, x2], [y1, y2], "k-", lw=2, zorder=2)
-    for c in world.static_circles:
-        ax.add_patch(plt.Circle((c[0], c[1]), c[2], color="k", fill=False, lw=2))
+    posts = world.static_circles
+    if len(posts):  # one collection, not a patch per post: a forest of 10,000 draws in well under a second
+        d = 2 * posts[:, 2]
+        ax.add_collection(
+            EllipseCollection(
+                d,
+                d,
+                np.zeros(len(posts)),
+                units="xy",
+                offsets=posts[:, :2],
+                offset_transform=ax.transData,
+                facecolors="none",
+                edgecolors="k",
+                linewidths=2 if len(posts) < 500 else 0.5,
+            )
+        )
     for m in world.movers:
         p = np.asarray(m.path)
         ax.plot(p[:, 0], p[:, 1], "m--", lw=1, zorder=2)

@@ -45,6 +45,7 @@ numbers are counted on every cycle, so thinning never changes them. Report keys:
     long_gaps             cycles that came more than LONG_GAP_S after the previous one (stalls)
     max_cycle_gap_s       [s] the longest time between two cycles
     halted                gaps too long to simulate (the robot was stopped where it was)
+    urg_scans_sent        scans the simulated URG sent
 and the files trajectory.csv (t [s], x [m], y [m], theta [rad], vx [m/s], va [rad/s], state) and trajectory.png.
 """
 
@@ -589,4 +590,5 @@ class Simulator(DataFlowComponent):
             "long_gaps": run.long_gaps,
             "max_cycle_gap_s": run.max_gap,
             "halted": run.halted,
+            "urg_scans_sent": run.urg.scans_sent,
         }

@@ -28,9 +28,11 @@ memory. `scan_cost` counts the pairs, so a world that cannot be cast at the sens
 
 from __future__ import annotations
 
+import bisect
 import itertools
 import logging
 import math
+import os
 from collections.abc import Iterator
 from functools import cached_property
 from pathlib import Path
@@ -113,7 +115,10 @@ def _finite_rows(rows: np.ndarray, what: str) -> np.ndarray:
 
 def _nanmin(a: np.ndarray) -> float:
     """min(a), ignoring NaN; inf when empty (np.min would give NaN for one NaN, hiding every other value)."""
-    return float(np.min(a, initial=np.inf, where=~np.isnan(a)))
+    if not len(a):
+        return math.inf
+    m = float(a.min())
+    return m if m == m else float(np.min(a, initial=np.inf, where=~np.isnan(a)))
 
 
 def _segment_distances(x: float, y: float, segs: np.ndarray) -> np.ndarray:
@@ -134,26 +139,51 @@ def _box_distances(x: float, y: float, boxes: np.ndarray) -> np.ndarray:
     return np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0)) + np.minimum(np.maximum(qx, qy), 0.0)
 
 
-def _beam_ranges(sorted_angles: np.ndarray, start: np.ndarray, width: np.ndarray) -> tuple[np.ndarray, ...]:
-    """For objects covering the angles [start, start + width] (mod 2π), the ranges [lo, hi) of indices into
-    `sorted_angles` (beam angles in [0, 2π), ascending) they cover, and the object of each range. An interval
-    that wraps past 2π gives two ranges; width ≥ 2π covers every beam."""
-    n_beams = len(sorted_angles)
-    lo_angle = np.mod(start - _ANGLE_EPS, TWO_PI)
-    hi_angle = lo_angle + width + 2 * _ANGLE_EPS
-    full = width + 2 * _ANGLE_EPS >= TWO_PI
-    lo1 = np.searchsorted(sorted_angles, lo_angle, "left")
-    hi1 = np.searchsorted(sorted_angles, np.minimum(hi_angle, TWO_PI), "right")
-    hi2 = np.searchsorted(sorted_angles, hi_angle - TWO_PI, "right")  # the wrapped part, [0, hi − 2π]
-    lo1 = np.where(full, 0, lo1)
-    hi1 = np.where(full, n_beams, hi1)
-    hi2 = np.where(full, 0, hi2)
-    objects = np.arange(len(start))
-    lo = np.concatenate((lo1, np.zeros_like(hi2)))
-    hi = np.concatenate((hi1, hi2))
-    obj = np.concatenate((objects, objects))
-    keep = hi > lo
-    return lo[keep], hi[keep], obj[keep]
+class _Beams:
+    """Beam angles ordered for interval lookup: relative to the first beam, mod 2π, ascending (`order` maps back).
+    A scan's evenly spaced beams (a URG's) are found by arithmetic, k = ⌈x / step⌉; other sets by binary search.
+    Rounding can move a beam across an interval's edge only by far less than the intervals' margin."""
+
+    def __init__(self, angles: np.ndarray) -> None:
+        self.ref = float(angles[0]) if len(angles) else 0.0
+        rel = _mod_angles(angles - self.ref)
+        self.order = np.argsort(rel, kind="stable")
+        self.sorted = rel[self.order]
+        self.n = len(rel)
+        self.step = 0.0
+        if self.n > 2 and self.sorted[0] == 0.0:
+            step = float(self.sorted[-1]) / (self.n - 1)
+            if step > 0 and np.abs(np.diff(self.sorted) - step).max() < 1e-12:
+                self.step = step
+
+    def count_below(self, x: np.ndarray) -> np.ndarray:
+        """How many beams lie below each angle x (x relative to the first beam)."""
+        if self.step:
+            return np.clip(np.ceil(x / self.step), 0, self.n).astype(np.intp)
+        return np.searchsorted(self.sorted, x, "left")
+
+    def count_upto(self, x: np.ndarray) -> np.ndarray:
+        """How many beams lie at or below each angle x."""
+        if self.step:
+            return np.clip(np.floor(x / self.step) + 1, 0, self.n).astype(np.intp)
+        return np.searchsorted(self.sorted, x, "right")
+
+    def ranges(self, start: np.ndarray, width: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For objects covering the world angles [start, start + width] (mod 2π), the ranges [lo, hi) of
+        sorted beams they cover, and the object of each range. An interval that wraps past 2π gives two ranges;
+        width ≥ 2π covers every beam."""
+        lo_angle = np.mod(start - self.ref - _ANGLE_EPS, TWO_PI)
+        hi_angle = lo_angle + width + 2 * _ANGLE_EPS
+        full = width + 2 * _ANGLE_EPS >= TWO_PI
+        lo1 = np.where(full, 0, self.count_below(lo_angle))
+        hi1 = np.where(full, self.n, self.count_upto(np.minimum(hi_angle, TWO_PI)))
+        hi2 = np.where(full, 0, self.count_upto(hi_angle - TWO_PI))  # the wrapped part, [0, hi − 2π]
+        objects = np.arange(len(start))
+        lo = np.concatenate((lo1, np.zeros_like(hi2)))
+        hi = np.concatenate((hi1, hi2))
+        obj = np.concatenate((objects, objects))
+        keep = hi > lo
+        return lo[keep], hi[keep], obj[keep]
 
 
 def _pairs(lo: np.ndarray, hi: np.ndarray, obj: np.ndarray) -> Iterator[tuple[np.ndarray, np.ndarray]]:
@@ -216,46 +246,32 @@ class World(_Strict):
         return _finite_rows(rows, "circles")
 
     @cached_property
-    def _mover_paths(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """All movers' paths end to end, for a vectorised position lookup: the points (P, 2), the running
-        arc length of each point, offset per mover so that movers never overlap (`key`, ascending), and per
-        mover (start_time, speed, radius, first point, last point, offset, path length)."""
-        points: list[np.ndarray] = []
-        key: list[np.ndarray] = []
-        info: list[list[float]] = []
-        offset = 0.0
-        first = 0
+    def _mover_paths(self) -> list[tuple[float, float, float, list[float], list[tuple[float, float]]]]:
+        """Per mover: start_time, speed, radius, the running arc length at each point of its path, the points."""
+        out = []
         for i, m in enumerate(self.movers):
             p = np.asarray(m.path, dtype=float).reshape(-1, 2)
             if not (np.isfinite(p).all() and math.isfinite(m.speed * m.start_time * m.radius)):
                 log.warning("ignoring mover %d with a non-finite value", i)
                 continue
             s = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))))
-            points.append(p)
-            key.append(s + offset)
-            info.append([m.start_time, m.speed, m.radius, first, first + len(p) - 1, offset, float(s[-1])])
-            offset += float(s[-1]) + 1.0
-            first += len(p)
-        if not info:
-            empty = np.zeros((0, 2))
-            return empty, np.zeros(0), np.zeros((0, 7))
-        return np.vstack(points), np.concatenate(key), np.array(info, dtype=float)
+            out.append((m.start_time, m.speed, m.radius, s.tolist(), [(float(x), float(y)) for x, y in p]))
+        return out
 
     def mover_circles(self, t: float) -> np.ndarray:
         """(M, 3) movers at time t [s since start]: along their path at `speed` from `start_time`, then standing
         at its last point. The arc length s = clip((t − start_time)·speed, 0, L) is found in the path's running
-        length by binary search (all movers at once)."""
-        points, key, info = self._mover_paths
-        if not len(info):
-            return np.zeros((0, 3))
-        s = np.clip((t - info[:, 0]) * info[:, 1], 0.0, info[:, 6])
-        first, last = info[:, 3].astype(int), info[:, 4].astype(int)
-        i = np.clip(np.searchsorted(key, s + info[:, 5], "right") - 1, first, np.maximum(last - 1, first))
-        j = np.minimum(i + 1, last)
-        seg = key[j] - key[i]
-        frac = np.where(seg > 0, (s + info[:, 5] - key[i]) / np.where(seg > 0, seg, 1.0), 0.0)
-        pos = points[i] + (points[j] - points[i]) * frac[:, None]
-        return np.column_stack((pos, info[:, 2]))
+        length by binary search (a plain loop: at most 100 movers, and numpy's overhead would dominate)."""
+        out = []
+        for start, speed, radius, arc, points in self._mover_paths:
+            s = min(max(0.0, (t - start) * speed), arc[-1])
+            i = min(max(bisect.bisect_right(arc, s) - 1, 0), max(len(arc) - 2, 0))
+            j = min(i + 1, len(arc) - 1)
+            seg = arc[j] - arc[i]
+            f = (s - arc[i]) / seg if seg > 0 else 0.0
+            (x0, y0), (x1, y1) = points[i], points[j]
+            out.append((x0 + (x1 - x0) * f, y0 + (y1 - y0) * f, radius))
+        return np.array(out, dtype=float).reshape(-1, 3)
 
     def circles_at(self, t: float) -> np.ndarray:
         return np.vstack((self.static_circles, self.mover_circles(t)))
@@ -263,14 +279,15 @@ class World(_Strict):
     # -- distances ------------------------------------------------------------------------------------------
     def _distances(self, x: float, y: float, t: float) -> dict[str, float]:
         """The nearest distance [m] from (x, y) to each kind of thing (negative inside a box, post or person)."""
-        posts = self.static_circles
-        people = self.mover_circles(t)
-        return {
-            "wall": _nanmin(_segment_distances(x, y, self._walls)),
-            "box": _nanmin(_box_distances(x, y, self._boxes)),
-            "post": _nanmin(np.hypot(posts[:, 0] - x, posts[:, 1] - y) - posts[:, 2]),
-            "person": _nanmin(np.hypot(people[:, 0] - x, people[:, 1] - y) - people[:, 2]),
-        }
+        out = dict.fromkeys(("wall", "box", "post", "person"), math.inf)
+        if len(self._walls):
+            out["wall"] = _nanmin(_segment_distances(x, y, self._walls))
+        if len(self._boxes):
+            out["box"] = _nanmin(_box_distances(x, y, self._boxes))
+        for kind, c in (("post", self.static_circles), ("person", self.mover_circles(t))):
+            if len(c):
+                out[kind] = _nanmin(np.hypot(c[:, 0] - x, c[:, 1] - y) - c[:, 2])
+        return out
 
     def nearest(self, x: float, y: float, t: float) -> tuple[str, float]:
         """The kind of the nearest thing ("wall", "box", "post", "person") and its distance [m] from (x, y)."""
@@ -313,11 +330,11 @@ class World(_Strict):
     def scan_cost(self, origin: tuple[float, float], angles: np.ndarray, t: float, max_range: float) -> int:
         """How many beam-object tests `ray_cast` does for this scan (the measure of its cost)."""
         ox, oy = origin
-        sa = np.sort(_mod_angles(np.asarray(angles, dtype=float)))
+        beams = _Beams(np.asarray(angles, dtype=float))
         segs, circles = self._visible(ox, oy, t, max_range)
         n = 0
         for start, width in (self._segment_intervals(ox, oy, segs), self._circle_intervals(ox, oy, circles)):
-            lo, hi, _ = _beam_ranges(sa, start, width)
+            lo, hi, _ = beams.ranges(start, width)
             n += int((hi - lo).sum())
         return n
 
@@ -328,13 +345,12 @@ class World(_Strict):
         with e = b − a, 0 ≤ u ≤ 1, s > 0; a circle at s = −b ± √(b² − c), b = f·d, c = |f|² − r², f = p − c."""
         ox, oy = origin
         angles = np.asarray(angles, dtype=float)
-        a = _mod_angles(angles)
-        order = np.argsort(a, kind="stable")
-        sa = a[order]
+        beams = _Beams(angles)
+        order = beams.order
         dx, dy = np.cos(angles[order]), np.sin(angles[order])  # of the angles as given, not their mod 2π
-        best = np.full(len(a), np.inf)
+        best = np.full(len(angles), np.inf)
         segs, circles = self._visible(ox, oy, t, max_range)
-        lo, hi, obj = _beam_ranges(sa, *self._segment_intervals(ox, oy, segs))
+        lo, hi, obj = beams.ranges(*self._segment_intervals(ox, oy, segs))
         for beam, j in _pairs(lo, hi, obj):
             x1, y1 = segs[j, 0] - ox, segs[j, 1] - oy
             ex, ey = segs[j, 2] - segs[j, 0], segs[j, 3] - segs[j, 1]
@@ -345,7 +361,7 @@ class World(_Strict):
                 u = (x1 * by - y1 * bx) / denom
             hit = (np.abs(denom) > 1e-12) & (s > 1e-9) & (u >= 0) & (u <= 1)
             np.minimum.at(best, beam[hit], s[hit])
-        lo, hi, obj = _beam_ranges(sa, *self._circle_intervals(ox, oy, circles))
+        lo, hi, obj = beams.ranges(*self._circle_intervals(ox, oy, circles))
         for beam, j in _pairs(lo, hi, obj):
             fx, fy, r = ox - circles[j, 0], oy - circles[j, 1], circles[j, 2]
             b = fx * dx[beam] + fy * dy[beam]
@@ -377,8 +393,29 @@ def _check_sizes(data: Any) -> list[tuple[tuple[str | int, ...], str]]:
     return problems
 
 
+_LOADED: dict[tuple[str, int, int], World] = {}  # the last few worlds read, by (path, mtime, size)
+
+
 def load_world(path: str | Path) -> World:
-    """Read and validate a world file (module docstring); a bad one raises rtcpy.SourceError with file and line."""
+    """Read and validate a world file (module docstring); a bad one raises rtcpy.SourceError with file and line.
+    A file read before and unchanged since (same mtime and size) is not parsed again: `check` and activation
+    of the Simulator and the PathFollower read the same file, and a 10,000-post world takes seconds to parse."""
+    try:
+        st = os.stat(path)
+        key = (str(Path(path).resolve()), st.st_mtime_ns, st.st_size)
+    except OSError:
+        key = None  # load_yaml says why
+    if key is not None and key in _LOADED:
+        return _LOADED[key]
+    world = _load_world(path)
+    if key is not None:
+        while len(_LOADED) >= 4:
+            _LOADED.pop(next(iter(_LOADED)))
+        _LOADED[key] = world
+    return world
+
+
+def _load_world(path: str | Path) -> World:
     doc = load_yaml(path)
     for where, message in _check_sizes(doc.data)[:1]:
         raise doc.error(where, message)
