@@ -320,7 +320,7 @@ class Simulator(DataFlowComponent):
                 f"(at most {MAX_SCAN_TESTS}): ray casting cannot keep the {self.config.urg_model}'s "
                 f"{1 / p.scan_period:g} Hz; use fewer or smaller obstacles"
             )
-        if not expand(self.config.urg_device).strip():
+        if not self.config.urg_device.strip():
             raise ValueError("urg_device is empty")
 
     def _beam_angles(self, th: float) -> np.ndarray:

@@ -26,7 +26,16 @@ from components.path_follower import PathFollower
 from components.simulator import MAX_SUBSTEPS, Drive, Simulator, Thinned, move
 from components.world import World
 from idl_types import IIS, RTC
-from rtcpy import ConfigModel, DataFlowComponent, InPort, LifeCycleState, OutPort, describe_parameters, load_system
+from rtcpy import (
+    ConfigModel,
+    DataFlowComponent,
+    InPort,
+    LifeCycleState,
+    OutPort,
+    SourceError,
+    describe_parameters,
+    load_system,
+)
 
 from .conftest import ROOT
 
@@ -396,6 +405,19 @@ def test_two_systems_meet_their_own_urg(tmp_path: Path, vrun, monkeypatch) -> No
 
     answer, urgs = vrun(main())
     assert answer.startswith(b"VV\n00") and urgs["a"].commands[-1] == "VV" and "VV" not in urgs["b"].commands
+
+
+def test_check_refuses_a_world_that_cannot_be_ray_cast_at_rate(tmp_path: Path) -> None:
+    """1,500 posts of 20 m radius around the start: every scan would test ~0.39 M beam-post pairs."""
+    rng = np.random.default_rng(0)
+    bearing, d = rng.uniform(0, 2 * np.pi, 1500), rng.uniform(25, 35, 1500)
+    posts = [
+        {"center": [float(r * np.cos(a)), float(r * np.sin(a))], "radius": 20.0}
+        for a, r in zip(bearing, d, strict=True)
+    ]
+    with pytest.raises(SourceError, match=r"beam-obstacle tests \(at most 300000\).*cannot keep the UTM-30LX's 40 Hz"):
+        build(tmp_path, world_file(tmp_path, circles=posts))
+    build(tmp_path, world_file(tmp_path, circles=posts[:50]))  # a few of them are fine
 
 
 # -- parameters: bounds, units, descriptions ---------------------------------------------------------------
