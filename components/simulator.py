@@ -273,7 +273,7 @@ class Simulator(DataFlowComponent):
     pose = OutPort(IIS.TimedPose2D)
 
     TRAJECTORY_ROWS = 20_000  # rows of trajectory.csv at most (8 min at 40 Hz before thinning starts)
-    SEEN_POINTS = 50_000  # points seen by the URG kept for trajectory.png
+    SEEN_POINTS = 100_000  # points seen by the URG kept for trajectory.png (1.6 MB)
 
     class Config(ConfigModel):
         world: str = param(
@@ -341,7 +341,7 @@ class Simulator(DataFlowComponent):
             y=y,
             th=th,
             trajectory=Thinned(self.TRAJECTORY_ROWS),
-            seen=Thinned(self.SEEN_POINTS, every=20),
+            seen=Thinned(self.SEEN_POINTS, every=10),
             urg=urg,
             device=expand(self.config.urg_device),
         )
