@@ -142,8 +142,8 @@ def test_defaults_are_valid(type_name: str) -> None:
 # -- refused ------------------------------------------------------------------------------------------------
 def out_of_range(p: ParameterInfo) -> st.SearchStrategy[Any]:
     """Values beyond one of p's bounds (the bound itself where it is exclusive; longer than max_length)."""
-    if p.max_length is not None:  # a string or a list
-        return st.text(min_size=p.max_length + 1, max_size=p.max_length + 40)
+    if p.max_length is not None:  # a string or a list: a long repeated character (a large random text is slow)
+        return st.builds(lambda c, extra: c * (p.max_length + 1 + extra), st.characters(), st.integers(0, 40))
     choices = []
     lo, lo_inclusive = lower(p)
     hi, hi_inclusive = upper(p)
