@@ -14,7 +14,22 @@ other sequence is a list.
 
 Wire form as OpenRTM's `OpenRTM::InPortCdr::put(sequence<octet>)`: a raw CDR body with no encapsulation
 byte-order octet, every primitive aligned to its size counted from offset 0, little- or big-endian as the
-connector property `dataport.serializer.cdr.endian` says. Field order is declaration order.
+connector property `dataport.serializer.cdr.endian` says. Field order is declaration order. Padding is
+written as zeros and ignored when read (omniORB leaves whatever was in its buffer there).
+
+Text (`string`, `char`) is in the *code set* of the connector, as omniORB does it: there is no negotiation
+inside a CDR body, so both ends must agree.
+
+- ``"ISO-8859-1"`` (the default): omniORB's native char code set, what OpenRTM-aist-Python peers send unless
+  started with ``-ORBnativeCharCodeSet UTF-8``. Every byte decodes; a character above U+00FF cannot be encoded
+  and is refused (omniORB raises DATA_CONVERSION).
+- ``"UTF-8"``: bytes that are not valid UTF-8 are refused with the offset and the bytes named; they are never
+  guessed as Latin-1, since a wrong guess would pass garbled text on as if it were good. A `char` is one octet,
+  so only ASCII fits one in UTF-8.
+
+Every refusal is a `CdrError` (a ValueError) that names the field and the reason. Decoding untrusted bytes is
+bounded: time is linear in the input, and a length prefix (string or sequence) that claims more than the bytes
+that remain is refused before anything is allocated for it.
 
 The encoder and decoder for a type are built once (`codec_for`) and cached.
 """
@@ -22,6 +37,7 @@ The encoder and decoder for a type are built once (`codec_for`) and cached.
 from __future__ import annotations
 
 import dataclasses
+import math
 import struct
 import typing
 from collections.abc import Callable
@@ -32,8 +48,11 @@ from typing import Any, Literal
 import numpy as np
 
 __all__ = [
+    "CODE_SETS",
     "Boolean",
+    "CdrError",
     "Char",
+    "CodeSet",
     "Codec",
     "Double",
     "Float",
@@ -52,11 +71,20 @@ __all__ = [
 ]
 
 Endian = Literal["little", "big"]
+CodeSet = Literal["ISO-8859-1", "UTF-8"]
+#: The code sets the codec speaks, by their OSF registry names (omniORB's ``-ORBnativeCharCodeSet`` values).
+CODE_SETS: tuple[CodeSet, ...] = ("ISO-8859-1", "UTF-8")
+_PYTHON_CODEC = {"ISO-8859-1": "latin-1", "UTF-8": "utf-8"}
+_PAD = b"\0"  # what padding is written as (a test swaps it to locate the padding bytes)
+
+
+class CdrError(ValueError):
+    """A value that cannot be encoded as its IDL type, or bytes that are not a CDR body of the type."""
 
 
 @dataclass(frozen=True)
 class Prim:
-    """An IDL primitive: its name, struct format character and numpy kind."""
+    """An IDL primitive: its name, struct format character, size [bytes] and numpy kind."""
 
     name: str
     fmt: str
@@ -68,7 +96,7 @@ class Prim:
 
 
 Octet = Prim("octet", "B", 1, "u1")
-Char = Prim("char", "c", 1, "S1")
+Char = Prim("char", "B", 1, "S1")  # one octet in the code set; a 1-character str in Python
 Boolean = Prim("boolean", "?", 1, "?")
 Short = Prim("short", "h", 2, "i2")
 UShort = Prim("unsigned short", "H", 2, "u2")
@@ -113,11 +141,20 @@ def _marker(hint: Any) -> Any:
     raise TypeError(f"field type {hint!r} has no IDL marker (use Annotated[..., Long] or a struct)")
 
 
+def is_struct(m: Any) -> bool:
+    """True for an IDL struct type (a dataclass), as opposed to a marker."""
+    return isinstance(m, type) and dataclasses.is_dataclass(m)
+
+
 @cache
 def fields_of(cls: type) -> tuple[tuple[str, Any], ...]:
     """The (name, marker) pairs of an IDL struct, in declaration order."""
     hints = typing.get_type_hints(cls, include_extras=True)
     return tuple((f.name, _marker(hints[f.name])) for f in dataclasses.fields(cls))
+
+
+def _is_numeric(m: Any) -> bool:
+    return isinstance(m, Prim) and m is not Char
 
 
 def _flat_dtype(cls: type) -> np.dtype | None:
@@ -131,10 +168,10 @@ def _flat_dtype(cls: type) -> np.dtype | None:
     offset = 0
     max_align = 1
     for name, m in fields_of(cls):
-        if isinstance(m, Prim) and m is not Char:
+        if _is_numeric(m):
             sub: np.dtype = np.dtype(m.dtype)
             align = m.size
-        elif isinstance(m, type) and dataclasses.is_dataclass(m):
+        elif is_struct(m):
             inner = _flat_dtype(m)
             if inner is None:
                 return None
@@ -160,6 +197,18 @@ def _alignment(m: Any) -> int:
     return max((_alignment(f) for _, f in fields_of(m)), default=1)
 
 
+@cache
+def _min_size(m: Any) -> int:
+    """The fewest bytes one value of `m` takes (padding not counted): bounds a sequence length before reading."""
+    if isinstance(m, Prim):
+        return m.size
+    if m is String:
+        return 5  # length + the terminating NUL
+    if isinstance(m, Seq):
+        return 4
+    return sum(_min_size(f) for _, f in fields_of(m))
+
+
 def _packed_here(pos: int, el: Any) -> bool:
     """True when elements starting at `pos` lie exactly as the packed numpy dtype (no CDR padding)."""
     first, most = _first_alignment(el), _alignment(el)
@@ -167,7 +216,7 @@ def _packed_here(pos: int, el: Any) -> bool:
 
 
 def _first_alignment(m: Any) -> int:
-    if isinstance(m, type) and dataclasses.is_dataclass(m):
+    if is_struct(m):
         fs = fields_of(m)
         return _first_alignment(fs[0][1]) if fs else 1
     return _alignment(m)
@@ -182,37 +231,103 @@ def numpy_dtype(cls: type) -> np.dtype:
     return dt
 
 
-class _Writer:
-    __slots__ = ("buf", "order")
+def _np_order(order: str) -> Literal["<", ">"]:
+    return "<" if order == "<" else ">"
 
-    def __init__(self, order: str) -> None:
+
+# --- text ---------------------------------------------------------------------------------------------------
+
+
+def _encode_text(s: Any, codeset: CodeSet) -> bytes:
+    if not isinstance(s, str):
+        raise CdrError(f"expected str, got {type(s).__name__}")
+    nul = s.find("\0")
+    if nul >= 0:
+        raise CdrError(f"embedded NUL at position {nul} (a CDR string ends at its first NUL)")
+    try:
+        return s.encode(_PYTHON_CODEC[codeset])
+    except UnicodeEncodeError as e:
+        bad = s[e.start]
+        hint = " (omniORB: DATA_CONVERSION); use UTF-8 on both ends of the connector" if codeset == "ISO-8859-1" else ""
+        raise CdrError(
+            f"{bad!r} (U+{ord(bad):04X}) at position {e.start} cannot be encoded in the {codeset} code set{hint}"
+        ) from None
+
+
+def _decode_text(raw: bytes, codeset: CodeSet, offset: int) -> str:
+    try:
+        return raw.decode(_PYTHON_CODEC[codeset])
+    except UnicodeDecodeError as e:
+        bad = raw[e.start : e.end].hex()
+        raise CdrError(
+            f"bytes {bad} at offset {offset + e.start} are not valid {codeset} (a peer with omniORB's default "
+            "code set sends ISO-8859-1: set the connector's code set to ISO-8859-1)"
+        ) from None
+
+
+def _char_code(v: Any, codeset: CodeSet) -> int:
+    if not isinstance(v, str) or len(v) != 1:
+        raise CdrError(f"a char is one character, got {v!r}")
+    code = ord(v)
+    limit = 0x100 if codeset == "ISO-8859-1" else 0x80
+    if code >= limit:
+        raise CdrError(f"{v!r} (U+{code:04X}) is not one octet in the {codeset} code set")
+    return code
+
+
+# --- writer and reader --------------------------------------------------------------------------------------
+
+
+class _Writer:
+    __slots__ = ("buf", "codeset", "order")
+
+    def __init__(self, order: str, codeset: CodeSet) -> None:
         self.buf = bytearray()
         self.order = order
+        self.codeset = codeset
 
     def align(self, n: int) -> None:
         pad = -len(self.buf) % n
         if pad:
-            self.buf += b"\0" * pad
+            self.buf += _PAD * pad
 
     def prim(self, p: Prim, v: Any) -> None:
         self.align(p.size)
-        self.buf += struct.pack(self.order + p.fmt, v)
+        try:
+            self.buf += struct.pack(self.order + p.fmt, v)
+        except OverflowError:
+            if p is not Float:
+                raise CdrError(f"{v!r} is out of range for {p.name}") from None
+            self.buf += struct.pack(self.order + "f", math.copysign(math.inf, v))  # as omniORB: ±inf
+        except struct.error:
+            raise CdrError(_invalid(p, v)) from None
+
+
+def _invalid(p: Prim, v: Any) -> str:
+    if isinstance(v, int) and p.dtype[0] in "iu":
+        info = np.iinfo(p.dtype)
+        return f"{v} is out of range for {p.name} ({info.min}..{info.max})"
+    return f"{v!r} is not a valid {p.name}"
 
 
 class _Reader:
-    __slots__ = ("data", "order", "pos")
+    __slots__ = ("codeset", "data", "order", "pos")
 
-    def __init__(self, data: bytes, order: str) -> None:
+    def __init__(self, data: bytes, order: str, codeset: CodeSet) -> None:
         self.data = memoryview(data)
         self.order = order
+        self.codeset = codeset
         self.pos = 0
 
     def align(self, n: int) -> None:
         self.pos += -self.pos % n
 
+    def remaining(self) -> int:
+        return len(self.data) - self.pos
+
     def take(self, n: int) -> memoryview:
         if self.pos + n > len(self.data):
-            raise ValueError(f"CDR data truncated: need {n} bytes at offset {self.pos}, have {len(self.data)}")
+            raise CdrError(f"CDR data truncated: need {n} bytes at offset {self.pos}, have {len(self.data)}")
         chunk = self.data[self.pos : self.pos + n]
         self.pos += n
         return chunk
@@ -221,106 +336,219 @@ class _Reader:
         self.align(p.size)
         return struct.unpack(self.order + p.fmt, self.take(p.size))[0]
 
+    def count(self, el: Any) -> int:
+        """A sequence length, refused if its elements cannot fit in the bytes that remain."""
+        at = self.pos
+        n: int = self.prim(ULong)
+        if n * _min_size(el) > self.remaining():
+            raise CdrError(
+                f"sequence length {n} at offset {at} needs at least {n * _min_size(el)} bytes, "
+                f"{self.remaining()} remain"
+            )
+        return n
 
-def _np_order(order: str) -> Literal["<", ">"]:
-    return "<" if order == "<" else ">"
+
+# --- encode -------------------------------------------------------------------------------------------------
 
 
 def _write(w: _Writer, m: Any, v: Any) -> None:
     if isinstance(m, Prim):
-        if m is Char:
-            v = v.encode() if isinstance(v, str) else v
-        w.prim(m, v)
+        w.prim(m, _char_code(v, w.codeset) if m is Char else v)
     elif m is String:
-        raw = v.encode("utf-8") + b"\0"
+        raw = _encode_text(v, w.codeset) + b"\0"
         w.prim(ULong, len(raw))
         w.buf += raw
     elif isinstance(m, Seq):
-        w.prim(ULong, len(v))
-        el = m.element
-        if isinstance(el, Prim) and el is not Char:
-            if len(v):  # an empty sequence has no padding
-                w.align(el.size)
-            w.buf += np.asarray(v, dtype=_np_order(w.order) + el.dtype).tobytes()
-        elif isinstance(v, np.ndarray) and v.dtype.names is not None and _packed_here(len(w.buf), el):
-            if len(v):
-                w.align(_alignment(el))
-            w.buf += v.astype(numpy_dtype(el).newbyteorder(_np_order(w.order)), copy=False).tobytes()
-        else:
-            for item in v:
-                _write(w, el, item)
+        _write_seq(w, m.element, v)
     elif isinstance(v, np.void):  # one row of a structured array
         for name, fm in fields_of(m):
-            _write(w, fm, v[name].item() if isinstance(fm, Prim) else v[name])
+            _write_field(w, m, name, fm, v[name].item() if isinstance(fm, Prim) else v[name])
     else:
+        if not isinstance(v, m):
+            raise CdrError(f"expected a {idl_name(m)}, got {type(v).__name__}")
         for name, fm in fields_of(m):
-            _write(w, fm, getattr(v, name))
+            _write_field(w, m, name, fm, getattr(v, name))
+
+
+def _write_field(w: _Writer, m: Any, name: str, fm: Any, v: Any) -> None:
+    try:
+        _write(w, fm, v)
+    except CdrError as e:
+        raise CdrError(f"{idl_name(m)}.{name}: {e}") from None
+
+
+def _write_seq(w: _Writer, el: Any, v: Any) -> None:
+    if isinstance(v, str) or not hasattr(v, "__len__"):
+        raise CdrError(f"a sequence<{idl_name(el)}> is not a {type(v).__name__}")
+    w.prim(ULong, len(v))
+    if _is_numeric(el):
+        arr = _numeric_array(el, v)
+        if len(arr):  # an empty sequence has no padding
+            w.align(el.size)
+        w.buf += arr.astype(_np_order(w.order) + el.dtype, copy=False).tobytes()
+    elif isinstance(v, np.ndarray) and v.dtype.names is not None and _packed_here(len(w.buf), el):
+        if len(v):
+            w.align(_alignment(el))
+        w.buf += v.astype(numpy_dtype(el).newbyteorder(_np_order(w.order)), copy=False).tobytes()
+    else:
+        for i, item in enumerate(v):
+            try:
+                _write(w, el, item)
+            except CdrError as e:
+                raise CdrError(f"[{i}]: {e}") from None
+
+
+def _numeric_array(el: Prim, v: Any) -> np.ndarray:
+    """`v` as an array of `el`'s kind, refusing what omniORB refuses (out-of-range or fractional integers)."""
+    try:
+        if isinstance(v, bytes | bytearray | memoryview):
+            if el is not Octet:
+                raise CdrError(f"a sequence<{el.name}> is not bytes")
+            return np.frombuffer(v, dtype="u1")
+        arr = np.asarray(v)
+        if arr.ndim != 1:
+            raise CdrError(f"a sequence<{el.name}> is one-dimensional, got shape {arr.shape}")
+        if el.dtype[0] in "iu" and len(arr):
+            if arr.dtype.kind not in "biu":
+                raise CdrError(f"sequence<{el.name}> needs integers, got {arr.dtype}")
+            info = np.iinfo(el.dtype)
+            lo, hi = int(arr.min()), int(arr.max())
+            if lo < info.min or hi > info.max:
+                raise CdrError(f"{lo if lo < info.min else hi} is out of range for {el.name}")
+        elif el is Boolean:
+            arr = arr.astype(bool)
+        return arr
+    except (TypeError, ValueError, OverflowError) as e:
+        if isinstance(e, CdrError):
+            raise
+        raise CdrError(f"not a sequence<{el.name}>: {e}") from None
+
+
+# --- decode -------------------------------------------------------------------------------------------------
 
 
 def _read(r: _Reader, m: Any) -> Any:
     if isinstance(m, Prim):
-        v = r.prim(m)
-        return v.decode() if m is Char else v
+        if m is Char:
+            return _read_char(r)
+        return r.prim(m)
     if m is String:
-        n = r.prim(ULong)
-        raw = bytes(r.take(n))
-        return raw[:-1].decode("utf-8") if raw.endswith(b"\0") else raw.decode("utf-8")
+        return _read_string(r)
     if isinstance(m, Seq):
-        n = r.prim(ULong)
-        el = m.element
-        if isinstance(el, Prim) and el is not Char:
-            if n:
-                r.align(el.size)
-            dt = np.dtype(_np_order(r.order) + el.dtype)
-            return np.frombuffer(r.take(n * dt.itemsize), dtype=dt).astype(el.dtype)
-        if isinstance(el, type) and dataclasses.is_dataclass(el) and _flat_dtype(el) is not None:
-            dt = numpy_dtype(el)
-            if n == 0:
-                return np.zeros(0, dtype=dt)
-            if _packed_here(r.pos, el):
-                r.align(_alignment(el))
-                arr = np.frombuffer(r.take(n * dt.itemsize), dtype=dt.newbyteorder(_np_order(r.order)))
-                return arr.astype(dt)
-            rows = [_read(r, el) for _ in range(n)]
-            return np.array([dataclasses.astuple(x) for x in rows], dtype=dt)
-        return [_read(r, el) for _ in range(n)]
-    return m(**{name: _read(r, fm) for name, fm in fields_of(m)})
+        return _read_seq(r, m.element)
+    values = {}
+    for name, fm in fields_of(m):
+        try:
+            values[name] = _read(r, fm)
+        except CdrError as e:
+            raise CdrError(f"{idl_name(m)}.{name}: {e}") from None
+    return m(**values)
+
+
+def _read_char(r: _Reader) -> str:
+    at = r.pos
+    code: int = r.prim(Octet)
+    if code >= 0x80 and r.codeset == "UTF-8":
+        raise CdrError(f"char 0x{code:02x} at offset {at} is not one octet of UTF-8")
+    return chr(code)
+
+
+def _read_string(r: _Reader) -> str:
+    at = r.pos
+    n: int = r.prim(ULong)
+    if n == 0:
+        raise CdrError(f"string of length 0 at offset {at}: a CDR string carries at least its terminating NUL")
+    raw = r.take(n)
+    if raw[-1] != 0:
+        raise CdrError(f"string of length {n} at offset {at} does not end with NUL")
+    body = bytes(raw[:-1])
+    nul = body.find(b"\0")
+    if nul >= 0:
+        raise CdrError(f"string at offset {at} has an embedded NUL at position {nul}")
+    return _decode_text(body, r.codeset, at + 4)
+
+
+def _read_seq(r: _Reader, el: Any) -> Any:
+    n = r.count(el)
+    if _is_numeric(el):
+        if n:
+            r.align(el.size)
+        dt = np.dtype(_np_order(r.order) + el.dtype)
+        raw = r.take(n * dt.itemsize)
+        if el is Boolean:  # any non-zero octet is TRUE, as omniORB reads it
+            return np.frombuffer(raw, dtype="u1") != 0
+        return np.frombuffer(raw, dtype=dt).astype(el.dtype)
+    if is_struct(el) and _flat_dtype(el) is not None:
+        dt = numpy_dtype(el)
+        if n == 0:
+            return np.zeros(0, dtype=dt)
+        if _packed_here(r.pos, el):
+            r.align(_alignment(el))
+            arr = np.frombuffer(r.take(n * dt.itemsize), dtype=dt.newbyteorder(_np_order(r.order)))
+            return arr.astype(dt)
+        rows = [_read(r, el) for _ in range(n)]
+        return np.array([dataclasses.astuple(x) for x in rows], dtype=dt)
+    return [_read(r, el) for _ in range(n)]
+
+
+# --- codecs -------------------------------------------------------------------------------------------------
+
+
+def _order(endian: str) -> str:
+    if endian == "little":
+        return "<"
+    if endian == "big":
+        return ">"
+    raise CdrError(f"endian must be 'little' or 'big', got {endian!r}")
+
+
+def _check_codeset(codeset: str) -> CodeSet:
+    if codeset not in CODE_SETS:
+        raise CdrError(f"code set must be one of {', '.join(CODE_SETS)}, got {codeset!r}")
+    return typing.cast(CodeSet, codeset)
 
 
 @dataclass(frozen=True)
 class Codec:
-    """Encoder and decoder of one type; `Codec.encode(value, "little")` → raw CDR body."""
+    """Encoder and decoder of one type; `Codec.encode(value, "little")` → raw CDR body.
+
+    Both take ``codeset`` (keyword, default ``"ISO-8859-1"``) for the text fields; see the module docstring.
+    """
 
     cls: type
-    encode: Callable[[Any, Endian], bytes]
-    decode: Callable[[bytes, Endian], Any]
+    encode: Callable[..., bytes]
+    decode: Callable[..., Any]
 
 
 @cache
 def codec_for(cls: type) -> Codec:
-    if not dataclasses.is_dataclass(cls):
+    if not is_struct(cls):
         raise TypeError(f"{cls!r} is not an IDL struct")
     fields_of(cls)  # fail early on a field without marker
 
-    def enc(value: Any, endian: Endian = "little") -> bytes:
-        w = _Writer("<" if endian == "little" else ">")
+    def enc(value: Any, endian: Endian = "little", *, codeset: CodeSet = "ISO-8859-1") -> bytes:
+        if not isinstance(value, cls):
+            raise CdrError(f"expected a {idl_name(cls)}, got {type(value).__name__}")
+        w = _Writer(_order(endian), _check_codeset(codeset))
         _write(w, cls, value)
         return bytes(w.buf)
 
-    def dec(data: bytes, endian: Endian = "little") -> Any:
-        r = _Reader(data, "<" if endian == "little" else ">")
+    def dec(data: bytes, endian: Endian = "little", *, codeset: CodeSet = "ISO-8859-1") -> Any:
+        r = _Reader(data, _order(endian), _check_codeset(codeset))
         value = _read(r, cls)
         if r.pos != len(r.data):
-            raise ValueError(f"{len(r.data) - r.pos} trailing bytes after a {idl_name(cls)}")
+            raise CdrError(f"{len(r.data) - r.pos} trailing bytes after a {idl_name(cls)}")
         return value
 
     return Codec(cls, enc, dec)
 
 
-def encode(value: Any, endian: Endian = "little") -> bytes:
+def encode(value: Any, endian: Endian = "little", *, codeset: CodeSet = "ISO-8859-1") -> bytes:
+    """The raw CDR body of `value` (an IDL struct instance)."""
     cls: type = type(value)
-    return codec_for(cls).encode(value, endian)
+    return codec_for(cls).encode(value, endian, codeset=codeset)
 
 
-def decode(cls: type, data: bytes, endian: Endian = "little") -> Any:
-    return codec_for(cls).decode(data, endian)
+def decode(cls: type, data: bytes, endian: Endian = "little", *, codeset: CodeSet = "ISO-8859-1") -> Any:
+    """The value of type `cls` that the raw CDR body `data` holds; `CdrError` if it holds none."""
+    return codec_for(cls).decode(data, endian, codeset=codeset)

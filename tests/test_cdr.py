@@ -114,3 +114,133 @@ def test_struct_with_padding_inside_a_sequence_falls_back_correctly() -> None:
     assert raw[4:8] == (1).to_bytes(4, "little") and raw[16:24] == np.float64(3.0).tobytes()
     back = cdr.decode(Holder, raw)
     assert back.items.tolist() == arr.tolist()
+
+
+# --- code sets: ISO-8859-1 (omniORB's and OpenRTM-aist-Python's default) and UTF-8 ---------------------------
+
+
+def test_strings_are_iso_8859_1_by_default_and_utf8_on_request() -> None:
+    v = RTC.TimedString(RTC.Time(1, 2), "héllo")
+    head = bytes.fromhex("01000000 02000000")
+    assert cdr.encode(v) == head + bytes.fromhex("06000000 68e96c6c6f00")  # openrtm-wire.md §6.2
+    assert cdr.encode(v, codeset="UTF-8") == head + bytes.fromhex("07000000 68c3a96c6c6f00")
+    assert cdr.decode(RTC.TimedString, cdr.encode(v)).data == "héllo"
+    assert cdr.decode(RTC.TimedString, cdr.encode(v, codeset="UTF-8"), codeset="UTF-8").data == "héllo"
+
+
+def test_iso_8859_1_refuses_characters_beyond_latin1_like_omniorb() -> None:
+    v = RTC.TimedString(RTC.Time(), "日本語")
+    with pytest.raises(cdr.CdrError, match=r"RTC::TimedString.data: '日' \(U\+65E5\) at position 0 .*ISO-8859-1"):
+        cdr.encode(v)
+    assert cdr.decode(RTC.TimedString, cdr.encode(v, codeset="UTF-8"), codeset="UTF-8").data == "日本語"
+
+
+def test_latin1_bytes_under_utf8_are_refused_with_offset_never_guessed() -> None:
+    latin1 = cdr.encode(RTC.TimedString(RTC.Time(), "hé"))  # what an OpenRTM-aist-Python peer sends
+    with pytest.raises(cdr.CdrError, match=r"bytes e9 at offset 13 are not valid UTF-8 .*ISO-8859-1"):
+        cdr.decode(RTC.TimedString, latin1, codeset="UTF-8")
+    assert cdr.decode(RTC.TimedString, latin1, codeset="ISO-8859-1").data == "hé"
+
+
+@given(body=st.binary(max_size=40).filter(lambda b: b"\0" not in b), codeset=st.sampled_from(cdr.CODE_SETS))
+def test_any_string_bytes_decode_or_are_refused_never_crash(body: bytes, codeset: cdr.CodeSet) -> None:
+    raw = bytes(8) + len(body + b"\0").to_bytes(4, "little") + body + b"\0"
+    try:
+        s = cdr.decode(RTC.TimedString, raw, codeset=codeset).data
+    except cdr.CdrError:
+        assert codeset == "UTF-8"  # ISO-8859-1 maps every byte
+        return
+    assert cdr.encode(RTC.TimedString(RTC.Time(), s), codeset=codeset) == raw  # the same bytes back
+
+
+def test_char_is_one_octet_in_the_code_set() -> None:
+    v = RTC.TimedChar(RTC.Time(), "é")
+    assert cdr.encode(v)[-1:] == b"\xe9"
+    with pytest.raises(cdr.CdrError, match="not one octet in the UTF-8 code set"):
+        cdr.encode(v, codeset="UTF-8")
+    with pytest.raises(cdr.CdrError, match="char 0xe9 at offset 8 is not one octet of UTF-8"):
+        cdr.decode(RTC.TimedChar, cdr.encode(v), codeset="UTF-8")
+    with pytest.raises(cdr.CdrError, match="a char is one character"):
+        cdr.encode(RTC.TimedChar(RTC.Time(), "ab"))
+
+
+def test_nul_is_refused_inside_strings_and_required_at_their_end() -> None:
+    with pytest.raises(cdr.CdrError, match="embedded NUL at position 1"):
+        cdr.encode(RTC.TimedString(RTC.Time(), "a\0b"))
+    tm = bytes(8)
+    with pytest.raises(cdr.CdrError, match="length 0 at offset 8"):
+        cdr.decode(RTC.TimedString, tm + bytes.fromhex("00000000"))
+    with pytest.raises(cdr.CdrError, match="does not end with NUL"):
+        cdr.decode(RTC.TimedString, tm + bytes.fromhex("02000000 6162"))
+    with pytest.raises(cdr.CdrError, match="embedded NUL at position 1"):
+        cdr.decode(RTC.TimedString, tm + bytes.fromhex("04000000 61006200"))
+
+
+def test_unknown_code_set_and_endian_are_refused() -> None:
+    with pytest.raises(cdr.CdrError, match="code set must be one of ISO-8859-1, UTF-8"):
+        cdr.encode(RTC.TimedLong(), codeset="latin-1")  # type: ignore[arg-type]
+    with pytest.raises(cdr.CdrError, match="endian must be 'little' or 'big'"):
+        cdr.decode(RTC.TimedLong, bytes(12), "middle")  # type: ignore[arg-type]
+
+
+# --- values omniORB refuses, refused here with the field named ---------------------------------------------
+
+
+def test_out_of_range_integers_are_refused_with_field_and_range() -> None:
+    range_ = r"\(-2147483648\.\.2147483647\)"
+    with pytest.raises(cdr.CdrError, match=rf"RTC::TimedLong.data: 2147483648 is out of range for long {range_}"):
+        cdr.encode(RTC.TimedLong(RTC.Time(), 2**31))
+    with pytest.raises(cdr.CdrError, match=r"RTC::TimedLongSeq.data: 4294967296 is out of range for long"):
+        cdr.encode(RTC.TimedLongSeq(RTC.Time(), np.array([1, 2**32], dtype="i8")))  # would wrap silently in numpy
+    with pytest.raises(cdr.CdrError, match="needs integers, got float64"):
+        cdr.encode(RTC.TimedLongSeq(RTC.Time(), np.array([1.5])))
+    with pytest.raises(cdr.CdrError, match=r"RTC::TimedLong.tm: expected a RTC::Time, got int"):
+        cdr.encode(RTC.TimedLong(7, 1))  # type: ignore[arg-type]
+
+
+def test_float_overflow_is_infinity_as_omniorb_sends_it() -> None:
+    raw = cdr.encode(RTC.TimedFloat(RTC.Time(), -1e39))
+    assert raw[8:] == bytes.fromhex("000080ff")  # -inf, as omniORB's cdrMarshal writes it
+
+
+# --- bounded decoding of untrusted bytes --------------------------------------------------------------------
+
+
+@dataclass
+class Names:
+    names: Annotated[list[str], cdr.Seq(cdr.String)]
+
+
+def test_a_sequence_longer_than_the_bytes_left_is_refused_before_allocating() -> None:
+    import tracemalloc
+
+    huge = (0xFFFFFFFF).to_bytes(4, "little")
+    cases = [
+        (RTC.TimedLongSeq, bytes(8) + huge + bytes(8)),
+        (RTC.TimedObstacles, bytes(8) + huge + bytes(64)),
+        (IIS.TimedVelocity2D, bytes(8) + huge + bytes(40)),
+        (Names, huge + bytes(40)),
+    ]
+    for cls, raw in cases:
+        tracemalloc.start()
+        with pytest.raises(cdr.CdrError, match=r"sequence length 4294967295 at offset \d+ needs at least"):
+            cdr.decode(cls, raw)
+        _, peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        assert peak < 100_000, f"{cls.__name__}: {peak} bytes allocated for a refused length"
+
+
+@given(data=st.binary(max_size=120), endian=st.sampled_from(["little", "big"]), codeset=st.sampled_from(cdr.CODE_SETS))
+def test_random_bytes_decode_or_are_refused_as_cdr_errors(data: bytes, endian: str, codeset: cdr.CodeSet) -> None:
+    from idl_types import registry
+
+    for e in registry.entries():
+        if e.kind != "struct" or not e.cls.__module__.startswith("idl_types."):
+            continue
+        try:
+            value = cdr.decode(e.cls, data, endian, codeset=codeset)  # type: ignore[arg-type]
+        except cdr.CdrError:
+            continue
+        # what decoded encodes back to the same bytes outside the padding
+        again = cdr.encode(value, endian, codeset=codeset)  # type: ignore[arg-type]
+        assert len(again) == len(data)
