@@ -15,7 +15,7 @@ from ._base import idl_struct
 from .rtc import Pose2D, Time, Velocity2D
 
 
-@idl_struct("IIS::TimedVelocity2D")
+@idl_struct("IIS::TimedVelocity2D", "IIS.idl")
 class TimedVelocity2D:
     tm: Time = field(default_factory=Time)
     id: Annotated[np.ndarray, Seq(Long)] = field(default_factory=lambda: np.zeros(0, dtype="i4"))
@@ -23,7 +23,7 @@ class TimedVelocity2D:
     error: Annotated[np.ndarray, Seq(Double)] = field(default_factory=lambda: np.zeros(0, dtype="f8"))
 
 
-@idl_struct("IIS::TimedPose2D")
+@idl_struct("IIS::TimedPose2D", "IIS.idl")
 class TimedPose2D:
     tm: Time = field(default_factory=Time)
     id: Annotated[np.ndarray, Seq(Long)] = field(default_factory=lambda: np.zeros(0, dtype="i4"))
@@ -43,7 +43,7 @@ class State(enum.IntEnum):
     RUNNING = 6
 
 
-@idl_struct("IIS::TimedState")
+@idl_struct("IIS::TimedState", "IIS.idl")
 class TimedState:
     tm: Time = field(default_factory=Time)
     id: Annotated[int, Long] = 0

@@ -2,21 +2,29 @@
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import Annotated, Protocol, runtime_checkable
+
+from rtcpy.cdr import Double, Short
+
+from ._base import idl_interface
 
 
 @runtime_checkable
 class LRFInfo(Protocol):
-    """IDL ``interface LRFInfo``. Methods may be plain or async; consumers always ``await`` them."""
+    """IDL ``interface LRFInfo`` (``idl/LRFInfo.idl``). Methods may be plain or async; consumers always ``await``
+    them. The return annotations carry the IDL types of the operations."""
 
-    def getTotalScanPoints(self) -> int:
+    def getTotalScanPoints(self) -> Annotated[int, Short]:
         """Number of steps published in `RangeData` [points] (IDL ``short``)."""
         ...
 
-    def getResolution(self) -> float:
+    def getResolution(self) -> Annotated[float, Double]:
         """Angle between two steps [rad/step] (IDL ``double``)."""
         ...
 
-    def getOffsetFOV(self) -> float:
+    def getOffsetFOV(self) -> Annotated[float, Double]:
         """Angle of the first published step [rad], 0 at the sensor's 3 o'clock, CCW (IDL ``double``)."""
         ...
+
+
+idl_interface(LRFInfo, "LRFInfo", "LRFInfo.idl")

@@ -1,9 +1,13 @@
 """IDL module ``RTC``: OpenRTM's BasicDataType and ExtendedDataTypes that rtcpy users need, and the
 obstacle types of the 2011 platform (``RTC::TimedObstacle``/``TimedObstacles``).
 
-Field names and order are OpenRTM's (`idl/BasicDataType.idl`, `idl/ExtendedDataTypes.idl`), so the CDR
-bodies match those of an OpenRTM peer. Numeric sequences are numpy arrays; ``TimedObstacles.obstacles`` is a
-structured array with fields ``x, y, r, tm`` (use `TimedObstacles.from_xyr` / `.xyr`).
+The OpenRTM types are declared by OpenRTM's own `BasicDataType.idl` and `ExtendedDataTypes.idl`; rtcpy mirrors
+no IDL of them (`idl_types/idl/BasicDataTypes.idl` includes those files). The classes have their field names
+and order, so the CDR bodies match those of an OpenRTM peer, and a test checks them field by field against
+those files. The obstacle types are declared in `idl_types/idl/Obstacles.idl`.
+
+Numeric sequences are numpy arrays; ``TimedObstacles.obstacles`` is a structured array with fields
+``x, y, r, tm`` (use `TimedObstacles.from_xyr` / `.xyr`).
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ from rtcpy.cdr import Boolean, Char, Double, Float, Long, Octet, Seq, Short, Str
 from ._base import idl_struct
 
 
-@idl_struct("RTC::Time")
+@idl_struct("RTC::Time", "BasicDataType.idl")
 class Time:
     sec: Annotated[int, ULong] = 0
     nsec: Annotated[int, ULong] = 0
@@ -51,122 +55,122 @@ def _empty(dtype: str) -> Callable[[], np.ndarray]:
     return lambda: np.zeros(0, dtype=dtype)
 
 
-@idl_struct("RTC::TimedBoolean")
+@idl_struct("RTC::TimedBoolean", "BasicDataType.idl")
 class TimedBoolean:
     tm: Time = field(default_factory=_tm)
     data: Annotated[bool, Boolean] = False
 
 
-@idl_struct("RTC::TimedOctet")
+@idl_struct("RTC::TimedOctet", "BasicDataType.idl")
 class TimedOctet:
     tm: Time = field(default_factory=_tm)
     data: Annotated[int, Octet] = 0
 
 
-@idl_struct("RTC::TimedChar")
+@idl_struct("RTC::TimedChar", "BasicDataType.idl")
 class TimedChar:
     tm: Time = field(default_factory=_tm)
     data: Annotated[str, Char] = "\0"
 
 
-@idl_struct("RTC::TimedShort")
+@idl_struct("RTC::TimedShort", "BasicDataType.idl")
 class TimedShort:
     tm: Time = field(default_factory=_tm)
     data: Annotated[int, Short] = 0
 
 
-@idl_struct("RTC::TimedLong")
+@idl_struct("RTC::TimedLong", "BasicDataType.idl")
 class TimedLong:
     tm: Time = field(default_factory=_tm)
     data: Annotated[int, Long] = 0
 
 
-@idl_struct("RTC::TimedULong")
+@idl_struct("RTC::TimedULong", "BasicDataType.idl")
 class TimedULong:
     tm: Time = field(default_factory=_tm)
     data: Annotated[int, ULong] = 0
 
 
-@idl_struct("RTC::TimedFloat")
+@idl_struct("RTC::TimedFloat", "BasicDataType.idl")
 class TimedFloat:
     tm: Time = field(default_factory=_tm)
     data: Annotated[float, Float] = 0.0
 
 
-@idl_struct("RTC::TimedDouble")
+@idl_struct("RTC::TimedDouble", "BasicDataType.idl")
 class TimedDouble:
     tm: Time = field(default_factory=_tm)
     data: Annotated[float, Double] = 0.0
 
 
-@idl_struct("RTC::TimedString")
+@idl_struct("RTC::TimedString", "BasicDataType.idl")
 class TimedString:
     tm: Time = field(default_factory=_tm)
     data: Annotated[str, String] = ""
 
 
-@idl_struct("RTC::TimedOctetSeq")
+@idl_struct("RTC::TimedOctetSeq", "BasicDataType.idl")
 class TimedOctetSeq:
     tm: Time = field(default_factory=_tm)
     data: Annotated[np.ndarray, Seq(Octet)] = field(default_factory=_empty("u1"))
 
 
-@idl_struct("RTC::TimedShortSeq")
+@idl_struct("RTC::TimedShortSeq", "BasicDataType.idl")
 class TimedShortSeq:
     tm: Time = field(default_factory=_tm)
     data: Annotated[np.ndarray, Seq(Short)] = field(default_factory=_empty("i2"))
 
 
-@idl_struct("RTC::TimedLongSeq")
+@idl_struct("RTC::TimedLongSeq", "BasicDataType.idl")
 class TimedLongSeq:
     tm: Time = field(default_factory=_tm)
     data: Annotated[np.ndarray, Seq(Long)] = field(default_factory=_empty("i4"))
 
 
-@idl_struct("RTC::TimedFloatSeq")
+@idl_struct("RTC::TimedFloatSeq", "BasicDataType.idl")
 class TimedFloatSeq:
     tm: Time = field(default_factory=_tm)
     data: Annotated[np.ndarray, Seq(Float)] = field(default_factory=_empty("f4"))
 
 
-@idl_struct("RTC::TimedDoubleSeq")
+@idl_struct("RTC::TimedDoubleSeq", "BasicDataType.idl")
 class TimedDoubleSeq:
     tm: Time = field(default_factory=_tm)
     data: Annotated[np.ndarray, Seq(Double)] = field(default_factory=_empty("f8"))
 
 
-@idl_struct("RTC::Point2D")
+@idl_struct("RTC::Point2D", "ExtendedDataTypes.idl")
 class Point2D:
     x: Annotated[float, Double] = 0.0
     y: Annotated[float, Double] = 0.0
 
 
-@idl_struct("RTC::Velocity2D")
+@idl_struct("RTC::Velocity2D", "ExtendedDataTypes.idl")
 class Velocity2D:
     vx: Annotated[float, Double] = 0.0
     vy: Annotated[float, Double] = 0.0
     va: Annotated[float, Double] = 0.0
 
 
-@idl_struct("RTC::Pose2D")
+@idl_struct("RTC::Pose2D", "ExtendedDataTypes.idl")
 class Pose2D:
     position: Point2D = field(default_factory=Point2D)
     heading: Annotated[float, Double] = 0.0
 
 
-@idl_struct("RTC::TimedVelocity2D")
+@idl_struct("RTC::TimedVelocity2D", "ExtendedDataTypes.idl")
 class TimedVelocity2D:
     tm: Time = field(default_factory=_tm)
     data: Velocity2D = field(default_factory=Velocity2D)
 
 
-@idl_struct("RTC::TimedPose2D")
+@idl_struct("RTC::TimedPose2D", "ExtendedDataTypes.idl")
 class TimedPose2D:
     tm: Time = field(default_factory=_tm)
     data: Pose2D = field(default_factory=Pose2D)
 
 
-@idl_struct("RTC::TimedObstacle")
+@idl_struct("RTC::TimedObstacle", "Obstacles.idl")
 class TimedObstacle:
     """One obstacle circle; the time stamp is *last*, as in this platform's original IDL."""
 
@@ -179,7 +183,7 @@ class TimedObstacle:
 OBSTACLE_DTYPE = numpy_dtype(TimedObstacle)
 
 
-@idl_struct("RTC::TimedObstacles")
+@idl_struct("RTC::TimedObstacles", "Obstacles.idl")
 class TimedObstacles:
     tm: Time = field(default_factory=_tm)
     obstacles: Annotated[np.ndarray, Seq(TimedObstacle)] = field(

@@ -31,3 +31,58 @@ def fixture_path(*parts: str) -> Path:
             pytest.fail(f"shared fixture {p} is missing")
         pytest.skip(f"shared fixture {p} is not laid out here")
     return p
+
+
+# --- CORBA (the `corba` extra) --------------------------------------------------------------------------------
+# Tests that need omniORB ask for the `corba` fixture (or `name_server`). Without the extra they are skipped with
+# the line below; under CI a missing extra is a failure, since `make test` installs it.
+
+CORBA_EXTRA_MISSING = "CORBA tests need the corba extra: pip install -e '.[test,corba]'"
+
+
+def require_corba() -> None:
+    """Skip (fail under CI) unless omniORB, omniidl and the RTC stubs are installed."""
+    from rtcpy.corba import CorbaUnavailable, require
+
+    try:
+        require()
+    except CorbaUnavailable as e:
+        if os.environ.get("CI"):
+            pytest.fail(f"{CORBA_EXTRA_MISSING} ({e})")
+        pytest.skip(CORBA_EXTRA_MISSING)
+
+
+@pytest.fixture(scope="session")
+def corba() -> Any:
+    """The process's ORB (omniORB's cdrMarshal and every call need one), on loopback."""
+    require_corba()
+    from rtcpy.corba import orb
+
+    return orb.orb()
+
+
+def free_port() -> int:
+    """A TCP port free on 127.0.0.1 just now."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture(scope="session")
+def name_server(corba: Any) -> Any:
+    """A private omniNames on a free loopback port for the whole session, stopped (and its data removed) at
+    the end."""
+    from rtcpy.corba.nameserver import NameServer, NameServerError
+
+    for attempt in range(3):  # a port taken between free_port() and omniNames' bind: try another
+        server = NameServer(free_port())
+        try:
+            server.start()
+            break
+        except NameServerError:
+            if attempt == 2:
+                raise
+    yield server
+    server.stop()
