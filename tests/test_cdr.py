@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
-from typing import Annotated
+from typing import Annotated, Any
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from idl_types import IIS, RTC
@@ -244,3 +245,135 @@ def test_random_bytes_decode_or_are_refused_as_cdr_errors(data: bytes, endian: s
         # what decoded encodes back to the same bytes outside the padding
         again = cdr.encode(value, endian, codeset=codeset)  # type: ignore[arg-type]
         assert len(again) == len(data)
+
+
+# --- byte for byte against omniORB's own cdrMarshal, every type of idl_types --------------------------------
+
+LATIN1_TEXT = st.text(alphabet=st.characters(min_codepoint=1, max_codepoint=0xFF), max_size=12)
+
+
+def _strategy(m: Any) -> st.SearchStrategy[Any]:
+    """Values of one IDL field marker (or struct), in idl_types' Python mapping."""
+    if isinstance(m, cdr.Prim):
+        if m is cdr.Boolean:
+            return st.booleans()
+        if m is cdr.Char:
+            return st.characters(min_codepoint=1, max_codepoint=0xFF)
+        if m is cdr.Float:
+            return st.floats(width=32, allow_nan=False)
+        if m is cdr.Double:
+            return st.floats(allow_nan=False)
+        info = np.iinfo(m.dtype)
+        return st.integers(int(info.min), int(info.max))
+    if m is cdr.String:
+        return LATIN1_TEXT
+    if isinstance(m, cdr.Seq):
+        items = st.lists(_strategy(m.element), max_size=6)
+        el = m.element
+        if isinstance(el, cdr.Prim) and el is not cdr.Char:
+            return items.map(lambda xs: np.array(xs, dtype=el.dtype))
+        if cdr.is_struct(el):
+            dtype = cdr.numpy_dtype(el)
+            return items.map(lambda xs: np.array([dataclasses.astuple(x) for x in xs], dtype=dtype).reshape(-1))
+        return items
+    return st.builds(m, *[_strategy(fm) for _, fm in cdr.fields_of(m)])
+
+
+def _plain(m: Any, v: Any) -> Any:
+    """A value as nested tuples and lists of Python scalars, to compare two values of `m`."""
+    if isinstance(m, cdr.Seq):
+        return [_plain(m.element, x) for x in v]
+    if cdr.is_struct(m):
+        if isinstance(v, np.void):
+            return tuple(_plain(fm, v[name]) for name, fm in cdr.fields_of(m))
+        return tuple(_plain(fm, getattr(v, name)) for name, fm in cdr.fields_of(m))
+    return v.item() if isinstance(v, np.generic) else v
+
+
+def _padding(value: Any, endian: str, monkeypatch: pytest.MonkeyPatch) -> set[int]:
+    """The offsets our encoder pads (found by encoding with two padding bytes): omniORB leaves garbage there."""
+    zeros = cdr.encode(value, endian)  # type: ignore[arg-type]
+    monkeypatch.setattr(cdr, "_PAD", b"\xff")
+    ones = cdr.encode(value, endian)  # type: ignore[arg-type]
+    monkeypatch.setattr(cdr, "_PAD", b"\0")
+    return {i for i, (a, b) in enumerate(zip(zeros, ones, strict=True)) if a != b}
+
+
+def _struct_entries() -> list[Any]:
+    from idl_types import registry
+
+    return [e for e in registry.entries() if e.kind == "struct" and e.cls.__module__.startswith("idl_types.")]
+
+
+@pytest.mark.parametrize("entry", _struct_entries(), ids=lambda e: e.idl_name)
+def test_bytes_match_omniorb_cdr_marshal(entry: Any, corba: Any) -> None:
+    """Our body equals omniORB's cdrMarshal (outside padding), both endians; each side decodes the other's."""
+    import omniORB
+
+    from rtcpy.corba import stubs
+
+    tc = stubs.typecode(entry.repo_id)
+
+    @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+    @given(value=_strategy(entry.cls), endian=st.sampled_from(["little", "big"]))
+    def check(value: Any, endian: str) -> None:
+        ours = cdr.encode(value, endian)  # type: ignore[arg-type]
+        theirs = omniORB.cdrMarshal(tc, stubs.to_stub(value), endian == "little")
+        assert len(ours) == len(theirs)
+        with pytest.MonkeyPatch.context() as mp:
+            pad = _padding(value, endian, mp)
+        assert [b for i, b in enumerate(ours) if i not in pad] == [b for i, b in enumerate(theirs) if i not in pad]
+        assert all(ours[i] == 0 for i in pad)
+        expected = _plain(entry.cls, value)
+        assert _plain(entry.cls, cdr.decode(entry.cls, theirs, endian)) == expected  # type: ignore[arg-type]
+        back = omniORB.cdrUnmarshal(tc, ours, endian == "little")
+        assert _plain(entry.cls, stubs.from_stub(entry.cls, back)) == expected
+
+    check()
+
+
+def test_iso_8859_1_refusals_match_omniorbs(corba: Any) -> None:
+    import omniORB
+    from omniORB import CORBA
+
+    from rtcpy.corba import stubs
+
+    tc = stubs.typecode("IDL:RTC/TimedString:1.0")
+    for text in ["日本語", "a\0b", "ok€"]:
+        v = RTC.TimedString(RTC.Time(), text)
+        with pytest.raises((CORBA.DATA_CONVERSION, CORBA.BAD_PARAM)):
+            omniORB.cdrMarshal(tc, stubs.to_stub(v), True)
+        with pytest.raises(cdr.CdrError):
+            cdr.encode(v)
+
+
+UTF8_MARSHAL = """
+import json, sys
+import omniORB
+from omniORB import CORBA
+orb = CORBA.ORB_init(["x", "-ORBnativeCharCodeSet", "UTF-8", "-ORBendPoint", "giop:tcp:127.0.0.1:"], CORBA.ORB_ID)
+from rtctree.rtc import RTC
+tc = omniORB.findTypeCode(RTC.TimedString._NP_RepositoryId)
+out = []
+for text in json.load(sys.stdin):
+    raw = omniORB.cdrMarshal(tc, RTC.TimedString(RTC.Time(1, 2), text), True)
+    out.append([raw.hex(), omniORB.cdrUnmarshal(tc, raw, True).data])
+json.dump(out, sys.stdout)
+"""
+
+
+def test_utf8_bytes_match_omniorb_with_a_utf8_native_code_set(corba: Any) -> None:
+    """omniORB started as an OpenRTM peer run with -ORBnativeCharCodeSet UTF-8 (its own process: one ORB each)."""
+    import json
+    import subprocess
+    import sys
+
+    texts = ["", "hello", "héllo", "日本語", "障害物検知・衝突回避", "emoji 🤖", "ÿ\u0100\u07ff\u0800\uffff"]
+    proc = subprocess.run(
+        [sys.executable, "-c", UTF8_MARSHAL], input=json.dumps(texts), capture_output=True, text=True, timeout=60
+    )
+    assert proc.returncode == 0, proc.stderr
+    for text, (hex_, back) in zip(texts, json.loads(proc.stdout), strict=True):
+        v = RTC.TimedString(RTC.Time(1, 2), text)
+        assert cdr.encode(v, codeset="UTF-8").hex() == hex_, text
+        assert back == text and cdr.decode(RTC.TimedString, bytes.fromhex(hex_), codeset="UTF-8").data == text
