@@ -594,6 +594,7 @@ class ExecutionContext(RTC__POA.ExecutionContextService):
             with self.lock:
                 while self.requests:
                     self.state = self.requests.popleft()
+                    self.peer.log("state", state=str(self.state))
                     self.lock.notify_all()
                 active = self.running and self.state == RTC.ACTIVE_STATE
             if active:
@@ -613,8 +614,7 @@ class ExecutionContext(RTC__POA.ExecutionContextService):
                 return RTC.PRECONDITION_NOT_MET
             self.requests.append(after)
             if not self.lock.wait_for(lambda: self.state == after, self.TRANSITION_TIMEOUT):
-                return RTC.RTC_ERROR
-        self.peer.log("state", state=str(after))
+                return RTC.RTC_ERROR  # still queued: applied at the next cycle all the same (§9.2)
         return OK
 
     def activate_component(self, c: Any) -> Any:

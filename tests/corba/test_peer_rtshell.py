@@ -41,8 +41,10 @@ def test_rtconf_lists_sets_and_activates(peers: Any, rtshell: Any) -> None:
 def test_rtact_and_rtdeact_change_the_state(peers: Any, rtshell: Any) -> None:
     a = peers("State")
     rtshell("rtact", a.path)
+    a.wait_for("state", state="ACTIVE_STATE")  # applied by the EC thread (within 0.5 s unless it is starved)
     assert f"{a.name}.rtc  Active" in rtshell("rtcat", a.path).stdout
     rtshell("rtdeact", a.path)
+    a.wait_for("state", state="INACTIVE_STATE")
     assert f"{a.name}.rtc  Inactive" in rtshell("rtcat", a.path).stdout
 
 
