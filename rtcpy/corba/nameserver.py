@@ -228,7 +228,11 @@ def main(args: argparse.Namespace) -> int:
             print(f"rtcpy nameserver: {e}", file=sys.stderr)
             return 1
         assert server.process is not None
-        print(f"omniNames answers at {server.corbaloc} (pid {server.process.pid}); Ctrl-C stops it", flush=True)
+        print(
+            f"omniNames answers at {server.corbaloc} (pid {server.process.pid}, data in {server.data_dir}); "
+            "Ctrl-C stops it",
+            flush=True,
+        )
         while not stop.is_set():
             with contextlib.suppress(subprocess.TimeoutExpired):
                 server.process.wait(0.2)
