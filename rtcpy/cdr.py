@@ -385,7 +385,8 @@ def _write_seq(w: _Writer, el: Any, v: Any) -> None:
         arr = _numeric_array(el, v)
         if len(arr):  # an empty sequence has no padding
             w.align(el.size)
-        w.buf += arr.astype(_np_order(w.order) + el.dtype, copy=False).tobytes()
+        with np.errstate(over="ignore"):  # a double beyond float's range is ±inf, as omniORB writes it
+            w.buf += arr.astype(_np_order(w.order) + el.dtype, copy=False).tobytes()
     elif isinstance(v, np.ndarray) and v.dtype.names is not None and _packed_here(len(w.buf), el):
         if len(v):
             w.align(_alignment(el))

@@ -202,6 +202,8 @@ def test_out_of_range_integers_are_refused_with_field_and_range() -> None:
 def test_float_overflow_is_infinity_as_omniorb_sends_it() -> None:
     raw = cdr.encode(RTC.TimedFloat(RTC.Time(), -1e39))
     assert raw[8:] == bytes.fromhex("000080ff")  # -inf, as omniORB's cdrMarshal writes it
+    seq = cdr.encode(RTC.TimedFloatSeq(RTC.Time(), np.array([1e39, -1e39])))  # no overflow warning either
+    assert seq[12:] == bytes.fromhex("0000807f 000080ff")
 
 
 # --- bounded decoding of untrusted bytes --------------------------------------------------------------------
