@@ -385,8 +385,10 @@ def _write_seq(w: _Writer, el: Any, v: Any) -> None:
         arr = _numeric_array(el, v)
         if len(arr):  # an empty sequence has no padding
             w.align(el.size)
-        with np.errstate(over="ignore"):  # a double beyond float's range is ±inf, as omniORB writes it
-            w.buf += arr.astype(_np_order(w.order) + el.dtype, copy=False).tobytes()
+        if el is Float and arr.dtype != np.float32:
+            with np.errstate(over="ignore"):  # a double beyond float's range is ±inf, as omniORB writes it
+                arr = arr.astype(np.float32)
+        w.buf += arr.astype(_np_order(w.order) + el.dtype, copy=False).tobytes()
     elif isinstance(v, np.ndarray) and v.dtype.names is not None and _packed_here(len(w.buf), el):
         if len(v):
             w.align(_alignment(el))
@@ -409,7 +411,7 @@ def _numeric_array(el: Prim, v: Any) -> np.ndarray:
         arr = np.asarray(v)
         if arr.ndim != 1:
             raise CdrError(f"a sequence<{el.name}> is one-dimensional, got shape {arr.shape}")
-        if el.dtype[0] in "iu" and len(arr):
+        if el.dtype[0] in "iu" and len(arr) and arr.dtype != np.dtype(el.dtype):  # an array of the kind fits
             if arr.dtype.kind not in "biu":
                 raise CdrError(f"sequence<{el.name}> needs integers, got {arr.dtype}")
             info = np.iinfo(el.dtype)
