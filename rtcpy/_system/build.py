@@ -23,7 +23,6 @@ configuration values) and raises one `SourceError` with file, line, what was fou
 
 from __future__ import annotations
 
-import importlib
 import logging
 import time
 from dataclasses import dataclass, field
@@ -40,6 +39,7 @@ from .._core.context import ExecutionContext, PeriodicExecutionContext, SteppedE
 from .._ports.connector import Connector, ConnectorProfile
 from .._ports.ports import InPort, OutPort, PortError, connect, disconnect
 from .._ports.services import ServiceConsumer, ServiceError, ServiceProvider, connect_service
+from .._system.resolve import import_object, search_path
 from .._system.yaml import SourceError, YamlDoc, load_yaml
 
 __all__ = ["System", "component_types", "load_system"]
@@ -76,7 +76,9 @@ class ServiceSpec(_Strict):
 
 
 class SystemSpec(_Strict):
-    name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$")
+    # at most 64 characters (the control socket's path must fit AF_UNIX's 107 bytes); no leading dot, so a
+    # name is never `.` or `..` (it names a directory under the control directory)
+    name: str = Field(pattern=r"^[A-Za-z0-9_-][A-Za-z0-9_.-]*$", max_length=64)
     rtc_conf: str | None = None
     contexts: dict[str, ContextSpec] = Field(default_factory=dict)
     components: dict[str, ComponentSpec]
@@ -90,11 +92,11 @@ def component_types() -> dict[str, Any]:
     return {ep.name: ep for ep in entry_points(group="rtcpy.components")}
 
 
-def resolve_type(name: str) -> type[DataFlowComponent]:
-    """A type name from the entry points, or `package.module:Class`."""
+def resolve_type(name: str, base_dir: Path | None = None) -> type[DataFlowComponent]:
+    """A type name from the entry points, or `package.module:Class` (next to `base_dir`, the system file's
+    directory, then the working directory, then installed: `rtcpy._system.resolve`)."""
     if ":" in name:
-        module, _, attr = name.partition(":")
-        cls = getattr(importlib.import_module(module), attr)
+        cls = import_object(name, search_path(base_dir))
     else:
         types = component_types()
         if name not in types:
@@ -228,7 +230,7 @@ def load_system(
     for inst, cs in spec.components.items():
         at = ("components", inst)
         try:
-            cls = resolve_type(cs.type)
+            cls = resolve_type(cs.type, base)
         except (KeyError, ImportError, AttributeError, TypeError) as e:
             raise doc.error((*at, "type"), str(e).strip('"')) from None
         comp = cls(inst, base_dir=base)

@@ -22,8 +22,10 @@ class SourceError(Exception):
     """An error in a file, with where it is: `file:line: message`."""
 
     def __init__(self, file: str | Path, line: int | None, message: str) -> None:
+        where = f"{file}:{line}: " if line else f"{file}: "
+        message = message.removeprefix(where)  # a message that already says where (from a lower layer)
         self.file, self.line, self.message = str(file), line, message
-        super().__init__(f"{file}:{line}: {message}" if line else f"{file}: {message}")
+        super().__init__(where + message)
 
 
 @dataclass
