@@ -1,32 +1,70 @@
-"""`rtcpy`: run a system from its YAML file, check or draw it, and control a running one (rtshell's verbs).
+"""`rtcpy`: run a system from its YAML file, check, draw or describe it, and control a running one (rtshell's
+verbs).
 
     rtcpy run FILE [--clock real|virtual] [--duration S] [--set INST.PARAM=VALUE]... [--config-set INST=SET]...
-                   [--until EVENT] [--report DIR] [--headless]
-    rtcpy check FILE            rtcpy graph FILE
-    rtcpy ls | cat INST | conf INST list|act SET|set PARAM VALUE | act|deact|reset INST
-    rtcpy con A.PORT B.PORT [--property k=v]... | dis A.PORT B.PORT
-    rtcpy print INST.PORT [-n N] [--json] | call INST.PORT METHOD [ARGS...]
+                   [--until EVENT] [--report DIR] [--headless] [--log-level LEVEL]
+    rtcpy check FILE | graph FILE | describe TYPE | types
+    rtcpy ls | cat INST | conf INST [list | act SET | set PARAM VALUE | describe] | act|deact|reset INST
+    rtcpy con A.OUT B.IN [--property k=v]... [--id ID] | dis A.OUT B.IN | dis ID
+    rtcpy print INST.PORT [-n N] [--timeout S] [--json] | call INST.PORT METHOD [ARGS...]
+    rtcpy rate CONTEXT HZ | exit
 
 Exit codes: 0 done as asked; 1 the run or the request failed (a collision, a refused request, an instance
-in ERROR at the end of `--until`); 2 a bad file or bad arguments.
+in ERROR at the end of the run); 2 a bad file or bad arguments; 130 interrupted (Ctrl-C); 141 the reader of
+the output went away (`rtcpy ls | head -1`).
+
+The control verbs need a socket and JSON only: this module imports the standard library alone at start, and
+the framework (numpy, pydantic, ...) only for the verbs that build or describe something (`run`, `check`,
+`graph`, `describe`, `types`).
 """
 
 from __future__ import annotations
 
 import argparse
-import asyncio
 import json
+import math
+import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from ._front.control import ControlError, find_socket, request
-from ._system.yaml import SourceError
+from ._front.client import ControlError, find_socket, request, stream
 
 __all__ = ["main"]
 
+LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL")
 
+REPORT_HELP = """\
+report.json (--report DIR), keys and units:
+  system             the system's name
+  stopped_by         why the run ended: sigint, sigterm, duration, rtcpy exit, "INSTANCE: EVENT", start failed
+  sim_time_s         [s] of the chosen clock, from start to stop
+  wall_time_s        [s] of wall-clock time over the same span
+  components         {instance: lifecycle state at the end (ACTIVE, INACTIVE, ERROR)}
+  events             [{source, event, ...}] every event emitted, in order (t in s of the chosen clock)
+  contexts           {context: {cycles, overruns (cycles that ended after the next deadline), missed_deadlines
+                     (deadlines skipped after overruns), exec_time_s and jitter_s {mean, p99, max} [s]}}
+  connectors         {connector: counters [data], see `rtcpy cat --help`}
+  ...                and the keys each component adds (its `report` docstring says which, with units), e.g.
+                     the simulator's collisions, min_clearance_m [m], stops; ObstacleMonitor's states [[t s,
+                     state]]; PathFollower's reached_goal; the directory also gets their files (trajectory.csv,
+                     trajectory.png)
+"""
+
+CAT_HELP = """\
+connector counters [data]:
+  written = delivered + skipped + dropped + timeouts + pending;  delivered = read + overwritten + buffered
+  written      data the OutPort wrote into this connector      delivered   data that reached the InPort's buffer
+  read         data the InPort read                             overwritten lost to a full buffer (overwrite)
+  dropped      lost to a full buffer (do_nothing) or at close   timeouts    lost after write_timeout (block)
+  skipped      passed over by the publisher (new, skip, periodic) read_empty reads that found the buffer empty
+context: cycles; overruns (cycles that ended after the next deadline); missed deadlines; exec (the execution
+time of one cycle) and jitter (how late a cycle started after its deadline), mean / p99 / max in ms.
+"""
+
+
+# -- argument types: each refuses a bad value with what it expected ---------------------------------------
 def _kv(text: str, sep: str = "=") -> tuple[str, str]:
     key, found, value = text.partition(sep)
     if not found or not key:
@@ -42,14 +80,87 @@ def _override(text: str) -> tuple[str, str, str]:
     return inst, param, value
 
 
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number ≥ 1, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number ≥ 1, got {n}")
+    return n
+
+
+def _seconds(text: str) -> float:
+    try:
+        s = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds (a number > 0), got {text!r}") from None
+    if not (s > 0 and math.isfinite(s)):
+        raise argparse.ArgumentTypeError(f"expected seconds (a finite number > 0), got {text!r}")
+    return s
+
+
+def _hertz(text: str) -> float:
+    try:
+        f = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a rate in Hz (a number > 0), got {text!r}") from None
+    if not (f > 0 and math.isfinite(f)):
+        raise argparse.ArgumentTypeError(f"expected a rate in Hz (a finite number > 0), got {text!r}")
+    return f
+
+
+def _level(text: str) -> str:
+    if text.upper() not in LEVELS:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a log level; choose {', '.join(LEVELS)} (OpenRTM's TRACE, VERBOSE and PARANOID "
+            "are DEBUG here; rtc.conf's logger.log_level takes OpenRTM's names)"
+        )
+    return text.upper()
+
+
+class _Version(argparse.Action):
+    """--version, looked up only when asked (importlib.metadata is not free)."""
+
+    def __init__(self, option_strings: list[str], dest: str = argparse.SUPPRESS, **kw: Any) -> None:
+        super().__init__(option_strings, dest, nargs=0, help="print rtcpy's version and exit", **kw)
+
+    def __call__(self, parser: argparse.ArgumentParser, *_: Any) -> None:
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            v = version("rtcpy")
+        except PackageNotFoundError:
+            v = "unknown (not installed)"
+        print(f"rtcpy {v} (Python {sys.version.split()[0]})")
+        parser.exit()
+
+
+# -- the parser ------------------------------------------------------------------------------------------
+# Options of the verbs whose values may start with "-" (`conf X set start_deg -1e9`, `call X.P op -1`):
+# every other token after the verb is a value (see `_values_positional`).
+_VALUE_VERBS: dict[str, tuple[frozenset[str], frozenset[str]]] = {
+    # verb: (options taking an argument, flags)
+    "conf": (frozenset({"--system", "--set-name"}), frozenset({"--json", "-h", "--help"})),
+    "call": (frozenset({"--system"}), frozenset({"--json", "-h", "--help"})),
+}
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="rtcpy", description="RT-Components on asyncio (OpenRTM-aist semantics).")
+    p = argparse.ArgumentParser(
+        prog="rtcpy",
+        description="RT-Components on asyncio (OpenRTM-aist semantics).",
+        epilog="Exit codes: 0 done; 1 the run or the request failed; 2 bad file or arguments; 130 interrupted.",
+    )
+    p.add_argument("--version", action=_Version)
     sub = p.add_subparsers(dest="verb", required=True, metavar="VERB")
 
-    def verb(name: str, help_: str) -> argparse.ArgumentParser:
-        return sub.add_parser(name, help=help_, description=help_)
+    def verb(name: str, help_: str, epilog: str | None = None) -> argparse.ArgumentParser:
+        return sub.add_parser(
+            name, help=help_, description=help_, epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter
+        )
 
-    r = verb("run", "build, connect and activate a system; Ctrl-C or SIGTERM stops it cleanly")
+    r = verb("run", "build, connect and activate a system; Ctrl-C, SIGTERM or `rtcpy exit` stops it", REPORT_HELP)
     r.add_argument("file", type=Path)
     r.add_argument(
         "--clock",
@@ -57,7 +168,7 @@ def _parser() -> argparse.ArgumentParser:
         default="real",
         help="virtual: simulated time that jumps ahead when every component waits",
     )
-    r.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (of the chosen clock)")
+    r.add_argument("--duration", type=_seconds, metavar="S", help="stop after S seconds (of the chosen clock)")
     r.add_argument(
         "--set",
         dest="overrides",
@@ -79,33 +190,44 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--until",
         metavar="EVENT",
-        help="stop when a component emits EVENT (e.g. goal) or a fatal event (e.g. collision)",
+        help="stop when a component emits EVENT (e.g. goal) or a fatal event (e.g. collision); the events the "
+        "components declare are listed at start",
     )
-    r.add_argument("--report", type=Path, metavar="DIR", help="write report.json and components' files to DIR")
+    r.add_argument("--report", type=Path, metavar="DIR", help="write report.json (keys below) and components' files")
     r.add_argument("--headless", action="store_true", help="no live status panel")
-    r.add_argument("--log-level", default=None, help="DEBUG, INFO, WARNING (default: rtc.conf or INFO)")
+    r.add_argument("--log-level", type=_level, default=None, help=f"{', '.join(LEVELS)} (default: rtc.conf or INFO)")
 
     for name, help_ in (
         ("check", "validate a system file without starting anything"),
         ("graph", "print a system file as a Mermaid flowchart"),
     ):
-        c = verb(name, help_)
-        c.add_argument("file", type=Path)
+        verb(name, help_).add_argument("file", type=Path)
+    d = verb(
+        "describe",
+        "a component type: ports with IDL types; parameters with type, default, bounds, unit and description",
+    )
+    d.add_argument("type", metavar="TYPE", help="a name from `rtcpy types`, or module:Class")
+    d.add_argument("--json", action="store_true")
+    t = verb("types", "list the component types found (entry points of the group rtcpy.components)")
+    t.add_argument("--json", action="store_true")
 
-    def control(name: str, help_: str) -> argparse.ArgumentParser:
-        c = verb(name, help_)
+    def control(name: str, help_: str, epilog: str | None = None) -> argparse.ArgumentParser:
+        c = verb(name, help_, epilog)
         c.add_argument("--system", metavar="NAME", help="which running system (when several run)")
         return c
 
     c = control("ls", "list the instances of the running system and their states")
     c.add_argument("--json", action="store_true")
-    c = control("cat", "show an instance: ports, connectors and their counters, configuration, context stats")
+    c = control("cat", "an instance: ports, connectors and their counters, configuration, context stats", CAT_HELP)
     c.add_argument("instance")
     c.add_argument("--json", action="store_true")
-    c = control("conf", "list, switch (act SET) or set (set PARAM VALUE) configuration")
+    c = control(
+        "conf",
+        "list, switch (act SET), set (set PARAM VALUE) or describe (describe) an instance's configuration",
+    )
     c.add_argument("instance")
-    c.add_argument("action", choices=("list", "act", "set"), nargs="?", default="list")
-    c.add_argument("args", nargs="*")
+    c.add_argument("action", choices=("list", "act", "set", "describe"), nargs="?", default="list")
+    c.add_argument("args", nargs="*", help="SET for act; PARAM VALUE for set (VALUE may start with -)")
     c.add_argument("--set-name", dest="set_name", help="with set: the set to change (default: the active one)")
     c.add_argument("--json", action="store_true")
     for name, help_ in (
@@ -113,28 +235,82 @@ def _parser() -> argparse.ArgumentParser:
         ("deact", "deactivate an instance"),
         ("reset", "reset an instance in ERROR to INACTIVE"),
     ):
-        c = control(name, help_)
-        c.add_argument("instance")
-    c = control("con", "connect an OutPort to an InPort")
+        control(name, help_).add_argument("instance")
+    c = control(
+        "con",
+        "connect an OutPort to an InPort (a second connector of the same pair needs "
+        "--property dataport.allow_dup_connection=YES)",
+    )
     c.add_argument("source", metavar="INST.OUTPORT")
     c.add_argument("target", metavar="INST.INPORT")
     c.add_argument("--property", type=_kv, action="append", default=[], metavar="KEY=VALUE")
-    c = control("dis", "disconnect two ports")
-    c.add_argument("source", metavar="INST.OUTPORT")
-    c.add_argument("target", metavar="INST.INPORT")
-    c = control("print", "print the data passing a port (rtprint)")
+    c.add_argument("--id", dest="connector_id", metavar="ID", help="the new connector's id (default: chosen)")
+    c = control("dis", "disconnect two ports (every connector between them), or one connector by its id")
+    c.add_argument("ports", nargs="+", metavar="INST.OUTPORT INST.INPORT | ID")
+    c = control("print", "print the data passing a port (rtprint); data a slow terminal cannot take are dropped")
     c.add_argument("port", metavar="INST.PORT")
-    c.add_argument("-n", type=int, default=None, help="stop after N values")
+    c.add_argument("-n", type=_positive_int, default=None, metavar="N", help="stop after N values")
+    c.add_argument("--timeout", type=_seconds, metavar="S", help="give up when no datum comes for S seconds")
     c.add_argument("--json", action="store_true", help="one JSON object per line")
     c = control("call", "call an operation of a provided service port")
     c.add_argument("port", metavar="INST.PORT")
-    c.add_argument("method")
-    c.add_argument("args", nargs="*", help="JSON values (or plain strings)")
+    c.add_argument("method", nargs="?", help="the operation (without it: the operations offered)")
+    c.add_argument("args", nargs="*", help="JSON values (or plain strings); may start with -")
+    c = control("rate", "change a periodic context's rate")
+    c.add_argument("context")
+    c.add_argument("hz", type=_hertz, metavar="HZ")
+    control("exit", "stop the running system cleanly (as Ctrl-C in its terminal)")
     return p
 
 
+def _values_positional(argv: list[str]) -> list[str]:
+    """For `conf` and `call`, every token after the verb that is not one of its options is a value, even
+    `-1e9` or `-x` (argparse would take those for options): they go after a `--`."""
+    i = next((j for j, tok in enumerate(argv) if not tok.startswith("-")), None)  # the verb
+    if i is None or argv[i] not in _VALUE_VERBS:
+        return argv
+    with_arg, flags = _VALUE_VERBS[argv[i]]
+    options: list[str] = []
+    values: list[str] = []
+    rest = iter(argv[i + 1 :])
+    for t in rest:
+        if t == "--":
+            values.extend(rest)
+        elif t in flags or any(t.startswith(o + "=") for o in with_arg):
+            options.append(t)
+        elif t in with_arg:
+            options += [t, next(rest, "")]
+        else:
+            values.append(t)
+    if not any(v.startswith("-") for v in values):
+        return argv
+    return [*argv[: i + 1], *options, "--", *values]
+
+
+# -- main --------------------------------------------------------------------------------------------------
 def main(argv: Sequence[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    args = _parser().parse_args(_values_positional(list(sys.argv[1:] if argv is None else argv)))
+    try:
+        try:
+            if args.verb in ("run", "check", "graph", "describe", "types"):
+                return _framework_verb(args)
+            return _control_verb(args)
+        finally:
+            sys.stdout.flush()
+    except ControlError as e:
+        print(f"rtcpy {args.verb}: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:  # the reader went away (`rtcpy ls | head -1`): not an error of ours
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # so that the interpreter's last flush does not fail again
+        return 141
+
+
+def _framework_verb(args: argparse.Namespace) -> int:
+    from ._system.yaml import SourceError
+
     try:
         if args.verb == "run":
             from ._system.runner import run_file
@@ -142,29 +318,32 @@ def main(argv: Sequence[str] | None = None) -> int:
             return run_file(args)
         if args.verb in ("check", "graph"):
             return _check_or_graph(args)
-        return asyncio.run(_control_verb(args))
+        if args.verb == "describe":
+            return _describe(args)
+        return _types(args)
     except SourceError as e:
-        print(f"rtcpy: error: {e}", file=sys.stderr)
+        print(f"rtcpy {args.verb}: error: {e}", file=sys.stderr)
         return 2
-    except ControlError as e:
-        print(f"rtcpy {args.verb}: {e}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        return 130
 
 
 def _check_or_graph(args: argparse.Namespace) -> int:
+    from ._front.client import socket_path
     from ._system.build import load_system
 
     system = load_system(args.file)
-    if args.verb == "check":
-        print(
-            f"{args.file}: ok: system {system.name!r}, {len(system.components)} components, "
-            f"{len(system.connectors)} connections, {len(system.spec.services)} service connections, "
-            f"contexts {', '.join(system.contexts)}"
-        )
+    if args.verb == "graph":
+        print(mermaid(system))
         return 0
-    print(mermaid(system))
+    try:
+        sock = socket_path(system.name)
+    except ControlError as e:
+        print(f"rtcpy check: error: {args.file}: {e}", file=sys.stderr)
+        return 2
+    print(
+        f"{args.file}: ok: system {system.name!r}, {len(system.components)} components, "
+        f"{len(system.connectors)} connections, {len(system.spec.services)} service connections, "
+        f"contexts {', '.join(system.contexts)}; control socket {sock}"
+    )
     return 0
 
 
@@ -187,71 +366,199 @@ def mermaid(system: Any) -> str:
     return "\n".join(lines)
 
 
-async def _control_verb(args: argparse.Namespace) -> int:
+def _describe(args: argparse.Namespace) -> int:
+    from ._system.build import resolve_type
+    from ._system.service import describe_type
+
+    try:
+        cls = resolve_type(args.type)
+    except (KeyError, ImportError, AttributeError, TypeError) as e:
+        print(f"rtcpy describe: error: {e.args[0] if isinstance(e, KeyError) else e}", file=sys.stderr)
+        return 2
+    d = describe_type(cls)
+    print(json.dumps(d, indent=2) if args.json else format_description(d))
+    return 0
+
+
+def _types(args: argparse.Namespace) -> int:
+    from importlib.metadata import entry_points
+
+    rows = []
+    for ep in sorted(entry_points(group="rtcpy.components"), key=lambda e: e.name):
+        try:
+            cls = ep.load()
+            doc = (cls.__doc__ or "").strip().split("\n")[0]
+        except Exception as e:  # a broken plug-in is shown, not fatal
+            doc = f"cannot load: {type(e).__name__}: {e}"
+        rows.append({"type": ep.name, "class": ep.value, "summary": doc})
+    if args.json:
+        print(json.dumps(rows, indent=2))
+    else:
+        for r in rows:
+            print(f"{r['type']:<20} {r['class']:<45} {r['summary']}")
+    return 0
+
+
+# -- control verbs -----------------------------------------------------------------------------------------
+def _control_verb(args: argparse.Namespace) -> int:
     sock = find_socket(args.system)
-    v = args.verb
-    if v == "ls":
-        rows = await request(sock, {"verb": "ls"})
-        if args.json:
-            print(json.dumps(rows, indent=2))
-        else:
-            for r in rows:
-                print(f"{r['instance']:<22} {r['state']:<9} {r['type']:<20} set={r['active_set']:<8} ec={r['context']}")
+    handler = _CONTROL[args.verb]
+    return handler(sock, args)
+
+
+def _ls(sock: Path, args: argparse.Namespace) -> int:
+    rows = request(sock, {"verb": "ls"})
+    if args.json:
+        print(json.dumps(rows, indent=2))
         return 0
-    if v == "cat":
-        d = await request(sock, {"verb": "cat", "instance": args.instance})
-        print(json.dumps(d, indent=2) if args.json else _format_cat(d))
-        return 0
-    if v == "conf":
-        msg: dict[str, Any] = {"verb": "conf", "instance": args.instance, "action": args.action}
-        if args.action == "act":
-            if len(args.args) != 1:
-                raise ControlError("usage: rtcpy conf INST act SET")
-            msg["set"] = args.args[0]
-        elif args.action == "set":
-            if len(args.args) != 2:
-                raise ControlError("usage: rtcpy conf INST set PARAM VALUE")
-            msg["param"], msg["value"] = args.args
+    for r in rows:
+        print(f"{r['instance']:<22} {r['state']:<9} {r['type']:<20} set={r['active_set']:<8} ec={r['context']}")
+    return 0
+
+
+def _cat(sock: Path, args: argparse.Namespace) -> int:
+    d = request(sock, {"verb": "cat", "instance": args.instance})
+    print(json.dumps(d, indent=2) if args.json else format_cat(d))
+    return 0
+
+
+def _conf(sock: Path, args: argparse.Namespace) -> int:
+    msg: dict[str, Any] = {"verb": "conf", "instance": args.instance, "action": args.action}
+    if args.action == "act":
+        if len(args.args) != 1:
+            raise ControlError("usage: rtcpy conf INST act SET")
+        msg["set"] = args.args[0]
+    elif args.action == "set":
+        if len(args.args) != 2:
+            raise ControlError("usage: rtcpy conf INST set PARAM VALUE (a VALUE may start with -)")
+        msg["param"], msg["value"] = args.args
+        if args.set_name:
             msg["set"] = args.set_name
-        d = await request(sock, msg)
-        if args.json:
-            print(json.dumps(d, indent=2))
-        else:
-            print(f"{args.instance}: active set {d['active_set']}")
-            for k, val in d["values"].items():
-                print(f"  {k} = {val}")
-            others = [s for s in d["sets"] if s != d["active_set"]]
-            print(f"  sets: {', '.join(d['sets'])}" + (f" (inactive: {', '.join(others)})" if others else ""))
-        return 0
-    if v in ("act", "deact", "reset"):
-        d = await request(sock, {"verb": v, "instance": args.instance})
-        print(f"{d['instance']}: {d['state']}")
-        return 0
-    if v == "con":
-        d = await request(
-            sock,
-            {"verb": "con", "source": args.source, "target": args.target, "properties": dict(args.property)},
+    elif args.args:
+        raise ControlError(f"conf {args.action} takes no more arguments, got {' '.join(args.args)}")
+    d = request(sock, msg)
+    if args.json:
+        print(json.dumps(d, indent=2))
+    elif args.action == "describe":
+        print(format_description(d["describe"], values=d["values"], active_set=d["active_set"]))
+    else:
+        print(f"{args.instance}: active set {d['active_set']}")
+        for k, val in d["values"].items():
+            print(f"  {k} = {val}")
+        others = [s for s in d["sets"] if s != d["active_set"]]
+        print(f"  sets: {', '.join(d['sets'])}" + (f" (inactive: {', '.join(others)})" if others else ""))
+    return 0
+
+
+def _transition(sock: Path, args: argparse.Namespace) -> int:
+    d = request(sock, {"verb": args.verb, "instance": args.instance})
+    print(f"{d['instance']}: {d['state']}")
+    return 0
+
+
+def _con(sock: Path, args: argparse.Namespace) -> int:
+    msg: dict[str, Any] = {
+        "verb": "con",
+        "source": args.source,
+        "target": args.target,
+        "properties": dict(args.property),
+    }
+    if args.connector_id:
+        msg["connector_id"] = args.connector_id
+    d = request(sock, msg)
+    print(f"connected {d['from']} → {d['to']} (connector {d['id']})")
+    return 0
+
+
+def _dis(sock: Path, args: argparse.Namespace) -> int:
+    if len(args.ports) == 1:
+        d = request(sock, {"verb": "dis", "connector_id": args.ports[0]})
+    elif len(args.ports) == 2:
+        d = request(sock, {"verb": "dis", "source": args.ports[0], "target": args.ports[1]})
+    else:
+        raise ControlError("usage: rtcpy dis INST.OUTPORT INST.INPORT, or rtcpy dis CONNECTOR_ID")
+    what = f"{args.ports[0]} → {args.ports[1]}" if len(args.ports) == 2 else args.ports[0]
+    print(f"disconnected {what} (connector {', '.join(d['removed'])})")
+    return 0
+
+
+def _print(sock: Path, args: argparse.Namespace) -> int:
+    last = [0]
+    missed = [0]
+
+    def show(seq: int, data: Any) -> None:
+        if last[0] and seq > last[0] + 1:
+            missed[0] += seq - last[0] - 1
+        last[0] = seq
+        print(json.dumps(data) if args.json else _short(data), flush=True)
+
+    def waiting(info: dict[str, Any]) -> None:
+        print(
+            f"rtcpy print: waiting for data on {info.get('port', args.port)} ({info.get('type', '?')}): nothing "
+            "written yet; Ctrl-C to stop" + ("" if args.timeout else ", --timeout S to give up"),
+            file=sys.stderr,
+            flush=True,
         )
-        print(f"connected {d['from']} → {d['to']}")
-        return 0
-    if v == "dis":
-        await request(sock, {"verb": "dis", "source": args.source, "target": args.target})
-        print(f"disconnected {args.source} → {args.target}")
-        return 0
-    if v == "print":
 
-        def show(data: Any) -> None:
-            print(json.dumps(data) if args.json else _short(data), flush=True)
-
-        await request(sock, {"verb": "print", "port": args.port, "count": args.n}, on_data=show)
-        return 0
-    if v == "call":
-        result = await request(sock, {"verb": "call", "port": args.port, "method": args.method, "args": args.args})
-        print(json.dumps(result))
-        return 0
-    raise ControlError(f"unknown verb {v}")
+    try:
+        stream(
+            sock,
+            {"verb": "observe", "port": args.port, "count": args.n},
+            show,
+            timeout=args.timeout,
+            on_waiting=waiting,
+        )
+    finally:
+        if missed[0]:
+            print(f"rtcpy print: {missed[0]} data dropped (this terminal was slower than the port)", file=sys.stderr)
+    return 0
 
 
+def _call(sock: Path, args: argparse.Namespace) -> int:
+    msg: dict[str, Any] = {"verb": "call", "port": args.port, "args": [_parse_value(a) for a in args.args]}
+    if args.method is not None:
+        msg["method"] = args.method
+    print(json.dumps(request(sock, msg)))
+    return 0
+
+
+def _parse_value(text: str) -> Any:
+    """Arguments of `rtcpy call` are JSON where they parse as JSON, else strings."""
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text
+
+
+def _rate(sock: Path, args: argparse.Namespace) -> int:
+    d = request(sock, {"verb": "set_rate", "context": args.context, "rate": args.hz})
+    print(f"{d['context']}: {d['rate']:g} Hz")
+    return 0
+
+
+def _exit(sock: Path, args: argparse.Namespace) -> int:
+    request(sock, {"verb": "exit"})
+    print(f"{sock.stem}: stopping")
+    return 0
+
+
+_CONTROL: dict[str, Callable[[Path, argparse.Namespace], int]] = {
+    "ls": _ls,
+    "cat": _cat,
+    "conf": _conf,
+    "act": _transition,
+    "deact": _transition,
+    "reset": _transition,
+    "con": _con,
+    "dis": _dis,
+    "print": _print,
+    "call": _call,
+    "rate": _rate,
+    "exit": _exit,
+}
+
+
+# -- formatting --------------------------------------------------------------------------------------------
 def _short(data: Any, limit: int = 8) -> str:
     """A one-line rendering of a datum; long sequences are cut."""
     if isinstance(data, dict):
@@ -264,21 +571,54 @@ def _short(data: Any, limit: int = 8) -> str:
     return str(data)
 
 
-def _format_cat(d: dict[str, Any]) -> str:
+def format_description(d: dict[str, Any], values: dict[str, Any] | None = None, active_set: str = "") -> str:
+    """`rtcpy describe TYPE` / `rtcpy conf INST describe`, as `ros2 param describe` and rtcprof show it."""
+    out = [f"{d['type']}  ({d['class']})"]
+    if d.get("summary"):
+        out.append(f"  {d['summary']}")
+    out.append("ports:")
+    for p in d["ports"]:
+        out.append(f"  {p['direction']:<9} {p['name']:<16} {p['type']}")
+        for op in p.get("operations", []):
+            out.append(f"  {'':<9} {'':<16}   {op}")
+    out.append("parameters:" + (f" (active set {active_set})" if active_set else ""))
+    for prm in d["parameters"]:
+        facts = [prm["type"], f"default {prm['default']}"]
+        if values is not None and prm["name"] in values:
+            facts.append(f"value {values[prm['name']]}")
+        if prm.get("unit"):
+            facts.append(f"unit {prm['unit']}")
+        if prm.get("constraint"):
+            facts.append(f"bounds {prm['constraint']}")
+        if prm.get("max_length") is not None:
+            facts.append(f"at most {prm['max_length']} long")
+        out.append(f"  {prm['name']}: " + ", ".join(facts))
+        if prm.get("description"):
+            out.append(f"      {prm['description']}")
+    if d.get("events"):
+        out.append("events:")
+        for name, what in d["events"].items():
+            out.append(f"  {name}: {what}")
+    return "\n".join(out)
+
+
+def format_cat(d: dict[str, Any]) -> str:
     out = [f"{d['instance']} ({d['type']})  {d['state']}  context={d['context']}  set={d['active_set']}"]
     if d.get("last_error"):
         out.append(f"  last error: {d['last_error']}")
     out.append("  ports:")
     for p in d["ports"]:
         out.append(f"    {p['direction']:<8} {p['name']:<16} {p['type']}")
+        for op in p.get("operations", []):
+            out.append(f"        {op}")
         for c in p["connectors"]:
             if isinstance(c, str):
                 out.append(f"        → {c}")
                 continue
-            s = c["stats"]
+            props = c["properties"]
             out.append(
-                f"        {c['from']} → {c['to']}  [{c['properties']['dataport.subscription_type']}, "
-                f"buffer {c['properties']['dataport.buffer.length']}]  " + " ".join(f"{k}={v}" for k, v in s.items())
+                f"        [{c.get('id', '?')}] {c['from']} → {c['to']}  [{props.get('dataport.subscription_type')}, "
+                f"buffer {props.get('dataport.buffer.length')}]  " + " ".join(f"{k}={v}" for k, v in c["stats"].items())
             )
     out.append("  configuration:")
     for k, v in d["config"].items():
@@ -288,12 +628,15 @@ def _format_cat(d: dict[str, Any]) -> str:
         out.append("  status:")
         for k, v in d["extra"].items():
             out.append(f"    {k}: {v}")
-    st = (d.get("context_stats") or {}).get("stats")
+    ec = d.get("execution_context") or {}
+    st = ec.get("stats")
     if st:
         ex, ji = st["exec_time_s"], st["jitter_s"]
+        rate = f" {ec['rate']:g} Hz" if ec.get("rate") else ""
         out.append(
-            f"  context {d['context']}: cycles={st['cycles']} overruns={st['overruns']} "
-            f"exec mean={ex['mean'] * 1e3:.3f} p99={ex['p99'] * 1e3:.3f} max={ex['max'] * 1e3:.3f} ms  "
-            f"jitter mean={ji['mean'] * 1e3:.3f} p99={ji['p99'] * 1e3:.3f} max={ji['max'] * 1e3:.3f} ms"
+            f"  context {ec['name']} ({ec['kind']}{rate}): cycles={st['cycles']} overruns={st['overruns']} "
+            f"missed={st.get('missed_deadlines', 0)}  exec mean={ex['mean'] * 1e3:.3f} p99={ex['p99'] * 1e3:.3f} "
+            f"max={ex['max'] * 1e3:.3f} ms  jitter mean={ji['mean'] * 1e3:.3f} p99={ji['p99'] * 1e3:.3f} "
+            f"max={ji['max'] * 1e3:.3f} ms"
         )
     return "\n".join(out)

@@ -1,8 +1,16 @@
 """`rtcpy run`: build the system, serve the control channel, run until asked to stop, stop cleanly.
 
-Stops on Ctrl-C / SIGTERM, at the end of `--duration` (seconds of the chosen clock), or with `--until EVENT`
-when a component emits EVENT or any event marked `fatal` (such as a collision). The exit code is 0 when the
-run ended as asked, 1 when a fatal event happened or the system could not start.
+Stops on Ctrl-C / SIGTERM, `rtcpy exit`, at the end of `--duration` (seconds of the chosen clock), or with
+`--until EVENT` when a component emits EVENT or any event marked `fatal` (such as a collision). The exit code
+is 0 when the run ended as asked, 1 when a fatal event happened, the system could not start, or an instance
+ended the run in ERROR (each is named, with its last error).
+
+The events a system can emit are those its component classes declare (`events = {"goal": "description"}`,
+a class attribute); `--until` names one of them, or, when some class declares nothing, any name (with a
+warning that lists the known ones).
+
+`RTCPY_RUNTIME_DIR` is set to `<control dir>/<system name>/` (created 0700 if missing, refused if it is not
+this user's private directory, removed at the end if this run created it and left it empty).
 """
 
 from __future__ import annotations
@@ -12,6 +20,8 @@ import asyncio
 import contextlib
 import json
 import logging
+import os
+import re
 import signal
 import sys
 import time
@@ -20,9 +30,13 @@ from typing import Any
 
 from .._core.clock import VirtualClockEventLoop
 from .._core.component import LifeCycleState, StateError
-from .._front.control import ControlError, ControlServer
+from .._core.paths import RUNTIME_ENV, control_dir
+from .._front.client import ControlError, check_private_dir
+from .._front.control import ControlServer
 from .._jsonable import jsonable
 from .._system.build import System, load_system
+from .._system.service import SystemService
+from .._system.yaml import SourceError, load_yaml
 
 log = logging.getLogger("rtcpy.run")
 
@@ -49,7 +63,70 @@ def setup_logging(level: str, console: Any = None, files: list[str] | None = Non
 
 
 def run_file(args: argparse.Namespace) -> int:
-    system = load_system(args.file, overrides=args.overrides, config_sets=dict(args.config_sets))
+    created = _runtime_dir(args.file)
+    try:
+        system = load_system(args.file, overrides=args.overrides, config_sets=dict(args.config_sets))
+        return _run_system(system, args)
+    finally:
+        if created is not None:
+            with contextlib.suppress(OSError):
+                created.rmdir()  # only when empty: what components left there is theirs to keep
+
+
+def _runtime_dir(file: Path) -> Path | None:
+    """Set RTCPY_RUNTIME_DIR before anything is built (module docstring); the directory if this run made it."""
+    try:
+        data = load_yaml(file).data
+    except SourceError:
+        return None  # load_system says what is wrong with the file
+    name = data.get("name") if isinstance(data, dict) else None
+    if not isinstance(name, str) or not _SAFE_NAME.match(name):
+        return None  # likewise: the spec refuses the name, with its line
+    top = control_dir()
+    d = top / name
+    try:
+        check_private_dir(top, create=True)
+        made = check_private_dir(d, create=True)
+    except ControlError as e:
+        raise SourceError(file, None, str(e)) from None
+    os.environ[RUNTIME_ENV] = str(d)
+    return d if made else None
+
+
+_SAFE_NAME = re.compile(r"^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}$")  # the spec's rule for a system name
+
+
+def known_events(system: System) -> tuple[dict[str, list[str]], list[str]]:
+    """{event: [instances that declare it]}, and the instances whose class declares no events."""
+    declared: dict[str, list[str]] = {}
+    silent = []
+    for name, c in system.components.items():
+        events = getattr(type(c), "events", None)
+        if isinstance(events, dict):
+            for e in events:
+                declared.setdefault(str(e), []).append(name)
+        else:
+            silent.append(name)
+    return declared, silent
+
+
+def _check_until(system: System, event: str) -> None:
+    declared, silent = known_events(system)
+    listing = ", ".join(f"{e} ({', '.join(who)})" for e, who in sorted(declared.items())) or "none declared"
+    if event in declared:
+        log.info("--until %s; known events: %s", event, listing)
+        return
+    if not silent:
+        raise SourceError("--until", None, f"no component of {system.name} emits {event!r}; events: {listing}")
+    log.warning(
+        "--until %s: no component declares this event; known events: %s; %s declare no events (any name may come)",
+        event,
+        listing,
+        ", ".join(silent),
+    )
+
+
+def _run_system(system: System, args: argparse.Namespace) -> int:
     interactive = sys.stdout.isatty() and not args.headless
     console = None
     if interactive:
@@ -64,6 +141,8 @@ def run_file(args: argparse.Namespace) -> int:
     else:
         level = "INFO"
     setup_logging(level, console, conf.logger_files if conf is not None else [])
+    if args.until:
+        _check_until(system, args.until)
     runner = asyncio.Runner(loop_factory=VirtualClockEventLoop if args.clock == "virtual" else None)
     with runner:
         return runner.run(_run(system, args, console))
@@ -91,8 +170,10 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
             request_stop(f"{source}: {name}")
 
     system.event_listeners.append(on_event)
-    control = ControlServer(system)
+    service = SystemService(system)
+    service.on_exit = lambda: request_stop("rtcpy exit")
     try:
+        control = ControlServer(service)
         await control.start()
     except ControlError as e:
         log.error("%s", e)
@@ -107,6 +188,9 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
             log.error("the system could not start: %s", e)
             outcome.update(reason="start failed", exit_code=1)
             stop.set()
+        else:
+            service.started()
+            _say_started(system)
         if args.duration is not None:
             loop.call_later(args.duration, request_stop, "duration")
         if console is not None:
@@ -118,8 +202,14 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
             with contextlib.suppress(asyncio.CancelledError):
                 await status_task
         sim_time, wall_time = loop.time() - t_sim, time.perf_counter() - t_wall
-        await system.stop()
+        await service.close()  # streams end ("stopped"), observers go, no more changes
         await control.stop()
+        failed = {n: c.last_error for n, c in system.components.items() if c.lifecycle_state is LifeCycleState.ERROR}
+        await system.stop()
+    for name, why in failed.items():
+        log.error("%s ended the run in ERROR: %s", name, why)
+    if failed and outcome["exit_code"] == 0:
+        outcome["exit_code"] = 1
     log.info(
         "stopped (%s) after %.2f s of %s time, %.2f s wall",
         outcome["reason"],
@@ -132,6 +222,27 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
     if outcome.get("fatal"):
         return 1
     return int(outcome["exit_code"])
+
+
+def _say_started(system: System) -> None:
+    """One line when the system is up: how many instances are ACTIVE, and why the others are not."""
+    states = {n: c.lifecycle_state for n, c in system.components.items()}
+    active = sum(s is LifeCycleState.ACTIVE for s in states.values())
+    others = [n for n, s in states.items() if s is not LifeCycleState.ACTIVE]
+    if not others:
+        log.info("started: %d instances ACTIVE", active)
+        return
+    for n in others:
+        c = system.components[n]
+        if c.lifecycle_state is LifeCycleState.ERROR:
+            log.error(
+                "%s is in ERROR: %s; the others run on (`rtcpy reset %s`, then `rtcpy act %s`, to try again)",
+                n,
+                c.last_error,
+                n,
+                n,
+            )
+    log.info("started: %d of %d instances ACTIVE; not: %s", active, len(states), ", ".join(others))
 
 
 def write_report(
