@@ -608,7 +608,8 @@ def format_cat(d: dict[str, Any]) -> str:
         out.append(f"  last error: {d['last_error']}")
     out.append("  ports:")
     for p in d["ports"]:
-        out.append(f"    {p['direction']:<8} {p['name']:<16} {p['type']}")
+        watched = f"  ({p['observers']} observing)" if p.get("observers") else ""
+        out.append(f"    {p['direction']:<8} {p['name']:<16} {p['type']}{watched}")
         for op in p.get("operations", []):
             out.append(f"        {op}")
         for c in p["connectors"]:

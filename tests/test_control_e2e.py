@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import asyncio
+import glob
 import json
 import os
+import re
 import signal
 import stat
 import subprocess
@@ -14,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from rtcpy import DataFlowComponent
+from rtcpy._front import client
 
 from .conftest import ROOT
 
@@ -101,9 +105,11 @@ def test_control_verbs(running_system) -> None:
         r = rtcpy(*args, env=env, check=False)
         assert r.returncode == 1 and message in r.stderr, (args, r.stderr)
 
+    runtime = sock.parent / "pipeline"  # RTCPY_RUNTIME_DIR of the run: private, and gone when left empty
+    assert stat.S_IMODE(runtime.stat().st_mode) == 0o700
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(timeout=10) == 0
-    assert not sock.exists()
+    assert not sock.exists() and not runtime.exists()
 
 
 def test_every_verb_has_help() -> None:
@@ -111,6 +117,10 @@ def test_every_verb_has_help() -> None:
         "run",
         "check",
         "graph",
+        "describe",
+        "types",
+        "rate",
+        "exit",
         "ls",
         "cat",
         "conf",
@@ -190,3 +200,203 @@ def test_a_component_that_cannot_initialize_stops_the_run_with_exit_code_1(tmp_p
 class FailsToInitialize(DataFlowComponent):
     def on_initialize(self) -> None:
         raise RuntimeError("no hardware here")
+
+
+# -- issue 8 §3, issue 9 §4-§5 against real processes -------------------------------------------------------
+def fds(proc: subprocess.Popen[str]) -> int:
+    return len(os.listdir(f"/proc/{proc.pid}/fd"))
+
+
+def observers(env: dict[str, str], instance: str, port: str) -> int:
+    cat = json.loads(rtcpy("cat", instance, "--json", env=env).stdout)
+    return next(p["observers"] for p in cat["ports"] if p["name"] == port)
+
+
+def poll(condition, seconds: float = 5.0) -> bool:
+    deadline = time.monotonic() + seconds
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+    return True
+
+
+def test_a_print_client_that_goes_away_frees_its_tap_and_descriptor_at_once(running_system) -> None:
+    env, _, proc = running_system
+    rtcpy("deact", "Source0", env=env)  # Source0.out never writes again
+    before = fds(proc)
+    printer = subprocess.Popen(
+        [sys.executable, "-m", "rtcpy", "print", "Source0.out"], env=env, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        assert poll(lambda: observers(env, "Source0", "out") == 1)
+        assert fds(proc) == before + 1
+        printer.kill()
+        printer.wait()
+        assert poll(lambda: observers(env, "Source0", "out") == 0, 2.0)
+        assert poll(lambda: fds(proc) == before, 2.0), (fds(proc), before)
+    finally:
+        printer.kill()
+        printer.wait()
+
+
+def test_ctrl_c_with_print_clients_connected_stops_cleanly(running_system) -> None:
+    env, _, proc = running_system
+    printers = [
+        subprocess.Popen(
+            [sys.executable, "-m", "rtcpy", "print", "Scaler0.out"],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for _ in range(3)
+    ]
+    assert poll(lambda: observers(env, "Scaler0", "out") == 3)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=10) == 0
+    err = proc.stderr.read() if proc.stderr else ""
+    assert "Traceback" not in err and "CancelledError" not in err, err
+    for p in printers:
+        assert p.wait(timeout=10) == 1
+        assert "rtcpy print: system pipeline stopped" in (p.stderr.read() if p.stderr else "")
+
+
+def test_cat_of_a_port_with_many_connectors(running_system) -> None:
+    """Hundreds of connectors make an answer of hundreds of kB: answered whole, shown, no traceback."""
+    env, sock, _ = running_system
+    for _ in range(250):
+        client.request(
+            sock,
+            {
+                "verb": "con",
+                "source": "Scaler0.out",
+                "target": "Recorder0.inp",
+                "properties": {"dataport.allow_dup_connection": "YES"},
+            },
+        )
+    r = rtcpy("cat", "Recorder0", env=env)
+    assert r.stdout.count("Scaler0.out → Recorder0.inp") == 251 and not r.stderr
+    cat = json.loads(rtcpy("cat", "Recorder0", "--json", env=env).stdout)
+    ids = [c["id"] for c in cat["ports"][0]["connectors"]]
+    assert len(set(ids)) == 251 and len(json.dumps(cat)) > 64 * 1024
+    assert rtcpy("dis", "Scaler0.out", "Recorder0.inp", env=env).stdout.count(",") == 250
+
+
+def test_print_on_a_port_that_never_writes_says_it_waits_and_gives_up_after_timeout(running_system) -> None:
+    env, _, _ = running_system
+    rtcpy("deact", "Source0", env=env)
+    r = rtcpy("print", "Source0.out", "--timeout", "1.5", env=env, check=False)
+    assert r.returncode == 1 and r.stdout == ""
+    assert "waiting for data on Source0.out (RTC::TimedDouble): nothing written yet" in r.stderr
+    assert "no data on Source0.out within 1.5 s" in r.stderr
+
+
+def test_connectors_have_ids_and_duplicates_are_refused(running_system) -> None:
+    env, _, _ = running_system
+    r = rtcpy("con", "Scaler0.out", "Recorder0.inp", env=env, check=False)
+    assert r.returncode == 1 and "PRECONDITION_NOT_MET" in r.stderr and "allow_dup_connection=YES" in r.stderr
+    out = rtcpy(
+        "con",
+        "Scaler0.out",
+        "Recorder0.inp",
+        "--property",
+        "dataport.allow_dup_connection=YES",
+        "--id",
+        "extra",
+        env=env,
+    ).stdout
+    assert "connected Scaler0.out → Recorder0.inp (connector extra)" in out
+    assert "[extra] Scaler0.out → Recorder0.inp" in rtcpy("cat", "Recorder0", env=env).stdout
+    assert "disconnected extra (connector extra)" in rtcpy("dis", "extra", env=env).stdout
+    assert "[c2] Scaler0.out → Recorder0.inp" in rtcpy("cat", "Recorder0", env=env).stdout
+
+
+def test_conf_values_that_look_like_options_and_describe(running_system) -> None:
+    env, _, _ = running_system
+    assert "gain = -2.5" in rtcpy("conf", "Scaler0", "set", "gain", "-2.5", env=env).stdout
+    bad = rtcpy("conf", "Scaler0", "set", "gain", "-1e9", env=env, check=False)
+    assert bad.returncode == 1 and "-1000000000.0 is outside -10<=x<=10" in bad.stderr
+    d = rtcpy("conf", "Scaler0", "describe", env=env).stdout
+    assert re.search(r"in +inp +RTC::TimedDouble", d) and "gain: double, default 1.0, value -2.5" in d
+
+
+def test_ls_imports_nothing_heavy_and_survives_a_closed_pipe(running_system) -> None:
+    env, _, _ = running_system
+    r = subprocess.run(
+        [sys.executable, "-X", "importtime", "-m", "rtcpy", "ls"], capture_output=True, text=True, env=env
+    )
+    assert r.returncode == 0 and "Source0" in r.stdout
+    imported = {line.split("|")[-1].strip() for line in r.stderr.splitlines() if line.startswith("import time:")}
+    assert not {"numpy", "pydantic", "yaml", "rtcpy._core.component"} & imported
+    read, write = os.pipe()
+    os.close(read)  # `rtcpy ls | head -1` once head has gone
+    r = subprocess.run([sys.executable, "-m", "rtcpy", "ls"], stdout=write, stderr=subprocess.PIPE, text=True, env=env)
+    os.close(write)
+    assert r.returncode == 141 and r.stderr == "", r.stderr
+
+
+def test_exit_stops_the_system_cleanly(running_system) -> None:
+    env, sock, proc = running_system
+    assert "pipeline: stopping" in rtcpy("exit", env=env).stdout
+    assert proc.wait(timeout=10) == 0
+    assert "stopped (rtcpy exit)" in (proc.stderr.read() if proc.stderr else "") and not sock.exists()
+
+
+SLOW_START = """name: slowstart
+contexts:
+  main: {type: periodic, rate: 20}
+components:
+  Slow0: {type: 'tests.test_control_e2e:SlowToActivate'}
+  Other0: {type: Recorder}
+  Info0: {type: 'tests.test_service:InfoProvider'}
+activation_order: [Slow0, Other0, Info0]
+"""
+
+
+class SlowToActivate(DataFlowComponent):
+    async def on_activated(self, ec_id: int) -> None:
+        await asyncio.sleep(1.5)
+
+
+def test_a_request_while_the_system_starts_waits_instead_of_ending_the_run(tmp_path) -> None:
+    """The socket serves before activation ends: an early `act` used to race the start-up and end the run."""
+    f = tmp_path / "slow.yaml"
+    f.write_text(SLOW_START)
+    env = dict(os.environ, RTCPY_CONTROL_DIR=str(tmp_path / "ctl"))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rtcpy", "run", str(f), "--headless"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        sock = tmp_path / "ctl" / "slowstart.sock"
+        assert poll(sock.exists, 20)
+        early = json.loads(rtcpy("ls", "--json", env=env).stdout)  # answered at once
+        assert {r["instance"]: r["state"] for r in early}["Other0"] in ("CREATED", "INACTIVE")
+        r = rtcpy("act", "Other0", env=env, check=False)  # waits for the start, then: already ACTIVE
+        assert r.returncode == 1 and "Other0 is ACTIVE; activate needs INACTIVE" in r.stderr
+        assert proc.poll() is None
+        assert {r["state"] for r in json.loads(rtcpy("ls", "--json", env=env).stdout)} == {"ACTIVE"}
+        # a service port: arity and a missing operation are explained
+        r = rtcpy("call", "Info0.LRF", "getTotalScanPoints", "1", "2", env=env, check=False)
+        assert r.returncode == 1 and "getTotalScanPoints() -> int takes no arguments; given 2 (1, 2)" in r.stderr
+        r = rtcpy("call", "Info0.LRF", env=env, check=False)
+        assert r.returncode == 1 and "name an operation of Info0.LRF (LRFInfo): getTotalScanPoints()" in r.stderr
+        assert rtcpy("call", "Info0.LRF", "getTotalScanPoints", env=env).stdout.strip() == "1081"
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=10) == 0, proc.stderr.read() if proc.stderr else ""
+
+
+@pytest.mark.skipif(bool(glob.glob("/dev/ttyACM*") + glob.glob("/dev/ttyUSB*")), reason="a serial device is here")
+def test_the_real_robot_system_without_hardware_says_what_failed(tmp_path) -> None:
+    env = dict(os.environ, RTCPY_CONTROL_DIR=str(tmp_path / "ctl"))
+    r = rtcpy("run", str(ROOT / "systems" / "avoid_real.yaml"), "--headless", "--duration", "1", env=env, check=False)
+    assert r.returncode == 1
+    assert "LRFCapture_URG0 is in ERROR: on_activated: DeviceNotFound: no URG found" in r.stderr
+    assert "the others run on (`rtcpy reset LRFCapture_URG0`, then `rtcpy act LRFCapture_URG0`" in r.stderr
+    assert "started: 4 of 5 instances ACTIVE; not: LRFCapture_URG0" in r.stderr
+    assert "LRFCapture_URG0 ended the run in ERROR" in r.stderr

@@ -788,10 +788,16 @@ class SystemService:
         return s
 
     def observed(self) -> dict[str, dict[str, int]]:
-        """Ports being observed: subscribers, data seen and dropped before the subscribers (for tests and
-        `rtcpy cat`)."""
+        """Ports being observed: subscribers; data seen; dropped before any subscriber was offered them (the
+        pump fell behind); dropped by slow subscribers, summed."""
         return {
-            k: {"subscribers": len(t.subscribers), "seen": t.seq, "dropped": t.dropped} for k, t in self._taps.items()
+            k: {
+                "subscribers": len(t.subscribers),
+                "seen": t.seq,
+                "dropped": t.dropped,
+                "dropped_by_subscribers": sum(s.dropped for s in t.subscribers),
+            }
+            for k, t in self._taps.items()
         }
 
     def _tap_empty(self, tap: _Tap) -> None:

@@ -1,0 +1,269 @@
+"""The command line as a user meets it (issue 9 §5): clear refusals, no tracebacks, fast control verbs."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+from typing import ClassVar
+
+import pytest
+
+from idl_types import RTC
+from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, param
+from rtcpy.cli import _parser, _values_positional, main
+
+from .conftest import ROOT
+
+EXAMPLE = ROOT / "systems" / "examples" / "pipeline.yaml"
+HEAVY = ("numpy", "pydantic", "yaml", "rich", "matplotlib", "rtcpy._core.component", "rtcpy._system.build")
+
+
+def rtcpy(*args: str, cwd: Path | None = None, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "rtcpy", *args],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=cwd,
+        env=env or dict(os.environ),
+    )
+
+
+def refused(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    """argparse's refusal (exit code 2) and its message."""
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    assert e.value.code == 2
+    return capsys.readouterr().err
+
+
+class Described(DataFlowComponent):
+    """A component with every kind of parameter description, for `rtcpy describe`."""
+
+    inp = InPort(RTC.TimedDouble)
+    out = OutPort(RTC.TimedLongSeq)
+    events: ClassVar[dict[str, str]] = {"done": "the work is done", "broke": "fatal: it broke"}
+
+    class Config(ConfigModel):
+        speed: float = param(0.5, gt=0, le=2, unit="m/s", description="cruise speed of the robot")
+        samples: int = param(20, ge=2, le=200, description="speeds tried per cycle")
+
+    def on_execute(self, ec_id: int) -> None:
+        self.emit("done")
+
+
+# -- options and values -----------------------------------------------------------------------------------
+def test_a_log_level_that_does_not_exist_is_refused_with_the_choices(capsys) -> None:
+    err = refused(["run", str(EXAMPLE), "--log-level", "verbose"], capsys)
+    assert "'verbose' is not a log level; choose DEBUG, INFO, WARNING, ERROR, CRITICAL" in err
+    assert _parser().parse_args(["run", "f", "--log-level", "debug"]).log_level == "DEBUG"
+
+
+def test_version(capsys) -> None:
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0 and re.match(r"rtcpy \d+\.\d+", capsys.readouterr().out)
+
+
+@pytest.mark.parametrize("n", ["0", "-1", "x", "1.5"])
+def test_print_n_must_be_a_positive_whole_number(capsys, n) -> None:
+    assert "expected a whole number ≥ 1" in refused(["print", "A0.out", "-n", n], capsys)
+
+
+@pytest.mark.parametrize("value", ["-1", "0", "inf", "nan", "soon"])
+def test_run_duration_must_be_positive_seconds(capsys, value) -> None:
+    assert "argument --duration: expected seconds" in refused(["run", str(EXAMPLE), "--duration", value], capsys)
+
+
+@pytest.mark.parametrize(
+    ("argv", "values"),
+    [
+        (["conf", "LRF0", "set", "start_deg", "-1e9"], ["start_deg", "-1e9"]),
+        (["conf", "LRF0", "set", "start_deg", "-inf", "--json"], ["start_deg", "-inf"]),
+        (["conf", "--system", "s", "LRF0", "set", "name", "-x"], ["name", "-x"]),
+        (["conf", "LRF0", "set", "--set-name", "mode1", "start_deg", "-90"], ["start_deg", "-90"]),
+        (["conf", "LRF0", "set", "gain", "2"], ["gain", "2"]),
+    ],
+)
+def test_a_conf_value_may_start_with_a_minus(argv, values) -> None:
+    args = _parser().parse_args(_values_positional(argv))
+    assert args.instance == "LRF0" and args.action == "set" and args.args == values
+    assert args.json == ("--json" in argv) and args.set_name == ("mode1" if "--set-name" in argv else None)
+
+
+def test_call_arguments_may_start_with_a_minus() -> None:
+    args = _parser().parse_args(_values_positional(["call", "X0.Svc", "move", "-1.5", "-2", "--system", "s"]))
+    assert (args.port, args.method, args.args, args.system) == ("X0.Svc", "move", ["-1.5", "-2"], "s")
+
+
+# -- files: one location per message -------------------------------------------------------------------------
+def test_set_errors_say_set_once(tmp_path) -> None:
+    env = dict(os.environ, RTCPY_CONTROL_DIR=str(tmp_path / "ctl"))
+    r = rtcpy("run", str(EXAMPLE), "--set", "Scaler0.nope=1", "--headless", env=env)
+    assert r.returncode == 2 and r.stderr.count("--set:") == 1, r.stderr
+    assert "Scaler0 has no configuration parameter 'nope'; known: gain, fail_above" in r.stderr
+
+
+def test_check_says_file_line_once(tmp_path, capsys) -> None:
+    f = tmp_path / "p.yaml"
+    f.write_text(EXAMPLE.read_text().replace("value: 1.0", "nope: 1"))
+    (tmp_path / "scaler.conf").write_text((EXAMPLE.parent / "scaler.conf").read_text())
+    assert main(["check", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert err.count(f"{f}:8:") == 1 and "Source0 has no configuration parameter 'nope'" in err, err
+
+
+@pytest.mark.parametrize(
+    ("name", "message"),
+    [("a" * 65, "at most 64 characters"), ("..", "should match pattern"), (".hidden", "should match pattern")],
+)
+def test_a_system_name_that_cannot_name_a_socket_is_refused_at_check(tmp_path, capsys, name, message) -> None:
+    f = tmp_path / "n.yaml"
+    f.write_text(f"name: '{name}'\ncomponents:\n  S0: {{type: ConstantSource}}\n")
+    assert main(["check", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert f"{f}:1: name: " in err and message in err and "Traceback" not in err
+
+
+def test_check_names_a_socket_path_too_long_for_this_control_directory(tmp_path, monkeypatch, capsys) -> None:
+    f = tmp_path / "n.yaml"
+    f.write_text(f"name: {'s' * 64}\ncomponents:\n  S0: {{type: ConstantSource}}\n")
+    monkeypatch.setenv("RTCPY_CONTROL_DIR", "/tmp/" + "d" * 40)
+    assert main(["check", str(f)]) == 2
+    assert "longer than a Unix socket allows (107); set RTCPY_CONTROL_DIR" in capsys.readouterr().err
+    monkeypatch.setenv("RTCPY_CONTROL_DIR", "/tmp/c")
+    assert main(["check", str(f)]) == 0
+
+
+def test_run_with_a_socket_path_too_long_is_a_clear_error(tmp_path) -> None:
+    f = tmp_path / "n.yaml"
+    f.write_text(f"name: {'s' * 64}\ncomponents:\n  S0: {{type: ConstantSource}}\n")
+    env = dict(os.environ, RTCPY_CONTROL_DIR=str(tmp_path / ("d" * 50)))
+    r = rtcpy("run", str(f), "--headless", "--duration", "1", env=env)
+    assert r.returncode == 1 and "longer than a Unix socket allows" in r.stderr and "Traceback" not in r.stderr
+
+
+MYMOD = '''
+from helper import factor
+from components.examples import Scaler as _Scaler
+
+
+class Scaler(_Scaler):
+    """A scaler of the user's, next to the system file."""
+
+    factor = factor
+'''
+
+
+def test_a_module_next_to_the_system_file_is_found_with_its_siblings(tmp_path) -> None:
+    sysdir, elsewhere = tmp_path / "sys", tmp_path / "elsewhere"
+    sysdir.mkdir()
+    elsewhere.mkdir()
+    (sysdir / "mymod.py").write_text(MYMOD)
+    (sysdir / "helper.py").write_text("factor = 3\n")
+    f = sysdir / "mine.yaml"
+    f.write_text("name: mine\ncomponents:\n  S0: {type: 'mymod:Scaler'}\n")
+    r = rtcpy("check", str(f), cwd=elsewhere)  # neither PYTHONPATH nor the working directory helps
+    assert r.returncode == 0 and "ok: system 'mine', 1 components" in r.stdout, r.stderr
+    f.write_text("name: mine\ncomponents:\n  S0: {type: 'nomod:Scaler'}\n")
+    r = rtcpy("check", str(f), cwd=elsewhere)
+    assert r.returncode == 2
+    assert f"No module named 'nomod' for type 'nomod:Scaler': looked in {sysdir}, {elsewhere}, and the installed" in (
+        r.stderr
+    )
+    f.write_text("name: mine\ncomponents:\n  S0: {type: 'mymod:Scalar'}\n")
+    r = rtcpy("check", str(f), cwd=elsewhere)
+    assert r.returncode == 2 and f"mymod ({sysdir / 'mymod.py'}) has no 'Scalar'" in r.stderr
+
+
+# -- describing types ------------------------------------------------------------------------------------------
+def test_describe_a_type_shows_ports_parameters_bounds_units_and_events(capsys) -> None:
+    assert main(["describe", "tests.test_cli:Described"]) == 0
+    out = capsys.readouterr().out
+    assert "Described  (tests.test_cli:Described)" in out
+    assert re.search(r"in +inp +RTC::TimedDouble", out) and re.search(r"out +out +RTC::TimedLongSeq", out)
+    assert "speed: double, default 0.5, unit m/s, bounds 0<x<=2" in out and "cruise speed of the robot" in out
+    assert "samples: int, default 20, bounds 2<=x<=200" in out
+    assert "done: the work is done" in out
+
+
+def test_describe_json_and_unknown_types(capsys) -> None:
+    import json
+
+    assert main(["describe", "Scaler", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert [p["name"] for p in d["ports"]] == ["inp", "out"] and d["parameters"][0]["name"] == "gain"
+    assert main(["describe", "Scalar"]) == 2
+    assert "unknown component type 'Scalar'; known: " in capsys.readouterr().err
+
+
+def test_types_lists_the_entry_points(capsys) -> None:
+    assert main(["types"]) == 0
+    out = capsys.readouterr().out
+    for name in ("LRFCapture_URG", "ObstacleAvoidance", "Scaler", "Simulator"):
+        assert re.search(rf"^{name} +components\.", out, re.M), out
+
+
+def test_help_documents_the_report_and_the_counters(capsys) -> None:
+    for verb, words in (
+        ("run", ["report.json", "sim_time_s", "[s]", "stopped_by", "missed_deadlines"]),
+        ("cat", ["written = delivered + skipped", "overwritten", "jitter", "ms"]),
+    ):
+        with pytest.raises(SystemExit):
+            main([verb, "--help"])
+        out = capsys.readouterr().out
+        assert all(w in out for w in words), (verb, out)
+
+
+# -- --until ---------------------------------------------------------------------------------------------------
+DECLARED = """\
+name: ev
+components:
+  Ev0: {type: 'tests.test_cli:Described'}
+"""
+
+
+def test_until_an_event_no_component_declares_is_refused(tmp_path) -> None:
+    f = tmp_path / "ev.yaml"
+    f.write_text(DECLARED)
+    env = dict(os.environ, RTCPY_CONTROL_DIR=str(tmp_path / "ctl"))
+    r = rtcpy("run", str(f), "--clock", "virtual", "--until", "nonsense", "--headless", env=env)
+    assert r.returncode == 2 and "no component of ev emits 'nonsense'; events: broke (Ev0), done (Ev0)" in r.stderr
+    r = rtcpy("run", str(f), "--clock", "virtual", "--until", "done", "--duration", "5", "--headless", env=env)
+    assert r.returncode == 0 and "--until done; known events: broke (Ev0), done (Ev0)" in r.stderr
+    assert "stopped (Ev0: done)" in r.stderr
+
+
+def test_until_with_undeclared_components_warns_with_the_known_events(tmp_path) -> None:
+    f = tmp_path / "ev.yaml"
+    f.write_text(DECLARED + "  Src0: {type: ConstantSource}\n")
+    env = dict(os.environ, RTCPY_CONTROL_DIR=str(tmp_path / "ctl"))
+    r = rtcpy("run", str(f), "--clock", "virtual", "--until", "goal", "--duration", "1", "--headless", env=env)
+    assert r.returncode == 0, r.stderr
+    assert "--until goal: no component declares this event; known events: broke (Ev0), done (Ev0); Src0" in r.stderr
+
+
+# -- the client imports nothing heavy ------------------------------------------------------------------------
+@pytest.mark.parametrize("verb", ["ls", "cat", "conf", "call", "print", "act", "con"])
+def test_control_verbs_import_only_the_standard_library(verb) -> None:
+    """A control verb needs a socket and JSON (issue 13: ≤ 150 ms a verb): `-X importtime` lists every
+    module the verb's process imported."""
+    r = subprocess.run(
+        [sys.executable, "-X", "importtime", "-m", "rtcpy", verb, "--help"], capture_output=True, text=True
+    )
+    assert r.returncode == 0
+    imported = {line.split("|")[-1].strip() for line in r.stderr.splitlines() if line.startswith("import time:")}
+    assert "rtcpy.cli" in imported and "rtcpy._front.client" in imported
+    heavy = sorted(m for m in imported if any(m == h or m.startswith(h + ".") for h in HEAVY))
+    assert heavy == [], heavy
+
+
+def test_the_client_modules_import_only_the_standard_library() -> None:
+    code = "import sys, rtcpy.cli, rtcpy._front.client; print('\\n'.join(sys.modules))"
+    loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    ours = sorted(m for m in loaded if m.startswith("rtcpy"))
+    assert ours == ["rtcpy", "rtcpy._core", "rtcpy._core.paths", "rtcpy._front", "rtcpy._front.client", "rtcpy.cli"]
+    assert not [m for m in loaded if m.split(".")[0] in {h.split(".")[0] for h in HEAVY[:5]}]
