@@ -548,6 +548,8 @@ class SystemService:
         return jsonable(await self._bounded(verb, operation(request)))
 
     def _verb(self, verb: str) -> tuple[type[Request], Callable[[Any], Awaitable[Any]], bool]:
+        if verb in ("observe", "print"):
+            raise SystemServiceError(f"{verb} is a stream: front ends call SystemService.subscribe")
         try:
             return self._verbs[verb]
         except KeyError:
