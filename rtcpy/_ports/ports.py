@@ -314,8 +314,8 @@ def connect(
         for c in outport.connectors:
             if c.inport is inport:
                 raise PortError(
-                    f"{outport.full_name} and {inport.full_name} are already connected (connector {c.id}); "
-                    "set dataport.allow_dup_connection: YES for a second connector"
+                    f"PRECONDITION_NOT_MET: {outport.full_name} → {inport.full_name} is already connected "
+                    f"(connector {c.id}); give dataport.allow_dup_connection=YES for a second connector"
                 )
     inport._agrees(profile)
     if t.check is not None:

@@ -27,7 +27,6 @@ then, with the same file:line message.
 
 from __future__ import annotations
 
-import importlib
 import logging
 import time
 from dataclasses import dataclass, field
@@ -43,6 +42,7 @@ from .._ports.connector import Connector
 from .._ports.ports import InPort, OutPort, PortError, connect
 from .._ports.profile import ConnectorProfile, PropertyError
 from .._ports.services import ServiceConsumer, ServiceError, ServiceProvider, connect_service
+from .resolve import import_object, search_path
 from .spec import ConnectionSpec, Problems, SourceMap, SystemSpec, parse_system
 from .yaml import SourceError
 
@@ -56,11 +56,11 @@ def component_types() -> dict[str, Any]:
     return {ep.name: ep for ep in entry_points(group="rtcpy.components")}
 
 
-def resolve_type(name: str) -> type[DataFlowComponent]:
-    """A type name from the entry points, or `package.module:Class`."""
+def resolve_type(name: str, base_dir: Path | None = None) -> type[DataFlowComponent]:
+    """A type name from the entry points, or `package.module:Class` (next to `base_dir`, the system file's
+    directory, then the working directory, then installed: `rtcpy._system.resolve`)."""
     if ":" in name:
-        module, _, attr = name.partition(":")
-        cls = getattr(importlib.import_module(module), attr)
+        cls = import_object(name, search_path(base_dir))
     else:
         types = component_types()
         if name not in types:
@@ -327,7 +327,7 @@ def _make_component(
 ) -> DataFlowComponent | None:
     at = ("components", inst)
     try:
-        cls = resolve_type(cs.type)
+        cls = resolve_type(cs.type, base)
     except (KeyError, ImportError, AttributeError, TypeError) as e:
         problems.add(source.error((*at, "type"), str(e).strip('"')))
         return None

@@ -66,7 +66,8 @@ class ServiceSpec(_Strict):
 
 
 class SystemSpec(_Strict):
-    name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$", max_length=MAX_NAME)
+    # the name names the control socket (AF_UNIX paths are short) and a directory: no leading dot
+    name: str = Field(pattern=r"^[A-Za-z0-9_-][A-Za-z0-9_.-]*$", max_length=MAX_NAME)
     rtc_conf: str | None = Field(default=None, max_length=4096)
     contexts: dict[str, ContextSpec] = Field(default_factory=dict)
     components: dict[str, ComponentSpec]
