@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
+from unittest import mock
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -173,14 +177,145 @@ def test_stream_with_garbage_truncation_and_corruption_resyncs_and_counts() -> N
     assert reader.pending() == 10
 
 
-@given(st.binary(max_size=2000))
-def test_random_bytes_never_crash(noise: bytes) -> None:
+def read_all(stream: bytes, chunks: list[int] | None = None) -> tuple[scip.FrameReader, list[scip.Response | scip.ScipError]]:
+    """Feed `stream` in pieces of the given sizes (cycled; all at once without), collecting every item."""
     reader = scip.FrameReader()
-    reader.feed(noise + make_md_frame(np.arange(50) + 100))
-    results = list(reader.frames())
-    for r in results:
-        assert isinstance(r, scip.Response | scip.ScipError)
-    assert isinstance(results[-1], scip.Response) or len(results) >= 1
+    got: list[scip.Response | scip.ScipError] = []
+    i, k = 0, 0
+    while i < len(stream):
+        n = chunks[k % len(chunks)] if chunks else len(stream)
+        reader.feed(stream[i : i + n])
+        got.extend(reader.frames())
+        i, k = i + n, k + 1
+    return reader, got
+
+
+def same(a: scip.Response | scip.ScipError, b: scip.Response) -> bool:
+    return isinstance(a, scip.Response) and (a.echo, a.status, a.lines) == (b.echo, b.status, b.lines)
+
+
+GOOD = make_md_frame(np.arange(50) + 100)
+GOOD_QT = scip.encode_response(b"QT", "00")
+PP_LINES = ["MODL:UTM-30LX", "DMIN:23", "DMAX:60000", "ARES:1440", "AMIN:0", "AMAX:1080", "AFRT:540", "SCAN:2400"]
+
+
+def pp_frame(lines: list[str] = PP_LINES, **change: str) -> bytes:
+    out = [f"{k}:{change.pop(k)};" if k in change else f"{line};" for line in lines for k in [line.split(":")[0]]]
+    out += [f"{k}:{v};" for k, v in change.items()]
+    return scip.encode_response(b"PP", "00", [x.encode() for x in out], info=True)
+
+
+@settings(max_examples=300)
+@given(noise=st.binary(max_size=2000), chunks=st.lists(st.integers(1, 300), min_size=1, max_size=5))
+def test_the_good_answer_after_any_noise_is_recovered_exactly(noise: bytes, chunks: list[int]) -> None:
+    """After arbitrary bytes, the next good answer comes out whole and last, however the bytes arrive."""
+    for good in (GOOD, GOOD_QT, pp_frame()):
+        _, results = read_all(noise + good, chunks)
+        assert results and same(results[-1], scip.parse_response(good)), (noise, good, results[-3:])
+
+
+def test_a_cut_answer_then_a_whole_one_at_every_cut() -> None:
+    """An answer cut after any of its bytes (a replug, a lost USB packet), then whole answers: each whole one
+    is recovered exactly."""
+    for first in (GOOD, pp_frame(), GOOD_QT):
+        for second in (GOOD, GOOD_QT, pp_frame()):
+            for cut in range(len(first) - 1):
+                _, results = read_all(first[:cut] + second)
+                assert same(results[-1], scip.parse_response(second)), (first[:cut], second, results)
+
+
+def test_any_split_gives_the_same_answers() -> None:
+    """A stream split at every byte, or at random sizes, gives the same items as in one piece."""
+    stream = b"junk" + GOOD + pp_frame() + b"x" * 200 + GOOD_QT + GOOD[:-40] + GOOD + b"\n\n" + GOOD
+    whole = [(type(r), getattr(r, "echo", str(r))) for r in read_all(stream)[1]]
+    for chunks in ([1], [2, 7, 64], [65, 1, 3], [4096]):
+        reader, got = read_all(stream, chunks)
+        assert [(type(r), getattr(r, "echo", str(r))) for r in got] == whole
+    assert sum(isinstance(r, scip.Response) for r in read_all(stream)[1]) == 5
+
+
+def adversarial() -> st.SearchStrategy[bytes]:
+    """Byte streams built to make a framer rescan: long runs without LF (capitals: they begin echoes; digits:
+    they continue them), many LFs, echo + status pairs, cut answers, info lines that never end, noise."""
+    piece = st.one_of(
+        st.integers(1, 5_000).map(lambda n: b"A" * n),
+        st.integers(1, 5_000).map(lambda n: b"AB" + b"0" * n),
+        st.integers(1, 5_000).map(lambda n: b"AB0\n" * n),
+        st.integers(1, 20_000).map(lambda n: b"\n" * n),
+        st.integers(1, 3_000).map(lambda n: b"AA\n00P\n" * n),
+        st.integers(1, 3_000).map(lambda n: b"VV\n00P\n" + b"K:v\n" * n),
+        st.integers(1, 300).map(lambda n: b"MD0000004901000\n99b\n" + b"0" * 65 * n),
+        st.integers(0, len(GOOD)).map(lambda k: GOOD[:k]),
+        st.binary(max_size=3000),
+    )
+    return st.lists(piece, min_size=1, max_size=8).map(b"".join)
+
+
+@contextlib.contextmanager
+def counting_parse() -> Iterator[list[int]]:
+    """Counts, from outside the reader, the bytes it hands to parse_response."""
+    sizes: list[int] = []
+    real = scip.parse_response
+
+    def counting(frame: bytes) -> scip.Response:
+        sizes.append(len(frame))
+        return real(frame)
+
+    with mock.patch.object(scip, "parse_response", counting):
+        yield sizes
+
+
+@settings(max_examples=60, deadline=None)
+@given(stream=adversarial(), chunks=st.lists(st.sampled_from([1, 3, 64, 1000, 65536]), min_size=1, max_size=3))
+def test_work_per_byte_and_memory_are_bounded(stream: bytes, chunks: list[int]) -> None:
+    """Operations, not seconds: every step of the reader adds the bytes it looks at to `examined`, and the
+    bytes handed to parse_response are counted from outside. Both stay within a constant times the bytes
+    fed, and the reader never holds more than a line and an answer."""
+    reader = scip.FrameReader()
+    with counting_parse() as parsed:
+        i, k = 0, 0
+        while i < len(stream):
+            n = chunks[k % len(chunks)]
+            reader.feed(stream[i : i + n])
+            list(reader.frames())
+            i, k = i + n, k + 1
+            assert reader.pending() <= scip.MAX_LINE + scip.MAX_ANSWER
+    assert reader.examined <= 6 * len(stream) + 64
+    assert sum(parsed) <= len(stream) + 64
+
+
+def test_issue_inputs_cost_a_few_operations_per_byte() -> None:
+    """The issue's inputs: 128 KiB of capitals then an empty line (41 s before: the echo regex backtracked),
+    1 MiB without a frame end in 64-byte reads (12 s: the buffer was rescanned on every read)."""
+    reader = scip.FrameReader()
+    reader.feed(b"A" * (128 * 1024) + b"\n\n")
+    assert reader.examined <= 2 * 128 * 1024 + 64 and reader.pending() <= scip.MAX_LINE
+    reader = scip.FrameReader()
+    for _ in range((1 << 20) // 64):
+        reader.feed(b"x" * 64)
+        assert reader.pending() <= scip.MAX_LINE
+    assert reader.examined <= 3 * (1 << 20)
+    reader.feed(GOOD)  # and the next answer still comes through
+    assert same(list(reader.frames())[-1], scip.parse_response(GOOD))
+    assert reader.garbage_bytes == 1 << 20 and reader.resyncs == 1
+
+
+def test_an_over_long_line_is_garbage_and_the_echo_at_its_end_is_kept() -> None:
+    reader, got = read_all(b"#" * 10_000 + GOOD + b"y" * 500 + b"\n" + GOOD_QT, [777])
+    assert [r.echo for r in got if isinstance(r, scip.Response)] == ["MD0000004901000", "QT"]
+    assert reader.garbage_bytes == 10_000 + 501
+
+
+def test_a_broken_answer_is_one_error_and_never_swallows_the_next() -> None:
+    long_pp = scip.encode_response(b"PP", "00", [b"K:" + b"v" * 60 + b";"] * 1200, info=True)  # > 64 KiB
+    for bad in (GOOD.replace(b"99b", b"99c"), GOOD[:30] + b"\n" + GOOD[30:], long_pp, b"QT\n00P\nK:v;Q\n\n"):
+        reader, got = read_all(bad + GOOD)
+        assert same(got[-1], scip.parse_response(GOOD)), (bad[:40], got)
+
+
+def test_garbage_is_counted_not_reported_line_by_line() -> None:
+    reader, got = read_all(b"\n" * 1000 + b"noise\n\n" + GOOD)
+    assert len(got) == 1 and reader.garbage_bytes == 1000 + 7 and reader.resyncs == 1
 
 
 def test_timestamp_wraps() -> None:

@@ -20,12 +20,14 @@ across two lines: the lines are joined before decoding. Decoding is vectorised w
 from __future__ import annotations
 
 import re
+from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
 
 __all__ = [
+    "BadParameters",
     "ChecksumError",
     "FrameError",
     "FrameReader",
@@ -337,21 +339,57 @@ class SensorParams:
         return 2 * np.pi / self.ares
 
 
+class BadParameters(ScipError):
+    """A PP answer that passed its checksums but describes no sensor that can exist (a missing key, SCAN 0,
+    AMIN > AMAX, ...): the message names the key and the value."""
+
+
+# What a PP answer may say (SCIP 2.0): distances are sent in 3 characters of 6 bits (at most 262143 mm); step
+# numbers in 4 decimal digits (0..9999); a scan covers at most one turn (AMAX − AMIN < ARES); the motor turns
+# between 60 and 6000 rpm (1 to 100 scans a second; real URGs: 600 to 2400).
+_PP_BOUNDS = {
+    "DMIN": (0, (1 << 18) - 1, "mm"),
+    "DMAX": (1, (1 << 18) - 1, "mm"),
+    "ARES": (1, 1 << 16, "steps per turn"),
+    "AMIN": (0, 9999, "step"),
+    "AMAX": (0, 9999, "step"),
+    "AFRT": (0, 9999, "step"),
+    "SCAN": (60, 6000, "rpm"),
+}
+
+
+def _pp_value(info: dict[str, str], key: str) -> int:
+    """One PP value: present, a plain decimal number (no sign, space or '_': `int()` would take those), in
+    its bound."""
+    lo, hi, unit = _PP_BOUNDS[key]
+    if key not in info:
+        raise BadParameters(f"PP answer lacks {key}")
+    text = info[key]
+    if not (text.isascii() and text.isdigit() and len(text) <= 9):
+        raise BadParameters(f"PP: {key}={text[:20]!r} is not a non-negative integer")
+    value = int(text)
+    if not lo <= value <= hi:
+        raise BadParameters(f"PP: {key}={value} is outside {lo}..{hi} [{unit}]")
+    return value
+
+
 def parse_params(resp: Response) -> SensorParams:
+    """A PP answer → SensorParams, every value validated (`BadParameters` names the key and the value):
+    each in its bound (`_PP_BOUNDS`), DMIN < DMAX, AMIN ≤ AFRT ≤ AMAX, AMAX − AMIN < ARES."""
     info = parse_info(resp.raise_for_status())
-    try:
-        return SensorParams(
-            info.get("MODL", "?"),
-            int(info["DMIN"]),
-            int(info["DMAX"]),
-            int(info["ARES"]),
-            int(info["AMIN"]),
-            int(info["AMAX"]),
-            int(info["AFRT"]),
-            int(info["SCAN"]),
+    v = {key: _pp_value(info, key) for key in _PP_BOUNDS}
+    if v["DMIN"] >= v["DMAX"]:
+        raise BadParameters(f"PP: DMIN={v['DMIN']} is not below DMAX={v['DMAX']}")
+    if v["AMIN"] > v["AMAX"]:
+        raise BadParameters(f"PP: AMIN={v['AMIN']} is above AMAX={v['AMAX']}")
+    if not v["AMIN"] <= v["AFRT"] <= v["AMAX"]:
+        raise BadParameters(f"PP: AFRT={v['AFRT']} is outside AMIN..AMAX = {v['AMIN']}..{v['AMAX']}")
+    if v["AMAX"] - v["AMIN"] >= v["ARES"]:
+        raise BadParameters(
+            f"PP: AMIN..AMAX = {v['AMIN']}..{v['AMAX']} is more than one turn of ARES={v['ARES']} steps"
         )
-    except (KeyError, ValueError) as e:
-        raise FrameError(f"PP answer lacks or garbles {e}") from None
+    model = info.get("MODL", "?")
+    return SensorParams(model, v["DMIN"], v["DMAX"], v["ARES"], v["AMIN"], v["AMAX"], v["AFRT"], v["SCAN"])
 
 
 @dataclass
@@ -412,69 +450,380 @@ class TimestampUnwrapper:
         return raw_ms + self._offset
 
 
-# An echo line (any command: unknown ones are echoed too) followed by a status line (2 characters and a
-# checksum), anywhere: garbage may precede it without a line break. A lookahead, so that overlapping
-# candidates are all found.
-_ECHO_START = re.compile(rb"(?=([A-Z]{2}[0-9A-Za-z;]*\n[0-9A-Za-z]{2}[\x30-\x6f]?\n))")
+# -- framing -------------------------------------------------------------------------------------------
+MAX_LINE = 72
+"""[bytes] the longest line kept, without its LF: Hokuyo's own library (urg_c) reads every SCIP line into
+``BUFFER_SIZE = 64 + 2 + 6`` bytes. A data line is 64 characters and a checksum, an echo at most 15 (MD with
+its 13 digits), a VV/PP/II line about 40. The front of a longer line is garbage; its last MAX_LINE bytes are
+kept, because an echo may follow garbage without a line break."""
+
+MAX_ANSWER = 1 << 16
+"""[bytes] the longest answer: SCIP step numbers have 4 digits, so ME (6 characters a step) over steps
+0..9999 is 60 000 characters in 938 lines, 61 938 bytes with echo, status and time stamp."""
+
+_DIGITS = b"0123456789"
+_ECHO_LINE = re.compile(rb"[A-Z]{2}[0-9]{0,%d}\n" % (MAX_LINE - 2))
+_STATUS_SECOND = frozenset(b"0123456789ABCDEF")
+_SCAN_SHAPE = {b"MD": (13, 3), b"MS": (13, 2), b"ME": (13, 6), b"GD": (10, 3), b"GS": (10, 2)}  # digits, chars/step
+_INFO_COMMANDS = frozenset((b"VV", b"PP", b"II"))
+_K_NONE, _K_SCAN, _K_INFO, _K_TIME = range(4)  # what the data lines of an answer may be
+
+
+def _echo_start(line: bytes) -> int:
+    """Where an echo starts in `line`, or −1. The host (LRFCapture_URG) sends commands of two capitals and
+    decimal parameters, so an echo is ``[A-Z]{2}[0-9]*`` at the end of its line (SCIP's optional ``;string``
+    tag is never sent). Only one suffix of a line can have that shape (the digits are the line's whole digit
+    tail, the two characters before them the command), so an echo after any garbage is found exactly."""
+    k = len(line.rstrip(_DIGITS))
+    if k >= 2 and 0x41 <= line[k - 2] <= 0x5A and 0x41 <= line[k - 1] <= 0x5A:
+        return k - 2
+    return -1
+
+
+def _is_status(line: bytes) -> bool:
+    """A status line: a SCIP 2.0 code (00..99, 0A..0F: a digit, then a digit or A..F) and its checksum, or
+    the two characters alone (SCIP 1.1 style)."""
+    if len(line) not in (2, 3) or not 0x30 <= line[0] <= 0x39 or line[1] not in _STATUS_SECOND:
+        return False
+    return len(line) == 2 or line[2] == checksum(line[:2])
+
+
+def _shape(echo: bytes) -> tuple[int, int]:
+    """What data lines the answer to `echo` carries: (kind, data characters expected, for scans)."""
+    command = echo[:2]
+    if command in _SCAN_SHAPE:
+        digits, per_step = _SCAN_SHAPE[command]
+        params = echo[2:]
+        if len(params) != digits:
+            return _K_NONE, 0  # not a scan the sensor can answer with data
+        start, end, cluster = int(params[0:4]), int(params[4:8]), max(1, int(params[8:10]))
+        if end < start:
+            return _K_NONE, 0
+        return _K_SCAN, ((end - start) // cluster + 1) * per_step
+    if command in _INFO_COMMANDS:
+        return _K_INFO, 0
+    if command == b"TM":
+        return _K_TIME, 0  # TM1 answers one time stamp line
+    return _K_NONE, 0  # BM, QT, RS, CR, ... and unknown commands (status 0E): echo and status only
+
+
+class _Answer:
+    """An answer being read: its bytes so far and what its next data line may be.
+
+    `candidate` is the echo at the end of the previous line (if it had one); `restart` the (echo, status) of
+    the last two data lines when they read as an answer of their own (a scan's last data line can look like a
+    status line), kept until the answer proves whole."""
+
+    __slots__ = (
+        "bulk",
+        "candidate",
+        "echo",
+        "expected",
+        "kind",
+        "lines",
+        "payload",
+        "problem",
+        "restart",
+        "short",
+        "text",
+    )
+
+    def __init__(self, echo: bytes, status: bytes) -> None:
+        self.echo = echo
+        self.text = bytearray(echo)
+        self.text += b"\n"
+        self.text += status
+        self.text += b"\n"
+        self.kind, self.expected = _shape(echo)
+        self.bulk = self.kind == _K_SCAN  # whole data lines may be taken at once (FrameReader._bulk_lines)
+        self.lines = 0  # data lines so far
+        self.payload = 0  # data characters so far (scans, after the time stamp)
+        self.short = False  # a scan's last data line (shorter than 64 characters) has been read
+        self.problem: ScipError | None = None
+        self.candidate: bytes | None = None
+        self.restart: tuple[bytes, bytes] | None = None
+
+    def check(self, line: bytes) -> ScipError | None:
+        """Why `line` cannot be this answer's next data line, or None. Checksums are left to
+        `parse_response` (vectorised), except where the caller needs them early."""
+        name = self.echo[:2].decode()
+        if len(self.text) + len(line) + 2 > MAX_ANSWER:
+            return FrameError(f"{name} answer longer than {MAX_ANSWER} bytes")
+        if self.kind == _K_SCAN:
+            if self.lines == 0:
+                return None if len(line) == 5 else FrameError(f"{name}: bad time stamp line {line[:8]!r}")
+            if self.short:
+                return FrameError(f"{name}: a data line after the last one")
+            if not 2 <= len(line) <= BLOCK + 1:
+                return FrameError(f"{name}: data line of {len(line)} bytes")
+            if self.payload + len(line) - 1 > self.expected:
+                return FrameError(f"{name}: more than the {self.expected} data characters of its echo")
+            return None
+        if self.kind == _K_INFO:
+            return None if len(line) >= 3 and b":" in line else FrameError(f"{name}: not a KEY:value line")
+        if self.kind == _K_TIME:
+            return None if self.lines == 0 and len(line) == 5 else FrameError(f"{name}: unexpected data line")
+        return FrameError(f"{name} answers carry no data lines")
+
+    def add(self, line: bytes) -> None:
+        if self.kind == _K_SCAN and self.lines:
+            self.payload += len(line) - 1
+            self.short = len(line) < BLOCK + 1
+        self.lines += 1
+        self.text += line
+        self.text += b"\n"
+
+    def final_problem(self) -> ScipError | None:
+        """At the closing empty line: a scan with data must carry exactly the characters its echo asks for."""
+        if self.kind == _K_SCAN and self.lines and self.payload != self.expected:
+            name = self.echo[:2].decode()
+            return FrameError(f"{name}: {self.payload} data characters, its echo asks for {self.expected}")
+        return None
 
 
 class FrameReader:
-    """Splits a byte stream into answers, resynchronising after garbage.
+    """Splits a byte stream into answers, in linear time and bounded memory, resynchronising after garbage.
 
-    `feed(data)` then iterate `frames()`: each item is a `Response` or a `ScipError` (checksum, garbled frame),
-    so the caller counts errors and goes on. Bytes before a recognisable echo are skipped and counted in
-    `garbage_bytes` / `resyncs`.
+    `feed(data)`, then iterate `frames()`: each item is a `Response` or a `ScipError` (checksum, garbled or cut
+    answer), so the caller counts errors and goes on. Bytes outside any answer are counted in
+    `garbage_bytes`, and each recovery (an answer found after garbage, or after a cut answer) in `resyncs`.
+
+    The lines of an answer: an echo ``[A-Z]{2}[0-9]*`` (garbage may precede it on its line), a status line,
+    data lines whose shape the echo fixes (a scan: a time stamp line, 65-byte lines, a shorter last one, as
+    many characters as its steps need; VV/PP/II: ``KEY:value;`` lines; TM: one time stamp; any other command:
+    none), and an empty line. A line that does not fit ends the answer as an error; an echo line followed by a
+    status line then starts the next answer at once (a cut answer followed by a whole one is the usual case).
+
+    Linear time, as Hokuyo's urg_c (line by line, with a length limit) and asyncio's `StreamReader.readuntil`
+    (the search resumes where it stopped): between answers, one regular-expression search for the next echo
+    line, ``[A-Z]{2}[0-9]{0,70}\\n``, which looks at each byte a bounded number of times (an attempt goes past
+    two bytes only from two capitals, and the digit runs after two different starts do not overlap); inside an
+    answer, each byte is searched for LF once and each line, at most `MAX_LINE` bytes (the front of a longer
+    one is garbage), is looked at a fixed number of times; an answer, at most `MAX_ANSWER` bytes, is parsed
+    once. `examined` adds up the bytes each of these steps looks at, so tests can bound the work per byte fed.
+    Memory: at most `MAX_LINE` bytes of an unfinished line, one answer, and the items not yet taken.
     """
 
-    def __init__(self, max_buffer: int = 1 << 20) -> None:
-        self._buf = bytearray()
-        self.max_buffer = max_buffer
+    def __init__(self) -> None:
+        self._buf = bytearray()  # bytes not yet consumed: the front of an unfinished line
+        self._searched = 0  # bytes of _buf known to hold no LF (inside an answer)
+        self._overlong = False  # the unfinished line lost its front
+        self._echo: bytes | None = None  # an echo waiting for its status line
+        self._answer: _Answer | None = None
+        self._junk = 0  # garbage bytes since the last answer began
+        self._ready: deque[Response | ScipError] = deque()
         self.garbage_bytes = 0
         self.resyncs = 0
+        self.examined = 0  # bytes looked at (searched, scanned, copied, parsed): linear in the bytes fed
 
     def feed(self, data: bytes) -> None:
-        self._buf += data
-        if len(self._buf) > self.max_buffer:  # no frame end for 1 MiB: drop all but the tail
-            drop = len(self._buf) - BLOCK * 4
-            del self._buf[:drop]
-            self.garbage_bytes += drop
-            self.resyncs += 1
-
-    def clear(self) -> None:
-        """Forget buffered bytes (a new connection); the counters stay."""
-        self._buf.clear()
-
-    def pending(self) -> int:
-        return len(self._buf)
+        """Take `data`; the answers it completes wait in `frames()`."""
+        buf = self._buf
+        buf += data
+        pos = 0
+        while pos >= 0:
+            idle = self._answer is None and self._echo is None
+            pos = self._seek_echo(pos) if idle else self._take_line(pos)
+        del buf[: -pos - 1]  # cheap: CPython moves a bytearray's start
+        self._searched = len(buf)  # the steps stop only at an unfinished line: no LF in what is left
 
     def frames(self) -> Iterator[Response | ScipError]:
-        while True:
-            end = self._buf.find(b"\n\n")
-            if end < 0:
+        """The answers and errors read so far, oldest first (an abandoned iteration keeps the rest)."""
+        while self._ready:
+            yield self._ready.popleft()
+
+    def clear(self) -> None:
+        """Forget buffered bytes and answers in progress (a new connection); the counters stay."""
+        self._buf.clear()
+        self._searched = 0
+        self._overlong = False
+        self._echo = None
+        self._answer = None
+        self._junk = 0
+        self._ready.clear()
+
+    def pending(self) -> int:
+        """Bytes held that belong to no finished answer yet."""
+        held = len(self._buf) + (len(self._echo) + 1 if self._echo is not None else 0)
+        return held + (len(self._answer.text) if self._answer is not None else 0)
+
+    # -- the stream -------------------------------------------------------------------------------------------
+    # Both steps return the position of the next unconsumed byte, or −(that position) − 1 when they need more.
+    def _seek_echo(self, pos: int) -> int:
+        """Between answers: skip to the next echo line. The echo search runs only once an LF has arrived
+        (searched for from where the last search stopped), over what is buffered: each byte is searched for
+        LF once and by the echo search at most twice (again only as part of an unfinished line)."""
+        buf = self._buf
+        searched = max(pos, self._searched)
+        if buf.find(b"\n", searched) < 0:
+            self.examined += len(buf) - searched
+            self._searched = len(buf)
+            return -self._trim(pos) - 1
+        m = _ECHO_LINE.search(buf, pos)
+        if m is None:
+            line = buf.rfind(b"\n") + 1  # after the last LF: an unfinished line
+            self.examined += len(buf) - pos
+            self._skip(line - pos)
+            self._searched = len(buf)
+            self._overlong = False
+            return -self._trim(line) - 1
+        self.examined += m.end() - pos
+        self._skip(m.start() - pos)
+        self._echo = bytes(buf[m.start() : m.end() - 1])
+        self._searched = 0
+        self._overlong = False  # the front of the echo's line was garbage, the echo is whole
+        return m.end()
+
+    def _trim(self, pos: int) -> int:
+        """An unfinished line from `pos` keeps only its last MAX_LINE bytes; returns where it now starts."""
+        if len(self._buf) - pos <= MAX_LINE:
+            return pos
+        self._skip(len(self._buf) - MAX_LINE - pos)
+        self._overlong = True
+        return len(self._buf) - MAX_LINE
+
+    def _take_line(self, pos: int) -> int:
+        """After an echo, or inside an answer: the next line."""
+        buf = self._buf
+        a = self._answer
+        if a is not None and a.bulk and a.lines and a.problem is None and not a.short:
+            pos = self._bulk_lines(a, pos)
+        end = buf.find(b"\n", max(pos, self._searched))
+        if end < 0:
+            self.examined += len(buf) - max(pos, self._searched)
+            self._searched = len(buf)
+            if self._answer is None and len(buf) - pos > 3:  # no status line: the echo was garbage
+                self._drop_echo()
+                return pos
+            return -self._trim(pos) - 1
+        self.examined += end + 1 - max(pos, self._searched)
+        self._searched = 0
+        overlong, self._overlong = self._overlong, False
+        start = max(pos, end - MAX_LINE)
+        if start > pos:
+            self._skip(start - pos)
+            overlong = True
+        line = bytes(buf[start:end])
+        if self._answer is not None:
+            self._answer_line(self._answer, line, overlong)
+        elif not overlong and _is_status(line):
+            assert self._echo is not None
+            self._begin(self._echo, line)
+            self._echo = None
+        else:  # no status line: the echo was garbage; this line may hold the next echo
+            self._drop_echo()
+            return start
+        return end + 1
+
+    def _bulk_lines(self, a: _Answer, pos: int) -> int:
+        """Inside a scan: take the whole 64-character data lines already buffered at once, when every LF among
+        them ends a 65-byte line (one count and one numpy check instead of a Python step per line); otherwise
+        leave them to the line-by-line path. Their checksums are checked by `parse_response` at the end."""
+        buf = self._buf
+        size = BLOCK + 2
+        n = min((a.expected - a.payload) // BLOCK, (len(buf) - pos) // size, (MAX_ANSWER - len(a.text)) // size)
+        if n < 2:
+            return pos
+        end = pos + n * size
+        self.examined += 2 * (end - pos)
+        if buf.count(b"\n", pos, end) != n or not _line_ends(buf, pos, n):
+            a.bulk = False  # misshapen: line by line from here (trying again would rescan)
+            return pos
+        a.text += buf[pos:end]
+        a.payload += n * BLOCK
+        a.lines += n
+        last = bytes(buf[end - size : end - 1])
+        start = _echo_start(last)
+        a.candidate = last[start:] if start >= 0 else None
+        a.restart = None
+        self.examined += 2 * (end - pos)
+        return end
+
+    def _drop_echo(self) -> None:
+        assert self._echo is not None
+        self._skip(len(self._echo) + 1)
+        self._echo = None
+
+    def _answer_line(self, a: _Answer, line: bytes, overlong: bool) -> None:
+        if not line and not overlong:
+            self._finish(a)
+            return
+        self.examined += len(line)
+        start = _echo_start(line)
+        candidate = line[start:] if start >= 0 else None
+        if a.problem is None:
+            problem = FrameError(f"line longer than {MAX_LINE} bytes") if overlong else a.check(line)
+            if problem is None and candidate is not None:
+                # a line that ends like an echo is checked now: if it is no data line, it may begin the next answer
+                problem = _checksum_problem(line, a.kind == _K_INFO)
+                self.examined += len(line)
+            if problem is None:
+                a.add(line)
+                self.examined += len(line)
+                a.restart = (a.candidate, line) if a.candidate is not None and _is_status(line) else None
+                a.candidate = candidate
                 return
-            frame = bytes(self._buf[: end + 2])
-            del self._buf[: end + 2]
-            starts = [m.start() for m in _ECHO_START.finditer(frame)]
-            if not starts:
-                self.garbage_bytes += len(frame)
-                self.resyncs += 1
-                yield FrameError(f"{len(frame)} bytes without a SCIP echo skipped")
-                continue
-            # A truncated answer followed by a whole one: try each echo in turn, keep the first that parses.
-            first_error: ScipError | None = None
-            for start in starts:
+            a.problem = problem
+            if a.restart is not None:  # the last two lines were the echo and status of the next answer
+                echo, status = a.restart
+                self._restart(echo, status, FrameError(f"{a.echo[:24]!r}: answer cut short by another"))
+                assert self._answer is not None
+                self._answer_line(self._answer, line, overlong)
+                return
+        if a.candidate is not None and not overlong and _is_status(line):  # the next answer begins
+            self._restart(a.candidate, line, a.problem)
+            return
+        a.candidate = candidate  # a broken answer: skip to its empty line, or to the next echo and status
+
+    def _finish(self, a: _Answer) -> None:
+        """The empty line that closes `a`: parse it once."""
+        self._answer = None
+        if a.problem is None:
+            a.problem = a.final_problem()
+            if a.problem is None:
+                self.examined += len(a.text)
                 try:
-                    response = parse_response(frame[start:])
+                    self._ready.append(parse_response(bytes(a.text) + b"\n"))
+                    return
                 except ScipError as e:
-                    first_error = first_error or e
-                    continue
-                if start > 0:
-                    self.garbage_bytes += start
-                    self.resyncs += 1
-                if first_error is not None:
-                    yield first_error
-                yield response
-                break
-            else:
-                assert first_error is not None
-                yield first_error
+                    a.problem = e
+            if a.restart is not None:  # its last two lines were an answer of their own: it was cut short
+                self._ready.append(a.problem)
+                echo, status = a.restart
+                self.resyncs += 1
+                self._finish(_Answer(echo, status))
+                return
+        self._ready.append(a.problem)
+
+    def _begin(self, echo: bytes, status: bytes) -> None:
+        if self._junk:
+            self.resyncs += 1
+            self._junk = 0
+        self._answer = _Answer(echo, status)
+
+    def _restart(self, echo: bytes, status: bytes, error: ScipError) -> None:
+        """A new answer begins inside a broken one: report the broken one."""
+        self._ready.append(error)
+        self.resyncs += 1
+        self._junk = 0
+        self._answer = _Answer(echo, status)
+
+    def _skip(self, n: int) -> None:
+        self.garbage_bytes += n
+        self._junk += n
+
+
+def _line_ends(buf: bytearray, pos: int, n: int) -> bool:
+    """Whether the n 66-byte rows from `pos` all end in LF (the array is freed on return, so `buf` may grow)."""
+    rows = np.frombuffer(buf, dtype=np.uint8, count=n * (BLOCK + 2), offset=pos).reshape(n, BLOCK + 2)
+    return bool((rows[:, BLOCK + 1] == 0x0A).all())
+
+
+def _checksum_problem(line: bytes, info: bool) -> ChecksumError | None:
+    try:
+        _check_line(line, info)
+    except ChecksumError as e:
+        return e
+    except FrameError:
+        return ChecksumError(line, 0x30)
+    return None
