@@ -177,7 +177,9 @@ def test_stream_with_garbage_truncation_and_corruption_resyncs_and_counts() -> N
     assert reader.pending() == 10
 
 
-def read_all(stream: bytes, chunks: list[int] | None = None) -> tuple[scip.FrameReader, list[scip.Response | scip.ScipError]]:
+def read_all(
+    stream: bytes, chunks: list[int] | None = None
+) -> tuple[scip.FrameReader, list[scip.Response | scip.ScipError]]:
     """Feed `stream` in pieces of the given sizes (cycled; all at once without), collecting every item."""
     reader = scip.FrameReader()
     got: list[scip.Response | scip.ScipError] = []
@@ -205,7 +207,7 @@ def pp_frame(lines: list[str] = PP_LINES, **change: str) -> bytes:
     return scip.encode_response(b"PP", "00", [x.encode() for x in out], info=True)
 
 
-@settings(max_examples=300)
+@settings(max_examples=300, deadline=None)
 @given(noise=st.binary(max_size=2000), chunks=st.lists(st.integers(1, 300), min_size=1, max_size=5))
 def test_the_good_answer_after_any_noise_is_recovered_exactly(noise: bytes, chunks: list[int]) -> None:
     """After arbitrary bytes, the next good answer comes out whole and last, however the bytes arrive."""
@@ -229,7 +231,7 @@ def test_any_split_gives_the_same_answers() -> None:
     stream = b"junk" + GOOD + pp_frame() + b"x" * 200 + GOOD_QT + GOOD[:-40] + GOOD + b"\n\n" + GOOD
     whole = [(type(r), getattr(r, "echo", str(r))) for r in read_all(stream)[1]]
     for chunks in ([1], [2, 7, 64], [65, 1, 3], [4096]):
-        reader, got = read_all(stream, chunks)
+        _, got = read_all(stream, chunks)
         assert [(type(r), getattr(r, "echo", str(r))) for r in got] == whole
     assert sum(isinstance(r, scip.Response) for r in read_all(stream)[1]) == 5
 
@@ -306,11 +308,12 @@ def test_an_over_long_line_is_garbage_and_the_echo_at_its_end_is_kept() -> None:
     assert reader.garbage_bytes == 10_000 + 501
 
 
-def test_a_broken_answer_is_one_error_and_never_swallows_the_next() -> None:
+def test_a_broken_answer_is_at_most_one_error_and_never_swallows_the_next() -> None:
     long_pp = scip.encode_response(b"PP", "00", [b"K:" + b"v" * 60 + b";"] * 1200, info=True)  # > 64 KiB
     for bad in (GOOD.replace(b"99b", b"99c"), GOOD[:30] + b"\n" + GOOD[30:], long_pp, b"QT\n00P\nK:v;Q\n\n"):
-        reader, got = read_all(bad + GOOD)
+        _, got = read_all(bad + GOOD)
         assert same(got[-1], scip.parse_response(GOOD)), (bad[:40], got)
+        assert len(got) <= 2
 
 
 def test_garbage_is_counted_not_reported_line_by_line() -> None:
@@ -329,3 +332,46 @@ def test_data_lines_are_kept_in_order() -> None:
     raw_lines = frame[:-2].split(b"\n")[2:]
     assert resp.lines == [line[:-1] for line in raw_lines]
     assert resp.payload == b"".join(resp.lines[1:])
+
+
+@pytest.mark.parametrize(
+    ("change", "named"),
+    [
+        ({"SCAN": "0"}, "SCAN=0"),  # ZeroDivisionError in scan_period before
+        ({"SCAN": "100000"}, "SCAN=100000"),
+        ({"ARES": "0"}, "ARES=0"),
+        ({"DMIN": "-5"}, "DMIN='-5'"),
+        ({"AMAX": "99999999"}, "AMAX=99999999"),
+        ({"AMIN": "900", "AMAX": "100"}, "AMIN=900"),
+        ({"AFRT": "2000"}, "AFRT=2000"),
+        ({"DMIN": "70000"}, "DMIN=70000"),
+        ({"ARES": "360"}, "ARES=360"),  # 0..1080 is more than one turn of 360 steps
+        ({"SCAN": "1_000"}, "SCAN='1_000'"),  # int() would take it
+        ({"SCAN": " 600"}, "SCAN=' 600'"),
+        ({"SCAN": "+600"}, "SCAN='+600'"),
+        ({"SCAN": "1e3"}, "SCAN='1e3'"),
+    ],
+)
+def test_hostile_pp_values_are_refused_naming_key_and_value(change: dict[str, str], named: str) -> None:
+    with pytest.raises(scip.BadParameters, match=named.replace("+", r"\+")):
+        scip.parse_params(scip.parse_response(pp_frame(**change)))
+
+
+def test_pp_without_a_key_is_refused() -> None:
+    with pytest.raises(scip.BadParameters, match="lacks SCAN"):
+        scip.parse_params(scip.parse_response(pp_frame([x for x in PP_LINES if not x.startswith("SCAN")])))
+
+
+PP_VALUE = st.one_of(st.integers(-10, 300_000).map(str), st.sampled_from(["", "x", "1_0", " 5", "+5", "٣", "1e3"]))
+
+
+@settings(max_examples=300, deadline=None)
+@given(values=st.dictionaries(st.sampled_from([x.split(":")[0] for x in PP_LINES[1:]]), PP_VALUE))
+def test_any_pp_answer_gives_usable_params_or_bad_parameters(values: dict[str, str]) -> None:
+    """Whatever a PP answer says: either parameters every formula can use, or BadParameters."""
+    try:
+        params = scip.parse_params(scip.parse_response(pp_frame(**values)))
+    except scip.BadParameters:
+        return
+    assert 0.01 <= params.scan_period <= 1.0 and 0 < params.resolution <= 2 * np.pi
+    assert params.amin <= params.afrt <= params.amax and params.dmin < params.dmax
