@@ -5,19 +5,43 @@ Ports (seed 3.1.4)
     LRF        provider LRFInfo            getTotalScanPoints / getResolution / getOffsetFOV
 
 Configuration (seed 3.1.5; sets mode0/mode1/mode2 in configs/config_lrf.conf)
-    device_port  "auto"  auto probes /dev/ttyACM*, /dev/ttyUSB*, /dev/serial/by-id/*Hokuyo* with VV; or a path,
-                         or tcp://host:10940 for Ethernet models
-    start_deg    -90     first angle [deg], 0 = the sensor's 3 o'clock, CCW (the front is 90)
-    end_deg      270     last angle [deg], same convention
+    device_port  "auto"  auto probes /dev/ttyACM*, /dev/ttyUSB*, /dev/serial/by-id/*Hokuyo* with VV; or a path
+                         (``${RTCPY_RUNTIME_DIR}/urg0`` is expanded), or tcp://host:10940 for Ethernet models;
+                         at most 4096 characters (PATH_MAX)
+    start_deg    -90     first angle [deg], 0 = the sensor's 3 o'clock, CCW (the front is 90), in −360..360
+    end_deg      270     last angle [deg], same convention and bounds
 
 Angles to steps (PP gives ARES, AMIN, AMAX, AFRT)::
 
     step(θ) = AFRT + round((θ − 90°) · ARES / 360°),  clamped to [AMIN, AMAX], start ≤ end
 
-A value the sensor cannot do is adjusted, never rejected. LRFInfo then answers
-``total = end − start + 1``, ``resolution = 2π / ARES`` and
+Inside −360..360 a value the sensor cannot do is adjusted, never rejected (seed 3.1.5); outside, or NaN or
+±inf, the value is refused with its bound named and the old one kept (no angle beyond a whole turn either
+way means anything). LRFInfo then answers ``total = end − start + 1``, ``resolution = 2π / ARES`` and
 ``offset = π/2 + (start − AFRT) · resolution`` (the angle of the first published step); the last step's angle is
-``offset + (total − 1) · resolution``.
+``offset + (total − 1) · resolution``. Before the first successful PP these calls raise a clear error.
+
+The device task. One task, owned by the component (`spawn`), does all the I/O, so `on_activated` returns at
+once and no probing, opening or PP runs while the execution context waits: it opens the device (probing when
+auto), runs PP (every value validated), starts MD, reads frames, re-programs the sensor after a configuration
+change (QT, new MD: within one or two scans), and after a lost device (unplug, SerialException, EOF) or 1 s
+without a frame reconnects with back-off (0.1 s doubling to 2 s) while the component stays ACTIVE, publishing
+nothing meanwhile. Every lost frame is counted. Deactivation, finalization and ERROR cancel it; it sends QT
+and closes the device on its way out.
+
+It ends, and the component enters ERROR with `last_error` (one log line, no traceback), when
+- no URG answers on any port at activation (the message lists the ports tried): ERROR means stopped, so it
+  does not search on by itself; ``rtcpy reset NAME`` then ``rtcpy act NAME`` searches again (the message
+  says so). A URG that vanishes *after* activation is searched for while ACTIVE (seed: reconnect);
+- the URG answers PP with values no sensor can have (SCAN 0, AMIN > AMAX, ...: `scip.BadParameters`),
+  at activation or later: nothing it says can be trusted, and retrying would not change the answer;
+- anything unexpected (a bug): then with its traceback.
+
+Stalls of the host are not stalls of the sensor: a read's timeout that fires more than `HOST_LAG` late means
+the event loop did not run (the process was stopped with SIGSTOP, the machine suspended or starved of CPU);
+the scans sent meanwhile are waiting in the buffers, so that time is not counted as silence: it is logged and
+counted in `host_stalls`, and the read goes on. Only a timeout that fires on time, with nothing arriving in a
+short grace after it, is a URG stall (`stalls`, restart of the scan).
 
 Decisions where the seed is silent
 - RangeData is TimedLongSeq [mm], not the seed table's TimedOctetSeq (ranges up to 60000 mm do not fit an
@@ -26,10 +50,6 @@ Decisions where the seed is silent
 - The time stamp is the host's clock when the scan arrived (the clock the rest of the system compares with),
   not the sensor's 24-bit counter; the sensor's time is kept, unwrapped, in the status counters.
 - A URG that cannot stream (MD refused) is polled with GD once per scan period.
-- One task owns the device: it opens it, runs PP, starts MD, reads frames, re-programs it after a
-  configuration change (QT, new MD: within one or two scans), and after a lost device (unplug,
-  SerialException, EOF) or 1 s without a frame reconnects with back-off (0.1 s doubling to 2 s) while the
-  component stays ACTIVE, publishing nothing meanwhile. Every lost frame is counted.
 """
 
 from __future__ import annotations
@@ -44,17 +64,22 @@ from typing import Any
 import numpy as np
 
 from idl_types import RTC, LRFInfo
-from rtcpy import ConfigModel, DataFlowComponent, OutPort, ServiceProvider
+from rtcpy import ConfigModel, DataFlowComponent, OutPort, ServiceProvider, expand, param
 
 from .hokuyo import scip
 from .hokuyo.transport import open_stream
 
-__all__ = ["LRFCapture_URG", "StepRange", "steps_for_angles"]
+__all__ = ["DeviceNotFound", "LRFCapture_URG", "StepRange", "UnusableDevice", "steps_for_angles"]
 
-STALL_TIMEOUT = 1.0  # [s] without a frame before the device is restarted
+STALL_TIMEOUT = 1.0  # [s] without a frame (while this process runs) before the scan is restarted
 ANSWER_TIMEOUT = 1.0  # [s] to wait for the answer to a command
 PROBE_TIMEOUT = 0.5  # [s] for a probed port to answer VV
+OPEN_TIMEOUT = 2.0  # [s] to open a port (a TCP connect)
+HOST_LAG = 0.25  # [s] a timeout firing this late means the event loop itself did not run
+GRACE = 0.05  # [s] after an on-time timeout, for bytes that arrived with it
+READ_SIZE = 4096  # [bytes] per read: one feed of the frame reader stays short, whatever the device sends
 BACKOFF_MIN, BACKOFF_MAX = 0.1, 2.0  # [s]
+ANGLE_LIMIT = 360.0  # [deg] start_deg and end_deg lie in −360..360
 
 
 @dataclass(frozen=True)
@@ -92,16 +117,19 @@ def steps_for_angles(params: scip.SensorParams, start_deg: float, end_deg: float
 
 @dataclass
 class Counters:
-    frames: int = 0
-    scans: int = 0
-    published: int = 0
+    """What `rtcpy cat` shows of the device (counts since activation)."""
+
+    frames: int = 0  # answers and errors read while scanning
+    scans: int = 0  # scans taken
+    published: int = 0  # scans written on RangeData
     checksum_errors: int = 0
-    frame_errors: int = 0
-    status_errors: int = 0
-    resyncs: int = 0
-    garbage_bytes: int = 0
+    frame_errors: int = 0  # garbled or cut answers
+    status_errors: int = 0  # answers with an error status
+    resyncs: int = 0  # recoveries after garbage or a cut answer
+    garbage_bytes: int = 0  # bytes outside any answer
     reconnects: int = 0
-    stalls: int = 0
+    stalls: int = 0  # the URG sent nothing for STALL_TIMEOUT while this process ran: scan restarted
+    host_stalls: int = 0  # this process did not run for more than HOST_LAG: not counted as URG silence
     reprograms: int = 0
     sensor_time_ms: int = 0
     last_error: str = ""
@@ -110,7 +138,15 @@ class Counters:
 
 
 class DeviceNotFound(OSError):
-    pass
+    """No URG answered on any port tried."""
+
+    show_traceback = False  # an operational fault explained by its message: rtcpy logs one line
+
+
+class UnusableDevice(RuntimeError):
+    """The URG answered, but what it says (its PP parameters) no sensor can have."""
+
+    show_traceback = False
 
 
 class LRFCapture_URG(DataFlowComponent):
@@ -120,9 +156,26 @@ class LRFCapture_URG(DataFlowComponent):
     LRF: ServiceProvider[LRFInfo] = ServiceProvider(LRFInfo)
 
     class Config(ConfigModel):
-        device_port: str = "auto"
-        start_deg: float = -90.0
-        end_deg: float = 270.0
+        device_port: str = param(
+            "auto",
+            max_length=4096,
+            description="auto (probe /dev/ttyACM*, /dev/ttyUSB*, /dev/serial/by-id/*Hokuyo*), a device path "
+            "(${RTCPY_RUNTIME_DIR} expanded) or tcp://host:port",
+        )
+        start_deg: float = param(
+            -90.0,
+            ge=-ANGLE_LIMIT,
+            le=ANGLE_LIMIT,
+            unit="deg",
+            description="first angle, 0 = the sensor's 3 o'clock, CCW (front 90); adjusted to the sensor's range",
+        )
+        end_deg: float = param(
+            270.0,
+            ge=-ANGLE_LIMIT,
+            le=ANGLE_LIMIT,
+            unit="deg",
+            description="last angle, same convention; adjusted to the sensor's range",
+        )
 
     # -- lifecycle ------------------------------------------------------------------------------------------
     def on_initialize(self) -> None:
@@ -133,16 +186,19 @@ class LRFCapture_URG(DataFlowComponent):
         self._latest: tuple[float, np.ndarray] | None = None
         self._published_seq = 0
         self._seq = 0
-        self._task: asyncio.Task[None] | None = None
         self._reprogram = asyncio.Event()
         self._stream: tuple[asyncio.StreamReader, Any] | None = None
+        self._reader = scip.FrameReader()
+        self._polling = False
+        self._port = ""
 
-    async def on_activated(self, ec_id: int) -> None:
+    def on_activated(self, ec_id: int) -> None:
+        """Returns at once: the device task opens the device (see the module docstring)."""
         self.counters = Counters()
         self._reader = scip.FrameReader()
         self._latest = None
-        stream = await self._open()  # a missing device fails activation: ERROR, with the ports tried
-        self._task = asyncio.get_running_loop().create_task(self._run(stream), name=f"{self.instance_name}.device")
+        self._reprogram.clear()
+        self.spawn(self._device(), "device")
 
     def on_execute(self, ec_id: int) -> None:
         latest = self._latest
@@ -153,27 +209,52 @@ class LRFCapture_URG(DataFlowComponent):
         self.RangeData.write(RTC.TimedLongSeq(RTC.Time.from_seconds(t), ranges))
         self.counters.published += 1
 
-    async def on_deactivated(self, ec_id: int) -> None:
-        await self._stop_task()
-
-    async def on_finalize(self) -> None:
-        await self._stop_task()
-
-    async def on_aborting(self, ec_id: int) -> None:
-        await self._stop_task()
-
     def on_config_changed(self, changed: frozenset[str]) -> None:
         self._reprogram.set()  # the device task re-programs (or reopens, for device_port) the sensor
 
     # -- the device task ------------------------------------------------------------------------------------
-    async def _stop_task(self) -> None:
-        task, self._task = self._task, None
-        while task is not None and not task.done():
-            task.cancel()
-            await asyncio.wait([task], timeout=1.0)  # does not swallow our own cancellation
-        await self._close_stream(send_qt=True)
+    async def _device(self) -> None:
+        """Open, then read scans for ever, reconnecting after a lost device. Ends only by an exception, which
+        puts the component in ERROR (module docstring)."""
+        try:
+            try:
+                await self._open()
+            except DeviceNotFound as e:
+                name = self.instance_name
+                raise DeviceNotFound(f"{e}; to search again: rtcpy reset {name}, then rtcpy act {name}") from None
+            logged = False
+            while True:
+                try:
+                    await self._read_scans()
+                except (OSError, EOFError, TimeoutError, scip.ScipError) as e:
+                    self.counters.last_error = f"{type(e).__name__}: {e}"
+                    if not logged:
+                        self.log.warning("lost the URG (%s); reconnecting while ACTIVE", self.counters.last_error)
+                        logged = True
+                self._close_stream()
+                self._latest = None
+                await self._reconnect()
+                logged = False
+        finally:
+            self._close_stream(send_qt=True)
 
-    async def _close_stream(self, send_qt: bool = False) -> None:
+    async def _reconnect(self) -> None:
+        backoff = BACKOFF_MIN
+        while True:
+            await asyncio.sleep(backoff)
+            backoff = min(backoff * 2, BACKOFF_MAX)
+            try:
+                await self._open()
+            except (OSError, TimeoutError, scip.ScipError) as e:
+                self.counters.last_error = f"{type(e).__name__}: {e}"
+                continue
+            self.counters.reconnects += 1
+            self.log.info("URG back on %s", self.counters.device)
+            return
+
+    def _close_stream(self, send_qt: bool = False) -> None:
+        """Close the device now (no await: also on the way out of a cancelled task); a QT written first
+        is flushed by the transport as it closes."""
         if self._stream is None:
             return
         _, writer = self._stream
@@ -181,11 +262,10 @@ class LRFCapture_URG(DataFlowComponent):
         with contextlib.suppress(Exception):
             if send_qt:
                 writer.write(b"QT\n")
-                await asyncio.wait_for(writer.drain(), 0.2)
             writer.close()
 
     def _candidates(self) -> list[str]:
-        port = self.config.device_port
+        port = expand(self.config.device_port)
         if port != "auto":
             return [port]
         found: list[str] = []
@@ -193,33 +273,37 @@ class LRFCapture_URG(DataFlowComponent):
             found += sorted(glob.glob(pattern))
         return found
 
-    async def _open(self) -> tuple[asyncio.StreamReader, Any]:
+    async def _open(self) -> None:
         """Open the configured device (probing when auto), run PP and start scanning."""
         tried: list[str] = []
         errors: list[str] = []
+        auto = self.config.device_port == "auto"
         for port in self._candidates():
             tried.append(port)
             try:
-                async with asyncio.timeout(2.0):
-                    stream = await open_stream(port)
+                async with asyncio.timeout(OPEN_TIMEOUT):
+                    self._stream = await open_stream(port)
             except (OSError, TimeoutError) as e:
-                errors.append(f"{port}: {e}")
+                errors.append(f"{port}: {e or type(e).__name__}")
                 continue
-            self._stream = stream
             self._reader.clear()
+            self._port = port
             try:
-                if self.config.device_port == "auto":
+                if auto:
                     info = scip.parse_info(await self._command(b"VV", PROBE_TIMEOUT))
                     if "Hokuyo" not in info.get("VEND", "") and "URG" not in info.get("PROD", ""):
                         raise OSError(f"not a URG: {info.get('PROD', '?')}")
                 await self._start_scanning()
             except (OSError, TimeoutError, scip.ScipError) as e:
                 errors.append(f"{port}: {e or type(e).__name__}")
-                await self._close_stream()
+                self._close_stream()
                 continue
+            except BaseException:
+                self._close_stream()
+                raise
             self.counters.device = port
             self.counters.ports_tried = tried
-            return stream
+            return
         self.counters.ports_tried = tried
         if not tried:
             raise DeviceNotFound(
@@ -227,34 +311,64 @@ class LRFCapture_URG(DataFlowComponent):
             )
         raise DeviceNotFound(f"no URG found; ports tried: {'; '.join(errors)}")
 
+    async def _read(self, reader: asyncio.StreamReader, timeout: float, waiting_for: str) -> bytes:
+        """`reader.read` with a timeout that counts only time this process ran (module docstring): a timeout
+        firing more than HOST_LAG late gives the device the whole timeout again (what it sent meanwhile comes
+        at once); one firing on time is a TimeoutError unless bytes arrive within GRACE after it."""
+        loop = asyncio.get_running_loop()
+        while True:
+            deadline = loop.time() + max(timeout, 0.0)
+            try:
+                async with asyncio.timeout_at(deadline):  # not wait_for: it can swallow a cancellation (3.11)
+                    return await reader.read(READ_SIZE)
+            except TimeoutError:
+                late = loop.time() - deadline
+            if late > HOST_LAG:
+                self.counters.host_stalls += 1
+                self.log.warning(
+                    "this process did not run for %.2f s (stopped, suspended or starved of CPU): "
+                    "not counted as URG silence, reading on",
+                    late,
+                )
+                continue
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(GRACE):
+                    return await reader.read(READ_SIZE)
+            raise TimeoutError(f"the URG sent nothing for {timeout:.1f} s while waiting for {waiting_for}")
+
     async def _command(self, command: bytes, timeout: float = ANSWER_TIMEOUT) -> scip.Response:
         """Send a command and return its answer; scans arriving meanwhile are skipped (and counted)."""
         assert self._stream is not None
         reader, writer = self._stream
-        writer.write(command + b"\n")
-        await writer.drain()
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout
+        writer.write(command + b"\n")
+        async with asyncio.timeout_at(deadline):
+            await writer.drain()
+        name = command.decode()
         while True:
             for item in self._reader.frames():
                 if isinstance(item, scip.ScipError):
                     self._count_error(item)
                 elif item.echo.encode() == command:
                     return item
-            left = deadline - loop.time()
-            if left <= 0:
-                raise TimeoutError(f"no answer to {command.decode()} within {timeout} s")
-            async with asyncio.timeout(left):  # not wait_for: it can swallow a cancellation (3.11)
-                data = await reader.read(65536)
+            if loop.time() >= deadline:
+                raise TimeoutError(f"no answer to {name} within {timeout} s")
+            data = await self._read(reader, deadline - loop.time(), f"the answer to {name}")
             if not data:
                 raise ConnectionResetError("device closed the connection")
             self._reader.feed(data)
 
     async def _start_scanning(self) -> None:
+        """QT, PP (validated: a hostile answer makes the device unusable), MD (or GD polling)."""
         self._reprogram.clear()
         await self._command(b"QT")
-        self.params = scip.parse_params(await self._command(b"PP"))
-        self.steps = steps_for_angles(self.params, self.config.start_deg, self.config.end_deg)
+        try:
+            params = scip.parse_params(await self._command(b"PP"))
+        except scip.BadParameters as e:
+            raise UnusableDevice(f"{self._port}: {e}") from None
+        self.params = params
+        self.steps = steps_for_angles(params, self.config.start_deg, self.config.end_deg)
         md = scip.scan_command("MD", self.steps.start, self.steps.end).rstrip(b"\n")
         answer = await self._command(md)
         self._polling = not answer.ok()
@@ -285,44 +399,16 @@ class LRFCapture_URG(DataFlowComponent):
         self._latest = (self.now(), scan.ranges)
         self._seq += 1
 
-    async def _run(self, stream: tuple[asyncio.StreamReader, Any]) -> None:
-        """Read scans for ever; reconnect after losing the device."""
-        backoff = BACKOFF_MIN
-        logged = False
-        while True:
-            try:
-                await self._read_scans(stream)
-            except asyncio.CancelledError:
-                raise
-            except (OSError, EOFError, TimeoutError, scip.ScipError) as e:
-                self.counters.last_error = f"{type(e).__name__}: {e}"
-                if not logged:
-                    self.log.warning("lost the URG (%s); reconnecting while ACTIVE", self.counters.last_error)
-                    logged = True
-            await self._close_stream()
-            self._latest = None
-            while True:
-                await asyncio.sleep(backoff)
-                backoff = min(backoff * 2, BACKOFF_MAX)
-                try:
-                    stream = await self._open()
-                except (OSError, TimeoutError, scip.ScipError):
-                    continue
-                self.counters.reconnects += 1
-                self.log.info("URG back on %s", self.counters.device)
-                backoff, logged = BACKOFF_MIN, False
-                break
-
-    async def _read_scans(self, stream: tuple[asyncio.StreamReader, Any]) -> None:
-        reader = stream[0]
+    async def _read_scans(self) -> None:
+        assert self._stream is not None and self.params is not None
+        reader = self._stream[0]
         unwrap = scip.TimestampUnwrapper()
-        assert self.params is not None
-        period = self.params.scan_period
         loop = asyncio.get_running_loop()
         while True:
             if self._reprogram.is_set():
-                if self.config.device_port != self.counters.device and self.config.device_port != "auto":
-                    raise ConnectionResetError(f"device_port changed to {self.config.device_port}")
+                port = expand(self.config.device_port)
+                if port not in (self.counters.device, "auto"):
+                    raise ConnectionResetError(f"device_port changed to {port}")
                 self.counters.reprograms += 1
                 await self._start_scanning()
             if self._polling:
@@ -330,36 +416,39 @@ class LRFCapture_URG(DataFlowComponent):
                 t = loop.time()
                 gd = scip.scan_command("GD", self.steps.start, self.steps.end).rstrip(b"\n")
                 self._take_scan(await self._command(gd), unwrap)
-                await asyncio.sleep(max(0.0, t + period - loop.time()))
+                await asyncio.sleep(max(0.0, t + self.params.scan_period - loop.time()))
                 continue
             try:
-                async with asyncio.timeout(STALL_TIMEOUT):
-                    data = await reader.read(65536)
-            except TimeoutError:
+                data = await self._read(reader, STALL_TIMEOUT, "scans")
+            except TimeoutError as e:
                 self.counters.stalls += 1
-                self.log.warning("no data for %.1f s: restarting the scan", STALL_TIMEOUT)
+                self.log.warning("%s: restarting the scan (stall %d)", e, self.counters.stalls)
                 await self._start_scanning()
                 continue
             if not data:
                 raise ConnectionResetError("device closed the connection")
-            self._reader.feed(data)
-            for item in self._reader.frames():
-                self.counters.frames += 1
-                if isinstance(item, scip.ScipError):
-                    self._count_error(item)
-                elif item.command in ("MD", "MS", "ME") and item.status == "99":
-                    self._take_scan(item, unwrap)
-                elif not item.ok():
-                    self._count_error(scip.StatusError(item.echo, item.status))
-            self.counters.resyncs = self._reader.resyncs
-            self.counters.garbage_bytes = self._reader.garbage_bytes
+            self._take_frames(data, unwrap)
+            await asyncio.sleep(0)  # read() does not yield while bytes are buffered: a flood must not starve the loop
+
+    def _take_frames(self, data: bytes, unwrap: scip.TimestampUnwrapper) -> None:
+        self._reader.feed(data)
+        for item in self._reader.frames():
+            self.counters.frames += 1
+            if isinstance(item, scip.ScipError):
+                self._count_error(item)
+            elif item.command in ("MD", "MS", "ME") and item.status == "99":
+                self._take_scan(item, unwrap)
+            elif not item.ok():
+                self._count_error(scip.StatusError(item.echo, item.status))
+        self.counters.resyncs = self._reader.resyncs
+        self.counters.garbage_bytes = self._reader.garbage_bytes
 
     # -- status ---------------------------------------------------------------------------------------------
     def extra_status(self) -> dict[str, Any]:
         c = getattr(self, "counters", None)
         if c is None:
             return {}
-        d = {k: v for k, v in c.__dict__.items()}
+        d = dict(c.__dict__)
         if self.steps is not None:
             d["steps"] = f"{self.steps.start}..{self.steps.end} ({self.steps.total} points)"
         return d

@@ -1,20 +1,38 @@
-"""LRFCapture_URG against the simulated URG: over a real pty, TCP and the in-process stream."""
+"""LRFCapture_URG against the simulated URG: over a real pty, TCP and the in-process stream.
+
+No test sleeps for a fixed real time: on the real clock (pty, TCP) they poll with a bound (`until`), on the
+virtual clock (the in-process stream) virtual seconds pass as fast as the work allows.
+"""
 
 from __future__ import annotations
 
 import asyncio
+import logging
 import math
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
+import components.lrf_capture_urg as lrf_module
 from components.hokuyo import scip
 from components.hokuyo.simulated import URG_04LX, UTM_30LX, SimulatedURG
-from components.hokuyo.transport import open_stream, register_memory_device, unregister_memory_device
+from components.hokuyo.transport import memory_pipe, open_stream, register_memory_device, unregister_memory_device
 from components.lrf_capture_urg import LRFCapture_URG, steps_for_angles
 from idl_types import RTC
-from rtcpy import DataFlowComponent, InPort, LifeCycleState, PeriodicExecutionContext, connect, run
+from rtcpy import (
+    ConfigurationError,
+    DataFlowComponent,
+    InPort,
+    LifeCycleState,
+    PeriodicExecutionContext,
+    connect,
+    describe_parameters,
+    run,
+    runtime_dir,
+)
 
 from .conftest import ROOT
 
@@ -24,13 +42,34 @@ CONF = ROOT / "configs" / "config_lrf.conf"
 class Sink(DataFlowComponent):
     inp = InPort(RTC.TimedLongSeq)
 
+    def on_initialize(self) -> None:
+        self.cycles = 0
+
+    def on_execute(self, ec_id: int) -> None:
+        self.cycles += 1
+
 
 def world(t: float) -> np.ndarray:
     """Ranges that change with time, so a published scan can be matched to the simulator's."""
     return (np.arange(1081) * 3 + 100 + int(t * 40) % 7).astype(np.int64)
 
 
-async def start(device: str, active_set: str = "mode0") -> tuple[LRFCapture_URG, Sink, PeriodicExecutionContext]:
+async def until(cond: Callable[[], Any], what: str, timeout: float = 10.0) -> Any:
+    """Poll `cond` until it is true (returned) or `timeout` seconds pass (of the loop's clock: virtual or real;
+    the bound only keeps a broken test from hanging)."""
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + timeout
+    while (got := cond()) in (None, False):
+        if loop.time() > deadline:
+            raise AssertionError(f"not within {timeout} s: {what}")
+        await asyncio.sleep(0.01)
+    return got
+
+
+async def start(
+    device: str, active_set: str = "mode0", *, wait: bool = True
+) -> tuple[LRFCapture_URG, Sink, PeriodicExecutionContext]:
+    """LRFCapture_URG0 → Sink0 in one 40 Hz context, activated; with `wait`, until the device is open."""
     lrf, sink = LRFCapture_URG("LRFCapture_URG0"), Sink("Sink0")
     lrf.configuration.load(CONF)
     lrf.configuration.set_override("device_port", device)
@@ -44,25 +83,26 @@ async def start(device: str, active_set: str = "mode0") -> tuple[LRFCapture_URG,
     await ec.activate_component(lrf)
     await ec.activate_component(sink)
     await ec.start()
+    if wait:
+        await until(lambda: lrf.counters.device or lrf.lifecycle_state is LifeCycleState.ERROR, "device opened")
     return lrf, sink, ec
 
 
 async def scan_of_length(sink: Sink, n: int, timeout: float = 10.0) -> RTC.TimedLongSeq:
-    """The first published scan of n points (real time varies on a shared machine: poll, do not assume)."""
-    loop = asyncio.get_running_loop()
-    deadline = loop.time() + timeout
-    while loop.time() < deadline:
-        got = sink.inp.read_newest()
-        if got is not None and got.data.shape == (n,):
-            return got
-        await asyncio.sleep(0.02)
-    raise AssertionError(f"no scan of {n} points within {timeout} s")
+    """The first published scan of n points."""
+
+    def got() -> RTC.TimedLongSeq | None:
+        scan = sink.inp.read_newest()
+        return scan if scan is not None and scan.data.shape == (n,) else None
+
+    return await until(got, f"a scan of {n} points", timeout)
 
 
-async def stop(lrf: LRFCapture_URG, ec: PeriodicExecutionContext, sim: SimulatedURG) -> None:
+async def stop(lrf: LRFCapture_URG, ec: PeriodicExecutionContext, sim: SimulatedURG | None = None) -> None:
     await ec.stop()
     await lrf._finalize()
-    await sim.close()
+    if sim is not None:
+        await sim.close()
 
 
 @pytest.mark.parametrize(
@@ -108,10 +148,11 @@ def test_over_a_real_pty_ranges_equal_simulator_and_set_switch_and_replug(tmp_pa
 
         sim.unplug()
         assert not link.exists()
-        await asyncio.sleep(0.4)
+        await until(lambda: lrf._stream is None, "the loss noticed")
+        published, cycles = lrf.counters.published, sink.cycles
         sink.inp.read_newest()
-        await asyncio.sleep(0.2)
-        assert sink.inp.read_newest() is None  # nothing published while unplugged
+        await until(lambda: sink.cycles >= cycles + 10, "10 cycles")
+        assert sink.inp.read_newest() is None and lrf.counters.published == published  # nothing while unplugged
         assert lrf.lifecycle_state is LifeCycleState.ACTIVE
         await sim.replug()
         got = await scan_of_length(sink, 721)
@@ -126,9 +167,7 @@ def test_tcp_ethernet_urg() -> None:
         sim = SimulatedURG(ranges=world)
         port = await sim.open_tcp(port=0)
         lrf, sink, ec = await start(f"tcp://127.0.0.1:{port}")
-        await asyncio.sleep(0.3)
-        got = sink.inp.read_newest()
-        assert got is not None and got.data.shape == (1081,)
+        await scan_of_length(sink, 1081)
         await stop(lrf, ec, sim)
 
     run(main())
@@ -149,7 +188,7 @@ def test_faults_counted_never_crash_on_virtual_clock(vrun) -> None:
         assert lrf.counters.garbage_bytes > 0 and lrf.counters.resyncs > 0
         sim.inject("silence", 1.5)
         await asyncio.sleep(2.0)
-        assert lrf.counters.stalls >= 1
+        assert lrf.counters.stalls >= 1 and lrf.counters.host_stalls == 0
         await asyncio.sleep(0.5)
         assert lrf.counters.scans > scans_before + 10 and lrf.lifecycle_state is LifeCycleState.ACTIVE
         got = sink.inp.read_newest()
@@ -160,20 +199,22 @@ def test_faults_counted_never_crash_on_virtual_clock(vrun) -> None:
     vrun(main())
 
 
-def test_missing_device_goes_to_error_with_ports_tried(vrun, tmp_path: Path) -> None:
+def test_missing_device_goes_to_error_with_ports_tried_in_one_log_line(
+    vrun, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
     async def main() -> None:
-        lrf = LRFCapture_URG("LRFCapture_URG0")
-        lrf.configuration.set_override("device_port", str(tmp_path / "nothing"))
-        ec = PeriodicExecutionContext("main", 40)
-        ec.add_component(lrf)
-        await lrf._initialize()
+        lrf, _, ec = await start(str(tmp_path / "nothing"), wait=False)
         with pytest.raises(RuntimeError, match="no sensor parameters yet"):
             lrf.LRF.implementation.getTotalScanPoints()
-        await ec.activate_component(lrf)
-        assert lrf.lifecycle_state is LifeCycleState.ERROR
+        await until(lambda: lrf.lifecycle_state is LifeCycleState.ERROR, "ERROR")
         assert "no URG found; ports tried" in (lrf.last_error or "") and "nothing" in (lrf.last_error or "")
+        assert "rtcpy reset LRFCapture_URG0, then rtcpy act LRFCapture_URG0" in (lrf.last_error or "")
+        await stop(lrf, ec)
 
-    vrun(main())
+    with caplog.at_level(logging.INFO, logger="rtcpy"):
+        vrun(main())
+    errors = [r for r in caplog.records if r.levelno >= logging.ERROR]
+    assert len(errors) == 1 and "\n" not in errors[0].getMessage() and errors[0].exc_info is None
 
 
 def test_simulator_answers_with_valid_checksums_as_urg04(vrun) -> None:
@@ -212,8 +253,6 @@ def test_auto_probes_ports_and_keeps_the_first_urg(tmp_path: Path, monkeypatch: 
     import os
     import tty
 
-    import components.lrf_capture_urg as module
-
     master, slave = os.openpty()  # a serial device that never answers
     tty.setraw(slave)
     silent = os.ttyname(slave)
@@ -222,7 +261,7 @@ def test_auto_probes_ports_and_keeps_the_first_urg(tmp_path: Path, monkeypatch: 
     def fake_glob(pattern: str) -> list[str]:
         return {"/dev/ttyACM*": [silent, str(link)]}.get(pattern, [])
 
-    monkeypatch.setattr(module.glob, "glob", fake_glob)
+    monkeypatch.setattr(lrf_module.glob, "glob", fake_glob)
 
     async def main() -> None:
         sim = SimulatedURG(ranges=world)
@@ -230,8 +269,7 @@ def test_auto_probes_ports_and_keeps_the_first_urg(tmp_path: Path, monkeypatch: 
         lrf, sink, ec = await start("auto")
         assert lrf.lifecycle_state is LifeCycleState.ACTIVE, lrf.last_error
         assert lrf.counters.ports_tried == [silent, str(link)] and lrf.counters.device == str(link)
-        await asyncio.sleep(0.3)
-        assert sink.inp.read_newest() is not None
+        await scan_of_length(sink, 1081)
         await stop(lrf, ec, sim)
 
     try:
@@ -257,7 +295,7 @@ def test_polls_with_gd_when_md_is_refused(vrun) -> None:
         sim = NoStreamURG(ranges=world)
         register_memory_device("mem:urg-gd", sim.memory_stream)
         lrf, sink, ec = await start("mem:urg-gd")
-        await asyncio.sleep(1.0)
+        await asyncio.sleep(1.0)  # virtual
         got = sink.inp.read_newest()
         assert got is not None and got.data.shape == (1081,)
         gd = [c for c in sim.commands if c.startswith("GD")]
@@ -267,3 +305,271 @@ def test_polls_with_gd_when_md_is_refused(vrun) -> None:
         unregister_memory_device("mem:urg-gd")
 
     vrun(main())
+
+
+# -- regressions: issue 8 defects 11, 14, 15 and issue 9 (bad values, hostile answers, stalls) ----------------
+class HostileURG(SimulatedURG):
+    """A simulated URG that, on demand, answers PP with values no sensor has (`hostile`: key → value), or
+    floods the host after MD (`flood`: bytes sent after the MD answer)."""
+
+    hostile: dict[str, object]
+    flood = b""
+    flooded: asyncio.Event
+
+    def handle_line(self, line: bytes) -> None:
+        if line.startswith(b"PP") and getattr(self, "hostile", None):
+            self.commands.append("PP")
+            p = self.model.params
+            fields: dict[str, object] = {
+                "MODL": p.model,
+                "DMIN": p.dmin,
+                "DMAX": p.dmax,
+                "ARES": p.ares,
+                "AMIN": p.amin,
+                "AMAX": p.amax,
+                "AFRT": p.afrt,
+                "SCAN": p.scan_rpm,
+            }
+            self._send_info(line, **{**fields, **self.hostile})
+            return
+        super().handle_line(line)
+        if line.startswith(b"MD") and self.flood:
+            self._send(self.flood)
+            self.flooded.set()
+
+
+class SilentDevice:
+    """An in-process device that takes every command and never answers."""
+
+    def stream(self) -> tuple[asyncio.StreamReader, Any]:
+        (host_r, host_w), self.device_end = memory_pipe()
+        return host_r, host_w
+
+
+def test_activation_does_no_device_io_and_the_context_runs_on(vrun) -> None:
+    """Defect 14: opening, probing and PP run in the device task, not in on_activated (which runs while the
+    context waits between two cycles): with a device that never answers, activation takes no time at all and
+    the other component of the context cycles on until the component gives up (ERROR, ports tried)."""
+
+    async def main() -> None:
+        silent = SilentDevice()
+        register_memory_device("mem:silent", silent.stream)
+        lrf, sink = LRFCapture_URG("LRFCapture_URG0"), Sink("Sink0")
+        lrf.configuration.set_override("device_port", "mem:silent")
+        ec = PeriodicExecutionContext("main", 40)
+        for c in (lrf, sink):
+            ec.add_component(c)
+            await c._initialize()
+        await ec.activate_component(sink)
+        await ec.start()
+        await asyncio.sleep(0.1)
+        loop = asyncio.get_running_loop()
+        t, cycles = loop.time(), sink.cycles
+        await ec.activate_component(lrf)
+        assert loop.time() == t  # no virtual time passed inside activation: it waited for nothing
+        await until(lambda: lrf.lifecycle_state is LifeCycleState.ERROR, "ERROR")
+        assert sink.cycles - cycles >= 30  # QT waited 1 s for its answer: 40 cycles ran meanwhile
+        assert "ports tried: mem:silent: the URG sent nothing for 1.0 s" in (lrf.last_error or "")
+        await stop(lrf, ec)
+        unregister_memory_device("mem:silent")
+
+    vrun(main())
+
+
+@pytest.mark.parametrize(
+    ("hostile", "named"),
+    [
+        ({"SCAN": 0}, "SCAN=0"),  # ZeroDivisionError before: the task died, the component stayed ACTIVE
+        ({"ARES": 0}, "ARES=0"),
+        ({"AMIN": 900, "AMAX": 100}, "AMIN=900"),
+        ({"AFRT": 5000}, "AFRT=5000"),
+        ({"DMIN": 70000}, "DMIN=70000"),
+        ({"SCAN": "-2400"}, "SCAN='-2400'"),
+    ],
+)
+def test_hostile_pp_puts_the_component_in_error_and_reset_act_recovers(
+    vrun, hostile: dict[str, object], named: str, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Defect 11: a hostile PP answer (at activation, or at a re-program later) puts the component in ERROR
+    with the key and value in last_error, in one log line; with good answers again, reset + act works."""
+
+    async def main() -> None:
+        sim = HostileURG(ranges=world)
+        sim.hostile = hostile
+        register_memory_device("mem:hostile", sim.memory_stream)
+        lrf, sink, ec = await start("mem:hostile")
+        await until(lambda: lrf.lifecycle_state is LifeCycleState.ERROR, "ERROR")
+        assert named in (lrf.last_error or "") and "mem:hostile" in (lrf.last_error or "")
+        with pytest.raises(RuntimeError, match="no sensor parameters yet"):
+            lrf.LRF.implementation.getTotalScanPoints()
+
+        sim.hostile = {}
+        assert await ec.reset_component(lrf) is LifeCycleState.INACTIVE
+        assert await ec.activate_component(lrf) is LifeCycleState.ACTIVE
+        await scan_of_length(sink, 1081)
+        assert await lrf.LRF.call("getTotalScanPoints") == 1081
+
+        sim.hostile = hostile  # hostile again when the set switch re-programs the sensor
+        await lrf.activate_config_set("mode1")
+        await until(lambda: lrf.lifecycle_state is LifeCycleState.ERROR, "ERROR after the re-program")
+        assert named in (lrf.last_error or "")
+        await stop(lrf, ec, sim)
+        unregister_memory_device("mem:hostile")
+
+    with caplog.at_level(logging.ERROR, logger="rtcpy"):
+        vrun(main())
+    errors = [r for r in caplog.records if r.levelno >= logging.ERROR]
+    assert len(errors) == 2 and all("\n" not in r.getMessage() for r in errors)
+
+
+def test_the_device_task_is_owned_an_unexpected_error_is_error_not_silence(
+    vrun, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Defect 11: whatever kills the device task (here the angle mapping raising at a re-program, as NaN
+    angles did with `round(nan)`) puts the component in ERROR with last_error, not ACTIVE with frozen
+    frames; reset + act with good values works again."""
+    real = lrf_module.steps_for_angles
+
+    def failing(params: scip.SensorParams, start_deg: float, end_deg: float) -> lrf_module.StepRange:
+        if start_deg == 12.5:
+            raise ValueError("cannot convert float NaN to integer")
+        return real(params, start_deg, end_deg)
+
+    monkeypatch.setattr(lrf_module, "steps_for_angles", failing)
+
+    async def main() -> None:
+        sim = SimulatedURG(ranges=world)
+        register_memory_device("mem:owned", sim.memory_stream)
+        lrf, sink, ec = await start("mem:owned")
+        await scan_of_length(sink, 1081)
+        await lrf.set_config("start_deg", 12.5)
+        await until(lambda: lrf.lifecycle_state is LifeCycleState.ERROR, "ERROR")
+        assert lrf.last_error == "task device: ValueError: cannot convert float NaN to integer"
+        await lrf.set_config("start_deg", 0.0)
+        await ec.reset_component(lrf)
+        await ec.activate_component(lrf)
+        got = await scan_of_length(sink, 901)  # steps 180..1080
+        assert got is not None and lrf.lifecycle_state is LifeCycleState.ACTIVE
+        await stop(lrf, ec, sim)
+        unregister_memory_device("mem:owned")
+
+    vrun(main())
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf, 1e308, 360.5, -361.0, "nan", "1e308"])
+def test_angles_not_finite_or_beyond_a_turn_are_refused_naming_the_bound(vrun, value: object) -> None:
+    """Issue 9: `start_deg nan/inf/1e308` killed the device task; now refused, the old value kept."""
+
+    async def main() -> None:
+        lrf = LRFCapture_URG("LRFCapture_URG0")
+        lrf.configuration.load(CONF)
+        await lrf._initialize()
+        for name in ("start_deg", "end_deg"):
+            before = getattr(lrf.config, name)
+            with pytest.raises(ConfigurationError, match=name) as e:
+                await lrf.set_config(name, value)
+            text = str(e.value)
+            assert "360" in text or "finite" in text or "nan" in text.lower(), text
+            assert getattr(lrf.config, name) == before
+
+    vrun(main())
+
+
+def test_angle_bound_refused_at_start_too() -> None:
+    lrf = LRFCapture_URG("LRFCapture_URG0")
+    lrf.configuration.load(CONF)
+    lrf.configuration.set_override("start_deg", "1e308")
+    with pytest.raises(ConfigurationError, match="start_deg"):
+        lrf.configuration.resolve("mode0")
+
+
+def test_parameters_are_described_with_bounds_and_units() -> None:
+    info = {p.name: p for p in describe_parameters(LRFCapture_URG.Config)}
+    assert info["start_deg"].unit == "deg" and info["start_deg"].constraint == "-360<=x<=360"
+    assert info["end_deg"].unit == "deg" and info["end_deg"].constraint == "-360<=x<=360"
+    assert info["device_port"].max_length == 4096 and all(p.description for p in info.values())
+    assert (info["device_port"].default, info["start_deg"].default, info["end_deg"].default) == ("auto", -90.0, 270.0)
+    with pytest.raises(ValueError, match="4096"):
+        LRFCapture_URG.Config(device_port="x" * 4097)
+
+
+def test_device_path_expands_the_runtime_dir(vrun) -> None:
+    async def main() -> None:
+        sim = SimulatedURG(ranges=world)
+        path = str(runtime_dir() / "urg0")
+        register_memory_device(path, sim.memory_stream)
+        lrf, sink, ec = await start("${RTCPY_RUNTIME_DIR}/urg0")
+        assert lrf.counters.device == path, lrf.last_error
+        await scan_of_length(sink, 1081)
+        await stop(lrf, ec, sim)
+        unregister_memory_device(path)
+
+    vrun(main())
+
+
+def test_a_stalled_host_is_not_a_stalled_urg(vrun, caplog: pytest.LogCaptureFixture) -> None:
+    """Issue 9 §2: after `kill -STOP` for 2 s and `kill -CONT`, the read's timeout is long overdue and the
+    scans sent meanwhile are waiting. That is the host's stall, logged as such; the URG is not restarted (it
+    was, with 'no data for 1.0 s: restarting the scan'). A URG that really is silent still is (the faults
+    test)."""
+
+    async def main() -> None:
+        sim = SimulatedURG(ranges=world)
+        register_memory_device("mem:stall", sim.memory_stream)
+        lrf, sink, ec = await start("mem:stall")
+        await scan_of_length(sink, 1081)
+        scans = lrf.counters.scans
+        await until(lambda: lrf.counters.scans > scans, "a scan")
+        await asyncio.sleep(0.01)  # between two scans (every 25 ms): the device task waits in its read
+        commands, scans = len(sim.commands), lrf.counters.scans
+        asyncio.get_running_loop().advance(2.0)  # time passes and nothing runs: what SIGSTOP does to a loop
+        await asyncio.sleep(1.0)
+        assert lrf.counters.stalls == 0 and lrf.counters.host_stalls == 1
+        assert sim.commands[commands:] == []  # no QT, PP, MD: the scan was not restarted
+        assert lrf.counters.scans > scans + 30 and lrf.lifecycle_state is LifeCycleState.ACTIVE
+        await stop(lrf, ec, sim)
+        unregister_memory_device("mem:stall")
+
+    with caplog.at_level(logging.INFO, logger="rtcpy.LRFCapture_URG0"):
+        vrun(main())
+    text = caplog.text
+    assert "this process did not run for 1." in text and "restarting" not in text
+
+
+def test_a_flooding_device_neither_starves_the_loop_nor_stops_the_scans(vrun) -> None:
+    """Issue 9 §3: a fake URG sending 256 KiB of capitals and an empty line froze the runtime (super-linear
+    framing, and a read loop that never yields while bytes are buffered). Now the reader costs a few
+    operations a byte and the device task yields after every READ_SIZE bytes: a ticker task runs between."""
+
+    async def main() -> None:
+        flood = 256 * 1024
+        sim = HostileURG(ranges=world)
+        sim.flood, sim.flooded = b"A" * flood + b"\n\n", asyncio.Event()
+        register_memory_device("mem:flood", sim.memory_stream)
+        lrf, sink, ec = await start("mem:flood", wait=False)  # the device task has not run yet
+        ticks = 0
+
+        async def ticker() -> None:  # runs while the flood is read (always ready: virtual time stands still)
+            nonlocal ticks
+            await sim.flooded.wait()
+            while lrf.counters.garbage_bytes < flood and ticks < 100_000:
+                ticks += 1
+                await asyncio.sleep(0)
+
+        tick = asyncio.get_running_loop().create_task(ticker())
+        await until(lambda: lrf.counters.garbage_bytes >= flood, "the flood read")
+        assert tick.done() and flood // lrf_module.READ_SIZE // 2 <= ticks <= 100_000
+        await scan_of_length(sink, 1081)
+        assert lrf.lifecycle_state is LifeCycleState.ACTIVE
+        await stop(lrf, ec, sim)
+        unregister_memory_device("mem:flood")
+
+    vrun(main())
+
+
+def test_no_wait_for_in_the_lrf_code() -> None:
+    """Defect 15: asyncio.wait_for can swallow a cancellation (3.11); asyncio.timeout instead."""
+    import components.hokuyo.transport as transport
+
+    for module in (lrf_module, scip, transport):
+        assert "wait_for(" not in Path(str(module.__file__)).read_text(), module.__name__

@@ -182,7 +182,7 @@ class DataFlowComponent:
         try:
             result = await call(getattr(self, name), *args)
         except Exception as e:
-            self._enter_error(name, f"{type(e).__name__}: {e}", traceback.format_exc())
+            self._enter_error(name, f"{type(e).__name__}: {e}", _traceback_text(e))
             return False
         if result is False or result is ReturnCode.ERROR:
             self._enter_error(name, f"{name} returned {result!r}", "")
@@ -195,8 +195,7 @@ class DataFlowComponent:
         return self._tasks.spawn(coro, name)
 
     def _task_failed(self, name: str, exc: BaseException) -> None:
-        tb = "".join(traceback.format_exception(exc))
-        self._enter_error(f"task {name}", f"{type(exc).__name__}: {exc}", tb)
+        self._enter_error(f"task {name}", f"{type(exc).__name__}: {exc}", _traceback_text(exc))
 
     def _enter_error(self, where: str, message: str, tb: str) -> None:
         if self.lifecycle_state is LifeCycleState.ERROR:
@@ -205,7 +204,7 @@ class DataFlowComponent:
                 self._error_logged = True
             return
         self.last_error = f"{where}: {message}"
-        self.log.error("%s failed, entering ERROR: %s\n%s", where, message, tb.rstrip())
+        self.log.error("%s failed, entering ERROR: %s%s", where, message, "\n" + tb.rstrip() if tb else "")
         previous = self.lifecycle_state
         self.lifecycle_state = LifeCycleState.ERROR
         self._error_logged = False
@@ -424,6 +423,14 @@ _RESERVED = frozenset(
 )
 
 _FAILED = object()  # what _step returns when the callback failed
+
+
+def _traceback_text(exc: BaseException) -> str:
+    """The traceback logged with a failure; none for an exception whose class sets `show_traceback = False`
+    (an operational fault its message explains, such as a missing device: one log line, not a bug report)."""
+    if getattr(exc, "show_traceback", True) is False:
+        return ""
+    return "".join(traceback.format_exception(exc))
 
 
 def _plain(v: Any) -> Any:
