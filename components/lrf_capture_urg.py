@@ -326,7 +326,7 @@ class LRFCapture_URG(DataFlowComponent):
             if late > HOST_LAG:
                 self.counters.host_stalls += 1
                 self.log.warning(
-                    "this process did not run for %.2f s (stopped, suspended or starved of CPU): "
+                    "this process did not run for at least %.2f s (stopped, suspended or starved of CPU): "
                     "not counted as URG silence, reading on",
                     late,
                 )

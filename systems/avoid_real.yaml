@@ -1,5 +1,9 @@
 # The obstacle-avoidance stack on a real robot: a Hokuyo URG on USB (device_port auto probes
 # /dev/ttyACM*, /dev/ttyUSB*, /dev/serial/by-id/*Hokuyo*; or give a path, or tcp://192.168.0.10:10940).
+# With no URG found, LRFCapture_URG0 goes to ERROR with one log line listing the ports tried (ObstacleMonitor
+# then receives no obstacles and commands zero velocity); plug the URG in and search again without restarting:
+#   rtcpy reset LRFCapture_URG0 && rtcpy act LRFCapture_URG0
+# A URG unplugged while running is searched for by itself (LRFCapture_URG0 stays ACTIVE, publishing nothing).
 # Add your own path planner (its IIS::TimedVelocity2D output → ObstacleMonitor0.in_vel) and your drive (its
 # velocity input ← CollisionDetection0.out_vel and ObstacleAvoidance0.out_vel, fan-in): any type registered
 # under the `rtcpy.components` entry-point group, or `package.module:Class`.

@@ -533,7 +533,7 @@ def test_a_stalled_host_is_not_a_stalled_urg(vrun, caplog: pytest.LogCaptureFixt
     with caplog.at_level(logging.INFO, logger="rtcpy.LRFCapture_URG0"):
         vrun(main())
     text = caplog.text
-    assert "this process did not run for 1." in text and "restarting" not in text
+    assert "this process did not run for at least 1." in text and "restarting" not in text
 
 
 def test_a_flooding_device_neither_starves_the_loop_nor_stops_the_scans(vrun) -> None:
