@@ -30,6 +30,7 @@ from rtcpy import (
     PeriodicExecutionContext,
     connect,
     describe_parameters,
+    load_system,
     run,
     runtime_dir,
 )
@@ -573,3 +574,53 @@ def test_no_wait_for_in_the_lrf_code() -> None:
 
     for module in (lrf_module, scip, transport):
         assert "wait_for(" not in Path(str(module.__file__)).read_text(), module.__name__
+
+
+def test_avoid_real_without_a_urg_is_one_error_line_and_reset_act_finds_it_later(
+    vrun, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Issue 9 §5: `avoid_real.yaml` with no hardware printed a traceback and never retried. Now
+    LRFCapture_URG0 is in ERROR with one log line saying how to search again; once the URG is there,
+    reset + act (what `rtcpy reset`, `rtcpy act` do) brings the scans back."""
+
+    async def main() -> None:
+        system = load_system(ROOT / "systems" / "avoid_real.yaml")
+        lrf = system.component("LRFCapture_URG0")
+        path = str(runtime_dir() / "urg-real")
+        lrf.configuration.set_override("device_port", path)
+        await system.start()
+        await until(lambda: lrf.lifecycle_state is LifeCycleState.ERROR, "ERROR")
+        assert "rtcpy reset LRFCapture_URG0, then rtcpy act LRFCapture_URG0" in (lrf.last_error or "")
+        assert all(c.lifecycle_state is LifeCycleState.ACTIVE for c in system.components.values() if c is not lrf)
+
+        sim = SimulatedURG(ranges=world)
+        register_memory_device(path, sim.memory_stream)  # plugged in
+        assert lrf.ec is not None
+        await lrf.ec.reset_component(lrf)
+        assert await lrf.ec.activate_component(lrf) is LifeCycleState.ACTIVE
+        await until(lambda: lrf.counters.published > 0, "a scan published")
+        assert await lrf.LRF.call("getTotalScanPoints") == 1081
+        await system.stop()
+        await sim.close()
+        unregister_memory_device(path)
+
+    with caplog.at_level(logging.INFO, logger="rtcpy"):
+        vrun(main())
+    errors = [r for r in caplog.records if r.levelno >= logging.ERROR]
+    assert len(errors) == 1 and "\n" not in errors[0].getMessage() and "ports tried" in errors[0].getMessage()
+
+
+def test_deactivation_stops_the_scan_and_leaves_no_task(vrun) -> None:
+    async def main() -> None:
+        sim = SimulatedURG(ranges=world)
+        register_memory_device("mem:deact", sim.memory_stream)
+        lrf, sink, ec = await start("mem:deact")
+        await scan_of_length(sink, 1081)
+        await ec.deactivate_component(lrf)
+        assert len(lrf._tasks) == 0 and lrf._stream is None
+        await asyncio.sleep(0.1)
+        assert sim.commands[-1] == "QT" and not sim.laser_on
+        await stop(lrf, ec, sim)
+        unregister_memory_device("mem:deact")
+
+    vrun(main())
