@@ -546,24 +546,26 @@ class _Answer:
     def check(self, line: bytes) -> ScipError | None:
         """Why `line` cannot be this answer's next data line, or None. Checksums are left to
         `parse_response` (vectorised), except where the caller needs them early."""
-        name = self.echo[:2].decode()
         if len(self.text) + len(line) + 2 > MAX_ANSWER:
-            return FrameError(f"{name} answer longer than {MAX_ANSWER} bytes")
+            return self.error(f"answer longer than {MAX_ANSWER} bytes")
         if self.kind == _K_SCAN:
             if self.lines == 0:
-                return None if len(line) == 5 else FrameError(f"{name}: bad time stamp line {line[:8]!r}")
+                return None if len(line) == 5 else self.error(f"bad time stamp line {line[:8]!r}")
             if self.short:
-                return FrameError(f"{name}: a data line after the last one")
+                return self.error("a data line after the last one")
             if not 2 <= len(line) <= BLOCK + 1:
-                return FrameError(f"{name}: data line of {len(line)} bytes")
+                return self.error(f"data line of {len(line)} bytes")
             if self.payload + len(line) - 1 > self.expected:
-                return FrameError(f"{name}: more than the {self.expected} data characters of its echo")
+                return self.error(f"more than the {self.expected} data characters its echo asks for")
             return None
         if self.kind == _K_INFO:
-            return None if len(line) >= 3 and b":" in line else FrameError(f"{name}: not a KEY:value line")
+            return None if len(line) >= 3 and b":" in line else self.error("not a KEY:value line")
         if self.kind == _K_TIME:
-            return None if self.lines == 0 and len(line) == 5 else FrameError(f"{name}: unexpected data line")
-        return FrameError(f"{name} answers carry no data lines")
+            return None if self.lines == 0 and len(line) == 5 else self.error("unexpected data line")
+        return self.error("this answer carries no data lines")
+
+    def error(self, what: str) -> FrameError:
+        return FrameError(f"{self.echo.decode()}: {what}")
 
     def add(self, line: bytes) -> None:
         if self.kind == _K_SCAN and self.lines:
@@ -576,8 +578,7 @@ class _Answer:
     def final_problem(self) -> ScipError | None:
         """At the closing empty line: a scan with data must carry exactly the characters its echo asks for."""
         if self.kind == _K_SCAN and self.lines and self.payload != self.expected:
-            name = self.echo[:2].decode()
-            return FrameError(f"{name}: {self.payload} data characters, its echo asks for {self.expected}")
+            return self.error(f"{self.payload} data characters, its echo asks for {self.expected}")
         return None
 
 
@@ -766,7 +767,7 @@ class FrameReader:
             a.problem = problem
             if a.restart is not None:  # the last two lines were the echo and status of the next answer
                 echo, status = a.restart
-                self._restart(echo, status, FrameError(f"{a.echo[:24]!r}: answer cut short by another"))
+                self._restart(echo, status, a.error("cut short by another answer"))
                 assert self._answer is not None
                 self._answer_line(self._answer, line, overlong)
                 return
