@@ -399,7 +399,8 @@ def test_the_real_robot_system_without_hardware_says_what_failed(tmp_path) -> No
     env = dict(os.environ, RTCPY_CONTROL_DIR=str(tmp_path / "ctl"))
     r = rtcpy("run", str(ROOT / "systems" / "avoid_real.yaml"), "--headless", "--duration", "1", env=env, check=False)
     assert r.returncode == 1
-    assert "LRFCapture_URG0 is in ERROR: on_activated: DeviceNotFound: no URG found" in r.stderr
-    assert "the others run on (`rtcpy reset LRFCapture_URG0`, then `rtcpy act LRFCapture_URG0`" in r.stderr
-    assert "started: 4 of 5 instances ACTIVE; not: LRFCapture_URG0" in r.stderr
-    assert "LRFCapture_URG0 ended the run in ERROR" in r.stderr
+    # the device is searched in the component's own task: act returns at once, ERROR follows with the cause
+    assert "LRFCapture_URG0: task device failed, entering ERROR: DeviceNotFound: no URG found" in r.stderr
+    assert "to search again: rtcpy reset LRFCapture_URG0, then rtcpy act LRFCapture_URG0" in r.stderr
+    assert "LRFCapture_URG0 ended the run in ERROR: task device: DeviceNotFound" in r.stderr
+    assert "Traceback" not in r.stderr

@@ -34,9 +34,9 @@ from __future__ import annotations
 
 import asyncio
 import inspect
-import typing
 import logging
 import os
+import typing
 from collections import deque
 from collections.abc import Awaitable, Callable, Coroutine
 from dataclasses import dataclass, field
