@@ -41,7 +41,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from rtcpy._system.yaml import load_yaml
+from rtcpy._config.yaml import load_yaml
 
 __all__ = ["LIMITS", "World", "load_world"]
 

@@ -21,6 +21,7 @@ if TYPE_CHECKING:
     from ._config.params import ConfigModel, ParameterInfo, describe_parameters, param
     from ._config.properties import RtcConf, read_properties, read_rtc_conf
     from ._config.sets import ConfigurationError, ConfigurationSets, Constraint
+    from ._config.yaml import SourceError
     from ._core.clock import VirtualClockEventLoop, is_virtual, run, timestamp
     from ._core.component import DataFlowComponent, LifeCycleState, ReturnCode, StateError
     from ._core.context import ContextStats, ExecutionContext, PeriodicExecutionContext, SteppedExecutionContext
@@ -39,7 +40,6 @@ if TYPE_CHECKING:
     from ._ports.stats import ConnectorStats
     from ._ports.transports import Transport, register_transport
     from ._system.build import System, component_types, load_system
-    from ._system.yaml import SourceError
 
 __all__ = [
     "BufferPolicy",
@@ -124,7 +124,7 @@ _LAZY: dict[str, str] = {
     "ServiceError": "._ports.services",
     "ServiceNotConnectedError": "._ports.services",
     "ServiceProvider": "._ports.services",
-    "SourceError": "._system.yaml",
+    "SourceError": "._config.yaml",
     "StateError": "._core.component",
     "SteppedExecutionContext": "._core.context",
     "System": "._system.build",

@@ -309,7 +309,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _framework_verb(args: argparse.Namespace) -> int:
-    from ._system.yaml import SourceError
+    from ._config.yaml import SourceError
 
     try:
         if args.verb == "run":

@@ -23,7 +23,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .._system.yaml import MAX_CONF_BYTES, SourceError, read_source
+from .yaml import MAX_CONF_BYTES, SourceError, read_source
 
 __all__ = ["PropertyFile", "RtcConf", "read_properties", "read_rtc_conf"]
 

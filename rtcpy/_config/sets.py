@@ -29,9 +29,9 @@ from typing import Any
 
 from pydantic import ValidationError, create_model
 
-from .._system.yaml import load_yaml
 from .params import ConfigModel, describe_parameters
 from .properties import read_properties
+from .yaml import load_yaml
 
 __all__ = ["ConfigurationError", "ConfigurationSets", "Constraint"]
 

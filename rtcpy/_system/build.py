@@ -36,6 +36,7 @@ from typing import Any
 
 from .._config.properties import RtcConf, read_rtc_conf
 from .._config.sets import ConfigurationError
+from .._config.yaml import SourceError
 from .._core.component import DataFlowComponent, LifeCycleState
 from .._core.context import ExecutionContext, PeriodicExecutionContext, SteppedExecutionContext
 from .._ports.connector import Connector
@@ -44,7 +45,6 @@ from .._ports.profile import ConnectorProfile, PropertyError
 from .._ports.services import ServiceConsumer, ServiceError, ServiceProvider, connect_service
 from .resolve import import_object, search_path
 from .spec import ConnectionSpec, Problems, SourceMap, SystemSpec, parse_system
-from .yaml import SourceError
 
 __all__ = ["System", "build_system", "component_types", "load_system", "resolve_type"]
 

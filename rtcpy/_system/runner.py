@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from .._config.yaml import SourceError, load_yaml
 from .._core.clock import VirtualClockEventLoop
 from .._core.component import LifeCycleState, StateError
 from .._core.paths import RUNTIME_ENV, control_dir
@@ -36,7 +37,6 @@ from .._front.control import ControlServer
 from .._jsonable import jsonable
 from .._system.build import System, load_system
 from .._system.service import SystemService
-from .._system.yaml import SourceError, load_yaml
 
 log = logging.getLogger("rtcpy.run")
 

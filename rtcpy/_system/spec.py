@@ -19,7 +19,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from .yaml import SourceError, YamlDoc, expected_keys, load_yaml
+from .._config.yaml import SourceError, YamlDoc, expected_keys, load_yaml
 
 __all__ = [
     "ComponentSpec",
