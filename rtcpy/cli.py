@@ -45,7 +45,8 @@ report.json (--report DIR), keys and units:
   events             [{source, event, ...}] every event emitted, in order (t in s of the chosen clock)
   contexts           {context: {cycles, overruns (cycles that ended after the next deadline), missed_deadlines
                      (deadlines skipped after overruns), exec_time_s and jitter_s {mean, p99, max} [s]}}
-  connectors         {connector: counters [data], see `rtcpy cat --help`}
+  connectors         {connector id: {name, from, to, open, stats: counters [data]}}, closed ones too;
+                     see `rtcpy cat --help`
   ...                and the keys each component adds (its `report` docstring says which, with units), e.g.
                      the simulator's collisions, min_clearance_m [m], stops; ObstacleMonitor's states [[t s,
                      state]]; PathFollower's reached_goal; the directory also gets their files (trajectory.csv,
@@ -313,7 +314,7 @@ def _framework_verb(args: argparse.Namespace) -> int:
 
     try:
         if args.verb == "run":
-            from ._system.runner import run_file
+            from ._front.runner import run_file
 
             return run_file(args)
         if args.verb in ("check", "graph"):
@@ -343,7 +344,7 @@ def _check_or_graph(args: argparse.Namespace) -> int:
         return 2
     print(
         f"{args.file}: ok: system {system.name!r}, {len(system.components)} components, "
-        f"{len(system.connectors)} connections, {len(system.spec.services)} service connections, "
+        f"{len(system.spec.connections)} connections, {len(system.spec.services)} service connections, "
         f"contexts {', '.join(system.contexts)}; control socket {sock}"
     )
     return 0

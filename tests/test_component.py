@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 
 import pytest
@@ -227,7 +228,7 @@ def test_rate_change_at_runtime(vrun) -> None:
     assert "on_rate_changed" in p.calls
     late = [b - a for a, b in zip(p.times[-20:], p.times[-19:], strict=False)]
     assert all(g == pytest.approx(0.01) for g in late)
-    with pytest.raises(ValueError, match="positive number"):
+    with pytest.raises(ValueError, match=r"rate must be in \(0, 10000\] Hz"):
         PeriodicExecutionContext("x", rate=0)
 
 
@@ -521,3 +522,101 @@ def test_the_public_surface_is_one_list_imported_on_first_use() -> None:
         check=True,
     ).stdout.split()
     assert out == ["False", "False"]
+
+
+# -- found in review ------------------------------------------------------------------------------------
+def test_concurrent_configuration_changes_are_serialised_and_none_is_lost(vrun) -> None:
+    class Two(Probe):
+        class Config(ConfigModel):
+            a: int = 0
+            b: int = 0
+
+        async def on_execute(self, ec_id: int) -> None:
+            await asyncio.sleep(0.005)  # a cycle that awaits: the changes queue behind it
+
+    async def main() -> Two:
+        ec = PeriodicExecutionContext("p", rate=40)
+        t = Two("T0")
+        await running(ec, t)
+        await asyncio.sleep(0.05)
+        await asyncio.gather(t.set_config("a", 1), t.set_config("b", 2))
+        await ec.stop()
+        return t
+
+    t = vrun(main())
+    assert (t.config.a, t.config.b) == (1, 2)
+    assert t.configuration.sets["default"] == {"a": 1, "b": 2}
+
+
+def test_a_failing_on_finalize_leaves_no_task_behind(vrun) -> None:
+    async def main() -> Probe:
+        p = Probe("P0", fail_in=("on_finalize",))
+        await p._initialize()
+        await p._finalize()
+        await asyncio.sleep(0.1)
+        return p
+
+    p = vrun(main())
+    assert p.last_error == "on_finalize: RuntimeError: boom in on_finalize"
+    assert "on_aborting" not in p.calls and p._aborting is None
+
+
+def test_a_task_that_ignores_its_cancel_cannot_hold_the_context(vrun) -> None:
+    class Stubborn(DataFlowComponent):
+        def on_activated(self, ec_id: int) -> None:
+            self.spawn(self._never(), "stubborn")
+
+        async def _never(self) -> None:
+            for _ in range(20):  # swallows its first 20 cancels (about 20 s of the group's re-cancels)
+                with contextlib.suppress(asyncio.CancelledError):
+                    await asyncio.sleep(10)
+
+    async def main() -> tuple[Stubborn, float]:
+        ec = PeriodicExecutionContext("p", rate=10)
+        s = Stubborn("S0")
+        await running(ec, s)
+        await asyncio.sleep(0.1)  # the task is inside its sleep
+        loop = asyncio.get_running_loop()
+        t = loop.time()
+        await ec.deactivate_component(s)
+        took = loop.time() - t
+        await ec.stop()
+        await asyncio.sleep(30)  # let the abandoned task give up, so the loop can close
+        return s, took
+
+    s, took = vrun(main())
+    assert took <= 6.0  # the task group's limit (5 s), not for ever
+    assert s.lifecycle_state is LifeCycleState.ERROR and "did not end within 5.0 s" in (s.last_error or "")
+
+
+def test_a_context_rate_is_bounded() -> None:
+    for bad in (0, -1, 1e9, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match=r"rate must be in \(0, 10000\] Hz"):
+            PeriodicExecutionContext("p", rate=bad)
+
+
+def test_async_listeners_and_observers_are_refused_and_an_awaitable_result_counted() -> None:
+    from rtcpy import InPort, Listener, connect
+
+    class Src(DataFlowComponent):
+        out = OutPort(RTC.TimedLong)
+
+    class Dst(DataFlowComponent):
+        inp = InPort(RTC.TimedLong)
+
+    s, d = Src("S0"), Dst("D0")
+    connect(s.out, d.inp)
+
+    async def listener(con: object, x: object) -> None: ...
+
+    with pytest.raises(TypeError, match="is async; listeners and observers are plain functions"):
+        d.inp.add_listener(Listener.ON_RECEIVED, listener)
+    with pytest.raises(TypeError, match="is async"):
+        s.out.observe(listener)  # type: ignore[arg-type]
+
+    def sneaky(con: object, x: object) -> object:  # a plain function that returns a coroutine
+        return listener(con, x)
+
+    d.inp.add_listener(Listener.ON_RECEIVED, sneaky)
+    s.out.write(RTC.TimedLong(RTC.Time(0, 0), 1))
+    assert d.inp.listeners.errors == 1  # counted, the coroutine closed (no "never awaited" warning)

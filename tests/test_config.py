@@ -186,7 +186,7 @@ def test_line_continuation(tmp_path) -> None:
 
 def test_rtc_conf_in_a_system_file_sets_rate_config_file_and_logging(tmp_path) -> None:
     from rtcpy import load_system
-    from rtcpy._system.runner import setup_logging
+    from rtcpy._front.runner import setup_logging
 
     (tmp_path / "gain.conf").write_text("conf.default.gain: 3.5\n")
     (tmp_path / "rtc.conf").write_text(

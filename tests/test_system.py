@@ -408,3 +408,20 @@ def test_system_connectors_have_ids_refuse_duplicates_and_disconnect_by_id(vrun)
         await s.stop()
 
     vrun(main())
+
+
+def test_check_finds_the_problems_connect_would_find(tmp_path, capsys) -> None:
+    text = GOOD + (
+        "  - {from: Source0.out, to: Scaler0.inp}\n"  # a duplicate pair
+        "  - {from: Scaler0.out, to: Recorder0.inp, id: x, properties: {allow_dup_connection: YES,"
+        " empty_policy: do_nothing}}\n"  # an empty side that disagrees
+        "  - {from: Source0.out, to: Recorder0.inp, properties: {interface: carrier_pigeon}}\n"
+    )
+    f = write(tmp_path, text)
+    assert cli_main(["check", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert f"{f}:17: PRECONDITION_NOT_MET: Source0.out → Scaler0.inp is already connected" in err
+    assert f"{f}:18: Recorder0.inp: its connectors read with empty_policy=readback" in err
+    assert f"{f}:19: dataport.interface_type 'carrier_pigeon' is not available" in err
+    assert cli_main(["check", str(EXAMPLE)]) == 0
+    assert "2 connections" in capsys.readouterr().out

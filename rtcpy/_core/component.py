@@ -29,8 +29,8 @@ from .._config.params import ConfigModel
 from .._config.sets import ConfigurationError, ConfigurationSets
 from .._ports.ports import _Port, disconnect
 from .._ports.services import _ServicePort
+from .._tasks import TaskGroup, call
 from .clock import timestamp
-from .tasks import TaskGroup, call
 
 if TYPE_CHECKING:
     from .._core.context import ExecutionContext
@@ -128,7 +128,7 @@ class DataFlowComponent:
         self.configuration.names_pending = self.dynamic_ports
         self.active_set = "default"
         self.config: Any = self.Config()
-        self._pending_config: tuple[str, ConfigModel] | None = None
+        self._config_lock = asyncio.Lock()  # configuration changes, one at a time
         self._error_logged = False
         self._tasks = TaskGroup(self.instance_name, self._task_failed)
         self._aborting: asyncio.Task[None] | None = None
@@ -283,7 +283,7 @@ class DataFlowComponent:
             raise StateError(f"{self.instance_name} is {self.lifecycle_state.value}; deactivate needs ACTIVE")
         ok = await self._call("on_deactivated", ec_id)
         await self._tasks.close()
-        if ok:
+        if ok and self.lifecycle_state is LifeCycleState.ACTIVE:  # a task that would not end: ERROR stays
             self.lifecycle_state = LifeCycleState.INACTIVE
 
     async def _reset(self, ec_id: int) -> None:
@@ -305,11 +305,22 @@ class DataFlowComponent:
         self.lifecycle_state = LifeCycleState.INACTIVE
 
     async def _finalize(self) -> None:
+        """Deactivate if active, stop the tasks, then on_finalize. A failing on_finalize is logged and kept in
+        `last_error`; it does not enter ERROR (nothing would run on_aborting for a finalized component)."""
         if self.lifecycle_state is LifeCycleState.ACTIVE:
             await self._deactivate(self.ec.id if self.ec else 0)
         await self._settle()
         await self._tasks.close()
-        await self._call("on_finalize")
+        try:
+            result = await call(self.on_finalize)
+        except Exception as e:
+            self.last_error = f"on_finalize: {type(e).__name__}: {e}"
+            tb = _traceback_text(e)
+            self.log.error("on_finalize failed: %s%s", e, "\n" + tb.rstrip() if tb else "")
+        else:
+            if result is False or result is ReturnCode.ERROR:
+                self.last_error = f"on_finalize: on_finalize returned {result!r}"
+                self.log.error("on_finalize returned %r", result)
         for port in self._ports.values():
             if isinstance(port, _Port):
                 for c in list(port.connectors):
@@ -317,8 +328,6 @@ class DataFlowComponent:
 
     async def _cycle(self, ec_id: int) -> None:
         """One execution-context cycle: pending configuration, then on_execute + on_state_update."""
-        if self._pending_config is not None:
-            await self._apply_pending_config()
         state = self.lifecycle_state
         if state is LifeCycleState.ACTIVE:
             # plain callbacks are not awaited (the common case, 40 times a second); awaitable results are
@@ -363,49 +372,41 @@ class DataFlowComponent:
     # -- configuration --------------------------------------------------------------------------------
     async def activate_config_set(self, set_name: str) -> None:
         """Switch to a named set: validated now (ConfigurationError, old values kept), applied at once when
-        inactive, or between two cycles when active."""
-        values = self.configuration.resolve(set_name)
-        await self._schedule_config(set_name, values)
+        inactive, or between two cycles when active. Changes are serialised per component."""
+        async with self._config_lock:
+            values = self.configuration.resolve(set_name)
+            await self._schedule_config(set_name, values)
 
     async def set_config(self, name: str, value: Any, set_name: str | None = None) -> None:
         """Set one parameter of a set (the active one by default), validated first. Nothing is stored when the
-        value is refused or the change times out."""
-        target = set_name or self.active_set
-        self.configuration._known(name, "set")
-        values = self.configuration.resolve(target, {name: value})
-        override = self.configuration.overrides.get(name, _MISSING)
-        if target == self.active_set:
-            self.configuration.overrides.pop(name, None)  # the value set now wins over a start-up override
-            try:
-                await self._schedule_config(target, values)
-            except BaseException:
-                if override is not _MISSING:
-                    self.configuration.overrides[name] = override
-                raise
-        self.configuration.sets.setdefault(target, {})[name] = value
-        self.configuration.sources[(target, name)] = "set at run time"
+        value is refused or the change times out. Concurrent changes are serialised: each one is resolved
+        against the values the previous one left, so none is lost."""
+        async with self._config_lock:
+            target = set_name or self.active_set
+            self.configuration._known(name, "set")
+            values = self.configuration.resolve(target, {name: value})
+            override = self.configuration.overrides.get(name, _MISSING)
+            if target == self.active_set:
+                self.configuration.overrides.pop(name, None)  # the value set now wins over a start-up override
+                try:
+                    await self._schedule_config(target, values)
+                except BaseException:
+                    if override is not _MISSING:
+                        self.configuration.overrides[name] = override
+                    raise
+            self.configuration.sets.setdefault(target, {})[name] = value
+            self.configuration.sources[(target, name)] = "set at run time"
 
     async def _schedule_config(self, set_name: str, values: ConfigModel) -> None:
-        """Apply now when inactive, else between two cycles. A change that times out is withdrawn: it is
-        never applied later (TimeoutError names the context)."""
-        pending = (set_name, values)
-        self._pending_config = pending
+        """Apply now when inactive, else between two cycles (inside the context's lock). A change that times out
+        is withdrawn: it was never applied and never will be (TimeoutError names the context)."""
         ec = self.ec
         if self.lifecycle_state is LifeCycleState.ACTIVE and ec is not None and ec.running:
-            try:
-                await ec.run_between_cycles(self._apply_pending_config)
-            except BaseException:
-                if self._pending_config is pending:
-                    self._pending_config = None
-                raise
+            await ec.run_between_cycles(lambda: self._apply_config(set_name, values))
         else:
-            await self._apply_pending_config()
+            await self._apply_config(set_name, values)
 
-    async def _apply_pending_config(self) -> None:
-        if self._pending_config is None:
-            return
-        set_name, values = self._pending_config
-        self._pending_config = None
+    async def _apply_config(self, set_name: str, values: ConfigModel) -> None:
         old = self.config
         changed = frozenset(n for n in type(values).model_fields if getattr(old, n) != getattr(values, n))
         self.config, self.active_set = values, set_name

@@ -31,13 +31,15 @@ from typing import Any
 import numpy as np
 
 from .._core.component import DataFlowComponent, LifeCycleState
+from .._tasks import cancel_and_wait
 from .clock import is_virtual
-from .tasks import cancel_and_wait
 from .waker import Waker
 
 __all__ = ["ContextStats", "ExecutionContext", "PeriodicExecutionContext", "SteppedExecutionContext"]
 
 log = logging.getLogger("rtcpy.context")
+
+MAX_RATE = 10_000.0  # [Hz] the one bound of every context rate (system file, rtc.conf, set_rate)
 
 _ids = itertools.count()
 
@@ -194,8 +196,8 @@ class PeriodicExecutionContext(ExecutionContext):
 
     @staticmethod
     def _check_rate(rate: float) -> None:
-        if not (rate > 0 and math.isfinite(rate)):
-            raise ValueError(f"execution context rate must be a positive number of Hz, not {rate!r}")
+        if not (isinstance(rate, int | float) and 0 < rate <= MAX_RATE):
+            raise ValueError(f"execution context rate must be in (0, {MAX_RATE:g}] Hz, not {rate!r}")
 
     async def set_rate(self, rate: float) -> None:
         """Change the rate; the new period starts from the current cycle's deadline."""

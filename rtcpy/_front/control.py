@@ -280,12 +280,16 @@ class ControlServer:
             sub.close()
 
 
+CLOSE_GRACE = 10.0  # [s] a closed connection may take to read what is still buffered; then it is aborted
+
+
 def _close(writer: asyncio.StreamWriter) -> None:
     """Close after what is buffered is sent; at once if nothing is (or the peer is gone)."""
     if writer.transport.is_closing():
         return
     if writer.transport.get_write_buffer_size():
-        writer.close()  # flushes, then closes; the sweeper aborts a peer that never reads
+        writer.close()  # flushes, then closes; a peer that never reads is aborted after the idle timeout
+        asyncio.get_running_loop().call_later(CLOSE_GRACE, writer.transport.abort)
     else:
         writer.transport.close()
 

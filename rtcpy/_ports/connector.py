@@ -8,8 +8,9 @@ things ports touch:
 
 - `OutHalf` (at an OutPort): `write(value)` hands the datum to its publisher (`publisher.py`), which sends
   it by subscription and push policy;
-- `InHalf` (at an InPort): the reader's side, `peek` / `pop` / `pop_superseded` / `__len__`; under `push` it
-  owns the `Buffer` that the transport puts into, under `pull` it asks the far end's queue when read.
+- `InHalf` (at an InPort): the reader's side, `peek` / `pop` / `pop_superseded` / `__len__`, over a `Buffer`:
+  under `push` the InPort side's buffer that the transport puts into; under `pull` in-process, the OutPort
+  side's buffer (`dataport.outport.buffer.*`) that the writer stores into and the reader takes from.
 
 How the halves are joined is the transport's business (`transports.py`): the in-process transport joins
 both halves in this process; a remote one (CORBA CDR) builds only the local half and a proxy of the far end.
@@ -54,7 +55,7 @@ class OutHalf:
 
 
 class InHalf:
-    """A connector's end at an InPort, over a Buffer (push) or over the far end's queue (pull)."""
+    """A connector's end at an InPort, over a Buffer (module docstring)."""
 
     __slots__ = ("buffer", "connector", "peek", "pop", "pop_superseded")
 
@@ -104,10 +105,7 @@ class Connector:
             if port is not None and port.listeners.active:
                 port.listeners.fire(kind, self, value)
 
-    @property
-    def listened(self) -> bool:
-        """Whether a local port of this connector has listeners (checked before building an event)."""
-        return any(p is not None and p.listeners.active for p in (self.outport, self.inport))
+
 
     def on_close(self, callback: Callable[[Connector], None]) -> None:
         """Call `callback(connector)` once when the connector closes (transports release resources here)."""

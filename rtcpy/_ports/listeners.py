@@ -13,6 +13,7 @@ isolation applies.
 from __future__ import annotations
 
 import enum
+import inspect
 import logging
 from collections.abc import Callable
 from typing import Any
@@ -37,9 +38,22 @@ class Listener(enum.Enum):
     ON_DISCONNECT = "on_disconnect"
 
 
+def refuse_async(callback: Callable[..., Any], what: str) -> None:
+    """Listeners and observers run inside a writer's call and cannot be awaited: refuse an async one at once
+    (it would otherwise make a coroutine that nobody runs)."""
+    if inspect.iscoroutinefunction(callback) or inspect.iscoroutinefunction(vars(type(callback)).get("__call__")):
+        raise TypeError(f"{what} {callback!r} is async; listeners and observers are plain functions (they run "
+                        "inside the writer's call): hand the work to a task of your own")  # fmt: skip
+
+
 def _safe(cb: Callable[..., Any], args: tuple[Any, ...], owner: Any) -> None:
     try:
-        cb(*args)
+        result = cb(*args)
+        if inspect.isawaitable(result):  # a plain callable that returned a coroutine: not run, and said so
+            close = getattr(result, "close", None)
+            if close is not None:
+                close()
+            raise TypeError(f"listener {cb!r} returned an awaitable; it was not run")
     except Exception:
         owner.errors += 1
         key = id(cb)
@@ -61,6 +75,7 @@ class Listeners:
         self._logged: set[int] = set()
 
     def add(self, kind: Listener, callback: Callable[..., Any]) -> None:
+        refuse_async(callback, "listener")
         self._by_kind.setdefault(kind, []).append(callback)
         self.active = True
 
@@ -83,6 +98,7 @@ class Observer:
     __slots__ = ("_callback", "_logged", "_port", "calls", "errors", "name")
 
     def __init__(self, port: Any, callback: Callable[[Any], Any]) -> None:
+        refuse_async(callback, "observer")
         self._port = port
         self._callback = callback
         self.name = f"observer of {port.full_name}"

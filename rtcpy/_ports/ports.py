@@ -17,7 +17,7 @@ InPort reads `InHalf.peek/pop`. Observers (`observe`) see every datum once, conn
 from __future__ import annotations
 
 import asyncio
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator, Callable, Sequence
 from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
 from ..cdr import idl_name
@@ -25,14 +25,14 @@ from .connector import Connector, InHalf
 from .declared import Declared
 from .listeners import Listener, Listeners, Observer
 from .profile import ConnectorProfile
-from .transports import transport
+from .transports import Transport, transport
 
 if TYPE_CHECKING:
     from .._core.component import DataFlowComponent
 
 T = TypeVar("T")
 
-__all__ = ["InPort", "OutPort", "PortError", "connect", "disconnect"]
+__all__ = ["MAX_CONNECTORS", "InPort", "OutPort", "PortError", "check_connectable", "connect", "disconnect"]
 
 
 class PortError(Exception):
@@ -164,18 +164,6 @@ class InPort(_Port[T]):
     def read_timeout(self) -> float:
         return self.connectors[0].profile.read_timeout if self.connectors else 1.0
 
-    def _agrees(self, profile: ConnectorProfile) -> None:
-        if not self.connectors:
-            return
-        mine = (self.empty_policy, self.read_timeout)
-        theirs = (profile.empty_policy, profile.read_timeout)
-        if mine != theirs:
-            raise PortError(
-                f"{self.full_name}: its connectors read with empty_policy={mine[0]}, read_timeout={mine[1]} s; "
-                f"a connector with empty_policy={theirs[0]}, read_timeout={theirs[1]} s would disagree "
-                "(an InPort has one empty side: give every connector the same)"
-            )
-
     # -- reading ------------------------------------------------------------------------------------------
     def is_new(self) -> bool:
         """True when some connector holds data not yet read (OpenRTM `isNew`, over all connectors)."""
@@ -285,6 +273,60 @@ class InPort(_Port[T]):
         self._halves = tuple(c.in_half for c in self.connectors if c.in_half is not None)
 
 
+MAX_CONNECTORS = 1000  # per port: every connector of an OutPort costs its writer's cycle
+
+
+def check_connectable(
+    outport: OutPort[Any],
+    inport: InPort[Any],
+    profile: ConnectorProfile,
+    *,
+    connector_id: str | None = None,
+    out_connectors: Sequence[Any] | None = None,
+    in_connectors: Sequence[Any] | None = None,
+) -> Transport:
+    """Every check `connect` makes, without connecting (`rtcpy check` runs it on the connections of a file
+    against those it already checked: `out_connectors` / `in_connectors` stand for the ports' connectors, objects
+    with `outport`, `inport`, `id` and `profile`). Raises PortError or PropertyError; returns the transport."""
+    if not isinstance(outport, OutPort) or not isinstance(inport, InPort):
+        raise PortError(f"a connection goes from an OutPort to an InPort: {outport!r} → {inport!r}")
+    if outport.data_type is not inport.data_type:
+        raise PortError(
+            f"type mismatch: {outport.full_name} is {outport.type_name}, {inport.full_name} is {inport.type_name}"
+        )
+    t = transport(profile.interface_type)
+    if not t.local:
+        raise PortError(f"{profile.interface_type} joins ports of different processes; both ports are local here")
+    outs = outport.connectors if out_connectors is None else out_connectors
+    ins = inport.connectors if in_connectors is None else in_connectors
+    for port, conns in ((outport, outs), (inport, ins)):
+        if len(conns) >= MAX_CONNECTORS:
+            raise PortError(f"{port.full_name} has {len(conns)} connectors: at most {MAX_CONNECTORS}")
+    if connector_id is not None:
+        for c in (*outs, *ins):
+            if c.id == connector_id:
+                raise PortError(f"connector id {connector_id!r} is already used by {c.outport.full_name}")
+    if not profile.allow_dup_connection:
+        for c in outs:
+            if c.inport is inport:
+                raise PortError(
+                    f"PRECONDITION_NOT_MET: {outport.full_name} → {inport.full_name} is already connected "
+                    f"(connector {c.id}); give dataport.allow_dup_connection=YES for a second connector"
+                )
+    if ins:
+        mine = (ins[0].profile.empty_policy, ins[0].profile.read_timeout)
+        theirs = (profile.empty_policy, profile.read_timeout)
+        if mine != theirs:
+            raise PortError(
+                f"{inport.full_name}: its connectors read with empty_policy={mine[0]}, read_timeout={mine[1]} s; "
+                f"a connector with empty_policy={theirs[0]}, read_timeout={theirs[1]} s would disagree "
+                "(an InPort has one empty side: give every connector the same)"
+            )
+    if t.check is not None:
+        t.check(profile)
+    return t
+
+
 def connect(
     outport: OutPort[Any],
     inport: InPort[Any],
@@ -293,33 +335,12 @@ def connect(
     connector_id: str | None = None,
     name: str = "",
 ) -> Connector:
-    """Connect two ports of this process. Refused (PortError): different data types, a second connector
-    between the same ports unless `dataport.allow_dup_connection: YES` (OpenRTM: PRECONDITION_NOT_MET),
-    an id already used on either port, an empty side that disagrees with the InPort's other connectors."""
-    if not isinstance(outport, OutPort) or not isinstance(inport, InPort):
-        raise PortError(f"a connection goes from an OutPort to an InPort: {outport!r} → {inport!r}")
-    if outport.data_type is not inport.data_type:
-        raise PortError(
-            f"type mismatch: {outport.full_name} is {outport.type_name}, {inport.full_name} is {inport.type_name}"
-        )
+    """Connect two ports of this process (refused as `check_connectable` says: different data types, a second
+    connector between the same ports unless `dataport.allow_dup_connection: YES` (OpenRTM:
+    PRECONDITION_NOT_MET), an id already used on either port, an empty side that disagrees with the InPort's
+    other connectors, more than MAX_CONNECTORS on a port)."""
     profile = profile or ConnectorProfile()
-    t = transport(profile.interface_type)
-    if not t.local:
-        raise PortError(f"{profile.interface_type} joins ports of different processes; both ports are local here")
-    if connector_id is not None:
-        for c in (*outport.connectors, *inport.connectors):
-            if c.id == connector_id:
-                raise PortError(f"connector id {connector_id!r} is already used by {c.name}")
-    if not profile.allow_dup_connection:
-        for c in outport.connectors:
-            if c.inport is inport:
-                raise PortError(
-                    f"PRECONDITION_NOT_MET: {outport.full_name} → {inport.full_name} is already connected "
-                    f"(connector {c.id}); give dataport.allow_dup_connection=YES for a second connector"
-                )
-    inport._agrees(profile)
-    if t.check is not None:
-        t.check(profile)
+    t = check_connectable(outport, inport, profile, connector_id=connector_id)
     c = Connector(profile, source=outport.full_name, target=inport.full_name, connector_id=connector_id, name=name)
     c.outport, c.inport = outport, inport
     t.build(c, outport, inport)

@@ -146,11 +146,6 @@ class ConnectorProfile(_Frozen):
     def read_timeout(self) -> float:
         return self.inport.read_timeout
 
-    @staticmethod
-    def known_keys() -> list[str]:
-        longs = list(_TOP) + [f"dataport.buffer.{k}" for k in _BUFFER]
-        return longs + sorted(_SHORT)
-
     @classmethod
     def from_properties(cls, props: Mapping[str, Any] | None = None, **short: Any) -> ConnectorProfile:
         """Validate OpenRTM-named or short properties (module docstring); PropertyError names the problem."""

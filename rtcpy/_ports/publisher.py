@@ -62,6 +62,7 @@ class _Queued(Publisher):
         self._limit = profile.outport.length
         self._skip_counter = 0
         self._scheduled: asyncio.Handle | None = None
+        self._logged = False
 
     @property
     def pending(self) -> int:
@@ -112,9 +113,14 @@ class _Queued(Publisher):
                         self.stats.skipped += 1
                     q.popleft()
                     self._skip_counter = (self._skip_counter + 1) % every
-        except Exception:  # a transport bug must not take the writer or the loop down
-            log.exception("publisher of %s failed", self.profile.interface_type)
-        if q and not self.closed:
+        except Exception:  # a transport bug must not take the writer or the loop down: drop, count, log once
+            self.stats.send_failed += len(q)
+            q.clear()
+            if not self._logged:
+                self._logged = True
+                log.exception("publisher of %s failed; its queue was dropped (counted)", self.profile.interface_type)
+            return
+        if q and not self.closed and self.profile.push_policy != "new":
             self._schedule()
 
     def close(self) -> None:

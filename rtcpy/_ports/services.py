@@ -14,12 +14,12 @@ interfaces; rtcpy has one interface per service port.)
 
 from __future__ import annotations
 
-import inspect
 from collections.abc import Awaitable, Callable
 from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
-from .._ports.declared import Declared
+from .._tasks import call
 from ..cdr import idl_name
+from .declared import Declared
 
 if TYPE_CHECKING:
     from .._core.component import DataFlowComponent
@@ -88,10 +88,7 @@ class ServiceProvider(_ServicePort[T]):
             )
         if self.implementation is None:
             raise ServiceError(f"{self.full_name}: no implementation registered")
-        result = getattr(self.implementation, operation)(*args)
-        if inspect.isawaitable(result):
-            result = await result
-        return result
+        return await call(getattr(self.implementation, operation), *args)
 
 
 class ServiceConsumer(_ServicePort[T]):

@@ -48,7 +48,7 @@ def transport(name: str) -> Transport:
     try:
         return TRANSPORTS[name]
     except KeyError:
-        hint = " (pip install 'rtcpy[corba]' and start with a `corba:` section)" if name == "corba_cdr" else ""
+        hint = " (it comes with rtcpy[corba]: pip install 'rtcpy[corba]')" if name == "corba_cdr" else ""
         raise PropertyError(
             f"dataport.interface_type {name!r} is not available{hint}; available: {', '.join(sorted(TRANSPORTS))}"
         ) from None

@@ -40,7 +40,7 @@ from .._config.yaml import SourceError
 from .._core.component import DataFlowComponent, LifeCycleState
 from .._core.context import ExecutionContext, PeriodicExecutionContext, SteppedExecutionContext
 from .._ports.connector import Connector
-from .._ports.ports import InPort, OutPort, PortError, connect
+from .._ports.ports import InPort, OutPort, PortError, check_connectable, connect
 from .._ports.profile import ConnectorProfile, PropertyError
 from .._ports.services import ServiceConsumer, ServiceError, ServiceProvider, connect_service
 from .resolve import import_object, search_path
@@ -49,6 +49,8 @@ from .spec import ConnectionSpec, Problems, SourceMap, SystemSpec, parse_system
 __all__ = ["System", "build_system", "component_types", "load_system", "resolve_type"]
 
 log = logging.getLogger("rtcpy.system")
+
+MAX_CLOSED_KEPT = 1000  # closed connectors whose counters the report keeps
 
 
 def component_types() -> dict[str, Any]:
@@ -87,6 +89,7 @@ class System:
     events: list[dict[str, Any]] = field(default_factory=list)
     event_listeners: list[Any] = field(default_factory=list)
     started: bool = False
+    closed_connectors: list[Connector] = field(default_factory=list)
 
     @property
     def name(self) -> str:
@@ -129,6 +132,15 @@ class System:
     def _forget(self, c: Connector) -> None:
         if c in self.connectors:
             self.connectors.remove(c)
+        if len(self.closed_connectors) < MAX_CLOSED_KEPT:  # their counters stay in the report
+            self.closed_connectors.append(c)
+
+    def connector_report(self) -> dict[str, dict[str, Any]]:
+        """Every connector of the run by id (closed ones too): name, ends, counters, and whether it is open."""
+        return {
+            c.id: {"name": c.name, "from": c.source, "to": c.target, "open": not c.closed, "stats": c.stats.as_dict()}
+            for c in (*self.closed_connectors, *self.connectors)
+        }
 
     def connector(self, connector_id: str) -> Connector:
         for c in self.connectors:
@@ -271,7 +283,11 @@ def build_system(
             except ValueError as e:
                 problems.add(source.error(("contexts", name, "rate"), str(e)))
     if not spec.contexts:
-        contexts["default"] = PeriodicExecutionContext("default", default_rate)
+        try:
+            contexts["default"] = PeriodicExecutionContext("default", default_rate)
+        except ValueError as e:  # exec_cxt.periodic.rate of rtc.conf
+            problems.add(source.error(("rtc_conf",), str(e)))
+            contexts["default"] = PeriodicExecutionContext("default")
 
     components: dict[str, DataFlowComponent] = {}
     for inst, cs in spec.components.items():
@@ -291,8 +307,9 @@ def build_system(
     system = System(spec, source, base, components, contexts, [], rtc_conf=rtc_conf)
     for comp in components.values():
         comp._event_sink = system.event
+    planned: dict[int, list[_Planned]] = {}
     for i, cn in enumerate(spec.connections):
-        _check_connection(system, i, cn, problems)
+        _check_connection(system, i, cn, problems, planned)
     for i, sv in enumerate(spec.services):
         at = ("services", i)
         for ref, kind, what, key in (
@@ -413,14 +430,27 @@ def _apply_overrides(
             )
 
 
-def _check_connection(system: System, i: int, cn: ConnectionSpec, problems: Problems) -> None:
-    """Validate one connection against the ports the component classes declare (before on_initialize)."""
+@dataclass
+class _Planned:
+    """A connection of the file as `check_connectable` sees the ones already checked."""
+
+    outport: Any
+    inport: Any
+    id: str
+    profile: ConnectorProfile
+
+
+def _check_connection(
+    system: System, i: int, cn: ConnectionSpec, problems: Problems, planned: dict[int, list[_Planned]]
+) -> None:
+    """Validate one connection, against the ports the component classes declare and the connections of the file
+    checked before it (duplicates, ids, an InPort's empty side, the transport), before anything is built."""
     at = ("connections", i)
     try:
         profile = ConnectorProfile.from_properties(cn.properties)
     except PropertyError as e:
         problems.add(system.source.error((*at, "properties"), str(e)))
-        profile = None
+        return
     try:
         out = _find_port(system, cn.from_, (*at, "from"), OutPort, "an OutPort", declared=True)
         inp = _find_port(system, cn.to, (*at, "to"), InPort, "an InPort", declared=True)
@@ -429,14 +459,18 @@ def _check_connection(system: System, i: int, cn: ConnectionSpec, problems: Prob
         return
     if out is None or inp is None:  # a port made in on_initialize: checked at start
         return
-    if out.data_type is not inp.data_type:
-        problems.add(
-            system.source.error(
-                (*at, "to"),
-                f"type mismatch: {out.full_name} is {out.type_name}, {inp.full_name} is {inp.type_name}",
-            )
-        )
-    del profile
+    outs, ins = planned.setdefault(id(out), []), planned.setdefault(id(inp), [])
+    try:
+        check_connectable(out, inp, profile, connector_id=cn.id, out_connectors=outs, in_connectors=ins)
+    except PropertyError as e:
+        problems.add(system.source.error((*at, "properties"), str(e)))
+        return
+    except PortError as e:
+        problems.add(system.source.error((*at, "to"), str(e)))
+        return
+    p = _Planned(out, inp, cn.id or f"(connection {i + 1})", profile)
+    outs.append(p)
+    ins.append(p)
 
 
 def _find_port(

@@ -47,7 +47,7 @@ from pydantic import BaseModel, ConfigDict, Field, JsonValue, StringConstraints,
 from .._config.params import describe_parameters
 from .._config.sets import ConfigurationError
 from .._core.component import DataFlowComponent, LifeCycleState, StateError
-from .._core.context import PeriodicExecutionContext
+from .._core.context import MAX_RATE, PeriodicExecutionContext
 from .._jsonable import jsonable
 from .._ports.ports import InPort, OutPort, PortError
 from .._ports.services import ServiceConsumer, ServiceError, ServiceProvider, operations
@@ -104,7 +104,7 @@ class DisconnectRequest(Request):
 
 class SetRateRequest(Request):
     context: Name
-    rate: float = Field(gt=0, le=10_000, allow_inf_nan=False, description="[Hz]")
+    rate: float = Field(gt=0, le=MAX_RATE, allow_inf_nan=False, description="[Hz]")
 
 
 class CallRequest(Request):

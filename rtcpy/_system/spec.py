@@ -20,6 +20,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from .._config.yaml import SourceError, YamlDoc, expected_keys, load_yaml
+from .._core.context import MAX_RATE
 
 __all__ = [
     "ComponentSpec",
@@ -41,7 +42,9 @@ class _Strict(BaseModel):
 
 class ContextSpec(_Strict):
     type: Literal["periodic", "stepped"] = "periodic"
-    rate: float | None = Field(default=None, gt=0, le=10000, description="[Hz]; default exec_cxt.periodic.rate or 40")
+    rate: float | None = Field(
+        default=None, gt=0, le=MAX_RATE, description="[Hz]; default exec_cxt.periodic.rate or 40"
+    )
 
 
 class ComponentSpec(_Strict):

@@ -22,6 +22,8 @@ __all__ = ["TaskGroup", "call", "cancel_and_wait"]
 
 log = logging.getLogger("rtcpy.tasks")
 
+CLOSE_LIMIT = 5.0  # [s] for a group's tasks to end once cancelled
+
 
 async def call(fn: Callable[..., Any], *args: Any) -> Any:
     """Call `fn(*args)`; await the result if it is awaitable (the one way rtcpy calls user code)."""
@@ -31,11 +33,17 @@ async def call(fn: Callable[..., Any], *args: Any) -> Any:
     return result
 
 
-async def cancel_and_wait(task: asyncio.Future[Any], grace: float = 1.0) -> None:
-    """Cancel `task` until it is done (repeating the cancel every `grace` seconds)."""
+async def cancel_and_wait(task: asyncio.Future[Any], grace: float = 1.0, limit: float | None = None) -> None:
+    """Cancel `task` until it is done (repeating the cancel every `grace` seconds), for at most `limit` seconds
+    when given (then it returns with the task still running: the caller decides)."""
+    loop = asyncio.get_running_loop()
+    deadline = None if limit is None else loop.time() + limit
     while not task.done():
         task.cancel()
-        await asyncio.wait([task], timeout=grace)
+        timeout = grace if deadline is None else max(0.0, min(grace, deadline - loop.time()))
+        await asyncio.wait([task], timeout=timeout)
+        if deadline is not None and loop.time() >= deadline:
+            return
 
 
 class TaskGroup:
@@ -70,14 +78,24 @@ class TaskGroup:
         else:
             self._on_failure(name, exc)
 
-    async def close(self) -> None:
-        """Cancel every task of the group and wait until all have ended."""
+    async def close(self, limit: float = CLOSE_LIMIT) -> None:
+        """Cancel every task of the group and wait until all have ended, at most `limit` seconds in all: a task
+        that keeps refusing to end is abandoned, logged, and reported to `on_failure` (its owner enters ERROR),
+        so it cannot hold its execution context for ever."""
         current = asyncio.current_task()
         self._closing = True
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + limit
         try:
             while self._tasks - {current}:
                 for task in list(self._tasks - {current}):
-                    await cancel_and_wait(task)
+                    left = deadline - loop.time()
+                    if left > 0:
+                        await cancel_and_wait(task, grace=min(1.0, left), limit=left)
                     self._tasks.discard(task)
+                    if not task.done():
+                        name = task.get_name().removeprefix(f"{self.owner}.")
+                        log.error("%s: task %s ignored its cancel for %.1f s: abandoned", self.owner, name, limit)
+                        self._on_failure(name, TimeoutError(f"task {name} did not end within {limit} s of cancel"))
         finally:
             self._closing = False

@@ -32,11 +32,11 @@ from .._config.yaml import SourceError, load_yaml
 from .._core.clock import VirtualClockEventLoop
 from .._core.component import LifeCycleState, StateError
 from .._core.paths import RUNTIME_ENV, control_dir
-from .._front.client import ControlError, check_private_dir
-from .._front.control import ControlServer
 from .._jsonable import jsonable
 from .._system.build import System, load_system
 from .._system.service import SystemService
+from .client import ControlError, check_private_dir
+from .control import ControlServer
 
 log = logging.getLogger("rtcpy.run")
 
@@ -259,15 +259,13 @@ def write_report(
         "components": {n: c.lifecycle_state.value for n, c in system.components.items()},
         "events": system.events,
         "contexts": {n: ec.stats.as_dict() for n, ec in system.contexts.items()},
-        "connectors": {c.name: c.stats.as_dict() for c in system.connectors},
+        "connectors": system.connector_report(),
     }
     for c in system.components.values():
-        hook = getattr(c, "report", None)
-        if callable(hook):
-            try:
-                data.update(hook(directory) or {})
-            except Exception:
-                log.exception("%s: report failed", c.instance_name)
+        try:
+            data.update(c.report(directory) or {})
+        except Exception:
+            log.exception("%s: report failed", c.instance_name)
     path = directory / "report.json"
     path.write_text(json.dumps(jsonable(data), indent=2))
     log.info("report written to %s", path)
