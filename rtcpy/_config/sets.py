@@ -248,6 +248,8 @@ class ConfigurationSets:
                 f"{self.owner}: set {set_name!r} refused: " + "; ".join(problems), tuple(names)
             ) from None
         for name, constraint in self.constraints.items():
+            if name not in type(model).model_fields:  # names pending: its parameter is declared later
+                continue
             why = constraint.check(getattr(model, name))
             if why:
                 raise ConfigurationError(

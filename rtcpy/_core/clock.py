@@ -6,6 +6,10 @@ that timer at once. Code that sleeps (execution contexts, timeouts, publishers) 
 the CPU allows and in a deterministic order, while still seeing consistent time. Real I/O still works: the
 selector is polled for `autojump_threshold` real seconds (0 by default) before each jump.
 
+Work done outside the loop (OpenRTM-aist-Python component files run their callbacks on worker threads,
+`rtcpy.openrtm`) takes no virtual time either: while `hold()` is in force, the loop waits for real events (the
+worker's wake-up) instead of jumping, so virtual time stands still until every `hold()` is `release()`d.
+
 Timestamps (`timestamp()`) follow the same clock: wall-clock seconds on the real clock, as OpenRTM's
 `coil::gettimeofday`, and virtual seconds on the virtual one, so staleness checks compare like with like.
 """
@@ -19,6 +23,8 @@ from collections.abc import Coroutine
 from typing import Any, TypeVar
 
 T = TypeVar("T")
+
+_HOLD_POLL = 0.05  # [s] of real time between two looks while held (a worker's wake-up ends the wait at once)
 
 __all__ = ["VirtualClockEventLoop", "run", "timestamp"]
 
@@ -48,6 +54,8 @@ class _AutojumpSelector(selectors.BaseSelector):
     def select(self, timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
         if timeout is None or timeout <= 0:
             return self._inner.select(timeout)
+        if self._loop._holds:  # work outside the loop is running: wait for it, time stands still
+            return self._inner.select(min(timeout, _HOLD_POLL))
         threshold = self._loop.autojump_threshold
         events = self._inner.select(min(timeout, threshold) if threshold > 0 else 0)
         if not events:
@@ -61,10 +69,19 @@ class VirtualClockEventLoop(asyncio.SelectorEventLoop):
     def __init__(self, start: float = 0.0, autojump_threshold: float = 0.0) -> None:
         self._virtual_now = start
         self.autojump_threshold = autojump_threshold
+        self._holds = 0
         super().__init__(selector=_AutojumpSelector(self))
 
     def time(self) -> float:
         return self._virtual_now
+
+    def hold(self) -> None:
+        """Keep virtual time still (work off the loop is running); call from the loop's thread."""
+        self._holds += 1
+
+    def release(self) -> None:
+        """End one `hold()`; virtual time moves again when none is left."""
+        self._holds = max(0, self._holds - 1)
 
     def advance(self, seconds: float) -> None:
         """Move virtual time forward (never backward)."""

@@ -56,8 +56,13 @@ def component_types() -> dict[str, Any]:
     return {ep.name: ep for ep in entry_points(group="rtcpy.components")}
 
 
-def resolve_type(name: str) -> type[DataFlowComponent]:
-    """A type name from the entry points, or `package.module:Class`."""
+def resolve_type(name: str, base_dir: Path | None = None) -> type[DataFlowComponent]:
+    """A type name from the entry points, `package.module:Class`, or `openrtm:path/File.py` (an
+    OpenRTM-aist-Python component file, run unchanged; the path is relative to `base_dir`)."""
+    if name.startswith("openrtm:"):
+        from ..openrtm.loader import load_component_file
+
+        return load_component_file(name.removeprefix("openrtm:"), base_dir or Path.cwd())
     if ":" in name:
         module, _, attr = name.partition(":")
         cls = getattr(importlib.import_module(module), attr)
@@ -327,7 +332,7 @@ def _make_component(
 ) -> DataFlowComponent | None:
     at = ("components", inst)
     try:
-        cls = resolve_type(cs.type)
+        cls = resolve_type(cs.type, base)
     except (KeyError, ImportError, AttributeError, TypeError) as e:
         problems.add(source.error((*at, "type"), str(e).strip('"')))
         return None

@@ -1,0 +1,161 @@
+"""The thread of one legacy component, and the bridge between it and the event loop.
+
+OpenRTM-aist-Python runs each component's callbacks on its execution context's thread, and component files
+rely on that: they block in `input()`, `time.sleep`, a serial `read()`. rtcpy runs every legacy component's
+callbacks on a `Worker` of its own, one job after the other in submission order (a FIFO queue), so a
+blocking callback stalls only its own component, never the event loop or the other components' deadlines.
+
+Crossing between the two sides:
+- loop → worker: `submit(fn, *args)` returns an asyncio future settled on the loop when the job has run
+  (its exception, if any, is the future's); `post` is the same without anyone awaiting (errors logged once).
+- worker → loop: `on_loop(fn, *args)` runs `fn` on the loop's thread and waits for its result (ports are
+  read there: rtcpy's ports belong to the loop); `to_loop(fn, *args)` queues it without waiting (writes).
+  `call_soon_threadsafe` keeps them in order, so a write is on the connector before a later read looks.
+- On the virtual clock a job holds virtual time (`VirtualClockEventLoop.hold`) from its submission until its
+  result is back on the loop: a legacy callback takes no virtual time, like a callback on the loop, and a
+  simulated run stays deterministic whatever the thread scheduling.
+
+`current()` is the worker of the calling thread (None on the loop or elsewhere): what `setTimestamp` and the
+legacy file's `time.time()` use to find their clock.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import concurrent.futures
+import logging
+import queue
+import threading
+from collections.abc import Callable
+from typing import Any
+
+from .._core.clock import VirtualClockEventLoop
+
+__all__ = ["LOOP_CALL_TIMEOUT", "Worker", "current"]
+
+log = logging.getLogger("rtcpy.openrtm")
+
+LOOP_CALL_TIMEOUT = 30.0  # [s] a worker waits this long at most for the loop to run one of its requests
+
+_local = threading.local()
+
+
+def current() -> Worker | None:
+    """The Worker whose thread calls this, or None."""
+    return getattr(_local, "worker", None)
+
+
+class WorkerExit(RuntimeError):
+    """A legacy callback raised SystemExit / KeyboardInterrupt (never let out of its thread)."""
+
+
+class Worker:
+    """One thread running one legacy component's jobs in order (module docstring)."""
+
+    def __init__(self, name: str, loop: asyncio.AbstractEventLoop, owner: Any = None) -> None:
+        self.name = name
+        self.loop = loop
+        self.owner = owner
+        self.virtual = isinstance(loop, VirtualClockEventLoop)
+        self.pending = 0  # jobs submitted and not settled (loop thread only)
+        self._loop_thread = threading.get_ident()
+        self._queue: queue.SimpleQueue[tuple[Callable[..., Any], tuple[Any, ...], asyncio.Future[Any]] | None] = (
+            queue.SimpleQueue()
+        )
+        self._logged: set[str] = set()
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    # -- loop side -------------------------------------------------------------------------------------------
+    def submit(self, fn: Callable[..., Any], *args: Any) -> asyncio.Future[Any]:
+        """Run `fn(*args)` on the worker; the future settles on the loop (call on the loop's thread)."""
+        fut: asyncio.Future[Any] = self.loop.create_future()
+        self.pending += 1
+        if self.virtual:
+            self.loop.hold()  # type: ignore[attr-defined]
+        self._queue.put((fn, args, fut))
+        return fut
+
+    def post(self, fn: Callable[..., Any], *args: Any, what: str = "") -> None:
+        """`submit` with nobody waiting: an exception is logged (once per `what`)."""
+        fut = self.submit(fn, *args)
+        fut.add_done_callback(lambda f: self._log_failure(f, what or getattr(fn, "__name__", "job")))
+
+    def _log_failure(self, fut: asyncio.Future[Any], what: str) -> None:
+        if fut.cancelled() or fut.exception() is None:
+            return
+        if what not in self._logged:
+            self._logged.add(what)
+            log.error("%s: %s failed (further failures not logged)", self.name, what, exc_info=fut.exception())
+
+    def _settle(self, fut: asyncio.Future[Any], result: Any, exc: BaseException | None) -> None:
+        self.pending -= 1
+        if self.virtual:
+            self.loop.release()  # type: ignore[attr-defined]
+        if fut.cancelled():
+            return
+        if exc is not None:
+            fut.set_exception(exc)
+        else:
+            fut.set_result(result)
+
+    @property
+    def busy(self) -> bool:
+        return self.pending > 0
+
+    def stop(self) -> None:
+        """End the thread after the jobs already queued (a job that never returns keeps it: daemon)."""
+        self._queue.put(None)
+
+    def join(self, timeout: float) -> bool:
+        self._thread.join(timeout)
+        return not self._thread.is_alive()
+
+    # -- worker side -----------------------------------------------------------------------------------------
+    def _run(self) -> None:
+        _local.worker = self
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            fn, args, fut = item
+            result: Any = None
+            exc: BaseException | None = None
+            try:
+                result = fn(*args)
+            except Exception as e:
+                exc = e
+            except BaseException as e:  # SystemExit, KeyboardInterrupt: a failure of this component only
+                exc = WorkerExit(f"{self.name}: a callback raised {type(e).__name__}: {e}")
+            try:
+                self.loop.call_soon_threadsafe(self._settle, fut, result, exc)
+            except RuntimeError:  # the loop is closed: nobody waits any more
+                return
+
+    def on_loop(self, fn: Callable[..., Any], *args: Any) -> Any:
+        """Run `fn(*args)` on the loop's thread and return its result (from the worker; direct on the loop)."""
+        if threading.get_ident() == self._loop_thread:
+            return fn(*args)
+        done: concurrent.futures.Future[Any] = concurrent.futures.Future()
+
+        def run() -> None:
+            try:
+                done.set_result(fn(*args))
+            except BaseException as e:
+                done.set_exception(e)
+
+        self.loop.call_soon_threadsafe(run)
+        return done.result(timeout=LOOP_CALL_TIMEOUT)
+
+    def to_loop(self, fn: Callable[..., Any], *args: Any) -> None:
+        """Queue `fn(*args)` on the loop without waiting (in order with every other request)."""
+        if threading.get_ident() == self._loop_thread:
+            fn(*args)
+        else:
+            self.loop.call_soon_threadsafe(fn, *args)
+
+    def await_on_loop(self, make: Callable[[], Any], timeout: float = LOOP_CALL_TIMEOUT) -> Any:
+        """Run the coroutine `make()` on the loop and wait for its result (service calls, from the worker)."""
+        if threading.get_ident() == self._loop_thread:
+            raise RuntimeError("a blocking service call cannot be made on the event loop's thread")
+        return asyncio.run_coroutine_threadsafe(make(), self.loop).result(timeout)
