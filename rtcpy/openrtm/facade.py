@@ -374,28 +374,46 @@ class _DataPort(_Guarded):
 
 
 class InPort(_DataPort):
-    """`OpenRTM_aist.InPort(name, data)`: `isNew()`, `isEmpty()`, `read()` (module docstring)."""
+    """`OpenRTM_aist.InPort(name, data)`: `isNew()`, `isEmpty()`, `read()` (module docstring).
+
+    Within a cycle, `isNew()` answers from what the port held when the cycle started, updated by every
+    `read()` (which tells whether more is waiting): `while port.isNew(): port.read()` costs one trip to the
+    loop per datum and none for `isNew`. A datum arriving after the cycle's last read is seen next cycle.
+    Outside a cycle (onActivated, a listener) `isNew()` asks the port."""
 
     _direction = "in"
+    _new: bool | None = None  # set by the host at the start of a cycle, None outside cycles
+
+    def _snapshot(self) -> None:
+        """On the loop, at the start of a cycle."""
+        self._new = self._port.is_new() if self._port is not None else None
+
+    def _read_and_peek(self) -> tuple[Any, bool]:
+        return self._port.read(), self._port.is_new()
 
     def isNew(self) -> bool:
         worker = self._check()
+        if self._new is not None:
+            return self._new
         return bool(worker.on_loop(self._port.is_new))
 
     def isEmpty(self) -> bool:
         return not self.isNew()
 
     def read(self, name: str | None = None) -> Any:
-        """The next datum, as a fresh object, also copied into the bound data object. Nothing received yet
-        (or `empty_policy: do_nothing` on an empty buffer): the bound object as it is."""
+        """The next datum, as a fresh object (converted once), whose fields are also given to the bound data
+        object (`self._d_in.data` is the same list as the returned `.data`). Nothing received yet (or
+        `empty_policy: do_nothing` on an empty buffer): the bound object as it is."""
         worker = self._check()
-        value = worker.on_loop(self._port.read)
+        value, more = worker.on_loop(self._read_and_peek)
+        if self._new is not None:
+            self._new = more
         if value is None:
             return self._value
-        bound = to_legacy(value)
-        for field in bound._fields:
-            setattr(self._value, field, getattr(bound, field))
-        return to_legacy(value)
+        fresh = to_legacy(value)
+        for field in fresh._fields:  # the bound object shares the fresh one's field values
+            setattr(self._value, field, getattr(fresh, field))
+        return fresh
 
 
 class OutPort(_DataPort):

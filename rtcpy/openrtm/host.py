@@ -144,6 +144,7 @@ class LegacyComponent(DataFlowComponent):
         self._bindings: dict[str, tuple[list[Any], Any]] = {}
         self._spec_only: set[str] = set()
         self._servants: concurrent.futures.ThreadPoolExecutor | None = None
+        self._legacy_inports: list[Any] = []
         self._seed_configuration()
 
     def _seed_configuration(self) -> None:
@@ -273,12 +274,18 @@ class LegacyComponent(DataFlowComponent):
         if self.legacy is None or not (self._overrides("onExecute") or self._overrides("onStateUpdate")):
             return None
         if self._waits():
+            self._snapshot_inputs()
             return self._run_cycle()
         if self._cycle_task is not None and not self._cycle_task.done():
             self._skip()
             return None
+        self._snapshot_inputs()
         self._cycle_task = self.spawn(self._run_cycle(), "onExecute")
         return None
+
+    def _snapshot_inputs(self) -> None:
+        for p in self._legacy_inports:
+            p._snapshot()
 
     def _skip(self) -> None:
         self.skipped_cycles += 1
@@ -294,15 +301,16 @@ class LegacyComponent(DataFlowComponent):
     def _cycle_job(self) -> str | None:
         """On the worker: onExecute, then onStateUpdate, as OpenRTM's periodic context calls them."""
         legacy = self.legacy
-        if self._overrides("onExecute"):
-            r = legacy.onExecute(0)
-            if r is not RTC_OK:
-                return f"onExecute returned {r!r}; OpenRTM needs RTC.RTC_OK"
-        if self._overrides("onStateUpdate"):
-            r = legacy.onStateUpdate(0)
-            if r is not RTC_OK:
-                return f"onStateUpdate returned {r!r}; OpenRTM needs RTC.RTC_OK"
-        return None
+        try:
+            for name in ("onExecute", "onStateUpdate"):
+                if self._overrides(name):
+                    r = getattr(legacy, name)(0)
+                    if r is not RTC_OK:
+                        return f"{name} returned {r!r}; OpenRTM needs RTC.RTC_OK"
+            return None
+        finally:
+            for p in self._legacy_inports:
+                p._new = None
 
     def on_error(self, ec_id: int) -> Any:
         """onError each cycle in ERROR: waited for where cycles are, else handed over (failures logged)."""
@@ -329,6 +337,8 @@ class LegacyComponent(DataFlowComponent):
         cls = RtcInPort if direction == "in" else RtcOutPort
         bound = self.worker.on_loop(self.add_port, str(name), cls(fport._rtcpy_type))
         fport._bind(self, bound)
+        if direction == "in":
+            self._legacy_inports.append(fport)
         return True
 
     def legacy_add_service_port(self, cport: CorbaPort) -> bool:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import operator
 from collections.abc import Callable
 from functools import cache
 from typing import Annotated, Any
@@ -436,24 +437,12 @@ def _seq_fn(m: Seq) -> Callable[[Any, str], Any]:
                 return np.frombuffer(bytes(v), dtype=dtype).copy()
             if isinstance(v, str) or not hasattr(v, "__len__"):
                 raise _refuse(where, v, f"a sequence of {el.name}")
-            try:
-                raw = np.asarray(v)
-            except (ValueError, TypeError):
-                raise _refuse(where, v, f"a sequence of {el.name}") from None
-            return _checked(raw, dtype, el, where)
+            return _checked(v, dtype, el, where)
 
         return numeric
     item = _from_legacy_fn(el)
     if isinstance(el, type) and _flat(el):
-        dt = cdr.numpy_dtype(el)
-        to_tuple = _to_row_fn(el)
-
-        def structs(v: Any, where: str) -> np.ndarray:
-            _sequence(v, where, cdr.idl_name(el))
-            rows = [to_tuple(item(x, f"{where}[{i}]")) for i, x in enumerate(v)]
-            return np.array(rows, dtype=dt) if rows else np.zeros(0, dtype=dt)
-
-        return structs
+        return _flat_seq_fn(el)
 
     def items(v: Any, where: str) -> list[Any]:
         _sequence(v, where, cdr.idl_name(el) if isinstance(el, type) else repr(el))
@@ -467,25 +456,32 @@ def _sequence(v: Any, where: str, what: str) -> None:
         raise _refuse(where, v, f"a sequence of {what}")
 
 
-def _checked(raw: np.ndarray, dtype: np.dtype, el: Prim, where: str) -> np.ndarray:
+def _checked(values: Any, dtype: np.dtype, el: Prim, where: str) -> np.ndarray:
+    """`values` (a list or array of numbers) as a 1-D array of `dtype`, refused as omniORB would refuse it."""
+    try:
+        raw = np.asarray(values)
+    except (ValueError, TypeError):
+        raise _refuse(where, values, f"a sequence of {el.name}") from None
     if raw.size == 0:
         return np.zeros(0, dtype=dtype)
     if raw.ndim != 1:
         raise DataError(f"{where}: a sequence of {el.name} is one-dimensional, not of shape {raw.shape}")
     kind = raw.dtype.kind
+    if kind not in "biuf":  # strings, None, objects: name the first element that is not a number
+        bad = next((x for x in values if isinstance(x, str | bytes) or not isinstance(x, int | float)), values)
+        raise _refuse(where, bad, f"a number ({el.name})")
     if dtype.kind == "f":
-        if kind not in "biuf":
-            raise _refuse(where, raw.tolist(), f"a sequence of {el.name}")
         out = raw.astype(dtype)
         if np.isnan(out).any():
             raise DataError(f"{where}[{int(np.argmax(np.isnan(out)))}]: NaN never reaches an output")
         return out
     if dtype.kind == "b":
-        if kind not in "biu":
-            raise _refuse(where, raw.tolist(), "a sequence of boolean")
+        if kind == "f":
+            raise _refuse(where, raw.tolist()[0], "a boolean")
         return raw.astype(dtype)
-    if kind not in "biu":
-        raise _refuse(where, raw.tolist(), f"a sequence of {el.name} (integers)")
+    if kind == "f":
+        bad = next((x for x in raw.tolist() if x != int(x)), raw.tolist()[0]) if np.isfinite(raw).all() else "inf/nan"
+        raise _refuse(where, bad, f"an integer ({el.name})")
     info = np.iinfo(dtype)
     lo, hi = int(raw.min()), int(raw.max())
     if lo < info.min or hi > info.max:
@@ -494,12 +490,38 @@ def _checked(raw: np.ndarray, dtype: np.dtype, el: Prim, where: str) -> np.ndarr
     return raw.astype(dtype)
 
 
-@cache
-def _to_row_fn(m: Any) -> Callable[[Any], tuple[Any, ...]]:
-    """One rtcpy struct → the nested tuple numpy takes as a row of its structured dtype."""
-    subs = [(name, _to_row_fn(fm) if isinstance(fm, type) else None) for name, fm in cdr.fields_of(m)]
+def _leaves(m: Any, prefix: tuple[str, ...] = ()) -> list[tuple[tuple[str, ...], Prim]]:
+    """The numeric leaves of a flat struct: (("tm", "sec"), ULong), ..."""
+    out: list[tuple[tuple[str, ...], Prim]] = []
+    for name, fm in cdr.fields_of(m):
+        out += _leaves(fm, (*prefix, name)) if isinstance(fm, type) else [((*prefix, name), fm)]
+    return out
 
-    def row(v: Any) -> tuple[Any, ...]:
-        return tuple(sub(getattr(v, n)) if sub is not None else getattr(v, n) for n, sub in subs)
 
-    return row
+def _flat_seq_fn(el: type) -> Callable[[Any, str], np.ndarray]:
+    """A sequence of a flat struct (obstacles): one column per numeric leaf, checked with numpy at once."""
+    dt = cdr.numpy_dtype(el)
+    leaves = _leaves(el)
+
+    getters = [(path, prim, operator.attrgetter(".".join(path))) for path, prim in leaves]
+
+    def structs(v: Any, where: str) -> np.ndarray:
+        _sequence(v, where, cdr.idl_name(el))
+        out = np.zeros(len(v), dtype=dt)
+        if not len(v):
+            return out
+        for path, prim, get in getters:
+            label = f"{where}[].{'.'.join(path)}"
+            try:
+                values = [get(x) for x in v]
+            except AttributeError as e:
+                raise DataError(f"{label}: an element lacks the field ({e})") from None
+            target: Any = out
+            for p in path[:-1]:
+                target = target[p]
+            target[path[-1]] = _checked(values, np.dtype(prim.dtype), prim, label)
+        return out
+
+    return structs
+
+

@@ -9,8 +9,9 @@ Crossing between the two sides:
 - loop → worker: `submit(fn, *args)` returns an asyncio future settled on the loop when the job has run
   (its exception, if any, is the future's); `post` is the same without anyone awaiting (errors logged once).
 - worker → loop: `on_loop(fn, *args)` runs `fn` on the loop's thread and waits for its result (ports are
-  read there: rtcpy's ports belong to the loop); `to_loop(fn, *args)` queues it without waiting (writes).
-  `call_soon_threadsafe` keeps them in order, so a write is on the connector before a later read looks.
+  read there: rtcpy's ports belong to the loop); `to_loop(fn, *args)` queues it without waiting (writes):
+  queued requests travel with the next `on_loop` request or with the job's result, in order, so a write is
+  on the connector before a later read looks, and a cycle that writes costs no extra wake-up of the loop.
 - On the virtual clock a job holds virtual time (`VirtualClockEventLoop.hold`) from its submission until its
   result is back on the loop: a legacy callback takes no virtual time, like a callback on the loop, and a
   simulated run stays deterministic whatever the thread scheduling.
@@ -63,6 +64,7 @@ class Worker:
             queue.SimpleQueue()
         )
         self._logged: set[str] = set()
+        self._outbox: list[tuple[Callable[..., Any], tuple[Any, ...]]] = []  # worker thread only
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
@@ -88,7 +90,14 @@ class Worker:
             self._logged.add(what)
             log.error("%s: %s failed (further failures not logged)", self.name, what, exc_info=fut.exception())
 
-    def _settle(self, fut: asyncio.Future[Any], result: Any, exc: BaseException | None) -> None:
+    def _settle(
+        self,
+        fut: asyncio.Future[Any],
+        result: Any,
+        exc: BaseException | None,
+        outbox: list[tuple[Callable[..., Any], tuple[Any, ...]]],
+    ) -> None:
+        _run_all(outbox)
         self.pending -= 1
         if self.virtual:
             self.loop.release()  # type: ignore[attr-defined]
@@ -127,8 +136,9 @@ class Worker:
                 exc = e
             except BaseException as e:  # SystemExit, KeyboardInterrupt: a failure of this component only
                 exc = WorkerExit(f"{self.name}: a callback raised {type(e).__name__}: {e}")
+            outbox, self._outbox = self._outbox, []
             try:
-                self.loop.call_soon_threadsafe(self._settle, fut, result, exc)
+                self.loop.call_soon_threadsafe(self._settle, fut, result, exc, outbox)
             except RuntimeError:  # the loop is closed: nobody waits any more
                 return
 
@@ -137,8 +147,10 @@ class Worker:
         if threading.get_ident() == self._loop_thread:
             return fn(*args)
         done: concurrent.futures.Future[Any] = concurrent.futures.Future()
+        outbox, self._outbox = self._outbox, []
 
         def run() -> None:
+            _run_all(outbox)
             try:
                 done.set_result(fn(*args))
             except BaseException as e:
@@ -151,6 +163,8 @@ class Worker:
         """Queue `fn(*args)` on the loop without waiting (in order with every other request)."""
         if threading.get_ident() == self._loop_thread:
             fn(*args)
+        elif current() is self:
+            self._outbox.append((fn, args))
         else:
             self.loop.call_soon_threadsafe(fn, *args)
 
@@ -158,4 +172,14 @@ class Worker:
         """Run the coroutine `make()` on the loop and wait for its result (service calls, from the worker)."""
         if threading.get_ident() == self._loop_thread:
             raise RuntimeError("a blocking service call cannot be made on the event loop's thread")
+        self.on_loop(lambda: None)  # what was queued before goes first
         return asyncio.run_coroutine_threadsafe(make(), self.loop).result(timeout)
+
+
+def _run_all(requests: list[tuple[Callable[..., Any], tuple[Any, ...]]]) -> None:
+    """Queued worker → loop requests, in order; one that fails is logged and the others still run."""
+    for fn, args in requests:
+        try:
+            fn(*args)
+        except Exception:
+            log.exception("a request from a legacy component's thread failed: %r", fn)
