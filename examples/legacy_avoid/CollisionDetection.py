@@ -3,9 +3,9 @@
 # -*- Python -*-
 
 """
- \file CollisionDetection.py
- \brief collision detection: slow down so the robot can always stop in time
- \date  2011/02/14
+ @file CollisionDetection.py
+ @brief collision detection: slow down so the robot can always stop in time
+ @date  2011/02/14
 
  The algorithm is the project's components.collision_detection.limit_velocity, used as a library; this
  file is the OpenRTM shell (ports, configuration, callbacks, data conversion).

@@ -3,9 +3,9 @@
 # -*- Python -*-
 
 """
- \file LRFCapture_URG.py
- \brief LRF capture component: range data of a Hokuyo URG over SCIP 2.0
- \date  2011/02/14
+ @file LRFCapture_URG.py
+ @brief LRF capture component: range data of a Hokuyo URG over SCIP 2.0
+ @date  2011/02/14
 
  Written the way an OpenRTM-aist-Python 1.0 user wrote it in 2011 (rtc-template layout, pyserial, the
  sensor polled from onExecute). The SCIP framing and the angle -> step mapping are the project's pure

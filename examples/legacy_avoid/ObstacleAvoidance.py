@@ -3,9 +3,9 @@
 # -*- Python -*-
 
 """
- \file ObstacleAvoidance.py
- \brief obstacle avoidance: a velocity that avoids the obstacles, close to the commanded one
- \date  2011/02/14
+ @file ObstacleAvoidance.py
+ @brief obstacle avoidance: a velocity that avoids the obstacles, close to the commanded one
+ @date  2011/02/14
 
  The dynamic-window search is the project's components.obstacle_avoidance.choose_velocity, used as a
  library; this file is the OpenRTM shell (ports, configuration, callbacks, data conversion).

@@ -3,9 +3,9 @@
 # -*- Python -*-
 
 """
- \file ObstacleMonitor.py
- \brief obstacle monitor: watches the commanded path and chooses who drives (stop side / avoid side)
- \date  2011/02/14
+ @file ObstacleMonitor.py
+ @brief obstacle monitor: watches the commanded path and chooses who drives (stop side / avoid side)
+ @date  2011/02/14
 
  The state machine is the project's components.obstacle_monitor.MonitorStateMachine, used as a library;
  this file is the OpenRTM shell (ports, configuration, callbacks, data conversion).

@@ -3,9 +3,9 @@
 # -*- Python -*-
 
 """
- \file Urg_to_Obstacles.py
- \brief obstacle detection: URG ranges -> obstacle circles in the robot frame
- \date  2011/02/14
+ @file Urg_to_Obstacles.py
+ @brief obstacle detection: URG ranges -> obstacle circles in the robot frame
+ @date  2011/02/14
 
  The algorithm is the project's pure function components.urg_to_obstacles.scan_to_obstacles, called as a
  library; this file is the OpenRTM shell (ports, configuration, callbacks, data conversion).

@@ -255,3 +255,66 @@ def scan_source(text: str, file: Path) -> list[Problem]:
     s.collect(tree)
     s.check(tree)
     return sorted(set(s.problems))
+
+
+def declared_ports(text: str) -> dict[str, tuple[str, str]]:
+    """The ports a legacy file adds, read from its source without running it: name → (kind, type), kind one
+    of in / out / provider / consumer, type the data's IDL name (`RTC::TimedLong`) or the interface's name.
+    What cannot be read statically (ports made in loops, names computed) is simply absent."""
+    try:
+        tree = ast.parse(text)
+    except SyntaxError:
+        return {}
+    made: dict[str, tuple[str, str, str]] = {}  # variable → (kind, port name, type)
+    roles: dict[str, tuple[str, str]] = {}  # CorbaPort variable → (role, interface)
+
+    def var(node: ast.expr) -> str:
+        return ast.unparse(node)
+
+    def lit(node: ast.expr) -> str | None:
+        return node.value if isinstance(node, ast.Constant) and isinstance(node.value, str) else None
+
+    def idl_of(node: ast.expr) -> str:
+        """`RTC::TimedLong` for `RTC.TimedLong(...)` or for a variable assigned from one."""
+        if isinstance(node, ast.Call):
+            f = node.func
+            if isinstance(f, ast.Attribute) and isinstance(f.value, ast.Name):
+                return f"{f.value.id}::{f.attr}"
+            return ""
+        return data.get(var(node), "")
+
+    data: dict[str, str] = {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Assign) and len(node.targets) == 1 and isinstance(node.value, ast.Call):
+            t = idl_of(node.value)
+            if t:
+                data[var(node.targets[0])] = t
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Assign) and isinstance(node.value, ast.Call) and len(node.targets) == 1:
+            func = node.value.func
+            kind = func.attr if isinstance(func, ast.Attribute) else func.id if isinstance(func, ast.Name) else ""
+            args = node.value.args
+            if kind in ("InPort", "OutPort", "CorbaPort") and args and lit(args[0]) is not None:
+                data_type = idl_of(args[1]) if kind != "CorbaPort" and len(args) > 1 else ""
+                role = {"InPort": "in", "OutPort": "out"}.get(kind, "service")
+                made[var(node.targets[0])] = (role, lit(args[0]) or "", data_type)
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute):
+            f = node.func
+            if f.attr in ("registerProvider", "registerConsumer") and len(node.args) >= 2:
+                role = "provider" if f.attr == "registerProvider" else "consumer"
+                roles[var(f.value)] = (role, lit(node.args[1]) or "")
+    out: dict[str, tuple[str, str]] = {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute):
+            f, args = node.func, node.args
+            if f.attr in ("addInPort", "addOutPort", "registerInPort", "registerOutPort") and len(args) == 2:
+                name, port = lit(args[0]), made.get(var(args[1]))
+                if name is not None and port is not None:
+                    out[name] = (port[0], port[2])
+            elif f.attr in ("addPort", "registerPort") and len(args) == 1:
+                port = made.get(var(args[0]))
+                if port is not None and port[0] == "service" and var(args[0]) in roles:
+                    out[port[1]] = roles[var(args[0])]
+                elif port is not None and port[0] in ("in", "out"):
+                    out[port[1]] = (port[0], port[2])
+    return out
