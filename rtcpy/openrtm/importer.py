@@ -14,8 +14,8 @@ What maps to what (OpenRTM → rtcpy), and the choices where OpenRTM and rtcpy d
 - **configuration**, in OpenRTM's precedence: the type's conf file (`<category>.<type>.config_file`) <
   rtc.conf's `<category>.<type>.*` keys < the instance's conf file < rtc.conf's `<category>.<instance>.*` <
   the RTSProfile's configuration sets (what the running system had). The result is written as one OpenRTM
-  `.conf` per component next to the output (every value with the place it came from), or the original
-  conf file is named when nothing changed it. The active set is the RTSProfile's, else the conf file's.
+  `.conf` per component next to the output (`<output>_conf/<instance>.conf`, every value under a comment
+  naming the file and line it came from). The active set is the RTSProfile's, else the conf file's.
 - **execution contexts** → contexts: one per OpenRTM context (its owner and its participants), named
   `<owner>_ec<id>`; `--merge-contexts` joins the periodic ones of equal rate (in activation order: the
   rtcpy way, one ordered cycle). The rate is the RTSProfile's, else the component's `exec_cxt.periodic.rate`,
@@ -89,7 +89,6 @@ class _Comp:
     active_where: str = ""
     rate: tuple[float, str] | None = None  # the component's own exec_cxt.periodic.rate, and where
     files: list[Path] = field(default_factory=list)  # conf files read for it
-    only_file: Path | None = None  # the conf file, when nothing else changed its sets
 
 
 @dataclass
@@ -207,8 +206,15 @@ class _Importer:
     # -- the whole import -----------------------------------------------------------------------------------
     def run(self) -> ImportResult:
         self.doc = read_profile(self.profile_path)
-        self.rtc = [read_properties(p) for p in self.rtc_paths]
         prof = self.doc.profile
+        carried = prof.properties.get("rtcpy.rtc_conf")  # written by rtcpy export
+        if carried and not self.rtc_paths:
+            path = self.profile_path.parent / str(carried)
+            if path.is_file():
+                self.rtc_paths.append(path)
+            else:
+                self.note(self.doc.path.name, f"rtcpy.rtc_conf {carried}: no such file (logger settings not kept)")
+        self.rtc = [read_properties(p) for p in self.rtc_paths]
         self._system_notes(prof)
         for c in prof.components:
             self._component(c)
@@ -271,8 +277,8 @@ class _Importer:
                          ("Initializing", prof.initializing), ("Finalizing", prof.finalizing)):  # fmt: skip
             if seq is not None and getattr(seq, "targets", None):
                 self.note(self.doc.where(tag), f"{tag} order: rtcpy follows the reverse activation order")
-        if prof.properties:
-            for k, v in prof.properties.items():
+        for k, v in prof.properties.items():
+            if k != "rtcpy.rtc_conf":
                 self.note(self.doc.path.name, f"system property {k}={v}: not mapped")
 
     # -- components -----------------------------------------------------------------------------------------
@@ -405,26 +411,15 @@ class _Importer:
         """Layers in OpenRTM's precedence (module docstring); the RTSProfile's sets (already in comp.sets) win."""
         profile_sets, comp.sets = comp.sets, {}
         profile_meta, comp.meta = comp.meta, {}
-        file_only = True
         for key in (comp.type_name, comp.instance):
             conf = self._config_file(comp, key)
             if conf is not None:
                 self._merge_props(comp, conf, "")
-            inline = self._inline_props(comp, key)
-            if inline:
-                file_only = False
-                for pf, prefix in inline:
-                    self._merge_props(comp, pf, prefix)
-        before = {s: {k: v for k, (v, _) in vals.items()} for s, vals in comp.sets.items()}
-        for s, vals in profile_sets.items():
-            comp.sets.setdefault(s, {}).update(vals)
-        for s, vals in profile_meta.items():
-            comp.meta.setdefault(s, {}).update(vals)
-        after = {s: {k: v for k, (v, _) in vals.items()} for s, vals in comp.sets.items()}
-        if not (file_only and len(comp.files) == 1 and before == after) or (profile_meta and any(
-            comp.meta.get(s, {}).get(k, (None,))[0] != v[0] for s, vals in profile_meta.items() for k, v in vals.items()
-        )):
-            comp.only_file = None
+            for pf, prefix in self._inline_props(comp, key):
+                self._merge_props(comp, pf, prefix)
+        for group, layer in ((comp.sets, profile_sets), (comp.meta, profile_meta)):
+            for s, vals in layer.items():
+                group.setdefault(s, {}).update(vals)
         self._check_names(comp)
         for group in (comp.sets, comp.meta):
             for set_name in [s for s, values in group.items() if not values]:
@@ -433,7 +428,6 @@ class _Importer:
             self.note(comp.active_where, f"{comp.instance}: active set {comp.active} is not among its sets with "
                       f"values ({', '.join(comp.sets) or 'none'}): the default set is used")  # fmt: skip
             comp.active = None
-            comp.only_file = None
 
     def _config_file(self, comp: _Comp, key: str) -> PropertyFile | None:
         for pf in self.rtc:
@@ -450,7 +444,6 @@ class _Importer:
                         self.note(pf.where(k), f"{k}: cannot read {path}: {e.strerror}")
                         return None
                     comp.files.append(path)
-                    comp.only_file = path
                     return conf
         return None
 
@@ -507,7 +500,6 @@ class _Importer:
                     self.note(values[n][1], f"{comp.instance}: {comp.target} has no parameter {n} (conf.{set_name}.{n} "
                               f"not written; parameters: {', '.join(sorted(known)) or 'none'})")  # fmt: skip
                     del values[n]
-                    comp.only_file = None
 
     def _conf_name(self, inst: str) -> str:
         return f"{self.output.stem}_conf/{inst}.conf"
@@ -515,7 +507,7 @@ class _Importer:
     def _conf_texts(self) -> dict[str, str]:
         out = {}
         for comp in self.comps.values():
-            if comp.target is None or comp.only_file is not None or not (comp.sets or comp.meta):
+            if comp.target is None or not (comp.sets or comp.meta):
                 continue
             out[self._conf_name(comp.instance)] = _conf_text(comp)
         return out
@@ -613,7 +605,7 @@ class _Importer:
                     if inst not in order:
                         order.append(inst)
                     cond, at = type(t).__name__, self.doc.where(tag, str(t.sequence))
-                    if cond == "WaitTime":
+                    if cond == "WaitTime" and t.wait_time:
                         self.note(at, f"{tag} {inst}: wait {t.wait_time} ms: not mapped (each activation is awaited)")
                     elif cond == "Preceding":
                         self.note(at, f"{tag} {inst}: preceding condition: not mapped")
@@ -629,7 +621,7 @@ class _Importer:
                 self.note(self.doc.where("ShutDown"), f"ShutDown order {', '.join(down)}: rtcpy deactivates in reverse "
                           f"activation order ({', '.join(reversed(order))})")  # fmt: skip
             for t in prof.shutdown.targets:
-                if type(t).__name__ in ("WaitTime", "Preceding"):
+                if type(t).__name__ == "Preceding" or (type(t).__name__ == "WaitTime" and t.wait_time):
                     what = f"ShutDown {t.target_component.instance_name}: {type(t).__name__} condition: not mapped"
                     self.note(self.doc.where("ShutDown", str(t.sequence)), what)
         for pf in self.rtc:
@@ -650,11 +642,7 @@ class _Importer:
             if comp.target is None:
                 self.left_out.append(f"components.{inst}: {{type: {comp.type_name}}}  # no rtcpy type: --map")
                 continue
-            config_file = None
-            if comp.only_file is not None:
-                config_file = _rel(comp.only_file, self.out_dir)
-            elif comp.sets or comp.meta:
-                config_file = self._conf_name(inst)
+            config_file = self._conf_name(inst) if comp.sets or comp.meta else None
             active = comp.active if comp.active and comp.active != "default" else None
             out[inst] = ComponentSpec(
                 type=comp.target, context=member.get(inst), config_file=config_file, active_set=active
