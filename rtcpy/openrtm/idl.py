@@ -304,16 +304,18 @@ def _to_legacy_fn(m: Any) -> Callable[[Any], Any]:
             return lambda v: [row(t) for t in v.tolist()] if isinstance(v, np.ndarray) else [each(x) for x in v]
         item = _to_legacy_fn(el)
         return lambda v: [item(x) for x in v]
-    convs = [(name, _to_legacy_fn(fm)) for name, fm in cdr.fields_of(m)]
-    cls = legacy_class(m)
+    fields = cdr.fields_of(m)
+    body = [f"    o.{name} = c{i}(v.{name})" for i, (name, _) in enumerate(fields)]
+    return _compiled("v", body, legacy_class(m), [_to_legacy_fn(fm) for _, fm in fields])
 
-    def struct(v: Any) -> Any:
-        obj = cls.__new__(cls)
-        for name, conv in convs:
-            setattr(obj, name, conv(getattr(v, name)))
-        return obj
 
-    return struct
+def _compiled(arg: str, body: list[str], cls: type, convs: list[Any]) -> Callable[[Any], Any]:
+    """A converter built once per type as straight-line code (as dataclasses builds __init__): a datum
+    converts without a loop over its fields, which matters for sequences of structs (obstacles)."""
+    names = {f"c{i}": c for i, c in enumerate(convs)} | {"new": object.__new__, "cls": cls}
+    src = f"def convert({arg}):\n    o = new(cls)\n" + "\n".join(body) + "\n    return o\n"
+    exec(src, names)
+    return names["convert"]  # type: ignore[no-any-return]
 
 
 def _flat(cls: type) -> bool:
@@ -328,16 +330,12 @@ def _flat(cls: type) -> bool:
 def _from_row_fn(m: Any) -> Callable[[Any], Any]:
     """A legacy object from one row of a structured array (`ndarray.tolist()` gives nested tuples)."""
     fields = cdr.fields_of(m)
-    subs = [(name, _from_row_fn(fm) if isinstance(fm, type) else None) for name, fm in fields]
-    cls = legacy_class(m)
-
-    def row(t: tuple[Any, ...]) -> Any:
-        obj = cls.__new__(cls)
-        for (name, sub), v in zip(subs, t, strict=True):
-            setattr(obj, name, sub(v) if sub is not None else v)
-        return obj
-
-    return row
+    body = [
+        f"    o.{name} = c{i}(t[{i}])" if isinstance(fm, type) else f"    o.{name} = t[{i}]"
+        for i, (name, fm) in enumerate(fields)
+    ]
+    convs = [_from_row_fn(fm) if isinstance(fm, type) else None for _, fm in fields]
+    return _compiled("t", body, legacy_class(m), convs)
 
 
 # -- legacy → rtcpy -------------------------------------------------------------------------------------------
