@@ -104,7 +104,7 @@ class _Scanner(ast.NodeVisitor):
                     self.names[alias.asname or top] = obj if alias.asname else self.modules[top]
             elif not self._importable(top):
                 known = ", ".join(sorted(n for n in self.modules if not n.endswith("__POA")))
-                self._problem(node.lineno, f"import {alias.name}: no such module (IDL modules rtcpy knows: {known})")
+                self._problem(node.lineno, f"import {alias.name}: no such module (the facade provides {known})")
 
     def _import_from(self, node: ast.ImportFrom) -> None:
         if node.level or not node.module:

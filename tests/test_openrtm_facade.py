@@ -1,0 +1,657 @@
+"""OpenRTM-aist-Python component files run unchanged (`type: openrtm:File.py`): the facade, its types, its
+threads, its refusals."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import sys
+import textwrap
+import threading
+import types
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from idl_types import RTC, LRFInfo
+from rtcpy import (
+    DataFlowComponent,
+    InPort,
+    LifeCycleState,
+    OutPort,
+    ServiceConsumer,
+    ServiceProvider,
+    SourceError,
+    cdr,
+    load_system,
+    run,
+)
+from rtcpy.openrtm import idl
+from rtcpy.openrtm.facade import FacadeError
+from rtcpy.openrtm.loader import LegacyLoadError, load_component_file
+from rtcpy.openrtm.modules import facade_modules
+
+HEADER = '''\
+import sys
+import time
+sys.path.append(".")
+import RTC
+import OpenRTM_aist
+'''
+
+FOOTER = '''
+def {name}Init(manager):
+    profile = OpenRTM_aist.Properties(defaults_str={name_lower}_spec)
+    manager.registerFactory(profile, {name}, OpenRTM_aist.Delete)
+
+def MyModuleInit(manager):
+    {name}Init(manager)
+    comp = manager.createComponent("{name}")
+
+def main():
+    mgr = OpenRTM_aist.Manager.init(sys.argv)
+    mgr.setModuleInitProc(MyModuleInit)
+    mgr.activateManager()
+    mgr.runManager()
+
+if __name__ == "__main__":
+    main()
+'''
+
+
+def legacy_file(directory: Path, name: str, body: str, spec: str = "", imports: str = "") -> Path:
+    """A component file as rtc-template writes them: `<name>_spec`, the class, `<name>Init`."""
+    spec_list = (
+        f'{name.lower()}_spec = ["implementation_id", "{name}", "type_name", "{name}", "description", "test", '
+        f'"version", "1.0.0", "vendor", "Test", "category", "example", "activity_type", "STATIC", '
+        f'"max_instance", "1", "language", "Python", "lang_type", "SCRIPT", {spec} ""]\n'
+    )
+    text = HEADER + imports + "\n" + spec_list + "\n" + textwrap.dedent(body) + FOOTER.format(
+        name=name, name_lower=name.lower()
+    )
+    path = directory / f"{name}.py"
+    path.write_text(text)
+    return path
+
+
+COUNTER = '''
+class Counter(OpenRTM_aist.DataFlowComponentBase):
+    def __init__(self, manager):
+        OpenRTM_aist.DataFlowComponentBase.__init__(self, manager)
+        self._step = [1]
+        self._n = 0
+
+    def onInitialize(self):
+        self._d_out = RTC.TimedDouble(RTC.Time(0, 0), 0.0)
+        self._outOut = OpenRTM_aist.OutPort("out", self._d_out)
+        self.addOutPort("out", self._outOut)
+        self.bindParameter("step", self._step, "1")
+        return RTC.RTC_OK
+
+    def onExecute(self, ec_id):
+        self._n += self._step[0]
+        self._d_out.data = float(self._n)
+        OpenRTM_aist.setTimestamp(self._d_out)
+        self._outOut.write()
+        self._d_out.data = -1.0  # mutated after write: what was written must not change
+        return RTC.RTC_OK
+'''
+COUNTER_SPEC = '"conf.default.step", "1", "conf.__widget__.step", "text", "conf.__constraints__.step", "0<=x<=100",'
+
+
+class Sink(DataFlowComponent):
+    """Keeps what arrives, with the virtual time it arrived at."""
+
+    inp = InPort(RTC.TimedDouble)
+
+    def on_initialize(self) -> None:
+        self.got: list[tuple[float, RTC.TimedDouble]] = []
+
+    def on_execute(self, ec_id: int) -> None:
+        while self.inp.is_new():
+            v = self.inp.read()
+            assert v is not None
+            self.got.append((self.now(), v))
+
+
+class Ticker(DataFlowComponent):
+    """A native component that counts its cycles (and can wake a waiting legacy component)."""
+
+    out = OutPort(RTC.TimedDouble)
+
+    def on_initialize(self) -> None:
+        self.cycles = 0
+        self.release_at: tuple[int, threading.Event] | None = None
+
+    def on_execute(self, ec_id: int) -> None:
+        self.cycles += 1
+        self.out.write(RTC.TimedDouble(RTC.Time.from_seconds(self.now()), float(self.cycles)))
+        if self.release_at is not None and self.cycles >= self.release_at[0]:
+            self.release_at[1].set()
+
+
+def system_file(tmp_path: Path, components: str, connections: str = "", rate: float = 10, extra: str = "") -> Path:
+    f = tmp_path / "sys.yaml"
+    f.write_text(
+        f"name: t\ncontexts:\n  main: {{type: periodic, rate: {rate}}}\ncomponents:\n{components}"
+        + (f"connections:\n{connections}" if connections else "")
+        + extra
+    )
+    return f
+
+
+def run_for(path: Path, seconds: float, clock: str = "virtual", during: Any = None) -> Any:
+    async def main() -> Any:
+        system = load_system(path)
+        await system.start()
+        try:
+            if during is not None:
+                await during(system)
+            await asyncio.sleep(seconds)
+        finally:
+            await system.stop()
+        return system
+
+    return run(main(), clock=clock)
+
+
+SINK = "tests.test_openrtm_facade:Sink"
+TICKER = "tests.test_openrtm_facade:Ticker"
+
+
+# -- running a legacy file ------------------------------------------------------------------------------------
+def test_counter_runs_with_its_parameter_and_copy_on_write(tmp_path: Path) -> None:
+    legacy_file(tmp_path, "Counter", COUNTER, COUNTER_SPEC)
+    f = system_file(
+        tmp_path,
+        f"  Counter0: {{type: 'openrtm:Counter.py', config: {{step: 3}}}}\n  Sink0: {{type: '{SINK}'}}\n",
+        "  - {from: Counter0.out, to: Sink0.inp}\n",
+    )
+    system = run_for(f, 1.0)
+    sink, counter = system.components["Sink0"], system.components["Counter0"]
+    values = [v.data for _, v in sink.got]
+    assert values[:5] == [3.0, 6.0, 9.0, 12.0, 15.0]  # bound by bindParameter, set in the system file
+    assert -1.0 not in values  # the legacy file mutated its data after write(): the written datum stayed
+    assert counter.type_name == "Counter"
+    assert counter.lifecycle_state is LifeCycleState.INACTIVE and counter.last_error is None
+    assert counter.extra_status()["legacy_cycles"] >= 9
+    # setTimestamp follows the system's (virtual) clock: the stamp is the time of the cycle that wrote it
+    for t, v in sink.got:
+        assert 0 <= t - v.tm.to_seconds() <= 0.1 + 1e-9
+
+
+def test_constraint_of_the_spec_is_enforced_at_check(tmp_path: Path) -> None:
+    legacy_file(tmp_path, "Counter", COUNTER, COUNTER_SPEC)
+    f = system_file(tmp_path, "  Counter0: {type: 'openrtm:Counter.py', config: {step: 500}}\n")
+    with pytest.raises(Exception, match=r"step.*0<=x<=100"):
+        run_for(f, 0.1)
+
+
+def test_spec_defaults_and_conf_file_precedence(tmp_path: Path) -> None:
+    spec = COUNTER_SPEC.replace('"conf.default.step", "1"', '"conf.default.step", "2"')
+    legacy_file(tmp_path, "Counter", COUNTER, spec)
+    conf = tmp_path / "counter.conf"
+    conf.write_text("configuration.active_config: fast\nconf.fast.step: 7\n")
+    f = system_file(
+        tmp_path,
+        "  Counter0: {type: 'openrtm:Counter.py'}\n"
+        "  Counter1: {type: 'openrtm:Counter.py', config_file: counter.conf}\n"
+        f"  Sink0: {{type: '{SINK}'}}\n  Sink1: {{type: '{SINK}'}}\n",
+        "  - {from: Counter0.out, to: Sink0.inp}\n  - {from: Counter1.out, to: Sink1.inp}\n",
+    )
+    system = run_for(f, 0.5)
+    assert [v.data for _, v in system.components["Sink0"].got][:2] == [2.0, 4.0]  # the spec's default
+    assert [v.data for _, v in system.components["Sink1"].got][:2] == [7.0, 14.0]  # the conf file's active set
+    assert system.components["Counter1"].active_set == "fast"
+
+
+def test_runtime_configuration_change_reaches_the_bound_variable(tmp_path: Path) -> None:
+    legacy_file(tmp_path, "Counter", COUNTER, COUNTER_SPEC)
+    f = system_file(
+        tmp_path, f"  Counter0: {{type: 'openrtm:Counter.py'}}\n  Sink0: {{type: '{SINK}'}}\n",
+        "  - {from: Counter0.out, to: Sink0.inp}\n",
+    )  # fmt: skip
+
+    async def change(system: Any) -> None:
+        await asyncio.sleep(0.45)
+        await system.components["Counter0"].set_config("step", "10")
+        with pytest.raises(Exception, match="step"):
+            await system.components["Counter0"].set_config("step", "1000")  # refused: 0<=x<=100
+
+    system = run_for(f, 0.5, during=change)
+    values = [v.data for _, v in system.components["Sink0"].got]
+    steps = np.diff([0.0, *values])
+    assert steps[0] == 1 and steps[-1] == 10 and set(steps) == {1.0, 10.0}
+
+
+ERRORS = '''
+class Faulty(OpenRTM_aist.DataFlowComponentBase):
+    def __init__(self, manager):
+        OpenRTM_aist.DataFlowComponentBase.__init__(self, manager)
+        self._mode = ["error"]
+        self._n = 0
+
+    def onInitialize(self):
+        self.bindParameter("mode", self._mode, "error")
+        return RTC.RTC_OK
+
+    def onExecute(self, ec_id):
+        self._n += 1
+        if self._n < 3:
+            return RTC.RTC_OK
+        if self._mode[0] == "error":
+            return RTC.RTC_ERROR
+        if self._mode[0] == "none":
+            return None
+        raise ValueError("sensor on fire")
+'''
+
+
+@pytest.mark.parametrize(
+    ("mode", "message"),
+    [("error", "onExecute returned RTC_ERROR"), ("none", "onExecute returned None"), ("raise", "sensor on fire")],
+)
+def test_a_failing_legacy_component_goes_to_error_alone(tmp_path: Path, mode: str, message: str) -> None:
+    legacy_file(tmp_path, "Faulty", ERRORS)
+    legacy_file(tmp_path, "Counter", COUNTER, COUNTER_SPEC)
+    f = system_file(
+        tmp_path,
+        f"  Faulty0: {{type: 'openrtm:Faulty.py', config: {{mode: {mode}}}}}\n"
+        "  Counter0: {type: 'openrtm:Counter.py'}\n"
+        f"  Sink0: {{type: '{SINK}'}}\n",
+        "  - {from: Counter0.out, to: Sink0.inp}\n",
+    )
+    system = run_for(f, 1.0)
+    faulty = system.components["Faulty0"]
+    assert faulty.lifecycle_state is LifeCycleState.ERROR
+    assert message in (faulty.last_error or "")
+    assert system.components["Counter0"].last_error is None
+    assert len(system.components["Sink0"].got) >= 9  # the others ran on
+
+
+BLOCKING = '''
+class Blocking(OpenRTM_aist.DataFlowComponentBase):
+    def __init__(self, manager):
+        OpenRTM_aist.DataFlowComponentBase.__init__(self, manager)
+
+    def onInitialize(self):
+        self._d = RTC.TimedDouble(RTC.Time(0, 0), 0.0)
+        self._in = OpenRTM_aist.InPort("in", self._d)
+        self.addInPort("in", self._in)
+        return RTC.RTC_OK
+
+    def onExecute(self, ec_id):
+        RELEASE.wait(10)   # a blocking call: input(), a serial read, ...
+        while self._in.isNew():
+            self._in.read()
+        return RTC.RTC_OK
+'''
+
+
+def test_a_blocking_legacy_callback_stalls_nobody_else(tmp_path: Path) -> None:
+    """On the real clock the legacy onExecute blocks until the native ticker (same context) has run 8 more
+    cycles: it can only get there if the loop runs while the legacy thread blocks. Cycles of the legacy
+    component are skipped meanwhile and counted."""
+    path = legacy_file(tmp_path, "Blocking", BLOCKING)
+    f = system_file(
+        tmp_path,
+        f"  Blocking0: {{type: 'openrtm:Blocking.py'}}\n  Ticker0: {{type: '{TICKER}'}}\n",
+        "  - {from: Ticker0.out, to: Blocking0.in}\n",
+        rate=50,
+    )
+    release = threading.Event()
+    module = sys.modules[load_component_file(path.name, tmp_path).__module__]
+    module.RELEASE = release  # type: ignore[attr-defined]
+
+    async def wait_for_release(system: Any) -> None:
+        ticker = system.components["Ticker0"]
+        ticker.release_at = (ticker.cycles + 8, release)
+        async with asyncio.timeout(5):
+            while not release.is_set():
+                await asyncio.sleep(0.01)
+
+    system = run_for(f, 0.0, clock="real", during=wait_for_release)
+    blocking = system.components["Blocking0"]
+    assert system.components["Ticker0"].cycles >= 8
+    assert blocking.skipped_cycles >= 5
+    assert blocking.last_error is None
+
+
+# -- data: types, read, write ---------------------------------------------------------------------------------
+BASIC = ["State", "Short", "Long", "UShort", "ULong", "Float", "Double", "Char", "WChar", "Boolean", "Octet",
+         "String", "WString"]  # fmt: skip
+EXTENDED = ["RGBColour", "Point2D", "Vector2D", "Pose2D", "Velocity2D", "Acceleration2D", "PoseVel2D", "Size2D",
+            "Geometry2D", "Covariance2D", "PointCovariance2D", "Carlike", "SpeedHeading2D", "Point3D", "Vector3D",
+            "Orientation3D", "Pose3D", "Velocity3D", "AngularVelocity3D", "Acceleration3D", "AngularAcceleration3D",
+            "PoseVel3D", "Size3D", "Geometry3D", "Covariance3D", "SpeedHeading3D", "OAP"]  # fmt: skip
+TIMED = [f"Timed{n}" for n in BASIC] + [f"Timed{n}Seq" for n in BASIC if n != "State"] + [f"Timed{n}" for n in EXTENDED]
+
+
+def test_every_timed_type_of_basic_and_extended_data_types() -> None:
+    rtc = facade_modules()["RTC"]
+    assert len(TIMED) == 13 + 12 + 27
+    for name in TIMED:
+        cls = getattr(rtc, name)
+        obj = cls()
+        assert obj.tm == rtc.Time(0, 0)
+        if name.endswith("Seq"):
+            assert obj.data == [] and isinstance(obj.data, list)
+            assert not obj.data
+        back = idl.from_legacy(obj, cls._rtcpy)
+        assert cdr.decode(type(back), cdr.encode(back)) is not None  # a CDR codec for every type
+        assert cls._NP_RepositoryId == f"IDL:RTC/{name}:1.0"
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    st.lists(st.integers(-(2**31), 2**31 - 1), max_size=40),
+    st.lists(st.floats(allow_nan=False, width=64), max_size=40),
+    st.integers(0, 2**32 - 1),
+)
+def test_sequences_round_trip_as_lists(longs: list[int], doubles: list[float], sec: int) -> None:
+    rtc = facade_modules()["RTC"]
+    a = rtc.TimedLongSeq(rtc.Time(sec, 7), list(longs))
+    a.data.append(5)  # a list, as omniORB gives it
+    v = idl.from_legacy(a, RTC.TimedLongSeq)
+    assert v.data.dtype == np.int32 and v.data.tolist() == [*longs, 5] and v.tm == RTC.Time(sec, 7)
+    assert idl.to_legacy(v) == a
+    b = rtc.TimedDoubleSeq(rtc.Time(0, 0), doubles)
+    assert idl.to_legacy(idl.from_legacy(b, RTC.TimedDoubleSeq)).data == doubles
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda r: r.TimedDouble(r.Time(0, 0), float("nan")), "NaN never reaches an output"),
+        (lambda r: r.TimedLong(r.Time(0, 0), 1.5), "is not an integer"),
+        (lambda r: r.TimedLong(r.Time(0, 0), 2**40), "outside long"),
+        (lambda r: r.TimedDoubleSeq(r.Time(0, 0), [1.0, float("nan")]), r"data\[1\]: NaN"),
+        (lambda r: r.TimedLongSeq(r.Time(0, 0), ["1"]), "is not a number"),
+        (lambda r: r.TimedObstacles(r.Time(0, 0), [r.TimedObstacle(1.0, "x", 0.1, r.Time(0, 0))]), r"obstacles\[\].y"),
+        (lambda r: r.TimedString(r.Time(0, 0), 5), "is not a string"),
+    ],
+)
+def test_what_omniorb_refuses_is_refused_naming_the_field(make: Any, message: str) -> None:
+    obj = make(facade_modules()["RTC"])
+    with pytest.raises(idl.DataError, match=message):
+        idl.from_legacy(obj, type(obj)._rtcpy, "X0.out")
+
+
+ECHO = '''
+class Echo(OpenRTM_aist.DataFlowComponentBase):
+    def __init__(self, manager):
+        OpenRTM_aist.DataFlowComponentBase.__init__(self, manager)
+        self._d_in = RTC.TimedDouble(RTC.Time(0, 0), 0.0)
+        self._in = OpenRTM_aist.InPort("in", self._d_in)
+        self._d_out = RTC.TimedDouble(RTC.Time(0, 0), 0.0)
+        self._out = OpenRTM_aist.OutPort("out", self._d_out)
+        self.kept = []
+        self.bound = []
+        self.received = []
+
+    def onInitialize(self):
+        self.addInPort("in", self._in)
+        self.addOutPort("out", self._out)
+        self._in.addConnectorDataListener(OpenRTM_aist.ConnectorDataListenerType.ON_RECEIVED, Heard(self))
+        self._in.addConnectorListener(OpenRTM_aist.ConnectorListenerType.ON_CONNECT, Connected(self))
+        self.connected = 0
+        return RTC.RTC_OK
+
+    def onExecute(self, ec_id):
+        if self._in.isNew():
+            d = self._in.read()
+            self.kept.append(d)               # kept across reads: read() gives a fresh object each time
+            self.bound.append(self._d_in.data) # ... and fills the bound object too
+            self._d_out.data = d.data * 2
+            self._d_out.tm = d.tm
+            self._out.write()
+        return RTC.RTC_OK
+
+
+class Heard(OpenRTM_aist.ConnectorDataListenerT):
+    def __init__(self, comp):
+        self._comp = comp
+
+    def __call__(self, info, cdrdata):
+        data = OpenRTM_aist.ConnectorDataListenerT.__call__(self, info, cdrdata, RTC.TimedDouble(RTC.Time(0, 0), 0.0))
+        self._comp.received.append((info.name, info.properties.getProperty("buffer.length"), data.data))
+        return OpenRTM_aist.ConnectorListenerStatus.NO_CHANGE
+
+
+class Connected(OpenRTM_aist.ConnectorListener):
+    def __init__(self, comp):
+        self._comp = comp
+
+    def __call__(self, info):
+        self._comp.connected += 1
+'''
+
+
+def test_read_write_and_listeners(tmp_path: Path) -> None:
+    legacy_file(tmp_path, "Echo", ECHO)
+    f = system_file(
+        tmp_path,
+        f"  Ticker0: {{type: '{TICKER}'}}\n  Echo0: {{type: 'openrtm:Echo.py'}}\n  Sink0: {{type: '{SINK}'}}\n",
+        "  - {from: Ticker0.out, to: Echo0.in, properties: {buffer_length: 4}, name: feed}\n"
+        "  - {from: Echo0.out, to: Sink0.inp}\n",
+    )
+    system = run_for(f, 1.0)
+    echo = system.components["Echo0"].legacy
+    got = [v.data for _, v in system.components["Sink0"].got]
+    assert got[:3] == [2.0, 4.0, 6.0]
+    assert [d.data for d in echo.kept][:3] == [1.0, 2.0, 3.0]  # distinct objects, each kept its value
+    assert echo.bound[:3] == [1.0, 2.0, 3.0]
+    assert echo.received[:2] == [("feed", "4", 1.0), ("feed", "4", 2.0)]  # typed, with the connector's info
+    assert echo.connected == 1
+
+
+def test_virtual_time_inside_legacy_code(tmp_path: Path) -> None:
+    body = '''
+class Clock(OpenRTM_aist.DataFlowComponentBase):
+    def __init__(self, manager):
+        OpenRTM_aist.DataFlowComponentBase.__init__(self, manager)
+        self.seen = []
+
+    def onExecute(self, ec_id):
+        self.seen.append((time.time(), self.getExecutionContext(0).get_rate()))
+        time.sleep(0.01)   # a real sleep: virtual time does not move during the callback
+        self.seen.append((time.time(), 0))
+        return RTC.RTC_OK
+'''
+    legacy_file(tmp_path, "Clock", body)
+    system = run_for(system_file(tmp_path, "  Clock0: {type: 'openrtm:Clock.py'}\n", rate=4), 1.0)
+    seen = system.components["Clock0"].legacy.seen
+    starts = [t for t, rate in seen[0::2]]
+    assert [rate for _, rate in seen[0::2]] == [4.0] * len(starts)
+    assert np.allclose(np.diff(starts), 0.25)  # virtual seconds: one cycle of 4 Hz apart
+    assert all(a == b for (a, _), (b, _) in zip(seen[0::2], seen[1::2], strict=True))  # time stood still
+
+
+# -- service ports --------------------------------------------------------------------------------------------
+SERVICES = '''
+import _GlobalIDL, _GlobalIDL__POA
+
+
+class Info_i(_GlobalIDL__POA.LRFInfo):
+    def getTotalScanPoints(self):
+        return 721
+
+    def getResolution(self):
+        return 0.25
+
+    def getOffsetFOV(self):
+        return -1.0
+
+
+class Both(OpenRTM_aist.DataFlowComponentBase):
+    def __init__(self, manager):
+        OpenRTM_aist.DataFlowComponentBase.__init__(self, manager)
+        self._provided = OpenRTM_aist.CorbaPort("Provided")
+        self._required = OpenRTM_aist.CorbaPort("Required")
+        self._lrf = OpenRTM_aist.CorbaConsumer(interfaceType=_GlobalIDL.LRFInfo)
+        self.answers = []
+
+    def onInitialize(self):
+        self._provided.registerProvider("info", "LRFInfo", Info_i())
+        self.addPort(self._provided)
+        self._required.registerConsumer("info", "LRFInfo", self._lrf)
+        self.addPort(self._required)
+        return RTC.RTC_OK
+
+    def onExecute(self, ec_id):
+        ptr = self._lrf._ptr()
+        self.answers.append(None if ptr is None else ptr.getTotalScanPoints())
+        return RTC.RTC_OK
+'''
+
+
+class NativeLRF(DataFlowComponent):
+    LRF: ServiceProvider[LRFInfo] = ServiceProvider(LRFInfo)
+    Asker: ServiceConsumer[LRFInfo] = ServiceConsumer(LRFInfo)
+
+    def on_initialize(self) -> None:
+        self.LRF.register(_Fixed())
+        self.asked: list[int] = []
+
+    async def on_execute(self, ec_id: int) -> None:
+        if self.Asker.provider is not None:
+            self.asked.append(await self.Asker.getTotalScanPoints())
+
+
+class _Fixed:
+    def getTotalScanPoints(self) -> int:
+        return 1081
+
+    def getResolution(self) -> float:
+        return 0.0043
+
+    def getOffsetFOV(self) -> float:
+        return -0.78
+
+
+def test_service_ports_both_ways(tmp_path: Path) -> None:
+    legacy_file(tmp_path, "Both", SERVICES, imports="")
+    f = system_file(
+        tmp_path,
+        "  Both0: {type: 'openrtm:Both.py'}\n  Native0: {type: 'tests.test_openrtm_facade:NativeLRF'}\n",
+        extra="services:\n  - {provider: Native0.LRF, consumer: Both0.Required}\n"
+        "  - {provider: Both0.Provided, consumer: Native0.Asker}\n",
+    )
+    system = run_for(f, 0.5)
+    assert set(system.components["Both0"].legacy.answers) == {1081}  # legacy consumer → native provider
+    assert set(system.components["Native0"].asked) == {721}  # native consumer → legacy servant
+    # unconnected, _ptr() is None, as OpenRTM's
+    f2 = system_file(tmp_path, "  Both0: {type: 'openrtm:Both.py'}\n")
+    assert set(run_for(f2, 0.3).components["Both0"].legacy.answers) == {None}
+
+
+# -- refusals -------------------------------------------------------------------------------------------------
+UNSUPPORTED = '''
+import SimpleService
+
+
+class Bad(OpenRTM_aist.DataFlowComponentBase):
+    def __init__(self, manager):
+        OpenRTM_aist.DataFlowComponentBase.__init__(self, manager)
+        self._d = RTC.TimedLong(RTC.Time(0, 0), 0)
+        self._in = OpenRTM_aist.InPort("in", self._d)
+
+    def onInitialize(self):
+        self.addInPort("in", self._in)
+        self._in.addConnectorDataListener(OpenRTM_aist.ConnectorDataListenerType.ON_SEND, None)
+        self.addConfigurationSetListener(0, None)
+        self._in.setOnRead(None)
+        ec = self.getExecutionContext(0)
+        self.getExecutionContext(0).activate_component(None)
+        return RTC.RTC_OK
+'''
+
+
+def test_unsupported_api_fails_at_load_with_file_and_line(tmp_path: Path) -> None:
+    path = legacy_file(tmp_path, "Bad", UNSUPPORTED)
+    lines = path.read_text().splitlines()
+
+    def line_of(text: str) -> int:
+        return next(i for i, s in enumerate(lines, 1) if text in s)
+
+    with pytest.raises(LegacyLoadError) as e:
+        load_component_file("Bad.py", tmp_path)
+    msg = str(e.value)
+    for fragment, needle in [
+        ("import SimpleService: no such module", "import SimpleService"),
+        ("OpenRTM_aist.ConnectorDataListenerType.ON_SEND is not provided", "ON_SEND"),
+        ("self.addConfigurationSetListener (OpenRTM RTObject) is not provided", "addConfigurationSetListener"),
+        ("self._in.setOnRead (InPort.setOnRead) is not provided", "setOnRead"),
+        ("(_ExecutionContext.activate_component) is not provided", "activate_component"),
+    ]:
+        assert f"{path}:{line_of(needle)}: " in msg and fragment in msg, (fragment, msg)
+    # main() and MyModuleInit use OpenRTM's own manager: rtcpy never runs them, and does not complain
+    assert "createComponent" not in msg and "runManager" not in msg
+    # in a system file: the error is the type's, at its line
+    f = system_file(tmp_path, "  Bad0: {type: 'openrtm:Bad.py'}\n")
+    with pytest.raises(SourceError, match=r"(?s)sys.yaml:5: .*ON_SEND"):
+        load_system(f)
+
+
+def test_unsupported_api_reached_dynamically_names_file_and_line(tmp_path: Path) -> None:
+    body = '''
+class Sneaky(OpenRTM_aist.DataFlowComponentBase):
+    def __init__(self, manager):
+        OpenRTM_aist.DataFlowComponentBase.__init__(self, manager)
+
+    def onInitialize(self):
+        name = "Connector" + "DataListenerType"
+        kind = getattr(OpenRTM_aist, name).ON_RECEIVED
+        getattr(OpenRTM_aist, "Cdr" + "RingBuffer")
+        return RTC.RTC_OK
+'''
+    path = legacy_file(tmp_path, "Sneaky", body)
+    line = next(i for i, s in enumerate(path.read_text().splitlines(), 1) if "RingBuffer" in s)
+    f = system_file(tmp_path, "  Sneaky0: {type: 'openrtm:Sneaky.py'}\n")
+    with pytest.raises(Exception, match=rf"Sneaky.py:{line}: OpenRTM_aist.CdrRingBuffer is not provided"):
+        run_for(f, 0.1)
+    with pytest.raises(FacadeError):
+        facade_modules()["OpenRTM_aist"].NoSuchThing  # noqa: B018
+
+
+def test_a_real_openrtm_installation_is_not_shadowed(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    real = {name: types.ModuleType(name) for name in ("OpenRTM_aist", "RTC")}
+    for name, mod in real.items():
+        monkeypatch.setitem(sys.modules, name, mod)
+    legacy_file(tmp_path, "Counter", COUNTER, COUNTER_SPEC)
+    cls = load_component_file("Counter.py", tmp_path)
+    legacy_module = sys.modules[cls.__module__]
+    assert legacy_module.OpenRTM_aist is facade_modules()["OpenRTM_aist"]  # the file got the facade ...
+    assert sys.modules["OpenRTM_aist"] is real["OpenRTM_aist"]  # ... and the process kept its own
+    assert sys.modules["RTC"] is real["RTC"]
+    facades = {id(m) for m in facade_modules().values()}
+    assert not any(id(m) in facades for m in list(sys.modules.values()))  # no facade module in sys.modules
+
+
+def test_properties_as_openrtm() -> None:
+    p = facade_modules()["OpenRTM_aist"].Properties(defaults_str=["a.b", "1", "a.c", " x ", "", "ignored"])
+    assert p.getProperty("a.b") == "1" and p.getProperty("a.c") == "x" and p.getProperty("ignored") == ""
+    assert p.getProperty("nope", "d") == "d"
+    p.setProperty("a.b", 2)
+    node = p.getNode("a")
+    assert sorted(node.propertyNames()) == ["b", "c"] and node.getProperty("b") == "2"
+    node.setProperty("z", "3")
+    assert p.getProperty("a.z") == "3"  # a view, as coil::Properties' nodes
+
+
+def test_time_stamps_and_conversion_helpers() -> None:
+    oa = facade_modules()["OpenRTM_aist"]
+    r = facade_modules()["RTC"]
+    d = r.TimedLong(r.Time(0, 0), 0)
+    oa.setTimestamp(d)
+    assert abs(d.tm.sec + d.tm.nsec * 1e-9 - __import__("time").time()) < 5
+    v = [[0.0]]
+    assert oa.stringTo(v, "1,2.5,3") and v[0] == [1.0, 2.5, 3.0]
+    b = [True]
+    assert oa.stringTo(b, "NO") and b[0] is False
+    assert not oa.stringTo([1], "1.5")
+    assert math.isclose(idl.from_legacy(r.TimedDouble(r.Time(1, 500_000_000), 3), RTC.TimedDouble).tm.to_seconds(), 1.5)
