@@ -124,6 +124,7 @@ class ImportResult:
             written.append(p)
         if self.rtc_conf is not None and self.spec.rtc_conf:
             p = out.parent / self.spec.rtc_conf
+            p.parent.mkdir(parents=True, exist_ok=True)
             p.write_text(self.rtc_conf, encoding="utf-8")
             written.append(p)
         out.write_text(self.yaml_text(), encoding="utf-8")
@@ -394,11 +395,13 @@ class _Importer:
     def _precreated(self) -> None:
         for pf in self.rtc:
             text = pf.values.get("manager.components.precreate", "")
-            for type_name in [t.strip() for t in text.split(",") if t.strip()]:
-                inst = f"{type_name}0"
+            for item in [t.strip() for t in text.split(",") if t.strip()]:
+                type_name, _, query = item.partition("?")  # Type or Type?instance_name=Name
+                options = dict(kv.split("=", 1) for kv in query.split("&") if "=" in kv)
+                inst = options.get("instance_name", f"{type_name}0")
                 where = pf.where("manager.components.precreate")
-                if inst in self.comps or any(c.type_name == type_name for c in self.comps.values()):
-                    continue
+                if inst in self.comps or (not query and any(c.type_name == type_name for c in self.comps.values())):
+                    continue  # the profile has it (a precreated component under another name, when the type is there)
                 comp = _Comp(inst, type_name, "", "", "")
                 comp.target, comp.how = self._resolve(inst, type_name, None)
                 comp.ports = self._ports_of(comp.target)
@@ -411,6 +414,7 @@ class _Importer:
         """Layers in OpenRTM's precedence (module docstring); the RTSProfile's sets (already in comp.sets) win."""
         profile_sets, comp.sets = comp.sets, {}
         profile_meta, comp.meta = comp.meta, {}
+        profile_active = (comp.active, comp.active_where)
         for key in (comp.type_name, comp.instance):
             conf = self._config_file(comp, key)
             if conf is not None:
@@ -420,6 +424,8 @@ class _Importer:
         for group, layer in ((comp.sets, profile_sets), (comp.meta, profile_meta)):
             for s, vals in layer.items():
                 group.setdefault(s, {}).update(vals)
+        if profile_active[0]:
+            comp.active, comp.active_where = profile_active
         self._check_names(comp)
         for group in (comp.sets, comp.meta):
             for set_name in [s for s, values in group.items() if not values]:
