@@ -178,8 +178,7 @@ class LRFCapture_URG(OpenRTM_aist.DataFlowComponentBase):
     def _command(self, command):
         """Send a command and wait for its answer (scans arriving meanwhile are passed over)."""
         self._serial.write(command + b"\n")
-        deadline = time.time() + ANSWER_TIMEOUT
-        while time.time() < deadline:
+        for _ in range(int(ANSWER_TIMEOUT / 0.001)):
             self._reader.feed(self._serial.read(self._serial.inWaiting() or 1))
             for item in self._reader.frames():
                 if not isinstance(item, scip.ScipError) and item.echo.encode() == command:
