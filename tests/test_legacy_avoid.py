@@ -5,24 +5,24 @@ command by command."""
 from __future__ import annotations
 
 import asyncio
-import importlib.util
-import json
 import os
 import re
+import runpy
+import shlex
 import shutil
-import subprocess
 import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 
 from components.hokuyo.simulated import SimulatedURG
 from components.hokuyo.transport import register_memory_device, unregister_memory_device
 from components.lrf_capture_urg import LRFCapture_URG
 from idl_types import RTC
 from rtcpy import DataFlowComponent, InPort, load_system, run
-from rtcpy.cli import main as rtcpy_main
+from rtcpy.openrtm.cli import main as openrtm_cli
 from rtcpy.openrtm.host import LegacyComponent
 from rtcpy.openrtm.importer import import_system
 
@@ -38,16 +38,27 @@ def workspace(tmp_path: Path) -> Path:
     return tmp_path
 
 
-def run_to_goal(system_file: Path, report: Path | None = None) -> dict[str, Any]:
-    """`rtcpy run --until goal` on the virtual clock: exit code 0 is the goal without a collision (fatal)."""
-    extra = ["--report", str(report)] if report is not None else []
-    code = rtcpy_main(["run", str(system_file), "--clock", "virtual", "--until", "goal", "--headless", *extra])
-    assert code == 0
-    if report is None:
-        return {}
-    data: dict[str, Any] = json.loads((report / "report.json").read_text())
-    assert data["stopped_by"] == "PathFollower0: goal" and data["collisions"] == 0
-    return data
+def run_to_goal(system_file: Path) -> Any:
+    """Run on the virtual clock until the goal (a collision, or 120 simulated seconds, fail); the system."""
+
+    async def main() -> Any:
+        system = load_system(system_file)
+        done = asyncio.Event()
+        system.event_listeners.append(
+            lambda src, name, data: done.set() if name == "goal" or data.get("fatal") else None
+        )
+        await system.start()
+        try:
+            async with asyncio.timeout(120):
+                await done.wait()
+        finally:
+            await system.stop()
+        return system
+
+    system = run(main(), clock="virtual")
+    assert [e["event"] for e in system.events if e["event"] in ("goal", "collision")] == ["goal"]
+    assert all(c.last_error is None for c in system.components.values())
+    return system
 
 
 def test_imported_system_reaches_the_goal(tmp_path: Path) -> None:
@@ -55,29 +66,9 @@ def test_imported_system_reaches_the_goal(tmp_path: Path) -> None:
     result = import_system(LEGACY / "avoid.xml", rtc_confs=[LEGACY / "rtc.conf"], output=ws / "systems" / "x.yaml")
     result.write()
     assert result.complete and len(result.spec.contexts) == 7  # one per OpenRTM execution context
-    data = run_to_goal(ws / "systems" / "x.yaml", tmp_path / "report")
-    assert set(data["components"].values()) == {"INACTIVE"}
-    assert "STOP" in [s for _, s in data["states"]] and "AVOID" in [s for _, s in data["states"]]
-
-
-def _compare_module() -> Any:
-    spec = importlib.util.spec_from_file_location("legacy_avoid_compare", LEGACY / "compare.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_each_legacy_component_gives_the_native_outputs() -> None:
-    """Same inputs, same outputs, datum by datum over a whole run (compare.py); the LRF is compared below."""
-    result = _compare_module().compare(ROOT / "systems" / "avoid.yaml", LEGACY, skip=("LRFCapture_URG",))
-    assert set(result) == {
-        "Urg_to_Obstacles0.obstacle", "ObstacleMonitor0.out_vel_stp", "ObstacleMonitor0.obstacles_stp",
-        "ObstacleMonitor0.out_vel_avd", "ObstacleMonitor0.obstacles_avd", "ObstacleMonitor0.state",
-        "CollisionDetection0.out_vel", "ObstacleAvoidance0.out_vel",
-    }  # fmt: skip
-    for port, (native, legacy, identical) in result.items():
-        assert native > 0 and identical, (port, native, legacy)
+    system = run_to_goal(ws / "systems" / "x.yaml")
+    states = [s for _, s in system.components["ObstacleMonitor0"].history]
+    assert "STOP" in states and "AVOID" in states
 
 
 def test_mixed_system_reaches_the_goal(tmp_path: Path) -> None:
@@ -186,20 +177,34 @@ def guide_commands() -> list[str]:
     return commands
 
 
-def test_every_command_of_the_migration_guide(tmp_path: Path) -> None:
-    """Run in a copy of the repository's files, with `rtcpy` on PATH (the import/export verbs through
-    `python -m rtcpy.openrtm` until rtcpy.cli wires them), on the virtual clock."""
+def test_every_command_of_the_migration_guide(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                             capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    """Each command of the guide, in a copy of the repository's files, in this process (`rtcpy` through
+    `rtcpy.openrtm.cli.main`, which also takes import/export until rtcpy.cli wires them; `python FILE` through
+    runpy), on the virtual clock. The compare step is the test that every legacy component gives the native
+    outputs over a whole run."""
     commands = guide_commands()
-    assert len(commands) >= 6
+    assert len(commands) >= 10
     for d in ("examples", "configs", "systems"):
         shutil.copytree(ROOT / d, tmp_path / d, ignore=shutil.ignore_patterns("__pycache__"))
-    bin_dir = tmp_path / ".bin"
-    bin_dir.mkdir()
-    (bin_dir / "rtcpy").write_text(f'#!/bin/sh\nexec "{sys.executable}" -m rtcpy.openrtm "$@"\n')
-    (bin_dir / "rtcpy").chmod(0o755)
-    (bin_dir / "python").symlink_to(sys.executable)
-    env = {**os.environ, "PATH": f"{bin_dir}{os.pathsep}{os.environ['PATH']}"}
+    monkeypatch.chdir(tmp_path)
     for command in commands:
-        assert "--clock real" not in command and ("rtcpy run" not in command or "--clock virtual" in command)
-        done = subprocess.run(command, shell=True, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
-        assert done.returncode == 0, f"{command}\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
+        argv = shlex.split(command)
+        assert "--clock real" not in command and (argv[:2] != ["rtcpy", "run"] or "--clock virtual" in command)
+        capsys.readouterr()
+        if argv[0] == "rtcpy":
+            code = openrtm_cli(argv[1:])
+        else:
+            assert argv[0] == "python", command
+            monkeypatch.setattr(sys, "argv", argv[1:])
+            try:
+                runpy.run_path(argv[1], run_name="__main__")
+                code = 0
+            except SystemExit as e:
+                code = int(e.code or 0)
+        out = capsys.readouterr().out
+        assert code == 0, f"{command}\n{out[-3000:]}"
+        if "compare.py" in command:
+            same = [line for line in out.splitlines() if line.endswith("identical")]
+            assert len(same) == 8, out  # Urg_to_Obstacles 1, ObstacleMonitor 5, CollisionDetection 1, Avoidance 1
+            assert all(int(line.split()[2]) > 0 for line in same), out

@@ -105,8 +105,9 @@ def main() -> int:
     args = p.parse_args()
     result = compare(args.system, args.legacy_dir, tuple(args.skip), args.until)
     for port, (n, m, same) in result.items():
-        print(f"{port:<36} native {n:5d}  legacy {m:5d}  {'identical' if same else 'DIFFERENT'}")
-    return 0 if all(same for _, _, same in result.values()) else 1
+        verdict = "identical" if same and n else "nothing written" if not n else "DIFFERENT"
+        print(f"{port:<36} native {n:5d}  legacy {m:5d}  {verdict}")
+    return 0 if result and all(same and n for n, _, same in result.values()) else 1
 
 
 if __name__ == "__main__":
