@@ -655,3 +655,26 @@ def test_time_stamps_and_conversion_helpers() -> None:
     assert oa.stringTo(b, "NO") and b[0] is False
     assert not oa.stringTo([1], "1.5")
     assert math.isclose(idl.from_legacy(r.TimedDouble(r.Time(1, 500_000_000), 3), RTC.TimedDouble).tm.to_seconds(), 1.5)
+
+
+def test_virtual_time_stands_still_while_held() -> None:
+    """The clock hook the worker threads use: while held, the virtual loop waits for real events instead of
+    jumping; released, it jumps again."""
+
+    async def main() -> tuple[float, float]:
+        loop = asyncio.get_running_loop()
+        loop.hold()  # type: ignore[attr-defined]
+        released_at: list[float] = []
+
+        def worker() -> None:
+            import time as real_time
+
+            real_time.sleep(0.05)
+            loop.call_soon_threadsafe(lambda: (released_at.append(loop.time()), loop.release()))  # type: ignore[attr-defined]
+
+        threading.Thread(target=worker).start()
+        await asyncio.sleep(10)  # virtual: would be instant without the hold
+        return released_at[0], loop.time()
+
+    released, end = run(main(), clock="virtual")
+    assert released == 0.0 and end == 10.0  # no virtual time passed while the thread worked
