@@ -261,6 +261,11 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("context")
     c.add_argument("hz", type=_hertz, metavar="HZ")
     control("exit", "stop the running system cleanly (as Ctrl-C in its terminal)")
+    from .corba.nameserver import add_arguments as nameserver_arguments  # standard library only until used
+    from .openrtm.cli import add_arguments as migration_arguments
+
+    nameserver_arguments(verb("nameserver", "run a CORBA name server (omniNames) on 127.0.0.1 for rtshell"))
+    migration_arguments(sub)
     return p
 
 
@@ -295,6 +300,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             if args.verb in ("run", "check", "graph", "describe", "types"):
                 return _framework_verb(args)
+            if args.verb in ("import", "export", "cryo"):
+                from .openrtm.cli import run as migration_verb
+
+                return migration_verb(args)
+            if args.verb == "nameserver":
+                from .corba.nameserver import main as nameserver_main
+
+                return nameserver_main(args)
             return _control_verb(args)
         finally:
             sys.stdout.flush()

@@ -59,8 +59,13 @@ def component_types() -> dict[str, Any]:
 
 
 def resolve_type(name: str, base_dir: Path | None = None) -> type[DataFlowComponent]:
-    """A type name from the entry points, or `package.module:Class` (next to `base_dir`, the system file's
-    directory, then the working directory, then installed: `rtcpy._system.resolve`)."""
+    """A type name from the entry points, `package.module:Class` (next to `base_dir`, the system file's
+    directory, then the working directory, then installed: `rtcpy._system.resolve`), or `openrtm:path/File.py`
+    (an OpenRTM-aist-Python component file, run unchanged through `rtcpy.openrtm`; relative to `base_dir`)."""
+    if name.startswith("openrtm:"):
+        from ..openrtm.loader import load_component_file  # the compatibility layer, loaded only when asked
+
+        return load_component_file(name.removeprefix("openrtm:"), base_dir or Path.cwd())
     if ":" in name:
         cls = import_object(name, search_path(base_dir))
     else:

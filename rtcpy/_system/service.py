@@ -113,6 +113,10 @@ class CallRequest(Request):
     args: Annotated[list[JsonValue], Field(max_length=64)] = Field(default_factory=list)
 
 
+class CryoRequest(Request):
+    output: Annotated[str, StringConstraints(max_length=4096)] = Field(description="where the file will be written")
+
+
 class ObserveRequest(Request):
     port: PortRef
     count: int | None = Field(default=None, ge=1, le=1_000_000, description="stop after this many data")
@@ -374,6 +378,7 @@ class SystemService:
             "set_rate": (SetRateRequest, self.set_rate, True),
             "call": (CallRequest, self.call, True),
             "exit": (Empty, self.exit, False),
+            "cryo": (CryoRequest, self.cryo, True),
         }
 
     # -- phases (set by the runner) ---------------------------------------------------------------------
@@ -619,6 +624,13 @@ class SystemService:
             return await port.call(req.method, *req.args)
         except Exception as e:  # the provider's failure, not the service's
             raise SystemServiceError(f"{req.port} {req.method} raised {type(e).__name__}: {e}") from None
+
+    async def cryo(self, req: CryoRequest) -> dict[str, Any]:
+        """The running system as a system file (its state now: sets, values, connectors), as rtshell's rtcryo;
+        the front end writes it (`rtcpy cryo -o FILE`)."""
+        from ..openrtm.cli import cryo_reply  # the snapshot is written in the importer's terms
+
+        return cryo_reply(self.system, req.output)
 
     async def exit(self, _: Empty) -> dict[str, Any]:
         if self.on_exit is None:

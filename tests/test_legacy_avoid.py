@@ -1,0 +1,210 @@
+"""The legacy avoid system (examples/legacy_avoid): imported, run on the simulator, each legacy component
+beside its native counterpart, a mixed system, the LRF against a simulated URG; and the migration guide,
+command by command."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import re
+import runpy
+import shlex
+import shutil
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from components.hokuyo.simulated import SimulatedURG
+from components.hokuyo.transport import register_memory_device, unregister_memory_device
+from components.lrf_capture_urg import LRFCapture_URG
+from idl_types import RTC
+from rtcpy import DataFlowComponent, InPort, load_system, run
+from rtcpy.openrtm.cli import main as openrtm_cli
+from rtcpy.openrtm.host import LegacyComponent
+from rtcpy.openrtm.importer import import_system
+
+from .conftest import ROOT
+
+LEGACY = ROOT / "examples" / "legacy_avoid"
+
+
+def workspace(tmp_path: Path) -> Path:
+    """A place where system files in `systems/` find `../configs/` as in the repository."""
+    (tmp_path / "systems").mkdir()
+    (tmp_path / "configs").symlink_to(ROOT / "configs")
+    return tmp_path
+
+
+def run_to_goal(system_file: Path) -> Any:
+    """Run on the virtual clock until the goal (a collision, or 120 simulated seconds, fail); the system."""
+
+    async def main() -> Any:
+        system = load_system(system_file)
+        done = asyncio.Event()
+        system.event_listeners.append(
+            lambda src, name, data: done.set() if name == "goal" or data.get("fatal") else None
+        )
+        await system.start()
+        try:
+            async with asyncio.timeout(120):
+                await done.wait()
+        finally:
+            await system.stop()
+        return system
+
+    system = run(main(), clock="virtual")
+    assert [e["event"] for e in system.events if e["event"] in ("goal", "collision")] == ["goal"]
+    assert all(c.last_error is None for c in system.components.values())
+    return system
+
+
+def test_imported_system_reaches_the_goal(tmp_path: Path) -> None:
+    ws = workspace(tmp_path)
+    result = import_system(LEGACY / "avoid.xml", rtc_confs=[LEGACY / "rtc.conf"], output=ws / "systems" / "x.yaml")
+    result.write()
+    assert result.complete and len(result.spec.contexts) == 7  # one per OpenRTM execution context
+    system = run_to_goal(ws / "systems" / "x.yaml")
+    states = [s for _, s in system.components["ObstacleMonitor0"].history]
+    assert "STOP" in states and "AVOID" in states
+
+
+def test_mixed_system_reaches_the_goal(tmp_path: Path) -> None:
+    ws = workspace(tmp_path)
+    out = ws / "systems" / "mixed.yaml"
+    maps = {"LRFCapture_URG": "LRFCapture_URG", "ObstacleAvoidance0": "ObstacleAvoidance"}  # an instance, a type
+    result = import_system(LEGACY / "avoid.xml", rtc_confs=[LEGACY / "rtc.conf"], output=out, legacy_dirs=[LEGACY],
+                           maps=maps)  # fmt: skip
+    result.write()
+    types = {n: c.type for n, c in result.spec.components.items()}
+    assert types["ObstacleMonitor0"].startswith("openrtm:") and types["ObstacleAvoidance0"] == "ObstacleAvoidance"
+    system = load_system(out)
+    legacy = [n for n, c in system.components.items() if isinstance(c, LegacyComponent)]
+    assert legacy == ["Urg_to_Obstacles0", "ObstacleMonitor0", "CollisionDetection0"]
+    run_to_goal(out)
+
+
+class Scans(DataFlowComponent):
+    inp = InPort(RTC.TimedLongSeq)
+
+    def on_initialize(self) -> None:
+        self.scans: list[np.ndarray] = []
+
+    def on_execute(self, ec_id: int) -> None:
+        while self.inp.is_new():
+            v = self.inp.read()
+            assert v is not None
+            self.scans.append(v.data)
+
+
+RANGES = (np.arange(1081) * 7 + 300).astype(np.int64)
+
+
+def test_legacy_lrf_gives_the_native_scans(tmp_path: Path) -> None:
+    """Two simulated URGs with the same world: the legacy file reads one over a pseudo-terminal with pyserial,
+    the native component the other; mode1, then a switch to mode2 at run time: same ranges, same LRFInfo."""
+    pty = tmp_path / "urg-legacy"
+    (tmp_path / "LRFCapture_URG.conf").write_text((LEGACY / "LRFCapture_URG.conf").read_text())
+    legacy_ref = os.path.relpath(LEGACY / "LRFCapture_URG.py", tmp_path)
+    f = tmp_path / "lrf.yaml"
+    f.write_text(f"""name: lrf
+contexts: {{main: {{type: periodic, rate: 40}}}}
+components:
+  Legacy0: {{type: 'openrtm:{legacy_ref}', config_file: LRFCapture_URG.conf, active_set: mode1,
+             config: {{device_port: {pty}}}}}
+  Native0: {{type: LRFCapture_URG, config_file: LRFCapture_URG.conf, active_set: mode1,
+             config: {{device_port: mem-urg}}}}
+  LegacyScans: {{type: 'tests.test_legacy_avoid:Scans'}}
+  NativeScans: {{type: 'tests.test_legacy_avoid:Scans'}}
+connections:
+  - {{from: Legacy0.RangeData, to: LegacyScans.inp, properties: {{buffer_length: 1}}}}
+  - {{from: Native0.RangeData, to: NativeScans.inp, properties: {{buffer_length: 1}}}}
+""")
+
+    async def main() -> list[tuple[Any, ...]]:
+        urg_legacy, urg_native = SimulatedURG(ranges=lambda t: RANGES), SimulatedURG(ranges=lambda t: RANGES)
+        await urg_legacy.open_pty(pty)
+        register_memory_device("mem-urg", urg_native.memory_stream)
+        system = load_system(f)
+        seen = []
+        try:
+            await system.start()
+            for mode in ("mode1", "mode2"):
+                for name in ("Legacy0", "Native0"):
+                    await system.components[name].activate_config_set(mode)
+                    system.components[name.replace("0", "Scans")].scans.clear()
+                for _ in range(200):
+                    await asyncio.sleep(0.05)
+                    if all(len(system.components[n].scans) >= 3 for n in ("LegacyScans", "NativeScans")):
+                        break
+                answers = []
+                for name in ("Legacy0", "Native0"):
+                    lrf = system.components[name].port("LRF")
+                    answers.append(tuple([await lrf.call(op) for op in ("getTotalScanPoints", "getResolution",
+                                                                         "getOffsetFOV")]))  # fmt: skip
+                legacy, native = (system.components[n].scans[-1] for n in ("LegacyScans", "NativeScans"))
+                seen.append((mode, legacy, native, *answers))
+                assert system.components["Legacy0"].last_error is None
+        finally:
+            await system.stop()
+            unregister_memory_device("mem-urg")
+            await urg_legacy.close()
+            await urg_native.close()
+        return seen
+
+    seen = run(main(), clock="virtual")
+    for mode, legacy, native, legacy_info, native_info in seen:
+        assert np.array_equal(legacy, native), mode
+        assert legacy_info == native_info, mode
+    (_, m1, _, info1, _), (_, m2, _, info2, _) = seen
+    assert len(m1) == 721 and np.array_equal(m1, RANGES[180:901]) and info1[0] == 721
+    assert len(m2) == 1081 and info2[0] == 1081
+    assert isinstance(LRFCapture_URG, type)
+
+
+# -- the migration guide --------------------------------------------------------------------------------------
+def guide_commands() -> list[str]:
+    """The commands of docs/migrating.md: every line of its ```sh blocks (comments and continuations joined)."""
+    text = (ROOT / "docs" / "migrating.md").read_text()
+    commands = []
+    for block in re.findall(r"```sh\n(.*?)```", text, flags=re.S):
+        for line in block.replace("\\\n", " ").splitlines():
+            line = line.split(" # ")[0].strip()
+            if line and not line.startswith("#"):
+                commands.append(line)
+    return commands
+
+
+def test_every_command_of_the_migration_guide(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                             capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    """Each command of the guide, in a copy of the repository's files, in this process (`rtcpy` through
+    `rtcpy.openrtm.cli.main`, which also takes import/export until rtcpy.cli wires them; `python FILE` through
+    runpy), on the virtual clock. The compare step is the test that every legacy component gives the native
+    outputs over a whole run."""
+    commands = guide_commands()
+    assert len(commands) >= 10
+    for d in ("examples", "configs", "systems"):
+        shutil.copytree(ROOT / d, tmp_path / d, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.chdir(tmp_path)
+    for command in commands:
+        argv = shlex.split(command)
+        assert "--clock real" not in command and (argv[:2] != ["rtcpy", "run"] or "--clock virtual" in command)
+        capsys.readouterr()
+        if argv[0] == "rtcpy":
+            code = openrtm_cli(argv[1:])
+        else:
+            assert argv[0] == "python", command
+            monkeypatch.setattr(sys, "argv", argv[1:])
+            try:
+                runpy.run_path(argv[1], run_name="__main__")
+                code = 0
+            except SystemExit as e:
+                code = int(e.code or 0)
+        out = capsys.readouterr().out
+        assert code == 0, f"{command}\n{out[-3000:]}"
+        if "compare.py" in command:
+            same = [line for line in out.splitlines() if line.endswith("identical")]
+            assert len(same) == 8, out  # Urg_to_Obstacles 1, ObstacleMonitor 5, CollisionDetection 1, Avoidance 1
+            assert all(int(line.split()[2]) > 0 for line in same), out
