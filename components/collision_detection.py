@@ -30,6 +30,7 @@ Decisions where the seed is silent
 from __future__ import annotations
 
 import math
+from typing import ClassVar
 
 import numpy as np
 
@@ -68,6 +69,8 @@ def limit_velocity(
 
 class CollisionDetection(VelocityFilter):
     """Limits in_vel so the robot can stop before any obstacle (module docstring)."""
+
+    events: ClassVar[dict[str, str] | None] = {}  # emits none
 
     class Config(ConfigModel):
         """Physical quantities have physical minimums (1 cm, 0.01 m/s², ...), not 0: below them the formulas

@@ -59,7 +59,7 @@ import contextlib
 import glob
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -151,6 +151,8 @@ class UnusableDevice(RuntimeError):
 
 class LRFCapture_URG(DataFlowComponent):
     """Publishes URG scans on RangeData and what they cover through LRFInfo (module docstring)."""
+
+    events: ClassVar[dict[str, str] | None] = {}  # emits none
 
     RangeData = OutPort(RTC.TimedLongSeq)
     LRF: ServiceProvider[LRFInfo] = ServiceProvider(LRFInfo)

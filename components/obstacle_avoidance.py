@@ -51,6 +51,7 @@ WAITING) starts from standstill (0, 0), since the component has no odometry inpu
 from __future__ import annotations
 
 import math
+from typing import ClassVar
 
 import numpy as np
 
@@ -152,6 +153,8 @@ def choose_velocity(
 
 class ObstacleAvoidance(VelocityFilter):
     """Dynamic-window avoidance when the commanded path is blocked (module docstring)."""
+
+    events: ClassVar[dict[str, str] | None] = {}  # emits none
 
     class Config(ConfigModel):
         """Physical quantities have physical minimums (1 cm, 0.01 m/s², 0.1 s, ...), not 0: below them the

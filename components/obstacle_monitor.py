@@ -48,7 +48,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -151,6 +151,8 @@ class MonitorStateMachine:
 
 class ObstacleMonitor(DataFlowComponent):
     """Routes the target velocity to CollisionDetection or ObstacleAvoidance (module docstring)."""
+
+    events: ClassVar[dict[str, str] | None] = {}  # emits none
 
     in_vel = InPort(IIS.TimedVelocity2D)
     obstacles = InPort(RTC.TimedObstacles)

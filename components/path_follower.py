@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from idl_types import IIS, RTC
 from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, param
@@ -57,6 +57,8 @@ def pursue(
 
 class PathFollower(DataFlowComponent):
     """Follows the world's waypoints (module docstring)."""
+
+    events: ClassVar[dict[str, str] | None] = {"goal": "the last waypoint was reached"}
 
     pose = InPort(IIS.TimedPose2D)
     vel = OutPort(IIS.TimedVelocity2D)

@@ -57,7 +57,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Generic, Literal, TypeVar
+from typing import Any, ClassVar, Generic, Literal, TypeVar
 
 import numpy as np
 
@@ -267,6 +267,11 @@ class _Run:
 
 class Simulator(DataFlowComponent):
     """The world, the robot and its URG (module docstring)."""
+
+    events: ClassVar[dict[str, str] | None] = {
+        "collision": "the body touched the world (fatal)",
+        "fault": "a URG fault was injected",
+    }
 
     vel = InPort(IIS.TimedVelocity2D)
     state = InPort(IIS.TimedState)

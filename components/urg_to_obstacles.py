@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import contextlib
 import math
-from typing import Any, NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
@@ -136,6 +136,8 @@ class ScanGeometry(NamedTuple):
 
 class Urg_to_Obstacles(DataFlowComponent):
     """URG ranges in, obstacle circles out (module docstring)."""
+
+    events: ClassVar[dict[str, str] | None] = {}  # emits none
 
     urg = InPort(RTC.TimedLongSeq)
     obstacle = OutPort(RTC.TimedObstacles)

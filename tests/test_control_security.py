@@ -488,3 +488,25 @@ def test_many_stream_clients_never_cost_a_deadline_and_slow_ones_drop(tmp_path, 
             assert len(got) >= 50 and got == sorted(set(got)) and len(got) >= 0.8 * (got[-1] - got[0] + 1)
         for c in sleepers + readers:
             c.close()
+
+
+def test_print_streams_cannot_take_the_slots_an_emergency_deact_needs(tmp_path, system_file) -> None:
+    """256 `print` streams that never read locked every other verb out (an emergency `deact` was refused):
+    streams now take at most three quarters of the connections."""
+    with served(tmp_path, system_file, max_connections=16, idle_timeout=5.0) as s:
+        assert s.server.max_streams == 12
+        streams = []
+        for _ in range(16):
+            c = socket.socket(socket.AF_UNIX)
+            c.connect(str(s.path))
+            c.sendall((json.dumps({"verb": "observe", "port": "Source0.out"}) + "\n").encode())
+            streams.append(c)
+        time.sleep(0.5)
+        answers = []
+        for c in streams[12:]:
+            c.settimeout(5)
+            answers.append(json.loads(c.recv(65536).split(b"\n")[0]))
+        assert [a.get("error") for a in answers] == ["too many streams (12); retry"] * 4
+        assert client.request(s.path, {"verb": "ls"})  # the control verbs still get in
+        for c in streams:
+            c.close()

@@ -473,3 +473,30 @@ def test_a_non_finite_pose_gives_a_zero_velocity(tmp_path: Path, vrun) -> None:
 
     got = vrun(main())
     assert got and all(v == (0.0, 0.0) for v in got) and np.isfinite(got).all()
+
+
+def test_a_link_left_by_a_killed_simulator_is_replaced_only_in_its_runtime_dir(tmp_path: Path, monkeypatch, vrun):
+    """`kill -9` of a run leaves `${RTCPY_RUNTIME_DIR}/urg0` → a pseudo-terminal that no longer exists: the next
+    run replaces that dangling link; the same link elsewhere, or one to a path that exists, is refused."""
+    runtime = tmp_path / "rt"
+    runtime.mkdir(mode=0o700)
+    monkeypatch.setenv("RTCPY_RUNTIME_DIR", str(runtime))
+    stale = runtime / "urg0"
+    stale.symlink_to("/dev/pts/987654")  # gone with the killed process
+    elsewhere = tmp_path / "urg0"
+    elsewhere.symlink_to("/dev/pts/987654")
+    alive = runtime / "urg1"
+    alive.symlink_to(tmp_path)  # points at something that exists: not a leftover
+
+    async def main(link: Path) -> object:
+        urg = SimulatedURG()
+        try:
+            return await urg.open_pty(link)
+        finally:
+            await urg.close()
+
+    assert str(vrun(main(stale))).startswith("/dev/pts/")
+    for link in (elsewhere, alive):
+        with pytest.raises(FileExistsError):
+            vrun(main(link))
+    assert os.readlink(elsewhere) == "/dev/pts/987654" and os.readlink(alive) == str(tmp_path)

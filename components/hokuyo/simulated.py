@@ -39,6 +39,8 @@ from typing import Any
 
 import numpy as np
 
+from rtcpy import runtime_dir
+
 from . import scip
 from .transport import memory_pipe
 
@@ -87,6 +89,21 @@ class _Client:
     def __init__(self, write: Callable[[bytes], None], close: Callable[[], None]) -> None:
         self.write = write
         self.close = close
+
+
+def _remove_stale_link(link: Path) -> None:
+    """A simulator killed with -9 leaves its link behind. Remove it only when it is certainly such a leftover:
+    a symlink inside rtcpy's own per-system runtime directory, pointing at a pseudo-terminal that no longer
+    exists. Anything else at `link` is refused later, never touched."""
+    try:
+        target = os.readlink(link)
+    except OSError:
+        return
+    runtime = runtime_dir().resolve()
+    if link.parent.resolve() != runtime or not target.startswith("/dev/pts/") or os.path.exists(target):
+        return
+    log.warning("removing %s → %s, the link a killed simulator left behind", link, target)
+    link.unlink()
 
 
 class SimulatedURG:
@@ -335,6 +352,7 @@ class SimulatedURG:
         self._close_pty()
         link = Path(link)
         link.parent.mkdir(parents=True, exist_ok=True)
+        _remove_stale_link(link)
         master, slave = os.openpty()
         try:
             tty.setraw(slave)  # before anyone opens it: no echo, no line discipline

@@ -103,6 +103,9 @@ class DataFlowComponent:
     #: True for components that add ports / parameters in on_initialize (`add_port`, `add_parameter`, as
     #: OpenRTM components do in onInitialize): connections and configuration names are checked after it.
     dynamic_ports: ClassVar[bool] = False
+    #: The events `emit` may send, name → meaning (`rtcpy run --until EVENT` checks against them); None: not
+    #: declared (then any name is accepted, with a warning).
+    events: ClassVar[dict[str, str] | None] = None
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
@@ -464,6 +467,7 @@ _RESERVED = frozenset(
         "add_port",
         "add_parameter",
         "dynamic_ports",
+        "events",
         "check",
         "now",
         "emit",

@@ -13,7 +13,8 @@ Limits, so that no client can hold or slow the runtime:
 - a request line of at most `MAX_REQUEST` bytes, arriving within `idle_timeout` seconds of wall time (the
   virtual clock's jumps do not count); an answer of at most `MAX_REPLY` bytes;
 - every malformed request (not JSON, not an object, wrong field types, too long) gets an error answer;
-- streams (`observe`): each client's queue is its socket's send buffer, bounded by `stream_buffer` bytes;
+- streams (`observe`) take at most three quarters of the connections, so `ls`, `act` and an emergency
+  `deact` always find a slot; each client's queue is its socket's send buffer, bounded by `stream_buffer` bytes;
   a datum that would exceed it is dropped for that client and counted; a datum is encoded once for all clients;
   a client that goes away is noticed at once (EOF), not at the next datum.
 """
@@ -97,6 +98,7 @@ class ControlServer:
         self.directory = directory or control_dir()
         self.path = socket_path(service.system.name, self.directory)
         self.max_connections = max_connections
+        self.max_streams = max(1, max_connections * 3 // 4)  # `print` clients may not take every slot
         self.idle_timeout = idle_timeout  # [s] of wall time to send a complete request
         self.stream_buffer = stream_buffer  # [bytes] a stream client may lag behind before data are dropped
         self.max_reply = max_reply
@@ -246,6 +248,11 @@ class ControlServer:
         """`observe`: the head line, a line per datum (dropped when the client lags), the closing line."""
         writer = session.writer
         transport = writer.transport
+        streams = sum(1 for x in self._sessions if x.deadline is None)
+        if streams >= self.max_streams:  # the last slots stay free for ls, act, deact: an emergency deact works
+            self.refused += 1
+            await self._answer(session, {"ok": False, "error": f"too many streams ({self.max_streams}); retry"})
+            return
         session.deadline = None
         limit = self.stream_buffer
 

@@ -101,7 +101,7 @@ def known_events(system: System) -> tuple[dict[str, list[str]], list[str]]:
     declared: dict[str, list[str]] = {}
     silent = []
     for name, c in system.components.items():
-        events = getattr(type(c), "events", None)
+        events = type(c).events
         if isinstance(events, dict):
             for e in events:
                 declared.setdefault(str(e), []).append(name)
