@@ -7,36 +7,56 @@ circle (x, y, r) when its centre comes closer than R = body_radius + r to the ob
 `free_arc_lengths` gives, for K commands at once against N obstacles, the arc length s_free travelled
 before the first contact, computed exactly (not by sampling):
 
-- straight: the centre passes (s, 0); contact for s in [x − √(R² − y²), x + √(R² − y²)];
-- arc of radius ρ = 1/|κ| about C = (0, ρ) (mirrored for right turns): the centre at angle φ is at
-  distance √(ρ² + d² − 2ρd·cos(φ − φ_O)) from an obstacle seen from C at distance d and angle φ_O, so contact
-  happens for |φ − φ_O| < acos((ρ² + d² − R²) / (2ρd)); s = ρ·φ of the first such φ ≥ 0;
-- backward motion (vx < 0) is the forward case mirrored in x (obstacle x → −x, va → −va);
+- after arc length s the centre is at P = (sin θ, 1 − cos θ)/κ, θ = κs; |P − O|² = R² reads, with
+  t = tan(θ/2), (2A + D)t² − 2Bt + D = 0, where A = 1 − yκ, B = xκ, D = (q − R²)κ²/2, q = x² + y²;
+- its first root is t = D/(B + √Δ), Δ = B² − D(2A + D); in terms that stay exact as κ → 0,
+  g = −(x + √(R² − w²))/D', w = D'κ − y, D' = (q − R²)/2, and the first contact is at
+  s = 2·atan(−|κ|/g)/|κ| (θ < π, g < 0; s = 2/(−g) on a straight line: x − √(R² − y²)), or
+  s = (π + 2·atan(g/|κ|))/|κ| past the half turn (g ≥ 0; never on a straight line);
+- they meet at all only where R² − w² > 0, i.e. on the curvature band |κ − κ*| < R/D' around κ* = y/D' (the
+  band where the circle of the arc passes within R of the obstacle's centre);
+- right turns and backward motion (vx < 0: the forward case mirrored in x) are the same formulas with signed κ
+  and x → −x;
 - pure rotation (|vx| < 1e-9 m/s, or a turning circle under 1 µm: |κ| > 10⁶ /m) sweeps nothing: s_free = ∞
-  unless an obstacle already overlaps the body (0).
+  unless an obstacle already touches or overlaps the body (0).
 
 This is the limit of the seed's check "every interval_length" as the interval goes to 0: a thin obstacle
 between two samples can never be missed. s_free is ∞ when nothing is hit.
 
-The work of `free_arc_lengths` is bounded by K × N (commands × obstacles): every pass is over at most the
-candidate pairs. `nearest_obstacles` bounds N for a caller that checks many commands (ObstacleAvoidance),
-conservatively: any arc reaches obstacle j no sooner than its lower bound ℓ_j = |O_j| − R_j (the centre moves
-at most s from the origin after arc length s), so with only the `count` obstacles of smallest ℓ kept, the true
-s_free is at least min(s_free of the kept ones, ℓ of the first one left out).
+The work. On each arc s grows with g, so s_free is the arc length of the least g over the obstacles, and only
+g is computed per (arc, obstacle) pair (no trigonometry: one square root). `horizon` H bounds the search: a pair
+is met before arc length T exactly when g < G(T, |κ|) = −|κ|/tan(T|κ|/2) (−2/T straight; ∞ for T|κ| ≥ 2π), and
+G grows with |κ|. So, with the arcs sorted by κ,
+1. only obstacles with |O| − R ≤ H (s ≥ |O| − R on any arc) whose band meets the arcs' curvatures are kept, and
+   each only for the arcs of its band on which g < G(H, κmax) is possible (√(R² − (D'(κ − κ*))²) > −G·D' − x);
+2. each obstacle's arcs are cut into pieces at blocks of 16 arcs; a piece's bound is the least g its obstacle can
+   have there (at the piece's κ nearest to κ*, where the root is largest);
+3. the piece of least bound in each block gives every arc a first least g; then the pieces whose bound is below
+   the largest least g of their block are computed, the others cannot lower any.
+Few pairs (K·N ≤ 4096) are all computed at once instead. Every step keeps all pairs that can be first, so the
+result is that of all K × N pairs (tests/test_geometry.py compares them), while a blocked scene of 401 arcs and
+1081 scan points costs a few thousand pairs instead of 430,000.
+
+`nearest_obstacles` bounds N for a caller that checks many commands (ObstacleAvoidance), conservatively: any arc
+reaches obstacle j no sooner than its lower bound ℓ_j = |O_j| − R_j (the centre moves at most s from the origin
+after arc length s), so with only the `count` obstacles of smallest ℓ kept, the true s_free is at least
+min(s_free of the kept ones, ℓ of the first one left out).
 """
 
 from __future__ import annotations
 
-import itertools
+import math
 
 import numpy as np
 
 __all__ = ["free_arc_length", "free_arc_lengths", "nearest_obstacles", "stopping_distance"]
 
 _TWO_PI = 2 * np.pi
-_STRAIGHT = 1e-12  # |κ| below this [1/m] is a straight line (the arc form is precise down to here)
 _STILL = 1e-9  # |vx| below this [m/s] is pure rotation
 _TIGHT = 1e6  # |κ| above this [1/m] (a turning circle under 1 µm) is pure rotation too; also keeps κ finite
+_DENSE = 4096  # pairs (arcs × obstacles) up to which all are computed at once
+_BLOCK = 16  # arcs (of the sorted curvatures) per block (`_Pieces`)
+_FLAT = 1e-150  # [1/m] |κ| below this is a straight line in the formulas (they are exact to 1e-290 there)
 
 
 def stopping_distance(vx: float | np.ndarray, acceleration: float) -> float | np.ndarray:
@@ -62,131 +82,267 @@ def nearest_obstacles(obstacles: np.ndarray, body_radius: float, count: int) -> 
     return obs[order[:count]], max(0.0, float(lower[order[count]]))
 
 
-def free_arc_lengths(vx: np.ndarray, va: np.ndarray, obstacles: np.ndarray, body_radius: float) -> np.ndarray:
+def free_arc_lengths(
+    vx: np.ndarray, va: np.ndarray, obstacles: np.ndarray, body_radius: float, horizon: float = math.inf
+) -> np.ndarray:
     """Arc length [m] to the first contact for each of K commands (vx[k], va[k]); obstacles is (N, 3).
 
-    Vectorised over K × N. The trigonometry runs only on the pairs whose obstacle can touch the arc at all
-    (|d − ρ| < R), which is what makes 400 arcs against 1081 obstacles take about a millisecond."""
+    `horizon` [m]: contacts farther along than this are not searched for; such arcs report ∞ (a caller that
+    only needs to know whether an arc is free up to some length gives that length). The result is exact
+    wherever it is at most `horizon` (module docstring: the work)."""
     vx = np.atleast_1d(np.asarray(vx, dtype=float))
     va = np.atleast_1d(np.asarray(va, dtype=float))
     obs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
+    if vx.size == 1:
+        return np.array([free_arc_length(float(vx[0]), float(va[0]), obs, body_radius, horizon)])
     out = np.full(vx.shape, np.inf)
     if obs.shape[0] == 0:
         return out
     ox, oy = obs[:, 0], obs[:, 1]
     big_r = body_radius + obs[:, 2]
     r2 = big_r * big_r
+    q = ox * ox + oy * oy
+    if (q <= r2).any():  # already touching: no arc is free, and rotation sweeps nothing new
+        out[:] = 0.0
+        return out
     speed = np.abs(vx)
     sign = np.where(vx < 0, -1.0, 1.0)
     rot = (speed < _STILL) | (np.abs(va) / _TIGHT > speed)
-    kappa = np.divide(va * sign, speed, out=np.zeros_like(speed), where=~rot)
-
-    if ((ox * ox + oy * oy) < r2).any():  # already touching: no arc is free, and rotation sweeps nothing new
-        out[:] = 0.0
-        return out
-
-    # straight lines (backward = forward mirrored in x)
-    line = (~rot) & (np.abs(kappa) < _STRAIGHT)
-    if line.any():
-        disc = r2 - oy * oy
-        sq = np.sqrt(np.maximum(disc, 0.0))
-        for k in np.flatnonzero(line):
-            x = ox * sign[k]
-            s = np.where((disc > 0) & (x + sq >= 0), np.maximum(x - sq, 0.0), np.inf)
-            out[k] = s.min()
-
-    # arcs, as left turns about C = (0, ρ), ρ = 1/κ (right turns mirrored in y). Written in κ rather than ρ so
-    # that nearly straight arcs keep their precision (ρ = 10⁹ m would cancel catastrophically):
-    #   g = d − ρ = (qκ − 2y) / (dκ + 1),  dκ = √((xκ)² + (1 − yκ)²),  q = x² + y²
-    #   1 − cos β = (R² − g²) κ² / (2 dκ),  φ_O = atan2(xκ, 1 − yκ),  s = (φ_O − β) / κ
-    arc = np.flatnonzero((~rot) & ~line)
-    if arc.size:
-        kap = np.abs(kappa[arc])
-        turn = np.sign(kappa[arc])
-        q = ox * ox + oy * oy
-        # Candidate pairs first: |g| < R needs f(κ) = |qκ − 2y| − R (2 + κ√q) < 0 (a superset). f is convex
-        # in κ, so one pass over the obstacles finds those that some arc of the batch can touch at all (ends of
-        # the κ range, and the kink where qκ = 2y), before the K × N pass in float32.
-        keep = np.zeros(len(ox), dtype=bool)
-        sq = np.sqrt(q)
-        margin = big_r + 1e-3
-        for t in (-1.0, 1.0):
-            ks = kap[turn == t]
-            if ks.size == 0:
-                continue
-            yt = oy * t
-            lo, hi = ks.min(), ks.max()
-            kink = np.clip(np.divide(2 * yt, q, out=np.zeros_like(q), where=q > 0), lo, hi)
-            for kk in (lo, hi, kink):
-                keep |= np.abs(q * kk - 2 * yt) < margin * (2 + kk * sq)
-        cand = np.flatnonzero(keep)
-        # Nearest obstacles first: s ≥ |O| − R for any arc, so once every arc has a contact at s, obstacles
-        # farther than that need no trigonometry at all.
-        lower = sq - big_r
-        cand = cand[np.argsort(lower[cand], kind="stable")]
-        best = np.full(arc.size, np.inf)
-        edges = [0]
-        while edges[-1] < cand.size:  # chunks of 8, 24, 96, ... obstacles
-            edges.append(min(cand.size, max(_FIRST, 4 * edges[-1])))
-        for lo_i, hi_i in itertools.pairwise(edges):
-            chunk = cand[lo_i:hi_i]
-            chunk = chunk[lower[chunk] < best.max()]
-            rows, cols = _candidate_pairs(kap, turn, chunk, q, sq, oy, margin)
-            keep_pairs = lower[cols] < best[rows]
-            rows, cols = rows[keep_pairs], cols[keep_pairs]
-            if rows.size:
-                s_pair = _arc_contacts(kap[rows], turn[rows], sign[arc][rows], ox[cols], oy[cols], q[cols], r2[cols])
-                starts = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])  # rows come sorted
-                np.minimum.at(best, rows[starts], np.minimum.reduceat(s_pair, starts))
-        out[arc] = best
+    arc = np.flatnonzero(~rot)
+    horizon = float(horizon)
+    if arc.size == 1:
+        k = int(arc[0])
+        out[k] = _one_arc(float(va[k] * sign[k] / speed[k]), float(sign[k]), ox, oy, r2, q, horizon)
+    elif arc.size > 1:
+        kappa = va[arc] * sign[arc] / speed[arc]
+        if arc.size * ox.size <= _DENSE:
+            out[arc] = _dense_contacts(kappa, sign[arc], ox, oy, r2, q, horizon)
+        else:
+            out[arc] = _first_contacts(kappa, sign[arc], ox, oy, big_r, r2, q, horizon)
     return out
 
 
-_FIRST = 8  # obstacles in the first, nearest chunk; each next chunk is 4 times the obstacles before it
+def _one_arc(
+    kappa: float, sign: float, ox: np.ndarray, oy: np.ndarray, r2: np.ndarray, q: np.ndarray, horizon: float
+) -> float:
+    """s_free of one arc: the least g over all obstacles (NaN, never met, ignored), then its arc length."""
+    half_q = (q - r2) / 2
+    w = half_q * kappa - oy
+    with np.errstate(invalid="ignore"):
+        minus_g = (ox * sign + np.sqrt(r2 - w * w)) / half_q
+    least = -float(np.fmax.reduce(minus_g, initial=-math.inf))
+    if not least < _g_limit_one(horizon, abs(kappa)):
+        return math.inf
+    s = _arc_length_one(least, abs(kappa))
+    return s if s <= horizon else math.inf
 
 
-def _candidate_pairs(
-    kap: np.ndarray,
-    turn: np.ndarray,
-    cols: np.ndarray,
-    q: np.ndarray,
-    sq: np.ndarray,
-    oy: np.ndarray,
-    margin: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """(row, obstacle) pairs that may touch: |qκ − 2y| < R (2 + κ√q), in float32 with a 1 mm margin."""
-    k32 = kap.astype(np.float32)[:, None]
-    y32 = (oy[None, cols] * turn[:, None]).astype(np.float32)
-    lhs = np.abs(q[cols].astype(np.float32)[None, :] * k32 - 2 * y32)
-    rhs = margin[cols].astype(np.float32)[None, :] * (2 + k32 * sq[cols].astype(np.float32)[None, :])
-    rows, idx = np.nonzero(lhs < rhs)
-    return rows, cols[idx]
-
-
-def _arc_contacts(
-    k: np.ndarray, turn: np.ndarray, sign: np.ndarray, ox: np.ndarray, oy: np.ndarray, q: np.ndarray, r2: np.ndarray
+def _dense_contacts(
+    kappa: np.ndarray, sign: np.ndarray, ox: np.ndarray, oy: np.ndarray, r2: np.ndarray, q: np.ndarray, horizon: float
 ) -> np.ndarray:
-    """Exact first-contact arc length of each (arc, obstacle) pair (formulas above; inf where they never meet)."""
-    xs = ox * sign
-    ys = oy * turn
-    dk = np.sqrt((xs * k) ** 2 + (1 - ys * k) ** 2)
-    g = (q * k - 2 * ys) / (dk + 1)
-    one_minus_c = (r2 - g * g) * k * k / (2 * np.maximum(dk, 1e-300))
-    s = np.full(k.shape, np.inf)
-    touch = np.flatnonzero(one_minus_c > 0)  # the trigonometry only where the circles meet at all
-    k, xs, ys, one_minus_c = k[touch], xs[touch], ys[touch], one_minus_c[touch]
-    beta = 2 * np.arcsin(np.sqrt(np.minimum(one_minus_c / 2, 1.0)))
-    phi_o = np.arctan2(xs * k, 1 - ys * k)
-    np.add(phi_o, _TWO_PI, out=phi_o, where=phi_o < 0)  # [0, 2π) (np.mod is far slower)
-    now = (one_minus_c >= 2) | (phi_o <= beta) | (phi_o >= _TWO_PI - beta)
-    ahead = phi_o - beta
-    np.add(ahead, _TWO_PI, out=ahead, where=ahead < 0)
-    hit = ahead / k
-    hit[now] = 0.0
-    s[touch] = hit
+    """s_free of a few arcs against a few obstacles: every pair at once, cheaper than choosing among them."""
+    ka = np.abs(kappa)
+    half_q = (q - r2) / 2
+    w = half_q * kappa[:, None] - oy
+    with np.errstate(invalid="ignore"):
+        g = -(ox * sign[:, None] + np.sqrt(r2 - w * w)) / half_q
+    least = np.fmin.reduce(g, axis=1, initial=np.inf)
+    return _lengths(least, _g_limit(np.full(ka.shape, horizon), ka), ka, horizon, np.arange(ka.size))
+
+
+def _first_contacts(
+    kappa: np.ndarray,
+    sign: np.ndarray,
+    ox: np.ndarray,
+    oy: np.ndarray,
+    big_r: np.ndarray,
+    r2: np.ndarray,
+    q: np.ndarray,
+    horizon: float,
+) -> np.ndarray:
+    """s_free of K arcs of signed curvature `kappa` (direction `sign`) against N obstacles none of which touches
+    the body, choosing the pairs worth computing (module docstring: the work)."""
+    order = np.argsort(kappa)
+    ks = kappa[order]
+    ka = np.abs(ks)
+    back = sign[order] < 0
+    lower = np.sqrt(q) - big_r  # s ≥ |O| − R on any arc
+    near = np.flatnonzero(lower <= horizon)
+    ob = _Obstacles(ox[near], oy[near], big_r[near], r2[near], q[near], lower[near], back, max(ka[0], ka[-1]))
+    j, a, b = ob.arcs(ks, horizon)
+    cap = _g_limit(np.full(ks.shape, horizon), ka)  # g at arc length `horizon`
+    least = cap.copy()
+    pieces = _Pieces(ob, ks, j, a, b)
+    for step in (pieces.most_promising, pieces.still_useful):  # a first least g for every arc, then the rest
+        p = step(least)
+        rows, cols = _pairs(pieces.obstacle[p], pieces.lo[p], pieces.hi[p])
+        if rows.size:
+            np.fmin.at(least, rows, ob.g(cols, ks[rows], back[rows] if ob.mixed else None))  # NaN: never met
+    return _lengths(least, cap, ka, horizon, order)
+
+
+def _lengths(least: np.ndarray, cap: np.ndarray, ka: np.ndarray, horizon: float, order: np.ndarray) -> np.ndarray:
+    """The arc lengths of the least g of each arc, in the callers' order; ∞ beyond the horizon."""
+    s = _arc_length(least, ka)
+    out = np.empty_like(s)
+    out[order] = np.where((least < cap) & (s <= horizon), s, np.inf)
+    return out
+
+
+def _pairs(j: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(row, j) for every row in [lo, hi) of each j (hi ≥ lo)."""
+    n = hi - lo
+    first = np.cumsum(n)
+    rows = np.arange(int(first[-1]) if n.size else 0) - np.repeat(first - n - lo, n)
+    return rows, np.repeat(j, n)
+
+
+class _Obstacles:
+    """The obstacles within reach of the horizon, with what the formulas need of each (module docstring):
+    D' = (q − R²)/2, the centre κ* = y/D' and half-width R/D' of the curvature band where an arc meets it."""
+
+    def __init__(
+        self,
+        x: np.ndarray,
+        y: np.ndarray,
+        rr: np.ndarray,
+        r2: np.ndarray,
+        q: np.ndarray,
+        lower: np.ndarray,
+        back: np.ndarray,
+        k_top: float,
+    ) -> None:
+        self.y, self.rr, self.r2, self.lower = y, rr, r2, lower
+        self.half_q = (q - r2) / 2
+        self.centre = y / self.half_q
+        self.width = rr / self.half_q
+        self.mixed = bool(back.any() and not back.all())
+        # the x an arc sees (a backward arc sees the obstacle mirrored); |x| bounds both when directions mix
+        self.x_bound = np.abs(x) if self.mixed else (-x if back[0] else x)
+        self.x = x if self.mixed else self.x_bound
+        self.kmax = np.minimum(np.abs(self.centre) + self.width, k_top)  # the largest |κ| in each band
+
+    def arcs(self, ks: np.ndarray, horizon: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The obstacles j, nearest first, that some arc of the sorted curvatures `ks` can meet before arc length
+        `horizon`, and the range [a, b) of those arcs: in the band |κ − κ*| < R/D', where g < G(horizon, κmax),
+        i.e. √(R² − (D'(κ − κ*))²) > −G·D' − x. Widened by a relative 1e-9: a range may hold an arc too many,
+        never one too few."""
+        centre, half = self.centre, self.width
+        j = np.flatnonzero((centre + half * (1 + 1e-9) >= ks[0]) & (centre - half * (1 + 1e-9) <= ks[-1]))
+        centre, half = centre[j], half[j]
+        if math.isfinite(horizon):
+            half_q, bound = self.half_q[j], _g_limit(np.full(j.shape, horizon), self.kmax[j])
+            m = np.where(np.isfinite(bound), -bound * half_q - self.x_bound[j], -np.inf)
+            half = np.where(m > 0, np.sqrt(np.maximum(self.r2[j] - m * m, 0.0)) / half_q, half)
+            half = np.where(m < self.rr[j], half, np.nan)  # m ≥ R: met on no arc before the horizon
+        pad = 1e-12 + 1e-9 * (np.abs(centre) + half)
+        a = np.searchsorted(ks, centre - half - pad, "left")
+        b = np.searchsorted(ks, centre + half + pad, "right")  # NaN sorts last: a = b = K, no arc
+        some = np.flatnonzero(b > a)
+        nearest = some[np.argsort(self.lower[j[some]])]
+        return j[nearest], a[nearest], b[nearest]
+
+    def g(self, cols: np.ndarray, k: np.ndarray, back: np.ndarray | None) -> np.ndarray:
+        """g = −(x + √(R² − (D'κ − y)²))/D' of each (obstacle, curvature) pair; NaN where they never meet."""
+        half_q = self.half_q[cols]
+        w = half_q * k - self.y[cols]
+        x = self.x[cols]
+        if back is not None:
+            x = np.where(back, -x, x)
+        with np.errstate(invalid="ignore"):
+            return -(x + np.sqrt(self.r2[cols] - w * w)) / half_q
+
+
+class _Pieces:
+    """Each obstacle's range of arcs [a, b), cut into pieces at the edges of blocks of `_BLOCK` arcs (of the sorted
+    curvatures), nearest obstacles first. A piece's bound is the least g its obstacle can have on its arcs: at
+    the piece's κ nearest to the band's centre, where the root is largest (module docstring). A piece is worth
+    its pairs only if its bound is below the largest current least g among its arcs."""
+
+    def __init__(self, ob: _Obstacles, ks: np.ndarray, j: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
+        self.block, which = _pairs(np.arange(j.size), a // _BLOCK, (b - 1) // _BLOCK + 1)
+        self.obstacle = jj = j[which]
+        start = self.block * _BLOCK
+        self.lo = np.maximum(a[which], start)
+        self.hi = np.minimum(b[which], start + _BLOCK)
+        k = np.minimum(np.maximum(ob.centre[jj], ks[self.lo]), ks[self.hi - 1])
+        w = ob.half_q[jj] * k - ob.y[jj]
+        self.bound = -(ob.x_bound[jj] + np.sqrt(np.maximum(ob.r2[jj] - w * w, 0.0))) / ob.half_q[jj]
+        self.starts = np.arange(0, ks.size, _BLOCK)
+
+    def most_promising(self, least: np.ndarray) -> np.ndarray:
+        """The piece of least bound in each block: their contacts make a good first least g for every arc."""
+        del least
+        least = np.full(self.starts.size, np.inf)
+        np.minimum.at(least, self.block, self.bound)
+        return np.flatnonzero(self.bound <= least[self.block])
+
+    def still_useful(self, least: np.ndarray) -> np.ndarray:
+        """The pieces that may still lower the least g of one of the arcs of their block."""
+        latest = np.maximum.reduceat(least, self.starts)
+        return np.flatnonzero(self.bound < latest[self.block])
+
+
+def _g_limit(limit: np.ndarray, ka: np.ndarray) -> np.ndarray:
+    """G(T, |κ|) = −|κ|/tan(T|κ|/2) (−2/T on a straight line), +∞ where T|κ| ≥ 2π, raised by a relative 1e-9:
+    a pair is met before arc length T exactly when g < G (s grows with g), and G grows with |κ|."""
+    curved = ka > _FLAT  # below: −|κ|/tan(T|κ|/2) = −2/T to far better than 1e-9
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        half_angle = np.where(curved, limit * ka / 2, 0.0)
+        bound = np.where(curved, -ka / np.tan(np.minimum(half_angle, 3.0)), -2 / limit)
+    bound = np.where(half_angle < 3.0, bound, np.inf)  # 3 < π: the last 0.14 rad of the turn unbounded
+    return bound + 1e-9 * np.abs(bound) + 1e-300
+
+
+def _arc_length(g: np.ndarray, ka: np.ndarray) -> np.ndarray:
+    """s = θ/|κ| with θ/2 = atan(−|κ|/g) where g < 0 (met within the first half turn; 2/(−g) on a straight
+    line), (π + 2·atan(g/|κ|))/|κ| where g ≥ 0 (past the half turn; ∞ on a straight line)."""
+    safe = np.maximum(ka, _FLAT)  # atan(c|κ|)/|κ| = c to far better than float precision below it
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = 2 * np.arctan(-safe / g) / safe
+    past = g >= 0
+    if past.any():
+        with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+            s[past] = (np.pi + 2 * np.arctan(g[past] / safe[past])) / ka[past]
     return s
 
 
-def free_arc_length(vx: float, va: float, obstacles: np.ndarray, body_radius: float) -> float:
-    """s_free [m] of one command (see the module docstring)."""
-    return float(free_arc_lengths(np.array([vx]), np.array([va]), obstacles, body_radius)[0])
+def _g_limit_one(limit: float, ka: float) -> float:
+    """`_g_limit` of one arc."""
+    if ka <= _FLAT:
+        bound = -2 / limit if limit > 0 else -math.inf
+    else:
+        half_angle = limit * ka / 2
+        if not half_angle < 3.0:
+            return math.inf
+        bound = -ka / math.tan(half_angle)
+    return bound + 1e-9 * abs(bound) + 1e-300
+
+
+def _arc_length_one(g: float, ka: float) -> float:
+    """`_arc_length` of one arc."""
+    safe = max(ka, _FLAT)
+    if g < 0:
+        return 2 * math.atan(-safe / g) / safe
+    return (math.pi + 2 * math.atan(g / safe)) / ka if ka > 0 else math.inf
+
+
+def free_arc_length(
+    vx: float, va: float, obstacles: np.ndarray, body_radius: float, horizon: float = math.inf
+) -> float:
+    """s_free [m] of one command (see the module docstring; `horizon` as in `free_arc_lengths`)."""
+    vx, va = float(vx), float(va)
+    obs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
+    if obs.shape[0] == 0:
+        return math.inf
+    ox, oy = obs[:, 0], obs[:, 1]
+    big_r = body_radius + obs[:, 2]
+    r2 = big_r * big_r
+    q = ox * ox + oy * oy
+    if (q <= r2).any():  # already touching (see free_arc_lengths)
+        return 0.0
+    speed = abs(vx)
+    if speed < _STILL or abs(va) / _TIGHT > speed:  # pure rotation
+        return math.inf
+    sign = -1.0 if vx < 0 else 1.0
+    return _one_arc(va * sign / speed, sign, ox, oy, r2, q, float(horizon))

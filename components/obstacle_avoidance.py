@@ -112,7 +112,7 @@ def choose_velocity(
     if not (math.isfinite(vx_cmd) and math.isfinite(va_cmd) and np.isfinite(obstacles).all()):
         return 0.0, 0.0
     horizon = abs(vx_cmd) * predict_time
-    if free_arc_length(vx_cmd, va_cmd, obstacles, body_radius + space) > horizon:
+    if free_arc_length(vx_cmd, va_cmd, obstacles, body_radius + space, horizon) > horizon:
         return vx_cmd, va_cmd
     v_lo, v_hi, w_lo, w_hi = dynamic_window(
         last,
@@ -122,19 +122,18 @@ def choose_velocity(
         max_speed=max_speed,
         max_turn_rate=max_turn_rate,
     )
-    vs = np.linspace(v_lo, v_hi, max(1, speed_samples))
-    ws = np.linspace(w_lo, w_hi, max(1, turn_samples))
-    v, w = (a.ravel() for a in np.meshgrid(vs, ws, indexing="ij"))
-    v = np.append(v, np.clip(vx_cmd, v_lo, v_hi))
-    w = np.append(w, np.clip(va_cmd, w_lo, w_hi))
+    v, w = _grid(v_lo, v_hi, w_lo, w_hi, speed_samples, turn_samples)
+    v[-1], w[-1] = min(max(vx_cmd, v_lo), v_hi), min(max(va_cmd, w_lo), w_hi)  # and the command, clipped
     reach = max_speed * predict_time
     # Only obstacles within the longest length that matters (scoring or stopping) can change the answer.
     limit = max(reach, v_hi * v_hi / (2 * acceleration) + space)
-    near = obstacles[np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2] <= limit + body_radius]
+    x, y = obstacles[:, 0], obstacles[:, 1]
+    near = obstacles[np.sqrt(x * x + y * y) - obstacles[:, 2] <= limit + body_radius]
     near, known = nearest_obstacles(near, body_radius, MAX_NEAREST)
     # A pure rotation goes nowhere, so its free length is that of the arc it turns into: probed at half speed.
     probe = np.where(v < 1e-9, max_speed / 2, v)
-    s_free = np.minimum(free_arc_lengths(probe, w, near, body_radius), known)
+    # Contacts beyond `limit` change nothing either: such arcs come back as ∞.
+    s_free = np.minimum(free_arc_lengths(probe, w, near, body_radius, limit), known)
     admissible = (v * v / (2 * acceleration) <= s_free - space) | (v == 0)
     if not admissible.any():
         k = last[1] / last[0] if last[0] > 0 else 0.0
@@ -148,6 +147,29 @@ def choose_velocity(
     score = np.where(admissible, score, -np.inf)
     best = int(np.argmax(score))
     return float(v[best]), float(w[best])
+
+
+def _grid(
+    v_lo: float, v_hi: float, w_lo: float, w_hi: float, speed_samples: int, turn_samples: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The speed_samples × turn_samples grid of the window in grid order (speed major), the values of
+    np.linspace's, plus one free slot at the end each (for the clipped command)."""
+    vs, ws = _linspace(v_lo, v_hi, max(1, speed_samples)), _linspace(w_lo, w_hi, max(1, turn_samples))
+    v, w = np.empty(vs.size * ws.size + 1), np.empty(vs.size * ws.size + 1)
+    v[:-1], w[:-1] = np.repeat(vs, ws.size), np.tile(ws, vs.size)
+    return v, w
+
+
+def _linspace(start: float, stop: float, num: int) -> np.ndarray:
+    """np.linspace(start, stop, num), computed as it does (without its overhead, which matters here)."""
+    y = np.arange(num, dtype=float)
+    if num > 1:
+        step = (stop - start) / (num - 1)
+        y = y * step if step != 0 else y / (num - 1) * (stop - start)
+    y += start
+    if num > 1:
+        y[-1] = stop
+    return y
 
 
 class ObstacleAvoidance(VelocityFilter):

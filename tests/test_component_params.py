@@ -313,9 +313,9 @@ def counting_work() -> Iterator[list[int]]:
     work = [0]
     real = geometry.free_arc_lengths
 
-    def counted(vx: Any, va: Any, obstacles: np.ndarray, body_radius: float) -> np.ndarray:
+    def counted(vx: Any, va: Any, obstacles: np.ndarray, body_radius: float, *horizon: float) -> np.ndarray:
         work[0] += np.atleast_1d(vx).size * len(np.asarray(obstacles).reshape(-1, 3))
-        return real(vx, va, obstacles, body_radius)
+        return real(vx, va, obstacles, body_radius, *horizon)
 
     with mock.patch.object(geometry, "free_arc_lengths", counted), mock.patch.object(
         avoidance, "free_arc_lengths", counted
