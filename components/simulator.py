@@ -215,6 +215,14 @@ class Thinned(Generic[T]):
         while self._weight >= self.capacity and len(self._items) > 1:
             self._thin()
 
+    def offer(self, make: Callable[[], tuple[T, int]]) -> None:
+        """`add(*make())`, calling `make` only when the item would be kept (building it can cost more than
+        the thinning saves)."""
+        if self.offered % self.every:
+            self.offered += 1
+            return
+        self.add(*make())
+
     def _thin(self) -> None:
         every = 2 * self.every
         marked = sum(w for _, _, w, k in self._items if k)
@@ -413,9 +421,13 @@ class Simulator(DataFlowComponent):
         dist = run.world.ray_cast((run.x, run.y), angles, t - run.t0, p.dmax / 1000.0)
         mm = np.where(np.isfinite(dist), np.round(dist * 1000.0), NO_ECHO)
         mm = np.where(mm < p.dmin, NO_ECHO, mm).astype(np.int64)
-        ok = np.isfinite(dist) & (dist < 5.0)  # what the sensor saw near by, for the report's plot
-        pts = np.column_stack((run.x + dist[ok] * np.cos(angles[ok]), run.y + dist[ok] * np.sin(angles[ok])))
-        run.seen.add(pts, weight=max(1, len(pts)))
+
+        def seen() -> tuple[np.ndarray, int]:  # what the sensor saw near by, for the report's plot
+            ok = np.isfinite(dist) & (dist < 5.0)
+            pts = np.column_stack((run.x + dist[ok] * np.cos(angles[ok]), run.y + dist[ok] * np.sin(angles[ok])))
+            return pts, max(1, len(pts))
+
+        run.seen.offer(seen)
         return mm
 
     # -- the robot --------------------------------------------------------------------------------------

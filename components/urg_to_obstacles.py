@@ -39,6 +39,7 @@ neighbouring points; a wall 1 m away gives ≥ 10× fewer circles than points; d
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 from typing import Any, NamedTuple
 
@@ -67,12 +68,36 @@ def scan_points(
     urg_pos_theta: float,
 ) -> np.ndarray:
     """Steps 1–3: the kept scan points in the robot frame, (M, 2), in scan order."""
+    x, y = _scan_xy(ranges_mm, max_dist, urg_res, urg_anglefront, urg_anglemin, urg_pos_x, urg_pos_y, urg_pos_theta)
+    return np.column_stack((x, y))
+
+
+def _scan_xy(
+    ranges_mm: np.ndarray,
+    max_dist: float,
+    urg_res: float,
+    urg_anglefront: int,
+    urg_anglemin: int,
+    urg_pos_x: float,
+    urg_pos_y: float,
+    urg_pos_theta: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """`scan_points` as two arrays x, y."""
     d = np.asarray(ranges_mm, dtype=float)
-    i = np.arange(d.size)
-    keep = (d >= MIN_VALID_MM) & (d / 1000.0 <= max_dist)
-    theta = np.deg2rad((urg_anglemin + i[keep] - urg_anglefront) * urg_res) + urg_pos_theta
+    keep = np.flatnonzero((d >= MIN_VALID_MM) & (d / 1000.0 <= max_dist))
+    cos, sin = _directions(d.size, urg_res, urg_anglefront, urg_anglemin, urg_pos_theta)
     dist = d[keep] / 1000.0
-    return np.column_stack((urg_pos_x + dist * np.cos(theta), urg_pos_y + dist * np.sin(theta)))
+    return urg_pos_x + dist * cos[keep], urg_pos_y + dist * sin[keep]
+
+
+@functools.lru_cache(maxsize=8)
+def _directions(n: int, urg_res: float, urg_anglefront: int, urg_anglemin: int, urg_pos_theta: float) -> Any:
+    """cos θ_i, sin θ_i of the n steps of a scan, θ_i = (urg_anglemin + i − urg_anglefront)·urg_res [deg] +
+    urg_pos_theta: the same every scan, so computed once per geometry (read-only)."""
+    theta = np.deg2rad((urg_anglemin + np.arange(n) - urg_anglefront) * urg_res) + urg_pos_theta
+    cos, sin = np.cos(theta), np.sin(theta)
+    cos.flags.writeable = sin.flags.writeable = False
+    return cos, sin
 
 
 def scan_to_obstacles(
@@ -88,41 +113,31 @@ def scan_to_obstacles(
     urg_pos_theta: float,
 ) -> np.ndarray:
     """Obstacle circles (N, 3) of x, y, r [m] in the robot frame (module docstring, steps 1–5)."""
-    pts = scan_points(
-        ranges_mm,
-        max_dist=max_dist,
-        urg_res=urg_res,
-        urg_anglefront=urg_anglefront,
-        urg_anglemin=urg_anglemin,
-        urg_pos_x=urg_pos_x,
-        urg_pos_y=urg_pos_y,
-        urg_pos_theta=urg_pos_theta,
-    )
-    n = len(pts)
+    x, y = _scan_xy(ranges_mm, max_dist, urg_res, urg_anglefront, urg_anglemin, urg_pos_x, urg_pos_y, urg_pos_theta)
+    n = len(x)
     if n == 0:
         return np.zeros((0, 3))
     big_r = obstacle_max_radius
-    step = np.hypot(*np.diff(pts, axis=0).T) if n > 1 else np.zeros(0)
+    step = np.hypot(x[1:] - x[:-1], y[1:] - y[:-1])
     breaks = step > big_r
-    run = np.concatenate(([0], np.cumsum(breaks)))
     # arc length along the scan, with a jump of 4R at every break so that runs never share a piece
-    path = np.concatenate(([0.0], np.cumsum(np.where(breaks, 4 * big_r, step))))
-    run_start = path[np.searchsorted(run, run, side="left")]
-    piece_in_run = np.floor((path - run_start) / (2 * big_r)).astype(np.int64)
-    key = run.astype(np.int64) * (n + 1) + piece_in_run
-    _, piece = np.unique(key, return_inverse=True)  # pieces numbered in scan order
-    count = piece.max() + 1
-    lo = np.full(count, np.inf)
-    hi = np.full(count, -np.inf)
-    np.minimum.at(lo, piece, path)
-    np.maximum.at(hi, piece, path)
-    mid = (lo + hi) / 2
-    cx = np.interp(mid, path, pts[:, 0])
-    cy = np.interp(mid, path, pts[:, 1])
-    reach = np.hypot(pts[:, 0] - cx[piece], pts[:, 1] - cy[piece])
-    r = np.zeros(count)
-    np.maximum.at(r, piece, reach)
-    r = np.clip(r, min(MIN_RADIUS, big_r), big_r)
+    path = np.zeros(n)
+    np.cumsum(np.where(breaks, 4 * big_r, step), out=path[1:])
+    # Runs and pieces are consecutive in scan order (path never decreases), so each is found by where it
+    # starts: no sorting, no scattered reductions.
+    run_first = np.flatnonzero(np.concatenate(([True], breaks)))
+    run = np.cumsum(np.concatenate(([0], breaks)))
+    piece_in_run = np.floor((path - path[run_first][run]) / (2 * big_r)).astype(np.int64)
+    key = run * (n + 1) + piece_in_run
+    new_piece = np.concatenate(([True], key[1:] != key[:-1]))
+    first = np.flatnonzero(new_piece)  # where each piece starts
+    last = np.concatenate((first[1:], [n])) - 1
+    piece = np.cumsum(new_piece) - 1
+    mid = (path[first] + path[last]) / 2
+    cx = np.interp(mid, path, x)
+    cy = np.interp(mid, path, y)
+    reach = np.hypot(x - cx[piece], y - cy[piece])
+    r = np.clip(np.maximum.reduceat(reach, first), min(MIN_RADIUS, big_r), big_r)
     return np.column_stack((cx, cy, r))
 
 

@@ -68,6 +68,7 @@ LIMITS: dict[str, int] = {
 }
 MAX_MOVER_PATH = 1_000  # points of one mover's path
 _ANGLE_EPS = 1e-9  # [rad] margin of an angular interval: a beam on its edge is tested, not skipped
+_DENSE_PAIRS = 16_384  # beams × objects up to which a scan tests every pair (no index: cheaper when few)
 _PAIRS_PER_CHUNK = 250_000  # beam-object tests per numpy pass (about 20 MB of temporaries)
 
 
@@ -345,11 +346,13 @@ class World(_Strict):
         with e = b − a, 0 ≤ u ≤ 1, s > 0; a circle at s = −b ± √(b² − c), b = f·d, c = |f|² − r², f = p − c."""
         ox, oy = origin
         angles = np.asarray(angles, dtype=float)
+        segs, circles = self._visible(ox, oy, t, max_range)
+        if len(angles) * (len(segs) + len(circles)) <= _DENSE_PAIRS:  # a small world: every pair, no index
+            return _cast_all_pairs(ox, oy, angles, segs, circles, max_range)
         beams = _Beams(angles)
         order = beams.order
         dx, dy = np.cos(angles[order]), np.sin(angles[order])  # of the angles as given, not their mod 2π
         best = np.full(len(angles), np.inf)
-        segs, circles = self._visible(ox, oy, t, max_range)
         lo, hi, obj = beams.ranges(*self._segment_intervals(ox, oy, segs))
         for beam, j in _pairs(lo, hi, obj):
             x1, y1 = segs[j, 0] - ox, segs[j, 1] - oy
@@ -373,6 +376,33 @@ class World(_Strict):
         out = np.empty_like(best)
         out[order] = best
         return np.where(out <= max_range, out, np.inf)
+
+
+def _cast_all_pairs(
+    ox: float, oy: float, angles: np.ndarray, segs: np.ndarray, circles: np.ndarray, max_range: float
+) -> np.ndarray:
+    """`World.ray_cast` of every beam against every segment and circle at once (the formulas there): for a
+    world of a few objects, cheaper than finding the beams each one covers. Objects × beams, so that numpy's
+    inner loops run along the beams."""
+    dx, dy = np.cos(angles)[None], np.sin(angles)[None]
+    best = np.full(len(angles), np.inf)
+    if len(segs):
+        x1, y1 = (segs[:, 0] - ox)[:, None], (segs[:, 1] - oy)[:, None]
+        ex, ey = (segs[:, 2] - segs[:, 0])[:, None], (segs[:, 3] - segs[:, 1])[:, None]
+        denom = dx * ey - dy * ex
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            s = (x1 * ey - y1 * ex) / denom
+            u = (x1 * dy - y1 * dx) / denom
+        hit = (np.abs(denom) > 1e-12) & (s > 1e-9) & (u >= 0) & (u <= 1)
+        best = np.where(hit, s, np.inf).min(axis=0)
+    if len(circles):
+        fx, fy, r = (ox - circles[:, 0])[:, None], (oy - circles[:, 1])[:, None], circles[:, 2][:, None]
+        b = fx * dx + fy * dy
+        disc = b * b - (fx * fx + fy * fy - r * r)
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        s = np.where(-b - sq > 1e-9, -b - sq, -b + sq)
+        best = np.minimum(best, np.where((disc >= 0) & (s > 1e-9), s, np.inf).min(axis=0))
+    return np.where(best <= max_range, best, np.inf)
 
 
 def _check_sizes(data: Any) -> list[tuple[tuple[str | int, ...], str]]:
