@@ -112,7 +112,10 @@ def choose_velocity(
     if not (math.isfinite(vx_cmd) and math.isfinite(va_cmd) and np.isfinite(obstacles).all()):
         return 0.0, 0.0
     horizon = abs(vx_cmd) * predict_time
-    if free_arc_length(vx_cmd, va_cmd, obstacles, body_radius + space, horizon) > horizon:
+    x, y = obstacles[:, 0], obstacles[:, 1]
+    gap = np.sqrt(x * x + y * y) - obstacles[:, 2]  # s ≥ gap − body radius on any arc: farther ones can wait
+    ahead = obstacles[gap <= horizon + body_radius + space]
+    if free_arc_length(vx_cmd, va_cmd, ahead, body_radius + space, horizon) > horizon:
         return vx_cmd, va_cmd
     v_lo, v_hi, w_lo, w_hi = dynamic_window(
         last,
@@ -127,8 +130,7 @@ def choose_velocity(
     reach = max_speed * predict_time
     # Only obstacles within the longest length that matters (scoring or stopping) can change the answer.
     limit = max(reach, v_hi * v_hi / (2 * acceleration) + space)
-    x, y = obstacles[:, 0], obstacles[:, 1]
-    near = obstacles[np.sqrt(x * x + y * y) - obstacles[:, 2] <= limit + body_radius]
+    near = obstacles[gap <= limit + body_radius]
     near, known = nearest_obstacles(near, body_radius, MAX_NEAREST)
     # A pure rotation goes nowhere, so its free length is that of the arc it turns into: probed at half speed.
     probe = np.where(v < 1e-9, max_speed / 2, v)
@@ -156,7 +158,8 @@ def _grid(
     np.linspace's, plus one free slot at the end each (for the clipped command)."""
     vs, ws = _linspace(v_lo, v_hi, max(1, speed_samples)), _linspace(w_lo, w_hi, max(1, turn_samples))
     v, w = np.empty(vs.size * ws.size + 1), np.empty(vs.size * ws.size + 1)
-    v[:-1], w[:-1] = np.repeat(vs, ws.size), np.tile(ws, vs.size)
+    v[:-1].reshape(vs.size, ws.size)[:] = vs[:, None]
+    w[:-1].reshape(vs.size, ws.size)[:] = ws
     return v, w
 
 

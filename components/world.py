@@ -68,6 +68,7 @@ LIMITS: dict[str, int] = {
 }
 MAX_MOVER_PATH = 1_000  # points of one mover's path
 _ANGLE_EPS = 1e-9  # [rad] margin of an angular interval: a beam on its edge is tested, not skipped
+_SMALL_WORLD = 32  # walls, boxes and posts (each) up to which distances are computed in plain Python
 _DENSE_PAIRS = 16_384  # beams × objects up to which a scan tests every pair (no index: cheaper when few)
 _PAIRS_PER_CHUNK = 250_000  # beam-object tests per numpy pass (about 20 MB of temporaries)
 
@@ -263,6 +264,10 @@ class World(_Strict):
         """(M, 3) movers at time t [s since start]: along their path at `speed` from `start_time`, then standing
         at its last point. The arc length s = clip((t − start_time)·speed, 0, L) is found in the path's running
         length by binary search (a plain loop: at most 100 movers, and numpy's overhead would dominate)."""
+        return np.array(self._mover_rows(t), dtype=float).reshape(-1, 3)
+
+    def _mover_rows(self, t: float) -> list[tuple[float, float, float]]:
+        """`mover_circles` as a list of (x, y, r)."""
         out = []
         for start, speed, radius, arc, points in self._mover_paths:
             s = min(max(0.0, (t - start) * speed), arc[-1])
@@ -272,14 +277,35 @@ class World(_Strict):
             f = (s - arc[i]) / seg if seg > 0 else 0.0
             (x0, y0), (x1, y1) = points[i], points[j]
             out.append((x0 + (x1 - x0) * f, y0 + (y1 - y0) * f, radius))
-        return np.array(out, dtype=float).reshape(-1, 3)
+        return out
 
     def circles_at(self, t: float) -> np.ndarray:
         return np.vstack((self.static_circles, self.mover_circles(t)))
 
     # -- distances ------------------------------------------------------------------------------------------
+    def _small(self) -> tuple[list[tuple[float, ...]], list[tuple[float, ...]], list[tuple[float, ...]]] | None:
+        """The walls (ax, ay, ex, ey, |e|² ≥ 1e-12), boxes and posts as Python floats when there are few of each:
+        then `_distances` loops in Python, which is several times cheaper than numpy's per-call cost. Built once
+        for the arrays it was built from (a copy of the world with other arrays builds its own)."""
+        arrays = (self._walls, self._boxes, self.static_circles)
+        cached = self.__dict__.get("_small_rows")
+        if cached is not None and all(a is b for a, b in zip(cached[0], arrays, strict=True)):
+            return cached[1]  # type: ignore[no-any-return]
+        rows = None
+        if max(len(a) for a in arrays) <= _SMALL_WORLD:
+            walls: list[tuple[float, ...]] = []
+            for ax, ay, bx, by in self._walls.tolist():
+                ex, ey = bx - ax, by - ay
+                walls.append((ax, ay, ex, ey, max(ex * ex + ey * ey, 1e-12)))
+            rows = walls, [tuple(b) for b in self._boxes.tolist()], [tuple(c) for c in self.static_circles.tolist()]
+        self.__dict__["_small_rows"] = (arrays, rows)
+        return rows
+
     def _distances(self, x: float, y: float, t: float) -> dict[str, float]:
         """The nearest distance [m] from (x, y) to each kind of thing (negative inside a box, post or person)."""
+        small = self._small()
+        if small is not None:
+            return _small_distances(x, y, *small, self._mover_rows(t))
         out = dict.fromkeys(("wall", "box", "post", "person"), math.inf)
         if len(self._walls):
             out["wall"] = _nanmin(_segment_distances(x, y, self._walls))
@@ -376,6 +402,43 @@ class World(_Strict):
         out = np.empty_like(best)
         out[order] = best
         return np.where(out <= max_range, out, np.inf)
+
+
+def _small_distances(
+    x: float,
+    y: float,
+    walls: list[tuple[float, ...]],
+    boxes: list[tuple[float, ...]],
+    posts: list[tuple[float, ...]],
+    movers: list[tuple[float, float, float]],
+) -> dict[str, float]:
+    """`World._distances` of a small world in Python floats: the formulas of `_segment_distances` and
+    `_box_distances`; a NaN distance is skipped (`d < best` is false), as `_nanmin` does."""
+    out = dict.fromkeys(("wall", "box", "post", "person"), math.inf)
+    best = math.inf
+    for ax, ay, ex, ey, length2 in walls:
+        u = ((x - ax) * ex + (y - ay) * ey) / length2
+        u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
+        d = math.hypot(ax + ex * u - x, ay + ey * u - y)
+        if d < best:
+            best = d
+    out["wall"] = best
+    best = math.inf
+    for cx, cy, hw, hh, c, s in boxes:
+        px, py = x - cx, y - cy
+        qx, qy = abs(c * px + s * py) - hw, abs(-s * px + c * py) - hh
+        d = math.hypot(max(qx, 0.0), max(qy, 0.0)) + min(max(qx, qy), 0.0)
+        if d < best:
+            best = d
+    out["box"] = best
+    for kind, circles in (("post", posts), ("person", movers)):
+        best = math.inf
+        for cx, cy, r in circles:
+            d = math.hypot(cx - x, cy - y) - r
+            if d < best:
+                best = d
+        out[kind] = best
+    return out
 
 
 def _cast_all_pairs(
