@@ -5,13 +5,14 @@ from collections.abc import Callable
 
 
 def best_of(fn: Callable[[], object], repeat: int = 5, number: int = 1) -> float:
-    """The best mean time [s] of `number` calls, over `repeat` rounds (the least disturbed round)."""
+    """The best mean CPU time [s] of this thread over `number` calls, over `repeat` rounds (the least disturbed
+    round). CPU time, not wall time: on a shared machine the wall clock also counts the other processes' turns."""
     best = float("inf")
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = time.thread_time()
         for _ in range(number):
             fn()
-        best = min(best, (time.perf_counter() - t) / number)
+        best = min(best, (time.thread_time() - t) / number)
     return best
 
 

@@ -1,7 +1,16 @@
-"""ObstacleAvoidance: `choose_velocity` on a blocked scene with 1081 obstacles (predict_time 3 s, 400 velocity
-samples) against a straightforward loop implementation of the same dynamic-window search in the shape of
+"""ObstacleAvoidance: `choose_velocity` (predict_time 3 s, 20 × 20 velocity samples) on each scene class of issue
+13, against a straightforward loop implementation of the same dynamic-window search in the shape of
 PythonRobotics' `dwa_control` (Python loops over the samples and the trajectory steps, numpy for the obstacle
-distances of one trajectory); and one whole cycle of the stack on a 1081-step scan."""
+distances of one trajectory), measured in the same run; and one whole cycle of the stack on a 1081-step scan.
+
+Scene classes (a UTM-30LX scan from the robot, one obstacle r = 0.05 m per beam, or points):
+- corridor box: the default world's corridor 0.9 m before the box (the bench's scene before issue 13);
+- three walls: walls close ahead (1.2 m) and on both sides (0.5 m), where nearest-first pruning cannot skip;
+- narrow corridor: 1.4 m wide (under 3 body widths of 0.6 m), a box ahead;
+- dense field: 1,081 random points within 2 m.
+The robot drives at 0.35 m/s (the window's arcs are nearly straight); the same scenes from standstill (tight
+turning circles: the window reaches v = 0) are timed too, ours only (the loop's cost does not change).
+"""
 
 from __future__ import annotations
 
@@ -14,7 +23,7 @@ from components.collision_detection import limit_velocity
 from components.obstacle_avoidance import choose_velocity, dynamic_window
 from components.obstacle_monitor import MonitorStateMachine
 from components.urg_to_obstacles import scan_to_obstacles
-from components.world import load_world
+from components.world import World, load_world
 
 from ._util import best_of, row
 
@@ -37,17 +46,49 @@ P = dict(
 LAST, DT = (0.35, 0.0), 0.025
 
 
+ANGLES = (np.arange(1081) - 540) * (2 * np.pi / 1440)  # a UTM-30LX scan, 0.25° over 270°, 0 ahead
+
+
 def scene() -> tuple[np.ndarray, np.ndarray]:
     """A UTM-30LX scan in the default world's corridor, 0.9 m before the box: ranges [mm] and one obstacle per
     beam (1081 obstacles, r = 0.05 m) in the robot frame."""
     world = load_world(ROOT / "configs" / "worlds" / "default.yaml")
     x, y, th = 7.1, 0.3, 0.0
-    angles = th + (np.arange(1081) - 540) * (2 * np.pi / 1440)
+    angles = th + ANGLES
     dist = world.ray_cast((x, y), angles, 100.0, 60.0)
     dist = np.where(np.isfinite(dist), dist, 60.0)
     rel = angles - th
     obstacles = np.column_stack((dist * np.cos(rel), dist * np.sin(rel), np.full(1081, 0.05)))
     return (dist * 1000).astype(np.int64), obstacles
+
+
+def _scan(world: World) -> np.ndarray:
+    """One obstacle (r = 0.05 m) per beam of a scan from the origin, heading +x."""
+    dist = world.ray_cast((0.0, 0.0), ANGLES, 0.0, 60.0)
+    dist = np.where(np.isfinite(dist), dist, 60.0)
+    return np.column_stack((dist * np.cos(ANGLES), dist * np.sin(ANGLES), np.full(ANGLES.size, 0.05)))
+
+
+def scenes() -> dict[str, np.ndarray]:
+    """The scene classes of the module docstring, obstacles (N, 3) in the robot frame."""
+    rng = np.random.default_rng(5)
+    r, a = 2 * np.sqrt(rng.uniform(size=4000)), rng.uniform(-np.pi, np.pi, 4000)
+    field = np.column_stack((r * np.cos(a), r * np.sin(a), np.full(4000, 0.05)))
+    field = field[np.hypot(field[:, 0], field[:, 1]) > P["body_radius"] + 0.05 + 0.02][:1081]  # none touching
+    return {
+        "corridor box": scene()[1],
+        "three walls": _scan(
+            World(waypoints=[(1.0, 0.0)], walls=[(1.2, -5, 1.2, 5), (-5, 0.5, 1.2, 0.5), (-5, -0.5, 1.2, -0.5)])
+        ),
+        "narrow corridor": _scan(
+            World(
+                waypoints=[(1.0, 0.0)],
+                walls=[(-3, 0.7, 30, 0.7), (-3, -0.7, 30, -0.7)],
+                boxes=[{"center": (1.4, 0.4), "size": (0.4, 0.4)}],
+            )
+        ),
+        "dense field": field,
+    }
 
 
 def reference_dwa(
@@ -114,18 +155,28 @@ def reference_dwa(
     return best
 
 
-def run() -> None:
-    ranges, obstacles = scene()
-    ours = choose_velocity(0.4, 0.0, obstacles, last=LAST, dt=DT, **P)
-    ref = reference_dwa(0.4, 0.0, obstacles, last=LAST, dt=DT, **P)
-    print(
-        f"dwa: blocked scene, {len(obstacles)} obstacles, 400 samples; chosen ours {np.round(ours, 3)} "
-        f"reference {np.round(ref, 3)}"
-    )
-    t_ours = best_of(lambda: choose_velocity(0.4, 0.0, obstacles, last=LAST, dt=DT, **P), repeat=5, number=20)
-    t_ref = best_of(lambda: reference_dwa(0.4, 0.0, obstacles, last=LAST, dt=DT, **P), repeat=3, number=1)
-    row("choose_velocity vs loop DWA", t_ours, t_ref, "ms", 1e3)
-
+def run() -> dict[str, float]:
+    figures: dict[str, float] = {}
+    print("dwa: choose_velocity (400 samples, 3 s horizon) vs the loop DWA, CPU time, per scene class")
+    ours_all, ratios = [], []
+    for name, obstacles in scenes().items():
+        ours = choose_velocity(0.4, 0.0, obstacles, last=LAST, dt=DT, **P)
+        ref = reference_dwa(0.4, 0.0, obstacles, last=LAST, dt=DT, **P)
+        t_ours = best_of(lambda o=obstacles: choose_velocity(0.4, 0.0, o, last=LAST, dt=DT, **P), 7, 20)
+        t_ref = best_of(lambda o=obstacles: reference_dwa(0.4, 0.0, o, last=LAST, dt=DT, **P), 3, 1)
+        t_still = best_of(lambda o=obstacles: choose_velocity(0.4, 0.0, o, last=(0.0, 0.0), dt=DT, **P), 7, 20)
+        row(f"{name} ({len(obstacles)} obstacles)", t_ours, t_ref, "ms", 1e3)
+        print(
+            f"  {'':<46} chosen ours {np.round(ours, 3)} loop {np.round(ref, 3)}; from standstill ours "
+            f"{t_still * 1e3:.3f} ms"
+        )
+        ours_all.append(t_ours)
+        ratios.append(t_ref / t_ours)
+        figures[f"dwa_{name}_ms"] = t_ours * 1e3
+        figures[f"dwa_{name}_standstill_ms"] = t_still * 1e3
+    figures["dwa_worst_ms"] = max(ours_all) * 1e3
+    figures["dwa_least_ratio"] = min(ratios)
+    ranges, _ = scene()
     kw = dict(
         obstacle_max_radius=0.05,
         max_dist=3.0,
@@ -154,3 +205,4 @@ def run() -> None:
         total += t
         print(f"  {name:<46} {t * 1e3:8.3f} ms")
     print(f"  {'whole cycle (both branches, worst case)':<46} {total * 1e3:8.3f} ms   (target < 5 ms)")
+    return figures

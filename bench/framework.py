@@ -1,18 +1,31 @@
 """Framework: one OutPort→InPort hop (flush) against a bare asyncio.Queue put/get; the periodic context's
-jitter at 40 Hz and 1 kHz against a bare asyncio sleep loop on absolute deadlines, in the same run."""
+deadlines at 40 Hz and 1 kHz against a bare asyncio sleep loop on the same absolute deadlines, in the same run:
+lateness after each deadline (mean, p99, max), drift (calls made against calls due, and the trend of the
+lateness over the run) and the process CPU time each used. OpenRTM-aist-Python's PeriodicExecutionContext cannot
+run here: its figures on this machine kind are quoted from issue 13.
+
+BENCH_EC_SECONDS sets the length of each deadline run (30 s by default: four runs, two minutes)."""
 
 from __future__ import annotations
 
 import asyncio
+import os
+import time
+from dataclasses import dataclass
 
 import numpy as np
 
 from idl_types import RTC
 from rtcpy import DataFlowComponent, InPort, OutPort, PeriodicExecutionContext, connect
+from rtcpy._core.context import ContextStats
 
 from ._util import row
 
 N = 200_000
+SECONDS = float(os.environ.get("BENCH_EC_SECONDS", "30"))
+#: OpenRTM-aist-Python 1.2 PeriodicExecutionContext at 40 Hz over 30 s on this machine kind (issue 13): it sleeps
+#: relative periods, so it drifts
+OPENRTM_40HZ = "mean lateness 120–150 ms after 30 s, drifting +8 to +10 ms/s, 1189–1191 calls instead of 1200"
 
 
 class _Out(DataFlowComponent):
@@ -47,47 +60,87 @@ async def queue() -> float:
     return (loop.time() - t) / N
 
 
-async def ec_jitter(rate: float, seconds: float) -> np.ndarray:
+@dataclass
+class Deadlines:
+    """Lateness [s] of each cycle after its deadline, the calls made and due, and the process CPU [s] used."""
+
+    lateness: np.ndarray
+    calls: int
+    due: int
+    cpu_s: float
+    seconds: float
+
+    @property
+    def drift_ms_per_s(self) -> float:
+        """The trend of the lateness over the run (least squares) [ms/s]: 0 for absolute deadlines."""
+        if len(self.lateness) < 2:
+            return 0.0
+        t = np.arange(len(self.lateness)) * (self.seconds / len(self.lateness))
+        return float(np.polyfit(t, self.lateness, 1)[0] * 1e3)
+
+    def summary(self) -> str:
+        a = self.lateness * 1e3
+        return (
+            f"mean {a.mean():6.3f}  p99 {np.percentile(a, 99):6.3f}  max {a.max():7.3f} ms;  drift "
+            f"{self.drift_ms_per_s:+.4f} ms/s, {self.calls} calls of {self.due};  CPU {self.cpu_s:5.2f} s "
+            f"({100 * self.cpu_s / self.seconds:4.1f} % of a core)"
+        )
+
+
+async def ec_deadlines(rate: float, seconds: float) -> Deadlines:
     class Idle(DataFlowComponent):
         def on_execute(self, ec_id: int) -> None:
             pass
 
     ec = PeriodicExecutionContext("bench", rate)
+    ec.stats = ContextStats(window=int(seconds * rate) + 16)  # keep every sample of the run
     c = Idle("Idle0")
     ec.add_component(c)
     await c._initialize()
     await ec.activate_component(c)
+    cpu = time.process_time()
     await ec.start()
     await asyncio.sleep(seconds)
     await ec.stop()
-    return np.fromiter(ec.stats._jitter, dtype=float)
+    cpu = time.process_time() - cpu
+    late = np.fromiter(ec.stats._jitter, dtype=float)
+    return Deadlines(late, ec.stats.cycles, int(seconds * rate), cpu, seconds)
 
 
-async def bare_jitter(rate: float, seconds: float) -> np.ndarray:
+async def bare_deadlines(rate: float, seconds: float) -> Deadlines:
     loop = asyncio.get_running_loop()
     period, t0, late = 1 / rate, loop.time(), []
-    for k in range(1, int(seconds * rate)):
+    cpu = time.process_time()
+    for k in range(int(seconds * rate)):
         await asyncio.sleep(max(0.0, t0 + k * period - loop.time()))
         late.append(loop.time() - (t0 + k * period))
-    return np.array(late)
+    cpu = time.process_time() - cpu
+    return Deadlines(np.array(late), len(late), int(seconds * rate), cpu, seconds)
 
 
-def summary(a: np.ndarray) -> str:
-    return f"mean {a.mean() * 1e3:6.3f}  p99 {np.percentile(a, 99) * 1e3:7.3f}  max {a.max() * 1e3:7.3f} ms"
-
-
-async def main() -> None:
+async def main() -> dict[str, float]:
     print("framework: one hop OutPort.write → InPort.read (flush), vs asyncio.Queue await put/get")
     ours = min([await hop() for _ in range(3)])
     ref = min([await queue() for _ in range(3)])
     row("hop (flush, in-process)", ours, ref)
-    for rate, seconds in ((40.0, 10.0), (1000.0, 5.0)):
-        print(f"framework: periodic context jitter at {rate:g} Hz over {seconds:g} s (lateness after the deadline)")
-        ec = await ec_jitter(rate, seconds)
-        bare = await bare_jitter(rate, seconds)
-        print(f"  PeriodicExecutionContext  {summary(ec)}   ({len(ec)} cycles)")
-        print(f"  bare asyncio sleep loop   {summary(bare)}   (the machine's own noise)")
+    figures: dict[str, float] = {}
+    for rate in (40.0, 1000.0):
+        print(f"framework: periodic context at {rate:g} Hz for {SECONDS:g} s, lateness after each deadline")
+        ec = await ec_deadlines(rate, SECONDS)
+        bare = await bare_deadlines(rate, SECONDS)
+        print(f"  PeriodicExecutionContext  {ec.summary()}")
+        print(f"  bare asyncio sleep loop   {bare.summary()}")
+        if rate == 40.0:
+            print(f"  OpenRTM-aist-Python PeriodicExecutionContext (issue 13, not run here): {OPENRTM_40HZ}")
+        key = f"{rate:g}Hz"
+        figures[f"ec_{key}_mean_ms"] = float(ec.lateness.mean() * 1e3)
+        figures[f"ec_{key}_p99_ms"] = float(np.percentile(ec.lateness, 99) * 1e3)
+        figures[f"ec_{key}_cpu_s"] = ec.cpu_s
+        figures[f"bare_{key}_mean_ms"] = float(bare.lateness.mean() * 1e3)
+        figures[f"bare_{key}_p99_ms"] = float(np.percentile(bare.lateness, 99) * 1e3)
+        figures[f"bare_{key}_cpu_s"] = bare.cpu_s
+    return figures
 
 
-def run() -> None:
-    asyncio.run(main())
+def run() -> dict[str, float]:
+    return asyncio.run(main())
