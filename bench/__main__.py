@@ -1,6 +1,12 @@
+"""Benchmarks. `python -m bench [framework|scip|dwa|system]` (all by default), or `make bench`.
+
+Each prints ours and a reference measured side by side in the same run, and their ratio: the machines are
+shared and noisy, so absolute times are only indicative; the ratios are what to compare. At the end, the
+summary table of issue 13's figures (bench/targets.py): now, reference and target of each one measured."""
+
 import sys
 
-from . import dwa, framework, scip, system
+from . import dwa, framework, scip, system, targets
 
 BENCHES = {"framework": framework.run, "scip": scip.run, "dwa": dwa.run, "system": system.run}
 
@@ -8,6 +14,8 @@ chosen = sys.argv[1:] or list(BENCHES)
 for name in chosen:
     if name not in BENCHES:
         sys.exit(f"unknown benchmark {name!r}; benchmarks: {', '.join(BENCHES)}")
+figures: dict[str, float] = {}
 for name in chosen:
-    BENCHES[name]()
+    figures.update(BENCHES[name]() or {})
     print()
+targets.summary(figures)

@@ -1,16 +1,23 @@
-"""The whole system: a real-time run of the default world (process CPU time per simulated second, context
-statistics) and the virtual-clock speed-up, both from real `rtcpy run` processes; and the simulator's ray
-casting (one UTM-30LX scan, 1081 beams) in forests of 1, 100 and 10,000 posts, against all pairs."""
+"""The whole system, from real `rtcpy run` processes of systems/avoid.yaml (the default world, UTM-30LX over a
+pty, 40 Hz, --headless): a real-time run (process CPU over the run, start-up included; how soon the control
+socket answers; the context's statistics; a control verb's wall time while it runs) and the virtual-clock run to
+the goal (speed-up, and CPU per cycle: the run's CPU less that of a run that stops at once, over the cycles);
+and the simulator's ray casting (one UTM-30LX scan, 1081 beams) in forests of 1, 100 and 10,000 posts, against
+all pairs. BENCH_SYSTEM_SECONDS sets the real-time run's length (20 s)."""
 
 from __future__ import annotations
 
 import json
 import os
+import re
 import resource
+import socket
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -19,36 +26,95 @@ from components.world import World
 from ._util import best_of, row
 
 ROOT = Path(__file__).resolve().parent.parent
+SYSTEM = ROOT / "systems" / "avoid.yaml"
 SECONDS = float(os.environ.get("BENCH_SYSTEM_SECONDS", "20"))
+RATE = 40.0  # [Hz] the system's context
+_STOPPED = re.compile(r"stopped \((?P<why>[^)]*)\) after (?P<sim>[\d.]+) s of \w+ time, (?P<wall>[\d.]+) s wall")
 
 
-def _run(*args: str) -> tuple[dict, float]:
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _command(d: str, *args: str) -> list[str]:
+    return [
+        sys.executable,
+        "-m",
+        "rtcpy",
+        "run",
+        str(SYSTEM),
+        "--headless",
+        "--set",
+        f"Simulator0.urg_device={d}/urg",
+        "--set",
+        f"LRFCapture_URG0.device_port={d}/urg",
+        *args,
+    ]
+
+
+def _ask(sock: Path, message: dict[str, Any]) -> Any:
+    """One request on the control socket (a bare client: a socket and JSON)."""
+    with socket.socket(socket.AF_UNIX) as s:
+        s.settimeout(2.0)
+        s.connect(str(sock))
+        s.sendall((json.dumps(message) + "\n").encode())
+        answer = json.loads(s.makefile().readline())
+    if not answer.get("ok"):
+        raise RuntimeError(answer.get("error"))
+    return answer.get("result")
+
+
+def _stopped(log: str) -> dict[str, Any]:
+    m = _STOPPED.search(log)
+    if m is None:
+        raise RuntimeError(f"rtcpy run did not say how it stopped:\n{log[-2000:]}")
+    return {"why": m["why"], "sim_s": float(m["sim"]), "wall_s": float(m["wall"])}
+
+
+def real_time(seconds: float) -> dict[str, Any]:
+    """A real-time run: CPU [s] of the process, the time [s] until its control socket answers, the context's
+    statistics near the end and the best wall time [s] of `rtcpy ls` against it."""
     with tempfile.TemporaryDirectory() as d:
-        env = dict(os.environ, RTCPY_CONTROL_DIR=str(Path(d) / "ctl"))
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "rtcpy",
-                "run",
-                str(ROOT / "systems" / "avoid.yaml"),
-                "--headless",
-                "--report",
-                str(Path(d) / "out"),
-                "--set",
-                f"Simulator0.urg_device={d}/urg",
-                "--set",
-                f"LRFCapture_URG0.device_port={d}/urg",
-                *args,
-            ],
-            check=True,
-            env=env,
-            capture_output=True,
+        env = dict(os.environ, RTCPY_CONTROL_DIR=f"{d}/ctl")
+        sock = Path(d) / "ctl" / "avoid.sock"
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(
+            _command(d, "--duration", str(seconds)), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
         )
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-        return json.loads((Path(d) / "out" / "report.json").read_text()), cpu
+        ready = None
+        while proc.poll() is None and time.perf_counter() - t0 < 30:
+            try:
+                _ask(sock, {"verb": "ls"})
+                ready = time.perf_counter() - t0
+                break
+            except (OSError, ValueError, RuntimeError):
+                time.sleep(0.002)
+        verbs = []
+        for _ in range(3):
+            t = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "rtcpy", "ls"], env=env, capture_output=True, check=True)
+            verbs.append(time.perf_counter() - t)
+        time.sleep(max(0.0, t0 + seconds - 1.0 - time.perf_counter()))
+        stats = _ask(sock, {"verb": "cat", "instance": "Simulator0"})["context_stats"]["stats"]
+        before = _children_cpu()
+        _, err = proc.communicate()
+        cpu = _children_cpu() - before
+    return {"cpu_s": cpu, "ready_s": ready, "verb_s": min(verbs), "stats": stats, **_stopped(err.decode())}
+
+
+def virtual() -> dict[str, Any]:
+    """The default world to the goal on the virtual clock, and a run that stops at once (start-up, stop)."""
+    out = {}
+    for name, args in (("base", ("--duration", "0")), ("goal", ("--until", "goal", "--duration", "300"))):
+        with tempfile.TemporaryDirectory() as d:
+            env = dict(os.environ, RTCPY_CONTROL_DIR=f"{d}/ctl")
+            before = _children_cpu()
+            done = subprocess.run(_command(d, "--clock", "virtual", *args), env=env, capture_output=True, check=True)
+            out[name] = {"cpu_s": _children_cpu() - before, **_stopped(done.stderr.decode())}
+    goal, base = out["goal"], out["base"]
+    cycles = goal["sim_s"] * RATE
+    return {**goal, "cycle_cpu_ms": 1e3 * (goal["cpu_s"] - base["cpu_s"]) / cycles, "startup_cpu_s": base["cpu_s"]}
 
 
 def _all_pairs(w: World, origin: tuple[float, float], angles: np.ndarray, max_range: float) -> np.ndarray:
@@ -80,26 +146,34 @@ def ray_casting() -> None:
         row(f"ray_cast, {n} posts ({tests} beam tests)", ours, ref, "ms", 1e3)
 
 
-def run() -> None:
+def run() -> dict[str, float]:
     ray_casting()
-    print(f"system: real-time run of systems/avoid.yaml for {SECONDS:g} s (UTM-30LX over a pty, 40 Hz)")
-    report, cpu = _run("--duration", str(SECONDS))
-    sim = report["sim_time_s"]
-    st = report["contexts"]["main"]
-    print(
-        f"  process CPU {cpu:.2f} s for {sim:.1f} s simulated = {100 * cpu / sim:.1f} % of one core "
-        f"(including start-up imports; target < 20 %)"
-    )
+    print(f"system: real-time run of systems/avoid.yaml for {SECONDS:g} s (UTM-30LX over a pty, 40 Hz, headless)")
+    rt = real_time(SECONDS)
+    st = rt["stats"]
     ex, ji = st["exec_time_s"], st["jitter_s"]
     print(
+        f"  process CPU {rt['cpu_s']:.2f} s over {SECONDS:g} s = {100 * rt['cpu_s'] / SECONDS:.1f} % of one core "
+        f"(start-up included); control socket answering after {rt['ready_s']:.2f} s; `rtcpy ls` "
+        f"{rt['verb_s'] * 1e3:.0f} ms wall"
+    )
+    print(
         f"  context: {st['cycles']} cycles, {st['overruns']} overruns; exec mean {ex['mean'] * 1e3:.3f} "
-        f"p99 {ex['p99'] * 1e3:.3f} max {ex['max'] * 1e3:.3f} ms; jitter mean {ji['mean'] * 1e3:.3f} "
+        f"p99 {ex['p99'] * 1e3:.3f} max {ex['max'] * 1e3:.3f} ms; lateness mean {ji['mean'] * 1e3:.3f} "
         f"p99 {ji['p99'] * 1e3:.3f} max {ji['max'] * 1e3:.3f} ms"
     )
     print("system: the default world to the goal on the virtual clock")
-    report, cpu = _run("--clock", "virtual", "--until", "goal", "--duration", "300")
-    speed = report["sim_time_s"] / report["wall_time_s"]
+    v = virtual()
     print(
-        f"  {report['sim_time_s']:.1f} s simulated in {report['wall_time_s']:.2f} s wall: {speed:.1f}× real time "
-        f"(target ≥ 10×); reached_goal={report['reached_goal']} collisions={report['collisions']}"
+        f"  {v['sim_s']:.1f} s simulated in {v['wall_s']:.2f} s wall: {v['sim_s'] / v['wall_s']:.1f}× real time "
+        f"(stopped by {v['why']}); process CPU {v['cpu_s']:.2f} s, of which {v['startup_cpu_s']:.2f} s start-up "
+        f"and stop: {v['cycle_cpu_ms']:.3f} ms of CPU per 25 ms cycle"
     )
+    return {
+        "rt_core_percent": 100 * rt["cpu_s"] / SECONDS,
+        "ready_s": rt["ready_s"],
+        "verb_ms": rt["verb_s"] * 1e3,
+        "virtual_speedup": v["sim_s"] / v["wall_s"],
+        "virtual_cycle_cpu_ms": v["cycle_cpu_ms"],
+        "virtual_goal": float(v["why"].endswith("goal")),
+    }

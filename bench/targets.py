@@ -1,0 +1,92 @@
+"""The summary table of `python -m bench`: each figure of issue 13, its reference (measured in the same run, or
+quoted from the issue where it cannot run here), the figure now and the target, and whether it is met."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+Figures = dict[str, float]
+
+
+@dataclass(frozen=True)
+class Row:
+    figure: str
+    needs: tuple[str, ...]  # the figures the row reads
+    now: Callable[[Figures], str]
+    reference: Callable[[Figures], str]
+    target: str
+    met: Callable[[Figures], bool]
+
+
+def _deadlines(rate: str) -> Row:
+    return Row(
+        f"{rate} periodic context, lateness after the deadline",
+        (f"ec_{rate}_mean_ms", f"ec_{rate}_p99_ms", f"ec_{rate}_cpu_s", f"bare_{rate}_cpu_s"),
+        lambda f: (
+            f"mean {f[f'ec_{rate}_mean_ms']:.3f}, p99 {f[f'ec_{rate}_p99_ms']:.3f} ms; "
+            f"CPU {f[f'ec_{rate}_cpu_s']:.2f} s"
+        ),
+        lambda f: (
+            f"bare asyncio loop: mean {f[f'bare_{rate}_mean_ms']:.3f}, p99 {f[f'bare_{rate}_p99_ms']:.3f} ms; CPU "
+            f"{f[f'bare_{rate}_cpu_s']:.2f} s"
+            + ("; OpenRTM-aist-Python (issue): mean 120–150 ms after 30 s, +8–10 ms/s" if rate == "40Hz" else "")
+        ),
+        "p99 ≤ 0.3 ms, mean ≤ 0.1 ms, CPU ≤ the bare loop's",
+        lambda f: (
+            f[f"ec_{rate}_p99_ms"] <= 0.3
+            and f[f"ec_{rate}_mean_ms"] <= 0.1
+            and f[f"ec_{rate}_cpu_s"] <= f[f"bare_{rate}_cpu_s"]
+        ),
+    )
+
+
+ROWS = [
+    _deadlines("40Hz"),
+    _deadlines("1000Hz"),
+    Row(
+        "choose_velocity, 400 samples, 3 s, every scene class",
+        ("dwa_worst_ms", "dwa_least_ratio"),
+        lambda f: f"worst {f['dwa_worst_ms']:.3f} ms; at least {f['dwa_least_ratio']:.0f}× the loop DWA",
+        lambda f: "the loop DWA (same run); 0.87 ms / 5.3 ms on three walls before (issue)",
+        "≤ 1 ms on every class, ≥ 300× the loop DWA",
+        lambda f: f["dwa_worst_ms"] <= 1.0 and f["dwa_least_ratio"] >= 300,
+    ),
+    Row(
+        "default world to the goal, --clock virtual",
+        ("virtual_speedup", "virtual_cycle_cpu_ms"),
+        lambda f: f"{f['virtual_speedup']:.1f}× real time; {f['virtual_cycle_cpu_ms']:.3f} ms CPU a cycle",
+        lambda f: "12.2× before (issue)",
+        "≥ 50×, ≤ 0.5 ms CPU per 25 ms cycle",
+        lambda f: f["virtual_speedup"] >= 50 and f["virtual_cycle_cpu_ms"] <= 0.5,
+    ),
+    Row(
+        "make run in real time (headless), start-up included",
+        ("rt_core_percent", "ready_s"),
+        lambda f: f"{f['rt_core_percent']:.1f} % of a core; control socket answering after {f['ready_s']:.2f} s",
+        lambda f: "19.3 % before (issue)",
+        "≤ 10 % of a core, ready in ≤ 1 s",
+        lambda f: f["rt_core_percent"] <= 10 and f["ready_s"] <= 1.0,
+    ),
+    Row(
+        "a control verb (rtcpy ls), wall",
+        ("verb_ms",),
+        lambda f: f"{f['verb_ms']:.0f} ms",
+        lambda f: "0.64 s before (issue)",
+        "≤ 150 ms",
+        lambda f: f["verb_ms"] <= 150,
+    ),
+]
+
+
+def summary(figures: Figures) -> None:
+    """Print the rows whose figures were measured in this run."""
+    rows = [r for r in ROWS if all(k in figures for k in r.needs)]
+    if not rows:
+        return
+    print("summary (issue 13): now, reference and target of each figure measured in this run")
+    for r in rows:
+        print(f"  {r.figure}")
+        print(f"      now        {r.now(figures)}   [{'met' if r.met(figures) else 'NOT met'}]")
+        print(f"      reference  {r.reference(figures)}")
+        print(f"      target     {r.target}")
