@@ -51,7 +51,6 @@ import numpy as np
 
 __all__ = ["free_arc_length", "free_arc_lengths", "nearest_obstacles", "stopping_distance"]
 
-_TWO_PI = 2 * np.pi
 _STILL = 1e-9  # |vx| below this [m/s] is pure rotation
 _TIGHT = 1e6  # |κ| above this [1/m] (a turning circle under 1 µm) is pure rotation too; also keeps κ finite
 _DENSE = 4096  # pairs (arcs × obstacles) up to which all are computed at once
