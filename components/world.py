@@ -372,9 +372,10 @@ class World(_Strict):
         with e = b − a, 0 ≤ u ≤ 1, s > 0; a circle at s = −b ± √(b² − c), b = f·d, c = |f|² − r², f = p − c."""
         ox, oy = origin
         angles = np.asarray(angles, dtype=float)
-        segs, circles = self._visible(ox, oy, t, max_range)
+        segs, circles = self.segments, self.circles_at(t)
         if len(angles) * (len(segs) + len(circles)) <= _DENSE_PAIRS:  # a small world: every pair, no index
             return _cast_all_pairs(ox, oy, angles, segs, circles, max_range)
+        segs, circles = self._visible(ox, oy, t, max_range)
         beams = _Beams(angles)
         order = beams.order
         dx, dy = np.cos(angles[order]), np.sin(angles[order])  # of the angles as given, not their mod 2π
