@@ -68,6 +68,8 @@ LIMITS: dict[str, int] = {
 }
 MAX_MOVER_PATH = 1_000  # points of one mover's path
 _ANGLE_EPS = 1e-9  # [rad] margin of an angular interval: a beam on its edge is tested, not skipped
+_SMALL_WORLD = 32  # walls, boxes and posts (each) up to which distances are computed in plain Python
+_DENSE_PAIRS = 16_384  # beams × objects up to which a scan tests every pair (no index: cheaper when few)
 _PAIRS_PER_CHUNK = 250_000  # beam-object tests per numpy pass (about 20 MB of temporaries)
 
 
@@ -262,6 +264,10 @@ class World(_Strict):
         """(M, 3) movers at time t [s since start]: along their path at `speed` from `start_time`, then standing
         at its last point. The arc length s = clip((t − start_time)·speed, 0, L) is found in the path's running
         length by binary search (a plain loop: at most 100 movers, and numpy's overhead would dominate)."""
+        return np.array(self._mover_rows(t), dtype=float).reshape(-1, 3)
+
+    def _mover_rows(self, t: float) -> list[tuple[float, float, float]]:
+        """`mover_circles` as a list of (x, y, r)."""
         out = []
         for start, speed, radius, arc, points in self._mover_paths:
             s = min(max(0.0, (t - start) * speed), arc[-1])
@@ -271,14 +277,35 @@ class World(_Strict):
             f = (s - arc[i]) / seg if seg > 0 else 0.0
             (x0, y0), (x1, y1) = points[i], points[j]
             out.append((x0 + (x1 - x0) * f, y0 + (y1 - y0) * f, radius))
-        return np.array(out, dtype=float).reshape(-1, 3)
+        return out
 
     def circles_at(self, t: float) -> np.ndarray:
         return np.vstack((self.static_circles, self.mover_circles(t)))
 
     # -- distances ------------------------------------------------------------------------------------------
+    def _small(self) -> tuple[list[tuple[float, ...]], list[tuple[float, ...]], list[tuple[float, ...]]] | None:
+        """The walls (ax, ay, ex, ey, |e|² ≥ 1e-12), boxes and posts as Python floats when there are few of each:
+        then `_distances` loops in Python, which is several times cheaper than numpy's per-call cost. Built once
+        for the arrays it was built from (a copy of the world with other arrays builds its own)."""
+        arrays = (self._walls, self._boxes, self.static_circles)
+        cached = self.__dict__.get("_small_rows")
+        if cached is not None and all(a is b for a, b in zip(cached[0], arrays, strict=True)):
+            return cached[1]  # type: ignore[no-any-return]
+        rows = None
+        if max(len(a) for a in arrays) <= _SMALL_WORLD:
+            walls: list[tuple[float, ...]] = []
+            for ax, ay, bx, by in self._walls.tolist():
+                ex, ey = bx - ax, by - ay
+                walls.append((ax, ay, ex, ey, max(ex * ex + ey * ey, 1e-12)))
+            rows = walls, [tuple(b) for b in self._boxes.tolist()], [tuple(c) for c in self.static_circles.tolist()]
+        self.__dict__["_small_rows"] = (arrays, rows)
+        return rows
+
     def _distances(self, x: float, y: float, t: float) -> dict[str, float]:
         """The nearest distance [m] from (x, y) to each kind of thing (negative inside a box, post or person)."""
+        small = self._small()
+        if small is not None:
+            return _small_distances(x, y, *small, self._mover_rows(t))
         out = dict.fromkeys(("wall", "box", "post", "person"), math.inf)
         if len(self._walls):
             out["wall"] = _nanmin(_segment_distances(x, y, self._walls))
@@ -345,11 +372,14 @@ class World(_Strict):
         with e = b − a, 0 ≤ u ≤ 1, s > 0; a circle at s = −b ± √(b² − c), b = f·d, c = |f|² − r², f = p − c."""
         ox, oy = origin
         angles = np.asarray(angles, dtype=float)
+        segs, circles = self.segments, self.circles_at(t)
+        if len(angles) * (len(segs) + len(circles)) <= _DENSE_PAIRS:  # a small world: every pair, no index
+            return _cast_all_pairs(ox, oy, angles, segs, circles, max_range)
+        segs, circles = self._visible(ox, oy, t, max_range)
         beams = _Beams(angles)
         order = beams.order
         dx, dy = np.cos(angles[order]), np.sin(angles[order])  # of the angles as given, not their mod 2π
         best = np.full(len(angles), np.inf)
-        segs, circles = self._visible(ox, oy, t, max_range)
         lo, hi, obj = beams.ranges(*self._segment_intervals(ox, oy, segs))
         for beam, j in _pairs(lo, hi, obj):
             x1, y1 = segs[j, 0] - ox, segs[j, 1] - oy
@@ -373,6 +403,70 @@ class World(_Strict):
         out = np.empty_like(best)
         out[order] = best
         return np.where(out <= max_range, out, np.inf)
+
+
+def _small_distances(
+    x: float,
+    y: float,
+    walls: list[tuple[float, ...]],
+    boxes: list[tuple[float, ...]],
+    posts: list[tuple[float, ...]],
+    movers: list[tuple[float, float, float]],
+) -> dict[str, float]:
+    """`World._distances` of a small world in Python floats: the formulas of `_segment_distances` and
+    `_box_distances`; a NaN distance is skipped (`d < best` is false), as `_nanmin` does."""
+    out = dict.fromkeys(("wall", "box", "post", "person"), math.inf)
+    best = math.inf
+    for ax, ay, ex, ey, length2 in walls:
+        u = ((x - ax) * ex + (y - ay) * ey) / length2
+        u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
+        d = math.hypot(ax + ex * u - x, ay + ey * u - y)
+        if d < best:
+            best = d
+    out["wall"] = best
+    best = math.inf
+    for cx, cy, hw, hh, c, s in boxes:
+        px, py = x - cx, y - cy
+        qx, qy = abs(c * px + s * py) - hw, abs(-s * px + c * py) - hh
+        d = math.hypot(max(qx, 0.0), max(qy, 0.0)) + min(max(qx, qy), 0.0)
+        if d < best:
+            best = d
+    out["box"] = best
+    for kind, circles in (("post", posts), ("person", movers)):
+        best = math.inf
+        for cx, cy, r in circles:
+            d = math.hypot(cx - x, cy - y) - r
+            if d < best:
+                best = d
+        out[kind] = best
+    return out
+
+
+def _cast_all_pairs(
+    ox: float, oy: float, angles: np.ndarray, segs: np.ndarray, circles: np.ndarray, max_range: float
+) -> np.ndarray:
+    """`World.ray_cast` of every beam against every segment and circle at once (the formulas there): for a
+    world of a few objects, cheaper than finding the beams each one covers. Objects × beams, so that numpy's
+    inner loops run along the beams."""
+    dx, dy = np.cos(angles)[None], np.sin(angles)[None]
+    best = np.full(len(angles), np.inf)
+    if len(segs):
+        x1, y1 = (segs[:, 0] - ox)[:, None], (segs[:, 1] - oy)[:, None]
+        ex, ey = (segs[:, 2] - segs[:, 0])[:, None], (segs[:, 3] - segs[:, 1])[:, None]
+        denom = dx * ey - dy * ex
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            s = (x1 * ey - y1 * ex) / denom
+            u = (x1 * dy - y1 * dx) / denom
+        hit = (np.abs(denom) > 1e-12) & (s > 1e-9) & (u >= 0) & (u <= 1)
+        best = np.where(hit, s, np.inf).min(axis=0)
+    if len(circles):
+        fx, fy, r = (ox - circles[:, 0])[:, None], (oy - circles[:, 1])[:, None], circles[:, 2][:, None]
+        b = fx * dx + fy * dy
+        disc = b * b - (fx * fx + fy * fy - r * r)
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        s = np.where(-b - sq > 1e-9, -b - sq, -b + sq)
+        best = np.minimum(best, np.where((disc >= 0) & (s > 1e-9), s, np.inf).min(axis=0))
+    return np.where(best <= max_range, best, np.inf)
 
 
 def _check_sizes(data: Any) -> list[tuple[tuple[str | int, ...], str]]:
