@@ -202,6 +202,12 @@ def _parser() -> argparse.ArgumentParser:
         ("graph", "print a system file as a Mermaid flowchart"),
     ):
         verb(name, help_).add_argument("file", type=Path)
+    sub.choices["check"].add_argument(
+        "--clock", choices=("real", "virtual"), default="real", help="the clock the system is meant to run on"
+    )
+    from .corba.nameserver import add_arguments as nameserver_arguments  # no omniORB import
+
+    nameserver_arguments(verb("nameserver", "run a private CORBA naming service (omniNames) until Ctrl-C"))
     d = verb(
         "describe",
         "a component type: ports with IDL types; parameters with type, default, bounds, unit and description",
@@ -294,6 +300,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             if args.verb in ("run", "check", "graph", "describe", "types"):
                 return _framework_verb(args)
+            if args.verb == "nameserver":
+                from .corba.nameserver import main as nameserver_main
+
+                return nameserver_main(args)
             return _control_verb(args)
         finally:
             sys.stdout.flush()
@@ -331,6 +341,7 @@ def _check_or_graph(args: argparse.Namespace) -> int:
     from ._system.build import load_system
 
     system = load_system(args.file)
+    _refuse_virtual_clock(args, system)
     if args.verb == "graph":
         from ._system.graph import mermaid
 
@@ -347,6 +358,16 @@ def _check_or_graph(args: argparse.Namespace) -> int:
         f"contexts {', '.join(system.contexts)}; control socket {sock}"
     )
     return 0
+
+
+def _refuse_virtual_clock(args: argparse.Namespace, system: Any) -> None:
+    """SourceError when the system needs the real clock (CORBA) and --clock virtual was asked for."""
+    from ._system.spec import virtual_clock_refusal
+    from ._system.yaml import SourceError
+
+    why = virtual_clock_refusal(system.spec) if getattr(args, "clock", "real") == "virtual" else None
+    if why is not None:
+        raise SourceError(args.file, system.source.line(("corba",)) if system.spec.corba else None, why)
 
 
 def _describe(args: argparse.Namespace) -> int:

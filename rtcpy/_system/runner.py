@@ -36,6 +36,7 @@ from .._front.control import ControlServer
 from .._jsonable import jsonable
 from .._system.build import System, load_system
 from .._system.service import SystemService
+from .._system.spec import virtual_clock_refusal
 from .._system.yaml import SourceError, load_yaml
 
 log = logging.getLogger("rtcpy.run")
@@ -66,6 +67,9 @@ def run_file(args: argparse.Namespace) -> int:
     created = _runtime_dir(args.file)
     try:
         system = load_system(args.file, overrides=args.overrides, config_sets=dict(args.config_sets))
+        why = virtual_clock_refusal(system.spec) if args.clock == "virtual" else None
+        if why is not None:
+            raise SourceError(args.file, system.source.line(("corba",)), why)
         return _run_system(system, args)
     finally:
         if created is not None:
@@ -181,6 +185,7 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
     log.info("system %s: control socket %s", system.name, control.path)
     t_wall, t_sim = time.perf_counter(), loop.time()
     status_task = None
+    corba: Any = None
     try:
         try:
             await system.start()
@@ -191,6 +196,10 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
         else:
             service.started()
             _say_started(system)
+            corba = await _start_corba(system, service)
+            if corba is False:
+                outcome.update(reason="CORBA front end failed", exit_code=1)
+                stop.set()
         if args.duration is not None:
             loop.call_later(args.duration, request_stop, "duration")
         if console is not None:
@@ -203,6 +212,8 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
                 await status_task
         sim_time, wall_time = loop.time() - t_sim, time.perf_counter() - t_wall
         await service.close()  # streams end ("stopped"), observers go, no more changes
+        if corba:
+            await corba.stop()  # names unbound, servants gone
         await control.stop()
         failed = {n: c.last_error for n, c in system.components.items() if c.lifecycle_state is LifeCycleState.ERROR}
         await system.stop()
@@ -222,6 +233,22 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
     if outcome.get("fatal"):
         return 1
     return int(outcome["exit_code"])
+
+
+async def _start_corba(system: System, service: SystemService) -> Any:
+    """The CORBA front end when the file has a ``corba:`` section (None without; False if it failed)."""
+    if system.spec.corba is None:
+        return None
+    from ..corba import CorbaUnavailable
+    from ..corba.front import CorbaFront
+
+    front = CorbaFront(service, system.spec.corba, check_interval=system.spec.corba.naming_check)
+    try:
+        await front.start()
+    except CorbaUnavailable as e:
+        log.error("%s", e)
+        return False
+    return front
 
 
 def _say_started(system: System) -> None:

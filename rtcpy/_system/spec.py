@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
@@ -25,6 +25,7 @@ __all__ = [
     "ComponentSpec",
     "ConnectionSpec",
     "ContextSpec",
+    "CorbaSpec",
     "ServiceSpec",
     "SourceMap",
     "SpecErrors",
@@ -65,6 +66,25 @@ class ServiceSpec(_Strict):
     consumer: str = Field(max_length=256)
 
 
+class CorbaSpec(_Strict):
+    """``corba:``: register every instance on CORBA naming services (rtc.conf's key names accepted too).
+    Loopback unless the file says otherwise: CORBA has no authentication."""
+
+    nameservers: list[Annotated[str, Field(max_length=256)]] = Field(
+        default_factory=lambda: ["127.0.0.1:2809"], alias="corba.nameservers", max_length=16,
+        description="host[:port] of each naming service (port 2809 by default)",
+    )
+    endpoint: str = Field(
+        default="127.0.0.1", alias="corba.endpoints", max_length=256,
+        description="host[:port] the servants listen on (a free port by default)",
+    )
+    naming_format: str = Field(default="%n.rtc", alias="naming.formats", max_length=256)
+    naming_check: float = Field(
+        default=10.0, ge=0.1, le=3600, alias="naming.update.interval",
+        description="[s] between two checks that every name is still bound (rebound if a name server forgot it)",
+    )
+
+
 class SystemSpec(_Strict):
     # the name names the control socket (AF_UNIX paths are short) and a directory: no leading dot
     name: str = Field(pattern=r"^[A-Za-z0-9_-][A-Za-z0-9_.-]*$", max_length=MAX_NAME)
@@ -74,6 +94,25 @@ class SystemSpec(_Strict):
     connections: list[ConnectionSpec] = Field(default_factory=list)
     services: list[ServiceSpec] = Field(default_factory=list)
     activation_order: list[str] | None = None
+    corba: CorbaSpec | None = None  # rtcpy.corba's front end (the corba extra)
+
+
+def virtual_clock_refusal(spec: SystemSpec) -> str | None:
+    """Why `spec` cannot run on the virtual clock, or None: CORBA peers (other processes, other hosts) live
+    in real time, so a `corba:` section or a `corba_cdr` connection needs ``--clock real``."""
+    if spec.corba is not None:
+        return (
+            f"system {spec.name} has a corba: section; CORBA peers run on the real clock, so --clock virtual "
+            "cannot be used (drop --clock virtual, or the corba: section)"
+        )
+    for i, cn in enumerate(spec.connections):
+        kind = cn.properties.get("dataport.interface_type", cn.properties.get("interface_type"))
+        if kind == "corba_cdr":
+            return (
+                f"connections[{i}] ({cn.from_} -> {cn.to}) is a corba_cdr connector; CORBA connectors run on the "
+                "real clock, so --clock virtual cannot be used"
+            )
+    return None
 
 
 Path_ = tuple[str | int, ...]

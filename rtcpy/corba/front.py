@@ -1,0 +1,846 @@
+"""The CORBA front end of a running system: every instance an OpenRTM RT-Component on the naming service.
+
+`CorbaFront(service, spec)` is started by ``rtcpy run`` when the system file has a ``corba:`` section. Per
+instance it serves (openrtm-wire.md §12, the set that passed every rtshell verb):
+
+- an RTObject on ``OpenRTM__POA.DataFlowComponent`` (IOR type ``IDL:openrtm.aist.go.jp/OpenRTM/
+  DataFlowComponent:1.0``), bound as ``naming_format`` says (``%n.rtc`` by default) on every name server;
+- an ExecutionContextService owned by it (the instance's context seen from that instance: rate, kind, and
+  activate/deactivate/reset of the instance);
+- a PortService per data and service port;
+- an SDOPackage::Configuration (sets, hidden ``__widget__`` / ``__constraints__``, set and activate).
+
+Threads: servant calls arrive on omniORB's threads. Every one that reads or changes the system crosses into
+the event loop (`_Bridge.call`: ``asyncio.run_coroutine_threadsafe``, waited for at most `call_timeout` s)
+and goes through the `SystemService` like any other front end, which validates it and makes changes between
+cycles. Outgoing CORBA calls (the naming service) run in the loop's executor with omniORB's call timeout, so
+the loop never blocks on the network.
+
+Naming: registered at start; a check every `check_interval` s rebinds a name that has gone (a name server that
+restarted has forgotten it) unless another object holds it now (OpenRTM's ``naming.update.rebind`` NO:
+re-registration never steals a name); unbound at stop.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import concurrent.futures
+import contextlib
+import inspect
+import logging
+import os
+import threading
+from collections.abc import Callable
+from typing import Any
+
+from .._core.component import DataFlowComponent, LifeCycleState
+from .._ports.ports import InPort, OutPort
+from .._ports.services import ServiceConsumer, ServiceProvider
+from .._system.service import SystemService, SystemServiceError
+from .._system.spec import CorbaSpec
+from . import naming, orb, stubs
+from ._omniorb import omniorb
+
+log = logging.getLogger("rtcpy.corba")
+
+CALL_TIMEOUT_MS = 2000  # [ms] omniORB's bound on every outgoing call of this process (naming, peers)
+SUBSCRIPTIONS = "flush,new,periodic"  # what an OutPort publishes (rtcon checks `new`)
+INTERFACES = "corba_cdr,in_process"  # corba_cdr between two ports of this process becomes in_process
+
+
+def _text(value: Any) -> str:
+    """A configuration value as OpenRTM's text: sequences comma-separated, booleans as 0/1 like OpenRTM."""
+    if isinstance(value, bool):
+        return "1" if value else "0"
+    if isinstance(value, list | tuple):
+        return ",".join(_text(v) for v in value)
+    return str(value)
+
+
+def _latin1(text: str) -> str:
+    """A string GIOP can carry: omniORB's native char code set is ISO-8859-1 (as OpenRTM-aist-Python's), and a
+    character outside it fails the whole reply (DATA_CONVERSION); such characters become ``?``."""
+    return text.replace("\u2192", "->").encode("latin-1", "replace").decode("latin-1")
+
+
+class _Bridge:
+    """Calls from ORB threads into the event loop, bounded."""
+
+    def __init__(self, loop: asyncio.AbstractEventLoop, service: SystemService, timeout: float) -> None:
+        self.loop = loop
+        self.service = service
+        self.timeout = timeout
+
+    def call(self, fn: Callable[[], Any]) -> Any:
+        """`fn()` run on the loop (awaited if it returns an awaitable); its result or its exception. A
+        TimeoutError after `timeout` s (the work goes on, owned by the service)."""
+        if threading.current_thread() is threading.main_thread() and self.loop.is_running():
+            raise RuntimeError("a servant call on the loop's thread would deadlock")
+
+        async def run() -> Any:
+            r = fn()
+            return await r if inspect.isawaitable(r) else r
+
+        fut = asyncio.run_coroutine_threadsafe(run(), self.loop)
+        try:
+            return fut.result(self.timeout)
+        except concurrent.futures.TimeoutError:
+            fut.cancel()
+            raise TimeoutError(f"the system did not answer within {self.timeout:g} s") from None
+
+    def handle(self, verb: str, payload: dict[str, Any]) -> Any:
+        return self.call(lambda: self.service.handle(verb, payload))
+
+
+class CorbaFront:
+    """The CORBA servants of one system and their names (module docstring)."""
+
+    def __init__(
+        self,
+        service: SystemService,
+        spec: CorbaSpec,
+        *,
+        check_interval: float = 10.0,
+        call_timeout: float | None = None,
+    ) -> None:
+        if not 0.1 <= check_interval <= 3600:
+            raise ValueError(f"check_interval must be within [0.1, 3600] s, got {check_interval}")
+        self.service = service
+        self.spec = spec
+        self.check_interval = check_interval
+        self.call_timeout = call_timeout if call_timeout is not None else service.timeout + 2.0
+        self.components: dict[str, _Component] = {}
+        self.bindings: list[tuple[str, list[tuple[str, str]], Any]] = []  # (name server, name, object)
+        self.registered: set[tuple[str, str]] = set()  # (name server, "id.kind/...") bound now
+        self._task: asyncio.Task[None] | None = None
+        self._executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="rtcpy-corba")
+        self.orb: Any = None
+        self.poa: Any = None
+
+    # -- lifetime --------------------------------------------------------------------------------------
+    async def start(self) -> None:
+        loop = asyncio.get_running_loop()
+        self.bridge = _Bridge(loop, self.service, self.call_timeout)
+        await loop.run_in_executor(self._executor, self._make_servants)
+        await self._register()
+        self._task = loop.create_task(self._keep_registered(), name="corba naming check")
+
+    def _make_servants(self) -> None:
+        args = ["-ORBclientCallTimeOutPeriod", str(CALL_TIMEOUT_MS)]
+        self.orb = orb.orb(args, naming.endpoint(self.spec.endpoint))
+        self.poa = orb.root_poa()
+        for instance, component in self.service.system.components.items():
+            self.components[instance] = _Component(self, component)
+        for c in self.components.values():
+            for server in self.spec.nameservers:
+                for name in naming.names(self.spec.naming_format, c.identity()):
+                    self.bindings.append((server, name, c.ref))
+        log.info(
+            "CORBA: %d instances served on %s; names %s on %s",
+            len(self.components),
+            self.spec.endpoint,
+            self.spec.naming_format,
+            ", ".join(self.spec.nameservers),
+        )
+
+    async def stop(self) -> None:
+        """Stop checking, unbind every name (bounded), deactivate the servants and shut the ORB down."""
+        if self._task is not None:
+            self._task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+        loop = asyncio.get_running_loop()
+        if self.orb is not None:
+            try:
+                async with asyncio.timeout(3 * CALL_TIMEOUT_MS / 1000 + 2):
+                    await loop.run_in_executor(self._executor, self._unbind_all)
+            except TimeoutError:
+                log.warning("CORBA: unbinding the names took too long; some may stay behind as zombies")
+            await loop.run_in_executor(self._executor, orb.shutdown)
+        self._executor.shutdown(wait=False)
+
+    def _unbind_all(self) -> None:
+        for server, name, ref in self.bindings:
+            if (server, _path(name)) not in self.registered:
+                continue
+            try:
+                root = self._root(server)
+                if root is not None and _bound_to(root, name, ref):
+                    root.unbind(_cos_name(name))
+                self.registered.discard((server, _path(name)))
+            except omniorb().CORBA.Exception as e:
+                log.warning("CORBA: cannot unbind %s on %s: %s", _path(name), server, _why(e))
+        for c in self.components.values():
+            c.deactivate()
+
+    # -- naming ------------------------------------------------------------------------------------------
+    def _root(self, server: str) -> Any:
+        import CosNaming
+
+        obj = self.orb.string_to_object(naming.corbaloc(server))
+        return obj._narrow(CosNaming.NamingContext)
+
+    async def _register(self) -> None:
+        loop = asyncio.get_running_loop()
+        await loop.run_in_executor(self._executor, self._register_missing)
+
+    def _register_missing(self) -> None:
+        """Bind every name that is not bound (or bound to a dead object); leave names others hold."""
+        CORBA = omniorb().CORBA
+        for server, name, ref in self.bindings:
+            key = (server, _path(name))
+            try:
+                root = self._root(server)
+                if root is None:
+                    raise CORBA.TRANSIENT()
+                current = _resolve(root, name)
+                if current is not None and current._is_equivalent(ref):
+                    self.registered.add(key)
+                    continue
+                if current is not None and key not in self.registered and _alive(current):
+                    log.warning("CORBA: %s on %s is held by another live object: left to it", _path(name), server)
+                    continue
+                _bind(root, name, ref)
+                if key in self.registered:
+                    log.warning("CORBA: %s had gone from %s (restarted?): bound again", _path(name), server)
+                else:
+                    log.info("CORBA: bound %s on %s", _path(name), server)
+                self.registered.add(key)
+            except CORBA.Exception as e:
+                log.warning("CORBA: name server %s unreachable (%s); %s not bound yet", server, _why(e), _path(name))
+
+    async def _keep_registered(self) -> None:
+        while True:
+            await asyncio.sleep(self.check_interval)
+            try:
+                async with asyncio.timeout(len(self.bindings) * 3 * CALL_TIMEOUT_MS / 1000 + 2):
+                    await self._register()
+            except TimeoutError:
+                log.warning("CORBA: the naming check took too long; trying again in %g s", self.check_interval)
+
+    # -- lookups for the servants (ORB threads) -----------------------------------------------------------
+    def component_of(self, obj: Any) -> _Component | None:
+        for c in self.components.values():
+            if obj is not None and obj._is_equivalent(c.ref):
+                return c
+        return None
+
+    def port_of(self, obj: Any) -> _Port | None:
+        for c in self.components.values():
+            for p in c.ports:
+                if obj is not None and obj._is_equivalent(p.ref):
+                    return p
+        return None
+
+    def port_named(self, full_name: str) -> _Port | None:
+        inst, _, port = full_name.partition(".")
+        c = self.components.get(inst)
+        return next((p for p in c.ports if p.name == port), None) if c else None
+
+    def activate(self, servant: Any) -> tuple[Any, Any]:
+        oid = self.poa.activate_object(servant)
+        return oid, self.poa.id_to_reference(oid)
+
+
+# -- naming helpers ------------------------------------------------------------------------------------------
+def _path(name: list[tuple[str, str]]) -> str:
+    return "/".join(f"{i}.{k}" if k else i for i, k in name)
+
+
+def _cos_name(name: list[tuple[str, str]]) -> list[Any]:
+    import CosNaming
+
+    return [CosNaming.NameComponent(i, k) for i, k in name]
+
+
+def _resolve(root: Any, name: list[tuple[str, str]]) -> Any:
+    import CosNaming
+
+    try:
+        return root.resolve(_cos_name(name))
+    except (CosNaming.NamingContext.NotFound, CosNaming.NamingContext.CannotProceed):
+        return None
+
+
+def _bound_to(root: Any, name: list[tuple[str, str]], ref: Any) -> bool:
+    current = _resolve(root, name)
+    return current is not None and bool(current._is_equivalent(ref))
+
+
+def _alive(obj: Any) -> bool:
+    try:
+        return not obj._non_existent()
+    except omniorb().CORBA.Exception:
+        return False
+
+
+def _bind(root: Any, name: list[tuple[str, str]], ref: Any) -> None:
+    """OpenRTM's CorbaNaming: contexts made (or found) along the path, the leaf rebound."""
+    import CosNaming
+
+    ctx = root
+    for comp in _cos_name(name)[:-1]:
+        try:
+            ctx = ctx.bind_new_context([comp])
+        except CosNaming.NamingContext.AlreadyBound:
+            ctx = ctx.resolve([comp])._narrow(CosNaming.NamingContext)
+    ctx.rebind(_cos_name(name)[-1:], ref)
+
+
+def _why(e: BaseException) -> str:
+    return type(e).__name__ + (f" ({e.minor:#x})" if hasattr(e, "minor") else "")
+
+
+# -- values ------------------------------------------------------------------------------------------------------
+def _nv(name: str, value: str) -> Any:
+    CORBA = omniorb().CORBA
+    return stubs.openrtm().SDOPackage.NameValue(_latin1(name), CORBA.Any(CORBA.TC_string, _latin1(value)))
+
+
+def _nvlist(items: dict[str, Any]) -> list[Any]:
+    return [_nv(k, _text(v)) for k, v in items.items()]
+
+
+def _nv_dict(props: list[Any]) -> dict[str, str]:
+    """An NVList as text (OpenRTM converts every Any with str())."""
+    out = {}
+    for p in props:
+        try:
+            v = p.value.value()
+        except Exception:
+            continue
+        out[str(p.name)] = v if isinstance(v, str) else str(v)
+    return out
+
+
+_STATES = {
+    LifeCycleState.CREATED: "CREATED_STATE",
+    LifeCycleState.INACTIVE: "INACTIVE_STATE",
+    LifeCycleState.ACTIVE: "ACTIVE_STATE",
+    LifeCycleState.ERROR: "ERROR_STATE",
+}
+
+
+# -- servants ------------------------------------------------------------------------------------------------------
+def _servant_classes() -> tuple[type, type, type, type]:
+    m = stubs.openrtm()
+    return m.OpenRTM__POA.DataFlowComponent, m.RTC__POA.ExecutionContextService, m.RTC__POA.PortService, (
+        m.SDOPackage__POA.Configuration
+    )
+
+
+class _Component:
+    """One instance's servants: the RTObject, its EC, its ports, its Configuration."""
+
+    def __init__(self, front: CorbaFront, c: DataFlowComponent) -> None:
+        self.front = front
+        self.name = c.instance_name
+        self.component = c
+        Comp, Ec, _, Conf = _servant_classes()
+        self.servant = _make(Comp, _RTObject, self)
+        self.oid, self.ref = front.activate(self.servant)
+        self.ports = [_Port(self, name, p) for name, p in c.ports.items()]
+        self.ec = _make(Ec, _Context, self)
+        self.ec_oid, self.ec_ref = front.activate(self.ec)
+        self.conf = _make(Conf, _Configuration, self)
+        self.conf_oid, self.conf_ref = front.activate(self.conf)
+
+    def identity(self) -> dict[str, str]:
+        c = self.component
+        doc = (inspect.getdoc(type(c)) or "").split("\n\n")[0].replace("\n", " ")
+        fields = {
+            "instance_name": self.name,
+            "type_name": c.type_name,
+            "description": str(getattr(type(c), "description", "") or doc)[:256],
+            "version": str(getattr(type(c), "version", "1.0")),
+            "vendor": str(getattr(type(c), "vendor", "rtcpy")),
+            "category": str(getattr(type(c), "category", "rtcpy")),
+        }
+        return {k: _latin1(v) for k, v in fields.items()}
+
+    def deactivate(self) -> None:
+        for oid in [self.oid, self.ec_oid, self.conf_oid, *(p.oid for p in self.ports)]:
+            with contextlib.suppress(Exception):
+                self.front.poa.deactivate_object(oid)
+
+
+def _make(base: type, impl: type, owner: Any) -> Any:
+    """A servant: `impl`'s methods on the generated skeleton `base` (made once per pair)."""
+    key = (base, impl)
+    cls = _CLASSES.get(key)
+    if cls is None:
+        cls = _CLASSES[key] = type(impl.__name__, (impl, base), {})
+    return cls(owner)
+
+
+_CLASSES: dict[tuple[type, type], type] = {}
+
+
+def _rtc() -> Any:
+    return stubs.openrtm().RTC
+
+
+class _RTObject:
+    """RTC::RTObject / OpenRTM::DataFlowComponent (openrtm-wire.md §3)."""
+
+    def __init__(self, owner: _Component) -> None:
+        self.o = owner
+
+    def get_component_profile(self) -> Any:
+        o = self.o
+        ident = o.identity()
+        props = dict(ident)
+        props["implementation_id"] = ident["type_name"]
+        props["language"] = "Python"
+        props["lang_type"] = "SCRIPT"
+        props["naming.formats"] = o.front.spec.naming_format
+        props["naming.names"] = ",".join(_path(n) for n in naming.names(o.front.spec.naming_format, ident))
+        props["corba.endpoints"] = o.front.spec.endpoint
+        props["os.name"] = os.uname().sysname
+        props["os.hostname"] = os.uname().nodename
+        props["openrtm.name"] = "rtcpy"
+        return _rtc().ComponentProfile(
+            ident["instance_name"],
+            ident["type_name"],
+            ident["description"],
+            ident["version"],
+            ident["vendor"],
+            ident["category"],
+            [p.get_port_profile() for p in o.ports],
+            None,
+            _nvlist(props),
+        )
+
+    def get_ports(self) -> list[Any]:
+        return [p.ref for p in self.o.ports]
+
+    def get_owned_contexts(self) -> list[Any]:
+        return [self.o.ec_ref] if self.o.component.ec is not None else []
+
+    def get_participating_contexts(self) -> list[Any]:
+        return []
+
+    def get_context_handle(self, cxt: Any) -> int:
+        return 0 if cxt is not None and cxt._is_equivalent(self.o.ec_ref) else -1
+
+    def get_context(self, handle: int) -> Any:
+        return self.o.ec_ref if handle == 0 else None
+
+    def is_alive(self, ec: Any) -> bool:
+        return ec is not None and bool(ec._is_equivalent(self.o.ec_ref))
+
+    def get_owned_organizations(self) -> list[Any]:
+        return []
+
+    def get_organizations(self) -> list[Any]:
+        return []
+
+    def get_configuration(self) -> Any:
+        return self.o.conf_ref
+
+    def get_sdo_id(self) -> str:
+        return self.o.name
+
+    def get_sdo_type(self) -> str:
+        return self.o.identity()["description"]
+
+    def get_device_profile(self) -> Any:
+        return stubs.openrtm().SDOPackage.DeviceProfile("", "", "", "", [])
+
+    def get_service_profiles(self) -> list[Any]:
+        return []
+
+    def get_status_list(self) -> list[Any]:
+        return []
+
+    def get_monitoring(self) -> Any:
+        raise stubs.openrtm().SDOPackage.InterfaceNotImplemented("no monitoring")
+
+    def initialize(self) -> Any:
+        return _rtc().PRECONDITION_NOT_MET  # already initialized by rtcpy run; OpenRTM's second call is a bug
+
+    def finalize(self) -> Any:
+        return _rtc().PRECONDITION_NOT_MET  # as OpenRTM for a live RTC (exit() is the way)
+
+    def exit(self) -> Any:
+        """The whole system stops (as ``rtcpy exit``): its instances live and die together."""
+        try:
+            self.o.front.bridge.handle("exit", {})
+        except (SystemServiceError, TimeoutError) as e:
+            log.warning("exit: %s", e)
+            return _rtc().RTC_ERROR
+        return _rtc().RTC_OK
+
+    def attach_context(self, ec: Any) -> int:
+        return -1  # driving rtcpy instances from a foreign EC is not supported
+
+    def detach_context(self, handle: int) -> Any:
+        return _rtc().BAD_PARAMETER
+
+
+class _Context:
+    """RTC::ExecutionContextService: the instance's context as that instance owns it (§9)."""
+
+    def __init__(self, owner: _Component) -> None:
+        self.o = owner
+
+    def _ec(self) -> Any:
+        return self.o.component.ec
+
+    def get_profile(self) -> Any:
+        ec = self._ec()
+        rtc = _rtc()
+        rate = float(getattr(ec, "rate", 0.0) or 0.0)
+        props = {
+            "type": "PeriodicExecutionContext" if getattr(ec, "kind", "") == "periodic" else "ExtTrigExecutionContext",
+            "rate": _text(rate),
+            "sync_transition": "YES",
+            "transition_timeout": _text(getattr(ec, "transition_timeout", 5.0)),
+            "name": ec.name if ec is not None else "",
+        }
+        return rtc.ExecutionContextProfile(rtc.PERIODIC, rate, self.o.ref, [], _nvlist(props))
+
+    def get_kind(self) -> Any:
+        return _rtc().PERIODIC
+
+    def get_rate(self) -> float:
+        return float(getattr(self._ec(), "rate", 0.0) or 0.0)
+
+    def set_rate(self, rate: float) -> Any:
+        ec = self._ec()
+        if ec is None or not rate > 0:
+            return _rtc().BAD_PARAMETER
+        try:
+            self.o.front.bridge.handle("set_rate", {"context": ec.name, "rate": float(rate)})
+        except (SystemServiceError, TimeoutError) as e:
+            log.warning("set_rate %s: %s", ec.name, e)
+            return _rtc().BAD_PARAMETER
+        return _rtc().RTC_OK
+
+    def is_running(self) -> bool:
+        ec = self._ec()
+        return bool(ec is not None and ec.running)
+
+    def start(self) -> Any:
+        return _rtc().PRECONDITION_NOT_MET if self.is_running() else _rtc().UNSUPPORTED
+
+    def stop(self) -> Any:
+        return _rtc().UNSUPPORTED  # a context shared by several instances is not stopped by one of them
+
+    def _target(self, obj: Any) -> DataFlowComponent | None:
+        c = self.o.front.component_of(obj)
+        if c is None or c.component.ec is None or c.component.ec is not self._ec():
+            return None
+        return c.component
+
+    def _transition(self, obj: Any, verb: str, needs: LifeCycleState | tuple[LifeCycleState, ...]) -> Any:
+        rtc = _rtc()
+        c = self._target(obj)
+        if c is None:
+            return rtc.BAD_PARAMETER
+        wanted = needs if isinstance(needs, tuple) else (needs,)
+        state = self.o.front.bridge.call(lambda: c.lifecycle_state)
+        if state not in wanted:
+            return rtc.PRECONDITION_NOT_MET
+        try:
+            self.o.front.bridge.handle(verb, {"instance": c.instance_name})
+        except SystemServiceError as e:
+            log.warning("%s %s: %s", verb, c.instance_name, e)
+            return rtc.PRECONDITION_NOT_MET if c.lifecycle_state is LifeCycleState.ERROR else rtc.RTC_ERROR
+        except TimeoutError:
+            return rtc.RTC_ERROR
+        return rtc.RTC_OK
+
+    def activate_component(self, obj: Any) -> Any:
+        return self._transition(obj, "act", LifeCycleState.INACTIVE)
+
+    def deactivate_component(self, obj: Any) -> Any:
+        return self._transition(obj, "deact", LifeCycleState.ACTIVE)
+
+    def reset_component(self, obj: Any) -> Any:
+        return self._transition(obj, "reset", LifeCycleState.ERROR)
+
+    def get_component_state(self, obj: Any) -> Any:
+        c = self._target(obj)
+        rtc = _rtc()
+        if c is None:
+            return rtc.CREATED_STATE  # as OpenRTM for a component not in this context
+        state = self.o.front.bridge.call(lambda: c.lifecycle_state)
+        return getattr(rtc, _STATES[state])
+
+    def add_component(self, obj: Any) -> Any:
+        return _rtc().UNSUPPORTED
+
+    def remove_component(self, obj: Any) -> Any:
+        return _rtc().UNSUPPORTED
+
+
+class _Port:
+    """One data or service port: its PortService servant and what it shows (§4, §5)."""
+
+    def __init__(self, owner: _Component, name: str, port: Any) -> None:
+        self.owner = owner
+        self.name = name
+        self.port = port
+        self.full_name = f"{owner.name}.{name}"
+        _, _, PortBase, _ = _servant_classes()
+        self.servant = _make(PortBase, _PortService, self)
+        self.oid, self.ref = owner.front.activate(self.servant)
+
+    def properties(self) -> dict[str, str]:
+        p = self.port
+        if isinstance(p, OutPort | InPort):
+            repo = getattr(p.data_type, "__repo_id__", p.type_name)
+            out = isinstance(p, OutPort)
+            return {
+                "port.port_type": "DataOutPort" if out else "DataInPort",
+                "dataport.data_type": repo,
+                "dataport.subscription_type": SUBSCRIPTIONS if out else "Any",
+                "dataport.marshaling_types": "cdr",
+                "dataport.dataflow_type": "push",
+                "dataport.interface_type": INTERFACES,
+                "data_type": repo,
+            }
+        return {"port.port_type": "CorbaPort"}
+
+    def interfaces(self) -> list[Any]:
+        rtc = _rtc()
+        p = self.port
+        if isinstance(p, ServiceProvider):
+            return [rtc.PortInterfaceProfile(self.name, p.type_name, rtc.PROVIDED)]
+        if isinstance(p, ServiceConsumer):
+            return [rtc.PortInterfaceProfile(self.name, p.type_name, rtc.REQUIRED)]
+        return []
+
+    def get_port_profile(self) -> Any:
+        return _rtc().PortProfile(
+            _latin1(self.full_name),
+            self.interfaces(),
+            self.ref,
+            self.connector_profiles(),
+            self.owner.ref,
+            _nvlist(self.properties()),
+        )
+
+    def connector_profiles(self) -> list[Any]:
+        if not isinstance(self.port, OutPort | InPort):
+            return []
+        described = self.owner.front.bridge.call(lambda: [k.describe() for k in self.port.connectors])
+        return [self._profile(d) for d in described]
+
+    def _profile(self, d: dict[str, Any]) -> Any:
+        front = self.owner.front
+        ports = [r for r in (front.port_named(d["from"]), front.port_named(d["to"])) if r is not None]
+        props = {k: v for k, v in d["properties"].items() if v is not None}
+        props.setdefault("dataport.dataflow_type", "push")
+        return _rtc().ConnectorProfile(_latin1(d["name"]), _latin1(d["id"]), [p.ref for p in ports], _nvlist(props))
+
+
+class _PortService:
+    """RTC::PortService. Connections between two ports of this system are made through the service; a port
+    of another process is refused for now (BAD_PARAMETER, logged)."""
+
+    def __init__(self, owner: _Port) -> None:
+        self.p = owner
+
+    def get_port_profile(self) -> Any:
+        return self.p.get_port_profile()
+
+    def get_connector_profiles(self) -> list[Any]:
+        return self.p.connector_profiles()
+
+    def get_connector_profile(self, connector_id: str) -> Any:
+        for cp in self.p.connector_profiles():
+            if cp.connector_id == connector_id:
+                return cp
+        return _rtc().ConnectorProfile("", "", [], [])
+
+    def connect(self, cp: Any) -> tuple[Any, Any]:
+        rtc = _rtc()
+        front = self.p.owner.front
+        try:
+            ends = [front.port_of(r) for r in cp.ports]
+        except Exception:
+            return rtc.BAD_PARAMETER, cp
+        if len(ends) != 2 or any(e is None for e in ends):
+            log.warning("connect %s: a port of another process: CORBA connectors are not built yet", self.p.full_name)
+            return rtc.BAD_PARAMETER, cp
+        src = next((e for e in ends if e is not None and isinstance(e.port, OutPort)), None)
+        dst = next((e for e in ends if e is not None and isinstance(e.port, InPort)), None)
+        if src is None or dst is None:
+            return rtc.BAD_PARAMETER, cp
+        props = _nv_dict(cp.properties)
+        if props.get("dataport.interface_type", "corba_cdr") == "corba_cdr":
+            props["dataport.interface_type"] = "in_process"  # both ends in this process
+        # the connector's own dataport.* keys; the data types are the ports' (checked by the service), the
+        # endian list is for CDR between processes, and the name is the service's (INST.PORT->INST.PORT)
+        keep = {
+            k: v
+            for k, v in props.items()
+            if k.startswith("dataport.") and k != "dataport.serializer.cdr.endian" and not k.endswith("data_type")
+        }
+        payload: dict[str, Any] = {"source": src.full_name, "target": dst.full_name, "properties": keep}
+        if cp.connector_id:
+            payload["connector_id"] = cp.connector_id
+        try:
+            made = front.bridge.handle("con", payload)
+        except SystemServiceError as e:
+            text = str(e)
+            log.warning("connect %s -> %s: %s", src.full_name, dst.full_name, text)
+            if "already" in text or "duplicate" in text.lower():
+                return rtc.PRECONDITION_NOT_MET, cp
+            return rtc.BAD_PARAMETER, cp
+        except TimeoutError:
+            return rtc.RTC_ERROR, cp
+        cp.connector_id = made["id"]
+        cp.properties = _nvlist({k: v for k, v in made["properties"].items() if v is not None})
+        return rtc.RTC_OK, cp
+
+    def notify_connect(self, cp: Any) -> tuple[Any, Any]:
+        return _rtc().BAD_PARAMETER, cp
+
+    def disconnect(self, connector_id: str) -> Any:
+        rtc = _rtc()
+        if not any(cp.connector_id == connector_id for cp in self.p.connector_profiles()):
+            return rtc.BAD_PARAMETER
+        try:
+            self.p.owner.front.bridge.handle("dis", {"connector_id": connector_id})
+        except (SystemServiceError, TimeoutError) as e:
+            log.warning("disconnect %s: %s", connector_id, e)
+            return rtc.RTC_ERROR
+        return rtc.RTC_OK
+
+    def notify_disconnect(self, connector_id: str) -> Any:
+        return self.disconnect(connector_id)
+
+    def disconnect_all(self) -> Any:
+        rc = _rtc().RTC_OK
+        for cp in self.p.connector_profiles():
+            r = self.disconnect(cp.connector_id)
+            if r != _rtc().RTC_OK:
+                rc = r
+        return rc
+
+
+class _Configuration:
+    """SDOPackage::Configuration over the instance's configuration sets (§8), through the service's ``conf``.
+
+    OpenRTM's NotAvailable quirk (no active set after any change until an activation) is not imitated: rtcpy
+    applies a change of the active set at once, validated, so there is always an active set, and rtconf's
+    ``set`` without ``-s`` keeps working after a change."""
+
+    def __init__(self, owner: _Component) -> None:
+        self.o = owner
+
+    def _sets(self) -> tuple[list[Any], str]:
+        c = self.o.component
+
+        def read() -> tuple[dict[str, dict[str, str]], str]:
+            conf = c.configuration
+            out: dict[str, dict[str, str]] = {}
+            for name in conf.sets:
+                try:
+                    values = conf.resolve(name).model_dump()
+                except Exception:
+                    values = conf.raw(name)
+                out[name] = {k: _text(v) for k, v in values.items()}
+            if conf.widgets:
+                out["__widget__"] = {k: _text(v) for k, v in conf.widgets.items()}
+            constraints = conf.constraint_texts()
+            if constraints:
+                out["__constraints__"] = constraints
+            return out, c.active_set
+
+        sets, active = self.o.front.bridge.call(read)
+        SDO = stubs.openrtm().SDOPackage
+        return [SDO.ConfigurationSet(n, "", _nvlist(v)) for n, v in sets.items()], active
+
+    def get_configuration_sets(self) -> list[Any]:
+        return self._sets()[0]
+
+    def get_configuration_set(self, set_id: str) -> Any:
+        SDO = stubs.openrtm().SDOPackage
+        if not set_id:
+            raise SDO.InternalError("empty configuration set id")
+        for s in self._sets()[0]:
+            if s.id == set_id:
+                return s
+        raise SDO.InternalError("No such ConfigurationSet")
+
+    def get_active_configuration_set(self) -> Any:
+        sets, active = self._sets()
+        for s in sets:
+            if s.id == active:
+                return s
+        raise stubs.openrtm().SDOPackage.NotAvailable("no active configuration set")
+
+    def set_configuration_set_values(self, cs: Any) -> bool:
+        """Each value that differs from the set's is set through the service (validated, bounds named); a
+        refused value raises InvalidParameter with the service's message, and the old value stays."""
+        SDO = stubs.openrtm().SDOPackage
+        if not cs.id:
+            raise SDO.InvalidParameter("empty configuration set id")
+        current = {s.id: _nv_dict(s.configuration_data) for s in self._sets()[0]}
+        if cs.id not in current or cs.id.startswith("__"):
+            return False
+        for name, value in _nv_dict(cs.configuration_data).items():
+            if current[cs.id].get(name) == value:
+                continue
+            try:
+                self.o.front.bridge.handle(
+                    "conf", {"instance": self.o.name, "action": "set", "set": cs.id, "param": name, "value": value}
+                )
+            except (SystemServiceError, TimeoutError) as e:
+                raise SDO.InvalidParameter(str(e)) from None
+        return True
+
+    def activate_configuration_set(self, set_id: str) -> bool:
+        SDO = stubs.openrtm().SDOPackage
+        if not set_id:
+            raise SDO.InvalidParameter("empty configuration set id")
+        if set_id.startswith("_"):
+            raise SDO.InternalError(f"{set_id} is a hidden set")
+        try:
+            self.o.front.bridge.handle("conf", {"instance": self.o.name, "action": "act", "set": set_id})
+        except (SystemServiceError, TimeoutError) as e:
+            raise SDO.InternalError(str(e)) from None
+        return True
+
+    def add_configuration_set(self, cs: Any) -> bool:
+        return False  # sets come from the system file and the component's configuration files
+
+    def remove_configuration_set(self, set_id: str) -> bool:
+        return False
+
+    def get_configuration_parameters(self) -> list[Any]:
+        return []
+
+    def get_configuration_parameter_values(self) -> list[Any]:
+        return []
+
+    def get_configuration_parameter_value(self, name: str) -> Any:
+        raise stubs.openrtm().SDOPackage.InvalidParameter("not supported")
+
+    def set_configuration_parameter(self, name: str, value: Any) -> bool:
+        return False
+
+    def get_device_profile(self) -> Any:
+        return stubs.openrtm().SDOPackage.DeviceProfile("", "", "", "", [])
+
+    def get_service_profiles(self) -> list[Any]:
+        return []
+
+    def add_service_profile(self, sp: Any) -> bool:
+        return False
+
+    def remove_service_profile(self, service_id: str) -> bool:
+        return False
+
+    def set_device_profile(self, dp: Any) -> bool:
+        return False
+
+    def add_organization(self, org: Any) -> bool:
+        return False
+
+    def remove_organization(self, org_id: str) -> bool:
+        return False

@@ -1,0 +1,96 @@
+"""Where an instance is bound on a naming service: OpenRTM's ``naming.formats`` (openrtm-wire.md §2.1).
+
+Pure text handling, no omniORB: `names(format, fields)` gives the bindings of one instance, each a list of
+``(id, kind)`` name components.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import socket
+from collections.abc import Mapping
+
+MAX_FORMAT = 256  # characters of one naming.formats value
+_CODES = {"n": "instance_name", "t": "type_name", "m": "type_name", "v": "version", "V": "vendor", "c": "category"}
+_ENV = re.compile(r"\$\((\w+)\)|\$\{(\w+)\}")
+
+
+def expand(fmt: str, fields: Mapping[str, str]) -> str:
+    """One format with OpenRTM's substitutions: %n %t %m %v %V %c %h %M %p %%, $(VAR) and ${VAR}."""
+    if len(fmt) > MAX_FORMAT:
+        raise ValueError(f"naming format longer than {MAX_FORMAT} characters")
+    out: list[str] = []
+    i = 0
+    while i < len(fmt):
+        ch = fmt[i]
+        if ch == "%" and i + 1 < len(fmt):
+            code = fmt[i + 1]
+            i += 2
+            if code == "%":
+                out.append("%")
+            elif code in _CODES:
+                out.append(fields.get(_CODES[code], ""))
+            elif code == "h":
+                out.append(socket.gethostname())
+            elif code == "M":
+                out.append(fields.get("manager_name", "manager"))
+            elif code == "p":
+                out.append(str(os.getpid()))
+            else:
+                out.append("%" + code)
+            continue
+        out.append(ch)
+        i += 1
+    return _ENV.sub(lambda m: os.environ.get(m.group(1) or m.group(2), ""), "".join(out))
+
+
+def to_name(path: str) -> list[tuple[str, str]]:
+    """``a.host_cxt/B0.rtc`` → ``[("a", "host_cxt"), ("B0", "rtc")]``: split at ``/``, then each component
+    at its last ``.`` (no dot: kind ``""``)."""
+    parts = [p for p in path.split("/") if p]
+    if not parts:
+        raise ValueError(f"naming format {path!r} gives an empty name")
+    out = []
+    for p in parts:
+        ident, dot, kind = p.rpartition(".")
+        out.append((ident, kind) if dot else (p, ""))
+    return out
+
+
+def names(formats: str, fields: Mapping[str, str]) -> list[list[tuple[str, str]]]:
+    """Every binding of one instance: one per comma-separated format."""
+    return [to_name(expand(f.strip(), fields)) for f in formats.split(",") if f.strip()]
+
+
+def corbaloc(address: str, default_port: int = 2809) -> str:
+    """``host[:port]`` (IPv6 in brackets) → ``corbaloc::host:port/NameService``."""
+    address = address.strip()
+    if not address or len(address) > 256 or any(c.isspace() for c in address):
+        raise ValueError(f"bad name server address {address!r}")
+    host, port = address, str(default_port)
+    if address.startswith("["):
+        host, _, rest = address.partition("]")
+        host += "]"
+        if rest.startswith(":"):
+            port = rest[1:]
+    elif address.count(":") == 1:
+        host, port = address.split(":")
+    if not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise ValueError(f"bad port in name server address {address!r} (1..65535)")
+    return f"corbaloc::{host}:{port}/NameService"
+
+
+def endpoint(address: str) -> str:
+    """The servants' endpoint: ``host`` or ``host:port`` → ``giop:tcp:host:port`` (a free port if none)."""
+    address = address.strip()
+    if not address or len(address) > 256 or any(c.isspace() for c in address):
+        raise ValueError(f"bad endpoint {address!r}")
+    if address.startswith("giop:"):
+        return address
+    host, port = address, ""
+    if address.count(":") == 1:
+        host, port = address.split(":")
+    if port and (not port.isdigit() or not 1 <= int(port) <= 65535):
+        raise ValueError(f"bad port in endpoint {address!r} (1..65535)")
+    return f"giop:tcp:{host}:{port}"

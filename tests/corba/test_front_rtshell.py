@@ -1,0 +1,197 @@
+"""rtcpy instances as RT-Components: a real ``rtcpy run`` of a system with a ``corba:`` section, registered on the
+session's omniNames and driven by the real rtshell (rtls, rtcat, rtconf, rtact/rtdeact, rtcon/rtdis, rtexit);
+re-registered when the naming service restarts; unbound at exit."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import queue
+import re
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from ..conftest import free_port, require_corba
+from .conftest import ROOT
+
+START_TIMEOUT = 60.0  # [s] until every instance is bound (the first run compiles the IDL stubs)
+
+
+@pytest.fixture(autouse=True)
+def _corba() -> None:
+    require_corba()
+
+
+class RunProcess:
+    """One ``rtcpy run --headless FILE``; its log lines gathered by a reader thread."""
+
+    def __init__(self, file: Path) -> None:
+        self.lines: list[str] = []
+        self._new: queue.Queue[str] = queue.Queue()
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "rtcpy", "run", "--headless", str(file)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+            cwd=ROOT,
+            env=dict(os.environ),
+        )
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        assert self.proc.stderr is not None
+        for line in self.proc.stderr:
+            self.lines.append(line)
+            self._new.put(line)
+
+    def wait_for(self, pattern: str, count: int = 1, timeout: float = START_TIMEOUT) -> None:
+        deadline = time.monotonic() + timeout
+        rx = re.compile(pattern)
+        while sum(bool(rx.search(x)) for x in self.lines) < count:
+            left = deadline - time.monotonic()
+            if left <= 0 or (self.proc.poll() is not None and self._new.empty()):
+                raise AssertionError(f"{pattern!r} x{count} not logged; log:\n{''.join(self.lines)[-4000:]}")
+            with contextlib.suppress(queue.Empty):
+                self._new.get(timeout=min(left, 0.5))
+
+    def stop(self) -> int:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+        try:
+            return self.proc.wait(20)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            return self.proc.wait()
+
+
+def pipeline_file(tmp_path: Path, name: str, nameserver: str, extra: str = "") -> Path:
+    """systems/examples/pipeline.yaml (Source0 → Scaler0 → Recorder0) with a corba: section."""
+    src = ROOT / "systems" / "examples"
+    (tmp_path / "scaler.conf").write_text((src / "scaler.conf").read_text())
+    text = (src / "pipeline.yaml").read_text().replace("name: pipeline", f"name: {name}")
+    text += f"corba: {{nameservers: ['{nameserver}']{extra}}}\n"
+    f = tmp_path / "system.yaml"
+    f.write_text(text)
+    return f
+
+
+@pytest.fixture
+def running(tmp_path: Path, name_server: Any) -> Iterator[Callable[..., RunProcess]]:
+    started: list[RunProcess] = []
+
+    def start(name: str, nameserver: str | None = None, extra: str = "") -> RunProcess:
+        r = RunProcess(pipeline_file(tmp_path, name, nameserver or name_server.endpoint, extra))
+        started.append(r)
+        r.wait_for(r"CORBA: bound \w+\.rtc", count=3)
+        return r
+
+    yield start
+    for r in started:
+        r.stop()
+
+
+def test_rtls_rtcat_show_instances_as_openrtm_components(running: Any, rtshell: Any, name_server: Any) -> None:
+    running("corbals")
+    ns = f"/{name_server.endpoint}"
+    listing = rtshell("rtls", "-l", f"{ns}/").stdout
+    for line in (r"Active\s+2/2\s+1/1\s+1/1\s+0/0\s+Scaler0\.rtc", r"Active\s+1/1\s+0/0\s+1/1\s+0/0\s+Source0\.rtc"):
+        assert re.search(line, listing), listing
+    cat = rtshell("rtcat", "-ll", f"{ns}/Scaler0.rtc").stdout
+    assert "Scaler0.rtc  Active" in cat and "Type name      Scaler" in cat
+    assert "Kind   Periodic" in cat and "Rate   20.0" in cat
+    assert re.search(r"-DataInPort: inp\n(\s+.*\n)*?\s+dataport.data_type\s+IDL:RTC/TimedDouble:1.0", cat), cat
+    assert f"Connected to  {ns}/Source0.rtc:out" in cat
+    assert f"Connected to  {ns}/Recorder0.rtc:inp" in cat
+    assert re.search(r"Name\s+Source0.out->Scaler0.inp", cat), cat  # GIOP strings are Latin-1: no arrow
+    assert re.search(r"dataport.buffer.length\s+1\n", cat), cat  # the connector's own properties
+
+
+def test_rtconf_lists_sets_enforces_bounds_and_activates(running: Any, rtshell: Any, name_server: Any) -> None:
+    running("corbaconf")
+    path = f"/{name_server.endpoint}/Scaler0.rtc"
+    listing = rtshell("rtconf", path, "list").stdout
+    assert listing.split() == ["+default*", "+double", "+negative"], listing
+    hidden = rtshell("rtconf", path, "-a", "-l", "list").stdout
+    assert "-__constraints__" in hidden and "slider.0.5" in hidden
+    rtshell("rtconf", path, "set", "gain", "5")
+    assert re.search(r"-default\*\n(\s+.*\n)*?\s+gain\s+5.0", rtshell("rtconf", path, "-l", "list").stdout)
+    refused = rtshell("rtconf", path, "set", "gain", "50", check=False)
+    assert refused.returncode != 0 and "-10<=x<=10" in refused.stderr, refused.stderr  # the bound named
+    assert re.search(r"gain\s+5.0", rtshell("rtconf", path, "-l", "list").stdout)  # the old value kept
+    rtshell("rtconf", path, "-s", "double", "act")
+    assert rtshell("rtconf", path, "list").stdout.split() == ["+default", "+double*", "+negative"]
+    assert rtshell("rtconf", path, "-s", "double", "get", "gain").stdout.strip() == "4.0"
+
+
+def test_rtdeact_rtact_change_the_state(running: Any, rtshell: Any, name_server: Any) -> None:
+    running("corbaact")
+    path = f"/{name_server.endpoint}/Scaler0.rtc"
+    rtshell("rtdeact", path)
+    assert "Scaler0.rtc  Inactive" in rtshell("rtcat", path).stdout
+    rtshell("rtdeact", path)  # not active: PRECONDITION_NOT_MET, which rtshell ignores (exit 0) as for OpenRTM
+    rtshell("rtact", path)
+    assert "Scaler0.rtc  Active" in rtshell("rtcat", path).stdout
+
+
+def test_rtdis_and_rtcon_between_two_instances_of_one_process(running: Any, rtshell: Any, name_server: Any) -> None:
+    running("corbacon")
+    ns = f"/{name_server.endpoint}"
+    rtshell("rtdis", f"{ns}/Scaler0.rtc:out", f"{ns}/Recorder0.rtc:inp")
+    assert "Connected to" not in rtshell("rtcat", "-l", f"{ns}/Recorder0.rtc").stdout
+    rtshell("rtcon", f"{ns}/Scaler0.rtc:out", f"{ns}/Recorder0.rtc:inp", "-p", "dataport.buffer.length=4",
+            "-i", "my-fixed-id")
+    cat = rtshell("rtcat", "-ll", f"{ns}/Recorder0.rtc:inp").stdout
+    assert "my-fixed-id" in cat and re.search(r"dataport.buffer.length\s+4\n", cat), cat
+    again = rtshell("rtcon", f"{ns}/Scaler0.rtc:out", f"{ns}/Recorder0.rtc:inp", check=False)
+    assert again.returncode != 0 and "Precondition not met" in again.stderr + again.stdout
+
+
+def test_rtexit_stops_the_system_and_unbinds_every_name(running: Any, rtshell: Any, name_server: Any) -> None:
+    r = running("corbaexit")
+    rtshell("rtexit", f"/{name_server.endpoint}/Scaler0.rtc")
+    assert r.proc.wait(30) == 0
+    assert "stopped (rtcpy exit)" in "".join(r.lines)
+    assert rtshell("rtls", f"/{name_server.endpoint}/").stdout.split() == []
+
+
+def test_names_come_back_when_the_naming_service_restarts(running: Any, rtshell: Any) -> None:
+    from rtcpy.corba.nameserver import NameServer
+
+    port = free_port()
+    with NameServer(port):
+        r = running("corbareg", f"127.0.0.1:{port}", ", 'naming.update.interval': 0.2")
+    r.wait_for("name server .* unreachable")  # it went away: noticed by the periodic check
+    with NameServer(port) as fresh:  # a fresh one: it knows no names
+        r.wait_for(r"had gone from .*: bound again", count=3)
+        listing = subprocess.run(
+            [sys.executable, "-c", _RTLS, fresh.endpoint], capture_output=True, text=True, timeout=60, cwd=ROOT
+        ).stdout
+        assert sorted(listing.split()) == ["Recorder0.rtc", "Scaler0.rtc", "Source0.rtc"], listing
+        r.stop()
+
+
+_RTLS = (
+    "import inspect, sys; inspect.getargspec = lambda f: inspect.getfullargspec(f)[:4]; "
+    "import rtshell.rtls; sys.argv = ['rtls', '/' + sys.argv[1] + '/']; sys.exit(rtshell.rtls.main())"
+)
+
+
+def test_rtcpy_check_refuses_a_corba_system_on_the_virtual_clock(tmp_path: Path) -> None:
+    f = pipeline_file(tmp_path, "corbacheck", "127.0.0.1:2809")
+    for verb in (["check"], ["run", "--headless", "--duration", "1"]):
+        p = subprocess.run(
+            [sys.executable, "-m", "rtcpy", *verb, "--clock", "virtual", str(f)],
+            capture_output=True, text=True, timeout=60, cwd=ROOT,
+        )
+        assert p.returncode == 2, p.stderr
+        assert "CORBA peers run on the real clock, so --clock virtual cannot be used" in p.stderr
+    ok = subprocess.run([sys.executable, "-m", "rtcpy", "check", str(f)], capture_output=True, text=True, timeout=60,
+                        cwd=ROOT)
+    assert ok.returncode == 0, ok.stderr
