@@ -30,15 +30,20 @@ import inspect
 import logging
 import os
 import threading
+import uuid
 from collections.abc import Callable
 from typing import Any
 
 from .._core.component import DataFlowComponent, LifeCycleState
+from .._ports.connector import Connector
+from .._ports.listeners import Listener
 from .._ports.ports import InPort, OutPort
+from .._ports.profile import ConnectorProfile
 from .._ports.services import ServiceConsumer, ServiceProvider
+from .._ports.transports import transport
 from .._system.service import SystemService, SystemServiceError
 from .._system.spec import CorbaSpec
-from . import naming, orb, stubs
+from . import cdr_transport, naming, orb, stubs
 from ._omniorb import omniorb
 
 log = logging.getLogger("rtcpy.corba")
@@ -121,6 +126,7 @@ class CorbaFront:
     async def start(self) -> None:
         loop = asyncio.get_running_loop()
         self.bridge = _Bridge(loop, self.service, self.call_timeout)
+        cdr_transport.register(loop)
         await loop.run_in_executor(self._executor, self._make_servants)
         await self._register()
         self._task = loop.create_task(self._keep_registered(), name="corba naming check")
@@ -160,6 +166,11 @@ class CorbaFront:
         self._executor.shutdown(wait=False)
 
     def _unbind_all(self) -> None:
+        for c in self.components.values():  # as OpenRTM's exit: peers in other processes are told
+            for p in c.ports:
+                for cid in list(p.remote):
+                    with contextlib.suppress(Exception):
+                        p.servant.disconnect(cid)
         for server, name, ref in self.bindings:
             if (server, _path(name)) not in self.registered:
                 continue
@@ -324,8 +335,11 @@ _STATES = {
 # -- servants ------------------------------------------------------------------------------------------------------
 def _servant_classes() -> tuple[type, type, type, type]:
     m = stubs.openrtm()
-    return m.OpenRTM__POA.DataFlowComponent, m.RTC__POA.ExecutionContextService, m.RTC__POA.PortService, (
-        m.SDOPackage__POA.Configuration
+    return (
+        m.OpenRTM__POA.DataFlowComponent,
+        m.RTC__POA.ExecutionContextService,
+        m.RTC__POA.PortService,
+        (m.SDOPackage__POA.Configuration),
     )
 
 
@@ -586,6 +600,7 @@ class _Port:
         _, _, PortBase, _ = _servant_classes()
         self.servant = _make(PortBase, _PortService, self)
         self.oid, self.ref = owner.front.activate(self.servant)
+        self.remote: dict[str, Any] = {}  # connector id → the CORBA profile of a connector to another process
 
     def properties(self) -> dict[str, str]:
         p = self.port
@@ -602,6 +617,12 @@ class _Port:
                 "data_type": repo,
             }
         return {"port.port_type": "CorbaPort"}
+
+    def connector_known(self, connector_id: str) -> bool:
+        port = self.port
+        if not isinstance(port, OutPort | InPort):
+            return False
+        return bool(self.owner.front.bridge.call(lambda: any(c.id == connector_id for c in port.connectors)))
 
     def interfaces(self) -> list[Any]:
         rtc = _rtc()
@@ -626,7 +647,10 @@ class _Port:
         if not isinstance(self.port, OutPort | InPort):
             return []
         described = self.owner.front.bridge.call(lambda: [k.describe() for k in self.port.connectors])
-        return [self._profile(d) for d in described]
+        live = {d["id"] for d in described}
+        for gone in [cid for cid in self.remote if cid not in live]:  # closed here (CONNECTION_LOST, dis)
+            self.remote.pop(gone, None)
+        return [self.remote[d["id"]] if d["id"] in self.remote else self._profile(d) for d in described]
 
     def _profile(self, d: dict[str, Any]) -> Any:
         front = self.owner.front
@@ -637,8 +661,9 @@ class _Port:
 
 
 class _PortService:
-    """RTC::PortService. Connections between two ports of this system are made through the service; a port
-    of another process is refused for now (BAD_PARAMETER, logged)."""
+    """RTC::PortService. A connection between two ports of this system is made through the service (an
+    in_process connector); one to a port of another process follows OpenRTM's handshake (§5) and makes a
+    corba_cdr connector half here (push; pull and service ports are not built yet)."""
 
     def __init__(self, owner: _Port) -> None:
         self.p = owner
@@ -662,9 +687,14 @@ class _PortService:
             ends = [front.port_of(r) for r in cp.ports]
         except Exception:
             return rtc.BAD_PARAMETER, cp
-        if len(ends) != 2 or any(e is None for e in ends):
-            log.warning("connect %s: a port of another process: CORBA connectors are not built yet", self.p.full_name)
-            return rtc.BAD_PARAMETER, cp
+        if len(ends) == 2 and all(e is not None for e in ends):
+            return self._connect_local(cp, ends)
+        return self._connect_remote(cp)
+
+    def _connect_local(self, cp: Any, ends: list[Any]) -> tuple[Any, Any]:
+        """Both ports in this process: an in_process connector made by the service."""
+        rtc = _rtc()
+        front = self.p.owner.front
         src = next((e for e in ends if e is not None and isinstance(e.port, OutPort)), None)
         dst = next((e for e in ends if e is not None and isinstance(e.port, InPort)), None)
         if src is None or dst is None:
@@ -696,11 +726,145 @@ class _PortService:
         cp.properties = _nvlist({k: v for k, v in made["properties"].items() if v is not None})
         return rtc.RTC_OK, cp
 
+    def _connect_remote(self, cp: Any) -> tuple[Any, Any]:
+        """OpenRTM's PortBase.connect (§5.1): endian list, connector id, the notify_connect chain from the
+        first port, clean-up on failure."""
+        rtc = _rtc()
+        try:
+            if "dataport.serializer.cdr.endian" not in _nv_dict(cp.properties):
+                cp.properties.append(_nv("dataport.serializer.cdr.endian", "little,big"))
+            if not cp.connector_id:
+                cp.connector_id = str(uuid.uuid1())
+            if cp.connector_id in self.p.remote or self.p.connector_known(cp.connector_id):
+                return rtc.PRECONDITION_NOT_MET, cp
+            rc, cp = cp.ports[0].notify_connect(cp)
+        except Exception as e:
+            log.warning("connect %s: %s", self.p.full_name, _why(e))
+            return rtc.BAD_PARAMETER, cp
+        if rc != rtc.RTC_OK:
+            with contextlib.suppress(Exception):
+                self.disconnect(cp.connector_id)
+        return rc, cp
+
     def notify_connect(self, cp: Any) -> tuple[Any, Any]:
+        """§5.2, in order: side keys and guards, publish, the next port, subscribe, store."""
+        rtc = _rtc()
+        port = self.p.port
+        if not isinstance(port, OutPort | InPort):
+            log.warning("notify_connect %s: service ports of other processes are not built yet", self.p.full_name)
+            return rtc.BAD_PARAMETER, cp
+        side = "outport" if isinstance(port, OutPort) else "inport"
+        props = [_nv(k, v) for k, v in _nv_dict(cp.properties).items() if k != f"dataport.{side}.data_type"]
+        props.append(_nv(f"dataport.{side}.data_type", self.p.properties()["dataport.data_type"]))
+        cp.properties = props
+        cid = cp.connector_id
+        if self._duplicate(cp):
+            return rtc.PRECONDITION_NOT_MET, cp
+        text = _nv_dict(cp.properties)
+        rc = rtc.RTC_OK
+        if text.get("dataport.interface_type") != "corba_cdr" or text.get("dataport.dataflow_type") != "push":
+            rc = rtc.BAD_PARAMETER  # pull, and other interface types, are not built
+        elif isinstance(port, InPort):
+            self._publish_inport(cp)
+        rc_next, cp = self._next(cp)
+        if rc == rtc.RTC_OK and rc_next == rtc.RTC_OK and isinstance(port, OutPort):
+            rc = self._subscribe_outport(cp)
+        if rc == rtc.RTC_OK and rc_next == rtc.RTC_OK:
+            rc = self._store(cp)
+        if rc != rtc.RTC_OK or rc_next != rtc.RTC_OK:
+            self._release(cid)
+        return (rc if rc != rtc.RTC_OK else rc_next), cp
+
+    def _duplicate(self, cp: Any) -> bool:
+        text = _nv_dict(cp.properties)
+        if text.get("dataport.allow_dup_connection", "").upper() == "YES":
+            return False
+        others = [p for p in cp.ports if not p._is_equivalent(self.p.ref)]
+        return any(o._is_equivalent(q) for o in others for known in self.p.remote.values() for q in known.ports)
+
+    def _publish_inport(self, cp: Any) -> None:
+        front = self.p.owner.front
+        servant = cdr_transport.make_inport_servant()
+        oid, ref = front.activate(servant)
+        servant.oid = oid
+        cdr_transport.TRANSPORT.servants[cp.connector_id] = servant
+        CORBA = omniorb().CORBA
+        m = stubs.openrtm()
+        cp.properties.append(_nv("dataport.corba_cdr.inport_ior", front.orb.object_to_string(ref)))
+        cp.properties.append(
+            m.SDOPackage.NameValue("dataport.corba_cdr.inport_ref", CORBA.Any(m.OpenRTM._tc_InPortCdr, ref))
+        )
+
+    def _next(self, cp: Any) -> tuple[Any, Any]:
+        ports = list(cp.ports)
+        for i, p in enumerate(ports):
+            if p._is_equivalent(self.p.ref):
+                if i + 1 < len(ports):
+                    try:
+                        return ports[i + 1].notify_connect(cp)
+                    except omniorb().CORBA.Exception as e:
+                        log.warning("notify_connect to the next port failed: %s", _why(e))
+                        return _rtc().RTC_ERROR, cp
+                return _rtc().RTC_OK, cp
         return _rtc().BAD_PARAMETER, cp
+
+    def _subscribe_outport(self, cp: Any) -> Any:
+        front = self.p.owner.front
+        ior = _nv_dict(cp.properties).get("dataport.corba_cdr.inport_ior", "")
+        try:
+            obj = front.orb.string_to_object(ior) if ior.startswith("IOR:") else None
+            consumer = obj._narrow(stubs.openrtm().OpenRTM.InPortCdr) if obj is not None else None
+        except omniorb().CORBA.Exception:
+            consumer = None
+        if consumer is None:
+            return _rtc().BAD_PARAMETER
+        cdr_transport.TRANSPORT.pending_consumers[cp.connector_id] = consumer
+        return _rtc().RTC_OK
+
+    def _store(self, cp: Any) -> Any:
+        """The local half, made on the loop between two cycles of the owner's context."""
+        text = _nv_dict(cp.properties)
+        props = {
+            k: v
+            for k, v in text.items()
+            if k.startswith("dataport.") and not k.startswith("dataport.corba_cdr.") and not k.endswith("data_type")
+        }
+        far = self._far_name(cp)
+        try:
+            self.p.owner.front.bridge.call(lambda: _attach_remote(self.p, cp.connector_id, cp.name, props, far))
+        except Exception as e:
+            log.warning("connect %s: %s", self.p.full_name, e)
+            return _rtc().BAD_PARAMETER
+        self.p.remote[cp.connector_id] = cp
+        return _rtc().RTC_OK
+
+    def _far_name(self, cp: Any) -> str:
+        for p in cp.ports:
+            if not p._is_equivalent(self.p.ref):
+                try:
+                    return str(p.get_port_profile().name)
+                except omniorb().CORBA.Exception:
+                    return "(another process)"
+        return "(another process)"
+
+    def _release(self, connector_id: str) -> None:
+        cdr_transport.TRANSPORT.pending_consumers.pop(connector_id, None)
+        servant = cdr_transport.TRANSPORT.servants.pop(connector_id, None)
+        if servant is not None:
+            with contextlib.suppress(Exception):
+                self.p.owner.front.poa.deactivate_object(servant.oid)
 
     def disconnect(self, connector_id: str) -> Any:
         rtc = _rtc()
+        cp = self.p.remote.get(connector_id)
+        if cp is not None:  # §5.4: notify_disconnect on the ports in list order, the first that answers
+            for p in cp.ports:
+                try:
+                    return p.notify_disconnect(connector_id)
+                except omniorb().CORBA.Exception:
+                    continue
+            self._drop(connector_id)
+            return rtc.RTC_ERROR
         if not any(cp.connector_id == connector_id for cp in self.p.connector_profiles()):
             return rtc.BAD_PARAMETER
         try:
@@ -711,7 +875,35 @@ class _PortService:
         return rtc.RTC_OK
 
     def notify_disconnect(self, connector_id: str) -> Any:
-        return self.disconnect(connector_id)
+        rtc = _rtc()
+        cp = self.p.remote.get(connector_id)
+        if cp is None:
+            return self.disconnect(connector_id)
+        rc = rtc.RTC_OK
+        ports = list(cp.ports)
+        for i, p in enumerate(ports):
+            if p._is_equivalent(self.p.ref) and i + 1 < len(ports):
+                try:
+                    rc = ports[i + 1].notify_disconnect(connector_id)
+                except omniorb().CORBA.Exception:
+                    rc = rtc.RTC_OK  # a later port that is gone is skipped
+                break
+        self._drop(connector_id)
+        return rc
+
+    def _drop(self, connector_id: str) -> None:
+        self.p.remote.pop(connector_id, None)
+        self._release(connector_id)
+        port = self.p.port
+
+        def close() -> Any:
+            for c in list(port.connectors):
+                if c.id == connector_id:
+                    return _between_cycles(self.p, c.close)
+            return None
+
+        with contextlib.suppress(Exception):
+            self.p.owner.front.bridge.call(close)
 
     def disconnect_all(self) -> Any:
         rc = _rtc().RTC_OK
@@ -720,6 +912,41 @@ class _PortService:
             if r != _rtc().RTC_OK:
                 rc = r
         return rc
+
+
+async def _between_cycles(p: _Port, action: Callable[[], Any]) -> Any:
+    """`action()` while no cycle of the port owner's context runs."""
+    ec = p.owner.component.ec
+
+    async def run() -> Any:
+        return action()
+
+    return await (ec.run_between_cycles(run) if ec is not None else run())
+
+
+async def _attach_remote(p: _Port, connector_id: str, name: str, props: dict[str, str], far: str) -> None:
+    """This process's half of a corba_cdr connector at port `p`, listed among the system's connectors."""
+    port = p.port
+    system = p.owner.front.service.system
+    profile = ConnectorProfile.from_properties(props)
+    out = isinstance(port, OutPort)
+    source, target = (p.full_name, far) if out else (far, p.full_name)
+    c = Connector(profile, source=source, target=target, connector_id=connector_id, name=name)
+
+    def attach() -> None:
+        if out:
+            c.outport = port
+            transport("corba_cdr").build(c, port, None)
+        else:
+            c.inport = port
+            port._agrees(profile)
+            transport("corba_cdr").build(c, None, port)
+        port._attach(c)
+        system.connectors.append(c)
+        c.on_close(lambda k: system.connectors.remove(k) if k in system.connectors else None)
+        c.fire(Listener.ON_CONNECT, None)
+
+    await _between_cycles(p, attach)
 
 
 class _Configuration:

@@ -10,6 +10,7 @@ import itertools
 import json
 import os
 import queue
+import re
 import subprocess
 import sys
 import threading
@@ -162,3 +163,78 @@ def peers(name_server: Any) -> Iterator[Callable[..., PeerProcess]]:
     yield start
     for p in started:
         p.stop()
+
+
+# --- rtcpy run with a corba: section -------------------------------------------------------------------------
+RUN_START_TIMEOUT = 60.0  # [s] until every instance is bound (the first run compiles the IDL stubs)
+
+
+class RunProcess:
+    """One ``rtcpy run --headless FILE``; its log lines gathered by a reader thread."""
+
+    def __init__(self, file: Path) -> None:
+        self.lines: list[str] = []
+        self._new: queue.Queue[str] = queue.Queue()
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "rtcpy", "run", "--headless", str(file)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+            cwd=ROOT,
+            env=dict(os.environ),
+        )
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        assert self.proc.stderr is not None
+        for line in self.proc.stderr:
+            self.lines.append(line)
+            self._new.put(line)
+
+    def wait_for(self, pattern: str, count: int = 1, timeout: float = RUN_START_TIMEOUT) -> None:
+        deadline = time.monotonic() + timeout
+        rx = re.compile(pattern)
+        while sum(bool(rx.search(x)) for x in self.lines) < count:
+            left = deadline - time.monotonic()
+            if left <= 0 or (self.proc.poll() is not None and self._new.empty()):
+                raise AssertionError(f"{pattern!r} x{count} not logged; log:\n{''.join(self.lines)[-4000:]}")
+            with contextlib.suppress(queue.Empty):
+                self._new.get(timeout=min(left, 0.5))
+
+    def stop(self) -> int:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+        try:
+            return self.proc.wait(20)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            return self.proc.wait()
+
+
+def pipeline_file(tmp_path: Path, name: str, nameserver: str, extra: str = "", suffix: str = "0") -> Path:
+    """systems/examples/pipeline.yaml (Source0 → Scaler0 → Recorder0) with a corba: section; `suffix`
+    renames the instances (Source<suffix>, ...) so that two processes do not take each other's names."""
+    src = ROOT / "systems" / "examples"
+    (tmp_path / "scaler.conf").write_text((src / "scaler.conf").read_text())
+    text = (src / "pipeline.yaml").read_text().replace("name: pipeline", f"name: {name}")
+    for inst in ("Source", "Scaler", "Recorder"):
+        text = text.replace(f"{inst}0", f"{inst}{suffix}")
+    text += f"corba: {{nameservers: ['{nameserver}']{extra}}}\n"
+    f = tmp_path / f"{name}.yaml"
+    f.write_text(text)
+    return f
+
+
+@pytest.fixture
+def running(tmp_path: Path, name_server: Any) -> Iterator[Callable[..., RunProcess]]:
+    started: list[RunProcess] = []
+
+    def start(name: str, nameserver: str | None = None, extra: str = "", suffix: str = "0") -> RunProcess:
+        r = RunProcess(pipeline_file(tmp_path, name, nameserver or name_server.endpoint, extra, suffix))
+        started.append(r)
+        r.wait_for(r"CORBA: bound \w+\.rtc", count=3)
+        return r
+
+    yield start
+    for r in started:
+        r.stop()

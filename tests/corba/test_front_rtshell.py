@@ -4,97 +4,21 @@ re-registered when the naming service restarts; unbound at exit."""
 
 from __future__ import annotations
 
-import contextlib
-import os
-import queue
 import re
 import subprocess
 import sys
-import threading
-import time
-from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from ..conftest import free_port, require_corba
-from .conftest import ROOT
-
-START_TIMEOUT = 60.0  # [s] until every instance is bound (the first run compiles the IDL stubs)
+from .conftest import ROOT, pipeline_file
 
 
 @pytest.fixture(autouse=True)
 def _corba() -> None:
     require_corba()
-
-
-class RunProcess:
-    """One ``rtcpy run --headless FILE``; its log lines gathered by a reader thread."""
-
-    def __init__(self, file: Path) -> None:
-        self.lines: list[str] = []
-        self._new: queue.Queue[str] = queue.Queue()
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "rtcpy", "run", "--headless", str(file)],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE,
-            text=True,
-            cwd=ROOT,
-            env=dict(os.environ),
-        )
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        assert self.proc.stderr is not None
-        for line in self.proc.stderr:
-            self.lines.append(line)
-            self._new.put(line)
-
-    def wait_for(self, pattern: str, count: int = 1, timeout: float = START_TIMEOUT) -> None:
-        deadline = time.monotonic() + timeout
-        rx = re.compile(pattern)
-        while sum(bool(rx.search(x)) for x in self.lines) < count:
-            left = deadline - time.monotonic()
-            if left <= 0 or (self.proc.poll() is not None and self._new.empty()):
-                raise AssertionError(f"{pattern!r} x{count} not logged; log:\n{''.join(self.lines)[-4000:]}")
-            with contextlib.suppress(queue.Empty):
-                self._new.get(timeout=min(left, 0.5))
-
-    def stop(self) -> int:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-        try:
-            return self.proc.wait(20)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            return self.proc.wait()
-
-
-def pipeline_file(tmp_path: Path, name: str, nameserver: str, extra: str = "") -> Path:
-    """systems/examples/pipeline.yaml (Source0 → Scaler0 → Recorder0) with a corba: section."""
-    src = ROOT / "systems" / "examples"
-    (tmp_path / "scaler.conf").write_text((src / "scaler.conf").read_text())
-    text = (src / "pipeline.yaml").read_text().replace("name: pipeline", f"name: {name}")
-    text += f"corba: {{nameservers: ['{nameserver}']{extra}}}\n"
-    f = tmp_path / "system.yaml"
-    f.write_text(text)
-    return f
-
-
-@pytest.fixture
-def running(tmp_path: Path, name_server: Any) -> Iterator[Callable[..., RunProcess]]:
-    started: list[RunProcess] = []
-
-    def start(name: str, nameserver: str | None = None, extra: str = "") -> RunProcess:
-        r = RunProcess(pipeline_file(tmp_path, name, nameserver or name_server.endpoint, extra))
-        started.append(r)
-        r.wait_for(r"CORBA: bound \w+\.rtc", count=3)
-        return r
-
-    yield start
-    for r in started:
-        r.stop()
 
 
 def test_rtls_rtcat_show_instances_as_openrtm_components(running: Any, rtshell: Any, name_server: Any) -> None:

@@ -1,0 +1,186 @@
+"""The ``corba_cdr`` transport: one half of a connector in this process, the other in another process.
+
+Push only (pull is not built yet). Per connector (openrtm-wire.md §5.3, §6):
+
+- at an **InPort**: an ``InPortCdr`` servant, published in the handshake as ``dataport.corba_cdr.inport_ior`` /
+  ``inport_ref``. Its ``put`` (an ORB thread) decodes the raw CDR body off the loop, then hands the value to
+  the connector's buffer on the loop (``call_soon_threadsafe``) and answers PORT_OK; a body that does not
+  decode answers PORT_ERROR and is counted (`decode_errors`), never raises;
+- at an **OutPort**: a publisher (flush/new/periodic and every push policy, as in process) whose ``send``
+  encodes on the loop (microseconds; the value may change after the cycle) and queues the bytes for a sender
+  thread that calls ``put`` on the narrowed ``InPortCdr`` with omniORB's call timeout: the loop never waits
+  for the network. The queue is bounded (`SEND_QUEUE`); a datum that finds it full is dropped and counted.
+  Any exception from ``put`` is CONNECTION_LOST, as in OpenRTM: the connector is closed (on the loop) and
+  counted in `CdrTransport.lost`; the component keeps running.
+
+Byte order: the first token of ``dataport.serializer.cdr.endian`` (``little,big`` → little). Strings: the
+connector's ``dataport.serializer.cdr.codeset`` (ISO-8859-1 by default, as omniORB and OpenRTM-aist-Python;
+UTF-8 on request); a string that does not decode is a decode error, not a crash.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import queue
+import threading
+from dataclasses import dataclass, field
+from typing import Any
+
+from .. import cdr
+from .._ports.buffer import Buffer
+from .._ports.connector import Connector, InHalf, OutHalf
+from .._ports.listeners import Listeners
+from .._ports.ports import InPort, OutPort
+from .._ports.publisher import make_publisher
+from .._ports.transports import Transport, register_transport
+from . import stubs
+from ._omniorb import omniorb
+
+log = logging.getLogger("rtcpy.corba.cdr")
+
+SEND_QUEUE = 1024  # data waiting for the sender thread of one connector, at most
+CODESET_KEY = "dataport.serializer.cdr.codeset"
+
+
+@dataclass
+class CdrTransport:
+    """The process's counters of CORBA connectors, and what the build of each needs from the handshake."""
+
+    loop: asyncio.AbstractEventLoop | None = None
+    lost: int = 0  # connectors closed on CONNECTION_LOST
+    decode_errors: int = 0
+    pending_consumers: dict[str, Any] = field(default_factory=dict)  # connector id → narrowed InPortCdr
+    servants: dict[str, Any] = field(default_factory=dict)  # connector id → InPortCdr servant of this process
+
+
+TRANSPORT = CdrTransport()
+
+
+def codeset_of(connector: Connector) -> cdr.CodeSet:
+    text = connector.profile.extra.get(CODESET_KEY, "ISO-8859-1").upper()
+    return "UTF-8" if text in ("UTF-8", "UTF8") else "ISO-8859-1"
+
+
+def _build(connector: Connector, outport: OutPort[Any] | None, inport: InPort[Any] | None) -> None:
+    if outport is not None and inport is None:
+        _build_out(connector, outport)
+    elif inport is not None and outport is None:
+        _build_in(connector, inport)
+    else:
+        raise ValueError("corba_cdr joins a port of this process to a port of another one")
+
+
+def _build_out(connector: Connector, outport: OutPort[Any]) -> None:
+    consumer = TRANSPORT.pending_consumers.pop(connector.id, None)
+    if consumer is None:
+        raise ValueError(f"connector {connector.id}: no InPortCdr of the far end (dataport.corba_cdr.inport_ior)")
+    sender = _Sender(connector, consumer, connector.profile.endian == "little", codeset_of(connector))
+    publisher = make_publisher(connector.profile, connector.stats, sender.send)
+    connector.out_half = OutHalf(connector, publisher)
+    connector.on_close(lambda _: sender.stop())
+
+
+def _build_in(connector: Connector, inport: InPort[Any]) -> None:
+    servant = TRANSPORT.servants.get(connector.id)
+    if servant is None:
+        raise ValueError(f"connector {connector.id}: no InPortCdr servant was made for it")
+    buffer = Buffer(
+        connector.profile.inport, connector.stats, connector.fire, inport._received, (Listeners(), inport.listeners)
+    )
+    connector.in_half = InHalf(connector, buffer)
+    servant.attach(connector, inport, buffer)
+    connector.on_close(lambda _: TRANSPORT.servants.pop(connector.id, None))
+
+
+class _Sender:
+    """The sender thread of one OutPort-side connector (module docstring)."""
+
+    def __init__(self, connector: Connector, consumer: Any, little: bool, codeset: cdr.CodeSet) -> None:
+        self.connector = connector
+        self.consumer = consumer
+        self.endian: cdr.Endian = "little" if little else "big"
+        self.codeset = codeset
+        self.queue: queue.Queue[bytes | None] = queue.Queue(SEND_QUEUE)
+        self.loop = asyncio.get_running_loop()
+        self.sent = 0
+        self.refused = 0  # BUFFER_FULL, BUFFER_TIMEOUT, PORT_ERROR, UNKNOWN_ERROR from the far end
+        self.thread = threading.Thread(target=self._run, name=f"corba put {connector.id[:8]}", daemon=True)
+        self.thread.start()
+
+    def send(self, value: Any) -> bool:
+        try:
+            body = cdr.encode(value, self.endian, codeset=self.codeset)
+        except (cdr.CdrError, ValueError, TypeError) as e:
+            log.warning("%s: cannot encode %r: %s", self.connector.name, type(value).__name__, e)
+            return True  # not retried: it will never encode
+        try:
+            self.queue.put_nowait(body)
+        except queue.Full:
+            self.connector.stats.send_failed += 1  # the sender thread is that far behind
+        return True
+
+    def stop(self) -> None:
+        with contextlib.suppress(queue.Full):
+            self.queue.put_nowait(None)
+
+    def _run(self) -> None:
+        CORBA = omniorb().CORBA
+        OK = stubs.openrtm().OpenRTM.PORT_OK
+        while True:
+            body = self.queue.get()
+            if body is None or self.connector.closed:
+                return
+            try:
+                status = self.consumer.put(body)
+            except CORBA.Exception as e:
+                log.warning("%s: CONNECTION_LOST (%s): the connector is dropped", self.connector.name, type(e).__name__)
+                TRANSPORT.lost += 1
+                self.loop.call_soon_threadsafe(self.connector.close, "connection lost")
+                return
+            if status == OK:
+                self.sent += 1
+            else:
+                self.refused += 1
+
+
+def make_inport_servant() -> Any:
+    """An InPortCdr servant not yet attached to a connector (made in the handshake's publish step)."""
+    base = stubs.openrtm().OpenRTM__POA.InPortCdr
+
+    class InPortCdr(base):  # type: ignore[misc, valid-type]
+        def __init__(self) -> None:
+            self.connector: Connector | None = None
+            self.inport: InPort[Any] | None = None
+            self.buffer: Buffer | None = None
+
+        def attach(self, connector: Connector, inport: InPort[Any], buffer: Buffer) -> None:
+            self.connector, self.inport, self.buffer = connector, inport, buffer
+
+        def put(self, data: bytes) -> Any:
+            P = stubs.openrtm().OpenRTM
+            c, inport, buffer = self.connector, self.inport, self.buffer
+            if c is None or inport is None or buffer is None or c.closed or TRANSPORT.loop is None:
+                return P.PORT_ERROR
+            try:
+                value = cdr.decode(inport.data_type, bytes(data), c.profile.endian, codeset=codeset_of(c))
+            except (cdr.CdrError, ValueError, UnicodeDecodeError) as e:
+                TRANSPORT.decode_errors += 1
+                log.warning("%s: a put that does not decode as %s: %s", c.name, inport.type_name, e)
+                return P.PORT_ERROR
+            try:
+                TRANSPORT.loop.call_soon_threadsafe(buffer.put, value)
+            except RuntimeError:  # the loop has closed
+                return P.PORT_ERROR
+            return P.PORT_OK
+
+    return InPortCdr()
+
+
+def register(loop: asyncio.AbstractEventLoop) -> None:
+    """Make ``corba_cdr`` a transport of this process (called by the CORBA front end at start)."""
+    TRANSPORT.loop = loop
+    register_transport(
+        Transport("corba_cdr", _build, local=False, description="raw CDR over CORBA (OpenRTM's InPortCdr), push")
+    )

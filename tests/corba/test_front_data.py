@@ -1,0 +1,92 @@
+"""Data between an rtcpy process and other processes over corba_cdr, connected by the real rtcon: to and from
+the OpenRTM-style peer (``peer.py``), between two rtcpy processes; rtdis; a peer that dies (CONNECTION_LOST)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from typing import Any
+
+import pytest
+
+from ..conftest import require_corba
+from .conftest import ROOT
+
+
+@pytest.fixture(autouse=True)
+def _corba() -> None:
+    require_corba()
+
+
+def connectors(instance: str, system: str) -> dict[str, dict[str, Any]]:
+    """{connector name: its description} of an instance, through `rtcpy cat --json` (the control socket)."""
+    p = subprocess.run(
+        [sys.executable, "-m", "rtcpy", "cat", instance, "--json", "--system", system],
+        capture_output=True, text=True, timeout=60, cwd=ROOT, check=True,
+    )
+    d = json.loads(p.stdout)
+    return {k["id"]: k for port in d["ports"] for k in port.get("connectors", [])}
+
+
+def wait_until(predicate: Any, timeout: float = 15.0) -> Any:
+    deadline = time.monotonic() + timeout
+    while not (result := predicate()):
+        if time.monotonic() > deadline:
+            raise AssertionError("condition not met in time")
+        time.sleep(0.1)
+    return result
+
+
+def test_rtcpy_to_peer_and_peer_to_rtcpy(running: Any, peers: Any, rtshell: Any, name_server: Any) -> None:
+    running("corbadata")
+    ns = f"/{name_server.endpoint}"
+    peer = peers("Sink", "--type", "TimedDouble", "--activate")
+    rtshell("rtcon", f"{ns}/Scaler0.rtc:out", peer.path + ":in")  # rtcon's defaults: push, corba_cdr, new
+    got = peer.wait_for("received", count=5)
+    values = [e["data"] for e in got]
+    assert values == sorted(values) and len(set(values)) == 5 and {e["endian"] for e in got} == {"little"}
+    cat = rtshell("rtcat", "-ll", f"{ns}/Scaler0.rtc:out").stdout
+    assert f"Connected to  {peer.path}:in" in cat and "dataport.serializer.cdr.endian  little,big" in cat, cat
+    assert "inport_ior" not in cat
+
+    src = peers("Src", "--type", "TimedDouble", "--activate")
+    rtshell("rtcon", src.path + ":out", f"{ns}/Recorder0.rtc:inp", "-p", "dataport.subscription_type=flush",
+            "-p", "dataport.serializer.cdr.endian=big")
+    (conn,) = src.of("connected", port="out")
+    assert conn["endian"] == "big"
+    delivered = wait_until(lambda: connectors("Recorder0", "corbadata")[conn["connector"]]["stats"]["delivered"] >= 5)
+    assert delivered
+
+    rtshell("rtdis", src.path + ":out", f"{ns}/Recorder0.rtc:inp")
+    src.wait_for("disconnected", port="out")
+    assert conn["connector"] not in connectors("Recorder0", "corbadata")
+
+
+def test_a_peer_that_dies_is_dropped_and_the_component_runs_on(running: Any, peers: Any, rtshell: Any,
+                                                              name_server: Any) -> None:
+    r = running("corbalost")
+    ns = f"/{name_server.endpoint}"
+    peer = peers("Dying", "--type", "TimedDouble", "--activate")
+    rtshell("rtcon", f"{ns}/Scaler0.rtc:out", peer.path + ":in", "-p", "dataport.subscription_type=flush")
+    peer.wait_for("received", count=2)
+    (conn,) = peer.of("connected", port="in")
+    peer.kill()
+    wait_until(lambda: conn["connector"] not in connectors("Scaler0", "corbalost"))
+    r.wait_for("CONNECTION_LOST")
+    assert "Scaler0.rtc  Active" in rtshell("rtcat", f"{ns}/Scaler0.rtc").stdout
+
+
+def test_two_rtcpy_processes(running: Any, rtshell: Any, name_server: Any) -> None:
+    running("corbaone")
+    running("corbatwo", suffix="B")
+    ns = f"/{name_server.endpoint}"
+    rtshell("rtcon", f"{ns}/Scaler0.rtc:out", f"{ns}/RecorderB.rtc:inp", "-i", "across")
+    k = wait_until(lambda: (c := connectors("RecorderB", "corbatwo").get("across")) and c["stats"]["delivered"] >= 5
+                   and c)
+    assert k["from"] == "Scaler0.out" and k["properties"]["dataport.interface_type"] == "corba_cdr"
+    assert "across" in connectors("Scaler0", "corbaone")
+    rtshell("rtdis", f"{ns}/Scaler0.rtc:out", f"{ns}/RecorderB.rtc:inp")
+    wait_until(lambda: "across" not in connectors("RecorderB", "corbatwo"))
+    assert "across" not in connectors("Scaler0", "corbaone")
