@@ -117,6 +117,7 @@ class CorbaFront:
         self.components: dict[str, _Component] = {}
         self.bindings: list[tuple[str, list[tuple[str, str]], Any]] = []  # (name server, name, object)
         self.registered: set[tuple[str, str]] = set()  # (name server, "id.kind/...") bound now
+        self.yielded: set[tuple[str, str]] = set()  # names another live object holds (warned once)
         self._task: asyncio.Task[None] | None = None
         self._executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="rtcpy-corba")
         self.orb: Any = None
@@ -209,8 +210,11 @@ class CorbaFront:
                     self.registered.add(key)
                     continue
                 if current is not None and key not in self.registered and _alive(current):
-                    log.warning("CORBA: %s on %s is held by another live object: left to it", _path(name), server)
+                    if key not in self.yielded:  # said once; checked again at every pass
+                        log.warning("CORBA: %s on %s is held by another live object: left to it", _path(name), server)
+                    self.yielded.add(key)
                     continue
+                self.yielded.discard(key)
                 _bind(root, name, ref)
                 if key in self.registered:
                     log.warning("CORBA: %s had gone from %s (restarted?): bound again", _path(name), server)
@@ -657,6 +661,7 @@ class _Port:
         ports = [r for r in (front.port_named(d["from"]), front.port_named(d["to"])) if r is not None]
         props = {k: v for k, v in d["properties"].items() if v is not None}
         props.setdefault("dataport.dataflow_type", "push")
+        props.setdefault("dataport.data_type", self.properties().get("dataport.data_type", ""))  # rtresurrect reads it
         return _rtc().ConnectorProfile(_latin1(d["name"]), _latin1(d["id"]), [p.ref for p in ports], _nvlist(props))
 
 

@@ -211,7 +211,9 @@ class RunProcess:
             return self.proc.wait()
 
 
-def pipeline_file(tmp_path: Path, name: str, nameserver: str, extra: str = "", suffix: str = "0") -> Path:
+def pipeline_file(
+    tmp_path: Path, name: str, nameserver: str, extra: str = "", suffix: str = "0", ids: bool = False
+) -> Path:
     """systems/examples/pipeline.yaml (Source0 → Scaler0 → Recorder0) with a corba: section; `suffix`
     renames the instances (Source<suffix>, ...) so that two processes do not take each other's names."""
     src = ROOT / "systems" / "examples"
@@ -219,6 +221,9 @@ def pipeline_file(tmp_path: Path, name: str, nameserver: str, extra: str = "", s
     text = (src / "pipeline.yaml").read_text().replace("name: pipeline", f"name: {name}")
     for inst in ("Source", "Scaler", "Recorder"):
         text = text.replace(f"{inst}0", f"{inst}{suffix}")
+    if ids:
+        text = text.replace("to: Scaler0.inp}", "to: Scaler0.inp, id: source-scaler}")
+        text = text.replace("buffer_length: 1}}", "buffer_length: 1}, id: scaler-recorder}")
     text += f"corba: {{nameservers: ['{nameserver}']{extra}}}\n"
     f = tmp_path / f"{name}.yaml"
     f.write_text(text)
@@ -229,8 +234,10 @@ def pipeline_file(tmp_path: Path, name: str, nameserver: str, extra: str = "", s
 def running(tmp_path: Path, name_server: Any) -> Iterator[Callable[..., RunProcess]]:
     started: list[RunProcess] = []
 
-    def start(name: str, nameserver: str | None = None, extra: str = "", suffix: str = "0") -> RunProcess:
-        r = RunProcess(pipeline_file(tmp_path, name, nameserver or name_server.endpoint, extra, suffix))
+    def start(
+        name: str, nameserver: str | None = None, extra: str = "", suffix: str = "0", ids: bool = False
+    ) -> RunProcess:
+        r = RunProcess(pipeline_file(tmp_path, name, nameserver or name_server.endpoint, extra, suffix, ids))
         started.append(r)
         r.wait_for(r"CORBA: bound \w+\.rtc", count=3)
         return r

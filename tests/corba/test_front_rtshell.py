@@ -119,3 +119,30 @@ def test_rtcpy_check_refuses_a_corba_system_on_the_virtual_clock(tmp_path: Path)
     ok = subprocess.run([sys.executable, "-m", "rtcpy", "check", str(f)], capture_output=True, text=True, timeout=60,
                         cwd=ROOT)
     assert ok.returncode == 0, ok.stderr
+
+
+def test_rtcryo_then_rtresurrect_and_rtstart_after_a_restart(
+    tmp_path: Path, running: Any, rtshell: Any, name_server: Any
+) -> None:
+    ns = f"/{name_server.endpoint}"
+    r = running("corbacryo", ids=True)  # connections with ids in the file: rtresurrect skips those that exist
+    rtshell("rtdis", f"{ns}/Source0.rtc:out", f"{ns}/Scaler0.rtc:inp")
+    rtshell("rtcon", f"{ns}/Source0.rtc:out", f"{ns}/Scaler0.rtc:inp", "-i", "made-by-rtcon",
+            "-p", "dataport.buffer.length=3")
+    rtshell("rtconf", f"{ns}/Scaler0.rtc", "set", "gain", "3")
+    rtshell("rtconf", f"{ns}/Scaler0.rtc", "-s", "double", "act")
+    saved = tmp_path / "saved.rtsys"
+    rtshell("rtcryo", name_server.endpoint, "-o", str(saved))
+    text = saved.read_text()
+    assert 'rts:connectorId="made-by-rtcon"' in text and 'rts:activeConfigurationSet="double"' in text, text
+    r.stop()
+    r = running("corbacryo", ids=True)  # fresh: the file's connections, default active, gain 2
+    rtshell("rtdis", f"{ns}/Source0.rtc:out", f"{ns}/Scaler0.rtc:inp")
+    rtshell("rtdeact", f"{ns}/Scaler0.rtc")
+    rtshell("rtresurrect", str(saved))
+    rtshell("rtstart", str(saved))
+    cat = rtshell("rtcat", "-ll", f"{ns}/Scaler0.rtc:inp").stdout
+    assert "made-by-rtcon" in cat and re.search(r"dataport.buffer.length\s+3\n", cat), cat
+    conf = rtshell("rtconf", f"{ns}/Scaler0.rtc", "-l", "list").stdout
+    assert re.search(r"-default\n(\s+.*\n)*?\s+gain\s+3.0", conf) and "-double*" in conf, conf
+    assert "Scaler0.rtc  Active" in rtshell("rtcat", f"{ns}/Scaler0.rtc").stdout
