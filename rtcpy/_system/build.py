@@ -174,6 +174,8 @@ class System:
         problems = Problems()
         for i, cn in enumerate(self.spec.connections):
             at = ("connections", i)
+            if is_remote(cn.from_) or is_remote(cn.to):
+                continue  # made by the CORBA front end when the far end is there
             try:
                 out = _find_port(self, cn.from_, (*at, "from"), OutPort, "an OutPort")
                 inp = _find_port(self, cn.to, (*at, "to"), InPort, "an InPort")
@@ -421,6 +423,9 @@ def _check_connection(system: System, i: int, cn: ConnectionSpec, problems: Prob
     except PropertyError as e:
         problems.add(system.source.error((*at, "properties"), str(e)))
         profile = None
+    if is_remote(cn.from_) or is_remote(cn.to):  # corba: one end in another process (rtcpy.corba.front)
+        _check_remote_connection(system, at, cn, problems)
+        return
     try:
         out = _find_port(system, cn.from_, (*at, "from"), OutPort, "an OutPort", declared=True)
         inp = _find_port(system, cn.to, (*at, "to"), InPort, "an InPort", declared=True)
@@ -437,6 +442,29 @@ def _check_connection(system: System, i: int, cn: ConnectionSpec, problems: Prob
             )
         )
     del profile
+
+
+def is_remote(ref: str) -> bool:
+    """``PATH/INSTANCE.PORT`` names a port of another process: INSTANCE bound at PATH on the naming service
+    (``sensor/Urg_to_Obstacles0.obstacle`` → ``sensor/Urg_to_Obstacles0.rtc``; ``/ConsoleIn0.out`` at the
+    root). The CORBA front end connects it once the far end is registered."""
+    return "/" in ref
+
+
+def _check_remote_connection(system: System, at: tuple[Any, ...], cn: ConnectionSpec, problems: Problems) -> None:
+    if is_remote(cn.from_) and is_remote(cn.to):
+        problems.add(system.source.error(at, f"{cn.from_} -> {cn.to}: one end must be a port of this system"))
+        return
+    if system.spec.corba is None:
+        problems.add(system.source.error(at, f"{cn.from_} -> {cn.to} reaches another process: add a corba: section"))
+        return
+    try:
+        if is_remote(cn.from_):
+            _find_port(system, cn.to, (*at, "to"), InPort, "an InPort", declared=True)
+        else:
+            _find_port(system, cn.from_, (*at, "from"), OutPort, "an OutPort", declared=True)
+    except SourceError as e:
+        problems.add(e)
 
 
 def _find_port(

@@ -19,6 +19,8 @@ def mermaid(system: System) -> str:
             lines.append(f'    {c.instance_name}["{c.instance_name}<br/><i>{c.type_name}</i>"]')
         lines.append("  end")
     for cn in system.spec.connections:
+        if "/" in cn.from_ or "/" in cn.to:  # an end in another process: no node of this graph
+            continue
         (a, ap), (b, bp) = cn.from_.split(".", 1), cn.to.split(".", 1)
         port = system.components[a].ports.get(ap)
         type_name = port.type_name if port is not None else "?"

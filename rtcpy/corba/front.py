@@ -119,6 +119,8 @@ class CorbaFront:
         self.registered: set[tuple[str, str]] = set()  # (name server, "id.kind/...") bound now
         self.yielded: set[tuple[str, str]] = set()  # names another live object holds (warned once)
         self._task: asyncio.Task[None] | None = None
+        self._links_task: asyncio.Task[None] | None = None
+        self.links: list[_Link] = []
         self._executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="rtcpy-corba")
         self.orb: Any = None
         self.poa: Any = None
@@ -131,6 +133,9 @@ class CorbaFront:
         await loop.run_in_executor(self._executor, self._make_servants)
         await self._register()
         self._task = loop.create_task(self._keep_registered(), name="corba naming check")
+        self.links = [_Link(i, cn) for i, cn in enumerate(self.service.system.spec.connections) if _remote(cn)]
+        if self.links:
+            self._links_task = loop.create_task(self._keep_linked(), name="corba connections")
 
     def _make_servants(self) -> None:
         args = ["-ORBclientCallTimeOutPeriod", str(CALL_TIMEOUT_MS)]
@@ -152,10 +157,11 @@ class CorbaFront:
 
     async def stop(self) -> None:
         """Stop checking, unbind every name (bounded), deactivate the servants and shut the ORB down."""
-        if self._task is not None:
-            self._task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._task
+        for task in (self._task, self._links_task):
+            if task is not None:
+                task.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await task
         loop = asyncio.get_running_loop()
         if self.orb is not None:
             try:
@@ -233,6 +239,28 @@ class CorbaFront:
             except TimeoutError:
                 log.warning("CORBA: the naming check took too long; trying again in %g s", self.check_interval)
 
+    # -- connections declared in the file with an end in another process ---------------------------------
+    async def _keep_linked(self) -> None:
+        """Make each declared cross-process connection as soon as its far end is registered; check it every
+        pass and make it again when the far end has gone (a restarted process). 1 s between passes while one
+        waits, `check_interval` once all are up."""
+        loop = asyncio.get_running_loop()
+        while True:
+            try:
+                async with asyncio.timeout(len(self.links) * 4 * CALL_TIMEOUT_MS / 1000 + 2):
+                    await loop.run_in_executor(self._executor, self._link_pass)
+            except TimeoutError:
+                log.warning("CORBA: a pass over the cross-process connections took too long")
+            waiting = any(not link.up for link in self.links)
+            await asyncio.sleep(min(1.0, self.check_interval) if waiting else self.check_interval)
+
+    def _link_pass(self) -> None:
+        for link in self.links:
+            try:
+                link.check(self)
+            except omniorb().CORBA.Exception as e:
+                link.down(f"{_why(e)}")
+
     # -- lookups for the servants (ORB threads) -----------------------------------------------------------
     def component_of(self, obj: Any) -> _Component | None:
         for c in self.components.values():
@@ -255,6 +283,88 @@ class CorbaFront:
     def activate(self, servant: Any) -> tuple[Any, Any]:
         oid = self.poa.activate_object(servant)
         return oid, self.poa.id_to_reference(oid)
+
+
+def _remote(cn: Any) -> bool:
+    return "/" in cn.from_ or "/" in cn.to
+
+
+class _Link:
+    """One connection of the system file with an end in another process (``PATH/INSTANCE.PORT``)."""
+
+    def __init__(self, index: int, cn: Any) -> None:
+        self.index = index
+        self.spec = cn
+        self.outgoing = "/" in cn.to  # this process holds the OutPort
+        self.local_ref, self.remote_ref = (cn.from_, cn.to) if self.outgoing else (cn.to, cn.from_)
+        self.connector_id: str = cn.id or str(uuid.uuid1())
+        self.up = False
+        self.said = ""  # the last reason logged while down (logged once per reason)
+        self.remote_port: Any = None
+
+    def down(self, why: str) -> None:
+        self.up = False
+        if why != self.said:
+            log.info("CORBA: %s -> %s waits: %s", self.spec.from_, self.spec.to, why)
+            self.said = why
+
+    def check(self, front: CorbaFront) -> None:
+        port = front.port_named(self.local_ref)
+        if port is None:
+            self.down(f"no port {self.local_ref} here")
+            return
+        if self.up:
+            if port.connector_known(self.connector_id) and _alive(self.remote_port):
+                return
+            log.warning(
+                "CORBA: %s -> %s is down (far end gone or connection lost); making it again",
+                self.spec.from_,
+                self.spec.to,
+            )
+            self.up = False
+        if port.connector_known(self.connector_id):  # a stale half of an earlier connection
+            port.servant._drop(self.connector_id)
+        far = self._find_far(front)
+        if far is None:
+            return
+        out_ref, in_ref = (port.ref, far) if self.outgoing else (far, port.ref)
+        props = {
+            k: v
+            for k, v in ConnectorProfile.from_properties(self.spec.properties).properties().items()
+            if v is not None
+        }
+        props["dataport.interface_type"] = "corba_cdr"
+        props["dataport.data_type"] = port.properties().get("dataport.data_type", "")
+        name = self.spec.name or f"{self.spec.from_}->{self.spec.to}"
+        cp = _rtc().ConnectorProfile(_latin1(name), self.connector_id, [out_ref, in_ref], _nvlist(props))
+        rc, _ = port.servant.connect(cp)
+        if rc != _rtc().RTC_OK:
+            self.down(f"connect answered {rc}")
+            return
+        self.remote_port, self.up, self.said = far, True, ""
+        log.info("CORBA: connected %s -> %s (connector %s)", self.spec.from_, self.spec.to, self.connector_id)
+
+    def _find_far(self, front: CorbaFront) -> Any:
+        path, _, inst_port = self.remote_ref.rpartition("/")
+        inst, _, port_name = inst_port.partition(".")
+        name = naming.to_name(f"{path}/{inst}.rtc")
+        RTC = _rtc()
+        for server in front.spec.nameservers:
+            root = front._root(server)
+            obj = _resolve(root, name) if root is not None else None
+            if obj is None:
+                continue
+            comp = obj._narrow(RTC.RTObject)
+            if comp is None:
+                continue
+            for p in comp.get_ports():
+                pname = p.get_port_profile().name
+                if pname in (f"{inst}.{port_name}", port_name):
+                    return p
+            self.down(f"{_path(name)} has no port {port_name}")
+            return None
+        self.down(f"{_path(name)} is not registered on {', '.join(front.spec.nameservers)}")
+        return None
 
 
 # -- naming helpers ------------------------------------------------------------------------------------------

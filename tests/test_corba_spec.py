@@ -1,0 +1,45 @@
+"""The corba: section and connections with an end in another process, as `rtcpy check` sees them (no omniORB)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+from .conftest import ROOT
+
+BASE = """
+name: remote
+contexts: {main: {type: periodic, rate: 20}}
+components:
+  Scaler0: {type: Scaler}
+"""
+
+
+def check(tmp_path: Path, text: str, *extra: str) -> subprocess.CompletedProcess[str]:
+    f = tmp_path / "s.yaml"
+    f.write_text(BASE + text)
+    return subprocess.run([sys.executable, "-m", "rtcpy", "check", *extra, str(f)], capture_output=True, text=True,
+                          timeout=60, cwd=ROOT)
+
+
+def test_a_remote_end_is_accepted_with_a_corba_section(tmp_path: Path) -> None:
+    ok = check(tmp_path, "corba: {}\nconnections:\n  - {from: sensor/Src0.out, to: Scaler0.inp}\n")
+    assert ok.returncode == 0, ok.stderr
+
+
+def test_remote_connections_are_refused_where_they_cannot_work(tmp_path: Path) -> None:
+    no_corba = check(tmp_path, "connections:\n  - {from: sensor/Src0.out, to: Scaler0.inp}\n")
+    assert no_corba.returncode == 2 and "reaches another process: add a corba: section" in no_corba.stderr
+    both = check(tmp_path, "corba: {}\nconnections:\n  - {from: a/X0.out, to: b/Y0.inp}\n")
+    assert both.returncode == 2 and "one end must be a port of this system" in both.stderr
+    bad_local = check(tmp_path, "corba: {}\nconnections:\n  - {from: a/X0.out, to: Scaler0.nosuch}\n")
+    assert bad_local.returncode == 2 and "no such port" in bad_local.stderr
+    virtual = check(tmp_path, "corba: {}\n", "--clock", "virtual")
+    assert virtual.returncode == 2 and "CORBA peers run on the real clock" in virtual.stderr
+
+
+def test_a_corba_cdr_connection_needs_the_real_clock_too(tmp_path: Path) -> None:
+    text = "connections:\n  - {from: Scaler0.out, to: Scaler0.inp, properties: {dataport.interface_type: corba_cdr}}\n"
+    p = check(tmp_path, text, "--clock", "virtual")
+    assert p.returncode == 2 and "is a corba_cdr connector; CORBA connectors run on the real clock" in p.stderr
