@@ -1,8 +1,8 @@
 import sys
 
-from . import dwa, framework, scip, system
+from . import corba, dwa, framework, scip, system
 
-BENCHES = {"framework": framework.run, "scip": scip.run, "dwa": dwa.run, "system": system.run}
+BENCHES = {"framework": framework.run, "scip": scip.run, "dwa": dwa.run, "system": system.run, "corba": corba.run}
 
 chosen = sys.argv[1:] or list(BENCHES)
 for name in chosen:
