@@ -39,7 +39,7 @@ from .._ports.connector import Connector
 from .._ports.listeners import Listener
 from .._ports.ports import InPort, OutPort
 from .._ports.profile import ConnectorProfile
-from .._ports.services import ServiceConsumer, ServiceProvider
+from .._ports.services import ServiceConsumer, ServiceProvider, operations
 from .._ports.transports import transport
 from .._system.service import SystemService, SystemServiceError
 from .._system.spec import CorbaSpec
@@ -122,6 +122,7 @@ class CorbaFront:
         self._links_task: asyncio.Task[None] | None = None
         self.links: list[_Link] = []
         self._executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="rtcpy-corba")
+        self._calls = concurrent.futures.ThreadPoolExecutor(4, thread_name_prefix="rtcpy-corba-call")  # consumers
         self.orb: Any = None
         self.poa: Any = None
 
@@ -171,6 +172,7 @@ class CorbaFront:
                 log.warning("CORBA: unbinding the names took too long; some may stay behind as zombies")
             await loop.run_in_executor(self._executor, orb.shutdown)
         self._executor.shutdown(wait=False)
+        self._calls.shutdown(wait=False)
 
     def _unbind_all(self) -> None:
         for c in self.components.values():  # as OpenRTM's exit: peers in other processes are told
@@ -715,6 +717,12 @@ class _Port:
         self.servant = _make(PortBase, _PortService, self)
         self.oid, self.ref = owner.front.activate(self.servant)
         self.remote: dict[str, Any] = {}  # connector id → the CORBA profile of a connector to another process
+        self.provider_ref: Any = None  # a provided service port's object (answers while the owner is ACTIVE)
+        if isinstance(port, ServiceProvider):
+            try:
+                self.provider_ref = owner.front.activate(_provider_servant(self))[1]
+            except KeyError as e:  # an interface without IDL: the port is listed, not callable over CORBA
+                log.warning("CORBA: %s", e.args[0])
 
     def properties(self) -> dict[str, str]:
         p = self.port
@@ -759,7 +767,7 @@ class _Port:
 
     def connector_profiles(self) -> list[Any]:
         if not isinstance(self.port, OutPort | InPort):
-            return []
+            return list(self.remote.values())
         described = self.owner.front.bridge.call(lambda: [k.describe() for k in self.port.connectors])
         live = {d["id"] for d in described}
         for gone in [cid for cid in self.remote if cid not in live]:  # closed here (CONNECTION_LOST, dis)
@@ -802,7 +810,7 @@ class _PortService:
             ends = [front.port_of(r) for r in cp.ports]
         except Exception:
             return rtc.BAD_PARAMETER, cp
-        if len(ends) == 2 and all(e is not None for e in ends):
+        if len(ends) == 2 and all(e is not None for e in ends) and isinstance(self.p.port, OutPort | InPort):
             return self._connect_local(cp, ends)
         return self._connect_remote(cp)
 
@@ -866,8 +874,7 @@ class _PortService:
         rtc = _rtc()
         port = self.p.port
         if not isinstance(port, OutPort | InPort):
-            log.warning("notify_connect %s: service ports of other processes are not built yet", self.p.full_name)
-            return rtc.BAD_PARAMETER, cp
+            return self._notify_connect_service(cp)
         side = "outport" if isinstance(port, OutPort) else "inport"
         props = [_nv(k, v) for k, v in _nv_dict(cp.properties).items() if k != f"dataport.{side}.data_type"]
         props.append(_nv(f"dataport.{side}.data_type", self.p.properties()["dataport.data_type"]))
@@ -889,6 +896,24 @@ class _PortService:
         if rc != rtc.RTC_OK or rc_next != rtc.RTC_OK:
             self._release(cid)
         return (rc if rc != rtc.RTC_OK else rc_next), cp
+
+    def _notify_connect_service(self, cp: Any) -> tuple[Any, Any]:
+        """OpenRTM's CorbaPort (§7): a provider publishes its object under the new and the old keys, a
+        consumer binds the old key ``port.<type>.<instance>`` (the instance is the port's name here)."""
+        port, p = self.p.port, self.p
+        key = f"{port.type_name}.{p.name}"
+        if isinstance(port, ServiceProvider) and p.provider_ref is not None:
+            ior = p.owner.front.orb.object_to_string(p.provider_ref)
+            cp.properties.append(_nv(f"{p.owner.name}.port.{p.name}.provided.{key}", ior))
+            cp.properties.append(_nv(f"port.{key}", ior))
+        rc_next, cp = self._next(cp)
+        if isinstance(port, ServiceConsumer):
+            ior = _nv_dict(cp.properties).get(f"port.{key}", "")
+            if ior.startswith("IOR:"):
+                proxy = _RemoteProvider(p, ior, cp.connector_id)
+                p.owner.front.bridge.call(lambda: _bind_consumer(port, proxy))
+        p.remote[cp.connector_id] = cp
+        return rc_next, cp
 
     def _duplicate(self, cp: Any) -> bool:
         text = _nv_dict(cp.properties)
@@ -1010,6 +1035,10 @@ class _PortService:
         self.p.remote.pop(connector_id, None)
         self._release(connector_id)
         port = self.p.port
+        if isinstance(port, ServiceConsumer | ServiceProvider):
+            if isinstance(port, ServiceConsumer):
+                self.p.owner.front.bridge.call(lambda: _unbind_consumer(port, connector_id))
+            return
 
         def close() -> Any:
             for c in list(port.connectors):
@@ -1027,6 +1056,64 @@ class _PortService:
             if r != _rtc().RTC_OK:
                 rc = r
         return rc
+
+
+def _provider_servant(p: _Port) -> Any:
+    """A servant of the provided interface's skeleton (omniORB's, from our IDL) whose operations go to the
+    provider through the service's ``call`` verb; OBJECT_NOT_EXIST while the owner is not ACTIVE (§7)."""
+    import omniORB
+
+    stubs.ours()
+    repo = f"IDL:{p.port.type_name.replace('::', '/')}:1.0"
+    skeleton = omniORB.skeletonMapping.get(repo)
+    if skeleton is None:
+        raise KeyError(f"{p.full_name}: no CORBA skeleton of {repo}")
+
+    def operation(name: str) -> Callable[..., Any]:
+        def call(self: Any, *args: Any) -> Any:
+            CORBA = omniorb().CORBA
+            if p.owner.component.lifecycle_state is not LifeCycleState.ACTIVE:
+                raise CORBA.OBJECT_NOT_EXIST(0, CORBA.COMPLETED_NO)
+            try:
+                result = p.owner.front.bridge.handle("call", {"port": p.full_name, "method": name, "args": list(args)})
+            except (SystemServiceError, TimeoutError) as e:
+                log.warning("%s %s: %s", p.full_name, name, e)
+                raise CORBA.TRANSIENT(0, CORBA.COMPLETED_NO) from None
+            return result
+
+        return call
+
+    methods = {op: operation(op) for op in operations(p.port.interface)}
+    return type(f"{p.port.type_name}Servant", (skeleton,), methods)()
+
+
+class _RemoteProvider:
+    """What a consumer port calls when its provider is in another process: each call in the front end's
+    executor (never on the loop), with omniORB's call timeout."""
+
+    def __init__(self, p: _Port, ior: str, connector_id: str) -> None:
+        self.front = p.owner.front
+        self.connector_id = connector_id
+        stubs.ours()
+        import omniORB
+
+        cls = omniORB.objrefMapping.get(f"IDL:{p.port.type_name.replace('::', '/')}:1.0")
+        obj = self.front.orb.string_to_object(ior)
+        self.obj = obj._narrow(cls) if cls is not None else obj
+        self.full_name = f"(another process) {p.port.type_name}"
+
+    async def call(self, operation: str, *args: Any) -> Any:
+        loop = asyncio.get_running_loop()
+        return await loop.run_in_executor(self.front._calls, lambda: getattr(self.obj, operation)(*args))
+
+
+def _bind_consumer(port: ServiceConsumer[Any], proxy: _RemoteProvider) -> None:
+    port.provider = proxy  # type: ignore[assignment]  # duck-typed: call() and full_name
+
+
+def _unbind_consumer(port: ServiceConsumer[Any], connector_id: str) -> None:
+    if isinstance(port.provider, _RemoteProvider) and port.provider.connector_id == connector_id:
+        port.provider = None
 
 
 async def _between_cycles(p: _Port, action: Callable[[], Any]) -> Any:
