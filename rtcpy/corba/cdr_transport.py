@@ -1,6 +1,6 @@
 """The ``corba_cdr`` transport: one half of a connector in this process, the other in another process.
 
-Push only (pull is not built yet). Per connector (openrtm-wire.md §5.3, §6):
+Push and pull. Per connector (openrtm-wire.md §5.3, §6):
 
 - at an **InPort**: an ``InPortCdr`` servant, published in the handshake as ``dataport.corba_cdr.inport_ior`` /
   ``inport_ref``. Its ``put`` (an ORB thread) decodes the raw CDR body off the loop, then hands the value to
@@ -25,6 +25,7 @@ import contextlib
 import logging
 import queue
 import threading
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -33,7 +34,7 @@ from .._ports.buffer import Buffer
 from .._ports.connector import Connector, InHalf, OutHalf
 from .._ports.listeners import Listeners
 from .._ports.ports import InPort, OutPort
-from .._ports.publisher import make_publisher
+from .._ports.publisher import Publisher, make_publisher
 from .._ports.transports import Transport, register_transport
 from . import stubs
 from ._omniorb import omniorb
@@ -51,6 +52,7 @@ class CdrTransport:
     loop: asyncio.AbstractEventLoop | None = None
     lost: int = 0  # connectors closed on CONNECTION_LOST
     decode_errors: int = 0
+    pull_failures: int = 0
     pending_consumers: dict[str, Any] = field(default_factory=dict)  # connector id → narrowed InPortCdr
     servants: dict[str, Any] = field(default_factory=dict)  # connector id → InPortCdr servant of this process
 
@@ -73,6 +75,9 @@ def _build(connector: Connector, outport: OutPort[Any] | None, inport: InPort[An
 
 
 def _build_out(connector: Connector, outport: OutPort[Any]) -> None:
+    if connector.profile.dataflow_type == "pull":
+        _build_out_pull(connector)
+        return
     consumer = TRANSPORT.pending_consumers.pop(connector.id, None)
     if consumer is None:
         raise ValueError(f"connector {connector.id}: no InPortCdr of the far end (dataport.corba_cdr.inport_ior)")
@@ -82,7 +87,30 @@ def _build_out(connector: Connector, outport: OutPort[Any]) -> None:
     connector.on_close(lambda _: sender.stop())
 
 
+def _build_out_pull(connector: Connector) -> None:
+    """Pull at an OutPort: the writes are encoded on the loop into the OutPortCdr servant's queue (the
+    OutPort side's buffer length, oldest dropped), from which the far end's ``get`` takes them."""
+    servant = TRANSPORT.servants.get(connector.id)
+    if servant is None:
+        raise ValueError(f"connector {connector.id}: no OutPortCdr servant was made for it")
+    endian: cdr.Endian = connector.profile.endian
+    codeset = codeset_of(connector)
+    servant.queue = deque(maxlen=connector.profile.outport.length)
+
+    def send(value: Any) -> bool:
+        if len(servant.queue) == servant.queue.maxlen:
+            connector.stats.overwritten += 1
+        servant.queue.append(cdr.encode(value, endian, codeset=codeset))
+        return True
+
+    connector.out_half = OutHalf(connector, Publisher(connector.profile, connector.stats, send))
+    connector.on_close(lambda _: TRANSPORT.servants.pop(connector.id, None))
+
+
 def _build_in(connector: Connector, inport: InPort[Any]) -> None:
+    if connector.profile.dataflow_type == "pull":
+        _build_in_pull(connector, inport)
+        return
     servant = TRANSPORT.servants.get(connector.id)
     if servant is None:
         raise ValueError(f"connector {connector.id}: no InPortCdr servant was made for it")
@@ -92,6 +120,69 @@ def _build_in(connector: Connector, inport: InPort[Any]) -> None:
     connector.in_half = InHalf(connector, buffer)
     servant.attach(connector, inport, buffer)
     connector.on_close(lambda _: TRANSPORT.servants.pop(connector.id, None))
+
+
+def _build_in_pull(connector: Connector, inport: InPort[Any]) -> None:
+    """Pull at an InPort: a thread asks the far OutPortCdr ``get`` at ``dataport.publisher.push_rate`` [Hz]
+    (rtcpy's read never waits for the network, so the pull is done ahead of it) and hands what it gets to
+    the buffer on the loop. BUFFER_EMPTY, and OpenRTM-aist-Python's BAD_PARAM for "nothing new", are no data;
+    other failures are counted and never disconnect (as OpenRTM's pull)."""
+    consumer = TRANSPORT.pending_consumers.pop(connector.id, None)
+    if consumer is None:
+        raise ValueError(f"connector {connector.id}: no OutPortCdr of the far end (dataport.corba_cdr.outport_ior)")
+    buffer = Buffer(
+        connector.profile.inport, connector.stats, connector.fire, inport._received, (Listeners(), inport.listeners)
+    )
+    connector.in_half = InHalf(connector, buffer)
+    loop = asyncio.get_running_loop()
+    stop = threading.Event()
+    period = 1.0 / connector.profile.push_rate
+
+    def pull() -> None:
+        CORBA = omniorb().CORBA
+        OK = stubs.openrtm().OpenRTM.PORT_OK
+        while not stop.wait(period):
+            try:
+                status, data = consumer.get()
+            except CORBA.BAD_PARAM:
+                continue  # OpenRTM-aist-Python 2.1.0's answer when it has nothing new
+            except CORBA.Exception:
+                TRANSPORT.pull_failures += 1
+                continue
+            if status != OK:
+                continue
+            try:
+                value = cdr.decode(
+                    inport.data_type, bytes(data), connector.profile.endian, codeset=codeset_of(connector)
+                )
+            except (cdr.CdrError, ValueError, UnicodeDecodeError):
+                TRANSPORT.decode_errors += 1
+                continue
+            try:
+                loop.call_soon_threadsafe(buffer.put, value)
+            except RuntimeError:
+                return
+
+    threading.Thread(target=pull, name=f"corba get {connector.id[:8]}", daemon=True).start()
+    connector.on_close(lambda _: stop.set())
+
+
+def make_outport_servant() -> Any:
+    """An OutPortCdr servant (pull): ``get`` gives the oldest queued body, or (BUFFER_EMPTY, b"")."""
+    base = stubs.openrtm().OpenRTM__POA.OutPortCdr
+
+    class OutPortCdr(base):  # type: ignore[misc, valid-type]
+        def __init__(self) -> None:
+            self.queue: deque[bytes] = deque(maxlen=1)
+
+        def get(self) -> Any:
+            P = stubs.openrtm().OpenRTM
+            try:
+                return P.PORT_OK, self.queue.popleft()
+            except IndexError:
+                return P.BUFFER_EMPTY, b""
+
+    return OutPortCdr()
 
 
 class _Sender:

@@ -734,7 +734,7 @@ class _Port:
                 "dataport.data_type": repo,
                 "dataport.subscription_type": SUBSCRIPTIONS if out else "Any",
                 "dataport.marshaling_types": "cdr",
-                "dataport.dataflow_type": "push",
+                "dataport.dataflow_type": "push,pull",
                 "dataport.interface_type": INTERFACES,
                 "data_type": repo,
             }
@@ -884,13 +884,16 @@ class _PortService:
             return rtc.PRECONDITION_NOT_MET, cp
         text = _nv_dict(cp.properties)
         rc = rtc.RTC_OK
-        if text.get("dataport.interface_type") != "corba_cdr" or text.get("dataport.dataflow_type") != "push":
-            rc = rtc.BAD_PARAMETER  # pull, and other interface types, are not built
-        elif isinstance(port, InPort):
+        flow = text.get("dataport.dataflow_type")
+        if text.get("dataport.interface_type") != "corba_cdr" or flow not in ("push", "pull"):
+            rc = rtc.BAD_PARAMETER  # other interface types are not built; a dataflow is required (§5.3)
+        elif isinstance(port, InPort) and flow == "push":
             self._publish_inport(cp)
+        elif isinstance(port, OutPort) and flow == "pull":
+            self._publish_outport(cp)
         rc_next, cp = self._next(cp)
-        if rc == rtc.RTC_OK and rc_next == rtc.RTC_OK and isinstance(port, OutPort):
-            rc = self._subscribe_outport(cp)
+        if rc == rtc.RTC_OK and rc_next == rtc.RTC_OK and (isinstance(port, OutPort) == (flow == "push")):
+            rc = self._subscribe(cp, "inport" if flow == "push" else "outport")
         if rc == rtc.RTC_OK and rc_next == rtc.RTC_OK:
             rc = self._store(cp)
         if rc != rtc.RTC_OK or rc_next != rtc.RTC_OK:
@@ -948,12 +951,27 @@ class _PortService:
                 return _rtc().RTC_OK, cp
         return _rtc().BAD_PARAMETER, cp
 
-    def _subscribe_outport(self, cp: Any) -> Any:
+    def _publish_outport(self, cp: Any) -> None:
         front = self.p.owner.front
-        ior = _nv_dict(cp.properties).get("dataport.corba_cdr.inport_ior", "")
+        servant = cdr_transport.make_outport_servant()
+        oid, ref = front.activate(servant)
+        servant.oid = oid
+        cdr_transport.TRANSPORT.servants[cp.connector_id] = servant
+        CORBA = omniorb().CORBA
+        m = stubs.openrtm()
+        cp.properties.append(_nv("dataport.corba_cdr.outport_ior", front.orb.object_to_string(ref)))
+        cp.properties.append(
+            m.SDOPackage.NameValue("dataport.corba_cdr.outport_ref", CORBA.Any(m.OpenRTM._tc_OutPortCdr, ref))
+        )
+
+    def _subscribe(self, cp: Any, far: str) -> Any:
+        """The far end's InPortCdr (push, at an OutPort) or OutPortCdr (pull, at an InPort), from its IOR."""
+        front = self.p.owner.front
+        ior = _nv_dict(cp.properties).get(f"dataport.corba_cdr.{far}_ior", "")
+        cls = stubs.openrtm().OpenRTM.InPortCdr if far == "inport" else stubs.openrtm().OpenRTM.OutPortCdr
         try:
             obj = front.orb.string_to_object(ior) if ior.startswith("IOR:") else None
-            consumer = obj._narrow(stubs.openrtm().OpenRTM.InPortCdr) if obj is not None else None
+            consumer = obj._narrow(cls) if obj is not None else None
         except omniorb().CORBA.Exception:
             consumer = None
         if consumer is None:

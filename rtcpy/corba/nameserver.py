@@ -201,9 +201,7 @@ def _address(text: str) -> str:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``rtcpy nameserver``."""
-    parser.add_argument(
-        "--port", type=_port, default=DEFAULT_PORT, help=f"TCP port, 1..65535 (default {DEFAULT_PORT})"
-    )
+    parser.add_argument("--port", type=_port, default=DEFAULT_PORT, help=f"TCP port, 1..65535 (default {DEFAULT_PORT})")
     parser.add_argument(
         "--address",
         type=_address,

@@ -90,3 +90,17 @@ def test_two_rtcpy_processes(running: Any, rtshell: Any, name_server: Any) -> No
     rtshell("rtdis", f"{ns}/Scaler0.rtc:out", f"{ns}/RecorderB.rtc:inp")
     wait_until(lambda: "across" not in connectors("RecorderB", "corbatwo"))
     assert "across" not in connectors("Scaler0", "corbaone")
+
+
+def test_pull_both_ways_with_the_peer(running: Any, peers: Any, rtshell: Any, name_server: Any) -> None:
+    running("corbapull")
+    ns = f"/{name_server.endpoint}"
+    sink = peers("PullSink", "--type", "TimedDouble", "--activate")  # it calls get() on our OutPortCdr each cycle
+    rtshell("rtcon", f"{ns}/Scaler0.rtc:out", sink.path + ":in", "-p", "dataport.dataflow_type=pull")
+    got = sink.wait_for("received", count=5)
+    values = [e["data"] for e in got]
+    assert values == sorted(values) and len(set(values)) == 5
+    src = peers("PullSrc", "--type", "TimedDouble", "--activate")  # BAD_PARAM when it has nothing new (OpenRTM's)
+    rtshell("rtcon", src.path + ":out", f"{ns}/Recorder0.rtc:inp", "-p", "dataport.dataflow_type=pull")
+    (conn,) = src.of("connected", port="out")
+    assert wait_until(lambda: connectors("Recorder0", "corbapull")[conn["connector"]]["stats"]["delivered"] >= 5)
