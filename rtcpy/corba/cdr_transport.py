@@ -228,6 +228,7 @@ class _Sender:
             except CORBA.Exception as e:
                 log.warning("%s: CONNECTION_LOST (%s): the connector is dropped", self.connector.name, type(e).__name__)
                 TRANSPORT.lost += 1
+                log.warning("%d corba_cdr connectors of this process lost so far", TRANSPORT.lost)
                 self.loop.call_soon_threadsafe(self.connector.close, "connection lost")
                 return
             if status == OK:

@@ -147,3 +147,23 @@ def test_the_put_timing_reference_runs() -> None:
     )
     assert proc.returncode == 0, proc.stderr
     assert "20 calls" in proc.stdout and re.search(r"put: +median [\d.]+ ms, p99 [\d.]+ ms", proc.stdout)
+
+
+def test_the_cli_verb_runs_omninames_until_sigterm(corba: Any) -> None:
+    """`rtcpy nameserver --port N`: one line with the corbaloc, then until SIGTERM; exit 0; bad ports refused."""
+    import subprocess
+    import sys
+
+    port = free_port()
+    p = subprocess.Popen([sys.executable, "-m", "rtcpy", "nameserver", "--port", str(port)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout is not None
+        line = p.stdout.readline()
+        assert f"omniNames answers at corbaloc:iiop:127.0.0.1:{port}/NameService" in line, line
+    finally:
+        p.terminate()
+        assert p.wait(20) == 0
+    bad = subprocess.run([sys.executable, "-m", "rtcpy", "nameserver", "--port", "70000"], capture_output=True,
+                         text=True, timeout=60)
+    assert bad.returncode == 2 and "port must be within 1..65535" in bad.stderr
