@@ -3,6 +3,7 @@ the OpenRTM-style peer (``peer.py``), between two rtcpy processes; rtdis; a peer
 
 from __future__ import annotations
 
+import itertools
 import json
 import subprocess
 import sys
@@ -104,3 +105,17 @@ def test_pull_both_ways_with_the_peer(running: Any, peers: Any, rtshell: Any, na
     rtshell("rtcon", src.path + ":out", f"{ns}/Recorder0.rtc:inp", "-p", "dataport.dataflow_type=pull")
     (conn,) = src.of("connected", port="out")
     assert wait_until(lambda: connectors("Recorder0", "corbapull")[conn["connector"]]["stats"]["delivered"] >= 5)
+
+
+def test_periodic_push_policy_all_sends_every_sample_in_order(running: Any, peers: Any, rtshell: Any,
+                                                              name_server: Any) -> None:
+    running("corbaperiodic")
+    ns = f"/{name_server.endpoint}"
+    sink = peers("Periodic", "--type", "TimedDouble", "--activate")
+    rtshell("rtcon", f"{ns}/Scaler0.rtc:out", sink.path + ":in", "-p", "dataport.subscription_type=periodic",
+            "-p", "dataport.publisher.push_rate=10", "-p", "dataport.publisher.push_policy=all",
+            "-p", "dataport.outport.buffer.length=64")
+    values = [e["data"] for e in sink.wait_for("received", count=12)]
+    assert all(b - a == 2.0 for a, b in itertools.pairwise(values)), values  # gain 2, step 1: none lost
+    (conn,) = sink.of("connected", port="in")
+    assert conn["subscription"] == "periodic"
