@@ -21,7 +21,6 @@ UTF-8 on request); a string that does not decode is a decode error, not a crash.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import queue
 import threading
@@ -193,7 +192,7 @@ class _Sender:
         self.consumer = consumer
         self.endian: cdr.Endian = "little" if little else "big"
         self.codeset = codeset
-        self.queue: queue.Queue[bytes | None] = queue.Queue(SEND_QUEUE)
+        self.queue: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()  # C-level wake-up: cheaper than Queue
         self.loop = asyncio.get_running_loop()
         self.sent = 0
         self.refused = 0  # BUFFER_FULL, BUFFER_TIMEOUT, PORT_ERROR, UNKNOWN_ERROR from the far end
@@ -206,15 +205,14 @@ class _Sender:
         except (cdr.CdrError, ValueError, TypeError) as e:
             log.warning("%s: cannot encode %r: %s", self.connector.name, type(value).__name__, e)
             return True  # not retried: it will never encode
-        try:
-            self.queue.put_nowait(body)
-        except queue.Full:
+        if self.queue.qsize() >= SEND_QUEUE:
             self.connector.stats.send_failed += 1  # the sender thread is that far behind
+        else:
+            self.queue.put_nowait(body)
         return True
 
     def stop(self) -> None:
-        with contextlib.suppress(queue.Full):
-            self.queue.put_nowait(None)
+        self.queue.put_nowait(None)
 
     def _run(self) -> None:
         CORBA = omniorb().CORBA
