@@ -248,6 +248,10 @@ async def _start_corba(system: System, service: SystemService) -> Any:
     except CorbaUnavailable as e:
         log.error("%s", e)
         return False
+    except Exception as e:  # an endpoint this host does not have, a bad name server address, ...
+        log.error("the CORBA front end could not start: %s: %s", type(e).__name__, e)
+        await front.stop()
+        return False
     return front
 
 

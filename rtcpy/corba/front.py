@@ -766,6 +766,7 @@ class _Port:
         )
 
     def connector_profiles(self) -> list[Any]:
+        self.prune_dead()
         if not isinstance(self.port, OutPort | InPort):
             return list(self.remote.values())
         described = self.owner.front.bridge.call(lambda: [k.describe() for k in self.port.connectors])
@@ -773,6 +774,18 @@ class _Port:
         for gone in [cid for cid in self.remote if cid not in live]:  # closed here (CONNECTION_LOST, dis)
             self.remote.pop(gone, None)
         return [self.remote[d["id"]] if d["id"] in self.remote else self._profile(d) for d in described]
+
+    def prune_dead(self) -> None:
+        """§5.6: a connector to another process whose far port is gone (or does not answer) is dropped, as
+        OpenRTM does whenever its port is asked for its profile or connectors."""
+        for cid, cp in list(self.remote.items()):
+            for far in cp.ports:
+                if far._is_equivalent(self.ref):
+                    continue
+                if not _alive(far):
+                    log.warning("CORBA: dead connection %s (%s): dropped", cid, self.full_name)
+                    self.servant._drop(cid)
+                    break
 
     def _profile(self, d: dict[str, Any]) -> Any:
         front = self.owner.front

@@ -119,3 +119,19 @@ def test_periodic_push_policy_all_sends_every_sample_in_order(running: Any, peer
     assert all(b - a == 2.0 for a, b in itertools.pairwise(values)), values  # gain 2, step 1: none lost
     (conn,) = sink.of("connected", port="in")
     assert conn["subscription"] == "periodic"
+
+
+def test_a_dead_writer_is_pruned_when_the_inport_is_asked(running: Any, peers: Any, rtshell: Any,
+                                                         name_server: Any) -> None:
+    """§5.6: the InPort side never notices a writer that died (nothing comes); asked for its connectors, it
+    drops those whose far port is gone, as OpenRTM does."""
+    r = running("corbaprune")
+    ns = f"/{name_server.endpoint}"
+    src = peers("Gone", "--type", "TimedDouble", "--activate")
+    rtshell("rtcon", src.path + ":out", f"{ns}/Recorder0.rtc:inp")
+    (conn,) = src.of("connected", port="out")
+    assert conn["connector"] in connectors("Recorder0", "corbaprune")
+    src.kill()
+    assert f"{src.path}" not in rtshell("rtcat", "-l", f"{ns}/Recorder0.rtc").stdout
+    assert conn["connector"] not in connectors("Recorder0", "corbaprune")
+    r.wait_for("dead connection")

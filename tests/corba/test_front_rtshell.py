@@ -146,3 +146,10 @@ def test_rtcryo_then_rtresurrect_and_rtstart_after_a_restart(
     conf = rtshell("rtconf", f"{ns}/Scaler0.rtc", "-l", "list").stdout
     assert re.search(r"-default\n(\s+.*\n)*?\s+gain\s+3.0", conf) and "-double*" in conf, conf
     assert "Scaler0.rtc  Active" in rtshell("rtcat", f"{ns}/Scaler0.rtc").stdout
+
+
+def test_an_endpoint_this_host_lacks_ends_the_run_with_one_line(tmp_path: Path) -> None:
+    f = pipeline_file(tmp_path, "corbabadep", "127.0.0.1:1", ", endpoint: 192.0.2.1")  # TEST-NET-1: not ours
+    p = subprocess.run([sys.executable, "-m", "rtcpy", "run", "--headless", str(f)], capture_output=True, text=True,
+                       timeout=60, cwd=ROOT)
+    assert p.returncode == 1 and "the CORBA front end could not start: INITIALIZE" in p.stderr, p.stderr
