@@ -34,7 +34,14 @@ def body(raw: bytes) -> bytes:
     ],
 )
 def test_put_decodes_per_the_code_set(codeset: str | None, raw: bytes, text: str) -> None:
-    got = asyncio.run(_put(codeset, [body(raw), body(b"\xff\xfe bad")]))
+    from rtcpy._ports.transports import TRANSPORTS
+
+    before = dict(TRANSPORTS)
+    try:
+        got = asyncio.run(_put(codeset, [body(raw), body(b"\xff\xfe bad")]))
+    finally:  # corba_cdr stays what it was in this process (unregistered outside a CORBA front end)
+        TRANSPORTS.clear()
+        TRANSPORTS.update(before)
     assert got["values"][0] == text
     if codeset == "UTF-8":  # 0xff is no UTF-8: refused and counted; in ISO-8859-1 every byte is a character
         assert got["status"][1] == "PORT_ERROR" and got["decode_errors"] == 1 and len(got["values"]) == 1
