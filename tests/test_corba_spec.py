@@ -43,3 +43,12 @@ def test_a_corba_cdr_connection_needs_the_real_clock_too(tmp_path: Path) -> None
     text = "connections:\n  - {from: Scaler0.out, to: Scaler0.inp, properties: {dataport.interface_type: corba_cdr}}\n"
     p = check(tmp_path, text, "--clock", "virtual")
     assert p.returncode == 2 and "is a corba_cdr connector; CORBA connectors run on the real clock" in p.stderr
+
+
+def test_remote_service_connections_are_checked_like_data_ones(tmp_path: Path) -> None:
+    ok = check(tmp_path, "corba: {}\nservices:\n  - {provider: sensor/LRFCapture_URG0.LRF, consumer: Scaler0.nosuch}\n")
+    assert ok.returncode == 2 and "no such port" in ok.stderr
+    both = check(tmp_path, "corba: {}\nservices:\n  - {provider: a/X0.LRF, consumer: b/Y0.LRF}\n")
+    assert both.returncode == 2 and "one end must be a port of this system" in both.stderr
+    no_corba = check(tmp_path, "services:\n  - {provider: a/X0.LRF, consumer: Scaler0.LRF}\n")
+    assert no_corba.returncode == 2 and "add a corba: section" in no_corba.stderr

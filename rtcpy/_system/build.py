@@ -43,7 +43,7 @@ from .._ports.ports import InPort, OutPort, PortError, connect
 from .._ports.profile import ConnectorProfile, PropertyError
 from .._ports.services import ServiceConsumer, ServiceError, ServiceProvider, connect_service
 from .resolve import import_object, search_path
-from .spec import ConnectionSpec, Problems, SourceMap, SystemSpec, parse_system
+from .spec import ConnectionSpec, Problems, ServiceSpec, SourceMap, SystemSpec, parse_system
 from .yaml import SourceError
 
 __all__ = ["System", "build_system", "component_types", "load_system", "resolve_type"]
@@ -194,6 +194,8 @@ class System:
             c.on_close(self._forget)
         for i, sv in enumerate(self.spec.services):
             at = ("services", i)
+            if is_remote(sv.provider) or is_remote(sv.consumer):
+                continue  # made by the CORBA front end when the far end is there
             try:
                 prov = _find_port(self, sv.provider, (*at, "provider"), ServiceProvider, "a provided service port")
                 cons = _find_port(self, sv.consumer, (*at, "consumer"), ServiceConsumer, "a required service port")
@@ -297,6 +299,9 @@ def build_system(
         _check_connection(system, i, cn, problems)
     for i, sv in enumerate(spec.services):
         at = ("services", i)
+        if is_remote(sv.provider) or is_remote(sv.consumer):  # made by the CORBA front end
+            _check_remote_service(system, at, sv, problems)
+            continue
         for ref, kind, what, key in (
             (sv.provider, ServiceProvider, "a provided service port", "provider"),
             (sv.consumer, ServiceConsumer, "a required service port", "consumer"),
@@ -463,6 +468,23 @@ def _check_remote_connection(system: System, at: tuple[Any, ...], cn: Connection
             _find_port(system, cn.to, (*at, "to"), InPort, "an InPort", declared=True)
         else:
             _find_port(system, cn.from_, (*at, "from"), OutPort, "an OutPort", declared=True)
+    except SourceError as e:
+        problems.add(e)
+
+
+def _check_remote_service(system: System, at: tuple[Any, ...], sv: ServiceSpec, problems: Problems) -> None:
+    ends = f"{sv.provider} -> {sv.consumer}"
+    if is_remote(sv.provider) and is_remote(sv.consumer):
+        problems.add(system.source.error(at, f"{ends}: one end must be a port of this system"))
+        return
+    if system.spec.corba is None:
+        problems.add(system.source.error(at, f"{ends} reaches another process: add a corba: section"))
+        return
+    try:
+        if is_remote(sv.provider):
+            _find_port(system, sv.consumer, (*at, "consumer"), ServiceConsumer, "a required port", declared=True)
+        else:
+            _find_port(system, sv.provider, (*at, "provider"), ServiceProvider, "a provided port", declared=True)
     except SourceError as e:
         problems.add(e)
 

@@ -27,6 +27,8 @@ def mermaid(system: System) -> str:
         sub = cn.properties.get("dataport.subscription_type", cn.properties.get("subscription", "flush"))
         lines.append(f'  {a} -->|"{ap} → {bp}<br/>{type_name}, {sub}"| {b}')
     for s in system.spec.services:
+        if "/" in s.provider or "/" in s.consumer:  # an end in another process
+            continue
         (prov, _), (cons, cport) = s.provider.split(".", 1), s.consumer.split(".", 1)
         lines.append(f'  {cons} -.->|"{cport} (service)"| {prov}')
     return "\n".join(lines)

@@ -26,6 +26,7 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures
 import contextlib
+import dataclasses
 import inspect
 import logging
 import os
@@ -134,7 +135,13 @@ class CorbaFront:
         await loop.run_in_executor(self._executor, self._make_servants)
         await self._register()
         self._task = loop.create_task(self._keep_registered(), name="corba naming check")
-        self.links = [_Link(i, cn) for i, cn in enumerate(self.service.system.spec.connections) if _remote(cn)]
+        spec = self.service.system.spec
+        self.links = [_Link(i, cn) for i, cn in enumerate(spec.connections) if _remote(cn)]
+        self.links += [
+            _Link(i, _ServiceLink(sv.provider, sv.consumer))
+            for i, sv in enumerate(spec.services)
+            if "/" in sv.provider or "/" in sv.consumer
+        ]
         if self.links:
             self._links_task = loop.create_task(self._keep_linked(), name="corba connections")
 
@@ -291,8 +298,21 @@ def _remote(cn: Any) -> bool:
     return "/" in cn.from_ or "/" in cn.to
 
 
+@dataclasses.dataclass(frozen=True)
+class _ServiceLink:
+    """A ``services:`` entry seen as a connection: provider → consumer."""
+
+    from_: str
+    to: str
+    properties: dict[str, Any] = dataclasses.field(default_factory=dict)
+    id: str | None = None
+    name: str | None = None
+    service = True
+
+
 class _Link:
-    """One connection of the system file with an end in another process (``PATH/INSTANCE.PORT``)."""
+    """One connection (or service connection) of the system file with an end in another process
+    (``PATH/INSTANCE.PORT``)."""
 
     def __init__(self, index: int, cn: Any) -> None:
         self.index = index
@@ -330,13 +350,13 @@ class _Link:
         if far is None:
             return
         out_ref, in_ref = (port.ref, far) if self.outgoing else (far, port.ref)
-        props = {
-            k: v
-            for k, v in ConnectorProfile.from_properties(self.spec.properties).properties().items()
-            if v is not None
-        }
-        props["dataport.interface_type"] = "corba_cdr"
-        props["dataport.data_type"] = port.properties().get("dataport.data_type", "")
+        if getattr(self.spec, "service", False):
+            props: dict[str, Any] = {"port.port_type": "CorbaPort"}  # as rtcon sets for service ports
+        else:
+            profile = ConnectorProfile.from_properties(self.spec.properties)
+            props = {k: v for k, v in profile.properties().items() if v is not None}
+            props["dataport.interface_type"] = "corba_cdr"
+            props["dataport.data_type"] = port.properties().get("dataport.data_type", "")
         name = self.spec.name or f"{self.spec.from_}->{self.spec.to}"
         cp = _rtc().ConnectorProfile(_latin1(name), self.connector_id, [out_ref, in_ref], _nvlist(props))
         rc, _ = port.servant.connect(cp)
@@ -743,7 +763,7 @@ class _Port:
     def connector_known(self, connector_id: str) -> bool:
         port = self.port
         if not isinstance(port, OutPort | InPort):
-            return False
+            return connector_id in self.remote
         return bool(self.owner.front.bridge.call(lambda: any(c.id == connector_id for c in port.connectors)))
 
     def interfaces(self) -> list[Any]:

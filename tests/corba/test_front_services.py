@@ -22,8 +22,12 @@ corba: {{nameservers: ['{ns}'], naming_format: 'client/%n.rtc'}}
 contexts: {{main: {{type: periodic, rate: 40}}}}
 components:
   UrgB: {{type: Urg_to_Obstacles}}
+  UrgC: {{type: Urg_to_Obstacles}}
 connections:
   - {{from: sensor/LRFCapture_URG0.RangeData, to: UrgB.urg, properties: {{subscription: flush, buffer_length: 1}}}}
+  - {{from: sensor/LRFCapture_URG0.RangeData, to: UrgC.urg, properties: {{subscription: flush, buffer_length: 1}}}}
+services:
+  - {{provider: sensor/LRFCapture_URG0.LRF, consumer: UrgC.LRF}}   # bound from the file
 """
 
 
@@ -61,8 +65,15 @@ def rtcpy(*args: str) -> str:
                           cwd=ROOT, check=True).stdout
 
 
-def urg_b() -> dict[str, Any]:
-    return json.loads(rtcpy("cat", "UrgB", "--json", "--system", "lrfclient"))
+def urg_b(name: str = "UrgB") -> dict[str, Any]:
+    return json.loads(rtcpy("cat", name, "--json", "--system", "lrfclient"))
+
+
+def test_a_service_connection_of_the_file_binds_a_consumer_to_a_provider_elsewhere(two_systems: str) -> None:
+    deadline = time.monotonic() + 20
+    while urg_b("UrgC")["extra"]["geometry"] != "from LRF":
+        assert time.monotonic() < deadline, urg_b("UrgC")
+        time.sleep(0.2)
 
 
 def test_a_plain_omniorb_client_calls_the_provider(two_systems: str) -> None:
