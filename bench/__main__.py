@@ -6,9 +6,16 @@ summary table of issue 13's figures (bench/targets.py): now, reference and targe
 
 import sys
 
-from . import dwa, framework, legacy, scip, system, targets
+from . import corba, dwa, framework, legacy, scip, system, targets
 
-BENCHES = {"framework": framework.run, "scip": scip.run, "dwa": dwa.run, "system": system.run, "legacy": legacy.run}
+BENCHES = {
+    "framework": framework.run,
+    "scip": scip.run,
+    "dwa": dwa.run,
+    "system": system.run,
+    "legacy": legacy.run,
+    "corba": corba.run,
+}
 
 chosen = sys.argv[1:] or list(BENCHES)
 for name in chosen:

@@ -203,6 +203,12 @@ def _parser() -> argparse.ArgumentParser:
         ("graph", "print a system file as a Mermaid flowchart"),
     ):
         verb(name, help_).add_argument("file", type=Path)
+    sub.choices["check"].add_argument(
+        "--clock", choices=("real", "virtual"), default="real", help="the clock the system is meant to run on"
+    )
+    from .corba.nameserver import add_arguments as nameserver_arguments  # no omniORB import
+
+    nameserver_arguments(verb("nameserver", "run a private CORBA naming service (omniNames) until Ctrl-C"))
     d = verb(
         "describe",
         "a component type: ports with IDL types; parameters with type, default, bounds, unit and description",
@@ -261,10 +267,8 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("context")
     c.add_argument("hz", type=_hertz, metavar="HZ")
     control("exit", "stop the running system cleanly (as Ctrl-C in its terminal)")
-    from .corba.nameserver import add_arguments as nameserver_arguments  # standard library only until used
-    from .openrtm.cli import add_arguments as migration_arguments
+    from .openrtm.cli import add_arguments as migration_arguments  # standard library only until used
 
-    nameserver_arguments(verb("nameserver", "run a CORBA name server (omniNames) on 127.0.0.1 for rtshell"))
     migration_arguments(sub)
     return p
 
@@ -342,9 +346,12 @@ def _framework_verb(args: argparse.Namespace) -> int:
 
 def _check_or_graph(args: argparse.Namespace) -> int:
     from ._front.client import socket_path
-    from ._system.build import load_system
+    from ._system.build import build_system
+    from ._system.spec import parse_system
 
-    system = load_system(args.file)
+    spec, source = parse_system(args.file)
+    _refuse_virtual_clock(args, spec, source)  # before building: the clock is the first thing that cannot work
+    system = build_system(spec, source, base_dir=args.file.parent)
     if args.verb == "graph":
         from ._system.graph import mermaid
 
@@ -361,6 +368,16 @@ def _check_or_graph(args: argparse.Namespace) -> int:
         f"contexts {', '.join(system.contexts)}; control socket {sock}"
     )
     return 0
+
+
+def _refuse_virtual_clock(args: argparse.Namespace, spec: Any, source: Any) -> None:
+    """SourceError when the system needs the real clock (CORBA) and --clock virtual was asked for."""
+    from ._config.yaml import SourceError
+    from ._system.spec import virtual_clock_refusal
+
+    why = virtual_clock_refusal(spec) if getattr(args, "clock", "real") == "virtual" else None
+    if why is not None:
+        raise SourceError(args.file, source.line(("corba",)) if spec.corba else None, why)
 
 
 def _describe(args: argparse.Namespace) -> int:

@@ -164,6 +164,20 @@ class InPort(_Port[T]):
     def read_timeout(self) -> float:
         return self.connectors[0].profile.read_timeout if self.connectors else 1.0
 
+    def _agrees(self, profile: ConnectorProfile, connectors: Sequence[Any] | None = None) -> None:
+        """PortError unless `profile`'s empty side is that of this port's connectors (or of `connectors`)."""
+        conns = self.connectors if connectors is None else connectors
+        if not conns:
+            return
+        mine = (conns[0].profile.empty_policy, conns[0].profile.read_timeout)
+        theirs = (profile.empty_policy, profile.read_timeout)
+        if mine != theirs:
+            raise PortError(
+                f"{self.full_name}: its connectors read with empty_policy={mine[0]}, read_timeout={mine[1]} s; "
+                f"a connector with empty_policy={theirs[0]}, read_timeout={theirs[1]} s would disagree "
+                "(an InPort has one empty side: give every connector the same)"
+            )
+
     # -- reading ------------------------------------------------------------------------------------------
     def is_new(self) -> bool:
         """True when some connector holds data not yet read (OpenRTM `isNew`, over all connectors)."""
@@ -313,15 +327,7 @@ def check_connectable(
                     f"PRECONDITION_NOT_MET: {outport.full_name} → {inport.full_name} is already connected "
                     f"(connector {c.id}); give dataport.allow_dup_connection=YES for a second connector"
                 )
-    if ins:
-        mine = (ins[0].profile.empty_policy, ins[0].profile.read_timeout)
-        theirs = (profile.empty_policy, profile.read_timeout)
-        if mine != theirs:
-            raise PortError(
-                f"{inport.full_name}: its connectors read with empty_policy={mine[0]}, read_timeout={mine[1]} s; "
-                f"a connector with empty_policy={theirs[0]}, read_timeout={theirs[1]} s would disagree "
-                "(an InPort has one empty side: give every connector the same)"
-            )
+    inport._agrees(profile, ins)
     if t.check is not None:
         t.check(profile)
     return t

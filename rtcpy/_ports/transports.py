@@ -48,7 +48,12 @@ def transport(name: str) -> Transport:
     try:
         return TRANSPORTS[name]
     except KeyError:
-        hint = " (it comes with rtcpy[corba]: pip install 'rtcpy[corba]')" if name == "corba_cdr" else ""
+        hint = (
+            " here: it joins ports of different processes (rtcpy[corba]; name the far end PATH/INSTANCE.PORT and add"
+            " a corba: section)"
+            if name == "corba_cdr"
+            else ""
+        )
         raise PropertyError(
             f"dataport.interface_type {name!r} is not available{hint}; available: {', '.join(sorted(TRANSPORTS))}"
         ) from None

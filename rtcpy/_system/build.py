@@ -44,7 +44,7 @@ from .._ports.ports import InPort, OutPort, PortError, check_connectable, connec
 from .._ports.profile import ConnectorProfile, PropertyError
 from .._ports.services import ServiceConsumer, ServiceError, ServiceProvider, connect_service
 from .resolve import import_object, search_path
-from .spec import ConnectionSpec, Problems, SourceMap, SystemSpec, parse_system
+from .spec import ConnectionSpec, Problems, ServiceSpec, SourceMap, SystemSpec, parse_system
 
 __all__ = ["System", "build_system", "component_types", "load_system", "resolve_type"]
 
@@ -191,6 +191,8 @@ class System:
         problems = Problems()
         for i, cn in enumerate(self.spec.connections):
             at = ("connections", i)
+            if is_remote(cn.from_) or is_remote(cn.to):
+                continue  # made by the CORBA front end when the far end is there
             try:
                 out = _find_port(self, cn.from_, (*at, "from"), OutPort, "an OutPort")
                 inp = _find_port(self, cn.to, (*at, "to"), InPort, "an InPort")
@@ -209,6 +211,8 @@ class System:
             c.on_close(self._forget)
         for i, sv in enumerate(self.spec.services):
             at = ("services", i)
+            if is_remote(sv.provider) or is_remote(sv.consumer):
+                continue  # made by the CORBA front end when the far end is there
             try:
                 prov = _find_port(self, sv.provider, (*at, "provider"), ServiceProvider, "a provided service port")
                 cons = _find_port(self, sv.consumer, (*at, "consumer"), ServiceConsumer, "a required service port")
@@ -317,6 +321,9 @@ def build_system(
         _check_connection(system, i, cn, problems, planned)
     for i, sv in enumerate(spec.services):
         at = ("services", i)
+        if is_remote(sv.provider) or is_remote(sv.consumer):  # made by the CORBA front end
+            _check_remote_service(system, at, sv, problems)
+            continue
         for ref, kind, what, key in (
             (sv.provider, ServiceProvider, "a provided service port", "provider"),
             (sv.consumer, ServiceConsumer, "a required service port", "consumer"),
@@ -456,6 +463,9 @@ def _check_connection(
     except PropertyError as e:
         problems.add(system.source.error((*at, "properties"), str(e)))
         return
+    if is_remote(cn.from_) or is_remote(cn.to):  # corba: one end in another process (rtcpy.corba.front)
+        _check_remote_connection(system, at, cn, problems)
+        return
     try:
         out = _find_port(system, cn.from_, (*at, "from"), OutPort, "an OutPort", declared=True)
         inp = _find_port(system, cn.to, (*at, "to"), InPort, "an InPort", declared=True)
@@ -476,6 +486,46 @@ def _check_connection(
     p = _Planned(out, inp, cn.id or f"(connection {i + 1})", profile)
     outs.append(p)
     ins.append(p)
+
+
+def is_remote(ref: str) -> bool:
+    """``PATH/INSTANCE.PORT`` names a port of another process: INSTANCE bound at PATH on the naming service
+    (``sensor/Urg_to_Obstacles0.obstacle`` → ``sensor/Urg_to_Obstacles0.rtc``; ``/ConsoleIn0.out`` at the
+    root). The CORBA front end connects it once the far end is registered."""
+    return "/" in ref
+
+
+def _check_remote_connection(system: System, at: tuple[Any, ...], cn: ConnectionSpec, problems: Problems) -> None:
+    if is_remote(cn.from_) and is_remote(cn.to):
+        problems.add(system.source.error(at, f"{cn.from_} -> {cn.to}: one end must be a port of this system"))
+        return
+    if system.spec.corba is None:
+        problems.add(system.source.error(at, f"{cn.from_} -> {cn.to} reaches another process: add a corba: section"))
+        return
+    try:
+        if is_remote(cn.from_):
+            _find_port(system, cn.to, (*at, "to"), InPort, "an InPort", declared=True)
+        else:
+            _find_port(system, cn.from_, (*at, "from"), OutPort, "an OutPort", declared=True)
+    except SourceError as e:
+        problems.add(e)
+
+
+def _check_remote_service(system: System, at: tuple[Any, ...], sv: ServiceSpec, problems: Problems) -> None:
+    ends = f"{sv.provider} -> {sv.consumer}"
+    if is_remote(sv.provider) and is_remote(sv.consumer):
+        problems.add(system.source.error(at, f"{ends}: one end must be a port of this system"))
+        return
+    if system.spec.corba is None:
+        problems.add(system.source.error(at, f"{ends} reaches another process: add a corba: section"))
+        return
+    try:
+        if is_remote(sv.provider):
+            _find_port(system, sv.consumer, (*at, "consumer"), ServiceConsumer, "a required port", declared=True)
+        else:
+            _find_port(system, sv.provider, (*at, "provider"), ServiceProvider, "a provided port", declared=True)
+    except SourceError as e:
+        problems.add(e)
 
 
 def _find_port(
