@@ -195,6 +195,8 @@ def _parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--report", type=Path, metavar="DIR", help="write report.json (keys below) and components' files")
     r.add_argument("--headless", action="store_true", help="no live status panel")
+    r.add_argument("--record", type=Path, metavar="FILE.mcap", help="record the OutPorts into an MCAP file")
+    r.add_argument("--ports", nargs="+", metavar="INST.PORT", help="with --record: only these OutPorts")
     r.add_argument("--log-level", type=_level, default=None, help=f"{', '.join(LEVELS)} (default: rtc.conf or INFO)")
 
     for name, help_ in (
@@ -260,6 +262,13 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("context")
     c.add_argument("hz", type=_hertz, metavar="HZ")
     control("exit", "stop the running system cleanly (as Ctrl-C in its terminal)")
+    c = control("record", "record OutPorts of the running system into an MCAP file until Ctrl-C (the record extra)")
+    c.add_argument("ports", nargs="*", metavar="INST.PORT", help="the OutPorts (default: all)")
+    c.add_argument("-o", "--output", type=Path, required=True, metavar="FILE.mcap")
+    c.add_argument("--duration", type=_seconds, metavar="S", help="stop after S seconds")
+    i = verb("info", "what an MCAP recording holds: duration, channels with types, counts and rates, metadata")
+    i.add_argument("file", type=Path)
+    i.add_argument("--json", action="store_true")
     return p
 
 
@@ -294,6 +303,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             if args.verb in ("run", "check", "graph", "describe", "types"):
                 return _framework_verb(args)
+            if args.verb in ("record", "info"):
+                return _record_verb(args)
             return _control_verb(args)
         finally:
             sys.stdout.flush()
@@ -379,6 +390,37 @@ def _types(args: argparse.Namespace) -> int:
     else:
         for r in rows:
             print(f"{r['type']:<20} {r['class']:<45} {r['summary']}")
+    return 0
+
+
+# -- recordings ---------------------------------------------------------------------------------------------
+def _record_verb(args: argparse.Namespace) -> int:
+    """`record` and `info` (rtcpy.record, which needs the `record` extra: the mcap library)."""
+    try:
+        if args.verb == "info":
+            from .record.info import format_info, info
+        else:
+            from .record.recorder import RecorderError
+            from .record.remote import record_remote
+    except ImportError as e:
+        print(f"rtcpy {args.verb}: needs the record extra (pip install 'rtcpy[record]'): {e}", file=sys.stderr)
+        return 2
+    if args.verb == "info":
+        try:
+            d = info(args.file)
+        except OSError as e:
+            print(f"rtcpy info: error: {args.file}: {e.strerror}", file=sys.stderr)
+            return 2
+        print(json.dumps(d, indent=2) if args.json else format_info(d))
+        return 0
+    sock = find_socket(args.system)
+    try:
+        stats = record_remote(sock, args.output, args.ports or None, duration=args.duration)
+    except RecorderError as e:
+        print(f"rtcpy record: {e}", file=sys.stderr)
+        return 1
+    n = sum(ch["queued"] for ch in stats["channels"].values())
+    print(f"recorded {n} data on {len(stats['channels'])} channels to {args.output} ({stats['dropped']} dropped)")
     return 0
 
 

@@ -181,6 +181,7 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
     log.info("system %s: control socket %s", system.name, control.path)
     t_wall, t_sim = time.perf_counter(), loop.time()
     status_task = None
+    recorder: Any = None
     try:
         try:
             await system.start()
@@ -191,6 +192,10 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
         else:
             service.started()
             _say_started(system)
+            recorder = await _start_recorder(service, args)
+            if recorder is False:
+                outcome.update(reason="recording failed", exit_code=1)
+                stop.set()
         if args.duration is not None:
             loop.call_later(args.duration, request_stop, "duration")
         if console is not None:
@@ -202,6 +207,8 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
             with contextlib.suppress(asyncio.CancelledError):
                 await status_task
         sim_time, wall_time = loop.time() - t_sim, time.perf_counter() - t_wall
+        if recorder:
+            await _stop_recorder(recorder)
         await service.close()  # streams end ("stopped"), observers go, no more changes
         await control.stop()
         failed = {n: c.last_error for n, c in system.components.items() if c.lifecycle_state is LifeCycleState.ERROR}
@@ -222,6 +229,38 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
     if outcome.get("fatal"):
         return 1
     return int(outcome["exit_code"])
+
+
+async def _start_recorder(service: SystemService, args: argparse.Namespace) -> Any:
+    """`--record FILE [--ports ...]`: the recorder (rtcpy.record, the `record` extra); None without --record,
+    False when it could not start (said in the log)."""
+    path = getattr(args, "record", None)
+    if path is None:
+        return None
+    try:
+        from ..record.recorder import Recorder, RecorderError
+    except ImportError as e:
+        log.error("--record needs the record extra (pip install 'rtcpy[record]'): %s", e)
+        return False
+    recorder = Recorder(service, path, args.ports or None, clock=args.clock)
+    try:
+        await recorder.start()
+    except RecorderError as e:
+        log.error("--record: %s", e)
+        return False
+    return recorder
+
+
+async def _stop_recorder(recorder: Any) -> None:
+    try:
+        stats = await recorder.stop()
+    except Exception as e:  # the disk failed: the run's other results stand
+        log.error("%s", e)
+        return
+    n = sum(ch["queued"] for ch in stats["channels"].values())
+    log.info(
+        "recorded %d data on %d channels to %s (%d dropped)", n, len(stats["channels"]), recorder.path, stats["dropped"]
+    )
 
 
 def _say_started(system: System) -> None:

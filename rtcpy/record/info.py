@@ -1,0 +1,166 @@
+"""`rtcpy info run.mcap`: what a recording holds, as `ros2 bag info` shows a bag.
+
+A finished file is read from its summary (statistics, channels, schemas: no message is decompressed); a file
+whose recorder was killed has no summary, so it is scanned from the start up to the last complete record,
+and the answer says it is truncated.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+
+__all__ = ["format_info", "info", "read_messages"]
+
+MAX_METADATA_TEXT = 200  # characters of one metadata value shown by `format_info`
+
+
+def info(path: Path) -> dict[str, Any]:
+    """{file, size_bytes, truncated, start_ns, end_ns, duration_s, messages, channels: [{topic, type, encoding,
+    count, rate_hz}], metadata: {name: {key: value}}}."""
+    path = Path(path)
+    with open(path, "rb") as f:
+        summary = None
+        try:
+            summary = make_reader(f).get_summary()
+        except (McapError, EOFError, ValueError):
+            summary = None
+        if summary is not None and summary.statistics is not None:
+            f.seek(0)
+            metadata = {m.name: dict(m.metadata) for m in make_reader(f).iter_metadata()}
+            st = summary.statistics
+            counts = dict(st.channel_message_counts)
+            channels, schemas = summary.channels, summary.schemas
+            start, end, total, truncated = st.message_start_time, st.message_end_time, st.message_count, False
+        else:
+            f.seek(0)
+            channels, schemas, counts, metadata, start, end, total = _scan(f)
+            truncated = True
+    duration = (end - start) / 1e9 if total else 0.0
+    rows = []
+    for cid, ch in sorted(channels.items()):
+        n = counts.get(cid, 0)
+        sch = schemas.get(ch.schema_id)
+        rows.append(
+            {
+                "topic": ch.topic,
+                "type": sch.name if sch is not None else "",
+                "schema_encoding": sch.encoding if sch is not None else "",
+                "encoding": ch.message_encoding,
+                "count": n,
+                "rate_hz": n / duration if duration > 0 else 0.0,
+            }
+        )
+    return {
+        "file": str(path),
+        "size_bytes": path.stat().st_size,
+        "truncated": truncated,
+        "start_ns": start,
+        "end_ns": end,
+        "duration_s": duration,
+        "messages": total,
+        "channels": rows,
+        "metadata": metadata,
+    }
+
+
+def _scan(
+    f: Any,
+) -> tuple[dict[int, Channel], dict[int, Schema], dict[int, int], dict[str, dict[str, str]], int, int, int]:
+    channels: dict[int, Channel] = {}
+    schemas: dict[int, Schema] = {}
+    counts: dict[int, int] = {}
+    metadata: dict[str, dict[str, str]] = {}
+    start = end = total = 0
+    try:
+        for record in StreamReader(f, skip_magic=False, emit_chunks=False).records:
+            if isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel):
+                channels[record.id] = record
+            elif isinstance(record, Metadata):
+                metadata[record.name] = dict(record.metadata)
+            elif isinstance(record, Message):
+                counts[record.channel_id] = counts.get(record.channel_id, 0) + 1
+                start = record.log_time if not total else min(start, record.log_time)
+                end = max(end, record.log_time)
+                total += 1
+    except Exception:  # the end of what a killed recorder wrote (a record cut short: any parse error)
+        pass
+    return channels, schemas, counts, metadata, start, end, total
+
+
+def read_messages(path: Path, topics: list[str] | None = None) -> Any:
+    """(schema, channel, message) of every message in log-time order of the file, up to its last complete
+    chunk when it is truncated (a killed recorder)."""
+    with open(path, "rb") as f:
+        try:
+            summary = make_reader(f).get_summary()
+        except (McapError, EOFError, ValueError):
+            summary = None
+        f.seek(0)
+        if summary is not None:
+            yield from make_reader(f).iter_messages(topics=topics, log_time_order=True)
+            return
+        yield from _stream_messages(f, topics)
+
+
+def _stream_messages(f: Any, topics: list[str] | None) -> Any:
+    """Messages in file order from the start, up to the last complete record (a file without summary)."""
+    channels: dict[int, Channel] = {}
+    schemas: dict[int, Schema] = {}
+    try:
+        for record in StreamReader(f, skip_magic=False, emit_chunks=False).records:
+            if isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel):
+                channels[record.id] = record
+            elif isinstance(record, Message):
+                ch = channels.get(record.channel_id)
+                if ch is not None and (topics is None or ch.topic in topics):
+                    yield schemas.get(ch.schema_id), ch, record
+    except Exception:  # the end of what a killed recorder wrote: everything complete has been given
+        return
+
+
+_TRUNCATED = "  (truncated: no summary; read to the last complete chunk)"
+
+
+def format_info(d: dict[str, Any]) -> str:
+    """The text `rtcpy info` prints."""
+    size = d["size_bytes"]
+    out = [
+        f"Files:             {d['file']}"
+        + ("  (truncated: no summary; read to the last complete chunk)" if d["truncated"] else ""),
+        f"Bag size:          {size / 1e6:.3f} MB",
+        "Storage id:        mcap",
+        f"Duration:          {d['duration_s']:.3f} s",
+        f"Start:             {d['start_ns'] / 1e9:.3f} s",
+        f"End:               {d['end_ns'] / 1e9:.3f} s",
+        f"Messages:          {d['messages']}",
+        "Topic information:",
+    ]
+    width = max((len(c["topic"]) for c in d["channels"]), default=10)
+    for c in d["channels"]:
+        out.append(
+            f"  {c['topic']:<{width}}  {c['type']:<24} {c['encoding']:<5} count {c['count']:>7}  {c['rate_hz']:8.2f} Hz"
+        )
+    out.append("Metadata:")
+    for name, values in d["metadata"].items():
+        out.append(f"  {name}:")
+        for k, v in values.items():
+            text = v.replace("\n", "⏎")
+            if len(text) > MAX_METADATA_TEXT:
+                text = text[: MAX_METADATA_TEXT - 1] + f"… ({len(v)} characters)"
+            out.append(f"    {k}: {text}")
+    return "\n".join(out)
+
+
+def info_json(d: dict[str, Any]) -> str:
+    return json.dumps(d, indent=2)

@@ -1,0 +1,395 @@
+"""The recorder: OutPorts of a running system → one MCAP file, through the system service.
+
+    loop (off every cycle)                         writer thread
+    port's tap ─▶ offer(datum): encode CDR ─▶ queue (bounded: items and bytes) ─▶ mcap.Writer ─▶ file
+
+`offer` runs in the service's pump task, never in a writer's cycle; it encodes one datum (linear in its size)
+and puts it in the queue without waiting. When the disk cannot keep up the queue fills and a datum is dropped,
+counted per channel (`stats()`, the closing metadata record ``rtcpy.recording`` and a warning). The writer
+thread flushes a finished chunk at least every `flush_interval` seconds, so a recorder killed with SIGKILL
+leaves a file that MCAP readers read up to the last chunk written (the footer and summary are missing).
+
+Channels: one per recorded OutPort, topic ``INSTANCE.PORT``, message encoding ``cdr``, schema ``omgidl``
+(`rtcpy.record.schema`); log time = the loop's clock (the virtual clock under ``--clock virtual``) in ns,
+publish time = the datum's ``tm`` in ns. A channel ``/rtcpy/changes`` (``json``) gets every runtime change
+as it is seen: lifecycle states, active configuration sets and values, connectors (polled through the service
+every `poll_interval` seconds of the loop's clock, so a change is seen within that time).
+Metadata records: ``rtcpy`` (version, system, file, clock, world), ``system_file`` (its text),
+``configuration`` (each instance's active set and values at the start), ``rtcpy.recording`` at the end.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+import queue
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+from mcap.writer import CompressionType, Writer
+
+from .._jsonable import jsonable
+from .._ports.ports import OutPort
+from .._system.service import Datum, Subscription, SystemService, SystemServiceError
+from . import schema
+
+__all__ = ["ChannelStats", "Recorder", "RecorderError"]
+
+log = logging.getLogger("rtcpy.record")
+
+CHANGES_TOPIC = "/rtcpy/changes"
+_CHANGES_SCHEMA = json.dumps(
+    {
+        "title": "rtcpy runtime change",
+        "type": "object",
+        "properties": {
+            "kind": {"enum": ["state", "active_set", "config", "connectors"]},
+            "instance": {"type": "string"},
+        },
+    }
+).encode()
+
+
+class RecorderError(Exception):
+    """A recording that cannot start (a port that is not an OutPort, a file that cannot be written)."""
+
+
+@dataclass
+class ChannelStats:
+    topic: str
+    type_name: str
+    channel_id: int = 0
+    queued: int = 0  # data handed to the writer thread
+    dropped_queue: int = 0  # the queue was full: the disk could not keep up
+    dropped_encode: int = 0  # the datum could not be encoded (named once in the log)
+    subscription: Subscription | None = field(default=None, repr=False)
+
+    def as_dict(self) -> dict[str, Any]:
+        s = self.subscription.stats() if self.subscription is not None else {}
+        return {
+            "type": self.type_name,
+            "queued": self.queued,
+            "dropped_queue": self.dropped_queue,
+            "dropped_encode": self.dropped_encode,
+            "dropped_upstream": s.get("dropped_upstream", 0),
+        }
+
+
+_STOP = object()
+
+
+class McapSink:
+    """The file side of a recording: schemas and channels, a bounded queue, the writer thread (module
+    docstring). `put` never blocks; `close` writes the footer and the summary."""
+
+    def __init__(
+        self,
+        path: Path,
+        *,
+        max_queue: int = 4096,
+        max_queue_bytes: int = 64 * 1024 * 1024,
+        chunk_size: int = 256 * 1024,
+        flush_interval: float = 1.0,
+    ) -> None:
+        self.path = Path(path)
+        self.max_queue_bytes, self.flush_interval = max_queue_bytes, flush_interval
+        self.channels: dict[str, ChannelStats] = {}
+        self.changes = 0
+        self._queue: queue.Queue[Any] = queue.Queue(maxsize=max_queue)
+        self._queued_bytes = 0
+        self._bytes_lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+        self._thread_error: BaseException | None = None
+        self._schemas: dict[type, int] = {}
+        try:
+            self._file: IO[bytes] | None = open(self.path, "wb")  # noqa: SIM115 (closed by close())
+        except OSError as e:
+            raise RecorderError(f"cannot write {self.path}: {e.strerror}") from None
+        self._writer: Writer | None = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library="rtcpy")
+        sid = self._writer.register_schema(name="rtcpy.Change", encoding="jsonschema", data=_CHANGES_SCHEMA)
+        self._changes_id = self._writer.register_channel(topic=CHANGES_TOPIC, message_encoding="json", schema_id=sid)
+
+    def channel(self, topic: str, cls: type) -> ChannelStats:
+        """The channel of `topic` (an OutPort ``INST.PORT``) carrying IDL type `cls`, registered before `begin`."""
+        w = self._writer
+        assert w is not None and self._thread is None, "channels are registered before begin()"
+        if cls not in self._schemas:
+            name, text = schema.omgidl(cls)
+            self._schemas[cls] = w.register_schema(name=name, encoding="omgidl", data=text.encode())
+        cid = w.register_channel(topic=topic, message_encoding="cdr", schema_id=self._schemas[cls])
+        ch = self.channels[topic] = ChannelStats(topic, schema.registry.by_class(cls).idl_name, cid)
+        return ch
+
+    def begin(self, metadata: dict[str, dict[str, str]]) -> None:
+        """Write the start-up metadata, put it on disk, start the writer thread."""
+        w = self._writer
+        assert w is not None
+        for name, data in metadata.items():
+            w.add_metadata(name, data)
+        w.flush()
+        self._thread = threading.Thread(target=self._write_loop, name=f"record {self.path.name}", daemon=True)
+        self._thread.start()
+
+    def put(self, ch: ChannelStats | None, log_ns: int, pub_ns: int, data: bytes) -> bool:
+        """Queue one message for the writer thread without waiting; False (counted) when the queue is full."""
+        size = len(data)
+        with self._bytes_lock:
+            full = self._queued_bytes + size > self.max_queue_bytes
+            if not full:
+                self._queued_bytes += size
+        if not full:
+            try:
+                self._queue.put_nowait((ch.channel_id if ch is not None else self._changes_id, log_ns, pub_ns, data))
+            except queue.Full:
+                with self._bytes_lock:
+                    self._queued_bytes -= size
+                full = True
+        if full:
+            if ch is not None:
+                if not ch.dropped_queue:
+                    log.warning("record %s: the disk does not keep up; data are dropped (counted)", ch.topic)
+                ch.dropped_queue += 1
+            return False
+        if ch is not None:
+            ch.queued += 1
+        return True
+
+    def change(self, t_ns: int, change: dict[str, Any]) -> None:
+        """One runtime change on the ``/rtcpy/changes`` channel."""
+        self.changes += 1
+        self.put(None, t_ns, t_ns, json.dumps(jsonable(change)).encode())
+
+    def _write_loop(self) -> None:
+        w = self._writer
+        assert w is not None
+        last_flush = time.monotonic()
+        try:
+            while True:
+                try:
+                    item = self._queue.get(timeout=self.flush_interval / 2)
+                except queue.Empty:
+                    item = None
+                if item is _STOP:
+                    break
+                if item is not None:
+                    cid, log_ns, pub_ns, data = item
+                    with self._bytes_lock:
+                        self._queued_bytes -= len(data)
+                    w.add_message(channel_id=cid, log_time=log_ns, data=data, publish_time=pub_ns)
+                if time.monotonic() - last_flush >= self.flush_interval:
+                    w.flush()  # a finished chunk on disk: what a killed recorder leaves is readable to here
+                    last_flush = time.monotonic()
+        except BaseException as e:  # the disk failed: said at close; the system runs on
+            self._thread_error = e
+            log.error("record %s: writing failed: %s", self.path, e)
+
+    def stats(self) -> dict[str, Any]:
+        return {
+            "channels": {t: ch.as_dict() for t, ch in self.channels.items()},
+            "changes": self.changes,
+            "dropped": sum(
+                ch.dropped_queue + ch.dropped_encode + ch.as_dict()["dropped_upstream"] for ch in self.channels.values()
+            ),
+        }
+
+    def close(self) -> dict[str, Any]:
+        """Blocking (call it in a thread from the loop): drain the queue, write the closing metadata record
+        ``rtcpy.recording`` (the counters), the footer and the summary."""
+        stats = self.stats()
+        if self._thread is not None:
+            self._queue.put(_STOP)
+            self._thread.join()
+            self._thread = None
+        w, f = self._writer, self._file
+        self._writer = self._file = None
+        if w is not None and f is not None:
+            try:
+                if self._thread_error is None:
+                    w.add_metadata("rtcpy.recording", {"stats": json.dumps(stats)})
+                    w.finish()
+            finally:
+                f.close()
+        if stats["dropped"]:
+            log.warning("record %s: %d data dropped: %s", self.path, stats["dropped"], json.dumps(stats["channels"]))
+        if self._thread_error is not None:
+            raise RecorderError(f"writing {self.path} failed: {self._thread_error}")
+        return stats
+
+
+def rtcpy_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("rtcpy")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+class Recorder:
+    """Record `ports` (``INSTANCE.PORT``; None: every OutPort) of the service's system into `path` (an
+    in-process front end: `rtcpy run --record`). `sink_options` go to `McapSink`; `poll_interval` [s, loop
+    clock] is how often runtime changes are looked for."""
+
+    def __init__(
+        self,
+        service: SystemService,
+        path: Path,
+        ports: list[str] | None = None,
+        *,
+        clock: str = "real",
+        poll_interval: float = 0.1,
+        **sink_options: Any,
+    ) -> None:
+        self.service, self.path, self.clock = service, Path(path), clock
+        self.ports = ports
+        self.poll_interval = poll_interval
+        self.sink_options = sink_options
+        self.sink: McapSink | None = None
+        self._poll: asyncio.Task[None] | None = None
+        self._snapshot: dict[str, Any] = {}
+
+    # -- start ---------------------------------------------------------------------------------------------
+    def _outports(self) -> list[str]:
+        system = self.service.system
+        if self.ports is None:
+            return [p.full_name for c in system.components.values() for p in c.ports.values() if isinstance(p, OutPort)]
+        refs = []
+        for ref in self.ports:
+            try:
+                port = system.port(ref)
+            except KeyError as e:
+                raise RecorderError(str(e.args[0])) from None
+            if not isinstance(port, OutPort):
+                raise RecorderError(f"{ref} is not an OutPort: a recording has one channel per OutPort")
+            refs.append(port.full_name)
+        return refs
+
+    async def start(self) -> None:
+        """Open the file, write the header, schemas, channels and start-up metadata, subscribe to the ports."""
+        refs = self._outports()
+        system = self.service.system
+        sink = self.sink = McapSink(self.path, **self.sink_options)
+        for ref in refs:
+            sink.channel(ref, system.port(ref).data_type)
+        sink.begin(await self._start_metadata())
+        self._snapshot = await self._take_snapshot()
+        try:
+            for ref in refs:
+                ch = sink.channels[ref]
+                ch.subscription = await self.service.subscribe({"port": ref}, self._offer_for(ch))
+        except SystemServiceError as e:
+            await self.stop()
+            raise RecorderError(str(e)) from None
+        self._poll = asyncio.get_running_loop().create_task(self._poll_changes(), name=f"record {self.path} changes")
+        log.info("recording %d ports to %s", len(refs), self.path)
+
+    async def _start_metadata(self) -> dict[str, dict[str, str]]:
+        system = self.service.system
+        worlds = sorted(
+            {
+                str(c.config.model_dump().get("world"))
+                for c in system.components.values()
+                if "world" in c.config.model_dump()
+            }
+        )
+        meta = {
+            "rtcpy": {
+                "version": rtcpy_version(),
+                "system": system.name,
+                "system_file": str(system.file or ""),
+                "clock": self.clock,
+                "world": ", ".join(worlds),
+                "log_time": "ns of the system's loop clock",
+                "publish_time": "ns of the datum's tm (RTC::Time), else the log time",
+            },
+            "configuration": {},
+        }
+        text = ""
+        if system.file is not None:
+            with contextlib.suppress(OSError):
+                text = Path(system.file).read_text()
+        meta["system_file"] = {"name": str(system.file or ""), "text": text}
+        for item in await self.service.handle("ls", {}):
+            name = item["instance"]
+            conf = await self.service.handle("conf", {"instance": name})
+            meta["configuration"][name] = json.dumps({"active_set": conf["active_set"], "values": conf["values"]})
+        return meta
+
+    # -- on the loop ---------------------------------------------------------------------------------------
+    def _now_ns(self) -> int:
+        return max(0, int(asyncio.get_running_loop().time() * 1e9))
+
+    def _offer_for(self, ch: ChannelStats) -> Callable[[Datum], bool]:
+        loop = asyncio.get_running_loop()
+        sink = self.sink
+        assert sink is not None
+
+        def offer(datum: Datum) -> bool:
+            log_ns = max(0, int(loop.time() * 1e9))
+            try:
+                data = schema.encode(datum.value)
+            except (ValueError, TypeError) as e:
+                if not ch.dropped_encode:
+                    log.warning("record %s: a datum cannot be encoded (%s); such data are dropped", ch.topic, e)
+                ch.dropped_encode += 1
+                return True  # taken (and counted here), not a slow consumer
+            return sink.put(ch, log_ns, schema.publish_time_ns(datum.value, log_ns), data)
+
+        return offer
+
+    async def _take_snapshot(self) -> dict[str, Any]:
+        snap: dict[str, Any] = {}
+        for item in await self.service.handle("ls", {}):
+            name = item["instance"]
+            prof = await self.service.handle("profile", {"instance": name})
+            snap[name] = {
+                "state": item["state"],
+                "active_set": item["active_set"],
+                "config": prof.get("config"),
+                "connectors": sorted(
+                    f"{k['id']}: {k['from']} → {k['to']}"
+                    for p in prof["ports"]
+                    if p.get("direction") == "out"
+                    for k in p.get("connectors", [])
+                    if isinstance(k, dict)
+                ),
+            }
+        return snap
+
+    async def _poll_changes(self) -> None:
+        while True:
+            await asyncio.sleep(self.poll_interval)
+            try:
+                snap = await self._take_snapshot()
+            except SystemServiceError:
+                return  # the system stops
+            for name, now in snap.items():
+                before = self._snapshot.get(name, {})
+                for key in ("state", "active_set", "config", "connectors"):
+                    if before.get(key) != now.get(key):
+                        change = {"kind": key, "instance": name, "value": now.get(key), "was": before.get(key)}
+                        if self.sink is not None:
+                            self.sink.change(self._now_ns(), change)
+            self._snapshot = snap
+
+    async def stop(self) -> dict[str, Any]:
+        """Unsubscribe, let the thread write what is queued, write the closing metadata, footer and summary."""
+        if self._poll is not None:
+            self._poll.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._poll
+            self._poll = None
+        sink, self.sink = self.sink, None
+        if sink is None:
+            return {}
+        for ch in sink.channels.values():
+            if ch.subscription is not None:
+                ch.subscription.close()
+        return await asyncio.to_thread(sink.close)

@@ -1,0 +1,156 @@
+"""`rtcpy record -o run.mcap [INST.PORT ...]`: record a system that runs in another process, through its
+control socket (the same service as `rtcpy run --record`, reached by the `observe` stream).
+
+One thread per port reads its stream (JSON lines: the socket's encoding) and rebuilds each datum as its IDL
+type (`schema.from_jsonable`, exact for every type: floats travel as their shortest repr; a NaN comes back as the
+canonical NaN, without its payload bits) to write its CDR.
+The socket drops data a slow reader cannot take (counted by the stream's sequence numbers: `dropped_upstream`).
+
+Log time is this process's CLOCK_MONOTONIC in ns, the clock a real-time system's loop reads, so the two agree
+to within the socket's latency; a system under the virtual clock is better recorded in process
+(`rtcpy run --clock virtual --record`), whose log time is the virtual clock itself.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import idl_types  # noqa: F401  (registers every IDL type)
+from idl_types import registry
+
+from .._front.client import ControlError, request, stream
+from . import schema
+from .recorder import ChannelStats, McapSink, RecorderError, rtcpy_version
+
+__all__ = ["record_remote"]
+
+log = logging.getLogger("rtcpy.record")
+
+
+def _outports(sock: Path, wanted: list[str] | None) -> dict[str, type]:
+    """{INST.PORT: IDL class} of the OutPorts to record (all when `wanted` is empty), from `ls` and `cat`."""
+    found: dict[str, type] = {}
+    ports: dict[str, str] = {}
+    for row in request(sock, {"verb": "ls"}):
+        prof = request(sock, {"verb": "cat", "instance": row["instance"]})
+        for p in prof["ports"]:
+            ports[f"{row['instance']}.{p['name']}"] = p["direction"] + " " + p["type"]
+    for ref, what in ports.items():
+        direction, _, type_name = what.partition(" ")
+        if wanted and ref not in wanted:
+            continue
+        if direction != "out":
+            if wanted:
+                raise RecorderError(f"{ref} is not an OutPort: a recording has one channel per OutPort")
+            continue
+        try:
+            found[ref] = registry.by_name(type_name).cls
+        except KeyError as e:
+            raise RecorderError(f"{ref}: {e.args[0]}") from None
+    missing = [w for w in wanted or [] if w not in ports]
+    if missing:
+        raise RecorderError(f"no port {', '.join(missing)}; ports: {', '.join(ports)}")
+    return found
+
+
+def _snapshot(sock: Path) -> dict[str, Any]:
+    snap = {}
+    for row in request(sock, {"verb": "ls"}):
+        prof = request(sock, {"verb": "cat", "instance": row["instance"]})
+        snap[row["instance"]] = {
+            "state": row["state"],
+            "active_set": row["active_set"],
+            "config": prof.get("config"),
+            "connectors": sorted(
+                f"{k['id']}: {k['from']} → {k['to']}"
+                for p in prof["ports"]
+                if p.get("direction") == "out"
+                for k in p.get("connectors", [])
+                if isinstance(k, dict)
+            ),
+        }
+    return snap
+
+
+def _reader(sock: Path, sink: McapSink, ch: ChannelStats, cls: type, errors: list[str]) -> None:
+    last = [0]
+
+    def on_data(seq: int, data: Any) -> None:
+        if last[0] and seq > last[0] + 1:
+            ch.dropped_queue += seq - last[0] - 1  # the socket dropped them: this reader was slow
+        last[0] = seq
+        log_ns = time.monotonic_ns()
+        try:
+            value = schema.from_jsonable(cls, data)
+            payload = schema.encode(value)
+        except (ValueError, TypeError):
+            ch.dropped_encode += 1
+            return
+        sink.put(ch, log_ns, schema.publish_time_ns(value, log_ns), payload)
+
+    try:
+        stream(sock, {"verb": "observe", "port": ch.topic}, on_data)
+    except ControlError as e:
+        errors.append(f"{ch.topic}: {e}")
+
+
+def record_remote(
+    sock: Path, path: Path, ports: list[str] | None, *, duration: float | None = None, poll_interval: float = 0.5
+) -> dict[str, Any]:
+    """Record until Ctrl-C (KeyboardInterrupt), `duration` seconds, or the system stops; close the file."""
+    wanted = _outports(sock, ports)
+    ping = request(sock, {"verb": "ping"})
+    sink = McapSink(path)
+    for ref, cls in wanted.items():
+        sink.channel(ref, cls)
+    snap = _snapshot(sock)
+    sink.begin(
+        {
+            "rtcpy": {
+                "version": rtcpy_version(),
+                "system": str(ping.get("system", "")),
+                "clock": "real (recorded through the control socket)",
+                "log_time": "ns of CLOCK_MONOTONIC of the recording host",
+                "publish_time": "ns of the datum's tm (RTC::Time), else the log time",
+            },
+            "configuration": {
+                n: json.dumps({"active_set": s["active_set"], "values": s["config"]}) for n, s in snap.items()
+            },
+        }
+    )
+    errors: list[str] = []
+    threads = [
+        threading.Thread(target=_reader, args=(sock, sink, ch, wanted[t], errors), daemon=True, name=f"record {t}")
+        for t, ch in sink.channels.items()
+    ]
+    for t in threads:
+        t.start()
+    t_end = time.monotonic() + duration if duration is not None else None
+    try:
+        while t_end is None or time.monotonic() < t_end:
+            time.sleep(poll_interval)
+            try:
+                now = _snapshot(sock)
+            except ControlError:
+                break  # the system stopped
+            for name, state in now.items():
+                before = snap.get(name, {})
+                for key in ("state", "active_set", "config", "connectors"):
+                    if before.get(key) != state.get(key):
+                        change = {"kind": key, "instance": name, "value": state.get(key), "was": before.get(key)}
+                        sink.change(time.monotonic_ns(), change)
+            snap = now
+            if threads and not any(t.is_alive() for t in threads):
+                break
+    except KeyboardInterrupt:  # Ctrl-C: the way to end a recording; the file is closed below
+        pass
+    finally:
+        stats = sink.close()
+    for e in errors:
+        log.info("stream ended: %s", e)
+    return stats

@@ -1,0 +1,281 @@
+"""Recording (rtcpy.record): the file's bytes as MCAP's spec and readers see them, in process on the virtual
+clock, through the control socket, and after a recorder was killed."""
+
+from __future__ import annotations
+
+import asyncio
+import itertools
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+pytest.importorskip("mcap", reason="the record extra (mcap) is not installed")
+
+from mcap.reader import make_reader
+
+from idl_types import IIS, RTC
+from rtcpy import cdr, load_system
+from rtcpy._jsonable import jsonable
+from rtcpy._system.service import SystemService
+from rtcpy.record import schema
+from rtcpy.record.info import format_info, info, read_messages
+from rtcpy.record.recorder import McapSink, Recorder, RecorderError
+
+ROOT = Path(__file__).resolve().parents[1]
+PIPELINE = ROOT / "systems" / "examples" / "pipeline.yaml"
+
+int32 = st.integers(-(2**31), 2**31 - 1)
+time_st = st.builds(RTC.Time, st.integers(0, 2**32 - 1), st.integers(0, 999_999_999))
+
+
+# -- the message encoding ----------------------------------------------------------------------------------
+@given(time_st, st.lists(int32, max_size=300))
+def test_cdr_message_is_the_encapsulation_header_then_openrtms_body(tm: Any, ranges: list[int]) -> None:
+    """MCAP's `cdr`: 00 01 00 00 (CDR_LE), then the XCDR1 body aligned from after the header; OpenRTM's raw
+    body is aligned from its own start, so the message is exactly header + body, and decodes back."""
+    v = RTC.TimedLongSeq(tm, np.asarray(ranges, dtype="i4"))
+    data = schema.encode(v)
+    assert data[:4] == b"\x00\x01\x00\x00"
+    assert data[4:] == cdr.encode(v, "little")
+    back = schema.decode(RTC.TimedLongSeq, data)
+    assert back.tm == tm and back.data.tolist() == ranges
+    big = b"\x00\x00\x00\x00" + cdr.encode(v, "big")
+    assert schema.decode(RTC.TimedLongSeq, big).data.tolist() == ranges
+
+
+def test_a_message_without_the_plain_cdr_header_is_refused() -> None:
+    body = cdr.encode(RTC.TimedLong(RTC.Time(1, 2), 3), "little")
+    with pytest.raises(cdr.CdrError, match="encapsulation header 00070000"):
+        schema.decode(RTC.TimedLong, b"\x00\x07\x00\x00" + body)  # XCDR2 is not what we write
+
+
+def test_omgidl_schema_declares_every_struct_used_dependencies_first() -> None:
+    name, text = schema.omgidl(IIS.TimedPose2D)
+    assert name == "IIS::TimedPose2D"
+    lines = text.splitlines()
+    assert lines[-1].startswith("module IIS { struct TimedPose2D {")
+    order = [ln.split("struct ")[1].split(" ")[0] for ln in lines]
+    assert order.index("Time") < order.index("TimedPose2D")
+    assert order.index("Point2D") < order.index("Pose2D") < order.index("TimedPose2D")
+
+
+# JSON keeps every double but a NaN's payload bits: the socket's NaN is the canonical one
+finite = st.floats(allow_nan=True, allow_infinity=True).map(lambda x: math.nan if math.isnan(x) else x)
+
+
+@given(time_st, st.lists(finite, max_size=50), st.lists(st.tuples(finite, finite, finite), max_size=20))
+@settings(max_examples=60)
+def test_json_of_the_control_socket_rebuilds_the_same_cdr(tm: Any, xs: list[float], circles: list[Any]) -> None:
+    """`rtcpy record` through the socket gets JSON; rebuilt as the IDL type, it encodes to the same bytes."""
+    for v in (
+        RTC.TimedDoubleSeq(tm, np.asarray(xs, dtype="f8")),
+        RTC.TimedObstacles.from_xyr(np.asarray(circles, dtype=float).reshape(-1, 3), tm),
+    ):
+        again = schema.from_jsonable(type(v), json.loads(json.dumps(jsonable(v))))
+        assert schema.encode(again) == schema.encode(v)
+
+
+def test_publish_time_is_the_datums_tm() -> None:
+    assert schema.publish_time_ns(RTC.TimedLong(RTC.Time(3, 250), 0), 7) == 3_000_000_250
+    assert schema.publish_time_ns(object(), 7) == 7
+
+
+# -- the recorder in process ---------------------------------------------------------------------------------
+async def _record_pipeline(path: Path, ports: list[str] | None, seconds: float, **kw: Any) -> dict[str, Any]:
+    system = load_system(PIPELINE)
+    service = SystemService(system)
+    await system.start()
+    service.started()
+    rec = Recorder(service, path, ports, clock="virtual", **kw)
+    await rec.start()
+    await asyncio.sleep(seconds / 2)
+    await service.handle("conf", {"instance": "Scaler0", "action": "set", "param": "gain", "value": 3.0})
+    await service.handle("deact", {"instance": "Recorder0"})
+    await asyncio.sleep(seconds / 2)
+    stats = await rec.stop()
+    await service.close()
+    await system.stop()
+    return stats
+
+
+def test_recording_in_process_every_datum_with_clock_and_tm(vrun: Any, tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    stats = vrun(_record_pipeline(path, None, 2.0))
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None
+        topics = {c.topic: c for c in summary.channels.values()}
+        assert set(topics) == {"Source0.out", "Scaler0.out", "/rtcpy/changes"}
+        for t in ("Source0.out", "Scaler0.out"):
+            sch = summary.schemas[topics[t].schema_id]
+            assert (sch.name, sch.encoding, topics[t].message_encoding) == ("RTC::TimedDouble", "omgidl", "cdr")
+            assert b"struct TimedDouble { RTC::Time tm; double data; };" in sch.data
+        source, scaled, changes = [], [], []
+        for _, ch, msg in reader.iter_messages(log_time_order=True):
+            if ch.topic == "/rtcpy/changes":
+                changes.append(json.loads(msg.data))
+                continue
+            v = schema.decode(RTC.TimedDouble, msg.data)
+            assert msg.publish_time == v.tm.sec * 1_000_000_000 + v.tm.nsec
+            (source if ch.topic == "Source0.out" else scaled).append((msg.log_time, v.data))
+        meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+    # 20 Hz for 2 s of the virtual clock: ~40 data, consecutive (step 1) from the first seen: none lost
+    first = source[0][1]
+    assert [v for _, v in source] == [first + i for i in range(len(source))]
+    assert 38 <= len(source) <= 41 and stats["channels"]["Source0.out"]["queued"] == len(source)
+    times = [t for t, _ in source]
+    assert times == sorted(times) and all(abs((b - a) - 50_000_000) < 1_000 for a, b in itertools.pairwise(times))
+    assert stats["dropped"] == 0
+    kinds = {(c["kind"], c["instance"]) for c in changes}
+    assert ("config", "Scaler0") in kinds and ("state", "Recorder0") in kinds
+    state = next(c for c in changes if c["kind"] == "state")
+    assert (state["was"], state["value"]) == ("ACTIVE", "INACTIVE")
+    assert meta["rtcpy"]["clock"] == "virtual" and meta["rtcpy"]["system"] == "pipeline"
+    assert meta["system_file"]["text"] == PIPELINE.read_text()
+    assert json.loads(meta["configuration"]["Scaler0"])["active_set"] == "default"
+    assert json.loads(meta["rtcpy.recording"]["stats"])["dropped"] == 0
+
+
+def test_only_the_ports_asked_for_and_never_an_inport(vrun: Any, tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    vrun(_record_pipeline(path, ["Scaler0.out"], 0.5))
+    assert [c["topic"] for c in info(path)["channels"]] == ["/rtcpy/changes", "Scaler0.out"]
+
+    async def inport() -> None:
+        system = load_system(PIPELINE)
+        with pytest.raises(RecorderError, match="Recorder0.inp is not an OutPort"):
+            await Recorder(SystemService(system), tmp_path / "x.mcap", ["Recorder0.inp"]).start()
+
+    vrun(inport())
+    assert not (tmp_path / "x.mcap").exists()
+
+
+def test_a_full_queue_drops_and_counts_never_blocks(tmp_path: Path) -> None:
+    """The disk cannot keep up (the writer thread has not taken anything): `put` returns at once, False."""
+    sink = McapSink(tmp_path / "slow.mcap", max_queue=3)
+    ch = sink.channel("A0.out", RTC.TimedLong)
+    data = schema.encode(RTC.TimedLong(RTC.Time(0, 0), 1))
+    t0 = time.perf_counter()
+    taken = [sink.put(ch, i, i, data) for i in range(10)]
+    assert time.perf_counter() - t0 < 1.0
+    assert taken == [True] * 3 + [False] * 7
+    sink.begin({})
+    stats = sink.close()
+    assert stats["channels"]["A0.out"]["dropped_queue"] == 7 and stats["dropped"] == 7
+    assert info(tmp_path / "slow.mcap")["messages"] == 3
+
+
+def test_a_byte_budget_bounds_the_queue_too(tmp_path: Path) -> None:
+    sink = McapSink(tmp_path / "big.mcap", max_queue_bytes=10_000)
+    ch = sink.channel("A0.out", RTC.TimedLongSeq)
+    data = schema.encode(RTC.TimedLongSeq(RTC.Time(0, 0), np.zeros(1081, dtype="i4")))  # 4332 bytes
+    assert [sink.put(ch, i, i, data) for i in range(4)] == [True, True, False, False]
+    sink.begin({})
+    assert sink.close()["dropped"] == 2
+
+
+def test_an_unwritable_file_is_one_error(tmp_path: Path) -> None:
+    with pytest.raises(RecorderError, match="cannot write"):
+        McapSink(tmp_path / "no" / "such" / "dir.mcap")
+
+
+# -- info --------------------------------------------------------------------------------------------------
+def test_info_as_ros2_bag_info(vrun: Any, tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    vrun(_record_pipeline(path, None, 2.0))
+    d = info(path)
+    assert not d["truncated"] and 1.8 < d["duration_s"] <= 2.0
+    src = next(c for c in d["channels"] if c["topic"] == "Source0.out")
+    assert src["type"] == "RTC::TimedDouble" and 19 < src["rate_hz"] < 21
+    text = format_info(d)
+    assert "Source0.out" in text and "RTC::TimedDouble" in text and "system_file:" in text
+
+
+# -- out of process ----------------------------------------------------------------------------------------
+def _env() -> dict[str, str]:
+    return {**os.environ, "PYTHONPATH": str(ROOT)}
+
+
+def test_a_killed_recorder_leaves_a_file_readers_open(tmp_path: Path) -> None:
+    """SIGKILL mid-run: no footer, no summary; info and the reader get every message up to the last flushed
+    chunk (the writer flushes at least every second)."""
+    path = tmp_path / "killed.mcap"
+    cmd = [sys.executable, "-m", "rtcpy", "run", str(PIPELINE), "--headless", "--record", str(path)]
+    p = subprocess.Popen(cmd, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and (not path.exists() or info(path)["messages"] < 10):
+            time.sleep(0.3)
+    finally:
+        p.send_signal(signal.SIGKILL)
+        p.wait()
+    d = info(path)
+    assert d["truncated"] and d["messages"] >= 10
+    values = [
+        schema.decode(RTC.TimedDouble, m.data).data for _, c, m in read_messages(path) if c.topic == "Source0.out"
+    ]
+    assert len(values) >= 5 and values == [values[0] + i for i in range(len(values))]
+    out = subprocess.run(
+        [sys.executable, "-m", "rtcpy", "info", str(path)], env=_env(), capture_output=True, text=True, check=True
+    ).stdout
+    assert "truncated" in out and "Source0.out" in out
+
+
+def test_rtcpy_record_against_a_running_system(tmp_path: Path) -> None:
+    path = tmp_path / "remote.mcap"
+    run = subprocess.Popen(
+        [sys.executable, "-m", "rtcpy", "run", str(PIPELINE), "--headless", "--duration", "60"],
+        env=_env(),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        rec = [sys.executable, "-m", "rtcpy", "record", "-o", str(path), "--duration", "1.5", "Scaler0.out"]
+        for _ in range(40):  # until the system's socket is up
+            r = subprocess.run(rec, env=_env(), capture_output=True, text=True)
+            if r.returncode == 0:
+                break
+            time.sleep(0.3)
+        assert r.returncode == 0, r.stderr
+        assert "recorded" in r.stdout and "(0 dropped)" in r.stdout
+    finally:
+        run.send_signal(signal.SIGINT)
+        run.wait(timeout=20)
+    values = [schema.decode(RTC.TimedDouble, m.data) for _, c, m in read_messages(path) if c.topic == "Scaler0.out"]
+    assert len(values) >= 10
+    assert all(math.isfinite(v.data) for v in values)
+    data = [v.data for v in values]
+    steps = {round(b - a, 9) for a, b in itertools.pairwise(data)}
+    assert len(steps) == 1  # consecutive: none lost on the way (the scaler's gain times the source's step)
+
+
+def test_rtcpy_record_refuses_an_inport(tmp_path: Path) -> None:
+    run = subprocess.Popen(
+        [sys.executable, "-m", "rtcpy", "run", str(PIPELINE), "--headless", "--duration", "60"],
+        env=_env(),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        rec = [sys.executable, "-m", "rtcpy", "record", "-o", str(tmp_path / "x.mcap"), "Recorder0.inp"]
+        for _ in range(40):
+            r = subprocess.run(rec, env=_env(), capture_output=True, text=True)
+            if "no running system" not in r.stderr and "socket" not in r.stderr:
+                break
+            time.sleep(0.3)
+        assert r.returncode == 1 and "Recorder0.inp is not an OutPort" in r.stderr
+    finally:
+        run.send_signal(signal.SIGINT)
+        run.wait(timeout=20)
