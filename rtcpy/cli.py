@@ -266,6 +266,20 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("ports", nargs="*", metavar="INST.PORT", help="the OutPorts (default: all)")
     c.add_argument("-o", "--output", type=Path, required=True, metavar="FILE.mcap")
     c.add_argument("--duration", type=_seconds, metavar="S", help="stop after S seconds")
+    pl = verb(
+        "play",
+        "replay a recording into a system: recorded OutPorts feed it in place of their writers (the record extra)",
+    )
+    pl.add_argument("play", type=Path, metavar="FILE.mcap")
+    pl.add_argument("--into", dest="file", type=Path, required=True, metavar="SYSTEM.yaml")
+    pl.add_argument("--ports", dest="play_ports", nargs="+", metavar="INST.PORT", help="replay only these OutPorts")
+    pl.add_argument("--rate", type=_hertz, default=1.0, metavar="N", help="N times the recorded speed (default 1)")
+    pl.add_argument("--clock", choices=("real", "virtual"), default="real", help="virtual: deterministic replay")
+    pl.add_argument("--duration", type=_seconds, metavar="S", help="stop after S seconds (of the chosen clock)")
+    pl.add_argument("--record", type=Path, metavar="FILE.mcap", help="record the replayed run's OutPorts too")
+    pl.add_argument("--report", type=Path, metavar="DIR", help="write report.json and components' files")
+    pl.add_argument("--log-level", type=_level, default=None)
+    pl.set_defaults(overrides=[], config_sets=[], until=None, headless=True, ports=None)
     i = verb("info", "what an MCAP recording holds: duration, channels with types, counts and rates, metadata")
     i.add_argument("file", type=Path)
     i.add_argument("--json", action="store_true")
@@ -301,7 +315,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(_values_positional(list(sys.argv[1:] if argv is None else argv)))
     try:
         try:
-            if args.verb in ("run", "check", "graph", "describe", "types"):
+            if args.verb in ("run", "play", "check", "graph", "describe", "types"):
                 return _framework_verb(args)
             if args.verb in ("record", "info"):
                 return _record_verb(args)
@@ -323,7 +337,7 @@ def _framework_verb(args: argparse.Namespace) -> int:
     from ._system.yaml import SourceError
 
     try:
-        if args.verb == "run":
+        if args.verb in ("run", "play"):
             from ._system.runner import run_file
 
             return run_file(args)

@@ -182,20 +182,33 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
     t_wall, t_sim = time.perf_counter(), loop.time()
     status_task = None
     recorder: Any = None
+    player = _make_player(system, args)
+    if player is False:
+        await control.stop()
+        return 2
+    play_task: asyncio.Task[Any] | None = None
     try:
+        # before the first cycle, so that the recording holds every datum (replay needs them all)
+        recorder = await _start_recorder(service, args)
+        if recorder is False:
+            outcome.update(reason="recording failed", exit_code=1)
+            stop.set()
         try:
+            if recorder is False:
+                raise _NotStarted
             await system.start()
         except StateError as e:  # a component could not initialize: nothing sensible can run
             log.error("the system could not start: %s", e)
             outcome.update(reason="start failed", exit_code=1)
             stop.set()
+        except _NotStarted:
+            pass
         else:
             service.started()
             _say_started(system)
-            recorder = await _start_recorder(service, args)
-            if recorder is False:
-                outcome.update(reason="recording failed", exit_code=1)
-                stop.set()
+            if player is not None:
+                play_task = loop.create_task(player.run(), name="play")
+                play_task.add_done_callback(lambda t: _played(t, loop, request_stop))
         if args.duration is not None:
             loop.call_later(args.duration, request_stop, "duration")
         if console is not None:
@@ -207,6 +220,10 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
             with contextlib.suppress(asyncio.CancelledError):
                 await status_task
         sim_time, wall_time = loop.time() - t_sim, time.perf_counter() - t_wall
+        if play_task is not None and not play_task.done():
+            play_task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await play_task
         if recorder:
             await _stop_recorder(recorder)
         await service.close()  # streams end ("stopped"), observers go, no more changes
@@ -229,6 +246,43 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
     if outcome.get("fatal"):
         return 1
     return int(outcome["exit_code"])
+
+
+class _NotStarted(Exception):
+    """The system is not started (a front end asked for could not start, and said why)."""
+
+
+PLAY_TAIL = 0.5  # [s of the run's clock] the run goes on after the last replayed datum, so readers see it
+
+
+def _make_player(system: System, args: argparse.Namespace) -> Any:
+    """`rtcpy play FILE --into SYSTEM`: the player (rtcpy.record), prepared before the system starts; None
+    when not playing, False when it cannot (said in the log)."""
+    path = getattr(args, "play", None)
+    if path is None:
+        return None
+    try:
+        from ..record.player import Player, PlayerError
+    except ImportError as e:
+        log.error("play needs the record extra (pip install 'rtcpy[record]'): %s", e)
+        return False
+    try:
+        player = Player(system, path, args.play_ports, rate=args.rate, virtual=args.clock == "virtual")
+    except PlayerError as e:
+        log.error("play: %s", e)
+        return False
+    player.prepare()
+    return player
+
+
+def _played(task: asyncio.Task[Any], loop: asyncio.AbstractEventLoop, request_stop: Any) -> None:
+    if task.cancelled():
+        return
+    if task.exception() is not None:
+        log.error("play failed: %s: %s", type(task.exception()).__name__, task.exception())
+        request_stop("play failed", 1)
+        return
+    loop.call_later(PLAY_TAIL, request_stop, "end of the recording")
 
 
 async def _start_recorder(service: SystemService, args: argparse.Namespace) -> Any:

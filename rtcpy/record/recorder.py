@@ -324,7 +324,7 @@ class Recorder:
 
     # -- on the loop ---------------------------------------------------------------------------------------
     def _now_ns(self) -> int:
-        return max(0, int(asyncio.get_running_loop().time() * 1e9))
+        return max(0, round(asyncio.get_running_loop().time() * 1e9))
 
     def _offer_for(self, ch: ChannelStats) -> Callable[[Datum], bool]:
         loop = asyncio.get_running_loop()
@@ -332,7 +332,7 @@ class Recorder:
         assert sink is not None
 
         def offer(datum: Datum) -> bool:
-            log_ns = max(0, int(loop.time() * 1e9))
+            log_ns = max(0, round(loop.time() * 1e9))
             try:
                 data = schema.encode(datum.value)
             except (ValueError, TypeError) as e:

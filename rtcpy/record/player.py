@@ -1,0 +1,191 @@
+"""`rtcpy play run.mcap --into FILE [--ports INST.PORT ...] [--rate N] [--clock virtual]`: recorded OutPorts
+feed a system in place of their writers, as `ros2 bag play` feeds a graph.
+
+Every recorded channel whose topic is an OutPort of the system (or those `--ports` names) is *replayed*: the
+instance that owns it leaves its execution context (it stays INACTIVE and writes nothing; a service it provides
+still answers what it can unactivated), and a stand-in component ``OWNER_replay`` takes its place in the
+context's execution order. In each cycle the stand-in writes into the owner's OutPorts the recorded data that
+are due, so readers see each datum at the same point of the same cycle as in the recording; the system's
+connectors take it on as if the owner had written it. Other OutPorts of a replaced owner are replayed too when
+the file has them (otherwise they stay silent, said once at start).
+
+Timing: a datum recorded at log time ``log_i`` is due in the first cycle at loop time
+``≥ base + (log_i - log_0) / rate - 1 µs``; with rate 1 on the virtual clock ``base = log_0``, so each datum
+comes in the very cycle it was written in: replay is deterministic, and a system fed every input of a
+component reproduces that component's outputs datum by datum. The file is read in the stand-in's cycle, one
+batch of `BATCH` messages at a time (a thread's wake-up would let the virtual clock jump past a deadline).
+
+Refused: a channel whose schema is not a registered rtcpy type or not the port's type, a port of the file
+that is an InPort of the system; a message that does not decode is counted and skipped, never written.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from collections import deque
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import idl_types  # noqa: F401  (registers every IDL type)
+from idl_types import registry
+
+from .._core.component import DataFlowComponent
+from .._ports.ports import OutPort
+from .._system.build import System
+from . import schema
+from .info import info, read_messages
+
+__all__ = ["Player", "PlayerError"]
+
+log = logging.getLogger("rtcpy.play")
+
+BATCH = 256  # messages read at a time
+EARLY = 1e-6  # [s] a datum is written this much before the instant it was recorded at
+
+
+class PlayerError(Exception):
+    """A recording that cannot feed this system (the message says why)."""
+
+
+class Player:
+    """Replay `path` into `system` (module docstring). Call `prepare()` before `system.start()`, then
+    `await run()`."""
+
+    def __init__(
+        self, system: System, path: Path, ports: list[str] | None = None, *, rate: float = 1.0, virtual: bool = False
+    ) -> None:
+        if not (rate > 0 and rate < 1e6):
+            raise PlayerError(f"--rate must be > 0 and < 1e6, got {rate}")
+        self.system, self.path, self.rate, self.virtual = system, Path(path), rate, virtual
+        try:
+            self.summary = info(self.path)
+        except OSError as e:
+            raise PlayerError(f"cannot read {self.path}: {e.strerror}") from None
+        self.topics = self._replayed(ports)
+        self.written = dict.fromkeys(self.topics, 0)
+        self.undecodable = 0
+        self._owner_of = {t: self.system.port(t).owner.instance_name for t in self.topics}
+        self.owners = sorted(set(self._owner_of.values()))
+        self._pending: dict[str, deque[tuple[float, str, bytes]]] = {o: deque() for o in self.owners}
+        self._it = self._messages()
+        self._first: int | None = None
+        self._base = 0.0
+        self._aligned = False
+        self._last_due: float | None = None
+        self._exhausted = False
+        self.finished = asyncio.Event()
+
+    def _replayed(self, ports: list[str] | None) -> dict[str, type]:
+        recorded = {c["topic"]: c["type"] for c in self.summary["channels"] if c["encoding"] == "cdr"}
+        wanted = ports if ports else list(recorded)
+        topics: dict[str, type] = {}
+        for ref in wanted:
+            if ref not in recorded:
+                if ports:
+                    raise PlayerError(f"{self.path} has no channel {ref}; channels: {', '.join(recorded)}")
+                continue
+            try:
+                port = self.system.port(ref)
+            except KeyError:
+                if ports:
+                    raise PlayerError(f"{ref} is not a port of {self.system.name}") from None
+                continue  # recorded from another system: not ours to feed
+            if not isinstance(port, OutPort):
+                raise PlayerError(f"{ref} is not an OutPort of {self.system.name}: only an OutPort can be replayed")
+            try:
+                cls = registry.by_name(recorded[ref]).cls
+            except KeyError as e:
+                raise PlayerError(f"{ref}: {e.args[0]}") from None
+            if cls is not port.data_type:
+                raise PlayerError(f"{ref} was recorded as {recorded[ref]}; the system's port is {port.type_name}")
+            topics[ref] = cls
+        if not topics:
+            raise PlayerError(f"nothing of {self.path} feeds {self.system.name} (channels: {', '.join(recorded)})")
+        return topics
+
+    def prepare(self) -> None:
+        """Put a stand-in in each owner's place (module docstring); call before `system.start()`."""
+        loop_virtual = self.virtual and self.rate == 1.0
+        self._aligned = loop_virtual
+        for name in self.owners:
+            owner = self.system.components[name]
+            ec = owner.ec
+            if ec is None:
+                raise PlayerError(f"{name} has no execution context")
+            stand_in = Replay(f"{name}_replay", base_dir=owner.base_dir)
+            stand_in.feed = (self, name)
+            i = ec.components.index(owner)
+            ec.remove_component(owner)
+            ec.add_component(stand_in)
+            ec.components.remove(stand_in)
+            ec.components.insert(i, stand_in)
+            self.system.components[stand_in.instance_name] = stand_in
+            self.system.activation_order = [
+                stand_in.instance_name if n == name else n for n in self.system.activation_order
+            ]
+            silent = [
+                p.full_name for p in owner.ports.values() if isinstance(p, OutPort) and p.full_name not in self.topics
+            ]
+            if silent:
+                log.warning("%s is replaced by the recording; its ports %s stay silent", name, ", ".join(silent))
+        log.info("replaying %s into %s (%s replaced)", ", ".join(self.topics), self.system.name, ", ".join(self.owners))
+
+    def _messages(self) -> Iterator[tuple[int, str, bytes]]:
+        for _, ch, msg in read_messages(self.path, list(self.topics)):
+            yield msg.log_time, ch.topic, bytes(msg.data)
+
+    def _fill(self, until: float) -> None:
+        """Read the file on until a message is due after `until` [s of the loop] or the file ends."""
+        while not self._exhausted and (self._last_due is None or self._last_due <= until):
+            for n, (log_ns, topic, data) in enumerate(self._it, 1):
+                if self._first is None:
+                    self._first = log_ns
+                    self._base = log_ns / 1e9 if self._aligned else until
+                due = self._base + (log_ns - self._first) / 1e9 / self.rate - EARLY
+                self._pending[self._owner_of[topic]].append((due, topic, data))
+                self._last_due = due
+                if n >= BATCH or due > until:
+                    break
+            else:
+                self._exhausted = True
+
+    def due(self, owner: str, now: float) -> list[tuple[str, Any]]:
+        """The (port, value) pairs of `owner` due at loop time `now`, decoded, in recorded order."""
+        self._fill(now)
+        q = self._pending[owner]
+        out = []
+        while q and q[0][0] <= now:
+            _, topic, data = q.popleft()
+            try:
+                out.append((topic, schema.decode(self.topics[topic], data)))
+            except ValueError as e:
+                if not self.undecodable:
+                    log.warning("play %s: a message does not decode (%s); skipped (counted)", topic, e)
+                self.undecodable += 1
+                continue
+            self.written[topic] += 1
+        if self._exhausted and not any(self._pending.values()) and not self.finished.is_set():
+            log.info("replay done: %s", ", ".join(f"{t} {n}" for t, n in self.written.items()))
+            self.finished.set()
+        return out
+
+    async def run(self) -> dict[str, Any]:
+        """Wait until every recorded datum was written; the counts written per port."""
+        await self.finished.wait()
+        return {"written": dict(self.written), "undecodable": self.undecodable}
+
+
+class Replay(DataFlowComponent):
+    """The stand-in of an instance whose OutPorts a recording replays (`rtcpy play`): in each cycle it writes
+    the data that are due into those OutPorts."""
+
+    feed: tuple[Player, str] | None = None
+
+    def on_execute(self, ec_id: int) -> None:
+        if self.feed is None:
+            return
+        player, owner = self.feed
+        for topic, value in player.due(owner, asyncio.get_running_loop().time()):
+            player.system.port(topic).write(value)

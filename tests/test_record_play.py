@@ -1,0 +1,121 @@
+"""`rtcpy play`: a recording of the avoid run feeds the system in place of the sensor, on the virtual clock."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("mcap", reason="the record extra (mcap) is not installed")
+
+from idl_types import IIS
+from rtcpy.record import schema
+from rtcpy.record.info import info, read_messages
+
+ROOT = Path(__file__).resolve().parents[1]
+AVOID = ROOT / "systems" / "avoid.yaml"
+PIPELINE = ROOT / "systems" / "examples" / "pipeline.yaml"
+INPUTS = ["LRFCapture_URG0.RangeData", "PathFollower0.vel"]  # every input of Urg_to_Obstacles0, ObstacleMonitor0
+
+
+def rtcpy(*args: str, tmp: Path) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "RTCPY_CONTROL_DIR": str(tmp)}
+    r = subprocess.run([sys.executable, "-m", "rtcpy", *args], env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return r
+
+
+def data(path: Path, topic: str) -> list[tuple[int, bytes]]:
+    """(publish time = the datum's tm [ns], CDR message) of every datum of `topic`."""
+    return [(m.publish_time, bytes(m.data)) for _, _, m in read_messages(path, [topic])]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    tmp = tmp_path_factory.mktemp("play")
+    rec, a, b = tmp / "avoid.mcap", tmp / "replay_a.mcap", tmp / "replay_b.mcap"
+    rtcpy("run", str(AVOID), "--clock", "virtual", "--duration", "8", "--headless", "--record", str(rec), tmp=tmp)
+    for src, dst in ((rec, a), (a, b)):
+        r = rtcpy(
+            "play",
+            str(src),
+            "--into",
+            str(AVOID),
+            "--ports",
+            *INPUTS,
+            "--clock",
+            "virtual",
+            "--record",
+            str(dst),
+            tmp=tmp,
+        )
+        assert "end of the recording" in r.stderr
+    return {"recorded": rec, "a": a, "b": b}
+
+
+def test_replayed_scans_give_the_recorded_obstacles_datum_by_datum(runs: dict[str, Path]) -> None:
+    """No sensor: LRFCapture_URG0 is replaced by the recording; Urg_to_Obstacles0 computes the same circles,
+    with the same time stamps, for every scan."""
+    recorded = data(runs["recorded"], "Urg_to_Obstacles0.obstacle")
+    replayed = data(runs["a"], "Urg_to_Obstacles0.obstacle")
+    assert len(recorded) > 300
+    assert replayed == recorded
+    assert data(runs["a"], "LRFCapture_URG0.RangeData") == data(runs["recorded"], "LRFCapture_URG0.RangeData")
+
+
+def test_replay_is_deterministic_datum_by_datum(runs: dict[str, Path]) -> None:
+    """Replaying the replay: every port of the system, the monitor's state included, is identical."""
+    for topic in (
+        "Urg_to_Obstacles0.obstacle",
+        "ObstacleMonitor0.state",
+        "Simulator0.pose",
+        "CollisionDetection0.out_vel",
+    ):
+        assert data(runs["b"], topic) == data(runs["a"], topic), topic
+
+
+def test_the_monitor_takes_the_recorded_decisions(runs: dict[str, Path]) -> None:
+    """ObstacleMonitor0's state changes (state id and the time stamp it carries) are the recorded ones.
+
+    Not compared: the unchanged state it rewrites once a second, whose cycle depends on the recorded run's own
+    virtual-clock rounding (see docs/recording.md, "Replay")."""
+
+    def changes(path: Path) -> list[tuple[int, int]]:
+        out: list[tuple[int, int]] = []
+        for t, msg in data(path, "ObstacleMonitor0.state"):
+            state = schema.decode(IIS.TimedState, msg).id
+            if not out or out[-1][1] != state:
+                out.append((t, state))
+        return out
+
+    recorded = changes(runs["recorded"])
+    assert len(recorded) >= 3
+    assert changes(runs["a"]) == recorded
+
+
+def test_the_replaced_instance_is_not_active_and_the_stand_in_is(runs: dict[str, Path], tmp_path: Path) -> None:
+    d = info(runs["a"])
+    changes = [c for c in d["channels"] if c["topic"] == "/rtcpy/changes"]
+    assert changes and changes[0]["count"] > 0
+    states: dict[str, str] = {}
+    for _, _, m in read_messages(runs["a"], ["/rtcpy/changes"]):
+        c = json.loads(m.data)
+        if c["kind"] == "state":
+            states[c["instance"]] = c["value"]
+    assert states["LRFCapture_URG0_replay"] == "ACTIVE" and states["PathFollower0_replay"] == "ACTIVE"
+    assert states.get("LRFCapture_URG0", "INACTIVE") == "INACTIVE"
+
+
+def test_play_refuses_what_cannot_feed_the_system(runs: dict[str, Path], tmp_path: Path) -> None:
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "RTCPY_CONTROL_DIR": str(tmp_path)}
+    base = [sys.executable, "-m", "rtcpy", "play", str(runs["recorded"]), "--clock", "virtual"]
+    r = subprocess.run([*base, "--into", str(PIPELINE)], env=env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "nothing of" in r.stderr
+    r = subprocess.run(
+        [*base, "--into", str(AVOID), "--ports", "Nobody0.out"], env=env, capture_output=True, text=True, timeout=60
+    )
+    assert r.returncode == 2 and "has no channel Nobody0.out" in r.stderr
