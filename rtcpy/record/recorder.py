@@ -12,8 +12,9 @@ leaves a file that MCAP readers read up to the last chunk written (the footer an
 Channels: one per recorded OutPort, topic ``INSTANCE.PORT``, message encoding ``cdr``, schema ``omgidl``
 (`rtcpy.record.schema`); log time = the loop's clock (the virtual clock under ``--clock virtual``) in ns,
 publish time = the datum's ``tm`` in ns. A channel ``/rtcpy/changes`` (``json``) gets every runtime change
-as it is seen: lifecycle states, active configuration sets and values, connectors (polled through the service
-every `poll_interval` seconds of the loop's clock, so a change is seen within that time).
+as it is seen: lifecycle states and active configuration sets (polled through the service's `ls` every
+`poll_interval` = 0.1 s of the loop's clock), configuration values and connectors (its `profile`, every
+`full_every` = 10 polls: a `profile` of every instance costs ~1 ms, too much for every 0.1 s).
 Metadata records: ``rtcpy`` (version, system, file, clock, world), ``system_file`` (its text),
 ``configuration`` (each instance's active set and values at the start), ``rtcpy.recording`` at the end.
 """
@@ -22,11 +23,12 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import itertools
 import json
 import logging
-import queue
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -81,7 +83,7 @@ class ChannelStats:
         }
 
 
-_STOP = object()
+POLL = 0.05  # [s] the writer thread's look at an empty queue
 
 
 class McapSink:
@@ -101,9 +103,12 @@ class McapSink:
         self.max_queue_bytes, self.flush_interval = max_queue_bytes, flush_interval
         self.channels: dict[str, ChannelStats] = {}
         self.changes = 0
-        self._queue: queue.Queue[Any] = queue.Queue(maxsize=max_queue)
+        # A deque, not a queue.Queue: append and popleft are atomic under the GIL, so the loop takes no lock
+        # and never waits for the thread; the thread polls it every `POLL` seconds when it is empty.
+        self._queue: deque[tuple[int, int, int, bytes]] = deque()
+        self.max_queue = max_queue
+        self._stopping = threading.Event()
         self._queued_bytes = 0
-        self._bytes_lock = threading.Lock()
         self._thread: threading.Thread | None = None
         self._thread_error: BaseException | None = None
         self._schemas: dict[type, int] = {}
@@ -138,25 +143,19 @@ class McapSink:
         self._thread.start()
 
     def put(self, ch: ChannelStats | None, log_ns: int, pub_ns: int, data: bytes) -> bool:
-        """Queue one message for the writer thread without waiting; False (counted) when the queue is full."""
+        """Queue one message for the writer thread without waiting; False (counted) when the queue is full.
+
+        The byte count is updated without a lock: `+=` here and `-=` in the thread may interleave, so it can
+        be off by the messages in flight; it bounds memory, it is not an account."""
         size = len(data)
-        with self._bytes_lock:
-            full = self._queued_bytes + size > self.max_queue_bytes
-            if not full:
-                self._queued_bytes += size
-        if not full:
-            try:
-                self._queue.put_nowait((ch.channel_id if ch is not None else self._changes_id, log_ns, pub_ns, data))
-            except queue.Full:
-                with self._bytes_lock:
-                    self._queued_bytes -= size
-                full = True
-        if full:
+        if len(self._queue) >= self.max_queue or self._queued_bytes + size > self.max_queue_bytes:
             if ch is not None:
                 if not ch.dropped_queue:
                     log.warning("record %s: the disk does not keep up; data are dropped (counted)", ch.topic)
                 ch.dropped_queue += 1
             return False
+        self._queued_bytes += size
+        self._queue.append((ch.channel_id if ch is not None else self._changes_id, log_ns, pub_ns, data))
         if ch is not None:
             ch.queued += 1
         return True
@@ -169,23 +168,21 @@ class McapSink:
     def _write_loop(self) -> None:
         w = self._writer
         assert w is not None
+        q = self._queue
         last_flush = time.monotonic()
         try:
             while True:
-                try:
-                    item = self._queue.get(timeout=self.flush_interval / 2)
-                except queue.Empty:
-                    item = None
-                if item is _STOP:
-                    break
-                if item is not None:
-                    cid, log_ns, pub_ns, data = item
-                    with self._bytes_lock:
-                        self._queued_bytes -= len(data)
+                stopping = self._stopping.is_set()  # read before draining: what came before stop is written
+                while q:
+                    cid, log_ns, pub_ns, data = q.popleft()
+                    self._queued_bytes -= len(data)
                     w.add_message(channel_id=cid, log_time=log_ns, data=data, publish_time=pub_ns)
+                if stopping:
+                    break
                 if time.monotonic() - last_flush >= self.flush_interval:
                     w.flush()  # a finished chunk on disk: what a killed recorder leaves is readable to here
                     last_flush = time.monotonic()
+                self._stopping.wait(POLL)
         except BaseException as e:  # the disk failed: said at close; the system runs on
             self._thread_error = e
             log.error("record %s: writing failed: %s", self.path, e)
@@ -204,7 +201,7 @@ class McapSink:
         ``rtcpy.recording`` (the counters), the footer and the summary."""
         stats = self.stats()
         if self._thread is not None:
-            self._queue.put(_STOP)
+            self._stopping.set()
             self._thread.join()
             self._thread = None
         w, f = self._writer, self._file
@@ -245,11 +242,12 @@ class Recorder:
         *,
         clock: str = "real",
         poll_interval: float = 0.1,
+        full_every: int = 10,
         **sink_options: Any,
     ) -> None:
         self.service, self.path, self.clock = service, Path(path), clock
         self.ports = ports
-        self.poll_interval = poll_interval
+        self.poll_interval, self.full_every = poll_interval, max(1, full_every)
         self.sink_options = sink_options
         self.sink: McapSink | None = None
         self._poll: asyncio.Task[None] | None = None
@@ -344,40 +342,42 @@ class Recorder:
 
         return offer
 
-    async def _take_snapshot(self) -> dict[str, Any]:
+    async def _take_snapshot(self, full: bool = True) -> dict[str, Any]:
+        """{instance: {state, active_set[, config, connectors]}}: `ls` alone is cheap (every poll); the
+        configuration values and connectors need a `profile` per instance (every `full_every` polls)."""
         snap: dict[str, Any] = {}
         for item in await self.service.handle("ls", {}):
             name = item["instance"]
+            snap[name] = {"state": item["state"], "active_set": item["active_set"]}
+            if not full:
+                continue
             prof = await self.service.handle("profile", {"instance": name})
-            snap[name] = {
-                "state": item["state"],
-                "active_set": item["active_set"],
-                "config": prof.get("config"),
-                "connectors": sorted(
-                    f"{k['id']}: {k['from']} → {k['to']}"
-                    for p in prof["ports"]
-                    if p.get("direction") == "out"
-                    for k in p.get("connectors", [])
-                    if isinstance(k, dict)
-                ),
-            }
+            snap[name]["config"] = prof.get("config")
+            snap[name]["connectors"] = sorted(
+                f"{k['id']}: {k['from']} → {k['to']}"
+                for p in prof["ports"]
+                if p.get("direction") == "out"
+                for k in p.get("connectors", [])
+                if isinstance(k, dict)
+            )
         return snap
 
     async def _poll_changes(self) -> None:
-        while True:
+        for n in itertools.count(1):
             await asyncio.sleep(self.poll_interval)
+            full = n % self.full_every == 0
             try:
-                snap = await self._take_snapshot()
+                snap = await self._take_snapshot(full)
             except SystemServiceError:
                 return  # the system stops
             for name, now in snap.items():
-                before = self._snapshot.get(name, {})
+                before = self._snapshot.setdefault(name, {})
                 for key in ("state", "active_set", "config", "connectors"):
-                    if before.get(key) != now.get(key):
-                        change = {"kind": key, "instance": name, "value": now.get(key), "was": before.get(key)}
+                    if key in now and before.get(key) != now[key]:
+                        change = {"kind": key, "instance": name, "value": now[key], "was": before.get(key)}
                         if self.sink is not None:
                             self.sink.change(self._now_ns(), change)
-            self._snapshot = snap
+                        before[key] = now[key]
 
     async def stop(self) -> dict[str, Any]:
         """Unsubscribe, let the thread write what is queued, write the closing metadata, footer and summary."""
