@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -12,7 +13,7 @@ import pytest
 
 pytest.importorskip("mcap", reason="the record extra (mcap) is not installed")
 
-from idl_types import IIS
+from idl_types import IIS, RTC
 from rtcpy.record import schema
 from rtcpy.record.info import info, read_messages
 
@@ -119,3 +120,32 @@ def test_play_refuses_what_cannot_feed_the_system(runs: dict[str, Path], tmp_pat
         [*base, "--into", str(AVOID), "--ports", "Nobody0.out"], env=env, capture_output=True, text=True, timeout=60
     )
     assert r.returncode == 2 and "has no channel Nobody0.out" in r.stderr
+
+
+def test_foxglove_channels_say_what_the_ports_said(runs: dict[str, Path]) -> None:
+    """LaserScan = RangeData in m at the LRF service's angles; /tf = the simulator's pose; one Log line per
+    state change; a SceneUpdate cylinder per obstacle circle."""
+    rec = runs["recorded"]
+    scans = {t: schema.decode(RTC.TimedLongSeq, m) for t, m in data(rec, "LRFCapture_URG0.RangeData")}
+    laser = [json.loads(m) for _, m in data(rec, "/foxglove/scan/LRFCapture_URG0.RangeData")]
+    assert len(laser) >= len(scans) - 5  # the first scans may come before the LRF service answers
+    for msg in laser[::50]:
+        t = msg["timestamp"]["sec"] * 1_000_000_000 + msg["timestamp"]["nsec"]
+        mm = scans[t].data
+        assert msg["ranges"] == [x / 1000 if x >= 20 else None for x in mm.tolist()]
+        assert msg["end_angle"] - msg["start_angle"] == pytest.approx(math.radians(0.25) * (len(mm) - 1))
+    poses = [schema.decode(IIS.TimedPose2D, m).data for _, m in data(rec, "Simulator0.pose")]
+    tf = [json.loads(m) for _, m in data(rec, "/tf")]
+    assert len(tf) == len(poses)
+    for p, f in zip(poses[::40], tf[::40], strict=True):
+        assert (f["translation"]["x"], f["translation"]["y"]) == (p.position.x, p.position.y)
+        assert 2 * math.atan2(f["rotation"]["z"], f["rotation"]["w"]) == pytest.approx(p.heading)
+    states = [schema.decode(IIS.TimedState, m).id for _, m in data(rec, "ObstacleMonitor0.state")]
+    changes = [s for i, s in enumerate(states) if i == 0 or states[i - 1] != s]
+    logs = [json.loads(m)["message"] for _, m in data(rec, "/foxglove/log")]
+    assert logs == [
+        f"ObstacleMonitor0.state: {IIS.State(s).name}" + ("" if s not in (2, 3) else " (isStop)") for s in changes
+    ]
+    obstacles = [schema.decode(RTC.TimedObstacles, m) for _, m in data(rec, "Urg_to_Obstacles0.obstacle")]
+    scenes = [json.loads(m) for _, m in data(rec, "/foxglove/obstacles/Urg_to_Obstacles0.obstacle")]
+    assert [len(s["entities"][0]["cylinders"]) for s in scenes] == [len(o.obstacles) for o in obstacles]

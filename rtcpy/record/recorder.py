@@ -23,9 +23,11 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import itertools
 import json
 import logging
+import math
 import threading
 import time
 from collections import deque
@@ -36,10 +38,13 @@ from typing import IO, Any
 
 from mcap.writer import CompressionType, Writer
 
+from idl_types import LRFInfo, registry
+
 from .._jsonable import jsonable
 from .._ports.ports import OutPort
+from .._ports.services import ServiceProvider
 from .._system.service import Datum, Subscription, SystemService, SystemServiceError
-from . import schema
+from . import foxglove, schema
 
 __all__ = ["ChannelStats", "Recorder", "RecorderError"]
 
@@ -112,6 +117,10 @@ class McapSink:
         self._thread: threading.Thread | None = None
         self._thread_error: BaseException | None = None
         self._schemas: dict[type, int] = {}
+        self._json_schemas: dict[str, int] = {}
+        self._json_channels: dict[str, int] = {}
+        self._derivations: dict[int, list[tuple[type, Any]]] = {}
+        self.derive_errors = 0
         try:
             self._file: IO[bytes] | None = open(self.path, "wb")  # noqa: SIM115 (closed by close())
         except OSError as e:
@@ -131,6 +140,22 @@ class McapSink:
         cid = w.register_channel(topic=topic, message_encoding="cdr", schema_id=self._schemas[cls])
         ch = self.channels[topic] = ChannelStats(topic, schema.registry.by_class(cls).idl_name, cid)
         return ch
+
+    def derive(self, ch: ChannelStats, cls: type, fn: Any, outputs: dict[str, str]) -> None:
+        """Messages of `ch` (IDL type `cls`) also give `fn(value) -> [(topic, JSON object)]` on the JSON
+        channels `outputs` ({topic: Foxglove schema name}); computed in the writer thread (rtcpy.record.foxglove)."""
+        w = self._writer
+        assert w is not None and self._thread is None, "derived channels are registered before begin()"
+        for topic, schema_name in outputs.items():
+            if topic not in self._json_channels:
+                if schema_name not in self._json_schemas:
+                    self._json_schemas[schema_name] = w.register_schema(
+                        name=schema_name, encoding="jsonschema", data=foxglove.SCHEMAS[schema_name]
+                    )
+                self._json_channels[topic] = w.register_channel(
+                    topic=topic, message_encoding="json", schema_id=self._json_schemas[schema_name]
+                )
+        self._derivations.setdefault(ch.channel_id, []).append((cls, fn))
 
     def begin(self, metadata: dict[str, dict[str, str]]) -> None:
         """Write the start-up metadata, put it on disk, start the writer thread."""
@@ -177,6 +202,8 @@ class McapSink:
                     cid, log_ns, pub_ns, data = q.popleft()
                     self._queued_bytes -= len(data)
                     w.add_message(channel_id=cid, log_time=log_ns, data=data, publish_time=pub_ns)
+                    if cid in self._derivations:
+                        self._write_derived(w, cid, log_ns, pub_ns, data)
                 if stopping:
                     break
                 if time.monotonic() - last_flush >= self.flush_interval:
@@ -187,8 +214,22 @@ class McapSink:
             self._thread_error = e
             log.error("record %s: writing failed: %s", self.path, e)
 
+    def _write_derived(self, w: Writer, cid: int, log_ns: int, pub_ns: int, data: bytes) -> None:
+        for cls, fn in self._derivations[cid]:
+            try:
+                for topic, msg in fn(schema.decode(cls, data)):
+                    payload = json.dumps(msg, allow_nan=False).encode()
+                    w.add_message(
+                        channel_id=self._json_channels[topic], log_time=log_ns, data=payload, publish_time=pub_ns
+                    )
+            except (ValueError, TypeError, KeyError) as e:  # a derivation's fault costs its message, not the file
+                if not self.derive_errors:
+                    log.warning("record %s: a derived message failed: %s (counted)", self.path, e)
+                self.derive_errors += 1
+
     def stats(self) -> dict[str, Any]:
         return {
+            "derive_errors": self.derive_errors,
             "channels": {t: ch.as_dict() for t, ch in self.channels.items()},
             "changes": self.changes,
             "dropped": sum(
@@ -243,13 +284,17 @@ class Recorder:
         clock: str = "real",
         poll_interval: float = 0.1,
         full_every: int = 10,
+        derived: bool = True,
         **sink_options: Any,
     ) -> None:
         self.service, self.path, self.clock = service, Path(path), clock
         self.ports = ports
         self.poll_interval, self.full_every = poll_interval, max(1, full_every)
         self.sink_options = sink_options
+        self.derived = derived
         self.sink: McapSink | None = None
+        self._lrf: dict[str, str] = {}  # owner of a scan port → its LRFInfo provider port
+        self._geometry: dict[str, tuple[float, float]] = {}  # owner → (angle of data[0], step) [rad]
         self._poll: asyncio.Task[None] | None = None
         self._snapshot: dict[str, Any] = {}
 
@@ -276,6 +321,8 @@ class Recorder:
         sink = self.sink = McapSink(self.path, **self.sink_options)
         for ref in refs:
             sink.channel(ref, system.port(ref).data_type)
+        if self.derived:
+            self._derive(sink)
         sink.begin(await self._start_metadata())
         self._snapshot = await self._take_snapshot()
         try:
@@ -287,6 +334,72 @@ class Recorder:
             raise RecorderError(str(e)) from None
         self._poll = asyncio.get_running_loop().create_task(self._poll_changes(), name=f"record {self.path} changes")
         log.info("recording %d ports to %s", len(refs), self.path)
+
+    def _derive(self, sink: McapSink) -> None:
+        """The Foxglove channels (rtcpy.record.foxglove) of the recorded ports, by IDL type."""
+        system = self.service.system
+        radius = next(
+            (
+                float(c.config.model_dump()["body_radius"])
+                for c in system.components.values()
+                if "body_radius" in c.config.model_dump()
+            ),
+            0.25,
+        )
+        posed = False
+        for ref, ch in sink.channels.items():
+            port = system.port(ref)
+            cls, owner = port.data_type, port.owner
+            name = registry.by_class(cls).idl_name
+            if name == "RTC::TimedLongSeq":
+                lrf = next(
+                    (
+                        p.full_name
+                        for p in owner.ports.values()
+                        if isinstance(p, ServiceProvider) and p.interface is LRFInfo
+                    ),
+                    None,
+                )
+                if lrf is not None:
+                    self._lrf[owner.instance_name] = lrf
+                    scan = f"/foxglove/scan/{ref}"
+                    geometry = functools.partial(self._geometry.get, owner.instance_name)
+                    sink.derive(ch, cls, foxglove.laser_scan(scan, geometry), {scan: "foxglove.LaserScan"})
+            elif name == "RTC::TimedObstacles":
+                topic = f"/foxglove/obstacles/{ref}"
+                sink.derive(ch, cls, foxglove.obstacles_scene(topic, ref), {topic: "foxglove.SceneUpdate"})
+            elif name in ("IIS::TimedPose2D", "RTC::TimedPose2D") and not posed:
+                posed = True
+                sink.derive(ch, cls, foxglove.pose_transform("/tf"), {"/tf": "foxglove.FrameTransform"})
+                sink.derive(
+                    ch,
+                    cls,
+                    foxglove.footprint("/foxglove/footprint", radius),
+                    {"/foxglove/footprint": "foxglove.SceneUpdate"},
+                )
+            elif name == "IIS::TimedState":
+                sink.derive(ch, cls, foxglove.state_log("/foxglove/log", ref), {"/foxglove/log": "foxglove.Log"})
+
+    async def _ask_geometry(self) -> None:
+        """The scan geometry of each LRF not known yet, through the service (`call`); a sensor that is not
+        ready (no PP yet) is asked again at the next full poll."""
+        for owner, port in self._lrf.items():
+            if owner in self._geometry:
+                continue
+            try:
+                offset = await self.service.handle("call", {"port": port, "method": "getOffsetFOV"})
+                step = await self.service.handle("call", {"port": port, "method": "getResolution"})
+            except SystemServiceError:
+                continue
+            if (
+                isinstance(offset, int | float)
+                and isinstance(step, int | float)
+                and math.isfinite(offset)
+                and 0 < step < 1
+            ):
+                # the service gives the angle of data[0] from the robot's right (urg_to_obstacles: `first`); a
+                # LaserScan counts from the front (x), counterclockwise as the steps go
+                self._geometry[owner] = (float(offset) - math.pi / 2, float(step))
 
     async def _start_metadata(self) -> dict[str, dict[str, str]]:
         system = self.service.system
@@ -368,6 +481,8 @@ class Recorder:
             full = n % self.full_every == 0
             try:
                 snap = await self._take_snapshot(full)
+                if full or n <= 3:
+                    await self._ask_geometry()
             except SystemServiceError:
                 return  # the system stops
             for name, now in snap.items():
