@@ -254,6 +254,7 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("-n", type=_positive_int, default=None, metavar="N", help="stop after N values")
     c.add_argument("--timeout", type=_seconds, metavar="S", help="give up when no datum comes for S seconds")
     c.add_argument("--json", action="store_true", help="one JSON object per line")
+    c.add_argument("--from", dest="recording", type=Path, metavar="FILE.mcap", help="read a recording, not the system")
     c = control("call", "call an operation of a provided service port")
     c.add_argument("port", metavar="INST.PORT")
     c.add_argument("method", nargs="?", help="the operation (without it: the operations offered)")
@@ -317,7 +318,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             if args.verb in ("run", "play", "check", "graph", "describe", "types"):
                 return _framework_verb(args)
-            if args.verb in ("record", "info"):
+            if args.verb in ("record", "info") or (args.verb == "print" and args.recording is not None):
                 return _record_verb(args)
             return _control_verb(args)
         finally:
@@ -409,8 +410,12 @@ def _types(args: argparse.Namespace) -> int:
 
 # -- recordings ---------------------------------------------------------------------------------------------
 def _record_verb(args: argparse.Namespace) -> int:
-    """`record` and `info` (rtcpy.record, which needs the `record` extra: the mcap library)."""
+    """`record`, `info` and `print --from` (rtcpy.record, which needs the `record` extra: the mcap library)."""
     try:
+        if args.verb == "print":
+            from .record.info import print_recorded
+
+            return print_recorded(args.recording, args.port, args.n, args.json, _short)
         if args.verb == "info":
             from .record.info import format_info, info
         else:

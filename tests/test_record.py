@@ -203,6 +203,22 @@ def test_info_as_ros2_bag_info(vrun: Any, tmp_path: Path) -> None:
     assert "Source0.out" in text and "RTC::TimedDouble" in text and "system_file:" in text
 
 
+def test_rtcpy_print_reads_a_recording(vrun: Any, tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    vrun(_record_pipeline(path, None, 1.0))
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    base = [sys.executable, "-m", "rtcpy", "print"]
+    r = subprocess.run(
+        [*base, "Source0.out", "--from", str(path), "--json", "-n", "3"], env=env, capture_output=True, text=True
+    )
+    lines = [json.loads(x) for x in r.stdout.splitlines()]
+    first = next(schema.decode(RTC.TimedDouble, m.data) for _, _, m in read_messages(path, ["Source0.out"]))
+    assert r.returncode == 0 and [x["data"] for x in lines] == [first.data, first.data + 1, first.data + 2]
+    assert lines[0]["tm"] == {"sec": first.tm.sec, "nsec": first.tm.nsec}
+    r = subprocess.run([*base, "Nobody0.out", "--from", str(path)], env=env, capture_output=True, text=True)
+    assert r.returncode == 1 and "has no channel Nobody0.out" in r.stderr
+
+
 # -- out of process ----------------------------------------------------------------------------------------
 def _env() -> dict[str, str]:
     return {**os.environ, "PYTHONPATH": str(ROOT)}

@@ -8,6 +8,7 @@ and the answer says it is truncated.
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +17,13 @@ from mcap.reader import make_reader
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
-__all__ = ["format_info", "info", "read_messages"]
+import idl_types  # noqa: F401  (registers every IDL type)
+from idl_types import registry
+
+from .._jsonable import jsonable
+from . import schema
+
+__all__ = ["format_info", "info", "print_recorded", "read_messages"]
 
 MAX_METADATA_TEXT = 200  # characters of one metadata value shown by `format_info`
 
@@ -127,6 +134,32 @@ def _stream_messages(f: Any, topics: list[str] | None) -> Any:
                     yield schemas.get(ch.schema_id), ch, record
     except Exception:  # the end of what a killed recorder wrote: everything complete has been given
         return
+
+
+def print_recorded(path: Path, port: str, count: int | None, as_json: bool, short: Any) -> int:
+    """`rtcpy print INST.PORT --from FILE.mcap`: the recorded data of a port as `rtcpy print` shows live ones
+    (`short` renders one line; --json: one JSON object per line). 0, or 1 with a message when the port was not
+    recorded."""
+    try:
+        d = info(path)
+    except OSError as e:
+        print(f"rtcpy print: {path}: {e.strerror}", file=sys.stderr)
+        return 1
+    channel = next((c for c in d["channels"] if c["topic"] == port), None)
+    if channel is None:
+        topics = ", ".join(c["topic"] for c in d["channels"])
+        print(f"rtcpy print: {path} has no channel {port}; channels: {topics}", file=sys.stderr)
+        return 1
+    decode: Any = json.loads
+    if channel["encoding"] == "cdr":
+        cls = registry.by_name(channel["type"]).cls
+        decode = lambda data: jsonable(schema.decode(cls, data))
+    for n, (_, _, msg) in enumerate(read_messages(path, [port])):
+        if count is not None and n >= count:
+            break
+        value = decode(bytes(msg.data))
+        print(json.dumps(value) if as_json else short(value), flush=True)
+    return 0
 
 
 _TRUNCATED = "  (truncated: no summary; read to the last complete chunk)"
