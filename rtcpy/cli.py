@@ -52,6 +52,11 @@ report.json (--report DIR), keys and units:
                      trajectory.png)
 """
 
+FOXGLOVE_HELP = (
+    "with --record: add channels in Foxglove's schemas (LaserScan, SceneUpdate, FrameTransform, Log; JSON, "
+    "about 10 %% of a core more for the avoid system)"
+)
+
 CAT_HELP = """\
 connector counters [data]:
   written = delivered + skipped + dropped + timeouts + pending;  delivered = read + overwritten + buffered
@@ -197,6 +202,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--headless", action="store_true", help="no live status panel")
     r.add_argument("--record", type=Path, metavar="FILE.mcap", help="record the OutPorts into an MCAP file")
     r.add_argument("--ports", nargs="+", metavar="INST.PORT", help="with --record: only these OutPorts")
+    r.add_argument("--foxglove-channels", action="store_true", help=FOXGLOVE_HELP)
     r.add_argument("--log-level", type=_level, default=None, help=f"{', '.join(LEVELS)} (default: rtc.conf or INFO)")
 
     for name, help_ in (
@@ -278,6 +284,7 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("--clock", choices=("real", "virtual"), default="real", help="virtual: deterministic replay")
     pl.add_argument("--duration", type=_seconds, metavar="S", help="stop after S seconds (of the chosen clock)")
     pl.add_argument("--record", type=Path, metavar="FILE.mcap", help="record the replayed run's OutPorts too")
+    pl.add_argument("--foxglove-channels", action="store_true", help=FOXGLOVE_HELP)
     pl.add_argument("--report", type=Path, metavar="DIR", help="write report.json and components' files")
     pl.add_argument("--log-level", type=_level, default=None)
     pl.set_defaults(overrides=[], config_sets=[], until=None, headless=True, ports=None)

@@ -39,7 +39,19 @@ def data(path: Path, topic: str) -> list[tuple[int, bytes]]:
 def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     tmp = tmp_path_factory.mktemp("play")
     rec, a, b = tmp / "avoid.mcap", tmp / "replay_a.mcap", tmp / "replay_b.mcap"
-    rtcpy("run", str(AVOID), "--clock", "virtual", "--duration", "8", "--headless", "--record", str(rec), tmp=tmp)
+    rtcpy(
+        "run",
+        str(AVOID),
+        "--clock",
+        "virtual",
+        "--duration",
+        "8",
+        "--headless",
+        "--record",
+        str(rec),
+        "--foxglove-channels",
+        tmp=tmp,
+    )
     for src, dst in ((rec, a), (a, b)):
         r = rtcpy(
             "play",

@@ -193,17 +193,7 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
         if recorder is False:
             outcome.update(reason="recording failed", exit_code=1)
             stop.set()
-        try:
-            if recorder is False:
-                raise _NotStarted
-            await system.start()
-        except StateError as e:  # a component could not initialize: nothing sensible can run
-            log.error("the system could not start: %s", e)
-            outcome.update(reason="start failed", exit_code=1)
-            stop.set()
-        except _NotStarted:
-            pass
-        else:
+        if recorder is not False and await _start_system(system, outcome, stop):
             service.started()
             _say_started(system)
             if player is not None:
@@ -248,8 +238,15 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
     return int(outcome["exit_code"])
 
 
-class _NotStarted(Exception):
-    """The system is not started (a front end asked for could not start, and said why)."""
+async def _start_system(system: System, outcome: dict[str, Any], stop: asyncio.Event) -> bool:
+    try:
+        await system.start()
+    except StateError as e:  # a component could not initialize: nothing sensible can run
+        log.error("the system could not start: %s", e)
+        outcome.update(reason="start failed", exit_code=1)
+        stop.set()
+        return False
+    return True
 
 
 PLAY_TAIL = 0.5  # [s of the run's clock] the run goes on after the last replayed datum, so readers see it
@@ -268,10 +265,10 @@ def _make_player(system: System, args: argparse.Namespace) -> Any:
         return False
     try:
         player = Player(system, path, args.play_ports, rate=args.rate, virtual=args.clock == "virtual")
+        player.prepare()
     except PlayerError as e:
         log.error("play: %s", e)
         return False
-    player.prepare()
     return player
 
 
@@ -296,7 +293,8 @@ async def _start_recorder(service: SystemService, args: argparse.Namespace) -> A
     except ImportError as e:
         log.error("--record needs the record extra (pip install 'rtcpy[record]'): %s", e)
         return False
-    recorder = Recorder(service, path, args.ports or None, clock=args.clock)
+    derived = bool(getattr(args, "foxglove_channels", False))
+    recorder = Recorder(service, path, args.ports or None, clock=args.clock, derived=derived)
     try:
         await recorder.start()
     except RecorderError as e:

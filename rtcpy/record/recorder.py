@@ -88,7 +88,7 @@ class ChannelStats:
         }
 
 
-POLL = 0.05  # [s] the writer thread's look at an empty queue
+POLL = 0.2  # [s] the writer thread's look at an empty queue (fewer wake-ups: less GIL traffic)
 
 
 class McapSink:
@@ -284,7 +284,7 @@ class Recorder:
         clock: str = "real",
         poll_interval: float = 0.1,
         full_every: int = 10,
-        derived: bool = True,
+        derived: bool = False,
         **sink_options: Any,
     ) -> None:
         self.service, self.path, self.clock = service, Path(path), clock
@@ -333,6 +333,7 @@ class Recorder:
             await self.stop()
             raise RecorderError(str(e)) from None
         self._poll = asyncio.get_running_loop().create_task(self._poll_changes(), name=f"record {self.path} changes")
+        self._poll.add_done_callback(self._poll_ended)
         log.info("recording %d ports to %s", len(refs), self.path)
 
     def _derive(self, sink: McapSink) -> None:
@@ -455,6 +456,12 @@ class Recorder:
 
         return offer
 
+    def _poll_ended(self, task: asyncio.Task[None]) -> None:
+        """A failed look for changes is said at once (the data go on being recorded; the changes do not)."""
+        if not task.cancelled() and task.exception() is not None:
+            e = task.exception()
+            log.error("record %s: runtime changes are no longer recorded: %s: %s", self.path, type(e).__name__, e)
+
     async def _take_snapshot(self, full: bool = True) -> dict[str, Any]:
         """{instance: {state, active_set[, config, connectors]}}: `ls` alone is cheap (every poll); the
         configuration values and connectors need a `profile` per instance (every `full_every` polls)."""
@@ -498,8 +505,7 @@ class Recorder:
         """Unsubscribe, let the thread write what is queued, write the closing metadata, footer and summary."""
         if self._poll is not None:
             self._poll.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._poll
+            await asyncio.wait([self._poll])  # its failure, if any, was logged by _poll_ended
             self._poll = None
         sink, self.sink = self.sink, None
         if sink is None:
