@@ -115,6 +115,16 @@ def _hertz(text: str) -> float:
     return f
 
 
+def _tcp_port(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a TCP port 0..65535, got {text!r}") from None
+    if not 0 <= n <= 65535:
+        raise argparse.ArgumentTypeError(f"expected a TCP port 0..65535, got {n}")
+    return n
+
+
 def _level(text: str) -> str:
     if text.upper() not in LEVELS:
         raise argparse.ArgumentTypeError(
@@ -203,6 +213,10 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--record", type=Path, metavar="FILE.mcap", help="record the OutPorts into an MCAP file")
     r.add_argument("--ports", nargs="+", metavar="INST.PORT", help="with --record: only these OutPorts")
     r.add_argument("--foxglove-channels", action="store_true", help=FOXGLOVE_HELP)
+    r.add_argument("--view", action="store_true", help="serve the live page on 127.0.0.1 (its address is printed)")
+    r.add_argument(
+        "--view-port", type=_tcp_port, default=0, metavar="PORT", help="with --view: this port (default: a free one)"
+    )
     r.add_argument("--log-level", type=_level, default=None, help=f"{', '.join(LEVELS)} (default: rtc.conf or INFO)")
 
     for name, help_ in (

@@ -182,6 +182,7 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
     t_wall, t_sim = time.perf_counter(), loop.time()
     status_task = None
     recorder: Any = None
+    view: Any = None
     player = _make_player(system, args)
     if player is False:
         await control.stop()
@@ -193,6 +194,7 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
         if recorder is False:
             outcome.update(reason="recording failed", exit_code=1)
             stop.set()
+        view = await _start_view(service, args)
         if recorder is not False and await _start_system(system, outcome, stop):
             service.started()
             _say_started(system)
@@ -216,6 +218,8 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
                 await play_task
         if recorder:
             await _stop_recorder(recorder)
+        if view is not None:
+            await view.stop()
         await service.close()  # streams end ("stopped"), observers go, no more changes
         await control.stop()
         failed = {n: c.last_error for n, c in system.components.items() if c.lifecycle_state is LifeCycleState.ERROR}
@@ -280,6 +284,18 @@ def _played(task: asyncio.Task[Any], loop: asyncio.AbstractEventLoop, request_st
         request_stop("play failed", 1)
         return
     loop.call_later(PLAY_TAIL, request_stop, "end of the recording")
+
+
+async def _start_view(service: SystemService, args: argparse.Namespace) -> Any:
+    """`--view`: the live page on 127.0.0.1 (rtcpy._front.view); its address is printed."""
+    if not getattr(args, "view", False):
+        return None
+    from .._front.view.server import ViewServer
+
+    view = ViewServer(service, args.view_port)
+    await view.start()
+    print(f"rtcpy view: {view.url}", file=sys.stderr, flush=True)
+    return view
 
 
 async def _start_recorder(service: SystemService, args: argparse.Namespace) -> Any:

@@ -1,0 +1,209 @@
+"""`rtcpy run FILE --view`: a page on 127.0.0.1 that shows the running system, through the system service.
+
+    GET  /                 the page (static/index.html, static/view.js: shipped, no CDN)
+    GET  /api/system       instances (state, set, sets), their ports and connectors with counters, contexts
+    GET  /api/live         the newest datum of each watched OutPort (poses, obstacles, states, velocities),
+                           and the robot's trail (the last TRAIL poses)
+    POST /api/request      {"verb": act|deact|reset|conf, ...}: the service's answer, or its refusal as the
+                           CLI shows it ({"ok": false, "error": "..."})
+
+The server listens on the loopback interface only. Requests are bounded: the request line and headers
+within `MAX_HEAD` bytes, a body within `MAX_BODY` bytes (Content-Length required), `timeout` seconds to send
+them; one request per connection. Watching a port costs its writer one append (the service's observer);
+the page polls, so a slow browser slows nothing.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+from ..._jsonable import jsonable
+from ..._ports.ports import OutPort
+from ..._system.service import Datum, Subscription, SystemService, SystemServiceError
+
+__all__ = ["ViewServer"]
+
+log = logging.getLogger("rtcpy.view")
+
+STATIC = Path(__file__).parent / "static"
+FILES = {"/": ("index.html", "text/html; charset=utf-8"), "/view.js": ("view.js", "text/javascript; charset=utf-8")}
+MAX_HEAD = 16 * 1024  # [bytes] request line and headers
+MAX_BODY = 64 * 1024  # [bytes]
+TRAIL = 2000  # poses kept for the trail
+WATCHED = ("IIS::TimedPose2D", "RTC::TimedPose2D", "RTC::TimedObstacles", "IIS::TimedState", "IIS::TimedVelocity2D")
+VERBS = ("act", "deact", "reset", "conf")
+
+
+class _HttpError(Exception):
+    def __init__(self, status: int, text: str) -> None:
+        super().__init__(text)
+        self.status = status
+
+
+_REASONS = {200: "OK", 400: "Bad Request", 404: "Not Found", 405: "Method Not Allowed", 413: "Payload Too Large"}
+
+
+class ViewServer:
+    """Serve the page for `service` on 127.0.0.1:`port` (0: any free port; `url` says which)."""
+
+    def __init__(self, service: SystemService, port: int = 0, *, timeout: float = 5.0) -> None:
+        self.service, self.port, self.timeout = service, port, timeout
+        self.latest: dict[str, Any] = {}
+        self.trail: deque[tuple[float, float]] = deque(maxlen=TRAIL)
+        self._pose_port: str | None = None
+        self._subs: list[Subscription] = []
+        self._server: asyncio.Server | None = None
+        self._clients: set[asyncio.Task[None]] = set()
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}/"
+
+    async def start(self) -> None:
+        self._server = await asyncio.start_server(self._client, "127.0.0.1", self.port, limit=MAX_HEAD)
+        self.port = self._server.sockets[0].getsockname()[1]
+        await self._watch()
+
+    async def _watch(self) -> None:
+        system = self.service.system
+        for c in system.components.values():
+            for p in c.ports.values():
+                if isinstance(p, OutPort) and p.type_name in WATCHED:
+                    if p.type_name.endswith("TimedPose2D") and self._pose_port is None:
+                        self._pose_port = p.full_name
+                    self._subs.append(await self.service.subscribe({"port": p.full_name}, self._offer(p.full_name)))
+
+    def _offer(self, ref: str) -> Any:
+        def offer(datum: Datum) -> bool:
+            self.latest[ref] = datum.value  # the newest wins; encoded when the page asks
+            if ref == self._pose_port:
+                pos = datum.value.data.position
+                self.trail.append((float(pos.x), float(pos.y)))
+            return True
+
+        return offer
+
+    async def stop(self) -> None:
+        for s in self._subs:
+            s.close()
+        if self._server is not None:
+            self._server.close()
+            for t in list(self._clients):
+                t.cancel()
+            if self._clients:
+                await asyncio.wait(self._clients)
+            await self._server.wait_closed()
+
+    # -- HTTP ------------------------------------------------------------------------------------------
+    async def _client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        task = asyncio.current_task()
+        assert task is not None
+        self._clients.add(task)
+        try:
+            try:
+                async with asyncio.timeout(self.timeout):
+                    method, path, body = await self._read(reader)
+                status, ctype, data = await self._route(method, path, body)
+            except _HttpError as e:
+                status, ctype, data = e.status, "application/json", json.dumps({"ok": False, "error": str(e)}).encode()
+            except TimeoutError:
+                return
+            head = (
+                f"HTTP/1.1 {status} {_REASONS.get(status, '')}\r\nContent-Type: {ctype}\r\n"
+                f"Content-Length: {len(data)}\r\nCache-Control: no-store\r\nConnection: close\r\n\r\n"
+            )
+            writer.write(head.encode() + data)
+            with contextlib.suppress(ConnectionError):
+                await writer.drain()
+        except (ConnectionError, asyncio.IncompleteReadError):
+            pass
+        finally:
+            self._clients.discard(task)
+            writer.close()
+
+    async def _read(self, reader: asyncio.StreamReader) -> tuple[str, str, bytes]:
+        try:
+            head = await reader.readuntil(b"\r\n\r\n")
+        except asyncio.LimitOverrunError:
+            raise _HttpError(413, f"request head over {MAX_HEAD} bytes") from None
+        lines = head.decode("latin-1").split("\r\n")
+        parts = lines[0].split(" ")
+        if len(parts) != 3 or not parts[2].startswith("HTTP/1."):
+            raise _HttpError(400, "not an HTTP/1.x request line")
+        method, path = parts[0], parts[1].split("?", 1)[0]
+        length = 0
+        for line in lines[1:]:
+            name, _, value = line.partition(":")
+            if name.strip().lower() == "content-length":
+                try:
+                    length = int(value.strip())
+                except ValueError:
+                    raise _HttpError(400, "Content-Length is not a number") from None
+        if length < 0 or length > MAX_BODY:
+            raise _HttpError(413, f"a body is at most {MAX_BODY} bytes")
+        body = await reader.readexactly(length) if length else b""
+        return method, path, body
+
+    async def _route(self, method: str, path: str, body: bytes) -> tuple[int, str, bytes]:
+        if path in FILES:
+            if method != "GET":
+                raise _HttpError(405, f"{path}: GET only")
+            name, ctype = FILES[path]
+            return 200, ctype, (STATIC / name).read_bytes()
+        if path == "/api/system" and method == "GET":
+            return 200, "application/json", json.dumps(await self.system_view()).encode()
+        if path == "/api/live" and method == "GET":
+            return 200, "application/json", json.dumps(self.live_view()).encode()
+        if path == "/api/request":
+            if method != "POST":
+                raise _HttpError(405, "/api/request: POST only")
+            return 200, "application/json", json.dumps(await self.request(body)).encode()
+        raise _HttpError(404, f"no page {path[:100]}")
+
+    # -- what the page shows -------------------------------------------------------------------------
+    async def system_view(self) -> dict[str, Any]:
+        instances = []
+        contexts: dict[str, Any] = {}
+        for row in await self.service.handle("ls", {}):
+            prof = await self.service.handle("profile", {"instance": row["instance"]})
+            conf = await self.service.handle("conf", {"instance": row["instance"]})
+            ports = [
+                {
+                    "name": p["name"],
+                    "direction": p["direction"],
+                    "type": p["type"],
+                    "connectors": [
+                        {"id": k["id"], "from": k["from"], "to": k["to"], "stats": k["stats"]}
+                        for k in p.get("connectors", [])
+                        if isinstance(k, dict)
+                    ],
+                }
+                for p in prof["ports"]
+            ]
+            instances.append({**row, "sets": conf["sets"], "ports": ports, "last_error": prof.get("last_error")})
+            ec = prof.get("execution_context")
+            if ec:
+                contexts[ec["name"]] = {"rate": ec.get("rate"), "stats": ec.get("stats")}
+        return {"instances": instances, "contexts": contexts}
+
+    def live_view(self) -> dict[str, Any]:
+        return {"latest": jsonable(self.latest), "pose_port": self._pose_port, "trail": list(self.trail)}
+
+    async def request(self, body: bytes) -> dict[str, Any]:
+        try:
+            msg = json.loads(body)
+        except ValueError:
+            return {"ok": False, "error": "a request is a JSON object"}
+        if not isinstance(msg, dict) or msg.get("verb") not in VERBS:
+            return {"ok": False, "error": f"the page may ask for {', '.join(VERBS)}"}
+        verb = msg.pop("verb")
+        try:
+            return {"ok": True, "result": await self.service.handle(verb, msg)}
+        except SystemServiceError as e:
+            return {"ok": False, "error": str(e)}

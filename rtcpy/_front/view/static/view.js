@@ -1,0 +1,112 @@
+// The live page of `rtcpy run --view`: polls /api/live (10 Hz) and /api/system (1 Hz); every action goes
+// through /api/request, and a refusal is shown as the CLI shows it.
+"use strict";
+const STATES = ["INITIAL", "NO_OBSTACLE", "STOP", "WAITING", "AVOID", "WARNING", "RUNNING"];
+const COLORS = { INITIAL: "#888", NO_OBSTACLE: "#2a9d3a", RUNNING: "#2a9d3a", WARNING: "#e9a100",
+                 STOP: "#d62828", WAITING: "#d62828", AVOID: "#7b2cbf" };
+let live = null;
+let bodyRadius = 0.3;
+
+async function getJSON(path) { const r = await fetch(path, { cache: "no-store" }); return r.json(); }
+
+async function ask(msg) {
+  const r = await fetch("/api/request", { method: "POST", body: JSON.stringify(msg) });
+  const a = await r.json();
+  document.getElementById("error").textContent = a.ok ? "" : `rtcpy ${msg.verb}: ${a.error}`;
+  refreshSystem();
+  return a;
+}
+
+function find(suffix) {
+  if (!live) return null;
+  for (const [k, v] of Object.entries(live.latest)) if (k.endsWith(suffix)) return v;
+  return null;
+}
+
+function arc(ctx, pose, v, w, color, toPx) {
+  // the arc a velocity (v m/s, w rad/s) drives in 2 s, from the robot's pose
+  ctx.strokeStyle = color; ctx.lineWidth = 2; ctx.beginPath();
+  let x = pose.x, y = pose.y, th = pose.h; const dt = 0.05;
+  ctx.moveTo(...toPx(x, y));
+  for (let t = 0; t < 2; t += dt) { x += v * Math.cos(th) * dt; y += v * Math.sin(th) * dt; th += w * dt; ctx.lineTo(...toPx(x, y)); }
+  ctx.stroke();
+}
+
+function draw() {
+  const c = document.getElementById("world");
+  c.width = c.clientWidth; c.height = c.clientHeight;
+  const ctx = c.getContext("2d");
+  ctx.clearRect(0, 0, c.width, c.height);
+  if (!live || !live.pose_port || !live.latest[live.pose_port]) return;
+  const p = live.latest[live.pose_port].data;
+  const pose = { x: p.position.x, y: p.position.y, h: p.heading };
+  const pts = live.trail.length ? live.trail : [[pose.x, pose.y]];
+  let minx = Math.min(...pts.map(q => q[0]), pose.x) - 3, maxx = Math.max(...pts.map(q => q[0]), pose.x) + 3;
+  let miny = Math.min(...pts.map(q => q[1]), pose.y) - 3, maxy = Math.max(...pts.map(q => q[1]), pose.y) + 3;
+  const s = Math.min(c.width / (maxx - minx), c.height / (maxy - miny));
+  const toPx = (x, y) => [(x - minx) * s, c.height - (y - miny) * s];
+  ctx.strokeStyle = "#eee"; ctx.lineWidth = 1;  // 1 m grid
+  for (let x = Math.ceil(minx); x < maxx; x++) { ctx.beginPath(); ctx.moveTo(...toPx(x, miny)); ctx.lineTo(...toPx(x, maxy)); ctx.stroke(); }
+  for (let y = Math.ceil(miny); y < maxy; y++) { ctx.beginPath(); ctx.moveTo(...toPx(minx, y)); ctx.lineTo(...toPx(maxx, y)); ctx.stroke(); }
+  ctx.strokeStyle = "#4361ee"; ctx.lineWidth = 1.5; ctx.beginPath();  // trail
+  pts.forEach((q, i) => i ? ctx.lineTo(...toPx(q[0], q[1])) : ctx.moveTo(...toPx(q[0], q[1]))); ctx.stroke();
+  const obs = find("Urg_to_Obstacles0.obstacle") || find(".obstacle");
+  if (obs) {  // circles in the robot frame → world
+    ctx.fillStyle = "rgba(214,40,40,0.6)";
+    for (const o of obs.obstacles) {
+      const wx = pose.x + o.x * Math.cos(pose.h) - o.y * Math.sin(pose.h), wy = pose.y + o.x * Math.sin(pose.h) + o.y * Math.cos(pose.h);
+      ctx.beginPath(); ctx.arc(...toPx(wx, wy), Math.max(2, o.r * s), 0, 2 * Math.PI); ctx.fill();
+    }
+  }
+  const cmd = find("PathFollower0.vel"), chosen = find("CollisionDetection0.out_vel");
+  if (cmd) arc(ctx, pose, cmd.data.vx, cmd.data.va, "#999", toPx);
+  if (chosen) arc(ctx, pose, chosen.data.vx, chosen.data.va, "#2a9d3a", toPx);
+  ctx.fillStyle = "rgba(67,97,238,0.35)"; ctx.strokeStyle = "#4361ee";  // footprint and heading
+  ctx.beginPath(); ctx.arc(...toPx(pose.x, pose.y), bodyRadius * s, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
+  ctx.beginPath(); ctx.moveTo(...toPx(pose.x, pose.y));
+  ctx.lineTo(...toPx(pose.x + bodyRadius * Math.cos(pose.h), pose.y + bodyRadius * Math.sin(pose.h))); ctx.stroke();
+  const st = find(".state");
+  const name = st ? (STATES[st.id] || String(st.id)) : "?";
+  const el = document.getElementById("state"); el.textContent = name; el.style.background = COLORS[name] || "#888";
+  document.getElementById("vel").textContent = cmd ? ` commanded v=${cmd.data.vx.toFixed(2)} m/s w=${cmd.data.va.toFixed(2)} rad/s` : "";
+  document.getElementById("clock").textContent = ` pose x=${pose.x.toFixed(2)} y=${pose.y.toFixed(2)}`;
+}
+
+function el(tag, cls, text) { const e = document.createElement(tag); if (cls) e.className = cls; if (text !== undefined) e.textContent = text; return e; }
+
+async function refreshSystem() {
+  const sys = await getJSON("/api/system");
+  const ctxs = document.getElementById("contexts"); ctxs.textContent = "";
+  for (const [name, ec] of Object.entries(sys.contexts)) {
+    const st = ec.stats || {};
+    ctxs.append(el("div", "", `context ${name}: ${ec.rate} Hz, cycles ${st.cycles}, overruns ${st.overruns}`));
+  }
+  const box = document.getElementById("instances"); box.textContent = "";
+  for (const inst of sys.instances) {
+    const d = el("div", `inst ${inst.state}`); d.id = `inst-${inst.instance}`; d.dataset.state = inst.state;
+    d.append(el("h3", "", `${inst.instance} (${inst.type}) ${inst.state}`));
+    for (const verb of ["act", "deact", "reset"]) {
+      const b = el("button", "", verb); b.dataset.verb = verb; b.onclick = () => ask({ verb, instance: inst.instance }); d.append(b);
+    }
+    if (inst.sets.length > 1) {
+      const sel = el("select"); sel.id = `sets-${inst.instance}`;
+      for (const s of inst.sets) { const o = el("option", "", s); o.value = s; o.selected = s === inst.active_set; sel.append(o); }
+      sel.onchange = () => ask({ verb: "conf", instance: inst.instance, action: "act", set: sel.value });
+      d.append(" set ", sel);
+    } else d.append(` set ${inst.active_set}`);
+    for (const p of inst.ports) {
+      d.append(el("div", "port", `${p.direction} ${p.name} ${p.type}`));
+      for (const k of p.connectors) {
+        if (p.direction !== "out") continue;
+        const st = Object.entries(k.stats).map(([a, b]) => `${a}=${b}`).join(" ");
+        d.append(el("div", "conn", `→ ${k.to} [${k.id}] ${st}`));
+      }
+    }
+    box.append(d);
+  }
+}
+
+async function tick() { try { live = await getJSON("/api/live"); draw(); } catch (e) { /* the system stopped */ } }
+setInterval(tick, 100);
+setInterval(refreshSystem, 1000);
+tick(); refreshSystem();
