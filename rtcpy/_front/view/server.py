@@ -186,7 +186,7 @@ class ViewServer:
                 }
                 for p in prof["ports"]
             ]
-            instances.append({**row, "sets": conf["sets"], "ports": ports, "last_error": prof.get("last_error")})
+            instances.append({**row, "sets": list(conf["sets"]), "ports": ports, "last_error": prof.get("last_error")})
             ec = prof.get("execution_context")
             if ec:
                 contexts[ec["name"]] = {"rate": ec.get("rate"), "stats": ec.get("stats")}

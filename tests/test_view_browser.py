@@ -1,0 +1,210 @@
+"""The live page in a real headless Chromium (Debian's `chromium`), driven over the DevTools protocol: the page
+loads, the robot moves, switching LRFCapture_URG0 to `mode1` from the page's set selector makes
+getTotalScanPoints 721. Screenshots go to out/ (test artefacts, gitignored).
+
+Chromium is installed with apt-get when missing and this process may (root); otherwise the tests are skipped,
+saying so."""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import re
+import shutil
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+AVOID = ROOT / "systems" / "avoid.yaml"
+OUT = ROOT / "out"
+
+
+def _chromium() -> str:
+    for name in ("chromium", "chromium-browser"):
+        found = shutil.which(name)
+        if found:
+            return found
+    if os.geteuid() == 0 and shutil.which("apt-get"):
+        env = {**os.environ, "DEBIAN_FRONTEND": "noninteractive"}
+        subprocess.run(["apt-get", "install", "-y", "-q", "chromium"], env=env, capture_output=True, timeout=900)
+        found = shutil.which("chromium")
+        if found:
+            return found
+    pytest.skip("no chromium here and `apt-get install chromium` was not possible: the browser test cannot run")
+
+
+class DevTools:
+    """The smallest DevTools-protocol client: one WebSocket (RFC 6455: masked frames out, plain frames in)."""
+
+    def __init__(self, ws_url: str) -> None:
+        m = re.match(r"ws://([\d.]+):(\d+)(/.*)", ws_url)
+        assert m, ws_url
+        self.sock = socket.create_connection((m.group(1), int(m.group(2))), timeout=30)
+        key = base64.b64encode(os.urandom(16)).decode()
+        self.sock.sendall(
+            f"GET {m.group(3)} HTTP/1.1\r\nHost: {m.group(1)}:{m.group(2)}\r\nUpgrade: websocket\r\n"
+            f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n".encode()
+        )
+        head = b""
+        while b"\r\n\r\n" not in head:
+            head += self.sock.recv(1)
+        assert b" 101 " in head.split(b"\r\n")[0], head
+        self.next_id = 0
+
+    def _recv_exact(self, n: int) -> bytes:
+        buf = b""
+        while len(buf) < n:
+            chunk = self.sock.recv(n - len(buf))
+            if not chunk:
+                raise ConnectionError("DevTools closed")
+            buf += chunk
+        return buf
+
+    def _frame(self) -> bytes:
+        data = b""
+        while True:
+            b0, b1 = self._recv_exact(2)
+            n = b1 & 0x7F
+            if n == 126:
+                n = struct.unpack(">H", self._recv_exact(2))[0]
+            elif n == 127:
+                n = struct.unpack(">Q", self._recv_exact(8))[0]
+            data += self._recv_exact(n)
+            if b0 & 0x80:  # FIN
+                return data
+
+    def call(self, method: str, **params: Any) -> Any:
+        self.next_id += 1
+        payload = json.dumps({"id": self.next_id, "method": method, "params": params}).encode()
+        mask = os.urandom(4)
+        n = len(payload)
+        head = bytes([0x81]) + (bytes([0x80 | n]) if n < 126 else bytes([0x80 | 126]) + struct.pack(">H", n))
+        self.sock.sendall(head + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload)))
+        while True:
+            msg = json.loads(self._frame())
+            if msg.get("id") == self.next_id:
+                if "error" in msg:
+                    raise RuntimeError(msg["error"])
+                return msg["result"]
+
+    def js(self, expression: str) -> Any:
+        return self.call("Runtime.evaluate", expression=expression, returnByValue=True)["result"].get("value")
+
+    def screenshot(self, path: Path) -> None:
+        path.parent.mkdir(exist_ok=True)
+        path.write_bytes(base64.b64decode(self.call("Page.captureScreenshot", format="png")["data"]))
+
+
+@pytest.fixture(scope="module")
+def page(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    chromium = _chromium()
+    tmp = tmp_path_factory.mktemp("browser")
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "RTCPY_CONTROL_DIR": str(tmp / "ctl")}
+    run = subprocess.Popen(
+        [sys.executable, "-m", "rtcpy", "run", str(AVOID), "--headless", "--view", "--duration", "180"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    browser = None
+    try:
+        assert run.stderr is not None
+        url = None
+        while url is None:
+            line = run.stderr.readline()
+            assert line, "rtcpy run ended before printing the view's address"
+            m = re.search(r"rtcpy view: (http://127\.0\.0\.1:\d+/)", line)
+            url = m.group(1) if m else None
+        browser = subprocess.Popen(
+            [
+                chromium,
+                "--headless=new",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--remote-debugging-port=0",
+                f"--user-data-dir={tmp / 'profile'}",
+                "--window-size=1280,800",
+                "about:blank",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        assert browser.stderr is not None
+        ws = None
+        while ws is None:
+            line = browser.stderr.readline()
+            assert line, "chromium ended before listening for DevTools"
+            m = re.search(r"DevTools listening on (ws://\S+)", line)
+            ws = m.group(1) if m else None
+        port = re.match(r"ws://[\d.]+:(\d+)/", ws).group(1)  # type: ignore[union-attr]
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=10) as r:
+            target = next(t for t in json.loads(r.read()) if t["type"] == "page")
+        dt = DevTools(target["webSocketDebuggerUrl"])
+        dt.call("Page.enable")
+        dt.call("Page.navigate", url=url)
+        yield dt, env
+    finally:
+        if browser is not None:
+            browser.terminate()
+            browser.wait(timeout=30)
+        run.send_signal(signal.SIGINT)
+        run.wait(timeout=30)
+
+
+def _until(check: Any, seconds: float = 30.0) -> Any:
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        value = check()
+        if value:
+            return value
+        time.sleep(0.2)
+    return None
+
+
+def test_the_page_loads_and_the_robot_moves(page: Any) -> None:
+    dt, _ = page
+    first = _until(lambda: (t := dt.js("document.getElementById('clock').textContent")) and "pose" in t and t)
+    assert first, "the page shows no pose"
+    assert _until(lambda: dt.js("document.querySelectorAll('.inst').length") == 7)
+    dt.screenshot(OUT / "view-start.png")
+    moved = _until(lambda: dt.js("document.getElementById('clock').textContent") != first)
+    assert moved, "the robot did not move on the page"
+    state = dt.js("document.getElementById('state').textContent")
+    assert state in ("RUNNING", "WARNING", "STOP", "WAITING", "AVOID", "NO_OBSTACLE")
+    assert dt.js("document.getElementById('inst-Simulator0').dataset.state") == "ACTIVE"
+
+
+def test_switching_mode1_from_the_page(page: Any) -> None:
+    dt, env = page
+    assert _until(lambda: dt.js("!!document.getElementById('sets-LRFCapture_URG0')"))
+    dt.js(
+        "(() => { const s = document.getElementById('sets-LRFCapture_URG0'); s.value = 'mode1';"
+        " s.dispatchEvent(new Event('change')); })()"
+    )
+
+    def points() -> bool:
+        r = subprocess.run(
+            [sys.executable, "-m", "rtcpy", "call", "LRFCapture_URG0.LRF", "getTotalScanPoints"],
+            env=env,
+            capture_output=True,
+            text=True,
+        )
+        return r.stdout.strip() == "721"
+
+    assert _until(points), "getTotalScanPoints did not become 721"
+    assert _until(lambda: dt.js("document.getElementById('sets-LRFCapture_URG0').value") == "mode1")
+    time.sleep(1.0)
+    dt.screenshot(OUT / "view-mode1.png")
+    assert dt.js("document.getElementById('error').textContent") == ""
