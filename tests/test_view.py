@@ -84,6 +84,13 @@ def test_the_robot_moves_in_the_live_data(view: Any) -> None:
     else:
         pytest.fail("the robot did not move")
     assert len(live["trail"]) >= 2 and any(k.endswith(".state") for k in live["latest"])
+    for _ in range(150):  # once the LRF service answers
+        live = get(url + "api/live")
+        if live["scan"]:
+            break
+        time.sleep(0.2)
+    assert 100 < len(live["scan"]) <= 1081
+    assert all(0.02 <= (x * x + y * y) ** 0.5 <= 60.0 for x, y in live["scan"])
 
 
 def test_switching_mode1_from_the_page_gives_721_points(view: Any) -> None:

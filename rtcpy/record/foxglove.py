@@ -96,15 +96,16 @@ def _yaw(theta: float) -> dict[str, float]:
     return {"x": 0.0, "y": 0.0, "z": math.sin(theta / 2), "w": math.cos(theta / 2)}
 
 
-def laser_scan(topic: str, geometry: Callable[[], tuple[float, float] | None]) -> Derivation:
-    """RangeData [mm] → LaserScan [m]; `geometry()` gives (angle of data[0], step) [rad] or None (not known
-    yet). A range of 0 or below (the URG's error codes 0..19 mm) is written as NaN (no return)."""
+def laser_scan(topic: str, geometry: Callable[[], tuple[int, float, float] | None]) -> Derivation:
+    """RangeData [mm] → LaserScan [m]; `geometry()` gives (points, angle of data[0], step [rad]) or None (not
+    known yet); a scan of another length than `points` (taken under another set) gives nothing. A range
+    below 20 mm (the URG's error codes) is written as null (no return)."""
 
     def derive(value: Any) -> list[tuple[str, dict[str, Any]]]:
         g = geometry()
-        if g is None:
+        if g is None or g[0] != len(value.data):
             return []
-        first, step = g
+        _, first, step = g
         mm = np.asarray(value.data, dtype=float)
         m = np.where(mm >= 20, mm / 1000.0, np.nan)
         ranges = [None if math.isnan(x) else x for x in m.tolist()]  # JSON has no NaN: null

@@ -294,7 +294,7 @@ class Recorder:
         self.derived = derived
         self.sink: McapSink | None = None
         self._lrf: dict[str, str] = {}  # owner of a scan port → its LRFInfo provider port
-        self._geometry: dict[str, tuple[float, float]] = {}  # owner → (angle of data[0], step) [rad]
+        self._geometry: dict[str, tuple[int, float, float]] = {}  # owner → (points, angle of data[0], step [rad])
         self._poll: asyncio.Task[None] | None = None
         self._snapshot: dict[str, Any] = {}
 
@@ -382,25 +382,20 @@ class Recorder:
                 sink.derive(ch, cls, foxglove.state_log("/foxglove/log", ref), {"/foxglove/log": "foxglove.Log"})
 
     async def _ask_geometry(self) -> None:
-        """The scan geometry of each LRF not known yet, through the service (`call`); a sensor that is not
-        ready (no PP yet) is asked again at the next full poll."""
+        """The scan geometry of each LRF, through the service (`call`), at every full poll: the sensor's set
+        may change at runtime (mode0 → mode1); a sensor that is not ready (no PP yet) is asked again later."""
         for owner, port in self._lrf.items():
-            if owner in self._geometry:
-                continue
             try:
+                total = await self.service.handle("call", {"port": port, "method": "getTotalScanPoints"})
                 offset = await self.service.handle("call", {"port": port, "method": "getOffsetFOV"})
                 step = await self.service.handle("call", {"port": port, "method": "getResolution"})
             except SystemServiceError:
                 continue
-            if (
-                isinstance(offset, int | float)
-                and isinstance(step, int | float)
-                and math.isfinite(offset)
-                and 0 < step < 1
-            ):
+            numbers = all(isinstance(v, int | float) and math.isfinite(v) for v in (total, offset, step))
+            if numbers and 0 < step < 1 and isinstance(total, int):
                 # the service gives the angle of data[0] from the robot's right (urg_to_obstacles: `first`); a
                 # LaserScan counts from the front (x), counterclockwise as the steps go
-                self._geometry[owner] = (float(offset) - math.pi / 2, float(step))
+                self._geometry[owner] = (total, float(offset) - math.pi / 2, float(step))
 
     async def _start_metadata(self) -> dict[str, dict[str, str]]:
         system = self.service.system

@@ -3,7 +3,7 @@
     GET  /                 the page (static/index.html, static/view.js: shipped, no CDN)
     GET  /api/system       instances (state, set, sets), their ports and connectors with counters, contexts
     GET  /api/live         the newest datum of each watched OutPort (poses, obstacles, states, velocities),
-                           and the robot's trail (the last TRAIL poses)
+                           the robot's trail (the last TRAIL poses), the newest scan as points [m]
     POST /api/request      {"verb": act|deact|reset|conf, ...}: the service's answer, or its refusal as the
                            CLI shows it ({"ok": false, "error": "..."})
 
@@ -19,9 +19,12 @@ import asyncio
 import contextlib
 import json
 import logging
+import math
 from collections import deque
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from ..._jsonable import jsonable
 from ..._ports.ports import OutPort
@@ -57,6 +60,10 @@ class ViewServer:
         self.latest: dict[str, Any] = {}
         self.trail: deque[tuple[float, float]] = deque(maxlen=TRAIL)
         self._pose_port: str | None = None
+        self._scan_port: str | None = None
+        self._lrf_port: str | None = None
+        self._scan: Any = None
+        self._geometry: tuple[int, float, float] | None = None  # (points, angle of data[0] from the front, step)
         self._subs: list[Subscription] = []
         self._server: asyncio.Server | None = None
         self._clients: set[asyncio.Task[None]] = set()
@@ -73,11 +80,45 @@ class ViewServer:
     async def _watch(self) -> None:
         system = self.service.system
         for c in system.components.values():
+            lrf = next((p.full_name for p in c.ports.values() if getattr(p, "type_name", "") == "LRFInfo"), None)
             for p in c.ports.values():
+                if isinstance(p, OutPort) and p.type_name == "RTC::TimedLongSeq" and lrf and self._scan_port is None:
+                    self._scan_port, self._lrf_port = p.full_name, lrf
+                    self._subs.append(await self.service.subscribe({"port": p.full_name}, self._offer_scan))
                 if isinstance(p, OutPort) and p.type_name in WATCHED:
                     if p.type_name.endswith("TimedPose2D") and self._pose_port is None:
                         self._pose_port = p.full_name
                     self._subs.append(await self.service.subscribe({"port": p.full_name}, self._offer(p.full_name)))
+
+    def _offer_scan(self, datum: Datum) -> bool:
+        self._scan = datum.value  # turned into points when the page asks (at most its poll rate)
+        return True
+
+    async def _scan_points(self) -> list[list[float]]:
+        """The newest scan as [x, y] [m] in the robot frame: range r = data[i] / 1000 at angle
+        first + i·step (the LRF service's getOffsetFOV − π/2 and getResolution); error codes (< 20 mm) left out."""
+        if self._scan is None or self._lrf_port is None:
+            return []
+        mm = np.asarray(self._scan.data, dtype=float)
+        if self._geometry is None or self._geometry[0] != len(mm):  # none yet, or the sensor's set changed
+            self._geometry = None
+            try:
+                total = await self.service.handle("call", {"port": self._lrf_port, "method": "getTotalScanPoints"})
+                offset = await self.service.handle("call", {"port": self._lrf_port, "method": "getOffsetFOV"})
+                step = await self.service.handle("call", {"port": self._lrf_port, "method": "getResolution"})
+            except SystemServiceError:
+                return []  # not ready (no PP yet): asked again at the next poll
+            if total != len(mm) or not (isinstance(offset, int | float) and isinstance(step, int | float)):
+                return []
+            if not 0 < step < 1:
+                return []
+            self._geometry = (total, float(offset) - math.pi / 2, float(step))
+        _, first, step = self._geometry
+        angle = first + step * np.arange(len(mm))
+        keep = mm >= 20
+        r = mm[keep] / 1000.0
+        xy = np.column_stack((r * np.cos(angle[keep]), r * np.sin(angle[keep])))
+        return np.round(xy, 3).tolist()
 
     def _offer(self, ref: str) -> Any:
         def offer(datum: Datum) -> bool:
@@ -159,7 +200,7 @@ class ViewServer:
         if path == "/api/system" and method == "GET":
             return 200, "application/json", json.dumps(await self.system_view()).encode()
         if path == "/api/live" and method == "GET":
-            return 200, "application/json", json.dumps(self.live_view()).encode()
+            return 200, "application/json", json.dumps(await self.live_view()).encode()
         if path == "/api/request":
             if method != "POST":
                 raise _HttpError(405, "/api/request: POST only")
@@ -192,8 +233,13 @@ class ViewServer:
                 contexts[ec["name"]] = {"rate": ec.get("rate"), "stats": ec.get("stats")}
         return {"instances": instances, "contexts": contexts}
 
-    def live_view(self) -> dict[str, Any]:
-        return {"latest": jsonable(self.latest), "pose_port": self._pose_port, "trail": list(self.trail)}
+    async def live_view(self) -> dict[str, Any]:
+        return {
+            "latest": jsonable(self.latest),
+            "pose_port": self._pose_port,
+            "trail": list(self.trail),
+            "scan": await self._scan_points(),
+        }
 
     async def request(self, body: bytes) -> dict[str, Any]:
         try:

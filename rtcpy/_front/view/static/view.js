@@ -50,6 +50,11 @@ function draw() {
   for (let y = Math.ceil(miny); y < maxy; y++) { ctx.beginPath(); ctx.moveTo(...toPx(minx, y)); ctx.lineTo(...toPx(maxx, y)); ctx.stroke(); }
   ctx.strokeStyle = "#4361ee"; ctx.lineWidth = 1.5; ctx.beginPath();  // trail
   pts.forEach((q, i) => i ? ctx.lineTo(...toPx(q[0], q[1])) : ctx.moveTo(...toPx(q[0], q[1]))); ctx.stroke();
+  ctx.fillStyle = "#333";  // scan points, robot frame → world
+  for (const [sx, sy] of live.scan || []) {
+    const wx = pose.x + sx * Math.cos(pose.h) - sy * Math.sin(pose.h), wy = pose.y + sx * Math.sin(pose.h) + sy * Math.cos(pose.h);
+    const [px, py] = toPx(wx, wy); ctx.fillRect(px - 1, py - 1, 2, 2);
+  }
   const obs = find("Urg_to_Obstacles0.obstacle") || find(".obstacle");
   if (obs) {  // circles in the robot frame → world
     ctx.fillStyle = "rgba(214,40,40,0.6)";
