@@ -302,6 +302,8 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("--report", type=Path, metavar="DIR", help="write report.json and components' files")
     pl.add_argument("--log-level", type=_level, default=None)
     pl.set_defaults(overrides=[], config_sets=[], until=None, headless=True, ports=None)
+    c = control("view", "serve the live page for the running system on 127.0.0.1 until Ctrl-C")
+    c.add_argument("--port", type=_tcp_port, default=0, help="this TCP port (default: a free one)")
     i = verb("info", "what an MCAP recording holds: duration, channels with types, counts and rates, metadata")
     i.add_argument("file", type=Path)
     i.add_argument("--json", action="store_true")
@@ -601,6 +603,25 @@ def _rate(sock: Path, args: argparse.Namespace) -> int:
     return 0
 
 
+def _view(sock: Path, args: argparse.Namespace) -> int:
+    import asyncio
+
+    from ._front.view.remote import RemoteService
+    from ._front.view.server import ViewServer
+
+    async def serve() -> None:
+        view = ViewServer(RemoteService(sock), args.port)
+        await view.start()
+        print(f"rtcpy view: {view.url}", file=sys.stderr, flush=True)
+        try:
+            await asyncio.Event().wait()  # until Ctrl-C
+        finally:
+            await view.stop()
+
+    asyncio.run(serve())
+    return 0
+
+
 def _exit(sock: Path, args: argparse.Namespace) -> int:
     request(sock, {"verb": "exit"})
     print(f"{sock.stem}: stopping")
@@ -620,6 +641,7 @@ _CONTROL: dict[str, Callable[[Path, argparse.Namespace], int]] = {
     "call": _call,
     "rate": _rate,
     "exit": _exit,
+    "view": _view,
 }
 
 

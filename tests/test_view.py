@@ -127,3 +127,31 @@ def test_a_refusal_is_the_clis_message(view: Any) -> None:
     with pytest.raises(urllib.error.HTTPError) as e:
         urllib.request.urlopen(req, timeout=10)
     assert e.value.code == 413
+
+
+def test_rtcpy_view_serves_a_system_running_elsewhere(view: Any) -> None:
+    """`rtcpy view` in its own process, through the control socket: the same page and API."""
+    _, env = view
+    p = subprocess.Popen(
+        [sys.executable, "-m", "rtcpy", "view"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        assert p.stderr is not None
+        m = None
+        while m is None:
+            line = p.stderr.readline()
+            assert line, "rtcpy view ended before printing its address"
+            m = re.search(r"rtcpy view: (http://127\.0\.0\.1:\d+/)", line)
+        url = m.group(1)
+        assert len(get(url + "api/system")["instances"]) == 7
+        for _ in range(150):
+            live = get(url + "api/live")
+            if live["pose_port"] and live["latest"].get(live["pose_port"]) and live["scan"]:
+                break
+            time.sleep(0.2)
+        assert live["latest"][live["pose_port"]]["data"]["position"]["x"] > 0 and len(live["scan"]) > 100
+        a = post(url + "api/request", {"verb": "act", "instance": "Nobody0"})
+        assert not a["ok"] and "Nobody0" in a["error"]
+    finally:
+        p.send_signal(signal.SIGINT)
+        p.wait(timeout=20)

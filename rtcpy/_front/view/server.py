@@ -27,7 +27,6 @@ from typing import Any
 import numpy as np
 
 from ..._jsonable import jsonable
-from ..._ports.ports import OutPort
 from ..._system.service import Datum, Subscription, SystemService, SystemServiceError
 
 __all__ = ["ViewServer"]
@@ -53,9 +52,10 @@ _REASONS = {200: "OK", 400: "Bad Request", 404: "Not Found", 405: "Method Not Al
 
 
 class ViewServer:
-    """Serve the page for `service` on 127.0.0.1:`port` (0: any free port; `url` says which)."""
+    """Serve the page for `service` on 127.0.0.1:`port` (0: any free port; `url` says which). `service` is
+    the system service, or anything with its `handle` and `subscribe` (`remote.RemoteService`: `rtcpy view`)."""
 
-    def __init__(self, service: SystemService, port: int = 0, *, timeout: float = 5.0) -> None:
+    def __init__(self, service: SystemService | Any, port: int = 0, *, timeout: float = 5.0) -> None:
         self.service, self.port, self.timeout = service, port, timeout
         self.latest: dict[str, Any] = {}
         self.trail: deque[tuple[float, float]] = deque(maxlen=TRAIL)
@@ -78,17 +78,22 @@ class ViewServer:
         await self._watch()
 
     async def _watch(self) -> None:
-        system = self.service.system
-        for c in system.components.values():
-            lrf = next((p.full_name for p in c.ports.values() if getattr(p, "type_name", "") == "LRFInfo"), None)
-            for p in c.ports.values():
-                if isinstance(p, OutPort) and p.type_name == "RTC::TimedLongSeq" and lrf and self._scan_port is None:
-                    self._scan_port, self._lrf_port = p.full_name, lrf
-                    self._subs.append(await self.service.subscribe({"port": p.full_name}, self._offer_scan))
-                if isinstance(p, OutPort) and p.type_name in WATCHED:
-                    if p.type_name.endswith("TimedPose2D") and self._pose_port is None:
-                        self._pose_port = p.full_name
-                    self._subs.append(await self.service.subscribe({"port": p.full_name}, self._offer(p.full_name)))
+        """Subscribe to the OutPorts the page draws, found through the service (`ls`, `profile`)."""
+        for row in await self.service.handle("ls", {}):
+            inst = row["instance"]
+            ports = (await self.service.handle("profile", {"instance": inst}))["ports"]
+            lrf = next((f"{inst}.{p['name']}" for p in ports if p["type"] == "LRFInfo"), None)
+            for p in ports:
+                ref = f"{inst}.{p['name']}"
+                if p["direction"] != "out":
+                    continue
+                if p["type"] == "RTC::TimedLongSeq" and lrf and self._scan_port is None:
+                    self._scan_port, self._lrf_port = ref, lrf
+                    self._subs.append(await self.service.subscribe({"port": ref}, self._offer_scan))
+                if p["type"] in WATCHED:
+                    if p["type"].endswith("TimedPose2D") and self._pose_port is None:
+                        self._pose_port = ref
+                    self._subs.append(await self.service.subscribe({"port": ref}, self._offer(ref)))
 
     def _offer_scan(self, datum: Datum) -> bool:
         self._scan = datum.value  # turned into points when the page asks (at most its poll rate)
