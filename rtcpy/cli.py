@@ -53,6 +53,11 @@ report.json (--report DIR), keys and units:
                      trajectory.png)
 """
 
+FOXGLOVE_HELP = (
+    "with --record: add channels in Foxglove's schemas (LaserScan, SceneUpdate, FrameTransform, Log; JSON, "
+    "about 10 %% of a core more for the avoid system)"
+)
+
 CAT_HELP = """\
 connector counters [data]:
   written = delivered + skipped + dropped + timeouts + pending;  delivered = read + overwritten + buffered
@@ -109,6 +114,16 @@ def _hertz(text: str) -> float:
     if not (f > 0 and math.isfinite(f)):
         raise argparse.ArgumentTypeError(f"expected a rate in Hz (a finite number > 0), got {text!r}")
     return f
+
+
+def _tcp_port(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a TCP port 0..65535, got {text!r}") from None
+    if not 0 <= n <= 65535:
+        raise argparse.ArgumentTypeError(f"expected a TCP port 0..65535, got {n}")
+    return n
 
 
 def _level(text: str) -> str:
@@ -196,6 +211,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--report", type=Path, metavar="DIR", help="write report.json (keys below) and components' files")
     r.add_argument("--headless", action="store_true", help="no live status panel")
+    r.add_argument("--record", type=Path, metavar="FILE.mcap", help="record the OutPorts into an MCAP file")
+    r.add_argument("--ports", nargs="+", metavar="INST.PORT", help="with --record: only these OutPorts")
+    r.add_argument("--foxglove-channels", action="store_true", help=FOXGLOVE_HELP)
+    r.add_argument("--view", action="store_true", help="serve the live page on 127.0.0.1 (its address is printed)")
+    r.add_argument(
+        "--view-port", type=_tcp_port, default=0, metavar="PORT", help="with --view: this port (default: a free one)"
+    )
     r.add_argument("--log-level", type=_level, default=None, help=f"{', '.join(LEVELS)} (default: rtc.conf or INFO)")
 
     for name, help_ in (
@@ -259,6 +281,7 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("-n", type=_positive_int, default=None, metavar="N", help="stop after N values")
     c.add_argument("--timeout", type=_seconds, metavar="S", help="give up when no datum comes for S seconds")
     c.add_argument("--json", action="store_true", help="one JSON object per line")
+    c.add_argument("--from", dest="recording", type=Path, metavar="FILE.mcap", help="read a recording, not the system")
     c = control("call", "call an operation of a provided service port")
     c.add_argument("port", metavar="INST.PORT")
     c.add_argument("method", nargs="?", help="the operation (without it: the operations offered)")
@@ -267,6 +290,30 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("context")
     c.add_argument("hz", type=_hertz, metavar="HZ")
     control("exit", "stop the running system cleanly (as Ctrl-C in its terminal)")
+    c = control("record", "record OutPorts of the running system into an MCAP file until Ctrl-C (the record extra)")
+    c.add_argument("ports", nargs="*", metavar="INST.PORT", help="the OutPorts (default: all)")
+    c.add_argument("-o", "--output", type=Path, required=True, metavar="FILE.mcap")
+    c.add_argument("--duration", type=_seconds, metavar="S", help="stop after S seconds")
+    pl = verb(
+        "play",
+        "replay a recording into a system: recorded OutPorts feed it in place of their writers (the record extra)",
+    )
+    pl.add_argument("play", type=Path, metavar="FILE.mcap")
+    pl.add_argument("--into", dest="file", type=Path, required=True, metavar="SYSTEM.yaml")
+    pl.add_argument("--ports", dest="play_ports", nargs="+", metavar="INST.PORT", help="replay only these OutPorts")
+    pl.add_argument("--rate", type=_hertz, default=1.0, metavar="N", help="N times the recorded speed (default 1)")
+    pl.add_argument("--clock", choices=("real", "virtual"), default="real", help="virtual: deterministic replay")
+    pl.add_argument("--duration", type=_seconds, metavar="S", help="stop after S seconds (of the chosen clock)")
+    pl.add_argument("--record", type=Path, metavar="FILE.mcap", help="record the replayed run's OutPorts too")
+    pl.add_argument("--foxglove-channels", action="store_true", help=FOXGLOVE_HELP)
+    pl.add_argument("--report", type=Path, metavar="DIR", help="write report.json and components' files")
+    pl.add_argument("--log-level", type=_level, default=None)
+    pl.set_defaults(overrides=[], config_sets=[], until=None, headless=True, ports=None)
+    c = control("view", "serve the live page for the running system on 127.0.0.1 until Ctrl-C")
+    c.add_argument("--port", type=_tcp_port, default=0, help="this TCP port (default: a free one)")
+    i = verb("info", "what an MCAP recording holds: duration, channels with types, counts and rates, metadata")
+    i.add_argument("file", type=Path)
+    i.add_argument("--json", action="store_true")
     from .openrtm.cli import add_arguments as migration_arguments  # standard library only until used
 
     migration_arguments(sub)
@@ -302,7 +349,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(_values_positional(list(sys.argv[1:] if argv is None else argv)))
     try:
         try:
-            if args.verb in ("run", "check", "graph", "describe", "types"):
+            if args.verb in ("run", "play", "check", "graph", "describe", "types"):
                 return _framework_verb(args)
             if args.verb in ("import", "export", "cryo"):
                 from .openrtm.cli import run as migration_verb
@@ -312,6 +359,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 from .corba.nameserver import main as nameserver_main
 
                 return nameserver_main(args)
+            if args.verb in ("record", "info") or (args.verb == "print" and args.recording is not None):
+                return _record_verb(args)
             return _control_verb(args)
         finally:
             sys.stdout.flush()
@@ -330,7 +379,7 @@ def _framework_verb(args: argparse.Namespace) -> int:
     from ._config.yaml import SourceError
 
     try:
-        if args.verb == "run":
+        if args.verb in ("run", "play"):
             from ._front.runner import run_file
 
             return run_file(args)
@@ -410,6 +459,41 @@ def _types(args: argparse.Namespace) -> int:
     else:
         for r in rows:
             print(f"{r['type']:<20} {r['class']:<45} {r['summary']}")
+    return 0
+
+
+# -- recordings ---------------------------------------------------------------------------------------------
+def _record_verb(args: argparse.Namespace) -> int:
+    """`record`, `info` and `print --from` (rtcpy.record, which needs the `record` extra: the mcap library)."""
+    try:
+        if args.verb == "print":
+            from .record.info import print_recorded
+
+            return print_recorded(args.recording, args.port, args.n, args.json, _short)
+        if args.verb == "info":
+            from .record.info import format_info, info
+        else:
+            from .record.recorder import RecorderError
+            from .record.remote import record_remote
+    except ImportError as e:
+        print(f"rtcpy {args.verb}: needs the record extra (pip install 'rtcpy[record]'): {e}", file=sys.stderr)
+        return 2
+    if args.verb == "info":
+        try:
+            d = info(args.file)
+        except OSError as e:
+            print(f"rtcpy info: error: {args.file}: {e.strerror}", file=sys.stderr)
+            return 2
+        print(json.dumps(d, indent=2) if args.json else format_info(d))
+        return 0
+    sock = find_socket(args.system)
+    try:
+        stats = record_remote(sock, args.output, args.ports or None, duration=args.duration)
+    except RecorderError as e:
+        print(f"rtcpy record: {e}", file=sys.stderr)
+        return 1
+    n = sum(ch["queued"] for ch in stats["channels"].values())
+    print(f"recorded {n} data on {len(stats['channels'])} channels to {args.output} ({stats['dropped']} dropped)")
     return 0
 
 
@@ -550,6 +634,25 @@ def _rate(sock: Path, args: argparse.Namespace) -> int:
     return 0
 
 
+def _view(sock: Path, args: argparse.Namespace) -> int:
+    import asyncio
+
+    from ._front.view.remote import RemoteService
+    from ._front.view.server import ViewServer
+
+    async def serve() -> None:
+        view = ViewServer(RemoteService(sock), args.port)
+        await view.start()
+        print(f"rtcpy view: {view.url}", file=sys.stderr, flush=True)
+        try:
+            await asyncio.Event().wait()  # until Ctrl-C
+        finally:
+            await view.stop()
+
+    asyncio.run(serve())
+    return 0
+
+
 def _exit(sock: Path, args: argparse.Namespace) -> int:
     request(sock, {"verb": "exit"})
     print(f"{sock.stem}: stopping")
@@ -569,6 +672,7 @@ _CONTROL: dict[str, Callable[[Path, argparse.Namespace], int]] = {
     "call": _call,
     "rate": _rate,
     "exit": _exit,
+    "view": _view,
 }
 
 

@@ -186,20 +186,30 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
     t_wall, t_sim = time.perf_counter(), loop.time()
     status_task = None
     corba: Any = None
+    recorder: Any = None
+    view: Any = None
+    player = _make_player(system, args)
+    if player is False:
+        await control.stop()
+        return 2
+    play_task: asyncio.Task[Any] | None = None
     try:
-        try:
-            await system.start()
-        except StateError as e:  # a component could not initialize: nothing sensible can run
-            log.error("the system could not start: %s", e)
-            outcome.update(reason="start failed", exit_code=1)
+        # before the first cycle, so that the recording holds every datum (replay needs them all)
+        recorder = await _start_recorder(service, args)
+        if recorder is False:
+            outcome.update(reason="recording failed", exit_code=1)
             stop.set()
-        else:
+        view = await _start_view(service, args)
+        if recorder is not False and await _start_system(system, outcome, stop):
             service.started()
             _say_started(system)
             corba = await _start_corba(system, service)
             if corba is False:
                 outcome.update(reason="CORBA front end failed", exit_code=1)
                 stop.set()
+            if player is not None:
+                play_task = loop.create_task(player.run(), name="play")
+                play_task.add_done_callback(lambda t: _played(t, loop, request_stop))
         if args.duration is not None:
             loop.call_later(args.duration, request_stop, "duration")
         if console is not None:
@@ -211,6 +221,14 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
             with contextlib.suppress(asyncio.CancelledError):
                 await status_task
         sim_time, wall_time = loop.time() - t_sim, time.perf_counter() - t_wall
+        if play_task is not None and not play_task.done():
+            play_task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await play_task
+        if recorder:
+            await _stop_recorder(recorder)
+        if view is not None:
+            await view.stop()
         await service.close()  # streams end ("stopped"), observers go, no more changes
         if corba:
             await corba.stop()  # names unbound, servants gone
@@ -253,6 +271,95 @@ async def _start_corba(system: System, service: SystemService) -> Any:
         await front.stop()
         return False
     return front
+
+
+async def _start_system(system: System, outcome: dict[str, Any], stop: asyncio.Event) -> bool:
+    try:
+        await system.start()
+    except StateError as e:  # a component could not initialize: nothing sensible can run
+        log.error("the system could not start: %s", e)
+        outcome.update(reason="start failed", exit_code=1)
+        stop.set()
+        return False
+    return True
+
+
+PLAY_TAIL = 0.5  # [s of the run's clock] the run goes on after the last replayed datum, so readers see it
+
+
+def _make_player(system: System, args: argparse.Namespace) -> Any:
+    """`rtcpy play FILE --into SYSTEM`: the player (rtcpy.record), prepared before the system starts; None
+    when not playing, False when it cannot (said in the log)."""
+    path = getattr(args, "play", None)
+    if path is None:
+        return None
+    try:
+        from ..record.player import Player, PlayerError
+    except ImportError as e:
+        log.error("play needs the record extra (pip install 'rtcpy[record]'): %s", e)
+        return False
+    try:
+        player = Player(system, path, args.play_ports, rate=args.rate, virtual=args.clock == "virtual")
+        player.prepare()
+    except PlayerError as e:
+        log.error("play: %s", e)
+        return False
+    return player
+
+
+def _played(task: asyncio.Task[Any], loop: asyncio.AbstractEventLoop, request_stop: Any) -> None:
+    if task.cancelled():
+        return
+    if task.exception() is not None:
+        log.error("play failed: %s: %s", type(task.exception()).__name__, task.exception())
+        request_stop("play failed", 1)
+        return
+    loop.call_later(PLAY_TAIL, request_stop, "end of the recording")
+
+
+async def _start_view(service: SystemService, args: argparse.Namespace) -> Any:
+    """`--view`: the live page on 127.0.0.1 (rtcpy._front.view); its address is printed."""
+    if not getattr(args, "view", False):
+        return None
+    from .._front.view.server import ViewServer
+
+    view = ViewServer(service, args.view_port)
+    await view.start()
+    print(f"rtcpy view: {view.url}", file=sys.stderr, flush=True)
+    return view
+
+
+async def _start_recorder(service: SystemService, args: argparse.Namespace) -> Any:
+    """`--record FILE [--ports ...]`: the recorder (rtcpy.record, the `record` extra); None without --record,
+    False when it could not start (said in the log)."""
+    path = getattr(args, "record", None)
+    if path is None:
+        return None
+    try:
+        from ..record.recorder import Recorder, RecorderError
+    except ImportError as e:
+        log.error("--record needs the record extra (pip install 'rtcpy[record]'): %s", e)
+        return False
+    derived = bool(getattr(args, "foxglove_channels", False))
+    recorder = Recorder(service, path, args.ports or None, clock=args.clock, derived=derived)
+    try:
+        await recorder.start()
+    except RecorderError as e:
+        log.error("--record: %s", e)
+        return False
+    return recorder
+
+
+async def _stop_recorder(recorder: Any) -> None:
+    try:
+        stats = await recorder.stop()
+    except Exception as e:  # the disk failed: the run's other results stand
+        log.error("%s", e)
+        return
+    n = sum(ch["queued"] for ch in stats["channels"].values())
+    log.info(
+        "recorded %d data on %d channels to %s (%d dropped)", n, len(stats["channels"]), recorder.path, stats["dropped"]
+    )
 
 
 def _say_started(system: System) -> None:
