@@ -86,11 +86,10 @@ class DataFlowComponent:
             out = OutPort(RTC.TimedDouble)
 
             class Config(ConfigModel):
-                gain: float = 1.0
+                gain: float = param(1.0, ge=-1e3, le=1e3, description="the factor applied")
 
             def on_execute(self, ec_id: int) -> None:
-                if self.inp.is_new():
-                    v = self.inp.read()
+                while (v := self.inp.read_newest()) is not None:
                     self.out.write(RTC.TimedDouble(v.tm, v.data * self.config.gain))
 
     `type_name` (the class name by default) is what a system file's `type:` names; `instance_prefix`
