@@ -96,24 +96,23 @@ def _positive_int(text: str) -> int:
     return n
 
 
-def _seconds(text: str) -> float:
-    try:
-        s = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds (a number > 0), got {text!r}") from None
-    if not (s > 0 and math.isfinite(s)):
-        raise argparse.ArgumentTypeError(f"expected seconds (a finite number > 0), got {text!r}")
-    return s
+def _positive(what: str) -> Callable[[str], float]:
+    """An argparse type: a finite number > 0 (`what` names it in the message)."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not (value > 0 and math.isfinite(value)):
+            raise argparse.ArgumentTypeError(f"expected {what} (a finite number > 0), got {text!r}")
+        return value
+
+    return parse
 
 
-def _hertz(text: str) -> float:
-    try:
-        f = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a rate in Hz (a number > 0), got {text!r}") from None
-    if not (f > 0 and math.isfinite(f)):
-        raise argparse.ArgumentTypeError(f"expected a rate in Hz (a finite number > 0), got {text!r}")
-    return f
+_seconds = _positive("seconds")
+_hertz = _positive("a rate in Hz")
 
 
 def _tcp_port(text: str) -> int:

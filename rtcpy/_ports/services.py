@@ -15,6 +15,7 @@ interfaces; rtcpy has one interface per service port.)
 from __future__ import annotations
 
 from collections.abc import Awaitable, Callable
+from functools import cache
 from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
 from .._tasks import call
@@ -37,9 +38,15 @@ class ServiceNotConnectedError(ServiceError):
     pass
 
 
-def operations(interface: type) -> list[str]:
-    """The operation names of an interface, in declaration order."""
-    return [n for n, v in vars(interface).items() if callable(v) and not n.startswith("_")]
+def operations(interface: type) -> tuple[str, ...]:
+    """The operation names of an interface, in declaration order (computed once per interface: every service
+    call checks against them)."""
+    return _operations(interface)
+
+
+@cache
+def _operations(interface: type) -> tuple[str, ...]:
+    return tuple(n for n, v in vars(interface).items() if callable(v) and not n.startswith("_"))
 
 
 class _ServicePort(Declared, Generic[T]):

@@ -44,7 +44,7 @@ from .._ports.ports import InPort, OutPort, PortError, check_connectable, connec
 from .._ports.profile import ConnectorProfile, PropertyError
 from .._ports.services import ServiceConsumer, ServiceError, ServiceProvider, connect_service
 from .resolve import import_object, search_path
-from .spec import ConnectionSpec, Problems, ServiceSpec, SourceMap, SystemSpec, parse_system
+from .spec import ConnectionSpec, Problems, SourceMap, SystemSpec, parse_system
 
 __all__ = ["System", "build_system", "component_types", "load_system", "resolve_type"]
 
@@ -322,7 +322,11 @@ def build_system(
     for i, sv in enumerate(spec.services):
         at = ("services", i)
         if is_remote(sv.provider) or is_remote(sv.consumer):  # made by the CORBA front end
-            _check_remote_service(system, at, sv, problems)
+            ends = (
+                (sv.provider, "provider", ServiceProvider, "a provided port"),
+                (sv.consumer, "consumer", ServiceConsumer, "a required port"),
+            )
+            _check_remote_ends(system, at, ends, problems)
             continue
         for ref, kind, what, key in (
             (sv.provider, ServiceProvider, "a provided service port", "provider"),
@@ -464,7 +468,9 @@ def _check_connection(
         problems.add(system.source.error((*at, "properties"), str(e)))
         return
     if is_remote(cn.from_) or is_remote(cn.to):  # corba: one end in another process (rtcpy.corba.front)
-        _check_remote_connection(system, at, cn, problems)
+        _check_remote_ends(
+            system, at, ((cn.from_, "from", OutPort, "an OutPort"), (cn.to, "to", InPort, "an InPort")), problems
+        )
         return
     try:
         out = _find_port(system, cn.from_, (*at, "from"), OutPort, "an OutPort", declared=True)
@@ -495,35 +501,24 @@ def is_remote(ref: str) -> bool:
     return "/" in ref
 
 
-def _check_remote_connection(system: System, at: tuple[Any, ...], cn: ConnectionSpec, problems: Problems) -> None:
-    if is_remote(cn.from_) and is_remote(cn.to):
-        problems.add(system.source.error(at, f"{cn.from_} -> {cn.to}: one end must be a port of this system"))
+def _check_remote_ends(
+    system: System,
+    at: tuple[Any, ...],
+    ends: tuple[tuple[str, str, type, str], tuple[str, str, type, str]],
+    problems: Problems,
+) -> None:
+    """A data or service connection with one end in another process (`PATH/INSTANCE.PORT`): exactly one end
+    remote, a `corba:` section, and the local end a port of the right kind. `ends` are (ref, key, kind, what)."""
+    (a, _, _, _), (b, _, _, _) = ends
+    if is_remote(a) and is_remote(b):
+        problems.add(system.source.error(at, f"{a} -> {b}: one end must be a port of this system"))
         return
     if system.spec.corba is None:
-        problems.add(system.source.error(at, f"{cn.from_} -> {cn.to} reaches another process: add a corba: section"))
+        problems.add(system.source.error(at, f"{a} -> {b} reaches another process: add a corba: section"))
         return
+    ref, key, kind, what = ends[1] if is_remote(a) else ends[0]
     try:
-        if is_remote(cn.from_):
-            _find_port(system, cn.to, (*at, "to"), InPort, "an InPort", declared=True)
-        else:
-            _find_port(system, cn.from_, (*at, "from"), OutPort, "an OutPort", declared=True)
-    except SourceError as e:
-        problems.add(e)
-
-
-def _check_remote_service(system: System, at: tuple[Any, ...], sv: ServiceSpec, problems: Problems) -> None:
-    ends = f"{sv.provider} -> {sv.consumer}"
-    if is_remote(sv.provider) and is_remote(sv.consumer):
-        problems.add(system.source.error(at, f"{ends}: one end must be a port of this system"))
-        return
-    if system.spec.corba is None:
-        problems.add(system.source.error(at, f"{ends} reaches another process: add a corba: section"))
-        return
-    try:
-        if is_remote(sv.provider):
-            _find_port(system, sv.consumer, (*at, "consumer"), ServiceConsumer, "a required port", declared=True)
-        else:
-            _find_port(system, sv.provider, (*at, "provider"), ServiceProvider, "a provided port", declared=True)
+        _find_port(system, ref, (*at, key), kind, what, declared=True)
     except SourceError as e:
         problems.add(e)
 
