@@ -83,7 +83,8 @@ def test_mixed_system_reaches_the_goal(tmp_path: Path) -> None:
     system = load_system(out)
     legacy = [n for n, c in system.components.items() if isinstance(c, LegacyComponent)]
     assert legacy == ["Urg_to_Obstacles0", "ObstacleMonitor0", "CollisionDetection0"]
-    run_to_goal(out)
+    first, second = run_to_goal(out), run_to_goal(out)
+    assert first.events == second.events  # where it stopped: the same run twice, threads or not (worker pump)
 
 
 class Scans(DataFlowComponent):

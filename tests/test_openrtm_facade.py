@@ -678,3 +678,63 @@ def test_virtual_time_stands_still_while_held() -> None:
 
     released, end = run(main(), clock="virtual")
     assert released == 0.0 and end == 10.0  # no virtual time passed while the thread worked
+
+
+# -- the worker's pump: a legacy job is one step of the virtual loop -----------------------------------------
+def test_a_pumped_job_runs_before_anything_else_of_the_same_instant() -> None:
+    """A job to an idle worker on the virtual clock: its reads and writes on the loop, in order, and nothing
+    else of the loop between them (the callback queued before it runs after it): the same run every time."""
+    from rtcpy.openrtm.worker import Worker
+
+    async def main() -> list[str]:
+        loop = asyncio.get_running_loop()
+        seen: list[str] = []
+        worker = Worker("w", loop)
+        loop.call_soon(seen.append, "other")
+
+        def job() -> str:
+            worker.to_loop(seen.append, "write 1")
+            seen.append(f"read {worker.on_loop(len, seen)}")
+            worker.to_loop(seen.append, "write 2")
+            return "done"
+
+        fut = worker.submit(job)
+        assert fut.done() and fut.result() == "done" and worker.pumped
+        await asyncio.sleep(0)
+        worker.stop()
+        return seen
+
+    assert run(main(), clock="virtual") == ["write 1", "read 1", "write 2", "other"]
+
+
+def test_a_job_waiting_for_the_loop_is_given_the_loop(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A job that waits for something only the loop does (here an event a loop callback sets; a simulated
+    device behind a pty in real use) ends its pump after PUMP_WAIT and is never pumped again; a service call
+    from a job (await_on_loop) runs its coroutine with the loop free, and the job goes on."""
+    from rtcpy.openrtm import worker as worker_module
+
+    monkeypatch.setattr(worker_module, "PUMP_WAIT", 0.05)
+
+    async def main() -> tuple[Any, Any, bool, float]:
+        loop = asyncio.get_running_loop()
+        w = worker_module.Worker("w", loop)
+        served = threading.Event()
+        loop.call_soon(served.set)
+        waiting = w.submit(lambda: served.wait(5))
+        assert not waiting.done() and not w.pumped
+        first = await waiting
+
+        w2 = worker_module.Worker("w2", loop)
+
+        async def service() -> float:
+            await asyncio.sleep(1.0)  # virtual: the job's call takes one virtual second on the loop
+            return loop.time()
+
+        calling = w2.submit(lambda: w2.await_on_loop(service))
+        second = await calling
+        w.stop()
+        w2.stop()
+        return first, second, w2.pumped, loop.time()
+
+    first, second, pumped, end = run(main(), clock="virtual")
+    assert first is True and second == 1.0 and pumped and end == 1.0

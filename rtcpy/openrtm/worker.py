@@ -12,9 +12,16 @@ Crossing between the two sides:
   read there: rtcpy's ports belong to the loop); `to_loop(fn, *args)` queues it without waiting (writes):
   queued requests travel with the next `on_loop` request or with the job's result, in order, so a write is
   on the connector before a later read looks, and a cycle that writes costs no extra wake-up of the loop.
+- Every worker → loop request goes through one inbox (a FIFO queue) and a wake-up of the loop that drains it.
 - On the virtual clock a job holds virtual time (`VirtualClockEventLoop.hold`) from its submission until its
-  result is back on the loop: a legacy callback takes no virtual time, like a callback on the loop, and a
-  simulated run stays deterministic whatever the thread scheduling.
+  result is back on the loop: a legacy callback takes no virtual time, like a callback on the loop. And a job
+  submitted to an idle worker is *pumped*: `submit` keeps the loop's thread, runs the worker's requests from
+  the inbox as they come and nothing else, and returns when the job is done, so the job is one step of the
+  loop as a native callback is, and a simulated run is the same run whatever the thread scheduling. A job
+  that waits for the loop (a service call: `await_on_loop`) ends its pump, and virtual time may pass while
+  that call runs (the callee may sleep); a job that waits for something
+  else the loop serves (a pseudo-terminal a simulated device answers) would wait forever: after `PUMP_WAIT`
+  real seconds with no request, the pump gives the loop back and the worker is never pumped again (logged).
 
 `current()` is the worker of the calling thread (None on the loop or elsewhere): what `setTimestamp` and the
 legacy file's `time.time()` use to find their clock.
@@ -32,11 +39,14 @@ from typing import Any
 
 from .._core.clock import VirtualClockEventLoop
 
-__all__ = ["LOOP_CALL_TIMEOUT", "Worker", "current"]
+__all__ = ["LOOP_CALL_TIMEOUT", "PUMP_WAIT", "Worker", "current"]
 
 log = logging.getLogger("rtcpy.openrtm")
 
 LOOP_CALL_TIMEOUT = 30.0  # [s] a worker waits this long at most for the loop to run one of its requests
+PUMP_WAIT = 1.0  # [s] of real time a pumped job may go without a request before the loop is given back
+
+_Request = tuple[Callable[..., Any], tuple[Any, ...], bool]  # fn, args, whether it ends a pump
 
 _local = threading.local()
 
@@ -65,6 +75,8 @@ class Worker:
         )
         self._logged: set[str] = set()
         self._outbox: list[tuple[Callable[..., Any], tuple[Any, ...]]] = []  # worker thread only
+        self._inbox: queue.SimpleQueue[_Request] = queue.SimpleQueue()  # worker → loop, in order
+        self.pumped = self.virtual  # whether jobs to an idle worker are pumped (see the module docstring)
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
@@ -76,7 +88,38 @@ class Worker:
         if self.virtual:
             self.loop.hold()  # type: ignore[attr-defined]
         self._queue.put((fn, args, fut))
+        if self.pumped and self.pending == 1:
+            self._pump(fut)
         return fut
+
+    def _pump(self, fut: asyncio.Future[Any]) -> None:
+        """Run the worker's requests on this (the loop's) thread, nothing else, until `fut`'s job is done."""
+        while not fut.done():
+            try:
+                fn, args, ends = self._inbox.get(timeout=PUMP_WAIT)
+            except queue.Empty:
+                self.pumped = False
+                log.info("%s: a job went %.1f s without a request (it waits for the loop: a device, a pipe); "
+                         "its runs on the virtual clock are no longer pumped, so they may differ from run to run",
+                         self.name, PUMP_WAIT)  # fmt: skip
+                return
+            fn(*args)
+            if ends:
+                return
+
+    def _drain(self) -> None:
+        """On the loop: the requests that came while nothing pumped (a pump may have run them already)."""
+        while True:
+            try:
+                fn, args, _ = self._inbox.get_nowait()
+            except queue.Empty:
+                return
+            fn(*args)
+
+    def _send(self, fn: Callable[..., Any], *args: Any, ends_pump: bool = False) -> None:
+        """From the worker: a request to the loop (RuntimeError when the loop is closed)."""
+        self._inbox.put((fn, args, ends_pump))
+        self.loop.call_soon_threadsafe(self._drain)
 
     def post(self, fn: Callable[..., Any], *args: Any, what: str = "") -> None:
         """`submit` with nobody waiting: an exception is logged (once per `what`)."""
@@ -138,7 +181,7 @@ class Worker:
                 exc = WorkerExit(f"{self.name}: a callback raised {type(e).__name__}: {e}")
             outbox, self._outbox = self._outbox, []
             try:
-                self.loop.call_soon_threadsafe(self._settle, fut, result, exc, outbox)
+                self._send(self._settle, fut, result, exc, outbox)
             except RuntimeError:  # the loop is closed: nobody waits any more
                 return
 
@@ -156,7 +199,7 @@ class Worker:
             except BaseException as e:
                 done.set_exception(e)
 
-        self.loop.call_soon_threadsafe(run)
+        self._send(run)
         return done.result(timeout=LOOP_CALL_TIMEOUT)
 
     def to_loop(self, fn: Callable[..., Any], *args: Any) -> None:
@@ -172,8 +215,36 @@ class Worker:
         """Run the coroutine `make()` on the loop and wait for its result (service calls, from the worker)."""
         if threading.get_ident() == self._loop_thread:
             raise RuntimeError("a blocking service call cannot be made on the event loop's thread")
-        self.on_loop(lambda: None)  # what was queued before goes first
-        return asyncio.run_coroutine_threadsafe(make(), self.loop).result(timeout)
+        done: concurrent.futures.Future[Any] = concurrent.futures.Future()
+        outbox, self._outbox = self._outbox, []  # what was queued before goes first
+
+        def start() -> None:
+            _run_all(outbox)
+            try:
+                task = asyncio.ensure_future(make(), loop=self.loop)
+            except BaseException as e:
+                done.set_exception(e)
+                return
+            if self.virtual:  # the job waits for the loop: virtual time may pass meanwhile
+                self.loop.release()  # type: ignore[attr-defined]
+            task.add_done_callback(finish)
+
+        def finish(task: asyncio.Future[Any]) -> None:
+            if self.virtual:
+                self.loop.hold()  # type: ignore[attr-defined]
+            _copy(task, done)
+
+        self._send(start, ends_pump=True)  # the coroutine needs the loop to itself: a pump ends here
+        return done.result(timeout)
+
+
+def _copy(task: asyncio.Future[Any], done: concurrent.futures.Future[Any]) -> None:
+    if task.cancelled():
+        done.cancel()
+    elif task.exception() is not None:
+        done.set_exception(task.exception())  # type: ignore[arg-type]
+    else:
+        done.set_result(task.result())
 
 
 def _run_all(requests: list[tuple[Callable[..., Any], tuple[Any, ...]]]) -> None:
