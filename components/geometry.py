@@ -41,6 +41,11 @@ result is that of all K × N pairs (tests/test_geometry.py compares them), while
 reaches obstacle j no sooner than its lower bound ℓ_j = |O_j| − R_j (the centre moves at most s from the origin
 after arc length s), so with only the `count` obstacles of smallest ℓ kept, the true s_free is at least
 min(s_free of the kept ones, ℓ of the first one left out).
+
+Two helpers serve ObstacleAvoidance's way out (issue 14): `relax_overlaps` turns "already in contact" (where
+every arc has s_free = 0) into "never closer than now", so that a robot whose inflated body overlaps an obstacle
+can still move away from it; `free_ray_lengths` is the straight case for many headings at once (which way to
+turn to).
 """
 
 from __future__ import annotations
@@ -49,7 +54,14 @@ import math
 
 import numpy as np
 
-__all__ = ["free_arc_length", "free_arc_lengths", "nearest_obstacles", "stopping_distance"]
+__all__ = [
+    "free_arc_length",
+    "free_arc_lengths",
+    "free_ray_lengths",
+    "nearest_obstacles",
+    "relax_overlaps",
+    "stopping_distance",
+]
 
 _STILL = 1e-9  # |vx| below this [m/s] is pure rotation
 _TIGHT = 1e6  # |κ| above this [1/m] (a turning circle under 1 µm) is pure rotation too; also keeps κ finite
@@ -66,6 +78,53 @@ def stopping_distance(vx: float | np.ndarray, acceleration: float) -> float | np
         return v * v / (2 * float(acceleration))
     with np.errstate(over="ignore"):
         return np.asarray(vx) ** 2 / (2 * acceleration)
+
+
+def relax_overlaps(
+    obstacles: np.ndarray, body_radius: float, slack: float = 1e-3, floor: float | None = None
+) -> np.ndarray:
+    """The obstacles (N, 3) with the radius of those whose contact circle already holds the robot's centre
+    (|O| < body_radius + r) reduced so that contact is at the centre's present distance less `slack` [m]:
+    contact radius R' = max(|O| − slack, 0), r' = R' − body_radius (r' may be negative; R' ≥ 0).
+
+    Against the relaxed circles an arc that moves sideways or away is free and one that comes closer (by more
+    than the slack) is not: the escape rule "never closer than now" for a robot whose inflated body
+    (body_radius > the real one) has come to overlap an obstacle, where the exact model gives s_free = 0 for
+    every arc. With `floor` (a smaller body radius), R' is never below floor + r unless the centre is already
+    within that too (then 1 mm below its distance): a clearance margin that may be given up down to the floor
+    by `slack` at a time, never below. The others are kept."""
+    obs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
+    dist = np.hypot(obs[:, 0], obs[:, 1])
+    inside = dist < body_radius + obs[:, 2]
+    if not inside.any():
+        return obs
+    obs = obs.copy()
+    d, r = dist[inside], obs[inside, 2]
+    contact = np.maximum(d - slack, 0.0)
+    if floor is not None:
+        hard = floor + r
+        contact = np.maximum(contact, np.where(d > hard, hard, np.maximum(d - 1e-3, 0.0)))
+    obs[inside, 2] = contact - body_radius
+    return obs
+
+
+def free_ray_lengths(headings: np.ndarray, obstacles: np.ndarray, body_radius: float) -> np.ndarray:
+    """Free length [m] of the straight path in each direction ψ [rad] (robot frame, CCW from x) from where the
+    robot stands, against obstacles (N, 3): the straight case of the module docstring with the obstacle turned
+    by −ψ (x' = x cos ψ + y sin ψ, y' = −x sin ψ + y cos ψ): s = max(x' − √(R² − y'²), 0) where R > |y'| and
+    x' + √(R² − y'²) ≥ 0, ∞ where nothing is hit. Vectorised over headings × obstacles."""
+    psi = np.atleast_1d(np.asarray(headings, dtype=float))[:, None]
+    obs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
+    if obs.shape[0] == 0:
+        return np.full(psi.shape[0], np.inf)
+    c, s = np.cos(psi), np.sin(psi)
+    x = obs[None, :, 0] * c + obs[None, :, 1] * s
+    y = -obs[None, :, 0] * s + obs[None, :, 1] * c
+    big_r = body_radius + obs[None, :, 2]
+    disc = big_r * big_r - y * y
+    sq = np.sqrt(np.maximum(disc, 0.0))
+    hit = (disc > 0) & (x + sq >= 0)
+    return np.where(hit, np.maximum(x - sq, 0.0), np.inf).min(axis=1)
 
 
 def nearest_obstacles(obstacles: np.ndarray, body_radius: float, count: int) -> tuple[np.ndarray, float]:

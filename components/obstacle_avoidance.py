@@ -9,63 +9,118 @@ Ports (seed 3.5.3; the skeleton is components.velocity.VelocityFilter)
 Configuration (seed 3.5.4): body_radius 0.1 [m], speed_weight 0.3, turn_weight 0.3, length_weight 0.3,
 interval_length 0.3 [m], space 0.5 [m], acceleration 0.1 [m/s²]; extensions: max_speed 0.5 [m/s],
 max_turn_rate 1.0 [rad/s], turn_acceleration 1.0 [rad/s²], predict_time 3.0 [s] (the seed's 数秒間),
-speed_samples 20, turn_samples 20. Bounds, units and descriptions: `Config`.
+speed_samples 20, turn_samples 20, stuck_timeout 10.0 [s]. Bounds, units and descriptions: `Config`.
 
-Algorithm (`choose_velocity`), spec 3.5
-1. If the commanded arc is free over |vx|·predict_time with clearance body_radius + space, output it.
+Algorithm (`plan_velocity`; `choose_velocity` gives its velocity), spec 3.5
+1. If the command goes forward and its arc is free over |vx|·predict_time with clearance body_radius + space,
+   output it. So is a command to turn in place (it sweeps nothing), unless the robot is escaping (below).
 2. Otherwise search the dynamic window around the last output: vx ∈ [last_vx − a·dt, last_vx + a·dt] ∩
    [0, max_speed], va ∈ [last_va − α·dt, last_va + α·dt] ∩ [−max_turn_rate, max_turn_rate]
    (a = acceleration, α = turn_acceleration, dt the cycle time), on a speed_samples × turn_samples grid
    plus the command clipped to the window.
-3. Admissible: the robot can stop before any obstacle along the pair's arc, vx²/(2a) ≤ s_free − space
-   (components.geometry). Pure rotation (vx = 0) is always admissible.
-4. Score each admissible pair with terms normalised to [0, 1]:
+3. Judge each forward pair (vx > 0) with the exact arc model (components.geometry):
+   admissible: the robot can stop before contact on the pair's arc, vx²/(2a) + space ≤ s_free (the seed's
+   rule); open: admissible, and so is its probe (max(vx, max_speed/2), va), the arc it turns into at half
+   speed or more. A crawl on a tight circle never meets anything, which says nothing about the way ahead:
+   only open pairs lead somewhere. Both are judged first with room, contact at body_radius + space + r
+   (obstacles already that close are relaxed: contact at the present distance less space/3, never below
+   body_radius + r), and only if no pair is open so, with the body itself, contact at body_radius + r
+   (obstacles already within it: never closer than now). The relaxation (geometry.relax_overlaps) is what
+   lets a robot whose inflated body overlaps an obstacle move away from it: the exact model alone blocks
+   every arc from there, which was issue 14's deadlock.
+4. Score each open pair with terms normalised to [0, 1]:
    speed   = vx / max_speed                                   (回避優先: keep speed, turn away)
    heading = 1 − |va − va_cmd| / (2·max_turn_rate)             (減速優先: keep the direction, slow down;
              va_cmd clipped to ±max_turn_rate, which changes no choice and keeps the term in [0, 1])
-   length  = min(s_free, L) / L,  L = max_speed·predict_time   (安全優先: long free paths; for a pure
-             rotation, s_free of the arc it turns into, probed at max_speed/2)
+   length  = min(s_room, L) / L,  L = max_speed·predict_time   (安全優先: long free paths; s_room the free
+             length of the probe with room, so that arcs grazing an obstacle score low)
    and output the pair maximising speed_weight·speed + turn_weight·heading + length_weight·length
-   (ties: the first in grid order, so the result is deterministic).
-5. If no pair in the window is admissible (the robot is already too fast to stop in time), output the
-   strongest braking the window allows, keeping the last curvature.
-6. A non-finite command or obstacle value is a stop, (0, 0) (the component drops such circles and counts them
+   (ties: the first in grid order, so the result is deterministic). Turning in place scores as its probe; when
+   it scores best, the way out (5) says which way.
+5. The way out. No forward pair is open and the robot can stand this cycle (the window reaches vx = 0): turn
+   in place, which a circular body can always do without touching anything, toward the heading ψ* of
+   `freest_heading`: the least turning to a heading whose straight path is free (with the body itself) for
+   the half-speed stopping need plus interval_length, or at least the stopping need; at
+   |va| = min(max_turn_rate, √(2·α·|ψ*|)) within the window (as fast as allowed, stopping at ψ*). A turn under
+   way keeps its side while that side has such a heading (no dithering). No heading in view is free: spin at
+   max_turn_rate (nav2's Spin), so what the sensor cannot see comes into view. The turn is toward the way out,
+   not toward the command: the command's side is only the tie-break.
+6. No forward pair is open and the robot is too fast to stand this cycle: brake as hard as the window allows
+   (vx = v_lo), steering on the best admissible arc at that speed; if none is admissible (too fast to stop in
+   time), keep the last curvature.
+7. A non-finite command or obstacle value is a stop, (0, 0) (the component drops such circles and counts them
    before they get here: components.velocity).
 
-Bounded work: each pair is checked against at most MAX_NEAREST = 1024 obstacles, the nearest ones, with the
-free length capped conservatively where the others begin (geometry.nearest_obstacles), so a call costs at
-most (S·T + 1) × 1024 pair checks plus one pass over the list for the command's own arc (S, T the sample
-counts, at most MAX_SAMPLES = 24 each: about 0.6 million). Measured on this project's shared 2-core machine:
-on the corridor scene of `python -m bench dwa` (1081 obstacles, 508 within reach) about 1.5–2 µs per velocity
-sample, 0.8 ms at 24 × 24; on adversarial scenes (an obstacle blocking the command and 1081 to 10 000 more
-scattered 3–30 m around, so that free arcs leave nothing to prune) about 6–10 µs per sample, 3.5–6 ms at
-24 × 24, and 12–25 ms at 32 × 32 under load. Before the bound, speed_samples = 100 000 took 3.5 s and
-2.7 GB per call. 24 × 24 keeps the worst case within a quarter of the 25 ms period.
+The component (`ObstacleAvoidance`) adds what needs memory:
+- escaping: after a way-out turn (5), until the robot has driven interval_length, a command to turn in place is
+  not passed through (1): the path follower would turn the robot straight back into what it turned away from
+  (pure pursuit turns in place beyond its turn_in_place angle); the window search, whose heading term still
+  pulls toward the command, decides;
+- stuck: avoiding for stuck_timeout without ever getting interval_length away from where the robot was then (its
+  outputs dead-reckoned: turning in place, crawling, to and fro or round in small circles; the record starts
+  afresh with each avoidance) is reported, never silent: a `stuck` event (in `rtcpy run`'s report and
+  log), a warning in the log, STUCK in the status line, `stuck` in extra_status, and the episodes [start, end]
+  in the report (`avoidance.stuck`), with how many outputs each branch gave (`avoidance.plans`). The default
+  10 s is waittime + 5 s of the seed's defaults: the seed's behaviour, made visible.
 
-Decisions where the seed is silent: no reverse driving while avoiding (vx ≥ 0); the dynamic window is
-around the last output, and a new avoidance (no input for RESUME_AFTER = 0.25 s, as after ObstacleMonitor's
-WAITING) starts from standstill (0, 0), since the component has no odometry input; interval_length is accepted
-(the exact arc model needs no sampling step); before the first obstacle list the output is zero velocity.
+No reversing, ever: the seed's URG covers 270° in front (±135°) and nothing behind, so a path backward would be
+driven blind, and the way out (5) never needs one: turning in place always exists. (nav2's BackUp recovery
+checks its path against a costmap that remembers what was seen; these components remember no obstacle.)
+
+Bounded work: each arc is checked against at most MAX_NEAREST = 1024 obstacles, the nearest ones, with the
+free length capped conservatively where the others begin (geometry.nearest_obstacles). A call checks at most
+4·(S·T + 1) + T + 1 arcs (each pair's probe and own arc, with room and with the body, the later checks only
+against obstacles within the stopping need and only until the best-scoring open pair is found; the braking
+row), plus one pass over the list for the command's own arc and, in the way out, 55 headings × the list
+(S, T the sample counts, at most MAX_SAMPLES = 24 each). Measured on this project's shared 2-core machine: on the
+corridor scene of `python -m bench dwa` (1081 obstacles) about 0.6 ms at 20 × 20, as before the way out was
+added. Before the bound, speed_samples = 100 000 took 3.5 s and 2.7 GB per call.
+
+Decisions where the seed is silent: no reverse driving (above); the dynamic window is around the last output,
+and a new avoidance (no input for RESUME_AFTER = 0.25 s, as after ObstacleMonitor's WAITING) starts from
+standstill (0, 0), since the component has no odometry input; interval_length is the unit of progress (the
+way out's extra free length, escaping, stuck); before the first obstacle list the output is zero velocity.
 """
 
 from __future__ import annotations
 
 import math
-from typing import ClassVar
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from rtcpy import ConfigModel, PeriodicExecutionContext, param
 
-from .geometry import free_arc_length, free_arc_lengths, nearest_obstacles
+from .geometry import free_arc_length, free_arc_lengths, free_ray_lengths, nearest_obstacles, relax_overlaps
 from .velocity import VelocityFilter
 
-__all__ = ["ObstacleAvoidance", "choose_velocity", "dynamic_window"]
+__all__ = ["ObstacleAvoidance", "Plan", "choose_velocity", "dynamic_window", "freest_heading", "plan_velocity"]
 
 RESUME_AFTER = 0.25  # [s] without input: the next input starts a new avoidance from standstill
 DEFAULT_RATE = 40.0  # [Hz] the cycle assumed when the context has no rate (a stepped context)
 MAX_SAMPLES = 24  # per axis of the velocity grid (module docstring: bounded work)
 MAX_NEAREST = 1024  # obstacles each velocity pair is checked against (module docstring: bounded work)
+SENSOR_HALF_FOV = math.radians(135.0)  # the seed's URG sees ±135°: no heading beyond is known to be free
+HEADING_STEP = math.radians(5.0)  # the headings compared by `freest_heading`
+MARK_EVERY = 0.1  # [s] how often Progress keeps the dead-reckoned position
+KINDS = ("command", "arc", "tight", "brake", "rotate")
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A chosen velocity and how it was chosen (module docstring, steps 1–6): "command" (the free command,
+    unchanged), "arc" (the best pair open with room), "tight" (the best pair open with the body's own clearance,
+    or, too fast to stand and nothing open, braking on an admissible arc), "brake" (nothing admissible: the
+    strongest braking on the last curvature) or "rotate" (the way out: turning in place toward `heading` [rad],
+    ±π for a spin)."""
+
+    vx: float
+    va: float
+    kind: str
+    heading: float = 0.0
 
 
 def dynamic_window(
@@ -84,6 +139,264 @@ def dynamic_window(
     w_lo = min(max(lw - turn_acceleration * dt, -max_turn_rate), max_turn_rate)
     w_hi = max(min(lw + turn_acceleration * dt, max_turn_rate), w_lo)
     return v_lo, v_hi, w_lo, w_hi
+
+
+def freest_heading(
+    obstacles: np.ndarray,
+    body_radius: float,
+    needs: tuple[float, ...],
+    prefer: float = 0.0,
+    ahead: bool = True,
+) -> tuple[float, bool, np.ndarray, np.ndarray]:
+    """The heading to turn to when no forward arc is open: (ψ* [rad], whether it meets a need, headings, L).
+
+    Headings ψ every HEADING_STEP within the sensor's ±SENSOR_HALF_FOV (nothing is known beyond; without
+    `ahead`, ψ = 0 is left out); L(ψ) = free length of the straight path from where the robot stands
+    (geometry.free_ray_lengths, contact at body_radius + r, overlaps relaxed: never closer than now), capped at
+    the longest need. A heading is open at a need n when L(ψ) ≥ n; for the first of `needs` (longest first)
+    that some heading meets, ψ* is the open heading that needs the least turning, on a tie (±ψ) the side of
+    `prefer` (left when 0); when none meets any need, the freest one (largest L). So the robot turns away from
+    what is near, to the nearest way out."""
+    steps = round(SENSOR_HALF_FOV / HEADING_STEP)
+    headings = HEADING_STEP * np.arange(-steps, steps + 1)  # (ψ = 0 exactly)
+    if not ahead:
+        headings = headings[np.abs(headings) > HEADING_STEP / 2]
+    obs = relax_overlaps(obstacles, body_radius)
+    cap = max(needs)  # beyond the longest need no length matters: farther obstacles are left out, L capped
+    obs = obs[np.hypot(obs[:, 0], obs[:, 1]) - obs[:, 2] - body_radius <= cap]
+    free = np.minimum(free_ray_lengths(headings, obs, body_radius), cap)
+    side = 1.0 if prefer >= 0 else -1.0
+    order = np.lexsort((-side * headings, np.round(np.abs(headings), 9)))  # least turning, then the side
+    for need in needs:
+        ok = np.flatnonzero(free[order] >= need)
+        if ok.size:
+            return float(headings[order[ok[0]]]), True, headings, free
+    return float(headings[int(np.argmax(free))]), False, headings, free
+
+
+def plan_velocity(
+    vx_cmd: float,
+    va_cmd: float,
+    obstacles: np.ndarray,
+    *,
+    last: tuple[float, float],
+    dt: float,
+    body_radius: float,
+    speed_weight: float,
+    turn_weight: float,
+    length_weight: float,
+    interval_length: float,
+    space: float,
+    acceleration: float,
+    max_speed: float,
+    max_turn_rate: float,
+    turn_acceleration: float,
+    predict_time: float,
+    speed_samples: int,
+    turn_samples: int,
+    escaping: bool = False,
+) -> Plan:
+    """The avoidance velocity and how it was chosen (module docstring). `escaping`: a way-out turn was made and
+    the robot has not yet driven away from it, so a command to turn in place is not followed blindly."""
+    obstacles = np.asarray(obstacles, dtype=float).reshape(-1, 3)
+    if not (math.isfinite(vx_cmd) and math.isfinite(va_cmd) and np.isfinite(obstacles).all()):
+        return Plan(0.0, 0.0, "brake")
+    margin = body_radius + space  # the clearance of a "free" path (step 1) and of the length term
+    horizon = abs(vx_cmd) * predict_time
+    reach_of = np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2]  # ≤ any arc's way to each obstacle
+    followable = vx_cmd > 0 or not escaping
+    # (only obstacles within the horizon can shorten it)
+    if followable and free_arc_length(vx_cmd, va_cmd, obstacles[reach_of <= horizon + margin], margin) > horizon:
+        return Plan(vx_cmd, va_cmd, "command")
+    v_lo, v_hi, w_lo, w_hi = dynamic_window(
+        last,
+        dt,
+        acceleration=acceleration,
+        turn_acceleration=turn_acceleration,
+        max_speed=max_speed,
+        max_turn_rate=max_turn_rate,
+    )
+    vs = np.linspace(v_lo, v_hi, max(1, speed_samples))
+    ws = np.linspace(w_lo, w_hi, max(1, turn_samples))
+    v, w = (a.ravel() for a in np.meshgrid(vs, ws, indexing="ij"))
+    v = np.append(v, np.clip(vx_cmd, v_lo, v_hi))
+    w = np.append(w, np.clip(va_cmd, w_lo, w_hi))
+    reach = max_speed * predict_time
+    # Only obstacles within the longest length that matters (scoring or stopping) can change the answer.
+    limit = max(reach, v_hi * v_hi / (2 * acceleration) + space)
+    near = obstacles[reach_of <= limit + margin]
+    # A pure rotation goes nowhere, so its free length is that of the arc it turns into: probed at half speed;
+    # so is a slow one (a tight circle at a crawl never meets anything, which says nothing about the way ahead).
+    probe = np.maximum(v, max_speed / 2)
+    # the length term: free length with the margin's clearance (so grazing arcs score low)
+    roomy = relax_overlaps(near, margin, slack=space / 3, floor=body_radius)
+    roomy, roomy_known = nearest_obstacles(roomy, margin, MAX_NEAREST)
+    s_roomy = np.minimum(_distinct_free(probe, w, roomy, margin, max_speed / 2), roomy_known)
+    va_target = min(max(va_cmd, -max_turn_rate), max_turn_rate)  # the heading term stays in [0, 1]
+    score = (
+        speed_weight * v / max_speed
+        + turn_weight * (1 - np.abs(w - va_target) / (2 * max_turn_rate))
+        + length_weight * np.minimum(s_roomy, reach) / reach
+    )
+    # Admissible: stoppable before contact on the pair's own arc (the seed's rule). Open: admissible, and so is
+    # the arc it turns into at half speed or more (the probe): a forward arc that leads somewhere, not a crawl
+    # into a dead end. Both first with the margin's clearance (body_radius + space: the robot keeps its room,
+    # and once inside it comes no closer), then, if no forward pair is open so, with the body itself.
+    forward = v > 0
+    half_need = (max_speed / 2) ** 2 / (2 * acceleration) + space
+    needs = (half_need + interval_length, half_need)  # a way out: a probe can drive it (better: farther)
+    own_need = v * v / (2 * acceleration) + space
+    probe_need = probe * probe / (2 * acceleration) + space
+
+    def way_out(ahead_is_open: bool) -> Plan:
+        return _way_out(
+            obstacles, last, va_cmd, body_radius, needs, w_lo, w_hi, turn_acceleration, max_turn_rate, ahead_is_open
+        )
+
+    def choice(best: int | None, kind: str) -> Plan | None:
+        """The open pair, unless turning in place scores at least as well (as it comes first in grid order) and
+        the way out does turn (it may find the robot facing its way out already)."""
+        if best is None:
+            return None
+        if score[~forward].max(initial=-np.inf) >= score[best]:
+            turn = way_out(ahead_is_open=True)
+            if abs(turn.heading) > HEADING_STEP / 2:
+                return turn
+        return Plan(float(v[best]), float(w[best]), kind)
+
+    # 1. with room: an open pair at the margin; 2. without: the body's own clearance
+    for radius, s_probe, kind in ((margin, s_roomy, "arc"), (body_radius, None, "tight")):
+        best = _best_open(v, w, probe, own_need, probe_need, s_probe, near, radius, body_radius, score)
+        plan = choice(best, kind)
+        if plan is not None:
+            return plan
+    if v_lo == 0:
+        return way_out(ahead_is_open=False)
+    slowest = np.flatnonzero(forward & (v == v_lo))  # brake as hard as the window allows, on an admissible arc
+    ok = own_need[slowest] <= _body_free(v[slowest], w[slowest], near, body_radius, own_need[slowest], body_radius)
+    if ok.any():
+        best = int(slowest[ok][np.argmax(score[slowest][ok])])
+        return Plan(float(v[best]), float(w[best]), "tight")
+    k = last[1] / last[0] if last[0] > 0 else 0.0  # too fast to stop in time on any arc: same curvature
+    return Plan(v_lo, float(np.clip(k * v_lo, w_lo, w_hi)), "brake")
+
+
+def _best_open(
+    v: np.ndarray,
+    w: np.ndarray,
+    probe: np.ndarray,
+    own_need: np.ndarray,
+    probe_need: np.ndarray,
+    s_probe: np.ndarray | None,
+    obstacles: np.ndarray,
+    radius: float,
+    floor: float,
+    score: np.ndarray,
+) -> int | None:
+    """The best-scoring forward pair that is open with contact at `radius` + r (plan_velocity, 3; `floor`: the
+    body's radius), or None. The candidates are judged in descending score (ties in grid order), 16, then 64,
+    256, ... at a time, so the work stops with the first batch that holds an open pair. In a batch the probes
+    first (`s_probe` when their free length at this radius is known, else computed once per distinct probe:
+    below half speed a turn rate's probes are one arc), then the own arcs of the pairs whose probe is
+    admissible and is not the pair itself (v below half speed), only up to their stopping need."""
+    candidates = v > 0
+    if s_probe is not None:  # the probes are known: only the pairs whose probe is admissible need a look
+        candidates &= probe_need <= s_probe
+    elif not (np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2] <= probe_need.max() + radius).any():
+        order = np.flatnonzero(candidates)  # nothing within any stopping need: every pair is open
+        return int(order[np.argmax(score[order])]) if order.size else None
+    order = np.flatnonzero(candidates)
+    if order.size == 0:
+        return None
+    if s_probe is not None and not ((probe != v) & candidates).any():
+        return int(order[np.argmax(score[order])])  # nothing left to check: the best candidate (first on ties)
+    order = order[np.argsort(-score[order], kind="stable")]
+    start, size = 0, 16
+    while start < order.size:
+        idx = order[start : start + size]
+        if s_probe is None:
+            need = probe_need[idx]
+            ok = need <= _body_free(probe[idx], w[idx], obstacles, radius, need, floor, float(probe.min()))
+        else:
+            ok = np.ones(idx.size, dtype=bool)
+        slow = np.flatnonzero(ok & (probe[idx] != v[idx]))
+        if slow.size:
+            j = idx[slow]
+            ok[slow] = own_need[j] <= _body_free(v[j], w[j], obstacles, radius, own_need[j], floor)
+        if ok.any():
+            return int(idx[int(np.argmax(ok))])
+        start, size = start + size, size * 4
+    return None
+
+
+def _body_free(
+    v: np.ndarray,
+    w: np.ndarray,
+    obstacles: np.ndarray,
+    radius: float,
+    need: np.ndarray,
+    floor: float,
+    floor_v: float | None = None,
+) -> np.ndarray:
+    """s_free [m] of the arcs (v, w) with contact at radius + r (overlaps relaxed as for the length term when
+    radius > floor, the body's radius), exact up to max(need): only the obstacles that close can make a free
+    length shorter than that (ℓ = |O| − R ≤ s_free)."""
+    # (relaxing only shrinks radii, so what is out of reach before it is after it too)
+    obs = obstacles[np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2] <= float(need.max()) + radius]
+    if len(obs) == 0:
+        return np.full(v.shape, np.inf)
+    if radius > floor:
+        obs = relax_overlaps(obs, radius, slack=(radius - floor) / 3, floor=floor)
+    else:
+        obs = relax_overlaps(obs, radius)
+    obs, known = nearest_obstacles(obs, radius, MAX_NEAREST)
+    return np.minimum(_distinct_free(v, w, obs, radius, floor_v), known)
+
+
+def _distinct_free(
+    v: np.ndarray, w: np.ndarray, obstacles: np.ndarray, radius: float, floor_v: float | None = None
+) -> np.ndarray:
+    """free_arc_lengths, computed once per distinct arc when v is a probe floored at `floor_v` (half speed):
+    below it all probes of a turn rate are the same arc (plan_velocity, 3), so a window from standstill has
+    turn_samples + 1 probes, not S·T + 1."""
+    if floor_v is None or np.count_nonzero(v == floor_v) < 2:
+        return free_arc_lengths(v, w, obstacles, radius)
+    arcs, index = np.unique(v + 1j * w, return_inverse=True)  # (complex: one sort, no row views)
+    return free_arc_lengths(arcs.real, arcs.imag, obstacles, radius)[index]
+
+
+def _way_out(
+    obstacles: np.ndarray,
+    last: tuple[float, float],
+    va_cmd: float,
+    body_radius: float,
+    needs: tuple[float, ...],
+    w_lo: float,
+    w_hi: float,
+    turn_acceleration: float,
+    max_turn_rate: float,
+    ahead_is_open: bool,
+) -> Plan:
+    """No forward arc is open (`ahead_is_open` False: the heading straight ahead is then no way out, whatever
+    its free length) and the robot can stand: turn in place (a circular body turning sweeps nothing)
+    toward the heading ψ* of `freest_heading`, as fast as the turn limits allow and no faster than stopping at
+    ψ* allows: |va| = min(max_turn_rate, √(2·turn_acceleration·|ψ*|)), within the window. A turn under way
+    keeps its side while that side has a heading as open as ψ* (no dithering). When no heading in view meets
+    a need, spin at max_turn_rate (the way already turning, else toward the freer half of the view): what
+    the sensor cannot see (behind) comes into view."""
+    turning = last[1] if last[0] == 0 and last[1] != 0 else 0.0
+    heading, met, headings, free = freest_heading(obstacles, body_radius, needs, turning or va_cmd, ahead_is_open)
+    if not met:  # nothing in view leads anywhere: spin to look at what the sensor cannot see (nav2's Spin)
+        side = turning or float(free[headings > 0].max(initial=0) - free[headings < 0].max(initial=0)) or va_cmd
+        w = max_turn_rate if side >= 0 else -max_turn_rate
+        return Plan(0.0, float(np.clip(w, w_lo, w_hi)), "rotate", math.copysign(math.pi, w))
+    if turning and heading * turning < 0:
+        reached = float(free[np.argmin(np.abs(headings - heading))])
+        same = np.flatnonzero((free >= min(reached, max(needs))) & (headings * turning > 0))
+        if same.size:
+            heading = float(headings[same[np.argmin(np.abs(headings[same]))]])
+    rate = min(max_turn_rate, math.sqrt(2 * turn_acceleration * abs(heading)))
+    return Plan(0.0, float(np.clip(math.copysign(rate, heading), w_lo, w_hi)), "rotate", heading)
 
 
 def choose_velocity(
@@ -107,79 +420,93 @@ def choose_velocity(
     speed_samples: int,
     turn_samples: int,
 ) -> tuple[float, float]:
-    """The avoidance velocity (module docstring)."""
-    del interval_length
-    obstacles = np.asarray(obstacles, dtype=float).reshape(-1, 3)
-    if not (math.isfinite(vx_cmd) and math.isfinite(va_cmd) and np.isfinite(obstacles).all()):
-        return 0.0, 0.0
-    horizon = abs(vx_cmd) * predict_time
-    x, y = obstacles[:, 0], obstacles[:, 1]
-    gap = np.sqrt(x * x + y * y) - obstacles[:, 2]  # s ≥ gap − body radius on any arc: farther ones can wait
-    ahead = obstacles[gap <= horizon + body_radius + space]
-    if free_arc_length(vx_cmd, va_cmd, ahead, body_radius + space, horizon) > horizon:
-        return vx_cmd, va_cmd
-    v_lo, v_hi, w_lo, w_hi = dynamic_window(
-        last,
-        dt,
+    """The avoidance velocity (vx [m/s], va [rad/s]) of `plan_velocity` (module docstring)."""
+    p = plan_velocity(
+        vx_cmd,
+        va_cmd,
+        obstacles,
+        last=last,
+        dt=dt,
+        body_radius=body_radius,
+        speed_weight=speed_weight,
+        turn_weight=turn_weight,
+        length_weight=length_weight,
+        interval_length=interval_length,
+        space=space,
         acceleration=acceleration,
-        turn_acceleration=turn_acceleration,
         max_speed=max_speed,
         max_turn_rate=max_turn_rate,
+        turn_acceleration=turn_acceleration,
+        predict_time=predict_time,
+        speed_samples=speed_samples,
+        turn_samples=turn_samples,
     )
-    v, w = _grid(v_lo, v_hi, w_lo, w_hi, speed_samples, turn_samples)
-    v[-1], w[-1] = min(max(vx_cmd, v_lo), v_hi), min(max(va_cmd, w_lo), w_hi)  # and the command, clipped
-    reach = max_speed * predict_time
-    # Only obstacles within the longest length that matters (scoring or stopping) can change the answer.
-    limit = max(reach, v_hi * v_hi / (2 * acceleration) + space)
-    near = obstacles[gap <= limit + body_radius]
-    near, known = nearest_obstacles(near, body_radius, MAX_NEAREST)
-    # A pure rotation goes nowhere, so its free length is that of the arc it turns into: probed at half speed.
-    probe = np.where(v < 1e-9, max_speed / 2, v)
-    # Contacts beyond `limit` change nothing either: such arcs come back as ∞.
-    s_free = np.minimum(free_arc_lengths(probe, w, near, body_radius, limit), known)
-    admissible = (v * v / (2 * acceleration) <= s_free - space) | (v == 0)
-    if not admissible.any():
-        k = last[1] / last[0] if last[0] > 0 else 0.0
-        return v_lo, float(np.clip(k * v_lo, w_lo, w_hi))
-    va_target = min(max(va_cmd, -max_turn_rate), max_turn_rate)  # the heading term stays in [0, 1]
-    score = (
-        speed_weight * v / max_speed
-        + turn_weight * (1 - np.abs(w - va_target) / (2 * max_turn_rate))
-        + length_weight * np.minimum(s_free, reach) / reach
-    )
-    score = np.where(admissible, score, -np.inf)
-    best = int(np.argmax(score))
-    return float(v[best]), float(w[best])
+    return p.vx, p.va
 
 
-def _grid(
-    v_lo: float, v_hi: float, w_lo: float, w_hi: float, speed_samples: int, turn_samples: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """The speed_samples × turn_samples grid of the window in grid order (speed major), the values of
-    np.linspace's, plus one free slot at the end each (for the clipped command)."""
-    vs, ws = _linspace(v_lo, v_hi, max(1, speed_samples)), _linspace(w_lo, w_hi, max(1, turn_samples))
-    v, w = np.empty(vs.size * ws.size + 1), np.empty(vs.size * ws.size + 1)
-    v[:-1].reshape(vs.size, ws.size)[:] = vs[:, None]
-    w[:-1].reshape(vs.size, ws.size)[:] = ws
-    return v, w
+def last_gap(previous: float | None, now: float) -> float:
+    """Seconds since `previous` (∞ when there was none)."""
+    return math.inf if previous is None else now - previous
 
 
-def _linspace(start: float, stop: float, num: int) -> np.ndarray:
-    """np.linspace(start, stop, num), computed as it does (without its overhead, which matters here)."""
-    y = np.arange(num, dtype=float)
-    if num > 1:
-        step = (stop - start) / (num - 1)
-        y = y * step if step != 0 else y / (num - 1) * (stop - start)
-    y += start
-    if num > 1:
-        y[-1] = stop
-    return y
+@dataclass
+class Progress:
+    """Where the avoidance has taken the robot, to tell "no progress" (module docstring, stuck).
+
+    The component has no odometry, so it dead-reckons its own outputs: each output (vx, va) is driven until the
+    next one, along its exact arc, from the pose (0, 0, 0) where the avoidance began (a new avoidance starts a
+    new record: the robot may have driven in between under the stop side). `driven` is the path length. Stuck:
+    the record spans stuck_timeout and in all that time the robot never got interval_length away from where it
+    was at its start: turning in place, crawling, going to and fro or round in small circles go nowhere, however
+    long the path driven (positions kept every MARK_EVERY). No longer stuck once it is interval_length from where
+    it got stuck."""
+
+    t: float | None = None  # [s] of the newest output
+    vx: float = 0.0  # [m/s] the newest output
+    va: float = 0.0  # [rad/s]
+    pose: tuple[float, float, float] = (0.0, 0.0, 0.0)  # [m, m, rad] dead-reckoned since the avoidance began
+    driven: float = 0.0  # [m] path length since the avoidance began
+    marks: deque[tuple[float, float, float]] = field(default_factory=deque)  # (t, x, y) every MARK_EVERY
+    stuck: bool = False
+    stuck_at: tuple[float, float] = (0.0, 0.0)  # [m] where it got stuck
+
+    def add(self, now: float, vx: float, va: float, *, fresh: bool) -> None:
+        if fresh:
+            self.pose, self.driven = (0.0, 0.0, 0.0), 0.0
+            self.marks.clear()
+        elif self.t is not None:
+            dt = now - self.t
+            self.pose = _drive(*self.pose, self.vx, self.va, dt)
+            self.driven += abs(self.vx) * dt
+        self.t, self.vx, self.va = now, vx, va
+        if not self.marks or now - self.marks[-1][0] >= MARK_EVERY:
+            self.marks.append((now, self.pose[0], self.pose[1]))
+
+    def judge(self, timeout: float, distance: float) -> bool:
+        marks = self.marks
+        while len(marks) > 1 and marks[1][0] <= marks[-1][0] - timeout:
+            marks.popleft()  # keep one mark at or before the start of the window
+        x, y = self.pose[0], self.pose[1]
+        start = marks[0]
+        if self.stuck:
+            self.stuck = math.dist((x, y), self.stuck_at) < distance
+        elif start[0] <= marks[-1][0] - timeout:  # the record spans stuck_timeout: anywhere far from its start?
+            farthest = max(math.hypot(mx - start[1], my - start[2]) for _, mx, my in marks)
+            if max(farthest, math.hypot(x - start[1], y - start[2])) < distance:
+                self.stuck, self.stuck_at = True, (x, y)
+        return self.stuck
+
+
+def _drive(x: float, y: float, th: float, v: float, w: float, dt: float) -> tuple[float, float, float]:
+    """The pose after dt [s] on the exact arc of (v [m/s], w [rad/s])."""
+    if abs(w) < 1e-9:
+        return x + v * dt * math.cos(th), y + v * dt * math.sin(th), th
+    th2 = th + w * dt
+    return x + v / w * (math.sin(th2) - math.sin(th)), y - v / w * (math.cos(th2) - math.cos(th)), th2
 
 
 class ObstacleAvoidance(VelocityFilter):
     """Dynamic-window avoidance when the commanded path is blocked (module docstring)."""
-
-    events: ClassVar[dict[str, str] | None] = {}  # emits none
 
     class Config(ConfigModel):
         """Physical quantities have physical minimums (1 cm, 0.01 m/s², 0.1 s, ...), not 0: below them the
@@ -209,14 +536,30 @@ class ObstacleAvoidance(VelocityFilter):
             20, ge=2, le=MAX_SAMPLES, description="extension: turn rates sampled across the dynamic window"
         )
 
+        stuck_timeout: float = param(
+            10.0,
+            ge=0.5,
+            le=3600,
+            unit="s",
+            description="extension: avoiding this long without getting interval_length away is reported as stuck",
+        )
+
     def start_afresh(self) -> None:
         super().start_afresh()
         self.last_command_time: float | None = None  # [s] when velocity_for last ran
+        self.progress = Progress()
+        self.escape_from: float | None = None  # [m] driven when the last way-out turn was made, while escaping
+        self.plans = dict.fromkeys(KINDS, 0)  # how many outputs each branch of plan_velocity gave
+        self.stuck_episodes: list[list[float | None]] = []  # [start, end] [s], end None while stuck
 
     def velocity_for(self, vx: float, va: float, obstacles: np.ndarray) -> tuple[float, float]:
-        last, dt = self._window_origin(self.now())
+        now = self.now()
+        last, dt = self._window_origin(now)
+        fresh = last_gap(self.progress.t, now) > RESUME_AFTER  # a new avoidance
+        if fresh:
+            self.escape_from = None
         c = self.config
-        return choose_velocity(
+        plan = plan_velocity(
             vx,
             va,
             obstacles,
@@ -235,7 +578,48 @@ class ObstacleAvoidance(VelocityFilter):
             predict_time=c.predict_time,
             speed_samples=c.speed_samples,
             turn_samples=c.turn_samples,
+            escaping=self.escape_from is not None,
         )
+        self.plans[plan.kind] += 1
+        self.progress.add(now, plan.vx, plan.va, fresh=fresh)
+        if plan.kind == "rotate":  # escaping until interval_length is driven from the last way-out turn
+            self.escape_from = self.progress.driven
+        elif self.escape_from is not None and self.progress.driven - self.escape_from >= c.interval_length:
+            self.escape_from = None
+        self._watch_progress(now, plan, obstacles)
+        return plan.vx, plan.va
+
+    def _watch_progress(self, now: float, plan: Plan, obstacles: np.ndarray) -> None:
+        """Report "no progress": avoiding for stuck_timeout without getting interval_length away (Progress)."""
+        c = self.config
+        was = self.progress.stuck
+        stuck = self.progress.judge(c.stuck_timeout, c.interval_length)
+        if stuck and not was:
+            near = np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2] if len(obstacles) else np.zeros(1)
+            nearest = float(near.min()) if len(obstacles) else math.inf
+            self.stuck_episodes.append([round(now, 3), None])
+            self.log.warning(
+                "stuck: avoiding for %.1f s without getting %.2f m away (nearest obstacle %.2f m, last plan %s)",
+                c.stuck_timeout,
+                c.interval_length,
+                nearest,
+                plan.kind,
+            )
+            self.emit("stuck", after_s=c.stuck_timeout, nearest_m=round(nearest, 3), plan=plan.kind)
+        elif was and not stuck:
+            if self.stuck_episodes and self.stuck_episodes[-1][1] is None:
+                self.stuck_episodes[-1][1] = round(now, 3)
+            self.log.info("no longer stuck: moving again (plan %s)", plan.kind)
+
+    def status_text(self) -> str:
+        return ("STUCK " if self.progress.stuck else "") + super().status_text()
+
+    def extra_status(self) -> dict[str, Any]:
+        return {**super().extra_status(), "stuck": self.progress.stuck, "plans": dict(self.plans)}
+
+    def report(self, directory: Path) -> dict[str, object]:
+        """For `rtcpy run --report`: how each output was chosen and the stuck episodes ([start, end] [s])."""
+        return {"avoidance": {"plans": dict(self.plans), "stuck": [list(e) for e in self.stuck_episodes]}}
 
     def _window_origin(self, now: float) -> tuple[tuple[float, float], float]:
         """The velocity the dynamic window is centred on and the time step dt [s] it spans."""

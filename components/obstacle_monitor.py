@@ -18,18 +18,36 @@ The behaviour (spec 3.3; `MonitorStateMachine`, which can be stepped with explic
 - stopping distance d_stop = vx²/(2·acceleration) + space; s_free = arc length to the first contact on the
   commanded arc with body_radius + r (components.geometry);
 - blocked: s_free ≤ d_stop; near: s_free ≤ 2·d_stop + interval_length (the warning horizon);
-  clear-with-hysteresis (to leave AVOID): s_free > d_stop + interval_length;
 - INITIAL: no in_vel or no obstacles yet → zero velocity on the stop side;
 - NO_OBSTACLE (no obstacle at all) / RUNNING (none near the path) / WARNING (near, not blocked): in_vel and
   obstacles to the stop side (CollisionDetection still guards);
 - STOP: blocked → zero velocity on the stop side, isStop = true, the wait timer starts; the next cycle WAITING;
 - WAITING: zero velocity on the stop side, up to `waittime` for the path to clear (a person walks away):
   clear → RUNNING (in_vel passes again);
-- AVOID: still blocked after `waittime` → in_vel and obstacles to the avoid side; back to RUNNING once the
-  path is clear with hysteresis (a command of pure rotation goes nowhere, so it does not end AVOID);
+- AVOID: still blocked after `waittime` → in_vel and obstacles to the avoid side; back to RUNNING with margin
+  (below; a command of pure rotation goes nowhere, so it does not end AVOID);
 - fail-safe (extension): obstacles older than obstacle_timeout, or none for obstacle_timeout since the last →
   STOP with zero velocity on the stop side until fresh data arrive (as nav2 collision_monitor's
   source_timeout). isStop is true in STOP and WAITING.
+
+Leaving AVOID (spec 3.3's hysteresis, "clear for at least one interval_length more than needed", made to hold
+for what the robot will do once released; issue 14). The monitor sees the command (in_vel, the path follower's
+target: what CollisionDetection will pass on once RUNNING) and the obstacles, not the robot's motion. It hands
+back to RUNNING when, for the command, all of these hold:
+- it goes forward (vx > 0);
+- its arc is free beyond the warning horizon, s_room > 2·d_stop + interval_length, where s_room is the free length
+  with `space` kept around the body as well as ahead (contact at body_radius + space + r): the state handed
+  back to is RUNNING by its own definition (not WARNING, not STOP again), and a robot released beside a post is
+  not handed a command that turns into it within that horizon (pure pursuit keeps its arc to the waypoint, so
+  the commands that follow lie on the arc checked);
+- that has held while the robot drives one interval_length at the commanded speed (interval_length / vx s).
+  ObstacleAvoidance outputs a free command unchanged (its test: free over |vx|·predict_time with its
+  body_radius + space); where the monitor's test covers that one (systems/avoid.yaml: contact at 0.3 + 0.3 m
+  over 1.22 m against 0.3 + 0.15 m over 1.2 m), during the hold the robot is already driving the command: the
+  change from the avoidance's motion to the command's, at the drive's acceleration limits, happens while still
+  in AVOID, under the avoidance's watch, and the robot released is on the arc checked. The monitor cannot check
+  that transition itself (it has no input of the robot's velocity); one it did not watch is covered by the
+  `space` kept around the body.
 
 Decisions where the seed is silent
 - the warning horizon is 2·d_stop + interval_length; STOP lasts one cycle before WAITING;
@@ -99,6 +117,7 @@ class MonitorStateMachine:
         self.state = State.INITIAL
         self.stopped_at: float | None = None
         self.s_free = float("inf")
+        self.clear_since: float | None = None  # [s] since when AVOID's release condition has held
 
     def step(
         self,
@@ -124,10 +143,9 @@ class MonitorStateMachine:
         self.s_free = free_arc_length(vx, va, obstacles, self.body_radius) if len(obstacles) else float("inf")
         blocked = self.s_free <= d_stop
         near = self.s_free <= 2 * d_stop + self.interval_length
-        clear_with_margin = self.s_free > d_stop + self.interval_length
 
         if previous is State.AVOID:
-            if clear_with_margin and abs(vx) > 0:  # a pure rotation says nothing about the path ahead
+            if self._released(now, vx, va, obstacles, d_stop):
                 return self._go(State.RUNNING, "stp", False, previous)
             return self._go(State.AVOID, "avd", False, previous)
         if previous in STOPPED and self.stopped_at is not None:
@@ -144,7 +162,23 @@ class MonitorStateMachine:
             return self._go(State.NO_OBSTACLE, "stp", False, previous)
         return self._go(State.WARNING if near else State.RUNNING, "stp", False, previous)
 
+    def _released(self, now: float, vx: float, va: float, obstacles: np.ndarray, d_stop: float) -> bool:
+        """AVOID hands back to RUNNING (module docstring, "leaving AVOID") when the command goes forward, its arc
+        is free beyond the warning horizon 2·d_stop + interval_length with `space` kept around the body too
+        (contact at body_radius + space + r), and that has held while the robot drives one interval_length at
+        the commanded speed (interval_length / vx seconds)."""
+        roomy = self.body_radius + self.space
+        free = free_arc_length(vx, va, obstacles, roomy) if vx > 0 and len(obstacles) else float("inf")
+        if vx <= 0 or free <= 2 * d_stop + self.interval_length:  # a pure rotation says nothing of the path
+            self.clear_since = None
+            return False
+        if self.clear_since is None:
+            self.clear_since = now
+        return now - self.clear_since >= self.interval_length / vx
+
     def _go(self, state: State, side: str, zero: bool, previous: State) -> Decision:
+        if state is not State.AVOID:
+            self.clear_since = None
         self.state = state
         return Decision(state, side, zero, state is not previous)
 

@@ -123,6 +123,7 @@ SEED: dict[str, dict[str, tuple[str, Any, str]]] = {
         "predict_time": ("double", 3.0, "s"),
         "speed_samples": ("int", 20, ""),
         "turn_samples": ("int", 20, ""),
+        "stuck_timeout": ("double", 10.0, "s"),
     },
 }
 
@@ -347,10 +348,12 @@ def wire(component: DataFlowComponent) -> tuple[Feed, Sink]:
 
 def budget(component: DataFlowComponent, n: int) -> int:
     """The pairs one cycle may cost (obstacle_avoidance's docstring): one pass over the list for the command's
-    own arc, and for ObstacleAvoidance S·T + 1 velocity pairs against at most MAX_NEAREST obstacles."""
+    own arc, and for ObstacleAvoidance at most 4·(S·T + 1) + T + 1 arcs against at most MAX_NEAREST obstacles
+    (each velocity pair's probe and own arc, with room and with the body, and the braking row)."""
     c = component.config
     if isinstance(component, ObstacleAvoidance):
-        return n + (c.speed_samples * c.turn_samples + 1) * min(n, MAX_NEAREST)
+        pairs = c.speed_samples * c.turn_samples + 1
+        return n + (4 * pairs + c.turn_samples + 1) * min(n, MAX_NEAREST)
     return n
 
 

@@ -9,10 +9,20 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 import rtcpy
 from components.collision_detection import CollisionDetection
-from components.obstacle_avoidance import ObstacleAvoidance
+from components.geometry import free_arc_length, free_ray_lengths, relax_overlaps
+from components.obstacle_avoidance import (
+    HEADING_STEP,
+    SENSOR_HALF_FOV,
+    ObstacleAvoidance,
+    Plan,
+    Progress,
+    plan_velocity,
+)
 from components.velocity import MAX_OBSTACLES
 from idl_types import IIS, RTC, LRFInfo, LRFNotReadyError
 from idl_types.iis import State
@@ -507,3 +517,269 @@ def test_an_oversized_scan_is_dropped_and_counted(tmp_path) -> None:
 
     written, status = run_harness(tmp_path, "Urg_to_Obstacles", script)
     assert written == [1] and status["oversized_scans"] == 1
+
+
+# -- ObstacleAvoidance: the way out, the margin, stuck (issue 14) ---------------------------------------------
+# systems/avoid.yaml's ObstacleAvoidance0, with the body of issue 14's clearance (robot 0.25 + 0.15 + 0.02)
+OA = dict(
+    body_radius=0.42,
+    speed_weight=0.3,
+    turn_weight=0.3,
+    length_weight=0.3,
+    interval_length=0.3,
+    space=0.15,
+    acceleration=0.5,
+    max_speed=0.4,
+    max_turn_rate=1.0,
+    turn_acceleration=3.0,
+    predict_time=3.0,
+    speed_samples=12,
+    turn_samples=12,
+)
+STAND = (0.0, 0.0)
+DT = 0.025
+
+
+def centre_path(vx: float, va: float, s: np.ndarray) -> np.ndarray:
+    """The robot's centre after arc length s on (vx > 0, va), independently of components.geometry."""
+    k = va / vx
+    if abs(k) < 1e-12:
+        return np.column_stack((s, 0 * s))
+    return np.column_stack((np.sin(k * s) / k, (1 - np.cos(k * s)) / k))
+
+
+def gaps(points: np.ndarray, obstacles: np.ndarray, radius: float) -> np.ndarray:
+    """(P, N) distance from each centre point to each obstacle's contact circle (radius + r)."""
+    d = np.hypot(points[:, None, 0] - obstacles[None, :, 0], points[:, None, 1] - obstacles[None, :, 1])
+    return d - radius - obstacles[None, :, 2]
+
+
+def ray_free(psi: float, obstacles: np.ndarray, radius: float, step: float = 0.002, upto: float = 1.0) -> float:
+    """Free straight length in direction psi by sampling (never closer than now to the circles already within
+    contact), an independent check of free_ray_lengths."""
+    s = np.arange(0, upto + step, step)
+    pts = np.column_stack((s * np.cos(psi), s * np.sin(psi)))
+    g = gaps(pts, obstacles, radius)
+    floor = np.minimum(g[0], 0) - 1e-3  # inside: no closer than now (less the 1 mm slack)
+    bad = (g < floor[None, :] - 1e-9) | ((g < 0) & (g[0][None, :] >= 0))
+    hit = np.flatnonzero(bad.any(axis=1))
+    return float(s[hit[0]]) if hit.size else np.inf
+
+
+posts = st.lists(
+    st.tuples(st.floats(0.3, 2.0), st.floats(-np.pi, np.pi), st.floats(0.01, 0.15)), min_size=1, max_size=10
+).map(lambda ps: np.array([[d * np.cos(a), d * np.sin(a), r] for d, a, r in ps]))
+
+
+@settings(max_examples=150, deadline=None)
+@given(obstacles=posts, body=st.floats(0.1, 0.5), psi=st.floats(-3.0, 3.0))
+def test_free_ray_lengths_is_the_first_contact_never_closer_than_now(obstacles, body, psi) -> None:
+    relaxed = relax_overlaps(obstacles, body)
+    got = float(free_ray_lengths(np.array([psi]), relaxed, body)[0])
+    want = ray_free(psi, obstacles, body)
+    if want == np.inf:
+        assert got > 1.0 - 0.003 or got == np.inf
+    else:
+        assert got == pytest.approx(want, abs=0.003)
+
+
+@settings(max_examples=150, deadline=None)
+@given(obstacles=posts, body=st.floats(0.1, 0.5), vx=st.floats(0.05, 0.5), va=st.floats(-1.0, 1.0))
+def test_relaxed_arcs_never_come_closer_than_now(obstacles, body, vx, va) -> None:
+    """Against relax_overlaps' circles, an arc is free only as long as it comes no closer (less 1 mm) to what the
+    inflated body already overlaps, and does not touch anything else."""
+    relaxed = relax_overlaps(obstacles, body)
+    s_free = min(free_arc_length(vx, va, relaxed, body), 3.0)
+    g = gaps(centre_path(vx, va, np.linspace(0, s_free, 600)), obstacles, body)
+    inside = g[0] < 0
+    assert (g[:, inside] >= g[0, inside] - 1e-3 - 1e-6).all()
+    assert (g[:, ~inside] >= -1e-6).all()
+
+
+def plan(vx_cmd: float, va_cmd: float, obstacles, last=STAND, **kw) -> Plan:
+    return plan_velocity(vx_cmd, va_cmd, np.asarray(obstacles, dtype=float), last=last, dt=DT, **{**OA, **kw})
+
+
+def wall_of_posts(d: float, a_from: float, a_to: float, r: float = 0.05) -> np.ndarray:
+    """Posts every 2° at distance d [m] between the bearings a_from and a_to [rad]: a closed sector ahead."""
+    a = np.arange(a_from, a_to + 1e-9, np.radians(2))
+    return np.column_stack((d * np.cos(a), d * np.sin(a), np.full(a.size, r)))
+
+
+HALF_NEED = 0.2**2 / (2 * OA["acceleration"]) + OA["space"]  # stopping from half speed, + space
+NEEDS = (HALF_NEED + OA["interval_length"], HALF_NEED)
+
+
+def expected_turn(obstacles: np.ndarray, prefer: float) -> float:
+    """The sign of the least turn to a heading whose straight path is free for a need (longest first), by the
+    independent sampling of `ray_free`; 0 when no heading in view is."""
+    psis = HEADING_STEP * np.arange(-27, 28)
+    free = np.array([ray_free(p, obstacles, OA["body_radius"], upto=0.6) for p in psis])
+    for need in NEEDS:
+        ok = psis[(free >= need) & (np.abs(psis) > HEADING_STEP / 2)]
+        if ok.size:
+            least = np.abs(ok).min()
+            sides = np.sign(ok[np.isclose(np.abs(ok), least)])
+            return float(sides[0]) if sides.size == 1 else (1.0 if prefer >= 0 else -1.0)
+    return 0.0
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    d=st.floats(0.49, 0.60),
+    left=st.floats(0.3, 2.3),
+    right=st.floats(0.3, 2.3),
+    extra=posts,
+    va_cmd=st.floats(-1.0, 1.0),
+)
+def test_when_no_forward_arc_is_open_it_turns_in_place_toward_the_nearest_way_out(d, left, right, extra, va_cmd):
+    """A sector ahead closed by posts within reach: from standstill the output is a pure rotation, its sign that of
+    the least turn to a free heading (checked by sampling), whatever side the command turns to."""
+    obstacles = np.vstack((wall_of_posts(d, -right, left), extra))
+    assume((np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2] > OA["body_radius"] + 0.005).all())
+    p = plan(0.4, va_cmd, obstacles)
+    assume(p.kind == "rotate")  # (extra posts may leave the window an open arc, or leave nothing in view)
+    assert p.vx == 0.0 and math.isfinite(p.va) and abs(p.va) <= 3.0 * DT + 1e-12  # within the window
+    want = expected_turn(obstacles, va_cmd)
+    assume(want != 0)  # nothing free in view: a spin, tested below
+    assert np.sign(p.va) == want, (p, want)
+
+
+def turn_scene(obstacles: np.ndarray, angle: float) -> np.ndarray:
+    """The obstacles seen from the robot after it turned in place by `angle` [rad] (CCW)."""
+    c, s_ = math.cos(-angle), math.sin(-angle)
+    x, y = obstacles[:, 0], obstacles[:, 1]
+    return np.column_stack((c * x - s_ * y, s_ * x + c * y, obstacles[:, 2]))
+
+
+def test_turns_away_from_a_post_on_the_commanded_side() -> None:
+    """Issue 14: the post is on the goal's side; the old code turned toward it, slowly, for ever."""
+    for side in (1.0, -1.0):
+        scene = np.array([[0.50, side * 0.30, 0.10]])  # front-left (side 1) within reach: every forward arc blocked
+        p = plan(0.4, side * 0.3, scene)  # the command turns toward the post
+        assert p.kind == "rotate" and np.sign(p.va) == -side, p
+        seen = [p]
+        for _ in range(120):  # turning in place, the scene turns the other way, until a forward arc opens
+            scene = turn_scene(scene, p.va * DT)
+            p = plan(0.4, side * 0.3, scene, last=(p.vx, p.va))
+            seen.append(p)
+            if p.kind != "rotate":
+                break
+        assert p.kind in ("arc", "tight") and p.vx > 0, seen[-3:]
+        turns = [q.va for q in seen if q.kind == "rotate"]
+        assert all(np.sign(t) == -side for t in turns) and max(abs(t) for t in turns) > 0.5  # decisively
+
+
+def test_nothing_in_view_free_is_a_spin_at_the_turn_limit() -> None:
+    ring = wall_of_posts(0.47, -SENSOR_HALF_FOV, SENSOR_HALF_FOV)
+    p = plan(0.4, 0.2, ring)
+    assert p.kind == "rotate" and p.vx == 0 and p.va == pytest.approx(3.0 * DT)  # the window's limit, to the left
+    assert plan(0.4, -0.2, ring, last=(0.0, 0.9)).va == pytest.approx(0.9 + 3.0 * DT)  # keeps spinning its way
+    assert plan(0.4, -0.2, ring, last=(0.0, 1.0)).va == pytest.approx(1.0)  # at max_turn_rate
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    obstacles=posts,
+    cmd=st.tuples(st.floats(0.05, 0.4), st.floats(-1, 1)),
+    last_w=st.floats(-1, 1),
+    escaping=st.booleans(),
+)
+def test_from_standstill_a_moving_command_never_gets_a_standstill(obstacles, cmd, last_w, escaping) -> None:
+    """AVOID always has a way out: wherever the robot stands (not in contact), the answer moves it (forward or
+    turning), so it never sits silently; and whatever it is, it is finite and in the window."""
+    assume((np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2] > OA["body_radius"] + 1e-3).all())
+    p = plan(*cmd, obstacles, last=(0.0, last_w), escaping=escaping)
+    assert math.isfinite(p.vx) and math.isfinite(p.va)
+    assert (p.vx, p.va) != (0.0, 0.0), p
+    if p.kind != "command":
+        assert 0 <= p.vx <= 0.5 * DT + 1e-12 and abs(p.va - last_w) <= 3.0 * DT + 1e-12
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    obstacles=posts,
+    cmd=st.tuples(st.floats(0.05, 0.4), st.floats(-1, 1)),
+    last=st.tuples(st.floats(0, 0.4), st.floats(-1, 1)),
+)
+def test_a_chosen_arc_keeps_the_margin_it_can_and_never_comes_closer_to_what_is_inside_it(obstacles, cmd, last):
+    """An "arc" (with room) never enters body_radius + space of an obstacle it is not already within, and comes
+    no nearer than space/3 to those; a "tight" one stays clear of the body itself (never closer than now)."""
+    assume((np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2] > OA["body_radius"] + 1e-3).all())
+    p = plan(*cmd, obstacles, last=last)
+    if p.kind not in ("arc", "tight") or p.vx == 0:
+        return
+    stop = p.vx**2 / (2 * OA["acceleration"]) + OA["space"]
+    g = gaps(centre_path(p.vx, p.va, np.linspace(0, stop, 400)), obstacles, OA["body_radius"])
+    assert (g >= -1e-6).all()  # stops before touching the body's contact circle
+    if p.kind == "arc":
+        room = g - OA["space"]  # to the margin's circle
+        inside = room[0] < 0
+        assert (room[:, ~inside] >= -1e-6).all()
+        assert (g[:, inside] >= np.minimum(g[0, inside] - OA["space"] / 3, g[0, inside]) - 1e-6).all()
+
+
+def test_escaping_does_not_follow_a_turn_back_into_what_it_turned_from() -> None:
+    wall = wall_of_posts(0.63, np.radians(-30), np.radians(100))  # ahead and left: the way out is to the right
+    turned = plan(0.0, 1.0, wall, last=(0.0, -0.5), escaping=True)  # the path follower turns in place to the left
+    assert turned.kind == "rotate" and turned.va < 0
+    followed = plan(0.0, 1.0, wall, last=(0.0, -0.5), escaping=False)  # not escaping: the seed's pass-through
+    assert followed.kind == "command" and (followed.vx, followed.va) == (0.0, 1.0)
+
+
+def test_no_progress_in_avoid_is_reported_as_stuck_and_cleared_when_moving_again(tmp_path) -> None:
+    """Enclosed all round within reach: the way out can only spin. After stuck_timeout without driving
+    interval_length: a `stuck` event, STUCK in the status, the episode in the report; driving again ends it."""
+    config = "{body_radius: 0.42, space: 0.15, acceleration: 0.5, max_speed: 0.4, turn_acceleration: 3.0, "
+    config += "stuck_timeout: 2.0}"
+    ring = wall_of_posts(0.47, -np.pi, np.pi - 0.01)
+    far = [[30.0, 0.0, 0.05]]
+
+    async def script(h: Harness):
+        seen = []
+        for i in range(200):  # 5 s, enclosed
+            await h.step((0.4, 0.0), obs=ring)
+            await asyncio.sleep(0.025)
+            seen.append((i, h.x.progress.stuck))
+        stuck_at = next(i for i, s in seen if s)
+        status, extra = h.x.status_text(), h.x.extra_status()
+        for _ in range(60):  # 1.5 s, free: the command passes and the robot drives 0.6 m
+            await h.step((0.4, 0.0), obs=far)
+            await asyncio.sleep(0.025)
+        return stuck_at, status, extra, h.x.extra_status(), h.x.report(tmp_path), list(h.system.events), h.last
+
+    stuck_at, status, extra, after, report, events, last = run_harness(
+        tmp_path, "ObstacleAvoidance", script, config
+    )
+    assert 2.0 / 0.025 - 2 <= stuck_at <= 2.0 / 0.025 + 2  # after stuck_timeout, not before
+    assert status.startswith("STUCK") and extra["stuck"] and extra["plans"]["rotate"] > 0
+    stuck_events = [e for e in events if e["event"] == "stuck"]
+    assert len(stuck_events) == 1 and stuck_events[0]["source"] == "X0" and stuck_events[0]["after_s"] == 2.0
+    assert not after["stuck"] and last == (0.4, 0.0)
+    (episode,) = report["avoidance"]["stuck"]
+    # stuck until interval_length (0.3 m) has been driven at 0.4 m/s once free
+    assert episode[1] - episode[0] == pytest.approx((200 - stuck_at) * 0.025 + 0.3 / 0.4, abs=0.06)
+
+
+@pytest.mark.parametrize(
+    ("name", "velocity", "stuck"),
+    [
+        ("turning in place", lambda t: (0.0, 1.0), True),
+        ("round in a small circle", lambda t: (0.1, 1.0), True),
+        ("to and fro", lambda t: (0.3 if int(t) % 2 == 0 else 0.0, 3.0 if int(t) % 2 else 0.0), True),
+        ("crawling", lambda t: (0.02, 0.0), True),
+        ("driving on", lambda t: (0.2, 0.05), False),
+        ("slow but going somewhere", lambda t: (0.05, 0.0), False),
+    ],
+)
+def test_progress_is_where_the_outputs_take_the_robot(name, velocity, stuck) -> None:
+    """Stuck = in stuck_timeout (10 s), never interval_length (0.3 m) away from where the dead-reckoned outputs
+    had the robot at its start, whatever the path length driven in between."""
+    p = Progress()
+    seen = []
+    for i in range(int(20 / 0.025)):
+        t = i * 0.025
+        p.add(t, *velocity(t), fresh=i == 0)
+        seen.append(p.judge(10.0, 0.3))
+    assert any(seen) is stuck, name
+    assert not any(seen[: int(10 / 0.025) - 1])  # never before stuck_timeout

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from components.geometry import free_arc_length
 from components.obstacle_monitor import MonitorStateMachine
 from idl_types.iis import State
 
@@ -46,16 +47,51 @@ def test_stop_waiting_then_clear_is_running() -> None:
     assert states == [State.STOP, State.WAITING, State.WAITING, State.RUNNING]
 
 
-def test_waittime_expiry_goes_to_avoid_and_hysteresis_out() -> None:
-    """A box that stays: STOP → WAITING → after waittime AVOID (avoid side) → RUNNING when clear + margin."""
-    m = MonitorStateMachine(**P)
+def avoiding(m: MonitorStateMachine) -> float:
+    """Bring m into AVOID (a box that stays 0.8 m ahead, waittime 5 s); the time [s] it entered AVOID."""
     assert run(m, [(0.0, at(0.8)), (1.0, at(0.8)), (4.99, at(0.8))]) == [State.STOP, State.WAITING, State.WAITING]
     d = m.step(5.0, GO, at(0.8), 5.0, 5.0)
     assert d.state is State.AVOID and d.side == "avd" and not d.zero_velocity and not d.is_stop
-    # path clear, but only by less than interval_length more than needed: stays in AVOID
-    assert m.step(5.1, GO, at(0.75 + 0.3 + 0.2, 0.0), 5.1, 5.1).state is State.AVOID  # s_free = 0.95 − ... ≤ 1.05
-    d = m.step(5.2, GO, at(1.5, 0.0), 5.2, 5.2)  # s_free 1.2 > 0.75 + 0.3
+    return 5.0
+
+
+def test_waittime_expiry_goes_to_avoid_and_hysteresis_out() -> None:
+    """A box that stays: STOP → WAITING → after waittime AVOID (avoid side) → RUNNING once the commanded arc is
+    clear beyond the warning horizon 2·d_stop + interval_length = 1.8 m with `space` kept around the body too
+    (contact at body_radius + space + r = 0.8 m), and has been for interval_length / vx = 0.6 s."""
+    m = MonitorStateMachine(**P)
+    t = avoiding(m)
+    # clear by more than d_stop + interval_length (the old rule released here), not beyond the horizon: AVOID
+    assert m.step(t + 0.1, GO, at(1.5), t + 0.1, t + 0.1).state is State.AVOID  # s_free 1.2 m; with space 0.7
+    assert m.step(t + 0.2, GO, at(2.5), t + 0.2, t + 0.2).state is State.AVOID  # 1.7 m with space: still near
+    for dt in (0.3, 0.5, 0.85):  # 2.2 m with space: clear; held from t + 0.3 for 0.6 s
+        assert m.step(t + dt, GO, at(3.0), t + dt, t + dt).state is State.AVOID
+    d = m.step(t + 0.9, GO, at(3.0), t + 0.9, t + 0.9)
     assert d.state is State.RUNNING and d.side == "stp"
+
+
+def test_a_clear_spell_shorter_than_the_hold_does_not_release() -> None:
+    m = MonitorStateMachine(**P)
+    t = avoiding(m)
+    for dt, obstacle in [(0.1, at(3.0)), (0.5, at(3.0)), (0.6, at(1.5)), (0.8, at(3.0)), (1.2, at(3.0))]:
+        assert m.step(t + dt, GO, obstacle, t + dt, t + dt).state is State.AVOID, dt  # the hold starts again
+    assert m.step(t + 1.4, GO, at(3.0), t + 1.4, t + 1.4).state is State.RUNNING  # 0.6 s after t + 0.8
+
+
+def test_a_robot_beside_a_post_is_not_released_to_turn_into_it() -> None:
+    """Issue 14: AVOID ended beside a post; the path follower's next command curved into it (contact 1.07 m along
+    its arc, beyond d_stop + interval_length = 0.96 m, which released). Now the monitor keeps AVOID."""
+    m = MonitorStateMachine(**P)
+    t = avoiding(m)
+    post, cmd = at(0.9, -0.7), (0.4, -0.3)  # front-right; the command turns right, toward the goal
+    d_stop = 0.4**2 / (2 * 0.5) + 0.5
+    assert free_arc_length(*cmd, post, 0.25) > d_stop + 0.3  # what the old hysteresis released on
+    states = [m.step(t + k * 0.1, cmd, post, t + k * 0.1, t + k * 0.1).state for k in range(1, 30)]
+    assert set(states) == {State.AVOID}
+    # a pure rotation goes nowhere: it never ends AVOID, however long the scene is clear
+    assert {m.step(t + k * 0.1, (0.0, 1.0), NONE, t + k * 0.1, t + k * 0.1).state for k in range(30, 60)} == {
+        State.AVOID
+    }
 
 
 def test_stale_or_missing_obstacles_stop_with_zero_velocity() -> None:
