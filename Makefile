@@ -7,12 +7,18 @@ $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 
-$(VENV)/.installed-run: pyproject.toml | $(VENV)/bin/python
-	$(PY) -m pip install -q -e .
+# components/ and idl_types/ install as rtcpy_components and rtcpy_idl (pyproject.toml): the strict editable
+# mode links their files under those names, so a file added or removed there means installing again (the
+# folders' times say when).
+EDITABLE := --config-settings editable_mode=strict
+LINKED := components components/hokuyo idl_types idl_types/idl
+
+$(VENV)/.installed-run: pyproject.toml $(LINKED) | $(VENV)/bin/python
+	$(PY) -m pip install -q -e . $(EDITABLE)
 	touch $@
 
-$(VENV)/.installed-test: pyproject.toml | $(VENV)/bin/python
-	$(PY) -m pip install -q -e '.[test,corba,record]'
+$(VENV)/.installed-test: pyproject.toml $(LINKED) | $(VENV)/bin/python
+	$(PY) -m pip install -q -e '.[test,corba,record]' $(EDITABLE)
 	touch $@ $(VENV)/.installed-run
 
 .PHONY: run test lint bench
@@ -21,7 +27,7 @@ run: $(VENV)/.installed-run
 
 lint: $(VENV)/.installed-test
 	$(VENV)/bin/ruff check .
-	$(VENV)/bin/mypy rtcpy idl_types components
+	$(VENV)/bin/mypy -p rtcpy -p rtcpy_idl -p rtcpy_components
 
 test: lint
 	$(PY) -m pytest -q

@@ -24,8 +24,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from idl_types import RTC
 from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, param
+from rtcpy_idl import RTC
 
 ROOT = Path(__file__).resolve().parents[1]
 N = 2000

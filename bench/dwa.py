@@ -19,11 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from components.collision_detection import limit_velocity
-from components.obstacle_avoidance import choose_velocity, dynamic_window
-from components.obstacle_monitor import MonitorStateMachine
-from components.urg_to_obstacles import scan_to_obstacles
-from components.world import World, load_world
+from rtcpy_components.collision_detection import limit_velocity
+from rtcpy_components.obstacle_avoidance import choose_velocity, dynamic_window
+from rtcpy_components.obstacle_monitor import MonitorStateMachine
+from rtcpy_components.urg_to_obstacles import scan_to_obstacles
+from rtcpy_components.world import World, load_world
 
 from ._util import best_of, row
 

@@ -15,9 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from idl_types import RTC
 from rtcpy import DataFlowComponent, InPort, OutPort, PeriodicExecutionContext, connect
 from rtcpy._core.context import ContextStats
+from rtcpy_idl import RTC
 
 from ._util import row
 

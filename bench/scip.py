@@ -1,4 +1,4 @@
-"""SCIP: decoding one 1081-step MD frame (checksums, block joining, 3-character values) by components.hokuyo.scip
+"""SCIP: decoding one 1081-step MD frame (checksums, block joining, 3-character values) by rtcpy_components.hokuyo.scip
 against a straightforward per-character pure-Python decoder; and the frame reader's time per byte on the
 adversarial inputs of issue 9 (the seed's reader: 16 KiB of capitals then an empty line 1.1 s, 128 KiB 41 s;
 1 MiB without a frame end in 64-byte reads 12 s) against its time per byte on a stream of good MD frames."""
@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-from components.hokuyo import scip
+from rtcpy_components.hokuyo import scip
 
 from ._util import best_of, row
 

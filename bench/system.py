@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from components.world import World
+from rtcpy_components.world import World
 
 from ._util import best_of, row
 

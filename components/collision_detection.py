@@ -1,6 +1,6 @@
 """CollisionDetection (衝突判定コンポーネント, seed 3.4): slow down so the robot can always stop in time.
 
-Ports (seed 3.4.3; the skeleton is components.velocity.VelocityFilter)
+Ports (seed 3.4.3; the skeleton is rtcpy_components.velocity.VelocityFilter)
     in_vel     InPort   IIS::TimedVelocity2D  target velocity
     obstacles  InPort   RTC::TimedObstacles   obstacle circles in the robot frame
     out_vel    OutPort  IIS::TimedVelocity2D  a velocity from which the robot can stop (with in_vel's time stamp)
@@ -9,7 +9,7 @@ Configuration (seed 3.4.1): body_radius 0.5 [m], acceleration 0.1 [m/s²] (decel
 (車間距離, the distance to keep), interval_length 0.3 [m]. Bounds, units and descriptions: `Config`.
 
 Algorithm (`limit_velocity`), spec 3.4
-- the predicted path of (vx, va) is the arc of curvature κ = va/vx (components.geometry);
+- the predicted path of (vx, va) is the arc of curvature κ = va/vx (rtcpy_components.geometry);
 - s_free = arc length to the first contact of the body (body_radius + r) with an obstacle, computed exactly
   (every point of the arc is checked, so the seed's sampling every interval_length cannot miss a thin
   obstacle between two samples);
@@ -18,7 +18,7 @@ Algorithm (`limit_velocity`), spec 3.4
   path does not change: 経路が変更されないよう角速度も同時に変更); otherwise the input is unchanged;
 - pure rotation (vx = 0) of the circular body is always allowed; backward motion is checked on the backward arc.
 - a non-finite command or obstacle value is a stop, (0, 0) (the component drops such circles and counts them
-  before they get here: components.velocity).
+  before they get here: rtcpy_components.velocity).
 
 Decisions where the seed is silent
 - interval_length is accepted and kept for the system file's consistency with ObstacleMonitor; the exact

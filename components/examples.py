@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from idl_types import RTC
 from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, param
+from rtcpy_idl import RTC
 
 MAX_KEEP = 100_000  # values a Recorder may keep (a Python float in a list costs about 32 bytes: ~3 MB)
 

@@ -63,8 +63,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from idl_types import RTC, LRFInfo, LRFNotReadyError
 from rtcpy import ConfigModel, DataFlowComponent, OutPort, ServiceProvider, expand, param
+from rtcpy_idl import RTC, LRFInfo, LRFNotReadyError
 
 from .hokuyo import scip
 from .hokuyo.transport import open_stream

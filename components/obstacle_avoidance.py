@@ -1,7 +1,7 @@
 """ObstacleAvoidance (回避行動コンポーネント, seed 3.5; the seed spells the class ObstacleAvidance):
 a velocity that avoids the obstacles, close to the commanded one, reachable and always stoppable.
 
-Ports (seed 3.5.3; the skeleton is components.velocity.VelocityFilter)
+Ports (seed 3.5.3; the skeleton is rtcpy_components.velocity.VelocityFilter)
     in_vel     InPort   IIS::TimedVelocity2D  target velocity
     obstacles  InPort   RTC::TimedObstacles   obstacle circles in the robot frame
     out_vel    OutPort  IIS::TimedVelocity2D  avoidance velocity (with in_vel's time stamp)
@@ -18,7 +18,7 @@ Algorithm (`plan_velocity`; `choose_velocity` gives its velocity), spec 3.5
    [0, max_speed], va ∈ [last_va − α·dt, last_va + α·dt] ∩ [−max_turn_rate, max_turn_rate]
    (a = acceleration, α = turn_acceleration, dt the cycle time), on a speed_samples × turn_samples grid
    plus the command clipped to the window.
-3. Judge each forward pair (vx > 0) with the exact arc model (components.geometry):
+3. Judge each forward pair (vx > 0) with the exact arc model (rtcpy_components.geometry):
    admissible: the robot can stop before contact on the pair's arc, vx²/(2a) + space ≤ s_free (the seed's
    rule); open: admissible, and so is its probe (max(vx, max_speed/2), va), the arc it turns into at half
    speed or more. A crawl on a tight circle never meets anything, which says nothing about the way ahead:
@@ -49,7 +49,7 @@ Algorithm (`plan_velocity`; `choose_velocity` gives its velocity), spec 3.5
    (vx = v_lo), steering on the best admissible arc at that speed; if none is admissible (too fast to stop in
    time), keep the last curvature.
 7. A non-finite command or obstacle value is a stop, (0, 0) (the component drops such circles and counts them
-   before they get here: components.velocity).
+   before they get here: rtcpy_components.velocity).
 
 The component (`ObstacleAvoidance`) adds what needs memory:
 - escaping: after a way-out turn (5), until the robot has driven interval_length, a command to turn in place is

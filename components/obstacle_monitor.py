@@ -16,7 +16,7 @@ descriptions: `Config`.
 
 The behaviour (spec 3.3; `MonitorStateMachine`, which can be stepped with explicit times)
 - stopping distance d_stop = vx²/(2·acceleration) + space; s_free = arc length to the first contact on the
-  commanded arc with body_radius + r (components.geometry);
+  commanded arc with body_radius + r (rtcpy_components.geometry);
 - blocked: s_free ≤ d_stop; near: s_free ≤ 2·d_stop + interval_length (the warning horizon);
 - INITIAL: no in_vel or no obstacles yet → zero velocity on the stop side;
 - NO_OBSTACLE (no obstacle at all) / RUNNING (none near the path) / WARNING (near, not blocked): in_vel and
@@ -55,7 +55,7 @@ Decisions where the seed is silent
 - defence in depth: the velocity sent in STOP and WAITING (as in INITIAL and the fail-safe STOP) is zero,
   sent by the monitor itself, so a broken or misconfigured CollisionDetection cannot drive the robot while
   isStop is true (nav2's collision_monitor publishes its zero itself too);
-- input hygiene (components.velocity): a non-finite command is a STOP with zero velocity; obstacle circles
+- input hygiene (rtcpy_components.velocity): a non-finite command is a STOP with zero velocity; obstacle circles
   with non-finite values are dropped before the check (counted), and a list too long to check does not count
   as fresh data (so obstacle_timeout stops the robot); the obstacle messages are forwarded as they came;
 - outputs carry in_vel's time stamp, obstacles theirs; only the selected side gets anything.
@@ -70,9 +70,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from idl_types import IIS, RTC
-from idl_types.iis import State
 from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, param
+from rtcpy_idl import IIS, RTC
+from rtcpy_idl.iis import State
 
 from .geometry import free_arc_length, stopping_distance
 from .velocity import InputGuard, velocity_message

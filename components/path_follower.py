@@ -24,8 +24,8 @@ import math
 from pathlib import Path
 from typing import Any, ClassVar
 
-from idl_types import IIS, RTC
 from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, param
+from rtcpy_idl import IIS, RTC
 
 from .world import load_world
 

@@ -61,9 +61,9 @@ from typing import Any, ClassVar, Generic, Literal, TypeVar
 
 import numpy as np
 
-from idl_types import IIS, RTC
-from idl_types.iis import State
 from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, expand, is_virtual, param
+from rtcpy_idl import IIS, RTC
+from rtcpy_idl.iis import State
 
 from .hokuyo.simulated import MODELS, SimulatedURG
 from .hokuyo.transport import register_memory_device, unregister_memory_device

@@ -45,8 +45,8 @@ from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
-from idl_types import RTC, LRFInfo, LRFNotReadyError
 from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, ServiceConsumer, param
+from rtcpy_idl import RTC, LRFInfo, LRFNotReadyError
 
 __all__ = ["ScanGeometry", "Urg_to_Obstacles", "scan_points", "scan_to_obstacles"]
 

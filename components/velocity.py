@@ -27,8 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from idl_types import IIS, RTC
 from rtcpy import DataFlowComponent, InPort, OutPort
+from rtcpy_idl import IIS, RTC
 
 __all__ = ["FAR", "MAX_OBSTACLES", "InputGuard", "VelocityFilter", "velocity_message"]
 

@@ -1,6 +1,6 @@
 """Data and service types of rtcpy and its components, by IDL module.
 
-``idl_types.RTC`` and ``idl_types.IIS`` are the IDL modules (``RTC::TimedLongSeq`` is ``RTC.TimedLongSeq``);
+``rtcpy_idl.RTC`` and ``rtcpy_idl.IIS`` are the IDL modules (``RTC::TimedLongSeq`` is ``RTC.TimedLongSeq``);
 the `.idl` sources written for this project are in ``idl_types/idl/``.
 """
 

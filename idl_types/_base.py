@@ -1,5 +1,5 @@
 """Helpers shared by the IDL modules: the decorators that make a class an IDL struct or service interface and
-record it in the type registry (`idl_types.registry`)."""
+record it in the type registry (`rtcpy_idl.registry`)."""
 
 from __future__ import annotations
 

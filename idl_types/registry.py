@@ -9,9 +9,9 @@ checks every declaration of the `.idl` files field by field against its class (`
 Repository ids are OpenRTM's: data types carry no ``#pragma prefix`` (``IDL:RTC/TimedLong:1.0``,
 ``IDL:IIS/TimedVelocity2D:1.0``), as in OpenRTM's data-type IDL and the 2011 platform's.
 
-    >>> from idl_types import registry
+    >>> from rtcpy_idl import registry
     >>> registry.by_repo_id("IDL:RTC/TimedLong:1.0").cls
-    <class 'idl_types.rtc.TimedLong'>
+    <class 'rtcpy_idl.rtc.TimedLong'>
 """
 
 from __future__ import annotations

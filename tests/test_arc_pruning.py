@@ -1,4 +1,4 @@
-"""The pruned search of components.geometry against every (arc, obstacle) pair, on the scenes that make pruning
+"""The pruned search of rtcpy_components.geometry against every (arc, obstacle) pair, on the scenes that make pruning
 hard: scans of walls close ahead and on both sides, of a corridor narrower than three body widths, a dense field of
 1,081 points within 2 m; windows of a moving robot and of one starting from standstill (tight turning circles);
 with and without a horizon. And the work it does there, counted in pairs."""
@@ -12,9 +12,9 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import components.geometry as geometry
-from components.geometry import free_arc_lengths
-from components.obstacle_avoidance import dynamic_window
+import rtcpy_components.geometry as geometry
+from rtcpy_components.geometry import free_arc_lengths
+from rtcpy_components.obstacle_avoidance import dynamic_window
 
 BEAMS = (np.arange(1081) - 540) * (2 * np.pi / 1440)  # a UTM-30LX scan, 0.25° steps over 270°
 

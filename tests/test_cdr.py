@@ -11,8 +11,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from idl_types import IIS, RTC
 from rtcpy import cdr
+from rtcpy_idl import IIS, RTC
 
 
 def test_timed_long_little_endian_matches_openrtm_example() -> None:
@@ -235,10 +235,10 @@ def test_a_sequence_longer_than_the_bytes_left_is_refused_before_allocating() ->
 
 @given(data=st.binary(max_size=120), endian=st.sampled_from(["little", "big"]), codeset=st.sampled_from(cdr.CODE_SETS))
 def test_random_bytes_decode_or_are_refused_as_cdr_errors(data: bytes, endian: str, codeset: cdr.CodeSet) -> None:
-    from idl_types import registry
+    from rtcpy_idl import registry
 
     for e in registry.entries():
-        if e.kind != "struct" or not e.cls.__module__.startswith("idl_types."):
+        if e.kind != "struct" or not e.cls.__module__.startswith("rtcpy_idl."):
             continue
         try:
             value = cdr.decode(e.cls, data, endian, codeset=codeset)  # type: ignore[arg-type]
@@ -249,13 +249,13 @@ def test_random_bytes_decode_or_are_refused_as_cdr_errors(data: bytes, endian: s
         assert len(again) == len(data)
 
 
-# --- byte for byte against omniORB's own cdrMarshal, every type of idl_types --------------------------------
+# --- byte for byte against omniORB's own cdrMarshal, every type of rtcpy_idl --------------------------------
 
 LATIN1_TEXT = st.text(alphabet=st.characters(min_codepoint=1, max_codepoint=0xFF), max_size=12)
 
 
 def _strategy(m: Any) -> st.SearchStrategy[Any]:
-    """Values of one IDL field marker (or struct), in idl_types' Python mapping."""
+    """Values of one IDL field marker (or struct), in rtcpy_idl' Python mapping."""
     if isinstance(m, cdr.Prim):
         if m is cdr.Boolean:
             return st.booleans()
@@ -302,9 +302,9 @@ def _padding(value: Any, endian: str, monkeypatch: pytest.MonkeyPatch) -> set[in
 
 
 def _struct_entries() -> list[Any]:
-    from idl_types import registry
+    from rtcpy_idl import registry
 
-    return [e for e in registry.entries() if e.kind == "struct" and e.cls.__module__.startswith("idl_types.")]
+    return [e for e in registry.entries() if e.kind == "struct" and e.cls.__module__.startswith("rtcpy_idl.")]
 
 
 @pytest.mark.parametrize("entry", _struct_entries(), ids=lambda e: e.idl_name)

@@ -11,9 +11,9 @@ from typing import ClassVar
 
 import pytest
 
-from idl_types import RTC
 from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, param
 from rtcpy.cli import _parser, _values_positional, main
+from rtcpy_idl import RTC
 
 from .conftest import ROOT
 
@@ -148,7 +148,7 @@ def test_run_with_a_socket_path_too_long_is_a_clear_error(tmp_path) -> None:
 
 MYMOD = '''
 from helper import factor
-from components.examples import Scaler as _Scaler
+from rtcpy_components.examples import Scaler as _Scaler
 
 
 class Scaler(_Scaler):
@@ -204,7 +204,7 @@ def test_types_lists_the_entry_points(capsys) -> None:
     assert main(["types"]) == 0
     out = capsys.readouterr().out
     for name in ("LRFCapture_URG", "ObstacleAvoidance", "Scaler", "Simulator"):
-        assert re.search(rf"^{name} +components\.", out, re.M), out
+        assert re.search(rf"^{name} +rtcpy_components\.", out, re.M), out
 
 
 def test_help_documents_the_report_and_the_counters(capsys) -> None:

@@ -10,7 +10,7 @@ The configuration is systems/avoid.yaml as it is (body_radius 0.3 m: the robot's
 fields of 0.9 m gaps, the issue's 0.6 m body through 0.9 m. Where 0.15 m of clearance is asked for, body_radius
 is what says so: robot radius + clearance + 2 cm for the sensor's thinning and the loop's latency = 0.42 m, for
 ObstacleMonitor, CollisionDetection and ObstacleAvoidance alike (the stack never admits an arc into
-body_radius + r, and once inside comes no closer: components.obstacle_avoidance). The same 0.42 m body through
+body_radius + r, and once inside comes no closer: rtcpy_components.obstacle_avoidance). The same 0.42 m body through
 0.9 m gaps would leave 3 cm a side: nothing a local planner threads reliably, and not a configuration a user
 would choose there.
 """
@@ -27,7 +27,7 @@ import pytest
 import yaml
 
 import rtcpy
-from components.world import load_world
+from rtcpy_components.world import load_world
 
 from . import worldgen
 from .worldgen import AVOID, Outcome, drive_job, standstills

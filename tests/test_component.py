@@ -8,7 +8,6 @@ import logging
 
 import pytest
 
-from idl_types import RTC
 from rtcpy import (
     ConfigModel,
     DataFlowComponent,
@@ -19,6 +18,7 @@ from rtcpy import (
     StateError,
     SteppedExecutionContext,
 )
+from rtcpy_idl import RTC
 
 
 class Probe(DataFlowComponent):

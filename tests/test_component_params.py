@@ -18,15 +18,8 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-import components.geometry as geometry
-import components.obstacle_avoidance as avoidance
-from components.collision_detection import CollisionDetection
-from components.examples import Recorder
-from components.obstacle_avoidance import MAX_NEAREST, ObstacleAvoidance
-from components.obstacle_monitor import ObstacleMonitor
-from components.urg_to_obstacles import MAX_SCAN_POINTS, ScanGeometry, Urg_to_Obstacles
-from components.velocity import FAR, MAX_OBSTACLES
-from idl_types import IIS, RTC
+import rtcpy_components.geometry as geometry
+import rtcpy_components.obstacle_avoidance as avoidance
 from rtcpy import (
     ConfigurationError,
     ConfigurationSets,
@@ -41,6 +34,13 @@ from rtcpy import (
     disconnect,
     load_system,
 )
+from rtcpy_components.collision_detection import CollisionDetection
+from rtcpy_components.examples import Recorder
+from rtcpy_components.obstacle_avoidance import MAX_NEAREST, ObstacleAvoidance
+from rtcpy_components.obstacle_monitor import ObstacleMonitor
+from rtcpy_components.urg_to_obstacles import MAX_SCAN_POINTS, ScanGeometry, Urg_to_Obstacles
+from rtcpy_components.velocity import FAR, MAX_OBSTACLES
+from rtcpy_idl import IIS, RTC
 
 from .conftest import ROOT
 

@@ -28,12 +28,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from idl_types import RTC
 from rtcpy import DataFlowComponent, OutPort, load_system
 from rtcpy._front import client
 from rtcpy._front.client import ControlError
 from rtcpy._front.control import ControlServer
 from rtcpy._system.service import SystemService
+from rtcpy_idl import RTC
 
 SYSTEM = """\
 name: sec

@@ -10,10 +10,10 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from components.collision_detection import limit_velocity
-from components.geometry import free_arc_length, free_arc_lengths, nearest_obstacles
-from components.obstacle_avoidance import choose_velocity, dynamic_window
-from components.urg_to_obstacles import scan_points, scan_to_obstacles
+from rtcpy_components.collision_detection import limit_velocity
+from rtcpy_components.geometry import free_arc_length, free_arc_lengths, nearest_obstacles
+from rtcpy_components.obstacle_avoidance import choose_velocity, dynamic_window
+from rtcpy_components.urg_to_obstacles import scan_points, scan_to_obstacles
 
 URG = dict(urg_res=0.25, urg_anglefront=540, urg_anglemin=0, urg_pos_x=0.0, urg_pos_y=0.0, urg_pos_theta=0.0)
 

@@ -18,11 +18,11 @@ from hypothesis import strategies as st
 from pydantic import Field
 
 import rtcpy._config.yaml as yaml_mod
-from components.world import load_world
 from rtcpy import ConfigModel, ConfigurationError, ConfigurationSets, SourceError, load_system
 from rtcpy._config import properties
 from rtcpy._config.properties import read_properties, read_rtc_conf
 from rtcpy._config.yaml import MAX_ALIAS_NODES, MAX_CONF_BYTES, MAX_YAML_BYTES, MAX_YAML_DEPTH, load_yaml
+from rtcpy_components.world import load_world
 
 from .conftest import fixture_path
 

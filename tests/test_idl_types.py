@@ -12,10 +12,10 @@ from typing import Annotated, Any
 
 import pytest
 
-import idl_types
-from idl_types import IIS, RTC, LRFInfo, registry
-from idl_types._base import idl_struct
+import rtcpy_idl
 from rtcpy import cdr
+from rtcpy_idl import IIS, RTC, LRFInfo, registry
+from rtcpy_idl._base import idl_struct
 
 from .conftest import require_corba
 
@@ -36,7 +36,7 @@ def test_by_repo_id_gives_class_and_idl() -> None:
 
 
 def test_repository_ids_carry_no_prefix() -> None:
-    ids = {e.repo_id for e in registry.entries() if e.cls.__module__.startswith("idl_types.")}
+    ids = {e.repo_id for e in registry.entries() if e.cls.__module__.startswith("rtcpy_idl.")}
     assert "IDL:RTC/Time:1.0" in ids and "IDL:IIS/TimedVelocity2D:1.0" in ids and "IDL:LRFInfo:1.0" in ids
     for i in ids:  # no "omg.org/" or "openrtm.aist.go.jp/" before the module
         assert re.fullmatch(r"IDL:[A-Za-z_]\w*(/[A-Za-z_]\w*)*:1\.0", i), i
@@ -70,7 +70,7 @@ def test_unknown_ids_are_named() -> None:
 
 
 def test_a_second_class_cannot_claim_a_repository_id() -> None:
-    with pytest.raises(TypeError, match="IDL:RTC/TimedLong:1.0 is already the type of idl_types.rtc.TimedLong"):
+    with pytest.raises(TypeError, match="IDL:RTC/TimedLong:1.0 is already the type of rtcpy_idl.rtc.TimedLong"):
 
         @idl_struct("RTC::TimedLong", "Mine.idl")
         class TimedLong:
@@ -120,7 +120,7 @@ def _all_declarations() -> dict[str, dict[str, Any]]:
 
 
 def _our_entries() -> list[registry.TypeInfo]:
-    return [e for e in registry.entries() if e.cls.__module__.startswith("idl_types.")]
+    return [e for e in registry.entries() if e.cls.__module__.startswith("rtcpy_idl.")]
 
 
 def test_every_class_matches_its_idl_declaration_field_by_field() -> None:
@@ -183,7 +183,7 @@ def test_our_idl_compiles_together_with_openrtms(tmp_path: Path) -> None:
 def test_idl_types_classes_are_the_registered_ones() -> None:
     # the public modules expose exactly the registered classes (no second definition of a type)
     for e in _our_entries():
-        module = {"RTC": idl_types.RTC, "IIS": idl_types.IIS}.get(e.module)
+        module = {"RTC": rtcpy_idl.RTC, "IIS": rtcpy_idl.IIS}.get(e.module)
         if module is not None:
             assert getattr(module, e.name) is e.cls
 

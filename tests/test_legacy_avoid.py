@@ -17,14 +17,14 @@ from typing import Any
 import numpy as np
 import pytest
 
-from components.hokuyo.simulated import SimulatedURG
-from components.hokuyo.transport import register_memory_device, unregister_memory_device
-from components.lrf_capture_urg import LRFCapture_URG
-from idl_types import RTC
 from rtcpy import DataFlowComponent, InPort, load_system, run
 from rtcpy.openrtm.cli import main as openrtm_cli
 from rtcpy.openrtm.host import LegacyComponent
 from rtcpy.openrtm.importer import import_system
+from rtcpy_components.hokuyo.simulated import SimulatedURG
+from rtcpy_components.hokuyo.transport import register_memory_device, unregister_memory_device
+from rtcpy_components.lrf_capture_urg import LRFCapture_URG
+from rtcpy_idl import RTC
 
 from .conftest import ROOT
 

@@ -16,12 +16,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-import components.lrf_capture_urg as lrf_module
-from components.hokuyo import scip
-from components.hokuyo.simulated import URG_04LX, UTM_30LX, SimulatedURG
-from components.hokuyo.transport import memory_pipe, open_stream, register_memory_device, unregister_memory_device
-from components.lrf_capture_urg import LRFCapture_URG, steps_for_angles
-from idl_types import RTC
+import rtcpy_components.lrf_capture_urg as lrf_module
 from rtcpy import (
     ConfigurationError,
     DataFlowComponent,
@@ -34,6 +29,11 @@ from rtcpy import (
     run,
     runtime_dir,
 )
+from rtcpy_components.hokuyo import scip
+from rtcpy_components.hokuyo.simulated import URG_04LX, UTM_30LX, SimulatedURG
+from rtcpy_components.hokuyo.transport import memory_pipe, open_stream, register_memory_device, unregister_memory_device
+from rtcpy_components.lrf_capture_urg import LRFCapture_URG, steps_for_angles
+from rtcpy_idl import RTC
 
 from .conftest import ROOT
 
@@ -570,7 +570,7 @@ def test_a_flooding_device_neither_starves_the_loop_nor_stops_the_scans(vrun) ->
 
 def test_no_wait_for_in_the_lrf_code() -> None:
     """Defect 15: asyncio.wait_for can swallow a cancellation (3.11); asyncio.timeout instead."""
-    import components.hokuyo.transport as transport
+    import rtcpy_components.hokuyo.transport as transport
 
     for module in (lrf_module, scip, transport):
         assert "wait_for(" not in Path(str(module.__file__)).read_text(), module.__name__

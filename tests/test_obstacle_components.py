@@ -13,19 +13,6 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import rtcpy
-from components.collision_detection import CollisionDetection
-from components.geometry import free_arc_length, free_ray_lengths, relax_overlaps
-from components.obstacle_avoidance import (
-    HEADING_STEP,
-    SENSOR_HALF_FOV,
-    ObstacleAvoidance,
-    Plan,
-    Progress,
-    plan_velocity,
-)
-from components.velocity import MAX_OBSTACLES
-from idl_types import IIS, RTC, LRFInfo, LRFNotReadyError
-from idl_types.iis import State
 from rtcpy import (
     ConfigModel,
     DataFlowComponent,
@@ -37,6 +24,19 @@ from rtcpy import (
     load_system,
     param,
 )
+from rtcpy_components.collision_detection import CollisionDetection
+from rtcpy_components.geometry import free_arc_length, free_ray_lengths, relax_overlaps
+from rtcpy_components.obstacle_avoidance import (
+    HEADING_STEP,
+    SENSOR_HALF_FOV,
+    ObstacleAvoidance,
+    Plan,
+    Progress,
+    plan_velocity,
+)
+from rtcpy_components.velocity import MAX_OBSTACLES
+from rtcpy_idl import IIS, RTC, LRFInfo, LRFNotReadyError
+from rtcpy_idl.iis import State
 
 
 class FakeScan(DataFlowComponent):
@@ -541,7 +541,7 @@ DT = 0.025
 
 
 def centre_path(vx: float, va: float, s: np.ndarray) -> np.ndarray:
-    """The robot's centre after arc length s on (vx > 0, va), independently of components.geometry."""
+    """The robot's centre after arc length s on (vx > 0, va), independently of rtcpy_components.geometry."""
     k = va / vx
     if abs(k) < 1e-12:
         return np.column_stack((s, 0 * s))

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from components.geometry import free_arc_length
-from components.obstacle_monitor import MonitorStateMachine
-from idl_types.iis import State
+from rtcpy_components.geometry import free_arc_length
+from rtcpy_components.obstacle_monitor import MonitorStateMachine
+from rtcpy_idl.iis import State
 
 P = dict(body_radius=0.25, acceleration=0.5, space=0.5, interval_length=0.3, waittime=5.0, obstacle_timeout=0.5)
 GO = (0.5, 0.0)  # d_stop = 0.25 + 0.5 = 0.75; blocked when s_free ≤ 0.75

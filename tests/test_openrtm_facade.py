@@ -17,7 +17,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from idl_types import RTC, LRFInfo
 from rtcpy import (
     DataFlowComponent,
     InPort,
@@ -34,6 +33,7 @@ from rtcpy.openrtm import idl
 from rtcpy.openrtm.facade import FacadeError
 from rtcpy.openrtm.loader import LegacyLoadError, load_component_file
 from rtcpy.openrtm.modules import facade_modules
+from rtcpy_idl import RTC, LRFInfo
 
 HEADER = '''\
 import sys

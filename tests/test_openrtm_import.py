@@ -10,7 +10,6 @@ from typing import Any, Protocol
 
 import pytest
 
-from idl_types import RTC
 from rtcpy import (
     ConfigModel,
     ConnectorProfile,
@@ -30,6 +29,7 @@ from rtcpy.openrtm.cli import main as cli
 from rtcpy.openrtm.exporter import SHORT_PROPERTIES, export_profile, system_to_spec
 from rtcpy.openrtm.importer import import_system
 from rtcpy.openrtm.specfile import spec_yaml
+from rtcpy_idl import RTC
 
 from .conftest import ROOT, fixture_path
 

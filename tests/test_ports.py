@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import rtcpy
-from idl_types import RTC
 from rtcpy import ConnectorProfile, DataFlowComponent, InPort, Listener, OutPort, PortError, connect
+from rtcpy_idl import RTC
 
 
 class Src(DataFlowComponent):

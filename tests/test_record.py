@@ -24,13 +24,13 @@ pytest.importorskip("mcap", reason="the record extra (mcap) is not installed")
 
 from mcap.reader import make_reader
 
-from idl_types import IIS, RTC
 from rtcpy import cdr, load_system
 from rtcpy._jsonable import jsonable
 from rtcpy._system.service import SystemService
 from rtcpy.record import schema
 from rtcpy.record.info import format_info, info, read_messages
 from rtcpy.record.recorder import McapSink, Recorder, RecorderError
+from rtcpy_idl import IIS, RTC
 
 ROOT = Path(__file__).resolve().parents[1]
 PIPELINE = ROOT / "systems" / "examples" / "pipeline.yaml"

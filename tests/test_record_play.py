@@ -13,9 +13,9 @@ import pytest
 
 pytest.importorskip("mcap", reason="the record extra (mcap) is not installed")
 
-from idl_types import IIS, RTC
 from rtcpy.record import schema
 from rtcpy.record.info import info, read_messages
+from rtcpy_idl import IIS, RTC
 
 ROOT = Path(__file__).resolve().parents[1]
 AVOID = ROOT / "systems" / "avoid.yaml"

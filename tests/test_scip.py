@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from components.hokuyo import scip
+from rtcpy_components.hokuyo import scip
 
 from .conftest import fixture_path
 

@@ -12,10 +12,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from idl_types import RTC
-from idl_types.lrf import LRFInfo
 from rtcpy import ConfigModel, DataFlowComponent, InPort, Listener, OutPort, ServiceProvider, load_system, param
 from rtcpy._system.service import Datum, SystemService, SystemServiceError
+from rtcpy_idl import RTC
+from rtcpy_idl.lrf import LRFInfo
 
 SYSTEM = """\
 name: svc

@@ -19,13 +19,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
-import components.simulator as simulator_module
-from components.hokuyo.simulated import SimulatedURG
-from components.hokuyo.transport import open_stream, register_memory_device, unregister_memory_device
-from components.path_follower import PathFollower
-from components.simulator import MAX_SUBSTEPS, Drive, Simulator, Thinned, move
-from components.world import World
-from idl_types import IIS, RTC
+import rtcpy_components.simulator as simulator_module
 from rtcpy import (
     ConfigModel,
     DataFlowComponent,
@@ -36,6 +30,12 @@ from rtcpy import (
     describe_parameters,
     load_system,
 )
+from rtcpy_components.hokuyo.simulated import SimulatedURG
+from rtcpy_components.hokuyo.transport import open_stream, register_memory_device, unregister_memory_device
+from rtcpy_components.path_follower import PathFollower
+from rtcpy_components.simulator import MAX_SUBSTEPS, Drive, Simulator, Thinned, move
+from rtcpy_components.world import World
+from rtcpy_idl import IIS, RTC
 
 from .conftest import ROOT
 

@@ -8,7 +8,6 @@ from pathlib import Path
 
 import pytest
 
-from idl_types import RTC
 from rtcpy import (
     DataFlowComponent,
     InPort,
@@ -22,6 +21,7 @@ from rtcpy import (
     load_system,
 )
 from rtcpy.cli import main as cli_main
+from rtcpy_idl import RTC
 
 from .conftest import ROOT
 

@@ -14,8 +14,8 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from components.world import LIMITS, World, load_world
 from rtcpy import SourceError, load_system
+from rtcpy_components.world import LIMITS, World, load_world
 
 from .conftest import ROOT
 

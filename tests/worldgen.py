@@ -1,6 +1,6 @@
 """Seeded generators of cluttered and corridor worlds for the end-to-end avoidance tests (issue 14).
 
-Every world is a plain `components.world.load_world` YAML document (robot, waypoints, walls, boxes, circles), a
+Every world is a plain `rtcpy_components.world.load_world` YAML document (robot, waypoints, walls, boxes, circles), a
 pure function of its seed: the same seed gives the same world on every machine (numpy's PCG64 generator).
 
 Post fields (`post_field`)
@@ -284,7 +284,7 @@ def drive(world: Path, *, duration: float = 180.0, overrides: tuple[tuple[str, s
     import asyncio
 
     import rtcpy
-    from components.world import load_world
+    from rtcpy_components.world import load_world
 
     device = f"mem:worldgen-{world.stem}"
     sets = [

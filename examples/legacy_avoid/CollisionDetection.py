@@ -7,7 +7,7 @@
  @brief collision detection: slow down so the robot can always stop in time
  @date  2011/02/14
 
- The algorithm is the project's components.collision_detection.limit_velocity, used as a library; this
+ The algorithm is the project's rtcpy_components.collision_detection.limit_velocity, used as a library; this
  file is the OpenRTM shell (ports, configuration, callbacks, data conversion).
 """
 import sys
@@ -21,7 +21,7 @@ import OpenRTM_aist
 
 import numpy
 
-from components.collision_detection import limit_velocity
+from rtcpy_components.collision_detection import limit_velocity
 
 # This module's spesification
 # <rtc-template block="module_spec">

@@ -9,7 +9,7 @@
 
  Written the way an OpenRTM-aist-Python 1.0 user wrote it in 2011 (rtc-template layout, pyserial, the
  sensor polled from onExecute). The SCIP framing and the angle -> step mapping are the project's pure
- functions (components.hokuyo.scip, components.lrf_capture_urg.steps_for_angles), used as a library.
+ functions (rtcpy_components.hokuyo.scip, rtcpy_components.lrf_capture_urg.steps_for_angles), used as a library.
 """
 import glob
 import sys
@@ -26,8 +26,8 @@ import _GlobalIDL__POA
 
 import serial
 
-from components.hokuyo import scip
-from components.lrf_capture_urg import steps_for_angles
+from rtcpy_components.hokuyo import scip
+from rtcpy_components.lrf_capture_urg import steps_for_angles
 
 # This module's spesification
 # <rtc-template block="module_spec">

@@ -7,7 +7,7 @@
  @brief obstacle avoidance: a velocity that avoids the obstacles, close to the commanded one
  @date  2011/02/14
 
- The dynamic-window search is the project's components.obstacle_avoidance.choose_velocity, used as a
+ The dynamic-window search is the project's rtcpy_components.obstacle_avoidance.choose_velocity, used as a
  library; this file is the OpenRTM shell (ports, configuration, callbacks, data conversion).
 """
 import sys
@@ -21,7 +21,7 @@ import OpenRTM_aist
 
 import numpy
 
-from components.obstacle_avoidance import RESUME_AFTER, choose_velocity
+from rtcpy_components.obstacle_avoidance import RESUME_AFTER, choose_velocity
 
 # This module's spesification
 # <rtc-template block="module_spec">

@@ -7,7 +7,7 @@
  @brief obstacle monitor: watches the commanded path and chooses who drives (stop side / avoid side)
  @date  2011/02/14
 
- The state machine is the project's components.obstacle_monitor.MonitorStateMachine, used as a library;
+ The state machine is the project's rtcpy_components.obstacle_monitor.MonitorStateMachine, used as a library;
  this file is the OpenRTM shell (ports, configuration, callbacks, data conversion).
 """
 import math
@@ -22,7 +22,7 @@ import OpenRTM_aist
 
 import numpy
 
-from components.obstacle_monitor import STATE_PERIOD, STOPPED, MonitorStateMachine
+from rtcpy_components.obstacle_monitor import STATE_PERIOD, STOPPED, MonitorStateMachine
 
 # This module's spesification
 # <rtc-template block="module_spec">

@@ -7,7 +7,7 @@
  @brief obstacle detection: URG ranges -> obstacle circles in the robot frame
  @date  2011/02/14
 
- The algorithm is the project's pure function components.urg_to_obstacles.scan_to_obstacles, called as a
+ The algorithm is the project's pure function rtcpy_components.urg_to_obstacles.scan_to_obstacles, called as a
  library; this file is the OpenRTM shell (ports, configuration, callbacks, data conversion).
 """
 import math
@@ -24,7 +24,7 @@ import _GlobalIDL
 
 import numpy
 
-from components.urg_to_obstacles import scan_to_obstacles
+from rtcpy_components.urg_to_obstacles import scan_to_obstacles
 
 # This module's spesification
 # <rtc-template block="module_spec">

@@ -3,8 +3,8 @@
 What is here so far, the ground the servants and ``corba_cdr`` connectors stand on:
 
 - `nameserver`: start and stop a private omniNames (``rtcpy nameserver``);
-- `stubs`: OpenRTM's stubs (rtctree-aist's) and idl_types' (generated with omniidl at first use), and
-  conversion of idl_types values to and from omniORB's;
+- `stubs`: OpenRTM's stubs (rtctree-aist's) and rtcpy_idl' (generated with omniidl at first use), and
+  conversion of rtcpy_idl values to and from omniORB's;
 - `idl`: the omniidl include path (our IDL beside OpenRTM's) and stub generation;
 - `orb`: the process's one ORB, on loopback by default.
 

@@ -1,4 +1,4 @@
-"""omniidl for rtcpy: the include path (idl_types' IDL beside OpenRTM's) and Python stub generation.
+"""omniidl for rtcpy: the include path (rtcpy_idl' IDL beside OpenRTM's) and Python stub generation.
 
 OpenRTM's IDL (``RTC.idl``, ``BasicDataType.idl``, ...) is rtctree-aist's copy, the very files its stubs were
 generated from, so our stubs and rtctree's agree on every repository id. Our IDL includes OpenRTM's files and
@@ -13,12 +13,12 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-import idl_types
+import rtcpy_idl
 
 from ._omniorb import openrtm_idl_dir, tool, tool_env
 
-#: idl_types' own IDL files.
-IDL_DIR = Path(idl_types.__file__).resolve().parent / "idl"
+#: rtcpy_idl' own IDL files.
+IDL_DIR = Path(rtcpy_idl.__file__).resolve().parent / "idl"
 
 #: OpenRTM's files whose Python stubs rtctree-aist ships, in the package ``rtctree.rtc``.
 OPENRTM_STUB_FILES = (
@@ -45,7 +45,7 @@ def include_dirs() -> list[Path]:
 
 
 def our_idl_files() -> list[Path]:
-    """idl_types' IDL files, sorted by name."""
+    """rtcpy_idl' IDL files, sorted by name."""
     return sorted(IDL_DIR.glob("*.idl"))
 
 

@@ -1,9 +1,9 @@
-"""The CORBA stubs, and conversion between idl_types' dataclasses and omniORB's stub values.
+"""The CORBA stubs, and conversion between rtcpy_idl' dataclasses and omniORB's stub values.
 
 - OpenRTM's interfaces and data types (``RTC``, ``SDOPackage``, ``OpenRTM`` and their ``__POA`` skeletons) are
   the stubs rtctree-aist ships, generated from OpenRTM's IDL: the same classes rtshell uses, so every repository
   id and signature is OpenRTM's (``IDL:omg.org/RTC/RTObject:1.0``, ``IDL:OpenRTM/InPortCdr:1.0``, ...).
-- idl_types' own IDL (``idl_types/idl/``) is compiled with omniidl at first use into the package
+- rtcpy_idl' own IDL (``idl_types/idl/``) is compiled with omniidl at first use into the package
   ``rtcpy.corba._idl`` (about 0.2 s, once per process), its includes of OpenRTM's files bound to rtctree's stubs.
   The files are generated in a private temporary directory, imported, and the directory removed.
 
@@ -43,7 +43,7 @@ def openrtm() -> SimpleNamespace:
 
 @functools.cache
 def ours() -> SimpleNamespace:
-    """idl_types' stub modules: ``IIS``, ``RTC`` (the obstacle types only), ``LRFInfo`` (the interface class)
+    """rtcpy_idl' stub modules: ``IIS``, ``RTC`` (the obstacle types only), ``LRFInfo`` (the interface class)
     and ``LRFInfo__POA`` (its skeleton), plus the module objects by IDL module name in ``modules``."""
     openrtm()
     pkg = importlib.import_module(PACKAGE)
@@ -90,12 +90,12 @@ def stub_class(repo_id: str) -> type:
 
 
 def to_stub(value: Any) -> Any:
-    """An idl_types struct value as omniORB's stub value (the same fields, omniORB's Python mapping)."""
+    """An rtcpy_idl struct value as omniORB's stub value (the same fields, omniORB's Python mapping)."""
     return _to(type(value), value)
 
 
 def from_stub(cls: type, obj: Any) -> Any:
-    """omniORB's stub value of an IDL struct as the idl_types dataclass `cls`."""
+    """omniORB's stub value of an IDL struct as the rtcpy_idl dataclass `cls`."""
     return _from(cls, obj)
 
 
@@ -134,7 +134,7 @@ def _from(m: Any, v: Any) -> Any:
         items = [_from(el, item) for item in v]
         if cdr.is_struct(el):
             try:
-                dtype = cdr.numpy_dtype(el)  # a flat struct: idl_types keeps such sequences as structured arrays
+                dtype = cdr.numpy_dtype(el)  # a flat struct: rtcpy_idl keeps such sequences as structured arrays
             except TypeError:
                 return items
             return np.array([dataclasses.astuple(x) for x in items], dtype=dtype)

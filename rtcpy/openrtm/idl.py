@@ -1,7 +1,7 @@
 """OpenRTM's data types for legacy files: every struct of `BasicDataType.idl` and `ExtendedDataTypes.idl`,
 twice over.
 
-- the **rtcpy type** a port is declared with: the `idl_types` class where one exists (`RTC.TimedLong`,
+- the **rtcpy type** a port is declared with: the `rtcpy_idl` class where one exists (`RTC.TimedLong`,
   `IIS.TimedVelocity2D`, `RTC.TimedObstacles`, ...), so legacy and native ports connect; otherwise a dataclass
   built here from the table below with `rtcpy.cdr` markers (numeric sequences are numpy arrays, as everywhere
   in rtcpy), so every type has a CDR codec for the CORBA transport;
@@ -30,9 +30,9 @@ from typing import Annotated, Any
 
 import numpy as np
 
-from idl_types import IIS, RTC
 from rtcpy import cdr
 from rtcpy.cdr import Prim, Seq
+from rtcpy_idl import IIS, RTC
 
 __all__ = [
     "DataError",
@@ -167,7 +167,7 @@ def _default(m: Any) -> Any:
 
 
 def _make_struct(module: str, name: str, fields: list[tuple[str, str]]) -> type:
-    """An rtcpy IDL struct (slotted dataclass with cdr markers), as `idl_types` declares its own."""
+    """An rtcpy IDL struct (slotted dataclass with cdr markers), as `rtcpy_idl` declares its own."""
     specs = []
     for fname, ftype in fields:
         m = _marker(ftype, module)

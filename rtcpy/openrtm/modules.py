@@ -12,7 +12,7 @@ import types
 from functools import cache
 from typing import Any
 
-from idl_types import LRFInfo
+from rtcpy_idl import LRFInfo
 
 from . import facade
 from .facade import RETURN_CODES, unsupported

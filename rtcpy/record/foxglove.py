@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from idl_types import IIS
+from rtcpy_idl import IIS
 
 __all__ = ["SCHEMAS", "Derivation", "footprint", "laser_scan", "obstacles_scene", "pose_transform", "state_log"]
 

@@ -17,8 +17,8 @@ from mcap.reader import make_reader
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
-import idl_types  # noqa: F401  (registers every IDL type)
-from idl_types import registry
+import rtcpy_idl  # noqa: F401  (registers every IDL type)
+from rtcpy_idl import registry
 
 from .._jsonable import jsonable
 from . import schema

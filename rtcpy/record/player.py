@@ -28,8 +28,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import idl_types  # noqa: F401  (registers every IDL type)
-from idl_types import registry
+import rtcpy_idl  # noqa: F401  (registers every IDL type)
+from rtcpy_idl import registry
 
 from .._core.component import DataFlowComponent
 from .._ports.ports import OutPort

@@ -38,7 +38,7 @@ from typing import IO, Any
 
 from mcap.writer import CompressionType, Writer
 
-from idl_types import LRFInfo, registry
+from rtcpy_idl import LRFInfo, registry
 
 from .._jsonable import jsonable
 from .._ports.ports import OutPort

@@ -20,8 +20,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-import idl_types  # noqa: F401  (registers every IDL type)
-from idl_types import registry
+import rtcpy_idl  # noqa: F401  (registers every IDL type)
+from rtcpy_idl import registry
 
 from .._front.client import ControlError, request, stream
 from . import schema

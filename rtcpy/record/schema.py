@@ -12,7 +12,7 @@ recorded message is exactly ``HEADER + rtcpy.cdr.encode(value, "little")``, and 
 Text is written in UTF-8 (what DDS and MCAP readers expect), whatever code set a connector uses.
 
 The schema of a channel is encoded ``omgidl``: its name is the scoped IDL name (``RTC::TimedLongSeq``) and its
-text declares that type and every struct it uses, dependencies first, rendered by `idl_types.registry`.
+text declares that type and every struct it uses, dependencies first, rendered by `rtcpy_idl.registry`.
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from idl_types import registry
 from rtcpy import cdr
+from rtcpy_idl import registry
 
 __all__ = ["CDR_LE", "decode", "encode", "from_jsonable", "omgidl", "publish_time_ns"]
 

@@ -9,10 +9,10 @@ from typing import Any
 
 import pytest
 
-from idl_types import RTC
 from rtcpy import DataFlowComponent, InPort
 from rtcpy._ports.connector import Connector
 from rtcpy._ports.profile import ConnectorProfile
+from rtcpy_idl import RTC
 
 from ..conftest import require_corba
 

@@ -15,8 +15,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import idl_types  # noqa: F401  (registers every IDL type)
-from idl_types import registry
+import rtcpy_idl  # noqa: F401  (registers every IDL type)
+from rtcpy_idl import registry
 
 from ..._system.service import Datum, SystemServiceError
 from ...record.schema import from_jsonable
