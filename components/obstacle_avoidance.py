@@ -12,8 +12,10 @@ max_turn_rate 1.0 [rad/s], turn_acceleration 1.0 [rad/s²], predict_time 3.0 [s]
 speed_samples 20, turn_samples 20, stuck_timeout 10.0 [s]. Bounds, units and descriptions: `Config`.
 
 Algorithm (`plan_velocity`; `choose_velocity` gives its velocity), spec 3.5
-1. If the command goes forward and its arc is free over |vx|·predict_time with clearance body_radius + space,
-   output it. So is a command to turn in place (it sweeps nothing), unless the robot is escaping (below).
+1. If the command goes forward and its arc is free over max(|vx|·predict_time, vx²/(2a) + space) with
+   clearance body_radius + space, output it (the stopping need too: a short predict_time must not pass a
+   command the robot cannot stop from). So is a command to turn in place (it sweeps nothing), unless the
+   robot is escaping (below).
 2. Otherwise search the dynamic window around the last output: vx ∈ [last_vx − a·dt, last_vx + a·dt] ∩
    [0, max_speed], va ∈ [last_va − α·dt, last_va + α·dt] ∩ [−max_turn_rate, max_turn_rate]
    (a = acceleration, α = turn_acceleration, dt the cycle time), on a speed_samples × turn_samples grid
@@ -202,7 +204,9 @@ def plan_velocity(
     if not (math.isfinite(vx_cmd) and math.isfinite(va_cmd) and np.isfinite(obstacles).all()):
         return Plan(0.0, 0.0, "brake")
     margin = body_radius + space  # the clearance of a "free" path (step 1) and of the length term
-    horizon = abs(vx_cmd) * predict_time
+    # free over |vx|·predict_time, and at least over the command's own stopping need (a short predict_time
+    # must not pass a command the robot cannot stop from in time)
+    horizon = max(abs(vx_cmd) * predict_time, vx_cmd * vx_cmd / (2 * acceleration) + space)
     reach_of = np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2]  # ≤ any arc's way to each obstacle
     followable = vx_cmd > 0 or not escaping
     # (only obstacles within the horizon can shorten it)
