@@ -723,6 +723,7 @@ def test_a_job_waiting_for_the_loop_is_given_the_loop(monkeypatch: pytest.Monkey
         waiting = w.submit(lambda: served.wait(5))
         assert not waiting.done() and not w.pumped
         first = await waiting
+        monkeypatch.undo()  # the service call below must not depend on how soon its thread runs
 
         w2 = worker_module.Worker("w2", loop)
 
@@ -738,3 +739,34 @@ def test_a_job_waiting_for_the_loop_is_given_the_loop(monkeypatch: pytest.Monkey
 
     first, second, pumped, end = run(main(), clock="virtual")
     assert first is True and second == 1.0 and pumped and end == 1.0
+
+
+def test_hold_and_release_stay_balanced_when_a_service_call_times_out() -> None:
+    """A job whose service call times out (the callee never answers) leaves no hold behind, so virtual time
+    moves on afterwards, and its callee is cancelled; a job submitted after stop() fails at once."""
+    from rtcpy.openrtm.worker import Worker
+
+    async def main() -> tuple[str, int, bool]:
+        loop = asyncio.get_running_loop()
+        w = Worker("w", loop)
+
+        never = asyncio.Event()
+
+        async def slow() -> None:
+            await never.wait()  # a callee that never answers (virtual time would not help it)
+
+        def job() -> str:
+            try:
+                w.await_on_loop(slow, timeout=0.2)
+            except TimeoutError:
+                return "timed out"
+            return "answered"
+
+        outcome = await w.submit(job)
+        await asyncio.sleep(7200)  # virtual time moves: no hold is left
+        w.stop()
+        late = w.submit(lambda: None)
+        return outcome, loop._holds, late.done() and isinstance(late.exception(), RuntimeError)  # type: ignore[attr-defined]
+
+    outcome, holds, refused = run(main(), clock="virtual")
+    assert outcome == "timed out" and holds == 0 and refused

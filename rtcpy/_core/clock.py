@@ -17,6 +17,7 @@ Timestamps (`timestamp()`) follow the same clock: wall-clock seconds on the real
 from __future__ import annotations
 
 import asyncio
+import logging
 import selectors
 import time
 from collections.abc import Coroutine
@@ -80,8 +81,12 @@ class VirtualClockEventLoop(asyncio.SelectorEventLoop):
         self._holds += 1
 
     def release(self) -> None:
-        """End one `hold()`; virtual time moves again when none is left."""
-        self._holds = max(0, self._holds - 1)
+        """End one `hold()`; virtual time moves again when none is left (a release without a hold is a bug of
+        the caller: logged, and ignored)."""
+        if self._holds <= 0:
+            logging.getLogger("rtcpy").error("VirtualClockEventLoop.release() without a hold", stack_info=True)
+            return
+        self._holds -= 1
 
     def advance(self, seconds: float) -> None:
         """Move virtual time forward (never backward)."""

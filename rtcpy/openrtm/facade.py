@@ -368,7 +368,10 @@ class _DataPort(_Guarded):
 
         def on_event(connector: Any, value: Any) -> None:  # on the loop, inside the writer's or reader's call
             info = ConnectorInfo.of(connector)
-            worker.post(_invoke_listener, listener, info, value, data, connector.profile.endian, what=repr(listener))
+            # posted once the writer's or reader's call is over (the same instant, in order): a pumped job never
+            # runs inside another component's port call
+            args = (_invoke_listener, listener, info, value, data, connector.profile.endian)
+            worker.loop.call_soon(lambda: worker.post(*args, what=repr(listener)))
 
         worker.on_loop(self._port.add_listener, kind, on_event)
 

@@ -207,7 +207,7 @@ class LegacyComponent(DataFlowComponent):
                 self.legacy._rtcpy_host = self
             return self.legacy.onInitialize() if self._overrides("onInitialize") else RTC_OK
 
-        fut = self.worker.submit(create)
+        fut = self.worker.submit(create, pump=False)  # it may import for long; nothing runs beside it yet
         try:
             async with asyncio.timeout(LEGACY_CALL_TIMEOUT):
                 result = await fut
@@ -429,6 +429,7 @@ class LegacyComponent(DataFlowComponent):
             "legacy_cycles": self.legacy_cycles,
             "skipped_cycles": self.skipped_cycles,
             "worker_busy": bool(self.worker is not None and self.worker.busy),
+            "worker_pumped": bool(self.worker is not None and self.worker.pumped),  # virtual clock: deterministic
         }
 
     def status_text(self) -> str:

@@ -21,7 +21,9 @@ Crossing between the two sides:
   that waits for the loop (a service call: `await_on_loop`) ends its pump, and virtual time may pass while
   that call runs (the callee may sleep); a job that waits for something
   else the loop serves (a pseudo-terminal a simulated device answers) would wait forever: after `PUMP_WAIT`
-  real seconds with no request, the pump gives the loop back and the worker is never pumped again (logged).
+  real seconds with no request, or `PUMP_BUDGET` real seconds in all, the pump gives the loop back and the
+  worker is not pumped again (a warning; `pumped` is in the component's status). A job that must not be pumped
+  (onInitialize: it may import for a long time, and nothing runs beside it yet) is submitted with `pump=False`.
 
 `current()` is the worker of the calling thread (None on the loop or elsewhere): what `setTimestamp` and the
 legacy file's `time.time()` use to find their clock.
@@ -34,17 +36,19 @@ import concurrent.futures
 import logging
 import queue
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
 from .._core.clock import VirtualClockEventLoop
 
-__all__ = ["LOOP_CALL_TIMEOUT", "PUMP_WAIT", "Worker", "current"]
+__all__ = ["LOOP_CALL_TIMEOUT", "PUMP_BUDGET", "PUMP_WAIT", "Worker", "current"]
 
 log = logging.getLogger("rtcpy.openrtm")
 
 LOOP_CALL_TIMEOUT = 30.0  # [s] a worker waits this long at most for the loop to run one of its requests
 PUMP_WAIT = 1.0  # [s] of real time a pumped job may go without a request before the loop is given back
+PUMP_BUDGET = 2.0  # [s] of real time a pumped job may keep the loop's thread in all
 
 _Request = tuple[Callable[..., Any], tuple[Any, ...], bool]  # fn, args, whether it ends a pump
 
@@ -77,31 +81,40 @@ class Worker:
         self._outbox: list[tuple[Callable[..., Any], tuple[Any, ...]]] = []  # worker thread only
         self._inbox: queue.SimpleQueue[_Request] = queue.SimpleQueue()  # worker → loop, in order
         self.pumped = self.virtual  # whether jobs to an idle worker are pumped (see the module docstring)
+        self._stopped = False
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
     # -- loop side -------------------------------------------------------------------------------------------
-    def submit(self, fn: Callable[..., Any], *args: Any) -> asyncio.Future[Any]:
+    def submit(self, fn: Callable[..., Any], *args: Any, pump: bool = True) -> asyncio.Future[Any]:
         """Run `fn(*args)` on the worker; the future settles on the loop (call on the loop's thread)."""
         fut: asyncio.Future[Any] = self.loop.create_future()
+        if self._stopped:
+            fut.set_exception(RuntimeError(f"{self.name}: the worker is stopped"))
+            return fut
         self.pending += 1
         if self.virtual:
             self.loop.hold()  # type: ignore[attr-defined]
         self._queue.put((fn, args, fut))
-        if self.pumped and self.pending == 1:
+        if pump and self.pumped and self.pending == 1:
             self._pump(fut)
         return fut
 
     def _pump(self, fut: asyncio.Future[Any]) -> None:
         """Run the worker's requests on this (the loop's) thread, nothing else, until `fut`'s job is done."""
+        deadline = time.monotonic() + PUMP_BUDGET
         while not fut.done():
+            wait = min(PUMP_WAIT, deadline - time.monotonic())
             try:
-                fn, args, ends = self._inbox.get(timeout=PUMP_WAIT)
+                if wait <= 0:
+                    raise queue.Empty
+                fn, args, ends = self._inbox.get(timeout=wait)
             except queue.Empty:
                 self.pumped = False
-                log.info("%s: a job went %.1f s without a request (it waits for the loop: a device, a pipe); "
-                         "its runs on the virtual clock are no longer pumped, so they may differ from run to run",
-                         self.name, PUMP_WAIT)  # fmt: skip
+                log.warning("%s: a job kept the loop waiting (%.1f s without a request or %.1f s in all: it waits "
+                            "for something the loop serves, a device, a pipe); its runs on the virtual clock are no "
+                            "longer pumped, so they may differ from run to run", self.name, PUMP_WAIT,
+                            PUMP_BUDGET)  # fmt: skip
                 return
             fn(*args)
             if ends:
@@ -156,7 +169,9 @@ class Worker:
         return self.pending > 0
 
     def stop(self) -> None:
-        """End the thread after the jobs already queued (a job that never returns keeps it: daemon)."""
+        """End the thread after the jobs already queued (a job that never returns keeps it: daemon); a job
+        submitted later fails at once."""
+        self._stopped = True
         self._queue.put(None)
 
     def join(self, timeout: float) -> bool:
@@ -217,25 +232,44 @@ class Worker:
             raise RuntimeError("a blocking service call cannot be made on the event loop's thread")
         done: concurrent.futures.Future[Any] = concurrent.futures.Future()
         outbox, self._outbox = self._outbox, []  # what was queued before goes first
+        # The job's hold is given up while the coroutine runs (virtual time may pass: the callee may sleep) and
+        # taken back exactly once: when it ends, or when the job stops waiting for it (time-out), whichever is
+        # first. `call` is touched on the loop's thread only.
+        call: dict[str, Any] = {"task": None, "waiting": True}
 
         def start() -> None:
             _run_all(outbox)
             try:
-                task = asyncio.ensure_future(make(), loop=self.loop)
+                call["task"] = task = asyncio.ensure_future(make(), loop=self.loop)
             except BaseException as e:
+                call["waiting"] = False
                 done.set_exception(e)
                 return
-            if self.virtual:  # the job waits for the loop: virtual time may pass meanwhile
+            if self.virtual:
                 self.loop.release()  # type: ignore[attr-defined]
             task.add_done_callback(finish)
 
         def finish(task: asyncio.Future[Any]) -> None:
-            if self.virtual:
-                self.loop.hold()  # type: ignore[attr-defined]
-            _copy(task, done)
+            if call["waiting"]:
+                call["waiting"] = False
+                if self.virtual:
+                    self.loop.hold()  # type: ignore[attr-defined]
+                _copy(task, done)
+
+        def abandon() -> None:
+            if call["waiting"]:
+                call["waiting"] = False
+                if self.virtual:
+                    self.loop.hold()  # type: ignore[attr-defined]
+                if call["task"] is not None:
+                    call["task"].cancel()
 
         self._send(start, ends_pump=True)  # the coroutine needs the loop to itself: a pump ends here
-        return done.result(timeout)
+        try:
+            return done.result(timeout)
+        except concurrent.futures.TimeoutError:
+            self._send(abandon)
+            raise
 
 
 def _copy(task: asyncio.Future[Any], done: concurrent.futures.Future[Any]) -> None:
