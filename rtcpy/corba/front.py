@@ -502,9 +502,7 @@ class _Component:
             "instance_name": self.name,
             "type_name": c.type_name,
             "description": str(getattr(type(c), "description", "") or doc)[:256],
-            "version": str(getattr(type(c), "version", "1.0")),
-            "vendor": str(getattr(type(c), "vendor", "rtcpy")),
-            "category": str(getattr(type(c), "category", "rtcpy")),
+            **naming.identity(type(c)),
         }
         return {k: _latin1(v) for k, v in fields.items()}
 

@@ -1,7 +1,9 @@
 """Where an instance is bound on a naming service: OpenRTM's ``naming.formats`` (openrtm-wire.md §2.1).
 
 Pure text handling, no omniORB: `names(format, fields)` gives the bindings of one instance, each a list of
-``(id, kind)`` name components.
+``(id, kind)`` name components; `identity(cls)` the vendor, category and version of a component type, which
+the servants show and `rtcpy export` writes into the component id ``RTC:<vendor>:<category>:<type>:<version>``
+(rtresurrect and rtstart refuse a component whose id differs from the file's, so both take them from here).
 """
 
 from __future__ import annotations
@@ -10,10 +12,26 @@ import os
 import re
 import socket
 from collections.abc import Mapping
+from typing import Any
 
 MAX_FORMAT = 256  # characters of one naming.formats value
 _CODES = {"n": "instance_name", "t": "type_name", "m": "type_name", "v": "version", "V": "vendor", "c": "category"}
 _ENV = re.compile(r"\$\((\w+)\)|\$\{(\w+)\}")
+
+
+DEFAULT_IDENTITY = {"vendor": "rtcpy", "category": "rtcpy", "version": "1.0.0"}  # rtc-template's version
+
+
+def identity(cls: Any) -> dict[str, str]:
+    """``{"vendor", "category", "version"}`` of a component class: a legacy OpenRTM-aist-Python component's own
+    profile (its ``<name>_spec``), else the class attributes ``vendor`` / ``category`` / ``version``, else
+    `DEFAULT_IDENTITY`."""
+    legacy = getattr(cls, "legacy_profile", None)
+    out = {}
+    for key, default in DEFAULT_IDENTITY.items():
+        value = legacy.getProperty(key) if legacy is not None else None
+        out[key] = str(value or getattr(cls, key, None) or default)
+    return out
 
 
 def expand(fmt: str, fields: Mapping[str, str]) -> str:

@@ -28,6 +28,7 @@ from .._config.properties import read_properties, read_rtc_conf
 from .._ports.profile import ConnectorProfile
 from .._system.build import System, resolve_type
 from .._system.spec import ComponentSpec, ConnectionSpec, ContextSpec, ServiceSpec, SystemSpec, parse_system
+from ..corba import naming
 from .scan import declared_ports
 
 __all__ = ["SHORT_PROPERTIES", "export_profile", "long_properties", "profile_text", "system_to_spec"]
@@ -120,17 +121,12 @@ class _Exporter:
         from rtsprofile.ports import DataPort, ServicePort
 
         cls = resolve_type(cs.type, self.base)
-        vendor, category, version = "rtcpy", "rtcpy", "1.0.0"
-        legacy = getattr(cls, "legacy_profile", None)
-        if legacy is not None:
-            vendor = legacy.getProperty("vendor") or vendor
-            category = legacy.getProperty("category") or category
-            version = legacy.getProperty("version") or version
-        cid = f"RTC:{vendor}:{category}:{cls.type_name}:{version}"
+        ident = naming.identity(cls)
+        cid = f"RTC:{ident['vendor']}:{ident['category']}:{cls.type_name}:{ident['version']}"
         self.ids[inst] = cid
         sets, active = self._sets(inst, cs)
-        c = Component(id=cid, path_uri=f"localhost/{inst}.rtc", active_configuration_set=active, instance_name=inst,
-                      is_required=True)  # fmt: skip
+        c = Component(id=cid, path_uri=self._path_uri(inst, cls.type_name, ident), active_configuration_set=active,
+                      instance_name=inst, is_required=True)  # fmt: skip
         c.properties["rtcpy.type"] = self._type_ref(cs.type)
         ports = self._ports_of(cs.type, cls)
         self.ports[inst] = ports
@@ -158,6 +154,17 @@ class _Exporter:
         ec.properties["rtcpy.context"] = ctx_name
         c.execution_contexts.append(ec)
         return c
+
+    def _path_uri(self, inst: str, type_name: str, ident: dict[str, str]) -> str:
+        """Where rtresurrect and rtstart look the component up: ``<name server>/<name>``, the first name server
+        and naming format of the ``corba:`` section (as rtcryo writes them for a running system); without
+        one, ``localhost/<instance>.rtc``."""
+        corba = self.spec.corba
+        if corba is None or not corba.nameservers:
+            return f"localhost/{inst}.rtc"
+        fields = {"instance_name": inst, "type_name": type_name, **ident}
+        first = naming.names(corba.naming_format, fields)[0]
+        return f"{corba.nameservers[0]}/" + "/".join(f"{i}.{k}" if k else i for i, k in first)
 
     def _type_ref(self, type_ref: str) -> str:
         """`openrtm:` paths rewritten relative to the exported file (they are relative to the system file)."""
@@ -214,7 +221,7 @@ class _Exporter:
             data_type=_repo_id(type_name) if type_name else "",
             interface_type="corba_cdr",
             data_flow_type=profile.dataflow_type if "dataport.dataflow_type" in props else "push",
-            subscription_type=profile.subscription_type if "dataport.subscription_type" in props else "",
+            subscription_type=profile.subscription_type,  # OpenRTM's flush when unset: rtresurrect sends it
             push_interval=push_rate,
             source_data_port=TargetPort(self.ids[a], a, f"{a}.{ap}"),
             target_data_port=TargetPort(self.ids[b], b, f"{b}.{bp}"),
