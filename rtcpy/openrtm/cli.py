@@ -113,13 +113,16 @@ def _export(args: argparse.Namespace) -> int:
     from .._ports.profile import PropertyError
     from .exporter import export_profile
 
+    left_out: list[str] = []
     try:
-        path = export_profile(args.system, args.output)
+        path = export_profile(args.system, args.output, left_out)
     except (SourceError, PropertyError, KeyError, ImportError, OSError) as e:
         print(f"rtcpy export: {e}", file=sys.stderr)
         return 2
     print(f"exported {args.system} → {path}")
-    return 0
+    for line in left_out:
+        print(f"rtcpy export: {line}", file=sys.stderr)
+    return 1 if left_out else 0
 
 
 # -- cryo -----------------------------------------------------------------------------------------------------

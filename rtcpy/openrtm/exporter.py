@@ -65,18 +65,28 @@ def long_properties(props: dict[str, Any]) -> dict[str, Any]:
 
 
 # -- export ----------------------------------------------------------------------------------------------------
-def export_profile(system_file: str | Path, output: str | Path) -> Path:
-    """Write the RTSProfile of a system file (`.xml`, else the YAML form); returns the path."""
+def export_profile(system_file: str | Path, output: str | Path, left_out: list[str] | None = None) -> Path:
+    """Write the RTSProfile of a system file (`.xml`, else the YAML form); returns the path. What the profile
+    cannot hold is appended to `left_out`, one line each (see `profile_text`)."""
     output = Path(output)
-    output.write_text(profile_text(system_file, output), encoding="utf-8")
+    output.write_text(profile_text(system_file, output, left_out), encoding="utf-8")
     return output
 
 
-def profile_text(system_file: str | Path, output: str | Path) -> str:
-    """The RTSProfile text of a system file, with paths relative to where `output` will be."""
+def profile_text(system_file: str | Path, output: str | Path, left_out: list[str] | None = None) -> str:
+    """The RTSProfile text of a system file, with paths relative to where `output` will be.
+
+    A connection with an end in another process (``PATH/INSTANCE.PORT``: a component of another rtcpy system
+    or an OpenRTM-aist one) cannot be written: an RTSProfile connector names both components by their id
+    (``RTC:vendor:category:type:version``), which only the far component knows. It is left out and said in
+    `left_out`; rtshell's rtcryo of the running system, which asks every component, saves it."""
     system_file, output = Path(system_file), Path(output)
     spec, _ = parse_system(system_file)
-    return _Exporter(spec, system_file.parent, output).text()
+    exporter = _Exporter(spec, system_file.parent, output)
+    text = exporter.text()
+    if left_out is not None:
+        left_out.extend(exporter.left_out)
+    return text
 
 
 class _Exporter:
@@ -85,6 +95,17 @@ class _Exporter:
         self.rtc_conf = read_rtc_conf(base / spec.rtc_conf) if spec.rtc_conf else None
         self.ids: dict[str, str] = {}
         self.ports: dict[str, dict[str, tuple[str, str]]] = {}
+        self.left_out: list[str] = []
+
+    def _local(self, kind: str, i: int, a: str, b: str) -> bool:
+        """False (and said in `left_out`) for a connection with an end in another process."""
+        if "/" not in a and "/" not in b:
+            return True
+        self.left_out.append(
+            f"{kind}[{i}] {a} -> {b}: an end in another process (its component id is known only there); "
+            "left out of the profile (rtshell's rtcryo of the running system saves it)"
+        )
+        return False
 
     def text(self) -> str:
         from rtsprofile.rts_profile import RtsProfile
@@ -97,10 +118,12 @@ class _Exporter:
         p.creation_date = p.update_date = now
         for inst, cs in self.spec.components.items():
             p.components.append(self._component(inst, cs))
-        for cn in self.spec.connections:
-            p.data_port_connectors.append(self._connector(cn))
-        for sv in self.spec.services:
-            p.service_port_connectors.append(self._service(sv))
+        for i, cn in enumerate(self.spec.connections):
+            if self._local("connections", i, cn.from_, cn.to):
+                p.data_port_connectors.append(self._connector(cn))
+        for i, sv in enumerate(self.spec.services):
+            if self._local("services", i, sv.provider, sv.consumer):
+                p.service_port_connectors.append(self._service(sv))
         order = list(self.spec.activation_order or [])
         order += [n for n in self.spec.components if n not in order]
         from rtsprofile.message_sending import ShutDown, StartUp

@@ -160,6 +160,13 @@ def peers(name_server: Any) -> Iterator[Callable[..., PeerProcess]]:
         started.append(p)
         return p
 
+    def named(name: str, *extra: str) -> PeerProcess:
+        """A peer bound under exactly this name (a system file names it)."""
+        p = PeerProcess(name, name_server, *extra)
+        started.append(p)
+        return p
+
+    start.named = named  # type: ignore[attr-defined]
     yield start
     for p in started:
         p.stop()

@@ -1,0 +1,81 @@
+"""Issue 11 §4 / issue 10: a hybrid system, one of whose components stays on OpenRTM-aist. The OpenRTM-style
+peer (``peer.py``: plain omniORB, its own execution context, bound as ``<name>.rtc`` at the root of the naming
+service) stands in for an OpenRTM-aist component: the system file names its ports as ``/<name>.<port>``, the
+CORBA front end connects them when the peer registers, data flow both ways through it and rtshell shows both
+sides of both connections."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from ..conftest import require_corba
+from .conftest import ROOT, RunProcess
+
+SYSTEM = """
+name: hybrid
+contexts: {{main: {{type: periodic, rate: 20}}}}
+components:
+  Scaler0: {{type: Scaler, config: {{gain: 2.0}}}}
+connections:
+  - {{from: /{peer}.out, to: Scaler0.inp, id: peer-to-rtcpy, properties: {{subscription: flush}}}}
+  - {{from: Scaler0.out, to: /{peer}.in, id: rtcpy-to-peer, properties: {{subscription: new, buffer_length: 8}}}}
+corba: {{nameservers: ['{ns}']}}
+"""
+
+
+@pytest.fixture(autouse=True)
+def _corba() -> None:
+    require_corba()
+
+
+def test_an_openrtm_component_in_a_system_file(tmp_path: Path, name_server: Any, peers: Any, rtshell: Any) -> None:
+    ns = f"/{name_server.endpoint}"
+    f = tmp_path / "hybrid.yaml"
+    peer_name = "LegacyH"
+    f.write_text(SYSTEM.format(peer=peer_name, ns=name_server.endpoint))
+    run = RunProcess(f)
+    try:
+        run.wait_for(r"CORBA: bound Scaler0\.rtc")
+        run.wait_for(rf"/{peer_name}\.out -> Scaler0\.inp waits: .*not registered")  # the peer is not up yet
+        peer = peers.named(peer_name, "--type", "TimedDouble", "--activate")
+        run.wait_for(rf"CORBA: connected /{peer_name}\.out -> Scaler0\.inp")
+        run.wait_for(rf"CORBA: connected Scaler0\.out -> /{peer_name}\.in")
+        # the peer writes n + 0.5 (n = 0, 1, ...); Scaler0 doubles it: odd numbers come back to the peer
+        got = [e["data"] for e in peer.wait_for("received", count=10, timeout=20)]
+        assert all(v % 2 == 1 for v in got) and got == sorted(got) and len(set(got)) == 10, got
+        connected = {e["port"]: e for e in peer.of("connected")}
+        assert connected["out"]["connector"] == "peer-to-rtcpy" and connected["out"]["subscription"] == "flush"
+        assert connected["in"]["connector"] == "rtcpy-to-peer"
+        ours = rtshell("rtcat", "-l", f"{ns}/Scaler0.rtc").stdout
+        assert f"Connected to  {peer.path}:out" in ours and f"Connected to  {peer.path}:in" in ours, ours
+        theirs = rtshell("rtcat", "-ll", peer.path).stdout
+        assert re.search(rf"Connected to\s+{re.escape(ns)}/Scaler0.rtc:inp", theirs), theirs
+        assert re.search(rf"Connected to\s+{re.escape(ns)}/Scaler0.rtc:out", theirs), theirs
+        assert re.search(r"dataport.buffer.length\s+8\n", theirs), theirs  # the file's properties, on its side
+        listing = rtshell("rtls", "-l", f"{ns}/").stdout
+        assert re.search(rf"Active\s+.*{peer_name}\.rtc", listing) and re.search(r"Active\s+.*Scaler0\.rtc", listing)
+    finally:
+        run.stop()
+
+
+def test_export_of_a_hybrid_system_says_what_it_leaves_out(tmp_path: Path) -> None:
+    """An RTSProfile connector names both components by id, which only the far component knows: the two
+    connections to the peer are left out, each said on stderr, exit 1; the rest is a profile rtsprofile reads."""
+    from rtsprofile.rts_profile import RtsProfile
+
+    f = tmp_path / "hybrid.yaml"
+    f.write_text(SYSTEM.format(peer="LegacyH", ns="127.0.0.1:2809"))
+    out = tmp_path / "hybrid.xml"
+    p = subprocess.run([sys.executable, "-m", "rtcpy", "export", str(f), "-o", str(out)], capture_output=True,
+                       text=True, timeout=60, cwd=ROOT)
+    assert p.returncode == 1, p.stderr
+    assert "connections[0] /LegacyH.out -> Scaler0.inp: an end in another process" in p.stderr, p.stderr
+    assert "connections[1] Scaler0.out -> /LegacyH.in: an end in another process" in p.stderr, p.stderr
+    profile = RtsProfile(xml_spec=out.read_text())
+    assert [c.instance_name for c in profile.components] == ["Scaler0"] and profile.data_port_connectors == []
