@@ -282,7 +282,7 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--json", action="store_true", help="one JSON object per line")
     c.add_argument("--from", dest="recording", type=Path, metavar="FILE.mcap", help="read a recording, not the system")
     c = control("call", "call an operation of a provided service port")
-    c.add_argument("port", metavar="INST.PORT")
+    c.add_argument("port", metavar="INST.PORT", help="or /HOST:PORT/PATH/INST.rtc:PORT on a naming service (CORBA)")
     c.add_argument("method", nargs="?", help="the operation (without it: the operations offered)")
     c.add_argument("args", nargs="*", help="JSON values (or plain strings); may start with -")
     c = control("rate", "change a periodic context's rate")
@@ -498,6 +498,8 @@ def _record_verb(args: argparse.Namespace) -> int:
 
 # -- control verbs -----------------------------------------------------------------------------------------
 def _control_verb(args: argparse.Namespace) -> int:
+    if args.verb == "call" and args.port.startswith("/"):  # an rtshell path: over CORBA (rtcpy.corba.call)
+        return _call_corba(args)
     sock = find_socket(args.system)
     handler = _CONTROL[args.verb]
     return handler(sock, args)
@@ -616,6 +618,17 @@ def _call(sock: Path, args: argparse.Namespace) -> int:
     if args.method is not None:
         msg["method"] = args.method
     print(json.dumps(request(sock, msg)))
+    return 0
+
+
+def _call_corba(args: argparse.Namespace) -> int:
+    from .corba import CorbaUnavailable
+    from .corba.call import CallError, call
+
+    try:
+        print(json.dumps(call(args.port, args.method, [_parse_value(a) for a in args.args])))
+    except (CallError, CorbaUnavailable) as e:
+        raise ControlError(str(e)) from None
     return 0
 
 

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -121,3 +122,54 @@ def test_a_consumer_in_another_process_is_bound_by_rtcon_and_unbound_by_rtdis(tw
     rtshell("rtdis", f"{ns}/sensor/LRFCapture_URG0.rtc:LRF", f"{ns}/client/UrgB.rtc:LRF")
     (lrf_port,) = [p for p in urg_b()["ports"] if p["name"] == "LRF"]
     assert lrf_port["connectors"] == []
+
+
+def rtcpy_elsewhere(*args: str, tmp: Path) -> subprocess.CompletedProcess[str]:
+    """`rtcpy ARGS` from a process that sees no running system (an empty control directory): what it reaches,
+    it reaches over CORBA."""
+    env = dict(os.environ, RTCPY_CONTROL_DIR=str(tmp))
+    return subprocess.run([sys.executable, "-m", "rtcpy", *args], capture_output=True, text=True, timeout=60,
+                          cwd=ROOT, env=env)
+
+
+def test_rtcpy_call_of_a_naming_service_path_goes_over_corba(two_systems: str, tmp_path: Path) -> None:
+    ctl = tmp_path / "ctl"
+    ctl.mkdir(mode=0o700)
+    path = f"/{two_systems}/sensor/LRFCapture_URG0.rtc:LRF"
+    deadline = time.monotonic() + 15
+    while (p := rtcpy_elsewhere("call", path, "getTotalScanPoints", tmp=ctl)).returncode != 0:
+        assert "TRANSIENT" in p.stderr and time.monotonic() < deadline, p.stderr  # before the URG's first answer
+        time.sleep(0.2)
+    local = rtcpy("call", "LRFCapture_URG0.LRF", "getTotalScanPoints", "--system", "avoid_sensor")
+    assert json.loads(p.stdout) == json.loads(local) == 1081
+    listed = json.loads(rtcpy_elsewhere("call", path, tmp=ctl).stdout)
+    assert listed["type"] == "LRFInfo" and {"getTotalScanPoints", "getResolution"} <= set(listed["operations"])
+    for args, said in (
+        (["getNothing"], "LRFInfo has no operation 'getNothing'; operations: "),
+        (["getTotalScanPoints", "5"], "LRFInfo.getTotalScanPoints(5,)"),  # omniORB's count check
+    ):
+        bad = rtcpy_elsewhere("call", path, *args, tmp=ctl)
+        assert bad.returncode == 1 and said in bad.stderr, bad.stderr
+    for target, said in (
+        (f"/{two_systems}/sensor/Nobody0.rtc:LRF", "sensor/Nobody0.rtc is not bound on"),
+        (f"/{two_systems}/sensor/LRFCapture_URG0.rtc:Nope", "has no port 'Nope'; ports: RangeData, LRF"),
+        (f"/{two_systems}/sensor/LRFCapture_URG0.rtc:RangeData", "provides no interface"),
+        (f"/{two_systems}/sensor/LRFCapture_URG0.rtc", "is not /HOST[:PORT]/"),
+    ):
+        bad = rtcpy_elsewhere("call", target, "getTotalScanPoints", tmp=ctl)
+        assert bad.returncode == 1 and said in bad.stderr, bad.stderr
+    names = [cp.name for cp in lrf_port(two_systems).get_connector_profiles()]
+    assert names == ["sensor/LRFCapture_URG0.LRF->UrgC.LRF"], names  # every call's connector was disconnected
+
+
+def lrf_port(ns: str) -> Any:
+    """The PortService of sensor/LRFCapture_URG0.rtc:LRF, through plain omniORB."""
+    import CosNaming
+
+    from rtcpy.corba import orb, stubs
+
+    m = stubs.openrtm()
+    root = orb.orb().string_to_object(f"corbaloc::{ns}/NameService")._narrow(CosNaming.NamingContext)
+    comp = root.resolve([CosNaming.NameComponent("sensor", ""), CosNaming.NameComponent("LRFCapture_URG0", "rtc")])
+    (lrf,) = [p for p in comp._narrow(m.RTC.RTObject).get_ports() if p.get_port_profile().name.endswith(".LRF")]
+    return lrf
