@@ -3,9 +3,12 @@
 Push and pull. Per connector (openrtm-wire.md §5.3, §6):
 
 - at an **InPort**: an ``InPortCdr`` servant, published in the handshake as ``dataport.corba_cdr.inport_ior`` /
-  ``inport_ref``. Its ``put`` (an ORB thread) decodes the raw CDR body off the loop, then hands the value to
-  the connector's buffer on the loop (``call_soon_threadsafe``) and answers PORT_OK; a body that does not
-  decode answers PORT_ERROR and is counted (`decode_errors`), never raises;
+  ``inport_ref``. Its ``put`` (an ORB thread) decodes the raw CDR body off the loop, appends the value to the
+  servant's backlog and answers PORT_OK; the loop is woken (``call_soon_threadsafe``) only when the backlog was
+  empty, and moves everything in it into the connector's buffer at once: one wake-up per batch, not per datum.
+  The backlog is bounded (`RECEIVE_BACKLOG`): a put that finds it full (the loop stalled) answers BUFFER_FULL,
+  as an OpenRTM InPort whose buffer is full. A body that does not decode answers PORT_ERROR and is counted
+  (`decode_errors`), never raises;
 - at an **OutPort**: a publisher (flush/new/periodic and every push policy, as in process) whose ``send``
   encodes on the loop (microseconds; the value may change after the cycle) and queues the bytes for a sender
   thread that calls ``put`` on the narrowed ``InPortCdr`` with omniORB's call timeout: the loop never waits
@@ -41,6 +44,7 @@ from ._omniorb import omniorb
 log = logging.getLogger("rtcpy.corba.cdr")
 
 SEND_QUEUE = 1024  # data waiting for the sender thread of one connector, at most
+RECEIVE_BACKLOG = 1024  # data decoded by ORB threads and not yet in the connector's buffer, at most
 CODESET_KEY = "dataport.serializer.cdr.codeset"
 
 
@@ -244,9 +248,34 @@ def make_inport_servant() -> Any:
             self.connector: Connector | None = None
             self.inport: InPort[Any] | None = None
             self.buffer: Buffer | None = None
+            self.backlog: deque[Any] = deque()  # decoded values on their way to the loop
+            self.lock = threading.Lock()  # the backlog's length and `woken` together
+            self.woken = False  # a drain is scheduled on the loop and has not started yet
 
         def attach(self, connector: Connector, inport: InPort[Any], buffer: Buffer) -> None:
             self.connector, self.inport, self.buffer = connector, inport, buffer
+
+        def drain(self) -> None:
+            """On the loop: everything the ORB threads have put so far, in order, into the buffer."""
+            with self.lock:
+                self.woken = False
+                values = list(self.backlog)
+                self.backlog.clear()
+            buffer = self.buffer
+            if buffer is not None:
+                for value in values:
+                    buffer.put(value)
+
+        def _hand_over(self, value: Any, loop: asyncio.AbstractEventLoop) -> bool:
+            """Append to the backlog, waking the loop if no drain is pending; False when the backlog is full."""
+            with self.lock:
+                if len(self.backlog) >= RECEIVE_BACKLOG:
+                    return False
+                self.backlog.append(value)
+                wake, self.woken = not self.woken, True
+            if wake:
+                loop.call_soon_threadsafe(self.drain)
+            return True
 
         def put(self, data: bytes) -> Any:
             P = stubs.openrtm().OpenRTM
@@ -260,10 +289,9 @@ def make_inport_servant() -> Any:
                 log.warning("%s: a put that does not decode as %s: %s", c.name, inport.type_name, e)
                 return P.PORT_ERROR
             try:
-                TRANSPORT.loop.call_soon_threadsafe(buffer.put, value)
+                return P.PORT_OK if self._hand_over(value, TRANSPORT.loop) else P.BUFFER_FULL
             except RuntimeError:  # the loop has closed
                 return P.PORT_ERROR
-            return P.PORT_OK
 
     return InPortCdr()
 

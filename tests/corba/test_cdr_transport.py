@@ -71,3 +71,72 @@ async def _put(codeset: str | None, bodies: list[bytes]) -> dict[str, Any]:
         values.append(v.data)
     conn.close()
     return {"status": statuses, "values": values, "decode_errors": cdr_transport.TRANSPORT.decode_errors}
+
+
+class Longs(DataFlowComponent):
+    inp = InPort(RTC.TimedLong)
+
+
+def long_body(n: int) -> bytes:
+    return struct.pack("<IIi", 1, 2, n)
+
+
+def test_puts_that_arrive_together_wake_the_loop_once_and_keep_their_order() -> None:
+    """ORB threads put while the loop is busy (blocked here on purpose): one wake-up for the whole batch, every
+    value in order; beyond the backlog's bound the far end is told BUFFER_FULL (and nothing is lost silently)."""
+    from rtcpy._ports.transports import TRANSPORTS
+
+    before = dict(TRANSPORTS)
+    try:
+        got = asyncio.run(_batch())
+    finally:
+        TRANSPORTS.clear()
+        TRANSPORTS.update(before)
+    n, backlog = got["n"], got["backlog"]
+    assert got["wakeups"] == 1, got["wakeups"]
+    assert got["status"] == ["PORT_OK"] * backlog + ["BUFFER_FULL"] * (n - backlog)
+    assert got["values"] == list(range(backlog))
+
+
+async def _batch() -> dict[str, Any]:
+    require_corba()
+    import threading
+
+    from rtcpy.corba import cdr_transport, orb
+
+    orb.root_poa()
+    loop = asyncio.get_running_loop()
+    cdr_transport.register(loop)
+    backlog = cdr_transport.RECEIVE_BACKLOG
+    n = backlog + 5
+    c = Longs("Longs0")
+    props = {"dataport.interface_type": "corba_cdr", "dataport.buffer.length": n}
+    conn = Connector(ConnectorProfile.from_properties(props), source="far.out", target="Longs0.inp")
+    servant = cdr_transport.make_inport_servant()
+    cdr_transport.TRANSPORT.servants[conn.id] = servant
+    conn.inport = c.inp
+    cdr_transport._build(conn, None, c.inp)
+    c.inp._attach(conn)
+    wakeups = 0
+    threadsafe = loop.call_soon_threadsafe
+
+    def counted(*args: Any) -> Any:
+        nonlocal wakeups
+        wakeups += 1
+        return threadsafe(*args)
+
+    loop.call_soon_threadsafe = counted  # type: ignore[method-assign]
+    statuses: list[str] = []
+    orb_thread = threading.Thread(target=lambda: statuses.extend(str(servant.put(long_body(i))) for i in range(n)))
+    orb_thread.start()
+    orb_thread.join()  # the loop is blocked meanwhile: nothing is drained until the thread is done
+    for _ in range(3):
+        await asyncio.sleep(0)
+    values = []
+    while c.inp.is_new():
+        v = c.inp.read()
+        assert v is not None
+        values.append(v.data)
+    conn.close()
+    loop.call_soon_threadsafe = threadsafe  # type: ignore[method-assign]
+    return {"n": n, "backlog": backlog, "wakeups": wakeups, "status": statuses, "values": values}
