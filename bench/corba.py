@@ -5,9 +5,14 @@
    stamped with CLOCK_MONOTONIC (shared by the processes of one machine). 2,000 writes at 400 Hz after 100
    warm-up ones; median and p99. Beside it: a bare omniORB ``put`` of the same 12 bytes (the call, reply
    included: ``tests/corba/put_timing.py``) and the in-process hop (both components in one process).
+   The bare put is given twice: back to back (both processes stay awake: the fastest a put gets) and paced
+   at the hop's 400 Hz (each side sleeps between calls and is woken by the kernel, as rtcpy's threads are:
+   the fair reference for a paced hop).
 2. A 1,081-element TimedLongSeq at 40 Hz across processes: CPU of each process (``time.process_time``)
    over 400 samples (10 s), as % of one core. That is the whole process: its execution context, the ORB's
-   threads, the naming check.
+   threads, the naming check. Beside it, what bounds it from below: the same rtcpy sender with no connector
+   (the execution context's own cost at 40 Hz), and bare omniORB puts of the same 4,336 bytes at 40 Hz
+   between two plain processes (CORBA's cost per side in Python).
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, param
+from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, cdr, param
 from rtcpy_idl import RTC
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -93,6 +98,7 @@ class HopReceiver(DataFlowComponent):
 class SeqSender(DataFlowComponent):
     """Writes a 1,081-element TimedLongSeq every cycle; records its process's CPU over `count` writes."""
 
+    events: ClassVar[dict[str, str]] = {"done": "the CPU window is closed"}
     out = OutPort(RTC.TimedLongSeq)
     Config = _Out
 
@@ -103,7 +109,8 @@ class SeqSender(DataFlowComponent):
     def on_execute(self, ec_id: int) -> None:
         self.out.write(RTC.TimedLongSeq(_stamp(), self.data))
         self.n += 1
-        _cpu_window(self, self.n)
+        if _cpu_window(self, self.n):
+            self.emit("done")
 
 
 class SeqReceiver(DataFlowComponent):
@@ -238,14 +245,20 @@ def run() -> None:
         _run([one], "done", env)
         inproc = json.loads((d / "inproc.json").read_text())
         bare = put_timing.measure(N)
+        paced = put_timing.measure(N, rate=400.0)
         for label, xs in (("rtcpy hop, 2 processes, corba_cdr push/flush", across), ("rtcpy hop, in process", inproc)):
-            print(f"  {label:<48} median {statistics.median(xs):7.3f} ms   p99 {_p99(xs):7.3f} ms   (n={len(xs)})")
+            print(f"  {label:<52} median {statistics.median(xs):7.3f} ms   p99 {_p99(xs):7.3f} ms   (n={len(xs)})")
+        refs = (("bare omniORB put, same 12 bytes, back to back", bare), ("bare omniORB put, paced at 400 Hz", paced))
+        for label, b in refs:
+            print(
+                f"  {label + ' (call+reply)':<52} median {b['put_median_ms']:7.3f} ms   p99 {b['put_p99_ms']:7.3f} ms"
+                f"   (n={b['n']})"
+            )
+        hop = statistics.median(across)
         print(
-            f"  {'bare omniORB put of the same 12 bytes (call+reply)':<48} median {bare['put_median_ms']:7.3f} ms"
-            f"   p99 {bare['put_p99_ms']:7.3f} ms   (n={bare['n']})"
+            f"  rtcpy hop / bare put: {hop / bare['put_median_ms']:.1f}x back to back, "
+            f"{hop / paced['put_median_ms']:.2f}x paced; OpenRTM-aist-Python 2.1.0 measured 0.31-0.34 ms (2 processes)"
         )
-        ratio = statistics.median(across) / bare["put_median_ms"]
-        print(f"  rtcpy hop / bare put: {ratio:.1f}x; OpenRTM-aist-Python 2.1.0 measured 0.31-0.34 ms (2 processes)")
         # 3. CPU per side, TimedLongSeq of 1081 at 40 Hz
         cfg = f"count: {CPU_SAMPLES}, warmup: 40"
         seq_snd = d / "seqsnd.yaml"
@@ -272,7 +285,31 @@ def run() -> None:
         time.sleep(0.5)
         cpu_snd = json.loads((d / "cpu_snd.json").read_text())["cpu_percent"]
         cpu_rcv = json.loads((d / "cpu_rcv.json").read_text())["cpu_percent"]
+        alone = d / "seqalone.yaml"
+        alone.write_text(
+            _system(
+                "seqalone",
+                40,
+                {"Snd0": f"{{type: 'bench.corba:SeqSender', config: {{out_file: '{d}/cpu_alone.json', {cfg}}}}}"},
+                [],
+                "",
+            )
+        )
+        _run([alone], "done", env)
+        cpu_alone = json.loads((d / "cpu_alone.json").read_text())["cpu_percent"]
+        body = cdr.encode(RTC.TimedLongSeq(_stamp(), np.arange(SEQ_LEN, dtype="i4")), "little")
+        bare_cpu = put_timing.cpu(body, 40.0, CPU_SAMPLES)
         print(
             f"  TimedLongSeq[{SEQ_LEN}] at 40 Hz across processes: CPU sender {cpu_snd:.2f} %, receiver "
             f"{cpu_rcv:.2f} % of a core (whole processes, {CPU_SAMPLES} samples)"
+        )
+        print(f"    the same rtcpy sender with no connector (its execution context at 40 Hz): {cpu_alone:.2f} %")
+        print(
+            f"    bare omniORB puts of the same {len(body)} bytes at 40 Hz, plain processes: sender "
+            f"{bare_cpu['sender_percent']:.2f} %, receiver {bare_cpu['receiver_percent']:.2f} %"
+        )
+        print(
+            f"    rtcpy's own CORBA path (whole - no connector - bare put): sender "
+            f"{cpu_snd - cpu_alone - bare_cpu['sender_percent']:.2f} %, receiver "
+            f"{cpu_rcv - cpu_alone - bare_cpu['receiver_percent']:.2f} %"
         )

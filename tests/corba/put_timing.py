@@ -1,19 +1,29 @@
-"""The reference hop for the bench: one bare omniORB ``InPortCdr::put`` of a 12-byte TimedLong body between two
-processes, timed call by call (``python -m tests.corba.put_timing [-n 2000]``).
+"""The reference hops for the bench: bare omniORB ``InPortCdr::put`` calls between two processes, no rtcpy
+(``python -m tests.corba.put_timing [-n 2000] [--rate HZ]``).
 
 The receiver is a child process with one ``OpenRTM::InPortCdr`` servant answering PORT_OK and nothing else; the
 sender marshals one ``RTC::TimedLong`` with ``omniORB.cdrMarshal`` (the bytes OpenRTM sends) and puts it `n`
 times after a warm-up, on loopback. Printed: median and p99 [ms] of the put alone (and its mean: a few
 scheduling stalls of milliseconds on a loaded machine weigh there), and of marshal + put.
+
+- `measure(n)`: back to back (the receiver's ORB thread never sleeps between calls: the fastest a put gets);
+- `measure(n, rate=400)`: paced as the bench's rtcpy hop is (each side sleeps between calls and is woken by
+  the kernel, as rtcpy's threads are);
+- `cpu(body, rate, n)`: the CPU [% of a core] of each process for `n` puts of `body` at `rate` Hz: what CORBA
+  in Python costs per side before any rtcpy runs.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
 
 
 def serve() -> int:
@@ -29,7 +39,11 @@ def serve() -> int:
     ref = poa.id_to_reference(poa.activate_object(Sink()))
     poa._get_the_POAManager().activate()
     print(orb.object_to_string(ref), flush=True)
-    sys.stdin.read()  # until the sender closes our stdin
+    for line in sys.stdin:  # "cpu" starts a CPU window, "report" prints it; until the sender closes our stdin
+        if line.strip() == "cpu":
+            c0, w0 = time.process_time(), time.monotonic()
+        elif line.strip() == "report":
+            print(100 * (time.process_time() - c0) / (time.monotonic() - w0), flush=True)
     orb.shutdown(True)
     orb.destroy()
     return 0
@@ -40,21 +54,47 @@ def p99(samples: list[float]) -> float:
     return ordered[min(len(ordered) - 1, round(0.99 * (len(ordered) - 1)))]
 
 
-def measure(n: int, warmup: int = 200) -> dict[str, float]:
-    """Median and p99 [ms] of `n` puts (and of `n` marshal + put) to a receiver in another process."""
-    import omniORB
+class _Pacer:
+    """Sleeps to the next tick of `rate` [Hz] (no sleep when `rate` is None: back to back)."""
+
+    def __init__(self, rate: float | None) -> None:
+        self.period = 1.0 / rate if rate else 0.0
+        self.next = time.monotonic()
+
+    def wait(self) -> None:
+        if self.period:
+            self.next += self.period
+            time.sleep(max(0.0, self.next - time.monotonic()))
+
+
+@contextlib.contextmanager
+def _sink() -> Iterator[tuple[Any, subprocess.Popen[str]]]:
+    """The receiver process and the narrowed InPortCdr of its servant."""
     from omniORB import CORBA
-    from rtctree.rtc import RTC, OpenRTM
+    from rtctree.rtc import OpenRTM
 
     child = subprocess.Popen(
         [sys.executable, "-m", "tests.corba.put_timing", "--serve"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-        text=True,
+        text=True, cwd=Path(__file__).resolve().parents[2],
     )
     try:
         assert child.stdout is not None and child.stdin is not None
         ior = child.stdout.readline().strip()
         orb = CORBA.ORB_init(["sender", "-ORBendPoint", "giop:tcp:127.0.0.1:"], CORBA.ORB_ID)
-        sink = orb.string_to_object(ior)._narrow(OpenRTM.InPortCdr)
+        yield orb.string_to_object(ior)._narrow(OpenRTM.InPortCdr), child
+    finally:
+        if child.stdin is not None:
+            child.stdin.close()
+        child.wait(10)
+
+
+def measure(n: int, warmup: int = 200, rate: float | None = None) -> dict[str, float]:
+    """Median and p99 [ms] of `n` puts (and of `n` marshal + put) to a receiver in another process, back to
+    back or at `rate` [Hz]."""
+    import omniORB
+    from rtctree.rtc import RTC, OpenRTM
+
+    with _sink() as (sink, _):
         tc = omniORB.findTypeCode(RTC.TimedLong._NP_RepositoryId)
         value = RTC.TimedLong(RTC.Time(1, 2), 439)
         body = omniORB.cdrMarshal(tc, value, True)
@@ -63,12 +103,15 @@ def measure(n: int, warmup: int = 200) -> dict[str, float]:
             sink.put(body)
         put, marshal_put = [], []
         clock = time.perf_counter_ns
+        pace = _Pacer(rate)
         for _ in range(n):
+            pace.wait()
             t0 = clock()
             status = sink.put(body)
             put.append((clock() - t0) / 1e6)
             assert status == OpenRTM.PORT_OK
         for _ in range(n):
+            pace.wait()
             t0 = clock()
             sink.put(omniORB.cdrMarshal(tc, value, True))
             marshal_put.append((clock() - t0) / 1e6)
@@ -80,22 +123,41 @@ def measure(n: int, warmup: int = 200) -> dict[str, float]:
             "marshal_put_median_ms": statistics.median(marshal_put),
             "marshal_put_p99_ms": p99(marshal_put),
         }
-    finally:
-        if child.stdin is not None:
-            child.stdin.close()
-        child.wait(10)
+
+
+def cpu(body: bytes, rate: float, n: int, warmup: int = 40) -> dict[str, float]:
+    """CPU [% of one core] of the sender and of the receiver process over `n` puts of `body` at `rate` [Hz]."""
+    with _sink() as (sink, child):
+        assert child.stdin is not None and child.stdout is not None
+        pace = _Pacer(rate)
+        for _ in range(warmup):
+            pace.wait()
+            sink.put(body)
+        child.stdin.write("cpu\n")
+        child.stdin.flush()
+        c0, w0 = time.process_time(), time.monotonic()
+        for _ in range(n):
+            pace.wait()
+            sink.put(body)
+        sender = 100 * (time.process_time() - c0) / (time.monotonic() - w0)
+        child.stdin.write("report\n")
+        child.stdin.flush()
+        return {"sender_percent": sender, "receiver_percent": float(child.stdout.readline())}
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("-n", type=int, default=2000, help="timed puts (1..1000000)")
+    parser.add_argument("--rate", type=float, default=None, help="puts per second (default: back to back)")
     parser.add_argument("--serve", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.serve:
         return serve()
     if not 1 <= args.n <= 1_000_000:
         parser.error(f"-n must be within 1..1000000, got {args.n}")
-    r = measure(args.n)
+    if args.rate is not None and not 0.1 <= args.rate <= 100_000:
+        parser.error(f"--rate must be within 0.1..100000 Hz, got {args.rate}")
+    r = measure(args.n, rate=args.rate)
     print(f"bare omniORB put of a 12-byte TimedLong body, 2 processes, {r['n']} calls:")
     print(
         f"  put:           median {r['put_median_ms']:.3f} ms, p99 {r['put_p99_ms']:.3f} ms, "
