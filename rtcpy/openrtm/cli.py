@@ -132,9 +132,11 @@ def cryo_reply(system: Any, output: str) -> dict[str, Any]:
     from .exporter import system_to_spec
     from .specfile import spec_yaml
 
-    spec, conf_files = system_to_spec(system, output)
+    left_out: list[str] = []
+    spec, conf_files = system_to_spec(system, output, left_out)
     header = [f"Saved by `rtcpy cryo` from the running system {system.name} (its state when saved)"]
-    return {"yaml": spec_yaml(spec, header=header), "conf_files": conf_files}
+    header += [f"Left out: {line} (rtshell's rtcryo saves it)" for line in left_out]
+    return {"yaml": spec_yaml(spec, header=header), "conf_files": conf_files, "left_out": left_out}
 
 
 async def _cryo(args: argparse.Namespace) -> int:
@@ -149,10 +151,13 @@ async def _cryo(args: argparse.Namespace) -> int:
         print(f"rtcpy cryo: {e}", file=sys.stderr)
         return 1
     _write_cryo(reply, system_file)
+    left_out = [f"{line} (rtshell's rtcryo saves it)" for line in reply.get("left_out", [])]
     if out.suffix == ".xml":
-        export_profile(system_file, out)
+        export_profile(system_file, out, left_out)
     print(f"saved the running system → {out}")
-    return 0
+    for line in left_out:
+        print(f"rtcpy cryo: left out: {line}", file=sys.stderr)
+    return 1 if left_out else 0
 
 
 def _write_cryo(reply: dict[str, Any], system_file: Path) -> None:

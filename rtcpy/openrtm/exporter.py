@@ -292,11 +292,18 @@ def _text(v: Any) -> str:
 
 
 # -- cryo ------------------------------------------------------------------------------------------------------
-def system_to_spec(system: System, output: str | Path) -> tuple[SystemSpec, dict[str, str]]:
+def system_to_spec(
+    system: System, output: str | Path, left_out: list[str] | None = None
+) -> tuple[SystemSpec, dict[str, str]]:
     """A running system as it is now (rtcryo): the connectors it has (made or removed at run time, with their
     ids and properties), each component's active set and the values of every set (changed at run time
     included), the contexts' current rates. Returns the spec and the conf files it names (path relative to
-    `output`'s directory → text); paths of the original spec are rewritten relative to `output`."""
+    `output`'s directory → text); paths of the original spec are rewritten relative to `output`.
+
+    Connections of the file with an end in another process (``PATH/INSTANCE.PORT``) are kept as declared: the
+    CORBA front end makes them whenever both ends are up, and makes them again after a disconnection. A
+    connector to another process made at run time (rtcon) names its far end by port name only, not by its
+    naming-service path: it cannot be written, and is said in `left_out`."""
     output = Path(output)
     out_dir = output.parent.resolve()
     spec = system.spec
@@ -328,9 +335,13 @@ def system_to_spec(system: System, output: str | Path) -> tuple[SystemSpec, dict
             config=dict(conf.overrides),
         )
     by_id = {cn.id: cn for cn in spec.connections if cn.id}
-    connections = []
+    remote = [cn for cn in spec.connections if "/" in cn.from_ or "/" in cn.to]
+    declared = {cn.id for cn in remote if cn.id} | {cn.name or f"{cn.from_}->{cn.to}" for cn in remote}
+    connections = list(remote)
     for c in system.connectors:
         if c.outport is None or c.inport is None:
+            if c.id not in declared and c.name not in declared and left_out is not None:
+                left_out.append(f"connector {c.id} ({c.source} -> {c.target}) to another process, made at run time")
             continue
         original = by_id.get(c.id)
         props = dict(original.properties) if original is not None else _explicit(c.profile)

@@ -60,6 +60,16 @@ def test_an_openrtm_component_in_a_system_file(tmp_path: Path, name_server: Any,
         assert re.search(r"dataport.buffer.length\s+8\n", theirs), theirs  # the file's properties, on its side
         listing = rtshell("rtls", "-l", f"{ns}/").stdout
         assert re.search(rf"Active\s+.*{peer_name}\.rtc", listing) and re.search(r"Active\s+.*Scaler0\.rtc", listing)
+        # rtcpy cryo keeps the file's connections to the peer; one made by rtcon is said, not dropped silently
+        rtshell("rtcon", f"{ns}/Scaler0.rtc:out", f"{peer.path}:in", "-i", "by-hand",
+                "-p", "dataport.allow_dup_connection=YES")
+        saved = tmp_path / "saved.yaml"
+        cryo = subprocess.run([sys.executable, "-m", "rtcpy", "cryo", "-o", str(saved), "--system", "hybrid"],
+                              capture_output=True, text=True, timeout=60, cwd=ROOT)
+        assert cryo.returncode == 1 and "left out: connector by-hand (Scaler0.out -> " in cryo.stderr, cryo.stderr
+        text = saved.read_text()
+        assert f"from: /{peer_name}.out" in text and f"to: /{peer_name}.in" in text, text
+        assert "# Left out: connector by-hand" in text, text
     finally:
         run.stop()
 
