@@ -28,6 +28,7 @@ from .._config.properties import read_properties, read_rtc_conf
 from .._ports.profile import ConnectorProfile
 from .._system.build import System, resolve_type
 from .._system.spec import ComponentSpec, ConnectionSpec, ContextSpec, ServiceSpec, SystemSpec, parse_system
+from ..corba import naming
 from .scan import declared_ports
 
 __all__ = ["SHORT_PROPERTIES", "export_profile", "long_properties", "profile_text", "system_to_spec"]
@@ -64,18 +65,28 @@ def long_properties(props: dict[str, Any]) -> dict[str, Any]:
 
 
 # -- export ----------------------------------------------------------------------------------------------------
-def export_profile(system_file: str | Path, output: str | Path) -> Path:
-    """Write the RTSProfile of a system file (`.xml`, else the YAML form); returns the path."""
+def export_profile(system_file: str | Path, output: str | Path, left_out: list[str] | None = None) -> Path:
+    """Write the RTSProfile of a system file (`.xml`, else the YAML form); returns the path. What the profile
+    cannot hold is appended to `left_out`, one line each (see `profile_text`)."""
     output = Path(output)
-    output.write_text(profile_text(system_file, output), encoding="utf-8")
+    output.write_text(profile_text(system_file, output, left_out), encoding="utf-8")
     return output
 
 
-def profile_text(system_file: str | Path, output: str | Path) -> str:
-    """The RTSProfile text of a system file, with paths relative to where `output` will be."""
+def profile_text(system_file: str | Path, output: str | Path, left_out: list[str] | None = None) -> str:
+    """The RTSProfile text of a system file, with paths relative to where `output` will be.
+
+    A connection with an end in another process (``PATH/INSTANCE.PORT``: a component of another rtcpy system
+    or an OpenRTM-aist one) cannot be written: an RTSProfile connector names both components by their id
+    (``RTC:vendor:category:type:version``), which only the far component knows. It is left out and said in
+    `left_out`; rtshell's rtcryo of the running system, which asks every component, saves it."""
     system_file, output = Path(system_file), Path(output)
     spec, _ = parse_system(system_file)
-    return _Exporter(spec, system_file.parent, output).text()
+    exporter = _Exporter(spec, system_file.parent, output)
+    text = exporter.text()
+    if left_out is not None:
+        left_out.extend(exporter.left_out)
+    return text
 
 
 class _Exporter:
@@ -84,6 +95,17 @@ class _Exporter:
         self.rtc_conf = read_rtc_conf(base / spec.rtc_conf) if spec.rtc_conf else None
         self.ids: dict[str, str] = {}
         self.ports: dict[str, dict[str, tuple[str, str]]] = {}
+        self.left_out: list[str] = []
+
+    def _local(self, kind: str, i: int, a: str, b: str) -> bool:
+        """False (and said in `left_out`) for a connection with an end in another process."""
+        if "/" not in a and "/" not in b:
+            return True
+        self.left_out.append(
+            f"{kind}[{i}] {a} -> {b}: an end in another process (its component id is known only there); "
+            "left out of the profile (rtshell's rtcryo of the running system saves it)"
+        )
+        return False
 
     def text(self) -> str:
         from rtsprofile.rts_profile import RtsProfile
@@ -96,10 +118,12 @@ class _Exporter:
         p.creation_date = p.update_date = now
         for inst, cs in self.spec.components.items():
             p.components.append(self._component(inst, cs))
-        for cn in self.spec.connections:
-            p.data_port_connectors.append(self._connector(cn))
-        for sv in self.spec.services:
-            p.service_port_connectors.append(self._service(sv))
+        for i, cn in enumerate(self.spec.connections):
+            if self._local("connections", i, cn.from_, cn.to):
+                p.data_port_connectors.append(self._connector(cn))
+        for i, sv in enumerate(self.spec.services):
+            if self._local("services", i, sv.provider, sv.consumer):
+                p.service_port_connectors.append(self._service(sv))
         order = list(self.spec.activation_order or [])
         order += [n for n in self.spec.components if n not in order]
         from rtsprofile.message_sending import ShutDown, StartUp
@@ -120,17 +144,12 @@ class _Exporter:
         from rtsprofile.ports import DataPort, ServicePort
 
         cls = resolve_type(cs.type, self.base)
-        vendor, category, version = "rtcpy", "rtcpy", "1.0.0"
-        legacy = getattr(cls, "legacy_profile", None)
-        if legacy is not None:
-            vendor = legacy.getProperty("vendor") or vendor
-            category = legacy.getProperty("category") or category
-            version = legacy.getProperty("version") or version
-        cid = f"RTC:{vendor}:{category}:{cls.type_name}:{version}"
+        ident = naming.identity(cls)
+        cid = f"RTC:{ident['vendor']}:{ident['category']}:{cls.type_name}:{ident['version']}"
         self.ids[inst] = cid
         sets, active = self._sets(inst, cs)
-        c = Component(id=cid, path_uri=f"localhost/{inst}.rtc", active_configuration_set=active, instance_name=inst,
-                      is_required=True)  # fmt: skip
+        c = Component(id=cid, path_uri=self._path_uri(inst, cls.type_name, ident), active_configuration_set=active,
+                      instance_name=inst, is_required=True)  # fmt: skip
         c.properties["rtcpy.type"] = self._type_ref(cs.type)
         ports = self._ports_of(cs.type, cls)
         self.ports[inst] = ports
@@ -158,6 +177,17 @@ class _Exporter:
         ec.properties["rtcpy.context"] = ctx_name
         c.execution_contexts.append(ec)
         return c
+
+    def _path_uri(self, inst: str, type_name: str, ident: dict[str, str]) -> str:
+        """Where rtresurrect and rtstart look the component up: ``<name server>/<name>``, the first name server
+        and naming format of the ``corba:`` section (as rtcryo writes them for a running system); without
+        one, ``localhost/<instance>.rtc``."""
+        corba = self.spec.corba
+        if corba is None or not corba.nameservers:
+            return f"localhost/{inst}.rtc"
+        fields = {"instance_name": inst, "type_name": type_name, **ident}
+        first = naming.names(corba.naming_format, fields)[0]
+        return f"{corba.nameservers[0]}/" + "/".join(f"{i}.{k}" if k else i for i, k in first)
 
     def _type_ref(self, type_ref: str) -> str:
         """`openrtm:` paths rewritten relative to the exported file (they are relative to the system file)."""
@@ -214,7 +244,7 @@ class _Exporter:
             data_type=_repo_id(type_name) if type_name else "",
             interface_type="corba_cdr",
             data_flow_type=profile.dataflow_type if "dataport.dataflow_type" in props else "push",
-            subscription_type=profile.subscription_type if "dataport.subscription_type" in props else "",
+            subscription_type=profile.subscription_type,  # OpenRTM's flush when unset: rtresurrect sends it
             push_interval=push_rate,
             source_data_port=TargetPort(self.ids[a], a, f"{a}.{ap}"),
             target_data_port=TargetPort(self.ids[b], b, f"{b}.{bp}"),
@@ -262,11 +292,18 @@ def _text(v: Any) -> str:
 
 
 # -- cryo ------------------------------------------------------------------------------------------------------
-def system_to_spec(system: System, output: str | Path) -> tuple[SystemSpec, dict[str, str]]:
+def system_to_spec(
+    system: System, output: str | Path, left_out: list[str] | None = None
+) -> tuple[SystemSpec, dict[str, str]]:
     """A running system as it is now (rtcryo): the connectors it has (made or removed at run time, with their
     ids and properties), each component's active set and the values of every set (changed at run time
     included), the contexts' current rates. Returns the spec and the conf files it names (path relative to
-    `output`'s directory → text); paths of the original spec are rewritten relative to `output`."""
+    `output`'s directory → text); paths of the original spec are rewritten relative to `output`.
+
+    Connections of the file with an end in another process (``PATH/INSTANCE.PORT``) are kept as declared: the
+    CORBA front end makes them whenever both ends are up, and makes them again after a disconnection. A
+    connector to another process made at run time (rtcon) names its far end by port name only, not by its
+    naming-service path: it cannot be written, and is said in `left_out`."""
     output = Path(output)
     out_dir = output.parent.resolve()
     spec = system.spec
@@ -298,9 +335,13 @@ def system_to_spec(system: System, output: str | Path) -> tuple[SystemSpec, dict
             config=dict(conf.overrides),
         )
     by_id = {cn.id: cn for cn in spec.connections if cn.id}
-    connections = []
+    remote = [cn for cn in spec.connections if "/" in cn.from_ or "/" in cn.to]
+    declared = {cn.id for cn in remote if cn.id} | {cn.name or f"{cn.from_}->{cn.to}" for cn in remote}
+    connections = list(remote)
     for c in system.connectors:
         if c.outport is None or c.inport is None:
+            if c.id not in declared and c.name not in declared and left_out is not None:
+                left_out.append(f"connector {c.id} ({c.source} -> {c.target}) to another process, made at run time")
             continue
         original = by_id.get(c.id)
         props = dict(original.properties) if original is not None else _explicit(c.profile)
