@@ -35,6 +35,11 @@ def data(path: Path, topic: str) -> list[tuple[int, bytes]]:
     return [(m.publish_time, bytes(m.data)) for _, _, m in read_messages(path, [topic])]
 
 
+def timed(path: Path, topic: str) -> list[tuple[int, int, bytes]]:
+    """(log time [ns], publish time [ns], CDR message) of every datum of `topic`."""
+    return [(m.log_time, m.publish_time, bytes(m.data)) for _, _, m in read_messages(path, [topic])]
+
+
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     tmp = tmp_path_factory.mktemp("play")
@@ -70,32 +75,25 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return {"recorded": rec, "a": a, "b": b}
 
 
-def test_replayed_scans_give_the_recorded_obstacles_datum_by_datum(runs: dict[str, Path]) -> None:
-    """No sensor: LRFCapture_URG0 is replaced by the recording; Urg_to_Obstacles0 computes the same circles,
-    with the same time stamps, for every scan."""
-    recorded = data(runs["recorded"], "Urg_to_Obstacles0.obstacle")
-    replayed = data(runs["a"], "Urg_to_Obstacles0.obstacle")
-    assert len(recorded) > 300
-    assert replayed == recorded
+def test_replayed_scans_give_the_recorded_obstacles_and_states_datum_by_datum(runs: dict[str, Path]) -> None:
+    """No sensor: LRFCapture_URG0 is replaced by the recording; Urg_to_Obstacles0 computes the same circles and
+    ObstacleMonitor0 the same states, with the same time stamps and log times, for every datum.
+
+    The monitor rewrites an unchanged state once a second: that datum matched only because the virtual clock
+    jumps to each timer's own deadline (before, it added timeouts and read 1.999999999 s for 2.0 s, and the
+    rewrite fell one cycle apart from the recording's)."""
+    for topic, least in (("Urg_to_Obstacles0.obstacle", 300), ("ObstacleMonitor0.state", 8)):
+        recorded = timed(runs["recorded"], topic)
+        replayed = timed(runs["a"], topic)
+        assert len(recorded) > least, topic
+        assert len(replayed) == len(recorded), topic
+        assert replayed == recorded, topic
     assert data(runs["a"], "LRFCapture_URG0.RangeData") == data(runs["recorded"], "LRFCapture_URG0.RangeData")
 
 
-def test_replay_is_deterministic_datum_by_datum(runs: dict[str, Path]) -> None:
-    """Replaying the replay: every port of the system, the monitor's state included, is identical."""
-    for topic in (
-        "Urg_to_Obstacles0.obstacle",
-        "ObstacleMonitor0.state",
-        "Simulator0.pose",
-        "CollisionDetection0.out_vel",
-    ):
-        assert data(runs["b"], topic) == data(runs["a"], topic), topic
-
-
 def test_the_monitor_takes_the_recorded_decisions(runs: dict[str, Path]) -> None:
-    """ObstacleMonitor0's state changes (state id and the time stamp it carries) are the recorded ones.
-
-    Not compared: the unchanged state it rewrites once a second, whose cycle depends on the recorded run's own
-    virtual-clock rounding (see docs/recording.md, "Replay")."""
+    """ObstacleMonitor0's state changes (state id and the time stamp it carries) are the recorded ones, and the
+    run has decisions to compare (STOP, WAITING, RUNNING at least)."""
 
     def changes(path: Path) -> list[tuple[int, int]]:
         out: list[tuple[int, int]] = []
@@ -108,6 +106,17 @@ def test_the_monitor_takes_the_recorded_decisions(runs: dict[str, Path]) -> None
     recorded = changes(runs["recorded"])
     assert len(recorded) >= 3
     assert changes(runs["a"]) == recorded
+
+
+def test_replay_is_deterministic_datum_by_datum(runs: dict[str, Path]) -> None:
+    """Replaying the replay: every port of the system is identical."""
+    for topic in (
+        "Urg_to_Obstacles0.obstacle",
+        "ObstacleMonitor0.state",
+        "Simulator0.pose",
+        "CollisionDetection0.out_vel",
+    ):
+        assert timed(runs["b"], topic) == timed(runs["a"], topic), topic
 
 
 def test_the_replaced_instance_is_not_active_and_the_stand_in_is(runs: dict[str, Path], tmp_path: Path) -> None:

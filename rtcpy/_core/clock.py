@@ -6,6 +6,14 @@ that timer at once. Code that sleeps (execution contexts, timeouts, publishers) 
 the CPU allows and in a deterministic order, while still seeing consistent time. Real I/O still works: the
 selector is polled for `autojump_threshold` real seconds (0 by default) before each jump.
 
+The jump is exact: time becomes the earliest timer's own deadline (`loop._scheduled[0].when()`), not
+`now + timeout` (a sum that rounds), and a callback runs only once time has reached its own deadline. asyncio
+runs every timer due before `time() + _clock_resolution`, a resolution of 1 ns meant for a real clock: here it
+is kept at one unit in the last place of the current time (`math.ulp(now)`), so `now + resolution` is the
+next float above `now` and "due" means `when <= now`. A task that sleeps to `t0 + k·period` therefore reads
+exactly `t0 + k·period`, as a context's cycle and a recording's time stamps expect; two timers 0.04 ns apart
+run at their own times, in order. Time never goes backward (a deadline already behind is not jumped to).
+
 Work done outside the loop (OpenRTM-aist-Python component files run their callbacks on worker threads,
 `rtcpy.openrtm`) takes no virtual time either: while `hold()` is in force, the loop waits for real events (the
 worker's wake-up) instead of jumping, so virtual time stands still until every `hold()` is `release()`d.
@@ -17,6 +25,7 @@ Timestamps (`timestamp()`) follow the same clock: wall-clock seconds on the real
 from __future__ import annotations
 
 import asyncio
+import math
 import selectors
 import time
 from collections.abc import Coroutine
@@ -59,7 +68,7 @@ class _AutojumpSelector(selectors.BaseSelector):
         threshold = self._loop.autojump_threshold
         events = self._inner.select(min(timeout, threshold) if threshold > 0 else 0)
         if not events:
-            self._loop.advance(timeout)
+            self._loop._jump_to_next_timer(timeout)
         return events
 
 
@@ -71,6 +80,7 @@ class VirtualClockEventLoop(asyncio.SelectorEventLoop):
         self.autojump_threshold = autojump_threshold
         self._holds = 0
         super().__init__(selector=_AutojumpSelector(self))
+        self._set_now(start)
 
     def time(self) -> float:
         return self._virtual_now
@@ -86,7 +96,21 @@ class VirtualClockEventLoop(asyncio.SelectorEventLoop):
     def advance(self, seconds: float) -> None:
         """Move virtual time forward (never backward)."""
         if seconds > 0:
-            self._virtual_now += seconds
+            self._set_now(self._virtual_now + seconds)
+
+    def _jump_to_next_timer(self, timeout: float) -> None:
+        """Jump to the earliest scheduled timer's deadline exactly (`now + timeout` when none is known).
+
+        `_run_once` has just dropped the cancelled timers at the head of `_scheduled` and computed `timeout`
+        from the head, so the head is the timer that the wait was for."""
+        scheduled = self._scheduled  # type: ignore[attr-defined]
+        target = scheduled[0].when() if scheduled else self._virtual_now + timeout
+        self._set_now(max(self._virtual_now, target))
+
+    def _set_now(self, now: float) -> None:
+        """Set the time, and asyncio's "due" margin to one ulp of it (see the module docstring)."""
+        self._virtual_now = now
+        self._clock_resolution = math.ulp(now)
 
 
 def is_virtual(loop: asyncio.AbstractEventLoop | None = None) -> bool:
