@@ -313,6 +313,9 @@ def _parser() -> argparse.ArgumentParser:
     i = verb("info", "what an MCAP recording holds: duration, channels with types, counts and rates, metadata")
     i.add_argument("file", type=Path)
     i.add_argument("--json", action="store_true")
+    rp = verb("report", "report.json of a recorded run: counts, rates, state history, last values (the record extra)")
+    rp.add_argument("file", type=Path, metavar="FILE.mcap")
+    rp.add_argument("-o", "--output", type=Path, required=True, metavar="DIR", help="where report.json goes")
     from .openrtm.cli import add_arguments as migration_arguments  # standard library only until used
 
     migration_arguments(sub)
@@ -358,7 +361,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 from .corba.nameserver import main as nameserver_main
 
                 return nameserver_main(args)
-            if args.verb in ("record", "info") or (args.verb == "print" and args.recording is not None):
+            if args.verb in ("record", "info", "report") or (args.verb == "print" and args.recording is not None):
                 return _record_verb(args)
             return _control_verb(args)
         finally:
@@ -469,6 +472,10 @@ def _record_verb(args: argparse.Namespace) -> int:
             from .record.info import print_recorded
 
             return print_recorded(args.recording, args.port, args.n, args.json, _short)
+        if args.verb == "report":
+            from .record.report import write_recorded_report
+
+            return _report_recorded(args, write_recorded_report)
         if args.verb == "info":
             from .record.info import format_info, info
         else:
@@ -493,6 +500,15 @@ def _record_verb(args: argparse.Namespace) -> int:
         return 1
     n = sum(ch["queued"] for ch in stats["channels"].values())
     print(f"recorded {n} data on {len(stats['channels'])} channels to {args.output} ({stats['dropped']} dropped)")
+    return 0
+
+
+def _report_recorded(args: argparse.Namespace, write: Callable[[Path, Path], Path]) -> int:
+    try:
+        print(f"report written to {write(args.file, args.output)}")
+    except OSError as e:
+        print(f"rtcpy report: error: {e.filename or args.file}: {e.strerror}", file=sys.stderr)
+        return 2
     return 0
 
 

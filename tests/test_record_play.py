@@ -13,6 +13,7 @@ import pytest
 
 pytest.importorskip("mcap", reason="the record extra (mcap) is not installed")
 
+from rtcpy._jsonable import jsonable
 from rtcpy.record import schema
 from rtcpy.record.info import info, read_messages
 from rtcpy_idl import IIS, RTC
@@ -42,6 +43,7 @@ def timed(path: Path, topic: str) -> list[tuple[int, int, bytes]]:
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The avoid run recorded (with its live report), replayed from it, and replayed from the replay."""
     tmp = tmp_path_factory.mktemp("play")
     rec, a, b = tmp / "avoid.mcap", tmp / "replay_a.mcap", tmp / "replay_b.mcap"
     rtcpy(
@@ -55,6 +57,8 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         "--record",
         str(rec),
         "--foxglove-channels",
+        "--report",
+        str(tmp / "live"),
         tmp=tmp,
     )
     for src, dst in ((rec, a), (a, b)):
@@ -72,7 +76,7 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
             tmp=tmp,
         )
         assert "end of the recording" in r.stderr
-    return {"recorded": rec, "a": a, "b": b}
+    return {"recorded": rec, "a": a, "b": b, "live_report": tmp / "live" / "report.json"}
 
 
 def test_replayed_scans_give_the_recorded_obstacles_and_states_datum_by_datum(runs: dict[str, Path]) -> None:
@@ -170,3 +174,55 @@ def test_foxglove_channels_say_what_the_ports_said(runs: dict[str, Path]) -> Non
     obstacles = [schema.decode(RTC.TimedObstacles, m) for _, m in data(rec, "Urg_to_Obstacles0.obstacle")]
     scenes = [json.loads(m) for _, m in data(rec, "/foxglove/obstacles/Urg_to_Obstacles0.obstacle")]
     assert [len(s["entities"][0]["cylinders"]) for s in scenes] == [len(o.obstacles) for o in obstacles]
+
+
+def test_the_report_of_a_recording_says_what_the_live_report_said(runs: dict[str, Path], tmp_path: Path) -> None:
+    """`rtcpy report run.mcap -o DIR`: the keys a recording can answer, equal to the live run's report."""
+    live = json.loads(runs["live_report"].read_text())
+    r = rtcpy("report", str(runs["recorded"]), "-o", str(tmp_path / "rec"), tmp=tmp_path)
+    assert "report.json" in r.stdout
+    rec = json.loads((tmp_path / "rec" / "report.json").read_text())
+    assert rec["system"] == live["system"]
+    assert rec["sim_time_s"] == pytest.approx(live["sim_time_s"], abs=0.05)
+    assert [[round(t, 3), s] for t, s in rec["states"]] == live["states"]
+    assert len(live["states"]) >= 3
+    assert set(rec["components"]) == set(live["components"])
+    assert rec["from_recording"]["clock"] == "virtual" and not rec["from_recording"]["truncated"]
+    # counts, rates and last values are those of the file, channel by channel
+    for topic in ("Urg_to_Obstacles0.obstacle", "ObstacleMonitor0.state", "Simulator0.pose"):
+        msgs = data(runs["recorded"], topic)
+        port = rec["ports"][topic]
+        assert port["count"] == len(msgs)
+        assert port["rate_hz"] == pytest.approx(len(msgs) / rec["sim_time_s"])
+        cls = {"Urg_to_Obstacles0.obstacle": RTC.TimedObstacles, "ObstacleMonitor0.state": IIS.TimedState}.get(
+            topic, IIS.TimedPose2D
+        )
+        assert port["last"] == json.loads(json.dumps(jsonable(schema.decode(cls, msgs[-1][1]))))
+    assert rec["recording"]["dropped"] == 0
+    changes = [c for c in rec["changes"] if c["kind"] == "state"]
+    assert {c["instance"] for c in changes} == set(live["components"])
+
+
+def test_the_report_of_a_truncated_recording(runs: dict[str, Path], tmp_path: Path) -> None:
+    """A file cut short (a killed recorder) gives the report of what it holds, and says it is truncated."""
+    whole = runs["recorded"].read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(whole[: len(whole) // 2])
+    rtcpy("report", str(cut), "-o", str(tmp_path / "rep"), tmp=tmp_path)
+    rec = json.loads((tmp_path / "rep" / "report.json").read_text())
+    assert rec["from_recording"]["truncated"]
+    full = len(data(runs["recorded"], "Simulator0.pose"))
+    assert 0 < rec["ports"]["Simulator0.pose"]["count"] < full
+    assert rec["ports"]["Simulator0.pose"]["count"] == len(data(cut, "Simulator0.pose"))
+
+
+def test_report_refuses_a_missing_file(tmp_path: Path) -> None:
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "RTCPY_CONTROL_DIR": str(tmp_path)}
+    r = subprocess.run(
+        [sys.executable, "-m", "rtcpy", "report", str(tmp_path / "none.mcap"), "-o", str(tmp_path / "o")],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 2 and "none.mcap" in r.stderr
