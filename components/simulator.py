@@ -271,6 +271,7 @@ class _Run:
     halted: int = 0
     active: bool = True
     memory_factory: Callable[[], Any] | None = None
+    shapes: dict[str, list[Any]] | None = None  # the static world as `extra_status()["world"]` gives it
 
 
 class Simulator(DataFlowComponent):
@@ -581,7 +582,23 @@ class Simulator(DataFlowComponent):
             "max_cycle_gap_s": run.max_gap,
             "halted": run.halted,
             "trajectory_rows": len(run.trajectory),
+            "world": self._world_shapes(run),
         }
+
+    def _world_shapes(self, run: _Run) -> dict[str, Any]:
+        """The world for a viewer (the live page), in m of the world frame, rounded to the mm: `walls`
+        [[x1, y1, x2, y2]], `boxes` [[[x, y] × 4 corners]], `circles` [[x, y, r]] (posts), `movers`
+        [[x, y, r]] where they are now, at world time `t` [s]. The static part is built once per activation."""
+        w = run.world
+        if run.shapes is None:
+            sides = w.segments[len(w.walls) :].reshape(-1, 4, 4)[:, :, :2]
+            run.shapes = {
+                "walls": np.round(w.segments[: len(w.walls)], 3).tolist(),
+                "boxes": np.round(sides, 3).tolist(),
+                "circles": np.round(w.static_circles, 3).tolist(),
+            }
+        t = self.sim_time
+        return {**run.shapes, "movers": np.round(w.mover_circles(t), 3).tolist(), "t": round(t, 3)}
 
     # -- the report ---------------------------------------------------------------------------------------
     def report(self, directory: Path) -> dict[str, Any]:

@@ -1,5 +1,5 @@
 """The live view's server (`rtcpy run --view`): the page and its API over real HTTP on 127.0.0.1, against a
-running avoid system. (The headless-Chromium test of issue 12 is not written yet.)"""
+running avoid system. The page itself, in a headless Chromium: tests/test_view_browser.py."""
 
 from __future__ import annotations
 
@@ -155,3 +155,27 @@ def test_rtcpy_view_serves_a_system_running_elsewhere(view: Any) -> None:
     finally:
         p.send_signal(signal.SIGINT)
         p.wait(timeout=20)
+
+
+def test_the_world_comes_through_the_api(view: Any) -> None:
+    """The Simulator's world (through `profile`'s extra status, never from the component): /api/system has
+    its static shapes exactly as the world file says, /api/live the person where the world says they are."""
+    import yaml
+
+    url, _ = view
+    world = yaml.safe_load((ROOT / "configs" / "worlds" / "default.yaml").read_text())
+    shapes = get(url + "api/system")["world"]
+    assert shapes["walls"] == world["walls"] and shapes["circles"] == []
+    (cx, cy), (w, h) = world["boxes"][0]["center"], world["boxes"][0]["size"]
+    corners = sorted(map(tuple, shapes["boxes"][0]))
+    assert corners == sorted((round(cx + sx * w / 2, 3), round(cy + sy * h / 2, 3)) for sx in (-1, 1) for sy in (-1, 1))
+    mover = world["movers"][0]
+    ys = set()
+    deadline = time.monotonic() + 60
+    while len(ys) < 3 and time.monotonic() < deadline:
+        (x, y, r), *rest = get(url + "api/live")["movers"]
+        assert not rest and r == mover["radius"] and x == mover["path"][0][0]
+        assert mover["path"][0][1] <= y <= mover["path"][1][1]
+        ys.add(y)
+        time.sleep(0.3)
+    assert len(ys) >= 3, f"the person does not move: {sorted(ys)}"

@@ -208,3 +208,38 @@ def test_switching_mode1_from_the_page(page: Any) -> None:
     time.sleep(1.0)
     dt.screenshot(OUT / "view-mode1.png")
     assert dt.js("document.getElementById('error').textContent") == ""
+
+
+def _pixel(dt: Any, x: float, y: float) -> list[int]:
+    """The canvas pixel [r, g, b] at world point (x, y) [m], through the page's own transform."""
+    return dt.js(  # type: ignore[no-any-return]
+        "(() => { const c = document.getElementById('world'), [px, py] = window.rtcpyView.toPx("
+        f"{x}, {y}); return Array.from(c.getContext('2d').getImageData(Math.round(px), Math.round(py), 1, 1)"
+        ".data.slice(0, 3)); })()"
+    )
+
+
+def test_the_page_draws_the_world(page: Any) -> None:
+    """The simulator's world (configs/worlds/default.yaml: 4 walls, a box, a person crossing), through the
+    management API: every shape is drawn, the box's inside has the box colour, a wall is dark, and the person
+    walks along their path (x = 3 m, y from -1.3 to 1.3) on the page."""
+    import yaml
+
+    dt, _ = page
+    world = yaml.safe_load((ROOT / "configs" / "worlds" / "default.yaml").read_text())
+    want = {"walls": len(world["walls"]), "boxes": len(world["boxes"]), "circles": 0, "movers": len(world["movers"])}
+    assert _until(lambda: dt.js("JSON.stringify(window.rtcpyView.drawn)") == json.dumps(want, separators=(",", ":")))
+    (bx, by), (w, h) = world["boxes"][0]["center"], world["boxes"][0]["size"]
+    assert _pixel(dt, bx + w * 0.4, by + h * 0.4) == [0x8D, 0x99, 0xAE]  # the box's far corner, inside
+    assert max(_pixel(dt, 12.5, world["walls"][1][1])) < 0x60  # the left wall, far ahead of the robot
+    path = world["movers"][0]["path"]
+    seen: set[float] = set()
+
+    def walking() -> bool:
+        for x, y, _r in dt.js("live.movers"):
+            assert x == pytest.approx(path[0][0]) and path[0][1] - 1e-9 <= y <= path[1][1] + 1e-9
+            seen.add(round(y, 2))
+        return len(seen) >= 3
+
+    assert _until(walking, 60.0), f"the person did not move on the page: {sorted(seen)}"
+    dt.screenshot(OUT / "view-world.png")

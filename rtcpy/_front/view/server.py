@@ -1,9 +1,16 @@
 """`rtcpy run FILE --view`: a page on 127.0.0.1 that shows the running system, through the system service.
 
     GET  /                 the page (static/index.html, static/view.js: shipped, no CDN)
-    GET  /api/system       instances (state, set, sets), their ports and connectors with counters, contexts
+    GET  /api/system       instances (state, set, sets), their ports and connectors with counters, contexts,
+                           the static world (walls, boxes, posts) when an instance says it (below)
     GET  /api/live         the newest datum of each watched OutPort (poses, obstacles, states, velocities),
-                           the robot's trail (the last TRAIL poses), the newest scan as points [m]
+                           the robot's trail (the last TRAIL poses), the newest scan as points [m], the movers
+
+The world comes through the management API like everything else: an instance whose extra status
+(`DataFlowComponent.extra_status`, in `profile`) has a key ``world`` = {walls [[x1, y1, x2, y2]], boxes
+[[[x, y] × 4]], circles [[x, y, r]], movers [[x, y, r]], t} [m, world frame] is the world's source (the
+Simulator). The static part goes with /api/system (once a second), the movers with /api/live (asked at each
+poll of the page, so people move at its rate).
     POST /api/request      {"verb": act|deact|reset|conf, ...}: the service's answer, or its refusal as the
                            CLI shows it ({"ok": false, "error": "..."})
 
@@ -42,6 +49,16 @@ WATCHED = ("IIS::TimedPose2D", "RTC::TimedPose2D", "RTC::TimedObstacles", "IIS::
 VERBS = ("act", "deact", "reset", "conf")
 
 
+def _world_of(profile: dict[str, Any]) -> dict[str, Any] | None:
+    """The ``world`` of an instance's extra status when it has the shape the page draws, else None."""
+    world = (profile.get("extra") or {}).get("world")
+    if not isinstance(world, dict):
+        return None
+    if not all(isinstance(world.get(k), list) for k in ("walls", "boxes", "circles", "movers")):
+        return None
+    return world
+
+
 class _HttpError(Exception):
     def __init__(self, status: int, text: str) -> None:
         super().__init__(text)
@@ -64,6 +81,7 @@ class ViewServer:
         self._lrf_port: str | None = None
         self._scan: Any = None
         self._geometry: tuple[int, float, float] | None = None  # (points, angle of data[0] from the front, step)
+        self._world_instance: str | None = None  # the instance whose extra status has the world
         self._subs: list[Subscription] = []
         self._server: asyncio.Server | None = None
         self._clients: set[asyncio.Task[None]] = set()
@@ -216,6 +234,7 @@ class ViewServer:
     async def system_view(self) -> dict[str, Any]:
         instances = []
         contexts: dict[str, Any] = {}
+        world: dict[str, Any] | None = None
         for row in await self.service.handle("ls", {}):
             prof = await self.service.handle("profile", {"instance": row["instance"]})
             conf = await self.service.handle("conf", {"instance": row["instance"]})
@@ -236,7 +255,22 @@ class ViewServer:
             ec = prof.get("execution_context")
             if ec:
                 contexts[ec["name"]] = {"rate": ec.get("rate"), "stats": ec.get("stats")}
-        return {"instances": instances, "contexts": contexts}
+            shapes = _world_of(prof)
+            if shapes is not None and (world is None or row["instance"] == self._world_instance):
+                world = {k: shapes[k] for k in ("walls", "boxes", "circles")}
+                self._world_instance = row["instance"]
+        return {"instances": instances, "contexts": contexts, "world": world}
+
+    async def _movers(self) -> list[Any]:
+        """The world's movers [[x, y, r]] now, from its instance's extra status; [] when there is none."""
+        if self._world_instance is None:
+            return []
+        try:
+            prof = await self.service.handle("profile", {"instance": self._world_instance})
+        except SystemServiceError:
+            return []
+        shapes = _world_of(prof)
+        return shapes["movers"] if shapes is not None else []
 
     async def live_view(self) -> dict[str, Any]:
         return {
@@ -244,6 +278,7 @@ class ViewServer:
             "pose_port": self._pose_port,
             "trail": list(self.trail),
             "scan": await self._scan_points(),
+            "movers": await self._movers(),
         }
 
     async def request(self, body: bytes) -> dict[str, Any]:

@@ -5,7 +5,11 @@ const STATES = ["INITIAL", "NO_OBSTACLE", "STOP", "WAITING", "AVOID", "WARNING",
 const COLORS = { INITIAL: "#888", NO_OBSTACLE: "#2a9d3a", RUNNING: "#2a9d3a", WARNING: "#e9a100",
                  STOP: "#d62828", WAITING: "#d62828", AVOID: "#7b2cbf" };
 let live = null;
+let world = null;  // the static world (walls, boxes, posts) from /api/system, when an instance gives it
 let bodyRadius = 0.3;
+// what the last draw put on the canvas (read by the browser test): shapes drawn, and world → pixel
+window.rtcpyView = { drawn: {}, toPx: null };
+const WORLD = { wall: "#222", box: "#8d99ae", post: "#8d99ae", mover: "#f4a261" };
 
 async function getJSON(path) { const r = await fetch(path, { cache: "no-store" }); return r.json(); }
 
@@ -43,11 +47,17 @@ function draw() {
   const pts = live.trail.length ? live.trail : [[pose.x, pose.y]];
   let minx = Math.min(...pts.map(q => q[0]), pose.x) - 3, maxx = Math.max(...pts.map(q => q[0]), pose.x) + 3;
   let miny = Math.min(...pts.map(q => q[1]), pose.y) - 3, maxy = Math.max(...pts.map(q => q[1]), pose.y) + 3;
+  for (const [x, y] of worldPoints()) {  // the whole world in view, with a 0.5 m margin
+    minx = Math.min(minx, x - 0.5); maxx = Math.max(maxx, x + 0.5); miny = Math.min(miny, y - 0.5); maxy = Math.max(maxy, y + 0.5);
+  }
   const s = Math.min(c.width / (maxx - minx), c.height / (maxy - miny));
-  const toPx = (x, y) => [(x - minx) * s, c.height - (y - miny) * s];
+  const ox = (c.width - (maxx - minx) * s) / 2, oy = (c.height - (maxy - miny) * s) / 2;  // centred
+  const toPx = (x, y) => [ox + (x - minx) * s, c.height - oy - (y - miny) * s];
+  window.rtcpyView.toPx = toPx;
   ctx.strokeStyle = "#eee"; ctx.lineWidth = 1;  // 1 m grid
   for (let x = Math.ceil(minx); x < maxx; x++) { ctx.beginPath(); ctx.moveTo(...toPx(x, miny)); ctx.lineTo(...toPx(x, maxy)); ctx.stroke(); }
   for (let y = Math.ceil(miny); y < maxy; y++) { ctx.beginPath(); ctx.moveTo(...toPx(minx, y)); ctx.lineTo(...toPx(maxx, y)); ctx.stroke(); }
+  window.rtcpyView.drawn = drawWorld(ctx, toPx, s);
   ctx.strokeStyle = "#4361ee"; ctx.lineWidth = 1.5; ctx.beginPath();  // trail
   pts.forEach((q, i) => i ? ctx.lineTo(...toPx(q[0], q[1])) : ctx.moveTo(...toPx(q[0], q[1]))); ctx.stroke();
   ctx.fillStyle = "#333";  // scan points, robot frame → world
@@ -77,10 +87,42 @@ function draw() {
   document.getElementById("clock").textContent = ` pose x=${pose.x.toFixed(2)} y=${pose.y.toFixed(2)}`;
 }
 
+function worldPoints() {
+  // every corner and end point of the static world [m], for the framing
+  if (!world) return [];
+  const out = [];
+  for (const [x1, y1, x2, y2] of world.walls) out.push([x1, y1], [x2, y2]);
+  for (const corners of world.boxes) out.push(...corners);
+  for (const [x, y, r] of world.circles) out.push([x - r, y - r], [x + r, y + r]);
+  return out;
+}
+
+function drawWorld(ctx, toPx, s) {
+  // walls (lines), boxes (filled polygons), posts (discs) and the movers where they are now (people)
+  const n = { walls: 0, boxes: 0, circles: 0, movers: 0 };
+  if (world) {
+    ctx.strokeStyle = WORLD.wall; ctx.lineWidth = 3;
+    for (const [x1, y1, x2, y2] of world.walls) {
+      ctx.beginPath(); ctx.moveTo(...toPx(x1, y1)); ctx.lineTo(...toPx(x2, y2)); ctx.stroke(); n.walls++;
+    }
+    ctx.fillStyle = WORLD.box;
+    for (const corners of world.boxes) {
+      ctx.beginPath(); corners.forEach(([x, y], i) => i ? ctx.lineTo(...toPx(x, y)) : ctx.moveTo(...toPx(x, y)));
+      ctx.closePath(); ctx.fill(); n.boxes++;
+    }
+    ctx.fillStyle = WORLD.post;
+    for (const [x, y, r] of world.circles) { ctx.beginPath(); ctx.arc(...toPx(x, y), Math.max(2, r * s), 0, 2 * Math.PI); ctx.fill(); n.circles++; }
+  }
+  ctx.fillStyle = WORLD.mover;
+  for (const [x, y, r] of live.movers || []) { ctx.beginPath(); ctx.arc(...toPx(x, y), Math.max(2, r * s), 0, 2 * Math.PI); ctx.fill(); n.movers++; }
+  return n;
+}
+
 function el(tag, cls, text) { const e = document.createElement(tag); if (cls) e.className = cls; if (text !== undefined) e.textContent = text; return e; }
 
 async function refreshSystem() {
   const sys = await getJSON("/api/system");
+  world = sys.world || null;
   const ctxs = document.getElementById("contexts"); ctxs.textContent = "";
   for (const [name, ec] of Object.entries(sys.contexts)) {
     const st = ec.stats || {};
