@@ -102,7 +102,9 @@ async def _record_pipeline(path: Path, ports: list[str] | None, seconds: float, 
     await asyncio.sleep(seconds / 2)
     await service.handle("conf", {"instance": "Scaler0", "action": "set", "param": "gain", "value": 3.0})
     await service.handle("deact", {"instance": "Recorder0"})
-    await asyncio.sleep(seconds / 2)
+    # past the next full poll of changes (every 1 s, exactly on the virtual clock: one that falls at the very
+    # instant of `stop` may or may not run first)
+    await asyncio.sleep(seconds / 2 + 0.05)
     stats = await rec.stop()
     await service.close()
     await system.stop()

@@ -13,8 +13,9 @@ Channels: one per recorded OutPort, topic ``INSTANCE.PORT``, message encoding ``
 (`rtcpy.record.schema`); log time = the loop's clock (the virtual clock under ``--clock virtual``) in ns,
 publish time = the datum's ``tm`` in ns. A channel ``/rtcpy/changes`` (``json``) gets every runtime change
 as it is seen: lifecycle states and active configuration sets (polled through the service's `ls` every
-`poll_interval` = 0.1 s of the loop's clock), configuration values and connectors (its `profile`, every
-`full_every` = 10 polls: a `profile` of every instance costs ~1 ms, too much for every 0.1 s).
+`poll_interval` = 0.1 s of the loop's clock), configuration values (its `conf`, every `full_every` = 10 polls)
+and connectors (its `profile`, every `CONNECTORS_EVERY` = 5 full polls: a `profile` of every instance of the
+avoid system costs ~4 ms, 0.4 % of a core once a second).
 Metadata records: ``rtcpy`` (version, system, file, clock, world), ``system_file`` (its text),
 ``configuration`` (each instance's active set and values at the start), ``rtcpy.recording`` at the end.
 """
@@ -51,6 +52,7 @@ __all__ = ["ChannelStats", "Recorder", "RecorderError"]
 log = logging.getLogger("rtcpy.record")
 
 CHANGES_TOPIC = "/rtcpy/changes"
+CONNECTORS_EVERY = 5  # full polls between two looks at the connectors (a `profile` of every instance)
 _CHANGES_SCHEMA = json.dumps(
     {
         "title": "rtcpy runtime change",
@@ -457,17 +459,21 @@ class Recorder:
             e = task.exception()
             log.error("record %s: runtime changes are no longer recorded: %s: %s", self.path, type(e).__name__, e)
 
-    async def _take_snapshot(self, full: bool = True) -> dict[str, Any]:
-        """{instance: {state, active_set[, config, connectors]}}: `ls` alone is cheap (every poll); the
-        configuration values and connectors need a `profile` per instance (every `full_every` polls)."""
+    async def _take_snapshot(self, full: bool = True, connectors: bool = True) -> dict[str, Any]:
+        """{instance: {state, active_set[, config][, connectors]}}: `ls` alone is cheap (every poll, ~0.07 ms for
+        the avoid system); the values come from `conf` (~0.12 ms an instance, every `full_every` polls), the
+        connectors from `profile` (~0.6 ms an instance: it describes every port; every `CONNECTORS_EVERY` full
+        polls). `bench/record.py` measures what the poll costs."""
         snap: dict[str, Any] = {}
         for item in await self.service.handle("ls", {}):
             name = item["instance"]
             snap[name] = {"state": item["state"], "active_set": item["active_set"]}
             if not full:
                 continue
+            snap[name]["config"] = (await self.service.handle("conf", {"instance": name})).get("values")
+            if not connectors:
+                continue
             prof = await self.service.handle("profile", {"instance": name})
-            snap[name]["config"] = prof.get("config")
             snap[name]["connectors"] = sorted(
                 f"{k['id']}: {k['from']} → {k['to']}"
                 for p in prof["ports"]
@@ -482,7 +488,7 @@ class Recorder:
             await asyncio.sleep(self.poll_interval)
             full = n % self.full_every == 0
             try:
-                snap = await self._take_snapshot(full)
+                snap = await self._take_snapshot(full, n % (self.full_every * CONNECTORS_EVERY) == 0)
                 if full or n <= 3:
                     await self._ask_geometry()
             except SystemServiceError:
