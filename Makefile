@@ -11,7 +11,7 @@ $(VENV)/bin/python:
 # mode links their files under those names, so a file added or removed there means installing again (the
 # folders' times say when).
 EDITABLE := --config-settings editable_mode=strict
-LINKED := components components/hokuyo idl_types idl_types/idl
+LINKED := components components/hokuyo idl_types idl_types/idl rtcpy/record
 
 $(VENV)/.installed-run: pyproject.toml $(LINKED) | $(VENV)/bin/python
 	$(PY) -m pip install -q -e . $(EDITABLE)
