@@ -67,15 +67,15 @@ async def main(variant):
     await system.stop()
     print(json.dumps({"cpu": cpu, "bytes": out.stat().st_size if out.exists() else 0}))
 
-run(main(sys.argv[2]), clock="virtual")
+run(main(sys.argv[2]), clock=sys.argv[5])
 """
 
 VARIANTS = ("base", "record", "record-before", "record-nopoll", "subscribe")
 
 
-def _one(variant: str) -> dict[str, float]:
+def _one(variant: str, clock: str = "virtual", span: tuple[float, float] = SPAN) -> dict[str, float]:
     r = subprocess.run(
-        [sys.executable, "-c", CHILD, str(AVOID), variant, str(SPAN[0]), str(SPAN[1])],
+        [sys.executable, "-c", CHILD, str(AVOID), variant, str(span[0]), str(span[1]), clock],
         capture_output=True,
         text=True,
         check=True,
@@ -102,7 +102,31 @@ def run(rounds: int = 3) -> dict[str, float]:
     print(f"  file: {mb_min:.2f} MB per minute")
     before, after = pct["record-before"] - base, pct["record"] - base
     print(f"  extra CPU after / before: {after / before:.2f}" if before > 0 else "  (before: no extra measured)")
-    return {"record_extra_pct": after}
+    real = _real_clock(rounds=2)
+    return {"record_extra_pct": after, "record_extra_real_pct": real}
+
+
+REAL_SPAN = (6.0, 26.0)  # [s] of a real-time run measured
+REAL_VARIANTS = ("base", "record", "record-before")
+
+
+def _real_clock(rounds: int) -> float:
+    """The same on the real clock (40 Hz, wake-ups included): slower (20 s a variant), noisier."""
+    span = REAL_SPAN[1] - REAL_SPAN[0]
+    print(f"record on the real clock: CPU [% of a core], {REAL_SPAN[0]:g}-{REAL_SPAN[1]:g} s, best of {rounds}")
+    best: dict[str, float] = {}
+    for _ in range(rounds):
+        for v in REAL_VARIANTS:
+            cpu = _one(v, "real", REAL_SPAN)["cpu"]
+            best[v] = min(best.get(v, cpu), cpu)
+    pct = {v: 100 * best[v] / span for v in REAL_VARIANTS}
+    for v in REAL_VARIANTS:
+        extra, ratio = pct[v] - pct["base"], pct[v] / pct["base"]
+        print(f"  {v:<16} {pct[v]:6.2f} %   extra {extra:+6.2f} %   ratio to base {ratio:5.3f}")
+    before, after = pct["record-before"] - pct["base"], pct["record"] - pct["base"]
+    if before > 0:
+        print(f"  extra CPU after / before: {after / before:.2f}")
+    return after
 
 
 if __name__ == "__main__":
