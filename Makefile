@@ -8,10 +8,10 @@ $(VENV)/bin/python:
 	$(PY) -m pip install -q --upgrade pip
 
 # components/ and idl_types/ install as rtcpy_components and rtcpy_idl (pyproject.toml): the strict editable
-# mode links their files under those names, so a file added or removed there means installing again (the
-# folders' times say when).
+# mode links every file of the three packages one by one, so a file added or removed anywhere in them means
+# installing again (the folders' times say when).
 EDITABLE := --config-settings editable_mode=strict
-LINKED := components components/hokuyo idl_types idl_types/idl
+LINKED := $(shell find rtcpy components idl_types -type d -not -name __pycache__)
 
 $(VENV)/.installed-run: pyproject.toml $(LINKED) | $(VENV)/bin/python
 	$(PY) -m pip install -q -e . $(EDITABLE)
