@@ -50,6 +50,10 @@ Decisions where the seed is silent
 - The time stamp is the host's clock when the scan arrived (the clock the rest of the system compares with),
   not the sensor's 24-bit counter; the sensor's time is kept, unwrapped, in the status counters.
 - A URG that cannot stream (MD refused) is polled with GD once per scan period.
+- A scan is taken only when its echo repeats the command sent (MD: all but the last two digits, the scans
+  still to come). A frame of other steps, cluster or kind is consistent with its own echo, so the reader's
+  length checks pass it, but its values are not the steps LRFInfo describes: refused and counted
+  (`echo_mismatches`), never published.
 """
 
 from __future__ import annotations
@@ -125,6 +129,7 @@ class Counters:
     checksum_errors: int = 0
     frame_errors: int = 0  # garbled or cut answers
     status_errors: int = 0  # answers with an error status
+    echo_mismatches: int = 0  # scans refused: their echo is not the scan command sent (other steps, cluster, kind)
     resyncs: int = 0  # recoveries after garbage or a cut answer
     garbage_bytes: int = 0  # bytes outside any answer
     reconnects: int = 0
@@ -193,6 +198,7 @@ class LRFCapture_URG(DataFlowComponent):
         self._reader = scip.FrameReader()
         self._polling = False
         self._port = ""
+        self._scan_request = b""  # the MD (or GD) line sent, without LF: what every scan's echo must repeat
 
     def on_activated(self, ec_id: int) -> None:
         """Returns at once: the device task opens the device (see the module docstring)."""
@@ -372,11 +378,14 @@ class LRFCapture_URG(DataFlowComponent):
         self.params = params
         self.steps = steps_for_angles(params, self.config.start_deg, self.config.end_deg)
         md = scip.scan_command("MD", self.steps.start, self.steps.end).rstrip(b"\n")
+        self._scan_request = b""  # nothing is taken until the sensor has accepted a request
         answer = await self._command(md)
         self._polling = not answer.ok()
         if self._polling:
             self.log.info("MD refused (%s): polling with GD", scip.status_meaning("MD", answer.status))
             await self._command(b"BM")
+            md = scip.scan_command("GD", self.steps.start, self.steps.end).rstrip(b"\n")
+        self._scan_request = md
 
     def _count_error(self, e: scip.ScipError) -> None:
         if isinstance(e, scip.ChecksumError):
@@ -387,15 +396,30 @@ class LRFCapture_URG(DataFlowComponent):
             self.counters.frame_errors += 1
         self.counters.last_error = str(e)
 
+    def _echo_matches(self, resp: scip.Response) -> bool:
+        """Whether a scan answers the request sent: its echo repeats the command, except, for MD, the last two
+        digits (the scans still to come). A frame of other steps, cluster or kind is consistent with its own
+        echo, so its length checks pass, but its values are not the steps LRFInfo describes: refused, counted."""
+        request = self._scan_request.decode()
+        echo = resp.echo
+        same = echo == request or (request[:2] == "MD" and len(echo) == len(request) and echo[:-2] == request[:-2])
+        if not same:
+            self.counters.echo_mismatches += 1
+            self.counters.last_error = f"scan refused: echo {echo[:20]!r}, asked for {request or 'nothing'}"
+        return same
+
     def _take_scan(self, resp: scip.Response, unwrap: scip.TimestampUnwrapper) -> None:
         steps = self.steps
+        if steps is None or not self._echo_matches(resp):
+            return
         try:
             scan = scip.parse_scan(resp)
         except scip.ScipError as e:
             self._count_error(e)
             return
-        if steps is None or scan.start != steps.start or scan.end != steps.end:
-            return  # a scan of the previous settings, still in flight after a re-program
+        if len(scan.ranges) != steps.total:  # cannot happen once the echo matched: checked all the same
+            self.counters.echo_mismatches += 1
+            return
         self.counters.scans += 1
         self.counters.sensor_time_ms = unwrap(scan.timestamp_ms)
         self._latest = (self.now(), scan.ranges)
@@ -416,8 +440,7 @@ class LRFCapture_URG(DataFlowComponent):
             if self._polling:
                 assert self.steps is not None
                 t = loop.time()
-                gd = scip.scan_command("GD", self.steps.start, self.steps.end).rstrip(b"\n")
-                self._take_scan(await self._command(gd), unwrap)
+                self._take_scan(await self._command(self._scan_request), unwrap)
                 await asyncio.sleep(max(0.0, t + self.params.scan_period - loop.time()))
                 continue
             try:

@@ -624,3 +624,48 @@ def test_deactivation_stops_the_scan_and_leaves_no_task(vrun) -> None:
         unregister_memory_device("mem:deact")
 
     vrun(main())
+
+
+class EchoLiarURG(SimulatedURG):
+    """A URG that answers MD as asked, then streams with other settings (`rewrite`: MD command → the one it
+    runs), echoing those in its frames: every frame is consistent with its own echo, not with the request."""
+
+    rewrite: Callable[[bytes], bytes] = staticmethod(lambda line: line)
+
+    def handle_line(self, line: bytes) -> None:
+        if not line.startswith(b"MD"):
+            super().handle_line(line)
+            return
+        self.commands.append(line.decode())
+        self._scan_command(self.rewrite(line).decode(), line)
+
+
+@pytest.mark.parametrize(
+    "rewrite",
+    [
+        lambda line: line[:10] + b"02" + line[12:],  # cluster 2: 541 values for the 1081 steps asked
+        lambda line: line[:2] + b"0000" + b"1000" + line[10:],  # steps 0..1000 for 0..1080
+        lambda line: b"MS" + line[2:],  # 2-character values
+    ],
+    ids=["cluster", "steps", "kind"],
+)
+def test_frames_that_disagree_with_the_request_are_refused_and_counted(vrun, rewrite) -> None:
+    """A frame whose echo (and data length) disagrees with the MD the host sent is never published: each is
+    counted in `echo_mismatches`, named in last_error (a cluster-2 echo was published as a 541-point scan)."""
+
+    async def main() -> None:
+        sim = EchoLiarURG(ranges=world)
+        sim.rewrite = rewrite
+        register_memory_device("mem:liar", sim.memory_stream)
+        try:
+            lrf, sink, ec = await start("mem:liar")
+            await asyncio.sleep(1.0)
+            assert sim.scans_sent >= 30
+            assert sink.inp.read_newest() is None and lrf.counters.published == 0 and lrf.counters.scans == 0
+            assert lrf.counters.echo_mismatches >= 30 and "asked for MD0000108001000" in lrf.counters.last_error
+            assert lrf.lifecycle_state is LifeCycleState.ACTIVE
+            await stop(lrf, ec, sim)
+        finally:
+            unregister_memory_device("mem:liar")
+
+    vrun(main())
