@@ -33,6 +33,12 @@ It ends, and the component enters ERROR with `last_error` (one log line, no trac
 - no URG answers on any port at activation (the message lists the ports tried): ERROR means stopped, so it
   does not search on by itself; ``rtcpy reset NAME`` then ``rtcpy act NAME`` searches again (the message
   says so). A URG that vanishes *after* activation is searched for while ACTIVE (seed: reconnect);
+- `device_port` is changed at run time to a device where no URG answers (tried once, as at activation;
+  the message names the new value and the cause). Refusing the value up front cannot be right: whether a
+  path or a host is a URG is known only by opening it and asking (a path that exists may be another device, one
+  that does not may appear when plugged in), and validation does no I/O. Searching on while ACTIVE would be
+  blind with no error shown; ERROR stops the robot (ObstacleMonitor's obstacle_timeout) and says why.
+  Set a port that answers, then reset and act;
 - the URG answers PP with values no sensor can have (SCAN 0, AMIN > AMAX, ...: `scip.BadParameters`),
   at activation or later: nothing it says can be trusted, and retrying would not change the answer;
 - anything unexpected (a bug): then with its traceback.
@@ -148,6 +154,10 @@ class DeviceNotFound(OSError):
     show_traceback = False  # an operational fault explained by its message: rtcpy logs one line
 
 
+class _PortChanged(Exception):
+    """device_port now names another device (a runtime change): the device task switches."""
+
+
 class UnusableDevice(RuntimeError):
     """The URG answered, but what it says (its PP parameters) no sensor can have."""
 
@@ -199,6 +209,7 @@ class LRFCapture_URG(DataFlowComponent):
         self._polling = False
         self._port = ""
         self._scan_request = b""  # the MD (or GD) line sent, without LF: what every scan's echo must repeat
+        self._opened_as = ""  # device_port (expanded) when the device now open was opened
 
     def on_activated(self, ec_id: int) -> None:
         """Returns at once: the device task opens the device (see the module docstring)."""
@@ -225,15 +236,15 @@ class LRFCapture_URG(DataFlowComponent):
         """Open, then read scans for ever, reconnecting after a lost device. Ends only by an exception, which
         puts the component in ERROR (module docstring)."""
         try:
-            try:
-                await self._open()
-            except DeviceNotFound as e:
-                name = self.instance_name
-                raise DeviceNotFound(f"{e}; to search again: rtcpy reset {name}, then rtcpy act {name}") from None
+            await self._open_or_fail()
             logged = False
             while True:
                 try:
                     await self._read_scans()
+                except _PortChanged:
+                    self._switch_port()
+                    await self._open_or_fail(f"device_port changed to {self.config.device_port!r}: ")
+                    continue
                 except (OSError, EOFError, TimeoutError, scip.ScipError) as e:
                     self.counters.last_error = f"{type(e).__name__}: {e}"
                     if not logged:
@@ -246,11 +257,34 @@ class LRFCapture_URG(DataFlowComponent):
         finally:
             self._close_stream(send_qt=True)
 
+    async def _open_or_fail(self, why: str = "") -> None:
+        """Open the configured device once; no URG there is DeviceNotFound (ERROR), saying how to search again."""
+        try:
+            await self._open()
+        except DeviceNotFound as e:
+            name = self.instance_name
+            raise DeviceNotFound(f"{why}{e}; to search again: rtcpy reset {name}, then rtcpy act {name}") from None
+
+    def _port_changed(self) -> bool:
+        """Whether device_port now names another device than the one opened (a runtime change)."""
+        return expand(self.config.device_port) != self._opened_as
+
+    def _switch_port(self) -> None:
+        """Leave the old device for the one device_port now names (tried once by the caller)."""
+        self.log.info("device_port changed to %r: closing %s", self.config.device_port, self.counters.device)
+        self._close_stream(send_qt=True)
+        self._latest = None
+        self._reprogram.clear()
+
     async def _reconnect(self) -> None:
         backoff = BACKOFF_MIN
         while True:
             await asyncio.sleep(backoff)
             backoff = min(backoff * 2, BACKOFF_MAX)
+            if self._port_changed():  # changed while the old device was away: the new one is tried once
+                self._switch_port()
+                await self._open_or_fail(f"device_port changed to {self.config.device_port!r}: ")
+                return
             try:
                 await self._open()
             except (OSError, TimeoutError, scip.ScipError) as e:
@@ -311,6 +345,7 @@ class LRFCapture_URG(DataFlowComponent):
                 raise
             self.counters.device = port
             self.counters.ports_tried = tried
+            self._opened_as = expand(self.config.device_port)
             return
         self.counters.ports_tried = tried
         if not tried:
@@ -432,9 +467,8 @@ class LRFCapture_URG(DataFlowComponent):
         loop = asyncio.get_running_loop()
         while True:
             if self._reprogram.is_set():
-                port = expand(self.config.device_port)
-                if port not in (self.counters.device, "auto"):
-                    raise ConnectionResetError(f"device_port changed to {port}")
+                if self._port_changed():
+                    raise _PortChanged
                 self.counters.reprograms += 1
                 await self._start_scanning()
             if self._polling:

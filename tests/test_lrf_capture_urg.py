@@ -669,3 +669,31 @@ def test_frames_that_disagree_with_the_request_are_refused_and_counted(vrun, rew
             unregister_memory_device("mem:liar")
 
     vrun(main())
+
+
+def test_a_runtime_device_port_that_answers_nothing_is_error_with_the_cause(vrun, tmp_path: Path) -> None:
+    """Issue 9 breaker: `conf set device_port /no/such/path` at run time was taken, the component stayed ACTIVE
+    and blind, retrying for ever. Whether a path is a URG is known only by trying it, so the switch is tried
+    once: nothing answering there is ERROR naming the port and the cause; setting a good port back, then reset
+    and act, recovers. A URG that vanishes by itself (unplug) is still searched for while ACTIVE."""
+    missing = str(tmp_path / "no-such-urg")
+
+    async def main() -> None:
+        sim = SimulatedURG(ranges=world)
+        register_memory_device("mem:switch", sim.memory_stream)
+        try:
+            lrf, sink, ec = await start("mem:switch")
+            await scan_of_length(sink, 1081)
+            await lrf.set_config("device_port", missing)
+            await until(lambda: lrf.lifecycle_state is LifeCycleState.ERROR, "ERROR", timeout=5.0)
+            text = lrf.last_error or ""
+            assert missing in text and "device_port" in text, text
+            await lrf.set_config("device_port", "mem:switch")
+            await ec.reset_component(lrf)
+            assert await ec.activate_component(lrf) is LifeCycleState.ACTIVE
+            await scan_of_length(sink, 1081)
+            await stop(lrf, ec, sim)
+        finally:
+            unregister_memory_device("mem:switch")
+
+    vrun(main())
