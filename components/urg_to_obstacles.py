@@ -32,6 +32,28 @@ mode1) keeps the obstacles where they are; unconnected, the configuration above 
 Bounds: every parameter is bounded (`Config`); a scan longer than MAX_SCAN_POINTS (SCIP's step fields have four
 digits, so no URG sends more) is dropped and counted (`oversized_scans`), so a cycle's work stays bounded.
 
+Blind scans (extension, on by default: issue 9). Values under 20 mm are the sensor's error codes, and they do
+not all mean the same (SCIP 2.0 specification C-42-03320B, tables 3 and 4):
+
+    URG-04LX  0 object possibly at 22 m (beyond range), 1–2 low intensity, 6 others, 7 error on both
+              neighbours, 8 intensity difference of two waves, 9 error on this step in the last two scans,
+              10–17 others, 18 strong reflective object, 19 non-measurable step
+    UTM-30LX  1 no object in the range, 2 object too near (internal error), 3 measurement error (interference),
+              4 object out of range (at the near end), 5 other errors
+
+`NO_ECHO_CODES` = {0, 1} say "nothing within range" (an open field; the real URG-04LX capture in
+shared/fixtures has 94 zeros where the corridor opens, 6 sevens and one 10 at edges, 1 % of its steps); every
+other code says the sensor could not measure that step (covered, dazzled, too near). A scan is *blind* when,
+in the sector the robot drives into, |θ + urg_pos_theta| ≤ `blind_sector` (front ±45°), more than
+`blind_fraction` (25 %) of the steps carry such codes (`blind_share`). The seed dropped every error code alike,
+so a covered sensor looked like an open field and the robot drove on. A blind scan publishes nothing: no
+obstacle list is better than an empty one, since ObstacleMonitor's `obstacle_timeout` then stops the robot
+with zero velocity, as for a silent sensor. Each blind scan is counted (`blind_scans`); an episode (blind
+scans in a row) is logged once as a warning when it begins and once when the sensor sees again, emits the
+events `blind` and `sighted`, shows BLIND in the status, and is kept for the report (`urg_blind`, the first
+`MAX_EPISODES`). `blind_fraction` 1 turns the rule off (no share is above 100 %). URG-04LX's codes 1 and 2
+("low intensity") are a dark or far target as often as a dark cover: 1 counts as no echo, 2 as blind.
+
 Contract (spec 3.2): every kept point lies inside a circle; 0 < r ≤ obstacle_max_radius; circles come from
 neighbouring points; a wall 1 m away gives ≥ 10× fewer circles than points; deterministic; no point → none.
 """
@@ -41,6 +63,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import math
+from pathlib import Path
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
@@ -48,12 +71,14 @@ import numpy as np
 from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, ServiceConsumer, param
 from rtcpy_idl import RTC, LRFInfo, LRFNotReadyError
 
-__all__ = ["ScanGeometry", "Urg_to_Obstacles", "scan_points", "scan_to_obstacles"]
+__all__ = ["ScanGeometry", "Urg_to_Obstacles", "blind_share", "scan_points", "scan_to_obstacles"]
 
 MIN_VALID_MM = 20
 MIN_RADIUS = 0.01  # [m]
 MAX_SCAN_POINTS = 10_000  # SCIP's step fields have four digits: no URG sends a longer scan
 MAX_STEP = 9999  # the largest step number SCIP can name
+NO_ECHO_CODES = (0, 1)  # error codes that mean "nothing within range" (module docstring); the others: blind
+MAX_EPISODES = 100  # blind episodes kept for the report (all are counted)
 
 
 def scan_points(
@@ -141,6 +166,38 @@ def scan_to_obstacles(
     return np.column_stack((cx, cy, r))
 
 
+def blind_share(
+    ranges_mm: np.ndarray,
+    *,
+    sector_deg: float,
+    urg_res: float,
+    urg_anglefront: int,
+    urg_anglemin: int,
+    urg_pos_theta: float,
+) -> tuple[float, int]:
+    """(share, steps): of the `steps` of the scan inside the front sector, |wrap(θ_i + urg_pos_theta)| ≤
+    sector_deg with θ_i = (urg_anglemin + i − urg_anglefront)·urg_res [deg], the share (0..1) whose value is an
+    error code other than no echo: d < 20 mm and d ∉ NO_ECHO_CODES. No step in the sector: (0.0, 0)."""
+    front = front_values(ranges_mm, sector_deg, urg_res, urg_anglefront, urg_anglemin, urg_pos_theta)
+    if front.size == 0:
+        return 0.0, 0
+    return float(np.count_nonzero(_failed(front))) / front.size, front.size
+
+
+def front_values(
+    ranges_mm: np.ndarray, sector_deg: float, urg_res: float, urg_anglefront: int, urg_anglemin: int, theta: float
+) -> np.ndarray:
+    """The values of the steps with |wrap(θ_i + theta)| ≤ sector_deg (one comparison: cos ≥ cos sector)."""
+    d = np.asarray(ranges_mm)
+    cos, _ = _directions(d.size, urg_res, urg_anglefront, urg_anglemin, theta)
+    return d[cos >= math.cos(math.radians(sector_deg)) - 1e-12]
+
+
+def _failed(values: np.ndarray) -> np.ndarray:
+    """Which values are error codes other than no echo."""
+    return (values < MIN_VALID_MM) & ~np.isin(values, NO_ECHO_CODES)
+
+
 class ScanGeometry(NamedTuple):
     """Where a scan's values point: data[i] is (anglemin + i − anglefront)·res_deg degrees from the front."""
 
@@ -152,7 +209,10 @@ class ScanGeometry(NamedTuple):
 class Urg_to_Obstacles(DataFlowComponent):
     """URG ranges in, obstacle circles out (module docstring)."""
 
-    events: ClassVar[dict[str, str] | None] = {}  # emits none
+    events: ClassVar[dict[str, str] | None] = {
+        "blind": "the URG cannot see ahead: scans are not published until it sees again (module docstring)",
+        "sighted": "the URG sees ahead again after a blind episode",
+    }
 
     urg = InPort(RTC.TimedLongSeq)
     obstacle = OutPort(RTC.TimedObstacles)
@@ -175,6 +235,20 @@ class Urg_to_Obstacles(DataFlowComponent):
         urg_pos_theta: float = param(
             0.0, ge=-2 * math.pi, le=2 * math.pi, unit="rad", description="sensor heading, CCW (取り付け角)"
         )
+        blind_sector: float = param(
+            45.0,
+            gt=0,
+            le=180,
+            unit="deg",
+            description="extension: half-width of the front sector (robot frame) judged for a blind sensor",
+        )
+        blind_fraction: float = param(
+            0.25,
+            ge=0.01,
+            le=1.0,
+            description="extension: a scan is blind when more than this share of the front sector carries error "
+            "codes other than no echo (covered, dazzled); it is not published; 1 turns the rule off",
+        )
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
@@ -187,6 +261,13 @@ class Urg_to_Obstacles(DataFlowComponent):
         self.obstacle_count = 0  # circles in the last list written
         self.oversized_scans = 0
         self.mismatched_scans = 0
+        self.blind = False  # the last scan was blind
+        self.blind_scans = 0
+        self.blind_share = 0.0  # of the last scan's front sector
+        self.blind_run = 0  # blind scans in the current episode
+        self.blind_episodes: list[list[float | None]] = []  # [start, end] [s since activation], the first MAX_EPISODES
+        self.blind_episodes_total = 0
+        self.activated_at = self.now()
 
     def on_activated(self, ec_id: int) -> None:
         self.start_afresh()
@@ -206,9 +287,58 @@ class Urg_to_Obstacles(DataFlowComponent):
         if geometry is None:
             self.mismatched_scans += 1
             return
+        if self._judge_blind(scan.data, geometry):
+            return
         circles = self.obstacles_for(scan.data, geometry)
         self.obstacle.write(RTC.TimedObstacles.from_xyr(circles, scan.tm))
         self.obstacle_count = len(circles)
+
+    def _judge_blind(self, ranges_mm: np.ndarray, geometry: ScanGeometry) -> bool:
+        """Whether this scan is blind (module docstring); counts, logs and emits at an episode's edges."""
+        c = self.config
+        share, steps = blind_share(
+            ranges_mm,
+            sector_deg=c.blind_sector,
+            urg_res=geometry.res_deg,
+            urg_anglefront=geometry.anglefront,
+            urg_anglemin=geometry.anglemin,
+            urg_pos_theta=c.urg_pos_theta,
+        )
+        self.blind_share = share
+        blind = share > c.blind_fraction
+        t = round(self.now() - self.activated_at, 3)
+        if blind:
+            self.blind_scans += 1
+            self.blind_run += 1
+            if not self.blind:
+                self._blind_begins(t, share, steps, ranges_mm, geometry)
+        elif self.blind:
+            self.log.info("URG sees ahead again after %d blind scans: publishing obstacles", self.blind_run)
+            if self.blind_episodes and self.blind_episodes[-1][1] is None:
+                self.blind_episodes[-1][1] = t
+            self.emit("sighted", t=t, blind_scans=self.blind_run)
+            self.blind_run = 0
+        self.blind = blind
+        return blind
+
+    def _blind_begins(self, t: float, share: float, steps: int, ranges_mm: np.ndarray, geometry: ScanGeometry) -> None:
+        """An episode begins: counted, kept for the report, one warning with the codes seen ahead, one event."""
+        self.blind_episodes_total += 1
+        if len(self.blind_episodes) < MAX_EPISODES:
+            self.blind_episodes.append([t, None])
+        c = self.config
+        front = front_values(ranges_mm, c.blind_sector, *geometry, c.urg_pos_theta)
+        codes, counts = np.unique(front[_failed(front)], return_counts=True)
+        seen = ", ".join(f"{int(code)}: {int(n)}" for code, n in zip(codes[:6], counts[:6], strict=False))
+        self.log.warning(
+            "URG blind: %.0f %% of the %d steps within ±%g° ahead answer error codes (code: steps %s); "
+            "publishing no obstacles until it sees again (ObstacleMonitor stops on obstacle_timeout)",
+            100 * share,
+            steps,
+            self.config.blind_sector,
+            seen,
+        )
+        self.emit("blind", t=t, share=round(share, 3), steps=steps)
 
     def configured_geometry(self) -> ScanGeometry:
         c = self.config
@@ -246,6 +376,8 @@ class Urg_to_Obstacles(DataFlowComponent):
         return geometry
 
     def status_text(self) -> str:
+        if self.blind:
+            return f"BLIND {100 * self.blind_share:.0f}% ahead: no obstacles published"
         return f"{self.obstacle_count} obstacles"
 
     def extra_status(self) -> dict[str, Any]:
@@ -254,4 +386,19 @@ class Urg_to_Obstacles(DataFlowComponent):
             "geometry": "from LRF" if self.sensor_geometry else "configured",
             "oversized_scans": self.oversized_scans,
             "mismatched_scans": self.mismatched_scans,
+            "blind": self.blind,
+            "blind_share": round(self.blind_share, 3),
+            "blind_scans": self.blind_scans,
+            "blind_episodes": self.blind_episodes_total,
+        }
+
+    def report(self, directory: Path) -> dict[str, Any]:
+        """For `rtcpy run --report`: `urg_blind` = {scans: blind scans, episodes: [[start, end] [s since
+        activation; end null while blind], the first MAX_EPISODES], episodes_total}."""
+        return {
+            "urg_blind": {
+                "scans": self.blind_scans,
+                "episodes": [list(e) for e in self.blind_episodes],
+                "episodes_total": self.blind_episodes_total,
+            }
         }

@@ -6,7 +6,8 @@
     boxes:   [{center: [x, y], size: [w, h], yaw: 0.0}]
     circles: [{center: [x, y], radius: r}]
     movers:  [{radius: r, path: [[x, y], ...], speed: v, start_time: t}]   # a person; stays at its last point
-    faults:  [{t: 12.0, duration: 2.0, type: unplug | garbage | silence | bad_checksum}]
+    faults:  [{t: 12.0, duration: 2.0, type: unplug | garbage | silence | bad_checksum | cover}]
+             # cover: every step of the URG answers an error code (a covered or dazzled window)
 
 World frame: metres, radians, x right, y up.
 
@@ -103,7 +104,7 @@ class Mover(_Strict):
 class Fault(_Strict):
     t: Seconds
     duration: Seconds = 1.0
-    type: Literal["unplug", "garbage", "silence", "bad_checksum"]
+    type: Literal["unplug", "garbage", "silence", "bad_checksum", "cover"]
 
 
 def _finite_rows(rows: np.ndarray, what: str) -> np.ndarray:

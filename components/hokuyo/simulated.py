@@ -10,8 +10,10 @@ Reach it three ways:
 - `await urg.open_tcp(port=10940)`: TCP on 127.0.0.1, as an Ethernet URG;
 - `urg.memory_stream()`: an in-process stream, for the virtual clock.
 
-Faults on command: `inject("garbage" | "bad_checksum" | "silence", duration)`, `unplug()` (close the pty,
-remove the symlink; TCP and memory clients are disconnected) and `replug()`.
+Faults on command: `inject("garbage" | "bad_checksum" | "silence" | "cover", duration)`, `unplug()` (close the
+pty, remove the symlink; TCP and memory clients are disconnected) and `replug()`. `cover` is a covered or
+dazzled window: every step answers an error code (`code`, by default the model's `COVER_CODE`: UTM-30LX 2
+"object too near", URG-04LX 19 "non-measurable step"), the frames themselves stay well-formed.
 
 The symlink is the only path it ever removes, and only while it is still the link it made (same inode, same
 target): `open_pty` refuses a path that already exists (a file, a device, someone else's link), because
@@ -76,6 +78,8 @@ URG_04LX = SensorModel(
     "19200[bps]<-Default setting by user",
 )
 MODELS = {m.name: m for m in (UTM_30LX, URG_04LX)}
+COVER_CODE = {"UTM-30LX": 2, "URG-04LX": 19}  # what every step of a covered sensor answers (SCIP 2.0 error codes)
+FAULTS = ("garbage", "bad_checksum", "silence", "cover")
 
 MAX_COMMAND_LOG = 1000  # command lines remembered (`commands`)
 MAX_LINE = 1024  # [bytes] a command line longer than this (SCIP's are under 30) is dropped
@@ -125,6 +129,7 @@ class SimulatedURG:
         self._stream_task: asyncio.Task[None] | None = None
         self._client: _Client | None = None
         self._faults: dict[str, float] = {}  # kind → until (loop time)
+        self._cover_code = COVER_CODE.get(model.name, 2)
         self._pty: tuple[int, int] | None = None
         self._link: Path | None = None  # where the pty appears (kept while unplugged, for replug)
         self._made: tuple[Path, str, int, int] | None = None  # the link we made: path, target, st_dev, st_ino
@@ -144,10 +149,15 @@ class SimulatedURG:
         return int((self._now() - self.t0) * 1000) % scip.TIMESTAMP_WRAP
 
     # -- faults ---------------------------------------------------------------------------------------------
-    def inject(self, kind: str, duration: float = 1.0) -> None:
-        """Start a fault now: garbage (random bytes between frames), bad_checksum (corrupt frames), silence."""
-        if kind not in ("garbage", "bad_checksum", "silence"):
-            raise ValueError(f"unknown fault {kind!r}; faults: garbage, bad_checksum, silence, unplug")
+    def inject(self, kind: str, duration: float = 1.0, *, code: int | None = None) -> None:
+        """Start a fault now: garbage (random bytes between frames), bad_checksum (corrupt frames), silence,
+        cover (every step answers the error `code`, 0..DMIN−1; by default the model's COVER_CODE)."""
+        if kind not in FAULTS:
+            raise ValueError(f"unknown fault {kind!r}; faults: {', '.join(FAULTS)}, unplug")
+        if code is not None:
+            if not 0 <= code < self.model.params.dmin:
+                raise ValueError(f"cover code {code} is not an error code (0..{self.model.params.dmin - 1})")
+            self._cover_code = code
         self._faults[kind] = self._now() + duration
         log.info("fault %s for %.2f s", kind, duration)
 
@@ -243,6 +253,8 @@ class SimulatedURG:
 
     def _scan_frame(self, echo: bytes, status: str, kind: str, start: int, end: int, cluster: int) -> bytes:
         full = np.asarray(self.ranges(self._now()), dtype=np.int64)
+        if self._fault("cover"):
+            full = np.full_like(full, self._cover_code)
         values = full[start : end + 1]
         if cluster > 1:  # a cluster reports its nearest valid value, as the sensor does
             n = (len(values) + cluster - 1) // cluster

@@ -1,0 +1,194 @@
+"""A blind URG is not an open field (issue 9): error codes other than "no echo" ahead stop the robot.
+
+On the real sensors' bytes, on random scans (hypothesis), on a component chain over the simulated URG (virtual
+clock), and end to end: a covered URG in front of a box, 0 collisions; with the rule off (the seed's behaviour),
+the robot drives into the box.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import csv
+import json
+import logging
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rtcpy import InPort
+from rtcpy_components.hokuyo import scip
+from rtcpy_components.urg_to_obstacles import MIN_VALID_MM, NO_ECHO_CODES, blind_share
+from rtcpy_idl import RTC
+
+from .conftest import ROOT, fixture_path
+
+AVOID = ROOT / "systems" / "avoid.yaml"
+WORLDS = Path(__file__).parent / "worlds"
+UTM = {"urg_res": 0.25, "urg_anglefront": 540, "urg_anglemin": 0, "urg_pos_theta": 0.0}
+
+
+def real_scan(name: str) -> tuple[np.ndarray, dict[str, float]]:
+    """The scan in a real capture, with its geometry (PP)."""
+    reader = scip.FrameReader()
+    reader.feed(fixture_path("urg", f"{name}.logr.bin").read_bytes())
+    frames = [f for f in reader.frames() if isinstance(f, scip.Response)]
+    params = scip.parse_params(next(f for f in frames if f.command == "PP"))
+    scan = scip.parse_scan(next(f for f in frames if f.command in ("GD", "ME") and f.first is not None))
+    geometry = {"urg_res": 360 / params.ares, "urg_anglefront": params.afrt, "urg_anglemin": scan.start}
+    return scan.ranges, {**geometry, "urg_pos_theta": 0.0}
+
+
+@pytest.mark.parametrize("name", ["example_urg_04lx", "example_utm_30lx"])
+def test_the_real_sensors_scans_are_not_blind(name: str) -> None:
+    """The URG-04LX capture has 94 zeros ("possibly at 22 m") where the corridor opens ahead and a few 7 and 10
+    at edges: a seeing sensor, well under the 25 % default."""
+    ranges, geometry = real_scan(name)
+    share, steps = blind_share(ranges, sector_deg=45.0, **geometry)
+    assert steps > 200 and share < 0.05
+
+
+def test_a_covered_real_scan_is_blind() -> None:
+    ranges, geometry = real_scan("example_urg_04lx")
+    covered = np.full_like(ranges, 19)
+    assert blind_share(covered, sector_deg=45.0, **geometry) == (1.0, 257)
+    assert blind_share(np.zeros_like(ranges), sector_deg=45.0, **geometry)[0] == 0.0  # nothing in range: open
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    n=st.integers(1, 1081),
+    data=st.data(),
+    sector=st.floats(1.0, 180.0),
+    theta=st.floats(-6.28, 6.28),
+)
+def test_blind_share_counts_exactly_the_error_codes_ahead(
+    n: int, data: st.DataObject, sector: float, theta: float
+) -> None:
+    """Against a per-step computation: an error code other than no echo, at |angle in the robot frame| ≤ sector."""
+    values = data.draw(
+        st.lists(st.one_of(st.integers(0, MIN_VALID_MM - 1), st.integers(MIN_VALID_MM, 60000)), min_size=n, max_size=n)
+    )
+    ranges = np.array(values, dtype=np.int64)
+    share, steps = blind_share(ranges, sector_deg=sector, **{**UTM, "urg_pos_theta": theta})
+    angles = np.deg2rad((np.arange(n) - 540) * 0.25) + theta
+    wrapped = np.degrees(np.angle(np.exp(1j * angles)))
+    inside = np.abs(wrapped) <= sector + 1e-6
+    edge = np.abs(np.abs(wrapped) - sector) < 1e-6  # on the sector's edge: either way
+    failed = (ranges < MIN_VALID_MM) & ~np.isin(ranges, NO_ECHO_CODES)
+    assert int(inside.sum()) - int(edge.sum()) <= steps <= int(inside.sum()) + int(edge.sum())
+    if not edge.any():
+        assert steps == int(inside.sum())
+        assert share == (failed[inside].sum() / steps if steps else 0.0)
+    if not failed.any():
+        assert share == 0.0  # valid ranges and "no echo" never make a scan blind
+
+
+def run_covered(tmp_path: Path, *extra: str) -> tuple[int, dict, list[dict]]:
+    """systems/avoid.yaml in tests/worlds/covered.yaml on the virtual clock (a real `rtcpy run` process): the
+    URG is covered at t = 6 s with the box 1.5 m ahead."""
+    out, world = tmp_path / "report", WORLDS / "covered.yaml"
+    args = [
+        *(sys.executable, "-m", "rtcpy", "run", str(AVOID), "--clock", "virtual", "--duration", "16"),
+        *("--headless", "--report", str(out)),
+        *("--set", f"Simulator0.world={world}", "--set", f"PathFollower0.world={world}"),
+        *("--set", f"Simulator0.urg_device=mem:{tmp_path.name}"),
+        *("--set", f"LRFCapture_URG0.device_port=mem:{tmp_path.name}"),
+        *extra,
+    ]
+    env = dict(os.environ, RTCPY_CONTROL_DIR=str(tmp_path / "ctl"))
+    p = subprocess.run(args, capture_output=True, text=True, env=env, timeout=300)
+    assert (out / "report.json").exists(), p.stderr[-3000:]
+    with open(out / "trajectory.csv") as f:
+        rows = list(csv.DictReader(f))
+    return p.returncode, json.loads((out / "report.json").read_text()), rows
+
+
+def test_a_covered_urg_in_front_of_a_box_stops_the_robot(tmp_path: Path) -> None:
+    code, report, rows = run_covered(tmp_path)
+    assert report["collisions"] == 0 and code == 0, report
+    blind = [e for e in report["events"] if e["event"] == "blind"]
+    assert len(blind) == 1 and blind[0]["source"] == "Urg_to_Obstacles0"  # one episode, one event
+    assert report["urg_blind"]["scans"] > 300 and report["urg_blind"]["episodes_total"] == 1
+    ((start, end),) = report["urg_blind"]["episodes"]
+    assert 6.0 <= start <= 6.1 and end is None  # blind from the cover to the end
+    after = [r for r in rows if float(r["t"]) >= 6.0]
+    speed_then = float(after[0]["vx"])
+    stopped = next(float(r["t"]) for r in after if float(r["vx"]) == 0.0)
+    assert speed_then > 0.3  # it was driving when the sensor went blind
+    assert stopped - 6.0 <= 0.5 + 0.05 + speed_then / 1.0 + 2 / 40 + 1e-6  # obstacle_timeout, a scan, braking
+    assert all(float(r["vx"]) == 0.0 for r in after if float(r["t"]) >= stopped)  # and stays stopped
+    assert float(rows[-1]["x"]) < 4.0 - 0.25 - 0.25  # short of the box
+    assert "STOP" in [s for t, s in report["states"] if t >= 6.0]
+
+
+def test_with_the_rule_off_the_covered_robot_hits_the_box(tmp_path: Path) -> None:
+    """The seed's behaviour (every error code dropped alike): the covered sensor looks like an open field."""
+    code, report, _ = run_covered(tmp_path, "--set", "Urg_to_Obstacles0.blind_fraction=1")
+    assert report["collisions"] >= 1 and code == 1
+    assert report["urg_blind"]["scans"] == 0
+
+
+def test_an_episode_is_logged_once_counted_shown_and_ends_when_the_sensor_sees(
+    vrun, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Simulated URG → LRFCapture_URG → Urg_to_Obstacles (with the LRF service), virtual clock: covered for
+    1 s, nothing is published, one warning and one `blind` event; uncovered, obstacles again, one `sighted`."""
+    from rtcpy import PeriodicExecutionContext, connect, connect_service
+    from rtcpy_components.hokuyo.simulated import SimulatedURG
+    from rtcpy_components.hokuyo.transport import register_memory_device, unregister_memory_device
+    from rtcpy_components.lrf_capture_urg import LRFCapture_URG
+    from rtcpy_components.urg_to_obstacles import Urg_to_Obstacles
+
+    from .test_lrf_capture_urg import Sink, until
+
+    class ObstacleSink(Sink):
+        inp = InPort(RTC.TimedObstacles)
+
+    async def main() -> None:
+        sim = SimulatedURG(ranges=lambda t: np.full(1081, 1500, dtype=np.int64))  # a wall all round at 1.5 m
+        register_memory_device("mem:blind", sim.memory_stream)
+        lrf, u2o, sink = LRFCapture_URG("LRFCapture_URG0"), Urg_to_Obstacles("Urg_to_Obstacles0"), ObstacleSink()
+        lrf.configuration.set_override("device_port", "mem:blind")
+        ec = PeriodicExecutionContext("main", 40)
+        for c in (lrf, u2o, sink):
+            ec.add_component(c)
+            await c._initialize()
+        connect(lrf.RangeData, u2o.urg)
+        connect(u2o.obstacle, sink.inp)
+        connect_service(lrf.LRF, u2o.LRF)
+        await ec.startup()
+        for c in (lrf, u2o, sink):
+            await ec.activate_component(c)
+        await ec.start()
+        try:
+            await until(lambda: u2o.obstacle_count > 0, "obstacles")
+            sim.inject("cover", 1.0)
+            await until(lambda: u2o.blind, "blind")
+            sink.inp.read_newest()
+            await asyncio.sleep(0.8)
+            assert sink.inp.read_newest() is None  # nothing published while blind
+            assert u2o.status_text().startswith("BLIND 100%") and u2o.extra_status()["blind"] is True
+            await until(lambda: not u2o.blind, "sees again")
+            await until(lambda: sink.inp.read_newest() is not None, "obstacles again")
+            status = u2o.extra_status()
+            assert status["blind_episodes"] == 1 and 30 <= status["blind_scans"] <= 45  # 1 s at 40 scans/s
+            assert u2o.report(Path("."))["urg_blind"]["episodes"][0][1] is not None
+        finally:
+            await ec.stop()
+            await lrf._finalize()
+            await sim.close()
+            unregister_memory_device("mem:blind")
+
+    with caplog.at_level(logging.INFO, logger="rtcpy.Urg_to_Obstacles0"):
+        vrun(main())
+    warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(warnings) == 1 and "URG blind: 100 % of the 361 steps within ±45° ahead" in warnings[0]
+    assert "2: 361" in warnings[0]  # the code and how many steps answered it
+    events = [r.getMessage() for r in caplog.records if r.getMessage().startswith("event ")]
+    assert [e.split()[1] for e in events] == ["blind", "sighted"]
