@@ -43,6 +43,11 @@ It ends, and the component enters ERROR with `last_error` (one log line, no trac
   at activation or later: nothing it says can be trusted, and retrying would not change the answer;
 - anything unexpected (a bug): then with its traceback.
 
+Bounded intake: whatever the device sends (a flood, garbage, a PP at its bounds streaming 3 MB/s), the device
+task parses at most INTAKE_BYTES bytes and INTAKE_ANSWERS answers per INTAKE_WINDOW (`Intake`) and drops the
+rest unparsed, counted (`dropped_bytes`, `throttled`, one warning); of the scans one read completes only the
+newest is decoded (`superseded_scans`), so the framing and decoding work per context cycle stays bounded.
+
 Stalls of the host are not stalls of the sensor: a read's timeout that fires more than `HOST_LAG` late means
 the event loop did not run (the process was stopped with SIGSTOP, the machine suspended or starved of CPU);
 the scans sent meanwhile are waiting in the buffers, so that time is not counted as silence: it is logged and
@@ -88,6 +93,10 @@ OPEN_TIMEOUT = 2.0  # [s] to open a port (a TCP connect)
 HOST_LAG = 0.25  # [s] a timeout firing this late means the event loop itself did not run
 GRACE = 0.05  # [s] after an on-time timeout, for bytes that arrived with it
 READ_SIZE = 4096  # [bytes] per read: one feed of the frame reader stays short, whatever the device sends
+DROP_READ_SIZE = 1 << 16  # [bytes] per read while the intake drops: dropping costs a copy, no parsing
+INTAKE_WINDOW = 0.1  # [s] of loop time over which the intake is bounded (Intake)
+INTAKE_BYTES = 64 * 1024  # [bytes] fed to the frame reader per window: 640 KiB/s, 5× a UTM-30LX's MD stream
+INTAKE_ANSWERS = 20  # answers taken per window: 200/s, 5× a 40 Hz stream, 2× the fastest scan a PP may state
 BACKOFF_MIN, BACKOFF_MAX = 0.1, 2.0  # [s]
 ANGLE_LIMIT = 360.0  # [deg] start_deg and end_deg lie in −360..360
 
@@ -125,6 +134,52 @@ def steps_for_angles(params: scip.SensorParams, start_deg: float, end_deg: float
     return StepRange(a, b, params.ares, params.afrt)
 
 
+class Intake:
+    """How much of the device's bytes the device task parses: per INTAKE_WINDOW of loop time at most
+    INTAKE_BYTES bytes fed to the frame reader and INTAKE_ANSWERS answers taken (checked after each feed, so
+    one read more at worst: READ_SIZE bytes, READ_SIZE / 7 answers of the smallest kind). Past either bound the
+    rest of the window is read and dropped unparsed, counted; the next window parses again (the reader resyncs
+    at the next echo). A hostile or broken URG, or a PP at its bounds (10,000 steps 100 times a second, 3 MB/s),
+    then costs at most that much framing per window, whatever it sends; the newest bytes still come first
+    (read and dropped, never left to queue, so what is parsed stays fresh)."""
+
+    def __init__(self, window: float = INTAKE_WINDOW, max_bytes: int = INTAKE_BYTES, max_answers: int = INTAKE_ANSWERS):
+        self.window, self.max_bytes, self.max_answers = window, max_bytes, max_answers
+        self.ends = -math.inf  # loop time at which the current window ends
+        self.bytes = 0
+        self.answers = 0
+        self.dropping = False
+        self.dropped_bytes = 0
+        self.throttled = 0  # windows whose bound was reached
+
+    def admit(self, now: float, size: int) -> bool:
+        """Whether `size` bytes read at `now` may be fed (False: they are dropped, counted)."""
+        if now >= self.ends:
+            self.ends, self.bytes, self.answers, self.dropping = now + self.window, 0, 0, False
+        if not self.dropping and self.bytes + size > self.max_bytes:
+            self._exhausted()
+        if self.dropping:
+            self.dropped_bytes += size
+            return False
+        self.bytes += size
+        return True
+
+    def took(self, answers: int) -> bool:
+        """Count the answers a feed gave; False when that exhausted the window (the caller drops the rest)."""
+        self.answers += answers
+        if not self.dropping and self.answers > self.max_answers:
+            self._exhausted()
+            return False
+        return not self.dropping
+
+    def read_size(self) -> int:
+        return DROP_READ_SIZE if self.dropping else READ_SIZE
+
+    def _exhausted(self) -> None:
+        self.dropping = True
+        self.throttled += 1
+
+
 @dataclass
 class Counters:
     """What `rtcpy cat` shows of the device (counts since activation)."""
@@ -138,6 +193,9 @@ class Counters:
     echo_mismatches: int = 0  # scans refused: their echo is not the scan command sent (other steps, cluster, kind)
     resyncs: int = 0  # recoveries after garbage or a cut answer
     garbage_bytes: int = 0  # bytes outside any answer
+    dropped_bytes: int = 0  # bytes read but not parsed: the intake's bound per window was reached (Intake)
+    throttled: int = 0  # windows in which the intake's bound was reached
+    superseded_scans: int = 0  # whole scans not decoded because a newer one came in the same read
     reconnects: int = 0
     stalls: int = 0  # the URG sent nothing for STALL_TIMEOUT while this process ran: scan restarted
     host_stalls: int = 0  # this process did not run for more than HOST_LAG: not counted as URG silence
@@ -206,6 +264,7 @@ class LRFCapture_URG(DataFlowComponent):
         self._reprogram = asyncio.Event()
         self._stream: tuple[asyncio.StreamReader, Any] | None = None
         self._reader = scip.FrameReader()
+        self._intake = Intake()
         self._polling = False
         self._port = ""
         self._scan_request = b""  # the MD (or GD) line sent, without LF: what every scan's echo must repeat
@@ -215,6 +274,7 @@ class LRFCapture_URG(DataFlowComponent):
         """Returns at once: the device task opens the device (see the module docstring)."""
         self.counters = Counters()
         self._reader = scip.FrameReader()
+        self._intake = Intake()
         self._latest = None
         self._reprogram.clear()
         self.spawn(self._device(), "device")
@@ -354,7 +414,38 @@ class LRFCapture_URG(DataFlowComponent):
             )
         raise DeviceNotFound(f"no URG found; ports tried: {'; '.join(errors)}")
 
-    async def _read(self, reader: asyncio.StreamReader, timeout: float, waiting_for: str) -> bytes:
+    async def _receive(self, reader: asyncio.StreamReader, timeout: float, waiting_for: str) -> bool:
+        """Read once and feed the frame reader what the intake admits, READ_SIZE bytes at a time (the answers
+        of each piece counted before the next); False at the device's EOF."""
+        data = await self._read(reader, timeout, waiting_for, self._intake.read_size())
+        if not data:
+            return False
+        now = asyncio.get_running_loop().time()
+        intake, frames = self._intake, self._reader
+        for i in range(0, len(data), READ_SIZE):
+            piece = data[i : i + READ_SIZE]
+            if not intake.admit(now, len(piece)):
+                continue
+            ready = frames.ready()
+            frames.feed(piece)
+            intake.took(frames.ready() - ready)
+        if intake.dropping:  # an answer the reader holds half-read is dropped too, never glued to later bytes
+            intake.dropped_bytes += frames.drop_partial()
+            if intake.throttled == 1 and not self.counters.throttled:  # once per activation
+                self.log.warning(
+                    "the URG sends more than %d bytes or %d answers in %.1f s: the rest of each such window is "
+                    "dropped unparsed (dropped_bytes, throttled in rtcpy cat)",
+                    intake.max_bytes,
+                    intake.max_answers,
+                    intake.window,
+                )
+        self.counters.dropped_bytes = intake.dropped_bytes
+        self.counters.throttled = intake.throttled
+        return True
+
+    async def _read(
+        self, reader: asyncio.StreamReader, timeout: float, waiting_for: str, size: int = READ_SIZE
+    ) -> bytes:
         """`reader.read` with a timeout that counts only time this process ran (module docstring): a timeout
         firing more than HOST_LAG late gives the device the whole timeout again (what it sent meanwhile comes
         at once); one firing on time is a TimeoutError unless bytes arrive within GRACE after it."""
@@ -363,7 +454,7 @@ class LRFCapture_URG(DataFlowComponent):
             deadline = loop.time() + max(timeout, 0.0)
             try:
                 async with asyncio.timeout_at(deadline):  # not wait_for: it can swallow a cancellation (3.11)
-                    return await reader.read(READ_SIZE)
+                    return await reader.read(size)
             except TimeoutError:
                 late = loop.time() - deadline
             if late > HOST_LAG:
@@ -376,7 +467,7 @@ class LRFCapture_URG(DataFlowComponent):
                 continue
             with contextlib.suppress(TimeoutError):
                 async with asyncio.timeout(GRACE):
-                    return await reader.read(READ_SIZE)
+                    return await reader.read(size)
             raise TimeoutError(f"the URG sent nothing for {timeout:.1f} s while waiting for {waiting_for}")
 
     async def _command(self, command: bytes, timeout: float = ANSWER_TIMEOUT) -> scip.Response:
@@ -397,10 +488,8 @@ class LRFCapture_URG(DataFlowComponent):
                     return item
             if loop.time() >= deadline:
                 raise TimeoutError(f"no answer to {name} within {timeout} s")
-            data = await self._read(reader, deadline - loop.time(), f"the answer to {name}")
-            if not data:
+            if not await self._receive(reader, deadline - loop.time(), f"the answer to {name}"):
                 raise ConnectionResetError("device closed the connection")
-            self._reader.feed(data)
 
     async def _start_scanning(self) -> None:
         """QT, PP (validated: a hostile answer makes the device unusable), MD (or GD polling)."""
@@ -478,27 +567,33 @@ class LRFCapture_URG(DataFlowComponent):
                 await asyncio.sleep(max(0.0, t + self.params.scan_period - loop.time()))
                 continue
             try:
-                data = await self._read(reader, STALL_TIMEOUT, "scans")
+                received = await self._receive(reader, STALL_TIMEOUT, "scans")
             except TimeoutError as e:
                 self.counters.stalls += 1
                 self.log.warning("%s: restarting the scan (stall %d)", e, self.counters.stalls)
                 await self._start_scanning()
                 continue
-            if not data:
+            if not received:
                 raise ConnectionResetError("device closed the connection")
-            self._take_frames(data, unwrap)
+            self._take_frames(unwrap)
             await asyncio.sleep(0)  # read() does not yield while bytes are buffered: a flood must not starve the loop
 
-    def _take_frames(self, data: bytes, unwrap: scip.TimestampUnwrapper) -> None:
-        self._reader.feed(data)
+    def _take_frames(self, unwrap: scip.TimestampUnwrapper) -> None:
+        """Count what the last feed completed; decode only its newest scan (one decode per read at most: only
+        the newest scan is published anyway)."""
+        newest: scip.Response | None = None
         for item in self._reader.frames():
             self.counters.frames += 1
             if isinstance(item, scip.ScipError):
                 self._count_error(item)
             elif item.command in ("MD", "MS", "ME") and item.status == "99":
-                self._take_scan(item, unwrap)
+                if newest is not None:
+                    self.counters.superseded_scans += 1
+                newest = item
             elif not item.ok():
                 self._count_error(scip.StatusError(item.echo, item.status))
+        if newest is not None:
+            self._take_scan(newest, unwrap)
         self.counters.resyncs = self._reader.resyncs
         self.counters.garbage_bytes = self._reader.garbage_bytes
 

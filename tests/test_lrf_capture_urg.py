@@ -7,6 +7,7 @@ virtual clock (the in-process stream) virtual seconds pass as fast as the work a
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import logging
 import math
 from collections.abc import Callable
@@ -553,13 +554,15 @@ def test_a_flooding_device_neither_starves_the_loop_nor_stops_the_scans(vrun) ->
         async def ticker() -> None:  # runs while the flood is read (always ready: virtual time stands still)
             nonlocal ticks
             await sim.flooded.wait()
-            while lrf.counters.garbage_bytes < flood and ticks < 100_000:
+            while lrf.counters.garbage_bytes + lrf.counters.dropped_bytes < flood and ticks < 100_000:
                 ticks += 1
                 await asyncio.sleep(0)
 
         tick = asyncio.get_running_loop().create_task(ticker())
-        await until(lambda: lrf.counters.garbage_bytes >= flood, "the flood read")
-        assert tick.done() and flood // lrf_module.READ_SIZE // 2 <= ticks <= 100_000
+        await until(lambda: lrf.counters.garbage_bytes + lrf.counters.dropped_bytes >= flood, "the flood read")
+        parsed = lrf.counters.garbage_bytes  # the intake parses INTAKE_BYTES a window and drops the rest unparsed
+        assert lrf_module.INTAKE_BYTES // 2 <= parsed <= flood - lrf_module.INTAKE_BYTES
+        assert tick.done() and parsed // lrf_module.READ_SIZE // 2 <= ticks <= 100_000
         await scan_of_length(sink, 1081)
         assert lrf.lifecycle_state is LifeCycleState.ACTIVE
         await stop(lrf, ec, sim)
@@ -695,5 +698,106 @@ def test_a_runtime_device_port_that_answers_nothing_is_error_with_the_cause(vrun
             await stop(lrf, ec, sim)
         finally:
             unregister_memory_device("mem:switch")
+
+    vrun(main())
+
+
+class FloodingURG(SimulatedURG):
+    """After MD, besides its scans, sends `burst` every `every` seconds (virtual) for ever."""
+
+    burst = b""
+    every = 0.005
+
+    def handle_line(self, line: bytes) -> None:
+        super().handle_line(line)
+        if line.startswith(b"MD") and self.burst:
+            asyncio.get_running_loop().create_task(self._flood())
+
+    async def _flood(self) -> None:
+        while self.plugged and not self._closed:
+            self._send(self.burst)
+            await asyncio.sleep(self.every)
+
+
+def _count_fed(monkeypatch: pytest.MonkeyPatch) -> dict[str, int]:
+    """Counts what every FrameReader is fed (bytes) and yields (answers and errors)."""
+    fed = {"bytes": 0, "items": 0}
+    feed, frames = scip.FrameReader.feed, scip.FrameReader.frames
+
+    def counting_feed(self: scip.FrameReader, data: bytes) -> None:
+        fed["bytes"] += len(data)
+        feed(self, data)
+
+    def counting_frames(self: scip.FrameReader) -> Any:
+        for item in frames(self):
+            fed["items"] += 1
+            yield item
+
+    monkeypatch.setattr(scip.FrameReader, "feed", counting_feed)
+    monkeypatch.setattr(scip.FrameReader, "frames", counting_frames)
+    return fed
+
+
+@pytest.mark.parametrize(
+    ("burst", "what"),
+    [(b"AA\n00P\n\n" * 2000, "tiny answers"), (b"MD0000108001000\n99b\n" + b"0" * 60000, "bytes")],
+    ids=["answers", "bytes"],
+)
+def test_a_flood_is_bounded_per_window_and_the_drops_are_counted(
+    vrun, monkeypatch: pytest.MonkeyPatch, burst: bytes, what: str
+) -> None:
+    """Issue 9 breaker: a URG flooding frames costs the context its deadlines (each tiny answer is ~10 µs of
+    framing). The device task takes at most INTAKE_BYTES bytes and INTAKE_ANSWERS answers (plus one read) per
+    INTAKE_WINDOW of time and drops the rest unparsed, counted; the good scans between still come."""
+    fed = _count_fed(monkeypatch)
+
+    async def main() -> None:
+        sim = FloodingURG(ranges=world)
+        sim.burst = burst  # 3.2 MB/s of tiny answers, or 12 MB/s of a bogus scan line
+        register_memory_device("mem:flood2", sim.memory_stream)
+        try:
+            lrf, _, ec = await start("mem:flood2")
+            await asyncio.sleep(0.2)
+            before, published = dict(fed), lrf.counters.published
+            await asyncio.sleep(2.0)  # virtual: 20 windows
+            windows = 2.0 / lrf_module.INTAKE_WINDOW + 1
+            assert fed["bytes"] - before["bytes"] <= windows * (lrf_module.INTAKE_BYTES + lrf_module.READ_SIZE)
+            one_read = lrf_module.READ_SIZE // 7 + 1  # the answers one read can hold
+            assert fed["items"] - before["items"] <= windows * (lrf_module.INTAKE_ANSWERS + one_read)
+            assert lrf.counters.dropped_bytes > 2.0 * len(burst) / sim.every / 2 and lrf.counters.throttled >= 20
+            # a flood of answers spends each window's bound on its first piece: no scan gets through, and no
+            # scan is the fail-safe (obstacle_timeout stops the robot); long lines are dropped after the
+            # window's bytes, and the scans before them get through
+            assert (lrf.counters.published > published) == (what == "bytes")
+            assert lrf.lifecycle_state is LifeCycleState.ACTIVE
+            await stop(lrf, ec, sim)
+        finally:
+            unregister_memory_device("mem:flood2")
+
+    vrun(main())
+
+
+def test_pp_at_its_bounds_is_taken_and_its_stream_bounded(vrun, monkeypatch: pytest.MonkeyPatch) -> None:
+    """PP answers SCAN, ARES, AMIN, AMAX at their bounds (6000 rpm, 65536 steps a turn, steps 0..9999): a valid
+    sensor whose MD stream is 10,000 steps 100 times a second (3 MB/s). It is taken, and its stream costs no
+    more than the intake bound; some 10,000-point scans are published, the rest dropped and counted."""
+    fed = _count_fed(monkeypatch)
+
+    async def main() -> None:
+        bounds = scip.SensorParams("UTM-30LX(at the bounds)", 23, 60000, 1 << 16, 0, 9999, 5000, 6000)
+        sim = SimulatedURG(dataclasses.replace(UTM_30LX, params=bounds), lambda t: np.full(10_000, 4000))
+        register_memory_device("mem:ppbounds", sim.memory_stream)
+        try:
+            lrf, sink, ec = await start("mem:ppbounds")
+            assert lrf.lifecycle_state is LifeCycleState.ACTIVE, lrf.last_error
+            await scan_of_length(sink, 10_000)
+            before = dict(fed)
+            await asyncio.sleep(2.0)
+            windows = 2.0 / lrf_module.INTAKE_WINDOW + 1
+            assert fed["bytes"] - before["bytes"] <= windows * (lrf_module.INTAKE_BYTES + lrf_module.READ_SIZE)
+            assert lrf.counters.dropped_bytes > 0 and lrf.counters.scans >= 10
+            await stop(lrf, ec, sim)
+        finally:
+            unregister_memory_device("mem:ppbounds")
 
     vrun(main())

@@ -643,6 +643,20 @@ class FrameReader:
         self._junk = 0
         self._ready.clear()
 
+    def ready(self) -> int:
+        """Answers and errors waiting in `frames()`."""
+        return len(self._ready)
+
+    def drop_partial(self) -> int:
+        """Forget the bytes held and the answer in progress (the caller drops part of the stream), keeping the
+        finished answers; returns how many bytes were held. What comes next is read as after garbage."""
+        held = self.pending()
+        ready = self._ready
+        self._ready = deque()
+        self.clear()
+        self._ready = ready
+        return held
+
     def pending(self) -> int:
         """Bytes held that belong to no finished answer yet."""
         held = len(self._buf) + (len(self._echo) + 1 if self._echo is not None else 0)
