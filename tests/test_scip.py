@@ -375,3 +375,103 @@ def test_any_pp_answer_gives_usable_params_or_bad_parameters(values: dict[str, s
         return
     assert 0.01 <= params.scan_period <= 1.0 and 0 < params.resolution <= 2 * np.pi
     assert params.amin <= params.afrt <= params.amax and params.dmin < params.dmax
+
+
+def _blocks_line_by_line(data: bytes) -> bytes:
+    out = b""
+    for i in range(0, len(data), scip.BLOCK):
+        chunk = data[i : i + scip.BLOCK]
+        out += chunk + bytes([scip.checksum(chunk)]) + b"\n"
+    return out
+
+
+@given(st.binary(max_size=700).map(lambda b: bytes(0x30 + (x & 0x3F) for x in b)))
+def test_vectorised_blocks_equal_the_line_by_line_definition(data: bytes) -> None:
+    assert scip.blocks(data) == _blocks_line_by_line(data)
+
+
+class LineByLine(scip.FrameReader):
+    """The reader without its fast path for whole scans: every answer read line by line."""
+
+    def _whole_scan(self, start: int, echo_end: int) -> int:
+        return 0
+
+
+def _items(reader: scip.FrameReader, stream: bytes, chunks: list[int]) -> list[tuple[object, ...]]:
+    out: list[tuple[object, ...]] = []
+    i, k = 0, 0
+    while i < len(stream):
+        n = chunks[k % len(chunks)]
+        reader.feed(stream[i : i + n])
+        for r in reader.frames():
+            out.append((r.echo, r.status, r.first, r.payload, r.lines) if isinstance(r, scip.Response) else (type(r),))
+        i, k = i + n, k + 1
+    return out
+
+
+def echo_tail_scan(corrupt: int | None = None) -> bytes:
+    """A 22-step MD answer whose last two data lines read as an echo (a row ending in 'AB12' and a digit
+    checksum) and a status line ('00P'); with `corrupt`, that byte of the answer flipped."""
+    row = next(
+        r for k in range(64) for r in [b"0" * 59 + bytes([0x30 + k]) + b"AB12"] if chr(scip.checksum(r)).isdigit()
+    )
+    frame = bytearray(scip.encode_response(b"MD0000002101000", "99", [scip.encode([42], 4)])[:-1])
+    frame += scip.blocks(row + b"00") + b"\n"
+    if corrupt is not None:
+        frame[corrupt % len(frame)] ^= 0x01
+    return bytes(frame)
+
+
+def with_lf(frame: bytes, i: int) -> bytes:
+    b = bytearray(frame)
+    b[i % len(b)] = 0x0A
+    return bytes(b)
+
+
+def scan_pieces() -> st.SearchStrategy[bytes]:
+    """Scan answers of every length (a last line of 0, 1, 2 or more characters), whole, cut, with a flipped
+    byte, or with an echo + status looking tail; and noise between them."""
+    frame = st.integers(1, 200).map(lambda n: make_md_frame(np.arange(n) * 7 % 4000 + 20))
+
+    def flipped(f: bytes, i: int, bit: int) -> bytes:
+        b = bytearray(f)
+        b[i % len(b)] ^= 1 << bit
+        return bytes(b)
+
+    piece = st.one_of(
+        frame,
+        st.tuples(frame, st.integers(0, 10_000), st.integers(0, 6)).map(lambda a: flipped(*a)),
+        st.tuples(frame, st.integers(0, 10_000)).map(lambda a: a[0][: a[1] % len(a[0])]),
+        st.sampled_from([b"AB12\n00P\n", b"QT\n00P\n\n", b"\n", b"xyz", GOOD_QT]),
+        st.one_of(st.none(), st.integers(0, 200)).map(echo_tail_scan),
+        st.tuples(frame, st.integers(0, 10_000)).map(lambda a: with_lf(*a)),
+        st.binary(max_size=80),
+    )
+    return st.lists(piece, min_size=1, max_size=10).map(b"".join)
+
+
+@settings(max_examples=300, deadline=None)
+@given(stream=scan_pieces(), chunks=st.lists(st.sampled_from([1, 5, 66, 700, 4096, 65536]), min_size=1, max_size=3))
+def test_the_fast_path_reads_exactly_what_the_line_path_reads(stream: bytes, chunks: list[int]) -> None:
+    """Issue 13: whole scans are checked at the positions their echo fixes and parsed once (no step per line).
+    On any stream of good, cut and corrupted scans and noise, split anyhow, the items, the counters and what is
+    held are those of the line-by-line reader."""
+    fast, slow = scip.FrameReader(), LineByLine()
+    assert _items(fast, stream, chunks) == _items(slow, stream, chunks)
+    assert (fast.garbage_bytes, fast.resyncs, fast.pending()) == (slow.garbage_bytes, slow.resyncs, slow.pending())
+
+
+def test_a_broken_scan_whose_tail_is_an_answer_is_left_to_the_line_path() -> None:
+    """Its last two lines are an answer of their own ('AB12x', '00P'): cut short, the line path reads them as
+    that answer; the fast path must not swallow them with the error."""
+    stream = echo_tail_scan(corrupt=20)  # the time stamp's checksum
+    got = _items(scip.FrameReader(), stream, [4096])
+    assert got == _items(LineByLine(), stream, [4096]) and len(got) == 2 and got[1][0].startswith("AB12")
+    assert [r[0] for r in _items(scip.FrameReader(), echo_tail_scan(), [4096])] == ["MD0000002101000"]
+
+
+def test_the_fast_path_is_taken_for_whole_scans() -> None:
+    reader = scip.FrameReader()
+    with mock.patch.object(scip.FrameReader, "_answer_line", side_effect=AssertionError("line by line")):
+        reader.feed(GOOD * 3 + make_md_frame(np.arange(1081) + 20))
+        assert [len(scip.parse_scan(r).ranges) for r in reader.frames()] == [50, 50, 50, 1081]  # type: ignore[arg-type]

@@ -170,14 +170,22 @@ def encode(values: np.ndarray | list[int], width: int) -> bytes:
 
 
 def blocks(data: bytes) -> bytes:
-    """Cut data into ≤ 64-character lines, each with its checksum and LF."""
-    out = bytearray()
-    for i in range(0, len(data), BLOCK):
-        chunk = data[i : i + BLOCK]
-        out += chunk
-        out.append(checksum(chunk))
-        out += b"\n"
-    return bytes(out)
+    """Cut data into ≤ 64-character lines, each with its checksum and LF. Vectorised: the full lines are the
+    rows of one (n, 66) array (64 characters, the row's checksum, LF); the shorter last line is added alone."""
+    full = len(data) // BLOCK
+    if full == 0:
+        return data + bytes((checksum(data), 0x0A)) if data else b""
+    rest = data[full * BLOCK :]
+    out = np.empty(full * (BLOCK + 2) + (len(rest) + 2 if rest else 0), dtype=np.uint8)
+    rows = np.frombuffer(data, dtype=np.uint8, count=full * BLOCK).reshape(full, BLOCK)
+    grid = out[: full * (BLOCK + 2)].reshape(full, BLOCK + 2)
+    grid[:, :BLOCK] = rows
+    grid[:, BLOCK] = (rows.sum(axis=1, dtype=np.uint32) & 0x3F) + 0x30
+    grid[:, BLOCK + 1] = 0x0A
+    if rest:
+        out[full * (BLOCK + 2) : -2] = np.frombuffer(rest, dtype=np.uint8)
+        out[-2], out[-1] = checksum(rest), 0x0A
+    return out.tobytes()
 
 
 # -- commands ------------------------------------------------------------------------------------------
@@ -684,10 +692,54 @@ class FrameReader:
             return -self._trim(line) - 1
         self.examined += m.end() - pos
         self._skip(m.start() - pos)
+        whole = self._whole_scan(m.start(), m.end())
+        if whole:
+            return whole
         self._echo = bytes(buf[m.start() : m.end() - 1])
         self._searched = 0
         self._overlong = False  # the front of the echo's line was garbage, the echo is whole
         return m.end()
+
+    def _whole_scan(self, start: int, echo_end: int) -> int:
+        """The fast path for the usual case, a whole scan answer already buffered after its echo: the layout
+        its echo fixes (status line, time stamp line, 66-byte lines, the shorter last one, the empty line) is
+        checked at the positions it must have (the LF count over it, the rows' last bytes with numpy), then the
+        answer is parsed once. Returns the position after it, or 0 when it is not that (cut, garbled, not yet
+        whole, not a scan): the line-by-line path then reads it, and finds what is wrong. A scan that passes
+        here reads the same there: this only skips the steps. The echo is matched on its own line only."""
+        buf = self._buf
+        kind, expected = _shape(bytes(buf[start : echo_end - 1]))
+        if kind != _K_SCAN:
+            return 0
+        full, rest = divmod(expected, BLOCK)
+        body = echo_end + 4 + 6  # after the status line (2 characters, sum, LF) and the time stamp line (4, sum, LF)
+        end = body + full * (BLOCK + 2) + (rest + 2 if rest else 0) + 1
+        if end > len(buf) or end - start > MAX_ANSWER:
+            return 0
+        lf = 0x0A
+        if not (buf[echo_end + 3] == lf and buf[body - 1] == lf and buf[end - 1] == lf and buf[end - 2] == lf):
+            return 0
+        if not _is_status(bytes(buf[echo_end : echo_end + 3])) or (full and not _line_ends(buf, body, full)):
+            return 0
+        if buf.count(b"\n", echo_end, end) != 3 + full + (1 if rest else 0):
+            return 0
+        last = body + full * (BLOCK + 2)  # where the shorter last data line begins
+        previous = buf[last - (BLOCK + 2) : last - 1] if full else buf[body - 6 : body - 1]
+        if rest in (1, 2) and _echo_start(bytes(previous)) >= 0:
+            return 0  # its last two lines read as an echo and a status: the line path decides what they are
+        self.examined += 2 * (end - echo_end)
+        answer: Response | ScipError
+        try:
+            answer = parse_response(bytes(buf[start:end]))
+        except ScipError as e:  # a checksum error (the layout is right): one error, as the line path gives
+            answer = e
+        if self._junk:
+            self.resyncs += 1
+            self._junk = 0
+        self._ready.append(answer)
+        self._searched = 0
+        self._overlong = False
+        return end
 
     def _trim(self, pos: int) -> int:
         """An unfinished line from `pos` keeps only its last MAX_LINE bytes; returns where it now starts."""
