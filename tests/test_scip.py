@@ -475,3 +475,16 @@ def test_the_fast_path_is_taken_for_whole_scans() -> None:
     with mock.patch.object(scip.FrameReader, "_answer_line", side_effect=AssertionError("line by line")):
         reader.feed(GOOD * 3 + make_md_frame(np.arange(1081) + 20))
         assert [len(scip.parse_scan(r).ranges) for r in reader.frames()] == [50, 50, 50, 1081]  # type: ignore[arg-type]
+
+
+def test_drop_partial_forgets_the_answer_in_progress_and_keeps_the_finished_ones() -> None:
+    """What LRFCapture_URG's intake calls when it starts dropping: a half-read answer is never glued to the
+    bytes read after the gap; finished answers stay; what comes next is read as after garbage."""
+    big = make_md_frame(np.arange(1081) + 20)
+    reader = scip.FrameReader()
+    reader.feed(GOOD_QT + big[:100])
+    assert reader.ready() == 1 and reader.drop_partial() == 100 and reader.pending() == 0
+    reader.feed(big[200:] + GOOD)  # the rest of the cut answer, then a whole one
+    items = list(reader.frames())
+    assert [type(i) for i in items] == [scip.Response, scip.Response] and same(items[1], scip.parse_response(GOOD))
+    assert items[0].echo == "QT" and reader.garbage_bytes == len(big) - 200
