@@ -106,7 +106,7 @@ def real_time(seconds: float) -> dict[str, Any]:
 def virtual() -> dict[str, Any]:
     """The default world to the goal on the virtual clock, and a run that stops at once (start-up, stop)."""
     out = {}
-    for name, args in (("base", ("--duration", "0")), ("goal", ("--until", "goal", "--duration", "300"))):
+    for name, args in (("base", ("--duration", "0.001")), ("goal", ("--until", "goal", "--duration", "300"))):
         with tempfile.TemporaryDirectory() as d:
             env = dict(os.environ, RTCPY_CONTROL_DIR=f"{d}/ctl")
             before = _children_cpu()

@@ -33,7 +33,7 @@ import numpy as np
 from .._core.component import DataFlowComponent, LifeCycleState
 from .._tasks import cancel_and_wait
 from .clock import is_virtual
-from .waker import Waker
+from .waker import Waker, make_waker
 
 __all__ = ["ContextStats", "ExecutionContext", "PeriodicExecutionContext", "SteppedExecutionContext"]
 
@@ -225,9 +225,10 @@ class PeriodicExecutionContext(ExecutionContext):
 
     async def _loop(self) -> None:
         loop = asyncio.get_running_loop()
-        # On the real clock a Waker thread sleeps to each deadline with sub-millisecond precision (the
-        # selector's timeout is in milliseconds); the virtual clock jumps to deadlines exactly.
-        waker = None if is_virtual(loop) else Waker(loop, f"ec:{self.name}")
+        # On the real clock a waker (a timerfd the loop reads, or a thread) wakes the loop at each deadline with
+        # sub-millisecond precision (the selector's timeout is in milliseconds); the virtual clock jumps to
+        # deadlines exactly.
+        waker = None if is_virtual(loop) else make_waker(loop, f"ec:{self.name}")
         try:
             await self._cycles(loop, waker)
         finally:

@@ -1,25 +1,153 @@
 """Sub-millisecond wake-ups for periodic contexts on the real clock.
 
 asyncio's selector takes its timeout in milliseconds (epoll), and rounds it, so a bare `asyncio.sleep` to a
-deadline wakes ~1 ms late on average. A `Waker` sleeps instead in a thread of its own on a condition variable
-with the absolute monotonic deadline (`pthread_cond_timedwait` / `sem_clockwait`: the kernel's high-resolution
-timers), then wakes the event loop through its self-pipe (`call_soon_threadsafe`). The loop thread itself
-blocks in epoll as before, so this costs one thread wake-up per cycle and no spinning.
+deadline wakes ~1 ms late on average. Two ways round it, both on absolute `CLOCK_MONOTONIC` deadlines (the
+kernel's high-resolution timers, so nothing accumulates):
 
-`loop.time()` of asyncio's default loops is `time.monotonic()`; the virtual clock has its own time and does not
-use a Waker (it jumps to deadlines exactly).
+- `TimerfdWaker` (Linux): a `timerfd` armed with `timerfd_settime(TFD_TIMER_ABSTIME)` at the deadline, which
+  the loop watches with `add_reader`. The loop thread blocks in epoll as before and the timer's expiry makes
+  the fd readable, so a cycle costs one epoll wake-up and one 8-byte read: no thread, no self-pipe.
+  `os.timerfd_create` only comes with Python 3.13, so libc is called through `ctypes`.
+- `ThreadWaker` (the fallback where timerfd or `add_reader` is missing): a thread sleeps on a condition
+  variable to the deadline (`pthread_cond_timedwait`), then wakes the loop through its self-pipe
+  (`call_soon_threadsafe`): two thread wake-ups per cycle.
+
+`make_waker(loop)` picks the first that works. `loop.time()` of asyncio's default loops is `time.monotonic()`,
+which is `CLOCK_MONOTONIC` on Linux; the virtual clock has its own time and uses no waker (it jumps to deadlines
+exactly).
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import ctypes
+import ctypes.util
+import math
+import os
 import threading
 import time
+from typing import Protocol
 
-__all__ = ["Waker"]
+__all__ = ["ThreadWaker", "TimerfdWaker", "Waker", "make_waker"]
+
+CLOCK_MONOTONIC = 1  # <linux/time.h>
+TFD_TIMER_ABSTIME = 1  # <sys/timerfd.h>
+TFD_NONBLOCK = os.O_NONBLOCK
+TFD_CLOEXEC = getattr(os, "O_CLOEXEC", 0o2000000)
 
 
-class Waker:
+class Waker(Protocol):
+    """Wakes one loop at absolute `time.monotonic()` deadlines, one pending at a time."""
+
+    async def sleep_until(self, deadline: float) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class _Timespec(ctypes.Structure):
+    _fields_ = [("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long)]
+
+
+class _Itimerspec(ctypes.Structure):
+    _fields_ = [("it_interval", _Timespec), ("it_value", _Timespec)]
+
+
+def _libc_timerfd() -> tuple[object, object] | None:
+    """libc's (timerfd_create, timerfd_settime), or None where there are none (not Linux, no libc)."""
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        create, settime = libc.timerfd_create, libc.timerfd_settime
+    except (OSError, AttributeError):
+        return None
+    create.argtypes, create.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+    settime.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.POINTER(_Itimerspec), ctypes.POINTER(_Itimerspec)]
+    settime.restype = ctypes.c_int
+    return create, settime
+
+
+_TIMERFD: tuple[object, object] | bool | None = False  # False: not looked up yet
+
+
+def _timerfd() -> tuple[object, object] | None:
+    global _TIMERFD
+    if _TIMERFD is False:
+        _TIMERFD = _libc_timerfd()
+    return _TIMERFD  # type: ignore[return-value]
+
+
+class TimerfdWaker:
+    """A timerfd on CLOCK_MONOTONIC, armed at each deadline (absolute) and read by the loop (`add_reader`).
+
+    Raises OSError at construction where the kernel or the loop cannot do it (`make_waker` falls back)."""
+
+    def __init__(self, loop: asyncio.AbstractEventLoop, name: str = "waker") -> None:
+        calls = _timerfd()
+        if calls is None:
+            raise OSError("timerfd_create is not in this system's libc")
+        create, self._settime = calls
+        fd = create(CLOCK_MONOTONIC, TFD_NONBLOCK | TFD_CLOEXEC)  # type: ignore[operator]
+        if fd < 0:
+            err = ctypes.get_errno()
+            raise OSError(err, f"timerfd_create: {os.strerror(err)}")
+        self._fd = fd
+        self._loop = loop
+        self._spec = _Itimerspec()  # reused: arming allocates nothing
+        self._future: asyncio.Future[None] | None = None
+        self.expirations = 0  # timer expiries read (one per sleep that waited)
+        try:
+            loop.add_reader(fd, self._on_readable)
+        except (NotImplementedError, AttributeError) as e:  # a loop without add_reader (Windows' proactor)
+            os.close(fd)
+            raise OSError(f"the loop cannot watch a file descriptor: {e}") from None
+        self._closed = False
+
+    def _arm(self, deadline: float) -> None:
+        """Arm the timer at `deadline` [s, CLOCK_MONOTONIC]; 0 disarms (timerfd_settime's convention)."""
+        ns = math.ceil(deadline * 1e9)  # rounded up: never before the deadline
+        self._spec.it_value.tv_sec, self._spec.it_value.tv_nsec = divmod(ns, 1_000_000_000)
+        if self._settime(self._fd, TFD_TIMER_ABSTIME, ctypes.byref(self._spec), None) != 0:  # type: ignore[operator]
+            err = ctypes.get_errno()
+            raise OSError(err, f"timerfd_settime: {os.strerror(err)}")
+
+    async def sleep_until(self, deadline: float) -> None:
+        """Return at `deadline` (monotonic seconds), or at once if it has passed (after yielding once)."""
+        if self._closed:
+            raise RuntimeError("the waker is closed")
+        if deadline <= time.monotonic():
+            await asyncio.sleep(0)
+            return
+        fut = self._loop.create_future()
+        self._future = fut
+        self._arm(deadline)
+        try:
+            await fut
+        finally:
+            if self._future is fut:  # cancelled: withdraw it
+                self._future = None
+                if not self._closed:
+                    self._arm(0.0)
+
+    def _on_readable(self) -> None:
+        try:
+            os.read(self._fd, 8)  # the expiry count; reading clears the readiness
+        except BlockingIOError:  # disarmed or re-armed after it fired: nothing to read
+            return
+        self.expirations += 1
+        fut, self._future = self._future, None
+        if fut is not None and not fut.done():
+            fut.set_result(None)
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        with contextlib.suppress(RuntimeError):  # the loop closed already
+            self._loop.remove_reader(self._fd)
+        os.close(self._fd)
+
+
+class ThreadWaker:
     """One thread that wakes one loop at absolute `time.monotonic()` deadlines (one pending at a time)."""
 
     def __init__(self, loop: asyncio.AbstractEventLoop, name: str = "waker") -> None:
@@ -74,3 +202,11 @@ class Waker:
 def _wake(fut: asyncio.Future[None]) -> None:
     if not fut.done():
         fut.set_result(None)
+
+
+def make_waker(loop: asyncio.AbstractEventLoop, name: str = "waker") -> Waker:
+    """A `TimerfdWaker` where the system and the loop allow it, else a `ThreadWaker`."""
+    try:
+        return TimerfdWaker(loop, name)
+    except OSError:
+        return ThreadWaker(loop, name)

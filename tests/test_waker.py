@@ -1,0 +1,138 @@
+"""The real clock's wakers (rtcpy/_core/waker.py): a sleep never ends before its deadline, a cancelled one
+withdraws its timer (so it cannot end a later sleep early), the timerfd waker needs no thread, and the thread
+is the fallback where timerfd is missing. No timing in pass/fail: only "not before the deadline" and counts."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import threading
+import time
+
+import pytest
+
+from rtcpy import DataFlowComponent, PeriodicExecutionContext
+from rtcpy._core import context as context_mod
+from rtcpy._core import waker as waker_mod
+from rtcpy._core.waker import ThreadWaker, TimerfdWaker, make_waker
+
+needs_timerfd = pytest.mark.skipif(waker_mod._timerfd() is None, reason="no timerfd in this libc")
+
+
+def _kinds() -> list[type]:
+    return [TimerfdWaker, ThreadWaker] if waker_mod._timerfd() is not None else [ThreadWaker]
+
+
+@pytest.mark.parametrize("kind", _kinds())
+def test_sleep_never_ends_before_its_deadline(kind: type) -> None:
+    async def main() -> list[float]:
+        w = kind(asyncio.get_running_loop())
+        early = []
+        try:
+            for k in range(20):
+                deadline = time.monotonic() + 0.0005 * (k % 4)  # some already due (k % 4 == 0)
+                await w.sleep_until(deadline)
+                early.append(deadline - time.monotonic())
+        finally:
+            w.close()
+        return early
+
+    assert max(asyncio.run(main())) <= 0.0
+
+
+@pytest.mark.parametrize("kind", _kinds())
+def test_a_cancelled_sleep_withdraws_its_timer(kind: type) -> None:
+    """Sleep to a near deadline, cancel it; the next sleep (to a later deadline) ends at its own deadline, not at
+    the withdrawn one."""
+
+    async def main() -> float:
+        w = kind(asyncio.get_running_loop())
+        try:
+            first = asyncio.ensure_future(w.sleep_until(time.monotonic() + 0.002))
+            await asyncio.sleep(0)
+            first.cancel()
+            with pytest.raises(asyncio.CancelledError):
+                await first
+            later = time.monotonic() + 0.02
+            await w.sleep_until(later)
+            return later - time.monotonic()
+        finally:
+            w.close()
+
+    assert asyncio.run(main()) <= 0.0
+
+
+@needs_timerfd
+def test_timerfd_waker_reads_one_expiry_per_sleep_and_starts_no_thread() -> None:
+    async def main() -> tuple[int, int, int]:
+        threads = threading.active_count()
+        w = TimerfdWaker(asyncio.get_running_loop())
+        for _ in range(10):
+            await w.sleep_until(time.monotonic() + 0.001)
+        during = threading.active_count()
+        await w.sleep_until(time.monotonic() - 1.0)  # already due: no timer armed, nothing read
+        fd, n = w._fd, w.expirations
+        w.close()
+        with pytest.raises(OSError):
+            os.fstat(fd)  # closed
+        return threads, during, n
+
+    threads, during, expirations = asyncio.run(main())
+    assert during == threads
+    assert expirations == 10
+
+
+def test_thread_is_the_fallback_without_timerfd(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(waker_mod, "_TIMERFD", None)
+
+    async def main() -> str:
+        w = make_waker(asyncio.get_running_loop())
+        try:
+            deadline = time.monotonic() + 0.001
+            await w.sleep_until(deadline)
+            assert time.monotonic() >= deadline
+            return type(w).__name__
+        finally:
+            w.close()
+
+    assert asyncio.run(main()) == "ThreadWaker"
+
+
+@needs_timerfd
+def test_periodic_context_on_the_real_clock_uses_the_timerfd(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The context's cycles are driven by the timerfd: no thread while it runs, one expiry per waited cycle."""
+
+    class Count(DataFlowComponent):
+        n = 0
+
+        def on_execute(self, ec_id: int) -> None:
+            Count.n += 1
+
+    made: list[TimerfdWaker] = []
+    real = waker_mod.make_waker
+
+    def spy(loop: asyncio.AbstractEventLoop, name: str = "waker") -> waker_mod.Waker:
+        w = real(loop, name)
+        assert isinstance(w, TimerfdWaker)
+        made.append(w)
+        return w
+
+    async def main() -> tuple[int, int]:
+        threads = threading.active_count()
+        ec = PeriodicExecutionContext("t", rate=500)
+        c = Count("C0")
+        ec.add_component(c)
+        await c._initialize()
+        await ec.activate_component(c)
+        await ec.start()
+        while Count.n < 20:
+            await asyncio.sleep(0.005)
+        during = threading.active_count()
+        await ec.stop()
+        return threads, during
+
+    monkeypatch.setattr(context_mod, "make_waker", spy)
+    threads, during = asyncio.run(main())
+    assert during == threads
+    assert len(made) == 1 and made[0]._closed
+    assert 0 < made[0].expirations <= Count.n + 1
