@@ -158,6 +158,13 @@ class _Beams:
             if step > 0 and np.abs(np.diff(self.sorted) - step).max() < 1e-12:
                 self.step = step
 
+    def rebased(self, ref: float) -> _Beams:
+        """The same beams turned to start at `ref` (an evenly spaced set: their order and step are unchanged)."""
+        other = object.__new__(_Beams)
+        other.__dict__.update(self.__dict__)
+        other.ref = ref
+        return other
+
     def count_below(self, x: np.ndarray) -> np.ndarray:
         """How many beams lie below each angle x (x relative to the first beam)."""
         if self.step:
@@ -354,10 +361,28 @@ class World(_Strict):
         half = np.where(d > circles[:, 2], np.arcsin(np.minimum(circles[:, 2] / np.maximum(d, 1e-12), 1.0)), math.pi)
         return np.arctan2(circles[:, 1] - oy, circles[:, 0] - ox) - half, 2 * half
 
+    def _beams(self, angles: np.ndarray) -> _Beams:
+        """`_Beams(angles)`, reused from the previous scan when these are the same offsets from their first angle
+        within 1e-12 rad (a URG's scan, turned with the robot: its sort and spacing need not be found again).
+        Only evenly spaced sets spanning less than 2π are kept, so the offsets' rounding cannot reorder a beam
+        across the 0/2π cut; 1e-12 rad is far below the intervals' margin (_ANGLE_EPS)."""
+        offsets = angles - angles[0] if len(angles) else angles
+        cached: tuple[np.ndarray, _Beams] | None = self.__dict__.get("_beams_cache")
+        if (
+            cached is not None
+            and len(cached[0]) == len(offsets) > 0
+            and float(np.abs(offsets - cached[0]).max()) <= 1e-12
+        ):
+            return cached[1].rebased(float(angles[0]))
+        beams = _Beams(angles)
+        if beams.step and float(beams.sorted[-1]) < TWO_PI - 1e-6:
+            self.__dict__["_beams_cache"] = (offsets, beams)
+        return beams
+
     def scan_cost(self, origin: tuple[float, float], angles: np.ndarray, t: float, max_range: float) -> int:
         """How many beam-object tests `ray_cast` does for this scan (the measure of its cost)."""
         ox, oy = origin
-        beams = _Beams(np.asarray(angles, dtype=float))
+        beams = self._beams(np.asarray(angles, dtype=float))
         segs, circles = self._visible(ox, oy, t, max_range)
         n = 0
         for start, width in (self._segment_intervals(ox, oy, segs), self._circle_intervals(ox, oy, circles)):
@@ -376,7 +401,7 @@ class World(_Strict):
         if len(angles) * (len(segs) + len(circles)) <= _DENSE_PAIRS:  # a small world: every pair, no index
             return _cast_all_pairs(ox, oy, angles, segs, circles, max_range)
         segs, circles = self._visible(ox, oy, t, max_range)
-        beams = _Beams(angles)
+        beams = self._beams(angles)
         order = beams.order
         dx, dy = np.cos(angles[order]), np.sin(angles[order])  # of the angles as given, not their mod 2π
         best = np.full(len(angles), np.inf)

@@ -258,6 +258,23 @@ def test_a_scan_of_ten_thousand_posts_tests_only_the_beams_they_cover() -> None:
     np.testing.assert_allclose(ours, brute_ray_cast(w, (0.0, 0.0), angles, 0.0, 60.0), atol=1e-9)
 
 
+def test_a_turning_scan_reuses_its_beams_and_stays_exact() -> None:
+    """A URG's beams are the same offsets turned with the robot: their sort is found once and reused (the cache
+    keeps one _Beams), and every scan still equals all pairs, also one of another spacing after them."""
+    w = forest(300)
+    offsets = (np.arange(1081) - 540) * (2 * np.pi / 1440)
+    kept = []
+    for heading in np.linspace(-7.0, 7.0, 15):
+        ours = w.ray_cast((0.3, -0.2), heading + offsets, 0.0, 40.0)
+        np.testing.assert_allclose(ours, brute_ray_cast(w, (0.3, -0.2), heading + offsets, 0.0, 40.0), atol=1e-9)
+        kept.append(w.__dict__["_beams_cache"][1])
+    assert all(b is kept[0] for b in kept)
+    other = 1.0 + (np.arange(1081) - 540) * (2 * np.pi / 720)  # 0.5° apart: not the cached set
+    np.testing.assert_allclose(
+        w.ray_cast((0.3, -0.2), other, 0.0, 40.0), brute_ray_cast(w, (0.3, -0.2), other, 0.0, 40.0), atol=1e-9
+    )
+
+
 def test_obstacles_beyond_the_range_cost_nothing() -> None:
     w = World(waypoints=[(1.0, 0.0)], circles=[{"center": (100.0 + i, 0.0), "radius": 0.2} for i in range(100)])
     assert w.scan_cost((0.0, 0.0), np.linspace(-2, 2, 1081), 0.0, 60.0) == 0
