@@ -4,7 +4,9 @@ lateness after each deadline (mean, p99, max), drift (calls made against calls d
 lateness over the run) and the process CPU time each used. OpenRTM-aist-Python's PeriodicExecutionContext cannot
 run here: its figures on this machine kind are quoted from issue 13.
 
-BENCH_EC_SECONDS sets the length of each deadline run (30 s by default: four runs, two minutes)."""
+The context runs twice: with the waker it picks (a timerfd the loop reads, on Linux) and with the thread waker
+(the fallback elsewhere). BENCH_EC_SECONDS sets the length of each deadline run (30 s by default: six runs,
+three minutes)."""
 
 from __future__ import annotations
 
@@ -16,7 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from rtcpy import DataFlowComponent, InPort, OutPort, PeriodicExecutionContext, connect
+from rtcpy._core import context
 from rtcpy._core.context import ContextStats
+from rtcpy._core.waker import ThreadWaker
 from rtcpy_idl import RTC
 
 from ._util import row
@@ -87,7 +91,9 @@ class Deadlines:
         )
 
 
-async def ec_deadlines(rate: float, seconds: float) -> Deadlines:
+async def ec_deadlines(rate: float, seconds: float, thread: bool = False) -> Deadlines:
+    """The context's deadlines with the waker it picks (timerfd on Linux), or with the thread fallback."""
+
     class Idle(DataFlowComponent):
         def on_execute(self, ec_id: int) -> None:
             pass
@@ -98,11 +104,17 @@ async def ec_deadlines(rate: float, seconds: float) -> Deadlines:
     ec.add_component(c)
     await c._initialize()
     await ec.activate_component(c)
-    cpu = time.process_time()
-    await ec.start()
-    await asyncio.sleep(seconds)
-    await ec.stop()
-    cpu = time.process_time() - cpu
+    chosen = context.make_waker
+    if thread:
+        context.make_waker = ThreadWaker
+    try:
+        cpu = time.process_time()
+        await ec.start()
+        await asyncio.sleep(seconds)
+        await ec.stop()
+        cpu = time.process_time() - cpu
+    finally:
+        context.make_waker = chosen
     late = np.fromiter(ec.stats._jitter, dtype=float)
     return Deadlines(late, ec.stats.cycles, int(seconds * rate), cpu, seconds)
 
@@ -127,8 +139,10 @@ async def main() -> dict[str, float]:
     for rate in (40.0, 1000.0):
         print(f"framework: periodic context at {rate:g} Hz for {SECONDS:g} s, lateness after each deadline")
         ec = await ec_deadlines(rate, SECONDS)
+        threaded = await ec_deadlines(rate, SECONDS, thread=True)
         bare = await bare_deadlines(rate, SECONDS)
-        print(f"  PeriodicExecutionContext  {ec.summary()}")
+        print(f"  PeriodicExecutionContext  {ec.summary()}  (timerfd waker)")
+        print(f"    thread waker fallback   {threaded.summary()}")
         print(f"  bare asyncio sleep loop   {bare.summary()}")
         if rate == 40.0:
             print(f"  OpenRTM-aist-Python PeriodicExecutionContext (issue 13, not run here): {OPENRTM_40HZ}")
