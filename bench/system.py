@@ -96,7 +96,7 @@ def real_time(seconds: float) -> dict[str, Any]:
             subprocess.run([sys.executable, "-m", "rtcpy", "ls"], env=env, capture_output=True, check=True)
             verbs.append(time.perf_counter() - t)
         time.sleep(max(0.0, t0 + seconds - 1.0 - time.perf_counter()))
-        stats = _ask(sock, {"verb": "cat", "instance": "Simulator0"})["context_stats"]["stats"]
+        stats = _ask(sock, {"verb": "cat", "instance": "Simulator0"})["execution_context"]["stats"]
         before = _children_cpu()
         _, err = proc.communicate()
         cpu = _children_cpu() - before
