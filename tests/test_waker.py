@@ -136,3 +136,26 @@ def test_periodic_context_on_the_real_clock_uses_the_timerfd(monkeypatch: pytest
     assert during == threads
     assert len(made) == 1 and made[0]._closed
     assert 0 < made[0].expirations <= Count.n + 1
+
+
+@needs_timerfd
+def test_the_timerfd_is_open_once_start_returns_and_closed_once_stop_returns() -> None:
+    """The descriptor is made in start() (a count taken right after start sees it, as the control socket's
+    descriptor check does) and closed when stop() returns, also when the task is cancelled before its first
+    step."""
+
+    def fds() -> int:
+        return len(os.listdir("/proc/self/fd"))
+
+    async def main() -> list[int]:
+        counts = [fds()]
+        ec = PeriodicExecutionContext("t", rate=100)
+        await ec.start()
+        counts.append(fds())  # no await in between: the task has not run yet
+        await ec.stop()
+        counts.append(fds())
+        return counts
+
+    before, started, stopped = asyncio.run(main())
+    assert started == before + 1
+    assert stopped == before

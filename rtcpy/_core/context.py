@@ -210,10 +210,17 @@ class PeriodicExecutionContext(ExecutionContext):
     async def start(self) -> None:
         await super().start()
         loop = asyncio.get_running_loop()
-        self._task = loop.create_task(self._loop(), name=f"ec:{self.name}")
-        self._task.add_done_callback(self._ended)
+        # On the real clock a waker (a timerfd the loop reads, or a thread) wakes the loop at each deadline with
+        # sub-millisecond precision (the selector's timeout is in milliseconds); the virtual clock jumps to
+        # deadlines exactly. Made here, not in the task, so its descriptor exists once start() returns; closed
+        # when the task ends however it ends (even cancelled before its first step).
+        waker = None if is_virtual(loop) else make_waker(loop, f"ec:{self.name}")
+        self._task = loop.create_task(self._cycles(loop, waker), name=f"ec:{self.name}")
+        self._task.add_done_callback(lambda task: self._ended(task, waker))
 
-    def _ended(self, task: asyncio.Task[None]) -> None:
+    def _ended(self, task: asyncio.Task[None], waker: Waker | None) -> None:
+        if waker is not None:
+            waker.close()
         if not task.cancelled() and task.exception() is not None:  # a framework bug: loud, never silent
             log.error("execution context %s stopped: %r", self.name, task.exception(), exc_info=task.exception())
 
@@ -222,18 +229,6 @@ class PeriodicExecutionContext(ExecutionContext):
             await cancel_and_wait(self._task)
             self._task = None
         await super().stop()
-
-    async def _loop(self) -> None:
-        loop = asyncio.get_running_loop()
-        # On the real clock a waker (a timerfd the loop reads, or a thread) wakes the loop at each deadline with
-        # sub-millisecond precision (the selector's timeout is in milliseconds); the virtual clock jumps to
-        # deadlines exactly.
-        waker = None if is_virtual(loop) else make_waker(loop, f"ec:{self.name}")
-        try:
-            await self._cycles(loop, waker)
-        finally:
-            if waker is not None:
-                waker.close()
 
     async def _cycles(self, loop: asyncio.AbstractEventLoop, waker: Waker | None) -> None:
         period = 1.0 / self.rate

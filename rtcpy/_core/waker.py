@@ -196,7 +196,8 @@ class ThreadWaker:
         with self._cond:
             self._closed = True
             self._cond.notify()
-        self._thread.join(timeout=1.0)
+        if self._thread is not threading.current_thread():
+            self._thread.join(timeout=1.0)
 
 
 def _wake(fut: asyncio.Future[None]) -> None:
