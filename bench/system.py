@@ -96,7 +96,7 @@ def real_time(seconds: float) -> dict[str, Any]:
             subprocess.run([sys.executable, "-m", "rtcpy", "ls"], env=env, capture_output=True, check=True)
             verbs.append(time.perf_counter() - t)
         time.sleep(max(0.0, t0 + seconds - 1.0 - time.perf_counter()))
-        stats = _ask(sock, {"verb": "cat", "instance": "Simulator0"})["context_stats"]["stats"]
+        stats = _ask(sock, {"verb": "cat", "instance": "Simulator0"})["execution_context"]["stats"]
         before = _children_cpu()
         _, err = proc.communicate()
         cpu = _children_cpu() - before
@@ -106,7 +106,7 @@ def real_time(seconds: float) -> dict[str, Any]:
 def virtual() -> dict[str, Any]:
     """The default world to the goal on the virtual clock, and a run that stops at once (start-up, stop)."""
     out = {}
-    for name, args in (("base", ("--duration", "0")), ("goal", ("--until", "goal", "--duration", "300"))):
+    for name, args in (("base", ("--duration", "0.001")), ("goal", ("--until", "goal", "--duration", "300"))):
         with tempfile.TemporaryDirectory() as d:
             env = dict(os.environ, RTCPY_CONTROL_DIR=f"{d}/ctl")
             before = _children_cpu()
