@@ -71,6 +71,9 @@ class CollisionDetection(VelocityFilter):
     """Limits in_vel so the robot can stop before any obstacle (module docstring)."""
 
     events: ClassVar[dict[str, str] | None] = {}  # emits none
+    #: [Hz] a cycle is the reaction time of the stop: below 10 Hz (the URG-04LX's scan rate, a quarter of the
+    #: seed's 40 Hz) the robot drives more than a scan period unchecked (5 cm at 0.5 m/s, a sixth of `space`).
+    min_rate: ClassVar[float | None] = 10.0
 
     class Config(ConfigModel):
         """Physical quantities have physical minimums (1 cm, 0.01 m/s², ...), not 0: below them the formulas
@@ -82,6 +85,12 @@ class CollisionDetection(VelocityFilter):
         interval_length: float = param(
             0.3, ge=0.01, le=10, unit="m", description="the seed's check interval (衝突判定の間隔); unused: exact check"
         )
+
+    @classmethod
+    def lookahead_needed(cls, config: Config, speed: float) -> float:
+        """[m] ahead of the robot's centre within which obstacles must be seen to stop from `speed` [m/s]:
+        body_radius + speed²/(2·acceleration) + space (rtcpy_components.safety)."""
+        return float(config.body_radius + stopping_distance(speed, config.acceleration) + config.space)
 
     def velocity_for(self, vx: float, va: float, obstacles: np.ndarray) -> tuple[float, float]:
         c = self.config

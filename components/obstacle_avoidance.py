@@ -508,6 +508,8 @@ def _drive(x: float, y: float, th: float, v: float, w: float, dt: float) -> tupl
 class ObstacleAvoidance(VelocityFilter):
     """Dynamic-window avoidance when the commanded path is blocked (module docstring)."""
 
+    min_rate = 10.0  # [Hz] as CollisionDetection's: a cycle is the reaction time, and dt of the dynamic window
+
     class Config(ConfigModel):
         """Physical quantities have physical minimums (1 cm, 0.01 m/s², 0.1 s, ...), not 0: below them the
         formulas divide by almost nothing. Sample counts: module docstring, bounded work."""

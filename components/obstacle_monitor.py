@@ -187,6 +187,7 @@ class ObstacleMonitor(DataFlowComponent):
     """Routes the target velocity to CollisionDetection or ObstacleAvoidance (module docstring)."""
 
     events: ClassVar[dict[str, str] | None] = {}  # emits none
+    min_rate: ClassVar[float | None] = 10.0  # [Hz] as CollisionDetection's: a cycle is the reaction time of STOP
 
     in_vel = InPort(IIS.TimedVelocity2D)
     obstacles = InPort(RTC.TimedObstacles)
@@ -217,6 +218,14 @@ class ObstacleMonitor(DataFlowComponent):
         obstacle_timeout: float = param(
             0.5, ge=0.05, le=2, unit="s", description="extension: obstacles older than this (or none) → STOP, zero"
         )
+
+    @classmethod
+    def lookahead_needed(cls, config: Config, speed: float) -> float:
+        """[m] ahead of the robot's centre that the monitor judges at `speed` [m/s] (rtcpy_components.safety):
+        its warning horizon 2·d_stop + interval_length with `space` kept around the body (leaving AVOID),
+        body_radius + space + 2·(speed²/(2·acceleration) + space) + interval_length."""
+        d_stop = speed * speed / (2 * config.acceleration) + config.space
+        return float(config.body_radius + config.space + 2 * d_stop + config.interval_length)
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)

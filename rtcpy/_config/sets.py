@@ -269,9 +269,15 @@ class ConfigurationSets:
     def _where(self, set_name: str, name: str, extra: Mapping[str, Any] | None) -> str:
         if extra and name in extra:
             return ""
+        origin = self.origin(set_name, name)
+        return f" (from {origin})" if origin else ""
+
+    def origin(self, set_name: str, name: str) -> str:
+        """Where the value `name` of `set_name` comes from ("file:line", "--set", ...; "" for the default):
+        an override, else the set, else the default set."""
         for key in (("(override)", name), (set_name, name), ("default", name)):
             if key in self.sources:
-                return f" (from {self.sources[key]})"
+                return self.sources[key]
         return ""
 
     def constraint_texts(self) -> dict[str, str]:

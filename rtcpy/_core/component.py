@@ -105,6 +105,9 @@ class DataFlowComponent:
     #: The events `emit` may send, name → meaning (`rtcpy run --until EVENT` checks against them); None: not
     #: declared (then any name is accepted, with a warning).
     events: ClassVar[dict[str, str] | None] = None
+    #: The slowest context rate [Hz] this type is safe at (None: any); a slower rate is refused at check and at
+    #: run time, naming the component (rtcpy._system.checks.rate_problems).
+    min_rate: ClassVar[float | None] = None
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)

@@ -43,6 +43,7 @@ from .._ports.connector import Connector
 from .._ports.ports import InPort, OutPort, PortError, check_connectable, connect
 from .._ports.profile import ConnectorProfile, PropertyError
 from .._ports.services import ServiceConsumer, ServiceError, ServiceProvider, connect_service
+from .checks import Problem, run_checks, view_of
 from .resolve import import_object, search_path
 from .spec import ConnectionSpec, Problems, SourceMap, SystemSpec, parse_system
 
@@ -342,9 +343,28 @@ def build_system(
             problems.add(
                 source.error(("activation_order", j), f"unknown instance {name!r}; instances: {', '.join(components)}")
             )
+    if not problems:  # the cross-component rules judge values that are all valid (rtcpy._system.checks)
+        for p in run_checks(view_of(system)):
+            problems.add(_problem_at(system, p))
     problems.raise_if_any()
     system.activation_order = order + [n for n in components if n not in order]
     return system
+
+
+def _problem_at(system: System, p: Problem) -> SourceError:
+    """A system check's problem at the line it concerns: the context's rate, else the instance's parameter
+    (naming the file:line the value came from when it is not the system file's), else the instance."""
+    if p.context is not None:
+        return system.source.error(("contexts", p.context, "rate"), str(p))
+    comp = system.components.get(p.instance)
+    if comp is None:
+        return system.source.error((), str(p))
+    origin = comp.configuration.origin(comp.active_set, p.parameter) if p.parameter else ""
+    here = str(system.source.file) if system.source.file else None
+    shown = origin and "--set" not in origin and not (here and origin.startswith(f"{here}:"))
+    found = f" (value from {origin})" if shown else ""
+    path: tuple[str, ...] = ("components", p.instance, "config", p.parameter or "")
+    return system.source.error(path if p.parameter else path[:2], f"{p}{found}")
 
 
 def _make_component(
@@ -398,6 +418,7 @@ def _make_component(
             given = [n for n in e.names if n in cs.config]
             path = (*at, "config", given[0]) if given else (*at, "active_set" if cs.active_set else "config")
             problems.add(source.error(path, str(e)))
+        _check_inactive_sets(comp, active, source, conf_at, problems)
     if cs.context is None:
         if len(contexts) != 1:
             problems.add(source.error(at, f"{inst} needs `context:`, one of {', '.join(contexts)}"))
@@ -412,6 +433,26 @@ def _make_component(
         ec = contexts[cs.context]
     ec.add_component(comp)
     return comp
+
+
+def _check_inactive_sets(
+    comp: DataFlowComponent, active: str, source: SourceMap, conf_at: tuple[str, ...], problems: Problems
+) -> None:
+    """Every other set is validated too, as it would be resolved when activated (with the overrides above
+    it): a bad value in a set that `conf act` could switch to is refused now, at the file:line of the value,
+    not at the switch."""
+    for set_name in comp.configuration.sets:
+        if set_name == active:
+            continue
+        try:
+            comp.configuration.resolve(set_name)
+        except ConfigurationError as e:
+            origin = comp.configuration.origin(set_name, e.names[0]) if e.names else ""
+            file, _, line = origin.rpartition(":")
+            if file and line.isdigit():
+                problems.add(SourceError(file, int(line), str(e)))
+            else:
+                problems.add(source.error(conf_at, str(e)))
 
 
 def _where(source: SourceMap, path: tuple[Any, ...]) -> str:

@@ -52,6 +52,7 @@ from .._jsonable import jsonable
 from .._ports.ports import InPort, OutPort, PortError
 from .._ports.services import ServiceConsumer, ServiceError, ServiceProvider, operations
 from .build import System
+from .checks import Problem, new_problems, view_of
 
 __all__ = ["Datum", "Subscription", "SystemService", "SystemServiceError", "describe_type"]
 
@@ -363,6 +364,7 @@ class SystemService:
         self._taps: dict[str, _Tap] = {}
         self._subscriptions: set[Subscription] = set()
         self._background: set[asyncio.Task[Any]] = set()
+        self._changes = asyncio.Lock()  # configuration and rate changes, judged and applied one at a time
         self._verbs: dict[str, tuple[type[Request], Callable[[Any], Awaitable[Any]], bool]] = {
             # verb: (request model, operation, waits for the system to be running)
             "ping": (Empty, self.ping, False),
@@ -547,11 +549,18 @@ class SystemService:
         if req.action == "act":
             if req.set is None:
                 raise SystemServiceError("conf act: which set? (conf INST act SET)")
-            await c.activate_config_set(req.set)
+            async with self._changes:
+                self._refuse_unsafe(c, c.configuration.resolve(req.set), f"conf act {req.set}")
+                await c.activate_config_set(req.set)
         elif req.action == "set":
             if req.param is None or req.value is None:
                 raise SystemServiceError("conf set: give a parameter and a value (conf INST set PARAM VALUE)")
-            await c.set_config(req.param, req.value, req.set)
+            async with self._changes:
+                if (req.set or c.active_set) == c.active_set:  # another set is judged when it is activated
+                    c.configuration._known(req.param, "set")
+                    proposed = c.configuration.resolve(c.active_set, {req.param: req.value})
+                    self._refuse_unsafe(c, proposed, f"conf set {req.param}")
+                await c.set_config(req.param, req.value, req.set)
         result: dict[str, Any] = {
             "instance": c.instance_name,
             "active_set": c.active_set,
@@ -597,8 +606,23 @@ class SystemService:
             raise SystemServiceError(f"no context {req.context!r}; contexts: {', '.join(self.system.contexts)}")
         if not isinstance(ec, PeriodicExecutionContext):
             raise SystemServiceError(f"context {req.context} is {ec.kind}: only a periodic context has a rate")
-        await ec.run_between_cycles(lambda: ec.set_rate(req.rate))
+        async with self._changes:
+            view = view_of(self.system)
+            self._refuse(new_problems(view, view.with_rate(ec.name, req.rate)), f"set_rate {ec.name} {req.rate:g}")
+            await ec.run_between_cycles(lambda: ec.set_rate(req.rate))
         return {"context": ec.name, "rate": ec.rate}
+
+    def _refuse_unsafe(self, c: DataFlowComponent, proposed: Any, what: str) -> None:
+        """SystemServiceError when the proposed values of `c` add a problem a system check finds
+        (rtcpy._system.checks): the change is not applied, the old values stay."""
+        view = view_of(self.system)
+        self._refuse(new_problems(view, view.with_config(c.instance_name, proposed)), what)
+
+    @staticmethod
+    def _refuse(problems: list[Problem], what: str) -> None:
+        if problems:
+            reasons = "; ".join(str(p) for p in problems)
+            raise SystemServiceError(f"{what} refused, the old value kept: {reasons}")
 
     async def call(self, req: CallRequest) -> Any:
         port = self._port(req.port)
