@@ -425,3 +425,32 @@ def test_check_finds_the_problems_connect_would_find(tmp_path, capsys) -> None:
     assert f"{f}:19: dataport.interface_type 'carrier_pigeon' is not available" in err
     assert cli_main(["check", str(EXAMPLE)]) == 0
     assert "2 connections" in capsys.readouterr().out
+
+
+def test_a_bad_value_in_an_inactive_set_is_refused_with_its_file_and_line(tmp_path, capsys) -> None:
+    """Every set is validated, not only the active one: `conf act` must never meet a value `check` passed."""
+    lrf = (ROOT / "configs" / "config_lrf.conf").read_text()
+    bad = lrf.replace("conf.mode2.start_deg: -45", "conf.mode2.start_deg: nan")
+    line = 1 + bad.splitlines().index("conf.mode2.start_deg: nan")
+    (tmp_path / "lrf.conf").write_text(bad)
+    avoid = (ROOT / "systems" / "avoid.yaml").read_text().replace("../configs/config_lrf.conf", "lrf.conf")
+    f = write(tmp_path, avoid.replace("../configs", str(ROOT / "configs")))
+    with pytest.raises(SourceError) as e:
+        load_system(f)
+    assert e.value.file == str(tmp_path / "lrf.conf") and e.value.line == line, str(e.value)
+    assert "set 'mode2' refused: start_deg='nan'" in str(e.value) and "(from" not in str(e.value)
+    assert cli_main(["check", str(f)]) == 2
+    assert f"lrf.conf:{line}: LRFCapture_URG0: set 'mode2' refused" in capsys.readouterr().err
+    # an out-of-range value in a YAML set is refused the same way, at its own line
+    (tmp_path / "lrf.yaml").write_text("configuration: {active_config: a}\na: {start_deg: 0}\nb:\n  end_deg: 1e9\n")
+    f2 = write(
+        tmp_path,
+        avoid.replace("lrf.conf", "lrf.yaml")
+        .replace("active_set: mode0", "active_set: a")
+        .replace("../configs", str(ROOT / "configs")),
+    )
+    with pytest.raises(SourceError) as e:
+        load_system(f2)
+    assert e.value.line == 4 and "set 'b' refused: end_deg='1e9': Input should be less than or equal to 360" in str(
+        e.value
+    ), str(e.value)

@@ -449,8 +449,8 @@ def _check_inactive_sets(
         except ConfigurationError as e:
             origin = comp.configuration.origin(set_name, e.names[0]) if e.names else ""
             file, _, line = origin.rpartition(":")
-            if file and line.isdigit():
-                problems.add(SourceError(file, int(line), str(e)))
+            if file and line.isdigit():  # said once, where the value is
+                problems.add(SourceError(file, int(line), str(e).replace(f" (from {origin})", "")))
             else:
                 problems.add(source.error(conf_at, str(e)))
 
