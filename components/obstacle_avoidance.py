@@ -72,7 +72,11 @@ free length capped conservatively where the others begin (geometry.nearest_obsta
 4·(S·T + 1) + T + 1 arcs (each pair's probe and own arc, with room and with the body, the later checks only
 against obstacles within the stopping need and only until the best-scoring open pair is found; the braking
 row), plus one pass over the list for the command's own arc and, in the way out, 55 headings × the list
-(S, T the sample counts, at most MAX_SAMPLES = 24 each). Measured on this project's shared 2-core machine: on the
+(S, T the sample counts, at most MAX_SAMPLES = 24 each). Past obstacle_budget(S, T) circles (WORK_BUDGET // the
+arcs and headings a call may check, with the way out's), the list is first merged into that many conservative circles
+(`merge_obstacles`: each one inside a merged circle, none dropped, none that the body overlaps; when that cannot
+be done, brake), so a call hands the geometry at most WORK_BUDGET = 800,000 (arc, obstacle) pairs. Measured on
+this project's shared 2-core machine: on the
 corridor scene of `python -m bench dwa` (1081 obstacles) about 0.6 ms at 20 × 20, as before the way out was
 added. Before the bound, speed_samples = 100 000 took 3.5 s and 2.7 GB per call.
 
@@ -202,6 +206,12 @@ def plan_velocity(
     if not (math.isfinite(vx_cmd) and math.isfinite(va_cmd) and np.isfinite(obstacles).all()):
         return Plan(0.0, 0.0, "brake")
     margin = body_radius + space  # the clearance of a "free" path (step 1) and of the length term
+    bounded = bounded_obstacles(
+        obstacles, body_radius=body_radius, speed_samples=speed_samples, turn_samples=turn_samples
+    )
+    if bounded is None:  # more obstacles hug the body than a cycle can check
+        return crowded_brake(last, dt, acceleration, turn_acceleration, max_speed, max_turn_rate)
+    obstacles = bounded
     horizon = abs(vx_cmd) * predict_time
     reach_of = np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2]  # ≤ any arc's way to each obstacle
     followable = vx_cmd > 0 or not escaping
@@ -632,3 +642,106 @@ class ObstacleAvoidance(VelocityFilter):
             # (re)entering avoidance: the robot was driven by the stop side and stopped (STOP, WAITING)
             return (0.0, 0.0), period
         return self.last_output, max(now - previous, period)
+
+
+# -- bounded work (issue 9): at most WORK_BUDGET (arc or heading) × obstacle pairs per call -------------------
+
+WORK_BUDGET = 800_000  # pairs: all of them computed at ~23 ns each is ~18 ms, within the seed's 25 ms period
+WAY_OUT_CHECKS = 3 * (2 * round(SENSOR_HALF_FOV / HEADING_STEP) + 1)  # headings: up to three way-out looks
+MERGE_GROWTH = 1.2  # the cells of `merge_obstacles` grow by at least this factor until few enough are occupied
+MERGE_CLEARANCE = 1e-3  # [m] a merged circle stays this much beyond the body (merge_obstacles)
+
+
+def checked_arcs(speed_samples: int, turn_samples: int) -> int:
+    """Arcs and headings one call of `plan_velocity` may check against its obstacle list (module docstring:
+    bounded work): 4·(S·T + 1) + T + 1 for the window, 1 for the command, WAY_OUT_CHECKS for the way out."""
+    return 4 * (speed_samples * turn_samples + 1) + turn_samples + 2 + WAY_OUT_CHECKS
+
+
+def obstacle_budget(speed_samples: int, turn_samples: int) -> int:
+    """The most obstacles a call may consider: WORK_BUDGET // checked_arcs (320 at 24 × 24, 446 at 20 × 20)."""
+    return max(1, WORK_BUDGET // checked_arcs(speed_samples, turn_samples))
+
+
+def bounded_obstacles(
+    obstacles: np.ndarray, *, body_radius: float, speed_samples: int, turn_samples: int
+) -> np.ndarray | None:
+    """The obstacle list `plan_velocity` works on: unchanged when it has at most `obstacle_budget` circles,
+    else `merge_obstacles` into that many, so that a call's work stays within WORK_BUDGET pairs whatever the
+    scan (issue 9: 1081 circles of 1 mm at 24 × 24 samples and predict_time 30 s); None when no merge can
+    (more than that many obstacles hug the body: the planner then brakes)."""
+    count = obstacle_budget(speed_samples, turn_samples)
+    if len(obstacles) <= count:
+        return obstacles
+    return merge_obstacles(obstacles, count, keep_out=body_radius + MERGE_CLEARANCE)
+
+
+def crowded_brake(
+    last: tuple[float, float],
+    dt: float,
+    acceleration: float,
+    turn_acceleration: float,
+    max_speed: float,
+    max_turn_rate: float,
+) -> Plan:
+    """What `plan_velocity` does when `bounded_obstacles` cannot bound the list: as when nothing is admissible
+    (step 6), the strongest braking the window allows on the last curvature."""
+    v_lo, _, w_lo, w_hi = dynamic_window(
+        last,
+        dt,
+        acceleration=acceleration,
+        turn_acceleration=turn_acceleration,
+        max_speed=max_speed,
+        max_turn_rate=max_turn_rate,
+    )
+    k = last[1] / last[0] if last[0] > 0 else 0.0
+    return Plan(v_lo, float(np.clip(k * v_lo, w_lo, w_hi)), "brake")
+
+
+def merge_obstacles(obstacles: np.ndarray, count: int, *, keep_out: float) -> np.ndarray | None:
+    """At most `count` circles (N, 3) covering the obstacles, or None: each obstacle lies inside a circle of the
+    result, so no arc is freer against the result than against the obstacles (a merge never opens a path; none
+    is dropped).
+
+    Cells in log-polar coordinates about the robot, ρ = ln(1 + d/keep_out) and φ (d, φ: the obstacle's centre
+    in polar form), of side β in both: a cell is about β·(d + keep_out) across, so near obstacles are merged
+    finely and far ones coarsely. The obstacles of a cell become the circle centred on the middle of their
+    centres' bounding box, of radius max |c − c_i| + r_i. A merged circle must stay `keep_out` (the body's
+    radius and a millimetre) from the robot's centre: a circle the body already overlaps is one the planner
+    relaxes ("never closer than now", geometry.relax_overlaps), which would no longer hold the obstacles it
+    was made of; such a cell's obstacles stay as they are. β starts at √(A/count)/4 (A = 2π·ρ_max, the area of
+    the occupied log-polar strip) and grows by √(circles / count), at least MERGE_GROWTH and at most 4, until at
+most `count` circles remain; None when even
+    one cell for everything leaves more than `count` (that many obstacles hug the body)."""
+    obs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
+    d = np.hypot(obs[:, 0], obs[:, 1])
+    rho = np.log1p(d / keep_out)
+    phi = np.arctan2(obs[:, 1], obs[:, 0]) + math.pi
+    widest = 2 * math.pi + float(rho.max())  # one cell holds everything
+    beta = max(math.sqrt(2 * math.pi * max(float(rho.max()), 1e-3) / count) / 4, 1e-4)
+    while True:
+        merged = _merge_cells(obs, rho, phi, min(beta, widest), keep_out)
+        if len(merged) <= count:
+            return merged
+        if beta >= widest:
+            return None
+        # occupied cells go as 1/β² over an area (as 1/β along a wall: then more steps): aim at `count`
+        beta *= min(max(math.sqrt(len(merged) / count), MERGE_GROWTH), 4.0)
+
+
+def _merge_cells(obs: np.ndarray, rho: np.ndarray, phi: np.ndarray, beta: float, keep_out: float) -> np.ndarray:
+    """One circle per occupied cell of side `beta` (merge_obstacles), except cells whose circle would come
+    within keep_out of the robot's centre: their obstacles as they are."""
+    sectors = int(2 * math.pi / beta) + 1
+    key = np.floor(rho / beta).astype(np.int64) * sectors + np.floor(phi / beta).astype(np.int64)
+    order = np.argsort(key, kind="stable")
+    k, o = key[order], obs[order]
+    starts = np.concatenate(([True], k[1:] != k[:-1]))
+    first, group = np.flatnonzero(starts), np.cumsum(starts) - 1
+    lo_x, hi_x = np.minimum.reduceat(o[:, 0], first), np.maximum.reduceat(o[:, 0], first)
+    lo_y, hi_y = np.minimum.reduceat(o[:, 1], first), np.maximum.reduceat(o[:, 1], first)
+    cx, cy = (lo_x + hi_x) / 2, (lo_y + hi_y) / 2
+    r = np.maximum.reduceat(np.hypot(o[:, 0] - cx[group], o[:, 1] - cy[group]) + o[:, 2], first)
+    size = np.diff(np.append(first, len(o)))
+    close = (size > 1) & (np.hypot(cx, cy) - r <= keep_out)  # the body would overlap it: not merged
+    return np.concatenate((np.column_stack((cx, cy, r))[~close], o[close[group]]))

@@ -1,0 +1,198 @@
+"""Issue 9: a cycle stays within its period with in-range parameters. ObstacleAvoidance's work is counted, never
+timed: every (arc or heading, obstacle) pair handed to the geometry, at most WORK_BUDGET per call, reached by
+merging obstacles into conservative circles (never by dropping one)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+import rtcpy_components.obstacle_avoidance as oa
+from rtcpy_components.geometry import free_arc_length, free_arc_lengths
+
+P = dict(
+    body_radius=0.3,
+    speed_weight=0.3,
+    turn_weight=0.3,
+    length_weight=0.3,
+    interval_length=0.3,
+    space=0.15,
+    acceleration=0.5,
+    max_speed=0.4,
+    max_turn_rate=1.0,
+    turn_acceleration=3.0,
+    predict_time=3.0,
+    speed_samples=20,
+    turn_samples=20,
+)
+
+
+@contextmanager
+def counted() -> Iterator[list[int]]:
+    """Count the pairs every geometry call of obstacle_avoidance gets: arcs (or headings) × obstacles."""
+    pairs = [0]
+    real = {name: getattr(oa, name) for name in ("free_arc_length", "free_arc_lengths", "free_ray_lengths")}
+
+    def arc(vx: float, va: float, obstacles: np.ndarray, *a: Any, **k: Any) -> Any:
+        pairs[0] += len(np.asarray(obstacles).reshape(-1, 3))
+        return real["free_arc_length"](vx, va, obstacles, *a, **k)
+
+    def arcs(vx: Any, va: Any, obstacles: np.ndarray, *a: Any, **k: Any) -> Any:
+        pairs[0] += np.atleast_1d(vx).size * len(np.asarray(obstacles).reshape(-1, 3))
+        return real["free_arc_lengths"](vx, va, obstacles, *a, **k)
+
+    def rays(headings: Any, obstacles: np.ndarray, *a: Any, **k: Any) -> Any:
+        pairs[0] += np.atleast_1d(headings).size * len(np.asarray(obstacles).reshape(-1, 3))
+        return real["free_ray_lengths"](headings, obstacles, *a, **k)
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(oa, "free_arc_length", arc)
+    mp.setattr(oa, "free_arc_lengths", arcs)
+    mp.setattr(oa, "free_ray_lengths", rays)
+    try:
+        yield pairs
+    finally:
+        mp.undo()
+
+
+def scan_ring(n: int, radius: float, r: float = 0.001, fov: float = 0.75 * math.pi) -> np.ndarray:
+    """A wall all round the sensor's field of view: every arc is blocked, so every stage of the search runs."""
+    a = np.linspace(-fov, fov, n)
+    return np.column_stack((radius * np.cos(a), radius * np.sin(a), np.full(n, r)))
+
+
+def field(seed: int, n: int, near: float, far: float, r: float) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    a, d = rng.uniform(-math.pi, math.pi, n), rng.uniform(near, far, n)
+    return np.column_stack((d * np.cos(a), d * np.sin(a), np.full(n, r)))
+
+
+# -- the issue's case ------------------------------------------------------------------------------------------
+
+
+def test_the_issue_case_stays_within_the_budget() -> None:
+    """obstacle_max_radius 0.001 (one circle per scan point), max_dist 100, 24 × 24 samples, predict_time 30 s:
+    before the bound a blocked call handed the geometry over two million pairs."""
+    p = {**P, "speed_samples": 24, "turn_samples": 24, "predict_time": 30.0}
+    for obstacles in (scan_ring(1081, 0.9), scan_ring(1081, 2.0), field(1, 10_000, 0.5, 12, 0.001)):
+        for last in ((0.35, 0.0), (0.0, 0.0)):
+            with counted() as pairs:
+                plan = oa.plan_velocity(0.4, 0.0, obstacles, last=last, dt=0.025, **p)
+            assert pairs[0] <= oa.WORK_BUDGET, pairs[0]
+            assert math.isfinite(plan.vx) and math.isfinite(plan.va)
+
+
+def test_a_list_within_the_budget_is_not_touched() -> None:
+    obstacles = field(2, oa.obstacle_budget(20, 20), 0.5, 3, 0.05)
+    out = oa.bounded_obstacles(obstacles, body_radius=0.3, speed_samples=20, turn_samples=20)
+    assert out is obstacles
+
+
+# -- properties -------------------------------------------------------------------------------------------------
+
+fields = st.builds(
+    field,
+    seed=st.integers(0, 10**6),
+    n=st.integers(1, 4000),
+    near=st.floats(0.0, 1.0),
+    far=st.floats(1.0, 100.0),
+    r=st.floats(0.001, 0.3),
+)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(obstacles=fields, count=st.integers(1, 600), keep_out=st.floats(0.02, 2.0))
+def test_a_merge_covers_every_obstacle_with_at_most_count_circles(obstacles, count, keep_out) -> None:
+    merged = oa.merge_obstacles(obstacles, count, keep_out=keep_out)
+    assume(merged is not None)
+    assert len(merged) <= max(count, 1) and np.isfinite(merged).all()
+    # every obstacle inside some merged circle: |c_j − c_i| + r_i ≤ r_j
+    gap = np.hypot(obstacles[:, None, 0] - merged[None, :, 0], obstacles[:, None, 1] - merged[None, :, 1])
+    inside = gap + obstacles[:, None, 2] <= merged[None, :, 2] + 1e-9
+    assert inside.any(axis=1).all()
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    obstacles=fields,
+    count=st.integers(1, 300),
+    vx=st.lists(st.floats(-1, 1), min_size=2, max_size=30),
+    va=st.floats(-3, 3),
+    body=st.floats(0.05, 0.5),
+)
+def test_no_arc_is_freer_after_a_merge(obstacles, count, vx, va, body) -> None:
+    merged = oa.merge_obstacles(obstacles, count, keep_out=body)
+    assume(merged is not None)
+    v = np.array(vx)
+    w = np.full(v.shape, va)
+    assert (free_arc_lengths(v, w, merged, body) <= free_arc_lengths(v, w, obstacles, body) + 1e-9).all()
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    obstacles=fields,
+    samples=st.tuples(st.integers(2, oa.MAX_SAMPLES), st.integers(2, oa.MAX_SAMPLES)),
+    predict_time=st.floats(0.1, 30),
+    cmd=st.tuples(st.floats(0, 0.6), st.floats(-1, 1)),
+    last=st.tuples(st.floats(0, 0.6), st.floats(-1, 1)),
+    dt=st.floats(0.01, 0.2),
+)
+def test_every_call_hands_the_geometry_at_most_the_budget(obstacles, samples, predict_time, cmd, last, dt) -> None:
+    p = {**P, "speed_samples": samples[0], "turn_samples": samples[1], "predict_time": predict_time}
+    with counted() as pairs:
+        oa.plan_velocity(*cmd, obstacles, last=last, dt=dt, **p)
+    assert pairs[0] <= oa.WORK_BUDGET
+
+
+def admissible(v: float, w: float, obstacles: np.ndarray, p: dict) -> bool:
+    return (
+        v == 0
+        or v * v / (2 * p["acceleration"]) <= free_arc_length(v, w, obstacles, p["body_radius"]) - p["space"] + 1e-9
+    )
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    obstacles=st.builds(
+        field,
+        seed=st.integers(0, 10**6),
+        n=st.integers(50, 1500),
+        near=st.floats(0.5, 1.5),
+        far=st.floats(1.5, 8),
+        r=st.floats(0.001, 0.1),
+    ),
+    budget=st.integers(2_000, 60_000),
+    cmd=st.tuples(st.floats(0, 0.4), st.floats(-1, 1)),
+    last=st.tuples(st.floats(0, 0.4), st.floats(-1, 1)),
+)
+def test_a_merged_plan_never_takes_an_arc_through_an_obstacle(obstacles, budget, cmd, last) -> None:
+    """With a small budget the merge is forced; whatever the planner drives forward on (a free command, an open
+    arc) is admissible against the obstacles themselves: stoppable before contact with the body."""
+    assume(len(obstacles) > budget // oa.checked_arcs(P["speed_samples"], P["turn_samples"]))
+    mp = pytest.MonkeyPatch()
+    mp.setattr(oa, "WORK_BUDGET", budget)
+    try:
+        plan = oa.plan_velocity(*cmd, obstacles, last=last, dt=0.025, **P)
+    finally:
+        mp.undo()
+    if plan.kind in ("command", "arc", "tight") and plan.vx > 0:
+        assert admissible(plan.vx, plan.va, obstacles, P), plan
+
+
+def test_a_crowd_hugging_the_body_that_no_merge_can_bound_brakes() -> None:
+    """4,000 circles just beyond the body: any merge of two would overlap it, so none is made, and a call cannot
+    check that many: the planner brakes as hard as the window allows, on the last curvature (step 6)."""
+    a = np.linspace(-math.pi, math.pi, 4000, endpoint=False)
+    crowd = np.column_stack((0.312 * np.cos(a), 0.312 * np.sin(a), np.full(a.size, 0.01)))
+    assert oa.merge_obstacles(crowd, 446, keep_out=0.301) is None
+    with counted() as pairs:
+        plan = oa.plan_velocity(0.4, 0.0, crowd, last=(0.3, 0.1), dt=0.025, **P)
+    assert plan.kind == "brake" and plan.vx == pytest.approx(0.3 - 0.5 * 0.025) and pairs[0] == 0
+    assert plan.va == pytest.approx(0.1 / 0.3 * plan.vx)
