@@ -1,4 +1,4 @@
-"""Benchmarks. `python -m bench [framework|scip|dwa|system|legacy]` (all by default), or `make bench`.
+"""Benchmarks. `python -m bench [framework|scip|dwa|budget|system|legacy]` (all by default), or `make bench`.
 
 Each prints ours and a reference measured side by side in the same run, and their ratio: the machines are
 shared and noisy, so absolute times are only indicative; the ratios are what to compare. At the end, the
@@ -6,12 +6,13 @@ summary table of issue 13's figures (bench/targets.py): now, reference and targe
 
 import sys
 
-from . import corba, dwa, framework, legacy, scip, system, targets
+from . import budget, corba, dwa, framework, legacy, scip, system, targets
 
 BENCHES = {
     "framework": framework.run,
     "scip": scip.run,
     "dwa": dwa.run,
+    "budget": budget.run,
     "system": system.run,
     "legacy": legacy.run,
     "corba": corba.run,
