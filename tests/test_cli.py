@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import subprocess
@@ -267,3 +268,54 @@ def test_the_client_modules_import_only_the_standard_library() -> None:
     ours = sorted(m for m in loaded if m.startswith("rtcpy"))
     assert ours == ["rtcpy", "rtcpy._core", "rtcpy._core.paths", "rtcpy._front", "rtcpy._front.client", "rtcpy.cli"]
     assert not [m for m in loaded if m.split(".")[0] in {h.split(".")[0] for h in HEAVY[:5]}]
+
+
+SAFE_LOOP = '''
+from rtcpy import DataFlowComponent
+
+
+class Guard(DataFlowComponent):
+    """A control loop that is unsafe below 10 Hz."""
+
+    min_rate = 10.0
+'''
+
+
+def test_rate_below_a_components_min_rate_is_refused_at_check_and_by_rtcpy_rate(tmp_path) -> None:
+    """`rtcpy rate main 0.001` was accepted: a control loop once every 1000 s. Now refused, naming the component
+    and the bound, at check and against a running system, and the rate is kept."""
+    (tmp_path / "guard.py").write_text(SAFE_LOOP)
+    f = tmp_path / "guarded.yaml"
+    f.write_text(
+        "name: guarded\ncontexts:\n  main: {type: periodic, rate: 5}\ncomponents:\n  G0: {type: 'guard:Guard'}\n"
+    )
+    r = rtcpy("check", str(f))
+    assert r.returncode == 2 and f"{f}:3: context main: rate 5 Hz is below 10 Hz" in r.stderr, r.stderr
+    assert "G0 (Guard) is safe at" in r.stderr
+    f.write_text(f.read_text().replace("rate: 5", "rate: 20"))
+    env = dict(os.environ, RTCPY_CONTROL_DIR=str(tmp_path / "ctl"))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rtcpy", "run", str(f), "--headless"],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        for _ in range(200):
+            if rtcpy("ls", env=env).returncode == 0:
+                break
+            assert proc.poll() is None, proc.communicate()[1]
+            subprocess.run(["sleep", "0.05"], check=True)
+        slow = rtcpy("rate", "main", "0.001", env=env)
+        assert slow.returncode != 0 and "below 10 Hz, the slowest rate G0 (Guard) is safe at" in slow.stderr, slow
+        kept = json.loads(rtcpy("cat", "G0", "--json", env=env).stdout)["execution_context"]["rate"]
+        ok = rtcpy("rate", "main", "12", env=env)
+        assert kept == 20 and ok.returncode == 0 and "main: 12 Hz" in ok.stdout, ok.stderr
+    finally:
+        rtcpy("exit", env=env)
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
