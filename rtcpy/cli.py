@@ -693,6 +693,8 @@ def format_description(d: dict[str, Any], values: dict[str, Any] | None = None, 
     out = [f"{d['type']}  ({d['class']})"]
     if d.get("summary"):
         out.append(f"  {d['summary']}")
+    if d.get("min_rate") is not None:
+        out.append(f"  safe at context rates of at least {d['min_rate']:g} Hz (min_rate)")
     out.append("ports:")
     for p in d["ports"]:
         out.append(f"  {p['direction']:<9} {p['name']:<16} {p['type']}")

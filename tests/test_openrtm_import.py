@@ -4,6 +4,7 @@ every connector property, nothing dropped silently, the round trip, a running sy
 from __future__ import annotations
 
 import asyncio
+import re
 import shutil
 from pathlib import Path
 from typing import Any, Protocol
@@ -214,13 +215,22 @@ def test_configsample_conf_files(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert cli(argv) == 1
     assert "set 'mode0' refused: int_param0: 12345 is outside 0<=x<=150" in capsys.readouterr().err
     prof.write_text(profile_xml(component("ConfigSample0", "ConfigSample", rate=0.0, active="default")))
-    assert cli(argv) == 0
+    # every set is validated, not only the active one (issue 9): the two bad ones are named at their lines; with
+    # them gone the default set loads
+    assert cli(argv) == 1
+    captured = capsys.readouterr()
+    err = captured.err
+    assert "ConfigSample0.conf:22: ConfigSample0: set 'mode0' refused: int_param0: 12345" in err
+    assert "ConfigSample0.conf:37: ConfigSample0: set 'mode1' refused: int_param0: -999" in err
+    conf_file = tmp_path / "systems" / "cs_conf" / "ConfigSample0.conf"
+    kept = [ln for ln in conf_file.read_text().splitlines() if not re.match(r"conf\.mode[01]\.", ln)]
+    conf_file.write_text("\n".join(kept) + "\n")
     system = load_system(out)
     c = system.components["ConfigSample0"]
     assert (c.active_set, c.config.int_param0, c.config.double_param0) == ("default", 0, 0.99)
     assert c.config.vector_param0 == [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6]
     assert system.contexts["ConfigSample0_ec0"].rate == 1000.0  # no rate anywhere: OpenRTM's default
-    report = capsys.readouterr().out
+    report = captured.out
     assert "corba.nameservers=localhost: not mapped" in report and "naming.formats %n.rtc: not mapped" in report
 
 

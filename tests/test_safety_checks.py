@@ -220,3 +220,12 @@ def test_the_window_is_the_one_the_sensor_publishes(model, start, end, first, wi
 
     got = scan_window(L, model)  # type: ignore[arg-type]
     assert got[0] == pytest.approx(first, abs=0.2) and got[1] == pytest.approx(width, abs=0.2)
+
+
+def test_describe_shows_min_rate(capsys) -> None:
+    from rtcpy.cli import main
+
+    assert main(["describe", "CollisionDetection"]) == 0
+    assert "safe at context rates of at least 10 Hz (min_rate)" in capsys.readouterr().out
+    assert main(["describe", "Scaler"]) == 0
+    assert "min_rate" not in capsys.readouterr().out

@@ -340,6 +340,7 @@ def describe_type(cls: type[DataFlowComponent]) -> dict[str, Any]:
             "ports": [_declared_port(n, d) for n, d in cls.declared_ports().items()],
             "parameters": params,
             "events": dict(events) if isinstance(events, dict) else None,
+            "min_rate": cls.min_rate,  # [Hz] the slowest context rate it is safe at (None: any)
         }
     )
 
