@@ -142,6 +142,13 @@ def test_a_runtime_change_that_blinds_the_stack_is_refused_and_the_old_value_kep
         assert lrf.active_set == "mode0" and lrf.config.start_deg == -90.0
         await service.handle("conf", {"instance": "LRFCapture_URG0", "action": "act", "set": "mode1"})
         assert lrf.active_set == "mode1"
+        # the other side of the rule: a softer deceleration needs a longer view than the scan's 3 m
+        cd = system.component("CollisionDetection0")
+        with pytest.raises(SystemServiceError, match=r"Urg_to_Obstacles0\.max_dist: .*CollisionDetection0"):
+            await service.handle(
+                "conf", {"instance": "CollisionDetection0", "action": "set", "param": "acceleration", "value": "0.02"}
+            )
+        assert cd.config.acceleration == 0.5
         # a change of a parameter no check reads is not held up
         await service.handle(
             "conf", {"instance": "ObstacleMonitor0", "action": "set", "param": "waittime", "value": "4"}
@@ -229,3 +236,10 @@ def test_describe_shows_min_rate(capsys) -> None:
     assert "safe at context rates of at least 10 Hz (min_rate)" in capsys.readouterr().out
     assert main(["describe", "Scaler"]) == 0
     assert "min_rate" not in capsys.readouterr().out
+
+
+def test_a_check_that_cannot_be_loaded_refuses() -> None:
+    from rtcpy._system.checks import _unloadable
+
+    (problem,) = run_checks(view_of(load_system(AVOID)), [("x", _unloadable("pkg:gone", ImportError("no pkg")))])
+    assert "the system check pkg:gone cannot be loaded: ImportError: no pkg" in str(problem)
