@@ -6,11 +6,19 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from hypothesis import settings
 
 import rtcpy
 
 ROOT = Path(__file__).resolve().parent.parent
 FIXTURES = ROOT.parent / "shared" / "fixtures"
+
+# CI runs the property tests on hypothesis' fixed examples, so a run of main is the same run every time (a
+# counterexample found on a developer's machine, where the search is random, becomes an @example); locally
+# the search stays random to find new ones.
+settings.register_profile("ci", derandomize=True, database=None, print_blob=True)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 
 @pytest.fixture
