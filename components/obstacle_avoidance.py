@@ -86,7 +86,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -105,8 +105,10 @@ MAX_SAMPLES = 24  # per axis of the velocity grid (module docstring: bounded wor
 MAX_NEAREST = 1024  # obstacles each velocity pair is checked against (module docstring: bounded work)
 SENSOR_HALF_FOV = math.radians(135.0)  # the seed's URG sees ±135°: no heading beyond is known to be free
 HEADING_STEP = math.radians(5.0)  # the headings compared by `freest_heading`
-MARK_EVERY = 0.1  # [s] how often Progress keeps the dead-reckoned position
-KINDS = ("command", "arc", "tight", "brake", "rotate")
+MARK_EVERY = 0.1  # [s] how often Progress keeps the dead-reckoned position, at least
+MARKS = 64  # positions Progress keeps per stuck_timeout, at most (its work per cycle is O(1))
+ROOM_TURNS = 2  # turns in place to keep the room per avoidance, at most (then the body-only tier threads)
+KINDS = ("command", "arc", "room", "tight", "brake", "rotate")
 
 
 @dataclass(frozen=True)
@@ -174,131 +176,223 @@ def freest_heading(
     return float(headings[int(np.argmax(free))]), False, headings, free
 
 
+@dataclass(frozen=True)
+class AvoidanceParams:
+    """ObstacleAvoidance's configuration as the pure functions take it: the one list of the values
+    `plan_velocity` needs (units and meaning: `ObstacleAvoidance.Config`), built from a Config by `of`."""
+
+    body_radius: float  # [m]
+    speed_weight: float
+    turn_weight: float
+    length_weight: float
+    interval_length: float  # [m]
+    space: float  # [m]
+    acceleration: float  # [m/s²]
+    max_speed: float  # [m/s]
+    max_turn_rate: float  # [rad/s]
+    turn_acceleration: float  # [rad/s²]
+    predict_time: float  # [s]
+    speed_samples: int
+    turn_samples: int
+
+    @classmethod
+    def of(cls, config: Any) -> AvoidanceParams:
+        """The parameters of a Config (or anything with these attributes)."""
+        return cls(**{f.name: getattr(config, f.name) for f in fields(cls)})
+
+    @property
+    def margin(self) -> float:
+        """[m] the clearance "with room": body_radius + space."""
+        return self.body_radius + self.space
+
+    @property
+    def reach(self) -> float:
+        """[m] the longest free length the length term counts: max_speed · predict_time."""
+        return self.max_speed * self.predict_time
+
+    def need(self, v: np.ndarray | float) -> Any:
+        """[m] the seed's stopping need of speed v [m/s]: v²/(2·acceleration) + space."""
+        return v * v / (2 * self.acceleration) + self.space
+
+    @property
+    def needs(self) -> tuple[float, float]:
+        """[m] what makes a heading a way out (step 5): the half-speed stopping need + interval_length, or it."""
+        half = float(self.need(self.max_speed / 2))
+        return half + self.interval_length, half
+
+
 def plan_velocity(
     vx_cmd: float,
     va_cmd: float,
     obstacles: np.ndarray,
+    params: AvoidanceParams,
     *,
     last: tuple[float, float],
     dt: float,
-    body_radius: float,
-    speed_weight: float,
-    turn_weight: float,
-    length_weight: float,
-    interval_length: float,
-    space: float,
-    acceleration: float,
-    max_speed: float,
-    max_turn_rate: float,
-    turn_acceleration: float,
-    predict_time: float,
-    speed_samples: int,
-    turn_samples: int,
     escaping: bool = False,
+    keep_room: bool = True,
 ) -> Plan:
-    """The avoidance velocity and how it was chosen (module docstring). `escaping`: a way-out turn was made and
-    the robot has not yet driven away from it, so a command to turn in place is not followed blindly."""
+    """The avoidance velocity and how it was chosen (module docstring, steps 0–7). `escaping`: a way-out turn
+    was made and the robot has not yet driven away from it, so a command to turn in place is not followed
+    blindly. `keep_room`: keep the room the robot has (_Window.keep_room); the component gives it up after
+    ROOM_TURNS turns for it in one avoidance."""
     obstacles = np.asarray(obstacles, dtype=float).reshape(-1, 3)
     if not (math.isfinite(vx_cmd) and math.isfinite(va_cmd) and np.isfinite(obstacles).all()):
-        return Plan(0.0, 0.0, "brake")
-    margin = body_radius + space  # the clearance of a "free" path (step 1) and of the length term
-    horizon = abs(vx_cmd) * predict_time
-    reach_of = np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2]  # ≤ any arc's way to each obstacle
-    followable = vx_cmd > 0 or not escaping
-    # (only obstacles within the horizon can shorten it)
-    if followable and free_arc_length(vx_cmd, va_cmd, obstacles[reach_of <= horizon + margin], margin) > horizon:
-        return Plan(vx_cmd, va_cmd, "command")
-    v_lo, v_hi, w_lo, w_hi = dynamic_window(
-        last,
-        dt,
-        acceleration=acceleration,
-        turn_acceleration=turn_acceleration,
-        max_speed=max_speed,
-        max_turn_rate=max_turn_rate,
+        return Plan(0.0, 0.0, "brake")  # 7
+    vx_cmd = max(vx_cmd, 0.0)  # 0. never reverse: the sensor sees nothing behind
+    if _command_is_free(vx_cmd, va_cmd, obstacles, params, escaping):
+        return Plan(vx_cmd, va_cmd, "command")  # 1
+    window = _Window(vx_cmd, va_cmd, obstacles, params, last, dt)  # 2, 4
+    return (
+        window.open_pair(params.margin, "arc")  # 3, with room
+        or (window.keep_room() if keep_room else None)  # 3, keeping the room the robot has
+        or window.open_pair(params.body_radius, "tight")  # 3, with the body
+        or window.last_resort()  # 5, 6
     )
-    vs = np.linspace(v_lo, v_hi, max(1, speed_samples))
-    ws = np.linspace(w_lo, w_hi, max(1, turn_samples))
-    v, w = (a.ravel() for a in np.meshgrid(vs, ws, indexing="ij"))
-    v = np.append(v, np.clip(vx_cmd, v_lo, v_hi))
-    w = np.append(w, np.clip(va_cmd, w_lo, w_hi))
-    reach = max_speed * predict_time
-    # Only obstacles within the longest length that matters (scoring or stopping) can change the answer.
-    limit = max(reach, v_hi * v_hi / (2 * acceleration) + space)
-    near = obstacles[reach_of <= limit + margin]
-    # A pure rotation goes nowhere, so its free length is that of the arc it turns into: probed at half speed;
-    # so is a slow one (a tight circle at a crawl never meets anything, which says nothing about the way ahead).
-    probe = np.maximum(v, max_speed / 2)
-    # the length term: free length with the margin's clearance (so grazing arcs score low)
-    roomy = relax_overlaps(near, margin, slack=space / 3, floor=body_radius)
-    roomy, roomy_known = nearest_obstacles(roomy, margin, MAX_NEAREST)
-    s_roomy = np.minimum(_distinct_free(probe, w, roomy, margin, max_speed / 2), roomy_known)
-    va_target = min(max(va_cmd, -max_turn_rate), max_turn_rate)  # the heading term stays in [0, 1]
-    score = (
-        speed_weight * v / max_speed
-        + turn_weight * (1 - np.abs(w - va_target) / (2 * max_turn_rate))
-        + length_weight * np.minimum(s_roomy, reach) / reach
-    )
-    # Admissible: stoppable before contact on the pair's own arc (the seed's rule). Open: admissible, and so is
-    # the arc it turns into at half speed or more (the probe): a forward arc that leads somewhere, not a crawl
-    # into a dead end. Both first with the margin's clearance (body_radius + space: the robot keeps its room,
-    # and once inside it comes no closer), then, if no forward pair is open so, with the body itself.
-    forward = v > 0
-    half_need = (max_speed / 2) ** 2 / (2 * acceleration) + space
-    needs = (half_need + interval_length, half_need)  # a way out: a probe can drive it (better: farther)
-    own_need = v * v / (2 * acceleration) + space
-    probe_need = probe * probe / (2 * acceleration) + space
 
-    def way_out(ahead_is_open: bool) -> Plan:
-        return _way_out(
-            obstacles, last, va_cmd, body_radius, needs, w_lo, w_hi, turn_acceleration, max_turn_rate, ahead_is_open
+
+def _command_is_free(vx: float, va: float, obstacles: np.ndarray, p: AvoidanceParams, escaping: bool) -> bool:
+    """Step 1: a forward command whose arc is free over vx·predict_time with contact at body_radius + space + r,
+    or one to turn in place unless escaping. Only obstacles within the horizon can shorten it."""
+    if vx == 0 and escaping:
+        return False
+    horizon = vx * p.predict_time
+    reach = np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2]  # ≤ any arc's way to each obstacle
+    return free_arc_length(vx, va, obstacles[reach <= horizon + p.margin], p.margin) > horizon
+
+
+class _Window:
+    """The dynamic window of one call (step 2) with its pairs (v, w), their probes, stopping needs and scores
+    (step 4), and the ways of choosing among them (steps 3, 5, 6), tried in plan_velocity's order."""
+
+    def __init__(
+        self,
+        vx_cmd: float,
+        va_cmd: float,
+        obstacles: np.ndarray,
+        p: AvoidanceParams,
+        last: tuple[float, float],
+        dt: float,
+    ) -> None:
+        self.p, self.obstacles, self.last, self.va_cmd = p, obstacles, last, va_cmd
+        self.v_lo, v_hi, self.w_lo, self.w_hi = dynamic_window(
+            last,
+            dt,
+            acceleration=p.acceleration,
+            turn_acceleration=p.turn_acceleration,
+            max_speed=p.max_speed,
+            max_turn_rate=p.max_turn_rate,
+        )
+        vs = np.linspace(self.v_lo, v_hi, max(1, p.speed_samples))
+        ws = np.linspace(self.w_lo, self.w_hi, max(1, p.turn_samples))
+        v, w = (a.ravel() for a in np.meshgrid(vs, ws, indexing="ij"))
+        self.v = v = np.append(v, np.clip(vx_cmd, self.v_lo, v_hi))
+        self.w = w = np.append(w, np.clip(va_cmd, self.w_lo, self.w_hi))
+        # Only obstacles within the longest length that matters (scoring or stopping) can change the answer.
+        reach_of = np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2]
+        self.near = obstacles[reach_of <= max(p.reach, float(p.need(v_hi))) + p.margin]
+        # A pure rotation goes nowhere, so its free length is that of the arc it turns into: probed at half
+        # speed; so is a slow one (a tight circle at a crawl never meets anything, which says nothing of the way).
+        self.probe = np.maximum(v, p.max_speed / 2)
+        self.own_need, self.probe_need = p.need(v), p.need(self.probe)
+        self.has_room = not _inside(self.near, p.margin)
+        self.s_roomy = self._roomy_lengths()
+        va_target = min(max(va_cmd, -p.max_turn_rate), p.max_turn_rate)  # the heading term stays in [0, 1]
+        self.score = (
+            p.speed_weight * v / p.max_speed
+            + p.turn_weight * (1 - np.abs(w - va_target) / (2 * p.max_turn_rate))
+            + p.length_weight * np.minimum(self.s_roomy, p.reach) / p.reach
         )
 
-    def choice(best: int | None, kind: str) -> Plan | None:
-        """The open pair, unless turning in place scores at least as well (as it comes first in grid order) and
-        the way out does turn (it may find the robot facing its way out already)."""
+    def _roomy_lengths(self) -> np.ndarray:
+        """The probes' free lengths with room (contact at body_radius + space + r; obstacles already that close:
+        never closer than now), which the length term scores, so that arcs grazing an obstacle score low."""
+        p = self.p
+        roomy, known = nearest_obstacles(relax_overlaps(self.near, p.margin), p.margin, MAX_NEAREST)
+        return np.minimum(_distinct_free(self.probe, self.w, roomy, p.margin, p.max_speed / 2), known)
+
+    def open_pair(self, radius: float, kind: str) -> Plan | None:
+        """Step 3: the best open pair with contact at `radius` + r, unless turning in place scores at least as
+        well (it comes first in grid order) and the way out does turn (it may find the robot facing it)."""
+        s_probe = self.s_roomy if radius == self.p.margin else None
+        best = _best_open(self, s_probe, radius)
         if best is None:
             return None
-        if score[~forward].max(initial=-np.inf) >= score[best]:
-            turn = way_out(ahead_is_open=True)
-            if abs(turn.heading) > HEADING_STEP / 2:
+        if self.score[self.v <= 0].max(initial=-np.inf) >= self.score[best]:
+            turn = self.way_out(self.p.body_radius, ahead_is_open=True)
+            if turn is not None and abs(turn.heading) > HEADING_STEP / 2:
                 return turn
-        return Plan(float(v[best]), float(w[best]), kind)
+        return Plan(float(self.v[best]), float(self.w[best]), kind)
 
-    # 1. with room: an open pair at the margin; 2. without: the body's own clearance
-    for radius, s_probe, kind in ((margin, s_roomy, "arc"), (body_radius, None, "tight")):
-        best = _best_open(v, w, probe, own_need, probe_need, s_probe, near, radius, body_radius, score)
-        plan = choice(best, kind)
-        if plan is not None:
+    def keep_room(self) -> Plan | None:
+        """Nothing is open with room, and the robot has room (no obstacle within body_radius + space + r):
+        keep it rather than give it up to the body-only tier. Moving, brake as hard as the window allows on the
+        best-scoring arc at that speed that stops before entering the room (the stopping distance, without the
+        seed's space: that along-path buffer is what the sensor's latency eats, the room must hold); standing,
+        turn in place toward the nearest heading free with room (step 5 at body_radius + space). None when
+        neither exists (a gap narrower than the room: the body-only tier threads it)."""
+        if not self.has_room:
+            return None
+        if self.v_lo == 0:
+            turn = self.way_out(self.p.margin, ahead_is_open=False, met_only=True)
+            return None if turn is None else Plan(turn.vx, turn.va, "room", turn.heading)
+        row = np.flatnonzero(self.v == self.v_lo)
+        stop = self.own_need[row] - self.p.space
+        ok = stop <= _body_free(self.v[row], self.w[row], self.near, self.p.margin, stop)
+        if not ok.any():
+            return None
+        best = int(row[ok][np.argmax(self.score[row][ok])])
+        return Plan(float(self.v[best]), float(self.w[best]), "room")
+
+    def last_resort(self) -> Plan:
+        """Steps 5 and 6: standing, the way out with the body's own clearance; moving, brake as hard as the window
+        allows (v = v_lo) on the best admissible arc at that speed, or on the last curvature."""
+        p = self.p
+        if self.v_lo == 0:
+            plan = self.way_out(p.body_radius, ahead_is_open=False)
+            assert plan is not None  # (a spin when nothing in view meets a need)
             return plan
-    if v_lo == 0:
-        return way_out(ahead_is_open=False)
-    slowest = np.flatnonzero(forward & (v == v_lo))  # brake as hard as the window allows, on an admissible arc
-    ok = own_need[slowest] <= _body_free(v[slowest], w[slowest], near, body_radius, own_need[slowest], body_radius)
-    if ok.any():
-        best = int(slowest[ok][np.argmax(score[slowest][ok])])
-        return Plan(float(v[best]), float(w[best]), "tight")
-    k = last[1] / last[0] if last[0] > 0 else 0.0  # too fast to stop in time on any arc: same curvature
-    return Plan(v_lo, float(np.clip(k * v_lo, w_lo, w_hi)), "brake")
+        row = np.flatnonzero(self.v == self.v_lo)
+        need = self.own_need[row]
+        ok = need <= _body_free(self.v[row], self.w[row], self.near, p.body_radius, need)
+        if ok.any():
+            best = int(row[ok][np.argmax(self.score[row][ok])])
+            return Plan(float(self.v[best]), float(self.w[best]), "tight")
+        lv, lw = self.last
+        k = lw / lv if lv > 0 else 0.0  # too fast to stop in time on any arc: same curvature
+        return Plan(self.v_lo, float(np.clip(k * self.v_lo, self.w_lo, self.w_hi)), "brake")
+
+    def way_out(self, radius: float, *, ahead_is_open: bool, met_only: bool = False) -> Plan | None:
+        """Step 5 with contact at `radius` + r (`_way_out`); with `met_only`, None instead of a spin."""
+        p = self.p
+        return _way_out(
+            self.obstacles,
+            self.last,
+            self.va_cmd,
+            radius,
+            p.needs,
+            (self.w_lo, self.w_hi),
+            p.turn_acceleration,
+            p.max_turn_rate,
+            ahead_is_open,
+            met_only,
+        )
 
 
-def _best_open(
-    v: np.ndarray,
-    w: np.ndarray,
-    probe: np.ndarray,
-    own_need: np.ndarray,
-    probe_need: np.ndarray,
-    s_probe: np.ndarray | None,
-    obstacles: np.ndarray,
-    radius: float,
-    floor: float,
-    score: np.ndarray,
-) -> int | None:
-    """The best-scoring forward pair that is open with contact at `radius` + r (plan_velocity, 3; `floor`: the
-    body's radius), or None. The candidates are judged in descending score (ties in grid order), 16, then 64,
-    256, ... at a time, so the work stops with the first batch that holds an open pair. In a batch the probes
-    first (`s_probe` when their free length at this radius is known, else computed once per distinct probe:
-    below half speed a turn rate's probes are one arc), then the own arcs of the pairs whose probe is
-    admissible and is not the pair itself (v below half speed), only up to their stopping need."""
+def _inside(obstacles: np.ndarray, radius: float) -> bool:
+    """Whether the robot's centre is within radius + r of some obstacle (its room is already entered)."""
+    return bool((np.hypot(obstacles[:, 0], obstacles[:, 1]) < radius + obstacles[:, 2]).any())
+
+
+def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> int | None:
+    """The best-scoring forward pair that is open with contact at `radius` + r (plan_velocity, 3), or None. The
+    candidates are judged in descending score (ties in grid order), 16, then 64, 256, ... at a time, so the
+    work stops with the first batch that holds an open pair. In a batch the probes first (`s_probe` when their
+    free length at this radius is known, else computed once per distinct probe: below half speed a turn rate's
+    probes are one arc), then the own arcs of the pairs whose probe is admissible and is not the pair itself
+    (v below half speed), only up to their stopping need."""
+    v, w, probe, score, obstacles = window.v, window.w, window.probe, window.score, window.near
+    own_need, probe_need = window.own_need, window.probe_need
     candidates = v > 0
     if s_probe is not None:  # the probes are known: only the pairs whose probe is admissible need a look
         candidates &= probe_need <= s_probe
@@ -316,13 +410,13 @@ def _best_open(
         idx = order[start : start + size]
         if s_probe is None:
             need = probe_need[idx]
-            ok = need <= _body_free(probe[idx], w[idx], obstacles, radius, need, floor, float(probe.min()))
+            ok = need <= _body_free(probe[idx], w[idx], obstacles, radius, need, float(probe.min()))
         else:
             ok = np.ones(idx.size, dtype=bool)
         slow = np.flatnonzero(ok & (probe[idx] != v[idx]))
         if slow.size:
             j = idx[slow]
-            ok[slow] = own_need[j] <= _body_free(v[j], w[j], obstacles, radius, own_need[j], floor)
+            ok[slow] = own_need[j] <= _body_free(v[j], w[j], obstacles, radius, own_need[j])
         if ok.any():
             return int(idx[int(np.argmax(ok))])
         start, size = start + size, size * 4
@@ -335,21 +429,16 @@ def _body_free(
     obstacles: np.ndarray,
     radius: float,
     need: np.ndarray,
-    floor: float,
     floor_v: float | None = None,
 ) -> np.ndarray:
-    """s_free [m] of the arcs (v, w) with contact at radius + r (overlaps relaxed as for the length term when
-    radius > floor, the body's radius), exact up to max(need): only the obstacles that close can make a free
-    length shorter than that (ℓ = |O| − R ≤ s_free)."""
+    """s_free [m] of the arcs (v, w) with contact at radius + r (obstacles already within it: never closer than
+    now, geometry.relax_overlaps), exact up to max(need): only the obstacles that close can make a free length
+    shorter than that (ℓ = |O| − R ≤ s_free)."""
     # (relaxing only shrinks radii, so what is out of reach before it is after it too)
     obs = obstacles[np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2] <= float(need.max()) + radius]
     if len(obs) == 0:
         return np.full(v.shape, np.inf)
-    if radius > floor:
-        obs = relax_overlaps(obs, radius, slack=(radius - floor) / 3, floor=floor)
-    else:
-        obs = relax_overlaps(obs, radius)
-    obs, known = nearest_obstacles(obs, radius, MAX_NEAREST)
+    obs, known = nearest_obstacles(relax_overlaps(obs, radius), radius, MAX_NEAREST)
     return np.minimum(_distinct_free(v, w, obs, radius, floor_v), known)
 
 
@@ -369,24 +458,28 @@ def _way_out(
     obstacles: np.ndarray,
     last: tuple[float, float],
     va_cmd: float,
-    body_radius: float,
+    radius: float,
     needs: tuple[float, ...],
-    w_lo: float,
-    w_hi: float,
+    turn_window: tuple[float, float],
     turn_acceleration: float,
     max_turn_rate: float,
     ahead_is_open: bool,
-) -> Plan:
+    met_only: bool = False,
+) -> Plan | None:
     """No forward arc is open (`ahead_is_open` False: the heading straight ahead is then no way out, whatever
     its free length) and the robot can stand: turn in place (a circular body turning sweeps nothing)
-    toward the heading ψ* of `freest_heading`, as fast as the turn limits allow and no faster than stopping at
-    ψ* allows: |va| = min(max_turn_rate, √(2·turn_acceleration·|ψ*|)), within the window. A turn under way
-    keeps its side while that side has a heading as open as ψ* (no dithering). When no heading in view meets
-    a need, spin at max_turn_rate (the way already turning, else toward the freer half of the view): what
-    the sensor cannot see (behind) comes into view."""
+    toward the heading ψ* of `freest_heading` (contact at `radius` + r), as fast as the turn limits allow and no
+    faster than stopping at ψ* allows: |va| = min(max_turn_rate, √(2·turn_acceleration·|ψ*|)), within the
+    window `turn_window` (w_lo, w_hi). A turn under way keeps its side while that side has a heading as open as
+    ψ* (no dithering). When no heading in view meets a need, spin at max_turn_rate (the way already turning,
+    else toward the freer half of the view): what the sensor cannot see (behind) comes into view; with
+    `met_only`, None instead."""
+    w_lo, w_hi = turn_window
     turning = last[1] if last[0] == 0 and last[1] != 0 else 0.0
-    heading, met, headings, free = freest_heading(obstacles, body_radius, needs, turning or va_cmd, ahead_is_open)
+    heading, met, headings, free = freest_heading(obstacles, radius, needs, turning or va_cmd, ahead_is_open)
     if not met:  # nothing in view leads anywhere: spin to look at what the sensor cannot see (nav2's Spin)
+        if met_only:
+            return None
         side = turning or float(free[headings > 0].max(initial=0) - free[headings < 0].max(initial=0)) or va_cmd
         w = max_turn_rate if side >= 0 else -max_turn_rate
         return Plan(0.0, float(np.clip(w, w_lo, w_hi)), "rotate", math.copysign(math.pi, w))
@@ -400,47 +493,11 @@ def _way_out(
 
 
 def choose_velocity(
-    vx_cmd: float,
-    va_cmd: float,
-    obstacles: np.ndarray,
-    *,
-    last: tuple[float, float],
-    dt: float,
-    body_radius: float,
-    speed_weight: float,
-    turn_weight: float,
-    length_weight: float,
-    interval_length: float,
-    space: float,
-    acceleration: float,
-    max_speed: float,
-    max_turn_rate: float,
-    turn_acceleration: float,
-    predict_time: float,
-    speed_samples: int,
-    turn_samples: int,
+    vx_cmd: float, va_cmd: float, obstacles: np.ndarray, *, last: tuple[float, float], dt: float, **params: Any
 ) -> tuple[float, float]:
-    """The avoidance velocity (vx [m/s], va [rad/s]) of `plan_velocity` (module docstring)."""
-    p = plan_velocity(
-        vx_cmd,
-        va_cmd,
-        obstacles,
-        last=last,
-        dt=dt,
-        body_radius=body_radius,
-        speed_weight=speed_weight,
-        turn_weight=turn_weight,
-        length_weight=length_weight,
-        interval_length=interval_length,
-        space=space,
-        acceleration=acceleration,
-        max_speed=max_speed,
-        max_turn_rate=max_turn_rate,
-        turn_acceleration=turn_acceleration,
-        predict_time=predict_time,
-        speed_samples=speed_samples,
-        turn_samples=turn_samples,
-    )
+    """The avoidance velocity (vx [m/s], va [rad/s]) of `plan_velocity`; `params` are AvoidanceParams' fields by
+    name (body_radius=…, space=…, …)."""
+    p = plan_velocity(vx_cmd, va_cmd, obstacles, AvoidanceParams(**params), last=last, dt=dt)
     return p.vx, p.va
 
 
@@ -455,45 +512,62 @@ class Progress:
 
     The component has no odometry, so it dead-reckons its own outputs: each output (vx, va) is driven until the
     next one, along its exact arc, from the pose (0, 0, 0) where the avoidance began (a new avoidance starts a
-    new record: the robot may have driven in between under the stop side). `driven` is the path length. Stuck:
-    the record spans stuck_timeout and in all that time the robot never got interval_length away from where it
-    was at its start: turning in place, crawling, going to and fro or round in small circles go nowhere, however
-    long the path driven (positions kept every MARK_EVERY). No longer stuck once it is interval_length from where
-    it got stuck."""
+    new record, and is not stuck: the robot may have driven in between under the stop side). `driven` is the
+    path length. Stuck: the record spans stuck_timeout T and in all that time the robot never got
+    interval_length away from where it was at its start: turning in place, crawling, going to and fro or round
+    in small circles go nowhere, however long the path driven. No longer stuck once it is interval_length from
+    where it got stuck.
+
+    The work per cycle is O(1) (amortised): positions are kept every max(MARK_EVERY, T/MARKS) seconds, so the
+    window holds at most MARKS + 1 of them whatever T is, and the farthest distance from the window's first
+    position is updated with each new pose, recomputed over the marks only when the first one is dropped (once
+    per mark interval). `scanned` counts the marks visited, for the tests."""
 
     t: float | None = None  # [s] of the newest output
     vx: float = 0.0  # [m/s] the newest output
     va: float = 0.0  # [rad/s]
     pose: tuple[float, float, float] = (0.0, 0.0, 0.0)  # [m, m, rad] dead-reckoned since the avoidance began
     driven: float = 0.0  # [m] path length since the avoidance began
-    marks: deque[tuple[float, float, float]] = field(default_factory=deque)  # (t, x, y) every MARK_EVERY
+    marks: deque[tuple[float, float, float]] = field(default_factory=deque)  # (t, x, y), the window's positions
+    farthest: float = 0.0  # [m] the farthest the robot got from marks[0] since then
     stuck: bool = False
     stuck_at: tuple[float, float] = (0.0, 0.0)  # [m] where it got stuck
+    scanned: int = 0  # marks visited by judge (its work)
 
     def add(self, now: float, vx: float, va: float, *, fresh: bool) -> None:
+        """The output (vx, va) given at `now` [s]; `fresh`: the first of a new avoidance (a new record)."""
         if fresh:
             self.pose, self.driven = (0.0, 0.0, 0.0), 0.0
             self.marks.clear()
+            self.farthest, self.stuck = 0.0, False
         elif self.t is not None:
             dt = now - self.t
             self.pose = _drive(*self.pose, self.vx, self.va, dt)
             self.driven += abs(self.vx) * dt
         self.t, self.vx, self.va = now, vx, va
-        if not self.marks or now - self.marks[-1][0] >= MARK_EVERY:
-            self.marks.append((now, self.pose[0], self.pose[1]))
 
     def judge(self, timeout: float, distance: float) -> bool:
+        """Whether the robot is stuck (class docstring): `timeout` [s] = stuck_timeout, `distance` [m] =
+        interval_length."""
+        if self.t is None:
+            return False
+        now, (x, y, _) = self.t, self.pose
         marks = self.marks
-        while len(marks) > 1 and marks[1][0] <= marks[-1][0] - timeout:
+        if not marks or now - marks[-1][0] >= max(MARK_EVERY, timeout / MARKS):
+            marks.append((now, x, y))
+        dropped = False
+        while len(marks) > 1 and marks[1][0] <= now - timeout:
             marks.popleft()  # keep one mark at or before the start of the window
-        x, y = self.pose[0], self.pose[1]
-        start = marks[0]
+            dropped = True
+        _, sx, sy = marks[0]
+        if dropped:
+            self.scanned += len(marks)
+            self.farthest = max(math.hypot(mx - sx, my - sy) for _, mx, my in marks)
+        self.farthest = max(self.farthest, math.hypot(x - sx, y - sy))
         if self.stuck:
             self.stuck = math.dist((x, y), self.stuck_at) < distance
-        elif start[0] <= marks[-1][0] - timeout:  # the record spans stuck_timeout: anywhere far from its start?
-            farthest = max(math.hypot(mx - start[1], my - start[2]) for _, mx, my in marks)
-            if max(farthest, math.hypot(x - start[1], y - start[2])) < distance:
-                self.stuck, self.stuck_at = True, (x, y)
+        elif marks[0][0] <= now - timeout and self.farthest < distance:  # the record spans stuck_timeout
+            self.stuck, self.stuck_at = True, (x, y)
         return self.stuck
 
 
@@ -517,7 +591,12 @@ class ObstacleAvoidance(VelocityFilter):
         turn_weight: float = param(0.3, ge=0, le=100, description="weight of keeping the commanded turn (減速優先)")
         length_weight: float = param(0.3, ge=0, le=100, description="weight of a long free path (安全優先)")
         interval_length: float = param(
-            0.3, ge=0.01, le=10, unit="m", description="the seed's check interval (衝突判定の間隔); unused: exact check"
+            0.3,
+            ge=0.01,
+            le=10,
+            unit="m",
+            description="the unit of progress (衝突判定の間隔; the arc check is exact): a way out's extra free length, "
+            "how far the robot drives before a turn in place is followed again, and the stuck distance",
         )
         space: float = param(0.5, ge=0, le=10, unit="m", description="distance kept to an obstacle (車間距離)")
         acceleration: float = param(0.1, ge=0.01, le=10, unit="m/s²", description="deceleration used to stop (減速度)")
@@ -549,6 +628,8 @@ class ObstacleAvoidance(VelocityFilter):
         self.last_command_time: float | None = None  # [s] when velocity_for last ran
         self.progress = Progress()
         self.escape_from: float | None = None  # [m] driven when the last way-out turn was made, while escaping
+        self.room_turns = 0  # turns in place made in this avoidance to keep the room (ROOM_TURNS)
+        self.previous_kind = ""  # the kind of the last plan
         self.plans = dict.fromkeys(KINDS, 0)  # how many outputs each branch of plan_velocity gave
         self.stuck_episodes: list[list[float | None]] = []  # [start, end] [s], end None while stuck
 
@@ -557,32 +638,26 @@ class ObstacleAvoidance(VelocityFilter):
         last, dt = self._window_origin(now)
         fresh = last_gap(self.progress.t, now) > RESUME_AFTER  # a new avoidance
         if fresh:
-            self.escape_from = None
+            self.escape_from, self.room_turns = None, 0
+            self._end_of_avoidance()
         c = self.config
         plan = plan_velocity(
             vx,
             va,
             obstacles,
+            AvoidanceParams.of(c),
             last=last,
             dt=dt,
-            body_radius=c.body_radius,
-            speed_weight=c.speed_weight,
-            turn_weight=c.turn_weight,
-            length_weight=c.length_weight,
-            interval_length=c.interval_length,
-            space=c.space,
-            acceleration=c.acceleration,
-            max_speed=c.max_speed,
-            max_turn_rate=c.max_turn_rate,
-            turn_acceleration=c.turn_acceleration,
-            predict_time=c.predict_time,
-            speed_samples=c.speed_samples,
-            turn_samples=c.turn_samples,
             escaping=self.escape_from is not None,
+            keep_room=self.room_turns < ROOM_TURNS,
         )
+        turned = plan.kind == "rotate" or (plan.kind == "room" and plan.vx == 0)
+        if plan.kind == "room" and plan.vx == 0 and self.previous_kind != "room":
+            self.room_turns += 1
+        self.previous_kind = plan.kind
         self.plans[plan.kind] += 1
         self.progress.add(now, plan.vx, plan.va, fresh=fresh)
-        if plan.kind == "rotate":  # escaping until interval_length is driven from the last way-out turn
+        if turned:  # escaping until interval_length is driven from the last way-out turn
             self.escape_from = self.progress.driven
         elif self.escape_from is not None and self.progress.driven - self.escape_from >= c.interval_length:
             self.escape_from = None
@@ -607,9 +682,26 @@ class ObstacleAvoidance(VelocityFilter):
             )
             self.emit("stuck", after_s=c.stuck_timeout, nearest_m=round(nearest, 3), plan=plan.kind)
         elif was and not stuck:
-            if self.stuck_episodes and self.stuck_episodes[-1][1] is None:
-                self.stuck_episodes[-1][1] = round(now, 3)
+            self._close_episode(now)
             self.log.info("no longer stuck: moving again (plan %s)", plan.kind)
+
+    def on_execute(self, ec_id: int) -> None:
+        super().on_execute(ec_id)
+        if last_gap(self.progress.t, self.now()) > RESUME_AFTER:
+            self._end_of_avoidance()
+
+    def _end_of_avoidance(self) -> None:
+        """No input for RESUME_AFTER: the avoidance ended (ObstacleMonitor handed back). A stuck episode ends with
+        it, at the last avoidance output, so STUCK does not stay in the status through RUNNING nor carry over
+        into the next avoidance."""
+        if self.progress.stuck and self.progress.t is not None:
+            self.progress.stuck = False
+            self._close_episode(self.progress.t)
+            self.log.info("no longer stuck: the avoidance ended")
+
+    def _close_episode(self, at: float) -> None:
+        if self.stuck_episodes and self.stuck_episodes[-1][1] is None:
+            self.stuck_episodes[-1][1] = round(at, 3)
 
     def status_text(self) -> str:
         return ("STUCK " if self.progress.stuck else "") + super().status_text()

@@ -40,7 +40,8 @@ back to RUNNING when, for the command, all of these hold:
   back to is RUNNING by its own definition (not WARNING, not STOP again), and a robot released beside a post is
   not handed a command that turns into it within that horizon (pure pursuit keeps its arc to the waypoint, so
   the commands that follow lie on the arc checked);
-- that has held while the robot drives one interval_length at the commanded speed (interval_length / vx s).
+- that has held while the robot drives one interval_length at the commanded speed (interval_length / vx s),
+  at most RELEASE_HOLD_MAX = 1 s (`release_hold`: a command of 0.01 m/s would otherwise hold AVOID 30 s).
   ObstacleAvoidance outputs a free command unchanged (its test: free over |vx|·predict_time with its
   body_radius + space); where the monitor's test covers that one (systems/avoid.yaml: contact at 0.3 + 0.3 m
   over 1.22 m against 0.3 + 0.15 m over 1.2 m), during the hold the robot is already driving the command: the
@@ -77,10 +78,21 @@ from rtcpy_idl.iis import State
 from .geometry import free_arc_length, stopping_distance
 from .velocity import InputGuard, velocity_message
 
-__all__ = ["Decision", "MonitorStateMachine", "ObstacleMonitor"]
+__all__ = ["Decision", "MonitorStateMachine", "ObstacleMonitor", "release_hold"]
 
 STATE_PERIOD = 1.0  # [s] the state is written at least this often
 STOPPED = (State.STOP, State.WAITING)  # isStop is true in these
+RELEASE_HOLD_MAX = 1.0  # [s] the longest hold before AVOID hands back (release_hold)
+
+
+def release_hold(interval_length: float, vx: float) -> float:
+    """How long [s] AVOID's release condition must hold: the time to drive interval_length [m] at the commanded
+    vx [m/s], at most RELEASE_HOLD_MAX. The hold's purpose is that the arc stays free while the robot is already
+    on it (a few scans, not one); the condition itself is in metres (2·d_stop + interval_length) and is checked
+    every cycle during the hold. Uncapped, a slow command (pure pursuit slows near the goal) held AVOID for as
+    long as 30 s (0.3 m at 0.01 m/s) while the robot crawled a free arc; one second is 40 scans at the seed's
+    40 Hz, and at the shipped 0.4 m/s the hold is 0.75 s, as before."""
+    return min(interval_length / vx, RELEASE_HOLD_MAX)
 
 
 @dataclass(frozen=True)
@@ -165,8 +177,8 @@ class MonitorStateMachine:
     def _released(self, now: float, vx: float, va: float, obstacles: np.ndarray, d_stop: float) -> bool:
         """AVOID hands back to RUNNING (module docstring, "leaving AVOID") when the command goes forward, its arc
         is free beyond the warning horizon 2·d_stop + interval_length with `space` kept around the body too
-        (contact at body_radius + space + r), and that has held while the robot drives one interval_length at
-        the commanded speed (interval_length / vx seconds)."""
+        (contact at body_radius + space + r), and that has held for `release_hold` (interval_length / vx, at
+        most RELEASE_HOLD_MAX)."""
         roomy = self.body_radius + self.space
         free = free_arc_length(vx, va, obstacles, roomy) if vx > 0 and len(obstacles) else float("inf")
         if vx <= 0 or free <= 2 * d_stop + self.interval_length:  # a pure rotation says nothing of the path
@@ -174,7 +186,7 @@ class MonitorStateMachine:
             return False
         if self.clear_since is None:
             self.clear_since = now
-        return now - self.clear_since >= self.interval_length / vx
+        return now - self.clear_since >= release_hold(self.interval_length, vx)
 
     def _go(self, state: State, side: str, zero: bool, previous: State) -> Decision:
         if state is not State.AVOID:

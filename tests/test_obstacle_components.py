@@ -29,6 +29,7 @@ from rtcpy_components.geometry import free_arc_length, free_ray_lengths, relax_o
 from rtcpy_components.obstacle_avoidance import (
     HEADING_STEP,
     SENSOR_HALF_FOV,
+    AvoidanceParams,
     ObstacleAvoidance,
     Plan,
     Progress,
@@ -596,8 +597,10 @@ def test_relaxed_arcs_never_come_closer_than_now(obstacles, body, vx, va) -> Non
     assert (g[:, ~inside] >= -1e-6).all()
 
 
-def plan(vx_cmd: float, va_cmd: float, obstacles, last=STAND, **kw) -> Plan:
-    return plan_velocity(vx_cmd, va_cmd, np.asarray(obstacles, dtype=float), last=last, dt=DT, **{**OA, **kw})
+def plan(vx_cmd: float, va_cmd: float, obstacles, last=STAND, escaping=False, keep_room=True, **kw) -> Plan:
+    params = AvoidanceParams(**{**OA, **kw})
+    obstacles = np.asarray(obstacles, dtype=float)
+    return plan_velocity(vx_cmd, va_cmd, obstacles, params, last=last, dt=DT, escaping=escaping, keep_room=keep_room)
 
 
 def wall_of_posts(d: float, a_from: float, a_to: float, r: float = 0.05) -> np.ndarray:
@@ -704,25 +707,50 @@ def test_from_standstill_a_moving_command_never_gets_a_standstill(obstacles, cmd
 )
 def test_a_chosen_arc_keeps_the_margin_it_can_and_never_comes_closer_to_what_is_inside_it(obstacles, cmd, last):
     """An "arc" (with room) never enters body_radius + space of an obstacle it is not already within, and comes
-    no nearer than space/3 to those; a "tight" one stays clear of the body itself (never closer than now)."""
+    no nearer (less 1 mm) to those it is within; a "room" braking stops before entering it; a "tight" one stays
+    clear of the body itself (never closer than now)."""
     assume((np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2] > OA["body_radius"] + 1e-3).all())
     p = plan(*cmd, obstacles, last=last)
-    if p.kind not in ("arc", "tight") or p.vx == 0:
+    if p.kind not in ("arc", "room", "tight") or p.vx == 0:
         return
-    stop = p.vx**2 / (2 * OA["acceleration"]) + OA["space"]
+    stop = p.vx**2 / (2 * OA["acceleration"]) + (0 if p.kind == "room" else OA["space"])
     g = gaps(centre_path(p.vx, p.va, np.linspace(0, stop, 400)), obstacles, OA["body_radius"])
     assert (g >= -1e-6).all()  # stops before touching the body's contact circle
-    if p.kind == "arc":
+    if p.kind in ("arc", "room"):
         room = g - OA["space"]  # to the margin's circle
         inside = room[0] < 0
         assert (room[:, ~inside] >= -1e-6).all()
-        assert (g[:, inside] >= np.minimum(g[0, inside] - OA["space"] / 3, g[0, inside]) - 1e-6).all()
+        assert (room[:, inside] >= room[0, inside] - 1e-3 - 1e-6).all()
+
+
+def test_inside_the_room_an_arc_comes_no_closer_cycle_after_cycle() -> None:
+    """Reviewer's defect 1: within body_radius + space of a post, the "with room" tier let each call's arc come
+    space/3 (5 cm) closer, so cycle after cycle the robot crept in on "arc" plans (2.5 mm a cycle here) until the
+    room was spent (0.09 m clearance with the shipped 0.3 m body). Driven 2 s past a post it is within, the
+    command turning toward it: on every "arc" cycle the centre now gets no closer (less 1 mm) than it was."""
+    shipped = dict(body_radius=0.3, space=0.15, speed_samples=12, turn_samples=12)
+    post = np.array([0.25, 0.47, 0.1])  # front-left, 0.53 m from the centre: inside 0.3 + 0.15 + 0.1 = 0.55
+    x = y = th = 0.0
+    last = (0.3, 0.0)
+    distance, kinds, worst = math.hypot(post[0], post[1]), set(), 0.0
+    for _ in range(80):
+        c, s_ = math.cos(-th), math.sin(-th)
+        dx, dy = post[0] - x, post[1] - y
+        p = plan(0.3, 0.6, np.array([[c * dx - s_ * dy, s_ * dx + c * dy, post[2]]]), last=last, **shipped)
+        for _ in range(10):  # drive one cycle along the arc
+            x, y, th = x + p.vx * DT / 10 * math.cos(th), y + p.vx * DT / 10 * math.sin(th), th + p.va * DT / 10
+        before, distance = distance, math.hypot(post[0] - x, post[1] - y)
+        kinds.add(p.kind)
+        if p.kind == "arc" and before < 0.55:
+            worst = max(worst, before - distance)
+        last = (p.vx, p.va)
+    assert "arc" in kinds and worst <= 1e-3, (kinds, worst)
 
 
 def test_escaping_does_not_follow_a_turn_back_into_what_it_turned_from() -> None:
     wall = wall_of_posts(0.63, np.radians(-30), np.radians(100))  # ahead and left: the way out is to the right
     turned = plan(0.0, 1.0, wall, last=(0.0, -0.5), escaping=True)  # the path follower turns in place to the left
-    assert turned.kind == "rotate" and turned.va < 0
+    assert turned.kind in ("rotate", "room") and turned.vx == 0 and turned.va < 0  # (room: with room to spare)
     followed = plan(0.0, 1.0, wall, last=(0.0, -0.5), escaping=False)  # not escaping: the seed's pass-through
     assert followed.kind == "command" and (followed.vx, followed.va) == (0.0, 1.0)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from rtcpy_components.geometry import free_arc_length
-from rtcpy_components.obstacle_monitor import MonitorStateMachine
+from rtcpy_components.obstacle_monitor import RELEASE_HOLD_MAX, MonitorStateMachine, release_hold
 from rtcpy_idl.iis import State
 
 P = dict(body_radius=0.25, acceleration=0.5, space=0.5, interval_length=0.3, waittime=5.0, obstacle_timeout=0.5)
@@ -128,3 +128,15 @@ def test_non_finite_command_or_obstacles_are_a_stop() -> None:
         assert m.step(0.0, GO, NONE, 0.0, 0.0).state is State.NO_OBSTACLE
         d = m.step(0.1, command, obstacles, 0.1, 0.1)
         assert d.state is State.STOP and d.zero_velocity, (command, obstacles)
+
+
+def test_the_release_hold_is_capped_for_a_slow_command() -> None:
+    """interval_length / vx grew to 30 s for a 0.01 m/s command near the goal; the hold is at most 1 s
+    (RELEASE_HOLD_MAX), and a fast command keeps its interval_length / vx."""
+    assert release_hold(0.3, 0.01) == RELEASE_HOLD_MAX == 1.0
+    assert release_hold(0.3, 0.5) == 0.3 / 0.5
+    m = MonitorStateMachine(**P)
+    t = avoiding(m)
+    slow = (0.01, 0.0)
+    states = [m.step(t + k * 0.1, slow, at(3.0), t + k * 0.1, t + k * 0.1).state for k in range(1, 13)]
+    assert states[:10] == [State.AVOID] * 10 and states[10] is State.RUNNING  # clear from t + 0.1, 1 s later
