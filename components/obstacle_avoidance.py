@@ -326,22 +326,20 @@ class _Window:
 
     def keep_room(self) -> Plan | None:
         """Nothing is open with room, and the robot has room (no obstacle within body_radius + space + r):
-        keep it rather than give it up to the body-only tier. Moving, brake as hard as the window allows on the
-        best-scoring arc at that speed that stops before entering the room (the stopping distance, without the
-        seed's space: that along-path buffer is what the sensor's latency eats, the room must hold); standing,
-        turn in place toward the nearest heading free with room (step 5 at body_radius + space). None when
-        neither exists (a gap narrower than the room: the body-only tier threads it)."""
+        keep it rather than give it up to the body-only tier. Moving, brake as hard as the window allows, on the
+        arc at that speed with the longest free length with room (ties: the best score), so the robot slows
+        turning away from what it would enter; standing, turn in place toward the nearest heading free with room
+        (step 5 at body_radius + space). None when standing and no heading in view is (a gap narrower than the
+        room: the body-only tier threads it)."""
         if not self.has_room:
             return None
         if self.v_lo == 0:
             turn = self.way_out(self.p.margin, ahead_is_open=False, met_only=True)
             return None if turn is None else Plan(turn.vx, turn.va, "room", turn.heading)
         row = np.flatnonzero(self.v == self.v_lo)
-        stop = self.own_need[row] - self.p.space
-        ok = stop <= _body_free(self.v[row], self.w[row], self.near, self.p.margin, stop)
-        if not ok.any():
-            return None
-        best = int(row[ok][np.argmax(self.score[row][ok])])
+        cap = np.full(row.shape, self.p.reach)
+        free = np.minimum(_body_free(self.v[row], self.w[row], self.near, self.p.margin, cap), cap)
+        best = int(row[np.lexsort((-self.score[row], -free))[0]])
         return Plan(float(self.v[best]), float(self.w[best]), "room")
 
     def last_resort(self) -> Plan:
@@ -630,6 +628,7 @@ class ObstacleAvoidance(VelocityFilter):
         self.escape_from: float | None = None  # [m] driven when the last way-out turn was made, while escaping
         self.room_turns = 0  # turns in place made in this avoidance to keep the room (ROOM_TURNS)
         self.previous_kind = ""  # the kind of the last plan
+        self.gave_up_room = False  # the body-only tier was chosen, and nothing open with room since
         self.plans = dict.fromkeys(KINDS, 0)  # how many outputs each branch of plan_velocity gave
         self.stuck_episodes: list[list[float | None]] = []  # [start, end] [s], end None while stuck
 
@@ -638,7 +637,7 @@ class ObstacleAvoidance(VelocityFilter):
         last, dt = self._window_origin(now)
         fresh = last_gap(self.progress.t, now) > RESUME_AFTER  # a new avoidance
         if fresh:
-            self.escape_from, self.room_turns = None, 0
+            self.escape_from, self.room_turns, self.gave_up_room = None, 0, False
             self._end_of_avoidance()
         c = self.config
         plan = plan_velocity(
@@ -649,11 +648,13 @@ class ObstacleAvoidance(VelocityFilter):
             last=last,
             dt=dt,
             escaping=self.escape_from is not None,
-            keep_room=self.room_turns < ROOM_TURNS,
+            keep_room=self.room_turns < ROOM_TURNS and not self.gave_up_room,
         )
         turned = plan.kind == "rotate" or (plan.kind == "room" and plan.vx == 0)
         if plan.kind == "room" and plan.vx == 0 and self.previous_kind != "room":
             self.room_turns += 1
+        if plan.kind in ("tight", "arc", "command"):  # the room given up (threading a gap) until open with it again
+            self.gave_up_room = plan.kind == "tight"
         self.previous_kind = plan.kind
         self.plans[plan.kind] += 1
         self.progress.add(now, plan.vx, plan.va, fresh=fresh)
