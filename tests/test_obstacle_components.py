@@ -28,6 +28,8 @@ from rtcpy_components.collision_detection import CollisionDetection
 from rtcpy_components.geometry import free_arc_length, free_ray_lengths, relax_overlaps
 from rtcpy_components.obstacle_avoidance import (
     HEADING_STEP,
+    MARK_EVERY,
+    MARKS,
     SENSOR_HALF_FOV,
     AvoidanceParams,
     ObstacleAvoidance,
@@ -521,7 +523,7 @@ def test_an_oversized_scan_is_dropped_and_counted(tmp_path) -> None:
 
 
 # -- ObstacleAvoidance: the way out, the margin, stuck (issue 14) ---------------------------------------------
-# systems/avoid.yaml's ObstacleAvoidance0, with the body of issue 14's clearance (robot 0.25 + 0.15 + 0.02)
+# systems/avoid.yaml's ObstacleAvoidance0 with a larger body, 0.42 m (a 0.25 m robot, 0.15 m kept, 2 cm)
 OA = dict(
     body_radius=0.42,
     speed_weight=0.3,
@@ -811,3 +813,64 @@ def test_progress_is_where_the_outputs_take_the_robot(name, velocity, stuck) -> 
         seen.append(p.judge(10.0, 0.3))
     assert any(seen) is stuck, name
     assert not any(seen[: int(10 / 0.025) - 1])  # never before stuck_timeout
+
+
+def test_stuck_ends_with_the_avoidance_and_the_next_one_starts_afresh(tmp_path, caplog) -> None:
+    """Reviewer's defect 2: Progress.add(fresh=True) reset the pose but not `stuck`, so STUCK stayed in the status
+    through RUNNING, the report's episode stayed open and the next avoidance started stuck. Now the episode ends
+    at the last avoidance output once no command came for RESUME_AFTER, with "no longer stuck" in the log."""
+    config = "{body_radius: 0.42, space: 0.15, acceleration: 0.5, max_speed: 0.4, turn_acceleration: 3.0, "
+    config += "stuck_timeout: 2.0}"
+    ring = wall_of_posts(0.47, -np.pi, np.pi - 0.01)
+
+    async def script(h: Harness):
+        for _ in range(120):  # 3 s enclosed: stuck after 2 s
+            await h.step((0.4, 0.0), obs=ring)
+            await asyncio.sleep(0.025)
+        stuck, last_output = h.x.progress.stuck, h.x.progress.t
+        for _ in range(20):  # 0.5 s without a command: the monitor handed back (RUNNING)
+            await h.step(None, obs=ring)
+            await asyncio.sleep(0.025)
+        between = h.x.status_text(), h.x.extra_status()["stuck"], h.x.report(tmp_path)
+        for _ in range(10):  # a new avoidance, enclosed again: not stuck before another stuck_timeout
+            await h.step((0.4, 0.0), obs=ring)
+            await asyncio.sleep(0.025)
+        return stuck, last_output, between, h.x.extra_status()["stuck"]
+
+    with caplog.at_level("INFO"):
+        stuck, last_output, (status, flag, report), again = run_harness(tmp_path, "ObstacleAvoidance", script, config)
+    assert stuck and not flag and not status.startswith("STUCK") and not again
+    (episode,) = report["avoidance"]["stuck"]
+    assert episode[1] == pytest.approx(last_output, abs=1e-3)
+    assert any("no longer stuck: the avoidance ended" in r.getMessage() for r in caplog.records)
+
+
+def test_progress_work_per_cycle_is_bounded_whatever_stuck_timeout_is() -> None:
+    """Reviewer's defect 5: judge scanned every mark each cycle (36,000 at stuck_timeout 3600 s). Now at most
+    MARKS + 1 marks are kept and they are visited only when the oldest is dropped: over an hour at 40 Hz the
+    marks visited stay within a few per cycle, and the answer is still right (turning in place is stuck)."""
+    for timeout in (10.0, 3600.0):
+        p = Progress()
+        cycles = int(2 * timeout * 40) if timeout < 100 else int(1.2 * timeout * 40)
+        stuck = False
+        for i in range(cycles):
+            p.add(i * 0.025, 0.0, 1.0, fresh=i == 0)
+            stuck = p.judge(timeout, 0.3) or stuck
+            assert len(p.marks) <= MARKS + 2
+        assert stuck
+        # a drop every max(MARK_EVERY, timeout/MARKS) s, MARKS + 1 marks visited each time: ≤ 16.25 a cycle at
+        # 40 Hz whatever the timeout (before: every mark of the window every cycle, 36,000 at 3600 s)
+        assert p.scanned <= (MARKS + 1) * 0.025 / MARK_EVERY * cycles + MARKS + 1, (timeout, p.scanned / cycles)
+    assert p.scanned / cycles < 1  # at 3600 s
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    obstacles=posts, vx=st.floats(-1.0, -1e-6), va=st.floats(-1, 1), last=st.tuples(st.floats(0, 0.4), st.floats(-1, 1))
+)
+def test_never_reverses(obstacles, vx, va, last) -> None:
+    """Reviewer's defect 3: plan_velocity(-0.3, 0, []) returned the reverse command. The URG sees nothing behind,
+    so a backward command is never driven: whatever the scene, vx ≥ 0; with nothing about, it is the command's
+    turn in place."""
+    assert plan(vx, va, obstacles, last=last).vx >= 0
+    assert (plan(-0.3, 0.0, np.zeros((0, 3))).vx, plan(-0.3, 0.5, np.zeros((0, 3))).va) == (0.0, 0.5)

@@ -31,7 +31,17 @@ from typing import Any
 import numpy as np
 import yaml
 
-__all__ = ["GeneratedWorld", "Outcome", "corridor", "drive", "drive_job", "post_field", "standstills", "suite"]
+__all__ = [
+    "GeneratedWorld",
+    "Outcome",
+    "corridor",
+    "drive",
+    "drive_job",
+    "post_field",
+    "standstills",
+    "suite",
+    "table",
+]
 
 ROBOT_RADIUS = 0.25  # [m] the simulated robot of systems/avoid.yaml
 
@@ -238,8 +248,8 @@ class Outcome:
     reached_goal: bool
     time: float  # to the goal, or the run's length when it was not reached
     collisions: int
-    min_clearance: float  # [m] from the robot's edge
-    min_clearance_at: tuple[float, str]  # when (t [s]) and in which monitor state it was reached
+    min_clearance: float  # [m] from the robot's edge, the least over the trajectory's rows
+    min_clearance_at: tuple[float, str]  # when (t [s]) and in which monitor state it was reached (the same row)
     stopped: float  # total time standing still (|v| < STILL_SPEED, whatever it turns) before the goal
     waiting: float  # time in WAITING
     longest_still_outside_waiting: float  # the longest standstill, its WAITING time taken out
@@ -270,6 +280,22 @@ def standstills(rows: list[tuple[float, ...]]) -> tuple[float, float, float, flo
         if run - run_waiting > longest:
             longest, since = run - run_waiting, start
     return total, waiting, longest, since
+
+
+def table(outcomes: list[Outcome], gaps: dict[str, float]) -> str:
+    """The per-world numbers the issue asks for, as a Markdown table: time to goal, time stopped (|v| < 1 cm/s),
+    of it in WAITING, the longest standstill outside WAITING, the minimum clearance beyond the robot's radius
+    and when and in which state it was reached."""
+    columns = ("world", "gaps ≥ [m]", "goal", "time [s]", "stopped [s]", "waiting [s]", "longest still [s]")
+    lines = ["| " + " | ".join((*columns, "min clearance [m]")) + " |", "|" + "---|" * 8]
+    for o in outcomes:
+        gap = gaps.get(o.world)
+        lines.append(
+            f"| {o.world} | {'' if gap is None else f'{gap:.2f}'} | {'yes' if o.reached_goal else 'NO'} | {o.time:.1f} "
+            f"| {o.stopped:.1f} | {o.waiting:.1f} | {o.longest_still_outside_waiting:.1f} "
+            f"| {o.min_clearance:.3f} at {o.min_clearance_at[0]:.1f} s {o.min_clearance_at[1]} |"
+        )
+    return "\n".join(lines) + "\n"
 
 
 def drive_job(job: tuple[str, tuple[tuple[str, str, str], ...]]) -> Outcome:
@@ -315,14 +341,14 @@ def drive(world: Path, *, duration: float = 180.0, overrides: tuple[tuple[str, s
         world_map = load_world(world)
         radius = world_map.robot.radius
         clearances = [world_map.clearance(r[1], r[2], radius, r[0]) for r in rows] or [math.inf]
-        worst = int(np.argmin(clearances))
+        worst = int(np.argmin(clearances))  # one computation for how close and when
         names = tuple(e["event"] for e in system.events)
         return Outcome(
             world=world.stem,
             reached_goal="goal" in names,
             time=round(rows[-1][0], 2) if rows else 0.0,
             collisions=int(status["collisions"]),
-            min_clearance=round(float(status["min_clearance_m"]), 4),
+            min_clearance=round(float(clearances[worst]), 4),
             min_clearance_at=(round(rows[worst][0], 2), rows[worst][6]) if rows else (0.0, ""),
             stopped=round(total, 2),
             waiting=round(waiting, 2),
