@@ -1,4 +1,4 @@
-"""ObstacleAvoidance: `choose_velocity` (predict_time 3 s, 20 × 20 velocity samples) on each scene class of issue
+"""ObstacleAvoidance: `plan_velocity` (predict_time 3 s, 20 × 20 velocity samples) on each scene class of issue
 13, against a straightforward loop implementation of the same dynamic-window search in the shape of
 PythonRobotics' `dwa_control` (Python loops over the samples and the trajectory steps, numpy for the obstacle
 distances of one trajectory), measured in the same run; and one whole cycle of the stack on a 1081-step scan.
@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from rtcpy_components.collision_detection import limit_velocity
-from rtcpy_components.obstacle_avoidance import choose_velocity, dynamic_window
+from rtcpy_components.obstacle_avoidance import AvoidanceParams, dynamic_window, plan_velocity
 from rtcpy_components.obstacle_monitor import MonitorStateMachine
 from rtcpy_components.urg_to_obstacles import scan_to_obstacles
 from rtcpy_components.world import World, load_world
@@ -28,7 +28,7 @@ from rtcpy_components.world import World, load_world
 from ._util import best_of, row
 
 ROOT = Path(__file__).resolve().parent.parent
-P = dict(
+P = AvoidanceParams(
     body_radius=0.3,
     speed_weight=0.3,
     turn_weight=0.3,
@@ -74,7 +74,7 @@ def scenes() -> dict[str, np.ndarray]:
     rng = np.random.default_rng(5)
     r, a = 2 * np.sqrt(rng.uniform(size=4000)), rng.uniform(-np.pi, np.pi, 4000)
     field = np.column_stack((r * np.cos(a), r * np.sin(a), np.full(4000, 0.05)))
-    field = field[np.hypot(field[:, 0], field[:, 1]) > P["body_radius"] + 0.05 + 0.02][:1081]  # none touching
+    field = field[np.hypot(field[:, 0], field[:, 1]) > P.body_radius + 0.05 + 0.02][:1081]  # none touching
     return {
         "corridor box": scene()[1],
         "three walls": _scan(
@@ -92,32 +92,18 @@ def scenes() -> dict[str, np.ndarray]:
 
 
 def reference_dwa(
-    vx_cmd: float,
-    va_cmd: float,
-    obstacles: np.ndarray,
-    *,
-    last: tuple[float, float],
-    dt: float,
-    body_radius: float,
-    speed_weight: float,
-    turn_weight: float,
-    length_weight: float,
-    space: float,
-    acceleration: float,
-    max_speed: float,
-    max_turn_rate: float,
-    turn_acceleration: float,
-    predict_time: float,
-    speed_samples: int,
-    turn_samples: int,
-    **_: object,
+    vx_cmd: float, va_cmd: float, obstacles: np.ndarray, p: AvoidanceParams, *, last: tuple[float, float], dt: float
 ) -> tuple[float, float]:
     """The same search, written as PythonRobotics writes dwa_control (trajectory step 0.1 s)."""
+    body_radius, space, acceleration, predict_time = p.body_radius, p.space, p.acceleration, p.predict_time
+    max_speed, max_turn_rate = p.max_speed, p.max_turn_rate
+    speed_samples, turn_samples = p.speed_samples, p.turn_samples
+    speed_weight, turn_weight, length_weight = p.speed_weight, p.turn_weight, p.length_weight
     v_lo, v_hi, w_lo, w_hi = dynamic_window(
         last,
         dt,
         acceleration=acceleration,
-        turn_acceleration=turn_acceleration,
+        turn_acceleration=p.turn_acceleration,
         max_speed=max_speed,
         max_turn_rate=max_turn_rate,
     )
@@ -155,16 +141,22 @@ def reference_dwa(
     return best
 
 
+def ours_velocity(obstacles: np.ndarray, last: tuple[float, float]) -> tuple[float, float]:
+    """ObstacleAvoidance's velocity for the bench's command (0.4, 0) with the parameters P."""
+    p = plan_velocity(0.4, 0.0, obstacles, P, last=last, dt=DT)
+    return p.vx, p.va
+
+
 def run() -> dict[str, float]:
     figures: dict[str, float] = {}
-    print("dwa: choose_velocity (400 samples, 3 s horizon) vs the loop DWA, CPU time, per scene class")
+    print("dwa: plan_velocity (400 samples, 3 s horizon) vs the loop DWA, CPU time, per scene class")
     ours_all, ratios = [], []
     for name, obstacles in scenes().items():
-        ours = choose_velocity(0.4, 0.0, obstacles, last=LAST, dt=DT, **P)
-        ref = reference_dwa(0.4, 0.0, obstacles, last=LAST, dt=DT, **P)
-        t_ours = best_of(lambda o=obstacles: choose_velocity(0.4, 0.0, o, last=LAST, dt=DT, **P), 7, 20)
-        t_ref = best_of(lambda o=obstacles: reference_dwa(0.4, 0.0, o, last=LAST, dt=DT, **P), 3, 1)
-        t_still = best_of(lambda o=obstacles: choose_velocity(0.4, 0.0, o, last=(0.0, 0.0), dt=DT, **P), 7, 20)
+        ours = ours_velocity(obstacles, LAST)
+        ref = reference_dwa(0.4, 0.0, obstacles, P, last=LAST, dt=DT)
+        t_ours = best_of(lambda o=obstacles: ours_velocity(o, LAST), 7, 20)
+        t_ref = best_of(lambda o=obstacles: reference_dwa(0.4, 0.0, o, P, last=LAST, dt=DT), 3, 1)
+        t_still = best_of(lambda o=obstacles: ours_velocity(o, (0.0, 0.0)), 7, 20)
         row(f"{name} ({len(obstacles)} obstacles)", t_ours, t_ref, "ms", 1e3)
         print(
             f"  {'':<46} chosen ours {np.round(ours, 3)} loop {np.round(ref, 3)}; from standstill ours "
@@ -196,7 +188,7 @@ def run() -> dict[str, float]:
         "scan_to_obstacles (1081 steps)": lambda: scan_to_obstacles(ranges, **kw),
         "monitor step": lambda: monitor.step(1.0, (0.4, 0.0), circles, 1.0, 1.0),
         "limit_velocity": lambda: limit_velocity(0.4, 0.0, circles, **cd),
-        f"choose_velocity ({len(circles)} circles)": lambda: choose_velocity(0.4, 0.0, circles, last=LAST, dt=DT, **P),
+        f"plan_velocity ({len(circles)} circles)": lambda: ours_velocity(circles, LAST),
     }
     print(f"dwa: one cycle of the stack on a 1081-step scan ({len(circles)} obstacle circles)")
     total = 0.0
