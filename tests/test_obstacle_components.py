@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import rtcpy
@@ -599,6 +599,16 @@ def test_relaxed_arcs_never_come_closer_than_now(obstacles, body, vx, va) -> Non
     assert (g[:, ~inside] >= -1e-6).all()
 
 
+def clear_posts(gap: float) -> st.SearchStrategy[np.ndarray]:
+    """1–10 posts none of which is within OA's body_radius + `gap` [m] of the centre (generated so, not
+    filtered): distance from the centre = body_radius + r + gap + u, u ∈ [0, 1.6] m."""
+    post = st.tuples(st.floats(0, 1.6), st.floats(-np.pi, np.pi), st.floats(0.01, 0.15))
+    body = OA["body_radius"] + gap
+    return st.lists(post, min_size=1, max_size=10).map(
+        lambda ps: np.array([[(body + r + u) * np.cos(a), (body + r + u) * np.sin(a), r] for u, a, r in ps])
+    )
+
+
 def plan(vx_cmd: float, va_cmd: float, obstacles, last=STAND, escaping=False, keep_room=True, **kw) -> Plan:
     params = AvoidanceParams(**{**OA, **kw})
     obstacles = np.asarray(obstacles, dtype=float)
@@ -632,21 +642,22 @@ def expected_turn(obstacles: np.ndarray, prefer: float) -> float:
 @settings(max_examples=60, deadline=None)
 @given(
     d=st.floats(0.49, 0.60),
-    left=st.floats(0.3, 2.3),
-    right=st.floats(0.3, 2.3),
-    extra=posts,
+    sides=st.tuples(st.floats(0.3, 1.0), st.floats(0.3, 2.3), st.booleans()),
+    extra=clear_posts(0.5),  # beyond every need (0.49 m): the sector decides
     va_cmd=st.floats(-1.0, 1.0),
 )
-def test_when_no_forward_arc_is_open_it_turns_in_place_toward_the_nearest_way_out(d, left, right, extra, va_cmd):
+def test_when_no_forward_arc_is_open_it_turns_in_place_toward_the_nearest_way_out(d, sides, extra, va_cmd):
     """A sector ahead closed by posts within reach: from standstill the output is a pure rotation, its sign that of
-    the least turn to a free heading (checked by sampling), whatever side the command turns to."""
+    the least turn to a free heading (checked by sampling), whatever side the command turns to. One side of the
+    sector ends within 1 rad of ahead, so some heading in view is free (a view closed all round: a spin, below)."""
+    short, long, flip = sides
+    left, right = (short, long) if flip else (long, short)
     obstacles = np.vstack((wall_of_posts(d, -right, left), extra))
-    assume((np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2] > OA["body_radius"] + 0.005).all())
     p = plan(0.4, va_cmd, obstacles)
-    assume(p.kind == "rotate")  # (extra posts may leave the window an open arc, or leave nothing in view)
+    assert p.kind == "rotate", p  # the sector closes every forward arc from standstill, and the robot is in its room
     assert p.vx == 0.0 and math.isfinite(p.va) and abs(p.va) <= 3.0 * DT + 1e-12  # within the window
     want = expected_turn(obstacles, va_cmd)
-    assume(want != 0)  # nothing free in view: a spin, tested below
+    assert want != 0  # the sector leaves some heading in view free (a closed view: a spin, tested below)
     assert np.sign(p.va) == want, (p, want)
 
 
@@ -685,7 +696,7 @@ def test_nothing_in_view_free_is_a_spin_at_the_turn_limit() -> None:
 
 @settings(max_examples=150, deadline=None)
 @given(
-    obstacles=posts,
+    obstacles=clear_posts(1e-3),
     cmd=st.tuples(st.floats(0.05, 0.4), st.floats(-1, 1)),
     last_w=st.floats(-1, 1),
     escaping=st.booleans(),
@@ -693,7 +704,6 @@ def test_nothing_in_view_free_is_a_spin_at_the_turn_limit() -> None:
 def test_from_standstill_a_moving_command_never_gets_a_standstill(obstacles, cmd, last_w, escaping) -> None:
     """AVOID always has a way out: wherever the robot stands (not in contact), the answer moves it (forward or
     turning), so it never sits silently; and whatever it is, it is finite and in the window."""
-    assume((np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2] > OA["body_radius"] + 1e-3).all())
     p = plan(*cmd, obstacles, last=(0.0, last_w), escaping=escaping)
     assert math.isfinite(p.vx) and math.isfinite(p.va)
     assert (p.vx, p.va) != (0.0, 0.0), p
@@ -703,22 +713,23 @@ def test_from_standstill_a_moving_command_never_gets_a_standstill(obstacles, cmd
 
 @settings(max_examples=150, deadline=None)
 @given(
-    obstacles=posts,
+    obstacles=clear_posts(1e-3),
     cmd=st.tuples(st.floats(0.05, 0.4), st.floats(-1, 1)),
     last=st.tuples(st.floats(0, 0.4), st.floats(-1, 1)),
 )
 def test_a_chosen_arc_keeps_the_margin_it_can_and_never_comes_closer_to_what_is_inside_it(obstacles, cmd, last):
     """An "arc" (with room) never enters body_radius + space of an obstacle it is not already within, and comes
-    no nearer (less 1 mm) to those it is within; a "room" braking stops before entering it; a "tight" one stays
-    clear of the body itself (never closer than now)."""
-    assume((np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2] > OA["body_radius"] + 1e-3).all())
+    no nearer (less 1 mm) to those it is within; a "tight" one stays clear of the body itself (never closer than
+    now); a "room" one (nothing open with room, the robot outside it) brakes as hard as the window allows."""
     p = plan(*cmd, obstacles, last=last)
-    if p.kind not in ("arc", "room", "tight") or p.vx == 0:
+    if p.kind == "room" and p.vx > 0:
+        assert p.vx == pytest.approx(max(last[0] - OA["acceleration"] * DT, 0.0))
+    if p.kind not in ("arc", "tight") or p.vx == 0:
         return
-    stop = p.vx**2 / (2 * OA["acceleration"]) + (0 if p.kind == "room" else OA["space"])
+    stop = p.vx**2 / (2 * OA["acceleration"]) + OA["space"]
     g = gaps(centre_path(p.vx, p.va, np.linspace(0, stop, 400)), obstacles, OA["body_radius"])
     assert (g >= -1e-6).all()  # stops before touching the body's contact circle
-    if p.kind in ("arc", "room"):
+    if p.kind == "arc":
         room = g - OA["space"]  # to the margin's circle
         inside = room[0] < 0
         assert (room[:, ~inside] >= -1e-6).all()
