@@ -9,10 +9,13 @@ Ports (seed 3.5.3; the skeleton is rtcpy_components.velocity.VelocityFilter)
 Configuration (seed 3.5.4): body_radius 0.1 [m], speed_weight 0.3, turn_weight 0.3, length_weight 0.3,
 interval_length 0.3 [m], space 0.5 [m], acceleration 0.1 [m/s²]; extensions: max_speed 0.5 [m/s],
 max_turn_rate 1.0 [rad/s], turn_acceleration 1.0 [rad/s²], predict_time 3.0 [s] (the seed's 数秒間),
-speed_samples 20, turn_samples 20, stuck_timeout 10.0 [s]. Bounds, units and descriptions: `Config`.
+speed_samples 20, turn_samples 20, stuck_timeout 10.0 [s]. Bounds, units and descriptions: `Config`; the pure
+functions take them as one `AvoidanceParams` (`AvoidanceParams.of(config)`).
 
-Algorithm (`plan_velocity`; `choose_velocity` gives its velocity), spec 3.5
-1. If the command goes forward and its arc is free over |vx|·predict_time with clearance body_radius + space,
+Algorithm (`plan_velocity(vx_cmd, va_cmd, obstacles, AvoidanceParams, last=, dt=)`; `choose_velocity` gives
+its velocity), spec 3.5
+0. A backward command (vx < 0) is never driven: its vx is taken as 0 (the URG sees nothing behind; below).
+1. If the command goes forward and its arc is free over vx·predict_time with clearance body_radius + space,
    output it. So is a command to turn in place (it sweeps nothing), unless the robot is escaping (below).
 2. Otherwise search the dynamic window around the last output: vx ∈ [last_vx − a·dt, last_vx + a·dt] ∩
    [0, max_speed], va ∈ [last_va − α·dt, last_va + α·dt] ∩ [−max_turn_rate, max_turn_rate]
@@ -22,12 +25,21 @@ Algorithm (`plan_velocity`; `choose_velocity` gives its velocity), spec 3.5
    admissible: the robot can stop before contact on the pair's arc, vx²/(2a) + space ≤ s_free (the seed's
    rule); open: admissible, and so is its probe (max(vx, max_speed/2), va), the arc it turns into at half
    speed or more. A crawl on a tight circle never meets anything, which says nothing about the way ahead:
-   only open pairs lead somewhere. Both are judged first with room, contact at body_radius + space + r
-   (obstacles already that close are relaxed: contact at the present distance less space/3, never below
-   body_radius + r), and only if no pair is open so, with the body itself, contact at body_radius + r
-   (obstacles already within it: never closer than now). The relaxation (geometry.relax_overlaps) is what
-   lets a robot whose inflated body overlaps an obstacle move away from it: the exact model alone blocks
-   every arc from there, which was issue 14's deadlock.
+   only open pairs lead somewhere. In this order:
+   a. "arc": the best pair open with room, contact at body_radius + space + r (obstacles already that close:
+      never closer than now, less 1 mm; geometry.relax_overlaps);
+   b. "room": nothing is open with room but the robot has room (no obstacle within body_radius + space + r):
+      keep it. Moving, brake as hard as the window allows on the arc with the longest free length with room;
+      standing, turn in place toward the nearest heading free with room (5 at body_radius + space). At most
+      ROOM_TURNS = 2 such turns per avoidance, and none once (c) has been chosen until an arc is open with room
+      again: in front of a gap narrower than the room, keeping it would go round for ever (turn away, the path
+      follower turns back, brake, ...), and the body-only tier threads the gap;
+   c. "tight": the best pair open with the body itself, contact at body_radius + r (obstacles already within
+      it: never closer than now). The relaxation is what lets a robot whose inflated body overlaps an obstacle
+      move away from it: the exact model alone blocks every arc from there, which was issue 14's deadlock.
+   Issue 14's margin: (a) once let each call come space/3 closer inside the room, so the room was spent a few
+   millimetres a cycle, and without (b) the robot drove on a pair admissible with room until, the sensor a
+   cycle late, none was, then on body-only arcs past the post (0.09 m of clearance with the shipped 0.3 m body).
 4. Score each open pair with terms normalised to [0, 1]:
    speed   = vx / max_speed                                   (回避優先: keep speed, turn away)
    heading = 1 − |va − va_cmd| / (2·max_turn_rate)             (減速優先: keep the direction, slow down;
@@ -58,20 +70,24 @@ The component (`ObstacleAvoidance`) adds what needs memory:
   pulls toward the command, decides;
 - stuck: avoiding for stuck_timeout without ever getting interval_length away from where the robot was then (its
   outputs dead-reckoned: turning in place, crawling, to and fro or round in small circles; the record starts
-  afresh with each avoidance) is reported, never silent: a `stuck` event (in `rtcpy run`'s report and
-  log), a warning in the log, STUCK in the status line, `stuck` in extra_status, and the episodes [start, end]
-  in the report (`avoidance.stuck`), with how many outputs each branch gave (`avoidance.plans`). The default
-  10 s is waittime + 5 s of the seed's defaults: the seed's behaviour, made visible.
+  afresh with each avoidance, and an episode ends with its avoidance: no command for RESUME_AFTER; O(1) work
+  per cycle whatever stuck_timeout, `Progress`) is reported, never silent: a `stuck` event (in `rtcpy run`'s
+  report and log), a warning in the log, STUCK in the status line, `stuck` in extra_status, and the episodes
+  [start, end] in the report (`avoidance.stuck`), with how many outputs each branch gave (`avoidance.plans`).
+  The default 10 s is waittime + 5 s of the seed's defaults: the seed's behaviour, made visible.
 
 No reversing, ever: the seed's URG covers 270° in front (±135°) and nothing behind, so a path backward would be
-driven blind, and the way out (5) never needs one: turning in place always exists. (nav2's BackUp recovery
+driven blind, and the way out (5) never needs one: turning in place always exists. A command with vx < 0 is
+refused that way too (0): the seed's path generator never sends one, and one that did would get its turn rate
+in place, never the reverse. (nav2's BackUp recovery
 checks its path against a costmap that remembers what was seen; these components remember no obstacle.)
 
 Bounded work: each arc is checked against at most MAX_NEAREST = 1024 obstacles, the nearest ones, with the
 free length capped conservatively where the others begin (geometry.nearest_obstacles). A call checks at most
-4·(S·T + 1) + T + 1 arcs (each pair's probe and own arc, with room and with the body, the later checks only
-against obstacles within the stopping need and only until the best-scoring open pair is found; the braking
-row), plus one pass over the list for the command's own arc and, in the way out, 55 headings × the list
+4·(S·T + 1) + 2·(T + 1) arcs (each pair's probe and own arc, with room and with the body, the later checks
+only against obstacles within the stopping need and only until the best-scoring open pair is found; the braking
+row, with room and with the body), plus one pass over the list for the command's own arc and, in the way out
+(with room, then with the body), at most 2 × 55 headings × the list
 (S, T the sample counts, at most MAX_SAMPLES = 24 each). Measured on this project's shared 2-core machine: on the
 corridor scene of `python -m bench dwa` (1081 obstacles) about 0.6 ms at 20 × 20, as before the way out was
 added. Before the bound, speed_samples = 100 000 took 3.5 s and 2.7 GB per call.
@@ -97,7 +113,15 @@ from rtcpy import ConfigModel, PeriodicExecutionContext, param
 from .geometry import free_arc_length, free_arc_lengths, free_ray_lengths, nearest_obstacles, relax_overlaps
 from .velocity import VelocityFilter
 
-__all__ = ["ObstacleAvoidance", "Plan", "choose_velocity", "dynamic_window", "freest_heading", "plan_velocity"]
+__all__ = [
+    "AvoidanceParams",
+    "ObstacleAvoidance",
+    "Plan",
+    "choose_velocity",
+    "dynamic_window",
+    "freest_heading",
+    "plan_velocity",
+]
 
 RESUME_AFTER = 0.25  # [s] without input: the next input starts a new avoidance from standstill
 DEFAULT_RATE = 40.0  # [Hz] the cycle assumed when the context has no rate (a stepped context)
@@ -114,7 +138,8 @@ KINDS = ("command", "arc", "room", "tight", "brake", "rotate")
 @dataclass(frozen=True)
 class Plan:
     """A chosen velocity and how it was chosen (module docstring, steps 1–6): "command" (the free command,
-    unchanged), "arc" (the best pair open with room), "tight" (the best pair open with the body's own clearance,
+    unchanged), "arc" (the best pair open with room), "room" (braking, or turning in place toward a heading
+    free with room, to keep the room), "tight" (the best pair open with the body's own clearance,
     or, too fast to stand and nothing open, braking on an admissible arc), "brake" (nothing admissible: the
     strongest braking on the last curvature) or "rotate" (the way out: turning in place toward `heading` [rad],
     ±π for a spin)."""
