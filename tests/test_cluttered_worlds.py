@@ -36,9 +36,9 @@ DEADLOCK = Path(__file__).parent / "worlds" / "posts_deadlock.yaml"
 CLEARANCE = 0.15  # [m] beyond the robot's radius, where every gap is 1.2 m or wider
 ROOMY_GAP = 1.2  # [m]
 KNOWN_SHORT = {
-    "corridor_w24_s3": "0.077 m in RUNNING at a doorway 0.45 m off the corridor's centre line, which the path "
-    "follower drives: the stop side admits any arc clear of body_radius (0.3 m) + r, as the seed says, and "
-    "never steers",
+    "corridor_w24_s3": "0.077 m in RUNNING: the doorway's edge is 0.327 m from the corridor's centre line (its "
+    "centre 0.42 m off it), which the path follower drives straight through; the stop side admits any arc clear "
+    "of body_radius (0.3 m) + r, as the seed says, and never steers",
     "posts_g120_s3": "0.097 m in AVOID: after two turns to keep the room within one avoidance (ROOM_TURNS) the "
     "body-only tier threads between two posts; a third turn would keep 0.21 m here but leaves posts_g90_s5 "
     "stuck",
