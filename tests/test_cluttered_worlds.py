@@ -62,9 +62,11 @@ def outcomes(tmp_path_factory: pytest.TempPathFactory, request: pytest.FixtureRe
         done = list(pool.map(drive_job, jobs))
     path = directory / "worlds.md"
     path.write_text(worldgen.table(done, {w.name: w.min_gap for w in WORLDS}))
-    reporter = request.config.pluginmanager.get_plugin("terminalreporter")
-    if reporter is not None:
-        reporter.write_line(f"\nissue 14 worlds, time to goal and time stopped: {path}")
+    plugins = request.config.pluginmanager
+    reporter, capture = plugins.get_plugin("terminalreporter"), plugins.get_plugin("capturemanager")
+    if reporter is not None and capture is not None:
+        with capture.global_and_fixture_disabled():  # (fixture output is captured otherwise)
+            reporter.write_line(f"\nissue 14 worlds, time to goal and time stopped: {path}")
     return {o.world: o for o in done}
 
 
