@@ -93,7 +93,7 @@ def _pairs(obstacles: np.ndarray, last: tuple[float, float]) -> int:
 
     oa.free_arc_length, oa.free_arc_lengths, oa.free_ray_lengths = arc, arcs, rays  # type: ignore[assignment]
     try:
-        oa.plan_velocity(0.4, 0.0, obstacles, last=last, dt=0.025, **P)  # type: ignore[arg-type]
+        oa.plan_velocity(0.4, 0.0, obstacles, oa.AvoidanceParams(**P), last=last, dt=0.025)  # type: ignore[arg-type]
     finally:
         oa.free_arc_length, oa.free_arc_lengths, oa.free_ray_lengths = real  # type: ignore[assignment]
     return count[0]
@@ -108,7 +108,8 @@ def _planner(budget: int) -> tuple[int, float]:
         for obstacles in SCENES.values():
             for last in ((0.35, 0.0), (0.0, 0.0)):
                 most = max(most, _pairs(obstacles, last))
-                call = lambda o=obstacles, la=last: oa.plan_velocity(0.4, 0.0, o, last=la, dt=0.025, **P)
+                params = oa.AvoidanceParams(**P)  # type: ignore[arg-type]
+                call = lambda o=obstacles, la=last, pa=params: oa.plan_velocity(0.4, 0.0, o, pa, last=la, dt=0.025)
                 worst = max(worst, best_of(call, 5, 3))
         return most, worst
     finally:

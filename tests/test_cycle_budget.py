@@ -84,7 +84,7 @@ def test_the_issue_case_stays_within_the_budget() -> None:
     for obstacles in (scan_ring(1081, 0.9), scan_ring(1081, 2.0), field(1, 10_000, 0.5, 12, 0.001)):
         for last in ((0.35, 0.0), (0.0, 0.0)):
             with counted() as pairs:
-                plan = oa.plan_velocity(0.4, 0.0, obstacles, last=last, dt=0.025, **p)
+                plan = oa.plan_velocity(0.4, 0.0, obstacles, oa.AvoidanceParams(**p), last=last, dt=0.025)
             assert pairs[0] <= oa.WORK_BUDGET, pairs[0]
             assert math.isfinite(plan.vx) and math.isfinite(plan.va)
 
@@ -147,7 +147,7 @@ def test_no_arc_is_freer_after_a_merge(obstacles, count, vx, va, body) -> None:
 def test_every_call_hands_the_geometry_at_most_the_budget(obstacles, samples, predict_time, cmd, last, dt) -> None:
     p = {**P, "speed_samples": samples[0], "turn_samples": samples[1], "predict_time": predict_time}
     with counted() as pairs:
-        oa.plan_velocity(*cmd, obstacles, last=last, dt=dt, **p)
+        oa.plan_velocity(*cmd, obstacles, oa.AvoidanceParams(**p), last=last, dt=dt)
     assert pairs[0] <= oa.WORK_BUDGET
 
 
@@ -179,7 +179,7 @@ def test_a_merged_plan_never_takes_an_arc_through_an_obstacle(obstacles, budget,
     mp = pytest.MonkeyPatch()
     mp.setattr(oa, "WORK_BUDGET", budget)
     try:
-        plan = oa.plan_velocity(*cmd, obstacles, last=last, dt=0.025, **P)
+        plan = oa.plan_velocity(*cmd, obstacles, oa.AvoidanceParams(**P), last=last, dt=0.025)
     finally:
         mp.undo()
     if plan.kind in ("command", "arc", "tight") and plan.vx > 0:
@@ -193,6 +193,6 @@ def test_a_crowd_hugging_the_body_that_no_merge_can_bound_brakes() -> None:
     crowd = np.column_stack((0.312 * np.cos(a), 0.312 * np.sin(a), np.full(a.size, 0.01)))
     assert oa.merge_obstacles(crowd, 446, keep_out=0.301) is None
     with counted() as pairs:
-        plan = oa.plan_velocity(0.4, 0.0, crowd, last=(0.3, 0.1), dt=0.025, **P)
+        plan = oa.plan_velocity(0.4, 0.0, crowd, oa.AvoidanceParams(**P), last=(0.3, 0.1), dt=0.025)
     assert plan.kind == "brake" and plan.vx == pytest.approx(0.3 - 0.5 * 0.025) and pairs[0] == 0
     assert plan.va == pytest.approx(0.1 / 0.3 * plan.vx)

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import rtcpy
@@ -28,7 +28,10 @@ from rtcpy_components.collision_detection import CollisionDetection
 from rtcpy_components.geometry import free_arc_length, free_ray_lengths, relax_overlaps
 from rtcpy_components.obstacle_avoidance import (
     HEADING_STEP,
+    MARK_EVERY,
+    MARKS,
     SENSOR_HALF_FOV,
+    AvoidanceParams,
     ObstacleAvoidance,
     Plan,
     Progress,
@@ -520,7 +523,7 @@ def test_an_oversized_scan_is_dropped_and_counted(tmp_path) -> None:
 
 
 # -- ObstacleAvoidance: the way out, the margin, stuck (issue 14) ---------------------------------------------
-# systems/avoid.yaml's ObstacleAvoidance0, with the body of issue 14's clearance (robot 0.25 + 0.15 + 0.02)
+# systems/avoid.yaml's ObstacleAvoidance0 with a larger body, 0.42 m (a 0.25 m robot, 0.15 m kept, 2 cm)
 OA = dict(
     body_radius=0.42,
     speed_weight=0.3,
@@ -596,8 +599,20 @@ def test_relaxed_arcs_never_come_closer_than_now(obstacles, body, vx, va) -> Non
     assert (g[:, ~inside] >= -1e-6).all()
 
 
-def plan(vx_cmd: float, va_cmd: float, obstacles, last=STAND, **kw) -> Plan:
-    return plan_velocity(vx_cmd, va_cmd, np.asarray(obstacles, dtype=float), last=last, dt=DT, **{**OA, **kw})
+def clear_posts(gap: float) -> st.SearchStrategy[np.ndarray]:
+    """1–10 posts none of which is within OA's body_radius + `gap` [m] of the centre (generated so, not
+    filtered): distance from the centre = body_radius + r + gap + u, u ∈ [0, 1.6] m."""
+    post = st.tuples(st.floats(0, 1.6), st.floats(-np.pi, np.pi), st.floats(0.01, 0.15))
+    body = OA["body_radius"] + gap
+    return st.lists(post, min_size=1, max_size=10).map(
+        lambda ps: np.array([[(body + r + u) * np.cos(a), (body + r + u) * np.sin(a), r] for u, a, r in ps])
+    )
+
+
+def plan(vx_cmd: float, va_cmd: float, obstacles, last=STAND, escaping=False, keep_room=True, **kw) -> Plan:
+    params = AvoidanceParams(**{**OA, **kw})
+    obstacles = np.asarray(obstacles, dtype=float)
+    return plan_velocity(vx_cmd, va_cmd, obstacles, params, last=last, dt=DT, escaping=escaping, keep_room=keep_room)
 
 
 def wall_of_posts(d: float, a_from: float, a_to: float, r: float = 0.05) -> np.ndarray:
@@ -627,21 +642,22 @@ def expected_turn(obstacles: np.ndarray, prefer: float) -> float:
 @settings(max_examples=60, deadline=None)
 @given(
     d=st.floats(0.49, 0.60),
-    left=st.floats(0.3, 2.3),
-    right=st.floats(0.3, 2.3),
-    extra=posts,
+    sides=st.tuples(st.floats(0.3, 1.0), st.floats(0.3, 2.3), st.booleans()),
+    extra=clear_posts(0.5),  # beyond every need (0.49 m): the sector decides
     va_cmd=st.floats(-1.0, 1.0),
 )
-def test_when_no_forward_arc_is_open_it_turns_in_place_toward_the_nearest_way_out(d, left, right, extra, va_cmd):
+def test_when_no_forward_arc_is_open_it_turns_in_place_toward_the_nearest_way_out(d, sides, extra, va_cmd):
     """A sector ahead closed by posts within reach: from standstill the output is a pure rotation, its sign that of
-    the least turn to a free heading (checked by sampling), whatever side the command turns to."""
+    the least turn to a free heading (checked by sampling), whatever side the command turns to. One side of the
+    sector ends within 1 rad of ahead, so some heading in view is free (a view closed all round: a spin, below)."""
+    short, long, flip = sides
+    left, right = (short, long) if flip else (long, short)
     obstacles = np.vstack((wall_of_posts(d, -right, left), extra))
-    assume((np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2] > OA["body_radius"] + 0.005).all())
     p = plan(0.4, va_cmd, obstacles)
-    assume(p.kind == "rotate")  # (extra posts may leave the window an open arc, or leave nothing in view)
+    assert p.kind == "rotate", p  # the sector closes every forward arc from standstill, and the robot is in its room
     assert p.vx == 0.0 and math.isfinite(p.va) and abs(p.va) <= 3.0 * DT + 1e-12  # within the window
     want = expected_turn(obstacles, va_cmd)
-    assume(want != 0)  # nothing free in view: a spin, tested below
+    assert want != 0  # the sector leaves some heading in view free (a closed view: a spin, tested below)
     assert np.sign(p.va) == want, (p, want)
 
 
@@ -680,7 +696,7 @@ def test_nothing_in_view_free_is_a_spin_at_the_turn_limit() -> None:
 
 @settings(max_examples=150, deadline=None)
 @given(
-    obstacles=posts,
+    obstacles=clear_posts(1e-3),
     cmd=st.tuples(st.floats(0.05, 0.4), st.floats(-1, 1)),
     last_w=st.floats(-1, 1),
     escaping=st.booleans(),
@@ -688,7 +704,6 @@ def test_nothing_in_view_free_is_a_spin_at_the_turn_limit() -> None:
 def test_from_standstill_a_moving_command_never_gets_a_standstill(obstacles, cmd, last_w, escaping) -> None:
     """AVOID always has a way out: wherever the robot stands (not in contact), the answer moves it (forward or
     turning), so it never sits silently; and whatever it is, it is finite and in the window."""
-    assume((np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2] > OA["body_radius"] + 1e-3).all())
     p = plan(*cmd, obstacles, last=(0.0, last_w), escaping=escaping)
     assert math.isfinite(p.vx) and math.isfinite(p.va)
     assert (p.vx, p.va) != (0.0, 0.0), p
@@ -698,15 +713,17 @@ def test_from_standstill_a_moving_command_never_gets_a_standstill(obstacles, cmd
 
 @settings(max_examples=150, deadline=None)
 @given(
-    obstacles=posts,
+    obstacles=clear_posts(1e-3),
     cmd=st.tuples(st.floats(0.05, 0.4), st.floats(-1, 1)),
     last=st.tuples(st.floats(0, 0.4), st.floats(-1, 1)),
 )
 def test_a_chosen_arc_keeps_the_margin_it_can_and_never_comes_closer_to_what_is_inside_it(obstacles, cmd, last):
     """An "arc" (with room) never enters body_radius + space of an obstacle it is not already within, and comes
-    no nearer than space/3 to those; a "tight" one stays clear of the body itself (never closer than now)."""
-    assume((np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2] > OA["body_radius"] + 1e-3).all())
+    no nearer (less 1 mm) to those it is within; a "tight" one stays clear of the body itself (never closer than
+    now); a "room" one (nothing open with room, the robot outside it) brakes as hard as the window allows."""
     p = plan(*cmd, obstacles, last=last)
+    if p.kind == "room" and p.vx > 0:
+        assert p.vx == pytest.approx(max(last[0] - OA["acceleration"] * DT, 0.0))
     if p.kind not in ("arc", "tight") or p.vx == 0:
         return
     stop = p.vx**2 / (2 * OA["acceleration"]) + OA["space"]
@@ -716,13 +733,37 @@ def test_a_chosen_arc_keeps_the_margin_it_can_and_never_comes_closer_to_what_is_
         room = g - OA["space"]  # to the margin's circle
         inside = room[0] < 0
         assert (room[:, ~inside] >= -1e-6).all()
-        assert (g[:, inside] >= np.minimum(g[0, inside] - OA["space"] / 3, g[0, inside]) - 1e-6).all()
+        assert (room[:, inside] >= room[0, inside] - 1e-3 - 1e-6).all()
+
+
+def test_inside_the_room_an_arc_comes_no_closer_cycle_after_cycle() -> None:
+    """Reviewer's defect 1: within body_radius + space of a post, the "with room" tier let each call's arc come
+    space/3 (5 cm) closer, so cycle after cycle the robot crept in on "arc" plans (2.5 mm a cycle here) until the
+    room was spent (0.09 m clearance with the shipped 0.3 m body). Driven 2 s past a post it is within, the
+    command turning toward it: on every "arc" cycle the centre now gets no closer (less 1 mm) than it was."""
+    shipped = dict(body_radius=0.3, space=0.15, speed_samples=12, turn_samples=12)
+    post = np.array([0.25, 0.47, 0.1])  # front-left, 0.53 m from the centre: inside 0.3 + 0.15 + 0.1 = 0.55
+    x = y = th = 0.0
+    last = (0.3, 0.0)
+    distance, kinds, worst = math.hypot(post[0], post[1]), set(), 0.0
+    for _ in range(80):
+        c, s_ = math.cos(-th), math.sin(-th)
+        dx, dy = post[0] - x, post[1] - y
+        p = plan(0.3, 0.6, np.array([[c * dx - s_ * dy, s_ * dx + c * dy, post[2]]]), last=last, **shipped)
+        for _ in range(10):  # drive one cycle along the arc
+            x, y, th = x + p.vx * DT / 10 * math.cos(th), y + p.vx * DT / 10 * math.sin(th), th + p.va * DT / 10
+        before, distance = distance, math.hypot(post[0] - x, post[1] - y)
+        kinds.add(p.kind)
+        if p.kind == "arc" and before < 0.55:
+            worst = max(worst, before - distance)
+        last = (p.vx, p.va)
+    assert "arc" in kinds and worst <= 1e-3, (kinds, worst)
 
 
 def test_escaping_does_not_follow_a_turn_back_into_what_it_turned_from() -> None:
     wall = wall_of_posts(0.63, np.radians(-30), np.radians(100))  # ahead and left: the way out is to the right
     turned = plan(0.0, 1.0, wall, last=(0.0, -0.5), escaping=True)  # the path follower turns in place to the left
-    assert turned.kind == "rotate" and turned.va < 0
+    assert turned.kind in ("rotate", "room") and turned.vx == 0 and turned.va < 0  # (room: with room to spare)
     followed = plan(0.0, 1.0, wall, last=(0.0, -0.5), escaping=False)  # not escaping: the seed's pass-through
     assert followed.kind == "command" and (followed.vx, followed.va) == (0.0, 1.0)
 
@@ -783,3 +824,64 @@ def test_progress_is_where_the_outputs_take_the_robot(name, velocity, stuck) -> 
         seen.append(p.judge(10.0, 0.3))
     assert any(seen) is stuck, name
     assert not any(seen[: int(10 / 0.025) - 1])  # never before stuck_timeout
+
+
+def test_stuck_ends_with_the_avoidance_and_the_next_one_starts_afresh(tmp_path, caplog) -> None:
+    """Reviewer's defect 2: Progress.add(fresh=True) reset the pose but not `stuck`, so STUCK stayed in the status
+    through RUNNING, the report's episode stayed open and the next avoidance started stuck. Now the episode ends
+    at the last avoidance output once no command came for RESUME_AFTER, with "no longer stuck" in the log."""
+    config = "{body_radius: 0.42, space: 0.15, acceleration: 0.5, max_speed: 0.4, turn_acceleration: 3.0, "
+    config += "stuck_timeout: 2.0}"
+    ring = wall_of_posts(0.47, -np.pi, np.pi - 0.01)
+
+    async def script(h: Harness):
+        for _ in range(120):  # 3 s enclosed: stuck after 2 s
+            await h.step((0.4, 0.0), obs=ring)
+            await asyncio.sleep(0.025)
+        stuck, last_output = h.x.progress.stuck, h.x.progress.t
+        for _ in range(20):  # 0.5 s without a command: the monitor handed back (RUNNING)
+            await h.step(None, obs=ring)
+            await asyncio.sleep(0.025)
+        between = h.x.status_text(), h.x.extra_status()["stuck"], h.x.report(tmp_path)
+        for _ in range(10):  # a new avoidance, enclosed again: not stuck before another stuck_timeout
+            await h.step((0.4, 0.0), obs=ring)
+            await asyncio.sleep(0.025)
+        return stuck, last_output, between, h.x.extra_status()["stuck"]
+
+    with caplog.at_level("INFO"):
+        stuck, last_output, (status, flag, report), again = run_harness(tmp_path, "ObstacleAvoidance", script, config)
+    assert stuck and not flag and not status.startswith("STUCK") and not again
+    (episode,) = report["avoidance"]["stuck"]
+    assert episode[1] == pytest.approx(last_output, abs=1e-3)
+    assert any("no longer stuck: the avoidance ended" in r.getMessage() for r in caplog.records)
+
+
+def test_progress_work_per_cycle_is_bounded_whatever_stuck_timeout_is() -> None:
+    """Reviewer's defect 5: judge scanned every mark each cycle (36,000 at stuck_timeout 3600 s). Now at most
+    MARKS + 1 marks are kept and they are visited only when the oldest is dropped: over an hour at 40 Hz the
+    marks visited stay within a few per cycle, and the answer is still right (turning in place is stuck)."""
+    for timeout in (10.0, 3600.0):
+        p = Progress()
+        cycles = int(2 * timeout * 40) if timeout < 100 else int(1.2 * timeout * 40)
+        stuck = False
+        for i in range(cycles):
+            p.add(i * 0.025, 0.0, 1.0, fresh=i == 0)
+            stuck = p.judge(timeout, 0.3) or stuck
+            assert len(p.marks) <= MARKS + 2
+        assert stuck
+        # a drop every max(MARK_EVERY, timeout/MARKS) s, MARKS + 1 marks visited each time: ≤ 16.25 a cycle at
+        # 40 Hz whatever the timeout (before: every mark of the window every cycle, 36,000 at 3600 s)
+        assert p.scanned <= (MARKS + 1) * 0.025 / MARK_EVERY * cycles + MARKS + 1, (timeout, p.scanned / cycles)
+    assert p.scanned / cycles < 1  # at 3600 s
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    obstacles=posts, vx=st.floats(-1.0, -1e-6), va=st.floats(-1, 1), last=st.tuples(st.floats(0, 0.4), st.floats(-1, 1))
+)
+def test_never_reverses(obstacles, vx, va, last) -> None:
+    """Reviewer's defect 3: plan_velocity(-0.3, 0, []) returned the reverse command. The URG sees nothing behind,
+    so a backward command is never driven: whatever the scene, vx ≥ 0; with nothing about, it is the command's
+    turn in place."""
+    assert plan(vx, va, obstacles, last=last).vx >= 0
+    assert (plan(-0.3, 0.0, np.zeros((0, 3))).vx, plan(-0.3, 0.5, np.zeros((0, 3))).va) == (0.0, 0.5)
