@@ -71,7 +71,8 @@ The component (`ObstacleAvoidance`) adds what needs memory:
   not passed through (1): the path follower would turn the robot straight back into what it turned away from
   (pure pursuit turns in place beyond its turn_in_place angle); the window search, whose heading term still
   pulls toward the command, decides;
-- stuck: avoiding for stuck_timeout without ever getting interval_length away from where the robot was then (its
+- stuck: avoiding for stuck_timeout without ever getting interval_length away from where the robot was then, or
+  without getting interval_length farther from where the avoidance began than it had been (no new ground; its
   outputs dead-reckoned: turning in place, crawling, to and fro or round in small circles; the record starts
   afresh with each avoidance, and an episode ends with its avoidance: no command for RESUME_AFTER; O(1) work
   per cycle whatever stuck_timeout, `Progress`) is reported, never silent: a `stuck` event (in `rtcpy run`'s
@@ -552,10 +553,13 @@ class Progress:
     The component has no odometry, so it dead-reckons its own outputs: each output (vx, va) is driven until the
     next one, along its exact arc, from the pose (0, 0, 0) where the avoidance began (a new avoidance starts a
     new record, and is not stuck: the robot may have driven in between under the stop side). `driven` is the
-    path length. Stuck: the record spans stuck_timeout T and in all that time the robot never got
-    interval_length away from where it was at its start: turning in place, crawling, going to and fro or round
-    in small circles go nowhere, however long the path driven. No longer stuck once it is interval_length from
-    where it got stuck.
+    path length. Stuck, either of:
+    - held: the record spans stuck_timeout T and in all that time the robot never got interval_length away from
+      where it was at its start: turning in place, crawling, going to and fro or round in small circles go
+      nowhere, however long the path driven. No longer held once it is interval_length from where it got stuck;
+    - roaming: for T the robot has not got interval_length farther from where the avoidance began than it had
+      been before (no new ground: dithering in a dead end, orbiting a post, running up and down a wall with no
+      door, which move enough to escape the first rule; issue 14's breaker). No longer roaming once it does.
 
     The work per cycle is O(1) (amortised): positions are kept every max(MARK_EVERY, T/MARKS) seconds, so the
     window holds at most MARKS + 1 of them whatever T is, and the farthest distance from the window's first
@@ -569,8 +573,11 @@ class Progress:
     driven: float = 0.0  # [m] path length since the avoidance began
     marks: deque[tuple[float, float, float]] = field(default_factory=deque)  # (t, x, y), the window's positions
     farthest: float = 0.0  # [m] the farthest the robot got from marks[0] since then
-    stuck: bool = False
-    stuck_at: tuple[float, float] = (0.0, 0.0)  # [m] where it got stuck
+    stuck: bool = False  # held or roaming (class docstring)
+    held: bool = False
+    stuck_at: tuple[float, float] = (0.0, 0.0)  # [m] where it got held
+    ground: float = 0.0  # [m] the farthest the robot has got from where the avoidance began, in interval_length steps
+    ground_t: float | None = None  # [s] when it last got interval_length farther
     scanned: int = 0  # marks visited by judge (its work)
 
     def add(self, now: float, vx: float, va: float, *, fresh: bool) -> None:
@@ -578,12 +585,18 @@ class Progress:
         if fresh:
             self.pose, self.driven = (0.0, 0.0, 0.0), 0.0
             self.marks.clear()
-            self.farthest, self.stuck = 0.0, False
+            self.farthest = 0.0
+            self.clear()
         elif self.t is not None:
             dt = now - self.t
             self.pose = _drive(*self.pose, self.vx, self.va, dt)
             self.driven += abs(self.vx) * dt
         self.t, self.vx, self.va = now, vx, va
+
+    def clear(self) -> None:
+        """Not stuck, with no ground covered yet (a new avoidance, or the end of one)."""
+        self.stuck = self.held = False
+        self.ground, self.ground_t = 0.0, None
 
     def judge(self, timeout: float, distance: float) -> bool:
         """Whether the robot is stuck (class docstring): `timeout` [s] = stuck_timeout, `distance` [m] =
@@ -603,10 +616,15 @@ class Progress:
             self.scanned += len(marks)
             self.farthest = max(math.hypot(mx - sx, my - sy) for _, mx, my in marks)
         self.farthest = max(self.farthest, math.hypot(x - sx, y - sy))
-        if self.stuck:
-            self.stuck = math.dist((x, y), self.stuck_at) < distance
+        if self.held:
+            self.held = math.dist((x, y), self.stuck_at) < distance
         elif marks[0][0] <= now - timeout and self.farthest < distance:  # the record spans stuck_timeout
-            self.stuck, self.stuck_at = True, (x, y)
+            self.held, self.stuck_at = True, (x, y)
+        reach = math.hypot(x, y)
+        if self.ground_t is None or reach >= self.ground + distance:
+            self.ground, self.ground_t = max(self.ground, reach), now
+        roaming = now - self.ground_t >= timeout
+        self.stuck = self.held or roaming
         return self.stuck
 
 
@@ -709,7 +727,8 @@ class ObstacleAvoidance(VelocityFilter):
         return plan.vx, plan.va
 
     def _watch_progress(self, now: float, plan: Plan, obstacles: np.ndarray) -> None:
-        """Report "no progress": avoiding for stuck_timeout without getting interval_length away (Progress)."""
+        """Report "no progress": avoiding for stuck_timeout without getting interval_length away, or without
+        new ground (Progress)."""
         c = self.config
         was = self.progress.stuck
         stuck = self.progress.judge(c.stuck_timeout, c.interval_length)
@@ -718,9 +737,10 @@ class ObstacleAvoidance(VelocityFilter):
             nearest = float(near.min()) if len(obstacles) else math.inf
             self.stuck_episodes.append([round(now, 3), None])
             self.log.warning(
-                "stuck: avoiding for %.1f s without getting %.2f m away (nearest obstacle %.2f m, last plan %s)",
+                "stuck: avoiding for %.1f s without getting %.2f m away%s (nearest obstacle %.2f m, last plan %s)",
                 c.stuck_timeout,
                 c.interval_length,
+                "" if self.progress.held else " from where it has been (no new ground)",
                 nearest,
                 plan.kind,
             )
@@ -739,7 +759,7 @@ class ObstacleAvoidance(VelocityFilter):
         it, at the last avoidance output, so STUCK does not stay in the status through RUNNING nor carry over
         into the next avoidance."""
         if self.progress.stuck and self.progress.t is not None:
-            self.progress.stuck = False
+            self.progress.clear()
             self._close_episode(self.progress.t)
             self.log.info("no longer stuck: the avoidance ended")
 

@@ -1,7 +1,8 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Coroutine
+import subprocess
+from collections.abc import Callable, Coroutine, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -94,3 +95,20 @@ def name_server(corba: Any) -> Any:
                 raise
     yield server
     server.stop()
+
+
+def _untracked() -> set[str]:
+    """Files in the repository that git does not know and does not ignore (empty outside a git checkout)."""
+    done = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=all"],
+                          capture_output=True, text=True, check=False)  # fmt: skip
+    return {line[3:] for line in done.stdout.splitlines() if line.startswith("?? ")} if done.returncode == 0 else set()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def tests_leave_the_repository_as_they_found_it() -> Iterator[None]:
+    """A test writes only below its tmp_path: a pty link named `mem:...` once appeared in the repository's root
+    (a real-clock Simulator given a memory device name makes a link at that relative path)."""
+    before = _untracked()
+    yield
+    left = _untracked() - before
+    assert not left, f"tests left files in the repository: {sorted(left)}"

@@ -47,7 +47,7 @@ def two_systems(tmp_path: Path) -> Iterator[str]:
     ns = f"127.0.0.1:{port}"
     text = (ROOT / "systems" / "avoid_split" / "sensor.yaml").read_text()
     text = text.replace("127.0.0.1:2809", ns).replace("../../configs", str(ROOT / "configs"))
-    text = text.replace("'${RTCPY_RUNTIME_DIR}/urg0'", f"'mem:{tmp_path.name}'")
+    text = text.replace("'${RTCPY_RUNTIME_DIR}/urg0'", f"'{tmp_path / 'urg'}'")  # a pty link of the test's own
     (tmp_path / "sensor.yaml").write_text(text)
     (tmp_path / "client.yaml").write_text(CLIENT.format(ns=ns))
     with NameServer(port):
