@@ -72,7 +72,7 @@ The component (`ObstacleAvoidance`) adds what needs memory:
   (pure pursuit turns in place beyond its turn_in_place angle); the window search, whose heading term still
   pulls toward the command, decides;
 - stuck: avoiding for stuck_timeout without ever getting interval_length away from where the robot was then, or
-  without getting interval_length farther from where the avoidance began than it had been (no new ground; its
+  for twice that without getting interval_length farther from where the avoidance began (no new ground; its
   outputs dead-reckoned: turning in place, crawling, to and fro or round in small circles; the record starts
   afresh with each avoidance, and an episode ends with its avoidance: no command for RESUME_AFTER; O(1) work
   per cycle whatever stuck_timeout, `Progress`) is reported, never silent: a `stuck` event (in `rtcpy run`'s
@@ -139,6 +139,7 @@ SENSOR_HALF_FOV = math.radians(135.0)  # the seed's URG sees ±135°: no heading
 HEADING_STEP = math.radians(5.0)  # the headings compared by `freest_heading`
 MARK_EVERY = 0.1  # [s] how often Progress keeps the dead-reckoned position, at least
 MARKS = 64  # positions Progress keeps per stuck_timeout, at most (its work per cycle is O(1))
+ROAM_TIMEOUTS = 2  # Progress: no new ground for this many stuck_timeouts is stuck (roaming)
 ROOM_TURNS = 2  # turns in place to keep the room per avoidance, at most (then the body-only tier threads)
 KINDS = ("command", "arc", "room", "tight", "brake", "rotate")
 
@@ -557,9 +558,11 @@ class Progress:
     - held: the record spans stuck_timeout T and in all that time the robot never got interval_length away from
       where it was at its start: turning in place, crawling, going to and fro or round in small circles go
       nowhere, however long the path driven. No longer held once it is interval_length from where it got stuck;
-    - roaming: for T the robot has not got interval_length farther from where the avoidance began than it had
-      been before (no new ground: dithering in a dead end, orbiting a post, running up and down a wall with no
-      door, which move enough to escape the first rule; issue 14's breaker). No longer roaming once it does.
+    - roaming: for ROAM_TIMEOUTS·T the robot has not got interval_length farther from where the avoidance began
+      than it had been before (no new ground: dithering in a dead end, orbiting a post, running up and down a
+      wall with no door, which move enough to escape the first rule; issue 14's breaker). Coarser than the
+      first rule, so it waits longer: threading a 0.9 m post field can take a robot 10 s of probing without
+      new ground, and that is progress. No longer roaming once it gets new ground.
 
     The work per cycle is O(1) (amortised): positions are kept every max(MARK_EVERY, T/MARKS) seconds, so the
     window holds at most MARKS + 1 of them whatever T is, and the farthest distance from the window's first
@@ -623,7 +626,7 @@ class Progress:
         reach = math.hypot(x, y)
         if self.ground_t is None or reach >= self.ground + distance:
             self.ground, self.ground_t = max(self.ground, reach), now
-        roaming = now - self.ground_t >= timeout
+        roaming = now - self.ground_t >= ROAM_TIMEOUTS * timeout
         self.stuck = self.held or roaming
         return self.stuck
 

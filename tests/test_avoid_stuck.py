@@ -33,13 +33,13 @@ def to_and_fro(seconds: float, amplitude_s: float = 2.0, speed: float = 0.3) -> 
 def test_running_up_and_down_a_dead_end_is_stuck_after_the_timeout() -> None:
     seen = drive(Progress(), to_and_fro(40.0))
     first = seen.index(True) * DT
-    assert TIMEOUT <= first <= 2 * TIMEOUT + 5, first
+    assert 2 * TIMEOUT <= first <= 2 * TIMEOUT + 5, first  # no new ground for ROAM_TIMEOUTS · stuck_timeout
     assert seen[-1]
 
 
 def test_orbiting_a_post_is_stuck() -> None:
     seen = drive(Progress(), [(0.4, 0.8)] * int(40 / DT))  # a circle of 0.5 m radius, 7.9 s a lap
-    assert seen[-1] and not seen[int(5 / DT)]
+    assert seen[-1] and not seen[int(15 / DT)]
 
 
 def test_driving_on_into_new_ground_is_never_stuck_and_new_ground_ends_it() -> None:
