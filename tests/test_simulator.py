@@ -500,3 +500,34 @@ def test_a_link_left_by_a_killed_simulator_is_replaced_only_in_its_runtime_dir(t
         with pytest.raises(FileExistsError):
             vrun(main(link))
     assert os.readlink(elsewhere) == "/dev/pts/987654" and os.readlink(alive) == str(tmp_path)
+
+
+def test_a_left_link_whose_terminal_number_went_to_another_process_is_replaced(tmp_path: Path, monkeypatch, vrun):
+    """Issue 12's breaker: after `kill -9` the link's /dev/pts/N was soon given to another process, the link no
+    longer dangled, and the next run's Simulator went to ERROR. A terminal made (here: changed, as a new one
+    is) after the link is not the killed simulator's: the link is replaced; a live one made before is kept."""
+    runtime = tmp_path / "rt"
+    runtime.mkdir(mode=0o700)
+    monkeypatch.setenv("RTCPY_RUNTIME_DIR", str(runtime))
+    master, slave = os.openpty()
+    try:
+        other = os.ttyname(slave)  # another process's terminal now
+        left, live = runtime / "urg0", runtime / "urg1"
+        live.symlink_to(other)  # made after the terminal: a live simulator's
+        left.symlink_to(other)
+        os.utime(left, ns=(0, 0), follow_symlinks=False)  # the left link dates from before that terminal
+
+        async def main(link: Path) -> object:
+            urg = SimulatedURG()
+            try:
+                return await urg.open_pty(link)
+            finally:
+                await urg.close()
+
+        assert str(vrun(main(left))) != other
+        with pytest.raises(FileExistsError):
+            vrun(main(live))
+        assert os.readlink(live) == other
+    finally:
+        os.close(master)
+        os.close(slave)

@@ -98,13 +98,25 @@ class _Client:
 def _remove_stale_link(link: Path) -> None:
     """A simulator killed with -9 leaves its link behind. Remove it only when it is certainly such a leftover:
     a symlink inside rtcpy's own per-system runtime directory, pointing at a pseudo-terminal that no longer
-    exists. Anything else at `link` is refused later, never touched."""
+    exists, or that was made again after the link (its inode changed later than the link was made: the kernel
+    gave the number to another process, as happens soon on a busy machine; a live simulator's terminal dates
+    from before its link, which is made right after `openpty`). Anything else at `link` is refused later,
+    never touched."""
     try:
         target = os.readlink(link)
+        made = os.lstat(link).st_mtime_ns
     except OSError:
         return
     runtime = runtime_dir().resolve()
-    if link.parent.resolve() != runtime or not target.startswith("/dev/pts/") or os.path.exists(target):
+    if link.parent.resolve() != runtime or not target.startswith("/dev/pts/"):
+        return
+    try:
+        reused = os.stat(target).st_ctime_ns > made
+    except FileNotFoundError:
+        reused = True  # gone with the killed process
+    except OSError:
+        return
+    if not reused:
         return
     log.warning("removing %s → %s, the link a killed simulator left behind", link, target)
     link.unlink()
