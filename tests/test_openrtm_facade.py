@@ -770,3 +770,41 @@ def test_hold_and_release_stay_balanced_when_a_service_call_times_out() -> None:
 
     outcome, holds, refused = run(main(), clock="virtual")
     assert outcome == "timed out" and holds == 0 and refused
+
+
+STUCK = '''
+class Stuck(OpenRTM_aist.DataFlowComponentBase):
+    def __init__(self, manager):
+        OpenRTM_aist.DataFlowComponentBase.__init__(self, manager)
+
+    def onExecute(self, ec_id):
+        RELEASE.wait()   # blocks for good: input() with nobody at the keyboard
+        return RTC.RTC_OK
+'''
+
+
+@pytest.mark.parametrize("clock", ["virtual", "real"])
+def test_a_legacy_cycle_that_never_returns_cannot_keep_the_run_from_stopping(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, clock: str
+) -> None:
+    """Breaker of issue 11: an onExecute blocked for good kept `rtcpy run` from ending (SIGTERM, --duration):
+    deactivation waited for it without a bound, and on the virtual clock its hold froze time. Now its hold is
+    dropped after HOLD_LIMIT real seconds, stopping waits CYCLE_WAIT for it, and the component is in ERROR
+    saying its thread is abandoned; the native component beside it ran on."""
+    from rtcpy.openrtm import host, worker
+
+    monkeypatch.setattr(worker, "HOLD_LIMIT", 0.3)
+    monkeypatch.setattr(host, "CYCLE_WAIT", 0.3)
+    path = legacy_file(tmp_path, "Stuck", STUCK)
+    f = system_file(tmp_path, f"  Stuck0: {{type: 'openrtm:Stuck.py'}}\n  Ticker0: {{type: '{TICKER}'}}\n", "")
+    release = threading.Event()
+    module = sys.modules[load_component_file(path.name, tmp_path).__module__]
+    module.RELEASE = release  # type: ignore[attr-defined]
+    try:
+        system = run_for(f, 1.0, clock=clock)
+    finally:
+        release.set()
+    stuck = system.components["Stuck0"]
+    assert stuck.lifecycle_state is LifeCycleState.ERROR
+    assert "abandoned" in (stuck.last_error or "")
+    assert system.components["Ticker0"].last_error is None

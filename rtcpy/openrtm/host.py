@@ -61,6 +61,7 @@ __all__ = ["LEGACY_CALL_TIMEOUT", "LegacyCallbackError", "LegacyComponent", "ann
 log = logging.getLogger("rtcpy.openrtm")
 
 LEGACY_CALL_TIMEOUT = 30.0  # [s] a lifecycle callback (onInitialize, onActivated, ...) may take on the real clock
+CYCLE_WAIT = 5.0  # [s] of real time stopping or deactivating waits for a running cycle
 _SETS_NOT_VALUES = ("__widget__", "__constraints__", "__type__", "__description__")
 
 
@@ -141,6 +142,7 @@ class LegacyComponent(DataFlowComponent):
         self._initialized = False
         self._cycle_task: asyncio.Task[None] | None = None
         self._error_job: asyncio.Future[Any] | None = None
+        self._cycle_job_fut: asyncio.Future[Any] | None = None  # the cycle on the worker (virtual clock, stepped)
         self._bindings: dict[str, tuple[list[Any], Any]] = {}
         self._spec_only: set[str] = set()
         self._servants: concurrent.futures.ThreadPoolExecutor | None = None
@@ -190,10 +192,16 @@ class LegacyComponent(DataFlowComponent):
         self._checked(name, result)
 
     async def _await_cycle(self) -> None:
-        """Wait for a legacy cycle still running on the worker (its failure, if any, is already ERROR)."""
-        for job in (self._cycle_task, self._error_job):
-            if job is not None and not job.done():
-                await asyncio.wait([job])
+        """Wait for a legacy cycle still running on the worker (its failure, if any, is already ERROR), at most
+        CYCLE_WAIT real seconds: one that never ends (a callback blocked in `input()`, spinning) is abandoned to
+        its thread (a daemon), its hold on virtual time dropped, and the component goes to ERROR saying so,
+        so that stopping and deactivating always end."""
+        for job in (self._cycle_task, self._cycle_job_fut, self._error_job):
+            if job is not None and not job.done() and not await self.worker.wait(job, CYCLE_WAIT):
+                self.worker.abandon()
+                raise LegacyCallbackError(
+                    f"the running cycle did not end within {CYCLE_WAIT} s; its thread is abandoned to it"
+                )
 
     # -- lifecycle ------------------------------------------------------------------------------------------
     async def on_initialize(self) -> None:
@@ -293,7 +301,8 @@ class LegacyComponent(DataFlowComponent):
             self.log.warning("onExecute still runs at the next cycle: cycles are skipped while it does (counted)")
 
     async def _run_cycle(self) -> None:
-        problem = await self.worker.submit(self._cycle_job)
+        self._cycle_job_fut = job = self.worker.submit(self._cycle_job)
+        problem = await job
         self.legacy_cycles += 1
         if problem:
             raise LegacyCallbackError(problem)

@@ -24,6 +24,11 @@ Crossing between the two sides:
   real seconds with no request, or `PUMP_BUDGET` real seconds in all, the pump gives the loop back and the
   worker is not pumped again (a warning; `pumped` is in the component's status). A job that must not be pumped
   (onInitialize: it may import for a long time, and nothing runs beside it yet) is submitted with `pump=False`.
+- A job that never returns (a callback blocked in `input()`, spinning) must not freeze a virtual run for ever:
+  after `HOLD_LIMIT` real seconds it is given up (its future fails with `JobAbandoned`, a warning), its hold
+  is dropped and virtual time moves on without it, so time-outs fire and the run can end; `abandon()` drops
+  every hold at once (a component that gives up waiting for its thread); `wait(job, seconds)` waits in real
+  time on either clock.
 
 `current()` is the worker of the calling thread (None on the loop or elsewhere): what `setTimestamp` and the
 legacy file's `time.time()` use to find their clock.
@@ -42,13 +47,14 @@ from typing import Any
 
 from .._core.clock import VirtualClockEventLoop
 
-__all__ = ["LOOP_CALL_TIMEOUT", "PUMP_BUDGET", "PUMP_WAIT", "Worker", "current"]
+__all__ = ["HOLD_LIMIT", "LOOP_CALL_TIMEOUT", "PUMP_BUDGET", "PUMP_WAIT", "Worker", "current"]
 
 log = logging.getLogger("rtcpy.openrtm")
 
 LOOP_CALL_TIMEOUT = 30.0  # [s] a worker waits this long at most for the loop to run one of its requests
 PUMP_WAIT = 1.0  # [s] of real time a pumped job may go without a request before the loop is given back
 PUMP_BUDGET = 2.0  # [s] of real time a pumped job may keep the loop's thread in all
+HOLD_LIMIT = 10.0  # [s] of real time a job may hold virtual time; then virtual time moves on without it
 
 _Request = tuple[Callable[..., Any], tuple[Any, ...], bool]  # fn, args, whether it ends a pump
 
@@ -58,6 +64,10 @@ _local = threading.local()
 def current() -> Worker | None:
     """The Worker whose thread calls this, or None."""
     return getattr(_local, "worker", None)
+
+
+class JobAbandoned(RuntimeError):
+    """A job held virtual time for HOLD_LIMIT real seconds without returning: given up (module docstring)."""
 
 
 class WorkerExit(RuntimeError):
@@ -82,6 +92,9 @@ class Worker:
         self._inbox: queue.SimpleQueue[_Request] = queue.SimpleQueue()  # worker → loop, in order
         self.pumped = self.virtual  # whether jobs to an idle worker are pumped (see the module docstring)
         self._stopped = False
+        self._held: dict[asyncio.Future[Any], float] = {}  # loop thread only: jobs holding virtual time → start
+        self._job: asyncio.Future[Any] | None = None  # the job running on the worker (set on the worker)
+        self._watchdog: threading.Thread | None = None
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
@@ -94,7 +107,7 @@ class Worker:
             return fut
         self.pending += 1
         if self.virtual:
-            self.loop.hold()  # type: ignore[attr-defined]
+            self._hold(fut)
         self._queue.put((fn, args, fut))
         if pump and self.pumped and self.pending == 1:
             self._pump(fut)
@@ -119,6 +132,65 @@ class Worker:
             fn(*args)
             if ends:
                 return
+
+    def _hold(self, fut: asyncio.Future[Any]) -> None:
+        self.loop.hold()  # type: ignore[attr-defined]
+        self._held[fut] = time.monotonic()
+        if self._watchdog is None:
+            self._watchdog = threading.Thread(target=self._watch, name=f"{self.name}:holds", daemon=True)
+            self._watchdog.start()
+
+    def _unhold(self, fut: asyncio.Future[Any]) -> None:
+        if self._held.pop(fut, None) is not None:
+            self.loop.release()  # type: ignore[attr-defined]
+
+    def _watch(self) -> None:
+        """Once a second, have the loop drop the holds older than HOLD_LIMIT (module docstring)."""
+        while not self._stopped:
+            time.sleep(1.0)
+            if self._held:
+                try:
+                    self.loop.call_soon_threadsafe(self._expire)
+                except RuntimeError:  # the loop is closed
+                    return
+
+    def _expire(self) -> None:
+        """Give up the jobs that have held virtual time for HOLD_LIMIT real seconds: their futures fail
+        (JobAbandoned), their holds are dropped; their threads may still end them (nobody waits any more)."""
+        now = time.monotonic()
+        for fut, since in list(self._held.items()):
+            if now - since >= HOLD_LIMIT:
+                self._unhold(fut)
+                problem = (f"{self.name}: a job ran {now - since:.0f} s of real time without returning (it blocks: "
+                           "input(), a device, a loop); virtual time moves on and its thread is abandoned to it")
+                log.warning("%s", problem)
+                if not fut.done():
+                    fut.set_exception(JobAbandoned(problem))
+
+    def abandon(self) -> None:
+        """Drop every hold of this worker's jobs (its owner gives up waiting for them; they may still end)."""
+        for fut in list(self._held):
+            self._unhold(fut)
+
+    async def wait(self, job: asyncio.Future[Any], seconds: float) -> bool:
+        """Wait for `job` at most `seconds` of real time, on either clock; whether it is done."""
+        if job.done():
+            return True
+        loop = asyncio.get_running_loop()
+        expired = loop.create_future()
+
+        def expire() -> None:
+            if not expired.done():
+                expired.set_result(None)
+
+        timer = threading.Timer(seconds, lambda: loop.call_soon_threadsafe(expire))
+        timer.daemon = True
+        timer.start()
+        try:
+            await asyncio.wait([job, expired], return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            timer.cancel()
+        return job.done()
 
     def _drain(self) -> None:
         """On the loop: the requests that came while nothing pumped (a pump may have run them already)."""
@@ -155,9 +227,8 @@ class Worker:
     ) -> None:
         _run_all(outbox)
         self.pending -= 1
-        if self.virtual:
-            self.loop.release()  # type: ignore[attr-defined]
-        if fut.cancelled():
+        self._unhold(fut)
+        if fut.done():  # cancelled, or given up (_expire)
             return
         if exc is not None:
             fut.set_exception(exc)
@@ -186,6 +257,7 @@ class Worker:
             if item is None:
                 return
             fn, args, fut = item
+            self._job = fut
             result: Any = None
             exc: BaseException | None = None
             try:
@@ -236,6 +308,7 @@ class Worker:
         # taken back exactly once: when it ends, or when the job stops waiting for it (time-out), whichever is
         # first. `call` is touched on the loop's thread only.
         call: dict[str, Any] = {"task": None, "waiting": True}
+        job = self._job  # the job making this call (it runs on this thread)
 
         def start() -> None:
             _run_all(outbox)
@@ -245,22 +318,24 @@ class Worker:
                 call["waiting"] = False
                 done.set_exception(e)
                 return
-            if self.virtual:
-                self.loop.release()  # type: ignore[attr-defined]
+            if job is not None:
+                self._unhold(job)
             task.add_done_callback(finish)
+
+        def rehold() -> None:
+            if self.virtual and job is not None and not job.done():
+                self._hold(job)
 
         def finish(task: asyncio.Future[Any]) -> None:
             if call["waiting"]:
                 call["waiting"] = False
-                if self.virtual:
-                    self.loop.hold()  # type: ignore[attr-defined]
+                rehold()
                 _copy(task, done)
 
         def abandon() -> None:
             if call["waiting"]:
                 call["waiting"] = False
-                if self.virtual:
-                    self.loop.hold()  # type: ignore[attr-defined]
+                rehold()
                 if call["task"] is not None:
                     call["task"].cancel()
 
