@@ -26,6 +26,7 @@ import builtins
 import hashlib
 import re
 import sys
+import threading
 import traceback
 import types
 from pathlib import Path
@@ -39,6 +40,7 @@ from .scan import scan_source
 __all__ = ["MAX_FILE", "LegacyLoadError", "load_component_file", "parse_ref"]
 
 MAX_FILE = 2 * 1024 * 1024  # [bytes] a component file larger than this is refused unread
+LOAD_TIMEOUT = 10.0  # [s] a component file's module code may run at load (a loop there is refused, named)
 
 _LOADED: dict[tuple[Path, int, int, str], type[LegacyComponent]] = {}
 _MODULES: dict[tuple[Path, int, int], types.ModuleType] = {}
@@ -98,16 +100,37 @@ def _load_module(path: Path) -> types.ModuleType:
     module.__dict__["__builtins__"] = _scoped_builtins(path.parent)
     sys.modules[name] = module  # so tracebacks, inspect and pickling find it (a private name, never OpenRTM's)
     try:
-        code = compile(text, str(path), "exec")
-        exec(code, module.__dict__)
+        _run_module(compile(text, str(path), "exec"), module, path)
     except LegacyLoadError:
         sys.modules.pop(name, None)
         raise
-    except Exception as e:
+    except BaseException as e:  # SystemExit, KeyboardInterrupt too: a file that ends rtcpy while loading
         sys.modules.pop(name, None)
         raise LegacyLoadError(f"{_where(e, path)}: loading failed: {type(e).__name__}: {e}") from e
     _MODULES[mkey] = module
     return module
+
+
+def _run_module(code: Any, module: types.ModuleType, path: Path) -> None:
+    """Run the file's module code on a thread of its own, at most LOAD_TIMEOUT seconds: a loop or a blocking
+    call at module level must not hang `rtcpy check` or `run` (the thread, a daemon, is left to it)."""
+    outcome: list[BaseException | None] = []
+
+    def run() -> None:
+        try:
+            exec(code, module.__dict__)
+            outcome.append(None)
+        except BaseException as e:
+            outcome.append(e)
+
+    thread = threading.Thread(target=run, name=f"load {path.name}", daemon=True)
+    thread.start()
+    thread.join(LOAD_TIMEOUT)
+    if not outcome:
+        raise LegacyLoadError(f"{path}: did not finish loading within {LOAD_TIMEOUT} s (a loop or a blocking call "
+                              "at module level?); its thread is left to it")  # fmt: skip
+    if outcome[0] is not None:
+        raise outcome[0]
 
 
 def _where(e: BaseException, path: Path) -> str:
