@@ -812,14 +812,18 @@ def test_a_legacy_cycle_that_never_returns_cannot_keep_the_run_from_stopping(
 
 @pytest.mark.parametrize(
     ("first_line", "message"),
-    [("import sys; sys.exit(5)", "loading failed: SystemExit: 5"), ("import threading; threading.Event().wait()", "did not finish loading")],
+    [
+        ("import sys; sys.exit(5)", "loading failed: SystemExit: 5"),
+        ("import threading; threading.Event().wait()", "did not finish loading"),
+    ],
     ids=["exit", "spin"],
 )
 def test_a_file_that_exits_or_spins_while_loading_is_refused_naming_it(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, first_line: str, message: str
 ) -> None:
     """Breaker of issue 11: `sys.exit(5)` at module level ended `rtcpy check` with exit 5 and no word; a loop
-    there hung it for good (here a wait that never ends: a spinning thread would slow the rest of the suite)."""
+    there hung it for good (here a wait that never ends: a spinning thread would slow the rest of the
+    suite)."""
     from rtcpy.openrtm import loader
 
     monkeypatch.setattr(loader, "LOAD_TIMEOUT", 0.3)
