@@ -36,6 +36,7 @@ in the output: nothing is dropped silently.
 
 from __future__ import annotations
 
+import math
 import os
 import re
 from collections.abc import Iterable, Mapping, Sequence
@@ -44,6 +45,7 @@ from pathlib import Path
 from typing import Any
 
 from .._config.properties import PropertyFile, read_properties
+from .._core.context import MAX_RATE
 from .._ports.profile import ConnectorProfile, PropertyError
 from .._system.build import resolve_type
 from .._system.spec import ComponentSpec, ConnectionSpec, ContextSpec, ServiceSpec, SystemSpec
@@ -585,11 +587,14 @@ class _Importer:
 
     def _rate(self, comp: _Comp, profile_rate: float, where: str, global_rate: tuple[float, str] | None) -> float:
         """RTSProfile > the component's exec_cxt.periodic.rate > rtc.conf's > OpenRTM's default; disagreements noted."""
-        candidates = [(profile_rate, where)] if profile_rate > 0 else []
-        if comp.rate is not None:
-            candidates.append(comp.rate)
-        if global_rate is not None:
-            candidates.append(global_rate)
+        candidates = []
+        given = [(profile_rate, where)] if profile_rate != 0.0 else []  # (0: the profile gives no rate)
+        for rate, at in given + [r for r in (comp.rate, global_rate) if r is not None]:
+            if math.isfinite(rate) and 0 < rate <= MAX_RATE:
+                candidates.append((rate, at))
+            else:  # refused and said: the output is not what the file says (exit code 1)
+                self.note(at, f"{comp.instance}: rate {rate:g} Hz is not a rate (0 < rate <= {MAX_RATE:g}); "
+                          "not used", left_out=True)  # fmt: skip
         if not candidates:
             self.note(where, f"{comp.instance}: no rate anywhere: OpenRTM's default {DEFAULT_RATE:g} Hz")
             return DEFAULT_RATE
