@@ -27,7 +27,9 @@ def get(url: str) -> Any:
 
 
 def post(url: str, msg: Any) -> Any:
-    req = urllib.request.Request(url, data=json.dumps(msg).encode(), method="POST")
+    req = urllib.request.Request(
+        url, data=json.dumps(msg).encode(), method="POST", headers={"Content-Type": "application/json"}
+    )
     with urllib.request.urlopen(req, timeout=10) as r:
         return json.loads(r.read())
 
@@ -179,3 +181,158 @@ def test_the_world_comes_through_the_api(view: Any) -> None:
         ys.add(y)
         time.sleep(0.3)
     assert len(ys) >= 3, f"the person does not move: {sorted(ys)}"
+
+
+# -- the HTTP server in process: who may ask, and the bounds ---------------------------------------------------
+PIPELINE = ROOT / "systems" / "examples" / "pipeline.yaml"
+
+
+async def _exchange(port: int, raw: bytes, *, read_timeout: float = 10.0) -> tuple[int, bytes]:
+    """Send `raw` bytes to 127.0.0.1:`port`, read until the server closes: (status, body); status 0 when the
+    server closed without an answer."""
+    import asyncio
+
+    reader, writer = await asyncio.open_connection("127.0.0.1", port)
+    writer.write(raw)
+    await writer.drain()
+    async with asyncio.timeout(read_timeout):
+        answer = await reader.read()
+    writer.close()
+    if not answer:
+        return 0, b""
+    head, _, body = answer.partition(b"\r\n\r\n")
+    return int(head.split(b" ")[1]), body
+
+
+def _post(
+    port: int, body: bytes, *, host: str | None = None, extra: str = "", ctype: str = "application/json"
+) -> bytes:
+    host = host or f"127.0.0.1:{port}"
+    ct = f"Content-Type: {ctype}\r\n" if ctype else ""
+    return (
+        f"POST /api/request HTTP/1.1\r\nHost: {host}\r\n{ct}{extra}Content-Length: {len(body)}\r\n\r\n".encode() + body
+    )
+
+
+def _in_process(check: Any, **server_kw: Any) -> Any:
+    """Run `check(server, service, system)` against the pipeline system served by a ViewServer, real clock."""
+    import asyncio
+
+    from rtcpy import load_system
+    from rtcpy._front.view.server import ViewServer
+    from rtcpy._system.service import SystemService
+
+    async def main() -> Any:
+        system = load_system(PIPELINE)
+        service = SystemService(system)
+        await system.start()
+        service.started()
+        server = ViewServer(service, **server_kw)
+        await server.start()
+        try:
+            return await check(server, service, system)
+        finally:
+            await server.stop()
+            await service.close()
+            await system.stop()
+
+    return asyncio.run(main())
+
+
+DEACT = b'{"verb":"deact","instance":"Scaler0"}'
+
+
+def test_a_forged_host_or_origin_or_a_text_post_changes_nothing() -> None:
+    """The reviewer's curl (another website or a rebound DNS name): 403/415, Scaler0 stays ACTIVE; the page's
+    own request (its Host, its Origin, application/json) deactivates it."""
+
+    async def check(server: Any, service: Any, system: Any) -> None:
+        port = server.port
+        scaler = system.components["Scaler0"]
+        evil = "Origin: http://evil.example\r\n"
+        for raw, status in (
+            (_post(port, DEACT, host="evil.example", extra=evil, ctype="text/plain"), 403),
+            (_post(port, DEACT, host="evil.example"), 403),  # DNS rebinding: the browser sends the evil name
+            (_post(port, DEACT, host=f"127.0.0.1:{port + 1}"), 403),
+            (_post(port, DEACT, extra=evil), 403),  # right Host, another site's page
+            (_post(port, DEACT, extra="Origin: null\r\n"), 403),
+            (_post(port, DEACT, ctype="text/plain"), 415),  # a "simple" cross-site request needs no preflight
+            (_post(port, DEACT, ctype=""), 415),
+            (f"GET /api/system HTTP/1.1\r\nHost: evil.example:{port}\r\n\r\n".encode(), 403),
+            (b"GET / HTTP/1.1\r\n\r\n", 403),  # no Host at all
+        ):
+            got, body = await _exchange(port, raw)
+            assert got == status, (raw, body)
+            assert scaler.lifecycle_state.value == "ACTIVE"
+        assert server.refused == 9
+        status, body = await _exchange(port, f"GET / HTTP/1.1\r\nHost: localhost:{port}\r\n\r\n".encode())
+        assert status == 200 and b"<canvas" in body
+        own = f"Origin: http://127.0.0.1:{port}\r\n"
+        status, body = await _exchange(port, _post(port, DEACT, extra=own, ctype="application/json; charset=utf-8"))
+        assert status == 200 and json.loads(body)["ok"], body
+        assert scaler.lifecycle_state.value == "INACTIVE"
+
+    _in_process(check)
+
+
+def test_the_http_bounds_head_length_and_idle_peers() -> None:
+
+    from rtcpy._front.view.server import MAX_HEAD
+
+    async def check(server: Any, service: Any, system: Any) -> None:
+        port = server.port
+        host = f"Host: 127.0.0.1:{port}\r\n"
+        big = f"GET / HTTP/1.1\r\n{host}X-Pad: {'a' * MAX_HEAD}\r\n\r\n".encode()
+        assert (await _exchange(port, big))[0] == 413
+        no_length = f"POST /api/request HTTP/1.1\r\n{host}Content-Type: application/json\r\n\r\n".encode() + DEACT
+        assert (await _exchange(port, no_length))[0] == 411
+        assert system.components["Scaler0"].lifecycle_state.value == "ACTIVE"
+        # an idle peer (half a request line, then nothing): closed without an answer after `timeout`
+        assert await _exchange(port, b"GET / HT", read_timeout=5.0) == (0, b"")
+        assert not server._clients
+
+    _in_process(check, timeout=0.5)
+
+
+def test_connections_beyond_the_cap_get_503_and_the_system_view_is_shared() -> None:
+    """MAX_CLIENTS idle connections held open: the next one is answered 503 at once. Many requests within
+    SYSTEM_TTL cost one computation of the system view (counted: the service's `conf` calls)."""
+    import asyncio
+
+    from rtcpy._front.view.server import MAX_CLIENTS
+
+    async def check(server: Any, service: Any, system: Any) -> None:
+        port = server.port
+        held = [await asyncio.open_connection("127.0.0.1", port) for _ in range(MAX_CLIENTS)]
+        for _ in range(100):
+            if len(server._clients) == MAX_CLIENTS:
+                break
+            await asyncio.sleep(0.01)
+        status, body = await _exchange(port, b"")  # answered before it reads anything
+        assert status == 503 and b"at most" in body
+        for _, w in held:
+            w.close()
+        for _ in range(100):
+            if not server._clients:
+                break
+            await asyncio.sleep(0.05)
+        calls = {"conf": 0}
+        handle = service.handle
+
+        async def counting(verb: str, payload: Any) -> Any:
+            calls[verb] = calls.get(verb, 0) + 1
+            return await handle(verb, payload)
+
+        service.handle = counting
+        get = f"GET /api/system HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n\r\n".encode()
+        answers = await asyncio.gather(*(_exchange(port, get) for _ in range(5)))
+        answers += [await _exchange(port, get) for _ in range(3)]
+        assert all(s == 200 for s, _ in answers)
+        assert calls["conf"] == len(system.components)  # one view for eight requests
+        own = f"Origin: http://127.0.0.1:{port}\r\n"
+        assert (await _exchange(port, _post(port, DEACT, extra=own)))[0] == 200
+        status, body = await _exchange(port, get)
+        scaler = next(i for i in json.loads(body)["instances"] if i["instance"] == "Scaler0")
+        assert scaler["state"] == "INACTIVE"  # a request from the page is seen at once, not a second later
+
+    _in_process(check, timeout=2.0)

@@ -14,20 +14,31 @@ poll of the page, so people move at its rate).
     POST /api/request      {"verb": act|deact|reset|conf, ...}: the service's answer, or its refusal as the
                            CLI shows it ({"ok": false, "error": "..."})
 
-The server listens on the loopback interface only. Requests are bounded: the request line and headers
-within `MAX_HEAD` bytes, a body within `MAX_BODY` bytes (Content-Length required), `timeout` seconds to send
-them; one request per connection. Watching a port costs its writer one append (the service's observer);
-the page polls, so a slow browser slows nothing.
+The server listens on the loopback interface only, and answers only its own page. Another website open in
+the same browser can make it send requests (a form, a `fetch` with `mode: "no-cors"`, a DNS name rebound to
+127.0.0.1), so every request must name this server in its Host (``127.0.0.1:PORT`` or ``localhost:PORT``:
+a rebound name is refused), and a POST must come from the page itself: Origin absent (not a browser) or the
+page's own origin ``http://HOST``, and ``Content-Type: application/json`` (a browser sends that
+cross-origin only after a CORS preflight, which this server never grants). Refused with 403 (415 for the
+content type).
+
+Requests are bounded: the request line and headers within `MAX_HEAD` bytes (413), a body within `MAX_BODY`
+bytes with a Content-Length (411 without one on a POST), `timeout` seconds for the whole exchange (reading
+the request, answering it and writing the answer: an idle or slow peer is cut off), at most `MAX_CLIENTS`
+connections at a time (503 beyond); one request per connection. Watching a port costs its writer one append
+(the service's observer). The system view (`ls`, `profile` and `conf` of every instance) is computed at most
+once a `SYSTEM_TTL` and shared by every client, the movers at most once a `MOVERS_TTL`; the page chains its
+requests (the next poll is set once the last answer came), so a slow system or browser never piles them up.
 """
 
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import json
 import logging
 import math
 from collections import deque
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +55,9 @@ STATIC = Path(__file__).parent / "static"
 FILES = {"/": ("index.html", "text/html; charset=utf-8"), "/view.js": ("view.js", "text/javascript; charset=utf-8")}
 MAX_HEAD = 16 * 1024  # [bytes] request line and headers
 MAX_BODY = 64 * 1024  # [bytes]
+MAX_CLIENTS = 8  # connections served at a time
+SYSTEM_TTL = 1.0  # [s] a system view is reused this long
+MOVERS_TTL = 0.2  # [s] the movers likewise (the page asks 10 times a second)
 TRAIL = 2000  # poses kept for the trail
 WATCHED = ("IIS::TimedPose2D", "RTC::TimedPose2D", "RTC::TimedObstacles", "IIS::TimedState", "IIS::TimedVelocity2D")
 VERBS = ("act", "deact", "reset", "conf")
@@ -65,7 +79,25 @@ class _HttpError(Exception):
         self.status = status
 
 
-_REASONS = {200: "OK", 400: "Bad Request", 404: "Not Found", 405: "Method Not Allowed", 413: "Payload Too Large"}
+_REASONS = {
+    200: "OK",
+    400: "Bad Request",
+    403: "Forbidden",
+    404: "Not Found",
+    405: "Method Not Allowed",
+    411: "Length Required",
+    413: "Payload Too Large",
+    415: "Unsupported Media Type",
+    503: "Service Unavailable",
+}
+
+
+@dataclass
+class _Request:
+    method: str
+    path: str
+    headers: dict[str, str]  # lower-case names; a repeated header keeps its last value
+    body: bytes
 
 
 class ViewServer:
@@ -84,7 +116,11 @@ class ViewServer:
         self._world_instance: str | None = None  # the instance whose extra status has the world
         self._subs: list[Subscription] = []
         self._server: asyncio.Server | None = None
-        self._clients: set[asyncio.Task[None]] = set()
+        self._clients: dict[asyncio.Task[None], asyncio.StreamWriter] = {}  # connections being served
+        self._system_cache: tuple[float, dict[str, Any]] | None = None  # (loop time, view)
+        self._system_lock = asyncio.Lock()  # one computation at a time; the others wait for its result
+        self._movers_cache: tuple[float, list[Any]] | None = None
+        self.refused = 0  # requests answered 403/411/413/415/503
 
     @property
     def url(self) -> str:
@@ -158,40 +194,67 @@ class ViewServer:
             s.close()
         if self._server is not None:
             self._server.close()
-            for t in list(self._clients):
-                t.cancel()
+            # closing a connection ends its task (its read or write fails); a cancelled connection task
+            # would make asyncio's stream callback log a CancelledError as an error
+            for w in list(self._clients.values()):
+                w.transport.abort()
             if self._clients:
-                await asyncio.wait(self._clients)
+                _, late = await asyncio.wait(list(self._clients), timeout=self.timeout)
+                for t in late:
+                    t.cancel()
             await self._server.wait_closed()
 
     # -- HTTP ------------------------------------------------------------------------------------------
     async def _client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         task = asyncio.current_task()
         assert task is not None
-        self._clients.add(task)
+        busy = len(self._clients) >= MAX_CLIENTS
+        self._clients[task] = writer
         try:
-            try:
-                async with asyncio.timeout(self.timeout):
-                    method, path, body = await self._read(reader)
-                status, ctype, data = await self._route(method, path, body)
-            except _HttpError as e:
-                status, ctype, data = e.status, "application/json", json.dumps({"ok": False, "error": str(e)}).encode()
-            except TimeoutError:
-                return
-            head = (
-                f"HTTP/1.1 {status} {_REASONS.get(status, '')}\r\nContent-Type: {ctype}\r\n"
-                f"Content-Length: {len(data)}\r\nCache-Control: no-store\r\nConnection: close\r\n\r\n"
-            )
-            writer.write(head.encode() + data)
-            with contextlib.suppress(ConnectionError):
-                await writer.drain()
-        except (ConnectionError, asyncio.IncompleteReadError):
-            pass
+            async with asyncio.timeout(self.timeout):  # the whole exchange: read, answer, write
+                try:
+                    if busy:
+                        raise _HttpError(503, f"at most {MAX_CLIENTS} connections at a time")
+                    req = await self._read(reader)
+                    self._check_origin(req)
+                    status, ctype, data = await self._route(req.method, req.path, req.body)
+                except _HttpError as e:
+                    status, ctype = e.status, "application/json"
+                    data = json.dumps({"ok": False, "error": str(e)}).encode()
+                    if status in (403, 411, 413, 415, 503):
+                        self.refused += 1
+                await self._answer(writer, status, ctype, data)
+        except (TimeoutError, ConnectionError, asyncio.IncompleteReadError):
+            pass  # an idle, slow or vanished peer: cut off
         finally:
-            self._clients.discard(task)
+            self._clients.pop(task, None)
             writer.close()
 
-    async def _read(self, reader: asyncio.StreamReader) -> tuple[str, str, bytes]:
+    @staticmethod
+    async def _answer(writer: asyncio.StreamWriter, status: int, ctype: str, data: bytes) -> None:
+        head = (
+            f"HTTP/1.1 {status} {_REASONS.get(status, '')}\r\nContent-Type: {ctype}\r\n"
+            f"Content-Length: {len(data)}\r\nCache-Control: no-store\r\nConnection: close\r\n\r\n"
+        )
+        writer.write(head.encode() + data)
+        await writer.drain()
+
+    def _check_origin(self, req: _Request) -> None:
+        """403 unless the request names this server (Host) and, for a POST, comes from its page (Origin,
+        Content-Type): the module docstring says why."""
+        host = req.headers.get("host", "")
+        if host not in (f"127.0.0.1:{self.port}", f"localhost:{self.port}"):
+            raise _HttpError(403, f"Host must be 127.0.0.1:{self.port} or localhost:{self.port}, not {host[:100]!r}")
+        if req.method != "POST":
+            return
+        origin = req.headers.get("origin")
+        if origin is not None and origin != f"http://{host}":
+            raise _HttpError(403, f"Origin must be absent or http://{host}, not {origin[:100]!r}")
+        ctype = req.headers.get("content-type", "").split(";", 1)[0].strip().lower()
+        if ctype != "application/json":
+            raise _HttpError(415, f"a POST is application/json, not {ctype[:100]!r}")
+
+    async def _read(self, reader: asyncio.StreamReader) -> _Request:
         try:
             head = await reader.readuntil(b"\r\n\r\n")
         except asyncio.LimitOverrunError:
@@ -201,18 +264,23 @@ class ViewServer:
         if len(parts) != 3 or not parts[2].startswith("HTTP/1."):
             raise _HttpError(400, "not an HTTP/1.x request line")
         method, path = parts[0], parts[1].split("?", 1)[0]
-        length = 0
+        headers: dict[str, str] = {}
         for line in lines[1:]:
-            name, _, value = line.partition(":")
-            if name.strip().lower() == "content-length":
-                try:
-                    length = int(value.strip())
-                except ValueError:
-                    raise _HttpError(400, "Content-Length is not a number") from None
+            name, sep, value = line.partition(":")
+            if sep:
+                headers[name.strip().lower()] = value.strip()
+        length = 0
+        if "content-length" in headers:
+            try:
+                length = int(headers["content-length"])
+            except ValueError:
+                raise _HttpError(400, "Content-Length is not a number") from None
+        elif method == "POST":
+            raise _HttpError(411, "a POST needs a Content-Length")
         if length < 0 or length > MAX_BODY:
             raise _HttpError(413, f"a body is at most {MAX_BODY} bytes")
         body = await reader.readexactly(length) if length else b""
-        return method, path, body
+        return _Request(method, path, headers, body)
 
     async def _route(self, method: str, path: str, body: bytes) -> tuple[int, str, bytes]:
         if path in FILES:
@@ -232,6 +300,19 @@ class ViewServer:
 
     # -- what the page shows -------------------------------------------------------------------------
     async def system_view(self) -> dict[str, Any]:
+        """The system as the page draws it, computed at most once a `SYSTEM_TTL` [s of the loop clock] for
+        every client together (a `profile` and a `conf` of every instance cost milliseconds)."""
+        async with self._system_lock:
+            now = asyncio.get_running_loop().time()
+            if self._system_cache is None or now - self._system_cache[0] >= SYSTEM_TTL:
+                self._system_cache = (now, await self._compute_system_view())
+            return self._system_cache[1]
+
+    def forget_system_view(self) -> None:
+        """After a request that changes the system, the next view is computed afresh."""
+        self._system_cache = None
+
+    async def _compute_system_view(self) -> dict[str, Any]:
         instances = []
         contexts: dict[str, Any] = {}
         world: dict[str, Any] | None = None
@@ -265,12 +346,17 @@ class ViewServer:
         """The world's movers [[x, y, r]] now, from its instance's extra status; [] when there is none."""
         if self._world_instance is None:
             return []
+        now = asyncio.get_running_loop().time()
+        if self._movers_cache is not None and now - self._movers_cache[0] < MOVERS_TTL:
+            return self._movers_cache[1]
         try:
             prof = await self.service.handle("profile", {"instance": self._world_instance})
         except SystemServiceError:
             return []
         shapes = _world_of(prof)
-        return shapes["movers"] if shapes is not None else []
+        movers = shapes["movers"] if shapes is not None else []
+        self._movers_cache = (now, movers)
+        return movers
 
     async def live_view(self) -> dict[str, Any]:
         return {
@@ -289,7 +375,10 @@ class ViewServer:
         if not isinstance(msg, dict) or msg.get("verb") not in VERBS:
             return {"ok": False, "error": f"the page may ask for {', '.join(VERBS)}"}
         verb = msg.pop("verb")
+        self.forget_system_view()
         try:
             return {"ok": True, "result": await self.service.handle(verb, msg)}
         except SystemServiceError as e:
             return {"ok": False, "error": str(e)}
+        finally:
+            self.forget_system_view()

@@ -1,5 +1,6 @@
-// The live page of `rtcpy run --view`: polls /api/live (10 Hz) and /api/system (1 Hz); every action goes
-// through /api/request, and a refusal is shown as the CLI shows it.
+// The live page of `rtcpy run --view`: polls /api/live (every 100 ms) and /api/system (every 1 s), each poll
+// set once the previous answer came (never piling up on a slow system); every action goes through
+// /api/request (application/json: the server refuses any other POST), and a refusal is shown as the CLI shows it.
 "use strict";
 const STATES = ["INITIAL", "NO_OBSTACLE", "STOP", "WAITING", "AVOID", "WARNING", "RUNNING"];
 const COLORS = { INITIAL: "#888", NO_OBSTACLE: "#2a9d3a", RUNNING: "#2a9d3a", WARNING: "#e9a100",
@@ -14,7 +15,7 @@ const WORLD = { wall: "#222", box: "#8d99ae", post: "#8d99ae", mover: "#f4a261" 
 async function getJSON(path) { const r = await fetch(path, { cache: "no-store" }); return r.json(); }
 
 async function ask(msg) {
-  const r = await fetch("/api/request", { method: "POST", body: JSON.stringify(msg) });
+  const r = await fetch("/api/request", { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(msg) });
   const a = await r.json();
   document.getElementById("error").textContent = a.ok ? "" : `rtcpy ${msg.verb}: ${a.error}`;
   refreshSystem();
@@ -154,6 +155,7 @@ async function refreshSystem() {
 }
 
 async function tick() { try { live = await getJSON("/api/live"); draw(); } catch (e) { /* the system stopped */ } }
-setInterval(tick, 100);
-setInterval(refreshSystem, 1000);
-tick(); refreshSystem();
+// chained, not setInterval: the next request leaves once the last one has been answered
+async function pollLive() { await tick(); setTimeout(pollLive, 100); }
+async function pollSystem() { try { await refreshSystem(); } catch (e) { /* the system stopped */ } setTimeout(pollSystem, 1000); }
+pollLive(); pollSystem();
