@@ -169,10 +169,8 @@ def test_a_full_queue_drops_and_counts_never_blocks(tmp_path: Path) -> None:
     sink = McapSink(tmp_path / "slow.mcap", max_queue=3)
     ch = sink.channel("A0.out", RTC.TimedLong)
     data = schema.encode(RTC.TimedLong(RTC.Time(0, 0), 1))
-    t0 = time.perf_counter()
-    taken = [sink.put(ch, i, i, data) for i in range(10)]
-    assert time.perf_counter() - t0 < 1.0
-    assert taken == [True] * 3 + [False] * 7
+    taken = [sink.put(ch, i, i, data) for i in range(10)]  # with no thread to take them: it cannot wait
+    assert taken == [True] * 3 + [False] * 7 and len(sink._queue) == 3
     sink.begin({})
     stats = sink.close()
     assert stats["channels"]["A0.out"]["dropped_queue"] == 7 and stats["dropped"] == 7
@@ -188,9 +186,158 @@ def test_a_byte_budget_bounds_the_queue_too(tmp_path: Path) -> None:
     assert sink.close()["dropped"] == 2
 
 
+@given(st.lists(st.integers(0, 3000), min_size=1, max_size=400), st.integers(1, 200_000))
+@settings(max_examples=15, deadline=None)
+def test_the_byte_budget_is_an_exact_account(
+    tmp_path_factory: pytest.TempPathFactory, sizes: list[int], budget: int
+) -> None:
+    """Producer-only `bytes_in`, thread-only `bytes_out`: while the thread writes, what is queued never passes
+    the budget, and at the end in = out = the bytes of the messages taken (no drift from racing updates)."""
+    sink = McapSink(tmp_path_factory.mktemp("b") / "b.mcap", max_queue_bytes=budget, flush_interval=0.0)
+    ch = sink.channel("A0.out", RTC.TimedOctetSeq)
+    sink.begin({})
+    taken = 0
+    for i, n in enumerate(sizes):
+        data = schema.encode(RTC.TimedOctetSeq(RTC.Time(0, 0), np.zeros(n, dtype="u1")))
+        if sink.put(ch, i, i, data):
+            taken += len(data)
+        assert sink.bytes_in - sink.bytes_out <= budget
+    stats = sink.close()
+    assert sink.bytes_in == sink.bytes_out == taken
+    assert stats["channels"]["A0.out"]["written"] == stats["channels"]["A0.out"]["queued"]
+
+
 def test_an_unwritable_file_is_one_error(tmp_path: Path) -> None:
     with pytest.raises(RecorderError, match="cannot write"):
         McapSink(tmp_path / "no" / "such" / "dir.mcap")
+
+
+def test_an_existing_file_is_never_overwritten(vrun: Any, tmp_path: Path) -> None:
+    """`--record systems/x.yaml` once destroyed the system file: the recorder opens exclusively."""
+    victim = tmp_path / "x.yaml"
+    victim.write_text(PIPELINE.read_text())
+    with pytest.raises(RecorderError, match="exists: a recording never overwrites"):
+        McapSink(victim)
+
+    async def record() -> None:
+        system = load_system(PIPELINE)
+        with pytest.raises(RecorderError, match="exists"):
+            await Recorder(SystemService(system), victim).start()
+
+    vrun(record())
+    assert victim.read_text() == PIPELINE.read_text()
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "rtcpy",
+            "run",
+            str(PIPELINE),
+            "--headless",
+            "--clock",
+            "virtual",
+            "--duration",
+            "1",
+            "--record",
+            str(victim),
+        ],
+        env=_env(tmp_path),
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 1 and "exists: a recording never overwrites" in r.stderr and "Traceback" not in r.stderr
+    assert victim.read_text() == PIPELINE.read_text()
+
+
+def _limited(size: int) -> Any:
+    """A preexec_fn: the child may write files of at most `size` bytes (RLIMIT_FSIZE: writes fail with EFBIG;
+    Python ignores SIGXFSZ)."""
+    import resource
+
+    return lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (size, size))
+
+
+_DYING_WRITER = """
+import json, sys, time
+from rtcpy.record import schema
+from rtcpy.record.recorder import McapSink, RecorderError
+from rtcpy_idl import RTC
+import numpy as np
+sink = McapSink(sys.argv[1], chunk_size=2048, flush_interval=0.0)
+ch = sink.channel("A0.out", RTC.TimedLongSeq)
+sink.begin({})
+n = 0
+while not sink._failed and n < 100000:  # until the file is full: every message waits until it is taken
+    sink.put(ch, n, n, schema.encode(RTC.TimedLongSeq(RTC.Time(0, n), np.arange(n % 50 + 1, dtype="i4") * n)))
+    n += 1
+    while sink._queue and not sink._failed:
+        time.sleep(0.001)
+for i in range(5):  # after the writer died: counted, not queued for nobody
+    sink.put(ch, n + i, n + i, bytes(4))
+try:
+    sink.close()
+    print(json.dumps({"error": None}))
+except RecorderError as e:
+    print(json.dumps({"error": str(e), "stats": sink.stats()}))
+"""
+
+
+def test_when_the_writer_thread_dies_every_datum_is_counted(tmp_path: Path) -> None:
+    """The file reaches its size limit while the thread writes: the data of the chunk in progress, the rest of
+    the queue and every datum after are `dropped_write`, queued = written + dropped_write, and `written` is
+    what a reader gets from the file; close raises one line and closes the file."""
+    path = tmp_path / "full.mcap"
+    r = subprocess.run(
+        [sys.executable, "-c", _DYING_WRITER, str(path)],
+        env=_env(tmp_path),
+        capture_output=True,
+        text=True,
+        preexec_fn=_limited(20_000),
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["error"] is not None and "File too large" in out["error"] and "not written" in out["error"]
+    ch = out["stats"]["channels"]["A0.out"]
+    assert ch["dropped_write"] >= 5 and ch["written"] > 0
+    assert ch["queued"] == ch["written"] + ch["dropped_write"]
+    readable = [m for _, c, m in read_messages(path) if c.topic == "A0.out"]
+    # a chunk whose message index did not fit may still be read: written ≤ readable ≤ written + its messages
+    assert ch["written"] <= len(readable) < ch["queued"] - 5
+    assert f"{ch['dropped_write']} of {ch['queued']} data not written" in out["error"]
+
+
+@pytest.mark.parametrize("limit", [300, 6000])
+def test_a_recording_that_fails_makes_the_run_exit_1(tmp_path: Path, limit: int) -> None:
+    """300 bytes: the start-up metadata do not fit (one line, the system never starts); 6000: the file fills
+    during the run. Either way `rtcpy run` exits 1 with one line and no traceback."""
+    path = tmp_path / "run.mcap"
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "rtcpy",
+            "run",
+            str(PIPELINE),
+            "--headless",
+            "--clock",
+            "virtual",
+            "--duration",
+            "50",
+            "--record",
+            str(path),
+        ],
+        env=_env(tmp_path),
+        capture_output=True,
+        text=True,
+        preexec_fn=_limited(limit),
+        timeout=120,
+    )
+    assert r.returncode == 1, r.stderr
+    assert "Traceback" not in r.stderr
+    assert "--record: writing" in r.stderr and "File too large" in r.stderr
+    if limit > 300:
+        assert "data not written" in r.stderr and "the recording failed" in r.stderr
 
 
 # -- info --------------------------------------------------------------------------------------------------
@@ -222,8 +369,11 @@ def test_rtcpy_print_reads_a_recording(vrun: Any, tmp_path: Path) -> None:
 
 
 # -- out of process ----------------------------------------------------------------------------------------
-def _env() -> dict[str, str]:
-    return {**os.environ, "PYTHONPATH": str(ROOT)}
+def _env(tmp_path: Path) -> dict[str, str]:
+    """The children's environment: this tree, and a control directory of the test's own."""
+    ctl = tmp_path / "ctl"
+    ctl.mkdir(mode=0o700, exist_ok=True)
+    return {**os.environ, "PYTHONPATH": str(ROOT), "RTCPY_CONTROL_DIR": str(ctl)}
 
 
 def test_a_killed_recorder_leaves_a_file_readers_open(tmp_path: Path) -> None:
@@ -231,7 +381,7 @@ def test_a_killed_recorder_leaves_a_file_readers_open(tmp_path: Path) -> None:
     chunk (the writer flushes at least every second)."""
     path = tmp_path / "killed.mcap"
     cmd = [sys.executable, "-m", "rtcpy", "run", str(PIPELINE), "--headless", "--record", str(path)]
-    p = subprocess.Popen(cmd, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    p = subprocess.Popen(cmd, env=_env(tmp_path), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline and (not path.exists() or info(path)["messages"] < 10):
@@ -246,7 +396,11 @@ def test_a_killed_recorder_leaves_a_file_readers_open(tmp_path: Path) -> None:
     ]
     assert len(values) >= 5 and values == [values[0] + i for i in range(len(values))]
     out = subprocess.run(
-        [sys.executable, "-m", "rtcpy", "info", str(path)], env=_env(), capture_output=True, text=True, check=True
+        [sys.executable, "-m", "rtcpy", "info", str(path)],
+        env=_env(tmp_path),
+        capture_output=True,
+        text=True,
+        check=True,
     ).stdout
     assert "truncated" in out and "Source0.out" in out
 
@@ -255,14 +409,14 @@ def test_rtcpy_record_against_a_running_system(tmp_path: Path) -> None:
     path = tmp_path / "remote.mcap"
     run = subprocess.Popen(
         [sys.executable, "-m", "rtcpy", "run", str(PIPELINE), "--headless", "--duration", "60"],
-        env=_env(),
+        env=_env(tmp_path),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
     try:
         rec = [sys.executable, "-m", "rtcpy", "record", "-o", str(path), "--duration", "1.5", "Scaler0.out"]
         for _ in range(40):  # until the system's socket is up
-            r = subprocess.run(rec, env=_env(), capture_output=True, text=True)
+            r = subprocess.run(rec, env=_env(tmp_path), capture_output=True, text=True)
             if r.returncode == 0:
                 break
             time.sleep(0.3)
@@ -282,14 +436,14 @@ def test_rtcpy_record_against_a_running_system(tmp_path: Path) -> None:
 def test_rtcpy_record_refuses_an_inport(tmp_path: Path) -> None:
     run = subprocess.Popen(
         [sys.executable, "-m", "rtcpy", "run", str(PIPELINE), "--headless", "--duration", "60"],
-        env=_env(),
+        env=_env(tmp_path),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
     try:
         rec = [sys.executable, "-m", "rtcpy", "record", "-o", str(tmp_path / "x.mcap"), "Recorder0.inp"]
         for _ in range(40):
-            r = subprocess.run(rec, env=_env(), capture_output=True, text=True)
+            r = subprocess.run(rec, env=_env(tmp_path), capture_output=True, text=True)
             if "no running system" not in r.stderr and "socket" not in r.stderr:
                 break
             time.sleep(0.3)

@@ -200,7 +200,10 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
             outcome.update(reason="recording failed", exit_code=1)
             stop.set()
         view = await _start_view(service, args)
-        if recorder is not False and await _start_system(system, outcome, stop):
+        if view is False:
+            outcome.update(reason="the view failed", exit_code=1)
+            stop.set()
+        if recorder is not False and view is not False and await _start_system(system, outcome, stop):
             service.started()
             _say_started(system)
             corba = await _start_corba(system, service)
@@ -225,9 +228,9 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
             play_task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await play_task
-        if recorder:
-            await _stop_recorder(recorder)
-        if view is not None:
+        if recorder and not await _stop_recorder(recorder) and outcome["exit_code"] == 0:
+            outcome.update(reason=f"{outcome['reason']}; the recording failed", exit_code=1)
+        if view:
             await view.stop()
         await service.close()  # streams end ("stopped"), observers go, no more changes
         if corba:
@@ -318,13 +321,18 @@ def _played(task: asyncio.Task[Any], loop: asyncio.AbstractEventLoop, request_st
 
 
 async def _start_view(service: SystemService, args: argparse.Namespace) -> Any:
-    """`--view`: the live page on 127.0.0.1 (rtcpy._front.view); its address is printed."""
+    """`--view`: the live page on 127.0.0.1 (rtcpy._front.view); its address is printed. None without
+    --view, False when it cannot listen (said in one line)."""
     if not getattr(args, "view", False):
         return None
     from .._front.view.server import ViewServer
 
     view = ViewServer(service, args.view_port)
-    await view.start()
+    try:
+        await view.start()
+    except OSError as e:  # the port is taken, or not ours to bind
+        log.error("--view: cannot serve on 127.0.0.1:%d: %s", args.view_port, e.strerror or e)
+        return False
     print(f"rtcpy view: {view.url}", file=sys.stderr, flush=True)
     return view
 
@@ -350,16 +358,18 @@ async def _start_recorder(service: SystemService, args: argparse.Namespace) -> A
     return recorder
 
 
-async def _stop_recorder(recorder: Any) -> None:
+async def _stop_recorder(recorder: Any) -> bool:
+    """Close the recording; False when its file failed (said in one line: the run then exits 1)."""
     try:
         stats = await recorder.stop()
     except Exception as e:  # the disk failed: the run's other results stand
-        log.error("%s", e)
-        return
+        log.error("--record: %s", e)
+        return False
     n = sum(ch["queued"] for ch in stats["channels"].values())
     log.info(
         "recorded %d data on %d channels to %s (%d dropped)", n, len(stats["channels"]), recorder.path, stats["dropped"]
     )
+    return True
 
 
 def _say_started(system: System) -> None:

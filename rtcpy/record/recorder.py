@@ -66,7 +66,8 @@ _CHANGES_SCHEMA = json.dumps(
 
 
 class RecorderError(Exception):
-    """A recording that cannot start (a port that is not an OutPort, a file that cannot be written)."""
+    """A recording that cannot start (a port that is not an OutPort, a file that exists or cannot be written),
+    or whose file failed (the disk is full, the file size limit): one line that says why and what was lost."""
 
 
 @dataclass
@@ -75,8 +76,10 @@ class ChannelStats:
     type_name: str
     channel_id: int = 0
     queued: int = 0  # data handed to the writer thread
+    written: int = 0  # data in a chunk the file took (flushed to the kernel)
     dropped_queue: int = 0  # the queue was full: the disk could not keep up
     dropped_encode: int = 0  # the datum could not be encoded (named once in the log)
+    dropped_write: int = 0  # queued but never in the file: writing failed (queued = written + dropped_write)
     subscription: Subscription | None = field(default=None, repr=False)
 
     def as_dict(self) -> dict[str, Any]:
@@ -84,13 +87,16 @@ class ChannelStats:
         return {
             "type": self.type_name,
             "queued": self.queued,
+            "written": self.written,
             "dropped_queue": self.dropped_queue,
             "dropped_encode": self.dropped_encode,
+            "dropped_write": self.dropped_write,
             "dropped_upstream": s.get("dropped_upstream", 0),
         }
 
 
 POLL = 0.2  # [s] the writer thread's look at an empty queue (fewer wake-ups: less GIL traffic)
+CLOSE_TIMEOUT = 10.0  # [s] `close` waits this long for the writer thread to write what is queued
 
 
 class McapSink:
@@ -115,7 +121,13 @@ class McapSink:
         self._queue: deque[tuple[int, int, int, bytes]] = deque()
         self.max_queue = max_queue
         self._stopping = threading.Event()
-        self._queued_bytes = 0
+        self.bytes_in = 0  # [bytes] queued so far: only `put` (the loop) adds to it
+        self.bytes_out = 0  # [bytes] taken by the writer thread: only the thread adds to it
+        self._by_id: dict[int, ChannelStats] = {}
+        self._pending: dict[int, int] = {}  # channel id → messages in the chunk not yet in the file
+        self.changes_dropped = 0  # changes queued but never written
+        self._failed = False  # the file failed: nothing more is queued (counted as dropped_write)
+        self._abandon = threading.Event()  # `close` gave up waiting: the thread stops at its next message
         self._thread: threading.Thread | None = None
         self._thread_error: BaseException | None = None
         self._schemas: dict[type, int] = {}
@@ -124,13 +136,31 @@ class McapSink:
         self._derivations: dict[int, list[tuple[type, Any]]] = {}
         self.derive_errors = 0
         try:
-            self._file: IO[bytes] | None = open(self.path, "wb")  # noqa: SIM115 (closed by close())
+            # "x": a recording never replaces a file (`--record systems/x.yaml` would destroy it); rosbag2 refuses too
+            self._file: IO[bytes] | None = open(self.path, "xb")  # noqa: SIM115 (closed by close())
+        except FileExistsError:
+            raise RecorderError(f"{self.path} exists: a recording never overwrites a file (remove it first)") from None
         except OSError as e:
             raise RecorderError(f"cannot write {self.path}: {e.strerror}") from None
         self._writer: Writer | None = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
-        self._writer.start(profile="", library="rtcpy")
-        sid = self._writer.register_schema(name="rtcpy.Change", encoding="jsonschema", data=_CHANGES_SCHEMA)
-        self._changes_id = self._writer.register_channel(topic=CHANGES_TOPIC, message_encoding="json", schema_id=sid)
+        with self._failing("start"):
+            self._writer.start(profile="", library="rtcpy")
+            sid = self._writer.register_schema(name="rtcpy.Change", encoding="jsonschema", data=_CHANGES_SCHEMA)
+            self._changes_id = self._writer.register_channel(
+                topic=CHANGES_TOPIC, message_encoding="json", schema_id=sid
+            )
+
+    @contextlib.contextmanager
+    def _failing(self, what: str) -> Any:
+        """An OSError while starting the file (`what`) becomes one RecorderError line; the file is closed."""
+        try:
+            yield
+        except OSError as e:
+            self._writer, f, self._file = None, self._file, None
+            if f is not None:
+                with contextlib.suppress(OSError):
+                    f.close()  # its buffer cannot be written either
+            raise RecorderError(f"writing {self.path} failed at {what}: {e.strerror or e}") from None
 
     def channel(self, topic: str, cls: type) -> ChannelStats:
         """The channel of `topic` (an OutPort ``INST.PORT``) carrying IDL type `cls`, registered before `begin`."""
@@ -140,7 +170,7 @@ class McapSink:
             name, text = schema.omgidl(cls)
             self._schemas[cls] = w.register_schema(name=name, encoding="omgidl", data=text.encode())
         cid = w.register_channel(topic=topic, message_encoding="cdr", schema_id=self._schemas[cls])
-        ch = self.channels[topic] = ChannelStats(topic, schema.registry.by_class(cls).idl_name, cid)
+        ch = self.channels[topic] = self._by_id[cid] = ChannelStats(topic, schema.registry.by_class(cls).idl_name, cid)
         return ch
 
     def derive(self, ch: ChannelStats, cls: type, fn: Any, outputs: dict[str, str]) -> None:
@@ -163,25 +193,35 @@ class McapSink:
         """Write the start-up metadata, put it on disk, start the writer thread."""
         w = self._writer
         assert w is not None
-        for name, data in metadata.items():
-            w.add_metadata(name, data)
-        w.flush()
+        with self._failing("the start-up metadata"):
+            for name, data in metadata.items():
+                w.add_metadata(name, data)
+            w.flush()
         self._thread = threading.Thread(target=self._write_loop, name=f"record {self.path.name}", daemon=True)
         self._thread.start()
 
     def put(self, ch: ChannelStats | None, log_ns: int, pub_ns: int, data: bytes) -> bool:
         """Queue one message for the writer thread without waiting; False (counted) when the queue is full.
+        After the file failed, every message is counted as `dropped_write` (True: taken, not a slow consumer).
 
-        The byte count is updated without a lock: `+=` here and `-=` in the thread may interleave, so it can
-        be off by the messages in flight; it bounds memory, it is not an account."""
+        Bytes queued = `bytes_in` − `bytes_out`: each counter has one writer (this method on the loop, the
+        thread), so neither update is lost; read here, `bytes_out` may lag by the messages in flight, which
+        only makes the bound stricter."""
+        if self._failed:
+            if ch is not None:
+                ch.queued += 1
+                ch.dropped_write += 1
+            else:
+                self.changes_dropped += 1
+            return True
         size = len(data)
-        if len(self._queue) >= self.max_queue or self._queued_bytes + size > self.max_queue_bytes:
+        if len(self._queue) >= self.max_queue or self.bytes_in - self.bytes_out + size > self.max_queue_bytes:
             if ch is not None:
                 if not ch.dropped_queue:
                     log.warning("record %s: the disk does not keep up; data are dropped (counted)", ch.topic)
                 ch.dropped_queue += 1
             return False
-        self._queued_bytes += size
+        self.bytes_in += size
         self._queue.append((ch.channel_id if ch is not None else self._changes_id, log_ns, pub_ns, data))
         if ch is not None:
             ch.queued += 1
@@ -193,28 +233,64 @@ class McapSink:
         self.put(None, t_ns, t_ns, json.dumps(jsonable(change)).encode())
 
     def _write_loop(self) -> None:
-        w = self._writer
-        assert w is not None
+        """Take from the queue and write, flushing a chunk at least every `flush_interval` [s]. A message
+        counts as `written` once the chunk holding it is in the file (the file object's position moved and
+        its buffer was flushed); if writing fails, the messages of the chunk in progress, and all that come
+        after, count as `dropped_write` (`close`)."""
+        w, f = self._writer, self._file
+        assert w is not None and f is not None
         q = self._queue
         last_flush = time.monotonic()
+        pos = f.tell()
         try:
-            while True:
+            while not self._abandon.is_set():
                 stopping = self._stopping.is_set()  # read before draining: what came before stop is written
-                while q:
+                while q and not self._abandon.is_set():
                     cid, log_ns, pub_ns, data = q.popleft()
-                    self._queued_bytes -= len(data)
+                    self.bytes_out += len(data)
+                    self._pending[cid] = self._pending.get(cid, 0) + 1
                     w.add_message(channel_id=cid, log_time=log_ns, data=data, publish_time=pub_ns)
                     if cid in self._derivations:
                         self._write_derived(w, cid, log_ns, pub_ns, data)
+                    if f.tell() != pos:  # the writer finished a chunk: in the file once the buffer is flushed
+                        f.flush()
+                        pos = f.tell()
+                        self._confirm()
                 if stopping:
                     break
                 if time.monotonic() - last_flush >= self.flush_interval:
                     w.flush()  # a finished chunk on disk: what a killed recorder leaves is readable to here
+                    pos = f.tell()
+                    self._confirm()
                     last_flush = time.monotonic()
                 self._stopping.wait(POLL)
-        except BaseException as e:  # the disk failed: said at close; the system runs on
+        except BaseException as e:  # the disk failed: counted and said at close; the system runs on
             self._thread_error = e
-            log.error("record %s: writing failed: %s", self.path, e)
+            self._failed = True
+            log.error("record %s: writing failed: %s; the data from now on are counted as lost", self.path, e)
+
+    def _confirm(self) -> None:
+        """The messages of the chunks just written are in the file."""
+        for cid, n in self._pending.items():
+            ch = self._by_id.get(cid)
+            if ch is not None:
+                ch.written += n
+        self._pending.clear()
+
+    def _count_unwritten(self) -> None:
+        """After a failure: the chunk in progress and what is left in the queue never reach the file."""
+        self._failed = True
+        left = dict(self._pending)
+        self._pending.clear()
+        while self._queue:
+            cid = self._queue.popleft()[0]
+            left[cid] = left.get(cid, 0) + 1
+        for cid, n in left.items():
+            ch = self._by_id.get(cid)
+            if ch is not None:
+                ch.dropped_write += n
+            else:
+                self.changes_dropped += n
 
     def _write_derived(self, w: Writer, cid: int, log_ns: int, pub_ns: int, data: bytes) -> None:
         for cls, fn in self._derivations[cid]:
@@ -224,9 +300,11 @@ class McapSink:
                     w.add_message(
                         channel_id=self._json_channels[topic], log_time=log_ns, data=payload, publish_time=pub_ns
                     )
-            except (ValueError, TypeError, KeyError) as e:  # a derivation's fault costs its message, not the file
+            except OSError:
+                raise  # the file failed: the write loop says so
+            except Exception as e:  # a derivation's fault costs its derived message, never the recording
                 if not self.derive_errors:
-                    log.warning("record %s: a derived message failed: %s (counted)", self.path, e)
+                    log.warning("record %s: a derived message failed: %s: %s (counted)", self.path, type(e).__name__, e)
                 self.derive_errors += 1
 
     def stats(self) -> dict[str, Any]:
@@ -234,33 +312,64 @@ class McapSink:
             "derive_errors": self.derive_errors,
             "channels": {t: ch.as_dict() for t, ch in self.channels.items()},
             "changes": self.changes,
+            "changes_dropped": self.changes_dropped,
             "dropped": sum(
-                ch.dropped_queue + ch.dropped_encode + ch.as_dict()["dropped_upstream"] for ch in self.channels.values()
+                ch.dropped_queue + ch.dropped_encode + ch.dropped_write + ch.as_dict()["dropped_upstream"]
+                for ch in self.channels.values()
             ),
+            "failed": str(self._thread_error) if self._thread_error is not None else None,
         }
 
     def close(self) -> dict[str, Any]:
-        """Blocking (call it in a thread from the loop): drain the queue, write the closing metadata record
-        ``rtcpy.recording`` (the counters), the footer and the summary."""
-        stats = self.stats()
+        """Blocking (call it in a thread from the loop): let the thread write what is queued (waiting at most
+        `CLOSE_TIMEOUT` s: then the rest counts as lost), write the closing metadata record ``rtcpy.recording``
+        (the counters), the footer and the summary. RecorderError (one line, with what was lost) when the file
+        failed; the file is closed in every case."""
         if self._thread is not None:
             self._stopping.set()
-            self._thread.join()
+            self._thread.join(CLOSE_TIMEOUT)
+            if self._thread.is_alive():  # a disk that hangs: give up, the thread stops at its next message
+                self._abandon.set()
+                self._thread.join(CLOSE_TIMEOUT)
+                if self._thread_error is None:
+                    self._thread_error = TimeoutError(f"the writer thread did not finish within {CLOSE_TIMEOUT:g} s")
             self._thread = None
         w, f = self._writer, self._file
         self._writer = self._file = None
-        if w is not None and f is not None:
+        if w is not None and f is not None and self._thread_error is None:
             try:
-                if self._thread_error is None:
-                    w.add_metadata("rtcpy.recording", {"stats": json.dumps(stats)})
-                    w.finish()
-            finally:
+                self._confirm_at_close(w, f)
+            except OSError as e:
+                self._thread_error = e
+        if self._thread_error is not None:
+            self._count_unwritten()
+        if f is not None:
+            try:
                 f.close()
+            except OSError as e:  # the rest of its buffer
+                self._thread_error = self._thread_error or e
+        stats = self.stats()
         if stats["dropped"]:
             log.warning("record %s: %d data dropped: %s", self.path, stats["dropped"], json.dumps(stats["channels"]))
         if self._thread_error is not None:
-            raise RecorderError(f"writing {self.path} failed: {self._thread_error}")
+            lost = sum(ch.dropped_write for ch in self.channels.values())
+            queued = sum(ch.queued for ch in self.channels.values())
+            why = getattr(self._thread_error, "strerror", None) or self._thread_error
+            raise RecorderError(f"writing {self.path} failed: {why}; {lost} of {queued} data not written")
         return stats
+
+    def _confirm_at_close(self, w: Writer, f: IO[bytes]) -> None:
+        """The last chunk, the closing metadata, footer and summary; the last messages count as written."""
+        stats = self.stats()
+        pending = dict(self._pending)
+        for cid, n in pending.items():  # what the closing record says: everything queued is written
+            ch = self._by_id.get(cid)
+            if ch is not None:
+                stats["channels"][ch.topic]["written"] += n
+        w.add_metadata("rtcpy.recording", {"stats": json.dumps(stats)})
+        w.finish()
+        f.flush()
+        self._confirm()
 
 
 def rtcpy_version() -> str:
@@ -321,11 +430,17 @@ class Recorder:
         refs = self._outports()
         system = self.service.system
         sink = self.sink = McapSink(self.path, **self.sink_options)
-        for ref in refs:
-            sink.channel(ref, system.port(ref).data_type)
-        if self.derived:
-            self._derive(sink)
-        sink.begin(await self._start_metadata())
+        try:
+            for ref in refs:
+                sink.channel(ref, system.port(ref).data_type)
+            if self.derived:
+                self._derive(sink)
+            sink.begin(await self._start_metadata())
+        except BaseException:
+            self.sink = None
+            with contextlib.suppress(RecorderError):
+                await asyncio.to_thread(sink.close)  # the file closed, whatever failed
+            raise
         self._snapshot = await self._take_snapshot()
         try:
             for ref in refs:
