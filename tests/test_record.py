@@ -150,6 +150,53 @@ def test_recording_in_process_every_datum_with_clock_and_tm(vrun: Any, tmp_path:
     assert json.loads(meta["rtcpy.recording"]["stats"])["dropped"] == 0
 
 
+def test_the_last_changes_before_stop_are_recorded(vrun: Any, tmp_path: Path) -> None:
+    """A state change and a value set just before `stop` (before the next poll) are in the file: `stop`
+    looks once more."""
+    path = tmp_path / "run.mcap"
+
+    async def run() -> None:
+        system = load_system(PIPELINE)
+        service = SystemService(system)
+        await system.start()
+        service.started()
+        rec = Recorder(service, path, ["Scaler0.out"], clock="virtual")
+        await rec.start()
+        await asyncio.sleep(0.33)  # three polls: nothing changed
+        await service.handle("deact", {"instance": "Recorder0"})
+        await service.handle("conf", {"instance": "Scaler0", "action": "set", "param": "gain", "value": 3.0})
+        await rec.stop()
+        await service.close()
+        await system.stop()
+
+    vrun(run())
+    changes = [json.loads(m.data) for _, c, m in read_messages(path) if c.topic == "/rtcpy/changes"]
+    assert {(c["kind"], c["instance"]) for c in changes} == {("state", "Recorder0"), ("config", "Scaler0")}
+
+
+def test_a_failing_derivation_costs_its_message_only(tmp_path: Path) -> None:
+    """Any exception of a Foxglove derivation (here a ZeroDivisionError and an AttributeError) is counted and
+    the recording goes on: every datum written, the derived channel has the messages that worked."""
+    sink = McapSink(tmp_path / "d.mcap")
+    ch = sink.channel("A0.out", RTC.TimedLong)
+
+    def derive(v: Any) -> list[tuple[str, Any]]:
+        if v.data % 3 == 1:
+            return [("/d", {"x": 1 / 0})]
+        if v.data % 3 == 2:
+            return [("/d", {"x": v.nothing})]
+        return [("/d", {"x": v.data})]
+
+    sink.derive(ch, RTC.TimedLong, derive, {"/d": "foxglove.Log"})
+    sink.begin({})
+    for i in range(30):
+        assert sink.put(ch, i, i, schema.encode(RTC.TimedLong(RTC.Time(0, 0), i)))
+    stats = sink.close()
+    assert stats["derive_errors"] == 20 and stats["channels"]["A0.out"]["written"] == 30
+    got = [json.loads(m.data)["x"] for _, c, m in read_messages(tmp_path / "d.mcap") if c.topic == "/d"]
+    assert got == list(range(0, 30, 3))
+
+
 def test_only_the_ports_asked_for_and_never_an_inport(vrun: Any, tmp_path: Path) -> None:
     path = tmp_path / "run.mcap"
     vrun(_record_pipeline(path, ["Scaler0.out"], 0.5))

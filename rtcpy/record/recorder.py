@@ -608,14 +608,18 @@ class Recorder:
                     await self._ask_geometry()
             except SystemServiceError:
                 return  # the system stops
-            for name, now in snap.items():
-                before = self._snapshot.setdefault(name, {})
-                for key in ("state", "active_set", "config", "connectors"):
-                    if key in now and before.get(key) != now[key]:
-                        change = {"kind": key, "instance": name, "value": now[key], "was": before.get(key)}
-                        if self.sink is not None:
-                            self.sink.change(self._now_ns(), change)
-                        before[key] = now[key]
+            self._record_changes(snap)
+
+    def _record_changes(self, snap: dict[str, Any]) -> None:
+        """Each value of `snap` that differs from the last one seen goes to ``/rtcpy/changes``."""
+        for name, now in snap.items():
+            before = self._snapshot.setdefault(name, {})
+            for key in ("state", "active_set", "config", "connectors"):
+                if key in now and before.get(key) != now[key]:
+                    change = {"kind": key, "instance": name, "value": now[key], "was": before.get(key)}
+                    if self.sink is not None:
+                        self.sink.change(self._now_ns(), change)
+                    before[key] = now[key]
 
     async def stop(self) -> dict[str, Any]:
         """Unsubscribe, let the thread write what is queued, write the closing metadata, footer and summary."""
@@ -623,6 +627,9 @@ class Recorder:
             self._poll.cancel()
             await asyncio.wait([self._poll])  # its failure, if any, was logged by _poll_ended
             self._poll = None
+            # one last look, so that the changes since the last poll (the last state changes) are in the file
+            with contextlib.suppress(SystemServiceError):
+                self._record_changes(await self._take_snapshot())
         sink, self.sink = self.sink, None
         if sink is None:
             return {}
