@@ -13,13 +13,28 @@ the recorder's writer included) from 5 s to 35 s of simulated time. Variants:
 
 The extra CPU per simulated second is the share of a core `--record` costs a real-time run (40 Hz, the same
 data per second). Rounds alternate the variants; the least disturbed (smallest) round of each is kept.
+
+`python -m bench.record view [--before REV]`: what an open live page costs (`rtcpy run --view`, real clock).
+The avoid system runs in a child (`rtcpy run --headless`), its CPU read from /proc between 8 s and 8 + VIEW_SPAN
+s; this process plays the page: GET /api/live, then 100 ms later the next, and /api/system every second, each
+request sent once the previous answer came (as view.js does). Variants: no view, the view with no page, the view
+with one page and with three. `--before REV` runs the same with the rtcpy package of git revision REV (exported
+to a temporary directory, first on PYTHONPATH), so the change is measured against what it replaced.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import re
+import signal
 import subprocess
 import sys
+import tempfile
+import threading
+import time
+import urllib.request
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -129,5 +144,84 @@ def _real_clock(rounds: int) -> float:
     return after
 
 
+VIEW_SPAN = 15.0  # [s] of a real-time run measured, from 8 s
+VIEW_VARIANTS = {"no view": None, "view, no page": 0, "view, 1 page": 1, "view, 3 pages": 3}
+
+
+def _page(url: str, stop: threading.Event) -> None:
+    """One page's requests: /api/live every 100 ms after each answer, /api/system every 1 s (view.js)."""
+    next_system = 0.0
+    while not stop.is_set():
+        with contextlib.suppress(OSError):
+            if time.monotonic() >= next_system:
+                urllib.request.urlopen(url + "api/system", timeout=10).read()
+                next_system = time.monotonic() + 1.0
+            urllib.request.urlopen(url + "api/live", timeout=10).read()
+        stop.wait(0.1)
+
+
+def _ticks(pid: int) -> int:
+    """utime + stime [clock ticks] of process `pid` (/proc/PID/stat fields 14 and 15)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return int(fields[11]) + int(fields[12])
+
+
+def _view_one(pages: int | None, pythonpath: str) -> float:
+    """CPU [% of a core] of the avoid system with `pages` pages open (None: no --view)."""
+    env = {**os.environ, "PYTHONPATH": pythonpath, "RTCPY_CONTROL_DIR": tempfile.mkdtemp()}
+    cmd = [sys.executable, "-m", "rtcpy", "run", str(AVOID), "--headless", "--duration", str(VIEW_SPAN + 12)]
+    if pages is not None:
+        cmd.append("--view")
+    child = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    assert child.stderr is not None
+    url = None
+    if pages is not None:
+        while url is None:
+            line = child.stderr.readline()
+            if not line:
+                raise RuntimeError("the system ended before printing its view address")
+            m = re.search(r"rtcpy view: (http://127\.0\.0\.1:\d+/)", line)
+            url = m.group(1) if m else None
+    threading.Thread(target=lambda: child.stderr.read() if child.stderr else None, daemon=True).start()
+    stop = threading.Event()
+    for _ in range(pages or 0):
+        assert url is not None
+        threading.Thread(target=_page, args=(url, stop), daemon=True).start()
+    t0 = time.monotonic()
+    time.sleep(8.0)
+    c0 = _ticks(child.pid)
+    time.sleep(VIEW_SPAN)
+    cpu = (_ticks(child.pid) - c0) / os.sysconf("SC_CLK_TCK")
+    elapsed = time.monotonic() - t0 - 8.0
+    stop.set()
+    child.send_signal(signal.SIGINT)
+    child.wait(timeout=60)
+    return 100 * cpu / elapsed
+
+
+def view(before: str | None = None, rounds: int = 1) -> dict[str, float]:
+    trees = {"now": str(ROOT)}
+    if before is not None:
+        old = tempfile.mkdtemp()
+        archive = subprocess.run(["git", "archive", before, "rtcpy"], cwd=ROOT, capture_output=True, check=True)
+        subprocess.run(["tar", "-x", "-C", old], input=archive.stdout, check=True)
+        trees = {f"at {before}": old, **trees}
+    print(f"view: CPU [% of a core] of the avoid system (real clock, {VIEW_SPAN:g} s from 8 s), best of {rounds}")
+    best: dict[tuple[str, str], float] = {}
+    for _ in range(rounds):
+        for tree, path in trees.items():
+            for name, pages in VIEW_VARIANTS.items():
+                pct = _view_one(pages, path)
+                best[tree, name] = min(best.get((tree, name), pct), pct)
+    for tree in trees:
+        base = best[tree, "no view"]
+        for name in VIEW_VARIANTS:
+            print(f"  {tree:<14} {name:<15} {best[tree, name]:6.2f} %   extra {best[tree, name] - base:+6.2f} %")
+    return {f"view_page_extra_pct_{t}": best[t, "view, 1 page"] - best[t, "no view"] for t in trees}
+
+
 if __name__ == "__main__":
-    run()
+    if sys.argv[1:2] == ["view"]:
+        view(sys.argv[3] if sys.argv[2:3] == ["--before"] else None)
+    else:
+        run()

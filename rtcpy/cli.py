@@ -477,7 +477,7 @@ def _record_verb(args: argparse.Namespace) -> int:
 
             return _report_recorded(args, write_recorded_report)
         if args.verb == "info":
-            from .record.info import format_info, info
+            from .record.info import RecordingError, format_info, info
         else:
             from .record.recorder import RecorderError
             from .record.remote import record_remote
@@ -489,6 +489,9 @@ def _record_verb(args: argparse.Namespace) -> int:
             d = info(args.file)
         except OSError as e:
             print(f"rtcpy info: error: {args.file}: {e.strerror}", file=sys.stderr)
+            return 2
+        except RecordingError as e:
+            print(f"rtcpy info: error: {e}", file=sys.stderr)
             return 2
         print(json.dumps(d, indent=2) if args.json else format_info(d))
         return 0
@@ -504,10 +507,15 @@ def _record_verb(args: argparse.Namespace) -> int:
 
 
 def _report_recorded(args: argparse.Namespace, write: Callable[[Path, Path], Path]) -> int:
+    from .record.info import RecordingError
+
     try:
         print(f"report written to {write(args.file, args.output)}")
     except OSError as e:
         print(f"rtcpy report: error: {e.filename or args.file}: {e.strerror}", file=sys.stderr)
+        return 2
+    except RecordingError as e:
+        print(f"rtcpy report: error: {e}", file=sys.stderr)
         return 2
     return 0
 
@@ -670,7 +678,11 @@ def _view(sock: Path, args: argparse.Namespace) -> int:
 
     async def serve() -> None:
         view = ViewServer(RemoteService(sock), args.port)
-        await view.start()
+        try:
+            await view.start()
+        except OSError as e:  # the port is taken
+            why = os.strerror(e.errno) if e.errno else str(e)
+            raise SystemExit(f"rtcpy view: cannot serve on 127.0.0.1:{args.port}: {why}") from None
         print(f"rtcpy view: {view.url}", file=sys.stderr, flush=True)
         try:
             await asyncio.Event().wait()  # until Ctrl-C

@@ -495,6 +495,67 @@ def test_rtcpy_record_refuses_an_inport(tmp_path: Path) -> None:
                 break
             time.sleep(0.3)
         assert r.returncode == 1 and "Recorder0.inp is not an OutPort" in r.stderr
+        kept = tmp_path / "kept.yaml"
+        kept.write_text("name: mine\n")
+        r = subprocess.run([*rec[:4], "-o", str(kept)], env=_env(tmp_path), capture_output=True, text=True)
+        assert r.returncode == 1 and "exists: a recording never overwrites" in r.stderr
+        assert kept.read_text() == "name: mine\n"
     finally:
         run.send_signal(signal.SIGINT)
         run.wait(timeout=20)
+
+
+# -- bad files: one line each, never a traceback -----------------------------------------------------------
+def _bad_recording(path: Path) -> None:
+    """An MCAP file with a channel of a schema rtcpy does not know, and an IIS::TimedState message cut short."""
+    from mcap.writer import Writer
+
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start()
+        nope = w.register_schema(
+            name="Nope::Type", encoding="omgidl", data=b"module Nope { struct Type { long x; }; };"
+        )
+        state = w.register_schema(
+            name="IIS::TimedState", encoding="omgidl", data=schema.omgidl(IIS.TimedState)[1].encode()
+        )
+        a = w.register_channel(topic="A0.out", message_encoding="cdr", schema_id=nope)
+        b = w.register_channel(topic="M0.state", message_encoding="cdr", schema_id=state)
+        w.add_message(channel_id=a, log_time=1, publish_time=1, data=b"\x00\x01\x00\x00\x01\x00\x00\x00")
+        w.add_message(channel_id=b, log_time=2, publish_time=2, data=b"\x00\x01\x00\x00\x01")
+        w.finish()
+
+
+def _rtcpy(tmp_path: Path, *args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "rtcpy", *args], env=_env(tmp_path), capture_output=True, text=True)
+
+
+def _one_line(r: subprocess.CompletedProcess[str], code: int, words: str) -> None:
+    assert r.returncode == code, r.stderr
+    assert "Traceback" not in r.stderr and words in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_a_file_that_is_not_mcap_is_refused_not_truncated(tmp_path: Path) -> None:
+    from rtcpy.record.info import RecordingError
+
+    for bad in (PIPELINE, tmp_path / "empty.mcap"):
+        if not bad.exists():
+            bad.write_bytes(b"")
+        with pytest.raises(RecordingError, match="is not an MCAP file"):
+            info(bad)
+        _one_line(_rtcpy(tmp_path, "info", str(bad)), 2, "is not an MCAP file")
+    _one_line(_rtcpy(tmp_path, "print", "A0.out", "--from", str(PIPELINE)), 1, "is not an MCAP file")
+    _one_line(_rtcpy(tmp_path, "report", str(PIPELINE), "-o", str(tmp_path / "r")), 2, "is not an MCAP file")
+
+
+def test_an_unknown_schema_or_a_bad_message_is_one_line(tmp_path: Path) -> None:
+    path = tmp_path / "bad.mcap"
+    _bad_recording(path)
+    _one_line(_rtcpy(tmp_path, "print", "A0.out", "--from", str(path)), 1, "schema 'Nope::Type' is not an rtcpy type")
+    _one_line(
+        _rtcpy(tmp_path, "print", "M0.state", "--from", str(path)), 1, "M0.state at log time 2 ns does not decode"
+    )
+    _one_line(
+        _rtcpy(tmp_path, "report", str(path), "-o", str(tmp_path / "r")), 2, "M0.state at 0.000 s does not decode"
+    )
+    assert "Nope::Type" in _rtcpy(tmp_path, "info", str(path)).stdout  # info shows it all the same

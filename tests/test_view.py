@@ -154,6 +154,12 @@ def test_rtcpy_view_serves_a_system_running_elsewhere(view: Any) -> None:
         assert live["latest"][live["pose_port"]]["data"]["position"]["x"] > 0 and len(live["scan"]) > 100
         a = post(url + "api/request", {"verb": "act", "instance": "Nobody0"})
         assert not a["ok"] and "Nobody0" in a["error"]
+        port = url.rsplit(":", 1)[1].strip("/")
+        again = subprocess.run(
+            [sys.executable, "-m", "rtcpy", "view", "--port", port], env=env, capture_output=True, text=True, timeout=60
+        )
+        assert again.returncode == 1 and "Traceback" not in again.stderr
+        assert f"rtcpy view: cannot serve on 127.0.0.1:{port}: Address already in use" in again.stderr
     finally:
         p.send_signal(signal.SIGINT)
         p.wait(timeout=20)
@@ -336,3 +342,36 @@ def test_connections_beyond_the_cap_get_503_and_the_system_view_is_shared() -> N
         assert scaler["state"] == "INACTIVE"  # a request from the page is seen at once, not a second later
 
     _in_process(check, timeout=2.0)
+
+
+def test_a_view_port_in_use_is_one_line(tmp_path: Path) -> None:
+    import socket
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        env = {**os.environ, "PYTHONPATH": str(ROOT), "RTCPY_CONTROL_DIR": str(tmp_path)}
+        r = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "rtcpy",
+                "run",
+                str(PIPELINE),
+                "--headless",
+                "--clock",
+                "virtual",
+                "--duration",
+                "1",
+                "--view",
+                "--view-port",
+                str(port),
+            ],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    assert f"--view: cannot serve on 127.0.0.1:{port}: Address already in use" in r.stderr

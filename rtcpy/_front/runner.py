@@ -331,7 +331,8 @@ async def _start_view(service: SystemService, args: argparse.Namespace) -> Any:
     try:
         await view.start()
     except OSError as e:  # the port is taken, or not ours to bind
-        log.error("--view: cannot serve on 127.0.0.1:%d: %s", args.view_port, e.strerror or e)
+        why = os.strerror(e.errno) if e.errno else str(e)  # asyncio words it twice ("... bind on address ...")
+        log.error("--view: cannot serve on 127.0.0.1:%d: %s", args.view_port, why)
         return False
     print(f"rtcpy view: {view.url}", file=sys.stderr, flush=True)
     return view

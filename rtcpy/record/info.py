@@ -23,9 +23,24 @@ from rtcpy_idl import registry
 from .._jsonable import jsonable
 from . import schema
 
-__all__ = ["format_info", "info", "print_recorded", "read_messages"]
+__all__ = ["RecordingError", "format_info", "info", "print_recorded", "read_messages"]
 
 MAX_METADATA_TEXT = 200  # characters of one metadata value shown by `format_info`
+MAGIC = b"\x89MCAP0\r\n"  # the first 8 bytes of every MCAP file (its specification, "Magic")
+
+
+class RecordingError(Exception):
+    """A file that is not an MCAP recording, a channel whose schema rtcpy does not know, a message that does
+    not decode: one line that names the file (and the message)."""
+
+
+def _check_magic(f: Any, path: Path) -> None:
+    """Refuse a file that does not start with MCAP's magic (a YAML file, an empty one) before reading it:
+    it is not "a truncated recording with 0 messages"."""
+    head = f.read(len(MAGIC))
+    f.seek(0)
+    if head != MAGIC:
+        raise RecordingError(f"{path} is not an MCAP file (it does not start with MCAP's magic bytes)")
 
 
 def info(path: Path) -> dict[str, Any]:
@@ -33,6 +48,7 @@ def info(path: Path) -> dict[str, Any]:
     count, rate_hz}], metadata: {name: {key: value}}}."""
     path = Path(path)
     with open(path, "rb") as f:
+        _check_magic(f, path)
         summary = None
         try:
             summary = make_reader(f).get_summary()
@@ -107,6 +123,7 @@ def read_messages(path: Path, topics: list[str] | None = None) -> Any:
     """(schema, channel, message) of every message in log-time order of the file, up to its last complete
     chunk when it is truncated (a killed recorder)."""
     with open(path, "rb") as f:
+        _check_magic(f, Path(path))
         try:
             summary = make_reader(f).get_summary()
         except (McapError, EOFError, ValueError):
@@ -145,21 +162,47 @@ def print_recorded(path: Path, port: str, count: int | None, as_json: bool, shor
     except OSError as e:
         print(f"rtcpy print: {path}: {e.strerror}", file=sys.stderr)
         return 1
+    except RecordingError as e:
+        print(f"rtcpy print: {e}", file=sys.stderr)
+        return 1
     channel = next((c for c in d["channels"] if c["topic"] == port), None)
     if channel is None:
         topics = ", ".join(c["topic"] for c in d["channels"])
         print(f"rtcpy print: {path} has no channel {port}; channels: {topics}", file=sys.stderr)
         return 1
-    decode: Any = json.loads
-    if channel["encoding"] == "cdr":
-        cls = registry.by_name(channel["type"]).cls
-        decode = lambda data: jsonable(schema.decode(cls, data))
-    for n, (_, _, msg) in enumerate(read_messages(path, [port])):
-        if count is not None and n >= count:
-            break
-        value = decode(bytes(msg.data))
-        print(json.dumps(value) if as_json else short(value), flush=True)
+    try:
+        decode = decoder(channel)
+        for n, (_, _, msg) in enumerate(read_messages(path, [port])):
+            if count is not None and n >= count:
+                break
+            value = _decoded(decode, msg, port, path)
+            print(json.dumps(value) if as_json else short(value), flush=True)
+    except RecordingError as e:
+        print(f"rtcpy print: {e}", file=sys.stderr)
+        return 1
     return 0
+
+
+def decoder(channel: dict[str, Any]) -> Any:
+    """bytes → JSON data for a channel of `info` (``cdr`` with a registered rtcpy type, or ``json``)."""
+    if channel["encoding"] == "json":
+        return json.loads
+    if channel["encoding"] != "cdr":
+        raise RecordingError(f"{channel['topic']}: message encoding {channel['encoding']!r} (rtcpy reads cdr, json)")
+    try:
+        cls = registry.by_name(channel["type"]).cls
+    except KeyError:
+        raise RecordingError(f"{channel['topic']}: schema {channel['type']!r} is not an rtcpy type") from None
+    return lambda data: jsonable(schema.decode(cls, data))
+
+
+def _decoded(decode: Any, msg: Any, topic: str, path: Path) -> Any:
+    try:
+        return decode(bytes(msg.data))
+    except Exception as e:  # CdrError, a JSON error, a value out of its type's range: the message is bad
+        raise RecordingError(
+            f"{path}: the message of {topic} at log time {msg.log_time} ns does not decode: {type(e).__name__}: {e}"
+        ) from None
 
 
 _TRUNCATED = "  (truncated: no summary; read to the last complete chunk)"

@@ -35,7 +35,7 @@ from .._core.component import DataFlowComponent
 from .._ports.ports import OutPort
 from .._system.build import System
 from . import schema
-from .info import info, read_messages
+from .info import RecordingError, info, read_messages
 
 __all__ = ["Player", "PlayerError"]
 
@@ -63,6 +63,8 @@ class Player:
             self.summary = info(self.path)
         except OSError as e:
             raise PlayerError(f"cannot read {self.path}: {e.strerror}") from None
+        except RecordingError as e:
+            raise PlayerError(str(e)) from None
         self.topics = self._replayed(ports)
         self.written = dict.fromkeys(self.topics, 0)
         self.undecodable = 0

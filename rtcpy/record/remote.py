@@ -103,6 +103,8 @@ def record_remote(
     sock: Path, path: Path, ports: list[str] | None, *, duration: float | None = None, poll_interval: float = 0.5
 ) -> dict[str, Any]:
     """Record until Ctrl-C (KeyboardInterrupt), `duration` seconds, or the system stops; close the file."""
+    if Path(path).exists():  # said before asking the system anything; the exclusive open is the guard
+        raise RecorderError(f"{path} exists: a recording never overwrites a file (remove it first)")
     wanted = _outports(sock, ports)
     ping = request(sock, {"verb": "ping"})
     sink = McapSink(path)

@@ -35,7 +35,7 @@ from rtcpy_idl import IIS, registry
 
 from .._jsonable import jsonable
 from . import schema
-from .info import info, read_messages
+from .info import RecordingError, info, read_messages
 from .recorder import CHANGES_TOPIC
 
 __all__ = ["MAX_HISTORY", "recorded_report", "write_recorded_report"]
@@ -86,19 +86,24 @@ def recorded_report(path: Path) -> dict[str, Any]:
         topic = channel.topic
         data = bytes(msg.data)
         t = round((msg.log_time - start) / 1e9, 9)
-        if topic == CHANGES_TOPIC:
-            if len(changes) < MAX_HISTORY:
-                changes.append({"t": t, **json.loads(data)})
-            else:
-                changes_cut += 1
-            continue
-        p = ports[topic]
-        if not p.count:
-            p.first_ns = msg.log_time
-        p.count += 1
-        p.last_ns, p.last = msg.log_time, data
-        if p.type_name == _STATE and p.encoding == "cdr":
-            _add_state(p, t, schema.decode(IIS.TimedState, data).id)
+        try:
+            if topic == CHANGES_TOPIC:
+                if len(changes) < MAX_HISTORY:
+                    changes.append({"t": t, **json.loads(data)})
+                else:
+                    changes_cut += 1
+                continue
+            p = ports[topic]
+            if not p.count:
+                p.first_ns = msg.log_time
+            p.count += 1
+            p.last_ns, p.last = msg.log_time, data
+            if p.type_name == _STATE and p.encoding == "cdr":
+                _add_state(p, t, schema.decode(IIS.TimedState, data).id)
+        except Exception as e:  # CdrError, a JSON error, a change that is not an object: one line, not a trace
+            raise RecordingError(
+                f"{path}: the message of {topic} at {t:.3f} s does not decode: {type(e).__name__}: {e}"
+            ) from None
     return _assemble(d, meta, ports, changes, changes_cut)
 
 
