@@ -375,3 +375,34 @@ def test_a_view_port_in_use_is_one_line(tmp_path: Path) -> None:
         )
     assert r.returncode == 1 and "Traceback" not in r.stderr
     assert f"--view: cannot serve on 127.0.0.1:{port}: Address already in use" in r.stderr
+
+
+def test_obstacles_go_to_the_page_as_finite_circles_once_per_datum() -> None:
+    """The page's encoding of TimedObstacles: x, y, r of the finite rows; made once per datum, for any
+    number of pages; a non-finite pose never enters the trail."""
+    import math
+
+    import numpy as np
+
+    from rtcpy._front.view.server import ViewServer
+    from rtcpy._system.service import Datum
+    from rtcpy_idl import IIS, RTC
+
+    v = ViewServer(None)
+    xyr = np.array([[1.0, 2.0, 0.1], [math.nan, 0.0, 0.1], [3.0, math.inf, 0.2], [0.5, -0.25, 0.05]])
+    v._offer("U0.obstacle")(Datum(1, RTC.TimedObstacles.from_xyr(xyr, RTC.Time(1, 2))))
+    first = v._encode("U0.obstacle")
+    assert first == {
+        "tm": {"sec": 1, "nsec": 2},
+        "obstacles": [{"x": 1.0, "y": 2.0, "r": 0.1}, {"x": 0.5, "y": -0.25, "r": 0.05}],
+    }
+    assert v._encode("U0.obstacle") is first  # not made again for the next page
+    v._offer("U0.obstacle")(Datum(2, RTC.TimedObstacles.from_xyr(xyr[:1], RTC.Time(1, 3))))
+    assert len(v._encode("U0.obstacle")["obstacles"]) == 1
+    v._pose_port = "S0.pose"
+    offer = v._offer("S0.pose")
+    for x in (0.1234567, math.nan, 0.2):
+        pose = IIS.TimedPose2D()
+        pose.data.position.x = x
+        offer(Datum(0, pose))
+    assert list(v.trail) == [(0.123, 0.0), (0.2, 0.0)]

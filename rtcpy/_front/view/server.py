@@ -23,11 +23,13 @@ cross-origin only after a CORS preflight, which this server never grants). Refus
 content type).
 
 Requests are bounded: the request line and headers within `MAX_HEAD` bytes (413), a body within `MAX_BODY`
-bytes with a Content-Length (411 without one on a POST), `timeout` seconds for the whole exchange (reading
-the request, answering it and writing the answer: an idle or slow peer is cut off), at most `MAX_CLIENTS`
+bytes with a Content-Length (411 without one on a POST), `timeout` seconds to send the request and as long
+again to take the answer (an idle or slow peer is cut off; a request to the system, once accepted, runs to
+its end), at most `MAX_CLIENTS`
 connections at a time (503 beyond); one request per connection. Watching a port costs its writer one append
 (the service's observer). The system view (`ls`, `profile` and `conf` of every instance) is computed at most
-once a `SYSTEM_TTL` and shared by every client, the movers at most once a `MOVERS_TTL`; the page chains its
+once a `SYSTEM_TTL` and shared by every client, the movers at most once a `MOVERS_TTL`, the live answer once a
+`LIVE_TTL` (each datum turned into JSON data once); the page chains its
 requests (the next poll is set once the last answer came), so a slow system or browser never piles them up.
 """
 
@@ -44,6 +46,8 @@ from typing import Any
 
 import numpy as np
 
+from rtcpy_idl import RTC
+
 from ..._jsonable import jsonable
 from ..._system.service import Datum, Subscription, SystemService, SystemServiceError
 
@@ -58,6 +62,7 @@ MAX_BODY = 64 * 1024  # [bytes]
 MAX_CLIENTS = 8  # connections served at a time
 SYSTEM_TTL = 1.0  # [s] a system view is reused this long
 MOVERS_TTL = 0.2  # [s] the movers likewise (the page asks 10 times a second)
+LIVE_TTL = 0.05  # [s] /api/live's encoded answer is shared by the pages asking within this
 TRAIL = 2000  # poses kept for the trail
 WATCHED = ("IIS::TimedPose2D", "RTC::TimedPose2D", "RTC::TimedObstacles", "IIS::TimedState", "IIS::TimedVelocity2D")
 VERBS = ("act", "deact", "reset", "conf")
@@ -88,6 +93,7 @@ _REASONS = {
     411: "Length Required",
     413: "Payload Too Large",
     415: "Unsupported Media Type",
+    500: "Internal Server Error",
     503: "Service Unavailable",
 }
 
@@ -107,6 +113,7 @@ class ViewServer:
     def __init__(self, service: SystemService | Any, port: int = 0, *, timeout: float = 5.0) -> None:
         self.service, self.port, self.timeout = service, port, timeout
         self.latest: dict[str, Any] = {}
+        self._encoded: dict[str, Any] = {}  # port → its newest datum as JSON data, made once per datum
         self.trail: deque[tuple[float, float]] = deque(maxlen=TRAIL)
         self._pose_port: str | None = None
         self._scan_port: str | None = None
@@ -120,6 +127,8 @@ class ViewServer:
         self._system_cache: tuple[float, dict[str, Any]] | None = None  # (loop time, view)
         self._system_lock = asyncio.Lock()  # one computation at a time; the others wait for its result
         self._movers_cache: tuple[float, list[Any]] | None = None
+        self._live_cache: tuple[float, bytes] | None = None
+        self._faults: set[str] = set()  # kinds of exceptions already logged
         self.refused = 0  # requests answered 403/411/413/415/503
 
     @property
@@ -182,9 +191,10 @@ class ViewServer:
     def _offer(self, ref: str) -> Any:
         def offer(datum: Datum) -> bool:
             self.latest[ref] = datum.value  # the newest wins; encoded when the page asks
-            if ref == self._pose_port:
-                pos = datum.value.data.position
-                self.trail.append((float(pos.x), float(pos.y)))
+            self._encoded.pop(ref, None)
+            pos = datum.value.data.position if ref == self._pose_port else None
+            if pos is not None and math.isfinite(pos.x) and math.isfinite(pos.y):
+                self.trail.append((round(float(pos.x), 3), round(float(pos.y), 3)))  # [m], to the mm: half the JSON
             return True
 
         return offer
@@ -211,18 +221,28 @@ class ViewServer:
         busy = len(self._clients) >= MAX_CLIENTS
         self._clients[task] = writer
         try:
-            async with asyncio.timeout(self.timeout):  # the whole exchange: read, answer, write
-                try:
-                    if busy:
-                        raise _HttpError(503, f"at most {MAX_CLIENTS} connections at a time")
+            try:
+                if busy:
+                    raise _HttpError(503, f"at most {MAX_CLIENTS} connections at a time")
+                async with asyncio.timeout(self.timeout):  # to send the request
                     req = await self._read(reader)
-                    self._check_origin(req)
-                    status, ctype, data = await self._route(req.method, req.path, req.body)
-                except _HttpError as e:
-                    status, ctype = e.status, "application/json"
-                    data = json.dumps({"ok": False, "error": str(e)}).encode()
-                    if status in (403, 411, 413, 415, 503):
-                        self.refused += 1
+                self._check_origin(req)
+                # not cut short: a request to the system (act, conf) runs to its end once accepted
+                status, ctype, data = await self._route(req.method, req.path, req.body)
+            except _HttpError as e:
+                status, ctype = e.status, "application/json"
+                data = json.dumps({"ok": False, "error": str(e)}).encode()
+                if status in (403, 411, 413, 415, 503):
+                    self.refused += 1
+            except (TimeoutError, ConnectionError, asyncio.IncompleteReadError):
+                raise
+            except Exception as e:  # a fault of the view itself: said once per kind, the page gets a 500
+                status, ctype = 500, "application/json"
+                data = json.dumps({"ok": False, "error": f"{type(e).__name__}: {e}"}).encode()
+                if type(e).__name__ not in self._faults:
+                    self._faults.add(type(e).__name__)
+                    log.exception("view: a request failed")
+            async with asyncio.timeout(self.timeout):  # to take the answer
                 await self._answer(writer, status, ctype, data)
         except (TimeoutError, ConnectionError, asyncio.IncompleteReadError):
             pass  # an idle, slow or vanished peer: cut off
@@ -291,7 +311,7 @@ class ViewServer:
         if path == "/api/system" and method == "GET":
             return 200, "application/json", json.dumps(await self.system_view()).encode()
         if path == "/api/live" and method == "GET":
-            return 200, "application/json", json.dumps(await self.live_view()).encode()
+            return 200, "application/json", await self._live_bytes()
         if path == "/api/request":
             if method != "POST":
                 raise _HttpError(405, "/api/request: POST only")
@@ -358,9 +378,31 @@ class ViewServer:
         self._movers_cache = (now, movers)
         return movers
 
+    def _encode(self, ref: str) -> Any:
+        """The newest datum of `ref` as JSON data, once per datum for every client. Obstacles go as
+        {tm, obstacles: [{x, y, r}]} [m, robot frame] from their array (the page draws nothing else; the
+        generic encoding of 200 structs cost ~6 ms a request), rows that are not finite left out."""
+        if ref not in self._encoded:
+            value = self.latest[ref]
+            if isinstance(value, RTC.TimedObstacles) and isinstance(value.obstacles, np.ndarray):
+                xyr = value.xyr
+                xyr = np.round(xyr[np.isfinite(xyr).all(axis=1)], 4)
+                rows = [{"x": x, "y": y, "r": r} for x, y, r in xyr.tolist()]
+                self._encoded[ref] = {"tm": jsonable(value.tm), "obstacles": rows}
+            else:
+                self._encoded[ref] = jsonable(value)
+        return self._encoded[ref]
+
+    async def _live_bytes(self) -> bytes:
+        """/api/live's answer, encoded at most once a `LIVE_TTL` for every page together."""
+        now = asyncio.get_running_loop().time()
+        if self._live_cache is None or now - self._live_cache[0] >= LIVE_TTL:
+            self._live_cache = (now, json.dumps(await self.live_view(), allow_nan=False).encode())
+        return self._live_cache[1]
+
     async def live_view(self) -> dict[str, Any]:
         return {
-            "latest": jsonable(self.latest),
+            "latest": {ref: self._encode(ref) for ref in self.latest},
             "pose_port": self._pose_port,
             "trail": list(self.trail),
             "scan": await self._scan_points(),
