@@ -148,15 +148,18 @@ VIEW_SPAN = 15.0  # [s] of a real-time run measured, from 8 s
 VIEW_VARIANTS = {"no view": None, "view, no page": 0, "view, 1 page": 1, "view, 3 pages": 3}
 
 
-def _page(url: str, stop: threading.Event) -> None:
-    """One page's requests: /api/live every 100 ms after each answer, /api/system every 1 s (view.js)."""
+def _page(url: str, stop: threading.Event, served: list[int]) -> None:
+    """One page's requests: /api/live every 100 ms after each answer, /api/system every 1 s (view.js);
+    `served` counts the answers ([live, system])."""
     next_system = 0.0
     while not stop.is_set():
         with contextlib.suppress(OSError):
             if time.monotonic() >= next_system:
                 urllib.request.urlopen(url + "api/system", timeout=10).read()
+                served[1] += 1
                 next_system = time.monotonic() + 1.0
             urllib.request.urlopen(url + "api/live", timeout=10).read()
+            served[0] += 1
         stop.wait(0.1)
 
 
@@ -166,8 +169,9 @@ def _ticks(pid: int) -> int:
     return int(fields[11]) + int(fields[12])
 
 
-def _view_one(pages: int | None, pythonpath: str) -> float:
-    """CPU [% of a core] of the avoid system with `pages` pages open (None: no --view)."""
+def _view_one(pages: int | None, pythonpath: str) -> tuple[float, int]:
+    """CPU [% of a core] of the avoid system with `pages` pages open (None: no --view), and the number of
+    /api/live answers in the span (a loaded machine answers fewer: compare the CPU per answer)."""
     env = {**os.environ, "PYTHONPATH": pythonpath, "RTCPY_CONTROL_DIR": tempfile.mkdtemp()}
     cmd = [sys.executable, "-m", "rtcpy", "run", str(AVOID), "--headless", "--duration", str(VIEW_SPAN + 12)]
     if pages is not None:
@@ -184,19 +188,19 @@ def _view_one(pages: int | None, pythonpath: str) -> float:
             url = m.group(1) if m else None
     threading.Thread(target=lambda: child.stderr.read() if child.stderr else None, daemon=True).start()
     stop = threading.Event()
-    for _ in range(pages or 0):
+    served = [[0, 0] for _ in range(pages or 0)]
+    for counts in served:
         assert url is not None
-        threading.Thread(target=_page, args=(url, stop), daemon=True).start()
-    t0 = time.monotonic()
+        threading.Thread(target=_page, args=(url, stop, counts), daemon=True).start()
     time.sleep(8.0)
-    c0 = _ticks(child.pid)
+    c0, n0, t0 = _ticks(child.pid), sum(c[0] for c in served), time.monotonic()
     time.sleep(VIEW_SPAN)
     cpu = (_ticks(child.pid) - c0) / os.sysconf("SC_CLK_TCK")
-    elapsed = time.monotonic() - t0 - 8.0
+    n, elapsed = sum(c[0] for c in served) - n0, time.monotonic() - t0
     stop.set()
     child.send_signal(signal.SIGINT)
     child.wait(timeout=60)
-    return 100 * cpu / elapsed
+    return 100 * cpu / elapsed, n
 
 
 def view(before: str | None = None, rounds: int = 1) -> dict[str, float]:
@@ -207,17 +211,23 @@ def view(before: str | None = None, rounds: int = 1) -> dict[str, float]:
         subprocess.run(["tar", "-x", "-C", old], input=archive.stdout, check=True)
         trees = {f"at {before}": old, **trees}
     print(f"view: CPU [% of a core] of the avoid system (real clock, {VIEW_SPAN:g} s from 8 s), best of {rounds}")
-    best: dict[tuple[str, str], float] = {}
+    best: dict[tuple[str, str], tuple[float, int]] = {}
     for _ in range(rounds):
         for tree, path in trees.items():
             for name, pages in VIEW_VARIANTS.items():
-                pct = _view_one(pages, path)
-                best[tree, name] = min(best.get((tree, name), pct), pct)
+                got = _view_one(pages, path)
+                best[tree, name] = min(best.get((tree, name), got), got)
+    per_answer = {}
     for tree in trees:
-        base = best[tree, "no view"]
+        base = best[tree, "no view"][0]
         for name in VIEW_VARIANTS:
-            print(f"  {tree:<14} {name:<15} {best[tree, name]:6.2f} %   extra {best[tree, name] - base:+6.2f} %")
-    return {f"view_page_extra_pct_{t}": best[t, "view, 1 page"] - best[t, "no view"] for t in trees}
+            pct, n = best[tree, name]
+            # [ms of CPU] the page costs per /api/live answer (its /api/system share included)
+            ms = 10 * (pct - best[tree, "view, no page"][0]) * VIEW_SPAN / n if n else float("nan")
+            per_answer[tree, name] = ms
+            row = f"  {tree:<14} {name:<15} {pct:6.2f} %   extra {pct - base:+6.2f} %"
+            print(f"{row}   {n:4d} live answers   {ms:5.2f} ms each")
+    return {f"view_ms_per_answer_{t}": per_answer[t, "view, 1 page"] for t in trees}
 
 
 if __name__ == "__main__":
