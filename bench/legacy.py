@@ -24,7 +24,7 @@ from rtcpy import DataFlowComponent, load_system
 RATE = 40.0
 SECONDS = 5.0
 
-SLEEPER = """
+SLEEPER = '''
 import time
 import RTC
 import OpenRTM_aist
@@ -45,7 +45,7 @@ class Sleeper(OpenRTM_aist.DataFlowComponentBase):
 
 def SleeperInit(manager):
     manager.registerFactory(OpenRTM_aist.Properties(defaults_str=sleeper_spec), Sleeper, OpenRTM_aist.Delete)
-"""
+'''
 
 
 class Probe(DataFlowComponent):
