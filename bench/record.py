@@ -13,13 +13,28 @@ the recorder's writer included) from 5 s to 35 s of simulated time. Variants:
 
 The extra CPU per simulated second is the share of a core `--record` costs a real-time run (40 Hz, the same
 data per second). Rounds alternate the variants; the least disturbed (smallest) round of each is kept.
+
+`python -m bench.record view [--before REV]`: what an open live page costs (`rtcpy run --view`, real clock).
+The avoid system runs in a child (`rtcpy run --headless`), its CPU read from /proc between 8 s and 8 + VIEW_SPAN
+s; this process plays the page: GET /api/live, then 100 ms later the next, and /api/system every second, each
+request sent once the previous answer came (as view.js does). Variants: no view, the view with no page, the view
+with one page and with three. `--before REV` runs the same with the rtcpy package of git revision REV (exported
+to a temporary directory, first on PYTHONPATH), so the change is measured against what it replaced.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import re
+import signal
 import subprocess
 import sys
+import tempfile
+import threading
+import time
+import urllib.request
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -129,5 +144,94 @@ def _real_clock(rounds: int) -> float:
     return after
 
 
+VIEW_SPAN = 15.0  # [s] of a real-time run measured, from 8 s
+VIEW_VARIANTS = {"no view": None, "view, no page": 0, "view, 1 page": 1, "view, 3 pages": 3}
+
+
+def _page(url: str, stop: threading.Event, served: list[int]) -> None:
+    """One page's requests: /api/live every 100 ms after each answer, /api/system every 1 s (view.js);
+    `served` counts the answers ([live, system])."""
+    next_system = 0.0
+    while not stop.is_set():
+        with contextlib.suppress(OSError):
+            if time.monotonic() >= next_system:
+                urllib.request.urlopen(url + "api/system", timeout=10).read()
+                served[1] += 1
+                next_system = time.monotonic() + 1.0
+            urllib.request.urlopen(url + "api/live", timeout=10).read()
+            served[0] += 1
+        stop.wait(0.1)
+
+
+def _ticks(pid: int) -> int:
+    """utime + stime [clock ticks] of process `pid` (/proc/PID/stat fields 14 and 15)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return int(fields[11]) + int(fields[12])
+
+
+def _view_one(pages: int | None, pythonpath: str) -> tuple[float, int]:
+    """CPU [% of a core] of the avoid system with `pages` pages open (None: no --view), and the number of
+    /api/live answers in the span (a loaded machine answers fewer: compare the CPU per answer)."""
+    env = {**os.environ, "PYTHONPATH": pythonpath, "RTCPY_CONTROL_DIR": tempfile.mkdtemp()}
+    cmd = [sys.executable, "-m", "rtcpy", "run", str(AVOID), "--headless", "--duration", str(VIEW_SPAN + 12)]
+    if pages is not None:
+        cmd.append("--view")
+    child = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    assert child.stderr is not None
+    url = None
+    if pages is not None:
+        while url is None:
+            line = child.stderr.readline()
+            if not line:
+                raise RuntimeError("the system ended before printing its view address")
+            m = re.search(r"rtcpy view: (http://127\.0\.0\.1:\d+/)", line)
+            url = m.group(1) if m else None
+    threading.Thread(target=lambda: child.stderr.read() if child.stderr else None, daemon=True).start()
+    stop = threading.Event()
+    served = [[0, 0] for _ in range(pages or 0)]
+    for counts in served:
+        assert url is not None
+        threading.Thread(target=_page, args=(url, stop, counts), daemon=True).start()
+    time.sleep(8.0)
+    c0, n0, t0 = _ticks(child.pid), sum(c[0] for c in served), time.monotonic()
+    time.sleep(VIEW_SPAN)
+    cpu = (_ticks(child.pid) - c0) / os.sysconf("SC_CLK_TCK")
+    n, elapsed = sum(c[0] for c in served) - n0, time.monotonic() - t0
+    stop.set()
+    child.send_signal(signal.SIGINT)
+    child.wait(timeout=60)
+    return 100 * cpu / elapsed, n
+
+
+def view(before: str | None = None, rounds: int = 1) -> dict[str, float]:
+    trees = {"now": str(ROOT)}
+    if before is not None:
+        old = tempfile.mkdtemp()
+        archive = subprocess.run(["git", "archive", before, "rtcpy"], cwd=ROOT, capture_output=True, check=True)
+        subprocess.run(["tar", "-x", "-C", old], input=archive.stdout, check=True)
+        trees = {f"at {before}": old, **trees}
+    print(f"view: CPU [% of a core] of the avoid system (real clock, {VIEW_SPAN:g} s from 8 s), best of {rounds}")
+    best: dict[tuple[str, str], tuple[float, int]] = {}
+    for _ in range(rounds):
+        for tree, path in trees.items():
+            for name, pages in VIEW_VARIANTS.items():
+                got = _view_one(pages, path)
+                best[tree, name] = min(best.get((tree, name), got), got)
+    per_answer = {}
+    for tree in trees:
+        base = best[tree, "no view"][0]
+        for name in VIEW_VARIANTS:
+            pct, n = best[tree, name]
+            # [ms of CPU] the page costs per /api/live answer (its /api/system share included)
+            ms = 10 * (pct - best[tree, "view, no page"][0]) * VIEW_SPAN / n if n else float("nan")
+            per_answer[tree, name] = ms
+            row = f"  {tree:<14} {name:<15} {pct:6.2f} %   extra {pct - base:+6.2f} %"
+            print(f"{row}   {n:4d} live answers   {ms:5.2f} ms each")
+    return {f"view_ms_per_answer_{t}": per_answer[t, "view, 1 page"] for t in trees}
+
+
 if __name__ == "__main__":
-    run()
+    if sys.argv[1:2] == ["view"]:
+        view(sys.argv[3] if sys.argv[2:3] == ["--before"] else None)
+    else:
+        run()
