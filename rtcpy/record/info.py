@@ -14,7 +14,7 @@ from typing import Any
 
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from mcap.records import Channel, Message, Metadata, Schema
+from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
 import rtcpy_idl  # noqa: F401  (registers every IDL type)
@@ -34,13 +34,32 @@ class RecordingError(Exception):
     not decode: one line that names the file (and the message)."""
 
 
+MAX_CHUNK_BYTES = 64 * 1024 * 1024  # [bytes] a chunk may decompress to at most this (rtcpy writes ~1 MiB ones)
+
+
 def _check_magic(f: Any, path: Path) -> None:
-    """Refuse a file that does not start with MCAP's magic (a YAML file, an empty one) before reading it:
-    it is not "a truncated recording with 0 messages"."""
+    """Refuse, before reading it, a file that does not start with MCAP's magic (a YAML file, an empty one: it
+    is not "a truncated recording with 0 messages"), and one with a chunk that declares more than
+    MAX_CHUNK_BYTES uncompressed: the reader would allocate and fill that much (issue 12's breaker: 51 kB on
+    disk, 1.5 GB of zeros in one zstd chunk, 3.2 GB of memory and a 2.9 s cycle in `play`). The chunks'
+    headers are read without decompressing anything."""
     head = f.read(len(MAGIC))
     f.seek(0)
     if head != MAGIC:
         raise RecordingError(f"{path} is not an MCAP file (it does not start with MCAP's magic bytes)")
+    try:
+        for record in StreamReader(f, skip_magic=False, emit_chunks=True).records:
+            if isinstance(record, Chunk) and record.uncompressed_size > MAX_CHUNK_BYTES:
+                raise RecordingError(
+                    f"{path}: a chunk declares {record.uncompressed_size} bytes uncompressed "
+                    f"(at most {MAX_CHUNK_BYTES}): refused unread"
+                )
+    except RecordingError:
+        raise
+    except Exception:  # the end of what a killed recorder wrote: what follows is never read anyway
+        pass
+    finally:
+        f.seek(0)
 
 
 def info(path: Path) -> dict[str, Any]:
