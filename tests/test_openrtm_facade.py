@@ -831,3 +831,54 @@ def test_a_file_that_exits_or_spins_while_loading_is_refused_naming_it(
     with pytest.raises(LegacyLoadError, match=message) as refused:
         load_component_file("Bad.py", tmp_path)
     assert "Bad.py" in str(refused.value)
+
+
+def test_a_worker_whose_job_was_given_up_refuses_new_jobs_until_its_thread_is_back(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Review of the hold limit: jobs queued behind a job given up each kept a hold until they expired (one
+    virtual cycle per watchdog tick), and abandon() left their futures pending. Now: the job given up and those
+    queued behind it fail with JobAbandoned at once, a new one fails without holding anything, no hold is left,
+    and once the thread is back the worker takes jobs again."""
+    from rtcpy.openrtm import worker as worker_module
+
+    monkeypatch.setattr(worker_module, "HOLD_LIMIT", 0.2)
+    release = threading.Event()
+
+    async def main() -> tuple[list[str], int, str]:
+        loop = asyncio.get_running_loop()
+        w = worker_module.Worker("w", loop)
+        blocked = w.submit(release.wait)
+        queued = w.submit(lambda: "late")
+        outcomes = []
+        for fut in (blocked, queued):
+            try:
+                await fut
+                outcomes.append("done")
+            except worker_module.JobAbandoned:
+                outcomes.append("given up")
+        refused = w.submit(lambda: "refused")
+        outcomes.append("given up" if isinstance(refused.exception(), worker_module.JobAbandoned) else "taken")
+        holds = loop._holds  # type: ignore[attr-defined]
+        release.set()
+        while w.busy:
+            await asyncio.sleep(0.01)
+        again = await w.submit(lambda: "again")
+        w.stop()
+        return outcomes, holds, again
+
+    outcomes, holds, again = run(main(), clock="virtual")
+    assert outcomes == ["given up", "given up", "given up"] and holds == 0 and again == "again"
+
+
+def test_a_signal_handler_installed_at_module_level_loads_and_is_not_installed(tmp_path: Path) -> None:
+    """Review of the loading thread: `signal.signal(...)` at module level (OpenRTM examples catch SIGINT) gave
+    "signal only works in main thread"; and rtcpy must own the process's signals anyway."""
+    import signal
+
+    body = STUCK.replace("Stuck", "Sig") + "\nPREVIOUS = signal.signal(signal.SIGINT, lambda *a: None)\n"
+    legacy_file(tmp_path, "Sig", body, imports="import signal\n")
+    before = signal.getsignal(signal.SIGINT)
+    module = sys.modules[load_component_file("Sig.py", tmp_path).__module__]
+    assert before == module.PREVIOUS  # type: ignore[attr-defined]
+    assert signal.getsignal(signal.SIGINT) is before

@@ -17,6 +17,7 @@ file:line of the legacy code that reached it; `scan.py` finds the same uses befo
 
 from __future__ import annotations
 
+import logging
 import math
 import sys
 import time as _time
@@ -28,6 +29,8 @@ from .. import cdr
 from .._ports.listeners import Listener
 from .idl import LegacyStruct, from_legacy, to_legacy
 from .worker import current
+
+log = logging.getLogger("rtcpy.openrtm")
 
 __all__ = [
     "ConnectorDataListener",
@@ -773,4 +776,29 @@ def legacy_time_module() -> Any:
         if not name.startswith("__"):
             setattr(mod, name, getattr(_time, name))
     mod.time, mod.time_ns, mod.monotonic, mod.monotonic_ns = time, time_ns, monotonic, monotonic_ns  # type: ignore[attr-defined]
+    return mod
+
+
+def legacy_signal_module() -> Any:
+    """The `signal` module a legacy file imports: the real one, except that `signal(signum, handler)` installs
+    nothing: rtcpy owns the process's signals (Ctrl-C and SIGTERM stop the whole system, each component through
+    its lifecycle), and the file's code runs on a thread of its own, where Python allows no handler at all.
+    The call is logged once per file and returns the handler in place, as `signal.signal` does."""
+    import signal as _signal
+    import types
+
+    mod = types.ModuleType("signal", _signal.__doc__)
+    for name in dir(_signal):
+        if not name.startswith("__"):
+            setattr(mod, name, getattr(_signal, name))
+    warned: set[int] = set()
+
+    def signal(signum: int, handler: Any) -> Any:
+        if signum not in warned:
+            warned.add(signum)
+            log.warning("a legacy file's signal.signal(%s, ...) is not installed: rtcpy owns the process's signals "
+                        "(stopping the system runs every component's onDeactivated/onFinalize)", signum)  # fmt: skip
+        return _signal.getsignal(signum)
+
+    mod.signal = signal  # type: ignore[attr-defined]
     return mod

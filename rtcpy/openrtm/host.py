@@ -54,7 +54,7 @@ from .facade import (
     Properties,
 )
 from .modules import INTERFACES, interface_of
-from .worker import Worker
+from .worker import HOLD_LIMIT, Worker, copy_outcome
 
 __all__ = ["LEGACY_CALL_TIMEOUT", "LegacyCallbackError", "LegacyComponent", "annotation_of", "convert_text"]
 
@@ -183,7 +183,7 @@ class LegacyComponent(DataFlowComponent):
         """Run one legacy callback on the worker and check its return value."""
         if self.legacy is None or not self._overrides(name):
             return
-        fut = self.worker.submit(getattr(self.legacy, name), *args)
+        fut = self.worker.submit(getattr(self.legacy, name), *args, limit=timeout)
         try:
             async with asyncio.timeout(timeout):
                 result = await fut
@@ -195,7 +195,8 @@ class LegacyComponent(DataFlowComponent):
         """Wait for a legacy cycle still running on the worker (its failure, if any, is already ERROR), at most
         CYCLE_WAIT real seconds: one that never ends (a callback blocked in `input()`, spinning) is abandoned to
         its thread (a daemon), its hold on virtual time dropped, and the component goes to ERROR saying so,
-        so that stopping and deactivating always end."""
+        so that stopping and deactivating always end. (On the virtual clock the cycle's own HOLD_LIMIT may give
+        it up first: the context waits for its cycle while time is held.)"""
         for job in (self._cycle_task, self._cycle_job_fut, self._error_job):
             if job is not None and not job.done() and not await self.worker.wait(job, CYCLE_WAIT):
                 self.worker.abandon()
@@ -215,7 +216,8 @@ class LegacyComponent(DataFlowComponent):
                 self.legacy._rtcpy_host = self
             return self.legacy.onInitialize() if self._overrides("onInitialize") else RTC_OK
 
-        fut = self.worker.submit(create, pump=False)  # it may import for long; nothing runs beside it yet
+        # it may import for long (not pumped: nothing runs beside it yet), as long as any lifecycle callback
+        fut = self.worker.submit(create, pump=False, limit=LEGACY_CALL_TIMEOUT)
         try:
             async with asyncio.timeout(LEGACY_CALL_TIMEOUT):
                 result = await fut
@@ -387,14 +389,17 @@ class LegacyComponent(DataFlowComponent):
 
             async def call(*args: Any) -> Any:
                 loop = asyncio.get_running_loop()
-                held = is_virtual(loop)
-                if held:
-                    loop.hold()  # type: ignore[attr-defined]
+                inner = loop.run_in_executor(host._servants, lambda: method(*args))
+                if not is_virtual(loop):
+                    return await inner
+                # held as a job of the component's worker: given up after HOLD_LIMIT like one (JobAbandoned)
+                outer: asyncio.Future[Any] = loop.create_future()
+                inner.add_done_callback(lambda f: copy_outcome(f, outer))
+                host.worker._hold(outer, HOLD_LIMIT)
                 try:
-                    return await loop.run_in_executor(host._servants, lambda: method(*args))
+                    return await outer
                 finally:
-                    if held:
-                        loop.release()  # type: ignore[attr-defined]
+                    host.worker._unhold(outer)
 
             return call
 

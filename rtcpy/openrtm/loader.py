@@ -32,7 +32,7 @@ import types
 from pathlib import Path
 from typing import Any
 
-from .facade import Manager, legacy_time_module
+from .facade import Manager, legacy_signal_module, legacy_time_module
 from .host import LegacyComponent
 from .modules import facade_modules
 from .scan import scan_source
@@ -40,7 +40,7 @@ from .scan import scan_source
 __all__ = ["MAX_FILE", "LegacyLoadError", "load_component_file", "parse_ref"]
 
 MAX_FILE = 2 * 1024 * 1024  # [bytes] a component file larger than this is refused unread
-LOAD_TIMEOUT = 10.0  # [s] a component file's module code may run at load (a loop there is refused, named)
+LOAD_TIMEOUT = 30.0  # [s] a component file's module code may run at load (a loop there is refused, named)
 
 _LOADED: dict[tuple[Path, int, int, str], type[LegacyComponent]] = {}
 _MODULES: dict[tuple[Path, int, int], types.ModuleType] = {}
@@ -104,9 +104,12 @@ def _load_module(path: Path) -> types.ModuleType:
     except LegacyLoadError:
         sys.modules.pop(name, None)
         raise
-    except BaseException as e:  # SystemExit, KeyboardInterrupt too: a file that ends rtcpy while loading
+    except Exception as e:
         sys.modules.pop(name, None)
         raise LegacyLoadError(f"{_where(e, path)}: loading failed: {type(e).__name__}: {e}") from e
+    except BaseException:  # the user's own Ctrl-C while waiting: not the file's failure
+        sys.modules.pop(name, None)
+        raise
     _MODULES[mkey] = module
     return module
 
@@ -129,8 +132,11 @@ def _run_module(code: Any, module: types.ModuleType, path: Path) -> None:
     if not outcome:
         raise LegacyLoadError(f"{path}: did not finish loading within {LOAD_TIMEOUT} s (a loop or a blocking call "
                               "at module level?); its thread is left to it")  # fmt: skip
-    if outcome[0] is not None:
-        raise outcome[0]
+    failure = outcome[0]
+    if isinstance(failure, Exception):
+        raise failure
+    if failure is not None:  # SystemExit, KeyboardInterrupt raised by the file's own code: it would end rtcpy
+        raise LegacyLoadError(f"{_where(failure, path)}: loading failed: {type(failure).__name__}: {failure}")
 
 
 def _where(e: BaseException, path: Path) -> str:
@@ -145,6 +151,7 @@ def _where(e: BaseException, path: Path) -> str:
 def _scoped_builtins(directory: Path) -> dict[str, Any]:
     mods = facade_modules()
     time_module = legacy_time_module()
+    signal_module = legacy_signal_module()
     real_import = builtins.__import__
 
     def scoped_import(
@@ -156,6 +163,8 @@ def _scoped_builtins(directory: Path) -> dict[str, Any]:
                 return mods[top]
             if name == "time":
                 return time_module
+            if name == "signal":
+                return signal_module
             sibling = directory / f"{top}.py"
             if sibling.is_file() and top not in sys.builtin_module_names:
                 return _load_module(sibling.resolve())

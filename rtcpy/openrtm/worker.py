@@ -92,22 +92,30 @@ class Worker:
         self._inbox: queue.SimpleQueue[_Request] = queue.SimpleQueue()  # worker → loop, in order
         self.pumped = self.virtual  # whether jobs to an idle worker are pumped (see the module docstring)
         self._stopped = False
-        self._held: dict[asyncio.Future[Any], float] = {}  # loop thread only: jobs holding virtual time → start
+        # loop thread only: jobs holding virtual time → (real time when they took it, how long they may keep it)
+        self._held: dict[asyncio.Future[Any], tuple[float, float]] = {}
         self._job: asyncio.Future[Any] | None = None  # the job running on the worker (set on the worker)
+        self._lost_on: asyncio.Future[Any] | None = None  # the job given up while running: the worker is lost
         self._watchdog: threading.Thread | None = None
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
     # -- loop side -------------------------------------------------------------------------------------------
-    def submit(self, fn: Callable[..., Any], *args: Any, pump: bool = True) -> asyncio.Future[Any]:
-        """Run `fn(*args)` on the worker; the future settles on the loop (call on the loop's thread)."""
+    def submit(
+        self, fn: Callable[..., Any], *args: Any, pump: bool = True, limit: float | None = None
+    ) -> asyncio.Future[Any]:
+        """Run `fn(*args)` on the worker; the future settles on the loop (call on the loop's thread). `limit`:
+        the real seconds the job may hold virtual time (HOLD_LIMIT by default)."""
         fut: asyncio.Future[Any] = self.loop.create_future()
         if self._stopped:
             fut.set_exception(RuntimeError(f"{self.name}: the worker is stopped"))
             return fut
+        if self._lost_on is not None:  # its thread is still in a job given up: nothing more would run
+            fut.set_exception(JobAbandoned(f"{self.name}: its thread is still in a job that was given up"))
+            return fut
         self.pending += 1
         if self.virtual:
-            self._hold(fut)
+            self._hold(fut, HOLD_LIMIT if limit is None else limit)
         self._queue.put((fn, args, fut))
         if pump and self.pumped and self.pending == 1:
             self._pump(fut)
@@ -133,9 +141,11 @@ class Worker:
             if ends:
                 return
 
-    def _hold(self, fut: asyncio.Future[Any]) -> None:
+    def _hold(self, fut: asyncio.Future[Any], limit: float) -> None:
+        if fut in self._held:
+            return
         self.loop.hold()  # type: ignore[attr-defined]
-        self._held[fut] = time.monotonic()
+        self._held[fut] = (time.monotonic(), limit)
         if self._watchdog is None:
             self._watchdog = threading.Thread(target=self._watch, name=f"{self.name}:holds", daemon=True)
             self._watchdog.start()
@@ -155,22 +165,28 @@ class Worker:
                     return
 
     def _expire(self) -> None:
-        """Give up the jobs that have held virtual time for HOLD_LIMIT real seconds: their futures fail
-        (JobAbandoned), their holds are dropped; their threads may still end them (nobody waits any more)."""
+        """Give up a job that has held virtual time longer than its limit (module docstring)."""
         now = time.monotonic()
-        for fut, since in list(self._held.items()):
-            if now - since >= HOLD_LIMIT:
-                self._unhold(fut)
-                problem = (f"{self.name}: a job ran {now - since:.0f} s of real time without returning (it blocks: "
-                           "input(), a device, a loop); virtual time moves on and its thread is abandoned to it")
-                log.warning("%s", problem)
-                if not fut.done():
-                    fut.set_exception(JobAbandoned(problem))
+        for since, limit in list(self._held.values()):
+            if now - since >= limit:
+                self.abandon(f"{self.name}: a job ran {now - since:.0f} s of real time without returning (it "
+                             "blocks: input(), a device, a loop); virtual time moves on and its thread is "
+                             "abandoned to it")  # fmt: skip
+                return
 
-    def abandon(self) -> None:
-        """Drop every hold of this worker's jobs (its owner gives up waiting for them; they may still end)."""
+    def abandon(self, problem: str | None = None) -> None:
+        """Give up every job of this worker (its owner stops waiting; the thread may still end them): their
+        futures fail with JobAbandoned, their holds are dropped, and until the job running now returns the
+        worker is lost (a new job fails at once, holding nothing)."""
+        problem = problem or f"{self.name}: its jobs were given up (the thread is abandoned to them)"
+        if self._held or self.pending:
+            log.warning("%s", problem)
+        if self.pending:
+            self._lost_on = self._job
         for fut in list(self._held):
             self._unhold(fut)
+            if not fut.done():
+                fut.set_exception(JobAbandoned(problem))
 
     async def wait(self, job: asyncio.Future[Any], seconds: float) -> bool:
         """Wait for `job` at most `seconds` of real time, on either clock; whether it is done."""
@@ -228,7 +244,9 @@ class Worker:
         _run_all(outbox)
         self.pending -= 1
         self._unhold(fut)
-        if fut.done():  # cancelled, or given up (_expire)
+        if fut is self._lost_on:  # the thread is back from the job given up
+            self._lost_on = None
+        if fut.done():  # cancelled, or given up (abandon)
             return
         if exc is not None:
             fut.set_exception(exc)
@@ -267,6 +285,7 @@ class Worker:
             except BaseException as e:  # SystemExit, KeyboardInterrupt: a failure of this component only
                 exc = WorkerExit(f"{self.name}: a callback raised {type(e).__name__}: {e}")
             outbox, self._outbox = self._outbox, []
+            self._job = None
             try:
                 self._send(self._settle, fut, result, exc, outbox)
             except RuntimeError:  # the loop is closed: nobody waits any more
@@ -308,7 +327,7 @@ class Worker:
         # taken back exactly once: when it ends, or when the job stops waiting for it (time-out), whichever is
         # first. `call` is touched on the loop's thread only.
         call: dict[str, Any] = {"task": None, "waiting": True}
-        job = self._job  # the job making this call (it runs on this thread)
+        job = self._job if current() is self else None  # the job making this call (on the worker's thread)
 
         def start() -> None:
             _run_all(outbox)
@@ -324,13 +343,13 @@ class Worker:
 
         def rehold() -> None:
             if self.virtual and job is not None and not job.done():
-                self._hold(job)
+                self._hold(job, HOLD_LIMIT)
 
         def finish(task: asyncio.Future[Any]) -> None:
             if call["waiting"]:
                 call["waiting"] = False
                 rehold()
-                _copy(task, done)
+                copy_outcome(task, done)
 
         def abandon() -> None:
             if call["waiting"]:
@@ -347,13 +366,16 @@ class Worker:
             raise
 
 
-def _copy(task: asyncio.Future[Any], done: concurrent.futures.Future[Any]) -> None:
-    if task.cancelled():
-        done.cancel()
-    elif task.exception() is not None:
-        done.set_exception(task.exception())  # type: ignore[arg-type]
+def copy_outcome(source: asyncio.Future[Any], dest: asyncio.Future[Any] | concurrent.futures.Future[Any]) -> None:
+    """`dest` takes `source`'s outcome (result, exception or cancellation), unless it is settled already."""
+    if dest.done():
+        return
+    if source.cancelled():
+        dest.cancel()
+    elif source.exception() is not None:
+        dest.set_exception(source.exception())  # type: ignore[arg-type]
     else:
-        done.set_result(task.result())
+        dest.set_result(source.result())
 
 
 def _run_all(requests: list[tuple[Callable[..., Any], tuple[Any, ...]]]) -> None:
