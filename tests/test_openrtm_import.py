@@ -408,3 +408,24 @@ def test_cryo_saves_the_running_system_after_changes(tmp_path: Path) -> None:
     assert again.components["Scaler0"].config.gain == 5.0 and again.components["Scaler0"].active_set == "double"
     with pytest.raises(SourceError):
         load_system(tmp_path / "missing.yaml")
+
+
+def test_cryo_keeps_the_corba_section(tmp_path: Path) -> None:
+    """A system that reaches other processes keeps its name servers, endpoint and names when saved: without the
+    ``corba:`` section the saved file fails `rtcpy check` (a connection to another process needs one) and an
+    RTSProfile exported from it names ``localhost/…`` instead of the name server."""
+    text = (ROOT / "systems" / "examples" / "pipeline.yaml").read_text()
+    text += "\ncorba: {nameservers: ['10.0.0.7:2811', '127.0.0.1'], naming_format: 'side/%n.rtc', naming_check: 3}\n"
+    (tmp_path / "scaler.conf").write_text((ROOT / "systems" / "examples" / "scaler.conf").read_text())
+    (tmp_path / "src.yaml").write_text(text)
+    system = load_system(tmp_path / "src.yaml")
+    spec, confs = system_to_spec(system, tmp_path / "out" / "saved.yaml")
+    assert spec.corba == system.spec.corba and spec.corba is not None
+    from rtcpy.openrtm.cli import _write_cryo
+
+    _write_cryo({"yaml": spec_yaml(spec), "conf_files": confs}, tmp_path / "out" / "saved.yaml")
+    assert parse_system(tmp_path / "out" / "saved.yaml")[0] == spec  # written and read back the same
+    from rtsprofile.rts_profile import RtsProfile
+
+    xml = export_profile(tmp_path / "out" / "saved.yaml", tmp_path / "saved.xml").read_text()
+    assert "10.0.0.7:2811/side/Scaler0.rtc" in {c.path_uri for c in RtsProfile(xml_spec=xml).components}

@@ -365,6 +365,7 @@ def system_to_spec(
         connections=connections,
         services=services,
         activation_order=list(system.activation_order),
+        corba=spec.corba,
     )
     return new, conf_files
 

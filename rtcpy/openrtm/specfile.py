@@ -54,6 +54,8 @@ def spec_yaml(
             out.append(f"  - {_flow(sv.model_dump())}")
     if spec.activation_order:
         out.append(f"activation_order: {_flow(spec.activation_order)}")
+    if spec.corba is not None:  # the name servers and names of a system that reaches other processes
+        out.append(f"corba: {_flow(spec.corba.model_dump())}")
     if commented:
         out.append("")
         out += _comment(["left out (see below why):", *(f"  {line}" for line in commented)])

@@ -70,6 +70,13 @@ def test_an_openrtm_component_in_a_system_file(tmp_path: Path, name_server: Any,
         text = saved.read_text()
         assert f"from: /{peer_name}.out" in text and f"to: /{peer_name}.in" in text, text
         assert "# Left out: connector by-hand" in text, text
+        # the saved file is a system that reaches the peer: its corba: section is kept, so it passes check
+        from rtcpy._system.spec import parse_system
+
+        assert parse_system(saved)[0].corba.nameservers == [name_server.endpoint]  # type: ignore[union-attr]
+        check = subprocess.run([sys.executable, "-m", "rtcpy", "check", str(saved)], capture_output=True,
+                               text=True, timeout=60, cwd=ROOT)
+        assert check.returncode == 0, check.stdout + check.stderr
     finally:
         run.stop()
 
