@@ -944,7 +944,7 @@ class _PortService:
         if isinstance(port, ServiceConsumer):
             ior = _nv_dict(cp.properties).get(f"port.{key}", "")
             if ior.startswith("IOR:"):
-                proxy = _RemoteProvider(p, ior, cp.connector_id)
+                proxy = _RemoteProvider(p, ior, cp.connector_id, self._far_name(cp))
                 p.owner.front.bridge.call(lambda: _bind_consumer(port, proxy))
         p.remote[cp.connector_id] = cp
         return rc_next, cp
@@ -1140,9 +1140,10 @@ class _RemoteProvider:
     """What a consumer port calls when its provider is in another process: each call in the front end's
     executor (never on the loop), with omniORB's call timeout."""
 
-    def __init__(self, p: _Port, ior: str, connector_id: str) -> None:
+    def __init__(self, p: _Port, ior: str, connector_id: str, far: str = "") -> None:
         self.front = p.owner.front
         self.connector_id = connector_id
+        self.far = far  # the provider's port name as it says (INSTANCE.PORT), for messages
         stubs.ours()
         import omniORB
 

@@ -26,6 +26,7 @@ from typing import Any
 
 from .._config.properties import read_properties, read_rtc_conf
 from .._ports.profile import ConnectorProfile
+from .._ports.services import ServiceProvider
 from .._system.build import System, resolve_type
 from .._system.spec import ComponentSpec, ConnectionSpec, ContextSpec, ServiceSpec, SystemSpec, parse_system
 from ..corba import naming
@@ -351,12 +352,7 @@ def system_to_spec(
                 {"from": c.outport.full_name, "to": c.inport.full_name, "properties": props, "id": c.id, "name": label}
             )
         )
-    services = []
-    for comp in system.components.values():
-        for port in comp.ports.values():
-            provider = getattr(port, "provider", None)
-            if port.direction == "required" and provider is not None:
-                services.append(ServiceSpec(provider=provider.full_name, consumer=port.full_name))
+    services = _services(system, left_out)
     new = SystemSpec(
         name=spec.name,
         rtc_conf=rebase(spec.rtc_conf) if spec.rtc_conf else None,
@@ -368,6 +364,29 @@ def system_to_spec(
         corba=spec.corba,
     )
     return new, conf_files
+
+
+def _services(system: System, left_out: list[str] | None) -> list[ServiceSpec]:
+    """The service connections of the running system: those between two of its ports as they are now, and
+    those of the file with an end in another process as declared (the CORBA front end binds them whenever
+    both ends are up). A consumer bound at run time (rtcon) to a provider in another process has no
+    naming-service path here: it is said in `left_out`, not written."""
+    declared = [sv for sv in system.spec.services if "/" in sv.provider or "/" in sv.consumer]
+    bound_by_file = {sv.consumer for sv in declared}
+    services = list(declared)
+    for comp in system.components.values():
+        for port in comp.ports.values():
+            provider = getattr(port, "provider", None)
+            if port.direction != "required" or provider is None:
+                continue
+            if isinstance(provider, ServiceProvider):
+                services.append(ServiceSpec(provider=provider.full_name, consumer=port.full_name))
+            elif port.full_name not in bound_by_file and left_out is not None:
+                cid = getattr(provider, "connector_id", "?")
+                far = getattr(provider, "far", "") or "a provider"
+                left_out.append(f"service connector {cid} ({port.full_name} -> {far}) to another process, bound "
+                                "at run time")  # fmt: skip
+    return services
 
 
 def _explicit(profile: ConnectorProfile) -> dict[str, Any]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -108,8 +109,8 @@ def test_a_plain_omniorb_client_calls_the_provider(two_systems: str) -> None:
     assert lrf.disconnect(cp.connector_id) == m.RTC.RTC_OK
 
 
-def test_a_consumer_in_another_process_is_bound_by_rtcon_and_unbound_by_rtdis(two_systems: str,
-                                                                           rtshell: Any) -> None:
+def test_a_consumer_in_another_process_is_bound_by_rtcon_and_unbound_by_rtdis(two_systems: str, rtshell: Any,
+                                                                           tmp_path: Path) -> None:
     assert urg_b()["extra"]["geometry"] == "configured"
     ns = f"/{two_systems}"
     rtshell("rtcon", f"{ns}/sensor/LRFCapture_URG0.rtc:LRF", f"{ns}/client/UrgB.rtc:LRF")
@@ -119,9 +120,27 @@ def test_a_consumer_in_another_process_is_bound_by_rtcon_and_unbound_by_rtdis(tw
         time.sleep(0.2)
     (lrf_port,) = [p for p in urg_b()["ports"] if p["name"] == "LRF"]
     assert lrf_port["connectors"] == ["(another process) LRFInfo"]
+    _cryo_keeps_the_declared_service_and_names_the_one_bound_by_rtcon(tmp_path)
     rtshell("rtdis", f"{ns}/sensor/LRFCapture_URG0.rtc:LRF", f"{ns}/client/UrgB.rtc:LRF")
     (lrf_port,) = [p for p in urg_b()["ports"] if p["name"] == "LRF"]
     assert lrf_port["connectors"] == []
+
+
+def _cryo_keeps_the_declared_service_and_names_the_one_bound_by_rtcon(tmp_path: Path) -> None:
+    """cryo of the client: the file's service to the provider in the other process is kept as declared; UrgB's,
+    bound by rtcon, has no naming-service path on this side: named in left_out, not written as nonsense."""
+    from rtcpy._system.spec import ServiceSpec, parse_system
+
+    saved = tmp_path / "saved" / "client.yaml"
+    p = subprocess.run([sys.executable, "-m", "rtcpy", "cryo", "-o", str(saved), "--system", "lrfclient"],
+                       capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert p.returncode == 1, p.stderr
+    assert re.search(r"left out: service connector \S+ \(UrgB\.LRF -> LRFCapture_URG0\.LRF\) to another process, "
+                     r"bound at run time", p.stderr), p.stderr  # fmt: skip
+    assert "(another process)" not in saved.read_text()
+    spec = parse_system(saved)[0]
+    assert spec.services == [ServiceSpec(provider="sensor/LRFCapture_URG0.LRF", consumer="UrgC.LRF")]
+    assert [cn.from_ for cn in spec.connections] == ["sensor/LRFCapture_URG0.RangeData"] * 2
 
 
 def rtcpy_elsewhere(*args: str, tmp: Path) -> subprocess.CompletedProcess[str]:
