@@ -6,9 +6,12 @@ Push and pull. Per connector (openrtm-wire.md §5.3, §6):
   ``inport_ref``. Its ``put`` (an ORB thread) decodes the raw CDR body off the loop, appends the value to the
   servant's backlog and answers PORT_OK; the loop is woken (``call_soon_threadsafe``) only when the backlog was
   empty, and moves everything in it into the connector's buffer at once: one wake-up per batch, not per datum.
-  The backlog is bounded (`RECEIVE_BACKLOG`): a put that finds it full (the loop stalled) answers BUFFER_FULL,
-  as an OpenRTM InPort whose buffer is full. A body that does not decode answers PORT_ERROR and is counted
-  (`decode_errors`), never raises;
+  The backlog is bounded (`RECEIVE_BACKLOG` data and `RECEIVE_BACKLOG_BYTES`); a put that finds it full (the
+  loop stalled) follows the connector's ``dataport.buffer.write.full_policy`` as an OpenRTM InPort's buffer
+  (openrtm-wire.md §6.4): ``overwrite`` (the default) drops the oldest and answers PORT_OK, ``do_nothing``
+  answers BUFFER_FULL, ``block`` waits up to ``write.timeout`` for room, then BUFFER_TIMEOUT; each counted in
+  the connector's stats. A body that does not decode answers PORT_ERROR and is counted (`decode_errors`),
+  never raises; so does a put once the event loop has closed;
 - at an **OutPort**: a publisher (flush/new/periodic and every push policy, as in process) whose ``send``
   encodes on the loop (microseconds; the value may change after the cycle) and queues the bytes for a sender
   thread that calls ``put`` on the narrowed ``InPortCdr`` with omniORB's call timeout: the loop never waits
@@ -36,6 +39,7 @@ from .._ports.buffer import Buffer
 from .._ports.connector import Connector, InHalf, OutHalf
 from .._ports.listeners import Listeners
 from .._ports.ports import InPort, OutPort
+from .._ports.profile import BufferPolicy
 from .._ports.publisher import Publisher, make_publisher
 from .._ports.transports import Transport, register_transport
 from . import stubs
@@ -45,6 +49,7 @@ log = logging.getLogger("rtcpy.corba.cdr")
 
 SEND_QUEUE = 1024  # data waiting for the sender thread of one connector, at most
 RECEIVE_BACKLOG = 1024  # data decoded by ORB threads and not yet in the connector's buffer, at most
+RECEIVE_BACKLOG_BYTES = 16 << 20  # [B] of CDR bodies in that backlog, at most (16 MiB)
 CODESET_KEY = "dataport.serializer.cdr.codeset"
 
 
@@ -248,9 +253,11 @@ def make_inport_servant() -> Any:
             self.connector: Connector | None = None
             self.inport: InPort[Any] | None = None
             self.buffer: Buffer | None = None
-            self.backlog: deque[Any] = deque()  # decoded values on their way to the loop
-            self.lock = threading.Lock()  # the backlog's length and `woken` together
+            self.backlog: deque[tuple[Any, int]] = deque()  # (decoded value, body size [B]) on its way to the loop
+            self.backlog_bytes = 0  # [B] the bodies' sizes in the backlog, summed
+            self.lock = threading.Condition()  # the backlog, its size and `woken` together; a drain notifies
             self.woken = False  # a drain is scheduled on the loop and has not started yet
+            self.fates = {"overwritten": 0, "dropped": 0, "timeouts": 0}  # counted here, into the stats at a drain
 
         def attach(self, connector: Connector, inport: InPort[Any], buffer: Buffer) -> None:
             self.connector, self.inport, self.buffer = connector, inport, buffer
@@ -259,28 +266,68 @@ def make_inport_servant() -> Any:
             """On the loop: everything the ORB threads have put so far, in order, into the buffer."""
             with self.lock:
                 self.woken = False
-                values = list(self.backlog)
+                values = [v for v, _ in self.backlog]
                 self.backlog.clear()
-            buffer = self.buffer
-            if buffer is not None:
+                self.backlog_bytes = 0
+                fates, self.fates = self.fates, dict.fromkeys(self.fates, 0)
+                self.lock.notify_all()  # puts waiting under full_policy block
+            buffer, connector = self.buffer, self.connector
+            if buffer is not None and connector is not None:
+                for name, n in fates.items():
+                    setattr(connector.stats, name, getattr(connector.stats, name) + n)
                 for value in values:
                     buffer.put(value)
 
-        def _hand_over(self, value: Any, loop: asyncio.AbstractEventLoop) -> bool:
-            """Append to the backlog, waking the loop if no drain is pending; False when the backlog is full."""
+        def _full(self, size: int) -> bool:
+            return len(self.backlog) >= RECEIVE_BACKLOG or self.backlog_bytes + size > RECEIVE_BACKLOG_BYTES
+
+        def _make_room(self, size: int, policy: BufferPolicy) -> str | None:
+            """Under the lock, with the backlog full: room by the connector's full policy (openrtm-wire.md
+            §6.4), or the PortStatus name of the refusal. overwrite drops the oldest (PORT_OK, as OpenRTM's
+            default); do_nothing refuses the new one (BUFFER_FULL); block waits up to write_timeout [s] for a
+            drain (BUFFER_TIMEOUT)."""
+            if policy.full_policy == "overwrite":
+                while self.backlog and self._full(size):
+                    _, dropped = self.backlog.popleft()
+                    self.backlog_bytes -= dropped
+                    self.fates["overwritten"] += 1
+                return None
+            if policy.full_policy == "do_nothing":
+                self.fates["dropped"] += 1
+                return "BUFFER_FULL"
+            if not self.lock.wait_for(lambda: not self._full(size), policy.write_timeout):
+                self.fates["timeouts"] += 1
+                return "BUFFER_TIMEOUT"
+            return None
+
+        def _hand_over(self, value: Any, size: int, loop: asyncio.AbstractEventLoop, policy: BufferPolicy) -> str:
+            """Append to the backlog, waking the loop if no drain is pending; the PortStatus name to answer.
+            PORT_ERROR when the loop has closed (nothing would ever drain it): the value is taken back."""
             with self.lock:
-                if len(self.backlog) >= RECEIVE_BACKLOG:
-                    return False
-                self.backlog.append(value)
+                if self._full(size) and (refused := self._make_room(size, policy)) is not None:
+                    return refused
+                if loop.is_closed():
+                    return "PORT_ERROR"
+                self.backlog.append((value, size))
+                self.backlog_bytes += size
                 wake, self.woken = not self.woken, True
-            if wake:
-                loop.call_soon_threadsafe(self.drain)
-            return True
+                if wake:
+                    try:
+                        loop.call_soon_threadsafe(self.drain)
+                    except RuntimeError:  # the loop closed meanwhile: no drain will come for this value
+                        self.backlog.pop()
+                        self.backlog_bytes -= size
+                        self.woken = False
+                        return "PORT_ERROR"
+            return "PORT_OK"
 
         def put(self, data: bytes) -> Any:
             P = stubs.openrtm().OpenRTM
-            c, inport, buffer = self.connector, self.inport, self.buffer
-            if c is None or inport is None or buffer is None or c.closed or TRANSPORT.loop is None:
+            c, inport, buffer, loop = self.connector, self.inport, self.buffer, TRANSPORT.loop
+            if c is None or inport is None or buffer is None or c.closed or loop is None or loop.is_closed():
+                return P.PORT_ERROR
+            if len(data) > RECEIVE_BACKLOG_BYTES:
+                log.warning("%s: a put of %d bytes, beyond %d: refused", c.name, len(data), RECEIVE_BACKLOG_BYTES)
                 return P.PORT_ERROR
             try:
                 value = cdr.decode(inport.data_type, bytes(data), c.profile.endian, codeset=codeset_of(c))
@@ -288,10 +335,7 @@ def make_inport_servant() -> Any:
                 TRANSPORT.decode_errors += 1
                 log.warning("%s: a put that does not decode as %s: %s", c.name, inport.type_name, e)
                 return P.PORT_ERROR
-            try:
-                return P.PORT_OK if self._hand_over(value, TRANSPORT.loop) else P.BUFFER_FULL
-            except RuntimeError:  # the loop has closed
-                return P.PORT_ERROR
+            return getattr(P, self._hand_over(value, len(data), loop, c.profile.inport))
 
     return InPortCdr()
 

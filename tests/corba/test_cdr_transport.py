@@ -4,10 +4,15 @@ UTF-8, per the connector's code set; bytes that do not decode are refused (PORT_
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import struct
+import threading
+from collections.abc import Iterable, Iterator
 from typing import Any
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from rtcpy import DataFlowComponent, InPort
 from rtcpy._ports.connector import Connector
@@ -26,6 +31,59 @@ def body(raw: bytes) -> bytes:
     return struct.pack("<III", 1, 2, len(raw) + 1) + raw + b"\0"
 
 
+@contextlib.contextmanager
+def transports_kept() -> Iterator[None]:
+    """corba_cdr and the module's bounds stay what they were in this process (unregistered outside a CORBA
+    front end), whatever a test patched."""
+    from rtcpy._ports.transports import TRANSPORTS
+    from rtcpy.corba import cdr_transport
+
+    before = dict(TRANSPORTS)
+    bounds = (cdr_transport.RECEIVE_BACKLOG, cdr_transport.RECEIVE_BACKLOG_BYTES)
+    try:
+        yield
+    finally:
+        TRANSPORTS.clear()
+        TRANSPORTS.update(before)
+        cdr_transport.RECEIVE_BACKLOG, cdr_transport.RECEIVE_BACKLOG_BYTES = bounds
+
+
+def inport_rig(component: DataFlowComponent, props: dict[str, Any]) -> tuple[Connector, Any]:
+    """On the running loop: a corba_cdr connector into `component.inp` and its InPortCdr servant, as the
+    handshake makes them (the servant published, then the connector built and attached)."""
+    require_corba()
+    from rtcpy.corba import cdr_transport, orb
+
+    orb.root_poa()
+    cdr_transport.register(asyncio.get_running_loop())
+    conn = Connector(
+        ConnectorProfile.from_properties({"dataport.interface_type": "corba_cdr", **props}),
+        source="far.out",
+        target=f"{component.instance_name}.inp",
+    )
+    servant = cdr_transport.make_inport_servant()
+    cdr_transport.TRANSPORT.servants[conn.id] = servant
+    conn.inport = component.inp
+    cdr_transport._build(conn, None, component.inp)
+    component.inp._attach(conn)
+    return conn, servant
+
+
+def received(port: InPort[Any]) -> list[Any]:
+    values = []
+    while port.is_new():
+        v = port.read()
+        assert v is not None
+        values.append(v.data)
+    return values
+
+
+async def settle() -> None:
+    """Let the loop run what ORB threads handed it (a drain scheduled by call_soon_threadsafe)."""
+    for _ in range(3):
+        await asyncio.sleep(0)
+
+
 @pytest.mark.parametrize(
     ("codeset", "raw", "text"),
     [
@@ -34,14 +92,8 @@ def body(raw: bytes) -> bytes:
     ],
 )
 def test_put_decodes_per_the_code_set(codeset: str | None, raw: bytes, text: str) -> None:
-    from rtcpy._ports.transports import TRANSPORTS
-
-    before = dict(TRANSPORTS)
-    try:
+    with transports_kept():
         got = asyncio.run(_put(codeset, [body(raw), body(b"\xff\xfe bad")]))
-    finally:  # corba_cdr stays what it was in this process (unregistered outside a CORBA front end)
-        TRANSPORTS.clear()
-        TRANSPORTS.update(before)
     assert got["values"][0] == text
     if codeset == "UTF-8":  # 0xff is no UTF-8: refused and counted; in ISO-8859-1 every byte is a character
         assert got["status"][1] == "PORT_ERROR" and got["decode_errors"] == 1 and len(got["values"]) == 1
@@ -49,26 +101,14 @@ def test_put_decodes_per_the_code_set(codeset: str | None, raw: bytes, text: str
 
 async def _put(codeset: str | None, bodies: list[bytes]) -> dict[str, Any]:
     require_corba()
-    from rtcpy.corba import cdr_transport, orb
+    from rtcpy.corba import cdr_transport
 
-    orb.root_poa()
-    cdr_transport.register(asyncio.get_running_loop())
     cdr_transport.TRANSPORT.decode_errors = 0
     c = Strings("Strings0")
-    props = {"dataport.interface_type": "corba_cdr"} | ({cdr_transport.CODESET_KEY: codeset} if codeset else {})
-    conn = Connector(ConnectorProfile.from_properties(props), source="far.out", target="Strings0.inp")
-    servant = cdr_transport.make_inport_servant()
-    cdr_transport.TRANSPORT.servants[conn.id] = servant
-    conn.inport = c.inp
-    cdr_transport._build(conn, None, c.inp)
-    c.inp._attach(conn)
+    conn, servant = inport_rig(c, {cdr_transport.CODESET_KEY: codeset} if codeset else {})
     statuses = await asyncio.to_thread(lambda: [str(servant.put(b)) for b in bodies])  # as an ORB thread does
-    await asyncio.sleep(0)  # the loop runs what call_soon_threadsafe handed it (scheduled before the thread ended)
-    values = []
-    while c.inp.is_new():
-        v = c.inp.read()
-        assert v is not None
-        values.append(v.data)
+    await settle()
+    values = received(c.inp)
     conn.close()
     return {"status": statuses, "values": values, "decode_errors": cdr_transport.TRANSPORT.decode_errors}
 
@@ -81,62 +121,192 @@ def long_body(n: int) -> bytes:
     return struct.pack("<IIi", 1, 2, n)
 
 
-def test_puts_that_arrive_together_wake_the_loop_once_and_keep_their_order() -> None:
+class Counted:
+    """`loop.call_soon_threadsafe` counted (the wake-ups), and put back when done."""
+
+    def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
+        self.loop, self.real, self.wakeups = loop, loop.call_soon_threadsafe, 0
+
+    def __call__(self, *args: Any) -> Any:
+        self.wakeups += 1
+        return self.real(*args)
+
+    def __enter__(self) -> Counted:
+        self.loop.call_soon_threadsafe = self  # type: ignore[method-assign]
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.loop.call_soon_threadsafe = self.real  # type: ignore[method-assign]
+
+
+def put_from_a_thread(servant: Any, values: Iterable[int]) -> list[str]:
+    """Puts from one ORB-like thread while the loop is blocked (joined before returning): nothing drains."""
+    statuses: list[str] = []
+    t = threading.Thread(target=lambda: statuses.extend(str(servant.put(long_body(i))) for i in values))
+    t.start()
+    t.join()
+    return statuses
+
+
+@pytest.mark.parametrize("policy", ["overwrite", "do_nothing", "block"])
+def test_puts_that_arrive_together_wake_the_loop_once_per_batch_and_keep_their_order(policy: str) -> None:
     """ORB threads put while the loop is busy (blocked here on purpose): one wake-up for the whole batch, every
-    value in order; beyond the backlog's bound the far end is told BUFFER_FULL (and nothing is lost silently)."""
-    from rtcpy._ports.transports import TRANSPORTS
-
-    before = dict(TRANSPORTS)
-    try:
-        got = asyncio.run(_batch())
-    finally:
-        TRANSPORTS.clear()
-        TRANSPORTS.update(before)
+    value in order; a second batch after the drain wakes the loop again. Beyond the backlog's bound the
+    connector's full policy decides, as at an OpenRTM InPort (openrtm-wire.md §6.4): overwrite keeps the newest
+    and answers PORT_OK, do_nothing answers BUFFER_FULL, block BUFFER_TIMEOUT (write.timeout 0 here)."""
+    with transports_kept():
+        got = asyncio.run(_batches(policy))
     n, backlog = got["n"], got["backlog"]
-    assert got["wakeups"] == 1, got["wakeups"]
-    assert got["status"] == ["PORT_OK"] * backlog + ["BUFFER_FULL"] * (n - backlog)
-    assert got["values"] == list(range(backlog))
+    assert got["wakeups"] == 2, got["wakeups"]
+    second = list(range(n, n + 3))
+    if policy == "overwrite":
+        assert got["first"] == ["PORT_OK"] * n and got["overwritten"] == n - backlog
+        assert got["values"] == list(range(n - backlog, n)) + second
+    else:
+        refusal = "BUFFER_FULL" if policy == "do_nothing" else "BUFFER_TIMEOUT"
+        assert got["first"] == ["PORT_OK"] * backlog + [refusal] * (n - backlog)
+        assert got["values"] == list(range(backlog)) + second and got["overwritten"] == 0
+        assert got["dropped" if policy == "do_nothing" else "timeouts"] == n - backlog
+    assert got["second"] == ["PORT_OK"] * 3
 
 
-async def _batch() -> dict[str, Any]:
-    require_corba()
-    import threading
+async def _batches(policy: str) -> dict[str, Any]:
+    from rtcpy.corba import cdr_transport
 
-    from rtcpy.corba import cdr_transport, orb
-
-    orb.root_poa()
-    loop = asyncio.get_running_loop()
-    cdr_transport.register(loop)
-    backlog = cdr_transport.RECEIVE_BACKLOG
+    cdr_transport.RECEIVE_BACKLOG = backlog = 16
     n = backlog + 5
     c = Longs("Longs0")
-    props = {"dataport.interface_type": "corba_cdr", "dataport.buffer.length": n}
-    conn = Connector(ConnectorProfile.from_properties(props), source="far.out", target="Longs0.inp")
-    servant = cdr_transport.make_inport_servant()
-    cdr_transport.TRANSPORT.servants[conn.id] = servant
-    conn.inport = c.inp
-    cdr_transport._build(conn, None, c.inp)
-    c.inp._attach(conn)
-    wakeups = 0
-    threadsafe = loop.call_soon_threadsafe
-
-    def counted(*args: Any) -> Any:
-        nonlocal wakeups
-        wakeups += 1
-        return threadsafe(*args)
-
-    loop.call_soon_threadsafe = counted  # type: ignore[method-assign]
-    statuses: list[str] = []
-    orb_thread = threading.Thread(target=lambda: statuses.extend(str(servant.put(long_body(i))) for i in range(n)))
-    orb_thread.start()
-    orb_thread.join()  # the loop is blocked meanwhile: nothing is drained until the thread is done
-    for _ in range(3):
-        await asyncio.sleep(0)
-    values = []
-    while c.inp.is_new():
-        v = c.inp.read()
-        assert v is not None
-        values.append(v.data)
+    props = {"dataport.buffer.length": n + 3, "dataport.buffer.write.full_policy": policy,
+             "dataport.buffer.write.timeout": 0}  # fmt: skip
+    conn, servant = inport_rig(c, props)
+    with Counted(asyncio.get_running_loop()) as counted:
+        first = put_from_a_thread(servant, range(n))
+        await settle()
+        second = put_from_a_thread(servant, range(n, n + 3))  # a drain has run: this batch must wake it again
+        await settle()
+    values = received(c.inp)
+    stats = conn.stats
     conn.close()
-    loop.call_soon_threadsafe = threadsafe  # type: ignore[method-assign]
-    return {"n": n, "backlog": backlog, "wakeups": wakeups, "status": statuses, "values": values}
+    return {"n": n, "backlog": backlog, "wakeups": counted.wakeups, "first": first, "second": second,
+            "values": values, "overwritten": stats.overwritten, "dropped": stats.dropped,
+            "timeouts": stats.timeouts}  # fmt: skip
+
+
+def test_the_backlog_is_bounded_in_bytes_too() -> None:
+    """A backlog of few but large bodies is bounded by RECEIVE_BACKLOG_BYTES: under overwrite the oldest go."""
+    with transports_kept():
+        got = asyncio.run(_bytes_bound())
+    assert got["status"] == ["PORT_OK"] * 10 and got["values"] == [7, 8, 9] and got["overwritten"] == 7
+
+
+async def _bytes_bound() -> dict[str, Any]:
+    from rtcpy.corba import cdr_transport
+
+    cdr_transport.RECEIVE_BACKLOG_BYTES = 3 * len(long_body(0))  # three bodies fit
+    c = Longs("Longs0")
+    conn, servant = inport_rig(c, {"dataport.buffer.length": 10})
+    status = put_from_a_thread(servant, range(10))
+    await settle()
+    got = {"status": status, "values": received(c.inp), "overwritten": conn.stats.overwritten}
+    conn.close()
+    return got
+
+
+def test_a_blocked_put_waits_for_the_drain_and_is_stored() -> None:
+    """full_policy block: a put that finds the backlog full waits (on its ORB thread) until the loop drains,
+    then answers PORT_OK; nothing lost, order kept."""
+    with transports_kept():
+        got = asyncio.run(_blocked())
+    assert got["status"] == ["PORT_OK"] * 3 and got["values"] == [0, 1, 2]
+
+
+async def _blocked() -> dict[str, Any]:
+    from rtcpy.corba import cdr_transport
+
+    cdr_transport.RECEIVE_BACKLOG = 2
+    c = Longs("Longs0")
+    props = {"dataport.buffer.write.full_policy": "block", "dataport.buffer.write.timeout": 60}
+    conn, servant = inport_rig(c, props)
+    waiting = asyncio.ensure_future(asyncio.to_thread(lambda: [str(servant.put(long_body(i))) for i in range(3)]))
+    while not waiting.done():  # the third put waits until the loop runs the drain the first one scheduled
+        await asyncio.sleep(0.01)
+    status = await waiting
+    await settle()
+    got = {"status": status, "values": received(c.inp)}
+    conn.close()
+    return got
+
+
+def test_puts_after_the_loop_has_closed_answer_port_error() -> None:
+    """Nothing will ever drain the backlog of a closed loop: every put says PORT_ERROR (not only the first),
+    and a wake-up that could not be scheduled takes its value back and leaves no drain marked pending."""
+    with transports_kept():
+        got = asyncio.run(_closing())
+    assert got["refused"] == ("PORT_ERROR", 0, False), got
+    assert got["after"] == ["PORT_ERROR", "PORT_ERROR"]
+
+
+async def _closing() -> dict[str, Any]:
+    c = Longs("Longs0")
+    conn, servant = inport_rig(c, {})
+    loop = asyncio.get_running_loop()
+
+    def closing(*args: Any) -> Any:
+        raise RuntimeError("Event loop is closed")  # the loop closes between the check and the wake-up
+
+    loop.call_soon_threadsafe = closing  # type: ignore[method-assign]
+    try:
+        status = str(servant.put(long_body(1)))
+    finally:
+        del loop.call_soon_threadsafe  # the class's method again
+    refused = (status, len(servant.backlog), servant.woken)
+    other = asyncio.new_event_loop()
+    from rtcpy.corba import cdr_transport
+
+    cdr_transport.TRANSPORT.loop = other
+    other.close()
+    after = [str(servant.put(long_body(i))) for i in (2, 3)]
+    cdr_transport.TRANSPORT.loop = loop
+    conn.close()
+    return {"refused": refused, "after": after}
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    per_thread=st.lists(st.integers(1, 60), min_size=1, max_size=4),
+    backlog=st.integers(1, 8),
+    policy=st.sampled_from(["do_nothing", "overwrite"]),
+)
+def test_concurrent_puts_arrive_in_per_thread_order(per_thread: list[int], backlog: int, policy: str) -> None:
+    """N threads put while the loop runs: under do_nothing every value answered PORT_OK arrives, once; under
+    overwrite every one is answered PORT_OK and what arrives is in each thread's order (the oldest dropped)."""
+    with transports_kept():
+        got = asyncio.run(_concurrent(per_thread, backlog, policy))
+    for t, statuses in enumerate(got["status"]):
+        ok = [t * 1000 + i for i, s in enumerate(statuses) if s == "PORT_OK"]
+        arrived = [v for v in got["values"] if v // 1000 == t]
+        assert arrived == sorted(arrived)  # per-thread order
+        if policy == "do_nothing":
+            assert arrived == ok and set(statuses) <= {"PORT_OK", "BUFFER_FULL"}
+        else:
+            assert statuses == ["PORT_OK"] * len(statuses) and set(arrived) <= set(ok)
+    total = sum(per_thread)
+    assert len(got["values"]) + got["overwritten"] + got["dropped"] == total
+
+
+async def _concurrent(per_thread: list[int], backlog: int, policy: str) -> dict[str, Any]:
+    from rtcpy.corba import cdr_transport
+
+    cdr_transport.RECEIVE_BACKLOG = backlog
+    c = Longs("Longs0")
+    conn, servant = inport_rig(c, {"dataport.buffer.length": 10000, "dataport.buffer.write.full_policy": policy})
+
+    def sender(t: int, n: int) -> list[str]:
+        return [str(servant.put(long_body(t * 1000 + i))) for i in range(n)]
+
+    status = await asyncio.gather(*(asyncio.to_thread(sender, t, n) for t, n in enumerate(per_thread)))
+    await settle()
+    got = {"status": status, "values": received(c.inp), "overwritten": conn.stats.overwritten,
+           "dropped": conn.stats.dropped}  # fmt: skip
+    conn.close()
+    return got
