@@ -61,3 +61,29 @@ def test_corba_section_takes_rtc_conf_names_and_is_loopback_by_default() -> None
     assert (conf.nameservers, conf.endpoint, conf.naming_format) == (["h:1"], "h", "%n")
     with pytest.raises(ValueError, match="naming.update.interval"):
         CorbaSpec.model_validate({"naming.update.interval": 0})
+
+
+_PART = st.text(st.characters(blacklist_characters="/.", blacklist_categories=("Cs",)), min_size=1, max_size=8)
+
+
+@given(st.lists(st.tuples(_PART | st.builds(lambda a, b: f"{a}.{b}", _PART, _PART), _PART | st.just("")),
+                min_size=1, max_size=4).filter(lambda n: all(k or "." not in i for i, k in n)))  # fmt: skip
+def test_to_path_is_the_inverse_of_to_name(name: list[tuple[str, str]]) -> None:
+    """Every name whose ids carry no ``/`` (and, with an empty kind, no ``.``: ``a.b`` reads as id a, kind b)
+    comes back from its path; the front end, `rtcpy call` and `rtcpy export` all write paths with it."""
+    path = naming.to_path(name)
+    assert naming.to_name(path) == name and naming.to_path(naming.to_name(path)) == path
+
+
+def test_the_identity_is_what_giop_carries() -> None:
+    """The servants show vendor / category / version through omniORB (ISO-8859-1) and `rtcpy export` writes
+    them into the component id: one `identity` for both, with characters outside ISO-8859-1 replaced, so
+    rtresurrect's id check agrees with what the running component says."""
+
+    class Odd:
+        vendor = "Mötör→Lab 日本"
+        category = "naïve"
+        version = "2.0"
+
+    assert naming.identity(Odd) == {"vendor": "Mötör->Lab ??", "category": "naïve", "version": "2.0"}
+    assert naming.identity(object) == naming.DEFAULT_IDENTITY

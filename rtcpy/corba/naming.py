@@ -22,15 +22,21 @@ _ENV = re.compile(r"\$\((\w+)\)|\$\{(\w+)\}")
 DEFAULT_IDENTITY = {"vendor": "rtcpy", "category": "rtcpy", "version": "1.0.0"}  # rtc-template's version
 
 
+def latin1(text: str) -> str:
+    """A string GIOP can carry: omniORB's native char code set is ISO-8859-1 (as OpenRTM-aist-Python's), and a
+    character outside it fails the whole reply (DATA_CONVERSION); ``→`` becomes ``->``, others ``?``."""
+    return text.replace("\u2192", "->").encode("latin-1", "replace").decode("latin-1")
+
+
 def identity(cls: Any) -> dict[str, str]:
     """``{"vendor", "category", "version"}`` of a component class: a legacy OpenRTM-aist-Python component's own
     profile (its ``<name>_spec``), else the class attributes ``vendor`` / ``category`` / ``version``, else
-    `DEFAULT_IDENTITY`."""
+    `DEFAULT_IDENTITY`; as GIOP carries them (`latin1`), so that the servants and `rtcpy export` agree."""
     legacy = getattr(cls, "legacy_profile", None)
     out = {}
     for key, default in DEFAULT_IDENTITY.items():
         value = legacy.getProperty(key) if legacy is not None else None
-        out[key] = str(value or getattr(cls, key, None) or default)
+        out[key] = latin1(str(value or getattr(cls, key, None) or default))
     return out
 
 
@@ -74,6 +80,12 @@ def to_name(path: str) -> list[tuple[str, str]]:
         ident, dot, kind = p.rpartition(".")
         out.append((ident, kind) if dot else (p, ""))
     return out
+
+
+def to_path(name: list[tuple[str, str]]) -> str:
+    """The inverse of `to_name`: ``[("a", "host_cxt"), ("B0", "rtc")]`` → ``a.host_cxt/B0.rtc`` (each component
+    ``id.kind``, or ``id`` for an empty kind), as rtshell and the naming service's tools show a name."""
+    return "/".join(f"{i}.{k}" if k else i for i, k in name)
 
 
 def names(formats: str, fields: Mapping[str, str]) -> list[list[tuple[str, str]]]:
