@@ -20,7 +20,7 @@ from __future__ import annotations
 import contextlib
 from typing import Any
 
-from . import naming, orb, stubs
+from . import lookup, naming, orb, stubs
 from ._omniorb import omniorb
 
 __all__ = ["CALL_TIMEOUT_MS", "CallError", "call", "is_corba_path", "parse_path"]
@@ -77,31 +77,20 @@ def call(target: str, method: str | None, args: list[Any]) -> Any:
 
 
 def _provided_port(the_orb: Any, server: str, name: list[tuple[str, str]], port_name: str) -> tuple[Any, str]:
+    """The port (`lookup.find_port`) and the type name of the interface it provides."""
     import CosNaming
 
-    RTC = stubs.openrtm().RTC
     root = the_orb.string_to_object(naming.corbaloc(server))._narrow(CosNaming.NamingContext)
-    path = "/".join(f"{i}.{k}" if k else i for i, k in name)
     try:
-        obj = root.resolve([CosNaming.NameComponent(i, k) for i, k in name])
-    except (CosNaming.NamingContext.NotFound, CosNaming.NamingContext.CannotProceed):
-        raise CallError(f"{path} is not bound on {server}") from None
-    comp = obj._narrow(RTC.RTObject)
-    if comp is None:
-        raise CallError(f"{path} on {server} is not an RT-Component")
-    instance = name[-1][0]
-    seen = []
-    for p in comp.get_ports():
-        prof = p.get_port_profile()
-        short = prof.name.removeprefix(f"{instance}.")
-        seen.append(short)
-        if short != port_name:
-            continue
-        provided = [i for i in prof.interfaces if i.polarity == RTC.PROVIDED]
-        if not provided:
-            raise CallError(f"{path}:{port_name} provides no interface (a data port, or a consumer)")
-        return p, str(provided[0].type_name)
-    raise CallError(f"{path} has no port {port_name!r}; ports: {', '.join(seen) or 'none'}")
+        port, profile = lookup.find_port(root, name, port_name)
+    except lookup.NotBound as e:
+        raise CallError(f"{e} on {server}") from None
+    except lookup.NoPort as e:
+        raise CallError(str(e)) from None
+    provided = [i for i in profile.interfaces if i.polarity == stubs.openrtm().RTC.PROVIDED]
+    if not provided:
+        raise CallError(f"{naming.to_path(name)}:{port_name} provides no interface (a data port, or a consumer)")
+    return port, str(provided[0].type_name)
 
 
 def _objref_class(type_name: str) -> Any:

@@ -44,7 +44,7 @@ from .._ports.services import ServiceConsumer, ServiceProvider, operations
 from .._ports.transports import transport
 from .._system.service import SystemService, SystemServiceError
 from .._system.spec import CorbaSpec
-from . import cdr_transport, naming, orb, stubs
+from . import cdr_transport, lookup, naming, orb, stubs
 from ._omniorb import omniorb
 
 log = logging.getLogger("rtcpy.corba")
@@ -63,10 +63,7 @@ def _text(value: Any) -> str:
     return str(value)
 
 
-def _latin1(text: str) -> str:
-    """A string GIOP can carry: omniORB's native char code set is ISO-8859-1 (as OpenRTM-aist-Python's), and a
-    character outside it fails the whole reply (DATA_CONVERSION); such characters become ``?``."""
-    return text.replace("\u2192", "->").encode("latin-1", "replace").decode("latin-1")
+_latin1 = naming.latin1
 
 
 class _Bridge:
@@ -188,15 +185,15 @@ class CorbaFront:
                     with contextlib.suppress(Exception):
                         p.servant.disconnect(cid)
         for server, name, ref in self.bindings:
-            if (server, _path(name)) not in self.registered:
+            if (server, naming.to_path(name)) not in self.registered:
                 continue
             try:
                 root = self._root(server)
                 if root is not None and _bound_to(root, name, ref):
-                    root.unbind(_cos_name(name))
-                self.registered.discard((server, _path(name)))
+                    root.unbind(lookup.cos_name(name))
+                self.registered.discard((server, naming.to_path(name)))
             except omniorb().CORBA.Exception as e:
-                log.warning("CORBA: cannot unbind %s on %s: %s", _path(name), server, _why(e))
+                log.warning("CORBA: cannot unbind %s on %s: %s", naming.to_path(name), server, _why(e))
         for c in self.components.values():
             c.deactivate()
 
@@ -215,29 +212,30 @@ class CorbaFront:
         """Bind every name that is not bound (or bound to a dead object); leave names others hold."""
         CORBA = omniorb().CORBA
         for server, name, ref in self.bindings:
-            key = (server, _path(name))
+            path = naming.to_path(name)
+            key = (server, path)
             try:
                 root = self._root(server)
                 if root is None:
                     raise CORBA.TRANSIENT()
-                current = _resolve(root, name)
+                current = lookup.resolve(root, name)
                 if current is not None and current._is_equivalent(ref):
                     self.registered.add(key)
                     continue
                 if current is not None and key not in self.registered and _alive(current):
                     if key not in self.yielded:  # said once; checked again at every pass
-                        log.warning("CORBA: %s on %s is held by another live object: left to it", _path(name), server)
+                        log.warning("CORBA: %s on %s is held by another live object: left to it", path, server)
                     self.yielded.add(key)
                     continue
                 self.yielded.discard(key)
                 _bind(root, name, ref)
                 if key in self.registered:
-                    log.warning("CORBA: %s had gone from %s (restarted?): bound again", _path(name), server)
+                    log.warning("CORBA: %s had gone from %s (restarted?): bound again", path, server)
                 else:
-                    log.info("CORBA: bound %s on %s", _path(name), server)
+                    log.info("CORBA: bound %s on %s", path, server)
                 self.registered.add(key)
             except CORBA.Exception as e:
-                log.warning("CORBA: name server %s unreachable (%s); %s not bound yet", server, _why(e), _path(name))
+                log.warning("CORBA: name server %s unreachable (%s); %s not bound yet", server, _why(e), path)
 
     async def _keep_registered(self) -> None:
         while True:
@@ -367,50 +365,28 @@ class _Link:
         log.info("CORBA: connected %s -> %s (connector %s)", self.spec.from_, self.spec.to, self.connector_id)
 
     def _find_far(self, front: CorbaFront) -> Any:
+        """The far port (`lookup.find_port`) on the first name server that has the component, or None."""
         path, _, inst_port = self.remote_ref.rpartition("/")
         inst, _, port_name = inst_port.partition(".")
         name = naming.to_name(f"{path}/{inst}.rtc")
-        RTC = _rtc()
         for server in front.spec.nameservers:
             root = front._root(server)
-            obj = _resolve(root, name) if root is not None else None
-            if obj is None:
+            if root is None:
                 continue
-            comp = obj._narrow(RTC.RTObject)
-            if comp is None:
+            try:
+                return lookup.find_port(root, name, port_name)[0]
+            except lookup.NotBound:
                 continue
-            for p in comp.get_ports():
-                pname = p.get_port_profile().name
-                if pname in (f"{inst}.{port_name}", port_name):
-                    return p
-            self.down(f"{_path(name)} has no port {port_name}")
-            return None
-        self.down(f"{_path(name)} is not registered on {', '.join(front.spec.nameservers)}")
+            except lookup.NoPort as e:
+                self.down(str(e))
+                return None
+        self.down(f"{naming.to_path(name)} is not registered on {', '.join(front.spec.nameservers)}")
         return None
 
 
 # -- naming helpers ------------------------------------------------------------------------------------------
-def _path(name: list[tuple[str, str]]) -> str:
-    return "/".join(f"{i}.{k}" if k else i for i, k in name)
-
-
-def _cos_name(name: list[tuple[str, str]]) -> list[Any]:
-    import CosNaming
-
-    return [CosNaming.NameComponent(i, k) for i, k in name]
-
-
-def _resolve(root: Any, name: list[tuple[str, str]]) -> Any:
-    import CosNaming
-
-    try:
-        return root.resolve(_cos_name(name))
-    except (CosNaming.NamingContext.NotFound, CosNaming.NamingContext.CannotProceed):
-        return None
-
-
 def _bound_to(root: Any, name: list[tuple[str, str]], ref: Any) -> bool:
-    current = _resolve(root, name)
+    current = lookup.resolve(root, name)
     return current is not None and bool(current._is_equivalent(ref))
 
 
@@ -426,12 +402,12 @@ def _bind(root: Any, name: list[tuple[str, str]], ref: Any) -> None:
     import CosNaming
 
     ctx = root
-    for comp in _cos_name(name)[:-1]:
+    for comp in lookup.cos_name(name)[:-1]:
         try:
             ctx = ctx.bind_new_context([comp])
         except CosNaming.NamingContext.AlreadyBound:
             ctx = ctx.resolve([comp])._narrow(CosNaming.NamingContext)
-    ctx.rebind(_cos_name(name)[-1:], ref)
+    ctx.rebind(lookup.cos_name(name)[-1:], ref)
 
 
 def _why(e: BaseException) -> str:
@@ -542,7 +518,7 @@ class _RTObject:
         props["language"] = "Python"
         props["lang_type"] = "SCRIPT"
         props["naming.formats"] = o.front.spec.naming_format
-        props["naming.names"] = ",".join(_path(n) for n in naming.names(o.front.spec.naming_format, ident))
+        props["naming.names"] = ",".join(naming.to_path(n) for n in naming.names(o.front.spec.naming_format, ident))
         props["corba.endpoints"] = o.front.spec.endpoint
         props["os.name"] = os.uname().sysname
         props["os.hostname"] = os.uname().nodename

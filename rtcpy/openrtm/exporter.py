@@ -188,7 +188,7 @@ class _Exporter:
             return f"localhost/{inst}.rtc"
         fields = {"instance_name": inst, "type_name": type_name, **ident}
         first = naming.names(corba.naming_format, fields)[0]
-        return f"{corba.nameservers[0]}/" + "/".join(f"{i}.{k}" if k else i for i, k in first)
+        return f"{corba.nameservers[0]}/{naming.to_path(first)}"
 
     def _type_ref(self, type_ref: str) -> str:
         """`openrtm:` paths rewritten relative to the exported file (they are relative to the system file)."""

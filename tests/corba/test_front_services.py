@@ -79,14 +79,10 @@ def test_a_service_connection_of_the_file_binds_a_consumer_to_a_provider_elsewhe
 
 
 def test_a_plain_omniorb_client_calls_the_provider(two_systems: str) -> None:
-    import CosNaming
-
     from rtcpy.corba import orb, stubs
 
     m = stubs.openrtm()
-    root = orb.orb().string_to_object(f"corbaloc::{two_systems}/NameService")._narrow(CosNaming.NamingContext)
-    comp = root.resolve([CosNaming.NameComponent("sensor", ""), CosNaming.NameComponent("LRFCapture_URG0", "rtc")])
-    (lrf,) = [p for p in comp._narrow(m.RTC.RTObject).get_ports() if p.get_port_profile().name.endswith(".LRF")]
+    lrf = lrf_port(two_systems)
     prof = lrf.get_port_profile()
     assert [(i.instance_name, i.type_name, i.polarity) for i in prof.interfaces] == [("LRF", "LRFInfo", m.RTC.PROVIDED)]
     rc, cp = lrf.connect(m.RTC.ConnectorProfile("probe", "", [lrf], []))
