@@ -514,8 +514,11 @@ def _report_recorded(args: argparse.Namespace, write: Callable[[Path, Path], Pat
 
 # -- control verbs -----------------------------------------------------------------------------------------
 def _control_verb(args: argparse.Namespace) -> int:
-    if args.verb == "call" and args.port.startswith("/"):  # an rtshell path: over CORBA (rtcpy.corba.call)
-        return _call_corba(args)
+    if args.verb == "call":
+        from .corba.call import is_corba_path
+
+        if is_corba_path(args.port):  # an rtshell path: over CORBA (rtcpy.corba.call)
+            return _call_corba(args)
     sock = find_socket(args.system)
     handler = _CONTROL[args.verb]
     return handler(sock, args)
@@ -641,6 +644,10 @@ def _call_corba(args: argparse.Namespace) -> int:
     from .corba import CorbaUnavailable
     from .corba.call import CallError, call
 
+    if args.system is not None:
+        print(f"rtcpy call: --system names a running system of this machine, and {args.port} is a naming-service "
+              "path reached over CORBA: give one or the other", file=sys.stderr)  # fmt: skip
+        return 2
     try:
         print(json.dumps(call(args.port, args.method, [_parse_value(a) for a in args.args])))
     except (CallError, CorbaUnavailable) as e:

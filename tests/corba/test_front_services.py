@@ -188,3 +188,65 @@ def lrf_port(ns: str) -> Any:
     comp = root.resolve([CosNaming.NameComponent("sensor", ""), CosNaming.NameComponent("LRFCapture_URG0", "rtc")])
     (lrf,) = [p for p in comp._narrow(m.RTC.RTObject).get_ports() if p.get_port_profile().name.endswith(".LRF")]
     return lrf
+
+
+def test_rtcpy_call_says_which_step_failed_and_what_it_means(tmp_path: Path) -> None:
+    """Nothing listens at the name server's address: the message names the step and says what TRANSIENT means;
+    --system (a local system) with a CORBA path is refused rather than ignored."""
+    ctl = tmp_path / "ctl"
+    ctl.mkdir(mode=0o700)
+    port = free_port()
+    bad = rtcpy_elsewhere("call", f"/127.0.0.1:{port}/sensor/LRFCapture_URG0.rtc:LRF", "getResolution", tmp=ctl)
+    assert bad.returncode == 1, bad.stderr
+    assert f"resolve sensor/LRFCapture_URG0.rtc on 127.0.0.1:{port} failed: no answer: nothing listens" in bad.stderr
+    assert "(TRANSIENT_ConnectFailed, minor 0x41540002)" in bad.stderr, bad.stderr
+    both = rtcpy_elsewhere("call", f"/127.0.0.1:{port}/A0.rtc:LRF", "--system", "x", tmp=ctl)
+    assert both.returncode == 2 and "give one or the other" in both.stderr, both.stderr
+
+
+def test_a_call_to_a_host_that_does_not_answer_ends_after_one_timeout() -> None:
+    """A name server address that accepts the TCP connection and never answers (as a hung or firewalled host):
+    the resolve ends with omniORB's TIMEOUT after the call's bound, not never."""
+    import socket
+
+    from rtcpy.corba.call import CallError, call
+
+    with socket.socket() as silent:
+        silent.bind(("127.0.0.1", 0))
+        silent.listen(8)  # the kernel completes the handshake; nobody reads the request
+        port = silent.getsockname()[1]
+        try:
+            with pytest.raises(CallError) as e:
+                call(f"/127.0.0.1:{port}/A0.rtc:LRF", "getResolution", [], timeout_ms=300)
+        finally:
+            import omniORB
+
+            omniORB.setClientCallTimeout(0)  # this process's default again (its ORB was made without one)
+    assert f"resolve A0.rtc on 127.0.0.1:{port} failed: no answer within 300 ms" in str(e.value), e.value
+    assert "(TIMEOUT_CallTimedOutOnClient, minor 0x" in str(e.value)
+
+
+def test_a_connector_that_could_not_be_removed_is_said_with_its_rtdis() -> None:
+    from omniORB import CORBA
+
+    from rtcpy.corba import call, stubs
+
+    RTC = stubs.openrtm().RTC
+
+    class Port:
+        def __init__(self, answer: Any) -> None:
+            self.answer = answer
+
+        def disconnect(self, connector_id: str) -> Any:
+            if isinstance(self.answer, Exception):
+                raise self.answer
+            return self.answer
+
+    said: list[str] = []
+    path = "/127.0.0.1:2809/sensor/LRFCapture_URG0.rtc:LRF"
+    call._disconnect(Port(RTC.RTC_OK), "c-1", path, said.append)
+    assert said == []
+    call._disconnect(Port(CORBA.TRANSIENT(0x41540002, CORBA.COMPLETED_NO)), "c-2", path, said.append)
+    call._disconnect(Port(RTC.RTC_ERROR), "c-3", path, said.append)
+    assert "connector c-2 from " + path in said[0] and f"`rtdis -i c-2 {path}`" in said[0], said
+    assert "TRANSIENT_ConnectFailed, minor 0x41540002" in said[0] and "it answered RTC_ERROR" in said[1], said
