@@ -96,3 +96,23 @@ def test_export_of_a_hybrid_system_says_what_it_leaves_out(tmp_path: Path) -> No
     assert "connections[1] Scaler0.out -> /LegacyH.in: an end in another process" in p.stderr, p.stderr
     profile = RtsProfile(xml_spec=out.read_text())
     assert [c.instance_name for c in profile.components] == ["Scaler0"] and profile.data_port_connectors == []
+
+
+def test_the_migration_guide_hybrid_block_is_a_valid_system(tmp_path: Path) -> None:
+    """docs/migrating.md §7's ```yaml block, as a system with the instance it names: it loads (the local ends
+    exist with those names and the properties are valid), and its connections reach the other process."""
+    import yaml
+
+    from rtcpy import load_system
+
+    guide = (ROOT / "docs" / "migrating.md").read_text()
+    section = guide[guide.index("## 7.") :]
+    block = yaml.safe_load(re.findall(r"```yaml\n(.*?)```", section, flags=re.S)[0])
+    system = {"name": "guide7", "components": {"ObstacleMonitor0": {"type": "ObstacleMonitor"}}, **block}
+    (tmp_path / "guide7.yaml").write_text(yaml.safe_dump(system))
+    loaded = load_system(tmp_path / "guide7.yaml")
+    assert loaded.spec.corba is not None and loaded.spec.corba.nameservers == ["127.0.0.1:2809"]
+    assert [(c.from_, c.to) for c in loaded.spec.connections] == [
+        ("/Urg_to_Obstacles0.obstacle", "ObstacleMonitor0.obstacles"),
+        ("ObstacleMonitor0.state", "/Simulator0.state"),
+    ]
