@@ -25,6 +25,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+CALL_TIMEOUT_MS = 2000  # [ms] omniORB's bound on each put of the sender (the CORBA front end's, CALL_TIMEOUT_MS)
+
 
 def serve() -> int:
     from omniORB import CORBA
@@ -80,7 +82,9 @@ def _sink() -> Iterator[tuple[Any, subprocess.Popen[str]]]:
     try:
         assert child.stdout is not None and child.stdin is not None
         ior = child.stdout.readline().strip()
-        orb = CORBA.ORB_init(["sender", "-ORBendPoint", "giop:tcp:127.0.0.1:"], CORBA.ORB_ID)
+        # every put bounded, as rtcpy's sender thread is: a receiver that hangs ends the measurement (TIMEOUT)
+        args = ["-ORBendPoint", "giop:tcp:127.0.0.1:", "-ORBclientCallTimeOutPeriod", str(CALL_TIMEOUT_MS)]
+        orb = CORBA.ORB_init(["sender", *args], CORBA.ORB_ID)
         yield orb.string_to_object(ior)._narrow(OpenRTM.InPortCdr), child
     finally:
         if child.stdin is not None:
