@@ -429,3 +429,28 @@ def test_cryo_keeps_the_corba_section(tmp_path: Path) -> None:
 
     xml = export_profile(tmp_path / "out" / "saved.yaml", tmp_path / "saved.xml").read_text()
     assert "10.0.0.7:2811/side/Scaler0.rtc" in {c.path_uri for c in RtsProfile(xml_spec=xml).components}
+
+
+@pytest.mark.parametrize("fmt", ["%p/%n.rtc", "$(RTCPY_LAB)/%n.rtc", "${RTCPY_LAB}.cxt/%n.rtc", "%n%%.%p.rtc"])
+def test_export_does_not_expand_what_only_the_running_process_knows(tmp_path: Path, fmt: str) -> None:
+    """%p (the pid) and $(VAR) (the environment) of a naming format are the running process's: expanded by
+    `rtcpy export` they would be the exporter's. The path falls back to <name server>/<instance>.rtc, said."""
+    text = (ROOT / "systems" / "examples" / "pipeline.yaml").read_text()
+    text += f"\ncorba: {{nameservers: ['127.0.0.1:2811'], naming_format: '{fmt}'}}\n"
+    (tmp_path / "scaler.conf").write_text((ROOT / "systems" / "examples" / "scaler.conf").read_text())
+    (tmp_path / "p.yaml").write_text(text)
+    left_out: list[str] = []
+    xml = export_profile(tmp_path / "p.yaml", tmp_path / "p.xml", left_out).read_text()
+    assert 'rts:pathUri="127.0.0.1:2811/Scaler0.rtc"' in xml, xml
+    assert f"components.Scaler0: naming format {fmt!r} depends on the running process" in "\n".join(left_out)
+    assert len(left_out) == 3  # one per component
+
+
+def test_export_expands_a_naming_format_without_process_values(tmp_path: Path) -> None:
+    text = (ROOT / "systems" / "examples" / "pipeline.yaml").read_text()
+    text += "\ncorba: {nameservers: ['127.0.0.1:2811'], naming_format: 'lab.cxt/%t-%n%%p.rtc'}\n"
+    (tmp_path / "scaler.conf").write_text((ROOT / "systems" / "examples" / "scaler.conf").read_text())
+    (tmp_path / "p.yaml").write_text(text)
+    left_out: list[str] = []
+    xml = export_profile(tmp_path / "p.yaml", tmp_path / "p.xml", left_out).read_text()
+    assert 'rts:pathUri="127.0.0.1:2811/lab.cxt/Scaler-Scaler0%p.rtc"' in xml and left_out == [], left_out

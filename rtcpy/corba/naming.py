@@ -69,6 +69,12 @@ def expand(fmt: str, fields: Mapping[str, str]) -> str:
     return _ENV.sub(lambda m: os.environ.get(m.group(1) or m.group(2), ""), "".join(out))
 
 
+def has_variables(fmt: str) -> bool:
+    """Whether a format names environment variables (``$(VAR)``, ``${VAR}``), which `expand` takes from the
+    environment of the process that expands it."""
+    return _ENV.search(fmt) is not None
+
+
 def to_name(path: str) -> list[tuple[str, str]]:
     """``a.host_cxt/B0.rtc`` → ``[("a", "host_cxt"), ("B0", "rtc")]``: split at ``/``, then each component
     at its last ``.`` (no dot: kind ``""``)."""

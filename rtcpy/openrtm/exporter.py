@@ -182,10 +182,24 @@ class _Exporter:
     def _path_uri(self, inst: str, type_name: str, ident: dict[str, str]) -> str:
         """Where rtresurrect and rtstart look the component up: ``<name server>/<name>``, the first name server
         and naming format of the ``corba:`` section (as rtcryo writes them for a running system); without
-        one, ``localhost/<instance>.rtc``."""
+        one, ``localhost/<instance>.rtc``.
+
+        A format with ``%p`` (the running process's id) or ``$(VAR)`` / ``${VAR}`` (its environment) names
+        something only the running process knows: expanded here it would give the exporter's pid and
+        environment. Such a component gets ``<name server>/<instance>.rtc`` and a `left_out` line. ``%h``
+        (the host name) is expanded here: export on the host that runs the system."""
         corba = self.spec.corba
         if corba is None or not corba.nameservers:
             return f"localhost/{inst}.rtc"
+        fmt = corba.naming_format.split(",")[0].strip()
+        if "%p" in fmt.replace("%%", "") or naming.has_variables(fmt):
+            fallback = f"{corba.nameservers[0]}/{inst}.rtc"
+            self.left_out.append(
+                f"components.{inst}: naming format {fmt!r} depends on the running process (its pid or its "
+                f"environment), not expanded here; path written as {fallback} (rtshell's rtcryo of the running "
+                "system writes the real one)"
+            )
+            return fallback
         fields = {"instance_name": inst, "type_name": type_name, **ident}
         first = naming.names(corba.naming_format, fields)[0]
         return f"{corba.nameservers[0]}/{naming.to_path(first)}"
