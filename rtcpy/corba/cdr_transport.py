@@ -30,6 +30,7 @@ import asyncio
 import logging
 import queue
 import threading
+import time
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
@@ -295,9 +296,13 @@ def make_inport_servant() -> Any:
             if policy.full_policy == "do_nothing":
                 self.fates["dropped"] += 1
                 return "BUFFER_FULL"
-            if not self.lock.wait_for(lambda: not self._full(size), policy.write_timeout):
-                self.fates["timeouts"] += 1
-                return "BUFFER_TIMEOUT"
+            deadline = time.monotonic() + policy.write_timeout
+            while self._full(size):  # a drain empties the backlog and notifies
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    self.fates["timeouts"] += 1
+                    return "BUFFER_TIMEOUT"
+                self.lock.wait(left)
             return None
 
         def _hand_over(self, value: Any, size: int, loop: asyncio.AbstractEventLoop, policy: BufferPolicy) -> str:
