@@ -26,6 +26,7 @@ from typing import Any
 
 from .._config.properties import read_properties, read_rtc_conf
 from .._ports.profile import ConnectorProfile
+from .._ports.services import ServiceProvider
 from .._system.build import System, resolve_type
 from .._system.spec import ComponentSpec, ConnectionSpec, ContextSpec, ServiceSpec, SystemSpec, parse_system
 from ..corba import naming
@@ -181,13 +182,27 @@ class _Exporter:
     def _path_uri(self, inst: str, type_name: str, ident: dict[str, str]) -> str:
         """Where rtresurrect and rtstart look the component up: ``<name server>/<name>``, the first name server
         and naming format of the ``corba:`` section (as rtcryo writes them for a running system); without
-        one, ``localhost/<instance>.rtc``."""
+        one, ``localhost/<instance>.rtc``.
+
+        A format with ``%p`` (the running process's id) or ``$(VAR)`` / ``${VAR}`` (its environment) names
+        something only the running process knows: expanded here it would give the exporter's pid and
+        environment. Such a component gets ``<name server>/<instance>.rtc`` and a `left_out` line. ``%h``
+        (the host name) is expanded here: export on the host that runs the system."""
         corba = self.spec.corba
         if corba is None or not corba.nameservers:
             return f"localhost/{inst}.rtc"
+        fmt = corba.naming_format.split(",")[0].strip()
+        if "%p" in fmt.replace("%%", "") or naming.has_variables(fmt):
+            fallback = f"{corba.nameservers[0]}/{inst}.rtc"
+            self.left_out.append(
+                f"components.{inst}: naming format {fmt!r} depends on the running process (its pid or its "
+                f"environment), not expanded here; path written as {fallback} (rtshell's rtcryo of the running "
+                "system writes the real one)"
+            )
+            return fallback
         fields = {"instance_name": inst, "type_name": type_name, **ident}
         first = naming.names(corba.naming_format, fields)[0]
-        return f"{corba.nameservers[0]}/" + "/".join(f"{i}.{k}" if k else i for i, k in first)
+        return f"{corba.nameservers[0]}/{naming.to_path(first)}"
 
     def _type_ref(self, type_ref: str) -> str:
         """`openrtm:` paths rewritten relative to the exported file (they are relative to the system file)."""
@@ -351,12 +366,7 @@ def system_to_spec(
                 {"from": c.outport.full_name, "to": c.inport.full_name, "properties": props, "id": c.id, "name": label}
             )
         )
-    services = []
-    for comp in system.components.values():
-        for port in comp.ports.values():
-            provider = getattr(port, "provider", None)
-            if port.direction == "required" and provider is not None:
-                services.append(ServiceSpec(provider=provider.full_name, consumer=port.full_name))
+    services = _services(system, left_out)
     new = SystemSpec(
         name=spec.name,
         rtc_conf=rebase(spec.rtc_conf) if spec.rtc_conf else None,
@@ -365,8 +375,32 @@ def system_to_spec(
         connections=connections,
         services=services,
         activation_order=list(system.activation_order),
+        corba=spec.corba,
     )
     return new, conf_files
+
+
+def _services(system: System, left_out: list[str] | None) -> list[ServiceSpec]:
+    """The service connections of the running system: those between two of its ports as they are now, and
+    those of the file with an end in another process as declared (the CORBA front end binds them whenever
+    both ends are up). A consumer bound at run time (rtcon) to a provider in another process has no
+    naming-service path here: it is said in `left_out`, not written."""
+    declared = [sv for sv in system.spec.services if "/" in sv.provider or "/" in sv.consumer]
+    bound_by_file = {sv.consumer for sv in declared}
+    services = list(declared)
+    for comp in system.components.values():
+        for port in comp.ports.values():
+            provider = getattr(port, "provider", None)
+            if port.direction != "required" or provider is None:
+                continue
+            if isinstance(provider, ServiceProvider):
+                services.append(ServiceSpec(provider=provider.full_name, consumer=port.full_name))
+            elif port.full_name not in bound_by_file and left_out is not None:
+                cid = getattr(provider, "connector_id", "?")
+                far = getattr(provider, "far", "") or "a provider"
+                left_out.append(f"service connector {cid} ({port.full_name} -> {far}) to another process, bound "
+                                "at run time")  # fmt: skip
+    return services
 
 
 def _explicit(profile: ConnectorProfile) -> dict[str, Any]:
