@@ -69,6 +69,7 @@ _DENSE = 4096  # pairs (arcs × obstacles) up to which all are computed at once
 _BLOCK = 16  # arcs (of the sorted curvatures) per block (`_Pieces`)
 _FLAT = 1e-150  # [1/m] |κ| below this is a straight line in the formulas (they are exact to 1e-290 there)
 
+EXIT_TOLERANCE = 1e-9  # [m] free_ray_lengths: a contact interval ending closer than this ahead is behind
 
 def stopping_distance(vx: float | np.ndarray, acceleration: float) -> float | np.ndarray:
     """Path length [m] to stop from speed vx [m/s] at constant deceleration [m/s²]: vx² / (2a) (∞ beyond the
@@ -123,7 +124,9 @@ def free_ray_lengths(headings: np.ndarray, obstacles: np.ndarray, body_radius: f
     big_r = body_radius + obs[None, :, 2]
     disc = big_r * big_r - y * y
     sq = np.sqrt(np.maximum(disc, 0.0))
-    hit = (disc > 0) & (x + sq >= 0)
+    # (the contact interval must end ahead of the robot: one ending where it stands, to rounding, is a robot
+    # touching the circle and moving away from it, which never comes closer)
+    hit = (disc > 0) & (x + sq > EXIT_TOLERANCE)
     return np.where(hit, np.maximum(x - sq, 0.0), np.inf).min(axis=1)
 
 

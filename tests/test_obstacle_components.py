@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import rtcpy
@@ -576,6 +576,7 @@ posts = st.lists(
 
 @settings(max_examples=150, deadline=None)
 @given(obstacles=posts, body=st.floats(0.1, 0.5), psi=st.floats(-3.0, 3.0))
+@example(obstacles=np.array([[-0.2496881, 0.54557846, 0.1]]), body=0.5, psi=0.0)  # touching, moving away
 def test_free_ray_lengths_is_the_first_contact_never_closer_than_now(obstacles, body, psi) -> None:
     relaxed = relax_overlaps(obstacles, body)
     got = float(free_ray_lengths(np.array([psi]), relaxed, body)[0])
@@ -659,6 +660,20 @@ def test_when_no_forward_arc_is_open_it_turns_in_place_toward_the_nearest_way_ou
     want = expected_turn(obstacles, va_cmd)
     assert want != 0  # the sector leaves some heading in view free (a closed view: a spin, tested below)
     assert np.sign(p.va) == want, (p, want)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="open defect: the way out turns 2.27 rad right where the sampled check finds a free heading about "
+    "1.6 rad left (the sector's left edge next to two extra posts on the right); found by a random hypothesis run",
+)
+def test_the_way_out_found_by_hypothesis_turns_to_the_nearer_side() -> None:
+    test_when_no_forward_arc_is_open_it_turns_in_place_toward_the_nearest_way_out.hypothesis.inner_test(
+        d=0.5826269123981567,
+        sides=(0.828125, 1.5, False),
+        extra=np.array([[-0.31211013, -0.68197307, 0.125], [0.24253679, -0.50752552, 0.09375]]),
+        va_cmd=0.0,
+    )
 
 
 def turn_scene(obstacles: np.ndarray, angle: float) -> np.ndarray:
