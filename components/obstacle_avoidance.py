@@ -739,15 +739,18 @@ class ObstacleAvoidance(VelocityFilter):
             near = np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2] if len(obstacles) else np.zeros(1)
             nearest = float(near.min()) if len(obstacles) else math.inf
             self.stuck_episodes.append([round(now, 3), None])
+            held = self.progress.held
+            after = c.stuck_timeout if held else ROAM_TIMEOUTS * c.stuck_timeout
             self.log.warning(
-                "stuck: avoiding for %.1f s without getting %.2f m away%s (nearest obstacle %.2f m, last plan %s)",
-                c.stuck_timeout,
+                "stuck: avoiding for %.1f s without getting %.2f m %s (nearest obstacle %.2f m, last plan %s)",
+                after,
                 c.interval_length,
-                "" if self.progress.held else " from where it has been (no new ground)",
+                "away" if held else "farther from where the avoidance began (no new ground)",
                 nearest,
                 plan.kind,
             )
-            self.emit("stuck", after_s=c.stuck_timeout, nearest_m=round(nearest, 3), plan=plan.kind)
+            self.emit("stuck", after_s=after, rule="held" if held else "roaming", nearest_m=round(nearest, 3),
+                      plan=plan.kind)  # fmt: skip
         elif was and not stuck:
             self._close_episode(now)
             self.log.info("no longer stuck: moving again (plan %s)", plan.kind)

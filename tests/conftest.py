@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import os
 import subprocess
-from collections.abc import Callable, Coroutine, Iterator
+from collections.abc import Callable, Coroutine
 from pathlib import Path
 from typing import Any
 
@@ -104,11 +104,23 @@ def _untracked() -> set[str]:
     return {line[3:] for line in done.stdout.splitlines() if line.startswith("?? ")} if done.returncode == 0 else set()
 
 
-@pytest.fixture(scope="session", autouse=True)
-def tests_leave_the_repository_as_they_found_it() -> Iterator[None]:
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Note the repository's untracked files (in the controller process only under xdist)."""
+    if not hasattr(session.config, "workerinput"):
+        session.config.stash[_UNTRACKED] = _untracked()
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     """A test writes only below its tmp_path: a pty link named `mem:...` once appeared in the repository's root
-    (a real-clock Simulator given a memory device name makes a link at that relative path)."""
-    before = _untracked()
-    yield
+    (a real-clock Simulator given a memory device name makes a link at that relative path). The run fails if
+    the repository gained untracked files (judged once, by the controller, after every worker is done)."""
+    before = session.config.stash.get(_UNTRACKED, None)
+    if before is None:
+        return
     left = _untracked() - before
-    assert not left, f"tests left files in the repository: {sorted(left)}"
+    if left:
+        print(f"\ntests left files in the repository: {sorted(left)}")
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
+
+_UNTRACKED = pytest.StashKey[set[str]]()

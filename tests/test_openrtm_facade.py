@@ -800,14 +800,16 @@ def test_a_legacy_cycle_that_never_returns_cannot_keep_the_run_from_stopping(
     release = threading.Event()
     module = sys.modules[load_component_file(path.name, tmp_path).__module__]
     module.RELEASE = release  # type: ignore[attr-defined]
-    try:
-        system = run_for(f, 1.0, clock=clock)
-    finally:
-        release.set()
-    stuck = system.components["Stuck0"]
+    ran: list[Any] = []
+    runner = threading.Thread(target=lambda: ran.append(run_for(f, 1.0, clock=clock)), daemon=True)
+    runner.start()
+    runner.join(60)  # a regression hangs: fail it instead of hanging the suite
+    release.set()
+    assert ran, "the run did not end within 60 s"
+    stuck = ran[0].components["Stuck0"]
     assert stuck.lifecycle_state is LifeCycleState.ERROR
     assert "abandoned" in (stuck.last_error or "")
-    assert system.components["Ticker0"].last_error is None
+    assert ran[0].components["Ticker0"].last_error is None
 
 
 @pytest.mark.parametrize(
