@@ -243,3 +243,41 @@ def test_a_check_that_cannot_be_loaded_refuses() -> None:
 
     (problem,) = run_checks(view_of(load_system(AVOID)), [("x", _unloadable("pkg:gone", ImportError("no pkg")))])
     assert "the system check pkg:gone cannot be loaded: ImportError: no pkg" in str(problem)
+
+
+def test_unplugging_turning_and_plugging_back_the_scan_is_refused_at_the_plug(vrun) -> None:
+    """Issue 9's reviewer: `dis` the LRF from Urg_to_Obstacles, turn its window behind the robot (no check
+    sees an unconnected LRF), `con` it back: every step was taken and the scan faced backwards, published as
+    open. Connections made or removed at run time are judged as configuration changes are."""
+
+    async def main() -> None:
+        system, service = await _running()
+        scan = {"source": "LRFCapture_URG0.RangeData", "target": "Urg_to_Obstacles0.urg"}
+        await service.handle("dis", scan)
+        for param, value in (("start_deg", "180"), ("end_deg", "360")):
+            await service.handle("conf", {"instance": "LRFCapture_URG0", "action": "set", "param": param,
+                                          "value": value})  # fmt: skip
+        with pytest.raises(SystemServiceError, match=r"con LRFCapture_URG0.RangeData .* refused.*LRFCapture_URG0"):
+            await service.handle("con", scan)
+        assert not any(c.target == scan["target"] and not c.closed for c in system.connectors)
+        await service.close()
+        await system.stop()
+
+    vrun(main())
+
+
+def test_a_check_that_raises_refuses_every_change() -> None:
+    """A check that cannot judge cannot say a change is safe: its failure is never an existing problem."""
+    from rtcpy._system import checks
+
+    def broken(view: checks.SystemView) -> list[checks.Problem]:
+        raise RuntimeError("broken")
+
+    view = checks.SystemView("s", {}, (), (), {})
+    original = checks.system_checks
+    checks.system_checks = lambda: (("broken", broken),)  # type: ignore[assignment]
+    try:
+        assert [p.message for p in checks.new_problems(view, view)] == ["the system check broken failed: "
+                                                                        "RuntimeError: broken"]  # fmt: skip
+    finally:
+        checks.system_checks = original  # type: ignore[assignment]

@@ -63,6 +63,7 @@ class Problem:
     message: str
     parameter: str | None = None
     context: str | None = None  # a context's rate is to blame (rate_problems)
+    check_failed: bool = False  # the check itself raised: never taken as a problem that already existed
 
     def __str__(self) -> str:
         where = f"context {self.context}" if self.context else self.instance
@@ -128,6 +129,12 @@ class SystemView:
     def with_rate(self, context: str, rate: float) -> SystemView:
         return replace(self, rates={**self.rates, context: rate})
 
+    def with_connection(self, source: str, target: str, *, connected: bool) -> SystemView:
+        """This view with the data connection source → target made (`connected`) or removed (a proposed
+        `con` / `dis`)."""
+        pairs = [p for p in self.connections if p != (source, target)]
+        return replace(self, connections=tuple([*pairs, (source, target)] if connected else pairs))
+
 
 SystemCheck = Callable[[SystemView], Iterable[Problem]]
 
@@ -184,14 +191,17 @@ def run_checks(view: SystemView, checks: Iterable[tuple[str, SystemCheck]] | Non
             problems.extend(check(view))
         except Exception as e:
             log.exception("system check %s failed", name)
-            problems.append(Problem("(system)", f"the system check {name} failed: {type(e).__name__}: {e}"))
+            problems.append(
+                Problem("(system)", f"the system check {name} failed: {type(e).__name__}: {e}", check_failed=True)
+            )
     return problems
 
 
 def new_problems(before: SystemView, after: SystemView) -> list[Problem]:
     """The problems of `after` that `before` does not have: what a proposed change would add (a change that
-    leaves an existing problem as it was is not refused for it)."""
-    old = {str(p) for p in run_checks(before)}
+    leaves an existing problem as it was is not refused for it; a check that raises refuses every change, as
+    it cannot say the change is safe)."""
+    old = {str(p) for p in run_checks(before) if not p.check_failed}
     return [p for p in run_checks(after) if str(p) not in old]
 
 

@@ -574,10 +574,14 @@ class SystemService:
 
     async def connect(self, req: ConnectRequest) -> dict[str, Any]:
         src, dst = self._port(req.source), self._port(req.target)
-        conn = await self._between_cycles(
-            [src.owner, dst.owner],
-            lambda: self.system.connect(req.source, req.target, dict(req.properties), connector_id=req.connector_id),
-        )
+        async with self._changes:
+            self._refuse_unsafe_connection(req.source, req.target, True, f"con {req.source} {req.target}")
+            conn = await self._between_cycles(
+                [src.owner, dst.owner],
+                lambda: self.system.connect(
+                    req.source, req.target, dict(req.properties), connector_id=req.connector_id
+                ),
+            )
         return conn.describe()
 
     async def disconnect(self, req: DisconnectRequest) -> dict[str, Any]:
@@ -589,16 +593,20 @@ class SystemService:
             except KeyError as e:
                 raise SystemServiceError(str(e.args[0])) from None
             owners = [p.owner for p in (c.outport, c.inport) if p is not None]
-            await self._between_cycles(owners, c.close)
+            async with self._changes:
+                self._refuse_unsafe_connection(c.source, c.target, False, f"dis {c.id}")
+                await self._between_cycles(owners, c.close)
             return {"removed": [c.id]}
         if req.source is None or req.target is None:
             raise SystemServiceError("dis: give a connector id, or the two ports (dis A.OUT B.IN)")
         src, dst = self._port(req.source), self._port(req.target)
         if not any(c.inport is dst for c in getattr(src, "connectors", ())):
             raise SystemServiceError(f"{req.source} and {req.target} are not connected")
-        removed = await self._between_cycles(
-            [src.owner, dst.owner], lambda: self.system.disconnect_ports(req.source or "", req.target or "")
-        )
+        async with self._changes:
+            self._refuse_unsafe_connection(req.source, req.target, False, f"dis {req.source} {req.target}")
+            removed = await self._between_cycles(
+                [src.owner, dst.owner], lambda: self.system.disconnect_ports(req.source or "", req.target or "")
+            )
         return {"removed": removed}
 
     async def set_rate(self, req: SetRateRequest) -> dict[str, Any]:
@@ -618,6 +626,13 @@ class SystemService:
         (rtcpy._system.checks): the change is not applied, the old values stay."""
         view = view_of(self.system)
         self._refuse(new_problems(view, view.with_config(c.instance_name, proposed)), what)
+
+    def _refuse_unsafe_connection(self, source: str, target: str, connected: bool, what: str) -> None:
+        """SystemServiceError when making (or removing) the data connection source → target adds a problem a
+        system check finds (unplugging the scan, then turning it away, then plugging it back: each step is
+        judged)."""
+        view = view_of(self.system)
+        self._refuse(new_problems(view, view.with_connection(source, target, connected=connected)), what)
 
     @staticmethod
     def _refuse(problems: list[Problem], what: str) -> None:
