@@ -861,10 +861,13 @@ def merge_obstacles(obstacles: np.ndarray, count: int, *, keep_out: float) -> np
     relaxes ("never closer than now", geometry.relax_overlaps), which would no longer hold the obstacles it
     was made of; such a cell's obstacles stay as they are. β starts at √(A/count)/4 (A = 2π·ρ_max, the area of
     the occupied log-polar strip) and grows by √(circles / count), at least MERGE_GROWTH and at most 4, until at
-most `count` circles remain; None when even
-    one cell for everything leaves more than `count` (that many obstacles hug the body)."""
+    most `count` circles remain; None when even one cell for everything leaves more than `count` (that many
+    obstacles hug the body), or at once when more than `count` obstacles are each within keep_out of the
+    robot's centre (no merge can take one of those: the passes would only cost time, issue 9's review)."""
     obs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
     d = np.hypot(obs[:, 0], obs[:, 1])
+    if np.count_nonzero(d - obs[:, 2] <= keep_out) > count:
+        return None
     rho = np.log1p(d / keep_out)
     phi = np.arctan2(obs[:, 1], obs[:, 0]) + math.pi
     widest = 2 * math.pi + float(rho.max())  # one cell holds everything

@@ -177,10 +177,11 @@ def blind_share(
 ) -> tuple[float, int]:
     """(share, steps): of the `steps` of the scan inside the front sector, |wrap(θ_i + urg_pos_theta)| ≤
     sector_deg with θ_i = (urg_anglemin + i − urg_anglefront)·urg_res [deg], the share (0..1) whose value is an
-    error code other than no echo: d < 20 mm and d ∉ NO_ECHO_CODES. No step in the sector: (0.0, 0)."""
+    error code other than no echo: d < 20 mm and d ∉ NO_ECHO_CODES. No step in the sector: (1.0, 0), blind: a
+    scan that sees nothing ahead cannot say the way is open (issue 9's review)."""
     front = front_values(ranges_mm, sector_deg, urg_res, urg_anglefront, urg_anglemin, urg_pos_theta)
     if front.size == 0:
-        return 0.0, 0
+        return 1.0, 0
     return float(np.count_nonzero(_failed(front))) / front.size, front.size
 
 

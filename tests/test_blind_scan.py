@@ -84,8 +84,8 @@ def test_blind_share_counts_exactly_the_error_codes_ahead(
     assert int(inside.sum()) - int(edge.sum()) <= steps <= int(inside.sum()) + int(edge.sum())
     if not edge.any():
         assert steps == int(inside.sum())
-        assert share == (failed[inside].sum() / steps if steps else 0.0)
-    if not failed.any():
+        assert share == (failed[inside].sum() / steps if steps else 1.0)  # nothing ahead: blind
+    if not failed.any() and steps:
         assert share == 0.0  # valid ranges and "no echo" never make a scan blind
 
 
@@ -192,3 +192,10 @@ def test_an_episode_is_logged_once_counted_shown_and_ends_when_the_sensor_sees(
     assert "2: 361" in warnings[0]  # the code and how many steps answered it
     events = [r.getMessage() for r in caplog.records if r.getMessage().startswith("event ")]
     assert [e.split()[1] for e in events] == ["blind", "sighted"]
+
+
+def test_a_scan_with_no_step_ahead_is_blind() -> None:
+    """Issue 9's review: a window turned away from the front gave (0.0, 0), "not blind", and its obstacles
+    were published as an open way."""
+    ranges = np.full(361, 3000, dtype=np.int64)  # ±45° of the sensor, which faces backwards
+    assert blind_share(ranges, sector_deg=45.0, **{**UTM, "urg_anglefront": 180, "urg_pos_theta": 3.14}) == (1.0, 0)
