@@ -51,7 +51,11 @@ obstacle list is better than an empty one, since ObstacleMonitor's `obstacle_tim
 with zero velocity, as for a silent sensor. Each blind scan is counted (`blind_scans`); an episode (blind
 scans in a row) is logged once as a warning when it begins and once when the sensor sees again, emits the
 events `blind` and `sighted`, shows BLIND in the status, and is kept for the report (`urg_blind`, the first
-`MAX_EPISODES`). `blind_fraction` 1 turns the rule off (no share is above 100 %). URG-04LX's codes 1 and 2
+`MAX_EPISODES`). A scan is blind too when consecutive steps of the sector spanning more than `blind_wedge`
+(5°) carry such codes: a covered wedge straight ahead (a 0.5 m box at 1.5 m is 19°) can be under a quarter of
+the sector, while real scans show isolated codes (runs of 1–2 steps in the fixtures). An episode ends only
+when the share and the wedge are below half their bounds (hysteresis). `blind_fraction` 1 turns the rule off
+(the seed's behaviour). URG-04LX's codes 1 and 2
 ("low intensity") are a dark or far target as often as a dark cover: 1 counts as no echo, 2 as blind.
 
 Contract (spec 3.2): every kept point lies inside a circle; 0 < r ≤ obstacle_max_radius; circles come from
@@ -71,7 +75,7 @@ import numpy as np
 from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, ServiceConsumer, param
 from rtcpy_idl import RTC, LRFInfo, LRFNotReadyError
 
-__all__ = ["ScanGeometry", "Urg_to_Obstacles", "blind_share", "scan_points", "scan_to_obstacles"]
+__all__ = ["ScanGeometry", "Urg_to_Obstacles", "blind_share", "longest_failed_run", "scan_points", "scan_to_obstacles"]
 
 MIN_VALID_MM = 20
 MIN_RADIUS = 0.01  # [m]
@@ -185,6 +189,26 @@ def blind_share(
     return float(np.count_nonzero(_failed(front))) / front.size, front.size
 
 
+def longest_failed_run(
+    ranges_mm: np.ndarray,
+    *,
+    sector_deg: float,
+    urg_res: float,
+    urg_anglefront: int,
+    urg_anglemin: int,
+    urg_pos_theta: float,
+) -> float:
+    """[deg] the widest run of consecutive steps of the front sector (as `blind_share`) whose values are error
+    codes other than no echo: run length × urg_res."""
+    front = front_values(ranges_mm, sector_deg, urg_res, urg_anglefront, urg_anglemin, urg_pos_theta)
+    failed = _failed(front).astype(np.int8)
+    if not failed.any():
+        return 0.0
+    edges = np.diff(np.concatenate(([0], failed, [0])))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    return float((ends - starts).max()) * urg_res
+
+
 def front_values(
     ranges_mm: np.ndarray, sector_deg: float, urg_res: float, urg_anglefront: int, urg_anglemin: int, theta: float
 ) -> np.ndarray:
@@ -250,8 +274,17 @@ class Urg_to_Obstacles(DataFlowComponent):
             0.25,
             ge=0.01,
             le=1.0,
+            unit="1",
             description="extension: a scan is blind when more than this share of the front sector carries error "
             "codes other than no echo (covered, dazzled); it is not published; 1 turns the rule off",
+        )
+        blind_wedge: float = param(
+            5.0,
+            gt=0,
+            le=360,
+            unit="deg",
+            description="extension: a scan is blind too when consecutive steps of the front sector spanning more "
+            "than this carry such codes (a covered wedge straight ahead; real scans show runs of 1-2 steps)",
         )
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
@@ -268,6 +301,7 @@ class Urg_to_Obstacles(DataFlowComponent):
         self.blind = False  # the last scan was blind
         self.blind_scans = 0
         self.blind_share = 0.0  # of the last scan's front sector
+        self.blind_wedge_deg = 0.0  # [deg] the widest run of failed steps of the last scan's front sector
         self.blind_run = 0  # blind scans in the current episode
         self.blind_episodes: list[list[float | None]] = []  # [start, end] [s since activation], the first MAX_EPISODES
         self.blind_episodes_total = 0
@@ -308,8 +342,20 @@ class Urg_to_Obstacles(DataFlowComponent):
             urg_anglemin=geometry.anglemin,
             urg_pos_theta=c.urg_pos_theta,
         )
-        self.blind_share = share
-        blind = share > c.blind_fraction
+        wedge = longest_failed_run(
+            ranges_mm,
+            sector_deg=c.blind_sector,
+            urg_res=geometry.res_deg,
+            urg_anglefront=geometry.anglefront,
+            urg_anglemin=geometry.anglemin,
+            urg_pos_theta=c.urg_pos_theta,
+        )
+        self.blind_share, self.blind_wedge_deg = share, wedge
+        # an episode begins above the bounds and ends only below half of them (hysteresis: a share or wedge
+        # hovering at a bound would publish every other scan, so obstacle_timeout never stopped the robot)
+        scale = 0.5 if self.blind else 1.0
+        off = c.blind_fraction >= 1.0  # the rule turned off: the seed's behaviour
+        blind = not off and (share > scale * c.blind_fraction or wedge > scale * c.blind_wedge)
         t = round(self.now() - self.activated_at, 3)
         if blind:
             self.blind_scans += 1
@@ -392,6 +438,7 @@ class Urg_to_Obstacles(DataFlowComponent):
             "mismatched_scans": self.mismatched_scans,
             "blind": self.blind,
             "blind_share": round(self.blind_share, 3),
+            "blind_wedge_deg": round(self.blind_wedge_deg, 2),
             "blind_scans": self.blind_scans,
             "blind_episodes": self.blind_episodes_total,
         }

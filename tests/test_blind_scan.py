@@ -199,3 +199,36 @@ def test_a_scan_with_no_step_ahead_is_blind() -> None:
     were published as an open way."""
     ranges = np.full(361, 3000, dtype=np.int64)  # ±45° of the sensor, which faces backwards
     assert blind_share(ranges, sector_deg=45.0, **{**UTM, "urg_anglefront": 180, "urg_pos_theta": 3.14}) == (1.0, 0)
+
+
+def test_a_covered_wedge_straight_ahead_is_blind_and_an_episode_ends_below_half_the_bounds() -> None:
+    """Issue 9's reviewer: a 22° cover centred ahead gave a share of 0.244, under 0.25, and was published as
+    open (a 0.5 m box at 1.5 m spans 19°). And one sighted scan ended an episode: a share hovering at the bound
+    published every other scan, so obstacle_timeout never fired."""
+    from rtcpy_components.urg_to_obstacles import longest_failed_run
+
+    ranges = np.full(1081, 3000, dtype=np.int64)
+    ranges[540 - 44 : 540 + 44] = 2  # 88 steps of 0.25°: 22° ahead, "too near" (covered)
+    share, _ = blind_share(ranges, sector_deg=45.0, **UTM)
+    assert share < 0.25 and longest_failed_run(ranges, sector_deg=45.0, **UTM) == 22.0
+    real = np.array([7 if i % 40 == 0 else 3000 for i in range(1081)], dtype=np.int64)  # isolated codes
+    assert longest_failed_run(real, sector_deg=45.0, **UTM) == 0.25
+
+
+def test_an_episode_ends_only_below_half_the_bounds(vrun) -> None:
+    """Hysteresis: a share hovering at blind_fraction kept the scan published every other time."""
+    from rtcpy_components.urg_to_obstacles import ScanGeometry, Urg_to_Obstacles
+
+    async def main() -> list[bool]:
+        u = Urg_to_Obstacles("U0")
+        u.activated_at = u.now()
+        geometry = ScanGeometry(0.25, 540, 0)
+        seen = []
+        for share in (0.30, 0.20, 0.30, 0.20, 0.10, 0.20):  # of the ±45° sector (361 steps)
+            ranges = np.full(1081, 3000, dtype=np.int64)
+            failed = int(share * 361)
+            ranges[540 - 180 : 540 - 180 + failed * 2 : 2] = 7  # spread out: no wedge
+            seen.append(u._judge_blind(ranges, geometry))
+        return seen
+
+    assert vrun(main()) == [True, True, True, True, False, False]

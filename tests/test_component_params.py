@@ -90,7 +90,8 @@ SEED: dict[str, dict[str, tuple[str, Any, str]]] = {
         "urg_pos_y": ("double", 0.0, "m"),
         "urg_pos_theta": ("double", 0.0, "rad"),
         "blind_sector": ("double", 45.0, "deg"),  # extensions from here
-        "blind_fraction": ("double", 0.25, ""),
+        "blind_fraction": ("double", 0.25, "1"),
+        "blind_wedge": ("double", 5.0, "deg"),
     },
     "ObstacleMonitor": {
         "body_radius": ("double", 0.1, "m"),
