@@ -121,6 +121,8 @@ class Sink(DataFlowComponent):
 class Ticker(DataFlowComponent):
     """A native component that counts its cycles (and can wake a waiting legacy component)."""
 
+    min_rate = 10.0  # [Hz] (for the test that a legacy component cannot slow its context below it)
+
     out = OutPort(RTC.TimedDouble)
 
     def on_initialize(self) -> None:
@@ -884,3 +886,27 @@ def test_a_signal_handler_installed_at_module_level_loads_and_is_not_installed(t
     module = sys.modules[load_component_file("Sig.py", tmp_path).__module__]
     assert before == module.PREVIOUS  # type: ignore[attr-defined]
     assert signal.getsignal(signal.SIGINT) is before
+
+
+SLOWER = '''
+class Slower(OpenRTM_aist.DataFlowComponentBase):
+    def __init__(self, manager):
+        OpenRTM_aist.DataFlowComponentBase.__init__(self, manager)
+        self.answers = []
+
+    def onExecute(self, ec_id):
+        if not self.answers:
+            self.answers.append(str(self.getExecutionContext(0).set_rate(1.0)))
+        return RTC.RTC_OK
+'''
+
+
+def test_a_legacy_component_cannot_slow_its_context_below_a_participants_min_rate(tmp_path: Path) -> None:
+    """Issue 9's breaker: `getExecutionContext(0).set_rate(1.0)` from a legacy file reached the context
+    directly and the control loop ran at 1 Hz, nothing said. The context itself refuses a rate below a
+    participant's min_rate, whoever asks: the legacy call gets BAD_PARAMETER and the rate stays."""
+    legacy_file(tmp_path, "Slower", SLOWER)
+    f = system_file(tmp_path, f"  Slower0: {{type: 'openrtm:Slower.py'}}\n  Ticker0: {{type: '{TICKER}'}}\n", "")
+    system = run_for(f, 1.0)
+    assert system.components["Slower0"].legacy.answers == ["BAD_PARAMETER"]
+    assert system.contexts["main"].rate == 10 and system.components["Ticker0"].cycles >= 9

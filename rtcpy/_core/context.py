@@ -200,8 +200,16 @@ class PeriodicExecutionContext(ExecutionContext):
             raise ValueError(f"execution context rate must be in (0, {MAX_RATE:g}] Hz, not {rate!r}")
 
     async def set_rate(self, rate: float) -> None:
-        """Change the rate; the new period starts from the current cycle's deadline."""
+        """Change the rate; the new period starts from the current cycle's deadline. A rate below a
+        participant's `min_rate` is refused here too (ValueError), whatever asks for it: the system service
+        judges it first with the system checks, and this covers the paths that reach the context directly (a
+        legacy component's `getExecutionContext(0).set_rate`)."""
         self._check_rate(rate)
+        slowest = [(c.min_rate, c) for c in self.components if c.min_rate is not None and rate < c.min_rate]
+        if slowest:
+            need, who = max(slowest, key=lambda b: b[0])
+            raise ValueError(f"context {self.name}: rate {rate:g} Hz is below {need:g} Hz, the slowest rate "
+                             f"{who.instance_name} ({type(who).__name__}) is safe at (its min_rate)")  # fmt: skip
         self.rate = rate
         self._rebase = True
         for c in self.components:

@@ -557,7 +557,11 @@ class _ExecutionContext(_Guarded):
             return RETURN_CODES["PRECONDITION_NOT_MET"]
         if not (isinstance(rate, int | float) and rate > 0 and math.isfinite(rate)):
             return RETURN_CODES["BAD_PARAMETER"]
-        self._host.worker.await_on_loop(lambda: ec.set_rate(float(rate)))
+        try:
+            self._host.worker.await_on_loop(lambda: ec.set_rate(float(rate)))
+        except ValueError as e:  # below a participant's min_rate (the context says which)
+            log.warning("%s", e)
+            return RETURN_CODES["BAD_PARAMETER"]
         return RTC_OK
 
 
