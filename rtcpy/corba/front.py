@@ -342,7 +342,9 @@ class _Link:
                 self.spec.to,
             )
             self.up = False
-        if port.connector_known(self.connector_id):  # a stale half of an earlier connection
+        # a stale half of an earlier connection; or only its profile, when the half here was closed on
+        # CONNECTION_LOST: the id left in `remote` would make our own connect refuse it as a duplicate
+        if port.connector_known(self.connector_id) or self.connector_id in port.remote:
             port.servant._drop(self.connector_id)
         far = self._find_far(front)
         if far is None:

@@ -135,3 +135,72 @@ def test_a_dead_writer_is_pruned_when_the_inport_is_asked(running: Any, peers: A
     assert f"{src.path}" not in rtshell("rtcat", "-l", f"{ns}/Recorder0.rtc").stdout
     assert conn["connector"] not in connectors("Recorder0", "corbaprune")
     r.wait_for("dead connection")
+
+
+RELINK_A = """
+name: relinka
+contexts: {{main: {{type: periodic, rate: 20}}}}
+components:
+  SourceA: {{type: ConstantSource, config: {{value: 1.0, step: 1.0}}}}
+  ScalerA: {{type: Scaler}}
+connections:
+  - {{from: SourceA.out, to: ScalerA.inp}}
+  - {{from: ScalerA.out, to: /RecorderB.inp, id: across}}
+corba: {{nameservers: ['{ns}'], naming_check: 1}}
+"""
+RELINK_B = """
+name: relinkb
+contexts: {{main: {{type: periodic, rate: 20}}}}
+components:
+  RecorderB: {{type: Recorder}}
+corba: {{nameservers: ['{ns}'], naming_check: 1}}
+"""
+
+
+def _ids_at(instance: str, system: str) -> list[str]:
+    """Every connector id of an instance's ports, repeats kept (`rtcpy cat --json`)."""
+    p = subprocess.run(
+        [sys.executable, "-m", "rtcpy", "cat", instance, "--json", "--system", system],
+        capture_output=True, text=True, timeout=60, cwd=ROOT, check=True,
+    )
+    return [k["id"] for port in json.loads(p.stdout)["ports"] for k in port.get("connectors", [])]
+
+
+def test_a_declared_link_between_two_rtcpy_processes_survives_either_restarting(tmp_path: Any,
+                                                                                 name_server: Any) -> None:
+    """systems/avoid_split's path: a connection declared in the file of the process holding the OutPort
+    (`ScalerA.out -> /RecorderB.inp`, id `across`). (1) The InPort's process killed with SIGKILL and started
+    again: the writer's connector was closed on CONNECTION_LOST, and its link is made again (its stale id was
+    refused as a duplicate before). (2) The writer's process killed and started again: it makes the link with
+    the same id; the reader drops its stale half instead of keeping two connectors of one id."""
+    from .conftest import RunProcess
+
+    a_file, b_file = tmp_path / "relinka.yaml", tmp_path / "relinkb.yaml"
+    a_file.write_text(RELINK_A.format(ns=name_server.endpoint))
+    b_file.write_text(RELINK_B.format(ns=name_server.endpoint))
+    procs = [RunProcess(b_file), RunProcess(a_file)]
+
+    def delivered() -> int:
+        found = connectors("RecorderB", "relinkb").get("across")
+        return int(found["stats"]["delivered"]) if found else 0
+
+    try:
+        procs[1].wait_for(r"CORBA: connected ScalerA\.out -> /RecorderB\.inp")
+        wait_until(lambda: delivered() >= 3, timeout=30)
+        procs[0].proc.kill()
+        procs[0].proc.wait()
+        procs[1].wait_for(r"ScalerA\.out -> /RecorderB\.inp is down", timeout=30)
+        procs[0] = RunProcess(b_file)
+        procs[1].wait_for(r"CORBA: connected ScalerA\.out -> /RecorderB\.inp", count=2, timeout=30)
+        wait_until(lambda: delivered() >= 3, timeout=30)
+        assert not any("PRECONDITION_NOT_MET" in x for x in procs[1].lines), "".join(procs[1].lines)[-3000:]
+        procs[1].proc.kill()
+        procs[1].proc.wait()
+        procs[1] = RunProcess(a_file)
+        procs[1].wait_for(r"CORBA: connected ScalerA\.out -> /RecorderB\.inp", timeout=30)
+        before = delivered()
+        wait_until(lambda: delivered() >= before + 3, timeout=30)
+        assert _ids_at("RecorderB", "relinkb").count("across") == 1, _ids_at("RecorderB", "relinkb")
+    finally:
+        for p in procs:
+            p.stop()

@@ -116,3 +116,32 @@ def test_the_migration_guide_hybrid_block_is_a_valid_system(tmp_path: Path) -> N
         ("/Urg_to_Obstacles0.obstacle", "ObstacleMonitor0.obstacles"),
         ("ObstacleMonitor0.state", "/Simulator0.state"),
     ]
+
+
+def test_both_links_come_back_after_the_peer_is_killed_and_restarted(
+    tmp_path: Path, name_server: Any, peers: Any
+) -> None:
+    """A far end killed with SIGKILL and started again under the same name: the outgoing link (this process
+    holds the OutPort; its connector was closed on CONNECTION_LOST) is made again as well as the incoming one,
+    and data flow both ways again. The stale id of the closed connector must not make our own connect refuse
+    it as a duplicate (it answered PRECONDITION_NOT_MET forever before)."""
+    peer_name = "LegacyR"
+    f = tmp_path / "hybrid.yaml"
+    f.write_text(SYSTEM.format(peer=peer_name, ns=name_server.endpoint).replace("]}", "], naming_check: 1}"))
+    run = RunProcess(f)
+    try:
+        run.wait_for(r"CORBA: bound Scaler0\.rtc")
+        first = peers.named(peer_name, "--type", "TimedDouble", "--activate")
+        run.wait_for(rf"CORBA: connected Scaler0\.out -> /{peer_name}\.in")
+        first.wait_for("received", count=3, timeout=20)
+        first.kill()  # SIGKILL: no disconnect, the name stays bound to a dead object
+        run.wait_for(rf"Scaler0\.out -> /{peer_name}\.in is down", timeout=30)
+        run.wait_for(rf"/{peer_name}\.out -> Scaler0\.inp is down", timeout=30)
+        second = peers.named(peer_name, "--type", "TimedDouble", "--activate")
+        run.wait_for(rf"CORBA: connected /{peer_name}\.out -> Scaler0\.inp", count=2, timeout=30)
+        run.wait_for(rf"CORBA: connected Scaler0\.out -> /{peer_name}\.in", count=2, timeout=30)
+        got = [e["data"] for e in second.wait_for("received", count=5, timeout=20)]
+        assert all(v % 2 == 1 for v in got), got  # n + 0.5 from the new peer, doubled by Scaler0
+        assert not any("PRECONDITION_NOT_MET" in x for x in run.lines), "".join(run.lines)[-3000:]
+    finally:
+        run.stop()
