@@ -10,6 +10,8 @@
 - `superseded`: a `read_newest` took a newer datum and passed this one over;
 - `send_failed`: a remote peer refused it or could not be reached (remote transports);
 - `closed_lost`: still buffered, queued or waiting when the connector closed.
+- `refused` (not a datum's fate here): a put from a writer in another process refused before the buffer
+  (a body that does not decode, or one too large).
 One half of a connector that crosses processes counts only its own side.
 """
 
@@ -33,6 +35,7 @@ class ConnectorStats:
     send_failed: int = 0
     closed_lost: int = 0
     read_empty: int = 0  # read() found nothing new (not a datum's fate)
+    refused: int = 0  # a remote put refused before the buffer (not a datum's fate here)
 
     def as_dict(self) -> dict[str, int]:
         return asdict(self)

@@ -10,8 +10,11 @@ Push and pull. Per connector (openrtm-wire.md §5.3, §6):
   loop stalled) follows the connector's ``dataport.buffer.write.full_policy`` as an OpenRTM InPort's buffer
   (openrtm-wire.md §6.4): ``overwrite`` (the default) drops the oldest and answers PORT_OK, ``do_nothing``
   answers BUFFER_FULL, ``block`` waits up to ``write.timeout`` for room, then BUFFER_TIMEOUT; each counted in
-  the connector's stats. A body that does not decode answers PORT_ERROR and is counted (`decode_errors`),
-  never raises; so does a put once the event loop has closed;
+  the connector's stats. A body that does not decode (or one beyond `RECEIVE_BACKLOG_BYTES`) answers
+  PORT_ERROR, never raises, and is counted in the connector's stats (`refused`; decode errors also in
+  `decode_errors`); the log says the first of each reason with its detail, then at most one summary per
+  `REFUSAL_SUMMARY_S` (a writer putting garbage as fast as it can must not flood the log). A put once the
+  event loop has closed answers PORT_ERROR too;
 - at an **OutPort**: a publisher (flush/new/periodic and every push policy, as in process) whose ``send``
   encodes on the loop (microseconds; the value may change after the cycle) and queues the bytes for a sender
   thread that calls ``put`` on the narrowed ``InPortCdr`` with omniORB's call timeout: the loop never waits
@@ -52,6 +55,7 @@ SEND_QUEUE = 1024  # data waiting for the sender thread of one connector, at mos
 RECEIVE_BACKLOG = 1024  # data decoded by ORB threads and not yet in the connector's buffer, at most
 RECEIVE_BACKLOG_BYTES = 16 << 20  # [B] of CDR bodies in that backlog, at most (16 MiB)
 CODESET_KEY = "dataport.serializer.cdr.codeset"
+REFUSAL_SUMMARY_S = 10.0  # [s] between two log lines summing up the refused puts of one connector, at least
 
 
 @dataclass
@@ -245,6 +249,47 @@ class _Sender:
                 self.refused += 1
 
 
+class RefusalLog:
+    """The refused puts of one connector, logged without flooding. The first of each reason is logged at
+    WARNING with its detail; later ones are only counted, and the first refusal at least `interval` [s] after
+    the last line logs one summary of what was counted since ("N puts refused in the last T s: reason × n").
+    `total` counts every refusal. Thread-safe: ORB threads call `note` concurrently."""
+
+    def __init__(self, name: str, interval: float = REFUSAL_SUMMARY_S, clock: Any = time.monotonic) -> None:
+        self.name = name
+        self.interval = interval
+        self.clock = clock
+        self.total = 0
+        self._lock = threading.Lock()
+        self._seen: set[str] = set()  # reasons already logged in full (a fixed set of short strings)
+        self._since: dict[str, int] = {}  # reason → refusals counted and not yet in a summary
+        self._last = clock()  # when the last line was logged [s, `clock`]
+
+    def note(self, reason: str, detail: str) -> int:
+        """Count one refusal; log it, or a summary, when due. The running total."""
+        with self._lock:
+            self.total += 1
+            now = self.clock()
+            if reason not in self._seen:
+                self._seen.add(reason)
+                self._last = now
+                line: tuple[Any, ...] | None = ("%s: a put %s: %s (refused; more are counted)", reason, detail[:300])
+            else:
+                self._since[reason] = self._since.get(reason, 0) + 1
+                line = self._summary(now) if now - self._last >= self.interval else None
+            total = self.total
+        if line is not None:
+            log.warning(line[0], self.name, *line[1:])
+        return total
+
+    def _summary(self, now: float) -> tuple[Any, ...]:
+        n, span = sum(self._since.values()), now - self._last
+        parts = ", ".join(f"{reason} x{k}" for reason, k in sorted(self._since.items()))
+        self._since.clear()
+        self._last = now
+        return ("%s: %d more puts refused in the last %.0f s (%s); %d in all", n, span, parts, self.total)
+
+
 def make_inport_servant() -> Any:
     """An InPortCdr servant not yet attached to a connector (made in the handshake's publish step)."""
     base = stubs.openrtm().OpenRTM__POA.InPortCdr
@@ -259,9 +304,11 @@ def make_inport_servant() -> Any:
             self.lock = threading.Condition()  # the backlog, its size and `woken` together; a drain notifies
             self.woken = False  # a drain is scheduled on the loop and has not started yet
             self.fates = {"overwritten": 0, "dropped": 0, "timeouts": 0}  # counted here, into the stats at a drain
+            self.refusals: RefusalLog | None = None  # made at attach, named after the connector
 
         def attach(self, connector: Connector, inport: InPort[Any], buffer: Buffer) -> None:
             self.connector, self.inport, self.buffer = connector, inport, buffer
+            self.refusals = RefusalLog(connector.name)
 
         def drain(self) -> None:
             """On the loop: everything the ORB threads have put so far, in order, into the buffer."""
@@ -332,15 +379,21 @@ def make_inport_servant() -> Any:
             if c is None or inport is None or buffer is None or c.closed or loop is None or loop.is_closed():
                 return P.PORT_ERROR
             if len(data) > RECEIVE_BACKLOG_BYTES:
-                log.warning("%s: a put of %d bytes, beyond %d: refused", c.name, len(data), RECEIVE_BACKLOG_BYTES)
+                self._refuse(c, "too large", f"of {len(data)} bytes, beyond {RECEIVE_BACKLOG_BYTES}")
                 return P.PORT_ERROR
             try:
                 value = cdr.decode(inport.data_type, bytes(data), c.profile.endian, codeset=codeset_of(c))
             except (cdr.CdrError, ValueError, UnicodeDecodeError) as e:
                 TRANSPORT.decode_errors += 1
-                log.warning("%s: a put that does not decode as %s: %s", c.name, inport.type_name, e)
+                self._refuse(c, "does not decode", f"of {len(data)} bytes as {inport.type_name}: {e}")
                 return P.PORT_ERROR
             return getattr(P, self._hand_over(value, len(data), loop, c.profile.inport))
+
+        def _refuse(self, c: Connector, reason: str, detail: str) -> None:
+            """Count a refused put in the connector's stats (one int stored, which the loop only reads) and
+            log it through the connector's `RefusalLog`."""
+            if self.refusals is not None:
+                c.stats.refused = self.refusals.note(reason, detail)
 
     return InPortCdr()
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import logging
 import struct
 import threading
 from collections.abc import Iterable, Iterator
@@ -310,3 +311,108 @@ async def _concurrent(per_thread: list[int], backlog: int, policy: str) -> dict[
            "dropped": conn.stats.dropped}  # fmt: skip
     conn.close()
     return got
+
+
+class _Lines(logging.Handler):
+    """The records of rtcpy.corba.cdr, kept while attached."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.DEBUG)
+        self.records: list[logging.LogRecord] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.records.append(record)
+
+    def __enter__(self) -> _Lines:
+        logging.getLogger("rtcpy.corba.cdr").addHandler(self)
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        logging.getLogger("rtcpy.corba.cdr").removeHandler(self)
+
+
+class _Clock:
+    """A clock [s] that moves only when told."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def test_a_flood_of_malformed_puts_is_logged_once_counted_and_summed_up() -> None:
+    """4 threads putting b"" (no TimedLong decodes from it) 2,500 times each: every put answers PORT_ERROR and
+    is counted in the connector's stats (`refused`, as `rtcpy cat` shows them); the log has one line for it,
+    not 10,000. An oversize put is another reason: one line of its own. Once the summary interval has passed,
+    the next refusal logs one summary with the count; a good put still goes through."""
+    with transports_kept(), _Lines() as lines:
+        got = asyncio.run(_flood())
+    texts = [r.getMessage() for r in lines.records]
+    assert got["status"] == {"PORT_ERROR"} and got["after"] == "PORT_OK" and got["values"] == [7], got
+    assert got["refused"] == 10_002 and got["described"] == 10_002 and got["decode_errors"] == 10_001
+    first = [t for t in texts if "a put does not decode" in t]
+    large = [t for t in texts if "a put too large" in t]
+    summaries = [t for t in texts if "more puts refused" in t]
+    assert len(first) == 1 and len(large) == 1 and len(summaries) == 1 and len(texts) == 3, texts
+    assert "10000 more puts refused in the last 10 s (does not decode x10000); 10002 in all" in summaries[0]
+
+
+async def _flood() -> dict[str, Any]:
+    from rtcpy.corba import cdr_transport
+
+    cdr_transport.TRANSPORT.decode_errors = 0
+    c = Longs("Longs0")
+    conn, servant = inport_rig(c, {"dataport.buffer.length": 10})
+    clock = _Clock()
+    servant.refusals.clock = clock
+    servant.refusals._last = clock.now
+
+    def hammer() -> set[str]:
+        return {str(servant.put(b"")) for _ in range(2_500)}
+
+    results = await asyncio.gather(*(asyncio.to_thread(hammer) for _ in range(4)))
+    bound, cdr_transport.RECEIVE_BACKLOG_BYTES = cdr_transport.RECEIVE_BACKLOG_BYTES, 8
+    status = set().union(*results) | {str(servant.put(b"\0" * 9))}
+    cdr_transport.RECEIVE_BACKLOG_BYTES = bound
+    clock.now = cdr_transport.REFUSAL_SUMMARY_S
+    status |= {str(servant.put(b""))}
+    after = str(await asyncio.to_thread(servant.put, long_body(7)))
+    await settle()
+    got = {
+        "status": status,
+        "after": after,
+        "values": received(c.inp),
+        "refused": conn.stats.refused,
+        "described": conn.describe()["stats"]["refused"],
+        "decode_errors": cdr_transport.TRANSPORT.decode_errors,
+    }
+    conn.close()
+    return got
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from(["a", "b", "c"]), st.floats(0, 25)), max_size=60))
+def test_refusal_log_lines_are_few_and_every_refusal_is_accounted_for(events: list[tuple[str, float]]) -> None:
+    """Any sequence of refusals (reason, seconds since the previous one): `total` counts each; the first of
+    each reason is one line; summaries come at least `interval` apart; and the refusals in the first lines,
+    in the summaries and still pending add up to the total (none is lost from the count)."""
+    require_corba()
+    from rtcpy.corba.cdr_transport import RefusalLog
+
+    clock = _Clock()
+    refusals = RefusalLog("conn", interval=10.0, clock=clock)
+    with _Lines() as lines:
+        for reason, dt in events:
+            clock.now += dt
+            refusals.note(reason, "detail")
+    assert refusals.total == len(events)
+    firsts = [r for r in lines.records if "more are counted" in r.getMessage()]
+    summaries = [r for r in lines.records if "more puts refused" in r.getMessage()]
+    assert len(firsts) == len({reason for reason, _ in events}) and len(firsts) + len(summaries) == len(lines.records)
+    times = [r.created for r in summaries]
+    assert times == sorted(times)
+    summed = sum(int(r.args[1]) for r in summaries)  # type: ignore[index]
+    assert len(firsts) + summed + sum(refusals._since.values()) == len(events)
+    # at most one summary per interval of the (virtual) clock since the first refusal
+    assert len(summaries) <= clock.now / 10.0 + 1
