@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import sys
+import unicodedata
 from pathlib import Path
 from typing import Any
 
@@ -23,9 +24,11 @@ from rtcpy_idl import registry
 from .._jsonable import jsonable
 from . import schema
 
-__all__ = ["RecordingError", "format_info", "info", "print_recorded", "read_messages"]
+__all__ = ["RecordingError", "format_info", "info", "print_recorded", "read_messages", "shown"]
 
 MAX_METADATA_TEXT = 200  # characters of one metadata value shown by `format_info`
+MAX_FIELD = 80  # characters of one topic, type, encoding, metadata name or key shown by `format_info`
+MAX_PATH = 300  # characters of the file's name shown by `format_info`
 MAGIC = b"\x89MCAP0\r\n"  # the first 8 bytes of every MCAP file (its specification, "Magic")
 
 
@@ -225,14 +228,60 @@ def _decoded(decode: Any, msg: Any, topic: str, path: Path) -> Any:
 
 
 _TRUNCATED = "  (truncated: no summary; read to the last complete chunk)"
+_UNPRINTABLE = {"Cc", "Cf", "Cs", "Co", "Cn", "Zl", "Zp"}  # controls, format (bidi overrides), separators...
+
+
+def _escaped(ch: str) -> str:
+    """One character as the terminal may show it: itself, or a Python-style escape (``\\x1b``, ``\\u202e``)
+    for what would act on the terminal instead of being shown (ESC starts CSI/OSC sequences) or mislead."""
+    if ch == "\\":
+        return "\\\\"
+    if unicodedata.category(ch) not in _UNPRINTABLE:
+        return ch
+    n = ord(ch)
+    return f"\\x{n:02x}" if n < 0x100 else f"\\u{n:04x}" if n < 0x10000 else f"\\U{n:08x}"
+
+
+def shown(text: str, limit: int, newline: str | None = None) -> str:
+    """`text` made safe for a terminal and at most `limit` characters (`_shown`)."""
+    return _shown(text, limit, newline)[0]
+
+
+def _shown(text: str, limit: int, newline: str | None = None) -> tuple[str, bool]:
+    """(`text` made safe for a terminal and at most `limit` characters (limit > 30), whether it was cut):
+    every control character escaped (`_escaped`; a backslash doubled, so an escape is never ambiguous;
+    `newline` shown for a line feed when given), and a longer text cut to fit with ``… (N characters)``, N its
+    length in the file."""
+    pieces = [newline if (ch == "\n" and newline is not None) else _escaped(ch) for ch in text]
+    if sum(map(len, pieces)) <= limit:
+        return "".join(pieces), False
+    suffix = f"… ({len(text)} characters)"
+    kept: list[str] = []
+    room = limit - len(suffix)
+    for piece in pieces:
+        if len(piece) > room:
+            break
+        kept.append(piece)
+        room -= len(piece)
+    return "".join(kept) + suffix, True
 
 
 def format_info(d: dict[str, Any]) -> str:
-    """The text `rtcpy info` prints."""
+    """The text `rtcpy info` prints. Everything read from the file (and its name) goes through `_shown`: a
+    hostile topic cannot clear the screen or set the title, and no field is wider than `MAX_FIELD`
+    (`MAX_METADATA_TEXT` for a metadata value, `MAX_PATH` for the file's name); a last line says when a text
+    was cut (`rtcpy info --json` gives every text whole, JSON-escaped)."""
+    cut = False
+
+    def field(text: str, limit: int = MAX_FIELD, newline: str | None = None) -> str:
+        nonlocal cut
+        out, shortened = _shown(text, limit, newline)
+        cut = cut or shortened
+        return out
+
     size = d["size_bytes"]
     out = [
-        f"Files:             {d['file']}"
-        + ("  (truncated: no summary; read to the last complete chunk)" if d["truncated"] else ""),
+        f"Files:             {field(d['file'], MAX_PATH)}" + (_TRUNCATED if d["truncated"] else ""),
         f"Bag size:          {size / 1e6:.3f} MB",
         "Storage id:        mcap",
         f"Duration:          {d['duration_s']:.3f} s",
@@ -241,19 +290,17 @@ def format_info(d: dict[str, Any]) -> str:
         f"Messages:          {d['messages']}",
         "Topic information:",
     ]
-    width = max((len(c["topic"]) for c in d["channels"]), default=10)
-    for c in d["channels"]:
-        out.append(
-            f"  {c['topic']:<{width}}  {c['type']:<24} {c['encoding']:<5} count {c['count']:>7}  {c['rate_hz']:8.2f} Hz"
-        )
+    rows = [(field(c["topic"]), field(c["type"]), field(c["encoding"]), c) for c in d["channels"]]
+    width = max((len(topic) for topic, *_ in rows), default=10)
+    for topic, type_name, encoding, c in rows:
+        out.append(f"  {topic:<{width}}  {type_name:<24} {encoding:<5} count {c['count']:>7}  {c['rate_hz']:8.2f} Hz")
     out.append("Metadata:")
     for name, values in d["metadata"].items():
-        out.append(f"  {name}:")
+        out.append(f"  {field(name)}:")
         for k, v in values.items():
-            text = v.replace("\n", "⏎")
-            if len(text) > MAX_METADATA_TEXT:
-                text = text[: MAX_METADATA_TEXT - 1] + f"… ({len(v)} characters)"
-            out.append(f"    {k}: {text}")
+            out.append(f"    {field(k)}: {field(v, MAX_METADATA_TEXT, newline='⏎')}")
+    if cut:
+        out.append("(a text ending in '… (N characters)' is shortened; `rtcpy info --json` gives it whole)")
     return "\n".join(out)
 
 
