@@ -89,7 +89,7 @@ def recorded_report(path: Path) -> dict[str, Any]:
         try:
             if topic == CHANGES_TOPIC:
                 if len(changes) < MAX_HISTORY:
-                    changes.append({"t": t, **json.loads(data)})
+                    changes.append(_change(t, json.loads(data)))
                 else:
                     changes_cut += 1
                 continue
@@ -105,6 +105,23 @@ def recorded_report(path: Path) -> dict[str, Any]:
                 f"{path}: the message of {topic} at {t:.3f} s does not decode: {type(e).__name__}: {e}"
             ) from None
     return _assemble(d, meta, ports, changes, changes_cut)
+
+
+def _change(t: float, change: Any) -> dict[str, Any]:
+    """One entry of `changes`: the recorded change with `t` [s since the first message] computed from its log
+    time; a ``t`` the message itself carries is not the recording's and does not replace it."""
+    if not isinstance(change, dict):
+        raise TypeError(f"a change is a JSON object, not {type(change).__name__}")
+    return {"t": t, **{k: v for k, v in change.items() if k != "t"}}
+
+
+def _json_field(text: str, key: str) -> Any:
+    """`key` of the JSON object `text` (a metadata value); None when `text` is not one (a hand-made file)."""
+    try:
+        obj = json.loads(text)
+    except ValueError:
+        return None
+    return obj.get(key) if isinstance(obj, dict) else None
 
 
 def _add_state(p: _Port, t: float, state_id: int) -> None:
@@ -125,9 +142,11 @@ def _assemble(
     start, duration = d["start_ns"], d["duration_s"]
     components: dict[str, str] = {}
     active_sets = {
-        name: json.loads(text).get("active_set") for name, text in d["metadata"].get("configuration", {}).items()
+        name: _json_field(text, "active_set") for name, text in d["metadata"].get("configuration", {}).items()
     }
     for c in changes:
+        if not isinstance(c.get("instance"), str):
+            continue  # not a change the recorder writes (it names an instance): kept in `changes`, nothing more
         if c.get("kind") == "state":
             components[c["instance"]] = c["value"]
         elif c.get("kind") == "active_set":
@@ -166,7 +185,10 @@ def _assemble(
         out["history_cut"] = {"changes": cut, **{t: p.cut for t, p in recorded.items() if p.cut}}
     stats = d["metadata"].get("rtcpy.recording", {}).get("stats")
     if stats:
-        out["recording"] = json.loads(stats)
+        try:
+            out["recording"] = json.loads(stats)
+        except ValueError:
+            out["recording"] = {"error": "the recorder's closing statistics are not JSON"}
     return out
 
 
