@@ -113,6 +113,7 @@ def _positive(what: str) -> Callable[[str], float]:
 
 _seconds = _positive("seconds")
 _hertz = _positive("a rate in Hz")
+_speed = _positive("a speed factor (N times the recorded speed)")
 
 
 def _tcp_port(text: str) -> int:
@@ -300,7 +301,7 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("play", type=Path, metavar="FILE.mcap")
     pl.add_argument("--into", dest="file", type=Path, required=True, metavar="SYSTEM.yaml")
     pl.add_argument("--ports", dest="play_ports", nargs="+", metavar="INST.PORT", help="replay only these OutPorts")
-    pl.add_argument("--rate", type=_hertz, default=1.0, metavar="N", help="N times the recorded speed (default 1)")
+    pl.add_argument("--rate", type=_speed, default=1.0, metavar="N", help="N times the recorded speed (default 1)")
     pl.add_argument("--clock", choices=("real", "virtual"), default="real", help="virtual: deterministic replay")
     pl.add_argument("--duration", type=_seconds, metavar="S", help="stop after S seconds (of the chosen clock)")
     pl.add_argument("--record", type=Path, metavar="FILE.mcap", help="record the replayed run's OutPorts too")
