@@ -172,6 +172,20 @@ def test_info_escapes_control_characters_and_bounds_each_field(tmp_path: Path) -
     assert LONG in [c["topic"] for c in whole["channels"]]
 
 
+def test_error_messages_listing_a_files_channels_escape_and_bound_them(tmp_path: Path) -> None:
+    """`print --from` and `play` name the channels of the file when the asked one is not there: escaped, each
+    cut at 80 characters (before: raw, the 100,000-character topic whole)."""
+    path = tmp_path / "hostile.mcap"
+    hostile(path)
+    errors = [
+        rtcpy("print", "Nobody0.out", "--from", str(path), tmp=tmp_path, ok=False),
+        rtcpy("play", str(path), "--into", str(AVOID), "--ports", "Nobody0.out", tmp=tmp_path, ok=False),
+    ]
+    for r in errors:
+        assert r.returncode != 0 and "has no channel Nobody0.out; channels: \\x1b[2J" in r.stderr
+        assert "\x1b" not in r.stderr and "\x07" not in r.stderr and len(r.stderr) < 5_000
+
+
 def test_info_of_an_ordinary_recording_shows_its_topics_whole(avoid_run: Path) -> None:
     """Nothing escaped; every topic and type as it is; only long metadata values (the system file's text, as
     before) are shortened, and the last line says so."""
@@ -231,3 +245,23 @@ def test_report_times_changes_by_the_recording_not_by_the_message(tmp_path: Path
     assert [c["t"] for c in report["changes"]] == [0.0, 1.0, 2.0]
     assert report["changes"][1] == {**forged, "t": 1.0}
     assert report["components"] == {"A0": "ERROR"}
+
+
+def test_report_of_hand_made_metadata_is_a_report(tmp_path: Path) -> None:
+    """Configuration metadata and closing statistics that are not JSON cost their entry (before: a traceback)."""
+    path = tmp_path / "changes.mcap"
+    changes_file(path, [{"kind": "active_set", "instance": "A0", "value": "mode1"}])
+    spoiled = tmp_path / "spoiled.mcap"
+    with open(path, "rb") as f, open(spoiled, "wb") as g:
+        reader = make_reader(f)
+        w = Writer(g)
+        w.start()
+        cid = w.register_channel("/rtcpy/changes", "json", w.register_schema("rtcpy.Change", "jsonschema", b"{}"))
+        for _, _, m in reader.iter_messages():
+            w.add_message(cid, m.log_time, m.data, m.publish_time)
+        w.add_metadata("configuration", {"A0": "not json", "B0": "[1, 2]"})
+        w.add_metadata("rtcpy.recording", {"stats": "{cut"})
+        w.finish()
+    report = recorded_report(spoiled)
+    assert report["active_sets"] == {"A0": "mode1", "B0": None}
+    assert "not JSON" in report["recording"]["error"]

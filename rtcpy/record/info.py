@@ -24,7 +24,7 @@ from rtcpy_idl import registry
 from .._jsonable import jsonable
 from . import schema
 
-__all__ = ["RecordingError", "format_info", "info", "print_recorded", "read_messages", "shown"]
+__all__ = ["RecordingError", "format_info", "info", "print_recorded", "read_messages", "shown", "topic_list"]
 
 MAX_METADATA_TEXT = 200  # characters of one metadata value shown by `format_info`
 MAX_FIELD = 80  # characters of one topic, type, encoding, metadata name or key shown by `format_info`
@@ -189,7 +189,7 @@ def print_recorded(path: Path, port: str, count: int | None, as_json: bool, shor
         return 1
     channel = next((c for c in d["channels"] if c["topic"] == port), None)
     if channel is None:
-        topics = ", ".join(c["topic"] for c in d["channels"])
+        topics = topic_list([c["topic"] for c in d["channels"]])
         print(f"rtcpy print: {path} has no channel {port}; channels: {topics}", file=sys.stderr)
         return 1
     try:
@@ -264,6 +264,16 @@ def _shown(text: str, limit: int, newline: str | None = None) -> tuple[str, bool
         kept.append(piece)
         room -= len(piece)
     return "".join(kept) + suffix, True
+
+
+MAX_LISTED = 20  # topics named by an error message that lists a file's channels
+
+
+def topic_list(topics: list[str]) -> str:
+    """The channels of a file, for an error message: each `shown` (escaped, `MAX_FIELD` characters at most),
+    the first `MAX_LISTED`, then how many more."""
+    listed = ", ".join(shown(t, MAX_FIELD) for t in topics[:MAX_LISTED])
+    return listed + (f" and {len(topics) - MAX_LISTED} more" if len(topics) > MAX_LISTED else "")
 
 
 def format_info(d: dict[str, Any]) -> str:

@@ -44,7 +44,7 @@ from .._core.component import DataFlowComponent
 from .._ports.ports import OutPort
 from .._system.build import System
 from . import schema
-from .info import RecordingError, info, read_messages
+from .info import RecordingError, info, read_messages, topic_list
 
 __all__ = ["Player", "PlayerError"]
 
@@ -100,7 +100,7 @@ class Player:
         for ref in wanted:
             if ref not in recorded:
                 if ports:
-                    raise PlayerError(f"{self.path} has no channel {ref}; channels: {', '.join(recorded)}")
+                    raise PlayerError(f"{self.path} has no channel {ref}; channels: {topic_list(list(recorded))}")
                 continue
             try:
                 port = self.system.port(ref)
@@ -118,7 +118,8 @@ class Player:
                 raise PlayerError(f"{ref} was recorded as {recorded[ref]}; the system's port is {port.type_name}")
             topics[ref] = cls
         if not topics:
-            raise PlayerError(f"nothing of {self.path} feeds {self.system.name} (channels: {', '.join(recorded)})")
+            channels = topic_list(list(recorded))
+            raise PlayerError(f"nothing of {self.path} feeds {self.system.name} (channels: {channels})")
         return topics
 
     def prepare(self) -> None:
