@@ -100,6 +100,10 @@ class SystemView:
     connections: tuple[tuple[str, str], ...]  # (INST.OUTPORT, INST.INPORT), local ends only
     services: tuple[tuple[str, str], ...]  # (INST.PROVIDED, INST.REQUIRED)
     rates: Mapping[str, float | None]  # context → rate [Hz], None for a stepped context
+    # (INST.OUTPORT, INST.INPORT) data connections with one end in another process (``PATH/INSTANCE.PORT``):
+    # a check can tell "goes nowhere" from "goes to a process it cannot see"
+    remote: tuple[tuple[str, str], ...] = ()
+    exported: bool = False  # the instances are bound on a naming service (corba:): any port may reach a process
 
     def of_type(self, cls: type) -> list[InstanceView]:
         return [v for v in self.instances.values() if v.is_a(cls)]
@@ -154,13 +158,15 @@ def view_of(system: System) -> SystemView:
     else:
         pairs = [(cn.from_, cn.to) for cn in system.spec.connections]
     connections = tuple((a, b) for a, b in pairs if not (is_remote(a) or is_remote(b)))
+    remote = tuple((a, b) for a, b in pairs if is_remote(a) or is_remote(b))
     services = tuple(
         (s.provider, s.consumer) for s in system.spec.services if not (is_remote(s.provider) or is_remote(s.consumer))
     )
     rates = {
         name: ec.rate if isinstance(ec, PeriodicExecutionContext) else None for name, ec in system.contexts.items()
     }
-    return SystemView(system.name, instances, connections, services, rates)
+    exported = system.spec.corba is not None
+    return SystemView(system.name, instances, connections, services, rates, remote, exported)
 
 
 @functools.cache
