@@ -118,7 +118,14 @@ import numpy as np
 
 from rtcpy import ConfigModel, PeriodicExecutionContext, param
 
-from .geometry import free_arc_length, free_arc_lengths, free_ray_lengths, nearest_obstacles, relax_overlaps
+from .geometry import (
+    free_arc_length,
+    free_arc_lengths,
+    free_ray_lengths,
+    nearest_obstacles,
+    relax_overlaps,
+    stopping_distance,
+)
 from .velocity import VelocityFilter
 
 __all__ = [
@@ -684,6 +691,12 @@ class ObstacleAvoidance(VelocityFilter):
             unit="s",
             description="extension: avoiding this long without getting interval_length away is reported as stuck",
         )
+
+    @classmethod
+    def lookahead_needed(cls, config: Config, speed: float) -> float:
+        """[m] ahead of the robot's centre within which obstacles must be seen to stop from `speed` [m/s], as
+        CollisionDetection: body_radius + speed²/(2·acceleration) + space (rtcpy_components.safety)."""
+        return float(config.body_radius + stopping_distance(speed, config.acceleration) + config.space)
 
     def start_afresh(self) -> None:
         super().start_afresh()

@@ -21,11 +21,31 @@ dropped). The robot then drives into what it cannot see. The rule, for every Urg
 v [m/s] is the fastest speed the stack may be commanded or choose: the largest of the velocity sources' own
 bounds (PathFollower.cruise_speed, ObstacleAvoidance.max_speed), no more than the drive's max_speed when the
 drive (Simulator) is part of the system, the drive's max_speed when no source declares one, and 1.0 m/s (the
-simulated drive's default) when nothing in the system says.
+simulated drive's default) when nothing in the system says. The velocity connections are followed: a source
+feeding a velocity input of the stack or the drive (ObstacleMonitor, CollisionDetection, ObstacleAvoidance,
+Simulator) that declares no bound (a teleop, another process) may go as fast as the drive: its bound is the
+drive's max_speed, or, with no drive here, the largest of 1.0 m/s and the known bounds. ObstacleMonitor and
+CollisionDetection only pass on or slow what they are given, so they are no sources.
 
-A consumer declares what it needs with a classmethod ``lookahead_needed(config, speed) -> float`` [m]
-(CollisionDetection, ObstacleMonitor); one without it but with body_radius, acceleration and space (such as
-ObstacleAvoidance) needs its stopping distance, body_radius + v²/(2·acceleration) + space.
+A consumer is a type that declares what it needs, with a classmethod ``lookahead_needed(config, speed) ->
+float`` [m] (CollisionDetection, ObstacleMonitor, ObstacleAvoidance), and the half-width of its path in its
+configuration's body_radius; a type without the classmethod does not stop on obstacles (no duck typing on
+parameter names), and one that declares a need without a body_radius is refused, named ("cannot be judged").
+
+An obstacle list that leaves the process (a connection to ``PATH/INSTANCE.PORT``, or no connection at all in a
+system with a ``corba:`` section, whose ports another process may connect: systems/avoid_split/sensor.yaml) is
+judged as if REMOTE_CONSUMER took it, CollisionDetection as systems/avoid.yaml ships it (body 0.3 m,
+deceleration 0.5 m/s², space 0.3 m: the shipped split's control side), and the problem says so.
+
+Two more rules for each Urg_to_Obstacles U:
+- its own geometry, when no LRF service tells it the scan's steps (the seed's case, no ``services:``):
+  urg_res, urg_anglefront and urg_anglemin must place every point of the connected LRFCapture_URG's scan within
+  half a step of where the sensor measured it, on the simulated URG's model, or on at least one known model
+  (`geometry_problems`); a wrong front rotates every obstacle, a wrong resolution spreads them;
+- its blind rule's sector, ±blind_sector around ahead (robot frame), must hold every direction from the sensor
+  to the corridor (±45° for the shipped 0.3 m body from the centre), or a cover over the path's edges passes as
+  sight. blind_fraction 1 turns the blind rule off, a documented choice (the seed's behaviour): it is logged
+  as a warning, not refused, and the sector is then not judged.
 
 Instances are found by type and by connection, never by name. Where no LRFCapture_URG feeds U (a recorded scan)
 the window is unknown and only the range is checked. The window is the one the sensor would publish: start_deg
@@ -36,25 +56,43 @@ mode0's −90..270 (a whole turn asked, ±135° given) turned by π is seen to f
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 
 from rtcpy._system.checks import InstanceView, Problem, SystemView
-from rtcpy_idl import RTC
+from rtcpy_idl import IIS, RTC
 
-from .geometry import stopping_distance
+from .collision_detection import CollisionDetection
 from .hokuyo.simulated import MODELS
 from .lrf_capture_urg import LRFCapture_URG, steps_for_angles
 from .obstacle_avoidance import ObstacleAvoidance
+from .obstacle_monitor import ObstacleMonitor
 from .path_follower import PathFollower
 from .simulator import Simulator
 from .urg_to_obstacles import Urg_to_Obstacles
 
-__all__ = ["Corridor", "covers", "directions", "scan_covers_path", "scan_window", "speed_bound"]
+__all__ = [
+    "REMOTE_CONSUMER",
+    "Corridor",
+    "covers",
+    "directions",
+    "geometry_problems",
+    "scan_covers_path",
+    "scan_window",
+    "speed_bound",
+]
+
+log = logging.getLogger("rtcpy_components.safety")
 
 DEFAULT_SPEED = 1.0  # [m/s] when no component of the system bounds the speed (the simulated drive's default)
 SPEED_BOUNDS = ((PathFollower, "cruise_speed"), (ObstacleAvoidance, "max_speed"))  # velocity sources
+PASS_THROUGH = (ObstacleMonitor, CollisionDetection)  # forward or slow the velocity they are given, never raise it
+VELOCITY_SINKS = (ObstacleMonitor, CollisionDetection, ObstacleAvoidance, Simulator)  # whose velocity inputs count
+# the consumer assumed behind an obstacle list that leaves the process: CollisionDetection as systems/avoid.yaml
+# ships it (the shipped split, systems/avoid_split, runs exactly this on its control side)
+REMOTE_CONSUMER = CollisionDetection.Config(body_radius=0.3, acceleration=0.5, space=0.3, interval_length=0.3)
 FULL_TURN = 360.0
 
 
@@ -72,14 +110,36 @@ class Corridor:
 
 
 def speed_bound(view: SystemView) -> float:
-    """v [m/s] of the module docstring."""
-    sources = [float(getattr(v.config, name)) for cls, name in SPEED_BOUNDS for v in view.of_type(cls)]
+    """v [m/s] of the module docstring: the largest bound of the velocity sources, at most the drive's."""
     drives = [float(v.config.max_speed) for v in view.of_type(Simulator)]
-    if sources and drives:
-        return min(max(sources), max(drives))
-    if sources:
-        return max(sources)
+    known = [float(getattr(v.config, name)) for cls, name in SPEED_BOUNDS for v in view.of_type(cls)]
+    unknown = _unknown_sources(view)
+    if unknown:  # a source that says nothing of its speed may go as fast as the drive
+        known.append(max(drives) if drives else max([DEFAULT_SPEED, *known]))
+    if known and drives:
+        return min(max(known), max(drives))
+    if known:
+        return max(known)
     return max(drives) if drives else DEFAULT_SPEED
+
+
+def _unknown_sources(view: SystemView) -> list[str]:
+    """The out ports (INST.PORT, or another process's) feeding a velocity input of the stack or the drive whose
+    instance declares no speed bound (not in SPEED_BOUNDS) and is no pass-through (ObstacleMonitor,
+    CollisionDetection only forward or slow down what they are given): a teleop, a constant, a remote process."""
+    found = []
+    for sink in (v for v in view.instances.values() if issubclass(v.cls, VELOCITY_SINKS)):
+        for port in sink.cls.declared_ports():
+            if sink.port_type(port) is not IIS.TimedVelocity2D:
+                continue
+            ref = f"{sink.name}.{port}"
+            found += [a for a, b in view.remote if b == ref]
+            for source in view.into(ref):
+                inst = view.instance(source)
+                bounded = inst is not None and issubclass(inst.cls, (*(cls for cls, _ in SPEED_BOUNDS), *PASS_THROUGH))
+                if not bounded:
+                    found.append(source)
+    return found
 
 
 def covers(window_lo: float, window_width: float, arc_lo: float, arc_width: float) -> bool:
@@ -125,39 +185,132 @@ def _consumers(view: SystemView, start: str) -> list[InstanceView]:
 
 
 def _need(inst: InstanceView, speed: float) -> float | None:
-    """[m] how far ahead `inst` must see obstacles (module docstring), None if it does not stop on them."""
+    """[m] how far ahead `inst` must see obstacles: its type's ``lookahead_needed`` (module docstring); None
+    for a type that declares none (it does not stop on obstacles)."""
     hook = getattr(inst.cls, "lookahead_needed", None)
-    if hook is not None:
-        return float(hook(inst.config, speed))
-    c = inst.config
-    if all(hasattr(c, n) for n in ("body_radius", "acceleration", "space")):
-        return float(c.body_radius + stopping_distance(speed, c.acceleration) + c.space)
-    return None
+    return None if hook is None else float(hook(inst.config, speed))
+
+
+def _needs(view: SystemView, u: InstanceView, speed: float) -> list[tuple[Corridor, str]]:
+    """(corridor, why) for every consumer of `u`'s obstacles; for a list that leaves the process, the
+    REMOTE_CONSUMER's, said so (a connection to another process, or none at all in a system whose ports other
+    processes may connect to: systems/avoid_split/sensor.yaml, where the control side makes it); a consumer
+    whose configuration has no body_radius is named in the why and given no width (NaN), so that the check
+    refuses the system with that reason instead of raising."""
+    needs = []
+    for consumer in _consumers(view, f"{u.name}.obstacle"):
+        need = _need(consumer, speed)
+        if need is not None:
+            needs.append(_corridor(f"{consumer.name} ({consumer.cls.__name__})", consumer.config, need, speed))
+    port = f"{u.name}.obstacle"
+    if any(a == port for a, _ in view.remote) or (view.exported and not needs and not view.out_of(port)):
+        need = CollisionDetection.lookahead_needed(REMOTE_CONSUMER, speed)
+        who = "the consumer in another process (judged as CollisionDetection as systems/avoid.yaml ships it)"
+        needs.append(_corridor(who, REMOTE_CONSUMER, need, speed))
+    return needs
+
+
+def _corridor(who: str, config: object, need: float, speed: float) -> tuple[Corridor, str]:
+    body = getattr(config, "body_radius", None)
+    if not isinstance(body, int | float):
+        return Corridor(0.0, 0.0, math.nan), f"{who} needs {need:.3g} m ahead but has no body_radius"
+    body = float(body)
+    why = f"{who} must see {need:.3g} m ahead of the robot's centre, {2 * body:.3g} m wide, to stop from {speed:g} m/s"
+    return Corridor(body, max(need, body), body), why
 
 
 def scan_covers_path(view: SystemView) -> Iterator[Problem]:
-    """The avoid stack's check (module docstring): for each Urg_to_Obstacles instance, at most one problem of
-    range and one of direction, for the consumer that needs the most."""
+    """The avoid stack's check (module docstring): for each Urg_to_Obstacles instance, the problems of its
+    geometry, then at most one problem of range, one of direction and one of blind sector, for the consumer that
+    needs the most."""
     speed = speed_bound(view)
     for u in view.of_type(Urg_to_Obstacles):
         sensor = (u.config.urg_pos_x, u.config.urg_pos_y)
         lrf = next(
             (i for ref in view.into(f"{u.name}.urg") if (i := view.instance(ref)) and i.is_a(LRFCapture_URG)), None
         )
-        needs = []
-        for consumer in _consumers(view, f"{u.name}.obstacle"):
-            need = _need(consumer, speed)
-            if need is not None:
-                body = consumer.config.body_radius
-                why = (
-                    f"{consumer.name} ({consumer.cls.__name__}) must see {need:.3g} m ahead of the robot's centre, "
-                    f"{2 * body:.3g} m wide, to stop from {speed:g} m/s"
-                )
-                needs.append((Corridor(body, max(need, body), body), why))
-        range_problems = (p for c, why in needs if (p := _range_problem(u, sensor, c, why)) is not None)
-        yield from _worst(range_problems)
+        yield from geometry_problems(view, u, lrf)
+        needs = _needs(view, u, speed)
+        widthless = [why for c, why in needs if math.isnan(c.half_width)]
+        if widthless:
+            yield Problem(u.name, f"the path ahead cannot be judged: {widthless[0]}")
+        needs = [(c, why) for c, why in needs if not math.isnan(c.half_width)]
+        yield from _worst(p for c, why in needs if (p := _range_problem(u, sensor, c, why)) is not None)
         if lrf is not None:
             yield from _worst(p for c, why in needs if (p := _window_problem(u, lrf, view, sensor, c, why)) is not None)
+        yield from _blind_problems(u, sensor, needs)
+
+
+def _blind_problems(
+    u: InstanceView, sensor: tuple[float, float], needs: list[tuple[Corridor, str]]
+) -> Iterator[Problem]:
+    """blind_sector (robot frame, ±blind_sector around ahead) must hold every direction from the sensor to the
+    corridor, or a cover over the path's corners passes as sight. blind_fraction 1 turns the blind rule off: a
+    documented choice (the seed's behaviour), so it is logged as a warning, never refused, and the sector is then
+    not judged."""
+    c = u.config
+    if c.blind_fraction >= 1.0:
+        if needs:
+            log.warning(
+                "%s: blind_fraction 1 turns the blind-scan rule off: a covered sensor looks like an open field", u.name
+            )
+        return
+    problems = []
+    for corridor, why in needs:
+        arc_lo, arc_width = directions(sensor, corridor)
+        if covers(-c.blind_sector, 2 * c.blind_sector, arc_lo, arc_width):
+            continue
+        half = max(abs(arc_lo), abs(arc_lo + arc_width)) if arc_width < FULL_TURN else 180.0
+        text = (
+            f"blind_sector {c.blind_sector:g}° is narrower than the path ahead, at {arc_lo:.4g}°.."
+            f"{arc_lo + arc_width:.4g}° (robot frame, 0° ahead, CCW; ±{half:.4g}° needed): a cover over its "
+            f"edges would not be seen: {why}"
+        )
+        problems.append((half - c.blind_sector, Problem(u.name, text, "blind_sector")))
+    yield from _worst(iter(problems))
+
+
+def geometry_problems(view: SystemView, u: InstanceView, lrf: InstanceView | None) -> Iterator[Problem]:
+    """Where no LRF service tells Urg_to_Obstacles the scan's steps (the seed's case), its urg_res,
+    urg_anglefront and urg_anglemin must say where the connected LRFCapture_URG's points are: for some URG model
+    (the simulated one's when a Simulator is in the system, else any known), every point's angle
+    (urg_anglemin + i − urg_anglefront)·urg_res [deg] within half a step of the angle the sensor measured it at,
+    (first + i − afrt)·360/ares, for i in 0..N−1 (the error is linear in i: its ends bound it)."""
+    if lrf is None or view.provider_of(f"{u.name}.LRF") is not None:
+        return
+    models = sorted({v.config.urg_model for v in view.of_type(Simulator)}) or sorted(MODELS)
+    misses = [m for model in models if (m := _geometry_miss(u, lrf, model)) is not None]
+    if len(misses) < len(models):
+        return
+    parameter, text = misses[0]
+    others = "".join(f"; {t}" for _, t in misses[1:])
+    yield Problem(u.name, f"{text}{others} (no LRF service connected: the configuration places every point)", parameter)
+
+
+def _geometry_miss(u: InstanceView, lrf: InstanceView, model: str) -> tuple[str, str] | None:
+    """(parameter to blame, why) when u's step geometry disagrees with `lrf`'s scan on `model`, else None."""
+    c = u.config
+    steps = steps_for_angles(MODELS[model].params, float(lrf.config.start_deg), float(lrf.config.end_deg))
+    true_res = 360.0 / steps.ares
+    errors = [
+        (c.urg_anglemin + i - c.urg_anglefront) * c.urg_res - (steps.start + i - steps.afrt) * true_res
+        for i in (0, steps.total - 1)
+    ]
+    if max(abs(e) for e in errors) <= true_res / 2:
+        return None
+    if abs(c.urg_res - true_res) * (steps.total - 1) > true_res / 2:
+        parameter = "urg_res"
+    elif c.urg_anglefront != steps.afrt:
+        parameter = "urg_anglefront"
+    else:
+        parameter = "urg_anglemin"
+    text = (
+        f"urg_res {c.urg_res:g}°, urg_anglefront {c.urg_anglefront}, urg_anglemin {c.urg_anglemin} misplace the "
+        f"points of {lrf.name}'s scan on a {model} (start_deg {lrf.config.start_deg:g}, end_deg "
+        f"{lrf.config.end_deg:g}: {true_res:.6g}°, front step {steps.afrt}, first step {steps.start}) by up to "
+        f"{max(abs(e) for e in errors):.4g}°, more than half a step"
+    )
+    return parameter, text
 
 
 def _worst(problems: Iterator[tuple[float, Problem]]) -> Iterator[Problem]:

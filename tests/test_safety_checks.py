@@ -1,28 +1,47 @@
-"""Issue 9, item 1 and 3 of the S2 findings: settings in range on their own that blind the stack or slow its loop
-are refused, at `rtcpy check`, at start and at run time (rtcpy._system.checks, rtcpy_components.safety)."""
+"""Issue 9, item 1 and 3 of the S2 findings, and the reviewer's five holes (split systems, Urg_to_Obstacles'
+own geometry, blind_sector, unknown velocity sources, duck-typed consumers): settings in range on their own that
+blind the stack or slow its loop are refused, at `rtcpy check`, at start and at run time (rtcpy._system.checks,
+rtcpy_components.safety)."""
 
 from __future__ import annotations
 
 import asyncio
+import logging
 import math
 import re
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from types import SimpleNamespace
+from typing import Any, ClassVar
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from rtcpy import SourceError, load_system
-from rtcpy._system.checks import SystemView, run_checks, system_checks, view_of
+from rtcpy import DataFlowComponent, InPort, OutPort, SourceError, load_system
+from rtcpy._system.checks import InstanceView, SystemView, run_checks, system_checks, view_of
 from rtcpy._system.service import SystemService, SystemServiceError
-from rtcpy_components.safety import Corridor, covers, directions, scan_window
+from rtcpy_components.hokuyo.simulated import MODELS
+from rtcpy_components.lrf_capture_urg import steps_for_angles
+from rtcpy_components.obstacle_avoidance import ObstacleAvoidance
+from rtcpy_components.safety import (
+    Corridor,
+    _geometry_miss,
+    covers,
+    directions,
+    scan_covers_path,
+    scan_window,
+    speed_bound,
+)
+from rtcpy_components.urg_to_obstacles import Urg_to_Obstacles
+from rtcpy_idl import IIS, RTC
 
 from .conftest import ROOT
 
 AVOID = ROOT / "systems" / "avoid.yaml"
+SENSOR = ROOT / "systems" / "avoid_split" / "sensor.yaml"
 MEM = [("Simulator0", "urg_device", "mem:safety"), ("LRFCapture_URG0", "device_port", "mem:safety")]
 
 
@@ -281,3 +300,172 @@ def test_a_check_that_raises_refuses_every_change() -> None:
                                                                         "RuntimeError: broken"]  # fmt: skip
     finally:
         checks.system_checks = original  # type: ignore[assignment]
+
+
+# -- the reviewer's holes (issue 9) ----------------------------------------------------------------------------
+
+
+def _plus(view: SystemView, name: str, cls: type, config: Any, *connections: tuple[str, str]) -> SystemView:
+    """`view` with one more instance and its connections."""
+    added = InstanceView(name, cls, config, "main")
+    return replace(view, instances={**view.instances, name: added}, connections=(*view.connections, *connections))
+
+
+def test_a_split_sensor_side_is_judged_against_the_consumer_in_the_other_process() -> None:
+    """Hole 1: sensor.yaml's obstacles have no local consumer (the control side connects to them), so nothing was
+    judged and a 2 cm range or a backwards sensor was accepted."""
+    load_system(SENSOR)
+    load_system(ROOT / "systems" / "avoid_split" / "control.yaml")
+    assumed = "the consumer in another process (judged as CollisionDetection as systems/avoid.yaml ships it)"
+    for param, value, blamed in (
+        ("max_dist", "0.02", "max_dist 0.02 m is shorter"),
+        ("urg_pos_theta", "3.14", "the scan faces"),
+    ):
+        text = refusal([("Urg_to_Obstacles0", param, value)], SENSOR)
+        assert f"Urg_to_Obstacles0.{param}: {blamed}" in text and assumed in text, text
+        # the drive's 1 m/s, as no velocity source is in this process: 0.3 + 1²/(2·0.5) + 0.3
+        assert "must see 1.6 m ahead" in text and "to stop from 1 m/s" in text
+    # a connection named to another process counts as well, in a system that is not itself exported
+    view = view_of(load_system(SENSOR))
+    u = view.instances["Urg_to_Obstacles0"]
+    short = view.with_config(u.name, u.config.model_copy(update={"max_dist": 0.02}))
+    assert list(scan_covers_path(replace(short, exported=False))) == []  # goes nowhere: nobody stops on it
+    far = (("Urg_to_Obstacles0.obstacle", "control/ObstacleMonitor0.obstacles"),)
+    (problem,) = scan_covers_path(replace(short, exported=False, remote=far))
+    assert problem.parameter == "max_dist" and assumed in problem.message
+
+
+def _no_service(tmp_path: Path) -> Path:
+    """avoid.yaml without the LRF service: Urg_to_Obstacles places the points by its configuration (the seed)."""
+    text = AVOID.read_text().replace("../configs", str(ROOT / "configs"))
+    service = "services:\n  - {provider: LRFCapture_URG0.LRF, consumer: Urg_to_Obstacles0.LRF}\n"
+    assert service in text
+    f = tmp_path / "seed.yaml"
+    f.write_text(text.replace(service, ""))
+    return f
+
+
+@pytest.mark.parametrize(
+    ("param", "value", "by"),
+    [("urg_anglefront", "0", "135°"), ("urg_res", "10", "5265°"), ("urg_anglemin", "5", "1.25°")],
+)
+def test_urg_to_obstacles_geometry_that_misplaces_the_scan_is_refused_without_the_service(
+    tmp_path: Path, param: str, value: str, by: str
+) -> None:
+    """Hole 2: without `services:` the configured steps place every point; a wrong front rotates them all."""
+    f = _no_service(tmp_path)
+    load_system(f)
+    text = refusal([("Urg_to_Obstacles0", param, value)], f)
+    assert f"Urg_to_Obstacles0.{param}: " in text and f"by up to {by}, more than half a step" in text, text
+    assert "on a UTM-30LX" in text  # the simulated URG's model, not every model
+    load_system(AVOID, overrides=[("Urg_to_Obstacles0", param, value)])  # the service gives the steps instead
+
+
+def test_the_geometry_follows_the_lrf_window_and_the_model(tmp_path: Path) -> None:
+    f = _no_service(tmp_path)
+    # mode1 starts at step 180: the seed's anglemin 0 puts the scan 45° off; 180 is right
+    with pytest.raises(SourceError, match="Urg_to_Obstacles0.urg_anglemin: .*by up to 45°"):
+        load_system(f, config_sets={"LRFCapture_URG0": "mode1"})
+    load_system(f, config_sets={"LRFCapture_URG0": "mode1"}, overrides=[("Urg_to_Obstacles0", "urg_anglemin", "180")])
+    # a URG-04LX has other steps: the UTM-30LX's defaults are refused, its own accepted
+    urg04 = [("Simulator0", "urg_model", "URG-04LX")]
+    assert "on a URG-04LX" in refusal(urg04, f)
+    own = [("Urg_to_Obstacles0", "urg_res", "0.3515625"), ("Urg_to_Obstacles0", "urg_anglefront", "384"),
+           ("Urg_to_Obstacles0", "urg_anglemin", "44")]  # fmt: skip
+    load_system(f, overrides=urg04 + own)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    model=st.sampled_from(sorted(MODELS)),
+    start=st.floats(-360, 360, allow_nan=False),
+    end=st.floats(-360, 360, allow_nan=False),
+    shift=st.integers(-3, 3),
+)
+def test_the_sensors_own_steps_are_accepted_and_a_step_off_is_refused(model, start, end, shift) -> None:
+    """For any window on any model, the geometry the sensor publishes (res 360/ares, front afrt, data[0] its first
+    step) is accepted, and data[0] moved by whole steps is refused."""
+    p = MODELS[model].params
+    steps = steps_for_angles(p, start, end)
+    assume(steps.start + shift >= 0)
+    lrf = SimpleNamespace(name="L", config=SimpleNamespace(start_deg=start, end_deg=end))
+    config = Urg_to_Obstacles.Config(urg_res=360 / p.ares, urg_anglefront=p.afrt, urg_anglemin=steps.start + shift)
+    u = SimpleNamespace(name="U", config=config)
+    miss = _geometry_miss(u, lrf, model)  # type: ignore[arg-type]
+    assert (miss is None) == (shift == 0)
+    if miss is not None:
+        assert miss[0] == "urg_anglemin"
+
+
+def test_blind_sector_must_hold_the_path_ahead(caplog) -> None:
+    """Hole 3: the blind rule watches ±blind_sector; the path's corners at (0.3, ±0.3) need ±45° from the centre."""
+    text = refusal([("Urg_to_Obstacles0", "blind_sector", "0.01")])
+    assert "Urg_to_Obstacles0.blind_sector: blind_sector 0.01° is narrower than the path ahead" in text
+    assert "±45° needed" in text
+    load_system(AVOID, overrides=[("Urg_to_Obstacles0", "blind_sector", "45")])
+    # a sensor 10 cm to the left sees the right near corner at atan2(−0.4, 0.3) = −53.13°
+    assert "±53.13° needed" in refusal([("Urg_to_Obstacles0", "urg_pos_y", "0.1")])
+    load_system(
+        AVOID, overrides=[("Urg_to_Obstacles0", "urg_pos_y", "0.1"), ("Urg_to_Obstacles0", "blind_sector", "54")]
+    )
+    # blind_fraction 1 turns the rule off (the seed's behaviour): accepted, with a warning, and the sector unjudged
+    with caplog.at_level(logging.WARNING, logger="rtcpy_components.safety"):
+        off = [("Urg_to_Obstacles0", "blind_fraction", "1"), ("Urg_to_Obstacles0", "blind_sector", "0.01")]
+        load_system(AVOID, overrides=off)
+    assert "Urg_to_Obstacles0: blind_fraction 1 turns the blind-scan rule off" in caplog.text
+
+
+class Teleop(DataFlowComponent):
+    """A velocity source that declares no bound (a joystick): any speed the drive takes."""
+
+    out = OutPort(IIS.TimedVelocity2D)
+
+
+def test_an_unknown_velocity_source_is_judged_at_the_drives_speed() -> None:
+    """Hole 4: a teleop driving ObstacleMonitor.in_vel at 1 m/s was judged at PathFollower's 0.4 m/s."""
+    view = view_of(load_system(AVOID))
+    assert speed_bound(view) == 0.4
+    assert speed_bound(_plus(view, "Pad", Teleop, None)) == 0.4  # unconnected: drives nothing
+    driven = _plus(view, "Pad", Teleop, None, ("Pad.out", "ObstacleMonitor0.in_vel"))
+    assert speed_bound(driven) == 1.0  # Simulator0's max_speed
+    slow_drive = view.instances["Simulator0"].config.model_copy(update={"max_speed": 0.7})
+    assert speed_bound(driven.with_config("Simulator0", slow_drive)) == 0.7
+    # at 1 m/s the monitor needs 0.3 + 0.3 + 2·(1 + 0.3) + 0.3 = 3.5 m: the shipped 3 m range is refused
+    (problem,) = scan_covers_path(driven)
+    assert problem.parameter == "max_dist" and "must see 3.5 m ahead" in problem.message
+    # a velocity from another process is as unknown; with no drive here either, the simulated drive's 1 m/s
+    control = view_of(load_system(ROOT / "systems" / "avoid_split" / "control.yaml"))
+    assert speed_bound(control) == 0.4
+    far = replace(control, remote=(*control.remote, ("sensor/Teleop0.out", "ObstacleMonitor0.in_vel")))
+    assert speed_bound(far) == 1.0
+
+
+class Odd(DataFlowComponent):
+    """Declares a need but no body_radius: the width of its path is unknown."""
+
+    obstacles = InPort(RTC.TimedObstacles)
+    seen: ClassVar[list[float]] = []
+
+    @classmethod
+    def lookahead_needed(cls, config: Any, speed: float) -> float:
+        return 2.0
+
+
+class Duck(DataFlowComponent):
+    """Has body_radius, acceleration and space but says nothing of a need: not a consumer."""
+
+    obstacles = InPort(RTC.TimedObstacles)
+
+
+def test_consumers_are_the_types_that_declare_a_need() -> None:
+    """Hole 5: any type with body_radius/acceleration/space became a consumer, and one with lookahead_needed but no
+    body_radius raised AttributeError, refusing the system with "the check failed"."""
+    view = view_of(load_system(AVOID))
+    link = ("Urg_to_Obstacles0.obstacle", "X.obstacles")
+    duck = SimpleNamespace(body_radius=0.3, acceleration=0.01, space=0.3)  # would need 0.3 + 8 + 0.3 m
+    assert list(scan_covers_path(_plus(view, "X", Duck, duck, link))) == []
+    (problem,) = run_checks(_plus(view, "X", Odd, SimpleNamespace(), link), [("scan", scan_covers_path)])
+    assert not problem.check_failed
+    assert "the path ahead cannot be judged: X (Odd) needs 2 m ahead but has no body_radius" in problem.message
+    oa = view.instances["ObstacleAvoidance0"].config
+    assert ObstacleAvoidance.lookahead_needed(oa, 0.4) == pytest.approx(0.3 + 0.4**2 / (2 * 0.5) + 0.15)
