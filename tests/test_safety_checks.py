@@ -17,7 +17,7 @@ from types import SimpleNamespace
 from typing import Any, ClassVar
 
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 from rtcpy import DataFlowComponent, InPort, OutPort, SourceError, load_system
@@ -215,6 +215,7 @@ angles = st.floats(-720, 720, allow_nan=False)
     body=st.floats(0.21, 1, allow_nan=False),
     far=st.floats(0, 5, allow_nan=False),
 )
+@example(lo=0.0, width=358.0, sx=0.0, sy=0.0, body=0.5, far=0.0)
 def test_covers_is_exactly_every_direction_to_the_corridor_in_the_window(lo, width, sx, sy, body, far) -> None:
     """A sensor behind the corridor's near edge (sx < body): `covers` says yes exactly when every sampled point of
     the corridor's boundary lies in the window."""
@@ -227,8 +228,10 @@ def test_covers_is_exactly_every_direction_to_the_corridor_in_the_window(lo, wid
     inside = [width >= 360 or (math.degrees(math.atan2(y - sy, x - sx)) - lo) % 360 <= width + 1e-6 for x, y in edge]
     if verdict:
         assert all(inside)
-    else:  # some point is out (up to the sampling: a miss within 1e-6° of an edge is no counter-example)
-        near_miss = covers(lo - 1e-3, width + 2e-3, arc_lo, arc_width)
+    else:  # some point is out, up to the sampling: 41 points an edge are at most ~2.9° apart seen from the
+        # sensor, so a window missing less than that between two samples is no counter-example (found by a
+        # random run: lo=0, width=358, a 2° gap between samples)
+        near_miss = covers(lo - 3.0, width + 6.0, arc_lo, arc_width)
         assert not all(inside) or near_miss
 
 
