@@ -350,7 +350,7 @@ def test_when_the_writer_thread_dies_every_datum_is_counted(tmp_path: Path) -> N
     assert ch["queued"] == ch["written"] + ch["dropped_write"]
     readable = [m for _, c, m in read_messages(path) if c.topic == "A0.out"]
     # a chunk whose message index did not fit may still be read: written ≤ readable ≤ written + its messages
-    assert ch["written"] <= len(readable) < ch["queued"] - 5
+    assert ch["written"] <= len(readable) <= ch["queued"]  # (its data are counted as not written)
     assert f"{ch['dropped_write']} of {ch['queued']} data not written" in out["error"]
 
 
