@@ -86,7 +86,7 @@ from .hokuyo.transport import open_stream
 
 __all__ = ["DeviceNotFound", "LRFCapture_URG", "StepRange", "UnusableDevice", "steps_for_angles"]
 
-STALL_TIMEOUT = 1.0  # [s] without a frame (while this process runs) before the scan is restarted
+STALL_TIMEOUT = 1.0  # [s] without a frame, or without a scan taken, before the scan is restarted
 ANSWER_TIMEOUT = 1.0  # [s] to wait for the answer to a command
 PROBE_TIMEOUT = 0.5  # [s] for a probed port to answer VV
 OPEN_TIMEOUT = 2.0  # [s] to open a port (a TCP connect)
@@ -554,7 +554,18 @@ class LRFCapture_URG(DataFlowComponent):
         reader = self._stream[0]
         unwrap = scip.TimestampUnwrapper()
         loop = asyncio.get_running_loop()
+        last_scan = (self._seq, loop.time())  # a device that talks but sends no scan is stalled too
         while True:
+            if self._seq != last_scan[0]:
+                last_scan = (self._seq, loop.time())
+            elif not self._polling and loop.time() - last_scan[1] > STALL_TIMEOUT:
+                self.counters.stalls += 1
+                self.log.warning("frames arrive but none was a scan taken for %.1f s (%s): restarting the scan "
+                                 "(stall %d)", STALL_TIMEOUT, self.counters.last_error or "no error seen",
+                                 self.counters.stalls)  # fmt: skip
+                await self._start_scanning()
+                last_scan = (self._seq, loop.time())
+                continue
             if self._reprogram.is_set():
                 if self._port_changed():
                     raise _PortChanged

@@ -802,3 +802,32 @@ def test_pp_at_its_bounds_is_taken_and_its_stream_bounded(vrun, monkeypatch: pyt
             unregister_memory_device("mem:ppbounds")
 
     vrun(main())
+
+
+def test_a_device_that_talks_but_sends_no_scan_it_takes_is_a_stall(vrun, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 9's breaker: a URG whose scan answers echo another command (start step + 1) kept LRFCapture_URG
+    ACTIVE with frames counted, no scan, nothing said, for good (frames arriving defeat the silence timeout).
+    A stream with no scan taken for STALL_TIMEOUT restarts the scan, counted and logged like a silence."""
+    original = SimulatedURG._scan_frame
+
+    def other_echo(self: SimulatedURG, echo: bytes, *args: Any) -> bytes:
+        e = bytearray(echo)
+        if len(e) >= 6 and e[2:6].isdigit():
+            e[2:6] = b"%04d" % ((int(e[2:6]) + 1) % 10000)
+        return original(self, bytes(e), *args)
+
+    async def main() -> tuple[int, int]:
+        sim = SimulatedURG(ranges=world)
+        register_memory_device("mem:other-echo", sim.memory_stream)
+        try:
+            monkeypatch.setattr(SimulatedURG, "_scan_frame", other_echo)
+            lrf, _, ec = await start("mem:other-echo")
+            await asyncio.sleep(3.5)  # virtual
+            stalls, published = lrf.counters.stalls, lrf.counters.published
+            await stop(lrf, ec, sim)
+        finally:
+            unregister_memory_device("mem:other-echo")
+        return stalls, published
+
+    stalls, published = vrun(main())
+    assert stalls >= 2 and published == 0
