@@ -183,10 +183,7 @@ def blind_share(
     sector_deg with θ_i = (urg_anglemin + i − urg_anglefront)·urg_res [deg], the share (0..1) whose value is an
     error code other than no echo: d < 20 mm and d ∉ NO_ECHO_CODES. No step in the sector: (1.0, 0), blind: a
     scan that sees nothing ahead cannot say the way is open (issue 9's review)."""
-    front = front_values(ranges_mm, sector_deg, urg_res, urg_anglefront, urg_anglemin, urg_pos_theta)
-    if front.size == 0:
-        return 1.0, 0
-    return float(np.count_nonzero(_failed(front))) / front.size, front.size
+    return _share(front_values(ranges_mm, sector_deg, urg_res, urg_anglefront, urg_anglemin, urg_pos_theta))
 
 
 def longest_failed_run(
@@ -201,6 +198,18 @@ def longest_failed_run(
     """[deg] the widest run of consecutive steps of the front sector (as `blind_share`) whose values are error
     codes other than no echo: run length × urg_res."""
     front = front_values(ranges_mm, sector_deg, urg_res, urg_anglefront, urg_anglemin, urg_pos_theta)
+    return _wedge(front, urg_res)
+
+
+def _share(front: np.ndarray) -> tuple[float, int]:
+    """`blind_share` of the front sector's values."""
+    if front.size == 0:
+        return 1.0, 0
+    return float(np.count_nonzero(_failed(front))) / front.size, front.size
+
+
+def _wedge(front: np.ndarray, urg_res: float) -> float:
+    """`longest_failed_run` of the front sector's values."""
     failed = _failed(front).astype(np.int8)
     if not failed.any():
         return 0.0
@@ -334,22 +343,9 @@ class Urg_to_Obstacles(DataFlowComponent):
     def _judge_blind(self, ranges_mm: np.ndarray, geometry: ScanGeometry) -> bool:
         """Whether this scan is blind (module docstring); counts, logs and emits at an episode's edges."""
         c = self.config
-        share, steps = blind_share(
-            ranges_mm,
-            sector_deg=c.blind_sector,
-            urg_res=geometry.res_deg,
-            urg_anglefront=geometry.anglefront,
-            urg_anglemin=geometry.anglemin,
-            urg_pos_theta=c.urg_pos_theta,
-        )
-        wedge = longest_failed_run(
-            ranges_mm,
-            sector_deg=c.blind_sector,
-            urg_res=geometry.res_deg,
-            urg_anglefront=geometry.anglefront,
-            urg_anglemin=geometry.anglemin,
-            urg_pos_theta=c.urg_pos_theta,
-        )
+        front = front_values(ranges_mm, c.blind_sector, *geometry, c.urg_pos_theta)  # once a scan, for both rules
+        share, steps = _share(front)
+        wedge = _wedge(front, geometry.res_deg)
         self.blind_share, self.blind_wedge_deg = share, wedge
         # an episode begins above the bounds and ends only below half of them (hysteresis: a share or wedge
         # hovering at a bound would publish every other scan, so obstacle_timeout never stopped the robot)
@@ -361,7 +357,7 @@ class Urg_to_Obstacles(DataFlowComponent):
             self.blind_scans += 1
             self.blind_run += 1
             if not self.blind:
-                self._blind_begins(t, share, steps, ranges_mm, geometry)
+                self._blind_begins(t, share, steps, front)
         elif self.blind:
             self.log.info("URG sees ahead again after %d blind scans: publishing obstacles", self.blind_run)
             if self.blind_episodes and self.blind_episodes[-1][1] is None:
@@ -371,24 +367,24 @@ class Urg_to_Obstacles(DataFlowComponent):
         self.blind = blind
         return blind
 
-    def _blind_begins(self, t: float, share: float, steps: int, ranges_mm: np.ndarray, geometry: ScanGeometry) -> None:
+    def _blind_begins(self, t: float, share: float, steps: int, front: np.ndarray) -> None:
         """An episode begins: counted, kept for the report, one warning with the codes seen ahead, one event."""
         self.blind_episodes_total += 1
         if len(self.blind_episodes) < MAX_EPISODES:
             self.blind_episodes.append([t, None])
-        c = self.config
-        front = front_values(ranges_mm, c.blind_sector, *geometry, c.urg_pos_theta)
         codes, counts = np.unique(front[_failed(front)], return_counts=True)
         seen = ", ".join(f"{int(code)}: {int(n)}" for code, n in zip(codes[:6], counts[:6], strict=False))
         self.log.warning(
-            "URG blind: %.0f %% of the %d steps within ±%g° ahead answer error codes (code: steps %s); "
-            "publishing no obstacles until it sees again (ObstacleMonitor stops on obstacle_timeout)",
+            "URG blind: %.0f %% of the %d steps within ±%g° ahead answer error codes, the widest run %.1f° "
+            "(code: steps %s); publishing no obstacles until it sees again (ObstacleMonitor stops on "
+            "obstacle_timeout)",
             100 * share,
             steps,
             self.config.blind_sector,
+            self.blind_wedge_deg,
             seen,
         )
-        self.emit("blind", t=t, share=round(share, 3), steps=steps)
+        self.emit("blind", t=t, share=round(share, 3), steps=steps, wedge_deg=round(self.blind_wedge_deg, 2))
 
     def configured_geometry(self) -> ScanGeometry:
         c = self.config
