@@ -285,8 +285,7 @@ def plan_velocity(
         turn_samples=params.turn_samples,
     )  # fmt: skip
     if bounded is None:  # more obstacles hug the body than a cycle can check
-        return crowded_brake(last, dt, params.acceleration, params.turn_acceleration, params.max_speed,
-                             params.max_turn_rate)  # fmt: skip
+        return crowded_brake(last, dt, params)
     obstacles = bounded
     vx_cmd = max(vx_cmd, 0.0)  # 0. never reverse: the sensor sees nothing behind
     if _command_is_free(vx_cmd, va_cmd, obstacles, params, escaping):
@@ -406,9 +405,7 @@ class _Window:
         if ok.any():
             best = int(row[ok][np.argmax(self.score[row][ok])])
             return Plan(float(self.v[best]), float(self.w[best]), "tight")
-        lv, lw = self.last
-        k = lw / lv if lv > 0 else 0.0  # too fast to stop in time on any arc: same curvature
-        return Plan(self.v_lo, float(np.clip(k * self.v_lo, self.w_lo, self.w_hi)), "brake")
+        return curvature_brake(self.last, self.v_lo, self.w_lo, self.w_hi)  # too fast to stop in time on any arc
 
     def way_out(self, radius: float, *, ahead_is_open: bool, met_only: bool = False) -> Plan | None:
         """Step 5 with contact at `radius` + r (`_way_out`); with `met_only`, None instead of a spin."""
@@ -839,24 +836,22 @@ def bounded_obstacles(
     return merge_obstacles(obstacles, count, keep_out=body_radius + MERGE_CLEARANCE)
 
 
-def crowded_brake(
-    last: tuple[float, float],
-    dt: float,
-    acceleration: float,
-    turn_acceleration: float,
-    max_speed: float,
-    max_turn_rate: float,
-) -> Plan:
+def crowded_brake(last: tuple[float, float], dt: float, p: AvoidanceParams) -> Plan:
     """What `plan_velocity` does when `bounded_obstacles` cannot bound the list: as when nothing is admissible
     (step 6), the strongest braking the window allows on the last curvature."""
     v_lo, _, w_lo, w_hi = dynamic_window(
         last,
         dt,
-        acceleration=acceleration,
-        turn_acceleration=turn_acceleration,
-        max_speed=max_speed,
-        max_turn_rate=max_turn_rate,
+        acceleration=p.acceleration,
+        turn_acceleration=p.turn_acceleration,
+        max_speed=p.max_speed,
+        max_turn_rate=p.max_turn_rate,
     )
+    return curvature_brake(last, v_lo, w_lo, w_hi)
+
+
+def curvature_brake(last: tuple[float, float], v_lo: float, w_lo: float, w_hi: float) -> Plan:
+    """Step 6: the slowest speed of the window (v_lo) on the last output's curvature, clipped to the window."""
     k = last[1] / last[0] if last[0] > 0 else 0.0
     return Plan(v_lo, float(np.clip(k * v_lo, w_lo, w_hi)), "brake")
 
