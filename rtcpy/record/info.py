@@ -123,22 +123,28 @@ def _scan(
     counts: dict[int, int] = {}
     metadata: dict[str, dict[str, str]] = {}
     start = end = total = 0
-    try:
-        for record in StreamReader(f, skip_magic=False, emit_chunks=False).records:
-            if isinstance(record, Schema):
-                schemas[record.id] = record
-            elif isinstance(record, Channel):
-                channels[record.id] = record
-            elif isinstance(record, Metadata):
-                metadata[record.name] = dict(record.metadata)
-            elif isinstance(record, Message):
-                counts[record.channel_id] = counts.get(record.channel_id, 0) + 1
-                start = record.log_time if not total else min(start, record.log_time)
-                end = max(end, record.log_time)
-                total += 1
-    except Exception:  # the end of what a killed recorder wrote (a record cut short: any parse error)
-        pass
+    for record in _complete_records(f):
+        if isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Channel):
+            channels[record.id] = record
+        elif isinstance(record, Metadata):
+            metadata[record.name] = dict(record.metadata)
+        elif isinstance(record, Message):
+            counts[record.channel_id] = counts.get(record.channel_id, 0) + 1
+            start = record.log_time if not total else min(start, record.log_time)
+            end = max(end, record.log_time)
+            total += 1
     return channels, schemas, counts, metadata, start, end, total
+
+
+def _complete_records(f: Any) -> Any:
+    """The file's records from the start, in file order, up to the last complete one: a parse error is the end
+    of what a killed recorder wrote (a record cut short), after which nothing is read."""
+    try:
+        yield from StreamReader(f, skip_magic=False, emit_chunks=False).records
+    except Exception:
+        return
 
 
 def read_messages(path: Path, topics: list[str] | None = None) -> Any:
@@ -161,18 +167,15 @@ def _stream_messages(f: Any, topics: list[str] | None) -> Any:
     """Messages in file order from the start, up to the last complete record (a file without summary)."""
     channels: dict[int, Channel] = {}
     schemas: dict[int, Schema] = {}
-    try:
-        for record in StreamReader(f, skip_magic=False, emit_chunks=False).records:
-            if isinstance(record, Schema):
-                schemas[record.id] = record
-            elif isinstance(record, Channel):
-                channels[record.id] = record
-            elif isinstance(record, Message):
-                ch = channels.get(record.channel_id)
-                if ch is not None and (topics is None or ch.topic in topics):
-                    yield schemas.get(ch.schema_id), ch, record
-    except Exception:  # the end of what a killed recorder wrote: everything complete has been given
-        return
+    for record in _complete_records(f):
+        if isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Channel):
+            channels[record.id] = record
+        elif isinstance(record, Message):
+            ch = channels.get(record.channel_id)
+            if ch is not None and (topics is None or ch.topic in topics):
+                yield schemas.get(ch.schema_id), ch, record
 
 
 def print_recorded(path: Path, port: str, count: int | None, as_json: bool, short: Any) -> int:
