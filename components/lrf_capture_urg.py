@@ -98,6 +98,7 @@ INTAKE_WINDOW = 0.1  # [s] of loop time over which the intake is bounded (Intake
 INTAKE_BYTES = 64 * 1024  # [bytes] fed to the frame reader per window: 640 KiB/s, 5× a UTM-30LX's MD stream
 INTAKE_ANSWERS = 20  # answers taken per window: 200/s, 5× a 40 Hz stream, 2× the fastest scan a PP may state
 BACKOFF_MIN, BACKOFF_MAX = 0.1, 2.0  # [s]
+SCAN_KINDS = frozenset(("MD", "MS", "ME", "GD", "GS"))  # the commands whose answers carry a scan
 ANGLE_LIMIT = 360.0  # [deg] start_deg and end_deg lie in −360..360
 
 
@@ -512,6 +513,13 @@ class LRFCapture_URG(DataFlowComponent):
         self._scan_request = md
 
     def _count_error(self, e: scip.ScipError) -> None:
+        """Count an error by kind; a malformed answer whose echo is a scan command other than the one sent is an
+        echo mismatch (the reader refuses a frame whose data disagree with its own echo before anyone compares
+        that echo with the request: a URG echoing another start step over the requested steps' data was
+        counted as frame errors, never as mismatches)."""
+        if isinstance(e, scip.FrameError) and e.echo[:2] in SCAN_KINDS and not self._is_request(e.echo):
+            self._echo_mismatch(e.echo, f" ({e})")
+            return
         if isinstance(e, scip.ChecksumError):
             self.counters.checksum_errors += 1
         elif isinstance(e, scip.StatusError):
@@ -520,16 +528,24 @@ class LRFCapture_URG(DataFlowComponent):
             self.counters.frame_errors += 1
         self.counters.last_error = str(e)
 
-    def _echo_matches(self, resp: scip.Response) -> bool:
-        """Whether a scan answers the request sent: its echo repeats the command, except, for MD, the last two
-        digits (the scans still to come). A frame of other steps, cluster or kind is consistent with its own
-        echo, so its length checks pass, but its values are not the steps LRFInfo describes: refused, counted."""
+    def _is_request(self, echo: str) -> bool:
+        """Whether `echo` repeats the scan request sent, except, for MD, the last two digits (the scans still to
+        come)."""
         request = self._scan_request.decode()
-        echo = resp.echo
-        same = echo == request or (request[:2] == "MD" and len(echo) == len(request) and echo[:-2] == request[:-2])
+        return echo == request or (request[:2] == "MD" and len(echo) == len(request) and echo[:-2] == request[:-2])
+
+    def _echo_mismatch(self, echo: str, detail: str = "") -> None:
+        self.counters.echo_mismatches += 1
+        request = self._scan_request.decode()
+        self.counters.last_error = f"scan refused: echo {echo[:20]!r}, asked for {request or 'nothing'}{detail}"
+
+    def _echo_matches(self, resp: scip.Response) -> bool:
+        """Whether a scan answers the request sent (`_is_request`). A frame of other steps, cluster or kind is
+        consistent with its own echo, so its length checks pass, but its values are not the steps LRFInfo
+        describes: refused, counted."""
+        same = self._is_request(resp.echo)
         if not same:
-            self.counters.echo_mismatches += 1
-            self.counters.last_error = f"scan refused: echo {echo[:20]!r}, asked for {request or 'nothing'}"
+            self._echo_mismatch(resp.echo)
         return same
 
     def _take_scan(self, resp: scip.Response, unwrap: scip.TimestampUnwrapper) -> None:

@@ -831,3 +831,46 @@ def test_a_device_that_talks_but_sends_no_scan_it_takes_is_a_stall(vrun, monkeyp
 
     stalls, published = vrun(main())
     assert stalls >= 2 and published == 0
+
+
+def test_stream_frames_echoing_another_start_step_are_echo_mismatches(vrun, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 9 (S4 item 4): a URG whose stream frames echo start step + 1 over the requested steps' data counted
+    0 echo_mismatches: the frame reader refuses a frame whose data disagree with its own echo (1081 steps of
+    data, an echo asking for 1080) as a FrameError before the echo is compared with the request, so every such
+    frame was a frame error. The reader's error now carries the echo, and a scan echo that is not the request
+    is counted as what it is. Real bytes: the simulated URG's frames with their echo rewritten."""
+    original = SimulatedURG._scan_frame
+
+    def other_echo(self: SimulatedURG, echo: bytes, status: str, *args: Any) -> bytes:
+        e = bytearray(echo)
+        if status == "99" and len(e) >= 6 and e[2:6].isdigit():
+            e[2:6] = b"%04d" % ((int(e[2:6]) + 1) % 10000)
+        return original(self, bytes(e), status, *args)
+
+    async def main() -> Any:
+        sim = SimulatedURG(ranges=world)
+        register_memory_device("mem:other-echo2", sim.memory_stream)
+        try:
+            monkeypatch.setattr(SimulatedURG, "_scan_frame", other_echo)
+            lrf, _, ec = await start("mem:other-echo2")
+            await asyncio.sleep(0.5)  # virtual: about 20 frames
+            counters = dataclasses.replace(lrf.counters)
+            await stop(lrf, ec, sim)
+        finally:
+            unregister_memory_device("mem:other-echo2")
+        return counters
+
+    c = vrun(main())
+    assert c.frames >= 10 and c.echo_mismatches == c.frames and c.frame_errors == 0 and c.published == 0
+    assert "echo 'MD0001108001000', asked for MD0000108001000" in c.last_error
+
+
+def test_a_cut_frame_of_the_requested_scan_stays_a_frame_error() -> None:
+    """The other side of the rule above: a malformed answer whose echo is the request is a frame error."""
+    lrf = LRFCapture_URG("LRFCapture_URG0")
+    lrf._scan_request = b"MD0000108001000"
+    lrf.counters = lrf_module.Counters()
+    lrf._count_error(scip.FrameError("MD0000108001000: 12 data characters, its echo asks for 3243", "MD0000108001000"))
+    lrf._count_error(scip.FrameError("MD0000108001007: cut", "MD0000108001007"))  # only the scans to come differ
+    lrf._count_error(scip.FrameError("GD0000108001: cut", "GD000010800101"))
+    assert (lrf.counters.frame_errors, lrf.counters.echo_mismatches) == (2, 1)

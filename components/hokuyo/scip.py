@@ -64,7 +64,13 @@ class ChecksumError(ScipError):
 
 
 class FrameError(ScipError):
-    """Bytes that are not a well-formed SCIP answer (garbage, truncated or cut frames)."""
+    """Bytes that are not a well-formed SCIP answer (garbage, truncated or cut frames). `echo` is the echo of
+    the answer it concerns when one was read (a caller can tell "not the answer I asked for" from "a broken
+    answer to my request": a frame whose data disagree with its own echo is refused here first)."""
+
+    def __init__(self, message: str, echo: str = "") -> None:
+        super().__init__(message)
+        self.echo = echo
 
 
 _COMMON = {
@@ -573,7 +579,7 @@ class _Answer:
         return self.error("this answer carries no data lines")
 
     def error(self, what: str) -> FrameError:
-        return FrameError(f"{self.echo.decode()}: {what}")
+        return FrameError(f"{self.echo.decode()}: {what}", self.echo.decode())
 
     def add(self, line: bytes) -> None:
         if self.kind == _K_SCAN and self.lines:
