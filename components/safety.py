@@ -18,6 +18,25 @@ dropped). The robot then drives into what it cannot see. The rule, for every Urg
           3-o'clock-CCW convention (the sensor's front is 90°), turned by urg_pos_theta into the robot frame,
           must hold every direction from the sensor to the corridor (the arc spanned by its corners).
 
+The side envelope (what the scan must hold; S4 item 2). Looking along the path is not enough: a scan that sees
+the corridor but nothing beside it (a narrow window from a sensor behind the robot) sees a person crossing only
+once they are in the way, when the robot can no longer stop. The window and the range are therefore judged on
+the corridor's *envelope* (Corridor.envelope): widened on each side by CROSSING_SPEED · T [m], T = reaction +
+v/acceleration [s] the time to see (reaction_time: one scan period and two context periods) and to brake to a
+stop, tapering to the corridor's own width at the robot's front (something there must already be in the way to
+be met: a convex hexagon bounding the points a person can come from and still reach the path before the
+robot's front passes). CROSSING_SPEED = 1.5 m/s, a brisk walk (ISO 13855 takes 1.6 m/s for a walking approach);
+nav2's collision_monitor polygons are the model. The blind sector is still judged on the corridor itself.
+
+What the robot is (S4 item 1, `robot_problems`): each setting of the stack may be in range and still assume
+another robot than the one driven. When the system holds the Simulator, its truth is known: its world's
+robot.radius, its drive's max_acceleration and max_turn_acceleration, and its URG at the robot's centre facing
+ahead on its urg_device. Each consumer's body_radius must be at least the radius, its acceleration (and
+ObstacleAvoidance's turn_acceleration) at most the drive's, and an Urg_to_Obstacles that reads that URG must
+declare its mount within the margin the stack keeps: |Δp| + 2·max_dist·sin(|Δθ|/2) ≤ min(body_radius) −
+radius. A real robot's truth is the user's to measure; a drive component may declare it with a classmethod
+``declared_robot(config, base_dir) -> Robot | None`` and the same rules apply.
+
 v [m/s] is the fastest speed the stack may be commanded or choose: the largest of the velocity sources' own
 bounds (PathFollower.cruise_speed, ObstacleAvoidance.max_speed), no more than the drive's max_speed when the
 drive (Simulator) is part of the system, the drive's max_speed when no source declares one, and 1.0 m/s (the
@@ -60,7 +79,9 @@ import logging
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
+from pathlib import Path
 
+from rtcpy import SourceError, expand
 from rtcpy._system.checks import InstanceView, Problem, SystemView
 from rtcpy_idl import IIS, RTC
 
@@ -72,13 +93,18 @@ from .obstacle_monitor import ObstacleMonitor
 from .path_follower import PathFollower
 from .simulator import Simulator
 from .urg_to_obstacles import Urg_to_Obstacles
+from .world import load_world
 
 __all__ = [
+    "CROSSING_SPEED",
     "REMOTE_CONSUMER",
     "Corridor",
+    "Robot",
     "covers",
     "directions",
     "geometry_problems",
+    "robot_problems",
+    "robots",
     "scan_covers_path",
     "scan_window",
     "speed_bound",
@@ -94,19 +120,63 @@ VELOCITY_SINKS = (ObstacleMonitor, CollisionDetection, ObstacleAvoidance, Simula
 # ships it (the shipped split, systems/avoid_split, runs exactly this on its control side)
 REMOTE_CONSUMER = CollisionDetection.Config(body_radius=0.3, acceleration=0.5, space=0.3, interval_length=0.3)
 FULL_TURN = 360.0
+# [m/s] how fast something may enter the path from the side: a person walking briskly (the top of the 1.0-1.5 m/s
+# of ordinary walking; ISO 13855 takes 1.6 m/s for a walking approach)
+CROSSING_SPEED = 1.5
+STEPPED_PERIOD = 0.1  # [s] the period assumed of a stepped context (it has no rate) when the reaction time is judged
 
 
 @dataclass(frozen=True)
 class Corridor:
-    """The path ahead a consumer must see: x ∈ [near, far], |y| ≤ half_width [m], robot frame."""
+    """The path ahead a consumer must see: x ∈ [near, far], |y| ≤ half_width [m], robot frame. `side` [m] is
+    how far beside it something can be that enters it before the robot has stopped, and `stop_front` [m] where
+    the robot's front is when it has stopped (module docstring: the side envelope)."""
 
     near: float
     far: float
     half_width: float
+    side: float = 0.0
+    stop_front: float = 0.0
 
     def corners(self) -> list[tuple[float, float]]:
         w = self.half_width
         return [(self.near, -w), (self.near, w), (self.far, -w), (self.far, w)]
+
+    def contains(self, x: float, y: float) -> bool:
+        return self.near < x < self.far and abs(y) < self.half_width
+
+    def envelope(self) -> Envelope:
+        """The corridor and what can cross into it while the robot stops (nav2 collision_monitor's polygons are
+        the model): a person at lateral distance L enters the path in L / CROSSING_SPEED, and is a danger only
+        if the robot's front has not yet passed that x; the time the front takes to reach x grows from 0 at
+        `near` to the whole reaction and braking time at `stop_front` and is convex in x (constant speed, then
+        braking), so the chord from (near, ±half_width) to (stop_front, ±(half_width + side)), then the full
+        width to `far`, bounds that region: a convex hexagon (a rectangle when stop_front ≤ near)."""
+        w, wide = self.half_width, self.half_width + self.side
+        bend = min(max(self.stop_front, self.near), self.far)
+        if self.side <= 0:
+            return Envelope(tuple(self.corners()))
+        points = [(self.near, -w), (bend, -wide), (self.far, -wide), (self.far, wide), (bend, wide), (self.near, w)]
+        return Envelope(tuple(points))
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """A convex polygon [m, robot frame]; its corners in order (CCW)."""
+
+    points: tuple[tuple[float, float], ...]
+
+    def corners(self) -> list[tuple[float, float]]:
+        return list(self.points)
+
+    def contains(self, x: float, y: float) -> bool:
+        """Strictly inside (every edge's cross product positive, CCW order; on an edge counts as outside)."""
+        pts = self.points
+        signs = [
+            (bx - ax) * (y - ay) - (by - ay) * (x - ax)
+            for (ax, ay), (bx, by) in zip(pts, pts[1:] + pts[:1], strict=True)
+        ]
+        return all(v > 0 for v in signs) or all(v < 0 for v in signs)
 
 
 def speed_bound(view: SystemView) -> float:
@@ -150,14 +220,15 @@ def covers(window_lo: float, window_width: float, arc_lo: float, arc_width: floa
     return (arc_lo - window_lo) % FULL_TURN + arc_width <= window_width + 1e-9
 
 
-def directions(sensor: tuple[float, float], corridor: Corridor) -> tuple[float, float]:
-    """(arc_lo, arc_width) [deg, robot frame] of the directions from `sensor` to the corridor: the arc spanned by
-    its corners (the corridor is convex, so seen from outside its directions form one arc under 180°, bounded by
-    corners); a sensor inside it needs every direction (arc_width 360)."""
+def directions(sensor: tuple[float, float], corridor: Corridor | Envelope) -> tuple[float, float]:
+    """(arc_lo, arc_width) [deg, robot frame] of the directions from `sensor` to the corridor (or envelope): the
+    arc spanned by its corners (it is convex, so seen from outside its directions form one arc under 180°,
+    bounded by corners); a sensor inside it needs every direction (arc_width 360)."""
     sx, sy = sensor
-    if corridor.near < sx < corridor.far and abs(sy) < corridor.half_width:
+    if corridor.contains(sx, sy):
         return 0.0, FULL_TURN
-    centre = math.degrees(math.atan2(-sy, (corridor.near + corridor.far) / 2 - sx))
+    xs = [x for x, _ in corridor.corners()]
+    centre = math.degrees(math.atan2(-sy, (min(xs) + max(xs)) / 2 - sx))
     rel = [
         (math.degrees(math.atan2(cy - sy, cx - sx)) - centre + 180.0) % FULL_TURN - 180.0
         for cx, cy in corridor.corners()
@@ -191,54 +262,88 @@ def _need(inst: InstanceView, speed: float) -> float | None:
     return None if hook is None else float(hook(inst.config, speed))
 
 
-def _needs(view: SystemView, u: InstanceView, speed: float) -> list[tuple[Corridor, str]]:
+def _needs(view: SystemView, u: InstanceView, speed: float, reaction: float) -> list[tuple[Corridor, str]]:
     """(corridor, why) for every consumer of `u`'s obstacles; for a list that leaves the process, the
     REMOTE_CONSUMER's, said so (a connection to another process, or none at all in a system whose ports other
     processes may connect to: systems/avoid_split/sensor.yaml, where the control side makes it); a consumer
     whose configuration has no body_radius is named in the why and given no width (NaN), so that the check
-    refuses the system with that reason instead of raising."""
+    refuses the system with that reason instead of raising. `reaction` [s]: `reaction_time`."""
     needs = []
     for consumer in _consumers(view, f"{u.name}.obstacle"):
         need = _need(consumer, speed)
         if need is not None:
-            needs.append(_corridor(f"{consumer.name} ({consumer.cls.__name__})", consumer.config, need, speed))
+            who = f"{consumer.name} ({consumer.cls.__name__})"
+            needs.append(_corridor(who, consumer.config, need, speed, reaction))
     port = f"{u.name}.obstacle"
     if any(a == port for a, _ in view.remote) or (view.exported and not needs and not view.out_of(port)):
         need = CollisionDetection.lookahead_needed(REMOTE_CONSUMER, speed)
         who = "the consumer in another process (judged as CollisionDetection as systems/avoid.yaml ships it)"
-        needs.append(_corridor(who, REMOTE_CONSUMER, need, speed))
+        needs.append(_corridor(who, REMOTE_CONSUMER, need, speed, reaction))
     return needs
 
 
-def _corridor(who: str, config: object, need: float, speed: float) -> tuple[Corridor, str]:
+def reaction_time(view: SystemView, models: list[str]) -> float:
+    """[s] from something entering the scan to the stack acting on it: one scan period of the URG (the slowest
+    of `models`) and two periods of the slowest context (a scan waits up to one period to be read, and takes
+    one more to flow through the stages; a stepped context counts STEPPED_PERIOD)."""
+    scan = max(MODELS[m].params.scan_period for m in models)
+    periods = [1.0 / r if r else STEPPED_PERIOD for r in view.rates.values()] or [STEPPED_PERIOD]
+    return scan + 2 * max(periods)
+
+
+def _corridor(who: str, config: object, need: float, speed: float, reaction: float) -> tuple[Corridor, str]:
+    """The consumer's corridor and why. Its side margin: CROSSING_SPEED × (reaction + speed / acceleration), how
+    far a walking person comes in the time the stack takes to see, react and brake to a stop at the
+    consumer's deceleration (reaction alone for a consumer that declares none)."""
     body = getattr(config, "body_radius", None)
     if not isinstance(body, int | float):
         return Corridor(0.0, 0.0, math.nan), f"{who} needs {need:.3g} m ahead but has no body_radius"
     body = float(body)
-    why = f"{who} must see {need:.3g} m ahead of the robot's centre, {2 * body:.3g} m wide, to stop from {speed:g} m/s"
-    return Corridor(body, max(need, body), body), why
+    accel = getattr(config, "acceleration", None)
+    stopping = speed / float(accel) if isinstance(accel, int | float) and accel > 0 else 0.0
+    t = reaction + stopping
+    side = CROSSING_SPEED * t
+    stop_front = body + speed * reaction + (speed * stopping / 2)  # the front after reaction, then v²/(2a)
+    why = (
+        f"{who} must see {need:.3g} m ahead of the robot's centre, {2 * body:.3g} m wide, to stop from {speed:g} m/s, "
+        f"and {side:.3g} m to each side of it (a person crossing at {CROSSING_SPEED:g} m/s in the {t:.3g} s of "
+        f"reaction and braking)"
+    )
+    return Corridor(body, max(need, body), body, side, stop_front), why
 
 
 def scan_covers_path(view: SystemView) -> Iterator[Problem]:
-    """The avoid stack's check (module docstring): for each Urg_to_Obstacles instance, the problems of its
-    geometry, then at most one problem of range, one of direction and one of blind sector, for the consumer that
-    needs the most."""
+    """The avoid stack's check (module docstring): what the robot is known to be (`robot_problems`), then for
+    each Urg_to_Obstacles instance the problems of its geometry, then at most one problem of range, one of
+    direction and one of blind sector, for the consumer that needs the most."""
+    yield from robot_problems(view)
     speed = speed_bound(view)
+    models = _models(view)
+    reaction = reaction_time(view, models)
     for u in view.of_type(Urg_to_Obstacles):
         sensor = (u.config.urg_pos_x, u.config.urg_pos_y)
-        lrf = next(
-            (i for ref in view.into(f"{u.name}.urg") if (i := view.instance(ref)) and i.is_a(LRFCapture_URG)), None
-        )
+        lrf = _lrf_of(view, u)
         yield from geometry_problems(view, u, lrf)
-        needs = _needs(view, u, speed)
+        needs = _needs(view, u, speed, reaction)
         widthless = [why for c, why in needs if math.isnan(c.half_width)]
         if widthless:
             yield Problem(u.name, f"the path ahead cannot be judged: {widthless[0]}")
         needs = [(c, why) for c, why in needs if not math.isnan(c.half_width)]
-        yield from _worst(p for c, why in needs if (p := _range_problem(u, sensor, c, why)) is not None)
+        wide = [(c.envelope(), why) for c, why in needs]  # the path and what can cross into it
+        yield from _worst(p for c, why in wide if (p := _range_problem(u, sensor, c, why)) is not None)
         if lrf is not None:
-            yield from _worst(p for c, why in needs if (p := _window_problem(u, lrf, view, sensor, c, why)) is not None)
+            yield from _worst(p for c, why in wide if (p := _window_problem(u, lrf, view, sensor, c, why)) is not None)
         yield from _blind_problems(u, sensor, needs)
+
+
+def _models(view: SystemView) -> list[str]:
+    """The URG models to judge: the simulated URG's when a Simulator is in the system, else every known one."""
+    return sorted({v.config.urg_model for v in view.of_type(Simulator)}) or sorted(MODELS)
+
+
+def _lrf_of(view: SystemView, u: InstanceView) -> InstanceView | None:
+    """The LRFCapture_URG feeding `u`'s scans, if any."""
+    return next((i for ref in view.into(f"{u.name}.urg") if (i := view.instance(ref)) and i.is_a(LRFCapture_URG)), None)
 
 
 def _blind_problems(
@@ -278,7 +383,7 @@ def geometry_problems(view: SystemView, u: InstanceView, lrf: InstanceView | Non
     (first + i − afrt)·360/ares, for i in 0..N−1 (the error is linear in i: its ends bound it)."""
     if lrf is None or view.provider_of(f"{u.name}.LRF") is not None:
         return
-    models = sorted({v.config.urg_model for v in view.of_type(Simulator)}) or sorted(MODELS)
+    models = _models(view)
     misses = [m for model in models if (m := _geometry_miss(u, lrf, model)) is not None]
     if len(misses) < len(models):
         return
@@ -321,7 +426,7 @@ def _worst(problems: Iterator[tuple[float, Problem]]) -> Iterator[Problem]:
 
 
 def _range_problem(
-    u: InstanceView, sensor: tuple[float, float], corridor: Corridor, why: str
+    u: InstanceView, sensor: tuple[float, float], corridor: Corridor | Envelope, why: str
 ) -> tuple[float, Problem] | None:
     """max_dist must reach the corridor's farthest corner from the sensor; (shortfall [m], problem) if not."""
     reach = max(math.hypot(x - sensor[0], y - sensor[1]) for x, y in corridor.corners())
@@ -329,7 +434,7 @@ def _range_problem(
         return None
     text = (
         f"max_dist {u.config.max_dist:g} m is shorter than {reach:.3g} m, the distance from the sensor to the far "
-        f"corners of the path ahead: {why}"
+        f"corners of the path ahead and its sides: {why}"
     )
     return reach - u.config.max_dist, Problem(u.name, text, "max_dist")
 
@@ -343,12 +448,17 @@ def scan_window(lrf: InstanceView, model: str) -> tuple[float, float]:
 
 
 def _window_problem(
-    u: InstanceView, lrf: InstanceView, view: SystemView, sensor: tuple[float, float], corridor: Corridor, why: str
+    u: InstanceView,
+    lrf: InstanceView,
+    view: SystemView,
+    sensor: tuple[float, float],
+    corridor: Corridor | Envelope,
+    why: str,
 ) -> tuple[float, Problem] | None:
     """The LRF's window, turned by urg_pos_theta, must face the whole corridor (module docstring), on the
     simulated URG's model, or on every model known when no Simulator is in the system; (missing [deg], problem)
     if not."""
-    models = sorted({v.config.urg_model for v in view.of_type(Simulator)}) or sorted(MODELS)
+    models = _models(view)
     heading = math.degrees(u.config.urg_pos_theta)
     arc_lo, arc_width = directions(sensor, corridor)
     for model in models:
@@ -358,10 +468,148 @@ def _window_problem(
         text = (
             f"the scan faces {first + heading:.4g}°..{first + heading + width:.4g}° (robot frame, 0° ahead, CCW: "
             f"{lrf.name} start_deg {lrf.config.start_deg:g}, end_deg {lrf.config.end_deg:g} on a {model}, turned "
-            f"by {u.name} urg_pos_theta {u.config.urg_pos_theta:g} rad) but the path ahead lies at "
+            f"by {u.name} urg_pos_theta {u.config.urg_pos_theta:g} rad) but the path ahead and its sides lie at "
             f"{arc_lo:.4g}°..{arc_lo + arc_width:.4g}°: {why}"
         )
         if heading and covers(first, width, arc_lo, arc_width):  # facing the path unturned: the heading is to blame
             return arc_width, Problem(u.name, text, "urg_pos_theta")
         return arc_width, Problem(lrf.name, text, "start_deg")
     return None
+
+
+# -- what the robot is ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Robot:
+    """What is true of a robot, each value with where it comes from (for a problem's text).
+
+    radius [m] of its body; max_acceleration [m/s²] and max_turn_acceleration [rad/s²] the drive's (the
+    fastest it can brake); sensor the URG's mount (x [m], y [m], θ [rad], robot frame) and sensor_device
+    where that URG appears (the device_port LRFCapture_URG opens), when known."""
+
+    source: str
+    radius: float
+    radius_from: str
+    max_acceleration: float
+    max_turn_acceleration: float
+    drive_from: str
+    sensor: tuple[float, float, float] | None = None
+    sensor_device: str | None = None
+    sensor_from: str = ""
+
+
+def robots(view: SystemView) -> list[Robot]:
+    """The robots the system knows the truth of: each Simulator (its world's robot.radius, its drive limits, its
+    URG at the robot's centre facing ahead on its urg_device), and each instance whose type declares its robot
+    with a classmethod ``declared_robot(config, base_dir) -> Robot | None`` (a real drive whose parameters are
+    the robot's measured radius, braking and sensor mount). A world that cannot be read is left to the
+    Simulator's own check (it refuses the system itself)."""
+    found = []
+    for v in view.instances.values():
+        hook = getattr(v.cls, "declared_robot", None)
+        if hook is not None:
+            robot = hook(v.config, v.base_dir)
+            if robot is not None:
+                found.append(robot)
+        elif v.is_a(Simulator):
+            robot = _simulated_robot(v)
+            if robot is not None:
+                found.append(robot)
+    return found
+
+
+def _simulated_robot(v: InstanceView) -> Robot | None:
+    path = Path(v.config.world)
+    if not path.is_absolute():
+        path = (v.base_dir or Path.cwd()) / path
+    try:
+        world = load_world(path)
+    except (SourceError, OSError, ValueError):
+        return None
+    c = v.config
+    return Robot(
+        source=v.name,
+        radius=float(world.robot.radius),
+        radius_from=f"{v.name}'s world {path.name}: robot.radius",
+        max_acceleration=float(c.max_acceleration),
+        max_turn_acceleration=float(c.max_turn_acceleration),
+        drive_from=f"{v.name}",
+        sensor=(0.0, 0.0, 0.0),
+        sensor_device=expand(c.urg_device),
+        sensor_from=f"{v.name}'s simulated URG, at the robot's centre facing ahead",
+    )
+
+
+def robot_problems(view: SystemView) -> Iterator[Problem]:
+    """The stack's assumptions against each robot of `robots` (issue 9: each in range, each one a collision):
+    - body_radius of every consumer (CollisionDetection, ObstacleMonitor, ObstacleAvoidance) at least the
+      robot's radius (a smaller one lets obstacles reach the body);
+    - acceleration of every consumer at most the drive's max_acceleration (and ObstacleAvoidance's
+      turn_acceleration at most max_turn_acceleration): the stack stops in v²/(2a), the drive in v²/(2·a_drive);
+    - the mount of every Urg_to_Obstacles reading the robot's URG (its LRFCapture_URG's device_port is the
+      sensor's device): an obstacle at max_dist is placed |Δp| + 2·max_dist·sin(|Δθ|/2) [m] from where it is;
+      that must stay within the margin the stack keeps beyond the robot, min(body_radius) − radius."""
+    consumers = [v for v in view.instances.values() if getattr(v.cls, "lookahead_needed", None) is not None]
+    for robot in robots(view):
+        for c in consumers:
+            yield from _assumption_problems(c, robot)
+        bodies = [float(b) for c in consumers if isinstance(b := getattr(c.config, "body_radius", None), int | float)]
+        margin = max(0.0, min(bodies, default=robot.radius) - robot.radius)
+        for u in view.of_type(Urg_to_Obstacles):
+            problem = _mount_problem(view, u, robot, margin)
+            if problem is not None:
+                yield problem
+
+
+def _assumption_problems(c: InstanceView, robot: Robot) -> Iterator[Problem]:
+    """A consumer's body and braking against the robot's (robot_problems)."""
+    body = getattr(c.config, "body_radius", None)
+    if isinstance(body, int | float) and body < robot.radius:
+        yield Problem(
+            c.name,
+            f"body_radius {body:g} m is below the robot's radius {robot.radius:g} m ({robot.radius_from}): "
+            f"obstacles would be let within the robot's own body",
+            "body_radius",
+        )
+    accel = getattr(c.config, "acceleration", None)
+    if isinstance(accel, int | float) and accel > robot.max_acceleration:
+        yield Problem(
+            c.name,
+            f"acceleration {accel:g} m/s² is more than the drive brakes: max_acceleration "
+            f"{robot.max_acceleration:g} m/s² ({robot.drive_from}); the stack would stop in v²/(2·{accel:g}), "
+            f"the robot needs v²/(2·{robot.max_acceleration:g})",
+            "acceleration",
+        )
+    turn = getattr(c.config, "turn_acceleration", None)
+    if isinstance(turn, int | float) and turn > robot.max_turn_acceleration:
+        yield Problem(
+            c.name,
+            f"turn_acceleration {turn:g} rad/s² is more than the drive turns: max_turn_acceleration "
+            f"{robot.max_turn_acceleration:g} rad/s² ({robot.drive_from})",
+            "turn_acceleration",
+        )
+
+
+def _mount_problem(view: SystemView, u: InstanceView, robot: Robot, margin: float) -> Problem | None:
+    """Urg_to_Obstacles' declared mount against the robot's sensor, when `u` reads that sensor."""
+    lrf = _lrf_of(view, u)
+    if robot.sensor is None or lrf is None or expand(str(lrf.config.device_port)) != robot.sensor_device:
+        return None
+    c = u.config
+    x, y, th = robot.sensor
+    turn = abs(math.remainder(c.urg_pos_theta - th, 2 * math.pi))
+    off = math.hypot(c.urg_pos_x - x, c.urg_pos_y - y) + 2 * c.max_dist * math.sin(turn / 2)
+    if off <= margin + 1e-9:
+        return None
+    blamed = (
+        "urg_pos_theta"
+        if 2 * c.max_dist * math.sin(turn / 2) >= math.hypot(c.urg_pos_x - x, c.urg_pos_y - y)
+        else ("urg_pos_x" if abs(c.urg_pos_x - x) >= abs(c.urg_pos_y - y) else "urg_pos_y")
+    )
+    return Problem(
+        u.name,
+        f"the mount urg_pos_x {c.urg_pos_x:g} m, urg_pos_y {c.urg_pos_y:g} m, urg_pos_theta {c.urg_pos_theta:g} rad "
+        f"is not the sensor's: {robot.sensor_from} ({x:g} m, {y:g} m, {th:g} rad); an obstacle at max_dist "
+        f"{c.max_dist:g} m is placed up to {off:.3g} m from where it is, more than the {margin:.3g} m the stack "
+        f"keeps beyond the robot (the smallest body_radius less the robot's radius {robot.radius:g} m)",
+        blamed,
+    )

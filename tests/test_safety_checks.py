@@ -84,9 +84,12 @@ def test_a_setting_that_blinds_the_stack_is_refused_at_start(overrides: list, bl
 
 
 def test_too_short_a_range_for_the_stopping_distance_names_the_formula_terms() -> None:
-    # CollisionDetection0: 0.3 + 0.4²/(2·0.5) + 0.3 = 0.76 m; the monitor needs 1.82 m: 1.5 m is refused, 2 m passes
+    # CollisionDetection0: 0.3 + 0.4²/(2·0.5) + 0.3 = 0.76 m; the monitor needs 1.82 m ahead and, beside it,
+    # 1.5 m/s × (0.075 s + 0.4/0.5 s) = 1.31 m: its far corner (1.82, 0.3 + 1.31) is 2.43 m away. 2 m is
+    # refused (it passed before the side margin), 2.5 m passes
     assert "max_dist 1.5 m" in refusal([("Urg_to_Obstacles0", "max_dist", "1.5")])
-    load_system(AVOID, overrides=[("Urg_to_Obstacles0", "max_dist", "2")])
+    assert "max_dist 2 m is shorter than 2.43 m" in refusal([("Urg_to_Obstacles0", "max_dist", "2")])
+    load_system(AVOID, overrides=[("Urg_to_Obstacles0", "max_dist", "2.5")])
     # a faster robot needs more: cruise 1 m/s → the monitor needs 0.3 + 0.3 + 2·(1 + 0.3) + 0.3 = 3.5 m
     text = refusal([("PathFollower0", "cruise_speed", "1.0"), ("ObstacleAvoidance0", "max_speed", "1.0")])
     assert "max_dist 3 m" in text and "must see 3.5 m ahead" in text and "to stop from 1 m/s" in text
@@ -408,9 +411,9 @@ def test_blind_sector_must_hold_the_path_ahead(caplog) -> None:
     load_system(AVOID, overrides=[("Urg_to_Obstacles0", "blind_sector", "45")])
     # a sensor 10 cm to the left sees the right near corner at atan2(−0.4, 0.3) = −53.13°
     assert "±53.13° needed" in refusal([("Urg_to_Obstacles0", "urg_pos_y", "0.1")])
-    load_system(
-        AVOID, overrides=[("Urg_to_Obstacles0", "urg_pos_y", "0.1"), ("Urg_to_Obstacles0", "blind_sector", "54")]
-    )
+    # (a URG of a real robot, not the Simulator's: its mount is the user's to declare, so only the sector counts)
+    real = [("LRFCapture_URG0", "device_port", "/dev/ttyACM0"), ("Urg_to_Obstacles0", "urg_pos_y", "0.1")]
+    load_system(AVOID, overrides=[*real, ("Urg_to_Obstacles0", "blind_sector", "54")])
     # blind_fraction 1 turns the rule off (the seed's behaviour): accepted, with a warning, and the sector unjudged
     with caplog.at_level(logging.WARNING, logger="rtcpy_components.safety"):
         off = [("Urg_to_Obstacles0", "blind_fraction", "1"), ("Urg_to_Obstacles0", "blind_sector", "0.01")]

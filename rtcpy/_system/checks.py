@@ -31,6 +31,7 @@ import logging
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, replace
 from importlib.metadata import entry_points
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -75,12 +76,14 @@ class Problem:
 @dataclass(frozen=True)
 class InstanceView:
     """One instance as a check sees it: its type, its configuration values (validated ConfigModel; the
-    proposed ones while a change is judged), its context's name."""
+    proposed ones while a change is judged), its context's name, and the directory its configuration's relative
+    paths are taken from (the system file's; None when unknown)."""
 
     name: str
     cls: type[DataFlowComponent]  # the component's type
     config: Any
     context: str | None
+    base_dir: Path | None = None
 
     def is_a(self, kind: type) -> bool:
         return issubclass(self.cls, kind)
@@ -150,7 +153,7 @@ def view_of(system: System) -> SystemView:
     from .build import is_remote
 
     instances = {
-        name: InstanceView(name, type(c), c.config, c.ec.name if c.ec is not None else None)
+        name: InstanceView(name, type(c), c.config, c.ec.name if c.ec is not None else None, c.base_dir)
         for name, c in system.components.items()
     }
     if system.started:

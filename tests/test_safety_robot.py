@@ -1,0 +1,135 @@
+"""Issue 9, S4 item 1: a configuration that passes every other check and collides, because the stack assumes a
+robot that is not the one it drives. With the Simulator in the system the truth is known (the world's robot
+radius, the drive's limits, the simulated URG at the robot's centre facing ahead): the stack's body_radius,
+acceleration, turn_acceleration and Urg_to_Obstacles' mount are judged against it (rtcpy_components.safety.
+robot_problems), at `rtcpy check` / start and before a runtime change."""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rtcpy import SourceError, load_system
+from rtcpy._system.checks import new_problems, view_of
+from rtcpy_components.safety import robot_problems
+
+from .conftest import ROOT
+
+AVOID = ROOT / "systems" / "avoid.yaml"
+
+
+def refusal(overrides: list[tuple[str, str, str]], file: Path = AVOID) -> str:
+    with pytest.raises(SourceError) as e:
+        load_system(file, overrides=overrides)
+    return str(e.value)
+
+
+@pytest.mark.parametrize(
+    ("param", "value", "shown"),
+    [
+        ("urg_pos_theta", "0.6", "urg_pos_theta 0.6 rad"),
+        ("urg_pos_theta", "0.8", "urg_pos_theta 0.8 rad"),
+        ("urg_pos_theta", "-0.7", "urg_pos_theta -0.7 rad"),
+        ("urg_pos_y", "0.4", "urg_pos_y 0.4 m"),
+        ("urg_pos_x", "-1", "urg_pos_x -1 m"),
+    ],
+)
+def test_a_wrong_mount_of_the_simulated_urg_is_refused_with_both_values(param: str, value: str, shown: str) -> None:
+    """The breaker's 1a: urg_pos_theta 0.6-0.8 rad or urg_pos_y 0.4 m passed every check and the robot hit the
+    box: every obstacle was placed where it is not. Refused, with the declared and the true mount."""
+    text = refusal([("Urg_to_Obstacles0", param, value)])
+    assert f"Urg_to_Obstacles0.{param}: the mount" in text, text
+    assert shown in text and "Simulator0's simulated URG, at the robot's centre facing ahead (0 m, 0 m, 0 rad)" in text
+    assert "more than the 0.05 m the stack keeps beyond the robot" in text
+
+
+def test_a_drive_that_brakes_less_than_the_stack_assumes_is_refused() -> None:
+    """1b: Simulator0.max_acceleration 0.1 while the stack assumes 0.5 m/s²: it stops 5× later than planned."""
+    text = refusal([("Simulator0", "max_acceleration", "0.1")])
+    for inst in ("ObstacleMonitor0", "CollisionDetection0", "ObstacleAvoidance0"):
+        brakes = "acceleration 0.5 m/s² is more than the drive brakes: max_acceleration 0.1 m/s² (Simulator0)"
+        assert f"{inst}.acceleration: {brakes}" in text
+    assert "ObstacleAvoidance0.turn_acceleration" in refusal([("Simulator0", "max_turn_acceleration", "1")])
+    load_system(AVOID, overrides=[("Simulator0", "max_acceleration", "0.5")])  # as much as assumed: passes
+
+
+@pytest.mark.parametrize("inst", ["ObstacleMonitor0", "CollisionDetection0", "ObstacleAvoidance0"])
+def test_a_body_radius_below_the_robots_is_refused(inst: str) -> None:
+    """1c: body_radius below the robot's real radius (0.25 m in the world file) lets obstacles reach the body."""
+    text = refusal([(inst, "body_radius", "0.2")])
+    assert f"{inst}.body_radius: body_radius 0.2 m is below the robot's radius 0.25 m" in text
+    assert "Simulator0's world default.yaml: robot.radius" in text
+
+
+def test_a_bigger_robot_in_the_world_is_judged_by_the_world(tmp_path: Path) -> None:
+    world = tmp_path / "big.yaml"
+    world.write_text(
+        (ROOT / "configs" / "worlds" / "default.yaml").read_text().replace("radius: 0.25}", "radius: 0.35}", 1)
+    )
+    text = refusal([("Simulator0", "world", str(world)), ("PathFollower0", "world", str(world))])
+    assert "body_radius 0.3 m is below the robot's radius 0.35 m (Simulator0's world big.yaml" in text
+
+
+def test_a_real_urg_is_not_judged_against_the_simulated_one() -> None:
+    """The mount is the Simulator's only for the URG it simulates: a LRFCapture_URG on another device (a real
+    robot's) declares a mount nothing can know (README: the user measures it)."""
+    load_system(
+        AVOID,
+        overrides=[("LRFCapture_URG0", "device_port", "/dev/ttyACM0"), ("Urg_to_Obstacles0", "urg_pos_x", "-0.02")],
+    )
+    load_system(ROOT / "systems" / "avoid_real.yaml")
+
+
+def test_runtime_changes_are_judged_against_the_robot() -> None:
+    """The same rules before a runtime change (`conf set`): the proposed values are judged, the change refused."""
+    view = view_of(
+        load_system(
+            AVOID,
+            overrides=[("Simulator0", "urg_device", "mem:robot"), ("LRFCapture_URG0", "device_port", "mem:robot")],
+        )
+    )
+    sim = view.instances["Simulator0"]
+    slow = view.with_config(sim.name, sim.config.model_copy(update={"max_acceleration": 0.1}))
+    assert {p.instance for p in new_problems(view, slow)} == {
+        "ObstacleMonitor0",
+        "CollisionDetection0",
+        "ObstacleAvoidance0",
+    }
+    u = view.instances["Urg_to_Obstacles0"]
+    turned = view.with_config(u.name, u.config.model_copy(update={"urg_pos_theta": 0.7}))
+    (p,) = new_problems(view, turned)
+    assert p.parameter == "urg_pos_theta"
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    dx=st.floats(-0.2, 0.2),
+    dy=st.floats(-0.2, 0.2),
+    dth=st.floats(-0.1, 0.1),
+)
+def test_the_mount_rule_is_the_displacement_at_max_dist(dx: float, dy: float, dth: float) -> None:
+    """Property: a mount is refused exactly when it places an obstacle at max_dist (3 m) more than the margin
+    (0.3 − 0.25 m) from where it is: |Δp| + 2·3·sin(|Δθ|/2) > 0.05."""
+    view = _VIEW
+    u = view.instances["Urg_to_Obstacles0"]
+    moved = view.with_config(
+        u.name, u.config.model_copy(update={"urg_pos_x": dx, "urg_pos_y": dy, "urg_pos_theta": dth})
+    )
+    off = math.hypot(dx, dy) + 6 * math.sin(abs(dth) / 2)
+    refused = [p for p in robot_problems(moved) if p.instance == u.name]
+    if abs(off - 0.05) > 1e-6:
+        assert bool(refused) == (off > 0.05), (off, refused)
+    for p in refused:
+        assert re.search(r"placed up to [0-9.]+ m", p.message)
+
+
+_VIEW = view_of(
+    load_system(
+        AVOID, overrides=[("Simulator0", "urg_device", "mem:prop"), ("LRFCapture_URG0", "device_port", "mem:prop")]
+    )
+)
