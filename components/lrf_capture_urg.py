@@ -663,3 +663,13 @@ class _Info:
 
     def getOffsetFOV(self) -> float:
         return self._steps().offset
+
+    def min_range_mm(self) -> int:
+        """[mm] the device's DMIN from its PP (values below are error codes). An in-process extension beside
+        the IDL's three operations (no IDL change: the seed's LRFInfo stays as it is); Urg_to_Obstacles asks
+        for it when the service is connected in the same process."""
+        self._steps()  # raises LRFNotReadyError before the first PP
+        params = getattr(self._owner, "params", None)
+        if params is None:
+            raise LRFNotReadyError(f"{self._owner.instance_name}: no sensor parameters yet (PP has not succeeded)")
+        return int(params.dmin)

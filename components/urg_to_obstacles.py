@@ -10,7 +10,8 @@ Bounds, units and descriptions: `Config`.
 
 Algorithm (`scan_to_obstacles`)
 1. angle of data[i] from the sensor front: θ_i = (urg_anglemin + i − urg_anglefront) · urg_res [deg], CCW;
-2. keep 20 mm ≤ d_i and d_i / 1000 ≤ max_dist (values under 20 are error codes on every URG);
+2. keep DMIN ≤ d_i and d_i / 1000 ≤ max_dist (values under DMIN are error codes: DMIN is the device's, from
+   PP through the LRF service, else `urg_dmin`, 20 mm by default as in the seed: see "Error codes" below);
 3. sensor point (d cos θ, d sin θ) → robot frame: rotate by urg_pos_theta, translate by (urg_pos_x, urg_pos_y);
 4. thin out (適度な大きさに間引く): consecutive kept points form a run until two neighbours are farther apart
    than R = obstacle_max_radius (another object); each run is cut into pieces of at most 2R of path length
@@ -32,7 +33,13 @@ mode1) keeps the obstacles where they are; unconnected, the configuration above 
 Bounds: every parameter is bounded (`Config`); a scan longer than MAX_SCAN_POINTS (SCIP's step fields have four
 digits, so no URG sends more) is dropped and counted (`oversized_scans`), so a cycle's work stays bounded.
 
-Blind scans (extension, on by default: issue 9). Values under 20 mm are the sensor's error codes, and they do
+Error codes (extension). Values under the sensor's DMIN are its error codes, not ranges. The seed fixed the bound
+at 20 mm, the URG-04LX's DMIN; a UTM-30LX's is 23 mm and other models' up to 100 mm, where 20..DMIN−1 would be
+taken as obstacles at 2-10 cm and not counted by the blind rule. The bound is the device's DMIN when the LRF
+service is connected in this process and the sensor has answered PP (LRFCapture_URG's `min_range_mm`, an
+in-process extension beside the IDL's three operations), else `urg_dmin` (default 20 mm, the seed's).
+
+Blind scans (extension, on by default: issue 9). Values under DMIN are the sensor's error codes, and they do
 not all mean the same (SCIP 2.0 specification C-42-03320B, tables 3 and 4):
 
     URG-04LX  0 object possibly at 22 m (beyond range), 1–2 low intensity, 6 others, 7 error on both
@@ -77,7 +84,8 @@ from rtcpy_idl import RTC, LRFInfo, LRFNotReadyError
 
 __all__ = ["ScanGeometry", "Urg_to_Obstacles", "blind_share", "longest_failed_run", "scan_points", "scan_to_obstacles"]
 
-MIN_VALID_MM = 20
+MIN_VALID_MM = 20  # [mm] the seed's fixed bound between error codes and ranges (the URG-04LX's DMIN)
+MAX_DMIN_MM = 1000  # [mm] the largest urg_dmin accepted (Hokuyo's models: 20..100 mm)
 MIN_RADIUS = 0.01  # [m]
 MAX_SCAN_POINTS = 10_000  # SCIP's step fields have four digits: no URG sends a longer scan
 MAX_STEP = 9999  # the largest step number SCIP can name
@@ -95,9 +103,13 @@ def scan_points(
     urg_pos_x: float,
     urg_pos_y: float,
     urg_pos_theta: float,
+    min_valid_mm: int = MIN_VALID_MM,
 ) -> np.ndarray:
-    """Steps 1–3: the kept scan points in the robot frame, (M, 2), in scan order."""
-    x, y = _scan_xy(ranges_mm, max_dist, urg_res, urg_anglefront, urg_anglemin, urg_pos_x, urg_pos_y, urg_pos_theta)
+    """Steps 1–3: the kept scan points in the robot frame, (M, 2), in scan order; values under `min_valid_mm`
+    (the sensor's DMIN) are error codes."""
+    x, y = _scan_xy(
+        ranges_mm, max_dist, urg_res, urg_anglefront, urg_anglemin, urg_pos_x, urg_pos_y, urg_pos_theta, min_valid_mm
+    )
     return np.column_stack((x, y))
 
 
@@ -110,10 +122,11 @@ def _scan_xy(
     urg_pos_x: float,
     urg_pos_y: float,
     urg_pos_theta: float,
+    min_valid_mm: int = MIN_VALID_MM,
 ) -> tuple[np.ndarray, np.ndarray]:
     """`scan_points` as two arrays x, y."""
     d = np.asarray(ranges_mm, dtype=float)
-    keep = np.flatnonzero((d >= MIN_VALID_MM) & (d / 1000.0 <= max_dist))
+    keep = np.flatnonzero((d >= min_valid_mm) & (d / 1000.0 <= max_dist))
     cos, sin = _directions(d.size, urg_res, urg_anglefront, urg_anglemin, urg_pos_theta)
     dist = d[keep] / 1000.0
     return urg_pos_x + dist * cos[keep], urg_pos_y + dist * sin[keep]
@@ -140,9 +153,13 @@ def scan_to_obstacles(
     urg_pos_x: float,
     urg_pos_y: float,
     urg_pos_theta: float,
+    min_valid_mm: int = MIN_VALID_MM,
 ) -> np.ndarray:
-    """Obstacle circles (N, 3) of x, y, r [m] in the robot frame (module docstring, steps 1–5)."""
-    x, y = _scan_xy(ranges_mm, max_dist, urg_res, urg_anglefront, urg_anglemin, urg_pos_x, urg_pos_y, urg_pos_theta)
+    """Obstacle circles (N, 3) of x, y, r [m] in the robot frame (module docstring, steps 1–5); values under
+    `min_valid_mm` (the sensor's DMIN) are error codes."""
+    x, y = _scan_xy(
+        ranges_mm, max_dist, urg_res, urg_anglefront, urg_anglemin, urg_pos_x, urg_pos_y, urg_pos_theta, min_valid_mm
+    )
     n = len(x)
     if n == 0:
         return np.zeros((0, 3))
@@ -178,12 +195,14 @@ def blind_share(
     urg_anglefront: int,
     urg_anglemin: int,
     urg_pos_theta: float,
+    min_valid_mm: int = MIN_VALID_MM,
 ) -> tuple[float, int]:
     """(share, steps): of the `steps` of the scan inside the front sector, |wrap(θ_i + urg_pos_theta)| ≤
     sector_deg with θ_i = (urg_anglemin + i − urg_anglefront)·urg_res [deg], the share (0..1) whose value is an
-    error code other than no echo: d < 20 mm and d ∉ NO_ECHO_CODES. No step in the sector: (1.0, 0), blind: a
-    scan that sees nothing ahead cannot say the way is open (issue 9's review)."""
-    return _share(front_values(ranges_mm, sector_deg, urg_res, urg_anglefront, urg_anglemin, urg_pos_theta))
+    error code other than no echo: d < min_valid_mm (DMIN) and d ∉ NO_ECHO_CODES. No step in the sector: (1.0,
+    0), blind: a scan that sees nothing ahead cannot say the way is open (issue 9's review)."""
+    front = front_values(ranges_mm, sector_deg, urg_res, urg_anglefront, urg_anglemin, urg_pos_theta)
+    return _share(front, min_valid_mm)
 
 
 def longest_failed_run(
@@ -194,23 +213,24 @@ def longest_failed_run(
     urg_anglefront: int,
     urg_anglemin: int,
     urg_pos_theta: float,
+    min_valid_mm: int = MIN_VALID_MM,
 ) -> float:
     """[deg] the widest run of consecutive steps of the front sector (as `blind_share`) whose values are error
     codes other than no echo: run length × urg_res."""
     front = front_values(ranges_mm, sector_deg, urg_res, urg_anglefront, urg_anglemin, urg_pos_theta)
-    return _wedge(front, urg_res)
+    return _wedge(front, urg_res, min_valid_mm)
 
 
-def _share(front: np.ndarray) -> tuple[float, int]:
+def _share(front: np.ndarray, min_valid_mm: int = MIN_VALID_MM) -> tuple[float, int]:
     """`blind_share` of the front sector's values."""
     if front.size == 0:
         return 1.0, 0
-    return float(np.count_nonzero(_failed(front))) / front.size, front.size
+    return float(np.count_nonzero(_failed(front, min_valid_mm))) / front.size, front.size
 
 
-def _wedge(front: np.ndarray, urg_res: float) -> float:
+def _wedge(front: np.ndarray, urg_res: float, min_valid_mm: int = MIN_VALID_MM) -> float:
     """`longest_failed_run` of the front sector's values."""
-    failed = _failed(front).astype(np.int8)
+    failed = _failed(front, min_valid_mm).astype(np.int8)
     if not failed.any():
         return 0.0
     edges = np.diff(np.concatenate(([0], failed, [0])))
@@ -227,9 +247,10 @@ def front_values(
     return d[cos >= math.cos(math.radians(sector_deg)) - 1e-12]
 
 
-def _failed(values: np.ndarray) -> np.ndarray:
-    """Which values are error codes other than no echo (a comparison per code: np.isin sorts, 10× slower)."""
-    failed = values < MIN_VALID_MM
+def _failed(values: np.ndarray, min_valid_mm: int = MIN_VALID_MM) -> np.ndarray:
+    """Which values are error codes (under `min_valid_mm`, the sensor's DMIN) other than no echo (a comparison
+    per code: np.isin sorts, 10× slower)."""
+    failed = values < min_valid_mm
     for code in NO_ECHO_CODES:
         failed &= values != code
     return failed
@@ -295,6 +316,14 @@ class Urg_to_Obstacles(DataFlowComponent):
             description="extension: a scan is blind too when consecutive steps of the front sector spanning more "
             "than this carry such codes (a covered wedge straight ahead; real scans show runs of 1-2 steps)",
         )
+        urg_dmin: int = param(
+            MIN_VALID_MM,
+            ge=1,
+            le=MAX_DMIN_MM,
+            unit="mm",
+            description="extension: values below this are the sensor's error codes (its DMIN: 20 URG-04LX, 23 "
+            "UTM-30LX); the device's own DMIN replaces it when the LRF service tells it",
+        )
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
@@ -304,6 +333,7 @@ class Urg_to_Obstacles(DataFlowComponent):
         """Every per-activation attribute with its initial value, in one place: called at construction (so
         status_text and extra_status answer before activation) and at each activation."""
         self.sensor_geometry: ScanGeometry | None = None  # the last geometry the LRF service gave
+        self.device_dmin: int | None = None  # [mm] the DMIN the LRF service last gave (the device's, from PP)
         self.obstacle_count = 0  # circles in the last list written
         self.oversized_scans = 0
         self.mismatched_scans = 0
@@ -334,18 +364,34 @@ class Urg_to_Obstacles(DataFlowComponent):
         if geometry is None:
             self.mismatched_scans += 1
             return
-        if self._judge_blind(scan.data, geometry):
+        dmin = self.min_valid_mm()
+        if self._judge_blind(scan.data, geometry, dmin):
             return
-        circles = self.obstacles_for(scan.data, geometry)
+        circles = self.obstacles_for(scan.data, geometry, dmin)
         self.obstacle.write(RTC.TimedObstacles.from_xyr(circles, scan.tm))
         self.obstacle_count = len(circles)
 
-    def _judge_blind(self, ranges_mm: np.ndarray, geometry: ScanGeometry) -> bool:
+    def min_valid_mm(self) -> int:
+        """[mm] the bound under which values are error codes (module docstring: "Error codes"): the device's
+        DMIN when the LRF service in this process tells it, else urg_dmin."""
+        impl = getattr(self.LRF.provider, "implementation", None)
+        get = getattr(impl, "min_range_mm", None)
+        dmin = None
+        if get is not None:
+            with contextlib.suppress(LRFNotReadyError):
+                dmin = int(get())
+        if dmin != self.device_dmin:
+            if dmin is not None:
+                self.log.info("error codes below %d mm: the device's DMIN (urg_dmin %d)", dmin, self.config.urg_dmin)
+            self.device_dmin = dmin
+        return max(1, dmin) if dmin is not None else self.config.urg_dmin
+
+    def _judge_blind(self, ranges_mm: np.ndarray, geometry: ScanGeometry, dmin: int = MIN_VALID_MM) -> bool:
         """Whether this scan is blind (module docstring); counts, logs and emits at an episode's edges."""
         c = self.config
         front = front_values(ranges_mm, c.blind_sector, *geometry, c.urg_pos_theta)  # once a scan, for both rules
-        share, steps = _share(front)
-        wedge = _wedge(front, geometry.res_deg)
+        share, steps = _share(front, dmin)
+        wedge = _wedge(front, geometry.res_deg, dmin)
         self.blind_share, self.blind_wedge_deg = share, wedge
         # an episode begins above the bounds and ends only below half of them (hysteresis: a share or wedge
         # hovering at a bound would publish every other scan, so obstacle_timeout never stopped the robot)
@@ -357,7 +403,7 @@ class Urg_to_Obstacles(DataFlowComponent):
             self.blind_scans += 1
             self.blind_run += 1
             if not self.blind:
-                self._blind_begins(t, share, steps, front)
+                self._blind_begins(t, share, steps, front, dmin)
         elif self.blind:
             self.log.info("URG sees ahead again after %d blind scans: publishing obstacles", self.blind_run)
             if self.blind_episodes and self.blind_episodes[-1][1] is None:
@@ -367,12 +413,12 @@ class Urg_to_Obstacles(DataFlowComponent):
         self.blind = blind
         return blind
 
-    def _blind_begins(self, t: float, share: float, steps: int, front: np.ndarray) -> None:
+    def _blind_begins(self, t: float, share: float, steps: int, front: np.ndarray, dmin: int) -> None:
         """An episode begins: counted, kept for the report, one warning with the codes seen ahead, one event."""
         self.blind_episodes_total += 1
         if len(self.blind_episodes) < MAX_EPISODES:
             self.blind_episodes.append([t, None])
-        codes, counts = np.unique(front[_failed(front)], return_counts=True)
+        codes, counts = np.unique(front[_failed(front, dmin)], return_counts=True)
         seen = ", ".join(f"{int(code)}: {int(n)}" for code, n in zip(codes[:6], counts[:6], strict=False))
         self.log.warning(
             "URG blind: %.0f %% of the %d steps within ±%g° ahead answer error codes, the widest run %.1f° "
@@ -390,8 +436,9 @@ class Urg_to_Obstacles(DataFlowComponent):
         c = self.config
         return ScanGeometry(c.urg_res, c.urg_anglefront, c.urg_anglemin)
 
-    def obstacles_for(self, ranges_mm: np.ndarray, geometry: ScanGeometry) -> np.ndarray:
-        """`scan_to_obstacles` with this component's configuration and the scan's geometry."""
+    def obstacles_for(self, ranges_mm: np.ndarray, geometry: ScanGeometry, dmin: int | None = None) -> np.ndarray:
+        """`scan_to_obstacles` with this component's configuration, the scan's geometry and the error-code bound
+        (`min_valid_mm` unless given)."""
         c = self.config
         return scan_to_obstacles(
             ranges_mm,
@@ -403,6 +450,7 @@ class Urg_to_Obstacles(DataFlowComponent):
             urg_pos_x=c.urg_pos_x,
             urg_pos_y=c.urg_pos_y,
             urg_pos_theta=c.urg_pos_theta,
+            min_valid_mm=self.min_valid_mm() if dmin is None else dmin,
         )
 
     async def _sensor_geometry(self, length: int) -> ScanGeometry | None:
@@ -430,6 +478,7 @@ class Urg_to_Obstacles(DataFlowComponent):
         return {
             "obstacles": self.obstacle_count,
             "geometry": "from LRF" if self.sensor_geometry else "configured",
+            "error_codes_below_mm": self.device_dmin if self.device_dmin is not None else self.config.urg_dmin,
             "oversized_scans": self.oversized_scans,
             "mismatched_scans": self.mismatched_scans,
             "blind": self.blind,

@@ -232,3 +232,70 @@ def test_an_episode_ends_only_below_half_the_bounds(vrun) -> None:
         return seen
 
     assert vrun(main()) == [True, True, True, True, False, False]
+
+
+@pytest.mark.parametrize(("dmin", "value"), [(23, 21), (100, 60)])
+def test_values_below_the_devices_dmin_are_error_codes_not_obstacles(vrun, dmin: int, value: int) -> None:
+    """S4 item 3: the error-code bound was fixed at 20 mm, while a UTM-30LX's DMIN is 23 mm and other models'
+    up to 100 mm: a covered sensor answering `value` (< DMIN, ≥ 20) was taken for obstacles at 2-6 cm all round
+    and was never blind. Simulated URG (real SCIP bytes, its PP saying DMIN) → LRFCapture_URG → Urg_to_Obstacles
+    with the LRF service: the bound is the device's DMIN, so the scan is blind and no obstacle is published."""
+    import dataclasses
+
+    from rtcpy import PeriodicExecutionContext, connect, connect_service
+    from rtcpy_components.hokuyo.simulated import UTM_30LX, SimulatedURG
+    from rtcpy_components.hokuyo.transport import register_memory_device, unregister_memory_device
+    from rtcpy_components.lrf_capture_urg import LRFCapture_URG
+    from rtcpy_components.urg_to_obstacles import Urg_to_Obstacles
+
+    from .test_lrf_capture_urg import until
+
+    async def main() -> tuple[int, int, dict]:
+        model = dataclasses.replace(UTM_30LX, params=dataclasses.replace(UTM_30LX.params, dmin=dmin))
+        ranges = np.full(1081, value, dtype=np.int64)
+        ranges[:100] = 1500  # behind, a wall: the sensor still measures there
+        sim = SimulatedURG(model, lambda t: ranges)
+        register_memory_device("mem:dmin", sim.memory_stream)
+        lrf, u2o = LRFCapture_URG("LRFCapture_URG0"), Urg_to_Obstacles("Urg_to_Obstacles0")
+        lrf.configuration.set_override("device_port", "mem:dmin")
+        ec = PeriodicExecutionContext("main", 40)
+        for c in (lrf, u2o):
+            ec.add_component(c)
+            await c._initialize()
+        connect(lrf.RangeData, u2o.urg)
+        connect_service(lrf.LRF, u2o.LRF)
+        await ec.startup()
+        for c in (lrf, u2o):
+            await ec.activate_component(c)
+        await ec.start()
+        try:
+            await until(lambda: lrf.counters.published >= 5, "scans")
+            await asyncio.sleep(0.2)
+            return u2o.blind_scans, u2o.obstacle_count, u2o.extra_status()
+        finally:
+            await ec.stop()
+            await lrf._finalize()
+            await sim.close()
+            unregister_memory_device("mem:dmin")
+
+    blind, obstacles, status = vrun(main())
+    assert blind >= 5 and obstacles == 0 and status["error_codes_below_mm"] == dmin
+
+
+def test_the_error_code_bound_is_urg_dmin_without_the_service(vrun) -> None:
+    """Without the LRF service the bound is urg_dmin (default 20 mm: the seed's); a bad value is refused by the
+    generic parameter tests (tests/test_component_params.py), the old one kept."""
+    from rtcpy_components.urg_to_obstacles import Urg_to_Obstacles, scan_points
+
+    async def main() -> tuple[int, int]:
+        u = Urg_to_Obstacles("U")
+        before = u.min_valid_mm()
+        await u.set_config("urg_dmin", "23")
+        return before, u.min_valid_mm()
+
+    assert vrun(main()) == (MIN_VALID_MM, 23) and MIN_VALID_MM == 20
+    scan = np.array([21, 22, 23, 1500])
+    geometry = {**UTM, "urg_pos_x": 0.0, "urg_pos_y": 0.0, "max_dist": 3.0}
+    assert len(scan_points(scan, **geometry)) == 4  # the seed's 20 mm
+    assert len(scan_points(scan, **geometry, min_valid_mm=23)) == 2
+    assert blind_share(scan, sector_deg=180, **UTM, min_valid_mm=23)[0] == 0.5

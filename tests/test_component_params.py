@@ -92,6 +92,7 @@ SEED: dict[str, dict[str, tuple[str, Any, str]]] = {
         "blind_sector": ("double", 45.0, "deg"),  # extensions from here
         "blind_fraction": ("double", 0.25, "1"),
         "blind_wedge": ("double", 5.0, "deg"),
+        "urg_dmin": ("int", 20, "mm"),
     },
     "ObstacleMonitor": {
         "body_radius": ("double", 0.1, "m"),
