@@ -137,48 +137,64 @@ def steps_for_angles(params: scip.SensorParams, start_deg: float, end_deg: float
 
 class Intake:
     """How much of the device's bytes the device task parses: per INTAKE_WINDOW of loop time at most
-    INTAKE_BYTES bytes fed to the frame reader and INTAKE_ANSWERS answers taken (checked after each feed, so
-    one read more at worst: READ_SIZE bytes, READ_SIZE / 7 answers of the smallest kind). Past either bound the
-    rest of the window is read and dropped unparsed, counted; the next window parses again (the reader resyncs
-    at the next echo). A hostile or broken URG, or a PP at its bounds (10,000 steps 100 times a second, 3 MB/s),
-    then costs at most that much framing per window, whatever it sends; the newest bytes still come first
-    (read and dropped, never left to queue, so what is parsed stays fresh)."""
+    INTAKE_BYTES bytes fed to the frame reader and INTAKE_ANSWERS answers taken. Past the bytes bound the rest
+    of the window is read and dropped unparsed, counted; the next window parses again (the reader resyncs at
+    the next echo). Past the answers bound (`answers_spent`: a flood of tiny answers) the reader stops at the
+    bound (`FrameReader.feed`'s max_ready) and, for the rest of the window, only the scan requested is looked
+    for (one `bytes.find` of its echo per piece, the bytes before it dropped, counted) and read, one answer at
+    a time: a flood costs a bounded amount of framing per window and the good scans among it still come. A
+    hostile or broken URG, or a PP at its bounds (10,000 steps 100 times a second, 3 MB/s), costs at most that
+    much framing per window, whatever it sends; the newest bytes still come first (read and dropped, never left
+    to queue, so what is parsed stays fresh)."""
 
     def __init__(self, window: float = INTAKE_WINDOW, max_bytes: int = INTAKE_BYTES, max_answers: int = INTAKE_ANSWERS):
         self.window, self.max_bytes, self.max_answers = window, max_bytes, max_answers
         self.ends = -math.inf  # loop time at which the current window ends
         self.bytes = 0
         self.answers = 0
-        self.dropping = False
+        self.dropping = False  # the window's bytes are spent: everything is dropped
+        self.answers_spent = False  # the window's answers are spent: only the requested scan is read
         self.dropped_bytes = 0
         self.throttled = 0  # windows whose bound was reached
 
+    def roll(self, now: float) -> None:
+        """A new window begins at `now` when the current one has ended."""
+        if now >= self.ends:
+            self.ends, self.bytes, self.answers = now + self.window, 0, 0
+            self.dropping = self.answers_spent = False
+
     def admit(self, now: float, size: int) -> bool:
         """Whether `size` bytes read at `now` may be fed (False: they are dropped, counted)."""
-        if now >= self.ends:
-            self.ends, self.bytes, self.answers, self.dropping = now + self.window, 0, 0, False
+        self.roll(now)
         if not self.dropping and self.bytes + size > self.max_bytes:
             self._exhausted()
+            self.dropping = True
         if self.dropping:
             self.dropped_bytes += size
             return False
         self.bytes += size
         return True
 
+    def answers_left(self) -> int:
+        """Answers the next feed may complete: up to one past the bound (which then spends the window), or
+        one (the requested scan) once it is spent."""
+        return 1 if self.answers_spent else max(1, self.max_answers + 1 - self.answers)
+
     def took(self, answers: int) -> bool:
-        """Count the answers a feed gave; False when that exhausted the window (the caller drops the rest)."""
+        """Count the answers a feed gave; False when that exhausted the window's answers."""
         self.answers += answers
-        if not self.dropping and self.answers > self.max_answers:
+        if not self.answers_spent and self.answers > self.max_answers:
             self._exhausted()
+            self.answers_spent = True
             return False
-        return not self.dropping
+        return not (self.dropping or self.answers_spent)
 
     def read_size(self) -> int:
-        return DROP_READ_SIZE if self.dropping else READ_SIZE
+        return DROP_READ_SIZE if self.dropping or self.answers_spent else READ_SIZE
 
     def _exhausted(self) -> None:
-        self.dropping = True
-        self.throttled += 1
+        if not (self.dropping or self.answers_spent):
+            self.throttled += 1
 
 
 @dataclass
@@ -425,24 +441,43 @@ class LRFCapture_URG(DataFlowComponent):
         intake, frames = self._intake, self._reader
         for i in range(0, len(data), READ_SIZE):
             piece = data[i : i + READ_SIZE]
+            intake.roll(now)
+            if intake.answers_spent and not intake.dropping and not frames.pending():
+                piece = self._from_scan_echo(piece)  # skipping is one find: not counted against the bytes bound
+                if not piece:
+                    continue
             if not intake.admit(now, len(piece)):
                 continue
             ready = frames.ready()
-            frames.feed(piece)
+            intake.dropped_bytes += frames.feed(piece, ready + intake.answers_left())
             intake.took(frames.ready() - ready)
         if intake.dropping:  # an answer the reader holds half-read is dropped too, never glued to later bytes
             intake.dropped_bytes += frames.drop_partial()
-            if intake.throttled == 1 and not self.counters.throttled:  # once per activation
-                self.log.warning(
-                    "the URG sends more than %d bytes or %d answers in %.1f s: the rest of each such window is "
-                    "dropped unparsed (dropped_bytes, throttled in rtcpy cat)",
-                    intake.max_bytes,
-                    intake.max_answers,
-                    intake.window,
-                )
+        if intake.throttled and not self.counters.throttled:  # once per activation
+            self.log.warning(
+                "the URG sends more than %d bytes or %d answers in %.1f s: the rest of each such window is "
+                "dropped unparsed but for the scans asked for (dropped_bytes, throttled in rtcpy cat)",
+                intake.max_bytes,
+                intake.max_answers,
+                intake.window,
+            )
         self.counters.dropped_bytes = intake.dropped_bytes
         self.counters.throttled = intake.throttled
         return True
+
+    def _from_scan_echo(self, piece: bytes) -> bytes:
+        """Once the window's answers are spent (Intake): `piece` from the echo line of the requested scan (MD:
+        all but the last two digits), the bytes before it dropped and counted; nothing when it holds none."""
+        request = self._scan_request[:-2] if self._scan_request[:2] == b"MD" else self._scan_request
+        if not request:
+            self._intake.dropped_bytes += len(piece)
+            return b""
+        k = 0 if piece.startswith(request) else piece.find(b"\n" + request) + 1
+        if k <= 0 and not piece.startswith(request):
+            self._intake.dropped_bytes += len(piece)
+            return b""
+        self._intake.dropped_bytes += k
+        return piece[k:]
 
     async def _read(
         self, reader: asyncio.StreamReader, timeout: float, waiting_for: str, size: int = READ_SIZE

@@ -724,9 +724,9 @@ def _count_fed(monkeypatch: pytest.MonkeyPatch) -> dict[str, int]:
     fed = {"bytes": 0, "items": 0}
     feed, frames = scip.FrameReader.feed, scip.FrameReader.frames
 
-    def counting_feed(self: scip.FrameReader, data: bytes) -> None:
+    def counting_feed(self: scip.FrameReader, data: bytes, max_ready: int | None = None) -> int:
         fed["bytes"] += len(data)
-        feed(self, data)
+        return feed(self, data) if max_ready is None else feed(self, data, max_ready)
 
     def counting_frames(self: scip.FrameReader) -> Any:
         for item in frames(self):
@@ -762,14 +762,16 @@ def test_a_flood_is_bounded_per_window_and_the_drops_are_counted(
             await asyncio.sleep(2.0)  # virtual: 20 windows
             windows = 2.0 / lrf_module.INTAKE_WINDOW + 1
             assert fed["bytes"] - before["bytes"] <= windows * (lrf_module.INTAKE_BYTES + lrf_module.READ_SIZE)
-            one_read = lrf_module.READ_SIZE // 7 + 1  # the answers one read can hold
-            assert fed["items"] - before["items"] <= windows * (lrf_module.INTAKE_ANSWERS + one_read)
+            # the reader stops at the window's answers (it framed a whole 4 KiB read of tiny answers before:
+            # 585 of them, ~6 % of a core at 3.2 MB/s); then only the scans asked for are read, one at a time
+            scans = 2.0 * 40 + 2
+            assert fed["items"] - before["items"] <= windows * (lrf_module.INTAKE_ANSWERS + 1) + scans
             assert lrf.counters.dropped_bytes > 2.0 * len(burst) / sim.every / 2 and lrf.counters.throttled >= 20
-            # long lines are dropped after the window's bytes, and the scans before them get through; a flood of
-            # answers mostly spends each window's bound on its first piece, so whether a scan gets through
-            # depends on where the windows fall (none is the fail-safe: obstacle_timeout stops the robot)
-            if what == "bytes":
-                assert lrf.counters.published > published
+            # the good scans among the flood still come: long lines are dropped after the window's bytes, and the
+            # scans before them get through; among tiny answers each scan is found by its echo (it was none of
+            # them before: the window's bound was spent on its first piece of tiny answers)
+            got = lrf.counters.published - published
+            assert got > 0 if what == "bytes" else got >= 0.8 * 2.0 * 40, got
             assert lrf.lifecycle_state is LifeCycleState.ACTIVE
             await stop(lrf, ec, sim)
         finally:

@@ -488,3 +488,19 @@ def test_drop_partial_forgets_the_answer_in_progress_and_keeps_the_finished_ones
     items = list(reader.frames())
     assert [type(i) for i in items] == [scip.Response, scip.Response] and same(items[1], scip.parse_response(GOOD))
     assert items[0].echo == "QT" and reader.garbage_bytes == len(big) - 200
+
+
+def test_feed_stops_at_max_ready_and_drops_the_rest_counted() -> None:
+    """S4 item 5: a caller bounding the answers it takes says so (max_ready): the reader stops framing there, the
+    rest of the data and the answer in progress are dropped and their size returned; what comes next is read
+    as after garbage (a whole answer is found again)."""
+    tiny = b"AA\n00P\n\n"
+    reader = scip.FrameReader()
+    data = tiny * 100 + b"QT\n00P\n"  # 100 tiny answers and the front of one more
+    left = reader.feed(data, max_ready=5)
+    assert reader.ready() == 5 and left == len(data) - 5 * len(tiny)
+    examined = reader.examined
+    assert examined <= 4 * 5 * len(tiny)  # the 95 others were not looked at
+    assert [r.echo for r in reader.frames()] == ["AA"] * 5
+    assert reader.feed(b"\n" + tiny) == 0 and [r.echo for r in reader.frames()] == ["AA"]
+    assert reader.feed(tiny * 3) == 0 and reader.ready() == 3  # no bound: everything, as before

@@ -631,16 +631,24 @@ class FrameReader:
         self.resyncs = 0
         self.examined = 0  # bytes looked at (searched, scanned, copied, parsed): linear in the bytes fed
 
-    def feed(self, data: bytes) -> None:
-        """Take `data`; the answers it completes wait in `frames()`."""
+    def feed(self, data: bytes, max_ready: int | None = None) -> int:
+        """Take `data`; the answers it completes wait in `frames()`. With `max_ready`, reading stops as soon as
+        that many items wait: the rest of `data`, and the answer in progress, are dropped unread (`drop_partial`:
+        what comes next is read as after garbage) and their size returned, so a caller bounding the answers it
+        takes does not pay for framing those it would drop (a flood of tiny answers: ~10 µs each). Returns 0
+        when everything was read."""
         buf = self._buf
         buf += data
         pos = 0
         while pos >= 0:
+            if max_ready is not None and len(self._ready) >= max_ready:
+                del buf[:pos]
+                return self.drop_partial()
             idle = self._answer is None and self._echo is None
             pos = self._seek_echo(pos) if idle else self._take_line(pos)
         del buf[: -pos - 1]  # cheap: CPython moves a bytearray's start
         self._searched = len(buf)  # the steps stop only at an unfinished line: no LF in what is left
+        return 0
 
     def frames(self) -> Iterator[Response | ScipError]:
         """The answers and errors read so far, oldest first (an abandoned iteration keeps the rest)."""
