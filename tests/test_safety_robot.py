@@ -8,15 +8,17 @@ from __future__ import annotations
 
 import math
 import re
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rtcpy import SourceError, load_system
-from rtcpy._system.checks import new_problems, view_of
-from rtcpy_components.safety import robot_problems
+from rtcpy import ConfigModel, DataFlowComponent, InPort, SourceError, load_system, param
+from rtcpy._system.checks import InstanceView, new_problems, view_of
+from rtcpy_components.safety import Robot, robot_problems
+from rtcpy_idl import IIS
 
 from .conftest import ROOT
 
@@ -133,3 +135,52 @@ _VIEW = view_of(
         AVOID, overrides=[("Simulator0", "urg_device", "mem:prop"), ("LRFCapture_URG0", "device_port", "mem:prop")]
     )
 )
+
+
+class RealDrive(DataFlowComponent):
+    """A real robot's drive that declares what was measured of the robot (README: the rule for a real robot)."""
+
+    vel = InPort(IIS.TimedVelocity2D)
+
+    class Config(ConfigModel):
+        robot_radius: float = param(0.32, gt=0, le=5, unit="m", description="measured: the body's radius")
+        deceleration: float = param(0.4, gt=0, le=20, unit="m/s²", description="measured: braking from cruise")
+        urg_x: float = param(0.1, ge=-5, le=5, unit="m", description="measured: the URG's position, forward")
+
+    @classmethod
+    def declared_robot(cls, config: Config, base_dir: Path | None) -> Robot:
+        return Robot(
+            source="Drive0",
+            radius=config.robot_radius,
+            radius_from="Drive0 robot_radius",
+            max_acceleration=config.deceleration,
+            max_turn_acceleration=3.0,
+            drive_from="Drive0 deceleration",
+            sensor=(config.urg_x, 0.0, 0.0),
+            sensor_device="/dev/ttyACM0",
+            sensor_from="Drive0 urg_x",
+        )
+
+
+def test_a_drive_that_declares_its_robot_is_judged_as_the_simulator() -> None:
+    """The hook for a real robot (safety.robots): a type with ``declared_robot`` brings its measured truth, and
+    the same rules apply: body 0.3 < 0.32 m, deceleration 0.5 > 0.4 m/s², a URG at x = 0.1 m declared at 0."""
+    view = view_of(
+        load_system(
+            ROOT / "systems" / "avoid_real.yaml", overrides=[("LRFCapture_URG0", "device_port", "/dev/ttyACM0")]
+        )
+    )
+    drive = InstanceView("Drive0", RealDrive, RealDrive.Config(), "main")
+    problems = list(robot_problems(replace(view, instances={**view.instances, "Drive0": drive})))
+    text = "\n".join(map(str, problems))
+    assert (
+        "CollisionDetection0.body_radius: body_radius 0.3 m is below the robot's radius 0.32 m (Drive0 robot_radius)"
+        in text
+    )
+    brakes = "acceleration 0.5 m/s² is more than the drive brakes: max_acceleration 0.4 m/s² (Drive0 deceleration)"
+    assert f"ObstacleMonitor0.acceleration: {brakes}" in text
+    assert "Urg_to_Obstacles0.urg_pos_x: the mount" in text and "Drive0 urg_x (0.1 m, 0 m, 0 rad)" in text
+    fine = RealDrive.Config(robot_radius=0.25, deceleration=0.5, urg_x=0.0)
+    assert (
+        list(robot_problems(replace(view, instances={**view.instances, "Drive0": replace(drive, config=fine)}))) == []
+    )
