@@ -724,9 +724,9 @@ def _count_fed(monkeypatch: pytest.MonkeyPatch) -> dict[str, int]:
     fed = {"bytes": 0, "items": 0}
     feed, frames = scip.FrameReader.feed, scip.FrameReader.frames
 
-    def counting_feed(self: scip.FrameReader, data: bytes) -> None:
+    def counting_feed(self: scip.FrameReader, data: bytes, max_ready: int | None = None) -> int:
         fed["bytes"] += len(data)
-        feed(self, data)
+        return feed(self, data) if max_ready is None else feed(self, data, max_ready)
 
     def counting_frames(self: scip.FrameReader) -> Any:
         for item in frames(self):
@@ -762,14 +762,16 @@ def test_a_flood_is_bounded_per_window_and_the_drops_are_counted(
             await asyncio.sleep(2.0)  # virtual: 20 windows
             windows = 2.0 / lrf_module.INTAKE_WINDOW + 1
             assert fed["bytes"] - before["bytes"] <= windows * (lrf_module.INTAKE_BYTES + lrf_module.READ_SIZE)
-            one_read = lrf_module.READ_SIZE // 7 + 1  # the answers one read can hold
-            assert fed["items"] - before["items"] <= windows * (lrf_module.INTAKE_ANSWERS + one_read)
+            # the reader stops at the window's answers (it framed a whole 4 KiB read of tiny answers before:
+            # 585 of them, ~6 % of a core at 3.2 MB/s); then only the scans asked for are read, one at a time
+            scans = 2.0 * 40 + 2
+            assert fed["items"] - before["items"] <= windows * (lrf_module.INTAKE_ANSWERS + 1) + scans
             assert lrf.counters.dropped_bytes > 2.0 * len(burst) / sim.every / 2 and lrf.counters.throttled >= 20
-            # long lines are dropped after the window's bytes, and the scans before them get through; a flood of
-            # answers mostly spends each window's bound on its first piece, so whether a scan gets through
-            # depends on where the windows fall (none is the fail-safe: obstacle_timeout stops the robot)
-            if what == "bytes":
-                assert lrf.counters.published > published
+            # the good scans among the flood still come: long lines are dropped after the window's bytes, and the
+            # scans before them get through; among tiny answers each scan is found by its echo (it was none of
+            # them before: the window's bound was spent on its first piece of tiny answers)
+            got = lrf.counters.published - published
+            assert got > 0 if what == "bytes" else got >= 0.8 * 2.0 * 40, got
             assert lrf.lifecycle_state is LifeCycleState.ACTIVE
             await stop(lrf, ec, sim)
         finally:
@@ -831,3 +833,46 @@ def test_a_device_that_talks_but_sends_no_scan_it_takes_is_a_stall(vrun, monkeyp
 
     stalls, published = vrun(main())
     assert stalls >= 2 and published == 0
+
+
+def test_stream_frames_echoing_another_start_step_are_echo_mismatches(vrun, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 9 (S4 item 4): a URG whose stream frames echo start step + 1 over the requested steps' data counted
+    0 echo_mismatches: the frame reader refuses a frame whose data disagree with its own echo (1081 steps of
+    data, an echo asking for 1080) as a FrameError before the echo is compared with the request, so every such
+    frame was a frame error. The reader's error now carries the echo, and a scan echo that is not the request
+    is counted as what it is. Real bytes: the simulated URG's frames with their echo rewritten."""
+    original = SimulatedURG._scan_frame
+
+    def other_echo(self: SimulatedURG, echo: bytes, status: str, *args: Any) -> bytes:
+        e = bytearray(echo)
+        if status == "99" and len(e) >= 6 and e[2:6].isdigit():
+            e[2:6] = b"%04d" % ((int(e[2:6]) + 1) % 10000)
+        return original(self, bytes(e), status, *args)
+
+    async def main() -> Any:
+        sim = SimulatedURG(ranges=world)
+        register_memory_device("mem:other-echo2", sim.memory_stream)
+        try:
+            monkeypatch.setattr(SimulatedURG, "_scan_frame", other_echo)
+            lrf, _, ec = await start("mem:other-echo2")
+            await asyncio.sleep(0.5)  # virtual: about 20 frames
+            counters = dataclasses.replace(lrf.counters)
+            await stop(lrf, ec, sim)
+        finally:
+            unregister_memory_device("mem:other-echo2")
+        return counters
+
+    c = vrun(main())
+    assert c.frames >= 10 and c.echo_mismatches == c.frames and c.frame_errors == 0 and c.published == 0
+    assert "echo 'MD0001108001000', asked for MD0000108001000" in c.last_error
+
+
+def test_a_cut_frame_of_the_requested_scan_stays_a_frame_error() -> None:
+    """The other side of the rule above: a malformed answer whose echo is the request is a frame error."""
+    lrf = LRFCapture_URG("LRFCapture_URG0")
+    lrf._scan_request = b"MD0000108001000"
+    lrf.counters = lrf_module.Counters()
+    lrf._count_error(scip.FrameError("MD0000108001000: 12 data characters, its echo asks for 3243", "MD0000108001000"))
+    lrf._count_error(scip.FrameError("MD0000108001007: cut", "MD0000108001007"))  # only the scans to come differ
+    lrf._count_error(scip.FrameError("GD0000108001: cut", "GD000010800101"))
+    assert (lrf.counters.frame_errors, lrf.counters.echo_mismatches) == (2, 1)
