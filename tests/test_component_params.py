@@ -35,7 +35,7 @@ from rtcpy import (
     load_system,
 )
 from rtcpy_components.collision_detection import CollisionDetection
-from rtcpy_components.examples import Recorder
+from rtcpy_components.examples import Recorder, Scaler
 from rtcpy_components.obstacle_avoidance import MAX_NEAREST, ObstacleAvoidance
 from rtcpy_components.obstacle_monitor import ObstacleMonitor
 from rtcpy_components.urg_to_obstacles import MAX_SCAN_POINTS, ScanGeometry, Urg_to_Obstacles
@@ -234,6 +234,21 @@ def test_a_value_refused_at_run_time_names_the_bound_and_keeps_the_old_one(vrun)
     message, kept = vrun(main())
     assert "acceleration='0'" in message and "greater than or equal to 0.01" in message
     assert kept == 0.5  # systems/avoid.yaml's
+
+
+def test_nan_for_a_parameter_that_allows_inf_is_refused_by_name(vrun) -> None:
+    """A breaker's case: NaN where ±inf is allowed was refused as `?=None: NaN is not a value` (the check ran on
+    the whole model, so the refusal had no parameter); it names the parameter and keeps the old value."""
+
+    async def main() -> tuple[str, float]:
+        comp = Scaler("Scaler0")
+        with pytest.raises(ConfigurationError) as refused:
+            await comp.set_config("fail_above", "nan")
+        return str(refused.value), comp.config.fail_above
+
+    message, kept = vrun(main())
+    assert "fail_above='nan'" in message and "NaN is not a value" in message and "?=" not in message
+    assert kept == math.inf
 
 
 # -- status before activation, Recorder -------------------------------------------------------------------

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import annotated_types
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 __all__ = ["ConfigModel", "ParameterInfo", "describe_parameters", "param"]
 
@@ -63,12 +63,13 @@ class ConfigModel(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    @model_validator(mode="after")
-    def _no_nan(self) -> ConfigModel:
-        for name in type(self).model_fields:
-            if _has_nan(getattr(self, name)):
-                raise ValueError(f"{name}: NaN is not a value")
-        return self
+    @field_validator("*", mode="after")
+    @classmethod
+    def _no_nan(cls, value: Any) -> Any:
+        """Per field, so the refusal names the parameter (its `loc`), as the bound checks do."""
+        if _has_nan(value):
+            raise ValueError("NaN is not a value")
+        return value
 
 
 @dataclass(frozen=True)
