@@ -431,8 +431,9 @@ def _inside(obstacles: np.ndarray, radius: float) -> bool:
 
 def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> int | None:
     """The best-scoring forward pair that is open with contact at `radius` + r (plan_velocity, 3), or None. The
-    candidates are judged in descending score (ties in grid order), 16, then 64, 256, ... at a time, so the
-    work stops with the first batch that holds an open pair. In a batch the probes first (`s_probe` when their
+    candidates are judged in descending score (ties in grid order), the first 16, then all the others at
+    once (a call costs its fixed part whatever its size, issue 13), so the work stops with the first batch that
+    holds an open pair. In a batch the probes first (`s_probe` when their
     free length at this radius is known, else computed once per distinct probe: below half speed a turn rate's
     probes are one arc), then the own arcs of the pairs whose probe is admissible and is not the pair itself
     (v below half speed), only up to their stopping need."""
@@ -464,7 +465,7 @@ def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> in
             ok[slow] = own_need[j] <= _body_free(v[j], w[j], obstacles, radius, own_need[j])
         if ok.any():
             return int(idx[int(np.argmax(ok))])
-        start, size = start + size, size * 4
+        start, size = start + size, order.size
     return None
 
 
@@ -881,20 +882,36 @@ def merge_obstacles(obstacles: np.ndarray, count: int, *, keep_out: float) -> np
     widest = 2 * math.pi + float(rho.max())  # one cell holds everything
     beta = max(math.sqrt(2 * math.pi * max(float(rho.max()), 1e-3) / count) / 4, 1e-4)
     while True:
-        merged = _merge_cells(obs, rho, phi, min(beta, widest), keep_out)
-        if len(merged) <= count:
-            return merged
+        circles = _occupied_cells(rho, phi, min(beta, widest))  # a lower bound of the circles: cheap to count
+        if circles <= count:
+            merged = _merge_cells(obs, rho, phi, min(beta, widest), keep_out)
+            if len(merged) <= count:
+                return merged
+            circles = len(merged)
         if beta >= widest:
             return None
         # occupied cells go as 1/β² over an area (as 1/β along a wall: then more steps): aim at `count`
-        beta *= min(max(math.sqrt(len(merged) / count), MERGE_GROWTH), 4.0)
+        beta *= min(max(math.sqrt(circles / count), MERGE_GROWTH), 4.0)
+
+
+def _cell_keys(rho: np.ndarray, phi: np.ndarray, beta: float) -> np.ndarray:
+    """The cell of side `beta` of each obstacle (merge_obstacles), as one integer: ring · sectors + sector."""
+    sectors = int(2 * math.pi / beta) + 1
+    return np.floor(rho / beta).astype(np.int64) * sectors + np.floor(phi / beta).astype(np.int64)
+
+
+def _occupied_cells(rho: np.ndarray, phi: np.ndarray, beta: float) -> int:
+    """How many cells of side `beta` hold an obstacle: the circles `_merge_cells` makes, except that a cell
+    it leaves unmerged (too close to the body) gives one circle per obstacle, so never more than it makes.
+    A pass that only counts costs a sort; one that merges, a dozen reductions more (issue 13)."""
+    key = np.sort(_cell_keys(rho, phi, beta))
+    return int(np.count_nonzero(key[1:] != key[:-1])) + 1
 
 
 def _merge_cells(obs: np.ndarray, rho: np.ndarray, phi: np.ndarray, beta: float, keep_out: float) -> np.ndarray:
     """One circle per occupied cell of side `beta` (merge_obstacles), except cells whose circle would come
     within keep_out of the robot's centre: their obstacles as they are."""
-    sectors = int(2 * math.pi / beta) + 1
-    key = np.floor(rho / beta).astype(np.int64) * sectors + np.floor(phi / beta).astype(np.int64)
+    key = _cell_keys(rho, phi, beta)
     order = np.argsort(key, kind="stable")
     k, o = key[order], obs[order]
     starts = np.concatenate(([True], k[1:] != k[:-1]))
