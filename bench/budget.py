@@ -14,6 +14,7 @@ the same run.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -25,21 +26,14 @@ from pathlib import Path
 import numpy as np
 
 import rtcpy_components.obstacle_avoidance as oa
+from rtcpy import load_system
 
 from ._util import best_of
 
 ROOT = Path(__file__).resolve().parent.parent
-P = dict(
-    body_radius=0.3,
-    speed_weight=0.3,
-    turn_weight=0.3,
-    length_weight=0.3,
-    interval_length=0.3,
-    space=0.15,
-    acceleration=0.5,
-    max_speed=0.4,
-    max_turn_rate=1.0,
-    turn_acceleration=3.0,
+# the shipped system's ObstacleAvoidance0 at the settings
+P = dataclasses.replace(
+    oa.AvoidanceParams.of(load_system(ROOT / "systems" / "avoid.yaml").components["ObstacleAvoidance0"].config),
     predict_time=30.0,
     speed_samples=24,
     turn_samples=24,
@@ -93,7 +87,7 @@ def _pairs(obstacles: np.ndarray, last: tuple[float, float]) -> int:
 
     oa.free_arc_length, oa.free_arc_lengths, oa.free_ray_lengths = arc, arcs, rays  # type: ignore[assignment]
     try:
-        oa.plan_velocity(0.4, 0.0, obstacles, oa.AvoidanceParams(**P), last=last, dt=0.025)  # type: ignore[arg-type]
+        oa.plan_velocity(0.4, 0.0, obstacles, P, last=last, dt=0.025)
     finally:
         oa.free_arc_length, oa.free_arc_lengths, oa.free_ray_lengths = real  # type: ignore[assignment]
     return count[0]
@@ -108,8 +102,7 @@ def _planner(budget: int) -> tuple[int, float]:
         for obstacles in SCENES.values():
             for last in ((0.35, 0.0), (0.0, 0.0)):
                 most = max(most, _pairs(obstacles, last))
-                params = oa.AvoidanceParams(**P)  # type: ignore[arg-type]
-                call = lambda o=obstacles, la=last, pa=params: oa.plan_velocity(0.4, 0.0, o, pa, last=la, dt=0.025)
+                call = lambda o=obstacles, la=last: oa.plan_velocity(0.4, 0.0, o, P, last=la, dt=0.025)
                 worst = max(worst, best_of(call, 5, 3))
         return most, worst
     finally:

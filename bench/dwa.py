@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rtcpy import load_system
 from rtcpy_components.collision_detection import limit_velocity
 from rtcpy_components.obstacle_avoidance import AvoidanceParams, dynamic_window, plan_velocity
 from rtcpy_components.obstacle_monitor import MonitorStateMachine
@@ -28,21 +29,8 @@ from rtcpy_components.world import World, load_world
 from ._util import best_of, row
 
 ROOT = Path(__file__).resolve().parent.parent
-P = AvoidanceParams(
-    body_radius=0.3,
-    speed_weight=0.3,
-    turn_weight=0.3,
-    length_weight=0.3,
-    interval_length=0.3,
-    space=0.15,
-    acceleration=0.5,
-    max_speed=0.4,
-    max_turn_rate=1.0,
-    turn_acceleration=3.0,
-    predict_time=3.0,
-    speed_samples=20,
-    turn_samples=20,
-)
+# ObstacleAvoidance's parameters as the shipped system sets them (predict_time 3 s, 20 × 20 samples)
+P = AvoidanceParams.of(load_system(ROOT / "systems" / "avoid.yaml").components["ObstacleAvoidance0"].config)
 LAST, DT = (0.35, 0.0), 0.025
 
 

@@ -93,7 +93,8 @@ only against obstacles within the stopping need and only until the best-scoring 
 row, with room and with the body), plus one pass over the list for the command's own arc and, in the way out
 (with room, then with the body), at most 2 × 55 headings × the list
 (S, T the sample counts, at most MAX_SAMPLES = 24 each). Past obstacle_budget(S, T) circles (WORK_BUDGET // the
-arcs and headings a call may check, with the way out's), the list is first merged into that many conservative
+arcs and headings a call may check, with the way out's), the obstacles beyond the farthest any check of the call
+looks (`call_reach`) are left out, and the rest, if still too many, merged into that many conservative
 circles (`merge_obstacles`: each one inside a merged circle, none dropped, none that the body overlaps; when that
 cannot be done, brake), so a call hands the geometry at most WORK_BUDGET = 800,000 (arc, obstacle) pairs.
 Measured on this project's shared 2-core machine: on the
@@ -282,7 +283,7 @@ def plan_velocity(
         return Plan(0.0, 0.0, "brake")  # 7
     bounded = bounded_obstacles(
         obstacles, body_radius=params.body_radius, speed_samples=params.speed_samples,
-        turn_samples=params.turn_samples,
+        turn_samples=params.turn_samples, reach=call_reach(vx_cmd, params),
     )  # fmt: skip
     if bounded is None:  # more obstacles hug the body than a cycle can check
         return crowded_brake(last, dt, params)
@@ -431,7 +432,7 @@ def _inside(obstacles: np.ndarray, radius: float) -> bool:
 
 def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> int | None:
     """The best-scoring forward pair that is open with contact at `radius` + r (plan_velocity, 3), or None. The
-    candidates are judged in descending score (ties in grid order), the first 16, then all the others at
+    candidates are judged in descending score (ties in grid order), 16, then 64, then all the others at
     once (a call costs its fixed part whatever its size, issue 13), so the work stops with the first batch that
     holds an open pair. In a batch the probes first (`s_probe` when their
     free length at this radius is known, else computed once per distinct probe: below half speed a turn rate's
@@ -465,7 +466,7 @@ def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> in
             ok[slow] = own_need[j] <= _body_free(v[j], w[j], obstacles, radius, own_need[j])
         if ok.any():
             return int(idx[int(np.argmax(ok))])
-        start, size = start + size, order.size
+        start, size = start + size, size * 4 if size < 64 else order.size
     return None
 
 
@@ -824,16 +825,34 @@ def obstacle_budget(speed_samples: int, turn_samples: int) -> int:
     return max(1, WORK_BUDGET // checked_arcs(speed_samples, turn_samples))
 
 
+def call_reach(vx_cmd: float, p: AvoidanceParams) -> float:
+    """[m] how far from the robot's centre (as |O| − r) any check of one `plan_velocity` call looks: the
+    command's own horizon max(vx·predict_time, need(vx)) (step 1, vx ≥ 0), the window's max(L, need(max_speed))
+    (steps 2–6, L the length term's reach), the way out's longest need (step 5), each plus the clearance with
+    room. Every check leaves the obstacles beyond its own distance out, so those beyond this one change no
+    answer of the call (tests/test_cycle_budget.py compares plans with and without them)."""
+    v = max(vx_cmd, 0.0)
+    command = max(v * p.predict_time, float(p.need(v)))
+    return max(command, p.reach, float(p.need(p.max_speed)), max(p.needs)) + p.margin
+
+
 def bounded_obstacles(
-    obstacles: np.ndarray, *, body_radius: float, speed_samples: int, turn_samples: int
+    obstacles: np.ndarray, *, body_radius: float, speed_samples: int, turn_samples: int, reach: float = math.inf
 ) -> np.ndarray | None:
-    """The obstacle list `plan_velocity` works on: unchanged when it has at most `obstacle_budget` circles,
-    else `merge_obstacles` into that many, so that a call's work stays within WORK_BUDGET pairs whatever the
+    """The obstacle list `plan_velocity` works on: those within `reach` [m] (|O| − r ≤ reach; `call_reach`: no
+    check of the call looks farther), unchanged when they are at most `obstacle_budget` circles, else
+    `merge_obstacles` into that many, so that a call's work stays within WORK_BUDGET pairs whatever the
     scan (issue 9: 1081 circles of 1 mm at 24 × 24 samples and predict_time 30 s); None when no merge can
-    (more than that many obstacles hug the body: the planner then brakes)."""
+    (more than that many obstacles hug the body: the planner then brakes). Leaving the far ones out first
+    keeps what the call sees exact more often, and merges fewer more finely (issue 13: the default corridor's
+    scan has 566 of its 1081 points within the reach of the bench's settings)."""
     count = obstacle_budget(speed_samples, turn_samples)
     if len(obstacles) <= count:
         return obstacles
+    if math.isfinite(reach):
+        obstacles = obstacles[np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2] <= reach]
+        if len(obstacles) <= count:
+            return obstacles
     return merge_obstacles(obstacles, count, keep_out=body_radius + MERGE_CLEARANCE)
 
 

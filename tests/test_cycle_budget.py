@@ -1,36 +1,30 @@
 """Issue 9: a cycle stays within its period with in-range parameters. ObstacleAvoidance's work is counted, never
 timed: every (arc or heading, obstacle) pair handed to the geometry, at most WORK_BUDGET per call, reached by
-merging obstacles into conservative circles (never by dropping one)."""
+leaving out the obstacles no check of the call looks at (beyond `call_reach`) and merging the others into
+conservative circles (never by dropping one a check could see)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
+import rtcpy
 import rtcpy_components.obstacle_avoidance as oa
 from rtcpy_components.geometry import free_arc_length, free_arc_lengths
 
-P = dict(
-    body_radius=0.3,
-    speed_weight=0.3,
-    turn_weight=0.3,
-    length_weight=0.3,
-    interval_length=0.3,
-    space=0.15,
-    acceleration=0.5,
-    max_speed=0.4,
-    max_turn_rate=1.0,
-    turn_acceleration=3.0,
-    predict_time=3.0,
-    speed_samples=20,
-    turn_samples=20,
+ROOT = Path(__file__).resolve().parent.parent
+# ObstacleAvoidance's parameters as the shipped system sets them, by name (a dict: the tests vary some)
+P = dataclasses.asdict(
+    oa.AvoidanceParams.of(rtcpy.load_system(ROOT / "systems" / "avoid.yaml").components["ObstacleAvoidance0"].config)
 )
 
 
@@ -196,3 +190,52 @@ def test_a_crowd_hugging_the_body_that_no_merge_can_bound_brakes() -> None:
         plan = oa.plan_velocity(0.4, 0.0, crowd, oa.AvoidanceParams(**P), last=(0.3, 0.1), dt=0.025)
     assert plan.kind == "brake" and plan.vx == pytest.approx(0.3 - 0.5 * 0.025) and pairs[0] == 0
     assert plan.va == pytest.approx(0.1 / 0.3 * plan.vx)
+
+
+# -- issue 13: work that does not change the answer ------------------------------------------------------------
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 10**6),
+    near=st.integers(1, 440),
+    far=st.integers(0, 1500),
+    cmd=st.tuples(st.floats(0, 0.6), st.floats(-1, 1)),
+    last=st.tuples(st.floats(0, 0.4), st.floats(-1, 1)),
+    predict_time=st.floats(0.5, 6),
+)
+@example(seed=1, near=260, far=1000, cmd=(0.4, 0.0), last=(0.0, 0.0), predict_time=3.0)  # merged: turned the other way
+def test_obstacles_beyond_the_reach_of_a_call_change_no_plan(seed, near, far, cmd, last, predict_time) -> None:
+    """Obstacles farther than `call_reach` (|O| − r) are seen by no check of the call: adding them gives the same
+    plan, however many (before, past obstacle_budget they were merged with the near ones and changed it)."""
+    p = oa.AvoidanceParams(**{**P, "predict_time": predict_time})
+    reach = oa.call_reach(cmd[0], p)
+    inner = field(seed, near, 0.4, reach, 0.05)
+    inner = inner[np.hypot(inner[:, 0], inner[:, 1]) - inner[:, 2] <= reach]
+    outer = field(seed + 1, far, reach + 0.06, reach + 5, 0.05)
+    assert (np.hypot(outer[:, 0], outer[:, 1]) - outer[:, 2] > reach).all()
+    alone = oa.plan_velocity(*cmd, inner, p, last=last, dt=0.025)
+    both = oa.plan_velocity(*cmd, np.concatenate((inner, outer)), p, last=last, dt=0.025)
+    assert both == alone
+
+
+def test_a_merge_builds_circles_once_it_counts_few_enough_cells() -> None:
+    """The dense field of the bench (1,081 points within 2 m, merged to obstacle_budget(20, 20) = 441): the cell
+    size grows by counting occupied cells (a sort), and circles are built at most twice; before, every pass
+    built them (six passes)."""
+    rng = np.random.default_rng(5)
+    r, a = 2 * np.sqrt(rng.uniform(size=4000)), rng.uniform(-np.pi, np.pi, 4000)
+    dense = np.column_stack((r * np.cos(a), r * np.sin(a), np.full(4000, 0.05)))
+    dense = dense[np.hypot(dense[:, 0], dense[:, 1]) > 0.37][:1081]
+    built = [0]
+    real = oa._merge_cells
+
+    def merge_cells(*args: Any) -> np.ndarray:
+        built[0] += 1
+        return real(*args)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(oa, "_merge_cells", merge_cells)
+        merged = oa.merge_obstacles(dense, oa.obstacle_budget(20, 20), keep_out=0.301)
+    assert merged is not None and len(merged) <= oa.obstacle_budget(20, 20)
+    assert 1 <= built[0] <= 2, built[0]
