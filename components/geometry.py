@@ -175,11 +175,16 @@ def free_arc_lengths(
         k = int(arc[0])
         out[k] = _one_arc(float(va[k] * sign[k] / speed[k]), float(sign[k]), ox, oy, r2, q, horizon)
     elif arc.size > 1:
-        kappa = va[arc] * sign[arc] / speed[arc]
+        every = arc.size == vx.size and vx.ndim == 1  # (the usual case: no gathers)
+        kappa = va * sign / speed if every else va[arc] * sign[arc] / speed[arc]
+        sign = sign if every else sign[arc]
         if arc.size * ox.size <= _DENSE:
-            out[arc] = _dense_contacts(kappa, sign[arc], ox, oy, r2, q, horizon)
+            lengths = _dense_contacts(kappa, sign, ox, oy, r2, q, horizon)
         else:
-            out[arc] = _first_contacts(kappa, sign[arc], ox, oy, big_r, r2, q, horizon)
+            lengths = _first_contacts(kappa, sign, ox, oy, big_r, r2, q, horizon)
+        if every:
+            return lengths
+        out[arc] = lengths
     return out
 
 
@@ -231,7 +236,7 @@ def _first_contacts(
     near = np.flatnonzero(lower <= horizon)
     ob = _Obstacles(ox[near], oy[near], big_r[near], r2[near], q[near], lower[near], back, max(ka[0], ka[-1]))
     j, a, b = ob.arcs(ks, horizon)
-    cap = _g_limit(np.full(ks.shape, horizon), ka)  # g at arc length `horizon`
+    cap = _g_limit(np.full(ks.shape, horizon), ka) if math.isfinite(horizon) else _g_unbounded(ka)
     least = cap.copy()
     pieces = _Pieces(ob, ks, j, a, b)
     for step in (pieces.most_promising, pieces.still_useful):  # a first least g for every arc, then the rest
@@ -282,6 +287,7 @@ class _Obstacles:
         self.x_bound = np.abs(x) if self.mixed else (-x if back[0] else x)
         self.x = x if self.mixed else self.x_bound
         self.kmax = np.minimum(np.abs(self.centre) + self.width, k_top)  # the largest |κ| in each band
+        self.table = np.column_stack((self.centre, self.half_q, y, self.x_bound, r2))  # what _Pieces bounds with
 
     def arcs(self, ks: np.ndarray, horizon: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The obstacles j, nearest first, that some arc of the sorted curvatures `ks` can meet before arc length
@@ -326,9 +332,10 @@ class _Pieces:
         start = self.block * _BLOCK
         self.lo = np.maximum(a[which], start)
         self.hi = np.minimum(b[which], start + _BLOCK)
-        k = np.minimum(np.maximum(ob.centre[jj], ks[self.lo]), ks[self.hi - 1])
-        w = ob.half_q[jj] * k - ob.y[jj]
-        self.bound = -(ob.x_bound[jj] + np.sqrt(np.maximum(ob.r2[jj] - w * w, 0.0))) / ob.half_q[jj]
+        centre, half_q, y, x, r2 = ob.table[jj].T  # (one gather for the five)
+        k = np.minimum(np.maximum(centre, ks[self.lo]), ks[self.hi - 1])
+        w = half_q * k - y
+        self.bound = -(x + np.sqrt(np.maximum(r2 - w * w, 0.0))) / half_q
         self.starts = np.arange(0, ks.size, _BLOCK)
 
     def most_promising(self, least: np.ndarray) -> np.ndarray:
@@ -353,6 +360,12 @@ def _g_limit(limit: np.ndarray, ka: np.ndarray) -> np.ndarray:
         bound = np.where(curved, -ka / np.tan(np.minimum(half_angle, 3.0)), -2 / limit)
     bound = np.where(half_angle < 3.0, bound, np.inf)  # 3 < π: the last 0.14 rad of the turn unbounded
     return bound + 1e-9 * np.abs(bound) + 1e-300
+
+
+def _g_unbounded(ka: np.ndarray) -> np.ndarray:
+    """`_g_limit` of an infinite arc length, without its trigonometry: +∞ on a curved arc (T|κ| ≥ 2π), and on a
+    straight line G = −2/T = 0, raised to 1e-300 (a straight line meets what lies ahead, g < 0, however far)."""
+    return np.where(ka > _FLAT, np.inf, 1e-300)
 
 
 def _arc_length(g: np.ndarray, ka: np.ndarray) -> np.ndarray:

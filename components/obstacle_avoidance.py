@@ -388,7 +388,10 @@ class _Window:
             return None if turn is None else Plan(turn.vx, turn.va, "room", turn.heading)
         row = np.flatnonzero(self.v == self.v_lo)
         cap = np.full(row.shape, self.p.reach)
-        free = np.minimum(_body_free(self.v[row], self.w[row], self.near, self.p.margin, cap), cap)
+        if self.v_lo >= self.p.max_speed / 2:  # the row's arcs are their own probes: s_roomy has them (issue 13)
+            free = np.minimum(self.s_roomy[row], cap)
+        else:
+            free = np.minimum(_body_free(self.v[row], self.w[row], self.near, self.p.margin, cap), cap)
         best = int(row[np.lexsort((-self.score[row], -free))[0]])
         return Plan(float(self.v[best]), float(self.w[best]), "room")
 
