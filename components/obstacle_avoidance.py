@@ -938,9 +938,8 @@ def _merge_cells(obs: np.ndarray, rho: np.ndarray, phi: np.ndarray, beta: float,
     k, o = key[order], obs[order]
     starts = np.concatenate(([True], k[1:] != k[:-1]))
     first, group = np.flatnonzero(starts), np.cumsum(starts) - 1
-    lo_x, hi_x = np.minimum.reduceat(o[:, 0], first), np.maximum.reduceat(o[:, 0], first)
-    lo_y, hi_y = np.minimum.reduceat(o[:, 1], first), np.maximum.reduceat(o[:, 1], first)
-    cx, cy = (lo_x + hi_x) / 2, (lo_y + hi_y) / 2
+    mid = (np.minimum.reduceat(o[:, :2], first) + np.maximum.reduceat(o[:, :2], first)) / 2  # (x and y at once)
+    cx, cy = mid[:, 0], mid[:, 1]
     r = np.maximum.reduceat(np.hypot(o[:, 0] - cx[group], o[:, 1] - cy[group]) + o[:, 2], first)
     size = np.diff(np.append(first, len(o)))
     close = (size > 1) & (np.hypot(cx, cy) - r <= keep_out)  # the body would overlap it: not merged
