@@ -435,7 +435,7 @@ def _inside(obstacles: np.ndarray, radius: float) -> bool:
 
 def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> int | None:
     """The best-scoring forward pair that is open with contact at `radius` + r (plan_velocity, 3), or None. The
-    candidates are judged in descending score (ties in grid order), 16, then 64, then all the others at
+    candidates are judged in descending score (ties in grid order), the first 16, then all the others at
     once (a call costs its fixed part whatever its size, issue 13), so the work stops with the first batch that
     holds an open pair. In a batch the probes first (`s_probe` when their
     free length at this radius is known, else computed once per distinct probe: below half speed a turn rate's
@@ -469,7 +469,7 @@ def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> in
             ok[slow] = own_need[j] <= _body_free(v[j], w[j], obstacles, radius, own_need[j])
         if ok.any():
             return int(idx[int(np.argmax(ok))])
-        start, size = start + size, size * 4 if size < 64 else order.size
+        start, size = start + size, order.size
     return None
 
 
@@ -852,11 +852,13 @@ def bounded_obstacles(
     count = obstacle_budget(speed_samples, turn_samples)
     if len(obstacles) <= count:
         return obstacles
+    d = np.hypot(obstacles[:, 0], obstacles[:, 1])
     if math.isfinite(reach):
-        obstacles = obstacles[np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2] <= reach]
+        seen = d - obstacles[:, 2] <= reach
+        obstacles, d = obstacles[seen], d[seen]
         if len(obstacles) <= count:
             return obstacles
-    return merge_obstacles(obstacles, count, keep_out=body_radius + MERGE_CLEARANCE)
+    return _merge(obstacles, d, count, body_radius + MERGE_CLEARANCE)
 
 
 def crowded_brake(last: tuple[float, float], dt: float, p: AvoidanceParams) -> Plan:
@@ -896,7 +898,11 @@ def merge_obstacles(obstacles: np.ndarray, count: int, *, keep_out: float) -> np
     obstacles hug the body), or at once when more than `count` obstacles are each within keep_out of the
     robot's centre (no merge can take one of those: the passes would only cost time, issue 9's review)."""
     obs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
-    d = np.hypot(obs[:, 0], obs[:, 1])
+    return _merge(obs, np.hypot(obs[:, 0], obs[:, 1]), count, keep_out)
+
+
+def _merge(obs: np.ndarray, d: np.ndarray, count: int, keep_out: float) -> np.ndarray | None:
+    """`merge_obstacles` of obs (N, 3), whose centres are d [m] from the robot's."""
     if np.count_nonzero(d - obs[:, 2] <= keep_out) > count:
         return None
     rho = np.log1p(d / keep_out)
