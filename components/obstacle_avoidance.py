@@ -347,6 +347,7 @@ class _Window:
         self.own_need, self.probe_need = p.need(v), p.need(self.probe)
         self.has_room = not _inside(self.near, p.margin)
         self.s_roomy = self._roomy_lengths()
+        self.body_blocked = False  # open_pair found no forward pair open with the body: every probe was judged
         va_target = min(max(va_cmd, -p.max_turn_rate), p.max_turn_rate)  # the heading term stays in [0, 1]
         self.score = (
             p.speed_weight * v / p.max_speed
@@ -367,6 +368,7 @@ class _Window:
         s_probe = self.s_roomy if radius == self.p.margin else None
         best = _best_open(self, s_probe, radius)
         if best is None:
+            self.body_blocked |= radius == self.p.body_radius
             return None
         if self.score[self.v <= 0].max(initial=-np.inf) >= self.score[best]:
             turn = self.way_out(self.p.body_radius, ahead_is_open=True)
@@ -405,7 +407,10 @@ class _Window:
             return plan
         row = np.flatnonzero(self.v == self.v_lo)
         need = self.own_need[row]
-        ok = need <= _body_free(self.v[row], self.w[row], self.near, p.body_radius, need)
+        if self.body_blocked and self.v_lo >= p.max_speed / 2:  # the row's arcs are their own probes, all judged
+            ok = np.zeros(row.shape, dtype=bool)  # inadmissible with the body already (issue 13: a call less)
+        else:
+            ok = need <= _body_free(self.v[row], self.w[row], self.near, p.body_radius, need)
         if ok.any():
             best = int(row[ok][np.argmax(self.score[row][ok])])
             return Plan(float(self.v[best]), float(self.w[best]), "tight")
