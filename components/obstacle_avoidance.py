@@ -93,7 +93,8 @@ only against obstacles within the stopping need and only until the best-scoring 
 row, with room and with the body), plus one pass over the list for the command's own arc and, in the way out
 (with room, then with the body), at most 2 × 55 headings × the list
 (S, T the sample counts, at most MAX_SAMPLES = 24 each). Past obstacle_budget(S, T) circles (WORK_BUDGET // the
-arcs and headings a call may check, with the way out's), the list is first merged into that many conservative
+arcs and headings a call may check, with the way out's), the obstacles beyond the farthest any check of the call
+looks (`call_reach`) are left out, and the rest, if still too many, merged into that many conservative
 circles (`merge_obstacles`: each one inside a merged circle, none dropped, none that the body overlaps; when that
 cannot be done, brake), so a call hands the geometry at most WORK_BUDGET = 800,000 (arc, obstacle) pairs.
 Measured on this project's shared 2-core machine: on the
@@ -282,7 +283,7 @@ def plan_velocity(
         return Plan(0.0, 0.0, "brake")  # 7
     bounded = bounded_obstacles(
         obstacles, body_radius=params.body_radius, speed_samples=params.speed_samples,
-        turn_samples=params.turn_samples,
+        turn_samples=params.turn_samples, reach=call_reach(vx_cmd, params),
     )  # fmt: skip
     if bounded is None:  # more obstacles hug the body than a cycle can check
         return crowded_brake(last, dt, params)
@@ -346,6 +347,7 @@ class _Window:
         self.own_need, self.probe_need = p.need(v), p.need(self.probe)
         self.has_room = not _inside(self.near, p.margin)
         self.s_roomy = self._roomy_lengths()
+        self.body_blocked = False  # open_pair found no forward pair open with the body: every probe was judged
         va_target = min(max(va_cmd, -p.max_turn_rate), p.max_turn_rate)  # the heading term stays in [0, 1]
         self.score = (
             p.speed_weight * v / p.max_speed
@@ -366,6 +368,7 @@ class _Window:
         s_probe = self.s_roomy if radius == self.p.margin else None
         best = _best_open(self, s_probe, radius)
         if best is None:
+            self.body_blocked |= radius == self.p.body_radius
             return None
         if self.score[self.v <= 0].max(initial=-np.inf) >= self.score[best]:
             turn = self.way_out(self.p.body_radius, ahead_is_open=True)
@@ -387,7 +390,10 @@ class _Window:
             return None if turn is None else Plan(turn.vx, turn.va, "room", turn.heading)
         row = np.flatnonzero(self.v == self.v_lo)
         cap = np.full(row.shape, self.p.reach)
-        free = np.minimum(_body_free(self.v[row], self.w[row], self.near, self.p.margin, cap), cap)
+        if self.v_lo >= self.p.max_speed / 2:  # the row's arcs are their own probes: s_roomy has them (issue 13)
+            free = np.minimum(self.s_roomy[row], cap)
+        else:
+            free = np.minimum(_body_free(self.v[row], self.w[row], self.near, self.p.margin, cap), cap)
         best = int(row[np.lexsort((-self.score[row], -free))[0]])
         return Plan(float(self.v[best]), float(self.w[best]), "room")
 
@@ -401,7 +407,10 @@ class _Window:
             return plan
         row = np.flatnonzero(self.v == self.v_lo)
         need = self.own_need[row]
-        ok = need <= _body_free(self.v[row], self.w[row], self.near, p.body_radius, need)
+        if self.body_blocked and self.v_lo >= p.max_speed / 2:  # the row's arcs are their own probes, all judged
+            ok = np.zeros(row.shape, dtype=bool)  # inadmissible with the body already (issue 13: a call less)
+        else:
+            ok = need <= _body_free(self.v[row], self.w[row], self.near, p.body_radius, need)
         if ok.any():
             best = int(row[ok][np.argmax(self.score[row][ok])])
             return Plan(float(self.v[best]), float(self.w[best]), "tight")
@@ -431,8 +440,9 @@ def _inside(obstacles: np.ndarray, radius: float) -> bool:
 
 def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> int | None:
     """The best-scoring forward pair that is open with contact at `radius` + r (plan_velocity, 3), or None. The
-    candidates are judged in descending score (ties in grid order), 16, then 64, 256, ... at a time, so the
-    work stops with the first batch that holds an open pair. In a batch the probes first (`s_probe` when their
+    candidates are judged in descending score (ties in grid order), the first 16, then all the others at
+    once (a call costs its fixed part whatever its size, issue 13), so the work stops with the first batch that
+    holds an open pair. In a batch the probes first (`s_probe` when their
     free length at this radius is known, else computed once per distinct probe: below half speed a turn rate's
     probes are one arc), then the own arcs of the pairs whose probe is admissible and is not the pair itself
     (v below half speed), only up to their stopping need."""
@@ -464,7 +474,7 @@ def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> in
             ok[slow] = own_need[j] <= _body_free(v[j], w[j], obstacles, radius, own_need[j])
         if ok.any():
             return int(idx[int(np.argmax(ok))])
-        start, size = start + size, size * 4
+        start, size = start + size, order.size
     return None
 
 
@@ -823,17 +833,37 @@ def obstacle_budget(speed_samples: int, turn_samples: int) -> int:
     return max(1, WORK_BUDGET // checked_arcs(speed_samples, turn_samples))
 
 
+def call_reach(vx_cmd: float, p: AvoidanceParams) -> float:
+    """[m] how far from the robot's centre (as |O| − r) any check of one `plan_velocity` call looks: the
+    command's own horizon max(vx·predict_time, need(vx)) (step 1, vx ≥ 0), the window's max(L, need(max_speed))
+    (steps 2–6, L the length term's reach), the way out's longest need (step 5), each plus the clearance with
+    room. Every check leaves the obstacles beyond its own distance out, so those beyond this one change no
+    answer of the call (tests/test_cycle_budget.py compares plans with and without them)."""
+    v = max(vx_cmd, 0.0)
+    command = max(v * p.predict_time, float(p.need(v)))
+    return max(command, p.reach, float(p.need(p.max_speed)), max(p.needs)) + p.margin
+
+
 def bounded_obstacles(
-    obstacles: np.ndarray, *, body_radius: float, speed_samples: int, turn_samples: int
+    obstacles: np.ndarray, *, body_radius: float, speed_samples: int, turn_samples: int, reach: float = math.inf
 ) -> np.ndarray | None:
-    """The obstacle list `plan_velocity` works on: unchanged when it has at most `obstacle_budget` circles,
-    else `merge_obstacles` into that many, so that a call's work stays within WORK_BUDGET pairs whatever the
+    """The obstacle list `plan_velocity` works on: those within `reach` [m] (|O| − r ≤ reach; `call_reach`: no
+    check of the call looks farther), unchanged when they are at most `obstacle_budget` circles, else
+    `merge_obstacles` into that many, so that a call's work stays within WORK_BUDGET pairs whatever the
     scan (issue 9: 1081 circles of 1 mm at 24 × 24 samples and predict_time 30 s); None when no merge can
-    (more than that many obstacles hug the body: the planner then brakes)."""
+    (more than that many obstacles hug the body: the planner then brakes). Leaving the far ones out first
+    keeps what the call sees exact more often, and merges fewer more finely (issue 13: the default corridor's
+    scan has 566 of its 1081 points within the reach of the bench's settings)."""
     count = obstacle_budget(speed_samples, turn_samples)
     if len(obstacles) <= count:
         return obstacles
-    return merge_obstacles(obstacles, count, keep_out=body_radius + MERGE_CLEARANCE)
+    d = np.hypot(obstacles[:, 0], obstacles[:, 1])
+    if math.isfinite(reach):
+        seen = d - obstacles[:, 2] <= reach
+        obstacles, d = obstacles[seen], d[seen]
+        if len(obstacles) <= count:
+            return obstacles
+    return _merge(obstacles, d, count, body_radius + MERGE_CLEARANCE)
 
 
 def crowded_brake(last: tuple[float, float], dt: float, p: AvoidanceParams) -> Plan:
@@ -873,7 +903,11 @@ def merge_obstacles(obstacles: np.ndarray, count: int, *, keep_out: float) -> np
     obstacles hug the body), or at once when more than `count` obstacles are each within keep_out of the
     robot's centre (no merge can take one of those: the passes would only cost time, issue 9's review)."""
     obs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
-    d = np.hypot(obs[:, 0], obs[:, 1])
+    return _merge(obs, np.hypot(obs[:, 0], obs[:, 1]), count, keep_out)
+
+
+def _merge(obs: np.ndarray, d: np.ndarray, count: int, keep_out: float) -> np.ndarray | None:
+    """`merge_obstacles` of obs (N, 3), whose centres are d [m] from the robot's."""
     if np.count_nonzero(d - obs[:, 2] <= keep_out) > count:
         return None
     rho = np.log1p(d / keep_out)
@@ -881,27 +915,42 @@ def merge_obstacles(obstacles: np.ndarray, count: int, *, keep_out: float) -> np
     widest = 2 * math.pi + float(rho.max())  # one cell holds everything
     beta = max(math.sqrt(2 * math.pi * max(float(rho.max()), 1e-3) / count) / 4, 1e-4)
     while True:
-        merged = _merge_cells(obs, rho, phi, min(beta, widest), keep_out)
-        if len(merged) <= count:
-            return merged
+        circles = _occupied_cells(rho, phi, min(beta, widest))  # a lower bound of the circles: cheap to count
+        if circles <= count:
+            merged = _merge_cells(obs, rho, phi, min(beta, widest), keep_out)
+            if len(merged) <= count:
+                return merged
+            circles = len(merged)
         if beta >= widest:
             return None
         # occupied cells go as 1/β² over an area (as 1/β along a wall: then more steps): aim at `count`
-        beta *= min(max(math.sqrt(len(merged) / count), MERGE_GROWTH), 4.0)
+        beta *= min(max(math.sqrt(circles / count), MERGE_GROWTH), 4.0)
+
+
+def _cell_keys(rho: np.ndarray, phi: np.ndarray, beta: float) -> np.ndarray:
+    """The cell of side `beta` of each obstacle (merge_obstacles), as one integer: ring · sectors + sector."""
+    sectors = int(2 * math.pi / beta) + 1
+    return np.floor(rho / beta).astype(np.int64) * sectors + np.floor(phi / beta).astype(np.int64)
+
+
+def _occupied_cells(rho: np.ndarray, phi: np.ndarray, beta: float) -> int:
+    """How many cells of side `beta` hold an obstacle: the circles `_merge_cells` makes, except that a cell
+    it leaves unmerged (too close to the body) gives one circle per obstacle, so never more than it makes.
+    A pass that only counts costs a sort; one that merges, a dozen reductions more (issue 13)."""
+    key = np.sort(_cell_keys(rho, phi, beta))
+    return int(np.count_nonzero(key[1:] != key[:-1])) + 1
 
 
 def _merge_cells(obs: np.ndarray, rho: np.ndarray, phi: np.ndarray, beta: float, keep_out: float) -> np.ndarray:
     """One circle per occupied cell of side `beta` (merge_obstacles), except cells whose circle would come
     within keep_out of the robot's centre: their obstacles as they are."""
-    sectors = int(2 * math.pi / beta) + 1
-    key = np.floor(rho / beta).astype(np.int64) * sectors + np.floor(phi / beta).astype(np.int64)
+    key = _cell_keys(rho, phi, beta)
     order = np.argsort(key, kind="stable")
     k, o = key[order], obs[order]
     starts = np.concatenate(([True], k[1:] != k[:-1]))
     first, group = np.flatnonzero(starts), np.cumsum(starts) - 1
-    lo_x, hi_x = np.minimum.reduceat(o[:, 0], first), np.maximum.reduceat(o[:, 0], first)
-    lo_y, hi_y = np.minimum.reduceat(o[:, 1], first), np.maximum.reduceat(o[:, 1], first)
-    cx, cy = (lo_x + hi_x) / 2, (lo_y + hi_y) / 2
+    mid = (np.minimum.reduceat(o[:, :2], first) + np.maximum.reduceat(o[:, :2], first)) / 2  # (x and y at once)
+    cx, cy = mid[:, 0], mid[:, 1]
     r = np.maximum.reduceat(np.hypot(o[:, 0] - cx[group], o[:, 1] - cy[group]) + o[:, 2], first)
     size = np.diff(np.append(first, len(o)))
     close = (size > 1) & (np.hypot(cx, cy) - r <= keep_out)  # the body would overlap it: not merged
