@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import logging
 import time
+import uuid
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from pathlib import Path
@@ -47,7 +48,7 @@ from .checks import Problem, run_checks, view_of
 from .resolve import import_object, search_path
 from .spec import ConnectionSpec, Problems, SourceMap, SystemSpec, parse_system
 
-__all__ = ["System", "build_system", "component_types", "load_system", "resolve_type"]
+__all__ = ["System", "build_system", "component_types", "connection_ids", "load_system", "resolve_type"]
 
 log = logging.getLogger("rtcpy.system")
 
@@ -190,6 +191,7 @@ class System:
 
     def _connect_all(self) -> None:
         problems = Problems()
+        ids = connection_ids(self.spec)
         for i, cn in enumerate(self.spec.connections):
             at = ("connections", i)
             if is_remote(cn.from_) or is_remote(cn.to):
@@ -198,7 +200,7 @@ class System:
                 out = _find_port(self, cn.from_, (*at, "from"), OutPort, "an OutPort")
                 inp = _find_port(self, cn.to, (*at, "to"), InPort, "an InPort")
                 profile = ConnectorProfile.from_properties(cn.properties)
-                c = connect(out, inp, profile, connector_id=cn.id, name=cn.name or "")
+                c = connect(out, inp, profile, connector_id=ids[i], name=cn.name or "")
             except SourceError as e:
                 problems.add(e)
                 continue
@@ -533,6 +535,22 @@ def _check_connection(
     p = _Planned(out, inp, cn.id or f"(connection {i + 1})", profile)
     outs.append(p)
     ins.append(p)
+
+
+_DECLARED_IDS = uuid.UUID("7d3c1f52-0b8e-4a1e-9a57-3f6b1e2c9d40")  # the uuid5 namespace of declared connections
+
+
+def connection_ids(spec: SystemSpec) -> list[str]:
+    """The connector id of each of `spec`'s connections: its ``id:``, else a uuid5 of the system's name, both
+    ends and how many connections between the same two ports come before it. The running system and
+    ``rtcpy export`` of the same file give a connection the same id, so rtshell's rtresurrect of the exported
+    profile finds the connectors that exist and makes only the missing ones (with fresh uuids it failed)."""
+    seen: dict[tuple[str, str], int] = {}
+    ids = []
+    for cn in spec.connections:
+        nth = seen[(cn.from_, cn.to)] = seen.get((cn.from_, cn.to), -1) + 1
+        ids.append(cn.id or str(uuid.uuid5(_DECLARED_IDS, f"{spec.name}\n{cn.from_}\n{cn.to}\n{nth}")))
+    return ids
 
 
 def is_remote(ref: str) -> bool:

@@ -54,15 +54,7 @@ SUBSCRIPTIONS = "flush,new,periodic"  # what an OutPort publishes (rtcon checks 
 INTERFACES = "corba_cdr,in_process"  # corba_cdr between two ports of this process becomes in_process
 
 
-def _text(value: Any) -> str:
-    """A configuration value as OpenRTM's text: sequences comma-separated, booleans as 0/1 like OpenRTM."""
-    if isinstance(value, bool):
-        return "1" if value else "0"
-    if isinstance(value, list | tuple):
-        return ",".join(_text(v) for v in value)
-    return str(value)
-
-
+_text = naming.value_text
 _latin1 = naming.latin1
 
 
@@ -835,11 +827,14 @@ class _PortService:
         if props.get("dataport.interface_type", "corba_cdr") == "corba_cdr":
             props["dataport.interface_type"] = "in_process"  # both ends in this process
         # the connector's own dataport.* keys; the data types are the ports' (checked by the service), the
-        # endian list is for CDR between processes, and the name is the service's (INST.PORT->INST.PORT)
+        # endian list (OpenRTM's connect-time offer) is for CDR between processes, one byte order is kept (a
+        # profile that names one must find it again), and the name is the service's (INST.PORT->INST.PORT)
         keep = {
             k: v
             for k, v in props.items()
-            if k.startswith("dataport.") and k != "dataport.serializer.cdr.endian" and not k.endswith("data_type")
+            if k.startswith("dataport.")
+            and not (k == "dataport.serializer.cdr.endian" and "," in v)
+            and not k.endswith("data_type")
         }
         payload: dict[str, Any] = {"source": src.full_name, "target": dst.full_name, "properties": keep}
         if cp.connector_id:

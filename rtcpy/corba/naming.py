@@ -28,6 +28,17 @@ def latin1(text: str) -> str:
     return text.replace("\u2192", "->").encode("latin-1", "replace").decode("latin-1")
 
 
+def value_text(value: Any) -> str:
+    """A value as OpenRTM's text (the servants show every configuration and connector value so): sequences
+    comma-separated, booleans as 1/0 like OpenRTM. `rtcpy export` writes connector properties the same way,
+    since rtresurrect compares the file's text with what a running connector shows."""
+    if isinstance(value, bool):
+        return "1" if value else "0"
+    if isinstance(value, list | tuple):
+        return ",".join(value_text(v) for v in value)
+    return str(value)
+
+
 def identity(cls: Any) -> dict[str, str]:
     """``{"vendor", "category", "version"}`` of a component class: a legacy OpenRTM-aist-Python component's own
     profile (its ``<name>_spec``), else the class attributes ``vendor`` / ``category`` / ``version``, else

@@ -27,7 +27,7 @@ from typing import Any
 from .._config.properties import read_properties, read_rtc_conf
 from .._ports.profile import ConnectorProfile
 from .._ports.services import ServiceProvider
-from .._system.build import System, resolve_type
+from .._system.build import System, connection_ids, resolve_type
 from .._system.spec import ComponentSpec, ConnectionSpec, ContextSpec, ServiceSpec, SystemSpec, parse_system
 from ..corba import naming
 from .scan import declared_ports
@@ -119,9 +119,9 @@ class _Exporter:
         p.creation_date = p.update_date = now
         for inst, cs in self.spec.components.items():
             p.components.append(self._component(inst, cs))
-        for i, cn in enumerate(self.spec.connections):
+        for i, (cn, cid) in enumerate(zip(self.spec.connections, connection_ids(self.spec), strict=True)):
             if self._local("connections", i, cn.from_, cn.to):
-                p.data_port_connectors.append(self._connector(cn))
+                p.data_port_connectors.append(self._connector(cn, cid))
         for i, sv in enumerate(self.spec.services):
             if self._local("services", i, sv.provider, sv.consumer):
                 p.service_port_connectors.append(self._service(sv))
@@ -243,30 +243,37 @@ class _Exporter:
         return sets, cs.active_set or active
 
     # -- connectors -------------------------------------------------------------------------------------------
-    def _connector(self, cn: ConnectionSpec) -> Any:
+    def _connector(self, cn: ConnectionSpec, connector_id: str) -> Any:
+        """The connector as the running system shows it (rtresurrect takes a connection whose id it finds as
+        existing only when every property of the file equals the running one's text): the id the system
+        gives it (`connection_ids`), its interface type (``in_process``: both ends are in one process) and
+        the properties that differ from the defaults or were written, under the names and in the text the
+        CORBA servants show (``write_timeout: 1`` is ``1.0``; ``inport.buffer.length`` is
+        ``dataport.buffer.length``)."""
         from rtsprofile.port_connectors import DataPortConnector
         from rtsprofile.targets import TargetPort
 
         props = long_properties(cn.properties)
         profile = ConnectorProfile.from_properties(props)
+        shown, default = profile.properties(), ConnectorProfile().properties()
         a, ap = cn.from_.split(".", 1)
         b, bp = cn.to.split(".", 1)
         type_name = self.ports.get(a, {}).get(ap, ("", ""))[1]
         push_rate = float(props["dataport.publisher.push_rate"]) if "dataport.publisher.push_rate" in props else 0.0
         c = DataPortConnector(
-            connector_id=cn.id or str(uuid.uuid4()),
+            connector_id=connector_id,
             name=cn.name or f"{ap}_{bp}",
             data_type=_repo_id(type_name) if type_name else "",
-            interface_type="corba_cdr",
-            data_flow_type=profile.dataflow_type if "dataport.dataflow_type" in props else "push",
+            interface_type=profile.interface_type,
+            data_flow_type=profile.dataflow_type,
             subscription_type=profile.subscription_type,  # OpenRTM's flush when unset: rtresurrect sends it
             push_interval=push_rate,
             source_data_port=TargetPort(self.ids[a], a, f"{a}.{ap}"),
             target_data_port=TargetPort(self.ids[b], b, f"{b}.{bp}"),
         )
-        for k, v in props.items():
-            if k not in _ATTRIBUTES:
-                c.properties[k] = _text(v)
+        for k, v in shown.items():
+            if k not in _ATTRIBUTES and (k in props or default.get(k) != v):
+                c.properties[k] = naming.value_text(v)
         return c
 
     def _service(self, sv: ServiceSpec) -> Any:

@@ -721,11 +721,14 @@ class _Importer:
                 continue
             props[key] = v
         try:
-            ConnectorProfile.from_properties(props)
+            profile = ConnectorProfile.from_properties(props)
         except PropertyError as e:
             bad = [k for k in props if k in str(e)]
             for k in bad:
                 self.note(where, f"connector {c.name}: {k}={props.pop(k)!r} refused ({e}); the default is used")
+        else:  # OpenRTM's connect-time offer `little,big` is the byte order its first token names, as shown
+            if "dataport.serializer.cdr.endian" in props:
+                props["dataport.serializer.cdr.endian"] = profile.endian
         return props
 
     def _preconnections(self) -> list[ConnectionSpec]:

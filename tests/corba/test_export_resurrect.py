@@ -55,3 +55,78 @@ def test_rtresurrect_and_rtstart_take_an_exported_profile(
     conf = rtshell("rtconf", f"{ns}/Scaler0.rtc", "-l", "list").stdout
     assert re.search(r"-default\*\n(\s+.*\n)*?\s+gain\s+2.0", conf), conf  # the file's values and active set
     assert re.search(r"-negative\n(\s+.*\n)*?\s+gain\s+-1", conf), conf
+
+
+def _connector_ids(cat: str) -> list[str]:
+    """The connector ids `rtcat -ll` lists (one ``ID`` line per connector of a port)."""
+    return re.findall(r"^\s+ID\s+(\S+)$", cat, flags=re.M)
+
+
+def test_a_second_rtresurrect_leaves_what_exists_and_remakes_what_is_missing(
+    tmp_path: Path, running: Any, rtshell: Any, name_server: Any
+) -> None:
+    """Issue 11: OpenRTM users run rtresurrect on a system that is partly up. The profile of a system whose
+    connections carry no ``id:`` names the connectors the running system has (same ids, same interface type
+    and properties), so rtresurrect skips them ("Skipped existing connection") instead of failing, twice, and
+    remakes one that was disconnected."""
+    ns = f"/{name_server.endpoint}"
+    running("corbaagain")
+    profile = tmp_path / "again.xml"
+    export(tmp_path / "corbaagain.yaml", profile)
+    before = rtshell("rtcat", "-ll", f"{ns}/Scaler0.rtc").stdout
+    ids = _connector_ids(before)
+    assert len(ids) == 2 and len(set(ids)) == 2, before
+    for _ in range(2):  # over the connections the running system made, then over those rtresurrect left
+        rtshell("rtresurrect", str(profile))
+        cat = rtshell("rtcat", "-ll", f"{ns}/Scaler0.rtc").stdout
+        assert sorted(_connector_ids(cat)) == sorted(ids), cat  # each connection once, with the file's id
+    rtshell("rtdis", f"{ns}/Source0.rtc:out", f"{ns}/Scaler0.rtc:inp")
+    assert len(_connector_ids(rtshell("rtcat", "-ll", f"{ns}/Scaler0.rtc").stdout)) == 1
+    rtshell("rtresurrect", str(profile))
+    cat = rtshell("rtcat", "-ll", f"{ns}/Scaler0.rtc").stdout
+    assert sorted(_connector_ids(cat)) == sorted(ids), cat  # the killed one made again, with its id
+    assert f"Connected to  {ns}/Source0.rtc:out" in cat, cat
+
+
+def test_the_exported_connectors_are_what_the_running_system_shows(tmp_path: Path, vrun: Any) -> None:
+    """rtresurrect takes a connection as existing only when the file's id, interface type and every property
+    text equal the running connector's: the exporter writes them as the servants show them (a float timeout
+    as ``1.0``, an InPort-side buffer key under OpenRTM's name, a byte order kept), not as the YAML spells
+    them; a connection without ``id:`` gets the same id in the running system and in the file."""
+    from rtsprofile.rts_profile import RtsProfile
+
+    from rtcpy._system.build import load_system
+    from rtcpy.corba import naming
+
+    system_file = tmp_path / "shown.yaml"
+    system_file.write_text(
+        "name: shown\ncomponents:\n  Source0: {type: ConstantSource}\n  Recorder0: {type: Recorder}\n"
+        "connections:\n  - {from: Source0.out, to: Recorder0.inp, properties: {write_timeout: 1, endian: big,"
+        " full_policy: block, dataport.inport.buffer.length: 3}}\n"
+        "  - {from: Source0.out, to: Recorder0.inp, properties: {allow_dup_connection: YES}}\n"
+    )
+    text = export(system_file, tmp_path / "shown.xml")
+    (tmp_path / "shown.xml").write_text(text)
+    profile = RtsProfile(xml_spec=text)
+    system = load_system(system_file)
+
+    async def shown() -> dict[str, dict[str, str]]:
+        await system.start()
+        try:
+            return {c.id: {k: naming.value_text(v) for k, v in c.describe()["properties"].items()}
+                    for c in system.connectors}  # fmt: skip
+        finally:
+            await system.stop()
+
+    running = vrun(shown())
+    assert sorted(running) == sorted(str(c.connector_id) for c in profile.data_port_connectors)
+    for c in profile.data_port_connectors:
+        props = running[str(c.connector_id)]
+        assert str(c.interface_type) == props["dataport.interface_type"] == "in_process"
+        assert str(c.subscription_type) == props["dataport.subscription_type"]
+        for k, v in c.properties.items():
+            assert props[str(k)] == str(v), (k, v, props)
+    first = next(c for c in profile.data_port_connectors if "dataport.buffer.write.timeout" in c.properties)
+    assert first.properties["dataport.buffer.write.timeout"] == "1.0"
+    assert first.properties["dataport.serializer.cdr.endian"] == "big"
+    assert first.properties["dataport.buffer.length"] == "3"
