@@ -189,6 +189,11 @@ def _flat_dtype(cls: type) -> np.dtype | None:
     return np.dtype({"names": names, "formats": formats})
 
 
+def is_flat(cls: type) -> bool:
+    """True for a struct whose sequences are numpy structured arrays (`numpy_dtype` has its dtype)."""
+    return is_struct(cls) and _flat_dtype(cls) is not None
+
+
 def _alignment(m: Any) -> int:
     if isinstance(m, Prim):
         return m.size

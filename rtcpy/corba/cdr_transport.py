@@ -12,9 +12,10 @@ Push and pull. Per connector (openrtm-wire.md §5.3, §6):
   answers BUFFER_FULL, ``block`` waits up to ``write.timeout`` for room, then BUFFER_TIMEOUT; each counted in
   the connector's stats. A body that does not decode (or one beyond `RECEIVE_BACKLOG_BYTES`) answers
   PORT_ERROR, never raises, and is counted in the connector's stats (`refused`; decode errors also in
-  `decode_errors`); the log says the first of each reason with its detail, then at most one summary per
-  `REFUSAL_SUMMARY_S` (a writer putting garbage as fast as it can must not flood the log). A put once the
-  event loop has closed answers PORT_ERROR too;
+  `decode_errors`); so is a datum with an `RTC::Time` whose nsec is not below 1e9 (`time_fault`: OpenRTM takes
+  it as it comes, rtcpy refuses it as a bad datum); the log says the first of each reason with its detail,
+  then at most one summary per `REFUSAL_SUMMARY_S` (a writer putting garbage as fast as it can must not flood
+  the log). A put once the event loop has closed answers PORT_ERROR too;
 - at an **OutPort**: a publisher (flush/new/periodic and every push policy, as in process) whose ``send``
   encodes on the loop (microseconds; the value may change after the cycle) and queues the bytes for a sender
   thread that calls ``put`` on the narrowed ``InPortCdr`` with omniORB's call timeout: the loop never waits
@@ -30,6 +31,7 @@ UTF-8 on request); a string that does not decode is a decode error, not a crash.
 from __future__ import annotations
 
 import asyncio
+import functools
 import logging
 import queue
 import threading
@@ -37,6 +39,8 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
+
+import numpy as np
 
 from .. import cdr
 from .._ports.buffer import Buffer
@@ -71,6 +75,48 @@ class CdrTransport:
 
 
 TRANSPORT = CdrTransport()
+
+
+NSEC_PER_SEC = 1_000_000_000  # an RTC::Time's nsec is below this: [0, 1e9) ns
+
+
+@functools.cache
+def _time_paths(cls: type) -> tuple[tuple[tuple[str, ...], tuple[str, ...]], ...]:
+    """Where the `RTC::Time` values of a type lie: (attribute path, path inside a structured array's rows) per
+    Time, through nested structs and sequences of flat structs (numpy structured arrays, e.g.
+    ``TimedObstacles.obstacles[i].tm``). A Time inside a list of non-flat structs is not reached."""
+    out: list[tuple[tuple[str, ...], tuple[str, ...]]] = []
+    for name, m in cdr.fields_of(cls):
+        if getattr(m, "__repo_id__", "") == "IDL:RTC/Time:1.0":
+            out.append(((name,), ()))
+        elif cdr.is_struct(m):
+            out += [((name, *attrs), rows) for attrs, rows in _time_paths(m)]
+        elif isinstance(m, cdr.Seq) and cdr.is_struct(m.element) and cdr.is_flat(m.element):
+            out += [((name,), (*attrs, *rows)) for attrs, rows in _time_paths(m.element)]
+    return tuple(out)
+
+
+def time_fault(value: Any) -> str | None:
+    """Why a decoded datum is not a datum, or None: an `RTC::Time` whose nsec is not below 1e9.
+
+    OpenRTM takes such a time as it comes (an unsigned long is any 32-bit value), and a reader's
+    ``sec + nsec * 1e-9`` is then up to 4.29 s off; no OpenRTM sender makes one (OpenRTM_aist.setTimestamp and
+    coil's TimeValue keep nsec below 1e9). rtcpy refuses the datum rather than normalise it (carrying the
+    excess into sec would pass a broken sender's stamps on as good ones)."""
+    for attrs, rows in _time_paths(type(value)):
+        v = value
+        for a in attrs:
+            v = getattr(v, a)
+        if rows:
+            for r in (*rows, "nsec"):
+                v = v[r]
+            nsec = np.asarray(v)
+            if nsec.size and int(nsec.max()) >= NSEC_PER_SEC:
+                at = f"{'.'.join(attrs)}[{int(nsec.argmax())}].{'.'.join(rows)}"
+                return f"{at}.nsec = {int(nsec.max())} ns, not below 1e9"
+        elif v.nsec >= NSEC_PER_SEC:
+            return f"{'.'.join(attrs)}.nsec = {v.nsec} ns, not below 1e9"
+    return None
 
 
 def codeset_of(connector: Connector) -> cdr.CodeSet:
@@ -169,6 +215,9 @@ def _build_in_pull(connector: Connector, inport: InPort[Any]) -> None:
                     inport.data_type, bytes(data), connector.profile.endian, codeset=codeset_of(connector)
                 )
             except (cdr.CdrError, ValueError, UnicodeDecodeError):
+                TRANSPORT.decode_errors += 1
+                continue
+            if time_fault(value) is not None:  # refused as a put with a bad time is
                 TRANSPORT.decode_errors += 1
                 continue
             try:
@@ -386,6 +435,9 @@ def make_inport_servant() -> Any:
             except (cdr.CdrError, ValueError, UnicodeDecodeError) as e:
                 TRANSPORT.decode_errors += 1
                 self._refuse(c, "does not decode", f"of {len(data)} bytes as {inport.type_name}: {e}")
+                return P.PORT_ERROR
+            if (fault := time_fault(value)) is not None:
+                self._refuse(c, "bad time", f"of a {inport.type_name}: {fault}")
                 return P.PORT_ERROR
             return getattr(P, self._hand_over(value, len(data), loop, c.profile.inport))
 

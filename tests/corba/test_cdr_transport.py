@@ -11,6 +11,7 @@ import threading
 from collections.abc import Iterable, Iterator
 from typing import Any
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -416,3 +417,69 @@ def test_refusal_log_lines_are_few_and_every_refusal_is_accounted_for(events: li
     assert len(firsts) + summed + sum(refusals._since.values()) == len(events)
     # at most one summary per interval of the (virtual) clock since the first refusal
     assert len(summaries) <= clock.now / 10.0 + 1
+
+
+# --- RTC::Time with nsec >= 1e9 (issue 10) ------------------------------------------------------------------
+class Obstacles(DataFlowComponent):
+    inp = InPort(RTC.TimedObstacles)
+
+
+def test_a_time_whose_nsec_is_not_below_1e9_is_refused_as_a_bad_datum() -> None:
+    """Bytes from omniORB's cdrMarshal (what an OpenRTM-aist-Python peer puts) of a TimedLong whose tm.nsec is
+    1e9 or more, and of a TimedObstacles with one such stamp in its sequence: each put answers PORT_ERROR, is
+    counted in the connector's `refused` and logged once for the reason (as every refused put); 999,999,999 ns
+    and a good datum after them go through. OpenRTM takes them as they come: rtcpy refuses (README)."""
+    with transports_kept(), _Lines() as lines:
+        got = asyncio.run(_bad_times())
+    assert got["longs"] == ["PORT_ERROR", "PORT_ERROR", "PORT_OK", "PORT_OK"], got
+    assert got["long_values"] == [(999_999_999, 3), (0, 4)] and got["long_refused"] == 2
+    assert got["obstacles"] == ["PORT_ERROR", "PORT_OK"] and got["obstacle_refused"] == 1, got
+    texts = [r.getMessage() for r in lines.records]
+    bad = [t for t in texts if "a put bad time" in t]
+    assert len(bad) == 2, texts  # one line per connector for the reason; the second refusal only counted
+    assert "tm.nsec = 1000000000 ns, not below 1e9" in bad[0], bad
+    assert "obstacles[1].tm.nsec = 4294967295 ns, not below 1e9" in bad[1], bad
+
+
+async def _bad_times() -> dict[str, Any]:
+    import omniORB
+
+    from rtcpy.corba import stubs
+
+    got: dict[str, Any] = {}
+    c = Longs("Longs0")
+    conn, servant = inport_rig(c, {"dataport.buffer.length": 10})
+    tc = stubs.typecode("IDL:RTC/TimedLong:1.0")
+    stamps = [(1, 1_000_000_000, 1), (1, 4_294_967_295, 2), (1, 999_999_999, 3), (2, 0, 4)]
+    bodies = [omniORB.cdrMarshal(tc, stubs.to_stub(RTC.TimedLong(RTC.Time(s, ns), n)), True) for s, ns, n in stamps]
+    got["longs"] = await asyncio.to_thread(lambda: [str(servant.put(b)) for b in bodies])
+    await settle()
+    values = []
+    while c.inp.is_new():
+        v = c.inp.read()
+        values.append((v.tm.nsec, v.data))
+    got["long_values"], got["long_refused"] = values, conn.stats.refused
+    conn.close()
+    o = Obstacles("Obstacles0")
+    conn, servant = inport_rig(o, {})
+    tc = stubs.typecode("IDL:RTC/TimedObstacles:1.0")
+    good = RTC.TimedObstacles.from_xyr(np.array([[1.0, 2.0, 0.1], [3.0, 4.0, 0.2]]), RTC.Time(5, 6))
+    broken = RTC.TimedObstacles.from_xyr(good.xyr, RTC.Time(5, 6))
+    broken.obstacles["tm"]["nsec"][1] = 4_294_967_295
+    bodies = [omniORB.cdrMarshal(tc, stubs.to_stub(v), True) for v in (broken, good)]
+    got["obstacles"] = await asyncio.to_thread(lambda: [str(servant.put(b)) for b in bodies])
+    got["obstacle_refused"] = conn.stats.refused
+    conn.close()
+    return got
+
+
+@given(sec=st.integers(0, 2**32 - 1), nsec=st.integers(0, 2**32 - 1))
+def test_time_fault_names_every_nsec_not_below_1e9_and_no_other(sec: int, nsec: int) -> None:
+    require_corba()
+    from rtcpy.corba.cdr_transport import time_fault
+
+    fault = time_fault(RTC.TimedDoubleSeq(RTC.Time(sec, nsec), np.zeros(3)))
+    assert (fault is not None) == (nsec >= 1_000_000_000)
+    obstacles = RTC.TimedObstacles.from_xyr(np.zeros((4, 3)), RTC.Time(0, 0))
+    obstacles.obstacles["tm"]["nsec"][2] = nsec
+    assert (time_fault(obstacles) is not None) == (nsec >= 1_000_000_000)
