@@ -103,7 +103,7 @@ def time_fault(value: Any) -> str | None:
     ``sec + nsec * 1e-9`` is then up to 4.29 s off; no OpenRTM sender makes one (OpenRTM_aist.setTimestamp and
     coil's TimeValue keep nsec below 1e9). rtcpy refuses the datum rather than normalise it (carrying the
     excess into sec would pass a broken sender's stamps on as good ones)."""
-    for attrs, rows in _time_paths(type(value)):
+    for attrs, rows in _time_paths(value.__class__):
         v = value
         for a in attrs:
             v = getattr(v, a)
