@@ -25,7 +25,8 @@ Push and pull. Per connector (openrtm-wire.md §5.3, §6):
 
 Byte order: the first token of ``dataport.serializer.cdr.endian`` (``little,big`` → little). Strings: the
 connector's ``dataport.serializer.cdr.codeset`` (ISO-8859-1 by default, as omniORB and OpenRTM-aist-Python;
-UTF-8 on request); a string that does not decode is a decode error, not a crash.
+UTF-8 on request; any other name refuses the connection, the known ones named); a string that does not
+decode is a decode error, not a crash.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ import logging
 import queue
 import threading
 import time
+import typing
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
@@ -119,12 +121,23 @@ def time_fault(value: Any) -> str | None:
     return None
 
 
+def codeset_named(text: Any) -> cdr.CodeSet:
+    """The code set a ``dataport.serializer.cdr.codeset`` value names (case aside; ``UTF8`` is UTF-8); a
+    ValueError naming the known ones for any other (``EBCDIC`` was taken for ISO-8859-1 before, in silence)."""
+    name = str(text).strip().upper()
+    name = "UTF-8" if name == "UTF8" else name
+    if name not in cdr.CODE_SETS:
+        raise ValueError(f"{CODESET_KEY}={str(text)[:64]!r}: not a code set rtcpy speaks ({', '.join(cdr.CODE_SETS)})")
+    return typing.cast(cdr.CodeSet, name)
+
+
 def codeset_of(connector: Connector) -> cdr.CodeSet:
-    text = connector.profile.extra.get(CODESET_KEY, "ISO-8859-1").upper()
-    return "UTF-8" if text in ("UTF-8", "UTF8") else "ISO-8859-1"
+    """The connector's code set (ISO-8859-1 unless it says otherwise); ValueError for an unknown one."""
+    return codeset_named(connector.profile.extra.get(CODESET_KEY, "ISO-8859-1"))
 
 
 def _build(connector: Connector, outport: OutPort[Any] | None, inport: InPort[Any] | None) -> None:
+    codeset_of(connector)  # an unknown code set is refused before anything is made
     if outport is not None and inport is None:
         _build_out(connector, outport)
     elif inport is not None and outport is None:
@@ -196,6 +209,7 @@ def _build_in_pull(connector: Connector, inport: InPort[Any]) -> None:
     loop = asyncio.get_running_loop()
     stop = threading.Event()
     period = 1.0 / connector.profile.push_rate
+    codeset = codeset_of(connector)
 
     def pull() -> None:
         CORBA = omniorb().CORBA
@@ -212,7 +226,7 @@ def _build_in_pull(connector: Connector, inport: InPort[Any]) -> None:
                 continue
             try:
                 value = cdr.decode(
-                    inport.data_type, bytes(data), connector.profile.endian, codeset=codeset_of(connector)
+                    inport.data_type, bytes(data), connector.profile.endian, codeset=codeset
                 )
             except (cdr.CdrError, ValueError, UnicodeDecodeError):
                 TRANSPORT.decode_errors += 1
@@ -354,9 +368,11 @@ def make_inport_servant() -> Any:
             self.woken = False  # a drain is scheduled on the loop and has not started yet
             self.fates = {"overwritten": 0, "dropped": 0, "timeouts": 0}  # counted here, into the stats at a drain
             self.refusals: RefusalLog | None = None  # made at attach, named after the connector
+            self.codeset: cdr.CodeSet = "ISO-8859-1"  # the connector's, taken at attach
 
         def attach(self, connector: Connector, inport: InPort[Any], buffer: Buffer) -> None:
             self.connector, self.inport, self.buffer = connector, inport, buffer
+            self.codeset = codeset_of(connector)
             self.refusals = RefusalLog(connector.name)
 
         def drain(self) -> None:
@@ -431,7 +447,7 @@ def make_inport_servant() -> Any:
                 self._refuse(c, "too large", f"of {len(data)} bytes, beyond {RECEIVE_BACKLOG_BYTES}")
                 return P.PORT_ERROR
             try:
-                value = cdr.decode(inport.data_type, bytes(data), c.profile.endian, codeset=codeset_of(c))
+                value = cdr.decode(inport.data_type, bytes(data), c.profile.endian, codeset=self.codeset)
             except (cdr.CdrError, ValueError, UnicodeDecodeError) as e:
                 TRANSPORT.decode_errors += 1
                 self._refuse(c, "does not decode", f"of {len(data)} bytes as {inport.type_name}: {e}")

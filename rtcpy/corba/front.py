@@ -887,6 +887,12 @@ class _PortService:
         if self._duplicate(cp):
             return rtc.PRECONDITION_NOT_MET, cp
         text = _nv_dict(cp.properties)
+        if cdr_transport.CODESET_KEY in text:
+            try:
+                cdr_transport.codeset_named(text[cdr_transport.CODESET_KEY])
+            except ValueError as e:  # refused before the next port makes anything for it
+                log.warning("connect %s: %s", self.p.full_name, e)
+                return rtc.BAD_PARAMETER, cp
         rc = rtc.RTC_OK
         flow = text.get("dataport.dataflow_type")
         if text.get("dataport.interface_type") != "corba_cdr" or flow not in ("push", "pull"):

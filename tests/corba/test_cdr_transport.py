@@ -483,3 +483,53 @@ def test_time_fault_names_every_nsec_not_below_1e9_and_no_other(sec: int, nsec: 
     obstacles = RTC.TimedObstacles.from_xyr(np.zeros((4, 3)), RTC.Time(0, 0))
     obstacles.obstacles["tm"]["nsec"][2] = nsec
     assert (time_fault(obstacles) is not None) == (nsec >= 1_000_000_000)
+
+
+# --- code sets: an unknown one is refused, the known ones named (issue 10) ----------------------------------
+@pytest.mark.parametrize("name", ["EBCDIC", "latin-1", "", "UTF-16"])
+def test_an_unknown_code_set_refuses_the_connector_naming_the_known_ones(name: str) -> None:
+    """``dataport.serializer.cdr.codeset: EBCDIC`` was taken for ISO-8859-1 in silence: now the connector is not
+    built (a ValueError naming ISO-8859-1 and UTF-8), and nothing is attached to the port."""
+    with transports_kept():
+        got = asyncio.run(_build_with_codeset(name))
+    assert got["error"] is not None and "ISO-8859-1, UTF-8" in got["error"] and repr(name) in got["error"], got
+    assert got["connectors"] == 0
+
+
+@pytest.mark.parametrize(("name", "codeset"), [("utf-8", "UTF-8"), ("UTF8", "UTF-8"), ("iso-8859-1", "ISO-8859-1")])
+def test_known_code_sets_are_taken_whatever_their_case(name: str, codeset: str) -> None:
+    with transports_kept():
+        got = asyncio.run(_build_with_codeset(name))
+    assert got["error"] is None and got["codeset"] == codeset, got
+
+
+async def _build_with_codeset(name: str) -> dict[str, Any]:
+    from rtcpy.corba import cdr_transport
+
+    c = Strings("Strings0")
+    try:
+        conn, servant = inport_rig(c, {cdr_transport.CODESET_KEY: name})
+    except ValueError as e:
+        return {"error": str(e), "connectors": len(c.inp.connectors)}
+    got = {"error": None, "codeset": servant.codeset, "connectors": len(c.inp.connectors)}
+    conn.close()
+    return got
+
+
+def test_rtcon_with_an_unknown_code_set_is_refused_by_rtcpy(
+    running: Any, peers: Any, rtshell: Any, name_server: Any
+) -> None:
+    """The real rtcon from an OpenRTM-style peer to a running rtcpy with ``-p dataport.serializer.cdr.codeset=
+    EBCDIC``: rtcpy answers BAD_PARAMETER before the peer makes its half, says why in its log (the known code
+    sets named), and neither end keeps a connector; the same rtcon with UTF-8 connects."""
+    run = running("corbacodeset")
+    ns = f"/{name_server.endpoint}"
+    src = peers("Codes", "--type", "TimedDouble")
+    key = "dataport.serializer.cdr.codeset"
+    refused = rtshell("rtcon", src.path + ":out", f"{ns}/Recorder0.rtc:inp", "-p", f"{key}=EBCDIC", check=False)
+    assert refused.returncode != 0, refused.stdout
+    run.wait_for(r"not a code set rtcpy speaks \(ISO-8859-1, UTF-8\)")
+    assert src.path not in rtshell("rtcat", "-ll", f"{ns}/Recorder0.rtc:inp").stdout  # Scaler0's connector only
+    assert "Connected to" not in rtshell("rtcat", "-ll", src.path + ":out").stdout
+    rtshell("rtcon", src.path + ":out", f"{ns}/Recorder0.rtc:inp", "-p", f"{key}=UTF-8")
+    assert f"Connected to  {src.path}:out" in rtshell("rtcat", "-ll", f"{ns}/Recorder0.rtc:inp").stdout
