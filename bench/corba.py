@@ -13,6 +13,33 @@
    threads, the naming check. Beside it, what bounds it from below: the same rtcpy sender with no connector
    (the execution context's own cost at 40 Hz), and bare omniORB puts of the same 4,336 bytes at 40 Hz
    between two plain processes (CORBA's cost per side in Python).
+
+What limits each figure (measured with this bench on the 2-core machine, load average 9-11 from other work):
+
+- **The hop** (0.23-0.35 ms median; 3.2-3.6x the paced bare put, ~30x the back-to-back one). The bench splits
+  it with `cdr_transport.PROBE` (medians from the write): the sender thread takes the body at 0.064-0.088 ms,
+  the far servant's put has it at 0.13-0.22 ms, the far loop at 0.23-0.35 ms. So three segments of about one
+  sleeping thread's wake-up each: loop → sender thread (the loop must never wait for the network), the put one
+  way (0.07 ms: as long as a whole paced bare round trip), ORB thread → far loop (the data are observed on the
+  loop). A bare put has two wake-ups (the far ORB thread, the caller on the reply), and back to back it has
+  none (both threads stay on their cores: 8 µs). Each wake-up costs more in rtcpy than in the bare sender
+  because the woken thread also needs the GIL, which the loop (sender) or the ORB thread (receiver) still
+  holds: a second sleep on the GIL's condition variable. 1.5x the paced put would need one hand-off fewer,
+  i.e. a loop that waits for the network, which the design refuses. Tried, side by side with the old path:
+  ``sys.setswitchinterval(1e-4)`` on both sides (printed below: no gain, often worse: more forced switches);
+  handing the body to the sender thread at the loop's next turn instead of at once (batching the wake-up
+  with the cycle's end: the sender thread took it later, 0.083-0.127 vs 0.068 ms; dropped); the servant
+  letting go of the GIL once after waking the loop (kept: put → far loop 0.159 → 0.140 ms over 9 paired
+  runs). A spinning sender thread was not tried: at 400 Hz (2.5 ms apart) spinning until the next write is
+  a core burnt, and a brief spin never meets it.
+- **CPU per side** (TimedLongSeq[1081] at 40 Hz: sender 2.0-2.2 %, receiver 2.8-2.9 %). The floor under
+  rtcpy's own code is the execution context alone at 40 Hz (0.95-1.09 %, the "no connector" line) plus
+  omniORB's cost of a put in Python (0.73 % sender, 0.71-0.80 % receiver, bare processes): 1.7-1.8 % per side
+  before any transport code, so a 2 % target leaves 0.2-0.3 %. The sender's own path is at that (0.33-0.40
+  %); the receiver's is 1.05-1.08 %: each datum wakes its loop once more than the cycle does (the drain, for
+  observers and listeners that OpenRTM fires on arrival) and hands the GIL between the ORB thread and the
+  loop. Draining at the next cycle when a port has no observer would remove that wake-up: not done (it
+  changes when ON_BUFFER_WRITE listeners fire, and lives in the ports, not in the transport).
 """
 
 from __future__ import annotations
@@ -20,6 +47,7 @@ from __future__ import annotations
 import json
 import os
 import statistics
+import struct
 import subprocess
 import sys
 import tempfile
@@ -52,12 +80,41 @@ class _Out(ConfigModel):
     out_file: str = param("", max_length=4096, description="where the result JSON goes ('' : nowhere)")
     count: int = param(N, ge=1, le=1_000_000, description="samples to take after the warm-up")
     warmup: int = param(WARMUP, ge=0, le=1_000_000, description="samples ignored first")
+    switch_interval: float = param(
+        0.0, ge=0.0, le=0.1, unit="s", description="sys.setswitchinterval of the process (0: Python's 5 ms)"
+    )
+
+
+def _probe(stage: str, into: list[float]) -> Any:
+    """A `cdr_transport.PROBE` that appends, for each body at `stage`, now − the TimedLong's stamp [ms] (its
+    first 8 bytes: sec, nsec, little-endian)."""
+
+    def probe(at: str, body: bytes) -> None:
+        if at == stage and len(body) >= 8:
+            sec, nsec = struct.unpack_from("<II", body)
+            into.append((time.monotonic_ns() - sec * 1_000_000_000 - nsec) / 1e6)
+
+    return probe
+
+
+def _tune(cfg: Any) -> None:
+    if cfg.switch_interval > 0:
+        sys.setswitchinterval(cfg.switch_interval)
 
 
 class HopSender(DataFlowComponent):
-    """Writes a TimedLong stamped with CLOCK_MONOTONIC every cycle."""
+    """Writes a TimedLong stamped with CLOCK_MONOTONIC every cycle; records when its corba_cdr sender thread
+    takes each body off its queue (stamp → taken [ms]) and writes that list at finalize."""
 
     out = OutPort(RTC.TimedLong)
+    Config = _Out
+
+    def on_initialize(self) -> None:
+        from rtcpy.corba import cdr_transport
+
+        _tune(self.config)
+        self.taken: list[float] = []
+        cdr_transport.PROBE = _probe("taken", self.taken)
 
     def on_activated(self, ec_id: int) -> None:
         self.n = 0
@@ -66,16 +123,26 @@ class HopSender(DataFlowComponent):
         self.out.write(RTC.TimedLong(_stamp(), self.n))
         self.n += 1
 
+    def on_finalize(self) -> None:
+        if self.config.out_file:
+            Path(self.config.out_file).write_text(json.dumps(self.taken))
+
 
 class HopReceiver(DataFlowComponent):
-    """Records arrival − stamp [ms] of each datum at its InPort; writes them and emits ``done``."""
+    """Records arrival − stamp [ms] of each datum at its InPort (and at its InPortCdr servant's put, when the
+    hop is across processes); writes them and emits ``done``."""
 
     events: ClassVar[dict[str, str]] = {"done": "the samples are taken"}
     inp = InPort(RTC.TimedLong)
     Config = _Out
 
     def on_initialize(self) -> None:
+        from rtcpy.corba import cdr_transport
+
+        _tune(self.config)
         self.samples: list[float] = []
+        self.at_put: list[float] = []
+        cdr_transport.PROBE = _probe("arrived", self.at_put)
         self.seen = 0
         self.inp.observe(self._arrived)
 
@@ -87,7 +154,7 @@ class HopReceiver(DataFlowComponent):
         self.samples.append((now - _ns(v.tm)) / 1e6)
         if len(self.samples) == self.config.count:
             if self.config.out_file:
-                Path(self.config.out_file).write_text(json.dumps(self.samples))
+                Path(self.config.out_file).write_text(json.dumps({"hop": self.samples, "put": self.at_put}))
             self.emit("done")
 
     def on_execute(self, ec_id: int) -> None:
@@ -199,6 +266,27 @@ def _run(files: list[Path], until: str, env: dict[str, str], timeout: float = 12
             p.wait(30)
 
 
+def _hop_across(d: Path, ns: str, env: dict[str, str], label: str, switch: float) -> dict[str, list[float]]:
+    """One hop run between two processes: the receiver's arrivals at its loop (``hop``) and at its servant's
+    put (``put``), the sender thread's taking of each body (``taken``), stamp → [ms], warm-up dropped."""
+    cfg = f"switch_interval: {switch}"
+    sender = f"{{type: 'bench.corba:HopSender', config: {{out_file: '{d}/taken_{label}.json', {cfg}}}}}"
+    receiver = f"{{type: 'bench.corba:HopReceiver', config: {{out_file: '{d}/hop_{label}.json', {cfg}}}}}"
+    link = f"{{from: hopsnd{label}/Snd0.out, to: Rcv0.inp, properties: {{subscription: flush}}}}"
+    snd = d / f"snd_{label}.yaml"
+    snd.write_text(_system(f"hopsnd{label}", 400, {"Snd0": sender}, [], ns))
+    rcv = d / f"rcv_{label}.yaml"
+    rcv.write_text(_system(f"hoprcv{label}", 400, {"Rcv0": receiver}, [link], ns))
+    _run([snd, rcv], "done", env)
+    got = json.loads((d / f"hop_{label}.json").read_text())
+    for _ in range(100):  # the sender writes its file when it is finalized, after the receiver is done
+        if (d / f"taken_{label}.json").exists():
+            break
+        time.sleep(0.1)
+    taken = json.loads((d / f"taken_{label}.json").read_text())
+    return {"hop": got["hop"], "put": got["put"][WARMUP:], "taken": taken[WARMUP:]}
+
+
 def _p99(xs: list[float]) -> float:
     s = sorted(xs)
     return s[min(len(s) - 1, round(0.99 * (len(s) - 1)))]
@@ -214,39 +302,31 @@ def run() -> None:
         d = Path(tmp)
         env = dict(os.environ, RTCPY_CONTROL_DIR=str(d / "ctl"), PYTHONPATH=str(ROOT))
         ns = names.endpoint
-        hop = "bench.corba:HopSender"
-        rcv = f"{{type: 'bench.corba:HopReceiver', config: {{out_file: '{d}/{{}}.json'}}}}"
-        # 1. across processes, push/flush
-        snd = d / "snd.yaml"
-        snd.write_text(_system("hopsnd", 400, {"Snd0": f"{{type: '{hop}'}}"}, [], ns))
-        rcv_file = d / "rcv.yaml"
-        rcv_file.write_text(
-            _system(
-                "hoprcv",
-                400,
-                {"Rcv0": rcv.replace("{}", "across")},
-                ["{from: hopsnd/Snd0.out, to: Rcv0.inp, properties: {subscription: flush}}"],
-                ns,
-            )
-        )
-        _run([snd, rcv_file], "done", env)
-        across = json.loads((d / "across.json").read_text())
+        # 1. across processes, push/flush: Python's switch interval, then 0.1 ms (a GIL hand-over sooner)
+        runs = {label: _hop_across(d, ns, env, label, switch) for label, switch in (("default", 0.0), ("si", 1e-4))}
+        across = runs["default"]["hop"]
         # 2. in one process
         one = d / "one.yaml"
+        rcv = f"{{type: 'bench.corba:HopReceiver', config: {{out_file: '{d}/inproc.json'}}}}"
         one.write_text(
             _system(
                 "hopone",
                 400,
-                {"Snd0": f"{{type: '{hop}'}}", "Rcv0": rcv.replace("{}", "inproc")},
+                {"Snd0": "{type: 'bench.corba:HopSender'}", "Rcv0": rcv},
                 ["{from: Snd0.out, to: Rcv0.inp, properties: {subscription: flush}}"],
                 "",
             )
         )
         _run([one], "done", env)
-        inproc = json.loads((d / "inproc.json").read_text())
+        inproc = json.loads((d / "inproc.json").read_text())["hop"]
         bare = put_timing.measure(N)
         paced = put_timing.measure(N, rate=400.0)
-        for label, xs in (("rtcpy hop, 2 processes, corba_cdr push/flush", across), ("rtcpy hop, in process", inproc)):
+        rows = (
+            ("rtcpy hop, 2 processes, corba_cdr push/flush", across),
+            ("  the same, sys.setswitchinterval(0.1 ms) both sides", runs["si"]["hop"]),
+            ("rtcpy hop, in process", inproc),
+        )
+        for label, xs in rows:
             print(f"  {label:<52} median {statistics.median(xs):7.3f} ms   p99 {_p99(xs):7.3f} ms   (n={len(xs)})")
         refs = (("bare omniORB put, same 12 bytes, back to back", bare), ("bare omniORB put, paced at 400 Hz", paced))
         for label, b in refs:
@@ -259,6 +339,13 @@ def run() -> None:
             f"  rtcpy hop / bare put: {hop / bare['put_median_ms']:.1f}x back to back, "
             f"{hop / paced['put_median_ms']:.2f}x paced; OpenRTM-aist-Python 2.1.0 measured 0.31-0.34 ms (2 processes)"
         )
+        for label, r in (("default switch interval", runs["default"]), ("switch interval 0.1 ms", runs["si"])):
+            taken, put, at = (statistics.median(r[k]) for k in ("taken", "put", "hop"))
+            print(
+                f"  where the hop goes ({label}; medians from the write): the sender thread takes the body "
+                f"{taken:.3f} ms, the far InPortCdr's put has it {put:.3f} ms, the far loop {at:.3f} ms "
+                f"(hand-offs {taken:.3f} + {at - put:.3f} ms, the put one way {put - taken:.3f} ms)"
+            )
         # 3. CPU per side, TimedLongSeq of 1081 at 40 Hz
         cfg = f"count: {CPU_SAMPLES}, warmup: 40"
         seq_snd = d / "seqsnd.yaml"

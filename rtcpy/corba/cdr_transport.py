@@ -39,6 +39,7 @@ import threading
 import time
 import typing
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -77,6 +78,11 @@ class CdrTransport:
 
 
 TRANSPORT = CdrTransport()
+
+#: A measurement's probe (bench/corba.py): when set, called with a stage and the CDR body at the sender
+#: thread's taking the body off its queue (``"taken"``) and at the InPortCdr servant's put (``"arrived"``), on
+#: that thread. None outside a measurement: one comparison per datum.
+PROBE: Callable[[str, bytes], None] | None = None
 
 
 NSEC_PER_SEC = 1_000_000_000  # an RTC::Time's nsec is below this: [0, 1e9) ns
@@ -298,6 +304,8 @@ class _Sender:
             body = self.queue.get()
             if body is None or self.connector.closed:
                 return
+            if PROBE is not None:
+                PROBE("taken", body)
             try:
                 status = self.consumer.put(body)
             except CORBA.Exception as e:
@@ -419,12 +427,27 @@ def make_inport_servant() -> Any:
 
         def _hand_over(self, value: Any, size: int, loop: asyncio.AbstractEventLoop, policy: BufferPolicy) -> str:
             """Append to the backlog, waking the loop if no drain is pending; the PortStatus name to answer.
-            PORT_ERROR when the loop has closed (nothing would ever drain it): the value is taken back."""
+            PORT_ERROR when the loop has closed (nothing would ever drain it): the value is taken back.
+
+            After a wake-up the GIL is let go once (``time.sleep(0)``): the woken loop thread takes it at once
+            instead of waiting, asleep, for this upcall's end (a second kernel wake-up); the reply waits for
+            the drain instead, which the one-way hop does not see. Measured (bench/corba.py's probe, 9 paired
+            runs on a loaded 2-core machine): from the put to the far loop 0.159 → 0.140 ms (means of the
+            medians), lower in 7 of 9 pairs; the whole hop's median moves within its run-to-run noise."""
+            status, woke = self._append(value, size, loop, policy)
+            if woke:
+                time.sleep(0)
+            return status
+
+        def _append(
+            self, value: Any, size: int, loop: asyncio.AbstractEventLoop, policy: BufferPolicy
+        ) -> tuple[str, bool]:
+            """Under the lock: the PortStatus name, and whether this put woke the loop."""
             with self.lock:
                 if self._full(size) and (refused := self._make_room(size, policy)) is not None:
-                    return refused
+                    return refused, False
                 if loop.is_closed():
-                    return "PORT_ERROR"
+                    return "PORT_ERROR", False
                 self.backlog.append((value, size))
                 self.backlog_bytes += size
                 wake, self.woken = not self.woken, True
@@ -435,10 +458,12 @@ def make_inport_servant() -> Any:
                         self.backlog.pop()
                         self.backlog_bytes -= size
                         self.woken = False
-                        return "PORT_ERROR"
-            return "PORT_OK"
+                        return "PORT_ERROR", False
+            return "PORT_OK", wake
 
         def put(self, data: bytes) -> Any:
+            if PROBE is not None:
+                PROBE("arrived", data)
             P = stubs.openrtm().OpenRTM
             c, inport, buffer, loop = self.connector, self.inport, self.buffer, TRANSPORT.loop
             if c is None or inport is None or buffer is None or c.closed or loop is None or loop.is_closed():
