@@ -48,7 +48,7 @@ from .checks import Problem, run_checks, view_of
 from .resolve import import_object, search_path
 from .spec import ConnectionSpec, Problems, SourceMap, SystemSpec, parse_system
 
-__all__ = ["System", "build_system", "component_types", "connection_ids", "load_system", "resolve_type"]
+__all__ = ["System", "build_system", "component_types", "connection_ids", "load_system", "resolve_type", "service_ids"]
 
 log = logging.getLogger("rtcpy.system")
 
@@ -545,11 +545,22 @@ def connection_ids(spec: SystemSpec) -> list[str]:
     ends and how many connections between the same two ports come before it. The running system and
     ``rtcpy export`` of the same file give a connection the same id, so rtshell's rtresurrect of the exported
     profile finds the connectors that exist and makes only the missing ones (with fresh uuids it failed)."""
+    derived = _derived_ids(spec.name, [(cn.from_, cn.to) for cn in spec.connections])
+    return [cn.id or d for cn, d in zip(spec.connections, derived, strict=True)]
+
+
+def service_ids(spec: SystemSpec) -> list[str]:
+    """The connector id of each ``services:`` entry as `rtcpy export` writes it (the same for every export of
+    the file, as `connection_ids`)."""
+    return _derived_ids(spec.name, [(f"service {sv.consumer}", sv.provider) for sv in spec.services])
+
+
+def _derived_ids(system: str, ends: list[tuple[str, str]]) -> list[str]:
     seen: dict[tuple[str, str], int] = {}
     ids = []
-    for cn in spec.connections:
-        nth = seen[(cn.from_, cn.to)] = seen.get((cn.from_, cn.to), -1) + 1
-        ids.append(cn.id or str(uuid.uuid5(_DECLARED_IDS, f"{spec.name}\n{cn.from_}\n{cn.to}\n{nth}")))
+    for a, b in ends:
+        nth = seen[(a, b)] = seen.get((a, b), -1) + 1
+        ids.append(str(uuid.uuid5(_DECLARED_IDS, f"{system}\n{a}\n{b}\n{nth}")))
     return ids
 
 

@@ -20,14 +20,13 @@ from __future__ import annotations
 
 import datetime
 import os
-import uuid
 from pathlib import Path
 from typing import Any
 
 from .._config.properties import read_properties, read_rtc_conf
 from .._ports.profile import ConnectorProfile
 from .._ports.services import ServiceProvider
-from .._system.build import System, connection_ids, resolve_type
+from .._system.build import System, connection_ids, resolve_type, service_ids
 from .._system.spec import ComponentSpec, ConnectionSpec, ContextSpec, ServiceSpec, SystemSpec, parse_system
 from ..corba import naming
 from .scan import declared_ports
@@ -122,9 +121,9 @@ class _Exporter:
         for i, (cn, cid) in enumerate(zip(self.spec.connections, connection_ids(self.spec), strict=True)):
             if self._local("connections", i, cn.from_, cn.to):
                 p.data_port_connectors.append(self._connector(cn, cid))
-        for i, sv in enumerate(self.spec.services):
+        for i, (sv, sid) in enumerate(zip(self.spec.services, service_ids(self.spec), strict=True)):
             if self._local("services", i, sv.provider, sv.consumer):
-                p.service_port_connectors.append(self._service(sv))
+                p.service_port_connectors.append(self._service(sv, sid))
         order = list(self.spec.activation_order or [])
         order += [n for n in self.spec.components if n not in order]
         from rtsprofile.message_sending import ShutDown, StartUp
@@ -276,14 +275,14 @@ class _Exporter:
                 c.properties[k] = naming.value_text(v)
         return c
 
-    def _service(self, sv: ServiceSpec) -> Any:
+    def _service(self, sv: ServiceSpec, connector_id: str) -> Any:
         from rtsprofile.port_connectors import ServicePortConnector
         from rtsprofile.targets import TargetPort
 
         a, ap = sv.consumer.split(".", 1)
         b, bp = sv.provider.split(".", 1)
         return ServicePortConnector(
-            connector_id=str(uuid.uuid4()),
+            connector_id=connector_id,
             name=f"{ap}_{bp}",
             source_service_port=TargetPort(self.ids[a], a, f"{a}.{ap}"),
             target_service_port=TargetPort(self.ids[b], b, f"{b}.{bp}"),

@@ -130,3 +130,18 @@ def test_the_exported_connectors_are_what_the_running_system_shows(tmp_path: Pat
     assert first.properties["dataport.buffer.write.timeout"] == "1.0"
     assert first.properties["dataport.serializer.cdr.endian"] == "big"
     assert first.properties["dataport.buffer.length"] == "3"
+
+
+def test_two_exports_of_a_file_name_every_connector_alike(tmp_path: Path) -> None:
+    """A profile exported again (after an edit elsewhere, on another day) names the connectors as the first
+    did, services included, so rtresurrect of either finds what the other made (uuid4 each time before)."""
+    from rtsprofile.rts_profile import RtsProfile
+
+    from rtcpy.openrtm.exporter import export_profile
+
+    def ids(name: str) -> list[str]:
+        p = RtsProfile(xml_spec=export_profile(ROOT / "systems" / "avoid.yaml", tmp_path / name).read_text())
+        return [str(c.connector_id) for c in (*p.data_port_connectors, *p.service_port_connectors)]
+
+    first, second = ids("a.xml"), ids("b.xml")
+    assert first == second and len(set(first)) == len(first) >= 12, first
