@@ -60,7 +60,10 @@ class ConnectionSpec(_Strict):
     from_: str = Field(alias="from", max_length=256)
     to: str = Field(max_length=256)
     properties: dict[str, Any] = Field(default_factory=dict)
-    id: str | None = Field(default=None, max_length=128, description="connector id; default a fresh uuid")
+    id: str | None = Field(
+        default=None, max_length=128,
+        description="connector id; default a uuid5 of the system, both ends and the rank (as rtcpy export writes)",
+    )  # fmt: skip
     name: str | None = Field(default=None, max_length=256)
 
 
