@@ -12,9 +12,10 @@ Push and pull. Per connector (openrtm-wire.md §5.3, §6):
   answers BUFFER_FULL, ``block`` waits up to ``write.timeout`` for room, then BUFFER_TIMEOUT; each counted in
   the connector's stats. A body that does not decode (or one beyond `RECEIVE_BACKLOG_BYTES`) answers
   PORT_ERROR, never raises, and is counted in the connector's stats (`refused`; decode errors also in
-  `decode_errors`); the log says the first of each reason with its detail, then at most one summary per
-  `REFUSAL_SUMMARY_S` (a writer putting garbage as fast as it can must not flood the log). A put once the
-  event loop has closed answers PORT_ERROR too;
+  `decode_errors`); so is a datum with an `RTC::Time` whose nsec is not below 1e9 (`time_fault`: OpenRTM takes
+  it as it comes, rtcpy refuses it as a bad datum); the log says the first of each reason with its detail,
+  then at most one summary per `REFUSAL_SUMMARY_S` (a writer putting garbage as fast as it can must not flood
+  the log). A put once the event loop has closed answers PORT_ERROR too;
 - at an **OutPort**: a publisher (flush/new/periodic and every push policy, as in process) whose ``send``
   encodes on the loop (microseconds; the value may change after the cycle) and queues the bytes for a sender
   thread that calls ``put`` on the narrowed ``InPortCdr`` with omniORB's call timeout: the loop never waits
@@ -24,19 +25,25 @@ Push and pull. Per connector (openrtm-wire.md §5.3, §6):
 
 Byte order: the first token of ``dataport.serializer.cdr.endian`` (``little,big`` → little). Strings: the
 connector's ``dataport.serializer.cdr.codeset`` (ISO-8859-1 by default, as omniORB and OpenRTM-aist-Python;
-UTF-8 on request); a string that does not decode is a decode error, not a crash.
+UTF-8 on request; any other name refuses the connection, the known ones named); a string that does not
+decode is a decode error, not a crash.
 """
 
 from __future__ import annotations
 
 import asyncio
+import functools
 import logging
 import queue
 import threading
 import time
+import typing
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
+
+import numpy as np
 
 from .. import cdr
 from .._ports.buffer import Buffer
@@ -72,13 +79,71 @@ class CdrTransport:
 
 TRANSPORT = CdrTransport()
 
+#: A measurement's probe (bench/corba.py): when set, called with a stage and the CDR body at the sender
+#: thread's taking the body off its queue (``"taken"``) and at the InPortCdr servant's put (``"arrived"``), on
+#: that thread. None outside a measurement: one comparison per datum.
+PROBE: Callable[[str, bytes], None] | None = None
+
+
+NSEC_PER_SEC = 1_000_000_000  # an RTC::Time's nsec is below this: [0, 1e9) ns
+
+
+@functools.cache
+def _time_paths(cls: type) -> tuple[tuple[tuple[str, ...], tuple[str, ...]], ...]:
+    """Where the `RTC::Time` values of a type lie: (attribute path, path inside a structured array's rows) per
+    Time, through nested structs and sequences of flat structs (numpy structured arrays, e.g.
+    ``TimedObstacles.obstacles[i].tm``). A Time inside a list of non-flat structs is not reached."""
+    out: list[tuple[tuple[str, ...], tuple[str, ...]]] = []
+    for name, m in cdr.fields_of(cls):
+        if getattr(m, "__repo_id__", "") == "IDL:RTC/Time:1.0":
+            out.append(((name,), ()))
+        elif cdr.is_struct(m):
+            out += [((name, *attrs), rows) for attrs, rows in _time_paths(m)]
+        elif isinstance(m, cdr.Seq) and cdr.is_struct(m.element) and cdr.is_flat(m.element):
+            out += [((name,), (*attrs, *rows)) for attrs, rows in _time_paths(m.element)]
+    return tuple(out)
+
+
+def time_fault(value: Any) -> str | None:
+    """Why a decoded datum is not a datum, or None: an `RTC::Time` whose nsec is not below 1e9.
+
+    OpenRTM takes such a time as it comes (an unsigned long is any 32-bit value), and a reader's
+    ``sec + nsec * 1e-9`` is then up to 4.29 s off; no OpenRTM sender makes one (OpenRTM_aist.setTimestamp and
+    coil's TimeValue keep nsec below 1e9). rtcpy refuses the datum rather than normalise it (carrying the
+    excess into sec would pass a broken sender's stamps on as good ones)."""
+    for attrs, rows in _time_paths(value.__class__):
+        v = value
+        for a in attrs:
+            v = getattr(v, a)
+        if rows:
+            for r in (*rows, "nsec"):
+                v = v[r]
+            nsec = np.asarray(v)
+            if nsec.size and int(nsec.max()) >= NSEC_PER_SEC:
+                at = f"{'.'.join(attrs)}[{int(nsec.argmax())}].{'.'.join(rows)}"
+                return f"{at}.nsec = {int(nsec.max())} ns, not below 1e9"
+        elif v.nsec >= NSEC_PER_SEC:
+            return f"{'.'.join(attrs)}.nsec = {v.nsec} ns, not below 1e9"
+    return None
+
+
+def codeset_named(text: Any) -> cdr.CodeSet:
+    """The code set a ``dataport.serializer.cdr.codeset`` value names (case aside; ``UTF8`` is UTF-8); a
+    ValueError naming the known ones for any other (``EBCDIC`` was taken for ISO-8859-1 before, in silence)."""
+    name = str(text).strip().upper()
+    name = "UTF-8" if name == "UTF8" else name
+    if name not in cdr.CODE_SETS:
+        raise ValueError(f"{CODESET_KEY}={str(text)[:64]!r}: not a code set rtcpy speaks ({', '.join(cdr.CODE_SETS)})")
+    return typing.cast(cdr.CodeSet, name)
+
 
 def codeset_of(connector: Connector) -> cdr.CodeSet:
-    text = connector.profile.extra.get(CODESET_KEY, "ISO-8859-1").upper()
-    return "UTF-8" if text in ("UTF-8", "UTF8") else "ISO-8859-1"
+    """The connector's code set (ISO-8859-1 unless it says otherwise); ValueError for an unknown one."""
+    return codeset_named(connector.profile.extra.get(CODESET_KEY, "ISO-8859-1"))
 
 
 def _build(connector: Connector, outport: OutPort[Any] | None, inport: InPort[Any] | None) -> None:
+    codeset_of(connector)  # an unknown code set is refused before anything is made
     if outport is not None and inport is None:
         _build_out(connector, outport)
     elif inport is not None and outport is None:
@@ -150,6 +215,7 @@ def _build_in_pull(connector: Connector, inport: InPort[Any]) -> None:
     loop = asyncio.get_running_loop()
     stop = threading.Event()
     period = 1.0 / connector.profile.push_rate
+    codeset = codeset_of(connector)
 
     def pull() -> None:
         CORBA = omniorb().CORBA
@@ -166,9 +232,12 @@ def _build_in_pull(connector: Connector, inport: InPort[Any]) -> None:
                 continue
             try:
                 value = cdr.decode(
-                    inport.data_type, bytes(data), connector.profile.endian, codeset=codeset_of(connector)
+                    inport.data_type, bytes(data), connector.profile.endian, codeset=codeset
                 )
             except (cdr.CdrError, ValueError, UnicodeDecodeError):
+                TRANSPORT.decode_errors += 1
+                continue
+            if time_fault(value) is not None:  # refused as a put with a bad time is
                 TRANSPORT.decode_errors += 1
                 continue
             try:
@@ -235,6 +304,8 @@ class _Sender:
             body = self.queue.get()
             if body is None or self.connector.closed:
                 return
+            if PROBE is not None:
+                PROBE("taken", body)
             try:
                 status = self.consumer.put(body)
             except CORBA.Exception as e:
@@ -305,9 +376,11 @@ def make_inport_servant() -> Any:
             self.woken = False  # a drain is scheduled on the loop and has not started yet
             self.fates = {"overwritten": 0, "dropped": 0, "timeouts": 0}  # counted here, into the stats at a drain
             self.refusals: RefusalLog | None = None  # made at attach, named after the connector
+            self.codeset: cdr.CodeSet = "ISO-8859-1"  # the connector's, taken at attach
 
         def attach(self, connector: Connector, inport: InPort[Any], buffer: Buffer) -> None:
             self.connector, self.inport, self.buffer = connector, inport, buffer
+            self.codeset = codeset_of(connector)
             self.refusals = RefusalLog(connector.name)
 
         def drain(self) -> None:
@@ -354,12 +427,27 @@ def make_inport_servant() -> Any:
 
         def _hand_over(self, value: Any, size: int, loop: asyncio.AbstractEventLoop, policy: BufferPolicy) -> str:
             """Append to the backlog, waking the loop if no drain is pending; the PortStatus name to answer.
-            PORT_ERROR when the loop has closed (nothing would ever drain it): the value is taken back."""
+            PORT_ERROR when the loop has closed (nothing would ever drain it): the value is taken back.
+
+            After a wake-up the GIL is let go once (``time.sleep(0)``): the woken loop thread takes it at once
+            instead of waiting, asleep, for this upcall's end (a second kernel wake-up); the reply waits for
+            the drain instead, which the one-way hop does not see. Measured (bench/corba.py's probe, 9 paired
+            runs on a loaded 2-core machine): from the put to the far loop 0.159 → 0.140 ms (means of the
+            medians), lower in 7 of 9 pairs; the whole hop's median moves within its run-to-run noise."""
+            status, woke = self._append(value, size, loop, policy)
+            if woke:
+                time.sleep(0)
+            return status
+
+        def _append(
+            self, value: Any, size: int, loop: asyncio.AbstractEventLoop, policy: BufferPolicy
+        ) -> tuple[str, bool]:
+            """Under the lock: the PortStatus name, and whether this put woke the loop."""
             with self.lock:
                 if self._full(size) and (refused := self._make_room(size, policy)) is not None:
-                    return refused
+                    return refused, False
                 if loop.is_closed():
-                    return "PORT_ERROR"
+                    return "PORT_ERROR", False
                 self.backlog.append((value, size))
                 self.backlog_bytes += size
                 wake, self.woken = not self.woken, True
@@ -370,10 +458,12 @@ def make_inport_servant() -> Any:
                         self.backlog.pop()
                         self.backlog_bytes -= size
                         self.woken = False
-                        return "PORT_ERROR"
-            return "PORT_OK"
+                        return "PORT_ERROR", False
+            return "PORT_OK", wake
 
         def put(self, data: bytes) -> Any:
+            if PROBE is not None:
+                PROBE("arrived", data)
             P = stubs.openrtm().OpenRTM
             c, inport, buffer, loop = self.connector, self.inport, self.buffer, TRANSPORT.loop
             if c is None or inport is None or buffer is None or c.closed or loop is None or loop.is_closed():
@@ -382,10 +472,13 @@ def make_inport_servant() -> Any:
                 self._refuse(c, "too large", f"of {len(data)} bytes, beyond {RECEIVE_BACKLOG_BYTES}")
                 return P.PORT_ERROR
             try:
-                value = cdr.decode(inport.data_type, bytes(data), c.profile.endian, codeset=codeset_of(c))
+                value = cdr.decode(inport.data_type, bytes(data), c.profile.endian, codeset=self.codeset)
             except (cdr.CdrError, ValueError, UnicodeDecodeError) as e:
                 TRANSPORT.decode_errors += 1
                 self._refuse(c, "does not decode", f"of {len(data)} bytes as {inport.type_name}: {e}")
+                return P.PORT_ERROR
+            if (fault := time_fault(value)) is not None:
+                self._refuse(c, "bad time", f"of a {inport.type_name}: {fault}")
                 return P.PORT_ERROR
             return getattr(P, self._hand_over(value, len(data), loop, c.profile.inport))
 

@@ -11,6 +11,7 @@ import threading
 from collections.abc import Iterable, Iterator
 from typing import Any
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -416,3 +417,119 @@ def test_refusal_log_lines_are_few_and_every_refusal_is_accounted_for(events: li
     assert len(firsts) + summed + sum(refusals._since.values()) == len(events)
     # at most one summary per interval of the (virtual) clock since the first refusal
     assert len(summaries) <= clock.now / 10.0 + 1
+
+
+# --- RTC::Time with nsec >= 1e9 (issue 10) ------------------------------------------------------------------
+class Obstacles(DataFlowComponent):
+    inp = InPort(RTC.TimedObstacles)
+
+
+def test_a_time_whose_nsec_is_not_below_1e9_is_refused_as_a_bad_datum() -> None:
+    """Bytes from omniORB's cdrMarshal (what an OpenRTM-aist-Python peer puts) of a TimedLong whose tm.nsec is
+    1e9 or more, and of a TimedObstacles with one such stamp in its sequence: each put answers PORT_ERROR, is
+    counted in the connector's `refused` and logged once for the reason (as every refused put); 999,999,999 ns
+    and a good datum after them go through. OpenRTM takes them as they come: rtcpy refuses (README)."""
+    with transports_kept(), _Lines() as lines:
+        got = asyncio.run(_bad_times())
+    assert got["longs"] == ["PORT_ERROR", "PORT_ERROR", "PORT_OK", "PORT_OK"], got
+    assert got["long_values"] == [(999_999_999, 3), (0, 4)] and got["long_refused"] == 2
+    assert got["obstacles"] == ["PORT_ERROR", "PORT_OK"] and got["obstacle_refused"] == 1, got
+    texts = [r.getMessage() for r in lines.records]
+    bad = [t for t in texts if "a put bad time" in t]
+    assert len(bad) == 2, texts  # one line per connector for the reason; the second refusal only counted
+    assert "tm.nsec = 1000000000 ns, not below 1e9" in bad[0], bad
+    assert "obstacles[1].tm.nsec = 4294967295 ns, not below 1e9" in bad[1], bad
+
+
+async def _bad_times() -> dict[str, Any]:
+    import omniORB
+
+    from rtcpy.corba import stubs
+
+    got: dict[str, Any] = {}
+    c = Longs("Longs0")
+    conn, servant = inport_rig(c, {"dataport.buffer.length": 10})
+    tc = stubs.typecode("IDL:RTC/TimedLong:1.0")
+    stamps = [(1, 1_000_000_000, 1), (1, 4_294_967_295, 2), (1, 999_999_999, 3), (2, 0, 4)]
+    bodies = [omniORB.cdrMarshal(tc, stubs.to_stub(RTC.TimedLong(RTC.Time(s, ns), n)), True) for s, ns, n in stamps]
+    got["longs"] = await asyncio.to_thread(lambda: [str(servant.put(b)) for b in bodies])
+    await settle()
+    values = []
+    while c.inp.is_new():
+        v = c.inp.read()
+        values.append((v.tm.nsec, v.data))
+    got["long_values"], got["long_refused"] = values, conn.stats.refused
+    conn.close()
+    o = Obstacles("Obstacles0")
+    conn, servant = inport_rig(o, {})
+    tc = stubs.typecode("IDL:RTC/TimedObstacles:1.0")
+    good = RTC.TimedObstacles.from_xyr(np.array([[1.0, 2.0, 0.1], [3.0, 4.0, 0.2]]), RTC.Time(5, 6))
+    broken = RTC.TimedObstacles.from_xyr(good.xyr, RTC.Time(5, 6))
+    broken.obstacles["tm"]["nsec"][1] = 4_294_967_295
+    bodies = [omniORB.cdrMarshal(tc, stubs.to_stub(v), True) for v in (broken, good)]
+    got["obstacles"] = await asyncio.to_thread(lambda: [str(servant.put(b)) for b in bodies])
+    got["obstacle_refused"] = conn.stats.refused
+    conn.close()
+    return got
+
+
+@given(sec=st.integers(0, 2**32 - 1), nsec=st.integers(0, 2**32 - 1))
+def test_time_fault_names_every_nsec_not_below_1e9_and_no_other(sec: int, nsec: int) -> None:
+    require_corba()
+    from rtcpy.corba.cdr_transport import time_fault
+
+    fault = time_fault(RTC.TimedDoubleSeq(RTC.Time(sec, nsec), np.zeros(3)))
+    assert (fault is not None) == (nsec >= 1_000_000_000)
+    obstacles = RTC.TimedObstacles.from_xyr(np.zeros((4, 3)), RTC.Time(0, 0))
+    obstacles.obstacles["tm"]["nsec"][2] = nsec
+    assert (time_fault(obstacles) is not None) == (nsec >= 1_000_000_000)
+
+
+# --- code sets: an unknown one is refused, the known ones named (issue 10) ----------------------------------
+@pytest.mark.parametrize("name", ["EBCDIC", "latin-1", "", "UTF-16"])
+def test_an_unknown_code_set_refuses_the_connector_naming_the_known_ones(name: str) -> None:
+    """``dataport.serializer.cdr.codeset: EBCDIC`` was taken for ISO-8859-1 in silence: now the connector is not
+    built (a ValueError naming ISO-8859-1 and UTF-8), and nothing is attached to the port."""
+    with transports_kept():
+        got = asyncio.run(_build_with_codeset(name))
+    assert got["error"] is not None and "ISO-8859-1, UTF-8" in got["error"] and repr(name) in got["error"], got
+    assert got["connectors"] == 0
+
+
+@pytest.mark.parametrize(("name", "codeset"), [("utf-8", "UTF-8"), ("UTF8", "UTF-8"), ("iso-8859-1", "ISO-8859-1")])
+def test_known_code_sets_are_taken_whatever_their_case(name: str, codeset: str) -> None:
+    with transports_kept():
+        got = asyncio.run(_build_with_codeset(name))
+    assert got["error"] is None and got["codeset"] == codeset, got
+
+
+async def _build_with_codeset(name: str) -> dict[str, Any]:
+    from rtcpy.corba import cdr_transport
+
+    c = Strings("Strings0")
+    try:
+        conn, servant = inport_rig(c, {cdr_transport.CODESET_KEY: name})
+    except ValueError as e:
+        return {"error": str(e), "connectors": len(c.inp.connectors)}
+    got = {"error": None, "codeset": servant.codeset, "connectors": len(c.inp.connectors)}
+    conn.close()
+    return got
+
+
+def test_rtcon_with_an_unknown_code_set_is_refused_by_rtcpy(
+    running: Any, peers: Any, rtshell: Any, name_server: Any
+) -> None:
+    """The real rtcon from an OpenRTM-style peer to a running rtcpy with ``-p dataport.serializer.cdr.codeset=
+    EBCDIC``: rtcpy answers BAD_PARAMETER before the peer makes its half, says why in its log (the known code
+    sets named), and neither end keeps a connector; the same rtcon with UTF-8 connects."""
+    run = running("corbacodeset")
+    ns = f"/{name_server.endpoint}"
+    src = peers("Codes", "--type", "TimedDouble")
+    key = "dataport.serializer.cdr.codeset"
+    refused = rtshell("rtcon", src.path + ":out", f"{ns}/Recorder0.rtc:inp", "-p", f"{key}=EBCDIC", check=False)
+    assert refused.returncode != 0, refused.stdout
+    run.wait_for(r"not a code set rtcpy speaks \(ISO-8859-1, UTF-8\)")
+    assert src.path not in rtshell("rtcat", "-ll", f"{ns}/Recorder0.rtc:inp").stdout  # Scaler0's connector only
+    assert "Connected to" not in rtshell("rtcat", "-ll", src.path + ":out").stdout
+    rtshell("rtcon", src.path + ":out", f"{ns}/Recorder0.rtc:inp", "-p", f"{key}=UTF-8")
+    assert f"Connected to  {src.path}:out" in rtshell("rtcat", "-ll", f"{ns}/Recorder0.rtc:inp").stdout
