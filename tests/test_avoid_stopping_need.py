@@ -9,16 +9,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rtcpy_components.geometry import free_arc_length
-from rtcpy_components.obstacle_avoidance import AvoidanceParams, plan_velocity
+from rtcpy_components.obstacle_avoidance import plan_velocity
 
-PARAMS = dict(body_radius=0.3, speed_weight=0.3, turn_weight=0.3, length_weight=0.3, interval_length=0.3,
-              space=0.15, turn_acceleration=3.0, max_speed=0.4, max_turn_rate=1.0, speed_samples=20,
-              turn_samples=20)  # fmt: skip
+from .worldgen import avoid_params
+
+SHIPPED = avoid_params()  # systems/avoid.yaml's ObstacleAvoidance0
 
 
 def test_a_free_command_the_robot_cannot_stop_from_is_not_passed_through() -> None:
     post = np.array([[1.25, 0.0, 0.05]])  # free over 0.90 m; stopping from 0.4 m/s at 0.1 m/s² needs 0.95 m
-    params = AvoidanceParams(acceleration=0.1, predict_time=1.0, **PARAMS)
+    params = avoid_params(acceleration=0.1, predict_time=1.0)
     plan = plan_velocity(0.4, 0.0, post, params, last=(0.4, 0.0), dt=0.025)
     assert plan.kind != "command"
     assert plan.vx < 0.4
@@ -35,8 +35,8 @@ def test_a_free_command_the_robot_cannot_stop_from_is_not_passed_through() -> No
 )
 def test_a_passed_command_can_always_stop_before_contact(vx, va, x, y, acceleration, predict_time) -> None:
     post = np.array([[x, y, 0.1]])
-    params = AvoidanceParams(acceleration=acceleration, predict_time=predict_time, **PARAMS)
+    params = avoid_params(acceleration=acceleration, predict_time=predict_time)
     plan = plan_velocity(vx, va, post, params, last=(vx, va), dt=0.025)
     if plan.kind == "command":
-        need = vx * vx / (2 * acceleration) + PARAMS["space"]
-        assert free_arc_length(vx, va, post, PARAMS["body_radius"]) >= need
+        need = vx * vx / (2 * acceleration) + SHIPPED.space
+        assert free_arc_length(vx, va, post, SHIPPED.body_radius) >= need

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import math
 from pathlib import Path
 from typing import Any
@@ -40,6 +41,8 @@ from rtcpy_components.obstacle_avoidance import (
 from rtcpy_components.velocity import MAX_OBSTACLES
 from rtcpy_idl import IIS, RTC, LRFInfo, LRFNotReadyError
 from rtcpy_idl.iis import State
+
+from .worldgen import avoid_params
 
 
 class FakeScan(DataFlowComponent):
@@ -524,22 +527,9 @@ def test_an_oversized_scan_is_dropped_and_counted(tmp_path) -> None:
 
 
 # -- ObstacleAvoidance: the way out, the margin, stuck (issue 14) ---------------------------------------------
-# systems/avoid.yaml's ObstacleAvoidance0 with a larger body, 0.42 m (a 0.25 m robot, 0.15 m kept, 2 cm)
-OA = dict(
-    body_radius=0.42,
-    speed_weight=0.3,
-    turn_weight=0.3,
-    length_weight=0.3,
-    interval_length=0.3,
-    space=0.15,
-    acceleration=0.5,
-    max_speed=0.4,
-    max_turn_rate=1.0,
-    turn_acceleration=3.0,
-    predict_time=3.0,
-    speed_samples=12,
-    turn_samples=12,
-)
+# systems/avoid.yaml's ObstacleAvoidance0 with a larger body, 0.42 m (a 0.25 m robot, 0.15 m kept, 2 cm), and
+# 12 × 12 samples (fast)
+OA = dataclasses.asdict(avoid_params(body_radius=0.42, speed_samples=12, turn_samples=12))
 STAND = (0.0, 0.0)
 DT = 0.025
 

@@ -23,6 +23,8 @@ the smallest of the corridor width, the free width beside a box and the doorway.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,8 +34,10 @@ import numpy as np
 import yaml
 
 __all__ = [
+    "AVOID",
     "GeneratedWorld",
     "Outcome",
+    "avoid_params",
     "corridor",
     "drive",
     "drive_job",
@@ -237,6 +241,21 @@ def suite() -> list[GeneratedWorld]:
 
 # -- driving the whole system through a world, in-process on the virtual clock ---------------------------
 AVOID = Path(__file__).resolve().parent.parent / "systems" / "avoid.yaml"
+
+
+@functools.cache
+def _shipped_avoidance() -> Any:
+    import rtcpy
+    from rtcpy_components.obstacle_avoidance import AvoidanceParams
+
+    return AvoidanceParams.of(rtcpy.load_system(AVOID).components["ObstacleAvoidance0"].config)
+
+
+def avoid_params(**changes: Any) -> Any:
+    """The `AvoidanceParams` of systems/avoid.yaml's ObstacleAvoidance0 as shipped (read from the system file,
+    once per process), with `changes` (field=value) replaced: the one source of that parameter dict for the
+    tests and benches, so that a change to the system file reaches them all."""
+    return dataclasses.replace(_shipped_avoidance(), **changes)
 STILL_SPEED = 0.01  # [m/s] below this the robot stands still (whatever it turns: it makes no way)
 
 
