@@ -617,18 +617,35 @@ HALF_NEED = 0.2**2 / (2 * OA["acceleration"]) + OA["space"]  # stopping from hal
 NEEDS = (HALF_NEED + OA["interval_length"], HALF_NEED)
 
 
-def expected_turn(obstacles: np.ndarray, prefer: float) -> float:
-    """The sign of the least turn to a heading whose straight path is free for a need (longest first), by the
-    independent sampling of `ray_free`; 0 when no heading in view is."""
+RAY_STEP = 0.002  # [m] ray_free's sampling step in expected_turns
+
+
+def expected_turns(obstacles: np.ndarray, prefer: float) -> set[float]:
+    """The signs the least turn to a heading whose straight path is free for a need (longest first) may have, by
+    the independent sampling of `ray_free`, judged at its resolution: a sampled free length L is the first
+    sample in contact, so the true one lies in (L − RAY_STEP, L]; a heading is surely free for a need n when
+    L − RAY_STEP ≥ n, possibly free when L ≥ n. The answer is every side of a possibly free heading turned to no
+    farther than the nearest surely free one (on a tie of both sides, possible at this resolution, `prefer`'s
+    too), and at a need no
+    heading surely meets, the sides of the next need too; empty when no heading in view is free."""
     psis = HEADING_STEP * np.arange(-27, 28)
-    free = np.array([ray_free(p, obstacles, OA["body_radius"], upto=0.6) for p in psis])
+    psis = psis[np.abs(psis) > HEADING_STEP / 2]
+    free = np.array([ray_free(p, obstacles, OA["body_radius"], step=RAY_STEP, upto=0.6) for p in psis])
+    signs: set[float] = set()
     for need in NEEDS:
-        ok = psis[(free >= need) & (np.abs(psis) > HEADING_STEP / 2)]
-        if ok.size:
-            least = np.abs(ok).min()
-            sides = np.sign(ok[np.isclose(np.abs(ok), least)])
-            return float(sides[0]) if sides.size == 1 else (1.0 if prefer >= 0 else -1.0)
-    return 0.0
+        possible, sure = psis[free >= need], psis[free - RAY_STEP >= need]
+        if sure.size == 0:
+            signs |= set(np.sign(possible).tolist())
+            continue
+        least = np.abs(sure).min()
+        signs |= set(np.sign(possible[np.abs(possible) < least - 1e-9]).tolist())
+        tie = 1.0 if prefer >= 0 else -1.0
+        surely = set(np.sign(sure[np.isclose(np.abs(sure), least)]).tolist())
+        maybe = set(np.sign(possible[np.isclose(np.abs(possible), least)]).tolist())
+        # both sides surely free: a tie; one surely, the other possibly: that one, or a tie if it is free too
+        signs |= {tie} if len(surely) == 2 else surely | ({tie} if len(maybe) == 2 else set())
+        return signs
+    return signs
 
 
 @settings(max_examples=60, deadline=None)
@@ -637,6 +654,12 @@ def expected_turn(obstacles: np.ndarray, prefer: float) -> float:
     sides=st.tuples(st.floats(0.3, 1.0), st.floats(0.3, 2.3), st.booleans()),
     extra=clear_posts(0.5),  # beyond every need (0.49 m): the sector decides
     va_cmd=st.floats(-1.0, 1.0),
+)
+@example(  # a random run's: both sides' nearest way out are 2.27 rad off, the left 1.5 mm short of the need
+    d=0.5826269123981567,
+    sides=(0.828125, 1.5, False),
+    extra=np.array([[-0.31211013, -0.68197307, 0.125], [0.24253679, -0.50752552, 0.09375]]),
+    va_cmd=0.0,
 )
 def test_when_no_forward_arc_is_open_it_turns_in_place_toward_the_nearest_way_out(d, sides, extra, va_cmd):
     """A sector ahead closed by posts within reach: from standstill the output is a pure rotation, its sign that of
@@ -648,23 +671,29 @@ def test_when_no_forward_arc_is_open_it_turns_in_place_toward_the_nearest_way_ou
     p = plan(0.4, va_cmd, obstacles)
     assert p.kind == "rotate", p  # the sector closes every forward arc from standstill, and the robot is in its room
     assert p.vx == 0.0 and math.isfinite(p.va) and abs(p.va) <= 3.0 * DT + 1e-12  # within the window
-    want = expected_turn(obstacles, va_cmd)
-    assert want != 0  # the sector leaves some heading in view free (a closed view: a spin, tested below)
-    assert np.sign(p.va) == want, (p, want)
+    want = expected_turns(obstacles, va_cmd)
+    assert want  # the sector leaves some heading in view free (a closed view: a spin, tested below)
+    assert np.sign(p.va) in want, (p, want)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="open defect: the way out turns 2.27 rad right where the sampled check finds a free heading about "
-    "1.6 rad left (the sector's left edge next to two extra posts on the right); found by a random hypothesis run",
-)
-def test_the_way_out_found_by_hypothesis_turns_to_the_nearer_side() -> None:
-    test_when_no_forward_arc_is_open_it_turns_in_place_toward_the_nearest_way_out.hypothesis.inner_test(
-        d=0.5826269123981567,
-        sides=(0.828125, 1.5, False),
-        extra=np.array([[-0.31211013, -0.68197307, 0.125], [0.24253679, -0.50752552, 0.09375]]),
-        va_cmd=0.0,
+def test_the_way_out_found_by_hypothesis_was_the_nearer_side_by_exact_lengths() -> None:
+    """The counter-example a random run found (the @example above) was the check's, not the way out's: both
+    sides' nearest candidate is ±2.269 rad (the sector's left edge, two extra posts on the right); the exact
+    free length is 0.1908 m to the right and 0.1885 m to the left for a need of 0.19 m, which the 2 mm samples
+    of the old check read as 0.192 and 0.190 and took for a tie won by the left. The way out turns right, to
+    the only one of the two that is free; the sampled check now judges within its resolution."""
+    obstacles = np.vstack(
+        (
+            wall_of_posts(0.5826269123981567, -0.828125, 1.5),
+            [[-0.31211013, -0.68197307, 0.125], [0.24253679, -0.50752552, 0.09375]],
+        )
     )
+    p = plan(0.4, 0.0, obstacles)
+    assert p.kind == "rotate" and p.va < 0 and p.heading == pytest.approx(-26 * HEADING_STEP)
+    right, left = (ray_free(s * 26 * HEADING_STEP, obstacles, OA["body_radius"], 1e-5, 0.3) for s in (-1, 1))
+    assert right >= NEEDS[1] > left  # exactly: the right is free for the need, the left is not
+    assert ray_free(26 * HEADING_STEP, obstacles, OA["body_radius"], 0.002, 0.6) >= NEEDS[1]  # 2 mm steps: "free"
+    assert expected_turns(obstacles, 0.0) == {-1.0, 1.0}  # at its resolution the check accepts either side
 
 
 def turn_scene(obstacles: np.ndarray, angle: float) -> np.ndarray:
