@@ -700,7 +700,9 @@ class ObstacleAvoidance(VelocityFilter):
         self.last_command_time: float | None = None  # [s] when velocity_for last ran
         self.progress = Progress()
         self.escape_from: float | None = None  # [m] driven when the last way-out turn was made, while escaping
-        self.room_turns = 0  # turns in place made in this avoidance to keep the room (ROOM_TURNS)
+        self.room_turns = 0  # turns in place to keep the room since the avoidance last got new ground (ROOM_TURNS)
+        self.room_ground = 0.0  # [m] Progress.ground at the last of them
+        self.room_driven = 0.0  # [m] Progress.driven at the last of them
         self.previous_kind = ""  # the kind of the last plan
         self.gave_up_room = False  # the body-only tier was chosen, and nothing open with room since
         self.plans = dict.fromkeys(KINDS, 0)  # how many outputs each branch of plan_velocity gave
@@ -711,7 +713,8 @@ class ObstacleAvoidance(VelocityFilter):
         last, dt = self._window_origin(now)
         fresh = last_gap(self.progress.t, now) > RESUME_AFTER  # a new avoidance
         if fresh:
-            self.escape_from, self.room_turns, self.gave_up_room = None, 0, False
+            self.escape_from, self.gave_up_room = None, False
+            self.room_turns, self.room_ground, self.room_driven = 0, 0.0, 0.0
             self._end_of_avoidance()
         c = self.config
         plan = plan_velocity(
@@ -722,11 +725,11 @@ class ObstacleAvoidance(VelocityFilter):
             last=last,
             dt=dt,
             escaping=self.escape_from is not None,
-            keep_room=self.room_turns < ROOM_TURNS and not self.gave_up_room,
+            keep_room=self._may_keep_room(),
         )
         turned = plan.kind == "rotate" or (plan.kind == "room" and plan.vx == 0)
-        if plan.kind == "room" and plan.vx == 0 and self.previous_kind != "room":
-            self.room_turns += 1
+        if plan.kind == "room" and plan.vx == 0:
+            self._count_room_turn()
         if plan.kind in ("tight", "arc", "command"):  # the room given up (threading a gap) until open with it again
             self.gave_up_room = plan.kind == "tight"
         self.previous_kind = plan.kind
@@ -738,6 +741,28 @@ class ObstacleAvoidance(VelocityFilter):
             self.escape_from = None
         self._watch_progress(now, plan, obstacles)
         return plan.vx, plan.va
+
+    def _count_room_turn(self) -> None:
+        """A turn in place to keep the room (plan "room" at vx = 0): a new one (counted towards ROOM_TURNS) when
+        the robot has driven interval_length since the last (a turn broken by a crawl of a few millimetres, or
+        by a cycle of braking, is the same turn); the count starts afresh when the avoidance got new ground
+        (Progress.ground) since the last."""
+        p = self.progress
+        if p.ground > self.room_ground:
+            self.room_turns = 0
+        if self.room_turns == 0 or p.driven - self.room_driven >= self.config.interval_length:
+            self.room_turns += 1
+        self.room_ground, self.room_driven = p.ground, p.driven
+
+    def _may_keep_room(self) -> bool:
+        """Whether the room may be kept (plan_velocity's keep_room): not after the body-only tier was chosen
+        until an arc is open with room again, nor after ROOM_TURNS turns for it that gained no new ground
+        (Progress.ground): turns that lead somewhere are what keeping the room is for, and a count that did not
+        start afresh with the ground made used up the room's turns on a way that led on (issue 14's posts_g120
+        worlds: the path follower turns the robot back toward the goal between two such turns)."""
+        if self.gave_up_room:
+            return False
+        return self.room_turns < ROOM_TURNS or self.progress.ground > self.room_ground
 
     def _watch_progress(self, now: float, plan: Plan, obstacles: np.ndarray) -> None:
         """Report "no progress": avoiding for stuck_timeout without getting interval_length away, or without
