@@ -34,9 +34,13 @@ its velocity), spec 3.5
    b. "room": nothing is open with room but the robot has room (no obstacle within body_radius + space + r):
       keep it. Moving, brake as hard as the window allows on the arc with the longest free length with room;
       standing, turn in place toward the nearest heading free with room (5 at body_radius + space). At most
-      ROOM_TURNS = 2 such turns per avoidance, and none once (c) has been chosen until an arc is open with room
-      again: in front of a gap narrower than the room, keeping it would go round for ever (turn away, the path
-      follower turns back, brake, ...), and the body-only tier threads the gap;
+      ROOM_TURNS = 2 such turns without new ground (Progress.ground: the count starts afresh when the avoidance
+      has got interval_length farther from where it began; a turn is a new one after interval_length driven, so
+      one broken by a crawl or a cycle of braking counts once), and none once (c) has been chosen until an arc
+      is open with room again: in front of a gap narrower than the room, keeping it would go round for ever
+      (turn away, the path follower turns back, brake, ...), and the body-only tier threads the gap; turns that
+      lead on are what keeping the room is for (a count per avoidance gave it up in posts_g120_s3 and s4,
+      0.097 m, where the path follower turned the robot back toward the goal between two of them);
    c. "tight": the best pair open with the body itself, contact at body_radius + r (obstacles already within
       it: never closer than now). The relaxation is what lets a robot whose inflated body overlaps an obstacle
       move away from it: the exact model alone blocks every arc from there, which was issue 14's deadlock.
@@ -147,7 +151,7 @@ HEADING_STEP = math.radians(5.0)  # the headings compared by `freest_heading`
 MARK_EVERY = 0.1  # [s] how often Progress keeps the dead-reckoned position, at least
 MARKS = 64  # positions Progress keeps per stuck_timeout, at most (its work per cycle is O(1))
 ROAM_TIMEOUTS = 2  # Progress: no new ground for this many stuck_timeouts is stuck (roaming)
-ROOM_TURNS = 2  # turns in place to keep the room per avoidance, at most (then the body-only tier threads)
+ROOM_TURNS = 2  # turns in place to keep the room without new ground, at most (then the body-only tier threads)
 KINDS = ("command", "arc", "room", "tight", "brake", "rotate")
 
 

@@ -57,3 +57,43 @@ def test_a_new_avoidance_starts_with_no_ground_and_not_stuck() -> None:
     assert drive(progress, to_and_fro(30.0))[-1]
     progress.add(100.0, 0.3, 0.0, fresh=True)
     assert not progress.judge(TIMEOUT, DISTANCE) and progress.ground == 0.0
+
+
+# -- the room's turns (ROOM_TURNS) are counted per new ground (issue 14's posts_g120_s3 and s4) -------------------
+def room_turn(oa, driven: float, ground: float) -> bool:
+    """The component sees a turn in place to keep the room with the robot `driven` [m] into the avoidance and
+    `ground` [m] from where it began (Progress); whether it may keep the room afterwards."""
+    oa.progress.driven, oa.progress.ground = driven, ground
+    oa._count_room_turn()
+    return oa._may_keep_room()
+
+
+def test_turns_that_gain_no_ground_give_up_the_room_after_room_turns() -> None:
+    from rtcpy_components.obstacle_avoidance import ROOM_TURNS, ObstacleAvoidance
+
+    oa = ObstacleAvoidance("OA0")
+    kept = [room_turn(oa, 0.5 * k, 0.0) for k in range(ROOM_TURNS)]  # 0.5 m driven between turns, no new ground
+    assert kept == [True] * (ROOM_TURNS - 1) + [False]
+
+
+def test_a_turn_broken_by_a_crawl_is_one_turn() -> None:
+    """Before: each cycle of "room" after an "arc" crawl of millimetres counted as a new turn, so a single turn
+    that dithered between the two used up ROOM_TURNS (posts_g120_s4 at 30.6 s: two "turns" 0.08 s apart)."""
+    from rtcpy_components.obstacle_avoidance import ObstacleAvoidance
+
+    oa = ObstacleAvoidance("OA0")
+    assert all(room_turn(oa, 0.01 * k, 0.0) for k in range(20))  # 20 cycles, 0.19 m < interval_length in all
+    assert oa.room_turns == 1
+
+
+def test_new_ground_starts_the_count_afresh() -> None:
+    """Before: the count ran over the whole avoidance, so the path follower turning the robot back toward the goal
+    between two turns that each led on gave the room up (posts_g120_s3: the body-only tier at 0.097 m)."""
+    from rtcpy_components.obstacle_avoidance import ObstacleAvoidance
+
+    oa = ObstacleAvoidance("OA0")
+    assert all(room_turn(oa, 1.0 * k, 0.3 * k) for k in range(10))  # each turn 0.3 m farther out
+    assert oa.room_turns == 1
+    assert not room_turn(oa, 11.0, 0.3 * 9) and oa.room_turns == 2  # no new ground since the last: counted
+    oa.gave_up_room = True  # the body-only tier was chosen: not until an arc is open with room again
+    assert not oa._may_keep_room()
