@@ -11,13 +11,14 @@ Ports (seed 3.3.3)
 
 Configuration (seed 3.3.4): body_radius 0.1 [m], speed_weight 0.3, turn_weight 0.3, length_weight 0.3,
 interval_length 0.3 [m], space 0.5 [m], acceleration 0.1 [m/s²], point_thread_1 400.0 and point_thread_2 550.0
-(accepted and unused, as the seed says), waittime 5.0 [s]; extension obstacle_timeout 0.5 [s]. Bounds, units and
-descriptions: `Config`.
+(accepted and unused, as the seed says), waittime 5.0 [s]; extensions obstacle_timeout 0.5 [s], keep_clear 0.0 [m]
+(the seed's rule; systems/avoid.yaml sets 0.15). Bounds, units and descriptions: `Config`.
 
 The behaviour (spec 3.3; `MonitorStateMachine`, which can be stepped with explicit times)
 - stopping distance d_stop = vx²/(2·acceleration) + space; s_free = arc length to the first contact on the
   commanded arc with body_radius + r (rtcpy_components.geometry);
-- blocked: s_free ≤ d_stop; near: s_free ≤ 2·d_stop + interval_length (the warning horizon);
+- blocked: s_free ≤ d_stop, or (extension keep_clear > 0) the arc comes within body_radius + keep_clear + r of
+  an obstacle within d_stop (below); near: s_free ≤ 2·d_stop + interval_length (the warning horizon);
 - INITIAL: no in_vel or no obstacles yet → zero velocity on the stop side;
 - NO_OBSTACLE (no obstacle at all) / RUNNING (none near the path) / WARNING (near, not blocked): in_vel and
   obstacles to the stop side (CollisionDetection still guards);
@@ -49,6 +50,14 @@ back to RUNNING when, for the command, all of these hold:
   in AVOID, under the avoidance's watch, and the robot released is on the arc checked. The monitor cannot check
   that transition itself (it has no input of the robot's velocity); one it did not watch is covered by the
   `space` kept around the body.
+
+keep_clear (extension, default 0: off, the seed's rule). The seed's stop side never steers: in RUNNING the robot
+follows its path past whatever leaves the body itself free, a doorway's edge or a post beside it at a few
+centimetres (issue 14: 0.077 m beside an off-centre doorway with the shipped 0.3 m body). With keep_clear, an arc
+that would pass an obstacle within the stopping distance closer than keep_clear beyond body_radius counts as
+blocked: STOP, WAITING for the way to clear (a person steps aside), then AVOID, which steers round with its own
+room (ObstacleAvoidance's body_radius + space). It costs a wait of waittime where the path grazes something that
+stays. The same test ends WAITING, so a robot released there is released with that clearance.
 
 Decisions where the seed is silent
 - the warning horizon is 2·d_stop + interval_length; STOP lasts one cycle before WAITING;
@@ -119,8 +128,10 @@ class MonitorStateMachine:
         interval_length: float,
         waittime: float,
         obstacle_timeout: float,
+        keep_clear: float = 0.0,
     ) -> None:
         self.body_radius = body_radius
+        self.keep_clear = keep_clear
         self.acceleration = acceleration
         self.space = space
         self.interval_length = interval_length
@@ -153,7 +164,7 @@ class MonitorStateMachine:
             return self._go(State.STOP, "stp", True, previous)
         d_stop = float(stopping_distance(vx, self.acceleration)) + self.space
         self.s_free = free_arc_length(vx, va, obstacles, self.body_radius) if len(obstacles) else float("inf")
-        blocked = self.s_free <= d_stop
+        blocked = self.s_free <= d_stop or self._grazes(vx, va, obstacles, d_stop)
         near = self.s_free <= 2 * d_stop + self.interval_length
 
         if previous is State.AVOID:
@@ -173,6 +184,16 @@ class MonitorStateMachine:
         if len(obstacles) == 0:
             return self._go(State.NO_OBSTACLE, "stp", False, previous)
         return self._go(State.WARNING if near else State.RUNNING, "stp", False, previous)
+
+    def _grazes(self, vx: float, va: float, obstacles: np.ndarray, d_stop: float) -> bool:
+        """Extension keep_clear (0: never, the seed's rule): whether the command's arc comes within body_radius +
+        keep_clear + r of an obstacle within the stopping distance d_stop, so that the robot would pass it closer
+        than keep_clear: such an arc counts as blocked (STOP, WAITING, then the avoid side steers round with its
+        room). The seed's stop side never steers, so without it a robot follows its path past a doorway's edge
+        or a post with only the body's clearance (issue 14: 0.077 m beside an off-centre doorway)."""
+        if self.keep_clear <= 0 or len(obstacles) == 0:
+            return False
+        return free_arc_length(vx, va, obstacles, self.body_radius + self.keep_clear) <= d_stop
 
     def _released(self, now: float, vx: float, va: float, obstacles: np.ndarray, d_stop: float) -> bool:
         """AVOID hands back to RUNNING (module docstring, "leaving AVOID") when the command goes forward, its arc
@@ -230,14 +251,23 @@ class ObstacleMonitor(DataFlowComponent):
         obstacle_timeout: float = param(
             0.5, ge=0.05, le=2, unit="s", description="extension: obstacles older than this (or none) → STOP, zero"
         )
+        keep_clear: float = param(
+            0.0,
+            ge=0,
+            le=5,
+            unit="m",
+            description="extension: a commanded arc passing an obstacle within the stopping distance closer than "
+            "this beyond body_radius counts as blocked (0: the seed's rule, contact at body_radius only)",
+        )
 
     @classmethod
     def lookahead_needed(cls, config: Config, speed: float) -> float:
         """[m] ahead of the robot's centre that the monitor judges at `speed` [m/s] (rtcpy_components.safety):
-        its warning horizon 2·d_stop + interval_length with `space` kept around the body (leaving AVOID),
-        body_radius + space + 2·(speed²/(2·acceleration) + space) + interval_length."""
+        its warning horizon 2·d_stop + interval_length with `space` (or keep_clear, the larger) kept around the
+        body (leaving AVOID), body_radius + max(space, keep_clear) + 2·(speed²/(2·acceleration) + space) +
+        interval_length."""
         d_stop = speed * speed / (2 * config.acceleration) + config.space
-        return float(config.body_radius + config.space + 2 * d_stop + config.interval_length)
+        return float(config.body_radius + max(config.space, config.keep_clear) + 2 * d_stop + config.interval_length)
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
@@ -264,6 +294,7 @@ class ObstacleMonitor(DataFlowComponent):
             interval_length=c.interval_length,
             waittime=c.waittime,
             obstacle_timeout=c.obstacle_timeout,
+            keep_clear=c.keep_clear,
         )
 
     def on_activated(self, ec_id: int) -> None:

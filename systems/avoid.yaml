@@ -22,8 +22,9 @@ components:
   ObstacleMonitor0:
     type: ObstacleMonitor
     # body_radius: robot radius 0.25 + 0.05 margin; acceleration below the drive's 1.0 m/s²
+    # keep_clear: an arc passing 0.15 m or closer beside the body counts as blocked (extension; 0 is the seed's rule)
     config: {body_radius: 0.3, acceleration: 0.5, space: 0.3, interval_length: 0.3, waittime: 5.0,
-             obstacle_timeout: 0.5}
+             obstacle_timeout: 0.5, keep_clear: 0.15}
   CollisionDetection0:
     type: CollisionDetection
     config: {body_radius: 0.3, acceleration: 0.5, space: 0.3, interval_length: 0.3}

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from rtcpy_components.geometry import free_arc_length
 from rtcpy_components.obstacle_monitor import RELEASE_HOLD_MAX, MonitorStateMachine, release_hold
@@ -140,3 +142,39 @@ def test_the_release_hold_is_capped_for_a_slow_command() -> None:
     slow = (0.01, 0.0)
     states = [m.step(t + k * 0.1, slow, at(3.0), t + k * 0.1, t + k * 0.1).state for k in range(1, 13)]
     assert states[:10] == [State.AVOID] * 10 and states[10] is State.RUNNING  # clear from t + 0.1, 1 s later
+
+
+# -- extension keep_clear (issue 14: corridor_w24_s3 passed a doorway's edge at 0.077 m in RUNNING) -------------
+def test_keep_clear_blocks_an_arc_that_would_pass_too_close_beside_the_body() -> None:
+    """A post 0.6 m ahead, 0.35 m to the side (its edge 0.3 m from the path, 0.05 m beyond the 0.25 m body): the
+    seed's rule (contact at body_radius) lets the robot drive past it; keep_clear 0.15 stops it, then AVOID."""
+    post = at(0.6, 0.35)
+    assert run(MonitorStateMachine(**P), [(0.0, post)]) == [State.RUNNING]  # the default: the seed's rule
+    m = MonitorStateMachine(**P, keep_clear=0.15)
+    assert run(m, [(0.0, post), (0.1, post), (5.1, post)]) == [State.STOP, State.WAITING, State.AVOID]
+    assert run(MonitorStateMachine(**P, keep_clear=0.15), [(0.0, at(0.6, 0.5))]) == [State.RUNNING]  # 0.2 m
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    x=st.floats(-1.0, 3.0),
+    y=st.floats(-1.5, 1.5),
+    r=st.floats(0.01, 0.3),
+    va=st.floats(-1.0, 1.0),
+    keep=st.floats(0.0, 0.5),
+)
+def test_keep_clear_only_adds_blocks_and_zero_is_the_seeds_rule(x, y, r, va, keep) -> None:
+    """Whatever the obstacle: keep_clear 0 decides as the seed's rule (s_free ≤ d_stop, contact at body_radius);
+    any keep_clear blocks wherever the seed's rule does, and where it blocks alone, the arc comes within
+    body_radius + keep_clear + r of the obstacle within d_stop."""
+    obs = np.array([[x, y, r]])
+    if np.hypot(x, y) < P["body_radius"] + r:  # inside the body: not a scene the monitor sees
+        return
+    d_stop = 0.5**2 / (2 * P["acceleration"]) + P["space"]
+    seed = free_arc_length(0.5, va, obs, P["body_radius"]) <= d_stop
+    first = MonitorStateMachine(**P).step(0.0, (0.5, va), obs, 0.0, 0.0).state
+    assert (first is State.STOP) == seed
+    kept = MonitorStateMachine(**P, keep_clear=keep).step(0.0, (0.5, va), obs, 0.0, 0.0).state
+    assert seed <= (kept is State.STOP)
+    if kept is State.STOP and not seed:
+        assert free_arc_length(0.5, va, obs, P["body_radius"] + keep) <= d_stop
