@@ -8,10 +8,12 @@ worker processes, each judged from the simulator's trajectory and report:
 
 The configuration is systems/avoid.yaml as shipped everywhere (body_radius 0.3 m: the robot's 0.25 m and 5 cm,
 which goes through the 0.9 m post fields): the 0.15 m come from ObstacleAvoidance keeping its room
-(body_radius + space = 0.45 m, 0.2 m beyond the robot) wherever it has it (rtcpy_components.obstacle_avoidance).
-Three worlds still fall short (KNOWN_SHORT, each with its reason); their test fails the day they pass, so the list
-can only shrink. The per-world times and clearances are written to a table (worlds.md under pytest's temporary
-directory; its path is printed).
+(body_radius + space = 0.45 m, 0.2 m beyond the robot) wherever it has it, its turns to keep it counted per new
+ground (rtcpy_components.obstacle_avoidance), and from ObstacleMonitor's keep_clear (0.15 m): an arc that would
+graze something beside the body in RUNNING is blocked, so the avoid side steers round it instead of the stop side
+driving past (rtcpy_components.obstacle_monitor). A world that falls short would go to KNOWN_SHORT with its
+reason (empty now; strict: its test fails the day it passes). The per-world times and clearances are written to
+a table (worlds.md under pytest's temporary directory; its path is printed).
 """
 
 from __future__ import annotations
@@ -35,17 +37,8 @@ WORLDS = worldgen.suite()
 DEADLOCK = Path(__file__).parent / "worlds" / "posts_deadlock.yaml"
 CLEARANCE = 0.15  # [m] beyond the robot's radius, where every gap is 1.2 m or wider
 ROOMY_GAP = 1.2  # [m]
-KNOWN_SHORT = {
-    "corridor_w24_s3": "0.077 m in RUNNING: the doorway's edge is 0.327 m from the corridor's centre line (its "
-    "centre 0.42 m off it), which the path follower drives straight through; the stop side admits any arc clear "
-    "of body_radius (0.3 m) + r, as the seed says, and never steers",
-    "posts_g120_s4": "0.097 m in AVOID at 19.6 s: the body-only tier ('tight') threads between two posts, as in "
-    "posts_g120_s3; it kept 0.231 m before the virtual clock became exact and the SCIP intake changed (a "
-    "nanosecond of timing changes the path here), so its margin is not robust",
-    "posts_g120_s3": "0.097 m in AVOID: after two turns to keep the room within one avoidance (ROOM_TURNS) the "
-    "body-only tier threads between two posts; a third turn would keep 0.21 m here but leaves posts_g90_s5 "
-    "stuck",
-}
+KNOWN_SHORT: dict[str, str] = {}  # world → why it falls short of CLEARANCE (strict: empty since issue 14's last
+# three, posts_g120_s3/s4, the room's turns counted per avoidance, and corridor_w24_s3, the stop side's grazing)
 
 
 @pytest.fixture(scope="module")

@@ -234,8 +234,8 @@ def _offset_polyline(pts: np.ndarray, offset: float) -> list[list[float]]:
 def suite() -> list[GeneratedWorld]:
     """The worlds of `make test`: post fields with gaps ≥ 0.9 m and ≥ 1.2 m, and corridors."""
     worlds = [post_field(s) for s in range(1, 7)]
-    worlds += [post_field(s, min_gap=1.2, posts=(25, 26), length=10.0, width=7.5) for s in range(1, 6)]
-    worlds += [corridor(s) for s in range(1, 10)]
+    worlds += [post_field(s, min_gap=1.2, posts=(25, 26), length=10.0, width=7.5) for s in range(1, 7)]
+    worlds += [corridor(s) for s in range(1, 11)]
     return worlds
 
 
@@ -256,6 +256,8 @@ def avoid_params(**changes: Any) -> Any:
     once per process), with `changes` (field=value) replaced: the one source of that parameter dict for the
     tests and benches, so that a change to the system file reaches them all."""
     return dataclasses.replace(_shipped_avoidance(), **changes)
+
+
 STILL_SPEED = 0.01  # [m/s] below this the robot stands still (whatever it turns: it makes no way)
 
 
