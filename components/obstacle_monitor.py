@@ -57,7 +57,8 @@ centimetres (issue 14: 0.077 m beside an off-centre doorway with the shipped 0.3
 that would pass an obstacle within the stopping distance closer than keep_clear beyond body_radius counts as
 blocked: STOP, WAITING for the way to clear (a person steps aside), then AVOID, which steers round with its own
 room (ObstacleAvoidance's body_radius + space). It costs a wait of waittime where the path grazes something that
-stays. The same test ends WAITING, so a robot released there is released with that clearance.
+stays. The same test ends WAITING, so a robot released there is released with that clearance; leaving AVOID
+keeps max(space, keep_clear) around the body, so a robot handed back is not blocked again at once.
 
 Decisions where the seed is silent
 - the warning horizon is 2·d_stop + interval_length; STOP lasts one cycle before WAITING;
@@ -197,10 +198,10 @@ class MonitorStateMachine:
 
     def _released(self, now: float, vx: float, va: float, obstacles: np.ndarray, d_stop: float) -> bool:
         """AVOID hands back to RUNNING (module docstring, "leaving AVOID") when the command goes forward, its arc
-        is free beyond the warning horizon 2·d_stop + interval_length with `space` kept around the body too
-        (contact at body_radius + space + r), and that has held for `release_hold` (interval_length / vx, at
-        most RELEASE_HOLD_MAX)."""
-        roomy = self.body_radius + self.space
+        is free beyond the warning horizon 2·d_stop + interval_length with `space` (or keep_clear, the larger)
+        kept around the body too (contact at body_radius + max(space, keep_clear) + r), and that has held for
+        `release_hold` (interval_length / vx, at most RELEASE_HOLD_MAX)."""
+        roomy = self.body_radius + max(self.space, self.keep_clear)  # (so a robot released is not grazing)
         free = free_arc_length(vx, va, obstacles, roomy) if vx > 0 and len(obstacles) else float("inf")
         if vx <= 0 or free <= 2 * d_stop + self.interval_length:  # a pure rotation says nothing of the path
             self.clear_since = None

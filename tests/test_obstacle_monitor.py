@@ -178,3 +178,14 @@ def test_keep_clear_only_adds_blocks_and_zero_is_the_seeds_rule(x, y, r, va, kee
     assert seed <= (kept is State.STOP)
     if kept is State.STOP and not seed:
         assert free_arc_length(0.5, va, obs, P["body_radius"] + keep) <= d_stop
+
+
+def test_a_keep_clear_beyond_space_is_kept_when_leaving_avoid() -> None:
+    """keep_clear 0.6 > space 0.5: AVOID does not hand back a command that would be blocked again at once."""
+    m = MonitorStateMachine(**P, keep_clear=0.6)
+    avoiding(m)
+    beside = at(1.5, 0.85)  # 0.55 m beyond the body beside the path, within 1.8 m: clear of space, not keep_clear
+    states = [m.step(t, GO, beside, t, t).state for t in (5.1, 5.5, 6.0, 7.0)]
+    assert states == [State.AVOID] * 4
+    ok = [m.step(t, GO, at(2.5, 1.5), t, t).state for t in (7.1, 7.5, 8.0, 8.5)]
+    assert ok[-1] is State.RUNNING
