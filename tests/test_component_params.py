@@ -105,6 +105,7 @@ SEED: dict[str, dict[str, tuple[str, Any, str]]] = {
         "point_thread_2": ("double", 550.0, ""),
         "waittime": ("double", 5.0, "s"),
         "obstacle_timeout": ("double", 0.5, "s"),  # extension
+        "keep_clear": ("double", 0.0, "m"),  # extension
     },
     "CollisionDetection": {
         "body_radius": ("double", 0.5, "m"),
