@@ -47,12 +47,14 @@ obstaclemonitor_spec = ["implementation_id", "ObstacleMonitor",
                         "conf.default.point_thread_2", "550.0",
                         "conf.default.waittime", "5.0",
                         "conf.default.obstacle_timeout", "0.5",
+                        "conf.default.keep_clear", "0.0",
                         "conf.__constraints__.body_radius", "0<x<=5",
                         "conf.__constraints__.interval_length", "0<=x<=10",
                         "conf.__constraints__.space", "0<=x<=10",
                         "conf.__constraints__.acceleration", "0<x<=10",
                         "conf.__constraints__.waittime", "0<=x<=3600",
                         "conf.__constraints__.obstacle_timeout", "0<x<=60",
+                        "conf.__constraints__.keep_clear", "0<=x<=5",
                         ""]
 # </rtc-template>
 
@@ -100,6 +102,7 @@ class ObstacleMonitor(OpenRTM_aist.DataFlowComponentBase):
         self._point_thread_2 = [550.0]
         self._waittime = [5.0]
         self._obstacle_timeout = [0.5]
+        self._keep_clear = [0.0]
         # </rtc-template>
 
     def onInitialize(self):
@@ -115,6 +118,7 @@ class ObstacleMonitor(OpenRTM_aist.DataFlowComponentBase):
         self.bindParameter("point_thread_2", self._point_thread_2, "550.0")
         self.bindParameter("waittime", self._waittime, "5.0")
         self.bindParameter("obstacle_timeout", self._obstacle_timeout, "0.5")
+        self.bindParameter("keep_clear", self._keep_clear, "0.0")
 
         self.addInPort("in_vel", self._in_velIn)
         self.addInPort("obstacles", self._obstaclesIn)
@@ -127,13 +131,13 @@ class ObstacleMonitor(OpenRTM_aist.DataFlowComponentBase):
 
     def _settings(self):
         return (self._body_radius[0], self._acceleration[0], self._space[0], self._interval_length[0],
-                self._waittime[0], self._obstacle_timeout[0])
+                self._waittime[0], self._obstacle_timeout[0], self._keep_clear[0])
 
     def _new_machine(self):
         self._machine_settings = self._settings()
-        b, a, s, i, w, t = self._machine_settings
+        b, a, s, i, w, t, k = self._machine_settings
         return MonitorStateMachine(body_radius=b, acceleration=a, space=s, interval_length=i, waittime=w,
-                                   obstacle_timeout=t)
+                                   obstacle_timeout=t, keep_clear=k)
 
     def onActivated(self, ec_id):
         self._machine = self._new_machine()
