@@ -34,9 +34,13 @@ its velocity), spec 3.5
    b. "room": nothing is open with room but the robot has room (no obstacle within body_radius + space + r):
       keep it. Moving, brake as hard as the window allows on the arc with the longest free length with room;
       standing, turn in place toward the nearest heading free with room (5 at body_radius + space). At most
-      ROOM_TURNS = 2 such turns per avoidance, and none once (c) has been chosen until an arc is open with room
-      again: in front of a gap narrower than the room, keeping it would go round for ever (turn away, the path
-      follower turns back, brake, ...), and the body-only tier threads the gap;
+      ROOM_TURNS = 2 such turns without new ground (Progress.ground: the count starts afresh when the avoidance
+      has got interval_length farther from where it began; a turn is a new one after interval_length driven, so
+      one broken by a crawl or a cycle of braking counts once), and none once (c) has been chosen until an arc
+      is open with room again: in front of a gap narrower than the room, keeping it would go round for ever
+      (turn away, the path follower turns back, brake, ...), and the body-only tier threads the gap; turns that
+      lead on are what keeping the room is for (a count per avoidance gave it up in posts_g120_s3 and s4,
+      0.097 m, where the path follower turned the robot back toward the goal between two of them);
    c. "tight": the best pair open with the body itself, contact at body_radius + r (obstacles already within
       it: never closer than now). The relaxation is what lets a robot whose inflated body overlaps an obstacle
       move away from it: the exact model alone blocks every arc from there, which was issue 14's deadlock.
@@ -148,7 +152,7 @@ HEADING_STEP = math.radians(5.0)  # the headings compared by `freest_heading`
 MARK_EVERY = 0.1  # [s] how often Progress keeps the dead-reckoned position, at least
 MARKS = 64  # positions Progress keeps per stuck_timeout, at most (its work per cycle is O(1))
 ROAM_TIMEOUTS = 2  # Progress: no new ground for this many stuck_timeouts is stuck (roaming)
-ROOM_TURNS = 2  # turns in place to keep the room per avoidance, at most (then the body-only tier threads)
+ROOM_TURNS = 2  # turns in place to keep the room without new ground, at most (then the body-only tier threads)
 KINDS = ("command", "arc", "room", "tight", "brake", "rotate")
 
 
@@ -710,7 +714,9 @@ class ObstacleAvoidance(VelocityFilter):
         self.last_command_time: float | None = None  # [s] when velocity_for last ran
         self.progress = Progress()
         self.escape_from: float | None = None  # [m] driven when the last way-out turn was made, while escaping
-        self.room_turns = 0  # turns in place made in this avoidance to keep the room (ROOM_TURNS)
+        self.room_turns = 0  # turns in place to keep the room since the avoidance last got new ground (ROOM_TURNS)
+        self.room_ground = 0.0  # [m] Progress.ground at the last of them
+        self.room_driven = 0.0  # [m] Progress.driven at the last of them
         self.previous_kind = ""  # the kind of the last plan
         self.gave_up_room = False  # the body-only tier was chosen, and nothing open with room since
         self.plans = dict.fromkeys(KINDS, 0)  # how many outputs each branch of plan_velocity gave
@@ -721,7 +727,8 @@ class ObstacleAvoidance(VelocityFilter):
         last, dt = self._window_origin(now)
         fresh = last_gap(self.progress.t, now) > RESUME_AFTER  # a new avoidance
         if fresh:
-            self.escape_from, self.room_turns, self.gave_up_room = None, 0, False
+            self.escape_from, self.gave_up_room = None, False
+            self.room_turns, self.room_ground, self.room_driven = 0, 0.0, 0.0
             self._end_of_avoidance()
         c = self.config
         plan = plan_velocity(
@@ -732,11 +739,11 @@ class ObstacleAvoidance(VelocityFilter):
             last=last,
             dt=dt,
             escaping=self.escape_from is not None,
-            keep_room=self.room_turns < ROOM_TURNS and not self.gave_up_room,
+            keep_room=self._may_keep_room(),
         )
         turned = plan.kind == "rotate" or (plan.kind == "room" and plan.vx == 0)
-        if plan.kind == "room" and plan.vx == 0 and self.previous_kind != "room":
-            self.room_turns += 1
+        if plan.kind == "room" and plan.vx == 0:
+            self._count_room_turn()
         if plan.kind in ("tight", "arc", "command"):  # the room given up (threading a gap) until open with it again
             self.gave_up_room = plan.kind == "tight"
         self.previous_kind = plan.kind
@@ -748,6 +755,28 @@ class ObstacleAvoidance(VelocityFilter):
             self.escape_from = None
         self._watch_progress(now, plan, obstacles)
         return plan.vx, plan.va
+
+    def _count_room_turn(self) -> None:
+        """A turn in place to keep the room (plan "room" at vx = 0): a new one (counted towards ROOM_TURNS) when
+        the robot has driven interval_length since the last (a turn broken by a crawl of a few millimetres, or
+        by a cycle of braking, is the same turn); the count starts afresh when the avoidance got new ground
+        (Progress.ground) since the last."""
+        p = self.progress
+        if p.ground > self.room_ground:
+            self.room_turns = 0
+        if self.room_turns == 0 or p.driven - self.room_driven >= self.config.interval_length:
+            self.room_turns += 1
+        self.room_ground, self.room_driven = p.ground, p.driven
+
+    def _may_keep_room(self) -> bool:
+        """Whether the room may be kept (plan_velocity's keep_room): not after the body-only tier was chosen
+        until an arc is open with room again, nor after ROOM_TURNS turns for it that gained no new ground
+        (Progress.ground): turns that lead somewhere are what keeping the room is for, and a count that did not
+        start afresh with the ground made used up the room's turns on a way that led on (issue 14's posts_g120
+        worlds: the path follower turns the robot back toward the goal between two such turns)."""
+        if self.gave_up_room:
+            return False
+        return self.room_turns < ROOM_TURNS or self.progress.ground > self.room_ground
 
     def _watch_progress(self, now: float, plan: Plan, obstacles: np.ndarray) -> None:
         """Report "no progress": avoiding for stuck_timeout without getting interval_length away, or without
