@@ -162,9 +162,42 @@ _VALUE_VERBS: dict[str, tuple[frozenset[str], frozenset[str]]] = {
 }
 
 
-def _parser() -> argparse.ArgumentParser:
+def _columns() -> int:
+    """The terminal's width as `shutil.get_terminal_size` finds it ($COLUMNS, else the terminal of stdout, else
+    80), without importing shutil, which brings bz2, lzma and more (argparse makes a help formatter for every
+    argument it adds, and the default one imports shutil for its width)."""
+    try:
+        return int(os.environ["COLUMNS"])
+    except (KeyError, ValueError):
+        pass
+    try:
+        return os.get_terminal_size(sys.__stdout__.fileno()).columns if sys.__stdout__ else 80
+    except (AttributeError, ValueError, OSError):
+        return 80
+
+
+class _Help(argparse.HelpFormatter):
+    def __init__(self, prog: str, indent_increment: int = 2, max_help_position: int = 24, width: int | None = None):
+        super().__init__(prog, indent_increment, max_help_position, _columns() - 2 if width is None else width)
+
+
+class _RawHelp(_Help, argparse.RawDescriptionHelpFormatter):
+    pass
+
+
+#: the verbs whose arguments come from modules that import more than the client needs (asyncio, ssl, ...)
+_MODULE_VERBS = ("nameserver", "import", "export", "cryo")
+
+
+def _parser(verb_given: str | None = None) -> argparse.ArgumentParser:
+    """The command line's parser. Given the verb (the first argument that is not an option), the verbs whose
+    arguments another module declares (`_MODULE_VERBS`: corba.nameserver, openrtm.cli, which import asyncio and
+    with it ssl) are left out unless it is one of them: a control verb imports the standard library's argparse,
+    json and socket and nothing else (tests/test_lazy_imports.py counts them). Without a known verb (`rtcpy
+    --help`, a typo) every verb is there."""
     p = argparse.ArgumentParser(
         prog="rtcpy",
+        formatter_class=_Help,
         description="RT-Components on asyncio (OpenRTM-aist semantics).",
         epilog="Exit codes: 0 done; 1 the run or the request failed; 2 bad file or arguments; 130 interrupted.",
     )
@@ -172,9 +205,7 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="verb", required=True, metavar="VERB")
 
     def verb(name: str, help_: str, epilog: str | None = None) -> argparse.ArgumentParser:
-        return sub.add_parser(
-            name, help=help_, description=help_, epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter
-        )
+        return sub.add_parser(name, help=help_, description=help_, epilog=epilog, formatter_class=_RawHelp)
 
     r = verb("run", "build, connect and activate a system; Ctrl-C, SIGTERM or `rtcpy exit` stops it", REPORT_HELP)
     r.add_argument("file", type=Path)
@@ -228,9 +259,6 @@ def _parser() -> argparse.ArgumentParser:
     sub.choices["check"].add_argument(
         "--clock", choices=("real", "virtual"), default="real", help="the clock the system is meant to run on"
     )
-    from .corba.nameserver import add_arguments as nameserver_arguments  # no omniORB import
-
-    nameserver_arguments(verb("nameserver", "run a private CORBA naming service (omniNames) until Ctrl-C"))
     d = verb(
         "describe",
         "a component type: ports with IDL types; parameters with type, default, bounds, unit and description",
@@ -317,10 +345,18 @@ def _parser() -> argparse.ArgumentParser:
     rp = verb("report", "report.json of a recorded run: counts, rates, state history, last values (the record extra)")
     rp.add_argument("file", type=Path, metavar="FILE.mcap")
     rp.add_argument("-o", "--output", type=Path, required=True, metavar="DIR", help="where report.json goes")
-    from .openrtm.cli import add_arguments as migration_arguments  # standard library only until used
+    if verb_given is None or verb_given in _MODULE_VERBS or verb_given not in sub.choices:
+        from .corba.nameserver import add_arguments as nameserver_arguments  # no omniORB import
+        from .openrtm.cli import add_arguments as migration_arguments
 
-    migration_arguments(sub)
+        nameserver_arguments(verb("nameserver", "run a private CORBA naming service (omniNames) until Ctrl-C"))
+        migration_arguments(sub)
     return p
+
+
+def _verb_given(argv: Sequence[str]) -> str | None:
+    """The first argument that is not an option (the verb), if any."""
+    return next((a for a in argv if not a.startswith("-")), None)
 
 
 def _values_positional(argv: list[str]) -> list[str]:
@@ -349,7 +385,8 @@ def _values_positional(argv: list[str]) -> list[str]:
 
 # -- main --------------------------------------------------------------------------------------------------
 def main(argv: Sequence[str] | None = None) -> int:
-    args = _parser().parse_args(_values_positional(list(sys.argv[1:] if argv is None else argv)))
+    tokens = _values_positional(list(sys.argv[1:] if argv is None else argv))
+    args = _parser(_verb_given(tokens)).parse_args(tokens)
     try:
         try:
             if args.verb in ("run", "play", "check", "graph", "describe", "types"):
@@ -523,8 +560,8 @@ def _report_recorded(args: argparse.Namespace, write: Callable[[Path, Path], Pat
 
 # -- control verbs -----------------------------------------------------------------------------------------
 def _control_verb(args: argparse.Namespace) -> int:
-    if args.verb == "call":
-        from .corba.call import is_corba_path
+    if args.verb == "call" and args.port.startswith("/"):  # maybe an rtshell path: rtcpy.corba.call decides
+        from .corba.call import is_corba_path  # not before: the package imports its ORB's modules
 
         if is_corba_path(args.port):  # an rtshell path: over CORBA (rtcpy.corba.call)
             return _call_corba(args)

@@ -11,10 +11,7 @@ Components name per-system files (a simulated sensor's pty, ...) as `${RTCPY_RUN
 
 from __future__ import annotations
 
-import atexit
 import os
-import shutil
-import tempfile
 from pathlib import Path
 
 __all__ = ["control_dir", "expand", "runtime_dir"]
@@ -37,6 +34,10 @@ def runtime_dir() -> Path:
     if os.environ.get(RUNTIME_ENV):
         return Path(os.environ[RUNTIME_ENV])
     if _private is None:
+        import atexit  # here, not at the top: the control verbs' client imports this module (tempfile is heavy)
+        import shutil
+        import tempfile
+
         _private = Path(tempfile.mkdtemp(prefix="rtcpy-run-"))  # 0700, ours: removed at exit
         atexit.register(shutil.rmtree, _private, True)
     return _private
