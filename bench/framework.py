@@ -5,8 +5,9 @@ lateness over the run) and the process CPU time each used. OpenRTM-aist-Python's
 run here: its figures on this machine kind are quoted from issue 13.
 
 The context runs twice: with the waker it picks (a timerfd the loop reads, on Linux) and with the thread waker
-(the fallback elsewhere). BENCH_EC_SECONDS sets the length of each deadline run (30 s by default: six runs,
-three minutes)."""
+(the fallback elsewhere). BENCH_EC_SECONDS sets the length of the 40 Hz runs of the context and the bare loop
+(30 s by default: the drift over 30 s of issue 13); the 1 kHz runs take a third of it (30,000 deadlines is
+plenty for a p99) and the thread fallback a sixth, so the deadlines take 90 s of the bench."""
 
 from __future__ import annotations
 
@@ -137,12 +138,13 @@ async def main() -> dict[str, float]:
     row("hop (flush, in-process)", ours, ref)
     figures: dict[str, float] = {}
     for rate in (40.0, 1000.0):
-        print(f"framework: periodic context at {rate:g} Hz for {SECONDS:g} s, lateness after each deadline")
-        ec = await ec_deadlines(rate, SECONDS)
-        threaded = await ec_deadlines(rate, SECONDS, thread=True)
-        bare = await bare_deadlines(rate, SECONDS)
+        seconds = SECONDS if rate < 100 else SECONDS / 3
+        print(f"framework: periodic context at {rate:g} Hz for {seconds:g} s, lateness after each deadline")
+        ec = await ec_deadlines(rate, seconds)
+        threaded = await ec_deadlines(rate, SECONDS / 6, thread=True)
+        bare = await bare_deadlines(rate, seconds)
         print(f"  PeriodicExecutionContext  {ec.summary()}  (timerfd waker)")
-        print(f"    thread waker fallback   {threaded.summary()}")
+        print(f"    thread waker fallback   {threaded.summary()}  ({SECONDS / 6:g} s)")
         print(f"  bare asyncio sleep loop   {bare.summary()}")
         if rate == 40.0:
             print(f"  OpenRTM-aist-Python PeriodicExecutionContext (issue 13, not run here): {OPENRTM_40HZ}")
