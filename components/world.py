@@ -25,6 +25,8 @@ origin (a circle of radius r at distance d covers φ ± asin(r/d); a segment the
 With beams sorted by angle, each interval is a range of beam indices found by binary search, so a scan costs
 O(B log B + N + pairs), pairs ≈ the beams actually covered, instead of B·N; it is done in chunks of bounded
 memory. `scan_cost` counts the pairs, so a world that cannot be cast at the sensor's rate is refused up front.
+A scan among a few objects (a room: the default world's 8 walls and sides and one person) is cast object by
+object on slices of the beams instead (`_cast_room`): there numpy's cost per call, not the pairs, is the price.
 """
 
 from __future__ import annotations
@@ -70,8 +72,11 @@ LIMITS: dict[str, int] = {
 MAX_MOVER_PATH = 1_000  # points of one mover's path
 _ANGLE_EPS = 1e-9  # [rad] margin of an angular interval: a beam on its edge is tested, not skipped
 _SMALL_WORLD = 32  # walls, boxes and posts (each) up to which distances are computed in plain Python
-_DENSE_PAIRS = 16_384  # beams × objects up to which a scan tests every pair (no index: cheaper when few)
+_DENSE_PAIRS = 2_048  # beams × objects up to which a scan tests every pair (no index: cheaper when few)
 _PAIRS_PER_CHUNK = 250_000  # beam-object tests per numpy pass (about 20 MB of temporaries)
+_FEW_OBJECTS = 32  # segments and circles up to which an evenly spaced scan is cast object by object (`_cast_room`)
+_INNER = 1e-6  # [rad] beams this far inside an object's interval hit it (`_cast_room`); those nearer the edge
+_OUTER = 1e-7  # [rad]  and up to this far outside are tested one by one
 
 
 class _Strict(BaseModel):
@@ -158,6 +163,10 @@ class _Beams:
             step = float(self.sorted[-1]) / (self.n - 1)
             if step > 0 and np.abs(np.diff(self.sorted) - step).max() < 1e-12:
                 self.step = step
+        #: evenly spaced, ascending as given from the first beam and spanning less than 2π: beam k is at k·step
+        self.in_order = (
+            bool(self.step) and float(self.sorted[-1]) < TWO_PI - 1e-6 and bool((self.order == np.arange(self.n)).all())
+        )
 
     def rebased(self, ref: float) -> _Beams:
         """The same beams turned to start at `ref` (an evenly spaced set: their order and step are unchanged)."""
@@ -399,10 +408,13 @@ class World(_Strict):
         ox, oy = origin
         angles = np.asarray(angles, dtype=float)
         segs, circles = self.segments, self.circles_at(t)
-        if len(angles) * (len(segs) + len(circles)) <= _DENSE_PAIRS:  # a small world: every pair, no index
+        objects = len(segs) + len(circles)
+        if len(angles) * objects <= _DENSE_PAIRS:  # a few objects or beams: every pair, no index
             return _cast_all_pairs(ox, oy, angles, segs, circles, max_range)
-        segs, circles = self._visible(ox, oy, t, max_range)
         beams = self._beams(angles)
+        if objects <= _FEW_OBJECTS and beams.in_order:  # a scan in a room: each object on its beams
+            return _cast_room(ox, oy, angles, beams.step, segs, circles, max_range)
+        segs, circles = self._visible(ox, oy, t, max_range)
         order = beams.order
         dx, dy = np.cos(angles[order]), np.sin(angles[order])  # of the angles as given, not their mod 2π
         best = np.full(len(angles), np.inf)
@@ -466,6 +478,117 @@ def _small_distances(
                 best = d
         out[kind] = best
     return out
+
+
+def _beam_spans(first: float, width: float, step: float, n: int, margin: float) -> list[tuple[int, int]]:
+    """The beams k (at k·step from the first beam, k < n) within [first − margin, first + width + margin], first
+    relative to the first beam and in [0, 2π), as ranges [k0, k1); a part past 2π wraps to k ≥ 0. A negative
+    margin gives the beams at least −margin inside."""
+    out = []
+    lo, hi = first - margin, first + width + margin
+    for a, b in ((lo, hi), (lo - TWO_PI, hi - TWO_PI)):
+        k0, k1 = max(0, math.ceil(a / step)), min(n, math.floor(b / step) + 1)
+        if k1 > k0:
+            out.append((k0, k1))
+    return out
+
+
+def _fringe(spans: list[tuple[int, int]], inner: list[tuple[int, int]]) -> list[int]:
+    """The beams of `spans` outside `inner` (each inner range lies within a span, at most one per span)."""
+    out: list[int] = []
+    for k0, k1 in spans:
+        inside = [(a, b) for a, b in inner if k0 <= a and b <= k1]
+        a, b = inside[0] if inside else (k1, k1)
+        out += [*range(k0, a), *range(b, k1)]
+    return out
+
+
+def _cast_room(
+    ox: float, oy: float, angles: np.ndarray, step: float, segs: np.ndarray, circles: np.ndarray, max_range: float
+) -> np.ndarray:
+    """`World.ray_cast` of an evenly spaced scan (beam k at angles[0] + k·step) among a few objects: each object
+    on the beams of its interval only, as a slice, so a room of walls costs about one test per beam and a
+    handful of numpy calls per object (with few objects numpy's cost per call dominates, not the pairs').
+
+    A beam at least `_INNER` inside a well-conditioned object's interval certainly hits it (the hit tests of
+    `_cast_all_pairs` hold with room to spare), so it takes s = n / (d × e) for a segment (n = (a − p) × e) and
+    s = −b − √(b² − c) for a circle, the same formulas; the few beams near an interval's edges, and every beam
+    of an object seen edge-on, from very near or very far (distance below 1e-4 of its extent: rounding could
+    flip a test), are tested in full. So the answer is `_cast_all_pairs`'s."""
+    dx, dy = np.cos(angles), np.sin(angles)
+    best = np.full(len(angles), np.inf)
+    ref, n = float(angles[0]), len(angles)
+    for ax, ay, bx, by in segs.tolist():
+        x1, y1, x2, y2 = ax - ox, ay - oy, bx - ox, by - oy
+        ex, ey = bx - ax, by - ay
+        a1, a2 = math.atan2(y1, x1), math.atan2(y2, x2)
+        sweep = (a2 - a1 + math.pi) % TWO_PI - math.pi
+        length, cross = math.hypot(ex, ey), x1 * ey - y1 * ex
+        far = max(math.hypot(x1, y1), math.hypot(x2, y2))
+        if abs(sweep) > math.pi - 1e-6:  # the origin on the segment's line: every beam
+            _segment_exact(best, dx, dy, (0, n), x1, y1, ex, ey)
+            continue
+        first = ((a1 if sweep >= 0 else a2) - ref) % TWO_PI
+        spans = _beam_spans(first, abs(sweep), step, n, _OUTER)
+        if not (length > 1e-6 and abs(cross) > max(1e-6 * length, 1e-4 * length * far)):
+            for span in spans:
+                _segment_exact(best, dx, dy, span, x1, y1, ex, ey)
+            continue
+        inner = _beam_spans(first, abs(sweep), step, n, -_INNER)
+        for k0, k1 in inner:
+            s = cross / (dx[k0:k1] * ey - dy[k0:k1] * ex)
+            np.minimum(best[k0:k1], s, out=best[k0:k1])
+        for k in _fringe(spans, inner):
+            _segment_exact(best, dx, dy, (k, k + 1), x1, y1, ex, ey)
+    for cx, cy, r in circles.tolist():
+        fx, fy = ox - cx, oy - cy
+        d = math.hypot(fx, fy)
+        c = fx * fx + fy * fy - r * r
+        if d <= r:  # from inside: every beam
+            _circle_exact(best, dx, dy, (0, n), fx, fy, c)
+            continue
+        half = math.asin(min(r / max(d, 1e-12), 1.0))
+        first = (math.atan2(-fy, -fx) - half - ref) % TWO_PI
+        spans = _beam_spans(first, 2 * half, step, n, _OUTER)
+        if not (r > 1e-6 and d - r > 1e-6 and r > 1e-3 * d):
+            for span in spans:
+                _circle_exact(best, dx, dy, span, fx, fy, c)
+            continue
+        inner = _beam_spans(first, 2 * half, step, n, -_INNER)
+        for k0, k1 in inner:
+            b = fx * dx[k0:k1] + fy * dy[k0:k1]
+            s = -(b + np.sqrt(b * b - c))
+            np.minimum(best[k0:k1], s, out=best[k0:k1])
+        for k in _fringe(spans, inner):
+            _circle_exact(best, dx, dy, (k, k + 1), fx, fy, c)
+    return np.where(best <= max_range, best, np.inf)
+
+
+def _segment_exact(
+    best: np.ndarray, dx: np.ndarray, dy: np.ndarray, span: tuple[int, int], x1: float, y1: float, ex: float, ey: float
+) -> None:
+    """Beams span[0] ≤ k < span[1] against one segment with every hit test of `_cast_all_pairs`."""
+    k0, k1 = span
+    bx, by = dx[k0:k1], dy[k0:k1]
+    denom = bx * ey - by * ex
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        s = (x1 * ey - y1 * ex) / denom
+        u = (x1 * by - y1 * bx) / denom
+    hit = (np.abs(denom) > 1e-12) & (s > 1e-9) & (u >= 0) & (u <= 1)
+    np.minimum(best[k0:k1], np.where(hit, s, np.inf), out=best[k0:k1])
+
+
+def _circle_exact(
+    best: np.ndarray, dx: np.ndarray, dy: np.ndarray, span: tuple[int, int], fx: float, fy: float, c: float
+) -> None:
+    """Beams span[0] ≤ k < span[1] against one circle (f = p − centre, c = |f|² − r²), with every hit test of
+    `_cast_all_pairs`."""
+    k0, k1 = span
+    b = fx * dx[k0:k1] + fy * dy[k0:k1]
+    disc = b * b - c
+    sq = np.sqrt(np.maximum(disc, 0.0))
+    s = np.where(-b - sq > 1e-9, -b - sq, -b + sq)
+    np.minimum(best[k0:k1], np.where((disc >= 0) & (s > 1e-9), s, np.inf), out=best[k0:k1])
 
 
 def _cast_all_pairs(

@@ -3,6 +3,7 @@ scales with what a scan can see while giving exactly the all-pairs answer."""
 
 from __future__ import annotations
 
+import itertools
 import math
 import subprocess
 import sys
@@ -295,3 +296,28 @@ def test_movers_walk_their_path_then_stand() -> None:
     assert at[6.0][0] == pytest.approx([3.0, 2.0])
     assert at[100.0][0] == pytest.approx([3.0, 4.0])
     assert all(v[1] == [9.0, 9.0] for v in at.values())
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    k=st.lists(st.integers(0, 1080), min_size=2, max_size=8),
+    r=st.lists(st.floats(0.3, 20), min_size=8, max_size=8),
+    heading=st.sampled_from([0.0, 0.1, -math.pi, math.pi / 4]),
+    along=st.floats(1e-6, 5.0),
+)
+def test_a_room_scan_is_exact_on_the_edges(k, r, heading, along) -> None:
+    """A room's scan tests each object on the beams of its interval, in full only near the interval's edges
+    (`_cast_room`): walls and posts whose end points and rims lie exactly on beams, walls seen edge-on (on the
+    line through the origin) and from a metre to ten thousand times their length, give the all-pairs answer."""
+    angles = heading + (np.arange(1081) - 540) * (2 * np.pi / 1440)
+    ends = [(r[i % 8] * math.cos(angles[j]), r[i % 8] * math.sin(angles[j])) for i, j in enumerate(k)]
+    walls = [(*a, *b) for a, b in itertools.pairwise(ends)]
+    a = angles[k[0]]
+    walls.append((along * math.cos(a), along * math.sin(a), 2 * along * math.cos(a), 2 * along * math.sin(a)))
+    walls.append((1.0, -1e-4 * along, 1.0, 1e-4 * along))  # tiny and far, relative to its length
+    circles = [{"center": (r[1] * math.cos(angles[j]), r[1] * math.sin(angles[j])), "radius": 0.05} for j in k[:2]]
+    w = World(waypoints=[(1.0, 0.0)], walls=walls, circles=circles)
+    ours = w.ray_cast((0.0, 0.0), angles, 0.0, 30.0)
+    ref = brute_ray_cast(w, (0.0, 0.0), angles, 0.0, 30.0)
+    assert np.array_equal(np.isinf(ours), np.isinf(ref))
+    np.testing.assert_allclose(ours[np.isfinite(ours)], ref[np.isfinite(ref)], rtol=0, atol=1e-9)
