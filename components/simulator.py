@@ -72,6 +72,7 @@ from .world import World, load_world
 __all__ = ["Drive", "Motion", "Simulator", "Thinned", "integrate", "move"]
 
 NO_ECHO = 1  # URG error code written where a beam hits nothing
+_BEAM_OFFSETS: dict[Any, np.ndarray] = {}  # per sensor model's parameters: step angles from the front [rad]
 MAX_SUBSTEP_S = 0.05  # [s] the longest sub-step of the drive's integration
 MAX_SUBSTEPS = 1000  # sub-steps of one cycle at most; a longer gap halts the robot
 LONG_GAP_S = 0.5  # [s] a gap between cycles longer than this is logged and counted as a stall
@@ -338,8 +339,14 @@ class Simulator(DataFlowComponent):
             raise ValueError("urg_device is empty")
 
     def _beam_angles(self, th: float) -> np.ndarray:
+        """The world angle [rad] of every step of the URG: th + (step − AFRT)·2π/ARES (the offsets made once
+        per model)."""
         p = MODELS[self.config.urg_model].params
-        return th + (np.arange(p.amax + 1) - p.afrt) * (2 * np.pi / p.ares)
+        offsets = _BEAM_OFFSETS.get(p)
+        if offsets is None:
+            offsets = _BEAM_OFFSETS[p] = (np.arange(p.amax + 1) - p.afrt) * (2 * np.pi / p.ares)
+            offsets.flags.writeable = False
+        return th + offsets
 
     async def on_activated(self, ec_id: int) -> None:
         world = load_world(self._world_path())
@@ -425,8 +432,8 @@ class Simulator(DataFlowComponent):
             return np.full(p.amax + 1, NO_ECHO, dtype=np.int64)
         angles = self._beam_angles(run.th)
         dist = run.world.ray_cast((run.x, run.y), angles, t - run.t0, p.dmax / 1000.0)
-        mm = np.where(np.isfinite(dist), np.round(dist * 1000.0), NO_ECHO)
-        mm = np.where(mm < p.dmin, NO_ECHO, mm).astype(np.int64)
+        mm = np.round(dist * 1000.0)  # inf (no echo within dmax) stays inf, and fails the test below
+        mm = np.where((mm >= p.dmin) & (mm <= p.dmax), mm, NO_ECHO).astype(np.int64)
 
         def seen() -> tuple[np.ndarray, int]:  # what the sensor saw near by, for the report's plot
             ok = np.isfinite(dist) & (dist < 5.0)

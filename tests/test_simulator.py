@@ -30,7 +30,8 @@ from rtcpy import (
     describe_parameters,
     load_system,
 )
-from rtcpy_components.hokuyo.simulated import SimulatedURG
+from rtcpy_components.hokuyo import scip
+from rtcpy_components.hokuyo.simulated import SimulatedURG, _data_lines, _encode_small
 from rtcpy_components.hokuyo.transport import open_stream, register_memory_device, unregister_memory_device
 from rtcpy_components.path_follower import PathFollower
 from rtcpy_components.simulator import MAX_SUBSTEPS, Drive, Simulator, Thinned, move
@@ -531,3 +532,14 @@ def test_a_left_link_whose_terminal_number_went_to_another_process_is_replaced(t
     finally:
         os.close(master)
         os.close(slave)
+
+
+# -- the simulated URG's frames: built in one numpy pass, the bytes of scip.encode and scip.blocks ---------------
+@settings(max_examples=200, deadline=None)
+@given(width=st.sampled_from([2, 3]), data=st.data(), stamp=st.integers(0, (1 << 24) - 1))
+def test_a_frames_data_lines_are_scips_encoding_cut_into_blocks(width, data, stamp) -> None:
+    top = (1 << (6 * width)) - 1
+    values = np.array(data.draw(st.lists(st.integers(0, top), max_size=2200)), dtype=np.int64)
+    assert _data_lines(values, width) == scip.blocks(scip.encode(values, width))
+    assert _encode_small(stamp, 4) == scip.encode([stamp], 4)
+    assert scip.decode(_encode_small(stamp, 4), 4).tolist() == [stamp]

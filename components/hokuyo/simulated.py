@@ -87,6 +87,32 @@ MAX_LINE = 1024  # [bytes] a command line longer than this (SCIP's are under 30)
 _SCAN_CMD = re.compile(r"^(MD|MS|ME)(\d{4})(\d{4})(\d{2})(\d)(\d{2})$|^(GD|GS)(\d{4})(\d{4})(\d{2})$")
 
 
+def _encode_small(value: int, width: int) -> bytes:
+    """One value in `width` SCIP characters, in plain Python (a time stamp: numpy's cost per call would be most
+    of it): character i is ((value >> 6·(width − 1 − i)) & 0x3F) + 0x30, as `scip.encode`."""
+    return bytes(((value >> (6 * i)) & 0x3F) + 0x30 for i in range(width - 1, -1, -1))
+
+
+def _data_lines(values: np.ndarray, width: int) -> bytes:
+    """`scip.blocks(scip.encode(values, width))` of values already within 0..2^(6·width) − 1, in one pass into
+    the frame's layout: the characters ((v >> 6·(width − 1 − i)) & 0x3F) + 0x30 go straight into rows of 66
+    bytes (64 characters, their checksum (Σ & 0x3F) + 0x30, LF); a shorter last line is added alone."""
+    shifts = np.arange(6 * (width - 1), -1, -6)
+    chars = ((values[:, None] >> shifts) & 0x3F).astype(np.uint8).ravel()
+    chars += 0x30
+    full, rest = divmod(len(chars), scip.BLOCK)
+    out = np.empty(full * (scip.BLOCK + 2), dtype=np.uint8)
+    grid = out.reshape(full, scip.BLOCK + 2)
+    rows = chars[: full * scip.BLOCK].reshape(full, scip.BLOCK)
+    grid[:, : scip.BLOCK] = rows
+    grid[:, scip.BLOCK] = (rows.sum(axis=1, dtype=np.uint32) & 0x3F) + 0x30
+    grid[:, scip.BLOCK + 1] = 0x0A
+    if not rest:
+        return out.tobytes()
+    tail = chars[full * scip.BLOCK :].tobytes()
+    return out.tobytes() + tail + bytes((scip.checksum(tail), 0x0A))
+
+
 class _Client:
     """One connected host: where answers go."""
 
@@ -277,12 +303,10 @@ class SimulatedURG:
         values = np.clip(values, 0, (1 << (6 * width)) - 1)
         if kind == "ME":
             intensity = np.full_like(values, 1000)
-            data = scip.encode(np.column_stack((values, intensity)).ravel(), 3)
-        else:
-            data = scip.encode(values, width)
-        ts = scip.encode([self._timestamp_ms()], 4)
+            values = np.column_stack((values, intensity)).ravel()
+        ts = _encode_small(self._timestamp_ms(), 4)
         body = scip.encode_response(echo, status, [ts])[:-1]  # without the closing empty line
-        return body + scip.blocks(data) + b"\n"
+        return body + _data_lines(values, width) + b"\n"
 
     async def _stream(
         self, kind: str, text: str, start: int, end: int, cluster: int, interval: int, scans: int
