@@ -3,7 +3,11 @@ pty, 40 Hz, --headless): a real-time run (process CPU over the run, start-up inc
 socket answers; the context's statistics; a control verb's wall time while it runs) and the virtual-clock run to
 the goal (speed-up, and CPU per cycle: the run's CPU less that of a run that stops at once, over the cycles);
 and the simulator's ray casting (one UTM-30LX scan, 1081 beams) in forests of 1, 100 and 10,000 posts, against
-all pairs. BENCH_SYSTEM_SECONDS sets the real-time run's length (20 s)."""
+all pairs. BENCH_SYSTEM_SECONDS sets the real-time run's length (20 s).
+
+The processes run with their bytecode cached (PYTHONPYCACHEPREFIX, a directory of the bench's, filled by a
+first run that is not measured), as an installed rtcpy's is: where PYTHONDONTWRITEBYTECODE is set, every start
+would otherwise compile some 60 modules from source, about 0.5 s of CPU that a user's run does not spend."""
 
 from __future__ import annotations
 
@@ -30,6 +34,25 @@ SYSTEM = ROOT / "systems" / "avoid.yaml"
 SECONDS = float(os.environ.get("BENCH_SYSTEM_SECONDS", "20"))
 RATE = 40.0  # [Hz] the system's context
 _STOPPED = re.compile(r"stopped \((?P<why>[^)]*)\) after (?P<sim>[\d.]+) s of \w+ time, (?P<wall>[\d.]+) s wall")
+
+
+_PYCACHE: str | None = None  # the bench's bytecode cache (`_env`)
+
+
+def _env(d: str) -> dict[str, str]:
+    """The environment of a measured process: its own control directory, and bytecode cached as installed."""
+    env = dict(os.environ, RTCPY_CONTROL_DIR=f"{d}/ctl")
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    if _PYCACHE is not None:
+        env["PYTHONPYCACHEPREFIX"] = _PYCACHE
+    return env
+
+
+def _warm_up() -> None:
+    """Fill the bytecode cache: one virtual run that stops at once, and a control verb."""
+    with tempfile.TemporaryDirectory() as d:
+        subprocess.run(_command(d, "--clock", "virtual", "--duration", "0.001"), env=_env(d), capture_output=True)
+        subprocess.run([sys.executable, "-m", "rtcpy", "ls"], env=_env(d), capture_output=True)
 
 
 def _children_cpu() -> float:
@@ -76,7 +99,7 @@ def real_time(seconds: float) -> dict[str, Any]:
     """A real-time run: CPU [s] of the process, the time [s] until its control socket answers, the context's
     statistics near the end and the best wall time [s] of `rtcpy ls` against it."""
     with tempfile.TemporaryDirectory() as d:
-        env = dict(os.environ, RTCPY_CONTROL_DIR=f"{d}/ctl")
+        env = _env(d)
         sock = Path(d) / "ctl" / "avoid.sock"
         t0 = time.perf_counter()
         proc = subprocess.Popen(
@@ -108,7 +131,7 @@ def virtual() -> dict[str, Any]:
     out = {}
     for name, args in (("base", ("--duration", "0.001")), ("goal", ("--until", "goal", "--duration", "300"))):
         with tempfile.TemporaryDirectory() as d:
-            env = dict(os.environ, RTCPY_CONTROL_DIR=f"{d}/ctl")
+            env = _env(d)
             before = _children_cpu()
             done = subprocess.run(_command(d, "--clock", "virtual", *args), env=env, capture_output=True, check=True)
             out[name] = {"cpu_s": _children_cpu() - before, **_stopped(done.stderr.decode())}
@@ -147,6 +170,17 @@ def ray_casting() -> None:
 
 
 def run() -> dict[str, float]:
+    global _PYCACHE
+    with tempfile.TemporaryDirectory(prefix="rtcpy-bench-pycache-") as cache:
+        _PYCACHE = cache
+        try:
+            _warm_up()
+            return _run()
+        finally:
+            _PYCACHE = None
+
+
+def _run() -> dict[str, float]:
     ray_casting()
     print(f"system: real-time run of systems/avoid.yaml for {SECONDS:g} s (UTM-30LX over a pty, 40 Hz, headless)")
     rt = real_time(SECONDS)
