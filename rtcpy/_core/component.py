@@ -353,6 +353,8 @@ class DataFlowComponent:
         except Exception as e:
             self._enter_error(name, f"{type(e).__name__}: {e}", traceback.format_exc())
             return _FAILED
+        if r is None:  # the common case, 14 times a cycle in the demo: not awaitable, not an error
+            return None
         if inspect.isawaitable(r):
             self._awaiting = [(name, r)]
             return None
