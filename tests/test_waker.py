@@ -5,6 +5,7 @@ is the fallback where timerfd is missing. No timing in pass/fail: only "not befo
 from __future__ import annotations
 
 import asyncio
+import math
 import os
 import threading
 import time
@@ -159,3 +160,37 @@ def test_the_timerfd_is_open_once_start_returns_and_closed_once_stop_returns() -
     before, started, stopped = asyncio.run(main())
     assert started == before + 1
     assert stopped == before
+
+
+@needs_timerfd
+def test_deadlines_on_a_grid_arm_the_timer_once_and_an_overrun_ends_no_sleep_early() -> None:
+    """A periodic context's deadlines (t0 + k·period, the period said) arm a periodic timerfd once, not once a
+    cycle (each timerfd_settime costs CPU), also when a loaded machine skips deadlines; after an overrun (the
+    loop blocked over three deadlines) the expiries that fired meanwhile do not end the next sleep before its
+    deadline; an off-grid deadline is armed anew."""
+
+    async def main() -> tuple[int, int, list[float], int]:
+        w = TimerfdWaker(asyncio.get_running_loop())
+        period, t0, early = 0.001, time.monotonic() + 0.005, []
+        try:
+            k = 0
+            while k < 60:
+                deadline = t0 + k * period
+                await w.sleep_until(deadline, period)
+                early.append(deadline - time.monotonic())
+                if k in (20, 40):
+                    time.sleep(3.5 * period)  # an overrun: the periodic timer fires meanwhile
+                k = max(k + 1, math.floor((time.monotonic() - t0) / period) + 1)  # the context's skip
+            arms_on_grid = w.arms
+            off = time.monotonic() + 0.0023
+            await w.sleep_until(off)
+            early.append(off - time.monotonic())
+            return arms_on_grid, w.arms, early, w.stray
+        finally:
+            w.close()
+
+    arms_on_grid, arms, early, stray = asyncio.run(main())
+    assert max(early) <= 0.0
+    assert arms_on_grid == 1  # 1 kHz: ⌈period⌉ is exact, nothing drifts
+    assert arms == arms_on_grid + 1
+    assert stray >= 1  # the overruns' expiries were read and ended nothing

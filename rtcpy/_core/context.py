@@ -245,7 +245,7 @@ class PeriodicExecutionContext(ExecutionContext):
         while self.running:
             deadline = t0 + k * period
             if waker is not None:
-                await waker.sleep_until(deadline)
+                await waker.sleep_until(deadline, period)
             else:
                 delay = deadline - loop.time()
                 await asyncio.sleep(delay if delay > 0 else 0)  # always yield, so other tasks run

@@ -7,7 +7,10 @@ kernel's high-resolution timers, so nothing accumulates):
 - `TimerfdWaker` (Linux): a `timerfd` armed with `timerfd_settime(TFD_TIMER_ABSTIME)` at the deadline, which
   the loop watches with `add_reader`. The loop thread blocks in epoll as before and the timer's expiry makes
   the fd readable, so a cycle costs one epoll wake-up and one 8-byte read: no thread, no self-pipe.
-  `os.timerfd_create` only comes with Python 3.13, so libc is called through `ctypes`.
+  `os.timerfd_create` only comes with Python 3.13, so libc is called through `ctypes`. A periodic context
+  says its period (`sleep_until(deadline, period)`): the timer is armed once as a periodic one (`it_interval`)
+  and a deadline it fires at anyway (within 1 µs after) is not armed again, where `timerfd_settime` at every
+  cycle cost up to ~20 µs of CPU on this machine kind (a virtual machine reprograms its timer device).
 - `ThreadWaker` (the fallback where timerfd or `add_reader` is missing): a thread sleeps on a condition
   variable to the deadline (`pthread_cond_timedwait`), then wakes the loop through its self-pipe
   (`call_soon_threadsafe`): two thread wake-ups per cycle.
@@ -40,7 +43,7 @@ TFD_CLOEXEC = getattr(os, "O_CLOEXEC", 0o2000000)
 class Waker(Protocol):
     """Wakes one loop at absolute `time.monotonic()` deadlines, one pending at a time."""
 
-    async def sleep_until(self, deadline: float) -> None: ...
+    async def sleep_until(self, deadline: float, period: float = 0.0) -> None: ...
 
     def close(self) -> None: ...
 
@@ -93,8 +96,14 @@ class TimerfdWaker:
         self._fd = fd
         self._loop = loop
         self._spec = _Itimerspec()  # reused: arming allocates nothing
+        self._spec_ref = ctypes.byref(self._spec)
         self._future: asyncio.Future[None] | None = None
-        self.expirations = 0  # timer expiries read (one per sleep that waited)
+        self._deadline = 0.0  # of the pending sleep
+        self._base_ns = 0  # the armed timer's first expiry [ns, CLOCK_MONOTONIC] (0: disarmed)
+        self._interval_ns = 0  # and its period (0: one-shot)
+        self.expirations = 0  # timer expiries that ended a sleep (one per sleep that waited)
+        self.arms = 0  # timerfd_settime calls that armed the timer
+        self.stray = 0  # expiries read while no sleep was due (a periodic timer during an overrun)
         try:
             loop.add_reader(fd, self._on_readable)
         except (NotImplementedError, AttributeError) as e:  # a loop without add_reader (Windows' proactor)
@@ -102,41 +111,63 @@ class TimerfdWaker:
             raise OSError(f"the loop cannot watch a file descriptor: {e}") from None
         self._closed = False
 
-    def _arm(self, deadline: float) -> None:
-        """Arm the timer at `deadline` [s, CLOCK_MONOTONIC]; 0 disarms (timerfd_settime's convention)."""
-        ns = math.ceil(deadline * 1e9)  # rounded up: never before the deadline
-        self._spec.it_value.tv_sec, self._spec.it_value.tv_nsec = divmod(ns, 1_000_000_000)
-        if self._settime(self._fd, TFD_TIMER_ABSTIME, ctypes.byref(self._spec), None) != 0:  # type: ignore[operator]
+    def _arm(self, ns: int, interval_ns: int = 0) -> None:
+        """Arm the timer at `ns` [ns, CLOCK_MONOTONIC], then every `interval_ns` if not 0; 0 disarms
+        (timerfd_settime's convention)."""
+        spec = self._spec
+        spec.it_value.tv_sec, spec.it_value.tv_nsec = divmod(ns, 1_000_000_000)
+        spec.it_interval.tv_sec, spec.it_interval.tv_nsec = divmod(interval_ns, 1_000_000_000)
+        if self._settime(self._fd, TFD_TIMER_ABSTIME, self._spec_ref, None) != 0:  # type: ignore[operator]
             err = ctypes.get_errno()
             raise OSError(err, f"timerfd_settime: {os.strerror(err)}")
+        self._base_ns, self._interval_ns = ns, interval_ns if ns else 0
+        self.arms += bool(ns)
 
-    async def sleep_until(self, deadline: float) -> None:
-        """Return at `deadline` (monotonic seconds), or at once if it has passed (after yielding once)."""
+    def _arm_for(self, ns: int, period: float) -> None:
+        """Make the timer fire at `ns` or at most 1 µs after it (never before). With a `period` [s] (the
+        deadlines that follow are on its grid: a periodic context's t0 + k·period), the timer is armed periodic,
+        every ⌈period⌉ ns, and a deadline a periodic timer fires at anyway is not armed again (an overrun's
+        skipped deadlines included); rounded up, it drifts later by under 1 ns a period, until a deadline finds
+        it over 1 µs late and arms it again."""
+        interval = math.ceil(period * 1e9) if 0 < period < 10 else 0
+        if interval and interval == self._interval_ns:
+            j = -(-(ns - self._base_ns) // interval)  # the first expiry at or after ns
+            if 0 <= self._base_ns + j * interval - ns <= 1000:
+                return
+        self._arm(ns, interval)
+
+    async def sleep_until(self, deadline: float, period: float = 0.0) -> None:
+        """Return at `deadline` (monotonic seconds), or at once if it has passed (after yielding once); `period`
+        [s]: the deadlines to come lie on the grid deadline + k·period (0: no such promise)."""
         if self._closed:
             raise RuntimeError("the waker is closed")
         if deadline <= time.monotonic():
             await asyncio.sleep(0)
             return
         fut = self._loop.create_future()
-        self._future = fut
-        self._arm(deadline)
+        self._future, self._deadline = fut, deadline
+        self._arm_for(math.ceil(deadline * 1e9), period)  # rounded up: never before the deadline
         try:
             await fut
         finally:
             if self._future is fut:  # cancelled: withdraw it
                 self._future = None
                 if not self._closed:
-                    self._arm(0.0)
+                    self._arm(0)
 
     def _on_readable(self) -> None:
         try:
             os.read(self._fd, 8)  # the expiry count; reading clears the readiness
         except BlockingIOError:  # disarmed or re-armed after it fired: nothing to read
             return
+        fut = self._future
+        # a periodic timer's expiry from before the pending deadline (it fired during an overrun) ends no sleep
+        if fut is None or fut.done() or time.monotonic() < self._deadline - 1e-6:
+            self.stray += 1
+            return
+        self._future = None
         self.expirations += 1
-        fut, self._future = self._future, None
-        if fut is not None and not fut.done():
-            fut.set_result(None)
+        fut.set_result(None)
 
     def close(self) -> None:
         if self._closed:
@@ -159,8 +190,9 @@ class ThreadWaker:
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
-    async def sleep_until(self, deadline: float) -> None:
-        """Return at `deadline` (monotonic seconds), or at once if it has passed (after yielding once)."""
+    async def sleep_until(self, deadline: float, period: float = 0.0) -> None:
+        """Return at `deadline` (monotonic seconds), or at once if it has passed (after yielding once); the
+        `period` hint is not needed here (the thread sleeps to each deadline anyway)."""
         if deadline <= time.monotonic():
             await asyncio.sleep(0)
             return
