@@ -126,13 +126,13 @@ class TimerfdWaker:
     def _arm_for(self, ns: int, period: float) -> None:
         """Make the timer fire at `ns` or at most 1 µs after it (never before). With a `period` [s] (the
         deadlines that follow are on its grid: a periodic context's t0 + k·period), the timer is armed periodic,
-        every ⌈period⌉ ns, and a deadline a periodic timer fires at anyway is not armed again (an overrun's
-        skipped deadlines included); rounded up, it drifts later by under 1 ns a period, until a deadline finds
-        it over 1 µs late and arms it again."""
+        every ⌈period⌉ ns, and a deadline a periodic timer fires at anyway (from 2 ns before, the deadlines' own
+        rounding, to 1 µs after) is not armed again (an overrun's skipped deadlines included); rounded up, it
+        drifts later by under 1 ns a period, until a deadline finds it over 1 µs late and arms it again."""
         interval = math.ceil(period * 1e9) if 0 < period < 10 else 0
         if interval and interval == self._interval_ns:
-            j = -(-(ns - self._base_ns) // interval)  # the first expiry at or after ns
-            if 0 <= self._base_ns + j * interval - ns <= 1000:
+            j = -(-(ns - 2 - self._base_ns) // interval)  # the first expiry from 2 ns before ns on
+            if self._base_ns + j * interval - ns <= 1000:  # 2 ns early: the deadlines' own rounding to ns
                 return
         self._arm(ns, interval)
 
@@ -165,6 +165,8 @@ class TimerfdWaker:
         if fut is None or fut.done() or time.monotonic() < self._deadline - 1e-6:
             self.stray += 1
             return
+        while time.monotonic() < self._deadline:  # a grid expiry up to 2 ns early: never before the deadline
+            pass
         self._future = None
         self.expirations += 1
         fut.set_result(None)
