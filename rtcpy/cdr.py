@@ -75,6 +75,18 @@ CodeSet = Literal["ISO-8859-1", "UTF-8"]
 #: The code sets the codec speaks, by their OSF registry names (omniORB's ``-ORBnativeCharCodeSet`` values).
 CODE_SETS: tuple[CodeSet, ...] = ("ISO-8859-1", "UTF-8")
 _PYTHON_CODEC = {"ISO-8859-1": "latin-1", "UTF-8": "utf-8"}
+#: The connector property that names a CDR connector's code set (OpenRTM's; ISO-8859-1 when absent).
+CODE_SET_KEY = "dataport.serializer.cdr.codeset"
+
+
+def code_set_named(text: Any) -> CodeSet:
+    """The code set a ``dataport.serializer.cdr.codeset`` value names (case aside; ``UTF8`` is UTF-8); a
+    ValueError naming the known ones for any other (``EBCDIC`` was taken for ISO-8859-1 before, in silence)."""
+    name = str(text).strip().upper()
+    name = "UTF-8" if name == "UTF8" else name
+    if name not in CODE_SETS:
+        raise ValueError(f"{CODE_SET_KEY}={str(text)[:64]!r}: not a code set rtcpy speaks ({', '.join(CODE_SETS)})")
+    return typing.cast(CodeSet, name)
 _PAD = b"\0"  # what padding is written as (a test swaps it to locate the padding bytes)
 
 

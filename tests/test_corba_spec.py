@@ -39,6 +39,17 @@ def test_remote_connections_are_refused_where_they_cannot_work(tmp_path: Path) -
     assert virtual.returncode == 2 and "CORBA peers run on the real clock" in virtual.stderr
 
 
+def test_an_unknown_code_set_of_a_declared_link_is_refused_at_check(tmp_path: Path) -> None:
+    """A reviewer's case: `dataport.serializer.cdr.codeset: EBCDIC` on a declared cross-process link passed
+    `rtcpy check` and was refused only when the link was made; the connector profile refuses it, with its line."""
+    props = "properties: {dataport.serializer.cdr.codeset: %s}"
+    bad = check(tmp_path, "corba: {}\nconnections:\n  - {from: Scaler0.out, to: b/Y0.inp, %s}\n" % (props % "EBCDIC"))
+    assert bad.returncode == 2, bad.stderr
+    assert "not a code set rtcpy speaks (ISO-8859-1, UTF-8)" in bad.stderr and ":" in bad.stderr.split("EBCDIC")[0]
+    good = check(tmp_path, "corba: {}\nconnections:\n  - {from: Scaler0.out, to: b/Y0.inp, %s}\n" % (props % "UTF-8"))
+    assert good.returncode == 0, good.stderr
+
+
 def test_a_corba_cdr_connection_needs_the_real_clock_too(tmp_path: Path) -> None:
     text = "connections:\n  - {from: Scaler0.out, to: Scaler0.inp, properties: {dataport.interface_type: corba_cdr}}\n"
     p = check(tmp_path, text, "--clock", "virtual")

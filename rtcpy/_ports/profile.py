@@ -12,6 +12,7 @@
     dataport.buffer.read.empty_policy readback | do_nothing | block     (empty_policy)
     dataport.buffer.read.timeout      0 … 3600 s                        (read_timeout)
     dataport.serializer.cdr.endian    little | big, or OpenRTM's list `little,big` (the first is used)
+    dataport.serializer.cdr.codeset   ISO-8859-1 | UTF-8 (carried for corba_cdr; any other is refused)
     dataport.allow_dup_connection     YES | NO: a second connector between the same two ports
 
 The short names in parentheses are YAML spellings of the same keys. `dataport.inport.buffer.*` and
@@ -29,6 +30,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, ValidationError
 
+from .. import cdr
 from .._config.params import describe_parameters, param
 
 __all__ = ["BufferPolicy", "ConnectorProfile", "PropertyError"]
@@ -178,6 +180,11 @@ class ConnectorProfile(_Frozen):
             elif where in ("inport", "outport"):
                 sides[where][attr] = _prepare(attr, value)
             else:
+                if key == cdr.CODE_SET_KEY:  # carried, but only a code set the codec speaks (at check too)
+                    try:
+                        cdr.code_set_named(raw)
+                    except ValueError as e:
+                        raise PropertyError(str(e)) from None
                 extra[key] = str(raw)
         try:
             return cls(

@@ -37,7 +37,6 @@ import logging
 import queue
 import threading
 import time
-import typing
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -61,7 +60,7 @@ log = logging.getLogger("rtcpy.corba.cdr")
 SEND_QUEUE = 1024  # data waiting for the sender thread of one connector, at most
 RECEIVE_BACKLOG = 1024  # data decoded by ORB threads and not yet in the connector's buffer, at most
 RECEIVE_BACKLOG_BYTES = 16 << 20  # [B] of CDR bodies in that backlog, at most (16 MiB)
-CODESET_KEY = "dataport.serializer.cdr.codeset"
+CODESET_KEY = cdr.CODE_SET_KEY
 REFUSAL_SUMMARY_S = 10.0  # [s] between two log lines summing up the refused puts of one connector, at least
 
 
@@ -127,14 +126,7 @@ def time_fault(value: Any) -> str | None:
     return None
 
 
-def codeset_named(text: Any) -> cdr.CodeSet:
-    """The code set a ``dataport.serializer.cdr.codeset`` value names (case aside; ``UTF8`` is UTF-8); a
-    ValueError naming the known ones for any other (``EBCDIC`` was taken for ISO-8859-1 before, in silence)."""
-    name = str(text).strip().upper()
-    name = "UTF-8" if name == "UTF8" else name
-    if name not in cdr.CODE_SETS:
-        raise ValueError(f"{CODESET_KEY}={str(text)[:64]!r}: not a code set rtcpy speaks ({', '.join(cdr.CODE_SETS)})")
-    return typing.cast(cdr.CodeSet, name)
+codeset_named = cdr.code_set_named  # (the one check, in rtcpy.cdr: connector profiles use it too)
 
 
 def codeset_of(connector: Connector) -> cdr.CodeSet:
