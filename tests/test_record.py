@@ -310,7 +310,7 @@ from rtcpy.record import schema
 from rtcpy.record.recorder import McapSink, RecorderError
 from rtcpy_idl import RTC
 import numpy as np
-sink = McapSink(sys.argv[1], chunk_size=2048, flush_interval=0.0)
+sink = McapSink(sys.argv[1], chunk_size=2048, flush_interval=0.0, poll=0.0002)  # the thread looks at once
 ch = sink.channel("A0.out", RTC.TimedLongSeq)
 sink.begin({})
 n = 0
@@ -318,7 +318,7 @@ while not sink._failed and n < 100000:  # until the file is full: every message 
     sink.put(ch, n, n, schema.encode(RTC.TimedLongSeq(RTC.Time(0, n), np.arange(n % 50 + 1, dtype="i4") * n)))
     n += 1
     while sink._queue and not sink._failed:
-        time.sleep(0.001)
+        time.sleep(0.0002)
 for i in range(5):  # after the writer died: counted, not queued for nobody
     sink.put(ch, n + i, n + i, bytes(4))
 try:

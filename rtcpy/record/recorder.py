@@ -101,7 +101,8 @@ CLOSE_TIMEOUT = 10.0  # [s] `close` waits this long for the writer thread to wri
 
 class McapSink:
     """The file side of a recording: schemas and channels, a bounded queue, the writer thread (module
-    docstring). `put` never blocks; `close` writes the footer and the summary."""
+    docstring). `put` never blocks; `close` writes the footer and the summary. `poll` [s] is how long the
+    thread sleeps on an empty queue (`POLL`; a test that hands over one message at a time makes it short)."""
 
     def __init__(
         self,
@@ -111,13 +112,15 @@ class McapSink:
         max_queue_bytes: int = 64 * 1024 * 1024,
         chunk_size: int = 256 * 1024,
         flush_interval: float = 1.0,
+        poll: float = POLL,
     ) -> None:
         self.path = Path(path)
         self.max_queue_bytes, self.flush_interval = max_queue_bytes, flush_interval
+        self.poll = poll  # [s] the writer thread's look at an empty queue
         self.channels: dict[str, ChannelStats] = {}
         self.changes = 0
         # A deque, not a queue.Queue: append and popleft are atomic under the GIL, so the loop takes no lock
-        # and never waits for the thread; the thread polls it every `POLL` seconds when it is empty.
+        # and never waits for the thread; the thread polls it every `poll` seconds when it is empty.
         self._queue: deque[tuple[int, int, int, bytes]] = deque()
         self.max_queue = max_queue
         self._stopping = threading.Event()
@@ -263,7 +266,7 @@ class McapSink:
                     pos = f.tell()
                     self._confirm()
                     last_flush = time.monotonic()
-                self._stopping.wait(POLL)
+                self._stopping.wait(self.poll)
         except BaseException as e:  # the disk failed: counted and said at close; the system runs on
             self._thread_error = e
             self._failed = True
