@@ -174,6 +174,33 @@ def test_the_last_changes_before_stop_are_recorded(vrun: Any, tmp_path: Path) ->
     assert {(c["kind"], c["instance"]) for c in changes} == {("state", "Recorder0"), ("config", "Scaler0")}
 
 
+def test_closing_the_file_takes_no_virtual_time(vrun: Any, tmp_path: Path) -> None:
+    """The writer thread closes the file off the loop; on the virtual clock no cycle may run meanwhile, or the
+    system goes on after its recording ended: a state change there was in the live report and not in the
+    file (`states` of the two reports differed in 1 of 4 runs of test_record_play under load)."""
+    path = tmp_path / "run.mcap"
+
+    async def run() -> tuple[float, float, int, int]:
+        system = load_system(PIPELINE)
+        service = SystemService(system)
+        await system.start()
+        service.started()
+        rec = Recorder(service, path, ["Source0.out"], clock="virtual")
+        await rec.start()
+        await asyncio.sleep(1.0)
+        loop = asyncio.get_running_loop()
+        source = system.components["Source0"]
+        t0, n0 = loop.time(), source.ports["out"].connectors[0].stats.written
+        await rec.stop()
+        t1, n1 = loop.time(), source.ports["out"].connectors[0].stats.written
+        await service.close()
+        await system.stop()
+        return t0, t1, n0, n1
+
+    t0, t1, n0, n1 = vrun(run())
+    assert (t1, n1) == (t0, n0), f"{n1 - n0} cycles ran in {t1 - t0:.3f} s of virtual time while the file closed"
+
+
 def test_a_failing_derivation_costs_its_message_only(tmp_path: Path) -> None:
     """Any exception of a Foxglove derivation (here a ZeroDivisionError and an AttributeError) is counted and
     the recording goes on: every datum written, the derived channel has the messages that worked."""
@@ -472,6 +499,14 @@ def test_rtcpy_record_against_a_running_system(tmp_path: Path) -> None:
     finally:
         run.send_signal(signal.SIGINT)
         run.wait(timeout=20)
+    meta = info(path)["metadata"]
+    # the metadata of `rtcpy run --record` (rtcpy.record.changes.start_metadata): the same records and keys
+    assert set(meta) >= {"rtcpy", "system_file", "configuration", "rtcpy.recording"}
+    assert set(meta["rtcpy"]) == {"version", "system", "system_file", "clock", "world", "log_time", "publish_time"}
+    assert meta["rtcpy"]["system"] == "pipeline" and meta["rtcpy"]["world"] == ""
+    assert Path(meta["rtcpy"]["system_file"]).resolve() == PIPELINE.resolve()
+    assert meta["system_file"]["text"] == PIPELINE.read_text()
+    assert "gain" in json.loads(meta["configuration"]["Scaler0"])["values"]
     values = [schema.decode(RTC.TimedDouble, m.data) for _, c, m in read_messages(path) if c.topic == "Scaler0.out"]
     assert len(values) >= 10
     assert all(math.isfinite(v.data) for v in values)

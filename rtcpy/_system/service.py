@@ -477,7 +477,9 @@ class SystemService:
 
     # -- operations ----------------------------------------------------------------------------------------
     async def ping(self, _: Empty) -> dict[str, Any]:
-        return {"system": self.system.name, "pid": os.getpid(), "phase": self.phase}
+        # the file: what a recorder through the socket (`rtcpy record`) puts in its metadata, as `--record` does
+        file = str(self.system.file) if self.system.file is not None else None
+        return {"system": self.system.name, "pid": os.getpid(), "phase": self.phase, "file": file}
 
     async def ls(self, _: Empty) -> list[dict[str, Any]]:
         return [

@@ -17,7 +17,8 @@ as it is seen: lifecycle states and active configuration sets (polled through th
 and connectors (its `profile`, every `CONNECTORS_EVERY` = 5 full polls: a `profile` of every instance of the
 avoid system costs ~4 ms, 0.4 % of a core once a second).
 Metadata records: ``rtcpy`` (version, system, file, clock, world), ``system_file`` (its text),
-``configuration`` (each instance's active set and values at the start), ``rtcpy.recording`` at the end.
+``configuration`` (each instance's active set and values at the start), ``rtcpy.recording`` at the end. The
+start-up records, the snapshot and the changes are made by `rtcpy.record.changes`, as `rtcpy record`'s are.
 """
 
 from __future__ import annotations
@@ -41,11 +42,13 @@ from mcap.writer import CompressionType, Writer
 
 from rtcpy_idl import LRFInfo, registry
 
+from .._core.clock import is_virtual
 from .._jsonable import jsonable
 from .._ports.ports import OutPort
 from .._ports.services import ServiceProvider
 from .._system.service import Datum, Subscription, SystemService, SystemServiceError
 from . import foxglove, schema
+from .changes import changes_between, snapshot_entry, start_metadata
 
 __all__ = ["ChannelStats", "Recorder", "RecorderError"]
 
@@ -375,13 +378,19 @@ class McapSink:
         self._confirm()
 
 
-def rtcpy_version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
+async def off_the_loop(fn: Callable[[], Any]) -> Any:
+    """`fn()` in a thread, virtual time held meanwhile (`VirtualClockEventLoop.hold`): on the virtual clock the
+    loop would otherwise jump from timer to timer while the thread works, and the system would run on, its
+    cycles unrecorded (closing the file let 181 cycles of the pipeline, 9 virtual seconds, pass)."""
+    loop = asyncio.get_running_loop()
+    held = is_virtual(loop)
+    if held:
+        loop.hold()  # type: ignore[attr-defined]
     try:
-        return version("rtcpy")
-    except PackageNotFoundError:
-        return "unknown"
+        return await asyncio.to_thread(fn)
+    finally:
+        if held:
+            loop.release()  # type: ignore[attr-defined]
 
 
 class Recorder:
@@ -442,7 +451,7 @@ class Recorder:
         except BaseException:
             self.sink = None
             with contextlib.suppress(RecorderError):
-                await asyncio.to_thread(sink.close)  # the file closed, whatever failed
+                await off_the_loop(sink.close)  # the file closed, whatever failed
             raise
         self._snapshot = await self._take_snapshot()
         try:
@@ -519,35 +528,21 @@ class Recorder:
 
     async def _start_metadata(self) -> dict[str, dict[str, str]]:
         system = self.service.system
-        worlds = sorted(
-            {
-                str(c.config.model_dump().get("world"))
-                for c in system.components.values()
-                if "world" in c.config.model_dump()
-            }
-        )
-        meta = {
-            "rtcpy": {
-                "version": rtcpy_version(),
-                "system": system.name,
-                "system_file": str(system.file or ""),
-                "clock": self.clock,
-                "world": ", ".join(worlds),
-                "log_time": "ns of the system's loop clock",
-                "publish_time": "ns of the datum's tm (RTC::Time), else the log time",
-            },
-            "configuration": {},
-        }
-        text = ""
-        if system.file is not None:
-            with contextlib.suppress(OSError):
-                text = Path(system.file).read_text()
-        meta["system_file"] = {"name": str(system.file or ""), "text": text}
+        worlds = [
+            str(c.config.model_dump()["world"]) for c in system.components.values() if "world" in c.config.model_dump()
+        ]
+        configuration = {}
         for item in await self.service.handle("ls", {}):
-            name = item["instance"]
-            conf = await self.service.handle("conf", {"instance": name})
-            meta["configuration"][name] = json.dumps({"active_set": conf["active_set"], "values": conf["values"]})
-        return meta
+            conf = await self.service.handle("conf", {"instance": item["instance"]})
+            configuration[item["instance"]] = {"active_set": conf["active_set"], "values": conf["values"]}
+        return start_metadata(
+            system=system.name,
+            file=str(system.file or ""),
+            clock=self.clock,
+            worlds=worlds,
+            configuration=configuration,
+            log_time="ns of the system's loop clock",
+        )
 
     # -- on the loop ---------------------------------------------------------------------------------------
     def _now_ns(self) -> int:
@@ -578,27 +573,16 @@ class Recorder:
             log.error("record %s: runtime changes are no longer recorded: %s: %s", self.path, type(e).__name__, e)
 
     async def _take_snapshot(self, full: bool = True, connectors: bool = True) -> dict[str, Any]:
-        """{instance: {state, active_set[, config][, connectors]}}: `ls` alone is cheap (every poll, ~0.07 ms for
-        the avoid system); the values come from `conf` (~0.12 ms an instance, every `full_every` polls), the
-        connectors from `profile` (~0.6 ms an instance: it describes every port; every `CONNECTORS_EVERY` full
-        polls). `bench/record.py` measures what the poll costs."""
+        """{instance: {state, active_set[, config][, connectors]}} (`changes.snapshot_entry`): `ls` alone is cheap
+        (every poll, ~0.07 ms for the avoid system); the values come from `conf` (~0.12 ms an instance, every
+        `full_every` polls), the connectors from `profile` (~0.6 ms an instance: it describes every port; every
+        `CONNECTORS_EVERY` full polls). `bench/record.py` measures what the poll costs."""
         snap: dict[str, Any] = {}
-        for item in await self.service.handle("ls", {}):
-            name = item["instance"]
-            snap[name] = {"state": item["state"], "active_set": item["active_set"]}
-            if not full:
-                continue
-            snap[name]["config"] = (await self.service.handle("conf", {"instance": name})).get("values")
-            if not connectors:
-                continue
-            prof = await self.service.handle("profile", {"instance": name})
-            snap[name]["connectors"] = sorted(
-                f"{k['id']}: {k['from']} → {k['to']}"
-                for p in prof["ports"]
-                if p.get("direction") == "out"
-                for k in p.get("connectors", [])
-                if isinstance(k, dict)
-            )
+        for row in await self.service.handle("ls", {}):
+            name = row["instance"]
+            values = (await self.service.handle("conf", {"instance": name})).get("values") if full else None
+            prof = await self.service.handle("profile", {"instance": name}) if full and connectors else None
+            snap[name] = snapshot_entry(row, values, prof)
         return snap
 
     async def _poll_changes(self) -> None:
@@ -615,14 +599,9 @@ class Recorder:
 
     def _record_changes(self, snap: dict[str, Any]) -> None:
         """Each value of `snap` that differs from the last one seen goes to ``/rtcpy/changes``."""
-        for name, now in snap.items():
-            before = self._snapshot.setdefault(name, {})
-            for key in ("state", "active_set", "config", "connectors"):
-                if key in now and before.get(key) != now[key]:
-                    change = {"kind": key, "instance": name, "value": now[key], "was": before.get(key)}
-                    if self.sink is not None:
-                        self.sink.change(self._now_ns(), change)
-                    before[key] = now[key]
+        for change in changes_between(self._snapshot, snap):
+            if self.sink is not None:
+                self.sink.change(self._now_ns(), change)
 
     async def stop(self) -> dict[str, Any]:
         """Unsubscribe, let the thread write what is queued, write the closing metadata, footer and summary."""
@@ -639,4 +618,4 @@ class Recorder:
         for ch in sink.channels.values():
             if ch.subscription is not None:
                 ch.subscription.close()
-        return await asyncio.to_thread(sink.close)
+        return await off_the_loop(sink.close)  # no cycle runs meanwhile: the recording ends with the run

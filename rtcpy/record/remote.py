@@ -13,7 +13,6 @@ to within the socket's latency; a system under the virtual clock is better recor
 
 from __future__ import annotations
 
-import json
 import logging
 import threading
 import time
@@ -25,7 +24,8 @@ from rtcpy_idl import registry
 
 from .._front.client import ControlError, request, stream
 from . import schema
-from .recorder import ChannelStats, McapSink, RecorderError, rtcpy_version
+from .changes import changes_between, snapshot_entry, start_metadata
+from .recorder import ChannelStats, McapSink, RecorderError
 
 __all__ = ["record_remote"]
 
@@ -58,23 +58,26 @@ def _outports(sock: Path, wanted: list[str] | None) -> dict[str, type]:
     return found
 
 
-def _snapshot(sock: Path) -> dict[str, Any]:
-    snap = {}
+def _snapshot(sock: Path) -> tuple[dict[str, Any], dict[str, Any]]:
+    """({instance: snapshot entry} (`changes.snapshot_entry`), {instance: its `cat`}) through the socket."""
+    snap, profiles = {}, {}
     for row in request(sock, {"verb": "ls"}):
-        prof = request(sock, {"verb": "cat", "instance": row["instance"]})
-        snap[row["instance"]] = {
-            "state": row["state"],
-            "active_set": row["active_set"],
-            "config": prof.get("config"),
-            "connectors": sorted(
-                f"{k['id']}: {k['from']} → {k['to']}"
-                for p in prof["ports"]
-                if p.get("direction") == "out"
-                for k in p.get("connectors", [])
-                if isinstance(k, dict)
-            ),
-        }
-    return snap
+        prof = profiles[row["instance"]] = request(sock, {"verb": "cat", "instance": row["instance"]})
+        snap[row["instance"]] = snapshot_entry(row, prof.get("config"), prof)
+    return snap, profiles
+
+
+def _start_metadata(sock: Path, snap: dict[str, Any], profiles: dict[str, Any]) -> dict[str, dict[str, str]]:
+    """The start-up metadata of `rtcpy run --record` (`changes.start_metadata`), from the socket's answers."""
+    ping = request(sock, {"verb": "ping"})
+    return start_metadata(
+        system=str(ping.get("system", "")),
+        file=str(ping.get("file") or ""),
+        clock="real (recorded through the control socket)",
+        worlds=[str(p["config"]["world"]) for p in profiles.values() if "world" in (p.get("config") or {})],
+        configuration={n: {"active_set": s["active_set"], "values": s.get("config")} for n, s in snap.items()},
+        log_time="ns of CLOCK_MONOTONIC of the recording host",
+    )
 
 
 def _reader(sock: Path, sink: McapSink, ch: ChannelStats, cls: type, errors: list[str]) -> None:
@@ -106,25 +109,11 @@ def record_remote(
     if Path(path).exists():  # said before asking the system anything; the exclusive open is the guard
         raise RecorderError(f"{path} exists: a recording never overwrites a file (remove it first)")
     wanted = _outports(sock, ports)
-    ping = request(sock, {"verb": "ping"})
     sink = McapSink(path)
     for ref, cls in wanted.items():
         sink.channel(ref, cls)
-    snap = _snapshot(sock)
-    sink.begin(
-        {
-            "rtcpy": {
-                "version": rtcpy_version(),
-                "system": str(ping.get("system", "")),
-                "clock": "real (recorded through the control socket)",
-                "log_time": "ns of CLOCK_MONOTONIC of the recording host",
-                "publish_time": "ns of the datum's tm (RTC::Time), else the log time",
-            },
-            "configuration": {
-                n: json.dumps({"active_set": s["active_set"], "values": s["config"]}) for n, s in snap.items()
-            },
-        }
-    )
+    snap, profiles = _snapshot(sock)
+    sink.begin(_start_metadata(sock, snap, profiles))
     errors: list[str] = []
     threads = [
         threading.Thread(target=_reader, args=(sock, sink, ch, wanted[t], errors), daemon=True, name=f"record {t}")
@@ -137,16 +126,11 @@ def record_remote(
         while t_end is None or time.monotonic() < t_end:
             time.sleep(poll_interval)
             try:
-                now = _snapshot(sock)
+                now, _ = _snapshot(sock)
             except ControlError:
                 break  # the system stopped
-            for name, state in now.items():
-                before = snap.get(name, {})
-                for key in ("state", "active_set", "config", "connectors"):
-                    if before.get(key) != state.get(key):
-                        change = {"kind": key, "instance": name, "value": state.get(key), "was": before.get(key)}
-                        sink.change(time.monotonic_ns(), change)
-            snap = now
+            for change in changes_between(snap, now):
+                sink.change(time.monotonic_ns(), change)
             if threads and not any(t.is_alive() for t in threads):
                 break
     except KeyboardInterrupt:  # Ctrl-C: the way to end a recording; the file is closed below
