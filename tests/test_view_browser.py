@@ -243,3 +243,26 @@ def test_the_page_draws_the_world(page: Any) -> None:
 
     assert _until(walking, 60.0), f"the person did not move on the page: {sorted(seen)}"
     dt.screenshot(OUT / "view-world.png")
+
+
+def test_the_diagram_draws_a_line_per_connection_with_its_counters(page: Any) -> None:
+    """The system as RTSystemEditor draws it: an SVG arrow from out-port to in-port for each of the system
+    file's connections, each labelled with its counters, which move as data flow."""
+    import yaml
+
+    dt, _ = page
+    spec = yaml.safe_load(AVOID.read_text())
+    want = sorted((c["from"], c["to"]) for c in spec["connections"])
+    lines = "Array.from(document.querySelectorAll('#diagram-svg path.connection'))"
+    drawn = _until(lambda: dt.js(f"{lines}.map(p => [p.dataset.from, p.dataset.to])") or None)
+    assert sorted(map(tuple, drawn)) == want  # one line each, between the right ports
+    lengths = dt.js(f"{lines}.map(p => p.getTotalLength())")
+    assert all(n > 10 for n in lengths)  # drawn, not empty
+    ids = dt.js(f"{lines}.map(p => p.dataset.id)")
+    label = "document.querySelector(`#diagram-svg text.counters[data-id='${ID}']`).textContent"
+    pose = ids[[tuple(d) for d in drawn].index(("Simulator0.pose", "PathFollower0.pose"))]
+    ref = label.replace("${ID}", pose)
+    first = dt.js(ref)
+    assert first.startswith("w ")
+    assert _until(lambda: dt.js(ref) != first), "the pose connection's counters did not change"
+    dt.screenshot(OUT / "view-diagram.png")

@@ -121,6 +121,107 @@ function drawWorld(ctx, toPx, s) {
 
 function el(tag, cls, text) { const e = document.createElement(tag); if (cls) e.className = cls; if (text !== undefined) e.textContent = text; return e; }
 
+// -- the system diagram (as RTSystemEditor's): instances as boxes in rows by their distance from a source,
+// in-ports on a box's top edge, out-ports on its bottom edge, one arrow per connector from its out-port to its
+// in-port with its counters at the middle. SVG, redrawn from /api/system.
+const SVGNS = "http://www.w3.org/2000/svg";
+const BOX = { w: 170, h: 46, port: 64, gapx: 40, gapy: 86, pad: 20 };
+const STATE_COLOR = { ACTIVE: "#2a9d3a", INACTIVE: "#4361ee", ERROR: "#d62828", CREATED: "#888" };
+
+function svg(tag, attrs, text) {
+  const e = document.createElementNS(SVGNS, tag);
+  for (const [k, v] of Object.entries(attrs)) e.setAttribute(k, v);
+  if (text !== undefined) e.textContent = text;
+  return e;
+}
+
+function layers(instances) {
+  // row of each instance: breadth-first from those no connector feeds (sources), then any left (cycles)
+  const next = {}, fed = new Set();
+  for (const inst of instances) next[inst.instance] = [];
+  for (const inst of instances) for (const p of inst.ports) if (p.direction === "out") for (const k of p.connectors) {
+    const to = k.to.split(".")[0];
+    if (to in next && to !== inst.instance) { next[inst.instance].push(to); fed.add(to); }
+  }
+  const row = {};
+  let queue = instances.map(i => i.instance).filter(n => !fed.has(n));
+  for (const n of queue) row[n] = 0;
+  for (;;) {
+    while (queue.length) {
+      const n = queue.shift();
+      for (const m of next[n]) if (!(m in row)) { row[m] = row[n] + 1; queue.push(m); }
+    }
+    const left = instances.find(i => !(i.instance in row));
+    if (!left) break;
+    row[left.instance] = 0; queue = [left.instance];
+  }
+  return row;
+}
+
+function counters(stats) {
+  // the counters shown on an arrow: written and read, and every loss that is not zero
+  const loss = ["dropped", "overwritten", "superseded", "skipped", "timeouts", "send_failed", "closed_lost", "refused"]
+    .filter(k => stats[k]).map(k => `${k} ${stats[k]}`);
+  return [`w ${stats.written ?? 0} r ${stats.read ?? 0}`, ...loss].join(" · ");
+}
+
+function drawDiagram(sys) {
+  const host = document.getElementById("diagram");
+  const row = layers(sys.instances);
+  const rows = [];
+  for (const inst of sys.instances) (rows[row[inst.instance]] ||= []).push(inst);
+  const at = {}, ports = {};  // instance → box; INST.PORT → [x, y] of its square's outer edge
+  let width = 0;
+  rows.forEach((insts, r) => {
+    let x = BOX.pad;
+    for (const inst of insts) {
+      const ins = inst.ports.filter(p => p.direction === "in"), outs = inst.ports.filter(p => p.direction === "out");
+      const w = Math.max(BOX.w, BOX.port * Math.max(ins.length, outs.length));
+      const y = BOX.pad + r * (BOX.h + BOX.gapy);
+      at[inst.instance] = { x, y, w, ins, outs };
+      ins.forEach((p, i) => { ports[`${inst.instance}.${p.name}`] = [x + (i + 0.5) * w / ins.length, y]; });
+      outs.forEach((p, i) => { ports[`${inst.instance}.${p.name}`] = [x + (i + 0.5) * w / outs.length, y + BOX.h]; });
+      x += w + BOX.gapx;
+    }
+    width = Math.max(width, x);
+  });
+  const height = BOX.pad * 2 + rows.length * (BOX.h + BOX.gapy) - BOX.gapy;
+  const root = svg("svg", { viewBox: `0 0 ${width} ${height}`, width: "100%", id: "diagram-svg" });
+  const defs = svg("defs", {});
+  const marker = svg("marker", { id: "arrow", viewBox: "0 0 10 10", refX: 9, refY: 5, markerWidth: 7, markerHeight: 7, orient: "auto" });
+  marker.append(svg("path", { d: "M0,0 L10,5 L0,10 z", fill: "#555" })); defs.append(marker); root.append(defs);
+  for (const inst of sys.instances) {
+    const b = at[inst.instance], g = svg("g", { class: "box", "data-instance": inst.instance });
+    g.append(svg("rect", { x: b.x, y: b.y, width: b.w, height: BOX.h, rx: 5, fill: "#fff",
+                           stroke: STATE_COLOR[inst.state] || "#888", "stroke-width": 2.5 }));
+    g.append(svg("text", { x: b.x + b.w / 2, y: b.y + 19, "text-anchor": "middle", "font-size": 12, "font-weight": "bold" }, inst.instance));
+    g.append(svg("text", { x: b.x + b.w / 2, y: b.y + 34, "text-anchor": "middle", "font-size": 10, fill: STATE_COLOR[inst.state] || "#888" }, inst.state));
+    for (const [list, top] of [[b.ins, true], [b.outs, false]]) for (const p of list) {
+      const [px, py] = ports[`${inst.instance}.${p.name}`];
+      const sq = svg("rect", { x: px - 5, y: top ? py - 5 : py - 5, width: 10, height: 10, fill: top ? "#ddd" : "#555", class: "port" });
+      sq.append(svg("title", {}, `${p.direction} ${inst.instance}.${p.name} ${p.type}`)); g.append(sq);
+      g.append(svg("text", { x: px, y: top ? py - 8 : py + 15, "text-anchor": "middle", "font-size": 8, fill: "#555" }, p.name));
+    }
+    root.append(g);
+  }
+  let n = 0;
+  for (const inst of sys.instances) for (const p of inst.ports) if (p.direction === "out") for (const k of p.connectors) {
+    const a = ports[k.from], b = ports[k.to];
+    if (!a || !b) continue;  // a far end outside this system (CORBA)
+    const dy = Math.max(40, Math.abs(b[1] - a[1]) / 2);
+    const line = svg("path", { d: `M${a[0]},${a[1]} C${a[0]},${a[1] + dy} ${b[0]},${b[1] - dy} ${b[0]},${b[1]}`,
+                               fill: "none", stroke: "#555", "stroke-width": 1.5, "marker-end": "url(#arrow)",
+                               class: "connection", "data-id": k.id, "data-from": k.from, "data-to": k.to });
+    line.append(svg("title", {}, `${k.id}: ${k.from} → ${k.to}\n` + Object.entries(k.stats).map(([s, v]) => `${s} ${v}`).join("\n")));
+    root.append(line);
+    // the middle of the cubic (its control points are symmetric): the mean of the two ends, shifted per arrow
+    const label = svg("text", { x: (a[0] + b[0]) / 2 + 4, y: (a[1] + b[1]) / 2 + (n % 3) * 10 - 10, "font-size": 9, fill: "#333",
+                                class: "counters", "data-id": k.id }, counters(k.stats));
+    root.append(label); n++;
+  }
+  host.replaceChildren(root);
+}
+
 async function refreshSystem() {
   const sys = await getJSON("/api/system");
   world = sys.world || null;
@@ -129,6 +230,7 @@ async function refreshSystem() {
     const st = ec.stats || {};
     ctxs.append(el("div", "", `context ${name}: ${ec.rate} Hz, cycles ${st.cycles}, overruns ${st.overruns}`));
   }
+  drawDiagram(sys);
   const box = document.getElementById("instances"); box.textContent = "";
   for (const inst of sys.instances) {
     const d = el("div", `inst ${inst.state}`); d.id = `inst-${inst.instance}`; d.dataset.state = inst.state;
@@ -142,14 +244,6 @@ async function refreshSystem() {
       sel.onchange = () => ask({ verb: "conf", instance: inst.instance, action: "act", set: sel.value });
       d.append(" set ", sel);
     } else d.append(` set ${inst.active_set}`);
-    for (const p of inst.ports) {
-      d.append(el("div", "port", `${p.direction} ${p.name} ${p.type}`));
-      for (const k of p.connectors) {
-        if (p.direction !== "out") continue;
-        const st = Object.entries(k.stats).map(([a, b]) => `${a}=${b}`).join(" ");
-        d.append(el("div", "conn", `→ ${k.to} [${k.id}] ${st}`));
-      }
-    }
     box.append(d);
   }
 }
