@@ -406,3 +406,41 @@ def test_obstacles_go_to_the_page_as_finite_circles_once_per_datum() -> None:
         pose.data.position.x = x
         offer(Datum(0, pose))
     assert list(v.trail) == [(0.123, 0.0), (0.2, 0.0)]
+
+
+def test_live_answers_carry_the_trails_tail_and_the_page_asks_for_the_whole_once(vrun: Any) -> None:
+    """The trail (up to 2,000 poses, ~34 KB of JSON) went whole in every /api/live answer, 10 times a second:
+    now the last TRAIL_TAIL poses with `trail_end` (poses ever added); /api/trail gives the whole for a page
+    that starts or fell behind. Tail + whole rebuild the trail exactly."""
+    from rtcpy._front.view.server import TRAIL, TRAIL_TAIL, ViewServer
+    from rtcpy._system.service import Datum
+    from rtcpy_idl import IIS
+
+    v = ViewServer(None)
+    v._pose_port = "S0.pose"
+    offer = v._offer("S0.pose")
+    copy: list[list[float]] = []
+    end = 0
+
+    def poses(n: int) -> None:
+        for _ in range(n):
+            pose = IIS.TimedPose2D()
+            pose.data.position.x = v.trail_end / 1000
+            offer(Datum(0, pose))
+
+    async def poll() -> dict[str, Any]:
+        return json.loads(json.dumps(await v.live_view()))
+
+    for n in (3, 50, 1, TRAIL_TAIL, 700, 2 * TRAIL):  # as the page does (view.js extendTrail)
+        poses(n)
+        live = vrun(poll())
+        assert len(live["trail"]) == min(TRAIL_TAIL, v.trail_end) and live["trail_end"] == v.trail_end
+        first = live["trail_end"] - len(live["trail"])
+        if first > end:
+            whole = json.loads(json.dumps(v.trail_view()))
+            copy, end = whole["trail"], whole["trail_end"]
+        else:
+            copy += live["trail"][end - first :]
+            end = live["trail_end"]
+        copy = copy[-TRAIL:]
+        assert copy == [list(p) for p in v.trail]

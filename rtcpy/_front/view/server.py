@@ -4,7 +4,10 @@
     GET  /api/system       instances (state, set, sets), their ports and connectors with counters, contexts,
                            the static world (walls, boxes, posts) when an instance says it (below)
     GET  /api/live         the newest datum of each watched OutPort (poses, obstacles, states, velocities),
-                           the robot's trail (the last TRAIL poses), the newest scan as points [m], the movers
+                           the end of the robot's trail (its last TRAIL_TAIL poses and `trail_end`, the number
+                           of poses ever added), the newest scan as points [m], the movers
+    GET  /api/trail        the whole trail (the last TRAIL poses) and `trail_end`: the page asks once, then
+                           extends its own copy from /api/live's tail (asks again only after a gap)
 
 The world comes through the management API like everything else: an instance whose extra status
 (`DataFlowComponent.extra_status`, in `profile`) has a key ``world`` = {walls [[x1, y1, x2, y2]], boxes
@@ -36,6 +39,7 @@ requests (the next poll is set once the last answer came), so a slow system or b
 from __future__ import annotations
 
 import asyncio
+import itertools
 import json
 import logging
 import math
@@ -64,6 +68,7 @@ SYSTEM_TTL = 1.0  # [s] a system view is reused this long
 MOVERS_TTL = 0.2  # [s] the movers likewise (the page asks 10 times a second)
 LIVE_TTL = 0.05  # [s] /api/live's encoded answer is shared by the pages asking within this
 TRAIL = 2000  # poses kept for the trail
+TRAIL_TAIL = 64  # poses of the trail in each /api/live answer (1.6 s at 40 Hz: the page polls at 10 Hz)
 WATCHED = ("IIS::TimedPose2D", "RTC::TimedPose2D", "RTC::TimedObstacles", "IIS::TimedState", "IIS::TimedVelocity2D")
 VERBS = ("act", "deact", "reset", "conf")
 
@@ -115,6 +120,7 @@ class ViewServer:
         self.latest: dict[str, Any] = {}
         self._encoded: dict[str, Any] = {}  # port → its newest datum as JSON data, made once per datum
         self.trail: deque[tuple[float, float]] = deque(maxlen=TRAIL)
+        self.trail_end = 0  # poses ever added to the trail (the index after the newest)
         self._pose_port: str | None = None
         self._scan_port: str | None = None
         self._lrf_port: str | None = None
@@ -195,6 +201,7 @@ class ViewServer:
             pos = datum.value.data.position if ref == self._pose_port else None
             if pos is not None and math.isfinite(pos.x) and math.isfinite(pos.y):
                 self.trail.append((round(float(pos.x), 3), round(float(pos.y), 3)))  # [m], to the mm: half the JSON
+                self.trail_end += 1
             return True
 
         return offer
@@ -310,6 +317,8 @@ class ViewServer:
             return 200, ctype, (STATIC / name).read_bytes()
         if path == "/api/system" and method == "GET":
             return 200, "application/json", json.dumps(await self.system_view()).encode()
+        if path == "/api/trail" and method == "GET":
+            return 200, "application/json", json.dumps(self.trail_view()).encode()
         if path == "/api/live" and method == "GET":
             return 200, "application/json", await self._live_bytes()
         if path == "/api/request":
@@ -404,10 +413,15 @@ class ViewServer:
         return {
             "latest": {ref: self._encode(ref) for ref in self.latest},
             "pose_port": self._pose_port,
-            "trail": list(self.trail),
+            "trail": list(itertools.islice(self.trail, max(0, len(self.trail) - TRAIL_TAIL), None)),
+            "trail_end": self.trail_end,
             "scan": await self._scan_points(),
             "movers": await self._movers(),
         }
+
+    def trail_view(self) -> dict[str, Any]:
+        """The whole trail [[x, y] m] and the number of poses ever added (the page's copy starts from it)."""
+        return {"trail": list(self.trail), "trail_end": self.trail_end}
 
     async def request(self, body: bytes) -> dict[str, Any]:
         try:

@@ -6,6 +6,8 @@ const STATES = ["INITIAL", "NO_OBSTACLE", "STOP", "WAITING", "AVOID", "WARNING",
 const COLORS = { INITIAL: "#888", NO_OBSTACLE: "#2a9d3a", RUNNING: "#2a9d3a", WARNING: "#e9a100",
                  STOP: "#d62828", WAITING: "#d62828", AVOID: "#7b2cbf" };
 let live = null;
+let trail = [], trailEnd = 0;  // the page's copy of the trail: /api/trail once, then /api/live's tails
+const TRAIL = 2000;
 let world = null;  // the static world (walls, boxes, posts) from /api/system, when an instance gives it
 let bodyRadius = 0.3;
 // what the last draw put on the canvas (read by the browser test): shapes drawn, and world → pixel
@@ -45,7 +47,7 @@ function draw() {
   if (!live || !live.pose_port || !live.latest[live.pose_port]) return;
   const p = live.latest[live.pose_port].data;
   const pose = { x: p.position.x, y: p.position.y, h: p.heading };
-  const pts = live.trail.length ? live.trail : [[pose.x, pose.y]];
+  const pts = trail.length ? trail : [[pose.x, pose.y]];
   let minx = Math.min(...pts.map(q => q[0]), pose.x) - 3, maxx = Math.max(...pts.map(q => q[0]), pose.x) + 3;
   let miny = Math.min(...pts.map(q => q[1]), pose.y) - 3, maxy = Math.max(...pts.map(q => q[1]), pose.y) + 3;
   for (const [x, y] of worldPoints()) {  // the whole world in view, with a 0.5 m margin
@@ -248,7 +250,15 @@ async function refreshSystem() {
   }
 }
 
-async function tick() { try { live = await getJSON("/api/live"); draw(); } catch (e) { /* the system stopped */ } }
+async function extendTrail() {
+  // the tail holds the poses trailEnd - tail.length .. trailEnd - 1; a gap (the page fell behind) asks for all
+  const tail = live.trail, first = live.trail_end - tail.length;
+  if (first > trailEnd) { const t = await getJSON("/api/trail"); trail = t.trail; trailEnd = t.trail_end; return; }
+  trail.push(...tail.slice(trailEnd - first)); trailEnd = live.trail_end;
+  if (trail.length > TRAIL) trail.splice(0, trail.length - TRAIL);
+}
+
+async function tick() { try { live = await getJSON("/api/live"); await extendTrail(); draw(); } catch (e) { /* the system stopped */ } }
 // chained, not setInterval: the next request leaves once the last one has been answered
 async function pollLive() { await tick(); setTimeout(pollLive, 100); }
 async function pollSystem() { try { await refreshSystem(); } catch (e) { /* the system stopped */ } setTimeout(pollSystem, 1000); }
