@@ -32,6 +32,8 @@ from rtcpy.record.info import format_info, info, read_messages
 from rtcpy.record.recorder import McapSink, Recorder, RecorderError
 from rtcpy_idl import IIS, RTC
 
+from .running import child_env, running_system
+
 ROOT = Path(__file__).resolve().parents[1]
 PIPELINE = ROOT / "systems" / "examples" / "pipeline.yaml"
 
@@ -445,9 +447,7 @@ def test_rtcpy_print_reads_a_recording(vrun: Any, tmp_path: Path) -> None:
 # -- out of process ----------------------------------------------------------------------------------------
 def _env(tmp_path: Path) -> dict[str, str]:
     """The children's environment: this tree, and a control directory of the test's own."""
-    ctl = tmp_path / "ctl"
-    ctl.mkdir(mode=0o700, exist_ok=True)
-    return {**os.environ, "PYTHONPATH": str(ROOT), "RTCPY_CONTROL_DIR": str(ctl)}
+    return child_env(tmp_path / "ctl")
 
 
 def test_a_killed_recorder_leaves_a_file_readers_open(tmp_path: Path) -> None:
@@ -479,26 +479,19 @@ def test_a_killed_recorder_leaves_a_file_readers_open(tmp_path: Path) -> None:
     assert "truncated" in out and "Source0.out" in out
 
 
-def test_rtcpy_record_against_a_running_system(tmp_path: Path) -> None:
+@pytest.fixture(scope="module")
+def pipeline(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """The pipeline running in its own process (real clock), for `rtcpy record` through its socket."""
+    with running_system(PIPELINE, tmp_path_factory.mktemp("ctl"), "--duration", "120") as run:
+        yield run
+
+
+def test_rtcpy_record_against_a_running_system(pipeline: Any, tmp_path: Path) -> None:
     path = tmp_path / "remote.mcap"
-    run = subprocess.Popen(
-        [sys.executable, "-m", "rtcpy", "run", str(PIPELINE), "--headless", "--duration", "60"],
-        env=_env(tmp_path),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    try:
-        rec = [sys.executable, "-m", "rtcpy", "record", "-o", str(path), "--duration", "1.5", "Scaler0.out"]
-        for _ in range(40):  # until the system's socket is up
-            r = subprocess.run(rec, env=_env(tmp_path), capture_output=True, text=True)
-            if r.returncode == 0:
-                break
-            time.sleep(0.3)
-        assert r.returncode == 0, r.stderr
-        assert "recorded" in r.stdout and "(0 dropped)" in r.stdout
-    finally:
-        run.send_signal(signal.SIGINT)
-        run.wait(timeout=20)
+    rec = [sys.executable, "-m", "rtcpy", "record", "-o", str(path), "--duration", "1.5", "Scaler0.out"]
+    r = subprocess.run(rec, env=pipeline.env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "recorded" in r.stdout and "(0 dropped)" in r.stdout
     meta = info(path)["metadata"]
     # the metadata of `rtcpy run --record` (rtcpy.record.changes.start_metadata): the same records and keys
     assert set(meta) >= {"rtcpy", "system_file", "configuration", "rtcpy.recording"}
@@ -515,29 +508,15 @@ def test_rtcpy_record_against_a_running_system(tmp_path: Path) -> None:
     assert len(steps) == 1  # consecutive: none lost on the way (the scaler's gain times the source's step)
 
 
-def test_rtcpy_record_refuses_an_inport(tmp_path: Path) -> None:
-    run = subprocess.Popen(
-        [sys.executable, "-m", "rtcpy", "run", str(PIPELINE), "--headless", "--duration", "60"],
-        env=_env(tmp_path),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    try:
-        rec = [sys.executable, "-m", "rtcpy", "record", "-o", str(tmp_path / "x.mcap"), "Recorder0.inp"]
-        for _ in range(40):
-            r = subprocess.run(rec, env=_env(tmp_path), capture_output=True, text=True)
-            if "no running system" not in r.stderr and "socket" not in r.stderr:
-                break
-            time.sleep(0.3)
-        assert r.returncode == 1 and "Recorder0.inp is not an OutPort" in r.stderr
-        kept = tmp_path / "kept.yaml"
-        kept.write_text("name: mine\n")
-        r = subprocess.run([*rec[:4], "-o", str(kept)], env=_env(tmp_path), capture_output=True, text=True)
-        assert r.returncode == 1 and "exists: a recording never overwrites" in r.stderr
-        assert kept.read_text() == "name: mine\n"
-    finally:
-        run.send_signal(signal.SIGINT)
-        run.wait(timeout=20)
+def test_rtcpy_record_refuses_an_inport(pipeline: Any, tmp_path: Path) -> None:
+    rec = [sys.executable, "-m", "rtcpy", "record", "-o", str(tmp_path / "x.mcap"), "Recorder0.inp"]
+    r = subprocess.run(rec, env=pipeline.env, capture_output=True, text=True)
+    assert r.returncode == 1 and "Recorder0.inp is not an OutPort" in r.stderr
+    kept = tmp_path / "kept.yaml"
+    kept.write_text("name: mine\n")
+    r = subprocess.run([*rec[:4], "-o", str(kept)], env=pipeline.env, capture_output=True, text=True)
+    assert r.returncode == 1 and "exists: a recording never overwrites" in r.stderr
+    assert kept.read_text() == "name: mine\n"
 
 
 # -- bad files: one line each, never a traceback -----------------------------------------------------------

@@ -17,6 +17,8 @@ from typing import Any
 
 import pytest
 
+from .running import running_system, slow_crossing
+
 ROOT = Path(__file__).resolve().parents[1]
 AVOID = ROOT / "systems" / "avoid.yaml"
 
@@ -36,26 +38,9 @@ def post(url: str, msg: Any) -> Any:
 
 @pytest.fixture(scope="module")
 def view(tmp_path_factory: pytest.TempPathFactory) -> Any:
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "RTCPY_CONTROL_DIR": str(tmp_path_factory.mktemp("ctl"))}
-    p = subprocess.Popen(
-        [sys.executable, "-m", "rtcpy", "run", str(AVOID), "--headless", "--view", "--duration", "120"],
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    url = None
-    assert p.stderr is not None
-    deadline = time.monotonic() + 60
-    while url is None and time.monotonic() < deadline:
-        line = p.stderr.readline()
-        m = re.search(r"rtcpy view: (http://127\.0\.0\.1:\d+/)", line)
-        if m:
-            url = m.group(1)
-    assert url is not None, "no view address printed"
-    yield url, env
-    p.send_signal(signal.SIGINT)
-    p.wait(timeout=30)
+    tmp = tmp_path_factory.mktemp("view")
+    with running_system(AVOID, tmp / "ctl", "--view", "--duration", "120", *slow_crossing(tmp)) as run:
+        yield run.url, run.env
 
 
 def test_the_page_and_its_script_are_served_from_loopback(view: Any) -> None:

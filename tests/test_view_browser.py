@@ -12,7 +12,6 @@ import json
 import os
 import re
 import shutil
-import signal
 import socket
 import struct
 import subprocess
@@ -23,6 +22,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+
+from .running import running_system, slow_crossing
 
 ROOT = Path(__file__).resolve().parents[1]
 AVOID = ROOT / "systems" / "avoid.yaml"
@@ -109,23 +110,7 @@ class DevTools:
 def page(tmp_path_factory: pytest.TempPathFactory) -> Any:
     chromium = _chromium()
     tmp = tmp_path_factory.mktemp("browser")
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "RTCPY_CONTROL_DIR": str(tmp / "ctl")}
-    run = subprocess.Popen(
-        [sys.executable, "-m", "rtcpy", "run", str(AVOID), "--headless", "--view", "--duration", "180"],
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    browser = None
-    try:
-        assert run.stderr is not None
-        url = None
-        while url is None:
-            line = run.stderr.readline()
-            assert line, "rtcpy run ended before printing the view's address"
-            m = re.search(r"rtcpy view: (http://127\.0\.0\.1:\d+/)", line)
-            url = m.group(1) if m else None
+    with running_system(AVOID, tmp / "ctl", "--view", "--duration", "180", *slow_crossing(tmp)) as run:
         browser = subprocess.Popen(
             [
                 chromium,
@@ -141,26 +126,24 @@ def page(tmp_path_factory: pytest.TempPathFactory) -> Any:
             stderr=subprocess.PIPE,
             text=True,
         )
-        assert browser.stderr is not None
-        ws = None
-        while ws is None:
-            line = browser.stderr.readline()
-            assert line, "chromium ended before listening for DevTools"
-            m = re.search(r"DevTools listening on (ws://\S+)", line)
-            ws = m.group(1) if m else None
-        port = re.match(r"ws://[\d.]+:(\d+)/", ws).group(1)  # type: ignore[union-attr]
-        with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=10) as r:
-            target = next(t for t in json.loads(r.read()) if t["type"] == "page")
-        dt = DevTools(target["webSocketDebuggerUrl"])
-        dt.call("Page.enable")
-        dt.call("Page.navigate", url=url)
-        yield dt, env
-    finally:
-        if browser is not None:
+        try:
+            assert browser.stderr is not None
+            ws = None
+            while ws is None:
+                line = browser.stderr.readline()
+                assert line, "chromium ended before listening for DevTools"
+                m = re.search(r"DevTools listening on (ws://\S+)", line)
+                ws = m.group(1) if m else None
+            port = re.match(r"ws://[\d.]+:(\d+)/", ws).group(1)  # type: ignore[union-attr]
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=10) as r:
+                target = next(t for t in json.loads(r.read()) if t["type"] == "page")
+            dt = DevTools(target["webSocketDebuggerUrl"])
+            dt.call("Page.enable")
+            dt.call("Page.navigate", url=run.url)
+            yield dt, run.env
+        finally:
             browser.terminate()
             browser.wait(timeout=30)
-        run.send_signal(signal.SIGINT)
-        run.wait(timeout=30)
 
 
 def _until(check: Any, seconds: float = 30.0) -> Any:
