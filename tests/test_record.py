@@ -32,6 +32,8 @@ from rtcpy.record.info import format_info, info, read_messages
 from rtcpy.record.recorder import McapSink, Recorder, RecorderError
 from rtcpy_idl import IIS, RTC
 
+from .running import child_env, running_system
+
 ROOT = Path(__file__).resolve().parents[1]
 PIPELINE = ROOT / "systems" / "examples" / "pipeline.yaml"
 
@@ -174,6 +176,33 @@ def test_the_last_changes_before_stop_are_recorded(vrun: Any, tmp_path: Path) ->
     assert {(c["kind"], c["instance"]) for c in changes} == {("state", "Recorder0"), ("config", "Scaler0")}
 
 
+def test_closing_the_file_takes_no_virtual_time(vrun: Any, tmp_path: Path) -> None:
+    """The writer thread closes the file off the loop; on the virtual clock no cycle may run meanwhile, or the
+    system goes on after its recording ended: a state change there was in the live report and not in the
+    file (`states` of the two reports differed in 1 of 4 runs of test_record_play under load)."""
+    path = tmp_path / "run.mcap"
+
+    async def run() -> tuple[float, float, int, int]:
+        system = load_system(PIPELINE)
+        service = SystemService(system)
+        await system.start()
+        service.started()
+        rec = Recorder(service, path, ["Source0.out"], clock="virtual")
+        await rec.start()
+        await asyncio.sleep(1.0)
+        loop = asyncio.get_running_loop()
+        source = system.components["Source0"]
+        t0, n0 = loop.time(), source.ports["out"].connectors[0].stats.written
+        await rec.stop()
+        t1, n1 = loop.time(), source.ports["out"].connectors[0].stats.written
+        await service.close()
+        await system.stop()
+        return t0, t1, n0, n1
+
+    t0, t1, n0, n1 = vrun(run())
+    assert (t1, n1) == (t0, n0), f"{n1 - n0} cycles ran in {t1 - t0:.3f} s of virtual time while the file closed"
+
+
 def test_a_failing_derivation_costs_its_message_only(tmp_path: Path) -> None:
     """Any exception of a Foxglove derivation (here a ZeroDivisionError and an AttributeError) is counted and
     the recording goes on: every datum written, the derived channel has the messages that worked."""
@@ -310,7 +339,7 @@ from rtcpy.record import schema
 from rtcpy.record.recorder import McapSink, RecorderError
 from rtcpy_idl import RTC
 import numpy as np
-sink = McapSink(sys.argv[1], chunk_size=2048, flush_interval=0.0)
+sink = McapSink(sys.argv[1], chunk_size=2048, flush_interval=0.0, poll=0.0002)  # the thread looks at once
 ch = sink.channel("A0.out", RTC.TimedLongSeq)
 sink.begin({})
 n = 0
@@ -318,7 +347,7 @@ while not sink._failed and n < 100000:  # until the file is full: every message 
     sink.put(ch, n, n, schema.encode(RTC.TimedLongSeq(RTC.Time(0, n), np.arange(n % 50 + 1, dtype="i4") * n)))
     n += 1
     while sink._queue and not sink._failed:
-        time.sleep(0.001)
+        time.sleep(0.0002)
 for i in range(5):  # after the writer died: counted, not queued for nobody
     sink.put(ch, n + i, n + i, bytes(4))
 try:
@@ -418,9 +447,7 @@ def test_rtcpy_print_reads_a_recording(vrun: Any, tmp_path: Path) -> None:
 # -- out of process ----------------------------------------------------------------------------------------
 def _env(tmp_path: Path) -> dict[str, str]:
     """The children's environment: this tree, and a control directory of the test's own."""
-    ctl = tmp_path / "ctl"
-    ctl.mkdir(mode=0o700, exist_ok=True)
-    return {**os.environ, "PYTHONPATH": str(ROOT), "RTCPY_CONTROL_DIR": str(ctl)}
+    return child_env(tmp_path / "ctl")
 
 
 def test_a_killed_recorder_leaves_a_file_readers_open(tmp_path: Path) -> None:
@@ -452,26 +479,27 @@ def test_a_killed_recorder_leaves_a_file_readers_open(tmp_path: Path) -> None:
     assert "truncated" in out and "Source0.out" in out
 
 
-def test_rtcpy_record_against_a_running_system(tmp_path: Path) -> None:
+@pytest.fixture(scope="module")
+def pipeline(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """The pipeline running in its own process (real clock), for `rtcpy record` through its socket."""
+    with running_system(PIPELINE, tmp_path_factory.mktemp("ctl"), "--duration", "120") as run:
+        yield run
+
+
+def test_rtcpy_record_against_a_running_system(pipeline: Any, tmp_path: Path) -> None:
     path = tmp_path / "remote.mcap"
-    run = subprocess.Popen(
-        [sys.executable, "-m", "rtcpy", "run", str(PIPELINE), "--headless", "--duration", "60"],
-        env=_env(tmp_path),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    try:
-        rec = [sys.executable, "-m", "rtcpy", "record", "-o", str(path), "--duration", "1.5", "Scaler0.out"]
-        for _ in range(40):  # until the system's socket is up
-            r = subprocess.run(rec, env=_env(tmp_path), capture_output=True, text=True)
-            if r.returncode == 0:
-                break
-            time.sleep(0.3)
-        assert r.returncode == 0, r.stderr
-        assert "recorded" in r.stdout and "(0 dropped)" in r.stdout
-    finally:
-        run.send_signal(signal.SIGINT)
-        run.wait(timeout=20)
+    rec = [sys.executable, "-m", "rtcpy", "record", "-o", str(path), "--duration", "1.5", "Scaler0.out"]
+    r = subprocess.run(rec, env=pipeline.env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "recorded" in r.stdout and "(0 dropped)" in r.stdout
+    meta = info(path)["metadata"]
+    # the metadata of `rtcpy run --record` (rtcpy.record.changes.start_metadata): the same records and keys
+    assert set(meta) >= {"rtcpy", "system_file", "configuration", "rtcpy.recording"}
+    assert set(meta["rtcpy"]) == {"version", "system", "system_file", "clock", "world", "log_time", "publish_time"}
+    assert meta["rtcpy"]["system"] == "pipeline" and meta["rtcpy"]["world"] == ""
+    assert Path(meta["rtcpy"]["system_file"]).resolve() == PIPELINE.resolve()
+    assert meta["system_file"]["text"] == PIPELINE.read_text()
+    assert "gain" in json.loads(meta["configuration"]["Scaler0"])["values"]
     values = [schema.decode(RTC.TimedDouble, m.data) for _, c, m in read_messages(path) if c.topic == "Scaler0.out"]
     assert len(values) >= 10
     assert all(math.isfinite(v.data) for v in values)
@@ -480,29 +508,15 @@ def test_rtcpy_record_against_a_running_system(tmp_path: Path) -> None:
     assert len(steps) == 1  # consecutive: none lost on the way (the scaler's gain times the source's step)
 
 
-def test_rtcpy_record_refuses_an_inport(tmp_path: Path) -> None:
-    run = subprocess.Popen(
-        [sys.executable, "-m", "rtcpy", "run", str(PIPELINE), "--headless", "--duration", "60"],
-        env=_env(tmp_path),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    try:
-        rec = [sys.executable, "-m", "rtcpy", "record", "-o", str(tmp_path / "x.mcap"), "Recorder0.inp"]
-        for _ in range(40):
-            r = subprocess.run(rec, env=_env(tmp_path), capture_output=True, text=True)
-            if "no running system" not in r.stderr and "socket" not in r.stderr:
-                break
-            time.sleep(0.3)
-        assert r.returncode == 1 and "Recorder0.inp is not an OutPort" in r.stderr
-        kept = tmp_path / "kept.yaml"
-        kept.write_text("name: mine\n")
-        r = subprocess.run([*rec[:4], "-o", str(kept)], env=_env(tmp_path), capture_output=True, text=True)
-        assert r.returncode == 1 and "exists: a recording never overwrites" in r.stderr
-        assert kept.read_text() == "name: mine\n"
-    finally:
-        run.send_signal(signal.SIGINT)
-        run.wait(timeout=20)
+def test_rtcpy_record_refuses_an_inport(pipeline: Any, tmp_path: Path) -> None:
+    rec = [sys.executable, "-m", "rtcpy", "record", "-o", str(tmp_path / "x.mcap"), "Recorder0.inp"]
+    r = subprocess.run(rec, env=pipeline.env, capture_output=True, text=True)
+    assert r.returncode == 1 and "Recorder0.inp is not an OutPort" in r.stderr
+    kept = tmp_path / "kept.yaml"
+    kept.write_text("name: mine\n")
+    r = subprocess.run([*rec[:4], "-o", str(kept)], env=pipeline.env, capture_output=True, text=True)
+    assert r.returncode == 1 and "exists: a recording never overwrites" in r.stderr
+    assert kept.read_text() == "name: mine\n"
 
 
 # -- bad files: one line each, never a traceback -----------------------------------------------------------

@@ -12,7 +12,6 @@ import json
 import os
 import re
 import shutil
-import signal
 import socket
 import struct
 import subprocess
@@ -23,6 +22,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+
+from .running import running_system, slow_crossing
 
 ROOT = Path(__file__).resolve().parents[1]
 AVOID = ROOT / "systems" / "avoid.yaml"
@@ -109,23 +110,7 @@ class DevTools:
 def page(tmp_path_factory: pytest.TempPathFactory) -> Any:
     chromium = _chromium()
     tmp = tmp_path_factory.mktemp("browser")
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "RTCPY_CONTROL_DIR": str(tmp / "ctl")}
-    run = subprocess.Popen(
-        [sys.executable, "-m", "rtcpy", "run", str(AVOID), "--headless", "--view", "--duration", "180"],
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    browser = None
-    try:
-        assert run.stderr is not None
-        url = None
-        while url is None:
-            line = run.stderr.readline()
-            assert line, "rtcpy run ended before printing the view's address"
-            m = re.search(r"rtcpy view: (http://127\.0\.0\.1:\d+/)", line)
-            url = m.group(1) if m else None
+    with running_system(AVOID, tmp / "ctl", "--view", "--duration", "180", *slow_crossing(tmp)) as run:
         browser = subprocess.Popen(
             [
                 chromium,
@@ -141,26 +126,24 @@ def page(tmp_path_factory: pytest.TempPathFactory) -> Any:
             stderr=subprocess.PIPE,
             text=True,
         )
-        assert browser.stderr is not None
-        ws = None
-        while ws is None:
-            line = browser.stderr.readline()
-            assert line, "chromium ended before listening for DevTools"
-            m = re.search(r"DevTools listening on (ws://\S+)", line)
-            ws = m.group(1) if m else None
-        port = re.match(r"ws://[\d.]+:(\d+)/", ws).group(1)  # type: ignore[union-attr]
-        with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=10) as r:
-            target = next(t for t in json.loads(r.read()) if t["type"] == "page")
-        dt = DevTools(target["webSocketDebuggerUrl"])
-        dt.call("Page.enable")
-        dt.call("Page.navigate", url=url)
-        yield dt, env
-    finally:
-        if browser is not None:
+        try:
+            assert browser.stderr is not None
+            ws = None
+            while ws is None:
+                line = browser.stderr.readline()
+                assert line, "chromium ended before listening for DevTools"
+                m = re.search(r"DevTools listening on (ws://\S+)", line)
+                ws = m.group(1) if m else None
+            port = re.match(r"ws://[\d.]+:(\d+)/", ws).group(1)  # type: ignore[union-attr]
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=10) as r:
+                target = next(t for t in json.loads(r.read()) if t["type"] == "page")
+            dt = DevTools(target["webSocketDebuggerUrl"])
+            dt.call("Page.enable")
+            dt.call("Page.navigate", url=run.url)
+            yield dt, run.env
+        finally:
             browser.terminate()
             browser.wait(timeout=30)
-        run.send_signal(signal.SIGINT)
-        run.wait(timeout=30)
 
 
 def _until(check: Any, seconds: float = 30.0) -> Any:
@@ -243,3 +226,26 @@ def test_the_page_draws_the_world(page: Any) -> None:
 
     assert _until(walking, 60.0), f"the person did not move on the page: {sorted(seen)}"
     dt.screenshot(OUT / "view-world.png")
+
+
+def test_the_diagram_draws_a_line_per_connection_with_its_counters(page: Any) -> None:
+    """The system as RTSystemEditor draws it: an SVG arrow from out-port to in-port for each of the system
+    file's connections, each labelled with its counters, which move as data flow."""
+    import yaml
+
+    dt, _ = page
+    spec = yaml.safe_load(AVOID.read_text())
+    want = sorted((c["from"], c["to"]) for c in spec["connections"])
+    lines = "Array.from(document.querySelectorAll('#diagram-svg path.connection'))"
+    drawn = _until(lambda: dt.js(f"{lines}.map(p => [p.dataset.from, p.dataset.to])") or None)
+    assert sorted(map(tuple, drawn)) == want  # one line each, between the right ports
+    lengths = dt.js(f"{lines}.map(p => p.getTotalLength())")
+    assert all(n > 10 for n in lengths)  # drawn, not empty
+    ids = dt.js(f"{lines}.map(p => p.dataset.id)")
+    label = "document.querySelector(`#diagram-svg text.counters[data-id='${ID}']`).textContent"
+    pose = ids[[tuple(d) for d in drawn].index(("Simulator0.pose", "PathFollower0.pose"))]
+    ref = label.replace("${ID}", pose)
+    first = dt.js(ref)
+    assert first.startswith("w ")
+    assert _until(lambda: dt.js(ref) != first), "the pose connection's counters did not change"
+    dt.screenshot(OUT / "view-diagram.png")
