@@ -29,8 +29,10 @@ lint: $(VENV)/.installed-test
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy -p rtcpy -p rtcpy_idl -p rtcpy_components
 
+# Two test processes fed one test at a time, longest first; the tests of a module fixture stay together
+# (tests/conftest.py marks their group). The durations of the run order the next one (.pytest_cache).
 test: lint
-	$(PY) -m pytest -q -n 2 --dist loadfile
+	$(PY) -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder
 
 bench: $(VENV)/.installed-test
 	$(PY) -m bench

@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import contextlib
+import json
 import os
 import subprocess
 from collections.abc import Callable, Coroutine
@@ -97,6 +99,89 @@ def name_server(corba: Any) -> Any:
     server.stop()
 
 
+# --- the two test processes of `make test` (pytest -n 2 --dist loadgroup --no-loadscope-reorder) ---------------
+# xdist's loadgroup hands out one test at a time, except the tests of a group, which go to one process together.
+# A test that uses a fixture computed once per module (or class, or package) is put in its module's group, so
+# that fixture is computed once, not once per process. The work is handed out longest first (LPT, list
+# scheduling: the last test to start is a short one, so the two processes finish within about one short test
+# of each other): a test's expected cost is its setup + call + teardown time [s] in the last run on this
+# machine (pytest's cache), else in tests/durations.json (measured once, for a fresh clone), else
+# UNKNOWN_DURATION.
+
+SHARED_SCOPES = ("class", "module", "package")
+DURATIONS_KEY = "rtcpy/durations"
+DURATIONS_SEED = Path(__file__).with_name("durations.json")
+DURATIONS_MAX_BYTES = 1 << 20
+UNKNOWN_DURATION = 0.2  # [s] a test never measured: about the suite's mean
+_measured: dict[str, float] = {}
+
+
+def _shared_group(item: pytest.Item) -> str | None:
+    """The group of a test that uses a fixture shared by several tests: its file (its folder for a package
+    fixture); None if every fixture it uses is per test or per session."""
+    info = getattr(item, "_fixtureinfo", None)
+    scopes = {d.scope for defs in (info.name2fixturedefs.values() if info else ()) for d in defs}
+    if not scopes & set(SHARED_SCOPES):
+        return None
+    path = item.nodeid.split("::")[0]
+    return path.rsplit("/", 1)[0] if "package" in scopes else path
+
+
+def _group_key(item: pytest.Item) -> str:
+    """What xdist's loadgroup schedules as one unit: the test alone, or its xdist_group names."""
+    names = sorted({str(m.args[0] if m.args else m.kwargs.get("name", "default"))
+                    for m in item.iter_markers("xdist_group")})  # fmt: skip
+    return "@" + "_".join(names) if names else item.nodeid
+
+
+def _durations(raw: Any) -> dict[str, float]:
+    """The entries of a {test id: seconds} mapping that are finite durations under an hour (a hand-edited or
+    stale file orders nothing wrongly: the rest is ignored)."""
+    if not isinstance(raw, dict):
+        return {}
+    return {k: float(v) for k, v in raw.items() if isinstance(v, int | float) and 0 <= v < 3600}
+
+
+def _known_durations(config: pytest.Config) -> dict[str, float]:
+    """[s] per test id: the checked-in seed (at most DURATIONS_MAX_BYTES), overridden by the last runs here."""
+    known: dict[str, float] = {}
+    with contextlib.suppress(OSError, ValueError), DURATIONS_SEED.open("rb") as f:
+        known.update(_durations(json.loads(f.read(DURATIONS_MAX_BYTES))))
+    cache = getattr(config, "cache", None)
+    if cache is not None:
+        known.update(_durations(cache.get(DURATIONS_KEY, {})))
+    return known
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Group the tests of shared fixtures, then order the units longest first (every process sorts the same
+    collection with the same numbers, so the processes agree on the order, as xdist requires)."""
+    units: dict[str, list[pytest.Item]] = {}
+    for item in items:
+        group = _shared_group(item)
+        if group is not None:
+            item.add_marker(pytest.mark.xdist_group(group))
+        units.setdefault(_group_key(item), []).append(item)
+    known = _known_durations(config)
+    cost = {key: sum(known.get(i.nodeid, UNKNOWN_DURATION) for i in unit) for key, unit in units.items()}
+    items[:] = [item for key in sorted(units, key=lambda k: -cost[k]) for item in units[key]]
+
+
+def pytest_runtest_logreport(report: pytest.TestReport) -> None:
+    """Add up each test's setup, call and teardown time (in the controller, from the workers' reports)."""
+    _measured[report.nodeid] = _measured.get(report.nodeid, 0.0) + report.duration
+
+
+def _save_durations(config: pytest.Config) -> None:
+    """Keep this run's durations in pytest's cache for the next run's order (tests of files gone are dropped)."""
+    cache = getattr(config, "cache", None)
+    if cache is None or hasattr(config, "workerinput") or not _measured:
+        return
+    known = {k: v for k, v in _durations(cache.get(DURATIONS_KEY, {})).items() if (ROOT / k.split("::")[0]).exists()}
+    known.update({k: round(v, 3) for k, v in _measured.items()})
+    cache.set(DURATIONS_KEY, known)
+
+
 def _untracked() -> set[str]:
     """Files in the repository that git does not know and does not ignore (empty outside a git checkout)."""
     done = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=all"],
@@ -114,6 +199,7 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     """A test writes only below its tmp_path: a pty link named `mem:...` once appeared in the repository's root
     (a real-clock Simulator given a memory device name makes a link at that relative path). The run fails if
     the repository gained untracked files (judged once, by the controller, after every worker is done)."""
+    _save_durations(session.config)
     before = session.config.stash.get(_UNTRACKED, None)
     if before is None:
         return

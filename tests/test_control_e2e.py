@@ -112,7 +112,11 @@ def test_control_verbs(running_system) -> None:
     assert not sock.exists() and not runtime.exists()
 
 
-def test_every_verb_has_help() -> None:
+def test_every_verb_has_help(capsys: pytest.CaptureFixture[str]) -> None:
+    """`rtcpy VERB --help` of every verb, through the command line's own entry point in this process (the
+    subprocess form of the command line is run by the other tests)."""
+    from rtcpy.cli import main
+
     for verb in (
         "run",
         "check",
@@ -132,8 +136,10 @@ def test_every_verb_has_help() -> None:
         "print",
         "call",
     ):
-        r = subprocess.run([sys.executable, "-m", "rtcpy", verb, "--help"], capture_output=True, text=True)
-        assert r.returncode == 0 and "usage: rtcpy" in r.stdout
+        capsys.readouterr()
+        with pytest.raises(SystemExit) as done:
+            main([verb, "--help"])
+        assert done.value.code == 0 and capsys.readouterr().out.startswith(f"usage: rtcpy {verb}"), verb
 
 
 def test_no_system_running_is_a_clear_error(tmp_path) -> None:

@@ -166,30 +166,69 @@ connections:
 
 
 # -- the migration guide --------------------------------------------------------------------------------------
-def guide_commands() -> list[str]:
-    """The commands of docs/migrating.md: every line of its ```sh blocks (comments and continuations joined)."""
+def guide_blocks() -> list[list[str]]:
+    """The commands of docs/migrating.md: every line of its ```sh blocks (comments and continuations joined),
+    block by block."""
     text = (ROOT / "docs" / "migrating.md").read_text()
-    commands = []
+    blocks = []
     for block in re.findall(r"```sh\n(.*?)```", text, flags=re.S):
+        commands = []
         for line in block.replace("\\\n", " ").splitlines():
             line = line.split(" # ")[0].strip()
             if line and not line.startswith("#"):
                 commands.append(line)
-    return commands
+        blocks.append(commands)
+    return blocks
 
 
-def test_every_command_of_the_migration_guide(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+def guide_commands() -> list[str]:
+    return [command for block in guide_blocks() for command in block]
+
+
+def guide_chains() -> list[list[str]]:
+    """The guide's blocks joined where a block names a file that an earlier one writes (`-o FILE`), each chain
+    in the guide's order: the chains need nothing of each other, so each runs as a test of its own (the two
+    test processes share them)."""
+    blocks = guide_blocks()
+    chain_of = list(range(len(blocks)))  # block -> the first block of its chain
+    for later, block in enumerate(blocks):
+        names = {arg for command in block for arg in shlex.split(command)}
+        for earlier in range(later):
+            written = {argv[i + 1] for argv in map(shlex.split, blocks[earlier]) for i, a in enumerate(argv[:-1])
+                       if a == "-o"}  # fmt: skip
+            if written & names:
+                chain_of[later] = chain_of[earlier]
+    firsts = sorted(set(chain_of))
+    return [[c for b, block in enumerate(blocks) if chain_of[b] == first for c in block] for first in firsts]
+
+
+def _chain_id(chain: list[str]) -> str:
+    """The chain's first output file, or its script: `legacy_avoid.yaml`, `compare.py`, ..."""
+    argv = shlex.split(chain[0])
+    named = argv[argv.index("-o") + 1] if "-o" in argv else argv[1]
+    return Path(named).name
+
+
+def test_the_guide_chains_hold_every_command_once_in_order() -> None:
+    commands, chains = guide_commands(), guide_chains()
+    assert len(commands) >= 10 and len(chains) >= 3
+    assert sorted(c for chain in chains for c in chain) == sorted(commands)
+    for chain in chains:
+        assert [c for c in commands if c in chain] == chain  # the guide's order within a chain
+    assert "rtcpy check systems/legacy_avoid.yaml" in next(ch for ch in chains if _chain_id(ch) == "legacy_avoid.yaml")
+
+
+@pytest.mark.parametrize("chain", guide_chains(), ids=_chain_id)
+def test_every_command_of_the_migration_guide(chain: list[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                              capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
     """Each command of the guide, in a copy of the repository's files, in this process (`rtcpy` through
     `rtcpy.openrtm.cli.main`, which also takes import/export until rtcpy.cli wires them; `python FILE` through
-    runpy), on the virtual clock. The compare step is the test that every legacy component gives the native
-    outputs over a whole run."""
-    commands = guide_commands()
-    assert len(commands) >= 10
+    runpy), on the virtual clock; one chain of blocks per test. The compare step is the test that every legacy
+    component gives the native outputs over a whole run."""
     for d in ("examples", "configs", "systems"):
         shutil.copytree(ROOT / d, tmp_path / d, ignore=shutil.ignore_patterns("__pycache__"))
     monkeypatch.chdir(tmp_path)
-    for command in commands:
+    for command in chain:
         argv = shlex.split(command)
         assert "--clock real" not in command and (argv[:2] != ["rtcpy", "run"] or "--clock virtual" in command)
         capsys.readouterr()
