@@ -105,8 +105,8 @@ def name_server(corba: Any) -> Any:
 # that fixture is computed once, not once per process. The work is handed out longest first (LPT, list
 # scheduling: the last test to start is a short one, so the two processes finish within about one short test
 # of each other): a test's expected cost is its setup + call + teardown time [s] in the last run on this
-# machine (pytest's cache), else in tests/durations.json (measured once, for a fresh clone), else
-# UNKNOWN_DURATION.
+# machine (pytest's cache), else in tests/durations.json (for a fresh clone: the tests of 1 s or more of one
+# loaded run; only their order matters; refresh it from .pytest_cache/v/rtcpy/durations), else UNKNOWN_DURATION.
 
 SHARED_SCOPES = ("class", "module", "package")
 DURATIONS_KEY = "rtcpy/durations"
