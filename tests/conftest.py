@@ -165,6 +165,11 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     known = _known_durations(config)
     cost = {key: sum(known.get(i.nodeid, UNKNOWN_DURATION) for i in unit) for key, unit in units.items()}
     items[:] = [item for key in sorted(units, key=lambda k: -cost[k]) for item in units[key]]
+    config.stash[UNIT_COSTS] = cost
+
+
+UNIT_COSTS = pytest.StashKey[dict[str, float]]()
+"""The expected cost [s] of each unit of the collection, as ordered (tests/test_suite_order.py reads it)."""
 
 
 def pytest_runtest_logreport(report: pytest.TestReport) -> None:
