@@ -13,6 +13,7 @@ from typing import ClassVar
 import pytest
 
 from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, param
+from rtcpy._front import client
 from rtcpy.cli import _parser, _values_positional, main
 from rtcpy_idl import RTC
 
@@ -281,6 +282,15 @@ class Guard(DataFlowComponent):
 '''
 
 
+def ls_answers(sock: Path) -> bool:
+    """Whether the system on `sock` answers the request `rtcpy ls` makes."""
+    try:
+        client.request(sock, {"verb": "ls"})
+    except (client.ControlError, OSError):
+        return False
+    return True
+
+
 def test_rate_below_a_components_min_rate_is_refused_at_check_and_by_rtcpy_rate(tmp_path) -> None:
     """`rtcpy rate main 0.001` was accepted: a control loop once every 1000 s. Now refused, naming the component
     and the bound, at check and against a running system, and the rate is kept."""
@@ -302,8 +312,8 @@ def test_rate_below_a_components_min_rate_is_refused_at_check_and_by_rtcpy_rate(
         text=True,
     )
     try:
-        for _ in range(200):
-            if rtcpy("ls", env=env).returncode == 0:
+        for _ in range(200):  # until the system answers `ls` (asked from this process: no interpreter per poll)
+            if ls_answers(tmp_path / "ctl" / "guarded.sock"):
                 break
             assert proc.poll() is None, proc.communicate()[1]
             subprocess.run(["sleep", "0.05"], check=True)

@@ -31,6 +31,16 @@ def rtcpy(*args: str, env: dict[str, str], check: bool = True) -> subprocess.Com
     return r
 
 
+def all_active(sock: Path) -> bool:
+    """Whether every instance of the system answering on `sock` is ACTIVE: the request `rtcpy ls` makes, from
+    this process (waiting on a start costs no interpreter per poll)."""
+    try:
+        rows = client.request(sock, {"verb": "ls"})
+    except (client.ControlError, OSError):
+        return False
+    return all(row["state"] == "ACTIVE" for row in rows)
+
+
 @pytest.fixture
 def running_system(tmp_path: Path):
     env = dict(os.environ, RTCPY_CONTROL_DIR=str(tmp_path / "ctl"))
@@ -49,8 +59,7 @@ def running_system(tmp_path: Path):
             raise AssertionError(f"rtcpy run did not start: {proc.communicate()[1]}")
         time.sleep(0.05)
     for _ in range(100):  # the socket opens before activation: wait until every instance is ACTIVE
-        r = rtcpy("ls", "--json", env=env, check=False)
-        if r.returncode == 0 and all(row["state"] == "ACTIVE" for row in json.loads(r.stdout)):
+        if all_active(sock):
             break
         time.sleep(0.1)
     time.sleep(0.3)  # a few cycles, so the counters have something to show
