@@ -108,7 +108,7 @@ def name_server(corba: Any) -> Any:
 # machine (pytest's cache), else in tests/durations.json (for a fresh clone: the tests of 1 s or more of one
 # loaded run; only their order matters; refresh it from .pytest_cache/v/rtcpy/durations), else UNKNOWN_DURATION.
 # Real-time tests (real pty, real processes, CORBA peers) run beside the others, not in a serial pass after them:
-# they mostly wait, and a serial pass would leave a core idle for their whole time (T4's report measures it).
+# they mostly wait, and a serial pass would leave a core idle for their whole time.
 
 SHARED_SCOPES = ("class", "module", "package")
 DURATIONS_KEY = "rtcpy/durations"
