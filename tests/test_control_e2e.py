@@ -223,11 +223,16 @@ def fds(proc: subprocess.Popen[str]) -> int:
 
 
 def observers(env: dict[str, str], instance: str, port: str) -> int:
-    cat = json.loads(rtcpy("cat", instance, "--json", env=env).stdout)
+    """The port's observer count, by the request `rtcpy cat` makes, from this process (a poll costs no
+    interpreter, so it does not slow down the clients it waits for)."""
+    cat = client.request(Path(env["RTCPY_CONTROL_DIR"]) / "pipeline.sock", {"verb": "cat", "instance": instance})
     return next(p["observers"] for p in cat["ports"] if p["name"] == port)
 
 
-def poll(condition, seconds: float = 5.0) -> bool:
+START_WAIT = 20.0  # [s] for client processes to start: a Python interpreter takes seconds on a loaded machine
+
+
+def poll(condition, seconds: float = START_WAIT) -> bool:
     deadline = time.monotonic() + seconds
     while not condition():
         if time.monotonic() > deadline:
