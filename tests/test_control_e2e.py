@@ -250,7 +250,8 @@ def test_a_print_client_that_goes_away_frees_its_tap_and_descriptor_at_once(runn
     )
     try:
         assert poll(lambda: observers(env, "Source0", "out") == 1)
-        assert fds(proc) == before + 1
+        assert poll(lambda: fds(proc) == before + 1, 2.0), (fds(proc), before)  # the server closes a request's
+        # connection just after its answer: the count settles within moments
         printer.kill()
         printer.wait()
         assert poll(lambda: observers(env, "Source0", "out") == 0, 2.0)
