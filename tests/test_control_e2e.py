@@ -31,6 +31,16 @@ def rtcpy(*args: str, env: dict[str, str], check: bool = True) -> subprocess.Com
     return r
 
 
+def all_active(sock: Path) -> bool:
+    """Whether every instance of the system answering on `sock` is ACTIVE: the request `rtcpy ls` makes, from
+    this process (waiting on a start costs no interpreter per poll)."""
+    try:
+        rows = client.request(sock, {"verb": "ls"})
+    except (client.ControlError, OSError):
+        return False
+    return all(row["state"] == "ACTIVE" for row in rows)
+
+
 @pytest.fixture
 def running_system(tmp_path: Path):
     env = dict(os.environ, RTCPY_CONTROL_DIR=str(tmp_path / "ctl"))
@@ -49,8 +59,7 @@ def running_system(tmp_path: Path):
             raise AssertionError(f"rtcpy run did not start: {proc.communicate()[1]}")
         time.sleep(0.05)
     for _ in range(100):  # the socket opens before activation: wait until every instance is ACTIVE
-        r = rtcpy("ls", "--json", env=env, check=False)
-        if r.returncode == 0 and all(row["state"] == "ACTIVE" for row in json.loads(r.stdout)):
+        if all_active(sock):
             break
         time.sleep(0.1)
     time.sleep(0.3)  # a few cycles, so the counters have something to show
@@ -112,7 +121,11 @@ def test_control_verbs(running_system) -> None:
     assert not sock.exists() and not runtime.exists()
 
 
-def test_every_verb_has_help() -> None:
+def test_every_verb_has_help(capsys: pytest.CaptureFixture[str]) -> None:
+    """`rtcpy VERB --help` of every verb, through the command line's own entry point in this process (the
+    subprocess form of the command line is run by the other tests)."""
+    from rtcpy.cli import main
+
     for verb in (
         "run",
         "check",
@@ -132,8 +145,10 @@ def test_every_verb_has_help() -> None:
         "print",
         "call",
     ):
-        r = subprocess.run([sys.executable, "-m", "rtcpy", verb, "--help"], capture_output=True, text=True)
-        assert r.returncode == 0 and "usage: rtcpy" in r.stdout
+        capsys.readouterr()
+        with pytest.raises(SystemExit) as done:
+            main([verb, "--help"])
+        assert done.value.code == 0 and capsys.readouterr().out.startswith(f"usage: rtcpy {verb}"), verb
 
 
 def test_no_system_running_is_a_clear_error(tmp_path) -> None:
@@ -208,11 +223,16 @@ def fds(proc: subprocess.Popen[str]) -> int:
 
 
 def observers(env: dict[str, str], instance: str, port: str) -> int:
-    cat = json.loads(rtcpy("cat", instance, "--json", env=env).stdout)
+    """The port's observer count, by the request `rtcpy cat` makes, from this process (a poll costs no
+    interpreter, so it does not slow down the clients it waits for)."""
+    cat = client.request(Path(env["RTCPY_CONTROL_DIR"]) / "pipeline.sock", {"verb": "cat", "instance": instance})
     return next(p["observers"] for p in cat["ports"] if p["name"] == port)
 
 
-def poll(condition, seconds: float = 5.0) -> bool:
+START_WAIT = 20.0  # [s] for client processes to start: a Python interpreter takes seconds on a loaded machine
+
+
+def poll(condition, seconds: float = START_WAIT) -> bool:
     deadline = time.monotonic() + seconds
     while not condition():
         if time.monotonic() > deadline:
@@ -230,7 +250,8 @@ def test_a_print_client_that_goes_away_frees_its_tap_and_descriptor_at_once(runn
     )
     try:
         assert poll(lambda: observers(env, "Source0", "out") == 1)
-        assert fds(proc) == before + 1
+        assert poll(lambda: fds(proc) == before + 1, 2.0), (fds(proc), before)  # the server closes a request's
+        # connection just after its answer: the count settles within moments
         printer.kill()
         printer.wait()
         assert poll(lambda: observers(env, "Source0", "out") == 0, 2.0)
