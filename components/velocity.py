@@ -30,7 +30,7 @@ import numpy as np
 from rtcpy import DataFlowComponent, InPort, OutPort
 from rtcpy_idl import IIS, RTC
 
-__all__ = ["FAR", "MAX_OBSTACLES", "InputGuard", "VelocityFilter", "velocity_message"]
+__all__ = ["FAR", "MAX_OBSTACLES", "InputGuard", "VelocityFilter", "usable_circles", "velocity_message"]
 
 MAX_OBSTACLES = 10_000  # circles in one obstacle list; a longer list is refused (module docstring)
 FAR = 1.0e4  # [m] a coordinate or radius beyond 10 km is not a measurement (Hokuyo's longest range is 60 m)
@@ -64,19 +64,13 @@ class InputGuard:
         return None
 
     def obstacles(self, message: RTC.TimedObstacles) -> np.ndarray | None:
-        """The usable circles (N, 3) of x, y, r [m], or None when the list is refused whole."""
+        """The usable circles (N, 3) of x, y, r [m] (read-only: the same array for every consumer of this
+        datum, `usable_circles`), or None when the list is refused whole."""
         if len(message.obstacles) > MAX_OBSTACLES:
             self.oversized_obstacle_lists += 1
             return None
-        xyr = message.xyr
-        valid = (np.abs(xyr) <= FAR).all(axis=1)  # NaN compares false: dropped with the infinities
-        negative = xyr[:, 2] < 0
-        bad = int(np.count_nonzero(~valid) + np.count_nonzero(negative & valid))
-        if bad == 0:
-            return xyr
+        xyr, bad = usable_circles(message)
         self.invalid_obstacles += bad
-        xyr = xyr[valid]
-        xyr[:, 2] = np.maximum(xyr[:, 2], 0.0)
         return xyr
 
     def output(self, vx: float, va: float) -> tuple[float, float]:
@@ -88,6 +82,34 @@ class InputGuard:
 
     def as_dict(self) -> dict[str, int]:
         return asdict(self)
+
+
+#: the last datum cleaned: (message, its obstacles array, the usable circles, how many were invalid)
+_last_cleaned: tuple[RTC.TimedObstacles, np.ndarray, np.ndarray, int] | None = None
+
+
+def usable_circles(message: RTC.TimedObstacles) -> tuple[np.ndarray, int]:
+    """(circles (N, 3), invalid): the circles of `message` that say where an obstacle is (module docstring),
+    read-only, and how many were dropped or had their radius raised to 0. ObstacleMonitor, then CollisionDetection
+    or ObstacleAvoidance, receive the same datum each cycle (an in-process connector hands on the object, which
+    must not be mutated once written: `OutPort.write`), so the last datum's answer is kept and given again while
+    the very same message and obstacles array come (identity, with a reference held: no id is reused); any other
+    datum is converted afresh."""
+    global _last_cleaned
+    last = _last_cleaned
+    if last is not None and last[0] is message and last[1] is message.obstacles:
+        return last[2], last[3]
+    obstacles = message.obstacles
+    xyr = message.xyr
+    valid = (np.abs(xyr) <= FAR).all(axis=1)  # NaN compares false: dropped with the infinities
+    negative = xyr[:, 2] < 0
+    bad = int(np.count_nonzero(~valid) + np.count_nonzero(negative & valid))
+    if bad:
+        xyr = xyr[valid]
+        xyr[:, 2] = np.maximum(xyr[:, 2], 0.0)
+    xyr.flags.writeable = False
+    _last_cleaned = (message, obstacles, xyr, bad)
+    return xyr, bad
 
 
 class VelocityFilter(DataFlowComponent):
