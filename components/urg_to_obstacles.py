@@ -23,8 +23,11 @@ Algorithm (`scan_to_obstacles`)
 Extension: an optional service port `LRF` (consumer of LRFInfo). Connected to LRFCapture_URG's provider, the
 angle of data[0] and the resolution come from the sensor, so a switch of the LRF's configuration set (mode0 →
 mode1) keeps the obstacles where they are; unconnected, the configuration above is used, as in the seed.
-- The service is asked on every scan (three in-process calls, a few µs): a set that moves the window but
-  keeps the number of points is followed from the next scan, which a cache keyed on the scan length missed.
+- The service is asked on every scan (three calls; on a provider in this process whose operations are plain
+  methods, called directly as the port would, 1 µs instead of 25): a set that moves the window but keeps the
+  number of points is followed from the next scan, which a cache keyed on the scan length missed. What follows
+  from the geometry (cos/sin per step, the front sector's steps) is computed once per geometry, keyed on every
+  term of θ_i.
 - A scan whose length differs from getTotalScanPoints was taken under other settings than the service now
   describes (a switch happened in between): its angles are unknown, so it is dropped (`mismatched_scans`).
 - Before the sensor's first PP the service raises LRFNotReadyError and the configuration stands; any other
@@ -73,6 +76,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import inspect
 import math
 from pathlib import Path
 from typing import Any, ClassVar, NamedTuple
@@ -124,18 +128,26 @@ def _scan_xy(
     urg_pos_theta: float,
     min_valid_mm: int = MIN_VALID_MM,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """`scan_points` as two arrays x, y."""
+    """`scan_points` as two arrays x, y (d/1000 computed once for the bound and the kept distances: the same
+    values as d[keep]/1000)."""
     d = np.asarray(ranges_mm, dtype=float)
-    keep = np.flatnonzero((d >= min_valid_mm) & (d / 1000.0 <= max_dist))
+    dist = d / 1000.0
+    keep = dist <= max_dist
+    keep &= d >= min_valid_mm
     cos, sin = _directions(d.size, urg_res, urg_anglefront, urg_anglemin, urg_pos_theta)
-    dist = d[keep] / 1000.0
-    return urg_pos_x + dist * cos[keep], urg_pos_y + dist * sin[keep]
+    dist = dist[keep]
+    x = dist * cos[keep]
+    x += urg_pos_x
+    dist *= sin[keep]
+    dist += urg_pos_y
+    return x, dist
 
 
 @functools.lru_cache(maxsize=8)
 def _directions(n: int, urg_res: float, urg_anglefront: int, urg_anglemin: int, urg_pos_theta: float) -> Any:
     """cos θ_i, sin θ_i of the n steps of a scan, θ_i = (urg_anglemin + i − urg_anglefront)·urg_res [deg] +
-    urg_pos_theta: the same every scan, so computed once per geometry (read-only)."""
+    urg_pos_theta: the same every scan, so computed once per geometry (read-only). Keyed on every term of θ_i,
+    so a set that keeps the count but moves the window gets its own angles (issue 8, defect 20)."""
     theta = np.deg2rad((urg_anglemin + np.arange(n) - urg_anglefront) * urg_res) + urg_pos_theta
     cos, sin = np.cos(theta), np.sin(theta)
     cos.flags.writeable = sin.flags.writeable = False
@@ -163,28 +175,51 @@ def scan_to_obstacles(
     n = len(x)
     if n == 0:
         return np.zeros((0, 3))
-    big_r = obstacle_max_radius
+    return _thin_out(x, y, obstacle_max_radius)
+
+
+def _thin_out(x: np.ndarray, y: np.ndarray, big_r: float) -> np.ndarray:
+    """Steps 4–5 on the n ≥ 1 kept points: the circles (N, 3). Runs and pieces are consecutive in scan order
+    (path never decreases), so each is found by where it starts: no sorting, no scattered reductions; a few
+    ufuncs into arrays made once (this runs every scan: numpy's per-call cost, ~1 µs, is most of it)."""
+    n = len(x)
     step = np.hypot(x[1:] - x[:-1], y[1:] - y[:-1])
     breaks = step > big_r
     # arc length along the scan, with a jump of 4R at every break so that runs never share a piece
     path = np.zeros(n)
     np.cumsum(np.where(breaks, 4 * big_r, step), out=path[1:])
-    # Runs and pieces are consecutive in scan order (path never decreases), so each is found by where it
-    # starts: no sorting, no scattered reductions.
-    run_first = np.flatnonzero(np.concatenate(([True], breaks)))
-    run = np.cumsum(np.concatenate(([0], breaks)))
-    piece_in_run = np.floor((path - path[run_first][run]) / (2 * big_r)).astype(np.int64)
-    key = run * (n + 1) + piece_in_run
-    new_piece = np.concatenate(([True], key[1:] != key[:-1]))
+    # a run starts at 0 and after each break; each point's run starts at the path of its run's first point
+    # (np.repeat by run lengths: a copy, where a cumsum of run numbers and a gather cost 10× more)
+    run_start = np.empty(n, dtype=bool)
+    run_start[0] = True
+    run_start[1:] = breaks
+    start_path = np.repeat(path[run_start], _lengths(np.flatnonzero(run_start), n))
+    piece_in_run = np.floor((path - start_path) / (2 * big_r))
+    # a piece starts where a run starts or the piece number within the run changes
+    new_piece = run_start
+    new_piece[1:] |= piece_in_run[1:] != piece_in_run[:-1]
     first = np.flatnonzero(new_piece)  # where each piece starts
-    last = np.concatenate((first[1:], [n])) - 1
-    piece = np.cumsum(new_piece) - 1
-    mid = (path[first] + path[last]) / 2
-    cx = np.interp(mid, path, x)
-    cy = np.interp(mid, path, y)
-    reach = np.hypot(x - cx[piece], y - cy[piece])
-    r = np.clip(np.maximum.reduceat(reach, first), min(MIN_RADIUS, big_r), big_r)
-    return np.column_stack((cx, cy, r))
+    size = _lengths(first, n)  # its points
+    mid = path[first]
+    mid += path[first + size - 1]  # the path at its last point
+    mid /= 2
+    out = np.empty((len(first), 3))
+    cx, cy, r = out[:, 0], out[:, 1], out[:, 2]
+    cx[:] = np.interp(mid, path, x)
+    cy[:] = np.interp(mid, path, y)
+    reach = np.hypot(x - np.repeat(cx, size), y - np.repeat(cy, size))  # each point from its piece's centre
+    np.maximum(np.maximum.reduceat(reach, first), min(MIN_RADIUS, big_r), out=r)
+    np.minimum(r, big_r, out=r)
+    return out
+
+
+def _lengths(starts: np.ndarray, n: int) -> np.ndarray:
+    """The lengths of the consecutive groups of n items that begin at `starts` (ascending, starts[0] = 0)."""
+    size = np.empty_like(starts)
+    size[:-1] = starts[1:]
+    size[-1] = n
+    size -= starts
+    return size
 
 
 def blind_share(
@@ -223,17 +258,26 @@ def longest_failed_run(
 
 def _share(front: np.ndarray, min_valid_mm: int = MIN_VALID_MM) -> tuple[float, int]:
     """`blind_share` of the front sector's values."""
-    if front.size == 0:
+    return _share_of(_failed(front, min_valid_mm))
+
+
+def _share_of(failed: np.ndarray) -> tuple[float, int]:
+    """`blind_share` from which steps of the front sector failed (`_failed`)."""
+    if failed.size == 0:
         return 1.0, 0
-    return float(np.count_nonzero(_failed(front, min_valid_mm))) / front.size, front.size
+    return float(np.count_nonzero(failed)) / failed.size, failed.size
 
 
 def _wedge(front: np.ndarray, urg_res: float, min_valid_mm: int = MIN_VALID_MM) -> float:
     """`longest_failed_run` of the front sector's values."""
-    failed = _failed(front, min_valid_mm).astype(np.int8)
+    return _wedge_of(_failed(front, min_valid_mm), urg_res)
+
+
+def _wedge_of(failed: np.ndarray, urg_res: float) -> float:
+    """`longest_failed_run` from which steps of the front sector failed (`_failed`)."""
     if not failed.any():
         return 0.0
-    edges = np.diff(np.concatenate(([0], failed, [0])))
+    edges = np.diff(np.concatenate(([0], failed.astype(np.int8), [0])))
     starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
     return float((ends - starts).max()) * urg_res
 
@@ -241,10 +285,27 @@ def _wedge(front: np.ndarray, urg_res: float, min_valid_mm: int = MIN_VALID_MM) 
 def front_values(
     ranges_mm: np.ndarray, sector_deg: float, urg_res: float, urg_anglefront: int, urg_anglemin: int, theta: float
 ) -> np.ndarray:
-    """The values of the steps with |wrap(θ_i + theta)| ≤ sector_deg (one comparison: cos ≥ cos sector)."""
+    """The values of the steps with |wrap(θ_i + theta)| ≤ sector_deg (one comparison: cos ≥ cos sector), in scan
+    order; a view of `ranges_mm` when those steps are consecutive (the usual front sector), else a copy."""
     d = np.asarray(ranges_mm)
-    cos, _ = _directions(d.size, urg_res, urg_anglefront, urg_anglemin, theta)
-    return d[cos >= math.cos(math.radians(sector_deg)) - 1e-12]
+    return d[_front_steps(d.size, sector_deg, urg_res, urg_anglefront, urg_anglemin, theta)]
+
+
+@functools.lru_cache(maxsize=8)
+def _front_steps(
+    n: int, sector_deg: float, urg_res: float, urg_anglefront: int, urg_anglemin: int, theta: float
+) -> slice | np.ndarray:
+    """Which of the n steps lie in the front sector (`front_values`): a slice when they are consecutive, else
+    their indices (read-only); the same every scan of a geometry, so found once per geometry (keyed on every
+    term of θ_i, as `_directions`)."""
+    cos, _ = _directions(n, urg_res, urg_anglefront, urg_anglemin, theta)
+    steps = np.flatnonzero(cos >= math.cos(math.radians(sector_deg)) - 1e-12)
+    if steps.size == 0:
+        return slice(0, 0)
+    if steps[-1] - steps[0] + 1 == steps.size:
+        return slice(int(steps[0]), int(steps[-1]) + 1)
+    steps.flags.writeable = False
+    return steps
 
 
 def _failed(values: np.ndarray, min_valid_mm: int = MIN_VALID_MM) -> np.ndarray:
@@ -345,6 +406,7 @@ class Urg_to_Obstacles(DataFlowComponent):
         self.blind_episodes: list[list[float | None]] = []  # [start, end] [s since activation], the first MAX_EPISODES
         self.blind_episodes_total = 0
         self.activated_at = self.now()
+        self._plain: tuple[Any, bool] | None = None  # (the LRF's implementation, its operations are plain)
 
     def on_activated(self, ec_id: int) -> None:
         self.start_afresh()
@@ -390,8 +452,9 @@ class Urg_to_Obstacles(DataFlowComponent):
         """Whether this scan is blind (module docstring); counts, logs and emits at an episode's edges."""
         c = self.config
         front = front_values(ranges_mm, c.blind_sector, *geometry, c.urg_pos_theta)  # once a scan, for both rules
-        share, steps = _share(front, dmin)
-        wedge = _wedge(front, geometry.res_deg, dmin)
+        failed = _failed(front, dmin)
+        share, steps = _share_of(failed)
+        wedge = _wedge_of(failed, geometry.res_deg)
         self.blind_share, self.blind_wedge_deg = share, wedge
         # an episode begins above the bounds and ends only below half of them (hysteresis: a share or wedge
         # hovering at a bound would publish every other scan, so obstacle_timeout never stopped the robot)
@@ -456,9 +519,15 @@ class Urg_to_Obstacles(DataFlowComponent):
     async def _sensor_geometry(self, length: int) -> ScanGeometry | None:
         """Extension: the step geometry from the LRF service, asked for every scan (module docstring); None
         when the scan's length is not what the service publishes now."""
-        if await self.LRF.getTotalScanPoints() != length:
-            return None
-        offset, res = await self.LRF.getOffsetFOV(), await self.LRF.getResolution()
+        impl = self._plain_lrf()
+        if impl is not None:  # the same calls, without three coroutines a scan (~25 µs)
+            if impl.getTotalScanPoints() != length:
+                return None
+            offset, res = impl.getOffsetFOV(), impl.getResolution()
+        else:
+            if await self.LRF.getTotalScanPoints() != length:
+                return None
+            offset, res = await self.LRF.getOffsetFOV(), await self.LRF.getResolution()
         if not (math.isfinite(offset) and abs(offset) <= 4 * math.pi and 0 < res <= 2 * math.pi):
             raise ValueError(f"the LRF service answered offset {offset!r} rad, resolution {res!r} rad/step")
         res_deg = math.degrees(res)
@@ -468,6 +537,18 @@ class Urg_to_Obstacles(DataFlowComponent):
             self.log.info("scan geometry from LRF: %d points, first at %d steps from the front", length, first)
             self.sensor_geometry = geometry
         return geometry
+
+    def _plain_lrf(self) -> Any:
+        """The LRF provider's implementation when it is in this process and its three operations are plain
+        methods: calling them is what the service port does (`rtcpy._tasks.call`: the result is not awaitable),
+        asked on every scan all the same; None otherwise (through the port)."""
+        impl = getattr(self.LRF.provider, "implementation", None)
+        if impl is None:
+            return None
+        if self._plain is None or self._plain[0] is not impl:  # judged once per implementation
+            ops = ("getTotalScanPoints", "getOffsetFOV", "getResolution")
+            self._plain = (impl, not any(inspect.iscoroutinefunction(getattr(impl, op, None)) for op in ops))
+        return impl if self._plain[1] else None
 
     def status_text(self) -> str:
         if self.blind:
