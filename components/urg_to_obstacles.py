@@ -23,11 +23,11 @@ Algorithm (`scan_to_obstacles`)
 Extension: an optional service port `LRF` (consumer of LRFInfo). Connected to LRFCapture_URG's provider, the
 angle of data[0] and the resolution come from the sensor, so a switch of the LRF's configuration set (mode0 →
 mode1) keeps the obstacles where they are; unconnected, the configuration above is used, as in the seed.
-- The service is asked on every scan (three calls; on a provider in this process whose operations are plain
-  methods, called directly as the port would, 1 µs instead of 25): a set that moves the window but keeps the
-  number of points is followed from the next scan, which a cache keyed on the scan length missed. What follows
-  from the geometry (cos/sin per step, the front sector's steps) is computed once per geometry, keyed on every
-  term of θ_i.
+- The service is asked on every scan (three calls; a provider's implementation in this process is called as
+  the port calls it, `rtcpy._tasks.call`, without the port's layers: 5 µs instead of 25): a set that moves the
+  window but keeps the number of points is followed from the next scan, which a cache keyed on the scan length
+  missed. What follows from the geometry (cos/sin per step, the front sector's steps) is computed once per
+  geometry, keyed on every term of θ_i.
 - A scan whose length differs from getTotalScanPoints was taken under other settings than the service now
   describes (a switch happened in between): its angles are unknown, so it is dropped (`mismatched_scans`).
 - Before the sensor's first PP the service raises LRFNotReadyError and the configuration stands; any other
@@ -75,7 +75,6 @@ neighbouring points; a wall 1 m away gives ≥ 10× fewer circles than points; d
 from __future__ import annotations
 
 import functools
-import inspect
 import math
 from pathlib import Path
 from typing import Any, ClassVar, NamedTuple
@@ -83,6 +82,7 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 
 from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, ServiceConsumer, param
+from rtcpy._tasks import call
 from rtcpy_idl import RTC, LRFInfo, LRFNotReadyError
 
 __all__ = ["ScanGeometry", "Urg_to_Obstacles", "blind_share", "longest_failed_run", "scan_points", "scan_to_obstacles"]
@@ -405,7 +405,6 @@ class Urg_to_Obstacles(DataFlowComponent):
         self.blind_episodes: list[list[float | None]] = []  # [start, end] [s since activation], the first MAX_EPISODES
         self.blind_episodes_total = 0
         self.activated_at = self.now()
-        self._plain: tuple[Any, bool] | None = None  # (the LRF's implementation, its operations are plain)
 
     def on_activated(self, ec_id: int) -> None:
         self.start_afresh()
@@ -524,11 +523,11 @@ class Urg_to_Obstacles(DataFlowComponent):
     async def _sensor_geometry(self, length: int) -> ScanGeometry | None:
         """Extension: the step geometry from the LRF service, asked for every scan (module docstring); None
         when the scan's length is not what the service publishes now."""
-        impl = self._plain_lrf()
-        if impl is not None:  # the same calls, without three coroutines a scan (~25 µs)
-            if impl.getTotalScanPoints() != length:
+        impl = getattr(self.LRF.provider, "implementation", None)
+        if impl is not None:  # in this process: called as the port calls it (`call`), without its layers (~20 µs)
+            if await call(impl.getTotalScanPoints) != length:
                 return None
-            offset, res = impl.getOffsetFOV(), impl.getResolution()
+            offset, res = await call(impl.getOffsetFOV), await call(impl.getResolution)
         else:
             if await self.LRF.getTotalScanPoints() != length:
                 return None
@@ -542,18 +541,6 @@ class Urg_to_Obstacles(DataFlowComponent):
             self.log.info("scan geometry from LRF: %d points, first at %d steps from the front", length, first)
             self.sensor_geometry = geometry
         return geometry
-
-    def _plain_lrf(self) -> Any:
-        """The LRF provider's implementation when it is in this process and its three operations are plain
-        methods: calling them is what the service port does (`rtcpy._tasks.call`: the result is not awaitable),
-        asked on every scan all the same; None otherwise (through the port)."""
-        impl = getattr(self.LRF.provider, "implementation", None)
-        if impl is None:
-            return None
-        if self._plain is None or self._plain[0] is not impl:  # judged once per implementation
-            ops = ("getTotalScanPoints", "getOffsetFOV", "getResolution")
-            self._plain = (impl, not any(inspect.iscoroutinefunction(getattr(impl, op, None)) for op in ops))
-        return impl if self._plain[1] else None
 
     def status_text(self) -> str:
         if self.blind:

@@ -242,9 +242,9 @@ def test_the_cache_holds_one_datum_only() -> None:
     assert velocity._last_cleaned is not None and velocity._last_cleaned[2][0, 0] == 2.0
 
 
-# -- the LRF service asked every scan, directly when plain, through the port when not ---------------------
+# -- the LRF service asked every scan, its implementation called as the port calls it (plain or async) ------
 class AsyncLRF(FakeLRF):
-    """FakeLRF whose operations are coroutines: Urg_to_Obstacles must await them through the port."""
+    """FakeLRF whose operations are coroutines: Urg_to_Obstacles must await them, as the port does."""
 
     LRF: ServiceProvider[LRFInfo] = ServiceProvider(LRFInfo)
 
