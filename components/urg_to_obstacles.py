@@ -24,7 +24,7 @@ Extension: an optional service port `LRF` (consumer of LRFInfo). Connected to LR
 angle of data[0] and the resolution come from the sensor, so a switch of the LRF's configuration set (mode0 →
 mode1) keeps the obstacles where they are; unconnected, the configuration above is used, as in the seed.
 - The service is asked on every scan (three calls; a provider's implementation in this process is called as
-  the port calls it, `rtcpy._tasks.call`, without the port's layers: 5 µs instead of 25): a set that moves the
+  the port calls it, `rtcpy._tasks.call`, without the port's layers: 8 µs instead of 35): a set that moves the
   window but keeps the number of points is followed from the next scan, which a cache keyed on the scan length
   missed. What follows from the geometry (cos/sin per step, the front sector's steps) is computed once per
   geometry, keyed on every term of θ_i.
@@ -75,6 +75,7 @@ neighbouring points; a wall 1 m away gives ≥ 10× fewer circles than points; d
 from __future__ import annotations
 
 import functools
+import inspect
 import math
 from pathlib import Path
 from typing import Any, ClassVar, NamedTuple
@@ -82,7 +83,6 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 
 from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, ServiceConsumer, param
-from rtcpy._tasks import call
 from rtcpy_idl import RTC, LRFInfo, LRFNotReadyError
 
 __all__ = ["ScanGeometry", "Urg_to_Obstacles", "blind_share", "longest_failed_run", "scan_points", "scan_to_obstacles"]
@@ -316,6 +316,14 @@ def _failed(values: np.ndarray, min_valid_mm: int = MIN_VALID_MM) -> np.ndarray:
     return failed
 
 
+async def _answer(result: Any) -> Any:
+    """An operation's result as the service port gives it (`rtcpy._tasks.call`): awaited when awaitable; a
+    number (the LRF's plain methods) is returned at once, without the ABC check of inspect.isawaitable."""
+    if type(result) in (int, float) or not inspect.isawaitable(result):
+        return result
+    return await result
+
+
 class ScanGeometry(NamedTuple):
     """Where a scan's values point: data[i] is (anglemin + i − anglefront)·res_deg degrees from the front."""
 
@@ -524,10 +532,10 @@ class Urg_to_Obstacles(DataFlowComponent):
         """Extension: the step geometry from the LRF service, asked for every scan (module docstring); None
         when the scan's length is not what the service publishes now."""
         impl = getattr(self.LRF.provider, "implementation", None)
-        if impl is not None:  # in this process: called as the port calls it (`call`), without its layers (~20 µs)
-            if await call(impl.getTotalScanPoints) != length:
+        if impl is not None:  # in this process: called as the port calls it, without its layers (~30 µs)
+            if await _answer(impl.getTotalScanPoints()) != length:
                 return None
-            offset, res = await call(impl.getOffsetFOV), await call(impl.getResolution)
+            offset, res = await _answer(impl.getOffsetFOV()), await _answer(impl.getResolution())
         else:
             if await self.LRF.getTotalScanPoints() != length:
                 return None
