@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from hypothesis import settings
+from hypothesis import HealthCheck, settings
 
 import rtcpy
 
@@ -19,9 +19,11 @@ FIXTURES = ROOT.parent / "shared" / "fixtures"
 # CI runs the property tests on hypothesis' fixed examples, so a run of main is the same run every time (a
 # counterexample found on a developer's machine, where the search is random, becomes an @example); locally
 # the search stays random to find new ones.
-settings.register_profile("ci", derandomize=True, database=None, print_blob=True)
-if os.environ.get("CI"):
-    settings.load_profile("ci")
+# Timing stays out of pass/fail: no per-example deadline and no "too slow" health check (both fail on a loaded
+# two-core machine, which says nothing about the property).
+settings.register_profile("rtcpy", deadline=None, suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile("ci", parent=settings.get_profile("rtcpy"), derandomize=True, database=None, print_blob=True)
+settings.load_profile("ci" if os.environ.get("CI") else "rtcpy")
 
 
 @pytest.fixture

@@ -751,11 +751,11 @@ def test_a_job_that_computes_longer_than_the_pump_wait_stays_one_step(monkeypatc
     run differed from the last (the goal at x = 11.806 against 11.801)."""
     from rtcpy.openrtm import worker as worker_module
 
-    monkeypatch.setattr(worker_module, "PUMP_WAIT", 0.05)
-    monkeypatch.setattr(worker_module, "PUMP_BUDGET", 0.1)
+    monkeypatch.setattr(worker_module, "PUMP_WAIT", 0.1)
+    monkeypatch.setattr(worker_module, "PUMP_BUDGET", 0.2)
 
     def compute() -> int:
-        end, n = time.thread_time() + 0.3, 0  # 0.3 s of this thread's CPU: past both bounds, whatever the load
+        end, n = time.thread_time() + 0.4, 0  # 0.4 s of this thread's CPU: past both bounds, whatever the load
         while time.thread_time() < end:
             n += 1
         return n

@@ -22,8 +22,8 @@ Crossing between the two sides:
   that call runs (the callee may sleep); a job that waits for something
   else the loop serves (a pseudo-terminal a simulated device answers) would wait forever: after `PUMP_WAIT`
   real seconds with no request, or `PUMP_BUDGET` real seconds in all, the pump gives the loop back and the
-  worker is not pumped again, unless the worker's thread used at least `BUSY_SHARE` of a core meanwhile (its
-  own CPU clock): then it computes, slowly on a loaded machine, and is not waiting, so the pump goes on, up to
+  worker is not pumped again, unless the worker's thread used `BUSY_CPU` (1 ms) or more meanwhile (its own
+  CPU clock): then it computes, slowly on a loaded machine, and is not waiting, so the pump goes on, up to
   `HOLD_LIMIT` (a run on a loaded machine stays the same run). Giving back is a warning; `pumped` is in the
   component's status. A job that must not be pumped
   (onInitialize: it may import for a long time, and nothing runs beside it yet) is submitted with `pump=False`.
@@ -57,7 +57,7 @@ log = logging.getLogger("rtcpy.openrtm")
 LOOP_CALL_TIMEOUT = 30.0  # [s] a worker waits this long at most for the loop to run one of its requests
 PUMP_WAIT = 1.0  # [s] of real time a pumped job may go without a request before the loop is given back
 PUMP_BUDGET = 2.0  # [s] of real time a pumped job may keep the loop's thread in all, unless its thread runs
-BUSY_SHARE = 0.05  # a pumped job whose thread used this share of a core since the last look computes, not waits
+BUSY_CPU = 0.001  # [s] of its thread's CPU time since the last look: a pumped job that used it computes, not waits
 HOLD_LIMIT = 10.0  # [s] of real time a job may hold virtual time; then virtual time moves on without it
 
 _Request = tuple[Callable[..., Any], tuple[Any, ...], bool]  # fn, args, whether it ends a pump
@@ -159,11 +159,13 @@ class Worker:
             return None
 
     def _busy_since(self, look: tuple[float, float | None]) -> tuple[bool, tuple[float, float | None]]:
-        """Whether the worker's thread ran at least BUSY_SHARE of the real time since `look`, and a new look."""
-        then, cpu = look
-        now, cpu_now = time.monotonic(), self._thread_cpu()
-        busy = cpu is not None and cpu_now is not None and cpu_now - cpu >= BUSY_SHARE * (now - then)
-        return busy, (now, cpu_now)
+        """Whether the worker's thread used BUSY_CPU or more since `look` (a thread blocked in a read uses
+        microseconds; one that computes, even with a tenth of a core on a loaded machine, far more), and a new
+        look. An absolute amount, not a share: a share would misjudge a thread just woken on a loaded machine."""
+        cpu = look[1]
+        cpu_now = self._thread_cpu()
+        busy = cpu is not None and cpu_now is not None and cpu_now - cpu >= BUSY_CPU
+        return busy, (time.monotonic(), cpu_now)
 
     def _hold(self, fut: asyncio.Future[Any], limit: float) -> None:
         if fut in self._held:
