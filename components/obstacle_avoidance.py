@@ -35,8 +35,9 @@ its velocity), spec 3.5
       keep it. Moving, brake as hard as the window allows on the arc with the longest free length with room;
       standing, turn in place toward the nearest heading free with room (5 at body_radius + space). At most
       ROOM_TURNS = 2 such turns without new ground (Progress.ground: the count starts afresh when the avoidance
-      has got interval_length farther from where it began; a turn is a new one after interval_length driven, so
-      one broken by a crawl or a cycle of braking counts once), and none once (c) has been chosen until an arc
+      has got interval_length farther from where it began; a turn is a new one after interval_length driven
+      since the last one counted, so one broken by a crawl or a cycle of braking counts once and crawls between
+      turns add up), none while stuck (Progress.stuck), and none once (c) has been chosen until an arc
       is open with room again: in front of a gap narrower than the room, keeping it would go round for ever
       (turn away, the path follower turns back, brake, ...), and the body-only tier threads the gap; turns that
       lead on are what keeping the room is for (a count per avoidance gave it up in posts_g120_s3 and s4,
@@ -716,7 +717,7 @@ class ObstacleAvoidance(VelocityFilter):
         self.escape_from: float | None = None  # [m] driven when the last way-out turn was made, while escaping
         self.room_turns = 0  # turns in place to keep the room since the avoidance last got new ground (ROOM_TURNS)
         self.room_ground = 0.0  # [m] Progress.ground at the last of them
-        self.room_driven = 0.0  # [m] Progress.driven at the last of them
+        self.room_driven = 0.0  # [m] Progress.driven at the last turn counted
         self.previous_kind = ""  # the kind of the last plan
         self.gave_up_room = False  # the body-only tier was chosen, and nothing open with room since
         self.plans = dict.fromkeys(KINDS, 0)  # how many outputs each branch of plan_velocity gave
@@ -758,23 +759,27 @@ class ObstacleAvoidance(VelocityFilter):
 
     def _count_room_turn(self) -> None:
         """A turn in place to keep the room (plan "room" at vx = 0): a new one (counted towards ROOM_TURNS) when
-        the robot has driven interval_length since the last (a turn broken by a crawl of a few millimetres, or
-        by a cycle of braking, is the same turn); the count starts afresh when the avoidance got new ground
-        (Progress.ground) since the last."""
+        the robot has driven interval_length since the last one counted (a turn broken by a crawl of a few
+        millimetres, or by a cycle of braking, is the same turn; room_driven moves only when a turn is counted,
+        so short crawls add up: turns 0.29 m apart at interval_length 0.3 are new ones every other time, where
+        measuring from the last turn of any kind kept the room through 200 of them); the count starts afresh
+        when the avoidance got new ground (Progress.ground) since the last."""
         p = self.progress
         if p.ground > self.room_ground:
             self.room_turns = 0
         if self.room_turns == 0 or p.driven - self.room_driven >= self.config.interval_length:
             self.room_turns += 1
-        self.room_ground, self.room_driven = p.ground, p.driven
+            self.room_driven = p.driven
+        self.room_ground = p.ground
 
     def _may_keep_room(self) -> bool:
         """Whether the room may be kept (plan_velocity's keep_room): not after the body-only tier was chosen
         until an arc is open with room again, nor after ROOM_TURNS turns for it that gained no new ground
         (Progress.ground): turns that lead somewhere are what keeping the room is for, and a count that did not
         start afresh with the ground made used up the room's turns on a way that led on (issue 14's posts_g120
-        worlds: the path follower turns the robot back toward the goal between two such turns)."""
-        if self.gave_up_room:
+        worlds: the path follower turns the robot back toward the goal between two such turns), nor while the
+        avoidance is stuck (Progress.stuck: whatever the count, keeping the room has led nowhere)."""
+        if self.gave_up_room or self.progress.stuck:
             return False
         return self.room_turns < ROOM_TURNS or self.progress.ground > self.room_ground
 

@@ -97,3 +97,27 @@ def test_new_ground_starts_the_count_afresh() -> None:
     assert not room_turn(oa, 11.0, 0.3 * 9) and oa.room_turns == 2  # no new ground since the last: counted
     oa.gave_up_room = True  # the body-only tier was chosen: not until an arc is open with room again
     assert not oa._may_keep_room()
+
+
+def test_turns_a_little_less_than_interval_length_apart_give_the_room_up() -> None:
+    """Before: room_driven moved at every turn, so turns 0.29 m apart (interval_length 0.3) were never a new one:
+    200 turns, 57.7 m driven, and the room was still kept. The crawls between turns add up now."""
+    from rtcpy_components.obstacle_avoidance import ROOM_TURNS, ObstacleAvoidance
+
+    oa = ObstacleAvoidance("OA0")
+    assert oa.config.interval_length == 0.3
+    kept = [room_turn(oa, 0.29 * k, 0.0) for k in range(200)]
+    assert oa.room_turns >= ROOM_TURNS and not kept[-1]
+    assert kept.index(False) == 2  # the first turn, then 0.58 m driven since it: the second one counted
+
+
+def test_the_room_is_not_kept_while_stuck() -> None:
+    """Before: _may_keep_room answered True with Progress.stuck, whatever the count."""
+    from rtcpy_components.obstacle_avoidance import ObstacleAvoidance
+
+    oa = ObstacleAvoidance("OA0")
+    assert room_turn(oa, 0.0, 0.0)  # one turn: the room may still be kept
+    oa.progress.stuck = True
+    assert not oa._may_keep_room()
+    oa.progress.stuck = False
+    assert oa._may_keep_room()
