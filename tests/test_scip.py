@@ -357,6 +357,45 @@ def test_hostile_pp_values_are_refused_naming_key_and_value(change: dict[str, st
         scip.parse_params(scip.parse_response(pp_frame(**change)))
 
 
+@pytest.mark.parametrize("dmin", ["0", "201", "5000", "262143"])
+def test_a_pp_dmin_outside_1_to_its_bound_is_refused(dmin: str) -> None:
+    """Reviewer, issue 9: DMIN was taken anywhere in 0..262143 mm. Every value under it is an error code, so
+    DMIN=5000 blinded the robot (with blind_fraction 1: no obstacle published), and DMIN=0 made the codes 1..19
+    obstacles 1 cm away. The PP answer is refused naming the key and the value and the bound."""
+    with pytest.raises(scip.BadParameters, match=rf"PP: DMIN={dmin} is outside 1\.\.{scip.DMIN_MAX_MM} \[mm\]"):
+        scip.parse_params(scip.parse_response(pp_frame(DMIN=dmin)))
+
+
+@pytest.mark.parametrize("dmin", ["1", "20", "23", "100", "200"])
+def test_the_dmin_of_every_known_model_is_taken(dmin: str) -> None:
+    """URG-04LX 20, UTM-30LX 23, UXM-30LX-E 100 (the fixtures' PP answers), and the bounds themselves."""
+    assert scip.parse_params(scip.parse_response(pp_frame(DMIN=dmin))).dmin == int(dmin)
+
+
+def test_a_device_saying_dmin_5000_puts_lrf_capture_in_error_naming_it(vrun) -> None:
+    """End to end on real SCIP bytes: a simulated URG whose PP says DMIN:5000 → LRFCapture_URG goes to ERROR with
+    the key, the value and the device in last_error, and publishes no scan."""
+    from rtcpy import LifeCycleState
+    from rtcpy_components.hokuyo.transport import register_memory_device, unregister_memory_device
+
+    from .test_lrf_capture_urg import HostileURG, start, stop, until, world
+
+    async def main() -> None:
+        sim = HostileURG(ranges=world)
+        sim.hostile = {"DMIN": 5000}
+        register_memory_device("mem:dmin5000", sim.memory_stream)
+        try:
+            lrf, _sink, ec = await start("mem:dmin5000")
+            await until(lambda: lrf.lifecycle_state is LifeCycleState.ERROR, "ERROR")
+            assert "DMIN=5000" in (lrf.last_error or "") and "mem:dmin5000" in (lrf.last_error or "")
+            assert lrf.counters.scans == 0
+            await stop(lrf, ec, sim)
+        finally:
+            unregister_memory_device("mem:dmin5000")
+
+    vrun(main())
+
+
 def test_pp_without_a_key_is_refused() -> None:
     with pytest.raises(scip.BadParameters, match="lacks SCAN"):
         scip.parse_params(scip.parse_response(pp_frame([x for x in PP_LINES if not x.startswith("SCAN")])))

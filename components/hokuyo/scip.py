@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = [
+    "DMIN_MAX_MM",
     "BadParameters",
     "ChecksumError",
     "FrameError",
@@ -360,9 +361,13 @@ class BadParameters(ScipError):
 
 # What a PP answer may say (SCIP 2.0): distances are sent in 3 characters of 6 bits (at most 262143 mm); step
 # numbers in 4 decimal digits (0..9999); a scan covers at most one turn (AMAX − AMIN < ARES); the motor turns
-# between 60 and 6000 rpm (1 to 100 scans a second; real URGs: 600 to 2400).
+# between 60 and 6000 rpm (1 to 100 scans a second; real URGs: 600 to 2400). DMIN is narrower than its encoding:
+# every value under it is read as an error code, not a range, so a DMIN of 5000 mm hides everything within 5 m
+# (with blind_fraction 1, no obstacle at all) and a DMIN of 0 turns the error codes 1..19 into obstacles 1 cm
+# away. It lies in 1..DMIN_MAX_MM.
+DMIN_MAX_MM = 200  # [mm] twice the largest DMIN of a model known here (UXM-30LX-E: 100; UTM-30LX 23, URG-04LX 20)
 _PP_BOUNDS = {
-    "DMIN": (0, (1 << 18) - 1, "mm"),
+    "DMIN": (1, DMIN_MAX_MM, "mm"),
     "DMAX": (1, (1 << 18) - 1, "mm"),
     "ARES": (1, 1 << 16, "steps per turn"),
     "AMIN": (0, 9999, "step"),
