@@ -34,8 +34,10 @@ robot.radius, its drive's max_acceleration and max_turn_acceleration, and its UR
 ahead on its urg_device. Each consumer's body_radius must be at least the radius, its acceleration (and
 ObstacleAvoidance's turn_acceleration) at most the drive's, and an Urg_to_Obstacles that reads that URG must
 declare its mount within the margin the stack keeps: |Δp| + 2·max_dist·sin(|Δθ|/2) ≤ min(body_radius) −
-radius. A real robot's truth is the user's to measure; a drive component may declare it with a classmethod
-``declared_robot(config, base_dir) -> Robot | None`` and the same rules apply.
+radius. Every robot comes from one hook, a classmethod ``declared_robot(config, base_dir) -> Robot | None`` of the
+drive's type: the Simulator's (simulator.py) gives that truth; a real robot's is the user's to measure, and a
+drive component declares it the same way. Robot refuses a non-finite or non-positive value (a NaN radius made
+every rule pass), and the drive is then reported itself. The URG is matched by resolved path (`same_device`).
 
 v [m/s] is the fastest speed the stack may be commanded or choose: the largest of the velocity sources' own
 bounds (PathFollower.cruise_speed, ObstacleAvoidance.max_speed), no more than the drive's max_speed when the
@@ -77,11 +79,11 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 from collections.abc import Iterator
 from dataclasses import dataclass
-from pathlib import Path
 
-from rtcpy import SourceError, expand
+from rtcpy import expand
 from rtcpy._system.checks import InstanceView, Problem, SystemView
 from rtcpy_idl import IIS, RTC
 
@@ -93,7 +95,6 @@ from .obstacle_monitor import ObstacleMonitor
 from .path_follower import PathFollower
 from .simulator import Simulator
 from .urg_to_obstacles import Urg_to_Obstacles
-from .world import load_world
 
 __all__ = [
     "CROSSING_SPEED",
@@ -105,6 +106,7 @@ __all__ = [
     "geometry_problems",
     "robot_problems",
     "robots",
+    "same_device",
     "scan_covers_path",
     "scan_window",
     "speed_bound",
@@ -496,47 +498,43 @@ class Robot:
     sensor_device: str | None = None
     sensor_from: str = ""
 
+    def __post_init__(self) -> None:
+        """Refuse what no robot is (ValueError naming the value): every comparison with NaN is false, so a NaN
+        radius or braking made the rules below pass silently (7 problems became 2)."""
+        for name, value, where in (
+            ("radius", self.radius, self.radius_from),
+            ("max_acceleration", self.max_acceleration, self.drive_from),
+            ("max_turn_acceleration", self.max_turn_acceleration, self.drive_from),
+        ):
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} {value!r} ({where}) is not a finite value above 0")
+        if self.sensor is not None and not all(isinstance(v, int | float) and math.isfinite(v) for v in self.sensor):
+            raise ValueError(f"sensor mount {self.sensor!r} ({self.sensor_from}) is not finite")
+
 
 def robots(view: SystemView) -> list[Robot]:
-    """The robots the system knows the truth of: each Simulator (its world's robot.radius, its drive limits, its
-    URG at the robot's centre facing ahead on its urg_device), and each instance whose type declares its robot
-    with a classmethod ``declared_robot(config, base_dir) -> Robot | None`` (a real drive whose parameters are
-    the robot's measured radius, braking and sensor mount). A world that cannot be read is left to the
-    Simulator's own check (it refuses the system itself)."""
-    found = []
+    """The robots the system knows the truth of: each instance whose type declares its robot with a classmethod
+    ``declared_robot(config, base_dir) -> Robot | None`` (the Simulator: its world's robot.radius, its drive
+    limits, its URG at the robot's centre facing ahead on its urg_device; a real drive whose parameters are the
+    robot's measured radius, braking and sensor mount). A robot that cannot be declared (a world that cannot be
+    read, a non-finite or non-positive value: Robot refuses it) is left out here and reported by
+    robot_problems."""
+    return [r for _, r in _declared(view) if isinstance(r, Robot)]
+
+
+def _declared(view: SystemView) -> Iterator[tuple[InstanceView, Robot | ValueError]]:
+    """(instance, its declared robot or why it could not be declared) for every type with ``declared_robot``."""
     for v in view.instances.values():
         hook = getattr(v.cls, "declared_robot", None)
-        if hook is not None:
+        if hook is None:
+            continue
+        try:
             robot = hook(v.config, v.base_dir)
-            if robot is not None:
-                found.append(robot)
-        elif v.is_a(Simulator):
-            robot = _simulated_robot(v)
-            if robot is not None:
-                found.append(robot)
-    return found
-
-
-def _simulated_robot(v: InstanceView) -> Robot | None:
-    path = Path(v.config.world)
-    if not path.is_absolute():
-        path = (v.base_dir or Path.cwd()) / path
-    try:
-        world = load_world(path)
-    except (SourceError, OSError, ValueError):
-        return None
-    c = v.config
-    return Robot(
-        source=v.name,
-        radius=float(world.robot.radius),
-        radius_from=f"{v.name}'s world {path.name}: robot.radius",
-        max_acceleration=float(c.max_acceleration),
-        max_turn_acceleration=float(c.max_turn_acceleration),
-        drive_from=f"{v.name}",
-        sensor=(0.0, 0.0, 0.0),
-        sensor_device=expand(c.urg_device),
-        sensor_from=f"{v.name}'s simulated URG, at the robot's centre facing ahead",
-    )
+        except ValueError as e:
+            yield v, e
+            continue
+        if robot is not None:
+            yield v, robot
 
 
 def robot_problems(view: SystemView) -> Iterator[Problem]:
@@ -549,7 +547,13 @@ def robot_problems(view: SystemView) -> Iterator[Problem]:
       sensor's device): an obstacle at max_dist is placed |Δp| + 2·max_dist·sin(|Δθ|/2) [m] from where it is;
       that must stay within the margin the stack keeps beyond the robot, min(body_radius) − radius."""
     consumers = [v for v in view.instances.values() if getattr(v.cls, "lookahead_needed", None) is not None]
-    for robot in robots(view):
+    found = []
+    for v, robot in _declared(view):
+        if isinstance(robot, ValueError):
+            yield Problem(v.name, f"its declared robot cannot be judged against: {robot}")
+        else:
+            found.append(robot)
+    for robot in found:
         for c in consumers:
             yield from _assumption_problems(c, robot)
         bodies = [float(b) for c in consumers if isinstance(b := getattr(c.config, "body_radius", None), int | float)]
@@ -589,10 +593,19 @@ def _assumption_problems(c: InstanceView, robot: Robot) -> Iterator[Problem]:
         )
 
 
+def same_device(a: str, b: str) -> bool:
+    """Whether two device names are one device: compared as resolved paths (`expand`, then `os.path.realpath`,
+    relative to the working directory both are opened from), so a relative path, `..`, `./` or a link to it is
+    the same device and does not skip the mount rule. In-process names (`mem:…`) resolve alike on both sides."""
+    return os.path.realpath(expand(a)) == os.path.realpath(expand(b))
+
+
 def _mount_problem(view: SystemView, u: InstanceView, robot: Robot, margin: float) -> Problem | None:
     """Urg_to_Obstacles' declared mount against the robot's sensor, when `u` reads that sensor."""
     lrf = _lrf_of(view, u)
-    if robot.sensor is None or lrf is None or expand(str(lrf.config.device_port)) != robot.sensor_device:
+    if robot.sensor is None or robot.sensor_device is None or lrf is None:
+        return None
+    if not same_device(str(lrf.config.device_port), robot.sensor_device):
         return None
     c = u.config
     x, y, th = robot.sensor

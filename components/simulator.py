@@ -57,17 +57,20 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Generic, Literal, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar, Generic, Literal, TypeVar
 
 import numpy as np
 
-from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, expand, is_virtual, param
+from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, SourceError, expand, is_virtual, param
 from rtcpy_idl import IIS, RTC
 from rtcpy_idl.iis import State
 
 from .hokuyo.simulated import MODELS, SimulatedURG
 from .hokuyo.transport import register_memory_device, unregister_memory_device
 from .world import World, load_world
+
+if TYPE_CHECKING:
+    from .safety import Robot
 
 __all__ = ["Drive", "Motion", "Simulator", "Thinned", "integrate", "move"]
 
@@ -318,6 +321,33 @@ class Simulator(DataFlowComponent):
         )
 
     _run: _Run | None = None
+
+    @classmethod
+    def declared_robot(cls, config: Config, base_dir: Path | None) -> Robot | None:
+        """The simulated robot, for the avoid stack's check (rtcpy_components.safety.robots): its world's
+        robot.radius, this drive's max_acceleration and max_turn_acceleration, and its URG at the robot's centre
+        facing ahead on urg_device. None when the world cannot be read (the Simulator's own check refuses the
+        system then)."""
+        from .safety import Robot  # safety imports this module
+
+        path = Path(config.world)
+        if not path.is_absolute():
+            path = (base_dir or Path.cwd()) / path
+        try:
+            world = load_world(path)
+        except (SourceError, OSError, ValueError):
+            return None
+        return Robot(
+            source="Simulator",
+            radius=float(world.robot.radius),
+            radius_from=f"the Simulator's world {path.name}: robot.radius",
+            max_acceleration=float(config.max_acceleration),
+            max_turn_acceleration=float(config.max_turn_acceleration),
+            drive_from="the Simulator",
+            sensor=(0.0, 0.0, 0.0),
+            sensor_device=expand(config.urg_device),
+            sensor_from="the Simulator's simulated URG, at the robot's centre facing ahead",
+        )
 
     def _world_path(self) -> Path:
         path = Path(self.config.world)

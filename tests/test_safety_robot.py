@@ -46,7 +46,9 @@ def test_a_wrong_mount_of_the_simulated_urg_is_refused_with_both_values(param: s
     box: every obstacle was placed where it is not. Refused, with the declared and the true mount."""
     text = refusal([("Urg_to_Obstacles0", param, value)])
     assert f"Urg_to_Obstacles0.{param}: the mount" in text, text
-    assert shown in text and "Simulator0's simulated URG, at the robot's centre facing ahead (0 m, 0 m, 0 rad)" in text
+    assert (
+        shown in text and "the Simulator's simulated URG, at the robot's centre facing ahead (0 m, 0 m, 0 rad)" in text
+    )
     assert "more than the 0.05 m the stack keeps beyond the robot" in text
 
 
@@ -54,7 +56,7 @@ def test_a_drive_that_brakes_less_than_the_stack_assumes_is_refused() -> None:
     """1b: Simulator0.max_acceleration 0.1 while the stack assumes 0.5 m/s²: it stops 5× later than planned."""
     text = refusal([("Simulator0", "max_acceleration", "0.1")])
     for inst in ("ObstacleMonitor0", "CollisionDetection0", "ObstacleAvoidance0"):
-        brakes = "acceleration 0.5 m/s² is more than the drive brakes: max_acceleration 0.1 m/s² (Simulator0)"
+        brakes = "acceleration 0.5 m/s² is more than the drive brakes: max_acceleration 0.1 m/s² (the Simulator)"
         assert f"{inst}.acceleration: {brakes}" in text
     assert "ObstacleAvoidance0.turn_acceleration" in refusal([("Simulator0", "max_turn_acceleration", "1")])
     load_system(AVOID, overrides=[("Simulator0", "max_acceleration", "0.5")])  # as much as assumed: passes
@@ -65,7 +67,7 @@ def test_a_body_radius_below_the_robots_is_refused(inst: str) -> None:
     """1c: body_radius below the robot's real radius (0.25 m in the world file) lets obstacles reach the body."""
     text = refusal([(inst, "body_radius", "0.2")])
     assert f"{inst}.body_radius: body_radius 0.2 m is below the robot's radius 0.25 m" in text
-    assert "Simulator0's world default.yaml: robot.radius" in text
+    assert "the Simulator's world default.yaml: robot.radius" in text
 
 
 def test_a_bigger_robot_in_the_world_is_judged_by_the_world(tmp_path: Path) -> None:
@@ -74,7 +76,7 @@ def test_a_bigger_robot_in_the_world_is_judged_by_the_world(tmp_path: Path) -> N
         (ROOT / "configs" / "worlds" / "default.yaml").read_text().replace("radius: 0.25}", "radius: 0.35}", 1)
     )
     text = refusal([("Simulator0", "world", str(world)), ("PathFollower0", "world", str(world))])
-    assert "body_radius 0.3 m is below the robot's radius 0.35 m (Simulator0's world big.yaml" in text
+    assert "body_radius 0.3 m is below the robot's radius 0.35 m (the Simulator's world big.yaml" in text
 
 
 def test_a_real_urg_is_not_judged_against_the_simulated_one() -> None:
@@ -184,3 +186,71 @@ def test_a_drive_that_declares_its_robot_is_judged_as_the_simulator() -> None:
     assert (
         list(robot_problems(replace(view, instances={**view.instances, "Drive0": replace(drive, config=fine)}))) == []
     )
+
+
+# -- the reviewer's findings 4-6 (issue 9) ---------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("radius", math.nan), ("max_acceleration", math.nan), ("max_turn_acceleration", math.inf),
+     ("radius", 0.0), ("max_acceleration", -0.5)],
+)  # fmt: skip
+def test_a_robot_with_a_non_finite_or_non_positive_value_is_a_problem_not_a_pass(field: str, value: float) -> None:
+    """Before: a declared_robot with a NaN radius or braking passed silently (every comparison with NaN is false:
+    7 problems became 2). Robot refuses it, naming the value, and the check reports the drive itself."""
+    with pytest.raises(ValueError, match=rf"{field} {value!r} \(.*\) is not a finite value above 0"):
+        Robot("Drive0", **{**GOOD_ROBOT, field: value})
+    with pytest.raises(ValueError, match="sensor mount"):
+        Robot("Drive0", **{**GOOD_ROBOT, "sensor": (0.0, math.nan, 0.0)})
+
+    class BadDrive(RealDrive):
+        @classmethod
+        def declared_robot(cls, config: ConfigModel, base_dir: Path | None) -> Robot:
+            return Robot("Drive0", **{**GOOD_ROBOT, field: value})
+
+    view = view_of(load_system(ROOT / "systems" / "avoid_real.yaml"))
+    drive = InstanceView("Drive0", BadDrive, BadDrive.Config(), "main")
+    problems = [str(p) for p in robot_problems(replace(view, instances={**view.instances, "Drive0": drive}))]
+    assert any(p.startswith("Drive0: its declared robot cannot be judged against:") and field in p for p in problems)
+
+
+GOOD_ROBOT: dict[str, object] = {
+    "radius": 0.25, "radius_from": "measured", "max_acceleration": 0.5, "max_turn_acceleration": 3.0,
+    "drive_from": "stop test", "sensor": (0.0, 0.0, 0.0), "sensor_device": "/dev/ttyACM0", "sensor_from": "tape",
+}  # fmt: skip
+
+
+def test_the_simulator_declares_its_robot_through_the_one_hook() -> None:
+    """robots() only calls ``declared_robot``: the Simulator is one such type (no special case beside it)."""
+    from rtcpy_components.safety import robots
+    from rtcpy_components.simulator import Simulator
+
+    assert hasattr(Simulator, "declared_robot")
+    robot = Simulator.declared_robot(Simulator.Config(), ROOT)
+    assert robot is not None and robot.radius == 0.25 and robot.sensor == (0.0, 0.0, 0.0)
+    assert Simulator.declared_robot(Simulator.Config(world="nowhere.yaml"), ROOT / "systems") is None
+    assert [r.radius for r in robots(view_of(load_system(AVOID)))] == [0.25]
+
+
+@pytest.mark.parametrize("spelling", ["relative", "dotdot", "link"])
+def test_the_mount_rule_matches_the_simulated_urg_by_resolved_path(
+    spelling: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Before: LRFCapture_URG0.device_port was compared with the Simulator's urg_device as strings, so another
+    spelling of the same path (relative, with `..`, through a link) skipped the mount rule."""
+    device = tmp_path / "urg0"
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "alias").symlink_to(tmp_path)  # made here: another name for the same directory
+    other = {
+        "relative": "urg0",
+        "dotdot": str(tmp_path / "sub" / ".." / "urg0"),
+        "link": str(tmp_path / "alias" / "urg0"),
+    }
+    text = refusal(
+        [
+            ("Simulator0", "urg_device", str(device)),
+            ("LRFCapture_URG0", "device_port", other[spelling]),
+            ("Urg_to_Obstacles0", "urg_pos_theta", "0.6"),
+        ]
+    )
+    assert "Urg_to_Obstacles0.urg_pos_theta: the mount" in text, text
