@@ -18,15 +18,19 @@ dropped). The robot then drives into what it cannot see. The rule, for every Urg
           3-o'clock-CCW convention (the sensor's front is 90°), turned by urg_pos_theta into the robot frame,
           must hold every direction from the sensor to the corridor (the arc spanned by its corners).
 
-The side envelope (what the scan must hold; S4 item 2). Looking along the path is not enough: a scan that sees
-the corridor but nothing beside it (a narrow window from a sensor behind the robot) sees a person crossing only
-once they are in the way, when the robot can no longer stop. The window and the range are therefore judged on
-the corridor's *envelope* (Corridor.envelope): widened on each side by CROSSING_SPEED · T [m], T = reaction +
+The side envelope (S4 item 2): a warning, not a refusal. A scan that sees the corridor but nothing beside it
+sees a person crossing only once they are in the way. The window and the range are therefore also judged on the
+corridor's *envelope* (Corridor.envelope): widened on each side by CROSSING_SPEED · T [m], T = reaction +
 v/acceleration [s] the time to see (reaction_time: one scan period and two context periods) and to brake to a
-stop, tapering to the corridor's own width at the robot's front (something there must already be in the way to
-be met: a convex hexagon bounding the points a person can come from and still reach the path before the
-robot's front passes). CROSSING_SPEED = 1.5 m/s, a brisk walk (ISO 13855 takes 1.6 m/s for a walking approach);
-nav2's collision_monitor polygons are the model. The blind sector is still judged on the corridor itself.
+stop, tapering to the corridor's own width at the robot's front (a convex hexagon bounding the points a person
+can come from and still reach the path before the robot's front passes). CROSSING_SPEED = 1.5 m/s, a brisk walk
+(ISO 13855 takes 1.6 m/s for a walking approach); nav2's collision_monitor polygons are the model. But no
+consumer here acts on what it sees beside the path (ObstacleMonitor and CollisionDetection stop for obstacles on
+the arc, nothing predicts a crosser), so seeing the sides changes nothing: with the checks bypassed, the full
+270° and ±46°/±50° windows at the true mount met 26 crossers (1.0 and 1.5 m/s, starting 1-7 s) with the same
+collisions and the same clearances. A scan short of the envelope is therefore logged as a warning at check and
+run (as blind_fraction 1 is), and refused only where it misses the corridor itself. Only the blind sector is
+judged on the corridor alone.
 
 What the robot is (S4 item 1, `robot_problems`): each setting of the stack may be in range and still assume
 another robot than the one driven. When the system holds the Simulator, its truth is known: its world's
@@ -306,12 +310,17 @@ def _corridor(who: str, config: object, need: float, speed: float, reaction: flo
     t = reaction + stopping
     side = CROSSING_SPEED * t
     stop_front = body + speed * reaction + (speed * stopping / 2)  # the front after reaction, then v²/(2a)
-    why = (
-        f"{who} must see {need:.3g} m ahead of the robot's centre, {2 * body:.3g} m wide, to stop from {speed:g} m/s, "
-        f"and {side:.3g} m to each side of it (a person crossing at {CROSSING_SPEED:g} m/s in the {t:.3g} s of "
-        f"reaction and braking)"
-    )
+    why = f"{who} must see {need:.3g} m ahead of the robot's centre, {2 * body:.3g} m wide, to stop from {speed:g} m/s"
     return Corridor(body, max(need, body), body, side, stop_front), why
+
+
+def _beside(corridor: Corridor) -> str:
+    """The side envelope's reason, appended to a consumer's why."""
+    t = corridor.side / CROSSING_SPEED
+    return (
+        f", and {corridor.side:.3g} m to each side of it (a person crossing at {CROSSING_SPEED:g} m/s in the "
+        f"{t:.3g} s of reaction and braking)"
+    )
 
 
 def scan_covers_path(view: SystemView) -> Iterator[Problem]:
@@ -331,11 +340,38 @@ def scan_covers_path(view: SystemView) -> Iterator[Problem]:
         if widthless:
             yield Problem(u.name, f"the path ahead cannot be judged: {widthless[0]}")
         needs = [(c, why) for c, why in needs if not math.isnan(c.half_width)]
-        wide = [(c.envelope(), why) for c, why in needs]  # the path and what can cross into it
-        yield from _worst(p for c, why in wide if (p := _range_problem(u, sensor, c, why)) is not None)
+        yield from _worst(p for c, why in needs if (p := _range_problem(u, sensor, c, why)) is not None)
         if lrf is not None:
-            yield from _worst(p for c, why in wide if (p := _window_problem(u, lrf, view, sensor, c, why)) is not None)
+            yield from _worst(p for c, why in needs if (p := _window_problem(u, lrf, view, sensor, c, why)) is not None)
+        _warn_side_envelope(view, u, lrf, sensor, needs)
         yield from _blind_problems(u, sensor, needs)
+
+
+def _warn_side_envelope(
+    view: SystemView,
+    u: InstanceView,
+    lrf: InstanceView | None,
+    sensor: tuple[float, float],
+    needs: list[tuple[Corridor, str]],
+) -> None:
+    """The side envelope (module docstring) is a warning, never a refusal: no consumer acts on what it sees beside
+    the path (ObstacleMonitor and CollisionDetection react to obstacles on the arc, none predicts a crosser), so
+    a scan that sees the path but not its sides behaves as one that sees both (±46° and ±50° windows at the true
+    mount kept the same 0.18 m from a crosser as the full 270°). Logged where the corridor itself is covered."""
+    wide = [(c.envelope(), why + _beside(c)) for c, why in needs]
+    found = [p for c, why in wide if (p := _range_problem(u, sensor, c, why, "the path ahead and its sides"))]
+    if lrf is not None:
+        found += [
+            p
+            for c, why in wide
+            if (p := _window_problem(u, lrf, view, sensor, c, why, "the path ahead and its sides lie"))
+        ]
+    for problem in _worst(iter(found)):
+        log.warning(
+            "%s (a warning: nothing in the stack acts on obstacles beside the path, so a crosser is met as soon as "
+            "they are in it whatever the scan sees beside it)",
+            problem,
+        )
 
 
 def _models(view: SystemView) -> list[str]:
@@ -428,7 +464,7 @@ def _worst(problems: Iterator[tuple[float, Problem]]) -> Iterator[Problem]:
 
 
 def _range_problem(
-    u: InstanceView, sensor: tuple[float, float], corridor: Corridor | Envelope, why: str
+    u: InstanceView, sensor: tuple[float, float], corridor: Corridor | Envelope, why: str, what: str = "the path ahead"
 ) -> tuple[float, Problem] | None:
     """max_dist must reach the corridor's farthest corner from the sensor; (shortfall [m], problem) if not."""
     reach = max(math.hypot(x - sensor[0], y - sensor[1]) for x, y in corridor.corners())
@@ -436,7 +472,7 @@ def _range_problem(
         return None
     text = (
         f"max_dist {u.config.max_dist:g} m is shorter than {reach:.3g} m, the distance from the sensor to the far "
-        f"corners of the path ahead and its sides: {why}"
+        f"corners of {what}: {why}"
     )
     return reach - u.config.max_dist, Problem(u.name, text, "max_dist")
 
@@ -456,6 +492,7 @@ def _window_problem(
     sensor: tuple[float, float],
     corridor: Corridor | Envelope,
     why: str,
+    what: str = "the path ahead lies",
 ) -> tuple[float, Problem] | None:
     """The LRF's window, turned by urg_pos_theta, must face the whole corridor (module docstring), on the
     simulated URG's model, or on every model known when no Simulator is in the system; (missing [deg], problem)
@@ -470,7 +507,7 @@ def _window_problem(
         text = (
             f"the scan faces {first + heading:.4g}°..{first + heading + width:.4g}° (robot frame, 0° ahead, CCW: "
             f"{lrf.name} start_deg {lrf.config.start_deg:g}, end_deg {lrf.config.end_deg:g} on a {model}, turned "
-            f"by {u.name} urg_pos_theta {u.config.urg_pos_theta:g} rad) but the path ahead and its sides lie at "
+            f"by {u.name} urg_pos_theta {u.config.urg_pos_theta:g} rad) but {what} at "
             f"{arc_lo:.4g}°..{arc_lo + arc_width:.4g}°: {why}"
         )
         if heading and covers(first, width, arc_lo, arc_width):  # facing the path unturned: the heading is to blame

@@ -112,9 +112,8 @@ contexts: {{main: {{type: periodic, rate: 40}}}}
 components:
   Scan0: {{type: 'tests.test_obstacle_components:FakeScan', config: {{wall: {wall}}}}}
   Cmd0: {{type: 'tests.test_obstacle_components:Command'}}
-  # Cmd0 declares no speed bound and no drive is here: judged at 1 m/s, the monitor needs 4.05 m ahead and
-  # 3.22 m to each side (a person crossing at 1.5 m/s while it brakes): 5.34 m to the far corner (safety.py)
-  Urg_to_Obstacles0: {{type: Urg_to_Obstacles, config: {{max_dist: 5.5}}}}
+  # Cmd0 declares no speed bound and no drive is here: judged at 1 m/s, the monitor needs 4.05 m (safety.py)
+  Urg_to_Obstacles0: {{type: Urg_to_Obstacles, config: {{max_dist: 4.5}}}}
   ObstacleMonitor0:
     type: ObstacleMonitor
     config: {{body_radius: 0.25, acceleration: 0.5, space: 0.5, waittime: 2.0}}

@@ -84,12 +84,10 @@ def test_a_setting_that_blinds_the_stack_is_refused_at_start(overrides: list, bl
 
 
 def test_too_short_a_range_for_the_stopping_distance_names_the_formula_terms() -> None:
-    # CollisionDetection0: 0.3 + 0.4²/(2·0.5) + 0.3 = 0.76 m; the monitor needs 1.82 m ahead and, beside it,
-    # 1.5 m/s × (0.075 s + 0.4/0.5 s) = 1.31 m: its far corner (1.82, 0.3 + 1.31) is 2.43 m away. 2 m is
-    # refused (it passed before the side margin), 2.5 m passes
-    assert "max_dist 1.5 m" in refusal([("Urg_to_Obstacles0", "max_dist", "1.5")])
-    assert "max_dist 2 m is shorter than 2.43 m" in refusal([("Urg_to_Obstacles0", "max_dist", "2")])
-    load_system(AVOID, overrides=[("Urg_to_Obstacles0", "max_dist", "2.5")])
+    # CollisionDetection0: 0.3 + 0.4²/(2·0.5) + 0.3 = 0.76 m; the monitor needs 1.82 m ahead, its far corner
+    # (1.82, 0.3) 1.84 m away: 1.5 m is refused, 2 m passes (the side envelope, 2.43 m, is a warning only)
+    assert "max_dist 1.5 m is shorter than 1.84 m" in refusal([("Urg_to_Obstacles0", "max_dist", "1.5")])
+    load_system(AVOID, overrides=[("Urg_to_Obstacles0", "max_dist", "2")])
     # a faster robot needs more: cruise 1 m/s → the monitor needs 0.3 + 0.3 + 2·(1 + 0.3) + 0.3 = 3.5 m
     text = refusal([("PathFollower0", "cruise_speed", "1.0"), ("ObstacleAvoidance0", "max_speed", "1.0")])
     assert "max_dist 3 m" in text and "must see 3.5 m ahead" in text and "to stop from 1 m/s" in text

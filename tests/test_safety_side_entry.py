@@ -1,14 +1,18 @@
-"""Issue 9, S4 item 2: a narrow window declared behind the robot (Urg_to_Obstacles0.urg_pos_x = -1, the scan
-±14° about ahead) passed the coverage check, which looked only along the path, and a person crossing from the
-side was hit: nothing beside the path was seen before it was in it. The check now requires the scan to hold the
-path and what can cross into it at CROSSING_SPEED (1.5 m/s) while the stack reacts and brakes
-(rtcpy_components.safety, Corridor.envelope). End to end on the virtual clock, in a world where a person crosses
-at 1 m/s: that configuration, run with the checks bypassed, hits the person, and is refused; the shipped
-avoid.yaml passes the check and does not."""
+"""Issue 9, S4 item 2 as the reviewer judged it. The side envelope (the scan must hold the path widened by
+CROSSING_SPEED × (reaction + v/a), Corridor.envelope) refused windows that behave safely: no consumer acts on
+what it sees beside the path (ObstacleMonitor and CollisionDetection react to obstacles on the arc only), so a
+crosser is met when they enter the path whatever the scan sees beside it. Measured (checks bypassed, a person
+crossing at x = 3 m, 1.0 and 1.5 m/s, starting 1-7 s, 26 crossings): the full 270°, ±46° and ±50° windows at
+the true mount collide in exactly the same crossings (the person walking into the robot, which nothing without
+prediction avoids) and keep the same clearance in the others. So the envelope is a warning, logged at check and
+run; what is refused is what the rules really catch, shown end to end here: a window that misses the path
+itself (±14°: the robot hits the default world's box), and a sensor declared where it is not (urg_pos_x = -1,
+the first version's example, whose collision came from the wrong mount: the mount rule refuses it)."""
 
 from __future__ import annotations
 
 import asyncio
+import logging
 from pathlib import Path
 
 import pytest
@@ -22,11 +26,15 @@ from rtcpy_components.safety import CROSSING_SPEED, Corridor
 from .conftest import ROOT
 
 AVOID = ROOT / "systems" / "avoid.yaml"
-NARROW_BEHIND = [
-    ("Urg_to_Obstacles0", "urg_pos_x", "-1"),
-    ("LRFCapture_URG0", "start_deg", "76"),  # 90° ± 14°: the sensor's front, 3-o'clock CCW convention
+NARROW = [  # ±14° about ahead (the sensor's front is 90°, 3-o'clock CCW convention), at the true mount
+    ("LRFCapture_URG0", "start_deg", "76"),
     ("LRFCapture_URG0", "end_deg", "104"),
 ]
+JUST_THE_PATH = [  # ±46°: the path ahead (±45° from the centre for the 0.3 m body) and hardly anything beside it
+    ("LRFCapture_URG0", "start_deg", "44"),
+    ("LRFCapture_URG0", "end_deg", "136"),
+]
+BYPASS = (("min_rate", checks.rate_problems),)  # every check but the rate's: to run what the rules refuse
 
 
 def _crossing_world(tmp_path: Path) -> Path:
@@ -51,12 +59,14 @@ def _overrides(world: Path, extra: list[tuple[str, str, str]]) -> list[tuple[str
     ]
 
 
-def _collisions(vrun, overrides: list[tuple[str, str, str]], tmp_path: Path) -> tuple[int, float]:
+def _collisions(
+    vrun, overrides: list[tuple[str, str, str]], tmp_path: Path, seconds: float = 14.0
+) -> tuple[int, float]:
     async def main() -> tuple[int, float]:
         system = load_system(AVOID, overrides=overrides)
         await system.start()
         try:
-            await asyncio.sleep(14.0)  # virtual: the person has crossed, the robot is past x = 3 m
+            await asyncio.sleep(seconds)  # virtual; 14 s: the person has crossed, the robot is past x = 3 m
             report = system.components["Simulator0"].report(tmp_path)
         finally:
             await system.stop()
@@ -65,19 +75,43 @@ def _collisions(vrun, overrides: list[tuple[str, str, str]], tmp_path: Path) -> 
     return vrun(main())
 
 
-def test_a_narrow_window_behind_the_robot_hits_a_crossing_person_and_is_refused(
+def test_a_scan_of_just_the_path_is_accepted_with_a_warning_and_meets_a_crosser_as_the_full_one(
+    vrun, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Before: refused ("the path ahead and its sides lie at ..."). Now a warning that names the envelope, and the
+    run keeps the same clearance from the crossing person as the shipped 270° window (0.18 m, 0 collisions)."""
+    world = _crossing_world(tmp_path)
+    with caplog.at_level(logging.WARNING, logger="rtcpy_components.safety"):
+        load_system(AVOID, overrides=_overrides(world, JUST_THE_PATH))
+    warned = [r.getMessage() for r in caplog.records if "the path ahead and its sides lie at" in r.getMessage()]
+    assert warned and "a person crossing at 1.5 m/s" in warned[0] and "a warning" in warned[0], caplog.text
+    narrow = _collisions(vrun, _overrides(world, JUST_THE_PATH), tmp_path)
+    full = _collisions(vrun, _overrides(world, []), tmp_path)
+    assert narrow[0] == full[0] == 0
+    assert narrow[1] >= full[1] - 0.01 and full[1] > 0.05, (narrow, full)
+
+
+def test_a_window_that_misses_the_path_is_refused_and_would_hit_the_box(
     vrun, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    world = _crossing_world(tmp_path)
+    """What the corridor rule catches: ±14° at the true mount sees the path's middle, not its edges (±45° from
+    the centre). Refused; run anyway (checks bypassed) in the default world, the robot hits the box."""
+    device = [("Simulator0", "urg_device", "mem:narrow"), ("LRFCapture_URG0", "device_port", "mem:narrow")]
     with pytest.raises(SourceError) as e:
-        load_system(AVOID, overrides=_overrides(world, NARROW_BEHIND))
+        load_system(AVOID, overrides=[*device, *NARROW])
     text = str(e.value)
-    assert "LRFCapture_URG0.start_deg: the scan faces -14°..14°" in text, text
-    assert "the path ahead and its sides lie at" in text and "a person crossing at 1.5 m/s" in text
-    # what the refusal prevents: the same system with the checks bypassed hits the person
-    monkeypatch.setattr(checks, "system_checks", lambda: (("min_rate", checks.rate_problems),))
-    hits, _ = _collisions(vrun, _overrides(world, NARROW_BEHIND), tmp_path)
-    assert hits >= 1
+    assert "LRFCapture_URG0.start_deg: the scan faces -14°..14°" in text and "the path ahead lies at" in text, text
+    monkeypatch.setattr(checks, "system_checks", lambda: BYPASS)
+    hits, clearance = _collisions(vrun, [*device, *NARROW], tmp_path, seconds=45.0)
+    assert hits >= 1 and clearance < 0, (hits, clearance)
+
+
+def test_a_sensor_declared_behind_the_robot_is_refused_by_the_mount_rule(tmp_path: Path) -> None:
+    """The first version's example (urg_pos_x = -1 with a ±14° window) hit the crosser because every obstacle was
+    placed 1 m from where it is: the mount rule refuses it, whatever the window."""
+    for extra in ([("Urg_to_Obstacles0", "urg_pos_x", "-1"), *NARROW], [("Urg_to_Obstacles0", "urg_pos_x", "-1")]):
+        with pytest.raises(SourceError, match="Urg_to_Obstacles0.urg_pos_x: the mount"):
+            load_system(AVOID, overrides=_overrides(_crossing_world(tmp_path), extra))
 
 
 def test_the_shipped_system_passes_and_keeps_clear_of_the_crossing_person(vrun, tmp_path: Path) -> None:
@@ -85,11 +119,13 @@ def test_the_shipped_system_passes_and_keeps_clear_of_the_crossing_person(vrun, 
     assert hits == 0 and clearance > 0.05
 
 
-def test_every_shipped_lrf_mode_holds_the_side_envelope() -> None:
+def test_every_shipped_lrf_mode_holds_the_side_envelope(caplog: pytest.LogCaptureFixture) -> None:
     """mode1 (the front 180°) is the narrowest shipped set: the envelope's widest direction from the centre,
-    its bend at (0.49 m, ±1.61 m), is at 73°, inside ±90°."""
-    for mode in ("mode0", "mode1", "mode2"):
-        load_system(AVOID, config_sets={"LRFCapture_URG0": mode})
+    its bend at (0.49 m, ±1.61 m), is at 73°, inside ±90°: no warning."""
+    with caplog.at_level(logging.WARNING, logger="rtcpy_components.safety"):
+        for mode in ("mode0", "mode1", "mode2"):
+            load_system(AVOID, config_sets={"LRFCapture_URG0": mode})
+    assert "its sides" not in caplog.text
 
 
 def _on_or_inside(points: list[tuple[float, float]], x: float, y: float, eps: float = 1e-9) -> bool:

@@ -21,6 +21,6 @@ components:
     config: {device_port: '${RTCPY_RUNTIME_DIR}/urg0'}
   Urg_to_Obstacles0:
     type: Urg_to_Obstacles
-    config: {obstacle_max_radius: 0.05, max_dist: 4.0}   # 4 m: the control side may drive at the drive's 1 m/s (safety.py)
+    config: {obstacle_max_radius: 0.05, max_dist: 3.0}
 connections:
   - {from: LRFCapture_URG0.RangeData, to: Urg_to_Obstacles0.urg, properties: {subscription: flush, buffer_length: 1}}

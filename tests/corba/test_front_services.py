@@ -23,9 +23,8 @@ name: lrfclient
 corba: {{nameservers: ['{ns}'], naming_format: 'client/%n.rtc'}}
 contexts: {{main: {{type: periodic, rate: 40}}}}
 components:
-  # obstacles that may go to another process are judged at 1 m/s: the path and its sides reach 3.87 m (safety.py)
-  UrgB: {{type: Urg_to_Obstacles, config: {{max_dist: 4.0}}}}
-  UrgC: {{type: Urg_to_Obstacles, config: {{max_dist: 4.0}}}}
+  UrgB: {{type: Urg_to_Obstacles}}
+  UrgC: {{type: Urg_to_Obstacles}}
 connections:
   - {{from: sensor/LRFCapture_URG0.RangeData, to: UrgB.urg, properties: {{subscription: flush, buffer_length: 1}}}}
   - {{from: sensor/LRFCapture_URG0.RangeData, to: UrgC.urg, properties: {{subscription: flush, buffer_length: 1}}}}
