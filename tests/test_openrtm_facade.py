@@ -8,7 +8,6 @@ import math
 import sys
 import textwrap
 import threading
-import time
 import types
 from pathlib import Path
 from typing import Any
@@ -742,37 +741,6 @@ def test_a_job_waiting_for_the_loop_is_given_the_loop(monkeypatch: pytest.Monkey
 
     first, second, pumped, end = run(main(), clock="virtual")
     assert first is True and second == 1.0 and pumped and end == 1.0
-
-
-def test_a_job_that_computes_longer_than_the_pump_wait_stays_one_step(monkeypatch: pytest.MonkeyPatch) -> None:
-    """A job that computes (slowly, on a loaded machine) longer than PUMP_WAIT and PUMP_BUDGET without a request
-    is not waiting for the loop: its thread's CPU clock moves, so it stays pumped (done within `submit`, one step
-    of the loop) and later jobs are pumped too; before, a mixed system on a loaded machine lost its pump and its
-    run differed from the last (the goal at x = 11.806 against 11.801)."""
-    from rtcpy.openrtm import worker as worker_module
-
-    monkeypatch.setattr(worker_module, "PUMP_WAIT", 0.1)
-    monkeypatch.setattr(worker_module, "PUMP_BUDGET", 0.2)
-
-    def compute() -> int:
-        end, n = time.thread_time() + 0.4, 0  # 0.4 s of this thread's CPU: past both bounds, whatever the load
-        while time.thread_time() < end:
-            n += 1
-        return n
-
-    async def main() -> tuple[bool, bool, bool]:
-        loop = asyncio.get_running_loop()
-        w = worker_module.Worker("w", loop)
-        first = w.submit(compute)
-        done_at_once = first.done()
-        await first
-        second = w.submit(lambda: "next")
-        pumped_again = second.done()
-        await second
-        w.stop()
-        return done_at_once, pumped_again, w.pumped
-
-    assert run(main(), clock="virtual") == (True, True, True)
 
 
 def test_hold_and_release_stay_balanced_when_a_service_call_times_out() -> None:

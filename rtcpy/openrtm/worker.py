@@ -22,10 +22,7 @@ Crossing between the two sides:
   that call runs (the callee may sleep); a job that waits for something
   else the loop serves (a pseudo-terminal a simulated device answers) would wait forever: after `PUMP_WAIT`
   real seconds with no request, or `PUMP_BUDGET` real seconds in all, the pump gives the loop back and the
-  worker is not pumped again, unless the worker's thread used `BUSY_CPU` (1 ms) or more meanwhile (its own
-  CPU clock): then it computes, slowly on a loaded machine, and is not waiting, so the pump goes on, up to
-  `HOLD_LIMIT` (a run on a loaded machine stays the same run). Giving back is a warning; `pumped` is in the
-  component's status. A job that must not be pumped
+  worker is not pumped again (a warning; `pumped` is in the component's status). A job that must not be pumped
   (onInitialize: it may import for a long time, and nothing runs beside it yet) is submitted with `pump=False`.
 - A job that never returns (a callback blocked in `input()`, spinning) must not freeze a virtual run for ever:
   after `HOLD_LIMIT` real seconds it is given up (its future fails with `JobAbandoned`, a warning), its hold
@@ -56,8 +53,7 @@ log = logging.getLogger("rtcpy.openrtm")
 
 LOOP_CALL_TIMEOUT = 30.0  # [s] a worker waits this long at most for the loop to run one of its requests
 PUMP_WAIT = 1.0  # [s] of real time a pumped job may go without a request before the loop is given back
-PUMP_BUDGET = 2.0  # [s] of real time a pumped job may keep the loop's thread in all, unless its thread runs
-BUSY_CPU = 0.001  # [s] of its thread's CPU time since the last look: a pumped job that used it computes, not waits
+PUMP_BUDGET = 2.0  # [s] of real time a pumped job may keep the loop's thread in all
 HOLD_LIMIT = 10.0  # [s] of real time a job may hold virtual time; then virtual time moves on without it
 
 _Request = tuple[Callable[..., Any], tuple[Any, ...], bool]  # fn, args, whether it ends a pump
@@ -127,9 +123,7 @@ class Worker:
 
     def _pump(self, fut: asyncio.Future[Any]) -> None:
         """Run the worker's requests on this (the loop's) thread, nothing else, until `fut`'s job is done."""
-        start = time.monotonic()
-        deadline = start + PUMP_BUDGET
-        look = (start, self._thread_cpu())  # when the thread's CPU time was last read, and its value
+        deadline = time.monotonic() + PUMP_BUDGET
         while not fut.done():
             wait = min(PUMP_WAIT, deadline - time.monotonic())
             try:
@@ -137,10 +131,6 @@ class Worker:
                     raise queue.Empty
                 fn, args, ends = self._inbox.get(timeout=wait)
             except queue.Empty:
-                busy, look = self._busy_since(look)
-                if busy and time.monotonic() - start < HOLD_LIMIT:  # computing on a loaded machine: one step
-                    deadline = min(time.monotonic() + PUMP_BUDGET, start + HOLD_LIMIT)
-                    continue
                 self.pumped = False
                 log.warning("%s: a job kept the loop waiting (%.1f s without a request or %.1f s in all: it waits "
                             "for something the loop serves, a device, a pipe); its runs on the virtual clock are no "
@@ -150,22 +140,6 @@ class Worker:
             fn(*args)
             if ends:
                 return
-
-    def _thread_cpu(self) -> float | None:
-        """The worker thread's CPU time [s] (Linux: its own CPU clock), or None where it cannot be read."""
-        try:
-            return time.clock_gettime(time.pthread_getcpuclockid(self._thread.ident or 0))
-        except (AttributeError, OSError):
-            return None
-
-    def _busy_since(self, look: tuple[float, float | None]) -> tuple[bool, tuple[float, float | None]]:
-        """Whether the worker's thread used BUSY_CPU or more since `look` (a thread blocked in a read uses
-        microseconds; one that computes, even with a tenth of a core on a loaded machine, far more), and a new
-        look. An absolute amount, not a share: a share would misjudge a thread just woken on a loaded machine."""
-        cpu = look[1]
-        cpu_now = self._thread_cpu()
-        busy = cpu is not None and cpu_now is not None and cpu_now - cpu >= BUSY_CPU
-        return busy, (time.monotonic(), cpu_now)
 
     def _hold(self, fut: asyncio.Future[Any], limit: float) -> None:
         if fut in self._held:
