@@ -28,7 +28,7 @@ from rtcpy import cdr, load_system
 from rtcpy._jsonable import jsonable
 from rtcpy._system.service import SystemService
 from rtcpy.record import schema
-from rtcpy.record.info import format_info, info, read_messages
+from rtcpy.record.info import RecordingError, format_info, info, read_messages
 from rtcpy.record.recorder import McapSink, Recorder, RecorderError
 from rtcpy_idl import IIS, RTC
 
@@ -450,6 +450,15 @@ def _env(tmp_path: Path) -> dict[str, str]:
     return child_env(tmp_path / "ctl")
 
 
+def _messages_so_far(path: Path) -> int:
+    """The messages a recording being written holds so far; 0 before its magic bytes are out (the file exists
+    as soon as it is opened: under load, info() read it empty and the test failed on "not an MCAP file")."""
+    try:
+        return int(info(path)["messages"]) if path.exists() else 0
+    except RecordingError:
+        return 0
+
+
 def test_a_killed_recorder_leaves_a_file_readers_open(tmp_path: Path) -> None:
     """SIGKILL mid-run: no footer, no summary; info and the reader get every message up to the last flushed
     chunk (the writer flushes at least every second)."""
@@ -458,7 +467,7 @@ def test_a_killed_recorder_leaves_a_file_readers_open(tmp_path: Path) -> None:
     p = subprocess.Popen(cmd, env=_env(tmp_path), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and (not path.exists() or info(path)["messages"] < 10):
+        while time.monotonic() < deadline and _messages_so_far(path) < 10:
             time.sleep(0.3)
     finally:
         p.send_signal(signal.SIGKILL)
