@@ -867,7 +867,8 @@ def call_reach(vx_cmd: float, p: AvoidanceParams) -> float:
     command's own horizon max(vx·predict_time, need(vx)) (step 1, vx ≥ 0), the window's max(L, need(max_speed))
     (steps 2–6, L the length term's reach), the way out's longest need (step 5), each plus the clearance with
     room. Every check leaves the obstacles beyond its own distance out, so those beyond this one change no
-    answer of the call (tests/test_cycle_budget.py compares plans with and without them)."""
+    answer of the call (tests/test_cycle_budget.py: with a dense shell just past it, the plan of the list cut
+    here is the plan of the whole list, neither cut nor merged, and each term left out or short fails that)."""
     v = max(vx_cmd, 0.0)
     command = max(v * p.predict_time, float(p.need(v)))
     return max(command, p.reach, float(p.need(p.max_speed)), max(p.needs)) + p.margin

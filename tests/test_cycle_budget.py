@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, example, given, settings
+from hypothesis import HealthCheck, assume, event, example, given, settings
 from hypothesis import strategies as st
 
 import rtcpy
@@ -195,28 +195,86 @@ def test_a_crowd_hugging_the_body_that_no_merge_can_bound_brakes() -> None:
 # -- issue 13: work that does not change the answer ------------------------------------------------------------
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def shell_beyond(reach: float, rng: np.random.Generator) -> np.ndarray:
+    """Circles all round the robot just past `reach`: reach < |O| − r ≤ reach + 0.02 m, radii 1–50 mm, one per
+    2 cm of the ring on average (at least 400), so that any check looking that far meets a wall there."""
+    n = max(400, math.ceil(2 * math.pi * (reach + 0.02) / 0.02))
+    a, r = rng.uniform(-math.pi, math.pi, n), rng.uniform(0.001, 0.05, n)
+    d = reach + r + rng.uniform(1e-6, 0.02, n)
+    return np.column_stack((d * np.cos(a), d * np.sin(a), r))
+
+
+def near_of(reach: float, n: int, sector: float, rng: np.random.Generator, p: oa.AvoidanceParams) -> np.ndarray:
+    """Up to n circles within `reach` (|O| − r ≤ reach), outside the body, in a sector of ±`sector` [rad] around a
+    random direction: a wall ahead or beside, so that the window, the room and the way out are all reached."""
+    a = rng.uniform(-math.pi, math.pi) + rng.uniform(-sector, sector, n)
+    r = rng.uniform(0.001, 0.1, n)
+    d = rng.uniform(p.body_radius + 0.01, max(reach, p.body_radius + 0.02), n) + r
+    near = np.column_stack((d * np.cos(a), d * np.sin(a), r))
+    return near[np.hypot(near[:, 0], near[:, 1]) - near[:, 2] <= reach]
+
+
+def reach_terms(vx_cmd: float, p: oa.AvoidanceParams) -> dict[str, float]:
+    """The terms of call_reach's max, by name (which one wins is an event of the test below)."""
+    v = max(vx_cmd, 0.0)
+    return {
+        "command": max(v * p.predict_time, float(p.need(v))),
+        "length": p.reach,
+        "stopping": float(p.need(p.max_speed)),
+        "way out": max(p.needs),
+    }
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
-    seed=st.integers(0, 10**6),
-    near=st.integers(1, 440),
-    far=st.integers(0, 1500),
-    cmd=st.tuples(st.floats(0, 0.6), st.floats(-1, 1)),
-    last=st.tuples(st.floats(0, 0.4), st.floats(-1, 1)),
-    predict_time=st.floats(0.5, 6),
+    seed=st.integers(0, 2**32 - 1),
+    predict_time=st.floats(0.2, 6),
+    space=st.floats(0, 0.5),
+    max_speed=st.floats(0.1, 1.5),
+    samples=st.tuples(st.integers(1, oa.MAX_SAMPLES), st.integers(1, oa.MAX_SAMPLES)),
+    cmd=st.tuples(st.floats(0, 1), st.floats(-1.5, 1.5)),
+    last=st.tuples(st.sampled_from([0.0, 0.25, 0.5, 1.0]), st.floats(-1, 1)),
+    near=st.integers(0, 60),
+    sector=st.floats(0.05, math.pi),
 )
-@example(seed=1, near=260, far=1000, cmd=(0.4, 0.0), last=(0.0, 0.0), predict_time=3.0)  # merged: turned the other way
-def test_obstacles_beyond_the_reach_of_a_call_change_no_plan(seed, near, far, cmd, last, predict_time) -> None:
-    """Obstacles farther than `call_reach` (|O| − r) are seen by no check of the call: adding them gives the same
-    plan, however many (before, past obstacle_budget they were merged with the near ones and changed it)."""
-    p = oa.AvoidanceParams(**{**P, "predict_time": predict_time})
-    reach = oa.call_reach(cmd[0], p)
-    inner = field(seed, near, 0.4, reach, 0.05)
-    inner = inner[np.hypot(inner[:, 0], inner[:, 1]) - inner[:, 2] <= reach]
-    outer = field(seed + 1, far, reach + 0.06, reach + 5, 0.05)
-    assert (np.hypot(outer[:, 0], outer[:, 1]) - outer[:, 2] > reach).all()
-    alone = oa.plan_velocity(*cmd, inner, p, last=last, dt=0.025)
-    both = oa.plan_velocity(*cmd, np.concatenate((inner, outer)), p, last=last, dt=0.025)
-    assert both == alone
+# Each fails a call_reach short by one of its parts (found by mutating it): the clearance with room (+ body_radius
+# instead of + margin), the command's horizon (a command faster than max_speed), the way out's longest need.
+@example(seed=3, predict_time=1.0, space=0.5, max_speed=0.5, samples=(1, 1), cmd=(0.0, 0.0), last=(0.25, 0.0),
+         near=2, sector=1.0)  # fmt: skip
+@example(seed=0, predict_time=1.0, space=0.0, max_speed=1.0, samples=(1, 1), cmd=(1.0, 0.0), last=(0.0, 0.0),
+         near=0, sector=1.0)  # fmt: skip
+@example(seed=0, predict_time=1.0, space=0.0625, max_speed=0.125, samples=(1, 1), cmd=(0.0, 0.0), last=(0.0, 0.0),
+         near=1, sector=1.0)  # fmt: skip
+def test_obstacles_beyond_the_reach_of_a_call_change_no_plan(
+    seed, predict_time, space, max_speed, samples, cmd, last, near, sector
+) -> None:
+    """The plan of a list cut at `call_reach` is the plan of the whole list, unmerged: with a dense shell just
+    past the reach (|O| − r ≤ reach + 0.02 m), so that a reach short by any term (the command's horizon, the
+    window's, the way out's, the clearance with room) is seen by the check that looks farther. Parameters are
+    drawn so that each term of call_reach's max wins on some examples (predict_time 0.2–6 s, space 0–0.5 m,
+    max_speed 0.1–1.5 m/s, 1–24 samples, commands −0.2 m/s to 2·max_speed). The reference is the plan with no
+    cut and no merge (obstacle_budget 10⁹); the cut run gets a budget of the near list's size, so the cut
+    fires and nothing is merged."""
+    p = oa.AvoidanceParams(
+        **{**P, "predict_time": predict_time, "space": space, "max_speed": max_speed,
+           "speed_samples": samples[0], "turn_samples": samples[1]}
+    )  # fmt: skip
+    vx_cmd = -0.2 + cmd[0] * (2 * max_speed + 0.2)
+    terms = reach_terms(vx_cmd, p)
+    event(f"call_reach: {max(terms, key=terms.__getitem__)}")
+    reach = oa.call_reach(vx_cmd, p)
+    rng = np.random.default_rng(seed)
+    inner = near_of(reach, near, sector, rng, p)
+    shell = shell_beyond(reach, rng)
+    assert (np.hypot(shell[:, 0], shell[:, 1]) - shell[:, 2] > reach).all()
+    obstacles = np.concatenate((inner, shell))
+    plan = {}
+    for name, budget in (("cut", max(len(inner), 1)), ("whole", 10**9)):
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(oa, "obstacle_budget", lambda s, t, budget=budget: budget)
+            plan[name] = oa.plan_velocity(vx_cmd, cmd[1], obstacles, p, last=(last[0] * max_speed, last[1]), dt=0.025)
+    event(f"plan: {plan['whole'].kind}")
+    assert plan["cut"] == plan["whole"]
 
 
 def test_a_merge_builds_circles_once_it_counts_few_enough_cells() -> None:
