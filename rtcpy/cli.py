@@ -163,17 +163,20 @@ _VALUE_VERBS: dict[str, tuple[frozenset[str], frozenset[str]]] = {
 
 
 def _columns() -> int:
-    """The terminal's width as `shutil.get_terminal_size` finds it ($COLUMNS, else the terminal of stdout, else
-    80), without importing shutil, which brings bz2, lzma and more (argparse makes a help formatter for every
-    argument it adds, and the default one imports shutil for its width)."""
+    """The terminal's width as `shutil.get_terminal_size` finds it ($COLUMNS when a whole number > 0, else the
+    terminal of stdout when it says > 0, else 80), without importing shutil, which brings bz2, lzma and more
+    (argparse makes a help formatter for every argument it adds, and the default one imports shutil for its
+    width). `COLUMNS=0` or a negative one is no width: taken, it made the help 21 lines for `rtcpy ls`."""
     try:
-        return int(os.environ["COLUMNS"])
-    except (KeyError, ValueError):
-        pass
-    try:
-        return os.get_terminal_size(sys.__stdout__.fileno()).columns if sys.__stdout__ else 80
-    except (AttributeError, ValueError, OSError):
-        return 80
+        columns = int(os.environ.get("COLUMNS", ""))
+    except ValueError:
+        columns = 0
+    if columns <= 0:
+        try:
+            columns = os.get_terminal_size(sys.__stdout__.fileno()).columns if sys.__stdout__ else 0
+        except (AttributeError, ValueError, OSError):
+            columns = 0
+    return columns if columns > 0 else 80
 
 
 class _Help(argparse.HelpFormatter):
@@ -185,16 +188,12 @@ class _RawHelp(_Help, argparse.RawDescriptionHelpFormatter):
     pass
 
 
-#: the verbs whose arguments come from modules that import more than the client needs (asyncio, ssl, ...)
-_MODULE_VERBS = ("nameserver", "import", "export", "cryo")
-
-
 def _parser(verb_given: str | None = None) -> argparse.ArgumentParser:
-    """The command line's parser. Given the verb (the first argument that is not an option), the verbs whose
-    arguments another module declares (`_MODULE_VERBS`: corba.nameserver, openrtm.cli, which import asyncio and
-    with it ssl) are left out unless it is one of them: a control verb imports the standard library's argparse,
-    json and socket and nothing else (tests/test_lazy_imports.py counts them). Without a known verb (`rtcpy
-    --help`, a typo) every verb is there."""
+    """The command line's parser. Given one of the verbs declared here (`_verb_given`), the verbs whose
+    arguments another module declares (nameserver: corba.nameserver; import, export, cryo: openrtm.cli; they
+    import asyncio and with it ssl) are left out: a control verb imports the standard library's argparse, json
+    and socket and nothing else (tests/test_lazy_imports.py counts them). Given none (`rtcpy --help`, `rtcpy -h
+    ls`, a typo) or one of those, every verb is there."""
     p = argparse.ArgumentParser(
         prog="rtcpy",
         formatter_class=_Help,
@@ -345,7 +344,7 @@ def _parser(verb_given: str | None = None) -> argparse.ArgumentParser:
     rp = verb("report", "report.json of a recorded run: counts, rates, state history, last values (the record extra)")
     rp.add_argument("file", type=Path, metavar="FILE.mcap")
     rp.add_argument("-o", "--output", type=Path, required=True, metavar="DIR", help="where report.json goes")
-    if verb_given is None or verb_given in _MODULE_VERBS or verb_given not in sub.choices:
+    if verb_given not in sub.choices:  # (None included; the module verbs are not among them yet)
         from .corba.nameserver import add_arguments as nameserver_arguments  # no omniORB import
         from .openrtm.cli import add_arguments as migration_arguments
 
@@ -355,8 +354,10 @@ def _parser(verb_given: str | None = None) -> argparse.ArgumentParser:
 
 
 def _verb_given(argv: Sequence[str]) -> str | None:
-    """The first argument that is not an option (the verb), if any."""
-    return next((a for a in argv if not a.startswith("-")), None)
+    """The verb when it is the first argument, else None (nothing given, or an option first: `-h`, `--he`,
+    `--version`, a typo). The top level's options take no value, so one before the verb is the top level's, and
+    its help lists every verb (`rtcpy -h ls` is `rtcpy --help`)."""
+    return argv[0] if argv and not argv[0].startswith("-") else None
 
 
 def _values_positional(argv: list[str]) -> list[str]:

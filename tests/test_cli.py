@@ -319,3 +319,39 @@ def test_rate_below_a_components_min_rate_is_refused_at_check_and_by_rtcpy_rate(
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
+
+
+# -- help width, help before the verb ---------------------------------------------------------------------------
+@pytest.mark.parametrize("columns", ["0", "-5", "abc", ""])
+def test_a_width_of_zero_or_less_is_no_width(columns, tmp_path) -> None:
+    """`COLUMNS=0 rtcpy ls --help` took 0 for the width (argparse's width −2: 21 lines, a word a line); a value
+    that is no width leaves the terminal's, and without one (stdout a pipe here) 80, as `shutil` does."""
+    env = dict(os.environ, RTCPY_CONTROL_DIR=str(tmp_path))
+    at_80 = rtcpy("ls", "--help", env={**env, "COLUMNS": "80"})
+    got = rtcpy("ls", "--help", env={**env, "COLUMNS": columns})
+    assert got.returncode == at_80.returncode == 0 and got.stdout == at_80.stdout, got.stdout
+    assert len(got.stdout.splitlines()) < 12
+
+
+@pytest.mark.parametrize(("columns", "terminal", "width"), [("0", 120, 120), ("-5", 0, 80), ("30", 120, 30)])
+def test_the_width_is_columns_else_the_terminal_else_80(monkeypatch, columns, terminal, width) -> None:
+    from rtcpy import cli
+
+    monkeypatch.setenv("COLUMNS", columns)
+    monkeypatch.setattr(cli.os, "get_terminal_size", lambda fd: os.terminal_size((terminal, 24)))
+    assert cli._columns() == width
+
+
+@pytest.mark.parametrize("first", [["-h"], ["--help"], ["--he"]])
+def test_help_before_a_verb_is_the_whole_help(first, capsys) -> None:
+    """`rtcpy -h ls` built the control verbs' light parser and printed a top-level help without nameserver,
+    import, export and cryo; the help is now that of `rtcpy --help`."""
+    with pytest.raises(SystemExit) as e:
+        main(["--help"])
+    whole = capsys.readouterr().out
+    with pytest.raises(SystemExit) as e:
+        main([*first, "ls"])
+    out = capsys.readouterr().out
+    assert e.value.code == 0 and out == whole
+    assert all(re.search(rf"^ +{v}\b", out, re.M) for v in ("nameserver", "import", "export", "cryo", "ls")), out
+
