@@ -561,8 +561,8 @@ def _report_recorded(args: argparse.Namespace, write: Callable[[Path, Path], Pat
 
 # -- control verbs -----------------------------------------------------------------------------------------
 def _control_verb(args: argparse.Namespace) -> int:
-    if args.verb == "call" and args.port.startswith("/"):  # maybe an rtshell path: rtcpy.corba.call decides
-        from .corba.call import is_corba_path  # not before: the package imports its ORB's modules
+    if args.verb == "call":
+        from ._front.targets import is_corba_path  # (standard library; rtcpy.corba.call's rule too)
 
         if is_corba_path(args.port):  # an rtshell path: over CORBA (rtcpy.corba.call)
             return _call_corba(args)

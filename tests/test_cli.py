@@ -321,7 +321,7 @@ def test_rate_below_a_components_min_rate_is_refused_at_check_and_by_rtcpy_rate(
             proc.wait()
 
 
-# -- help width, help before the verb ---------------------------------------------------------------------------
+# -- help width, help before the verb, the one rule of a CORBA path ---------------------------------------------
 @pytest.mark.parametrize("columns", ["0", "-5", "abc", ""])
 def test_a_width_of_zero_or_less_is_no_width(columns, tmp_path) -> None:
     """`COLUMNS=0 rtcpy ls --help` took 0 for the width (argparse's width −2: 21 lines, a word a line); a value
@@ -355,3 +355,16 @@ def test_help_before_a_verb_is_the_whole_help(first, capsys) -> None:
     assert e.value.code == 0 and out == whole
     assert all(re.search(rf"^ +{v}\b", out, re.M) for v in ("nameserver", "import", "export", "cryo", "ls")), out
 
+
+def test_call_routes_a_target_by_the_one_rule_of_a_corba_path(monkeypatch) -> None:
+    """cli.py tested `startswith("/")` itself before asking rtcpy.corba.call's `is_corba_path`, whose body was that
+    test: two copies of one rule. Now both use rtcpy._front.targets' (a rule changed there changes the route)."""
+    from rtcpy import cli
+    from rtcpy._front import targets
+
+    corba_call = pytest.importorskip("rtcpy.corba.call")
+    assert corba_call.is_corba_path is targets.is_corba_path
+    routed: list[str] = []
+    monkeypatch.setattr(cli, "_call_corba", lambda args: routed.append(args.port) or 0)
+    monkeypatch.setattr(targets, "is_corba_path", lambda target: target == "X0.P")
+    assert main(["call", "X0.P", "op", "1"]) == 0 and routed == ["X0.P"]

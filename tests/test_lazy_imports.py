@@ -46,8 +46,9 @@ def test_matplotlib_comes_with_the_plot(tmp_path: Path) -> None:
 #: heavier parts that only other verbs need (asyncio brings ssl; tempfile and shutil bring bz2, lzma, random)
 CLIENT_NEVER = ("numpy", "pydantic", "yaml", "asyncio", "ssl", "tempfile", "shutil", "bz2", "lzma", "random")
 #: modules a control verb may import beyond those of a bare interpreter (`python -c pass`): argparse, json,
-#: socket, pathlib and their dependencies, and the six rtcpy modules of the client, about 65 on Python 3.11
-#: (150 when the parser imported the migration verbs' module, and with it asyncio and ssl)
+#: socket, pathlib and their dependencies, and the six rtcpy modules of the client (seven for `call`, which
+#: routes a target by rtcpy._front.targets), about 65 on Python 3.11 (150 when the parser imported the migration
+#: verbs' module, and with it asyncio and ssl)
 CLIENT_MODULES = 75
 
 
@@ -65,14 +66,9 @@ def test_a_control_verb_imports_a_socket_and_json_and_little_else(verb: list[str
     loaded = _imports("-m", "rtcpy", *verb, env=env)
     bare = set(_imports("-c", "pass"))
     assert "rtcpy._front.client" in loaded  # the log is read at all
-    assert sorted(m for m in loaded if m.startswith("rtcpy")) == [
-        "rtcpy",
-        "rtcpy._core",
-        "rtcpy._core.paths",
-        "rtcpy._front",
-        "rtcpy._front.client",
-        "rtcpy.cli",
-    ]
+    client = ["rtcpy", "rtcpy._core", "rtcpy._core.paths", "rtcpy._front", "rtcpy._front.client", "rtcpy.cli"]
+    routes = ["rtcpy._front.targets"] if verb[0] == "call" else []
+    assert sorted(m for m in loaded if m.startswith("rtcpy")) == sorted(client + routes)
     assert not [m for m in loaded if m.split(".")[0] in CLIENT_NEVER]
     extra = set(loaded) - bare
     assert len(extra) <= CLIENT_MODULES, sorted(extra)

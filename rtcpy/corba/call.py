@@ -25,6 +25,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
+from .._front.targets import is_corba_path  # the CLI's rule, in the CLI's light module
 from . import lookup, naming, orb, stubs
 from ._omniorb import omniorb
 
@@ -36,11 +37,6 @@ MAX_PATH = 1024  # characters of a path
 
 class CallError(Exception):
     """The call could not be made: the one line says why (no such name, port, interface or operation, ...)."""
-
-
-def is_corba_path(target: str) -> bool:
-    """An rtshell path (``/HOST:PORT/…/INSTANCE.rtc:PORT``) rather than an instance of a local system."""
-    return target.startswith("/")
 
 
 def parse_path(target: str) -> tuple[str, list[tuple[str, str]], str]:
