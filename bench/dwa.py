@@ -1,7 +1,8 @@
 """ObstacleAvoidance: `plan_velocity` (predict_time 3 s, 20 × 20 velocity samples) on each scene class of issue
 13, against a straightforward loop implementation of the same dynamic-window search in the shape of
 PythonRobotics' `dwa_control` (Python loops over the samples and the trajectory steps, numpy for the obstacle
-distances of one trajectory), measured in the same run; and one whole cycle of the stack on a 1081-step scan.
+distances of one trajectory), measured in the same run; and one whole cycle of the stack on a 1081-step scan,
+each function with the parameters its component has in systems/avoid.yaml (`configured`).
 
 Scene classes (a UTM-30LX scan from the robot, one obstacle r = 0.05 m per beam, or points):
 - corridor box: the default world's corridor 0.9 m before the box (the bench's scene before issue 13);
@@ -14,8 +15,11 @@ turning circles: the window reaches v = 0) are timed too, ours only (the loop's 
 
 from __future__ import annotations
 
+import inspect
 import math
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -29,8 +33,10 @@ from rtcpy_components.world import World, load_world
 from ._util import best_of, row
 
 ROOT = Path(__file__).resolve().parent.parent
+#: the shipped system: every component's parameters come from it
+SYSTEM = load_system(ROOT / "systems" / "avoid.yaml")
 # ObstacleAvoidance's parameters as the shipped system sets them (predict_time 3 s, 20 × 20 samples)
-P = AvoidanceParams.of(load_system(ROOT / "systems" / "avoid.yaml").components["ObstacleAvoidance0"].config)
+P = AvoidanceParams.of(SYSTEM.components["ObstacleAvoidance0"].config)
 LAST, DT = (0.35, 0.0), 0.025
 
 
@@ -129,6 +135,25 @@ def reference_dwa(
     return best
 
 
+def configured(fn: Callable[..., Any], instance: str) -> dict[str, Any]:
+    """`fn`'s keyword-only parameters, by name, from the configuration of `instance` in systems/avoid.yaml, so
+    that the bench runs what the system runs (a copy by hand left out ObstacleMonitor's keep_clear 0.15 m); a
+    parameter the configuration lacks keeps fn's default."""
+    config = SYSTEM.components[instance].config
+    names = [n for n, a in inspect.signature(fn).parameters.items() if a.kind is inspect.Parameter.KEYWORD_ONLY]
+    return {n: getattr(config, n) for n in names if hasattr(config, n)}
+
+
+def stack() -> tuple[dict[str, Any], MonitorStateMachine, dict[str, Any]]:
+    """The parts of one cycle besides plan_velocity: scan_to_obstacles' keywords (Urg_to_Obstacles0's urg_res,
+    anglefront, anglemin are a UTM-30LX's), ObstacleMonitor0's state machine, limit_velocity's keywords."""
+    return (
+        configured(scan_to_obstacles, "Urg_to_Obstacles0"),
+        MonitorStateMachine(**configured(MonitorStateMachine, "ObstacleMonitor0")),
+        configured(limit_velocity, "CollisionDetection0"),
+    )
+
+
 def ours_velocity(obstacles: np.ndarray, last: tuple[float, float]) -> tuple[float, float]:
     """ObstacleAvoidance's velocity for the bench's command (0.4, 0) with the parameters P."""
     p = plan_velocity(0.4, 0.0, obstacles, P, last=last, dt=DT)
@@ -157,21 +182,8 @@ def run() -> dict[str, float]:
     figures["dwa_worst_ms"] = max(ours_all) * 1e3
     figures["dwa_least_ratio"] = min(ratios)
     ranges, _ = scene()
-    kw = dict(
-        obstacle_max_radius=0.05,
-        max_dist=3.0,
-        urg_res=0.25,
-        urg_anglefront=540,
-        urg_anglemin=0,
-        urg_pos_x=0.0,
-        urg_pos_y=0.0,
-        urg_pos_theta=0.0,
-    )
+    kw, monitor, cd = stack()
     circles = scan_to_obstacles(ranges, **kw)
-    monitor = MonitorStateMachine(
-        body_radius=0.3, acceleration=0.5, space=0.3, interval_length=0.3, waittime=5.0, obstacle_timeout=0.5
-    )
-    cd = dict(body_radius=0.3, acceleration=0.5, space=0.3, interval_length=0.3)
     parts = {
         "scan_to_obstacles (1081 steps)": lambda: scan_to_obstacles(ranges, **kw),
         "monitor step": lambda: monitor.step(1.0, (0.4, 0.0), circles, 1.0, 1.0),

@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 
 import rtcpy
 import rtcpy_components.obstacle_avoidance as oa
+from rtcpy_components.collision_detection import limit_velocity
 from rtcpy_components.geometry import free_arc_length, free_arc_lengths
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -297,3 +298,19 @@ def test_a_merge_builds_circles_once_it_counts_few_enough_cells() -> None:
         merged = oa.merge_obstacles(dense, oa.obstacle_budget(20, 20), keep_out=0.301)
     assert merged is not None and len(merged) <= oa.obstacle_budget(20, 20)
     assert 1 <= built[0] <= 2, built[0]
+
+
+def test_the_bench_cycle_runs_what_the_components_run() -> None:
+    """bench/dwa.py's one cycle of the stack copied MonitorStateMachine's and limit_velocity's parameters by hand
+    and left out keep_clear (0.15 m in systems/avoid.yaml): its parts are now those the components build."""
+    from bench import dwa
+
+    _, monitor, cd = dwa.stack()
+    components = dwa.SYSTEM.components
+    assert vars(monitor) == vars(components["ObstacleMonitor0"]._machine()) and monitor.keep_clear == 0.15
+    collision = components["CollisionDetection0"]
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        obstacles = field(int(rng.integers(10**6)), 200, 0.35, 3, 0.05)
+        vx, va = float(rng.uniform(-0.5, 0.5)), float(rng.uniform(-1, 1))
+        assert limit_velocity(vx, va, obstacles, **cd) == collision.velocity_for(vx, va, obstacles)
