@@ -188,9 +188,10 @@ def _run() -> dict[str, float]:
     ex, ji = st["exec_time_s"], st["jitter_s"]
     print(
         f"  process CPU {rt['cpu_s']:.2f} s over {SECONDS:g} s = {100 * rt['cpu_s'] / SECONDS:.1f} % of one core "
-        f"(start-up included); control socket answering after {rt['ready_s']:.2f} s; `rtcpy ls` "
-        f"{rt['verb_s'] * 1e3:.0f} ms wall"
+        f"(start-up included, bytecode cached); control socket answering after {rt['ready_s']:.2f} s; `rtcpy ls` "
+        f"{rt['verb_s'] * 1e3:.0f} ms wall (bytecode cached)"
     )
+    print("  (issue 13's 19.3 % and 0.64 s were measured without the cache: each start compiled its modules)")
     print(
         f"  context: {st['cycles']} cycles, {st['overruns']} overruns; exec mean {ex['mean'] * 1e3:.3f} "
         f"p99 {ex['p99'] * 1e3:.3f} max {ex['max'] * 1e3:.3f} ms; lateness mean {ji['mean'] * 1e3:.3f} "
