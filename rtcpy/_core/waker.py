@@ -80,7 +80,12 @@ def _timerfd() -> tuple[object, object] | None:
 
 
 class TimerfdWaker:
-    """A timerfd on CLOCK_MONOTONIC, armed at each deadline (absolute) and read by the loop (`add_reader`).
+    """A timerfd on CLOCK_MONOTONIC read by the loop (`add_reader`). Given a period, it is armed once as a
+    periodic timer (absolute first expiry, `it_interval` the period) and armed again only when a deadline is off
+    its grid by over 1 µs; without one, at each deadline (one-shot). While the context waits on its lock (a cycle
+    or a request holds it past a deadline), each period's expiry still wakes the loop for one 8-byte read that
+    ends no sleep, counted in `stray`: at most one per period of the wait (the kernel counts expiries between
+    reads in one readiness), so bounded by the wait's length / period.
 
     Raises OSError at construction where the kernel or the loop cannot do it (`make_waker` falls back)."""
 
