@@ -84,6 +84,18 @@ TRANSPORT = CdrTransport()
 PROBE: Callable[[str, bytes], None] | None = None
 
 
+def _probe(stage: str, body: bytes) -> None:
+    """Call `PROBE`: a probe that raises is a measurement's fault, logged; it neither ends the sender thread
+    (which would leave the connector up and silent) nor fails a put."""
+    probe = PROBE
+    if probe is None:
+        return
+    try:
+        probe(stage, body)
+    except Exception:
+        log.exception("cdr_transport.PROBE raised at %r", stage)
+
+
 NSEC_PER_SEC = 1_000_000_000  # an RTC::Time's nsec is below this: [0, 1e9) ns
 
 
@@ -297,7 +309,7 @@ class _Sender:
             if body is None or self.connector.closed:
                 return
             if PROBE is not None:
-                PROBE("taken", body)
+                _probe("taken", body)
             try:
                 status = self.consumer.put(body)
             except CORBA.Exception as e:
@@ -421,14 +433,12 @@ def make_inport_servant() -> Any:
             """Append to the backlog, waking the loop if no drain is pending; the PortStatus name to answer.
             PORT_ERROR when the loop has closed (nothing would ever drain it): the value is taken back.
 
-            After a wake-up the GIL is let go once (``time.sleep(0)``): the woken loop thread takes it at once
-            instead of waiting, asleep, for this upcall's end (a second kernel wake-up); the reply waits for
-            the drain instead, which the one-way hop does not see. Measured (bench/corba.py's probe, 9 paired
-            runs on a loaded 2-core machine): from the put to the far loop 0.159 → 0.140 ms (means of the
-            medians), lower in 7 of 9 pairs; the whole hop's median moves within its run-to-run noise."""
-            status, woke = self._append(value, size, loop, policy)
-            if woke:
-                time.sleep(0)
+            The GIL is not let go here after a wake-up (a ``time.sleep(0)`` was, until a review measured it):
+            the thread then waits for the GIL until the woken loop blocks again or the switch interval (5 ms)
+            ends, so put's reply waited for the receiving loop's whole turn (a simulated 20 µs put: 564 µs
+            median at 0.5 ms of loop work per turn, 5.2 ms at 3 ms), for a gain of ~0.02 ms one way when the
+            loop is idle, within the run-to-run noise."""
+            status, _ = self._append(value, size, loop, policy)
             return status
 
         def _append(
@@ -455,7 +465,7 @@ def make_inport_servant() -> Any:
 
         def put(self, data: bytes) -> Any:
             if PROBE is not None:
-                PROBE("arrived", data)
+                _probe("arrived", data)
             P = stubs.openrtm().OpenRTM
             c, inport, buffer, loop = self.connector, self.inport, self.buffer, TRANSPORT.loop
             if c is None or inport is None or buffer is None or c.closed or loop is None or loop.is_closed():

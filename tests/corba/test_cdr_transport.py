@@ -533,3 +533,75 @@ def test_rtcon_with_an_unknown_code_set_is_refused_by_rtcpy(
     assert "Connected to" not in rtshell("rtcat", "-ll", src.path + ":out").stdout
     rtshell("rtcon", src.path + ":out", f"{ns}/Recorder0.rtc:inp", "-p", f"{key}=UTF-8")
     assert f"Connected to  {src.path}:out" in rtshell("rtcat", "-ll", f"{ns}/Recorder0.rtc:inp").stdout
+
+
+# --- the servant's reply does not wait for the loop; a raising probe ends nothing (review of issue 10) -------
+def test_a_put_that_wakes_the_loop_does_not_let_go_of_the_gil(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A ``time.sleep(0)`` after waking the loop made put's reply wait for the GIL until the woken loop's
+    whole turn ended (or 5 ms): counted here, none is called on the servant's path, and the value arrives."""
+    require_corba()
+    from rtcpy.corba import cdr_transport
+
+    sleeps: list[float] = []
+    real = cdr_transport.time.sleep
+    monkeypatch.setattr(cdr_transport.time, "sleep", lambda s: (sleeps.append(s), real(s))[1])
+    with transports_kept():
+        got = asyncio.run(_longs_put([7, 8]))
+    assert got["values"] == [7, 8] and got["status"] == ["PORT_OK", "PORT_OK"]
+    assert sleeps == []
+
+
+async def _longs_put(values: list[int]) -> dict[str, Any]:
+    c = Longs("Longs0")
+    conn, servant = inport_rig(c, {})
+    statuses = []
+    for n in values:  # one at a time, each waking the loop
+        statuses.append(await asyncio.to_thread(lambda n=n: str(servant.put(long_body(n)))))
+        await settle()
+    values_in = received(c.inp)
+    conn.close()
+    return {"status": statuses, "values": values_in}
+
+
+class _Consumer:
+    """A far InPortCdr as the sender thread sees it: each put's body kept, PORT_OK answered."""
+
+    def __init__(self) -> None:
+        self.bodies: list[bytes] = []
+        self.got = threading.Event()
+
+    def put(self, body: bytes) -> Any:
+        from rtcpy.corba import stubs
+
+        self.bodies.append(body)
+        if len(self.bodies) == 2:
+            self.got.set()
+        return stubs.openrtm().OpenRTM.PORT_OK
+
+
+def test_a_raising_probe_does_not_end_the_sender_thread(monkeypatch: pytest.MonkeyPatch) -> None:
+    """`cdr_transport.PROBE` was called outside the sender thread's ``try``: a probe that raises ended the
+    thread, leaving the connector up and silent. Now it is logged and both data are put."""
+    require_corba()
+    from rtcpy import cdr
+    from rtcpy.corba import cdr_transport
+
+    def probe(stage: str, body: bytes) -> None:
+        raise RuntimeError(f"probe at {stage}")
+
+    monkeypatch.setattr(cdr_transport, "PROBE", probe)
+
+    async def run() -> tuple[list[bytes], bool]:
+        conn = Connector(ConnectorProfile.from_properties({"dataport.interface_type": "corba_cdr"}),
+                         source="here.out", target="far.inp")  # fmt: skip
+        consumer = _Consumer()
+        sender = cdr_transport._Sender(conn, consumer, True, cdr.code_set_named("ISO-8859-1"))
+        for n in (1, 2):
+            sender.send(RTC.TimedLong(RTC.Time(0, 0), n))
+        got = await asyncio.to_thread(consumer.got.wait, 10.0)
+        alive = sender.thread.is_alive()
+        sender.stop()
+        return consumer.bodies, got and alive
+
+    bodies, ok = asyncio.run(run())
+    assert ok and bodies == [struct.pack("<IIi", 0, 0, n) for n in (1, 2)]
