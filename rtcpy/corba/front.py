@@ -869,9 +869,24 @@ class _PortService:
             log.warning("connect %s: %s", self.p.full_name, _why(e))
             return rtc.BAD_PARAMETER, cp
         if rc != rtc.RTC_OK:
-            with contextlib.suppress(Exception):
-                self.disconnect(cp.connector_id)
+            self._undo(cp)
         return rc, cp
+
+    def _undo(self, cp: Any) -> None:
+        """The clean-up of a refused connect. A far port that made its half before a later port refused keeps
+        it (OpenRTM stores the profile even when a step failed); when this port saved nothing, its
+        ``disconnect`` does not know the id and would never reach them: each other port of the list is told
+        ``notify_disconnect`` itself (exceptions skipped), or the far port stays half-connected and refuses
+        every retry with the same id."""
+        cid = cp.connector_id
+        if cid in self.p.remote or self.p.connector_known(cid):
+            with contextlib.suppress(Exception):
+                self.disconnect(cid)
+            return
+        for far in cp.ports:
+            with contextlib.suppress(Exception):
+                if not far._is_equivalent(self.p.ref):
+                    far.notify_disconnect(cid)
 
     def notify_connect(self, cp: Any) -> tuple[Any, Any]:
         """§5.2, in order: side keys and guards, publish, the next port, subscribe, store."""

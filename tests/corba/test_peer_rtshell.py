@@ -4,11 +4,13 @@ listed, described, configured, activated, connected to a second peer (push and p
 from __future__ import annotations
 
 import re
+from pathlib import Path
 from typing import Any
 
 import pytest
 
 from ..conftest import require_corba
+from .conftest import RunProcess, pipeline_file
 
 pytestmark = pytest.mark.usefixtures("corba")
 
@@ -115,3 +117,27 @@ def test_a_killed_peer_is_a_zombie_and_its_connector_is_pruned(peers: Any, rtshe
     assert f"*{dst.name}.rtc" in rtshell("rtls", f"/{src.name_server.endpoint}/").stdout
     assert src.ref().get_ports()[0].get_connector_profiles() == []  # §5.6: pruned on the next look
     src.wait_for("dead_connection", port="out")
+
+
+def test_a_yaml_link_refused_by_rtcpys_port_leaves_the_far_outport_unconnected(
+    tmp_path: Path, peers: Any, rtshell: Any, name_server: Any
+) -> None:
+    """A link of the system file from an OpenRTM-style OutPort into this process, refused by rtcpy's InPort
+    (the second port of the list) at notify_connect: the far port made its half before (as OpenRTM does on a
+    failed step) and rtcpy saved nothing, so its clean-up ``disconnect(id)`` answered BAD_PARAMETER and never
+    reached the far port: ``rtcat`` showed the peer connected, and each retry got PRECONDITION_NOT_MET. Now
+    the far port is told notify_disconnect: it drops its half, and every retry is refused by rtcpy again."""
+    src = peers.named("HalfOut", "--type", "TimedDouble")
+    # Recorder0.inp reads with readback (Scaler0's connector): a do_nothing connector would disagree
+    link = "  - {from: /HalfOut.out, to: Recorder0.inp, properties: {empty_policy: do_nothing}}\n"
+    file = pipeline_file(tmp_path, "corbahalf", name_server.endpoint)
+    file.write_text(file.read_text().replace("activation_order:", link + "activation_order:"))
+    run = RunProcess(file)
+    try:
+        run.wait_for(r"CORBA: bound \w+\.rtc", count=3)
+        run.wait_for(r"HalfOut.out -> Recorder0.inp waits: connect answered")
+        src.wait_for("disconnected", port="out")  # the far half was made and taken back
+        assert "Connected to" not in rtshell("rtcat", "-ll", src.path + ":out").stdout
+        assert "PRECONDITION_NOT_MET" not in "".join(run.lines)
+    finally:
+        run.stop()
