@@ -531,6 +531,13 @@ def test_rtcon_with_an_unknown_code_set_is_refused_by_rtcpy(
     run.wait_for(r"not a code set rtcpy speaks \(ISO-8859-1, UTF-8\)")
     assert src.path not in rtshell("rtcat", "-ll", f"{ns}/Recorder0.rtc:inp").stdout  # Scaler0's connector only
     assert "Connected to" not in rtshell("rtcat", "-ll", src.path + ":out").stdout
+    # rtcpy's port first: its notify_connect refuses before the next port (the peer's) is asked, so the peer
+    # never makes a half (without the check, the half was made and taken back when the build refused)
+    taken_back = len(src.of("disconnected"))  # the peer's own half of the first rtcon, dropped by the peer
+    first = rtshell("rtcon", f"{ns}/Recorder0.rtc:inp", src.path + ":out", "-p", f"{key}=EBCDIC", check=False)
+    assert first.returncode != 0, first.stdout
+    assert "Connected to" not in rtshell("rtcat", "-ll", src.path + ":out").stdout
+    assert src.of("connected") == [] and len(src.of("disconnected")) == taken_back, src.events
     rtshell("rtcon", src.path + ":out", f"{ns}/Recorder0.rtc:inp", "-p", f"{key}=UTF-8")
     assert f"Connected to  {src.path}:out" in rtshell("rtcat", "-ll", f"{ns}/Recorder0.rtc:inp").stdout
 
