@@ -320,8 +320,9 @@ def build_system(
     for comp in components.values():
         comp._event_sink = system.event
     planned: dict[int, list[_Planned]] = {}
+    ids = connection_ids(spec)  # the ids start will give: a declared one may meet a derived one
     for i, cn in enumerate(spec.connections):
-        _check_connection(system, i, cn, problems, planned)
+        _check_connection(system, i, cn, problems, planned, ids[i])
     for i, sv in enumerate(spec.services):
         at = ("services", i)
         if is_remote(sv.provider) or is_remote(sv.consumer):  # made by the CORBA front end
@@ -500,10 +501,11 @@ class _Planned:
 
 
 def _check_connection(
-    system: System, i: int, cn: ConnectionSpec, problems: Problems, planned: dict[int, list[_Planned]]
+    system: System, i: int, cn: ConnectionSpec, problems: Problems, planned: dict[int, list[_Planned]], cid: str
 ) -> None:
     """Validate one connection, against the ports the component classes declare and the connections of the file
-    checked before it (duplicates, ids, an InPort's empty side, the transport), before anything is built."""
+    checked before it (duplicates, ids, an InPort's empty side, the transport), before anything is built.
+    `cid` is the id start gives it (`connection_ids`: declared or derived), so a clash is seen here."""
     at = ("connections", i)
     try:
         profile = ConnectorProfile.from_properties(cn.properties)
@@ -525,14 +527,14 @@ def _check_connection(
         return
     outs, ins = planned.setdefault(id(out), []), planned.setdefault(id(inp), [])
     try:
-        check_connectable(out, inp, profile, connector_id=cn.id, out_connectors=outs, in_connectors=ins)
+        check_connectable(out, inp, profile, connector_id=cid, out_connectors=outs, in_connectors=ins)
     except PropertyError as e:
         problems.add(system.source.error((*at, "properties"), str(e)))
         return
     except PortError as e:
         problems.add(system.source.error((*at, "to"), str(e)))
         return
-    p = _Planned(out, inp, cn.id or f"(connection {i + 1})", profile)
+    p = _Planned(out, inp, cid, profile)
     outs.append(p)
     ins.append(p)
 
@@ -542,25 +544,36 @@ _DECLARED_IDS = uuid.UUID("7d3c1f52-0b8e-4a1e-9a57-3f6b1e2c9d40")  # the uuid5 n
 
 def connection_ids(spec: SystemSpec) -> list[str]:
     """The connector id of each of `spec`'s connections: its ``id:``, else a uuid5 of the system's name, both
-    ends and how many connections between the same two ports come before it. The running system and
-    ``rtcpy export`` of the same file give a connection the same id, so rtshell's rtresurrect of the exported
-    profile finds the connectors that exist and makes only the missing ones (with fresh uuids it failed)."""
-    derived = _derived_ids(spec.name, [(cn.from_, cn.to) for cn in spec.connections])
+    ends and how many connections between the same two ports come before it (a derived id that a connection
+    of the file declares is derived again from itself until free). The running system and ``rtcpy export`` of
+    the same file give a connection the same id, so rtshell's rtresurrect of the exported profile finds the
+    connectors that exist and makes only the missing ones (with fresh uuids it failed).
+
+    Stable as long as the file's connections between the same two ports keep their order: swapping two of
+    them swaps their ids, inserting one before others shifts theirs (give ``id:`` where that matters). A
+    connection with an end in another process gets a fresh uuid1 each run unless it declares ``id:``."""
+    declared = {cn.id for cn in spec.connections if cn.id}
+    derived = _derived_ids(spec.name, [(cn.from_, cn.to) for cn in spec.connections], declared)
     return [cn.id or d for cn, d in zip(spec.connections, derived, strict=True)]
 
 
 def service_ids(spec: SystemSpec) -> list[str]:
-    """The connector id of each ``services:`` entry as `rtcpy export` writes it (the same for every export of
-    the file, as `connection_ids`)."""
-    return _derived_ids(spec.name, [(f"service {sv.consumer}", sv.provider) for sv in spec.services])
+    """The connector id of each ``services:`` entry as `rtcpy export` writes it and the CORBA servants show
+    it (the same for every export of the file, as `connection_ids`)."""
+    return _derived_ids(spec.name, [(f"service {sv.consumer}", sv.provider) for sv in spec.services], set())
 
 
-def _derived_ids(system: str, ends: list[tuple[str, str]]) -> list[str]:
+def _derived_ids(system: str, ends: list[tuple[str, str]], taken: set[str]) -> list[str]:
     seen: dict[tuple[str, str], int] = {}
     ids = []
     for a, b in ends:
         nth = seen[(a, b)] = seen.get((a, b), -1) + 1
-        ids.append(str(uuid.uuid5(_DECLARED_IDS, f"{system}\n{a}\n{b}\n{nth}")))
+        cid = str(uuid.uuid5(_DECLARED_IDS, f"{system}\n{a}\n{b}\n{nth}"))
+        for _ in range(len(taken)):  # a declared id took it: derived again (at most once per declared id;
+            if cid not in taken:  # a clash left would be refused by the check, which sees these ids)
+                break
+            cid = str(uuid.uuid5(_DECLARED_IDS, cid))
+        ids.append(cid)
     return ids
 
 

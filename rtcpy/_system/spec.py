@@ -62,7 +62,11 @@ class ConnectionSpec(_Strict):
     properties: dict[str, Any] = Field(default_factory=dict)
     id: str | None = Field(
         default=None, max_length=128,
-        description="connector id; default a uuid5 of the system, both ends and the rank (as rtcpy export writes)",
+        description=(
+            "connector id; default a uuid5 of the system, both ends and the rank among the connections between "
+            "the same two ports (as rtcpy export writes): swapping two such connections swaps their ids, "
+            "inserting one shifts the later ones; a connection to another process gets a fresh uuid1 each run"
+        ),
     )  # fmt: skip
     name: str | None = Field(default=None, max_length=256)
 

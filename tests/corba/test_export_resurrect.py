@@ -145,3 +145,38 @@ def test_two_exports_of_a_file_name_every_connector_alike(tmp_path: Path) -> Non
 
     first, second = ids("a.xml"), ids("b.xml")
     assert first == second and len(set(first)) == len(first) >= 12, first
+
+
+def test_a_declared_id_that_a_derived_one_would_take_is_seen_by_check_and_start_alike(
+    tmp_path: Path, vrun: Any
+) -> None:
+    """Two parallel connections, the first declaring the uuid5 the second would derive: `rtcpy check` said ok
+    (it compared declared ids only) and start failed on the clash. The derived id is derived again, so both
+    start, with distinct ids, the ones the export writes."""
+    from rtsprofile.rts_profile import RtsProfile
+
+    from rtcpy._system import build
+    from rtcpy._system.spec import parse_system
+
+    head = "name: clash\ncomponents:\n  Source0: {type: ConstantSource}\n  Recorder0: {type: Recorder}\nconnections:\n"
+    dup = "  - {from: Source0.out, to: Recorder0.inp, properties: {allow_dup_connection: YES}}\n"
+    system_file = tmp_path / "clash.yaml"
+    system_file.write_text(head + "  - {from: Source0.out, to: Recorder0.inp}\n" + dup)
+    second = build.connection_ids(parse_system(system_file)[0])[1]  # what the second gets when none declares
+    system_file.write_text(head + f"  - {{from: Source0.out, to: Recorder0.inp, id: {second}}}\n" + dup)
+    checked = subprocess.run([sys.executable, "-m", "rtcpy", "check", str(system_file)], capture_output=True,
+                             text=True, timeout=60, cwd=ROOT)  # fmt: skip
+    assert checked.returncode == 0, checked.stderr
+    system = build.load_system(system_file)
+
+    async def ids() -> list[str]:
+        await system.start()
+        try:
+            return [c.id for c in system.connectors]
+        finally:
+            await system.stop()
+
+    running = vrun(ids())
+    assert len(running) == 2 and len(set(running)) == 2 and running[0] == second, running
+    profile = RtsProfile(xml_spec=export(system_file, tmp_path / "clash.xml"))
+    assert sorted(str(c.connector_id) for c in profile.data_port_connectors) == sorted(running)
