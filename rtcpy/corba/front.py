@@ -779,6 +779,8 @@ class _Port:
         front = self.owner.front
         ports = [r for r in (front.port_named(d["from"]), front.port_named(d["to"])) if r is not None]
         props = {k: v for k, v in d["properties"].items() if v is not None}
+        if "dataport.interface_type" in props:  # in_process is rtcpy's: CORBA clients are shown corba_cdr
+            props["dataport.interface_type"] = naming.shown_interface(props["dataport.interface_type"])
         props.setdefault("dataport.dataflow_type", "push")
         props.setdefault("dataport.data_type", self.properties().get("dataport.data_type", ""))  # rtresurrect reads it
         return _rtc().ConnectorProfile(_latin1(d["name"]), _latin1(d["id"]), [p.ref for p in ports], _nvlist(props))
@@ -850,7 +852,10 @@ class _PortService:
         except TimeoutError:
             return rtc.RTC_ERROR, cp
         cp.connector_id = made["id"]
-        cp.properties = _nvlist({k: v for k, v in made["properties"].items() if v is not None})
+        shown = {k: v for k, v in made["properties"].items() if v is not None}
+        if "dataport.interface_type" in shown:
+            shown["dataport.interface_type"] = naming.shown_interface(shown["dataport.interface_type"])
+        cp.properties = _nvlist(shown)
         return rtc.RTC_OK, cp
 
     def _connect_remote(self, cp: Any) -> tuple[Any, Any]:

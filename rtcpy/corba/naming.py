@@ -39,6 +39,15 @@ def value_text(value: Any) -> str:
     return str(value)
 
 
+def shown_interface(interface_type: str) -> str:
+    """The interface type CORBA clients see and an RTSProfile carries: ``corba_cdr`` for rtcpy's
+    ``in_process`` too. OpenRTM-aist components and RTSystemEditor know no ``in_process``, and rtcpy's own
+    PortService makes a ``corba_cdr`` connector between two of its ports in-process: a profile that says
+    corba_cdr is resurrected whether a component stayed in the process or moved to another (or to
+    OpenRTM-aist)."""
+    return "corba_cdr" if interface_type == "in_process" else interface_type
+
+
 def identity(cls: Any) -> dict[str, str]:
     """``{"vendor", "category", "version"}`` of a component class: a legacy OpenRTM-aist-Python component's own
     profile (its ``<name>_spec``), else the class attributes ``vendor`` / ``category`` / ``version``, else

@@ -54,8 +54,10 @@ SHORT_PROPERTIES = {
     "read_empty_policy": "dataport.buffer.read.empty_policy",
     "read_timeout": "dataport.buffer.read.timeout",
 }
-_ATTRIBUTES = ("dataport.dataflow_type", "dataport.subscription_type", "dataport.publisher.push_rate",
-               "dataport.interface_type")  # fmt: skip
+# Written as the connector's attributes, not among its properties. The push rate is both: rtshell's
+# rtresurrect never sends pushInterval, only the properties (as rtcryo writes them), so without the property a
+# connector remade from the file ran at the default rate.
+_ATTRIBUTES = ("dataport.dataflow_type", "dataport.subscription_type", "dataport.interface_type")
 
 
 def long_properties(props: dict[str, Any]) -> dict[str, Any]:
@@ -238,14 +240,15 @@ class _Exporter:
         if cs.config:
             sets.setdefault("default", {})
             for values in [v for n, v in sets.items() if not n.startswith("__")]:
-                values.update({k: _text(v) for k, v in cs.config.items()})
+                values.update({k: naming.value_text(v) for k, v in cs.config.items()})
         return sets, cs.active_set or active
 
     # -- connectors -------------------------------------------------------------------------------------------
     def _connector(self, cn: ConnectionSpec, connector_id: str) -> Any:
         """The connector as the running system shows it (rtresurrect takes a connection whose id it finds as
         existing only when every property of the file equals the running one's text): the id the system
-        gives it (`connection_ids`), its interface type (``in_process``: both ends are in one process) and
+        gives it (`connection_ids`), its interface type as the servants show it (``corba_cdr``: see
+        `naming.shown_interface`) and
         the properties that differ from the defaults or were written, under the names and in the text the
         CORBA servants show (``write_timeout: 1`` is ``1.0``; ``inport.buffer.length`` is
         ``dataport.buffer.length``)."""
@@ -263,7 +266,7 @@ class _Exporter:
             connector_id=connector_id,
             name=cn.name or f"{ap}_{bp}",
             data_type=_repo_id(type_name) if type_name else "",
-            interface_type=profile.interface_type,
+            interface_type=naming.shown_interface(profile.interface_type),
             data_flow_type=profile.dataflow_type,
             subscription_type=profile.subscription_type,  # OpenRTM's flush when unset: rtresurrect sends it
             push_interval=push_rate,
@@ -302,14 +305,6 @@ class _Exporter:
 def _repo_id(type_name: str) -> str:
     """`RTC::TimedLong` → `IDL:RTC/TimedLong:1.0` (OpenRTM's dataport.data_type)."""
     return type_name if type_name.startswith("IDL:") else f"IDL:{type_name.replace('::', '/')}:1.0"
-
-
-def _text(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, list | tuple):
-        return ",".join(_text(x) for x in v)
-    return str(v)
 
 
 # -- cryo ------------------------------------------------------------------------------------------------------
@@ -420,7 +415,7 @@ def _conf_of(inst: str, type_name: str, conf: Any, active: str) -> str:
     lines += [f"configuration.active_config: {active}", ""]
     for set_name, values in conf.sets.items():
         for name, value in values.items():
-            lines.append(f"conf.{set_name}.{name}: {_text(value)}")
+            lines.append(f"conf.{set_name}.{name}: {naming.value_text(value)}")
         lines.append("")
     constraints = {n: c.text for n, c in conf.constraints.items()}
     for meta, values in (("__widget__", conf.widgets), ("__constraints__", constraints)):

@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 
 from ..conftest import require_corba
-from .conftest import ROOT
+from .conftest import ROOT, RunProcess, pipeline_file
 
 
 @pytest.fixture(autouse=True)
@@ -102,7 +102,7 @@ def test_the_exported_connectors_are_what_the_running_system_shows(tmp_path: Pat
     system_file.write_text(
         "name: shown\ncomponents:\n  Source0: {type: ConstantSource}\n  Recorder0: {type: Recorder}\n"
         "connections:\n  - {from: Source0.out, to: Recorder0.inp, properties: {write_timeout: 1, endian: big,"
-        " full_policy: block, dataport.inport.buffer.length: 3}}\n"
+        " full_policy: block, dataport.inport.buffer.length: 3, subscription: periodic, push_rate: 25}}\n"
         "  - {from: Source0.out, to: Recorder0.inp, properties: {allow_dup_connection: YES}}\n"
     )
     text = export(system_file, tmp_path / "shown.xml")
@@ -122,7 +122,8 @@ def test_the_exported_connectors_are_what_the_running_system_shows(tmp_path: Pat
     assert sorted(running) == sorted(str(c.connector_id) for c in profile.data_port_connectors)
     for c in profile.data_port_connectors:
         props = running[str(c.connector_id)]
-        assert str(c.interface_type) == props["dataport.interface_type"] == "in_process"
+        # in_process here, shown to CORBA clients and written as corba_cdr (what OpenRTM-aist knows)
+        assert props["dataport.interface_type"] == "in_process" and str(c.interface_type) == "corba_cdr"
         assert str(c.subscription_type) == props["dataport.subscription_type"]
         for k, v in c.properties.items():
             assert props[str(k)] == str(v), (k, v, props)
@@ -130,6 +131,8 @@ def test_the_exported_connectors_are_what_the_running_system_shows(tmp_path: Pat
     assert first.properties["dataport.buffer.write.timeout"] == "1.0"
     assert first.properties["dataport.serializer.cdr.endian"] == "big"
     assert first.properties["dataport.buffer.length"] == "3"
+    # the push rate as the property too: rtresurrect sends the properties, never pushInterval
+    assert first.properties["dataport.publisher.push_rate"] == "25.0" and float(first.push_interval) == 25.0
 
 
 def test_two_exports_of_a_file_name_every_connector_alike(tmp_path: Path) -> None:
@@ -180,3 +183,34 @@ def test_a_declared_id_that_a_derived_one_would_take_is_seen_by_check_and_start_
     assert len(running) == 2 and len(set(running)) == 2 and running[0] == second, running
     profile = RtsProfile(xml_spec=export(system_file, tmp_path / "clash.xml"))
     assert sorted(str(c.connector_id) for c in profile.data_port_connectors) == sorted(running)
+
+
+def test_rtresurrect_remakes_a_periodic_connector_at_its_push_rate_as_corba_cdr(
+    tmp_path: Path, rtshell: Any, name_server: Any
+) -> None:
+    """The export wrote the push rate only as ``pushInterval``, which rtresurrect never sends: a periodic
+    connector remade from the file ran at 100 Hz. It wrote ``interface_type="in_process"``, which OpenRTM-aist
+    does not know (nor rtcpy's notify_connect, once a component moved to another process). Now the remade
+    connector has the file's rate, and the servants show every connector as corba_cdr."""
+    ns = f"/{name_server.endpoint}"
+    system = pipeline_file(tmp_path, "corbarate", name_server.endpoint)
+    text = system.read_text()
+    assert "subscription: new, buffer_length: 1" in text
+    system.write_text(text.replace("subscription: new, buffer_length: 1", "subscription: periodic, push_rate: 5"))
+    profile = export(system, tmp_path / "rate.xml")
+    assert 'interfaceType="corba_cdr"' in profile and "in_process" not in profile, profile
+    run = RunProcess(system)
+    try:
+        run.wait_for(r"CORBA: bound \w+\.rtc", count=3)
+        cat = rtshell("rtcat", "-ll", f"{ns}/Recorder0.rtc:inp").stdout
+        connector = cat.split("Connected to", 1)[1]  # the port's own properties list what it offers
+        assert re.search(r"dataport.interface_type\s+corba_cdr\n", connector), cat
+        assert "in_process" not in connector, cat
+        rtshell("rtdis", f"{ns}/Scaler0.rtc:out", f"{ns}/Recorder0.rtc:inp")
+        rtshell("rtresurrect", str(tmp_path / "rate.xml"))
+        cat = rtshell("rtcat", "-ll", f"{ns}/Recorder0.rtc:inp").stdout
+        assert f"Connected to  {ns}/Scaler0.rtc:out" in cat, cat
+        assert re.search(r"dataport.publisher.push_rate\s+5.0\n", cat), cat
+        assert re.search(r"dataport.subscription_type\s+periodic\n", cat), cat
+    finally:
+        run.stop()
