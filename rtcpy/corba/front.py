@@ -27,6 +27,7 @@ import asyncio
 import concurrent.futures
 import contextlib
 import dataclasses
+import functools
 import inspect
 import logging
 import os
@@ -42,6 +43,7 @@ from .._ports.ports import InPort, OutPort
 from .._ports.profile import ConnectorProfile
 from .._ports.services import ServiceConsumer, ServiceProvider, operations
 from .._ports.transports import transport
+from .._system.build import service_ids
 from .._system.service import SystemService, SystemServiceError
 from .._system.spec import CorbaSpec
 from . import cdr_transport, lookup, naming, orb, stubs
@@ -756,12 +758,34 @@ class _Port:
     def connector_profiles(self) -> list[Any]:
         self.prune_dead()
         if not isinstance(self.port, OutPort | InPort):
-            return list(self.remote.values())
+            return list(self.remote.values()) + [cp for cp, _ in self.local_services()]
         described = self.owner.front.bridge.call(lambda: [k.describe() for k in self.port.connectors])
         live = {d["id"] for d in described}
         for gone in [cid for cid in self.remote if cid not in live]:  # closed here (CONNECTION_LOST, dis)
             self.remote.pop(gone, None)
         return [self.remote[d["id"]] if d["id"] in self.remote else self._profile(d) for d in described]
+
+    def local_services(self) -> list[tuple[Any, Any]]:
+        """The ``services:`` bindings of the file between two ports of this process that this port is an end
+        of and that hold now (the consumer still bound to that provider): each as a CorbaPort connector
+        profile under its `service_ids` id, as `rtcpy export` writes it and rtcryo would save it (rtresurrect
+        of the exported profile finds it and leaves it; unlisted, it bound the consumer a second time,
+        through CORBA, to its own process); with the consumer port, for a disconnect."""
+        front = self.owner.front
+        spec = front.service.system.spec
+        shown = []
+        for sv, sid in zip(spec.services, service_ids(spec), strict=True):
+            if self.full_name not in (sv.provider, sv.consumer) or "/" in sv.provider + sv.consumer:
+                continue
+            consumer, provider = front.port_named(sv.consumer), front.port_named(sv.provider)
+            if consumer is None or provider is None:
+                continue
+            if not front.bridge.call(functools.partial(_bound_to_provider, consumer.port, provider.port)):
+                continue
+            name = f"{consumer.name}_{provider.name}"
+            props = _nvlist({"port.port_type": "CorbaPort"})
+            shown.append((_rtc().ConnectorProfile(_latin1(name), sid, [consumer.ref, provider.ref], props), consumer))
+        return shown
 
     def prune_dead(self) -> None:
         """§5.6: a connector to another process whose far port is gone (or does not answer) is dropped, as
@@ -863,7 +887,8 @@ class _PortService:
         first port, clean-up on failure."""
         rtc = _rtc()
         try:
-            if "dataport.serializer.cdr.endian" not in _nv_dict(cp.properties):
+            data = isinstance(self.p.port, OutPort | InPort)  # OpenRTM offers byte orders on data ports only
+            if data and "dataport.serializer.cdr.endian" not in _nv_dict(cp.properties):
                 cp.properties.append(_nv("dataport.serializer.cdr.endian", "little,big"))
             if not cp.connector_id:
                 cp.connector_id = str(uuid.uuid1())
@@ -1053,6 +1078,13 @@ class _PortService:
                     continue
             self._drop(connector_id)
             return rtc.RTC_ERROR
+        if not isinstance(self.p.port, OutPort | InPort):
+            for cp, consumer in self.p.local_services():
+                if cp.connector_id == connector_id:  # the file's binding in this process: the consumer unbound
+                    front = self.p.owner.front
+                    front.bridge.call(functools.partial(setattr, consumer.port, "provider", None))
+                    return rtc.RTC_OK
+            return rtc.BAD_PARAMETER
         if not any(cp.connector_id == connector_id for cp in self.p.connector_profiles()):
             return rtc.BAD_PARAMETER
         try:
@@ -1158,6 +1190,10 @@ class _RemoteProvider:
 
 def _bind_consumer(port: ServiceConsumer[Any], proxy: _RemoteProvider) -> None:
     port.provider = proxy  # type: ignore[assignment]  # duck-typed: call() and full_name
+
+
+def _bound_to_provider(consumer: ServiceConsumer[Any], provider: Any) -> bool:
+    return consumer.provider is provider
 
 
 def _unbind_consumer(port: ServiceConsumer[Any], connector_id: str) -> None:

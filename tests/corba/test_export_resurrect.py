@@ -214,3 +214,43 @@ def test_rtresurrect_remakes_a_periodic_connector_at_its_push_rate_as_corba_cdr(
         assert re.search(r"dataport.subscription_type\s+periodic\n", cat), cat
     finally:
         run.stop()
+
+
+def test_an_in_process_service_binding_is_shown_under_its_id_and_a_second_rtresurrect_leaves_it(
+    tmp_path: Path, rtshell: Any, name_server: Any
+) -> None:
+    """A ``services:`` binding between two ports of one process was not listed by the ports' connector
+    profiles, so rtresurrect of the exported profile (which names it by its `service_ids` id) bound the consumer
+    a second time, through CORBA, to its own process. Now both ports show it under that id, rtresurrect
+    skips it, twice, and service connectors get no byte-order offer (OpenRTM makes it on data ports only)."""
+    from rtcpy._system.build import service_ids
+    from rtcpy._system.spec import parse_system
+
+    ns = f"/{name_server.endpoint}"
+    text = (ROOT / "systems" / "avoid_split" / "sensor.yaml").read_text()
+    text = text.replace("127.0.0.1:2809", name_server.endpoint).replace("../../configs", str(ROOT / "configs"))
+    text = text.replace("'${RTCPY_RUNTIME_DIR}/urg0'", f"'{tmp_path / 'urg'}'").replace("sensor/%n", "svc/%n")
+    text = text.replace("name: avoid_sensor", "name: corbasvc")
+    text += "services:\n  - {provider: LRFCapture_URG0.LRF, consumer: Urg_to_Obstacles0.LRF}\n"
+    system = tmp_path / "corbasvc.yaml"
+    system.write_text(text)
+    (sid,) = service_ids(parse_system(system)[0])
+    export(system, tmp_path / "svc.xml")
+    run = RunProcess(system)
+    try:
+        run.wait_for(r"CORBA: bound svc/\w+\.rtc", count=3)
+        consumer, provider = f"{ns}/svc/Urg_to_Obstacles0.rtc:LRF", f"{ns}/svc/LRFCapture_URG0.rtc:LRF"
+        for port in (consumer, provider):
+            assert _connector_ids(rtshell("rtcat", "-ll", port).stdout) == [sid], port
+        for _ in range(2):
+            rtshell("rtresurrect", str(tmp_path / "svc.xml"))
+            cat = rtshell("rtcat", "-ll", consumer).stdout
+            assert _connector_ids(cat) == [sid], cat  # left as it was: not bound a second time
+            assert "dataport.serializer.cdr.endian" not in cat, cat
+        rtshell("rtdis", consumer, provider)
+        assert _connector_ids(rtshell("rtcat", "-ll", consumer).stdout) == []
+        rtshell("rtcon", consumer, provider)  # through CORBA, to its own process: no byte order offered
+        cat = rtshell("rtcat", "-ll", consumer).stdout
+        assert len(_connector_ids(cat)) == 1 and "dataport.serializer.cdr.endian" not in cat, cat
+    finally:
+        run.stop()
