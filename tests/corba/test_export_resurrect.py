@@ -254,3 +254,21 @@ def test_an_in_process_service_binding_is_shown_under_its_id_and_a_second_rtresu
         assert len(_connector_ids(cat)) == 1 and "dataport.serializer.cdr.endian" not in cat, cat
     finally:
         run.stop()
+
+
+def test_rtcon_between_two_local_ports_keeps_one_byte_order_and_drops_an_offer(
+    running: Any, rtshell: Any, name_server: Any
+) -> None:
+    """Between two ports of one process the service makes an in-process connector: a byte-order list (OpenRTM's
+    connect-time offer) means nothing there and is dropped, but one byte order is kept, so that a profile
+    naming it (an export, rtresurrect's comparison) finds it again on the running connector."""
+    ns = f"/{name_server.endpoint}"
+    running("corbaendian")
+    out, inp = f"{ns}/Scaler0.rtc:out", f"{ns}/Recorder0.rtc:inp"
+    rtshell("rtdis", out, inp)
+    rtshell("rtcon", out, inp, "-p", "dataport.serializer.cdr.endian=big")
+    assert re.search(r"dataport.serializer.cdr.endian\s+big\n", rtshell("rtcat", "-ll", inp).stdout)
+    rtshell("rtdis", out, inp)
+    rtshell("rtcon", out, inp, "-p", "dataport.serializer.cdr.endian=little,big")
+    cat = rtshell("rtcat", "-ll", inp).stdout
+    assert "Connected to" in cat and "little,big" not in cat, cat
