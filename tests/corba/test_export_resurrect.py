@@ -4,15 +4,17 @@ its configuration sets restored with their active set, its components activated.
 
 from __future__ import annotations
 
+import contextlib
 import re
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-from ..conftest import require_corba
+from ..conftest import free_port, require_corba
 from .conftest import ROOT, RunProcess, pipeline_file
 
 
@@ -55,6 +57,14 @@ def test_rtresurrect_and_rtstart_take_an_exported_profile(
     conf = rtshell("rtconf", f"{ns}/Scaler0.rtc", "-l", "list").stdout
     assert re.search(r"-default\*\n(\s+.*\n)*?\s+gain\s+2.0", conf), conf  # the file's values and active set
     assert re.search(r"-negative\n(\s+.*\n)*?\s+gain\s+-1", conf), conf
+
+
+@contextlib.contextmanager
+def _stopped(run: RunProcess) -> Iterator[RunProcess]:
+    try:
+        yield run
+    finally:
+        run.stop()
 
 
 def _connector_ids(cat: str) -> list[str]:
@@ -217,7 +227,7 @@ def test_rtresurrect_remakes_a_periodic_connector_at_its_push_rate_as_corba_cdr(
 
 
 def test_an_in_process_service_binding_is_shown_under_its_id_and_a_second_rtresurrect_leaves_it(
-    tmp_path: Path, rtshell: Any, name_server: Any
+    tmp_path: Path, rtshell: Any
 ) -> None:
     """A ``services:`` binding between two ports of one process was not listed by the ports' connector
     profiles, so rtresurrect of the exported profile (which names it by its `service_ids` id) bound the consumer
@@ -225,10 +235,12 @@ def test_an_in_process_service_binding_is_shown_under_its_id_and_a_second_rtresu
     skips it, twice, and service connectors get no byte-order offer (OpenRTM makes it on data ports only)."""
     from rtcpy._system.build import service_ids
     from rtcpy._system.spec import parse_system
+    from rtcpy.corba.nameserver import NameServer
 
-    ns = f"/{name_server.endpoint}"
+    endpoint = f"127.0.0.1:{free_port()}"  # a name server of its own: the svc/ context stays on it
+    ns = f"/{endpoint}"
     text = (ROOT / "systems" / "avoid_split" / "sensor.yaml").read_text()
-    text = text.replace("127.0.0.1:2809", name_server.endpoint).replace("../../configs", str(ROOT / "configs"))
+    text = text.replace("127.0.0.1:2809", endpoint).replace("../../configs", str(ROOT / "configs"))
     text = text.replace("'${RTCPY_RUNTIME_DIR}/urg0'", f"'{tmp_path / 'urg'}'").replace("sensor/%n", "svc/%n")
     text = text.replace("name: avoid_sensor", "name: corbasvc")
     text += "services:\n  - {provider: LRFCapture_URG0.LRF, consumer: Urg_to_Obstacles0.LRF}\n"
@@ -236,8 +248,7 @@ def test_an_in_process_service_binding_is_shown_under_its_id_and_a_second_rtresu
     system.write_text(text)
     (sid,) = service_ids(parse_system(system)[0])
     export(system, tmp_path / "svc.xml")
-    run = RunProcess(system)
-    try:
+    with NameServer(int(endpoint.rsplit(":", 1)[1])), _stopped(RunProcess(system)) as run:
         run.wait_for(r"CORBA: bound svc/\w+\.rtc", count=3)
         consumer, provider = f"{ns}/svc/Urg_to_Obstacles0.rtc:LRF", f"{ns}/svc/LRFCapture_URG0.rtc:LRF"
         for port in (consumer, provider):
@@ -252,8 +263,6 @@ def test_an_in_process_service_binding_is_shown_under_its_id_and_a_second_rtresu
         rtshell("rtcon", consumer, provider)  # through CORBA, to its own process: no byte order offered
         cat = rtshell("rtcat", "-ll", consumer).stdout
         assert len(_connector_ids(cat)) == 1 and "dataport.serializer.cdr.endian" not in cat, cat
-    finally:
-        run.stop()
 
 
 def test_rtcon_between_two_local_ports_keeps_one_byte_order_and_drops_an_offer(
