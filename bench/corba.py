@@ -32,8 +32,8 @@ What limits each figure (measured with this bench on the 2-core machine, load av
   letting go of the GIL once after waking the loop (put → far loop 0.159 → 0.140 ms over 9 paired runs, within
   the noise; removed after a review: the ORB thread then waits for the GIL until the woken loop blocks or 5 ms
   pass, so put's reply waited for the receiving loop's whole turn: a simulated 20 µs put took 564 µs median at
-  0.5 ms of loop work per turn, 5.2 ms at 3 ms). A spinning sender thread was not tried: at 400 Hz (2.5 ms apart) spinning until the next write is
-  a core burnt, and a brief spin never meets it.
+  0.5 ms of loop work per turn, 5.2 ms at 3 ms). A spinning sender thread was not tried: at 400 Hz (2.5 ms
+  apart) spinning until the next write is a core burnt, and a brief spin never meets it.
 - **CPU per side** (TimedLongSeq[1081] at 40 Hz: sender 2.0-2.2 %, receiver 2.8-2.9 %). The floor under
   rtcpy's own code is the execution context alone at 40 Hz (0.95-1.09 %, the "no connector" line) plus
   omniORB's cost of a put in Python (0.73 % sender, 0.71-0.80 % receiver, bare processes): 1.7-1.8 % per side
