@@ -72,8 +72,27 @@ class CdrTransport:
     lost: int = 0  # connectors closed on CONNECTION_LOST
     decode_errors: int = 0
     pull_failures: int = 0
-    pending_consumers: dict[str, Any] = field(default_factory=dict)  # connector id → narrowed InPortCdr
-    servants: dict[str, Any] = field(default_factory=dict)  # connector id → InPortCdr servant of this process
+    # keyed by (this process's port, connector id): two connections of one id on two ports never share a part
+    pending_consumers: dict[tuple[str, str], Any] = field(default_factory=dict)  # → narrowed far InPortCdr
+    servants: dict[tuple[str, str], Any] = field(default_factory=dict)  # → InPortCdr/OutPortCdr servant here
+
+    def release(self, key: tuple[str, str]) -> None:
+        """Forget the parts of one connector half (`key`: port, connector id); its servant is deactivated
+        (``servant.release``, set by the front end when it activated it), so a put to it finds no object
+        instead of a servant that stays active for ever. Idempotent; never touches another key's parts."""
+        self.pending_consumers.pop(key, None)
+        servant = self.servants.pop(key, None)
+        release = getattr(servant, "release", None)
+        if release is not None:
+            try:
+                release()
+            except Exception as e:  # the ORB shut down meanwhile: nothing is served any more
+                log.debug("releasing the servant of %s: %s", key, e)
+
+
+def key(port: str, connector_id: str) -> tuple[str, str]:
+    """The key of one connector half's parts: the port of this process (``INSTANCE.PORT``) and the id."""
+    return (port, connector_id)
 
 
 TRANSPORT = CdrTransport()
@@ -146,9 +165,9 @@ def _build(connector: Connector, outport: OutPort[Any] | None, inport: InPort[An
 
 def _build_out(connector: Connector, outport: OutPort[Any]) -> None:
     if connector.profile.dataflow_type == "pull":
-        _build_out_pull(connector)
+        _build_out_pull(connector, outport)
         return
-    consumer = TRANSPORT.pending_consumers.pop(connector.id, None)
+    consumer = TRANSPORT.pending_consumers.pop(key(outport.full_name, connector.id), None)
     if consumer is None:
         raise ValueError(f"connector {connector.id}: no InPortCdr of the far end (dataport.corba_cdr.inport_ior)")
     sender = _Sender(connector, consumer, connector.profile.endian == "little", codeset_of(connector))
@@ -157,10 +176,11 @@ def _build_out(connector: Connector, outport: OutPort[Any]) -> None:
     connector.on_close(lambda _: sender.stop())
 
 
-def _build_out_pull(connector: Connector) -> None:
+def _build_out_pull(connector: Connector, outport: OutPort[Any]) -> None:
     """Pull at an OutPort: the writes are encoded on the loop into the OutPortCdr servant's queue (the
     OutPort side's buffer length, oldest dropped), from which the far end's ``get`` takes them."""
-    servant = TRANSPORT.servants.get(connector.id)
+    k = key(outport.full_name, connector.id)
+    servant = TRANSPORT.servants.get(k)
     if servant is None:
         raise ValueError(f"connector {connector.id}: no OutPortCdr servant was made for it")
     endian: cdr.Endian = connector.profile.endian
@@ -174,14 +194,15 @@ def _build_out_pull(connector: Connector) -> None:
         return True
 
     connector.out_half = OutHalf(connector, Publisher(connector.profile, connector.stats, send))
-    connector.on_close(lambda _: TRANSPORT.servants.pop(connector.id, None))
+    connector.on_close(lambda _: TRANSPORT.release(k))
 
 
 def _build_in(connector: Connector, inport: InPort[Any]) -> None:
     if connector.profile.dataflow_type == "pull":
         _build_in_pull(connector, inport)
         return
-    servant = TRANSPORT.servants.get(connector.id)
+    k = key(inport.full_name, connector.id)
+    servant = TRANSPORT.servants.get(k)
     if servant is None:
         raise ValueError(f"connector {connector.id}: no InPortCdr servant was made for it")
     buffer = Buffer(
@@ -189,7 +210,7 @@ def _build_in(connector: Connector, inport: InPort[Any]) -> None:
     )
     connector.in_half = InHalf(connector, buffer)
     servant.attach(connector, inport, buffer)
-    connector.on_close(lambda _: TRANSPORT.servants.pop(connector.id, None))
+    connector.on_close(lambda _: TRANSPORT.release(k))
 
 
 def _build_in_pull(connector: Connector, inport: InPort[Any]) -> None:
@@ -197,7 +218,7 @@ def _build_in_pull(connector: Connector, inport: InPort[Any]) -> None:
     (rtcpy's read never waits for the network, so the pull is done ahead of it) and hands what it gets to
     the buffer on the loop. BUFFER_EMPTY, and OpenRTM-aist-Python's BAD_PARAM for "nothing new", are no data;
     other failures are counted and never disconnect (as OpenRTM's pull)."""
-    consumer = TRANSPORT.pending_consumers.pop(connector.id, None)
+    consumer = TRANSPORT.pending_consumers.pop(key(inport.full_name, connector.id), None)
     if consumer is None:
         raise ValueError(f"connector {connector.id}: no OutPortCdr of the far end (dataport.corba_cdr.outport_ior)")
     buffer = Buffer(

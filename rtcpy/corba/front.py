@@ -938,9 +938,7 @@ class _PortService:
     def _publish_inport(self, cp: Any) -> None:
         front = self.p.owner.front
         servant = cdr_transport.make_inport_servant()
-        oid, ref = front.activate(servant)
-        servant.oid = oid
-        cdr_transport.TRANSPORT.servants[cp.connector_id] = servant
+        ref = self._activate_part(servant, cp.connector_id)
         CORBA = omniorb().CORBA
         m = stubs.openrtm()
         cp.properties.append(_nv("dataport.corba_cdr.inport_ior", front.orb.object_to_string(ref)))
@@ -964,15 +962,24 @@ class _PortService:
     def _publish_outport(self, cp: Any) -> None:
         front = self.p.owner.front
         servant = cdr_transport.make_outport_servant()
-        oid, ref = front.activate(servant)
-        servant.oid = oid
-        cdr_transport.TRANSPORT.servants[cp.connector_id] = servant
+        ref = self._activate_part(servant, cp.connector_id)
         CORBA = omniorb().CORBA
         m = stubs.openrtm()
         cp.properties.append(_nv("dataport.corba_cdr.outport_ior", front.orb.object_to_string(ref)))
         cp.properties.append(
             m.SDOPackage.NameValue("dataport.corba_cdr.outport_ref", CORBA.Any(m.OpenRTM._tc_OutPortCdr, ref))
         )
+
+    def _activate_part(self, servant: Any, connector_id: str) -> Any:
+        """Activate the InPortCdr / OutPortCdr servant of one connector half, kept under (this port, id) and
+        deactivated with it (`cdr_transport.CdrTransport.release`: when the connector closes, whoever closes
+        it, or when the handshake is refused); its object reference."""
+        poa = self.p.owner.front.poa
+        oid, ref = self.p.owner.front.activate(servant)
+        servant.oid = oid
+        servant.release = lambda: poa.deactivate_object(oid)
+        cdr_transport.TRANSPORT.servants[cdr_transport.key(self.p.full_name, connector_id)] = servant
+        return ref
 
     def _subscribe(self, cp: Any, far: str) -> Any:
         """The far end's InPortCdr (push, at an OutPort) or OutPortCdr (pull, at an InPort), from its IOR."""
@@ -986,7 +993,7 @@ class _PortService:
             consumer = None
         if consumer is None:
             return _rtc().BAD_PARAMETER
-        cdr_transport.TRANSPORT.pending_consumers[cp.connector_id] = consumer
+        cdr_transport.TRANSPORT.pending_consumers[cdr_transport.key(self.p.full_name, cp.connector_id)] = consumer
         return _rtc().RTC_OK
 
     def _store(self, cp: Any) -> Any:
@@ -1016,23 +1023,13 @@ class _PortService:
         return "(another process)"
 
     def _release(self, connector_id: str) -> None:
-        cdr_transport.TRANSPORT.pending_consumers.pop(connector_id, None)
-        servant = cdr_transport.TRANSPORT.servants.pop(connector_id, None)
-        if servant is not None:
-            with contextlib.suppress(Exception):
-                self.p.owner.front.poa.deactivate_object(servant.oid)
+        cdr_transport.TRANSPORT.release(cdr_transport.key(self.p.full_name, connector_id))
 
     def disconnect(self, connector_id: str) -> Any:
         rtc = _rtc()
         cp = self.p.remote.get(connector_id)
-        if cp is not None:  # §5.4: notify_disconnect on the ports in list order, the first that answers
-            for p in cp.ports:
-                try:
-                    return p.notify_disconnect(connector_id)
-                except omniorb().CORBA.Exception:
-                    continue
-            self._drop(connector_id)
-            return rtc.RTC_ERROR
+        if cp is not None:
+            return self.disconnect_remote(connector_id, cp)
         if not any(cp.connector_id == connector_id for cp in self.p.connector_profiles()):
             return rtc.BAD_PARAMETER
         try:
@@ -1041,6 +1038,18 @@ class _PortService:
             log.warning("disconnect %s: %s", connector_id, e)
             return rtc.RTC_ERROR
         return rtc.RTC_OK
+
+    def disconnect_remote(self, connector_id: str, cp: Any) -> Any:
+        """§5.4 for a connector to another process: notify_disconnect on its ports in list order, the first
+        that answers (each tells the next; this port drops its half when its turn comes); RTC_ERROR, and this
+        half dropped, when none answers. Outgoing calls: never on the loop's thread."""
+        for p in cp.ports:
+            try:
+                return p.notify_disconnect(connector_id)
+            except omniorb().CORBA.Exception:
+                continue
+        self._drop(connector_id)
+        return _rtc().RTC_ERROR
 
     def notify_disconnect(self, connector_id: str) -> Any:
         rtc = _rtc()

@@ -64,7 +64,7 @@ def inport_rig(component: DataFlowComponent, props: dict[str, Any]) -> tuple[Con
         target=f"{component.instance_name}.inp",
     )
     servant = cdr_transport.make_inport_servant()
-    cdr_transport.TRANSPORT.servants[conn.id] = servant
+    cdr_transport.TRANSPORT.servants[cdr_transport.key(component.inp.full_name, conn.id)] = servant
     conn.inport = component.inp
     cdr_transport._build(conn, None, component.inp)
     component.inp._attach(conn)
