@@ -131,10 +131,21 @@ class System:
         """Connect INST.PORT to INST.PORT; PortError / PropertyError say why not (duplicates need
         `dataport.allow_dup_connection: YES`)."""
         out, inp = self.port(src), self.port(dst)
+        self._refuse_used_id(connector_id)
         c = connect(out, inp, ConnectorProfile.from_properties(properties or {}), connector_id=connector_id, name=name)
         self.connectors.append(c)
         c.on_close(self._forget)
         return c
+
+    def _refuse_used_id(self, connector_id: str | None) -> None:
+        """PortError when `connector_id` already names a connector of the system, on any port (one to another
+        process too): ``dis ID`` and ``cat`` would not know which is meant. The ports' own check covers only
+        their connectors."""
+        for c in self.connectors:
+            if connector_id is not None and c.id == connector_id:
+                raise PortError(
+                    f"connector id {connector_id!r} is already used by {c.source} -> {c.target}"
+                )
 
     def _forget(self, c: Connector) -> None:
         if c in self.connectors:
@@ -322,6 +333,7 @@ def build_system(
     planned: dict[int, list[_Planned]] = {}
     for i, cn in enumerate(spec.connections):
         _check_connection(system, i, cn, problems, planned)
+    _check_declared_ids(spec, source, problems)
     for i, sv in enumerate(spec.services):
         at = ("services", i)
         if is_remote(sv.provider) or is_remote(sv.consumer):  # made by the CORBA front end
@@ -487,6 +499,30 @@ def _apply_overrides(
             problems.add(
                 SourceError("--config-set", None, f"no instance {inst!r}; instances: {', '.join(components)}")
             )
+
+
+def _check_declared_ids(spec: SystemSpec, source: SourceMap, problems: Problems) -> None:
+    """Two connections of the file that declare one ``id:`` (whatever their ports, local or in another process):
+    refused at the second, naming the first's file:line. A connector id names one connector of the system:
+    ``rtcpy dis ID`` removed the first of them alone, and two cross-process halves of one id shared one
+    InPortCdr servant (one remake killed the other)."""
+    first: dict[str, int] = {}
+    for i, cn in enumerate(spec.connections):
+        if not cn.id:
+            continue
+        if cn.id in first:
+            j = first[cn.id]
+            other = spec.connections[j]
+            where = _where(source, ("connections", j, "id"))
+            problems.add(
+                source.error(
+                    ("connections", i, "id"),
+                    f"connector id {cn.id!r} is already the id of connection {j + 1} ({other.from_} -> {other.to}, "
+                    f"{where}): an id names one connector of the system",
+                )
+            )
+        else:
+            first[cn.id] = i
 
 
 @dataclass

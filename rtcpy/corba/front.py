@@ -320,6 +320,21 @@ class _Link:
             log.info("CORBA: %s -> %s waits: %s", self.spec.from_, self.spec.to, why)
             self.said = why
 
+    def refuse(self, why: str) -> None:
+        """Not connected for a reason of the file's (a type mismatch): a WARNING, once per reason; the link
+        is tried again at every pass, as one that waits (the far end may be replaced by the right one)."""
+        self.up = False
+        if why != self.said:
+            log.warning("CORBA: %s -> %s refused: %s", self.spec.from_, self.spec.to, why)
+            self.said = why
+
+    def _type_refusal(self, port: _Port, far: Any) -> str | None:
+        ours = port.properties().get("dataport.data_type", "")
+        theirs = _far_data_type(far)
+        if same_type(ours, theirs):
+            return None
+        return f"type mismatch: {self.remote_ref} is {theirs or '(no dataport.data_type)'}, {self.local_ref} is {ours}"
+
     def check(self, front: CorbaFront) -> None:
         port = front.port_named(self.local_ref)
         if port is None:
@@ -340,6 +355,9 @@ class _Link:
             port.servant._drop(self.connector_id)
         far = self._find_far(front)
         if far is None:
+            return
+        if not getattr(self.spec, "service", False) and (why := self._type_refusal(port, far)) is not None:
+            self.refuse(why)
             return
         out_ref, in_ref = (port.ref, far) if self.outgoing else (far, port.ref)
         if getattr(self.spec, "service", False):
@@ -389,6 +407,35 @@ def _alive(obj: Any) -> bool:
         return not obj._non_existent()
     except omniorb().CORBA.Exception:
         return False
+
+
+def same_type(a: str, b: str) -> bool:
+    """Whether two ``dataport.data_type`` texts name one type: equal repository ids (``IDL:RTC/TimedLong:1.0``),
+    or scoped names (``RTC::TimedLong``), or a bare name (older OpenRTM: ``TimedLong``) equal to the other's
+    last component. An empty text names no type."""
+
+    def scoped(t: str) -> str:
+        t = t.strip()
+        if t.startswith("IDL:"):
+            t = t[4:].rpartition(":")[0] or t[4:]
+        return t.replace("/", "::")
+
+    x, y = scoped(a), scoped(b)
+    if not x or not y:
+        return False
+    if "::" in x and "::" in y:
+        return x == y
+    return x.rpartition("::")[2] == y.rpartition("::")[2]
+
+
+def _far_data_type(far: Any) -> str:
+    """A far port's ``dataport.data_type`` from its PortProfile (an outgoing call: never on the loop), or ''
+    when it has none or does not answer."""
+    try:
+        return _nv_dict(far.get_port_profile().properties).get("dataport.data_type", "")
+    except omniorb().CORBA.Exception as e:
+        log.warning("CORBA: a far port's profile cannot be read (%s)", _why(e))
+        return ""
 
 
 def _bind(root: Any, name: list[tuple[str, str]], ref: Any) -> None:
@@ -886,6 +933,9 @@ class _PortService:
         cid = cp.connector_id
         if self._duplicate(cp):
             return rtc.PRECONDITION_NOT_MET, cp
+        if (refusal := self._refusal(cp)) is not None:  # before the next port makes anything for it
+            log.warning("connect %s: %s", self.p.full_name, refusal[1])
+            return refusal[0], cp
         text = _nv_dict(cp.properties)
         if cdr_transport.CODESET_KEY in text:
             try:
@@ -927,6 +977,53 @@ class _PortService:
                 p.owner.front.bridge.call(lambda: _bind_consumer(port, proxy))
         p.remote[cp.connector_id] = cp
         return rc_next, cp
+
+    def _refusal(self, cp: Any) -> tuple[Any, str] | None:
+        """rtcpy's own refusals of a data connection to another process (OpenRTM makes them, §5.3; README
+        Deviations), with the reason: its id already names a connector of another port of this process
+        (PRECONDITION_NOT_MET: ``rtcpy dis ID`` and ``cat`` name connectors by id), or the data types differ
+        (BAD_PARAMETER: the bodies of one type would be read as another of the same size)."""
+        rtc = _rtc()
+        if (other := self._id_taken(cp.connector_id)) is not None:
+            return rtc.PRECONDITION_NOT_MET, f"connector id {cp.connector_id!r} is already used by {other}"
+        if (why := self._type_mismatch(cp)) is not None:
+            return rtc.BAD_PARAMETER, why
+        return None
+
+    def _id_taken(self, connector_id: str) -> str | None:
+        """The connector of another port of this system that has this id, described; else None."""
+        port, system = self.p.port, self.p.owner.front.service.system
+
+        def find() -> str | None:
+            for c in system.connectors:
+                if c.id == connector_id and port is not c.outport and port is not c.inport:
+                    return f"{c.name} ({c.source} -> {c.target})"
+            return None
+
+        return self.p.owner.front.bridge.call(find)  # type: ignore[no-any-return]
+
+    def _type_mismatch(self, cp: Any) -> str | None:
+        """Why the connector's types disagree with this port's ``dataport.data_type``, or None: the type the
+        connector declares (rtcon copies the source's), and each other port's, read from what that port wrote
+        into the profile under ``dataport.<side>.data_type`` when it comes earlier in the list (it has run its
+        notify_connect), else from its PortProfile (one call)."""
+        ours = self.p.properties()["dataport.data_type"]
+        text = _nv_dict(cp.properties)
+        declared = text.get("dataport.data_type", "")
+        if declared and not same_type(declared, ours):
+            return f"the connector declares dataport.data_type {declared}, {self.p.full_name} is {ours}"
+        side = "inport" if isinstance(self.p.port, OutPort) else "outport"
+        ports = list(cp.ports)
+        me = next((i for i, q in enumerate(ports) if q._is_equivalent(self.p.ref)), len(ports))
+        for i, far in enumerate(ports):
+            if i == me:
+                continue
+            theirs = text.get(f"dataport.{side}.data_type", "") if i < me else ""
+            theirs = theirs or _far_data_type(far)
+            if not same_type(theirs, ours):
+                theirs = theirs or "(no dataport.data_type)"
+                return f"type mismatch: the far port is {theirs}, {self.p.full_name} is {ours}"
+        return None
 
     def _duplicate(self, cp: Any) -> bool:
         text = _nv_dict(cp.properties)

@@ -2,20 +2,32 @@
 
 - two halves of one connector id on two ports each keep their own InPortCdr servant: closing one (a remake,
   an ``rtdis -i``) never deactivates the other's, and the closed one's servant is deactivated (it stayed
-  active for ever, a leak).
+  active for ever, a leak);
+- the data types of two ports compared as OpenRTM writes them (repository ids, bare names of older peers);
+- a connector id names one connector of a system: ``rtcpy check`` refuses a second ``id:`` naming the first's
+  file:line, and a connect with an id that another connector has is refused.
 """
 
 from __future__ import annotations
 
 import asyncio
+import subprocess
+import sys
+from pathlib import Path
 from typing import Any
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from rtcpy import DataFlowComponent, InPort
 from rtcpy._ports.connector import Connector
+from rtcpy._ports.ports import PortError
 from rtcpy._ports.profile import ConnectorProfile
 from rtcpy_idl import RTC
 
 from ..conftest import require_corba
+from .conftest import ROOT
 from .test_cdr_transport import long_body, received, settle, transports_kept
 
 
@@ -92,3 +104,54 @@ async def _two_halves() -> dict[str, Any]:
     conn_b.close()
     return {"first_gone": first_gone, "second": second, "values": values, "left": left,
             "after_close": sorted(cdr_transport.TRANSPORT.servants)}  # fmt: skip
+
+
+@settings(deadline=None)  # the first example imports the CORBA front end
+@given(module=st.sampled_from(["RTC", "IIS", "Mod::Sub"]), name=st.sampled_from(["TimedLong", "TimedPose2D"]))
+def test_same_type_takes_every_spelling_of_one_type_and_no_other(module: str, name: str) -> None:
+    require_corba()
+    from rtcpy.corba.front import same_type
+
+    repo = f"IDL:{module.replace('::', '/')}/{name}:1.0"
+    assert same_type(repo, f"{module}::{name}") and same_type(repo, repo) and same_type(name, repo)
+    other = "TimedVelocity2D" if name != "TimedVelocity2D" else "TimedLong"
+    assert not same_type(repo, f"IDL:{module.replace('::', '/')}/{other}:1.0") and not same_type(repo, other)
+    assert not same_type(repo, f"IDL:Other/{name}:1.0") and not same_type(repo, "") and not same_type("", "")
+
+
+def test_rtcpy_check_refuses_two_connections_with_one_id_naming_the_first(tmp_path: Path) -> None:
+    """breaker/dup_id_yaml.sh: the same ``id:`` on Source0 -> Scaler0 and Scaler0 -> Recorder0 passed check
+    (the ports' own check sees only their connectors) and ``rtcpy dis ID`` then removed one of them."""
+    file = _dup_pipeline(tmp_path)
+    p = subprocess.run([sys.executable, "-m", "rtcpy", "check", str(file)], capture_output=True, text=True,
+                       timeout=60, cwd=ROOT)  # fmt: skip
+    assert p.returncode != 0
+    assert f"{file}:16: connector id 'twice' is already the id of connection 1" in p.stderr, p.stderr
+    assert f"(Source0.out -> Scaler0.inp, {file}:15)" in p.stderr, p.stderr
+
+
+def _dup_pipeline(tmp_path: Path, ids: tuple[str, str] = ("twice", "twice")) -> Path:
+    src = ROOT / "systems" / "examples"
+    (tmp_path / "scaler.conf").write_text((src / "scaler.conf").read_text())
+    text = (src / "pipeline.yaml").read_text()
+    text = text.replace("to: Scaler0.inp}", f"to: Scaler0.inp, id: {ids[0]}}}")
+    text = text.replace("buffer_length: 1}}", f"buffer_length: 1}}, id: {ids[1]}}}")
+    file = tmp_path / "dup.yaml"
+    file.write_text(text)
+    return file
+
+
+def test_a_connect_with_an_id_another_connector_has_is_refused_naming_it(tmp_path: Path) -> None:
+    """``rtcpy con --id <existing id>`` (System.connect) between two other ports was accepted: two connectors of
+    one id. Now refused, naming the connector that has it; the system's connectors are unchanged."""
+    from rtcpy._system.build import load_system
+
+    system = load_system(_dup_pipeline(tmp_path, ("first", "second")))
+    system._connect_all()
+    before = [c.id for c in system.connectors]
+    with pytest.raises(PortError, match=r"connector id 'first' is already used by Source0.out -> Scaler0.inp"):
+        system.connect("Source0.out", "Recorder0.inp", connector_id="first")
+    assert [c.id for c in system.connectors] == before == ["first", "second"]
+    made = system.connect("Source0.out", "Recorder0.inp", {"buffer_length": 1, "subscription": "new"},
+                          connector_id="third")  # fmt: skip
+    assert made.id == "third"
