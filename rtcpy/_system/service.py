@@ -49,6 +49,7 @@ from .._config.sets import ConfigurationError
 from .._core.component import DataFlowComponent, LifeCycleState, StateError
 from .._core.context import MAX_RATE, PeriodicExecutionContext
 from .._jsonable import jsonable
+from .._ports.connector import Connector
 from .._ports.ports import InPort, OutPort, PortError
 from .._ports.services import ServiceConsumer, ServiceError, ServiceProvider, operations
 from .build import System
@@ -586,6 +587,19 @@ class SystemService:
             )
         return conn.describe()
 
+    #: Set by a front end that makes connectors with one half in another process (the CORBA front end): told
+    #: of ``dis ID`` of such a half, it disconnects the far ends too (False: not one of its connectors).
+    far_disconnect: Callable[[Connector], Awaitable[bool]] | None = None
+
+    async def _disconnect_far(self, c: Connector) -> bool:
+        """``dis`` of a connector half whose other half is in another process: the far end is told by the front
+        end that made it (as rtshell's rtdis does, OpenRTM §5.4), else it would put into a half that is gone
+        for ever. True when a front end did; the service closes whatever is left open."""
+        hook = self.far_disconnect
+        if hook is None or (c.outport is None) == (c.inport is None):
+            return False
+        return await hook(c)
+
     async def disconnect(self, req: DisconnectRequest) -> dict[str, Any]:
         if req.connector_id is not None:
             if req.source is not None or req.target is not None:
@@ -597,7 +611,9 @@ class SystemService:
             owners = [p.owner for p in (c.outport, c.inport) if p is not None]
             async with self._changes:
                 self._refuse_unsafe_connection(c.source, c.target, False, f"dis {c.id}")
-                await self._between_cycles(owners, c.close)
+                await self._disconnect_far(c)
+                if not c.closed:
+                    await self._between_cycles(owners, c.close)
             return {"removed": [c.id]}
         if req.source is None or req.target is None:
             raise SystemServiceError("dis: give a connector id, or the two ports (dis A.OUT B.IN)")

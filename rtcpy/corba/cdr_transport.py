@@ -292,6 +292,9 @@ class _Sender:
         self.loop = asyncio.get_running_loop()
         self.sent = 0
         self.refused = 0  # BUFFER_FULL, BUFFER_TIMEOUT, PORT_ERROR, UNKNOWN_ERROR from the far end
+        self.refusals = RefusalLog(connector.name)
+        self._lock = threading.Lock()
+        self._unfolded = 0  # refused puts not yet in the connector's send_failed (folded in on the loop)
         self.thread = threading.Thread(target=self._run, name=f"corba put {connector.id[:8]}", daemon=True)
         self.thread.start()
 
@@ -329,8 +332,30 @@ class _Sender:
                 return
             if status == OK:
                 self.sent += 1
-            else:
-                self.refused += 1
+            elif not self._refused(status):
+                return
+
+    def _refused(self, status: Any) -> bool:
+        """On the sender thread: one put the far end answered with another status than PORT_OK (the datum is
+        lost: `send_failed` of the connector's stats, as a send the peer refused). Logged through a
+        `RefusalLog` (the first of each status, then summaries); the count crosses to the loop, which alone
+        writes the stats, with one wake-up per batch. False once the loop has closed."""
+        self.refused += 1
+        self.refusals.note(f"was answered {status}", "by the far end's InPortCdr")
+        with self._lock:
+            wake = self._unfolded == 0
+            self._unfolded += 1
+        if wake:
+            try:
+                self.loop.call_soon_threadsafe(self._fold)
+            except RuntimeError:
+                return False
+        return True
+
+    def _fold(self) -> None:
+        with self._lock:
+            n, self._unfolded = self._unfolded, 0
+        self.connector.stats.send_failed += n
 
 
 class RefusalLog:

@@ -121,6 +121,7 @@ class CorbaFront:
         loop = asyncio.get_running_loop()
         self.bridge = _Bridge(loop, self.service, self.call_timeout)
         cdr_transport.register(loop)
+        self.service.far_disconnect = self._disconnect_far
         await loop.run_in_executor(self._executor, self._make_servants)
         await self._register()
         self._task = loop.create_task(self._keep_registered(), name="corba naming check")
@@ -259,6 +260,27 @@ class CorbaFront:
                 link.check(self)
             except omniorb().CORBA.Exception as e:
                 link.down(f"{_why(e)}")
+
+    async def _disconnect_far(self, c: Connector) -> bool:
+        """The service's hook for ``rtcpy dis ID`` of a connector half made here whose other half is in
+        another process: the far ends are told as rtshell's rtdis tells them (§5.4, `disconnect_remote`), in
+        the call executor (omniORB's call timeout bounds each call), so the far writer stops instead of
+        putting into a servant that is gone. False when no port here holds it as a connector to another
+        process (the service closes it alone)."""
+        p = self.port_named(c.source if c.outport is not None else c.target)
+        cp = p.remote.get(c.id) if p is not None else None
+        if p is None or cp is None:
+            return False
+        loop = asyncio.get_running_loop()
+        try:
+            async with asyncio.timeout(3 * CALL_TIMEOUT_MS / 1000):
+                rc = await loop.run_in_executor(self._calls, lambda: p.servant.disconnect_remote(c.id, cp))
+        except TimeoutError:
+            log.warning("CORBA: dis %s: the far ends did not answer in time; this half is closed", c.id)
+            return True
+        if rc != _rtc().RTC_OK:
+            log.warning("CORBA: dis %s: the far end answered %s; this half is closed", c.id, rc)
+        return True
 
     # -- lookups for the servants (ORB threads) -----------------------------------------------------------
     def component_of(self, obj: Any) -> _Component | None:

@@ -3,6 +3,8 @@
 - two halves of one connector id on two ports each keep their own InPortCdr servant: closing one (a remake,
   an ``rtdis -i``) never deactivates the other's, and the closed one's servant is deactivated (it stayed
   active for ever, a leak);
+- the puts a far InPortCdr refuses are counted in the sender's connector stats (`send_failed`) and logged
+  once, not lost unseen;
 - the data types of two ports compared as OpenRTM writes them (repository ids, bare names of older peers);
 - a connector id names one connector of a system: ``rtcpy check`` refuses a second ``id:`` naming the first's
   file:line, and a connect with an id that another connector has is refused.
@@ -11,6 +13,7 @@
 from __future__ import annotations
 
 import asyncio
+import logging
 import subprocess
 import sys
 from pathlib import Path
@@ -20,7 +23,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rtcpy import DataFlowComponent, InPort
+from rtcpy import DataFlowComponent, InPort, OutPort
 from rtcpy._ports.connector import Connector
 from rtcpy._ports.ports import PortError
 from rtcpy._ports.profile import ConnectorProfile
@@ -33,6 +36,10 @@ from .test_cdr_transport import long_body, received, settle, transports_kept
 
 class Reader(DataFlowComponent):
     inp = InPort(RTC.TimedLong)
+
+
+class Writer(DataFlowComponent):
+    out = OutPort(RTC.TimedLong)
 
 
 def activated(servant: Any) -> Any:
@@ -104,6 +111,46 @@ async def _two_halves() -> dict[str, Any]:
     conn_b.close()
     return {"first_gone": first_gone, "second": second, "values": values, "left": left,
             "after_close": sorted(cdr_transport.TRANSPORT.servants)}  # fmt: skip
+
+
+def test_puts_the_far_end_refuses_are_counted_in_the_senders_stats_and_logged_once(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    """A writer's half pushing into an InPortCdr that answers PORT_ERROR (here one attached to no connector,
+    as a half that is gone): each put was counted nowhere `rtcpy cat` shows (send_failed 0, refused 0). Now
+    each is a `send_failed` of the connector, and the log says it once."""
+    require_corba()
+    with transports_kept(), caplog.at_level(logging.WARNING, logger="rtcpy.corba.cdr"):
+        got = asyncio.run(_refused_puts(12))
+    assert got["send_failed"] == 12 and got["written"] == 12, got
+    lines = [r.getMessage() for r in caplog.records if "was answered PORT_ERROR" in r.getMessage()]
+    assert len(lines) == 1 and "a put was answered PORT_ERROR" in lines[0], lines
+
+
+async def _refused_puts(n: int) -> dict[str, Any]:
+    from rtcpy.corba import cdr_transport
+
+    cdr_transport.register(asyncio.get_running_loop())
+    w = Writer("Writer0")
+    ref = activated(cdr_transport.make_inport_servant())  # never attached: every put answers PORT_ERROR
+    conn = Connector(
+        ConnectorProfile.from_properties({"dataport.interface_type": "corba_cdr", "subscription": "flush"}),
+        source=w.out.full_name,
+        target="far.inp",
+    )
+    cdr_transport.TRANSPORT.pending_consumers[cdr_transport.key(w.out.full_name, conn.id)] = ref
+    conn.outport = w.out
+    cdr_transport._build(conn, w.out, None)
+    w.out._attach(conn)
+    for i in range(n):
+        w.out.write(RTC.TimedLong(RTC.Time(1, 0), i))
+    for _ in range(2000):  # counts, not time: until the sender thread has had every answer folded in
+        if conn.stats.send_failed >= n:
+            break
+        await asyncio.sleep(0.005)
+    stats = conn.stats
+    conn.close()
+    return {"send_failed": stats.send_failed, "written": stats.written}
 
 
 @settings(deadline=None)  # the first example imports the CORBA front end

@@ -5,10 +5,13 @@
 - two ports of different data types (``remote_type_mismatch.sh``, ``typemix.py``): refused at connect with
   both types named, by a declared link and by ``connect``/``notify_connect``, the far side left clean;
 - a connector id another port of the process uses (``dup_id_servant.sh``): refused, the other untouched;
+- ``rtcpy dis ID`` of a connector between two rtcpy processes (``rtcpy_dis_half.sh``): the far half goes too.
 """
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -16,7 +19,7 @@ from typing import Any
 import pytest
 
 from ..conftest import require_corba
-from .conftest import RunProcess, pipeline_file
+from .conftest import ROOT, RunProcess, pipeline_file
 from .test_front_data import connectors, wait_until
 
 
@@ -116,3 +119,26 @@ def test_rtcon_with_an_id_another_port_uses_is_refused_and_the_other_keeps_runni
     n = connectors("Recorder0", "c6dupid")["same-id"]["stats"]["delivered"]
     wait_until(lambda: connectors("Recorder0", "c6dupid")["same-id"]["stats"]["delivered"] > n + 3)
     assert not a.of("write_failed")
+
+
+def _dis(system: str, connector_id: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "rtcpy", "dis", "--system", system, connector_id],
+                          capture_output=True, text=True, timeout=60, cwd=ROOT, check=True)  # fmt: skip
+
+
+@pytest.mark.parametrize("side", ["reader", "writer"])
+def test_rtcpy_dis_of_a_connector_between_two_processes_removes_both_halves(
+    running: Any, rtshell: Any, name_server: Any, side: str
+) -> None:
+    """rtcpy_dis_half.sh: ``rtcpy dis ID`` in one process removed only its half; the far writer went on
+    putting into it (PORT_ERROR each time, counted nowhere). Now the far ends are told (OpenRTM §5.4, as
+    rtdis): after a dis in either process neither lists the connector."""
+    running(f"c6dis{side}a")
+    running(f"c6dis{side}b", suffix="B")
+    ns = f"/{name_server.endpoint}"
+    rtshell("rtcon", "-i", "across", f"{ns}/Source0.rtc:out", f"{ns}/ScalerB.rtc:inp")
+    wait_until(lambda: (c := connectors("ScalerB", f"c6dis{side}b").get("across")) and c["stats"]["delivered"] >= 3)
+    _dis(f"c6dis{side}b" if side == "reader" else f"c6dis{side}a", "across")
+    wait_until(lambda: "across" not in connectors("Source0", f"c6dis{side}a"), timeout=10)
+    wait_until(lambda: "across" not in connectors("ScalerB", f"c6dis{side}b"), timeout=10)
+    assert "ScalerB.rtc" not in rtshell("rtcat", "-ll", f"{ns}/Source0.rtc:out").stdout
