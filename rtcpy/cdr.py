@@ -344,7 +344,8 @@ class _Reader:
 
     def take(self, n: int) -> memoryview:
         if self.pos + n > len(self.data):
-            raise CdrError(f"CDR data truncated: need {n} bytes at offset {self.pos}, have {len(self.data)}")
+            left, size = len(self.data) - self.pos, len(self.data)
+            raise CdrError(f"CDR data truncated: need {n} bytes at offset {self.pos}, {left} left of {size}")
         chunk = self.data[self.pos : self.pos + n]
         self.pos += n
         return chunk

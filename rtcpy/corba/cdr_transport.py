@@ -21,7 +21,13 @@ Push and pull. Per connector (openrtm-wire.md §5.3, §6):
   thread that calls ``put`` on the narrowed ``InPortCdr`` with omniORB's call timeout: the loop never waits
   for the network. The queue is bounded (`SEND_QUEUE`); a datum that finds it full is dropped and counted.
   Any exception from ``put`` is CONNECTION_LOST, as in OpenRTM: the connector is closed (on the loop) and
-  counted in `CdrTransport.lost`; the component keeps running.
+  counted in `CdrTransport.lost`; the component keeps running. A put the far end answers with another status
+  (BUFFER_FULL, PORT_ERROR, ...) loses that datum: counted in the connector's `send_failed`, logged as refused
+  puts are at an InPort (`RefusalLog`).
+
+Each connector half's parts (its servant, the far end's narrowed object) are kept per (port, connector id),
+`key`: two connections with one id on two ports never share one, and a servant is deactivated when its
+connector closes (`CdrTransport.release`).
 
 Byte order: the first token of ``dataport.serializer.cdr.endian`` (``little,big`` → little). Strings: the
 connector's ``dataport.serializer.cdr.codeset`` (ISO-8859-1 by default, as omniORB and OpenRTM-aist-Python;
@@ -383,6 +389,7 @@ class RefusalLog:
                 self._seen.add(reason)
                 self._last = now
                 line: tuple[Any, ...] | None = ("%s: a put %s: %s (refused; more are counted)", reason, detail[:300])
+                # reasons complete "a put ...": "does not decode", "is too large", "has a bad time", ...
             else:
                 self._since[reason] = self._since.get(reason, 0) + 1
                 line = self._summary(now) if now - self._last >= self.interval else None
@@ -507,7 +514,7 @@ def make_inport_servant() -> Any:
             if c is None or inport is None or buffer is None or c.closed or loop is None or loop.is_closed():
                 return P.PORT_ERROR
             if len(data) > RECEIVE_BACKLOG_BYTES:
-                self._refuse(c, "too large", f"of {len(data)} bytes, beyond {RECEIVE_BACKLOG_BYTES}")
+                self._refuse(c, "is too large", f"of {len(data)} bytes, beyond {RECEIVE_BACKLOG_BYTES}")
                 return P.PORT_ERROR
             try:
                 value = cdr.decode(inport.data_type, bytes(data), c.profile.endian, codeset=self.codeset)
@@ -516,7 +523,7 @@ def make_inport_servant() -> Any:
                 self._refuse(c, "does not decode", f"of {len(data)} bytes as {inport.type_name}: {e}")
                 return P.PORT_ERROR
             if (fault := time_fault(value)) is not None:
-                self._refuse(c, "bad time", f"of a {inport.type_name}: {fault}")
+                self._refuse(c, "has a bad time", f"of a {inport.type_name}: {fault}")
                 return P.PORT_ERROR
             return getattr(P, self._hand_over(value, len(data), loop, c.profile.inport))
 

@@ -202,3 +202,12 @@ def test_a_connect_with_an_id_another_connector_has_is_refused_naming_it(tmp_pat
     made = system.connect("Source0.out", "Recorder0.inp", {"buffer_length": 1, "subscription": "new"},
                           connector_id="third")  # fmt: skip
     assert made.id == "third"
+
+
+def test_a_truncated_body_says_how_many_bytes_are_left() -> None:
+    """Cosmetic (BC4): 11 bytes as a TimedDouble said "need 8 bytes at offset 8, have 11" (11 is the whole
+    length); it says what is left now."""
+    from rtcpy import cdr
+
+    with pytest.raises(cdr.CdrError, match=r"need 8 bytes at offset 8, 3 left of 11$"):
+        cdr.decode(RTC.TimedDouble, bytes(11), "little")

@@ -353,7 +353,7 @@ def test_a_flood_of_malformed_puts_is_logged_once_counted_and_summed_up() -> Non
     assert got["status"] == {"PORT_ERROR"} and got["after"] == "PORT_OK" and got["values"] == [7], got
     assert got["refused"] == 10_002 and got["described"] == 10_002 and got["decode_errors"] == 10_001
     first = [t for t in texts if "a put does not decode" in t]
-    large = [t for t in texts if "a put too large" in t]
+    large = [t for t in texts if "a put is too large" in t]
     summaries = [t for t in texts if "more puts refused" in t]
     assert len(first) == 1 and len(large) == 1 and len(summaries) == 1 and len(texts) == 3, texts
     assert "10000 more puts refused in the last 10 s (does not decode x10000); 10002 in all" in summaries[0]
@@ -435,7 +435,7 @@ def test_a_time_whose_nsec_is_not_below_1e9_is_refused_as_a_bad_datum() -> None:
     assert got["long_values"] == [(999_999_999, 3), (0, 4)] and got["long_refused"] == 2
     assert got["obstacles"] == ["PORT_ERROR", "PORT_OK"] and got["obstacle_refused"] == 1, got
     texts = [r.getMessage() for r in lines.records]
-    bad = [t for t in texts if "a put bad time" in t]
+    bad = [t for t in texts if "a put has a bad time" in t]
     assert len(bad) == 2, texts  # one line per connector for the reason; the second refusal only counted
     assert "tm.nsec = 1000000000 ns, not below 1e9" in bad[0], bad
     assert "obstacles[1].tm.nsec = 4294967295 ns, not below 1e9" in bad[1], bad
