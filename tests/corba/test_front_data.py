@@ -55,7 +55,7 @@ def test_rtcpy_to_peer_and_peer_to_rtcpy(running: Any, peers: Any, rtshell: Any,
     src = peers("Src", "--type", "TimedDouble", "--activate")
     rtshell("rtcon", src.path + ":out", f"{ns}/Recorder0.rtc:inp", "-p", "dataport.subscription_type=flush",
             "-p", "dataport.serializer.cdr.endian=big")
-    (conn,) = src.of("connected", port="out")
+    (conn,) = src.wait_for("connected", port="out")
     assert conn["endian"] == "big"
     delivered = wait_until(lambda: connectors("Recorder0", "corbadata")[conn["connector"]]["stats"]["delivered"] >= 5)
     assert delivered
@@ -103,7 +103,7 @@ def test_pull_both_ways_with_the_peer(running: Any, peers: Any, rtshell: Any, na
     assert values == sorted(values) and len(set(values)) == 5
     src = peers("PullSrc", "--type", "TimedDouble", "--activate")  # BAD_PARAM when it has nothing new (OpenRTM's)
     rtshell("rtcon", src.path + ":out", f"{ns}/Recorder0.rtc:inp", "-p", "dataport.dataflow_type=pull")
-    (conn,) = src.of("connected", port="out")
+    (conn,) = src.wait_for("connected", port="out")
     assert wait_until(lambda: connectors("Recorder0", "corbapull")[conn["connector"]]["stats"]["delivered"] >= 5)
 
 
@@ -129,7 +129,7 @@ def test_a_dead_writer_is_pruned_when_the_inport_is_asked(running: Any, peers: A
     ns = f"/{name_server.endpoint}"
     src = peers("Gone", "--type", "TimedDouble", "--activate")
     rtshell("rtcon", src.path + ":out", f"{ns}/Recorder0.rtc:inp")
-    (conn,) = src.of("connected", port="out")
+    (conn,) = src.wait_for("connected", port="out")
     assert conn["connector"] in connectors("Recorder0", "corbaprune")
     src.kill()
     assert f"{src.path}" not in rtshell("rtcat", "-l", f"{ns}/Recorder0.rtc").stdout
