@@ -21,7 +21,13 @@ Push and pull. Per connector (openrtm-wire.md §5.3, §6):
   thread that calls ``put`` on the narrowed ``InPortCdr`` with omniORB's call timeout: the loop never waits
   for the network. The queue is bounded (`SEND_QUEUE`); a datum that finds it full is dropped and counted.
   Any exception from ``put`` is CONNECTION_LOST, as in OpenRTM: the connector is closed (on the loop) and
-  counted in `CdrTransport.lost`; the component keeps running.
+  counted in `CdrTransport.lost`; the component keeps running. A put the far end answers with another status
+  (BUFFER_FULL, PORT_ERROR, ...) loses that datum: counted in the connector's `send_failed`, logged as refused
+  puts are at an InPort (`RefusalLog`).
+
+Each connector half's parts (its servant, the far end's narrowed object) are kept per (port, connector id),
+`key`: two connections with one id on two ports never share one, and a servant is deactivated when its
+connector closes (`CdrTransport.release`).
 
 Byte order: the first token of ``dataport.serializer.cdr.endian`` (``little,big`` → little). Strings: the
 connector's ``dataport.serializer.cdr.codeset`` (ISO-8859-1 by default, as omniORB and OpenRTM-aist-Python;
@@ -72,8 +78,27 @@ class CdrTransport:
     lost: int = 0  # connectors closed on CONNECTION_LOST
     decode_errors: int = 0
     pull_failures: int = 0
-    pending_consumers: dict[str, Any] = field(default_factory=dict)  # connector id → narrowed InPortCdr
-    servants: dict[str, Any] = field(default_factory=dict)  # connector id → InPortCdr servant of this process
+    # keyed by (this process's port, connector id): two connections of one id on two ports never share a part
+    pending_consumers: dict[tuple[str, str], Any] = field(default_factory=dict)  # → narrowed far InPortCdr
+    servants: dict[tuple[str, str], Any] = field(default_factory=dict)  # → InPortCdr/OutPortCdr servant here
+
+    def release(self, key: tuple[str, str]) -> None:
+        """Forget the parts of one connector half (`key`: port, connector id); its servant is deactivated
+        (``servant.release``, set by the front end when it activated it), so a put to it finds no object
+        instead of a servant that stays active for ever. Idempotent; never touches another key's parts."""
+        self.pending_consumers.pop(key, None)
+        servant = self.servants.pop(key, None)
+        release = getattr(servant, "release", None)
+        if release is not None:
+            try:
+                release()
+            except Exception as e:  # the ORB shut down meanwhile: nothing is served any more
+                log.debug("releasing the servant of %s: %s", key, e)
+
+
+def key(port: str, connector_id: str) -> tuple[str, str]:
+    """The key of one connector half's parts: the port of this process (``INSTANCE.PORT``) and the id."""
+    return (port, connector_id)
 
 
 TRANSPORT = CdrTransport()
@@ -158,9 +183,9 @@ def _build(connector: Connector, outport: OutPort[Any] | None, inport: InPort[An
 
 def _build_out(connector: Connector, outport: OutPort[Any]) -> None:
     if connector.profile.dataflow_type == "pull":
-        _build_out_pull(connector)
+        _build_out_pull(connector, outport)
         return
-    consumer = TRANSPORT.pending_consumers.pop(connector.id, None)
+    consumer = TRANSPORT.pending_consumers.pop(key(outport.full_name, connector.id), None)
     if consumer is None:
         raise ValueError(f"connector {connector.id}: no InPortCdr of the far end (dataport.corba_cdr.inport_ior)")
     sender = _Sender(connector, consumer, connector.profile.endian == "little", codeset_of(connector))
@@ -169,10 +194,11 @@ def _build_out(connector: Connector, outport: OutPort[Any]) -> None:
     connector.on_close(lambda _: sender.stop())
 
 
-def _build_out_pull(connector: Connector) -> None:
+def _build_out_pull(connector: Connector, outport: OutPort[Any]) -> None:
     """Pull at an OutPort: the writes are encoded on the loop into the OutPortCdr servant's queue (the
     OutPort side's buffer length, oldest dropped), from which the far end's ``get`` takes them."""
-    servant = TRANSPORT.servants.get(connector.id)
+    k = key(outport.full_name, connector.id)
+    servant = TRANSPORT.servants.get(k)
     if servant is None:
         raise ValueError(f"connector {connector.id}: no OutPortCdr servant was made for it")
     endian: cdr.Endian = connector.profile.endian
@@ -186,14 +212,15 @@ def _build_out_pull(connector: Connector) -> None:
         return True
 
     connector.out_half = OutHalf(connector, Publisher(connector.profile, connector.stats, send))
-    connector.on_close(lambda _: TRANSPORT.servants.pop(connector.id, None))
+    connector.on_close(lambda _: TRANSPORT.release(k))
 
 
 def _build_in(connector: Connector, inport: InPort[Any]) -> None:
     if connector.profile.dataflow_type == "pull":
         _build_in_pull(connector, inport)
         return
-    servant = TRANSPORT.servants.get(connector.id)
+    k = key(inport.full_name, connector.id)
+    servant = TRANSPORT.servants.get(k)
     if servant is None:
         raise ValueError(f"connector {connector.id}: no InPortCdr servant was made for it")
     buffer = Buffer(
@@ -201,7 +228,7 @@ def _build_in(connector: Connector, inport: InPort[Any]) -> None:
     )
     connector.in_half = InHalf(connector, buffer)
     servant.attach(connector, inport, buffer)
-    connector.on_close(lambda _: TRANSPORT.servants.pop(connector.id, None))
+    connector.on_close(lambda _: TRANSPORT.release(k))
 
 
 def _build_in_pull(connector: Connector, inport: InPort[Any]) -> None:
@@ -209,7 +236,7 @@ def _build_in_pull(connector: Connector, inport: InPort[Any]) -> None:
     (rtcpy's read never waits for the network, so the pull is done ahead of it) and hands what it gets to
     the buffer on the loop. BUFFER_EMPTY, and OpenRTM-aist-Python's BAD_PARAM for "nothing new", are no data;
     other failures are counted and never disconnect (as OpenRTM's pull)."""
-    consumer = TRANSPORT.pending_consumers.pop(connector.id, None)
+    consumer = TRANSPORT.pending_consumers.pop(key(inport.full_name, connector.id), None)
     if consumer is None:
         raise ValueError(f"connector {connector.id}: no OutPortCdr of the far end (dataport.corba_cdr.outport_ior)")
     buffer = Buffer(
@@ -283,6 +310,9 @@ class _Sender:
         self.loop = asyncio.get_running_loop()
         self.sent = 0
         self.refused = 0  # BUFFER_FULL, BUFFER_TIMEOUT, PORT_ERROR, UNKNOWN_ERROR from the far end
+        self.refusals = RefusalLog(connector.name)
+        self._lock = threading.Lock()
+        self._unfolded = 0  # refused puts not yet in the connector's send_failed (folded in on the loop)
         self.thread = threading.Thread(target=self._run, name=f"corba put {connector.id[:8]}", daemon=True)
         self.thread.start()
 
@@ -320,8 +350,30 @@ class _Sender:
                 return
             if status == OK:
                 self.sent += 1
-            else:
-                self.refused += 1
+            elif not self._refused(status):
+                return
+
+    def _refused(self, status: Any) -> bool:
+        """On the sender thread: one put the far end answered with another status than PORT_OK (the datum is
+        lost: `send_failed` of the connector's stats, as a send the peer refused). Logged through a
+        `RefusalLog` (the first of each status, then summaries); the count crosses to the loop, which alone
+        writes the stats, with one wake-up per batch. False once the loop has closed."""
+        self.refused += 1
+        self.refusals.note(f"was answered {status}", "by the far end's InPortCdr")
+        with self._lock:
+            wake = self._unfolded == 0
+            self._unfolded += 1
+        if wake:
+            try:
+                self.loop.call_soon_threadsafe(self._fold)
+            except RuntimeError:
+                return False
+        return True
+
+    def _fold(self) -> None:
+        with self._lock:
+            n, self._unfolded = self._unfolded, 0
+        self.connector.stats.send_failed += n
 
 
 class RefusalLog:
@@ -349,6 +401,7 @@ class RefusalLog:
                 self._seen.add(reason)
                 self._last = now
                 line: tuple[Any, ...] | None = ("%s: a put %s: %s (refused; more are counted)", reason, detail[:300])
+                # reasons complete "a put ...": "does not decode", "is too large", "has a bad time", ...
             else:
                 self._since[reason] = self._since.get(reason, 0) + 1
                 line = self._summary(now) if now - self._last >= self.interval else None
@@ -471,7 +524,7 @@ def make_inport_servant() -> Any:
             if c is None or inport is None or buffer is None or c.closed or loop is None or loop.is_closed():
                 return P.PORT_ERROR
             if len(data) > RECEIVE_BACKLOG_BYTES:
-                self._refuse(c, "too large", f"of {len(data)} bytes, beyond {RECEIVE_BACKLOG_BYTES}")
+                self._refuse(c, "is too large", f"of {len(data)} bytes, beyond {RECEIVE_BACKLOG_BYTES}")
                 return P.PORT_ERROR
             try:
                 value = cdr.decode(inport.data_type, bytes(data), c.profile.endian, codeset=self.codeset)
@@ -480,7 +533,7 @@ def make_inport_servant() -> Any:
                 self._refuse(c, "does not decode", f"of {len(data)} bytes as {inport.type_name}: {e}")
                 return P.PORT_ERROR
             if (fault := time_fault(value)) is not None:
-                self._refuse(c, "bad time", f"of a {inport.type_name}: {fault}")
+                self._refuse(c, "has a bad time", f"of a {inport.type_name}: {fault}")
                 return P.PORT_ERROR
             return getattr(P, self._hand_over(value, len(data), loop, c.profile.inport))
 

@@ -123,6 +123,7 @@ class CorbaFront:
         loop = asyncio.get_running_loop()
         self.bridge = _Bridge(loop, self.service, self.call_timeout)
         cdr_transport.register(loop)
+        self.service.far_disconnect = self._disconnect_far
         await loop.run_in_executor(self._executor, self._make_servants)
         await self._register()
         self._task = loop.create_task(self._keep_registered(), name="corba naming check")
@@ -262,6 +263,27 @@ class CorbaFront:
             except omniorb().CORBA.Exception as e:
                 link.down(f"{_why(e)}")
 
+    async def _disconnect_far(self, c: Connector) -> bool:
+        """The service's hook for ``rtcpy dis ID`` of a connector half made here whose other half is in
+        another process: the far ends are told as rtshell's rtdis tells them (§5.4, `disconnect_remote`), in
+        the call executor (omniORB's call timeout bounds each call), so the far writer stops instead of
+        putting into a servant that is gone. False when no port here holds it as a connector to another
+        process (the service closes it alone)."""
+        p = self.port_named(c.source if c.outport is not None else c.target)
+        cp = p.remote.get(c.id) if p is not None else None
+        if p is None or cp is None:
+            return False
+        loop = asyncio.get_running_loop()
+        try:
+            async with asyncio.timeout(3 * CALL_TIMEOUT_MS / 1000):
+                rc = await loop.run_in_executor(self._calls, lambda: p.servant.disconnect_remote(c.id, cp))
+        except TimeoutError:
+            log.warning("CORBA: dis %s: the far ends did not answer in time; this half is closed", c.id)
+            return True
+        if rc != _rtc().RTC_OK:
+            log.warning("CORBA: dis %s: the far end answered %s; this half is closed", c.id, rc)
+        return True
+
     # -- lookups for the servants (ORB threads) -----------------------------------------------------------
     def component_of(self, obj: Any) -> _Component | None:
         for c in self.components.values():
@@ -322,6 +344,21 @@ class _Link:
             log.info("CORBA: %s -> %s waits: %s", self.spec.from_, self.spec.to, why)
             self.said = why
 
+    def refuse(self, why: str) -> None:
+        """Not connected for a reason of the file's (a type mismatch): a WARNING, once per reason; the link
+        is tried again at every pass, as one that waits (the far end may be replaced by the right one)."""
+        self.up = False
+        if why != self.said:
+            log.warning("CORBA: %s -> %s refused: %s", self.spec.from_, self.spec.to, why)
+            self.said = why
+
+    def _type_refusal(self, port: _Port, far: Any) -> str | None:
+        ours = port.properties().get("dataport.data_type", "")
+        theirs = _far_data_type(far)
+        if same_type(ours, theirs):
+            return None
+        return f"type mismatch: {self.remote_ref} is {theirs or '(no dataport.data_type)'}, {self.local_ref} is {ours}"
+
     def check(self, front: CorbaFront) -> None:
         port = front.port_named(self.local_ref)
         if port is None:
@@ -342,6 +379,9 @@ class _Link:
             port.servant._drop(self.connector_id)
         far = self._find_far(front)
         if far is None:
+            return
+        if not getattr(self.spec, "service", False) and (why := self._type_refusal(port, far)) is not None:
+            self.refuse(why)
             return
         out_ref, in_ref = (port.ref, far) if self.outgoing else (far, port.ref)
         if getattr(self.spec, "service", False):
@@ -391,6 +431,35 @@ def _alive(obj: Any) -> bool:
         return not obj._non_existent()
     except omniorb().CORBA.Exception:
         return False
+
+
+def same_type(a: str, b: str) -> bool:
+    """Whether two ``dataport.data_type`` texts name one type: equal repository ids (``IDL:RTC/TimedLong:1.0``),
+    or scoped names (``RTC::TimedLong``), or a bare name (older OpenRTM: ``TimedLong``) equal to the other's
+    last component. An empty text names no type."""
+
+    def scoped(t: str) -> str:
+        t = t.strip()
+        if t.startswith("IDL:"):
+            t = t[4:].rpartition(":")[0] or t[4:]
+        return t.replace("/", "::")
+
+    x, y = scoped(a), scoped(b)
+    if not x or not y:
+        return False
+    if "::" in x and "::" in y:
+        return x == y
+    return x.rpartition("::")[2] == y.rpartition("::")[2]
+
+
+def _far_data_type(far: Any) -> str:
+    """A far port's ``dataport.data_type`` from its PortProfile (an outgoing call: never on the loop), or ''
+    when it has none or does not answer."""
+    try:
+        return _nv_dict(far.get_port_profile().properties).get("dataport.data_type", "")
+    except omniorb().CORBA.Exception as e:
+        log.warning("CORBA: a far port's profile cannot be read (%s)", _why(e))
+        return ""
 
 
 def _bind(root: Any, name: list[tuple[str, str]], ref: Any) -> None:
@@ -931,6 +1000,9 @@ class _PortService:
         cid = cp.connector_id
         if self._duplicate(cp):
             return rtc.PRECONDITION_NOT_MET, cp
+        if (refusal := self._refusal(cp)) is not None:  # before the next port makes anything for it
+            log.warning("connect %s: %s", self.p.full_name, refusal[1])
+            return refusal[0], cp
         text = _nv_dict(cp.properties)
         if cdr_transport.CODESET_KEY in text:
             try:
@@ -973,6 +1045,53 @@ class _PortService:
         p.remote[cp.connector_id] = cp
         return rc_next, cp
 
+    def _refusal(self, cp: Any) -> tuple[Any, str] | None:
+        """rtcpy's own refusals of a data connection to another process (OpenRTM makes them, §5.3; README
+        Deviations), with the reason: its id already names a connector of another port of this process
+        (PRECONDITION_NOT_MET: ``rtcpy dis ID`` and ``cat`` name connectors by id), or the data types differ
+        (BAD_PARAMETER: the bodies of one type would be read as another of the same size)."""
+        rtc = _rtc()
+        if (other := self._id_taken(cp.connector_id)) is not None:
+            return rtc.PRECONDITION_NOT_MET, f"connector id {cp.connector_id!r} is already used by {other}"
+        if (why := self._type_mismatch(cp)) is not None:
+            return rtc.BAD_PARAMETER, why
+        return None
+
+    def _id_taken(self, connector_id: str) -> str | None:
+        """The connector of another port of this system that has this id, described; else None."""
+        port, system = self.p.port, self.p.owner.front.service.system
+
+        def find() -> str | None:
+            for c in system.connectors:
+                if c.id == connector_id and port is not c.outport and port is not c.inport:
+                    return f"{c.name} ({c.source} -> {c.target})"
+            return None
+
+        return self.p.owner.front.bridge.call(find)  # type: ignore[no-any-return]
+
+    def _type_mismatch(self, cp: Any) -> str | None:
+        """Why the connector's types disagree with this port's ``dataport.data_type``, or None: the type the
+        connector declares (rtcon copies the source's), and each other port's, read from what that port wrote
+        into the profile under ``dataport.<side>.data_type`` when it comes earlier in the list (it has run its
+        notify_connect), else from its PortProfile (one call)."""
+        ours = self.p.properties()["dataport.data_type"]
+        text = _nv_dict(cp.properties)
+        declared = text.get("dataport.data_type", "")
+        if declared and not same_type(declared, ours):
+            return f"the connector declares dataport.data_type {declared}, {self.p.full_name} is {ours}"
+        side = "inport" if isinstance(self.p.port, OutPort) else "outport"
+        ports = list(cp.ports)
+        me = next((i for i, q in enumerate(ports) if q._is_equivalent(self.p.ref)), len(ports))
+        for i, far in enumerate(ports):
+            if i == me:
+                continue
+            theirs = text.get(f"dataport.{side}.data_type", "") if i < me else ""
+            theirs = theirs or _far_data_type(far)
+            if not same_type(theirs, ours):
+                theirs = theirs or "(no dataport.data_type)"
+                return f"type mismatch: the far port is {theirs}, {self.p.full_name} is {ours}"
+        return None
+
     def _duplicate(self, cp: Any) -> bool:
         text = _nv_dict(cp.properties)
         if text.get("dataport.allow_dup_connection", "").upper() == "YES":
@@ -983,9 +1102,7 @@ class _PortService:
     def _publish_inport(self, cp: Any) -> None:
         front = self.p.owner.front
         servant = cdr_transport.make_inport_servant()
-        oid, ref = front.activate(servant)
-        servant.oid = oid
-        cdr_transport.TRANSPORT.servants[cp.connector_id] = servant
+        ref = self._activate_part(servant, cp.connector_id)
         CORBA = omniorb().CORBA
         m = stubs.openrtm()
         cp.properties.append(_nv("dataport.corba_cdr.inport_ior", front.orb.object_to_string(ref)))
@@ -1009,15 +1126,24 @@ class _PortService:
     def _publish_outport(self, cp: Any) -> None:
         front = self.p.owner.front
         servant = cdr_transport.make_outport_servant()
-        oid, ref = front.activate(servant)
-        servant.oid = oid
-        cdr_transport.TRANSPORT.servants[cp.connector_id] = servant
+        ref = self._activate_part(servant, cp.connector_id)
         CORBA = omniorb().CORBA
         m = stubs.openrtm()
         cp.properties.append(_nv("dataport.corba_cdr.outport_ior", front.orb.object_to_string(ref)))
         cp.properties.append(
             m.SDOPackage.NameValue("dataport.corba_cdr.outport_ref", CORBA.Any(m.OpenRTM._tc_OutPortCdr, ref))
         )
+
+    def _activate_part(self, servant: Any, connector_id: str) -> Any:
+        """Activate the InPortCdr / OutPortCdr servant of one connector half, kept under (this port, id) and
+        deactivated with it (`cdr_transport.CdrTransport.release`: when the connector closes, whoever closes
+        it, or when the handshake is refused); its object reference."""
+        poa = self.p.owner.front.poa
+        oid, ref = self.p.owner.front.activate(servant)
+        servant.oid = oid
+        servant.release = lambda: poa.deactivate_object(oid)
+        cdr_transport.TRANSPORT.servants[cdr_transport.key(self.p.full_name, connector_id)] = servant
+        return ref
 
     def _subscribe(self, cp: Any, far: str) -> Any:
         """The far end's InPortCdr (push, at an OutPort) or OutPortCdr (pull, at an InPort), from its IOR."""
@@ -1031,7 +1157,7 @@ class _PortService:
             consumer = None
         if consumer is None:
             return _rtc().BAD_PARAMETER
-        cdr_transport.TRANSPORT.pending_consumers[cp.connector_id] = consumer
+        cdr_transport.TRANSPORT.pending_consumers[cdr_transport.key(self.p.full_name, cp.connector_id)] = consumer
         return _rtc().RTC_OK
 
     def _store(self, cp: Any) -> Any:
@@ -1061,23 +1187,13 @@ class _PortService:
         return "(another process)"
 
     def _release(self, connector_id: str) -> None:
-        cdr_transport.TRANSPORT.pending_consumers.pop(connector_id, None)
-        servant = cdr_transport.TRANSPORT.servants.pop(connector_id, None)
-        if servant is not None:
-            with contextlib.suppress(Exception):
-                self.p.owner.front.poa.deactivate_object(servant.oid)
+        cdr_transport.TRANSPORT.release(cdr_transport.key(self.p.full_name, connector_id))
 
     def disconnect(self, connector_id: str) -> Any:
         rtc = _rtc()
         cp = self.p.remote.get(connector_id)
-        if cp is not None:  # §5.4: notify_disconnect on the ports in list order, the first that answers
-            for p in cp.ports:
-                try:
-                    return p.notify_disconnect(connector_id)
-                except omniorb().CORBA.Exception:
-                    continue
-            self._drop(connector_id)
-            return rtc.RTC_ERROR
+        if cp is not None:
+            return self.disconnect_remote(connector_id, cp)
         if not isinstance(self.p.port, OutPort | InPort):
             for cp, consumer in self.p.local_services():
                 if cp.connector_id == connector_id:  # the file's binding in this process: the consumer unbound
@@ -1093,6 +1209,18 @@ class _PortService:
             log.warning("disconnect %s: %s", connector_id, e)
             return rtc.RTC_ERROR
         return rtc.RTC_OK
+
+    def disconnect_remote(self, connector_id: str, cp: Any) -> Any:
+        """§5.4 for a connector to another process: notify_disconnect on its ports in list order, the first
+        that answers (each tells the next; this port drops its half when its turn comes); RTC_ERROR, and this
+        half dropped, when none answers. Outgoing calls: never on the loop's thread."""
+        for p in cp.ports:
+            try:
+                return p.notify_disconnect(connector_id)
+            except omniorb().CORBA.Exception:
+                continue
+        self._drop(connector_id)
+        return _rtc().RTC_ERROR
 
     def notify_disconnect(self, connector_id: str) -> Any:
         rtc = _rtc()
