@@ -127,13 +127,14 @@ def test_the_replaced_instance_is_not_active_and_the_stand_in_is(runs: dict[str,
     d = info(runs["a"])
     changes = [c for c in d["channels"] if c["topic"] == "/rtcpy/changes"]
     assert changes and changes[0]["count"] > 0
-    states: dict[str, str] = {}
+    states: dict[str, list[str]] = {}  # every state each instance was seen in (the run ends deactivated)
     for _, _, m in read_messages(runs["a"], ["/rtcpy/changes"]):
         c = json.loads(m.data)
         if c["kind"] == "state":
-            states[c["instance"]] = c["value"]
-    assert states["LRFCapture_URG0_replay"] == "ACTIVE" and states["PathFollower0_replay"] == "ACTIVE"
-    assert states.get("LRFCapture_URG0", "INACTIVE") == "INACTIVE"
+            states.setdefault(c["instance"], []).append(c["value"])
+    assert "ACTIVE" in states["LRFCapture_URG0_replay"] and "ACTIVE" in states["PathFollower0_replay"]
+    assert states["LRFCapture_URG0_replay"][-1] == "INACTIVE"  # the recording closed after the deactivation
+    assert "ACTIVE" not in states.get("LRFCapture_URG0", [])
 
 
 def test_play_refuses_what_cannot_feed_the_system(runs: dict[str, Path], tmp_path: Path) -> None:

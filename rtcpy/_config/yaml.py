@@ -67,6 +67,7 @@ class YamlDoc:
     data: Any
     lines: dict[Path_, int]
     nodes: int = 0  # values produced, keys and alias copies included
+    text: str | None = None  # the text as read (a system serves it to its recorders: `ping`)
 
     def line(self, path: Path_) -> int | None:
         """The line of `path`, or of its nearest ancestor that has one."""
@@ -223,7 +224,7 @@ def load_yaml(file: str | Path, *, limit: int = MAX_YAML_BYTES, what: str = "YAM
         raise SourceError(file, before + 1, f"not valid YAML: {e.reason} (character #x{e.character:04x})") from None
     except yaml.YAMLError as e:
         raise SourceError(file, None, f"not valid YAML: {e}") from None
-    return YamlDoc(file, builder.root, builder.lines, nodes=builder.nodes)
+    return YamlDoc(file, builder.root, builder.lines, nodes=builder.nodes, text=text)
 
 
 _Loader: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml's parser is ~25x faster

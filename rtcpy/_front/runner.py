@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import functools
 import json
 import logging
 import os
@@ -162,8 +163,17 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
             outcome.update(reason=reason, exit_code=code)
             stop.set()
 
+    force = asyncio.Event()  # a second Ctrl-C / SIGTERM while stopping: what is still queued is abandoned
+
+    def on_signal(name: str) -> None:
+        if stop.is_set():
+            if not force.is_set():
+                log.warning("%s again: forcing the stop (the recording's queue is abandoned, counted as lost)", name)
+            force.set()
+        request_stop(name)
+
     for sig in (signal.SIGINT, signal.SIGTERM):
-        loop.add_signal_handler(sig, request_stop, sig.name.lower())
+        loop.add_signal_handler(sig, on_signal, sig.name.lower())
 
     def on_event(source: str, name: str, data: dict[str, Any]) -> None:
         if data.get("fatal"):
@@ -223,12 +233,18 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
             status_task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await status_task
+        # the run's figures, all at the same instant: the stop was asked for (what follows is the stop)
         sim_time, wall_time = loop.time() - t_sim, time.perf_counter() - t_wall
+        contexts = {n: ec.stats.as_dict() for n, ec in system.contexts.items()}
+        t_stop = time.perf_counter()
         if play_task is not None and not play_task.done():
             play_task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await play_task
-        if recorder and not await _stop_recorder(recorder) and outcome["exit_code"] == 0:
+        # the robot first: every instance deactivated (on_deactivated: motors stopped) before anything else
+        # closes, so a recorder or a view with a lot to say never keeps the system running
+        await deactivate_all(system)
+        if recorder and not await _stop_recorder(recorder, force) and outcome["exit_code"] == 0:
             outcome.update(reason=f"{outcome['reason']}; the recording failed", exit_code=1)
         if view:
             await view.stop()
@@ -242,15 +258,25 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
         log.error("%s ended the run in ERROR: %s", name, why)
     if failed and outcome["exit_code"] == 0:
         outcome["exit_code"] = 1
+    stop_time = time.perf_counter() - t_stop
     log.info(
-        "stopped (%s) after %.2f s of %s time, %.2f s wall",
+        "stopped (%s) after %.2f s of %s time, %.2f s wall (the stop took %.2f s)",
         outcome["reason"],
         sim_time,
         args.clock,
         wall_time,
+        stop_time,
     )
     if args.report:
-        write_report(system, args.report, sim_time=sim_time, wall_time=wall_time, outcome=outcome)
+        write_report(
+            system,
+            args.report,
+            sim_time=sim_time,
+            wall_time=wall_time,
+            outcome=outcome,
+            contexts=contexts,
+            stop_time=stop_time,
+        )
     if outcome.get("fatal"):
         return 1
     return int(outcome["exit_code"])
@@ -359,10 +385,47 @@ async def _start_recorder(service: SystemService, args: argparse.Namespace) -> A
     return recorder
 
 
-async def _stop_recorder(recorder: Any) -> bool:
-    """Close the recording; False when its file failed (said in one line: the run then exits 1)."""
+async def deactivate_all(system: System) -> int:
+    """Deactivate every ACTIVE instance, in reverse activation order (as `System.stop`), taking each context's
+    cycle lock once per run of consecutive instances of that context rather than once per instance: on a
+    saturated loop each acquisition waits up to a cycle, and 900 instances one by one took minutes. Returns
+    the number of instances deactivated; one that fails is logged (and stays as it is: `System.stop` tries
+    again)."""
+    order = [system.components[n] for n in reversed(system.activation_order) if n in system.components]
+    runs: list[tuple[Any, list[Any]]] = []
+    for c in order:
+        if c.lifecycle_state is not LifeCycleState.ACTIVE or c.ec is None:
+            continue
+        if runs and runs[-1][0] is c.ec:
+            runs[-1][1].append(c)
+        else:
+            runs.append((c.ec, [c]))
+    done = 0
+
+    async def deactivate(ec: Any, members: list[Any]) -> None:
+        nonlocal done
+        for c in members:
+            if c.lifecycle_state is not LifeCycleState.ACTIVE:
+                continue  # it went to ERROR meanwhile
+            try:
+                await c._deactivate(ec.id)
+                done += 1
+            except Exception:
+                log.exception("deactivating %s failed", c.instance_name)
+
+    for ec, members in runs:
+        try:
+            await ec.run_between_cycles(functools.partial(deactivate, ec, members))
+        except TimeoutError as e:  # a cycle that does not end: System.stop tries each one again
+            log.error("%s", e)
+    return done
+
+
+async def _stop_recorder(recorder: Any, force: asyncio.Event | None = None) -> bool:
+    """Close the recording; False when its file failed (said in one line: the run then exits 1). `force` set
+    (a second Ctrl-C): what is still queued is abandoned (`Recorder.stop`)."""
     try:
-        stats = await recorder.stop()
+        stats = await recorder.stop(force=force)
     except Exception as e:  # the disk failed: the run's other results stand
         log.error("--record: %s", e)
         return False
@@ -395,19 +458,29 @@ def _say_started(system: System) -> None:
 
 
 def write_report(
-    system: System, directory: Path, *, sim_time: float, wall_time: float, outcome: dict[str, Any]
+    system: System,
+    directory: Path,
+    *,
+    sim_time: float,
+    wall_time: float,
+    outcome: dict[str, Any],
+    contexts: dict[str, Any] | None = None,
+    stop_time: float | None = None,
 ) -> Path:
     """report.json: the framework's view (contexts, connectors, states, events) and what each component
-    adds through its `report(directory)` hook (which may also write files there)."""
+    adds through its `report(directory)` hook (which may also write files there). `contexts` are the
+    contexts' figures taken at the same instant as `sim_time` and `wall_time` (the stop request), so that
+    cycles ≈ rate · sim_time whatever the stop cost; `stop_time` [s wall] is what the stop took after it."""
     directory.mkdir(parents=True, exist_ok=True)
     data: dict[str, Any] = {
         "system": system.name,
         "stopped_by": outcome["reason"],
         "sim_time_s": sim_time,
         "wall_time_s": wall_time,
+        "stop_time_s": stop_time,
         "components": {n: c.lifecycle_state.value for n, c in system.components.items()},
         "events": system.events,
-        "contexts": {n: ec.stats.as_dict() for n, ec in system.contexts.items()},
+        "contexts": contexts if contexts is not None else {n: ec.stats.as_dict() for n, ec in system.contexts.items()},
         "connectors": system.connector_report(),
     }
     for c in system.components.values():

@@ -7,7 +7,8 @@ makes connector and port changes between two cycles of every context concerned (
 and raises one exception type, `SystemServiceError`, whose message is meant for a user.
 
     verb       request                                  result
-    ping       -                                        {system, pid, phase}
+    ping       -                                        {system, pid, phase, file (absolute)}
+    source     -                                        {file, text, error}: the system file as it was loaded
     ls         -                                        [{instance, type, state, active_set, context}]
     profile    instance          (alias: cat)           the instance: ports (IDL types, connectors with ids and
                                                         counters), configuration and its sets, its context
@@ -357,6 +358,7 @@ class SystemService:
 
     def __init__(self, system: System, *, timeout: float = 10.0, start_wait: float = 10.0) -> None:
         self.system = system
+        self._abs_file = os.path.abspath(system.file) if system.file is not None else None
         self.timeout = timeout
         self.start_wait = start_wait
         self.phase: Phase = "starting"
@@ -369,6 +371,7 @@ class SystemService:
         self._verbs: dict[str, tuple[type[Request], Callable[[Any], Awaitable[Any]], bool]] = {
             # verb: (request model, operation, waits for the system to be running)
             "ping": (Empty, self.ping, False),
+            "source": (Empty, self.source, False),
             "ls": (Empty, self.ls, False),
             "profile": (InstanceRequest, self.profile, False),
             "cat": (InstanceRequest, self.profile, False),
@@ -415,7 +418,7 @@ class SystemService:
             raise _invalid(verb, e) from None
         if needs_running and not (isinstance(request, ConfRequest) and request.action in ("list", "describe")):
             await self._until_running(verb)
-        elif self.phase in ("stopping", "stopped") and verb not in ("ping", "ls", "profile", "cat", "exit"):
+        elif self.phase in ("stopping", "stopped") and verb not in ("ping", "source", "ls", "profile", "cat", "exit"):
             raise SystemServiceError(f"{verb}: system {self.system.name} is stopping")
         return jsonable(await self._bounded(verb, operation(request)))
 
@@ -476,10 +479,23 @@ class SystemService:
         return await step(0)
 
     # -- operations ----------------------------------------------------------------------------------------
+    def _file(self) -> str | None:
+        """The system file's absolute path, resolved when the service was made (the runner's cwd then), None
+        when the system was built in code."""
+        return self._abs_file
+
     async def ping(self, _: Empty) -> dict[str, Any]:
-        # the file: what a recorder through the socket (`rtcpy record`) puts in its metadata, as `--record` does
-        file = str(self.system.file) if self.system.file is not None else None
-        return {"system": self.system.name, "pid": os.getpid(), "phase": self.phase, "file": file}
+        return {"system": self.system.name, "pid": os.getpid(), "phase": self.phase, "file": self._file()}
+
+    async def source(self, _: Empty) -> dict[str, Any]:
+        """The system file as the system loaded it: its absolute path and its text (what a recorder, in this
+        process or through the socket, stores), never what is at that path now; `error` says why there is no
+        text (None when there is)."""
+        text = self.system.source.text
+        error = None
+        if text is None:
+            error = "built in code, from no file" if self.system.file is None else "its text was not kept"
+        return {"file": self._file(), "text": text, "error": error}
 
     async def ls(self, _: Empty) -> list[dict[str, Any]]:
         return [

@@ -130,10 +130,11 @@ class SourceMap:
 
     file: Path | None = None
     lines: dict[Path_, int] = field(default_factory=dict)
+    text: str | None = None  # the file's text as it was read (what the system serves its recorders)
 
     @classmethod
     def of(cls, doc: YamlDoc) -> SourceMap:
-        return cls(doc.file, doc.lines)
+        return cls(doc.file, doc.lines, doc.text)
 
     def line(self, path: Path_) -> int | None:
         p = tuple(path)

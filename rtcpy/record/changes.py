@@ -6,16 +6,13 @@ about the system besides its data, from the answers of the system service, howev
   connectors) and the runtime changes between two snapshots, for the ``/rtcpy/changes`` channel.
 
 The in-process recorder asks the service directly, the remote one over the control socket; the verbs are the
-same (`ls`, `conf`, `profile` alias `cat`, `ping`), so the two files say the same things in the same shape.
+same (`ls`, `conf`, `profile` alias `cat`, `ping`, `source`), so the two files say the same things in the same shape.
 """
 
 from __future__ import annotations
 
 import json
-from pathlib import Path
 from typing import Any
-
-from .._config.yaml import MAX_YAML_BYTES, SourceError, read_source
 
 __all__ = ["KEYS", "changes_between", "connectors_of", "rtcpy_version", "snapshot_entry", "start_metadata"]
 
@@ -68,28 +65,25 @@ def changes_between(before: dict[str, Any], now: dict[str, Any]) -> list[dict[st
     return out
 
 
-def _system_text(file: str) -> str:
-    """The system file's text (bounded as every YAML file rtcpy reads); "" when there is none or it is gone."""
-    if not file:
-        return ""
-    try:
-        return read_source(Path(file), MAX_YAML_BYTES, "system file")
-    except SourceError:
-        return ""
-
-
 def start_metadata(
     *,
     system: str,
     file: str,
+    text: str | None,
+    text_error: str | None = None,
     clock: str,
     worlds: list[str],
     configuration: dict[str, dict[str, Any]],
     log_time: str,
 ) -> dict[str, dict[str, str]]:
     """The start-up metadata records of a recording: ``rtcpy`` (version, system, system_file, clock, world,
-    what log and publish times are), ``system_file`` (name, text) and ``configuration`` ({instance: JSON of
-    {active_set, values}}). `worlds` are the ``world`` values of the instances' configurations."""
+    what log and publish times are), ``system_file`` (name, text, and `error` when the system could not give
+    its text: `text_error`) and ``configuration`` ({instance: JSON of {active_set, values}}). `file` and
+    `text` are what the system serves (its `source` verb: the absolute path and the text as it was loaded,
+    never the file at that path now); `worlds` are the ``world`` values of the instances' configurations."""
+    system_file = {"name": file, "text": text or ""}
+    if text is None:
+        system_file["error"] = text_error or "the system gave no text"
     return {
         "rtcpy": {
             "version": rtcpy_version(),
@@ -100,7 +94,7 @@ def start_metadata(
             "log_time": log_time,
             "publish_time": "ns of the datum's tm (RTC::Time), else the log time",
         },
-        "system_file": {"name": file, "text": _system_text(file)},
+        "system_file": system_file,
         "configuration": {
             name: json.dumps({"active_set": c["active_set"], "values": c["values"]})
             for name, c in configuration.items()

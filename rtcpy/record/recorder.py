@@ -83,6 +83,7 @@ class ChannelStats:
     dropped_queue: int = 0  # the queue was full: the disk could not keep up
     dropped_encode: int = 0  # the datum could not be encoded (named once in the log)
     dropped_write: int = 0  # queued but never in the file: writing failed (queued = written + dropped_write)
+    failed: str | None = None  # the channel got no stream, or its stream broke: why (`rtcpy record` exits 1)
     subscription: Subscription | None = field(default=None, repr=False)
 
     def as_dict(self) -> dict[str, Any]:
@@ -95,11 +96,13 @@ class ChannelStats:
             "dropped_encode": self.dropped_encode,
             "dropped_write": self.dropped_write,
             "dropped_upstream": s.get("dropped_upstream", 0),
+            "failed": self.failed,
         }
 
 
 POLL = 0.2  # [s] the writer thread's look at an empty queue (fewer wake-ups: less GIL traffic)
 CLOSE_TIMEOUT = 10.0  # [s] `close` waits this long for the writer thread to write what is queued
+CLOSE_LOOK = 2.0  # [s] the closing look at the instances' values (`Recorder.stop`): beyond, their states only
 
 
 class McapSink:
@@ -134,6 +137,8 @@ class McapSink:
         self.changes_dropped = 0  # changes queued but never written
         self._failed = False  # the file failed: nothing more is queued (counted as dropped_write)
         self._abandon = threading.Event()  # `close` gave up waiting: the thread stops at its next message
+        self.forced = False  # `abandon` was called: what was still queued at close is counted as lost
+        self.closing_info: dict[str, Any] = {}  # what the recorder adds to the closing record's stats
         self._thread: threading.Thread | None = None
         self._thread_error: BaseException | None = None
         self._schemas: dict[type, int] = {}
@@ -324,7 +329,29 @@ class McapSink:
                 for ch in self.channels.values()
             ),
             "failed": str(self._thread_error) if self._thread_error is not None else None,
+            "failed_channels": sum(ch.failed is not None for ch in self.channels.values()),
+            "forced": self.forced,
+            **self.closing_info,
         }
+
+    def abandon(self) -> None:
+        """A forced stop (a second Ctrl-C), callable from any thread: the writer thread stops at its next
+        message; `close` counts what is left in the queue as `dropped_write` and finishes the file with the
+        rest (chunk in progress, closing record, footer, summary)."""
+        self.forced = True
+        self._abandon.set()
+        self._stopping.set()
+
+    def _drop_queue(self) -> None:
+        """The queue's messages count as `dropped_write` (a forced stop): they were taken, never written."""
+        while self._queue:
+            cid, _, _, data = self._queue.popleft()
+            self.bytes_out += len(data)
+            ch = self._by_id.get(cid)
+            if ch is not None:
+                ch.dropped_write += 1
+            else:
+                self.changes_dropped += 1
 
     def close(self) -> dict[str, Any]:
         """Blocking (call it in a thread from the loop): let the thread write what is queued (waiting at most
@@ -334,12 +361,14 @@ class McapSink:
         if self._thread is not None:
             self._stopping.set()
             self._thread.join(CLOSE_TIMEOUT)
-            if self._thread.is_alive():  # a disk that hangs: give up, the thread stops at its next message
+            if self._thread.is_alive() and not self.forced:  # a disk that hangs: give up, the thread stops
                 self._abandon.set()
                 self._thread.join(CLOSE_TIMEOUT)
-                if self._thread_error is None:
-                    self._thread_error = TimeoutError(f"the writer thread did not finish within {CLOSE_TIMEOUT:g} s")
+            if self._thread.is_alive() and self._thread_error is None:
+                self._thread_error = TimeoutError(f"the writer thread did not finish within {CLOSE_TIMEOUT:g} s")
             self._thread = None
+        if self.forced and self._thread_error is None:
+            self._drop_queue()
         w, f = self._writer, self._file
         self._writer = self._file = None
         if w is not None and f is not None and self._thread_error is None:
@@ -408,6 +437,7 @@ class Recorder:
         poll_interval: float = 0.1,
         full_every: int = 10,
         derived: bool = False,
+        close_look: float = CLOSE_LOOK,
         **sink_options: Any,
     ) -> None:
         self.service, self.path, self.clock = service, Path(path), clock
@@ -420,6 +450,8 @@ class Recorder:
         self._geometry: dict[str, tuple[int, float, float]] = {}  # owner → (points, angle of data[0], step [rad])
         self._poll: asyncio.Task[None] | None = None
         self._snapshot: dict[str, Any] = {}
+        self.close_look = close_look  # [s] the closing look's budget (`stop`)
+        self.unlooked = 0  # instances the closing look gave their `ls` row only (its budget ran out)
 
     # -- start ---------------------------------------------------------------------------------------------
     def _outports(self) -> list[str]:
@@ -535,9 +567,12 @@ class Recorder:
         for item in await self.service.handle("ls", {}):
             conf = await self.service.handle("conf", {"instance": item["instance"]})
             configuration[item["instance"]] = {"active_set": conf["active_set"], "values": conf["values"]}
+        source = await self.service.handle("source", {})
         return start_metadata(
             system=system.name,
-            file=str(system.file or ""),
+            file=source["file"] or "",
+            text=source["text"],
+            text_error=source["error"],
             clock=self.clock,
             worlds=worlds,
             configuration=configuration,
@@ -572,14 +607,23 @@ class Recorder:
             e = task.exception()
             log.error("record %s: runtime changes are no longer recorded: %s: %s", self.path, type(e).__name__, e)
 
-    async def _take_snapshot(self, full: bool = True, connectors: bool = True) -> dict[str, Any]:
+    async def _take_snapshot(
+        self, full: bool = True, connectors: bool = True, budget: float | None = None
+    ) -> dict[str, Any]:
         """{instance: {state, active_set[, config][, connectors]}} (`changes.snapshot_entry`): `ls` alone is cheap
         (every poll, ~0.07 ms for the avoid system); the values come from `conf` (~0.12 ms an instance, every
         `full_every` polls), the connectors from `profile` (~0.6 ms an instance: it describes every port; every
-        `CONNECTORS_EVERY` full polls). `bench/record.py` measures what the poll costs."""
+        `CONNECTORS_EVERY` full polls). `bench/record.py` measures what the poll costs. With `budget` [s of
+        CLOCK_MONOTONIC], the instances reached after it has run out get their `ls` row only (state and active
+        set; counted in `self.unlooked`): the closing look of 900 instances on a saturated loop took minutes."""
         snap: dict[str, Any] = {}
+        end = time.monotonic() + budget if budget is not None else None
         for row in await self.service.handle("ls", {}):
             name = row["instance"]
+            if end is not None and time.monotonic() >= end:
+                self.unlooked += 1
+                snap[name] = snapshot_entry(row)
+                continue
             values = (await self.service.handle("conf", {"instance": name})).get("values") if full else None
             prof = await self.service.handle("profile", {"instance": name}) if full and connectors else None
             snap[name] = snapshot_entry(row, values, prof)
@@ -603,19 +647,33 @@ class Recorder:
             if self.sink is not None:
                 self.sink.change(self._now_ns(), change)
 
-    async def stop(self) -> dict[str, Any]:
-        """Unsubscribe, let the thread write what is queued, write the closing metadata, footer and summary."""
+    async def stop(self, force: asyncio.Event | None = None) -> dict[str, Any]:
+        """Unsubscribe, let the thread write what is queued, write the closing metadata, footer and summary.
+
+        The closing look (the changes since the last poll: the last state changes) is bounded by `close_look`
+        [s]: instances beyond it get their lifecycle state and active set only (`ls`), counted as ``unlooked``
+        in the closing record. `force` set (a second Ctrl-C, before or while closing): no closing look, and what
+        is still queued is abandoned (counted as ``dropped_write``), the file finished with what was written."""
         if self._poll is not None:
             self._poll.cancel()
             await asyncio.wait([self._poll])  # its failure, if any, was logged by _poll_ended
             self._poll = None
-            # one last look, so that the changes since the last poll (the last state changes) are in the file
-            with contextlib.suppress(SystemServiceError):
-                self._record_changes(await self._take_snapshot())
+            if force is None or not force.is_set():
+                with contextlib.suppress(SystemServiceError):
+                    self._record_changes(await self._take_snapshot(budget=self.close_look))
         sink, self.sink = self.sink, None
         if sink is None:
             return {}
         for ch in sink.channels.values():
             if ch.subscription is not None:
                 ch.subscription.close()
-        return await off_the_loop(sink.close)  # no cycle runs meanwhile: the recording ends with the run
+        sink.closing_info = {"unlooked": self.unlooked}
+        watcher = None
+        if force is not None:
+            watcher = asyncio.ensure_future(force.wait())
+            watcher.add_done_callback(lambda w: None if w.cancelled() else sink.abandon())
+        try:
+            return await off_the_loop(sink.close)  # no cycle runs meanwhile: the recording ends with the run
+        finally:
+            if watcher is not None:
+                watcher.cancel()

@@ -14,6 +14,7 @@ to within the socket's latency; a system under the virtual clock is better recor
 from __future__ import annotations
 
 import logging
+import re
 import threading
 import time
 from pathlib import Path
@@ -70,14 +71,24 @@ def _snapshot(sock: Path) -> tuple[dict[str, Any], dict[str, Any]]:
 def _start_metadata(sock: Path, snap: dict[str, Any], profiles: dict[str, Any]) -> dict[str, dict[str, str]]:
     """The start-up metadata of `rtcpy run --record` (`changes.start_metadata`), from the socket's answers."""
     ping = request(sock, {"verb": "ping"})
+    try:  # the system's own text, as it loaded it (a system of an older rtcpy has no `source` verb)
+        source = request(sock, {"verb": "source"})
+    except ControlError as e:
+        source = {"file": ping.get("file"), "text": None, "error": f"the system did not give its text: {e}"}
     return start_metadata(
         system=str(ping.get("system", "")),
-        file=str(ping.get("file") or ""),
+        file=str(source.get("file") or ""),
+        text=source.get("text") if isinstance(source.get("text"), str) else None,
+        text_error=str(source.get("error") or "") or None,
         clock="real (recorded through the control socket)",
         worlds=[str(p["config"]["world"]) for p in profiles.values() if "world" in (p.get("config") or {})],
         configuration={n: {"active_set": s["active_set"], "values": s.get("config")} for n, s in snap.items()},
         log_time="ns of CLOCK_MONOTONIC of the recording host",
     )
+
+
+# how the control socket says that the system stops or went away (`control.py`, `client.stream`)
+_SYSTEM_ENDS = re.compile(r"^system \S+ stopped$|: system \S+ is stopping$|closed the connection")
 
 
 def _reader(sock: Path, sink: McapSink, ch: ChannelStats, cls: type, errors: list[str]) -> None:
@@ -98,8 +109,14 @@ def _reader(sock: Path, sink: McapSink, ch: ChannelStats, cls: type, errors: lis
 
     try:
         stream(sock, {"verb": "observe", "port": ch.topic}, on_data)
-    except ControlError as e:
-        errors.append(f"{ch.topic}: {e}")
+    except (ControlError, OSError) as e:  # refused (the socket's stream slots are taken), or broken
+        why = str(e) or type(e).__name__
+        if _SYSTEM_ENDS.search(why):  # the system stops: the normal end of a recording
+            log.info("stream ended: %s: %s", ch.topic, why)
+            return
+        ch.failed = why
+        errors.append(f"{ch.topic}: {why}")
+        log.warning("record %s: no data stream: %s; this channel stays empty (rtcpy record will exit 1)", ch.topic, why)
 
 
 def record_remote(
@@ -137,6 +154,12 @@ def record_remote(
         pass
     finally:
         stats = sink.close()
-    for e in errors:
-        log.info("stream ended: %s", e)
+    failed = [t for t, c in stats["channels"].items() if c["failed"] is not None]
+    if failed:  # never silent: the file is closed and holds the others, but the recording is not what was asked
+        named = ", ".join(failed[:5]) + (f" and {len(failed) - 5} more" if len(failed) > 5 else "")
+        raise RecorderError(
+            f"{len(failed)} of {len(stats['channels'])} channels got no data stream ({named}: "
+            f"{stats['channels'][failed[0]]['failed']}); "
+            f"{path} holds the others (its closing record counts each as failed)"
+        )
     return stats
