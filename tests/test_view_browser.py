@@ -8,6 +8,7 @@ saying so."""
 from __future__ import annotations
 
 import base64
+import contextlib
 import json
 import os
 import re
@@ -18,6 +19,7 @@ import subprocess
 import sys
 import time
 import urllib.request
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -106,11 +108,11 @@ class DevTools:
         path.write_bytes(base64.b64decode(self.call("Page.captureScreenshot", format="png")["data"]))
 
 
-@pytest.fixture(scope="module")
-def page(tmp_path_factory: pytest.TempPathFactory) -> Any:
+@contextlib.contextmanager
+def open_page(system: Path, tmp: Path, *args: str) -> Iterator[tuple[DevTools, dict[str, str]]]:
+    """`rtcpy run SYSTEM --view ARGS` and a headless Chromium on its page: (DevTools, the run's environment)."""
     chromium = _chromium()
-    tmp = tmp_path_factory.mktemp("browser")
-    with running_system(AVOID, tmp / "ctl", "--view", "--duration", "180", *slow_crossing(tmp)) as run:
+    with running_system(system, tmp / "ctl", "--view", *args) as run:
         browser = subprocess.Popen(
             [
                 chromium,
@@ -144,6 +146,13 @@ def page(tmp_path_factory: pytest.TempPathFactory) -> Any:
         finally:
             browser.terminate()
             browser.wait(timeout=30)
+
+
+@pytest.fixture(scope="module")
+def page(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    tmp = tmp_path_factory.mktemp("browser")
+    with open_page(AVOID, tmp, "--duration", "180", *slow_crossing(tmp)) as opened:
+        yield opened
 
 
 def _until(check: Any, seconds: float = 30.0) -> Any:
@@ -249,3 +258,35 @@ def test_the_diagram_draws_a_line_per_connection_with_its_counters(page: Any) ->
     assert first.startswith("w ")
     assert _until(lambda: dt.js(ref) != first), "the pose connection's counters did not change"
     dt.screenshot(OUT / "view-diagram.png")
+
+
+PROTO_NAMES = """\
+name: protonames
+contexts:
+  main: {type: periodic, rate: 20}
+components:
+  Source0: {type: ConstantSource}
+  constructor: {type: Scaler}
+  toString: {type: Recorder}
+  __proto__: {type: Recorder}
+  hasOwnProperty: {type: Recorder}
+connections:
+  - {from: Source0.out, to: constructor.inp}
+  - {from: constructor.out, to: toString.inp}
+"""
+
+
+def test_instances_named_after_object_properties_are_drawn(tmp_path: Path) -> None:
+    """Instances called `constructor`, `toString`, `__proto__`, `hasOwnProperty` (valid instance names):
+    the diagram has a box for each and an arrow per connection, and a panel each (before: plain `{}` tested
+    with `in` drew nothing at all)."""
+    system = tmp_path / "protonames.yaml"
+    system.write_text(PROTO_NAMES)
+    with open_page(system, tmp_path, "--duration", "120") as (dt, _):
+        drawn = _until(lambda: dt.js("document.querySelectorAll('#diagram-svg g.box').length") == 5, 30)
+        assert drawn, dt.js("document.getElementById('diagram').innerHTML.length")
+        assert dt.js("document.querySelectorAll('#diagram-svg path.connection').length") == 2
+        assert dt.js("document.querySelectorAll('.inst').length") == 5
+        boxes = dt.js("[...document.querySelectorAll('#diagram-svg g.box')].map(g => g.dataset.instance).sort()")
+        assert boxes == sorted(["Source0", "constructor", "toString", "__proto__", "hasOwnProperty"])
+        dt.screenshot(OUT / "view_object_property_names.png")

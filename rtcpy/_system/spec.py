@@ -35,6 +35,11 @@ __all__ = [
 ]
 
 MAX_NAME = 64  # a system's name becomes a socket and a directory name: AF_UNIX paths are short
+# An instance name (a `components:` key), as OpenRTM's instance names: letters, digits, `_` and `-`, not
+# starting with `-` (it would read as an option: `rtcpy act -x`); no `.` (it separates INST.PORT), no markup,
+# no spaces. At most MAX_NAME characters, as a system's name (it names files: recordings, reports).
+INSTANCE_NAME = r"^[A-Za-z0-9_][A-Za-z0-9_-]*$"
+InstanceName = Annotated[str, Field(pattern=INSTANCE_NAME, max_length=MAX_NAME)]
 
 
 class _Strict(BaseModel):
@@ -96,7 +101,7 @@ class SystemSpec(_Strict):
     name: str = Field(pattern=r"^[A-Za-z0-9_-][A-Za-z0-9_.-]*$", max_length=MAX_NAME)
     rtc_conf: str | None = Field(default=None, max_length=4096)
     contexts: dict[str, ContextSpec] = Field(default_factory=dict)
-    components: dict[str, ComponentSpec]
+    components: dict[InstanceName, ComponentSpec]
     connections: list[ConnectionSpec] = Field(default_factory=list)
     services: list[ServiceSpec] = Field(default_factory=list)
     activation_order: list[str] | None = None

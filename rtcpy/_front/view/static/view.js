@@ -128,7 +128,8 @@ function el(tag, cls, text) { const e = document.createElement(tag); if (cls) e.
 // in-port with its counters at the middle. SVG, redrawn from /api/system.
 const SVGNS = "http://www.w3.org/2000/svg";
 const BOX = { w: 170, h: 46, port: 64, gapx: 40, gapy: 86, pad: 20 };
-const STATE_COLOR = { ACTIVE: "#2a9d3a", INACTIVE: "#4361ee", ERROR: "#d62828", CREATED: "#888" };
+const STATE_COLOR = new Map([["ACTIVE", "#2a9d3a"], ["INACTIVE", "#4361ee"], ["ERROR", "#d62828"], ["CREATED", "#888"]]);
+const STATE_COLOR_OF = state => STATE_COLOR.get(state) || "#888";
 
 function svg(tag, attrs, text) {
   const e = document.createElementNS(SVGNS, tag);
@@ -138,24 +139,24 @@ function svg(tag, attrs, text) {
 }
 
 function layers(instances) {
-  // row of each instance: breadth-first from those no connector feeds (sources), then any left (cycles)
-  const next = {}, fed = new Set();
-  for (const inst of instances) next[inst.instance] = [];
+  // row of each instance: breadth-first from those no connector feeds (sources), then any left (cycles).
+  // Maps, never plain objects: an instance may be called `constructor`, `toString` or `__proto__`.
+  const next = new Map(), fed = new Set(), row = new Map();
+  for (const inst of instances) next.set(inst.instance, []);
   for (const inst of instances) for (const p of inst.ports) if (p.direction === "out") for (const k of p.connectors) {
     const to = k.to.split(".")[0];
-    if (to in next && to !== inst.instance) { next[inst.instance].push(to); fed.add(to); }
+    if (next.has(to) && to !== inst.instance) { next.get(inst.instance).push(to); fed.add(to); }
   }
-  const row = {};
   let queue = instances.map(i => i.instance).filter(n => !fed.has(n));
-  for (const n of queue) row[n] = 0;
+  for (const n of queue) row.set(n, 0);
   for (;;) {
     while (queue.length) {
       const n = queue.shift();
-      for (const m of next[n]) if (!(m in row)) { row[m] = row[n] + 1; queue.push(m); }
+      for (const m of next.get(n)) if (!row.has(m)) { row.set(m, row.get(n) + 1); queue.push(m); }
     }
-    const left = instances.find(i => !(i.instance in row));
+    const left = instances.find(i => !row.has(i.instance));
     if (!left) break;
-    row[left.instance] = 0; queue = [left.instance];
+    row.set(left.instance, 0); queue = [left.instance];
   }
   return row;
 }
@@ -171,8 +172,8 @@ function drawDiagram(sys) {
   const host = document.getElementById("diagram");
   const row = layers(sys.instances);
   const rows = [];
-  for (const inst of sys.instances) (rows[row[inst.instance]] ||= []).push(inst);
-  const at = {}, ports = {};  // instance → box; INST.PORT → [x, y] of its square's outer edge
+  for (const inst of sys.instances) (rows[row.get(inst.instance)] ||= []).push(inst);
+  const at = new Map(), ports = new Map();  // instance → box; INST.PORT → [x, y] of its square's outer edge
   let width = 0;
   rows.forEach((insts, r) => {
     let x = BOX.pad;
@@ -180,9 +181,9 @@ function drawDiagram(sys) {
       const ins = inst.ports.filter(p => p.direction === "in"), outs = inst.ports.filter(p => p.direction === "out");
       const w = Math.max(BOX.w, BOX.port * Math.max(ins.length, outs.length));
       const y = BOX.pad + r * (BOX.h + BOX.gapy);
-      at[inst.instance] = { x, y, w, ins, outs };
-      ins.forEach((p, i) => { ports[`${inst.instance}.${p.name}`] = [x + (i + 0.5) * w / ins.length, y]; });
-      outs.forEach((p, i) => { ports[`${inst.instance}.${p.name}`] = [x + (i + 0.5) * w / outs.length, y + BOX.h]; });
+      at.set(inst.instance, { x, y, w, ins, outs });
+      ins.forEach((p, i) => { ports.set(`${inst.instance}.${p.name}`, [x + (i + 0.5) * w / ins.length, y]); });
+      outs.forEach((p, i) => { ports.set(`${inst.instance}.${p.name}`, [x + (i + 0.5) * w / outs.length, y + BOX.h]); });
       x += w + BOX.gapx;
     }
     width = Math.max(width, x);
@@ -193,13 +194,13 @@ function drawDiagram(sys) {
   const marker = svg("marker", { id: "arrow", viewBox: "0 0 10 10", refX: 9, refY: 5, markerWidth: 7, markerHeight: 7, orient: "auto" });
   marker.append(svg("path", { d: "M0,0 L10,5 L0,10 z", fill: "#555" })); defs.append(marker); root.append(defs);
   for (const inst of sys.instances) {
-    const b = at[inst.instance], g = svg("g", { class: "box", "data-instance": inst.instance });
+    const b = at.get(inst.instance), g = svg("g", { class: "box", "data-instance": inst.instance });
     g.append(svg("rect", { x: b.x, y: b.y, width: b.w, height: BOX.h, rx: 5, fill: "#fff",
-                           stroke: STATE_COLOR[inst.state] || "#888", "stroke-width": 2.5 }));
+                           stroke: STATE_COLOR_OF(inst.state), "stroke-width": 2.5 }));
     g.append(svg("text", { x: b.x + b.w / 2, y: b.y + 19, "text-anchor": "middle", "font-size": 12, "font-weight": "bold" }, inst.instance));
-    g.append(svg("text", { x: b.x + b.w / 2, y: b.y + 34, "text-anchor": "middle", "font-size": 10, fill: STATE_COLOR[inst.state] || "#888" }, inst.state));
+    g.append(svg("text", { x: b.x + b.w / 2, y: b.y + 34, "text-anchor": "middle", "font-size": 10, fill: STATE_COLOR_OF(inst.state) }, inst.state));
     for (const [list, top] of [[b.ins, true], [b.outs, false]]) for (const p of list) {
-      const [px, py] = ports[`${inst.instance}.${p.name}`];
+      const [px, py] = ports.get(`${inst.instance}.${p.name}`);
       const sq = svg("rect", { x: px - 5, y: top ? py - 5 : py - 5, width: 10, height: 10, fill: top ? "#ddd" : "#555", class: "port" });
       sq.append(svg("title", {}, `${p.direction} ${inst.instance}.${p.name} ${p.type}`)); g.append(sq);
       g.append(svg("text", { x: px, y: top ? py - 8 : py + 15, "text-anchor": "middle", "font-size": 8, fill: "#555" }, p.name));
@@ -208,7 +209,7 @@ function drawDiagram(sys) {
   }
   let n = 0;
   for (const inst of sys.instances) for (const p of inst.ports) if (p.direction === "out") for (const k of p.connectors) {
-    const a = ports[k.from], b = ports[k.to];
+    const a = ports.get(k.from), b = ports.get(k.to);
     if (!a || !b) continue;  // a far end outside this system (CORBA)
     const dy = Math.max(40, Math.abs(b[1] - a[1]) / 2);
     const line = svg("path", { d: `M${a[0]},${a[1]} C${a[0]},${a[1] + dy} ${b[0]},${b[1] - dy} ${b[0]},${b[1]}`,
