@@ -30,6 +30,7 @@ from .test_control_security import Served
 
 ROOT = Path(__file__).resolve().parents[1]
 PIPELINE = ROOT / "systems" / "examples" / "pipeline.yaml"
+RUN = [sys.executable, "-m", "rtcpy", "run"]
 
 
 def _metadata(path: Path) -> dict[str, dict[str, str]]:
@@ -50,8 +51,19 @@ def test_a_recorded_run_is_deactivated_before_its_recording_closes(tmp_path: Pat
     cycles are rate · sim_time (20 Hz · 5 s), whatever the stop cost."""
     path, report = tmp_path / "run.mcap", tmp_path / "rep"
     r = subprocess.run(
-        [sys.executable, "-m", "rtcpy", "run", str(PIPELINE), "--headless", "--clock", "virtual"]
-        + ["--duration", "5", "--record", str(path), "--report", str(report)],
+        [
+            *RUN,
+            str(PIPELINE),
+            "--headless",
+            "--clock",
+            "virtual",
+            "--duration",
+            "5",
+            "--record",
+            str(path),
+            "--report",
+            str(report),
+        ],
         env=child_env(tmp_path / "ctl"),
         capture_output=True,
         text=True,
@@ -198,7 +210,11 @@ def test_a_system_built_in_code_says_why_it_has_no_text(vrun: Any, tmp_path: Pat
     from rtcpy._system.spec import SystemSpec
 
     spec = SystemSpec.model_validate(
-        {"name": "coded", "contexts": {"main": {"type": "periodic", "rate": 10}}, "components": {"S0": {"type": "ConstantSource"}}}
+        {
+            "name": "coded",
+            "contexts": {"main": {"type": "periodic", "rate": 10}},
+            "components": {"S0": {"type": "ConstantSource"}},
+        }
     )
     path = tmp_path / "run.mcap"
 

@@ -20,12 +20,18 @@ RULE = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_-]{0,63}")  # the rule, written indep
 
 def _system(directory: Path, name: str) -> Path:
     f = directory / "names.yaml"
-    doc = {"name": "names", "contexts": {"main": {"type": "periodic", "rate": 20}}, "components": {name: {"type": "ConstantSource"}}}
+    doc = {
+        "name": "names",
+        "contexts": {"main": {"type": "periodic", "rate": 20}},
+        "components": {name: {"type": "ConstantSource"}},
+    }
     f.write_text(yaml.safe_dump(doc, allow_unicode=True))
     return f
 
 
-@pytest.mark.parametrize("name", ["constructor", "toString", "__proto__", "LRFCapture_URG0", "a-b", "0x", "x" * MAX_NAME])
+@pytest.mark.parametrize(
+    "name", ["constructor", "toString", "__proto__", "LRFCapture_URG0", "a-b", "0x", "x" * MAX_NAME]
+)
 def test_instance_names_openrtm_accepts_are_accepted(tmp_path: Path, name: str) -> None:
     spec, _ = parse_system(_system(tmp_path, name))
     assert list(spec.components) == [name]
