@@ -285,8 +285,9 @@ def test_the_http_bounds_head_length_and_idle_peers() -> None:
     _in_process(check, timeout=0.5)
 
 
-def test_connections_beyond_the_cap_get_503_and_the_system_view_is_shared() -> None:
-    """MAX_CLIENTS idle connections held open: the next one is answered 503 at once. Many requests within
+def test_idle_connections_give_their_slot_and_the_system_view_is_shared() -> None:
+    """MAX_CLIENTS idle connections held open (the breaker's lock-out: 503 for ~5 s, again and again): a
+    request that comes takes the slot of the longest idle one (counted) and is answered. Many requests within
     SYSTEM_TTL cost one computation of the system view (counted: the service's `conf` calls)."""
     import asyncio
 
@@ -299,14 +300,24 @@ def test_connections_beyond_the_cap_get_503_and_the_system_view_is_shared() -> N
             if len(server._clients) == MAX_CLIENTS:
                 break
             await asyncio.sleep(0.01)
-        status, body = await _exchange(port, b"")  # answered before it reads anything
-        assert status == 503 and b"at most" in body
+        assert len(server._clients) == MAX_CLIENTS
+        get = f"GET /api/system HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n\r\n".encode()
+        for n in range(1, 4):  # each time the slots are all taken by idle connections
+            status, body = await _exchange(port, get)
+            assert status == 200, body
+            assert server.evicted == n
+            held.append(await asyncio.open_connection("127.0.0.1", port))
+            for _ in range(100):
+                if len(server._clients) == MAX_CLIENTS:
+                    break
+                await asyncio.sleep(0.01)
         for _, w in held:
             w.close()
         for _ in range(100):
             if not server._clients:
                 break
             await asyncio.sleep(0.05)
+        server._system_cache = None
         calls = {"conf": 0}
         handle = service.handle
 
@@ -315,7 +326,6 @@ def test_connections_beyond_the_cap_get_503_and_the_system_view_is_shared() -> N
             return await handle(verb, payload)
 
         service.handle = counting
-        get = f"GET /api/system HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n\r\n".encode()
         answers = await asyncio.gather(*(_exchange(port, get) for _ in range(5)))
         answers += [await _exchange(port, get) for _ in range(3)]
         assert all(s == 200 for s, _ in answers)
@@ -327,6 +337,93 @@ def test_connections_beyond_the_cap_get_503_and_the_system_view_is_shared() -> N
         assert scaler["state"] == "INACTIVE"  # a request from the page is seen at once, not a second later
 
     _in_process(check, timeout=2.0)
+
+
+def test_only_when_every_slot_serves_a_request_is_the_next_one_503() -> None:
+    """Every slot busy with a request (a POST whose body is on its way counts as still sending; here the
+    requests are held inside the service): the next connection gets 503, nothing is evicted."""
+    import asyncio
+
+    from rtcpy._front.view.server import MAX_CLIENTS
+
+    async def check(server: Any, service: Any, system: Any) -> None:
+        port = server.port
+        gate = asyncio.Event()
+        handle = service.handle
+
+        async def held(verb: str, payload: Any) -> Any:
+            await gate.wait()
+            return await handle(verb, payload)
+
+        service.handle = held
+        server._system_cache = None
+        get = f"GET /api/system HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n\r\n".encode()
+        pending = [asyncio.ensure_future(_exchange(port, get)) for _ in range(MAX_CLIENTS)]
+        for _ in range(200):
+            if len(server._clients) == MAX_CLIENTS and not server._waiting:
+                break
+            await asyncio.sleep(0.01)
+        status, body = await _exchange(port, b"")  # answered before it reads anything
+        assert status == 503 and b"at most" in body and server.evicted == 0
+        gate.set()
+        done = await asyncio.gather(*pending, return_exceptions=True)
+        assert all(not isinstance(d, BaseException) and d[0] == 200 for d in done), done
+
+    _in_process(check, timeout=5.0)
+
+
+def test_two_host_or_two_content_length_headers_are_400() -> None:
+    """RFC 9112 §3.2 (a request with more than one Host) and §6.3 (differing Content-Lengths): 400, and the
+    request does nothing."""
+
+    async def check(server: Any, service: Any, system: Any) -> None:
+        port = server.port
+        me = f"127.0.0.1:{port}"
+        two_hosts = f"GET /api/system HTTP/1.1\r\nHost: {me}\r\nHost: evil.example\r\n\r\n".encode()
+        assert (await _exchange(port, two_hosts))[0] == 400
+        assert (await _exchange(port, two_hosts.replace(b"evil.example", me.encode())))[0] == 400
+        two_lengths = _post(port, DEACT, extra=f"Content-Length: {len(DEACT) - 1}\r\n")
+        assert (await _exchange(port, two_lengths))[0] == 400
+        assert system.components["Scaler0"].lifecycle_state.value == "ACTIVE"
+        assert (await _exchange(port, f"GET / HTTP/1.1\r\nHost: {me}\r\n\r\n".encode()))[0] == 200
+
+    _in_process(check)
+
+
+def test_the_system_snapshot_costs_the_loop_a_bounded_share_whatever_the_clients(vrun: Any) -> None:
+    """A system view that takes 1.5 s to make (900 instances on a busy loop), 20 pages each asking again 1 s
+    after its answer, for 60 s of the clock: the view is made at most once per (1 + SYSTEM_COST) × its cost,
+    encoded once for all (the same bytes to every page). Before: remade at each request 1 s after the last
+    answer, its 585 KB encoded once per client."""
+    import asyncio
+
+    from rtcpy._front.view.server import SYSTEM_COST, ViewServer
+
+    cost, horizon = 1.5, 60.0
+
+    async def main() -> tuple[int, int, float]:
+        server = ViewServer(service=None)
+
+        async def slow() -> dict[str, Any]:
+            await asyncio.sleep(cost)
+            return {"instances": [], "contexts": {}, "world": None}
+
+        server._compute_system_view = slow  # type: ignore[method-assign]
+        loop = asyncio.get_running_loop()
+        end = loop.time() + horizon
+        answers: list[bytes] = []
+
+        async def page() -> None:
+            while loop.time() < end:
+                answers.append(await server._system_bytes())
+                await asyncio.sleep(1.0)
+
+        await asyncio.gather(*(page() for _ in range(20)))
+        return server.system_views, len({id(a) for a in answers}), len(answers)
+
+    views, distinct, n = vrun(main())
+    assert views <= horizon / (cost * (1 + SYSTEM_COST)) + 1  # ≤ 20 % of the loop: 9 views, not 24
+    assert distinct == views and n >= 20 * views  # every page got the snapshot's bytes, encoded once
 
 
 def test_a_view_port_in_use_is_one_line(tmp_path: Path) -> None:

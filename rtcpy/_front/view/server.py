@@ -26,13 +26,20 @@ cross-origin only after a CORS preflight, which this server never grants). Refus
 content type).
 
 Requests are bounded: the request line and headers within `MAX_HEAD` bytes (413), a body within `MAX_BODY`
-bytes with a Content-Length (411 without one on a POST), `timeout` seconds to send the request and as long
-again to take the answer (an idle or slow peer is cut off; a request to the system, once accepted, runs to
-its end), at most `MAX_CLIENTS`
-connections at a time (503 beyond); one request per connection. Watching a port costs its writer one append
-(the service's observer). The system view (`ls`, `profile` and `conf` of every instance) is computed at most
-once a `SYSTEM_TTL` and shared by every client, the movers at most once a `MOVERS_TTL`, the live answer once a
-`LIVE_TTL` (each datum turned into JSON data once); the page chains its
+bytes with a Content-Length (411 without one on a POST), one Host and at most one Content-Length (400, RFC
+9112 §3.2 and §6.3), `head_timeout` seconds (`HEAD_TIMEOUT` = 1 s) from the connection to a complete request
+and `timeout` seconds to take the answer (an idle or slow peer is cut off; a request to the system, once
+accepted, runs to its end), at most `MAX_CLIENTS` connections at a time. A connection beyond them takes the
+slot of the one that has waited longest for its request without sending it (counted: `evicted`), so idle
+connections cannot lock the page out; only when every slot is serving a request is it answered 503. One
+request per connection. Watching a port costs its writer one append (the service's observer).
+
+The system view (`ls`, `profile` and `conf` of every instance; 585 KB of JSON and 1.3-2.4 s on a saturated
+loop of 900 instances) is a snapshot shared by every client, encoded once: it is made again no sooner than
+`SYSTEM_TTL` after the last one was finished, and never sooner than `SYSTEM_COST` times what that one took
+(so however many pages ask, making it costs the loop at most 1 / (1 + SYSTEM_COST) = 20 % of its time; a
+request from the page makes the next one fresh, within that floor). The movers are made at most once a
+`MOVERS_TTL`, the live answer once a `LIVE_TTL` (each datum turned into JSON data once); the page chains its
 requests (the next poll is set once the last answer came), so a slow system or browser never piles them up.
 """
 
@@ -63,8 +70,10 @@ STATIC = Path(__file__).parent / "static"
 FILES = {"/": ("index.html", "text/html; charset=utf-8"), "/view.js": ("view.js", "text/javascript; charset=utf-8")}
 MAX_HEAD = 16 * 1024  # [bytes] request line and headers
 MAX_BODY = 64 * 1024  # [bytes]
-MAX_CLIENTS = 8  # connections served at a time
-SYSTEM_TTL = 1.0  # [s] a system view is reused this long
+MAX_CLIENTS = 64  # connections served at a time (a page keeps at most two: its /api/live and /api/system polls)
+HEAD_TIMEOUT = 1.0  # [s] from the connection to a complete request (a browser sends it at once)
+SYSTEM_TTL = 1.0  # [s] a system view is reused at least this long after it was made
+SYSTEM_COST = 4.0  # the next system view waits at least this many times what the last one took to make
 MOVERS_TTL = 0.2  # [s] the movers likewise (the page asks 10 times a second)
 LIVE_TTL = 0.05  # [s] /api/live's encoded answer is shared by the pages asking within this
 TRAIL = 2000  # poses kept for the trail
@@ -115,8 +124,10 @@ class ViewServer:
     """Serve the page for `service` on 127.0.0.1:`port` (0: any free port; `url` says which). `service` is
     the system service, or anything with its `handle` and `subscribe` (`remote.RemoteService`: `rtcpy view`)."""
 
-    def __init__(self, service: SystemService | Any, port: int = 0, *, timeout: float = 5.0) -> None:
-        self.service, self.port, self.timeout = service, port, timeout
+    def __init__(
+        self, service: SystemService | Any, port: int = 0, *, timeout: float = 5.0, head_timeout: float = HEAD_TIMEOUT
+    ) -> None:
+        self.service, self.port, self.timeout, self.head_timeout = service, port, timeout, head_timeout
         self.latest: dict[str, Any] = {}
         self._encoded: dict[str, Any] = {}  # port → its newest datum as JSON data, made once per datum
         self.trail: deque[tuple[float, float]] = deque(maxlen=TRAIL)
@@ -130,7 +141,12 @@ class ViewServer:
         self._subs: list[Subscription] = []
         self._server: asyncio.Server | None = None
         self._clients: dict[asyncio.Task[None], asyncio.StreamWriter] = {}  # connections being served
-        self._system_cache: tuple[float, dict[str, Any]] | None = None  # (loop time, view)
+        self._waiting: dict[asyncio.Task[None], float] = {}  # those still sending their request: since when
+        self.evicted = 0  # connections that had sent no request, closed to make room for a new one
+        self._system_cache: tuple[float, dict[str, Any], bytes] | None = None  # (loop time when made, view, JSON)
+        self._system_cost = 0.0  # [s of the loop clock] what making the last system view took
+        self._system_fresh = False  # a request changed the system: the next view is made as soon as allowed
+        self.system_views = 0  # system views made (each shared by every client until the next)
         self._system_lock = asyncio.Lock()  # one computation at a time; the others wait for its result
         self._movers_cache: tuple[float, list[Any]] | None = None
         self._live_cache: tuple[float, bytes] | None = None
@@ -225,14 +241,18 @@ class ViewServer:
     async def _client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         task = asyncio.current_task()
         assert task is not None
-        busy = len(self._clients) >= MAX_CLIENTS
+        busy = len(self._clients) >= MAX_CLIENTS and not self._evict_idle()
         self._clients[task] = writer
         try:
             try:
                 if busy:
-                    raise _HttpError(503, f"at most {MAX_CLIENTS} connections at a time")
-                async with asyncio.timeout(self.timeout):  # to send the request
-                    req = await self._read(reader)
+                    raise _HttpError(503, f"at most {MAX_CLIENTS} connections at a time, each serving a request")
+                self._waiting[task] = asyncio.get_running_loop().time()
+                try:
+                    async with asyncio.timeout(self.head_timeout):  # to send the request
+                        req = await self._read(reader)
+                finally:
+                    self._waiting.pop(task, None)
                 self._check_origin(req)
                 # not cut short: a request to the system (act, conf) runs to its end once accepted
                 status, ctype, data = await self._route(req.method, req.path, req.body)
@@ -256,6 +276,19 @@ class ViewServer:
         finally:
             self._clients.pop(task, None)
             writer.close()
+
+    def _evict_idle(self) -> bool:
+        """Close the connection that has waited longest for its request without sending it, to make room
+        for a new one; False when every connection is serving a request."""
+        if not self._waiting:
+            return False
+        task = min(self._waiting, key=self._waiting.__getitem__)
+        del self._waiting[task]
+        writer = self._clients.pop(task, None)
+        if writer is not None:
+            writer.transport.abort()  # its read fails: its task ends without an answer
+        self.evicted += 1
+        return True
 
     @staticmethod
     async def _answer(writer: asyncio.StreamWriter, status: int, ctype: str, data: bytes) -> None:
@@ -295,7 +328,10 @@ class ViewServer:
         for line in lines[1:]:
             name, sep, value = line.partition(":")
             if sep:
-                headers[name.strip().lower()] = value.strip()
+                key = name.strip().lower()
+                if key in headers and key in ("host", "content-length"):  # RFC 9112 §3.2, §6.3: 400
+                    raise _HttpError(400, f"more than one {name.strip()[:40]} header")
+                headers[key] = value.strip()
         length = 0
         if "content-length" in headers:
             try:
@@ -316,7 +352,7 @@ class ViewServer:
             name, ctype = FILES[path]
             return 200, ctype, (STATIC / name).read_bytes()
         if path == "/api/system" and method == "GET":
-            return 200, "application/json", json.dumps(await self.system_view()).encode()
+            return 200, "application/json", await self._system_bytes()
         if path == "/api/trail" and method == "GET":
             return 200, "application/json", json.dumps(self.trail_view()).encode()
         if path == "/api/live" and method == "GET":
@@ -329,17 +365,43 @@ class ViewServer:
 
     # -- what the page shows -------------------------------------------------------------------------
     async def system_view(self) -> dict[str, Any]:
-        """The system as the page draws it, computed at most once a `SYSTEM_TTL` [s of the loop clock] for
-        every client together (a `profile` and a `conf` of every instance cost milliseconds)."""
+        """The system as the page draws it: the shared snapshot (module docstring: how often it is made)."""
+        return (await self._system_snapshot())[1]
+
+    async def _system_bytes(self) -> bytes:
+        return (await self._system_snapshot())[2]
+
+    async def _system_snapshot(self) -> tuple[float, dict[str, Any], bytes]:
+        """(when it was finished [s, loop clock], the view, its JSON), made again only when it is due: no
+        sooner than `SYSTEM_TTL` after the last was finished, and never sooner than `SYSTEM_COST` × what the
+        last took; after a request from the page, as soon as that floor allows (the asker waits for it, so it
+        sees what it did). One is made at a time; the others wait for it."""
         async with self._system_lock:
-            now = asyncio.get_running_loop().time()
-            if self._system_cache is None or now - self._system_cache[0] >= SYSTEM_TTL:
-                self._system_cache = (now, await self._compute_system_view())
-            return self._system_cache[1]
+            loop = asyncio.get_running_loop()
+            now = loop.time()
+            cache = self._system_cache
+            floor = SYSTEM_COST * self._system_cost
+            if cache is not None and self._system_fresh and now - cache[0] < floor:
+                await asyncio.sleep(floor - (now - cache[0]))  # what the page just did is in the next view
+                now = loop.time()
+            if cache is None or self._due(now - cache[0]):
+                self._system_fresh = False
+                view = await self._compute_system_view()
+                data = json.dumps(view).encode()
+                done = loop.time()
+                self._system_cost = done - now
+                self.system_views += 1
+                cache = self._system_cache = (done, view, data)
+            return cache
+
+    def _due(self, age: float) -> bool:
+        """Whether a snapshot `age` seconds old is to be made again (`_system_snapshot`)."""
+        floor = SYSTEM_COST * self._system_cost
+        return age >= floor and (self._system_fresh or age >= SYSTEM_TTL)
 
     def forget_system_view(self) -> None:
-        """After a request that changes the system, the next view is computed afresh."""
-        self._system_cache = None
+        """After a request that changes the system, the next view is made as soon as the cost floor allows."""
+        self._system_fresh = True
 
     async def _compute_system_view(self) -> dict[str, Any]:
         instances = []
