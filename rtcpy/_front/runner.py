@@ -214,6 +214,8 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
             outcome.update(reason="the view failed", exit_code=1)
             stop.set()
         if recorder is not False and view is not False and await _start_system(system, outcome, stop):
+            # the run's time counts from here, as --duration and the contexts' cycles do
+            t_wall, t_sim = time.perf_counter(), loop.time()
             service.started()
             _say_started(system)
             corba = await _start_corba(system, service)
