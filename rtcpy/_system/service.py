@@ -371,7 +371,6 @@ class SystemService:
         self._verbs: dict[str, tuple[type[Request], Callable[[Any], Awaitable[Any]], bool]] = {
             # verb: (request model, operation, waits for the system to be running)
             "ping": (Empty, self.ping, False),
-            "source": (Empty, self.source, False),
             "ls": (Empty, self.ls, False),
             "profile": (InstanceRequest, self.profile, False),
             "cat": (InstanceRequest, self.profile, False),
@@ -385,6 +384,7 @@ class SystemService:
             "call": (CallRequest, self.call, True),
             "exit": (Empty, self.exit, False),
             "cryo": (CryoRequest, self.cryo, True),
+            "source": (Empty, self.source, False),
         }
 
     # -- phases (set by the runner) ---------------------------------------------------------------------
