@@ -76,15 +76,15 @@ def running_system(system: Path, ctl: Path, *args: str) -> Iterator[Running]:
     assert p.stderr is not None
     run = Running(p, env, socket_path(_system_name(system), ctl))
     try:
-        if "--view" in args:
-            while run.url is None:
-                line = p.stderr.readline()
-                assert line, "rtcpy run ended before printing the view's address:\n" + "".join(run.stderr)
-                run.stderr.append(line)
-                m = re.search(r"rtcpy view: (http://127\.0\.0\.1:\d+/)", line)
-                run.url = m.group(1) if m else None
         threading.Thread(target=lambda: run.stderr.extend(p.stderr or ()), daemon=True).start()
         deadline = time.monotonic() + START
+        while "--view" in args and run.url is None:  # read by the thread: a child that stalls cannot hang this
+            m = re.search(r"rtcpy view: (http://127\.0\.0\.1:\d+/)", "".join(run.stderr))
+            run.url = m.group(1) if m else None
+            ended = "rtcpy run ended before printing the view's address:\n"
+            assert run.url is not None or p.poll() is None, ended + "".join(run.stderr)
+            assert run.url is not None or time.monotonic() < deadline, f"no view address within {START:g} s"
+            time.sleep(0.05)
         while True:
             try:
                 if request(run.socket, {"verb": "ping"}, timeout=5)["phase"] == "running":

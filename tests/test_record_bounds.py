@@ -11,6 +11,7 @@ import pytest
 from mcap.writer import CompressionType, Writer
 
 from rtcpy.record.info import MAX_CHUNK_BYTES, RecordingError, info, read_messages
+from rtcpy.record.recorder import McapSink
 
 MAGIC_LEN = 8
 CHUNK = 0x06
@@ -47,3 +48,11 @@ def test_a_chunk_declaring_too_much_is_refused_unread(tmp_path: Path) -> None:
     for read in (info, lambda p: list(read_messages(p))):
         with pytest.raises(RecordingError, match="declares .* bytes uncompressed"):
             read(bad)
+
+
+@pytest.mark.parametrize("poll", [0.0, -1.0, 2.0])
+def test_the_writer_threads_poll_is_bounded(tmp_path: Path, poll: float) -> None:
+    """A reviewer's case: `McapSink(poll=0)` or a negative poll made the writer thread spin on an empty queue."""
+    with pytest.raises(ValueError, match=r"must be in \(0, 1\]"):
+        McapSink(tmp_path / "x.mcap", poll=poll)
+    assert not (tmp_path / "x.mcap").exists()

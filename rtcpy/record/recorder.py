@@ -122,6 +122,8 @@ class McapSink:
     ) -> None:
         self.path = Path(path)
         self.max_queue_bytes, self.flush_interval = max_queue_bytes, flush_interval
+        if not 0 < poll <= 1:  # (0 or less would make the writer thread spin)
+            raise ValueError(f"poll {poll!r} s: must be in (0, 1]")
         self.poll = poll  # [s] the writer thread's look at an empty queue
         self.channels: dict[str, ChannelStats] = {}
         self.changes = 0

@@ -253,6 +253,7 @@ async function refreshSystem() {
 
 async function extendTrail() {
   // the tail holds the poses trailEnd - tail.length .. trailEnd - 1; a gap (the page fell behind) asks for all
+  if (live.trail_end <= trailEnd) return;  // an answer older than the page's copy (a cached one) adds nothing
   const tail = live.trail, first = live.trail_end - tail.length;
   if (first > trailEnd) { const t = await getJSON("/api/trail"); trail = t.trail; trailEnd = t.trail_end; return; }
   trail.push(...tail.slice(trailEnd - first)); trailEnd = live.trail_end;
