@@ -1,14 +1,22 @@
 """The whole obstacle-avoidance system (systems/avoid.yaml) in several worlds, on the virtual clock, judged
-from its run report. Each run is a real `rtcpy run` process."""
+from its run report. Each run is `rtcpy run` through its command-line entry (`rtcpy.cli.main`, the code of the
+`rtcpy` script) in this process: the tests are about the avoidance, and an interpreter per world cost its start
+and imports (numpy, pydantic, matplotlib: about 0.8 s of CPU) six times. The run that must fail
+(test_without_the_monitor_the_robot_hits_the_box) stays a real process, so the exit code of the interpreter
+itself is judged too; the command line as a process is the subject of tests/test_control_e2e.py."""
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import io
 import json
 import os
 import subprocess
 import sys
 from pathlib import Path
+
+from rtcpy.cli import main as rtcpy_main
 
 from .conftest import ROOT
 
@@ -16,13 +24,14 @@ AVOID = ROOT / "systems" / "avoid.yaml"
 WORLDS = Path(__file__).parent / "worlds"
 
 
-def run(tmp_path: Path, world: str, system: Path = AVOID, *extra: str) -> tuple[int, dict, list[dict]]:
+def run(
+    tmp_path: Path, world: str, system: Path = AVOID, *extra: str, process: bool = False
+) -> tuple[int, dict, list[dict]]:
+    """`rtcpy run` of `system` in `world` to the goal (at most 120 simulated seconds) with a report; in this
+    process, or as a real process when `process`. (exit code, report.json, trajectory.csv rows)."""
     out = tmp_path / "report"
     world_file = WORLDS / f"{world}.yaml"
     args = [
-        sys.executable,
-        "-m",
-        "rtcpy",
         "run",
         str(system),
         "--clock",
@@ -44,14 +53,21 @@ def run(tmp_path: Path, world: str, system: Path = AVOID, *extra: str) -> tuple[
     ]
     if system == AVOID:
         args += ["--set", f"LRFCapture_URG0.device_port=mem:{tmp_path.name}"]
-    env = dict(os.environ, RTCPY_CONTROL_DIR=str(tmp_path / "ctl"))
-    p = subprocess.run(args, capture_output=True, text=True, env=env, timeout=300)
-    assert (out / "report.json").exists(), p.stderr[-3000:]
+    if process:
+        env = dict(os.environ, RTCPY_CONTROL_DIR=str(tmp_path / "ctl"))
+        p = subprocess.run([sys.executable, "-m", "rtcpy", *args], capture_output=True, text=True, env=env, timeout=300)
+        code, stderr = p.returncode, p.stderr
+    else:  # the control directory is the test's own (tests/conftest.py)
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            code = rtcpy_main(args)
+        stderr = err.getvalue()
+    assert (out / "report.json").exists(), stderr[-3000:]
     report = json.loads((out / "report.json").read_text())
     with open(out / "trajectory.csv") as f:
         rows = list(csv.DictReader(f))
     assert (out / "trajectory.png").stat().st_size > 10_000
-    return p.returncode, report, rows
+    return code, report, rows
 
 
 def states(report: dict) -> list[str]:
@@ -119,6 +135,6 @@ def test_without_the_monitor_the_robot_hits_the_box(tmp_path) -> None:
     """The suite can fail: commands straight to the robot collide in the box world (exit code 1)."""
     system = tmp_path / "bypass.yaml"
     system.write_text(BYPASS)
-    code, report, _ = run(tmp_path, "corridor_box", system)
+    code, report, _ = run(tmp_path, "corridor_box", system, process=True)
     assert code == 1 and report["collisions"] >= 1 and not report["reached_goal"]
     assert any(e["event"] == "collision" for e in report["events"])
