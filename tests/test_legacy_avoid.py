@@ -61,14 +61,15 @@ def run_to_goal(system_file: Path) -> Any:
     return system
 
 
-def test_imported_system_reaches_the_goal(tmp_path: Path) -> None:
+def test_imported_system_is_complete(tmp_path: Path) -> None:
+    """The import of the guide's step 1 (avoid.xml with its rtc.conf, no legacy files) maps everything, one
+    context per OpenRTM execution context. Its run to the goal (through STOP and AVOID) is judged where the
+    guide runs it: test_every_command_of_the_migration_guide[legacy_avoid.yaml] (it was run twice)."""
     ws = workspace(tmp_path)
     result = import_system(LEGACY / "avoid.xml", rtc_confs=[LEGACY / "rtc.conf"], output=ws / "systems" / "x.yaml")
     result.write()
     assert result.complete and len(result.spec.contexts) == 7  # one per OpenRTM execution context
-    system = run_to_goal(ws / "systems" / "x.yaml")
-    states = [s for _, s in system.components["ObstacleMonitor0"].history]
-    assert "STOP" in states and "AVOID" in states
+    assert load_system(ws / "systems" / "x.yaml").components.keys() == result.spec.components.keys()
 
 
 def test_mixed_system_reaches_the_goal(tmp_path: Path) -> None:
@@ -218,6 +219,34 @@ def test_the_guide_chains_hold_every_command_once_in_order() -> None:
     assert "rtcpy check systems/legacy_avoid.yaml" in next(ch for ch in chains if _chain_id(ch) == "legacy_avoid.yaml")
 
 
+def watch_runs(monkeypatch: pytest.MonkeyPatch) -> list[Any]:
+    """The systems that `rtcpy run` loads from now on (the real ones: `load_system` is wrapped, not replaced),
+    so the test judges a guide run from the system itself, not only from its exit code."""
+    from rtcpy._front import runner
+
+    loaded: list[Any] = []
+    real = runner.load_system
+
+    def load(*args: Any, **kwargs: Any) -> Any:
+        loaded.append(real(*args, **kwargs))
+        return loaded[-1]
+
+    monkeypatch.setattr(runner, "load_system", load)
+    return loaded
+
+
+def judge_run(ran: list[Any], name: str) -> None:
+    """A guide run (`--until goal`) reached the goal without a collision and no component has an error; the
+    first system (legacy_avoid.yaml: rtcpy's components, the legacy wiring) went through STOP and AVOID."""
+    assert len(ran) == 1, f"{name}: {len(ran)} systems loaded"
+    system = ran.pop()
+    assert [e["event"] for e in system.events if e["event"] in ("goal", "collision")] == ["goal"], name
+    assert all(c.last_error is None for c in system.components.values()), name
+    if name == "legacy_avoid.yaml":
+        states = [s for _, s in system.components["ObstacleMonitor0"].history]
+        assert "STOP" in states and "AVOID" in states
+
+
 @pytest.mark.parametrize("chain", guide_chains(), ids=_chain_id)
 def test_every_command_of_the_migration_guide(chain: list[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                              capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
@@ -228,6 +257,7 @@ def test_every_command_of_the_migration_guide(chain: list[str], tmp_path: Path, 
     for d in ("examples", "configs", "systems"):
         shutil.copytree(ROOT / d, tmp_path / d, ignore=shutil.ignore_patterns("__pycache__"))
     monkeypatch.chdir(tmp_path)
+    ran = watch_runs(monkeypatch)
     for command in chain:
         argv = shlex.split(command)
         assert "--clock real" not in command and (argv[:2] != ["rtcpy", "run"] or "--clock virtual" in command)
@@ -244,6 +274,8 @@ def test_every_command_of_the_migration_guide(chain: list[str], tmp_path: Path, 
                 code = int(e.code or 0)
         out = capsys.readouterr().out
         assert code == 0, f"{command}\n{out[-3000:]}"
+        if argv[:2] == ["rtcpy", "run"]:
+            judge_run(ran, Path(argv[2]).name)
         if "compare.py" in command:
             same = [line for line in out.splitlines() if line.endswith("identical")]
             assert len(same) == 8, out  # Urg_to_Obstacles 1, ObstacleMonitor 5, CollisionDetection 1, Avoidance 1
