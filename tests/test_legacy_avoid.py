@@ -38,29 +38,6 @@ def workspace(tmp_path: Path) -> Path:
     return tmp_path
 
 
-def run_to_goal(system_file: Path) -> Any:
-    """Run on the virtual clock until the goal (a collision, or 120 simulated seconds, fail); the system."""
-
-    async def main() -> Any:
-        system = load_system(system_file)
-        done = asyncio.Event()
-        system.event_listeners.append(
-            lambda src, name, data: done.set() if name == "goal" or data.get("fatal") else None
-        )
-        await system.start()
-        try:
-            async with asyncio.timeout(120):
-                await done.wait()
-        finally:
-            await system.stop()
-        return system
-
-    system = run(main(), clock="virtual")
-    assert [e["event"] for e in system.events if e["event"] in ("goal", "collision")] == ["goal"]
-    assert all(c.last_error is None for c in system.components.values())
-    return system
-
-
 def test_imported_system_is_complete(tmp_path: Path) -> None:
     """The import of the guide's step 1 (avoid.xml with its rtc.conf, no legacy files) maps everything, one
     context per OpenRTM execution context. Its run to the goal (through STOP and AVOID) is judged where the
@@ -72,7 +49,11 @@ def test_imported_system_is_complete(tmp_path: Path) -> None:
     assert load_system(ws / "systems" / "x.yaml").components.keys() == result.spec.components.keys()
 
 
-def test_mixed_system_reaches_the_goal(tmp_path: Path) -> None:
+def test_mixed_system_maps_an_instance_and_a_type(tmp_path: Path) -> None:
+    """`maps` takes an instance name (ObstacleAvoidance0) and a type name (LRFCapture_URG), and beats
+    `legacy_dirs`: the other three run their legacy files. (That a system of legacy files, threads and worker
+    pump, runs the same twice is judged on the guide's legacy_files.yaml, all four legacy, in
+    test_every_command_of_the_migration_guide: this test ran its own system to the goal twice.)"""
     ws = workspace(tmp_path)
     out = ws / "systems" / "mixed.yaml"
     maps = {"LRFCapture_URG": "LRFCapture_URG", "ObstacleAvoidance0": "ObstacleAvoidance"}  # an instance, a type
@@ -84,8 +65,6 @@ def test_mixed_system_reaches_the_goal(tmp_path: Path) -> None:
     system = load_system(out)
     legacy = [n for n, c in system.components.items() if isinstance(c, LegacyComponent)]
     assert legacy == ["Urg_to_Obstacles0", "ObstacleMonitor0", "CollisionDetection0"]
-    first, second = run_to_goal(out), run_to_goal(out)
-    assert first.events == second.events  # where it stopped: the same run twice, threads or not (worker pump)
 
 
 class Scans(DataFlowComponent):
@@ -235,9 +214,10 @@ def watch_runs(monkeypatch: pytest.MonkeyPatch) -> list[Any]:
     return loaded
 
 
-def judge_run(ran: list[Any], name: str) -> None:
+def judge_run(ran: list[Any], name: str) -> Any:
     """A guide run (`--until goal`) reached the goal without a collision and no component has an error; the
-    first system (legacy_avoid.yaml: rtcpy's components, the legacy wiring) went through STOP and AVOID."""
+    first system (legacy_avoid.yaml: rtcpy's components, the legacy wiring) went through STOP and AVOID. The
+    system that ran."""
     assert len(ran) == 1, f"{name}: {len(ran)} systems loaded"
     system = ran.pop()
     assert [e["event"] for e in system.events if e["event"] in ("goal", "collision")] == ["goal"], name
@@ -245,6 +225,7 @@ def judge_run(ran: list[Any], name: str) -> None:
     if name == "legacy_avoid.yaml":
         states = [s for _, s in system.components["ObstacleMonitor0"].history]
         assert "STOP" in states and "AVOID" in states
+    return system
 
 
 @pytest.mark.parametrize("chain", guide_chains(), ids=_chain_id)
@@ -275,7 +256,10 @@ def test_every_command_of_the_migration_guide(chain: list[str], tmp_path: Path, 
         out = capsys.readouterr().out
         assert code == 0, f"{command}\n{out[-3000:]}"
         if argv[:2] == ["rtcpy", "run"]:
-            judge_run(ran, Path(argv[2]).name)
+            first = judge_run(ran, Path(argv[2]).name)
+            if Path(argv[2]).name == "legacy_files.yaml":  # every component a legacy file (threads, worker pump)
+                assert openrtm_cli(argv[1:]) == 0, capsys.readouterr().out[-3000:]
+                assert judge_run(ran, "legacy_files.yaml, again").events == first.events  # where it stopped too
         if "compare.py" in command:
             same = [line for line in out.splitlines() if line.endswith("identical")]
             assert len(same) == 8, out  # Urg_to_Obstacles 1, ObstacleMonitor 5, CollisionDetection 1, Avoidance 1
