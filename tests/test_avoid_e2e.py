@@ -11,6 +11,7 @@ import contextlib
 import csv
 import io
 import json
+import logging
 import os
 import subprocess
 import sys
@@ -58,9 +59,13 @@ def run(
         p = subprocess.run([sys.executable, "-m", "rtcpy", *args], capture_output=True, text=True, env=env, timeout=300)
         code, stderr = p.returncode, p.stderr
     else:  # the control directory is the test's own (tests/conftest.py)
-        err = io.StringIO()
-        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-            code = rtcpy_main(args)
+        err, root = io.StringIO(), logging.getLogger()
+        handlers, level = root.handlers[:], root.level  # `rtcpy run` sets up the root logger for its process
+        try:
+            with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+                code = rtcpy_main(args)
+        finally:
+            root.handlers[:], root.level = handlers, level
         stderr = err.getvalue()
     assert (out / "report.json").exists(), stderr[-3000:]
     report = json.loads((out / "report.json").read_text())
