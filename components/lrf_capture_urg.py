@@ -52,7 +52,11 @@ Stalls of the host are not stalls of the sensor: a read's timeout that fires mor
 the event loop did not run (the process was stopped with SIGSTOP, the machine suspended or starved of CPU);
 the scans sent meanwhile are waiting in the buffers, so that time is not counted as silence: it is logged and
 counted in `host_stalls`, and the read goes on. Only a timeout that fires on time, with nothing arriving in a
-short grace after it, is a URG stall (`stalls`, restart of the scan).
+short grace after it, is a URG stall (`stalls`, restart of the scan). The rule "frames arrive but none was a
+scan taken for STALL_TIMEOUT" tells them apart the same way: an owned watch task (`HostWatch`) wakes every
+WATCH_PERIOD and notes a wake-up more than HOST_LAG late; a gap since the last scan taken that holds such a
+stall (noted, or the watch itself overdue, when the device task resumes first) is the host's, counted in
+`host_stalls`, and the device gets the whole STALL_TIMEOUT again (BS4 F6: SIGSTOP 1 s restarted the scan).
 
 Decisions where the seed is silent
 - RangeData is TimedLongSeq [mm], not the seed table's TimedOctetSeq (ranges up to 60000 mm do not fit an
@@ -92,6 +96,7 @@ PROBE_TIMEOUT = 0.5  # [s] for a probed port to answer VV
 OPEN_TIMEOUT = 2.0  # [s] to open a port (a TCP connect)
 HOST_LAG = 0.25  # [s] a timeout firing this late means the event loop itself did not run
 GRACE = 0.05  # [s] after an on-time timeout, for bytes that arrived with it
+WATCH_PERIOD = 0.05  # [s] between two wake-ups of the host-stall watch (HostWatch)
 READ_SIZE = 4096  # [bytes] per read: one feed of the frame reader stays short, whatever the device sends
 DROP_READ_SIZE = 1 << 16  # [bytes] per read while the intake drops: dropping costs a copy, no parsing
 INTAKE_WINDOW = 0.1  # [s] of loop time over which the intake is bounded (Intake)
@@ -133,6 +138,29 @@ def steps_for_angles(params: scip.SensorParams, start_deg: float, end_deg: float
     if a > b:
         a, b = b, a
     return StepRange(a, b, params.ares, params.afrt)
+
+
+class HostWatch:
+    """Whether this process stopped running (module docstring, host stalls): `run` wakes every WATCH_PERIOD
+    [s] of loop time and notes when a wake-up came more than HOST_LAG late (the loop did not run meanwhile)."""
+
+    def __init__(self, now: float) -> None:
+        self.beat = now  # [s, loop time] of the last wake-up
+        self.stalled_at = -math.inf  # [s, loop time] of the last wake-up that came late
+
+    async def run(self) -> None:
+        loop = asyncio.get_running_loop()
+        while True:
+            due = loop.time() + WATCH_PERIOD
+            await asyncio.sleep(WATCH_PERIOD)
+            self.beat = loop.time()
+            if self.beat - due > HOST_LAG:
+                self.stalled_at = self.beat
+
+    def stalled_since(self, since: float, now: float) -> bool:
+        """Whether the loop stopped after `since` [s]: a late wake-up noted after it, or the watch itself
+        overdue by more than HOST_LAG now (the device task resumed before it)."""
+        return self.stalled_at > since or now - self.beat > WATCH_PERIOD + HOST_LAG
 
 
 class Intake:
@@ -286,6 +314,7 @@ class LRFCapture_URG(DataFlowComponent):
         self._port = ""
         self._scan_request = b""  # the MD (or GD) line sent, without LF: what every scan's echo must repeat
         self._opened_as = ""  # device_port (expanded) when the device now open was opened
+        self._watch = HostWatch(math.inf)  # replaced at each activation (a beat in the future: never overdue)
 
     def on_activated(self, ec_id: int) -> None:
         """Returns at once: the device task opens the device (see the module docstring)."""
@@ -294,6 +323,8 @@ class LRFCapture_URG(DataFlowComponent):
         self._intake = Intake()
         self._latest = None
         self._reprogram.clear()
+        self._watch = HostWatch(asyncio.get_running_loop().time())
+        self.spawn(self._watch.run(), "host watch")
         self.spawn(self._device(), "device")
 
     def on_execute(self, ec_id: int) -> None:
@@ -610,6 +641,10 @@ class LRFCapture_URG(DataFlowComponent):
             if self._seq != last_scan[0]:
                 last_scan = (self._seq, loop.time())
             elif not self._polling and loop.time() - last_scan[1] > STALL_TIMEOUT:
+                if self._watch.stalled_since(last_scan[1], loop.time()):
+                    self._host_stall(loop.time() - last_scan[1])
+                    last_scan = (self._seq, loop.time())
+                    continue
                 self.counters.stalls += 1
                 self.log.warning("frames arrive but none was a scan taken for %.1f s (%s): restarting the scan "
                                  "(stall %d)", STALL_TIMEOUT, self.counters.last_error or "no error seen",
@@ -639,6 +674,15 @@ class LRFCapture_URG(DataFlowComponent):
                 raise ConnectionResetError("device closed the connection")
             self._take_frames(unwrap)
             await asyncio.sleep(0)  # read() does not yield while bytes are buffered: a flood must not starve the loop
+
+    def _host_stall(self, gap: float) -> None:
+        """Count and say a gap without scans that holds a stall of this process (module docstring)."""
+        self.counters.host_stalls += 1
+        self.log.warning(
+            "no scan taken for %.2f s, but this process did not run for part of it (stopped, suspended or starved "
+            "of CPU): not counted as a URG stall, reading on",
+            gap,
+        )
 
     def _take_frames(self, unwrap: scip.TimestampUnwrapper) -> None:
         """Count what the last feed completed; decode only its newest scan (one decode per read at most: only

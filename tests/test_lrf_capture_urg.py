@@ -10,6 +10,7 @@ import asyncio
 import dataclasses
 import logging
 import math
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -876,3 +877,33 @@ def test_a_cut_frame_of_the_requested_scan_stays_a_frame_error() -> None:
     lrf._count_error(scip.FrameError("MD0000108001007: cut", "MD0000108001007"))  # only the scans to come differ
     lrf._count_error(scip.FrameError("GD0000108001: cut", "GD000010800101"))
     assert (lrf.counters.frame_errors, lrf.counters.echo_mismatches) == (2, 1)
+
+
+def test_a_host_stall_over_a_real_pty_is_not_a_stall_of_the_scan(tmp_path: Path) -> None:
+    """BS4 F6: the process stopped 1.2 s (here the event loop blocked in a callback, as SIGSTOP leaves it: the
+    simulated URG in this process stops too) and let run again: the rule "frames arrive but none was a scan
+    taken for STALL_TIMEOUT" timed the gap with loop.time() and restarted the scan ("stall 1"). The gap is
+    the host's: counted in host_stalls, no restart (no QT/MD sent), the scans go on."""
+    link = tmp_path / "urg0"
+
+    async def main() -> None:
+        sim = SimulatedURG(ranges=world)
+        await sim.open_pty(link)
+        lrf, sink, ec = await start(str(link))
+        assert lrf.lifecycle_state is LifeCycleState.ACTIVE, lrf.last_error
+        await scan_of_length(sink, 1081)
+        commands = len(sim.commands)
+        loop = asyncio.get_running_loop()
+        for _ in range(3):
+            scans = lrf.counters.scans
+            await until(lambda s=scans: lrf.counters.scans > s + 5, "scans")  # type: ignore[misc]
+            loop.call_soon(time.sleep, 1.2)  # the loop does not run for 1.2 s: a host stall
+            await asyncio.sleep(0.01)
+        scans = lrf.counters.scans
+        await until(lambda: lrf.counters.scans > scans + 10, "scans after the stalls")
+        assert lrf.counters.stalls == 0, lrf.counters
+        assert lrf.counters.host_stalls >= 1
+        assert [c for c in list(sim.commands)[commands:] if c.startswith(("QT", "MD", "PP"))] == []
+        await stop(lrf, ec, sim)
+
+    run(main())
