@@ -289,12 +289,40 @@ def _needs(view: SystemView, u: InstanceView, speed: float, reaction: float) -> 
 
 
 def reaction_time(view: SystemView, models: list[str]) -> float:
-    """[s] from something entering the scan to the stack acting on it: one scan period of the URG (the slowest
-    of `models`) and two periods of the slowest context (a scan waits up to one period to be read, and takes
-    one more to flow through the stages; a stepped context counts STEPPED_PERIOD)."""
+    """[s] from something entering the scan to the drive acting on it: one scan period of the URG (the slowest
+    of `models`), one period of the slowest context for the scan to be read, and one more for each connection
+    on the way from the sensor to the drive whose reader runs before its writer (`order_latency`, at least 1:
+    the drive's own period; a stepped context counts STEPPED_PERIOD). systems/avoid.yaml, the Simulator first:
+    scan + 2 periods; its stages declared downstream-first (BS4 F3): scan + 4 periods."""
     scan = max(MODELS[m].params.scan_period for m in models)
     periods = [1.0 / r if r else STEPPED_PERIOD for r in view.rates.values()] or [STEPPED_PERIOD]
-    return scan + 2 * max(periods)
+    return scan + (1 + max(1, order_latency(view))) * max(periods)
+
+
+def order_latency(view: SystemView) -> int:
+    """The most periods a scan waits between stages on its way from a sensor (LRFCapture_URG, else
+    Urg_to_Obstacles) to a drive (a type with ``declared_robot``) or to the end of the stack: a context runs
+    its components in the system file's order, so a connection whose reader runs before its writer (or in
+    another context) delivers one period late; the largest count of such connections on a path."""
+    order = {name: i for i, name in enumerate(view.instances)}
+    starts = [v.name for v in view.of_type(LRFCapture_URG)] or [v.name for v in view.of_type(Urg_to_Obstacles)]
+
+    def late(a: InstanceView, b: InstanceView) -> int:
+        return int(a.context != b.context or order[b.name] <= order[a.name])
+
+    def walk(name: str, seen: frozenset[str]) -> int:
+        inst = view.instances[name]
+        if getattr(inst.cls, "declared_robot", None) is not None and seen:
+            return 0
+        best = 0
+        for port in inst.cls.declared_ports():
+            for target in view.out_of(f"{name}.{port}"):
+                nxt = view.instance(target)
+                if nxt is not None and nxt.name not in seen and nxt.name != name:
+                    best = max(best, late(inst, nxt) + walk(nxt.name, seen | {name}))
+        return best
+
+    return max((walk(n, frozenset()) for n in starts), default=0)
 
 
 def _corridor(who: str, config: object, need: float, speed: float, reaction: float) -> tuple[Corridor, str]:
@@ -310,8 +338,12 @@ def _corridor(who: str, config: object, need: float, speed: float, reaction: flo
     t = reaction + stopping
     side = CROSSING_SPEED * t
     stop_front = body + speed * reaction + (speed * stopping / 2)  # the front after reaction, then v²/(2a)
-    why = f"{who} must see {need:.3g} m ahead of the robot's centre, {2 * body:.3g} m wide, to stop from {speed:g} m/s"
-    return Corridor(body, max(need, body), body, side, stop_front), why
+    ahead = need + speed * reaction  # the stopping need and what is driven before the stack acts (BS4 F3)
+    why = (
+        f"{who} must see {need:.3g} m ahead of the robot's centre, {2 * body:.3g} m wide, to stop from {speed:g} m/s, "
+        f"plus the {speed * reaction:.3g} m driven in the {reaction:.3g} s the stack takes to act"
+    )
+    return Corridor(body, max(ahead, body), body, side, stop_front), why
 
 
 def _beside(corridor: Corridor) -> str:
@@ -331,10 +363,15 @@ def scan_covers_path(view: SystemView) -> Iterator[Problem]:
     speed = speed_bound(view)
     models = _models(view)
     reaction = reaction_time(view, models)
+    yield from reaction_problems(view, speed, reaction)
+    yield from drive_problems(view)
+    yield from watchdog_problems(view)
+    yield from monitor_problems(view)
     for u in view.of_type(Urg_to_Obstacles):
         sensor = (u.config.urg_pos_x, u.config.urg_pos_y)
         lrf = _lrf_of(view, u)
         yield from geometry_problems(view, u, lrf)
+        yield from dmin_problems(view, u)
         needs = _needs(view, u, speed, reaction)
         widthless = [why for c, why in needs if math.isnan(c.half_width)]
         if widthless:
@@ -663,3 +700,172 @@ def _mount_problem(view: SystemView, u: InstanceView, robot: Robot, margin: floa
         f"keeps beyond the robot (the smallest body_radius less the robot's radius {robot.radius:g} m)",
         blamed,
     )
+
+
+# -- what the stack must budget beyond the scan (BS4 F1, F3, F4, F5, F7) ---------------------------------------
+STACK = (ObstacleMonitor, CollisionDetection, ObstacleAvoidance)  # the stages; their velocity outputs may drive
+
+
+def dmin_problems(view: SystemView, u: InstanceView) -> Iterator[Problem]:
+    """urg_dmin against the simulated URG's DMIN, where no LRF service tells Urg_to_Obstacles the device's own
+    (the seed's wiring): every range under urg_dmin is taken for an error code, so a urg_dmin above the sensor's
+    DMIN drops the real ranges between them (BS4 F1: 1000 mm, a 2 cm pole on the path vanished and was hit; its
+    bound is now scip.DMIN_MAX_MM). Below the DMIN it only lets the device's codes DMIN−1.. through as near
+    obstacles, which stop the robot (the seed's 20 mm on a UTM-30LX, 23 mm): not refused."""
+    sims = view.of_type(Simulator)
+    if not sims or view.provider_of(f"{u.name}.LRF") is not None:
+        return
+    model = min(sorted({s.config.urg_model for s in sims}), key=lambda m: MODELS[m].params.dmin)
+    dmin = MODELS[model].params.dmin
+    if u.config.urg_dmin > dmin:
+        yield Problem(
+            u.name,
+            f"urg_dmin {u.config.urg_dmin} mm is above the simulated {model}'s DMIN {dmin} mm: its ranges from "
+            f"{dmin} to {u.config.urg_dmin - 1} mm would be taken for error codes and the obstacles there dropped "
+            f"(no LRF service connected to give the device's DMIN)",
+            "urg_dmin",
+        )
+
+
+def reaction_problems(view: SystemView, speed: float, reaction: float) -> Iterator[Problem]:
+    """What is driven before the stack acts, v·reaction [m] (`reaction_time`, with the order's latency), must lie
+    within what each consumer keeps beyond the robot: a consumer stops the robot `space` short of contact at its
+    body_radius, braking at its acceleration, while the robot brakes at the drive's a_drive from its radius:
+
+        (body_radius − radius) + space + v²/(2·acceleration) − v²/(2·a_drive) ≥ v·reaction
+
+    (BS4 F3: body_radius = radius, acceleration = a_drive, space 0 were each at their bound and 1.2 m/s hit a
+    pole ahead: 9 cm driven in the 0.075 s before the stack could act). Without a known robot the radius and
+    a_drive are not known; the consumer's space alone must hold it (space ≥ v·reaction)."""
+    found: list[Robot | None] = [*robots(view)] or [None]
+    for c in (v for v in view.instances.values() if getattr(v.cls, "lookahead_needed", None) is not None):
+        cfg = c.config
+        values = [getattr(cfg, n, None) for n in ("body_radius", "space", "acceleration")]
+        if not all(isinstance(x, int | float) for x in values):
+            continue
+        body, space, accel = (float(x) for x in values)  # type: ignore[arg-type]
+        driven = speed * reaction
+        for robot in found:
+            if robot is None:
+                kept, what = space, f"space {space:g} m"
+            else:
+                slack = speed**2 / (2 * accel) - speed**2 / (2 * robot.max_acceleration)
+                kept = body - robot.radius + space + slack
+                what = (
+                    f"body_radius {body:g} m less the robot's radius {robot.radius:g} m, plus space {space:g} m, "
+                    f"plus the braking slack {slack:.3g} m (acceleration {accel:g} against the drive's "
+                    f"{robot.max_acceleration:g} m/s²): {kept:.3g} m"
+                )
+            if kept + 1e-9 < driven:
+                yield Problem(
+                    c.name,
+                    f"{what} is less than the {driven:.3g} m driven at {speed:g} m/s in the {reaction:.3g} s the stack "
+                    f"takes to act (a scan period and {round((reaction - _scan_of(view)) / _period_of(view))} context "
+                    f"periods, with the execution order): the robot would reach the obstacle before it stops",
+                    "space",
+                )
+                break
+
+
+def _scan_of(view: SystemView) -> float:
+    return max(MODELS[m].params.scan_period for m in _models(view))
+
+
+def _period_of(view: SystemView) -> float:
+    return max([1.0 / r if r else STEPPED_PERIOD for r in view.rates.values()] or [STEPPED_PERIOD])
+
+
+def _drives(view: SystemView) -> list[InstanceView]:
+    """The drives: instances of a type that declares its robot (``declared_robot``: the Simulator, a real drive)."""
+    return [v for v in view.instances.values() if getattr(v.cls, "declared_robot", None) is not None]
+
+
+def drive_problems(view: SystemView) -> Iterator[Problem]:
+    """In a system that holds the stack, the drive is commanded only by the stack's last stage: every source of a
+    drive's velocity input (a TimedVelocity2D in port of a type with ``declared_robot``) must be an output of
+    ObstacleMonitor, CollisionDetection or ObstacleAvoidance (nav2's collision_monitor is likewise the last stage
+    before cmd_vel). A second driver beside them (BS4 F4: PathFollower0.vel → Simulator0.vel, in the file or by
+    `rtcpy con`) reaches the same buffer as the STOP zero, and the robot drove into the person. A source in
+    another process cannot be told apart and is refused too. A system without the stack (a bare simulator, a
+    teleop test) is not judged: nothing stands between its source and the drive anyway."""
+    if not any(issubclass(v.cls, STACK) for v in view.instances.values()):
+        return
+    for drive in _drives(view):
+        for port in drive.cls.declared_ports():
+            if drive.port_type(port) is not IIS.TimedVelocity2D:
+                continue
+            ref = f"{drive.name}.{port}"
+            sources = [*view.into(ref), *(a for a, b in view.remote if b == ref)]
+            for source in sources:
+                inst = view.instance(source)
+                if inst is not None and issubclass(inst.cls, STACK) and "/" not in source:
+                    continue
+                yield Problem(
+                    drive.name,
+                    f"{source} drives {ref} past the stack: in a system with ObstacleMonitor, CollisionDetection "
+                    f"or ObstacleAvoidance the drive takes velocities only from their outputs, else a command "
+                    f"reaches the robot that nothing has judged against the obstacles",
+                    port,
+                )
+
+
+def watchdog_problems(view: SystemView) -> Iterator[Problem]:
+    """A drive's command_timeout [s] (how long it follows its last command, the watchdog) at most the smallest
+    ObstacleMonitor obstacle_timeout [s] (how long the stack itself goes on without fresh obstacles before it
+    stops): the stack declares there how long a command may stay unjudged; a drive that keeps following one
+    longer outlives the stack's own bound when a stage stops commanding (deactivated, in ERROR, its process
+    gone). BS4 F5: 10 s, CollisionDetection0 deactivated, the robot drove 4 m into the person; at the shipped
+    0.5 s against 0.5 s it stops 0.2 m later. A time, not a distance: it holds whatever the speed, and the
+    monitor's own fail-safe is judged by the same number."""
+    monitors = view.of_type(ObstacleMonitor)
+    if not monitors:
+        return
+    bound = min(float(m.config.obstacle_timeout) for m in monitors)
+    owner = min(monitors, key=lambda m: float(m.config.obstacle_timeout)).name
+    for drive in _drives(view):
+        timeout = getattr(drive.config, "command_timeout", None)
+        if isinstance(timeout, int | float) and timeout > bound + 1e-9:
+            yield Problem(
+                drive.name,
+                f"command_timeout {timeout:g} s is longer than {owner}'s obstacle_timeout {bound:g} s: when a stage "
+                f"of the stack stops commanding, the drive would follow its last command longer than the stack "
+                f"goes without fresh obstacles before it stops",
+                "command_timeout",
+            )
+
+
+def monitor_problems(view: SystemView) -> Iterator[Problem]:
+    """The monitor must see the path blocked where the stop side stops the robot (BS4 F7): CollisionDetection
+    brakes to a standstill `space` short of contact at its body_radius; the monitor calls the path blocked (STOP,
+    WAITING, then AVOID) when, at the standstill's command, contact at R_m = body_radius + keep_clear lies within
+    its space. The free arc length is 1-Lipschitz in the contact radius, so that holds for every obstacle when
+
+        R_m ≥ CD.body_radius   and   R_m + space ≥ CD.body_radius + CD.space
+
+    for each ObstacleMonitor whose out_vel_stp feeds a CollisionDetection. Otherwise the robot stands before the
+    obstacle in WARNING or RUNNING for ever, silently (ObstacleMonitor space 0.1, keep_clear 0 against 0.3). A
+    commanded speed above zero widens the monitor's zone (v²/(2a)) and often hides the gap, but a path follower
+    slowing to a waypoint does not, so the rule is at a standstill's command."""
+    for m in view.of_type(ObstacleMonitor):
+        mc = m.config
+        reach = float(mc.body_radius) + float(mc.keep_clear)
+        for target in view.out_of(f"{m.name}.out_vel_stp"):
+            cd = view.instance(target)
+            if cd is None or not cd.is_a(CollisionDetection):
+                continue
+            cc = cd.config
+            if reach + 1e-9 < cc.body_radius:
+                text = (
+                    f"body_radius {mc.body_radius:g} m + keep_clear {mc.keep_clear:g} m is less than {cd.name}'s "
+                    f"body_radius {cc.body_radius:g} m: an obstacle beside the path that {cd.name} stops for is not on "
+                    f"the monitor's, and the robot stands before it without STOP, WAITING or AVOID"
+                )
+                yield Problem(m.name, text, "body_radius")
+            elif reach + mc.space + 1e-9 < cc.body_radius + cc.space:
+                text = (
+                    f"body_radius {mc.body_radius:g} m + keep_clear {mc.keep_clear:g} m + space {mc.space:g} m is less "
+                    f"than {cd.name}'s body_radius {cc.body_radius:g} m + space {cc.space:g} m: {cd.name} stops the "
+                    f"robot where the monitor does not see the path blocked, and it stands there in WARNING without "
+                    f"STOP, WAITING or AVOID"
+                )
+                yield Problem(m.name, text, "space")

@@ -85,10 +85,15 @@ import numpy as np
 from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, ServiceConsumer, param
 from rtcpy_idl import RTC, LRFInfo, LRFNotReadyError
 
+from .hokuyo.scip import DMIN_MAX_MM
+
 __all__ = ["ScanGeometry", "Urg_to_Obstacles", "blind_share", "longest_failed_run", "scan_points", "scan_to_obstacles"]
 
 MIN_VALID_MM = 20  # [mm] the seed's fixed bound between error codes and ranges (the URG-04LX's DMIN)
-MAX_DMIN_MM = 1000  # [mm] the largest urg_dmin accepted (Hokuyo's models: 20..100 mm)
+# [mm] the largest urg_dmin accepted: the bound a PP's DMIN must keep (scip.DMIN_MAX_MM, twice the largest DMIN of a
+# known model), one bound for both. 1000 hid a 2 cm pole on the path (BS4 F1: every range under urg_dmin is an
+# error code); the system check judges it against the simulated URG's own DMIN (rtcpy_components.safety)
+MAX_DMIN_MM = DMIN_MAX_MM
 MIN_RADIUS = 0.01  # [m]
 MAX_SCAN_POINTS = 10_000  # SCIP's step fields have four digits: no URG sends a longer scan
 MAX_STEP = 9999  # the largest step number SCIP can name

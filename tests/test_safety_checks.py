@@ -84,9 +84,11 @@ def test_a_setting_that_blinds_the_stack_is_refused_at_start(overrides: list, bl
 
 
 def test_too_short_a_range_for_the_stopping_distance_names_the_formula_terms() -> None:
-    # CollisionDetection0: 0.3 + 0.4²/(2·0.5) + 0.3 = 0.76 m; the monitor needs 1.82 m ahead, its far corner
-    # (1.82, 0.3) 1.84 m away: 1.5 m is refused, 2 m passes (the side envelope, 2.43 m, is a warning only)
-    assert "max_dist 1.5 m is shorter than 1.84 m" in refusal([("Urg_to_Obstacles0", "max_dist", "1.5")])
+    # CollisionDetection0: 0.3 + 0.4²/(2·0.5) + 0.3 = 0.76 m; the monitor needs 1.82 m ahead, plus 0.4 m/s ×
+    # 0.075 s (a 25 ms scan and two 25 ms periods) = 0.03 m driven before the stack acts (BS4 F3): its far corner
+    # (1.85, 0.3) 1.87 m away: 1.5 m is refused, 2 m passes (the side envelope, 2.45 m, is a warning only)
+    text = refusal([("Urg_to_Obstacles0", "max_dist", "1.5")])
+    assert "max_dist 1.5 m is shorter than 1.87 m" in text and "plus the 0.03 m driven in the 0.075 s" in text
     load_system(AVOID, overrides=[("Urg_to_Obstacles0", "max_dist", "2")])
     # a faster robot needs more: cruise 1 m/s → the monitor needs 0.3 + 0.3 + 2·(1 + 0.3) + 0.3 = 3.5 m
     text = refusal([("PathFollower0", "cruise_speed", "1.0"), ("ObstacleAvoidance0", "max_speed", "1.0")])
