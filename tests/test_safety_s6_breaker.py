@@ -252,6 +252,28 @@ def test_the_watchdog_is_judged_at_run_time_from_either_side(vrun) -> None:
     vrun(main())
 
 
+def test_a_stage_stopped_at_run_time_stops_the_robot_within_the_watchdog(vrun) -> None:
+    """BS4 F5 end to end (virtual clock): CollisionDetection0 deactivated at 3 s while the robot drives towards
+    the person; the drive follows its last command for command_timeout only (0.5 s, the most the check accepts
+    here), so it stops within 0.4 m/s × 0.5 s + braking and never reaches the person (10 s drove 4 m into them)."""
+
+    async def main() -> tuple[dict[str, Any], dict[str, Any]]:
+        system, service = await _running(overrides=[("Simulator0", "command_timeout", "0.5")])
+        sim = system.component("Simulator0")
+        await asyncio.sleep(2.7)  # 3 s from the start
+        before = dict(sim.extra_status())
+        await service.handle("deact", {"instance": "CollisionDetection0"})
+        await asyncio.sleep(10.0)
+        after = dict(sim.extra_status())
+        await service.close()
+        await system.stop()
+        return before, after
+
+    before, after = vrun(main())
+    assert before["v"] > 0.3 and after["collisions"] == 0
+    assert after["v"] == 0.0 and after["pose"][0] - before["pose"][0] <= 0.4 * 0.5 + 0.4**2 / (2 * 1.0) + 0.4 * 0.1
+
+
 # -- F7: the monitor sees blocked where the stop side stops -------------------------------------------------------
 @pytest.mark.parametrize(
     ("overrides", "blamed"),
