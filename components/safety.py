@@ -72,6 +72,20 @@ Two more rules for each Urg_to_Obstacles U:
   sight. blind_fraction 1 turns the blind rule off, a documented choice (the seed's behaviour): it is logged
   as a warning, not refused, and the sector is then not judged.
 
+What the stack must budget beyond the scan (BS4, issues 9 and 14; each in range on its own, each a collision or a
+robot standing for ever):
+- the forward need counts what is driven before the stack acts: v·reaction, reaction = a scan period, one context
+  period for the scan to be read, and one per connection on the way to the drive whose reader runs before its
+  writer in the context's order (`reaction_time`, `order_latency`); each consumer must keep that distance
+  beyond the robot: (body_radius − radius) + space + v²/(2·acceleration) − v²/(2·a_drive) ≥ v·reaction, or
+  space ≥ v·reaction where no robot is known (`reaction_problems`);
+- in a system with the stack, a drive's velocity input is fed only by the stack's stages (`drive_problems`);
+- a drive's command_timeout at most the smallest ObstacleMonitor obstacle_timeout (`watchdog_problems`);
+- an ObstacleMonitor feeding CollisionDetection sees the path blocked where CollisionDetection stops the robot:
+  body_radius + keep_clear ≥ CD's body_radius and body_radius + keep_clear + space ≥ CD's body_radius + space
+  (`monitor_problems`);
+- without the LRF service, urg_dmin at most the simulated URG's DMIN (`dmin_problems`).
+
 Instances are found by type and by connection, never by name. Where no LRFCapture_URG feeds U (a recorded scan)
 the window is unknown and only the range is checked. The window is the one the sensor would publish: start_deg
 and end_deg clamped to the URG's field of view (lrf_capture_urg.steps_for_angles), for the simulated URG's model
@@ -107,6 +121,12 @@ __all__ = [
     "Robot",
     "covers",
     "directions",
+    "dmin_problems",
+    "drive_problems",
+    "monitor_problems",
+    "order_latency",
+    "reaction_problems",
+    "reaction_time",
     "geometry_problems",
     "robot_problems",
     "robots",
@@ -114,6 +134,7 @@ __all__ = [
     "scan_covers_path",
     "scan_window",
     "speed_bound",
+    "watchdog_problems",
 ]
 
 log = logging.getLogger("rtcpy_components.safety")

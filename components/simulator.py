@@ -317,7 +317,8 @@ class Simulator(DataFlowComponent):
             gt=0,
             le=10.0,
             unit="s",
-            description="a command older than this (by its time stamp) is not followed: the drive brakes to a stop",
+            description="a command older than this (by its time stamp) is not followed: the drive brakes to a stop "
+            "(the system check keeps it at most ObstacleMonitor's obstacle_timeout where the stack drives it)",
         )
 
     _run: _Run | None = None
