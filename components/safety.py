@@ -324,26 +324,31 @@ def order_latency(view: SystemView) -> int:
     """The most periods a scan waits between stages on its way from a sensor (LRFCapture_URG, else
     Urg_to_Obstacles) to a drive (a type with ``declared_robot``) or to the end of the stack: a context runs
     its components in the system file's order, so a connection whose reader runs before its writer (or in
-    another context) delivers one period late; the largest count of such connections on a path."""
+    another context) delivers one period late; the largest count of such connections on a path. Relaxed once per
+    instance (Bellman-Ford on the longest path, polynomial whatever the system), each count capped at the number
+    of instances: a cycle of connections (which no shipped system has past the drive) counts as that cap."""
     order = {name: i for i, name in enumerate(view.instances)}
-    starts = [v.name for v in view.of_type(LRFCapture_URG)] or [v.name for v in view.of_type(Urg_to_Obstacles)]
-
-    def late(a: InstanceView, b: InstanceView) -> int:
-        return int(a.context != b.context or order[b.name] <= order[a.name])
-
-    def walk(name: str, seen: frozenset[str]) -> int:
-        inst = view.instances[name]
-        if getattr(inst.cls, "declared_robot", None) is not None and seen:
-            return 0
-        best = 0
-        for port in inst.cls.declared_ports():
-            for target in view.out_of(f"{name}.{port}"):
-                nxt = view.instance(target)
-                if nxt is not None and nxt.name not in seen and nxt.name != name:
-                    best = max(best, late(inst, nxt) + walk(nxt.name, seen | {name}))
-        return best
-
-    return max((walk(n, frozenset()) for n in starts), default=0)
+    cap = len(order)
+    late: dict[str, int] = {v.name: 0 for v in view.of_type(LRFCapture_URG)} or {
+        v.name: 0 for v in view.of_type(Urg_to_Obstacles)
+    }
+    edges = []
+    for a, b in view.connections:
+        src, dst = view.instance(a), view.instance(b)
+        if src is None or dst is None or src.name == dst.name:
+            continue
+        if getattr(src.cls, "declared_robot", None) is not None:
+            continue  # the drive ends a path: what it sends on (its pose, its URG) starts the next cycle
+        edges.append((src.name, dst.name, int(src.context != dst.context or order[dst.name] <= order[src.name])))
+    for _ in range(cap):
+        changed = False
+        for a, b, cost in edges:
+            if a in late and late.get(b, -1) < min(cap, late[a] + cost):
+                late[b] = min(cap, late[a] + cost)
+                changed = True
+        if not changed:
+            break
+    return max(late.values(), default=0)
 
 
 def _corridor(who: str, config: object, need: float, speed: float, reaction: float) -> tuple[Corridor, str]:

@@ -5,20 +5,26 @@ at its bound driven end to end on the virtual clock (a real `rtcpy run` process,
 from __future__ import annotations
 
 import asyncio
+import itertools
 import json
 import os
 import re
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import pytest
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from rtcpy import SourceError, load_system
+from rtcpy._system.checks import view_of
 from rtcpy._system.service import SystemService, SystemServiceError
 from rtcpy_components.hokuyo.scip import DMIN_MAX_MM
+from rtcpy_components.safety import order_latency, reaction_time
 from rtcpy_components.urg_to_obstacles import MAX_DMIN_MM
 
 from .conftest import ROOT
@@ -292,3 +298,24 @@ def test_a_monitor_that_never_sees_blocked_where_the_robot_stops_is_refused(over
 def test_the_monitors_zone_reaching_the_stop_sides_is_accepted_at_the_bound() -> None:
     load_system(AVOID, overrides=[("ObstacleMonitor0", "space", "0.15")])  # 0.3 + 0.15 + 0.15 = 0.3 + 0.3
     load_system(AVOID, overrides=[("ObstacleMonitor0", "space", "0.3"), ("ObstacleMonitor0", "keep_clear", "0")])
+
+
+# -- the order's latency, on every order of the shipped system ----------------------------------------------------
+CHAINS = (
+    ("LRFCapture_URG0", "Urg_to_Obstacles0", "ObstacleMonitor0", "CollisionDetection0", "Simulator0"),
+    ("LRFCapture_URG0", "Urg_to_Obstacles0", "ObstacleMonitor0", "ObstacleAvoidance0", "Simulator0"),
+    ("LRFCapture_URG0", "Urg_to_Obstacles0", "ObstacleMonitor0", "Simulator0"),  # its state
+)
+
+
+@settings(max_examples=60)
+@given(st.permutations(list(yaml.safe_load(AVOID.read_text())["components"])))
+def test_order_latency_counts_the_connections_whose_reader_runs_first(order: list[str]) -> None:
+    """For any file order of systems/avoid.yaml, the periods lost are the most connections, on a path from the
+    sensor to the drive, whose reader comes before its writer (the context runs them in file order)."""
+    view = view_of(load_system(AVOID))
+    view = replace(view, instances={n: view.instances[n] for n in order})
+    index = {n: i for i, n in enumerate(order)}
+    expected = max(sum(index[b] <= index[a] for a, b in itertools.pairwise(c)) for c in CHAINS)
+    assert order_latency(view) == expected
+    assert reaction_time(view, ["UTM-30LX"]) == pytest.approx(0.025 + (1 + max(1, expected)) * 0.025)
