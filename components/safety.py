@@ -101,7 +101,7 @@ import os
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-from rtcpy import expand
+from rtcpy import InPort, expand
 from rtcpy._system.checks import InstanceView, Problem, SystemView
 from rtcpy_idl import IIS, RTC
 
@@ -755,42 +755,38 @@ def dmin_problems(view: SystemView, u: InstanceView) -> Iterator[Problem]:
 
 def reaction_problems(view: SystemView, speed: float, reaction: float) -> Iterator[Problem]:
     """What is driven before the stack acts, v·reaction [m] (`reaction_time`, with the order's latency), must lie
-    within what each consumer keeps beyond the robot: a consumer stops the robot `space` short of contact at its
-    body_radius, braking at its acceleration, while the robot brakes at the drive's a_drive from its radius:
+    within what each consumer keeps beyond each known robot (`robots`): a consumer stops the robot `space` short
+    of contact at its body_radius, braking at its acceleration, while the robot brakes at the drive's a_drive
+    from its radius:
 
         (body_radius − radius) + space + v²/(2·acceleration) − v²/(2·a_drive) ≥ v·reaction
 
     (BS4 F3: body_radius = radius, acceleration = a_drive, space 0 were each at their bound and 1.2 m/s hit a
     pole ahead: 9 cm driven in the 0.075 s before the stack could act). Without a known robot the radius and
-    a_drive are not known; the consumer's space alone must hold it (space ≥ v·reaction)."""
-    found: list[Robot | None] = [*robots(view)] or [None]
+    a_drive are the user's measurements (README), as for the other robot rules: not judged."""
+    found = robots(view)
     for c in (v for v in view.instances.values() if getattr(v.cls, "lookahead_needed", None) is not None):
-        cfg = c.config
-        values = [getattr(cfg, n, None) for n in ("body_radius", "space", "acceleration")]
+        values = [getattr(c.config, n, None) for n in ("body_radius", "space", "acceleration")]
         if not all(isinstance(x, int | float) for x in values):
             continue
         body, space, accel = (float(x) for x in values)  # type: ignore[arg-type]
         driven = speed * reaction
         for robot in found:
-            if robot is None:
-                kept, what = space, f"space {space:g} m"
-            else:
-                slack = speed**2 / (2 * accel) - speed**2 / (2 * robot.max_acceleration)
-                kept = body - robot.radius + space + slack
-                what = (
-                    f"body_radius {body:g} m less the robot's radius {robot.radius:g} m, plus space {space:g} m, "
-                    f"plus the braking slack {slack:.3g} m (acceleration {accel:g} against the drive's "
-                    f"{robot.max_acceleration:g} m/s²): {kept:.3g} m"
-                )
-            if kept + 1e-9 < driven:
-                yield Problem(
-                    c.name,
-                    f"{what} is less than the {driven:.3g} m driven at {speed:g} m/s in the {reaction:.3g} s the stack "
-                    f"takes to act (a scan period and {round((reaction - _scan_of(view)) / _period_of(view))} context "
-                    f"periods, with the execution order): the robot would reach the obstacle before it stops",
-                    "space",
-                )
-                break
+            slack = speed**2 / (2 * accel) - speed**2 / (2 * robot.max_acceleration)
+            kept = body - robot.radius + space + slack
+            if kept + 1e-9 >= driven:
+                continue
+            yield Problem(
+                c.name,
+                f"body_radius {body:g} m less the robot's radius {robot.radius:g} m ({robot.radius_from}), plus space "
+                f"{space:g} m, plus the braking slack {slack:.3g} m (acceleration {accel:g} against the drive's "
+                f"{robot.max_acceleration:g} m/s²): {kept:.3g} m is less than the {driven:.3g} m driven at "
+                f"{speed:g} m/s in the {reaction:.3g} s the stack takes to act (a scan period and "
+                f"{round((reaction - _scan_of(view)) / _period_of(view))} context periods, with the execution "
+                f"order): the robot would reach the obstacle before it stops",
+                "space",
+            )
+            break
 
 
 def _scan_of(view: SystemView) -> float:
@@ -807,32 +803,58 @@ def _drives(view: SystemView) -> list[InstanceView]:
 
 
 def drive_problems(view: SystemView) -> Iterator[Problem]:
-    """In a system that holds the stack, the drive is commanded only by the stack's last stage: every source of a
-    drive's velocity input (a TimedVelocity2D in port of a type with ``declared_robot``) must be an output of
-    ObstacleMonitor, CollisionDetection or ObstacleAvoidance (nav2's collision_monitor is likewise the last stage
-    before cmd_vel). A second driver beside them (BS4 F4: PathFollower0.vel → Simulator0.vel, in the file or by
-    `rtcpy con`) reaches the same buffer as the STOP zero, and the robot drove into the person. A source in
-    another process cannot be told apart and is refused too. A system without the stack (a bare simulator, a
-    teleop test) is not judged: nothing stands between its source and the drive anyway."""
+    """In a system that holds the stack, the drive is commanded only through it: every source of a drive's
+    velocity input (a TimedVelocity2D in port of a type with ``declared_robot``) must be a stage of the stack
+    (ObstacleMonitor, CollisionDetection, ObstacleAvoidance: nav2's collision_monitor is likewise the last stage
+    before cmd_vel) or a filter whose every velocity input is fed only so (`_through_stack`). A type that declares
+    no ports (a legacy OpenRTM component, examples/legacy_avoid: its ports appear when it runs) cannot be judged:
+    it is taken as a stage, with a warning. A second driver beside them (BS4 F4: PathFollower0.vel →
+    Simulator0.vel, in the file or by `rtcpy con`) reaches the same buffer as the STOP zero, and the robot drove
+    into the person. A source in another process cannot be told apart and is refused too. A system without the
+    stack (a bare simulator, a teleop test) is not judged: nothing stands between its source and the drive."""
     if not any(issubclass(v.cls, STACK) for v in view.instances.values()):
         return
     for drive in _drives(view):
-        for port in drive.cls.declared_ports():
-            if drive.port_type(port) is not IIS.TimedVelocity2D:
-                continue
+        for port in _velocity_inputs(drive):
             ref = f"{drive.name}.{port}"
-            sources = [*view.into(ref), *(a for a, b in view.remote if b == ref)]
-            for source in sources:
-                inst = view.instance(source)
-                if inst is not None and issubclass(inst.cls, STACK) and "/" not in source:
+            for source in [*view.into(ref), *(a for a, b in view.remote if b == ref)]:
+                if _through_stack(view, source, frozenset()):
                     continue
                 yield Problem(
                     drive.name,
                     f"{source} drives {ref} past the stack: in a system with ObstacleMonitor, CollisionDetection "
-                    f"or ObstacleAvoidance the drive takes velocities only from their outputs, else a command "
-                    f"reaches the robot that nothing has judged against the obstacles",
+                    f"or ObstacleAvoidance the drive takes velocities only through them, else a command reaches "
+                    f"the robot that nothing has judged against the obstacles",
                     port,
                 )
+
+
+def _velocity_inputs(inst: InstanceView) -> list[str]:
+    """The TimedVelocity2D in ports `inst`'s type declares."""
+    return [
+        p
+        for p, decl in inst.cls.declared_ports().items()
+        if isinstance(decl, InPort) and inst.port_type(p) is IIS.TimedVelocity2D
+    ]
+
+
+def _through_stack(view: SystemView, source: str, seen: frozenset[str]) -> bool:
+    """Whether every command from the out port `source` has passed a stage of the stack: `source` is a stage's,
+    or its instance has velocity inputs, each fed only by such ports (a cycle or a remote end: no)."""
+    inst = view.instance(source)
+    if inst is None or "/" in source or inst.name in seen:
+        return False
+    if issubclass(inst.cls, STACK):
+        return True
+    if not inst.cls.declared_ports():  # a legacy OpenRTM component: its ports appear only when it runs
+        log.warning("%s drives a drive through ports it does not declare: whether it judges obstacles is not known "
+                    "to the check", inst.name)  # fmt: skip
+        return True
+    inputs = [f"{inst.name}.{p}" for p in _velocity_inputs(inst)]
+    feeds = [(ref, view.into(ref)) for ref in inputs]
+    if not feeds or any(not into or any(b == ref for _, b in view.remote) for ref, into in feeds):
+        return False
+    return all(_through_stack(view, a, seen | {inst.name}) for _, into in feeds for a in into)
 
 
 def watchdog_problems(view: SystemView) -> Iterator[Problem]:

@@ -20,12 +20,13 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rtcpy import SourceError, load_system
+from rtcpy import DataFlowComponent, InPort, OutPort, SourceError, load_system
 from rtcpy._system.checks import view_of
 from rtcpy._system.service import SystemService, SystemServiceError
 from rtcpy_components.hokuyo.scip import DMIN_MAX_MM
 from rtcpy_components.safety import order_latency, reaction_time
 from rtcpy_components.urg_to_obstacles import MAX_DMIN_MM
+from rtcpy_idl import IIS
 
 from .conftest import ROOT
 
@@ -203,6 +204,34 @@ def test_a_second_driver_past_the_stack_is_refused_in_the_file(tmp_path: Path) -
     f.write_text(text)
     assert "PathFollower0.vel, to: Simulator0.vel" in text
     assert re.search(r"Simulator0\.vel: PathFollower0\.vel drives Simulator0\.vel past the stack", refusal([], f))
+
+
+class Smoother(DataFlowComponent):
+    """A velocity filter that judges no obstacles (a smoother, a rate limiter)."""
+
+    inp = InPort(IIS.TimedVelocity2D)
+    out = OutPort(IIS.TimedVelocity2D)
+
+
+def _with_smoother(tmp_path: Path, feed: str) -> Path:
+    """avoid.yaml with Smoother0 between `feed` and Simulator0.vel, in place of CollisionDetection0's line."""
+    text = AVOID.read_text().replace("../configs", str(ROOT / "configs"))
+    line = "  - {from: CollisionDetection0.out_vel, to: Simulator0.vel, properties: {buffer_length: 1}}\n"
+    assert line in text
+    text = text.replace(
+        line, f"  - {{from: {feed}, to: Smoother0.inp}}\n  - {{from: Smoother0.out, to: Simulator0.vel}}\n"
+    )
+    text = text.replace("components:\n", "components:\n  Smoother0: {type: 'tests.test_safety_s6_breaker:Smoother'}\n")
+    f = tmp_path / "smoother.yaml"
+    f.write_text(text)
+    return f
+
+
+def test_a_filter_after_the_stack_may_drive_one_before_it_may_not(tmp_path: Path) -> None:
+    longer = [("Urg_to_Obstacles0", "max_dist", "4")]  # a source of no declared bound counts at the drive's 1 m/s
+    load_system(_with_smoother(tmp_path, "CollisionDetection0.out_vel"), overrides=longer)
+    text = refusal(longer, _with_smoother(tmp_path, "PathFollower0.vel"))
+    assert "Simulator0.vel: Smoother0.out drives Simulator0.vel past the stack" in text
 
 
 def test_a_system_without_the_stack_drives_as_it_likes(tmp_path: Path) -> None:
