@@ -72,6 +72,20 @@ Two more rules for each Urg_to_Obstacles U:
   sight. blind_fraction 1 turns the blind rule off, a documented choice (the seed's behaviour): it is logged
   as a warning, not refused, and the sector is then not judged.
 
+What the stack must budget beyond the scan (BS4, issues 9 and 14; each in range on its own, each a collision or a
+robot standing for ever):
+- the forward need counts what is driven before the stack acts: v·reaction, reaction = a scan period, one context
+  period for the scan to be read, and one per connection on the way to the drive whose reader runs before its
+  writer in the context's order (`reaction_time`, `order_latency`); each consumer must keep that distance
+  beyond the robot: (body_radius − radius) + space + v²/(2·acceleration) − v²/(2·a_drive) ≥ v·reaction, or
+  space ≥ v·reaction where no robot is known (`reaction_problems`);
+- in a system with the stack, a drive's velocity input is fed only by the stack's stages (`drive_problems`);
+- a drive's command_timeout at most the smallest ObstacleMonitor obstacle_timeout (`watchdog_problems`);
+- an ObstacleMonitor feeding CollisionDetection sees the path blocked where CollisionDetection stops the robot:
+  body_radius + keep_clear ≥ CD's body_radius and body_radius + keep_clear + space ≥ CD's body_radius + space
+  (`monitor_problems`);
+- without the LRF service, urg_dmin at most the simulated URG's DMIN (`dmin_problems`).
+
 Instances are found by type and by connection, never by name. Where no LRFCapture_URG feeds U (a recorded scan)
 the window is unknown and only the range is checked. The window is the one the sensor would publish: start_deg
 and end_deg clamped to the URG's field of view (lrf_capture_urg.steps_for_angles), for the simulated URG's model
@@ -87,7 +101,7 @@ import os
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-from rtcpy import expand
+from rtcpy import InPort, expand
 from rtcpy._system.checks import InstanceView, Problem, SystemView
 from rtcpy_idl import IIS, RTC
 
@@ -107,13 +121,20 @@ __all__ = [
     "Robot",
     "covers",
     "directions",
+    "dmin_problems",
+    "drive_problems",
     "geometry_problems",
+    "monitor_problems",
+    "order_latency",
+    "reaction_problems",
+    "reaction_time",
     "robot_problems",
     "robots",
     "same_device",
     "scan_covers_path",
     "scan_window",
     "speed_bound",
+    "watchdog_problems",
 ]
 
 log = logging.getLogger("rtcpy_components.safety")
@@ -289,12 +310,45 @@ def _needs(view: SystemView, u: InstanceView, speed: float, reaction: float) -> 
 
 
 def reaction_time(view: SystemView, models: list[str]) -> float:
-    """[s] from something entering the scan to the stack acting on it: one scan period of the URG (the slowest
-    of `models`) and two periods of the slowest context (a scan waits up to one period to be read, and takes
-    one more to flow through the stages; a stepped context counts STEPPED_PERIOD)."""
+    """[s] from something entering the scan to the drive acting on it: one scan period of the URG (the slowest
+    of `models`), one period of the slowest context for the scan to be read, and one more for each connection
+    on the way from the sensor to the drive whose reader runs before its writer (`order_latency`, at least 1:
+    the drive's own period; a stepped context counts STEPPED_PERIOD). systems/avoid.yaml, the Simulator first:
+    scan + 2 periods; its stages declared downstream-first (BS4 F3): scan + 4 periods."""
     scan = max(MODELS[m].params.scan_period for m in models)
     periods = [1.0 / r if r else STEPPED_PERIOD for r in view.rates.values()] or [STEPPED_PERIOD]
-    return scan + 2 * max(periods)
+    return scan + (1 + max(1, order_latency(view))) * max(periods)
+
+
+def order_latency(view: SystemView) -> int:
+    """The most periods a scan waits between stages on its way from a sensor (LRFCapture_URG, else
+    Urg_to_Obstacles) to a drive (a type with ``declared_robot``) or to the end of the stack: a context runs
+    its components in the system file's order, so a connection whose reader runs before its writer (or in
+    another context) delivers one period late; the largest count of such connections on a path. Relaxed once per
+    instance (Bellman-Ford on the longest path, polynomial whatever the system), each count capped at the number
+    of instances: a cycle of connections (which no shipped system has past the drive) counts as that cap."""
+    order = {name: i for i, name in enumerate(view.instances)}
+    cap = len(order)
+    late: dict[str, int] = {v.name: 0 for v in view.of_type(LRFCapture_URG)} or {
+        v.name: 0 for v in view.of_type(Urg_to_Obstacles)
+    }
+    edges = []
+    for a, b in view.connections:
+        src, dst = view.instance(a), view.instance(b)
+        if src is None or dst is None or src.name == dst.name:
+            continue
+        if getattr(src.cls, "declared_robot", None) is not None:
+            continue  # the drive ends a path: what it sends on (its pose, its URG) starts the next cycle
+        edges.append((src.name, dst.name, int(src.context != dst.context or order[dst.name] <= order[src.name])))
+    for _ in range(cap):
+        changed = False
+        for a, b, cost in edges:
+            if a in late and late.get(b, -1) < min(cap, late[a] + cost):
+                late[b] = min(cap, late[a] + cost)
+                changed = True
+        if not changed:
+            break
+    return max(late.values(), default=0)
 
 
 def _corridor(who: str, config: object, need: float, speed: float, reaction: float) -> tuple[Corridor, str]:
@@ -310,8 +364,12 @@ def _corridor(who: str, config: object, need: float, speed: float, reaction: flo
     t = reaction + stopping
     side = CROSSING_SPEED * t
     stop_front = body + speed * reaction + (speed * stopping / 2)  # the front after reaction, then v²/(2a)
-    why = f"{who} must see {need:.3g} m ahead of the robot's centre, {2 * body:.3g} m wide, to stop from {speed:g} m/s"
-    return Corridor(body, max(need, body), body, side, stop_front), why
+    ahead = need + speed * reaction  # the stopping need and what is driven before the stack acts (BS4 F3)
+    why = (
+        f"{who} must see {need:.3g} m ahead of the robot's centre, {2 * body:.3g} m wide, to stop from {speed:g} m/s, "
+        f"plus the {speed * reaction:.3g} m driven in the {reaction:.3g} s the stack takes to act"
+    )
+    return Corridor(body, max(ahead, body), body, side, stop_front), why
 
 
 def _beside(corridor: Corridor) -> str:
@@ -331,10 +389,15 @@ def scan_covers_path(view: SystemView) -> Iterator[Problem]:
     speed = speed_bound(view)
     models = _models(view)
     reaction = reaction_time(view, models)
+    yield from reaction_problems(view, speed, reaction)
+    yield from drive_problems(view)
+    yield from watchdog_problems(view)
+    yield from monitor_problems(view)
     for u in view.of_type(Urg_to_Obstacles):
         sensor = (u.config.urg_pos_x, u.config.urg_pos_y)
         lrf = _lrf_of(view, u)
         yield from geometry_problems(view, u, lrf)
+        yield from dmin_problems(view, u)
         needs = _needs(view, u, speed, reaction)
         widthless = [why for c, why in needs if math.isnan(c.half_width)]
         if widthless:
@@ -663,3 +726,194 @@ def _mount_problem(view: SystemView, u: InstanceView, robot: Robot, margin: floa
         f"keeps beyond the robot (the smallest body_radius less the robot's radius {robot.radius:g} m)",
         blamed,
     )
+
+
+# -- what the stack must budget beyond the scan (BS4 F1, F3, F4, F5, F7) ---------------------------------------
+STACK = (ObstacleMonitor, CollisionDetection, ObstacleAvoidance)  # the stages; their velocity outputs may drive
+
+
+def dmin_problems(view: SystemView, u: InstanceView) -> Iterator[Problem]:
+    """urg_dmin against the simulated URG's DMIN, where no LRF service tells Urg_to_Obstacles the device's own
+    (the seed's wiring): every range under urg_dmin is taken for an error code, so a urg_dmin above the sensor's
+    DMIN drops the real ranges between them (BS4 F1: 1000 mm, a 2 cm pole on the path vanished and was hit; its
+    bound is now scip.DMIN_MAX_MM). Below the DMIN it only lets the device's codes DMIN−1.. through as near
+    obstacles, which stop the robot (the seed's 20 mm on a UTM-30LX, 23 mm): not refused."""
+    sims = view.of_type(Simulator)
+    if not sims or view.provider_of(f"{u.name}.LRF") is not None:
+        return
+    model = min(sorted({s.config.urg_model for s in sims}), key=lambda m: MODELS[m].params.dmin)
+    dmin = MODELS[model].params.dmin
+    if u.config.urg_dmin > dmin:
+        yield Problem(
+            u.name,
+            f"urg_dmin {u.config.urg_dmin} mm is above the simulated {model}'s DMIN {dmin} mm: its ranges from "
+            f"{dmin} to {u.config.urg_dmin - 1} mm would be taken for error codes and the obstacles there dropped "
+            f"(no LRF service connected to give the device's DMIN)",
+            "urg_dmin",
+        )
+
+
+def reaction_problems(view: SystemView, speed: float, reaction: float) -> Iterator[Problem]:
+    """What is driven before the stack acts, v·reaction [m] (`reaction_time`, with the order's latency), must lie
+    within what each consumer keeps beyond each known robot (`robots`): a consumer stops the robot `space` short
+    of contact at its body_radius, braking at its acceleration, while the robot brakes at the drive's a_drive
+    from its radius:
+
+        (body_radius − radius) + space + v²/(2·acceleration) − v²/(2·a_drive) ≥ v·reaction
+
+    (BS4 F3: body_radius = radius, acceleration = a_drive, space 0 were each at their bound and 1.2 m/s hit a
+    pole ahead: 9 cm driven in the 0.075 s before the stack could act). Without a known robot the radius and
+    a_drive are the user's measurements (README), as for the other robot rules: not judged."""
+    found = robots(view)
+    for c in (v for v in view.instances.values() if getattr(v.cls, "lookahead_needed", None) is not None):
+        values = [getattr(c.config, n, None) for n in ("body_radius", "space", "acceleration")]
+        if not all(isinstance(x, int | float) for x in values):
+            continue
+        body, space, accel = (float(x) for x in values)  # type: ignore[arg-type]
+        driven = speed * reaction
+        for robot in found:
+            slack = speed**2 / (2 * accel) - speed**2 / (2 * robot.max_acceleration)
+            kept = body - robot.radius + space + slack
+            if kept + 1e-9 >= driven:
+                continue
+            yield Problem(
+                c.name,
+                f"body_radius {body:g} m less the robot's radius {robot.radius:g} m ({robot.radius_from}), plus space "
+                f"{space:g} m, plus the braking slack {slack:.3g} m (acceleration {accel:g} against the drive's "
+                f"{robot.max_acceleration:g} m/s²): {kept:.3g} m is less than the {driven:.3g} m driven at "
+                f"{speed:g} m/s in the {reaction:.3g} s the stack takes to act (a scan period and "
+                f"{round((reaction - _scan_of(view)) / _period_of(view))} context periods, with the execution "
+                f"order): the robot would reach the obstacle before it stops",
+                "space",
+            )
+            break
+
+
+def _scan_of(view: SystemView) -> float:
+    return max(MODELS[m].params.scan_period for m in _models(view))
+
+
+def _period_of(view: SystemView) -> float:
+    return max([1.0 / r if r else STEPPED_PERIOD for r in view.rates.values()] or [STEPPED_PERIOD])
+
+
+def _drives(view: SystemView) -> list[InstanceView]:
+    """The drives: instances of a type that declares its robot (``declared_robot``: the Simulator, a real drive)."""
+    return [v for v in view.instances.values() if getattr(v.cls, "declared_robot", None) is not None]
+
+
+def drive_problems(view: SystemView) -> Iterator[Problem]:
+    """In a system that holds the stack, the drive is commanded only through it: every source of a drive's
+    velocity input (a TimedVelocity2D in port of a type with ``declared_robot``) must be a stage of the stack
+    (ObstacleMonitor, CollisionDetection, ObstacleAvoidance: nav2's collision_monitor is likewise the last stage
+    before cmd_vel) or a filter whose every velocity input is fed only so (`_through_stack`). A type that declares
+    no ports (a legacy OpenRTM component, examples/legacy_avoid: its ports appear when it runs) cannot be judged:
+    it is taken as a stage, with a warning. A second driver beside them (BS4 F4: PathFollower0.vel →
+    Simulator0.vel, in the file or by `rtcpy con`) reaches the same buffer as the STOP zero, and the robot drove
+    into the person. A source in another process cannot be told apart and is refused too. A system without the
+    stack (a bare simulator, a teleop test) is not judged: nothing stands between its source and the drive."""
+    if not any(issubclass(v.cls, STACK) for v in view.instances.values()):
+        return
+    for drive in _drives(view):
+        for port in _velocity_inputs(drive):
+            ref = f"{drive.name}.{port}"
+            for source in [*view.into(ref), *(a for a, b in view.remote if b == ref)]:
+                if _through_stack(view, source, frozenset()):
+                    continue
+                yield Problem(
+                    drive.name,
+                    f"{source} drives {ref} past the stack: in a system with ObstacleMonitor, CollisionDetection "
+                    f"or ObstacleAvoidance the drive takes velocities only through them, else a command reaches "
+                    f"the robot that nothing has judged against the obstacles",
+                    port,
+                )
+
+
+def _velocity_inputs(inst: InstanceView) -> list[str]:
+    """The TimedVelocity2D in ports `inst`'s type declares."""
+    return [
+        p
+        for p, decl in inst.cls.declared_ports().items()
+        if isinstance(decl, InPort) and inst.port_type(p) is IIS.TimedVelocity2D
+    ]
+
+
+def _through_stack(view: SystemView, source: str, seen: frozenset[str]) -> bool:
+    """Whether every command from the out port `source` has passed a stage of the stack: `source` is a stage's,
+    or its instance has velocity inputs, each fed only by such ports (a cycle or a remote end: no)."""
+    inst = view.instance(source)
+    if inst is None or "/" in source or inst.name in seen:
+        return False
+    if issubclass(inst.cls, STACK):
+        return True
+    if not inst.cls.declared_ports():  # a legacy OpenRTM component: its ports appear only when it runs
+        log.warning("%s drives a drive through ports it does not declare: whether it judges obstacles is not known "
+                    "to the check", inst.name)  # fmt: skip
+        return True
+    inputs = [f"{inst.name}.{p}" for p in _velocity_inputs(inst)]
+    feeds = [(ref, view.into(ref)) for ref in inputs]
+    if not feeds or any(not into or any(b == ref for _, b in view.remote) for ref, into in feeds):
+        return False
+    return all(_through_stack(view, a, seen | {inst.name}) for _, into in feeds for a in into)
+
+
+def watchdog_problems(view: SystemView) -> Iterator[Problem]:
+    """A drive's command_timeout [s] (how long it follows its last command, the watchdog) at most the smallest
+    ObstacleMonitor obstacle_timeout [s] (how long the stack itself goes on without fresh obstacles before it
+    stops): the stack declares there how long a command may stay unjudged; a drive that keeps following one
+    longer outlives the stack's own bound when a stage stops commanding (deactivated, in ERROR, its process
+    gone). BS4 F5: 10 s, CollisionDetection0 deactivated, the robot drove 4 m into the person; at the shipped
+    0.5 s against 0.5 s it stops 0.2 m later. A time, not a distance: it holds whatever the speed, and the
+    monitor's own fail-safe is judged by the same number."""
+    monitors = view.of_type(ObstacleMonitor)
+    if not monitors:
+        return
+    bound = min(float(m.config.obstacle_timeout) for m in monitors)
+    owner = min(monitors, key=lambda m: float(m.config.obstacle_timeout)).name
+    for drive in _drives(view):
+        timeout = getattr(drive.config, "command_timeout", None)
+        if isinstance(timeout, int | float) and timeout > bound + 1e-9:
+            yield Problem(
+                drive.name,
+                f"command_timeout {timeout:g} s is longer than {owner}'s obstacle_timeout {bound:g} s: when a stage "
+                f"of the stack stops commanding, the drive would follow its last command longer than the stack "
+                f"goes without fresh obstacles before it stops",
+                "command_timeout",
+            )
+
+
+def monitor_problems(view: SystemView) -> Iterator[Problem]:
+    """The monitor must see the path blocked where the stop side stops the robot (BS4 F7): CollisionDetection
+    brakes to a standstill `space` short of contact at its body_radius; the monitor calls the path blocked (STOP,
+    WAITING, then AVOID) when, at the standstill's command, contact at R_m = body_radius + keep_clear lies within
+    its space. The free arc length is 1-Lipschitz in the contact radius, so that holds for every obstacle when
+
+        R_m ≥ CD.body_radius   and   R_m + space ≥ CD.body_radius + CD.space
+
+    for each ObstacleMonitor whose out_vel_stp feeds a CollisionDetection. Otherwise the robot stands before the
+    obstacle in WARNING or RUNNING for ever, silently (ObstacleMonitor space 0.1, keep_clear 0 against 0.3). A
+    commanded speed above zero widens the monitor's zone (v²/(2a)) and often hides the gap, but a path follower
+    slowing to a waypoint does not, so the rule is at a standstill's command."""
+    for m in view.of_type(ObstacleMonitor):
+        mc = m.config
+        reach = float(mc.body_radius) + float(mc.keep_clear)
+        for target in view.out_of(f"{m.name}.out_vel_stp"):
+            cd = view.instance(target)
+            if cd is None or not cd.is_a(CollisionDetection):
+                continue
+            cc = cd.config
+            if reach + 1e-9 < cc.body_radius:
+                text = (
+                    f"body_radius {mc.body_radius:g} m + keep_clear {mc.keep_clear:g} m is less than {cd.name}'s "
+                    f"body_radius {cc.body_radius:g} m: an obstacle beside the path that {cd.name} stops for is not on "
+                    f"the monitor's, and the robot stands before it without STOP, WAITING or AVOID"
+                )
+                yield Problem(m.name, text, "body_radius")
+            elif reach + mc.space + 1e-9 < cc.body_radius + cc.space:
+                text = (
+                    f"body_radius {mc.body_radius:g} m + keep_clear {mc.keep_clear:g} m + space {mc.space:g} m is less "
+                    f"than {cd.name}'s body_radius {cc.body_radius:g} m + space {cc.space:g} m: {cd.name} stops the "
+                    f"robot where the monitor does not see the path blocked, and it stands there in WARNING without "
+                    f"STOP, WAITING or AVOID"
+                )
+                yield Problem(m.name, text, "space")
