@@ -4,24 +4,42 @@ lateness after each deadline (mean, p99, max), drift (calls made against calls d
 lateness over the run) and the process CPU time each used. OpenRTM-aist-Python's PeriodicExecutionContext cannot
 run here: its figures on this machine kind are quoted from issue 13.
 
-The context runs twice: with the waker it picks (a timerfd the loop reads, on Linux) and with the thread waker
+Beside them, what the kernel gives this machine, the floor no Python loop can beat: (a) a thread sleeping to
+each absolute deadline with `clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)` (what `time.sleep` does; a
+SCHED_OTHER thread's timers get the default 50 µs of timer slack) and a thread blocked in `read` on a periodic
+timerfd (no slack); (b) a bare asyncio loop watching that timerfd (`add_reader`), the path the context uses;
+(c) the context's own stages, stamped at each cycle: the timerfd's expiry read by the loop, the cycle holding
+its lock, and on_execute entered. The context with the opt-in SCHED_FIFO priority
+(`exec_cxt.periodic.priority`) runs beside the default one, quiet and under a load of one busy process per core
+that the bench starts and ends itself.
+
+The context runs with the waker it picks (a timerfd the loop reads, on Linux) and with the thread waker
 (the fallback elsewhere). BENCH_EC_SECONDS sets the length of the 40 Hz runs of the context and the bare loop
 (30 s by default: the drift over 30 s of issue 13); the 1 kHz runs take a third of it (30,000 deadlines is
-plenty for a p99) and the thread fallback a sixth, so the deadlines take 90 s of the bench."""
+plenty for a p99), the SCHED_FIFO context a third, the floors, the thread fallback and each loaded run a
+sixth, so the deadlines take about 3 minutes of the bench."""
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import ctypes
+import math
 import os
+import subprocess
+import sys
+import threading
 import time
-from dataclasses import dataclass
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from rtcpy import DataFlowComponent, InPort, OutPort, PeriodicExecutionContext, connect
 from rtcpy._core import context
+from rtcpy._core import waker as waker_mod
 from rtcpy._core.context import ContextStats
-from rtcpy._core.waker import ThreadWaker
+from rtcpy._core.waker import RealtimeScheduling, ThreadWaker, TimerfdWaker
 from rtcpy_idl import RTC
 
 from ._util import row
@@ -31,6 +49,7 @@ SECONDS = float(os.environ.get("BENCH_EC_SECONDS", "30"))
 #: OpenRTM-aist-Python 1.2 PeriodicExecutionContext at 40 Hz over 30 s on this machine kind (issue 13): it sleeps
 #: relative periods, so it drifts
 OPENRTM_40HZ = "mean lateness 120–150 ms after 30 s, drifting +8 to +10 ms/s, 1189–1191 calls instead of 1200"
+PRIORITY = 50  # the SCHED_FIFO priority of the option's runs (OpenRTM's RTPreemptEC example uses 50)
 
 
 class _Out(DataFlowComponent):
@@ -74,6 +93,7 @@ class Deadlines:
     due: int
     cpu_s: float
     seconds: float
+    stages: dict[str, np.ndarray] = field(default_factory=dict)  # the context's stamps [s after the deadline]
 
     @property
     def drift_ms_per_s(self) -> float:
@@ -92,22 +112,38 @@ class Deadlines:
         )
 
 
-async def ec_deadlines(rate: float, seconds: float, thread: bool = False) -> Deadlines:
-    """The context's deadlines with the waker it picks (timerfd on Linux), or with the thread fallback."""
+async def ec_deadlines(
+    rate: float, seconds: float, thread: bool = False, realtime: RealtimeScheduling | None = None
+) -> Deadlines:
+    """The context's deadlines with the waker it picks (timerfd on Linux), or with the thread fallback, and
+    with the opt-in real-time scheduling if given. With the timerfd, each cycle's stages are stamped (`stages`):
+    `read` when the loop read the expiry, `locked` when the cycle held its lock (the lateness the context
+    records), `execute` when on_execute was entered."""
+    read: list[float] = []
+    execute: list[float] = []
+    made: list[object] = []
 
     class Idle(DataFlowComponent):
         def on_execute(self, ec_id: int) -> None:
-            pass
+            now = time.monotonic()
+            w = made[0] if made else None
+            if isinstance(w, TimerfdWaker) and w.woke >= ec.deadline:  # this cycle's expiry (not an overrun's)
+                read.append(w.woke - ec.deadline)
+                execute.append(now - ec.deadline)
 
-    ec = PeriodicExecutionContext("bench", rate)
+    ec = PeriodicExecutionContext("bench", rate, realtime=realtime)
     ec.stats = ContextStats(window=int(seconds * rate) + 16)  # keep every sample of the run
     c = Idle("Idle0")
     ec.add_component(c)
     await c._initialize()
     await ec.activate_component(c)
     chosen = context.make_waker
-    if thread:
-        context.make_waker = ThreadWaker
+
+    def spy(loop: asyncio.AbstractEventLoop, name: str = "waker") -> waker_mod.Waker:
+        made.append(w := (ThreadWaker(loop, name) if thread else chosen(loop, name)))
+        return w
+
+    context.make_waker = spy
     try:
         cpu = time.process_time()
         await ec.start()
@@ -116,8 +152,123 @@ async def ec_deadlines(rate: float, seconds: float, thread: bool = False) -> Dea
         cpu = time.process_time() - cpu
     finally:
         context.make_waker = chosen
+    for w in ec.realtime_warnings:
+        print(f"    ({w})")
     late = np.fromiter(ec.stats._jitter, dtype=float)
-    return Deadlines(late, ec.stats.cycles, int(seconds * rate), cpu, seconds)
+    stages = {"read": np.array(read), "locked": late, "execute": np.array(execute)} if read else {}
+    return Deadlines(late, ec.stats.cycles, int(seconds * rate), cpu, seconds, stages)
+
+
+class _Timespec(ctypes.Structure):
+    _fields_ = [("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long)]
+
+
+def _in_thread(run: Callable[[list[float]], None], rate: float, seconds: float) -> Deadlines:
+    """Run `run(late)` in a thread of its own (the loop's thread stays out of it); its lateness and CPU."""
+    late: list[float] = []
+    cpu = time.process_time()
+    t = threading.Thread(target=run, args=(late,), name="bench-floor")
+    t.start()
+    t.join()
+    cpu = time.process_time() - cpu
+    return Deadlines(np.array(late), len(late), int(seconds * rate), cpu, seconds)
+
+
+def floor_nanosleep(rate: float, seconds: float) -> Deadlines:
+    """(a) A thread sleeping to each absolute deadline: clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    sleep = libc.clock_nanosleep
+    sleep.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.POINTER(_Timespec), ctypes.c_void_p]
+    period, n = 1 / rate, int(seconds * rate)
+
+    def run(late: list[float]) -> None:
+        ts, t0 = _Timespec(), time.monotonic() + period
+        for k in range(n):
+            deadline = t0 + k * period
+            ts.tv_sec, ts.tv_nsec = divmod(math.ceil(deadline * 1e9), 1_000_000_000)
+            while sleep(waker_mod.CLOCK_MONOTONIC, waker_mod.TFD_TIMER_ABSTIME, ctypes.byref(ts), None):
+                pass  # EINTR: sleep on to the same deadline
+            late.append(time.monotonic() - deadline)
+
+    return _in_thread(run, rate, seconds)
+
+
+@contextlib.contextmanager
+def _periodic_timerfd(rate: float, nonblocking: bool) -> Iterator[tuple[int, int, int]]:
+    """A timerfd firing every period from one period from now: (fd, first expiry [ns], period [ns])."""
+    calls = waker_mod._timerfd()
+    if calls is None:
+        raise OSError("no timerfd in this libc")
+    create, settime = calls
+    fd = create(  # type: ignore[operator]
+        waker_mod.CLOCK_MONOTONIC, waker_mod.TFD_CLOEXEC | (waker_mod.TFD_NONBLOCK if nonblocking else 0)
+    )
+    if fd < 0:
+        raise OSError(ctypes.get_errno(), "timerfd_create")
+    try:
+        interval = math.ceil(1e9 / rate)
+        base = math.ceil(time.monotonic() * 1e9) + interval
+        spec = waker_mod._Itimerspec()
+        spec.it_value.tv_sec, spec.it_value.tv_nsec = divmod(base, 1_000_000_000)
+        spec.it_interval.tv_sec, spec.it_interval.tv_nsec = divmod(interval, 1_000_000_000)
+        settime(fd, waker_mod.TFD_TIMER_ABSTIME, ctypes.byref(spec), None)  # type: ignore[operator]
+        yield fd, base, interval
+    finally:
+        os.close(fd)
+
+
+def floor_timerfd(rate: float, seconds: float) -> Deadlines:
+    """(a) A thread blocked in read(2) on a periodic timerfd; an expiry read late counts all it covers."""
+    n = int(seconds * rate)
+
+    def run(late: list[float]) -> None:
+        with _periodic_timerfd(rate, nonblocking=False) as (fd, base, interval):
+            k = 0
+            while k < n:
+                k += int.from_bytes(os.read(fd, 8), sys.byteorder)
+                late.append(time.monotonic() - (base + (k - 1) * interval) * 1e-9)
+
+    return _in_thread(run, rate, seconds)
+
+
+async def loop_timerfd(rate: float, seconds: float) -> Deadlines:
+    """(b) A bare asyncio loop watching a periodic timerfd (add_reader): the lateness when its callback runs."""
+    loop, n, late = asyncio.get_running_loop(), int(seconds * rate), []
+    done = loop.create_future()
+    with _periodic_timerfd(rate, nonblocking=True) as (fd, base, interval):
+        k = 0
+
+        def readable() -> None:
+            nonlocal k
+            with contextlib.suppress(BlockingIOError):
+                k += int.from_bytes(os.read(fd, 8), sys.byteorder)
+                late.append(time.monotonic() - (base + (k - 1) * interval) * 1e-9)
+                if k >= n and not done.done():
+                    done.set_result(None)
+
+        cpu = time.process_time()
+        loop.add_reader(fd, readable)
+        try:
+            await done
+        finally:
+            loop.remove_reader(fd)
+        cpu = time.process_time() - cpu
+    return Deadlines(np.array(late), len(late), n, cpu, seconds)
+
+
+@contextlib.contextmanager
+def busy_load(processes: int) -> Iterator[None]:
+    """`processes` CPU-bound child processes (a pure Python spin each) for the time of the block, ended by their
+    pid: a repeatable load of the machine for the loaded runs."""
+    children = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(processes)]
+    try:
+        time.sleep(0.2)  # let them start spinning
+        yield
+    finally:
+        for p in children:
+            p.kill()
+        for p in children:
+            p.wait()
 
 
 async def bare_deadlines(rate: float, seconds: float) -> Deadlines:
@@ -137,25 +288,62 @@ async def main() -> dict[str, float]:
     ref = min([await queue() for _ in range(3)])
     row("hop (flush, in-process)", ours, ref)
     figures: dict[str, float] = {}
+    fifo = RealtimeScheduling(PRIORITY)
+    short = SECONDS / 6
     for rate in (40.0, 1000.0):
         seconds = SECONDS if rate < 100 else SECONDS / 3
+        key = f"{rate:g}Hz"
         print(f"framework: periodic context at {rate:g} Hz for {seconds:g} s, lateness after each deadline")
         ec = await ec_deadlines(rate, seconds)
-        threaded = await ec_deadlines(rate, SECONDS / 6, thread=True)
+        rt = await ec_deadlines(rate, SECONDS / 3, realtime=fifo)
+        threaded = await ec_deadlines(rate, short, thread=True)
         bare = await bare_deadlines(rate, seconds)
+        floors = {"nanosleep": floor_nanosleep(rate, short), "timerfd": floor_timerfd(rate, short)}
+        looped = await loop_timerfd(rate, short)
         print(f"  PeriodicExecutionContext  {ec.summary()}  (timerfd waker)")
-        print(f"    thread waker fallback   {threaded.summary()}  ({SECONDS / 6:g} s)")
+        print(f"    with priority {PRIORITY}        {rt.summary()}  (SCHED_FIFO, {SECONDS / 3:g} s)")
+        print(f"    thread waker fallback   {threaded.summary()}  ({short:g} s)")
         print(f"  bare asyncio sleep loop   {bare.summary()}")
         if rate == 40.0:
             print(f"  OpenRTM-aist-Python PeriodicExecutionContext (issue 13, not run here): {OPENRTM_40HZ}")
+        print(f"  what the kernel gives this machine, {short:g} s each (a thread of its own, normal priority):")
+        print(f"    (a) clock_nanosleep ABS {floors['nanosleep'].summary()}")
+        print(f"    (a) timerfd read        {floors['timerfd'].summary()}")
+        print(f"    (b) loop add_reader     {looped.summary()}  (a bare loop watching a periodic timerfd)")
+        for name, d in (("default", ec), (f"priority {PRIORITY}", rt)):
+            if d.stages:
+                print(f"    (c) the context's stages, {name}: " + ";  ".join(
+                    f"{stage} mean {a.mean() * 1e3:.3f} p99 {np.percentile(a, 99) * 1e3:.3f} ms"
+                    for stage, a in d.stages.items()))  # fmt: skip
+        figures.update(_figures(f"ec_{key}", ec))
+        figures.update(_figures(f"ec_{key}_fifo", rt))
+        figures.update(_figures(f"bare_{key}", bare))
+        figures.update(_figures(f"floor_{key}", min(floors.values(), key=lambda d: float(d.lateness.mean()))))
+        figures.update(_figures(f"loop_timerfd_{key}", looped))
+        if ec.stages:
+            own = ec.stages["execute"] - ec.stages["read"]
+            figures[f"ec_{key}_own_mean_ms"] = float(own.mean() * 1e3)
+            figures[f"ec_{key}_own_p99_ms"] = float(np.percentile(own, 99) * 1e3)
+    cores = os.cpu_count() or 1
+    for rate in (40.0, 1000.0):
         key = f"{rate:g}Hz"
-        figures[f"ec_{key}_mean_ms"] = float(ec.lateness.mean() * 1e3)
-        figures[f"ec_{key}_p99_ms"] = float(np.percentile(ec.lateness, 99) * 1e3)
-        figures[f"ec_{key}_cpu_s"] = ec.cpu_s
-        figures[f"bare_{key}_mean_ms"] = float(bare.lateness.mean() * 1e3)
-        figures[f"bare_{key}_p99_ms"] = float(np.percentile(bare.lateness, 99) * 1e3)
-        figures[f"bare_{key}_cpu_s"] = bare.cpu_s
+        print(f"framework: periodic context at {rate:g} Hz for {short:g} s under load ({cores} busy processes)")
+        with busy_load(cores):
+            loaded = await ec_deadlines(rate, short)
+            loaded_rt = await ec_deadlines(rate, short, realtime=fifo)
+        print(f"  PeriodicExecutionContext  {loaded.summary()}")
+        print(f"    with priority {PRIORITY}        {loaded_rt.summary()}  (SCHED_FIFO)")
+        figures.update(_figures(f"load_ec_{key}", loaded))
+        figures.update(_figures(f"load_ec_{key}_fifo", loaded_rt))
     return figures
+
+
+def _figures(prefix: str, d: Deadlines) -> dict[str, float]:
+    return {
+        f"{prefix}_mean_ms": float(d.lateness.mean() * 1e3),
+        f"{prefix}_p99_ms": float(np.percentile(d.lateness, 99) * 1e3),
+        f"{prefix}_cpu_s": d.cpu_s,
+    }
 
 
 def run() -> dict[str, float]:

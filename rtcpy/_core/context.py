@@ -33,7 +33,7 @@ import numpy as np
 from .._core.component import DataFlowComponent, LifeCycleState
 from .._tasks import cancel_and_wait
 from .clock import is_virtual
-from .waker import Waker, make_waker
+from .waker import RealtimeScheduling, Waker, make_waker
 
 __all__ = ["ContextStats", "ExecutionContext", "PeriodicExecutionContext", "SteppedExecutionContext"]
 
@@ -168,7 +168,11 @@ class ExecutionContext:
             "kind": self.kind,
             "components": [c.instance_name for c in self.components],
             "stats": self.stats.as_dict(),
+            **self.extra_describe(),
         }
+
+    def extra_describe(self) -> dict[str, Any]:
+        return {}
 
 
 class SteppedExecutionContext(ExecutionContext):
@@ -187,10 +191,18 @@ class SteppedExecutionContext(ExecutionContext):
 class PeriodicExecutionContext(ExecutionContext):
     kind = "periodic"
 
-    def __init__(self, name: str = "", rate: float = 40.0, **kw: Any) -> None:
+    def __init__(
+        self, name: str = "", rate: float = 40.0, *, realtime: RealtimeScheduling | None = None, **kw: Any
+    ) -> None:
+        """`realtime`: the opt-in SCHED_FIFO priority and CPU affinity of the loop thread while the context runs
+        on the real clock (OpenRTM's `exec_cxt.periodic.priority` / `cpu_affinity`; see `RealtimeScheduling`);
+        none by default. Not applied on the virtual clock (its time is not the machine's)."""
         super().__init__(name, **kw)
         self._check_rate(rate)
         self.rate = rate
+        self.realtime = realtime or RealtimeScheduling()
+        self.realtime_warnings: list[str] = []  # what the system refused of `realtime` at the last start
+        self.deadline = 0.0  # of the running (or last) cycle, on the loop's clock [s]
         self._task: asyncio.Task[None] | None = None
         self._rebase = False
 
@@ -223,14 +235,27 @@ class PeriodicExecutionContext(ExecutionContext):
         # deadlines exactly. Made here, not in the task, so its descriptor exists once start() returns; closed
         # when the task ends however it ends (even cancelled before its first step).
         waker = None if is_virtual(loop) else make_waker(loop, f"ec:{self.name}")
+        realtime = waker is not None and self.realtime.enabled
+        if realtime:  # the loop thread's SCHED_FIFO / CPUs, given back when the task ends however it ends
+            self.realtime_warnings = self.realtime.hold(f"context {self.name}")
+            for w in self.realtime_warnings:
+                log.warning("%s", w)
         self._task = loop.create_task(self._cycles(loop, waker), name=f"ec:{self.name}")
-        self._task.add_done_callback(lambda task: self._ended(task, waker))
+        self._task.add_done_callback(lambda task: self._ended(task, waker, realtime))
 
-    def _ended(self, task: asyncio.Task[None], waker: Waker | None) -> None:
+    def _ended(self, task: asyncio.Task[None], waker: Waker | None, realtime: bool = False) -> None:
         if waker is not None:
             waker.close()
+        if realtime:
+            for w in self.realtime.release(f"context {self.name}"):
+                log.warning("%s", w)
         if not task.cancelled() and task.exception() is not None:  # a framework bug: loud, never silent
             log.error("execution context %s stopped: %r", self.name, task.exception(), exc_info=task.exception())
+
+    def extra_describe(self) -> dict[str, Any]:
+        if not self.realtime.enabled:
+            return {}
+        return {"realtime": {**self.realtime.describe(), "refused": list(self.realtime_warnings)}}
 
     async def stop(self) -> None:
         if self._task is not None:
@@ -243,7 +268,7 @@ class PeriodicExecutionContext(ExecutionContext):
         t0 = loop.time()
         k = 0
         while self.running:
-            deadline = t0 + k * period
+            self.deadline = deadline = t0 + k * period
             if waker is not None:
                 await waker.sleep_until(deadline, period)
             else:

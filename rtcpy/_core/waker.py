@@ -15,9 +15,17 @@ kernel's high-resolution timers, so nothing accumulates):
   variable to the deadline (`pthread_cond_timedwait`), then wakes the loop through its self-pipe
   (`call_soon_threadsafe`): two thread wake-ups per cycle.
 
-`make_waker(loop)` picks the first that works. `loop.time()` of asyncio's default loops is `time.monotonic()`,
-which is `CLOCK_MONOTONIC` on Linux; the virtual clock has its own time and uses no waker (it jumps to deadlines
-exactly).
+`make_waker(loop)` picks the first that works.
+
+`RealtimeScheduling` is the opt-in real-time priority of a periodic context (OpenRTM-aist's
+`exec_cxt.periodic.priority` and `exec_cxt.periodic.cpu_affinity`): SCHED_FIFO at a priority 1–99 and a CPU set
+for the thread that runs the loop, so a wake-up preempts every normal (SCHED_OTHER) thread of the machine and
+its timers get no slack. It never busy-waits: the thread still sleeps in epoll between deadlines. Where it is not
+permitted (not root, no CAP_SYS_NICE, RLIMIT_RTPRIO 0, a container without real-time budget) it is refused
+with a warning naming why, and the loop keeps its normal priority.
+
+`loop.time()` of asyncio's default loops is `time.monotonic()`, which is `CLOCK_MONOTONIC` on Linux; the virtual
+clock has its own time and uses no waker (it jumps to deadlines exactly) and no real-time scheduling.
 """
 
 from __future__ import annotations
@@ -30,14 +38,19 @@ import math
 import os
 import threading
 import time
-from typing import Protocol
+from dataclasses import dataclass
+from typing import Any, Protocol
 
-__all__ = ["ThreadWaker", "TimerfdWaker", "Waker", "make_waker"]
+__all__ = ["MAX_CPU", "MAX_PRIORITY", "RealtimeScheduling", "ThreadWaker", "TimerfdWaker", "Waker", "make_waker"]
 
 CLOCK_MONOTONIC = 1  # <linux/time.h>
 TFD_TIMER_ABSTIME = 1  # <sys/timerfd.h>
 TFD_NONBLOCK = os.O_NONBLOCK
 TFD_CLOEXEC = getattr(os, "O_CLOEXEC", 0o2000000)
+
+
+MAX_PRIORITY = 99  # SCHED_FIFO's highest priority on Linux (sched_get_priority_max)
+MAX_CPU = 1023  # CPU_SETSIZE − 1: the highest CPU number a cpu_set_t holds
 
 
 class Waker(Protocol):
@@ -104,6 +117,7 @@ class TimerfdWaker:
         self._spec_ref = ctypes.byref(self._spec)
         self._future: asyncio.Future[None] | None = None
         self._deadline = 0.0  # of the pending sleep
+        self.woke = 0.0  # time.monotonic() when the last expiry was read [s] (the bench's stage stamps)
         self._base_ns = 0  # the armed timer's first expiry [ns, CLOCK_MONOTONIC] (0: disarmed)
         self._interval_ns = 0  # and its period (0: one-shot)
         self.expirations = 0  # timer expiries that ended a sleep (one per sleep that waited)
@@ -166,12 +180,13 @@ class TimerfdWaker:
         except BlockingIOError:  # disarmed or re-armed after it fired: nothing to read
             return
         fut = self._future
+        self.woke = now = time.monotonic()
         # a periodic timer's expiry from before the pending deadline (it fired during an overrun) ends no sleep
-        if fut is None or fut.done() or time.monotonic() < self._deadline - 1e-6:
+        if fut is None or fut.done() or now < self._deadline - 1e-6:
             self.stray += 1
             return
-        while time.monotonic() < self._deadline:  # a grid expiry up to 2 ns early: never before the deadline
-            pass
+        while now < self._deadline:  # a grid expiry up to 2 ns early: never before the deadline
+            now = time.monotonic()
         self._future = None
         self.expirations += 1
         fut.set_result(None)
@@ -242,6 +257,124 @@ class ThreadWaker:
 def _wake(fut: asyncio.Future[None]) -> None:
     if not fut.done():
         fut.set_result(None)
+
+
+@dataclass(frozen=True)
+class RealtimeScheduling:
+    """A periodic context's opt-in real-time scheduling of the loop thread (OpenRTM-aist's
+    `exec_cxt.periodic.priority` and `exec_cxt.periodic.cpu_affinity`).
+
+    `priority` 1–99 runs the thread under SCHED_FIFO at that priority (sched_setscheduler(2)); 0, the default,
+    leaves it as it is (SCHED_OTHER). `cpu_affinity` the CPU numbers (0–1023) it may run on (sched_setaffinity);
+    empty, the default, leaves them as inherited. Bounds are checked here (ValueError naming the bound); whether
+    the system permits it is only known when applied (`hold`), and a refusal is a warning, not an error.
+
+    Every context of a process runs on the one loop thread, so the thread's scheduling is shared: `hold` and
+    `release` keep, per thread, what it had before the first hold and the holds in force; the thread runs at
+    the highest priority held and on the CPUs of the latest hold that names some, and gets its own scheduling
+    back when the last hold is released. A SCHED_FIFO thread that never sleeps would starve the machine's
+    normal threads; the loop sleeps in epoll between cycles, and Linux's real-time throttling
+    (`/proc/sys/kernel/sched_rt_runtime_us`, 95 % by default) bounds a runaway cycle."""
+
+    priority: int = 0
+    cpu_affinity: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        p = self.priority
+        if isinstance(p, bool) or not isinstance(p, int) or not 0 <= p <= MAX_PRIORITY:
+            raise ValueError(
+                f"exec_cxt.periodic.priority must be an integer in [0, {MAX_PRIORITY}] (0: normal scheduling, "
+                f"1–{MAX_PRIORITY}: SCHED_FIFO), not {p!r}"
+            )
+        cpus = self.cpu_affinity
+        if not isinstance(cpus, tuple) or len(cpus) > MAX_CPU + 1:
+            raise ValueError(f"exec_cxt.periodic.cpu_affinity must list at most {MAX_CPU + 1} CPUs, not {cpus!r}")
+        for c in cpus:
+            if isinstance(c, bool) or not isinstance(c, int) or not 0 <= c <= MAX_CPU:
+                raise ValueError(
+                    f"exec_cxt.periodic.cpu_affinity: a CPU number is an integer in [0, {MAX_CPU}], not {c!r}"
+                )
+        object.__setattr__(self, "cpu_affinity", tuple(sorted(set(cpus))))
+
+    @staticmethod
+    def parse_cpus(text: str) -> tuple[int, ...]:
+        """OpenRTM's form, CPU numbers separated by commas ("0,1"; empty: none); ValueError otherwise."""
+        if len(text) > 8 * (MAX_CPU + 1):
+            raise ValueError(f"exec_cxt.periodic.cpu_affinity is over {8 * (MAX_CPU + 1)} characters")
+        items = [t.strip() for t in text.split(",") if t.strip()]
+        if not all(t.isdecimal() and len(t) <= 4 for t in items):
+            raise ValueError(f"exec_cxt.periodic.cpu_affinity {text!r} is not CPU numbers separated by commas")
+        return tuple(int(t) for t in items)
+
+    @property
+    def enabled(self) -> bool:
+        return bool(self.priority or self.cpu_affinity)
+
+    def describe(self) -> dict[str, Any]:
+        return {"priority": self.priority, "cpu_affinity": list(self.cpu_affinity)}
+
+    def hold(self, who: str) -> list[str]:
+        """Apply to the calling thread (with the holds already in force); the warnings of what the system
+        refused (the thread then keeps what it had). Release with `release` from the same thread."""
+        if not self.enabled:
+            return []
+        tid = threading.get_ident()
+        if tid not in _HELD:
+            try:
+                _HELD[tid] = (_current(), [])
+            except (AttributeError, OSError) as e:  # no sched_getscheduler on this system
+                return [f"{who}: real-time scheduling is not available here ({e}); running at normal priority"]
+        _HELD[tid][1].append(self)
+        return _apply(tid, who)
+
+    def release(self, who: str) -> list[str]:
+        """Withdraw one `hold` of the calling thread; the last one gives the thread its own scheduling back."""
+        tid = threading.get_ident()
+        held = _HELD.get(tid)
+        if held is None or self not in held[1]:
+            return []
+        held[1].remove(self)
+        warnings = _apply(tid, who)
+        if not held[1]:
+            del _HELD[tid]
+        return warnings
+
+
+# thread id → (its scheduling before the first hold: policy, priority, CPUs; the holds in force)
+_HELD: dict[int, tuple[tuple[int, int, frozenset[int]], list[RealtimeScheduling]]] = {}
+
+
+def _current() -> tuple[int, int, frozenset[int]]:
+    return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority, frozenset(os.sched_getaffinity(0))
+
+
+def _apply(tid: int, who: str) -> list[str]:
+    """Set the calling thread to what its holds ask (its own scheduling when none); the refusals, worded."""
+    (policy0, prio0, cpus0), holds = _HELD[tid]
+    prio = max((h.priority for h in holds), default=0)
+    cpus = next((h.cpu_affinity for h in reversed(holds) if h.cpu_affinity), ())
+    warnings = []
+    policy, param = (os.SCHED_FIFO, prio) if prio else (policy0, prio0)
+    try:
+        if (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) != (policy, param):
+            os.sched_setscheduler(0, policy, os.sched_param(param))
+    except OSError as e:
+        warnings.append(
+            f"{who}: exec_cxt.periodic.priority {prio} refused by the system (SCHED_FIFO needs root, "
+            f"CAP_SYS_NICE or an RLIMIT_RTPRIO of at least {prio}, and a real-time budget in containers): {e}; "
+            f"running at normal priority"
+        )
+    want = frozenset(cpus) if cpus else cpus0
+    try:
+        if frozenset(os.sched_getaffinity(0)) != want:
+            os.sched_setaffinity(0, want)
+    except OSError as e:
+        allowed = sorted(os.sched_getaffinity(0))
+        warnings.append(
+            f"{who}: exec_cxt.periodic.cpu_affinity {','.join(map(str, cpus))} refused by the system (this "
+            f"process may run on CPUs {','.join(map(str, allowed))}): {e}; running on those"
+        )
+    return warnings
 
 
 def make_waker(loop: asyncio.AbstractEventLoop, name: str = "waker") -> Waker:
