@@ -120,6 +120,7 @@ async def ec_deadlines(
     `read` when the loop read the expiry, `locked` when the cycle held its lock (the lateness the context
     records), `execute` when on_execute was entered."""
     read: list[float] = []
+    locked: list[float] = []
     execute: list[float] = []
     made: list[object] = []
 
@@ -129,6 +130,7 @@ async def ec_deadlines(
             w = made[0] if made else None
             if isinstance(w, TimerfdWaker) and w.woke >= ec.deadline:  # this cycle's expiry (not an overrun's)
                 read.append(w.woke - ec.deadline)
+                locked.append(ec.started - ec.deadline)
                 execute.append(now - ec.deadline)
 
     ec = PeriodicExecutionContext("bench", rate, realtime=realtime)
@@ -155,7 +157,7 @@ async def ec_deadlines(
     for w in ec.realtime_warnings:
         print(f"    ({w})")
     late = np.fromiter(ec.stats._jitter, dtype=float)
-    stages = {"read": np.array(read), "locked": late, "execute": np.array(execute)} if read else {}
+    stages = {"read": np.array(read), "locked": np.array(locked), "execute": np.array(execute)} if read else {}
     return Deadlines(late, ec.stats.cycles, int(seconds * rate), cpu, seconds, stages)
 
 

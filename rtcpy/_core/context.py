@@ -203,6 +203,7 @@ class PeriodicExecutionContext(ExecutionContext):
         self.realtime = realtime or RealtimeScheduling()
         self.realtime_warnings: list[str] = []  # what the system refused of `realtime` at the last start
         self.deadline = 0.0  # of the running (or last) cycle, on the loop's clock [s]
+        self.started = 0.0  # when that cycle started (its lock held), on the loop's clock [s]
         self._task: asyncio.Task[None] | None = None
         self._rebase = False
 
@@ -275,7 +276,7 @@ class PeriodicExecutionContext(ExecutionContext):
                 delay = deadline - loop.time()
                 await asyncio.sleep(delay if delay > 0 else 0)  # always yield, so other tasks run
             async with self._lock:
-                woke = loop.time()
+                self.started = woke = loop.time()
                 t = time.perf_counter()
                 await self._run_cycle()
                 exec_s = time.perf_counter() - t

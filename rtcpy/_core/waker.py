@@ -6,7 +6,8 @@ kernel's high-resolution timers, so nothing accumulates):
 
 - `TimerfdWaker` (Linux): a `timerfd` armed with `timerfd_settime(TFD_TIMER_ABSTIME)` at the deadline, which
   the loop watches with `add_reader`. The loop thread blocks in epoll as before and the timer's expiry makes
-  the fd readable, so a cycle costs one epoll wake-up and one 8-byte read: no thread, no self-pipe.
+  the fd readable, so a cycle costs one epoll wake-up and one 8-byte read: no thread, no self-pipe. The
+  sleeping task resumes inside the readable callback (`_Wakeup`), not one loop round later.
   `os.timerfd_create` only comes with Python 3.13, so libc is called through `ctypes`. A periodic context
   says its period (`sleep_until(deadline, period)`): the timer is armed once as a periodic one (`it_interval`)
   and a deadline it fires at anyway (within 1 µs after) is not armed again, where `timerfd_settime` at every
@@ -32,12 +33,14 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import contextvars
 import ctypes
 import ctypes.util
 import math
 import os
 import threading
 import time
+from collections.abc import Callable, Generator
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -92,6 +95,79 @@ def _timerfd() -> tuple[object, object] | None:
     return _TIMERFD  # type: ignore[return-value]
 
 
+class _Wakeup:
+    """The awaitable a `TimerfdWaker` sleep waits on: an asyncio future (by asyncio's duck typing:
+    `_asyncio_future_blocking`, `add_done_callback`, `result`, `cancel`) that the timer's readable callback
+    completes *in place*: the waiting task's step runs inside that callback, where `Future.set_result` would
+    schedule it with `call_soon` for the loop's next round (one more `epoll_wait(0)` and a pass over the timers
+    and ready handles). Everything else keeps Future's semantics: a callback added once done, and every
+    callback of a cancelled wake-up, go through `call_soon`; `cancel` (a task's cancellation reaches it through
+    the task's `_fut_waiter`) makes `result` raise CancelledError."""
+
+    _asyncio_future_blocking = False
+
+    def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
+        self._loop = loop
+        self._callbacks: list[tuple[Callable[[Any], object], contextvars.Context | None]] = []
+        self._state = 0  # 0 pending, 1 done, 2 cancelled
+        self._cancel_message: str | None = None
+
+    def get_loop(self) -> asyncio.AbstractEventLoop:
+        return self._loop
+
+    def done(self) -> bool:
+        return self._state != 0
+
+    def cancelled(self) -> bool:
+        return self._state == 2
+
+    def result(self) -> None:
+        if self._state == 2:
+            raise asyncio.CancelledError(*(() if self._cancel_message is None else (self._cancel_message,)))
+        if self._state == 0:
+            raise asyncio.InvalidStateError("the wake-up is not done")
+
+    def exception(self) -> BaseException | None:
+        self.result()
+        return None
+
+    def add_done_callback(self, fn: Callable[[Any], object], *, context: contextvars.Context | None = None) -> None:
+        if self._state:
+            self._loop.call_soon(fn, self, context=context)
+        else:
+            self._callbacks.append((fn, context))
+
+    def remove_done_callback(self, fn: Callable[[Any], object]) -> int:
+        kept = [(f, c) for f, c in self._callbacks if f != fn]
+        removed, self._callbacks = len(self._callbacks) - len(kept), kept
+        return removed
+
+    def cancel(self, msg: Any = None) -> bool:
+        if self._state:
+            return False
+        self._state, self._cancel_message = 2, msg
+        callbacks, self._callbacks = self._callbacks, []
+        for fn, context in callbacks:
+            self._loop.call_soon(fn, self, context=context)
+        return True
+
+    def fire(self) -> None:
+        """Done now: run the callbacks here (the waiting task's step among them), each in its own context."""
+        self._state = 1
+        callbacks, self._callbacks = self._callbacks, []
+        for fn, context in callbacks:
+            if context is None:
+                fn(self)
+            else:
+                context.run(fn, self)
+
+    def __await__(self) -> Generator[Any, None, None]:
+        if not self._state:
+            self._asyncio_future_blocking = True
+            yield self
+        return self.result()
+
+
 class TimerfdWaker:
     """A timerfd on CLOCK_MONOTONIC read by the loop (`add_reader`). Given a period, it is armed once as a
     periodic timer (absolute first expiry, `it_interval` the period) and armed again only when a deadline is off
@@ -115,7 +191,7 @@ class TimerfdWaker:
         self._loop = loop
         self._spec = _Itimerspec()  # reused: arming allocates nothing
         self._spec_ref = ctypes.byref(self._spec)
-        self._future: asyncio.Future[None] | None = None
+        self._future: _Wakeup | None = None
         self._deadline = 0.0  # of the pending sleep
         self.woke = 0.0  # time.monotonic() when the last expiry was read [s] (the bench's stage stamps)
         self._base_ns = 0  # the armed timer's first expiry [ns, CLOCK_MONOTONIC] (0: disarmed)
@@ -163,7 +239,7 @@ class TimerfdWaker:
         if deadline <= time.monotonic():
             await asyncio.sleep(0)
             return
-        fut = self._loop.create_future()
+        fut = _Wakeup(self._loop)
         self._future, self._deadline = fut, deadline
         self._arm_for(math.ceil(deadline * 1e9), period)  # rounded up: never before the deadline
         try:
@@ -189,7 +265,7 @@ class TimerfdWaker:
             now = time.monotonic()
         self._future = None
         self.expirations += 1
-        fut.set_result(None)
+        fut.fire()  # the sleeping task resumes here, not at the loop's next round
 
     def close(self) -> None:
         if self._closed:
