@@ -7,6 +7,7 @@ from __future__ import annotations
 import asyncio
 import math
 import os
+import sys
 import threading
 import time
 
@@ -194,3 +195,68 @@ def test_deadlines_on_a_grid_arm_the_timer_once_and_an_overrun_ends_no_sleep_ear
     assert arms_on_grid == 1  # 1 kHz: ⌈period⌉ is exact, nothing drifts
     assert arms == arms_on_grid + 1
     assert stray >= 1  # the overruns' expiries were read and ended nothing
+
+
+@needs_timerfd
+def test_the_sleeping_task_resumes_inside_the_timers_readable_callback() -> None:
+    """No call_soon round between the timer's expiry and the task: the task's code after the sleep runs with
+    the waker's readable callback on the stack (regression: `Future.set_result` resumed it one loop round
+    later, after another epoll_wait and a pass over the ready handles)."""
+
+    async def main() -> list[bool]:
+        w = TimerfdWaker(asyncio.get_running_loop())
+        inside = []
+        try:
+            for _ in range(5):
+                await w.sleep_until(time.monotonic() + 0.001)
+                frames, f = [], sys._getframe()
+                while f is not None:
+                    frames.append(f.f_code.co_name)
+                    f = f.f_back
+                inside.append("_on_readable" in frames)
+        finally:
+            w.close()
+        return inside
+
+    assert asyncio.run(main()) == [True] * 5
+
+
+@needs_timerfd
+def test_a_timeout_around_a_timerfd_sleep_cancels_it_and_withdraws_the_timer() -> None:
+    async def main() -> tuple[int, int, float]:
+        w = TimerfdWaker(asyncio.get_running_loop())
+        try:
+            with pytest.raises(TimeoutError):
+                async with asyncio.timeout(0.002):
+                    await w.sleep_until(time.monotonic() + 10.0)
+            assert w._future is None and w._base_ns == 0  # withdrawn, disarmed
+            later = time.monotonic() + 0.003
+            await w.sleep_until(later)
+            return w.expirations, w.stray, later - time.monotonic()
+        finally:
+            w.close()
+
+    expirations, stray, early = asyncio.run(main())
+    assert (expirations, stray) == (1, 0) and early <= 0.0
+
+
+def test_a_wakeup_keeps_futures_semantics_when_cancelled_or_added_to_once_done() -> None:
+    async def main() -> list[str]:
+        loop = asyncio.get_running_loop()
+        seen: list[str] = []
+        cancelled = waker_mod._Wakeup(loop)
+        cancelled.add_done_callback(lambda f: seen.append("cancelled callback"))
+        assert cancelled.cancel("why") and not cancelled.cancel()
+        seen.append("after cancel")  # its callbacks go through call_soon, not in place
+        with pytest.raises(asyncio.CancelledError, match="why"):
+            cancelled.result()
+        fired = waker_mod._Wakeup(loop)
+        fired.add_done_callback(lambda f: seen.append("fired in place"))
+        fired.fire()
+        fired.add_done_callback(lambda f: seen.append("added once done"))
+        seen.append("after fire")
+        await asyncio.sleep(0)
+        return seen
+
+    assert asyncio.run(main()) == ["after cancel", "fired in place", "after fire", "cancelled callback",
+                                   "added once done"]  # fmt: skip

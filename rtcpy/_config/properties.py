@@ -103,6 +103,8 @@ class RtcConf:
 
     path: Path
     periodic_rate: float | None = None  # exec_cxt.periodic.rate [Hz]
+    periodic_priority: int | None = None  # exec_cxt.periodic.priority (or exec_cxt.priority): SCHED_FIFO 1–99, 0 off
+    periodic_cpu_affinity: tuple[int, ...] | None = None  # exec_cxt.periodic.cpu_affinity (or exec_cxt.…): CPUs
     config_files: dict[str, Path] = field(default_factory=dict)  # component type → conf file
     logger_enable: bool = True
     logger_level: str = "INFO"
@@ -132,6 +134,36 @@ class RtcConf:
         }.get(self.logger_level.upper(), "INFO")
 
 
+def _realtime_keys(props: PropertyFile) -> tuple[int | None, tuple[int, ...] | None]:
+    """The periodic contexts' real-time scheduling keys (None: not given). OpenRTM-aist names them both ways:
+    `exec_cxt.periodic.priority` (RTPreemptEC) and `exec_cxt.priority`, `exec_cxt.cpu_affinity` (the manager's
+    defaults, read by PeriodicExecutionContext); the `exec_cxt.periodic.` one wins where both are given. A value
+    out of bounds is a SourceError at its line, naming the bound."""
+    from .._core.waker import MAX_PRIORITY, RealtimeScheduling
+
+    def pick(name: str) -> str | None:
+        for key in (f"exec_cxt.periodic.{name}", f"exec_cxt.{name}"):
+            if key in props.values:
+                return key
+        return None
+
+    priority = cpus = None
+    if key := pick("priority"):
+        text = props.values[key].strip()
+        try:
+            if not (text.isdecimal() and len(text) <= 3):
+                raise ValueError(f"an integer in [0, {MAX_PRIORITY}] (0: normal scheduling, 1–99: SCHED_FIFO)")
+            priority = RealtimeScheduling(int(text)).priority
+        except ValueError as e:
+            raise SourceError(props.path, props.lines[key], f"{key} {text!r}: {e}") from None
+    if key := pick("cpu_affinity"):
+        try:
+            cpus = RealtimeScheduling(0, RealtimeScheduling.parse_cpus(props.values[key])).cpu_affinity
+        except ValueError as e:
+            raise SourceError(props.path, props.lines[key], f"{key}: {e}") from None
+    return priority, cpus
+
+
 def read_rtc_conf(path: str | Path) -> RtcConf:
     """The keys of `path` that rtcpy uses; a rate that is not a finite number > 0 is a SourceError at its line."""
     props = read_properties(path, "rtc.conf")
@@ -149,6 +181,7 @@ def read_rtc_conf(path: str | Path) -> RtcConf:
                 props.lines["exec_cxt.periodic.rate"],
                 f"exec_cxt.periodic.rate {text!r} is not a finite number > 0 [Hz]",
             )
+    priority, cpus = _realtime_keys(props)
     config_files = {}
     for key, value in v.items():
         parts = key.split(".")
@@ -157,6 +190,8 @@ def read_rtc_conf(path: str | Path) -> RtcConf:
     return RtcConf(
         path=props.path,
         periodic_rate=rate,
+        periodic_priority=priority,
+        periodic_cpu_affinity=cpus,
         config_files=config_files,
         logger_enable=v.get("logger.enable", "YES").upper() in ("YES", "TRUE", "ON", "1"),
         logger_level=v.get("logger.log_level", "INFO"),

@@ -1,9 +1,10 @@
 """The running system built from a `SystemSpec` (spec.py), and `load_system` = parse + build.
 
     name: example
-    rtc_conf: rtc.conf                      # optional: exec_cxt.periodic.rate, <cat>.<type|instance>.config_file
+    rtc_conf: rtc.conf                      # optional: exec_cxt.periodic.rate/priority/cpu_affinity,
+                                            #   <cat>.<type|instance>.config_file
     contexts:
-      main: {type: periodic, rate: 40}      # or {type: stepped}
+      main: {type: periodic, rate: 40}      # or {type: stepped}; opt-in {priority: 50, cpu_affinity: [1]}
     components:
       Source0: {type: ConstantSource, context: main, config: {value: 2.0}}
       Scaler0:
@@ -40,13 +41,14 @@ from .._config.sets import ConfigurationError
 from .._config.yaml import SourceError
 from .._core.component import DataFlowComponent, LifeCycleState
 from .._core.context import ExecutionContext, PeriodicExecutionContext, SteppedExecutionContext
+from .._core.waker import RealtimeScheduling
 from .._ports.connector import Connector
 from .._ports.ports import InPort, OutPort, PortError, check_connectable, connect
 from .._ports.profile import ConnectorProfile, PropertyError
 from .._ports.services import ServiceConsumer, ServiceError, ServiceProvider, connect_service
 from .checks import Problem, run_checks, view_of
 from .resolve import import_object, search_path
-from .spec import ConnectionSpec, Problems, SourceMap, SystemSpec, parse_system
+from .spec import ConnectionSpec, ContextSpec, Problems, SourceMap, SystemSpec, parse_system
 
 __all__ = ["System", "build_system", "component_types", "connection_ids", "load_system", "resolve_type", "service_ids"]
 
@@ -274,6 +276,18 @@ def load_system(
     return build_system(spec, source, base_dir=Path(file).parent, overrides=overrides, config_sets=config_sets)
 
 
+def _realtime(ctx: ContextSpec | None, rtc_conf: RtcConf | None) -> RealtimeScheduling:
+    """A periodic context's real-time scheduling: the system file's `priority` / `cpu_affinity`, else rtc.conf's
+    `exec_cxt.periodic.priority` / `cpu_affinity`, else none (both bounded where they were parsed)."""
+    priority = ctx.priority if ctx is not None else None
+    cpus = ctx.cpu_affinity if ctx is not None else None
+    if priority is None and rtc_conf is not None:
+        priority = rtc_conf.periodic_priority
+    if cpus is None and rtc_conf is not None:
+        cpus = list(rtc_conf.periodic_cpu_affinity or ())
+    return RealtimeScheduling(priority or 0, tuple(cpus or ()))
+
+
 def build_system(
     spec: SystemSpec,
     source: SourceMap | None = None,
@@ -302,12 +316,14 @@ def build_system(
             contexts[name] = SteppedExecutionContext(name)
         else:
             try:
-                contexts[name] = PeriodicExecutionContext(name, ctx.rate or default_rate)
+                contexts[name] = PeriodicExecutionContext(
+                    name, ctx.rate or default_rate, realtime=_realtime(ctx, rtc_conf)
+                )
             except ValueError as e:
                 problems.add(source.error(("contexts", name, "rate"), str(e)))
     if not spec.contexts:
         try:
-            contexts["default"] = PeriodicExecutionContext("default", default_rate)
+            contexts["default"] = PeriodicExecutionContext("default", default_rate, realtime=_realtime(None, rtc_conf))
         except ValueError as e:  # exec_cxt.periodic.rate of rtc.conf
             problems.add(source.error(("rtc_conf",), str(e)))
             contexts["default"] = PeriodicExecutionContext("default")

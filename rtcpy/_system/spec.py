@@ -21,6 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from .._config.yaml import SourceError, YamlDoc, expected_keys, load_yaml
 from .._core.context import MAX_RATE
+from .._core.waker import MAX_CPU, MAX_PRIORITY
 
 __all__ = [
     "ComponentSpec",
@@ -51,6 +52,18 @@ class ContextSpec(_Strict):
     rate: float | None = Field(
         default=None, gt=0, le=MAX_RATE, description="[Hz]; default exec_cxt.periodic.rate or 40"
     )
+    priority: int | None = Field(
+        default=None, ge=0, le=MAX_PRIORITY, strict=True,
+        description=(
+            "SCHED_FIFO priority of the loop thread while the context runs on the real clock, 1 (lowest) to 99; "
+            "0: normal scheduling; default exec_cxt.periodic.priority or 0. Refused with a warning where the "
+            "system does not permit it (not root, no CAP_SYS_NICE): the context runs at normal priority"
+        ),
+    )  # fmt: skip
+    cpu_affinity: list[Annotated[int, Field(ge=0, le=MAX_CPU, strict=True)]] | None = Field(
+        default=None, max_length=MAX_CPU + 1,
+        description="CPU numbers the loop thread may run on; default exec_cxt.periodic.cpu_affinity or all",
+    )  # fmt: skip
 
 
 class ComponentSpec(_Strict):

@@ -54,6 +54,10 @@ from .scan import declared_ports
 
 __all__ = ["ImportResult", "Note", "import_system"]
 
+# the rtc.conf keys rtcpy reads, kept in the rtc.conf written beside the system
+_RTC_CONF_KEPT = ("logger.enable", "logger.log_level", "logger.file_name", "exec_cxt.periodic.rate",
+                  "exec_cxt.periodic.priority", "exec_cxt.priority", "exec_cxt.periodic.cpu_affinity",
+                  "exec_cxt.cpu_affinity")  # fmt: skip
 DEFAULT_RATE = 1000.0  # [Hz] OpenRTM's exec_cxt.periodic.rate when nothing sets one
 STEPPED_KINDS = {"ExtTrigExecutionContext", "OpenHRPExecutionContext", "SimulatorExecutionContext"}
 PERIODIC_KINDS = {"PeriodicExecutionContext", "RTPreemptEC", "ArtExecutionContext", ""}
@@ -796,7 +800,7 @@ class _Importer:
         for pf in self.rtc:
             for k, v in pf.values.items():
                 where = pf.where(k)
-                if k in ("logger.enable", "logger.log_level", "logger.file_name", "exec_cxt.periodic.rate"):
+                if k in _RTC_CONF_KEPT:
                     if k in kept and kept[k][0] != v:
                         self.note(where, f"{k}={v}: {kept[k][1]} says {kept[k][0]}, which is kept")
                     kept.setdefault(k, (v, where))
