@@ -268,6 +268,7 @@ class PeriodicExecutionContext(ExecutionContext):
         period = 1.0 / self.rate
         t0 = loop.time()
         k = 0
+        lock, ec_id = self._lock, self.id
         while self.running:
             self.deadline = deadline = t0 + k * period
             if waker is not None:
@@ -275,12 +276,16 @@ class PeriodicExecutionContext(ExecutionContext):
             else:
                 delay = deadline - loop.time()
                 await asyncio.sleep(delay if delay > 0 else 0)  # always yield, so other tasks run
-            async with self._lock:
+            await lock.acquire()  # uncontended, it returns at once (no loop round)
+            try:
                 self.started = woke = loop.time()
                 t = time.perf_counter()
-                await self._run_cycle()
+                for c in self.components:  # _run_cycle inlined: one coroutine less between the wake and on_execute
+                    await c._cycle(ec_id)
                 exec_s = time.perf_counter() - t
                 self.stats.record(exec_s, max(0.0, woke - deadline))
+            finally:
+                lock.release()
             if self._rebase:  # rate changed: the new period counts from this cycle's deadline
                 self._rebase = False
                 period, t0, k = 1.0 / self.rate, deadline, 0
