@@ -335,16 +335,21 @@ async def main() -> dict[str, float]:
             loaded_rt = await ec_deadlines(rate, short, realtime=fifo)
         print(f"  PeriodicExecutionContext  {loaded.summary()}")
         print(f"    with priority {PRIORITY}        {loaded_rt.summary()}  (SCHED_FIFO)")
+        if loaded_rt.lateness.mean() < figures[f"ec_{key}_fifo_mean_ms"] * 1e-3:
+            print("  (earlier under the load than without it: with every CPU busy none idles, so no wake-up waits for")
+            print("   an idle CPU to come back: that return from idle is the floor of the runs without the load)")
         figures.update(_figures(f"load_ec_{key}", loaded))
         figures.update(_figures(f"load_ec_{key}_fifo", loaded_rt))
     return figures
 
 
 def _figures(prefix: str, d: Deadlines) -> dict[str, float]:
+    """mean and p99 lateness [ms], CPU [s] and CPU per second of the run [% of a core] (runs differ in length)."""
     return {
         f"{prefix}_mean_ms": float(d.lateness.mean() * 1e3),
         f"{prefix}_p99_ms": float(np.percentile(d.lateness, 99) * 1e3),
         f"{prefix}_cpu_s": d.cpu_s,
+        f"{prefix}_cpu_pct": 100 * d.cpu_s / d.seconds,
     }
 
 

@@ -19,31 +19,75 @@ class Row:
     met: Callable[[Figures], bool]
 
 
+_KINDS = ("mean_ms", "p99_ms", "cpu_pct")
+
+
+def _needs(rate: str, *prefixes: str) -> tuple[str, ...]:
+    """The figures a deadline row reads: the context's, the bare loop's, the floors', and `prefixes`'."""
+    base = tuple(f"{p}_{rate}" for p in ("ec", "bare", "floor", "loop_timerfd"))
+    return tuple(f"{p}_{k}" for p in base + prefixes for k in _KINDS)
+
+
+def _ms(f: Figures, prefix: str) -> str:
+    return f"mean {f[f'{prefix}_mean_ms']:.3f}, p99 {f[f'{prefix}_p99_ms']:.3f} ms"
+
+
+def _deadline_met(f: Figures, prefix: str, rate: str) -> bool:
+    """The target: p99 ≤ 0.3 ms, mean ≤ 0.1 ms, at no more CPU per second than the bare loop."""
+    return (
+        f[f"{prefix}_p99_ms"] <= 0.3
+        and f[f"{prefix}_mean_ms"] <= 0.1
+        and f[f"{prefix}_cpu_pct"] <= f[f"bare_{rate}_cpu_pct"]
+    )
+
+
+def _floor(f: Figures, rate: str) -> str:
+    """What limits the row: the kernel's own wake-up on this machine, and a bare loop on the same timerfd."""
+    return (
+        f"kernel floor, a thread woken at the deadline (the better of clock_nanosleep ABSTIME and a timerfd read): "
+        f"{_ms(f, f'floor_{rate}')}; a bare loop reading a timerfd: {_ms(f, f'loop_timerfd_{rate}')}"
+    )
+
+
 def _deadlines(rate: str) -> Row:
     return Row(
-        f"{rate} periodic context, lateness after the deadline",
-        (f"ec_{rate}_mean_ms", f"ec_{rate}_p99_ms", f"ec_{rate}_cpu_s", f"bare_{rate}_cpu_s"),
+        f"{rate} periodic context, lateness after the deadline (default scheduling)",
+        _needs(rate),
         lambda f: (
-            f"mean {f[f'ec_{rate}_mean_ms']:.3f}, p99 {f[f'ec_{rate}_p99_ms']:.3f} ms; "
-            f"CPU {f[f'ec_{rate}_cpu_s']:.2f} s"
+            f"{_ms(f, f'ec_{rate}')}; CPU {f[f'ec_{rate}_cpu_pct']:.1f} % of a core"
+            + (f"; rtcpy's own part, timer read → on_execute: mean {f[f'ec_{rate}_own_mean_ms']:.3f}, p99 "
+               f"{f[f'ec_{rate}_own_p99_ms']:.3f} ms" if f"ec_{rate}_own_mean_ms" in f else "")
         ),
         lambda f: (
-            f"bare asyncio loop: mean {f[f'bare_{rate}_mean_ms']:.3f}, p99 {f[f'bare_{rate}_p99_ms']:.3f} ms; CPU "
-            f"{f[f'bare_{rate}_cpu_s']:.2f} s"
+            f"bare asyncio loop: {_ms(f, f'bare_{rate}')}; CPU {f[f'bare_{rate}_cpu_pct']:.1f} % of a core; "
+            + _floor(f, rate)
             + ("; OpenRTM-aist-Python (issue): mean 120–150 ms after 30 s, +8–10 ms/s" if rate == "40Hz" else "")
         ),
         "p99 ≤ 0.3 ms, mean ≤ 0.1 ms, CPU ≤ the bare loop's",
+        lambda f: _deadline_met(f, f"ec_{rate}", rate),
+    )
+
+
+def _deadlines_fifo(rate: str) -> Row:
+    return Row(
+        f"{rate} periodic context with the opt-in exec_cxt.periodic.priority 50 (SCHED_FIFO)",
+        _needs(rate, f"ec_{rate}_fifo", f"load_ec_{rate}", f"load_ec_{rate}_fifo"),
         lambda f: (
-            f[f"ec_{rate}_p99_ms"] <= 0.3
-            and f[f"ec_{rate}_mean_ms"] <= 0.1
-            and f[f"ec_{rate}_cpu_s"] <= f[f"bare_{rate}_cpu_s"]
+            f"{_ms(f, f'ec_{rate}_fifo')}, CPU {f[f'ec_{rate}_fifo_cpu_pct']:.1f} % of a core; under the bench's "
+            f"load (a busy process per core): {_ms(f, f'load_ec_{rate}_fifo')} (default scheduling: "
+            f"{_ms(f, f'load_ec_{rate}')})"
         ),
+        lambda f: _floor(f, rate),
+        "p99 ≤ 0.3 ms, mean ≤ 0.1 ms, CPU ≤ the bare loop's (without the bench's load)",
+        lambda f: _deadline_met(f, f"ec_{rate}_fifo", rate),
     )
 
 
 ROWS = [
     _deadlines("40Hz"),
+    _deadlines_fifo("40Hz"),
     _deadlines("1000Hz"),
+    _deadlines_fifo("1000Hz"),
     Row(
         "choose_velocity, 400 samples, 3 s, every scene class",
         ("dwa_worst_ms", "dwa_least_ratio"),
