@@ -30,6 +30,7 @@ from rtcpy._system.build import load_system
 from rtcpy._system.spec import SpecErrors
 
 linux_sched = pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="no sched_setscheduler here")
+FIFO = getattr(os, "SCHED_FIFO", 1) | getattr(os, "SCHED_RESET_ON_FORK", 0)  # what the loop thread is given
 
 
 # -- bounds ------------------------------------------------------------------------------------------------
@@ -140,9 +141,9 @@ def test_the_loop_thread_runs_under_sched_fifo_while_the_context_runs_and_gets_i
     fake = FakeSched(monkeypatch)
     ec = PeriodicExecutionContext("rt", 1000.0, realtime=RealtimeScheduling(50, (1,)))
     c = asyncio.run(_run(ec, 5))
-    assert c.seen == {(os.SCHED_FIFO, 50)}
+    assert c.seen == {(FIFO, 50)}
     assert (fake.policy, fake.priority, fake.cpus) == (os.SCHED_OTHER, 0, frozenset({0, 1}))  # given back
-    assert fake.calls == [("scheduler", (os.SCHED_FIFO, 50)), ("affinity", frozenset({1})),
+    assert fake.calls == [("scheduler", (FIFO, 50)), ("affinity", frozenset({1})),
                           ("scheduler", (os.SCHED_OTHER, 0)), ("affinity", frozenset({0, 1}))]  # fmt: skip
     assert ec.realtime_warnings == []
     assert ec.describe()["realtime"] == {"priority": 50, "cpu_affinity": [1], "refused": []}
@@ -178,7 +179,7 @@ def test_two_contexts_share_the_thread_at_the_highest_priority_held(monkeypatch:
     assert a.hold("a") == [] and fake.priority == 20
     assert b.hold("b") == [] and fake.priority == 60
     a.release("a")
-    assert (fake.policy, fake.priority) == (os.SCHED_FIFO, 60)  # b still holds it
+    assert (fake.policy, fake.priority) == (FIFO, 60)  # b still holds it
     b.release("b")
     assert (fake.policy, fake.priority) == (os.SCHED_OTHER, 0)
     assert b.release("b") == []  # a second release is nothing
@@ -208,7 +209,7 @@ def test_the_virtual_clock_applies_no_scheduling_and_keeps_exact_deadlines(
 # -- the real scheduler, in child processes ---------------------------------------------------------------
 CHILD = textwrap.dedent(
     """
-    import asyncio, json, os, resource, sys
+    import asyncio, json, os, resource, sys, threading
     from rtcpy import DataFlowComponent, PeriodicExecutionContext
     from rtcpy._core.waker import RealtimeScheduling
 
@@ -216,13 +217,18 @@ CHILD = textwrap.dedent(
         resource.setrlimit(resource.RLIMIT_RTPRIO, (0, 0))
         if os.geteuid() == 0:
             os.setgroups([]); os.setgid(65534); os.setuid(65534)
-    seen = set()
+    seen, started = set(), []
+
+    def scheduling():
+        return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
 
     class C(DataFlowComponent):
         n = 0
         def on_execute(self, ec_id):
             C.n += 1
-            seen.add((os.sched_getscheduler(0), os.sched_getparam(0).sched_priority))
+            seen.add(scheduling())
+            if C.n == 1:  # a thread started from the loop thread while it is real-time
+                t = threading.Thread(target=lambda: started.append(scheduling())); t.start(); t.join()
 
     async def main():
         ec = PeriodicExecutionContext("rt", 1000.0, realtime=RealtimeScheduling(int(sys.argv[2])))
@@ -235,7 +241,8 @@ CHILD = textwrap.dedent(
 
     warnings = asyncio.run(main())
     after = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
-    print(json.dumps({"cycles": C.n, "seen": sorted(seen), "after": after, "warnings": warnings}))
+    print(json.dumps({"cycles": C.n, "seen": sorted(seen), "after": after, "warnings": warnings,
+                      "thread": started}))
     """
 )
 
@@ -270,14 +277,15 @@ def test_a_child_without_cap_sys_nice_is_refused_with_a_warning_and_runs_at_norm
 
 
 @linux_sched
-def test_a_permitted_child_runs_its_cycles_under_sched_fifo_and_gets_its_scheduling_back() -> None:
+def test_a_permitted_child_runs_its_cycles_under_sched_fifo_its_threads_do_not() -> None:
     if not _may_use_fifo():
         pytest.skip("this process may not use SCHED_FIFO (not root, RLIMIT_RTPRIO below 10)")
     out = _child("keep", 10)
     if out["warnings"]:  # root in a container without a real-time budget: refused as any other
         pytest.skip(f"SCHED_FIFO refused here: {out['warnings'][0]}")
-    assert out["seen"] == [[os.SCHED_FIFO, 10]]
+    assert out["seen"] == [[FIFO, 10]]
     assert out["after"] == [os.SCHED_OTHER, 0]
+    assert out["thread"] == [[os.SCHED_OTHER, 0]]  # SCHED_RESET_ON_FORK: only the loop thread is real-time
 
 
 # -- the configuration keys ---------------------------------------------------------------------------------

@@ -348,8 +348,9 @@ class RealtimeScheduling:
     Every context of a process runs on the one loop thread, so the thread's scheduling is shared: `hold` and
     `release` keep, per thread, what it had before the first hold and the holds in force; the thread runs at
     the highest priority held and on the CPUs of the latest hold that names some, and gets its own scheduling
-    back when the last hold is released. A SCHED_FIFO thread that never sleeps would starve the machine's
-    normal threads; the loop sleeps in epoll between cycles, and Linux's real-time throttling
+    back when the last hold is released. The policy carries SCHED_RESET_ON_FORK: a thread or process started
+    from the loop thread meanwhile runs at normal priority. A SCHED_FIFO thread that never sleeps would starve
+    the machine's normal threads; the loop sleeps in epoll between cycles, and Linux's real-time throttling
     (`/proc/sys/kernel/sched_rt_runtime_us`, 95 % by default) bounds a runaway cycle."""
 
     priority: int = 0
@@ -430,7 +431,10 @@ def _apply(tid: int, who: str) -> list[str]:
     prio = max((h.priority for h in holds), default=0)
     cpus = next((h.cpu_affinity for h in reversed(holds) if h.cpu_affinity), ())
     warnings = []
-    policy, param = (os.SCHED_FIFO, prio) if prio else (policy0, prio0)
+    # SCHED_RESET_ON_FORK: threads and processes started from the loop thread (executor workers, a recorder's
+    # writer, subprocesses) start at normal priority, so only the loop runs real-time
+    fifo = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
+    policy, param = (fifo, prio) if prio else (policy0, prio0)
     try:
         if (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) != (policy, param):
             os.sched_setscheduler(0, policy, os.sched_param(param))
