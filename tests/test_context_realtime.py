@@ -353,3 +353,25 @@ def test_rtc_conf_refuses_a_bad_value_at_its_line(tmp_path: Path, line: str, bou
     with pytest.raises(SourceError) as e:
         read_rtc_conf(f)
     assert bound in str(e.value) and f"{f}:2" in str(e.value)
+
+
+def test_a_system_file_priority_reaches_the_running_loop_thread(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """End to end in-process: the system file's priority, through build and start, is what on_execute runs at;
+    after stop the thread has its own scheduling back (the fake scheduler records it)."""
+    fake = FakeSched(monkeypatch)
+    s = load_system(_system(tmp_path, "contexts:\n  main: {type: periodic, rate: 1000, priority: 45}\n"))
+    comp = s.components["A0"]
+    seen: list[tuple[int, int]] = []
+    monkeypatch.setattr(comp, "on_execute", lambda ec_id: seen.append((fake.policy, fake.priority)))
+
+    async def main() -> None:
+        await s.start()
+        while len(seen) < 3:
+            await asyncio.sleep(0.001)
+        await s.stop()
+
+    asyncio.run(main())
+    assert set(seen) == {(FIFO, 45)}
+    assert (fake.policy, fake.priority) == (os.SCHED_OTHER, 0)

@@ -4,7 +4,8 @@
 (`t0 + k·period`), so error does not accumulate (OpenRTM-aist-Python sleeps `period − exectime`, which
 drifts). A cycle that ends after the next deadline is an overrun: it is counted, and the context resumes at
 the next deadline still ahead, with no burst of catch-up cycles. The rate may change at runtime
-(`on_rate_changed`).
+(`on_rate_changed`). On the real clock it may run its loop thread under SCHED_FIFO (`realtime`, OpenRTM's
+`exec_cxt.periodic.priority` / `cpu_affinity`; off by default, refused with a warning where not permitted).
 
 `SteppedExecutionContext` (OpenRTM's ExtTrigExecutionContext) runs one cycle per `await tick()`.
 
