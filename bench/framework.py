@@ -219,18 +219,32 @@ def _periodic_timerfd(rate: float, nonblocking: bool) -> Iterator[tuple[int, int
         os.close(fd)
 
 
-def floor_timerfd(rate: float, seconds: float) -> Deadlines:
-    """(a) A thread blocked in read(2) on a periodic timerfd; an expiry read late counts all it covers."""
+def floor_timerfd(rate: float, seconds: float, realtime: RealtimeScheduling | None = None) -> Deadlines:
+    """(a) A thread blocked in read(2) on a periodic timerfd; an expiry read late counts all it covers. With
+    `realtime`, the thread runs under it (the floor of the option's runs); where refused, None is returned."""
     n = int(seconds * rate)
+    refused: list[str] = []
 
     def run(late: list[float]) -> None:
-        with _periodic_timerfd(rate, nonblocking=False) as (fd, base, interval):
-            k = 0
-            while k < n:
-                k += int.from_bytes(os.read(fd, 8), sys.byteorder)
-                late.append(time.monotonic() - (base + (k - 1) * interval) * 1e-9)
+        if realtime is not None:
+            refused.extend(realtime.hold("bench floor"))
+            if refused:  # measured at normal priority it would be the other floor again
+                realtime.release("bench floor")
+                return
+        try:
+            with _periodic_timerfd(rate, nonblocking=False) as (fd, base, interval):
+                k = 0
+                while k < n:
+                    k += int.from_bytes(os.read(fd, 8), sys.byteorder)
+                    late.append(time.monotonic() - (base + (k - 1) * interval) * 1e-9)
+        finally:
+            if realtime is not None:
+                realtime.release("bench floor")
 
-    return _in_thread(run, rate, seconds)
+    d = _in_thread(run, rate, seconds)
+    if refused:
+        print(f"    ({refused[0]})")
+    return d
 
 
 async def loop_timerfd(rate: float, seconds: float) -> Deadlines:
@@ -301,6 +315,7 @@ async def main() -> dict[str, float]:
         threaded = await ec_deadlines(rate, short, thread=True)
         bare = await bare_deadlines(rate, seconds)
         floors = {"nanosleep": floor_nanosleep(rate, short), "timerfd": floor_timerfd(rate, short)}
+        rt_floor = floor_timerfd(rate, short, realtime=fifo)
         looped = await loop_timerfd(rate, short)
         print(f"  PeriodicExecutionContext  {ec.summary()}  (timerfd waker)")
         print(f"    with priority {PRIORITY}        {rt.summary()}  (SCHED_FIFO, {SECONDS / 3:g} s)")
@@ -311,6 +326,8 @@ async def main() -> dict[str, float]:
         print(f"  what the kernel gives this machine, {short:g} s each (a thread of its own, normal priority):")
         print(f"    (a) clock_nanosleep ABS {floors['nanosleep'].summary()}")
         print(f"    (a) timerfd read        {floors['timerfd'].summary()}")
+        if len(rt_floor.lateness):
+            print(f"    (a) timerfd read, FIFO  {rt_floor.summary()}  (the thread at priority {PRIORITY})")
         print(f"    (b) loop add_reader     {looped.summary()}  (a bare loop watching a periodic timerfd)")
         for name, d in (("default", ec), (f"priority {PRIORITY}", rt)):
             if d.stages:
@@ -322,6 +339,8 @@ async def main() -> dict[str, float]:
         figures.update(_figures(f"bare_{key}", bare))
         figures.update(_figures(f"floor_{key}", min(floors.values(), key=lambda d: float(d.lateness.mean()))))
         figures.update(_figures(f"loop_timerfd_{key}", looped))
+        if len(rt_floor.lateness):
+            figures.update(_figures(f"floor_{key}_fifo", rt_floor))
         if ec.stages:
             own = ec.stages["execute"] - ec.stages["read"]
             figures[f"ec_{key}_own_mean_ms"] = float(own.mean() * 1e3)

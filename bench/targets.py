@@ -77,7 +77,11 @@ def _deadlines_fifo(rate: str) -> Row:
             f"load (a busy process per core): {_ms(f, f'load_ec_{rate}_fifo')} (default scheduling: "
             f"{_ms(f, f'load_ec_{rate}')})"
         ),
-        lambda f: _floor(f, rate),
+        lambda f: (
+            (f"kernel floor for a real-time thread, a timerfd read at priority 50: {_ms(f, f'floor_{rate}_fifo')}; "
+             if f"floor_{rate}_fifo_mean_ms" in f else "")
+            + _floor(f, rate)
+        ),
         "p99 ≤ 0.3 ms, mean ≤ 0.1 ms, CPU ≤ the bare loop's (without the bench's load)",
         lambda f: _deadline_met(f, f"ec_{rate}_fifo", rate),
     )
