@@ -6,7 +6,8 @@ kernel's high-resolution timers, so nothing accumulates):
 
 - `TimerfdWaker` (Linux): a `timerfd` armed with `timerfd_settime(TFD_TIMER_ABSTIME)` at the deadline, which
   the loop watches with `add_reader`. The loop thread blocks in epoll as before and the timer's expiry makes
-  the fd readable, so a cycle costs one epoll wake-up and one 8-byte read: no thread, no self-pipe.
+  the fd readable, so a cycle costs one epoll wake-up and one 8-byte read: no thread, no self-pipe. The
+  sleeping task resumes inside the readable callback (`_Wakeup`), not one loop round later.
   `os.timerfd_create` only comes with Python 3.13, so libc is called through `ctypes`. A periodic context
   says its period (`sleep_until(deadline, period)`): the timer is armed once as a periodic one (`it_interval`)
   and a deadline it fires at anyway (within 1 µs after) is not armed again, where `timerfd_settime` at every
@@ -15,29 +16,44 @@ kernel's high-resolution timers, so nothing accumulates):
   variable to the deadline (`pthread_cond_timedwait`), then wakes the loop through its self-pipe
   (`call_soon_threadsafe`): two thread wake-ups per cycle.
 
-`make_waker(loop)` picks the first that works. `loop.time()` of asyncio's default loops is `time.monotonic()`,
-which is `CLOCK_MONOTONIC` on Linux; the virtual clock has its own time and uses no waker (it jumps to deadlines
-exactly).
+`make_waker(loop)` picks the first that works.
+
+`RealtimeScheduling` is the opt-in real-time priority of a periodic context (OpenRTM-aist's
+`exec_cxt.periodic.priority` and `exec_cxt.periodic.cpu_affinity`): SCHED_FIFO at a priority 1–99 and a CPU set
+for the thread that runs the loop, so a wake-up preempts every normal (SCHED_OTHER) thread of the machine and
+its timers get no slack. It never busy-waits: the thread still sleeps in epoll between deadlines. Where it is not
+permitted (not root, no CAP_SYS_NICE, RLIMIT_RTPRIO 0, a container without real-time budget) it is refused
+with a warning naming why, and the loop keeps its normal priority.
+
+`loop.time()` of asyncio's default loops is `time.monotonic()`, which is `CLOCK_MONOTONIC` on Linux; the virtual
+clock has its own time and uses no waker (it jumps to deadlines exactly) and no real-time scheduling.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import contextvars
 import ctypes
 import ctypes.util
 import math
 import os
 import threading
 import time
-from typing import Protocol
+from collections.abc import Callable, Generator
+from dataclasses import dataclass
+from typing import Any, Protocol
 
-__all__ = ["ThreadWaker", "TimerfdWaker", "Waker", "make_waker"]
+__all__ = ["MAX_CPU", "MAX_PRIORITY", "RealtimeScheduling", "ThreadWaker", "TimerfdWaker", "Waker", "make_waker"]
 
 CLOCK_MONOTONIC = 1  # <linux/time.h>
 TFD_TIMER_ABSTIME = 1  # <sys/timerfd.h>
 TFD_NONBLOCK = os.O_NONBLOCK
 TFD_CLOEXEC = getattr(os, "O_CLOEXEC", 0o2000000)
+
+
+MAX_PRIORITY = 99  # SCHED_FIFO's highest priority on Linux (sched_get_priority_max)
+MAX_CPU = 1023  # CPU_SETSIZE − 1: the highest CPU number a cpu_set_t holds
 
 
 class Waker(Protocol):
@@ -79,6 +95,79 @@ def _timerfd() -> tuple[object, object] | None:
     return _TIMERFD  # type: ignore[return-value]
 
 
+class _Wakeup:
+    """The awaitable a `TimerfdWaker` sleep waits on: an asyncio future (by asyncio's duck typing:
+    `_asyncio_future_blocking`, `add_done_callback`, `result`, `cancel`) that the timer's readable callback
+    completes *in place*: the waiting task's step runs inside that callback, where `Future.set_result` would
+    schedule it with `call_soon` for the loop's next round (one more `epoll_wait(0)` and a pass over the timers
+    and ready handles). Everything else keeps Future's semantics: a callback added once done, and every
+    callback of a cancelled wake-up, go through `call_soon`; `cancel` (a task's cancellation reaches it through
+    the task's `_fut_waiter`) makes `result` raise CancelledError."""
+
+    _asyncio_future_blocking = False
+
+    def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
+        self._loop = loop
+        self._callbacks: list[tuple[Callable[[Any], object], contextvars.Context | None]] = []
+        self._state = 0  # 0 pending, 1 done, 2 cancelled
+        self._cancel_message: str | None = None
+
+    def get_loop(self) -> asyncio.AbstractEventLoop:
+        return self._loop
+
+    def done(self) -> bool:
+        return self._state != 0
+
+    def cancelled(self) -> bool:
+        return self._state == 2
+
+    def result(self) -> None:
+        if self._state == 2:
+            raise asyncio.CancelledError(*(() if self._cancel_message is None else (self._cancel_message,)))
+        if self._state == 0:
+            raise asyncio.InvalidStateError("the wake-up is not done")
+
+    def exception(self) -> BaseException | None:
+        self.result()
+        return None
+
+    def add_done_callback(self, fn: Callable[[Any], object], *, context: contextvars.Context | None = None) -> None:
+        if self._state:
+            self._loop.call_soon(fn, self, context=context)
+        else:
+            self._callbacks.append((fn, context))
+
+    def remove_done_callback(self, fn: Callable[[Any], object]) -> int:
+        kept = [(f, c) for f, c in self._callbacks if f != fn]
+        removed, self._callbacks = len(self._callbacks) - len(kept), kept
+        return removed
+
+    def cancel(self, msg: Any = None) -> bool:
+        if self._state:
+            return False
+        self._state, self._cancel_message = 2, msg
+        callbacks, self._callbacks = self._callbacks, []
+        for fn, context in callbacks:
+            self._loop.call_soon(fn, self, context=context)
+        return True
+
+    def fire(self) -> None:
+        """Done now: run the callbacks here (the waiting task's step among them), each in its own context."""
+        self._state = 1
+        callbacks, self._callbacks = self._callbacks, []
+        for fn, context in callbacks:
+            if context is None:
+                fn(self)
+            else:
+                context.run(fn, self)
+
+    def __await__(self) -> Generator[Any, None, None]:
+        if not self._state:
+            self._asyncio_future_blocking = True
+            yield self
+        return self.result()
+
+
 class TimerfdWaker:
     """A timerfd on CLOCK_MONOTONIC read by the loop (`add_reader`). Given a period, it is armed once as a
     periodic timer (absolute first expiry, `it_interval` the period) and armed again only when a deadline is off
@@ -102,8 +191,9 @@ class TimerfdWaker:
         self._loop = loop
         self._spec = _Itimerspec()  # reused: arming allocates nothing
         self._spec_ref = ctypes.byref(self._spec)
-        self._future: asyncio.Future[None] | None = None
+        self._future: _Wakeup | None = None
         self._deadline = 0.0  # of the pending sleep
+        self.woke = 0.0  # time.monotonic() when the last expiry was read [s] (the bench's stage stamps)
         self._base_ns = 0  # the armed timer's first expiry [ns, CLOCK_MONOTONIC] (0: disarmed)
         self._interval_ns = 0  # and its period (0: one-shot)
         self.expirations = 0  # timer expiries that ended a sleep (one per sleep that waited)
@@ -149,7 +239,7 @@ class TimerfdWaker:
         if deadline <= time.monotonic():
             await asyncio.sleep(0)
             return
-        fut = self._loop.create_future()
+        fut = _Wakeup(self._loop)
         self._future, self._deadline = fut, deadline
         self._arm_for(math.ceil(deadline * 1e9), period)  # rounded up: never before the deadline
         try:
@@ -166,15 +256,16 @@ class TimerfdWaker:
         except BlockingIOError:  # disarmed or re-armed after it fired: nothing to read
             return
         fut = self._future
+        self.woke = now = time.monotonic()
         # a periodic timer's expiry from before the pending deadline (it fired during an overrun) ends no sleep
-        if fut is None or fut.done() or time.monotonic() < self._deadline - 1e-6:
+        if fut is None or fut.done() or now < self._deadline - 1e-6:
             self.stray += 1
             return
-        while time.monotonic() < self._deadline:  # a grid expiry up to 2 ns early: never before the deadline
-            pass
+        while now < self._deadline:  # a grid expiry up to 2 ns early: never before the deadline
+            now = time.monotonic()
         self._future = None
         self.expirations += 1
-        fut.set_result(None)
+        fut.fire()  # the sleeping task resumes here, not at the loop's next round
 
     def close(self) -> None:
         if self._closed:
@@ -242,6 +333,128 @@ class ThreadWaker:
 def _wake(fut: asyncio.Future[None]) -> None:
     if not fut.done():
         fut.set_result(None)
+
+
+@dataclass(frozen=True)
+class RealtimeScheduling:
+    """A periodic context's opt-in real-time scheduling of the loop thread (OpenRTM-aist's
+    `exec_cxt.periodic.priority` and `exec_cxt.periodic.cpu_affinity`).
+
+    `priority` 1–99 runs the thread under SCHED_FIFO at that priority (sched_setscheduler(2)); 0, the default,
+    leaves it as it is (SCHED_OTHER). `cpu_affinity` the CPU numbers (0–1023) it may run on (sched_setaffinity);
+    empty, the default, leaves them as inherited. Bounds are checked here (ValueError naming the bound); whether
+    the system permits it is only known when applied (`hold`), and a refusal is a warning, not an error.
+
+    Every context of a process runs on the one loop thread, so the thread's scheduling is shared: `hold` and
+    `release` keep, per thread, what it had before the first hold and the holds in force; the thread runs at
+    the highest priority held and on the CPUs of the latest hold that names some, and gets its own scheduling
+    back when the last hold is released. The policy carries SCHED_RESET_ON_FORK: a thread or process started
+    from the loop thread meanwhile runs at normal priority. A SCHED_FIFO thread that never sleeps would starve
+    the machine's normal threads; the loop sleeps in epoll between cycles, and Linux's real-time throttling
+    (`/proc/sys/kernel/sched_rt_runtime_us`, 95 % by default) bounds a runaway cycle."""
+
+    priority: int = 0
+    cpu_affinity: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        p = self.priority
+        if isinstance(p, bool) or not isinstance(p, int) or not 0 <= p <= MAX_PRIORITY:
+            raise ValueError(
+                f"exec_cxt.periodic.priority must be an integer in [0, {MAX_PRIORITY}] (0: normal scheduling, "
+                f"1–{MAX_PRIORITY}: SCHED_FIFO), not {p!r}"
+            )
+        cpus = self.cpu_affinity
+        if not isinstance(cpus, tuple) or len(cpus) > MAX_CPU + 1:
+            raise ValueError(f"exec_cxt.periodic.cpu_affinity must list at most {MAX_CPU + 1} CPUs, not {cpus!r}")
+        for c in cpus:
+            if isinstance(c, bool) or not isinstance(c, int) or not 0 <= c <= MAX_CPU:
+                raise ValueError(
+                    f"exec_cxt.periodic.cpu_affinity: a CPU number is an integer in [0, {MAX_CPU}], not {c!r}"
+                )
+        object.__setattr__(self, "cpu_affinity", tuple(sorted(set(cpus))))
+
+    @staticmethod
+    def parse_cpus(text: str) -> tuple[int, ...]:
+        """OpenRTM's form, CPU numbers separated by commas ("0,1"; empty: none); ValueError otherwise."""
+        if len(text) > 8 * (MAX_CPU + 1):
+            raise ValueError(f"exec_cxt.periodic.cpu_affinity is over {8 * (MAX_CPU + 1)} characters")
+        items = [t.strip() for t in text.split(",") if t.strip()]
+        if not all(t.isdecimal() and len(t) <= 4 for t in items):
+            raise ValueError(f"exec_cxt.periodic.cpu_affinity {text!r} is not CPU numbers separated by commas")
+        return tuple(int(t) for t in items)
+
+    @property
+    def enabled(self) -> bool:
+        return bool(self.priority or self.cpu_affinity)
+
+    def describe(self) -> dict[str, Any]:
+        return {"priority": self.priority, "cpu_affinity": list(self.cpu_affinity)}
+
+    def hold(self, who: str) -> list[str]:
+        """Apply to the calling thread (with the holds already in force); the warnings of what the system
+        refused (the thread then keeps what it had). Release with `release` from the same thread."""
+        if not self.enabled:
+            return []
+        tid = threading.get_ident()
+        if tid not in _HELD:
+            try:
+                _HELD[tid] = (_current(), [])
+            except (AttributeError, OSError) as e:  # no sched_getscheduler on this system
+                return [f"{who}: real-time scheduling is not available here ({e}); running at normal priority"]
+        _HELD[tid][1].append(self)
+        return _apply(tid, who)
+
+    def release(self, who: str) -> list[str]:
+        """Withdraw one `hold` of the calling thread; the last one gives the thread its own scheduling back."""
+        tid = threading.get_ident()
+        held = _HELD.get(tid)
+        if held is None or self not in held[1]:
+            return []
+        held[1].remove(self)
+        warnings = _apply(tid, who)
+        if not held[1]:
+            del _HELD[tid]
+        return warnings
+
+
+# thread id → (its scheduling before the first hold: policy, priority, CPUs; the holds in force)
+_HELD: dict[int, tuple[tuple[int, int, frozenset[int]], list[RealtimeScheduling]]] = {}
+
+
+def _current() -> tuple[int, int, frozenset[int]]:
+    return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority, frozenset(os.sched_getaffinity(0))
+
+
+def _apply(tid: int, who: str) -> list[str]:
+    """Set the calling thread to what its holds ask (its own scheduling when none); the refusals, worded."""
+    (policy0, prio0, cpus0), holds = _HELD[tid]
+    prio = max((h.priority for h in holds), default=0)
+    cpus = next((h.cpu_affinity for h in reversed(holds) if h.cpu_affinity), ())
+    warnings = []
+    # SCHED_RESET_ON_FORK: threads and processes started from the loop thread (executor workers, a recorder's
+    # writer, subprocesses) start at normal priority, so only the loop runs real-time
+    fifo = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
+    policy, param = (fifo, prio) if prio else (policy0, prio0)
+    try:
+        if (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) != (policy, param):
+            os.sched_setscheduler(0, policy, os.sched_param(param))
+    except OSError as e:
+        warnings.append(
+            f"{who}: exec_cxt.periodic.priority {prio} refused by the system (SCHED_FIFO needs root, "
+            f"CAP_SYS_NICE or an RLIMIT_RTPRIO of at least {prio}, and a real-time budget in containers): {e}; "
+            f"running at normal priority"
+        )
+    want = frozenset(cpus) if cpus else cpus0
+    try:
+        if frozenset(os.sched_getaffinity(0)) != want:
+            os.sched_setaffinity(0, want)
+    except OSError as e:
+        allowed = sorted(os.sched_getaffinity(0))
+        warnings.append(
+            f"{who}: exec_cxt.periodic.cpu_affinity {','.join(map(str, cpus))} refused by the system (this "
+            f"process may run on CPUs {','.join(map(str, allowed))}): {e}; running on those"
+        )
+    return warnings
 
 
 def make_waker(loop: asyncio.AbstractEventLoop, name: str = "waker") -> Waker:
