@@ -190,7 +190,9 @@ def test_periodic_absolute_deadlines_no_drift(vrun) -> None:
     # every cycle starts exactly on t0 + k/40: a relative sleep would drift by 4 ms per cycle
     assert len(t) in (2400, 2401)
     assert max(abs(ti - (t0 + k / 40)) for k, ti in enumerate(t)) < 1e-6
-    assert ec.stats.overruns == 0
+    # virtual time spent in a cycle is no overrun; a cycle whose *wall* time passes the period is one (it would
+    # overrun on the real clock), which a machine under heavy load can cause: only then may one be counted
+    assert ec.stats.overruns == 0 or ec.stats.exec_max > 1 / 40
 
 
 def test_overrun_counted_and_no_catch_up_burst(vrun) -> None:
