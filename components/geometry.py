@@ -67,9 +67,11 @@ _STILL = 1e-9  # |vx| below this [m/s] is pure rotation
 _TIGHT = 1e6  # |κ| above this [1/m] (a turning circle under 1 µm) is pure rotation too; also keeps κ finite
 _DENSE = 4096  # pairs (arcs × obstacles) up to which all are computed at once
 _BLOCK = 16  # arcs (of the sorted curvatures) per block (`_Pieces`)
+_SEEDS = (1, 3)  # obstacles computed on all their arcs in each round of `_seeded`
 _FLAT = 1e-150  # [1/m] |κ| below this is a straight line in the formulas (they are exact to 1e-290 there)
 
 EXIT_TOLERANCE = 1e-9  # [m] free_ray_lengths: a contact interval ending closer than this ahead is behind
+
 
 def stopping_distance(vx: float | np.ndarray, acceleration: float) -> float | np.ndarray:
     """Path length [m] to stop from speed vx [m/s] at constant deceleration [m/s²]: vx² / (2a) (∞ beyond the
@@ -232,19 +234,46 @@ def _first_contacts(
     ks = kappa[order]
     ka = np.abs(ks)
     back = sign[order] < 0
-    lower = np.sqrt(q) - big_r  # s ≥ |O| − R on any arc
-    near = np.flatnonzero(lower <= horizon)
-    ob = _Obstacles(ox[near], oy[near], big_r[near], r2[near], q[near], lower[near], back, max(ka[0], ka[-1]))
+    if math.isfinite(horizon):  # s ≥ |O| − R on any arc: the obstacles farther than the horizon are left out
+        near = np.flatnonzero(np.sqrt(q) - big_r <= horizon)
+        ox, oy, big_r, r2, q = ox[near], oy[near], big_r[near], r2[near], q[near]
+    ob = _Obstacles(ox, oy, big_r, r2, q, back, max(ka[0], ka[-1]))
     j, a, b = ob.arcs(ks, horizon)
     cap = _g_limit(np.full(ks.shape, horizon), ka) if math.isfinite(horizon) else _g_unbounded(ka)
     least = cap.copy()
-    pieces = _Pieces(ob, ks, j, a, b)
-    for step in (pieces.most_promising, pieces.still_useful):  # a first least g for every arc, then the rest
-        p = step(least)
-        rows, cols = _pairs(pieces.obstacle[p], pieces.lo[p], pieces.hi[p])
-        if rows.size:
-            np.fmin.at(least, rows, ob.g(cols, ks[rows], back[rows] if ob.mixed else None))  # NaN: never met
+    if j.size:
+        j, a, b = _seeded(least, ob, ks, back, j, a, b)
+    if j.size:
+        pieces = _Pieces(ob, ks, j, a, b)
+        for step in (pieces.most_promising, pieces.still_useful):  # a first least g for every arc, then the rest
+            p = step(least)
+            ob.lower(least, ks, back, pieces.obstacle[p], pieces.lo[p], pieces.hi[p])
     return _lengths(least, cap, ka, horizon, order)
+
+
+def _seeded(
+    least: np.ndarray, ob: _Obstacles, ks: np.ndarray, back: np.ndarray, j: np.ndarray, a: np.ndarray, b: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Step 2 of the work, by whole obstacles: in rounds of _SEEDS, the obstacles of least bound over their whole
+    range [a, b) (`_Obstacles.bound`) lower `least` on every arc of their range, and then every obstacle whose
+    bound is not below the largest least g of its range is left out (it can lower no arc: least g only
+    decreases). Returns the obstacles left (j, a, b), for the pieces. On the bench's scenes one seed (the
+    obstacle most in the way) leaves none: a few dozen array operations instead of a few thousand pieces."""
+    bound = ob.bound(j, ks[a], ks[b - 1])
+    for count in _SEEDS:
+        if j.size <= count:
+            ob.lower(least, ks, back, j, a, b)
+            return j[:0], a[:0], b[:0]
+        seed = np.argpartition(bound, count - 1)[:count]
+        ob.lower(least, ks, back, j[seed], a[seed], b[seed])
+        bound[seed] = np.inf  # (done)
+        # the largest least g over each range [a, b): reduceat on (a, b) pairs, least padded for b = K
+        top = np.maximum.reduceat(np.append(least, -np.inf), np.column_stack((a, b)).ravel())[::2]
+        keep = np.flatnonzero(bound < top)
+        j, a, b, bound = j[keep], a[keep], b[keep], bound[keep]
+        if j.size == 0:
+            break
+    return j, a, b
 
 
 def _lengths(least: np.ndarray, cap: np.ndarray, ka: np.ndarray, horizon: float, order: np.ndarray) -> np.ndarray:
@@ -274,11 +303,10 @@ class _Obstacles:
         rr: np.ndarray,
         r2: np.ndarray,
         q: np.ndarray,
-        lower: np.ndarray,
         back: np.ndarray,
         k_top: float,
     ) -> None:
-        self.y, self.rr, self.r2, self.lower = y, rr, r2, lower
+        self.y, self.rr, self.r2, self.k_top = y, rr, r2, k_top
         self.half_q = (q - r2) / 2
         self.centre = y / self.half_q
         self.width = rr / self.half_q
@@ -286,19 +314,19 @@ class _Obstacles:
         # the x an arc sees (a backward arc sees the obstacle mirrored); |x| bounds both when directions mix
         self.x_bound = np.abs(x) if self.mixed else (-x if back[0] else x)
         self.x = x if self.mixed else self.x_bound
-        self.kmax = np.minimum(np.abs(self.centre) + self.width, k_top)  # the largest |κ| in each band
-        self.table = np.column_stack((self.centre, self.half_q, y, self.x_bound, r2))  # what _Pieces bounds with
+        self._table: np.ndarray | None = None
 
     def arcs(self, ks: np.ndarray, horizon: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The obstacles j, nearest first, that some arc of the sorted curvatures `ks` can meet before arc length
-        `horizon`, and the range [a, b) of those arcs: in the band |κ − κ*| < R/D', where g < G(horizon, κmax),
-        i.e. √(R² − (D'(κ − κ*))²) > −G·D' − x. Widened by a relative 1e-9: a range may hold an arc too many,
-        never one too few."""
+        """The obstacles j that some arc of the sorted curvatures `ks` can meet before arc length `horizon`, and
+        the range [a, b) of those arcs: in the band |κ − κ*| < R/D', where g < G(horizon, κmax) (κmax the
+        largest |κ| of the band), i.e. √(R² − (D'(κ − κ*))²) > −G·D' − x. Widened by a relative 1e-9: a range
+        may hold an arc too many, never one too few."""
         centre, half = self.centre, self.width
         j = np.flatnonzero((centre + half * (1 + 1e-9) >= ks[0]) & (centre - half * (1 + 1e-9) <= ks[-1]))
         centre, half = centre[j], half[j]
         if math.isfinite(horizon):
-            half_q, bound = self.half_q[j], _g_limit(np.full(j.shape, horizon), self.kmax[j])
+            kmax = np.minimum(np.abs(centre) + half, self.k_top)
+            half_q, bound = self.half_q[j], _g_limit(np.full(j.shape, horizon), kmax)
             m = np.where(np.isfinite(bound), -bound * half_q - self.x_bound[j], -np.inf)
             half = np.where(m > 0, np.sqrt(np.maximum(self.r2[j] - m * m, 0.0)) / half_q, half)
             half = np.where(m < self.rr[j], half, np.nan)  # m ≥ R: met on no arc before the horizon
@@ -306,8 +334,17 @@ class _Obstacles:
         a = np.searchsorted(ks, centre - half - pad, "left")
         b = np.searchsorted(ks, centre + half + pad, "right")  # NaN sorts last: a = b = K, no arc
         some = np.flatnonzero(b > a)
-        nearest = some[np.argsort(self.lower[j[some]])]
-        return j[nearest], a[nearest], b[nearest]
+        return j[some], a[some], b[some]
+
+    def bound(self, j: np.ndarray, k_lo: np.ndarray, k_hi: np.ndarray) -> np.ndarray:
+        """The least g obstacle j can have on arcs of curvature within [k_lo, k_hi]: at the κ there nearest to
+        the band's centre κ*, where the root √(R² − (D'κ − y)²) is largest, with the largest x any arc sees."""
+        if self._table is None:  # (one gather for the five)
+            self._table = np.column_stack((self.centre, self.half_q, self.y, self.x_bound, self.r2))
+        centre, half_q, y, x, r2 = self._table[j].T
+        k = np.minimum(np.maximum(centre, k_lo), k_hi)
+        w = half_q * k - y
+        return -(x + np.sqrt(np.maximum(r2 - w * w, 0.0))) / half_q
 
     def g(self, cols: np.ndarray, k: np.ndarray, back: np.ndarray | None) -> np.ndarray:
         """g = −(x + √(R² − (D'κ − y)²))/D' of each (obstacle, curvature) pair; NaN where they never meet."""
@@ -319,23 +356,28 @@ class _Obstacles:
         with np.errstate(invalid="ignore"):
             return -(x + np.sqrt(self.r2[cols] - w * w)) / half_q
 
+    def lower(
+        self, least: np.ndarray, ks: np.ndarray, back: np.ndarray, j: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> None:
+        """least[k] = min(least[k], g of obstacle j on arc k) for every arc k in [lo, hi) of each j (NaN: never
+        met, ignored)."""
+        rows, cols = _pairs(j, lo, hi)
+        if rows.size:
+            np.fmin.at(least, rows, self.g(cols, ks[rows], back[rows] if self.mixed else None))
+
 
 class _Pieces:
     """Each obstacle's range of arcs [a, b), cut into pieces at the edges of blocks of `_BLOCK` arcs (of the sorted
-    curvatures), nearest obstacles first. A piece's bound is the least g its obstacle can have on its arcs: at
-    the piece's κ nearest to the band's centre, where the root is largest (module docstring). A piece is worth
-    its pairs only if its bound is below the largest current least g among its arcs."""
+    curvatures). A piece's bound is the least g its obstacle can have on its arcs (`_Obstacles.bound`). A
+    piece is worth its pairs only if its bound is below the largest current least g among its arcs."""
 
     def __init__(self, ob: _Obstacles, ks: np.ndarray, j: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
         self.block, which = _pairs(np.arange(j.size), a // _BLOCK, (b - 1) // _BLOCK + 1)
-        self.obstacle = jj = j[which]
+        self.obstacle = j[which]
         start = self.block * _BLOCK
         self.lo = np.maximum(a[which], start)
         self.hi = np.minimum(b[which], start + _BLOCK)
-        centre, half_q, y, x, r2 = ob.table[jj].T  # (one gather for the five)
-        k = np.minimum(np.maximum(centre, ks[self.lo]), ks[self.hi - 1])
-        w = half_q * k - y
-        self.bound = -(x + np.sqrt(np.maximum(r2 - w * w, 0.0))) / half_q
+        self.bound = ob.bound(self.obstacle, ks[self.lo], ks[self.hi - 1])
         self.starts = np.arange(0, ks.size, _BLOCK)
 
     def most_promising(self, least: np.ndarray) -> np.ndarray:
