@@ -215,7 +215,8 @@ def _dense_contacts(
     with np.errstate(invalid="ignore"):
         g = -(ox * sign[:, None] + np.sqrt(r2 - w * w)) / half_q
     least = np.fmin.reduce(g, axis=1, initial=np.inf)
-    return _lengths(least, _g_limit(np.full(ka.shape, horizon), ka), ka, horizon, np.arange(ka.size))
+    cap = _g_limit(np.full(ka.shape, horizon), ka) if math.isfinite(horizon) else _g_unbounded(ka)
+    return _lengths(least, cap, ka, horizon, None)
 
 
 def _first_contacts(
@@ -264,9 +265,10 @@ def _seeded(
         if j.size <= count:
             ob.lower(least, ks, back, j, a, b)
             return j[:0], a[:0], b[:0]
-        seed = np.argpartition(bound, count - 1)[:count]
-        ob.lower(least, ks, back, j[seed], a[seed], b[seed])
-        bound[seed] = np.inf  # (done)
+        seeds = np.argpartition(bound, count - 1)[:count] if count > 1 else [int(np.argmin(bound))]
+        for i in seeds:  # (a few: each a slice of contiguous arcs, no scatter)
+            ob.lower_range(least, ks, back, int(j[i]), int(a[i]), int(b[i]))
+        bound[seeds] = np.inf  # (done)
         # the largest least g over each range [a, b): reduceat on (a, b) pairs, least padded for b = K
         top = np.maximum.reduceat(np.append(least, -np.inf), np.column_stack((a, b)).ravel())[::2]
         keep = np.flatnonzero(bound < top)
@@ -276,11 +278,17 @@ def _seeded(
     return j, a, b
 
 
-def _lengths(least: np.ndarray, cap: np.ndarray, ka: np.ndarray, horizon: float, order: np.ndarray) -> np.ndarray:
-    """The arc lengths of the least g of each arc, in the callers' order; ∞ beyond the horizon."""
+def _lengths(
+    least: np.ndarray, cap: np.ndarray, ka: np.ndarray, horizon: float, order: np.ndarray | None
+) -> np.ndarray:
+    """The arc lengths of the least g of each arc, in the callers' order (`order`: where each goes; None: as
+    they are); ∞ beyond the horizon."""
     s = _arc_length(least, ka)
+    s = np.where((least < cap) & (s <= horizon), s, np.inf)
+    if order is None:
+        return s
     out = np.empty_like(s)
-    out[order] = np.where((least < cap) & (s <= horizon), s, np.inf)
+    out[order] = s
     return out
 
 
@@ -356,6 +364,17 @@ class _Obstacles:
         with np.errstate(invalid="ignore"):
             return -(x + np.sqrt(self.r2[cols] - w * w)) / half_q
 
+    def lower_range(self, least: np.ndarray, ks: np.ndarray, back: np.ndarray, j: int, lo: int, hi: int) -> None:
+        """`lower` for one obstacle j and its arcs [lo, hi), on slices (the same formula, element by element)."""
+        half_q = self.half_q[j]
+        w = half_q * ks[lo:hi] - self.y[j]
+        x = self.x[j]
+        if self.mixed:
+            x = np.where(back[lo:hi], -x, x)
+        with np.errstate(invalid="ignore"):
+            g = -(x + np.sqrt(self.r2[j] - w * w)) / half_q
+        np.fmin(least[lo:hi], g, out=least[lo:hi])
+
     def lower(
         self, least: np.ndarray, ks: np.ndarray, back: np.ndarray, j: np.ndarray, lo: np.ndarray, hi: np.ndarray
     ) -> None:
@@ -414,11 +433,10 @@ def _arc_length(g: np.ndarray, ka: np.ndarray) -> np.ndarray:
     """s = θ/|κ| with θ/2 = atan(−|κ|/g) where g < 0 (met within the first half turn; 2/(−g) on a straight
     line), (π + 2·atan(g/|κ|))/|κ| where g ≥ 0 (past the half turn; ∞ on a straight line)."""
     safe = np.maximum(ka, _FLAT)  # atan(c|κ|)/|κ| = c to far better than float precision below it
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
         s = 2 * np.arctan(-safe / g) / safe
-    past = g >= 0
-    if past.any():
-        with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+        past = g >= 0
+        if past.any():
             s[past] = (np.pi + 2 * np.arctan(g[past] / safe[past])) / ka[past]
     return s
 
