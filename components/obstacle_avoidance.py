@@ -148,6 +148,7 @@ RESUME_AFTER = 0.25  # [s] without input: the next input starts a new avoidance 
 DEFAULT_RATE = 40.0  # [Hz] the cycle assumed when the context has no rate (a stepped context)
 MAX_SAMPLES = 24  # per axis of the velocity grid (module docstring: bounded work)
 MAX_NEAREST = 1024  # obstacles each velocity pair is checked against (module docstring: bounded work)
+FEW_ARCS = 32  # arcs up to which a batch is computed as it is, repeats and all (`_distinct_free`)
 SENSOR_HALF_FOV = math.radians(135.0)  # the seed's URG sees ±135°: no heading beyond is known to be free
 HEADING_STEP = math.radians(5.0)  # the headings compared by `freest_heading`
 MARK_EVERY = 0.1  # [s] how often Progress keeps the dead-reckoned position, at least
@@ -340,9 +341,9 @@ class _Window:
         )
         vs = np.linspace(self.v_lo, v_hi, max(1, p.speed_samples))
         ws = np.linspace(self.w_lo, self.w_hi, max(1, p.turn_samples))
-        v, w = (a.ravel() for a in np.meshgrid(vs, ws, indexing="ij"))
-        self.v = v = np.append(v, np.clip(vx_cmd, self.v_lo, v_hi))
-        self.w = w = np.append(w, np.clip(va_cmd, self.w_lo, self.w_hi))
+        # the grid in row-major order (speed by speed), then the command clipped to the window
+        self.v = v = np.concatenate((np.repeat(vs, ws.size), [min(max(vx_cmd, self.v_lo), v_hi)]))
+        self.w = w = np.concatenate((np.tile(ws, vs.size), [min(max(va_cmd, self.w_lo), self.w_hi)]))
         # Only obstacles within the longest length that matters (scoring or stopping) can change the answer.
         reach_of = np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2]
         self.near = obstacles[reach_of <= max(p.reach, float(p.need(v_hi))) + p.margin]
@@ -466,21 +467,42 @@ def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> in
         return int(order[np.argmax(score[order])])  # nothing left to check: the best candidate (first on ties)
     order = order[np.argsort(-score[order], kind="stable")]
     start, size = 0, 16
+    together = len(obstacles) <= MAX_NEAREST  # (then no check of the batch leaves an obstacle out: below)
     while start < order.size:
         idx = order[start : start + size]
-        if s_probe is None:
-            need = probe_need[idx]
-            ok = need <= _body_free(probe[idx], w[idx], obstacles, radius, need, float(probe.min()))
+        if s_probe is None and together and idx.size <= FEW_ARCS // 2:  # (a big batch: own arcs only if needed)
+            ok = _probes_and_own_arcs(window, idx, radius)
         else:
-            ok = np.ones(idx.size, dtype=bool)
-        slow = np.flatnonzero(ok & (probe[idx] != v[idx]))
-        if slow.size:
-            j = idx[slow]
-            ok[slow] = own_need[j] <= _body_free(v[j], w[j], obstacles, radius, own_need[j])
+            if s_probe is None:
+                need = probe_need[idx]
+                ok = need <= _body_free(probe[idx], w[idx], obstacles, radius, need, float(probe.min()))
+            else:
+                ok = np.ones(idx.size, dtype=bool)
+            slow = np.flatnonzero(ok & (probe[idx] != v[idx]))
+            if slow.size:
+                j = idx[slow]
+                ok[slow] = own_need[j] <= _body_free(v[j], w[j], obstacles, radius, own_need[j])
         if ok.any():
             return int(idx[int(np.argmax(ok))])
         start, size = start + size, order.size
     return None
+
+
+def _probes_and_own_arcs(window: _Window, idx: np.ndarray, radius: float) -> np.ndarray:
+    """Whether each pair idx is open with contact at `radius` + r (`_best_open`): its probe admissible and, below
+    half speed, its own arc too, all in one call of the geometry (each costs its fixed part, issue 13). The
+    call sees the obstacles within the longest need of both kinds: each arc's free length is exact up to its
+    own need all the same, so the answers are those of two calls, as long as neither would have left an
+    obstacle out (at most MAX_NEAREST obstacles: the caller's `together`)."""
+    v, w, probe = window.v, window.w, window.probe
+    slow = np.flatnonzero(probe[idx] != v[idx])
+    j = idx[slow]
+    need = np.concatenate((window.probe_need[idx], window.own_need[j]))
+    arcs_v, arcs_w = np.concatenate((probe[idx], v[j])), np.concatenate((w[idx], w[j]))
+    met = need <= _body_free(arcs_v, arcs_w, window.near, radius, need, float(probe.min()))
+    ok = met[: idx.size]
+    ok[slow] &= met[idx.size :]
+    return ok
 
 
 def _body_free(
@@ -507,11 +529,20 @@ def _distinct_free(
 ) -> np.ndarray:
     """free_arc_lengths, computed once per distinct arc when v is a probe floored at `floor_v` (half speed):
     below it all probes of a turn rate are the same arc (plan_velocity, 3), so a window from standstill has
-    turn_samples + 1 probes, not S·T + 1."""
-    if floor_v is None or np.count_nonzero(v == floor_v) < 2:
+    turn_samples + 1 probes, not S·T + 1. A batch of a few arcs is computed as it is (finding the repeats
+    would cost more than they do); each arc's free length does not depend on the others of its batch."""
+    at = v == floor_v if floor_v is not None and v.size > FEW_ARCS else None
+    if at is None or np.count_nonzero(at) < 2:
         return free_arc_lengths(v, w, obstacles, radius)
-    arcs, index = np.unique(v + 1j * w, return_inverse=True)  # (complex: one sort, no row views)
-    return free_arc_lengths(arcs.real, arcs.imag, obstacles, radius)[index]
+    turns, index = np.unique(w[at], return_inverse=True)  # the floored probes differ only in turn rate
+    rest = np.flatnonzero(~at)
+    s = free_arc_lengths(
+        np.concatenate((np.full(turns.size, floor_v), v[rest])), np.concatenate((turns, w[rest])), obstacles, radius
+    )
+    out = np.empty(v.shape)
+    out[at] = s[index]
+    out[rest] = s[turns.size :]
+    return out
 
 
 def _way_out(
@@ -965,7 +996,7 @@ def _merge(obs: np.ndarray, d: np.ndarray, count: int, keep_out: float) -> np.nd
 def _cell_keys(rho: np.ndarray, phi: np.ndarray, beta: float) -> np.ndarray:
     """The cell of side `beta` of each obstacle (merge_obstacles), as one integer: ring · sectors + sector."""
     sectors = int(2 * math.pi / beta) + 1
-    return np.floor(rho / beta).astype(np.int64) * sectors + np.floor(phi / beta).astype(np.int64)
+    return (rho / beta).astype(np.int64) * sectors + (phi / beta).astype(np.int64)  # (ρ, φ ≥ 0: truncation floors)
 
 
 def _occupied_cells(rho: np.ndarray, phi: np.ndarray, beta: float) -> int:
