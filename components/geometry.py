@@ -158,36 +158,47 @@ def free_arc_lengths(
     obs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
     if vx.size == 1:
         return np.array([free_arc_length(float(vx[0]), float(va[0]), obs, body_radius, horizon)])
-    out = np.full(vx.shape, np.inf)
     if obs.shape[0] == 0:
-        return out
-    ox, oy = obs[:, 0], obs[:, 1]
-    big_r = body_radius + obs[:, 2]
+        return np.full(vx.shape, np.inf)
+    ox, oy, rad = np.ascontiguousarray(obs.T)  # (contiguous columns: every operation below reads them)
+    big_r = body_radius + rad
     r2 = big_r * big_r
     q = ox * ox + oy * oy
     if (q <= r2).any():  # already touching: no arc is free, and rotation sweeps nothing new
-        out[:] = 0.0
-        return out
+        return np.zeros(vx.shape)
     speed = np.abs(vx)
     sign = np.where(vx < 0, -1.0, 1.0)
     rot = (speed < _STILL) | (np.abs(va) / _TIGHT > speed)
-    arc = np.flatnonzero(~rot)
     horizon = float(horizon)
+    if vx.ndim == 1 and not rot.any():  # the usual case: every command an arc, no gathers
+        return _contacts(va * sign / speed, sign, ox, oy, big_r, r2, q, horizon)
+    out = np.full(vx.shape, np.inf)
+    arc = np.flatnonzero(~rot)
     if arc.size == 1:
         k = int(arc[0])
-        out[k] = _one_arc(float(va[k] * sign[k] / speed[k]), float(sign[k]), ox, oy, r2, q, horizon)
+        out.flat[k] = _one_arc(
+            float(va.flat[k] * sign.flat[k] / speed.flat[k]), float(sign.flat[k]), ox, oy, r2, q, horizon
+        )
     elif arc.size > 1:
-        every = arc.size == vx.size and vx.ndim == 1  # (the usual case: no gathers)
-        kappa = va * sign / speed if every else va[arc] * sign[arc] / speed[arc]
-        sign = sign if every else sign[arc]
-        if arc.size * ox.size <= _DENSE:
-            lengths = _dense_contacts(kappa, sign, ox, oy, r2, q, horizon)
-        else:
-            lengths = _first_contacts(kappa, sign, ox, oy, big_r, r2, q, horizon)
-        if every:
-            return lengths
-        out[arc] = lengths
+        va, sign, speed = va.ravel()[arc], sign.ravel()[arc], speed.ravel()[arc]
+        out.flat[arc] = _contacts(va * sign / speed, sign, ox, oy, big_r, r2, q, horizon)
     return out
+
+
+def _contacts(
+    kappa: np.ndarray,
+    sign: np.ndarray,
+    ox: np.ndarray,
+    oy: np.ndarray,
+    big_r: np.ndarray,
+    r2: np.ndarray,
+    q: np.ndarray,
+    horizon: float,
+) -> np.ndarray:
+    """s_free of K > 1 arcs: every pair at once when they are few, else the pruned search."""
+    if kappa.size * ox.size <= _DENSE:
+        return _dense_contacts(kappa, sign, ox, oy, r2, q, horizon)
+    return _first_contacts(kappa, sign, ox, oy, big_r, r2, q, horizon)
 
 
 def _one_arc(
