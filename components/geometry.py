@@ -67,11 +67,9 @@ _STILL = 1e-9  # |vx| below this [m/s] is pure rotation
 _TIGHT = 1e6  # |κ| above this [1/m] (a turning circle under 1 µm) is pure rotation too; also keeps κ finite
 _DENSE = 4096  # pairs (arcs × obstacles) up to which all are computed at once
 _BLOCK = 16  # arcs (of the sorted curvatures) per block (`_Pieces`)
-_SEEDS = (1, 3)  # obstacles computed on all their arcs in each round of `_seeded`
 _FLAT = 1e-150  # [1/m] |κ| below this is a straight line in the formulas (they are exact to 1e-290 there)
 
 EXIT_TOLERANCE = 1e-9  # [m] free_ray_lengths: a contact interval ending closer than this ahead is behind
-
 
 def stopping_distance(vx: float | np.ndarray, acceleration: float) -> float | np.ndarray:
     """Path length [m] to stop from speed vx [m/s] at constant deceleration [m/s²]: vx² / (2a) (∞ beyond the
@@ -228,6 +226,9 @@ def _dense_contacts(
     least = np.fmin.reduce(g, axis=1, initial=np.inf)
     cap = _g_limit(np.full(ka.shape, horizon), ka) if math.isfinite(horizon) else _g_unbounded(ka)
     return _lengths(least, cap, ka, horizon, None)
+
+
+_SEEDS = (1, 3)  # obstacles computed on all their arcs in each round of `_seeded`
 
 
 def _first_contacts(

@@ -981,9 +981,10 @@ def _merge(obs: np.ndarray, d: np.ndarray, count: int, keep_out: float) -> np.nd
     widest = 2 * math.pi + float(rho.max())  # one cell holds everything
     beta = max(math.sqrt(2 * math.pi * max(float(rho.max()), 1e-3) / count) / 4, 1e-4)
     while True:
-        circles = _occupied_cells(rho, phi, min(beta, widest))  # a lower bound of the circles: cheap to count
+        key = _cell_keys(rho, phi, min(beta, widest))
+        circles = _occupied_cells(key)  # a lower bound of the circles: cheap to count
         if circles <= count:
-            merged = _merge_cells(obs, rho, phi, min(beta, widest), keep_out)
+            merged = _merge_cells(obs, key, keep_out)
             if len(merged) <= count:
                 return merged
             circles = len(merged)
@@ -999,25 +1000,31 @@ def _cell_keys(rho: np.ndarray, phi: np.ndarray, beta: float) -> np.ndarray:
     return (rho / beta).astype(np.int64) * sectors + (phi / beta).astype(np.int64)  # (ρ, φ ≥ 0: truncation floors)
 
 
-def _occupied_cells(rho: np.ndarray, phi: np.ndarray, beta: float) -> int:
-    """How many cells of side `beta` hold an obstacle: the circles `_merge_cells` makes, except that a cell
-    it leaves unmerged (too close to the body) gives one circle per obstacle, so never more than it makes.
+def _occupied_cells(key: np.ndarray) -> int:
+    """How many cells hold an obstacle (`key`: each one's cell, `_cell_keys`): the circles `_merge_cells` makes,
+    except that a cell it leaves unmerged (too close to the body) gives one circle per obstacle, so never more.
     A pass that only counts costs a sort; one that merges, a dozen reductions more (issue 13)."""
-    key = np.sort(_cell_keys(rho, phi, beta))
+    key = np.sort(key)
     return int(np.count_nonzero(key[1:] != key[:-1])) + 1
 
 
-def _merge_cells(obs: np.ndarray, rho: np.ndarray, phi: np.ndarray, beta: float, keep_out: float) -> np.ndarray:
-    """One circle per occupied cell of side `beta` (merge_obstacles), except cells whose circle would come
-    within keep_out of the robot's centre: their obstacles as they are."""
-    key = _cell_keys(rho, phi, beta)
+def _merge_cells(obs: np.ndarray, key: np.ndarray, keep_out: float) -> np.ndarray:
+    """One circle per occupied cell (`key`: each obstacle's, `_cell_keys`; merge_obstacles), except cells whose
+    circle would come within keep_out of the robot's centre: their obstacles as they are."""
     order = np.argsort(key, kind="stable")
-    k, o = key[order], obs[order]
-    starts = np.concatenate(([True], k[1:] != k[:-1]))
-    first, group = np.flatnonzero(starts), np.cumsum(starts) - 1
-    mid = (np.minimum.reduceat(o[:, :2], first) + np.maximum.reduceat(o[:, :2], first)) / 2  # (x and y at once)
-    cx, cy = mid[:, 0], mid[:, 1]
-    r = np.maximum.reduceat(np.hypot(o[:, 0] - cx[group], o[:, 1] - cy[group]) + o[:, 2], first)
-    size = np.diff(np.append(first, len(o)))
+    k = key[order]
+    x, y, rad = obs.T.take(order, axis=1)  # (contiguous columns, one gather)
+    starts = np.empty(k.size, dtype=bool)
+    starts[0] = True
+    np.not_equal(k[1:], k[:-1], out=starts[1:])
+    first = np.flatnonzero(starts)
+    size = np.diff(first, append=k.size)
+    group = np.repeat(np.arange(first.size), size)
+    cx = (np.minimum.reduceat(x, first) + np.maximum.reduceat(x, first)) / 2  # the middle of the bounding box
+    cy = (np.minimum.reduceat(y, first) + np.maximum.reduceat(y, first)) / 2
+    r = np.maximum.reduceat(np.hypot(x - cx[group], y - cy[group]) + rad, first)
     close = (size > 1) & (np.hypot(cx, cy) - r <= keep_out)  # the body would overlap it: not merged
-    return np.concatenate((np.column_stack((cx, cy, r))[~close], o[close[group]]))
+    if not close.any():
+        return np.column_stack((cx, cy, r))
+    held = close[group]
+    return np.concatenate((np.column_stack((cx, cy, r))[~close], np.column_stack((x[held], y[held], rad[held]))))
