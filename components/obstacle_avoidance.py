@@ -114,6 +114,7 @@ way out's extra free length, escaping, stuck); before the first obstacle list th
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 from dataclasses import dataclass, field, fields
@@ -207,21 +208,30 @@ def freest_heading(
     that some heading meets, ψ* is the open heading that needs the least turning, on a tie (±ψ) the side of
     `prefer` (left when 0); when none meets any need, the freest one (largest L). So the robot turns away from
     what is near, to the nearest way out."""
-    steps = round(SENSOR_HALF_FOV / HEADING_STEP)
-    headings = HEADING_STEP * np.arange(-steps, steps + 1)  # (ψ = 0 exactly)
-    if not ahead:
-        headings = headings[np.abs(headings) > HEADING_STEP / 2]
+    headings, order = _headings(1.0 if prefer >= 0 else -1.0, ahead)
     obs = relax_overlaps(obstacles, body_radius)
     cap = max(needs)  # beyond the longest need no length matters: farther obstacles are left out, L capped
     obs = obs[np.hypot(obs[:, 0], obs[:, 1]) - obs[:, 2] - body_radius <= cap]
     free = np.minimum(free_ray_lengths(headings, obs, body_radius), cap)
-    side = 1.0 if prefer >= 0 else -1.0
-    order = np.lexsort((-side * headings, np.round(np.abs(headings), 9)))  # least turning, then the side
     for need in needs:
         ok = np.flatnonzero(free[order] >= need)
         if ok.size:
             return float(headings[order[ok[0]]]), True, headings, free
     return float(headings[int(np.argmax(free))]), False, headings, free
+
+
+@functools.cache
+def _headings(side: float, ahead: bool) -> tuple[np.ndarray, np.ndarray]:
+    """`freest_heading`'s headings and their order (least turning, then `side`, ±1), which depend on nothing
+    else: built once per (side, ahead), read-only."""
+    steps = round(SENSOR_HALF_FOV / HEADING_STEP)
+    headings = HEADING_STEP * np.arange(-steps, steps + 1)  # (ψ = 0 exactly)
+    if not ahead:
+        headings = headings[np.abs(headings) > HEADING_STEP / 2]
+    order = np.lexsort((-side * headings, np.round(np.abs(headings), 9)))  # least turning, then the side
+    headings.setflags(write=False)
+    order.setflags(write=False)
+    return headings, order
 
 
 @dataclass(frozen=True)
@@ -907,7 +917,14 @@ def call_reach(vx_cmd: float, p: AvoidanceParams) -> float:
     here is the plan of the whole list, neither cut nor merged, and each term left out or short fails that)."""
     v = max(vx_cmd, 0.0)
     command = max(v * p.predict_time, float(p.need(v)))
-    return max(command, p.reach, float(p.need(p.max_speed)), max(p.needs)) + p.margin
+    return max(command, _window_reach(p)) + p.margin
+
+
+@functools.lru_cache(maxsize=16)
+def _window_reach(p: AvoidanceParams) -> float:
+    """`call_reach` without the command's term, which depends on the parameters alone: computed once per
+    parameter set (a changed parameter is another AvoidanceParams, hence another entry)."""
+    return max(p.reach, float(p.need(p.max_speed)), max(p.needs))
 
 
 def bounded_obstacles(
