@@ -158,6 +158,14 @@ def free_arc_lengths(
         return np.array([free_arc_length(float(vx[0]), float(va[0]), obs, body_radius, horizon)])
     if obs.shape[0] == 0:
         return np.full(vx.shape, np.inf)
+    # one error state for everything below (each numpy error state costs a context switch): NaN is "never met"
+    # (an obstacle off an arc's band), ∞ an unbounded arc length; neither reaches the result as NaN
+    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+        return _batch(vx, va, obs, body_radius, float(horizon))
+
+
+def _batch(vx: np.ndarray, va: np.ndarray, obs: np.ndarray, body_radius: float, horizon: float) -> np.ndarray:
+    """free_arc_lengths of K > 1 commands against N > 0 obstacles."""
     ox, oy, rad = np.ascontiguousarray(obs.T)  # (contiguous columns: every operation below reads them)
     big_r = body_radius + rad
     r2 = big_r * big_r
@@ -167,7 +175,6 @@ def free_arc_lengths(
     speed = np.abs(vx)
     sign = np.where(vx < 0, -1.0, 1.0)
     rot = (speed < _STILL) | (np.abs(va) / _TIGHT > speed)
-    horizon = float(horizon)
     if vx.ndim == 1 and not rot.any():  # the usual case: every command an arc, no gathers
         return _contacts(va * sign / speed, sign, ox, oy, big_r, r2, q, horizon)
     out = np.full(vx.shape, np.inf)
@@ -221,9 +228,7 @@ def _dense_contacts(
     ka = np.abs(kappa)
     half_q = (q - r2) / 2
     w = half_q * kappa[:, None] - oy
-    with np.errstate(invalid="ignore"):
-        g = -(ox * sign[:, None] + np.sqrt(r2 - w * w)) / half_q
-    least = np.fmin.reduce(g, axis=1, initial=np.inf)
+    least = -np.fmax.reduce((ox * sign[:, None] + np.sqrt(r2 - w * w)) / half_q, axis=1, initial=-np.inf)  # (−g)
     cap = _g_limit(np.full(ka.shape, horizon), ka) if math.isfinite(horizon) else _g_unbounded(ka)
     return _lengths(least, cap, ka, horizon, None)
 
@@ -373,8 +378,7 @@ class _Obstacles:
         x = self.x[cols]
         if back is not None:
             x = np.where(back, -x, x)
-        with np.errstate(invalid="ignore"):
-            return -(x + np.sqrt(self.r2[cols] - w * w)) / half_q
+        return -(x + np.sqrt(self.r2[cols] - w * w)) / half_q
 
     def lower_range(self, least: np.ndarray, ks: np.ndarray, back: np.ndarray, j: int, lo: int, hi: int) -> None:
         """`lower` for one obstacle j and its arcs [lo, hi), on slices (the same formula, element by element)."""
@@ -383,8 +387,7 @@ class _Obstacles:
         x = self.x[j]
         if self.mixed:
             x = np.where(back[lo:hi], -x, x)
-        with np.errstate(invalid="ignore"):
-            g = -(x + np.sqrt(self.r2[j] - w * w)) / half_q
+        g = -(x + np.sqrt(self.r2[j] - w * w)) / half_q
         np.fmin(least[lo:hi], g, out=least[lo:hi])
 
     def lower(
@@ -428,9 +431,8 @@ def _g_limit(limit: np.ndarray, ka: np.ndarray) -> np.ndarray:
     """G(T, |κ|) = −|κ|/tan(T|κ|/2) (−2/T on a straight line), +∞ where T|κ| ≥ 2π, raised by a relative 1e-9:
     a pair is met before arc length T exactly when g < G (s grows with g), and G grows with |κ|."""
     curved = ka > _FLAT  # below: −|κ|/tan(T|κ|/2) = −2/T to far better than 1e-9
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        half_angle = np.where(curved, limit * ka / 2, 0.0)
-        bound = np.where(curved, -ka / np.tan(np.minimum(half_angle, 3.0)), -2 / limit)
+    half_angle = np.where(curved, limit * ka / 2, 0.0)
+    bound = np.where(curved, -ka / np.tan(np.minimum(half_angle, 3.0)), -2 / limit)
     bound = np.where(half_angle < 3.0, bound, np.inf)  # 3 < π: the last 0.14 rad of the turn unbounded
     return bound + 1e-9 * np.abs(bound) + 1e-300
 
@@ -445,11 +447,10 @@ def _arc_length(g: np.ndarray, ka: np.ndarray) -> np.ndarray:
     """s = θ/|κ| with θ/2 = atan(−|κ|/g) where g < 0 (met within the first half turn; 2/(−g) on a straight
     line), (π + 2·atan(g/|κ|))/|κ| where g ≥ 0 (past the half turn; ∞ on a straight line)."""
     safe = np.maximum(ka, _FLAT)  # atan(c|κ|)/|κ| = c to far better than float precision below it
-    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
-        s = 2 * np.arctan(-safe / g) / safe
-        past = g >= 0
-        if past.any():
-            s[past] = (np.pi + 2 * np.arctan(g[past] / safe[past])) / ka[past]
+    s = 2 * np.arctan(-safe / g) / safe
+    past = g >= 0
+    if past.any():
+        s[past] = (np.pi + 2 * np.arctan(g[past] / safe[past])) / ka[past]
     return s
 
 
