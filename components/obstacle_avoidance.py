@@ -355,13 +355,17 @@ class _Window:
         self.v = v = np.concatenate((np.repeat(vs, ws.size), [min(max(vx_cmd, self.v_lo), v_hi)]))
         self.w = w = np.concatenate((np.tile(ws, vs.size), [min(max(va_cmd, self.w_lo), self.w_hi)]))
         # Only obstacles within the longest length that matters (scoring or stopping) can change the answer.
-        reach_of = np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2]
-        self.near = obstacles[reach_of <= max(p.reach, float(p.need(v_hi))) + p.margin]
+        dist = np.hypot(obstacles[:, 0], obstacles[:, 1])
+        reach_of = dist - obstacles[:, 2]
+        seen = reach_of <= max(p.reach, float(p.need(v_hi))) + p.margin
+        self.near = obstacles[seen]
+        # |O| and |O| − r of the near ones, which every check of the call filters by (computed once)
+        self.near_dist, self.near_reach = dist[seen], reach_of[seen]
         # A pure rotation goes nowhere, so its free length is that of the arc it turns into: probed at half
         # speed; so is a slow one (a tight circle at a crawl never meets anything, which says nothing of the way).
         self.probe = np.maximum(v, p.max_speed / 2)
         self.own_need, self.probe_need = p.need(v), p.need(self.probe)
-        self.has_room = not _inside(self.near, p.margin)
+        self.has_room = not bool((self.near_dist < p.margin + self.near[:, 2]).any())  # (room entered: no)
         self.s_roomy = self._roomy_lengths()
         self.body_blocked = False  # open_pair found no forward pair open with the body: every probe was judged
         va_target = min(max(va_cmd, -p.max_turn_rate), p.max_turn_rate)  # the heading term stays in [0, 1]
@@ -409,7 +413,7 @@ class _Window:
         if self.v_lo >= self.p.max_speed / 2:  # the row's arcs are their own probes: s_roomy has them (issue 13)
             free = np.minimum(self.s_roomy[row], cap)
         else:
-            free = np.minimum(_body_free(self.v[row], self.w[row], self.near, self.p.margin, cap), cap)
+            free = np.minimum(_body_free(self, self.v[row], self.w[row], self.p.margin, cap), cap)
         best = int(row[np.lexsort((-self.score[row], -free))[0]])
         return Plan(float(self.v[best]), float(self.w[best]), "room")
 
@@ -426,7 +430,7 @@ class _Window:
         if self.body_blocked and self.v_lo >= p.max_speed / 2:  # the row's arcs are their own probes, all judged
             ok = np.zeros(row.shape, dtype=bool)  # inadmissible with the body already (issue 13: a call less)
         else:
-            ok = need <= _body_free(self.v[row], self.w[row], self.near, p.body_radius, need)
+            ok = need <= _body_free(self, self.v[row], self.w[row], p.body_radius, need)
         if ok.any():
             best = int(row[ok][np.argmax(self.score[row][ok])])
             return Plan(float(self.v[best]), float(self.w[best]), "tight")
@@ -449,11 +453,6 @@ class _Window:
         )
 
 
-def _inside(obstacles: np.ndarray, radius: float) -> bool:
-    """Whether the robot's centre is within radius + r of some obstacle (its room is already entered)."""
-    return bool((np.hypot(obstacles[:, 0], obstacles[:, 1]) < radius + obstacles[:, 2]).any())
-
-
 def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> int | None:
     """The best-scoring forward pair that is open with contact at `radius` + r (plan_velocity, 3), or None. The
     candidates are judged in descending score (ties in grid order), the first 16, then all the others at
@@ -467,7 +466,7 @@ def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> in
     candidates = v > 0
     if s_probe is not None:  # the probes are known: only the pairs whose probe is admissible need a look
         candidates &= probe_need <= s_probe
-    elif not (np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2] <= probe_need.max() + radius).any():
+    elif not (window.near_reach <= probe_need.max() + radius).any():
         order = np.flatnonzero(candidates)  # nothing within any stopping need: every pair is open
         return int(order[np.argmax(score[order])]) if order.size else None
     order = np.flatnonzero(candidates)
@@ -485,13 +484,13 @@ def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> in
         else:
             if s_probe is None:
                 need = probe_need[idx]
-                ok = need <= _body_free(probe[idx], w[idx], obstacles, radius, need, float(probe.min()))
+                ok = need <= _body_free(window, probe[idx], w[idx], radius, need, float(probe.min()))
             else:
                 ok = np.ones(idx.size, dtype=bool)
             slow = np.flatnonzero(ok & (probe[idx] != v[idx]))
             if slow.size:
                 j = idx[slow]
-                ok[slow] = own_need[j] <= _body_free(v[j], w[j], obstacles, radius, own_need[j])
+                ok[slow] = own_need[j] <= _body_free(window, v[j], w[j], radius, own_need[j])
         if ok.any():
             return int(idx[int(np.argmax(ok))])
         start, size = start + size, order.size
@@ -509,25 +508,25 @@ def _probes_and_own_arcs(window: _Window, idx: np.ndarray, radius: float) -> np.
     j = idx[slow]
     need = np.concatenate((window.probe_need[idx], window.own_need[j]))
     arcs_v, arcs_w = np.concatenate((probe[idx], v[j])), np.concatenate((w[idx], w[j]))
-    met = need <= _body_free(arcs_v, arcs_w, window.near, radius, need, float(probe.min()))
+    met = need <= _body_free(window, arcs_v, arcs_w, radius, need, float(probe.min()))
     ok = met[: idx.size]
     ok[slow] &= met[idx.size :]
     return ok
 
 
 def _body_free(
+    window: _Window,
     v: np.ndarray,
     w: np.ndarray,
-    obstacles: np.ndarray,
     radius: float,
     need: np.ndarray,
     floor_v: float | None = None,
 ) -> np.ndarray:
-    """s_free [m] of the arcs (v, w) with contact at radius + r (obstacles already within it: never closer than
-    now, geometry.relax_overlaps), exact up to max(need): only the obstacles that close can make a free length
-    shorter than that (ℓ = |O| − R ≤ s_free)."""
+    """s_free [m] of the arcs (v, w) with contact at radius + r against the window's near obstacles (those
+    already within it: never closer than now, geometry.relax_overlaps), exact up to max(need): only the
+    obstacles that close can make a free length shorter than that (ℓ = |O| − R ≤ s_free)."""
     # (relaxing only shrinks radii, so what is out of reach before it is after it too)
-    obs = obstacles[np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2] <= float(need.max()) + radius]
+    obs = window.near[window.near_reach <= float(need.max()) + radius]
     if len(obs) == 0:
         return np.full(v.shape, np.inf)
     obs, known = nearest_obstacles(relax_overlaps(obs, radius), radius, MAX_NEAREST)
