@@ -477,16 +477,17 @@ def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> in
     order = order[np.argsort(-score[order], kind="stable")]
     start, size = 0, 16
     together = len(obstacles) <= MAX_NEAREST  # (then no check of the batch leaves an obstacle out: below)
+    floored = bool(probe.max() == window.p.max_speed / 2)  # every probe at half speed: T + 1 distinct arcs
     while start < order.size:
         idx = order[start : start + size]
         if s_probe is None and together and idx.size <= FEW_ARCS // 2:  # (a big batch: own arcs only if needed)
-            ok = _probes_and_own_arcs(window, idx, radius)
+            ok, s_probe = _probes_and_own_arcs(window, idx, radius, floored)
         else:
             if s_probe is None:
                 need = probe_need[idx]
                 ok = need <= _body_free(window, probe[idx], w[idx], radius, need, float(probe.min()))
             else:
-                ok = np.ones(idx.size, dtype=bool)
+                ok = probe_need[idx] <= s_probe[idx]
             slow = np.flatnonzero(ok & (probe[idx] != v[idx]))
             if slow.size:
                 j = idx[slow]
@@ -497,21 +498,27 @@ def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> in
     return None
 
 
-def _probes_and_own_arcs(window: _Window, idx: np.ndarray, radius: float) -> np.ndarray:
+def _probes_and_own_arcs(
+    window: _Window, idx: np.ndarray, radius: float, every_probe: bool
+) -> tuple[np.ndarray, np.ndarray | None]:
     """Whether each pair idx is open with contact at `radius` + r (`_best_open`): its probe admissible and, below
     half speed, its own arc too, all in one call of the geometry (each costs its fixed part, issue 13). The
     call sees the obstacles within the longest need of both kinds: each arc's free length is exact up to its
     own need all the same, so the answers are those of two calls, as long as neither would have left an
-    obstacle out (at most MAX_NEAREST obstacles: the caller's `together`)."""
+    obstacle out (at most MAX_NEAREST obstacles: the caller's `together`). With `every_probe` (every probe
+    floored at half speed, so at most turn_samples + 1 distinct arcs) the call judges every pair's probe, and
+    their free lengths come back for the later batches; else None."""
     v, w, probe = window.v, window.w, window.probe
     slow = np.flatnonzero(probe[idx] != v[idx])
     j = idx[slow]
-    need = np.concatenate((window.probe_need[idx], window.own_need[j]))
-    arcs_v, arcs_w = np.concatenate((probe[idx], v[j])), np.concatenate((w[idx], w[j]))
-    met = need <= _body_free(window, arcs_v, arcs_w, radius, need, float(probe.min()))
-    ok = met[: idx.size]
-    ok[slow] &= met[idx.size :]
-    return ok
+    probes = slice(None) if every_probe else idx
+    need = np.concatenate((window.probe_need[probes], window.own_need[j]))
+    arcs_v, arcs_w = np.concatenate((probe[probes], v[j])), np.concatenate((w[probes], w[j]))
+    s = _body_free(window, arcs_v, arcs_w, radius, need, float(probe.min()))
+    count = need.size - j.size
+    ok = (need[:count] <= s[:count])[idx] if every_probe else need[:count] <= s[:count]
+    ok[slow] &= need[count:] <= s[count:]
+    return ok, (s[:count] if every_probe else None)
 
 
 def _body_free(
