@@ -287,7 +287,9 @@ def _seeded(
             ob.lower_range(least, ks, back, int(j[i]), int(a[i]), int(b[i]))
         bound[seeds] = np.inf  # (done)
         # the largest least g over each range [a, b): reduceat on (a, b) pairs, least padded for b = K
-        top = np.maximum.reduceat(np.append(least, -np.inf), np.column_stack((a, b)).ravel())[::2]
+        ends = np.empty(2 * a.size, dtype=a.dtype)
+        ends[0::2], ends[1::2] = a, b
+        top = np.maximum.reduceat(np.concatenate((least, [-np.inf])), ends)[::2]
         keep = np.flatnonzero(bound < top)
         j, a, b, bound = j[keep], a[keep], b[keep], bound[keep]
         if j.size == 0:
@@ -301,7 +303,7 @@ def _lengths(
     """The arc lengths of the least g of each arc, in the callers' order (`order`: where each goes; None: as
     they are); ∞ beyond the horizon."""
     s = _arc_length(least, ka)
-    s = np.where((least < cap) & (s <= horizon), s, np.inf)
+    s = np.where((least < cap) & (s <= horizon) if math.isfinite(horizon) else least < cap, s, np.inf)
     if order is None:
         return s
     out = np.empty_like(s)
@@ -339,22 +341,27 @@ class _Obstacles:
         # the x an arc sees (a backward arc sees the obstacle mirrored); |x| bounds both when directions mix
         self.x_bound = np.abs(x) if self.mixed else (-x if back[0] else x)
         self.x = x if self.mixed else self.x_bound
-        self._table: np.ndarray | None = None
 
     def arcs(self, ks: np.ndarray, horizon: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The obstacles j that some arc of the sorted curvatures `ks` can meet before arc length `horizon`, and
         the range [a, b) of those arcs: in the band |κ − κ*| < R/D', where g < G(horizon, κmax) (κmax the
         largest |κ| of the band), i.e. √(R² − (D'(κ − κ*))²) > −G·D' − x. Widened by a relative 1e-9: a range
-        may hold an arc too many, never one too few."""
+        may hold an arc too many, never one too few. Without a horizon the bands alone (a band that misses the
+        curvatures gets an empty range: a = b = 0 or K)."""
         centre, half = self.centre, self.width
+        if not math.isfinite(horizon):
+            pad = 1e-12 + 1e-9 * (np.abs(centre) + half)
+            a = np.searchsorted(ks, centre - half - pad, "left")
+            b = np.searchsorted(ks, centre + half + pad, "right")
+            some = np.flatnonzero(b > a)
+            return some, a[some], b[some]
         j = np.flatnonzero((centre + half * (1 + 1e-9) >= ks[0]) & (centre - half * (1 + 1e-9) <= ks[-1]))
         centre, half = centre[j], half[j]
-        if math.isfinite(horizon):
-            kmax = np.minimum(np.abs(centre) + half, self.k_top)
-            half_q, bound = self.half_q[j], _g_limit(np.full(j.shape, horizon), kmax)
-            m = np.where(np.isfinite(bound), -bound * half_q - self.x_bound[j], -np.inf)
-            half = np.where(m > 0, np.sqrt(np.maximum(self.r2[j] - m * m, 0.0)) / half_q, half)
-            half = np.where(m < self.rr[j], half, np.nan)  # m ≥ R: met on no arc before the horizon
+        kmax = np.minimum(np.abs(centre) + half, self.k_top)
+        half_q, bound = self.half_q[j], _g_limit(np.full(j.shape, horizon), kmax)
+        m = np.where(np.isfinite(bound), -bound * half_q - self.x_bound[j], -np.inf)
+        half = np.where(m > 0, np.sqrt(np.maximum(self.r2[j] - m * m, 0.0)) / half_q, half)
+        half = np.where(m < self.rr[j], half, np.nan)  # m ≥ R: met on no arc before the horizon
         pad = 1e-12 + 1e-9 * (np.abs(centre) + half)
         a = np.searchsorted(ks, centre - half - pad, "left")
         b = np.searchsorted(ks, centre + half + pad, "right")  # NaN sorts last: a = b = K, no arc
@@ -364,9 +371,7 @@ class _Obstacles:
     def bound(self, j: np.ndarray, k_lo: np.ndarray, k_hi: np.ndarray) -> np.ndarray:
         """The least g obstacle j can have on arcs of curvature within [k_lo, k_hi]: at the κ there nearest to
         the band's centre κ*, where the root √(R² − (D'κ − y)²) is largest, with the largest x any arc sees."""
-        if self._table is None:  # (one gather for the five)
-            self._table = np.column_stack((self.centre, self.half_q, self.y, self.x_bound, self.r2))
-        centre, half_q, y, x, r2 = self._table[j].T
+        centre, half_q, y, x, r2 = self.centre[j], self.half_q[j], self.y[j], self.x_bound[j], self.r2[j]
         k = np.minimum(np.maximum(centre, k_lo), k_hi)
         w = half_q * k - y
         return -(x + np.sqrt(np.maximum(r2 - w * w, 0.0))) / half_q
