@@ -1036,15 +1036,18 @@ def _merge_cells(obs: np.ndarray, key: np.ndarray, keep_out: float) -> np.ndarra
     circle would come within keep_out of the robot's centre: their obstacles as they are."""
     order = np.argsort(key, kind="stable")
     k = key[order]
-    x, y, rad = obs.T.take(order, axis=1)  # (contiguous columns, one gather)
+    columns = obs.T.take(order, axis=1)  # (x, y, r) as contiguous rows, one gather
+    x, y, rad = columns
     starts = np.empty(k.size, dtype=bool)
     starts[0] = True
     np.not_equal(k[1:], k[:-1], out=starts[1:])
     first = np.flatnonzero(starts)
-    size = np.diff(first, append=k.size)
+    size = np.empty(first.size, dtype=first.dtype)
+    size[:-1] = first[1:] - first[:-1]
+    size[-1] = k.size - first[-1]
     group = np.repeat(np.arange(first.size), size)
-    cx = (np.minimum.reduceat(x, first) + np.maximum.reduceat(x, first)) / 2  # the middle of the bounding box
-    cy = (np.minimum.reduceat(y, first) + np.maximum.reduceat(y, first)) / 2
+    xy = columns[:2]  # the middle of each cell's bounding box, x and y at once
+    cx, cy = (np.minimum.reduceat(xy, first, axis=1) + np.maximum.reduceat(xy, first, axis=1)) / 2
     r = np.maximum.reduceat(np.hypot(x - cx[group], y - cy[group]) + rad, first)
     close = (size > 1) & (np.hypot(cx, cy) - r <= keep_out)  # the body would overlap it: not merged
     if not close.any():
