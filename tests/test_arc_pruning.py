@@ -6,6 +6,7 @@ with and without a horizon. And the work it does there, counted in pairs."""
 from __future__ import annotations
 
 import math
+from typing import Any
 from unittest import mock
 
 import numpy as np
@@ -13,6 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import rtcpy_components.geometry as geometry
+import rtcpy_components.obstacle_avoidance as oa
 from rtcpy_components.geometry import free_arc_lengths
 from rtcpy_components.obstacle_avoidance import dynamic_window
 
@@ -107,18 +109,38 @@ def test_the_pruned_search_finds_the_first_contact_of_every_pair(scene, window, 
     np.testing.assert_allclose(got, np.where(every <= horizon, every, np.inf), rtol=1e-9, atol=1e-12)
 
 
-def count_pairs(v: np.ndarray, w: np.ndarray, obs: np.ndarray, body: float, horizon: float) -> int:
-    """The (arc, obstacle) pairs whose g is computed, the unit of work of the search."""
-    pairs = [0]
-    real = geometry._Obstacles.g
+def count_work(v: np.ndarray, w: np.ndarray, obs: np.ndarray, body: float, horizon: float) -> tuple[int, int]:
+    """The (arc, obstacle) pairs whose g is computed (by gathers or, for the seeds, on slices), the unit of work
+    of the search; and the pieces built (the per-block bounds, which cost more than the pairs they save when
+    the seeds have left nothing to prune)."""
+    pairs, pieces = [0], [0]
+    real_g, real_range, real_pieces = geometry._Obstacles.g, geometry._Obstacles.lower_range, geometry._Pieces.__init__
 
     def counted(self: geometry._Obstacles, cols: np.ndarray, *rest: object) -> np.ndarray:
         pairs[0] += cols.size
-        return real(self, cols, *rest)  # type: ignore[arg-type]
+        return real_g(self, cols, *rest)  # type: ignore[arg-type]
 
-    with mock.patch.object(geometry._Obstacles, "g", counted):
+    def counted_range(self: geometry._Obstacles, least: np.ndarray, ks: np.ndarray, back: np.ndarray, j: int,
+                      lo: int, hi: int) -> None:  # fmt: skip
+        pairs[0] += hi - lo
+        real_range(self, least, ks, back, j, lo, hi)
+
+    def counted_pieces(self: geometry._Pieces, *args: Any) -> None:
+        real_pieces(self, *args)
+        pieces[0] += self.bound.size
+
+    with (
+        mock.patch.object(geometry._Obstacles, "g", counted),
+        mock.patch.object(geometry._Obstacles, "lower_range", counted_range),
+        mock.patch.object(geometry._Pieces, "__init__", counted_pieces),
+    ):
         free_arc_lengths(v, w, obs, body, horizon)
-    return pairs[0]
+    return pairs[0], pieces[0]
+
+
+def count_pairs(v: np.ndarray, w: np.ndarray, obs: np.ndarray, body: float, horizon: float) -> int:
+    """The pairs of `count_work`."""
+    return count_work(v, w, obs, body, horizon)[0]
 
 
 def test_blocked_scenes_cost_a_few_percent_of_the_pairs() -> None:
@@ -139,3 +161,47 @@ def test_blocked_scenes_cost_a_few_percent_of_the_pairs() -> None:
     for name, obs in scenes.items():
         pairs = count_pairs(v, w, obs, 0.3, 1.2)
         assert pairs <= 0.03 * v.size * len(obs), (name, pairs)
+
+
+@settings(max_examples=60, deadline=None)
+@given(scene=cluttered_scenes(), window=windows(), horizon=st.one_of(st.just(math.inf), st.floats(0.05, 4.0)))
+def test_the_pruned_search_is_the_least_over_all_pairs_bit_for_bit(scene, window, horizon) -> None:
+    """Seeding, culling by whole obstacles and by pieces choose which pairs to compute, never what a pair gives:
+    the result is, to the last bit, that of computing every (arc, obstacle) pair with the same formula (the
+    dense path, forced for any size). Also on a few scattered obstacles (the pieces then do the work)."""
+    obs, body = scene
+    v, w = window
+    for o in (obs, obs[:: max(1, len(obs) // 40)]):
+        got = free_arc_lengths(v, w, o, body, horizon)
+        with mock.patch.object(geometry, "_DENSE", 10**12):
+            every = free_arc_lengths(v, w, o, body, horizon)
+        np.testing.assert_array_equal(got, every)
+
+
+def bench_window(last: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """The 20 × 20 window (and the command) of bench/dwa.py's ObstacleAvoidance from `last` (a moving robot:
+    every probe its own arc)."""
+    from bench import dwa
+
+    window = oa._Window(0.4, 0.0, np.zeros((0, 3)), dwa.P, last, dwa.DT)
+    return window.probe, window.w
+
+
+def test_on_the_bench_scenes_one_obstacle_seeds_the_search_and_no_piece_is_built() -> None:
+    """issue 13: on every scene class of the bench (scans of walls close on three sides, a corridor narrower
+    than three body widths, the default corridor, a dense field of 1,081 points; merged as the planner merges
+    them) the window's 401 probes with room are settled by at most four seed obstacles of least bound, each on
+    all of its arcs, and every other obstacle is left out by its bound: no piece is built (before: 795 to 4,323
+    pieces per call, each bound computed, for a few hundred pairs)."""
+    from bench import dwa
+
+    v, w = bench_window(dwa.LAST)
+    for name, obstacles in dwa.scenes().items():
+        reach = oa.call_reach(0.4, dwa.P)
+        obs = oa.bounded_obstacles(obstacles, body_radius=dwa.P.body_radius, speed_samples=20, turn_samples=20,
+                                   reach=reach)  # fmt: skip
+        assert obs is not None
+        relaxed = geometry.relax_overlaps(obs, dwa.P.margin)  # (as _Window._roomy_lengths: never closer than now)
+        pairs, pieces = count_work(v, w, relaxed, dwa.P.margin, math.inf)
+        assert pieces == 0, name
+        assert 0 < pairs <= 4 * v.size, (name, pairs)
