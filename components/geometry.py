@@ -29,13 +29,17 @@ is met before arc length T exactly when g < G(T, |κ|) = −|κ|/tan(T|κ|/2) (�
 G grows with |κ|. So, with the arcs sorted by κ,
 1. only obstacles with |O| − R ≤ H (s ≥ |O| − R on any arc) whose band meets the arcs' curvatures are kept, and
    each only for the arcs of its band on which g < G(H, κmax) is possible (√(R² − (D'(κ − κ*))²) > −G·D' − x);
-2. each obstacle's arcs are cut into pieces at blocks of 16 arcs; a piece's bound is the least g its obstacle can
-   have there (at the piece's κ nearest to κ*, where the root is largest);
-3. the piece of least bound in each block gives every arc a first least g; then the pieces whose bound is below
-   the largest least g of their block are computed, the others cannot lower any.
-Few pairs (K·N ≤ 4096) are all computed at once instead. Every step keeps all pairs that can be first, so the
-result is that of all K × N pairs (tests/test_geometry.py compares them), while a blocked scene of 401 arcs and
-1081 scan points costs a few thousand pairs instead of 430,000.
+2. each obstacle's bound over its whole range of arcs is the least g it can have there (at the range's κ nearest
+   to κ*, where the root is largest, with the largest x); the obstacle of least bound is computed on all its
+   arcs (a seed; then three more), and every obstacle whose bound is not below the largest least g over its
+   range is left out (least g only decreases): on the scenes of issue 13 one seed leaves none;
+3. what is left is cut into pieces at blocks of 16 arcs, each with the bound of step 2 over its arcs; the piece
+   of least bound in each block gives every arc a first least g; then the pieces whose bound is below the
+   largest least g of their block are computed, the others cannot lower any.
+Few pairs (K·N ≤ 4096) are all computed at once instead. Every step keeps all pairs that can be first and
+computes each pair by the same formula, so the result is, to the last bit, that of all K × N pairs
+(tests/test_arc_pruning.py compares them), while a blocked scene of 401 arcs and 1081 scan points costs a few
+hundred pairs and a few dozen array operations instead of 430,000 pairs.
 
 `nearest_obstacles` bounds N for a caller that checks many commands (ObstacleAvoidance), conservatively: any arc
 reaches obstacle j no sooner than its lower bound ℓ_j = |O_j| − R_j (the centre moves at most s from the origin
