@@ -11,14 +11,28 @@ Scene classes (a UTM-30LX scan from the robot, one obstacle r = 0.05 m per beam,
 - dense field: 1,081 random points within 2 m.
 The robot drives at 0.35 m/s (the window's arcs are nearly straight); the same scenes from standstill (tight
 turning circles: the window reaches v = 0) are timed too, ours only (the loop's cost does not change).
+
+Before and after a change: with RTCPY_BENCH_BEFORE=<git revision> (e.g. main), the components of that revision
+are loaded beside this tree's and each scene's plan_velocity is timed for both, interleaved round by round
+(the least of 15 rounds of 20 calls each), their plans checked equal, and the ratio printed.
 """
 
 from __future__ import annotations
 
+import importlib
 import inspect
+import io
 import math
+import os
+import shutil
+import subprocess
+import sys
+import tarfile
+import tempfile
+import time
 from collections.abc import Callable
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -160,7 +174,73 @@ def ours_velocity(obstacles: np.ndarray, last: tuple[float, float]) -> tuple[flo
     return p.vx, p.va
 
 
+ARCHIVE_LIMIT = 20_000_000  # [bytes] the components/ of a revision, at most (bench_before)
+
+
+def _components_of(revision: str, into: str) -> ModuleType:
+    """obstacle_avoidance of `revision`'s components/, unpacked into the directory `into` as the package
+    before_components (so that it imports its own geometry and velocity)."""
+    archive = subprocess.run(
+        ["git", "-C", str(ROOT), "archive", revision, "components"], capture_output=True, check=True, timeout=60
+    ).stdout
+    if len(archive) > ARCHIVE_LIMIT:
+        raise ValueError(f"components/ of {revision} is {len(archive)} bytes, over {ARCHIVE_LIMIT}")
+    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+        tar.extractall(into, filter="data")
+    os.rename(os.path.join(into, "components"), os.path.join(into, "before_components"))
+    sys.path.insert(0, into)
+    try:
+        return importlib.import_module("before_components.obstacle_avoidance")
+    finally:
+        sys.path.remove(into)
+
+
+def _interleaved(fns: tuple[Callable[[], object], ...], rounds: int = 15, number: int = 20) -> list[float]:
+    """The least CPU time [s] per call of each of `fns` over `rounds` rounds, the functions taking turns in each
+    round (so that a busy spell of the machine weighs on all of them alike)."""
+    best = [math.inf] * len(fns)
+    for _ in range(rounds):
+        for i, fn in enumerate(fns):
+            t = time.thread_time()
+            for _ in range(number):
+                fn()
+            best[i] = min(best[i], (time.thread_time() - t) / number)
+    return best
+
+
+def bench_before(revision: str) -> None:
+    """plan_velocity of `revision` against this tree's on each scene class, moving and from standstill: the
+    same plan, and the times side by side (module docstring)."""
+    into = tempfile.mkdtemp(prefix="rtcpy-bench-before-")
+    try:
+        before = _components_of(revision, into)
+        p_before = before.AvoidanceParams(**{f: getattr(P, f) for f in P.__dataclass_fields__})
+        print(f"dwa: plan_velocity of {revision} and of this tree, interleaved, least of 15 rounds")
+        for name, obstacles in scenes().items():
+            for last, how in ((LAST, "moving"), ((0.0, 0.0), "standstill")):
+                old = before.plan_velocity(0.4, 0.0, obstacles, p_before, last=last, dt=DT)
+                new = plan_velocity(0.4, 0.0, obstacles, P, last=last, dt=DT)
+                same = (old.vx, old.va, old.kind, old.heading) == (new.vx, new.va, new.kind, new.heading)
+                t_old, t_new = _interleaved(
+                    (
+                        lambda o=obstacles, w=last: before.plan_velocity(0.4, 0.0, o, p_before, last=w, dt=DT),
+                        lambda o=obstacles, w=last: plan_velocity(0.4, 0.0, o, P, last=w, dt=DT),
+                    )
+                )
+                print(
+                    f"  {name + ', ' + how:<34} before {t_old * 1e3:6.3f} ms   now {t_new * 1e3:6.3f} ms   "
+                    f"×{t_old / t_new:5.2f}   {'same plan' if same else f'PLANS DIFFER: {old} / {new}'}"
+                )
+    finally:
+        shutil.rmtree(into)  # (made above)
+        for module in [m for m in sys.modules if m.split(".")[0] == "before_components"]:
+            del sys.modules[module]
+
+
 def run() -> dict[str, float]:
+    if os.environ.get("RTCPY_BENCH_BEFORE"):
+        bench_before(os.environ["RTCPY_BENCH_BEFORE"])
+        print()
     figures: dict[str, float] = {}
     print("dwa: plan_velocity (400 samples, 3 s horizon) vs the loop DWA, CPU time, per scene class")
     ours_all, ratios = [], []
