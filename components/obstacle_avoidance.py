@@ -102,9 +102,11 @@ arcs and headings a call may check, with the way out's), the obstacles beyond th
 looks (`call_reach`) are left out, and the rest, if still too many, merged into that many conservative
 circles (`merge_obstacles`: each one inside a merged circle, none dropped, none that the body overlaps; when that
 cannot be done, brake), so a call hands the geometry at most WORK_BUDGET = 800,000 (arc, obstacle) pairs.
-Measured on this project's shared 2-core machine: on the
-corridor scene of `python -m bench dwa` (1081 obstacles) about 0.6 ms at 20 × 20, as before the way out was
-added. Before the bound, speed_samples = 100 000 took 3.5 s and 2.7 GB per call.
+Measured on this project's shared 2-core machine (`python -m bench dwa`, 1081 obstacles, 20 × 20): about 0.3 ms
+on the corridor scene, 0.5 ms with walls close on three sides, 0.8 ms in a dense field (issue 13: each geometry
+call costs a few dozen array operations whatever its size, so a call hands the geometry few batches: a small
+batch's probes and own arcs together, every probe at once when all are floored at half speed). Before the
+bound, speed_samples = 100 000 took 3.5 s and 2.7 GB per call.
 
 Decisions where the seed is silent: no reverse driving (above); the dynamic window is around the last output,
 and a new avoidance (no input for RESUME_AFTER = 0.25 s, as after ObstacleMonitor's WAITING) starts from
