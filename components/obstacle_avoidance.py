@@ -213,7 +213,7 @@ def freest_heading(
     headings, order = _headings(1.0 if prefer >= 0 else -1.0, ahead)
     obs = relax_overlaps(obstacles, body_radius)
     cap = max(needs)  # beyond the longest need no length matters: farther obstacles are left out, L capped
-    obs = obs[np.hypot(obs[:, 0], obs[:, 1]) - obs[:, 2] - body_radius <= cap]
+    obs = np.compress(np.hypot(obs[:, 0], obs[:, 1]) - obs[:, 2] - body_radius <= cap, obs, axis=0)
     free = np.minimum(free_ray_lengths(headings, obs, body_radius), cap)
     for need in needs:
         ok = np.flatnonzero(free[order] >= need)
@@ -326,7 +326,7 @@ def _command_is_free(vx: float, va: float, obstacles: np.ndarray, p: AvoidancePa
         return False
     horizon = max(vx * p.predict_time, vx * vx / (2 * p.acceleration) + p.space)
     reach = np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2]  # ≤ any arc's way to each obstacle
-    return free_arc_length(vx, va, obstacles[reach <= horizon + p.margin], p.margin) > horizon
+    return free_arc_length(vx, va, np.compress(reach <= horizon + p.margin, obstacles, axis=0), p.margin) > horizon
 
 
 class _Window:
@@ -360,7 +360,7 @@ class _Window:
         dist = np.hypot(obstacles[:, 0], obstacles[:, 1])
         reach_of = dist - obstacles[:, 2]
         seen = reach_of <= max(p.reach, float(p.need(v_hi))) + p.margin
-        self.near = obstacles[seen]
+        self.near = np.compress(seen, obstacles, axis=0)  # (rows by compress: a boolean index is slower)
         # |O| and |O| − r of the near ones, which every check of the call filters by (computed once)
         self.near_dist, self.near_reach = dist[seen], reach_of[seen]
         # A pure rotation goes nowhere, so its free length is that of the arc it turns into: probed at half
@@ -535,7 +535,7 @@ def _body_free(
     already within it: never closer than now, geometry.relax_overlaps), exact up to max(need): only the
     obstacles that close can make a free length shorter than that (ℓ = |O| − R ≤ s_free)."""
     # (relaxing only shrinks radii, so what is out of reach before it is after it too)
-    obs = window.near[window.near_reach <= float(need.max()) + radius]
+    obs = np.compress(window.near_reach <= float(need.max()) + radius, window.near, axis=0)
     if len(obs) == 0:
         return np.full(v.shape, np.inf)
     obs, known = nearest_obstacles(relax_overlaps(obs, radius), radius, MAX_NEAREST)
@@ -951,7 +951,7 @@ def bounded_obstacles(
     d = np.hypot(obstacles[:, 0], obstacles[:, 1])
     if math.isfinite(reach):
         seen = d - obstacles[:, 2] <= reach
-        obstacles, d = obstacles[seen], d[seen]
+        obstacles, d = np.compress(seen, obstacles, axis=0), d[seen]  # (rows by compress: 4× a boolean index)
         if len(obstacles) <= count:
             return obstacles
     return _merge(obstacles, d, count, body_radius + MERGE_CLEARANCE)
@@ -1055,4 +1055,5 @@ def _merge_cells(obs: np.ndarray, key: np.ndarray, keep_out: float) -> np.ndarra
     if not close.any():
         return np.column_stack((cx, cy, r))
     held = close[group]
-    return np.concatenate((np.column_stack((cx, cy, r))[~close], np.column_stack((x[held], y[held], rad[held]))))
+    merged = np.compress(~close, np.column_stack((cx, cy, r)), axis=0)
+    return np.concatenate((merged, np.column_stack((x[held], y[held], rad[held]))))
