@@ -479,7 +479,9 @@ def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> in
     order = order[np.argsort(-score[order], kind="stable")]
     start, size = 0, 16
     together = len(obstacles) <= MAX_NEAREST  # (then no check of the batch leaves an obstacle out: below)
-    floored = bool(probe.max() == window.p.max_speed / 2)  # every probe at half speed: T + 1 distinct arcs
+    half = window.p.max_speed / 2
+    floored = bool(probe.max() == half)  # every probe at half speed: T + 1 distinct arcs
+    repeats = half if probe.min() == half else None  # only floored probes repeat (`_distinct_free`)
     while start < order.size:
         idx = order[start : start + size]
         if s_probe is None and together and idx.size <= FEW_ARCS // 2:  # (a big batch: own arcs only if needed)
@@ -487,7 +489,7 @@ def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> in
         else:
             if s_probe is None:
                 need = probe_need[idx]
-                ok = need <= _body_free(window, probe[idx], w[idx], radius, need, float(probe.min()))
+                ok = need <= _body_free(window, probe[idx], w[idx], radius, need, repeats)
             else:
                 ok = probe_need[idx] <= s_probe[idx]
             slow = np.flatnonzero(ok & (probe[idx] != v[idx]))
