@@ -29,13 +29,17 @@ is met before arc length T exactly when g < G(T, |κ|) = −|κ|/tan(T|κ|/2) (�
 G grows with |κ|. So, with the arcs sorted by κ,
 1. only obstacles with |O| − R ≤ H (s ≥ |O| − R on any arc) whose band meets the arcs' curvatures are kept, and
    each only for the arcs of its band on which g < G(H, κmax) is possible (√(R² − (D'(κ − κ*))²) > −G·D' − x);
-2. each obstacle's arcs are cut into pieces at blocks of 16 arcs; a piece's bound is the least g its obstacle can
-   have there (at the piece's κ nearest to κ*, where the root is largest);
-3. the piece of least bound in each block gives every arc a first least g; then the pieces whose bound is below
-   the largest least g of their block are computed, the others cannot lower any.
-Few pairs (K·N ≤ 4096) are all computed at once instead. Every step keeps all pairs that can be first, so the
-result is that of all K × N pairs (tests/test_geometry.py compares them), while a blocked scene of 401 arcs and
-1081 scan points costs a few thousand pairs instead of 430,000.
+2. each obstacle's bound over its whole range of arcs is the least g it can have there (at the range's κ nearest
+   to κ*, where the root is largest, with the largest x); the obstacle of least bound is computed on all its
+   arcs (a seed; then three more), and every obstacle whose bound is not below the largest least g over its
+   range is left out (least g only decreases): on the scenes of issue 13 one seed leaves none;
+3. what is left is cut into pieces at blocks of 16 arcs, each with the bound of step 2 over its arcs; the piece
+   of least bound in each block gives every arc a first least g; then the pieces whose bound is below the
+   largest least g of their block are computed, the others cannot lower any.
+Few pairs (K·N ≤ 4096) are all computed at once instead. Every step keeps all pairs that can be first and
+computes each pair by the same formula, so the result is, to the last bit, that of all K × N pairs
+(tests/test_arc_pruning.py compares them), while a blocked scene of 401 arcs and 1081 scan points costs a few
+hundred pairs and a few dozen array operations instead of 430,000 pairs.
 
 `nearest_obstacles` bounds N for a caller that checks many commands (ObstacleAvoidance), conservatively: any arc
 reaches obstacle j no sooner than its lower bound ℓ_j = |O_j| − R_j (the centre moves at most s from the origin
@@ -156,36 +160,54 @@ def free_arc_lengths(
     obs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
     if vx.size == 1:
         return np.array([free_arc_length(float(vx[0]), float(va[0]), obs, body_radius, horizon)])
-    out = np.full(vx.shape, np.inf)
     if obs.shape[0] == 0:
-        return out
-    ox, oy = obs[:, 0], obs[:, 1]
-    big_r = body_radius + obs[:, 2]
+        return np.full(vx.shape, np.inf)
+    # one error state for everything below (each numpy error state costs a context switch): NaN is "never met"
+    # (an obstacle off an arc's band), ∞ an unbounded arc length; neither reaches the result as NaN
+    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+        return _batch(vx, va, obs, body_radius, float(horizon))
+
+
+def _batch(vx: np.ndarray, va: np.ndarray, obs: np.ndarray, body_radius: float, horizon: float) -> np.ndarray:
+    """free_arc_lengths of K > 1 commands against N > 0 obstacles."""
+    ox, oy, rad = np.ascontiguousarray(obs.T)  # (contiguous columns: every operation below reads them)
+    big_r = body_radius + rad
     r2 = big_r * big_r
     q = ox * ox + oy * oy
     if (q <= r2).any():  # already touching: no arc is free, and rotation sweeps nothing new
-        out[:] = 0.0
-        return out
+        return np.zeros(vx.shape)
     speed = np.abs(vx)
     sign = np.where(vx < 0, -1.0, 1.0)
     rot = (speed < _STILL) | (np.abs(va) / _TIGHT > speed)
+    if vx.ndim == 1 and not rot.any():  # the usual case: every command an arc, no gathers
+        return _contacts(va * sign / speed, sign, ox, oy, big_r, r2, q, horizon)
+    out = np.full(vx.shape, np.inf)
     arc = np.flatnonzero(~rot)
-    horizon = float(horizon)
     if arc.size == 1:
         k = int(arc[0])
-        out[k] = _one_arc(float(va[k] * sign[k] / speed[k]), float(sign[k]), ox, oy, r2, q, horizon)
+        out.flat[k] = _one_arc(
+            float(va.flat[k] * sign.flat[k] / speed.flat[k]), float(sign.flat[k]), ox, oy, r2, q, horizon
+        )
     elif arc.size > 1:
-        every = arc.size == vx.size and vx.ndim == 1  # (the usual case: no gathers)
-        kappa = va * sign / speed if every else va[arc] * sign[arc] / speed[arc]
-        sign = sign if every else sign[arc]
-        if arc.size * ox.size <= _DENSE:
-            lengths = _dense_contacts(kappa, sign, ox, oy, r2, q, horizon)
-        else:
-            lengths = _first_contacts(kappa, sign, ox, oy, big_r, r2, q, horizon)
-        if every:
-            return lengths
-        out[arc] = lengths
+        va, sign, speed = va.ravel()[arc], sign.ravel()[arc], speed.ravel()[arc]
+        out.flat[arc] = _contacts(va * sign / speed, sign, ox, oy, big_r, r2, q, horizon)
     return out
+
+
+def _contacts(
+    kappa: np.ndarray,
+    sign: np.ndarray,
+    ox: np.ndarray,
+    oy: np.ndarray,
+    big_r: np.ndarray,
+    r2: np.ndarray,
+    q: np.ndarray,
+    horizon: float,
+) -> np.ndarray:
+    """s_free of K > 1 arcs: every pair at once when they are few, else the pruned search."""
+    if kappa.size * ox.size <= _DENSE:
+        return _dense_contacts(kappa, sign, ox, oy, r2, q, horizon)
+    return _first_contacts(kappa, sign, ox, oy, big_r, r2, q, horizon)
 
 
 def _one_arc(
@@ -210,10 +232,12 @@ def _dense_contacts(
     ka = np.abs(kappa)
     half_q = (q - r2) / 2
     w = half_q * kappa[:, None] - oy
-    with np.errstate(invalid="ignore"):
-        g = -(ox * sign[:, None] + np.sqrt(r2 - w * w)) / half_q
-    least = np.fmin.reduce(g, axis=1, initial=np.inf)
-    return _lengths(least, _g_limit(np.full(ka.shape, horizon), ka), ka, horizon, np.arange(ka.size))
+    least = -np.fmax.reduce((ox * sign[:, None] + np.sqrt(r2 - w * w)) / half_q, axis=1, initial=-np.inf)  # (−g)
+    cap = _g_limit(np.full(ka.shape, horizon), ka) if math.isfinite(horizon) else _g_unbounded(ka)
+    return _lengths(least, cap, ka, horizon, None)
+
+
+_SEEDS = (1, 3)  # obstacles computed on all their arcs in each round of `_seeded`
 
 
 def _first_contacts(
@@ -232,26 +256,62 @@ def _first_contacts(
     ks = kappa[order]
     ka = np.abs(ks)
     back = sign[order] < 0
-    lower = np.sqrt(q) - big_r  # s ≥ |O| − R on any arc
-    near = np.flatnonzero(lower <= horizon)
-    ob = _Obstacles(ox[near], oy[near], big_r[near], r2[near], q[near], lower[near], back, max(ka[0], ka[-1]))
+    if math.isfinite(horizon):  # s ≥ |O| − R on any arc: the obstacles farther than the horizon are left out
+        near = np.flatnonzero(np.sqrt(q) - big_r <= horizon)
+        ox, oy, big_r, r2, q = ox[near], oy[near], big_r[near], r2[near], q[near]
+    ob = _Obstacles(ox, oy, big_r, r2, q, back, max(ka[0], ka[-1]))
     j, a, b = ob.arcs(ks, horizon)
     cap = _g_limit(np.full(ks.shape, horizon), ka) if math.isfinite(horizon) else _g_unbounded(ka)
     least = cap.copy()
-    pieces = _Pieces(ob, ks, j, a, b)
-    for step in (pieces.most_promising, pieces.still_useful):  # a first least g for every arc, then the rest
-        p = step(least)
-        rows, cols = _pairs(pieces.obstacle[p], pieces.lo[p], pieces.hi[p])
-        if rows.size:
-            np.fmin.at(least, rows, ob.g(cols, ks[rows], back[rows] if ob.mixed else None))  # NaN: never met
+    if j.size:
+        j, a, b = _seeded(least, ob, ks, back, j, a, b)
+    if j.size:
+        pieces = _Pieces(ob, ks, j, a, b)
+        for step in (pieces.most_promising, pieces.still_useful):  # a first least g for every arc, then the rest
+            p = step(least)
+            ob.lower(least, ks, back, pieces.obstacle[p], pieces.lo[p], pieces.hi[p])
     return _lengths(least, cap, ka, horizon, order)
 
 
-def _lengths(least: np.ndarray, cap: np.ndarray, ka: np.ndarray, horizon: float, order: np.ndarray) -> np.ndarray:
-    """The arc lengths of the least g of each arc, in the callers' order; ∞ beyond the horizon."""
+def _seeded(
+    least: np.ndarray, ob: _Obstacles, ks: np.ndarray, back: np.ndarray, j: np.ndarray, a: np.ndarray, b: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Step 2 of the work, by whole obstacles: in rounds of _SEEDS, the obstacles of least bound over their whole
+    range [a, b) (`_Obstacles.bound`) lower `least` on every arc of their range, and then every obstacle whose
+    bound is not below the largest least g of its range is left out (it can lower no arc: least g only
+    decreases). Returns the obstacles left (j, a, b), for the pieces. On the bench's scenes one seed (the
+    obstacle most in the way) leaves none: a few dozen array operations instead of a few thousand pieces."""
+    bound = ob.bound(j, ks[a], ks[b - 1])
+    for count in _SEEDS:
+        if j.size <= count:
+            ob.lower(least, ks, back, j, a, b)
+            return j[:0], a[:0], b[:0]
+        seeds = np.argpartition(bound, count - 1)[:count] if count > 1 else [int(np.argmin(bound))]
+        for i in seeds:  # (a few: each a slice of contiguous arcs, no scatter)
+            ob.lower_range(least, ks, back, int(j[i]), int(a[i]), int(b[i]))
+        bound[seeds] = np.inf  # (done)
+        # the largest least g over each range [a, b): reduceat on (a, b) pairs, least padded for b = K
+        ends = np.empty(2 * a.size, dtype=a.dtype)
+        ends[0::2], ends[1::2] = a, b
+        top = np.maximum.reduceat(np.concatenate((least, [-np.inf])), ends)[::2]
+        keep = np.flatnonzero(bound < top)
+        j, a, b, bound = j[keep], a[keep], b[keep], bound[keep]
+        if j.size == 0:
+            break
+    return j, a, b
+
+
+def _lengths(
+    least: np.ndarray, cap: np.ndarray, ka: np.ndarray, horizon: float, order: np.ndarray | None
+) -> np.ndarray:
+    """The arc lengths of the least g of each arc, in the callers' order (`order`: where each goes; None: as
+    they are); ∞ beyond the horizon."""
     s = _arc_length(least, ka)
+    s = np.where((least < cap) & (s <= horizon) if math.isfinite(horizon) else least < cap, s, np.inf)
+    if order is None:
+        return s
     out = np.empty_like(s)
-    out[order] = np.where((least < cap) & (s <= horizon), s, np.inf)
+    out[order] = s
     return out
 
 
@@ -274,11 +334,10 @@ class _Obstacles:
         rr: np.ndarray,
         r2: np.ndarray,
         q: np.ndarray,
-        lower: np.ndarray,
         back: np.ndarray,
         k_top: float,
     ) -> None:
-        self.y, self.rr, self.r2, self.lower = y, rr, r2, lower
+        self.y, self.rr, self.r2, self.k_top = y, rr, r2, k_top
         self.half_q = (q - r2) / 2
         self.centre = y / self.half_q
         self.width = rr / self.half_q
@@ -286,28 +345,40 @@ class _Obstacles:
         # the x an arc sees (a backward arc sees the obstacle mirrored); |x| bounds both when directions mix
         self.x_bound = np.abs(x) if self.mixed else (-x if back[0] else x)
         self.x = x if self.mixed else self.x_bound
-        self.kmax = np.minimum(np.abs(self.centre) + self.width, k_top)  # the largest |κ| in each band
-        self.table = np.column_stack((self.centre, self.half_q, y, self.x_bound, r2))  # what _Pieces bounds with
 
     def arcs(self, ks: np.ndarray, horizon: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The obstacles j, nearest first, that some arc of the sorted curvatures `ks` can meet before arc length
-        `horizon`, and the range [a, b) of those arcs: in the band |κ − κ*| < R/D', where g < G(horizon, κmax),
-        i.e. √(R² − (D'(κ − κ*))²) > −G·D' − x. Widened by a relative 1e-9: a range may hold an arc too many,
-        never one too few."""
+        """The obstacles j that some arc of the sorted curvatures `ks` can meet before arc length `horizon`, and
+        the range [a, b) of those arcs: in the band |κ − κ*| < R/D', where g < G(horizon, κmax) (κmax the
+        largest |κ| of the band), i.e. √(R² − (D'(κ − κ*))²) > −G·D' − x. Widened by a relative 1e-9: a range
+        may hold an arc too many, never one too few. Without a horizon the bands alone (a band that misses the
+        curvatures gets an empty range: a = b = 0 or K)."""
         centre, half = self.centre, self.width
+        if not math.isfinite(horizon):
+            pad = 1e-12 + 1e-9 * (np.abs(centre) + half)
+            a = np.searchsorted(ks, centre - half - pad, "left")
+            b = np.searchsorted(ks, centre + half + pad, "right")
+            some = np.flatnonzero(b > a)
+            return some, a[some], b[some]
         j = np.flatnonzero((centre + half * (1 + 1e-9) >= ks[0]) & (centre - half * (1 + 1e-9) <= ks[-1]))
         centre, half = centre[j], half[j]
-        if math.isfinite(horizon):
-            half_q, bound = self.half_q[j], _g_limit(np.full(j.shape, horizon), self.kmax[j])
-            m = np.where(np.isfinite(bound), -bound * half_q - self.x_bound[j], -np.inf)
-            half = np.where(m > 0, np.sqrt(np.maximum(self.r2[j] - m * m, 0.0)) / half_q, half)
-            half = np.where(m < self.rr[j], half, np.nan)  # m ≥ R: met on no arc before the horizon
+        kmax = np.minimum(np.abs(centre) + half, self.k_top)
+        half_q, bound = self.half_q[j], _g_limit(np.full(j.shape, horizon), kmax)
+        m = np.where(np.isfinite(bound), -bound * half_q - self.x_bound[j], -np.inf)
+        half = np.where(m > 0, np.sqrt(np.maximum(self.r2[j] - m * m, 0.0)) / half_q, half)
+        half = np.where(m < self.rr[j], half, np.nan)  # m ≥ R: met on no arc before the horizon
         pad = 1e-12 + 1e-9 * (np.abs(centre) + half)
         a = np.searchsorted(ks, centre - half - pad, "left")
         b = np.searchsorted(ks, centre + half + pad, "right")  # NaN sorts last: a = b = K, no arc
         some = np.flatnonzero(b > a)
-        nearest = some[np.argsort(self.lower[j[some]])]
-        return j[nearest], a[nearest], b[nearest]
+        return j[some], a[some], b[some]
+
+    def bound(self, j: np.ndarray, k_lo: np.ndarray, k_hi: np.ndarray) -> np.ndarray:
+        """The least g obstacle j can have on arcs of curvature within [k_lo, k_hi]: at the κ there nearest to
+        the band's centre κ*, where the root √(R² − (D'κ − y)²) is largest, with the largest x any arc sees."""
+        centre, half_q, y, x, r2 = self.centre[j], self.half_q[j], self.y[j], self.x_bound[j], self.r2[j]
+        k = np.minimum(np.maximum(centre, k_lo), k_hi)
+        w = half_q * k - y
+        return -(x + np.sqrt(np.maximum(r2 - w * w, 0.0))) / half_q
 
     def g(self, cols: np.ndarray, k: np.ndarray, back: np.ndarray | None) -> np.ndarray:
         """g = −(x + √(R² − (D'κ − y)²))/D' of each (obstacle, curvature) pair; NaN where they never meet."""
@@ -316,26 +387,40 @@ class _Obstacles:
         x = self.x[cols]
         if back is not None:
             x = np.where(back, -x, x)
-        with np.errstate(invalid="ignore"):
-            return -(x + np.sqrt(self.r2[cols] - w * w)) / half_q
+        return -(x + np.sqrt(self.r2[cols] - w * w)) / half_q
+
+    def lower_range(self, least: np.ndarray, ks: np.ndarray, back: np.ndarray, j: int, lo: int, hi: int) -> None:
+        """`lower` for one obstacle j and its arcs [lo, hi), on slices (the same formula, element by element)."""
+        half_q = self.half_q[j]
+        w = half_q * ks[lo:hi] - self.y[j]
+        x = self.x[j]
+        if self.mixed:
+            x = np.where(back[lo:hi], -x, x)
+        g = -(x + np.sqrt(self.r2[j] - w * w)) / half_q
+        np.fmin(least[lo:hi], g, out=least[lo:hi])
+
+    def lower(
+        self, least: np.ndarray, ks: np.ndarray, back: np.ndarray, j: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> None:
+        """least[k] = min(least[k], g of obstacle j on arc k) for every arc k in [lo, hi) of each j (NaN: never
+        met, ignored)."""
+        rows, cols = _pairs(j, lo, hi)
+        if rows.size:
+            np.fmin.at(least, rows, self.g(cols, ks[rows], back[rows] if self.mixed else None))
 
 
 class _Pieces:
     """Each obstacle's range of arcs [a, b), cut into pieces at the edges of blocks of `_BLOCK` arcs (of the sorted
-    curvatures), nearest obstacles first. A piece's bound is the least g its obstacle can have on its arcs: at
-    the piece's κ nearest to the band's centre, where the root is largest (module docstring). A piece is worth
-    its pairs only if its bound is below the largest current least g among its arcs."""
+    curvatures). A piece's bound is the least g its obstacle can have on its arcs (`_Obstacles.bound`). A
+    piece is worth its pairs only if its bound is below the largest current least g among its arcs."""
 
     def __init__(self, ob: _Obstacles, ks: np.ndarray, j: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
         self.block, which = _pairs(np.arange(j.size), a // _BLOCK, (b - 1) // _BLOCK + 1)
-        self.obstacle = jj = j[which]
+        self.obstacle = j[which]
         start = self.block * _BLOCK
         self.lo = np.maximum(a[which], start)
         self.hi = np.minimum(b[which], start + _BLOCK)
-        centre, half_q, y, x, r2 = ob.table[jj].T  # (one gather for the five)
-        k = np.minimum(np.maximum(centre, ks[self.lo]), ks[self.hi - 1])
-        w = half_q * k - y
-        self.bound = -(x + np.sqrt(np.maximum(r2 - w * w, 0.0))) / half_q
+        self.bound = ob.bound(self.obstacle, ks[self.lo], ks[self.hi - 1])
         self.starts = np.arange(0, ks.size, _BLOCK)
 
     def most_promising(self, least: np.ndarray) -> np.ndarray:
@@ -355,9 +440,8 @@ def _g_limit(limit: np.ndarray, ka: np.ndarray) -> np.ndarray:
     """G(T, |κ|) = −|κ|/tan(T|κ|/2) (−2/T on a straight line), +∞ where T|κ| ≥ 2π, raised by a relative 1e-9:
     a pair is met before arc length T exactly when g < G (s grows with g), and G grows with |κ|."""
     curved = ka > _FLAT  # below: −|κ|/tan(T|κ|/2) = −2/T to far better than 1e-9
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        half_angle = np.where(curved, limit * ka / 2, 0.0)
-        bound = np.where(curved, -ka / np.tan(np.minimum(half_angle, 3.0)), -2 / limit)
+    half_angle = np.where(curved, limit * ka / 2, 0.0)
+    bound = np.where(curved, -ka / np.tan(np.minimum(half_angle, 3.0)), -2 / limit)
     bound = np.where(half_angle < 3.0, bound, np.inf)  # 3 < π: the last 0.14 rad of the turn unbounded
     return bound + 1e-9 * np.abs(bound) + 1e-300
 
@@ -372,12 +456,10 @@ def _arc_length(g: np.ndarray, ka: np.ndarray) -> np.ndarray:
     """s = θ/|κ| with θ/2 = atan(−|κ|/g) where g < 0 (met within the first half turn; 2/(−g) on a straight
     line), (π + 2·atan(g/|κ|))/|κ| where g ≥ 0 (past the half turn; ∞ on a straight line)."""
     safe = np.maximum(ka, _FLAT)  # atan(c|κ|)/|κ| = c to far better than float precision below it
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = 2 * np.arctan(-safe / g) / safe
+    s = 2 * np.arctan(-safe / g) / safe
     past = g >= 0
     if past.any():
-        with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
-            s[past] = (np.pi + 2 * np.arctan(g[past] / safe[past])) / ka[past]
+        s[past] = (np.pi + 2 * np.arctan(g[past] / safe[past])) / ka[past]
     return s
 
 

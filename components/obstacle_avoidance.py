@@ -102,9 +102,11 @@ arcs and headings a call may check, with the way out's), the obstacles beyond th
 looks (`call_reach`) are left out, and the rest, if still too many, merged into that many conservative
 circles (`merge_obstacles`: each one inside a merged circle, none dropped, none that the body overlaps; when that
 cannot be done, brake), so a call hands the geometry at most WORK_BUDGET = 800,000 (arc, obstacle) pairs.
-Measured on this project's shared 2-core machine: on the
-corridor scene of `python -m bench dwa` (1081 obstacles) about 0.6 ms at 20 × 20, as before the way out was
-added. Before the bound, speed_samples = 100 000 took 3.5 s and 2.7 GB per call.
+Measured on this project's shared 2-core machine (`python -m bench dwa`, 1081 obstacles, 20 × 20): about 0.3 ms
+on the corridor scene, 0.5 ms with walls close on three sides, 0.8 ms in a dense field (issue 13: each geometry
+call costs a few dozen array operations whatever its size, so a call hands the geometry few batches: a small
+batch's probes and own arcs together, every probe at once when all are floored at half speed). Before the
+bound, speed_samples = 100 000 took 3.5 s and 2.7 GB per call.
 
 Decisions where the seed is silent: no reverse driving (above); the dynamic window is around the last output,
 and a new avoidance (no input for RESUME_AFTER = 0.25 s, as after ObstacleMonitor's WAITING) starts from
@@ -114,6 +116,7 @@ way out's extra free length, escaping, stuck); before the first obstacle list th
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 from dataclasses import dataclass, field, fields
@@ -148,6 +151,7 @@ RESUME_AFTER = 0.25  # [s] without input: the next input starts a new avoidance 
 DEFAULT_RATE = 40.0  # [Hz] the cycle assumed when the context has no rate (a stepped context)
 MAX_SAMPLES = 24  # per axis of the velocity grid (module docstring: bounded work)
 MAX_NEAREST = 1024  # obstacles each velocity pair is checked against (module docstring: bounded work)
+FEW_ARCS = 32  # arcs up to which a batch is computed as it is, repeats and all (`_distinct_free`)
 SENSOR_HALF_FOV = math.radians(135.0)  # the seed's URG sees ±135°: no heading beyond is known to be free
 HEADING_STEP = math.radians(5.0)  # the headings compared by `freest_heading`
 MARK_EVERY = 0.1  # [s] how often Progress keeps the dead-reckoned position, at least
@@ -206,21 +210,30 @@ def freest_heading(
     that some heading meets, ψ* is the open heading that needs the least turning, on a tie (±ψ) the side of
     `prefer` (left when 0); when none meets any need, the freest one (largest L). So the robot turns away from
     what is near, to the nearest way out."""
-    steps = round(SENSOR_HALF_FOV / HEADING_STEP)
-    headings = HEADING_STEP * np.arange(-steps, steps + 1)  # (ψ = 0 exactly)
-    if not ahead:
-        headings = headings[np.abs(headings) > HEADING_STEP / 2]
+    headings, order = _headings(1.0 if prefer >= 0 else -1.0, ahead)
     obs = relax_overlaps(obstacles, body_radius)
     cap = max(needs)  # beyond the longest need no length matters: farther obstacles are left out, L capped
-    obs = obs[np.hypot(obs[:, 0], obs[:, 1]) - obs[:, 2] - body_radius <= cap]
+    obs = np.compress(np.hypot(obs[:, 0], obs[:, 1]) - obs[:, 2] - body_radius <= cap, obs, axis=0)
     free = np.minimum(free_ray_lengths(headings, obs, body_radius), cap)
-    side = 1.0 if prefer >= 0 else -1.0
-    order = np.lexsort((-side * headings, np.round(np.abs(headings), 9)))  # least turning, then the side
     for need in needs:
         ok = np.flatnonzero(free[order] >= need)
         if ok.size:
             return float(headings[order[ok[0]]]), True, headings, free
     return float(headings[int(np.argmax(free))]), False, headings, free
+
+
+@functools.cache
+def _headings(side: float, ahead: bool) -> tuple[np.ndarray, np.ndarray]:
+    """`freest_heading`'s headings and their order (least turning, then `side`, ±1), which depend on nothing
+    else: built once per (side, ahead), read-only."""
+    steps = round(SENSOR_HALF_FOV / HEADING_STEP)
+    headings = HEADING_STEP * np.arange(-steps, steps + 1)  # (ψ = 0 exactly)
+    if not ahead:
+        headings = headings[np.abs(headings) > HEADING_STEP / 2]
+    order = np.lexsort((-side * headings, np.round(np.abs(headings), 9)))  # least turning, then the side
+    headings.setflags(write=False)
+    order.setflags(write=False)
+    return headings, order
 
 
 @dataclass(frozen=True)
@@ -313,7 +326,7 @@ def _command_is_free(vx: float, va: float, obstacles: np.ndarray, p: AvoidancePa
         return False
     horizon = max(vx * p.predict_time, vx * vx / (2 * p.acceleration) + p.space)
     reach = np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2]  # ≤ any arc's way to each obstacle
-    return free_arc_length(vx, va, obstacles[reach <= horizon + p.margin], p.margin) > horizon
+    return free_arc_length(vx, va, np.compress(reach <= horizon + p.margin, obstacles, axis=0), p.margin) > horizon
 
 
 class _Window:
@@ -340,17 +353,21 @@ class _Window:
         )
         vs = np.linspace(self.v_lo, v_hi, max(1, p.speed_samples))
         ws = np.linspace(self.w_lo, self.w_hi, max(1, p.turn_samples))
-        v, w = (a.ravel() for a in np.meshgrid(vs, ws, indexing="ij"))
-        self.v = v = np.append(v, np.clip(vx_cmd, self.v_lo, v_hi))
-        self.w = w = np.append(w, np.clip(va_cmd, self.w_lo, self.w_hi))
+        # the grid in row-major order (speed by speed), then the command clipped to the window
+        self.v = v = np.concatenate((np.repeat(vs, ws.size), [min(max(vx_cmd, self.v_lo), v_hi)]))
+        self.w = w = np.concatenate((np.tile(ws, vs.size), [min(max(va_cmd, self.w_lo), self.w_hi)]))
         # Only obstacles within the longest length that matters (scoring or stopping) can change the answer.
-        reach_of = np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2]
-        self.near = obstacles[reach_of <= max(p.reach, float(p.need(v_hi))) + p.margin]
+        dist = np.hypot(obstacles[:, 0], obstacles[:, 1])
+        reach_of = dist - obstacles[:, 2]
+        seen = reach_of <= max(p.reach, float(p.need(v_hi))) + p.margin
+        self.near = np.compress(seen, obstacles, axis=0)  # (rows by compress: a boolean index is slower)
+        # |O| and |O| − r of the near ones, which every check of the call filters by (computed once)
+        self.near_dist, self.near_reach = dist[seen], reach_of[seen]
         # A pure rotation goes nowhere, so its free length is that of the arc it turns into: probed at half
         # speed; so is a slow one (a tight circle at a crawl never meets anything, which says nothing of the way).
         self.probe = np.maximum(v, p.max_speed / 2)
         self.own_need, self.probe_need = p.need(v), p.need(self.probe)
-        self.has_room = not _inside(self.near, p.margin)
+        self.has_room = not bool((self.near_dist < p.margin + self.near[:, 2]).any())  # (room entered: no)
         self.s_roomy = self._roomy_lengths()
         self.body_blocked = False  # open_pair found no forward pair open with the body: every probe was judged
         va_target = min(max(va_cmd, -p.max_turn_rate), p.max_turn_rate)  # the heading term stays in [0, 1]
@@ -398,7 +415,7 @@ class _Window:
         if self.v_lo >= self.p.max_speed / 2:  # the row's arcs are their own probes: s_roomy has them (issue 13)
             free = np.minimum(self.s_roomy[row], cap)
         else:
-            free = np.minimum(_body_free(self.v[row], self.w[row], self.near, self.p.margin, cap), cap)
+            free = np.minimum(_body_free(self, self.v[row], self.w[row], self.p.margin, cap), cap)
         best = int(row[np.lexsort((-self.score[row], -free))[0]])
         return Plan(float(self.v[best]), float(self.w[best]), "room")
 
@@ -415,7 +432,7 @@ class _Window:
         if self.body_blocked and self.v_lo >= p.max_speed / 2:  # the row's arcs are their own probes, all judged
             ok = np.zeros(row.shape, dtype=bool)  # inadmissible with the body already (issue 13: a call less)
         else:
-            ok = need <= _body_free(self.v[row], self.w[row], self.near, p.body_radius, need)
+            ok = need <= _body_free(self, self.v[row], self.w[row], p.body_radius, need)
         if ok.any():
             best = int(row[ok][np.argmax(self.score[row][ok])])
             return Plan(float(self.v[best]), float(self.w[best]), "tight")
@@ -438,11 +455,6 @@ class _Window:
         )
 
 
-def _inside(obstacles: np.ndarray, radius: float) -> bool:
-    """Whether the robot's centre is within radius + r of some obstacle (its room is already entered)."""
-    return bool((np.hypot(obstacles[:, 0], obstacles[:, 1]) < radius + obstacles[:, 2]).any())
-
-
 def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> int | None:
     """The best-scoring forward pair that is open with contact at `radius` + r (plan_velocity, 3), or None. The
     candidates are judged in descending score (ties in grid order), the first 16, then all the others at
@@ -456,7 +468,7 @@ def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> in
     candidates = v > 0
     if s_probe is not None:  # the probes are known: only the pairs whose probe is admissible need a look
         candidates &= probe_need <= s_probe
-    elif not (np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2] <= probe_need.max() + radius).any():
+    elif not (window.near_reach <= probe_need.max() + radius).any():
         order = np.flatnonzero(candidates)  # nothing within any stopping need: every pair is open
         return int(order[np.argmax(score[order])]) if order.size else None
     order = np.flatnonzero(candidates)
@@ -466,36 +478,66 @@ def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> in
         return int(order[np.argmax(score[order])])  # nothing left to check: the best candidate (first on ties)
     order = order[np.argsort(-score[order], kind="stable")]
     start, size = 0, 16
+    together = len(obstacles) <= MAX_NEAREST  # (then no check of the batch leaves an obstacle out: below)
+    half = window.p.max_speed / 2
+    floored = bool(probe.max() == half)  # every probe at half speed: T + 1 distinct arcs
+    repeats = half if probe.min() == half else None  # only floored probes repeat (`_distinct_free`)
     while start < order.size:
         idx = order[start : start + size]
-        if s_probe is None:
-            need = probe_need[idx]
-            ok = need <= _body_free(probe[idx], w[idx], obstacles, radius, need, float(probe.min()))
+        if s_probe is None and together and idx.size <= FEW_ARCS // 2:  # (a big batch: own arcs only if needed)
+            ok, s_probe = _probes_and_own_arcs(window, idx, radius, floored)
         else:
-            ok = np.ones(idx.size, dtype=bool)
-        slow = np.flatnonzero(ok & (probe[idx] != v[idx]))
-        if slow.size:
-            j = idx[slow]
-            ok[slow] = own_need[j] <= _body_free(v[j], w[j], obstacles, radius, own_need[j])
+            if s_probe is None:
+                need = probe_need[idx]
+                ok = need <= _body_free(window, probe[idx], w[idx], radius, need, repeats)
+            else:
+                ok = probe_need[idx] <= s_probe[idx]
+            slow = np.flatnonzero(ok & (probe[idx] != v[idx]))
+            if slow.size:
+                j = idx[slow]
+                ok[slow] = own_need[j] <= _body_free(window, v[j], w[j], radius, own_need[j])
         if ok.any():
             return int(idx[int(np.argmax(ok))])
         start, size = start + size, order.size
     return None
 
 
+def _probes_and_own_arcs(
+    window: _Window, idx: np.ndarray, radius: float, every_probe: bool
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Whether each pair idx is open with contact at `radius` + r (`_best_open`): its probe admissible and, below
+    half speed, its own arc too, all in one call of the geometry (each costs its fixed part, issue 13). The
+    call sees the obstacles within the longest need of both kinds: each arc's free length is exact up to its
+    own need all the same, so the answers are those of two calls, as long as neither would have left an
+    obstacle out (at most MAX_NEAREST obstacles: the caller's `together`). With `every_probe` (every probe
+    floored at half speed, so at most turn_samples + 1 distinct arcs) the call judges every pair's probe, and
+    their free lengths come back for the later batches; else None."""
+    v, w, probe = window.v, window.w, window.probe
+    slow = np.flatnonzero(probe[idx] != v[idx])
+    j = idx[slow]
+    probes = slice(None) if every_probe else idx
+    need = np.concatenate((window.probe_need[probes], window.own_need[j]))
+    arcs_v, arcs_w = np.concatenate((probe[probes], v[j])), np.concatenate((w[probes], w[j]))
+    s = _body_free(window, arcs_v, arcs_w, radius, need, float(probe.min()))
+    count = need.size - j.size
+    ok = (need[:count] <= s[:count])[idx] if every_probe else need[:count] <= s[:count]
+    ok[slow] &= need[count:] <= s[count:]
+    return ok, (s[:count] if every_probe else None)
+
+
 def _body_free(
+    window: _Window,
     v: np.ndarray,
     w: np.ndarray,
-    obstacles: np.ndarray,
     radius: float,
     need: np.ndarray,
     floor_v: float | None = None,
 ) -> np.ndarray:
-    """s_free [m] of the arcs (v, w) with contact at radius + r (obstacles already within it: never closer than
-    now, geometry.relax_overlaps), exact up to max(need): only the obstacles that close can make a free length
-    shorter than that (ℓ = |O| − R ≤ s_free)."""
+    """s_free [m] of the arcs (v, w) with contact at radius + r against the window's near obstacles (those
+    already within it: never closer than now, geometry.relax_overlaps), exact up to max(need): only the
+    obstacles that close can make a free length shorter than that (ℓ = |O| − R ≤ s_free)."""
     # (relaxing only shrinks radii, so what is out of reach before it is after it too)
-    obs = obstacles[np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2] <= float(need.max()) + radius]
+    obs = np.compress(window.near_reach <= float(need.max()) + radius, window.near, axis=0)
     if len(obs) == 0:
         return np.full(v.shape, np.inf)
     obs, known = nearest_obstacles(relax_overlaps(obs, radius), radius, MAX_NEAREST)
@@ -507,11 +549,20 @@ def _distinct_free(
 ) -> np.ndarray:
     """free_arc_lengths, computed once per distinct arc when v is a probe floored at `floor_v` (half speed):
     below it all probes of a turn rate are the same arc (plan_velocity, 3), so a window from standstill has
-    turn_samples + 1 probes, not S·T + 1."""
-    if floor_v is None or np.count_nonzero(v == floor_v) < 2:
+    turn_samples + 1 probes, not S·T + 1. A batch of a few arcs is computed as it is (finding the repeats
+    would cost more than they do); each arc's free length does not depend on the others of its batch."""
+    at = v == floor_v if floor_v is not None and v.size > FEW_ARCS else None
+    if at is None or np.count_nonzero(at) < 2:
         return free_arc_lengths(v, w, obstacles, radius)
-    arcs, index = np.unique(v + 1j * w, return_inverse=True)  # (complex: one sort, no row views)
-    return free_arc_lengths(arcs.real, arcs.imag, obstacles, radius)[index]
+    turns, index = np.unique(w[at], return_inverse=True)  # the floored probes differ only in turn rate
+    rest = np.flatnonzero(~at)
+    s = free_arc_lengths(
+        np.concatenate((np.full(turns.size, floor_v), v[rest])), np.concatenate((turns, w[rest])), obstacles, radius
+    )
+    out = np.empty(v.shape)
+    out[at] = s[index]
+    out[rest] = s[turns.size :]
+    return out
 
 
 def _way_out(
@@ -876,7 +927,14 @@ def call_reach(vx_cmd: float, p: AvoidanceParams) -> float:
     here is the plan of the whole list, neither cut nor merged, and each term left out or short fails that)."""
     v = max(vx_cmd, 0.0)
     command = max(v * p.predict_time, float(p.need(v)))
-    return max(command, p.reach, float(p.need(p.max_speed)), max(p.needs)) + p.margin
+    return max(command, _window_reach(p)) + p.margin
+
+
+@functools.lru_cache(maxsize=16)
+def _window_reach(p: AvoidanceParams) -> float:
+    """`call_reach` without the command's term, which depends on the parameters alone: computed once per
+    parameter set (a changed parameter is another AvoidanceParams, hence another entry)."""
+    return max(p.reach, float(p.need(p.max_speed)), max(p.needs))
 
 
 def bounded_obstacles(
@@ -895,7 +953,7 @@ def bounded_obstacles(
     d = np.hypot(obstacles[:, 0], obstacles[:, 1])
     if math.isfinite(reach):
         seen = d - obstacles[:, 2] <= reach
-        obstacles, d = obstacles[seen], d[seen]
+        obstacles, d = np.compress(seen, obstacles, axis=0), d[seen]  # (rows by compress: 4× a boolean index)
         if len(obstacles) <= count:
             return obstacles
     return _merge(obstacles, d, count, body_radius + MERGE_CLEARANCE)
@@ -950,9 +1008,10 @@ def _merge(obs: np.ndarray, d: np.ndarray, count: int, keep_out: float) -> np.nd
     widest = 2 * math.pi + float(rho.max())  # one cell holds everything
     beta = max(math.sqrt(2 * math.pi * max(float(rho.max()), 1e-3) / count) / 4, 1e-4)
     while True:
-        circles = _occupied_cells(rho, phi, min(beta, widest))  # a lower bound of the circles: cheap to count
+        key = _cell_keys(rho, phi, min(beta, widest))
+        circles = _occupied_cells(key)  # a lower bound of the circles: cheap to count
         if circles <= count:
-            merged = _merge_cells(obs, rho, phi, min(beta, widest), keep_out)
+            merged = _merge_cells(obs, key, keep_out)
             if len(merged) <= count:
                 return merged
             circles = len(merged)
@@ -965,28 +1024,38 @@ def _merge(obs: np.ndarray, d: np.ndarray, count: int, keep_out: float) -> np.nd
 def _cell_keys(rho: np.ndarray, phi: np.ndarray, beta: float) -> np.ndarray:
     """The cell of side `beta` of each obstacle (merge_obstacles), as one integer: ring · sectors + sector."""
     sectors = int(2 * math.pi / beta) + 1
-    return np.floor(rho / beta).astype(np.int64) * sectors + np.floor(phi / beta).astype(np.int64)
+    return (rho / beta).astype(np.int64) * sectors + (phi / beta).astype(np.int64)  # (ρ, φ ≥ 0: truncation floors)
 
 
-def _occupied_cells(rho: np.ndarray, phi: np.ndarray, beta: float) -> int:
-    """How many cells of side `beta` hold an obstacle: the circles `_merge_cells` makes, except that a cell
-    it leaves unmerged (too close to the body) gives one circle per obstacle, so never more than it makes.
+def _occupied_cells(key: np.ndarray) -> int:
+    """How many cells hold an obstacle (`key`: each one's cell, `_cell_keys`): the circles `_merge_cells` makes,
+    except that a cell it leaves unmerged (too close to the body) gives one circle per obstacle, so never more.
     A pass that only counts costs a sort; one that merges, a dozen reductions more (issue 13)."""
-    key = np.sort(_cell_keys(rho, phi, beta))
+    key = np.sort(key)
     return int(np.count_nonzero(key[1:] != key[:-1])) + 1
 
 
-def _merge_cells(obs: np.ndarray, rho: np.ndarray, phi: np.ndarray, beta: float, keep_out: float) -> np.ndarray:
-    """One circle per occupied cell of side `beta` (merge_obstacles), except cells whose circle would come
-    within keep_out of the robot's centre: their obstacles as they are."""
-    key = _cell_keys(rho, phi, beta)
+def _merge_cells(obs: np.ndarray, key: np.ndarray, keep_out: float) -> np.ndarray:
+    """One circle per occupied cell (`key`: each obstacle's, `_cell_keys`; merge_obstacles), except cells whose
+    circle would come within keep_out of the robot's centre: their obstacles as they are."""
     order = np.argsort(key, kind="stable")
-    k, o = key[order], obs[order]
-    starts = np.concatenate(([True], k[1:] != k[:-1]))
-    first, group = np.flatnonzero(starts), np.cumsum(starts) - 1
-    mid = (np.minimum.reduceat(o[:, :2], first) + np.maximum.reduceat(o[:, :2], first)) / 2  # (x and y at once)
-    cx, cy = mid[:, 0], mid[:, 1]
-    r = np.maximum.reduceat(np.hypot(o[:, 0] - cx[group], o[:, 1] - cy[group]) + o[:, 2], first)
-    size = np.diff(np.append(first, len(o)))
+    k = key[order]
+    columns = obs.T.take(order, axis=1)  # (x, y, r) as contiguous rows, one gather
+    x, y, rad = columns
+    starts = np.empty(k.size, dtype=bool)
+    starts[0] = True
+    np.not_equal(k[1:], k[:-1], out=starts[1:])
+    first = np.flatnonzero(starts)
+    size = np.empty(first.size, dtype=first.dtype)
+    size[:-1] = first[1:] - first[:-1]
+    size[-1] = k.size - first[-1]
+    group = np.repeat(np.arange(first.size), size)
+    xy = columns[:2]  # the middle of each cell's bounding box, x and y at once
+    cx, cy = (np.minimum.reduceat(xy, first, axis=1) + np.maximum.reduceat(xy, first, axis=1)) / 2
+    r = np.maximum.reduceat(np.hypot(x - cx[group], y - cy[group]) + rad, first)
     close = (size > 1) & (np.hypot(cx, cy) - r <= keep_out)  # the body would overlap it: not merged
-    return np.concatenate((np.column_stack((cx, cy, r))[~close], o[close[group]]))
+    if not close.any():
+        return np.column_stack((cx, cy, r))
+    held = close[group]
+    merged = np.compress(~close, np.column_stack((cx, cy, r)), axis=0)
+    return np.concatenate((merged, np.column_stack((x[held], y[held], rad[held]))))
