@@ -31,8 +31,16 @@ lint: $(VENV)/.installed-test
 
 # Two test processes fed one test at a time, longest first; the tests of a module fixture stay together
 # (tests/conftest.py marks their group). The durations of the run order the next one (.pytest_cache).
-test: lint
-	$(PY) -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder
+# The lint runs beside the tests (mypy's cold run is ~7 s of one core, which the tests' real-time waits leave
+# idle); its output comes after theirs, and `make test` fails if either fails (the tests' exit status first).
+PYTEST := $(PY) -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder
+test: $(VENV)/.installed-test
+	@log=$$(mktemp); trap 'rm -f "$$log"' EXIT; \
+	$(MAKE) --no-print-directory lint >"$$log" 2>&1 & lint=$$!; \
+	$(PYTEST); tests=$$?; \
+	wait $$lint; linted=$$?; cat "$$log"; \
+	[ $$linted -eq 0 ] || echo "make test: the lint failed (above)"; \
+	[ $$tests -eq 0 ] && [ $$linted -eq 0 ]
 
 bench: $(VENV)/.installed-test
 	$(PY) -m bench

@@ -3,8 +3,10 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import resource
 import subprocess
-from collections.abc import Callable, Coroutine
+import time
+from collections.abc import Callable, Coroutine, Generator
 from pathlib import Path
 from typing import Any
 
@@ -219,3 +221,45 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
 
 
 _UNTRACKED = pytest.StashKey[set[str]]()
+
+
+# --- where the suite's CPU and wall time go (RTCPY_PROFILE=DIR pytest ...) --------------------------------------
+# Each process appends one JSON line per test to DIR/<worker>.jsonl: wall [s] from setup to teardown, the CPU
+# [s] (user + sys) of the test process (every thread) and of the children it reaped in that time (the `rtcpy
+# run`, omniNames and peer processes it started: counted when waited for, so a module fixture's child lands
+# on the test whose teardown stops it), and idle = wall - CPU (real-time waits, or the other core's work).
+# The controller prints the totals per module at the end; `python -m tests.profile DIR` prints them again.
+
+PROFILE_ENV = "RTCPY_PROFILE"
+
+
+def _cpu(who: int) -> float:
+    """[s] user + sys CPU of this process (RUSAGE_SELF) or of its reaped children (RUSAGE_CHILDREN)."""
+    r = resource.getrusage(who)
+    return r.ru_utime + r.ru_stime
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> Generator[None, None, None]:
+    """Measure one test's setup + call + teardown (only under RTCPY_PROFILE: see above)."""
+    directory = os.environ.get(PROFILE_ENV)
+    if not directory:
+        yield
+        return
+    t0, s0, c0 = time.monotonic(), _cpu(resource.RUSAGE_SELF), _cpu(resource.RUSAGE_CHILDREN)
+    yield
+    wall = time.monotonic() - t0
+    own, children = _cpu(resource.RUSAGE_SELF) - s0, _cpu(resource.RUSAGE_CHILDREN) - c0
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
+    line = {"id": item.nodeid, "wall": round(wall, 4), "self": round(own, 4), "children": round(children, 4)}
+    with Path(directory, f"{worker}.jsonl").open("a") as f:
+        f.write(json.dumps(line) + "\n")
+
+
+def pytest_terminal_summary(terminalreporter: Any, config: pytest.Config) -> None:
+    """Under RTCPY_PROFILE, the per-module table of tests/profile.py (controller only)."""
+    directory = os.environ.get(PROFILE_ENV)
+    if directory and not hasattr(config, "workerinput"):
+        from .profile import load, per_module, table
+
+        terminalreporter.write_line(table(per_module(load(Path(directory)))))
