@@ -41,6 +41,15 @@ def all_active(sock: Path) -> bool:
     return all(row["state"] == "ACTIVE" for row in rows)
 
 
+def delivered(sock: Path) -> int:
+    """How many data Recorder0 has read from its connector so far (the request `rtcpy cat` makes)."""
+    try:
+        cat = client.request(sock, {"verb": "cat", "instance": "Recorder0"})
+    except (client.ControlError, OSError):
+        return 0
+    return int(cat["ports"][0]["connectors"][0]["stats"]["read"])
+
+
 @pytest.fixture
 def running_system(tmp_path: Path):
     env = dict(os.environ, RTCPY_CONTROL_DIR=str(tmp_path / "ctl"))
@@ -62,7 +71,7 @@ def running_system(tmp_path: Path):
         if all_active(sock):
             break
         time.sleep(0.1)
-    time.sleep(0.3)  # a few cycles, so the counters have something to show
+    assert poll(lambda: delivered(sock) >= 3), "no data reached Recorder0"  # a few cycles: the counters show something
     yield env, sock, proc
     if proc.poll() is None:
         proc.kill()
