@@ -252,6 +252,7 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> 
     own, children = _cpu(resource.RUSAGE_SELF) - s0, _cpu(resource.RUSAGE_CHILDREN) - c0
     worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
     line = {"id": item.nodeid, "wall": round(wall, 4), "self": round(own, 4), "children": round(children, 4)}
+    Path(directory).mkdir(parents=True, exist_ok=True)
     with Path(directory, f"{worker}.jsonl").open("a") as f:
         f.write(json.dumps(line) + "\n")
 
