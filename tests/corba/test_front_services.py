@@ -38,12 +38,30 @@ def _corba() -> None:
     require_corba()
 
 
-@pytest.fixture
-def two_systems(tmp_path: Path) -> Iterator[str]:
+@pytest.fixture(scope="module")
+def _systems_ctl(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One control directory for the module: the systems of `two_systems` outlive a test, and every test's
+    `rtcpy cat/call/cryo --system` must find them there (conftest's directory is a new one per test)."""
+    return tmp_path_factory.mktemp("ctl")
+
+
+@pytest.fixture(autouse=True)
+def _control_dir(_systems_ctl: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """This module's tests use the module's control directory (overrides tests/conftest.py's)."""
+    monkeypatch.setenv("RTCPY_CONTROL_DIR", str(_systems_ctl))
+
+
+@pytest.fixture(scope="module")
+def two_systems(tmp_path_factory: pytest.TempPathFactory, _systems_ctl: Path) -> Iterator[str]:
     """The avoid_split sensor side (simulated URG in memory) and a client system with one Urg_to_Obstacles fed
-    by it, on a private name server; its address."""
+    by it, on a private name server; its address. Started once for the module's four tests (two processes and
+    a name server each time cost ~1.5 s of CPU and 2 s): each test leaves them as it found them (the plain
+    client disconnects its probe, rtcon's binding of UrgB is undone by rtdis, every `rtcpy call` disconnects
+    its connector, which the last test asserts), and only the rtcon test binds UrgB, whose geometry it asserts
+    "configured" first."""
     from rtcpy.corba.nameserver import NameServer
 
+    tmp_path = tmp_path_factory.mktemp("two_systems")
     port = free_port()
     ns = f"127.0.0.1:{port}"
     text = (ROOT / "systems" / "avoid_split" / "sensor.yaml").read_text()
@@ -52,7 +70,9 @@ def two_systems(tmp_path: Path) -> Iterator[str]:
     (tmp_path / "sensor.yaml").write_text(text)
     (tmp_path / "client.yaml").write_text(CLIENT.format(ns=ns))
     with NameServer(port):
-        procs = [RunProcess(tmp_path / "sensor.yaml"), RunProcess(tmp_path / "client.yaml")]
+        with pytest.MonkeyPatch.context() as env:  # the processes take the module's control directory
+            env.setenv("RTCPY_CONTROL_DIR", str(_systems_ctl))
+            procs = [RunProcess(tmp_path / "sensor.yaml"), RunProcess(tmp_path / "client.yaml")]
         try:
             procs[0].wait_for(r"CORBA: bound sensor/\w+\.rtc", count=3)
             procs[1].wait_for(r"CORBA: connected sensor/LRFCapture_URG0.RangeData -> UrgB.urg")
