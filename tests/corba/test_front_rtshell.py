@@ -107,18 +107,25 @@ _RTLS = (
 )
 
 
-def test_rtcpy_check_refuses_a_corba_system_on_the_virtual_clock(tmp_path: Path) -> None:
+def test_rtcpy_check_refuses_a_corba_system_on_the_virtual_clock(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`rtcpy run` in its own process; `rtcpy check` through the command line's main() in this one (as
+    tests/test_cli.py does: the same code, without an interpreter's start of ~0.5 s of CPU each)."""
+    from rtcpy.cli import main
+
     f = pipeline_file(tmp_path, "corbacheck", "127.0.0.1:2809")
-    for verb in (["check"], ["run", "--headless", "--duration", "1"]):
-        p = subprocess.run(
-            [sys.executable, "-m", "rtcpy", *verb, "--clock", "virtual", str(f)],
-            capture_output=True, text=True, timeout=60, cwd=ROOT,
-        )
-        assert p.returncode == 2, p.stderr
-        assert "CORBA peers run on the real clock, so --clock virtual cannot be used" in p.stderr
-    ok = subprocess.run([sys.executable, "-m", "rtcpy", "check", str(f)], capture_output=True, text=True, timeout=60,
-                        cwd=ROOT)
-    assert ok.returncode == 0, ok.stderr
+    p = subprocess.run(
+        [sys.executable, "-m", "rtcpy", "run", "--headless", "--duration", "1", "--clock", "virtual", str(f)],
+        capture_output=True, text=True, timeout=60, cwd=ROOT,
+    )  # fmt: skip
+    assert p.returncode == 2, p.stderr
+    assert "CORBA peers run on the real clock, so --clock virtual cannot be used" in p.stderr
+    monkeypatch.chdir(ROOT)
+    capsys.readouterr()
+    assert main(["check", "--clock", "virtual", str(f)]) == 2
+    assert "CORBA peers run on the real clock, so --clock virtual cannot be used" in capsys.readouterr().err
+    assert main(["check", str(f)]) == 0, capsys.readouterr().err
 
 
 def test_rtcryo_then_rtresurrect_and_rtstart_after_a_restart(
