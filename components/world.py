@@ -480,26 +480,23 @@ def _small_distances(
     return out
 
 
-def _beam_spans(first: float, width: float, step: float, n: int, margin: float) -> list[tuple[int, int]]:
-    """The beams k (at k·step from the first beam, k < n) within [first − margin, first + width + margin], first
-    relative to the first beam and in [0, 2π), as ranges [k0, k1); a part past 2π wraps to k ≥ 0. A negative
-    margin gives the beams at least −margin inside."""
+def _room_spans(first: float, width: float, step: float, n: int) -> list[tuple[int, int, int, int]]:
+    """The beams k (at k·step from the first beam, k < n) of an object's interval [first, first + width] (first
+    relative to the first beam, in [0, 2π)): per part of it (the interval, and the part past 2π wrapped to
+    k ≥ 0) that holds beams, (k0, k1, i0, i1): [k0, k1) within `_OUTER` of the interval, [i0, i1) at least
+    `_INNER` inside it (i1 ≤ i0: none). The inner range lies within the outer one (a narrower interval, the same
+    rounding); a part past 2π exists only when first + width + _OUTER ≥ 2π, so it is computed only then."""
     out = []
-    lo, hi = first - margin, first + width + margin
-    for a, b in ((lo, hi), (lo - TWO_PI, hi - TWO_PI)):
-        k0, k1 = max(0, math.ceil(a / step)), min(n, math.floor(b / step) + 1)
+    lo, hi = first - _OUTER, first + width + _OUTER
+    ilo, ihi = first + _INNER, first + width - _INNER
+    k0, k1 = max(0, math.ceil(lo / step)), min(n, math.floor(hi / step) + 1)
+    if k1 > k0:
+        out.append((k0, k1, max(0, math.ceil(ilo / step)), min(n, math.floor(ihi / step) + 1)))
+    if hi - TWO_PI >= 0:
+        k0, k1 = max(0, math.ceil((lo - TWO_PI) / step)), min(n, math.floor((hi - TWO_PI) / step) + 1)
         if k1 > k0:
-            out.append((k0, k1))
-    return out
-
-
-def _fringe(spans: list[tuple[int, int]], inner: list[tuple[int, int]]) -> list[int]:
-    """The beams of `spans` outside `inner` (each inner range lies within a span, at most one per span)."""
-    out: list[int] = []
-    for k0, k1 in spans:
-        inside = [(a, b) for a, b in inner if k0 <= a and b <= k1]
-        a, b = inside[0] if inside else (k1, k1)
-        out += [*range(k0, a), *range(b, k1)]
+            i0, i1 = max(0, math.ceil((ilo - TWO_PI) / step)), min(n, math.floor((ihi - TWO_PI) / step) + 1)
+            out.append((k0, k1, i0, i1))
     return out
 
 
@@ -512,55 +509,58 @@ def _cast_room(
 
     A beam at least `_INNER` inside a well-conditioned object's interval certainly hits it (the hit tests of
     `_cast_all_pairs` hold with room to spare), so it takes s = n / (d × e) for a segment (n = (a − p) × e) and
-    s = −b − √(b² − c) for a circle, the same formulas; the few beams near an interval's edges, and every beam
-    of an object seen edge-on, from very near or very far (distance below 1e-4 of its extent: rounding could
-    flip a test), are tested in full. So the answer is `_cast_all_pairs`'s."""
+    s = −b − √(b² − c) for a circle, the same formulas; the few beams near an interval's edges (within `_OUTER`
+    outside to `_INNER` inside), and every beam of an object seen edge-on, from very near or very far (distance
+    below 1e-4 of its extent: rounding could flip a test), are tested in full. So the answer is
+    `_cast_all_pairs`'s. The per-object work is plain Python on floats (a handful of operations, the ranges by
+    `_room_spans`); numpy runs only on the beams' slices."""
     dx, dy = np.cos(angles), np.sin(angles)
     best = np.full(len(angles), np.inf)
     ref, n = float(angles[0]), len(angles)
+    atan2, hypot, pi = math.atan2, math.hypot, math.pi
     for ax, ay, bx, by in segs.tolist():
         x1, y1, x2, y2 = ax - ox, ay - oy, bx - ox, by - oy
         ex, ey = bx - ax, by - ay
-        a1, a2 = math.atan2(y1, x1), math.atan2(y2, x2)
-        sweep = (a2 - a1 + math.pi) % TWO_PI - math.pi
-        length, cross = math.hypot(ex, ey), x1 * ey - y1 * ex
-        far = max(math.hypot(x1, y1), math.hypot(x2, y2))
-        if abs(sweep) > math.pi - 1e-6:  # the origin on the segment's line: every beam
+        a1, a2 = atan2(y1, x1), atan2(y2, x2)
+        sweep = (a2 - a1 + pi) % TWO_PI - pi
+        if abs(sweep) > pi - 1e-6:  # the origin on the segment's line: every beam
             _segment_exact(best, dx, dy, (0, n), x1, y1, ex, ey)
             continue
+        length, cross = hypot(ex, ey), x1 * ey - y1 * ex
+        far = max(hypot(x1, y1), hypot(x2, y2))
+        good = length > 1e-6 and abs(cross) > max(1e-6 * length, 1e-4 * length * far)
         first = ((a1 if sweep >= 0 else a2) - ref) % TWO_PI
-        spans = _beam_spans(first, abs(sweep), step, n, _OUTER)
-        if not (length > 1e-6 and abs(cross) > max(1e-6 * length, 1e-4 * length * far)):
-            for span in spans:
-                _segment_exact(best, dx, dy, span, x1, y1, ex, ey)
-            continue
-        inner = _beam_spans(first, abs(sweep), step, n, -_INNER)
-        for k0, k1 in inner:
-            s = cross / (dx[k0:k1] * ey - dy[k0:k1] * ex)
-            np.minimum(best[k0:k1], s, out=best[k0:k1])
-        for k in _fringe(spans, inner):
-            _segment_exact(best, dx, dy, (k, k + 1), x1, y1, ex, ey)
+        for k0, k1, i0, i1 in _room_spans(first, abs(sweep), step, n):
+            if good and i1 > i0:
+                s = cross / (dx[i0:i1] * ey - dy[i0:i1] * ex)
+                np.minimum(best[i0:i1], s, out=best[i0:i1])
+            else:
+                i0 = i1 = k1
+            if k0 < i0:
+                _segment_exact(best, dx, dy, (k0, i0), x1, y1, ex, ey)
+            if i1 < k1:
+                _segment_exact(best, dx, dy, (i1, k1), x1, y1, ex, ey)
     for cx, cy, r in circles.tolist():
         fx, fy = ox - cx, oy - cy
-        d = math.hypot(fx, fy)
+        d = hypot(fx, fy)
         c = fx * fx + fy * fy - r * r
         if d <= r:  # from inside: every beam
             _circle_exact(best, dx, dy, (0, n), fx, fy, c)
             continue
         half = math.asin(min(r / max(d, 1e-12), 1.0))
-        first = (math.atan2(-fy, -fx) - half - ref) % TWO_PI
-        spans = _beam_spans(first, 2 * half, step, n, _OUTER)
-        if not (r > 1e-6 and d - r > 1e-6 and r > 1e-3 * d):
-            for span in spans:
-                _circle_exact(best, dx, dy, span, fx, fy, c)
-            continue
-        inner = _beam_spans(first, 2 * half, step, n, -_INNER)
-        for k0, k1 in inner:
-            b = fx * dx[k0:k1] + fy * dy[k0:k1]
-            s = -(b + np.sqrt(b * b - c))
-            np.minimum(best[k0:k1], s, out=best[k0:k1])
-        for k in _fringe(spans, inner):
-            _circle_exact(best, dx, dy, (k, k + 1), fx, fy, c)
+        good = r > 1e-6 and d - r > 1e-6 and r > 1e-3 * d
+        first = (atan2(-fy, -fx) - half - ref) % TWO_PI
+        for k0, k1, i0, i1 in _room_spans(first, 2 * half, step, n):
+            if good and i1 > i0:
+                b = fx * dx[i0:i1] + fy * dy[i0:i1]
+                s = -(b + np.sqrt(b * b - c))
+                np.minimum(best[i0:i1], s, out=best[i0:i1])
+            else:
+                i0 = i1 = k1
+            if k0 < i0:
+                _circle_exact(best, dx, dy, (k0, i0), fx, fy, c)
+            if i1 < k1:
+                _circle_exact(best, dx, dy, (i1, k1), fx, fy, c)
     return np.where(best <= max_range, best, np.inf)
 
 
