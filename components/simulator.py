@@ -463,7 +463,7 @@ class Simulator(DataFlowComponent):
             return np.full(p.amax + 1, NO_ECHO, dtype=np.int64)
         angles = self._beam_angles(run.th)
         dist = run.world.ray_cast((run.x, run.y), angles, t - run.t0, p.dmax / 1000.0)
-        mm = np.round(dist * 1000.0)  # inf (no echo within dmax) stays inf, and fails the test below
+        mm = np.rint(dist * 1000.0)  # np.round's own rounding, without its wrapper; inf (no echo) fails below
         mm = np.where((mm >= p.dmin) & (mm <= p.dmax), mm, NO_ECHO).astype(np.int64)
 
         def seen() -> tuple[np.ndarray, int]:  # what the sensor saw near by, for the report's plot

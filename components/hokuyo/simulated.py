@@ -93,13 +93,33 @@ def _encode_small(value: int, width: int) -> bytes:
     return bytes(((value >> (6 * i)) & 0x3F) + 0x30 for i in range(width - 1, -1, -1))
 
 
+_CHAR_TABLES: dict[int, np.ndarray] = {}  # width → (2^(6·width), width) characters of every value (`_chars`)
+
+
+def _chars(width: int) -> np.ndarray:
+    """The SCIP characters of every value 0..2^(6·width) − 1, row v = (((v >> 6·(width − 1 − i)) & 0x3F) + 0x30
+    for i < width), built once per width (read-only; 768 KiB for width 3): encoding a scan is then one gather
+    (`take`), where the shifts and masks on a (values, width) array cost 7× more. Widths 2 and 3 only (the scan
+    encodings; a time stamp's 4 characters are `_encode_small`'s)."""
+    table = _CHAR_TABLES.get(width)
+    if table is None:
+        if width not in (2, 3):
+            raise ValueError(f"no character table for width {width} (2 or 3)")
+        v = np.arange(1 << (6 * width), dtype=np.int64)
+        table = np.empty((len(v), width), dtype=np.uint8)
+        for i in range(width):
+            table[:, i] = ((v >> (6 * (width - 1 - i))) & 0x3F) + 0x30
+        table.flags.writeable = False
+        table = _CHAR_TABLES.setdefault(width, table)
+    return table
+
+
 def _data_lines(values: np.ndarray, width: int) -> bytes:
-    """`scip.blocks(scip.encode(values, width))` of values already within 0..2^(6·width) − 1, in one pass into
-    the frame's layout: the characters ((v >> 6·(width − 1 − i)) & 0x3F) + 0x30 go straight into rows of 66
-    bytes (64 characters, their checksum (Σ & 0x3F) + 0x30, LF); a shorter last line is added alone."""
-    shifts = np.arange(6 * (width - 1), -1, -6)
-    chars = ((values[:, None] >> shifts) & 0x3F).astype(np.uint8).ravel()
-    chars += 0x30
+    """`scip.blocks(scip.encode(values, width))` of values already within 0..2^(6·width) − 1 (`_scan_frame`
+    clips them; one above is an IndexError: the table has no row for it), in one pass into the frame's layout:
+    the characters of each value (`_chars`) go straight into rows of 66 bytes (64 characters, their checksum
+    (Σ & 0x3F) + 0x30, LF); a shorter last line is added alone."""
+    chars = _chars(width).take(values, axis=0).ravel()
     full, rest = divmod(len(chars), scip.BLOCK)
     out = np.empty(full * (scip.BLOCK + 2), dtype=np.uint8)
     grid = out.reshape(full, scip.BLOCK + 2)
@@ -300,7 +320,7 @@ class SimulatedURG:
             padded[: len(values)] = values
             values = padded.reshape(n, cluster).min(axis=1)
         width = 2 if kind in ("MS", "GS") else 3
-        values = np.clip(values, 0, (1 << (6 * width)) - 1)
+        values = np.minimum(np.maximum(values, 0), (1 << (6 * width)) - 1)  # np.clip without its wrapper
         if kind == "ME":
             intensity = np.full_like(values, 1000)
             values = np.column_stack((values, intensity)).ravel()
