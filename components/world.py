@@ -518,6 +518,7 @@ def _cast_room(
     best = np.full(len(angles), np.inf)
     ref, n = float(angles[0]), len(angles)
     atan2, hypot, pi = math.atan2, math.hypot, math.pi
+    sure: list[tuple[int, int, float, float, float]] = []  # (i0, i1, cross, ey, ex) of each segment's sure beams
     for ax, ay, bx, by in segs.tolist():
         x1, y1, x2, y2 = ax - ox, ay - oy, bx - ox, by - oy
         ex, ey = bx - ax, by - ay
@@ -532,14 +533,15 @@ def _cast_room(
         first = ((a1 if sweep >= 0 else a2) - ref) % TWO_PI
         for k0, k1, i0, i1 in _room_spans(first, abs(sweep), step, n):
             if good and i1 > i0:
-                s = cross / (dx[i0:i1] * ey - dy[i0:i1] * ex)
-                np.minimum(best[i0:i1], s, out=best[i0:i1])
+                sure.append((i0, i1, cross, ey, ex))
             else:
                 i0 = i1 = k1
             if k0 < i0:
                 _segment_exact(best, dx, dy, (k0, i0), x1, y1, ex, ey)
             if i1 < k1:
                 _segment_exact(best, dx, dy, (i1, k1), x1, y1, ex, ey)
+    _segments_sure(best, dx, dy, sure)
+    inner: list[tuple[int, int, float, float, float]] = []  # (i0, i1, fx, fy, c) of each circle's sure beams
     for cx, cy, r in circles.tolist():
         fx, fy = ox - cx, oy - cy
         d = hypot(fx, fy)
@@ -552,16 +554,68 @@ def _cast_room(
         first = (atan2(-fy, -fx) - half - ref) % TWO_PI
         for k0, k1, i0, i1 in _room_spans(first, 2 * half, step, n):
             if good and i1 > i0:
-                b = fx * dx[i0:i1] + fy * dy[i0:i1]
-                s = -(b + np.sqrt(b * b - c))
-                np.minimum(best[i0:i1], s, out=best[i0:i1])
+                inner.append((i0, i1, fx, fy, c))
             else:
                 i0 = i1 = k1
             if k0 < i0:
                 _circle_exact(best, dx, dy, (k0, i0), fx, fy, c)
             if i1 < k1:
                 _circle_exact(best, dx, dy, (i1, k1), fx, fy, c)
+    _circles_inner(best, dx, dy, inner)
     return np.where(best <= max_range, best, np.inf)
+
+
+# sure ranges from which `_segments_sure` and `_circles_inner` cast them in one pass (measured: a post's range is
+# a few beams, so batching pays from 3; a wall's is hundreds, where a slice each is as cheap up to about 10)
+_BATCH_SEGMENTS = 10
+_BATCH_CIRCLES = 3
+
+
+def _repeat_over(i0: np.ndarray, i1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The beams of the ranges [i0, i1) one after the other, and each range's length (for np.repeat)."""
+    counts = i1 - i0
+    return np.arange(int(counts.sum())) + np.repeat(i0 - (np.cumsum(counts) - counts), counts), counts
+
+
+def _segments_sure(
+    best: np.ndarray, dx: np.ndarray, dy: np.ndarray, sure: list[tuple[int, int, float, float, float]]
+) -> None:
+    """The sure beams of segments (`_cast_room`): s = n / (d × e), per range [i0, i1) of (i0, i1, n, ey, ex);
+    from `_BATCH_SEGMENTS` ranges on, in one pass over all their (beam, segment) pairs (as `_circles_inner`)."""
+    if not sure:
+        return
+    if len(sure) < _BATCH_SEGMENTS:
+        for i0, i1, cross, ey, ex in sure:
+            s = cross / (dx[i0:i1] * ey - dy[i0:i1] * ex)
+            np.minimum(best[i0:i1], s, out=best[i0:i1])
+        return
+    lo, hi, cross, ey, ex = (np.array(column) for column in zip(*sure, strict=True))
+    beam, counts = _repeat_over(lo, hi)
+    s = np.repeat(cross, counts) / (dx[beam] * np.repeat(ey, counts) - dy[beam] * np.repeat(ex, counts))
+    np.minimum.at(best, beam, s)
+
+
+def _circles_inner(
+    best: np.ndarray, dx: np.ndarray, dy: np.ndarray, inner: list[tuple[int, int, float, float, float]]
+) -> None:
+    """The sure beams of circles (`_cast_room`): s = −(b + √(b² − c)), b = f·d, per range [i0, i1) of (i0, i1,
+    fx, fy, c). A post covers a few beams, so one slice per post costs numpy's per-call price nine times for a
+    handful of values: from `_BATCH_CIRCLES` ranges on they are cast in one pass over all their (beam, circle)
+    pairs (the ranges' values repeated over their beams, the minimum per beam by `np.minimum.at`), the same
+    formula on the same floats."""
+    if not inner:
+        return
+    if len(inner) < _BATCH_CIRCLES:
+        for i0, i1, fx, fy, c in inner:
+            b = fx * dx[i0:i1] + fy * dy[i0:i1]
+            s = -(b + np.sqrt(b * b - c))
+            np.minimum(best[i0:i1], s, out=best[i0:i1])
+        return
+    lo, hi, fx, fy, c = (np.array(column) for column in zip(*inner, strict=True))
+    beam, counts = _repeat_over(lo, hi)
+    b = np.repeat(fx, counts) * dx[beam] + np.repeat(fy, counts) * dy[beam]
+    s = -(b + np.sqrt(b * b - np.repeat(c, counts)))
+    np.minimum.at(best, beam, s)
 
 
 def _segment_exact(
