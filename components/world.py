@@ -589,9 +589,9 @@ def _segments_sure(
             s = cross / (dx[i0:i1] * ey - dy[i0:i1] * ex)
             np.minimum(best[i0:i1], s, out=best[i0:i1])
         return
-    lo, hi, cross, ey, ex = (np.array(column) for column in zip(*sure, strict=True))
+    lo, hi, crosses, eys, exs = (np.array(column) for column in zip(*sure, strict=True))
     beam, counts = _repeat_over(lo, hi)
-    s = np.repeat(cross, counts) / (dx[beam] * np.repeat(ey, counts) - dy[beam] * np.repeat(ex, counts))
+    s = np.repeat(crosses, counts) / (dx[beam] * np.repeat(eys, counts) - dy[beam] * np.repeat(exs, counts))
     np.minimum.at(best, beam, s)
 
 
@@ -611,10 +611,10 @@ def _circles_inner(
             s = -(b + np.sqrt(b * b - c))
             np.minimum(best[i0:i1], s, out=best[i0:i1])
         return
-    lo, hi, fx, fy, c = (np.array(column) for column in zip(*inner, strict=True))
+    lo, hi, fxs, fys, cs = (np.array(column) for column in zip(*inner, strict=True))
     beam, counts = _repeat_over(lo, hi)
-    b = np.repeat(fx, counts) * dx[beam] + np.repeat(fy, counts) * dy[beam]
-    s = -(b + np.sqrt(b * b - np.repeat(c, counts)))
+    b = np.repeat(fxs, counts) * dx[beam] + np.repeat(fys, counts) * dy[beam]
+    s = -(b + np.sqrt(b * b - np.repeat(cs, counts)))
     np.minimum.at(best, beam, s)
 
 
