@@ -191,18 +191,18 @@ def _thin_out(x: np.ndarray, y: np.ndarray, big_r: float) -> np.ndarray:
     breaks = step > big_r
     # arc length along the scan, with a jump of 4R at every break so that runs never share a piece
     path = np.zeros(n)
-    np.cumsum(np.where(breaks, 4 * big_r, step), out=path[1:])
+    np.add.accumulate(np.where(breaks, 4 * big_r, step), out=path[1:])  # np.cumsum, without its wrapper
     # a run starts at 0 and after each break; each point's run starts at the path of its run's first point
     # (np.repeat by run lengths: a copy, where a cumsum of run numbers and a gather cost 10× more)
     run_start = np.empty(n, dtype=bool)
     run_start[0] = True
     run_start[1:] = breaks
-    start_path = np.repeat(path[run_start], _lengths(np.flatnonzero(run_start), n))
+    start_path = path[run_start].repeat(_lengths(run_start.nonzero()[0], n))
     piece_in_run = np.floor((path - start_path) / (2 * big_r))
     # a piece starts where a run starts or the piece number within the run changes
     new_piece = run_start
     new_piece[1:] |= piece_in_run[1:] != piece_in_run[:-1]
-    first = np.flatnonzero(new_piece)  # where each piece starts
+    first = new_piece.nonzero()[0]  # where each piece starts (np.flatnonzero of a 1-D array, without its wrappers)
     size = _lengths(first, n)  # its points
     mid = path[first]
     mid += path[first + size - 1]  # the path at its last point
@@ -211,7 +211,7 @@ def _thin_out(x: np.ndarray, y: np.ndarray, big_r: float) -> np.ndarray:
     cx, cy, r = out[:, 0], out[:, 1], out[:, 2]
     cx[:] = np.interp(mid, path, x)
     cy[:] = np.interp(mid, path, y)
-    reach = np.hypot(x - np.repeat(cx, size), y - np.repeat(cy, size))  # each point from its piece's centre
+    reach = np.hypot(x - cx.repeat(size), y - cy.repeat(size))  # each point from its piece's centre
     np.maximum(np.maximum.reduceat(reach, first), min(MIN_RADIUS, big_r), out=r)
     np.minimum(r, big_r, out=r)
     return out

@@ -157,13 +157,20 @@ def decode(data: bytes, width: int) -> np.ndarray:
             out.append(v)
         return np.array(out, dtype=np.int32)
     six = np.frombuffer(data, dtype=np.uint8) - np.uint8(0x30)  # below 0x30 wraps to ≥ 0xD0
-    if (six & 0xC0).any():
+    if six.max() > 0x3F:
         raise FrameError("data character outside 0x30..0x6F")
-    six = six.reshape(-1, width).astype(np.int32)  # 4 characters are 24 bits: int32 holds every value
-    value = six[:, 0] << 6 * (width - 1)
+    digits = six.reshape(-1, width)
+    weights = _DIGIT_WEIGHTS.get(width)
+    if weights is not None:  # Σ digit_i · 64^(width − 1 − i) in one product: the shifts and ORs, exact in int32
+        return digits @ weights
+    value = digits[:, 0].astype(np.int64) << 6 * (width - 1)  # wider than SCIP's 4 characters: int64
     for i in range(1, width):
-        value |= six[:, i] << 6 * (width - 1 - i)
+        value |= digits[:, i].astype(np.int64) << 6 * (width - 1 - i)
     return value
+
+
+#: the place values of 1 to 5 characters (5 are 30 bits: every value fits int32, the type decode returns)
+_DIGIT_WEIGHTS = {w: np.array([64 ** (w - 1 - i) for i in range(w)], dtype=np.int32) for w in range(1, 6)}
 
 
 def encode(values: np.ndarray | list[int], width: int) -> bytes:
