@@ -240,6 +240,9 @@ class InPort(_Port[T]):
         while not self.is_new():
             fut = asyncio.get_running_loop().create_future()
             self._waiters.append(fut)
+            if self.is_new():  # a remote half's ORB thread may have put a datum since the look above, seen
+                self._waiters.remove(fut)  # no waiter and not woken the loop (corba_cdr): take it now
+                continue
             try:
                 async with asyncio.timeout(timeout):
                     await fut

@@ -51,7 +51,7 @@ from typing import Any
 import numpy as np
 
 from .. import cdr
-from .._ports.buffer import Buffer
+from .._ports.buffer import Buffer, next_arrival
 from .._ports.connector import Connector, InHalf, OutHalf
 from .._ports.listeners import Listeners
 from .._ports.ports import InPort, OutPort
@@ -223,9 +223,10 @@ def _build_in(connector: Connector, inport: InPort[Any]) -> None:
     servant = TRANSPORT.servants.get(k)
     if servant is None:
         raise ValueError(f"connector {connector.id}: no InPortCdr servant was made for it")
-    buffer = Buffer(
+    buffer = _LazyBuffer(
         connector.profile.inport, connector.stats, connector.fire, inport._received, (Listeners(), inport.listeners)
     )
+    buffer.servant = servant
     connector.in_half = InHalf(connector, buffer)
     servant.attach(connector, inport, buffer)
     connector.on_close(lambda _: TRANSPORT.release(k))
@@ -278,6 +279,41 @@ def _build_in_pull(connector: Connector, inport: InPort[Any]) -> None:
 
     threading.Thread(target=pull, name=f"corba get {connector.id[:8]}", daemon=True).start()
     connector.on_close(lambda _: stop.set())
+
+
+
+class _LazyBuffer(Buffer):
+    """The buffer of a push corba_cdr InPort half: a `Buffer` that first takes in what ORB threads have put
+    into its servant's backlog (on the loop, at the reader's look: ``is_new``, ``read``, ``read_newest``,
+    a connector's count of buffered data). The ORB thread wakes the loop only when something waits for the
+    datum on arrival (module docstring); otherwise the datum waits in the backlog until the reader looks,
+    as an OpenRTM InPort's datum waits in its buffer. A closed buffer counts what the backlog still held
+    as `closed_lost`."""
+
+    __slots__ = ("servant",)
+
+    servant: Any  # the InPortCdr servant whose backlog feeds this buffer (set right after construction)
+
+    def _take_in(self) -> None:
+        if self.servant.backlog:  # read without the lock: a put racing this look is taken at the next one
+            self.servant.drain(scheduled=False)
+
+    def __len__(self) -> int:
+        self._take_in()
+        return len(self._items)
+
+    def peek(self) -> int | None:
+        self._take_in()
+        return super().peek()
+
+    def newest(self) -> int | None:
+        self._take_in()
+        return super().newest()
+
+    def close(self) -> None:
+        if not self.closed:
+            self.servant.close_backlog(self.stats)
+        super().close()
 
 
 def make_outport_servant() -> Any:
@@ -427,10 +463,13 @@ def make_inport_servant() -> Any:
             self.connector: Connector | None = None
             self.inport: InPort[Any] | None = None
             self.buffer: Buffer | None = None
-            self.backlog: deque[tuple[Any, int]] = deque()  # (decoded value, body size [B]) on its way to the loop
+            # (decoded value, body size [B], arrival number) on its way to the buffer, oldest first
+            self.backlog: deque[tuple[Any, int, int]] = deque()
             self.backlog_bytes = 0  # [B] the bodies' sizes in the backlog, summed
             self.lock = threading.Condition()  # the backlog, its size and `woken` together; a drain notifies
             self.woken = False  # a drain is scheduled on the loop and has not started yet
+            self.in_flight = 0  # data a drain took from the backlog and has not yet put into the buffer
+            self.closed = False  # the buffer closed: a put is refused rather than left in the backlog
             self.fates = {"overwritten": 0, "dropped": 0, "timeouts": 0}  # counted here, into the stats at a drain
             self.refusals: RefusalLog | None = None  # made at attach, named after the connector
             self.codeset: cdr.CodeSet = "ISO-8859-1"  # the connector's, taken at attach
@@ -440,33 +479,76 @@ def make_inport_servant() -> Any:
             self.codeset = codeset_of(connector)
             self.refusals = RefusalLog(connector.name)
 
-        def drain(self) -> None:
-            """On the loop: everything the ORB threads have put so far, in order, into the buffer."""
+        def drain(self, scheduled: bool = True) -> None:
+            """On the loop: everything the ORB threads have put so far, in order, into the buffer, each with
+            the arrival number its put took (fan-in reads stay in arrival order however late the drain).
+            `scheduled`: run by the wake-up an ORB thread asked for (it ends `woken`), not by a reader's look."""
             with self.lock:
-                self.woken = False
-                values = [v for v, _ in self.backlog]
+                if scheduled:
+                    self.woken = False
+                taken = list(self.backlog)
                 self.backlog.clear()
                 self.backlog_bytes = 0
+                self.in_flight = len(taken)
                 fates, self.fates = self.fates, dict.fromkeys(self.fates, 0)
                 self.lock.notify_all()  # puts waiting under full_policy block
             buffer, connector = self.buffer, self.connector
-            if buffer is not None and connector is not None:
-                for name, n in fates.items():
+            try:
+                if buffer is not None and connector is not None:
+                    self._fold(fates, connector)
+                    for value, _, arrival in taken:
+                        if Buffer.put(buffer, value):
+                            _restamp(buffer, value, arrival)
+            finally:
+                self.in_flight = 0
+
+        @staticmethod
+        def _fold(fates: dict[str, int], connector: Connector) -> None:
+            for name, n in fates.items():
+                if n:
                     setattr(connector.stats, name, getattr(connector.stats, name) + n)
-                for value in values:
-                    buffer.put(value)
+
+        def close_backlog(self, stats: Any) -> None:
+            """On the loop, as the buffer closes: what the backlog holds is `closed_lost`, its fates folded
+            in; later puts are refused (PORT_ERROR), so none is left in a backlog nobody drains."""
+            with self.lock:
+                self.closed = True
+                lost = len(self.backlog)
+                self.backlog.clear()
+                self.backlog_bytes = 0
+                fates, self.fates = self.fates, dict.fromkeys(self.fates, 0)
+                self.lock.notify_all()
+            for name, n in fates.items():
+                setattr(stats, name, getattr(stats, name) + n)
+            stats.closed_lost += lost
 
         def _full(self, size: int) -> bool:
             return len(self.backlog) >= RECEIVE_BACKLOG or self.backlog_bytes + size > RECEIVE_BACKLOG_BYTES
 
+        def _wanted(self, inport: InPort[Any], buffer: Buffer) -> bool:
+            """Under the lock, the datum appended: whether the loop must run now rather than at the reader's
+            next look. Yes when something waits for the arrival (an awaited ``next()``, an observer, a
+            listener: they are told on arrival, as OpenRTM tells its listeners in put), when the buffer is
+            full with what waits for it (its full policy, listeners and counters act at once, as OpenRTM's
+            put does), or when the backlog is half its bound (room left for the puts while the loop comes)."""
+            n = len(self.backlog)
+            return bool(
+                inport._waiters
+                or inport._observers
+                or inport.listeners.active
+                or n + self.in_flight + len(buffer._items) >= buffer._length
+                or 2 * n >= RECEIVE_BACKLOG
+                or 2 * self.backlog_bytes >= RECEIVE_BACKLOG_BYTES
+            )
+
         def _make_room(self, size: int, policy: BufferPolicy) -> str | None:
-            """Under the lock, with the backlog full: room by the connector's full policy (openrtm-wire.md
-            §6.4), or the PortStatus name of the refusal. overwrite drops the oldest (PORT_OK, as OpenRTM's
-            default); do_nothing refuses the new one (BUFFER_FULL); block waits up to write_timeout [s] for a
-            drain (BUFFER_TIMEOUT)."""
+            """Under the lock, with the backlog full (the loop stalled): room by the connector's full policy
+            (openrtm-wire.md §6.4), or the PortStatus name of the refusal. overwrite drops the oldest (PORT_OK,
+            as OpenRTM's default); do_nothing refuses the new one (BUFFER_FULL); block waits up to
+            write_timeout [s] for a drain (BUFFER_TIMEOUT)."""
             if policy.full_policy == "overwrite":
                 while self.backlog and self._full(size):
-                    _, dropped = self.backlog.popleft()
+                    dropped = self.backlog.popleft()[1]
                     self.backlog_bytes -= dropped
                     self.fates["overwritten"] += 1
                 return None
@@ -476,15 +558,16 @@ def make_inport_servant() -> Any:
             deadline = time.monotonic() + policy.write_timeout
             while self._full(size):  # a drain empties the backlog and notifies
                 left = deadline - time.monotonic()
-                if left <= 0:
+                if left <= 0 or self.closed:
                     self.fates["timeouts"] += 1
                     return "BUFFER_TIMEOUT"
                 self.lock.wait(left)
             return None
 
         def _hand_over(self, value: Any, size: int, loop: asyncio.AbstractEventLoop, policy: BufferPolicy) -> str:
-            """Append to the backlog, waking the loop if no drain is pending; the PortStatus name to answer.
-            PORT_ERROR when the loop has closed (nothing would ever drain it): the value is taken back.
+            """Append to the backlog, waking the loop if it is wanted now and no drain is pending; the
+            PortStatus name to answer. PORT_ERROR when the loop has closed (nothing would ever drain it) or
+            the buffer has: the value is taken back.
 
             The GIL is not let go here after a wake-up (a ``time.sleep(0)`` was, until a review measured it):
             the thread then waits for the GIL until the woken loop blocks again or the switch interval (5 ms)
@@ -498,15 +581,18 @@ def make_inport_servant() -> Any:
             self, value: Any, size: int, loop: asyncio.AbstractEventLoop, policy: BufferPolicy
         ) -> tuple[str, bool]:
             """Under the lock: the PortStatus name, and whether this put woke the loop."""
+            inport, buffer = self.inport, self.buffer
+            assert inport is not None and buffer is not None
             with self.lock:
                 if self._full(size) and (refused := self._make_room(size, policy)) is not None:
                     return refused, False
-                if loop.is_closed():
+                if loop.is_closed() or self.closed:
                     return "PORT_ERROR", False
-                self.backlog.append((value, size))
+                self.backlog.append((value, size, next_arrival()))
                 self.backlog_bytes += size
-                wake, self.woken = not self.woken, True
+                wake = not self.woken and self._wanted(inport, buffer)
                 if wake:
+                    self.woken = True
                     try:
                         loop.call_soon_threadsafe(self.drain)
                     except RuntimeError:  # the loop closed meanwhile: no drain will come for this value
@@ -527,7 +613,7 @@ def make_inport_servant() -> Any:
                 self._refuse(c, "is too large", f"of {len(data)} bytes, beyond {RECEIVE_BACKLOG_BYTES}")
                 return P.PORT_ERROR
             try:
-                value = cdr.decode(inport.data_type, bytes(data), c.profile.endian, codeset=self.codeset)
+                value = cdr.decode(inport.data_type, data, c.profile.endian, codeset=self.codeset)
             except (cdr.CdrError, ValueError, UnicodeDecodeError) as e:
                 TRANSPORT.decode_errors += 1
                 self._refuse(c, "does not decode", f"of {len(data)} bytes as {inport.type_name}: {e}")
@@ -544,6 +630,15 @@ def make_inport_servant() -> Any:
                 c.stats.refused = self.refusals.note(reason, detail)
 
     return InPortCdr()
+
+
+def _restamp(buffer: Buffer, value: Any, arrival: int) -> None:
+    """Give the datum just stored in `buffer` the arrival number its put took on the ORB thread, when that
+    keeps the buffer in order (a datum stored behind one admitted from the blocked queue keeps the newer
+    number the buffer gave it)."""
+    items = buffer._items
+    if items and items[-1][1] is value and (len(items) < 2 or items[-2][0] < arrival):
+        items[-1] = (arrival, value)
 
 
 def register(loop: asyncio.AbstractEventLoop) -> None:

@@ -152,8 +152,9 @@ def put_from_a_thread(servant: Any, values: Iterable[int]) -> list[str]:
 
 @pytest.mark.parametrize("policy", ["overwrite", "do_nothing", "block"])
 def test_puts_that_arrive_together_wake_the_loop_once_per_batch_and_keep_their_order(policy: str) -> None:
-    """ORB threads put while the loop is busy (blocked here on purpose): one wake-up for the whole batch, every
-    value in order; a second batch after the drain wakes the loop again. Beyond the backlog's bound the
+    """ORB threads put while the loop is busy (blocked here on purpose) into a port that is watched on arrival
+    (an observer: without one the loop is not woken at all, test_receive_path.py): one wake-up for the whole
+    batch, every value in order; a second batch after the drain wakes the loop again. Beyond the backlog's bound the
     connector's full policy decides, as at an OpenRTM InPort (openrtm-wire.md §6.4): overwrite keeps the newest
     and answers PORT_OK, do_nothing answers BUFFER_FULL, block BUFFER_TIMEOUT (write.timeout 0 here)."""
     with transports_kept():
@@ -181,6 +182,7 @@ async def _batches(policy: str) -> dict[str, Any]:
     props = {"dataport.buffer.length": n + 3, "dataport.buffer.write.full_policy": policy,
              "dataport.buffer.write.timeout": 0}  # fmt: skip
     conn, servant = inport_rig(c, props)
+    c.inp.observe(lambda v: None)  # something waits for each arrival: the loop is woken
     with Counted(asyncio.get_running_loop()) as counted:
         first = put_from_a_thread(servant, range(n))
         await settle()
@@ -251,6 +253,7 @@ def test_puts_after_the_loop_has_closed_answer_port_error() -> None:
 async def _closing() -> dict[str, Any]:
     c = Longs("Longs0")
     conn, servant = inport_rig(c, {})
+    c.inp.observe(lambda v: None)  # watched on arrival: the put wakes the loop (else it wakes nothing)
     loop = asyncio.get_running_loop()
 
     def closing(*args: Any) -> Any:
