@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import operator
 import struct
 import typing
 from collections.abc import Callable
@@ -512,7 +513,102 @@ def _read_seq(r: _Reader, el: Any) -> Any:
     return [_read(r, el) for _ in range(n)]
 
 
+
+# --- decode, fixed layouts ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Fixed:
+    """A struct whose CDR body is laid out at fixed offsets, up to one numeric sequence as its last field
+    (``TimedLong``, ``TimedPose2D``, ``TimedLongSeq``, ``TimedDoubleSeq``, ...): one ``struct.unpack_from``
+    of the fixed part (padding included as ``x``; the sequence's length last) and one ``np.frombuffer`` of
+    the elements, instead of a walk of the fields. It only takes a body it reads whole and exactly: anything
+    else (truncated, a length that does not fit, trailing bytes) is left to the field walk, which says why."""
+
+    layouts: dict[str, struct.Struct]  # byte order ("<", ">") → the fixed part
+    build: Callable[[tuple[Any, ...]], Any]  # the fixed part's values (with the elements for the length)
+    element: Prim | None  # the last field's sequence element, or None: no sequence
+    dtypes: dict[str, np.dtype]  # byte order → the elements' dtype as sent
+
+    def decode(self, data: Any, order: str) -> Any | None:
+        layout = self.layouts[order]
+        fixed = layout.size
+        if self.element is None:
+            return self.build(layout.unpack_from(data)) if len(data) == fixed else None
+        if len(data) < fixed:
+            return None
+        values = layout.unpack_from(data)
+        n, size = values[-1], self.element.size
+        start = fixed + (-fixed % size if n else 0)
+        if len(data) != start + n * size:
+            return None
+        items = np.frombuffer(data, dtype=self.dtypes[order], count=n, offset=start).astype(self.element.dtype)
+        return self.build((*values[:-1], items))
+
+
+Take = Callable[[tuple[Any, ...]], Any]  # one field's value out of the fixed part's flat values
+
+
+def _fixed_fields(fields: Any, fmt: list[str], offset: int, index: int) -> tuple[int, int, list[Take]] | None:
+    """Append the fixed layout of `fields` ((name, marker) pairs) to `fmt` from byte `offset`, their values
+    from position `index` of the flat values; the offset and index after them and how each field's value
+    is taken. None when a field is not a fixed-size numeric (or a struct of them: a char, a string, a
+    sequence), or a struct is not built from its fields in order (a field outside ``__init__`` or keyword
+    only)."""
+    takes: list[Take] = []
+    for _, m in fields:
+        if _is_numeric(m):
+            fmt.append("x" * (-offset % m.size) + m.fmt)
+            offset += -offset % m.size + m.size
+            takes.append(operator.itemgetter(index))
+            index += 1
+        elif is_struct(m) and _positional(m):
+            inner = _fixed_fields(fields_of(m), fmt, offset, index)
+            if inner is None:
+                return None
+            offset, index, sub = inner
+            takes.append(_builder(m, sub))
+        else:
+            return None
+    return offset, index, takes
+
+
+def _positional(cls: type) -> bool:
+    return all(f.init and not f.kw_only for f in dataclasses.fields(cls))
+
+
+def _builder(cls: type, takes: list[Take]) -> Take:
+    def build(values: tuple[Any, ...]) -> Any:
+        return cls(*[take(values) for take in takes])
+
+    return build
+
+
+@cache
+def _fixed(cls: type) -> _Fixed | None:
+    """The fixed layout of `cls` (`_Fixed`), or None when it has none."""
+    fields = fields_of(cls)
+    last = fields[-1][1] if fields else None
+    element = last.element if isinstance(last, Seq) and _is_numeric(last.element) else None
+    if element is Boolean:
+        element = None  # any non-zero octet is TRUE: the field walk reads those
+    fmt: list[str] = []
+    inner = _fixed_fields(fields[:-1] if element is not None else fields, fmt, 0, 0)
+    if inner is None or not _positional(cls):
+        return None
+    offset, index, takes = inner
+    if element is not None:
+        fmt.append("x" * (-offset % 4) + "I")
+        takes.append(operator.itemgetter(index))
+    text = "".join(fmt)
+    dtypes = {o: np.dtype(_np_order(o) + element.dtype) for o in "<>"} if element is not None else {}
+    return _Fixed({o: struct.Struct(o + text) for o in "<>"}, _builder(cls, takes), element, dtypes)
+
+
 # --- codecs -------------------------------------------------------------------------------------------------
+
+
+_ORDERS = {"little": "<", "big": ">"}
 
 
 def _order(endian: str) -> str:
@@ -539,6 +635,7 @@ class Codec:
     cls: type
     encode: Callable[..., bytes]
     decode: Callable[..., Any]
+    walk: Callable[..., Any]  # decode by the field walk alone (the fixed-layout path's reference, in tests)
 
 
 @cache
@@ -554,14 +651,24 @@ def codec_for(cls: type) -> Codec:
         _write(w, cls, value)
         return bytes(w.buf)
 
+    fixed = _fixed(cls)
+
     def dec(data: bytes, endian: Endian = "little", *, codeset: CodeSet = "ISO-8859-1") -> Any:
+        if fixed is not None and codeset in CODE_SETS and endian in _ORDERS:
+            value = fixed.decode(data, _ORDERS[endian])
+            if value is not None:
+                return value
+        return walk(data, endian, codeset=codeset)
+
+    def walk(data: bytes, endian: Endian = "little", *, codeset: CodeSet = "ISO-8859-1") -> Any:
+        """The field walk: every type, every refusal with its reason."""
         r = _Reader(data, _order(endian), _check_codeset(codeset))
         value = _read(r, cls)
         if r.pos != len(r.data):
             raise CdrError(f"{len(r.data) - r.pos} trailing bytes after a {idl_name(cls)}")
         return value
 
-    return Codec(cls, enc, dec)
+    return Codec(cls, enc, dec, walk)
 
 
 def encode(value: Any, endian: Endian = "little", *, codeset: CodeSet = "ISO-8859-1") -> bytes:

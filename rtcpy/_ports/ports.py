@@ -241,7 +241,8 @@ class InPort(_Port[T]):
             fut = asyncio.get_running_loop().create_future()
             self._waiters.append(fut)
             if self.is_new():  # a remote half's ORB thread may have put a datum since the look above, seen
-                self._waiters.remove(fut)  # no waiter and not woken the loop (corba_cdr): take it now
+                if fut in self._waiters:  # no waiter and not woken the loop (corba_cdr): take it now
+                    self._waiters.remove(fut)
                 continue
             try:
                 async with asyncio.timeout(timeout):
