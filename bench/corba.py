@@ -67,6 +67,7 @@ N = 2000
 WARMUP = 100
 SEQ_LEN = 1081
 CPU_SAMPLES = 400  # at 40 Hz: 10 s
+BASELINE = os.environ.get("BENCH_CORBA_BASELINE", "")  # another source tree (e.g. main's), measured beside
 
 
 def _stamp() -> RTC.Time:
@@ -234,7 +235,7 @@ def _run(files: list[Path], until: str, env: dict[str, str], timeout: float = 12
             stderr=subprocess.PIPE,
             text=True,
             env=env,
-            cwd=ROOT,
+            cwd=env.get("PYTHONPATH", str(ROOT)),
         )
         for f in files[:-1]
     ]
@@ -257,7 +258,7 @@ def _run(files: list[Path], until: str, env: dict[str, str], timeout: float = 12
             capture_output=True,
             text=True,
             env=env,
-            cwd=ROOT,
+            cwd=env.get("PYTHONPATH", str(ROOT)),
             timeout=timeout + 30,
         )
         if last.returncode != 0:
@@ -268,12 +269,11 @@ def _run(files: list[Path], until: str, env: dict[str, str], timeout: float = 12
             p.wait(30)
 
 
-def _hop_across(d: Path, ns: str, env: dict[str, str], label: str, switch: float) -> dict[str, list[float]]:
+def _hop_across(d: Path, ns: str, env: dict[str, str], label: str) -> dict[str, list[float]]:
     """One hop run between two processes: the receiver's arrivals at its loop (``hop``) and at its servant's
     put (``put``), the sender thread's taking of each body (``taken``), stamp → [ms], warm-up dropped."""
-    cfg = f"switch_interval: {switch}"
-    sender = f"{{type: 'bench.corba:HopSender', config: {{out_file: '{d}/taken_{label}.json', {cfg}}}}}"
-    receiver = f"{{type: 'bench.corba:HopReceiver', config: {{out_file: '{d}/hop_{label}.json', {cfg}}}}}"
+    sender = f"{{type: 'bench.corba:HopSender', config: {{out_file: '{d}/taken_{label}.json'}}}}"
+    receiver = f"{{type: 'bench.corba:HopReceiver', config: {{out_file: '{d}/hop_{label}.json'}}}}"
     link = f"{{from: hopsnd{label}/Snd0.out, to: Rcv0.inp, properties: {{subscription: flush}}}}"
     snd = d / f"snd_{label}.yaml"
     snd.write_text(_system(f"hopsnd{label}", 400, {"Snd0": sender}, [], ns))
@@ -294,111 +294,121 @@ def _p99(xs: list[float]) -> float:
     return s[min(len(s) - 1, round(0.99 * (len(s) - 1)))]
 
 
+def _in_process(d: Path, env: dict[str, str], label: str) -> list[float]:
+    one = d / f"one_{label}.yaml"
+    rcv = f"{{type: 'bench.corba:HopReceiver', config: {{out_file: '{d}/inproc_{label}.json'}}}}"
+    one.write_text(
+        _system(
+            f"hopone{label}",
+            400,
+            {"Snd0": "{type: 'bench.corba:HopSender'}", "Rcv0": rcv},
+            ["{from: Snd0.out, to: Rcv0.inp, properties: {subscription: flush}}"],
+            "",
+        )
+    )
+    _run([one], "done", env)
+    hop: list[float] = json.loads((d / f"inproc_{label}.json").read_text())["hop"]
+    return hop
+
+
+def _cpu(d: Path, ns: str, env: dict[str, str], label: str) -> dict[str, float]:
+    """CPU [% of a core] of the TimedLongSeq[1081] sender and receiver at 40 Hz across processes, and of the
+    sender alone (no connector) without and with CORBA (registered on the naming service, nothing connected)."""
+    cfg = f"count: {CPU_SAMPLES}, warmup: 40"
+
+    def sender(name: str, out: str, ns_: str) -> Path:
+        f = d / f"{name}.yaml"
+        comp = f"{{type: 'bench.corba:SeqSender', config: {{out_file: '{d}/{out}.json', {cfg}}}}}"
+        f.write_text(_system(name, 40, {"Snd0": comp}, [], ns_))
+        return f
+
+    snd = sender(f"seqsnd{label}", f"cpu_snd_{label}", ns)
+    rcv = d / f"seqrcv_{label}.yaml"
+    comp = f"{{type: 'bench.corba:SeqReceiver', config: {{out_file: '{d}/cpu_rcv_{label}.json', {cfg}}}}}"
+    link = f"{{from: seqsnd{label}/Snd0.out, to: Rcv0.inp, properties: {{subscription: flush}}}}"
+    rcv.write_text(_system(f"seqrcv{label}", 40, {"Rcv0": comp}, [link], ns))
+    _run([snd, rcv], "done", env)
+    time.sleep(0.5)
+    _run([sender(f"seqalone{label}", f"cpu_alone_{label}", "")], "done", env)
+    _run([sender(f"seqidle{label}", f"cpu_idle_{label}", ns)], "done", env)
+    out = {}
+    for key in ("snd", "rcv", "alone", "idle"):
+        out[key] = json.loads((d / f"cpu_{key}_{label}.json").read_text())["cpu_percent"]
+    return out
+
+
+def _tree(d: Path, ns: str, tree: Path, label: str) -> dict[str, Any]:
+    """Every rtcpy figure of one source tree (its ``rtcpy`` and ``bench`` first on the path)."""
+    env = dict(os.environ, RTCPY_CONTROL_DIR=str(d / f"ctl_{label}"), PYTHONPATH=str(tree))
+    across = _hop_across(d, ns, env, label)
+    return {"across": across, "inproc": _in_process(d, env, label), "cpu": _cpu(d, ns, env, label)}
+
+
 def run() -> None:
     from rtcpy.corba.nameserver import NameServer
+    from rtcpy.corba.orb import CONNECTION_WATCH_US
     from tests.conftest import free_port
     from tests.corba import put_timing
 
     print("corba: one hop between rtcpy processes over corba_cdr (real processes, loopback)")
+    trees = [("this", ROOT)]
+    if BASELINE:
+        trees.append(("base", Path(BASELINE).resolve()))
+        print(f"  beside: the baseline tree {trees[1][1]} (BENCH_CORBA_BASELINE), measured in the same run")
     with tempfile.TemporaryDirectory(prefix="rtcpy-bench-corba-") as tmp, NameServer(free_port()) as names:
         d = Path(tmp)
-        env = dict(os.environ, RTCPY_CONTROL_DIR=str(d / "ctl"), PYTHONPATH=str(ROOT))
-        ns = names.endpoint
-        # 1. across processes, push/flush: Python's switch interval, then 0.1 ms (a GIL hand-over sooner)
-        runs = {label: _hop_across(d, ns, env, label, switch) for label, switch in (("default", 0.0), ("si", 1e-4))}
-        across = runs["default"]["hop"]
-        # 2. in one process
-        one = d / "one.yaml"
-        rcv = f"{{type: 'bench.corba:HopReceiver', config: {{out_file: '{d}/inproc.json'}}}}"
-        one.write_text(
-            _system(
-                "hopone",
-                400,
-                {"Snd0": "{type: 'bench.corba:HopSender'}", "Rcv0": rcv},
-                ["{from: Snd0.out, to: Rcv0.inp, properties: {subscription: flush}}"],
-                "",
-            )
-        )
-        _run([one], "done", env)
-        inproc = json.loads((d / "inproc.json").read_text())["hop"]
-        bare = put_timing.measure(N)
-        paced = put_timing.measure(N, rate=400.0)
-        rows = (
-            ("rtcpy hop, 2 processes, corba_cdr push/flush", across),
-            ("  the same, sys.setswitchinterval(0.1 ms) both sides", runs["si"]["hop"]),
-            ("rtcpy hop, in process", inproc),
-        )
-        for label, xs in rows:
-            print(f"  {label:<52} median {statistics.median(xs):7.3f} ms   p99 {_p99(xs):7.3f} ms   (n={len(xs)})")
-        refs = (("bare omniORB put, same 12 bytes, back to back", bare), ("bare omniORB put, paced at 400 Hz", paced))
-        for label, b in refs:
-            print(
-                f"  {label + ' (call+reply)':<52} median {b['put_median_ms']:7.3f} ms   p99 {b['put_p99_ms']:7.3f} ms"
-                f"   (n={b['n']})"
-            )
-        hop = statistics.median(across)
-        print(
-            f"  rtcpy hop / bare put: {hop / bare['put_median_ms']:.1f}x back to back, "
-            f"{hop / paced['put_median_ms']:.2f}x paced; OpenRTM-aist-Python 2.1.0 measured 0.31-0.34 ms (2 processes)"
-        )
-        for label, r in (("default switch interval", runs["default"]), ("switch interval 0.1 ms", runs["si"])):
-            taken, put, at = (statistics.median(r[k]) for k in ("taken", "put", "hop"))
-            print(
-                f"  where the hop goes ({label}; medians from the write): the sender thread takes the body "
-                f"{taken:.3f} ms, the far InPortCdr's put has it {put:.3f} ms, the far loop {at:.3f} ms "
-                f"(hand-offs {taken:.3f} + {at - put:.3f} ms, the put one way {put - taken:.3f} ms)"
-            )
-        # 3. CPU per side, TimedLongSeq of 1081 at 40 Hz
-        cfg = f"count: {CPU_SAMPLES}, warmup: 40"
-        seq_snd = d / "seqsnd.yaml"
-        seq_snd.write_text(
-            _system(
-                "seqsnd",
-                40,
-                {"Snd0": f"{{type: 'bench.corba:SeqSender', config: {{out_file: '{d}/cpu_snd.json', {cfg}}}}}"},
-                [],
-                ns,
-            )
-        )
-        seq_rcv = d / "seqrcv.yaml"
-        seq_rcv.write_text(
-            _system(
-                "seqrcv",
-                40,
-                {"Rcv0": f"{{type: 'bench.corba:SeqReceiver', config: {{out_file: '{d}/cpu_rcv.json', {cfg}}}}}"},
-                ["{from: seqsnd/Snd0.out, to: Rcv0.inp, properties: {subscription: flush}}"],
-                ns,
-            )
-        )
-        _run([seq_snd, seq_rcv], "done", env)
-        time.sleep(0.5)
-        cpu_snd = json.loads((d / "cpu_snd.json").read_text())["cpu_percent"]
-        cpu_rcv = json.loads((d / "cpu_rcv.json").read_text())["cpu_percent"]
-        alone = d / "seqalone.yaml"
-        alone.write_text(
-            _system(
-                "seqalone",
-                40,
-                {"Snd0": f"{{type: 'bench.corba:SeqSender', config: {{out_file: '{d}/cpu_alone.json', {cfg}}}}}"},
-                [],
-                "",
-            )
-        )
-        _run([alone], "done", env)
-        cpu_alone = json.loads((d / "cpu_alone.json").read_text())["cpu_percent"]
+        got = {label: _tree(d, names.endpoint, tree, label) for label, tree in trees}
         body = cdr.encode(RTC.TimedLongSeq(_stamp(), np.arange(SEQ_LEN, dtype="i4")), "little")
-        bare_cpu = put_timing.cpu(body, 40.0, CPU_SAMPLES)
+        bare = {
+            "back to back": put_timing.measure(N),
+            "paced at 400 Hz": put_timing.measure(N, rate=400.0),
+            f"paced at 400 Hz, connectionWatchPeriod {CONNECTION_WATCH_US // 1000} ms": put_timing.measure(
+                N, rate=400.0, watch_us=CONNECTION_WATCH_US
+            ),
+        }
+        bare_cpu = {
+            "omniORB's default connectionWatchPeriod (50 ms)": put_timing.cpu(body, 40.0, CPU_SAMPLES),
+            f"rtcpy's connectionWatchPeriod ({CONNECTION_WATCH_US // 1000} ms)": put_timing.cpu(
+                body, 40.0, CPU_SAMPLES, watch_us=CONNECTION_WATCH_US
+            ),
+        }
+    _print(got, bare, bare_cpu, len(body))
+
+
+def _print(got: dict[str, Any], bare: dict[str, Any], bare_cpu: dict[str, Any], size: int) -> None:
+    for label, r in got.items():
+        name = "this build" if label == "this" else "baseline"
+        for row, xs in (("2 processes, corba_cdr push/flush", r["across"]["hop"]), ("in process", r["inproc"])):
+            print(
+                f"  {name:<10} rtcpy hop, {row:<36} median {statistics.median(xs):7.3f} ms   "
+                f"p99 {_p99(xs):7.3f} ms   (n={len(xs)})"
+            )
+    paced = bare["paced at 400 Hz"]["put_median_ms"]
+    for label, b in bare.items():
         print(
-            f"  TimedLongSeq[{SEQ_LEN}] at 40 Hz across processes: CPU sender {cpu_snd:.2f} %, receiver "
-            f"{cpu_rcv:.2f} % of a core (whole processes, {CPU_SAMPLES} samples)"
+            f"  bare omniORB put, same 12 bytes, {label} (call+reply): median {b['put_median_ms']:.3f} ms, "
+            f"p99 {b['put_p99_ms']:.3f} ms (n={b['n']})"
         )
-        print(f"    the same rtcpy sender with no connector (its execution context at 40 Hz): {cpu_alone:.2f} %")
+    for label, r in got.items():
+        name = "this build" if label == "this" else "baseline"
+        hop = statistics.median(r["across"]["hop"])
+        taken, put = (statistics.median(r["across"][k]) for k in ("taken", "put"))
         print(
-            f"    bare omniORB puts of the same {len(body)} bytes at 40 Hz, plain processes: sender "
-            f"{bare_cpu['sender_percent']:.2f} %, receiver {bare_cpu['receiver_percent']:.2f} %"
+            f"  {name}: hop / bare put {hop / bare['back to back']['put_median_ms']:.1f}x back to back, "
+            f"{hop / paced:.2f}x paced (OpenRTM-aist-Python 2.1.0 measured 0.31-0.34 ms); medians from the write: "
+            f"the sender thread takes the body {taken:.3f} ms, the far put has it {put:.3f} ms, the far loop "
+            f"{hop:.3f} ms (hand-offs {taken:.3f} + {hop - put:.3f} ms, the put one way {put - taken:.3f} ms)"
         )
+    print(f"  TimedLongSeq[{SEQ_LEN}] at 40 Hz across processes, CPU [% of a core, whole processes, n={CPU_SAMPLES}]:")
+    for label, r in got.items():
+        c = r["cpu"]
+        name = "this build" if label == "this" else "baseline"
         print(
-            f"    rtcpy's own CORBA path (whole - no connector - bare put): sender "
-            f"{cpu_snd - cpu_alone - bare_cpu['sender_percent']:.2f} %, receiver "
-            f"{cpu_rcv - cpu_alone - bare_cpu['receiver_percent']:.2f} %"
+            f"    {name:<10} sender {c['snd']:.2f} %, receiver {c['rcv']:.2f} %; one process alone at 40 Hz "
+            f"(its execution context): {c['alone']:.2f} % without CORBA, {c['idle']:.2f} % registered with no connector"
+        )
+    for label, b in bare_cpu.items():
+        print(
+            f"    bare omniORB puts of the same {size} bytes at 40 Hz, plain processes, {label}: "
+            f"sender {b['sender_percent']:.2f} %, receiver {b['receiver_percent']:.2f} %"
         )

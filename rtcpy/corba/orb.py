@@ -19,12 +19,21 @@ _orb_args: list[str] = []
 
 DEFAULT_ENDPOINT = "giop:tcp:127.0.0.1:"
 
+#: [µs] omniORB's ``connectionWatchPeriod`` (its default: 50,000). Once a connection has carried a call,
+#: omniORB's connection-watching thread polls it with this timeout; each time-out is a wake-up of that thread
+#: (its data and new connections wake it at once, whatever the period). At 50 ms that thread took 0.43-0.55 %
+#: of a core in a receiver fed 40 puts/s, more than the thread serving the puts (bench/corba.py); at 250 ms
+#: 0.04 %. What waits for the period: a second call multiplexed on one connection while the first is in its
+#: upcall (omniORB clients open a connection per concurrent call, ``oneCallPerConnection``), up to 0.25 s.
+CONNECTION_WATCH_US = 250_000
+
 
 def orb(args: Sequence[str] = (), endpoint: str = DEFAULT_ENDPOINT) -> Any:
-    """The process's ORB, initialised on the first call with ``-ORBendPoint endpoint`` and `args` (omniORB
-    ``-ORB…`` options); later calls return it, and refuse options other than those it was made with."""
+    """The process's ORB, initialised on the first call with ``-ORBendPoint endpoint``, the connection watch
+    period (`CONNECTION_WATCH_US`) and `args` (omniORB ``-ORB…`` options); later calls return it, and refuse
+    options other than those it was made with."""
     global _orb, _orb_args
-    wanted = ["-ORBendPoint", endpoint, *args]
+    wanted = ["-ORBendPoint", endpoint, "-ORBconnectionWatchPeriod", str(CONNECTION_WATCH_US), *args]
     with _lock:
         if _orb is None:
             CORBA = omniorb().CORBA

@@ -11,12 +11,16 @@ scheduling stalls of milliseconds on a loaded machine weigh there), and of marsh
   the kernel, as rtcpy's threads are);
 - `cpu(body, rate, n)`: the CPU [% of a core] of each process for `n` puts of `body` at `rate` Hz: what CORBA
   in Python costs per side before any rtcpy runs.
+
+Each takes `watch_us`: omniORB's connectionWatchPeriod [µs] in both processes (None: omniORB's default, as an
+OpenRTM-aist process has it; rtcpy runs with `rtcpy.corba.orb.CONNECTION_WATCH_US`).
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import statistics
 import subprocess
 import sys
@@ -70,20 +74,27 @@ class _Pacer:
 
 
 @contextlib.contextmanager
-def _sink() -> Iterator[tuple[Any, subprocess.Popen[str]]]:
-    """The receiver process and the narrowed InPortCdr of its servant."""
+def _sink(watch_us: int | None = None) -> Iterator[tuple[Any, subprocess.Popen[str]]]:
+    """The receiver process and the narrowed InPortCdr of its servant. `watch_us`: omniORB's
+    connectionWatchPeriod [µs] in both processes (None: omniORB's default, 50,000; rtcpy's is
+    `rtcpy.corba.orb.CONNECTION_WATCH_US`)."""
+    env = dict(os.environ)
+    if watch_us is not None:
+        env["ORBconnectionWatchPeriod"] = str(watch_us)  # omniORB reads its options from ORB* variables too
     from omniORB import CORBA
     from rtctree.rtc import OpenRTM
 
     child = subprocess.Popen(
         [sys.executable, "-m", "tests.corba.put_timing", "--serve"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-        text=True, cwd=Path(__file__).resolve().parents[2],
+        text=True, cwd=Path(__file__).resolve().parents[2], env=env,
     )
     try:
         assert child.stdout is not None and child.stdin is not None
         ior = child.stdout.readline().strip()
         # every put bounded, as rtcpy's sender thread is: a receiver that hangs ends the measurement (TIMEOUT)
         args = ["-ORBendPoint", "giop:tcp:127.0.0.1:", "-ORBclientCallTimeOutPeriod", str(CALL_TIMEOUT_MS)]
+        if watch_us is not None:
+            args += ["-ORBconnectionWatchPeriod", str(watch_us)]
         orb = CORBA.ORB_init(["sender", *args], CORBA.ORB_ID)
         yield orb.string_to_object(ior)._narrow(OpenRTM.InPortCdr), child
     finally:
@@ -92,13 +103,13 @@ def _sink() -> Iterator[tuple[Any, subprocess.Popen[str]]]:
         child.wait(10)
 
 
-def measure(n: int, warmup: int = 200, rate: float | None = None) -> dict[str, float]:
+def measure(n: int, warmup: int = 200, rate: float | None = None, watch_us: int | None = None) -> dict[str, float]:
     """Median and p99 [ms] of `n` puts (and of `n` marshal + put) to a receiver in another process, back to
     back or at `rate` [Hz]."""
     import omniORB
     from rtctree.rtc import RTC, OpenRTM
 
-    with _sink() as (sink, _):
+    with _sink(watch_us) as (sink, _):
         tc = omniORB.findTypeCode(RTC.TimedLong._NP_RepositoryId)
         value = RTC.TimedLong(RTC.Time(1, 2), 439)
         body = omniORB.cdrMarshal(tc, value, True)
@@ -129,9 +140,9 @@ def measure(n: int, warmup: int = 200, rate: float | None = None) -> dict[str, f
         }
 
 
-def cpu(body: bytes, rate: float, n: int, warmup: int = 40) -> dict[str, float]:
+def cpu(body: bytes, rate: float, n: int, warmup: int = 40, watch_us: int | None = None) -> dict[str, float]:
     """CPU [% of one core] of the sender and of the receiver process over `n` puts of `body` at `rate` [Hz]."""
-    with _sink() as (sink, child):
+    with _sink(watch_us) as (sink, child):
         assert child.stdin is not None and child.stdout is not None
         pace = _Pacer(rate)
         for _ in range(warmup):
