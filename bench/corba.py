@@ -1,47 +1,62 @@
 """CORBA hops (``python -m bench corba``): real ``rtcpy run`` processes joined by a corba_cdr connector.
 
+``BENCH_CORBA_BASELINE=/path/to/another/tree`` measures that tree's rtcpy (e.g. main's, ``git archive`` into a
+directory) beside this one in the same run, with the same name server and the same references.
+
 1. One TimedLong hop between two rtcpy processes over corba_cdr push/flush: from ``OutPort.write`` in the
    sender to the datum's arrival at the receiver's InPort (its observer, on the receiver's loop), one way,
    stamped with CLOCK_MONOTONIC (shared by the processes of one machine). 2,000 writes at 400 Hz after 100
    warm-up ones; median and p99. Beside it: a bare omniORB ``put`` of the same 12 bytes (the call, reply
    included: ``tests/corba/put_timing.py``) and the in-process hop (both components in one process).
-   The bare put is given twice: back to back (both processes stay awake: the fastest a put gets) and paced
-   at the hop's 400 Hz (each side sleeps between calls and is woken by the kernel, as rtcpy's threads are:
-   the fair reference for a paced hop).
+   The bare put is given back to back (both processes stay awake: the fastest a put gets) and paced at the
+   hop's 400 Hz (each side sleeps between calls and is woken by the kernel, as rtcpy's threads are: the fair
+   reference for a paced hop), the latter also with rtcpy's omniORB connectionWatchPeriod.
 2. A 1,081-element TimedLongSeq at 40 Hz across processes: CPU of each process (``time.process_time``)
    over 400 samples (10 s), as % of one core. That is the whole process: its execution context, the ORB's
-   threads, the naming check. Beside it, what bounds it from below: the same rtcpy sender with no connector
-   (the execution context's own cost at 40 Hz), and bare omniORB puts of the same 4,336 bytes at 40 Hz
-   between two plain processes (CORBA's cost per side in Python).
+   threads, the naming check. Beside it, what bounds it from below: one rtcpy process alone at 40 Hz (its
+   execution context), without CORBA and registered on the naming service with no connector, and bare
+   omniORB puts of the same 4,336 bytes at 40 Hz between two plain processes (CORBA's cost per side in
+   Python), with omniORB's default connectionWatchPeriod and with rtcpy's.
 
-What limits each figure (measured with this bench on the 2-core machine, load average 9-11 from other work):
+What limits each figure (measured on the 2-core machine shared with other work; per-thread CPU from
+``/proc/PID/task/TID/schedstat`` over 10-15 s of the TimedLongSeq run):
 
-- **The hop** (0.23-0.35 ms median; 3.2-3.6x the paced bare put, ~30x the back-to-back one). The bench splits
-  it with `cdr_transport.PROBE` (medians from the write): the sender thread takes the body at 0.064-0.088 ms,
-  the far servant's put has it at 0.13-0.22 ms, the far loop at 0.23-0.35 ms. So three segments of about one
-  sleeping thread's wake-up each: loop → sender thread (the loop must never wait for the network), the put one
-  way (0.07 ms: as long as a whole paced bare round trip), ORB thread → far loop (the data are observed on the
-  loop). A bare put has two wake-ups (the far ORB thread, the caller on the reply), and back to back it has
-  none (both threads stay on their cores: 8 µs). Each wake-up costs more in rtcpy than in the bare sender
-  because the woken thread also needs the GIL, which the loop (sender) or the ORB thread (receiver) still
-  holds: a second sleep on the GIL's condition variable. 1.5x the paced put would need one hand-off fewer,
-  i.e. a loop that waits for the network, which the design refuses. Tried, side by side with the old path:
-  ``sys.setswitchinterval(1e-4)`` on both sides (printed below: no gain, often worse: more forced switches);
-  handing the body to the sender thread at the loop's next turn instead of at once (batching the wake-up
-  with the cycle's end: the sender thread took it later, 0.083-0.127 vs 0.068 ms; dropped); the servant
-  letting go of the GIL once after waking the loop (put → far loop 0.159 → 0.140 ms over 9 paired runs, within
-  the noise; removed after a review: the ORB thread then waits for the GIL until the woken loop blocks or 5 ms
-  pass, so put's reply waited for the receiving loop's whole turn: a simulated 20 µs put took 564 µs median at
-  0.5 ms of loop work per turn, 5.2 ms at 3 ms). A spinning sender thread was not tried: at 400 Hz (2.5 ms
-  apart) spinning until the next write is a core burnt, and a brief spin never meets it.
-- **CPU per side** (TimedLongSeq[1081] at 40 Hz: sender 2.0-2.2 %, receiver 2.8-2.9 %). The floor under
-  rtcpy's own code is the execution context alone at 40 Hz (0.95-1.09 %, the "no connector" line) plus
-  omniORB's cost of a put in Python (0.73 % sender, 0.71-0.80 % receiver, bare processes): 1.7-1.8 % per side
-  before any transport code, so a 2 % target leaves 0.2-0.3 %. The sender's own path is at that (0.33-0.40
-  %); the receiver's is 1.05-1.08 %: each datum wakes its loop once more than the cycle does (the drain, for
-  observers and listeners that OpenRTM fires on arrival) and hands the GIL between the ORB thread and the
-  loop. Draining at the next cycle when a port has no observer would remove that wake-up: not done (it
-  changes when ON_BUFFER_WRITE listeners fire, and lives in the ports, not in the transport).
+- **CPU per side** (TimedLongSeq[1081] at 40 Hz). The receiver was 2.13-3.00 % (main's tree, same runs:
+  1.57 % now). Per thread, before: its loop 1.6 % at 103-144 wake-ups/s (the execution context's 40, plus
+  one drain per datum, plus the GIL handed between it and the ORB thread), the ORB thread serving the puts
+  1.1-1.2 % (0.45-0.49 % in a bare receiver), omniORB's connection-watching thread 0.27-0.55 %. Three
+  causes, three cuts: (1) the drain: the datum now waits in the servant's backlog until the reader looks
+  (cdr_transport's module docstring), the loop is back to the execution context's 43-45 wake-ups/s and
+  0.8-1.0 % (the process alone at 40 Hz: 0.8-1.0 %: the floor, rtcpy's execution context, not the
+  transport); (2) the decode, 0.4 % of a core in the ORB thread (the field walk, ~100 µs per datum with the
+  caches cold after 25 ms of sleep; cut to a fixed-layout ``struct.unpack_from`` + ``np.frombuffer``,
+  rtcpy.cdr); the ORB thread is now 0.56-0.72 %, of which a put that answers PORT_OK at once takes 0.52 %;
+  (3) omniORB's connection-watching thread polls each connection that has carried a call with its
+  connectionWatchPeriod as time-out, 50 ms by default: 20 wake-ups/s, 0.43-0.55 % in the bare receiver as in
+  rtcpy's; rtcpy's ORB runs with 250 ms (rtcpy.corba.orb.CONNECTION_WATCH_US): 0.03-0.04 %. The bare
+  receiver falls from 0.57-0.96 % to 0.28-0.35 % with the same setting, so below 1.5 % rtcpy's receiver is
+  its execution context (~0.8 %) plus omniORB's own put (~0.3-0.5 %) plus rtcpy's put (~0.1-0.2 %).
+  The sender (1.5-2.3 % across runs, unchanged) is the same execution context plus the encode and one
+  hand-off to its sender thread (0.5-0.6 % at 137-152 wake-ups/s: the futex wake and the GIL).
+- **The hop** (0.195-0.41 ms median across runs, unchanged by the above: the hop's receiver observes its
+  port, so its put still wakes the loop; 2.9x the paced bare put, ~25x the back-to-back one). The bench
+  splits it with `cdr_transport.PROBE` (medians from the write): the sender thread takes the body at
+  0.056-0.081 ms, the far servant's put has it at 0.114-0.214 ms, the far loop at 0.195-0.408 ms. So three
+  segments of about one sleeping thread's wake-up each: loop → sender thread (the loop must never wait for
+  the network), the put one way (0.06 ms: as long as a whole paced bare round trip), ORB thread → far loop
+  (the data are observed on the loop). A bare put has two wake-ups (the far ORB thread, the caller on the
+  reply), and back to back it has none (both threads stay on their cores: 8 µs). Each wake-up costs more in
+  rtcpy than in the bare sender because the woken thread also needs the GIL, which the loop (sender) or the
+  ORB thread (receiver) still holds: a second sleep on the GIL's condition variable. 1.5x the paced put
+  would need one hand-off fewer, i.e. a loop that waits for the network, which the design refuses, or
+  listeners and observers fired on the ORB thread (as OpenRTM does), which rtcpy refuses too (user code
+  runs on the loop). Tried earlier and dropped: ``sys.setswitchinterval(1e-4)`` on both sides (no gain,
+  often worse); handing the body to the sender thread at the loop's next turn (later: 0.083-0.127 vs 0.068
+  ms); the servant letting go of the GIL after waking the loop (within the noise, and put's reply then
+  waited for the receiving loop's whole turn: 564 µs median at 0.5 ms of loop work per turn). A spinning
+  sender thread was not tried: at 400 Hz (2.5 ms apart) spinning until the next write is a core burnt, and
+  a brief spin never meets it. The p99 (0.4-10 ms) is the machine's scheduling under load (other
+  processes), in both trees alike.
 """
 
 from __future__ import annotations

@@ -3,14 +3,22 @@
 Push and pull. Per connector (openrtm-wire.md §5.3, §6):
 
 - at an **InPort**: an ``InPortCdr`` servant, published in the handshake as ``dataport.corba_cdr.inport_ior`` /
-  ``inport_ref``. Its ``put`` (an ORB thread) decodes the raw CDR body off the loop, appends the value to the
-  servant's backlog and answers PORT_OK; the loop is woken (``call_soon_threadsafe``) only when the backlog was
-  empty, and moves everything in it into the connector's buffer at once: one wake-up per batch, not per datum.
+  ``inport_ref``. Its ``put`` (an ORB thread) decodes the raw CDR body off the loop, appends the value, with
+  the arrival number its put takes (fan-in reads stay in arrival order), to the servant's backlog and answers
+  PORT_OK. As OpenRTM's InPortCorbaCdrProvider writes the connector's buffer in ``put``, the datum then waits
+  in the backlog for the reader: the loop is not woken; the reader takes the backlog in at its look
+  (``is_new``, ``read``, ``read_newest``, a count of buffered data: `_LazyBuffer`). The put wakes the loop
+  (``call_soon_threadsafe``, once per batch: a drain pending is not asked again) only when something waits
+  for the arrival: an awaited ``next()``, an observer, a listener of the port (fired on the loop on arrival,
+  once per datum, as OpenRTM fires its listeners in ``put``); or when the buffer is full with what the
+  backlog holds (its full policy, listeners and counters act at once), or the backlog is half its bound.
   The backlog is bounded (`RECEIVE_BACKLOG` data and `RECEIVE_BACKLOG_BYTES`); a put that finds it full (the
   loop stalled) follows the connector's ``dataport.buffer.write.full_policy`` as an OpenRTM InPort's buffer
   (openrtm-wire.md §6.4): ``overwrite`` (the default) drops the oldest and answers PORT_OK, ``do_nothing``
   answers BUFFER_FULL, ``block`` waits up to ``write.timeout`` for room, then BUFFER_TIMEOUT; each counted in
-  the connector's stats. A body that does not decode (or one beyond `RECEIVE_BACKLOG_BYTES`) answers
+  the connector's stats (folded in on the loop at the next drain). What the backlog holds when the connector
+  closes is counted ``closed_lost``, and later puts answer PORT_ERROR. A body that does not decode (or one
+  beyond `RECEIVE_BACKLOG_BYTES`) answers
   PORT_ERROR, never raises, and is counted in the connector's stats (`refused`; decode errors also in
   `decode_errors`); so is a datum with an `RTC::Time` whose nsec is not below 1e9 (`time_fault`: OpenRTM takes
   it as it comes, rtcpy refuses it as a bad datum); the log says the first of each reason with its detail,
