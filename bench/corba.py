@@ -21,23 +21,23 @@ directory) beside this one in the same run, with the same name server and the sa
 What limits each figure (measured on the 2-core machine shared with other work; per-thread CPU from
 ``/proc/PID/task/TID/schedstat`` over 10-15 s of the TimedLongSeq run):
 
-- **CPU per side** (TimedLongSeq[1081] at 40 Hz). The receiver was 2.13-3.00 % (main's tree, same runs:
-  1.57 % now). Per thread, before: its loop 1.6 % at 103-144 wake-ups/s (the execution context's 40, plus
-  one drain per datum, plus the GIL handed between it and the ORB thread), the ORB thread serving the puts
-  1.1-1.2 % (0.45-0.49 % in a bare receiver), omniORB's connection-watching thread 0.27-0.55 %. Three
-  causes, three cuts: (1) the drain: the datum now waits in the servant's backlog until the reader looks
-  (cdr_transport's module docstring), the loop is back to the execution context's 43-45 wake-ups/s and
-  0.8-1.0 % (the process alone at 40 Hz: 0.8-1.0 %: the floor, rtcpy's execution context, not the
+- **CPU per side** (TimedLongSeq[1081] at 40 Hz). The receiver was 2.02-3.00 % (main's tree before this change,
+  measured beside: 1.26-1.57 % now in the same runs). Per thread, before: its loop 1.6 % at 103-144 wake-ups/s
+  (the execution context's 40, plus one drain per datum, plus the GIL handed between it and the ORB thread), the
+  ORB thread serving the puts 1.1-1.2 % (0.45-0.49 % in a bare receiver), omniORB's connection-watching thread
+  0.27-0.55 %. Three causes, three cuts: (1) the drain: the datum now waits in the servant's backlog until the
+  reader looks (cdr_transport's module docstring), the loop is back to the execution context's 43-45 wake-ups/s
+  and 0.8-1.0 % (the process alone at 40 Hz: 0.8-1.0 %: the floor, rtcpy's execution context, not the
   transport); (2) the decode, 0.4 % of a core in the ORB thread (the field walk, ~100 µs per datum with the
   caches cold after 25 ms of sleep; cut to a fixed-layout ``struct.unpack_from`` + ``np.frombuffer``,
-  rtcpy.cdr); the ORB thread is now 0.56-0.72 %, of which a put that answers PORT_OK at once takes 0.52 %;
-  (3) omniORB's connection-watching thread polls each connection that has carried a call with its
+  rtcpy.cdr); the ORB thread is now 0.56-0.72 %, of which a put that answers PORT_OK at once takes 0.52 %; (3)
+  omniORB's connection-watching thread polls each connection that has carried a call with its
   connectionWatchPeriod as time-out, 50 ms by default: 20 wake-ups/s, 0.43-0.55 % in the bare receiver as in
-  rtcpy's; rtcpy's ORB runs with 250 ms (rtcpy.corba.orb.CONNECTION_WATCH_US): 0.03-0.04 %. The bare
-  receiver falls from 0.57-0.96 % to 0.28-0.35 % with the same setting, so below 1.5 % rtcpy's receiver is
-  its execution context (~0.8 %) plus omniORB's own put (~0.3-0.5 %) plus rtcpy's put (~0.1-0.2 %).
-  The sender (1.5-2.3 % across runs, unchanged) is the same execution context plus the encode and one
-  hand-off to its sender thread (0.5-0.6 % at 137-152 wake-ups/s: the futex wake and the GIL).
+  rtcpy's; rtcpy's ORB runs with 250 ms (rtcpy.corba.orb.CONNECTION_WATCH_US): 0.03-0.04 %. The bare receiver
+  falls from 0.57-0.96 % to 0.28-0.35 % with the same setting, so below 1.5 % rtcpy's receiver is its execution
+  context (~0.8 %) plus omniORB's own put (~0.3-0.5 %) plus rtcpy's put (~0.1-0.2 %). The sender (1.5-2.3 %
+  across runs, unchanged) is the same execution context plus the encode and one hand-off to its sender thread
+  (0.5-0.6 % at 137-152 wake-ups/s: the futex wake and the GIL).
 - **The hop** (0.195-0.41 ms median across runs, unchanged by the above: the hop's receiver observes its
   port, so its put still wakes the loop; 2.9x the paced bare put, ~25x the back-to-back one). The bench
   splits it with `cdr_transport.PROBE` (medians from the write): the sender thread takes the body at
@@ -55,8 +55,9 @@ What limits each figure (measured on the 2-core machine shared with other work; 
   ms); the servant letting go of the GIL after waking the loop (within the noise, and put's reply then
   waited for the receiving loop's whole turn: 564 µs median at 0.5 ms of loop work per turn). A spinning
   sender thread was not tried: at 400 Hz (2.5 ms apart) spinning until the next write is a core burnt, and
-  a brief spin never meets it. The p99 (0.4-10 ms) is the machine's scheduling under load (other
-  processes), in both trees alike.
+  a brief spin never meets it. The p99 (0.45-10 ms, once 115 ms at a load average of 8) is the machine's
+  scheduling under load (other processes): paired runs of the hop alone with omniORB's 50 ms and rtcpy's
+  250 ms watch period gave the same tails (p99 0.45-0.66 ms both, at a load average of 2).
 """
 
 from __future__ import annotations
