@@ -35,7 +35,7 @@ What limits each figure (measured on the 2-core machine shared with other work; 
   connectionWatchPeriod as time-out, 50 ms by default: 20 wake-ups/s, 0.43-0.55 % in the bare receiver as in
   rtcpy's; rtcpy's ORB runs with 250 ms (rtcpy.corba.orb.CONNECTION_WATCH_US): 0.03-0.04 %. The bare receiver
   falls from 0.57-0.96 % to 0.28-0.35 % with the same setting, so below 1.5 % rtcpy's receiver is its execution
-  context (~0.8 %) plus omniORB's own put (~0.3-0.5 %) plus rtcpy's put (~0.1-0.2 %). The sender (1.5-2.3 %
+  context (~0.8 %) plus omniORB's own put (~0.3-0.5 %) plus rtcpy's put (~0.1-0.2 %). The sender (1.1-2.3 %
   across runs, unchanged) is the same execution context plus the encode and one hand-off to its sender thread
   (0.5-0.6 % at 137-152 wake-ups/s: the futex wake and the GIL).
 - **The hop** (0.195-0.41 ms median across runs, unchanged by the above: the hop's receiver observes its
