@@ -1,47 +1,63 @@
 """CORBA hops (``python -m bench corba``): real ``rtcpy run`` processes joined by a corba_cdr connector.
 
+``BENCH_CORBA_BASELINE=/path/to/another/tree`` measures that tree's rtcpy (e.g. main's, ``git archive`` into a
+directory) beside this one in the same run, with the same name server and the same references.
+
 1. One TimedLong hop between two rtcpy processes over corba_cdr push/flush: from ``OutPort.write`` in the
    sender to the datum's arrival at the receiver's InPort (its observer, on the receiver's loop), one way,
    stamped with CLOCK_MONOTONIC (shared by the processes of one machine). 2,000 writes at 400 Hz after 100
    warm-up ones; median and p99. Beside it: a bare omniORB ``put`` of the same 12 bytes (the call, reply
    included: ``tests/corba/put_timing.py``) and the in-process hop (both components in one process).
-   The bare put is given twice: back to back (both processes stay awake: the fastest a put gets) and paced
-   at the hop's 400 Hz (each side sleeps between calls and is woken by the kernel, as rtcpy's threads are:
-   the fair reference for a paced hop).
+   The bare put is given back to back (both processes stay awake: the fastest a put gets) and paced at the
+   hop's 400 Hz (each side sleeps between calls and is woken by the kernel, as rtcpy's threads are: the fair
+   reference for a paced hop), the latter also with rtcpy's omniORB connectionWatchPeriod.
 2. A 1,081-element TimedLongSeq at 40 Hz across processes: CPU of each process (``time.process_time``)
    over 400 samples (10 s), as % of one core. That is the whole process: its execution context, the ORB's
-   threads, the naming check. Beside it, what bounds it from below: the same rtcpy sender with no connector
-   (the execution context's own cost at 40 Hz), and bare omniORB puts of the same 4,336 bytes at 40 Hz
-   between two plain processes (CORBA's cost per side in Python).
+   threads, the naming check. Beside it, what bounds it from below: one rtcpy process alone at 40 Hz (its
+   execution context), without CORBA and registered on the naming service with no connector, and bare
+   omniORB puts of the same 4,336 bytes at 40 Hz between two plain processes (CORBA's cost per side in
+   Python), with omniORB's default connectionWatchPeriod and with rtcpy's.
 
-What limits each figure (measured with this bench on the 2-core machine, load average 9-11 from other work):
+What limits each figure (measured on the 2-core machine shared with other work; per-thread CPU from
+``/proc/PID/task/TID/schedstat`` over 10-15 s of the TimedLongSeq run):
 
-- **The hop** (0.23-0.35 ms median; 3.2-3.6x the paced bare put, ~30x the back-to-back one). The bench splits
-  it with `cdr_transport.PROBE` (medians from the write): the sender thread takes the body at 0.064-0.088 ms,
-  the far servant's put has it at 0.13-0.22 ms, the far loop at 0.23-0.35 ms. So three segments of about one
-  sleeping thread's wake-up each: loop → sender thread (the loop must never wait for the network), the put one
-  way (0.07 ms: as long as a whole paced bare round trip), ORB thread → far loop (the data are observed on the
-  loop). A bare put has two wake-ups (the far ORB thread, the caller on the reply), and back to back it has
-  none (both threads stay on their cores: 8 µs). Each wake-up costs more in rtcpy than in the bare sender
-  because the woken thread also needs the GIL, which the loop (sender) or the ORB thread (receiver) still
-  holds: a second sleep on the GIL's condition variable. 1.5x the paced put would need one hand-off fewer,
-  i.e. a loop that waits for the network, which the design refuses. Tried, side by side with the old path:
-  ``sys.setswitchinterval(1e-4)`` on both sides (printed below: no gain, often worse: more forced switches);
-  handing the body to the sender thread at the loop's next turn instead of at once (batching the wake-up
-  with the cycle's end: the sender thread took it later, 0.083-0.127 vs 0.068 ms; dropped); the servant
-  letting go of the GIL once after waking the loop (put → far loop 0.159 → 0.140 ms over 9 paired runs, within
-  the noise; removed after a review: the ORB thread then waits for the GIL until the woken loop blocks or 5 ms
-  pass, so put's reply waited for the receiving loop's whole turn: a simulated 20 µs put took 564 µs median at
-  0.5 ms of loop work per turn, 5.2 ms at 3 ms). A spinning sender thread was not tried: at 400 Hz (2.5 ms
-  apart) spinning until the next write is a core burnt, and a brief spin never meets it.
-- **CPU per side** (TimedLongSeq[1081] at 40 Hz: sender 2.0-2.2 %, receiver 2.8-2.9 %). The floor under
-  rtcpy's own code is the execution context alone at 40 Hz (0.95-1.09 %, the "no connector" line) plus
-  omniORB's cost of a put in Python (0.73 % sender, 0.71-0.80 % receiver, bare processes): 1.7-1.8 % per side
-  before any transport code, so a 2 % target leaves 0.2-0.3 %. The sender's own path is at that (0.33-0.40
-  %); the receiver's is 1.05-1.08 %: each datum wakes its loop once more than the cycle does (the drain, for
-  observers and listeners that OpenRTM fires on arrival) and hands the GIL between the ORB thread and the
-  loop. Draining at the next cycle when a port has no observer would remove that wake-up: not done (it
-  changes when ON_BUFFER_WRITE listeners fire, and lives in the ports, not in the transport).
+- **CPU per side** (TimedLongSeq[1081] at 40 Hz). The receiver was 2.02-3.00 % (main's tree before this change,
+  measured beside: 1.26-1.57 % now in the same runs). Per thread, before: its loop 1.6 % at 103-144 wake-ups/s
+  (the execution context's 40, plus one drain per datum, plus the GIL handed between it and the ORB thread), the
+  ORB thread serving the puts 1.1-1.2 % (0.45-0.49 % in a bare receiver), omniORB's connection-watching thread
+  0.27-0.55 %. Three causes, three cuts: (1) the drain: the datum now waits in the servant's backlog until the
+  reader looks (cdr_transport's module docstring), the loop is back to the execution context's 43-45 wake-ups/s
+  and 0.8-1.0 % (the process alone at 40 Hz: 0.8-1.0 %: the floor, rtcpy's execution context, not the
+  transport); (2) the decode, 0.4 % of a core in the ORB thread (the field walk, ~100 µs per datum with the
+  caches cold after 25 ms of sleep; cut to a fixed-layout ``struct.unpack_from`` + ``np.frombuffer``,
+  rtcpy.cdr); the ORB thread is now 0.56-0.72 %, of which a put that answers PORT_OK at once takes 0.52 %; (3)
+  omniORB's connection-watching thread polls each connection that has carried a call with its
+  connectionWatchPeriod as time-out, 50 ms by default: 20 wake-ups/s, 0.43-0.55 % in the bare receiver as in
+  rtcpy's; rtcpy's ORB runs with 250 ms (rtcpy.corba.orb.CONNECTION_WATCH_US): 0.03-0.04 %. The bare receiver
+  falls from 0.57-0.96 % to 0.28-0.35 % with the same setting, so below 1.5 % rtcpy's receiver is its execution
+  context (~0.8 %) plus omniORB's own put (~0.3-0.5 %) plus rtcpy's put (~0.1-0.2 %). The sender (1.1-2.3 %
+  across runs, unchanged) is the same execution context plus the encode and one hand-off to its sender thread
+  (0.5-0.6 % at 137-152 wake-ups/s: the futex wake and the GIL).
+- **The hop** (0.195-0.41 ms median across runs, unchanged by the above: the hop's receiver observes its
+  port, so its put still wakes the loop; 2.9x the paced bare put, ~25x the back-to-back one). The bench
+  splits it with `cdr_transport.PROBE` (medians from the write): the sender thread takes the body at
+  0.056-0.081 ms, the far servant's put has it at 0.114-0.214 ms, the far loop at 0.195-0.408 ms. So three
+  segments of about one sleeping thread's wake-up each: loop → sender thread (the loop must never wait for
+  the network), the put one way (0.06 ms: as long as a whole paced bare round trip), ORB thread → far loop
+  (the data are observed on the loop). A bare put has two wake-ups (the far ORB thread, the caller on the
+  reply), and back to back it has none (both threads stay on their cores: 8 µs). Each wake-up costs more in
+  rtcpy than in the bare sender because the woken thread also needs the GIL, which the loop (sender) or the
+  ORB thread (receiver) still holds: a second sleep on the GIL's condition variable. 1.5x the paced put
+  would need one hand-off fewer, i.e. a loop that waits for the network, which the design refuses, or
+  listeners and observers fired on the ORB thread (as OpenRTM does), which rtcpy refuses too (user code
+  runs on the loop). Tried earlier and dropped: ``sys.setswitchinterval(1e-4)`` on both sides (no gain,
+  often worse); handing the body to the sender thread at the loop's next turn (later: 0.083-0.127 vs 0.068
+  ms); the servant letting go of the GIL after waking the loop (within the noise, and put's reply then
+  waited for the receiving loop's whole turn: 564 µs median at 0.5 ms of loop work per turn). A spinning
+  sender thread was not tried: at 400 Hz (2.5 ms apart) spinning until the next write is a core burnt, and
+  a brief spin never meets it. The p99 (0.45-10 ms, once 115 ms at a load average of 8) is the machine's
+  scheduling under load (other processes): paired runs of the hop alone with omniORB's 50 ms and rtcpy's
+  250 ms watch period gave the same tails (p99 0.45-0.66 ms both, at a load average of 2).
 """
 
 from __future__ import annotations
@@ -67,6 +83,7 @@ N = 2000
 WARMUP = 100
 SEQ_LEN = 1081
 CPU_SAMPLES = 400  # at 40 Hz: 10 s
+BASELINE = os.environ.get("BENCH_CORBA_BASELINE", "")  # another source tree (e.g. main's), measured beside
 
 
 def _stamp() -> RTC.Time:
@@ -234,7 +251,7 @@ def _run(files: list[Path], until: str, env: dict[str, str], timeout: float = 12
             stderr=subprocess.PIPE,
             text=True,
             env=env,
-            cwd=ROOT,
+            cwd=env.get("PYTHONPATH", str(ROOT)),
         )
         for f in files[:-1]
     ]
@@ -257,7 +274,7 @@ def _run(files: list[Path], until: str, env: dict[str, str], timeout: float = 12
             capture_output=True,
             text=True,
             env=env,
-            cwd=ROOT,
+            cwd=env.get("PYTHONPATH", str(ROOT)),
             timeout=timeout + 30,
         )
         if last.returncode != 0:
@@ -268,12 +285,11 @@ def _run(files: list[Path], until: str, env: dict[str, str], timeout: float = 12
             p.wait(30)
 
 
-def _hop_across(d: Path, ns: str, env: dict[str, str], label: str, switch: float) -> dict[str, list[float]]:
+def _hop_across(d: Path, ns: str, env: dict[str, str], label: str) -> dict[str, list[float]]:
     """One hop run between two processes: the receiver's arrivals at its loop (``hop``) and at its servant's
     put (``put``), the sender thread's taking of each body (``taken``), stamp → [ms], warm-up dropped."""
-    cfg = f"switch_interval: {switch}"
-    sender = f"{{type: 'bench.corba:HopSender', config: {{out_file: '{d}/taken_{label}.json', {cfg}}}}}"
-    receiver = f"{{type: 'bench.corba:HopReceiver', config: {{out_file: '{d}/hop_{label}.json', {cfg}}}}}"
+    sender = f"{{type: 'bench.corba:HopSender', config: {{out_file: '{d}/taken_{label}.json'}}}}"
+    receiver = f"{{type: 'bench.corba:HopReceiver', config: {{out_file: '{d}/hop_{label}.json'}}}}"
     link = f"{{from: hopsnd{label}/Snd0.out, to: Rcv0.inp, properties: {{subscription: flush}}}}"
     snd = d / f"snd_{label}.yaml"
     snd.write_text(_system(f"hopsnd{label}", 400, {"Snd0": sender}, [], ns))
@@ -294,111 +310,121 @@ def _p99(xs: list[float]) -> float:
     return s[min(len(s) - 1, round(0.99 * (len(s) - 1)))]
 
 
+def _in_process(d: Path, env: dict[str, str], label: str) -> list[float]:
+    one = d / f"one_{label}.yaml"
+    rcv = f"{{type: 'bench.corba:HopReceiver', config: {{out_file: '{d}/inproc_{label}.json'}}}}"
+    one.write_text(
+        _system(
+            f"hopone{label}",
+            400,
+            {"Snd0": "{type: 'bench.corba:HopSender'}", "Rcv0": rcv},
+            ["{from: Snd0.out, to: Rcv0.inp, properties: {subscription: flush}}"],
+            "",
+        )
+    )
+    _run([one], "done", env)
+    hop: list[float] = json.loads((d / f"inproc_{label}.json").read_text())["hop"]
+    return hop
+
+
+def _cpu(d: Path, ns: str, env: dict[str, str], label: str) -> dict[str, float]:
+    """CPU [% of a core] of the TimedLongSeq[1081] sender and receiver at 40 Hz across processes, and of the
+    sender alone (no connector) without and with CORBA (registered on the naming service, nothing connected)."""
+    cfg = f"count: {CPU_SAMPLES}, warmup: 40"
+
+    def sender(name: str, out: str, ns_: str) -> Path:
+        f = d / f"{name}.yaml"
+        comp = f"{{type: 'bench.corba:SeqSender', config: {{out_file: '{d}/{out}.json', {cfg}}}}}"
+        f.write_text(_system(name, 40, {"Snd0": comp}, [], ns_))
+        return f
+
+    snd = sender(f"seqsnd{label}", f"cpu_snd_{label}", ns)
+    rcv = d / f"seqrcv_{label}.yaml"
+    comp = f"{{type: 'bench.corba:SeqReceiver', config: {{out_file: '{d}/cpu_rcv_{label}.json', {cfg}}}}}"
+    link = f"{{from: seqsnd{label}/Snd0.out, to: Rcv0.inp, properties: {{subscription: flush}}}}"
+    rcv.write_text(_system(f"seqrcv{label}", 40, {"Rcv0": comp}, [link], ns))
+    _run([snd, rcv], "done", env)
+    time.sleep(0.5)
+    _run([sender(f"seqalone{label}", f"cpu_alone_{label}", "")], "done", env)
+    _run([sender(f"seqidle{label}", f"cpu_idle_{label}", ns)], "done", env)
+    out = {}
+    for key in ("snd", "rcv", "alone", "idle"):
+        out[key] = json.loads((d / f"cpu_{key}_{label}.json").read_text())["cpu_percent"]
+    return out
+
+
+def _tree(d: Path, ns: str, tree: Path, label: str) -> dict[str, Any]:
+    """Every rtcpy figure of one source tree (its ``rtcpy`` and ``bench`` first on the path)."""
+    env = dict(os.environ, RTCPY_CONTROL_DIR=str(d / f"ctl_{label}"), PYTHONPATH=str(tree))
+    across = _hop_across(d, ns, env, label)
+    return {"across": across, "inproc": _in_process(d, env, label), "cpu": _cpu(d, ns, env, label)}
+
+
 def run() -> None:
     from rtcpy.corba.nameserver import NameServer
+    from rtcpy.corba.orb import CONNECTION_WATCH_US
     from tests.conftest import free_port
     from tests.corba import put_timing
 
     print("corba: one hop between rtcpy processes over corba_cdr (real processes, loopback)")
+    trees = [("this", ROOT)]
+    if BASELINE:
+        trees.append(("base", Path(BASELINE).resolve()))
+        print(f"  beside: the baseline tree {trees[1][1]} (BENCH_CORBA_BASELINE), measured in the same run")
     with tempfile.TemporaryDirectory(prefix="rtcpy-bench-corba-") as tmp, NameServer(free_port()) as names:
         d = Path(tmp)
-        env = dict(os.environ, RTCPY_CONTROL_DIR=str(d / "ctl"), PYTHONPATH=str(ROOT))
-        ns = names.endpoint
-        # 1. across processes, push/flush: Python's switch interval, then 0.1 ms (a GIL hand-over sooner)
-        runs = {label: _hop_across(d, ns, env, label, switch) for label, switch in (("default", 0.0), ("si", 1e-4))}
-        across = runs["default"]["hop"]
-        # 2. in one process
-        one = d / "one.yaml"
-        rcv = f"{{type: 'bench.corba:HopReceiver', config: {{out_file: '{d}/inproc.json'}}}}"
-        one.write_text(
-            _system(
-                "hopone",
-                400,
-                {"Snd0": "{type: 'bench.corba:HopSender'}", "Rcv0": rcv},
-                ["{from: Snd0.out, to: Rcv0.inp, properties: {subscription: flush}}"],
-                "",
-            )
-        )
-        _run([one], "done", env)
-        inproc = json.loads((d / "inproc.json").read_text())["hop"]
-        bare = put_timing.measure(N)
-        paced = put_timing.measure(N, rate=400.0)
-        rows = (
-            ("rtcpy hop, 2 processes, corba_cdr push/flush", across),
-            ("  the same, sys.setswitchinterval(0.1 ms) both sides", runs["si"]["hop"]),
-            ("rtcpy hop, in process", inproc),
-        )
-        for label, xs in rows:
-            print(f"  {label:<52} median {statistics.median(xs):7.3f} ms   p99 {_p99(xs):7.3f} ms   (n={len(xs)})")
-        refs = (("bare omniORB put, same 12 bytes, back to back", bare), ("bare omniORB put, paced at 400 Hz", paced))
-        for label, b in refs:
-            print(
-                f"  {label + ' (call+reply)':<52} median {b['put_median_ms']:7.3f} ms   p99 {b['put_p99_ms']:7.3f} ms"
-                f"   (n={b['n']})"
-            )
-        hop = statistics.median(across)
-        print(
-            f"  rtcpy hop / bare put: {hop / bare['put_median_ms']:.1f}x back to back, "
-            f"{hop / paced['put_median_ms']:.2f}x paced; OpenRTM-aist-Python 2.1.0 measured 0.31-0.34 ms (2 processes)"
-        )
-        for label, r in (("default switch interval", runs["default"]), ("switch interval 0.1 ms", runs["si"])):
-            taken, put, at = (statistics.median(r[k]) for k in ("taken", "put", "hop"))
-            print(
-                f"  where the hop goes ({label}; medians from the write): the sender thread takes the body "
-                f"{taken:.3f} ms, the far InPortCdr's put has it {put:.3f} ms, the far loop {at:.3f} ms "
-                f"(hand-offs {taken:.3f} + {at - put:.3f} ms, the put one way {put - taken:.3f} ms)"
-            )
-        # 3. CPU per side, TimedLongSeq of 1081 at 40 Hz
-        cfg = f"count: {CPU_SAMPLES}, warmup: 40"
-        seq_snd = d / "seqsnd.yaml"
-        seq_snd.write_text(
-            _system(
-                "seqsnd",
-                40,
-                {"Snd0": f"{{type: 'bench.corba:SeqSender', config: {{out_file: '{d}/cpu_snd.json', {cfg}}}}}"},
-                [],
-                ns,
-            )
-        )
-        seq_rcv = d / "seqrcv.yaml"
-        seq_rcv.write_text(
-            _system(
-                "seqrcv",
-                40,
-                {"Rcv0": f"{{type: 'bench.corba:SeqReceiver', config: {{out_file: '{d}/cpu_rcv.json', {cfg}}}}}"},
-                ["{from: seqsnd/Snd0.out, to: Rcv0.inp, properties: {subscription: flush}}"],
-                ns,
-            )
-        )
-        _run([seq_snd, seq_rcv], "done", env)
-        time.sleep(0.5)
-        cpu_snd = json.loads((d / "cpu_snd.json").read_text())["cpu_percent"]
-        cpu_rcv = json.loads((d / "cpu_rcv.json").read_text())["cpu_percent"]
-        alone = d / "seqalone.yaml"
-        alone.write_text(
-            _system(
-                "seqalone",
-                40,
-                {"Snd0": f"{{type: 'bench.corba:SeqSender', config: {{out_file: '{d}/cpu_alone.json', {cfg}}}}}"},
-                [],
-                "",
-            )
-        )
-        _run([alone], "done", env)
-        cpu_alone = json.loads((d / "cpu_alone.json").read_text())["cpu_percent"]
+        got = {label: _tree(d, names.endpoint, tree, label) for label, tree in trees}
         body = cdr.encode(RTC.TimedLongSeq(_stamp(), np.arange(SEQ_LEN, dtype="i4")), "little")
-        bare_cpu = put_timing.cpu(body, 40.0, CPU_SAMPLES)
+        bare = {
+            "back to back": put_timing.measure(N),
+            "paced at 400 Hz": put_timing.measure(N, rate=400.0),
+            f"paced at 400 Hz, connectionWatchPeriod {CONNECTION_WATCH_US // 1000} ms": put_timing.measure(
+                N, rate=400.0, watch_us=CONNECTION_WATCH_US
+            ),
+        }
+        bare_cpu = {
+            "omniORB's default connectionWatchPeriod (50 ms)": put_timing.cpu(body, 40.0, CPU_SAMPLES),
+            f"rtcpy's connectionWatchPeriod ({CONNECTION_WATCH_US // 1000} ms)": put_timing.cpu(
+                body, 40.0, CPU_SAMPLES, watch_us=CONNECTION_WATCH_US
+            ),
+        }
+    _print(got, bare, bare_cpu, len(body))
+
+
+def _print(got: dict[str, Any], bare: dict[str, Any], bare_cpu: dict[str, Any], size: int) -> None:
+    for label, r in got.items():
+        name = "this build" if label == "this" else "baseline"
+        for row, xs in (("2 processes, corba_cdr push/flush", r["across"]["hop"]), ("in process", r["inproc"])):
+            print(
+                f"  {name:<10} rtcpy hop, {row:<36} median {statistics.median(xs):7.3f} ms   "
+                f"p99 {_p99(xs):7.3f} ms   (n={len(xs)})"
+            )
+    paced = bare["paced at 400 Hz"]["put_median_ms"]
+    for label, b in bare.items():
         print(
-            f"  TimedLongSeq[{SEQ_LEN}] at 40 Hz across processes: CPU sender {cpu_snd:.2f} %, receiver "
-            f"{cpu_rcv:.2f} % of a core (whole processes, {CPU_SAMPLES} samples)"
+            f"  bare omniORB put, same 12 bytes, {label} (call+reply): median {b['put_median_ms']:.3f} ms, "
+            f"p99 {b['put_p99_ms']:.3f} ms (n={b['n']})"
         )
-        print(f"    the same rtcpy sender with no connector (its execution context at 40 Hz): {cpu_alone:.2f} %")
+    for label, r in got.items():
+        name = "this build" if label == "this" else "baseline"
+        hop = statistics.median(r["across"]["hop"])
+        taken, put = (statistics.median(r["across"][k]) for k in ("taken", "put"))
         print(
-            f"    bare omniORB puts of the same {len(body)} bytes at 40 Hz, plain processes: sender "
-            f"{bare_cpu['sender_percent']:.2f} %, receiver {bare_cpu['receiver_percent']:.2f} %"
+            f"  {name}: hop / bare put {hop / bare['back to back']['put_median_ms']:.1f}x back to back, "
+            f"{hop / paced:.2f}x paced (OpenRTM-aist-Python 2.1.0 measured 0.31-0.34 ms); medians from the write: "
+            f"the sender thread takes the body {taken:.3f} ms, the far put has it {put:.3f} ms, the far loop "
+            f"{hop:.3f} ms (hand-offs {taken:.3f} + {hop - put:.3f} ms, the put one way {put - taken:.3f} ms)"
         )
+    print(f"  TimedLongSeq[{SEQ_LEN}] at 40 Hz across processes, CPU [% of a core, whole processes, n={CPU_SAMPLES}]:")
+    for label, r in got.items():
+        c = r["cpu"]
+        name = "this build" if label == "this" else "baseline"
         print(
-            f"    rtcpy's own CORBA path (whole - no connector - bare put): sender "
-            f"{cpu_snd - cpu_alone - bare_cpu['sender_percent']:.2f} %, receiver "
-            f"{cpu_rcv - cpu_alone - bare_cpu['receiver_percent']:.2f} %"
+            f"    {name:<10} sender {c['snd']:.2f} %, receiver {c['rcv']:.2f} %; one process alone at 40 Hz "
+            f"(its execution context): {c['alone']:.2f} % without CORBA, {c['idle']:.2f} % registered with no connector"
+        )
+    for label, b in bare_cpu.items():
+        print(
+            f"    bare omniORB puts of the same {size} bytes at 40 Hz, plain processes, {label}: "
+            f"sender {b['sender_percent']:.2f} %, receiver {b['receiver_percent']:.2f} %"
         )
