@@ -459,9 +459,14 @@ def _messages_so_far(path: Path) -> int:
         return 0
 
 
+def _children(pid: int) -> list[int]:
+    """The pids of the children of `pid` (Linux: /proc/PID/task/PID/children)."""
+    return [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+
+
 def test_a_killed_recorder_leaves_a_file_readers_open(tmp_path: Path) -> None:
-    """SIGKILL mid-run: no footer, no summary; info and the reader get every message up to the last flushed
-    chunk (the writer flushes at least every second)."""
+    """SIGKILL mid-run of the system and its writer process: no footer, no summary; info and the reader get
+    every message up to the last flushed chunk (the writer flushes at least every second)."""
     path = tmp_path / "killed.mcap"
     cmd = [sys.executable, "-m", "rtcpy", "run", str(PIPELINE), "--headless", "--record", str(path)]
     p = subprocess.Popen(cmd, env=_env(tmp_path), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -470,8 +475,12 @@ def test_a_killed_recorder_leaves_a_file_readers_open(tmp_path: Path) -> None:
         while time.monotonic() < deadline and _messages_so_far(path) < 10:
             time.sleep(0.3)
     finally:
+        writers = _children(p.pid) if p.poll() is None else []
+        for pid in writers:  # the writer first: the system's death alone lets it finish the file
+            os.kill(pid, signal.SIGKILL)
         p.send_signal(signal.SIGKILL)
         p.wait()
+    assert writers, "the recording has a writer process"
     d = info(path)
     assert d["truncated"] and d["messages"] >= 10
     values = [

@@ -25,20 +25,22 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import fcntl
 import functools
 import itertools
 import json
 import logging
 import math
+import os
+import subprocess
+import sys
 import threading
 import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
-
-from mcap.writer import CompressionType, Writer
+from typing import Any
 
 from rtcpy_idl import LRFInfo, registry
 
@@ -47,7 +49,7 @@ from .._jsonable import jsonable
 from .._ports.ports import OutPort
 from .._ports.services import ServiceProvider
 from .._system.service import Datum, Subscription, SystemService, SystemServiceError
-from . import foxglove, schema
+from . import _writer, foxglove, schema
 from .changes import changes_between, snapshot_entry, start_metadata
 
 __all__ = ["ChannelStats", "Recorder", "RecorderError"]
@@ -82,9 +84,14 @@ class ChannelStats:
     written: int = 0  # data in a chunk the file took (flushed to the kernel)
     dropped_queue: int = 0  # the queue was full: the disk could not keep up
     dropped_encode: int = 0  # the datum could not be encoded (named once in the log)
+    dropped_budget: int = 0  # the loop's encoding budget was spent (`EncodeBudget`): not encoded
     dropped_write: int = 0  # queued but never in the file: writing failed (queued = written + dropped_write)
     failed: str | None = None  # the channel got no stream, or its stream broke: why (`rtcpy record` exits 1)
     subscription: Subscription | None = field(default=None, repr=False)
+
+    def upstream(self) -> int:
+        """Data the port passed that this channel's pump was never offered (the service's tap fell behind)."""
+        return int(self.subscription.stats().get("dropped_upstream", 0)) if self.subscription is not None else 0
 
     def as_dict(self) -> dict[str, Any]:
         s = self.subscription.stats() if self.subscription is not None else {}
@@ -94,21 +101,34 @@ class ChannelStats:
             "written": self.written,
             "dropped_queue": self.dropped_queue,
             "dropped_encode": self.dropped_encode,
+            "dropped_budget": self.dropped_budget,
             "dropped_write": self.dropped_write,
             "dropped_upstream": s.get("dropped_upstream", 0),
             "failed": self.failed,
         }
 
 
-POLL = 0.2  # [s] the writer thread's look at an empty queue (fewer wake-ups: less GIL traffic)
-CLOSE_TIMEOUT = 10.0  # [s] `close` waits this long for the writer thread to write what is queued
+POLL = 0.2  # [s] the feeder thread's look at an empty queue (fewer wake-ups: less GIL traffic)
+CLOSE_TIMEOUT = 10.0  # [s] `close` waits this long for the feeder and the writer process to write what is queued
+START_TIMEOUT = 10.0  # [s] `begin` waits this long for the writer process to have the start-up metadata on disk
+PIPE_SIZE = 1 << 20  # [bytes] the writer's pipe (Linux's default pipe-max-size); 64 KiB where it cannot be set
+BATCH = 2048  # messages handed to the pipe in one write at most
+BATCH_BYTES = 1 << 20  # [bytes] and at most this many data bytes
+ACK_LINE = 1 << 20  # [bytes] the longest answer line of the writer process read (its closing counts)
 CLOSE_LOOK = 2.0  # [s] the closing look at the instances' values (`Recorder.stop`): beyond, their states only
 
 
 class McapSink:
-    """The file side of a recording: schemas and channels, a bounded queue, the writer thread (module
-    docstring). `put` never blocks; `close` writes the footer and the summary. `poll` [s] is how long the
-    thread sleeps on an empty queue (`POLL`; a test that hands over one message at a time makes it short)."""
+    """The file side of a recording: schemas and channels, a bounded queue, a feeder thread and the writer
+    process (`rtcpy.record._writer`). `put` never blocks; `close` has the footer and the summary written.
+    `poll` [s] is how long the feeder thread sleeps on an empty queue and the writer process on an empty
+    pipe (`POLL`; a test that hands over one message at a time makes it short).
+
+    The feeder thread takes the queue in batches and writes them to the writer process's pipe (`os.write`
+    releases the GIL; when the pipe is full it waits there, the queue fills and `put` drops, counted as
+    `dropped_queue`). An ack thread reads the writer's answers: `written` counts once the chunk holding a
+    message is in the file. The writer process's death (killed, or its file failed) is said at once (an
+    error in the log), is the recording's `failed` status, and `close` raises it with what was lost."""
 
     def __init__(
         self,
@@ -122,9 +142,11 @@ class McapSink:
     ) -> None:
         self.path = Path(path)
         self.max_queue_bytes, self.flush_interval = max_queue_bytes, flush_interval
-        if not 0 < poll <= 1:  # (0 or less would make the writer thread spin)
+        if not 0 < poll <= 1:  # (0 or less would make the feeder thread and the writer spin)
             raise ValueError(f"poll {poll!r} s: must be in (0, 1]")
-        self.poll = poll  # [s] the writer thread's look at an empty queue
+        if not 0 < max_queue_bytes <= _writer.MAX_FRAME - _writer.MESSAGE.size:
+            raise ValueError(f"max_queue_bytes {max_queue_bytes!r}: must be in (0, {_writer.MAX_FRAME}]")
+        self.poll = poll
         self.channels: dict[str, ChannelStats] = {}
         self.changes = 0
         # A deque, not a queue.Queue: append and popleft are atomic under the GIL, so the loop takes no lock
@@ -132,94 +154,177 @@ class McapSink:
         self._queue: deque[tuple[int, int, int, bytes]] = deque()
         self.max_queue = max_queue
         self._stopping = threading.Event()
-        self.bytes_in = 0  # [bytes] queued so far: only `put` (the loop) adds to it
-        self.bytes_out = 0  # [bytes] taken by the writer thread: only the thread adds to it
+        self.bytes_in = 0  # [bytes] queued so far: only `put` adds to it
+        self.bytes_out = 0  # [bytes] taken by the feeder thread: only the thread (or close) adds to it
         self._by_id: dict[int, ChannelStats] = {}
-        self._pending: dict[int, int] = {}  # channel id → messages in the chunk not yet in the file
+        self._sent: dict[int, int] = {}  # channel id → messages handed to the writer process
+        self._ids = itertools.count(1)
         self.changes_dropped = 0  # changes queued but never written
-        self._failed = False  # the file failed: nothing more is queued (counted as dropped_write)
+        self._changes_written = 0
+        self._failed = False  # the file or the writer failed: nothing more is queued (counted as dropped_write)
         self._abandon = threading.Event()  # `close` gave up waiting: the thread stops at its next message
         self.forced = False  # `abandon` was called: what was still queued at close is counted as lost
         self.closing_info: dict[str, Any] = {}  # what the recorder adds to the closing record's stats
         self._thread: threading.Thread | None = None
         self._thread_error: BaseException | None = None
-        self._schemas: dict[type, int] = {}
+        self._error_at: str | None = None
         self._json_schemas: dict[str, int] = {}
         self._json_channels: dict[str, int] = {}
+        self._schemas: dict[type, int] = {}
         self._derivations: dict[int, list[tuple[type, Any]]] = {}
         self.derive_errors = 0
+        self._begun = threading.Event()
+        self._closed = threading.Event()
+        self._final: dict[str, int] | None = None  # the writer's written counts at close
+        self.cpu = {"feeder_s": 0.0}  # [s] CPU of the feeder thread (time.thread_time), for the bench
         try:
             # "x": a recording never replaces a file (`--record systems/x.yaml` would destroy it); rosbag2 refuses too
-            self._file: IO[bytes] | None = open(self.path, "xb")  # noqa: SIM115 (closed by close())
+            f = open(self.path, "xb")  # noqa: SIM115 (handed to the writer process, closed here at once)
         except FileExistsError:
             raise RecorderError(f"{self.path} exists: a recording never overwrites a file (remove it first)") from None
         except OSError as e:
             raise RecorderError(f"cannot write {self.path}: {e.strerror}") from None
-        self._writer: Writer | None = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
-        with self._failing("start"):
-            self._writer.start(profile="", library="rtcpy")
-            sid = self._writer.register_schema(name="rtcpy.Change", encoding="jsonschema", data=_CHANGES_SCHEMA)
-            self._changes_id = self._writer.register_channel(
-                topic=CHANGES_TOPIC, message_encoding="json", schema_id=sid
-            )
+        with f:
+            self._proc = self._spawn(f.fileno(), chunk_size)
+        self._pipe = self._proc.stdin
+        self._acks = threading.Thread(target=self._read_acks, name=f"record {self.path.name} acks", daemon=True)
+        self._acks.start()
+        sid = self._schema("rtcpy.Change", "jsonschema", _CHANGES_SCHEMA)
+        self._changes_id = self._channel(CHANGES_TOPIC, "json", sid)
 
-    @contextlib.contextmanager
-    def _failing(self, what: str) -> Any:
-        """An OSError while starting the file (`what`) becomes one RecorderError line; the file is closed."""
+    def _spawn(self, fd: int, chunk_size: int) -> subprocess.Popen[bytes]:
+        """The writer process, owned: its stdin is this process's pipe (it ends when this process does), it
+        writes `fd` (the file opened here, exclusively), it starts in a new session (a Ctrl-C at the terminal
+        reaches the system, whose recorder closes the file, not the writer in the middle of a chunk)."""
+        timing = [repr(self.flush_interval), repr(self.poll)]
+        cmd = [sys.executable, "-P", _writer.__file__, str(fd), str(chunk_size), *timing]
+        proc = subprocess.Popen(
+            cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, pass_fds=(fd,), start_new_session=True, bufsize=0
+        )
+        assert proc.stdin is not None
+        with contextlib.suppress(OSError, AttributeError):  # a larger pipe: fewer wake-ups (Linux, ≤ pipe-max-size)
+            fcntl.fcntl(proc.stdin.fileno(), fcntl.F_SETPIPE_SZ, PIPE_SIZE)  # type: ignore[attr-defined]
+        return proc
+
+    # -- the writer process's side -------------------------------------------------------------------------
+    def _send(self, frames: list[bytes]) -> None:
+        """Write `frames` to the writer's pipe (blocking: the GIL is released while the pipe is full)."""
+        data = memoryview(b"".join(frames))
+        fd = self._pipe.fileno() if self._pipe is not None else -1
+        while data:
+            data = data[os.write(fd, data) :]
+
+    def _op(self, **op: Any) -> None:
+        body = json.dumps(op).encode()
         try:
-            yield
+            self._send([_writer.HEADER.pack(_writer.OP, len(body)), body])
         except OSError as e:
-            self._writer, f, self._file = None, self._file, None
-            if f is not None:
-                with contextlib.suppress(OSError):
-                    f.close()  # its buffer cannot be written either
-            raise RecorderError(f"writing {self.path} failed at {what}: {e.strerror or e}") from None
+            self._fail(self._writer_gone(e), op.get("op", "?"))
 
+    def _schema(self, name: str, encoding: str, data: bytes) -> int:
+        sid = next(self._ids)
+        self._op(op="schema", id=sid, name=name, encoding=encoding, data=data.decode("latin-1"))
+        return sid
+
+    def _channel(self, topic: str, encoding: str, schema_id: int) -> int:
+        cid = next(self._ids)
+        self._op(op="channel", id=cid, topic=topic, encoding=encoding, schema=schema_id)
+        return cid
+
+    def _read_acks(self) -> None:
+        """The writer's answers (JSON lines, bounded): written counts, begun, closed, or why it failed; its
+        end before `closed` is a failure (killed: by which signal)."""
+        out = self._proc.stdout
+        assert out is not None
+        for line in iter(lambda: out.readline(ACK_LINE), b""):
+            try:
+                msg = json.loads(line)
+            except ValueError:
+                self._fail(f"the writer process said {line[:80]!r}", "a chunk")
+                break
+            for cid, n in (msg.get("written") or {}).items():
+                if "closed" in msg:
+                    self._final = msg["written"]
+                    break
+                self._count_written(int(cid), int(n))
+            if "begun" in msg:
+                self._begun.set()
+            if "closed" in msg:
+                self._closed.set()
+            if "error" in msg:
+                self._fail(str(msg["error"]), str(msg.get("at", "a chunk")))
+        code = self._proc.wait()
+        if not self._closed.is_set():
+            why = f"killed by signal {-code}" if code < 0 else f"ended with status {code}"
+            why = f"the writer process was {why}" if code < 0 else f"the writer process {why}"
+            self._fail(why, "a chunk")
+        self._begun.set()
+        self._closed.set()
+
+    def _count_written(self, cid: int, n: int) -> None:
+        ch = self._by_id.get(cid)
+        if ch is not None:
+            ch.written += n
+        elif cid == self._changes_id:
+            self._changes_written += n
+
+    def _writer_gone(self, e: OSError) -> str:
+        return "the writer process is gone" if isinstance(e, BrokenPipeError) else (e.strerror or str(e))
+
+    def _fail(self, why: str, at: str) -> None:
+        """The file or the writer failed: said once, at once; from now on every datum counts as lost."""
+        if self._thread_error is None:
+            self._thread_error = OSError(why)
+            self._thread_error.strerror = why
+            self._error_at = at
+            log.error("record %s: writing failed: %s; the data from now on are counted as lost", self.path, why)
+        self._failed = True
+
+    # -- registering ---------------------------------------------------------------------------------------
     def channel(self, topic: str, cls: type) -> ChannelStats:
         """The channel of `topic` (an OutPort ``INST.PORT``) carrying IDL type `cls`, registered before `begin`."""
-        w = self._writer
-        assert w is not None and self._thread is None, "channels are registered before begin()"
+        assert self._thread is None, "channels are registered before begin()"
         if cls not in self._schemas:
             name, text = schema.omgidl(cls)
-            self._schemas[cls] = w.register_schema(name=name, encoding="omgidl", data=text.encode())
-        cid = w.register_channel(topic=topic, message_encoding="cdr", schema_id=self._schemas[cls])
+            self._schemas[cls] = self._schema(name, "omgidl", text.encode())
+        cid = self._channel(topic, "cdr", self._schemas[cls])
         ch = self.channels[topic] = self._by_id[cid] = ChannelStats(topic, schema.registry.by_class(cls).idl_name, cid)
         return ch
 
     def derive(self, ch: ChannelStats, cls: type, fn: Any, outputs: dict[str, str]) -> None:
         """Messages of `ch` (IDL type `cls`) also give `fn(value) -> [(topic, JSON object)]` on the JSON
-        channels `outputs` ({topic: Foxglove schema name}); computed in the writer thread (rtcpy.record.foxglove)."""
-        w = self._writer
-        assert w is not None and self._thread is None, "derived channels are registered before begin()"
+        channels `outputs` ({topic: Foxglove schema name}); computed in the feeder thread (rtcpy.record.foxglove)."""
+        assert self._thread is None, "derived channels are registered before begin()"
         for topic, schema_name in outputs.items():
             if topic not in self._json_channels:
                 if schema_name not in self._json_schemas:
-                    self._json_schemas[schema_name] = w.register_schema(
-                        name=schema_name, encoding="jsonschema", data=foxglove.SCHEMAS[schema_name]
-                    )
-                self._json_channels[topic] = w.register_channel(
-                    topic=topic, message_encoding="json", schema_id=self._json_schemas[schema_name]
-                )
+                    data = foxglove.SCHEMAS[schema_name]
+                    self._json_schemas[schema_name] = self._schema(schema_name, "jsonschema", data)
+                self._json_channels[topic] = self._channel(topic, "json", self._json_schemas[schema_name])
         self._derivations.setdefault(ch.channel_id, []).append((cls, fn))
 
     def begin(self, metadata: dict[str, dict[str, str]]) -> None:
-        """Write the start-up metadata, put it on disk, start the writer thread."""
-        w = self._writer
-        assert w is not None
-        with self._failing("the start-up metadata"):
-            for name, data in metadata.items():
-                w.add_metadata(name, data)
-            w.flush()
-        self._thread = threading.Thread(target=self._write_loop, name=f"record {self.path.name}", daemon=True)
+        """Have the start-up metadata written and on disk (waiting for the writer to say so), start the feeder."""
+        for name, data in metadata.items():
+            self._op(op="metadata", name=name, data=data)
+        self._op(op="begin")
+        if not self._begun.wait(START_TIMEOUT) and self._thread_error is None:
+            self._fail(f"the writer process did not start within {START_TIMEOUT:g} s", "start")
+        if self._thread_error is not None:
+            why = getattr(self._thread_error, "strerror", None) or self._thread_error
+            self._stop_writer()
+            raise RecorderError(f"writing {self.path} failed at {self._error_at}: {why}")
+        self._thread = threading.Thread(target=self._feed, name=f"record {self.path.name}", daemon=True)
         self._thread.start()
 
+    # -- on the loop ---------------------------------------------------------------------------------------
     def put(self, ch: ChannelStats | None, log_ns: int, pub_ns: int, data: bytes) -> bool:
-        """Queue one message for the writer thread without waiting; False (counted) when the queue is full.
+        """Queue one message for the feeder thread without waiting; False (counted) when the queue is full.
         After the file failed, every message is counted as `dropped_write` (True: taken, not a slow consumer).
 
-        Bytes queued = `bytes_in` − `bytes_out`: each counter has one writer (this method on the loop, the
-        thread), so neither update is lost; read here, `bytes_out` may lag by the messages in flight, which
-        only makes the bound stricter."""
+        Bytes queued = `bytes_in` − `bytes_out`: each counter has one writer (this method, the thread), so
+        neither update is lost; read here, `bytes_out` may lag by the messages in flight, which only makes the
+        bound stricter."""
         if self._failed:
             if ch is not None:
                 ch.queued += 1
@@ -245,81 +350,55 @@ class McapSink:
         self.changes += 1
         self.put(None, t_ns, t_ns, json.dumps(jsonable(change)).encode())
 
-    def _write_loop(self) -> None:
-        """Take from the queue and write, flushing a chunk at least every `flush_interval` [s]. A message
-        counts as `written` once the chunk holding it is in the file (the file object's position moved and
-        its buffer was flushed); if writing fails, the messages of the chunk in progress, and all that come
-        after, count as `dropped_write` (`close`)."""
-        w, f = self._writer, self._file
-        assert w is not None and f is not None
+    # -- the feeder thread ---------------------------------------------------------------------------------
+    def _feed(self) -> None:
+        """Take the queue in batches (at most `BATCH` messages or `BATCH_BYTES`) and write each to the pipe."""
         q = self._queue
-        last_flush = time.monotonic()
-        pos = f.tell()
+        t0 = time.thread_time()
         try:
-            while not self._abandon.is_set():
+            while not self._abandon.is_set() and not self._failed:
                 stopping = self._stopping.is_set()  # read before draining: what came before stop is written
-                while q and not self._abandon.is_set():
-                    cid, log_ns, pub_ns, data = q.popleft()
-                    self.bytes_out += len(data)
-                    self._pending[cid] = self._pending.get(cid, 0) + 1
-                    w.add_message(channel_id=cid, log_time=log_ns, data=data, publish_time=pub_ns)
-                    if cid in self._derivations:
-                        self._write_derived(w, cid, log_ns, pub_ns, data)
-                    if f.tell() != pos:  # the writer finished a chunk: in the file once the buffer is flushed
-                        f.flush()
-                        pos = f.tell()
-                        self._confirm()
+                if q:
+                    self._send(self._batch(q))
+                    continue
                 if stopping:
                     break
-                if time.monotonic() - last_flush >= self.flush_interval:
-                    w.flush()  # a finished chunk on disk: what a killed recorder leaves is readable to here
-                    pos = f.tell()
-                    self._confirm()
-                    last_flush = time.monotonic()
                 self._stopping.wait(self.poll)
-        except BaseException as e:  # the disk failed: counted and said at close; the system runs on
-            self._thread_error = e
-            self._failed = True
-            log.error("record %s: writing failed: %s; the data from now on are counted as lost", self.path, e)
+        except OSError as e:  # the writer's pipe broke: the writer died (the ack thread says why)
+            self._fail(self._writer_gone(e), "a chunk")
+        except BaseException as e:  # a fault of this thread: said, counted as lost
+            self._fail(f"{type(e).__name__}: {e}", "a chunk")
+        finally:
+            self.cpu["feeder_s"] += time.thread_time() - t0
 
-    def _confirm(self) -> None:
-        """The messages of the chunks just written are in the file."""
-        for cid, n in self._pending.items():
-            ch = self._by_id.get(cid)
-            if ch is not None:
-                ch.written += n
-        self._pending.clear()
+    def _batch(self, q: deque[tuple[int, int, int, bytes]]) -> list[bytes]:
+        frames: list[bytes] = []
+        size = 0
+        header, message, msg = _writer.HEADER.pack, _writer.MESSAGE.pack, _writer.MSG
+        while q and len(frames) < 2 * BATCH and size < BATCH_BYTES and not self._abandon.is_set():
+            cid, log_ns, pub_ns, data = q.popleft()
+            self.bytes_out += len(data)
+            size += len(data)
+            frames += (header(msg, _writer.MESSAGE.size + len(data)) + message(cid, log_ns, pub_ns), data)
+            self._sent[cid] = self._sent.get(cid, 0) + 1
+            if cid in self._derivations:
+                self._derived(frames, cid, log_ns, pub_ns, data)
+        return frames
 
-    def _count_unwritten(self) -> None:
-        """After a failure: the chunk in progress and what is left in the queue never reach the file."""
-        self._failed = True
-        left = dict(self._pending)
-        self._pending.clear()
-        while self._queue:
-            cid = self._queue.popleft()[0]
-            left[cid] = left.get(cid, 0) + 1
-        for cid, n in left.items():
-            ch = self._by_id.get(cid)
-            if ch is not None:
-                ch.dropped_write += n
-            else:
-                self.changes_dropped += n
-
-    def _write_derived(self, w: Writer, cid: int, log_ns: int, pub_ns: int, data: bytes) -> None:
+    def _derived(self, frames: list[bytes], cid: int, log_ns: int, pub_ns: int, data: bytes) -> None:
         for cls, fn in self._derivations[cid]:
             try:
                 for topic, msg in fn(schema.decode(cls, data)):
                     payload = json.dumps(msg, allow_nan=False).encode()
-                    w.add_message(
-                        channel_id=self._json_channels[topic], log_time=log_ns, data=payload, publish_time=pub_ns
-                    )
-            except OSError:
-                raise  # the file failed: the write loop says so
+                    jid = self._json_channels[topic]
+                    head = _writer.HEADER.pack(_writer.MSG, _writer.MESSAGE.size + len(payload))
+                    frames += (head + _writer.MESSAGE.pack(jid, log_ns, pub_ns), payload)
             except Exception as e:  # a derivation's fault costs its derived message, never the recording
                 if not self.derive_errors:
                     log.warning("record %s: a derived message failed: %s: %s (counted)", self.path, type(e).__name__, e)
                 self.derive_errors += 1
 
+    # -- the end -------------------------------------------------------------------------------------------
     def stats(self) -> dict[str, Any]:
         return {
             "derive_errors": self.derive_errors,
@@ -327,7 +406,7 @@ class McapSink:
             "changes": self.changes,
             "changes_dropped": self.changes_dropped,
             "dropped": sum(
-                ch.dropped_queue + ch.dropped_encode + ch.dropped_write + ch.as_dict()["dropped_upstream"]
+                ch.dropped_queue + ch.dropped_encode + ch.dropped_budget + ch.dropped_write + ch.upstream()
                 for ch in self.channels.values()
             ),
             "failed": str(self._thread_error) if self._thread_error is not None else None,
@@ -337,9 +416,9 @@ class McapSink:
         }
 
     def abandon(self) -> None:
-        """A forced stop (a second Ctrl-C), callable from any thread: the writer thread stops at its next
+        """A forced stop (a second Ctrl-C), callable from any thread: the feeder thread stops at its next
         message; `close` counts what is left in the queue as `dropped_write` and finishes the file with the
-        rest (chunk in progress, closing record, footer, summary)."""
+        rest (closing record, footer, summary)."""
         self.forced = True
         self._abandon.set()
         self._stopping.set()
@@ -355,11 +434,32 @@ class McapSink:
             else:
                 self.changes_dropped += 1
 
+    def _count_unwritten(self) -> None:
+        """After a failure: what was queued and is not in the file is lost (queued = written + dropped_write)."""
+        self._failed = True
+        self._drop_queue()
+        for ch in self.channels.values():
+            ch.dropped_write = ch.queued - ch.written
+        self.changes_dropped = max(self.changes_dropped, self.changes - self._changes_written)
+
+    def _stop_writer(self) -> None:
+        """The writer process ends (its pipe closed; killed if it does not within CLOSE_TIMEOUT) and is awaited."""
+        pipe, self._pipe = self._pipe, None
+        if pipe is not None:
+            with contextlib.suppress(OSError):
+                pipe.close()
+        try:
+            self._proc.wait(CLOSE_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait()
+        self._acks.join(CLOSE_TIMEOUT)
+
     def close(self) -> dict[str, Any]:
-        """Blocking (call it in a thread from the loop): let the thread write what is queued (waiting at most
-        `CLOSE_TIMEOUT` s: then the rest counts as lost), write the closing metadata record ``rtcpy.recording``
-        (the counters), the footer and the summary. RecorderError (one line, with what was lost) when the file
-        failed; the file is closed in every case."""
+        """Blocking (call it in a thread from the loop): let the feeder hand over what is queued (waiting at
+        most `CLOSE_TIMEOUT` s: then the rest counts as lost), have the closing metadata record
+        ``rtcpy.recording`` (the counters), the footer and the summary written, and the writer process end.
+        RecorderError (one line, with what was lost) when the file failed; the file is closed in every case."""
         if self._thread is not None:
             self._stopping.set()
             self._thread.join(CLOSE_TIMEOUT)
@@ -367,24 +467,22 @@ class McapSink:
                 self._abandon.set()
                 self._thread.join(CLOSE_TIMEOUT)
             if self._thread.is_alive() and self._thread_error is None:
-                self._thread_error = TimeoutError(f"the writer thread did not finish within {CLOSE_TIMEOUT:g} s")
+                self._fail(f"the writer did not take the data within {CLOSE_TIMEOUT:g} s", "the close")
             self._thread = None
         if self.forced and self._thread_error is None:
             self._drop_queue()
-        w, f = self._writer, self._file
-        self._writer = self._file = None
-        if w is not None and f is not None and self._thread_error is None:
-            try:
-                self._confirm_at_close(w, f)
-            except OSError as e:
-                self._thread_error = e
+        if self._thread_error is None and self._pipe is not None:
+            self._op(op="close", stats=json.dumps(self._closing_stats()))
+            if not self._closed.wait(CLOSE_TIMEOUT) and self._thread_error is None:
+                self._fail(f"the writer did not finish the file within {CLOSE_TIMEOUT:g} s", "the close")
+        self._stop_writer()
+        if self._final is not None and self._thread_error is None:
+            for cid, n in self._final.items():  # the writer's own count: every message handed over
+                ch = self._by_id.get(int(cid))
+                if ch is not None:
+                    ch.written = n
         if self._thread_error is not None:
             self._count_unwritten()
-        if f is not None:
-            try:
-                f.close()
-            except OSError as e:  # the rest of its buffer
-                self._thread_error = self._thread_error or e
         stats = self.stats()
         if stats["dropped"]:
             log.warning("record %s: %d data dropped: %s", self.path, stats["dropped"], json.dumps(stats["channels"]))
@@ -395,18 +493,14 @@ class McapSink:
             raise RecorderError(f"writing {self.path} failed: {why}; {lost} of {queued} data not written")
         return stats
 
-    def _confirm_at_close(self, w: Writer, f: IO[bytes]) -> None:
-        """The last chunk, the closing metadata, footer and summary; the last messages count as written."""
+    def _closing_stats(self) -> dict[str, Any]:
+        """What the closing record says: everything handed to the writer is written once it finishes."""
         stats = self.stats()
-        pending = dict(self._pending)
-        for cid, n in pending.items():  # what the closing record says: everything queued is written
+        for cid, n in self._sent.items():
             ch = self._by_id.get(cid)
             if ch is not None:
-                stats["channels"][ch.topic]["written"] += n
-        w.add_metadata("rtcpy.recording", {"stats": json.dumps(stats)})
-        w.finish()
-        f.flush()
-        self._confirm()
+                stats["channels"][ch.topic]["written"] = n
+        return stats
 
 
 async def off_the_loop(fn: Callable[[], Any]) -> Any:
