@@ -42,13 +42,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pydantic import ValidationError
+
 from rtcpy_idl import LRFInfo, registry
 
 from .._core.clock import is_virtual
 from .._jsonable import jsonable
 from .._ports.ports import OutPort
 from .._ports.services import ServiceProvider
-from .._system.service import Datum, Subscription, SystemService, SystemServiceError
+from .._system.service import Datum, InstanceRequest, Subscription, SystemService, SystemServiceError
 from . import _writer, foxglove, schema
 from .changes import changes_between, snapshot_entry, start_metadata
 
@@ -115,6 +117,10 @@ PIPE_SIZE = 1 << 20  # [bytes] the writer's pipe (Linux's default pipe-max-size)
 BATCH = 2048  # messages handed to the pipe in one write at most
 BATCH_BYTES = 1 << 20  # [bytes] and at most this many data bytes
 ACK_LINE = 1 << 20  # [bytes] the longest answer line of the writer process read (its closing counts)
+POLL_SHARE = 0.05  # the look at runtime changes takes at most this share of the loop (real clock; `Pacer`)
+SLICE = 0.002  # [s] the longest the look runs before it lets the loop run a cycle (real clock)
+ENCODE_SHARE = 0.25  # the encoding of data on the loop takes at most this share of it (real clock; `EncodeBudget`)
+ENCODE_WINDOW = 0.1  # [s] the window over which that share is counted
 CLOSE_LOOK = 2.0  # [s] the closing look at the instances' values (`Recorder.stop`): beyond, their states only
 
 
@@ -518,6 +524,64 @@ async def off_the_loop(fn: Callable[[], Any]) -> Any:
             loop.release()  # type: ignore[attr-defined]
 
 
+class Pacer:
+    """Keeps the look at runtime changes (`ls`, `conf`, `profile` of every instance) from stalling a context.
+
+    On the real clock, `tick()` yields to the loop once the look has run `slice_s` [s] since its last yield (900
+    instances' `profile` once took 2.6 s of the loop in one go: every context overran for it), and `pause(base)`
+    is the wait before the next look: `base`, stretched so that the look takes at most `share` of the loop,
+    wait = max(base, spent · (1 − share) / share) for a look that took `spent` [s of CLOCK_MONOTONIC]. On the
+    virtual clock (no deadline to miss; replays are deterministic) it neither yields nor stretches."""
+
+    def __init__(self, real: bool, share: float = POLL_SHARE, slice_s: float = SLICE) -> None:
+        if not 0 < share <= 1 or not slice_s > 0:
+            raise ValueError(f"share {share!r} must be in (0, 1], slice {slice_s!r} s above 0")
+        self.real, self.share, self.slice_s = real, share, slice_s
+        self.yields = 0  # how often a look let the loop run
+        self.spent = 0.0  # [s] of the look since `start`
+        self._t0 = self._since = 0.0
+
+    def start(self) -> None:
+        self.spent = 0.0
+        self._t0 = self._since = time.monotonic()
+
+    async def tick(self) -> None:
+        if self.real and time.monotonic() - self._since >= self.slice_s:
+            self.spent += time.monotonic() - self._since
+            self.yields += 1
+            await asyncio.sleep(0)
+            self._since = time.monotonic()
+
+    def pause(self, base: float) -> float:
+        if not self.real:
+            return base
+        spent = self.spent + time.monotonic() - self._since
+        return max(base, spent * (1 - self.share) / self.share)
+
+
+class EncodeBudget:
+    """The encoding on the loop is bounded: at most `share` of each `window` [s of CLOCK_MONOTONIC] is spent
+    encoding (CPU time of the loop's thread, `time.thread_time`: a preemption by another process is not charged;
+    0.24 µs a reading). Real clock only: under the virtual clock every datum is encoded, so replays are
+    deterministic. A datum offered once the window's budget is spent is not encoded: dropped and counted per
+    channel (`dropped_budget`)."""
+
+    def __init__(self, share: float = ENCODE_SHARE, window: float = ENCODE_WINDOW) -> None:
+        if not 0 < share <= 1 or not window > 0:
+            raise ValueError(f"share {share!r} must be in (0, 1], window {window!r} s above 0")
+        self.limit, self.window = share * window, window  # [s] of encoding per window
+        self.used = 0.0  # [s] spent in the current window
+        self._start = time.monotonic()
+
+    def allows(self, now: float) -> bool:
+        if now - self._start >= self.window:
+            self._start, self.used = now, 0.0
+        return self.used < self.limit
+
+    def charge(self, seconds: float) -> None:
+        self.used += seconds
+
+
 class Recorder:
     """Record `ports` (``INSTANCE.PORT``; None: every OutPort) of the service's system into `path` (an
     in-process front end: `rtcpy run --record`). `sink_options` go to `McapSink`; `poll_interval` [s, loop
@@ -534,6 +598,8 @@ class Recorder:
         full_every: int = 10,
         derived: bool = False,
         close_look: float = CLOSE_LOOK,
+        encode_share: float | None = ENCODE_SHARE,
+        poll_share: float = POLL_SHARE,
         **sink_options: Any,
     ) -> None:
         self.service, self.path, self.clock = service, Path(path), clock
@@ -548,6 +614,10 @@ class Recorder:
         self._snapshot: dict[str, Any] = {}
         self.close_look = close_look  # [s] the closing look's budget (`stop`)
         self.unlooked = 0  # instances the closing look gave their `ls` row only (its budget ran out)
+        real = clock != "virtual"
+        # the loop's budgets apply to real-time runs only (`EncodeBudget`, `Pacer`); None: no encoding budget
+        self.budget = EncodeBudget(encode_share) if real and encode_share is not None else None
+        self.pacer = Pacer(real, poll_share)
 
     # -- start ---------------------------------------------------------------------------------------------
     def _outports(self) -> list[str]:
@@ -684,10 +754,23 @@ class Recorder:
         sink = self.sink
         assert sink is not None
 
+        budget = self.budget
+
         def offer(datum: Datum) -> bool:
             log_ns = max(0, round(loop.time() * 1e9))
+            if budget is not None:
+                t0 = time.thread_time()
+                if not budget.allows(time.monotonic()):
+                    if not ch.dropped_budget:
+                        log.warning(
+                            "record %s: the loop's encoding budget is spent; data are dropped (counted)", ch.topic
+                        )
+                    ch.dropped_budget += 1
+                    return True  # taken (and counted here): the loop, not the consumer, is short
             try:
                 data = schema.encode(datum.value)
+                if budget is not None:
+                    budget.charge(time.thread_time() - t0)
             except (ValueError, TypeError) as e:
                 if not ch.dropped_encode:
                     log.warning("record %s: a datum cannot be encoded (%s); such data are dropped", ch.topic, e)
@@ -716,19 +799,31 @@ class Recorder:
         end = time.monotonic() + budget if budget is not None else None
         for row in await self.service.handle("ls", {}):
             name = row["instance"]
+            await self.pacer.tick()
             if end is not None and time.monotonic() >= end:
                 self.unlooked += 1
                 snap[name] = snapshot_entry(row)
                 continue
             values = (await self.service.handle("conf", {"instance": name})).get("values") if full else None
-            prof = await self.service.handle("profile", {"instance": name}) if full and connectors else None
+            prof = await self._profile(name) if full and connectors else None
             snap[name] = snapshot_entry(row, values, prof)
         return snap
 
+    async def _profile(self, name: str) -> dict[str, Any]:
+        """The instance's profile from the service's operation itself, without `handle`'s JSON conversion: a
+        profile names every instance of its context, so converting 900 of them (810,000 names) took seconds
+        of the loop; only its connectors are read (`changes.connectors_of`, plain strings)."""
+        try:
+            return await self.service.profile(InstanceRequest(instance=name))
+        except ValidationError as e:
+            raise SystemServiceError(f"profile {name!r}: {e.errors()[0]['msg']}") from None
+
     async def _poll_changes(self) -> None:
+        wait = self.poll_interval
         for n in itertools.count(1):
-            await asyncio.sleep(self.poll_interval)
+            await asyncio.sleep(wait)
             full = n % self.full_every == 0
+            self.pacer.start()
             try:
                 snap = await self._take_snapshot(full, n % (self.full_every * CONNECTORS_EVERY) == 0)
                 if full or n <= 3:
@@ -736,6 +831,7 @@ class Recorder:
             except SystemServiceError:
                 return  # the system stops
             self._record_changes(snap)
+            wait = self.pacer.pause(self.poll_interval)  # the look's share of the loop stays below `poll_share`
 
     def _record_changes(self, snap: dict[str, Any]) -> None:
         """Each value of `snap` that differs from the last one seen goes to ``/rtcpy/changes``."""
