@@ -74,7 +74,7 @@ def info(path: Path) -> dict[str, Any]:
         summary = None
         try:
             summary = make_reader(f).get_summary()
-        except (McapError, EOFError, ValueError):
+        except (McapError, EOFError, ValueError, OSError):  # OSError: shorter than a footer (seek before 0)
             summary = None
         if summary is not None and summary.statistics is not None:
             f.seek(0)
@@ -154,7 +154,7 @@ def read_messages(path: Path, topics: list[str] | None = None) -> Any:
         _check_magic(f, Path(path))
         try:
             summary = make_reader(f).get_summary()
-        except (McapError, EOFError, ValueError):
+        except (McapError, EOFError, ValueError, OSError):  # OSError: shorter than a footer (seek before 0)
             summary = None
         f.seek(0)
         if summary is not None:

@@ -1,0 +1,224 @@
+"""Issue 12, R6: recording never stalls a context. The MCAP file is written by an owned child process (it ends
+with its parent, its death is the recording's failure, never a silent stop), the encoding on the loop has a
+budget (the rest dropped, counted per channel), and the look at runtime changes is paced."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+pytest.importorskip("mcap", reason="the record extra (mcap) is not installed")
+
+from rtcpy import load_system
+from rtcpy import run as rtcpy_run
+from rtcpy._system.service import SystemService
+from rtcpy.record import schema
+from rtcpy.record.info import info, read_messages
+from rtcpy.record.recorder import EncodeBudget, McapSink, Pacer, Recorder, RecorderError
+from rtcpy_idl import RTC
+
+from .running import child_env
+
+ROOT = Path(__file__).resolve().parents[1]
+PIPELINE = ROOT / "systems" / "examples" / "pipeline.yaml"
+
+
+def _gone(pid: int) -> bool:
+    """`pid` has ended (no such process, or a zombie nobody reaped yet)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return True
+    return state in ("Z", "X")
+
+
+def _double(i: int) -> bytes:
+    return schema.encode(RTC.TimedDouble(RTC.Time(0, i), float(i)))
+
+
+_PARENT = """
+import sys, time
+from rtcpy.record import schema
+from rtcpy.record.recorder import McapSink
+from rtcpy_idl import RTC
+sink = McapSink(sys.argv[1], poll=0.01)
+ch = sink.channel("A0.out", RTC.TimedDouble)
+sink.begin({"rtcpy": {"system": "t"}})
+for i in range(50):
+    sink.put(ch, i, i, schema.encode(RTC.TimedDouble(RTC.Time(0, i), float(i))))
+while sink._queue:
+    time.sleep(0.01)
+print(sink._proc.pid, flush=True)
+time.sleep(600)
+"""
+
+
+def test_the_writer_process_ends_with_its_parent_and_finishes_the_file(tmp_path: Path) -> None:
+    """SIGKILL to the recording's process: its writer sees its pipe end, finishes the file with what it got (a
+    closing record that says so, footer, summary) and exits: no orphan."""
+    path = tmp_path / "orphan.mcap"
+    p = subprocess.Popen(
+        [sys.executable, "-c", _PARENT, str(path)], env=child_env(tmp_path / "ctl"), stdout=subprocess.PIPE, text=True
+    )
+    assert p.stdout is not None
+    writer = int(p.stdout.readline())
+    assert not _gone(writer)
+    p.kill()
+    p.wait()
+    deadline = time.monotonic() + 30
+    while not _gone(writer) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert _gone(writer), "the writer process outlived its parent"
+    d = info(path)
+    assert not d["truncated"] and d["messages"] == 50
+    values = [schema.decode(RTC.TimedDouble, m.data).data for _, c, m in read_messages(path) if c.topic == "A0.out"]
+    assert values == [float(i) for i in range(50)]
+    closing = json.loads(d["metadata"]["rtcpy.recording"]["stats"])
+    assert closing["orphaned"] is True and "without closing" in closing["failed"]
+
+
+def test_a_killed_writer_is_said_at_once_and_counted(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    """The writer process killed mid-recording: an error at once, the recording's status `failed` names the
+    signal, every datum after it counts as not written, and close raises one line (queued = written + lost)."""
+    path = tmp_path / "killed.mcap"
+    sink = McapSink(path, poll=0.01, flush_interval=0.0)
+    ch = sink.channel("A0.out", RTC.TimedDouble)
+    sink.begin({})
+    for i in range(20):
+        assert sink.put(ch, i, i, _double(i))
+    with caplog.at_level(logging.ERROR, logger="rtcpy.record"):
+        os.kill(sink._proc.pid, signal.SIGKILL)
+        deadline = time.monotonic() + 30
+        while not sink._failed and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert sink._failed
+        assert "killed by signal 9" in str(sink.stats()["failed"])
+        assert any("writing failed" in r.getMessage() and "signal 9" in r.getMessage() for r in caplog.records)
+    for i in range(20, 25):
+        assert sink.put(ch, i, i, _double(i))  # taken and counted: not queued for nobody
+    with pytest.raises(RecorderError, match=r"killed by signal 9; \d+ of 25 data not written"):
+        sink.close()
+    c = sink.stats()["channels"]["A0.out"]
+    assert c["queued"] == 25 and c["dropped_write"] >= 5 and c["queued"] == c["written"] + c["dropped_write"]
+    assert c["written"] <= info(path)["messages"] <= 20  # what was acked is in the file
+
+
+def test_the_writer_refuses_a_frame_beyond_its_bound(tmp_path: Path) -> None:
+    """A frame header announcing more than MAX_FRAME bytes: the writer says so and ends (the sink's failure)."""
+    from rtcpy.record import _writer
+
+    sink = McapSink(tmp_path / "bad.mcap", poll=0.01)
+    sink._send([_writer.HEADER.pack(_writer.MSG, _writer.MAX_FRAME + 1)])
+    deadline = time.monotonic() + 30
+    while not sink._failed and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert "a frame of kind 0" in str(sink.stats()["failed"])
+    with pytest.raises(RecorderError):
+        sink.close()
+
+
+# -- the loop's budgets ------------------------------------------------------------------------------------
+@given(st.floats(0.0, 10.0), st.floats(0.001, 1.0), st.floats(0.01, 1.0))
+@settings(max_examples=50, deadline=None)
+def test_the_look_takes_at_most_its_share_of_the_loop(spent: float, base: float, share: float) -> None:
+    """pause(base) ≥ base, and a look of `spent` seconds followed by its pause is at most `share` of the time."""
+    pacer = Pacer(True, share)
+    pacer.start()
+    pacer.spent, pacer._since = spent, time.monotonic()
+    wait = pacer.pause(base)
+    assert wait >= base
+    assert spent <= share * (spent + wait) * (1 + 1e-6) + 1e-6
+    assert Pacer(False, share).pause(base) == base  # the virtual clock: never stretched
+
+
+@given(st.lists(st.floats(0.0, 0.01), min_size=1, max_size=200), st.floats(0.01, 1.0))
+@settings(max_examples=50, deadline=None)
+def test_the_encoding_budget_is_an_exact_account(costs: list[float], share: float) -> None:
+    """Within one window, encodings are allowed until their charged time reaches share · window, then none."""
+    budget = EncodeBudget(share, window=1e9)  # one window for the whole example
+    now, used = time.monotonic(), 0.0
+    for cost in costs:
+        allowed = budget.allows(now)
+        assert allowed == (used < share * 1e9)
+        if allowed:
+            budget.charge(cost)
+            used += cost
+
+
+def test_a_spent_encoding_budget_drops_and_counts_per_channel(tmp_path: Path) -> None:
+    """A real-clock recording whose encoding budget is (nearly) nothing: the data past it are not encoded,
+    counted per channel as `dropped_budget` (in the closing record too), never silently; every datum the port
+    passed is either queued or counted."""
+    path = tmp_path / "budget.mcap"
+
+    async def main() -> tuple[dict[str, Any], int]:
+        system = load_system(PIPELINE)
+        service = SystemService(system)
+        rec = Recorder(service, path, clock="real", encode_share=1e-9)
+        await rec.start()
+        await system.start()
+        service.started()
+        await asyncio.sleep(1.0)
+        sub = rec.sink.channels["Source0.out"].subscription if rec.sink is not None else None
+        stats = await rec.stop()
+        sent = sub.sent if sub is not None else -1
+        await service.close()
+        await system.stop()
+        return stats, sent
+
+    stats, sent = rtcpy_run(main())
+    c = stats["channels"]["Source0.out"]
+    assert c["dropped_budget"] > 0 and c["queued"] + c["dropped_budget"] == sent
+    assert stats["dropped"] >= c["dropped_budget"]
+    closing = json.loads(info(path)["metadata"]["rtcpy.recording"]["stats"])
+    assert closing["channels"]["Source0.out"]["dropped_budget"] == c["dropped_budget"]
+
+
+def test_the_look_at_changes_lets_the_loop_run_between_instances(tmp_path: Path) -> None:
+    """On the real clock a look with a slice of nothing yields once per instance (a context's cycle can run
+    between two); on the virtual clock it never yields (deterministic)."""
+
+    async def main(clock: str) -> int:
+        system = load_system(PIPELINE)
+        service = SystemService(system)
+        rec = Recorder(service, tmp_path / f"{clock}.mcap", clock=clock)
+        rec.pacer.slice_s = 1e-12
+        await rec.start()
+        await system.start()
+        service.started()
+        rec.pacer.yields = 0
+        rec.pacer.start()
+        await rec._take_snapshot()
+        yields = rec.pacer.yields
+        await rec.stop()
+        await service.close()
+        await system.stop()
+        return yields
+
+    assert rtcpy_run(main("real")) == 3
+    assert rtcpy_run(main("virtual"), clock="virtual") == 0
+
+
+def test_a_file_with_only_its_header_is_a_truncated_recording(tmp_path: Path) -> None:
+    """A recorder killed before its first chunk leaves magic and header only, shorter than a footer: `info`
+    and `read_messages` crashed on it (seek before the file's start); it is a truncated, empty recording."""
+    from mcap.writer import Writer
+
+    path = tmp_path / "header.mcap"
+    with open(path, "wb") as f:
+        Writer(f).start(profile="", library="rtcpy")
+    d = info(path)
+    assert d["truncated"] and d["messages"] == 0
+    assert list(read_messages(path)) == []
