@@ -222,3 +222,19 @@ def test_a_file_with_only_its_header_is_a_truncated_recording(tmp_path: Path) ->
     d = info(path)
     assert d["truncated"] and d["messages"] == 0
     assert list(read_messages(path)) == []
+
+
+def test_rtcpy_info_says_what_was_dropped_and_why(tmp_path: Path) -> None:
+    """`rtcpy info` sums the closing record's drop counters by why (the queue, the loop's budget, …)."""
+    from rtcpy.record.info import format_info
+
+    path = tmp_path / "drops.mcap"
+    sink = McapSink(path, max_queue=2)
+    ch = sink.channel("A0.out", RTC.TimedDouble)
+    taken = [sink.put(ch, i, i, _double(i)) for i in range(5)]  # before begin: nothing takes them yet
+    ch.dropped_budget = 4
+    sink.begin({})
+    stats = sink.close()
+    assert taken == [True, True, False, False, False] and stats["dropped"] == 7
+    text = format_info(info(path))
+    assert "Dropped:           7 (queue 3, budget 4)" in text

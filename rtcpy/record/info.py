@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import sys
 import unicodedata
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -279,6 +280,27 @@ def topic_list(topics: list[str]) -> str:
     return listed + (f" and {len(topics) - MAX_LISTED} more" if len(topics) > MAX_LISTED else "")
 
 
+DROP_KINDS = ("dropped_queue", "dropped_budget", "dropped_encode", "dropped_write", "dropped_upstream")
+
+
+def _recording_lines(d: dict[str, Any], field: Callable[[str], str]) -> list[str]:
+    """What the recorder counted (its closing record ``rtcpy.recording``): the data dropped, by why, summed
+    over the channels, and its failure if it had one; nothing when the file has no closing record."""
+    try:
+        stats = json.loads(d["metadata"].get("rtcpy.recording", {}).get("stats", ""))
+    except ValueError:
+        return []
+    if not isinstance(stats, dict):
+        return []
+    channels = [c for c in (stats.get("channels") or {}).values() if isinstance(c, dict)]
+    kinds = {k: sum(int(c.get(k) or 0) for c in channels if isinstance(c.get(k) or 0, int)) for k in DROP_KINDS}
+    detail = ", ".join(f"{k.removeprefix('dropped_')} {n}" for k, n in kinds.items() if n)
+    out = [f"Dropped:           {sum(kinds.values())}" + (f" ({detail})" if detail else "")]
+    if stats.get("failed"):
+        out.append(f"Recording failed:  {field(str(stats['failed']))}")
+    return out
+
+
 def format_info(d: dict[str, Any]) -> str:
     """The text `rtcpy info` prints. Everything read from the file (and its name) goes through `_shown`: a
     hostile topic cannot clear the screen or set the title, and no field is wider than `MAX_FIELD`
@@ -301,6 +323,7 @@ def format_info(d: dict[str, Any]) -> str:
         f"Start:             {d['start_ns'] / 1e9:.3f} s",
         f"End:               {d['end_ns'] / 1e9:.3f} s",
         f"Messages:          {d['messages']}",
+        *_recording_lines(d, field),
         "Topic information:",
     ]
     rows = [(field(c["topic"]), field(c["type"]), field(c["encoding"]), c) for c in d["channels"]]
