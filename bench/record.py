@@ -14,6 +14,12 @@ the recorder's writer included) from 5 s to 35 s of simulated time. Variants:
 The extra CPU per simulated second is the share of a core `--record` costs a real-time run (40 Hz, the same
 data per second). Rounds alternate the variants; the least disturbed (smallest) round of each is kept.
 
+`python -m bench.record big`: a generated system (`generated_system`: N pipelines ConstantSource → Scaler →
+Recorder, 3 instances and 2 OutPorts each, one 20 Hz context) at 300 and 900 instances on the real clock, with
+and without recording every OutPort: cycles and overruns over BIG_SPAN s after a warm-up, the CPU of the loop's
+thread, of the recorder's feeder thread and of its writer process, and the loop's worst lateness (a 5 ms
+heartbeat task). The breaker's case: 900 instances, 600 OutPorts gave 50 overruns in 134 cycles recorded.
+
 `python -m bench.record view [--before REV]`: what an open live page costs (`rtcpy run --view`, real clock).
 The avoid system runs in a child (`rtcpy run --headless`), its CPU read from /proc between 8 s and 8 + VIEW_SPAN
 s; this process plays the page: GET /api/live, then 100 ms later the next, and /api/system every second, each
@@ -36,6 +42,9 @@ import threading
 import time
 import urllib.request
 from pathlib import Path
+from typing import Any
+
+import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 AVOID = ROOT / "systems" / "avoid.yaml"
@@ -144,6 +153,116 @@ def _real_clock(rounds: int) -> float:
     return after
 
 
+BIG_SPAN = 10.0  # [s] of a real-time run measured, after BIG_WARMUP
+BIG_WARMUP = 3.0  # [s]
+BIG_SIZES = (100, 300)  # pipelines: 300 and 900 instances
+
+BIG_CHILD = r"""
+import asyncio, json, resource, sys, tempfile, time
+from pathlib import Path
+from rtcpy import load_system, run
+from rtcpy._system.service import SystemService
+from bench.record import generated_system
+
+async def main(pipelines, record, warmup, span):
+    d = Path(tempfile.mkdtemp())
+    system = load_system(generated_system(pipelines, 20.0, d))
+    service = SystemService(system)
+    rec = None
+    if record:
+        from rtcpy.record.recorder import Recorder
+        rec = Recorder(service, d / "big.mcap", None, clock="real")
+        await rec.start()
+    await system.start()
+    service.started()
+    loop = asyncio.get_running_loop()
+    late = []
+    async def beat():
+        while True:
+            t = loop.time()
+            await asyncio.sleep(0.005)
+            late.append(loop.time() - t - 0.005)
+    await asyncio.sleep(warmup)
+    hb = loop.create_task(beat())
+    ec = system.contexts["main"]
+    c0, o0, t0 = ec.stats.cycles, ec.stats.overruns, time.thread_time()
+    feed0 = rec.sink.cpu["feeder_s"] if rec is not None else 0.0
+    await asyncio.sleep(span)
+    out = {"cycles": ec.stats.cycles - c0, "overruns": ec.stats.overruns - o0}
+    out["loop_cpu"] = (time.thread_time() - t0) / span
+    hb.cancel()
+    out["late_max_ms"] = 1e3 * max(late, default=0.0)
+    if rec is not None:
+        sink = rec.sink
+        stats = await rec.stop()
+        out["feeder_cpu"] = (sink.cpu["feeder_s"] - feed0) / span
+        ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+        out["writer_cpu"] = (ru.ru_utime + ru.ru_stime) / (warmup + span)  # the whole run: the writer's share
+        out["dropped"] = stats["dropped"]
+        out["mb_per_min"] = (d / "big.mcap").stat().st_size / 1e6 / (warmup + span) * 60
+    await service.close()
+    await system.stop()
+    print(json.dumps(out))
+
+run(main(int(sys.argv[1]), sys.argv[2] == "1", float(sys.argv[3]), float(sys.argv[4])))
+"""
+
+
+def generated_system(pipelines: int, rate: float, directory: Path) -> Path:
+    """A system file in `directory` of `pipelines` ConstantSource → Scaler → Recorder chains on one context of
+    `rate` [Hz]: 3 · pipelines instances, 2 · pipelines OutPorts (the breaker's large system)."""
+    components: dict[str, Any] = {}
+    connections = []
+    for i in range(pipelines):
+        components[f"Source{i}"] = {"type": "ConstantSource", "config": {"value": 1.0, "step": 1.0}}
+        components[f"Scaler{i}"] = {"type": "Scaler"}
+        components[f"Recorder{i}"] = {"type": "Recorder"}
+        connections += [
+            {"from": f"Source{i}.out", "to": f"Scaler{i}.inp"},
+            {"from": f"Scaler{i}.out", "to": f"Recorder{i}.inp"},
+        ]
+    system = {
+        "name": f"generated{pipelines}",
+        "contexts": {"main": {"type": "periodic", "rate": rate}},
+        "components": components,
+        "connections": connections,
+    }
+    path = Path(directory) / f"generated{pipelines}.yaml"
+    path.write_text(yaml.safe_dump(system, sort_keys=False))
+    return path
+
+
+def big(rounds: int = 2) -> dict[str, float]:
+    """Overruns with and without recording in the generated system (module docstring); the rounds alternate."""
+    print(f"record, a generated system on the real clock (20 Hz, {BIG_SPAN:g} s after {BIG_WARMUP:g} s):")
+    result: dict[str, float] = {}
+    for _ in range(rounds):
+        for n in BIG_SIZES:
+            for record in (False, True):
+                r = subprocess.run(
+                    [sys.executable, "-c", BIG_CHILD, str(n), "1" if record else "0", str(BIG_WARMUP), str(BIG_SPAN)],
+                    capture_output=True,
+                    text=True,
+                    check=True,
+                    cwd=ROOT,
+                )
+                d = json.loads(r.stdout.strip().splitlines()[-1])
+                row = (
+                    f"  {3 * n:4d} instances {2 * n:4d} OutPorts {'record' if record else 'base  '}  "
+                    f"{d['overruns']:3d} overruns in {d['cycles']:3d} cycles   loop {100 * d['loop_cpu']:5.1f} %   "
+                    f"late max {d['late_max_ms']:6.1f} ms"
+                )
+                if record:
+                    row += (
+                        f"   feeder {100 * d['feeder_cpu']:4.1f} %   writer process {100 * d['writer_cpu']:4.1f} %   "
+                        f"{d['dropped']} dropped   {d['mb_per_min']:.1f} MB/min"
+                    )
+                print(row, flush=True)
+                key = f"overruns_{3 * n}_{'record' if record else 'base'}"
+                result[key] = max(result.get(key, 0), d["overruns"])
+    return result
+
+
 VIEW_SPAN = 15.0  # [s] of a real-time run measured, from 8 s
 VIEW_VARIANTS = {"no view": None, "view, no page": 0, "view, 1 page": 1, "view, 3 pages": 3}
 
@@ -233,5 +352,10 @@ def view(before: str | None = None, rounds: int = 1) -> dict[str, float]:
 if __name__ == "__main__":
     if sys.argv[1:2] == ["view"]:
         view(sys.argv[3] if sys.argv[2:3] == ["--before"] else None)
+    elif sys.argv[1:2] == ["big"]:
+        big()
+    elif sys.argv[1:2] == ["all"]:  # the issue's measurements in one run: the avoid system's CPU, the big systems
+        run()
+        big()
     else:
         run()

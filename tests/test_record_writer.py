@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -238,3 +239,55 @@ def test_rtcpy_info_says_what_was_dropped_and_why(tmp_path: Path) -> None:
     assert taken == [True, True, False, False, False] and stats["dropped"] == 7
     text = format_info(info(path))
     assert "Dropped:           7 (queue 3, budget 4)" in text
+
+
+# -- the one-pack encoder ----------------------------------------------------------------------------------
+def _leaf(m: Any) -> st.SearchStrategy[Any]:
+    from rtcpy import cdr
+
+    if m.dtype[0] in "iu":
+        info = np.iinfo(m.dtype)
+        edge = st.sampled_from([int(info.min), int(info.max), int(info.min) - 1, int(info.max) + 1])
+        wrong = st.sampled_from([1.5, "1", None, True, np.int64(3), np.float32(2.5)])
+        return st.one_of(st.integers(int(info.min), int(info.max)), edge, st.integers(-(2**70), 2**70), wrong)
+    wrong = st.sampled_from(["x", None, 3, True, 1e39, -1e39, np.float64(2.5)])
+    return st.one_of(st.floats(allow_nan=True, allow_infinity=True), wrong) if m is not cdr.Boolean else st.booleans()
+
+
+def _value(cls: type, wrong_struct: bool) -> st.SearchStrategy[Any]:
+    from rtcpy import cdr
+
+    fields = []
+    for _, m in cdr.fields_of(cls):
+        fields.append(_leaf(m) if isinstance(m, cdr.Prim) else _value(m, wrong_struct))
+    made = st.tuples(*fields).map(lambda args: cls(*args))
+    if wrong_struct:  # a nested struct of the wrong type now and then
+        return st.one_of(made, st.just(None)) if cls is RTC.Time else made
+    return made
+
+
+_FLAT_TYPES = [
+    t.cls
+    for t in __import__("rtcpy_idl").registry.entries()
+    if t.kind == "struct" and schema._flat(t.cls) is not None
+]
+
+
+@pytest.mark.parametrize("cls", _FLAT_TYPES, ids=lambda c: c.__name__)
+@settings(max_examples=60, deadline=None)
+@given(data=st.data())
+def test_the_one_pack_encoder_is_the_cdr_encoder(cls: type, data: st.DataObject) -> None:
+    """For every flat IDL struct, on random leaves (in and out of range, NaN, ±inf, wrong types, a wrong
+    nested struct): the same bytes as the general encoder, or the same refusal."""
+    from rtcpy import cdr
+
+    value = data.draw(_value(cls, wrong_struct=True))
+    try:
+        want: Any = schema.CDR_LE + cdr.encode(value, "little", codeset="UTF-8")
+    except Exception as e:
+        want = (type(e), str(e))
+    try:
+        got: Any = schema.encode(value)
+    except Exception as e:
+        got = (type(e), str(e))
+    assert got == want

@@ -18,6 +18,8 @@ text declares that type and every struct it uses, dependencies first, rendered b
 from __future__ import annotations
 
 import dataclasses
+import operator
+import struct
 from typing import Any
 
 import numpy as np
@@ -52,9 +54,75 @@ def omgidl(cls: type) -> tuple[str, str]:
     return registry.by_class(cls).idl_name, text + "\n"
 
 
+class _Flat:
+    """How to encode a struct of fixed-size numerics laid out without padding (`cdr._flat_dtype`) with one
+    `struct.pack`: its leaves in field order (``tm.sec, tm.nsec, data``) and the struct types on the way.
+
+    `rtcpy.cdr` writes each leaf with ``struct.pack(order + fmt, leaf)`` at its natural alignment; with no
+    padding the body is the concatenation, so one pack of the same leaves gives the same bytes. What cdr
+    refuses or rewrites (a wrong struct type, an integer out of range, a float32 beyond its range: ±inf) makes
+    the pack fail or is caught before it, and the datum goes the general way. 5.4 µs → ~1 µs a TimedDouble:
+    the loop encodes each datum of 600 OutPorts at 20 Hz."""
+
+    def __init__(self, cls: type) -> None:
+        leaves: list[str] = []
+        structs: list[tuple[str, type]] = []
+        fmt = "<"
+
+        def walk(c: type, prefix: str) -> None:
+            nonlocal fmt
+            for name, m in cdr.fields_of(c):
+                if isinstance(m, cdr.Prim):
+                    leaves.append(prefix + name)
+                    fmt += m.fmt
+                else:  # a struct (`_flat_dtype` admits nothing else)
+                    structs.append((prefix + name, m))
+                    walk(m, prefix + name + ".")
+
+        walk(cls, "")
+        self.cls = cls
+        self.packer = struct.Struct(fmt)
+        self.leaves = operator.attrgetter(*leaves) if len(leaves) > 1 else _one(leaves[0])
+        self.structs = [(operator.attrgetter(path), c) for path, c in structs]
+
+    def encode(self, value: Any) -> bytes | None:
+        """The body, or None when the general encoder must decide (its errors and rewrites)."""
+        if type(value) is not self.cls:
+            return None
+        for get, c in self.structs:
+            if type(get(value)) is not c:
+                return None
+        try:
+            return self.packer.pack(*self.leaves(value))
+        except (struct.error, OverflowError, TypeError):
+            return None
+
+
+def _one(path: str) -> Any:
+    get = operator.attrgetter(path)
+    return lambda v: (get(v),)
+
+
+_FLAT: dict[type, _Flat | None] = {}
+
+
+def _flat(cls: type) -> _Flat | None:
+    """The one-pack encoder of `cls`, if it has one (made once per type)."""
+    try:
+        return _FLAT[cls]
+    except KeyError:
+        flat = _FLAT[cls] = _Flat(cls) if cdr.is_struct(cls) and cdr._flat_dtype(cls) is not None else None
+        return flat
+
+
 def encode(value: Any) -> bytes:
-    """The `cdr` message of `value`: the encapsulation header and the little-endian XCDR1 body."""
-    return CDR_LE + cdr.encode(value, "little", codeset="UTF-8")
+    """The `cdr` message of `value`: the encapsulation header and the little-endian XCDR1 body (one pack for a
+    flat struct: `_Flat`)."""
+    flat = _flat(type(value))
+    body = flat.encode(value) if flat is not None else None
+    if body is None:
+        body = cdr.encode(value, "little", codeset="UTF-8")
+    return CDR_LE + body
 
 
 def decode(cls: type, data: bytes) -> Any:
