@@ -189,7 +189,9 @@ def test_closing_the_file_takes_no_virtual_time(vrun: Any, tmp_path: Path) -> No
         service.started()
         rec = Recorder(service, path, ["Source0.out"], clock="virtual")
         await rec.start()
-        await asyncio.sleep(1.0)
+        # between two cycles (20 Hz): at 1.0 s exactly, the cycle due then and this task are due together, and
+        # which runs first is the timer heap's accident (it changed when the recorder's start scheduled fewer)
+        await asyncio.sleep(1.01)
         loop = asyncio.get_running_loop()
         source = system.components["Source0"]
         t0, n0 = loop.time(), source.ports["out"].connectors[0].stats.written
@@ -200,7 +202,7 @@ def test_closing_the_file_takes_no_virtual_time(vrun: Any, tmp_path: Path) -> No
         return t0, t1, n0, n1
 
     t0, t1, n0, n1 = vrun(run())
-    assert (t1, n1) == (t0, n0), f"{n1 - n0} cycles ran in {t1 - t0:.3f} s of virtual time while the file closed"
+    assert n0 == 21 and (t1, n1) == (t0, n0), f"{n1 - n0} cycles ran in {t1 - t0:.3f} s of virtual time while the file closed"
 
 
 def test_a_failing_derivation_costs_its_message_only(tmp_path: Path) -> None:
