@@ -1,13 +1,20 @@
 """The recorder: OutPorts of a running system → one MCAP file, through the system service.
 
-    loop (off every cycle)                         writer thread
-    port's tap ─▶ offer(datum): encode CDR ─▶ queue (bounded: items and bytes) ─▶ mcap.Writer ─▶ file
+    loop (off every cycle)                     feeder thread                 writer process (`_writer`)
+    port's tap ─▶ offer(datum): encode CDR ─▶ queue ─▶ frames ─▶ os.write ─▶ pipe ─▶ mcap.Writer ─▶ file
+                  (bounded: `EncodeBudget`)   (bounded: items, bytes)                  ◀─ acks (written)
 
-`offer` runs in the service's pump task, never in a writer's cycle; it encodes one datum (linear in its size)
-and puts it in the queue without waiting. When the disk cannot keep up the queue fills and a datum is dropped,
-counted per channel (`stats()`, the closing metadata record ``rtcpy.recording`` and a warning). The writer
-thread flushes a finished chunk at least every `flush_interval` seconds, so a recorder killed with SIGKILL
-leaves a file that MCAP readers read up to the last chunk written (the footer and summary are missing).
+`offer` runs in the service's pump task, never in a writer's cycle; it encodes one datum (linear in its size;
+one `struct.pack` for a flat struct) and puts it in the queue without waiting. On the real clock the encoding
+takes at most `ENCODE_SHARE` of the loop's CPU in each `ENCODE_WINDOW`; a datum past it is dropped, counted per
+channel (`dropped_budget`). The MCAP records are built and compressed in a child process (900 instances and 600
+OutPorts at 20 Hz: ~8 % of a core there, which a writer thread took from the contexts' GIL), fed by a thread
+whose `os.write` releases the GIL. When the disk cannot keep up the pipe fills, then the queue, and a datum is
+dropped, counted per channel (`dropped_queue`; `stats()`, the closing metadata record ``rtcpy.recording``,
+`rtcpy info` and a warning). The writer flushes a finished chunk at least every `flush_interval` seconds, so a
+recording killed with SIGKILL (the system and its writer) leaves a file that MCAP readers read up to the last
+chunk written (the footer and summary are missing); the system killed alone, its writer finishes the file and
+exits. The writer's death is said at once (an error), is the recording's `failed`, and fails the run (exit 1).
 
 Channels: one per recorded OutPort, topic ``INSTANCE.PORT``, message encoding ``cdr``, schema ``omgidl``
 (`rtcpy.record.schema`); log time = the loop's clock (the virtual clock under ``--clock virtual``) in ns,
@@ -15,7 +22,8 @@ publish time = the datum's ``tm`` in ns. A channel ``/rtcpy/changes`` (``json``)
 as it is seen: lifecycle states and active configuration sets (polled through the service's `ls` every
 `poll_interval` = 0.1 s of the loop's clock), configuration values (its `conf`, every `full_every` = 10 polls)
 and connectors (its `profile`, every `CONNECTORS_EVERY` = 5 full polls: a `profile` of every instance of the
-avoid system costs ~4 ms, 0.4 % of a core once a second).
+avoid system costs ~4 ms, 0.4 % of a core once a second). On the real clock the look yields to the loop every
+`SLICE` and takes at most `POLL_SHARE` of it (`Pacer`: in a system of 900 instances the polls come further apart).
 Metadata records: ``rtcpy`` (version, system, file, clock, world), ``system_file`` (its text),
 ``configuration`` (each instance's active set and values at the start), ``rtcpy.recording`` at the end. The
 start-up records, the snapshot and the changes are made by `rtcpy.record.changes`, as `rtcpy record`'s are.
