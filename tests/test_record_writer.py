@@ -267,9 +267,7 @@ def _value(cls: type, wrong_struct: bool) -> st.SearchStrategy[Any]:
 
 
 _FLAT_TYPES = [
-    t.cls
-    for t in __import__("rtcpy_idl").registry.entries()
-    if t.kind == "struct" and schema._flat(t.cls) is not None
+    t.cls for t in __import__("rtcpy_idl").registry.entries() if t.kind == "struct" and schema._flat(t.cls) is not None
 ]
 
 
@@ -291,3 +289,47 @@ def test_the_one_pack_encoder_is_the_cdr_encoder(cls: type, data: st.DataObject)
     except Exception as e:
         got = (type(e), str(e))
     assert got == want
+
+
+def _writer_of(pid: int) -> int | None:
+    """The recording's writer process among the children of `pid`, once it runs."""
+    try:
+        children = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+    except FileNotFoundError:
+        return None
+    for c in children:
+        try:
+            if b"_writer.py" in Path(f"/proc/{c}/cmdline").read_bytes():
+                return int(c)
+        except FileNotFoundError:
+            continue
+    return None
+
+
+def test_a_run_whose_writer_is_killed_says_so_and_exits_1(tmp_path: Path) -> None:
+    """`rtcpy run --record` with its writer process killed mid-run: said at once, the run goes on, and it
+    ends with one line on what was lost and exit status 1 (never a silent stop of the recording)."""
+    path = tmp_path / "run.mcap"
+    cmd = [sys.executable, "-m", "rtcpy", "run", str(PIPELINE), "--headless", "--duration", "4", "--record", str(path)]
+    p = subprocess.Popen(
+        cmd, env=child_env(tmp_path / "ctl"), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
+    assert p.stderr is not None
+    try:
+        head = []
+        for line in p.stderr:  # the system runs and is recorded: its data flow to the writer
+            head.append(line)
+            if "started:" in line:
+                break
+        writer = _writer_of(p.pid)
+        assert writer is not None, "the recording has a writer process"
+        os.kill(writer, signal.SIGKILL)
+        _, err = p.communicate(timeout=60)
+        err = "".join(head) + err
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 1, err
+    assert "writing failed: the writer process was killed by signal 9" in err
+    assert "data not written" in err and "the recording failed" in err and "Traceback" not in err
