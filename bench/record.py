@@ -3,7 +3,8 @@
 On the virtual clock the loop never sleeps, so the process's CPU over a span of simulated time is the work
 that span holds (the same data as a real-time run, without the idle wake-ups). Each variant runs the avoid
 system in a child process, in process (no control socket), and measures the process's CPU (every thread,
-the recorder's writer included) from 5 s to 35 s of simulated time. Variants:
+the recorder's feeder thread included, and its writer process's, read from /proc) from 5 s to 35 s of
+simulated time. Variants:
 
     base          no recorder
     record        every OutPort recorded (as `rtcpy run --record`)
@@ -51,8 +52,16 @@ AVOID = ROOT / "systems" / "avoid.yaml"
 SPAN = (5.0, 35.0)  # [s] of simulated time measured
 
 CHILD = r"""
-import asyncio, json, sys, tempfile, time
+import asyncio, json, os, sys, tempfile, time
 from pathlib import Path
+
+def ticks(pid):
+    # [s] utime + stime of process pid (/proc/PID/stat fields 14 and 15); 0 without one
+    if pid is None:
+        return 0.0
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
 from rtcpy import load_system, run
 from rtcpy._system.service import SystemService
 
@@ -80,9 +89,10 @@ async def main(variant):
     loop = asyncio.get_running_loop()
     t0 = loop.time()
     await asyncio.sleep(float(sys.argv[3]) - (loop.time() - t0))
-    c0 = time.process_time()
+    writer = rec.sink._proc.pid if rec is not None and rec.sink is not None else None
+    c0, w0 = time.process_time(), ticks(writer)
     await asyncio.sleep(float(sys.argv[4]) - float(sys.argv[3]))
-    cpu = time.process_time() - c0
+    cpu = time.process_time() - c0 + ticks(writer) - w0  # the writer process's CPU counts too
     if rec is not None:
         await rec.stop()
     for s in subs:
@@ -158,8 +168,16 @@ BIG_WARMUP = 3.0  # [s]
 BIG_SIZES = (100, 300)  # pipelines: 300 and 900 instances
 
 BIG_CHILD = r"""
-import asyncio, json, resource, sys, tempfile, time
+import asyncio, json, os, sys, tempfile, time
 from pathlib import Path
+
+def ticks(pid):
+    # [s] utime + stime of process pid (/proc/PID/stat fields 14 and 15); 0 without one
+    if pid is None:
+        return 0.0
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
 from rtcpy import load_system, run
 from rtcpy._system.service import SystemService
 from bench.record import generated_system
@@ -187,17 +205,18 @@ async def main(pipelines, record, warmup, span):
     ec = system.contexts["main"]
     c0, o0, t0 = ec.stats.cycles, ec.stats.overruns, time.thread_time()
     feed0 = rec.sink.cpu["feeder_s"] if rec is not None else 0.0
+    writer = rec.sink._proc.pid if rec is not None else None
+    w0 = ticks(writer)
     await asyncio.sleep(span)
     out = {"cycles": ec.stats.cycles - c0, "overruns": ec.stats.overruns - o0}
     out["loop_cpu"] = (time.thread_time() - t0) / span
     hb.cancel()
     out["late_max_ms"] = 1e3 * max(late, default=0.0)
     if rec is not None:
+        out["writer_cpu"] = (ticks(writer) - w0) / span
         sink = rec.sink
         stats = await rec.stop()
         out["feeder_cpu"] = (sink.cpu["feeder_s"] - feed0) / span
-        ru = resource.getrusage(resource.RUSAGE_CHILDREN)
-        out["writer_cpu"] = (ru.ru_utime + ru.ru_stime) / (warmup + span)  # the whole run: the writer's share
         out["dropped"] = stats["dropped"]
         out["mb_per_min"] = (d / "big.mcap").stat().st_size / 1e6 / (warmup + span) * 60
     await service.close()

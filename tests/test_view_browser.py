@@ -290,3 +290,60 @@ def test_instances_named_after_object_properties_are_drawn(tmp_path: Path) -> No
         boxes = dt.js("[...document.querySelectorAll('#diagram-svg g.box')].map(g => g.dataset.instance).sort()")
         assert boxes == sorted(["Source0", "constructor", "toString", "__proto__", "hasOwnProperty"])
         dt.screenshot(OUT / "view_object_property_names.png")
+
+
+FEEDBACK = """\
+name: feedback
+contexts:
+  main: {type: periodic, rate: 20}
+components:
+  Source0: {type: ConstantSource}
+  Scaler0: {type: Scaler}
+  Scaler1: {type: Scaler}
+  Recorder0: {type: Recorder}
+connections:
+  - {from: Source0.out, to: Scaler0.inp}
+  - {from: Scaler0.out, to: Scaler1.inp}
+  - {from: Scaler1.out, to: Recorder0.inp}
+  - {from: Scaler1.out, to: Scaler0.inp}
+"""
+
+# the points of each connection's path (every 2 px) strictly inside a box other than at its own two ports
+_THROUGH_BOXES = """
+(() => {
+  const boxes = [...document.querySelectorAll('#diagram-svg g.box')].map(g => {
+    const r = g.querySelector('rect'); const x = +r.getAttribute('x'), y = +r.getAttribute('y');
+    return [g.dataset.instance, x + 6, y + 6, x + +r.getAttribute('width') - 6, y + +r.getAttribute('height') - 6];
+  });
+  const out = {};
+  for (const p of document.querySelectorAll('#diagram-svg path.connection')) {
+    const hits = new Set(), n = p.getTotalLength();
+    for (let s = 0; s <= n; s += 2) {
+      const q = p.getPointAtLength(s);
+      for (const [name, x0, y0, x1, y1] of boxes) if (q.x > x0 && q.x < x1 && q.y > y0 && q.y < y1) hits.add(name);
+    }
+    out[`${p.dataset.from} -> ${p.dataset.to}`] = [...hits];
+  }
+  return out;
+})()
+"""
+
+
+def test_a_back_link_is_drawn_around_the_boxes(tmp_path: Path) -> None:
+    """A feedback loop (Scaler1.out back up to Scaler0.inp): its arrow goes around the boxes, through none
+    (before: a cubic from Scaler1's bottom edge to Scaler0's top edge crossed both boxes); no other arrow
+    crosses a box either."""
+    system = tmp_path / "feedback.yaml"
+    system.write_text(FEEDBACK)
+    with open_page(system, tmp_path, "--duration", "120") as (dt, _):
+        drawn = _until(lambda: dt.js("document.querySelectorAll('#diagram-svg path.connection').length") == 4, 30)
+        assert drawn, dt.js("document.getElementById('diagram').innerHTML.length")
+        through = dt.js(_THROUGH_BOXES)
+        assert set(through) == {
+            "Source0.out -> Scaler0.inp",
+            "Scaler0.out -> Scaler1.inp",
+            "Scaler1.out -> Recorder0.inp",
+            "Scaler1.out -> Scaler0.inp",
+        }
+        assert all(hits == [] for hits in through.values()), through
+        dt.screenshot(OUT / "view-diagram-feedback.png")

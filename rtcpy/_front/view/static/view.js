@@ -125,7 +125,8 @@ function el(tag, cls, text) { const e = document.createElement(tag); if (cls) e.
 
 // -- the system diagram (as RTSystemEditor's): instances as boxes in rows by their distance from a source,
 // in-ports on a box's top edge, out-ports on its bottom edge, one arrow per connector from its out-port to its
-// in-port with its counters at the middle. SVG, redrawn from /api/system.
+// in-port with its counters at the middle; an arrow back up (a feedback loop) goes around the boxes, in a lane
+// of its own right of them. SVG, redrawn from /api/system.
 const SVGNS = "http://www.w3.org/2000/svg";
 const BOX = { w: 170, h: 46, port: 64, gapx: 40, gapy: 86, pad: 20 };
 const STATE_COLOR = new Map([["ACTIVE", "#2a9d3a"], ["INACTIVE", "#4361ee"], ["ERROR", "#d62828"], ["CREATED", "#888"]]);
@@ -207,21 +208,33 @@ function drawDiagram(sys) {
     }
     root.append(g);
   }
-  let n = 0;
+  let n = 0, lanes = 0;
   for (const inst of sys.instances) for (const p of inst.ports) if (p.direction === "out") for (const k of p.connectors) {
     const a = ports.get(k.from), b = ports.get(k.to);
     if (!a || !b) continue;  // a far end outside this system (CORBA)
-    const dy = Math.max(40, Math.abs(b[1] - a[1]) / 2);
-    const line = svg("path", { d: `M${a[0]},${a[1]} C${a[0]},${a[1] + dy} ${b[0]},${b[1] - dy} ${b[0]},${b[1]}`,
-                               fill: "none", stroke: "#555", "stroke-width": 1.5, "marker-end": "url(#arrow)",
+    let d, lx, ly;
+    if (b[1] > a[1]) {  // down to a lower row: a cubic from the out-port's edge to the in-port's
+      const dy = Math.max(40, Math.abs(b[1] - a[1]) / 2);
+      d = `M${a[0]},${a[1]} C${a[0]},${a[1] + dy} ${b[0]},${b[1] - dy} ${b[0]},${b[1]}`;
+      // the middle of the cubic (its control points are symmetric): the mean of the two ends, shifted per arrow
+      lx = (a[0] + b[0]) / 2 + 4; ly = (a[1] + b[1]) / 2 + (n % 3) * 10 - 10;
+    } else {
+      // back (or across one row): around every box, never through one. Down into the gap below the source's
+      // row, right to a lane of its own beyond the widest row, up to the gap above the target's row, left to
+      // its in-port: the horizontal runs lie in the gaps between rows, the vertical one right of every box.
+      const lane = width + BOX.gapx / 2 + 12 * lanes++, below = a[1] + 18 + 4 * (lanes % 3), above = b[1] - 18 - 4 * (lanes % 3);
+      d = `M${a[0]},${a[1]} L${a[0]},${below} L${lane},${below} L${lane},${above} L${b[0]},${above} L${b[0]},${b[1]}`;
+      lx = lane + 4; ly = (below + above) / 2 + (n % 3) * 10 - 10;
+    }
+    const line = svg("path", { d, fill: "none", stroke: "#555", "stroke-width": 1.5, "marker-end": "url(#arrow)",
                                class: "connection", "data-id": k.id, "data-from": k.from, "data-to": k.to });
     line.append(svg("title", {}, `${k.id}: ${k.from} → ${k.to}\n` + Object.entries(k.stats).map(([s, v]) => `${s} ${v}`).join("\n")));
     root.append(line);
-    // the middle of the cubic (its control points are symmetric): the mean of the two ends, shifted per arrow
-    const label = svg("text", { x: (a[0] + b[0]) / 2 + 4, y: (a[1] + b[1]) / 2 + (n % 3) * 10 - 10, "font-size": 9, fill: "#333",
-                                class: "counters", "data-id": k.id }, counters(k.stats));
+    const label = svg("text", { x: lx, y: ly, "font-size": 9, fill: "#333", class: "counters", "data-id": k.id }, counters(k.stats));
     root.append(label); n++;
   }
+  // the back links' lanes and their labels widen the drawing (a label is ~ 5 px a character at 9 px)
+  if (lanes) root.setAttribute("viewBox", `0 0 ${width + BOX.gapx / 2 + 12 * lanes + 160} ${height}`);
   host.replaceChildren(root);
 }
 
