@@ -653,7 +653,8 @@ class Recorder:
                 sink.channel(ref, system.port(ref).data_type)
             if self.derived:
                 self._derive(sink)
-            sink.begin(await self._start_metadata())
+            metadata = await self._start_metadata()
+            await off_the_loop(functools.partial(sink.begin, metadata))  # it waits for the writer process
         except BaseException:
             self.sink = None
             with contextlib.suppress(RecorderError):
