@@ -202,7 +202,8 @@ def test_closing_the_file_takes_no_virtual_time(vrun: Any, tmp_path: Path) -> No
         return t0, t1, n0, n1
 
     t0, t1, n0, n1 = vrun(run())
-    assert n0 == 21 and (t1, n1) == (t0, n0), f"{n1 - n0} cycles ran in {t1 - t0:.3f} s of virtual time while the file closed"
+    assert n0 == 21
+    assert (t1, n1) == (t0, n0), f"{n1 - n0} cycles ran in {t1 - t0:.3f} s of virtual time while the file closed"
 
 
 def test_a_failing_derivation_costs_its_message_only(tmp_path: Path) -> None:
