@@ -86,7 +86,12 @@ def stopping_distance(vx: float | np.ndarray, acceleration: float) -> float | np
 
 
 def relax_overlaps(
-    obstacles: np.ndarray, body_radius: float, slack: float = 1e-3, floor: float | None = None
+    obstacles: np.ndarray,
+    body_radius: float,
+    slack: float = 1e-3,
+    floor: float | None = None,
+    *,
+    dist: np.ndarray | None = None,
 ) -> np.ndarray:
     """The obstacles (N, 3) with the radius of those whose contact circle already holds the robot's centre
     (|O| < body_radius + r) reduced so that contact is at the centre's present distance less `slack` [m]:
@@ -97,9 +102,11 @@ def relax_overlaps(
     (body_radius > the real one) has come to overlap an obstacle, where the exact model gives s_free = 0 for
     every arc. With `floor` (a smaller body radius), R' is never below floor + r unless the centre is already
     within that too (then 1 mm below its distance): a clearance margin that may be given up down to the floor
-    by `slack` at a time, never below. The others are kept."""
+    by `slack` at a time, never below. The others are kept. `dist`: the centres' |O| [m], hypot(x, y) of each
+    row, when the caller has them (issue 13: a hypot less)."""
     obs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
-    dist = np.hypot(obs[:, 0], obs[:, 1])
+    if dist is None:
+        dist = np.hypot(obs[:, 0], obs[:, 1])
     inside = dist < body_radius + obs[:, 2]
     if not inside.any():
         return obs

@@ -306,10 +306,11 @@ def plan_velocity(
     if bounded is None:  # more obstacles hug the body than a cycle can check
         return crowded_brake(last, dt, params)
     obstacles = bounded
+    dist = np.hypot(obstacles[:, 0], obstacles[:, 1])  # |O| [m], which steps 1–4 filter by (computed once)
     vx_cmd = max(vx_cmd, 0.0)  # 0. never reverse: the sensor sees nothing behind
-    if _command_is_free(vx_cmd, va_cmd, obstacles, params, escaping):
+    if _command_is_free(vx_cmd, va_cmd, obstacles, params, escaping, dist):
         return Plan(vx_cmd, va_cmd, "command")  # 1
-    window = _Window(vx_cmd, va_cmd, obstacles, params, last, dt)  # 2, 4
+    window = _Window(vx_cmd, va_cmd, obstacles, params, last, dt, dist)  # 2, 4
     return (
         window.open_pair(params.margin, "arc")  # 3, with room
         or (window.keep_room() if keep_room else None)  # 3, keeping the room the robot has
@@ -318,14 +319,19 @@ def plan_velocity(
     )
 
 
-def _command_is_free(vx: float, va: float, obstacles: np.ndarray, p: AvoidanceParams, escaping: bool) -> bool:
+def _command_is_free(
+    vx: float, va: float, obstacles: np.ndarray, p: AvoidanceParams, escaping: bool, dist: np.ndarray | None = None
+) -> bool:
     """Step 1: a forward command whose arc is free over max(vx·predict_time, vx²/(2a) + space) with contact at
     body_radius + space + r (a short predict_time must not pass a command the robot cannot stop from), or one
-    to turn in place unless escaping. Only obstacles within the horizon can shorten it."""
+    to turn in place unless escaping. Only obstacles within the horizon can shorten it. `dist`: the
+    obstacles' |O| [m] when known."""
     if vx == 0 and escaping:
         return False
     horizon = max(vx * p.predict_time, vx * vx / (2 * p.acceleration) + p.space)
-    reach = np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2]  # ≤ any arc's way to each obstacle
+    if dist is None:
+        dist = np.hypot(obstacles[:, 0], obstacles[:, 1])
+    reach = dist - obstacles[:, 2]  # ≤ any arc's way to each obstacle
     return free_arc_length(vx, va, np.compress(reach <= horizon + p.margin, obstacles, axis=0), p.margin) > horizon
 
 
@@ -341,7 +347,9 @@ class _Window:
         p: AvoidanceParams,
         last: tuple[float, float],
         dt: float,
+        dist: np.ndarray | None = None,
     ) -> None:
+        """`dist`: the obstacles' |O| [m] when the caller has them."""
         self.p, self.obstacles, self.last, self.va_cmd = p, obstacles, last, va_cmd
         self.v_lo, v_hi, self.w_lo, self.w_hi = dynamic_window(
             last,
@@ -353,11 +361,17 @@ class _Window:
         )
         vs = np.linspace(self.v_lo, v_hi, max(1, p.speed_samples))
         ws = np.linspace(self.w_lo, self.w_hi, max(1, p.turn_samples))
-        # the grid in row-major order (speed by speed), then the command clipped to the window
-        self.v = v = np.concatenate((np.repeat(vs, ws.size), [min(max(vx_cmd, self.v_lo), v_hi)]))
-        self.w = w = np.concatenate((np.tile(ws, vs.size), [min(max(va_cmd, self.w_lo), self.w_hi)]))
+        # the grid in row-major order (speed by speed), then the command clipped to the window (filled in place:
+        # np.tile and np.concatenate cost more than the values)
+        grid = vs.size * ws.size
+        self.v = v = np.empty(grid + 1)
+        self.w = w = np.empty(grid + 1)
+        v[:grid].reshape(vs.size, ws.size)[...] = vs[:, None]
+        w[:grid].reshape(vs.size, ws.size)[...] = ws
+        v[grid], w[grid] = min(max(vx_cmd, self.v_lo), v_hi), min(max(va_cmd, self.w_lo), self.w_hi)
         # Only obstacles within the longest length that matters (scoring or stopping) can change the answer.
-        dist = np.hypot(obstacles[:, 0], obstacles[:, 1])
+        if dist is None:
+            dist = np.hypot(obstacles[:, 0], obstacles[:, 1])
         reach_of = dist - obstacles[:, 2]
         seen = reach_of <= max(p.reach, float(p.need(v_hi))) + p.margin
         self.near = np.compress(seen, obstacles, axis=0)  # (rows by compress: a boolean index is slower)
@@ -381,7 +395,8 @@ class _Window:
         """The probes' free lengths with room (contact at body_radius + space + r; obstacles already that close:
         never closer than now), which the length term scores, so that arcs grazing an obstacle score low."""
         p = self.p
-        roomy, known = nearest_obstacles(relax_overlaps(self.near, p.margin), p.margin, MAX_NEAREST)
+        relaxed = relax_overlaps(self.near, p.margin, dist=self.near_dist)
+        roomy, known = nearest_obstacles(relaxed, p.margin, MAX_NEAREST)
         return np.minimum(_distinct_free(self.probe, self.w, roomy, p.margin, p.max_speed / 2), known)
 
     def open_pair(self, radius: float, kind: str) -> Plan | None:
@@ -537,10 +552,12 @@ def _body_free(
     already within it: never closer than now, geometry.relax_overlaps), exact up to max(need): only the
     obstacles that close can make a free length shorter than that (ℓ = |O| − R ≤ s_free)."""
     # (relaxing only shrinks radii, so what is out of reach before it is after it too)
-    obs = np.compress(window.near_reach <= float(need.max()) + radius, window.near, axis=0)
+    seen = window.near_reach <= float(need.max()) + radius
+    obs = np.compress(seen, window.near, axis=0)
     if len(obs) == 0:
         return np.full(v.shape, np.inf)
-    obs, known = nearest_obstacles(relax_overlaps(obs, radius), radius, MAX_NEAREST)
+    obs = relax_overlaps(obs, radius, dist=np.compress(seen, window.near_dist))
+    obs, known = nearest_obstacles(obs, radius, MAX_NEAREST)
     return np.minimum(_distinct_free(v, w, obs, radius, floor_v), known)
 
 
@@ -905,6 +922,7 @@ WORK_BUDGET = 800_000  # pairs: all of them computed at ~23 ns each is ~18 ms, w
 WAY_OUT_CHECKS = 3 * (2 * round(SENSOR_HALF_FOV / HEADING_STEP) + 1)  # headings: up to three way-out looks
 MERGE_GROWTH = 1.2  # the cells of `merge_obstacles` grow by at least this factor until few enough are occupied
 MERGE_CLEARANCE = 1e-3  # [m] a merged circle stays this much beyond the body (merge_obstacles)
+COUNT_TABLE = 1 << 16  # cells: `_occupied_cells` counts with a table of flags up to this many (64 KiB)
 
 
 def checked_arcs(speed_samples: int, turn_samples: int) -> int:
@@ -1030,7 +1048,14 @@ def _cell_keys(rho: np.ndarray, phi: np.ndarray, beta: float) -> np.ndarray:
 def _occupied_cells(key: np.ndarray) -> int:
     """How many cells hold an obstacle (`key`: each one's cell, `_cell_keys`): the circles `_merge_cells` makes,
     except that a cell it leaves unmerged (too close to the body) gives one circle per obstacle, so never more.
-    A pass that only counts costs a sort; one that merges, a dozen reductions more (issue 13)."""
+    A pass that only counts marks the cells in a table of one flag per cell when the keys span at most
+    COUNT_TABLE cells (a few µs, a third of a sort's time on a thousand keys, issue 13), else sorts; one that
+    merges costs a dozen reductions more."""
+    span = int(key.max()) + 1  # (keys ≥ 0: ρ, φ ≥ 0)
+    if span <= COUNT_TABLE:
+        seen = np.zeros(span, dtype=bool)
+        seen[key] = True
+        return int(np.count_nonzero(seen))
     key = np.sort(key)
     return int(np.count_nonzero(key[1:] != key[:-1])) + 1
 
