@@ -151,6 +151,7 @@ RESUME_AFTER = 0.25  # [s] without input: the next input starts a new avoidance 
 DEFAULT_RATE = 40.0  # [Hz] the cycle assumed when the context has no rate (a stepped context)
 MAX_SAMPLES = 24  # per axis of the velocity grid (module docstring: bounded work)
 MAX_NEAREST = 1024  # obstacles each velocity pair is checked against (module docstring: bounded work)
+BATCHES = (1,)  # `_best_open` judges the best candidate alone, then all the others
 FEW_ARCS = 32  # arcs up to which a batch is computed as it is, repeats and all (`_distinct_free`)
 SENSOR_HALF_FOV = math.radians(135.0)  # the seed's URG sees ±135°: no heading beyond is known to be free
 HEADING_STEP = math.radians(5.0)  # the headings compared by `freest_heading`
@@ -472,9 +473,11 @@ class _Window:
 
 def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> int | None:
     """The best-scoring forward pair that is open with contact at `radius` + r (plan_velocity, 3), or None. The
-    candidates are judged in descending score (ties in grid order), the first 16, then all the others at
-    once (a call costs its fixed part whatever its size, issue 13), so the work stops with the first batch that
-    holds an open pair. In a batch the probes first (`s_probe` when their
+    candidates are judged in descending score (ties in grid order), in batches of BATCHES, then all the others
+    at once (a call costs its fixed part whatever its size, issue 13), so the work stops with the first batch
+    that holds an open pair. The best candidate alone first: it is open on every scene of the bench that has an
+    open pair, and one arc takes geometry's one-arc path (a third of a 16-arc call); where it is not, the call
+    for all the others costs what one for the others after 16 did. In a batch the probes first (`s_probe` when their
     free length at this radius is known, else computed once per distinct probe: below half speed a turn rate's
     probes are one arc), then the own arcs of the pairs whose probe is admissible and is not the pair itself
     (v below half speed), only up to their stopping need."""
@@ -492,12 +495,14 @@ def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> in
     if s_probe is not None and not ((probe != v) & candidates).any():
         return int(order[np.argmax(score[order])])  # nothing left to check: the best candidate (first on ties)
     order = order[np.argsort(-score[order], kind="stable")]
-    start, size = 0, 16
+    start, sizes = 0, BATCHES
     together = len(obstacles) <= MAX_NEAREST  # (then no check of the batch leaves an obstacle out: below)
     half = window.p.max_speed / 2
     floored = bool(probe.max() == half)  # every probe at half speed: T + 1 distinct arcs
     repeats = half if probe.min() == half else None  # only floored probes repeat (`_distinct_free`)
     while start < order.size:
+        size = sizes[0] if sizes else order.size
+        sizes = sizes[1:]
         idx = order[start : start + size]
         if s_probe is None and together and idx.size <= FEW_ARCS // 2:  # (a big batch: own arcs only if needed)
             ok, s_probe = _probes_and_own_arcs(window, idx, radius, floored)
@@ -513,7 +518,7 @@ def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> in
                 ok[slow] = own_need[j] <= _body_free(window, v[j], w[j], radius, own_need[j])
         if ok.any():
             return int(idx[int(np.argmax(ok))])
-        start, size = start + size, order.size
+        start += size
     return None
 
 
