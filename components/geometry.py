@@ -75,6 +75,7 @@ _FLAT = 1e-150  # [1/m] |κ| below this is a straight line in the formulas (they
 
 EXIT_TOLERANCE = 1e-9  # [m] free_ray_lengths: a contact interval ending closer than this ahead is behind
 
+
 def stopping_distance(vx: float | np.ndarray, acceleration: float) -> float | np.ndarray:
     """Path length [m] to stop from speed vx [m/s] at constant deceleration [m/s²]: vx² / (2a) (∞ beyond the
     float range)."""
@@ -183,10 +184,13 @@ def _batch(vx: np.ndarray, va: np.ndarray, obs: np.ndarray, body_radius: float, 
     q = ox * ox + oy * oy
     if (q <= r2).any():  # already touching: no arc is free, and rotation sweeps nothing new
         return np.zeros(vx.shape)
+    if vx.ndim == 1 and vx.min() >= _STILL and not (np.abs(va) / _TIGHT > vx).any():
+        # the usual case: every command an arc forward (sign 1: κ = va/vx, as va·1/|vx|), no gathers
+        return _contacts(va / vx, None, ox, oy, big_r, r2, q, horizon)
     speed = np.abs(vx)
     sign = np.where(vx < 0, -1.0, 1.0)
     rot = (speed < _STILL) | (np.abs(va) / _TIGHT > speed)
-    if vx.ndim == 1 and not rot.any():  # the usual case: every command an arc, no gathers
+    if vx.ndim == 1 and not rot.any():  # every command an arc, some backward: no gathers
         return _contacts(va * sign / speed, sign, ox, oy, big_r, r2, q, horizon)
     out = np.full(vx.shape, np.inf)
     arc = np.flatnonzero(~rot)
@@ -203,7 +207,7 @@ def _batch(vx: np.ndarray, va: np.ndarray, obs: np.ndarray, body_radius: float, 
 
 def _contacts(
     kappa: np.ndarray,
-    sign: np.ndarray,
+    sign: np.ndarray | None,
     ox: np.ndarray,
     oy: np.ndarray,
     big_r: np.ndarray,
@@ -211,7 +215,8 @@ def _contacts(
     q: np.ndarray,
     horizon: float,
 ) -> np.ndarray:
-    """s_free of K > 1 arcs: every pair at once when they are few, else the pruned search."""
+    """s_free of K > 1 arcs: every pair at once when they are few, else the pruned search. `sign`: each arc's
+    direction (±1), None when all go forward."""
     if kappa.size * ox.size <= _DENSE:
         return _dense_contacts(kappa, sign, ox, oy, r2, q, horizon)
     return _first_contacts(kappa, sign, ox, oy, big_r, r2, q, horizon)
@@ -233,13 +238,20 @@ def _one_arc(
 
 
 def _dense_contacts(
-    kappa: np.ndarray, sign: np.ndarray, ox: np.ndarray, oy: np.ndarray, r2: np.ndarray, q: np.ndarray, horizon: float
+    kappa: np.ndarray,
+    sign: np.ndarray | None,
+    ox: np.ndarray,
+    oy: np.ndarray,
+    r2: np.ndarray,
+    q: np.ndarray,
+    horizon: float,
 ) -> np.ndarray:
     """s_free of a few arcs against a few obstacles: every pair at once, cheaper than choosing among them."""
     ka = np.abs(kappa)
     half_q = (q - r2) / 2
     w = half_q * kappa[:, None] - oy
-    least = -np.fmax.reduce((ox * sign[:, None] + np.sqrt(r2 - w * w)) / half_q, axis=1, initial=-np.inf)  # (−g)
+    x = ox if sign is None else ox * sign[:, None]  # (x·1 = x)
+    least = -np.fmax.reduce((x + np.sqrt(r2 - w * w)) / half_q, axis=1, initial=-np.inf)  # (−g)
     cap = _g_limit(np.full(ka.shape, horizon), ka) if math.isfinite(horizon) else _g_unbounded(ka)
     return _lengths(least, cap, ka, horizon, None)
 
@@ -249,7 +261,7 @@ _SEEDS = (1, 3)  # obstacles computed on all their arcs in each round of `_seede
 
 def _first_contacts(
     kappa: np.ndarray,
-    sign: np.ndarray,
+    sign: np.ndarray | None,
     ox: np.ndarray,
     oy: np.ndarray,
     big_r: np.ndarray,
@@ -262,7 +274,7 @@ def _first_contacts(
     order = np.argsort(kappa)
     ks = kappa[order]
     ka = np.abs(ks)
-    back = sign[order] < 0
+    back = np.zeros(ks.shape, dtype=bool) if sign is None else sign[order] < 0
     if math.isfinite(horizon):  # s ≥ |O| − R on any arc: the obstacles farther than the horizon are left out
         near = np.flatnonzero(np.sqrt(q) - big_r <= horizon)
         ox, oy, big_r, r2, q = ox[near], oy[near], big_r[near], r2[near], q[near]
@@ -313,8 +325,11 @@ def _lengths(
 ) -> np.ndarray:
     """The arc lengths of the least g of each arc, in the callers' order (`order`: where each goes; None: as
     they are); ∞ beyond the horizon."""
-    s = _arc_length(least, ka)
-    s = np.where((least < cap) & (s <= horizon) if math.isfinite(horizon) else least < cap, s, np.inf)
+    met = least < cap
+    # (an arc that meets nothing gets g = −∞, s = 0, replaced below: so that `_arc_length` does its second
+    # branch, g ≥ 0, only for arcs met past the half turn, not for every free arc, issue 13)
+    s = _arc_length(np.where(met, least, -np.inf), ka)
+    s = np.where(met & (s <= horizon) if math.isfinite(horizon) else met, s, np.inf)
     if order is None:
         return s
     out = np.empty_like(s)
