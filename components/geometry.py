@@ -163,8 +163,7 @@ def free_arc_lengths(
     `horizon` [m]: contacts farther along than this are not searched for; such arcs report ∞ (a caller that
     only needs to know whether an arc is free up to some length gives that length). The result is exact
     wherever it is at most `horizon` (module docstring: the work)."""
-    vx = np.atleast_1d(np.asarray(vx, dtype=float))
-    va = np.atleast_1d(np.asarray(va, dtype=float))
+    vx, va = _floats(vx), _floats(va)
     obs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
     if vx.size == 1:
         return np.array([free_arc_length(float(vx[0]), float(va[0]), obs, body_radius, horizon)])
@@ -174,6 +173,13 @@ def free_arc_lengths(
     # (an obstacle off an arc's band), ∞ an unbounded arc length; neither reaches the result as NaN
     with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
         return _batch(vx, va, obs, body_radius, float(horizon))
+
+
+def _floats(values: np.ndarray) -> np.ndarray:
+    """`values` as a float array of at least one dimension (as they are when they already are one)."""
+    if type(values) is np.ndarray and values.dtype == np.float64 and values.ndim:
+        return values
+    return np.atleast_1d(np.asarray(values, dtype=float))
 
 
 def _batch(vx: np.ndarray, va: np.ndarray, obs: np.ndarray, body_radius: float, horizon: float) -> np.ndarray:

@@ -377,7 +377,7 @@ class _Window:
         seen = reach_of <= max(p.reach, float(p.need(v_hi))) + p.margin
         self.near = np.compress(seen, obstacles, axis=0)  # (rows by compress: a boolean index is slower)
         # |O| and |O| − r of the near ones, which every check of the call filters by (computed once)
-        self.near_dist, self.near_reach = dist[seen], reach_of[seen]
+        self.near_dist, self.near_reach = np.compress(seen, dist), np.compress(seen, reach_of)
         # A pure rotation goes nowhere, so its free length is that of the arc it turns into: probed at half
         # speed; so is a slow one (a tight circle at a crawl never meets anything, which says nothing of the way).
         self.probe = np.maximum(v, p.max_speed / 2)
@@ -408,7 +408,7 @@ class _Window:
         if best is None:
             self.body_blocked |= radius == self.p.body_radius
             return None
-        if self.score[self.v <= 0].max(initial=-np.inf) >= self.score[best]:
+        if self.v_lo == 0 and self.score[self.v <= 0].max(initial=-np.inf) >= self.score[best]:  # (v_lo > 0: none)
             turn = self.way_out(self.p.body_radius, ahead_is_open=True)
             if turn is not None and abs(turn.heading) > HEADING_STEP / 2:
                 return turn
@@ -976,7 +976,7 @@ def bounded_obstacles(
     d = np.hypot(obstacles[:, 0], obstacles[:, 1])
     if math.isfinite(reach):
         seen = d - obstacles[:, 2] <= reach
-        obstacles, d = np.compress(seen, obstacles, axis=0), d[seen]  # (rows by compress: 4× a boolean index)
+        obstacles, d = np.compress(seen, obstacles, axis=0), np.compress(seen, d)  # (compress: 4× a boolean index)
         if len(obstacles) <= count:
             return obstacles
     return _merge(obstacles, d, count, body_radius + MERGE_CLEARANCE)
@@ -1081,11 +1081,14 @@ def _merge_cells(obs: np.ndarray, key: np.ndarray, keep_out: float) -> np.ndarra
     size[-1] = k.size - first[-1]
     group = np.repeat(np.arange(first.size), size)
     xy = columns[:2]  # the middle of each cell's bounding box, x and y at once
-    cx, cy = (np.minimum.reduceat(xy, first, axis=1) + np.maximum.reduceat(xy, first, axis=1)) / 2
-    r = np.maximum.reduceat(np.hypot(x - cx[group], y - cy[group]) + rad, first)
-    close = (size > 1) & (np.hypot(cx, cy) - r <= keep_out)  # the body would overlap it: not merged
+    middle = (np.minimum.reduceat(xy, first, axis=1) + np.maximum.reduceat(xy, first, axis=1)) / 2
+    off = xy - middle.take(group, axis=1)  # each centre from its cell's middle, x and y in one gather
+    circles = np.empty((first.size, 3))  # (cx, cy, r) rows, filled in place (column_stack costs more)
+    circles[:, :2] = middle.T
+    circles[:, 2] = r = np.maximum.reduceat(np.hypot(off[0], off[1]) + rad, first)
+    close = (size > 1) & (np.hypot(middle[0], middle[1]) - r <= keep_out)  # the body would overlap it: not merged
     if not close.any():
-        return np.column_stack((cx, cy, r))
+        return circles
     held = close[group]
-    merged = np.compress(~close, np.column_stack((cx, cy, r)), axis=0)
+    merged = np.compress(~close, circles, axis=0)
     return np.concatenate((merged, np.column_stack((x[held], y[held], rad[held]))))
