@@ -494,7 +494,7 @@ def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> in
         return None
     if s_probe is not None and not ((probe != v) & candidates).any():
         return int(order[np.argmax(score[order])])  # nothing left to check: the best candidate (first on ties)
-    order = order[np.argsort(-score[order], kind="stable")]
+    ranked: np.ndarray | None = None  # the candidates in descending score, sorted only past a first batch of one
     start, sizes = 0, BATCHES
     together = len(obstacles) <= MAX_NEAREST  # (then no check of the batch leaves an obstacle out: below)
     half = window.p.max_speed / 2
@@ -503,7 +503,13 @@ def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> in
     while start < order.size:
         size = sizes[0] if sizes else order.size
         sizes = sizes[1:]
-        idx = order[start : start + size]
+        if start == 0 and size == 1:  # the best candidate: the sort's first (first on ties)
+            first = int(np.argmax(score[order]))
+            idx = order[first : first + 1]
+        else:
+            if ranked is None:
+                ranked = order[np.argsort(-score[order], kind="stable")]
+            idx = ranked[start : start + size]
         if s_probe is None and together and idx.size <= FEW_ARCS // 2:  # (a big batch: own arcs only if needed)
             ok, s_probe = _probes_and_own_arcs(window, idx, radius, floored)
         else:
@@ -536,8 +542,10 @@ def _probes_and_own_arcs(
     slow = np.flatnonzero(probe[idx] != v[idx])
     j = idx[slow]
     probes = slice(None) if every_probe else idx
-    need = np.concatenate((window.probe_need[probes], window.own_need[j]))
-    arcs_v, arcs_w = np.concatenate((probe[probes], v[j])), np.concatenate((w[probes], w[j]))
+    need, arcs_v, arcs_w = window.probe_need[probes], probe[probes], w[probes]
+    if j.size:  # (none, e.g. moving at half speed or more: no concatenation)
+        need = np.concatenate((need, window.own_need[j]))
+        arcs_v, arcs_w = np.concatenate((arcs_v, v[j])), np.concatenate((arcs_w, w[j]))
     s = _body_free(window, arcs_v, arcs_w, radius, need, float(probe.min()))
     count = need.size - j.size
     ok = (need[:count] <= s[:count])[idx] if every_probe else need[:count] <= s[:count]
