@@ -1032,17 +1032,18 @@ def merge_obstacles(obstacles: np.ndarray, count: int, *, keep_out: float) -> np
 
 def _merge(obs: np.ndarray, d: np.ndarray, count: int, keep_out: float) -> np.ndarray | None:
     """`merge_obstacles` of obs (N, 3), whose centres are d [m] from the robot's."""
-    if np.count_nonzero(d - obs[:, 2] <= keep_out) > count:
+    xyr = np.ascontiguousarray(obs.T)  # (x, y, r) as contiguous rows: arctan2 on strided columns takes 2×
+    if np.count_nonzero(d - xyr[2] <= keep_out) > count:
         return None
     rho = np.log1p(d / keep_out)
-    phi = np.arctan2(obs[:, 1], obs[:, 0]) + math.pi
+    phi = np.arctan2(xyr[1], xyr[0]) + math.pi
     widest = 2 * math.pi + float(rho.max())  # one cell holds everything
     beta = max(math.sqrt(2 * math.pi * max(float(rho.max()), 1e-3) / count) / 4, 1e-4)
     while True:
         key = _cell_keys(rho, phi, min(beta, widest))
         circles = _occupied_cells(key)  # a lower bound of the circles: cheap to count
         if circles <= count:
-            merged = _merge_cells(obs, key, keep_out)
+            merged = _merge_cells(xyr, key, keep_out)
             if len(merged) <= count:
                 return merged
             circles = len(merged)
@@ -1073,12 +1074,13 @@ def _occupied_cells(key: np.ndarray) -> int:
     return int(np.count_nonzero(key[1:] != key[:-1])) + 1
 
 
-def _merge_cells(obs: np.ndarray, key: np.ndarray, keep_out: float) -> np.ndarray:
+def _merge_cells(xyr: np.ndarray, key: np.ndarray, keep_out: float) -> np.ndarray:
     """One circle per occupied cell (`key`: each obstacle's, `_cell_keys`; merge_obstacles), except cells whose
-    circle would come within keep_out of the robot's centre: their obstacles as they are."""
+    circle would come within keep_out of the robot's centre: their obstacles as they are. `xyr`: the
+    obstacles' x, y, r as three contiguous rows (3, N)."""
     order = np.argsort(key, kind="stable")
     k = key[order]
-    columns = obs.T.take(order, axis=1)  # (x, y, r) as contiguous rows, one gather
+    columns = xyr.take(order, axis=1)  # (x, y, r) in cell order, one gather
     x, y, rad = columns
     starts = np.empty(k.size, dtype=bool)
     starts[0] = True
