@@ -1035,13 +1035,16 @@ def _merge(obs: np.ndarray, d: np.ndarray, count: int, keep_out: float) -> np.nd
     xyr = np.ascontiguousarray(obs.T)  # (x, y, r) as contiguous rows: arctan2 on strided columns takes 2×
     if np.count_nonzero(d - xyr[2] <= keep_out) > count:
         return None
-    rho = np.log1p(d / keep_out)
-    phi = np.arctan2(xyr[1], xyr[0]) + math.pi
-    widest = 2 * math.pi + float(rho.max())  # one cell holds everything
-    beta = max(math.sqrt(2 * math.pi * max(float(rho.max()), 1e-3) / count) / 4, 1e-4)
+    polar = np.empty((2, len(d)))  # (ρ, φ) as two contiguous rows, divided by β at once in each pass
+    rho, phi = polar
+    np.log1p(d / keep_out, out=rho)
+    np.add(np.arctan2(xyr[1], xyr[0]), math.pi, out=phi)
+    rho_max = float(rho.max())
+    widest = 2 * math.pi + rho_max  # one cell holds everything
+    beta = max(math.sqrt(2 * math.pi * max(rho_max, 1e-3) / count) / 4, 1e-4)
     while True:
-        key = _cell_keys(rho, phi, min(beta, widest))
-        circles = _occupied_cells(key)  # a lower bound of the circles: cheap to count
+        key, span = _cell_keys(polar, rho_max, min(beta, widest))
+        circles = _occupied_cells(key, span)  # a lower bound of the circles: cheap to count
         if circles <= count:
             merged = _merge_cells(xyr, key, keep_out)
             if len(merged) <= count:
@@ -1053,19 +1056,22 @@ def _merge(obs: np.ndarray, d: np.ndarray, count: int, keep_out: float) -> np.nd
         beta *= min(max(math.sqrt(circles / count), MERGE_GROWTH), 4.0)
 
 
-def _cell_keys(rho: np.ndarray, phi: np.ndarray, beta: float) -> np.ndarray:
-    """The cell of side `beta` of each obstacle (merge_obstacles), as one integer: ring · sectors + sector."""
+def _cell_keys(polar: np.ndarray, rho_max: float, beta: float) -> tuple[np.ndarray, int]:
+    """The cell of side `beta` of each obstacle (merge_obstacles), as one integer: ring · sectors + sector, and
+    a bound of the keys (all below it) without a reduction: (⌊ρmax/β⌋ + 1)·sectors, as φ ≤ 2π (arctan2 ≤ π, plus
+    π) gives sector ≤ ⌊2π/β⌋ = sectors − 1 and ρ ≤ ρmax a ring ≤ ⌊ρmax/β⌋ (one division, rounded alike).
+    `polar`: ρ and φ (2, N), both ≥ 0, so truncation floors."""
     sectors = int(2 * math.pi / beta) + 1
-    return (rho / beta).astype(np.int64) * sectors + (phi / beta).astype(np.int64)  # (ρ, φ ≥ 0: truncation floors)
+    ring, sector = (polar / beta).astype(np.int64)
+    return ring * sectors + sector, (int(rho_max / beta) + 1) * sectors
 
 
-def _occupied_cells(key: np.ndarray) -> int:
+def _occupied_cells(key: np.ndarray, span: int) -> int:
     """How many cells hold an obstacle (`key`: each one's cell, `_cell_keys`): the circles `_merge_cells` makes,
     except that a cell it leaves unmerged (too close to the body) gives one circle per obstacle, so never more.
-    A pass that only counts marks the cells in a table of one flag per cell when the keys span at most
-    COUNT_TABLE cells (a few µs, a third of a sort's time on a thousand keys, issue 13), else sorts; one that
-    merges costs a dozen reductions more."""
-    span = int(key.max()) + 1  # (keys ≥ 0: ρ, φ ≥ 0)
+    A pass that only counts marks the cells in a table of one flag per cell when the keys (0 ≤ key < `span`)
+    span at most COUNT_TABLE cells (a few µs, a third of a sort's time on a thousand keys, issue 13), else
+    sorts; one that merges costs a dozen reductions more."""
     if span <= COUNT_TABLE:
         seen = np.zeros(span, dtype=bool)
         seen[key] = True
