@@ -319,3 +319,43 @@ def test_nearest_first_pruning_is_exact_on_dense_scenes() -> None:
         min(free_arc_length(a, b, obs[j : j + 1], 0.3) for j in range(len(obs))) for a, b in zip(v, w, strict=True)
     ]
     np.testing.assert_allclose(batch, one_by_one, rtol=1e-12)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(0, 300),
+    body=st.floats(0.05, 0.6),
+    floor=st.one_of(st.none(), st.floats(0.0, 0.05)),
+)
+def test_relax_overlaps_with_the_distances_given_is_the_same(seed, n, body, floor) -> None:
+    """relax_overlaps with the centres' |O| handed in (`dist`, which the planner has already) relaxes exactly
+    the obstacles, to exactly the radii, that it does computing them itself; some rows overlap the body."""
+    from rtcpy_components.geometry import relax_overlaps
+
+    rng = np.random.default_rng(seed)
+    obs = np.column_stack((rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), rng.uniform(0.0, 0.3, n)))
+    dist = np.hypot(obs[:, 0], obs[:, 1])
+    np.testing.assert_array_equal(
+        relax_overlaps(obs, body, floor=floor, dist=dist), relax_overlaps(obs, body, floor=floor)
+    )
+
+
+@settings(max_examples=150, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), k=st.integers(2, 300), n=st.integers(1, 200), backward=st.booleans())
+def test_a_forward_batch_is_the_batch_of_its_mirrored_arcs(seed, k, n, backward) -> None:
+    """The all-forward batch (its own shortcut: κ = va/vx, no direction arrays) and the general one agree: a
+    backward arc (−vx, va) is the forward arc (vx, −va) of the obstacles mirrored in x, to the last bit (the
+    general path then runs with one backward arc in the batch when `backward`)."""
+    rng = np.random.default_rng(seed)
+    obs = np.column_stack((rng.uniform(-4, 4, n), rng.uniform(-4, 4, n), rng.uniform(0.0, 0.2, n)))
+    obs = obs[np.hypot(obs[:, 0], obs[:, 1]) > 0.7]
+    vx, va = rng.uniform(0.01, 0.6, k), rng.uniform(-2.0, 2.0, k)
+    forward = free_arc_lengths(vx, va, obs, 0.25)
+    mirrored = obs * np.array([-1.0, 1.0, 1.0])
+    vx_back = -vx
+    if not backward:  # every arc backward: the general path
+        np.testing.assert_array_equal(free_arc_lengths(vx_back, -va, mirrored, 0.25), forward)
+    else:  # one forward arc among them keeps the batch mixed
+        both = free_arc_lengths(np.append(vx_back, 0.3), np.append(-va, 0.0), mirrored, 0.25)
+        np.testing.assert_array_equal(both[:-1], forward)

@@ -38,7 +38,7 @@ def test_each_bench_scene_costs_few_batches_of_arcs() -> None:
     planner hands it few batches: on each scene class of bench/dwa.py from standstill at most two batches of
     arcs (the probes with room, then every probe with the body at once, all floored at half speed, with the
     own arcs of the first candidates) and one of rays; moving, at most three (the probes with room, the body's
-    first 16 candidates, the others). Before: three batches from standstill on the walls and the dense field
+    best candidate alone, the others). Before: three batches from standstill on the walls and the dense field
     (the body's probes and own arcs apart, then the probes again)."""
     from bench import dwa
 
@@ -46,6 +46,26 @@ def test_each_bench_scene_costs_few_batches_of_arcs() -> None:
         for last, most in ((dwa.LAST, 3), ((0.0, 0.0), 2)):
             calls = geometry_calls(obstacles, dwa.P, last)
             assert calls["arcs"] <= most and calls["rays"] <= 1, (name, last, calls)
+
+
+def test_moving_the_body_judges_the_best_candidate_alone_first() -> None:
+    """Moving (every probe its own arc) among the bench's three walls, where no pair is open with room and the
+    best one is with the body, the body's first batch is one arc, the best candidate, and it is open: the plan
+    takes no other batch at that radius (issue 13: one arc takes the geometry's one-arc path; before, the first
+    batch held 16 arcs). (The other scenes' plans are "arc" or "room": no body tier.)"""
+    from bench import dwa
+
+    for name in ("three walls",):
+        sizes: list[int] = []
+        real = oa.free_arc_lengths
+
+        def arcs(vx: np.ndarray, *args: Any, sizes: list[int] = sizes) -> np.ndarray:
+            sizes.append(np.size(vx))
+            return real(vx, *args)
+
+        with mock.patch.object(oa, "free_arc_lengths", arcs):
+            plan = oa.plan_velocity(0.4, 0.0, dwa.scenes()[name], dwa.P, last=dwa.LAST, dt=dwa.DT)
+        assert plan.kind == "tight" and sizes[-1] == 1 and len(sizes) == 2, (name, plan, sizes)
 
 
 @st.composite
@@ -95,6 +115,38 @@ def test_the_plan_is_that_of_every_pair_computed(case, escaping, keep_room) -> N
     with mock.patch.object(geometry, "_DENSE", 10**12):
         plain = oa.plan_velocity(vx, va, obstacles, p, **kw)
     assert fast == plain
+
+
+@settings(max_examples=60, deadline=None)
+@given(case=cluttered(), batches=st.sampled_from([(), (16,), (1, 15), (3, 5, 7)]))
+def test_the_batches_change_no_plan(case, batches) -> None:
+    """`_best_open` stops at the first batch that holds an open pair, so how the candidates are cut into batches
+    (BATCHES) is a matter of cost alone: every cut gives the plan of the shipped one, to the last bit."""
+    obstacles, p, last, vx, va = case
+    shipped = oa.plan_velocity(vx, va, obstacles, p, last=last, dt=0.025)
+    with mock.patch.object(oa, "BATCHES", batches):
+        assert oa.plan_velocity(vx, va, obstacles, p, last=last, dt=0.025) == shipped
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(1, 1500),
+    rho_max=st.floats(1e-3, 12.0),
+    beta=st.floats(1e-4, 2 * math.pi + 12.0),
+    wide=st.booleans(),
+)
+def test_the_merge_counts_the_cells_it_keys(seed, n, rho_max, beta, wide) -> None:
+    """A merge pass counts the occupied cells without sorting (a table of flags over the keys' bound), and the
+    bound `_cell_keys` gives without a reduction holds every key, φ = 2π and ρ = ρmax among them: the count is
+    that of the distinct keys, by the table and by the sort (COUNT_TABLE 0) alike."""
+    rng = np.random.default_rng(seed)
+    polar = np.vstack((rng.uniform(0.0, rho_max, n), rng.uniform(0.0, 2 * math.pi, n)))
+    polar[:, 0] = rho_max, 2 * math.pi  # the largest ρ and φ there are
+    key, span = oa._cell_keys(polar, rho_max, beta)
+    assert key.min() >= 0 and key.max() < span
+    with mock.patch.object(oa, "COUNT_TABLE", 0 if wide else oa.COUNT_TABLE):
+        assert oa._occupied_cells(key, span) == np.unique(key).size
 
 
 @settings(max_examples=80, deadline=None)
