@@ -55,17 +55,16 @@ def test_moving_the_body_judges_the_best_candidate_alone_first() -> None:
     batch held 16 arcs). (The other scenes' plans are "arc" or "room": no body tier.)"""
     from bench import dwa
 
-    for name in ("three walls",):
-        sizes: list[int] = []
-        real = oa.free_arc_lengths
+    sizes: list[int] = []
+    real = oa.free_arc_lengths
 
-        def arcs(vx: np.ndarray, *args: Any, sizes: list[int] = sizes) -> np.ndarray:
-            sizes.append(np.size(vx))
-            return real(vx, *args)
+    def arcs(vx: np.ndarray, *args: Any) -> np.ndarray:
+        sizes.append(np.size(vx))
+        return real(vx, *args)
 
-        with mock.patch.object(oa, "free_arc_lengths", arcs):
-            plan = oa.plan_velocity(0.4, 0.0, dwa.scenes()[name], dwa.P, last=dwa.LAST, dt=dwa.DT)
-        assert plan.kind == "tight" and sizes[-1] == 1 and len(sizes) == 2, (name, plan, sizes)
+    with mock.patch.object(oa, "free_arc_lengths", arcs):
+        plan = oa.plan_velocity(0.4, 0.0, dwa.scenes()["three walls"], dwa.P, last=dwa.LAST, dt=dwa.DT)
+    assert plan.kind == "tight" and sizes == [dwa.P.speed_samples * dwa.P.turn_samples + 1, 1], (plan, sizes)
 
 
 @st.composite
