@@ -319,7 +319,7 @@ def _seeded(
         ends = np.empty(2 * a.size, dtype=a.dtype)
         ends[0::2], ends[1::2] = a, b
         top = np.maximum.reduceat(np.concatenate((least, [-np.inf])), ends)[::2]
-        keep = np.flatnonzero(bound < top)
+        keep = (bound < top).nonzero()[0]
         j, a, b, bound = j[keep], a[keep], b[keep], bound[keep]
         if j.size == 0:
             break
@@ -385,7 +385,7 @@ class _Obstacles:
             pad = 1e-12 + 1e-9 * (np.abs(centre) + half)
             a = np.searchsorted(ks, centre - half - pad, "left")
             b = np.searchsorted(ks, centre + half + pad, "right")
-            some = np.flatnonzero(b > a)
+            some = (b > a).nonzero()[0]
             return some, a[some], b[some]
         j = np.flatnonzero((centre + half * (1 + 1e-9) >= ks[0]) & (centre - half * (1 + 1e-9) <= ks[-1]))
         centre, half = centre[j], half[j]
@@ -397,7 +397,7 @@ class _Obstacles:
         pad = 1e-12 + 1e-9 * (np.abs(centre) + half)
         a = np.searchsorted(ks, centre - half - pad, "left")
         b = np.searchsorted(ks, centre + half + pad, "right")  # NaN sorts last: a = b = K, no arc
-        some = np.flatnonzero(b > a)
+        some = (b > a).nonzero()[0]
         return j[some], a[some], b[some]
 
     def bound(self, j: np.ndarray, k_lo: np.ndarray, k_hi: np.ndarray) -> np.ndarray:

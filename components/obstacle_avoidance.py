@@ -151,7 +151,7 @@ RESUME_AFTER = 0.25  # [s] without input: the next input starts a new avoidance 
 DEFAULT_RATE = 40.0  # [Hz] the cycle assumed when the context has no rate (a stepped context)
 MAX_SAMPLES = 24  # per axis of the velocity grid (module docstring: bounded work)
 MAX_NEAREST = 1024  # obstacles each velocity pair is checked against (module docstring: bounded work)
-BATCHES = (1,)  # `_best_open` judges the best candidate alone, then all the others
+BATCHES: tuple[int, ...] = (1,)  # `_best_open` judges the best candidate alone, then all the others
 FEW_ARCS = 32  # arcs up to which a batch is computed as it is, repeats and all (`_distinct_free`)
 SENSOR_HALF_FOV = math.radians(135.0)  # the seed's URG sees ±135°: no heading beyond is known to be free
 HEADING_STEP = math.radians(5.0)  # the headings compared by `freest_heading`
@@ -333,7 +333,7 @@ def _command_is_free(
     if dist is None:
         dist = np.hypot(obstacles[:, 0], obstacles[:, 1])
     reach = dist - obstacles[:, 2]  # ≤ any arc's way to each obstacle
-    return free_arc_length(vx, va, np.compress(reach <= horizon + p.margin, obstacles, axis=0), p.margin) > horizon
+    return free_arc_length(vx, va, obstacles.compress(reach <= horizon + p.margin, axis=0), p.margin) > horizon
 
 
 class _Window:
@@ -375,9 +375,9 @@ class _Window:
             dist = np.hypot(obstacles[:, 0], obstacles[:, 1])
         reach_of = dist - obstacles[:, 2]
         seen = reach_of <= max(p.reach, float(p.need(v_hi))) + p.margin
-        self.near = np.compress(seen, obstacles, axis=0)  # (rows by compress: a boolean index is slower)
+        self.near = obstacles.compress(seen, axis=0)  # (rows by compress: a boolean index is slower)
         # |O| and |O| − r of the near ones, which every check of the call filters by (computed once)
-        self.near_dist, self.near_reach = np.compress(seen, dist), np.compress(seen, reach_of)
+        self.near_dist, self.near_reach = dist.compress(seen), reach_of.compress(seen)
         # A pure rotation goes nowhere, so its free length is that of the arc it turns into: probed at half
         # speed; so is a slow one (a tight circle at a crawl never meets anything, which says nothing of the way).
         self.probe = np.maximum(v, p.max_speed / 2)
@@ -487,15 +487,15 @@ def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> in
     if s_probe is not None:  # the probes are known: only the pairs whose probe is admissible need a look
         candidates &= probe_need <= s_probe
     elif not (window.near_reach <= probe_need.max() + radius).any():
-        order = np.flatnonzero(candidates)  # nothing within any stopping need: every pair is open
+        order = candidates.nonzero()[0]  # nothing within any stopping need: every pair is open
         return int(order[np.argmax(score[order])]) if order.size else None
-    order = np.flatnonzero(candidates)
+    order = candidates.nonzero()[0]  # (the method: np.flatnonzero's wrappers cost as much)
     if order.size == 0:
         return None
     if s_probe is not None and not ((probe != v) & candidates).any():
         return int(order[np.argmax(score[order])])  # nothing left to check: the best candidate (first on ties)
     ranked: np.ndarray | None = None  # the candidates in descending score, sorted only past a first batch of one
-    start, sizes = 0, BATCHES
+    start, sizes = 0, BATCHES  # (sizes: the batches still to come)
     together = len(obstacles) <= MAX_NEAREST  # (then no check of the batch leaves an obstacle out: below)
     half = window.p.max_speed / 2
     floored = bool(probe.max() == half)  # every probe at half speed: T + 1 distinct arcs
@@ -518,7 +518,7 @@ def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> in
                 ok = need <= _body_free(window, probe[idx], w[idx], radius, need, repeats)
             else:
                 ok = probe_need[idx] <= s_probe[idx]
-            slow = np.flatnonzero(ok & (probe[idx] != v[idx]))
+            slow = (ok & (probe[idx] != v[idx])).nonzero()[0]
             if slow.size:
                 j = idx[slow]
                 ok[slow] = own_need[j] <= _body_free(window, v[j], w[j], radius, own_need[j])
@@ -539,7 +539,7 @@ def _probes_and_own_arcs(
     floored at half speed, so at most turn_samples + 1 distinct arcs) the call judges every pair's probe, and
     their free lengths come back for the later batches; else None."""
     v, w, probe = window.v, window.w, window.probe
-    slow = np.flatnonzero(probe[idx] != v[idx])
+    slow = (probe[idx] != v[idx]).nonzero()[0]
     j = idx[slow]
     probes = slice(None) if every_probe else idx
     need, arcs_v, arcs_w = window.probe_need[probes], probe[probes], w[probes]
@@ -566,10 +566,10 @@ def _body_free(
     obstacles that close can make a free length shorter than that (ℓ = |O| − R ≤ s_free)."""
     # (relaxing only shrinks radii, so what is out of reach before it is after it too)
     seen = window.near_reach <= float(need.max()) + radius
-    obs = np.compress(seen, window.near, axis=0)
+    obs = window.near.compress(seen, axis=0)
     if len(obs) == 0:
         return np.full(v.shape, np.inf)
-    obs = relax_overlaps(obs, radius, dist=np.compress(seen, window.near_dist))
+    obs = relax_overlaps(obs, radius, dist=window.near_dist.compress(seen))
     obs, known = nearest_obstacles(obs, radius, MAX_NEAREST)
     return np.minimum(_distinct_free(v, w, obs, radius, floor_v), known)
 
@@ -984,7 +984,7 @@ def bounded_obstacles(
     d = np.hypot(obstacles[:, 0], obstacles[:, 1])
     if math.isfinite(reach):
         seen = d - obstacles[:, 2] <= reach
-        obstacles, d = np.compress(seen, obstacles, axis=0), np.compress(seen, d)  # (compress: 4× a boolean index)
+        obstacles, d = obstacles.compress(seen, axis=0), d.compress(seen)  # (compress: 4× a boolean index)
         if len(obstacles) <= count:
             return obstacles
     return _merge(obstacles, d, count, body_radius + MERGE_CLEARANCE)
@@ -1091,7 +1091,7 @@ def _merge_cells(xyr: np.ndarray, key: np.ndarray, keep_out: float) -> np.ndarra
     starts = np.empty(k.size, dtype=bool)
     starts[0] = True
     np.not_equal(k[1:], k[:-1], out=starts[1:])
-    first = np.flatnonzero(starts)
+    first = starts.nonzero()[0]
     size = np.empty(first.size, dtype=first.dtype)
     size[:-1] = first[1:] - first[:-1]
     size[-1] = k.size - first[-1]
