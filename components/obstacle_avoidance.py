@@ -102,10 +102,11 @@ arcs and headings a call may check, with the way out's), the obstacles beyond th
 looks (`call_reach`) are left out, and the rest, if still too many, merged into that many conservative
 circles (`merge_obstacles`: each one inside a merged circle, none dropped, none that the body overlaps; when that
 cannot be done, brake), so a call hands the geometry at most WORK_BUDGET = 800,000 (arc, obstacle) pairs.
-Measured on this project's shared 2-core machine (`python -m bench dwa`, 1081 obstacles, 20 × 20): about 0.3 ms
-on the corridor scene, 0.5 ms with walls close on three sides, 0.8 ms in a dense field (issue 13: each geometry
-call costs a few dozen array operations whatever its size, so a call hands the geometry few batches: a small
-batch's probes and own arcs together, every probe at once when all are floored at half speed). Before the
+Measured on this project's shared 2-core machine (`python -m bench dwa`, 1081 obstacles, 20 × 20, moving): about
+0.26 ms on the corridor scene, 0.37 ms with walls close on three sides, 0.6 ms in a dense field, 0.8 ms at worst
+from standstill (issue 13: each geometry call costs a few dozen array operations whatever its size, so a call
+hands the geometry few batches: a small batch's probes and own arcs together, the best candidate alone first,
+every probe at once when all are floored at half speed; and every array operation counts). Before the
 bound, speed_samples = 100 000 took 3.5 s and 2.7 GB per call.
 
 Decisions where the seed is silent: no reverse driving (above); the dynamic window is around the last output,
@@ -477,7 +478,8 @@ def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> in
     at once (a call costs its fixed part whatever its size, issue 13), so the work stops with the first batch
     that holds an open pair. The best candidate alone first: it is open on every scene of the bench that has an
     open pair, and one arc takes geometry's one-arc path (a third of a 16-arc call); where it is not, the call
-    for all the others costs what one for the others after 16 did. In a batch the probes first (`s_probe` when their
+    for all the others costs what one for the others after 16 did (the sort waits for that call: the best
+    candidate is argmax's). In a batch the probes first (`s_probe` when their
     free length at this radius is known, else computed once per distinct probe: below half speed a turn rate's
     probes are one arc), then the own arcs of the pairs whose probe is admissible and is not the pair itself
     (v below half speed), only up to their stopping need."""
