@@ -75,6 +75,7 @@ _FLAT = 1e-150  # [1/m] |κ| below this is a straight line in the formulas (they
 
 EXIT_TOLERANCE = 1e-9  # [m] free_ray_lengths: a contact interval ending closer than this ahead is behind
 
+
 def stopping_distance(vx: float | np.ndarray, acceleration: float) -> float | np.ndarray:
     """Path length [m] to stop from speed vx [m/s] at constant deceleration [m/s²]: vx² / (2a) (∞ beyond the
     float range)."""
@@ -86,7 +87,12 @@ def stopping_distance(vx: float | np.ndarray, acceleration: float) -> float | np
 
 
 def relax_overlaps(
-    obstacles: np.ndarray, body_radius: float, slack: float = 1e-3, floor: float | None = None
+    obstacles: np.ndarray,
+    body_radius: float,
+    slack: float = 1e-3,
+    floor: float | None = None,
+    *,
+    dist: np.ndarray | None = None,
 ) -> np.ndarray:
     """The obstacles (N, 3) with the radius of those whose contact circle already holds the robot's centre
     (|O| < body_radius + r) reduced so that contact is at the centre's present distance less `slack` [m]:
@@ -97,9 +103,11 @@ def relax_overlaps(
     (body_radius > the real one) has come to overlap an obstacle, where the exact model gives s_free = 0 for
     every arc. With `floor` (a smaller body radius), R' is never below floor + r unless the centre is already
     within that too (then 1 mm below its distance): a clearance margin that may be given up down to the floor
-    by `slack` at a time, never below. The others are kept."""
+    by `slack` at a time, never below. The others are kept. `dist`: the centres' |O| [m], hypot(x, y) of each
+    row, when the caller has them (issue 13: a hypot less)."""
     obs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
-    dist = np.hypot(obs[:, 0], obs[:, 1])
+    if dist is None:
+        dist = np.hypot(obs[:, 0], obs[:, 1])
     inside = dist < body_radius + obs[:, 2]
     if not inside.any():
         return obs
@@ -155,8 +163,7 @@ def free_arc_lengths(
     `horizon` [m]: contacts farther along than this are not searched for; such arcs report ∞ (a caller that
     only needs to know whether an arc is free up to some length gives that length). The result is exact
     wherever it is at most `horizon` (module docstring: the work)."""
-    vx = np.atleast_1d(np.asarray(vx, dtype=float))
-    va = np.atleast_1d(np.asarray(va, dtype=float))
+    vx, va = _floats(vx), _floats(va)
     obs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
     if vx.size == 1:
         return np.array([free_arc_length(float(vx[0]), float(va[0]), obs, body_radius, horizon)])
@@ -168,6 +175,13 @@ def free_arc_lengths(
         return _batch(vx, va, obs, body_radius, float(horizon))
 
 
+def _floats(values: np.ndarray) -> np.ndarray:
+    """`values` as a float array of at least one dimension (as they are when they already are one)."""
+    if type(values) is np.ndarray and values.dtype == np.float64 and values.ndim:
+        return values
+    return np.atleast_1d(np.asarray(values, dtype=float))
+
+
 def _batch(vx: np.ndarray, va: np.ndarray, obs: np.ndarray, body_radius: float, horizon: float) -> np.ndarray:
     """free_arc_lengths of K > 1 commands against N > 0 obstacles."""
     ox, oy, rad = np.ascontiguousarray(obs.T)  # (contiguous columns: every operation below reads them)
@@ -176,10 +190,13 @@ def _batch(vx: np.ndarray, va: np.ndarray, obs: np.ndarray, body_radius: float, 
     q = ox * ox + oy * oy
     if (q <= r2).any():  # already touching: no arc is free, and rotation sweeps nothing new
         return np.zeros(vx.shape)
+    if vx.ndim == 1 and vx.min() >= _STILL and not (np.abs(va) / _TIGHT > vx).any():
+        # the usual case: every command an arc forward (sign 1: κ = va/vx, as va·1/|vx|), no gathers
+        return _contacts(va / vx, None, ox, oy, big_r, r2, q, horizon)
     speed = np.abs(vx)
     sign = np.where(vx < 0, -1.0, 1.0)
     rot = (speed < _STILL) | (np.abs(va) / _TIGHT > speed)
-    if vx.ndim == 1 and not rot.any():  # the usual case: every command an arc, no gathers
+    if vx.ndim == 1 and not rot.any():  # every command an arc, some backward: no gathers
         return _contacts(va * sign / speed, sign, ox, oy, big_r, r2, q, horizon)
     out = np.full(vx.shape, np.inf)
     arc = np.flatnonzero(~rot)
@@ -196,7 +213,7 @@ def _batch(vx: np.ndarray, va: np.ndarray, obs: np.ndarray, body_radius: float, 
 
 def _contacts(
     kappa: np.ndarray,
-    sign: np.ndarray,
+    sign: np.ndarray | None,
     ox: np.ndarray,
     oy: np.ndarray,
     big_r: np.ndarray,
@@ -204,7 +221,8 @@ def _contacts(
     q: np.ndarray,
     horizon: float,
 ) -> np.ndarray:
-    """s_free of K > 1 arcs: every pair at once when they are few, else the pruned search."""
+    """s_free of K > 1 arcs: every pair at once when they are few, else the pruned search. `sign`: each arc's
+    direction (±1), None when all go forward."""
     if kappa.size * ox.size <= _DENSE:
         return _dense_contacts(kappa, sign, ox, oy, r2, q, horizon)
     return _first_contacts(kappa, sign, ox, oy, big_r, r2, q, horizon)
@@ -226,13 +244,20 @@ def _one_arc(
 
 
 def _dense_contacts(
-    kappa: np.ndarray, sign: np.ndarray, ox: np.ndarray, oy: np.ndarray, r2: np.ndarray, q: np.ndarray, horizon: float
+    kappa: np.ndarray,
+    sign: np.ndarray | None,
+    ox: np.ndarray,
+    oy: np.ndarray,
+    r2: np.ndarray,
+    q: np.ndarray,
+    horizon: float,
 ) -> np.ndarray:
     """s_free of a few arcs against a few obstacles: every pair at once, cheaper than choosing among them."""
     ka = np.abs(kappa)
     half_q = (q - r2) / 2
     w = half_q * kappa[:, None] - oy
-    least = -np.fmax.reduce((ox * sign[:, None] + np.sqrt(r2 - w * w)) / half_q, axis=1, initial=-np.inf)  # (−g)
+    x = ox if sign is None else ox * sign[:, None]  # (x·1 = x)
+    least = -np.fmax.reduce((x + np.sqrt(r2 - w * w)) / half_q, axis=1, initial=-np.inf)  # (−g)
     cap = _g_limit(np.full(ka.shape, horizon), ka) if math.isfinite(horizon) else _g_unbounded(ka)
     return _lengths(least, cap, ka, horizon, None)
 
@@ -242,7 +267,7 @@ _SEEDS = (1, 3)  # obstacles computed on all their arcs in each round of `_seede
 
 def _first_contacts(
     kappa: np.ndarray,
-    sign: np.ndarray,
+    sign: np.ndarray | None,
     ox: np.ndarray,
     oy: np.ndarray,
     big_r: np.ndarray,
@@ -255,7 +280,7 @@ def _first_contacts(
     order = np.argsort(kappa)
     ks = kappa[order]
     ka = np.abs(ks)
-    back = sign[order] < 0
+    back = np.zeros(ks.shape, dtype=bool) if sign is None else sign[order] < 0
     if math.isfinite(horizon):  # s ≥ |O| − R on any arc: the obstacles farther than the horizon are left out
         near = np.flatnonzero(np.sqrt(q) - big_r <= horizon)
         ox, oy, big_r, r2, q = ox[near], oy[near], big_r[near], r2[near], q[near]
@@ -294,7 +319,7 @@ def _seeded(
         ends = np.empty(2 * a.size, dtype=a.dtype)
         ends[0::2], ends[1::2] = a, b
         top = np.maximum.reduceat(np.concatenate((least, [-np.inf])), ends)[::2]
-        keep = np.flatnonzero(bound < top)
+        keep = (bound < top).nonzero()[0]
         j, a, b, bound = j[keep], a[keep], b[keep], bound[keep]
         if j.size == 0:
             break
@@ -306,8 +331,11 @@ def _lengths(
 ) -> np.ndarray:
     """The arc lengths of the least g of each arc, in the callers' order (`order`: where each goes; None: as
     they are); ∞ beyond the horizon."""
-    s = _arc_length(least, ka)
-    s = np.where((least < cap) & (s <= horizon) if math.isfinite(horizon) else least < cap, s, np.inf)
+    met = least < cap
+    # (an arc that meets nothing gets g = −∞, s = 0, replaced below: so that `_arc_length` does its second
+    # branch, g ≥ 0, only for arcs met past the half turn, not for every free arc, issue 13)
+    s = _arc_length(np.where(met, least, -np.inf), ka)
+    s = np.where(met & (s <= horizon) if math.isfinite(horizon) else met, s, np.inf)
     if order is None:
         return s
     out = np.empty_like(s)
@@ -357,7 +385,7 @@ class _Obstacles:
             pad = 1e-12 + 1e-9 * (np.abs(centre) + half)
             a = np.searchsorted(ks, centre - half - pad, "left")
             b = np.searchsorted(ks, centre + half + pad, "right")
-            some = np.flatnonzero(b > a)
+            some = (b > a).nonzero()[0]
             return some, a[some], b[some]
         j = np.flatnonzero((centre + half * (1 + 1e-9) >= ks[0]) & (centre - half * (1 + 1e-9) <= ks[-1]))
         centre, half = centre[j], half[j]
@@ -369,7 +397,7 @@ class _Obstacles:
         pad = 1e-12 + 1e-9 * (np.abs(centre) + half)
         a = np.searchsorted(ks, centre - half - pad, "left")
         b = np.searchsorted(ks, centre + half + pad, "right")  # NaN sorts last: a = b = K, no arc
-        some = np.flatnonzero(b > a)
+        some = (b > a).nonzero()[0]
         return j[some], a[some], b[some]
 
     def bound(self, j: np.ndarray, k_lo: np.ndarray, k_hi: np.ndarray) -> np.ndarray:

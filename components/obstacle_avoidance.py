@@ -102,10 +102,11 @@ arcs and headings a call may check, with the way out's), the obstacles beyond th
 looks (`call_reach`) are left out, and the rest, if still too many, merged into that many conservative
 circles (`merge_obstacles`: each one inside a merged circle, none dropped, none that the body overlaps; when that
 cannot be done, brake), so a call hands the geometry at most WORK_BUDGET = 800,000 (arc, obstacle) pairs.
-Measured on this project's shared 2-core machine (`python -m bench dwa`, 1081 obstacles, 20 × 20): about 0.3 ms
-on the corridor scene, 0.5 ms with walls close on three sides, 0.8 ms in a dense field (issue 13: each geometry
-call costs a few dozen array operations whatever its size, so a call hands the geometry few batches: a small
-batch's probes and own arcs together, every probe at once when all are floored at half speed). Before the
+Measured on this project's shared 2-core machine (`python -m bench dwa`, 1081 obstacles, 20 × 20, moving): about
+0.26 ms on the corridor scene, 0.37 ms with walls close on three sides, 0.6 ms in a dense field, 0.8 ms at worst
+from standstill (issue 13: each geometry call costs a few dozen array operations whatever its size, so a call
+hands the geometry few batches: a small batch's probes and own arcs together, the best candidate alone first,
+every probe at once when all are floored at half speed; and every array operation counts). Before the
 bound, speed_samples = 100 000 took 3.5 s and 2.7 GB per call.
 
 Decisions where the seed is silent: no reverse driving (above); the dynamic window is around the last output,
@@ -151,6 +152,7 @@ RESUME_AFTER = 0.25  # [s] without input: the next input starts a new avoidance 
 DEFAULT_RATE = 40.0  # [Hz] the cycle assumed when the context has no rate (a stepped context)
 MAX_SAMPLES = 24  # per axis of the velocity grid (module docstring: bounded work)
 MAX_NEAREST = 1024  # obstacles each velocity pair is checked against (module docstring: bounded work)
+BATCHES: tuple[int, ...] = (1,)  # `_best_open` judges the best candidate alone, then all the others
 FEW_ARCS = 32  # arcs up to which a batch is computed as it is, repeats and all (`_distinct_free`)
 SENSOR_HALF_FOV = math.radians(135.0)  # the seed's URG sees ±135°: no heading beyond is known to be free
 HEADING_STEP = math.radians(5.0)  # the headings compared by `freest_heading`
@@ -306,10 +308,11 @@ def plan_velocity(
     if bounded is None:  # more obstacles hug the body than a cycle can check
         return crowded_brake(last, dt, params)
     obstacles = bounded
+    dist = np.hypot(obstacles[:, 0], obstacles[:, 1])  # |O| [m], which steps 1–4 filter by (computed once)
     vx_cmd = max(vx_cmd, 0.0)  # 0. never reverse: the sensor sees nothing behind
-    if _command_is_free(vx_cmd, va_cmd, obstacles, params, escaping):
+    if _command_is_free(vx_cmd, va_cmd, obstacles, params, escaping, dist):
         return Plan(vx_cmd, va_cmd, "command")  # 1
-    window = _Window(vx_cmd, va_cmd, obstacles, params, last, dt)  # 2, 4
+    window = _Window(vx_cmd, va_cmd, obstacles, params, last, dt, dist)  # 2, 4
     return (
         window.open_pair(params.margin, "arc")  # 3, with room
         or (window.keep_room() if keep_room else None)  # 3, keeping the room the robot has
@@ -318,15 +321,20 @@ def plan_velocity(
     )
 
 
-def _command_is_free(vx: float, va: float, obstacles: np.ndarray, p: AvoidanceParams, escaping: bool) -> bool:
+def _command_is_free(
+    vx: float, va: float, obstacles: np.ndarray, p: AvoidanceParams, escaping: bool, dist: np.ndarray | None = None
+) -> bool:
     """Step 1: a forward command whose arc is free over max(vx·predict_time, vx²/(2a) + space) with contact at
     body_radius + space + r (a short predict_time must not pass a command the robot cannot stop from), or one
-    to turn in place unless escaping. Only obstacles within the horizon can shorten it."""
+    to turn in place unless escaping. Only obstacles within the horizon can shorten it. `dist`: the
+    obstacles' |O| [m] when known."""
     if vx == 0 and escaping:
         return False
     horizon = max(vx * p.predict_time, vx * vx / (2 * p.acceleration) + p.space)
-    reach = np.hypot(obstacles[:, 0], obstacles[:, 1]) - obstacles[:, 2]  # ≤ any arc's way to each obstacle
-    return free_arc_length(vx, va, np.compress(reach <= horizon + p.margin, obstacles, axis=0), p.margin) > horizon
+    if dist is None:
+        dist = np.hypot(obstacles[:, 0], obstacles[:, 1])
+    reach = dist - obstacles[:, 2]  # ≤ any arc's way to each obstacle
+    return free_arc_length(vx, va, obstacles.compress(reach <= horizon + p.margin, axis=0), p.margin) > horizon
 
 
 class _Window:
@@ -341,7 +349,9 @@ class _Window:
         p: AvoidanceParams,
         last: tuple[float, float],
         dt: float,
+        dist: np.ndarray | None = None,
     ) -> None:
+        """`dist`: the obstacles' |O| [m] when the caller has them."""
         self.p, self.obstacles, self.last, self.va_cmd = p, obstacles, last, va_cmd
         self.v_lo, v_hi, self.w_lo, self.w_hi = dynamic_window(
             last,
@@ -353,16 +363,22 @@ class _Window:
         )
         vs = np.linspace(self.v_lo, v_hi, max(1, p.speed_samples))
         ws = np.linspace(self.w_lo, self.w_hi, max(1, p.turn_samples))
-        # the grid in row-major order (speed by speed), then the command clipped to the window
-        self.v = v = np.concatenate((np.repeat(vs, ws.size), [min(max(vx_cmd, self.v_lo), v_hi)]))
-        self.w = w = np.concatenate((np.tile(ws, vs.size), [min(max(va_cmd, self.w_lo), self.w_hi)]))
+        # the grid in row-major order (speed by speed), then the command clipped to the window (filled in place:
+        # np.tile and np.concatenate cost more than the values)
+        grid = vs.size * ws.size
+        self.v = v = np.empty(grid + 1)
+        self.w = w = np.empty(grid + 1)
+        v[:grid].reshape(vs.size, ws.size)[...] = vs[:, None]
+        w[:grid].reshape(vs.size, ws.size)[...] = ws
+        v[grid], w[grid] = min(max(vx_cmd, self.v_lo), v_hi), min(max(va_cmd, self.w_lo), self.w_hi)
         # Only obstacles within the longest length that matters (scoring or stopping) can change the answer.
-        dist = np.hypot(obstacles[:, 0], obstacles[:, 1])
+        if dist is None:
+            dist = np.hypot(obstacles[:, 0], obstacles[:, 1])
         reach_of = dist - obstacles[:, 2]
         seen = reach_of <= max(p.reach, float(p.need(v_hi))) + p.margin
-        self.near = np.compress(seen, obstacles, axis=0)  # (rows by compress: a boolean index is slower)
+        self.near = obstacles.compress(seen, axis=0)  # (rows by compress: a boolean index is slower)
         # |O| and |O| − r of the near ones, which every check of the call filters by (computed once)
-        self.near_dist, self.near_reach = dist[seen], reach_of[seen]
+        self.near_dist, self.near_reach = dist.compress(seen), reach_of.compress(seen)
         # A pure rotation goes nowhere, so its free length is that of the arc it turns into: probed at half
         # speed; so is a slow one (a tight circle at a crawl never meets anything, which says nothing of the way).
         self.probe = np.maximum(v, p.max_speed / 2)
@@ -381,7 +397,8 @@ class _Window:
         """The probes' free lengths with room (contact at body_radius + space + r; obstacles already that close:
         never closer than now), which the length term scores, so that arcs grazing an obstacle score low."""
         p = self.p
-        roomy, known = nearest_obstacles(relax_overlaps(self.near, p.margin), p.margin, MAX_NEAREST)
+        relaxed = relax_overlaps(self.near, p.margin, dist=self.near_dist)
+        roomy, known = nearest_obstacles(relaxed, p.margin, MAX_NEAREST)
         return np.minimum(_distinct_free(self.probe, self.w, roomy, p.margin, p.max_speed / 2), known)
 
     def open_pair(self, radius: float, kind: str) -> Plan | None:
@@ -392,7 +409,7 @@ class _Window:
         if best is None:
             self.body_blocked |= radius == self.p.body_radius
             return None
-        if self.score[self.v <= 0].max(initial=-np.inf) >= self.score[best]:
+        if self.v_lo == 0 and self.score[self.v <= 0].max(initial=-np.inf) >= self.score[best]:  # (v_lo > 0: none)
             turn = self.way_out(self.p.body_radius, ahead_is_open=True)
             if turn is not None and abs(turn.heading) > HEADING_STEP / 2:
                 return turn
@@ -457,9 +474,12 @@ class _Window:
 
 def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> int | None:
     """The best-scoring forward pair that is open with contact at `radius` + r (plan_velocity, 3), or None. The
-    candidates are judged in descending score (ties in grid order), the first 16, then all the others at
-    once (a call costs its fixed part whatever its size, issue 13), so the work stops with the first batch that
-    holds an open pair. In a batch the probes first (`s_probe` when their
+    candidates are judged in descending score (ties in grid order), in batches of BATCHES, then all the others
+    at once (a call costs its fixed part whatever its size, issue 13), so the work stops with the first batch
+    that holds an open pair. The best candidate alone first: it is open on every scene of the bench that has an
+    open pair, and one arc takes geometry's one-arc path (a third of a 16-arc call); where it is not, the call
+    for all the others costs what one for the others after 16 did (the sort waits for that call: the best
+    candidate is argmax's). In a batch the probes first (`s_probe` when their
     free length at this radius is known, else computed once per distinct probe: below half speed a turn rate's
     probes are one arc), then the own arcs of the pairs whose probe is admissible and is not the pair itself
     (v below half speed), only up to their stopping need."""
@@ -469,21 +489,29 @@ def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> in
     if s_probe is not None:  # the probes are known: only the pairs whose probe is admissible need a look
         candidates &= probe_need <= s_probe
     elif not (window.near_reach <= probe_need.max() + radius).any():
-        order = np.flatnonzero(candidates)  # nothing within any stopping need: every pair is open
+        order = candidates.nonzero()[0]  # nothing within any stopping need: every pair is open
         return int(order[np.argmax(score[order])]) if order.size else None
-    order = np.flatnonzero(candidates)
+    order = candidates.nonzero()[0]  # (the method: np.flatnonzero's wrappers cost as much)
     if order.size == 0:
         return None
     if s_probe is not None and not ((probe != v) & candidates).any():
         return int(order[np.argmax(score[order])])  # nothing left to check: the best candidate (first on ties)
-    order = order[np.argsort(-score[order], kind="stable")]
-    start, size = 0, 16
+    ranked: np.ndarray | None = None  # the candidates in descending score, sorted only past a first batch of one
+    start, sizes = 0, BATCHES  # (sizes: the batches still to come)
     together = len(obstacles) <= MAX_NEAREST  # (then no check of the batch leaves an obstacle out: below)
     half = window.p.max_speed / 2
     floored = bool(probe.max() == half)  # every probe at half speed: T + 1 distinct arcs
     repeats = half if probe.min() == half else None  # only floored probes repeat (`_distinct_free`)
     while start < order.size:
-        idx = order[start : start + size]
+        size = sizes[0] if sizes else order.size
+        sizes = sizes[1:]
+        if start == 0 and size == 1:  # the best candidate: the sort's first (first on ties)
+            first = int(np.argmax(score[order]))
+            idx = order[first : first + 1]
+        else:
+            if ranked is None:
+                ranked = order[np.argsort(-score[order], kind="stable")]
+            idx = ranked[start : start + size]
         if s_probe is None and together and idx.size <= FEW_ARCS // 2:  # (a big batch: own arcs only if needed)
             ok, s_probe = _probes_and_own_arcs(window, idx, radius, floored)
         else:
@@ -492,13 +520,13 @@ def _best_open(window: _Window, s_probe: np.ndarray | None, radius: float) -> in
                 ok = need <= _body_free(window, probe[idx], w[idx], radius, need, repeats)
             else:
                 ok = probe_need[idx] <= s_probe[idx]
-            slow = np.flatnonzero(ok & (probe[idx] != v[idx]))
+            slow = (ok & (probe[idx] != v[idx])).nonzero()[0]
             if slow.size:
                 j = idx[slow]
                 ok[slow] = own_need[j] <= _body_free(window, v[j], w[j], radius, own_need[j])
         if ok.any():
             return int(idx[int(np.argmax(ok))])
-        start, size = start + size, order.size
+        start += size
     return None
 
 
@@ -513,11 +541,13 @@ def _probes_and_own_arcs(
     floored at half speed, so at most turn_samples + 1 distinct arcs) the call judges every pair's probe, and
     their free lengths come back for the later batches; else None."""
     v, w, probe = window.v, window.w, window.probe
-    slow = np.flatnonzero(probe[idx] != v[idx])
+    slow = (probe[idx] != v[idx]).nonzero()[0]
     j = idx[slow]
     probes = slice(None) if every_probe else idx
-    need = np.concatenate((window.probe_need[probes], window.own_need[j]))
-    arcs_v, arcs_w = np.concatenate((probe[probes], v[j])), np.concatenate((w[probes], w[j]))
+    need, arcs_v, arcs_w = window.probe_need[probes], probe[probes], w[probes]
+    if j.size:  # (none, e.g. moving at half speed or more: no concatenation)
+        need = np.concatenate((need, window.own_need[j]))
+        arcs_v, arcs_w = np.concatenate((arcs_v, v[j])), np.concatenate((arcs_w, w[j]))
     s = _body_free(window, arcs_v, arcs_w, radius, need, float(probe.min()))
     count = need.size - j.size
     ok = (need[:count] <= s[:count])[idx] if every_probe else need[:count] <= s[:count]
@@ -537,10 +567,12 @@ def _body_free(
     already within it: never closer than now, geometry.relax_overlaps), exact up to max(need): only the
     obstacles that close can make a free length shorter than that (ℓ = |O| − R ≤ s_free)."""
     # (relaxing only shrinks radii, so what is out of reach before it is after it too)
-    obs = np.compress(window.near_reach <= float(need.max()) + radius, window.near, axis=0)
+    seen = window.near_reach <= float(need.max()) + radius
+    obs = window.near.compress(seen, axis=0)
     if len(obs) == 0:
         return np.full(v.shape, np.inf)
-    obs, known = nearest_obstacles(relax_overlaps(obs, radius), radius, MAX_NEAREST)
+    obs = relax_overlaps(obs, radius, dist=window.near_dist.compress(seen))
+    obs, known = nearest_obstacles(obs, radius, MAX_NEAREST)
     return np.minimum(_distinct_free(v, w, obs, radius, floor_v), known)
 
 
@@ -905,6 +937,7 @@ WORK_BUDGET = 800_000  # pairs: all of them computed at ~23 ns each is ~18 ms, w
 WAY_OUT_CHECKS = 3 * (2 * round(SENSOR_HALF_FOV / HEADING_STEP) + 1)  # headings: up to three way-out looks
 MERGE_GROWTH = 1.2  # the cells of `merge_obstacles` grow by at least this factor until few enough are occupied
 MERGE_CLEARANCE = 1e-3  # [m] a merged circle stays this much beyond the body (merge_obstacles)
+COUNT_TABLE = 1 << 16  # cells: `_occupied_cells` counts with a table of flags up to this many (64 KiB)
 
 
 def checked_arcs(speed_samples: int, turn_samples: int) -> int:
@@ -953,7 +986,7 @@ def bounded_obstacles(
     d = np.hypot(obstacles[:, 0], obstacles[:, 1])
     if math.isfinite(reach):
         seen = d - obstacles[:, 2] <= reach
-        obstacles, d = np.compress(seen, obstacles, axis=0), d[seen]  # (rows by compress: 4× a boolean index)
+        obstacles, d = obstacles.compress(seen, axis=0), d.compress(seen)  # (compress: 4× a boolean index)
         if len(obstacles) <= count:
             return obstacles
     return _merge(obstacles, d, count, body_radius + MERGE_CLEARANCE)
@@ -1001,17 +1034,21 @@ def merge_obstacles(obstacles: np.ndarray, count: int, *, keep_out: float) -> np
 
 def _merge(obs: np.ndarray, d: np.ndarray, count: int, keep_out: float) -> np.ndarray | None:
     """`merge_obstacles` of obs (N, 3), whose centres are d [m] from the robot's."""
-    if np.count_nonzero(d - obs[:, 2] <= keep_out) > count:
+    xyr = np.ascontiguousarray(obs.T)  # (x, y, r) as contiguous rows: arctan2 on strided columns takes 2×
+    if np.count_nonzero(d - xyr[2] <= keep_out) > count:
         return None
-    rho = np.log1p(d / keep_out)
-    phi = np.arctan2(obs[:, 1], obs[:, 0]) + math.pi
-    widest = 2 * math.pi + float(rho.max())  # one cell holds everything
-    beta = max(math.sqrt(2 * math.pi * max(float(rho.max()), 1e-3) / count) / 4, 1e-4)
+    polar = np.empty((2, len(d)))  # (ρ, φ) as two contiguous rows, divided by β at once in each pass
+    rho, phi = polar
+    np.log1p(d / keep_out, out=rho)
+    np.add(np.arctan2(xyr[1], xyr[0]), math.pi, out=phi)
+    rho_max = float(rho.max())
+    widest = 2 * math.pi + rho_max  # one cell holds everything
+    beta = max(math.sqrt(2 * math.pi * max(rho_max, 1e-3) / count) / 4, 1e-4)
     while True:
-        key = _cell_keys(rho, phi, min(beta, widest))
-        circles = _occupied_cells(key)  # a lower bound of the circles: cheap to count
+        key, span = _cell_keys(polar, rho_max, min(beta, widest))
+        circles = _occupied_cells(key, span)  # a lower bound of the circles: cheap to count
         if circles <= count:
-            merged = _merge_cells(obs, key, keep_out)
+            merged = _merge_cells(xyr, key, keep_out)
             if len(merged) <= count:
                 return merged
             circles = len(merged)
@@ -1021,41 +1058,55 @@ def _merge(obs: np.ndarray, d: np.ndarray, count: int, keep_out: float) -> np.nd
         beta *= min(max(math.sqrt(circles / count), MERGE_GROWTH), 4.0)
 
 
-def _cell_keys(rho: np.ndarray, phi: np.ndarray, beta: float) -> np.ndarray:
-    """The cell of side `beta` of each obstacle (merge_obstacles), as one integer: ring · sectors + sector."""
+def _cell_keys(polar: np.ndarray, rho_max: float, beta: float) -> tuple[np.ndarray, int]:
+    """The cell of side `beta` of each obstacle (merge_obstacles), as one integer: ring · sectors + sector, and
+    a bound of the keys (all below it) without a reduction: (⌊ρmax/β⌋ + 1)·sectors, as φ ≤ 2π (arctan2 ≤ π, plus
+    π) gives sector ≤ ⌊2π/β⌋ = sectors − 1 and ρ ≤ ρmax a ring ≤ ⌊ρmax/β⌋ (one division, rounded alike).
+    `polar`: ρ and φ (2, N), both ≥ 0, so truncation floors."""
     sectors = int(2 * math.pi / beta) + 1
-    return (rho / beta).astype(np.int64) * sectors + (phi / beta).astype(np.int64)  # (ρ, φ ≥ 0: truncation floors)
+    ring, sector = (polar / beta).astype(np.int64)
+    return ring * sectors + sector, (int(rho_max / beta) + 1) * sectors
 
 
-def _occupied_cells(key: np.ndarray) -> int:
+def _occupied_cells(key: np.ndarray, span: int) -> int:
     """How many cells hold an obstacle (`key`: each one's cell, `_cell_keys`): the circles `_merge_cells` makes,
     except that a cell it leaves unmerged (too close to the body) gives one circle per obstacle, so never more.
-    A pass that only counts costs a sort; one that merges, a dozen reductions more (issue 13)."""
+    A pass that only counts marks the cells in a table of one flag per cell when the keys (0 ≤ key < `span`)
+    span at most COUNT_TABLE cells (a few µs, a third of a sort's time on a thousand keys, issue 13), else
+    sorts; one that merges costs a dozen reductions more."""
+    if span <= COUNT_TABLE:
+        seen = np.zeros(span, dtype=bool)
+        seen[key] = True
+        return int(np.count_nonzero(seen))
     key = np.sort(key)
     return int(np.count_nonzero(key[1:] != key[:-1])) + 1
 
 
-def _merge_cells(obs: np.ndarray, key: np.ndarray, keep_out: float) -> np.ndarray:
+def _merge_cells(xyr: np.ndarray, key: np.ndarray, keep_out: float) -> np.ndarray:
     """One circle per occupied cell (`key`: each obstacle's, `_cell_keys`; merge_obstacles), except cells whose
-    circle would come within keep_out of the robot's centre: their obstacles as they are."""
+    circle would come within keep_out of the robot's centre: their obstacles as they are. `xyr`: the
+    obstacles' x, y, r as three contiguous rows (3, N)."""
     order = np.argsort(key, kind="stable")
     k = key[order]
-    columns = obs.T.take(order, axis=1)  # (x, y, r) as contiguous rows, one gather
+    columns = xyr.take(order, axis=1)  # (x, y, r) in cell order, one gather
     x, y, rad = columns
     starts = np.empty(k.size, dtype=bool)
     starts[0] = True
     np.not_equal(k[1:], k[:-1], out=starts[1:])
-    first = np.flatnonzero(starts)
+    first = starts.nonzero()[0]
     size = np.empty(first.size, dtype=first.dtype)
     size[:-1] = first[1:] - first[:-1]
     size[-1] = k.size - first[-1]
     group = np.repeat(np.arange(first.size), size)
     xy = columns[:2]  # the middle of each cell's bounding box, x and y at once
-    cx, cy = (np.minimum.reduceat(xy, first, axis=1) + np.maximum.reduceat(xy, first, axis=1)) / 2
-    r = np.maximum.reduceat(np.hypot(x - cx[group], y - cy[group]) + rad, first)
-    close = (size > 1) & (np.hypot(cx, cy) - r <= keep_out)  # the body would overlap it: not merged
+    middle = (np.minimum.reduceat(xy, first, axis=1) + np.maximum.reduceat(xy, first, axis=1)) / 2
+    off = xy - middle.take(group, axis=1)  # each centre from its cell's middle, x and y in one gather
+    circles = np.empty((first.size, 3))  # (cx, cy, r) rows, filled in place (column_stack costs more)
+    circles[:, :2] = middle.T
+    circles[:, 2] = r = np.maximum.reduceat(np.hypot(off[0], off[1]) + rad, first)
+    close = (size > 1) & (np.hypot(middle[0], middle[1]) - r <= keep_out)  # the body would overlap it: not merged
     if not close.any():
-        return np.column_stack((cx, cy, r))
+        return circles
     held = close[group]
-    merged = np.compress(~close, np.column_stack((cx, cy, r)), axis=0)
+    merged = np.compress(~close, circles, axis=0)
     return np.concatenate((merged, np.column_stack((x[held], y[held], rad[held]))))
