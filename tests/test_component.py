@@ -5,11 +5,13 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+from unittest import mock
 
 import pytest
 
 from rtcpy import (
     ConfigModel,
+    ContextStats,
     DataFlowComponent,
     LifeCycleState,
     OutPort,
@@ -184,15 +186,23 @@ def test_periodic_absolute_deadlines_no_drift(vrun) -> None:
         await ec.stop()
         return s, ec
 
-    s, ec = vrun(main())
+    spans: list[float] = []  # each cycle's wall time, as the context judges it
+    record = ContextStats.record
+
+    def recording(self: ContextStats, exec_s: float, jitter_s: float | None) -> None:
+        spans.append(exec_s)
+        record(self, exec_s, jitter_s)
+
+    with mock.patch.object(ContextStats, "record", recording):
+        s, ec = vrun(main())
     t = s.times
     t0 = t[0]
     # every cycle starts exactly on t0 + k/40: a relative sleep would drift by 4 ms per cycle
     assert len(t) in (2400, 2401)
     assert max(abs(ti - (t0 + k / 40)) for k, ti in enumerate(t)) < 1e-6
     # virtual time spent in a cycle is no overrun; a cycle whose *wall* time passes the period is one (it would
-    # overrun on the real clock), which a machine under heavy load can cause: only then may one be counted
-    assert ec.stats.overruns == 0 or ec.stats.exec_max > 1 / 40
+    # overrun on the real clock), which a machine under heavy load can cause: exactly those are counted
+    assert len(spans) == len(t) and ec.stats.overruns == sum(e > 1 / 40 for e in spans)
 
 
 def test_overrun_counted_and_no_catch_up_burst(vrun) -> None:

@@ -447,10 +447,22 @@ def test_stopping_with_streams_open_ends_them_with_a_message_and_no_error(tmp_pa
     assert not [r for r in caplog.records if r.levelno >= logging.ERROR], [r.getMessage() for r in caplog.records]
 
 
-def test_many_stream_clients_never_cost_a_deadline_and_slow_ones_drop(tmp_path, system_file) -> None:
+def test_many_stream_clients_share_one_encoding_and_slow_ones_drop(tmp_path, system_file, monkeypatch) -> None:
     """150 clients on a port writing 10 kB every 20 ms: 100 never read, 50 read. The writer pays one append
-    per datum; the readers get every datum; the others' data are dropped and counted; the context keeps
-    on (counted: its cycles go on while 100 clients never read)."""
+    per datum and each datum is encoded once for all clients (counted); the readers get every datum; the
+    others' data are dropped and counted; the context keeps on (counted: its cycles go on while 100 clients
+    never read)."""
+    import rtcpy._front.control as control
+
+    encodes = 0
+    encode = control._encode_datum
+
+    def counted(d: Any) -> bytes:
+        nonlocal encodes
+        encodes += 1
+        return encode(d)
+
+    monkeypatch.setattr(control, "_encode_datum", counted)
     with served(tmp_path, system_file, stream_buffer=16 * 1024) as s:
         sleepers, readers = [], []
         for i in range(150):
@@ -487,6 +499,7 @@ def test_many_stream_clients_never_cost_a_deadline_and_slow_ones_drop(tmp_path, 
         # sleepers (a few dozen cycles at most), and the sleepers could lose nothing. The deadlines missed are
         # the machine's load as much as ours (35 of 119 at load 8 on 2 cores), so they are shown, not judged.
         assert cycles >= 50 and obs["seen"] >= cycles // 2, (cycles, missed, obs)
+        assert 0 < encodes <= obs["seen"], (encodes, obs)  # once per datum, not once per client
         for got in seqs.values():  # readers get data in order; most of them on a busy machine
             assert len(got) >= 50 and got == sorted(set(got)) and len(got) >= 0.8 * (got[-1] - got[0] + 1)
         for c in sleepers + readers:

@@ -111,7 +111,14 @@ def test_the_plan_is_that_of_every_pair_computed(case, escaping, keep_room) -> N
     obstacles, p, last, vx, va = case
     kw: dict[str, Any] = {"last": last, "dt": 0.025, "escaping": escaping, "keep_room": keep_room}
     fast = oa.plan_velocity(vx, va, obstacles, p, **kw)
-    with mock.patch.object(geometry, "_DENSE", 10**12):
+    with (
+        mock.patch.object(geometry, "_DENSE", 10**12),  # every (arc, obstacle) pair
+        mock.patch.object(  # every arc of every batch, repeats and all
+            oa, "_distinct_free", lambda v, w, o, r, floor_v=None: geometry.free_arc_lengths(v, w, o, r)
+        ),
+        mock.patch.object(oa, "FEW_ARCS", 0),  # probes and own arcs in separate calls
+        mock.patch.object(oa, "_window_reach", oa._window_reach.__wrapped__),  # nothing cached
+    ):
         plain = oa.plan_velocity(vx, va, obstacles, p, **kw)
     assert fast == plain
 
