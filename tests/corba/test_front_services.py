@@ -107,22 +107,24 @@ def test_a_plain_omniorb_client_calls_the_provider(two_systems: str) -> None:
     assert [(i.instance_name, i.type_name, i.polarity) for i in prof.interfaces] == [("LRF", "LRFInfo", m.RTC.PROVIDED)]
     rc, cp = lrf.connect(m.RTC.ConnectorProfile("probe", "", [lrf], []))
     assert rc == m.RTC.RTC_OK
-    props = {p.name: p.value.value() for p in cp.properties}
-    ior = props["port.LRFInfo.LRF"]
-    assert props["LRFCapture_URG0.port.LRF.provided.LRFInfo.LRF"] == ior
-    info = orb.orb().string_to_object(ior)._narrow(stubs.ours().LRFInfo)
-    deadline = time.monotonic() + 15
-    while True:  # until the first PP answer: the provider raises before it (TRANSIENT over CORBA)
-        try:
-            total = info.getTotalScanPoints()
-            break
-        except Exception:
-            if time.monotonic() > deadline:
-                raise
-            time.sleep(0.2)
-    assert total == int(rtcpy("call", "LRFCapture_URG0.LRF", "getTotalScanPoints", "--system", "avoid_sensor"))
-    assert 0 < info.getResolution() < 0.01 and isinstance(info.getOffsetFOV(), float)
-    assert lrf.disconnect(cp.connector_id) == m.RTC.RTC_OK
+    try:  # the module's systems are shared: the probe's connector goes whatever happens
+        props = {p.name: p.value.value() for p in cp.properties}
+        ior = props["port.LRFInfo.LRF"]
+        assert props["LRFCapture_URG0.port.LRF.provided.LRFInfo.LRF"] == ior
+        info = orb.orb().string_to_object(ior)._narrow(stubs.ours().LRFInfo)
+        deadline = time.monotonic() + 15
+        while True:  # until the first PP answer: the provider raises before it (TRANSIENT over CORBA)
+            try:
+                total = info.getTotalScanPoints()
+                break
+            except Exception:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.2)
+        assert total == int(rtcpy("call", "LRFCapture_URG0.LRF", "getTotalScanPoints", "--system", "avoid_sensor"))
+        assert 0 < info.getResolution() < 0.01 and isinstance(info.getOffsetFOV(), float)
+    finally:
+        assert lrf.disconnect(cp.connector_id) == m.RTC.RTC_OK
 
 
 def test_a_consumer_in_another_process_is_bound_by_rtcon_and_unbound_by_rtdis(two_systems: str, rtshell: Any,
@@ -130,14 +132,16 @@ def test_a_consumer_in_another_process_is_bound_by_rtcon_and_unbound_by_rtdis(tw
     assert urg_b()["extra"]["geometry"] == "configured"
     ns = f"/{two_systems}"
     rtshell("rtcon", f"{ns}/sensor/LRFCapture_URG0.rtc:LRF", f"{ns}/client/UrgB.rtc:LRF")
-    deadline = time.monotonic() + 15
-    while urg_b()["extra"]["geometry"] != "from LRF":  # asked at every scan once bound
-        assert time.monotonic() < deadline, urg_b()
-        time.sleep(0.2)
-    (lrf_port,) = [p for p in urg_b()["ports"] if p["name"] == "LRF"]
-    assert lrf_port["connectors"] == ["(another process) LRFInfo"]
-    _cryo_keeps_the_declared_service_and_names_the_one_bound_by_rtcon(tmp_path)
-    rtshell("rtdis", f"{ns}/sensor/LRFCapture_URG0.rtc:LRF", f"{ns}/client/UrgB.rtc:LRF")
+    try:  # the module's systems are shared: the binding goes whatever happens
+        deadline = time.monotonic() + 15
+        while urg_b()["extra"]["geometry"] != "from LRF":  # asked at every scan once bound
+            assert time.monotonic() < deadline, urg_b()
+            time.sleep(0.2)
+        (lrf_port,) = [p for p in urg_b()["ports"] if p["name"] == "LRF"]
+        assert lrf_port["connectors"] == ["(another process) LRFInfo"]
+        _cryo_keeps_the_declared_service_and_names_the_one_bound_by_rtcon(tmp_path)
+    finally:
+        rtshell("rtdis", f"{ns}/sensor/LRFCapture_URG0.rtc:LRF", f"{ns}/client/UrgB.rtc:LRF")
     (lrf_port,) = [p for p in urg_b()["ports"] if p["name"] == "LRF"]
     assert lrf_port["connectors"] == []
 
