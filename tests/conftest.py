@@ -224,13 +224,14 @@ _UNTRACKED = pytest.StashKey[set[str]]()
 
 
 # --- where the suite's CPU and wall time go (RTCPY_PROFILE=DIR pytest ...) --------------------------------------
-# Each process appends one JSON line per test to DIR/<worker>.jsonl: wall [s] from setup to teardown, the CPU
+# Each process appends one JSON line per test to DIR/<run>-<worker>.jsonl: wall [s] from setup to teardown, the CPU
 # [s] (user + sys) of the test process (every thread) and of the children it reaped in that time (the `rtcpy
 # run`, omniNames and peer processes it started: counted when waited for, so a module fixture's child lands
 # on the test whose teardown stops it), and idle = wall - CPU (real-time waits, or the other core's work).
 # The controller prints the totals per module at the end; `python -m tests.profile DIR` prints them again.
 
 PROFILE_ENV = "RTCPY_PROFILE"
+PROFILE_RUN_ENV = "RTCPY_PROFILE_RUN"  # (set by the controller: the files of one run)
 
 
 def _cpu(who: int) -> float:
@@ -253,8 +254,15 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> 
     worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
     line = {"id": item.nodeid, "wall": round(wall, 4), "self": round(own, 4), "children": round(children, 4)}
     Path(directory).mkdir(parents=True, exist_ok=True)
-    with Path(directory, f"{worker}.jsonl").open("a") as f:
+    with Path(directory, f"{os.environ.get(PROFILE_RUN_ENV, 'run')}-{worker}.jsonl").open("a") as f:
         f.write(json.dumps(line) + "\n")
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Under RTCPY_PROFILE the controller names this run (inherited by the workers it starts), so a directory
+    used again holds each run's files apart and the summary adds up this run only."""
+    if os.environ.get(PROFILE_ENV) and not hasattr(config, "workerinput"):
+        os.environ.setdefault(PROFILE_RUN_ENV, time.strftime("%Y%m%dT%H%M%S") + f"-{os.getpid()}")
 
 
 def pytest_terminal_summary(terminalreporter: Any, config: pytest.Config) -> None:
@@ -263,4 +271,4 @@ def pytest_terminal_summary(terminalreporter: Any, config: pytest.Config) -> Non
     if directory and not hasattr(config, "workerinput"):
         from .profile import load, per_module, table
 
-        terminalreporter.write_line(table(per_module(load(Path(directory)))))
+        terminalreporter.write_line(table(per_module(load(Path(directory), os.environ.get(PROFILE_RUN_ENV)))))

@@ -7,6 +7,7 @@ the test processes and of the processes they started, wall and idle (wall - CPU)
 from __future__ import annotations
 
 import json
+import math
 import sys
 from collections import defaultdict
 from pathlib import Path
@@ -14,14 +15,22 @@ from pathlib import Path
 MAX_LINE = 4096  # [bytes] a line of the profile (one test); longer lines are not ours and are skipped
 
 
-def load(directory: Path) -> list[dict[str, object]]:
-    """Every test line of every worker's file below `directory`."""
+def load(directory: Path, run: str | None = None) -> list[dict[str, object]]:
+    """Every test line of every worker's file below `directory` (of the run named `run`, else of every run).
+    A line that is too long, not JSON or without finite figures (a killed worker's last) is skipped."""
     rows = []
-    for path in sorted(directory.glob("*.jsonl")):
-        for line in path.read_text().splitlines():
-            if len(line) <= MAX_LINE:
-                row = json.loads(line)
-                if isinstance(row, dict) and {"id", "wall", "self", "children"} <= row.keys():
+    for path in sorted(directory.glob(f"{run}-*.jsonl" if run else "*.jsonl")):
+        with path.open(errors="replace") as f:
+            for line in f:
+                if len(line) > MAX_LINE:
+                    continue
+                try:
+                    row = json.loads(line)
+                    figures = ("wall", "self", "children")
+                    ok = isinstance(row, dict) and all(math.isfinite(float(row[k])) for k in figures)
+                except (ValueError, TypeError, KeyError):
+                    continue
+                if ok and "id" in row:
                     rows.append(row)
     return rows
 
