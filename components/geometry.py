@@ -60,6 +60,7 @@ import numpy as np
 
 __all__ = [
     "free_arc_length",
+    "free_arc_length_radii",
     "free_arc_lengths",
     "free_ray_lengths",
     "nearest_obstacles",
@@ -502,3 +503,44 @@ def free_arc_length(
         return math.inf
     sign = -1.0 if vx < 0 else 1.0
     return _one_arc(va * sign / speed, sign, ox, oy, r2, q, float(horizon))
+
+
+def free_arc_length_radii(
+    vx: float, va: float, obstacles: np.ndarray, body_radii: tuple[float, ...], horizon: float = math.inf
+) -> tuple[float, ...]:
+    """`free_arc_length` of one command for each of a few body radii, in one pass: the same values bit for bit
+    as one call per radius (the same elementwise operations, on a (k, N) array; a max does not depend on the
+    order), at about the numpy calls of one call (ObstacleMonitor asks for two or three radii each cycle)."""
+    vx, va = float(vx), float(va)
+    obs = np.asarray(obstacles, dtype=float).reshape(-1, 3)
+    k = len(body_radii)
+    if obs.shape[0] == 0:
+        return (math.inf,) * k
+    ox, oy = obs[:, 0], obs[:, 1]
+    big_r = np.add.outer(np.asarray(body_radii, dtype=float), obs[:, 2])
+    r2 = big_r * big_r
+    q = ox * ox + oy * oy
+    touching = (q <= r2).any(axis=1)  # already touching at that radius: 0 (see free_arc_lengths)
+    speed = abs(vx)
+    if speed < _STILL or abs(va) / _TIGHT > speed:  # pure rotation
+        return tuple(0.0 if t else math.inf for t in touching.tolist())
+    sign = -1.0 if vx < 0 else 1.0
+    kappa = va * sign / speed
+    half_q = (q - r2) / 2
+    w = half_q * kappa - oy
+    with np.errstate(invalid="ignore", divide="ignore"):
+        minus_g = (ox * sign + np.sqrt(r2 - w * w)) / half_q
+    least = np.fmax.reduce(minus_g, axis=1, initial=-math.inf).tolist()
+    limit = _g_limit_one(float(horizon), abs(kappa))
+    return tuple(
+        0.0 if t else _length_one(-m, limit, abs(kappa), float(horizon))
+        for t, m in zip(touching.tolist(), least, strict=True)
+    )
+
+
+def _length_one(least: float, limit: float, ka: float, horizon: float) -> float:
+    """The tail of `_one_arc`: s_free from the least g of the obstacles and the arc's g limit."""
+    if not least < limit:
+        return math.inf
+    s = _arc_length_one(least, ka)
+    return s if s <= horizon else math.inf

@@ -85,7 +85,7 @@ from rtcpy import ConfigModel, DataFlowComponent, InPort, OutPort, param
 from rtcpy_idl import IIS, RTC
 from rtcpy_idl.iis import State
 
-from .geometry import free_arc_length, stopping_distance
+from .geometry import free_arc_length, free_arc_length_radii, stopping_distance
 from .velocity import InputGuard, velocity_message
 
 __all__ = ["Decision", "MonitorStateMachine", "ObstacleMonitor", "release_hold"]
@@ -164,12 +164,13 @@ class MonitorStateMachine:
             self.stopped_at = None  # the wait for clearance starts again with good data
             return self._go(State.STOP, "stp", True, previous)
         d_stop = float(stopping_distance(vx, self.acceleration)) + self.space
-        self.s_free = free_arc_length(vx, va, obstacles, self.body_radius) if len(obstacles) else float("inf")
-        blocked = self.s_free <= d_stop or self._grazes(vx, va, obstacles, d_stop)
+        free = self._free_lengths(vx, va, obstacles, previous is State.AVOID)
+        self.s_free = free[0]
+        blocked = self.s_free <= d_stop or self._grazes(vx, va, obstacles, d_stop, free[1])
         near = self.s_free <= 2 * d_stop + self.interval_length
 
         if previous is State.AVOID:
-            if self._released(now, vx, va, obstacles, d_stop):
+            if self._released(now, vx, va, obstacles, d_stop, free[2]):
                 return self._go(State.RUNNING, "stp", False, previous)
             return self._go(State.AVOID, "avd", False, previous)
         if previous in STOPPED and self.stopped_at is not None:
@@ -186,7 +187,28 @@ class MonitorStateMachine:
             return self._go(State.NO_OBSTACLE, "stp", False, previous)
         return self._go(State.WARNING if near else State.RUNNING, "stp", False, previous)
 
-    def _grazes(self, vx: float, va: float, obstacles: np.ndarray, d_stop: float) -> bool:
+    def _free_lengths(
+        self, vx: float, va: float, obstacles: np.ndarray, avoiding: bool
+    ) -> tuple[float, float | None, float | None]:
+        """s_free [m] of the command at the body radius, at body_radius + keep_clear (`_grazes`; None when
+        keep_clear is 0) and at the release's roomy radius (`_released`; None unless AVOID and vx > 0), from one
+        pass over the obstacles (`free_arc_length_radii`: the values of one `free_arc_length` call each)."""
+        if len(obstacles) == 0:
+            inf = float("inf")
+            return inf, inf, inf
+        radii = [self.body_radius]
+        graze = self.keep_clear > 0
+        if graze:
+            radii.append(self.body_radius + self.keep_clear)
+        roomy = avoiding and vx > 0
+        if roomy:
+            radii.append(self.body_radius + max(self.space, self.keep_clear))
+        lengths = free_arc_length_radii(vx, va, obstacles, tuple(radii))
+        return lengths[0], lengths[1] if graze else None, lengths[-1] if roomy else None
+
+    def _grazes(
+        self, vx: float, va: float, obstacles: np.ndarray, d_stop: float, free: float | None = None
+    ) -> bool:
         """Extension keep_clear (0: never, the seed's rule): whether the command's arc comes within body_radius +
         keep_clear + r of an obstacle within the stopping distance d_stop, so that the robot would pass it closer
         than keep_clear: such an arc counts as blocked (STOP, WAITING, then the avoid side steers round with its
@@ -194,15 +216,20 @@ class MonitorStateMachine:
         or a post with only the body's clearance (issue 14: 0.077 m beside an off-centre doorway)."""
         if self.keep_clear <= 0 or len(obstacles) == 0:
             return False
-        return free_arc_length(vx, va, obstacles, self.body_radius + self.keep_clear) <= d_stop
+        if free is None:  # (not computed by `_free_lengths`)
+            free = free_arc_length(vx, va, obstacles, self.body_radius + self.keep_clear)
+        return free <= d_stop
 
-    def _released(self, now: float, vx: float, va: float, obstacles: np.ndarray, d_stop: float) -> bool:
+    def _released(
+        self, now: float, vx: float, va: float, obstacles: np.ndarray, d_stop: float, free: float | None = None
+    ) -> bool:
         """AVOID hands back to RUNNING (module docstring, "leaving AVOID") when the command goes forward, its arc
         is free beyond the warning horizon 2·d_stop + interval_length with `space` (or keep_clear, the larger)
         kept around the body too (contact at body_radius + max(space, keep_clear) + r), and that has held for
         `release_hold` (interval_length / vx, at most RELEASE_HOLD_MAX)."""
         roomy = self.body_radius + max(self.space, self.keep_clear)  # (so a robot released is not grazing)
-        free = free_arc_length(vx, va, obstacles, roomy) if vx > 0 and len(obstacles) else float("inf")
+        if free is None:  # (not computed by `_free_lengths`)
+            free = free_arc_length(vx, va, obstacles, roomy) if vx > 0 and len(obstacles) else float("inf")
         if vx <= 0 or free <= 2 * d_stop + self.interval_length:  # a pure rotation says nothing of the path
             self.clear_since = None
             return False
