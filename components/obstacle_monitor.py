@@ -206,9 +206,7 @@ class MonitorStateMachine:
         lengths = free_arc_length_radii(vx, va, obstacles, tuple(radii))
         return lengths[0], lengths[1] if graze else None, lengths[-1] if roomy else None
 
-    def _grazes(
-        self, vx: float, va: float, obstacles: np.ndarray, d_stop: float, free: float | None = None
-    ) -> bool:
+    def _grazes(self, vx: float, va: float, obstacles: np.ndarray, d_stop: float, free: float | None = None) -> bool:
         """Extension keep_clear (0: never, the seed's rule): whether the command's arc comes within body_radius +
         keep_clear + r of an obstacle within the stopping distance d_stop, so that the robot would pass it closer
         than keep_clear: such an arc counts as blocked (STOP, WAITING, then the avoid side steers round with its
