@@ -311,6 +311,7 @@ class LRFCapture_URG(DataFlowComponent):
         self._reader = scip.FrameReader()
         self._intake = Intake()
         self._polling = False
+        self._drained = False  # the last read took all the reader held (`_receive`): no need to yield after it
         self._port = ""
         self._scan_request = b""  # the MD (or GD) line sent, without LF: what every scan's echo must repeat
         self._opened_as = ""  # device_port (expanded) when the device now open was opened
@@ -465,9 +466,11 @@ class LRFCapture_URG(DataFlowComponent):
     async def _receive(self, reader: asyncio.StreamReader, timeout: float, waiting_for: str) -> bool:
         """Read once and feed the frame reader what the intake admits, READ_SIZE bytes at a time (the answers
         of each piece counted before the next); False at the device's EOF."""
-        data = await self._read(reader, timeout, waiting_for, self._intake.read_size())
+        size = self._intake.read_size()
+        data = await self._read(reader, timeout, waiting_for, size)
         if not data:
             return False
+        self._drained = len(data) < size  # StreamReader.read(n) returns all it holds when that is under n
         now = asyncio.get_running_loop().time()
         intake, frames = self._intake, self._reader
         for i in range(0, len(data), READ_SIZE):
@@ -673,7 +676,8 @@ class LRFCapture_URG(DataFlowComponent):
             if not received:
                 raise ConnectionResetError("device closed the connection")
             self._take_frames(unwrap)
-            await asyncio.sleep(0)  # read() does not yield while bytes are buffered: a flood must not starve the loop
+            if not self._drained:  # read() does not yield while bytes are buffered: a flood must not starve the
+                await asyncio.sleep(0)  # loop; once the reader is drained, the next read waits (and yields) anyway
 
     def _host_stall(self, gap: float) -> None:
         """Count and say a gap without scans that holds a stall of this process (module docstring)."""

@@ -91,3 +91,38 @@ def test_a_step_makes_one_pass_over_the_obstacles(monkeypatch: pytest.MonkeyPatc
     assert states == [State.STOP, State.WAITING, State.AVOID]
     assert m.step(0.4, (0.5, 0.0), box, 0.4, 0.4).state is State.AVOID
     assert calls == {"batch": 4, "single": 0}
+
+
+def test_the_virtual_loop_polls_the_selector_once_per_jump_not_per_round(tmp_path, monkeypatch) -> None:
+    """The default system for 5 virtual seconds (200 cycles) through `rtcpy run`: the loop's rounds and its real
+    polls (epoll_wait) counted. Before: 7 rounds a cycle, each polling the selector; the URG reader yielded once
+    more after every scan (sleep(0)) though its reader was drained. Now at most 6 rounds and 3 polls a cycle
+    (the jumps, and every 16th round with callbacks ready)."""
+    import asyncio.base_events as base_events
+    import os
+    import selectors
+
+    from rtcpy.cli import main
+
+    counts = {"rounds": 0, "polls": 0}
+    run_once, select = base_events.BaseEventLoop._run_once, selectors.DefaultSelector.select  # type: ignore[attr-defined]
+
+    def counted_round(self: Any) -> Any:
+        counts["rounds"] += 1
+        return run_once(self)
+
+    def counted_poll(self: Any, timeout: Any = None) -> Any:
+        counts["polls"] += 1
+        return select(self, timeout)
+
+    monkeypatch.setattr(base_events.BaseEventLoop, "_run_once", counted_round)
+    monkeypatch.setattr(selectors.DefaultSelector, "select", counted_poll)
+    monkeypatch.setenv("RTCPY_CONTROL_DIR", str(tmp_path / "ctl"))
+    device = f"mem:{tmp_path.name}"
+    root = os.path.join(os.path.dirname(__file__), "..")
+    args = ["run", os.path.join(root, "systems", "avoid.yaml"), "--headless", "--clock", "virtual", "--duration", "5",
+            "--set", f"Simulator0.urg_device={device}", "--set", f"LRFCapture_URG0.device_port={device}"]  # fmt: skip
+    assert main(args) == 0
+    cycles = 200
+    assert counts["rounds"] <= 6.1 * cycles, counts
+    assert counts["polls"] <= 3 * cycles, counts

@@ -34,6 +34,7 @@ from typing import Any, TypeVar
 
 T = TypeVar("T")
 
+_POLL_EVERY = 16  # rounds with callbacks ready between two real polls of the selector (`_AutojumpSelector`)
 _HOLD_POLL = 0.05  # [s] of real time between two looks while held (a worker's wake-up ends the wait at once)
 
 __all__ = ["VirtualClockEventLoop", "run", "timestamp"]
@@ -45,6 +46,7 @@ class _AutojumpSelector(selectors.BaseSelector):
     def __init__(self, loop: VirtualClockEventLoop) -> None:
         self._inner = selectors.DefaultSelector()
         self._loop = loop
+        self._ready_rounds = 0  # rounds with callbacks ready since the last real poll (`select`)
 
     def register(self, fileobj: Any, events: int, data: Any = None) -> selectors.SelectorKey:
         return self._inner.register(fileobj, events, data)
@@ -62,6 +64,14 @@ class _AutojumpSelector(selectors.BaseSelector):
         self._inner.close()
 
     def select(self, timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
+        # timeout 0: callbacks are ready, the loop only polls. Virtual time moves only at a jump, and every jump
+        # polls first (below): skipping the poll of a round with callbacks ready delays no I/O by any virtual
+        # time, only by a few rounds at the same instant. Every _POLL_EVERY-th such round still polls, so a loop
+        # that is always ready (a task yielding with sleep(0) for ever) still serves its sockets.
+        if timeout is not None and timeout <= 0 and self._ready_rounds < _POLL_EVERY:
+            self._ready_rounds += 1
+            return []
+        self._ready_rounds = 0
         if timeout is None or timeout <= 0:
             return self._inner.select(timeout)
         if self._loop._holds:  # work outside the loop is running: wait for it, time stands still
