@@ -389,6 +389,19 @@ class World(_Strict):
             self.__dict__["_beams_cache"] = (offsets, beams)
         return beams
 
+    def _directions(self, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """cos and sin of the beams' angles (read-only), reused while the very same angles come again, bit for
+        bit (their bytes compared: −0.0 is not 0.0): a robot standing or driving straight keeps its heading, and
+        so its scan's angles (63 % of the default run's scans); 2 × 1081 cosines cost ~10 µs, the comparison 1."""
+        key = angles.tobytes()
+        cached: tuple[bytes, np.ndarray, np.ndarray] | None = self.__dict__.get("_directions_cache")
+        if cached is not None and cached[0] == key:
+            return cached[1], cached[2]
+        dx, dy = np.cos(angles), np.sin(angles)
+        dx.flags.writeable = dy.flags.writeable = False
+        self.__dict__["_directions_cache"] = (key, dx, dy)
+        return dx, dy
+
     def scan_cost(self, origin: tuple[float, float], angles: np.ndarray, t: float, max_range: float) -> int:
         """How many beam-object tests `ray_cast` does for this scan (the measure of its cost)."""
         ox, oy = origin
@@ -413,7 +426,7 @@ class World(_Strict):
             return _cast_all_pairs(ox, oy, angles, segs, circles, max_range)
         beams = self._beams(angles)
         if objects <= _FEW_OBJECTS and beams.in_order:  # a scan in a room: each object on its beams
-            return _cast_room(ox, oy, angles, beams.step, segs, circles, max_range)
+            return _cast_room(ox, oy, angles, beams.step, segs, circles, max_range, self._directions(angles))
         segs, circles = self._visible(ox, oy, t, max_range)
         order = beams.order
         dx, dy = np.cos(angles[order]), np.sin(angles[order])  # of the angles as given, not their mod 2π
@@ -501,7 +514,14 @@ def _room_spans(first: float, width: float, step: float, n: int) -> list[tuple[i
 
 
 def _cast_room(
-    ox: float, oy: float, angles: np.ndarray, step: float, segs: np.ndarray, circles: np.ndarray, max_range: float
+    ox: float,
+    oy: float,
+    angles: np.ndarray,
+    step: float,
+    segs: np.ndarray,
+    circles: np.ndarray,
+    max_range: float,
+    directions: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """`World.ray_cast` of an evenly spaced scan (beam k at angles[0] + k·step) among a few objects: each object
     on the beams of its interval only, as a slice, so a room of walls costs about one test per beam and a
@@ -513,8 +533,9 @@ def _cast_room(
     outside to `_INNER` inside), and every beam of an object seen edge-on, from very near or very far (distance
     below 1e-4 of its extent: rounding could flip a test), are tested in full. So the answer is
     `_cast_all_pairs`'s. The per-object work is plain Python on floats (a handful of operations, the ranges by
-    `_room_spans`); numpy runs only on the beams' slices."""
-    dx, dy = np.cos(angles), np.sin(angles)
+    `_room_spans`); numpy runs only on the beams' slices. `directions`: cos and sin of `angles`, if known
+    (`World._directions`)."""
+    dx, dy = (np.cos(angles), np.sin(angles)) if directions is None else directions
     best = np.full(len(angles), np.inf)
     ref, n = float(angles[0]), len(angles)
     atan2, hypot, pi = math.atan2, math.hypot, math.pi

@@ -5,6 +5,7 @@ the one-pass and one-slice-per-object casts agree bit for bit (the replay and th
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -85,3 +86,35 @@ class _Minimum:
 
     def __call__(self, *args: object, **kwargs: object) -> object:
         return self._ufunc(*args, **kwargs)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    wall_list=walls,
+    post_list=posts,
+    headings=st.lists(st.sampled_from([0.0, -0.0, 0.3, 0.3 + 1e-15, -2.0, math.pi]), min_size=1, max_size=8),
+    ox=coord,
+    oy=coord,
+)
+def test_a_scan_whose_angles_come_again_casts_as_afresh(wall_list, post_list, headings, ox, oy) -> None:
+    """Issue 13 (V7): the cosines of a scan's angles are kept while the very same angles come again (a heading
+    held); every scan of a sequence of headings (repeats, −0.0 beside 0.0, a heading one ulp off) is the scan of
+    a fresh world bit for bit, and the cosines are computed only when the angles' bytes change."""
+    w = _world(wall_list, post_list)
+    computed = []
+    real = World._directions
+
+    def counted(self: World, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self is w and self.__dict__.get("_directions_cache", (b"",))[0] != angles.tobytes():
+            computed.append(1)
+        return real(self, angles)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(World, "_directions", counted)
+        for heading in headings:
+            angles = heading + ANGLES
+            ours = w.ray_cast((ox, oy), angles, 0.0, 30.0)
+            fresh = _world(wall_list, post_list).ray_cast((ox, oy), angles, 0.0, 30.0)
+            assert np.array_equal(ours, fresh) and np.array_equal(np.signbit(ours), np.signbit(fresh))
+    changes = 1 + sum((a + ANGLES).tobytes() != (b + ANGLES).tobytes() for a, b in itertools.pairwise(headings))
+    assert len(computed) <= changes
