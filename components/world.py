@@ -371,11 +371,22 @@ class World(_Strict):
         half = np.where(d > circles[:, 2], np.arcsin(np.minimum(circles[:, 2] / np.maximum(d, 1e-12), 1.0)), math.pi)
         return np.arctan2(circles[:, 1] - oy, circles[:, 0] - ox) - half, 2 * half
 
-    def _beams(self, angles: np.ndarray) -> _Beams:
+    def _beams(self, angles: np.ndarray, key: bytes | None = None) -> _Beams:
         """`_Beams(angles)`, reused from the previous scan when these are the same offsets from their first angle
         within 1e-12 rad (a URG's scan, turned with the robot: its sort and spacing need not be found again).
         Only evenly spaced sets spanning less than 2π are kept, so the offsets' rounding cannot reorder a beam
-        across the 0/2π cut; 1e-12 rad is far below the intervals' margin (_ANGLE_EPS)."""
+        across the 0/2π cut; 1e-12 rad is far below the intervals' margin (_ANGLE_EPS). The very same angles
+        as the last call (`key`, their bytes) give the last answer at once (a held heading)."""
+        key = angles.tobytes() if key is None else key
+        last: tuple[bytes, _Beams] | None = self.__dict__.get("_beams_last")
+        if last is not None and last[0] == key:
+            return last[1]
+        beams = self._new_beams(angles)
+        self.__dict__["_beams_last"] = (key, beams)
+        return beams
+
+    def _new_beams(self, angles: np.ndarray) -> _Beams:
+        """`_beams` of angles other than the last call's."""
         offsets = angles - angles[0] if len(angles) else angles
         cached: tuple[np.ndarray, _Beams] | None = self.__dict__.get("_beams_cache")
         if (
@@ -389,11 +400,12 @@ class World(_Strict):
             self.__dict__["_beams_cache"] = (offsets, beams)
         return beams
 
-    def _directions(self, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _directions(self, angles: np.ndarray, key: bytes | None = None) -> tuple[np.ndarray, np.ndarray]:
         """cos and sin of the beams' angles (read-only), reused while the very same angles come again, bit for
         bit (their bytes compared: −0.0 is not 0.0): a robot standing or driving straight keeps its heading, and
-        so its scan's angles (63 % of the default run's scans); 2 × 1081 cosines cost ~10 µs, the comparison 1."""
-        key = angles.tobytes()
+        so its scan's angles (63 % of the default run's scans); 2 × 1081 cosines cost ~10 µs, the comparison 1.
+        `key`: the angles' bytes, if known."""
+        key = angles.tobytes() if key is None else key
         cached: tuple[bytes, np.ndarray, np.ndarray] | None = self.__dict__.get("_directions_cache")
         if cached is not None and cached[0] == key:
             return cached[1], cached[2]
@@ -424,9 +436,10 @@ class World(_Strict):
         objects = len(segs) + len(circles)
         if len(angles) * objects <= _DENSE_PAIRS:  # a few objects or beams: every pair, no index
             return _cast_all_pairs(ox, oy, angles, segs, circles, max_range)
-        beams = self._beams(angles)
+        key = angles.tobytes()
+        beams = self._beams(angles, key)
         if objects <= _FEW_OBJECTS and beams.in_order:  # a scan in a room: each object on its beams
-            return _cast_room(ox, oy, angles, beams.step, segs, circles, max_range, self._directions(angles))
+            return _cast_room(ox, oy, angles, beams.step, segs, circles, max_range, self._directions(angles, key))
         segs, circles = self._visible(ox, oy, t, max_range)
         order = beams.order
         dx, dy = np.cos(angles[order]), np.sin(angles[order])  # of the angles as given, not their mod 2π

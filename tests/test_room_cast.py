@@ -104,10 +104,10 @@ def test_a_scan_whose_angles_come_again_casts_as_afresh(wall_list, post_list, he
     computed = []
     real = World._directions
 
-    def counted(self: World, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def counted(self: World, angles: np.ndarray, key: bytes | None = None) -> tuple[np.ndarray, np.ndarray]:
         if self is w and self.__dict__.get("_directions_cache", (b"",))[0] != angles.tobytes():
             computed.append(1)
-        return real(self, angles)
+        return real(self, angles, key)
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(World, "_directions", counted)
