@@ -14,7 +14,8 @@ turning circles: the window reaches v = 0) are timed too, ours only (the loop's 
 
 Before and after a change: with RTCPY_BENCH_BEFORE=<git revision> (e.g. main), the components of that revision
 are loaded beside this tree's and each scene's plan_velocity is timed for both, interleaved round by round
-(the least of 15 rounds of 20 calls each), their plans checked equal, and the ratio printed.
+(the least of 15 rounds of 20 calls each), their plans checked equal, and the ratio printed; the bench exits non-zero
+when a plan differs. The revision must name a commit (never taken as an option).
 """
 
 from __future__ import annotations
@@ -180,8 +181,15 @@ ARCHIVE_LIMIT = 20_000_000  # [bytes] the components/ of a revision, at most (be
 def _components_of(revision: str, into: str) -> ModuleType:
     """obstacle_avoidance of `revision`'s components/, unpacked into the directory `into` as the package
     before_components (so that it imports its own geometry and velocity)."""
+    commit = subprocess.run(  # a revision, never an option (a value like --output=PATH)
+        ["git", "-C", str(ROOT), "rev-parse", "--verify", "--quiet", "--end-of-options", f"{revision}^{{commit}}"],
+        capture_output=True, text=True, timeout=60,
+    )
+    if commit.returncode != 0:
+        raise ValueError(f"RTCPY_BENCH_BEFORE={revision!r} names no commit of this repository")
     archive = subprocess.run(
-        ["git", "-C", str(ROOT), "archive", revision, "components"], capture_output=True, check=True, timeout=60
+        ["git", "-C", str(ROOT), "archive", commit.stdout.strip(), "components"],
+        capture_output=True, check=True, timeout=60,
     ).stdout
     if len(archive) > ARCHIVE_LIMIT:
         raise ValueError(f"components/ of {revision} is {len(archive)} bytes, over {ARCHIVE_LIMIT}")
@@ -208,9 +216,10 @@ def _interleaved(fns: tuple[Callable[[], object], ...], rounds: int = 15, number
     return best
 
 
-def bench_before(revision: str) -> None:
+def bench_before(revision: str) -> bool:
     """plan_velocity of `revision` against this tree's on each scene class, moving and from standstill: the
-    same plan, and the times side by side (module docstring)."""
+    same plan, and the times side by side (module docstring). False when some plan differs."""
+    differ = False
     into = tempfile.mkdtemp(prefix="rtcpy-bench-before-")
     try:
         before = _components_of(revision, into)
@@ -221,6 +230,7 @@ def bench_before(revision: str) -> None:
                 old = before.plan_velocity(0.4, 0.0, obstacles, p_before, last=last, dt=DT)
                 new = plan_velocity(0.4, 0.0, obstacles, P, last=last, dt=DT)
                 same = (old.vx, old.va, old.kind, old.heading) == (new.vx, new.va, new.kind, new.heading)
+                differ |= not same
                 t_old, t_new = _interleaved(
                     (
                         lambda o=obstacles, w=last: before.plan_velocity(0.4, 0.0, o, p_before, last=w, dt=DT),
@@ -235,11 +245,13 @@ def bench_before(revision: str) -> None:
         shutil.rmtree(into)  # (made above)
         for module in [m for m in sys.modules if m.split(".")[0] == "before_components"]:
             del sys.modules[module]
+    return not differ
 
 
 def run() -> dict[str, float]:
     if os.environ.get("RTCPY_BENCH_BEFORE"):
-        bench_before(os.environ["RTCPY_BENCH_BEFORE"])
+        if not bench_before(os.environ["RTCPY_BENCH_BEFORE"]):
+            raise SystemExit("dwa: PLANS DIFFER from RTCPY_BENCH_BEFORE's (above)")
         print()
     figures: dict[str, float] = {}
     print("dwa: plan_velocity (400 samples, 3 s horizon) vs the loop DWA, CPU time, per scene class")
