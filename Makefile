@@ -21,11 +21,16 @@ $(VENV)/.installed-test: pyproject.toml $(LINKED) | $(VENV)/bin/python
 	$(PY) -m pip install -q -e '.[test,corba,record]' $(EDITABLE)
 	touch $@ $(VENV)/.installed-run
 
-.PHONY: run test lint bench
+.PHONY: run test lint lint-installed bench
 run: $(VENV)/.installed-run
 	$(VENV)/bin/rtcpy run systems/avoid.yaml $(ARGS)
 
 lint: $(VENV)/.installed-test
+	@$(MAKE) --no-print-directory lint-installed
+
+# the lint on the installed venv, without looking at the install stamp again (`test` runs it beside pytest,
+# whose imports may write __pycache__ into the linked directories: no reinstall in the middle of the tests)
+lint-installed:
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy -p rtcpy -p rtcpy_idl -p rtcpy_components
 
@@ -36,7 +41,7 @@ lint: $(VENV)/.installed-test
 PYTEST := $(PY) -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder
 test: $(VENV)/.installed-test
 	@log=$$(mktemp); trap 'rm -f "$$log"' EXIT; \
-	$(MAKE) --no-print-directory lint >"$$log" 2>&1 & lint=$$!; \
+	$(MAKE) --no-print-directory lint-installed >"$$log" 2>&1 & lint=$$!; \
 	$(PYTEST); tests=$$?; \
 	wait $$lint; linted=$$?; cat "$$log"; \
 	[ $$linted -eq 0 ] || echo "make test: the lint failed (above)"; \
