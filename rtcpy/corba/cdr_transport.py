@@ -303,8 +303,14 @@ class _LazyBuffer(Buffer):
     servant: Any  # the InPortCdr servant whose backlog feeds this buffer (set right after construction)
 
     def _take_in(self) -> None:
-        if self.servant.backlog:  # read without the lock: a put racing this look is taken at the next one
-            self.servant.drain(scheduled=False)
+        """A look takes the backlog in, unless it comes from inside a drain (a listener or an observer of the
+        port, fired as the drain puts its batch): a second drain would store data newer than the rest of the
+        batch ahead of it. Such a look sees what the batch has put so far, as an OpenRTM listener fired in
+        put sees its buffer; what arrived meanwhile is taken in by the drain the put asked for, or the next
+        look."""
+        servant = self.servant
+        if servant.backlog and not servant.draining:  # read without the lock: a racing put is taken next time
+            servant.drain(scheduled=False)
 
     def __len__(self) -> int:
         self._take_in()
@@ -477,6 +483,7 @@ def make_inport_servant() -> Any:
             self.lock = threading.Condition()  # the backlog, its size and `woken` together; a drain notifies
             self.woken = False  # a drain is scheduled on the loop and has not started yet
             self.in_flight = 0  # data a drain took from the backlog and has not yet put into the buffer
+            self.draining = False  # on the loop only: a drain is putting its batch (a look then takes nothing in)
             self.closed = False  # the buffer closed: a put is refused rather than left in the backlog
             self.fates = {"overwritten": 0, "dropped": 0, "timeouts": 0}  # counted here, into the stats at a drain
             self.refusals: RefusalLog | None = None  # made at attach, named after the connector
@@ -490,7 +497,10 @@ def make_inport_servant() -> Any:
         def drain(self, scheduled: bool = True) -> None:
             """On the loop: everything the ORB threads have put so far, in order, into the buffer, each with
             the arrival number its put took (fan-in reads stay in arrival order however late the drain).
-            `scheduled`: run by the wake-up an ORB thread asked for (it ends `woken`), not by a reader's look."""
+            `scheduled`: run by the wake-up an ORB thread asked for (it ends `woken`), not by a reader's look.
+            `draining` is set while the batch goes in: a listener or observer looking at the port (`_take_in`)
+            then starts no second drain, and `in_flight` counts down one per datum stored (buffer + in flight
+            + backlog stays every datum not yet read, which `_wanted` compares with the buffer's length)."""
             with self.lock:
                 if scheduled:
                     self.woken = False
@@ -501,14 +511,17 @@ def make_inport_servant() -> Any:
                 fates, self.fates = self.fates, dict.fromkeys(self.fates, 0)
                 self.lock.notify_all()  # puts waiting under full_policy block
             buffer, connector = self.buffer, self.connector
+            self.draining = True
             try:
                 if buffer is not None and connector is not None:
                     self._fold(fates, connector)
                     for value, _, arrival in taken:
+                        self.in_flight -= 1  # before the put: its listeners see this datum in the buffer
                         if Buffer.put(buffer, value):
                             _restamp(buffer, value, arrival)
             finally:
                 self.in_flight = 0
+                self.draining = False
 
         @staticmethod
         def _fold(fates: dict[str, int], connector: Connector) -> None:

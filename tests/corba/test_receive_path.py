@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -186,6 +187,42 @@ async def _fan_in() -> list[int]:
     conn.close()
     local.close()
     return values
+
+
+@pytest.mark.parametrize("looker", ["listener", "observer"])
+def test_a_listener_looking_at_its_port_during_a_drain_keeps_the_arrival_order(looker: str) -> None:
+    """Issue 10's probe: an ON_RECEIVED listener calls is_new() (a look, which takes the backlog in) while the
+    drain puts its batch 0 1 2 3, and an ORB thread's put of 99 lands during that drain. The look must not
+    start a second drain that stores 99 ahead of 1 2 3 (it did: [0, 99, 1, 2, 3]), and the count of data the
+    drain still holds stays exact (buffer + in flight = the batch) through the whole batch."""
+    with transports_kept():
+        got = asyncio.run(_looked_at(looker))
+    assert got["values"] == [0, 1, 2, 3, 99], got
+    assert got["held"] == [4, 4, 4, 4, 5], got  # the 5th: 99's own drain (the batch 0..3 already in the buffer)
+    assert got["delivered"] == 5 and got["read"] == 5
+
+
+async def _looked_at(looker: str) -> dict[str, Any]:
+    c = Longs("Longs0")
+    conn, servant = inport_rig(c, {"dataport.buffer.length": 8})
+    held: list[int] = []
+
+    def look(value: Any) -> None:
+        held.append(servant.in_flight + len(servant.buffer._items))
+        if value.data == 0:
+            put_from_a_thread(servant, [99])  # lands in the backlog while the drain of 0..3 runs
+        c.inp.is_new()
+
+    if looker == "listener":
+        c.inp.add_listener(Listener.ON_RECEIVED, lambda _, value: look(value))
+    else:
+        c.inp.observe(look)
+    put_from_a_thread(servant, range(4))
+    await settle()
+    values = received(c.inp)
+    got = {"values": values, "held": held, "delivered": conn.stats.delivered, "read": conn.stats.read}
+    conn.close()
+    return got
 
 
 def test_a_closed_connector_counts_its_backlog_lost_and_refuses_later_puts() -> None:
