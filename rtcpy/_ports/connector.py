@@ -124,6 +124,15 @@ class Connector:
     def blocked(self) -> int:
         return self.in_half.buffer.blocked if self.in_half is not None else 0
 
+    def counters(self) -> dict[str, int]:
+        """The stats as of now, by name [data]: every reader of a connector's counters goes through here
+        (describe → ``rtcpy cat``, the view, the CORBA ConnectorProfile; the run's report). A buffer fed by
+        another process (corba_cdr) first takes in what its ORB threads answered PORT_OK for, as it does at
+        any count of its data; otherwise delivered would lag the puts until the reader's next look."""
+        if self.in_half is not None:
+            len(self.in_half)  # the look that takes a backlog in (cdr_transport._LazyBuffer); else only a count
+        return self.stats.as_dict()
+
     def close(self, reason: str = "") -> None:
         """End the connection: the halves stop, what was on its way is counted, the ports forget it."""
         if self.closed:
@@ -152,7 +161,7 @@ class Connector:
             "pending": self.pending,
             "blocked": self.blocked,
             "buffered": self.buffered,
-            "stats": self.stats.as_dict(),
+            "stats": self.counters(),
         }
 
     def __repr__(self) -> str:

@@ -158,7 +158,7 @@ class System:
     def connector_report(self) -> dict[str, dict[str, Any]]:
         """Every connector of the run by id (closed ones too): name, ends, counters, and whether it is open."""
         return {
-            c.id: {"name": c.name, "from": c.source, "to": c.target, "open": not c.closed, "stats": c.stats.as_dict()}
+            c.id: {"name": c.name, "from": c.source, "to": c.target, "open": not c.closed, "stats": c.counters()}
             for c in (*self.closed_connectors, *self.connectors)
         }
 

@@ -225,6 +225,32 @@ async def _looked_at(looker: str) -> dict[str, Any]:
     return got
 
 
+def test_every_reader_of_the_counters_takes_the_backlog_in_first() -> None:
+    """Five puts answered PORT_OK, nobody reads and nobody waits (no wake-up): the report (report.json's
+    connectors) says delivered 5 as describe() does (it said 0 while describe said buffered 5, delivered 5)."""
+    with transports_kept():
+        got = asyncio.run(_unread())
+    assert got["report"]["delivered"] == 5 and got["report"]["read"] == 0, got
+    assert got["described"]["buffered"] == 5 and got["described"]["stats"] == got["report"], got
+    assert got["backlog"] == 0
+
+
+async def _unread() -> dict[str, Any]:
+    from rtcpy._system.build import System
+
+    c = Longs("Longs0")
+    conn, servant = inport_rig(c, {"dataport.buffer.length": 8})
+    assert put_from_a_thread(servant, range(5)) == ["PORT_OK"] * 5
+    await settle()
+    system = System(spec=None, source=None, base_dir=ROOT, components={}, contexts={}, activation_order=[],  # type: ignore[arg-type]
+                    connectors=[conn])  # fmt: skip
+    report = system.connector_report()[conn.id]["stats"]
+    backlog = len(servant.backlog)
+    described = conn.describe()
+    conn.close()
+    return {"report": report, "described": described, "backlog": backlog}
+
+
 def test_a_closed_connector_counts_its_backlog_lost_and_refuses_later_puts() -> None:
     with transports_kept():
         got = asyncio.run(_closed())
