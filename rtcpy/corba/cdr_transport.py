@@ -566,7 +566,10 @@ def make_inport_servant() -> Any:
             """Under the lock, with the backlog full (the loop stalled): room by the connector's full policy
             (openrtm-wire.md §6.4), or the PortStatus name of the refusal. overwrite drops the oldest (PORT_OK,
             as OpenRTM's default); do_nothing refuses the new one (BUFFER_FULL); block waits up to
-            write_timeout [s] for a drain (BUFFER_TIMEOUT)."""
+            write_timeout [s] for a drain (BUFFER_TIMEOUT). A put waiting when the connector closes is woken
+            by `close_backlog`, which empties the backlog: the wait ends with room, and `_append` answers
+            PORT_ERROR (closed), not counted a timeout. (A check of `closed` in the wait was dead: the backlog
+            is never full once closed; removed.)"""
             if policy.full_policy == "overwrite":
                 while self.backlog and self._full(size):
                     dropped = self.backlog.popleft()[1]
@@ -579,7 +582,7 @@ def make_inport_servant() -> Any:
             deadline = time.monotonic() + policy.write_timeout
             while self._full(size):  # a drain empties the backlog and notifies
                 left = deadline - time.monotonic()
-                if left <= 0 or self.closed:
+                if left <= 0:
                     self.fates["timeouts"] += 1
                     return "BUFFER_TIMEOUT"
                 self.lock.wait(left)

@@ -8,6 +8,7 @@ import contextlib
 import logging
 import struct
 import threading
+import time
 from collections.abc import Iterable, Iterator
 from typing import Any
 
@@ -238,6 +239,41 @@ async def _blocked() -> dict[str, Any]:
     await settle()
     got = {"status": status, "values": received(c.inp)}
     conn.close()
+    return got
+
+
+def test_a_put_blocked_when_the_connector_closes_answers_port_error_at_once() -> None:
+    """full_policy block, a write.timeout of 60 s: a put waiting for room when the connector closes is woken by
+    the close (which empties the backlog: its datum closed_lost) and answers PORT_ERROR, as every put after the
+    close; it is not counted a timeout (the room came, the connector did not stay). `_make_room` needs no check
+    of `closed` for this (it had one that no put could reach: the backlog is empty once closed)."""
+    with transports_kept():
+        got = asyncio.run(_closed_while_blocked())
+    assert got == {"waited": True, "status": "PORT_ERROR", "woken": True, "timeouts": 0, "closed_lost": 1}, got
+
+
+async def _closed_while_blocked() -> dict[str, Any]:
+    from rtcpy.corba import cdr_transport
+
+    cdr_transport.RECEIVE_BACKLOG = 1
+    c = Longs("Longs0")
+    props = {"dataport.buffer.write.full_policy": "block", "dataport.buffer.write.timeout": 60}
+    conn, servant = inport_rig(c, props)
+    assert put_from_a_thread(servant, [0]) == ["PORT_OK"]  # the backlog full; its drain waits for the loop
+    status: list[str] = []
+    t = threading.Thread(target=lambda: status.append(str(servant.put(long_body(1)))))
+    t.start()
+    waited = False
+    for _ in range(10_000):  # the loop stays blocked until the put waits on the backlog's condition
+        with servant.lock:
+            waited = bool(servant.lock._waiters)  # type: ignore[attr-defined]
+        if waited:
+            break
+        time.sleep(0.001)
+    conn.close()
+    t.join(30)
+    got = {"waited": waited, "status": status[0] if status else None, "woken": not t.is_alive(), "timeouts": conn.stats.timeouts,
+           "closed_lost": conn.stats.closed_lost}  # fmt: skip
     return got
 
 
