@@ -272,9 +272,13 @@ async def _closed_while_blocked() -> dict[str, Any]:
         time.sleep(0.001)
     conn.close()
     t.join(30)
-    got = {"waited": waited, "status": status[0] if status else None, "woken": not t.is_alive(), "timeouts": conn.stats.timeouts,
-           "closed_lost": conn.stats.closed_lost}  # fmt: skip
-    return got
+    return {
+        "waited": waited,
+        "status": status[0] if status else None,
+        "woken": not t.is_alive(),
+        "timeouts": conn.stats.timeouts,
+        "closed_lost": conn.stats.closed_lost,
+    }
 
 
 def test_puts_after_the_loop_has_closed_answer_port_error() -> None:
