@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -186,6 +187,68 @@ async def _fan_in() -> list[int]:
     conn.close()
     local.close()
     return values
+
+
+@pytest.mark.parametrize("looker", ["listener", "observer"])
+def test_a_listener_looking_at_its_port_during_a_drain_keeps_the_arrival_order(looker: str) -> None:
+    """Issue 10's probe: an ON_RECEIVED listener calls is_new() (a look, which takes the backlog in) while the
+    drain puts its batch 0 1 2 3, and an ORB thread's put of 99 lands during that drain. The look must not
+    start a second drain that stores 99 ahead of 1 2 3 (it did: [0, 99, 1, 2, 3]), and the count of data the
+    drain still holds stays exact (buffer + in flight = the batch) through the whole batch."""
+    with transports_kept():
+        got = asyncio.run(_looked_at(looker))
+    assert got["values"] == [0, 1, 2, 3, 99], got
+    assert got["held"] == [4, 4, 4, 4, 5], got  # the 5th: 99's own drain (the batch 0..3 already in the buffer)
+    assert got["delivered"] == 5 and got["read"] == 5
+
+
+async def _looked_at(looker: str) -> dict[str, Any]:
+    c = Longs("Longs0")
+    conn, servant = inport_rig(c, {"dataport.buffer.length": 8})
+    held: list[int] = []
+
+    def look(value: Any) -> None:
+        held.append(servant.in_flight + len(servant.buffer._items))
+        if value.data == 0:
+            put_from_a_thread(servant, [99])  # lands in the backlog while the drain of 0..3 runs
+        c.inp.is_new()
+
+    if looker == "listener":
+        c.inp.add_listener(Listener.ON_RECEIVED, lambda _, value: look(value))
+    else:
+        c.inp.observe(look)
+    put_from_a_thread(servant, range(4))
+    await settle()
+    values = received(c.inp)
+    got = {"values": values, "held": held, "delivered": conn.stats.delivered, "read": conn.stats.read}
+    conn.close()
+    return got
+
+
+def test_every_reader_of_the_counters_takes_the_backlog_in_first() -> None:
+    """Five puts answered PORT_OK, nobody reads and nobody waits (no wake-up): the report (report.json's
+    connectors) says delivered 5 as describe() does (it said 0 while describe said buffered 5, delivered 5)."""
+    with transports_kept():
+        got = asyncio.run(_unread())
+    assert got["report"]["delivered"] == 5 and got["report"]["read"] == 0, got
+    assert got["described"]["buffered"] == 5 and got["described"]["stats"] == got["report"], got
+    assert got["backlog"] == 0
+
+
+async def _unread() -> dict[str, Any]:
+    from rtcpy._system.build import System
+
+    c = Longs("Longs0")
+    conn, servant = inport_rig(c, {"dataport.buffer.length": 8})
+    assert put_from_a_thread(servant, range(5)) == ["PORT_OK"] * 5
+    await settle()
+    system = System(spec=None, source=None, base_dir=ROOT, components={}, contexts={}, activation_order=[],  # type: ignore[arg-type]
+                    connectors=[conn])  # fmt: skip
+    report = system.connector_report()[conn.id]["stats"]
+    backlog = len(servant.backlog)
+    described = conn.describe()
+    conn.close()
+    return {"report": report, "described": described, "backlog": backlog}
 
 
 def test_a_closed_connector_counts_its_backlog_lost_and_refuses_later_puts() -> None:
