@@ -228,3 +228,23 @@ def test_a_system_built_in_code_says_why_it_has_no_text(vrun: Any, tmp_path: Pat
     vrun(main())
     meta = _metadata(path)["system_file"]
     assert meta["text"] == "" and meta["error"] == "built in code, from no file"
+
+
+def test_rtcpy_record_queues_nothing_once_the_close_began(tmp_path: Path) -> None:
+    """The stream threads kept putting while the sink closed: those data were counted `queued` (printed as
+    recorded) and never written nor dropped (879 printed against 866 in the file). Every datum counted is now
+    written or counted dropped, and the file holds what the counters say."""
+    path = tmp_path / "run.mcap"
+    with Served(tmp_path / "ctl", PIPELINE) as served:
+        stats = record_remote(served.path, path, None, duration=1.0, poll_interval=0.2)
+    from mcap.reader import make_reader
+
+    in_file: dict[str, int] = {}
+    with path.open("rb") as f:
+        for _, channel, _ in make_reader(f).iter_messages():
+            in_file[channel.topic] = in_file.get(channel.topic, 0) + 1
+    closing = json.loads(_metadata(path)["rtcpy.recording"]["stats"])["channels"]
+    for topic, c in stats["channels"].items():
+        assert c["queued"] > 0 and c["queued"] == c["written"] + c["dropped_write"], (topic, c)
+        assert in_file.get(topic, 0) == c["written"] == closing[topic]["written"], (topic, c, in_file)
+        assert c["queued"] == closing[topic]["queued"], (topic, c, closing[topic])  # what `rtcpy record` says

@@ -91,10 +91,25 @@ def _start_metadata(sock: Path, snap: dict[str, Any], profiles: dict[str, Any]) 
 _SYSTEM_ENDS = re.compile(r"^system \S+ stopped$|: system \S+ is stopping$|closed the connection")
 
 
-def _reader(sock: Path, sink: McapSink, ch: ChannelStats, cls: type, errors: list[str]) -> None:
+class _Gate:
+    """Shut once before the sink closes: a stream thread puts only while it is open, under its lock, so no datum
+    is queued (and counted) after the close began (they were counted as recorded, never written)."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.open = True
+
+    def shut(self) -> None:
+        with self.lock:
+            self.open = False
+
+
+def _reader(sock: Path, sink: McapSink, ch: ChannelStats, cls: type, errors: list[str], gate: _Gate) -> None:
     last = [0]
 
     def on_data(seq: int, data: Any) -> None:
+        if not gate.open:
+            return
         if last[0] and seq > last[0] + 1:
             ch.dropped_queue += seq - last[0] - 1  # the socket dropped them: this reader was slow
         last[0] = seq
@@ -105,7 +120,9 @@ def _reader(sock: Path, sink: McapSink, ch: ChannelStats, cls: type, errors: lis
         except (ValueError, TypeError):
             ch.dropped_encode += 1
             return
-        sink.put(ch, log_ns, schema.publish_time_ns(value, log_ns), payload)
+        with gate.lock:
+            if gate.open:
+                sink.put(ch, log_ns, schema.publish_time_ns(value, log_ns), payload)
 
     try:
         stream(sock, {"verb": "observe", "port": ch.topic}, on_data)
@@ -132,8 +149,11 @@ def record_remote(
     snap, profiles = _snapshot(sock)
     sink.begin(_start_metadata(sock, snap, profiles))
     errors: list[str] = []
+    gate = _Gate()
     threads = [
-        threading.Thread(target=_reader, args=(sock, sink, ch, wanted[t], errors), daemon=True, name=f"record {t}")
+        threading.Thread(
+            target=_reader, args=(sock, sink, ch, wanted[t], errors, gate), daemon=True, name=f"record {t}"
+        )
         for t, ch in sink.channels.items()
     ]
     for t in threads:
@@ -153,6 +173,7 @@ def record_remote(
     except KeyboardInterrupt:  # Ctrl-C: the way to end a recording; the file is closed below
         pass
     finally:
+        gate.shut()
         stats = sink.close()
     failed = [t for t, c in stats["channels"].items() if c["failed"] is not None]
     if failed:  # never silent: the file is closed and holds the others, but the recording is not what was asked
