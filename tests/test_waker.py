@@ -260,3 +260,33 @@ def test_a_wakeup_keeps_futures_semantics_when_cancelled_or_added_to_once_done()
 
     assert asyncio.run(main()) == ["after cancel", "fired in place", "after fire", "cancelled callback",
                                    "added once done"]  # fmt: skip
+
+
+def test_a_wakeup_callback_that_raises_is_reported_and_the_others_still_run() -> None:
+    """As with an asyncio.Future (each callback its own handle): a raising callback reaches the loop's exception
+    handler and skips none of the others, the waiting task's step among them."""
+
+    async def main() -> tuple[list[str], list[dict[str, object]]]:
+        loop = asyncio.get_running_loop()
+        reported: list[dict[str, object]] = []
+        loop.set_exception_handler(lambda loop, ctx: reported.append(ctx))
+        seen: list[str] = []
+        fut = waker_mod._Wakeup(loop)
+
+        async def sleeper() -> None:
+            await fut
+            seen.append("task resumed")
+
+        task = asyncio.create_task(sleeper())
+        await asyncio.sleep(0)  # the task now waits on fut: its step is the first callback
+        fut.add_done_callback(lambda f: 1 / 0)
+        fut.add_done_callback(lambda f: seen.append("third"))
+        loop.call_soon(fut.fire)  # from a plain callback, as the timer's readable callback does
+        await asyncio.sleep(0)
+        await asyncio.sleep(0)
+        assert task.done()
+        return seen, reported
+
+    seen, reported = asyncio.run(main())
+    assert seen == ["task resumed", "third"]
+    assert len(reported) == 1 and isinstance(reported[0]["exception"], ZeroDivisionError)

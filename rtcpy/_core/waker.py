@@ -152,14 +152,23 @@ class _Wakeup:
         return True
 
     def fire(self) -> None:
-        """Done now: run the callbacks here (the waiting task's step among them), each in its own context."""
+        """Done now: run the callbacks here (the waiting task's step among them), each in its own context and
+        each guarded as the loop guards a handle (`Handle._run`): one that raises is reported to the loop's
+        exception handler and the others still run, as they would if scheduled one by one by Future."""
         self._state = 1
         callbacks, self._callbacks = self._callbacks, []
         for fn, context in callbacks:
-            if context is None:
-                fn(self)
-            else:
-                context.run(fn, self)
+            try:
+                if context is None:
+                    fn(self)
+                else:
+                    context.run(fn, self)
+            except (SystemExit, KeyboardInterrupt):
+                raise
+            except BaseException as e:  # reported, as asyncio reports a failed callback
+                self._loop.call_exception_handler(
+                    {"message": f"Exception in callback {fn!r} of a timerfd wake-up", "exception": e, "future": self}
+                )
 
     def __await__(self) -> Generator[Any, None, None]:
         if not self._state:
