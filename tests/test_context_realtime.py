@@ -14,6 +14,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -374,4 +375,65 @@ def test_a_system_file_priority_reaches_the_running_loop_thread(
 
     asyncio.run(main())
     assert set(seen) == {(FIFO, 45)}
+    assert (fake.policy, fake.priority) == (os.SCHED_OTHER, 0)
+
+
+# -- giving the scheduling back without CAP_SYS_NICE, and the CPUs of threads started meanwhile ------------------
+RELEASE_CHILD = textwrap.dedent(
+    """
+    import json, os, resource, threading
+    from rtcpy._core import waker
+    from rtcpy._core.waker import RealtimeScheduling
+
+    hard = resource.getrlimit(resource.RLIMIT_RTPRIO)[1]
+    limit = 10 if hard == resource.RLIM_INFINITY else min(10, hard)
+    resource.setrlimit(resource.RLIMIT_RTPRIO, (limit, limit))  # the hold stays legal once root is dropped
+    cpus0 = sorted(os.sched_getaffinity(0))
+    rt = RealtimeScheduling(10, (cpus0[-1],))
+    hold = rt.hold("t")
+    held = os.sched_getscheduler(0)
+    go = threading.Event()
+    t = threading.Thread(target=go.wait); t.start()  # started while the loop thread is pinned
+    os.setgroups([]); os.setresgid(65534, 65534, 65534); os.setresuid(65534, 65534, 65534)  # no CAP_SYS_NICE
+    release = rt.release("t")
+    out = {"hold": hold, "held": held, "release": release, "after": os.sched_getscheduler(0),
+           "prio": os.sched_getparam(0).sched_priority, "left": len(waker._HELD), "cpus0": cpus0,
+           "thread_cpus": sorted(os.sched_getaffinity(t.native_id)), "own_cpus": sorted(os.sched_getaffinity(0))}
+    go.set(); t.join()
+    print(json.dumps(out))
+    """
+)
+
+
+@linux_sched
+def test_a_hold_taken_with_rlimit_rtprio_is_given_back_without_cap_sys_nice() -> None:
+    """Linux lets only CAP_SYS_NICE clear SCHED_RESET_ON_FORK: the release keeps the flag and still leaves
+    SCHED_FIFO; and a thread started while the loop thread was pinned gets the process's own CPUs back."""
+    if os.geteuid() != 0 or len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("needs root (to hold, then drop to an ordinary user) and two CPUs")
+    r = subprocess.run([sys.executable, "-c", RELEASE_CHILD], capture_output=True, text=True, timeout=60,
+                       cwd=Path(__file__).parent.parent)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    if out["hold"]:
+        pytest.skip(f"SCHED_FIFO refused here: {out['hold'][0]}")
+    assert out["held"] == FIFO
+    assert out["after"] & ~os.SCHED_RESET_ON_FORK == os.SCHED_OTHER and out["prio"] == 0
+    assert out["release"] == [] and out["left"] == 0
+    assert out["own_cpus"] == out["cpus0"] and out["thread_cpus"] == out["cpus0"]
+
+
+def test_a_release_the_system_refuses_says_what_the_thread_still_runs_at_and_is_tried_again(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    fake = FakeSched(monkeypatch)
+    rt = RealtimeScheduling(50)
+    assert rt.hold("a") == []
+    fake.refuse = True
+    warnings = rt.release("a")
+    assert len(warnings) == 1 and "could not be given back" in warnings[0]
+    assert "still runs SCHED_FIFO at priority 50" in warnings[0] and "normal priority" not in warnings[0]
+    assert waker_mod._HELD[threading.get_ident()].own[:2] == (os.SCHED_OTHER, 0)  # kept: the next release retries
+    fake.refuse = False
+    assert rt.hold("a") == [] and rt.release("a") == []
     assert (fake.policy, fake.priority) == (os.SCHED_OTHER, 0)

@@ -41,7 +41,7 @@ import os
 import threading
 import time
 from collections.abc import Callable, Generator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 __all__ = ["MAX_CPU", "MAX_PRIORITY", "RealtimeScheduling", "ThreadWaker", "TimerfdWaker", "Waker", "make_waker"]
@@ -358,7 +358,12 @@ class RealtimeScheduling:
     `release` keep, per thread, what it had before the first hold and the holds in force; the thread runs at
     the highest priority held and on the CPUs of the latest hold that names some, and gets its own scheduling
     back when the last hold is released. The policy carries SCHED_RESET_ON_FORK: a thread or process started
-    from the loop thread meanwhile runs at normal priority. A SCHED_FIFO thread that never sleeps would starve
+    from the loop thread meanwhile runs at normal priority. Without CAP_SYS_NICE (a hold RLIMIT_RTPRIO permits)
+    Linux does not let the flag be cleared: the release keeps it and still leaves SCHED_FIFO. The flag resets
+    the policy, not the CPUs: a thread started while the loop thread is pinned (a `to_thread` worker, a
+    ThreadWaker) runs on the pinned CPUs during the hold (there is no hook at thread creation), and the last
+    release gives the process's own CPUs back to every such thread still on a pinned set (`_unpin_new_threads`);
+    a process started meanwhile keeps the pinned CPUs for its life. A SCHED_FIFO thread that never sleeps would starve
     the machine's normal threads; the loop sleeps in epoll between cycles, and Linux's real-time throttling
     (`/proc/sys/kernel/sched_rt_runtime_us`, 95 % by default) bounds a runaway cycle."""
 
@@ -407,63 +412,147 @@ class RealtimeScheduling:
         tid = threading.get_ident()
         if tid not in _HELD:
             try:
-                _HELD[tid] = (_current(), [])
+                _HELD[tid] = _Held(_current(), [], _thread_ids())
             except (AttributeError, OSError) as e:  # no sched_getscheduler on this system
                 return [f"{who}: real-time scheduling is not available here ({e}); running at normal priority"]
-        _HELD[tid][1].append(self)
-        return _apply(tid, who)
+        _HELD[tid].holds.append(self)
+        return _apply(_HELD[tid], who)[0]
 
     def release(self, who: str) -> list[str]:
-        """Withdraw one `hold` of the calling thread; the last one gives the thread its own scheduling back."""
+        """Withdraw one `hold` of the calling thread; the last one gives the thread its own scheduling back.
+        Where the system refuses that, the warning says what the thread still runs at, and the thread's own
+        scheduling stays recorded: the next hold keeps it and its last release tries again."""
         tid = threading.get_ident()
         held = _HELD.get(tid)
-        if held is None or self not in held[1]:
+        if held is None or self not in held.holds:
             return []
-        held[1].remove(self)
-        warnings = _apply(tid, who)
-        if not held[1]:
+        held.holds.remove(self)
+        warnings, restored = _apply(held, who)
+        if not held.holds and restored:
             del _HELD[tid]
         return warnings
 
 
-# thread id → (its scheduling before the first hold: policy, priority, CPUs; the holds in force)
-_HELD: dict[int, tuple[tuple[int, int, frozenset[int]], list[RealtimeScheduling]]] = {}
+RESET_ON_FORK = getattr(os, "SCHED_RESET_ON_FORK", 0)  # Linux: 0x40000000, ORed into a policy
+MAX_THREADS = 65536  # the threads of this process looked at when CPUs are given back (/proc/self/task)
+
+
+@dataclass
+class _Held:
+    """One thread's holds: its scheduling before the first (policy, priority, CPUs), the holds in force, the
+    ids of the process's threads when the first was taken, and the CPU sets it was pinned to since."""
+
+    own: tuple[int, int, frozenset[int]]
+    holds: list[RealtimeScheduling]
+    threads_before: frozenset[int]
+    pinned: set[frozenset[int]] = field(default_factory=set)
+
+
+# threading.get_ident() of a thread → its holds
+_HELD: dict[int, _Held] = {}
 
 
 def _current() -> tuple[int, int, frozenset[int]]:
     return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority, frozenset(os.sched_getaffinity(0))
 
 
-def _apply(tid: int, who: str) -> list[str]:
-    """Set the calling thread to what its holds ask (its own scheduling when none); the refusals, worded."""
-    (policy0, prio0, cpus0), holds = _HELD[tid]
+def _thread_ids() -> frozenset[int]:
+    """The kernel ids (TIDs) of this process's threads, from /proc/self/task (empty where there is none)."""
+    try:
+        with os.scandir("/proc/self/task") as it:
+            return frozenset(int(e.name) for _, e in zip(range(MAX_THREADS), it, strict=False) if e.name.isdecimal())
+    except OSError:
+        return frozenset()
+
+
+def _policy_name(policy: int) -> str:
+    names = {getattr(os, n, -1): n for n in ("SCHED_OTHER", "SCHED_FIFO", "SCHED_RR", "SCHED_BATCH", "SCHED_IDLE")}
+    return names.get(policy & ~RESET_ON_FORK, f"policy {policy & ~RESET_ON_FORK}")
+
+
+def _set_policy(policy: int, priority: int) -> None:
+    """Make the calling thread run under `policy` at `priority`; policies compare without SCHED_RESET_ON_FORK.
+    Linux lets only CAP_SYS_NICE clear that flag once set, so giving a hold back without it (RLIMIT_RTPRIO made the
+    hold legal) is refused with EPERM for the plain policy: it is then given back with the flag kept (permitted
+    without privilege; the only trace: threads and processes started later get normal scheduling, which they
+    have anyway)."""
+    current = os.sched_getscheduler(0)
+    if (current & ~RESET_ON_FORK, os.sched_getparam(0).sched_priority) == (policy & ~RESET_ON_FORK, priority):
+        return
+    try:
+        os.sched_setscheduler(0, policy, os.sched_param(priority))
+    except PermissionError:
+        if not current & RESET_ON_FORK or policy & RESET_ON_FORK:
+            raise
+        os.sched_setscheduler(0, policy | RESET_ON_FORK, os.sched_param(priority))
+
+
+def _apply(held: _Held, who: str) -> tuple[list[str], bool]:
+    """Set the calling thread to what its holds ask (its own scheduling when none); the refusals, worded, and
+    whether the thread's own scheduling is back (True while holds are in force)."""
+    (policy0, prio0, cpus0), holds = held.own, held.holds
     prio = max((h.priority for h in holds), default=0)
     cpus = next((h.cpu_affinity for h in reversed(holds) if h.cpu_affinity), ())
-    warnings = []
+    warnings, restored = [], True
     # SCHED_RESET_ON_FORK: threads and processes started from the loop thread (executor workers, a recorder's
     # writer, subprocesses) start at normal priority, so only the loop runs real-time
-    fifo = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
-    policy, param = (fifo, prio) if prio else (policy0, prio0)
+    policy, param = (os.SCHED_FIFO | RESET_ON_FORK, prio) if prio else (policy0, prio0)
     try:
-        if (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) != (policy, param):
-            os.sched_setscheduler(0, policy, os.sched_param(param))
+        _set_policy(policy, param)
     except OSError as e:
-        warnings.append(
-            f"{who}: exec_cxt.periodic.priority {prio} refused by the system (SCHED_FIFO needs root, "
-            f"CAP_SYS_NICE or an RLIMIT_RTPRIO of at least {prio}, and a real-time budget in containers): {e}; "
-            f"running at normal priority"
-        )
+        if prio:
+            warnings.append(
+                f"{who}: exec_cxt.periodic.priority {prio} refused by the system (SCHED_FIFO needs root, "
+                f"CAP_SYS_NICE or an RLIMIT_RTPRIO of at least {prio}, and a real-time budget in containers): "
+                f"{e}; running at normal priority"
+            )
+        else:
+            restored = False
+            warnings.append(
+                f"{who}: the loop thread's own scheduling ({_policy_name(policy0)} at priority {prio0}) could not "
+                f"be given back: {e}; it still runs {_running()}"
+            )
     want = frozenset(cpus) if cpus else cpus0
     try:
-        if frozenset(os.sched_getaffinity(0)) != want:
+        before = frozenset(os.sched_getaffinity(0))
+        if before != want:
             os.sched_setaffinity(0, want)
+            if cpus:
+                held.pinned.add(want)
+            elif held.pinned:
+                _unpin_new_threads(held)
     except OSError as e:
         allowed = sorted(os.sched_getaffinity(0))
         warnings.append(
             f"{who}: exec_cxt.periodic.cpu_affinity {','.join(map(str, cpus))} refused by the system (this "
             f"process may run on CPUs {','.join(map(str, allowed))}): {e}; running on those"
         )
-    return warnings
+    return warnings, restored or bool(holds)
+
+
+def _running() -> str:
+    try:
+        return f"{_policy_name(os.sched_getscheduler(0))} at priority {os.sched_getparam(0).sched_priority}"
+    except OSError:
+        return "as the system left it"
+
+
+def _unpin_new_threads(held: _Held) -> int:
+    """Give the original CPUs back to the threads started while the loop thread was pinned: a new thread
+    inherits its creator's CPU set (SCHED_RESET_ON_FORK resets the policy, not the CPUs), so a `to_thread`
+    worker or a ThreadWaker started during the hold would stay on the real-time CPU. Only threads that were
+    not there at the first hold and still run on a set a hold pinned are moved (one pinned on purpose elsewhere
+    is left alone); threads of this process only, and only where /proc/self/task lists them (Linux). Returns
+    how many were moved. Processes started during the hold keep the pinned set: they are not ours to move."""
+    cpus0, moved = held.own[2], 0
+    for tid in _thread_ids() - held.threads_before - {threading.get_native_id()}:
+        try:
+            if frozenset(os.sched_getaffinity(tid)) in held.pinned:
+                os.sched_setaffinity(tid, cpus0)
+                moved += 1
+        except OSError:  # ended meanwhile, or not ours to change
+            continue
+    return moved
 
 
 def make_waker(loop: asyncio.AbstractEventLoop, name: str = "waker") -> Waker:
