@@ -437,3 +437,10 @@ def test_a_release_the_system_refuses_says_what_the_thread_still_runs_at_and_is_
     fake.refuse = False
     assert rt.hold("a") == [] and rt.release("a") == []
     assert (fake.policy, fake.priority) == (os.SCHED_OTHER, 0)
+
+
+@pytest.mark.parametrize("entry", ["priority: 50", "cpu_affinity: [0]", "priority: 0"])
+def test_a_stepped_context_refuses_priority_and_cpu_affinity(tmp_path: Path, entry: str) -> None:
+    with pytest.raises((SpecErrors, SourceError)) as e:
+        load_system(_system(tmp_path, f"contexts:\n  main: {{type: stepped, {entry}}}\n"))
+    assert "applies to periodic contexts only" in str(e.value) and ":3" in str(e.value)

@@ -314,6 +314,13 @@ def build_system(
     for name, ctx in spec.contexts.items():
         if ctx.type == "stepped":
             contexts[name] = SteppedExecutionContext(name)
+            for key in ("priority", "cpu_affinity"):  # a stepped context has no loop of its own to schedule
+                if getattr(ctx, key) is not None:
+                    problems.add(source.error(
+                        ("contexts", name, key),
+                        f"{key} applies to periodic contexts only (this context is stepped: it runs in the caller's "
+                        f"thread, at the caller's scheduling)",
+                    ))  # fmt: skip
         else:
             try:
                 contexts[name] = PeriodicExecutionContext(
