@@ -24,6 +24,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import ctypes
+import errno
 import math
 import os
 import subprocess
@@ -94,6 +95,7 @@ class Deadlines:
     cpu_s: float
     seconds: float
     stages: dict[str, np.ndarray] = field(default_factory=dict)  # the context's stamps [s after the deadline]
+    refused: list[str] = field(default_factory=list)  # the real-time scheduling the system refused (warnings)
 
     @property
     def drift_ms_per_s(self) -> float:
@@ -158,7 +160,7 @@ async def ec_deadlines(
         print(f"    ({w})")
     late = np.fromiter(ec.stats._jitter, dtype=float)
     stages = {"read": np.array(read), "locked": np.array(locked), "execute": np.array(execute)} if read else {}
-    return Deadlines(late, ec.stats.cycles, int(seconds * rate), cpu, seconds, stages)
+    return Deadlines(late, ec.stats.cycles, int(seconds * rate), cpu, seconds, stages, list(ec.realtime_warnings))
 
 
 class _Timespec(ctypes.Structure):
@@ -244,7 +246,38 @@ def floor_timerfd(rate: float, seconds: float, realtime: RealtimeScheduling | No
     d = _in_thread(run, rate, seconds)
     if refused:
         print(f"    ({refused[0]})")
+    d.refused = refused
     return d
+
+
+def fifo_refusal(priority: int) -> int:
+    """The errno with which the system refuses SCHED_FIFO at `priority` (0: permitted), tried in a thread of its
+    own that then ends (its scheduling ends with it)."""
+    got: list[int] = []
+
+    def run() -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO | waker_mod.RESET_ON_FORK, os.sched_param(priority))
+            got.append(0)
+        except OSError as e:
+            got.append(e.errno or -1)
+        except AttributeError:  # no sched_setscheduler on this system
+            got.append(errno.ENOSYS)
+
+    t = threading.Thread(target=run, name="bench-fifo-probe")
+    t.start()
+    t.join()
+    return got[0]
+
+
+def fifo_figures(prefix: str, d: Deadlines) -> dict[str, float]:
+    """A run of the option's figures, none where the system refused SCHED_FIFO: it ran at normal priority, and
+    its figures would be the default run's again under the SCHED_FIFO name."""
+    return {} if d.refused or not len(d.lateness) else _figures(prefix, d)
+
+
+def _fifo_line(d: Deadlines, note: str) -> str:
+    return f"not measured: refused ({d.refused[0]})" if d.refused else f"{d.summary()}  ({note})"
 
 
 async def loop_timerfd(rate: float, seconds: float) -> Deadlines:
@@ -305,6 +338,8 @@ async def main() -> dict[str, float]:
     row("hop (flush, in-process)", ours, ref)
     figures: dict[str, float] = {}
     fifo = RealtimeScheduling(PRIORITY)
+    if refusal := fifo_refusal(PRIORITY):  # the SCHED_FIFO rows then say "not measured: refused (why)"
+        figures["fifo_refused_errno"] = float(refusal)
     short = SECONDS / 6
     for rate in (40.0, 1000.0):
         seconds = SECONDS if rate < 100 else SECONDS / 3
@@ -318,7 +353,7 @@ async def main() -> dict[str, float]:
         rt_floor = floor_timerfd(rate, short, realtime=fifo)
         looped = await loop_timerfd(rate, short)
         print(f"  PeriodicExecutionContext  {ec.summary()}  (timerfd waker)")
-        print(f"    with priority {PRIORITY}        {rt.summary()}  (SCHED_FIFO, {SECONDS / 3:g} s)")
+        print(f"    with priority {PRIORITY}        {_fifo_line(rt, f'SCHED_FIFO, {SECONDS / 3:g} s')}")
         print(f"    thread waker fallback   {threaded.summary()}  ({short:g} s)")
         print(f"  bare asyncio sleep loop   {bare.summary()}")
         if rate == 40.0:
@@ -326,21 +361,19 @@ async def main() -> dict[str, float]:
         print(f"  what the kernel gives this machine, {short:g} s each (a thread of its own, normal priority):")
         print(f"    (a) clock_nanosleep ABS {floors['nanosleep'].summary()}")
         print(f"    (a) timerfd read        {floors['timerfd'].summary()}")
-        if len(rt_floor.lateness):
-            print(f"    (a) timerfd read, FIFO  {rt_floor.summary()}  (the thread at priority {PRIORITY})")
+        print(f"    (a) timerfd read, FIFO  {_fifo_line(rt_floor, f'the thread at priority {PRIORITY}')}")
         print(f"    (b) loop add_reader     {looped.summary()}  (a bare loop watching a periodic timerfd)")
         for name, d in (("default", ec), (f"priority {PRIORITY}", rt)):
-            if d.stages:
+            if d.stages and not d.refused:
                 print(f"    (c) the context's stages, {name}: " + ";  ".join(
                     f"{stage} mean {a.mean() * 1e3:.3f} p99 {np.percentile(a, 99) * 1e3:.3f} ms"
                     for stage, a in d.stages.items()))  # fmt: skip
         figures.update(_figures(f"ec_{key}", ec))
-        figures.update(_figures(f"ec_{key}_fifo", rt))
+        figures.update(fifo_figures(f"ec_{key}_fifo", rt))
         figures.update(_figures(f"bare_{key}", bare))
         figures.update(_figures(f"floor_{key}", min(floors.values(), key=lambda d: float(d.lateness.mean()))))
         figures.update(_figures(f"loop_timerfd_{key}", looped))
-        if len(rt_floor.lateness):
-            figures.update(_figures(f"floor_{key}_fifo", rt_floor))
+        figures.update(fifo_figures(f"floor_{key}_fifo", rt_floor))
         if ec.stages:
             own = ec.stages["execute"] - ec.stages["read"]
             figures[f"ec_{key}_own_mean_ms"] = float(own.mean() * 1e3)
@@ -353,12 +386,14 @@ async def main() -> dict[str, float]:
             loaded = await ec_deadlines(rate, short)
             loaded_rt = await ec_deadlines(rate, short, realtime=fifo)
         print(f"  PeriodicExecutionContext  {loaded.summary()}")
-        print(f"    with priority {PRIORITY}        {loaded_rt.summary()}  (SCHED_FIFO)")
-        if loaded_rt.lateness.mean() < figures[f"ec_{key}_fifo_mean_ms"] * 1e-3:
+        print(f"    with priority {PRIORITY}        {_fifo_line(loaded_rt, 'SCHED_FIFO')}")
+        if f"ec_{key}_fifo_mean_ms" in figures and not loaded_rt.refused and (
+            loaded_rt.lateness.mean() < figures[f"ec_{key}_fifo_mean_ms"] * 1e-3
+        ):
             print("  (earlier under the load than without it: with every CPU busy none idles, so no wake-up waits for")
             print("   an idle CPU to come back: that return from idle is the floor of the runs without the load)")
         figures.update(_figures(f"load_ec_{key}", loaded))
-        figures.update(_figures(f"load_ec_{key}_fifo", loaded_rt))
+        figures.update(fifo_figures(f"load_ec_{key}_fifo", loaded_rt))
     return figures
 
 

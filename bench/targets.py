@@ -3,6 +3,7 @@ quoted from the issue where it cannot run here), the figure now and the target, 
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -17,6 +18,7 @@ class Row:
     reference: Callable[[Figures], str]
     target: str
     met: Callable[[Figures], bool]
+    measured: Callable[[Figures], bool] = lambda f: True  # False: `now` says why not, and it is neither met nor not
 
 
 _KINDS = ("mean_ms", "p99_ms", "cpu_pct")
@@ -68,14 +70,30 @@ def _deadlines(rate: str) -> Row:
     )
 
 
+def _refused(f: Figures) -> str:
+    """Why the SCHED_FIFO runs were not measured: the system refused SCHED_FIFO (they ran at normal priority)."""
+    why = os.strerror(int(f["fifo_refused_errno"])) if "fifo_refused_errno" in f else "by the system"
+    return (
+        f"not measured: refused ({why}; SCHED_FIFO at priority 50 needs root, CAP_SYS_NICE or an RLIMIT_RTPRIO of "
+        f"at least 50, and a real-time budget in containers)"
+    )
+
+
+def _fifo_measured(rate: str) -> Callable[[Figures], bool]:
+    return lambda f: all(f"{p}_{k}" in f for p in (f"ec_{rate}_fifo", f"load_ec_{rate}_fifo") for k in _KINDS)
+
+
 def _deadlines_fifo(rate: str) -> Row:
+    measured = _fifo_measured(rate)
     return Row(
         f"{rate} periodic context with the opt-in exec_cxt.periodic.priority 50 (SCHED_FIFO)",
-        _needs(rate, f"ec_{rate}_fifo", f"load_ec_{rate}", f"load_ec_{rate}_fifo"),
+        _needs(rate, f"load_ec_{rate}"),
         lambda f: (
             f"{_ms(f, f'ec_{rate}_fifo')}, CPU {f[f'ec_{rate}_fifo_cpu_pct']:.1f} % of a core; under the bench's "
             f"load (a busy process per core): {_ms(f, f'load_ec_{rate}_fifo')} (default scheduling: "
             f"{_ms(f, f'load_ec_{rate}')})"
+            if measured(f)
+            else _refused(f)
         ),
         lambda f: (
             (f"kernel floor for a real-time thread, a timerfd read at priority 50: {_ms(f, f'floor_{rate}_fifo')}; "
@@ -83,7 +101,8 @@ def _deadlines_fifo(rate: str) -> Row:
             + _floor(f, rate)
         ),
         "p99 ≤ 0.3 ms, mean ≤ 0.1 ms, CPU ≤ the bare loop's (without the bench's load)",
-        lambda f: _deadline_met(f, f"ec_{rate}_fifo", rate),
+        lambda f: measured(f) and _deadline_met(f, f"ec_{rate}_fifo", rate),
+        measured,
     )
 
 
@@ -135,6 +154,7 @@ def summary(figures: Figures) -> None:
     print("summary (issue 13): now, reference and target of each figure measured in this run")
     for r in rows:
         print(f"  {r.figure}")
-        print(f"      now        {r.now(figures)}   [{'met' if r.met(figures) else 'NOT met'}]")
+        verdict = "not measured" if not r.measured(figures) else "met" if r.met(figures) else "NOT met"
+        print(f"      now        {r.now(figures)}   [{verdict}]")
         print(f"      reference  {r.reference(figures)}")
         print(f"      target     {r.target}")

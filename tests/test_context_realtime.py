@@ -444,3 +444,45 @@ def test_a_stepped_context_refuses_priority_and_cpu_affinity(tmp_path: Path, ent
     with pytest.raises((SpecErrors, SourceError)) as e:
         load_system(_system(tmp_path, f"contexts:\n  main: {{type: stepped, {entry}}}\n"))
     assert "applies to periodic contexts only" in str(e.value) and ":3" in str(e.value)
+
+
+# -- the bench's SCHED_FIFO rows where SCHED_FIFO is refused ------------------------------------------------------
+def test_the_bench_reports_a_refused_fifo_run_as_not_measured(capsys: pytest.CaptureFixture[str]) -> None:
+    """A run the system refused SCHED_FIFO ran at normal priority: its figures are not stored under the FIFO
+    name, and the summary row says "not measured: refused (why)", neither met nor NOT met."""
+    import numpy as np
+
+    from bench import framework, targets
+
+    late = np.full(40, 1e-4)
+    refused = framework.Deadlines(late, 40, 40, 0.01, 1.0, refused=["priority 50 refused"])
+    assert framework.fifo_figures("ec_40Hz_fifo", refused) == {}
+    measured = framework.fifo_figures("ec_40Hz_fifo", framework.Deadlines(late, 40, 40, 0.01, 1.0))
+    assert measured["ec_40Hz_fifo_mean_ms"] == pytest.approx(0.1)
+    base = framework.Deadlines(late, 40, 40, 0.01, 1.0)
+    figures = {"fifo_refused_errno": 1.0}
+    for prefix in ("ec_40Hz", "bare_40Hz", "floor_40Hz", "loop_timerfd_40Hz", "load_ec_40Hz"):
+        figures.update(framework._figures(prefix, base))
+    targets.summary(figures)
+    out = capsys.readouterr().out
+    fifo_row = out[out.index("(SCHED_FIFO)") :]
+    assert "not measured: refused (Operation not permitted" in fifo_row and "[not measured]" in fifo_row
+    assert "NOT met" not in fifo_row.splitlines()[1] and "[met]" not in fifo_row.splitlines()[1]
+    figures.update(measured)
+    figures.update(framework._figures("load_ec_40Hz_fifo", base))
+    targets.summary(figures)
+    assert "[met]" in capsys.readouterr().out.split("(SCHED_FIFO)")[1].splitlines()[1]
+
+
+@linux_sched
+def test_the_benchs_fifo_probe_names_the_refusal_of_an_ordinary_user() -> None:
+    code = (
+        "import os, resource\nfrom bench.framework import fifo_refusal\n"
+        "resource.setrlimit(resource.RLIMIT_RTPRIO, (0, 0))\n"
+        "if os.geteuid() == 0: os.setgroups([]); os.setgid(65534); os.setuid(65534)\n"
+        "print(fifo_refusal(50))"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
+                       cwd=Path(__file__).parent.parent)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert int(r.stdout.split()[-1]) == 1  # EPERM
