@@ -10,6 +10,9 @@
 - `superseded`: a `read_newest` took a newer datum and passed this one over;
 - `send_failed`: a remote peer refused it or could not be reached (remote transports);
 - `closed_lost`: still buffered, queued or waiting when the connector closed.
+- `backlog_overwritten`: at the InPort half of a remote connector (corba_cdr), dropped before the buffer, by
+  overwrite, as a put found the backlog of data on their way to the loop full (never `delivered`: there
+  ``delivered = read + superseded + overwritten + buffered`` holds);
 - `refused` (not a datum's fate here): a put from a writer in another process refused before the buffer
   (a body that does not decode, or one too large).
 One half of a connector that crosses processes counts only its own side.
@@ -36,6 +39,7 @@ class ConnectorStats:
     closed_lost: int = 0
     read_empty: int = 0  # read() found nothing new (not a datum's fate)
     refused: int = 0  # a remote put refused before the buffer (not a datum's fate here)
+    backlog_overwritten: int = 0  # a remote put's datum dropped before the buffer (corba_cdr backlog full)
 
     def as_dict(self) -> dict[str, int]:
         return asdict(self)

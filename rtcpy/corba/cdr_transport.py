@@ -12,18 +12,23 @@ Push and pull. Per connector (openrtm-wire.md §5.3, §6):
   for the arrival: an awaited ``next()``, an observer, a listener of the port (fired on the loop on arrival,
   once per datum, as OpenRTM fires its listeners in ``put``); or when the buffer is full with what the
   backlog holds (its full policy, listeners and counters act at once), or the backlog is half its bound.
-  The backlog is bounded (`RECEIVE_BACKLOG` data and `RECEIVE_BACKLOG_BYTES`); a put that finds it full (the
-  loop stalled) follows the connector's ``dataport.buffer.write.full_policy`` as an OpenRTM InPort's buffer
-  (openrtm-wire.md §6.4): ``overwrite`` (the default) drops the oldest and answers PORT_OK, ``do_nothing``
-  answers BUFFER_FULL, ``block`` waits up to ``write.timeout`` for room, then BUFFER_TIMEOUT; each counted in
-  the connector's stats (folded in on the loop at the next drain). What the backlog holds when the connector
-  closes is counted ``closed_lost``, and later puts answer PORT_ERROR. A body that does not decode (or one
-  beyond `RECEIVE_BACKLOG_BYTES`) answers
-  PORT_ERROR, never raises, and is counted in the connector's stats (`refused`; decode errors also in
-  `decode_errors`); so is a datum with an `RTC::Time` whose nsec is not below 1e9 (`time_fault`: OpenRTM takes
-  it as it comes, rtcpy refuses it as a bad datum); the log says the first of each reason with its detail,
-  then at most one summary per `REFUSAL_SUMMARY_S` (a writer putting garbage as fast as it can must not flood
-  the log). A put once the event loop has closed answers PORT_ERROR too;
+  The backlog is bounded (`RECEIVE_BACKLOG` data and `RECEIVE_BACKLOG_BYTES`), the buffer behind it by its
+  length and `RECEIVE_BUFFER_BYTES` of bodies. A put follows the connector's
+  ``dataport.buffer.write.full_policy`` as an OpenRTM InPort's buffer (openrtm-wire.md §6.4): ``overwrite``
+  (the default) answers PORT_OK, the oldest dropped (from the buffer at the drain: `overwritten`; from a full
+  backlog, the loop stalled: `backlog_overwritten`); ``do_nothing`` answers BUFFER_FULL when the buffer with
+  what is on its way to it is full (`dropped`); ``block`` waits on its ORB thread up to ``write.timeout`` for
+  a read to make room, then BUFFER_TIMEOUT (`timeouts`), at most `RECEIVE_WAITING` puts and
+  `RECEIVE_WAITING_BYTES` waiting per connector (beyond, BUFFER_TIMEOUT at once). So one remote connector
+  holds at most RECEIVE_BACKLOG_BYTES + RECEIVE_BUFFER_BYTES + RECEIVE_WAITING_BYTES of bodies (64 MiB). The
+  counts are folded into the connector's stats on the loop at the next drain (a refusal asks for one).
+  What the backlog holds when the connector closes is counted ``closed_lost``, and later puts answer
+  PORT_ERROR. A body that does not decode (or one beyond `RECEIVE_BACKLOG_BYTES`) answers PORT_ERROR,
+  never raises, and is counted in the connector's stats (`refused`; decode errors also in `decode_errors`);
+  so is a datum with an `RTC::Time` whose nsec is not below 1e9 (`time_fault`: OpenRTM takes it as it comes,
+  rtcpy refuses it as a bad datum); the log says the first of each reason with its detail, then at most one
+  summary per `REFUSAL_SUMMARY_S` (a writer putting garbage as fast as it can must not flood the log).
+  A put once the event loop has closed answers PORT_ERROR too;
 - at an **OutPort**: a publisher (flush/new/periodic and every push policy, as in process) whose ``send``
   encodes on the loop (microseconds; the value may change after the cycle) and queues the bytes for a sender
   thread that calls ``put`` on the narrowed ``InPortCdr`` with omniORB's call timeout: the loop never waits
@@ -61,7 +66,7 @@ import numpy as np
 from .. import cdr
 from .._ports.buffer import Buffer, next_arrival
 from .._ports.connector import Connector, InHalf, OutHalf
-from .._ports.listeners import Listeners
+from .._ports.listeners import Listener, Listeners
 from .._ports.ports import InPort, OutPort
 from .._ports.profile import BufferPolicy
 from .._ports.publisher import Publisher, make_publisher
@@ -74,6 +79,9 @@ log = logging.getLogger("rtcpy.corba.cdr")
 SEND_QUEUE = 1024  # data waiting for the sender thread of one connector, at most
 RECEIVE_BACKLOG = 1024  # data decoded by ORB threads and not yet in the connector's buffer, at most
 RECEIVE_BACKLOG_BYTES = 16 << 20  # [B] of CDR bodies in that backlog, at most (16 MiB)
+RECEIVE_BUFFER_BYTES = 32 << 20  # [B] of CDR bodies one remote connector's buffer (+ in flight to it) holds (32 MiB)
+RECEIVE_WAITING = 16  # puts of one connector waiting on their ORB threads for room (full_policy block), at most
+RECEIVE_WAITING_BYTES = 16 << 20  # [B] of CDR bodies those waiting puts hold, at most (16 MiB)
 CODESET_KEY = cdr.CODE_SET_KEY
 REFUSAL_SUMMARY_S = 10.0  # [s] between two log lines summing up the refused puts of one connector, at least
 
@@ -296,11 +304,67 @@ class _LazyBuffer(Buffer):
     a connector's count of buffered data). The ORB thread wakes the loop only when something waits for the
     datum on arrival (module docstring); otherwise the datum waits in the backlog until the reader looks,
     as an OpenRTM InPort's datum waits in its buffer. A closed buffer counts what the backlog still held
-    as `closed_lost`."""
+    as `closed_lost`.
 
-    __slots__ = ("servant",)
+    Bounded in bytes as well as in data: `held` [B] sums the CDR body sizes of what it holds, at most
+    `RECEIVE_BUFFER_BYTES` (with what is on its way); beyond, the connector's full policy applies as for a
+    full buffer (`store`). A read wakes the puts waiting for room (block)."""
+
+    __slots__ = ("_sizes", "held", "servant")
 
     servant: Any  # the InPortCdr servant whose backlog feeds this buffer (set right after construction)
+
+    def __init__(self, *args: Any) -> None:
+        super().__init__(*args)
+        self._sizes: deque[int] = deque()  # [B] the body size of each of `_items`, in step with it
+        self.held = 0  # [B] sum(_sizes)
+
+    def store(self, value: Any, size: int, arrival: int) -> None:
+        """On the loop (a drain): one datum of a `size`-byte body, which its put numbered `arrival`, into the
+        buffer by the full policy. Full means `length` data or `RECEIVE_BUFFER_BYTES` [B] (one datum alone
+        always fits). overwrite drops the oldest until it fits (`overwritten`); do_nothing drops this one
+        (`dropped`); under block the put waited for room on its ORB thread, so a full buffer here is a race
+        lost to it, counted `timeouts` as its wait would have been (nothing waits on the loop: `_blocked`
+        stays empty, every waiting byte is bounded by the servant's `RECEIVE_WAITING_BYTES`)."""
+        if self.closed:
+            self.stats.closed_lost += 1
+            return
+        items, sizes = self._items, self._sizes
+        while items and (len(items) >= self._length or self.held + size > RECEIVE_BUFFER_BYTES):
+            self._fire(Listener.ON_BUFFER_FULL, value)
+            policy = self._policy.full_policy
+            if policy != "overwrite":
+                if policy == "do_nothing":
+                    self.stats.dropped += 1
+                else:
+                    self.stats.timeouts += 1
+                    self._fire(Listener.ON_BUFFER_WRITE_TIMEOUT, value)
+                return
+            items.popleft()
+            self.held -= sizes.popleft()
+            self.stats.overwritten += 1
+            self._fire(Listener.ON_BUFFER_OVERWRITE, value)
+        # a put's number keeps the buffer in order (the backlog is taken in oldest first)
+        items.append((arrival if not items or items[-1][0] < arrival else next_arrival(), value))
+        sizes.append(size)
+        self.held += size
+        self.stats.delivered += 1
+        if self._listeners[0].active or self._listeners[1].active:
+            self._fire(Listener.ON_BUFFER_WRITE, value)
+            self._fire(Listener.ON_RECEIVED, value)
+        self.received(value)
+
+    def pop(self) -> Any:
+        self.held -= self._sizes.popleft()
+        value = super().pop()
+        self.servant.room_made()
+        return value
+
+    def pop_superseded(self) -> Any:
+        self.held -= self._sizes.popleft()
+        value = super().pop_superseded()
+        self.servant.room_made()
+        return value
 
     def _take_in(self) -> None:
         """A look takes the backlog in, unless it comes from inside a drain (a listener or an observer of the
@@ -328,6 +392,8 @@ class _LazyBuffer(Buffer):
         if not self.closed:
             self.servant.close_backlog(self.stats)
         super().close()
+        self._sizes.clear()
+        self.held = 0
 
 
 def make_outport_servant() -> Any:
@@ -476,20 +542,24 @@ def make_inport_servant() -> Any:
         def __init__(self) -> None:
             self.connector: Connector | None = None
             self.inport: InPort[Any] | None = None
-            self.buffer: Buffer | None = None
+            self.buffer: _LazyBuffer | None = None
             # (decoded value, body size [B], arrival number) on its way to the buffer, oldest first
             self.backlog: deque[tuple[Any, int, int]] = deque()
             self.backlog_bytes = 0  # [B] the bodies' sizes in the backlog, summed
             self.lock = threading.Condition()  # the backlog, its size and `woken` together; a drain notifies
             self.woken = False  # a drain is scheduled on the loop and has not started yet
             self.in_flight = 0  # data a drain took from the backlog and has not yet put into the buffer
+            self.in_flight_bytes = 0  # [B] their bodies' sizes, summed
+            self.waiting = 0  # puts waiting for room under full_policy block (each on its ORB thread)
+            self.waiting_bytes = 0  # [B] their bodies' sizes, summed
             self.draining = False  # on the loop only: a drain is putting its batch (a look then takes nothing in)
             self.closed = False  # the buffer closed: a put is refused rather than left in the backlog
-            self.fates = {"overwritten": 0, "dropped": 0, "timeouts": 0}  # counted here, into the stats at a drain
+            # counted here, into the stats at a drain
+            self.fates = {"backlog_overwritten": 0, "dropped": 0, "timeouts": 0}
             self.refusals: RefusalLog | None = None  # made at attach, named after the connector
             self.codeset: cdr.CodeSet = "ISO-8859-1"  # the connector's, taken at attach
 
-        def attach(self, connector: Connector, inport: InPort[Any], buffer: Buffer) -> None:
+        def attach(self, connector: Connector, inport: InPort[Any], buffer: _LazyBuffer) -> None:
             self.connector, self.inport, self.buffer = connector, inport, buffer
             self.codeset = codeset_of(connector)
             self.refusals = RefusalLog(connector.name)
@@ -508,6 +578,7 @@ def make_inport_servant() -> Any:
                 self.backlog.clear()
                 self.backlog_bytes = 0
                 self.in_flight = len(taken)
+                self.in_flight_bytes = sum(size for _, size, _ in taken)
                 fates, self.fates = self.fates, dict.fromkeys(self.fates, 0)
                 self.lock.notify_all()  # puts waiting under full_policy block
             buffer, connector = self.buffer, self.connector
@@ -515,12 +586,13 @@ def make_inport_servant() -> Any:
             try:
                 if buffer is not None and connector is not None:
                     self._fold(fates, connector)
-                    for value, _, arrival in taken:
+                    for value, size, arrival in taken:
                         self.in_flight -= 1  # before the put: its listeners see this datum in the buffer
-                        if Buffer.put(buffer, value):
-                            _restamp(buffer, value, arrival)
+                        self.in_flight_bytes -= size
+                        buffer.store(value, size, arrival)
             finally:
                 self.in_flight = 0
+                self.in_flight_bytes = 0
                 self.draining = False
 
         @staticmethod
@@ -544,9 +616,18 @@ def make_inport_servant() -> Any:
             stats.closed_lost += lost
 
         def _full(self, size: int) -> bool:
+            """Under the lock: the backlog cannot take a body of `size` [B] (`RECEIVE_BACKLOG`, `_BYTES`)."""
             return len(self.backlog) >= RECEIVE_BACKLOG or self.backlog_bytes + size > RECEIVE_BACKLOG_BYTES
 
-        def _wanted(self, inport: InPort[Any], buffer: Buffer) -> bool:
+        def _buffer_full(self, size: int, buffer: _LazyBuffer) -> bool:
+            """Under the lock: the buffer, with what is on its way to it (backlog, a drain's batch), cannot take
+            one more datum of `size` [B] without its full policy: its length, or `RECEIVE_BUFFER_BYTES` (a
+            datum alone is always taken in: no body is beyond it, `RECEIVE_BACKLOG_BYTES` is smaller)."""
+            n = len(self.backlog) + self.in_flight + len(buffer._items)
+            held = self.backlog_bytes + self.in_flight_bytes + buffer.held
+            return n >= buffer._length or (n > 0 and held + size > RECEIVE_BUFFER_BYTES)
+
+        def _wanted(self, inport: InPort[Any], buffer: _LazyBuffer) -> bool:
             """Under the lock, the datum appended: whether the loop must run now rather than at the reader's
             next look. Yes when something waits for the arrival (an awaited ``next()``, an observer, a
             listener: they are told on arrival, as OpenRTM tells its listeners in put), when the buffer is
@@ -557,36 +638,79 @@ def make_inport_servant() -> Any:
                 inport._waiters
                 or inport._observers
                 or inport.listeners.active
-                or n + self.in_flight + len(buffer._items) >= buffer._length
+                or self._buffer_full(0, buffer)
                 or 2 * n >= RECEIVE_BACKLOG
                 or 2 * self.backlog_bytes >= RECEIVE_BACKLOG_BYTES
             )
 
-        def _make_room(self, size: int, policy: BufferPolicy) -> str | None:
-            """Under the lock, with the backlog full (the loop stalled): room by the connector's full policy
-            (openrtm-wire.md §6.4), or the PortStatus name of the refusal. overwrite drops the oldest (PORT_OK,
-            as OpenRTM's default); do_nothing refuses the new one (BUFFER_FULL); block waits up to
-            write_timeout [s] for a drain (BUFFER_TIMEOUT). A put waiting when the connector closes is woken
-            by `close_backlog`, which empties the backlog: the wait ends with room, and `_append` answers
-            PORT_ERROR (closed), not counted a timeout. (A check of `closed` in the wait was dead: the backlog
-            is never full once closed; removed.)"""
-            if policy.full_policy == "overwrite":
+        def _make_room(self, size: int, policy: BufferPolicy, buffer: _LazyBuffer) -> str | None:
+            """Under the lock, before a datum of `size` [B] enters the backlog: room by the connector's full
+            policy (openrtm-wire.md §6.4), or the PortStatus name of the refusal.
+
+            - overwrite: PORT_OK, as OpenRTM's default. Only a full backlog (the loop stalled) drops here, its
+              oldest, counted `backlog_overwritten` (never delivered); a full buffer drops its oldest at the
+              drain (`_LazyBuffer.store`, counted `overwritten`).
+            - do_nothing: BUFFER_FULL, counted `dropped`, when the buffer with what is on its way is full
+              (as OpenRTM's put answers, it knows here under the lock), or the backlog is.
+            - block: the put waits on its ORB thread, up to write_timeout [s], until a read or a drain makes
+              room (each notifies), then BUFFER_TIMEOUT, counted `timeouts`, as OpenRTM's put. What waits is
+              bounded: beyond `RECEIVE_WAITING` puts or `RECEIVE_WAITING_BYTES` the put answers BUFFER_TIMEOUT
+              at once (counted too), so a writer that never stops costs at most that much memory and that many
+              ORB threads. The connector closing wakes every wait: `_append` then answers PORT_ERROR."""
+            policy_name = policy.full_policy
+            if policy_name == "overwrite":
                 while self.backlog and self._full(size):
                     dropped = self.backlog.popleft()[1]
                     self.backlog_bytes -= dropped
-                    self.fates["overwritten"] += 1
+                    self.fates["backlog_overwritten"] += 1
                 return None
-            if policy.full_policy == "do_nothing":
+            if not (self._full(size) or self._buffer_full(size, buffer)):
+                return None
+            if policy_name == "do_nothing":
                 self.fates["dropped"] += 1
                 return "BUFFER_FULL"
-            deadline = time.monotonic() + policy.write_timeout
-            while self._full(size):  # a drain empties the backlog and notifies
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    self.fates["timeouts"] += 1
-                    return "BUFFER_TIMEOUT"
-                self.lock.wait(left)
+            if self.waiting >= RECEIVE_WAITING or self.waiting_bytes + size > RECEIVE_WAITING_BYTES:
+                self.fates["timeouts"] += 1
+                return "BUFFER_TIMEOUT"
+            return self._wait_for_room(size, policy.write_timeout, buffer)
+
+        def _wait_for_room(self, size: int, timeout: float, buffer: _LazyBuffer) -> str | None:
+            """Under the lock (released while waiting): block's wait of one put, counted in `waiting`."""
+            deadline = time.monotonic() + timeout
+            self.waiting += 1
+            self.waiting_bytes += size
+            try:
+                while not self.closed and (self._full(size) or self._buffer_full(size, buffer)):
+                    left = deadline - time.monotonic()
+                    if left <= 0:
+                        self.fates["timeouts"] += 1
+                        return "BUFFER_TIMEOUT"
+                    self.lock.wait(left)
+            finally:
+                self.waiting -= 1
+                self.waiting_bytes -= size
             return None
+
+        def _fold_soon(self, loop: asyncio.AbstractEventLoop) -> bool:
+            """Under the lock, a refusal counted in `fates`: a drain on the loop folds it into the stats soon
+            (one wake-up per batch, as for data), so the counters show a refusal though no datum follows it.
+            Whether this woke the loop."""
+            if self.woken:
+                return False
+            try:
+                loop.call_soon_threadsafe(self.drain)
+            except RuntimeError:  # the loop closed: nothing reads the counters any more
+                return False
+            self.woken = True
+            return True
+
+        def room_made(self) -> None:
+            """On the loop, after a read took a datum out of the buffer: wake the puts waiting for room (block).
+            `waiting` is read without the lock: a put that starts waiting meanwhile checks for room under the
+            lock first, and finds this one."""
+            if self.waiting:
+                with self.lock:
+                    self.lock.notify_all()
 
         def _hand_over(self, value: Any, size: int, loop: asyncio.AbstractEventLoop, policy: BufferPolicy) -> str:
             """Append to the backlog, waking the loop if it is wanted now and no drain is pending; the
@@ -608,8 +732,8 @@ def make_inport_servant() -> Any:
             inport, buffer = self.inport, self.buffer
             assert inport is not None and buffer is not None
             with self.lock:
-                if self._full(size) and (refused := self._make_room(size, policy)) is not None:
-                    return refused, False
+                if not self.closed and (refused := self._make_room(size, policy, buffer)) is not None:
+                    return refused, self._fold_soon(loop)
                 if loop.is_closed() or self.closed:
                     return "PORT_ERROR", False
                 self.backlog.append((value, size, next_arrival()))
@@ -654,15 +778,6 @@ def make_inport_servant() -> Any:
                 c.stats.refused = self.refusals.note(reason, detail)
 
     return InPortCdr()
-
-
-def _restamp(buffer: Buffer, value: Any, arrival: int) -> None:
-    """Give the datum just stored in `buffer` the arrival number its put took on the ORB thread, when that
-    keeps the buffer in order (a datum stored behind one admitted from the blocked queue keeps the newer
-    number the buffer gave it)."""
-    items = buffer._items
-    if items and items[-1][1] is value and (len(items) < 2 or items[-2][0] < arrival):
-        items[-1] = (arrival, value)
 
 
 def register(loop: asyncio.AbstractEventLoop) -> None:

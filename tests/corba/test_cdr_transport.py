@@ -42,13 +42,16 @@ def transports_kept() -> Iterator[None]:
     from rtcpy.corba import cdr_transport
 
     before = dict(TRANSPORTS)
-    bounds = (cdr_transport.RECEIVE_BACKLOG, cdr_transport.RECEIVE_BACKLOG_BYTES)
+    names = ("RECEIVE_BACKLOG", "RECEIVE_BACKLOG_BYTES", "RECEIVE_BUFFER_BYTES", "RECEIVE_WAITING",
+             "RECEIVE_WAITING_BYTES")  # fmt: skip
+    bounds = {name: getattr(cdr_transport, name) for name in names}
     try:
         yield
     finally:
         TRANSPORTS.clear()
         TRANSPORTS.update(before)
-        cdr_transport.RECEIVE_BACKLOG, cdr_transport.RECEIVE_BACKLOG_BYTES = bounds
+        for name, bound in bounds.items():
+            setattr(cdr_transport, name, bound)
 
 
 def inport_rig(component: DataFlowComponent, props: dict[str, Any]) -> tuple[Connector, Any]:
@@ -164,7 +167,9 @@ def test_puts_that_arrive_together_wake_the_loop_once_per_batch_and_keep_their_o
     assert got["wakeups"] == 2, got["wakeups"]
     second = list(range(n, n + 3))
     if policy == "overwrite":
-        assert got["first"] == ["PORT_OK"] * n and got["overwritten"] == n - backlog
+        # dropped from the backlog, never delivered: counted apart from the buffer's drops
+        assert got["first"] == ["PORT_OK"] * n and got["backlog_overwritten"] == n - backlog
+        assert got["overwritten"] == 0
         assert got["values"] == list(range(n - backlog, n)) + second
     else:
         refusal = "BUFFER_FULL" if policy == "do_nothing" else "BUFFER_TIMEOUT"
@@ -194,14 +199,14 @@ async def _batches(policy: str) -> dict[str, Any]:
     conn.close()
     return {"n": n, "backlog": backlog, "wakeups": counted.wakeups, "first": first, "second": second,
             "values": values, "overwritten": stats.overwritten, "dropped": stats.dropped,
-            "timeouts": stats.timeouts}  # fmt: skip
+            "timeouts": stats.timeouts, "backlog_overwritten": stats.backlog_overwritten}  # fmt: skip
 
 
 def test_the_backlog_is_bounded_in_bytes_too() -> None:
     """A backlog of few but large bodies is bounded by RECEIVE_BACKLOG_BYTES: under overwrite the oldest go."""
     with transports_kept():
         got = asyncio.run(_bytes_bound())
-    assert got["status"] == ["PORT_OK"] * 10 and got["values"] == [7, 8, 9] and got["overwritten"] == 7
+    assert got["status"] == ["PORT_OK"] * 10 and got["values"] == [7, 8, 9] and got["backlog_overwritten"] == 7
 
 
 async def _bytes_bound() -> dict[str, Any]:
@@ -212,7 +217,7 @@ async def _bytes_bound() -> dict[str, Any]:
     conn, servant = inport_rig(c, {"dataport.buffer.length": 10})
     status = put_from_a_thread(servant, range(10))
     await settle()
-    got = {"status": status, "values": received(c.inp), "overwritten": conn.stats.overwritten}
+    got = {"status": status, "values": received(c.inp), "backlog_overwritten": conn.stats.backlog_overwritten}
     conn.close()
     return got
 
@@ -351,7 +356,8 @@ async def _concurrent(per_thread: list[int], backlog: int, policy: str) -> dict[
 
     status = await asyncio.gather(*(asyncio.to_thread(sender, t, n) for t, n in enumerate(per_thread)))
     await settle()
-    got = {"status": status, "values": received(c.inp), "overwritten": conn.stats.overwritten,
+    got = {"status": status, "values": received(c.inp),
+           "overwritten": conn.stats.overwritten + conn.stats.backlog_overwritten,
            "dropped": conn.stats.dropped}  # fmt: skip
     conn.close()
     return got

@@ -283,7 +283,7 @@ def test_counters_add_up_and_order_is_kept_while_orb_threads_put_and_the_loop_re
     """ORB-like threads put while the loop reads a few data per turn (read or read_newest), watched on
     arrival or not, under every full policy and small bounds: each thread's data are read in its order, only
     data answered PORT_OK are read, and every datum is accounted for once the connector closes:
-    puts = read + superseded + overwritten + dropped + timeouts + closed_lost."""
+    puts = read + superseded + overwritten + backlog_overwritten + dropped + timeouts + closed_lost."""
     with transports_kept():
         got = asyncio.run(_race(policy, length, backlog, threads, reads, watched, newest))
     for t, statuses in enumerate(got["status"]):
@@ -293,8 +293,8 @@ def test_counters_add_up_and_order_is_kept_while_orb_threads_put_and_the_loop_re
         assert set(mine) <= ok
         assert set(statuses) <= {"PORT_OK", "BUFFER_FULL", "BUFFER_TIMEOUT"}
     s = got["stats"]
-    fates = s["read"] + s["superseded"] + s["overwritten"] + s["dropped"] + s["timeouts"] + s["closed_lost"]
-    assert fates == sum(threads), s
+    fates = s["read"] + s["superseded"] + s["overwritten"] + s["backlog_overwritten"] + s["dropped"] + s["timeouts"]
+    assert fates + s["closed_lost"] == sum(threads), s
     assert s["read"] == len(got["values"])
 
 
@@ -341,7 +341,9 @@ def test_a_flood_from_a_plain_omniorb_client_stays_bounded_and_every_loss_is_cou
     assert got["answers"] == {"PORT_OK": 3000}, got
     assert got["max_backlog"] <= 64 and got["max_buffer"] <= 16, got
     assert got["values"] == list(range(3000 - 16, 3000))
-    assert got["overwritten"] == 3000 - 16 and got["closed_lost"] == 0
+    assert got["overwritten"] + got["backlog_overwritten"] == 3000 - 16 and got["closed_lost"] == 0
+    # the backlog's drops apart: what entered the buffer is read or overwritten there
+    assert got["delivered"] == len(got["values"]) + got["overwritten"], got
 
 
 async def _flood(n: int) -> dict[str, Any]:
@@ -374,7 +376,8 @@ async def _flood(n: int) -> dict[str, Any]:
     poa.deactivate_object(oid)
     conn.close()
     return {"answers": json.loads(out), "max_backlog": high["backlog"], "max_buffer": high["buffer"],
-            "values": values, "overwritten": conn.stats.overwritten, "closed_lost": conn.stats.closed_lost}  # fmt: skip
+            "values": values, "overwritten": conn.stats.overwritten, "closed_lost": conn.stats.closed_lost,
+            "backlog_overwritten": conn.stats.backlog_overwritten, "delivered": conn.stats.delivered}  # fmt: skip
 
 
 # -- the decoder's fixed-layout path ------------------------------------------------------------------------
