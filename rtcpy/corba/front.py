@@ -1358,7 +1358,7 @@ async def _attach_remote(p: _Port, connector_id: str, name: str, props: dict[str
             transport("corba_cdr").build(c, None, port)
         port._attach(c)
         system.connectors.append(c)
-        c.on_close(lambda k: system.connectors.remove(k) if k in system.connectors else None)
+        c.on_close(system._forget)  # as build.py's connectors: kept, closed, in the run's report
         c.fire(Listener.ON_CONNECT, None)
 
     await _between_cycles(p, attach)
