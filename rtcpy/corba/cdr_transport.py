@@ -51,6 +51,7 @@ decode is a decode error, not a crash.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import functools
 import logging
 import queue
@@ -98,6 +99,14 @@ class CdrTransport:
     pending_consumers: dict[tuple[str, str], Any] = field(default_factory=dict)  # → narrowed far InPortCdr
     servants: dict[tuple[str, str], Any] = field(default_factory=dict)  # → InPortCdr/OutPortCdr servant here
 
+    def count(self, name: str) -> int:
+        """Add one to the counter `name` (`lost`, `decode_errors`, `pull_failures`) from any thread; the new
+        value. (A bare ``+=`` from several ORB / sender threads may lose counts.)"""
+        with _COUNT_LOCK:
+            n = getattr(self, name) + 1
+            setattr(self, name, n)
+        return n
+
     def release(self, key: tuple[str, str]) -> None:
         """Forget the parts of one connector half (`key`: port, connector id); its servant is deactivated
         (``servant.release``, set by the front end when it activated it), so a put to it finds no object
@@ -118,6 +127,7 @@ def key(port: str, connector_id: str) -> tuple[str, str]:
 
 
 TRANSPORT = CdrTransport()
+_COUNT_LOCK = threading.Lock()  # `CdrTransport.count`
 
 #: A measurement's probe (bench/corba.py): when set, called with a stage and the CDR body at the sender
 #: thread's taking the body off its queue (``"taken"``) and at the InPortCdr servant's put (``"arrived"``), on
@@ -251,8 +261,11 @@ def _build_in(connector: Connector, inport: InPort[Any]) -> None:
 def _build_in_pull(connector: Connector, inport: InPort[Any]) -> None:
     """Pull at an InPort: a thread asks the far OutPortCdr ``get`` at ``dataport.publisher.push_rate`` [Hz]
     (rtcpy's read never waits for the network, so the pull is done ahead of it) and hands what it gets to
-    the buffer on the loop. BUFFER_EMPTY, and OpenRTM-aist-Python's BAD_PARAM for "nothing new", are no data;
-    other failures are counted and never disconnect (as OpenRTM's pull)."""
+    the buffer on the loop. BUFFER_EMPTY, and OpenRTM-aist-Python's BAD_PARAM for "nothing new", are no data.
+    A body that does not decode (or has a bad time) is refused as a pushed one is: counted in the connector's
+    `refused` and logged through its `RefusalLog`. Any other exception of ``get`` is CONNECTION_LOST, as
+    OpenRTM's OutPortCorbaCdrConsumer answers it: the connector is closed on the loop, counted in
+    `CdrTransport.lost` and logged once (the far end died: a pull that failed for ever was invisible)."""
     consumer = TRANSPORT.pending_consumers.pop(key(inport.full_name, connector.id), None)
     if consumer is None:
         raise ValueError(f"connector {connector.id}: no OutPortCdr of the far end (dataport.corba_cdr.outport_ior)")
@@ -260,42 +273,71 @@ def _build_in_pull(connector: Connector, inport: InPort[Any]) -> None:
         connector.profile.inport, connector.stats, connector.fire, inport._received, (Listeners(), inport.listeners)
     )
     connector.in_half = InHalf(connector, buffer)
-    loop = asyncio.get_running_loop()
-    stop = threading.Event()
-    period = 1.0 / connector.profile.push_rate
-    codeset = codeset_of(connector)
+    puller = _Puller(connector, inport, consumer, buffer, asyncio.get_running_loop())
+    threading.Thread(target=puller.run, name=f"corba get {connector.id[:8]}", daemon=True).start()
+    connector.on_close(lambda _: puller.stop.set())
 
-    def pull() -> None:
+
+class _Puller:
+    """The pull thread of one InPort-side connector (`_build_in_pull`)."""
+
+    def __init__(
+        self, connector: Connector, inport: InPort[Any], consumer: Any, buffer: Buffer, loop: asyncio.AbstractEventLoop
+    ) -> None:
+        self.connector, self.inport, self.consumer, self.buffer, self.loop = connector, inport, consumer, buffer, loop
+        self.stop = threading.Event()
+        self.period = 1.0 / connector.profile.push_rate  # [s]
+        self.codeset = codeset_of(connector)
+        self.refusals = RefusalLog(connector.name)
+
+    def run(self) -> None:
         CORBA = omniorb().CORBA
         OK = stubs.openrtm().OpenRTM.PORT_OK
-        while not stop.wait(period):
+        while not self.stop.wait(self.period):
             try:
-                status, data = consumer.get()
+                status, data = self.consumer.get()
             except CORBA.BAD_PARAM:
                 continue  # OpenRTM-aist-Python 2.1.0's answer when it has nothing new
-            except CORBA.Exception:
-                TRANSPORT.pull_failures += 1
-                continue
+            except CORBA.Exception as e:
+                self._lost(e)
+                return
             if status != OK:
                 continue
-            try:
-                value = cdr.decode(
-                    inport.data_type, bytes(data), connector.profile.endian, codeset=codeset
-                )
-            except (cdr.CdrError, ValueError, UnicodeDecodeError):
-                TRANSPORT.decode_errors += 1
-                continue
-            if time_fault(value) is not None:  # refused as a put with a bad time is
-                TRANSPORT.decode_errors += 1
+            value = self._decoded(bytes(data))
+            if value is None:
                 continue
             try:
-                loop.call_soon_threadsafe(buffer.put, value)
+                self.loop.call_soon_threadsafe(self.buffer.put, value)
             except RuntimeError:
                 return
 
-    threading.Thread(target=pull, name=f"corba get {connector.id[:8]}", daemon=True).start()
-    connector.on_close(lambda _: stop.set())
+    def _decoded(self, data: bytes) -> Any:
+        """The datum of one body got, or None when refused (counted in the connector's `refused`, logged)."""
+        inport, c = self.inport, self.connector
+        try:
+            value = cdr.decode(inport.data_type, data, c.profile.endian, codeset=self.codeset)
+        except (cdr.CdrError, ValueError, UnicodeDecodeError) as e:
+            TRANSPORT.count("decode_errors")
+            self._refuse("does not decode", f"of {len(data)} bytes as {inport.type_name}: {e}")
+            return None
+        if (fault := time_fault(value)) is not None:
+            self._refuse("has a bad time", f"of a {inport.type_name}: {fault}")
+            return None
+        return value
 
+    def _refuse(self, reason: str, detail: str) -> None:
+        # one int stored (as a push's refusal), which the loop only reads
+        self.connector.stats.refused = self.refusals.note(reason, f"(got by pull) {detail}")
+
+    def _lost(self, e: BaseException) -> None:
+        TRANSPORT.count("pull_failures")
+        lost = TRANSPORT.count("lost")
+        log.warning(
+            "%s: CONNECTION_LOST (the far OutPortCdr's get raised %s): the connector is dropped; "
+            "%d corba_cdr connectors of this process lost so far", self.connector.name, type(e).__name__, lost,
+        )  # fmt: skip
+        with contextlib.suppress(RuntimeError):  # the loop closed: the connector ends with it
+            self.loop.call_soon_threadsafe(self.connector.close, "connection lost")
 
 
 class _LazyBuffer(Buffer):
@@ -460,8 +502,7 @@ class _Sender:
                 status = self.consumer.put(body)
             except CORBA.Exception as e:
                 log.warning("%s: CONNECTION_LOST (%s): the connector is dropped", self.connector.name, type(e).__name__)
-                TRANSPORT.lost += 1
-                log.warning("%d corba_cdr connectors of this process lost so far", TRANSPORT.lost)
+                log.warning("%d corba_cdr connectors of this process lost so far", TRANSPORT.count("lost"))
                 self.loop.call_soon_threadsafe(self.connector.close, "connection lost")
                 return
             if status == OK:
@@ -763,7 +804,7 @@ def make_inport_servant() -> Any:
             try:
                 value = cdr.decode(inport.data_type, data, c.profile.endian, codeset=self.codeset)
             except (cdr.CdrError, ValueError, UnicodeDecodeError) as e:
-                TRANSPORT.decode_errors += 1
+                TRANSPORT.count("decode_errors")
                 self._refuse(c, "does not decode", f"of {len(data)} bytes as {inport.type_name}: {e}")
                 return P.PORT_ERROR
             if (fault := time_fault(value)) is not None:
