@@ -475,6 +475,22 @@ def _bind(root: Any, name: list[tuple[str, str]], ref: Any) -> None:
     ctx.rebind(lookup.cos_name(name)[-1:], ref)
 
 
+PUBLISHED_KEYS = frozenset(  # what a port publishes for its half in the handshake (§5.2)
+    f"dataport.corba_cdr.{side}_{kind}" for side in ("inport", "outport") for kind in ("ior", "ref")
+)
+LOGGED_TEXT = 400  # [characters] of a refusal's text in the log, at most (its middle cut, the length said)
+
+
+def _clipped(text: str, limit: int = LOGGED_TEXT) -> str:
+    """`text` for the log: whole up to `limit` characters; longer (a refused property value of up to 8192
+    characters is in it), its head and tail kept (the key, and the bound the refusal names) and how many
+    characters of how many were cut."""
+    if len(text) <= limit:
+        return text
+    head, tail = limit * 2 // 3, limit // 3
+    return f"{text[:head]} ... [{len(text) - head - tail} of {len(text)} characters cut] ... {text[-tail:]}"
+
+
 def _why(e: BaseException) -> str:
     return type(e).__name__ + (f" ({e.minor:#x})" if hasattr(e, "minor") else "")
 
@@ -938,7 +954,7 @@ class _PortService:
             made = front.bridge.handle("con", payload)
         except SystemServiceError as e:
             text = str(e)
-            log.warning("connect %s -> %s: %s", src.full_name, dst.full_name, text)
+            log.warning("connect %s -> %s: %s", src.full_name, dst.full_name, _clipped(text))
             if "already" in text or "duplicate" in text.lower():
                 return rtc.PRECONDITION_NOT_MET, cp
             return rtc.BAD_PARAMETER, cp
@@ -1001,14 +1017,14 @@ class _PortService:
         if self._duplicate(cp):
             return rtc.PRECONDITION_NOT_MET, cp
         if (refusal := self._refusal(cp)) is not None:  # before the next port makes anything for it
-            log.warning("connect %s: %s", self.p.full_name, refusal[1])
+            log.warning("connect %s: %s", self.p.full_name, _clipped(refusal[1]))
             return refusal[0], cp
         text = _nv_dict(cp.properties)
         if cdr_transport.CODESET_KEY in text:
             try:
                 cdr_transport.codeset_named(text[cdr_transport.CODESET_KEY])
             except ValueError as e:  # refused before the next port makes anything for it
-                log.warning("connect %s: %s", self.p.full_name, e)
+                log.warning("connect %s: %s", self.p.full_name, _clipped(str(e)))
                 return rtc.BAD_PARAMETER, cp
         rc = rtc.RTC_OK
         flow = text.get("dataport.dataflow_type")
@@ -1025,6 +1041,9 @@ class _PortService:
             rc = self._store(cp)
         if rc != rtc.RTC_OK or rc_next != rtc.RTC_OK:
             self._release(cid)
+            # its servant is deactivated: a refused connect names no object (each port of the chain releases
+            # its own, so none published is left)
+            cp.properties = [nv for nv in cp.properties if nv.name not in PUBLISHED_KEYS]
         return (rc if rc != rtc.RTC_OK else rc_next), cp
 
     def _notify_connect_service(self, cp: Any) -> tuple[Any, Any]:
@@ -1172,7 +1191,7 @@ class _PortService:
         try:
             self.p.owner.front.bridge.call(lambda: _attach_remote(self.p, cp.connector_id, cp.name, props, far))
         except Exception as e:
-            log.warning("connect %s: %s", self.p.full_name, e)
+            log.warning("connect %s: %s", self.p.full_name, _clipped(str(e)))
             return _rtc().BAD_PARAMETER
         self.p.remote[cp.connector_id] = cp
         return _rtc().RTC_OK
