@@ -327,7 +327,7 @@ class _Puller:
 
     def _refuse(self, reason: str, detail: str) -> None:
         # one int stored (as a push's refusal), which the loop only reads
-        self.connector.stats.refused = self.refusals.note(reason, f"(got by pull) {detail}")
+        self.connector.stats.refused = self.refusals.note(reason, f"{detail} (a body got by pull)")
 
     def _lost(self, e: BaseException) -> None:
         TRANSPORT.count("pull_failures")
