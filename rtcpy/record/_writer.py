@@ -140,6 +140,32 @@ def _frames(buf: bytearray) -> tuple[list[tuple[int, memoryview]], int]:
     return frames, at
 
 
+def _serve(out: _File, buf: bytearray) -> None:
+    """Handle the complete frames at the start of `buf` and remove them from it; a partial frame stays for the
+    next read (a read may end inside a frame, or hold none complete: a datum larger than `READ` or the pipe).
+    A frame that does not parse (short message header, an operation that is not a JSON object with its
+    fields) is `_Failed`: said, then the process ends."""
+    frames, used = _frames(buf)
+    try:
+        for kind, body in frames:
+            if kind == MSG:
+                out.message(body)
+            else:
+                op = json.loads(bytes(body))
+                if not isinstance(op, dict):
+                    raise _Failed("an operation", f"not a JSON object: {bytes(body[:80])!r}")
+                out.op(op)
+            if out.closed:
+                break
+    except (struct.error, KeyError, TypeError, ValueError) as e:  # json's errors are ValueErrors
+        raise _Failed("a frame", f"{type(e).__name__}: {e}") from None
+    finally:
+        for _kind, body in frames:  # the views on `buf` go before it is resized
+            body.release()
+        del frames
+    del buf[:used]
+
+
 def _orphaned(out: _File) -> None:
     """The parent is gone without closing: finish the file with what came (said in its closing record)."""
     stats = {"failed": "the recording process ended without closing the file", "orphaned": True}
@@ -165,16 +191,7 @@ def run(fd: int, chunk_size: int, flush_interval: float, poll: float) -> int:
                     _orphaned(out)
                     break
                 buf += chunk
-                frames, used = _frames(buf)
-                for kind, body in frames:
-                    if kind == MSG:
-                        out.message(body)
-                    else:
-                        out.op(json.loads(bytes(body)))
-                    if out.closed:
-                        break
-                del frames, body
-                del buf[:used]
+                _serve(out, buf)
             elif os.getppid() != parent:  # adopted: the parent is gone (its pipe may live on in a grandchild)
                 _orphaned(out)
                 break

@@ -1,0 +1,122 @@
+"""Issue 12, review RR6 of the recording's writer process: frames that span reads, backpressure on the
+virtual clock, counted changes, buffered acks, a bounded close, and the smaller bounds."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+pytest.importorskip("mcap", reason="the record extra (mcap) is not installed")
+
+from rtcpy import load_system
+from rtcpy._system.service import SystemService
+from rtcpy.record import _writer, schema
+from rtcpy.record.info import info, read_messages
+from rtcpy.record.recorder import McapSink, Recorder, RecorderError
+from rtcpy_idl import RTC
+
+ROOT = Path(__file__).resolve().parents[1]
+PIPELINE = ROOT / "systems" / "examples" / "pipeline.yaml"
+AVOID = ROOT / "systems" / "avoid.yaml"
+
+
+def _op(**op: Any) -> bytes:
+    body = json.dumps(op).encode()
+    return _writer.HEADER.pack(_writer.OP, len(body)) + body
+
+
+def _writer_proc(path: Path) -> subprocess.Popen[bytes]:
+    f = open(path, "xb")  # noqa: SIM115 (handed to the writer, closed at once)
+    with f:
+        return subprocess.Popen(
+            [sys.executable, "-P", _writer.__file__, str(f.fileno()), "262144", "1.0", "0.01"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            pass_fds=(f.fileno(),),
+            bufsize=0,
+        )
+
+
+def _ended(p: subprocess.Popen[bytes]) -> bytes:
+    """The writer's stdin closed: all it said, once it has ended."""
+    assert p.stdin is not None and p.stdout is not None
+    p.stdin.close()
+    out = p.stdout.read()
+    p.wait(30)
+    return out
+
+
+def _metadata(path: Path) -> dict[str, dict[str, str]]:
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        return {m.name: dict(m.metadata) for m in make_reader(f).iter_metadata()}
+
+
+# -- 1. a frame spanning reads -----------------------------------------------------------------------------
+@pytest.mark.parametrize("first", [True, False])
+def test_a_frame_split_across_two_writes_is_read_whole(tmp_path: Path, first: bool) -> None:
+    """Half a frame, a pause, the rest: a read that holds no complete frame (the very first read, or one
+    after a complete frame) waits for the rest; the writer used to exit 1 (UnboundLocalError) with no footer."""
+    path = tmp_path / "split.mcap"
+    p = _writer_proc(path)
+    assert p.stdin is not None
+    frame = _op(op="metadata", name="x", data={"a": "b"})
+    if not first:
+        p.stdin.write(frame)
+        time.sleep(0.2)
+    p.stdin.write(frame[:3])
+    time.sleep(0.2)  # the writer reads the piece alone (its poll is 0.01 s)
+    p.stdin.write(frame[3:])
+    time.sleep(0.2)
+    p.stdin.write(_op(op="close", stats="{}"))
+    out = _ended(p)
+    assert p.returncode == 0, out
+    assert json.loads(out.splitlines()[-1])["closed"] is True
+    assert _metadata(path)["x"] == {"a": "b"} and not info(path)["truncated"]
+
+
+def test_a_datum_larger_than_the_pipe_is_recorded(tmp_path: Path) -> None:
+    """A 2 MiB TimedOctetSeq through McapSink: larger than the pipe (1 MiB) and than the writer's read, so
+    several reads hold no complete frame; it is in the file, whole."""
+    path = tmp_path / "big.mcap"
+    sink = McapSink(path, poll=0.01)
+    ch = sink.channel("A0.out", RTC.TimedOctetSeq)
+    sink.begin({})
+    payload = bytes(range(256)) * (2 * 4096)
+    assert sink.put(ch, 1, 1, schema.encode(RTC.TimedOctetSeq(RTC.Time(0, 0), payload)))
+    stats = sink.close()
+    assert stats["dropped"] == 0 and stats["channels"]["A0.out"]["written"] == 1
+    [(_, channel, message)] = list(read_messages(path))
+    assert channel.topic == "A0.out" and bytes(schema.decode(RTC.TimedOctetSeq, message.data).data) == payload
+
+
+@pytest.mark.parametrize(
+    "frame, why",
+    [
+        (_writer.HEADER.pack(_writer.MSG, 4) + b"\x01\x00\x00\x00", "unpack_from requires"),
+        (_op(op="channel", id=9, topic="t", encoding="cdr", schema=77), "KeyError"),
+        (_writer.HEADER.pack(_writer.OP, 3) + b"{no", "JSONDecodeError"),
+        (_op(op="metadata", name="m", data=[1, 2]), "TypeError"),
+        (_writer.HEADER.pack(_writer.OP, 2) + b"[]", "not a JSON object"),
+    ],
+)
+def test_a_frame_that_does_not_parse_is_said_and_ends_the_writer(tmp_path: Path, frame: bytes, why: str) -> None:
+    """A short message header, an unknown schema, broken JSON, a wrong field: said on stdout (no traceback on
+    stderr), exit 1."""
+    p = _writer_proc(tmp_path / "bad.mcap")
+    p.stdin.write(frame)  # type: ignore[union-attr]
+    out = _ended(p)
+    assert p.returncode == 1
+    said = json.loads(out.splitlines()[-1])
+    assert said["at"] in ("a frame", "an operation") and why in said["error"]
