@@ -4,6 +4,7 @@ virtual clock, counted changes, buffered acks, a bounded close, and the smaller 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import os
 import signal
@@ -120,3 +121,71 @@ def test_a_frame_that_does_not_parse_is_said_and_ends_the_writer(tmp_path: Path,
     assert p.returncode == 1
     said = json.loads(out.splitlines()[-1])
     assert said["at"] in ("a frame", "an operation") and why in said["error"]
+
+
+# -- 2. backpressure on the virtual clock ------------------------------------------------------------------
+async def _record(
+    system_file: Path, path: Path, seconds: float, *, stall: float = 0.0, backpressure: bool = True, **options: Any
+) -> tuple[dict[str, Any], Recorder]:
+    """A virtual-clock run of `seconds` recorded in process; the writer SIGSTOPped for `stall` s of wall time."""
+    system = load_system(system_file)
+    service = SystemService(system)
+    rec = Recorder(service, path, clock="virtual", **options)
+    rec.backpressure = backpressure
+    await rec.start()
+    await system.start()
+    service.started()
+    if stall:
+        assert rec.sink is not None
+        pid = rec.sink._proc.pid
+        os.kill(pid, signal.SIGSTOP)
+        timer = threading.Timer(stall, os.kill, (pid, signal.SIGCONT))
+        timer.start()
+    try:
+        await asyncio.sleep(seconds)
+        stats = await rec.stop()
+    finally:
+        if stall:
+            timer.cancel()
+            with contextlib.suppress(ProcessLookupError):  # it ended with the recording
+                os.kill(pid, signal.SIGCONT)
+        await service.close()
+        await system.stop()
+    return stats, rec
+
+
+def _lossless(stats: dict[str, Any], path: Path) -> None:
+    assert stats["dropped"] == 0 and stats["changes_dropped"] == 0, stats
+    chans = stats["channels"].values()
+    assert all(c["queued"] == c["written"] for c in chans), stats
+    recorded = sum(c["written"] for c in chans)
+    assert recorded > 0
+    assert sum(1 for _, c, _m in read_messages(path) if not c.topic.startswith(("/foxglove", "/tf", "/rtcpy"))) == (
+        recorded
+    )
+
+
+def test_a_long_virtual_recording_with_foxglove_channels_loses_nothing(vrun: Any, tmp_path: Path) -> None:
+    """The avoid system on the virtual clock with the Foxglove channels (the feeder's derivations are its
+    slowest part) and a small queue (64): the writer falls behind, virtual time is held until it catches up,
+    and not a datum is dropped (before: 1901 of a 60 s run with the default queue, obstacle and state included)."""
+    path = tmp_path / "fg.mcap"
+    stats, rec = vrun(_record(AVOID, path, 20.0, derived=True, max_queue=64))
+    _lossless(stats, path)
+    assert rec.held > 0 and json.loads(_metadata(path)["rtcpy.recording"]["stats"])["held"] == rec.held
+    assert any(c.topic.startswith("/foxglove/scan") for _, c, _m in read_messages(path))
+
+
+def test_without_backpressure_the_same_run_drops(vrun: Any, tmp_path: Path) -> None:
+    """The control of the test above: the same run and queue with the hold switched off drops (counted)."""
+    stats, rec = vrun(_record(AVOID, tmp_path / "drop.mcap", 20.0, derived=True, max_queue=64, backpressure=False))
+    assert stats["dropped"] > 0 and rec.held == 0
+
+
+def test_a_stopped_writer_on_the_virtual_clock_loses_nothing(vrun: Any, tmp_path: Path) -> None:
+    """The avoid system's writer process SIGSTOPped for 1.5 s of wall time (more data than the pipe and the
+    default queue hold come meanwhile): virtual time waits for it (before: 8480 data dropped for a 3 s stop)."""
+    path = tmp_path / "stopped.mcap"
+    stats, rec = vrun(_record(AVOID, path, 20.0, stall=1.5))
+    _lossless(stats, path)
+    assert rec.held > 0

@@ -130,6 +130,9 @@ SLICE = 0.002  # [s] the longest the look runs before it lets the loop run a cyc
 ENCODE_SHARE = 0.25  # the encoding of data on the loop takes at most this share of it (real clock; `EncodeBudget`)
 ENCODE_WINDOW = 0.1  # [s] the window over which that share is counted
 CLOSE_LOOK = 2.0  # [s] the closing look at the instances' values (`Recorder.stop`): beyond, their states only
+HIGH_WATER = 0.5  # virtual clock: a queue filled past this share of a bound holds virtual time (`Recorder`)…
+LOW_WATER = 0.25  # …until the feeder has taken it below this share
+BACKPRESSURE_TIMEOUT = 30.0  # [s] the longest one hold waits for the writer: then data are dropped (counted)
 
 
 class McapSink:
@@ -168,6 +171,7 @@ class McapSink:
         self._queue: deque[tuple[int, int, int, bytes]] = deque()
         self.max_queue = max_queue
         self._stopping = threading.Event()
+        self._wake = threading.Event()  # the feeder looks at the queue now (stop, a held producer), not at its poll
         self.bytes_in = 0  # [bytes] queued so far: only `put` adds to it
         self.bytes_out = 0  # [bytes] taken by the feeder thread: only the thread (or close) adds to it
         self._by_id: dict[int, ChannelStats] = {}
@@ -177,6 +181,9 @@ class McapSink:
         self._changes_written = 0
         self._failed = False  # the file or the writer failed: nothing more is queued (counted as dropped_write)
         self._abandon = threading.Event()  # `close` gave up waiting: the thread stops at its next message
+        self._progress = threading.Event()  # the feeder handed a batch to the pipe (`wait_drained` looks again)
+        self._no_wait = threading.Event()  # closing: `wait_drained` returns at once
+        self.holds = 0  # times `wait_drained` was asked to hold the producer back (virtual clock)
         self.forced = False  # `abandon` was called: what was still queued at close is counted as lost
         self.closing_info: dict[str, Any] = {}  # what the recorder adds to the closing record's stats
         self._thread: threading.Thread | None = None
@@ -364,6 +371,36 @@ class McapSink:
         self.changes += 1
         self.put(None, t_ns, t_ns, json.dumps(jsonable(change)).encode())
 
+    def above_high_water(self) -> bool:
+        """The queue holds more than `HIGH_WATER` of its item or byte bound (`Recorder`'s backpressure)."""
+        queued = self.bytes_in - self.bytes_out
+        return len(self._queue) > HIGH_WATER * self.max_queue or queued > HIGH_WATER * self.max_queue_bytes
+
+    def wait_drained(self, timeout: float = BACKPRESSURE_TIMEOUT) -> bool:
+        """Blocking (a thread, never the loop): wait until the feeder has taken the queue below `LOW_WATER`
+        of both bounds; True then, or once the file failed or the sink closes (nothing more to wait for);
+        False after `timeout` [s] (a writer that takes nothing: the producer goes on, the queue drops, counted)."""
+        self.holds += 1
+        self._wake.set()  # the feeder may be asleep on an empty queue for up to `poll`
+        end = time.monotonic() + timeout
+        while not (self._failed or self._no_wait.is_set() or self._abandon.is_set()):
+            self._progress.clear()  # before the look: a batch handed over after it wakes the wait below
+            if self._below_low_water():
+                return True
+            left = end - time.monotonic()
+            if left <= 0:
+                return False
+            self._progress.wait(min(left, self.poll))
+        return True
+
+    def stop_waiting(self) -> None:
+        """`wait_drained` returns at once, now and from now on (the sink closes)."""
+        self._no_wait.set()
+
+    def _below_low_water(self) -> bool:
+        queued = self.bytes_in - self.bytes_out
+        return len(self._queue) <= LOW_WATER * self.max_queue and queued <= LOW_WATER * self.max_queue_bytes
+
     # -- the feeder thread ---------------------------------------------------------------------------------
     def _feed(self) -> None:
         """Take the queue in batches (at most `BATCH` messages or `BATCH_BYTES`) and write each to the pipe."""
@@ -374,10 +411,12 @@ class McapSink:
                 stopping = self._stopping.is_set()  # read before draining: what came before stop is written
                 if q:
                     self._send(self._batch(q))
+                    self._progress.set()
                     continue
                 if stopping:
                     break
-                self._stopping.wait(self.poll)
+                self._wake.wait(self.poll)
+                self._wake.clear()
         except OSError as e:  # the writer's pipe broke: the writer died (the ack thread says why)
             self._fail(self._writer_gone(e), "a chunk")
         except BaseException as e:  # a fault of this thread: said, counted as lost
@@ -434,8 +473,10 @@ class McapSink:
         message; `close` counts what is left in the queue as `dropped_write` and finishes the file with the
         rest (closing record, footer, summary)."""
         self.forced = True
+        self._no_wait.set()
         self._abandon.set()
         self._stopping.set()
+        self._wake.set()
 
     def _drop_queue(self) -> None:
         """The queue's messages count as `dropped_write` (a forced stop): they were taken, never written."""
@@ -474,8 +515,10 @@ class McapSink:
         most `CLOSE_TIMEOUT` s: then the rest counts as lost), have the closing metadata record
         ``rtcpy.recording`` (the counters), the footer and the summary written, and the writer process end.
         RecorderError (one line, with what was lost) when the file failed; the file is closed in every case."""
+        self._no_wait.set()
         if self._thread is not None:
             self._stopping.set()
+            self._wake.set()
             self._thread.join(CLOSE_TIMEOUT)
             if self._thread.is_alive() and not self.forced:  # a disk that hangs: give up, the thread stops
                 self._abandon.set()
@@ -626,6 +669,10 @@ class Recorder:
         # the loop's budgets apply to real-time runs only (`EncodeBudget`, `Pacer`); None: no encoding budget
         self.budget = EncodeBudget(encode_share) if real and encode_share is not None else None
         self.pacer = Pacer(real, poll_share)
+        # virtual clock: a writer that falls behind holds virtual time instead of losing data (`_hold_back`)
+        self.backpressure = not real
+        self._drain: asyncio.Future[bool] | None = None
+        self.held = 0  # times virtual time was held for the writer to catch up
 
     # -- start ---------------------------------------------------------------------------------------------
     def _outports(self) -> list[str]:
@@ -785,9 +832,35 @@ class Recorder:
                     log.warning("record %s: a datum cannot be encoded (%s); such data are dropped", ch.topic, e)
                 ch.dropped_encode += 1
                 return True  # taken (and counted here), not a slow consumer
-            return sink.put(ch, log_ns, schema.publish_time_ns(datum.value, log_ns), data)
+            taken = sink.put(ch, log_ns, schema.publish_time_ns(datum.value, log_ns), data)
+            if self.backpressure and self._drain is None and sink.above_high_water():
+                self._hold_back(sink)
+            return taken
 
         return offer
+
+    def _hold_back(self, sink: McapSink) -> None:
+        """Virtual clock, the queue past its high-water mark: virtual time is held (at once, in the offer)
+        while a thread waits for the feeder to take it below the low-water mark (`McapSink.wait_drained`).
+        What is due at this instant still runs, the next cycles wait: the run goes at the writer's pace and
+        loses nothing (a replay is then the same as its run). A writer that takes nothing for
+        `BACKPRESSURE_TIMEOUT` s lets time go on (the queue then drops, counted, and it is said)."""
+        loop = asyncio.get_running_loop()
+        loop.hold()  # type: ignore[attr-defined]
+        self.held += 1
+        drain = self._drain = asyncio.ensure_future(asyncio.to_thread(sink.wait_drained))
+
+        def released(f: asyncio.Future[bool]) -> None:
+            loop.release()  # type: ignore[attr-defined]  # always: a done callback runs even when cancelled
+            self._drain = None
+            if not f.cancelled() and f.exception() is None and not f.result():
+                log.warning(
+                    "record %s: the writer took nothing for %g s; virtual time goes on and data may be dropped",
+                    self.path,
+                    BACKPRESSURE_TIMEOUT,
+                )
+
+        drain.add_done_callback(released)
 
     def _poll_ended(self, task: asyncio.Task[None]) -> None:
         """A failed look for changes is said at once (the data go on being recorded; the changes do not)."""
@@ -865,10 +938,13 @@ class Recorder:
         sink, self.sink = self.sink, None
         if sink is None:
             return {}
+        if self._drain is not None:  # the writer's pace no longer matters: the close is what waits now
+            sink.stop_waiting()
+            await asyncio.wait([self._drain])
         for ch in sink.channels.values():
             if ch.subscription is not None:
                 ch.subscription.close()
-        sink.closing_info = {"unlooked": self.unlooked}
+        sink.closing_info = {"unlooked": self.unlooked, "held": self.held}
         watcher = None
         if force is not None:
             watcher = asyncio.ensure_future(force.wait())
