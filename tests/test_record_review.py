@@ -23,7 +23,7 @@ from rtcpy import load_system
 from rtcpy._system.service import SystemService
 from rtcpy.record import _writer, schema
 from rtcpy.record.info import info, read_messages
-from rtcpy.record.recorder import McapSink, Recorder, RecorderError
+from rtcpy.record.recorder import McapSink, Recorder
 from rtcpy_idl import RTC
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -189,3 +189,22 @@ def test_a_stopped_writer_on_the_virtual_clock_loses_nothing(vrun: Any, tmp_path
     stats, rec = vrun(_record(AVOID, path, 20.0, stall=1.5))
     _lossless(stats, path)
     assert rec.held > 0
+
+
+# -- 3. changes offered to a full queue --------------------------------------------------------------------
+def test_a_change_offered_to_a_full_queue_is_counted_and_shown(tmp_path: Path) -> None:
+    """A runtime change the full queue cannot take is `changes_dropped`, in `stats()["dropped"]`, in the
+    closing record and in `rtcpy info`'s Dropped line (it was lost uncounted)."""
+    from rtcpy.record.info import format_info
+
+    path = tmp_path / "changes.mcap"
+    sink = McapSink(path, max_queue=1)
+    ch = sink.channel("A0.out", RTC.TimedDouble)
+    assert sink.put(ch, 1, 1, schema.encode(RTC.TimedDouble(RTC.Time(0, 0), 1.0)))  # before begin: full
+    sink.change(2, {"kind": "state", "instance": "A0", "state": "ERROR"})
+    sink.begin({})
+    stats = sink.close()
+    assert not any(c.topic == "/rtcpy/changes" for _, c, _m in read_messages(path))
+    assert stats["changes"] == 1 and stats["changes_dropped"] == 1 and stats["dropped"] == 1
+    assert json.loads(_metadata(path)["rtcpy.recording"]["stats"])["changes_dropped"] == 1
+    assert "Dropped:           1 (changes 1)" in format_info(info(path))

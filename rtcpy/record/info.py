@@ -285,7 +285,8 @@ DROP_KINDS = ("dropped_queue", "dropped_budget", "dropped_encode", "dropped_writ
 
 def _recording_lines(d: dict[str, Any], field: Callable[[str], str]) -> list[str]:
     """What the recorder counted (its closing record ``rtcpy.recording``): the data dropped, by why, summed
-    over the channels, and its failure if it had one; nothing when the file has no closing record."""
+    over the channels, the runtime changes dropped (``changes``), and its failure if it had one; nothing when
+    the file has no closing record."""
     try:
         stats = json.loads(d["metadata"].get("rtcpy.recording", {}).get("stats", ""))
     except ValueError:
@@ -294,6 +295,8 @@ def _recording_lines(d: dict[str, Any], field: Callable[[str], str]) -> list[str
         return []
     channels = [c for c in (stats.get("channels") or {}).values() if isinstance(c, dict)]
     kinds = {k: sum(int(c.get(k) or 0) for c in channels if isinstance(c.get(k) or 0, int)) for k in DROP_KINDS}
+    changes = stats.get("changes_dropped") or 0  # runtime changes of /rtcpy/changes not written
+    kinds["changes"] = changes if isinstance(changes, int) and not isinstance(changes, bool) and changes > 0 else 0
     detail = ", ".join(f"{k.removeprefix('dropped_')} {n}" for k, n in kinds.items() if n)
     out = [f"Dropped:           {sum(kinds.values())}" + (f" ({detail})" if detail else "")]
     if stats.get("failed"):

@@ -177,7 +177,7 @@ class McapSink:
         self._by_id: dict[int, ChannelStats] = {}
         self._sent: dict[int, int] = {}  # channel id → messages handed to the writer process
         self._ids = itertools.count(1)
-        self.changes_dropped = 0  # changes queued but never written
+        self.changes_dropped = 0  # changes not written: the queue was full, or queued but never written
         self._changes_written = 0
         self._failed = False  # the file or the writer failed: nothing more is queued (counted as dropped_write)
         self._abandon = threading.Event()  # `close` gave up waiting: the thread stops at its next message
@@ -359,6 +359,10 @@ class McapSink:
                 if not ch.dropped_queue:
                     log.warning("record %s: the disk does not keep up; data are dropped (counted)", ch.topic)
                 ch.dropped_queue += 1
+            else:
+                if not self.changes_dropped:
+                    log.warning("record %s: the disk does not keep up; changes are dropped (counted)", CHANGES_TOPIC)
+                self.changes_dropped += 1
             return False
         self.bytes_in += size
         self._queue.append((ch.channel_id if ch is not None else self._changes_id, log_ns, pub_ns, data))
@@ -458,7 +462,8 @@ class McapSink:
             "channels": {t: ch.as_dict() for t, ch in self.channels.items()},
             "changes": self.changes,
             "changes_dropped": self.changes_dropped,
-            "dropped": sum(
+            "dropped": self.changes_dropped
+            + sum(
                 ch.dropped_queue + ch.dropped_encode + ch.dropped_budget + ch.dropped_write + ch.upstream()
                 for ch in self.channels.values()
             ),
