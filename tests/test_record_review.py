@@ -208,3 +208,32 @@ def test_a_change_offered_to_a_full_queue_is_counted_and_shown(tmp_path: Path) -
     assert stats["changes"] == 1 and stats["changes_dropped"] == 1 and stats["dropped"] == 1
     assert json.loads(_metadata(path)["rtcpy.recording"]["stats"])["changes_dropped"] == 1
     assert "Dropped:           1 (changes 1)" in format_info(info(path))
+
+
+# -- 4. the acks are read through a buffer -----------------------------------------------------------------
+def _reads() -> int:
+    """read(2) calls of this process so far, every thread's (`/proc/self/io` syscr)."""
+    for line in Path("/proc/self/io").read_text().splitlines():
+        if line.startswith("syscr:"):
+            return int(line.split()[1])
+    raise AssertionError("no syscr in /proc/self/io")
+
+
+@pytest.mark.skipif(not Path("/proc/self/io").exists(), reason="counting reads needs /proc/self/io (Linux)")
+def test_the_acks_are_read_a_buffer_at_a_time(tmp_path: Path) -> None:
+    """60,000 messages on 600 channels: the writer's acks (a line per chunk naming each channel, ~10 kB) were
+    read one byte per read(2), 78,366 reads; now a buffer at a time (307 in all when measured)."""
+    sink = McapSink(tmp_path / "acks.mcap", poll=0.05, max_queue=60_000)
+    chs = [sink.channel(f"S{i}.out", RTC.TimedDouble) for i in range(600)]
+    sink.begin({})
+    data = schema.encode(RTC.TimedDouble(RTC.Time(0, 0), 1.0))
+    before = _reads()
+    for k in range(100):
+        for ch in chs:
+            assert sink.put(ch, k, k, data)
+        time.sleep(0.005)
+    stats = sink.close()
+    reads = _reads() - before
+    acked = sum(c["written"] for c in stats["channels"].values())
+    assert acked == 60_000 and stats["dropped"] == 0
+    assert reads < 2_000, f"{reads} read(2) calls for the acks of 60,000 messages"

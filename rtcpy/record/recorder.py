@@ -35,6 +35,7 @@ import asyncio
 import contextlib
 import fcntl
 import functools
+import io
 import itertools
 import json
 import logging
@@ -125,6 +126,7 @@ PIPE_SIZE = 1 << 20  # [bytes] the writer's pipe (Linux's default pipe-max-size)
 BATCH = 2048  # messages handed to the pipe in one write at most
 BATCH_BYTES = 1 << 20  # [bytes] and at most this many data bytes
 ACK_LINE = 1 << 20  # [bytes] the longest answer line of the writer process read (its closing counts)
+ACK_BUFFER = 64 * 1024  # [bytes] read from the writer's answers at once
 POLL_SHARE = 0.05  # the look at runtime changes takes at most this share of the loop (real clock; `Pacer`)
 SLICE = 0.002  # [s] the longest the look runs before it lets the loop run a cycle (real clock)
 ENCODE_SHARE = 0.25  # the encoding of data on the loop takes at most this share of it (real clock; `EncodeBudget`)
@@ -254,9 +256,11 @@ class McapSink:
 
     def _read_acks(self) -> None:
         """The writer's answers (JSON lines, bounded): written counts, begun, closed, or why it failed; its
-        end before `closed` is a failure (killed: by which signal)."""
-        out = self._proc.stdout
-        assert out is not None
+        end before `closed` is a failure (killed: by which signal). Read through a buffer: the pipe is
+        unbuffered (`bufsize=0`, for its writing end), and its `readline` made one read(2) per byte (78,084
+        for 60,000 messages on 600 channels)."""
+        assert self._proc.stdout is not None
+        out = io.BufferedReader(self._proc.stdout, ACK_BUFFER)  # type: ignore[type-var]
         for line in iter(lambda: out.readline(ACK_LINE), b""):
             try:
                 msg = json.loads(line)
