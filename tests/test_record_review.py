@@ -237,3 +237,76 @@ def test_the_acks_are_read_a_buffer_at_a_time(tmp_path: Path) -> None:
     acked = sum(c["written"] for c in stats["channels"].values())
     assert acked == 60_000 and stats["dropped"] == 0
     assert reads < 2_000, f"{reads} read(2) calls for the acks of 60,000 messages"
+
+
+# -- 6. a bounded close that never closes a pipe being written ---------------------------------------------
+class _PipeSpy:
+    """The writer's pipe, noting whether the feeder thread was alive when it was closed."""
+
+    def __init__(self, pipe: Any, sink: McapSink) -> None:
+        self.pipe, self.feeder = pipe, sink._thread
+        self.feeder_alive_at_close: bool | None = None
+
+    def fileno(self) -> int:
+        return int(self.pipe.fileno())
+
+    def close(self) -> None:
+        self.feeder_alive_at_close = self.feeder is not None and self.feeder.is_alive()
+        self.pipe.close()
+
+
+def _blocked(sink: McapSink, ch: Any, n: int, size: int) -> None:
+    """`n` data of `size` bytes queued with the writer SIGSTOPped, once the feeder is stuck on the pipe."""
+    os.kill(sink._proc.pid, signal.SIGSTOP)
+    data = schema.encode(RTC.TimedOctetSeq(RTC.Time(0, 0), bytes(size)))
+    for i in range(n):
+        assert sink.put(ch, i, i, data)
+    deadline = time.monotonic() + 30
+    while sink.bytes_out == 0 and time.monotonic() < deadline:  # the feeder took its first batch
+        time.sleep(0.01)
+    time.sleep(0.2)  # and is in os.write on the full pipe
+
+
+def test_a_stuck_feeder_gets_its_writer_killed_before_the_pipe_is_closed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The writer takes nothing (SIGSTOP) and the feeder is in os.write at close: the writer is killed and
+    reaped, the feeder's write fails and it ends, and only then is the pipe closed (its fd, closed under a
+    writing thread, could be reused by another file); the close ends, raising what was lost."""
+    from rtcpy.record import recorder
+
+    monkeypatch.setattr(recorder, "CLOSE_TIMEOUT", 0.3)
+    sink = McapSink(tmp_path / "stuck.mcap", poll=0.01)
+    ch = sink.channel("A0.out", RTC.TimedOctetSeq)
+    sink.begin({})
+    spy = sink._pipe = _PipeSpy(sink._pipe, sink)  # type: ignore[assignment]
+    _blocked(sink, ch, 64, 64 * 1024)
+    with pytest.raises(recorder.RecorderError, match="did not take the data"):
+        sink.close()
+    assert spy.feeder_alive_at_close is False
+    assert sink._proc.returncode == -signal.SIGKILL
+    c = sink.stats()["channels"]["A0.out"]
+    assert c["queued"] == 64 and c["queued"] == c["written"] + c["dropped_write"]
+
+
+def test_an_abandon_stops_the_feeder_between_two_writes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A forced stop while the feeder hands a 1 MiB batch to a 64 KiB pipe: it stops after the write it is
+    in (at most `WRITE` bytes more), not after the whole batch; the writer, whose stream ends inside a frame,
+    finishes the file with the frames it got whole, and every datum is written or counted lost."""
+    from rtcpy.record import recorder
+
+    monkeypatch.setattr(recorder, "PIPE_SIZE", 1 << 16)
+    path = tmp_path / "torn.mcap"
+    sink = McapSink(path, poll=0.01)
+    ch = sink.channel("A0.out", RTC.TimedOctetSeq)
+    sink.begin({})
+    _blocked(sink, ch, 1024, 4096)
+    sink.abandon()
+    os.kill(sink._proc.pid, signal.SIGCONT)
+    stats = sink.close()
+    c = stats["channels"]["A0.out"]
+    assert stats["forced"] and sink._torn
+    assert c["queued"] == 1024 and c["queued"] == c["written"] + c["dropped_write"]
+    assert c["written"] <= (recorder.PIPE_SIZE + 2 * recorder.WRITE) // 4096  # the pipe, the last write: no batch
+    d = info(path)
+    assert not d["truncated"] and d["messages"] == c["written"]

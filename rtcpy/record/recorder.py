@@ -125,6 +125,8 @@ START_TIMEOUT = 10.0  # [s] `begin` waits this long for the writer process to ha
 PIPE_SIZE = 1 << 20  # [bytes] the writer's pipe (Linux's default pipe-max-size); 64 KiB where it cannot be set
 BATCH = 2048  # messages handed to the pipe in one write at most
 BATCH_BYTES = 1 << 20  # [bytes] and at most this many data bytes
+WRITE = 1 << 16  # [bytes] written to the pipe in one call at most (an abandon is seen between two)
+KILL_WAIT = 5.0  # [s] the longest the close waits for a killed writer process to be reaped
 ACK_LINE = 1 << 20  # [bytes] the longest answer line of the writer process read (its closing counts)
 ACK_BUFFER = 64 * 1024  # [bytes] read from the writer's answers at once
 POLL_SHARE = 0.05  # the look at runtime changes takes at most this share of the loop (real clock; `Pacer`)
@@ -183,6 +185,7 @@ class McapSink:
         self._changes_written = 0
         self._failed = False  # the file or the writer failed: nothing more is queued (counted as dropped_write)
         self._abandon = threading.Event()  # `close` gave up waiting: the thread stops at its next message
+        self._torn = False  # the feeder stopped inside a frame: the writer gets no `close`, only the pipe's end
         self._progress = threading.Event()  # the feeder handed a batch to the pipe (`wait_drained` looks again)
         self._no_wait = threading.Event()  # closing: `wait_drained` returns at once
         self.holds = 0  # times `wait_drained` was asked to hold the producer back (virtual clock)
@@ -230,12 +233,17 @@ class McapSink:
         return proc
 
     # -- the writer process's side -------------------------------------------------------------------------
-    def _send(self, frames: list[bytes]) -> None:
-        """Write `frames` to the writer's pipe (blocking: the GIL is released while the pipe is full)."""
+    def _send(self, frames: list[bytes], abandonable: bool = False) -> None:
+        """Write `frames` to the writer's pipe (blocking: the GIL is released while the pipe is full), at most
+        `WRITE` bytes a call. `abandonable` (the feeder): stop between two writes once `abandon` or a stuck
+        close asked it; the stream then ends inside a frame (`_torn`): no operation may follow it."""
         data = memoryview(b"".join(frames))
         fd = self._pipe.fileno() if self._pipe is not None else -1
         while data:
-            data = data[os.write(fd, data) :]
+            if abandonable and self._abandon.is_set():
+                self._torn = True
+                return
+            data = data[os.write(fd, data[:WRITE]) :]
 
     def _op(self, **op: Any) -> None:
         body = json.dumps(op).encode()
@@ -418,7 +426,7 @@ class McapSink:
             while not self._abandon.is_set() and not self._failed:
                 stopping = self._stopping.is_set()  # read before draining: what came before stop is written
                 if q:
-                    self._send(self._batch(q))
+                    self._send(self._batch(q), abandonable=True)
                     self._progress.set()
                     continue
                 if stopping:
@@ -507,23 +515,41 @@ class McapSink:
         self.changes_dropped = max(self.changes_dropped, self.changes - self._changes_written)
 
     def _stop_writer(self) -> None:
-        """The writer process ends (its pipe closed; killed if it does not within CLOSE_TIMEOUT) and is awaited."""
+        """The writer process ends (its pipe closed; killed if it does not within CLOSE_TIMEOUT) and is reaped.
+        The pipe is closed only once no thread can be writing to it (a closed fd may be reused at once: the
+        feeder's `os.write` would then write into another file): a feeder still alive gets the writer killed
+        first (its write fails with EPIPE), and if it is still alive after that the pipe is left open."""
+        if self._thread is not None and self._thread.is_alive():
+            self._kill_writer()
+            self._thread.join(CLOSE_TIMEOUT)
         pipe, self._pipe = self._pipe, None
-        if pipe is not None:
+        if self._thread is not None and self._thread.is_alive():
+            log.error("record %s: the feeder thread does not end; its pipe is left open", self.path)
+        elif pipe is not None:
             with contextlib.suppress(OSError):
                 pipe.close()
         try:
             self._proc.wait(CLOSE_TIMEOUT)
         except subprocess.TimeoutExpired:
-            self._proc.kill()
-            self._proc.wait()
+            self._kill_writer()
         self._acks.join(CLOSE_TIMEOUT)
+
+    def _kill_writer(self) -> None:
+        """SIGKILL the writer process and reap it, waiting at most KILL_WAIT s (a process stuck in the kernel,
+        on a hung disk, may not die at once: said, never waited for without bound)."""
+        with contextlib.suppress(ProcessLookupError):
+            self._proc.kill()
+        try:
+            self._proc.wait(KILL_WAIT)
+        except subprocess.TimeoutExpired:
+            self._fail(f"the writer process did not end within {KILL_WAIT:g} s of SIGKILL", "the close")
 
     def close(self) -> dict[str, Any]:
         """Blocking (call it in a thread from the loop): let the feeder hand over what is queued (waiting at
         most `CLOSE_TIMEOUT` s: then the rest counts as lost), have the closing metadata record
         ``rtcpy.recording`` (the counters), the footer and the summary written, and the writer process end.
-        RecorderError (one line, with what was lost) when the file failed; the file is closed in every case."""
+        RecorderError (one line, with what was lost) when the file failed; the file is closed in every case.
+        Every wait is bounded: at most 3 · CLOSE_TIMEOUT + 2 · KILL_WAIT in all."""
         self._no_wait.set()
         if self._thread is not None:
             self._stopping.set()
@@ -534,19 +560,22 @@ class McapSink:
                 self._thread.join(CLOSE_TIMEOUT)
             if self._thread.is_alive() and self._thread_error is None:
                 self._fail(f"the writer did not take the data within {CLOSE_TIMEOUT:g} s", "the close")
-            self._thread = None
         if self.forced and self._thread_error is None:
             self._drop_queue()
-        if self._thread_error is None and self._pipe is not None:
+        if self._thread_error is None and self._pipe is not None and not self._torn:
             self._op(op="close", stats=json.dumps(self._closing_stats()))
             if not self._closed.wait(CLOSE_TIMEOUT) and self._thread_error is None:
                 self._fail(f"the writer did not finish the file within {CLOSE_TIMEOUT:g} s", "the close")
-        self._stop_writer()
+        self._stop_writer()  # torn: the pipe's end has the writer finish the file with what it got
+        self._thread = None
         if self._final is not None and self._thread_error is None:
             for cid, n in self._final.items():  # the writer's own count: every message handed over
                 ch = self._by_id.get(int(cid))
                 if ch is not None:
                     ch.written = n
+        if self._torn:  # what the feeder had taken but not handed over whole is lost
+            for ch in self.channels.values():
+                ch.dropped_write = max(ch.dropped_write, ch.queued - ch.written)
         if self._thread_error is not None:
             self._count_unwritten()
         stats = self.stats()
