@@ -272,7 +272,7 @@ def test_the_byte_budget_is_an_exact_account(
 ) -> None:
     """Producer-only `bytes_in`, thread-only `bytes_out`: while the thread writes, what is queued never passes
     the budget, and at the end in = out = the bytes of the messages taken (no drift from racing updates)."""
-    sink = McapSink(tmp_path_factory.mktemp("b") / "b.mcap", max_queue_bytes=budget, flush_interval=0.0)
+    sink = McapSink(tmp_path_factory.mktemp("b") / "b.mcap", max_queue_bytes=budget, flush_interval=0.01)
     ch = sink.channel("A0.out", RTC.TimedOctetSeq)
     sink.begin({})
     taken = 0
@@ -342,7 +342,7 @@ from rtcpy.record import schema
 from rtcpy.record.recorder import McapSink, RecorderError
 from rtcpy_idl import RTC
 import numpy as np
-sink = McapSink(sys.argv[1], chunk_size=2048, flush_interval=0.0, poll=0.0002)  # the thread looks at once
+sink = McapSink(sys.argv[1], chunk_size=2048, flush_interval=0.01, poll=0.0002)  # the thread looks at once
 ch = sink.channel("A0.out", RTC.TimedLongSeq)
 sink.begin({})
 n = 0

@@ -310,3 +310,78 @@ def test_an_abandon_stops_the_feeder_between_two_writes(tmp_path: Path, monkeypa
     assert c["written"] <= (recorder.PIPE_SIZE + 2 * recorder.WRITE) // 4096  # the pipe, the last write: no batch
     d = info(path)
     assert not d["truncated"] and d["messages"] == c["written"]
+
+
+# -- 7. the smaller bounds ---------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "option, value, bound",
+    [
+        ("flush_interval", 0.0, r"flush_interval 0.0 s: must be in \[0.01, 60\]"),
+        ("flush_interval", 61.0, r"must be in \[0.01, 60\]"),
+        ("max_queue", 0, r"max_queue 0: must be in \[1, 1048576\]"),
+        ("chunk_size", 10, r"chunk_size 10 bytes: must be in \[1024, 67108864\]"),
+        ("max_queue_bytes", _writer.MAX_FRAME, rf"must be in \(0, {_writer.MAX_FRAME - _writer.MESSAGE.size}\]"),
+    ],
+)
+def test_the_sinks_options_are_bounded_and_the_bound_named(tmp_path: Path, option: str, value: Any, bound: str) -> None:
+    """flush_interval 0 had the writer process poll its pipe without rest (a core); the byte budget's message
+    named MAX_FRAME where the bound is MAX_FRAME − the message header. Refused before the file is made."""
+    with pytest.raises(ValueError, match=bound):
+        McapSink(tmp_path / "x.mcap", **{option: value})
+    assert not (tmp_path / "x.mcap").exists()
+
+
+def test_an_oversized_derived_message_costs_that_message_only(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A derived JSON message longer than the writer's frame bound would have ended the writer (the whole
+    recording); it is dropped and counted in `derive_errors`, the others of the same datum are written.
+    (The bound is lowered for the test: the writer's real one is 64 MiB.)"""
+    path = tmp_path / "derived.mcap"
+    sink = McapSink(path, poll=0.01)
+    ch = sink.channel("A0.out", RTC.TimedDouble)
+
+    def fn(value: Any) -> list[tuple[str, dict[str, Any]]]:
+        return [("/big", {"message": "x" * 4096}), ("/small", {"message": str(value.data)})]
+
+    sink.derive(ch, RTC.TimedDouble, fn, {"/big": "foxglove.Log", "/small": "foxglove.Log"})
+    sink.begin({})
+    monkeypatch.setattr(_writer, "MAX_FRAME", 1024 + _writer.MESSAGE.size)
+    for i in range(3):
+        assert sink.put(ch, i, i, schema.encode(RTC.TimedDouble(RTC.Time(0, 0), float(i))))
+    stats = sink.close()
+    topics = [c.topic for _, c, _m in read_messages(path)]
+    assert stats["derive_errors"] == 3 and stats["failed"] is None
+    assert topics.count("/small") == 3 and "/big" not in topics and topics.count("A0.out") == 3
+
+
+def test_a_snapshot_that_fails_after_begin_closes_the_file(
+    vrun: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """`Recorder.start`'s first look at the instances fails after the file was begun: the file is closed
+    (closing record, footer) and the writer process ends, instead of an open file and a live writer."""
+    path = tmp_path / "snap.mcap"
+
+    async def main() -> McapSink:
+        system = load_system(PIPELINE)
+        service = SystemService(system)
+        rec = Recorder(service, path, clock="virtual")
+
+        async def broken(*args: Any, **kwargs: Any) -> dict[str, Any]:
+            raise RuntimeError("the look failed")
+
+        rec._take_snapshot = broken  # type: ignore[method-assign]
+        sinks: list[McapSink] = []
+        real = McapSink.begin
+
+        def begin(self: McapSink, metadata: dict[str, dict[str, str]]) -> None:
+            sinks.append(self)
+            real(self, metadata)
+
+        monkeypatch.setattr(McapSink, "begin", begin)
+        with pytest.raises(RuntimeError, match="the look failed"):
+            await rec.start()
+        await service.close()
+        return sinks[0]
+
+    sink = vrun(main())
+    assert sink._proc.returncode == 0 and sink._pipe is None
+    assert not info(path)["truncated"] and "rtcpy.recording" in _metadata(path)

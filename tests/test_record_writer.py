@@ -94,7 +94,7 @@ def test_a_killed_writer_is_said_at_once_and_counted(tmp_path: Path, caplog: pyt
     """The writer process killed mid-recording: an error at once, the recording's status `failed` names the
     signal, every datum after it counts as not written, and close raises one line (queued = written + lost)."""
     path = tmp_path / "killed.mcap"
-    sink = McapSink(path, poll=0.01, flush_interval=0.0)
+    sink = McapSink(path, poll=0.01, flush_interval=0.01)
     ch = sink.channel("A0.out", RTC.TimedDouble)
     sink.begin({})
     for i in range(20):

@@ -91,7 +91,7 @@ class ChannelStats:
     topic: str
     type_name: str
     channel_id: int = 0
-    queued: int = 0  # data handed to the writer thread
+    queued: int = 0  # data taken into the queue (for the feeder thread, then the writer process)
     written: int = 0  # data in a chunk the file took (flushed to the kernel)
     dropped_queue: int = 0  # the queue was full: the disk could not keep up
     dropped_encode: int = 0  # the datum could not be encoded (named once in the log)
@@ -126,6 +126,9 @@ PIPE_SIZE = 1 << 20  # [bytes] the writer's pipe (Linux's default pipe-max-size)
 BATCH = 2048  # messages handed to the pipe in one write at most
 BATCH_BYTES = 1 << 20  # [bytes] and at most this many data bytes
 WRITE = 1 << 16  # [bytes] written to the pipe in one call at most (an abandon is seen between two)
+MIN_FLUSH, MAX_FLUSH = 0.01, 60.0  # [s] bounds of `flush_interval` (what a SIGKILL can cost at most)
+MAX_QUEUE = 1 << 20  # messages the queue may be asked to hold at most
+MIN_CHUNK, MAX_CHUNK = 1024, 64 << 20  # [bytes] bounds of an MCAP chunk (before compression)
 KILL_WAIT = 5.0  # [s] the longest the close waits for a killed writer process to be reaped
 ACK_LINE = 1 << 20  # [bytes] the longest answer line of the writer process read (its closing counts)
 ACK_BUFFER = 64 * 1024  # [bytes] read from the writer's answers at once
@@ -165,8 +168,16 @@ class McapSink:
         self.max_queue_bytes, self.flush_interval = max_queue_bytes, flush_interval
         if not 0 < poll <= 1:  # (0 or less would make the feeder thread and the writer spin)
             raise ValueError(f"poll {poll!r} s: must be in (0, 1]")
-        if not 0 < max_queue_bytes <= _writer.MAX_FRAME - _writer.MESSAGE.size:
-            raise ValueError(f"max_queue_bytes {max_queue_bytes!r}: must be in (0, {_writer.MAX_FRAME}]")
+        if not 0 < max_queue_bytes <= _writer.MAX_FRAME - _writer.MESSAGE.size:  # a datum fits in a frame
+            raise ValueError(
+                f"max_queue_bytes {max_queue_bytes!r}: must be in (0, {_writer.MAX_FRAME - _writer.MESSAGE.size}]"
+            )
+        if not MIN_FLUSH <= flush_interval <= MAX_FLUSH:  # (0 made the writer process poll its pipe without rest)
+            raise ValueError(f"flush_interval {flush_interval!r} s: must be in [{MIN_FLUSH:g}, {MAX_FLUSH:g}]")
+        if not 1 <= max_queue <= MAX_QUEUE:
+            raise ValueError(f"max_queue {max_queue!r}: must be in [1, {MAX_QUEUE}]")
+        if not MIN_CHUNK <= chunk_size <= MAX_CHUNK:
+            raise ValueError(f"chunk_size {chunk_size!r} bytes: must be in [{MIN_CHUNK}, {MAX_CHUNK}]")
         self.poll = poll
         self.channels: dict[str, ChannelStats] = {}
         self.changes = 0
@@ -459,13 +470,19 @@ class McapSink:
             try:
                 for topic, msg in fn(schema.decode(cls, data)):
                     payload = json.dumps(msg, allow_nan=False).encode()
+                    if len(payload) > _writer.MAX_FRAME - _writer.MESSAGE.size:  # the writer would end on it
+                        self._derive_error(f"{topic}: {len(payload)} bytes of JSON, more than a frame holds")
+                        continue
                     jid = self._json_channels[topic]
                     head = _writer.HEADER.pack(_writer.MSG, _writer.MESSAGE.size + len(payload))
                     frames += (head + _writer.MESSAGE.pack(jid, log_ns, pub_ns), payload)
             except Exception as e:  # a derivation's fault costs its derived message, never the recording
-                if not self.derive_errors:
-                    log.warning("record %s: a derived message failed: %s: %s (counted)", self.path, type(e).__name__, e)
-                self.derive_errors += 1
+                self._derive_error(f"{type(e).__name__}: {e}")
+
+    def _derive_error(self, why: str) -> None:
+        if not self.derive_errors:
+            log.warning("record %s: a derived message failed: %s (counted)", self.path, why)
+        self.derive_errors += 1
 
     # -- the end -------------------------------------------------------------------------------------------
     def stats(self) -> dict[str, Any]:
@@ -745,7 +762,12 @@ class Recorder:
             with contextlib.suppress(RecorderError):
                 await off_the_loop(sink.close)  # the file closed, whatever failed
             raise
-        self._snapshot = await self._take_snapshot()
+        try:
+            self._snapshot = await self._take_snapshot()
+        except BaseException:  # the file is open and begun: closed (its closing record), whatever failed
+            with contextlib.suppress(RecorderError):
+                await self.stop()
+            raise
         try:
             for ref in refs:
                 ch = sink.channels[ref]
