@@ -11,7 +11,10 @@ another core.
 
 A frame is ``kind:u8 length:u32`` then `length` bytes (little-endian): kind 0 is a message (``channel:u32
 log_time:i64 publish_time:i64`` then the data), kind 1 an operation as JSON (`_OPS`). A frame longer than
-`MAX_FRAME` is refused (the process says so and ends). A message counts as written once the chunk holding it
+`MAX_FRAME` is refused, and so is one that does not parse (a message shorter than its header, an operation
+that is not a JSON object with its fields): the process says so and ends. A read may end inside a frame or
+hold none whole (a datum larger than the pipe or `READ`): the rest comes with the next reads.
+A message counts as written once the chunk holding it
 is flushed to the kernel; a finished chunk is flushed at least every `flush_interval` seconds, so a killed
 writer leaves a file readable up to the last chunk written. When its stdin ends without a ``close``
 operation (the system's process died, SIGKILL included), it finishes the file (a closing record that says

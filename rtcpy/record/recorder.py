@@ -11,7 +11,10 @@ channel (`dropped_budget`). The MCAP records are built and compressed in a child
 OutPorts at 20 Hz: ~8 % of a core there, which a writer thread took from the contexts' GIL), fed by a thread
 whose `os.write` releases the GIL. When the disk cannot keep up the pipe fills, then the queue, and a datum is
 dropped, counted per channel (`dropped_queue`; `stats()`, the closing metadata record ``rtcpy.recording``,
-`rtcpy info` and a warning). The writer flushes a finished chunk at least every `flush_interval` seconds, so a
+`rtcpy info` and a warning); a runtime change, in `changes_dropped`. On the virtual clock nothing is dropped
+for that: a queue past `HIGH_WATER` of a bound holds virtual time until it is below `LOW_WATER`
+(`Recorder._hold_back`), so the run goes at the writer's pace and its replay finds every datum.
+The writer flushes a finished chunk at least every `flush_interval` seconds, so a
 recording killed with SIGKILL (the system and its writer) leaves a file that MCAP readers read up to the last
 chunk written (the footer and summary are missing); the system killed alone, its writer finishes the file and
 exits. The writer's death is said at once (an error), is the recording's `failed`, and fails the run (exit 1).
@@ -150,7 +153,8 @@ class McapSink:
 
     The feeder thread takes the queue in batches and writes them to the writer process's pipe (`os.write`
     releases the GIL; when the pipe is full it waits there, the queue fills and `put` drops, counted as
-    `dropped_queue`). An ack thread reads the writer's answers: `written` counts once the chunk holding a
+    `dropped_queue`, unless the producer waits first: `above_high_water`, `wait_drained`).
+    An ack thread reads the writer's answers: `written` counts once the chunk holding a
     message is in the file. The writer process's death (killed, or its file failed) is said at once (an
     error in the log), is the recording's `failed` status, and `close` raises it with what was lost."""
 
