@@ -11,7 +11,10 @@ channel (`dropped_budget`). The MCAP records are built and compressed in a child
 OutPorts at 20 Hz: ~8 % of a core there, which a writer thread took from the contexts' GIL), fed by a thread
 whose `os.write` releases the GIL. When the disk cannot keep up the pipe fills, then the queue, and a datum is
 dropped, counted per channel (`dropped_queue`; `stats()`, the closing metadata record ``rtcpy.recording``,
-`rtcpy info` and a warning). The writer flushes a finished chunk at least every `flush_interval` seconds, so a
+`rtcpy info` and a warning); a runtime change, in `changes_dropped`. On the virtual clock nothing is dropped
+for that: a queue past `HIGH_WATER` of a bound holds virtual time until it is below `LOW_WATER`
+(`Recorder._hold_back`), so the run goes at the writer's pace and its replay finds every datum.
+The writer flushes a finished chunk at least every `flush_interval` seconds, so a
 recording killed with SIGKILL (the system and its writer) leaves a file that MCAP readers read up to the last
 chunk written (the footer and summary are missing); the system killed alone, its writer finishes the file and
 exits. The writer's death is said at once (an error), is the recording's `failed`, and fails the run (exit 1).
@@ -35,6 +38,7 @@ import asyncio
 import contextlib
 import fcntl
 import functools
+import io
 import itertools
 import json
 import logging
@@ -90,7 +94,7 @@ class ChannelStats:
     topic: str
     type_name: str
     channel_id: int = 0
-    queued: int = 0  # data handed to the writer thread
+    queued: int = 0  # data taken into the queue (for the feeder thread, then the writer process)
     written: int = 0  # data in a chunk the file took (flushed to the kernel)
     dropped_queue: int = 0  # the queue was full: the disk could not keep up
     dropped_encode: int = 0  # the datum could not be encoded (named once in the log)
@@ -124,12 +128,21 @@ START_TIMEOUT = 10.0  # [s] `begin` waits this long for the writer process to ha
 PIPE_SIZE = 1 << 20  # [bytes] the writer's pipe (Linux's default pipe-max-size); 64 KiB where it cannot be set
 BATCH = 2048  # messages handed to the pipe in one write at most
 BATCH_BYTES = 1 << 20  # [bytes] and at most this many data bytes
+WRITE = 1 << 16  # [bytes] written to the pipe in one call at most (an abandon is seen between two)
+MIN_FLUSH, MAX_FLUSH = 0.01, 60.0  # [s] bounds of `flush_interval` (what a SIGKILL can cost at most)
+MAX_QUEUE = 1 << 20  # messages the queue may be asked to hold at most
+MIN_CHUNK, MAX_CHUNK = 1024, 64 << 20  # [bytes] bounds of an MCAP chunk (before compression)
+KILL_WAIT = 5.0  # [s] the longest the close waits for a killed writer process to be reaped
 ACK_LINE = 1 << 20  # [bytes] the longest answer line of the writer process read (its closing counts)
+ACK_BUFFER = 64 * 1024  # [bytes] read from the writer's answers at once
 POLL_SHARE = 0.05  # the look at runtime changes takes at most this share of the loop (real clock; `Pacer`)
 SLICE = 0.002  # [s] the longest the look runs before it lets the loop run a cycle (real clock)
 ENCODE_SHARE = 0.25  # the encoding of data on the loop takes at most this share of it (real clock; `EncodeBudget`)
 ENCODE_WINDOW = 0.1  # [s] the window over which that share is counted
 CLOSE_LOOK = 2.0  # [s] the closing look at the instances' values (`Recorder.stop`): beyond, their states only
+HIGH_WATER = 0.5  # virtual clock: a queue filled past this share of a bound holds virtual time (`Recorder`)…
+LOW_WATER = 0.25  # …until the feeder has taken it below this share
+BACKPRESSURE_TIMEOUT = 30.0  # [s] the longest one hold waits for the writer: then data are dropped (counted)
 
 
 class McapSink:
@@ -140,7 +153,8 @@ class McapSink:
 
     The feeder thread takes the queue in batches and writes them to the writer process's pipe (`os.write`
     releases the GIL; when the pipe is full it waits there, the queue fills and `put` drops, counted as
-    `dropped_queue`). An ack thread reads the writer's answers: `written` counts once the chunk holding a
+    `dropped_queue`, unless the producer waits first: `above_high_water`, `wait_drained`).
+    An ack thread reads the writer's answers: `written` counts once the chunk holding a
     message is in the file. The writer process's death (killed, or its file failed) is said at once (an
     error in the log), is the recording's `failed` status, and `close` raises it with what was lost."""
 
@@ -158,8 +172,16 @@ class McapSink:
         self.max_queue_bytes, self.flush_interval = max_queue_bytes, flush_interval
         if not 0 < poll <= 1:  # (0 or less would make the feeder thread and the writer spin)
             raise ValueError(f"poll {poll!r} s: must be in (0, 1]")
-        if not 0 < max_queue_bytes <= _writer.MAX_FRAME - _writer.MESSAGE.size:
-            raise ValueError(f"max_queue_bytes {max_queue_bytes!r}: must be in (0, {_writer.MAX_FRAME}]")
+        if not 0 < max_queue_bytes <= _writer.MAX_FRAME - _writer.MESSAGE.size:  # a datum fits in a frame
+            raise ValueError(
+                f"max_queue_bytes {max_queue_bytes!r}: must be in (0, {_writer.MAX_FRAME - _writer.MESSAGE.size}]"
+            )
+        if not MIN_FLUSH <= flush_interval <= MAX_FLUSH:  # (0 made the writer process poll its pipe without rest)
+            raise ValueError(f"flush_interval {flush_interval!r} s: must be in [{MIN_FLUSH:g}, {MAX_FLUSH:g}]")
+        if not 1 <= max_queue <= MAX_QUEUE:
+            raise ValueError(f"max_queue {max_queue!r}: must be in [1, {MAX_QUEUE}]")
+        if not MIN_CHUNK <= chunk_size <= MAX_CHUNK:
+            raise ValueError(f"chunk_size {chunk_size!r} bytes: must be in [{MIN_CHUNK}, {MAX_CHUNK}]")
         self.poll = poll
         self.channels: dict[str, ChannelStats] = {}
         self.changes = 0
@@ -168,15 +190,20 @@ class McapSink:
         self._queue: deque[tuple[int, int, int, bytes]] = deque()
         self.max_queue = max_queue
         self._stopping = threading.Event()
+        self._wake = threading.Event()  # the feeder looks at the queue now (stop, a held producer), not at its poll
         self.bytes_in = 0  # [bytes] queued so far: only `put` adds to it
         self.bytes_out = 0  # [bytes] taken by the feeder thread: only the thread (or close) adds to it
         self._by_id: dict[int, ChannelStats] = {}
         self._sent: dict[int, int] = {}  # channel id → messages handed to the writer process
         self._ids = itertools.count(1)
-        self.changes_dropped = 0  # changes queued but never written
+        self.changes_dropped = 0  # changes not written: the queue was full, or queued but never written
         self._changes_written = 0
         self._failed = False  # the file or the writer failed: nothing more is queued (counted as dropped_write)
         self._abandon = threading.Event()  # `close` gave up waiting: the thread stops at its next message
+        self._torn = False  # the feeder stopped inside a frame: the writer gets no `close`, only the pipe's end
+        self._progress = threading.Event()  # the feeder handed a batch to the pipe (`wait_drained` looks again)
+        self._no_wait = threading.Event()  # closing: `wait_drained` returns at once
+        self.holds = 0  # times `wait_drained` was asked to hold the producer back (virtual clock)
         self.forced = False  # `abandon` was called: what was still queued at close is counted as lost
         self.closing_info: dict[str, Any] = {}  # what the recorder adds to the closing record's stats
         self._thread: threading.Thread | None = None
@@ -221,12 +248,17 @@ class McapSink:
         return proc
 
     # -- the writer process's side -------------------------------------------------------------------------
-    def _send(self, frames: list[bytes]) -> None:
-        """Write `frames` to the writer's pipe (blocking: the GIL is released while the pipe is full)."""
+    def _send(self, frames: list[bytes], abandonable: bool = False) -> None:
+        """Write `frames` to the writer's pipe (blocking: the GIL is released while the pipe is full), at most
+        `WRITE` bytes a call. `abandonable` (the feeder): stop between two writes once `abandon` or a stuck
+        close asked it; the stream then ends inside a frame (`_torn`): no operation may follow it."""
         data = memoryview(b"".join(frames))
         fd = self._pipe.fileno() if self._pipe is not None else -1
         while data:
-            data = data[os.write(fd, data) :]
+            if abandonable and self._abandon.is_set():
+                self._torn = True
+                return
+            data = data[os.write(fd, data[:WRITE]) :]
 
     def _op(self, **op: Any) -> None:
         body = json.dumps(op).encode()
@@ -247,9 +279,11 @@ class McapSink:
 
     def _read_acks(self) -> None:
         """The writer's answers (JSON lines, bounded): written counts, begun, closed, or why it failed; its
-        end before `closed` is a failure (killed: by which signal)."""
-        out = self._proc.stdout
-        assert out is not None
+        end before `closed` is a failure (killed: by which signal). Read through a buffer: the pipe is
+        unbuffered (`bufsize=0`, for its writing end), and its `readline` made one read(2) per byte (78,084
+        for 60,000 messages on 600 channels)."""
+        assert self._proc.stdout is not None
+        out = io.BufferedReader(self._proc.stdout, ACK_BUFFER)  # type: ignore[type-var]
         for line in iter(lambda: out.readline(ACK_LINE), b""):
             try:
                 msg = json.loads(line)
@@ -352,6 +386,10 @@ class McapSink:
                 if not ch.dropped_queue:
                     log.warning("record %s: the disk does not keep up; data are dropped (counted)", ch.topic)
                 ch.dropped_queue += 1
+            else:
+                if not self.changes_dropped:
+                    log.warning("record %s: the disk does not keep up; changes are dropped (counted)", CHANGES_TOPIC)
+                self.changes_dropped += 1
             return False
         self.bytes_in += size
         self._queue.append((ch.channel_id if ch is not None else self._changes_id, log_ns, pub_ns, data))
@@ -364,6 +402,36 @@ class McapSink:
         self.changes += 1
         self.put(None, t_ns, t_ns, json.dumps(jsonable(change)).encode())
 
+    def above_high_water(self) -> bool:
+        """The queue holds more than `HIGH_WATER` of its item or byte bound (`Recorder`'s backpressure)."""
+        queued = self.bytes_in - self.bytes_out
+        return len(self._queue) > HIGH_WATER * self.max_queue or queued > HIGH_WATER * self.max_queue_bytes
+
+    def wait_drained(self, timeout: float = BACKPRESSURE_TIMEOUT) -> bool:
+        """Blocking (a thread, never the loop): wait until the feeder has taken the queue below `LOW_WATER`
+        of both bounds; True then, or once the file failed or the sink closes (nothing more to wait for);
+        False after `timeout` [s] (a writer that takes nothing: the producer goes on, the queue drops, counted)."""
+        self.holds += 1
+        self._wake.set()  # the feeder may be asleep on an empty queue for up to `poll`
+        end = time.monotonic() + timeout
+        while not (self._failed or self._no_wait.is_set() or self._abandon.is_set()):
+            self._progress.clear()  # before the look: a batch handed over after it wakes the wait below
+            if self._below_low_water():
+                return True
+            left = end - time.monotonic()
+            if left <= 0:
+                return False
+            self._progress.wait(min(left, self.poll))
+        return True
+
+    def stop_waiting(self) -> None:
+        """`wait_drained` returns at once, now and from now on (the sink closes)."""
+        self._no_wait.set()
+
+    def _below_low_water(self) -> bool:
+        queued = self.bytes_in - self.bytes_out
+        return len(self._queue) <= LOW_WATER * self.max_queue and queued <= LOW_WATER * self.max_queue_bytes
+
     # -- the feeder thread ---------------------------------------------------------------------------------
     def _feed(self) -> None:
         """Take the queue in batches (at most `BATCH` messages or `BATCH_BYTES`) and write each to the pipe."""
@@ -373,11 +441,13 @@ class McapSink:
             while not self._abandon.is_set() and not self._failed:
                 stopping = self._stopping.is_set()  # read before draining: what came before stop is written
                 if q:
-                    self._send(self._batch(q))
+                    self._send(self._batch(q), abandonable=True)
+                    self._progress.set()
                     continue
                 if stopping:
                     break
-                self._stopping.wait(self.poll)
+                self._wake.wait(self.poll)
+                self._wake.clear()
         except OSError as e:  # the writer's pipe broke: the writer died (the ack thread says why)
             self._fail(self._writer_gone(e), "a chunk")
         except BaseException as e:  # a fault of this thread: said, counted as lost
@@ -404,13 +474,19 @@ class McapSink:
             try:
                 for topic, msg in fn(schema.decode(cls, data)):
                     payload = json.dumps(msg, allow_nan=False).encode()
+                    if len(payload) > _writer.MAX_FRAME - _writer.MESSAGE.size:  # the writer would end on it
+                        self._derive_error(f"{topic}: {len(payload)} bytes of JSON, more than a frame holds")
+                        continue
                     jid = self._json_channels[topic]
                     head = _writer.HEADER.pack(_writer.MSG, _writer.MESSAGE.size + len(payload))
                     frames += (head + _writer.MESSAGE.pack(jid, log_ns, pub_ns), payload)
             except Exception as e:  # a derivation's fault costs its derived message, never the recording
-                if not self.derive_errors:
-                    log.warning("record %s: a derived message failed: %s: %s (counted)", self.path, type(e).__name__, e)
-                self.derive_errors += 1
+                self._derive_error(f"{type(e).__name__}: {e}")
+
+    def _derive_error(self, why: str) -> None:
+        if not self.derive_errors:
+            log.warning("record %s: a derived message failed: %s (counted)", self.path, why)
+        self.derive_errors += 1
 
     # -- the end -------------------------------------------------------------------------------------------
     def stats(self) -> dict[str, Any]:
@@ -419,7 +495,8 @@ class McapSink:
             "channels": {t: ch.as_dict() for t, ch in self.channels.items()},
             "changes": self.changes,
             "changes_dropped": self.changes_dropped,
-            "dropped": sum(
+            "dropped": self.changes_dropped
+            + sum(
                 ch.dropped_queue + ch.dropped_encode + ch.dropped_budget + ch.dropped_write + ch.upstream()
                 for ch in self.channels.values()
             ),
@@ -434,8 +511,10 @@ class McapSink:
         message; `close` counts what is left in the queue as `dropped_write` and finishes the file with the
         rest (closing record, footer, summary)."""
         self.forced = True
+        self._no_wait.set()
         self._abandon.set()
         self._stopping.set()
+        self._wake.set()
 
     def _drop_queue(self) -> None:
         """The queue's messages count as `dropped_write` (a forced stop): they were taken, never written."""
@@ -457,44 +536,67 @@ class McapSink:
         self.changes_dropped = max(self.changes_dropped, self.changes - self._changes_written)
 
     def _stop_writer(self) -> None:
-        """The writer process ends (its pipe closed; killed if it does not within CLOSE_TIMEOUT) and is awaited."""
+        """The writer process ends (its pipe closed; killed if it does not within CLOSE_TIMEOUT) and is reaped.
+        The pipe is closed only once no thread can be writing to it (a closed fd may be reused at once: the
+        feeder's `os.write` would then write into another file): a feeder still alive gets the writer killed
+        first (its write fails with EPIPE), and if it is still alive after that the pipe is left open."""
+        if self._thread is not None and self._thread.is_alive():
+            self._kill_writer()
+            self._thread.join(CLOSE_TIMEOUT)
         pipe, self._pipe = self._pipe, None
-        if pipe is not None:
+        if self._thread is not None and self._thread.is_alive():
+            log.error("record %s: the feeder thread does not end; its pipe is left open", self.path)
+        elif pipe is not None:
             with contextlib.suppress(OSError):
                 pipe.close()
         try:
             self._proc.wait(CLOSE_TIMEOUT)
         except subprocess.TimeoutExpired:
-            self._proc.kill()
-            self._proc.wait()
+            self._kill_writer()
         self._acks.join(CLOSE_TIMEOUT)
+
+    def _kill_writer(self) -> None:
+        """SIGKILL the writer process and reap it, waiting at most KILL_WAIT s (a process stuck in the kernel,
+        on a hung disk, may not die at once: said, never waited for without bound)."""
+        with contextlib.suppress(ProcessLookupError):
+            self._proc.kill()
+        try:
+            self._proc.wait(KILL_WAIT)
+        except subprocess.TimeoutExpired:
+            self._fail(f"the writer process did not end within {KILL_WAIT:g} s of SIGKILL", "the close")
 
     def close(self) -> dict[str, Any]:
         """Blocking (call it in a thread from the loop): let the feeder hand over what is queued (waiting at
         most `CLOSE_TIMEOUT` s: then the rest counts as lost), have the closing metadata record
         ``rtcpy.recording`` (the counters), the footer and the summary written, and the writer process end.
-        RecorderError (one line, with what was lost) when the file failed; the file is closed in every case."""
+        RecorderError (one line, with what was lost) when the file failed; the file is closed in every case.
+        Every wait is bounded: at most 3 · CLOSE_TIMEOUT + 2 · KILL_WAIT in all."""
+        self._no_wait.set()
         if self._thread is not None:
             self._stopping.set()
+            self._wake.set()
             self._thread.join(CLOSE_TIMEOUT)
             if self._thread.is_alive() and not self.forced:  # a disk that hangs: give up, the thread stops
                 self._abandon.set()
                 self._thread.join(CLOSE_TIMEOUT)
             if self._thread.is_alive() and self._thread_error is None:
                 self._fail(f"the writer did not take the data within {CLOSE_TIMEOUT:g} s", "the close")
-            self._thread = None
         if self.forced and self._thread_error is None:
             self._drop_queue()
-        if self._thread_error is None and self._pipe is not None:
+        if self._thread_error is None and self._pipe is not None and not self._torn:
             self._op(op="close", stats=json.dumps(self._closing_stats()))
             if not self._closed.wait(CLOSE_TIMEOUT) and self._thread_error is None:
                 self._fail(f"the writer did not finish the file within {CLOSE_TIMEOUT:g} s", "the close")
-        self._stop_writer()
+        self._stop_writer()  # torn: the pipe's end has the writer finish the file with what it got
+        self._thread = None
         if self._final is not None and self._thread_error is None:
             for cid, n in self._final.items():  # the writer's own count: every message handed over
                 ch = self._by_id.get(int(cid))
                 if ch is not None:
                     ch.written = n
+        if self._torn:  # what the feeder had taken but not handed over whole is lost
+            for ch in self.channels.values():
+                ch.dropped_write = max(ch.dropped_write, ch.queued - ch.written)
         if self._thread_error is not None:
             self._count_unwritten()
         stats = self.stats()
@@ -626,6 +728,10 @@ class Recorder:
         # the loop's budgets apply to real-time runs only (`EncodeBudget`, `Pacer`); None: no encoding budget
         self.budget = EncodeBudget(encode_share) if real and encode_share is not None else None
         self.pacer = Pacer(real, poll_share)
+        # virtual clock: a writer that falls behind holds virtual time instead of losing data (`_hold_back`)
+        self.backpressure = not real
+        self._drain: asyncio.Future[bool] | None = None
+        self.held = 0  # times virtual time was held for the writer to catch up
 
     # -- start ---------------------------------------------------------------------------------------------
     def _outports(self) -> list[str]:
@@ -660,7 +766,12 @@ class Recorder:
             with contextlib.suppress(RecorderError):
                 await off_the_loop(sink.close)  # the file closed, whatever failed
             raise
-        self._snapshot = await self._take_snapshot()
+        try:
+            self._snapshot = await self._take_snapshot()
+        except BaseException:  # the file is open and begun: closed (its closing record), whatever failed
+            with contextlib.suppress(RecorderError):
+                await self.stop()
+            raise
         try:
             for ref in refs:
                 ch = sink.channels[ref]
@@ -785,9 +896,35 @@ class Recorder:
                     log.warning("record %s: a datum cannot be encoded (%s); such data are dropped", ch.topic, e)
                 ch.dropped_encode += 1
                 return True  # taken (and counted here), not a slow consumer
-            return sink.put(ch, log_ns, schema.publish_time_ns(datum.value, log_ns), data)
+            taken = sink.put(ch, log_ns, schema.publish_time_ns(datum.value, log_ns), data)
+            if self.backpressure and self._drain is None and sink.above_high_water():
+                self._hold_back(sink)
+            return taken
 
         return offer
+
+    def _hold_back(self, sink: McapSink) -> None:
+        """Virtual clock, the queue past its high-water mark: virtual time is held (at once, in the offer)
+        while a thread waits for the feeder to take it below the low-water mark (`McapSink.wait_drained`).
+        What is due at this instant still runs, the next cycles wait: the run goes at the writer's pace and
+        loses nothing (a replay is then the same as its run). A writer that takes nothing for
+        `BACKPRESSURE_TIMEOUT` s lets time go on (the queue then drops, counted, and it is said)."""
+        loop = asyncio.get_running_loop()
+        loop.hold()  # type: ignore[attr-defined]
+        self.held += 1
+        drain = self._drain = asyncio.ensure_future(asyncio.to_thread(sink.wait_drained))
+
+        def released(f: asyncio.Future[bool]) -> None:
+            loop.release()  # type: ignore[attr-defined]  # always: a done callback runs even when cancelled
+            self._drain = None
+            if not f.cancelled() and f.exception() is None and not f.result():
+                log.warning(
+                    "record %s: the writer took nothing for %g s; virtual time goes on and data may be dropped",
+                    self.path,
+                    BACKPRESSURE_TIMEOUT,
+                )
+
+        drain.add_done_callback(released)
 
     def _poll_ended(self, task: asyncio.Task[None]) -> None:
         """A failed look for changes is said at once (the data go on being recorded; the changes do not)."""
@@ -865,10 +1002,13 @@ class Recorder:
         sink, self.sink = self.sink, None
         if sink is None:
             return {}
+        if self._drain is not None:  # the writer's pace no longer matters: the close is what waits now
+            sink.stop_waiting()
+            await asyncio.wait([self._drain])
         for ch in sink.channels.values():
             if ch.subscription is not None:
                 ch.subscription.close()
-        sink.closing_info = {"unlooked": self.unlooked}
+        sink.closing_info = {"unlooked": self.unlooked, "held": self.held}
         watcher = None
         if force is not None:
             watcher = asyncio.ensure_future(force.wait())
