@@ -176,6 +176,36 @@ def test_the_last_changes_before_stop_are_recorded(vrun: Any, tmp_path: Path) ->
     assert {(c["kind"], c["instance"]) for c in changes} == {("state", "Recorder0"), ("config", "Scaler0")}
 
 
+def test_a_state_shorter_than_a_poll_is_recorded_as_it_happens(vrun: Any, tmp_path: Path) -> None:
+    """deact then act at one instant, between two polls: the polls (every 0.1 s) saw ACTIVE before and after,
+    and the file held no change. States are recorded as they are set, in order, at their time."""
+    path = tmp_path / "run.mcap"
+
+    async def run() -> float:
+        system = load_system(PIPELINE)
+        service = SystemService(system)
+        await system.start()
+        service.started()
+        rec = Recorder(service, path, ["Scaler0.out"], clock="virtual")
+        await rec.start()
+        await asyncio.sleep(0.33)
+        at = asyncio.get_running_loop().time()
+        await service.handle("deact", {"instance": "Recorder0"})
+        await service.handle("act", {"instance": "Recorder0"})
+        await asyncio.sleep(0.33)
+        await rec.stop()
+        assert all(rec._on_change not in c.change_listeners for c in system.components.values())
+        await service.close()
+        await system.stop()
+        return at
+
+    at = vrun(run())
+    changes = [(m.log_time, json.loads(m.data)) for _, c, m in read_messages(path) if c.topic == "/rtcpy/changes"]
+    states = [(c["instance"], c["was"], c["value"]) for _, c in changes if c["kind"] == "state"]
+    assert states == [("Recorder0", "ACTIVE", "INACTIVE"), ("Recorder0", "INACTIVE", "ACTIVE")]
+    assert len({t for t, c in changes if c["kind"] == "state"}) == 1
+
+
 def test_closing_the_file_takes_no_virtual_time(vrun: Any, tmp_path: Path) -> None:
     """The writer thread closes the file off the loop; on the virtual clock no cycle may run meanwhile, or the
     system goes on after its recording ended: a state change there was in the live report and not in the

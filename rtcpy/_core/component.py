@@ -109,6 +109,24 @@ class DataFlowComponent:
     #: run time, naming the component (rtcpy._system.checks.rate_problems).
     min_rate: ClassVar[float | None] = None
 
+    @property
+    def lifecycle_state(self) -> LifeCycleState:
+        """CREATED, INACTIVE, ACTIVE or ERROR; setting it tells the `change_listeners`."""
+        return self._lifecycle_state
+
+    @lifecycle_state.setter
+    def lifecycle_state(self, state: LifeCycleState) -> None:
+        self._lifecycle_state = state
+        if self.change_listeners:
+            self._changed()
+
+    def _changed(self) -> None:
+        for listener in list(self.change_listeners):
+            try:
+                listener(self)
+            except Exception:  # an observer's fault is its own: logged, the component goes on
+                self.log.exception("a change listener of %s failed", self.instance_name)
+
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         for name in cls.declared_ports():
@@ -123,6 +141,10 @@ class DataFlowComponent:
         self.instance_name = instance_name or f"{self.instance_prefix}0"
         self.base_dir = base_dir or Path.cwd()
         self.log = logging.getLogger(f"rtcpy.{self.instance_name}")
+        #: Called with this component on the loop each time its lifecycle state or active configuration set is
+        #: set (the recorder's runtime changes as they happen: a state that lasts less than a poll is not lost).
+        #: Framework observers only: one that raises is logged and never changes the component's state.
+        self.change_listeners: list[Callable[[DataFlowComponent], None]] = []
         self.lifecycle_state = LifeCycleState.CREATED
         self.ec: ExecutionContext | None = None
         self.last_error: str | None = None
@@ -417,6 +439,8 @@ class DataFlowComponent:
         old = self.config
         changed = frozenset(n for n in type(values).model_fields if getattr(old, n) != getattr(values, n))
         self.config, self.active_set = values, set_name
+        if self.change_listeners:
+            self._changed()
         if changed and self.lifecycle_state is not LifeCycleState.CREATED:
             await self._call("on_config_changed", changed)
 

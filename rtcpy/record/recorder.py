@@ -779,6 +779,8 @@ class Recorder:
         except SystemServiceError as e:
             await self.stop()
             raise RecorderError(str(e)) from None
+        for c in system.components.values():  # states and active sets as they happen; the rest at the polls
+            c.change_listeners.append(self._on_change)
         self._poll = asyncio.get_running_loop().create_task(self._poll_changes(), name=f"record {self.path} changes")
         self._poll.add_done_callback(self._poll_ended)
         log.info("recording %d ports to %s", len(refs), self.path)
@@ -979,6 +981,16 @@ class Recorder:
             self._record_changes(snap)
             wait = self.pacer.pause(self.poll_interval)  # the look's share of the loop stays below `poll_share`
 
+    def _on_change(self, c: Any) -> None:
+        """A component's lifecycle state or active set was just set (`DataFlowComponent.change_listeners`): in
+        the file at once, with its time, so a state shorter than a poll (ERROR then reset) is not lost."""
+        self._record_changes({c.instance_name: {"state": c.lifecycle_state.value, "active_set": c.active_set}})
+
+    def _unlisten(self) -> None:
+        for c in self.service.system.components.values():
+            with contextlib.suppress(ValueError):
+                c.change_listeners.remove(self._on_change)
+
     def _record_changes(self, snap: dict[str, Any]) -> None:
         """Each value of `snap` that differs from the last one seen goes to ``/rtcpy/changes``."""
         for change in changes_between(self._snapshot, snap):
@@ -992,6 +1004,7 @@ class Recorder:
         [s]: instances beyond it get their lifecycle state and active set only (`ls`), counted as ``unlooked``
         in the closing record. `force` set (a second Ctrl-C, before or while closing): no closing look, and what
         is still queued is abandoned (counted as ``dropped_write``), the file finished with what was written."""
+        self._unlisten()
         if self._poll is not None:
             self._poll.cancel()
             await asyncio.wait([self._poll])  # its failure, if any, was logged by _poll_ended
