@@ -61,14 +61,24 @@ class _File:
         self.channels: dict[int, int] = {}
         self.pending: dict[int, int] = {}
         self.written: dict[int, int] = {}
+        self.topics: dict[int, str] = {}  # parent channel id → topic (the orphaned closing record's keys)
         self.pos = 0
         self.closed = False
+        self.orphan = False  # stdout broke (EPIPE): the parent is gone; no more acks, the file is finished
         self.at = "start"
         self.w.start(profile="", library="rtcpy")
 
     def say(self, **msg: Any) -> None:
-        self.out.write(json.dumps(msg) + "\n")
-        self.out.flush()
+        """One answer line to the parent; a broken stdout (EPIPE: the parent is gone) makes this writer an
+        orphan: it says nothing more and finishes the file with what it still reads (`run`)."""
+        if self.orphan:
+            return
+        try:
+            self.out.write(json.dumps(msg) + "\n")
+            self.out.flush()
+        except BrokenPipeError:
+            self.orphan = True
+            _silence_stdout()
 
     def message(self, body: memoryview) -> None:
         cid, log_ns, pub_ns = MESSAGE.unpack_from(body)
@@ -103,6 +113,7 @@ class _File:
                 name=str(op["name"]), encoding=str(op["encoding"]), data=data
             )
         elif kind == "channel":
+            self.topics[int(op["id"])] = str(op["topic"])
             self.channels[int(op["id"])] = self.w.register_channel(
                 topic=str(op["topic"]), message_encoding=str(op["encoding"]), schema_id=self.schemas[int(op["schema"])]
             )
@@ -169,10 +180,21 @@ def _serve(out: _File, buf: bytearray) -> None:
     del buf[:used]
 
 
+def _silence_stdout() -> None:
+    """fd 1 onto /dev/null: the interpreter's flush of a broken stdout at exit would print a BrokenPipeError."""
+    with contextlib.suppress(OSError):
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, sys.stdout.fileno())
+        os.close(null)
+
+
 def _orphaned(out: _File) -> None:
-    """The parent is gone without closing: finish the file with what came (said in its closing record)."""
-    stats = {"failed": "the recording process ended without closing the file", "orphaned": True}
-    stats["written"] = {str(k): v for k, v in {**out.written}.items()}  # type: ignore[assignment]
+    """The parent is gone without closing: finish the file with what came (said in its closing record).
+    ``written`` is keyed by topic, as the parent's closing record is: every message handed over (the acked
+    and the pending, which `finish` puts in the file)."""
+    stats: dict[str, Any] = {"failed": "the recording process ended without closing the file", "orphaned": True}
+    counts = {cid: out.written.get(cid, 0) + out.pending.get(cid, 0) for cid in {*out.written, *out.pending}}
+    stats["written"] = {out.topics.get(cid, str(cid)): n for cid, n in sorted(counts.items())}
     out.finish(json.dumps(stats))
 
 
@@ -208,9 +230,11 @@ def run(fd: int, chunk_size: int, flush_interval: float, poll: float) -> int:
         return 1
     except OSError as e:
         if out is not None:
-            out.say(error=e.strerror or str(e), at=out.at)
+            out.say(error=e.strerror or str(e), at=out.at)  # (nothing, to an orphan)
         else:
-            sys.stdout.write(json.dumps({"error": e.strerror or str(e), "at": "start"}) + "\n")
+            with contextlib.suppress(OSError):
+                sys.stdout.write(json.dumps({"error": e.strerror or str(e), "at": "start"}) + "\n")
+                sys.stdout.flush()
         return 1
     finally:
         with contextlib.suppress(OSError):  # the rest of its buffer could not be written either: the acked is in
