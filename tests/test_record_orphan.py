@@ -56,7 +56,9 @@ def _orphan(tmp_path: Path, n: int, stop: bool) -> tuple[Path, str]:
     SIGKILL it, continue the writer; the file and what the writer printed on its (inherited) stderr."""
     path = tmp_path / "orphan.mcap"
     cmd = [sys.executable, "-c", _PARENT, str(path), str(n), "stop" if stop else "go"]
-    p = subprocess.Popen(cmd, env=child_env(tmp_path / "ctl"), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        cmd, env=child_env(tmp_path / "ctl"), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     assert p.stdout is not None and p.stderr is not None
     writer = int(p.stdout.readline())
     p.kill()
