@@ -44,6 +44,7 @@ import json
 import logging
 import math
 import os
+import select
 import subprocess
 import sys
 import threading
@@ -123,7 +124,9 @@ class ChannelStats:
 
 
 POLL = 0.2  # [s] the feeder thread's look at an empty queue (fewer wake-ups: less GIL traffic)
-CLOSE_TIMEOUT = 10.0  # [s] `close` waits this long for the feeder and the writer process to write what is queued
+CLOSE_TIMEOUT = 10.0  # [s] the whole `close`, every wait in it (the writer's kill and reaping included)
+FORCE_GRACE = 0.5  # [s] after `abandon` (a second Ctrl-C), what is left of the close: then the writer is killed
+SEND_POLL = 0.05  # [s] a write to a full pipe looks again this often (at an abandon, at the close's deadline)
 START_TIMEOUT = 10.0  # [s] `begin` waits this long for the writer process to have the start-up metadata on disk
 PIPE_SIZE = 1 << 20  # [bytes] the writer's pipe (Linux's default pipe-max-size); 64 KiB where it cannot be set
 BATCH = 2048  # messages handed to the pipe in one write at most
@@ -132,7 +135,7 @@ WRITE = 1 << 16  # [bytes] written to the pipe in one call at most (an abandon i
 MIN_FLUSH, MAX_FLUSH = 0.01, 60.0  # [s] bounds of `flush_interval` (what a SIGKILL can cost at most)
 MAX_QUEUE = 1 << 20  # messages the queue may be asked to hold at most
 MIN_CHUNK, MAX_CHUNK = 1024, 64 << 20  # [bytes] bounds of an MCAP chunk (before compression)
-KILL_WAIT = 5.0  # [s] the longest the close waits for a killed writer process to be reaped
+KILL_WAIT = 2.0  # [s] of `CLOSE_TIMEOUT`, kept for killing and reaping a writer that did not end by itself
 ACK_LINE = 1 << 20  # [bytes] the longest answer line of the writer process read (its closing counts)
 ACK_BUFFER = 64 * 1024  # [bytes] read from the writer's answers at once
 POLL_SHARE = 0.05  # the look at runtime changes takes at most this share of the loop (real clock; `Pacer`)
@@ -214,7 +217,10 @@ class McapSink:
         self._schemas: dict[type, int] = {}
         self._derivations: dict[int, list[tuple[type, Any]]] = {}
         self.derive_errors = 0
-        self._begun = threading.Event()
+        self._begun = threading.Event()  # the writer said so, or it ended (`_said_begun`: it said so)
+        self._said_begun = False
+        self._until = math.inf  # [s, CLOCK_MONOTONIC] the close's waits end by then (`abandon` brings it near)
+        self._hurry = threading.Event()  # `abandon`: the close's waits look at `_until` again now
         self._closed = threading.Event()
         self._final: dict[str, int] | None = None  # the writer's written counts at close
         self.cpu = {"feeder_s": 0.0}  # [s] CPU of the feeder thread (time.thread_time), for the bench
@@ -226,6 +232,11 @@ class McapSink:
         except OSError as e:
             raise RecorderError(f"cannot write {self.path}: {e.strerror}") from None
         with f:
+            st = os.fstat(f.fileno())
+            # the file this sink created (`_remove_unbegun`), held open until the start is over: its inode
+            # cannot be reused meanwhile by a file another made at the same path
+            self._identity: tuple[int, int] | None = (st.st_dev, st.st_ino)
+            self._held = os.dup(f.fileno())
             self._proc = self._spawn(f.fileno(), chunk_size)
         self._pipe = self._proc.stdin
         self._acks = threading.Thread(target=self._read_acks, name=f"record {self.path.name} acks", daemon=True)
@@ -243,29 +254,47 @@ class McapSink:
             cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, pass_fds=(fd,), start_new_session=True, bufsize=0
         )
         assert proc.stdin is not None
+        os.set_blocking(proc.stdin.fileno(), False)  # a write to a full pipe never blocks without bound (`_send`)
         with contextlib.suppress(OSError, AttributeError):  # a larger pipe: fewer wake-ups (Linux, ≤ pipe-max-size)
             fcntl.fcntl(proc.stdin.fileno(), fcntl.F_SETPIPE_SZ, PIPE_SIZE)  # type: ignore[attr-defined]
         return proc
 
     # -- the writer process's side -------------------------------------------------------------------------
-    def _send(self, frames: list[bytes], abandonable: bool = False) -> None:
-        """Write `frames` to the writer's pipe (blocking: the GIL is released while the pipe is full), at most
-        `WRITE` bytes a call. `abandonable` (the feeder): stop between two writes once `abandon` or a stuck
-        close asked it; the stream then ends inside a frame (`_torn`): no operation may follow it."""
+    def _send(self, frames: list[bytes], abandonable: bool = False, until: float | None = None) -> None:
+        """Write `frames` to the writer's pipe, at most `WRITE` bytes a call. The pipe is non-blocking: a full
+        pipe is waited on in `select` (the GIL released) for `SEND_POLL` s at a time, so the wait looks again
+        at what the close asked. `abandonable` (the feeder): stop once `abandon` or a stuck close asked it;
+        a stream left inside a frame is `_torn`: no operation may follow it. `until` [s, CLOCK_MONOTONIC]:
+        TimeoutError when the pipe is still full past it (a writer that takes nothing; torn when begun)."""
         data = memoryview(b"".join(frames))
         fd = self._pipe.fileno() if self._pipe is not None else -1
+        started = False
         while data:
             if abandonable and self._abandon.is_set():
-                self._torn = True
+                self._torn = self._torn or started
                 return
-            data = data[os.write(fd, data[:WRITE]) :]
+            try:
+                n = os.write(fd, data[:WRITE])
+            except BlockingIOError:
+                if until is not None and time.monotonic() >= until:
+                    self._torn = self._torn or started
+                    raise TimeoutError("the writer process takes nothing") from None
+                select.select([], [fd], [], SEND_POLL)
+                continue
+            started = True
+            data = data[n:]
 
-    def _op(self, **op: Any) -> None:
+    def _op(self, until: float | None = None, **op: Any) -> None:
+        """One operation to the writer, handed over by `until` [s, CLOCK_MONOTONIC] (default: `START_TIMEOUT`
+        from now) or the writer fails: a stopped writer never holds the caller without bound."""
         body = json.dumps(op).encode()
+        end = time.monotonic() + START_TIMEOUT if until is None else until
         try:
-            self._send([_writer.HEADER.pack(_writer.OP, len(body)), body])
+            self._send([_writer.HEADER.pack(_writer.OP, len(body)), body], until=end)
+        except TimeoutError:
+            self._fail("the writer process took nothing", "the close" if op.get("op") == "close" else "start")
         except OSError as e:
-            self._fail(self._writer_gone(e), op.get("op", "?"))
+            self._fail(self._writer_gone(e), "the close" if op.get("op") == "close" else "start")
 
     def _schema(self, name: str, encoding: str, data: bytes) -> int:
         sid = next(self._ids)
@@ -296,6 +325,7 @@ class McapSink:
                     break
                 self._count_written(int(cid), int(n))
             if "begun" in msg:
+                self._said_begun = True
                 self._begun.set()
             if "closed" in msg:
                 self._closed.set()
@@ -305,7 +335,7 @@ class McapSink:
         if not self._closed.is_set():
             why = f"killed by signal {-code}" if code < 0 else f"ended with status {code}"
             why = f"the writer process was {why}" if code < 0 else f"the writer process {why}"
-            self._fail(why, "a chunk")
+            self._fail(why, "a chunk" if self._begun.is_set() else "start")
         self._begun.set()
         self._closed.set()
 
@@ -360,8 +390,11 @@ class McapSink:
             self._fail(f"the writer process did not start within {START_TIMEOUT:g} s", "start")
         if self._thread_error is not None:
             why = getattr(self._thread_error, "strerror", None) or self._thread_error
-            self._stop_writer()
-            raise RecorderError(f"writing {self.path} failed at {self._error_at}: {why}")
+            self._kill_writer(time.monotonic() + KILL_WAIT)  # nothing to finish: it never began
+            self._stop_writer(time.monotonic() + KILL_WAIT)
+            removed = self._remove_unbegun()
+            raise RecorderError(f"writing {self.path} failed at {self._error_at}: {why}" + removed)
+        self._release_file()
         self._thread = threading.Thread(target=self._feed, name=f"record {self.path.name}", daemon=True)
         self._thread.start()
 
@@ -511,10 +544,12 @@ class McapSink:
         message; `close` counts what is left in the queue as `dropped_write` and finishes the file with the
         rest (closing record, footer, summary)."""
         self.forced = True
+        self._until = min(self._until, time.monotonic() + FORCE_GRACE)
         self._no_wait.set()
         self._abandon.set()
         self._stopping.set()
         self._wake.set()
+        self._hurry.set()
 
     def _drop_queue(self) -> None:
         """The queue's messages count as `dropped_write` (a forced stop): they were taken, never written."""
@@ -535,59 +570,106 @@ class McapSink:
             ch.dropped_write = ch.queued - ch.written
         self.changes_dropped = max(self.changes_dropped, self.changes - self._changes_written)
 
-    def _stop_writer(self) -> None:
-        """The writer process ends (its pipe closed; killed if it does not within CLOSE_TIMEOUT) and is reaped.
-        The pipe is closed only once no thread can be writing to it (a closed fd may be reused at once: the
-        feeder's `os.write` would then write into another file): a feeder still alive gets the writer killed
-        first (its write fails with EPIPE), and if it is still alive after that the pipe is left open."""
-        if self._thread is not None and self._thread.is_alive():
-            self._kill_writer()
-            self._thread.join(CLOSE_TIMEOUT)
+    def _wait(self, done: Callable[[], bool], end: float) -> bool:
+        """Until `done()` or `end` [s, CLOCK_MONOTONIC], whichever is first, or `_until` once `abandon` brought it
+        nearer; looks every `SEND_POLL` s (and at once on an abandon). `done()` at the end."""
+        while not done():
+            left = min(end, self._until) - time.monotonic()
+            if left <= 0:
+                return done()
+            if self._hurry.is_set():  # (set for good: a short sleep, not a spin)
+                time.sleep(min(left, 0.01))
+            else:
+                self._hurry.wait(min(left, SEND_POLL))
+        return True
+
+    def _stop_writer(self, end: float) -> None:
+        """The writer process ends by `end` [s, CLOCK_MONOTONIC] (its pipe closed; killed if it has not ended by
+        `end` − KILL_WAIT) and is reaped. The pipe is closed only once no thread can be writing to it (a closed
+        fd may be reused at once: the feeder's `os.write` would then write into another file): a feeder still
+        alive gets the writer killed first (its write fails with EPIPE), and if it is still alive after that
+        the pipe is left open."""
+        thread = self._thread
+        if thread is not None and thread.is_alive():
+            self._kill_writer(end)
+            self._wait(lambda: not thread.is_alive(), end)
         pipe, self._pipe = self._pipe, None
-        if self._thread is not None and self._thread.is_alive():
+        if thread is not None and thread.is_alive():
             log.error("record %s: the feeder thread does not end; its pipe is left open", self.path)
         elif pipe is not None:
             with contextlib.suppress(OSError):
                 pipe.close()
-        try:
-            self._proc.wait(CLOSE_TIMEOUT)
-        except subprocess.TimeoutExpired:
-            self._kill_writer()
-        self._acks.join(CLOSE_TIMEOUT)
+        if not self._wait(self._reaped, end - KILL_WAIT / 2):  # a torn stream: the writer finishes the file itself
+            self._kill_writer(end)
+        self._acks.join(max(0.0, end - time.monotonic()))
 
-    def _kill_writer(self) -> None:
-        """SIGKILL the writer process and reap it, waiting at most KILL_WAIT s (a process stuck in the kernel,
-        on a hung disk, may not die at once: said, never waited for without bound)."""
+    def _reaped(self) -> bool:
+        """The writer process ended and was reaped (by the ack thread: `Popen.poll` from another thread says
+        None while that thread waits for it)."""
+        return self._proc.returncode is not None
+
+    def _kill_writer(self, end: float) -> None:
+        """SIGKILL the writer process and reap it, waiting until `end` [s, CLOCK_MONOTONIC] at most (a process
+        stuck in the kernel, on a hung disk, may not die at once: said, never waited for without bound)."""
         with contextlib.suppress(ProcessLookupError):
             self._proc.kill()
+        if not self._wait(self._reaped, max(end, time.monotonic() + SEND_POLL)):
+            self._fail("the writer process did not end after SIGKILL", "the close")
+
+    def _remove_unbegun(self) -> str:
+        """After a failed start: the file this sink created holds no datum (the feeder never ran), at most a
+        header; it is removed, so that a retry may use the path and no reader meets a non-MCAP file. Only the
+        file created here (the same device and inode): a path replaced meanwhile is not touched. What was done,
+        as the end of the error's line."""
+        identity = self._identity
+        self._release_file()
+        if self._said_begun or identity is None:  # the start-up metadata are in it: a valid recording of nothing
+            return f"; {self.path} holds the start-up metadata only"
         try:
-            self._proc.wait(KILL_WAIT)
-        except subprocess.TimeoutExpired:
-            self._fail(f"the writer process did not end within {KILL_WAIT:g} s of SIGKILL", "the close")
+            st = os.stat(self.path)
+            if (st.st_dev, st.st_ino) != identity:
+                return ""
+            os.unlink(self.path)
+        except OSError:
+            return ""
+        return f"; {self.path} was removed (nothing was recorded)"
+
+    def _release_file(self) -> None:
+        """The start is over: the descriptor held on the created file is closed (once)."""
+        held, self._held, self._identity = self._held, -1, None
+        if held >= 0:
+            with contextlib.suppress(OSError):
+                os.close(held)
 
     def close(self) -> dict[str, Any]:
-        """Blocking (call it in a thread from the loop): let the feeder hand over what is queued (waiting at
-        most `CLOSE_TIMEOUT` s: then the rest counts as lost), have the closing metadata record
-        ``rtcpy.recording`` (the counters), the footer and the summary written, and the writer process end.
-        RecorderError (one line, with what was lost) when the file failed; the file is closed in every case.
-        Every wait is bounded: at most 3 · CLOSE_TIMEOUT + 2 · KILL_WAIT in all."""
+        """Blocking (call it in a thread from the loop): let the feeder hand over what is queued, have the
+        closing metadata record ``rtcpy.recording`` (the counters), the footer and the summary written, and the
+        writer process end. RecorderError (one line, with what was lost) when the file failed; the file is
+        closed in every case. One bound for the whole close: `CLOSE_TIMEOUT` s, of which the feeder and the
+        writer get all but `KILL_WAIT` (then the rest counts as lost and the writer is killed); an `abandon`
+        (a second Ctrl-C) leaves it `FORCE_GRACE` s from then."""
+        self._release_file()  # (a close without a begin)
+        end = time.monotonic() + CLOSE_TIMEOUT
+        work = end - KILL_WAIT  # the feeder and the writer's own finishing end by then
+        if self.forced:  # abandoned before the close began: its grace counts from now
+            self._until = time.monotonic() + FORCE_GRACE
         self._no_wait.set()
-        if self._thread is not None:
+        thread = self._thread
+        if thread is not None:
             self._stopping.set()
             self._wake.set()
-            self._thread.join(CLOSE_TIMEOUT)
-            if self._thread.is_alive() and not self.forced:  # a disk that hangs: give up, the thread stops
+            if not self._wait(lambda: not thread.is_alive(), work):  # a writer that takes nothing: the feeder stops
                 self._abandon.set()
-                self._thread.join(CLOSE_TIMEOUT)
-            if self._thread.is_alive() and self._thread_error is None:
-                self._fail(f"the writer did not take the data within {CLOSE_TIMEOUT:g} s", "the close")
+                self._wait(lambda: not thread.is_alive(), time.monotonic() + 2 * SEND_POLL)
+                if self._thread_error is None:
+                    self._fail(f"the writer did not take the data within {CLOSE_TIMEOUT - KILL_WAIT:g} s", "the close")
         if self.forced and self._thread_error is None:
             self._drop_queue()
         if self._thread_error is None and self._pipe is not None and not self._torn:
-            self._op(op="close", stats=json.dumps(self._closing_stats()))
-            if not self._closed.wait(CLOSE_TIMEOUT) and self._thread_error is None:
-                self._fail(f"the writer did not finish the file within {CLOSE_TIMEOUT:g} s", "the close")
-        self._stop_writer()  # torn: the pipe's end has the writer finish the file with what it got
+            self._op(until=min(work, self._until), op="close", stats=json.dumps(self._closing_stats()))
+            if not self._wait(self._closed.is_set, work) and self._thread_error is None:
+                self._fail(f"the writer did not finish the file within {CLOSE_TIMEOUT - KILL_WAIT:g} s", "the close")
+        self._stop_writer(end)  # torn: the pipe's end has the writer finish the file with what it got
         self._thread = None
         if self._final is not None and self._thread_error is None:
             for cid, n in self._final.items():  # the writer's own count: every message handed over
