@@ -96,6 +96,13 @@ def _positive_int(text: str) -> int:
     return n
 
 
+def _recording(text: str) -> Path:
+    """An argparse type: the path of a recording to write; an empty one (Path("") is ".", which "exists") refused."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"expected the path of the MCAP file to write, got an empty path {text!r}")
+    return Path(text)
+
+
 def _positive(what: str) -> Callable[[str], float]:
     """An argparse type: a finite number > 0 (`what` names it in the message)."""
 
@@ -241,7 +248,7 @@ def _parser(verb_given: str | None = None) -> argparse.ArgumentParser:
     )
     r.add_argument("--report", type=Path, metavar="DIR", help="write report.json (keys below) and components' files")
     r.add_argument("--headless", action="store_true", help="no live status panel")
-    r.add_argument("--record", type=Path, metavar="FILE.mcap", help="record the OutPorts into an MCAP file")
+    r.add_argument("--record", type=_recording, metavar="FILE.mcap", help="record the OutPorts into an MCAP file")
     r.add_argument("--ports", nargs="+", metavar="INST.PORT", help="with --record: only these OutPorts")
     r.add_argument("--foxglove-channels", action="store_true", help=FOXGLOVE_HELP)
     r.add_argument("--view", action="store_true", help="serve the live page on 127.0.0.1 (its address is printed)")
@@ -319,7 +326,7 @@ def _parser(verb_given: str | None = None) -> argparse.ArgumentParser:
     control("exit", "stop the running system cleanly (as Ctrl-C in its terminal)")
     c = control("record", "record OutPorts of the running system into an MCAP file until Ctrl-C (the record extra)")
     c.add_argument("ports", nargs="*", metavar="INST.PORT", help="the OutPorts (default: all)")
-    c.add_argument("-o", "--output", type=Path, required=True, metavar="FILE.mcap")
+    c.add_argument("-o", "--output", type=_recording, required=True, metavar="FILE.mcap")
     c.add_argument("--duration", type=_seconds, metavar="S", help="stop after S seconds")
     pl = verb(
         "play",
@@ -331,7 +338,7 @@ def _parser(verb_given: str | None = None) -> argparse.ArgumentParser:
     pl.add_argument("--rate", type=_speed, default=1.0, metavar="N", help="N times the recorded speed (default 1)")
     pl.add_argument("--clock", choices=("real", "virtual"), default="real", help="virtual: deterministic replay")
     pl.add_argument("--duration", type=_seconds, metavar="S", help="stop after S seconds (of the chosen clock)")
-    pl.add_argument("--record", type=Path, metavar="FILE.mcap", help="record the replayed run's OutPorts too")
+    pl.add_argument("--record", type=_recording, metavar="FILE.mcap", help="record the replayed run's OutPorts too")
     pl.add_argument("--foxglove-channels", action="store_true", help=FOXGLOVE_HELP)
     pl.add_argument("--report", type=Path, metavar="DIR", help="write report.json and components' files")
     pl.add_argument("--log-level", type=_level, default=None)

@@ -202,6 +202,7 @@ class McapSink:
         self.changes_dropped = 0  # changes not written: the queue was full, or queued but never written
         self._changes_written = 0
         self._failed = False  # the file or the writer failed: nothing more is queued (counted as dropped_write)
+        self.failure = threading.Event()  # set with `_failed`: a front end waiting on it stops at once
         self._abandon = threading.Event()  # `close` gave up waiting: the thread stops at its next message
         self._torn = False  # the feeder stopped inside a frame: the writer gets no `close`, only the pipe's end
         self._progress = threading.Event()  # the feeder handed a batch to the pipe (`wait_drained` looks again)
@@ -357,6 +358,7 @@ class McapSink:
             self._error_at = at
             log.error("record %s: writing failed: %s; the data from now on are counted as lost", self.path, why)
         self._failed = True
+        self.failure.set()
 
     # -- registering ---------------------------------------------------------------------------------------
     def channel(self, topic: str, cls: type) -> ChannelStats:

@@ -87,8 +87,18 @@ def _start_metadata(sock: Path, snap: dict[str, Any], profiles: dict[str, Any]) 
     )
 
 
-# how the control socket says that the system stops or went away (`control.py`, `client.stream`)
-_SYSTEM_ENDS = re.compile(r"^system \S+ stopped$|: system \S+ is stopping$|closed the connection")
+# how the control socket says that the system stops (`control.py`), and that its connection was lost without
+# that (`client.stream`: the system's process ended without a word, SIGKILL say, or it closed the socket)
+_SYSTEM_STOPS = re.compile(r"^system \S+ stopped$|: system \S+ is stopping$")
+_CONNECTION_LOST = re.compile(r"closed the connection")
+
+
+class _Ends:
+    """How the streams ended: `stopped` (some stream had the system's stop message), `lost` (a stream's
+    connection ended without it)."""
+
+    def __init__(self) -> None:
+        self.stopped = self.lost = 0
 
 
 class _Gate:
@@ -104,7 +114,9 @@ class _Gate:
             self.open = False
 
 
-def _reader(sock: Path, sink: McapSink, ch: ChannelStats, cls: type, errors: list[str], gate: _Gate) -> None:
+def _reader(
+    sock: Path, sink: McapSink, ch: ChannelStats, cls: type, errors: list[str], gate: _Gate, ends: _Ends
+) -> None:
     last = [0]
 
     def on_data(seq: int, data: Any) -> None:
@@ -128,12 +140,32 @@ def _reader(sock: Path, sink: McapSink, ch: ChannelStats, cls: type, errors: lis
         stream(sock, {"verb": "observe", "port": ch.topic}, on_data)
     except (ControlError, OSError) as e:  # refused (the socket's stream slots are taken), or broken
         why = str(e) or type(e).__name__
-        if _SYSTEM_ENDS.search(why):  # the system stops: the normal end of a recording
+        if _SYSTEM_STOPS.search(why):  # the system stops: the normal end of a recording
+            ends.stopped += 1
+            log.info("stream ended: %s: %s", ch.topic, why)
+            return
+        if _CONNECTION_LOST.search(why):  # the system stopped or vanished: `record_remote` tells which
+            ends.lost += 1
             log.info("stream ended: %s: %s", ch.topic, why)
             return
         ch.failed = why
         errors.append(f"{ch.topic}: {why}")
         log.warning("record %s: no data stream: %s; this channel stays empty (rtcpy record will exit 1)", ch.topic, why)
+
+
+def _vanished(sock: Path, ends: _Ends, error: BaseException | None) -> str | None:
+    """None when the system stopped as it says it does (its stop message on a stream, or a refusal that says
+    it stops); else why it is taken to have vanished: its connections ended without that and it does not
+    answer a `ping` (killed, SIGKILL say)."""
+    if ends.stopped or (error is not None and _SYSTEM_STOPS.search(str(error))):
+        return None
+    try:
+        request(sock, {"verb": "ping"})
+    except (ControlError, OSError) as e:
+        if _SYSTEM_STOPS.search(str(e)):
+            return None
+        return f"the system vanished: its connection was lost without its stop message (killed?): {e}"
+    return None
 
 
 def record_remote(
@@ -150,31 +182,43 @@ def record_remote(
     sink.begin(_start_metadata(sock, snap, profiles))
     errors: list[str] = []
     gate = _Gate()
+    ends = _Ends()
     threads = [
         threading.Thread(
-            target=_reader, args=(sock, sink, ch, wanted[t], errors, gate), daemon=True, name=f"record {t}"
+            target=_reader, args=(sock, sink, ch, wanted[t], errors, gate, ends), daemon=True, name=f"record {t}"
         )
         for t, ch in sink.channels.items()
     ]
     for t in threads:
         t.start()
     t_end = time.monotonic() + duration if duration is not None else None
+    vanished: str | None = None
     try:
         while t_end is None or time.monotonic() < t_end:
-            time.sleep(poll_interval)
+            if sink.failure.wait(poll_interval):
+                break  # the writer died or the file failed: said by the close below, exit 1
             try:
                 now, _ = _snapshot(sock)
-            except ControlError:
-                break  # the system stopped
+            except (ControlError, OSError) as e:
+                settle = time.monotonic() + 1.0  # a stream may be reading the stop message still: 1 s in all
+                for t in threads:
+                    t.join(max(0.0, settle - time.monotonic()))
+                vanished = _vanished(sock, ends, e)
+                break  # the system stopped, or vanished
             for change in changes_between(snap, now):
                 sink.change(time.monotonic_ns(), change)
             if threads and not any(t.is_alive() for t in threads):
                 break
+        if vanished is None and threads and not any(t.is_alive() for t in threads) and not ends.stopped:
+            vanished = _vanished(sock, ends, None)
     except KeyboardInterrupt:  # Ctrl-C: the way to end a recording; the file is closed below
         pass
     finally:
         gate.shut()
         stats = sink.close()
+    if vanished is not None:  # never a normal end: the recording stops where the system did, unannounced
+        n = sum(c["queued"] for c in stats["channels"].values())
+        raise RecorderError(f"{vanished}; {path} holds the {n} data recorded until then ({stats['dropped']} dropped)")
     failed = [t for t, c in stats["channels"].items() if c["failed"] is not None]
     if failed:  # never silent: the file is closed and holds the others, but the recording is not what was asked
         named = ", ".join(failed[:5]) + (f" and {len(failed) - 5} more" if len(failed) > 5 else "")
