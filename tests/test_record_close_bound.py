@@ -50,6 +50,7 @@ def test_the_whole_close_of_a_stopped_writer_keeps_its_one_bound(
         sink.close()
     took = time.monotonic() - t0
     assert took < 1.0 + 0.5, f"the close took {took:.2f} s, its bound is 1 s"
+    assert "did not end after SIGKILL" not in str(sink._thread_error)
     assert sink._proc.returncode == -signal.SIGKILL
     c = sink.stats()["channels"]["A0.out"]
     assert c["queued"] == 64 and c["queued"] == c["written"] + c["dropped_write"]
@@ -78,7 +79,9 @@ def test_a_second_ctrl_c_ends_the_close_of_a_stopped_writer_at_once(tmp_path: Pa
     assert done, "the close did not end"
     took = done[0] - t_abandon
     assert took < recorder.FORCE_GRACE + 2.0, f"the close ended {took:.2f} s after the abandon"
-    assert sink.forced and errors  # what was lost is said
+    assert sink.forced and errors  # what was lost is said: the writer was killed (and reaped), nothing more
+    assert "did not end after SIGKILL" not in str(errors[0]), errors[0]
+    assert sink._proc.returncode == -signal.SIGKILL
     c = sink.stats()["channels"]["A0.out"]
     assert c["queued"] == 64 and c["queued"] == c["written"] + c["dropped_write"]
 

@@ -572,11 +572,11 @@ class McapSink:
             ch.dropped_write = ch.queued - ch.written
         self.changes_dropped = max(self.changes_dropped, self.changes - self._changes_written)
 
-    def _wait(self, done: Callable[[], bool], end: float) -> bool:
-        """Until `done()` or `end` [s, CLOCK_MONOTONIC], whichever is first, or `_until` once `abandon` brought it
-        nearer; looks every `SEND_POLL` s (and at once on an abandon). `done()` at the end."""
+    def _wait(self, done: Callable[[], bool], end: float, hurried: bool = True) -> bool:
+        """Until `done()` or `end` [s, CLOCK_MONOTONIC], whichever is first, or (`hurried`) `_until` once
+        `abandon` brought it nearer; looks every `SEND_POLL` s (and at once on an abandon). `done()` at the end."""
         while not done():
-            left = min(end, self._until) - time.monotonic()
+            left = (min(end, self._until) if hurried else end) - time.monotonic()
             if left <= 0:
                 return done()
             if self._hurry.is_set():  # (set for good: a short sleep, not a spin)
@@ -611,11 +611,14 @@ class McapSink:
         return self._proc.returncode is not None
 
     def _kill_writer(self, end: float) -> None:
-        """SIGKILL the writer process and reap it, waiting until `end` [s, CLOCK_MONOTONIC] at most (a process
-        stuck in the kernel, on a hung disk, may not die at once: said, never waited for without bound)."""
+        """SIGKILL the writer process and reap it, waiting until `end` [s, CLOCK_MONOTONIC] and at most
+        `KILL_WAIT` (at least 2 · `SEND_POLL`, an abandon's grace spent or not: the reaping takes milliseconds;
+        a process stuck in the kernel, on a hung disk, may not die at once: said, never waited for without
+        bound)."""
         with contextlib.suppress(ProcessLookupError):
             self._proc.kill()
-        if not self._wait(self._reaped, max(end, time.monotonic() + SEND_POLL)):
+        now = time.monotonic()
+        if not self._wait(self._reaped, max(min(end, now + KILL_WAIT), now + 2 * SEND_POLL), hurried=False):
             self._fail("the writer process did not end after SIGKILL", "the close")
 
     def _remove_unbegun(self) -> str:
