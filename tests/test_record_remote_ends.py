@@ -1,6 +1,7 @@
 """Issue 12, BR6 (F10): how `rtcpy record` ends. A system killed under it (its connections lost without its stop
 message) is said, exit 1; a writer process that dies stops the recording at once, exit 1; a system that stops
-as it should still ends the recording normally (exit 0); an empty output path is refused (argparse: usage, then the error)."""
+as it should still ends the recording normally (exit 0); an empty output path is refused (argparse: usage,
+then the error)."""
 
 from __future__ import annotations
 
