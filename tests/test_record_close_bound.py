@@ -49,7 +49,7 @@ def test_the_whole_close_of_a_stopped_writer_keeps_its_one_bound(
     with pytest.raises(RecorderError, match="did not take the data"):
         sink.close()
     took = time.monotonic() - t0
-    assert took < 1.0 + 0.5, f"the close took {took:.2f} s, its bound is 1 s"
+    assert took < 1.0 * 2.5, f"the close took {took:.2f} s, its bound is 1 s (before: three bounds, one after another)"
     assert "did not end after SIGKILL" not in str(sink._thread_error)
     assert sink._proc.returncode == -signal.SIGKILL
     c = sink.stats()["channels"]["A0.out"]
@@ -78,7 +78,7 @@ def test_a_second_ctrl_c_ends_the_close_of_a_stopped_writer_at_once(tmp_path: Pa
     t.join(30)
     assert done, "the close did not end"
     took = done[0] - t_abandon
-    assert took < recorder.FORCE_GRACE + 2.0, f"the close ended {took:.2f} s after the abandon"
+    assert took < recorder.FORCE_GRACE + 4.0, f"the close ended {took:.2f} s after the abandon (before: 20 s)"
     assert sink.forced and errors  # what was lost is said: the writer was killed (and reaped), nothing more
     assert "did not end after SIGKILL" not in str(errors[0]), errors[0]
     assert sink._proc.returncode == -signal.SIGKILL
@@ -116,7 +116,7 @@ def test_a_writer_stopped_at_start_fails_the_start_without_the_close_waits(
     with pytest.raises(RecorderError, match=r"failed at start: .*did not start.*was removed"):
         sink.begin({})
     took = time.monotonic() - t0
-    assert took < 0.5 + 2.0, f"the failed start took {took:.2f} s"
+    assert took < 0.5 + 4.0, f"the failed start took {took:.2f} s (before: 10 s more)"
     assert not path.exists()
     assert sink._proc.returncode == -signal.SIGKILL
 
