@@ -181,7 +181,7 @@ def test_a_state_shorter_than_a_poll_is_recorded_as_it_happens(vrun: Any, tmp_pa
     and the file held no change. States are recorded as they are set, in order, at their time."""
     path = tmp_path / "run.mcap"
 
-    async def run() -> float:
+    async def run() -> None:
         system = load_system(PIPELINE)
         service = SystemService(system)
         await system.start()
@@ -189,7 +189,6 @@ def test_a_state_shorter_than_a_poll_is_recorded_as_it_happens(vrun: Any, tmp_pa
         rec = Recorder(service, path, ["Scaler0.out"], clock="virtual")
         await rec.start()
         await asyncio.sleep(0.33)
-        at = asyncio.get_running_loop().time()
         await service.handle("deact", {"instance": "Recorder0"})
         await service.handle("act", {"instance": "Recorder0"})
         await asyncio.sleep(0.33)
@@ -197,9 +196,8 @@ def test_a_state_shorter_than_a_poll_is_recorded_as_it_happens(vrun: Any, tmp_pa
         assert all(rec._on_change not in c.change_listeners for c in system.components.values())
         await service.close()
         await system.stop()
-        return at
 
-    at = vrun(run())
+    vrun(run())
     changes = [(m.log_time, json.loads(m.data)) for _, c, m in read_messages(path) if c.topic == "/rtcpy/changes"]
     states = [(c["instance"], c["was"], c["value"]) for _, c in changes if c["kind"] == "state"]
     assert states == [("Recorder0", "ACTIVE", "INACTIVE"), ("Recorder0", "INACTIVE", "ACTIVE")]
