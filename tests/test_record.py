@@ -152,26 +152,33 @@ def test_recording_in_process_every_datum_with_clock_and_tm(vrun: Any, tmp_path:
     assert json.loads(meta["rtcpy.recording"]["stats"])["dropped"] == 0
 
 
+async def _record_pipeline(path: Path, during: Any) -> Any:
+    """The pipeline system recorded (Scaler0.out) on the virtual clock while `during(service, recorder)` runs;
+    the system, stopped."""
+    system = load_system(PIPELINE)
+    service = SystemService(system)
+    await system.start()
+    service.started()
+    rec = Recorder(service, path, ["Scaler0.out"], clock="virtual")
+    await rec.start()
+    await during(service, rec)
+    await rec.stop()
+    await service.close()
+    await system.stop()
+    return system
+
+
 def test_the_last_changes_before_stop_are_recorded(vrun: Any, tmp_path: Path) -> None:
     """A state change and a value set just before `stop` (before the next poll) are in the file: `stop`
     looks once more."""
     path = tmp_path / "run.mcap"
 
-    async def run() -> None:
-        system = load_system(PIPELINE)
-        service = SystemService(system)
-        await system.start()
-        service.started()
-        rec = Recorder(service, path, ["Scaler0.out"], clock="virtual")
-        await rec.start()
+    async def changes(service: SystemService, rec: Recorder) -> None:
         await asyncio.sleep(0.33)  # three polls: nothing changed
         await service.handle("deact", {"instance": "Recorder0"})
         await service.handle("conf", {"instance": "Scaler0", "action": "set", "param": "gain", "value": 3.0})
-        await rec.stop()
-        await service.close()
-        await system.stop()
 
-    vrun(run())
+    vrun(_record_pipeline(path, changes))
     changes = [json.loads(m.data) for _, c, m in read_messages(path) if c.topic == "/rtcpy/changes"]
     assert {(c["kind"], c["instance"]) for c in changes} == {("state", "Recorder0"), ("config", "Scaler0")}
 
@@ -181,23 +188,14 @@ def test_a_state_shorter_than_a_poll_is_recorded_as_it_happens(vrun: Any, tmp_pa
     and the file held no change. States are recorded as they are set, in order, at their time."""
     path = tmp_path / "run.mcap"
 
-    async def run() -> None:
-        system = load_system(PIPELINE)
-        service = SystemService(system)
-        await system.start()
-        service.started()
-        rec = Recorder(service, path, ["Scaler0.out"], clock="virtual")
-        await rec.start()
+    async def changes(service: SystemService, rec: Recorder) -> None:
         await asyncio.sleep(0.33)
         await service.handle("deact", {"instance": "Recorder0"})
         await service.handle("act", {"instance": "Recorder0"})
         await asyncio.sleep(0.33)
-        await rec.stop()
-        assert all(rec._on_change not in c.change_listeners for c in system.components.values())
-        await service.close()
-        await system.stop()
 
-    vrun(run())
+    system = vrun(_record_pipeline(path, changes))
+    assert all(not c.change_listeners for c in system.components.values())  # the recorder stopped listening
     changes = [(m.log_time, json.loads(m.data)) for _, c, m in read_messages(path) if c.topic == "/rtcpy/changes"]
     states = [(c["instance"], c["was"], c["value"]) for _, c in changes if c["kind"] == "state"]
     assert states == [("Recorder0", "ACTIVE", "INACTIVE"), ("Recorder0", "INACTIVE", "ACTIVE")]

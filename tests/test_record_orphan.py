@@ -19,6 +19,7 @@ pytest.importorskip("mcap", reason="the record extra (mcap) is not installed")
 from rtcpy.record.info import info, read_messages
 
 from .running import child_env
+from .test_record_writer import _gone
 
 _PARENT = """
 import os, signal, sys, time
@@ -43,12 +44,6 @@ time.sleep(600)
 """
 
 
-def _gone(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (FileNotFoundError, ProcessLookupError):
-        return True
-    return state in ("Z", "X")
 
 
 def _orphan(tmp_path: Path, n: int, stop: bool) -> tuple[Path, str]:
