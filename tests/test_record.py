@@ -152,7 +152,7 @@ def test_recording_in_process_every_datum_with_clock_and_tm(vrun: Any, tmp_path:
     assert json.loads(meta["rtcpy.recording"]["stats"])["dropped"] == 0
 
 
-async def _record_pipeline(path: Path, during: Any) -> Any:
+async def _recording_changes(path: Path, during: Any) -> Any:
     """The pipeline system recorded (Scaler0.out) on the virtual clock while `during(service, recorder)` runs;
     the system, stopped."""
     system = load_system(PIPELINE)
@@ -178,7 +178,7 @@ def test_the_last_changes_before_stop_are_recorded(vrun: Any, tmp_path: Path) ->
         await service.handle("deact", {"instance": "Recorder0"})
         await service.handle("conf", {"instance": "Scaler0", "action": "set", "param": "gain", "value": 3.0})
 
-    vrun(_record_pipeline(path, changes))
+    vrun(_recording_changes(path, changes))
     changes = [json.loads(m.data) for _, c, m in read_messages(path) if c.topic == "/rtcpy/changes"]
     assert {(c["kind"], c["instance"]) for c in changes} == {("state", "Recorder0"), ("config", "Scaler0")}
 
@@ -194,7 +194,7 @@ def test_a_state_shorter_than_a_poll_is_recorded_as_it_happens(vrun: Any, tmp_pa
         await service.handle("act", {"instance": "Recorder0"})
         await asyncio.sleep(0.33)
 
-    system = vrun(_record_pipeline(path, changes))
+    system = vrun(_recording_changes(path, changes))
     assert all(not c.change_listeners for c in system.components.values())  # the recorder stopped listening
     changes = [(m.log_time, json.loads(m.data)) for _, c, m in read_messages(path) if c.topic == "/rtcpy/changes"]
     states = [(c["instance"], c["was"], c["value"]) for _, c in changes if c["kind"] == "state"]
