@@ -378,3 +378,19 @@ def test_call_routes_a_target_by_the_one_rule_of_a_corba_path(monkeypatch) -> No
     monkeypatch.setattr(cli, "_call_corba", lambda args: routed.append(args.port) or 0)
     monkeypatch.setattr(targets, "is_corba_path", lambda target: target == "X0.P")
     assert main(["call", "X0.P", "op", "1"]) == 0 and routed == ["X0.P"]
+
+
+def test_a_run_freezes_its_start_up_objects_out_of_the_collector(tmp_path: Path) -> None:
+    """Gen-2 collections over a large system's start-up objects stalled its loop 50–56 ms (900 instances
+    recorded: 1–4 overruns in 200 cycles): `rtcpy run` freezes them once the system has started."""
+    code = (
+        "import gc, sys; from rtcpy import cli; "
+        "rc = cli.main(['run', sys.argv[1], '--clock', 'virtual', '--duration', '0.2', '--headless']); "
+        "print(rc, gc.get_freeze_count())"
+    )
+    env = {**os.environ, "RTCPY_CONTROL_DIR": str(tmp_path)}
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(ROOT / "systems" / "examples" / "pipeline.yaml")],
+        capture_output=True, text=True, timeout=120, env=env, check=True,
+    ).stdout.split()
+    assert out[-2] == "0" and int(out[-1]) > 1000, out

@@ -19,6 +19,7 @@ import argparse
 import asyncio
 import contextlib
 import functools
+import gc
 import json
 import logging
 import os
@@ -222,6 +223,11 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
             if corba is False:
                 outcome.update(reason="CORBA front end failed", exit_code=1)
                 stop.set()
+            # start-up's objects (components, ports, stubs, modules) are out of the cyclic collector's sight, so
+            # a full collection scans only what the run makes: 900 instances recorded at 20 Hz stalled the loop
+            # in gen-2 collections of 50–56 ms (1–4 overruns in 200 cycles), 25–33 ms with it (0 overruns).
+            # Refcounting still frees them; only cycles among them are never collected.
+            gc.freeze()
             if player is not None:
                 play_task = loop.create_task(player.run(), name="play")
                 play_task.add_done_callback(lambda t: _played(t, loop, request_stop))
