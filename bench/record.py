@@ -178,6 +178,7 @@ def ticks(pid):
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
+import gc
 from rtcpy import load_system, run
 from rtcpy._system.service import SystemService
 from bench.record import generated_system
@@ -193,6 +194,7 @@ async def main(pipelines, record, warmup, span):
         await rec.start()
     await system.start()
     service.started()
+    gc.freeze()  # as `rtcpy run` does once the system has started
     loop = asyncio.get_running_loop()
     late = []
     async def beat():
