@@ -632,3 +632,11 @@ def test_async_listeners_and_observers_are_refused_and_an_awaitable_result_count
     d.inp.add_listener(Listener.ON_RECEIVED, sneaky)
     s.out.write(RTC.TimedLong(RTC.Time(0, 0), 1))
     assert d.inp.listeners.errors == 1  # counted, the coroutine closed (no "never awaited" warning)
+
+
+@pytest.mark.parametrize("name", ["lifecycle_state", "change_listeners", "config"])
+def test_a_port_cannot_take_the_name_of_a_framework_attribute(name: str) -> None:
+    """A port named `change_listeners` replaced the recorder's list of change listeners on the instance (the
+    next state change iterated the port): such names are refused when the class is made."""
+    with pytest.raises(TypeError, match=f"port name {name!r} is taken by DataFlowComponent"):
+        type("Clash", (DataFlowComponent,), {name: OutPort(RTC.TimedLong)})

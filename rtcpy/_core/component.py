@@ -485,6 +485,7 @@ _RESERVED = frozenset(
         "base_dir",
         "log",
         "lifecycle_state",
+        "change_listeners",
         "ec",
         "last_error",
         "configuration",
