@@ -129,9 +129,12 @@ def key(port: str, connector_id: str) -> tuple[str, str]:
 TRANSPORT = CdrTransport()
 _COUNT_LOCK = threading.Lock()  # `CdrTransport.count`
 
-#: A measurement's probe (bench/corba.py): when set, called with a stage and the CDR body at the sender
-#: thread's taking the body off its queue (``"taken"``) and at the InPortCdr servant's put (``"arrived"``), on
-#: that thread. None outside a measurement: one comparison per datum.
+#: A measurement's probe (bench/corba.py): when set, called with a stage and the CDR body, on that thread: at
+#: the sender thread's taking the body off its queue (``"taken"``), at the start of the InPortCdr servant's put
+#: (``"arrived"``, before the decode) and when that put has made the datum readable (``"stored"``: in the
+#: backlog, which the reader's next look takes in; answered PORT_OK). "stored" is OpenRTM's delivery point:
+#: its InPortCorbaCdrProvider has the datum in the connector's buffer when put returns. None outside a
+#: measurement: one comparison per datum.
 PROBE: Callable[[str, bytes], None] | None = None
 
 
@@ -810,7 +813,10 @@ def make_inport_servant() -> Any:
             if (fault := time_fault(value)) is not None:
                 self._refuse(c, "has a bad time", f"of a {inport.type_name}: {fault}")
                 return P.PORT_ERROR
-            return getattr(P, self._hand_over(value, len(data), loop, c.profile.inport))
+            status = self._hand_over(value, len(data), loop, c.profile.inport)
+            if PROBE is not None and status == "PORT_OK":
+                _probe("stored", data)
+            return getattr(P, status)
 
         def _refuse(self, c: Connector, reason: str, detail: str) -> None:
             """Count a refused put in the connector's stats (one int stored, which the loop only reads) and

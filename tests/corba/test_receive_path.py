@@ -428,3 +428,40 @@ def test_a_timed_long_seq_decodes_into_a_writable_native_array() -> None:
         got = cdr.decode(RTC.TimedLongSeq, cdr.encode(v, endian), endian)
         assert got.tm == v.tm and got.data.dtype == np.dtype("i4") and np.array_equal(got.data, v.data)
         got.data[0] = 7  # a copy, not a view of the body
+
+
+def test_the_stored_probe_fires_once_the_datum_is_readable_and_only_for_data_taken(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """bench/corba.py measures the far end at OpenRTM's delivery point (the datum in the buffer when put
+    returns) with the probe stage "stored": at that moment the datum must already be in the servant's backlog
+    (the reader's next look takes it in), its body the one put; a put refused (do_nothing, buffer full) is
+    not "stored"; a probe that raises there is logged and the put still answers PORT_OK."""
+    from rtcpy.corba import cdr_transport
+
+    seen: list[tuple[str, bytes, list[int]]] = []
+    servants: list[Any] = []
+
+    def probe(stage: str, body: bytes) -> None:
+        seen.append((stage, body, [v.data for v, _, _ in servants[0].backlog]))
+        if stage == "stored" and body == long_body(1):
+            raise RuntimeError("a measurement's fault")
+
+    monkeypatch.setattr(cdr_transport, "PROBE", probe)
+
+    async def run() -> tuple[list[str], list[int]]:
+        c = Longs("Longs0")
+        conn, servant = inport_rig(c, {"dataport.buffer.length": 2, "dataport.buffer.write.full_policy": "do_nothing"})
+        servants.append(servant)
+        status = put_from_a_thread(servant, range(3))
+        await settle()
+        values = received(c.inp)
+        conn.close()
+        return status, values
+
+    with transports_kept():
+        status, values = asyncio.run(run())
+    assert status == ["PORT_OK", "PORT_OK", "BUFFER_FULL"] and values == [0, 1]
+    stored = [(body, backlog) for stage, body, backlog in seen if stage == "stored"]
+    assert stored == [(long_body(0), [0]), (long_body(1), [0, 1])]
+    assert [body for stage, body, _ in seen if stage == "arrived"] == [long_body(n) for n in range(3)]
