@@ -104,12 +104,13 @@ class _Out(ConfigModel):
     )
 
 
-def _probe(stage: str, into: list[float]) -> Any:
-    """A `cdr_transport.PROBE` that appends, for each body at `stage`, now − the TimedLong's stamp [ms] (its
-    first 8 bytes: sec, nsec, little-endian)."""
+def _probe(stages: dict[str, list[float]]) -> Any:
+    """A `cdr_transport.PROBE` that appends, for each body at one of `stages`, now − the TimedLong's stamp [ms]
+    (its first 8 bytes: sec, nsec, little-endian) to that stage's list."""
 
     def probe(at: str, body: bytes) -> None:
-        if at == stage and len(body) >= 8:
+        into = stages.get(at)
+        if into is not None and len(body) >= 8:
             sec, nsec = struct.unpack_from("<II", body)
             into.append((time.monotonic_ns() - sec * 1_000_000_000 - nsec) / 1e6)
 
@@ -133,7 +134,7 @@ class HopSender(DataFlowComponent):
 
         _tune(self.config)
         self.taken: list[float] = []
-        cdr_transport.PROBE = _probe("taken", self.taken)
+        cdr_transport.PROBE = _probe({"taken": self.taken})
 
     def on_activated(self, ec_id: int) -> None:
         self.n = 0
@@ -148,8 +149,9 @@ class HopSender(DataFlowComponent):
 
 
 class HopReceiver(DataFlowComponent):
-    """Records arrival − stamp [ms] of each datum at its InPort (and at its InPortCdr servant's put, when the
-    hop is across processes); writes them and emits ``done``."""
+    """Records arrival − stamp [ms] of each datum at its InPort, observed on the loop (and, when the hop is
+    across processes, at its InPortCdr servant's put: on arrival, ``put``, and readable in the backlog,
+    ``stored``, OpenRTM's delivery point); writes them and emits ``done``."""
 
     events: ClassVar[dict[str, str]] = {"done": "the samples are taken"}
     inp = InPort(RTC.TimedLong)
@@ -161,7 +163,8 @@ class HopReceiver(DataFlowComponent):
         _tune(self.config)
         self.samples: list[float] = []
         self.at_put: list[float] = []
-        cdr_transport.PROBE = _probe("arrived", self.at_put)
+        self.stored: list[float] = []
+        cdr_transport.PROBE = _probe({"arrived": self.at_put, "stored": self.stored})
         self.seen = 0
         self.inp.observe(self._arrived)
 
@@ -173,7 +176,8 @@ class HopReceiver(DataFlowComponent):
         self.samples.append((now - _ns(v.tm)) / 1e6)
         if len(self.samples) == self.config.count:
             if self.config.out_file:
-                Path(self.config.out_file).write_text(json.dumps({"hop": self.samples, "put": self.at_put}))
+                got = {"hop": self.samples, "put": self.at_put, "stored": self.stored}
+                Path(self.config.out_file).write_text(json.dumps(got))
             self.emit("done")
 
     def on_execute(self, ec_id: int) -> None:
@@ -286,8 +290,9 @@ def _run(files: list[Path], until: str, env: dict[str, str], timeout: float = 12
 
 
 def _hop_across(d: Path, ns: str, env: dict[str, str], label: str) -> dict[str, list[float]]:
-    """One hop run between two processes: the receiver's arrivals at its loop (``hop``) and at its servant's
-    put (``put``), the sender thread's taking of each body (``taken``), stamp → [ms], warm-up dropped."""
+    """One hop run between two processes: the receiver's arrivals at its loop (``hop``), at its servant's
+    put (``put``) and readable in its backlog (``stored``), the sender thread's taking of each body
+    (``taken``), stamp → [ms], warm-up dropped. A baseline tree without the "stored" stage gives []."""
     sender = f"{{type: 'bench.corba:HopSender', config: {{out_file: '{d}/taken_{label}.json'}}}}"
     receiver = f"{{type: 'bench.corba:HopReceiver', config: {{out_file: '{d}/hop_{label}.json'}}}}"
     link = f"{{from: hopsnd{label}/Snd0.out, to: Rcv0.inp, properties: {{subscription: flush}}}}"
@@ -302,7 +307,8 @@ def _hop_across(d: Path, ns: str, env: dict[str, str], label: str) -> dict[str, 
             break
         time.sleep(0.1)
     taken = json.loads((d / f"taken_{label}.json").read_text())
-    return {"hop": got["hop"], "put": got["put"][WARMUP:], "taken": taken[WARMUP:]}
+    stored = got.get("stored", [])[WARMUP:]
+    return {"hop": got["hop"], "put": got["put"][WARMUP:], "stored": stored, "taken": taken[WARMUP:]}
 
 
 def _p99(xs: list[float]) -> float:
@@ -388,7 +394,21 @@ def run() -> None:
                 body, 40.0, CPU_SAMPLES, watch_us=CONNECTION_WATCH_US
             ),
         }
+        # last: its AMI stubs register OpenRTM's repository ids again in this process
+        handoffs = put_timing.handoff(N, rate=400.0, watch_us=CONNECTION_WATCH_US)
     _print(got, bare, bare_cpu, len(body))
+    _print_handoffs(handoffs)
+
+
+def _print_handoffs(handoffs: dict[str, dict[str, float]]) -> None:
+    """The loop → far put segment alone, by hand-off (tests/corba/put_timing.py `handoff`)."""
+    print(f"  the loop -> far put segment alone, plain processes, 12-byte bodies at 400 Hz (n={N}):")
+    for mode, r in handoffs.items():
+        print(
+            f"    {mode:<30} one way median {r['oneway_median_us'] / 1e3:.3f} ms, p99 {r['oneway_p99_us'] / 1e3:.3f} "
+            f"ms; the loop's cost per write median {r['loop_cost_median_us'] / 1e3:.3f} ms, max "
+            f"{r['loop_cost_max_us'] / 1e3:.3f} ms; caller CPU {r['cpu_percent']:.2f} %"
+        )
 
 
 def _print(got: dict[str, Any], bare: dict[str, Any], bare_cpu: dict[str, Any], size: int) -> None:
@@ -407,14 +427,36 @@ def _print(got: dict[str, Any], bare: dict[str, Any], bare_cpu: dict[str, Any], 
         )
     for label, r in got.items():
         name = "this build" if label == "this" else "baseline"
-        hop = statistics.median(r["across"]["hop"])
-        taken, put = (statistics.median(r["across"][k]) for k in ("taken", "put"))
+        _print_split(name, r["across"], bare["back to back"]["put_median_ms"], paced)
+    _print_cpu(got, bare_cpu, size)
+
+
+def _print_split(name: str, across: dict[str, list[float]], back_to_back: float, paced: float) -> None:
+    """The hop's two end points against the bare put, and its split by `cdr_transport.PROBE` (medians [ms]
+    from the write). "Readable" (the far put has the datum in its backlog) is OpenRTM's comparable: an
+    OpenRTM InPort has the datum in its buffer, its listeners told, when put returns; "observed" adds the
+    far loop's wake-up, where rtcpy runs observers and listeners (user code runs on the loop)."""
+    hop = statistics.median(across["hop"])
+    taken, put = (statistics.median(across[k]) for k in ("taken", "put"))
+    ends = [("observed on the far loop", across["hop"])]
+    if across["stored"]:
+        ends.insert(0, ("readable in the far buffer (OpenRTM's delivery point)", across["stored"]))
+    for end, xs in ends:
+        m = statistics.median(xs)
         print(
-            f"  {name}: hop / bare put {hop / bare['back to back']['put_median_ms']:.1f}x back to back, "
-            f"{hop / paced:.2f}x paced (OpenRTM-aist-Python 2.1.0 measured 0.31-0.34 ms); medians from the write: "
-            f"the sender thread takes the body {taken:.3f} ms, the far put has it {put:.3f} ms, the far loop "
-            f"{hop:.3f} ms (hand-offs {taken:.3f} + {hop - put:.3f} ms, the put one way {put - taken:.3f} ms)"
+            f"  {name}: write -> {end}: median {m:.3f} ms, p99 {_p99(xs):.3f} ms; {m / back_to_back:.1f}x the bare "
+            f"put back to back, {m / paced:.2f}x paced (OpenRTM-aist-Python 2.1.0 measured 0.31-0.34 ms)"
         )
+    stored = statistics.median(across["stored"]) if across["stored"] else put
+    print(
+        f"  {name}: medians from the write: the sender thread takes the body {taken:.3f} ms, the far put has it "
+        f"{put:.3f} ms, readable {stored:.3f} ms, the far loop {hop:.3f} ms (loop -> sender thread {taken:.3f}, "
+        f"the put one way {put - taken:.3f}, decode + backlog {stored - put:.3f}, ORB thread -> far loop "
+        f"{hop - stored:.3f} ms)"
+    )
+
+
+def _print_cpu(got: dict[str, Any], bare_cpu: dict[str, Any], size: int) -> None:
     print(f"  TimedLongSeq[{SEQ_LEN}] at 40 Hz across processes, CPU [% of a core, whole processes, n={CPU_SAMPLES}]:")
     for label, r in got.items():
         c = r["cpu"]

@@ -19,25 +19,41 @@ OpenRTM-aist process has it; rtcpy runs with `rtcpy.corba.orb.CONNECTION_WATCH_U
 from __future__ import annotations
 
 import argparse
+import asyncio
 import contextlib
+import json
 import os
+import queue
 import statistics
+import struct
 import subprocess
 import sys
+import tempfile
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+ONEWAY_KEPT = 1_000_000  # one-way samples the recording sink keeps, at most
+HANDOFF_WARMUP = 100  # puts of each hand-off mode not counted
 CALL_TIMEOUT_MS = 2000  # [ms] omniORB's bound on each put of the sender (the CORBA front end's, CALL_TIMEOUT_MS)
 
 
-def serve() -> int:
+def serve(record: bool = False) -> int:
+    """The receiver process. `record`: each put's body starts with a CLOCK_MONOTONIC stamp (sec, nsec,
+    little-endian), and "oneway" prints the median and p99 [µs] of arrival − stamp since the last one."""
     from omniORB import CORBA
     from rtctree.rtc import OpenRTM, OpenRTM__POA
 
+    oneway: list[float] = []  # [µs] arrival − the body's stamp (`handoff`), at most ONEWAY_KEPT
+
     class Sink(OpenRTM__POA.InPortCdr):
         def put(self, data: bytes) -> object:
+            if record:
+                sec, nsec = struct.unpack_from("<II", data)
+                if len(oneway) < ONEWAY_KEPT:
+                    oneway.append((time.monotonic_ns() - sec * 1_000_000_000 - nsec) / 1e3)
             return OpenRTM.PORT_OK
 
     orb = CORBA.ORB_init(["sink", "-ORBendPoint", "giop:tcp:127.0.0.1:"], CORBA.ORB_ID)
@@ -50,6 +66,9 @@ def serve() -> int:
             c0, w0 = time.process_time(), time.monotonic()
         elif line.strip() == "report":
             print(100 * (time.process_time() - c0) / (time.monotonic() - w0), flush=True)
+        elif line.strip() == "oneway":
+            xs, oneway[:] = oneway[HANDOFF_WARMUP:], []
+            print(json.dumps([statistics.median(xs), p99(xs), len(xs)] if xs else [0.0, 0.0, 0]), flush=True)
     orb.shutdown(True)
     orb.destroy()
     return 0
@@ -74,7 +93,7 @@ class _Pacer:
 
 
 @contextlib.contextmanager
-def _sink(watch_us: int | None = None) -> Iterator[tuple[Any, subprocess.Popen[str]]]:
+def _sink(watch_us: int | None = None, record: bool = False) -> Iterator[tuple[Any, subprocess.Popen[str]]]:
     """The receiver process and the narrowed InPortCdr of its servant. `watch_us`: omniORB's
     connectionWatchPeriod [µs] in both processes (None: omniORB's default, 50,000; rtcpy's is
     `rtcpy.corba.orb.CONNECTION_WATCH_US`)."""
@@ -85,8 +104,12 @@ def _sink(watch_us: int | None = None) -> Iterator[tuple[Any, subprocess.Popen[s
     from rtctree.rtc import OpenRTM
 
     child = subprocess.Popen(
-        [sys.executable, "-m", "tests.corba.put_timing", "--serve"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-        text=True, cwd=Path(__file__).resolve().parents[2], env=env,
+        [sys.executable, "-m", "tests.corba.put_timing", "--serve-oneway" if record else "--serve"],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        cwd=Path(__file__).resolve().parents[2],
+        env=env,
     )
     try:
         assert child.stdout is not None and child.stdin is not None
@@ -160,14 +183,133 @@ def cpu(body: bytes, rate: float, n: int, warmup: int = 40, watch_us: int | None
         return {"sender_percent": sender, "receiver_percent": float(child.stdout.readline())}
 
 
+# -- the loop -> far put hand-offs (issue 10: what the loop's one hand-off costs, and what AMI would) ------------
+HANDOFFS = (
+    "sender thread",  # rtcpy's: the loop queues the body (SimpleQueue), a thread makes the synchronous put
+    "sender thread + sched_yield",  # the loop lets go of the GIL right after the hand-off (os.sched_yield)
+    "sender thread + sleep(0)",  # the same with time.sleep(0)
+    "AMI sendc_put from the loop",  # omniORB's asynchronous method invocation, called on the loop
+    "synchronous put on the loop",  # the floor: no hand-off, the loop waits for the reply (refused by design)
+)
+
+
+def ami_stubs(out_dir: Path) -> Any:
+    """omniidl's AMI stubs of OpenRTM's ``DataPort.idl`` (``-Wbami``: ``sendc_put``, ``AMI_InPortCdrHandler``)
+    generated into `out_dir`, imported as the top-level modules ``OpenRTM``, ``OpenRTM__POA`` (the stub files
+    in the package ``put_timing_ami``; every other OpenRTM file is rtctree's). They register OpenRTM's
+    repository ids again: only for a measuring process, never rtcpy's. The (OpenRTM, OpenRTM__POA) modules."""
+    import importlib
+
+    from rtcpy.corba._omniorb import openrtm_idl_dir
+    from rtcpy.corba.idl import OPENRTM_STUB_FILES, run_omniidl
+
+    externs = [f"-Wbextern={stem}:rtctree.rtc" for stem in OPENRTM_STUB_FILES if stem != "DataPort"]
+    idl = openrtm_idl_dir() / "DataPort.idl"
+    run_omniidl(["-bpython", "-Wbami", f"-C{out_dir}", "-Wbstubs=put_timing_ami", *externs, str(idl)], out_dir)
+    sys.path.insert(0, str(out_dir))
+    try:
+        return importlib.import_module("OpenRTM"), importlib.import_module("OpenRTM__POA")
+    finally:
+        sys.path.remove(str(out_dir))
+
+
+def handoff(n: int, rate: float = 400.0, watch_us: int | None = None) -> dict[str, dict[str, float]]:
+    """Per mode of `HANDOFFS`: `n` writes at `rate` [Hz] from an asyncio loop, each a 12-byte TimedLong body
+    stamped with CLOCK_MONOTONIC, to a sink in another process that records arrival − stamp. The one way
+    (median, p99 [µs], as `bench/corba.py`'s "the far put has it") and the loop's cost per write (median,
+    max [µs]: what the write keeps the loop from other work), plus the calling process's CPU [% of a core]."""
+    from omniORB import CORBA
+
+    with tempfile.TemporaryDirectory(prefix="put-timing-ami-") as tmp, _sink(watch_us, record=True) as (plain, child):
+        ami, ami_poa = ami_stubs(Path(tmp))
+        assert child.stdin is not None and child.stdout is not None
+        orb = CORBA.ORB_init(["sender"], CORBA.ORB_ID)  # the ORB `_sink` made
+        poa = orb.resolve_initial_references("RootPOA")
+        poa._get_the_POAManager().activate()
+        sink = orb.string_to_object(orb.object_to_string(plain))._narrow(ami.InPortCdr)  # with sendc_put
+        replies = {"ok": 0, "faults": 0}
+
+        class Handler(ami_poa.AMI_InPortCdrHandler):  # type: ignore[misc, name-defined]
+            def put(self, ami_return_val: Any) -> None:
+                replies["ok"] += 1
+
+            def put_excep(self, excep_holder: Any) -> None:
+                replies["faults"] += 1
+
+        handler = Handler()._this()
+        bodies: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()
+
+        def sender() -> None:
+            while (body := bodies.get()) is not None:
+                sink.put(body)
+
+        thread = threading.Thread(target=sender, name="sender", daemon=True)
+        thread.start()
+        out = {}
+        try:
+            for mode in HANDOFFS:
+                send = _handoff_send(mode, sink, handler, bodies)
+                cost, cpu = asyncio.run(_paced_writes(send, n + HANDOFF_WARMUP, rate))
+                time.sleep(0.2)  # the last replies come in
+                child.stdin.write("oneway\n")
+                child.stdin.flush()
+                median, tail, k = json.loads(child.stdout.readline())
+                cost.sort()
+                out[mode] = {"oneway_median_us": median, "oneway_p99_us": tail, "n": k,
+                             "loop_cost_median_us": cost[len(cost) // 2], "loop_cost_max_us": cost[-1],
+                             "cpu_percent": cpu}  # fmt: skip
+        finally:
+            bodies.put(None)
+            thread.join(5)
+        out["AMI sendc_put from the loop"]["replies"] = replies["ok"]
+        out["AMI sendc_put from the loop"]["faults"] = replies["faults"]
+        return out
+
+
+def _handoff_send(mode: str, sink: Any, handler: Any, bodies: queue.SimpleQueue[bytes | None]) -> Any:
+    """The write of one body in `mode` (`HANDOFFS`)."""
+    let_go = {"sender thread + sched_yield": os.sched_yield, "sender thread + sleep(0)": lambda: time.sleep(0)}
+
+    def queued(body: bytes) -> None:
+        bodies.put_nowait(body)
+        if mode in let_go:
+            let_go[mode]()
+
+    if mode.startswith("sender thread"):
+        return queued
+    if mode == "AMI sendc_put from the loop":
+        return lambda body: sink.sendc_put(handler, body)
+    return sink.put
+
+
+async def _paced_writes(send: Any, n: int, rate: float) -> tuple[list[float], float]:
+    """`n` stamped bodies handed to `send` on this loop at `rate` [Hz]: the loop's cost of each [µs], and the
+    process's CPU over the run [% of a core]."""
+    cost: list[float] = []
+    c0, w0 = time.process_time(), time.monotonic()
+    for i in range(n):
+        await asyncio.sleep(1.0 / rate)
+        t0 = time.perf_counter_ns()
+        ns = time.monotonic_ns()
+        send(struct.pack("<IIi", ns // 1_000_000_000, ns % 1_000_000_000, i))
+        cost.append((time.perf_counter_ns() - t0) / 1e3)
+    return cost, 100 * (time.process_time() - c0) / (time.monotonic() - w0)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("-n", type=int, default=2000, help="timed puts (1..1000000)")
     parser.add_argument("--rate", type=float, default=None, help="puts per second (default: back to back)")
     parser.add_argument("--serve", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--serve-oneway", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--handoff", action="store_true", help="the loop -> far put hand-offs (`handoff`)")
     args = parser.parse_args()
-    if args.serve:
-        return serve()
+    if args.serve or args.serve_oneway:
+        return serve(record=args.serve_oneway)
+    if args.handoff:
+        for mode, r in handoff(args.n).items():
+            print(f"{mode:<24} {r}")
+        return 0
     if not 1 <= args.n <= 1_000_000:
         parser.error(f"-n must be within 1..1000000, got {args.n}")
     if args.rate is not None and not 0.1 <= args.rate <= 100_000:
