@@ -132,9 +132,9 @@ _COUNT_LOCK = threading.Lock()  # `CdrTransport.count`
 #: A measurement's probe (bench/corba.py): when set, called with a stage and the CDR body, on that thread: at
 #: the sender thread's taking the body off its queue (``"taken"``), at the start of the InPortCdr servant's put
 #: (``"arrived"``, before the decode) and when that put has made the datum readable (``"stored"``: in the
-#: backlog, which the reader's next look takes in; answered PORT_OK). "stored" is OpenRTM's delivery point:
-#: its InPortCorbaCdrProvider has the datum in the connector's buffer when put returns. None outside a
-#: measurement: one comparison per datum.
+#: backlog, which the reader's next look takes in; before the loop is woken, if it is). "stored" is OpenRTM's
+#: delivery point: its InPortCorbaCdrProvider has the datum in the connector's buffer when put returns. None
+#: outside a measurement: one comparison per datum.
 PROBE: Callable[[str, bytes], None] | None = None
 
 
@@ -756,7 +756,9 @@ def make_inport_servant() -> Any:
                 with self.lock:
                     self.lock.notify_all()
 
-        def _hand_over(self, value: Any, size: int, loop: asyncio.AbstractEventLoop, policy: BufferPolicy) -> str:
+        def _hand_over(
+            self, value: Any, size: int, loop: asyncio.AbstractEventLoop, policy: BufferPolicy, body: bytes = b""
+        ) -> str:
             """Append to the backlog, waking the loop if it is wanted now and no drain is pending; the
             PortStatus name to answer. PORT_ERROR when the loop has closed (nothing would ever drain it) or
             the buffer has: the value is taken back.
@@ -765,14 +767,17 @@ def make_inport_servant() -> Any:
             the thread then waits for the GIL until the woken loop blocks again or the switch interval (5 ms)
             ends, so put's reply waited for the receiving loop's whole turn (a simulated 20 µs put: 564 µs
             median at 0.5 ms of loop work per turn, 5.2 ms at 3 ms), for a gain of ~0.02 ms one way when the
-            loop is idle, within the run-to-run noise."""
-            status, _ = self._append(value, size, loop, policy)
+            loop is idle, within the run-to-run noise. `body`: the CDR body, for the probe's "stored" stage."""
+            status, _ = self._append(value, size, loop, policy, body)
             return status
 
         def _append(
-            self, value: Any, size: int, loop: asyncio.AbstractEventLoop, policy: BufferPolicy
+            self, value: Any, size: int, loop: asyncio.AbstractEventLoop, policy: BufferPolicy, body: bytes = b""
         ) -> tuple[str, bool]:
-            """Under the lock: the PortStatus name, and whether this put woke the loop."""
+            """Under the lock: the PortStatus name, and whether this put woke the loop. The probe's "stored"
+            stage is taken as the datum enters the backlog, before the loop is woken: the wake-up's write to
+            the loop's self-pipe lets go of the GIL, and a woken loop takes it for its whole turn (a put that
+            wakes the loop took 47 µs median on its thread, 17 µs without, put_timing-like 400 Hz puts)."""
             inport, buffer = self.inport, self.buffer
             assert inport is not None and buffer is not None
             with self.lock:
@@ -782,6 +787,8 @@ def make_inport_servant() -> Any:
                     return "PORT_ERROR", False
                 self.backlog.append((value, size, next_arrival()))
                 self.backlog_bytes += size
+                if PROBE is not None and body:
+                    _probe("stored", body)
                 wake = not self.woken and self._wanted(inport, buffer)
                 if wake:
                     self.woken = True
@@ -813,10 +820,7 @@ def make_inport_servant() -> Any:
             if (fault := time_fault(value)) is not None:
                 self._refuse(c, "has a bad time", f"of a {inport.type_name}: {fault}")
                 return P.PORT_ERROR
-            status = self._hand_over(value, len(data), loop, c.profile.inport)
-            if PROBE is not None and status == "PORT_OK":
-                _probe("stored", data)
-            return getattr(P, status)
+            return getattr(P, self._hand_over(value, len(data), loop, c.profile.inport, data))
 
         def _refuse(self, c: Connector, reason: str, detail: str) -> None:
             """Count a refused put in the connector's stats (one int stored, which the loop only reads) and
