@@ -4,13 +4,19 @@
 directory) beside this one in the same run, with the same name server and the same references.
 
 1. One TimedLong hop between two rtcpy processes over corba_cdr push/flush: from ``OutPort.write`` in the
-   sender to the datum's arrival at the receiver's InPort (its observer, on the receiver's loop), one way,
-   stamped with CLOCK_MONOTONIC (shared by the processes of one machine). 2,000 writes at 400 Hz after 100
+   sender to the datum's arrival at the receiver's InPort, one way, stamped with CLOCK_MONOTONIC (shared by
+   the processes of one machine), at two end points: readable in the far buffer (the far servant's put has
+   the datum in its backlog: ``cdr_transport.PROBE`` stage "stored"; OpenRTM's delivery point, its InPort has
+   the datum in its buffer, its listeners told, when put returns: the figure to set beside OpenRTM's) and
+   observed on the far loop (its observer: where rtcpy runs user code). 2,000 writes at 400 Hz after 100
    warm-up ones; median and p99. Beside it: a bare omniORB ``put`` of the same 12 bytes (the call, reply
    included: ``tests/corba/put_timing.py``) and the in-process hop (both components in one process).
    The bare put is given back to back (both processes stay awake: the fastest a put gets) and paced at the
    hop's 400 Hz (each side sleeps between calls and is woken by the kernel, as rtcpy's threads are: the fair
-   reference for a paced hop), the latter also with rtcpy's omniORB connectionWatchPeriod.
+   reference for a paced hop), the latter also with rtcpy's omniORB connectionWatchPeriod. Last, the loop →
+   far put segment alone between plain processes, by hand-off (``put_timing.handoff``): rtcpy's sender
+   thread, the same letting go of the GIL after the hand-off, omniORB's AMI ``sendc_put`` from the loop, and
+   a synchronous put on the loop (the floor, which the design refuses).
 2. A 1,081-element TimedLongSeq at 40 Hz across processes: CPU of each process (``time.process_time``)
    over 400 samples (10 s), as % of one core. That is the whole process: its execution context, the ORB's
    threads, the naming check. Beside it, what bounds it from below: one rtcpy process alone at 40 Hz (its
@@ -37,27 +43,56 @@ What limits each figure (measured on the 2-core machine shared with other work; 
   falls from 0.57-0.96 % to 0.28-0.35 % with the same setting, so below 1.5 % rtcpy's receiver is its execution
   context (~0.8 %) plus omniORB's own put (~0.3-0.5 %) plus rtcpy's put (~0.1-0.2 %). The sender (1.1-2.3 %
   across runs, unchanged) is the same execution context plus the encode and one hand-off to its sender thread
-  (0.5-0.6 % at 137-152 wake-ups/s: the futex wake and the GIL).
-- **The hop** (0.195-0.41 ms median across runs, unchanged by the above: the hop's receiver observes its
-  port, so its put still wakes the loop; 2.9x the paced bare put, ~25x the back-to-back one). The bench
-  splits it with `cdr_transport.PROBE` (medians from the write): the sender thread takes the body at
-  0.056-0.081 ms, the far servant's put has it at 0.114-0.214 ms, the far loop at 0.195-0.408 ms. So three
-  segments of about one sleeping thread's wake-up each: loop → sender thread (the loop must never wait for
-  the network), the put one way (0.06 ms: as long as a whole paced bare round trip), ORB thread → far loop
-  (the data are observed on the loop). A bare put has two wake-ups (the far ORB thread, the caller on the
-  reply), and back to back it has none (both threads stay on their cores: 8 µs). Each wake-up costs more in
-  rtcpy than in the bare sender because the woken thread also needs the GIL, which the loop (sender) or the
-  ORB thread (receiver) still holds: a second sleep on the GIL's condition variable. 1.5x the paced put
-  would need one hand-off fewer, i.e. a loop that waits for the network, which the design refuses, or
-  listeners and observers fired on the ORB thread (as OpenRTM does), which rtcpy refuses too (user code
-  runs on the loop). Tried earlier and dropped: ``sys.setswitchinterval(1e-4)`` on both sides (no gain,
-  often worse); handing the body to the sender thread at the loop's next turn (later: 0.083-0.127 vs 0.068
-  ms); the servant letting go of the GIL after waking the loop (within the noise, and put's reply then
-  waited for the receiving loop's whole turn: 564 µs median at 0.5 ms of loop work per turn). A spinning
-  sender thread was not tried: at 400 Hz (2.5 ms apart) spinning until the next write is a core burnt, and
-  a brief spin never meets it. The p99 (0.45-10 ms, once 115 ms at a load average of 8) is the machine's
-  scheduling under load (other processes): paired runs of the hop alone with omniORB's 50 ms and rtcpy's
-  250 ms watch period gave the same tails (p99 0.45-0.66 ms both, at a load average of 2).
+  (0.5-0.6 % at 137-152 wake-ups/s: the futex wake and the GIL). With the hop's probes and the hand-off
+  measurement added (nothing changed on the data path): sender 0.98-1.06 %, receiver 0.93-1.17 % (main's
+  tree beside: 1.06-1.13 %, 1.04-1.58 %), under the 2 % target.
+- **The hop** (write → observed on the far loop 0.185-0.41 ms median across runs, main's tree the same in
+  paired runs: 0.260 vs 0.257, 0.260 vs 0.185 ms; write → readable in the far buffer 0.148-0.204 ms; the
+  paced bare put 0.026-0.075 ms from run to run, back to back 0.008 ms). Split by `cdr_transport.PROBE`
+  (medians from the write, two paired runs): the sender thread takes the body at 0.059-0.060 ms, the far
+  put has it at 0.120-0.149 ms, the datum is readable at 0.148-0.204 ms, the far loop sees it at 0.260 ms:
+  loop → sender thread 0.06, the put one way 0.06-0.09, decode + backlog 0.03-0.055, ORB thread → far loop
+  0.056-0.112 ms. Each wake-up costs more than in the bare sender because the woken thread also needs the
+  GIL, which the loop (sender) or the ORB thread (receiver) holds: a second sleep on the GIL's condition
+  variable. Evaluated to cut a segment, none kept (``put_timing.handoff``, two runs, one way to the far put
+  and the loop's cost per write, medians):
+
+  1. omniORB AMI (``sendc_put`` from the loop, stubs of OpenRTM's DataPort.idl by ``omniidl -bpython
+     -Wbami``): it does not remove the hand-off. strace -f shows the Request written by an omniORB worker
+     thread, not the caller; omniORB's AMI queues the call to its asynchronous invoker, whose thread makes
+     the synchronous call and runs the reply handler. One way 0.053 / 0.102 ms against the sender thread's
+     0.044 / 0.089, the loop's cost 0.012-0.026 ms against 0.006-0.013 (the call descriptor and the
+     invoker's wake-up are made on the loop). To a stopped peer (SIGSTOP) the caller is not blocked (at most
+     0.16 ms, the first call with its connection set-up 0.42 ms) but each outstanding call holds a thread:
+     104 threads after 400 calls at 400 Hz, the rest queued without bound, 100 TIMEOUTs at the call
+     time-out; and a process ending with calls outstanding was aborted by omniORB ("FATAL: exception not
+     rethrown"). Slower, costlier on the loop, and unbounded: not used; the sender thread stays.
+  2. The loop letting go of the GIL right after the hand-off: ``os.sched_yield()`` 0.066 / 0.073 ms one
+     way (against 0.044 / 0.089: within the noise), ``time.sleep(0)`` 0.042 / 0.135; but the loop's cost per
+     write rises from 0.006-0.013 to 0.040-0.092 (sched_yield) and 0.081-0.110 ms (sleep(0)): once it has let
+     go, the loop waits for the GIL until the sender thread's put has run, as long as a synchronous put on
+     the loop (0.078-0.079 ms), the wait the design refuses. Not kept.
+  3. The far side: the datum is readable (OpenRTM's delivery point) 0.03-0.055 ms after the put starts
+     (the decode, the lock, the backlog); the far loop sees it 0.056-0.112 ms later (the loop's wake-up and
+     its GIL). The put's own thread: 17 µs median when nothing waits for the datum, 47 µs when it wakes the
+     loop: ``call_soon_threadsafe``'s self-pipe write lets go of the GIL, and the woken loop takes it for its
+     turn (the reply waits for it; the hop does not). Observers and listeners run on the loop (user code
+     runs on the loop), so "observed" keeps that wake-up.
+
+  Why 1.5x the bare put stays out of reach: 1.5x the paced bare put is 0.039-0.11 ms (round trip), and even
+  a synchronous put on the loop, no hand-off at all, reaches the far put in 0.063 ms one way (both runs);
+  with the decode and the backlog the datum is readable at ~0.09 ms. The loop → sender thread segment
+  (0.06 ms: one sleeping thread's wake-up plus its wait for the GIL) is what the design adds and what no
+  evaluated hand-off removes; "observed" adds the far loop's wake-up (0.06-0.11 ms). Below OpenRTM-aist-
+  Python 2.1.0's 0.31-0.34 ms at both end points. Tried in earlier sessions and dropped:
+  ``sys.setswitchinterval(1e-4)`` on both sides (no gain, often worse); handing the body to the sender
+  thread at the loop's next turn (later: 0.083-0.127 vs 0.068 ms); the servant letting go of the GIL after
+  waking the loop (within the noise, and put's reply then waited for the receiving loop's whole turn: 564 µs
+  median at 0.5 ms of loop work per turn). A spinning sender thread was not tried: at 400 Hz (2.5 ms apart)
+  spinning until the next write is a core burnt, and a brief spin never meets it. The p99 (0.45-10 ms,
+  once 115 ms at a load average of 8; 1.1-3.9 ms in this session's runs at a load average of 3) is the
+  machine's scheduling under load (other processes): paired runs of the hop alone with omniORB's 50 ms and
+  rtcpy's 250 ms watch period gave the same tails (p99 0.45-0.66 ms both, at a load average of 2).
 """
 
 from __future__ import annotations

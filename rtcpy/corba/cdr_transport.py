@@ -33,6 +33,9 @@ Push and pull. Per connector (openrtm-wire.md §5.3, §6):
   encodes on the loop (microseconds; the value may change after the cycle) and queues the bytes for a sender
   thread that calls ``put`` on the narrowed ``InPortCdr`` with omniORB's call timeout: the loop never waits
   for the network. The queue is bounded (`SEND_QUEUE`); a datum that finds it full is dropped and counted.
+  (omniORB's AMI, ``sendc_put`` from the loop, was measured as the alternative and not taken: its own
+  worker thread makes the call, so it is the same hand-off, slower on the loop and one thread per
+  outstanding call to a peer that stalls: bench/corba.py.)
   Any exception from ``put`` is CONNECTION_LOST, as in OpenRTM: the connector is closed (on the loop) and
   counted in `CdrTransport.lost`; the component keeps running. A put the far end answers with another status
   (BUFFER_FULL, PORT_ERROR, ...) loses that datum: counted in the connector's `send_failed`, logged as refused
