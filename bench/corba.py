@@ -62,11 +62,14 @@ What limits each figure (measured on the 2-core machine shared with other work; 
      thread, not the caller; omniORB's AMI queues the call to its asynchronous invoker, whose thread makes
      the synchronous call and runs the reply handler. One way 0.053 / 0.102 ms against the sender thread's
      0.044 / 0.089, the loop's cost 0.012-0.026 ms against 0.006-0.013 (the call descriptor and the
-     invoker's wake-up are made on the loop). To a stopped peer (SIGSTOP) the caller is not blocked (at most
-     0.16 ms, the first call with its connection set-up 0.42 ms) but each outstanding call holds a thread:
-     104 threads after 400 calls at 400 Hz, the rest queued without bound, 100 TIMEOUTs at the call
-     time-out; and a process ending with calls outstanding was aborted by omniORB ("FATAL: exception not
-     rethrown"). Slower, costlier on the loop, and unbounded: not used; the sender thread stays.
+     invoker's wake-up are made on the loop). To a stopped peer (SIGSTOP; ``python -m
+     tests.corba.put_timing --ami-stall``) the caller is not blocked (at most 0.11-0.16 ms, the first call
+     with its connection set-up 0.42 ms) but each outstanding call holds a thread: 104-105 threads after 400
+     calls at 400 Hz, the rest queued without bound; the 100 on threads end in TIMEOUT at the call time-out,
+     the 300 queued are put once the peer runs again; and a process ending with calls outstanding was
+     aborted by omniORB ("FATAL: exception not rethrown"). Slower, costlier on the loop, and unbounded: not
+     used; the sender thread stays (one thread per connector, its queue bounded by SEND_QUEUE,
+     tests/corba/test_stalled_peer.py).
   2. The loop letting go of the GIL right after the hand-off: ``os.sched_yield()`` 0.066 / 0.073 ms one
      way (against 0.044 / 0.089: within the noise), ``time.sleep(0)`` 0.042 / 0.135; but the loop's cost per
      write rises from 0.006-0.013 to 0.040-0.092 (sched_yield) and 0.081-0.110 ms (sleep(0)): once it has let

@@ -10,7 +10,13 @@ scheduling stalls of milliseconds on a loaded machine weigh there), and of marsh
 - `measure(n, rate=400)`: paced as the bench's rtcpy hop is (each side sleeps between calls and is woken by
   the kernel, as rtcpy's threads are);
 - `cpu(body, rate, n)`: the CPU [% of a core] of each process for `n` puts of `body` at `rate` Hz: what CORBA
-  in Python costs per side before any rtcpy runs.
+  in Python costs per side before any rtcpy runs;
+- `handoff(n)` (``--handoff``): the loop → far put segment alone, one way, by the way an asyncio loop hands
+  the body on (rtcpy's sender thread, the same letting go of the GIL, omniORB AMI ``sendc_put``, a
+  synchronous put), with the loop's cost per write;
+- `ami_stall(n)` (``--ami-stall``): ``sendc_put`` calls to a stopped peer: the caller's cost, the threads
+  omniORB holds for them, how they end. The AMI stubs are omniidl's (``-Wbami``) of OpenRTM's DataPort.idl,
+  generated into a temporary directory (`ami_stubs`).
 
 Each takes `watch_us`: omniORB's connectionWatchPeriod [µs] in both processes (None: omniORB's default, as an
 OpenRTM-aist process has it; rtcpy runs with `rtcpy.corba.orb.CONNECTION_WATCH_US`).
@@ -24,6 +30,7 @@ import contextlib
 import json
 import os
 import queue
+import signal
 import statistics
 import struct
 import subprocess
@@ -266,6 +273,63 @@ def handoff(n: int, rate: float = 400.0, watch_us: int | None = None) -> dict[st
         return out
 
 
+def ami_stall(n: int = 400, rate: float = 400.0, timeout_ms: int = CALL_TIMEOUT_MS) -> dict[str, Any]:
+    """AMI to a peer that stalls: `n` ``sendc_put`` calls at `rate` [Hz] from this thread to a sink stopped
+    with SIGSTOP (it neither reads nor replies; each call bounded by `timeout_ms`). The caller's cost per
+    call (max, median [µs]), this process's threads while the calls are outstanding, the replies and faults
+    by name after the sink was stopped beyond the call time-out, and once it runs again and every call has
+    ended (a process ending with AMI calls outstanding can be aborted by omniORB)."""
+    from omniORB import CORBA
+
+    with tempfile.TemporaryDirectory(prefix="put-timing-ami-") as tmp, _sink() as (plain, child):
+        ami, ami_poa = ami_stubs(Path(tmp))
+        orb = CORBA.ORB_init(["sender"], CORBA.ORB_ID)
+        poa = orb.resolve_initial_references("RootPOA")
+        poa._get_the_POAManager().activate()
+        sink = orb.string_to_object(orb.object_to_string(plain))._narrow(ami.InPortCdr)
+        import omniORB
+
+        omniORB.setClientCallTimeout(sink, timeout_ms)
+        ended: dict[str, int] = {}
+        lock = threading.Lock()
+
+        class Handler(ami_poa.AMI_InPortCdrHandler):  # type: ignore[misc, name-defined]
+            def put(self, ami_return_val: Any) -> None:
+                with lock:
+                    ended["PORT_OK"] = ended.get("PORT_OK", 0) + 1
+
+            def put_excep(self, excep_holder: Any) -> None:
+                try:
+                    excep_holder.raise_exception()
+                except Exception as e:  # the fault as the caller would see it
+                    with lock:
+                        ended[type(e).__name__] = ended.get(type(e).__name__, 0) + 1
+
+        handler = Handler()._this()
+        body = struct.pack("<IIi", 0, 0, 0)
+        costs = []
+        timed_out: dict[str, int] = {}
+        os.kill(child.pid, signal.SIGSTOP)
+        try:
+            pace = _Pacer(rate)
+            for _ in range(n):
+                pace.wait()
+                t0 = time.perf_counter_ns()
+                sink.sendc_put(handler, body)
+                costs.append((time.perf_counter_ns() - t0) / 1e3)
+            threads = len(os.listdir(f"/proc/{os.getpid()}/task"))
+            time.sleep(timeout_ms / 1000 + 0.5)  # stopped beyond the call time-out: the first calls end in it
+            timed_out = dict(ended)
+        finally:
+            os.kill(child.pid, signal.SIGCONT)
+        deadline = time.monotonic() + 10 + n * timeout_ms / 1000
+        while sum(ended.values()) < n and time.monotonic() < deadline:
+            time.sleep(0.05)
+        costs.sort()
+        return {"caller_max_us": costs[-1], "caller_median_us": costs[len(costs) // 2],
+                "threads_while_stalled": threads, "ended_while_stalled": timed_out, "ended": dict(ended)}  # fmt: skip
+
+
 def _handoff_send(mode: str, sink: Any, handler: Any, bodies: queue.SimpleQueue[bytes | None]) -> Any:
     """The write of one body in `mode` (`HANDOFFS`)."""
     let_go = {"sender thread + sched_yield": os.sched_yield, "sender thread + sleep(0)": lambda: time.sleep(0)}
@@ -303,9 +367,13 @@ def main() -> int:
     parser.add_argument("--serve", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--serve-oneway", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--handoff", action="store_true", help="the loop -> far put hand-offs (`handoff`)")
+    parser.add_argument("--ami-stall", action="store_true", help="AMI calls to a stopped peer (`ami_stall`)")
     args = parser.parse_args()
     if args.serve or args.serve_oneway:
         return serve(record=args.serve_oneway)
+    if args.ami_stall:
+        print(ami_stall(args.n))
+        return 0
     if args.handoff:
         for mode, r in handoff(args.n).items():
             print(f"{mode:<24} {r}")
