@@ -105,6 +105,8 @@ class RtcConf:
     periodic_rate: float | None = None  # exec_cxt.periodic.rate [Hz]
     periodic_priority: int | None = None  # exec_cxt.periodic.priority (or exec_cxt.priority): SCHED_FIFO 1–99, 0 off
     periodic_cpu_affinity: tuple[int, ...] | None = None  # exec_cxt.periodic.cpu_affinity (or exec_cxt.…): CPUs
+    periodic_cpu_dma_latency: int | None = None  # exec_cxt.periodic.cpu_dma_latency [µs]: PM QoS request (rtcpy's)
+    periodic_spin_us: int | None = None  # exec_cxt.periodic.spin_us [µs]: busy wait before a deadline (rtcpy's)
     config_files: dict[str, Path] = field(default_factory=dict)  # component type → conf file
     logger_enable: bool = True
     logger_level: str = "INFO"
@@ -164,6 +166,24 @@ def _realtime_keys(props: PropertyFile) -> tuple[int | None, tuple[int, ...] | N
     return priority, cpus
 
 
+def _precision_keys(props: PropertyFile) -> tuple[int | None, int | None]:
+    """rtcpy's own keys of a periodic context's wake-up (None: not given): `exec_cxt.periodic.cpu_dma_latency`
+    [µs] and `exec_cxt.periodic.spin_us` [µs]. A value out of bounds is a SourceError at its line, naming it."""
+    from .._core.waker import MAX_DMA_LATENCY_US, MAX_SPIN_US, WakePrecision
+
+    found: list[int | None] = []
+    for name, bound in (("cpu_dma_latency", MAX_DMA_LATENCY_US), ("spin_us", MAX_SPIN_US)):
+        key = f"exec_cxt.periodic.{name}"
+        if key not in props.values:
+            found.append(None)
+            continue
+        try:
+            found.append(WakePrecision.parse_int(key, props.values[key], bound))
+        except ValueError as e:
+            raise SourceError(props.path, props.lines[key], str(e)) from None
+    return found[0], found[1]
+
+
 def read_rtc_conf(path: str | Path) -> RtcConf:
     """The keys of `path` that rtcpy uses; a rate that is not a finite number > 0 is a SourceError at its line."""
     props = read_properties(path, "rtc.conf")
@@ -182,6 +202,7 @@ def read_rtc_conf(path: str | Path) -> RtcConf:
                 f"exec_cxt.periodic.rate {text!r} is not a finite number > 0 [Hz]",
             )
     priority, cpus = _realtime_keys(props)
+    latency, spin = _precision_keys(props)
     config_files = {}
     for key, value in v.items():
         parts = key.split(".")
@@ -192,6 +213,8 @@ def read_rtc_conf(path: str | Path) -> RtcConf:
         periodic_rate=rate,
         periodic_priority=priority,
         periodic_cpu_affinity=cpus,
+        periodic_cpu_dma_latency=latency,
+        periodic_spin_us=spin,
         config_files=config_files,
         logger_enable=v.get("logger.enable", "YES").upper() in ("YES", "TRUE", "ON", "1"),
         logger_level=v.get("logger.log_level", "INFO"),

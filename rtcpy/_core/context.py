@@ -5,7 +5,9 @@
 drifts). A cycle that ends after the next deadline is an overrun: it is counted, and the context resumes at
 the next deadline still ahead, with no burst of catch-up cycles. The rate may change at runtime
 (`on_rate_changed`). On the real clock it may run its loop thread under SCHED_FIFO (`realtime`, OpenRTM's
-`exec_cxt.periodic.priority` / `cpu_affinity`; off by default, refused with a warning where not permitted).
+`exec_cxt.periodic.priority` / `cpu_affinity`; off by default, refused with a warning where not permitted), hold
+a PM QoS request that keeps the machine's CPUs from halting (`cpu_dma_latency`) and finish each wait with a short
+busy wait (`spin_us`): `precision`, see `WakePrecision`; off by default.
 
 `SteppedExecutionContext` (OpenRTM's ExtTrigExecutionContext) runs one cycle per `await tick()`.
 
@@ -23,6 +25,7 @@ import asyncio
 import itertools
 import logging
 import math
+import os
 import time
 from collections import deque
 from collections.abc import Awaitable, Callable
@@ -34,7 +37,7 @@ import numpy as np
 from .._core.component import DataFlowComponent, LifeCycleState
 from .._tasks import cancel_and_wait
 from .clock import is_virtual
-from .waker import RealtimeScheduling, Waker, make_waker
+from .waker import RealtimeScheduling, WakePrecision, Waker, make_waker, spin_until
 
 __all__ = ["ContextStats", "ExecutionContext", "PeriodicExecutionContext", "SteppedExecutionContext"]
 
@@ -193,16 +196,27 @@ class PeriodicExecutionContext(ExecutionContext):
     kind = "periodic"
 
     def __init__(
-        self, name: str = "", rate: float = 40.0, *, realtime: RealtimeScheduling | None = None, **kw: Any
+        self,
+        name: str = "",
+        rate: float = 40.0,
+        *,
+        realtime: RealtimeScheduling | None = None,
+        precision: WakePrecision | None = None,
+        **kw: Any,
     ) -> None:
         """`realtime`: the opt-in SCHED_FIFO priority and CPU affinity of the loop thread while the context runs
         on the real clock (OpenRTM's `exec_cxt.periodic.priority` / `cpu_affinity`; see `RealtimeScheduling`);
-        none by default. Not applied on the virtual clock (its time is not the machine's)."""
+        none by default. `precision`: the opt-in PM QoS request (`cpu_dma_latency` [µs]) held while the context
+        runs on the real clock and the busy wait before each deadline (`spin_us` [µs]); see `WakePrecision`;
+        none by default. Neither is applied on the virtual clock (its time is not the machine's)."""
         super().__init__(name, **kw)
         self._check_rate(rate)
         self.rate = rate
         self.realtime = realtime or RealtimeScheduling()
         self.realtime_warnings: list[str] = []  # what the system refused of `realtime` at the last start
+        self.precision = precision or WakePrecision()
+        self.precision_warnings: list[str] = []  # what the system refused of `precision` at the last start
+        self._latency_fd: int | None = None  # the held /dev/cpu_dma_latency descriptor (None: none held)
         self.deadline = 0.0  # of the running (or last) cycle, on the loop's clock [s]
         self.started = 0.0  # when that cycle started (its lock held), on the loop's clock [s]
         self._task: asyncio.Task[None] | None = None
@@ -242,12 +256,29 @@ class PeriodicExecutionContext(ExecutionContext):
             self.realtime_warnings = self.realtime.hold(f"context {self.name}")
             for w in self.realtime_warnings:
                 log.warning("%s", w)
+        if waker is not None:
+            self._hold_latency()
         self._task = loop.create_task(self._cycles(loop, waker), name=f"ec:{self.name}")
         self._task.add_done_callback(lambda task: self._ended(task, waker, realtime))
+
+    def _hold_latency(self) -> None:
+        """Take the PM QoS request (`precision.cpu_dma_latency`) for the time the context runs on the real clock;
+        a refusal is logged and kept in `precision_warnings`, and the context runs on without it."""
+        self._release_latency()
+        self._latency_fd, self.precision_warnings = self.precision.hold_latency(f"context {self.name}")
+        for w in self.precision_warnings:
+            log.warning("%s", w)
+
+    def _release_latency(self) -> None:
+        """Withdraw the PM QoS request: the kernel drops it when its descriptor is closed."""
+        fd, self._latency_fd = self._latency_fd, None
+        if fd is not None:
+            os.close(fd)
 
     def _ended(self, task: asyncio.Task[None], waker: Waker | None, realtime: bool = False) -> None:
         if waker is not None:
             waker.close()
+            self._release_latency()
         if realtime:
             for w in self.realtime.release(f"context {self.name}"):
                 log.warning("%s", w)
@@ -255,14 +286,19 @@ class PeriodicExecutionContext(ExecutionContext):
             log.error("execution context %s stopped: %r", self.name, task.exception(), exc_info=task.exception())
 
     def extra_describe(self) -> dict[str, Any]:
-        if not self.realtime.enabled:
-            return {}
-        return {"realtime": {**self.realtime.describe(), "refused": list(self.realtime_warnings)}}
+        out: dict[str, Any] = {}
+        if self.realtime.enabled:
+            out["realtime"] = {**self.realtime.describe(), "refused": list(self.realtime_warnings)}
+        if self.precision.enabled:
+            held = self._latency_fd is not None
+            out["precision"] = {**self.precision.describe(), "held": held, "refused": list(self.precision_warnings)}
+        return out
 
     async def stop(self) -> None:
         if self._task is not None:
             await cancel_and_wait(self._task)
             self._task = None
+        self._release_latency()  # done by the task's end already; here too, so stop() returns with it released
         await super().stop()
 
     async def _cycles(self, loop: asyncio.AbstractEventLoop, waker: Waker | None) -> None:
@@ -270,10 +306,15 @@ class PeriodicExecutionContext(ExecutionContext):
         t0 = loop.time()
         k = 0
         lock, ec_id = self._lock, self.id
+        spin = self.precision.spin_s(period)
         while self.running:
             self.deadline = deadline = t0 + k * period
-            if waker is not None:
-                await waker.sleep_until(deadline, period)
+            if waker is not None:  # the real clock
+                if spin:  # woken spin_us early, the rest busy (WakePrecision)
+                    await waker.sleep_until(deadline - spin, period)
+                    spin_until(deadline)
+                else:
+                    await waker.sleep_until(deadline, period)
             else:
                 delay = deadline - loop.time()
                 await asyncio.sleep(delay if delay > 0 else 0)  # always yield, so other tasks run
@@ -290,6 +331,7 @@ class PeriodicExecutionContext(ExecutionContext):
             if self._rebase:  # rate changed: the new period counts from this cycle's deadline
                 self._rebase = False
                 period, t0, k = 1.0 / self.rate, deadline, 0
+                spin = self.precision.spin_s(period)
             k += 1
             now = loop.time()
             if now > t0 + k * period:  # overrun: skip to the next deadline still ahead, no burst

@@ -25,6 +25,20 @@ its timers get no slack. It never busy-waits: the thread still sleeps in epoll b
 permitted (not root, no CAP_SYS_NICE, RLIMIT_RTPRIO 0, a container without real-time budget) it is refused
 with a warning naming why, and the loop keeps its normal priority.
 
+`WakePrecision` holds the two opt-in ways a periodic context gets closer to its deadlines on a machine whose idle
+CPUs are slow to come back (a virtual machine whose idle vCPU halts: its wake-up is a VM exit):
+
+- `cpu_dma_latency` [µs] (the name of Linux's PM QoS file, and cyclictest's default of 0): while the context runs,
+  a descriptor of `/dev/cpu_dma_latency` with that value written (a native int32) is held open, and no CPU of the
+  machine enters an idle state whose exit latency is above it: with 0 an idle CPU polls (cpuidle's POLL state)
+  instead of halting. It changes the whole machine while held (every CPU; on a VM the host sees the vCPUs busy),
+  not only this process; the kernel drops the request when the descriptor is closed, by `release` or when the
+  process ends however it ends.
+- `spin_us` [µs]: the timer is armed `spin_us` before each deadline and the cycle then waits the rest in a busy
+  loop on `time.monotonic()` (CLOCK_MONOTONIC), which ends at the deadline: at most `spin_us` of CPU a cycle
+  (capped at half the period). The busy wait holds the GIL (time.monotonic does not release it), so another
+  Python thread of the process waits at most that long for it.
+
 `loop.time()` of asyncio's default loops is `time.monotonic()`, which is `CLOCK_MONOTONIC` on Linux; the virtual
 clock has its own time and uses no waker (it jumps to deadlines exactly) and no real-time scheduling.
 """
@@ -38,13 +52,27 @@ import ctypes
 import ctypes.util
 import math
 import os
+import sys
 import threading
 import time
 from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-__all__ = ["MAX_CPU", "MAX_PRIORITY", "RealtimeScheduling", "ThreadWaker", "TimerfdWaker", "Waker", "make_waker"]
+__all__ = [
+    "CPU_DMA_LATENCY",
+    "MAX_CPU",
+    "MAX_DMA_LATENCY_US",
+    "MAX_PRIORITY",
+    "MAX_SPIN_US",
+    "RealtimeScheduling",
+    "ThreadWaker",
+    "TimerfdWaker",
+    "WakePrecision",
+    "Waker",
+    "make_waker",
+    "spin_until",
+]
 
 CLOCK_MONOTONIC = 1  # <linux/time.h>
 TFD_TIMER_ABSTIME = 1  # <sys/timerfd.h>
@@ -54,6 +82,9 @@ TFD_CLOEXEC = getattr(os, "O_CLOEXEC", 0o2000000)
 
 MAX_PRIORITY = 99  # SCHED_FIFO's highest priority on Linux (sched_get_priority_max)
 MAX_CPU = 1023  # CPU_SETSIZE − 1: the highest CPU number a cpu_set_t holds
+MAX_DMA_LATENCY_US = 2_000_000  # [µs] the largest value /dev/cpu_dma_latency takes (PM_QOS_DEFAULT_VALUE, 2 s)
+MAX_SPIN_US = 1000  # [µs] the longest busy wait before a deadline (a 1 kHz period)
+CPU_DMA_LATENCY = "/dev/cpu_dma_latency"  # Linux's PM QoS request file for every CPU's wake-up latency
 
 
 class Waker(Protocol):
@@ -285,8 +316,27 @@ class TimerfdWaker:
         os.close(self._fd)
 
 
+PR_SET_TIMERSLACK = 29  # <linux/prctl.h>
+
+
+def _set_timer_slack(ns: int) -> bool:
+    """The calling thread's timer slack [ns] (prctl(PR_SET_TIMERSLACK)); False where there is no prctl."""
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return False
+    return bool(prctl(PR_SET_TIMERSLACK, ctypes.c_ulong(ns), 0, 0, 0) == 0)
+
+
 class ThreadWaker:
-    """One thread that wakes one loop at absolute `time.monotonic()` deadlines (one pending at a time)."""
+    """One thread that wakes one loop at absolute `time.monotonic()` deadlines (one pending at a time).
+
+    Its wait (`Condition.wait` with a timeout: a futex with a timeout) is slack-affected, unlike a timerfd: a
+    SCHED_OTHER thread's timers may expire up to its timer slack late (50 µs by default), so the thread sets its
+    own slack to `timer_slack_ns` (1 ns, the least Linux takes) when it starts; None leaves it. Only this thread's
+    slack changes (prctl's slack is per thread): the loop thread's waits keep theirs."""
+
+    timer_slack_ns: int | None = 1
 
     def __init__(self, loop: asyncio.AbstractEventLoop, name: str = "waker") -> None:
         self._loop = loop
@@ -316,6 +366,8 @@ class ThreadWaker:
                     self._cond.notify()
 
     def _run(self) -> None:
+        if self.timer_slack_ns is not None:
+            _set_timer_slack(self.timer_slack_ns)
         cond = self._cond
         while True:
             with cond:
@@ -553,6 +605,79 @@ def _unpin_new_threads(held: _Held) -> int:
         except OSError:  # ended meanwhile, or not ours to change
             continue
     return moved
+
+
+@dataclass(frozen=True)
+class WakePrecision:
+    """A periodic context's opt-in ways to its deadlines on the real clock (see the module's docstring).
+
+    `cpu_dma_latency` [µs] 0–2,000,000, None (the default): no request; `spin_us` [µs] 0–1000, 0 (the default):
+    no busy wait. Bounds are checked here (ValueError naming the bound); whether the system permits the PM QoS
+    request is only known when it is held (`hold_latency`), and a refusal is a warning, not an error."""
+
+    cpu_dma_latency: int | None = None
+    spin_us: int = 0
+
+    def __post_init__(self) -> None:
+        v = self.cpu_dma_latency
+        if v is not None and (isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= MAX_DMA_LATENCY_US):
+            raise ValueError(
+                f"cpu_dma_latency must be an integer in [0, {MAX_DMA_LATENCY_US}] µs (0: no CPU halts while the "
+                f"context runs), or absent (no request), not {v!r}"
+            )
+        s = self.spin_us
+        if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s <= MAX_SPIN_US:
+            raise ValueError(
+                f"spin_us must be an integer in [0, {MAX_SPIN_US}] µs (0: no busy wait before a deadline), not {s!r}"
+            )
+
+    @staticmethod
+    def parse_int(key: str, text: str, bound: int) -> int:
+        """A decimal integer in [0, bound] from a properties file (ValueError naming the bound)."""
+        t = text.strip()
+        if not (t.isdecimal() and len(t) <= len(str(bound))) or int(t) > bound:
+            raise ValueError(f"{key} {text!r} is not an integer in [0, {bound}] [µs]")
+        return int(t)
+
+    @property
+    def enabled(self) -> bool:
+        return self.cpu_dma_latency is not None or self.spin_us > 0
+
+    def spin_s(self, period: float) -> float:
+        """The busy wait before each deadline [s]: spin_us, at most half the period (a cycle still sleeps)."""
+        return min(self.spin_us * 1e-6, period / 2)
+
+    def describe(self) -> dict[str, Any]:
+        return {"cpu_dma_latency": self.cpu_dma_latency, "spin_us": self.spin_us}
+
+    def hold_latency(self, who: str, path: str | None = None) -> tuple[int | None, list[str]]:
+        """Open `path` (default `CPU_DMA_LATENCY`) and write the request (a native int32 [µs]); the descriptor
+        to keep open while it should hold (None: no request, or refused) and the refusal's warning. Closing the
+        descriptor withdraws it."""
+        if self.cpu_dma_latency is None:
+            return None, []
+        path = path or CPU_DMA_LATENCY
+        try:
+            fd = os.open(path, os.O_WRONLY | os.O_CLOEXEC)
+        except OSError as e:
+            why = "absent (not Linux, or no PM QoS)" if isinstance(e, FileNotFoundError) else "not permitted (root)"
+            return None, [
+                f"{who}: cpu_dma_latency {self.cpu_dma_latency} µs refused: {path} is {why}: {e}; the CPUs idle "
+                f"as the system sets them"
+            ]
+        try:
+            os.write(fd, self.cpu_dma_latency.to_bytes(4, sys.byteorder, signed=True))
+        except OSError as e:
+            os.close(fd)
+            return None, [f"{who}: cpu_dma_latency {self.cpu_dma_latency} µs refused writing {path}: {e}"]
+        return fd, []
+
+
+def spin_until(deadline: float) -> None:
+    """Busy-wait to `deadline` [s, time.monotonic()], from just before it (a `WakePrecision.spin_us` wake-up):
+    bounded by the spin, as it ends at the deadline; at once if it has passed."""
+    while time.monotonic() < deadline:
+        pass
 
 
 def make_waker(loop: asyncio.AbstractEventLoop, name: str = "waker") -> Waker:

@@ -41,7 +41,7 @@ from .._config.sets import ConfigurationError
 from .._config.yaml import SourceError
 from .._core.component import DataFlowComponent, LifeCycleState
 from .._core.context import ExecutionContext, PeriodicExecutionContext, SteppedExecutionContext
-from .._core.waker import RealtimeScheduling
+from .._core.waker import RealtimeScheduling, WakePrecision
 from .._ports.connector import Connector
 from .._ports.ports import InPort, OutPort, PortError, check_connectable, connect
 from .._ports.profile import ConnectorProfile, PropertyError
@@ -288,6 +288,18 @@ def _realtime(ctx: ContextSpec | None, rtc_conf: RtcConf | None) -> RealtimeSche
     return RealtimeScheduling(priority or 0, tuple(cpus or ()))
 
 
+def _precision(ctx: ContextSpec | None, rtc_conf: RtcConf | None) -> WakePrecision:
+    """A periodic context's PM QoS request and busy wait: the system file's `cpu_dma_latency` / `spin_us`, else
+    rtc.conf's `exec_cxt.periodic.cpu_dma_latency` / `spin_us`, else none (both bounded where they were parsed)."""
+    latency = ctx.cpu_dma_latency if ctx is not None else None
+    spin = ctx.spin_us if ctx is not None else None
+    if latency is None and rtc_conf is not None:
+        latency = rtc_conf.periodic_cpu_dma_latency
+    if spin is None and rtc_conf is not None:
+        spin = rtc_conf.periodic_spin_us
+    return WakePrecision(latency, spin or 0)
+
+
 def build_system(
     spec: SystemSpec,
     source: SourceMap | None = None,
@@ -314,7 +326,8 @@ def build_system(
     for name, ctx in spec.contexts.items():
         if ctx.type == "stepped":
             contexts[name] = SteppedExecutionContext(name)
-            for key in ("priority", "cpu_affinity"):  # a stepped context has no loop of its own to schedule
+            # a stepped context has no loop of its own to schedule, nor deadlines of its own to wait for
+            for key in ("priority", "cpu_affinity", "cpu_dma_latency", "spin_us"):
                 if getattr(ctx, key) is not None:
                     problems.add(source.error(
                         ("contexts", name, key),
@@ -324,13 +337,18 @@ def build_system(
         else:
             try:
                 contexts[name] = PeriodicExecutionContext(
-                    name, ctx.rate or default_rate, realtime=_realtime(ctx, rtc_conf)
+                    name,
+                    ctx.rate or default_rate,
+                    realtime=_realtime(ctx, rtc_conf),
+                    precision=_precision(ctx, rtc_conf),
                 )
             except ValueError as e:
                 problems.add(source.error(("contexts", name, "rate"), str(e)))
     if not spec.contexts:
         try:
-            contexts["default"] = PeriodicExecutionContext("default", default_rate, realtime=_realtime(None, rtc_conf))
+            contexts["default"] = PeriodicExecutionContext(
+            "default", default_rate, realtime=_realtime(None, rtc_conf), precision=_precision(None, rtc_conf)
+        )
         except ValueError as e:  # exec_cxt.periodic.rate of rtc.conf
             problems.add(source.error(("rtc_conf",), str(e)))
             contexts["default"] = PeriodicExecutionContext("default")

@@ -21,7 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from .._config.yaml import SourceError, YamlDoc, expected_keys, load_yaml
 from .._core.context import MAX_RATE
-from .._core.waker import MAX_CPU, MAX_PRIORITY
+from .._core.waker import MAX_CPU, MAX_DMA_LATENCY_US, MAX_PRIORITY, MAX_SPIN_US
 
 __all__ = [
     "ComponentSpec",
@@ -63,6 +63,23 @@ class ContextSpec(_Strict):
     cpu_affinity: list[Annotated[int, Field(ge=0, le=MAX_CPU, strict=True)]] | None = Field(
         default=None, max_length=MAX_CPU + 1,
         description="CPU numbers the loop thread may run on; default exec_cxt.periodic.cpu_affinity or all",
+    )  # fmt: skip
+    cpu_dma_latency: int | None = Field(
+        default=None, ge=0, le=MAX_DMA_LATENCY_US, strict=True,
+        description=(
+            "[µs] PM QoS request held while the context runs on the real clock (/dev/cpu_dma_latency, as "
+            "cyclictest): no CPU of the machine enters an idle state slower to leave than this; 0: idle CPUs poll "
+            "instead of halting (the whole machine burns its idle time meanwhile); default "
+            "exec_cxt.periodic.cpu_dma_latency or none. Refused with a warning where the file is absent or not "
+            "permitted (root): the context runs on without it"
+        ),
+    )  # fmt: skip
+    spin_us: int | None = Field(
+        default=None, ge=0, le=MAX_SPIN_US, strict=True,
+        description=(
+            "[µs] wake this long before each deadline and busy-wait the rest (at most half the period): at most "
+            "that much CPU a cycle, on the real clock only; 0: no busy wait; default exec_cxt.periodic.spin_us or 0"
+        ),
     )  # fmt: skip
 
 

@@ -57,7 +57,8 @@ __all__ = ["ImportResult", "Note", "import_system"]
 # the rtc.conf keys rtcpy reads, kept in the rtc.conf written beside the system
 _RTC_CONF_KEPT = ("logger.enable", "logger.log_level", "logger.file_name", "exec_cxt.periodic.rate",
                   "exec_cxt.periodic.priority", "exec_cxt.priority", "exec_cxt.periodic.cpu_affinity",
-                  "exec_cxt.cpu_affinity")  # fmt: skip
+                  "exec_cxt.cpu_affinity", "exec_cxt.periodic.cpu_dma_latency",
+                  "exec_cxt.periodic.spin_us")  # fmt: skip
 DEFAULT_RATE = 1000.0  # [Hz] OpenRTM's exec_cxt.periodic.rate when nothing sets one
 STEPPED_KINDS = {"ExtTrigExecutionContext", "OpenHRPExecutionContext", "SimulatorExecutionContext"}
 PERIODIC_KINDS = {"PeriodicExecutionContext", "RTPreemptEC", "ArtExecutionContext", ""}
