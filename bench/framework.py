@@ -13,11 +13,18 @@ its lock, and on_execute entered. The context with the opt-in SCHED_FIFO priorit
 (`exec_cxt.periodic.priority`) runs beside the default one, quiet and under a load of one busy process per core
 that the bench starts and ends itself.
 
+Beside the default context, its opt-in wake-up options (`WakePrecision`), quiet and under the load: the PM QoS
+request `cpu_dma_latency: 0` (no CPU of the machine halts while it is held: this machine's floor is a halted
+vCPU's return) and the busy wait `spin_us` before each deadline for a few margins; each with the process's CPU
+and the machine's (/proc/stat's busy share of every CPU, and the share of their time idle in cpuidle's POLL state,
+which a VM's host sees as a busy vCPU). The thread waker fallback runs with its timer slack at 1 ns (its futex
+wait is slack-affected; a timerfd is not) and at the default 50 µs.
+
 The context runs with the waker it picks (a timerfd the loop reads, on Linux) and with the thread waker
 (the fallback elsewhere). BENCH_EC_SECONDS sets the length of the 40 Hz runs of the context and the bare loop
 (30 s by default: the drift over 30 s of issue 13); the 1 kHz runs take a third of it (30,000 deadlines is
-plenty for a p99), the SCHED_FIFO context a third, the floors, the thread fallback and each loaded run a
-sixth, so the deadlines take about 3 minutes of the bench."""
+plenty for a p99), the SCHED_FIFO context a third, the floors, the thread fallback, the wake-up options and each
+loaded run a sixth, so the deadlines take about 5 minutes of the bench."""
 
 from __future__ import annotations
 
@@ -40,7 +47,7 @@ from rtcpy import DataFlowComponent, InPort, OutPort, PeriodicExecutionContext, 
 from rtcpy._core import context
 from rtcpy._core import waker as waker_mod
 from rtcpy._core.context import ContextStats
-from rtcpy._core.waker import RealtimeScheduling, ThreadWaker, TimerfdWaker
+from rtcpy._core.waker import RealtimeScheduling, ThreadWaker, TimerfdWaker, WakePrecision
 from rtcpy_idl import RTC
 
 from ._util import row
@@ -51,6 +58,8 @@ SECONDS = float(os.environ.get("BENCH_EC_SECONDS", "30"))
 #: relative periods, so it drifts
 OPENRTM_40HZ = "mean lateness 120–150 ms after 30 s, drifting +8 to +10 ms/s, 1189–1191 calls instead of 1200"
 PRIORITY = 50  # the SCHED_FIFO priority of the option's runs (OpenRTM's RTPreemptEC example uses 50)
+SPINS_US = (100, 500)  # [µs] the busy-wait margins measured (500: half the 1 kHz period, the cap there)
+LATENCY = WakePrecision(cpu_dma_latency=0)  # the PM QoS run: no CPU halts (cyclictest's default)
 
 
 class _Out(DataFlowComponent):
@@ -85,6 +94,49 @@ async def queue() -> float:
     return (loop.time() - t) / N
 
 
+@dataclass(frozen=True)
+class MachineCpu:
+    """The machine's CPU time so far, summed over its CPUs: busy and all [jiffies] (/proc/stat), and idle in
+    cpuidle's POLL state and in the others [µs] (/sys/devices/system/cpu/cpu*/cpuidle/state*/time). An idle
+    CPU that polls counts as idle in /proc/stat, yet on a VM its vCPU never halts: the host sees it busy."""
+
+    busy: int = 0
+    total: int = 0
+    poll_us: int = 0
+    halted_us: int = 0
+
+    @staticmethod
+    def now() -> MachineCpu:
+        busy = total = poll = halted = 0
+        with contextlib.suppress(OSError), open("/proc/stat") as f:
+            for line in f.read(1 << 20).splitlines():
+                if line.startswith("cpu") and not line.startswith("cpu "):
+                    v = [int(x) for x in line.split()[1:9]]
+                    busy, total = busy + sum(v) - v[3] - v[4], total + sum(v)  # idle and iowait are not busy
+        root = "/sys/devices/system/cpu"
+        with contextlib.suppress(OSError):
+            for cpu in (e for e in os.listdir(root) if e.startswith("cpu") and e[3:].isdecimal()):
+                idle = f"{root}/{cpu}/cpuidle"
+                for state in os.listdir(idle) if os.path.isdir(idle) else ():
+                    with open(f"{idle}/{state}/name") as n, open(f"{idle}/{state}/time") as t:
+                        if n.read(64).strip() == "POLL":
+                            poll += int(t.read(32))
+                        else:
+                            halted += int(t.read(32))
+        return MachineCpu(busy, total, poll, halted)
+
+    def since(self, before: MachineCpu, seconds: float) -> dict[str, float]:
+        """busy_pct: the busy share of every CPU's time (/proc/stat) [%]; poll_pct, halted_pct: the share of
+        every CPU's time idle polling, idle halted [%] (cpuidle)."""
+        cpus = os.cpu_count() or 1
+        wall_us = max(seconds, 1e-9) * 1e6 * cpus
+        return {
+            "busy_pct": 100 * (self.busy - before.busy) / max(1, self.total - before.total),
+            "poll_pct": 100 * (self.poll_us - before.poll_us) / wall_us,
+            "halted_pct": 100 * (self.halted_us - before.halted_us) / wall_us,
+        }
+
+
 @dataclass
 class Deadlines:
     """Lateness [s] of each cycle after its deadline, the calls made and due, and the process CPU [s] used."""
@@ -96,6 +148,7 @@ class Deadlines:
     seconds: float
     stages: dict[str, np.ndarray] = field(default_factory=dict)  # the context's stamps [s after the deadline]
     refused: list[str] = field(default_factory=list)  # the real-time scheduling the system refused (warnings)
+    machine: dict[str, float] = field(default_factory=dict)  # `MachineCpu.since` over the run
 
     @property
     def drift_ms_per_s(self) -> float:
@@ -111,16 +164,29 @@ class Deadlines:
             f"mean {a.mean():6.3f}  p99 {np.percentile(a, 99):6.3f}  max {a.max():7.3f} ms;  drift "
             f"{self.drift_ms_per_s:+.4f} ms/s, {self.calls} calls of {self.due};  CPU {self.cpu_s:5.2f} s "
             f"({100 * self.cpu_s / self.seconds:4.1f} % of a core)"
-        )
+            + (f";  machine busy {self.machine['busy_pct']:4.1f} %, idle polling {self.machine['poll_pct']:4.1f} %, "
+               f"halted {self.machine['halted_pct']:4.1f} % of its CPUs" if self.machine else "")
+        )  # fmt: skip
+
+
+class _SlackThreadWaker(ThreadWaker):
+    """The thread fallback with its thread's timer slack left as inherited (50 µs): the run before the 1 ns."""
+
+    timer_slack_ns = None
 
 
 async def ec_deadlines(
-    rate: float, seconds: float, thread: bool = False, realtime: RealtimeScheduling | None = None
+    rate: float,
+    seconds: float,
+    thread: bool | type[ThreadWaker] = False,
+    realtime: RealtimeScheduling | None = None,
+    precision: WakePrecision | None = None,
 ) -> Deadlines:
-    """The context's deadlines with the waker it picks (timerfd on Linux), or with the thread fallback, and
-    with the opt-in real-time scheduling if given. With the timerfd, each cycle's stages are stamped (`stages`):
-    `read` when the loop read the expiry, `locked` when the cycle held its lock (the lateness the context
-    records), `execute` when on_execute was entered."""
+    """The context's deadlines with the waker it picks (timerfd on Linux), or with the thread fallback (`thread`
+    True, or the ThreadWaker class to use), with the opt-in real-time scheduling and wake-up options if given.
+    With the timerfd, each cycle's stages are stamped (`stages`): `read` when the loop read the expiry,
+    `locked` when the cycle held its lock (the lateness the context records), `execute` when on_execute was
+    entered (none with `spin_us`: the expiry is read before the deadline)."""
     read: list[float] = []
     locked: list[float] = []
     execute: list[float] = []
@@ -135,7 +201,7 @@ async def ec_deadlines(
                 locked.append(ec.started - ec.deadline)
                 execute.append(now - ec.deadline)
 
-    ec = PeriodicExecutionContext("bench", rate, realtime=realtime)
+    ec = PeriodicExecutionContext("bench", rate, realtime=realtime, precision=precision)
     ec.stats = ContextStats(window=int(seconds * rate) + 16)  # keep every sample of the run
     c = Idle("Idle0")
     ec.add_component(c)
@@ -144,23 +210,25 @@ async def ec_deadlines(
     chosen = context.make_waker
 
     def spy(loop: asyncio.AbstractEventLoop, name: str = "waker") -> waker_mod.Waker:
-        made.append(w := (ThreadWaker(loop, name) if thread else chosen(loop, name)))
+        kind = thread if isinstance(thread, type) else ThreadWaker
+        made.append(w := (kind(loop, name) if thread else chosen(loop, name)))
         return w
 
     context.make_waker = spy
     try:
-        cpu = time.process_time()
+        cpu, machine = time.process_time(), MachineCpu.now()
         await ec.start()
         await asyncio.sleep(seconds)
         await ec.stop()
-        cpu = time.process_time() - cpu
+        cpu, machine_use = time.process_time() - cpu, MachineCpu.now().since(machine, seconds)
     finally:
         context.make_waker = chosen
-    for w in ec.realtime_warnings:
+    for w in ec.realtime_warnings + ec.precision_warnings:
         print(f"    ({w})")
     late = np.fromiter(ec.stats._jitter, dtype=float)
     stages = {"read": np.array(read), "locked": np.array(locked), "execute": np.array(execute)} if read else {}
-    return Deadlines(late, ec.stats.cycles, int(seconds * rate), cpu, seconds, stages, list(ec.realtime_warnings))
+    refused = ec.realtime_warnings + ec.precision_warnings
+    return Deadlines(late, ec.stats.cycles, int(seconds * rate), cpu, seconds, stages, refused, machine_use)
 
 
 class _Timespec(ctypes.Structure):
@@ -221,11 +289,20 @@ def _periodic_timerfd(rate: float, nonblocking: bool) -> Iterator[tuple[int, int
         os.close(fd)
 
 
-def floor_timerfd(rate: float, seconds: float, realtime: RealtimeScheduling | None = None) -> Deadlines:
+def floor_timerfd(
+    rate: float, seconds: float, realtime: RealtimeScheduling | None = None, latency: bool = False
+) -> Deadlines:
     """(a) A thread blocked in read(2) on a periodic timerfd; an expiry read late counts all it covers. With
-    `realtime`, the thread runs under it (the floor of the option's runs); where refused, None is returned."""
+    `realtime`, the thread runs under it (the floor of the option's runs); with `latency`, while the PM QoS
+    request `cpu_dma_latency: 0` is held; where either is refused, `refused` says why and nothing is measured."""
     n = int(seconds * rate)
     refused: list[str] = []
+    fd = None
+    if latency:
+        fd, refused = LATENCY.hold_latency("bench floor")
+        if fd is None:
+            print(f"    ({refused[0]})")
+            return Deadlines(np.array([]), 0, n, 0.0, seconds, refused=refused)
 
     def run(late: list[float]) -> None:
         if realtime is not None:
@@ -243,7 +320,13 @@ def floor_timerfd(rate: float, seconds: float, realtime: RealtimeScheduling | No
             if realtime is not None:
                 realtime.release("bench floor")
 
-    d = _in_thread(run, rate, seconds)
+    try:
+        machine = MachineCpu.now()
+        d = _in_thread(run, rate, seconds)
+        d.machine = MachineCpu.now().since(machine, seconds)
+    finally:
+        if fd is not None:
+            os.close(fd)
     if refused:
         print(f"    ({refused[0]})")
     d.refused = refused
@@ -271,13 +354,16 @@ def fifo_refusal(priority: int) -> int:
 
 
 def fifo_figures(prefix: str, d: Deadlines) -> dict[str, float]:
-    """A run of the option's figures, none where the system refused SCHED_FIFO: it ran at normal priority, and
-    its figures would be the default run's again under the SCHED_FIFO name."""
+    """A run of the option's figures, none where the system refused it (SCHED_FIFO, the PM QoS request): it ran
+    without, and its figures would be the default run's again under the option's name."""
     return {} if d.refused or not len(d.lateness) else _figures(prefix, d)
 
 
 def _fifo_line(d: Deadlines, note: str) -> str:
     return f"not measured: refused ({d.refused[0]})" if d.refused else f"{d.summary()}  ({note})"
+
+
+_option_line = _fifo_line  # the PM QoS runs: not measured where the request was refused, as SCHED_FIFO's
 
 
 async def loop_timerfd(rate: float, seconds: float) -> Deadlines:
@@ -348,13 +434,21 @@ async def main() -> dict[str, float]:
         ec = await ec_deadlines(rate, seconds)
         rt = await ec_deadlines(rate, SECONDS / 3, realtime=fifo)
         threaded = await ec_deadlines(rate, short, thread=True)
+        slack50 = await ec_deadlines(rate, short, thread=_SlackThreadWaker)
+        dma = await ec_deadlines(rate, short, precision=LATENCY)
+        spins = {us: await ec_deadlines(rate, short, precision=WakePrecision(spin_us=us)) for us in SPINS_US}
         bare = await bare_deadlines(rate, seconds)
         floors = {"nanosleep": floor_nanosleep(rate, short), "timerfd": floor_timerfd(rate, short)}
         rt_floor = floor_timerfd(rate, short, realtime=fifo)
+        dma_floor = floor_timerfd(rate, short, latency=True)
         looped = await loop_timerfd(rate, short)
         print(f"  PeriodicExecutionContext  {ec.summary()}  (timerfd waker)")
         print(f"    with priority {PRIORITY}        {_fifo_line(rt, f'SCHED_FIFO, {SECONDS / 3:g} s')}")
-        print(f"    thread waker fallback   {threaded.summary()}  ({short:g} s)")
+        print(f"    cpu_dma_latency 0       {_option_line(dma, f'PM QoS held, {short:g} s')}")
+        for us, d in spins.items():
+            print(f"    spin_us {us:<4}            {d.summary()}  (the last {us} µs busy, {short:g} s)")
+        print(f"    thread waker fallback   {threaded.summary()}  (its timer slack 1 ns, {short:g} s)")
+        print(f"      its slack left 50 µs  {slack50.summary()}")
         print(f"  bare asyncio sleep loop   {bare.summary()}")
         if rate == 40.0:
             print(f"  OpenRTM-aist-Python PeriodicExecutionContext (issue 13, not run here): {OPENRTM_40HZ}")
@@ -362,6 +456,7 @@ async def main() -> dict[str, float]:
         print(f"    (a) clock_nanosleep ABS {floors['nanosleep'].summary()}")
         print(f"    (a) timerfd read        {floors['timerfd'].summary()}")
         print(f"    (a) timerfd read, FIFO  {_fifo_line(rt_floor, f'the thread at priority {PRIORITY}')}")
+        print(f"    (a) timerfd read, QoS 0 {_option_line(dma_floor, 'cpu_dma_latency 0 held')}")
         print(f"    (b) loop add_reader     {looped.summary()}  (a bare loop watching a periodic timerfd)")
         for name, d in (("default", ec), (f"priority {PRIORITY}", rt)):
             if d.stages and not d.refused:
@@ -374,6 +469,12 @@ async def main() -> dict[str, float]:
         figures.update(_figures(f"floor_{key}", min(floors.values(), key=lambda d: float(d.lateness.mean()))))
         figures.update(_figures(f"loop_timerfd_{key}", looped))
         figures.update(fifo_figures(f"floor_{key}_fifo", rt_floor))
+        figures.update(fifo_figures(f"ec_{key}_dma", dma))
+        figures.update(fifo_figures(f"floor_{key}_dma", dma_floor))
+        for us, d in spins.items():
+            figures.update(_figures(f"ec_{key}_spin{us}", d))
+        figures.update(_figures(f"thread_{key}", threaded))
+        figures.update(_figures(f"thread_{key}_slack50", slack50))
         if ec.stages:
             own = ec.stages["execute"] - ec.stages["read"]
             figures[f"ec_{key}_own_mean_ms"] = float(own.mean() * 1e3)
@@ -385,8 +486,12 @@ async def main() -> dict[str, float]:
         with busy_load(cores):
             loaded = await ec_deadlines(rate, short)
             loaded_rt = await ec_deadlines(rate, short, realtime=fifo)
+            loaded_dma = await ec_deadlines(rate, short, precision=LATENCY)
+            loaded_spin = await ec_deadlines(rate, short, precision=WakePrecision(spin_us=SPINS_US[-1]))
         print(f"  PeriodicExecutionContext  {loaded.summary()}")
         print(f"    with priority {PRIORITY}        {_fifo_line(loaded_rt, 'SCHED_FIFO')}")
+        print(f"    cpu_dma_latency 0       {_option_line(loaded_dma, 'PM QoS held')}")
+        print(f"    spin_us {SPINS_US[-1]:<4}            {loaded_spin.summary()}")
         if f"ec_{key}_fifo_mean_ms" in figures and not loaded_rt.refused and (
             loaded_rt.lateness.mean() < figures[f"ec_{key}_fifo_mean_ms"] * 1e-3
         ):
@@ -394,16 +499,20 @@ async def main() -> dict[str, float]:
             print("   an idle CPU to come back: that return from idle is the floor of the runs without the load)")
         figures.update(_figures(f"load_ec_{key}", loaded))
         figures.update(fifo_figures(f"load_ec_{key}_fifo", loaded_rt))
+        figures.update(fifo_figures(f"load_ec_{key}_dma", loaded_dma))
+        figures.update(_figures(f"load_ec_{key}_spin{SPINS_US[-1]}", loaded_spin))
     return figures
 
 
 def _figures(prefix: str, d: Deadlines) -> dict[str, float]:
-    """mean and p99 lateness [ms], CPU [s] and CPU per second of the run [% of a core] (runs differ in length)."""
+    """mean and p99 lateness [ms], CPU [s] and CPU per second of the run [% of a core] (runs differ in length),
+    and the machine's busy, idle polling and idle halted shares of its CPUs' time [%] where measured."""
     return {
         f"{prefix}_mean_ms": float(d.lateness.mean() * 1e3),
         f"{prefix}_p99_ms": float(np.percentile(d.lateness, 99) * 1e3),
         f"{prefix}_cpu_s": d.cpu_s,
         f"{prefix}_cpu_pct": 100 * d.cpu_s / d.seconds,
+        **{f"{prefix}_machine_{k}": v for k, v in d.machine.items()},
     }
 
 

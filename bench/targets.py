@@ -106,11 +106,103 @@ def _deadlines_fifo(rate: str) -> Row:
     )
 
 
+def _machine(f: Figures, prefix: str) -> str:
+    """The machine's CPU over the run: /proc/stat's busy share and cpuidle's idle polling share of every CPU."""
+    if f"{prefix}_machine_busy_pct" not in f:
+        return ""
+    return (f"; machine: busy {f[f'{prefix}_machine_busy_pct']:.1f} %, idle polling "
+            f"{f[f'{prefix}_machine_poll_pct']:.1f} % of its CPUs' time")  # fmt: skip
+
+
+#: the opt-in wake-up options of the bench (bench/framework.py): figure prefix → what it is
+OPTIONS = {
+    "dma": "cpu_dma_latency 0 (PM QoS: no CPU halts)",
+    "spin100": "spin_us 100 (the last 100 µs busy)",
+    "spin500": "spin_us 500 (the last 500 µs busy)",
+    "fifo": "priority 50 (SCHED_FIFO)",
+}
+
+
+def _option_measured(rate: str, option: str) -> Callable[[Figures], bool]:
+    return lambda f: all(f"ec_{rate}_{option}_{k}" in f for k in _KINDS)
+
+
+def _deadlines_option(rate: str, option: str) -> Row:
+    """A wake-up option's row: its lateness, the process's CPU and the machine's, and under the load if run."""
+    measured, p = _option_measured(rate, option), f"ec_{rate}_{option}"
+
+    def now(f: Figures) -> str:
+        if not measured(f):
+            return "not measured: refused (see the bench's lines: /dev/cpu_dma_latency absent or not permitted)"
+        loaded = f"load_ec_{rate}_{option}"
+        return (
+            f"{_ms(f, p)}; CPU {f[f'{p}_cpu_pct']:.1f} % of a core" + _machine(f, p)
+            + (f"; under the bench's load: {_ms(f, loaded)}" if f"{loaded}_mean_ms" in f else "")
+        )  # fmt: skip
+
+    return Row(
+        f"{rate} periodic context with the opt-in {OPTIONS[option]}",
+        _needs(rate),
+        now,
+        lambda f: (
+            f"default context: {_ms(f, f'ec_{rate}')}, CPU {f[f'ec_{rate}_cpu_pct']:.1f} %" + _machine(f, f"ec_{rate}")
+            + (f"; kernel floor with the request held: {_ms(f, f'floor_{rate}_dma')}" + _machine(f, f"floor_{rate}_dma")
+               if option == "dma" and f"floor_{rate}_dma_mean_ms" in f else "")
+        ),
+        "p99 ≤ 0.3 ms, mean ≤ 0.1 ms, CPU ≤ the bare loop's",
+        lambda f: measured(f) and _deadline_met(f, p, rate),
+        measured,
+    )
+
+
+def _which(f: Figures, rate: str) -> str:
+    """Which run meets which figure of the deadline target (mean, p99, CPU), each option in turn."""
+    parts = []
+    for option, label in {"": "default", **OPTIONS}.items():
+        p = f"ec_{rate}_{option}".rstrip("_")
+        if f"{p}_mean_ms" not in f:
+            continue
+        ok = [name for name, good in (("mean", f[f"{p}_mean_ms"] <= 0.1), ("p99", f[f"{p}_p99_ms"] <= 0.3),
+              ("CPU", f[f"{p}_cpu_pct"] <= f[f"bare_{rate}_cpu_pct"])) if good]  # fmt: skip
+        parts.append(f"{label.split(' (')[0]}: {'+'.join(ok) or 'none'}")
+    return "; ".join(parts)
+
+
+def _deadlines_which(rate: str) -> Row:
+    """The one row that says which option meets which figure, or that none meets all, and what limits it."""
+    options = tuple(f"ec_{rate}_{o}" for o in ("dma", "spin100", "spin500"))
+
+    def met(f: Figures) -> bool:
+        return any(_deadline_met(f, p, rate) for p in (f"ec_{rate}", *options) if f"{p}_mean_ms" in f)
+
+    return Row(
+        f"{rate} periodic context: which run meets which figure of the deadline target",
+        _needs(rate),
+        lambda f: _which(f, rate),
+        lambda f: (
+            _floor(f, rate) + (f"; with cpu_dma_latency 0 held: {_ms(f, f'floor_{rate}_dma')}"
+                               if f"floor_{rate}_dma_mean_ms" in f else "")
+            + " (what limits the default: the floor, a halted vCPU's return; the busy wait and the PM QoS request "
+            "buy lateness with CPU, the process's or the machine's)"
+        ),
+        "one run meeting p99 ≤ 0.3 ms, mean ≤ 0.1 ms and CPU ≤ the bare loop's",
+        met,
+    )
+
+
 ROWS = [
     _deadlines("40Hz"),
     _deadlines_fifo("40Hz"),
+    _deadlines_option("40Hz", "dma"),
+    _deadlines_option("40Hz", "spin100"),
+    _deadlines_option("40Hz", "spin500"),
+    _deadlines_which("40Hz"),
     _deadlines("1000Hz"),
     _deadlines_fifo("1000Hz"),
+    _deadlines_option("1000Hz", "dma"),
+    _deadlines_option("1000Hz", "spin100"),
+    _deadlines_option("1000Hz", "spin500"),
+    _deadlines_which("1000Hz"),
     Row(
         "choose_velocity, 400 samples, 3 s, every scene class",
         ("dwa_worst_ms", "dwa_least_ratio"),

@@ -402,3 +402,47 @@ def test_the_thread_waker_sets_its_own_threads_slack(monkeypatch: pytest.MonkeyP
 
     asyncio.run(main())
     assert calls == [("tw", 1)]
+
+
+# -- the bench's rows of the options ---------------------------------------------------------------------------
+def test_the_bench_reports_a_refused_request_as_not_measured_and_says_which_run_meets_which_figure(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """A run whose PM QoS request was refused ran without it: no figures under its name, its row "not
+    measured"; the "which" row names, per run, the figures of the target it meets."""
+    import numpy as np
+
+    from bench import framework, targets
+
+    def run(late_s: float, cpu_s: float, refused: list[str] | None = None) -> framework.Deadlines:
+        return framework.Deadlines(np.full(40, late_s), 40, 40, cpu_s, 1.0, refused=refused or [])
+
+    assert framework.fifo_figures("ec_40Hz_dma", run(1e-4, 0.01, ["cpu_dma_latency 0 µs refused"])) == {}
+    figures: dict[str, float] = {}
+    for prefix, d in (("ec_40Hz", run(5e-4, 0.005)), ("bare_40Hz", run(1e-3, 0.01)), ("floor_40Hz", run(2e-4, 0)),
+                      ("loop_timerfd_40Hz", run(3e-4, 0.01)), ("ec_40Hz_spin500", run(5e-5, 0.03)),
+                      ("ec_40Hz_spin100", run(2e-4, 0.008))):  # fmt: skip
+        figures.update(framework._figures(prefix, d))
+    targets.summary(figures)
+    out = capsys.readouterr().out
+    dma_row = out[out.index("cpu_dma_latency 0 (PM QoS") :].splitlines()[1]
+    assert "not measured: refused" in dma_row and "[not measured]" in dma_row
+    which = out[out.index("which run meets") :].splitlines()[1]
+    assert "default: CPU;" in which and "spin_us 100: p99+CPU;" in which and "spin_us 500: mean+p99 " in which
+    assert "[NOT met]" in which  # no run meets all three
+    figures.update(framework._figures("ec_40Hz_dma", run(5e-5, 0.005)))
+    targets.summary(figures)
+    out = capsys.readouterr().out
+    assert "cpu_dma_latency 0: mean+p99+CPU" in out and "[met]" in out[out.index("which run meets") :].splitlines()[1]
+
+
+def test_the_machine_cpu_snapshot_counts_every_cpu() -> None:
+    from bench.framework import MachineCpu
+
+    a = MachineCpu.now()
+    b = MachineCpu.now()
+    if not a.total:
+        pytest.skip("no /proc/stat here")
+    use = b.since(a, 1.0)
+    assert b.total >= a.total and b.busy >= a.busy and 0 <= use["busy_pct"] <= 100
+    assert use["poll_pct"] >= 0 and use["halted_pct"] >= 0
