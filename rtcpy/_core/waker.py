@@ -39,6 +39,12 @@ CPUs are slow to come back (a virtual machine whose idle vCPU halts: its wake-up
   (capped at half the period). The busy wait holds the GIL (time.monotonic does not release it), so another
   Python thread of the process waits at most that long for it.
 
+Timer slack (prctl(PR_SET_TIMERSLACK), 50 µs for a SCHED_OTHER thread): a timerfd's expiry is not
+slack-affected, and the loop's `epoll_wait` timeout, which is (select_estimate_accuracy: the larger of 0.1 % of
+the timeout and the thread's slack; none for a real-time thread), only bounds the loop's other timers, not a
+context's deadline: the loop thread's slack is left alone. The fallback's `Condition.wait` timeout is a futex
+timer, slack-affected: `ThreadWaker` sets its own thread's slack to 1 ns.
+
 `loop.time()` of asyncio's default loops is `time.monotonic()`, which is `CLOCK_MONOTONIC` on Linux; the virtual
 clock has its own time and uses no waker (it jumps to deadlines exactly) and no real-time scheduling.
 """

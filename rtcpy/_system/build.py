@@ -1,10 +1,11 @@
 """The running system built from a `SystemSpec` (spec.py), and `load_system` = parse + build.
 
     name: example
-    rtc_conf: rtc.conf                      # optional: exec_cxt.periodic.rate/priority/cpu_affinity,
-                                            #   <cat>.<type|instance>.config_file
+    rtc_conf: rtc.conf                      # optional: exec_cxt.periodic.rate/priority/cpu_affinity/
+                                            #   cpu_dma_latency/spin_us, <cat>.<type|instance>.config_file
     contexts:
-      main: {type: periodic, rate: 40}      # or {type: stepped}; opt-in {priority: 50, cpu_affinity: [1]}
+      main: {type: periodic, rate: 40}      # or {type: stepped}; opt-in {priority: 50, cpu_affinity: [1]},
+                                            #   {cpu_dma_latency: 0, spin_us: 200} [µs]
     components:
       Source0: {type: ConstantSource, context: main, config: {value: 2.0}}
       Scaler0:
