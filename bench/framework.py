@@ -24,7 +24,9 @@ The context runs with the waker it picks (a timerfd the loop reads, on Linux) an
 (the fallback elsewhere). BENCH_EC_SECONDS sets the length of the 40 Hz runs of the context and the bare loop
 (30 s by default: the drift over 30 s of issue 13); the 1 kHz runs take a third of it (30,000 deadlines is
 plenty for a p99), the SCHED_FIFO context a third, the floors, the thread fallback, the wake-up options and each
-loaded run a sixth, so the deadlines take about 5 minutes of the bench."""
+loaded run a sixth, so the deadlines take about 5 minutes of the bench. SCHED_FIFO with the shorter busy wait
+runs too: on a shared machine the wake-up waits first for a CPU (the fair scheduler), which only SCHED_FIFO
+removes, then for the last microseconds, which only the busy wait removes."""
 
 from __future__ import annotations
 
@@ -437,6 +439,7 @@ async def main() -> dict[str, float]:
         slack50 = await ec_deadlines(rate, short, thread=_SlackThreadWaker)
         dma = await ec_deadlines(rate, short, precision=LATENCY)
         spins = {us: await ec_deadlines(rate, short, precision=WakePrecision(spin_us=us)) for us in SPINS_US}
+        both = await ec_deadlines(rate, short, realtime=fifo, precision=WakePrecision(spin_us=SPINS_US[0]))
         bare = await bare_deadlines(rate, seconds)
         floors = {"nanosleep": floor_nanosleep(rate, short), "timerfd": floor_timerfd(rate, short)}
         rt_floor = floor_timerfd(rate, short, realtime=fifo)
@@ -447,6 +450,8 @@ async def main() -> dict[str, float]:
         print(f"    cpu_dma_latency 0       {_option_line(dma, f'PM QoS held, {short:g} s')}")
         for us, d in spins.items():
             print(f"    spin_us {us:<4}            {d.summary()}  (the last {us} µs busy, {short:g} s)")
+        both_note = f"SCHED_FIFO and the busy wait, {short:g} s"
+        print(f"    priority {PRIORITY} + spin {SPINS_US[0]} {_fifo_line(both, both_note)}")
         print(f"    thread waker fallback   {threaded.summary()}  (its timer slack 1 ns, {short:g} s)")
         print(f"      its slack left 50 µs  {slack50.summary()}")
         print(f"  bare asyncio sleep loop   {bare.summary()}")
@@ -473,6 +478,7 @@ async def main() -> dict[str, float]:
         figures.update(fifo_figures(f"floor_{key}_dma", dma_floor))
         for us, d in spins.items():
             figures.update(_figures(f"ec_{key}_spin{us}", d))
+        figures.update(fifo_figures(f"ec_{key}_fifo_spin{SPINS_US[0]}", both))
         figures.update(_figures(f"thread_{key}", threaded))
         figures.update(_figures(f"thread_{key}_slack50", slack50))
         if ec.stages:
@@ -488,10 +494,12 @@ async def main() -> dict[str, float]:
             loaded_rt = await ec_deadlines(rate, short, realtime=fifo)
             loaded_dma = await ec_deadlines(rate, short, precision=LATENCY)
             loaded_spin = await ec_deadlines(rate, short, precision=WakePrecision(spin_us=SPINS_US[-1]))
+            loaded_both = await ec_deadlines(rate, short, realtime=fifo, precision=WakePrecision(spin_us=SPINS_US[0]))
         print(f"  PeriodicExecutionContext  {loaded.summary()}")
         print(f"    with priority {PRIORITY}        {_fifo_line(loaded_rt, 'SCHED_FIFO')}")
         print(f"    cpu_dma_latency 0       {_option_line(loaded_dma, 'PM QoS held')}")
         print(f"    spin_us {SPINS_US[-1]:<4}            {loaded_spin.summary()}")
+        print(f"    priority {PRIORITY} + spin {SPINS_US[0]} {_fifo_line(loaded_both, 'SCHED_FIFO and the busy wait')}")
         if f"ec_{key}_fifo_mean_ms" in figures and not loaded_rt.refused and (
             loaded_rt.lateness.mean() < figures[f"ec_{key}_fifo_mean_ms"] * 1e-3
         ):
@@ -501,6 +509,7 @@ async def main() -> dict[str, float]:
         figures.update(fifo_figures(f"load_ec_{key}_fifo", loaded_rt))
         figures.update(fifo_figures(f"load_ec_{key}_dma", loaded_dma))
         figures.update(_figures(f"load_ec_{key}_spin{SPINS_US[-1]}", loaded_spin))
+        figures.update(fifo_figures(f"load_ec_{key}_fifo_spin{SPINS_US[0]}", loaded_both))
     return figures
 
 

@@ -120,6 +120,7 @@ OPTIONS = {
     "spin100": "spin_us 100 (the last 100 µs busy)",
     "spin500": "spin_us 500 (the last 500 µs busy)",
     "fifo": "priority 50 (SCHED_FIFO)",
+    "fifo_spin100": "priority 50 + spin_us 100 (SCHED_FIFO and the last 100 µs busy)",
 }
 
 
@@ -133,7 +134,7 @@ def _deadlines_option(rate: str, option: str) -> Row:
 
     def now(f: Figures) -> str:
         if not measured(f):
-            return "not measured: refused (see the bench's lines: /dev/cpu_dma_latency absent or not permitted)"
+            return "not measured: refused (see the bench's lines: /dev/cpu_dma_latency or SCHED_FIFO not permitted)"
         loaded = f"load_ec_{rate}_{option}"
         return (
             f"{_ms(f, p)}; CPU {f[f'{p}_cpu_pct']:.1f} % of a core" + _machine(f, p)
@@ -170,7 +171,7 @@ def _which(f: Figures, rate: str) -> str:
 
 def _deadlines_which(rate: str) -> Row:
     """The one row that says which option meets which figure, or that none meets all, and what limits it."""
-    options = tuple(f"ec_{rate}_{o}" for o in ("dma", "spin100", "spin500"))
+    options = tuple(f"ec_{rate}_{o}" for o in ("dma", "spin100", "spin500", "fifo", "fifo_spin100"))
 
     def met(f: Figures) -> bool:
         return any(_deadline_met(f, p, rate) for p in (f"ec_{rate}", *options) if f"{p}_mean_ms" in f)
@@ -196,12 +197,14 @@ ROWS = [
     _deadlines_option("40Hz", "dma"),
     _deadlines_option("40Hz", "spin100"),
     _deadlines_option("40Hz", "spin500"),
+    _deadlines_option("40Hz", "fifo_spin100"),
     _deadlines_which("40Hz"),
     _deadlines("1000Hz"),
     _deadlines_fifo("1000Hz"),
     _deadlines_option("1000Hz", "dma"),
     _deadlines_option("1000Hz", "spin100"),
     _deadlines_option("1000Hz", "spin500"),
+    _deadlines_option("1000Hz", "fifo_spin100"),
     _deadlines_which("1000Hz"),
     Row(
         "choose_velocity, 400 samples, 3 s, every scene class",
