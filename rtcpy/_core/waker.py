@@ -37,7 +37,11 @@ CPUs are slow to come back (a virtual machine whose idle vCPU halts: its wake-up
 - `spin_us` [µs]: the timer is armed `spin_us` before each deadline and the cycle then waits the rest in a busy
   loop on `time.monotonic()` (CLOCK_MONOTONIC), which ends at the deadline: at most `spin_us` of CPU a cycle
   (capped at half the period). The busy wait holds the GIL (time.monotonic does not release it), so another
-  Python thread of the process waits at most that long for it.
+  Python thread of the process waits up to that long for it (measured, a thread napping 0.2 ms in a loop: its
+  p99 stall 0.17 → 0.46 ms at 40 Hz and 0.39 → 3.3 ms at 1 kHz with spin_us 500). Releasing it (a ctypes
+  clock_gettime per turn) would let that thread keep it for up to the switch interval (5 ms) past the deadline.
+  Alone, on a shared machine, it helps little: the wait there is first for a CPU (the fair scheduler), which
+  only SCHED_FIFO (`RealtimeScheduling`) removes; the two together are what the bench finds fastest.
 
 Timer slack (prctl(PR_SET_TIMERSLACK), 50 µs for a SCHED_OTHER thread): a timerfd's expiry is not
 slack-affected, and the loop's `epoll_wait` timeout, which is (select_estimate_accuracy: the larger of 0.1 % of
