@@ -183,8 +183,9 @@ def _deadlines_which(rate: str) -> Row:
         lambda f: (
             _floor(f, rate) + (f"; with cpu_dma_latency 0 held: {_ms(f, f'floor_{rate}_dma')}"
                                if f"floor_{rate}_dma_mean_ms" in f else "")
-            + " (what limits the default: the floor, a halted vCPU's return; the busy wait and the PM QoS request "
-            "buy lateness with CPU, the process's or the machine's)"
+            + " (what limits the default: a CPU to run on when the machine is busy, which only SCHED_FIFO gets at "
+            "once, and a halted vCPU's return when it idles, which the busy wait hides and the PM QoS request "
+            "prevents; both buy lateness with CPU, the process's or the machine's)"
         ),
         "one run meeting p99 ≤ 0.3 ms, mean ≤ 0.1 ms and CPU ≤ the bare loop's",
         met,
