@@ -54,6 +54,7 @@ from __future__ import annotations
 import asyncio
 import csv
 import math
+import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -83,6 +84,13 @@ MAX_STOPS = 1000  # STOPs kept for the report (all are counted)
 MAX_SCAN_TESTS = 300_000  # beam-object tests of one scan from the start (~45 ns each): beyond, `check` refuses
 
 Row = tuple[float, float, float, float, float, float, str]  # t, x, y, theta, vx, va, state
+
+
+def _scan_key(model: Any, x: float, y: float, th: float, movers: list[tuple[float, float, float]]) -> tuple[Any, bytes]:
+    """What a scan of the world depends on, exactly: the sensor model and the bits of the pose and of every
+    mover's (x, y, r) (bytes, so −0.0 and 0.0 differ, and a NaN equals itself)."""
+    values = [x, y, th, *(v for row in movers for v in row)]
+    return model, struct.pack(f"{len(values)}d", *values)
 
 
 def integrate(x: float, y: float, th: float, v: float, w: float, dt: float) -> tuple[float, float, float]:
@@ -276,6 +284,8 @@ class _Run:
     active: bool = True
     memory_factory: Callable[[], Any] | None = None
     shapes: dict[str, list[Any]] | None = None  # the static world as `extra_status()["world"]` gives it
+    scan: tuple[tuple[Any, bytes], np.ndarray, np.ndarray, np.ndarray] | None = None  # key, angles, dist, mm
+    scans_reused: int = 0  # scans at the previous scan's pose and movers: not cast again (`_ranges`)
 
 
 class Simulator(DataFlowComponent):
@@ -457,14 +467,27 @@ class Simulator(DataFlowComponent):
 
     # -- the URG's view ---------------------------------------------------------------------------------
     def _ranges(self, t: float) -> np.ndarray:
+        """The URG's ranges [mm] at loop time t: the world ray-cast from the robot's pose (module docstring).
+        A scan at the very same pose (x, y, θ bit for bit) among movers at the very same places, by the same
+        sensor model, is the same array (the cast is a function of these alone: the walls, boxes and posts do
+        not move), so it is cast once and reused while the robot stands (17 % of the default run's scans);
+        read-only, as it is shared."""
         run = self._run
         p = MODELS[self.config.urg_model].params
         if run is None:
             return np.full(p.amax + 1, NO_ECHO, dtype=np.int64)
-        angles = self._beam_angles(run.th)
-        dist = run.world.ray_cast((run.x, run.y), angles, t - run.t0, p.dmax / 1000.0)
-        mm = np.rint(dist * 1000.0)  # np.round's own rounding, without its wrapper; inf (no echo) fails below
-        mm = np.where((mm >= p.dmin) & (mm <= p.dmax), mm, NO_ECHO).astype(np.int64)
+        key = _scan_key(p, run.x, run.y, run.th, run.world._mover_rows(t - run.t0))
+        cached = run.scan
+        if cached is not None and cached[0] == key:
+            run.scans_reused += 1
+            _, angles, dist, mm = cached
+        else:
+            angles = self._beam_angles(run.th)
+            dist = run.world.ray_cast((run.x, run.y), angles, t - run.t0, p.dmax / 1000.0)
+            mm = np.rint(dist * 1000.0)  # np.round's own rounding, without its wrapper; inf (no echo) fails below
+            mm = np.where((mm >= p.dmin) & (mm <= p.dmax), mm, NO_ECHO).astype(np.int64)
+            mm.flags.writeable = False  # shared with the next scans at this pose (SimulatedURG keeps its lines)
+            run.scan = (key, angles, dist, mm)
 
         def seen() -> tuple[np.ndarray, int]:  # what the sensor saw near by, for the report's plot
             ok = np.isfinite(dist) & (dist < 5.0)
@@ -613,6 +636,7 @@ class Simulator(DataFlowComponent):
             "collisions": run.collisions,
             "min_clearance_m": run.min_clearance,
             "urg_scans_sent": run.urg.scans_sent,
+            "urg_scans_reused": run.scans_reused,
             "urg_device": run.device,
             "nonfinite_commands": run.nonfinite_commands,
             "stale_commands": run.stale_commands,

@@ -193,6 +193,7 @@ class SimulatedURG:
         self._made: tuple[Path, str, int, int] | None = None  # the link we made: path, target, st_dev, st_ino
         self._closed = False
         self._out = bytearray()
+        self._last_lines: tuple[np.ndarray, tuple[str, int, int, int], bytes] | None = None  # (`_lines`)
         self._tcp: asyncio.AbstractServer | None = None
         self._serve_tasks: set[asyncio.Task[None]] = set()
         self.plugged = True
@@ -313,6 +314,24 @@ class SimulatedURG:
         full = np.asarray(self.ranges(self._now()), dtype=np.int64)
         if self._fault("cover"):
             full = np.full_like(full, self._cover_code)
+        ts = _encode_small(self._timestamp_ms(), 4)
+        body = scip.encode_response(echo, status, [ts])[:-1]  # without the closing empty line
+        return body + self._lines(full, kind, start, end, cluster) + b"\n"
+
+    def _lines(self, full: np.ndarray, kind: str, start: int, end: int, cluster: int) -> bytes:
+        """The data lines of a scan of `full` (every step's value [mm]). A read-only `full` owning its data is
+        one its producer will never change (the Simulator's scan, reused while the robot stands): the same array
+        asked for the same way gives the same lines, kept from the last scan instead of encoded again."""
+        key = (kind, start, end, cluster)
+        last = self._last_lines
+        if last is not None and last[0] is full and last[1] == key:
+            return last[2]
+        lines = self._encode_lines(full, kind, start, end, cluster)
+        self._last_lines = (full, key, lines) if full.flags.owndata and not full.flags.writeable else None
+        return lines
+
+    @staticmethod
+    def _encode_lines(full: np.ndarray, kind: str, start: int, end: int, cluster: int) -> bytes:
         values = full[start : end + 1]
         if cluster > 1:  # a cluster reports its nearest valid value, as the sensor does
             n = (len(values) + cluster - 1) // cluster
@@ -324,9 +343,7 @@ class SimulatedURG:
         if kind == "ME":
             intensity = np.full_like(values, 1000)
             values = np.column_stack((values, intensity)).ravel()
-        ts = _encode_small(self._timestamp_ms(), 4)
-        body = scip.encode_response(echo, status, [ts])[:-1]  # without the closing empty line
-        return body + _data_lines(values, width) + b"\n"
+        return _data_lines(values, width)
 
     async def _stream(
         self, kind: str, text: str, start: int, end: int, cluster: int, interval: int, scans: int

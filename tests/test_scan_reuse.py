@@ -1,0 +1,223 @@
+"""Issue 13 (helper V8): work that does not depend on this cycle's input is done once. A scan at the very same
+pose among movers at the very same places is the same array: the Simulator casts it once and the simulated URG
+encodes its lines once; Urg_to_Obstacles computes the circles of a scan equal to the last one once. Each reuse
+is compared with the work done afresh, bit for bit, and the work is counted, never timed."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rtcpy_components.hokuyo.simulated import UTM_30LX, SimulatedURG
+from rtcpy_components.simulator import NO_ECHO, Simulator, _scan_key
+from rtcpy_components.world import World, load_world
+
+from .test_obstacle_components import Harness, one_point, run_harness
+from .test_simulator import build, cycles, world_file
+
+WALLS = [[-1.0, -1.6, 14.0, -1.6], [-1.0, 1.6, 14.0, 1.6], [-1.0, -1.6, -1.0, 1.6], [14.0, -1.6, 14.0, 1.6]]
+BOX = [{"center": [3.0, 0.45], "size": [0.5, 0.8], "yaw": 0.3}]
+POSTS = [{"center": [5.0, -0.8], "radius": 0.1}, {"center": [1.5, 1.0], "radius": 0.05}]
+MOVER = [{"radius": 0.25, "path": [[2.0, -1.3], [2.0, 1.3]], "speed": 0.5, "start_time": 1.0}]  # moves t 1–6.2 s
+
+
+def fresh_ranges(path: Path, x: float, y: float, th: float, t: float) -> np.ndarray:
+    """The URG's ranges [mm] as `Simulator._ranges` computed them before the reuse: a cast of a world loaded
+    afresh (no cache of any earlier scan), rounded and coded the same way."""
+    p = UTM_30LX.params
+    angles = th + (np.arange(p.amax + 1) - p.afrt) * (2 * np.pi / p.ares)
+    dist = load_world(path).ray_cast((x, y), angles, t, p.dmax / 1000.0)
+    mm = np.rint(dist * 1000.0)
+    return np.where((mm >= p.dmin) & (mm <= p.dmax), mm, NO_ECHO).astype(np.int64)
+
+
+def standing(tmp_path: Path, vrun, poses: list[tuple[float, float, float, float]]) -> tuple[list[Any], int, int]:
+    """The Simulator's ranges at each (x, y, θ, t [s since activation]), asked twice each as a URG scanning
+    while the robot stands would; (the ranges, casts done, scans reused)."""
+    world = world_file(tmp_path, walls=WALLS, boxes=BOX, circles=POSTS, movers=MOVER)
+    casts = [0]
+    real = World.ray_cast
+
+    def counted(self: World, *a: Any, **k: Any) -> np.ndarray:
+        casts[0] += 1
+        return real(self, *a, **k)
+
+    async def main() -> tuple[list[Any], int]:
+        s = build(tmp_path, world, cmd={"vx": 0.0})
+        await s.start()
+        await cycles(s, 2)
+        sim: Simulator = s.components["Simulator0"]
+        run = sim._run
+        assert run is not None
+        out = []
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(World, "ray_cast", counted)
+            for x, y, th, t in poses:
+                run.x, run.y, run.th = x, y, th
+                first = sim._ranges(run.t0 + t)
+                again = sim._ranges(run.t0 + t)
+                out.append((first, again))
+        reused = run.scans_reused
+        await s.stop()
+        return out, reused
+
+    out, reused = vrun(main())
+    return out, casts[0], reused
+
+
+def test_a_standing_robot_is_cast_once_and_gets_the_fresh_scan_bit_for_bit(tmp_path: Path, vrun) -> None:
+    """Random poses in a corridor with a box, posts and a person (before, while and after it walks): the scan
+    asked again at the same pose and time is the same array as the first (one cast for the two), and both are
+    the ranges a world loaded afresh gives. Before the reuse: two casts per pose."""
+    rng = np.random.default_rng(13)
+    poses = [
+        (float(rng.uniform(0, 12)), float(rng.uniform(-1.2, 1.2)), float(rng.uniform(-math.pi, math.pi)), t)
+        for t in (0.5, 2.0, 3.3, 7.0, 9.0)
+        for _ in range(8)
+    ]
+    out, casts, reused = standing(tmp_path, vrun, poses)
+    assert casts == len(poses) and reused == len(poses)
+    world = tmp_path / "world.yaml"
+    for (first, again), (x, y, th, t) in zip(out, poses, strict=True):
+        assert again is first and not first.flags.writeable
+        assert np.array_equal(first, fresh_ranges(world, x, y, th, t))
+
+
+def test_a_moving_person_or_a_turned_pose_is_cast_again(tmp_path: Path, vrun) -> None:
+    """The same pose while the person walks (t 2.0 then 2.1 s) is a new cast with its new ranges; after it stands
+    (t 7 then 8 s) the scan is reused; −0.0 and 0.0 as a heading are two keys (their bits differ)."""
+    pose = (0.5, 0.0, 0.0)
+    poses = [(*pose, 2.0), (*pose, 2.1), (*pose, 7.0), (*pose, 8.0), (0.5, 0.0, -0.0, 8.0)]
+    out, casts, _ = standing(tmp_path, vrun, poses)
+    assert casts == 4  # 2.0, 2.1, 7.0 (8.0 reuses 7.0's: the person stands), −0.0
+    assert not np.array_equal(out[0][0], out[1][0])  # the person is in view and moved
+    assert out[3][0] is out[2][0]
+    world = tmp_path / "world.yaml"
+    for (first, _), (x, y, th, t) in zip(out, poses, strict=True):
+        assert np.array_equal(first, fresh_ranges(world, x, y, th, t))
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    a=st.tuples(st.floats(allow_nan=True), st.floats(allow_nan=True), st.floats(allow_nan=True)),
+    b=st.tuples(st.floats(allow_nan=True), st.floats(allow_nan=True), st.floats(allow_nan=True)),
+    movers=st.lists(st.tuples(st.floats(-10, 10), st.floats(-10, 10), st.floats(0, 1)), max_size=3),
+)
+def test_two_scan_keys_are_equal_only_for_the_same_bits(a, b, movers) -> None:
+    """The key is the bits of the pose and the movers (a NaN is itself, −0.0 is not 0.0), and the model."""
+    same_bits = np.array(a, dtype=float).tobytes() == np.array(b, dtype=float).tobytes()
+    assert (_scan_key(UTM_30LX.params, *a, movers) == _scan_key(UTM_30LX.params, *b, movers)) == same_bits
+    assert _scan_key(UTM_30LX.params, *a, movers) != _scan_key(None, *a, movers)
+    if movers:
+        moved = [(movers[0][0] + 1.0, *movers[0][1:]), *movers[1:]]
+        assert _scan_key(UTM_30LX.params, *a, movers) != _scan_key(UTM_30LX.params, *a, moved)
+
+
+# -- the simulated URG's lines --------------------------------------------------------------------------------
+def frames(ranges: Any, count: int, before_each: Any = None) -> tuple[list[bytes], int]:
+    """`count` MD frames of a SimulatedURG fed by `ranges`, and how many times it encoded data lines."""
+    urg = SimulatedURG(UTM_30LX, ranges=ranges)
+    encoded = [0]
+    real = urg._encode_lines
+
+    def counted(*a: Any) -> bytes:
+        encoded[0] += 1
+        return real(*a)
+
+    urg._encode_lines = counted  # type: ignore[method-assign]
+
+    async def main() -> list[bytes]:
+        out = []
+        for i in range(count):
+            if before_each is not None:
+                before_each(i)
+            out.append(urg._scan_frame(b"MD0000108001000", "99", "MD", 0, 1080, 1))
+            await asyncio.sleep(0.025)
+        return out
+
+    import rtcpy
+
+    return rtcpy.run(main(), clock="virtual"), encoded[0]
+
+
+def data_part(frame: bytes) -> bytes:
+    """The frame without its echo, status and time stamp lines (the time stamp changes every scan)."""
+    return frame.split(b"\n", 3)[3]
+
+
+def test_the_urg_encodes_a_read_only_scan_once_and_a_writeable_one_every_time() -> None:
+    values = np.random.default_rng(3).integers(0, 60000, UTM_30LX.params.amax + 1)
+    held = values.copy()
+    held.flags.writeable = False
+    reused, encoded = frames(lambda t: held, 4)
+    assert encoded == 1
+    live = values.copy()  # a writeable array its owner changes in place between two scans: encoded afresh
+    changed, encoded_live = frames(lambda t: live, 4, before_each=lambda i: live.__setitem__(100, 1000 + i))
+    assert encoded_live == 4
+    assert len({data_part(f) for f in changed}) == 4
+    fresh, _ = frames(lambda t: values.copy(), 4)
+    assert reused == fresh  # whole frames, time stamps included, as encoded afresh every scan
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), kind=st.sampled_from(["MD", "MS", "ME"]), cluster=st.integers(1, 4))
+def test_a_reused_frame_is_the_frame_encoded_afresh(seed, kind, cluster) -> None:
+    values = np.random.default_rng(seed).integers(0, 70000, UTM_30LX.params.amax + 1)
+    held = values.copy()
+    held.flags.writeable = False
+    urg = SimulatedURG(UTM_30LX, ranges=lambda t: held)
+    echo = f"{kind}0000108{cluster:02d}000".encode()
+
+    async def main() -> tuple[bytes, bytes, bytes]:
+        first = urg._scan_frame(echo, "99", kind, 0, 1080, cluster)
+        again = urg._scan_frame(echo, "99", kind, 0, 1080, cluster)
+        return first, again, urg._encode_lines(values.copy(), kind, 0, 1080, cluster)
+
+    import rtcpy
+
+    first, again, lines = rtcpy.run(main(), clock="virtual")
+    assert first == again and data_part(first) == lines + b"\n"
+
+
+# -- Urg_to_Obstacles ------------------------------------------------------------------------------------------
+def test_urg_to_obstacles_computes_an_equal_scan_once(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Three equal scans (new arrays, the same values), then another: two computations, and every list written is
+    the one computed afresh for its scan; a configuration change computes again. Before: one per scan."""
+    import rtcpy_components.urg_to_obstacles as u2o
+
+    computed = [0]
+    real = u2o.scan_to_obstacles
+
+    def counted(*a: Any, **k: Any) -> np.ndarray:
+        computed[0] += 1
+        return real(*a, **k)
+
+    monkeypatch.setattr(u2o, "scan_to_obstacles", counted)
+    wall = np.full(1081, 1500, dtype=np.int32)
+    wall[480:600] = 800
+    post = one_point(540, 1081)
+
+    async def script(h: Harness) -> tuple[list[np.ndarray], int, dict[str, Any]]:
+        got = []
+        for scan in (wall, wall.copy(), wall.copy(), post):
+            await h.step(scan=scan)
+            got.append(h.out.last_obstacles)
+        before = computed[0]
+        await h.x.set_config("obstacle_max_radius", 0.2)
+        await h.step(scan=post)
+        got.append(h.out.last_obstacles)
+        return got, computed[0] - before, h.x.extra_status()
+
+    got, after_change, status = run_harness(tmp_path, "Urg_to_Obstacles", script)
+    assert computed[0] == 3 and after_change == 1 and status["obstacles_reused"] == 2
+    for out, scan, radius in zip(got, (wall, wall, wall, post, post), (0.05,) * 4 + (0.2,), strict=True):
+        fresh = real(scan, obstacle_max_radius=radius, max_dist=3.0, urg_res=0.25, urg_anglefront=540,
+                     urg_anglemin=0, urg_pos_x=0.0, urg_pos_y=0.0, urg_pos_theta=0.0)  # fmt: skip
+        assert np.array_equal(out, fresh)
