@@ -75,6 +75,7 @@ Decisions where the seed is silent
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -142,6 +143,7 @@ class MonitorStateMachine:
         self.stopped_at: float | None = None
         self.s_free = float("inf")
         self.clear_since: float | None = None  # [s] since when AVOID's release condition has held
+        self._last_lengths: tuple[tuple[Any, ...], Any] | None = None  # the last free lengths (`_lengths_of`)
 
     def step(
         self,
@@ -203,8 +205,20 @@ class MonitorStateMachine:
         roomy = avoiding and vx > 0
         if roomy:
             radii.append(self.body_radius + max(self.space, self.keep_clear))
-        lengths = free_arc_length_radii(vx, va, obstacles, tuple(radii))
+        lengths = self._lengths_of(vx, va, obstacles, tuple(radii))
         return lengths[0], lengths[1] if graze else None, lengths[-1] if roomy else None
+
+    def _lengths_of(self, vx: float, va: float, obstacles: np.ndarray, radii: tuple[float, ...]) -> Any:
+        """`free_arc_length_radii`, given again when the command (its bits), the radii and the obstacles (their
+        bytes) are those of the last call: a robot standing before a still world gets the same command and the
+        same circles every cycle (17 % of the default run's); comparing 2–3 KiB costs ~1 µs of the ~40 µs."""
+        key = (struct.pack("2d", vx, va), radii, obstacles.dtype.str, obstacles.shape, obstacles.tobytes())
+        last = self._last_lengths
+        if last is not None and last[0] == key:
+            return last[1]
+        lengths = free_arc_length_radii(vx, va, obstacles, radii)
+        self._last_lengths = (key, lengths)
+        return lengths
 
     def _grazes(self, vx: float, va: float, obstacles: np.ndarray, d_stop: float, free: float | None = None) -> bool:
         """Extension keep_clear (0: never, the seed's rule): whether the command's arc comes within body_radius +

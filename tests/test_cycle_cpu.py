@@ -86,10 +86,10 @@ def test_a_step_makes_one_pass_over_the_obstacles(monkeypatch: pytest.MonkeyPatc
     monkeypatch.setattr(om, "free_arc_length_radii", batch)
     monkeypatch.setattr(om, "free_arc_length", single)
     m = om.MonitorStateMachine(**P, keep_clear=0.15)
-    box = np.array([[0.8, 0.0, 0.05]])
-    states = [m.step(t, (0.5, 0.0), box, t, t).state for t in (0.0, 0.1, 0.3)]
+    box = {t: np.array([[0.8 + t * 1e-6, 0.0, 0.05]]) for t in (0.0, 0.1, 0.3, 0.4)}  # moved: no step reuses one
+    states = [m.step(t, (0.5, 0.0), box[t], t, t).state for t in (0.0, 0.1, 0.3)]
     assert states == [State.STOP, State.WAITING, State.AVOID]
-    assert m.step(0.4, (0.5, 0.0), box, 0.4, 0.4).state is State.AVOID
+    assert m.step(0.4, (0.5, 0.0), box[0.4], 0.4, 0.4).state is State.AVOID
     assert calls == {"batch": 4, "single": 0}
 
 

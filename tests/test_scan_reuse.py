@@ -15,6 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import rtcpy_components.obstacle_monitor as om
 from rtcpy_components.hokuyo.simulated import UTM_30LX, SimulatedURG
 from rtcpy_components.simulator import NO_ECHO, Simulator, _scan_key
 from rtcpy_components.world import World, load_world
@@ -221,3 +222,55 @@ def test_urg_to_obstacles_computes_an_equal_scan_once(tmp_path: Path, monkeypatc
         fresh = real(scan, obstacle_max_radius=radius, max_dist=3.0, urg_res=0.25, urg_anglefront=540,
                      urg_anglemin=0, urg_pos_x=0.0, urg_pos_y=0.0, urg_pos_theta=0.0)  # fmt: skip
         assert np.array_equal(out, fresh)
+
+
+# -- ObstacleMonitor ------------------------------------------------------------------------------------------
+class Afresh(om.MonitorStateMachine):
+    """The machine computing every cycle's free lengths afresh (before the reuse); `asked` keeps what of each
+    call decides its answer (the command's bits, the radii, the obstacles' bytes)."""
+
+    def __init__(self, **kw: Any) -> None:
+        super().__init__(**kw)
+        self.asked: list[tuple[Any, ...]] = []
+
+    def _lengths_of(self, vx: float, va: float, obstacles: np.ndarray, radii: tuple[float, ...]) -> Any:
+        self.asked.append((np.array([vx, va]).tobytes(), radii, obstacles.tobytes()))
+        return om.free_arc_length_radii(vx, va, obstacles, radii)
+
+
+MONITOR = dict(body_radius=0.3, acceleration=0.5, space=0.3, interval_length=0.3, waittime=0.2, obstacle_timeout=0.5)
+scene = st.tuples(
+    st.lists(st.tuples(st.floats(-3, 3), st.floats(-3, 3), st.floats(0, 0.3)), max_size=20),
+    st.sampled_from([0.0, -0.0, 0.2, 0.4]),
+    st.sampled_from([0.0, -0.0, 0.5]),
+)
+
+
+@settings(max_examples=150, deadline=None)
+@given(scenes=st.lists(st.tuples(scene, st.integers(1, 4)), min_size=1, max_size=8), keep=st.sampled_from([0, 0.15]))
+def test_the_monitor_decides_as_when_it_computed_every_cycle(scenes, keep) -> None:
+    """Random scenes, each held for 1–4 cycles (new arrays of the same values, as a standing robot's): the same
+    decisions and s_free, step by step, as the machine computing afresh; a computation only where what decides
+    it differs from the last one's."""
+    fast, fresh = om.MonitorStateMachine(**MONITOR, keep_clear=keep), Afresh(**MONITOR, keep_clear=keep)
+    calls = [0]
+    real = om.free_arc_length_radii
+
+    def counted(*a: Any, **k: Any) -> Any:
+        calls[0] += 1
+        return real(*a, **k)
+
+    i = 0
+    with pytest.MonkeyPatch.context() as mp:
+        for (obs, vx, va), repeat in scenes:
+            for _ in range(repeat):
+                obstacles = np.array(obs, dtype=float).reshape(-1, 3)
+                t = 0.15 * i
+                i += 1
+                mp.setattr(om, "free_arc_length_radii", counted)
+                a = fast.step(t, (vx, va), obstacles, t, t)
+                mp.setattr(om, "free_arc_length_radii", real)
+                b = fresh.step(t, (vx, va), obstacles, t, t)
+                assert a == b and np.array_equal([fast.s_free], [fresh.s_free], equal_nan=True)
+    changes = sum(1 for k, key in enumerate(fresh.asked) if k == 0 or key != fresh.asked[k - 1])
+    assert calls[0] == changes
