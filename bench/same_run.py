@@ -37,15 +37,20 @@ KEYS = (
 )
 
 
+def overlay(tree: Path, pkgs: Path) -> str:
+    """A directory `pkgs` (made here) whose `rtcpy`, `rtcpy_components` and `rtcpy_idl` are the source tree
+    `tree`'s, for PYTHONPATH: the installed interpreter then imports that tree's packages by their names."""
+    pkgs.mkdir()
+    for name, sub in (("rtcpy", "rtcpy"), ("rtcpy_components", "components"), ("rtcpy_idl", "idl_types")):
+        (pkgs / name).symlink_to(Path(tree).resolve() / sub)
+    return str(pkgs)
+
+
 def run(tree: Path | None, out: Path) -> dict[str, Any]:
     """One run to the goal (this tree when `tree` is None); what it said and wrote."""
     env = dict(os.environ, RTCPY_CONTROL_DIR=str(out / "ctl"))
     if tree is not None:
-        pkgs = out / "pkgs"
-        pkgs.mkdir()
-        for name, sub in (("rtcpy", "rtcpy"), ("rtcpy_components", "components"), ("rtcpy_idl", "idl_types")):
-            (pkgs / name).symlink_to(tree / sub)
-        env["PYTHONPATH"] = str(pkgs)
+        env["PYTHONPATH"] = overlay(tree, out / "pkgs")
     command = [sys.executable, "-m", "rtcpy", "run", str(ROOT / "systems" / "avoid.yaml"), "--clock", "virtual",
                "--until", "goal", "--duration", "300", "--headless", "--report", str(out / "report")]  # fmt: skip
     done = subprocess.run(command, env=env, capture_output=True, text=True, cwd=out)

@@ -5,6 +5,10 @@ the goal (speed-up, and CPU per cycle: the run's CPU less that of a run that sto
 and the simulator's ray casting (one UTM-30LX scan, 1081 beams) in forests of 1, 100 and 10,000 posts, against
 all pairs. BENCH_SYSTEM_SECONDS sets the real-time run's length (20 s).
 
+BENCH_SYSTEM_REFERENCE=DIR (a source tree: a checkout or `git archive` of main) runs the virtual-clock rows of
+that tree too, interleaved with this tree's (BENCH_SYSTEM_ROUNDS rounds, 3; the order alternates), and prints
+each tree's best and median: the machine is shared, so the two are compared in one run, never across runs.
+
 The processes run with their bytecode cached (PYTHONPYCACHEPREFIX, a directory of the bench's, filled by a
 first run that is not measured), as an installed rtcpy's is: where PYTHONDONTWRITEBYTECODE is set, every start
 would otherwise compile some 60 modules from source, about 0.5 s of CPU that a user's run does not spend."""
@@ -39,12 +43,21 @@ _STOPPED = re.compile(r"stopped \((?P<why>[^)]*)\) after (?P<sim>[\d.]+) s of \w
 _PYCACHE: str | None = None  # the bench's bytecode cache (`_env`)
 
 
-def _env(d: str) -> dict[str, str]:
-    """The environment of a measured process: its own control directory, and bytecode cached as installed."""
+REFERENCE = os.environ.get("BENCH_SYSTEM_REFERENCE")
+ROUNDS = int(os.environ.get("BENCH_SYSTEM_ROUNDS", "3"))
+
+
+def _env(d: str, tree: str | None = None) -> dict[str, str]:
+    """The environment of a measured process: its own control directory, bytecode cached as installed, and
+    the packages of the source tree `tree` first on the path (None: this tree's, as installed)."""
     env = dict(os.environ, RTCPY_CONTROL_DIR=f"{d}/ctl")
     env.pop("PYTHONDONTWRITEBYTECODE", None)
     if _PYCACHE is not None:
         env["PYTHONPYCACHEPREFIX"] = _PYCACHE
+    if tree is not None:
+        from .same_run import overlay
+
+        env["PYTHONPATH"] = overlay(Path(tree), Path(d) / "pkgs")
     return env
 
 
@@ -126,18 +139,39 @@ def real_time(seconds: float) -> dict[str, Any]:
     return {"cpu_s": cpu, "ready_s": ready, "verb_s": min(verbs), "stats": stats, **_stopped(err.decode())}
 
 
-def virtual() -> dict[str, Any]:
-    """The default world to the goal on the virtual clock, and a run that stops at once (start-up, stop)."""
+def virtual(tree: str | None = None) -> dict[str, Any]:
+    """The default world to the goal on the virtual clock, and a run that stops at once (start-up, stop), of
+    this tree (or of the source tree `tree`)."""
     out = {}
     for name, args in (("base", ("--duration", "0.001")), ("goal", ("--until", "goal", "--duration", "300"))):
         with tempfile.TemporaryDirectory() as d:
-            env = _env(d)
+            env = _env(d, tree)
             before = _children_cpu()
             done = subprocess.run(_command(d, "--clock", "virtual", *args), env=env, capture_output=True, check=True)
             out[name] = {"cpu_s": _children_cpu() - before, **_stopped(done.stderr.decode())}
     goal, base = out["goal"], out["base"]
     cycles = goal["sim_s"] * RATE
     return {**goal, "cycle_cpu_ms": 1e3 * (goal["cpu_s"] - base["cpu_s"]) / cycles, "startup_cpu_s": base["cpu_s"]}
+
+
+def _side_by_side(reference: str) -> dict[str, Any]:
+    """`virtual()` of this tree and of `reference`, ROUNDS times each, interleaved (ABBA...); both trees' best
+    and median CPU per cycle and speed-up printed; this tree's best run returned."""
+    virtual(reference)  # not measured: fills the bytecode cache with the reference's modules, as `_warm_up`
+    runs: dict[str, list[dict[str, Any]]] = {"this tree": [], "reference": []}
+    for i in range(ROUNDS):
+        order = ("this tree", "reference") if i % 2 == 0 else ("reference", "this tree")
+        for name in order:
+            runs[name].append(virtual(None if name == "this tree" else reference))
+    for name, rs in runs.items():
+        cpu = sorted(r["cycle_cpu_ms"] for r in rs)
+        speed = sorted(r["sim_s"] / r["wall_s"] for r in rs)
+        print(
+            f"  {name:<9}: {cpu[0]:.3f} ms of CPU per cycle at best, {cpu[len(cpu) // 2]:.3f} median; "
+            f"{speed[-1]:.1f}× real time at best, {speed[len(speed) // 2]:.1f}× median ({len(rs)} runs, "
+            f"{rs[0]['sim_s']:.2f} s simulated)"
+        )
+    return min(runs["this tree"], key=lambda r: r["cycle_cpu_ms"])
 
 
 def _all_pairs(w: World, origin: tuple[float, float], angles: np.ndarray, max_range: float) -> np.ndarray:
@@ -198,7 +232,7 @@ def _run() -> dict[str, float]:
         f"p99 {ji['p99'] * 1e3:.3f} max {ji['max'] * 1e3:.3f} ms"
     )
     print("system: the default world to the goal on the virtual clock")
-    v = virtual()
+    v = virtual() if REFERENCE is None else _side_by_side(REFERENCE)
     print(
         f"  {v['sim_s']:.1f} s simulated in {v['wall_s']:.2f} s wall: {v['sim_s'] / v['wall_s']:.1f}× real time "
         f"(stopped by {v['why']}); process CPU {v['cpu_s']:.2f} s, of which {v['startup_cpu_s']:.2f} s start-up "
