@@ -16,6 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import rtcpy_components.obstacle_monitor as om
+from rtcpy_components.hokuyo import scip
 from rtcpy_components.hokuyo.simulated import UTM_30LX, SimulatedURG
 from rtcpy_components.simulator import NO_ECHO, Simulator, _scan_key
 from rtcpy_components.world import World, load_world
@@ -274,3 +275,20 @@ def test_the_monitor_decides_as_when_it_computed_every_cycle(scenes, keep) -> No
                 assert a == b and np.array_equal([fast.s_free], [fresh.s_free], equal_nan=True)
     changes = sum(1 for k, key in enumerate(fresh.asked) if k == 0 or key != fresh.asked[k - 1])
     assert calls[0] == changes
+
+
+# -- SCIP decoding ---------------------------------------------------------------------------------------------
+def decode_by_product(data: bytes, width: int) -> np.ndarray:
+    """`scip.decode` of data longer than a time stamp as it was: Σ digit_i · 64^(width − 1 − i), a product."""
+    six = np.frombuffer(data, dtype=np.uint8) - np.uint8(0x30)
+    weights = np.array([64 ** (width - 1 - i) for i in range(width)], dtype=np.int32)
+    return six.reshape(-1, width) @ weights
+
+
+@settings(max_examples=300, deadline=None)
+@given(width=st.integers(1, 5), digits=st.lists(st.integers(0, 63), min_size=9, max_size=4000))
+def test_decoding_by_shifts_is_the_product_bit_for_bit(width, digits) -> None:
+    digits = digits[: len(digits) - len(digits) % width] or [0] * width * 9
+    data = bytes(d + 0x30 for d in digits)
+    ours, product = scip.decode(data, width), decode_by_product(data, width)
+    assert ours.dtype == product.dtype == np.int32 and np.array_equal(ours, product)

@@ -160,17 +160,19 @@ def decode(data: bytes, width: int) -> np.ndarray:
     if six.max() > 0x3F:
         raise FrameError("data character outside 0x30..0x6F")
     digits = six.reshape(-1, width)
-    weights = _DIGIT_WEIGHTS.get(width)
-    if weights is not None:  # Σ digit_i · 64^(width − 1 − i) in one product: the shifts and ORs, exact in int32
-        return digits @ weights
+    if width <= 5:
+        # 30 bits at most: int32, by Horner's rule in place, v = (v << 6) | digit_i. The same integers as
+        # Σ digit_i · 64^(width − 1 − i) by a matrix product, which numpy runs as a plain loop for integers:
+        # 1.4× the time of these 2·(width − 1) passes on a 1081-step scan.
+        value = digits[:, 0].astype(np.int32)
+        for i in range(1, width):
+            value <<= 6
+            value |= digits[:, i]
+        return value
     value = digits[:, 0].astype(np.int64) << 6 * (width - 1)  # wider than SCIP's 4 characters: int64
     for i in range(1, width):
         value |= digits[:, i].astype(np.int64) << 6 * (width - 1 - i)
     return value
-
-
-#: the place values of 1 to 5 characters (5 are 30 bits: every value fits int32, the type decode returns)
-_DIGIT_WEIGHTS = {w: np.array([64 ** (w - 1 - i) for i in range(w)], dtype=np.int32) for w in range(1, 6)}
 
 
 def encode(values: np.ndarray | list[int], width: int) -> bytes:
