@@ -211,7 +211,7 @@ class MonitorStateMachine:
     def _lengths_of(self, vx: float, va: float, obstacles: np.ndarray, radii: tuple[float, ...]) -> Any:
         """`free_arc_length_radii`, given again when the command (its bits), the radii and the obstacles (their
         bytes) are those of the last call: a robot standing before a still world gets the same command and the
-        same circles every cycle (17 % of the default run's); comparing 2–3 KiB costs ~1 µs of the ~40 µs."""
+        same circles every cycle (196 of the default run's 1606); comparing 2–3 KiB costs ~1 µs of the ~40 µs."""
         key = (struct.pack("2d", vx, va), radii, obstacles.dtype.str, obstacles.shape, obstacles.tobytes())
         last = self._last_lengths
         if last is not None and last[0] == key:

@@ -470,7 +470,7 @@ class Simulator(DataFlowComponent):
         """The URG's ranges [mm] at loop time t: the world ray-cast from the robot's pose (module docstring).
         A scan at the very same pose (x, y, θ bit for bit) among movers at the very same places, by the same
         sensor model, is the same array (the cast is a function of these alone: the walls, boxes and posts do
-        not move), so it is cast once and reused while the robot stands (17 % of the default run's scans);
+        not move), so it is cast once and reused while the robot stands (189 of the default run's 1607 scans);
         read-only, as it is shared."""
         run = self._run
         p = MODELS[self.config.urg_model].params

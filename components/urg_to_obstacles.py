@@ -538,7 +538,7 @@ class Urg_to_Obstacles(DataFlowComponent):
     def _obstacles_reused(self, ranges_mm: Any, geometry: ScanGeometry, dmin: int) -> np.ndarray:
         """`obstacles_for`, reused when the scan's values are those of the last scan bit for bit and nothing it
         depends on changed (the geometry, the bound, the configuration): a robot standing before a still world
-        sends the same scan again (17 % of the default run's scans). The comparison (the values' bytes, ~1 µs)
+        sends the same scan again (186 of the default run's 1604 scans). The comparison (the values' bytes, ~1 µs)
         costs a fraction of the computation (~60 µs). The list is only read (`TimedObstacles.from_xyr` copies)."""
         c = self.config
         data = np.asarray(ranges_mm)
