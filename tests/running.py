@@ -12,7 +12,6 @@ import os
 import re
 import signal
 import subprocess
-import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -20,6 +19,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from rtcpy._front.client import ControlError, request, socket_path
+
+from . import zygote
 
 ROOT = Path(__file__).resolve().parents[1]
 START = 60.0  # [s] of real time for the system to answer (a loaded CI machine)
@@ -67,7 +68,7 @@ def running_system(system: Path, ctl: Path, *args: str) -> Iterator[Running]:
     """`rtcpy run SYSTEM --headless ARGS` with control directory `ctl`, until the block ends (module docstring)."""
     env = child_env(ctl)
     p = subprocess.Popen(
-        [sys.executable, "-m", "rtcpy", "run", str(system), "--headless", *args],
+        zygote.command("run", str(system), "--headless", *args),
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,

@@ -19,6 +19,7 @@ import pytest
 from rtcpy import DataFlowComponent
 from rtcpy._front import client
 
+from . import zygote
 from .conftest import ROOT
 
 EXAMPLE = ROOT / "systems" / "examples" / "pipeline.yaml"
@@ -54,7 +55,7 @@ def delivered(sock: Path) -> int:
 def running_system(tmp_path: Path):
     env = dict(os.environ, RTCPY_CONTROL_DIR=str(tmp_path / "ctl"))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "rtcpy", "run", str(EXAMPLE), "--headless"],
+        zygote.command("run", str(EXAMPLE), "--headless"),
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -192,7 +193,7 @@ def test_several_systems_need_system_name(running_system, tmp_path) -> None:
     other.write_text(EXAMPLE.read_text().replace("name: pipeline", "name: pipeline2"))
     (tmp_path / "scaler.conf").write_text((EXAMPLE.parent / "scaler.conf").read_text())
     proc = subprocess.Popen(
-        [sys.executable, "-m", "rtcpy", "run", str(other), "--headless"],
+        zygote.command("run", str(other), "--headless"),
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -228,7 +229,7 @@ class FailsToInitialize(DataFlowComponent):
 
 # -- issue 8 §3, issue 9 §4-§5 against real processes -------------------------------------------------------
 def fds(proc: subprocess.Popen[str]) -> int:
-    return len(os.listdir(f"/proc/{proc.pid}/fd"))
+    return len(os.listdir(f"/proc/{zygote.pid_of(proc)}/fd"))  # the run itself (tests/zygote.py)
 
 
 def observers(env: dict[str, str], instance: str, port: str) -> int:

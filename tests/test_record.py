@@ -32,6 +32,7 @@ from rtcpy.record.info import RecordingError, format_info, info, read_messages
 from rtcpy.record.recorder import McapSink, Recorder, RecorderError
 from rtcpy_idl import IIS, RTC
 
+from . import zygote
 from .running import child_env, running_system
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -497,14 +498,14 @@ def test_a_killed_recorder_leaves_a_file_readers_open(tmp_path: Path) -> None:
     """SIGKILL mid-run of the system and its writer process: no footer, no summary; info and the reader get
     every message up to the last flushed chunk (the writer flushes at least every second)."""
     path = tmp_path / "killed.mcap"
-    cmd = [sys.executable, "-m", "rtcpy", "run", str(PIPELINE), "--headless", "--record", str(path)]
+    cmd = zygote.command("run", str(PIPELINE), "--headless", "--record", str(path))
     p = subprocess.Popen(cmd, env=_env(tmp_path), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline and _messages_so_far(path) < 10:
             time.sleep(0.3)
     finally:
-        writers = _children(p.pid) if p.poll() is None else []
+        writers = _children(zygote.pid_of(p)) if p.poll() is None else []
         for pid in writers:  # the writer first: the system's death alone lets it finish the file
             os.kill(pid, signal.SIGKILL)
         p.send_signal(signal.SIGKILL)

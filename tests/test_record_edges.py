@@ -7,7 +7,6 @@ import itertools
 import json
 import os
 import subprocess
-import sys
 import unicodedata
 from pathlib import Path
 from typing import Any
@@ -25,6 +24,8 @@ from rtcpy.record import info as recording_info
 from rtcpy.record.info import format_info, info, read_messages
 from rtcpy.record.report import recorded_report
 
+from . import zygote
+
 ROOT = Path(__file__).resolve().parents[1]
 AVOID = ROOT / "systems" / "avoid.yaml"
 SCAN = "LRFCapture_URG0.RangeData"
@@ -34,7 +35,7 @@ REMOTE_CLOCK = "real (recorded through the control socket)"  # what `rtcpy recor
 
 def rtcpy(*args: str, tmp: Path, ok: bool = True) -> subprocess.CompletedProcess[str]:
     env = {**os.environ, "PYTHONPATH": str(ROOT), "RTCPY_CONTROL_DIR": str(tmp)}
-    r = subprocess.run([sys.executable, "-m", "rtcpy", *args], env=env, capture_output=True, text=True, timeout=120)
+    r = subprocess.run(zygote.command(*args), env=env, capture_output=True, text=True, timeout=120)
     if ok:
         assert r.returncode == 0, r.stderr[-3000:]
     return r

@@ -18,6 +18,8 @@ from rtcpy.record import schema
 from rtcpy.record.info import info, read_messages
 from rtcpy_idl import IIS, RTC
 
+from . import zygote
+
 ROOT = Path(__file__).resolve().parents[1]
 AVOID = ROOT / "systems" / "avoid.yaml"
 PIPELINE = ROOT / "systems" / "examples" / "pipeline.yaml"
@@ -26,7 +28,7 @@ INPUTS = ["LRFCapture_URG0.RangeData", "PathFollower0.vel"]  # every input of Ur
 
 def rtcpy(*args: str, tmp: Path) -> subprocess.CompletedProcess[str]:
     env = {**os.environ, "PYTHONPATH": str(ROOT), "RTCPY_CONTROL_DIR": str(tmp)}
-    r = subprocess.run([sys.executable, "-m", "rtcpy", *args], env=env, capture_output=True, text=True, timeout=300)
+    r = subprocess.run(zygote.command(*args), env=env, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
     return r
 

@@ -30,6 +30,7 @@ from rtcpy.record.info import info, read_messages
 from rtcpy.record.recorder import EncodeBudget, McapSink, Pacer, Recorder, RecorderError
 from rtcpy_idl import RTC
 
+from . import zygote
 from .running import child_env
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -310,7 +311,7 @@ def test_a_run_whose_writer_is_killed_says_so_and_exits_1(tmp_path: Path) -> Non
     """`rtcpy run --record` with its writer process killed mid-run: said at once, the run goes on, and it
     ends with one line on what was lost and exit status 1 (never a silent stop of the recording)."""
     path = tmp_path / "run.mcap"
-    cmd = [sys.executable, "-m", "rtcpy", "run", str(PIPELINE), "--headless", "--duration", "4", "--record", str(path)]
+    cmd = zygote.command("run", str(PIPELINE), "--headless", "--duration", "4", "--record", str(path))
     p = subprocess.Popen(
         cmd, env=child_env(tmp_path / "ctl"), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
     )
@@ -321,7 +322,7 @@ def test_a_run_whose_writer_is_killed_says_so_and_exits_1(tmp_path: Path) -> Non
             head.append(line)
             if "started:" in line:
                 break
-        writer = _writer_of(p.pid)
+        writer = _writer_of(zygote.pid_of(p))
         assert writer is not None, "the recording has a writer process"
         os.kill(writer, signal.SIGKILL)
         _, err = p.communicate(timeout=60)

@@ -21,6 +21,8 @@ from typing import Any
 
 import pytest
 
+from .. import zygote
+
 ROOT = Path(__file__).resolve().parents[2]
 
 # rtshell-aist 4.2.10 calls inspect.getargspec, gone in Python 3.11: the one-line alias, for the tests only.
@@ -183,7 +185,7 @@ class RunProcess:
         self.lines: list[str] = []
         self._new: queue.Queue[str] = queue.Queue()
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "rtcpy", "run", "--headless", str(file)],
+            zygote.command("run", "--headless", str(file)),
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
             text=True,

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import pytest
 
+from .. import zygote
 from ..conftest import free_port, require_corba
 from .conftest import ROOT
 
@@ -56,7 +57,8 @@ def run_split(tmp_path: Path, sensor: Path, control: Path, prefix: tuple[list[st
     that it writes its report. Asserts the goal, no collision, and the avoidance: the sensor side's robot stopped
     for the box and the control side's monitor went through AVOID."""
     env = dict(os.environ, RTCPY_CONTROL_DIR=str(tmp_path / "ctl"))
-    common = [sys.executable, "-m", "rtcpy", "run", "--headless"]
+    netns = bool(prefix[0] or prefix[1])  # a forked child would live in the zygote's namespace: those start cold
+    common = zygote.cold("run", "--headless") if netns else zygote.command("run", "--headless")
     sensor_proc = subprocess.Popen(
         [
             *prefix[0],

@@ -12,6 +12,7 @@ from typing import Any
 
 import pytest
 
+from .. import zygote
 from ..conftest import free_port, require_corba
 from .conftest import ROOT, pipeline_file
 
@@ -116,7 +117,7 @@ def test_rtcpy_check_refuses_a_corba_system_on_the_virtual_clock(
 
     f = pipeline_file(tmp_path, "corbacheck", "127.0.0.1:2809")
     p = subprocess.run(
-        [sys.executable, "-m", "rtcpy", "run", "--headless", "--duration", "1", "--clock", "virtual", str(f)],
+        zygote.command("run", "--headless", "--duration", "1", "--clock", "virtual", str(f)),
         capture_output=True, text=True, timeout=60, cwd=ROOT,
     )  # fmt: skip
     assert p.returncode == 2, p.stderr
@@ -157,6 +158,6 @@ def test_rtcryo_then_rtresurrect_and_rtstart_after_a_restart(
 
 def test_an_endpoint_this_host_lacks_ends_the_run_with_one_line(tmp_path: Path) -> None:
     f = pipeline_file(tmp_path, "corbabadep", "127.0.0.1:1", ", endpoint: 192.0.2.1")  # TEST-NET-1: not ours
-    p = subprocess.run([sys.executable, "-m", "rtcpy", "run", "--headless", str(f)], capture_output=True, text=True,
+    p = subprocess.run(zygote.command("run", "--headless", str(f)), capture_output=True, text=True,
                        timeout=60, cwd=ROOT)
     assert p.returncode == 1 and "the CORBA front end could not start: INITIALIZE" in p.stderr, p.stderr

@@ -1,0 +1,131 @@
+"""tests/zygote.py: a child forked from the zygote ends, signals and inherits as a cold `python -m rtcpy` does
+(the tests that start their `rtcpy run` through it rely on that), and a client killed outright leaves no child."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from . import zygote
+from .conftest import ROOT
+
+PIPELINE = ROOT / "systems" / "examples" / "pipeline.yaml"
+
+
+@pytest.fixture(scope="module")
+def forked() -> Iterator[zygote.Zygote]:
+    z = zygote.Zygote()
+    yield z
+    z.stop()
+
+
+def test_exit_status_output_environment_and_directory_are_the_childs(forked: zygote.Zygote, tmp_path: Path) -> None:
+    """A 1 s virtual run: the same exit status and stderr as cold, its report in the directory it was given,
+    and an unknown file refused with the same message and status."""
+    env = dict(os.environ, RTCPY_CONTROL_DIR=str(tmp_path / "ctl"))
+    args = ("run", str(PIPELINE), "--headless", "--clock", "virtual", "--duration", "1", "--report", "rep")
+    results = []
+    for i, cmd in enumerate((forked.command(*args), zygote.cold(*args))):
+        (tmp_path / str(i)).mkdir()
+        r = subprocess.run(cmd, cwd=tmp_path / str(i), env=env, capture_output=True, text=True, timeout=60)
+        assert r.returncode == 0, r.stderr
+        assert (tmp_path / str(i) / "rep" / "report.json").is_file()  # the child's working directory
+        results.append(r)
+    assert results[0].stderr.count("stopped (duration)") == results[1].stderr.count("stopped (duration)") == 1
+    bad = ("run", str(tmp_path / "none.yaml"), "--headless")
+    codes = [subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=60) for cmd in
+             (forked.command(*bad), zygote.cold(*bad))]  # fmt: skip
+    assert codes[0].returncode == codes[1].returncode != 0
+    assert codes[0].stderr == codes[1].stderr
+
+
+def test_the_environment_reaches_the_child(forked: zygote.Zygote, tmp_path: Path) -> None:
+    """The client's environment is the child's (not the zygote's): a control directory only the client has."""
+    ctl = tmp_path / "only-here"
+    env = dict(os.environ, RTCPY_CONTROL_DIR=str(ctl))
+    p = subprocess.Popen(forked.command("run", str(PIPELINE), "--headless"), env=env, stderr=subprocess.PIPE,
+                         text=True)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while not (ctl / "pipeline.sock").exists():
+            assert p.poll() is None and time.monotonic() < deadline
+            time.sleep(0.02)
+    finally:
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=30)
+    assert p.returncode == 0 and "stopped (sigint)" in err, err  # SIGINT forwarded: the run's own clean stop
+
+
+def test_a_killed_client_takes_its_child_with_it(forked: zygote.Zygote, tmp_path: Path) -> None:
+    """SIGKILL of the client (what Popen.kill does) ends the forked run too: nothing keeps running."""
+    ctl = tmp_path / "ctl"
+    env = dict(os.environ, RTCPY_CONTROL_DIR=str(ctl))
+    p = subprocess.Popen(forked.command("run", str(PIPELINE), "--headless"), env=env, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    while not (ctl / "pipeline.sock").exists():
+        assert p.poll() is None and time.monotonic() < deadline
+        time.sleep(0.02)
+    child = int(subprocess.check_output(["pgrep", "-P", str(forked.process.pid)], text=True).split()[0])
+    p.kill()
+    assert p.wait(10) == -signal.SIGKILL
+    deadline = time.monotonic() + 10
+    while _alive(child):
+        assert time.monotonic() < deadline, f"the forked run {child} outlived its client"
+        time.sleep(0.02)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_a_child_killed_by_a_signal_ends_its_client_by_that_signal(forked: zygote.Zygote, tmp_path: Path) -> None:
+    """The wait status comes back whole: a run that dies of SIGTERM's default (no handler yet) or is sent
+    SIGUSR1 ends its client with -SIGUSR1, as a cold child's returncode would be."""
+    env = dict(os.environ, RTCPY_CONTROL_DIR=str(tmp_path / "ctl"))
+    p = subprocess.Popen(forked.command("run", str(PIPELINE), "--headless"), env=env, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    while not (tmp_path / "ctl" / "pipeline.sock").exists():
+        assert p.poll() is None and time.monotonic() < deadline
+        time.sleep(0.02)
+    p.send_signal(signal.SIGUSR1)
+    assert p.wait(30) == -signal.SIGUSR1
+
+
+@pytest.mark.parametrize("body", [b"not json", b'{"kind": "sh", "argv": [], "env": {}, "cwd": "/"}',
+                                  b'{"kind": "rtcpy", "argv": "run", "env": {}, "cwd": "/"}'])  # fmt: skip
+def test_a_malformed_request_is_refused_and_the_zygote_serves_on(forked: zygote.Zygote, body: bytes) -> None:
+    """A request that is not JSON, names another kind, or has the wrong types forks nothing."""
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
+        s.connect(str(forked.socket))
+        socket.send_fds(s, [struct.pack(">I", len(body)) + body], [0, 1, 2])
+        s.settimeout(10)
+        assert s.recv(64) == b""  # closed without a `pid` line
+    r = subprocess.run(forked.command("run", "--help"), capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and "usage: rtcpy run" in r.stdout
+
+
+def test_an_oversized_request_is_refused(forked: zygote.Zygote) -> None:
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
+        s.connect(str(forked.socket))
+        socket.send_fds(s, [struct.pack(">I", zygote.MAX_REQUEST + 1)], [0, 1, 2])
+        s.settimeout(10)
+        assert s.recv(64) == b""
+
+
+def test_only_run_and_play_are_forked_and_the_switch_turns_it_off(monkeypatch: pytest.MonkeyPatch) -> None:
+    assert zygote.command("ls") == [sys.executable, "-m", "rtcpy", "ls"]
+    monkeypatch.setenv(zygote.ENV_SWITCH, "0")
+    assert zygote.command("run", "x.yaml") == [sys.executable, "-m", "rtcpy", "run", "x.yaml"]
