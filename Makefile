@@ -41,11 +41,14 @@ lint-installed:
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy -p rtcpy -p rtcpy_idl -p rtcpy_components
 
-# Two test processes fed one test at a time, longest first; the tests of a module fixture stay together
-# (tests/conftest.py marks their group). The durations of the run order the next one (.pytest_cache).
+# Three test processes on this two-core machine, fed one test at a time, longest first; the tests of a module
+# fixture stay together (tests/conftest.py marks their group). The real-time tests (CORBA peers, ptys, runs to
+# the goal on the real clock) spend most of their time waiting: a third process fills that idle core time.
+# The durations of the run order the next one (.pytest_cache).
 # The lint runs beside the tests (mypy's cold run is ~7 s of one core, which the tests' real-time waits leave
 # idle); its output comes after theirs, and `make test` fails if either fails (the tests' exit status first).
-PYTEST := $(PY) -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder
+PYTEST := $(PY) -m pytest -q -n $(TEST_PROCESSES) --dist loadgroup --no-loadscope-reorder
+TEST_PROCESSES ?= 3
 test: $(VENV)/.installed-test
 	@log=$$(mktemp); trap 'rm -f "$$log"' EXIT; \
 	$(MAKE) --no-print-directory lint-installed >"$$log" 2>&1 & lint=$$!; \
