@@ -103,11 +103,11 @@ def name_server(corba: Any) -> Any:
     server.stop()
 
 
-# --- the two test processes of `make test` (pytest -n 2 --dist loadgroup --no-loadscope-reorder) ---------------
+# --- the test processes of `make test` (pytest -n 3 --dist loadgroup --no-loadscope-reorder) -------------------
 # xdist's loadgroup hands out one test at a time, except the tests of a group, which go to one process together.
 # A test that uses a fixture computed once per module (or class, or package) is put in its module's group, so
 # that fixture is computed once, not once per process. The work is handed out longest first (LPT, list
-# scheduling: the last test to start is a short one, so the two processes finish within about one short test
+# scheduling: the last test to start is a short one, so the processes finish within about one short test
 # of each other): a test's expected cost is its setup + call + teardown time [s] in the last run on this
 # machine (pytest's cache), else in tests/durations.json (for a fresh clone: the tests of 1 s or more of one
 # loaded run; only their order matters; refresh it from .pytest_cache/v/rtcpy/durations), else UNKNOWN_DURATION.
@@ -227,7 +227,8 @@ _UNTRACKED = pytest.StashKey[set[str]]()
 # Each process appends one JSON line per test to DIR/<run>-<worker>.jsonl: wall [s] from setup to teardown, the CPU
 # [s] (user + sys) of the test process (every thread) and of the children it reaped in that time (the `rtcpy
 # run`, omniNames and peer processes it started: counted when waited for, so a module fixture's child lands
-# on the test whose teardown stops it), and idle = wall - CPU (real-time waits, or the other core's work).
+# on the test whose teardown stops it; an `rtcpy run` forked from the test zygote, tests/zygote.py, is counted
+# when the zygote reaps it), and idle = wall - CPU (real-time waits, or the other cores' work).
 # The controller prints the totals per module at the end; `python -m tests.profile DIR` prints them again.
 
 PROFILE_ENV = "RTCPY_PROFILE"
@@ -247,10 +248,13 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> 
     if not directory:
         yield
         return
-    t0, s0, c0 = time.monotonic(), _cpu(resource.RUSAGE_SELF), _cpu(resource.RUSAGE_CHILDREN)
+    from . import zygote
+
+    t0, s0, c0 = time.monotonic(), _cpu(resource.RUSAGE_SELF), _cpu(resource.RUSAGE_CHILDREN) + zygote.forked_cpu()
     yield
     wall = time.monotonic() - t0
-    own, children = _cpu(resource.RUSAGE_SELF) - s0, _cpu(resource.RUSAGE_CHILDREN) - c0
+    own = _cpu(resource.RUSAGE_SELF) - s0
+    children = _cpu(resource.RUSAGE_CHILDREN) + zygote.forked_cpu() - c0
     worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
     line = {"id": item.nodeid, "wall": round(wall, 4), "self": round(own, 4), "children": round(children, 4)}
     Path(directory).mkdir(parents=True, exist_ok=True)

@@ -223,8 +223,9 @@ def _from_client(child: _Child) -> None:
 
 def _reap(sel: selectors.BaseSelector, children: dict[int, _Child], child: _Child) -> None:
     """The child ended: its wait status to the client, and it is forgotten."""
-    _, status = os.waitpid(child.pid, 0)
+    _, status, usage = os.wait4(child.pid, 0)
     child.status = status
+    _add_forked_cpu(child.record.parent, usage.ru_utime + usage.ru_stime)
     with contextlib.suppress(OSError):
         child.conn.sendall(f"exit {status}\n".encode())
     for f in (child.conn, child.pidfd):
@@ -233,6 +234,20 @@ def _reap(sel: selectors.BaseSelector, children: dict[int, _Child], child: _Chil
     os.close(child.pidfd)
     child.record.unlink(missing_ok=True)
     del children[child.pidfd]
+
+
+def _add_forked_cpu(directory: Path, seconds: float) -> None:
+    """Add a reaped child's CPU [s] to the zygote's running total in DIRECTORY/forked-cpu (replaced whole), so
+    the suite's profile (tests/conftest.py) counts a forked run on the test that waited for it, as it counts
+    a cold child reaped by the test process itself."""
+    total = directory / "forked-cpu"
+    try:
+        before = float(total.read_text())
+    except (OSError, ValueError):
+        before = 0.0
+    fresh = directory / "forked-cpu.new"
+    fresh.write_text(repr(before + seconds))
+    fresh.replace(total)
 
 
 def run_request(request: dict[str, Any]) -> None:
@@ -286,6 +301,16 @@ class Zygote:
 
 
 _zygote: Zygote | None = None
+
+
+def forked_cpu() -> float:
+    """[s] user + sys CPU of every child this process's zygote has forked and reaped so far (0 without one)."""
+    if _zygote is None:
+        return 0.0
+    try:
+        return float(Path(_zygote.socket.parent, "forked-cpu").read_text())
+    except (OSError, ValueError):
+        return 0.0
 
 
 def pid_of(process: subprocess.Popen[Any]) -> int:
