@@ -47,8 +47,8 @@ lint-installed:
 # The durations of the run order the next one (.pytest_cache).
 # The lint runs beside the tests (mypy's cold run is ~7 s of one core, which the tests' real-time waits leave
 # idle); its output comes after theirs, and `make test` fails if either fails (the tests' exit status first).
-PYTEST := $(PY) -m pytest -q -n $(TEST_PROCESSES) --dist loadgroup --no-loadscope-reorder
 TEST_PROCESSES ?= 3
+PYTEST := $(PY) -m pytest -q -n $(TEST_PROCESSES) --dist loadgroup --no-loadscope-reorder
 test: $(VENV)/.installed-test
 	@log=$$(mktemp); trap 'rm -f "$$log"' EXIT; \
 	$(MAKE) --no-print-directory lint-installed >"$$log" 2>&1 & lint=$$!; \
