@@ -17,6 +17,7 @@ from rtcpy._front import client
 from rtcpy.cli import _parser, _values_positional, main
 from rtcpy_idl import RTC
 
+from . import zygote
 from .conftest import ROOT
 
 EXAMPLE = ROOT / "systems" / "examples" / "pipeline.yaml"
@@ -25,7 +26,7 @@ HEAVY = ("numpy", "pydantic", "yaml", "rich", "matplotlib", "rtcpy._core.compone
 
 def rtcpy(*args: str, cwd: Path | None = None, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "rtcpy", *args],
+        zygote.command(*args),  # `run` forked from the test zygote, every other verb cold (tests/zygote.py)
         capture_output=True,
         text=True,
         timeout=60,

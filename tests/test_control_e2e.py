@@ -26,7 +26,7 @@ EXAMPLE = ROOT / "systems" / "examples" / "pipeline.yaml"
 
 
 def rtcpy(*args: str, env: dict[str, str], check: bool = True) -> subprocess.CompletedProcess[str]:
-    r = subprocess.run([sys.executable, "-m", "rtcpy", *args], capture_output=True, text=True, env=env, timeout=30)
+    r = subprocess.run(zygote.command(*args), capture_output=True, text=True, env=env, timeout=30)  # run: forked
     if check and r.returncode != 0:
         raise AssertionError(f"rtcpy {' '.join(args)} failed ({r.returncode}): {r.stderr}")
     return r
