@@ -129,3 +129,35 @@ def test_only_run_and_play_are_forked_and_the_switch_turns_it_off(monkeypatch: p
     assert zygote.command("ls") == [sys.executable, "-m", "rtcpy", "ls"]
     monkeypatch.setenv(zygote.ENV_SWITCH, "0")
     assert zygote.command("run", "x.yaml") == [sys.executable, "-m", "rtcpy", "run", "x.yaml"]
+
+
+
+def _ignored_in_child(forked: zygote.Zygote, tmp_path: Path, ignore: bool) -> int:
+    """The SigIgn mask of a forked `rtcpy run` whose client started with SIGQUIT ignored or at its default."""
+
+    def pre() -> None:
+        signal.signal(signal.SIGQUIT, signal.SIG_IGN if ignore else signal.SIG_DFL)
+
+    ctl = tmp_path / str(ignore)
+    env = dict(os.environ, RTCPY_CONTROL_DIR=str(ctl))
+    p = subprocess.Popen(forked.command("run", str(PIPELINE), "--headless"), env=env, stderr=subprocess.DEVNULL,
+                         preexec_fn=pre)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while not (ctl / "pipeline.sock").exists():
+            assert p.poll() is None and time.monotonic() < deadline
+            time.sleep(0.02)
+        child = int(subprocess.check_output(["pgrep", "-P", str(forked.process.pid)], text=True).split()[0])
+        status = Path(f"/proc/{child}/status").read_text()
+        return int(next(line.split()[1] for line in status.splitlines() if line.startswith("SigIgn:")), 16)
+    finally:
+        p.send_signal(signal.SIGINT)
+        p.wait(30)
+
+
+def test_signals_the_client_inherited_ignored_are_ignored_in_the_child(forked: zygote.Zygote, tmp_path: Path) -> None:
+    """A shell's background job starts with SIGINT and SIGQUIT ignored, and a cold interpreter keeps that (it
+    installs its KeyboardInterrupt handler only over the default): the forked child gets the same."""
+    bit = 1 << (signal.SIGQUIT - 1)
+    assert _ignored_in_child(forked, tmp_path, ignore=True) & bit
+    assert not _ignored_in_child(forked, tmp_path, ignore=False) & bit

@@ -10,8 +10,9 @@ normal exit (atexit handlers, non-daemon threads joined, an uncaught KeyboardInt
 What the test holds is a small client process (`python -S tests/zygote_client.py`, ~0.01 s of CPU) standing
 for the child: it hands its fds 0, 1, 2 over the zygote's Unix socket (SCM_RIGHTS), forwards the signals it
 gets (SIGINT, SIGTERM, SIGHUP, SIGQUIT, SIGUSR1, SIGUSR2) and ends as the child ended (its exit status, or
-killed by the same signal), so `subprocess.Popen`'s send_signal/terminate/wait/returncode behave as for a
-cold child. A client killed outright (SIGKILL) closes its connection: the zygote then kills the child.
+killed by the same signal), so `subprocess.Popen`'s send_signal/terminate/wait/returncode behave as for a cold
+child; the signals the client was started with ignored are ignored in the child too (as a cold one inherits).
+A client killed outright (SIGKILL) closes its connection: the zygote then kills the child.
 
 Not in the zygote: an ORB (omniORB is imported, never initialised: each forked child makes its own), threads,
 an event loop. Tests that depend on a cold start (import costs, lazy imports, a broken environment) start
@@ -45,6 +46,7 @@ ENV_SWITCH = "RTCPY_TEST_ZYGOTE"
 MAX_REQUEST = 1 << 20  # [bytes] one request (argv + environment); a longer one is refused
 MAX_CONTROL_LINE = 64  # [bytes] a `signal N` line from a client
 START_TIMEOUT = 60.0  # [s] for the zygote to import everything and listen (a loaded CI machine)
+FORWARDED = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT, signal.SIGUSR1, signal.SIGUSR2)
 KINDS = ("rtcpy",)  # (an rtshell verb forked from this zygote took 0.10 s of CPU, cold 0.06 s: not offered)
 
 
@@ -134,9 +136,12 @@ def _become(request: dict[str, Any], fds: list[int]) -> None:
     os.chdir(request["cwd"])
     os.environ.clear()
     os.environ.update({str(k): str(v) for k, v in request["env"].items()})
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    for signum in (signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT, signal.SIGUSR1, signal.SIGUSR2):
-        signal.signal(signum, signal.SIG_DFL)
+    ignored = {s for s in request.get("ignored", ()) if isinstance(s, int)}
+    for signum in FORWARDED:  # as a fresh interpreter sets them up: inherited SIG_IGN kept, else the default
+        if signum in ignored:
+            signal.signal(signum, signal.SIG_IGN)
+        else:
+            signal.signal(signum, signal.default_int_handler if signum == signal.SIGINT else signal.SIG_DFL)
 
 
 def serve(path: Path) -> dict[str, Any]:

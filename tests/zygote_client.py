@@ -20,7 +20,11 @@ def main() -> None:
     path, kind, argv = sys.argv[1], sys.argv[2], sys.argv[3:]
     conn = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     conn.connect(path)
-    body = json.dumps({"kind": kind, "argv": argv, "env": dict(os.environ), "cwd": os.getcwd()}).encode()
+    # signals this process was started with ignored (a background job of a shell ignores SIGINT and SIGQUIT):
+    # a cold child would have inherited that, so the forked one is given the same
+    ignored = [int(s) for s in FORWARDED if signal.getsignal(s) == signal.SIG_IGN]
+    request = {"kind": kind, "argv": argv, "env": dict(os.environ), "cwd": os.getcwd(), "ignored": ignored}
+    body = json.dumps(request).encode()
     message = struct.pack(">I", len(body)) + body
     sent = socket.send_fds(conn, [message[:65536]], [0, 1, 2])
     conn.sendall(message[sent:])
