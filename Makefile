@@ -16,7 +16,9 @@ LINKED := $(shell find rtcpy components idl_types -type d -not -name __pycache__
 # Every module compiled once here, before the stamp (a __pycache__ folder made later would date the folders
 # after it): with PYTHONDONTWRITEBYTECODE set, as on the CI machines, each process would otherwise compile the
 # framework's ~80 modules from source (0.13-0.2 s of CPU per `rtcpy run`; the tests start hundreds of them).
-COMPILE := $(PY) -m compileall -q -j 0 rtcpy components idl_types build tests bench >/dev/null
+# checked-hash: a module edited later (even within the second, at the same size) is compiled afresh, never run
+# stale; a file that does not compile fails here with its SyntaxError shown.
+COMPILE := $(PY) -m compileall -q -j 0 --invalidation-mode checked-hash rtcpy components idl_types build tests bench
 
 $(VENV)/.installed-run: pyproject.toml $(LINKED) | $(VENV)/bin/python
 	$(PY) -m pip install -q -e . $(EDITABLE)
