@@ -117,6 +117,18 @@ def test_a_killed_writer_is_said_at_once_and_counted(tmp_path: Path, caplog: pyt
     assert c["written"] <= info(path)["messages"] <= 20  # what was acked is in the file
 
 
+def test_a_broken_pipe_names_the_signal_that_ended_the_writer(tmp_path: Path) -> None:
+    """The race behind a load flake: the feeder's write breaks as the writer dies, before the ack thread has its
+    exit status. The feeder's words must name the signal too, not "gone" (said once: the first to fail wins)."""
+    sink = McapSink(tmp_path / "race.mcap", poll=0.01)
+    sink.begin({})
+    os.kill(sink._proc.pid, signal.SIGKILL)
+    assert "killed by signal 9" in sink._writer_gone(BrokenPipeError())
+    assert sink._writer_gone(OSError(28, "No space left on device")) == "No space left on device"
+    with pytest.raises(RecorderError):
+        sink.close()
+
+
 def test_the_writer_refuses_a_frame_beyond_its_bound(tmp_path: Path) -> None:
     """A frame header announcing more than MAX_FRAME bytes: the writer says so and ends (the sink's failure)."""
     from rtcpy.record import _writer

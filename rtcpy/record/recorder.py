@@ -127,6 +127,7 @@ POLL = 0.2  # [s] the feeder thread's look at an empty queue (fewer wake-ups: le
 CLOSE_TIMEOUT = 10.0  # [s] the whole `close`, every wait in it (the writer's kill and reaping included)
 FORCE_GRACE = 0.5  # [s] after `abandon` (a second Ctrl-C), what is left of the close: then the writer is killed
 SEND_POLL = 0.05  # [s] a write to a full pipe looks again this often (at an abandon, at the close's deadline)
+GONE_WAIT = 0.5  # [s] a broken pipe waits this long for the writer's exit status, which names why it ended
 START_TIMEOUT = 10.0  # [s] `begin` waits this long for the writer process to have the start-up metadata on disk
 PIPE_SIZE = 1 << 20  # [bytes] the writer's pipe (Linux's default pipe-max-size); 64 KiB where it cannot be set
 BATCH = 2048  # messages handed to the pipe in one write at most
@@ -146,6 +147,13 @@ CLOSE_LOOK = 2.0  # [s] the closing look at the instances' values (`Recorder.sto
 HIGH_WATER = 0.5  # virtual clock: a queue filled past this share of a bound holds virtual time (`Recorder`)…
 LOW_WATER = 0.25  # …until the feeder has taken it below this share
 BACKPRESSURE_TIMEOUT = 30.0  # [s] the longest one hold waits for the writer: then data are dropped (counted)
+
+
+def _ended(code: int) -> str:
+    """The writer's exit status in words: killed by a signal (negative) or ended with a status."""
+    if code < 0:
+        return f"the writer process was killed by signal {-code}"
+    return f"the writer process ended with status {code}"
 
 
 class McapSink:
@@ -334,9 +342,7 @@ class McapSink:
                 self._fail(str(msg["error"]), str(msg.get("at", "a chunk")))
         code = self._proc.wait()
         if not self._closed.is_set():
-            why = f"killed by signal {-code}" if code < 0 else f"ended with status {code}"
-            why = f"the writer process was {why}" if code < 0 else f"the writer process {why}"
-            self._fail(why, "a chunk" if self._begun.is_set() else "start")
+            self._fail(_ended(code), "a chunk" if self._begun.is_set() else "start")
         self._begun.set()
         self._closed.set()
 
@@ -348,7 +354,15 @@ class McapSink:
             self._changes_written += n
 
     def _writer_gone(self, e: OSError) -> str:
-        return "the writer process is gone" if isinstance(e, BrokenPipeError) else (e.strerror or str(e))
+        """Why a write to the writer failed. A broken pipe: the writer ended, and its exit status says how. The
+        pipe breaks as the process dies and the status comes a moment later, so it is waited for (GONE_WAIT at
+        most): without it the feeder, first to fail, said "gone" where the ack thread would have named the signal."""
+        if not isinstance(e, BrokenPipeError):
+            return e.strerror or str(e)
+        try:
+            return _ended(self._proc.wait(timeout=GONE_WAIT))
+        except subprocess.TimeoutExpired:
+            return "the writer process is gone"
 
     def _fail(self, why: str, at: str) -> None:
         """The file or the writer failed: said once, at once; from now on every datum counts as lost."""
