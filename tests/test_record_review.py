@@ -127,7 +127,9 @@ def test_a_frame_that_does_not_parse_is_said_and_ends_the_writer(tmp_path: Path,
 async def _record(
     system_file: Path, path: Path, seconds: float, *, stall: float = 0.0, backpressure: bool = True, **options: Any
 ) -> tuple[dict[str, Any], Recorder]:
-    """A virtual-clock run of `seconds` recorded in process; the writer SIGSTOPped for `stall` s of wall time."""
+    """A virtual-clock run of `seconds` recorded in process; the writer SIGSTOPped until virtual time has been
+    held for it (the queue filled while it could not read), or `stall` s of wall time at most: a fixed stall
+    was too short on a loaded machine, where the run made too few data in it to fill the pipe and the queue."""
     system = load_system(system_file)
     service = SystemService(system)
     rec = Recorder(service, path, clock="virtual", **options)
@@ -139,14 +141,23 @@ async def _record(
         assert rec.sink is not None
         pid = rec.sink._proc.pid
         os.kill(pid, signal.SIGSTOP)
-        timer = threading.Timer(stall, os.kill, (pid, signal.SIGCONT))
+        resumed = threading.Event()
+
+        def resume_when_held() -> None:
+            deadline = time.monotonic() + stall
+            while rec.held == 0 and time.monotonic() < deadline and not resumed.wait(0.01):
+                pass
+            os.kill(pid, signal.SIGCONT)
+
+        timer = threading.Thread(target=resume_when_held, daemon=True)
         timer.start()
     try:
         await asyncio.sleep(seconds)
         stats = await rec.stop()
     finally:
         if stall:
-            timer.cancel()
+            resumed.set()
+            timer.join()
             with contextlib.suppress(ProcessLookupError):  # it ended with the recording
                 os.kill(pid, signal.SIGCONT)
         await service.close()
@@ -183,10 +194,10 @@ def test_without_backpressure_the_same_run_drops(vrun: Any, tmp_path: Path) -> N
 
 
 def test_a_stopped_writer_on_the_virtual_clock_loses_nothing(vrun: Any, tmp_path: Path) -> None:
-    """The avoid system's writer process SIGSTOPped for 1.5 s of wall time (more data than the pipe and the
-    default queue hold come meanwhile): virtual time waits for it (before: 8480 data dropped for a 3 s stop)."""
+    """The avoid system's writer process SIGSTOPped until more data than the pipe and the default queue hold
+    have come (30 s of wall time at most): virtual time waits for it (before: 8480 data dropped for a 3 s stop)."""
     path = tmp_path / "stopped.mcap"
-    stats, rec = vrun(_record(AVOID, path, 20.0, stall=1.5))
+    stats, rec = vrun(_record(AVOID, path, 20.0, stall=30.0))
     _lossless(stats, path)
     assert rec.held > 0
 
