@@ -353,6 +353,52 @@ def test_with_spin_the_waker_is_asked_for_deadline_minus_spin_and_no_cycle_start
         assert deadline - asked_for == pytest.approx(300e-6, abs=1e-12)  # woken spin_us before each deadline
 
 
+def test_a_rate_change_caps_the_busy_wait_at_half_the_new_period(monkeypatch: pytest.MonkeyPatch) -> None:
+    """spin_us 1000 at 100 Hz spins 1 ms; after set_rate(1000) it must spin 0.5 ms (half the new period), not go
+    on busy-waiting the whole 1 ms period (RW8: removing the recomputation at a rate change passed every test)."""
+    asked: list[float] = []
+    spun: list[float] = []
+    real_make, real_spin = context_mod.make_waker, context_mod.spin_until
+
+    def spy_make(loop: asyncio.AbstractEventLoop, name: str = "waker") -> Any:
+        w = real_make(loop, name)
+        real_sleep = w.sleep_until
+
+        async def sleep_until(deadline: float, period: float = 0.0) -> None:
+            asked.append(deadline)
+            await real_sleep(deadline, period)
+
+        w.sleep_until = sleep_until  # type: ignore[method-assign]
+        return w
+
+    def spy_spin(deadline: float) -> None:
+        spun.append(deadline)
+        real_spin(deadline)
+
+    monkeypatch.setattr(context_mod, "make_waker", spy_make)
+    monkeypatch.setattr(context_mod, "spin_until", spy_spin)
+    ec = PeriodicExecutionContext("r", 100.0, precision=WakePrecision(spin_us=1000))
+
+    async def main() -> None:
+        c = Counter("C0")
+        ec.add_component(c)
+        await c._initialize()
+        await ec.activate_component(c)
+        await ec.start()
+        while len(spun) < 3:
+            await asyncio.sleep(0.001)
+        await ec.set_rate(1000.0)
+        at = len(spun)
+        while len(spun) < at + 5:
+            await asyncio.sleep(0.001)
+        await ec.stop()
+
+    asyncio.run(main())
+    gaps = [d - a for a, d in zip(asked, spun, strict=False)]
+    assert gaps[0] == pytest.approx(1e-3, abs=1e-9)
+    assert gaps[-1] == pytest.approx(0.5e-3, abs=1e-9)
+
+
 def test_spin_until_returns_at_or_after_the_deadline() -> None:
     import time
 

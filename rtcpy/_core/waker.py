@@ -32,8 +32,8 @@ CPUs are slow to come back (a virtual machine whose idle vCPU halts: its wake-up
   a descriptor of `/dev/cpu_dma_latency` with that value written (a native int32) is held open, and no CPU of the
   machine enters an idle state whose exit latency is above it: with 0 an idle CPU polls (cpuidle's POLL state)
   instead of halting. It changes the whole machine while held (every CPU; on a VM the host sees the vCPUs busy),
-  not only this process; the kernel drops the request when the descriptor is closed, by `release` or when the
-  process ends however it ends.
+  not only this process; the kernel drops the request when the descriptor is closed, by the context's release
+  (`_release_latency`, at stop or when its task ends) or when the process ends however it ends.
 - `spin_us` [µs]: the timer is armed `spin_us` before each deadline and the cycle then waits the rest in a busy
   loop on `time.monotonic()` (CLOCK_MONOTONIC), which ends at the deadline: at most `spin_us` of CPU a cycle
   (capped at half the period). The busy wait holds the GIL (time.monotonic does not release it), so another
@@ -645,7 +645,7 @@ class WakePrecision:
     def parse_int(key: str, text: str, bound: int) -> int:
         """A decimal integer in [0, bound] from a properties file (ValueError naming the bound)."""
         t = text.strip()
-        if not (t.isdecimal() and len(t) <= len(str(bound))) or int(t) > bound:
+        if not (t.isascii() and t.isdecimal() and len(t) <= len(str(bound))) or int(t) > bound:
             raise ValueError(f"{key} {text!r} is not an integer in [0, {bound}] [µs]")
         return int(t)
 
@@ -670,7 +670,12 @@ class WakePrecision:
         try:
             fd = os.open(path, os.O_WRONLY | os.O_CLOEXEC)
         except OSError as e:
-            why = "absent (not Linux, or no PM QoS)" if isinstance(e, FileNotFoundError) else "not permitted (root)"
+            if isinstance(e, FileNotFoundError):
+                why = "absent (not Linux, or no PM QoS)"
+            elif isinstance(e, PermissionError):
+                why = "not permitted (root)"
+            else:
+                why = f"not usable ({e.strerror or e})"
             return None, [
                 f"{who}: cpu_dma_latency {self.cpu_dma_latency} µs refused: {path} is {why}: {e}; the CPUs idle "
                 f"as the system sets them"

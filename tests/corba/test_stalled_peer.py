@@ -84,7 +84,12 @@ def test_a_stopped_peer_never_blocks_the_loop_and_every_write_is_counted() -> No
     finally:
         if peer.stdin is not None:
             peer.stdin.close()
-        peer.wait(10)
+        os.kill(peer.pid, signal.SIGCONT)  # (a failure while it was stopped would leave it stopped for ever)
+        try:
+            peer.wait(10)
+        except subprocess.TimeoutExpired:
+            peer.kill()
+            peer.wait()
     # while stopped: the first datum in the sender's put, the queue full, the rest counted, nothing put
     assert got["sent"] == 0 and got["queued"] == bound and got["send_failed"] == BEYOND
     # the loop turned between every two writes (the ticker ran each time: no write waited for the network)
