@@ -34,13 +34,20 @@ def _ms(f: Figures, prefix: str) -> str:
     return f"mean {f[f'{prefix}_mean_ms']:.3f}, p99 {f[f'{prefix}_p99_ms']:.3f} ms"
 
 
+def _cpu_cost(f: Figures, prefix: str) -> float:
+    """What a run costs in CPU [% of a core]: its process's, plus the machine's idle polling where measured. A
+    PM QoS request (cpu_dma_latency 0) makes every idle CPU poll: CPU the machine spends for the run although
+    /proc/stat counts it idle (RW8). poll_pct is a share of every CPU's time, hence × the CPU count."""
+    return f[f"{prefix}_cpu_pct"] + f.get(f"{prefix}_machine_poll_pct", 0.0) * (os.cpu_count() or 1)
+
+
+def _cpu_met(f: Figures, prefix: str, rate: str) -> bool:
+    return _cpu_cost(f, prefix) <= _cpu_cost(f, f"bare_{rate}")
+
+
 def _deadline_met(f: Figures, prefix: str, rate: str) -> bool:
     """The target: p99 ≤ 0.3 ms, mean ≤ 0.1 ms, at no more CPU per second than the bare loop."""
-    return (
-        f[f"{prefix}_p99_ms"] <= 0.3
-        and f[f"{prefix}_mean_ms"] <= 0.1
-        and f[f"{prefix}_cpu_pct"] <= f[f"bare_{rate}_cpu_pct"]
-    )
+    return f[f"{prefix}_p99_ms"] <= 0.3 and f[f"{prefix}_mean_ms"] <= 0.1 and _cpu_met(f, prefix, rate)
 
 
 def _floor(f: Figures, rate: str) -> str:
@@ -164,7 +171,7 @@ def _which(f: Figures, rate: str) -> str:
         if f"{p}_mean_ms" not in f:
             continue
         ok = [name for name, good in (("mean", f[f"{p}_mean_ms"] <= 0.1), ("p99", f[f"{p}_p99_ms"] <= 0.3),
-              ("CPU", f[f"{p}_cpu_pct"] <= f[f"bare_{rate}_cpu_pct"])) if good]  # fmt: skip
+              ("CPU", _cpu_met(f, p, rate))) if good]  # fmt: skip
         parts.append(f"{label.split(' (')[0]}: {'+'.join(ok) or 'none'}")
     return "; ".join(parts)
 

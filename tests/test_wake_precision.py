@@ -480,6 +480,11 @@ def test_the_bench_reports_a_refused_request_as_not_measured_and_says_which_run_
     targets.summary(figures)
     out = capsys.readouterr().out
     assert "cpu_dma_latency 0: mean+p99+CPU" in out and "[met]" in out[out.index("which run meets") :].splitlines()[1]
+    figures["ec_40Hz_dma_machine_poll_pct"] = 30.0  # its idle CPUs polled: the machine's CPU counts against it
+    targets.summary(figures)
+    out = capsys.readouterr().out
+    which = out[out.index("which run meets") :].splitlines()[1]
+    assert "cpu_dma_latency 0: mean+p99;" in which and "[NOT met]" in which
 
 
 def test_the_machine_cpu_snapshot_counts_every_cpu() -> None:
