@@ -82,12 +82,20 @@ What limits each figure (measured on the 2-core machine shared with other work; 
      turn (the reply waits for it; the hop does not). Observers and listeners run on the loop (user code
      runs on the loop), so "observed" keeps that wake-up.
 
-  Why 1.5x the bare put stays out of reach: 1.5x the paced bare put is 0.039-0.11 ms (round trip), and even
-  a synchronous put on the loop, no hand-off at all, reaches the far put in 0.063 ms one way (both runs);
-  with the decode and the backlog the datum is readable at ~0.09 ms. The loop → sender thread segment
-  (0.06 ms: one sleeping thread's wake-up plus its wait for the GIL) is what the design adds and what no
-  evaluated hand-off removes; "observed" adds the far loop's wake-up (0.06-0.11 ms). Below OpenRTM-aist-
-  Python 2.1.0's 0.31-0.34 ms at both end points. Tried in earlier sessions and dropped:
+  Why the hop as built misses 1.5x the bare put: 1.5x the paced bare put is 0.039-0.11 ms (a round trip),
+  and even a synchronous put on the loop, no hand-off at all, reaches the far put in 0.063 ms one way (both
+  runs); with the decode and the backlog the datum would be readable at ~0.09 ms. In ``put_timing``'s plain
+  loop, which sleeps right after the send, the sender thread reaches the far put in 0.044 / 0.089 ms, about
+  what the synchronous put takes (RW8's reading; one run under load gave 0.104 against 0.065), so the hand-off
+  as such is not the whole cost: in rtcpy the woken sender thread needs the GIL for the stub call and gets it
+  when the writing loop's turn ends (its other components, the stats), and giving the GIL up right after the
+  hand-off (2.) makes the loop wait as long as a synchronous put. "Observed" adds the far loop's wake-up
+  (0.06-0.11 ms). Against OpenRTM-aist-Python 2.1.0's 0.31-0.34 ms: readable 0.148-0.204 ms is below it in
+  every run; observed 0.185-0.41 ms across sessions, below it in this session's paired runs (0.260). Not
+  tried: a non-blocking GIOP write of the request from the loop's own socket with the reply read by
+  ``add_reader`` (it would remove the hand-off without waiting on the network, at the price of a second,
+  hand-written GIOP client beside omniORB's); interleaved paired runs of the hand-off modes (each mode was
+  measured in one block). Tried in earlier sessions and dropped:
   ``sys.setswitchinterval(1e-4)`` on both sides (no gain, often worse); handing the body to the sender
   thread at the loop's next turn (later: 0.083-0.127 vs 0.068 ms); the servant letting go of the GIL after
   waking the loop (within the noise, and put's reply then waited for the receiving loop's whole turn: 564 µs
