@@ -395,3 +395,31 @@ def test_a_run_freezes_its_start_up_objects_out_of_the_collector(tmp_path: Path)
         capture_output=True, text=True, timeout=120, env=env, check=True,
     ).stdout.split()
     assert out[-2] == "0" and int(out[-1]) > 1000, out
+
+
+def test_a_failure_before_the_stop_still_deactivates_every_instance(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """BW8: with no file descriptor left, the stop's figures raised (numpy's lazy import got EMFILE) before
+    `deactivate_all`, so on_deactivated (the motors' stop) never ran and the run ended in a traceback. Whatever
+    fails before it, the instances are deactivated, the rest closes, and the run says so and exits 1."""
+    from rtcpy._core import context as context_mod
+    from rtcpy._front import runner
+
+    deactivated: list[int] = []
+    real = runner.deactivate_all
+
+    async def counting(system: object) -> None:
+        deactivated.append(1)
+        await real(system)  # type: ignore[arg-type]
+
+    def no_fd(self: object) -> dict[str, float]:
+        raise OSError(24, "Too many open files")
+
+    monkeypatch.setattr(runner, "deactivate_all", counting)
+    monkeypatch.setattr(context_mod.ContextStats, "as_dict", no_fd)
+    monkeypatch.setenv("RTCPY_CONTROL_DIR", str(tmp_path))
+    rc = main(["run", str(ROOT / "systems" / "avoid.yaml"), "--clock", "virtual", "--duration", "0.2", "--headless"])
+    assert rc == 1 and deactivated == [1]
+    said = capsys.readouterr().err
+    assert "the instances are deactivated all the same" in said and "the stop failed" in said

@@ -237,18 +237,22 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
             status_task = loop.create_task(_live_status(system, console, stop, t_sim))
         await stop.wait()
     finally:
-        if status_task is not None:
-            status_task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await status_task
         # the run's figures, all at the same instant: the stop was asked for (what follows is the stop)
         sim_time, wall_time = loop.time() - t_sim, time.perf_counter() - t_wall
-        contexts = {n: ec.stats.as_dict() for n, ec in system.contexts.items()}
         t_stop = time.perf_counter()
-        if play_task is not None and not play_task.done():
-            play_task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await play_task
+        contexts: dict[str, Any] = {}
+        try:  # whatever fails here (a status task that died, no file descriptor left), the robot still stops
+            contexts = {n: ec.stats.as_dict() for n, ec in system.contexts.items()}
+            if status_task is not None and status_task.done() and not status_task.cancelled():
+                status_task.result()  # (it died: said below, and the instances still deactivate)
+            for task in (status_task, play_task):  # (the play task's own end is judged by _played)
+                if task is not None and not task.done():
+                    task.cancel()
+                    with contextlib.suppress(asyncio.CancelledError):
+                        await task
+        except Exception as e:
+            log.error("stopping: %r; the instances are deactivated all the same", e, exc_info=e)
+            outcome.update(reason=f"{outcome['reason']}; the stop failed: {e!r}", exit_code=1)
         # the robot first: every instance deactivated (on_deactivated: motors stopped) before anything else
         # closes, so a recorder or a view with a lot to say never keeps the system running
         await deactivate_all(system)
