@@ -320,11 +320,11 @@ def test_the_virtual_clock_takes_no_request_and_spins_never(monkeypatch: pytest.
 
 
 # -- the busy wait -------------------------------------------------------------------------------------------
-def test_with_spin_the_waker_is_asked_for_deadline_minus_spin_and_no_cycle_starts_early(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
+def _spy_spins(monkeypatch: pytest.MonkeyPatch) -> list[tuple[float, float, float]]:
+    """(asked deadline, its period, the busy wait's deadline) of every sleep followed by a busy wait: a sleep
+    not followed by one (a cycle that ended past deadline - spin sleeps to the deadline itself) is not listed."""
     asked: list[tuple[float, float]] = []
-    spun: list[float] = []
+    pairs: list[tuple[float, float, float]] = []
     real_make, real_spin = context_mod.make_waker, context_mod.spin_until
 
     def spy_make(loop: asyncio.AbstractEventLoop, name: str = "waker") -> Any:
@@ -339,16 +339,39 @@ def test_with_spin_the_waker_is_asked_for_deadline_minus_spin_and_no_cycle_start
         return w
 
     def spy_spin(deadline: float) -> None:
-        spun.append(deadline)
+        pairs.append((*asked[-1], deadline))
         real_spin(deadline)
 
     monkeypatch.setattr(context_mod, "make_waker", spy_make)
     monkeypatch.setattr(context_mod, "spin_until", spy_spin)
+    return pairs
+
+
+async def _run_until(ec: PeriodicExecutionContext, done: Any, during: Any = None, then: Any = None) -> Counter:
+    """Run `ec` with a Counter until `done()` (counted, not timed); `during()` then once, and on until `then()`."""
+    c = Counter("C0")
+    ec.add_component(c)
+    await c._initialize()
+    await ec.activate_component(c)
+    await ec.start()
+    while not done():
+        await asyncio.sleep(0.001)
+    if during is not None:
+        await during()
+        while not then():
+            await asyncio.sleep(0.001)
+    await ec.stop()
+    return c
+
+
+def test_with_spin_the_waker_is_asked_for_deadline_minus_spin_and_no_cycle_starts_early(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    pairs = _spy_spins(monkeypatch)
     ec = PeriodicExecutionContext("s", 250.0, precision=WakePrecision(spin_us=300))
-    c = asyncio.run(_run(ec, 6))
+    c = asyncio.run(_run_until(ec, lambda: len(pairs) >= 6))
     assert c.early == 0  # the busy wait ends at the deadline, never before
-    assert len(spun) >= 6 and len(asked) - len(spun) in (0, 1)  # the last sleep may be cancelled by stop()
-    for (asked_for, period), deadline in zip(asked, spun, strict=False):
+    for asked_for, period, deadline in pairs:
         assert period == pytest.approx(1 / 250)
         assert deadline - asked_for == pytest.approx(300e-6, abs=1e-12)  # woken spin_us before each deadline
 
@@ -356,47 +379,68 @@ def test_with_spin_the_waker_is_asked_for_deadline_minus_spin_and_no_cycle_start
 def test_a_rate_change_caps_the_busy_wait_at_half_the_new_period(monkeypatch: pytest.MonkeyPatch) -> None:
     """spin_us 1000 at 100 Hz spins 1 ms; after set_rate(1000) it must spin 0.5 ms (half the new period), not go
     on busy-waiting the whole 1 ms period (RW8: removing the recomputation at a rate change passed every test)."""
-    asked: list[float] = []
-    spun: list[float] = []
-    real_make, real_spin = context_mod.make_waker, context_mod.spin_until
+    pairs = _spy_spins(monkeypatch)
+    ec = PeriodicExecutionContext("r", 100.0, precision=WakePrecision(spin_us=1000))
+    at: list[int] = []
+
+    async def faster() -> None:
+        await ec.set_rate(1000.0)
+        at.append(len(pairs))
+
+    asyncio.run(_run_until(ec, lambda: len(pairs) >= 3, faster, lambda: len(pairs) >= at[0] + 5))
+    gaps = [d - a for a, _p, d in pairs]
+    assert gaps[0] == pytest.approx(1e-3, abs=1e-9)
+    assert gaps[-1] == pytest.approx(0.5e-3, abs=1e-9)
+
+
+class Busy(Counter):
+    """A cycle that takes 0.7 of its period (time.sleep: the loop thread is held, as by a long computation)."""
+
+    def on_execute(self, ec_id: int) -> None:
+        super().on_execute(ec_id)
+        import time
+
+        time.sleep(0.7 / self.ec.rate)  # type: ignore[union-attr]
+
+
+def test_a_cycle_that_ends_past_deadline_minus_spin_sleeps_instead_of_spinning(monkeypatch: pytest.MonkeyPatch) -> None:
+    """BW8: a cycle longer than period - spin left no sleep at all (the busy wait filled the rest of each period:
+    under SCHED_FIFO 95-100 % of a CPU). Each cycle here takes 0.7 period (1.75 ms), past the next deadline -
+    spin (0.6 period): a busy wait may only follow a real sleep (its wake-up still ahead when asked for)."""
+    import time
+
+    asked: list[tuple[float, float]] = []  # (the deadline asked for, when it was asked)
+    spins: list[tuple[float, float]] = []
+    real_make = context_mod.make_waker
 
     def spy_make(loop: asyncio.AbstractEventLoop, name: str = "waker") -> Any:
         w = real_make(loop, name)
         real_sleep = w.sleep_until
 
         async def sleep_until(deadline: float, period: float = 0.0) -> None:
-            asked.append(deadline)
+            asked.append((deadline, time.monotonic()))
             await real_sleep(deadline, period)
 
         w.sleep_until = sleep_until  # type: ignore[method-assign]
         return w
 
-    def spy_spin(deadline: float) -> None:
-        spun.append(deadline)
-        real_spin(deadline)
-
     monkeypatch.setattr(context_mod, "make_waker", spy_make)
-    monkeypatch.setattr(context_mod, "spin_until", spy_spin)
-    ec = PeriodicExecutionContext("r", 100.0, precision=WakePrecision(spin_us=1000))
+    monkeypatch.setattr(context_mod, "spin_until", lambda deadline: spins.append(asked[-1]))
+    ec = PeriodicExecutionContext("b", 400.0, precision=WakePrecision(spin_us=1000))  # 1 ms of a 2.5 ms period
+    c = Busy("B0")
 
     async def main() -> None:
-        c = Counter("C0")
         ec.add_component(c)
         await c._initialize()
         await ec.activate_component(c)
         await ec.start()
-        while len(spun) < 3:
-            await asyncio.sleep(0.001)
-        await ec.set_rate(1000.0)
-        at = len(spun)
-        while len(spun) < at + 5:
+        while c.n < 8:
             await asyncio.sleep(0.001)
         await ec.stop()
 
     asyncio.run(main())
-    gaps = [d - a for a, d in zip(asked, spun, strict=False)]
-    assert gaps[0] == pytest.approx(1e-3, abs=1e-9)
-    assert gaps[-1] == pytest.approx(0.5e-3, abs=1e-9)
+    assert len(asked) >= 8
+    assert all(wake > when for wake, when in spins), spins  # every busy wait came after a real sleep
 
 
 def test_spin_until_returns_at_or_after_the_deadline() -> None:

@@ -310,7 +310,10 @@ class PeriodicExecutionContext(ExecutionContext):
         while self.running:
             self.deadline = deadline = t0 + k * period
             if waker is not None:  # the real clock
-                if spin:  # woken spin_us early, the rest busy (WakePrecision)
+                # woken spin_us early, the rest busy (WakePrecision); only after a real sleep: a cycle that ended
+                # past deadline - spin sleeps to the deadline instead (BW8: a busy cycle with the spin left a
+                # SCHED_FIFO loop thread that never slept, 95-100 % of its CPU)
+                if spin and deadline - spin > time.monotonic():
                     await waker.sleep_until(deadline - spin, period)
                     spin_until(deadline)
                 else:
