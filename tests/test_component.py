@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import itertools
 import logging
 from unittest import mock
 
@@ -240,8 +241,31 @@ def test_rate_change_at_runtime(vrun) -> None:
     assert "on_rate_changed" in p.calls
     late = [b - a for a, b in zip(p.times[-20:], p.times[-19:], strict=False)]
     assert all(g == pytest.approx(0.01) for g in late)
-    with pytest.raises(ValueError, match=r"rate must be in \(0, 10000\] Hz"):
+    with pytest.raises(ValueError, match=r"rate must be in \[0.001, 10000\] Hz"):
         PeriodicExecutionContext("x", rate=0)
+
+
+def test_a_faster_rate_takes_effect_at_once_on_the_grid_of_the_last_cycle(vrun) -> None:
+    """BW8: 0.01 Hz, then 40 Hz: the sleep toward the old deadline (100 s away) ran on, and no cycle came for up
+    to 100 s. Now the sleep ends, and the cycles follow the new period from the last cycle's deadline (t = 0),
+    its first deadline not yet past (no false lateness); a slower rate still waits for the pending deadline."""
+
+    async def main() -> tuple[Probe, PeriodicExecutionContext, float]:
+        ec = PeriodicExecutionContext("p", rate=0.01)
+        p = Probe("P0")
+        t0 = asyncio.get_running_loop().time()
+        await running(ec, p)
+        await asyncio.sleep(1.01)
+        await ec.set_rate(40)
+        await asyncio.sleep(1.0)
+        return p, ec, t0
+
+    p, ec, t0 = vrun(main())
+    times = [t - t0 for t in p.times]
+    assert times[0] == pytest.approx(0.0) and len(times) >= 40  # before: the first cycle only, up to t = 100 s
+    assert times[1] == pytest.approx(1.025)  # the first deadline of 0 + k/40 s not yet past at t = 1.01
+    assert all(b - a == pytest.approx(0.025) for a, b in itertools.pairwise(times[1:]))
+    assert ec.stats.overruns == 0 and ec.stats.missed_deadlines == 0
 
 
 def test_several_components_run_in_order(vrun) -> None:
@@ -602,8 +626,8 @@ def test_a_task_that_ignores_its_cancel_cannot_hold_the_context(vrun) -> None:
 
 
 def test_a_context_rate_is_bounded() -> None:
-    for bad in (0, -1, 1e9, float("nan"), float("inf")):
-        with pytest.raises(ValueError, match=r"rate must be in \(0, 10000\] Hz"):
+    for bad in (0, -1, 1e9, float("nan"), float("inf"), 1e-300, 0.0009, True):
+        with pytest.raises(ValueError, match=r"rate must be in \[0.001, 10000\] Hz"):
             PeriodicExecutionContext("p", rate=bad)
 
 

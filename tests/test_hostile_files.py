@@ -344,13 +344,13 @@ def test_conf_crlf_cr_bom_and_continuation_at_eof(tmp_path) -> None:
     )
 
 
-@pytest.mark.parametrize("rate", ["nan", "inf", "-5", "0", "fast"])
+@pytest.mark.parametrize("rate", ["nan", "inf", "-5", "0", "fast", "1e-300", "0.0009", "10001"])
 def test_rtc_conf_rate_must_be_finite_and_positive(tmp_path, rate) -> None:
     f = tmp_path / "rtc.conf"
     f.write_text(f"logger.enable: NO\nexec_cxt.periodic.rate: {rate}\n")
     with pytest.raises(SourceError) as e:
         read_rtc_conf(f)
-    assert str(e.value) == f"{f}:2: exec_cxt.periodic.rate {rate!r} is not a finite number > 0 [Hz]"
+    assert str(e.value) == f"{f}:2: exec_cxt.periodic.rate {rate!r} is not a number in [0.001, 10000] [Hz]"
 
 
 def test_real_openrtm_files_read_as_before() -> None:

@@ -289,7 +289,7 @@ def test_close_ends_every_stream_as_stopped(tmp_path, vrun) -> None:
         ("conf", {"instance": "Slow0", "action": "set", "param": "nope", "value": "1"}, "no configuration param"),
         ("conf", {"instance": "Slow0", "action": "act"}, "which set"),
         ("conf", {"instance": "Slow0", "action": "fly"}, "action: Input should be 'list', 'act', 'set'"),
-        ("set_rate", {"context": "main", "rate": 0}, "rate: Input should be greater than 0"),
+        ("set_rate", {"context": "main", "rate": 0}, "rate: Input should be greater than or equal to 0.001"),
         ("set_rate", {"context": "main", "rate": 1e9}, "less than or equal to 10000"),
         ("set_rate", {"context": "other", "rate": 10}, "no context 'other'; contexts: main"),
         ("call", {"port": "Sink0.inp", "method": "x"}, "not a provided service port"),

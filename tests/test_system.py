@@ -77,7 +77,7 @@ def write(tmp_path: Path, text: str) -> Path:
             11,
             "unknown key 'contxt' in components.Recorder0; expected one of: type, context, config_file",
         ),
-        ("  main: {type: periodic, rate: 20}\n", "  main: {type: periodic, rate: -5}\n", 3, "greater than 0"),
+        ("  main: {type: periodic, rate: 20}\n", "  main: {type: periodic, rate: -5}\n", 3, "greater than or equal to"),
         ("  main: {type: periodic, rate: 20}\n", "  main: {type: sometimes}\n", 3, "periodic"),
         (
             "  - from: Source0.out\n",

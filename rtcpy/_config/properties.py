@@ -185,7 +185,9 @@ def _precision_keys(props: PropertyFile) -> tuple[int | None, int | None]:
 
 
 def read_rtc_conf(path: str | Path) -> RtcConf:
-    """The keys of `path` that rtcpy uses; a rate that is not a finite number > 0 is a SourceError at its line."""
+    """The keys of `path` that rtcpy uses; a rate outside [MIN_RATE, MAX_RATE] is a SourceError at its line."""
+    from .._core.context import MAX_RATE, MIN_RATE
+
     props = read_properties(path, "rtc.conf")
     v = props.values
     rate = None
@@ -195,11 +197,11 @@ def read_rtc_conf(path: str | Path) -> RtcConf:
             rate = float(text)
         except ValueError:
             rate = math.nan
-        if not (math.isfinite(rate) and rate > 0):
+        if not (math.isfinite(rate) and MIN_RATE <= rate <= MAX_RATE):
             raise SourceError(
                 props.path,
                 props.lines["exec_cxt.periodic.rate"],
-                f"exec_cxt.periodic.rate {text!r} is not a finite number > 0 [Hz]",
+                f"exec_cxt.periodic.rate {text!r} is not a number in [{MIN_RATE:g}, {MAX_RATE:g}] [Hz]",
             )
     priority, cpus = _realtime_keys(props)
     latency, spin = _precision_keys(props)

@@ -43,7 +43,8 @@ __all__ = ["ContextStats", "ExecutionContext", "PeriodicExecutionContext", "Step
 
 log = logging.getLogger("rtcpy.context")
 
-MAX_RATE = 10_000.0  # [Hz] the one bound of every context rate (system file, rtc.conf, set_rate)
+MAX_RATE = 10_000.0  # [Hz] the bounds of every context rate (system file, rtc.conf, set_rate)
+MIN_RATE = 0.001  # [Hz] a period of 1000 s at most (BW8: 1e-300 Hz overflowed the deadline arithmetic)
 
 _ids = itertools.count()
 
@@ -221,11 +222,14 @@ class PeriodicExecutionContext(ExecutionContext):
         self.started = 0.0  # when that cycle started (its lock held), on the loop's clock [s]
         self._task: asyncio.Task[None] | None = None
         self._rebase = False
+        self._asleep_until: float | None = None  # the deadline the task sleeps toward (None: not asleep)
+        self._last_deadline = 0.0  # of the last cycle that ran [s]
+        self._wake_early = False  # set_rate cancelled the sleep: a sooner deadline on the new grid
 
     @staticmethod
     def _check_rate(rate: float) -> None:
-        if not (isinstance(rate, int | float) and 0 < rate <= MAX_RATE):
-            raise ValueError(f"execution context rate must be in (0, {MAX_RATE:g}] Hz, not {rate!r}")
+        if isinstance(rate, bool) or not (isinstance(rate, int | float) and MIN_RATE <= rate <= MAX_RATE):
+            raise ValueError(f"execution context rate must be in [{MIN_RATE:g}, {MAX_RATE:g}] Hz, not {rate!r}")
 
     async def set_rate(self, rate: float) -> None:
         """Change the rate; the new period starts from the current cycle's deadline. A rate below a
@@ -240,6 +244,12 @@ class PeriodicExecutionContext(ExecutionContext):
                              f"{who.instance_name} ({type(who).__name__}) is safe at (its min_rate)")  # fmt: skip
         self.rate = rate
         self._rebase = True
+        pending = self._asleep_until
+        if self._task is not None and pending is not None and self._last_deadline + 1.0 / rate < pending:
+            # faster: the sleep toward the old grid ends now, the new period counts from the last cycle's deadline
+            # (BW8: 0.01 Hz then 40 Hz ran no cycle for up to 100 s, until the old deadline came)
+            self._wake_early = True
+            self._task.cancel()
         for c in self.components:
             await c._call("on_rate_changed", self.id)
 
@@ -307,20 +317,36 @@ class PeriodicExecutionContext(ExecutionContext):
         k = 0
         lock, ec_id = self._lock, self.id
         spin = self.precision.spin_s(period)
+        self._last_deadline, self._wake_early = t0, False
         while self.running:
             self.deadline = deadline = t0 + k * period
-            if waker is not None:  # the real clock
-                # woken spin_us early, the rest busy (WakePrecision); only after a real sleep: a cycle that ended
-                # past deadline - spin sleeps to the deadline instead (BW8: a busy cycle with the spin left a
-                # SCHED_FIFO loop thread that never slept, 95-100 % of its CPU)
-                if spin and deadline - spin > time.monotonic():
-                    await waker.sleep_until(deadline - spin, period)
-                    spin_until(deadline)
+            self._asleep_until = deadline
+            try:
+                if waker is not None:  # the real clock
+                    # woken spin_us early, the rest busy (WakePrecision); only after a real sleep: a cycle that
+                    # ended past deadline - spin sleeps to the deadline instead (BW8: a busy cycle with the spin
+                    # left a SCHED_FIFO loop thread that never slept, 95-100 % of its CPU)
+                    if spin and deadline - spin > time.monotonic():
+                        await waker.sleep_until(deadline - spin, period)
+                        spin_until(deadline)
+                    else:
+                        await waker.sleep_until(deadline, period)
                 else:
-                    await waker.sleep_until(deadline, period)
-            else:
-                delay = deadline - loop.time()
-                await asyncio.sleep(delay if delay > 0 else 0)  # always yield, so other tasks run
+                    delay = deadline - loop.time()
+                    await asyncio.sleep(delay if delay > 0 else 0)  # always yield, so other tasks run
+            except asyncio.CancelledError:
+                me = asyncio.current_task()
+                if not self._wake_early or me is None or me.cancelling() > 1:
+                    raise  # a stop (also when it came with a rate change)
+                me.uncancel()  # set_rate's: the new grid from the last cycle's deadline
+                self._wake_early = self._rebase = False
+                period, t0 = 1.0 / self.rate, self._last_deadline
+                k = max(1, math.ceil((loop.time() - t0) / period))  # its first deadline not yet past: no lateness
+                spin = self.precision.spin_s(period)
+                continue
+            finally:
+                self._asleep_until = None
+            self._last_deadline = deadline
             await lock.acquire()  # uncontended, it returns at once (no loop round)
             try:
                 self.started = woke = loop.time()

@@ -48,7 +48,7 @@ from pydantic import BaseModel, ConfigDict, Field, JsonValue, StringConstraints,
 from .._config.params import describe_parameters
 from .._config.sets import ConfigurationError
 from .._core.component import DataFlowComponent, LifeCycleState, StateError
-from .._core.context import MAX_RATE, PeriodicExecutionContext
+from .._core.context import MAX_RATE, MIN_RATE, PeriodicExecutionContext
 from .._jsonable import jsonable
 from .._ports.connector import Connector
 from .._ports.ports import InPort, OutPort, PortError
@@ -107,7 +107,7 @@ class DisconnectRequest(Request):
 
 class SetRateRequest(Request):
     context: Name
-    rate: float = Field(gt=0, le=MAX_RATE, allow_inf_nan=False, description="[Hz]")
+    rate: float = Field(ge=MIN_RATE, le=MAX_RATE, allow_inf_nan=False, description="[Hz]")
 
 
 class CallRequest(Request):

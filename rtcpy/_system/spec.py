@@ -20,7 +20,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from .._config.yaml import SourceError, YamlDoc, expected_keys, load_yaml
-from .._core.context import MAX_RATE
+from .._core.context import MAX_RATE, MIN_RATE
 from .._core.waker import MAX_CPU, MAX_DMA_LATENCY_US, MAX_PRIORITY, MAX_SPIN_US
 
 __all__ = [
@@ -50,7 +50,7 @@ class _Strict(BaseModel):
 class ContextSpec(_Strict):
     type: Literal["periodic", "stepped"] = "periodic"
     rate: float | None = Field(
-        default=None, gt=0, le=MAX_RATE, description="[Hz]; default exec_cxt.periodic.rate or 40"
+        default=None, ge=MIN_RATE, le=MAX_RATE, description="[Hz]; default exec_cxt.periodic.rate or 40"
     )
     priority: int | None = Field(
         default=None, ge=0, le=MAX_PRIORITY, strict=True,

@@ -45,7 +45,7 @@ from pathlib import Path
 from typing import Any
 
 from .._config.properties import PropertyFile, read_properties
-from .._core.context import MAX_RATE
+from .._core.context import MAX_RATE, MIN_RATE
 from .._ports.profile import ConnectorProfile, PropertyError
 from .._system.build import resolve_type
 from .._system.spec import ComponentSpec, ConnectionSpec, ContextSpec, ServiceSpec, SystemSpec
@@ -595,11 +595,11 @@ class _Importer:
         candidates = []
         given = [(profile_rate, where)] if profile_rate != 0.0 else []  # (0: the profile gives no rate)
         for rate, at in given + [r for r in (comp.rate, global_rate) if r is not None]:
-            if math.isfinite(rate) and 0 < rate <= MAX_RATE:
+            if math.isfinite(rate) and MIN_RATE <= rate <= MAX_RATE:
                 candidates.append((rate, at))
             else:  # refused and said: the output is not what the file says (exit code 1)
-                self.note(at, f"{comp.instance}: rate {rate:g} Hz is not a rate (0 < rate <= {MAX_RATE:g}); "
-                          "not used", left_out=True)  # fmt: skip
+                self.note(at, f"{comp.instance}: rate {rate:g} Hz is not a rate ({MIN_RATE:g} <= rate <= "
+                          f"{MAX_RATE:g}); not used", left_out=True)  # fmt: skip
         if not candidates:
             self.note(where, f"{comp.instance}: no rate anywhere: OpenRTM's default {DEFAULT_RATE:g} Hz")
             return DEFAULT_RATE
