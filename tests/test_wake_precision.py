@@ -311,12 +311,14 @@ def test_the_virtual_clock_takes_no_request_and_spins_never(monkeypatch: pytest.
         await ec.activate_component(c)
         await ec.start()
         await asyncio.sleep(10.0)  # virtual: 400 deadlines in no real time
+        refused = ec.describe()["precision"]["refused"]
         await ec.stop()
-        return ec.stats.cycles, ec.stats.jitter_max
+        return ec.stats.cycles, ec.stats.jitter_max, refused
 
-    cycles, jitter = vrun(main())
+    cycles, jitter, refused = vrun(main())
     assert calls == []
     assert cycles == 400 and jitter == 0.0  # exact deadlines, as without the options
+    assert refused == ["not applied on the virtual clock (its time is not the machine's)"]  # said, not silent
 
 
 # -- the busy wait -------------------------------------------------------------------------------------------

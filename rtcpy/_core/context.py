@@ -268,6 +268,8 @@ class PeriodicExecutionContext(ExecutionContext):
                 log.warning("%s", w)
         if waker is not None:
             self._hold_latency()
+        elif self.precision.enabled:  # said in `describe` (rtcpy cat), not silently ignored (BW8)
+            self.precision_warnings = ["not applied on the virtual clock (its time is not the machine's)"]
         self._task = loop.create_task(self._cycles(loop, waker), name=f"ec:{self.name}")
         self._task.add_done_callback(lambda task: self._ended(task, waker, realtime))
 

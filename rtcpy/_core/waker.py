@@ -92,7 +92,8 @@ TFD_CLOEXEC = getattr(os, "O_CLOEXEC", 0o2000000)
 
 MAX_PRIORITY = 99  # SCHED_FIFO's highest priority on Linux (sched_get_priority_max)
 MAX_CPU = 1023  # CPU_SETSIZE − 1: the highest CPU number a cpu_set_t holds
-MAX_DMA_LATENCY_US = 2_000_000  # [µs] the largest value /dev/cpu_dma_latency takes (PM_QOS_DEFAULT_VALUE, 2 s)
+MAX_DMA_LATENCY_US = 2_000_000  # [µs] 2 s, far above any idle state's exit latency (the kernel's no-request value
+# reads 2,000,000,000 µs here): a larger request would ask for nothing
 MAX_SPIN_US = 1000  # [µs] the longest busy wait before a deadline (a 1 kHz period)
 CPU_DMA_LATENCY = "/dev/cpu_dma_latency"  # Linux's PM QoS request file for every CPU's wake-up latency
 

@@ -332,8 +332,9 @@ def build_system(
                 if getattr(ctx, key) is not None:
                     problems.add(source.error(
                         ("contexts", name, key),
-                        f"{key} applies to periodic contexts only (this context is stepped: it runs in the caller's "
-                        f"thread, at the caller's scheduling)",
+                        f"{key} applies to periodic contexts only (this context is stepped: "
+                        + ("it runs in the caller's thread, at the caller's scheduling)" if key in ("priority",
+                           "cpu_affinity") else "it has no deadlines of its own to wake up for)"),
                     ))  # fmt: skip
         else:
             try:
