@@ -154,18 +154,40 @@ def data_part(frame: bytes) -> bytes:
     return frame.split(b"\n", 3)[3]
 
 
-def test_the_urg_encodes_a_read_only_scan_once_and_a_writeable_one_every_time() -> None:
+def test_the_urg_encodes_an_equal_scan_once_and_a_changed_one_every_time() -> None:
     values = np.random.default_rng(3).integers(0, 60000, UTM_30LX.params.amax + 1)
-    held = values.copy()
-    held.flags.writeable = False
-    reused, encoded = frames(lambda t: held, 4)
+    reused, encoded = frames(lambda t: values.copy(), 4)  # new arrays, the same values
     assert encoded == 1
-    live = values.copy()  # a writeable array its owner changes in place between two scans: encoded afresh
+    assert {data_part(f) for f in reused} == {SimulatedURG._encode_lines(values, "MD", 0, 1080, 1) + b"\n"}
+    live = values.copy()  # an array its owner changes in place between two scans: encoded afresh
     changed, encoded_live = frames(lambda t: live, 4, before_each=lambda i: live.__setitem__(100, 1000 + i))
     assert encoded_live == 4
     assert len({data_part(f) for f in changed}) == 4
-    fresh, _ = frames(lambda t: values.copy(), 4)
-    assert reused == fresh  # whole frames, time stamps included, as encoded afresh every scan
+    held = values.copy()  # BV8: read-only, made writeable, changed, read-only again: still encoded afresh
+    held.flags.writeable = False
+
+    def person_steps_in(i: int) -> None:
+        if i == 2:
+            held.flags.writeable = True
+            held[540] = 600
+            held.flags.writeable = False
+
+    seen, encoded_held = frames(lambda t: held, 4, before_each=person_steps_in)
+    assert encoded_held == 2 and b"" != data_part(seen[1]) != data_part(seen[2]) == data_part(seen[3])
+    fresh = [SimulatedURG._encode_lines(held, "MD", 0, 1080, 1) + b"\n"]
+    assert data_part(seen[3]) == fresh[0]
+
+
+def test_the_urg_encodes_again_for_another_window_or_cluster_of_the_same_scan() -> None:
+    """BV8: the lines' key without the request passed every test; the window switched while the robot stands
+    (the same scan) must give the new window's lines."""
+    values = np.random.default_rng(5).integers(0, 60000, UTM_30LX.params.amax + 1)
+    urg = SimulatedURG(UTM_30LX, ranges=lambda t: values)
+    for kind, start, end, cluster in [("MD", 0, 1080, 1), ("MD", 180, 900, 1), ("MD", 180, 900, 2), ("MS", 180, 900, 2),
+                                      ("MD", 0, 1080, 1)]:  # fmt: skip
+        assert urg._lines(values, kind, start, end, cluster) == SimulatedURG._encode_lines(
+            values, kind, start, end, cluster
+        )
 
 
 @settings(max_examples=60, deadline=None)
@@ -223,6 +245,43 @@ def test_urg_to_obstacles_computes_an_equal_scan_once(tmp_path: Path, monkeypatc
         fresh = real(scan, obstacle_max_radius=radius, max_dist=3.0, urg_res=0.25, urg_anglefront=540,
                      urg_anglemin=0, urg_pos_x=0.0, urg_pos_y=0.0, urg_pos_theta=0.0)  # fmt: skip
         assert np.array_equal(out, fresh)
+
+
+U2O_DEFAULTS = dict(obstacle_max_radius=0.05, max_dist=3.0, urg_res=0.25, urg_anglefront=540, urg_anglemin=0,
+                   urg_pos_x=0.0, urg_pos_y=0.0, urg_pos_theta=0.0)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("name", "value"),
+    [("obstacle_max_radius", 0.2), ("max_dist", 2.0), ("urg_res", 0.3), ("urg_anglefront", 500), ("urg_anglemin", 3),
+     ("urg_pos_x", 0.2), ("urg_pos_y", -0.1), ("urg_pos_theta", 0.3), ("urg_dmin", 200)],
+)  # fmt: skip
+def test_urg_to_obstacles_computes_again_when_any_parameter_changes(
+    tmp_path: Path, name: str, value: float
+) -> None:
+    """BV8: a key without max_dist, urg_pos_x/y/theta or the error-code bound passed every test. The same scan
+    (new arrays, the same values) before and after a runtime change of each parameter: the list after is the
+    one computed afresh for the new configuration (the mount changes at runtime on a real robot)."""
+    import rtcpy_components.urg_to_obstacles as u2o
+
+    scan = np.full(1081, 2500, dtype=np.int32)  # a wall 2.5 m away all round, a thin post 15 cm ahead
+    scan[536:545] = 150
+
+    def fresh(**change: float) -> np.ndarray:
+        c = {**U2O_DEFAULTS, "urg_dmin": 20, **change}
+        dmin = c.pop("urg_dmin")
+        return u2o.scan_to_obstacles(scan.copy(), **c, min_valid_mm=dmin)
+
+    async def script(h: Harness) -> tuple[np.ndarray, np.ndarray]:
+        await h.step(scan=scan.copy())
+        before = h.out.last_obstacles
+        await h.x.set_config(name, value)
+        await h.step(scan=scan.copy())
+        return before, h.out.last_obstacles
+
+    before, after = run_harness(tmp_path, "Urg_to_Obstacles", script)
+    assert np.array_equal(before, fresh())
+    assert np.array_equal(after, fresh(**{name: value})) and not np.array_equal(after, before)
 
 
 # -- ObstacleMonitor ------------------------------------------------------------------------------------------

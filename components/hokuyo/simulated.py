@@ -193,7 +193,7 @@ class SimulatedURG:
         self._made: tuple[Path, str, int, int] | None = None  # the link we made: path, target, st_dev, st_ino
         self._closed = False
         self._out = bytearray()
-        self._last_lines: tuple[np.ndarray, tuple[str, int, int, int], bytes] | None = None  # (`_lines`)
+        self._last_lines: tuple[tuple[Any, ...], bytes] | None = None  # (`_lines`: the key, its lines)
         self._tcp: asyncio.AbstractServer | None = None
         self._serve_tasks: set[asyncio.Task[None]] = set()
         self.plugged = True
@@ -319,15 +319,16 @@ class SimulatedURG:
         return body + self._lines(full, kind, start, end, cluster) + b"\n"
 
     def _lines(self, full: np.ndarray, kind: str, start: int, end: int, cluster: int) -> bytes:
-        """The data lines of a scan of `full` (every step's value [mm]). A read-only `full` owning its data is
-        one its producer will never change (the Simulator's scan, reused while the robot stands): the same array
-        asked for the same way gives the same lines, kept from the last scan instead of encoded again."""
-        key = (kind, start, end, cluster)
+        """The data lines of a scan of `full` (every step's value [mm]), kept from the last scan when the values
+        and the request (kind, window, cluster) are the same bit for bit: a robot standing before a still world
+        gets the same scan again. Keyed by the values' bytes (~1 µs, against ~20 µs of encoding), not by the
+        array: an array changed in place, even one made read-only again, is encoded afresh (BV8)."""
+        key = (kind, start, end, cluster, full.dtype.str, full.shape, full.tobytes())
         last = self._last_lines
-        if last is not None and last[0] is full and last[1] == key:
-            return last[2]
+        if last is not None and last[0] == key:
+            return last[1]
         lines = self._encode_lines(full, kind, start, end, cluster)
-        self._last_lines = (full, key, lines) if full.flags.owndata and not full.flags.writeable else None
+        self._last_lines = (key, lines)
         return lines
 
     @staticmethod
