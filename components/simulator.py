@@ -313,7 +313,9 @@ class Simulator(DataFlowComponent):
             description="where the simulated URG appears: a pty symlink (real clock) or an in-process device name "
             "(virtual clock); ${RTCPY_RUNTIME_DIR} is the system's own directory",
         )
-        urg_model: Literal["UTM-30LX", "URG-04LX"] = param("UTM-30LX", description="the simulated URG model")
+        urg_model: Literal["UTM-30LX", "URG-04LX"] = param(
+            "UTM-30LX", description="the simulated URG model (a change applies at the next activation)"
+        )
         max_acceleration: float = param(
             1.0, gt=0, le=20.0, unit="m/s²", description="the drive's largest linear acceleration"
         )
@@ -379,10 +381,10 @@ class Simulator(DataFlowComponent):
         if not self.config.urg_device.strip():
             raise ValueError("urg_device is empty")
 
-    def _beam_angles(self, th: float) -> np.ndarray:
-        """The world angle [rad] of every step of the URG: th + (step − AFRT)·2π/ARES (the offsets made once
-        per model)."""
-        p = MODELS[self.config.urg_model].params
+    def _beam_angles(self, th: float, p: Any = None) -> np.ndarray:
+        """The world angle [rad] of every step of the URG `p` (default: the configured model's):
+        th + (step − AFRT)·2π/ARES (the offsets made once per model)."""
+        p = p or MODELS[self.config.urg_model].params
         offsets = _BEAM_OFFSETS.get(p)
         if offsets is None:
             offsets = _BEAM_OFFSETS[p] = (np.arange(p.amax + 1) - p.afrt) * (2 * np.pi / p.ares)
@@ -473,16 +475,19 @@ class Simulator(DataFlowComponent):
         not move), so it is cast once and reused while the robot stands (189 of the default run's 1607 scans);
         read-only, as it is shared."""
         run = self._run
-        p = MODELS[self.config.urg_model].params
         if run is None:
-            return np.full(p.amax + 1, NO_ECHO, dtype=np.int64)
+            return np.full(MODELS[self.config.urg_model].params.amax + 1, NO_ECHO, dtype=np.int64)
+        # the model the device was made with at activation: `urg_model` changed at run time applies at the next
+        # activation (BV8: the cast took the new model's 726 steps while the device still spoke as a UTM-30LX,
+        # every frame an error until reactivation)
+        p = run.urg.model.params
         key = _scan_key(p, run.x, run.y, run.th, run.world._mover_rows(t - run.t0))
         cached = run.scan
         if cached is not None and cached[0] == key:
             run.scans_reused += 1
             _, angles, dist, mm = cached
         else:
-            angles = self._beam_angles(run.th)
+            angles = self._beam_angles(run.th, p)
             dist = run.world.ray_cast((run.x, run.y), angles, t - run.t0, p.dmax / 1000.0)
             mm = np.rint(dist * 1000.0)  # np.round's own rounding, without its wrapper; inf (no echo) fails below
             mm = np.where((mm >= p.dmin) & (mm <= p.dmax), mm, NO_ECHO).astype(np.int64)

@@ -543,3 +543,31 @@ def test_a_frames_data_lines_are_scips_encoding_cut_into_blocks(width, data, sta
     assert _data_lines(values, width) == scip.blocks(scip.encode(values, width))
     assert _encode_small(stamp, 4) == scip.encode([stamp], 4)
     assert scip.decode(_encode_small(stamp, 4), 4).tolist() == [stamp]
+
+
+def test_a_urg_model_changed_at_run_time_applies_at_the_next_activation(tmp_path: Path, vrun) -> None:
+    """BV8: `conf set Simulator0 urg_model URG-04LX` while active cast the new model's 726 steps while the device
+    still spoke as the UTM-30LX it was made as: every frame an error until reactivation. The scan keeps the
+    device's model until the next activation, which makes the device anew."""
+    world = world_file(tmp_path, walls=[[-1.0, -1.0, 5.0, -1.0], [-1.0, 1.0, 5.0, 1.0]])
+
+    async def main() -> tuple[int, int, str, str]:
+        s = build(tmp_path, world)
+        await s.start()
+        await cycles(s, 2)
+        sim = s.components["Simulator0"]
+        now = asyncio.get_running_loop().time
+        await sim.set_config("urg_model", "URG-04LX")
+        during = len(sim._ranges(now()))
+        model_during = sim._run.urg.model.name
+        ec = s.contexts["main"]
+        await ec.deactivate_component(sim)
+        await ec.activate_component(sim)
+        after = len(sim._ranges(now()))
+        model_after = sim._run.urg.model.name
+        await s.stop()
+        return during, after, model_during, model_after
+
+    during, after, model_during, model_after = vrun(main())
+    assert (during, model_during) == (1081, "UTM-30LX")
+    assert (after, model_after) == (726, "URG-04LX")
