@@ -30,6 +30,9 @@ from rtcpy._core.waker import MAX_CPU, MAX_PRIORITY, RealtimeScheduling
 from rtcpy._system.build import load_system
 from rtcpy._system.spec import SpecErrors
 
+from .context_files import periodic as _ec
+from .context_files import system_file
+
 linux_sched = pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="no sched_setscheduler here")
 FIFO = getattr(os, "SCHED_FIFO", 1) | getattr(os, "SCHED_RESET_ON_FORK", 0)  # what the loop thread is given
 
@@ -290,27 +293,9 @@ def test_a_permitted_child_runs_its_cycles_under_sched_fifo_its_threads_do_not()
 
 
 # -- the configuration keys ---------------------------------------------------------------------------------
-def _system(tmp_path: Path, contexts: str, rtc_conf: str | None = None) -> Path:
-    if rtc_conf is not None:
-        (tmp_path / "rtc.conf").write_text(rtc_conf, encoding="utf-8")
-    f = tmp_path / "s.yaml"
-    f.write_text(
-        "name: rt\n" + ("rtc_conf: rtc.conf\n" if rtc_conf is not None else "") + contexts
-        + "components:\n  A0: {type: ConstantSource, context: main}\n",
-        encoding="utf-8",
-    )  # fmt: skip
-    return f
-
-
-def _ec(system: Any, name: str = "main") -> PeriodicExecutionContext:
-    ec = system.contexts[name]
-    assert isinstance(ec, PeriodicExecutionContext)
-    return ec
-
-
 def test_the_system_file_sets_priority_and_cpu_affinity(tmp_path: Path) -> None:
     entry = "main: {type: periodic, rate: 100, priority: 50, cpu_affinity: [1, 0]}"
-    s = load_system(_system(tmp_path, f"contexts:\n  {entry}\n"))
+    s = load_system(system_file(tmp_path, f"contexts:\n  {entry}\n"))
     assert _ec(s).realtime == RealtimeScheduling(50, (0, 1))
 
 
@@ -321,13 +306,13 @@ def test_the_system_file_sets_priority_and_cpu_affinity(tmp_path: Path) -> None:
 )  # fmt: skip
 def test_the_system_file_refuses_a_bad_value_naming_the_bound(tmp_path: Path, entry: str, bound: str) -> None:
     with pytest.raises((SpecErrors, SourceError)) as e:
-        load_system(_system(tmp_path, f"contexts:\n  main: {{type: periodic, {entry}}}\n"))
+        load_system(system_file(tmp_path, f"contexts:\n  main: {{type: periodic, {entry}}}\n"))
     assert bound in str(e.value) and ":3" in str(e.value)  # the line of the context
 
 
 def test_rtc_conf_sets_them_for_every_periodic_context_and_the_system_file_wins(tmp_path: Path) -> None:
     conf = "exec_cxt.periodic.rate: 100\nexec_cxt.periodic.priority: 40\nexec_cxt.periodic.cpu_affinity: 0, 1\n"
-    s = load_system(_system(tmp_path, "contexts:\n  main: {type: periodic}\n  other: {priority: 70}\n", conf))
+    s = load_system(system_file(tmp_path, "contexts:\n  main: {type: periodic}\n  other: {priority: 70}\n", conf))
     assert _ec(s).realtime == RealtimeScheduling(40, (0, 1))
     assert _ec(s, "other").realtime == RealtimeScheduling(70, (0, 1))
 
@@ -362,7 +347,7 @@ def test_a_system_file_priority_reaches_the_running_loop_thread(
     """End to end in-process: the system file's priority, through build and start, is what on_execute runs at;
     after stop the thread has its own scheduling back (the fake scheduler records it)."""
     fake = FakeSched(monkeypatch)
-    s = load_system(_system(tmp_path, "contexts:\n  main: {type: periodic, rate: 1000, priority: 45}\n"))
+    s = load_system(system_file(tmp_path, "contexts:\n  main: {type: periodic, rate: 1000, priority: 45}\n"))
     comp = s.components["A0"]
     seen: list[tuple[int, int]] = []
     monkeypatch.setattr(comp, "on_execute", lambda ec_id: seen.append((fake.policy, fake.priority)))
@@ -442,7 +427,7 @@ def test_a_release_the_system_refuses_says_what_the_thread_still_runs_at_and_is_
 @pytest.mark.parametrize("entry", ["priority: 50", "cpu_affinity: [0]", "priority: 0"])
 def test_a_stepped_context_refuses_priority_and_cpu_affinity(tmp_path: Path, entry: str) -> None:
     with pytest.raises((SpecErrors, SourceError)) as e:
-        load_system(_system(tmp_path, f"contexts:\n  main: {{type: stepped, {entry}}}\n"))
+        load_system(system_file(tmp_path, f"contexts:\n  main: {{type: stepped, {entry}}}\n"))
     assert "applies to periodic contexts only" in str(e.value) and ":3" in str(e.value)
 
 

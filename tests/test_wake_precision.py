@@ -28,6 +28,9 @@ from rtcpy._core.waker import MAX_DMA_LATENCY_US, MAX_SPIN_US, ThreadWaker, Wake
 from rtcpy._system.build import load_system
 from rtcpy._system.spec import SpecErrors
 
+from .context_files import periodic as _ec
+from .context_files import system_file
+
 linux_only = pytest.mark.skipif(not os.path.isdir("/proc/self/fd"), reason="needs /proc/self/fd (Linux)")
 
 
@@ -79,32 +82,14 @@ def test_the_busy_wait_is_at_most_half_the_period(spin: int, rate: float) -> Non
 
 
 # -- the configuration keys ---------------------------------------------------------------------------------
-def _system(tmp_path: Path, contexts: str, rtc_conf: str | None = None) -> Path:
-    if rtc_conf is not None:
-        (tmp_path / "rtc.conf").write_text(rtc_conf, encoding="utf-8")
-    f = tmp_path / "s.yaml"
-    f.write_text(
-        "name: wp\n" + ("rtc_conf: rtc.conf\n" if rtc_conf is not None else "") + contexts
-        + "components:\n  A0: {type: ConstantSource, context: main}\n",
-        encoding="utf-8",
-    )  # fmt: skip
-    return f
-
-
-def _ec(system: Any, name: str = "main") -> PeriodicExecutionContext:
-    ec = system.contexts[name]
-    assert isinstance(ec, PeriodicExecutionContext)
-    return ec
-
-
 def test_the_default_is_off(tmp_path: Path) -> None:
-    s = load_system(_system(tmp_path, "contexts:\n  main: {type: periodic}\n"))
+    s = load_system(system_file(tmp_path, "contexts:\n  main: {type: periodic}\n"))
     assert _ec(s).precision == WakePrecision() and not _ec(s).precision.enabled
     assert "precision" not in _ec(s).describe()
 
 
 def test_the_system_file_sets_them(tmp_path: Path) -> None:
-    s = load_system(_system(tmp_path, "contexts:\n  main: {type: periodic, cpu_dma_latency: 0, spin_us: 200}\n"))
+    s = load_system(system_file(tmp_path, "contexts:\n  main: {type: periodic, cpu_dma_latency: 0, spin_us: 200}\n"))
     assert _ec(s).precision == WakePrecision(0, 200)
 
 
@@ -116,20 +101,20 @@ def test_the_system_file_sets_them(tmp_path: Path) -> None:
 )  # fmt: skip
 def test_the_system_file_refuses_a_bad_value_naming_the_bound(tmp_path: Path, entry: str, bound: str) -> None:
     with pytest.raises((SpecErrors, SourceError)) as e:
-        load_system(_system(tmp_path, f"contexts:\n  main: {{type: periodic, {entry}}}\n"))
+        load_system(system_file(tmp_path, f"contexts:\n  main: {{type: periodic, {entry}}}\n"))
     assert bound in str(e.value) and ":3" in str(e.value)
 
 
 @pytest.mark.parametrize("entry", ["cpu_dma_latency: 0", "spin_us: 100", "spin_us: 0"])
 def test_a_stepped_context_refuses_them(tmp_path: Path, entry: str) -> None:
     with pytest.raises((SpecErrors, SourceError)) as e:
-        load_system(_system(tmp_path, f"contexts:\n  main: {{type: stepped, {entry}}}\n"))
+        load_system(system_file(tmp_path, f"contexts:\n  main: {{type: stepped, {entry}}}\n"))
     assert "applies to periodic contexts only" in str(e.value) and ":3" in str(e.value)
 
 
 def test_rtc_conf_sets_them_and_the_system_file_wins(tmp_path: Path) -> None:
     conf = "exec_cxt.periodic.cpu_dma_latency: 10\nexec_cxt.periodic.spin_us: 300\n"
-    s = load_system(_system(tmp_path, "contexts:\n  main: {type: periodic}\n  other: {spin_us: 0}\n", conf))
+    s = load_system(system_file(tmp_path, "contexts:\n  main: {type: periodic}\n  other: {spin_us: 0}\n", conf))
     assert _ec(s).precision == WakePrecision(10, 300)
     assert _ec(s, "other").precision == WakePrecision(10, 0)
     c = read_rtc_conf(tmp_path / "rtc.conf")
