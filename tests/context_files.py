@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import asyncio
+import inspect
 from pathlib import Path
 from typing import Any
 
@@ -27,3 +29,21 @@ def periodic(system: Any, name: str = "main") -> PeriodicExecutionContext:
     ec = system.contexts[name]
     assert isinstance(ec, PeriodicExecutionContext)
     return ec
+
+
+async def run_until(ec: Any, component: Any, done: Any, during: Any = None, then: Any = None) -> Any:
+    """Run `ec` with `component` until `done()` (counted, not timed); then `during()` once (awaited if it gives
+    an awaitable) and on until `then()`; stopped, and `component` returned."""
+    ec.add_component(component)
+    await component._initialize()
+    await ec.activate_component(component)
+    await ec.start()
+    while not done():
+        await asyncio.sleep(0.001)
+    if during is not None:
+        if inspect.isawaitable(got := during()):
+            await got
+        while then is not None and not then():
+            await asyncio.sleep(0.001)
+    await ec.stop()
+    return component

@@ -31,7 +31,7 @@ from rtcpy._system.build import load_system
 from rtcpy._system.spec import SpecErrors
 
 from .context_files import periodic as _ec
-from .context_files import system_file
+from .context_files import run_until, system_file
 
 linux_sched = pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="no sched_setscheduler here")
 FIFO = getattr(os, "SCHED_FIFO", 1) | getattr(os, "SCHED_RESET_ON_FORK", 0)  # what the loop thread is given
@@ -123,14 +123,7 @@ class Counter(DataFlowComponent):
 async def _run(ec: PeriodicExecutionContext, cycles: int) -> Counter:
     """Run `ec` with a Counter until it counted `cycles` (counted, not timed)."""
     c = Counter("C0")
-    ec.add_component(c)
-    await c._initialize()
-    await ec.activate_component(c)
-    await ec.start()
-    while c.n < cycles:
-        await asyncio.sleep(0.001)
-    await ec.stop()
-    return c
+    return await run_until(ec, c, lambda: c.n >= cycles)  # type: ignore[no-any-return]
 
 
 @pytest.fixture(autouse=True)

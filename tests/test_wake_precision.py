@@ -29,7 +29,7 @@ from rtcpy._system.build import load_system
 from rtcpy._system.spec import SpecErrors
 
 from .context_files import periodic as _ec
-from .context_files import system_file
+from .context_files import run_until, system_file
 
 linux_only = pytest.mark.skipif(not os.path.isdir("/proc/self/fd"), reason="needs /proc/self/fd (Linux)")
 
@@ -150,16 +150,7 @@ class Counter(DataFlowComponent):
 async def _run(ec: PeriodicExecutionContext, cycles: int, during: Any = None) -> Counter:
     """Run `ec` with a Counter until it counted `cycles` (counted, not timed); `during()` once it runs."""
     c = Counter("C0")
-    ec.add_component(c)
-    await c._initialize()
-    await ec.activate_component(c)
-    await ec.start()
-    while c.n < cycles:
-        await asyncio.sleep(0.001)
-    if during is not None:
-        during()
-    await ec.stop()
-    return c
+    return await run_until(ec, c, lambda: c.n >= cycles, during)  # type: ignore[no-any-return]
 
 
 @linux_only
@@ -336,19 +327,7 @@ def _spy_spins(monkeypatch: pytest.MonkeyPatch) -> list[tuple[float, float, floa
 
 async def _run_until(ec: PeriodicExecutionContext, done: Any, during: Any = None, then: Any = None) -> Counter:
     """Run `ec` with a Counter until `done()` (counted, not timed); `during()` then once, and on until `then()`."""
-    c = Counter("C0")
-    ec.add_component(c)
-    await c._initialize()
-    await ec.activate_component(c)
-    await ec.start()
-    while not done():
-        await asyncio.sleep(0.001)
-    if during is not None:
-        await during()
-        while not then():
-            await asyncio.sleep(0.001)
-    await ec.stop()
-    return c
+    return await run_until(ec, Counter("C0"), done, during, then)  # type: ignore[no-any-return]
 
 
 def test_with_spin_the_waker_is_asked_for_deadline_minus_spin_and_no_cycle_starts_early(
@@ -416,16 +395,7 @@ def test_a_cycle_that_ends_past_deadline_minus_spin_sleeps_instead_of_spinning(m
     ec = PeriodicExecutionContext("b", 400.0, precision=WakePrecision(spin_us=1000))  # 1 ms of a 2.5 ms period
     c = Busy("B0")
 
-    async def main() -> None:
-        ec.add_component(c)
-        await c._initialize()
-        await ec.activate_component(c)
-        await ec.start()
-        while c.n < 8:
-            await asyncio.sleep(0.001)
-        await ec.stop()
-
-    asyncio.run(main())
+    asyncio.run(run_until(ec, c, lambda: c.n >= 8))
     assert len(asked) >= 8
     assert all(wake > when for wake, when in spins), spins  # every busy wait came after a real sleep
 
