@@ -189,13 +189,8 @@ def test_the_virtual_clock_applies_no_scheduling_and_keeps_exact_deadlines(
 
     async def main() -> tuple[int, float]:
         ec = PeriodicExecutionContext("v", 40.0, realtime=RealtimeScheduling(99, (0,)))
-        c = Counter("C0")
-        ec.add_component(c)
-        await c._initialize()
-        await ec.activate_component(c)
-        await ec.start()
-        await asyncio.sleep(10.0)  # virtual: 400 deadlines in no real time
-        await ec.stop()
+        # virtual: 400 deadlines in no real time
+        await run_until(ec, Counter("C0"), lambda: True, lambda: asyncio.sleep(10.0))
         return ec.stats.cycles, ec.stats.jitter_max
 
     cycles, jitter = vrun(main())

@@ -281,14 +281,13 @@ def test_the_virtual_clock_takes_no_request_and_spins_never(monkeypatch: pytest.
 
     async def main() -> tuple[int, float]:
         ec = PeriodicExecutionContext("v", 40.0, precision=WakePrecision(0, 1000))
-        c = Counter("C0")
-        ec.add_component(c)
-        await c._initialize()
-        await ec.activate_component(c)
-        await ec.start()
-        await asyncio.sleep(10.0)  # virtual: 400 deadlines in no real time
-        refused = ec.describe()["precision"]["refused"]
-        await ec.stop()
+        refused: list[str] = []
+
+        async def ten_seconds() -> None:
+            await asyncio.sleep(10.0)  # virtual: 400 deadlines in no real time
+            refused.extend(ec.describe()["precision"]["refused"])
+
+        await run_until(ec, Counter("C0"), lambda: True, ten_seconds)
         return ec.stats.cycles, ec.stats.jitter_max, refused
 
     cycles, jitter, refused = vrun(main())

@@ -28,6 +28,14 @@ def forked() -> Iterator[zygote.Zygote]:
     z.stop()
 
 
+def _wait_for_socket(sock: Path, p: subprocess.Popen[str] | subprocess.Popen[bytes]) -> None:
+    """Until the run's control socket exists (60 s at most), the run still going."""
+    deadline = time.monotonic() + 60
+    while not sock.exists():
+        assert p.poll() is None and time.monotonic() < deadline
+        time.sleep(0.02)
+
+
 def test_exit_status_output_environment_and_directory_are_the_childs(forked: zygote.Zygote, tmp_path: Path) -> None:
     """A 1 s virtual run: the same exit status and stderr as cold, its report in the directory it was given,
     and an unknown file refused with the same message and status."""
@@ -55,10 +63,7 @@ def test_the_environment_reaches_the_child(forked: zygote.Zygote, tmp_path: Path
     p = subprocess.Popen(forked.command("run", str(PIPELINE), "--headless"), env=env, stderr=subprocess.PIPE,
                          text=True)  # fmt: skip
     try:
-        deadline = time.monotonic() + 60
-        while not (ctl / "pipeline.sock").exists():
-            assert p.poll() is None and time.monotonic() < deadline
-            time.sleep(0.02)
+        _wait_for_socket(ctl / "pipeline.sock", p)
     finally:
         p.send_signal(signal.SIGINT)
         _, err = p.communicate(timeout=30)
@@ -143,10 +148,7 @@ def _ignored_in_child(forked: zygote.Zygote, tmp_path: Path, ignore: bool) -> in
     p = subprocess.Popen(forked.command("run", str(PIPELINE), "--headless"), env=env, stderr=subprocess.DEVNULL,
                          preexec_fn=pre)  # fmt: skip
     try:
-        deadline = time.monotonic() + 60
-        while not (ctl / "pipeline.sock").exists():
-            assert p.poll() is None and time.monotonic() < deadline
-            time.sleep(0.02)
+        _wait_for_socket(ctl / "pipeline.sock", p)
         child = int(subprocess.check_output(["pgrep", "-P", str(forked.process.pid)], text=True).split()[0])
         status = Path(f"/proc/{child}/status").read_text()
         return int(next(line.split()[1] for line in status.splitlines() if line.startswith("SigIgn:")), 16)
