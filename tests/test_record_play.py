@@ -26,9 +26,11 @@ PIPELINE = ROOT / "systems" / "examples" / "pipeline.yaml"
 INPUTS = ["LRFCapture_URG0.RangeData", "PathFollower0.vel"]  # every input of Urg_to_Obstacles0, ObstacleMonitor0
 
 
-def rtcpy(*args: str, tmp: Path) -> subprocess.CompletedProcess[str]:
+def rtcpy(*args: str, tmp: Path, cold: bool = False) -> subprocess.CompletedProcess[str]:
+    """`rtcpy ARGS`, forked from the zygote unless `cold` (a fresh interpreter: its own hash seed)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT), "RTCPY_CONTROL_DIR": str(tmp)}
-    r = subprocess.run(zygote.command(*args), env=env, capture_output=True, text=True, timeout=300)
+    argv = zygote.cold(*args) if cold else zygote.command(*args)
+    r = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
     return r
 
@@ -76,6 +78,8 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
             "--record",
             str(dst),
             tmp=tmp,
+            cold=dst == b,  # the replay of the replay in another interpreter (RT8: forks of one zygote share its
+            # string-hash seed, and an order that varies between processes would not show between them)
         )
         assert "end of the recording" in r.stderr
     return {"recorded": rec, "a": a, "b": b, "live_report": tmp / "live" / "report.json"}

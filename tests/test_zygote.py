@@ -163,3 +163,65 @@ def test_signals_the_client_inherited_ignored_are_ignored_in_the_child(forked: z
     bit = 1 << (signal.SIGQUIT - 1)
     assert _ignored_in_child(forked, tmp_path, ignore=True) & bit
     assert not _ignored_in_child(forked, tmp_path, ignore=False) & bit
+
+
+@pytest.mark.parametrize("how", [signal.SIGTERM, signal.SIGKILL])
+def test_a_zygote_that_dies_takes_its_children_with_it(tmp_path: Path, how: signal.Signals) -> None:
+    """RT8: a zygote ended by SIGTERM or SIGKILL left its forked run under init, holding the test's pipes. Now
+    SIGTERM kills the children on the way out, and a child dies with its zygote however it dies (PDEATHSIG)."""
+    z = zygote.Zygote()
+    try:
+        ctl = tmp_path / "ctl"
+        env = dict(os.environ, RTCPY_CONTROL_DIR=str(ctl))
+        p = subprocess.Popen(z.command("run", str(PIPELINE), "--headless"), env=env, stderr=subprocess.DEVNULL)
+        _wait_for_socket(ctl / "pipeline.sock", p)
+        child = int(subprocess.check_output(["pgrep", "-P", str(z.process.pid)], text=True).split()[0])
+        z.process.send_signal(how)
+        z.process.wait(10)
+        deadline = time.monotonic() + 10
+        while _alive(child):
+            assert time.monotonic() < deadline, f"the forked run {child} outlived its zygote ({how.name})"
+            time.sleep(0.02)
+        p.wait(10)
+    finally:
+        z.stop()
+
+
+def test_a_signal_sent_right_after_the_request_reaches_the_run(forked: zygote.Zygote, tmp_path: Path) -> None:
+    """RT8: the request was read with one large recv, which could swallow a `signal N` line sent right after it
+    (the request then read as malformed). Only the request's bytes are read as the request."""
+    env = dict(os.environ, RTCPY_CONTROL_DIR=str(tmp_path / "ctl"))
+    body = zygote.json.dumps(
+        {"kind": "rtcpy", "argv": ["run", str(PIPELINE), "--headless"], "env": env, "cwd": str(tmp_path)}
+    ).encode()
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
+        s.connect(str(forked.socket))
+        devnull = os.open(os.devnull, os.O_RDWR)
+        try:
+            socket.send_fds(s, [struct.pack(">I", len(body)) + body + f"signal {signal.SIGUSR1}\n".encode()],
+                            [devnull, devnull, devnull])  # fmt: skip
+        finally:
+            os.close(devnull)
+        s.settimeout(60)
+        got = b""
+        while b"exit" not in got:
+            chunk = s.recv(64)
+            assert chunk, got
+            got += chunk
+    assert got.startswith(b"pid ")
+    status = int(got.split(b"exit ")[1].split()[0])
+    assert os.WIFSIGNALED(status) and os.WTERMSIG(status) == signal.SIGUSR1  # SIGUSR1's default: killed by it
+
+
+def test_a_request_that_sets_what_a_fork_cannot_take_is_run_cold(forked: zygote.Zygote, tmp_path: Path) -> None:
+    """RT8: a fork shares the zygote's hash seed and start-up settings. A request whose PYTHON* or locale
+    variables differ from the zygote's is answered `cold`, and the client runs `python -m rtcpy` itself."""
+    env = dict(os.environ, PYTHONHASHSEED="12345")
+    body = zygote.json.dumps({"kind": "rtcpy", "argv": ["run", "--help"], "env": env, "cwd": str(tmp_path)}).encode()
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
+        s.connect(str(forked.socket))
+        socket.send_fds(s, [struct.pack(">I", len(body)) + body], [0, 1, 2])
+        s.settimeout(10)
+        assert s.recv(64) == b"cold\n"
+    r = subprocess.run(forked.command("run", "--help"), env=env, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and "usage: rtcpy run" in r.stdout  # through the client's own interpreter

@@ -14,19 +14,26 @@ killed by the same signal), so `subprocess.Popen`'s send_signal/terminate/wait/r
 child; the signals the client was started with ignored are ignored in the child too (as a cold one inherits).
 A client killed outright (SIGKILL) closes its connection: the zygote then kills the child.
 
-Not in the zygote: an ORB (omniORB is imported, never initialised: each forked child makes its own), threads,
-an event loop. Tests that depend on a cold start (import costs, lazy imports, a broken environment) start
-their processes cold, as do preexec_fn/pass_fds children. `RTCPY_TEST_ZYGOTE=0` starts every child cold.
+Not in the zygote: omniORB (a CORBA run imports it after its fork: its library's wake-up pipes would be shared by
+every fork), Python threads (numpy's OpenBLAS thread is native and fork-safe), an event loop. Forks share the
+zygote's string-hash seed and its interpreter settings: a test that compares two runs for determinism starts one
+cold (tests/test_record_play.py), as do tests that set PYTHON* or locale variables for the child (the zygote answers
+`cold` to such a request and the client runs `python -m rtcpy` itself). Tests that depend on a cold start
+(import costs, lazy imports, a broken environment) start their processes cold, as do preexec_fn/pass_fds
+children. `RTCPY_TEST_ZYGOTE=0` starts every child cold. A child dies with the zygote (PR_SET_PDEATHSIG), and
+runs in a process group of its own (a terminal's Ctrl-C reaches it once, through its client).
 
 Protocol (one connection per child): the client sends a 4-byte big-endian length, then that many bytes of
-JSON {kind, argv, env, cwd}, the three fds on the first chunk; the zygote answers ``pid N\\n`` and, when the
-child has ended, ``exit W\\n`` (W the wait status); the client sends ``signal N\\n`` to forward a signal.
+JSON {kind, argv, env, cwd}, the three fds on the first chunk, within REQUEST_TIMEOUT; the zygote answers
+``pid N\\n`` and, when the child has ended, ``exit W\\n`` (W the wait status), or ``cold\\n`` (run it yourself);
+the client sends ``signal N\\n`` to forward a signal.
 """
 
 from __future__ import annotations
 
 import atexit
 import contextlib
+import ctypes
 import json
 import os
 import selectors
@@ -37,6 +44,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -45,7 +53,9 @@ CLIENT = Path(__file__).with_name("zygote_client.py")
 ENV_SWITCH = "RTCPY_TEST_ZYGOTE"
 MAX_REQUEST = 1 << 20  # [bytes] one request (argv + environment); a longer one is refused
 MAX_CONTROL_LINE = 64  # [bytes] a `signal N` line from a client
+REQUEST_TIMEOUT = 5.0  # [s] for a whole request to come in
 START_TIMEOUT = 60.0  # [s] for the zygote to import everything and listen (a loaded CI machine)
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 FORWARDED = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT, signal.SIGUSR1, signal.SIGUSR2)
 KINDS = ("rtcpy",)  # (an rtshell verb forked from this zygote took 0.10 s of CPU, cold 0.06 s: not offered)
 
@@ -61,21 +71,19 @@ def _preload() -> None:
     for entry in entry_points(group="rtcpy.components"):  # every component module, as `rtcpy run` finds them
         with contextlib.suppress(Exception):
             entry.load()
-    for module in ("rtcpy.corba.stubs", "rtcpy.corba.orb", "rtcpy.record", "yaml", "numpy"):
+    for module in ("rtcpy.record", "yaml", "numpy"):
         with contextlib.suppress(ImportError):
             importlib.import_module(module)
-    with contextlib.suppress(Exception):  # the corba extra: its stub modules (imports and omniidl, no ORB)
-        from rtcpy.corba import stubs
-
-        stubs.ours()
-    _assert_no_orb()
+    _assert_forkable()
 
 
-def _assert_no_orb() -> None:
-    """An ORB made in the zygote would be shared by every fork (its threads would not be): refuse to serve."""
-    omni = sys.modules.get("omniORB")
-    if omni is not None and getattr(omni, "orb", None) is not None:
-        raise RuntimeError("an ORB was initialised while preloading: the zygote cannot fork it")
+def _assert_forkable() -> None:
+    """Nothing of omniORB in the zygote: loading libomniORB4 makes wake-up pipes (its SocketCollection) that every
+    fork would share with every other (RT8 saw two forked CORBA runs hold the same pipe inodes), so a CORBA run
+    imports omniORB after its fork, as a cold one does. No Python thread either (a fork copies their locks but
+    not them); numpy's OpenBLAS starts a native thread, which it makes fork-safe itself (pthread_atfork)."""
+    if any(name == "omniORB" or name.startswith(("omniORB.", "_omnipy")) for name in sys.modules):
+        raise RuntimeError("omniORB was imported while preloading: its pipes would be shared by every fork")
     if threading.active_count() != 1:
         raise RuntimeError(f"the zygote has {threading.active_count()} threads: a fork would copy their locks")
 
@@ -99,18 +107,37 @@ class _Child:
 
 
 def _read_request(conn: socket.socket) -> tuple[dict[str, Any], list[int]]:
-    """A client's request and its three fds (ValueError on a malformed or oversized one)."""
-    conn.settimeout(10.0)
-    data, fds, _, _ = socket.recv_fds(conn, 65536, 3)
+    """A client's request and its three fds (ValueError on a malformed or oversized one): the 4-byte length with
+    the fds, then exactly that many bytes (what the client sends after, its `signal N` lines, stays unread), all
+    within REQUEST_TIMEOUT (RT8: a per-recv time-out let a client sending a byte every 5 s hold the zygote)."""
+    end = time.monotonic() + REQUEST_TIMEOUT
+    fds: list[int] = []
+
+    def recv(n: int) -> bytes:
+
+        left = end - time.monotonic()
+        if left <= 0:
+            raise ValueError("request not sent in time")
+        conn.settimeout(left)
+        if fds:
+            return conn.recv(n)
+        data, got, _, _ = socket.recv_fds(conn, n, 3)
+        fds.extend(got)
+        return data
+
     try:
-        if len(data) < 4:
-            raise ValueError("short request")
-        (size,) = struct.unpack(">I", data[:4])
+        head = b""
+        while len(head) < 4:
+            chunk = recv(4 - len(head))
+            if not chunk:
+                raise ValueError("short request")
+            head += chunk
+        (size,) = struct.unpack(">I", head)
         if size > MAX_REQUEST:
             raise ValueError(f"request of {size} bytes > {MAX_REQUEST}")
-        body = data[4:]
+        body = b""
         while len(body) < size:
-            chunk = conn.recv(min(65536, size - len(body)))
+            chunk = recv(min(65536, size - len(body)))
             if not chunk:
                 raise ValueError("request cut short")
             body += chunk
@@ -128,12 +155,35 @@ def _read_request(conn: socket.socket) -> tuple[dict[str, Any], list[int]]:
     return request, fds
 
 
-def _become(request: dict[str, Any], fds: list[int]) -> None:
-    """In the forked child: take the client's stdio, environment, directory and signal dispositions."""
+def _settings(env: dict[str, Any]) -> dict[str, str]:
+    """The variables a fresh interpreter reads at its start, which a fork cannot take any more (PYTHONPATH
+    aside: the child's sys.path is made as a fresh interpreter's would be, `_become`)."""
+    return {
+        str(k): str(v)
+        for k, v in env.items()
+        if (str(k).startswith(("PYTHON", "LC_")) or k == "LANG") and k != "PYTHONPATH"
+    }
+
+
+def _become(request: dict[str, Any], fds: list[int], server_pid: int) -> None:
+    """In the forked child: killed if the zygote dies (PR_SET_DEATHSIG: a zygote killed outright cannot kill its
+    children, RT8 saw one left running under init), in a process group of its own (a terminal's Ctrl-C reaches
+    the client, which forwards it: once, as a cold child gets it), then the client's stdio, environment,
+    directory and signal dispositions."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() != server_pid:  # the zygote died before the line above
+        os._exit(70)
+    os.setpgid(0, 0)
     for target, fd in enumerate(fds):
         os.dup2(fd, target)
         os.close(fd)
     os.chdir(request["cwd"])
+    # sys.path as `python -m rtcpy` in that directory has it: the directory first, then PYTHONPATH's entries (RT8:
+    # the child had the zygote's directory first; modules the zygote imported stay imported, from the same files)
+    sys.path[0] = request["cwd"]
+    extra = [p for p in str(request["env"].get("PYTHONPATH", "")).split(os.pathsep) if p and p not in sys.path]
+    sys.path[1:1] = extra
     os.environ.clear()
     os.environ.update({str(k): str(v) for k, v in request["env"].items()})
     ignored = {s for s in request.get("ignored", ()) if isinstance(s, int)}
@@ -153,6 +203,9 @@ def serve(path: Path) -> dict[str, Any]:
     listener.bind(str(path))
     listener.listen(64)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C of the test run reaches its clients, not the zygote
+    for signum in (signal.SIGTERM, signal.SIGHUP):  # ended by them, its children are killed first (`finally`)
+        signal.signal(signum, _exit_on)
+    settings = _settings(dict(os.environ))
     sel = selectors.DefaultSelector()
     sel.register(listener, selectors.EVENT_READ, "accept")
     sel.register(sys.stdin, selectors.EVENT_READ, "stdin")
@@ -171,6 +224,13 @@ def serve(path: Path) -> dict[str, Any]:
                     except (OSError, ValueError):
                         conn.close()
                         continue
+                    if _settings(request["env"]) != settings:  # a fork would ignore them: the client runs cold
+                        for fd in fds:
+                            os.close(fd)
+                        with contextlib.suppress(OSError):
+                            conn.sendall(b"cold\n")
+                        conn.close()
+                        continue
                     sys.stdout.flush()
                     sys.stderr.flush()
                     pid = os.fork()
@@ -181,7 +241,7 @@ def serve(path: Path) -> dict[str, Any]:
                         for child in children.values():
                             child.conn.close()
                             os.close(child.pidfd)
-                        _become(request, fds)
+                        _become(request, fds, server_pid)
                         return request
                     for fd in fds:
                         os.close(fd)
@@ -205,6 +265,10 @@ def serve(path: Path) -> dict[str, Any]:
                     os.waitpid(child.pid, 0)
             with contextlib.suppress(OSError):
                 path.unlink()
+
+
+def _exit_on(signum: int, _frame: Any) -> None:
+    raise SystemExit(128 + signum)
 
 
 def _from_client(child: _Child) -> None:
@@ -320,11 +384,19 @@ def forked_cpu() -> float:
 
 def pid_of(process: subprocess.Popen[Any]) -> int:
     """The pid of the `rtcpy` process a Popen started: the forked child if it is a zygote client (for a
-    test that looks at the process itself: its descriptors, its children), else the process's own pid."""
-    if _zygote is not None:
-        with contextlib.suppress(OSError, ValueError):
-            return int(Path(_zygote.socket.parent, f"{process.pid}.child").read_text())
-    return process.pid
+    test that looks at the process itself: its descriptors, its children), else the process's own pid.
+    LookupError for a client whose child is not (or no longer) there: before it is forked or after it is
+    reaped (RT8: the client's own pid came back silently). Note that a client's `kill()` + `wait()` returns
+    before the run itself is dead: the zygote kills it a moment later."""
+    args = process.args if isinstance(process.args, list | tuple) else [process.args]
+    if str(CLIENT) not in map(str, args):
+        return process.pid
+    try:
+        assert _zygote is not None
+        return int(Path(_zygote.socket.parent, f"{process.pid}.child").read_text())
+    except (AssertionError, OSError, ValueError):
+        why = f"no forked run stands behind zygote client {process.pid} (not yet forked, or ended)"
+        raise LookupError(why) from None
 
 
 _lock = threading.Lock()

@@ -27,7 +27,8 @@ def main() -> None:
     body = json.dumps(request).encode()
     message = struct.pack(">I", len(body)) + body
     sent = socket.send_fds(conn, [message[:65536]], [0, 1, 2])
-    conn.sendall(message[sent:])
+    if sent < len(message):  # (a send of nothing to a zygote that has answered and closed fails with EPIPE)
+        conn.sendall(message[sent:])
     for signum in FORWARDED:  # a signal that came before this line is the client's own (as for a cold child)
         signal.signal(signum, lambda n, _f: conn.sendall(f"signal {n}\n".encode()))
     buffer = b""
@@ -42,6 +43,8 @@ def main() -> None:
                 os._exit(70)
             buffer += chunk
         line, buffer = buffer.split(b"\n", 1)
+        if line == b"cold":  # the request sets what a fork cannot take (PYTHON*, locale): a fresh interpreter
+            os.execv(sys.executable, [sys.executable, "-m", "rtcpy", *argv])
         word, value = line.split()
         if word == b"exit":
             end(int(value))
