@@ -232,7 +232,9 @@ class PeriodicExecutionContext(ExecutionContext):
             raise ValueError(f"execution context rate must be in [{MIN_RATE:g}, {MAX_RATE:g}] Hz, not {rate!r}")
 
     async def set_rate(self, rate: float) -> None:
-        """Change the rate; the new period starts from the current cycle's deadline. A rate below a
+        """Change the rate (within [MIN_RATE, MAX_RATE] Hz); the new period starts from the current cycle's
+        deadline: a faster rate ends a sleep toward the old grid at once (its first deadline not yet past), a
+        slower one waits for the pending deadline, then takes the new period. A rate below a
         participant's `min_rate` is refused here too (ValueError), whatever asks for it: the system service
         judges it first with the system checks, and this covers the paths that reach the context directly (a
         legacy component's `getExecutionContext(0).set_rate`)."""
