@@ -19,6 +19,10 @@ LINKED := $(shell find rtcpy components idl_types -type d -not -name __pycache__
 # checked-hash: a module edited later (even within the second, at the same size) is compiled afresh, never run
 # stale; a file that does not compile fails here with its SyntaxError shown.
 COMPILE := $(PY) -m compileall -q -j 0 --invalidation-mode checked-hash rtcpy components idl_types build tests bench
+# The same for pytest's rewritten test modules (its own .pyc, which PYTHONDONTWRITEBYTECODE stops it writing):
+# each test process collected in 4.2 s of CPU without them, 1.5 s with them (three processes per `make test`).
+# Only a warm-up: a test module that does not collect is reported by the test run itself.
+TESTCACHE := PYTHONDONTWRITEBYTECODE= $(PY) -m pytest --collect-only -q -p no:xdist -p no:cacheprovider >/dev/null || true
 
 $(VENV)/.installed-run: pyproject.toml $(LINKED) | $(VENV)/bin/python
 	$(PY) -m pip install -q -e . $(EDITABLE)
@@ -28,6 +32,7 @@ $(VENV)/.installed-run: pyproject.toml $(LINKED) | $(VENV)/bin/python
 $(VENV)/.installed-test: pyproject.toml $(LINKED) | $(VENV)/bin/python
 	$(PY) -m pip install -q -e '.[test,corba,record]' $(EDITABLE)
 	$(COMPILE)
+	$(TESTCACHE)
 	touch $@ $(VENV)/.installed-run
 
 .PHONY: run test lint lint-installed bench
