@@ -526,3 +526,25 @@ def test_print_streams_cannot_take_the_slots_an_emergency_deact_needs(tmp_path, 
         assert client.request(s.path, {"verb": "ls"})  # the control verbs still get in
         for c in streams:
             c.close()
+
+
+def test_data_offered_while_a_stream_opens_follow_its_head_line(tmp_path, system_file, monkeypatch) -> None:
+    """A subscription delivers data as soon as its tap is open, and opening a new tap awaits: a datum offered in
+    that window was written before the stream's head line, and the client took it for the answer: "no data
+    stream: refused" (seen under load by `rtcpy record` and `rtcpy print`). The head comes first, then those."""
+    from rtcpy._system.service import Datum, SystemService
+
+    real = SystemService.subscribe
+
+    async def subscribe_then_offer(self, payload, offer):  # type: ignore[no-untyped-def]
+        sub = await real(self, payload, offer)
+        offer(Datum(1, 41.0))  # as the pump does when a cycle writes while the tap opens
+        offer(Datum(2, 42.0))
+        return sub
+
+    monkeypatch.setattr(SystemService, "subscribe", subscribe_then_offer)
+    with served(tmp_path, system_file) as s:
+        got: list[tuple[int, Any]] = []
+        client.stream(s.path, {"verb": "observe", "port": "Source0.out", "count": 3}, lambda n, v: got.append((n, v)),
+                      timeout=5.0)  # fmt: skip
+        assert got[:2] == [(1, 41.0), (2, 42.0)] and len(got) >= 3

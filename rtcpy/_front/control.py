@@ -255,11 +255,18 @@ class ControlServer:
             return
         session.deadline = None
         limit = self.stream_buffer
+        early: list[bytes] | None = []  # data offered before the head line is written (None once it is)
 
         def offer(d: Datum) -> bool:
             if transport.is_closing() or transport.get_write_buffer_size() > limit:
                 return False
-            transport.write(d.encoded("json", _encode_datum))
+            line = d.encoded("json", _encode_datum)
+            if early is not None:  # the subscription took data while it opened its tap: they follow the head
+                if len(early) >= EARLY_DATA:
+                    return False
+                early.append(line)
+                return True
+            transport.write(line)
             return True
 
         try:
@@ -269,6 +276,9 @@ class ControlServer:
             return
         try:
             writer.write(_line({"stream": {"port": sub.port, "type": sub.type_name, "count": sub.count}}))
+            for line in early or ():  # (a datum written before the head made the client read it as the answer:
+                writer.write(line)  # "refused", seen under load by rtcpy record and rtcpy print)
+            early = None
             gone: asyncio.Future[Any] = asyncio.ensure_future(_until_eof(reader))
             try:
                 await asyncio.wait([sub.done, gone], return_when=asyncio.FIRST_COMPLETED)
@@ -287,6 +297,7 @@ class ControlServer:
             sub.close()
 
 
+EARLY_DATA = 64  # data a stream keeps while its subscription opens (before its head line); more are dropped
 CLOSE_GRACE = 10.0  # [s] a closed connection may take to read what is still buffered; then it is aborted
 
 
