@@ -423,3 +423,33 @@ def test_a_failure_before_the_stop_still_deactivates_every_instance(
     assert rc == 1 and deactivated == [1]
     said = capsys.readouterr().err
     assert "the instances are deactivated all the same" in said and "the stop failed" in said
+
+
+def test_a_failed_stop_figure_still_cancels_the_play_task_before_deactivation(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """RL8: the figures and the cancelling of the status and play tasks shared one `try`, so a failed figure
+    left `rtcpy play` writing recorded data into the ports while the instances were deactivated."""
+    import asyncio
+
+    from rtcpy._core import context as context_mod
+    from rtcpy._front import runner
+
+    monkeypatch.setenv("RTCPY_CONTROL_DIR", str(tmp_path))
+    rec = tmp_path / "avoid.mcap"
+    avoid = str(ROOT / "systems" / "avoid.yaml")
+    assert main(["run", avoid, "--clock", "virtual", "--duration", "3", "--headless", "--record", str(rec)]) == 0
+    alive_at_deactivation: list[bool] = []
+    real = runner.deactivate_all
+
+    async def watching(system: object) -> None:
+        alive_at_deactivation.append(any(t.get_name() == "play" and not t.done() for t in asyncio.all_tasks()))
+        await real(system)  # type: ignore[arg-type]
+
+    def no_fd(self: object) -> dict[str, float]:
+        raise OSError(24, "Too many open files")
+
+    monkeypatch.setattr(runner, "deactivate_all", watching)
+    monkeypatch.setattr(context_mod.ContextStats, "as_dict", no_fd)
+    assert main(["play", str(rec), "--into", avoid, "--clock", "virtual", "--duration", "0.5"]) == 1
+    assert alive_at_deactivation == [False]

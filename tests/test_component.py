@@ -258,6 +258,7 @@ def test_a_faster_rate_takes_effect_at_once_on_the_grid_of_the_last_cycle(vrun) 
         await asyncio.sleep(1.01)
         await ec.set_rate(40)
         await asyncio.sleep(1.0)
+        await ec.stop()  # (RL8: left running, a context still asleep toward t = 100 s hung the loop's end)
         return p, ec, t0
 
     p, ec, t0 = vrun(main())
@@ -266,6 +267,26 @@ def test_a_faster_rate_takes_effect_at_once_on_the_grid_of_the_last_cycle(vrun) 
     assert times[1] == pytest.approx(1.025)  # the first deadline of 0 + k/40 s not yet past at t = 1.01
     assert all(b - a == pytest.approx(0.025) for a, b in itertools.pairwise(times[1:]))
     assert ec.stats.overruns == 0 and ec.stats.missed_deadlines == 0
+
+
+def test_two_faster_rates_in_a_row_keep_the_context_running(vrun) -> None:
+    """RL8: two faster set_rate calls with no loop round between them cancelled the sleeping task twice, which
+    read as a stop: the context's task ended and no cycle ran again. The second takes the pending wake-up."""
+
+    async def main() -> tuple[Probe, bool]:
+        ec = PeriodicExecutionContext("p", rate=0.01)
+        p = Probe("P0")
+        await running(ec, p)
+        await asyncio.sleep(1.01)
+        await ec.set_rate(20)
+        await ec.set_rate(40)
+        await asyncio.sleep(1.0)
+        dead = ec._task is not None and ec._task.done()
+        await ec.stop()
+        return p, dead
+
+    p, dead = vrun(main())
+    assert not dead and p.calls.count("on_execute") >= 40
 
 
 def test_several_components_run_in_order(vrun) -> None:

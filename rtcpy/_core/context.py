@@ -247,9 +247,11 @@ class PeriodicExecutionContext(ExecutionContext):
         self.rate = rate
         self._rebase = True
         pending = self._asleep_until
-        if self._task is not None and pending is not None and self._last_deadline + 1.0 / rate < pending:
+        if (not self._wake_early and self._task is not None and pending is not None
+                and self._last_deadline + 1.0 / rate < pending):  # fmt: skip
             # faster: the sleep toward the old grid ends now, the new period counts from the last cycle's deadline
-            # (BW8: 0.01 Hz then 40 Hz ran no cycle for up to 100 s, until the old deadline came)
+            # (BW8: 0.01 Hz then 40 Hz ran no cycle for up to 100 s, until the old deadline came). One cancel at
+            # most: the woken task takes the newest rate (RL8: two calls in a row read as a stop and ended it)
             self._wake_early = True
             self._task.cancel()
         for c in self.components:

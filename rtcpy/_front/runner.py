@@ -241,18 +241,24 @@ async def _run(system: System, args: argparse.Namespace, console: Any) -> int:
         sim_time, wall_time = loop.time() - t_sim, time.perf_counter() - t_wall
         t_stop = time.perf_counter()
         contexts: dict[str, Any] = {}
-        try:  # whatever fails here (a status task that died, no file descriptor left), the robot still stops
+        # whatever fails here (no file descriptor left, a status task that died), each step still runs and the
+        # robot still stops: the play task is cancelled even when the figures failed (RL8)
+        try:
             contexts = {n: ec.stats.as_dict() for n, ec in system.contexts.items()}
-            if status_task is not None and status_task.done() and not status_task.cancelled():
-                status_task.result()  # (it died: said below, and the instances still deactivate)
-            for task in (status_task, play_task):  # (the play task's own end is judged by _played)
-                if task is not None and not task.done():
+        except Exception as e:
+            _stop_failed(outcome, e)
+        for task in (status_task, play_task):  # (the play task's own end is judged by _played)
+            if task is None:
+                continue
+            try:
+                if not task.done():
                     task.cancel()
                     with contextlib.suppress(asyncio.CancelledError):
                         await task
-        except Exception as e:
-            log.error("stopping: %r; the instances are deactivated all the same", e, exc_info=e)
-            outcome.update(reason=f"{outcome['reason']}; the stop failed: {e!r}", exit_code=1)
+                elif task is status_task and not task.cancelled():
+                    task.result()  # (it died: said, and the instances still deactivate)
+            except Exception as e:
+                _stop_failed(outcome, e)
         # the robot first: every instance deactivated (on_deactivated: motors stopped) before anything else
         # closes, so a recorder or a view with a lot to say never keeps the system running
         await deactivate_all(system)
@@ -346,6 +352,12 @@ def _make_player(system: System, args: argparse.Namespace) -> Any:
         log.error("play: %s", e)
         return False
     return player
+
+
+def _stop_failed(outcome: dict[str, Any], e: BaseException) -> None:
+    """A step before the stop's deactivation failed: said, the run exits 1, and the stop goes on."""
+    log.error("stopping: %r; the instances are deactivated all the same", e, exc_info=e)
+    outcome.update(reason=f"{outcome['reason']}; the stop failed: {e!r}", exit_code=1)
 
 
 def _played(task: asyncio.Task[Any], loop: asyncio.AbstractEventLoop, request_stop: Any) -> None:
