@@ -491,7 +491,7 @@ class Simulator(DataFlowComponent):
             dist = run.world.ray_cast((run.x, run.y), angles, t - run.t0, p.dmax / 1000.0)
             mm = np.rint(dist * 1000.0)  # np.round's own rounding, without its wrapper; inf (no echo) fails below
             mm = np.where((mm >= p.dmin) & (mm <= p.dmax), mm, NO_ECHO).astype(np.int64)
-            mm.flags.writeable = False  # shared with the next scans at this pose (SimulatedURG keeps its lines)
+            mm.flags.writeable = False  # shared with the next scans at this pose: nobody may change it
             run.scan = (key, angles, dist, mm)
 
         def seen() -> tuple[np.ndarray, int]:  # what the sensor saw near by, for the report's plot
