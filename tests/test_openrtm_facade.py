@@ -8,6 +8,7 @@ import math
 import sys
 import textwrap
 import threading
+import time
 import types
 from pathlib import Path
 from typing import Any
@@ -741,6 +742,53 @@ def test_a_job_waiting_for_the_loop_is_given_the_loop(monkeypatch: pytest.Monkey
 
     first, second, pumped, end = run(main(), clock="virtual")
     assert first is True and second == 1.0 and pumped and end == 1.0
+
+
+def test_a_pumped_job_wakes_the_loop_once_and_a_request_left_when_its_pump_gives_up_is_run(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """While the loop's thread pumps a job, the job's requests wake nobody (the pump reads them: a self-pipe
+    write per request, and a loop round each, for nothing); a request put while the pump still reads but not
+    taken by it (it gave up at that very moment) is run all the same, at the loop's next round."""
+    from rtcpy.openrtm import worker as worker_module
+
+    async def main() -> tuple[int, list[str], bool]:
+        loop = asyncio.get_running_loop()
+        wakes = 0
+        real = loop.call_soon_threadsafe
+
+        def counted(*args: Any, **kwargs: Any) -> Any:
+            nonlocal wakes
+            wakes += 1
+            return real(*args, **kwargs)
+
+        monkeypatch.setattr(loop, "call_soon_threadsafe", counted)
+        w = worker_module.Worker("w", loop)
+        seen: list[str] = []
+
+        def job() -> str:
+            for _ in range(3):
+                seen.append(f"read {w.on_loop(len, seen)}")
+            return "done"
+
+        assert w.submit(job).result() == "done" and w.pumped
+        pumped_wakes = wakes
+
+        # the pump gives up as soon as the job's result is in the inbox, unread (PUMP_BUDGET's give-up path)
+        def give_up(fut: asyncio.Future[Any]) -> None:
+            while w._inbox.empty():
+                time.sleep(0.001)
+
+        monkeypatch.setattr(w, "_pump_inbox", give_up)
+        left = w.submit(lambda: "left")
+        assert not left.done()
+        async with asyncio.timeout(5):  # (virtual time stands while the job holds it: the real bound is the hold's)
+            result = await left
+        w.stop()
+        return pumped_wakes, [*seen, result], w.pumped
+
+    wakes, seen, pumped = run(main(), clock="virtual")
+    assert wakes == 0 and seen == ["read 0", "read 1", "read 2", "left"] and pumped
 
 
 def test_hold_and_release_stay_balanced_when_a_service_call_times_out() -> None:

@@ -91,6 +91,7 @@ class Worker:
         self._outbox: list[tuple[Callable[..., Any], tuple[Any, ...]]] = []  # worker thread only
         self._inbox: queue.SimpleQueue[_Request] = queue.SimpleQueue()  # worker → loop, in order
         self.pumped = self.virtual  # whether jobs to an idle worker are pumped (see the module docstring)
+        self._pumping = False  # the loop's thread is in `_pump`, reading the inbox: a request needs no wake-up
         self._stopped = False
         # loop thread only: jobs holding virtual time → (real time when they took it, how long they may keep it)
         self._held: dict[asyncio.Future[Any], tuple[float, float]] = {}
@@ -122,7 +123,20 @@ class Worker:
         return fut
 
     def _pump(self, fut: asyncio.Future[Any]) -> None:
-        """Run the worker's requests on this (the loop's) thread, nothing else, until `fut`'s job is done."""
+        """Run the worker's requests on this (the loop's) thread, nothing else, until `fut`'s job is done.
+        While it pumps, a request put in the inbox wakes nobody else (`_send`): the loop's selector would only
+        be woken to find the inbox drained already (a self-pipe write and read, and a loop round per request)."""
+        self._pumping = True
+        try:
+            self._pump_inbox(fut)
+        finally:
+            self._pumping = False
+            # a request put while the flag was still up and not taken (the pump gave up first) waits in the
+            # inbox unseen: its sender put it before looking at the flag, so it is there now
+            if not self._inbox.empty():
+                self.loop.call_soon(self._drain)
+
+    def _pump_inbox(self, fut: asyncio.Future[Any]) -> None:
         deadline = time.monotonic() + PUMP_BUDGET
         while not fut.done():
             wait = min(PUMP_WAIT, deadline - time.monotonic())
@@ -218,9 +232,11 @@ class Worker:
             fn(*args)
 
     def _send(self, fn: Callable[..., Any], *args: Any, ends_pump: bool = False) -> None:
-        """From the worker: a request to the loop (RuntimeError when the loop is closed)."""
+        """From the worker: a request to the loop (RuntimeError when the loop is closed). Put first, then the
+        flag read: a pump that ends after this read finds the request in the inbox (`_pump`)."""
         self._inbox.put((fn, args, ends_pump))
-        self.loop.call_soon_threadsafe(self._drain)
+        if not self._pumping:
+            self.loop.call_soon_threadsafe(self._drain)
 
     def post(self, fn: Callable[..., Any], *args: Any, what: str = "") -> None:
         """`submit` with nobody waiting: an exception is logged (once per `what`)."""
