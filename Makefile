@@ -48,13 +48,15 @@ lint-installed:
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy -p rtcpy -p rtcpy_idl -p rtcpy_components
 
-# Three test processes on this two-core machine, fed one test at a time, longest first; the tests of a module
+# Four test processes on this two-core machine, fed one test at a time, longest first; the tests of a module
 # fixture stay together (tests/conftest.py marks their group). The real-time tests (CORBA peers, ptys, runs to
-# the goal on the real clock) spend most of their time waiting: a third process fills that idle core time.
+# the goal on the real clock) spend most of their time waiting: the third and fourth processes fill that idle
+# core time (measured in alternation, same tree: -n 4 111.2 / 117.9 s against -n 3 128.2 / 127.8 s; -n 5
+# 112.6 / 113.0 s against -n 4 116.1 / 114.8 s, too close to pay for more processes beside the real-time tests).
 # The durations of the run order the next one (.pytest_cache).
 # The lint runs beside the tests (mypy's cold run is ~7 s of one core, which the tests' real-time waits leave
 # idle); its output comes after theirs, and `make test` fails if either fails (the tests' exit status first).
-TEST_PROCESSES ?= 3
+TEST_PROCESSES ?= 4
 PYTEST := $(PY) -m pytest -q -n $(TEST_PROCESSES) --dist loadgroup --no-loadscope-reorder
 test: $(VENV)/.installed-test
 	@log=$$(mktemp); trap 'rm -f "$$log"' EXIT; \

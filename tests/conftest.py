@@ -103,7 +103,7 @@ def name_server(corba: Any) -> Any:
     server.stop()
 
 
-# --- the test processes of `make test` (pytest -n 3 --dist loadgroup --no-loadscope-reorder) -------------------
+# --- the test processes of `make test` (pytest -n 4 --dist loadgroup --no-loadscope-reorder) -------------------
 # xdist's loadgroup hands out one test at a time, except the tests of a group, which go to one process together.
 # A test that uses a fixture computed once per module (or class, or package) is put in its module's group, so
 # that fixture is computed once, not once per process. The work is handed out longest first (LPT, list
