@@ -26,7 +26,7 @@ HEAVY = ("numpy", "pydantic", "yaml", "rich", "matplotlib", "rtcpy._core.compone
 
 def rtcpy(*args: str, cwd: Path | None = None, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        zygote.command(*args),  # `run` forked from the test zygote, every other verb cold (tests/zygote.py)
+        zygote.command(*args),  # the heavy verbs forked from the test zygote, the client verbs cold (tests/zygote.py)
         capture_output=True,
         text=True,
         timeout=60,

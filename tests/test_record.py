@@ -518,7 +518,7 @@ def test_a_killed_recorder_leaves_a_file_readers_open(tmp_path: Path) -> None:
     ]
     assert len(values) >= 5 and values == [values[0] + i for i in range(len(values))]
     out = subprocess.run(
-        [sys.executable, "-m", "rtcpy", "info", str(path)],
+        zygote.command("info", str(path)),
         env=_env(tmp_path),
         capture_output=True,
         text=True,

@@ -226,7 +226,7 @@ def test_the_report_of_a_truncated_recording(runs: dict[str, Path], tmp_path: Pa
 def test_report_refuses_a_missing_file(tmp_path: Path) -> None:
     env = {**os.environ, "PYTHONPATH": str(ROOT), "RTCPY_CONTROL_DIR": str(tmp_path)}
     r = subprocess.run(
-        [sys.executable, "-m", "rtcpy", "report", str(tmp_path / "none.mcap"), "-o", str(tmp_path / "o")],
+        zygote.command("report", str(tmp_path / "none.mcap"), "-o", str(tmp_path / "o")),
         env=env,
         capture_output=True,
         text=True,

@@ -10,7 +10,6 @@ import logging
 import math
 import re
 import subprocess
-import sys
 from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
@@ -38,6 +37,7 @@ from rtcpy_components.safety import (
 from rtcpy_components.urg_to_obstacles import Urg_to_Obstacles
 from rtcpy_idl import IIS, RTC
 
+from . import zygote
 from .conftest import ROOT
 
 AVOID = ROOT / "systems" / "avoid.yaml"
@@ -114,7 +114,7 @@ def test_the_command_line_check_refuses_with_file_and_line(tmp_path: Path) -> No
     f.write_text(
         text.replace("{obstacle_max_radius: 0.05, max_dist: 3.0}", "{obstacle_max_radius: 0.05, max_dist: 0.02}")
     )
-    p = subprocess.run([sys.executable, "-m", "rtcpy", "check", str(f)], capture_output=True, text=True, timeout=60)
+    p = subprocess.run(zygote.command("check", str(f)), capture_output=True, text=True, timeout=60)
     line = 1 + text.splitlines().index("  Urg_to_Obstacles0:") + 2
     assert p.returncode == 2 and f"{f}:{line}: Urg_to_Obstacles0.max_dist: max_dist 0.02 m" in p.stderr, p.stderr
 

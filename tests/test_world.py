@@ -6,7 +6,6 @@ from __future__ import annotations
 import itertools
 import math
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +17,7 @@ from hypothesis import strategies as st
 from rtcpy import SourceError, load_system
 from rtcpy_components.world import LIMITS, World, load_world
 
+from . import zygote
 from .conftest import ROOT
 
 DEFAULT = ROOT / "configs" / "worlds" / "default.yaml"
@@ -54,7 +54,7 @@ def test_rtcpy_check_refuses_the_nan_wall_world(tmp_path: Path) -> None:
     system = tmp_path / "avoid.yaml"
     system.write_text(AVOID.read_text().replace("../configs/worlds/default.yaml", str(f)).replace("../", f"{ROOT}/"))
     p = subprocess.run(
-        [sys.executable, "-m", "rtcpy", "check", str(system)],
+        zygote.command("check", str(system)),
         capture_output=True,
         text=True,
         timeout=60,

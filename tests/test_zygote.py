@@ -130,8 +130,12 @@ def test_an_oversized_request_is_refused(forked: zygote.Zygote) -> None:
         assert s.recv(64) == b""
 
 
-def test_only_run_and_play_are_forked_and_the_switch_turns_it_off(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_only_the_heavy_verbs_are_forked_and_the_switch_turns_it_off(monkeypatch: pytest.MonkeyPatch) -> None:
+    """run, play, check, export, import, report and info import the framework and the components: forked; a
+    client verb (ls, cat, conf, ...) imports the standard library only: cold."""
     assert zygote.command("ls") == [sys.executable, "-m", "rtcpy", "ls"]
+    assert zygote.command("cat", "x") == [sys.executable, "-m", "rtcpy", "cat", "x"]
+    assert all("-S" in zygote.command(verb, "x.yaml") for verb in ("run", "play", "check", "export", "report"))
     monkeypatch.setenv(zygote.ENV_SWITCH, "0")
     assert zygote.command("run", "x.yaml") == [sys.executable, "-m", "rtcpy", "run", "x.yaml"]
 

@@ -406,12 +406,14 @@ def enabled() -> bool:
     return os.environ.get(ENV_SWITCH, "1") != "0"
 
 
-FORKED_VERBS = ("run", "play")  # the verbs that import the framework and components; the client verbs are light
+# the verbs that import the framework and components (and the recorder's readers): `rtcpy check` took 0.30 s of
+# CPU cold, 0.05 s forked; the client verbs (ls, cat, conf, act, ...) import only the standard library and json
+FORKED_VERBS = ("run", "play", "check", "export", "import", "report", "info")
 
 
 def command(*argv: str) -> list[str]:
-    """The argv of a child `rtcpy ARGV`: an `rtcpy run` or `rtcpy play` forked from this process's zygote
-    (started at first use), any other verb (or all, with RTCPY_TEST_ZYGOTE=0) a cold interpreter."""
+    """The argv of a child `rtcpy ARGV`: a verb of FORKED_VERBS forked from this process's zygote (started at
+    first use), any other verb (or all, with RTCPY_TEST_ZYGOTE=0) a cold interpreter."""
     global _zygote
     if not enabled() or not argv or argv[0] not in FORKED_VERBS:
         return cold(*argv)

@@ -15,7 +15,6 @@ from __future__ import annotations
 import asyncio
 import logging
 import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +28,7 @@ from rtcpy._ports.ports import PortError
 from rtcpy._ports.profile import ConnectorProfile
 from rtcpy_idl import RTC
 
+from .. import zygote
 from ..conftest import require_corba
 from .conftest import ROOT
 from .test_cdr_transport import long_body, received, settle, transports_kept
@@ -170,7 +170,7 @@ def test_rtcpy_check_refuses_two_connections_with_one_id_naming_the_first(tmp_pa
     """breaker/dup_id_yaml.sh: the same ``id:`` on Source0 -> Scaler0 and Scaler0 -> Recorder0 passed check
     (the ports' own check sees only their connectors) and ``rtcpy dis ID`` then removed one of them."""
     file = _dup_pipeline(tmp_path)
-    p = subprocess.run([sys.executable, "-m", "rtcpy", "check", str(file)], capture_output=True, text=True,
+    p = subprocess.run(zygote.command("check", str(file)), capture_output=True, text=True,
                        timeout=60, cwd=ROOT)  # fmt: skip
     assert p.returncode != 0
     assert f"{file}:16: connector id 'twice' is already the id of connection 1" in p.stderr, p.stderr

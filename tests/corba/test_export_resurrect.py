@@ -7,13 +7,13 @@ from __future__ import annotations
 import contextlib
 import re
 import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 
+from .. import zygote
 from ..conftest import free_port, require_corba
 from .conftest import ROOT, RunProcess, pipeline_file
 
@@ -24,7 +24,7 @@ def _corba() -> None:
 
 
 def export(system: Path, out: Path) -> str:
-    p = subprocess.run([sys.executable, "-m", "rtcpy", "export", str(system), "-o", str(out)], capture_output=True,
+    p = subprocess.run(zygote.command("export", str(system), "-o", str(out)), capture_output=True,
                        text=True, timeout=60, cwd=ROOT)
     assert p.returncode == 0, p.stderr
     return out.read_text()
@@ -177,7 +177,7 @@ def test_a_declared_id_that_a_derived_one_would_take_is_seen_by_check_and_start_
     system_file.write_text(head + "  - {from: Source0.out, to: Recorder0.inp}\n" + dup)
     second = build.connection_ids(parse_system(system_file)[0])[1]  # what the second gets when none declares
     system_file.write_text(head + f"  - {{from: Source0.out, to: Recorder0.inp, id: {second}}}\n" + dup)
-    checked = subprocess.run([sys.executable, "-m", "rtcpy", "check", str(system_file)], capture_output=True,
+    checked = subprocess.run(zygote.command("check", str(system_file)), capture_output=True,
                              text=True, timeout=60, cwd=ROOT)  # fmt: skip
     assert checked.returncode == 0, checked.stderr
     system = build.load_system(system_file)

@@ -14,6 +14,7 @@ from typing import Any
 
 import pytest
 
+from .. import zygote
 from ..conftest import require_corba
 from .conftest import ROOT, RunProcess
 
@@ -74,7 +75,7 @@ def test_an_openrtm_component_in_a_system_file(tmp_path: Path, name_server: Any,
         from rtcpy._system.spec import parse_system
 
         assert parse_system(saved)[0].corba.nameservers == [name_server.endpoint]  # type: ignore[union-attr]
-        check = subprocess.run([sys.executable, "-m", "rtcpy", "check", str(saved)], capture_output=True,
+        check = subprocess.run(zygote.command("check", str(saved)), capture_output=True,
                                text=True, timeout=60, cwd=ROOT)
         assert check.returncode == 0, check.stdout + check.stderr
     finally:
@@ -89,7 +90,7 @@ def test_export_of_a_hybrid_system_says_what_it_leaves_out(tmp_path: Path) -> No
     f = tmp_path / "hybrid.yaml"
     f.write_text(SYSTEM.format(peer="LegacyH", ns="127.0.0.1:2809"))
     out = tmp_path / "hybrid.xml"
-    p = subprocess.run([sys.executable, "-m", "rtcpy", "export", str(f), "-o", str(out)], capture_output=True,
+    p = subprocess.run(zygote.command("export", str(f), "-o", str(out)), capture_output=True,
                        text=True, timeout=60, cwd=ROOT)
     assert p.returncode == 1, p.stderr
     assert "connections[0] /LegacyH.out -> Scaler0.inp: an end in another process" in p.stderr, p.stderr
