@@ -13,7 +13,6 @@ import json
 import logging
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +25,7 @@ from rtcpy_components.hokuyo import scip
 from rtcpy_components.urg_to_obstacles import MIN_VALID_MM, NO_ECHO_CODES, blind_share
 from rtcpy_idl import RTC
 
+from . import zygote
 from .conftest import ROOT, fixture_path
 
 AVOID = ROOT / "systems" / "avoid.yaml"
@@ -94,7 +94,7 @@ def run_covered(tmp_path: Path, *extra: str) -> tuple[int, dict, list[dict]]:
     URG is covered at t = 6 s with the box 1.5 m ahead."""
     out, world = tmp_path / "report", WORLDS / "covered.yaml"
     args = [
-        *(sys.executable, "-m", "rtcpy", "run", str(AVOID), "--clock", "virtual", "--duration", "16"),
+        *zygote.command("run", str(AVOID), "--clock", "virtual", "--duration", "16"),
         *("--headless", "--report", str(out)),
         *("--set", f"Simulator0.world={world}", "--set", f"PathFollower0.world={world}"),
         *("--set", f"Simulator0.urg_device=mem:{tmp_path.name}"),

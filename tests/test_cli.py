@@ -306,7 +306,7 @@ def test_rate_below_a_components_min_rate_is_refused_at_check_and_by_rtcpy_rate(
     f.write_text(f.read_text().replace("rate: 5", "rate: 20"))
     env = dict(os.environ, RTCPY_CONTROL_DIR=str(tmp_path / "ctl"))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "rtcpy", "run", str(f), "--headless"],
+        zygote.command("run", str(f), "--headless"),
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,

@@ -8,7 +8,6 @@ import asyncio
 import json
 import os
 import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -25,12 +24,12 @@ from rtcpy.record.recorder import McapSink, Recorder, RecorderError
 from rtcpy.record.remote import record_remote
 from rtcpy_idl import RTC
 
+from . import zygote
 from .running import child_env
 from .test_control_security import Served
 
 ROOT = Path(__file__).resolve().parents[1]
 PIPELINE = ROOT / "systems" / "examples" / "pipeline.yaml"
-RUN = [sys.executable, "-m", "rtcpy", "run"]
 
 
 def _metadata(path: Path) -> dict[str, dict[str, str]]:
@@ -51,8 +50,8 @@ def test_a_recorded_run_is_deactivated_before_its_recording_closes(tmp_path: Pat
     cycles are rate · sim_time (20 Hz · 5 s), whatever the stop cost."""
     path, report = tmp_path / "run.mcap", tmp_path / "rep"
     r = subprocess.run(
-        [
-            *RUN,
+        zygote.command(
+            "run",
             str(PIPELINE),
             "--headless",
             "--clock",
@@ -63,7 +62,7 @@ def test_a_recorded_run_is_deactivated_before_its_recording_closes(tmp_path: Pat
             str(path),
             "--report",
             str(report),
-        ],
+        ),
         env=child_env(tmp_path / "ctl"),
         capture_output=True,
         text=True,

@@ -10,7 +10,6 @@ import json
 import os
 import re
 import subprocess
-import sys
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -28,6 +27,7 @@ from rtcpy_components.safety import order_latency, reaction_time
 from rtcpy_components.urg_to_obstacles import MAX_DMIN_MM
 from rtcpy_idl import IIS
 
+from . import zygote
 from .conftest import ROOT
 
 AVOID = ROOT / "systems" / "avoid.yaml"
@@ -99,7 +99,7 @@ def run(tmp_path: Path, system: Path, overrides: list[tuple[str, str, str]]) -> 
         ("Simulator0", "urg_device", f"mem:{tmp_path.name}"),
         ("LRFCapture_URG0", "device_port", f"mem:{tmp_path.name}"),
     ]
-    args = [sys.executable, "-m", "rtcpy", "run", str(system), "--clock", "virtual", "--until", "goal"]
+    args = zygote.command("run", str(system), "--clock", "virtual", "--until", "goal")
     args += ["--duration", "60", "--headless", "--report", str(out)]
     for inst, key, value in sets:
         args += ["--set", f"{inst}.{key}={value}"]

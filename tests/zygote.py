@@ -407,7 +407,8 @@ def enabled() -> bool:
 
 
 # the verbs that import the framework and components (and the recorder's readers): `rtcpy check` of
-# systems/avoid.yaml took 0.37 s of CPU cold, 0.13 s forked; the client verbs (ls, cat, conf, act, ...) import only the standard library and json
+# systems/avoid.yaml took 0.37 s of CPU cold, 0.13 s forked; the client verbs (ls, cat, conf, act, ...) import
+# only the standard library and json
 FORKED_VERBS = ("run", "play", "check", "export", "import", "report", "info")
 
 

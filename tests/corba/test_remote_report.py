@@ -8,11 +8,11 @@ import json
 import os
 import queue
 import subprocess
-import sys
 import threading
 from pathlib import Path
 from typing import Any
 
+from .. import zygote
 from ..conftest import require_corba
 from .conftest import ROOT, RunProcess, pipeline_file
 from .test_front_data import connectors, wait_until
@@ -25,7 +25,7 @@ class ReportedRun(RunProcess):
         self.lines: list[str] = []
         self._new: queue.Queue[str] = queue.Queue()
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "rtcpy", "run", "--headless", str(file), "--report", str(report)],
+            zygote.command("run", "--headless", str(file), "--report", str(report)),
             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=dict(os.environ),
         )  # fmt: skip
         threading.Thread(target=self._read, daemon=True).start()
