@@ -454,3 +454,24 @@ def test_a_bad_value_in_an_inactive_set_is_refused_with_its_file_and_line(tmp_pa
     assert e.value.line == 4 and "set 'b' refused: end_deg='1e9': Input should be less than or equal to 360" in str(
         e.value
     ), str(e.value)
+
+
+def test_a_component_type_installed_on_a_new_path_is_found_after_the_types_were_read(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The entry points are read once per sys.path (component_types): a distribution on a directory added
+    to sys.path later, declaring an `rtcpy.components` entry point, is found by the next load."""
+    from rtcpy._system.build import component_types
+
+    assert "Plugged" not in component_types()
+    (tmp_path / "plugged_rtc.py").write_text(
+        "from rtcpy import DataFlowComponent\n\nclass Plugged(DataFlowComponent):\n    pass\n"
+    )
+    info = tmp_path / "plugged_rtc-1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: plugged-rtc\nVersion: 1.0\n")
+    (info / "entry_points.txt").write_text("[rtcpy.components]\nPlugged = plugged_rtc:Plugged\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    text = "name: plugged\ncontexts: {main: {type: periodic, rate: 10}}\ncomponents:\n  P0: {type: Plugged}\n"
+    f = write(tmp_path, text)
+    assert type(load_system(f).components["P0"]).__name__ == "Plugged"

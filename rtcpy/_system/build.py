@@ -29,7 +29,9 @@ then, with the same file:line message.
 
 from __future__ import annotations
 
+import functools
 import logging
+import sys
 import time
 import uuid
 from dataclasses import dataclass, field
@@ -59,8 +61,16 @@ MAX_CLOSED_KEPT = 1000  # closed connectors whose counters the report keeps
 
 
 def component_types() -> dict[str, Any]:
-    """Component types by name, from the `rtcpy.components` entry-point group (ours and users')."""
-    return {ep.name: ep for ep in entry_points(group="rtcpy.components")}
+    """Component types by name, from the `rtcpy.components` entry-point group (ours and users'). Read once per
+    `sys.path` (the distributions found depend on it): the scan reads every installed distribution's metadata
+    (1.4 ms here), and a system resolves one type per instance (7 scans were 10 of the 17 ms of loading
+    systems/avoid.yaml)."""
+    return dict(_component_entry_points(tuple(sys.path)))
+
+
+@functools.lru_cache(maxsize=8)
+def _component_entry_points(path: tuple[str, ...]) -> tuple[tuple[str, Any], ...]:
+    return tuple((ep.name, ep) for ep in entry_points(group="rtcpy.components"))
 
 
 def resolve_type(name: str, base_dir: Path | None = None) -> type[DataFlowComponent]:
