@@ -34,6 +34,7 @@ from __future__ import annotations
 import atexit
 import contextlib
 import ctypes
+import gc
 import json
 import os
 import selectors
@@ -198,6 +199,11 @@ def serve(path: Path) -> dict[str, Any]:
     """Listen at `path` until stdin closes (the test process went away) or SIGTERM; returns only in a forked
     child, with its request (the child then runs it at top level: see `main`)."""
     _preload()
+    # the preloaded heap out of the collector's reach (Python's advice for fork without exec): a child's
+    # collections no longer write the GC headers of the zygote's objects, copying their pages (a forked
+    # `rtcpy check` of systems/avoid.yaml took 0.105 s of CPU, 0.051 s with them frozen; collecting nothing
+    # while preloading, the rest of that advice, changed nothing measurable here)
+    gc.freeze()
     server_pid = os.getpid()
     listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     listener.bind(str(path))
