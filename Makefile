@@ -20,7 +20,7 @@ LINKED := $(shell find rtcpy components idl_types -type d -not -name __pycache__
 # stale; a file that does not compile fails here with its SyntaxError shown.
 COMPILE := $(PY) -m compileall -q -j 0 --invalidation-mode checked-hash rtcpy components idl_types build tests bench
 # The same for pytest's rewritten test modules (its own .pyc, which PYTHONDONTWRITEBYTECODE stops it writing):
-# each test process collected in 4.2 s of CPU without them, 1.5 s with them (three processes per `make test`).
+# each test process collected in 4.2 s of CPU without them, 1.5 s with them (four processes per `make test`).
 # Only a warm-up: a test module that does not collect is reported by the test run itself.
 TESTCACHE := PYTHONDONTWRITEBYTECODE= $(PY) -m pytest --collect-only -q -p no:xdist -p no:cacheprovider >/dev/null || true
 

@@ -744,26 +744,23 @@ def test_a_job_waiting_for_the_loop_is_given_the_loop(monkeypatch: pytest.Monkey
     assert first is True and second == 1.0 and pumped and end == 1.0
 
 
-def test_a_pumped_job_wakes_the_loop_once_and_a_request_left_when_its_pump_gives_up_is_run(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    """While the loop's thread pumps a job, the job's requests wake nobody (the pump reads them: a self-pipe
-    write per request, and a loop round each, for nothing); a request put while the pump still reads but not
-    taken by it (it gave up at that very moment) is run all the same, at the loop's next round."""
+def test_a_pumped_job_wakes_the_loop_for_none_of_its_requests(monkeypatch: pytest.MonkeyPatch) -> None:
+    """While the loop's thread pumps a job, the job's requests (three reads and its result) wake nobody: the
+    pump reads them (before, each was a self-pipe write and a loop round for nothing: 4 wake-ups here)."""
     from rtcpy.openrtm import worker as worker_module
 
     async def main() -> tuple[int, list[str], bool]:
         loop = asyncio.get_running_loop()
+        w = worker_module.Worker("w", loop)
         wakes = 0
         real = loop.call_soon_threadsafe
 
-        def counted(*args: Any, **kwargs: Any) -> Any:
+        def counted(callback: Any, *args: Any, **kwargs: Any) -> Any:
             nonlocal wakes
-            wakes += 1
-            return real(*args, **kwargs)
+            wakes += callback == w._drain  # (the hold watchdog's tick is not one)
+            return real(callback, *args, **kwargs)
 
         monkeypatch.setattr(loop, "call_soon_threadsafe", counted)
-        w = worker_module.Worker("w", loop)
         seen: list[str] = []
 
         def job() -> str:
@@ -771,24 +768,63 @@ def test_a_pumped_job_wakes_the_loop_once_and_a_request_left_when_its_pump_gives
                 seen.append(f"read {w.on_loop(len, seen)}")
             return "done"
 
-        assert w.submit(job).result() == "done" and w.pumped
-        pumped_wakes = wakes
-
-        # the pump gives up as soon as the job's result is in the inbox, unread (PUMP_BUDGET's give-up path)
-        def give_up(fut: asyncio.Future[Any]) -> None:
-            while w._inbox.empty():
-                time.sleep(0.001)
-
-        monkeypatch.setattr(w, "_pump_inbox", give_up)
-        left = w.submit(lambda: "left")
-        assert not left.done()
-        async with asyncio.timeout(5):  # (virtual time stands while the job holds it: the real bound is the hold's)
-            result = await left
+        assert w.submit(job).result() == "done"
         w.stop()
-        return pumped_wakes, [*seen, result], w.pumped
+        return wakes, seen, w.pumped
 
     wakes, seen, pumped = run(main(), clock="virtual")
-    assert wakes == 0 and seen == ["read 0", "read 1", "read 2", "left"] and pumped
+    assert wakes == 0 and seen == ["read 0", "read 1", "read 2"] and pumped
+
+
+def _left_by_its_pump(delay: float) -> str:
+    """A job whose pump gives up as soon as the job's result is being sent (`_pump_inbox` replaced: PUMP_BUDGET's
+    give-up path), the result's put into the inbox taking `delay` [s]: the job's outcome (JobAbandoned after
+    2 s of real time if its result was lost)."""
+    from rtcpy.openrtm import worker as worker_module
+
+    sending = threading.Event()
+
+    class Inbox:
+        def __init__(self, real: Any) -> None:
+            self.real = real
+
+        def put(self, item: Any) -> None:
+            sending.set()
+            time.sleep(delay)
+            self.real.put(item)
+
+        def __getattr__(self, name: str) -> Any:
+            return getattr(self.real, name)
+
+    async def main() -> str:
+        w = worker_module.Worker("w", asyncio.get_running_loop())
+        w._inbox = Inbox(w._inbox)  # type: ignore[assignment]
+
+        def give_up(fut: asyncio.Future[Any]) -> None:
+            assert sending.wait(5)
+
+        w._pump_inbox = give_up  # type: ignore[method-assign]
+        left = w.submit(lambda: "left", limit=2.0)
+        assert not left.done()
+        try:
+            return str(await left)
+        finally:
+            w.stop()
+
+    return run(main(), clock="virtual")
+
+
+def test_a_request_a_pump_left_when_it_gave_up_is_run() -> None:
+    """The job's result put in the inbox while the pump still reads, but not taken by it (it gave up at that
+    very moment): run at the loop's next round all the same."""
+    assert _left_by_its_pump(0.0) == "left"
+
+
+def test_a_request_sent_while_its_pump_ends_is_run_whichever_comes_first() -> None:
+    """The worst interleaving for the sender: its put is slow (50 ms) while the pump ends (flag down, a last
+    look at the inbox). The request is run: the pump's end waits for the send and then finds the request, or
+    the sender finds the flag down and wakes the loop (a sender that read the flag before its put was lost)."""
+    assert _left_by_its_pump(0.05) == "left"
 
 
 def test_hold_and_release_stay_balanced_when_a_service_call_times_out() -> None:

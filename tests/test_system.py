@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import asyncio
+import os
 import re
+import sys
 from pathlib import Path
 
 import pytest
@@ -456,22 +458,33 @@ def test_a_bad_value_in_an_inactive_set_is_refused_with_its_file_and_line(tmp_pa
     ), str(e.value)
 
 
-def test_a_component_type_installed_on_a_new_path_is_found_after_the_types_were_read(
+def test_a_component_type_installed_after_the_types_were_read_is_found(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """The entry points are read once per sys.path (component_types): a distribution on a directory added
-    to sys.path later, declaring an `rtcpy.components` entry point, is found by the next load."""
+    """The entry points are read again when sys.path or one of its directories changed (component_types): a
+    distribution declaring an `rtcpy.components` entry point, installed into a directory already on sys.path
+    or on a directory added later, is found by the next load."""
     from rtcpy._system.build import component_types
 
-    assert "Plugged" not in component_types()
-    (tmp_path / "plugged_rtc.py").write_text(
-        "from rtcpy import DataFlowComponent\n\nclass Plugged(DataFlowComponent):\n    pass\n"
-    )
-    info = tmp_path / "plugged_rtc-1.0.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: plugged-rtc\nVersion: 1.0\n")
-    (info / "entry_points.txt").write_text("[rtcpy.components]\nPlugged = plugged_rtc:Plugged\n")
-    monkeypatch.syspath_prepend(str(tmp_path))
     text = "name: plugged\ncontexts: {main: {type: periodic, rate: 10}}\ncomponents:\n  P0: {type: Plugged}\n"
     f = write(tmp_path, text)
-    assert type(load_system(f).components["P0"]).__name__ == "Plugged"
+    for where in ("on_path", "added"):
+        site = tmp_path / where
+        site.mkdir()
+        if where == "on_path":
+            monkeypatch.syspath_prepend(str(site))
+        assert "Plugged" not in component_types()
+        (site / "plugged_rtc.py").write_text(
+            "from rtcpy import DataFlowComponent\n\nclass Plugged(DataFlowComponent):\n    pass\n"
+        )
+        info = site / "plugged_rtc-1.0.dist-info"
+        info.mkdir()
+        (info / "METADATA").write_text("Metadata-Version: 2.1\nName: plugged-rtc\nVersion: 1.0\n")
+        (info / "entry_points.txt").write_text("[rtcpy.components]\nPlugged = plugged_rtc:Plugged\n")
+        stamp = site.stat().st_mtime_ns + 10_000_000  # (as a later install would: the kernel's clock may not
+        os.utime(site, ns=(stamp, stamp))  # have ticked since the directory was made)
+        if where == "added":
+            monkeypatch.syspath_prepend(str(site))
+        assert type(load_system(f).components["P0"]).__name__ == "Plugged", where
+        monkeypatch.undo()
+        sys.modules.pop("plugged_rtc", None)  # (the module this test made)

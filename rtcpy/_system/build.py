@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import os
 import sys
 import time
 import uuid
@@ -61,15 +62,23 @@ MAX_CLOSED_KEPT = 1000  # closed connectors whose counters the report keeps
 
 
 def component_types() -> dict[str, Any]:
-    """Component types by name, from the `rtcpy.components` entry-point group (ours and users'). Read once per
-    `sys.path` (the distributions found depend on it): the scan reads every installed distribution's metadata
-    (1.4 ms here), and a system resolves one type per instance (7 scans were 10 of the 17 ms of loading
-    systems/avoid.yaml)."""
-    return dict(_component_entry_points(tuple(sys.path)))
+    """Component types by name, from the `rtcpy.components` entry-point group (ours and users'). Read again
+    only when `sys.path` or the modification time of one of its directories changed (a distribution installed
+    there adds an entry: importlib.metadata's own cache is keyed the same way): the scan reads every installed
+    distribution's metadata (1.4 ms here), and a system resolves one type per instance (7 scans were 10 of
+    the 17 ms of loading systems/avoid.yaml)."""
+    return dict(_component_entry_points(tuple((entry, _mtime(entry)) for entry in sys.path)))
+
+
+def _mtime(path: str) -> int | None:
+    try:
+        return os.stat(path or ".").st_mtime_ns
+    except OSError:
+        return None
 
 
 @functools.lru_cache(maxsize=8)
-def _component_entry_points(path: tuple[str, ...]) -> tuple[tuple[str, Any], ...]:
+def _component_entry_points(path: tuple[tuple[str, int | None], ...]) -> tuple[tuple[str, Any], ...]:
     return tuple((ep.name, ep) for ep in entry_points(group="rtcpy.components"))
 
 

@@ -12,7 +12,8 @@ Crossing between the two sides:
   read there: rtcpy's ports belong to the loop); `to_loop(fn, *args)` queues it without waiting (writes):
   queued requests travel with the next `on_loop` request or with the job's result, in order, so a write is
   on the connector before a later read looks, and a cycle that writes costs no extra wake-up of the loop.
-- Every worker → loop request goes through one inbox (a FIFO queue) and a wake-up of the loop that drains it.
+- Every worker → loop request goes through one inbox (a FIFO queue) and a wake-up of the loop that drains it,
+  except while the loop's thread pumps the worker (below): the pump reads the inbox itself.
 - On the virtual clock a job holds virtual time (`VirtualClockEventLoop.hold`) from its submission until its
   result is back on the loop: a legacy callback takes no virtual time, like a callback on the loop. And a job
   submitted to an idle worker is *pumped*: `submit` keeps the loop's thread, runs the worker's requests from
@@ -92,6 +93,7 @@ class Worker:
         self._inbox: queue.SimpleQueue[_Request] = queue.SimpleQueue()  # worker → loop, in order
         self.pumped = self.virtual  # whether jobs to an idle worker are pumped (see the module docstring)
         self._pumping = False  # the loop's thread is in `_pump`, reading the inbox: a request needs no wake-up
+        self._pump_end = threading.Lock()  # a request's put + flag read, against a pump's flag clear + last look
         self._stopped = False
         # loop thread only: jobs holding virtual time → (real time when they took it, how long they may keep it)
         self._held: dict[asyncio.Future[Any], tuple[float, float]] = {}
@@ -130,13 +132,15 @@ class Worker:
         try:
             self._pump_inbox(fut)
         finally:
-            self._pumping = False
-            # a request put while the flag was still up and not taken (the pump gave up first) waits in the
-            # inbox unseen: its sender put it before looking at the flag, so it is there now
-            if not self._inbox.empty():
+            with self._pump_end:  # a request sent while the flag was up, and not taken (the pump gave up, or it
+                self._pumping = False  # came after the job's result), is in the inbox now: drained next round
+                left = not self._inbox.empty()
+            if left:
                 self.loop.call_soon(self._drain)
 
     def _pump_inbox(self, fut: asyncio.Future[Any]) -> None:
+        """The pump proper: each request as it comes, until the job is done, a request ends the pump, or the
+        pump gives up (PUMP_WAIT without a request, PUMP_BUDGET in all: the module docstring)."""
         deadline = time.monotonic() + PUMP_BUDGET
         while not fut.done():
             wait = min(PUMP_WAIT, deadline - time.monotonic())
@@ -223,7 +227,8 @@ class Worker:
         return job.done()
 
     def _drain(self) -> None:
-        """On the loop: the requests that came while nothing pumped (a pump may have run them already)."""
+        """On the loop: the requests that came while nothing pumped, or that a pump left (a pump may have run
+        them already)."""
         while True:
             try:
                 fn, args, _ = self._inbox.get_nowait()
@@ -232,10 +237,14 @@ class Worker:
             fn(*args)
 
     def _send(self, fn: Callable[..., Any], *args: Any, ends_pump: bool = False) -> None:
-        """From the worker: a request to the loop (RuntimeError when the loop is closed). Put first, then the
-        flag read: a pump that ends after this read finds the request in the inbox (`_pump`)."""
-        self._inbox.put((fn, args, ends_pump))
-        if not self._pumping:
+        """From the worker: a request to the loop (RuntimeError when the loop is closed). The put and the flag
+        read are one step against a pump's end (`_pump_end`): either the pump is still up and will see the
+        request (it reads it, or finds it left at its end), or the flag is down and the loop is woken for it.
+        (The GIL alone would order them on CPython 3.11, not a free-threaded build.)"""
+        with self._pump_end:
+            self._inbox.put((fn, args, ends_pump))
+            pumping = self._pumping
+        if not pumping:
             self.loop.call_soon_threadsafe(self._drain)
 
     def post(self, fn: Callable[..., Any], *args: Any, what: str = "") -> None:
