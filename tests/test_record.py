@@ -369,6 +369,20 @@ from rtcpy.record import schema
 from rtcpy.record.recorder import McapSink, RecorderError
 from rtcpy_idl import RTC
 import numpy as np
+if len(sys.argv) > 2:  # the ack thread slow to read the writer's last words, as a descheduled thread is (BW9)
+    import rtcpy.record.recorder as recorder
+
+    class SlowJson:
+        def __getattr__(self, name):
+            return getattr(json, name)
+
+        @staticmethod
+        def loads(line, *a, **k):
+            if b'"error"' in line:
+                time.sleep(float(sys.argv[2]))
+            return json.loads(line, *a, **k)
+
+    recorder.json = SlowJson()
 sink = McapSink(sys.argv[1], chunk_size=2048, flush_interval=0.01, poll=0.0002)  # the thread looks at once
 ch = sink.channel("A0.out", RTC.TimedLongSeq)
 sink.begin({})
@@ -388,13 +402,16 @@ except RecorderError as e:
 """
 
 
-def test_when_the_writer_thread_dies_every_datum_is_counted(tmp_path: Path) -> None:
+@pytest.mark.parametrize("ack_delay", [(), ("0.3",)], ids=["", "slow_acks"])
+def test_when_the_writer_thread_dies_every_datum_is_counted(tmp_path: Path, ack_delay: tuple[str, ...]) -> None:
     """The file reaches its size limit while the thread writes: the data of the chunk in progress, the rest of
     the queue and every datum after are `dropped_write`, queued = written + dropped_write, and `written` is
-    what a reader gets from the file; close raises one line and closes the file."""
+    what a reader gets from the file; close raises one line, naming the file's error, and closes the file. Also
+    when the ack thread reads the writer's error line late (0.3 s: before the fix, the feeder's broken pipe
+    said "the writer process ended with status 1" first, and that was kept)."""
     path = tmp_path / "full.mcap"
     r = subprocess.run(
-        [sys.executable, "-c", _DYING_WRITER, str(path)],
+        [sys.executable, "-c", _DYING_WRITER, str(path), *ack_delay],
         env=_env(tmp_path),
         capture_output=True,
         text=True,

@@ -354,11 +354,18 @@ class McapSink:
             self._changes_written += n
 
     def _writer_gone(self, e: OSError) -> str:
-        """Why a write to the writer failed. A broken pipe: the writer ended, and its exit status says how. The
-        pipe breaks as the process dies and the status comes a moment later, so it is waited for (GONE_WAIT at
-        most): without it the feeder, first to fail, said "gone" where the ack thread would have named the signal."""
+        """Why a write to the writer failed. A broken pipe: the writer ended, and its last words or its exit
+        status say how. The pipe breaks as the process dies and the rest comes a moment later, so it is waited
+        for (GONE_WAIT at most each): without it the feeder, first to fail, said "gone" where the ack thread would
+        have named the signal, or the file's error."""
         if not isinstance(e, BrokenPipeError):
             return e.strerror or str(e)
+        # A writer that failed says why on its way out (an `error` line: "File too large") and the ack thread,
+        # which reads to the pipe's end, names it: waited for too, since the first failure said is the one kept
+        # (BW9: under load the feeder's "ended with status 1" came first and the cause was lost).
+        self._acks.join(GONE_WAIT)
+        if self._thread_error is not None:
+            return str(self._thread_error)
         try:
             return _ended(self._proc.wait(timeout=GONE_WAIT))
         except subprocess.TimeoutExpired:
