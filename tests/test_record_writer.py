@@ -11,6 +11,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -60,8 +61,8 @@ ch = sink.channel("A0.out", RTC.TimedDouble)
 sink.begin({"rtcpy": {"system": "t"}})
 for i in range(50):
     sink.put(ch, i, i, schema.encode(RTC.TimedDouble(RTC.Time(0, i), float(i))))
-while sink._queue:
-    time.sleep(0.01)
+while sum(sink._sent.values()) < 50:  # in the writer's pipe (BW9: an empty queue is not that: the feeder takes
+    time.sleep(0.01)  # a batch before it writes it, and a kill between the two lost all 50)
 print(sink._proc.pid, flush=True)
 time.sleep(600)
 """
@@ -346,3 +347,34 @@ def test_a_run_whose_writer_is_killed_says_so_and_exits_1(tmp_path: Path) -> Non
     assert p.returncode == 1, err
     assert "writing failed: the writer process was killed by signal 9" in err
     assert "data not written" in err and "the recording failed" in err and "Traceback" not in err
+
+
+def test_a_batch_counts_as_handed_to_the_writer_once_it_is_in_the_pipe(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """BW9: the feeder counted a batch as handed over when it took it from the queue, before its write: a
+    parent killed between the two lost it while saying it was handed over (the closing record counts what was
+    handed over as written). Now counted once its frames are in the writer's pipe."""
+    real_send = McapSink._send
+    writing, release = threading.Event(), threading.Event()
+
+    def held_send(self: McapSink, frames: list[bytes], *args: Any, **kwargs: Any) -> bool:
+        if kwargs.get("abandonable"):  # the feeder's data batches (not the operations)
+            writing.set()
+            assert release.wait(10)
+        return real_send(self, frames, *args, **kwargs)
+
+    monkeypatch.setattr(McapSink, "_send", held_send)
+    sink = McapSink(tmp_path / "held.mcap", poll=0.01)
+    ch = sink.channel("A0.out", RTC.TimedDouble)
+    sink.begin({})
+    for i in range(50):
+        sink.put(ch, i, i, _double(i))
+    assert writing.wait(10)
+    taken, handed = 50 - len(sink._queue), sum(sink._sent.values())
+    release.set()
+    deadline = time.monotonic() + 10
+    while sum(sink._sent.values()) < 50 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    sink.close()
+    assert taken > 0 and handed == 0 and sum(sink._sent.values()) == 50

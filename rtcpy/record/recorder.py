@@ -205,7 +205,7 @@ class McapSink:
         self.bytes_in = 0  # [bytes] queued so far: only `put` adds to it
         self.bytes_out = 0  # [bytes] taken by the feeder thread: only the thread (or close) adds to it
         self._by_id: dict[int, ChannelStats] = {}
-        self._sent: dict[int, int] = {}  # channel id → messages handed to the writer process
+        self._sent: dict[int, int] = {}  # channel id → messages handed to the writer process (in its pipe)
         self._ids = itertools.count(1)
         self.changes_dropped = 0  # changes not written: the queue was full, or queued but never written
         self._changes_written = 0
@@ -269,19 +269,20 @@ class McapSink:
         return proc
 
     # -- the writer process's side -------------------------------------------------------------------------
-    def _send(self, frames: list[bytes], abandonable: bool = False, until: float | None = None) -> None:
+    def _send(self, frames: list[bytes], abandonable: bool = False, until: float | None = None) -> bool:
         """Write `frames` to the writer's pipe, at most `WRITE` bytes a call. The pipe is non-blocking: a full
         pipe is waited on in `select` (the GIL released) for `SEND_POLL` s at a time, so the wait looks again
         at what the close asked. `abandonable` (the feeder): stop once `abandon` or a stuck close asked it;
         a stream left inside a frame is `_torn`: no operation may follow it. `until` [s, CLOCK_MONOTONIC]:
-        TimeoutError when the pipe is still full past it (a writer that takes nothing; torn when begun)."""
+        TimeoutError when the pipe is still full past it (a writer that takes nothing; torn when begun). Whether
+        every frame is in the pipe (not when abandoned)."""
         data = memoryview(b"".join(frames))
         fd = self._pipe.fileno() if self._pipe is not None else -1
         started = False
         while data:
             if abandonable and self._abandon.is_set():
                 self._torn = self._torn or started
-                return
+                return False
             try:
                 n = os.write(fd, data[:WRITE])
             except BlockingIOError:
@@ -292,6 +293,7 @@ class McapSink:
                 continue
             started = True
             data = data[n:]
+        return True
 
     def _op(self, until: float | None = None, **op: Any) -> None:
         """One operation to the writer, handed over by `until` [s, CLOCK_MONOTONIC] (default: `START_TIMEOUT`
@@ -497,7 +499,10 @@ class McapSink:
             while not self._abandon.is_set() and not self._failed:
                 stopping = self._stopping.is_set()  # read before draining: what came before stop is written
                 if q:
-                    self._send(self._batch(q), abandonable=True)
+                    frames, counts = self._batch(q)
+                    if self._send(frames, abandonable=True):  # counted as handed over once in the pipe (BW9: a
+                        for cid, n in counts.items():  # count taken before the write said so of a batch a kill lost)
+                            self._sent[cid] = self._sent.get(cid, 0) + n
                     self._progress.set()
                     continue
                 if stopping:
@@ -511,8 +516,10 @@ class McapSink:
         finally:
             self.cpu["feeder_s"] += time.thread_time() - t0
 
-    def _batch(self, q: deque[tuple[int, int, int, bytes]]) -> list[bytes]:
+    def _batch(self, q: deque[tuple[int, int, int, bytes]]) -> tuple[list[bytes], dict[int, int]]:
+        """The next batch's frames, and its messages per channel id."""
         frames: list[bytes] = []
+        counts: dict[int, int] = {}
         size = 0
         header, message, msg = _writer.HEADER.pack, _writer.MESSAGE.pack, _writer.MSG
         while q and len(frames) < 2 * BATCH and size < BATCH_BYTES and not self._abandon.is_set():
@@ -520,10 +527,10 @@ class McapSink:
             self.bytes_out += len(data)
             size += len(data)
             frames += (header(msg, _writer.MESSAGE.size + len(data)) + message(cid, log_ns, pub_ns), data)
-            self._sent[cid] = self._sent.get(cid, 0) + 1
+            counts[cid] = counts.get(cid, 0) + 1
             if cid in self._derivations:
                 self._derived(frames, cid, log_ns, pub_ns, data)
-        return frames
+        return frames, counts
 
     def _derived(self, frames: list[bytes], cid: int, log_ns: int, pub_ns: int, data: bytes) -> None:
         for cls, fn in self._derivations[cid]:
