@@ -827,6 +827,74 @@ def test_a_request_sent_while_its_pump_ends_is_run_whichever_comes_first() -> No
     assert _left_by_its_pump(0.05) == "left"
 
 
+def test_a_foreign_threads_write_comes_before_its_later_read_while_a_job_is_pumped() -> None:
+    """A thread of the legacy file's own (a reader thread, say) writes, then reads, while the worker's job is
+    pumped: the write is on the loop before the read looks (BW9: its write went outside the inbox and the pump
+    ran the read first, on the virtual clock only)."""
+    from rtcpy.openrtm.worker import Worker
+
+    async def main() -> list[str]:
+        w = Worker("w", asyncio.get_running_loop())
+        seen: list[str] = []
+
+        def foreign() -> None:
+            w.to_loop(seen.append, "foreign write")
+            seen.append(f"foreign read sees {w.on_loop(lambda: list(seen))}")
+
+        def job() -> str:
+            t = threading.Thread(target=foreign)
+            t.start()
+            t.join(5)
+            return "done"
+
+        assert await w.submit(job) == "done"
+        w.stop()
+        return seen
+
+    assert run(main(), clock="virtual") == ["foreign write", "foreign read sees ['foreign write']"]
+
+
+def test_a_foreign_threads_service_call_ends_no_pump() -> None:
+    """A service call from a thread of the legacy file's own, while the worker's job (which does not wait for
+    it) is pumped: the job stays one step of the loop (a callback queued before it runs after it) and the call
+    runs after the job; the worker stays pumped (BW9: the call ended the job's pump, silently)."""
+    from rtcpy.openrtm.worker import Worker
+
+    async def main() -> tuple[list[str], bool, bool]:
+        loop = asyncio.get_running_loop()
+        w = Worker("w", loop)
+        seen: list[str] = []
+        loop.call_soon(seen.append, "other")
+        started = threading.Event()
+
+        async def service() -> None:
+            seen.append("service")
+
+        def call() -> None:
+            started.set()
+            w.await_on_loop(service)
+
+        helper = threading.Thread(target=call)
+
+        def job() -> str:
+            helper.start()
+            assert started.wait(5)
+            time.sleep(0.05)  # (its start request is in the inbox by now)
+            w.to_loop(seen.append, "job write")
+            seen.append(f"job read sees {len(w.on_loop(lambda: list(seen)))}")
+            return "done"
+
+        fut = w.submit(job)
+        whole = fut.done()
+        assert await fut == "done"
+        await asyncio.to_thread(helper.join, 5)
+        w.stop()
+        return seen, whole, w.pumped
+
+    seen, whole, pumped = run(main(), clock="virtual")
+    assert whole and pumped and seen[:3] == ["job write", "job read sees 1", "other"] and "service" in seen
+
+
 def test_hold_and_release_stay_balanced_when_a_service_call_times_out() -> None:
     """A job whose service call times out (the callee never answers) leaves no hold behind, so virtual time
     moves on afterwards, and its callee is cancelled; a job submitted after stop() fails at once."""

@@ -339,8 +339,8 @@ class Worker:
             fn(*args)
         elif current() is self:
             self._outbox.append((fn, args))
-        else:
-            self.loop.call_soon_threadsafe(fn, *args)
+        else:  # another thread (one the legacy file started): through the inbox too, so its write comes before
+            self._send(fn, *args)  # its later read (BW9: outside the inbox, a pump ran the read first)
 
     def await_on_loop(self, make: Callable[[], Any], timeout: float = LOOP_CALL_TIMEOUT) -> Any:
         """Run the coroutine `make()` on the loop and wait for its result (service calls, from the worker)."""
@@ -383,7 +383,10 @@ class Worker:
                 if call["task"] is not None:
                     call["task"].cancel()
 
-        self._send(start, ends_pump=True)  # the coroutine needs the loop to itself: a pump ends here
+        # the coroutine needs the loop: the pump of the job making this call ends here; a call from another
+        # thread ends no pump (BW9: it ended the job's, which then ran as no step of the loop, silently): its
+        # coroutine runs once the job's pump ends (a job waiting for it is given up by PUMP_WAIT, said)
+        self._send(start, ends_pump=job is not None)
         try:
             return done.result(timeout)
         except concurrent.futures.TimeoutError:
