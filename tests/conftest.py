@@ -5,6 +5,7 @@ import gc
 import json
 import os
 import resource
+import signal
 import subprocess
 import time
 from collections.abc import Callable, Coroutine, Generator
@@ -272,8 +273,15 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> 
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    """Under RTCPY_PROFILE the controller names this run (inherited by the workers it starts), so a directory
-    used again holds each run's files apart and the summary adds up this run only."""
+    """SIGINT and SIGQUIT at their defaults in every test process: a shell's background job (`make test &` in a
+    script) starts with both ignored, every child inherits that, and the tests stop their children with SIGINT
+    (BW9: test_view's `rtcpy view` then never ended, left under init). Under RTCPY_PROFILE the controller names
+    this run (inherited by the workers it starts), so a directory used again holds each run's files apart and
+    the summary adds up this run only."""
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if signal.getsignal(signal.SIGQUIT) == signal.SIG_IGN:
+        signal.signal(signal.SIGQUIT, signal.SIG_DFL)
     if os.environ.get(PROFILE_ENV) and not hasattr(config, "workerinput"):
         os.environ.setdefault(PROFILE_RUN_ENV, time.strftime("%Y%m%dT%H%M%S") + f"-{os.getpid()}")
 
