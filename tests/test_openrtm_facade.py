@@ -854,6 +854,36 @@ def test_a_foreign_threads_write_comes_before_its_later_read_while_a_job_is_pump
     assert run(main(), clock="virtual") == ["foreign write", "foreign read sees ['foreign write']"]
 
 
+def test_a_foreign_threads_read_leaves_the_workers_queued_writes_to_the_worker() -> None:
+    """The worker's queued writes (`to_loop` from its thread) travel with its own next request, never with a
+    request of another thread (BW9: another thread's `on_loop` took the worker's outbox, unlocked, while the
+    worker could be appending to it)."""
+    from rtcpy.openrtm.worker import Worker
+
+    async def main() -> list[str]:
+        w = Worker("w", asyncio.get_running_loop())
+        seen: list[str] = []
+
+        def foreign() -> None:
+            seen.append(f"foreign read sees {w.on_loop(lambda: list(seen))}")
+
+        def job() -> str:
+            w.to_loop(seen.append, "worker write")
+            t = threading.Thread(target=foreign)
+            t.start()
+            t.join(5)
+            seen.append(f"worker read sees {w.on_loop(lambda: list(seen))}")
+            return "done"
+
+        assert await w.submit(job) == "done"
+        w.stop()
+        return seen
+
+    seen = run(main(), clock="virtual")
+    worker_read = "worker read sees ['foreign read sees []', 'worker write']"
+    assert seen == ["foreign read sees []", "worker write", worker_read]
+
+
 def test_a_foreign_threads_service_call_ends_no_pump() -> None:
     """A service call from a thread of the legacy file's own, while the worker's job (which does not wait for
     it) is pumped: the job stays one step of the loop (a callback queued before it runs after it) and the call

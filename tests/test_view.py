@@ -147,7 +147,12 @@ def test_rtcpy_view_serves_a_system_running_elsewhere(view: Any) -> None:
         assert f"rtcpy view: cannot serve on 127.0.0.1:{port}: Address already in use" in again.stderr
     finally:
         p.send_signal(signal.SIGINT)
-        p.wait(timeout=20)
+        try:
+            p.wait(timeout=20)
+        finally:
+            if p.poll() is None:  # (BW9: one that ignored SIGINT was left under init)
+                p.kill()
+                p.wait()
 
 
 def test_the_world_comes_through_the_api(view: Any) -> None:

@@ -321,7 +321,9 @@ class Worker:
         if threading.get_ident() == self._loop_thread:
             return fn(*args)
         done: concurrent.futures.Future[Any] = concurrent.futures.Future()
-        outbox, self._outbox = self._outbox, []
+        outbox: list[tuple[Callable[..., Any], tuple[Any, ...]]] = []
+        if current() is self:  # the outbox is the worker thread's own (BW9: another thread's call swapped it
+            outbox, self._outbox = self._outbox, []  # unlocked while the worker appended to it)
 
         def run() -> None:
             _run_all(outbox)
