@@ -854,18 +854,29 @@ def test_a_foreign_threads_write_comes_before_its_later_read_while_a_job_is_pump
     assert run(main(), clock="virtual") == ["foreign write", "foreign read sees ['foreign write']"]
 
 
-def test_a_foreign_threads_read_leaves_the_workers_queued_writes_to_the_worker() -> None:
+@pytest.mark.parametrize("call", ["on_loop", "await_on_loop"])
+def test_a_foreign_threads_read_leaves_the_workers_queued_writes_to_the_worker(
+    call: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """The worker's queued writes (`to_loop` from its thread) travel with its own next request, never with a
-    request of another thread (BW9: another thread's `on_loop` took the worker's outbox, unlocked, while the
-    worker could be appending to it)."""
+    request of another thread (BW9: another thread's `on_loop` or `await_on_loop` took the worker's outbox,
+    unlocked, while the worker could be appending to it). (The service call waits for the job's pump, which
+    gives up after PUMP_WAIT: the job waits for that thread.)"""
+    from rtcpy.openrtm import worker as worker_module
     from rtcpy.openrtm.worker import Worker
+
+    monkeypatch.setattr(worker_module, "PUMP_WAIT", 0.05)
 
     async def main() -> list[str]:
         w = Worker("w", asyncio.get_running_loop())
         seen: list[str] = []
 
+        async def look() -> list[str]:
+            return list(seen)
+
         def foreign() -> None:
-            seen.append(f"foreign read sees {w.on_loop(lambda: list(seen))}")
+            got = w.on_loop(lambda: list(seen)) if call == "on_loop" else w.await_on_loop(look)
+            seen.append(f"foreign read sees {got}")
 
         def job() -> str:
             w.to_loop(seen.append, "worker write")

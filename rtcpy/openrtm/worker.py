@@ -349,7 +349,9 @@ class Worker:
         if threading.get_ident() == self._loop_thread:
             raise RuntimeError("a blocking service call cannot be made on the event loop's thread")
         done: concurrent.futures.Future[Any] = concurrent.futures.Future()
-        outbox, self._outbox = self._outbox, []  # what was queued before goes first
+        outbox: list[tuple[Callable[..., Any], tuple[Any, ...]]] = []
+        if current() is self:  # what the worker queued before goes first (its outbox: never another thread's)
+            outbox, self._outbox = self._outbox, []
         # The job's hold is given up while the coroutine runs (virtual time may pass: the callee may sleep) and
         # taken back exactly once: when it ends, or when the job stops waiting for it (time-out), whichever is
         # first. `call` is touched on the loop's thread only.
