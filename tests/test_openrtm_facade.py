@@ -855,13 +855,14 @@ def test_a_foreign_threads_write_comes_before_its_later_read_while_a_job_is_pump
 
 
 @pytest.mark.parametrize("call", ["on_loop", "await_on_loop"])
-def test_a_foreign_threads_read_leaves_the_workers_queued_writes_to_the_worker(
+def test_a_thread_the_worker_starts_sees_the_workers_queued_writes(
     call: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """The worker's queued writes (`to_loop` from its thread) travel with its own next request, never with a
-    request of another thread (BW9: another thread's `on_loop` or `await_on_loop` took the worker's outbox,
-    unlocked, while the worker could be appending to it). (The service call waits for the job's pump, which
-    gives up after PUMP_WAIT: the job waits for that thread.)"""
+    """The worker's queued writes (`to_loop` from its thread) travel with the next request of any thread, so a
+    thread the worker starts after a write sees it, as in OpenRTM (the outbox under a lock: BW9 saw another
+    thread's `on_loop` or `await_on_loop` swap it while the worker appended to it; RW10: without the lock's
+    sharing, that thread saw nothing). (The service call waits for the job's pump, which gives up after
+    PUMP_WAIT: the job waits for that thread.)"""
     from rtcpy.openrtm import worker as worker_module
     from rtcpy.openrtm.worker import Worker
 
@@ -891,8 +892,8 @@ def test_a_foreign_threads_read_leaves_the_workers_queued_writes_to_the_worker(
         return seen
 
     seen = run(main(), clock="virtual")
-    worker_read = "worker read sees ['foreign read sees []', 'worker write']"
-    assert seen == ["foreign read sees []", "worker write", worker_read]
+    worker_read = "worker read sees ['worker write', \"foreign read sees ['worker write']\"]"
+    assert seen == ["worker write", "foreign read sees ['worker write']", worker_read]
 
 
 def test_a_foreign_threads_service_call_ends_no_pump() -> None:
@@ -906,21 +907,33 @@ def test_a_foreign_threads_service_call_ends_no_pump() -> None:
         w = Worker("w", loop)
         seen: list[str] = []
         loop.call_soon(seen.append, "other")
-        started = threading.Event()
+        sent = threading.Event()  # the helper's start request is in the inbox
+
+        class Inbox:
+            def __init__(self, real: Any) -> None:
+                self.real = real
+
+            def put(self, item: Any) -> None:
+                self.real.put(item)
+                if threading.current_thread() is helper:
+                    sent.set()
+
+            def __getattr__(self, name: str) -> Any:
+                return getattr(self.real, name)
+
+        w._inbox = Inbox(w._inbox)  # type: ignore[assignment]
 
         async def service() -> None:
             seen.append("service")
 
         def call() -> None:
-            started.set()
             w.await_on_loop(service)
 
         helper = threading.Thread(target=call)
 
         def job() -> str:
             helper.start()
-            assert started.wait(5)
-            time.sleep(0.05)  # (its start request is in the inbox by now)
+            assert sent.wait(5)
             w.to_loop(seen.append, "job write")
             seen.append(f"job read sees {len(w.on_loop(lambda: list(seen)))}")
             return "done"

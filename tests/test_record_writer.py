@@ -61,8 +61,12 @@ ch = sink.channel("A0.out", RTC.TimedDouble)
 sink.begin({"rtcpy": {"system": "t"}})
 for i in range(50):
     sink.put(ch, i, i, schema.encode(RTC.TimedDouble(RTC.Time(0, i), float(i))))
+deadline = time.monotonic() + 30
 while sum(sink._sent.values()) < 50:  # in the writer's pipe (BW9: an empty queue is not that: the feeder takes
-    time.sleep(0.01)  # a batch before it writes it, and a kill between the two lost all 50)
+    if time.monotonic() > deadline:  # a batch before it writes it, and a kill between the two lost all 50)
+        print(-1, flush=True)
+        sys.exit(1)
+    time.sleep(0.01)
 print(sink._proc.pid, flush=True)
 time.sleep(600)
 """
@@ -77,6 +81,7 @@ def test_the_writer_process_ends_with_its_parent_and_finishes_the_file(tmp_path:
     )
     assert p.stdout is not None
     writer = int(p.stdout.readline())
+    assert writer > 0, "the 50 messages never reached the writer's pipe"
     assert not _gone(writer)
     p.kill()
     p.wait()
@@ -378,3 +383,35 @@ def test_a_batch_counts_as_handed_to_the_writer_once_it_is_in_the_pipe(
         time.sleep(0.01)
     sink.close()
     assert taken > 0 and handed == 0 and sum(sink._sent.values()) == 50
+
+
+def test_a_batch_abandoned_before_its_first_byte_counts_as_dropped(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """RW10: a forced stop (`abandon`, a second Ctrl-C) landing after the feeder took a batch and before its
+    first byte left the batch counted nowhere: queued 50, written 0, dropped_write 0. Now queued = written +
+    dropped_write, in what close returns and in the file's closing record."""
+    real_batch = McapSink._batch
+
+    def batch(self: McapSink, q: Any) -> Any:
+        taken = real_batch(self, q)
+        self.abandon()
+        return taken
+
+    monkeypatch.setattr(McapSink, "_batch", batch)
+    path = tmp_path / "abandoned.mcap"
+    sink = McapSink(path, poll=0.01)
+    ch = sink.channel("A0.out", RTC.TimedDouble)
+    sink.begin({})
+    for i in range(50):
+        sink.put(ch, i, i, _double(i))
+    deadline = time.monotonic() + 10
+    while sink._queue and time.monotonic() < deadline:
+        time.sleep(0.01)
+    try:
+        stats = sink.close()
+    except RecorderError:
+        stats = sink.stats()
+    closing = json.loads(info(path)["metadata"]["rtcpy.recording"]["stats"])
+    for c in (stats["channels"]["A0.out"], closing["channels"]["A0.out"]):
+        assert c["queued"] == 50 and c["queued"] == c["written"] + c["dropped_write"] and c["dropped_write"] > 0, c

@@ -89,7 +89,8 @@ class Worker:
             queue.SimpleQueue()
         )
         self._logged: set[str] = set()
-        self._outbox: list[tuple[Callable[..., Any], tuple[Any, ...]]] = []  # worker thread only
+        self._outbox: list[tuple[Callable[..., Any], tuple[Any, ...]]] = []  # the worker thread's writes
+        self._outbox_lock = threading.Lock()  # appended by the worker, taken by any thread's next request
         self._inbox: queue.SimpleQueue[_Request] = queue.SimpleQueue()  # worker → loop, in order
         self.pumped = self.virtual  # whether jobs to an idle worker are pumped (see the module docstring)
         self._pumping = False  # the loop's thread is in `_pump`, reading the inbox: a request needs no wake-up
@@ -309,7 +310,7 @@ class Worker:
                 exc = e
             except BaseException as e:  # SystemExit, KeyboardInterrupt: a failure of this component only
                 exc = WorkerExit(f"{self.name}: a callback raised {type(e).__name__}: {e}")
-            outbox, self._outbox = self._outbox, []
+            outbox = self._take_outbox()
             self._job = None
             try:
                 self._send(self._settle, fut, result, exc, outbox)
@@ -321,9 +322,7 @@ class Worker:
         if threading.get_ident() == self._loop_thread:
             return fn(*args)
         done: concurrent.futures.Future[Any] = concurrent.futures.Future()
-        outbox: list[tuple[Callable[..., Any], tuple[Any, ...]]] = []
-        if current() is self:  # the outbox is the worker thread's own (BW9: another thread's call swapped it
-            outbox, self._outbox = self._outbox, []  # unlocked while the worker appended to it)
+        outbox = self._take_outbox()  # (from any thread: a thread the worker started sees the worker's writes)
 
         def run() -> None:
             _run_all(outbox)
@@ -335,12 +334,20 @@ class Worker:
         self._send(run)
         return done.result(timeout=LOOP_CALL_TIMEOUT)
 
+    def _take_outbox(self) -> list[tuple[Callable[..., Any], tuple[Any, ...]]]:
+        """The worker's queued writes, taken (under the lock: BW9 saw another thread's request swap the list
+        while the worker appended to it)."""
+        with self._outbox_lock:
+            outbox, self._outbox = self._outbox, []
+        return outbox
+
     def to_loop(self, fn: Callable[..., Any], *args: Any) -> None:
         """Queue `fn(*args)` on the loop without waiting (in order with every other request)."""
         if threading.get_ident() == self._loop_thread:
             fn(*args)
         elif current() is self:
-            self._outbox.append((fn, args))
+            with self._outbox_lock:
+                self._outbox.append((fn, args))
         else:  # another thread (one the legacy file started): through the inbox too, so its write comes before
             self._send(fn, *args)  # its later read (BW9: outside the inbox, a pump ran the read first)
 
@@ -349,9 +356,7 @@ class Worker:
         if threading.get_ident() == self._loop_thread:
             raise RuntimeError("a blocking service call cannot be made on the event loop's thread")
         done: concurrent.futures.Future[Any] = concurrent.futures.Future()
-        outbox: list[tuple[Callable[..., Any], tuple[Any, ...]]] = []
-        if current() is self:  # what the worker queued before goes first (its outbox: never another thread's)
-            outbox, self._outbox = self._outbox, []
+        outbox = self._take_outbox()  # what the worker queued before goes first
         # The job's hold is given up while the coroutine runs (virtual time may pass: the callee may sleep) and
         # taken back exactly once: when it ends, or when the job stops waiting for it (time-out), whichever is
         # first. `call` is touched on the loop's thread only.

@@ -127,7 +127,8 @@ POLL = 0.2  # [s] the feeder thread's look at an empty queue (fewer wake-ups: le
 CLOSE_TIMEOUT = 10.0  # [s] the whole `close`, every wait in it (the writer's kill and reaping included)
 FORCE_GRACE = 0.5  # [s] after `abandon` (a second Ctrl-C), what is left of the close: then the writer is killed
 SEND_POLL = 0.05  # [s] a write to a full pipe looks again this often (at an abandon, at the close's deadline)
-GONE_WAIT = 0.5  # [s] a broken pipe waits this long for the writer's exit status, which names why it ended
+GONE_WAIT = 0.5  # [s] a broken pipe waits this long for the ack thread (the writer's last words), then as long
+# for the writer's exit status: either names why it ended
 START_TIMEOUT = 10.0  # [s] `begin` waits this long for the writer process to have the start-up metadata on disk
 PIPE_SIZE = 1 << 20  # [bytes] the writer's pipe (Linux's default pipe-max-size); 64 KiB where it cannot be set
 BATCH = 2048  # messages handed to the pipe in one write at most
@@ -503,6 +504,8 @@ class McapSink:
                     if self._send(frames, abandonable=True):  # counted as handed over once in the pipe (BW9: a
                         for cid, n in counts.items():  # count taken before the write said so of a batch a kill lost)
                             self._sent[cid] = self._sent.get(cid, 0) + n
+                    elif not self._torn:  # abandoned before its first byte: taken from the queue, never written
+                        self._count_dropped(counts)  # (RW10: counted nowhere, queued != written + dropped_write)
                     self._progress.set()
                     continue
                 if stopping:
@@ -586,11 +589,16 @@ class McapSink:
         while self._queue:
             cid, _, _, data = self._queue.popleft()
             self.bytes_out += len(data)
+            self._count_dropped({cid: 1})
+
+    def _count_dropped(self, counts: dict[int, int]) -> None:
+        """Messages (per channel id) taken from the queue and never written: `dropped_write`, or a change's."""
+        for cid, n in counts.items():
             ch = self._by_id.get(cid)
             if ch is not None:
-                ch.dropped_write += 1
+                ch.dropped_write += n
             else:
-                self.changes_dropped += 1
+                self.changes_dropped += n
 
     def _count_unwritten(self) -> None:
         """After a failure: what was queued and is not in the file is lost (queued = written + dropped_write)."""
