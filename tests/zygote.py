@@ -1,4 +1,5 @@
-"""A pre-imported interpreter that forks one real process per `rtcpy run` a test starts.
+"""A pre-imported interpreter that forks one real process per `rtcpy run` (or another verb of FORKED_VERBS:
+play, check, export, import, report, info) a test starts.
 
 Why: each such child is a fresh interpreter that imports numpy, pydantic, yaml, the framework, the components
 and (with a corba: section) omniORB with the IDL stubs it compiles: 0.40 s of CPU for a 1 s virtual run of
